@@ -1,0 +1,1 @@
+//! Loading sequence directories and datasets (a directory of sequence directories).

@@ -1,0 +1,35 @@
+//! `icd-data` command line: `synth` writes a simulated dataset, `inspect` reports on one.
+//! The work lives in the library; this file only parses arguments and maps errors to exit codes.
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(name = "icd-data", version, about = "ICD-Net datasets: simulate, inspect, split")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Simulate a dataset in the UZH-FPV layout (labelled simulated).
+    Synth(icd_data::sim::cli::SynthArgs),
+    /// Load a dataset, validate it and report sequences, rates, gaps and the split.
+    Inspect(icd_data::inspect::InspectArgs),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Synth(args) => icd_data::sim::cli::run(args),
+        Command::Inspect(args) => icd_data::inspect::run(args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}

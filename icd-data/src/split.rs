@@ -1,0 +1,1 @@
+//! Chunk splits: the paper's three-chunk protocol, test sequences by name, TOML split files.

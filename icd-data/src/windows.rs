@@ -1,0 +1,1 @@
+//! One-second IMU windows with ground-truth displacement and velocities; normalisation statistics.
