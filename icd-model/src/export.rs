@@ -1,0 +1,164 @@
+//! The exported-weights format: what a trained ICD-Net is, on disk.
+//!
+//! An export directory holds two files, written by `icd-train` (atomically):
+//!
+//! * [`WEIGHTS_FILE`] (`model.bpk`): the parameters in Burn's burnpack format;
+//! * [`METADATA_FILE`] (`metadata.json`): [`ExportMetadata`] — the network config (so the exact
+//!   module can be rebuilt), `T`, IMU rate, window length, the per-channel input normalisation
+//!   computed on the training windows, and provenance (dataset, training profile, git revision,
+//!   Burn version).
+//!
+//! A run directory keeps its export in [`EXPORT_DIR`] (`export/`); the loaders accept either.
+
+use std::path::{Path, PathBuf};
+
+use burn::prelude::*;
+use burn::store::ModuleRecord;
+use burn::tensor::Bytes;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{ModelError, Result};
+use crate::model::{IcdNet, IcdNetConfig, IMU_CHANNELS};
+
+pub const WEIGHTS_FILE: &str = "model.bpk";
+pub const METADATA_FILE: &str = "metadata.json";
+pub const EXPORT_DIR: &str = "export";
+/// Version of the metadata layout; bumped on incompatible changes.
+pub const FORMAT_VERSION: u32 = 1;
+/// The Burn version the weights were written with (the workspace pins it).
+pub const BURN_VERSION: &str = "0.22.1";
+
+/// Per-channel input normalisation `x' = (x − mean)/std`, computed on training windows only.
+/// Channel order: acc x, y, z [m/s²], gyro x, y, z [rad/s].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Normalization {
+    pub mean: [f64; 6],
+    pub std: [f64; 6],
+}
+
+impl Normalization {
+    /// The identity transform (mean 0, std 1).
+    pub fn identity() -> Self {
+        Self { mean: [0.0; 6], std: [1.0; 6] }
+    }
+
+    /// Checks that every std is positive and finite.
+    pub fn validate(&self) -> Result<(), String> {
+        for c in 0..IMU_CHANNELS {
+            if !(self.mean[c].is_finite() && self.std[c].is_finite() && self.std[c] > 0.0) {
+                return Err(format!(
+                    "channel {c}: mean {} / std {} must be finite with std > 0",
+                    self.mean[c], self.std[c]
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Normalises one channel-major window `6 × T` in place.
+    pub fn apply_in_place(&self, window: &mut [f32]) {
+        let t = window.len() / IMU_CHANNELS;
+        for (c, chunk) in window.chunks_exact_mut(t).enumerate() {
+            let (m, s) = (self.mean[c], self.std[c]);
+            for v in chunk {
+                *v = ((*v as f64 - m) / s) as f32;
+            }
+        }
+    }
+}
+
+/// Metadata stored beside the weights (`metadata.json`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ExportMetadata {
+    pub format_version: u32,
+    /// The network; `model.samples` is `T`, `model.window_s` the window length.
+    pub model: IcdNetConfig,
+    /// IMU rate the network was trained at [Hz] (`T = rate · window_s`).
+    pub rate_hz: f64,
+    /// Input normalisation (applied inside the predictor: feed raw IMU).
+    pub normalization: Normalization,
+    /// Parameter count of the network.
+    pub num_params: usize,
+    /// Free-text description of the training data (path, sequences, whether simulated).
+    pub dataset: String,
+    /// Training profile (`paper`, `quick`, `smoke`, …) and seed.
+    pub profile: String,
+    pub seed: u64,
+    /// Epochs actually trained and the epoch whose weights these are.
+    pub epochs_trained: usize,
+    pub selected_epoch: usize,
+    /// `git rev-parse HEAD` of the workspace at training time, if available.
+    pub git_revision: Option<String>,
+    pub burn_version: String,
+    /// Backend the network was trained on (`flex` / `ndarray`).
+    pub trained_backend: String,
+}
+
+impl ExportMetadata {
+    /// Reads and validates `metadata.json`.
+    pub fn read(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|source| ModelError::Io { path: path.into(), source })?;
+        let meta: ExportMetadata = serde_json::from_str(&text)
+            .map_err(|e| ModelError::Metadata { path: path.into(), message: e.to_string() })?;
+        let bad = |message: String| ModelError::Metadata { path: path.into(), message };
+        if meta.format_version != FORMAT_VERSION {
+            return Err(bad(format!(
+                "format_version {} is not supported (this build reads {FORMAT_VERSION})",
+                meta.format_version
+            )));
+        }
+        meta.model.validate().map_err(|e| bad(e.to_string()))?;
+        meta.normalization.validate().map_err(bad)?;
+        if !(meta.rate_hz.is_finite() && meta.rate_hz > 0.0) {
+            return Err(bad(format!("rate_hz = {} must be positive", meta.rate_hz)));
+        }
+        Ok(meta)
+    }
+
+    /// Pretty JSON of the metadata.
+    pub fn to_json(&self) -> String {
+        serde_json::to_string_pretty(self).expect("metadata serialises (plain data)")
+    }
+}
+
+/// Resolves `dir` to an export directory: `dir` itself if it holds `metadata.json`, else
+/// `dir/export/`.
+pub fn resolve_export_dir(dir: &Path) -> Result<PathBuf> {
+    if dir.join(METADATA_FILE).is_file() {
+        return Ok(dir.to_path_buf());
+    }
+    let nested = dir.join(EXPORT_DIR);
+    if nested.join(METADATA_FILE).is_file() {
+        return Ok(nested);
+    }
+    Err(ModelError::NoExport { dir: dir.to_path_buf() })
+}
+
+/// Serialises the module's parameters to burnpack bytes (for an atomic write by the caller).
+pub fn model_to_bytes(model: &IcdNet) -> Result<Vec<u8>> {
+    let bytes = model
+        .valid()
+        .into_record()
+        .into_bytes()
+        .map_err(|e| ModelError::Weights { path: PathBuf::new(), message: e.to_string() })?;
+    Ok(bytes.to_vec())
+}
+
+/// Builds the network of `config` on `device` and loads burnpack weights from `path`.
+pub fn load_model(config: &IcdNetConfig, path: &Path, device: &Device) -> Result<IcdNet> {
+    let raw = std::fs::read(path).map_err(|source| ModelError::Io { path: path.into(), source })?;
+    load_model_bytes(config, raw, device).map_err(|e| match e {
+        ModelError::Weights { message, .. } => ModelError::Weights { path: path.into(), message },
+        other => other,
+    })
+}
+
+/// As [`load_model`], from bytes already in memory.
+pub fn load_model_bytes(config: &IcdNetConfig, raw: Vec<u8>, device: &Device) -> Result<IcdNet> {
+    let weights_err = |message: String| ModelError::Weights { path: PathBuf::new(), message };
+    let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(raw)).map_err(|e| weights_err(e.to_string()))?;
+    // The seed only fills the parameters the record then overwrites (all of them: partial
+    // loads are refused).
+    let model = config.init(device, 0)?;
+    model.try_load_record(record).map_err(|e| weights_err(e.to_string()))
+}

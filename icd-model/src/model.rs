@@ -1,0 +1,308 @@
+//! The ICD-Net network: [`IcdNetConfig`] (hyperparameters) and [`IcdNet`] (the Burn module).
+//!
+//! Architecture (paper §III-A "Network Structure", DESIGN.md §2):
+//!
+//! ```text
+//! x [B, 6, T]  (normalised; channels acc x,y,z then gyro x,y,z)
+//!  ├─ Conv1D_f(acc)  kernel 2, stride 2, C=7 ─┐ LeakyReLU → dropout → flatten   (2·C·T/2 = C·T)
+//!  ├─ Conv1D_ω(gyro) kernel 2, stride 2, C=7 ─┘
+//!  └─ raw window, flattened                                                      (6·T)
+//! concat [B, (C+6)·T] → FC1 → LayerNorm → LeakyReLU → FC2 → h
+//! h → velocity head → v [B, T/2, 3];  d = Σ_i v_i·Δt,  Δt = window_s / (T/2)      (paper eq. 6)
+//! h → log-variance head → clamp([log σ²_min, log σ²_max]) → log σ² [B, 3]
+//! ```
+//!
+//! The paper gives no hidden sizes, dropout rate or clamp range; the defaults below are the
+//! sizes of the measured proof model in `rust-notes.md` §1.8 (FC1 = 256, FC2 = 128, dropout 0.1,
+//! LeakyReLU slope 0.01: 3,555,649 parameters at T = 1000), so the speed figures compare.
+//!
+//! # Why the convolutions are matrix products
+//!
+//! A kernel-2 / stride-2 convolution sees disjoint sample pairs, so it is exactly a reshape
+//! `[B, 3, T] → [B, T/2, 3·2]` followed by a `[6, C]` matrix product (plus bias). Both branches
+//! are done in one batched product with a weight of shape `[2, 6, C]` (branch, input·tap,
+//! output). The result is the same function as two `Conv1d(3, C, 2, stride 2)` layers; only the
+//! order in which the conv features are flattened into FC1 differs from PyTorch's
+//! channel-major flatten (here step-major: `[branch, step, channel]`), which is a fixed
+//! permutation of FC1's input rows and changes nothing the network can represent.
+//!
+//! # Determinism
+//!
+//! All weights are drawn on the host from a seeded ChaCha8 stream ([`IcdNetConfig::init`]) and
+//! dropout masks come from a caller-owned ChaCha8 stream ([`IcdNet::forward_train`]). Burn's
+//! backend RNG (a process-global generator on flex) is never used, so two trainings with the same
+//! seed give bit-identical weights even when other code in the process draws random numbers.
+
+use burn::module::Param;
+use burn::nn::{LayerNorm, LayerNormConfig, Linear};
+use burn::prelude::*;
+use burn::tensor::activation::leaky_relu;
+use rand::{Rng, RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::error::{ModelError, Result};
+
+/// Number of IMU channels: accelerometer x, y, z then gyroscope x, y, z.
+pub const IMU_CHANNELS: usize = 6;
+
+/// Hyperparameters of ICD-Net. Saved in every run directory and export (metadata JSON), so the
+/// exact network can be rebuilt for inference.
+#[derive(Config, Debug, PartialEq)]
+pub struct IcdNetConfig {
+    /// Samples per window `T` (IMU rate × window length; 1000 for UZH-FPV's 1 kHz Davis IMU).
+    /// Must be even: the stride-2 convolutions and the velocity head work on `T/2` steps.
+    pub samples: usize,
+    /// Window length in seconds (1 s in the paper). Sets the integration step
+    /// `Δt = window_s / (T/2)` of the velocity head (paper eq. 6: Δt = 0.002 s at T = 1000).
+    #[config(default = 1.0)]
+    pub window_s: f64,
+    /// Output channels of each convolution branch (paper: 7).
+    #[config(default = 7)]
+    pub conv_channels: usize,
+    /// Width of FC1 (not given in the paper; 256 as in the measured proof model).
+    #[config(default = 256)]
+    pub fc1: usize,
+    /// Width of FC2, i.e. of `h` (not given in the paper; 128 as in the proof model).
+    #[config(default = 128)]
+    pub fc2: usize,
+    /// Dropout probability after the convolutions (paper: "dropout", rate not given; 0.1).
+    #[config(default = 0.1)]
+    pub dropout: f64,
+    /// Negative slope of every LeakyReLU (PyTorch's default 0.01).
+    #[config(default = 0.01)]
+    pub leaky_slope: f64,
+    /// Lower clamp of the log-variance head, `log σ²_min` [log m²]. Default −12 ⇒ σ ≥ 2.5 mm,
+    /// below any error a 1-s IMU window can reach, so the clamp only guards `exp`/`1/σ²`
+    /// against underflow and does not cap the network's confidence in practice.
+    #[config(default = -12.0)]
+    pub log_var_min: f64,
+    /// Upper clamp of the log-variance head, `log σ²_max` [log m²]. Default 6 ⇒ σ ≤ 20 m,
+    /// far above the displacement of a 1-s drone window (racing drones reach ~20 m/s).
+    #[config(default = 6.0)]
+    pub log_var_max: f64,
+}
+
+impl IcdNetConfig {
+    /// Steps of the velocity head, `T/2`.
+    pub fn steps(&self) -> usize {
+        self.samples / 2
+    }
+
+    /// Integration step of the velocity head, `Δt = window_s / (T/2)` seconds.
+    pub fn dt(&self) -> f64 {
+        self.window_s / self.steps() as f64
+    }
+
+    /// Length of FC1's input: conv features `2·C·T/2` plus the raw window `6·T`.
+    pub fn fc1_input(&self) -> usize {
+        2 * self.conv_channels * self.steps() + IMU_CHANNELS * self.samples
+    }
+
+    /// Checks that the configuration describes a network that can be built.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |msg: String| Err(ModelError::InvalidConfig(msg));
+        if self.samples < 4 || self.samples % 2 != 0 {
+            return bad(format!(
+                "samples per window T = {} must be even and at least 4 (stride-2 convolutions and T/2 velocities)",
+                self.samples
+            ));
+        }
+        if !(self.window_s.is_finite() && self.window_s > 0.0) {
+            return bad(format!("window_s = {} must be a positive number of seconds", self.window_s));
+        }
+        if self.conv_channels == 0 || self.fc1 == 0 || self.fc2 == 0 {
+            return bad("conv_channels, fc1 and fc2 must be positive".into());
+        }
+        if !(0.0..1.0).contains(&self.dropout) {
+            return bad(format!("dropout = {} must be in [0, 1)", self.dropout));
+        }
+        if !(self.log_var_min.is_finite() && self.log_var_max.is_finite() && self.log_var_min < self.log_var_max) {
+            return bad(format!(
+                "log-variance clamp [{}, {}] must be finite with min < max",
+                self.log_var_min, self.log_var_max
+            ));
+        }
+        Ok(())
+    }
+
+    /// Builds the network on `device` with weights drawn from `seed`.
+    ///
+    /// Initialisation follows PyTorch's defaults for `Conv1d`/`Linear` (weights and biases
+    /// uniform in `±1/√fan_in`), LayerNorm starts at γ = 1, β = 0.
+    pub fn init(&self, device: &Device, seed: u64) -> Result<IcdNet> {
+        self.validate()?;
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let c = self.conv_channels;
+        // Conv weight [branch, in·tap, out]; fan_in = 3 channels × 2 taps.
+        let conv_bound = 1.0 / ((3 * 2) as f64).sqrt();
+        let conv_weight = uniform_param(&mut rng, [2, 6, c], conv_bound, device);
+        let conv_bias = uniform_param(&mut rng, [2, 1, c], conv_bound, device);
+        let fc1 = linear(&mut rng, self.fc1_input(), self.fc1, device);
+        let norm = LayerNormConfig::new(self.fc1).init(device);
+        let fc2 = linear(&mut rng, self.fc1, self.fc2, device);
+        let velocity_head = linear(&mut rng, self.fc2, 3 * self.steps(), device);
+        let log_var_head = linear(&mut rng, self.fc2, 3, device);
+        Ok(IcdNet {
+            conv_weight,
+            conv_bias,
+            fc1,
+            norm,
+            fc2,
+            velocity_head,
+            log_var_head,
+            samples: self.samples,
+            conv_channels: c,
+            dt: self.dt(),
+            dropout: self.dropout,
+            leaky_slope: self.leaky_slope,
+            log_var_min: self.log_var_min,
+            log_var_max: self.log_var_max,
+        })
+    }
+}
+
+fn uniform_values(rng: &mut ChaCha8Rng, n: usize, bound: f64) -> Vec<f32> {
+    (0..n).map(|_| ((rng.random::<f64>() * 2.0 - 1.0) * bound) as f32).collect()
+}
+
+fn uniform_param<const D: usize>(
+    rng: &mut ChaCha8Rng,
+    shape: [usize; D],
+    bound: f64,
+    device: &Device,
+) -> Param<Tensor<D>> {
+    let n = shape.iter().product();
+    let data = TensorData::new(uniform_values(rng, n, bound), shape);
+    Param::from_tensor(Tensor::from_data(data, device))
+}
+
+/// A `Linear` in Burn's row layout (`weight [d_in, d_out]`), PyTorch-style initialisation.
+fn linear(rng: &mut ChaCha8Rng, d_in: usize, d_out: usize, device: &Device) -> Linear {
+    let bound = 1.0 / (d_in as f64).sqrt();
+    Linear {
+        weight: uniform_param(rng, [d_in, d_out], bound, device),
+        bias: Some(uniform_param(rng, [d_out], bound, device)),
+    }
+}
+
+/// What the network predicts for a batch of windows.
+#[derive(Debug, Clone)]
+pub struct IcdNetOutput {
+    /// Per-step velocities `[B, T/2, 3]` [m/s] (the paper's `v_pred`).
+    pub velocities: Tensor<3>,
+    /// Window displacement `[B, 3]` [m], `Σ v_i·Δt` (paper eq. 6).
+    pub displacement: Tensor<2>,
+    /// Clamped log-variance of the displacement `[B, 3]` [log m²].
+    pub log_var: Tensor<2>,
+}
+
+/// ICD-Net (see the module docs for the architecture).
+#[derive(Module, Debug)]
+pub struct IcdNet {
+    /// Both convolution branches as one weight `[2 (acc, gyro), 6 (3 channels × 2 taps), C]`.
+    pub conv_weight: Param<Tensor<3>>,
+    /// Convolution biases `[2, 1, C]`.
+    pub conv_bias: Param<Tensor<3>>,
+    pub fc1: Linear,
+    pub norm: LayerNorm,
+    pub fc2: Linear,
+    pub velocity_head: Linear,
+    pub log_var_head: Linear,
+    samples: usize,
+    conv_channels: usize,
+    dt: f64,
+    dropout: f64,
+    leaky_slope: f64,
+    log_var_min: f64,
+    log_var_max: f64,
+}
+
+impl IcdNet {
+    /// Samples per window `T` this network was built for.
+    pub fn samples(&self) -> usize {
+        self.samples
+    }
+
+    /// Integration step `Δt` of the velocity head [s].
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+
+    /// Forward pass without dropout (evaluation and inference).
+    ///
+    /// # Shapes
+    /// - `x`: `[B, 6, T]`, normalised IMU window (acc xyz, gyro xyz)
+    /// - output: see [`IcdNetOutput`]
+    pub fn forward(&self, x: Tensor<3>) -> IcdNetOutput {
+        self.forward_inner(x, None)
+    }
+
+    /// Forward pass with dropout on the convolution features, the mask drawn from `rng`
+    /// (inverted dropout: kept features are scaled by `1/(1−p)`, as `torch.nn.Dropout`).
+    pub fn forward_train(&self, x: Tensor<3>, rng: &mut ChaCha8Rng) -> IcdNetOutput {
+        if self.dropout <= 0.0 {
+            return self.forward_inner(x, None);
+        }
+        let [b, _, t] = x.dims();
+        let shape = [b, 2, t / 2, self.conv_channels];
+        let mask = dropout_mask(rng, shape.iter().product(), self.dropout);
+        let mask = Tensor::<4>::from_data(TensorData::new(mask, shape), &x.device());
+        self.forward_inner(x, Some(mask))
+    }
+
+    fn forward_inner(&self, x: Tensor<3>, mask: Option<Tensor<4>>) -> IcdNetOutput {
+        let [b, channels, t] = x.dims();
+        debug_assert_eq!(channels, IMU_CHANNELS);
+        debug_assert_eq!(t, self.samples);
+        let steps = t / 2;
+        let c = self.conv_channels;
+
+        // Stride-2 kernel-2 conv as a matmul: x[b, 3·br + i, 2·s + k] → pairs[b, br, s, 2·i + k].
+        let pairs = x
+            .clone()
+            .reshape([b, 2, 3, steps, 2])
+            .permute([0, 1, 3, 2, 4])
+            .reshape([b, 2, steps, 6]); // [B, 2, T/2, 6]
+        let conv = pairs.matmul(self.conv_weight.val().unsqueeze_dim::<4>(0)) // [B, 2, T/2, C]
+            + self.conv_bias.val().unsqueeze_dim::<4>(0);
+        let mut conv = leaky_relu(conv, self.leaky_slope);
+        if let Some(mask) = mask {
+            conv = conv * mask;
+        }
+        let features = Tensor::cat(vec![conv.reshape([b, 2 * steps * c]), x.reshape([b, 6 * t])], 1); // [B, (C+6)·T]
+
+        let z = self.fc1.forward(features); // [B, fc1]
+        let z = leaky_relu(self.norm.forward(z), self.leaky_slope);
+        let h = self.fc2.forward(z); // [B, fc2]
+
+        let velocities = self.velocity_head.forward(h.clone()).reshape([b, steps, 3]); // [B, T/2, 3]
+        let displacement = velocities.clone().sum_dim(1).reshape([b, 3]).mul_scalar(self.dt); // [B, 3]
+        let log_var = self
+            .log_var_head
+            .forward(h)
+            .clamp(self.log_var_min, self.log_var_max); // [B, 3]
+        IcdNetOutput { velocities, displacement, log_var }
+    }
+}
+
+/// Inverted-dropout mask: each entry is 0 with probability `p`, else `1/(1−p)`.
+///
+/// Sixteen random bits per entry (four entries per `u64` draw) keep mask generation cheap
+/// (≈ 450 k entries per batch of 64 at T = 1000); `p` is resolved to 1/65536.
+pub fn dropout_mask(rng: &mut ChaCha8Rng, n: usize, p: f64) -> Vec<f32> {
+    let threshold = (p * 65536.0).round() as u32; // drop when the 16-bit draw < threshold
+    let keep = (1.0 / (1.0 - p)) as f32;
+    let mut out = Vec::with_capacity(n);
+    while out.len() < n {
+        let mut bits = rng.next_u64();
+        for _ in 0..4 {
+            if out.len() == n {
+                break;
+            }
+            let draw = (bits & 0xFFFF) as u32;
+            bits >>= 16;
+            out.push(if draw < threshold { 0.0 } else { keep });
+        }
+    }
+    out
+}
