@@ -1,6 +1,30 @@
 //! Loading sequence directories and datasets (a directory of sequence directories).
+//!
+//! This module owns the on-disk layout of a sequence and how it becomes a [`Sequence`]:
+//!
+//! | layout | IMU (required) | ground truth (required) |
+//! |---|---|---|
+//! | UZH-FPV | `imu.txt` | `groundtruth.txt` (v3, `id`-first or TUM, detected) |
+//! | EuRoC ASL | `mav0/imu0/data.csv`, `imu0/data.csv` or a flat `imu0.csv` | `groundtruth.txt` (TUM), else `[mav0/]state_groundtruth_estimate0/data.csv` |
+//!
+//! Optional in either layout: `images.txt` + `features.txt` (camera frames with feature tracks;
+//! `images.txt` alone loads no frames and is reported), `calibration.json`
+//! ([`SequenceCalibration`]) and `sim.json` (its presence marks the sequence simulated unless
+//! its top-level `"simulated"` is `false`). The sequence name is the directory name.
+//!
+//! "Problems found" (gaps, repaired or skipped lines, images without features) do not stop
+//! loading; they are returned by [`load_sequence_report`] / [`load_dataset_report`] as a
+//! [`SequenceReport`] per sequence, which `inspect` prints.
 
-use std::path::PathBuf;
+use crate::error::{DataError, Result};
+use crate::formats::uzh::read_images;
+use crate::formats::{self, Loaded, Problem, ProblemKind, StreamStats, write_atomic};
+use crate::types::{CameraCalibration, ImuNoiseDensities, ImuSample, Sequence, SequenceSource};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+pub use crate::formats::ReadOptions;
+pub use crate::formats::uzh::read_groundtruth;
 
 /// The project's read-only real data (`shared/data`, beside the workspace checkout), if present.
 /// `ICD_SHARED_DATA` overrides the location. Tests that need it skip with a message when absent.
@@ -10,4 +34,355 @@ pub fn shared_data_dir() -> Option<PathBuf> {
         None => PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../shared/data")),
     };
     dir.is_dir().then_some(dir)
+}
+
+/// Contents of a sequence's `calibration.json`. Both parts are optional: a real EuRoC or
+/// UZH-FPV directory usually has neither, the simulator writes both.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SequenceCalibration {
+    #[serde(default)]
+    pub camera: Option<CameraCalibration>,
+    #[serde(default)]
+    pub imu: Option<ImuNoiseDensities>,
+}
+
+/// File name of the calibration inside a sequence directory.
+pub const CALIBRATION_FILE: &str = "calibration.json";
+
+/// Writes `calibration.json` (pretty JSON) atomically.
+pub fn write_calibration(path: &Path, c: &SequenceCalibration) -> Result<()> {
+    let mut s = serde_json::to_string_pretty(c).map_err(|e| DataError::Layout {
+        path: path.to_path_buf(),
+        message: format!("cannot serialise calibration: {e}"),
+    })?;
+    s.push('\n');
+    write_atomic(path, s.as_bytes())
+}
+
+/// Reads `calibration.json`; a malformed file names the line serde stopped at.
+pub fn read_calibration(path: &Path) -> Result<SequenceCalibration> {
+    let text = std::fs::read_to_string(path).map_err(|e| DataError::io(path, e))?;
+    serde_json::from_str(&text).map_err(|e| DataError::Parse {
+        path: path.to_path_buf(),
+        line: e.line(),
+        message: format!("not a valid calibration.json: {e}"),
+    })
+}
+
+/// Which reader a sequence's IMU file needs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SequenceLayout {
+    /// UZH-FPV `imu.txt` (seconds).
+    Uzh,
+    /// EuRoC ASL `data.csv` / `imu0.csv` (integer ns).
+    Euroc,
+}
+
+/// The files found in one sequence directory.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SequenceFiles {
+    pub dir: PathBuf,
+    pub layout: SequenceLayout,
+    pub imu: PathBuf,
+    pub groundtruth: PathBuf,
+    pub images: Option<PathBuf>,
+    pub features: Option<PathBuf>,
+    pub calibration: Option<PathBuf>,
+    pub sim_json: Option<PathBuf>,
+}
+
+const UZH_IMU: &str = "imu.txt";
+const EUROC_IMU: [&str; 3] = ["mav0/imu0/data.csv", "imu0/data.csv", "imu0.csv"];
+const GROUNDTRUTH: [&str; 3] =
+    ["groundtruth.txt", "mav0/state_groundtruth_estimate0/data.csv", "state_groundtruth_estimate0/data.csv"];
+
+fn existing(dir: &Path, rel: &str) -> Option<PathBuf> {
+    let p = dir.join(rel);
+    p.is_file().then_some(p)
+}
+
+/// Finds the files of a sequence directory. `Ok(None)` when the directory holds none of the
+/// known IMU or ground-truth files (it is not a sequence); an error when it holds some but
+/// not both required ones.
+pub fn find_sequence_files(dir: &Path) -> Result<Option<SequenceFiles>> {
+    let imu = existing(dir, UZH_IMU)
+        .map(|p| (SequenceLayout::Uzh, p))
+        .or_else(|| EUROC_IMU.iter().find_map(|r| existing(dir, r)).map(|p| (SequenceLayout::Euroc, p)));
+    let gt = GROUNDTRUTH.iter().find_map(|r| existing(dir, r));
+    let (layout, imu, groundtruth) = match (imu, gt) {
+        (None, None) => return Ok(None),
+        (Some((l, i)), Some(g)) => (l, i, g),
+        (None, Some(g)) => {
+            return Err(DataError::Layout {
+                path: dir.to_path_buf(),
+                message: format!(
+                    "has ground truth ({}) but no IMU file (looked for {UZH_IMU}, {})",
+                    g.display(),
+                    EUROC_IMU.join(", ")
+                ),
+            });
+        }
+        (Some((_, i)), None) => {
+            return Err(DataError::Layout {
+                path: dir.to_path_buf(),
+                message: format!(
+                    "has an IMU file ({}) but no ground truth (looked for {})",
+                    i.display(),
+                    GROUNDTRUTH.join(", ")
+                ),
+            });
+        }
+    };
+    Ok(Some(SequenceFiles {
+        dir: dir.to_path_buf(),
+        layout,
+        imu,
+        groundtruth,
+        images: existing(dir, "images.txt"),
+        features: existing(dir, "features.txt"),
+        calibration: existing(dir, CALIBRATION_FILE),
+        sim_json: existing(dir, "sim.json"),
+    }))
+}
+
+/// What loading one sequence found: timing of each stream and the problems (gaps, repairs).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SequenceReport {
+    pub name: String,
+    pub dir: PathBuf,
+    pub layout: SequenceLayout,
+    pub simulated: bool,
+    pub imu: StreamStats,
+    pub groundtruth: StreamStats,
+    /// Camera frames (from `images.txt`), when frames were loaded.
+    pub frames: Option<StreamStats>,
+    /// Total feature observations over all frames.
+    pub feature_observations: usize,
+    /// `Sequence::overlap_s` (IMU ∩ ground truth), `None` if they do not overlap.
+    pub overlap_s: Option<(f64, f64)>,
+    pub problems: Vec<Problem>,
+}
+
+/// Loads one sequence directory with strict options.
+pub fn load_sequence(dir: &Path) -> Result<Sequence> {
+    load_sequence_with(dir, &ReadOptions::default())
+}
+
+/// Loads one sequence directory with the given reader options.
+pub fn load_sequence_with(dir: &Path, opts: &ReadOptions) -> Result<Sequence> {
+    Ok(load_sequence_report(dir, opts)?.0)
+}
+
+/// Loads one sequence directory and reports what was found.
+pub fn load_sequence_report(dir: &Path, opts: &ReadOptions) -> Result<(Sequence, SequenceReport)> {
+    let files = find_sequence_files(dir)?.ok_or_else(|| DataError::Layout {
+        path: dir.to_path_buf(),
+        message: format!(
+            "not a sequence directory: no IMU ({UZH_IMU}, {}) and no ground truth ({})",
+            EUROC_IMU.join(", "),
+            GROUNDTRUTH.join(", ")
+        ),
+    })?;
+    load_files(&files, opts)
+}
+
+fn load_files(files: &SequenceFiles, opts: &ReadOptions) -> Result<(Sequence, SequenceReport)> {
+    let dir = &files.dir;
+    let name = dir
+        .canonicalize()
+        .ok()
+        .as_deref()
+        .unwrap_or(dir)
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .ok_or_else(|| DataError::Layout { path: dir.clone(), message: "a sequence directory needs a name".into() })?;
+    let imu: Loaded<Vec<ImuSample>> = match files.layout {
+        SequenceLayout::Uzh => formats::uzh::read_imu_with(&files.imu, opts)?,
+        SequenceLayout::Euroc => formats::euroc::read_imu_with(&files.imu, opts)?,
+    };
+    let gt = formats::uzh::read_groundtruth_with(&files.groundtruth, opts)?;
+    let mut problems = imu.problems;
+    problems.extend(gt.problems);
+
+    let (frames, frame_stats) = match (&files.images, &files.features) {
+        (Some(images), Some(features)) => {
+            let img = read_images(images)?;
+            let times: Vec<f64> = img.data.iter().map(|e| e.t_s).collect();
+            let frames = formats::features::read_features(features, &times)?;
+            problems.extend(img.problems);
+            (Some(frames), Some(img.stats))
+        }
+        (Some(images), None) => {
+            // Validate it anyway, so a broken images.txt is not silently ignored.
+            let img = read_images(images)?;
+            problems.push(Problem {
+                file: images.clone(),
+                line: None,
+                kind: ProblemKind::ImagesWithoutFeatures,
+                message: format!("{} image frames but no features.txt: no camera frames loaded", img.data.len()),
+            });
+            (None, None)
+        }
+        (None, Some(features)) => {
+            return Err(DataError::Layout {
+                path: features.clone(),
+                message: "features.txt needs images.txt (the frame times) beside it".into(),
+            });
+        }
+        (None, None) => (None, None),
+    };
+    let calibration = match &files.calibration {
+        Some(p) => read_calibration(p)?,
+        None => SequenceCalibration::default(),
+    };
+    let simulated = match &files.sim_json {
+        Some(p) => read_simulated_flag(p)?,
+        None => false,
+    };
+    let feature_observations = frames.as_ref().map_or(0, |f: &Vec<_>| f.iter().map(|f| f.features.len()).sum());
+    let sequence = Sequence {
+        name: name.clone(),
+        imu: imu.data,
+        groundtruth: gt.data,
+        frames,
+        camera: calibration.camera,
+        imu_noise: calibration.imu,
+        source: SequenceSource { dir: dir.clone(), simulated },
+    };
+    let overlap_s = sequence.overlap_s();
+    if overlap_s.is_none() {
+        problems.push(Problem {
+            file: dir.clone(),
+            line: None,
+            kind: ProblemKind::Note,
+            message: "IMU and ground truth do not overlap in time: no windows or split possible".into(),
+        });
+    }
+    let report = SequenceReport {
+        name,
+        dir: dir.clone(),
+        layout: files.layout,
+        simulated,
+        imu: imu.stats,
+        groundtruth: gt.stats,
+        frames: frame_stats,
+        feature_observations,
+        overlap_s,
+        problems,
+    };
+    Ok((sequence, report))
+}
+
+/// `sim.json` marks a simulated sequence; its top-level `"simulated"` may say `false`.
+fn read_simulated_flag(path: &Path) -> Result<bool> {
+    let text = std::fs::read_to_string(path).map_err(|e| DataError::io(path, e))?;
+    let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| DataError::Parse {
+        path: path.to_path_buf(),
+        line: e.line(),
+        message: format!("not valid JSON: {e}"),
+    })?;
+    match v.get("simulated") {
+        None => Ok(true),
+        Some(serde_json::Value::Bool(b)) => Ok(*b),
+        Some(other) => Err(DataError::Layout {
+            path: path.to_path_buf(),
+            message: format!("top-level \"simulated\" must be true or false, found {other}"),
+        }),
+    }
+}
+
+/// A set of sequences, sorted by name.
+#[derive(Debug, Clone, Default)]
+pub struct Dataset {
+    pub root: PathBuf,
+    pub sequences: Vec<Sequence>,
+}
+
+impl Dataset {
+    /// The sequence called `name`.
+    pub fn get(&self, name: &str) -> Option<&Sequence> {
+        self.sequences.iter().find(|s| s.name == name)
+    }
+
+    /// Sequence names, in order.
+    pub fn names(&self) -> Vec<&str> {
+        self.sequences.iter().map(|s| s.name.as_str()).collect()
+    }
+
+    /// True when any sequence was written by the simulator.
+    pub fn any_simulated(&self) -> bool {
+        self.sequences.iter().any(|s| s.source.simulated)
+    }
+}
+
+/// Per-sequence reports of a dataset load, in the dataset's order.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DatasetReport {
+    pub root: PathBuf,
+    pub sequences: Vec<SequenceReport>,
+}
+
+impl DatasetReport {
+    /// All problems of all sequences.
+    pub fn problems(&self) -> impl Iterator<Item = &Problem> {
+        self.sequences.iter().flat_map(|s| s.problems.iter())
+    }
+}
+
+/// Loads a dataset with strict options: `root` is a sequence directory itself, or a directory
+/// whose sub-directories are sequences (sub-directories holding none of the known files are
+/// ignored; one holding only some of the required files is an error).
+pub fn load_dataset(root: &Path) -> Result<Dataset> {
+    load_dataset_with(root, &ReadOptions::default())
+}
+
+/// [`load_dataset`] with reader options.
+pub fn load_dataset_with(root: &Path, opts: &ReadOptions) -> Result<Dataset> {
+    Ok(load_dataset_report(root, opts)?.0)
+}
+
+/// Loads a dataset and reports, per sequence, the stream timings and problems found.
+pub fn load_dataset_report(root: &Path, opts: &ReadOptions) -> Result<(Dataset, DatasetReport)> {
+    if !root.is_dir() {
+        return Err(DataError::Layout { path: root.to_path_buf(), message: "dataset directory does not exist".into() });
+    }
+    let mut loaded = Vec::new();
+    if let Some(files) = find_sequence_files(root)? {
+        loaded.push(load_files(&files, opts)?);
+    } else {
+        let mut dirs: Vec<PathBuf> = std::fs::read_dir(root)
+            .map_err(|e| DataError::io(root, e))?
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.is_dir())
+            .collect();
+        dirs.sort();
+        for d in dirs {
+            if let Some(files) = find_sequence_files(&d)? {
+                loaded.push(load_files(&files, opts)?);
+            }
+        }
+    }
+    if loaded.is_empty() {
+        return Err(DataError::Layout {
+            path: root.to_path_buf(),
+            message: format!(
+                "no sequences found: a sequence directory holds {UZH_IMU} + groundtruth.txt (UZH-FPV) or {} + ground truth (EuRoC), either in this directory or in its sub-directories",
+                EUROC_IMU.join(" / ")
+            ),
+        });
+    }
+    loaded.sort_by(|a, b| a.0.name.cmp(&b.0.name));
+    let (sequences, reports): (Vec<_>, Vec<_>) = loaded.into_iter().unzip();
+    Ok((
+        Dataset { root: root.to_path_buf(), sequences },
+        DatasetReport { root: root.to_path_buf(), sequences: reports },
+    ))
+}
+
+/// Nominal IMU rate of a sequence [Hz]: `1 / median period`. `None` with fewer than two samples.
+pub fn nominal_imu_rate_hz(seq: &Sequence) -> Option<f64> {
+    let t: Vec<f64> = seq.imu.iter().map(|s| s.t_s).collect();
+    formats::validate::median_period_s(&t).filter(|p| *p > 0.0).map(|p| 1.0 / p)
 }

@@ -1,17 +1,186 @@
 //! `icd-data inspect`: load a dataset, validate it, report sequences, rates, gaps and the split.
+//!
+//! Read-only: it writes nothing. The split is the paper's when the dataset holds the paper's
+//! three test sequences, else `--test-sequences` or `--split FILE.toml` must be given.
+//! `--json` prints one JSON object ([`InspectReport`]); without it, a text summary.
+
+use crate::dataset::{DatasetReport, ReadOptions, load_dataset_report};
+use crate::formats::Problem;
+use crate::split::{DatasetSplit, SplitDurations, SplitSpec};
+use serde::Serialize;
+use std::fmt::Write as _;
+use std::path::PathBuf;
 
 /// Arguments of `icd-data inspect`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct InspectArgs {
-    /// Dataset directory.
+    /// Dataset directory (a sequence directory, or a directory of sequence directories).
     #[arg(long)]
-    pub data: std::path::PathBuf,
+    pub data: PathBuf,
     /// Print JSON instead of text.
     #[arg(long)]
     pub json: bool,
+    /// Test sequences (comma-separated): chunks 1–2 of each are test, everything else train.
+    #[arg(long, value_delimiter = ',', conflicts_with = "split")]
+    pub test_sequences: Vec<String>,
+    /// TOML split file (schema: `icd_data::split` documentation).
+    #[arg(long)]
+    pub split: Option<PathBuf>,
+    /// Repair spreadsheet damage (junk lines, timestamps in scientific notation) and report it,
+    /// instead of rejecting the file.
+    #[arg(long)]
+    pub clean_spreadsheet_damage: bool,
+}
+
+/// One sequence in the report.
+#[derive(Debug, Clone, Serialize)]
+pub struct SequenceSummary {
+    pub name: String,
+    pub dir: PathBuf,
+    pub layout: crate::dataset::SequenceLayout,
+    pub simulated: bool,
+    /// Length of the span covered by both IMU and ground truth [s] (what the split cuts).
+    pub duration_s: f64,
+    pub imu_duration_s: f64,
+    pub groundtruth_duration_s: f64,
+    pub imu_rate_hz: f64,
+    pub gt_rate_hz: f64,
+    pub imu_samples: usize,
+    pub groundtruth_samples: usize,
+    pub imu_gaps: usize,
+    pub groundtruth_gaps: usize,
+    /// Camera frames, when `images.txt` + `features.txt` were loaded.
+    pub frames: Option<usize>,
+    pub camera_rate_hz: Option<f64>,
+    pub feature_observations: usize,
+}
+
+/// The split part of the report.
+#[derive(Debug, Clone, Serialize)]
+pub struct SplitSummary {
+    /// How the split was chosen: `paper`, `test-sequences: …` or `file: …`.
+    pub rule: String,
+    pub durations: SplitDurations,
+    pub sequences: DatasetSplit,
+}
+
+/// Everything `inspect --json` prints.
+#[derive(Debug, Clone, Serialize)]
+pub struct InspectReport {
+    pub root: PathBuf,
+    /// True when any sequence is simulated.
+    pub simulated: bool,
+    pub sequences: Vec<SequenceSummary>,
+    pub split: SplitSummary,
+    pub problems: Vec<Problem>,
+}
+
+/// Loads, validates and splits the dataset, returning the report `inspect` prints.
+pub fn inspect(args: &InspectArgs) -> anyhow::Result<InspectReport> {
+    let opts = ReadOptions { clean_spreadsheet_damage: args.clean_spreadsheet_damage };
+    let (dataset, report) = load_dataset_report(&args.data, &opts)?;
+    let (spec, rule) = if let Some(path) = &args.split {
+        (SplitSpec::from_toml_file(path)?, format!("file: {}", path.display()))
+    } else if !args.test_sequences.is_empty() {
+        (
+            SplitSpec::with_test_sequences(args.test_sequences.iter().cloned()),
+            format!("test-sequences: {}", args.test_sequences.join(",")),
+        )
+    } else {
+        (SplitSpec::default_for(&dataset.names())?, "paper".to_string())
+    };
+    let split = spec.apply(&dataset)?;
+    Ok(build_report(&report, split, rule))
+}
+
+fn build_report(report: &DatasetReport, split: DatasetSplit, rule: String) -> InspectReport {
+    let sequences = report
+        .sequences
+        .iter()
+        .map(|s| SequenceSummary {
+            name: s.name.clone(),
+            dir: s.dir.clone(),
+            layout: s.layout,
+            simulated: s.simulated,
+            duration_s: s.overlap_s.map_or(0.0, |(a, b)| b - a),
+            imu_duration_s: s.imu.duration_s,
+            groundtruth_duration_s: s.groundtruth.duration_s,
+            imu_rate_hz: s.imu.rate_hz,
+            gt_rate_hz: s.groundtruth.rate_hz,
+            imu_samples: s.imu.samples,
+            groundtruth_samples: s.groundtruth.samples,
+            imu_gaps: s.imu.gaps,
+            groundtruth_gaps: s.groundtruth.gaps,
+            frames: s.frames.map(|f| f.samples),
+            camera_rate_hz: s.frames.map(|f| f.rate_hz),
+            feature_observations: s.feature_observations,
+        })
+        .collect::<Vec<_>>();
+    InspectReport {
+        root: report.root.clone(),
+        simulated: sequences.iter().any(|s| s.simulated),
+        sequences,
+        split: SplitSummary { rule, durations: split.durations(), sequences: split },
+        problems: report.problems().cloned().collect(),
+    }
+}
+
+/// The text form of the report.
+pub fn render_text(r: &InspectReport) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "dataset {}{}", r.root.display(), if r.simulated { "  [SIMULATED]" } else { "" });
+    let _ = writeln!(
+        s,
+        "{:<22} {:>9} {:>10} {:>9} {:>9} {:>8} {:>5}",
+        "sequence", "span [s]", "IMU [Hz]", "GT [Hz]", "IMU n", "frames", "sim"
+    );
+    for q in &r.sequences {
+        let _ = writeln!(
+            s,
+            "{:<22} {:>9.3} {:>10.2} {:>9.2} {:>9} {:>8} {:>5}",
+            q.name,
+            q.duration_s,
+            q.imu_rate_hz,
+            q.gt_rate_hz,
+            q.imu_samples,
+            q.frames.map_or("-".to_string(), |f| f.to_string()),
+            if q.simulated { "yes" } else { "no" }
+        );
+    }
+    let d = &r.split.durations;
+    let _ = writeln!(
+        s,
+        "split ({}): total {:.2} s, train {:.2} s, validation {:.2} s, test {:.2} s, excluded {:.2} s",
+        r.split.rule, d.total_s, d.train_s, d.validation_s, d.test_s, d.excluded_s
+    );
+    for q in &r.split.sequences.sequences {
+        let ranges: Vec<String> = q
+            .ranges
+            .iter()
+            .map(|x| {
+                format!("{:?} {:.3}–{:.3}", x.role, x.start_s - q.span_s.0, x.end_s - q.span_s.0).to_lowercase()
+            })
+            .collect();
+        let _ = writeln!(s, "  {:<20} {}", q.name, ranges.join(", "));
+    }
+    if r.problems.is_empty() {
+        let _ = writeln!(s, "problems found: none");
+    } else {
+        let _ = writeln!(s, "problems found: {}", r.problems.len());
+        for p in &r.problems {
+            let _ = writeln!(s, "  {p}");
+        }
+    }
+    s
 }
 
 /// Runs `icd-data inspect`.
-pub fn run(_args: InspectArgs) -> anyhow::Result<()> {
-    anyhow::bail!("inspect is being implemented")
+pub fn run(args: InspectArgs) -> anyhow::Result<()> {
+    let report = inspect(&args)?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print!("{}", render_text(&report));
+    }
+    Ok(())
 }

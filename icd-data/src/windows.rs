@@ -1,1 +1,448 @@
 //! One-second IMU windows with ground-truth displacement and velocities; normalisation statistics.
+//!
+//! This module owns how a split becomes network inputs and targets:
+//!
+//! * **Samples per window** `T = round(rate × window_s)`, where `rate` is the sequence's nominal
+//!   IMU rate (`1 / median period`, [`nominal_imu_rate_hz`]); `T` must be even (the velocity
+//!   head has `T/2` steps) and the same for every sequence of one [`WindowSet`].
+//! * **Sample choice**: a window that should start at `t_start` takes the `T` consecutive IMU
+//!   samples beginning with the first sample at or after `t_start`; its span is
+//!   `[t_first, t_first + window_s]` (sample `k` stands for `[t_k, t_k + 1/rate)`). A window
+//!   whose `T` samples span more than `window_s + 1.5` periods (more than two samples missing,
+//!   the same threshold as a reported gap) is skipped rather than stretched.
+//! * **Targets**: `displacement_m = p(t_first + window_s) − p(t_first)` and `T/2` mean
+//!   velocities over sub-intervals `Δt = window_s / (T/2)`, from linearly interpolated ground
+//!   truth, so `Σ v_k Δt = displacement` (exactly in `f64`, to `f32` rounding in the output).
+//! * **Boundaries**: windows start every `stride_s` (train / validation) or `test_stride_s`
+//!   (test) inside each split range and never cross a range's end.
+//! * **Validation**: when the split has no explicit validation ranges, the last
+//!   `validation_fraction` of every training range is held out as one contiguous block. Whole
+//!   blocks, not random windows: neighbouring windows overlap by 80 %, so a randomly held-out
+//!   window would be almost identical to its training neighbours and validation would leak.
+//!
+//! [`window_ending_at`] applies the same sample rule at inference (the estimator at 10 Hz,
+//! Table I at 1 Hz). [`NormalizationStats`] are computed on training windows only.
+
+use crate::dataset::{Dataset, nominal_imu_rate_hz};
+use crate::error::{DataError, Result};
+use crate::formats::write_atomic;
+use crate::split::{DatasetSplit, Role, SplitSpec};
+use crate::types::{ImuSample, Sequence, interpolate_pose};
+use rand::SeedableRng;
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// Number of IMU channels, in the order of [`ImuWindow::imu`]: acc x y z, gyro x y z.
+pub const CHANNELS: usize = 6;
+
+/// Channel names in window order.
+pub const CHANNEL_NAMES: [&str; CHANNELS] = ["acc_x", "acc_y", "acc_z", "gyro_x", "gyro_y", "gyro_z"];
+
+/// Slack on a window's sample span before it counts as broken by a gap [nominal periods]:
+/// `T` samples normally span `window_s − 1` period; up to `window_s + 1.5` periods is accepted.
+const GAP_SLACK_PERIODS: f64 = 1.5;
+
+/// Comparisons of times against range edges tolerate this (float rounding of `start + k·stride`).
+const EDGE_TOLERANCE_S: f64 = 1e-9;
+
+/// How windows are cut.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct WindowConfig {
+    /// Window length [s]. Default 1.0 (the paper's one-second windows).
+    pub window_s: f64,
+    /// Step between training / validation window starts [s]. Default 0.2: 5 windows per
+    /// second, 80 % overlap. The estimator runs the network at 10 Hz, but denser training
+    /// windows are near-duplicates, and the paper profile must train in ~20 min on 2 cores.
+    pub stride_s: f64,
+    /// Step between test windows [s]. Default 1.0: Table I runs the network at 1 Hz.
+    pub test_stride_s: f64,
+    /// Fraction of each training range held out (at its end) for validation when the split
+    /// has no explicit validation ranges. Default 0.1.
+    pub validation_fraction: f64,
+    /// Seed of the training-order shuffle ([`shuffled_order`]); windows themselves are cut
+    /// deterministically. Default 0.
+    pub seed: u64,
+}
+
+impl Default for WindowConfig {
+    fn default() -> Self {
+        WindowConfig { window_s: 1.0, stride_s: 0.2, test_stride_s: 1.0, validation_fraction: 0.1, seed: 0 }
+    }
+}
+
+impl WindowConfig {
+    /// Checks the values are usable.
+    pub fn validate(&self) -> Result<()> {
+        let pos = |v: f64| v.is_finite() && v > 0.0;
+        if !pos(self.window_s) || !pos(self.stride_s) || !pos(self.test_stride_s) {
+            return Err(DataError::Config(format!(
+                "window_s ({}), stride_s ({}) and test_stride_s ({}) must be positive",
+                self.window_s, self.stride_s, self.test_stride_s
+            )));
+        }
+        if !(0.0..1.0).contains(&self.validation_fraction) {
+            return Err(DataError::Config(format!(
+                "validation_fraction must be in [0, 1), got {}",
+                self.validation_fraction
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// One network example: `T` raw IMU samples and the ground-truth motion over the window.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ImuWindow {
+    pub sequence: String,
+    /// Time of the first sample [s].
+    pub t_start_s: f64,
+    /// `t_start_s + window_s` [s].
+    pub t_end_s: f64,
+    /// `T`.
+    pub samples: usize,
+    /// `6 × T`, channel-major: `[acc_x(T), acc_y, acc_z, gyro_x, gyro_y, gyro_z]`, body frame,
+    /// raw (not normalised). Accelerometer first: the paper's (f, ω).
+    pub imu: Vec<f32>,
+    /// World-frame `p(t_end) − p(t_start)` [m].
+    pub displacement_m: [f32; 3],
+    /// `(T/2) × 3`, step-major `[v0x v0y v0z v1x …]`: mean world velocity over each
+    /// sub-interval `Δt = window_s / (T/2)` [m/s].
+    pub velocities_m_s: Vec<f32>,
+    /// `R_world_body` at `t_start_s` as `[x, y, z, w]` (for analysis).
+    pub start_orientation: [f32; 4],
+}
+
+/// All windows of a dataset split.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WindowSet {
+    /// `T`, shared by every window.
+    pub samples: usize,
+    /// Mean nominal IMU rate of the sequences used [Hz].
+    pub rate_hz: f64,
+    pub window_s: f64,
+    pub train: Vec<ImuWindow>,
+    pub validation: Vec<ImuWindow>,
+    pub test: Vec<ImuWindow>,
+}
+
+/// IMU input of one inference window (no ground truth needed).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ImuInput {
+    /// Time of the first sample [s].
+    pub t_start_s: f64,
+    /// `t_start_s + window_s` [s]: the displacement the network predicts is `p(t_end) − p(t_start)`.
+    pub t_end_s: f64,
+    /// `6 × T`, channel-major, as [`ImuWindow::imu`].
+    pub imu: Vec<f32>,
+}
+
+/// `T = round(rate × window_s)`, checked to be even and at least 2.
+pub fn samples_per_window(sequence: &str, rate_hz: f64, window_s: f64) -> Result<usize> {
+    let t = (rate_hz * window_s).round();
+    if !(t >= 2.0 && t.is_finite()) {
+        return Err(DataError::Config(format!(
+            "sequence {sequence}: {rate_hz:.3} Hz × {window_s} s gives fewer than 2 samples per window"
+        )));
+    }
+    let t = t as usize;
+    if t % 2 != 0 {
+        return Err(DataError::Config(format!(
+            "sequence {sequence}: {rate_hz:.3} Hz × {window_s} s = {t} samples per window, but T must be even (the network predicts T/2 velocities); choose another window_s"
+        )));
+    }
+    Ok(t)
+}
+
+/// Channel-major copy of `T` samples: acc x y z, then gyro x y z.
+fn channel_major(samples: &[ImuSample]) -> Vec<f32> {
+    let t = samples.len();
+    let mut out = vec![0.0f32; CHANNELS * t];
+    for (k, s) in samples.iter().enumerate() {
+        out[k] = s.acc_m_s2.x as f32;
+        out[t + k] = s.acc_m_s2.y as f32;
+        out[2 * t + k] = s.acc_m_s2.z as f32;
+        out[3 * t + k] = s.gyro_rad_s.x as f32;
+        out[4 * t + k] = s.gyro_rad_s.y as f32;
+        out[5 * t + k] = s.gyro_rad_s.z as f32;
+    }
+    out
+}
+
+/// Index of the first IMU sample at or after `t_s` (with [`EDGE_TOLERANCE_S`]).
+fn first_at_or_after(imu: &[ImuSample], t_s: f64) -> usize {
+    imu.partition_point(|s| s.t_s < t_s - EDGE_TOLERANCE_S)
+}
+
+/// The `T` samples starting at index `i`, if they exist and are not broken by a gap.
+fn window_samples(imu: &[ImuSample], i: usize, samples: usize, window_s: f64) -> Option<&[ImuSample]> {
+    let w = imu.get(i..i.checked_add(samples)?)?;
+    let period = window_s / samples as f64;
+    let span = w[samples - 1].t_s - w[0].t_s;
+    (span <= window_s + GAP_SLACK_PERIODS * period).then_some(w)
+}
+
+/// The `samples` IMU samples of the window that ends at `t_end_s`: the same rule as training
+/// windows applied to `t_start = t_end_s − window_s` (first sample at or after it, then `T`
+/// consecutive samples), so inference sees exactly what training saw. `None` when the
+/// sequence does not have the samples, when a gap breaks them, or when the first sample is
+/// more than 1.5 periods after `t_start` (data missing at the start).
+pub fn window_ending_at(seq: &Sequence, t_end_s: f64, window_s: f64, samples: usize) -> Option<ImuInput> {
+    if samples < 2 || !(window_s > 0.0) {
+        return None;
+    }
+    let t_start = t_end_s - window_s;
+    let i = first_at_or_after(&seq.imu, t_start);
+    let w = window_samples(&seq.imu, i, samples, window_s)?;
+    let period = window_s / samples as f64;
+    if w[0].t_s - t_start > GAP_SLACK_PERIODS * period {
+        return None;
+    }
+    Some(ImuInput { t_start_s: w[0].t_s, t_end_s: w[0].t_s + window_s, imu: channel_major(w) })
+}
+
+/// The training example starting at sample `i`, or `None` (gap, or ground truth missing).
+fn make_window(seq: &Sequence, i: usize, samples: usize, window_s: f64) -> Option<ImuWindow> {
+    let w = window_samples(&seq.imu, i, samples, window_s)?;
+    let t0 = w[0].t_s;
+    let half = samples / 2;
+    let dt = window_s / half as f64;
+    // Positions at the T/2 + 1 sub-interval edges; the last edge is exactly t0 + window_s.
+    let mut pos = Vec::with_capacity(half + 1);
+    let mut start_orientation = [0.0f32; 4];
+    for k in 0..=half {
+        let t = t0 + window_s * k as f64 / half as f64;
+        let p = interpolate_pose(&seq.groundtruth, t)?;
+        if k == 0 {
+            let q = p.orientation.quaternion();
+            start_orientation = [q.i as f32, q.j as f32, q.k as f32, q.w as f32];
+        }
+        pos.push(p.position_m);
+    }
+    let mut velocities_m_s = Vec::with_capacity(3 * half);
+    for k in 0..half {
+        let v = (pos[k + 1] - pos[k]) / dt;
+        velocities_m_s.extend([v.x as f32, v.y as f32, v.z as f32]);
+    }
+    let d = pos[half] - pos[0];
+    Some(ImuWindow {
+        sequence: seq.name.clone(),
+        t_start_s: t0,
+        t_end_s: t0 + window_s,
+        samples,
+        imu: channel_major(w),
+        displacement_m: [d.x as f32, d.y as f32, d.z as f32],
+        velocities_m_s,
+        start_orientation,
+    })
+}
+
+/// Windows starting every `stride_s` inside `[start_s, end_s]`, none crossing `end_s`.
+fn windows_in_range(
+    seq: &Sequence,
+    start_s: f64,
+    end_s: f64,
+    stride_s: f64,
+    samples: usize,
+    window_s: f64,
+    out: &mut Vec<ImuWindow>,
+) {
+    let mut last_first: Option<usize> = None;
+    for k in 0usize.. {
+        // From the range start each time (no accumulated rounding).
+        let t0 = start_s + k as f64 * stride_s;
+        if t0 + window_s > end_s + EDGE_TOLERANCE_S {
+            break;
+        }
+        let i = first_at_or_after(&seq.imu, t0);
+        let Some(first) = seq.imu.get(i) else { break };
+        if first.t_s + window_s > end_s + EDGE_TOLERANCE_S {
+            break;
+        }
+        // A stride shorter than the sample period would repeat a window.
+        if last_first == Some(i) {
+            continue;
+        }
+        last_first = Some(i);
+        if let Some(w) = make_window(seq, i, samples, window_s) {
+            out.push(w);
+        }
+    }
+}
+
+/// Cuts the windows of a split. Errors: invalid config, a split sequence missing from the
+/// dataset, an odd or mismatched `T` (naming the sequence), or a split with no time at all.
+pub fn build_windows(dataset: &Dataset, split: &DatasetSplit, cfg: &WindowConfig) -> Result<WindowSet> {
+    cfg.validate()?;
+    let explicit_validation = split.has_validation();
+    let mut shared: Option<(usize, String, f64)> = None;
+    let mut rates = Vec::new();
+    let (mut train, mut validation, mut test) = (Vec::new(), Vec::new(), Vec::new());
+    for ss in &split.sequences {
+        if ss.ranges.is_empty() {
+            continue;
+        }
+        let seq = dataset
+            .get(&ss.name)
+            .ok_or_else(|| DataError::Config(format!("split sequence {} is not in the dataset", ss.name)))?;
+        let rate = nominal_imu_rate_hz(seq)
+            .ok_or_else(|| DataError::Config(format!("sequence {}: fewer than two IMU samples", seq.name)))?;
+        let t = samples_per_window(&seq.name, rate, cfg.window_s)?;
+        match &shared {
+            None => shared = Some((t, seq.name.clone(), rate)),
+            Some((t0, n0, r0)) if *t0 != t => {
+                return Err(DataError::Config(format!(
+                    "sequence {} has T = {t} samples per window ({rate:.2} Hz) but sequence {n0} has T = {t0} ({r0:.2} Hz); one window set needs one IMU rate",
+                    seq.name
+                )));
+            }
+            Some(_) => {}
+        }
+        rates.push(rate);
+        for r in &ss.ranges {
+            match r.role {
+                Role::Test => windows_in_range(seq, r.start_s, r.end_s, cfg.test_stride_s, t, cfg.window_s, &mut test),
+                Role::Validation => {
+                    windows_in_range(seq, r.start_s, r.end_s, cfg.stride_s, t, cfg.window_s, &mut validation)
+                }
+                Role::Train if explicit_validation || cfg.validation_fraction == 0.0 => {
+                    windows_in_range(seq, r.start_s, r.end_s, cfg.stride_s, t, cfg.window_s, &mut train)
+                }
+                Role::Train => {
+                    let cut = r.end_s - cfg.validation_fraction * (r.end_s - r.start_s);
+                    windows_in_range(seq, r.start_s, cut, cfg.stride_s, t, cfg.window_s, &mut train);
+                    windows_in_range(seq, cut, r.end_s, cfg.stride_s, t, cfg.window_s, &mut validation);
+                }
+            }
+        }
+    }
+    let (samples, _, _) =
+        shared.ok_or_else(|| DataError::Config("the split assigns no time to any sequence".into()))?;
+    Ok(WindowSet {
+        samples,
+        rate_hz: rates.iter().sum::<f64>() / rates.len() as f64,
+        window_s: cfg.window_s,
+        train,
+        validation,
+        test,
+    })
+}
+
+/// A deterministic permutation of `0..n` for one epoch: ChaCha8 seeded with `seed` and
+/// `epoch`, so the same seed gives the same order on every platform.
+pub fn shuffled_order(n: usize, seed: u64, epoch: u64) -> Vec<usize> {
+    let mut idx: Vec<usize> = (0..n).collect();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ epoch.wrapping_mul(0x9E37_79B9_7F4A_7C15));
+    idx.shuffle(&mut rng);
+    idx
+}
+
+/// Channels whose standard deviation is below this are only centred, not scaled (a
+/// noise-free simulated gyro axis can be constant).
+pub const MIN_STD: f64 = 1e-6;
+
+/// Per-channel mean and standard deviation, in [`ImuWindow::imu`] channel order.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct NormalizationStats {
+    pub mean: [f64; CHANNELS],
+    pub std: [f64; CHANNELS],
+}
+
+impl NormalizationStats {
+    /// Statistics over every sample of the given windows (pass the TRAINING windows only).
+    /// Samples shared by overlapping windows count once per window. The standard deviation is
+    /// the population one, floored at [`MIN_STD`].
+    pub fn compute(windows: &[ImuWindow]) -> Result<NormalizationStats> {
+        let mut n = 0usize;
+        let mut sum = [0.0f64; CHANNELS];
+        for w in windows {
+            let t = w.samples;
+            if w.imu.len() != CHANNELS * t || t == 0 {
+                return Err(DataError::Config(format!(
+                    "window of {} at {} s has {} values, expected 6 × {t}",
+                    w.sequence,
+                    w.t_start_s,
+                    w.imu.len()
+                )));
+            }
+            for (c, s) in sum.iter_mut().enumerate() {
+                *s += w.imu[c * t..(c + 1) * t].iter().map(|&x| x as f64).sum::<f64>();
+            }
+            n += t;
+        }
+        if n == 0 {
+            return Err(DataError::Config("normalisation statistics need at least one window".into()));
+        }
+        let mean = sum.map(|s| s / n as f64);
+        // Second pass around the mean: no cancellation between E[x²] and mean².
+        let mut sq = [0.0f64; CHANNELS];
+        for w in windows {
+            let t = w.samples;
+            for (c, s) in sq.iter_mut().enumerate() {
+                *s += w.imu[c * t..(c + 1) * t].iter().map(|&x| (x as f64 - mean[c]).powi(2)).sum::<f64>();
+            }
+        }
+        let std = sq.map(|s| (s / n as f64).sqrt().max(MIN_STD));
+        Ok(NormalizationStats { mean, std })
+    }
+
+    /// `x ← (x − mean) / std` per channel of a `6 × T` channel-major buffer.
+    pub fn apply_in_place(&self, imu: &mut [f32]) -> Result<()> {
+        if imu.is_empty() || imu.len() % CHANNELS != 0 {
+            return Err(DataError::Config(format!(
+                "an IMU window has 6 × T values; got {} values",
+                imu.len()
+            )));
+        }
+        let t = imu.len() / CHANNELS;
+        for (c, chunk) in imu.chunks_exact_mut(t).enumerate() {
+            let (m, s) = (self.mean[c], self.std[c]);
+            for x in chunk {
+                *x = ((*x as f64 - m) / s) as f32;
+            }
+        }
+        Ok(())
+    }
+
+    /// Writes the statistics as JSON, atomically.
+    pub fn save_json(&self, path: &Path) -> Result<()> {
+        let mut s = serde_json::to_string_pretty(self)
+            .map_err(|e| DataError::Layout { path: path.to_path_buf(), message: format!("cannot serialise: {e}") })?;
+        s.push('\n');
+        write_atomic(path, s.as_bytes())
+    }
+
+    /// Reads statistics written by [`Self::save_json`]; rejects non-finite values and
+    /// non-positive standard deviations.
+    pub fn load_json(path: &Path) -> Result<NormalizationStats> {
+        let text = std::fs::read_to_string(path).map_err(|e| DataError::io(path, e))?;
+        let s: NormalizationStats = serde_json::from_str(&text).map_err(|e| DataError::Parse {
+            path: path.to_path_buf(),
+            line: e.line(),
+            message: format!("not valid normalisation statistics: {e}"),
+        })?;
+        for c in 0..CHANNELS {
+            if !s.mean[c].is_finite() || !s.std[c].is_finite() || s.std[c] <= 0.0 {
+                return Err(DataError::Layout {
+                    path: path.to_path_buf(),
+                    message: format!(
+                        "channel {} has mean {} and std {}; need finite values and std > 0",
+                        CHANNEL_NAMES[c], s.mean[c], s.std[c]
+                    ),
+                });
+            }
+        }
+        Ok(s)
+    }
+}
+
+/// Normalisation statistics of a dataset's training windows under `spec` with `cfg` — what
+/// the simulator writes to `DIR/normalization.json` (with the paper split and
+/// `WindowConfig::default()`).
+pub fn training_normalization(dataset: &Dataset, spec: &SplitSpec, cfg: &WindowConfig) -> Result<NormalizationStats> {
+    let split = spec.apply(dataset)?;
+    let set = build_windows(dataset, &split, cfg)?;
+    NormalizationStats::compute(&set.train)
+}

@@ -4,15 +4,140 @@
 //! columns on a double space and cannot name the offending line (measured, see
 //! `../shared/reference/rust-notes.md` §3), and a 20-line tokenizer is as fast.
 //! Writers go through [`write_atomic`], so a crash or an error never leaves a partial file.
+//!
+//! This module also owns what every reader shares: the line tokenizer ([`TextFile`],
+//! [`split_fields`]), number parsing with line-accurate errors, the reader options
+//! ([`ReadOptions`]) and the "problems found" that are reported rather than rejected
+//! ([`Problem`], see [`validate`]).
 
+pub mod euroc;
 pub mod features;
 pub mod tum;
 pub mod uzh;
+pub mod validate;
 
 use crate::error::{DataError, Result};
+use serde::{Deserialize, Serialize};
 use std::fs;
 use std::io::Write;
 use std::path::{Path, PathBuf};
+
+pub use validate::{Problem, ProblemKind, StreamStats};
+
+/// Options of every reader. The default is strict: anything unusual is an error.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ReadOptions {
+    /// Repair what a spreadsheet round trip does to a CSV log (default `false`): skip junk
+    /// lines (empty fields such as `,,,,,,`, or text rows such as `Step: 0.005`) and accept
+    /// integer-nanosecond timestamps written in scientific notation (`1.40363657975856E+018`),
+    /// whose digits are taken exactly (no `f64` rounding; the precision lost by the
+    /// spreadsheet stays lost). Every repair is reported as a [`Problem`].
+    pub clean_spreadsheet_damage: bool,
+}
+
+/// A text file read whole into memory, for line-by-line parsing with 1-based line numbers.
+///
+/// Reading the whole file and splitting in memory is what makes the readers fast
+/// (≥ 1 M lines/s, see `examples/bench_parse.rs`): no per-line allocation, no buffered-reader
+/// overhead. Invalid UTF-8 (binary garbage) is rejected up front, naming the line it is on.
+pub(crate) struct TextFile {
+    pub path: PathBuf,
+    pub text: String,
+}
+
+impl TextFile {
+    pub fn read(path: &Path) -> Result<TextFile> {
+        let bytes = fs::read(path).map_err(|e| DataError::io(path, e))?;
+        match String::from_utf8(bytes) {
+            Ok(text) => Ok(TextFile { path: path.to_path_buf(), text }),
+            Err(e) => {
+                let good = e.utf8_error().valid_up_to();
+                let bytes = e.as_bytes();
+                let line = bytes[..good].iter().filter(|&&b| b == b'\n').count() + 1;
+                Err(DataError::Parse {
+                    path: path.to_path_buf(),
+                    line,
+                    message: format!(
+                        "not a text file: invalid UTF-8 byte 0x{:02x} at byte offset {good} (binary data?)",
+                        bytes[good]
+                    ),
+                })
+            }
+        }
+    }
+
+    /// Non-blank lines as `(1-based line number, line without CR/LF and surrounding blanks)`.
+    pub fn lines(&self) -> impl Iterator<Item = (usize, &str)> {
+        self.text
+            .split('\n')
+            .enumerate()
+            .map(|(i, l)| (i + 1, l.trim()))
+            .filter(|(_, l)| !l.is_empty())
+    }
+
+    pub fn parse_error(&self, line: usize, message: impl Into<String>) -> DataError {
+        DataError::Parse { path: self.path.clone(), line, message: message.into() }
+    }
+
+    pub fn invalid(&self, line: usize, message: impl Into<String>) -> DataError {
+        DataError::Invalid { path: self.path.clone(), line, message: message.into() }
+    }
+
+    pub fn layout(&self, message: impl Into<String>) -> DataError {
+        DataError::Layout { path: self.path.clone(), message: message.into() }
+    }
+}
+
+/// Splits one line into fields. A line containing a comma is comma-separated (fields trimmed,
+/// empty fields kept so they can be reported); otherwise fields are separated by runs of
+/// spaces or tabs. `out` is cleared first; reusing it avoids an allocation per line.
+pub(crate) fn split_fields<'a>(line: &'a str, out: &mut Vec<&'a str>) {
+    out.clear();
+    if line.contains(',') {
+        out.extend(line.split(',').map(str::trim));
+    } else {
+        out.extend(line.split_ascii_whitespace());
+    }
+}
+
+/// True when the line looks like a column header rather than data: its first character is a
+/// letter (`timestamp tx ty …`, `id timestamp …`). Data lines start with a digit, sign or dot.
+pub(crate) fn looks_like_header(line: &str) -> bool {
+    line.chars().next().is_some_and(|c| c.is_ascii_alphabetic())
+}
+
+/// The names of a header line (`#` removed, split like data), lower-cased.
+pub(crate) fn header_names(line: &str) -> Vec<String> {
+    let body = line.trim_start_matches('#').trim();
+    let mut v = Vec::new();
+    split_fields(body, &mut v);
+    v.iter().map(|s| s.to_ascii_lowercase()).collect()
+}
+
+/// Parses a finite `f64` field, with an error message naming the column.
+pub(crate) fn parse_f64(file: &TextFile, line: usize, field: &str, column: &str) -> Result<f64> {
+    if field.is_empty() {
+        return Err(file.parse_error(line, format!("column {column} is empty")));
+    }
+    match field.parse::<f64>() {
+        Ok(v) if v.is_finite() => Ok(v),
+        Ok(v) => Err(file.parse_error(line, format!("column {column}: {v} is not a finite number (`{field}`)"))),
+        Err(_) => Err(file.parse_error(line, format!("column {column}: `{}` is not a number", shorten(field)))),
+    }
+}
+
+/// Parses an unsigned integer id field.
+pub(crate) fn parse_u64(file: &TextFile, line: usize, field: &str, column: &str) -> Result<u64> {
+    field
+        .parse::<u64>()
+        .map_err(|_| file.parse_error(line, format!("column {column}: `{}` is not a non-negative integer", shorten(field))))
+}
+
+/// Keeps error messages readable when a field is a screenful of garbage.
+pub(crate) fn shorten(s: &str) -> String {
+    if s.chars().count() <= 40 { s.to_string() } else { format!("{}…", s.chars().take(40).collect::<String>()) }
+}
 
 /// Writes `contents` to `path` atomically: the bytes go to a temporary file in the same
 /// directory, which is flushed and then renamed over `path`. Readers never see a partial file.
@@ -42,6 +167,237 @@ fn temp_path(path: &Path) -> PathBuf {
 pub const SIMULATED_BANNER: &str =
     "# SIMULATED DATA written by the icd-data simulator (not a real recording); see sim.json";
 
+
+/// What a reader returns besides its data: timing statistics of the stream and the problems
+/// found (gaps, repairs). See [`validate`].
+#[derive(Debug, Clone)]
+pub struct Loaded<T> {
+    pub data: T,
+    pub stats: StreamStats,
+    pub problems: Vec<Problem>,
+}
+
+/// At most this many skipped lines are listed one by one; the rest are summarised.
+const MAX_SKIPPED_LISTED: usize = 50;
+
+/// One pass over a table file: comments, header and junk handling shared by every reader.
+///
+/// * `#` lines are comments; a comment whose first name is `timestamp…` or `id` is the header
+///   (the last one before the data wins, so a banner comment may precede it).
+/// * A first non-comment line that starts with a letter is a header without `#`.
+/// * Any later line starting with a letter, and any line whose fields are all empty, is junk:
+///   an error, or with `clean_spreadsheet_damage` skipped and reported. With that option a line
+///   with some empty fields is skipped too (strictly it fails as "column … is empty").
+///
+/// `row` gets the 1-based line number and the fields of each data line.
+pub(crate) struct TableScan<'f> {
+    pub file: &'f TextFile,
+    pub opts: ReadOptions,
+    pub problems: Vec<Problem>,
+    /// Header names (lower-case, `#` removed) and the header's line, when one was found.
+    pub header: Option<(usize, Vec<String>)>,
+    skipped: usize,
+}
+
+impl<'f> TableScan<'f> {
+    pub fn new(file: &'f TextFile, opts: ReadOptions) -> Self {
+        TableScan { file, opts, problems: Vec::new(), header: None, skipped: 0 }
+    }
+
+    /// Finds the header (if any) without consuming data: layout detection needs it, and the
+    /// first data line's column count, before parsing. Returns `(line, fields)` of the first
+    /// data line, or an error for an empty / header-only file.
+    pub fn first_data_line(&mut self) -> Result<(usize, Vec<&'f str>)> {
+        let mut fields = Vec::new();
+        let mut seen_data_or_header = false;
+        for (no, line) in self.file.lines() {
+            if line.starts_with('#') {
+                let names = header_names(line);
+                if names.first().is_some_and(|n| n.starts_with("timestamp") || n == "id") {
+                    self.header = Some((no, names));
+                }
+                continue;
+            }
+            if !seen_data_or_header && looks_like_header(line) {
+                self.header = Some((no, header_names(line)));
+                seen_data_or_header = true;
+                continue;
+            }
+            split_fields(line, &mut fields);
+            if self.opts.clean_spreadsheet_damage && fields.iter().any(|f| f.is_empty()) {
+                continue;
+            }
+            return Ok((no, fields));
+        }
+        Err(match &self.header {
+            Some((l, _)) => self.file.layout(format!("header only (line {l}), no data lines")),
+            None => self.file.layout("no data lines (empty file or comments only)"),
+        })
+    }
+
+    /// Calls `row` for every data line (after the header). Fields are reused between calls.
+    pub fn for_each_row(&mut self, mut row: impl FnMut(usize, &[&'f str]) -> Result<()>) -> Result<usize> {
+        let file = self.file;
+        let mut fields: Vec<&'f str> = Vec::with_capacity(24);
+        let header_line = self.header.as_ref().map(|(l, _)| *l).unwrap_or(0);
+        let mut rows = 0usize;
+        for (no, line) in file.lines() {
+            if line.starts_with('#') || no <= header_line {
+                continue;
+            }
+            split_fields(line, &mut fields);
+            let all_empty = fields.iter().all(|f| f.is_empty());
+            let some_empty = fields.iter().any(|f| f.is_empty());
+            let text = looks_like_header(line);
+            if all_empty || text || (self.opts.clean_spreadsheet_damage && some_empty) {
+                if !self.opts.clean_spreadsheet_damage {
+                    let what = if all_empty { "a line of empty fields" } else { "a text line in the data" };
+                    return Err(file.parse_error(
+                        no,
+                        format!(
+                            "{what} (`{}`; spreadsheet residue?) — remove it or read with the clean-spreadsheet-damage option",
+                            shorten(line)
+                        ),
+                    ));
+                }
+                self.skipped += 1;
+                if self.skipped <= MAX_SKIPPED_LISTED {
+                    self.problems.push(Problem {
+                        file: file.path.clone(),
+                        line: Some(no),
+                        kind: ProblemKind::SkippedLine,
+                        message: format!("skipped junk line `{}`", shorten(line)),
+                    });
+                }
+                continue;
+            }
+            row(no, &fields)?;
+            rows += 1;
+        }
+        if self.skipped > MAX_SKIPPED_LISTED {
+            self.problems.push(Problem {
+                file: file.path.clone(),
+                line: None,
+                kind: ProblemKind::SkippedLine,
+                message: format!("{} junk lines skipped in all", self.skipped),
+            });
+        }
+        Ok(rows)
+    }
+}
+
+/// Unit of a file's timestamp column.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum TimeUnit {
+    /// Decimal seconds (UZH-FPV, TUM).
+    Seconds,
+    /// Integer nanoseconds (EuRoC ASL).
+    Nanoseconds,
+}
+
+/// Parses timestamps of one file, remembering repairs for a single summary problem.
+pub(crate) struct TimeParser {
+    pub unit: TimeUnit,
+    pub clean: bool,
+    repaired: usize,
+    first_repaired_line: usize,
+}
+
+impl TimeParser {
+    pub fn new(unit: TimeUnit, opts: ReadOptions) -> Self {
+        TimeParser { unit, clean: opts.clean_spreadsheet_damage, repaired: 0, first_repaired_line: 0 }
+    }
+
+    /// The timestamp in seconds.
+    pub fn parse(&mut self, file: &TextFile, line: usize, field: &str) -> Result<f64> {
+        match self.unit {
+            TimeUnit::Seconds => parse_f64(file, line, field, "timestamp"),
+            TimeUnit::Nanoseconds => {
+                if let Ok(ns) = field.parse::<u64>() {
+                    return Ok(ns_to_s(ns));
+                }
+                let floating = !field.is_empty()
+                    && field.bytes().all(|b| b.is_ascii_digit() || matches!(b, b'.' | b'e' | b'E' | b'+' | b'-'));
+                if !floating {
+                    return Err(file.parse_error(
+                        line,
+                        format!("column timestamp: `{}` is not an integer nanosecond timestamp", shorten(field)),
+                    ));
+                }
+                if !self.clean {
+                    return Err(file.parse_error(
+                        line,
+                        format!(
+                            "timestamp `{field}` is in floating/scientific notation (spreadsheet damage?): EuRoC timestamps are integer nanoseconds and this form loses their precision; re-export them as integers or read with the clean-spreadsheet-damage option"
+                        ),
+                    ));
+                }
+                let ns = parse_decimal_exact_u64(field).ok_or_else(|| {
+                    file.parse_error(line, format!("column timestamp: `{}` is not a valid nanosecond timestamp", shorten(field)))
+                })?;
+                if self.repaired == 0 {
+                    self.first_repaired_line = line;
+                }
+                self.repaired += 1;
+                Ok(ns_to_s(ns))
+            }
+        }
+    }
+
+    /// The summary problem of the repairs made, if any.
+    pub fn into_problem(self, file: &TextFile) -> Option<Problem> {
+        (self.repaired > 0).then(|| Problem {
+            file: file.path.clone(),
+            line: Some(self.first_repaired_line),
+            kind: ProblemKind::ScientificTimestamp,
+            message: format!(
+                "{} timestamps were in floating/scientific notation (first on line {}); their digits were taken exactly, but the precision the spreadsheet removed is lost",
+                self.repaired, self.first_repaired_line
+            ),
+        })
+    }
+}
+
+/// Nanoseconds to seconds, splitting whole seconds off first so the integer part is exact.
+pub(crate) fn ns_to_s(ns: u64) -> f64 {
+    (ns / 1_000_000_000) as f64 + (ns % 1_000_000_000) as f64 * 1e-9
+}
+
+/// Exact decimal → integer: `1.40363657975856E+018` → 1403636579758560000 with integer
+/// arithmetic on the digits (an `f64` would round to a multiple of 256 ns). Rounds half up
+/// when the value has a fraction. `None` for anything that is not a non-negative decimal that
+/// fits in `u64`.
+pub(crate) fn parse_decimal_exact_u64(s: &str) -> Option<u64> {
+    let (mantissa, exp) = match s.find(['e', 'E']) {
+        Some(i) => (&s[..i], s[i + 1..].parse::<i32>().ok()?),
+        None => (s, 0),
+    };
+    let mantissa = mantissa.strip_prefix('+').unwrap_or(mantissa);
+    let (int, frac) = match mantissa.split_once('.') {
+        Some((a, b)) => (a, b),
+        None => (mantissa, ""),
+    };
+    if (int.is_empty() && frac.is_empty()) || !int.bytes().chain(frac.bytes()).all(|b| b.is_ascii_digit()) {
+        return None;
+    }
+    let digits: String = int.chars().chain(frac.chars()).collect();
+    let digits = digits.trim_start_matches('0');
+    if digits.len() > 38 {
+        return None;
+    }
+    let mut value: u128 = if digits.is_empty() { 0 } else { digits.parse().ok()? };
+    let shift = exp as i64 - frac.len() as i64;
+    if shift >= 0 {
+        for _ in 0..shift {
+            value = value.checked_mul(10)?;
+        }
+    } else {
+        let div = 10u128.checked_pow(u32::try_from(-shift).ok()?)?;
+        value = (value + div / 2) / div;
+    }
+    u64::try_from(value).ok()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -60,5 +416,39 @@ mod tests {
             .collect();
         assert!(leftovers.is_empty());
         fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn scientific_timestamps_are_converted_digit_exactly() {
+        assert_eq!(parse_decimal_exact_u64("1.40363657975856E+018"), Some(1_403_636_579_758_560_000));
+        assert_eq!(parse_decimal_exact_u64("1403636579758560000"), Some(1_403_636_579_758_560_000));
+        assert_eq!(parse_decimal_exact_u64("1.5e0"), Some(2), "rounds half up");
+        assert_eq!(parse_decimal_exact_u64("12.34e1"), Some(123));
+        assert_eq!(parse_decimal_exact_u64("1e30"), None, "does not fit u64");
+        assert_eq!(parse_decimal_exact_u64("1.2.3"), None);
+        assert_eq!(parse_decimal_exact_u64("-1e3"), None);
+        assert_eq!(parse_decimal_exact_u64(""), None);
+        // Through f64 the last digit would be lost (1403636579758560000): the point of the exact path.
+        assert_eq!(parse_decimal_exact_u64("1.403636579758560001E+018"), Some(1_403_636_579_758_560_001));
+        assert_ne!("1.403636579758560001E+018".parse::<f64>().unwrap() as u64, 1_403_636_579_758_560_001);
+    }
+
+    #[test]
+    fn nanoseconds_to_seconds_keeps_the_fraction() {
+        let t = ns_to_s(1_403_636_579_758_560_000);
+        assert!((t - 1_403_636_579.758_56).abs() < 3e-7);
+        assert_eq!(ns_to_s(1_500_000_000), 1.5);
+    }
+
+    #[test]
+    fn fields_split_on_commas_or_runs_of_blanks() {
+        let mut v = Vec::new();
+        split_fields("1  2\t3 ", &mut v);
+        assert_eq!(v, ["1", "2", "3"]);
+        split_fields("1, 2,,3", &mut v);
+        assert_eq!(v, ["1", "2", "", "3"]);
+        assert!(looks_like_header("timestamp tx"));
+        assert!(!looks_like_header("-1.0 2"));
+        assert_eq!(header_names("#timestamp [ns],w_x"), ["timestamp [ns]", "w_x"]);
     }
 }

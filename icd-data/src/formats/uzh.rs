@@ -5,14 +5,266 @@
 //! * `groundtruth.txt`: v3 `# timestamp tx ty tz qx qy qz qw`; older releases `# id timestamp …`.
 //! * `images.txt`: `# id timestamp image_name`.
 //!
-//! This file holds the writers; the writers emit exactly the published layout (space-separated,
-//! `#` header, LF), with an optional leading comment block (the simulator's banner).
+//! Writers emit exactly the published layout (space-separated, `#` header, LF), with an
+//! optional leading comment block (the simulator's banner).
+//!
+//! Readers accept what is found in the wild: headers with or without `#` (a first line
+//! `timestamp tx ty …` is a header, not data), CRLF or LF, runs of spaces/tabs or commas as
+//! separators, any number of decimals, and for `groundtruth.txt` the v3, the older `id`-first
+//! and the TUM layouts (and EuRoC's `state_groundtruth_estimate0/data.csv`, see
+//! [`read_groundtruth`]). They validate column count, finiteness, strictly increasing
+//! timestamps and unit quaternions; a failure names file, line and problem.
 
-use super::write_atomic;
+use super::validate::{check_increasing, stream_stats, unit_quaternion};
+use super::{Loaded, ReadOptions, TableScan, TextFile, TimeParser, TimeUnit, parse_f64, parse_u64, write_atomic};
 use crate::error::Result;
 use crate::types::{ImuSample, PoseSample};
+use nalgebra::Vector3;
 use std::fmt::Write as _;
 use std::path::Path;
+
+const IMU_COLUMNS: [&str; 6] = ["ang_vel_x", "ang_vel_y", "ang_vel_z", "lin_acc_x", "lin_acc_y", "lin_acc_z"];
+
+/// Reads a UZH-FPV `imu.txt` (`id timestamp ang_vel_xyz lin_acc_xyz`, gyro first; the `id`
+/// column may be absent), strictly.
+pub fn read_imu(path: &Path) -> Result<Vec<ImuSample>> {
+    Ok(read_imu_with(path, &ReadOptions::default())?.data)
+}
+
+/// [`read_imu`] with options, returning timing statistics and problems found.
+pub fn read_imu_with(path: &Path, opts: &ReadOptions) -> Result<Loaded<Vec<ImuSample>>> {
+    read_imu_table(path, opts, TimeUnit::Seconds)
+}
+
+/// The IMU table reader behind UZH-FPV `imu.txt` (seconds, optional id column) and EuRoC
+/// `imu0/data.csv` (integer ns, no id). Both store the gyroscope before the accelerometer.
+pub(crate) fn read_imu_table(path: &Path, opts: &ReadOptions, unit: TimeUnit) -> Result<Loaded<Vec<ImuSample>>> {
+    let file = TextFile::read(path)?;
+    let mut scan = TableScan::new(&file, *opts);
+    let (_, first) = scan.first_data_line()?;
+    // The id column is there when the header says so, or (headerless) when there are 8 columns.
+    let with_id = match &scan.header {
+        Some((_, names)) if names.first().is_some_and(|n| n == "id") => true,
+        Some((_, names)) if names.first().is_some_and(|n| n.starts_with("timestamp")) => false,
+        _ => first.len() == 8 && unit == TimeUnit::Seconds,
+    };
+    let expected = if with_id { 8 } else { 7 };
+    let layout = if with_id {
+        "id timestamp ang_vel_x ang_vel_y ang_vel_z lin_acc_x lin_acc_y lin_acc_z"
+    } else {
+        "timestamp gyro_x gyro_y gyro_z acc_x acc_y acc_z"
+    };
+    if let Some((hl, names)) = &scan.header
+        && names.len() != expected
+    {
+        return Err(file.parse_error(
+            *hl,
+            format!("header has {} columns; an IMU file has {expected} ({layout})", names.len()),
+        ));
+    }
+    let mut times = TimeParser::new(unit, *opts);
+    let mut out: Vec<ImuSample> = Vec::with_capacity(file.text.len() / 80);
+    let mut lines: Vec<usize> = Vec::with_capacity(file.text.len() / 80);
+    let mut prev: Option<(f64, usize)> = None;
+    let off = usize::from(with_id);
+    scan.for_each_row(|no, f| {
+        if f.len() != expected {
+            return Err(file.parse_error(no, format!("expected {expected} columns ({layout}), found {}", f.len())));
+        }
+        if with_id {
+            parse_u64(&file, no, f[0], "id")?;
+        }
+        let t_s = times.parse(&file, no, f[off])?;
+        check_increasing(&file, no, t_s, prev)?;
+        let mut v = [0.0; 6];
+        for (k, x) in v.iter_mut().enumerate() {
+            *x = parse_f64(&file, no, f[off + 1 + k], IMU_COLUMNS[k])?;
+        }
+        out.push(ImuSample {
+            t_s,
+            gyro_rad_s: Vector3::new(v[0], v[1], v[2]),
+            acc_m_s2: Vector3::new(v[3], v[4], v[5]),
+        });
+        lines.push(no);
+        prev = Some((t_s, no));
+        Ok(())
+    })?;
+    let mut problems = std::mem::take(&mut scan.problems);
+    problems.extend(times.into_problem(&file));
+    let t: Vec<f64> = out.iter().map(|s| s.t_s).collect();
+    let (stats, gaps) = stream_stats(path, &t, &lines);
+    problems.extend(gaps);
+    Ok(Loaded { data: out, stats, problems })
+}
+
+/// Layout of a ground-truth file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum GroundtruthLayout {
+    /// UZH-FPV v3 and TUM: `timestamp tx ty tz qx qy qz qw` (seconds).
+    V3,
+    /// Older UZH-FPV releases: `id timestamp tx ty tz qx qy qz qw` (seconds).
+    WithId,
+    /// EuRoC `state_groundtruth_estimate0/data.csv`: `timestamp[ns], p xyz, q wxyz, v xyz,
+    /// b_w xyz, b_a xyz` (17 columns; velocity and biases are validated and dropped).
+    EurocState,
+}
+
+impl GroundtruthLayout {
+    fn columns(self) -> usize {
+        match self {
+            GroundtruthLayout::V3 => 8,
+            GroundtruthLayout::WithId => 9,
+            GroundtruthLayout::EurocState => 17,
+        }
+    }
+
+    fn describe(self) -> &'static str {
+        match self {
+            GroundtruthLayout::V3 => "timestamp tx ty tz qx qy qz qw",
+            GroundtruthLayout::WithId => "id timestamp tx ty tz qx qy qz qw",
+            GroundtruthLayout::EurocState => "EuRoC state: timestamp[ns] p_xyz q_wxyz v_xyz bw_xyz ba_xyz",
+        }
+    }
+}
+
+/// Reads a ground-truth trajectory, detecting the layout from the header (if any) or else the
+/// column count: 8 → v3/TUM, 9 → `id` first, 17 → EuRoC state estimate (ns). Strict options.
+pub fn read_groundtruth(path: &Path) -> Result<Vec<PoseSample>> {
+    Ok(read_groundtruth_with(path, &ReadOptions::default())?.data)
+}
+
+/// [`read_groundtruth`] with options, returning timing statistics and problems found.
+pub fn read_groundtruth_with(path: &Path, opts: &ReadOptions) -> Result<Loaded<Vec<PoseSample>>> {
+    read_pose_table(path, opts, None)
+}
+
+/// The pose reader behind `groundtruth.txt`, TUM files and EuRoC state ground truth.
+/// `forced` fixes the layout (TUM) instead of detecting it.
+pub(crate) fn read_pose_table(
+    path: &Path,
+    opts: &ReadOptions,
+    forced: Option<GroundtruthLayout>,
+) -> Result<Loaded<Vec<PoseSample>>> {
+    let file = TextFile::read(path)?;
+    let mut scan = TableScan::new(&file, *opts);
+    let (first_line, first) = scan.first_data_line()?;
+    let from_header = scan.header.as_ref().and_then(|(_, names)| {
+        let n0 = names.first()?;
+        if n0 == "id" {
+            Some(GroundtruthLayout::WithId)
+        } else if names.iter().any(|n| n.starts_with("p_rs_r_x")) || (n0.contains("[ns]") && names.len() == 17) {
+            Some(GroundtruthLayout::EurocState)
+        } else if n0.starts_with("timestamp") && names.len() == 8 {
+            Some(GroundtruthLayout::V3)
+        } else {
+            None
+        }
+    });
+    let layout = match forced.or(from_header) {
+        Some(l) => l,
+        None => match first.len() {
+            8 => GroundtruthLayout::V3,
+            9 => GroundtruthLayout::WithId,
+            17 => GroundtruthLayout::EurocState,
+            n => {
+                return Err(file.parse_error(
+                    first_line,
+                    format!(
+                        "expected 8 columns (timestamp tx ty tz qx qy qz qw), 9 (id timestamp …) or 17 (EuRoC state), found {n}"
+                    ),
+                ));
+            }
+        },
+    };
+    let expected = layout.columns();
+    let unit = if layout == GroundtruthLayout::EurocState { TimeUnit::Nanoseconds } else { TimeUnit::Seconds };
+    let mut times = TimeParser::new(unit, *opts);
+    let mut out: Vec<PoseSample> = Vec::with_capacity(file.text.len() / 80);
+    let mut lines: Vec<usize> = Vec::with_capacity(file.text.len() / 80);
+    let mut prev: Option<(f64, usize)> = None;
+    const NAMES: [&str; 7] = ["tx", "ty", "tz", "qx", "qy", "qz", "qw"];
+    const EUROC_NAMES: [&str; 16] = [
+        "p_x", "p_y", "p_z", "q_w", "q_x", "q_y", "q_z", "v_x", "v_y", "v_z", "bw_x", "bw_y", "bw_z", "ba_x", "ba_y",
+        "ba_z",
+    ];
+    scan.for_each_row(|no, f| {
+        if f.len() != expected {
+            return Err(file.parse_error(
+                no,
+                format!("expected {expected} columns ({}), found {}", layout.describe(), f.len()),
+            ));
+        }
+        let (t_s, position, xyzw) = match layout {
+            GroundtruthLayout::V3 | GroundtruthLayout::WithId => {
+                let off = usize::from(layout == GroundtruthLayout::WithId);
+                if off == 1 {
+                    parse_u64(&file, no, f[0], "id")?;
+                }
+                let t = times.parse(&file, no, f[off])?;
+                let mut v = [0.0; 7];
+                for (k, x) in v.iter_mut().enumerate() {
+                    *x = parse_f64(&file, no, f[off + 1 + k], NAMES[k])?;
+                }
+                (t, Vector3::new(v[0], v[1], v[2]), [v[3], v[4], v[5], v[6]])
+            }
+            GroundtruthLayout::EurocState => {
+                let t = times.parse(&file, no, f[0])?;
+                let mut v = [0.0; 16];
+                for (k, x) in v.iter_mut().enumerate() {
+                    *x = parse_f64(&file, no, f[1 + k], EUROC_NAMES[k])?;
+                }
+                (t, Vector3::new(v[0], v[1], v[2]), [v[4], v[5], v[6], v[3]])
+            }
+        };
+        check_increasing(&file, no, t_s, prev)?;
+        let orientation = unit_quaternion(&file, no, xyzw)?;
+        out.push(PoseSample { t_s, position_m: position, orientation });
+        lines.push(no);
+        prev = Some((t_s, no));
+        Ok(())
+    })?;
+    let mut problems = std::mem::take(&mut scan.problems);
+    problems.extend(times.into_problem(&file));
+    let t: Vec<f64> = out.iter().map(|s| s.t_s).collect();
+    let (stats, gaps) = stream_stats(path, &t, &lines);
+    problems.extend(gaps);
+    Ok(Loaded { data: out, stats, problems })
+}
+
+/// One line of `images.txt`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ImageEntry {
+    pub id: u64,
+    pub t_s: f64,
+    pub image_name: String,
+}
+
+/// Reads `images.txt` (`id timestamp image_name`): ids are non-negative integers, timestamps
+/// strictly increase, the image name is required (trailing blanks, as in the published files,
+/// are ignored).
+pub fn read_images(path: &Path) -> Result<Loaded<Vec<ImageEntry>>> {
+    let file = TextFile::read(path)?;
+    let mut scan = TableScan::new(&file, ReadOptions::default());
+    scan.first_data_line()?;
+    let mut out = Vec::new();
+    let mut lines = Vec::new();
+    let mut prev: Option<(f64, usize)> = None;
+    scan.for_each_row(|no, f| {
+        if f.len() != 3 {
+            return Err(file.parse_error(no, format!("expected 3 columns (id timestamp image_name), found {}", f.len())));
+        }
+        let id = parse_u64(&file, no, f[0], "id")?;
+        let t_s = parse_f64(&file, no, f[1], "timestamp")?;
+        check_increasing(&file, no, t_s, prev)?;
+        out.push(ImageEntry { id, t_s, image_name: f[2].to_string() });
+        lines.push(no);
+        prev = Some((t_s, no));
+        Ok(())
+    })?;
+    let t: Vec<f64> = out.iter().map(|e| e.t_s).collect();
+    let (stats, problems) = stream_stats(path, &t, &lines);
+    Ok(Loaded { data: out, stats, problems })
+}
 
 fn header_block(comment_lines: &[&str]) -> String {
     let mut s = String::new();

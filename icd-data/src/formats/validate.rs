@@ -1,0 +1,205 @@
+//! Validation shared by the readers, and the "problems found" report.
+//!
+//! Two kinds of findings:
+//! * **errors** ([`crate::DataError`]) for input that cannot be trusted: a non-finite number,
+//!   a timestamp that does not increase, a quaternion that is not unit norm, a wrong column
+//!   count. The reader stops at the first one and names file and line.
+//! * **problems** ([`Problem`]) for input that is usable but worth knowing about: gaps in a
+//!   stream (more than [`GAP_FACTOR`] nominal periods between samples), lines skipped or
+//!   timestamps repaired by [`super::ReadOptions::clean_spreadsheet_damage`], an `images.txt`
+//!   without `features.txt`. They are collected, never printed by the library; `inspect`
+//!   shows them.
+//!
+//! The nominal rate of a stream is `1 / median period`: the median is robust to the odd
+//! dropped sample and to jitter, unlike `samples / duration`.
+
+use super::TextFile;
+use crate::error::Result;
+use nalgebra::{Quaternion, UnitQuaternion};
+use serde::{Deserialize, Serialize};
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+/// A step longer than this many nominal periods is reported as a gap.
+pub const GAP_FACTOR: f64 = 3.0;
+
+/// Largest accepted deviation of a quaternion's norm from 1 before it is renormalised.
+/// Published files carry 5–15 digits; their norms are within 1e-5 of 1. A larger error means
+/// a wrong column order or a corrupted line.
+pub const QUATERNION_NORM_TOLERANCE: f64 = 1e-3;
+
+/// Individual gap problems reported per stream; beyond that one summary problem is added.
+const MAX_GAPS_LISTED: usize = 20;
+
+/// What kind of problem was found.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ProblemKind {
+    /// More than [`GAP_FACTOR`] nominal periods between two consecutive samples.
+    Gap,
+    /// A junk line skipped by `clean_spreadsheet_damage`.
+    SkippedLine,
+    /// Integer-nanosecond timestamps found in scientific notation and repaired.
+    ScientificTimestamp,
+    /// `images.txt` present without `features.txt`: no camera frames were loaded.
+    ImagesWithoutFeatures,
+    /// Any other usable-but-odd finding (e.g. an unrecognised header).
+    Note,
+}
+
+/// A finding that does not stop loading. `line` is 1-based, where one line is at fault.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Problem {
+    pub file: PathBuf,
+    pub line: Option<usize>,
+    pub kind: ProblemKind,
+    pub message: String,
+}
+
+impl fmt::Display for Problem {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self.line {
+            Some(l) => write!(f, "{}:{l}: {}", self.file.display(), self.message),
+            None => write!(f, "{}: {}", self.file.display(), self.message),
+        }
+    }
+}
+
+/// Timing summary of one stream (IMU, ground truth, camera frames).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct StreamStats {
+    pub samples: usize,
+    pub start_s: f64,
+    pub end_s: f64,
+    pub duration_s: f64,
+    /// Median time between consecutive samples [s] (0 with fewer than two samples).
+    pub median_period_s: f64,
+    /// `1 / median_period_s` [Hz] (0 with fewer than two samples).
+    pub rate_hz: f64,
+    /// Number of steps longer than [`GAP_FACTOR`] median periods.
+    pub gaps: usize,
+    /// Longest step between consecutive samples [s].
+    pub max_step_s: f64,
+}
+
+/// Median of the steps between consecutive, increasing times; `None` with fewer than two.
+pub fn median_period_s(times_s: &[f64]) -> Option<f64> {
+    if times_s.len() < 2 {
+        return None;
+    }
+    let mut d: Vec<f64> = times_s.windows(2).map(|w| w[1] - w[0]).collect();
+    let mid = d.len() / 2;
+    // select_nth is O(n); the steps are finite (validated), so total_cmp is a plain order.
+    let (_, m, _) = d.select_nth_unstable_by(mid, f64::total_cmp);
+    Some(*m)
+}
+
+/// Timing statistics of a stream and its gap problems. `lines[i]` is the 1-based line of
+/// sample `i` in `file` (for the report); it may be empty when lines are unknown.
+pub fn stream_stats(file: &Path, times_s: &[f64], lines: &[usize]) -> (StreamStats, Vec<Problem>) {
+    let mut problems = Vec::new();
+    let (start_s, end_s) = match (times_s.first(), times_s.last()) {
+        (Some(&a), Some(&b)) => (a, b),
+        _ => (0.0, 0.0),
+    };
+    let period = median_period_s(times_s).unwrap_or(0.0);
+    let mut gaps = 0;
+    let mut max_step_s: f64 = 0.0;
+    for (i, w) in times_s.windows(2).enumerate() {
+        let step = w[1] - w[0];
+        max_step_s = max_step_s.max(step);
+        if period > 0.0 && step > GAP_FACTOR * period {
+            gaps += 1;
+            if gaps <= MAX_GAPS_LISTED {
+                let line = lines.get(i + 1).copied();
+                problems.push(Problem {
+                    file: file.to_path_buf(),
+                    line,
+                    kind: ProblemKind::Gap,
+                    message: format!(
+                        "gap of {step:.6} s ({:.1} nominal periods of {period:.6} s) between t = {:.6} s and t = {:.6} s",
+                        step / period,
+                        w[0],
+                        w[1]
+                    ),
+                });
+            }
+        }
+    }
+    if gaps > MAX_GAPS_LISTED {
+        problems.push(Problem {
+            file: file.to_path_buf(),
+            line: None,
+            kind: ProblemKind::Gap,
+            message: format!("{gaps} gaps in all ({} more not listed)", gaps - MAX_GAPS_LISTED),
+        });
+    }
+    let stats = StreamStats {
+        samples: times_s.len(),
+        start_s,
+        end_s,
+        duration_s: end_s - start_s,
+        median_period_s: period,
+        rate_hz: if period > 0.0 { 1.0 / period } else { 0.0 },
+        gaps,
+        max_step_s,
+    };
+    (stats, problems)
+}
+
+/// Checks that `t_s` is strictly after the previous sample's time.
+pub(crate) fn check_increasing(file: &TextFile, line: usize, t_s: f64, prev: Option<(f64, usize)>) -> Result<()> {
+    if let Some((p, pl)) = prev
+        && !(t_s > p)
+    {
+        let what = if t_s == p { "duplicate timestamp" } else { "timestamp goes backwards" };
+        return Err(file.invalid(
+            line,
+            format!("{what}: {t_s} s is not after {p} s (line {pl}); timestamps must strictly increase"),
+        ));
+    }
+    Ok(())
+}
+
+/// Validates `(qx, qy, qz, qw)` as a unit quaternion (within [`QUATERNION_NORM_TOLERANCE`])
+/// and returns it renormalised.
+pub(crate) fn unit_quaternion(file: &TextFile, line: usize, xyzw: [f64; 4]) -> Result<UnitQuaternion<f64>> {
+    let [x, y, z, w] = xyzw;
+    let q = Quaternion::new(w, x, y, z);
+    let n = q.norm();
+    if (n - 1.0).abs() >= QUATERNION_NORM_TOLERANCE {
+        return Err(file.invalid(
+            line,
+            format!(
+                "quaternion (x y z w) = ({x} {y} {z} {w}) has norm {n:.6}, not 1 (tolerance {QUATERNION_NORM_TOLERANCE}); wrong column order or corrupted line?"
+            ),
+        ));
+    }
+    Ok(UnitQuaternion::new_normalize(q))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn median_period_ignores_one_dropout() {
+        // 1 kHz with one 5 ms hole: the median stays 1 ms, the mean would not.
+        let mut t: Vec<f64> = (0..100).map(|i| i as f64 * 1e-3).collect();
+        t.extend((0..100).map(|i| 0.104 + i as f64 * 1e-3));
+        let (s, p) = stream_stats(Path::new("x"), &t, &[]);
+        assert!((s.median_period_s - 1e-3).abs() < 1e-12);
+        assert!((s.rate_hz - 1000.0).abs() < 1e-6);
+        assert_eq!(s.gaps, 1);
+        assert_eq!(p.len(), 1);
+        assert!((s.max_step_s - 0.005).abs() < 1e-12);
+        assert!(p[0].message.contains("between t = 0.099000 s and t = 0.104000 s"), "{}", p[0].message);
+    }
+
+    #[test]
+    fn a_step_of_exactly_three_periods_is_not_a_gap() {
+        let t = [0.0, 1.0, 2.0, 5.0, 6.0, 7.0, 11.0];
+        let (s, _) = stream_stats(Path::new("x"), &t, &[]);
+        assert_eq!(s.gaps, 1, "only the 4-period step counts");
+    }
+}
