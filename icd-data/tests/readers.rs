@@ -1,0 +1,231 @@
+//! Reader tests on small hand-written fixtures (tests/fixtures): every malformed file must be
+//! rejected with a `DataError` naming the file and the right 1-based line, and the values of
+//! well-formed files in unusual layouts must come out as written.
+
+use icd_data::DataError;
+use icd_data::dataset::ReadOptions;
+use icd_data::formats::{ProblemKind, euroc, tum, uzh};
+use std::path::{Path, PathBuf};
+
+fn fixture(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures").join(name)
+}
+
+/// The (line, message) of a Parse/Invalid error, checking it names the file.
+fn line_error(e: DataError, file: &str) -> (usize, String) {
+    let shown = e.to_string();
+    assert!(shown.contains(file), "error must name {file}: {shown}");
+    match e {
+        DataError::Parse { line, message, .. } | DataError::Invalid { line, message, .. } => (line, message),
+        other => panic!("expected a line error, got {other:?}"),
+    }
+}
+
+#[test]
+fn nan_is_rejected_on_its_line_naming_the_column() {
+    let e = uzh::read_imu(&fixture("imu_nan.txt")).unwrap_err();
+    let (line, msg) = line_error(e, "imu_nan.txt");
+    assert_eq!(line, 4);
+    assert!(msg.contains("ang_vel_y") && msg.contains("not a finite number"), "{msg}");
+}
+
+#[test]
+fn infinity_and_words_are_rejected() {
+    let (line, msg) = line_error(uzh::read_imu(&fixture("imu_infinite.txt")).unwrap_err(), "imu_infinite.txt");
+    assert_eq!((line, msg.contains("ang_vel_z")), (2, true), "{msg}");
+    let (line, msg) = line_error(uzh::read_imu(&fixture("imu_text_word.txt")).unwrap_err(), "imu_text_word.txt");
+    assert_eq!(line, 2);
+    assert!(msg.contains("`abc` is not a number"), "{msg}");
+}
+
+#[test]
+fn duplicate_timestamp_names_both_lines() {
+    // Line 5 is blank: line numbers must still count it.
+    let e = uzh::read_imu(&fixture("imu_duplicate_timestamp.txt")).unwrap_err();
+    assert!(matches!(e, DataError::Invalid { .. }));
+    let (line, msg) = line_error(e, "imu_duplicate_timestamp.txt");
+    assert_eq!(line, 6);
+    assert!(msg.contains("duplicate timestamp") && msg.contains("(line 4)"), "{msg}");
+}
+
+#[test]
+fn backwards_timestamp_is_rejected() {
+    let (line, msg) = line_error(uzh::read_imu(&fixture("imu_backwards.txt")).unwrap_err(), "imu_backwards.txt");
+    assert_eq!(line, 3);
+    assert!(msg.contains("goes backwards"), "{msg}");
+}
+
+#[test]
+fn groundtruth_with_seven_columns_names_the_line() {
+    let e = uzh::read_groundtruth(&fixture("gt_7_columns.txt")).unwrap_err();
+    let (line, msg) = line_error(e, "gt_7_columns.txt");
+    assert_eq!(line, 3);
+    assert!(msg.contains("expected 8 columns") && msg.contains("found 7"), "{msg}");
+}
+
+#[test]
+fn empty_and_header_only_files_are_layout_errors() {
+    for (name, needle) in [("empty.txt", "no data lines"), ("header_only.txt", "header only (line 1)")] {
+        for e in [uzh::read_groundtruth(&fixture(name)).unwrap_err(), uzh::read_imu(&fixture(name)).unwrap_err()] {
+            match &e {
+                DataError::Layout { path, message } => {
+                    assert!(path.ends_with(name));
+                    assert!(message.contains(needle), "{message}");
+                }
+                other => panic!("{name}: expected a layout error, got {other:?}"),
+            }
+        }
+    }
+}
+
+#[test]
+fn binary_garbage_is_rejected_with_its_line() {
+    let (line, msg) = line_error(uzh::read_imu(&fixture("garbage.bin")).unwrap_err(), "garbage.bin");
+    assert_eq!(line, 3);
+    assert!(msg.contains("invalid UTF-8"), "{msg}");
+}
+
+#[test]
+fn non_unit_quaternion_is_rejected_and_near_unit_is_normalised() {
+    let e = uzh::read_groundtruth(&fixture("gt_non_unit_quaternion.txt")).unwrap_err();
+    assert!(matches!(e, DataError::Invalid { .. }));
+    let (line, msg) = line_error(e, "gt_non_unit_quaternion.txt");
+    // line 3 (0.6, 0.8) is unit; line 4 has norm sqrt(0.01+0.04+0.09+0.25) = 0.6245.
+    assert_eq!(line, 4);
+    assert!(msg.contains("norm 0.624500"), "{msg}");
+
+    // |q| = 1.00005 is within tolerance and comes back normalised.
+    let p = uzh::read_groundtruth(&fixture("gt_comma_no_hash_header.csv")).unwrap();
+    assert!((p[1].orientation.quaternion().norm() - 1.0).abs() < 1e-15);
+}
+
+#[test]
+fn old_layout_with_id_and_crlf() {
+    let p = uzh::read_groundtruth(&fixture("gt_old_layout_crlf.txt")).unwrap();
+    assert_eq!(p.len(), 2);
+    assert_eq!(p[0].t_s, 100.5);
+    assert_eq!(p[1].t_s, 100.502);
+    assert_eq!(p[1].position_m, nalgebra::Vector3::new(1.5, 2.5, 3.5));
+    // qz = qw = 1/√2: a 90° yaw.
+    let yaw = p[1].orientation.euler_angles().2;
+    assert!((yaw - std::f64::consts::FRAC_PI_2).abs() < 1e-6, "{yaw}");
+}
+
+#[test]
+fn header_without_hash_and_commas() {
+    let p = uzh::read_groundtruth(&fixture("gt_comma_no_hash_header.csv")).unwrap();
+    assert_eq!(p.len(), 2, "the `timestamp,tx,…` line is a header, not data");
+    assert_eq!((p[0].t_s, p[1].t_s), (5.0, 5.25));
+    assert_eq!(p[1].position_m.x, 2.0);
+}
+
+#[test]
+fn euroc_state_groundtruth_has_w_first_and_ns_times() {
+    let p = uzh::read_groundtruth(&fixture("euroc_state_gt.csv")).unwrap();
+    assert_eq!(p.len(), 2);
+    assert!((p[0].t_s - 1_403_636_580.838_555_648).abs() < 3e-7);
+    let q = p[0].orientation.quaternion();
+    // File: w x y z = 0.534108 -0.153029 -0.827383 -0.082152 (norm 0.99999…).
+    assert!((q.w - 0.534108).abs() < 1e-5 && (q.i + 0.153029).abs() < 1e-5 && (q.k + 0.082152).abs() < 1e-5);
+    assert_eq!(p[0].position_m.z, 0.783338);
+}
+
+#[test]
+fn imu_columns_are_gyro_then_acc() {
+    let dir = tempdir("imu-order");
+    let path = dir.join("imu.txt");
+    std::fs::write(&path, "# id timestamp ang_vel_x ang_vel_y ang_vel_z lin_acc_x lin_acc_y lin_acc_z\r\n7 2.5\t0.1  0.2 0.3 4 5 6\r\n8,2.501,0,0,0,0,0,9.81\r\n").unwrap();
+    let s = uzh::read_imu(&path).unwrap();
+    assert_eq!(s[0].t_s, 2.5);
+    assert_eq!(s[0].gyro_rad_s, nalgebra::Vector3::new(0.1, 0.2, 0.3));
+    assert_eq!(s[0].acc_m_s2, nalgebra::Vector3::new(4.0, 5.0, 6.0));
+    assert_eq!(s[1].acc_m_s2.z, 9.81);
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn spreadsheet_damage_is_rejected_then_cleaned_on_request() {
+    let path = fixture("euroc_imu_damaged.csv");
+    let (line, msg) = line_error(euroc::read_imu(&path).unwrap_err(), "euroc_imu_damaged.csv");
+    assert_eq!(line, 3, "line 2 is a proper integer; line 3 is the first damaged one");
+    assert!(msg.contains("scientific notation") && msg.contains("1.40363657976356E+018"), "{msg}");
+
+    let opts = ReadOptions { clean_spreadsheet_damage: true };
+    let r = euroc::read_imu_with(&path, &opts).unwrap();
+    assert_eq!(r.data.len(), 3);
+    // 1.40363657976356E+018 ns = 1403636579.76356 s exactly in decimal.
+    assert!((r.data[1].t_s - 1_403_636_579.763_56).abs() < 3e-7);
+    assert!((r.stats.median_period_s - 0.005).abs() < 1e-6);
+    let skipped: Vec<usize> =
+        r.problems.iter().filter(|p| p.kind == ProblemKind::SkippedLine).filter_map(|p| p.line).collect();
+    assert_eq!(skipped, [5, 6]);
+    let sci = r.problems.iter().find(|p| p.kind == ProblemKind::ScientificTimestamp).unwrap();
+    assert_eq!(sci.line, Some(3));
+    assert!(sci.message.starts_with("2 timestamps"), "{}", sci.message);
+}
+
+#[test]
+fn junk_line_without_clean_option_names_its_line() {
+    let dir = tempdir("junk");
+    let path = dir.join("imu0.csv");
+    std::fs::write(&path, "#timestamp [ns],w_x,w_y,w_z,a_x,a_y,a_z\n1000000000,0,0,0,0,0,9.8\n2000000000,0,0,0,0,0,9.8\n,,,,,,\n").unwrap();
+    let (line, msg) = line_error(euroc::read_imu(&path).unwrap_err(), "imu0.csv");
+    assert_eq!(line, 4);
+    assert!(msg.contains("empty fields"), "{msg}");
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn tum_round_trip_and_strict_column_count() {
+    let dir = tempdir("tum");
+    let path = dir.join("est.tum");
+    let poses: Vec<_> = (0..5)
+        .map(|i| icd_data::PoseSample {
+            t_s: 10.0 + i as f64 * 0.1,
+            position_m: nalgebra::Vector3::new(i as f64, -(i as f64), 0.5),
+            orientation: nalgebra::UnitQuaternion::from_euler_angles(0.1, 0.0, i as f64 * 0.2),
+        })
+        .collect();
+    tum::write_tum(&path, &poses, &["# estimate"]).unwrap();
+    let back = tum::read_tum(&path).unwrap();
+    assert_eq!(back.len(), 5);
+    for (a, b) in poses.iter().zip(&back) {
+        assert!((a.t_s - b.t_s).abs() < 1e-6);
+        assert!((a.position_m - b.position_m).norm() < 1e-6);
+        assert!(a.orientation.angle_to(&b.orientation) < 1e-8);
+    }
+    // A 9-column (id-first) line is not TUM.
+    std::fs::write(&path, "0 1.0 0 0 0 0 0 0 1\n").unwrap();
+    let (line, msg) = line_error(tum::read_tum(&path).unwrap_err(), "est.tum");
+    assert_eq!(line, 1);
+    assert!(msg.contains("expected 8 columns"), "{msg}");
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn gaps_are_reported_not_rejected() {
+    let dir = tempdir("gaps");
+    let path = dir.join("imu.txt");
+    let mut s = String::from("# id timestamp ang_vel_x ang_vel_y ang_vel_z lin_acc_x lin_acc_y lin_acc_z\n");
+    let mut t = 0.0;
+    for i in 0..100 {
+        // 0.005 s steps, one 0.05 s hole after sample 49 (10 periods).
+        t = if i == 50 { t + 0.05 } else if i == 0 { 0.0 } else { t + 0.005 };
+        s.push_str(&format!("{i} {t:.6} 0 0 0 0 0 9.81\n"));
+    }
+    std::fs::write(&path, s).unwrap();
+    let r = uzh::read_imu_with(&path, &ReadOptions::default()).unwrap();
+    assert!((r.stats.rate_hz - 200.0).abs() < 1e-6);
+    assert_eq!(r.stats.gaps, 1);
+    let gap = &r.problems[0];
+    assert_eq!(gap.kind, ProblemKind::Gap);
+    assert_eq!(gap.line, Some(52), "sample 50 is on line 52 (header + 0-based index + 1)");
+    assert!(gap.message.contains("10.0 nominal periods"), "{}", gap.message);
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+fn tempdir(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("icd-readers-{tag}-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
