@@ -1,0 +1,70 @@
+//! Parse-speed benchmark of the strict IMU readers (prints figures; not a test).
+//!
+//! `cargo run --release -p icd-data --example bench_parse [LINES]`
+//!
+//! Writes a UZH-FPV `imu.txt` of LINES samples (default 2,000,000; 1 kHz, values with the
+//! writer's 7 decimals) to the temp directory, reads it back five times and reports the best
+//! and median lines per second; then the same for the real EuRoC `imu0.csv` when the shared
+//! data is present. Reading includes the file read, UTF-8 check, validation and rate/gap stats.
+
+use icd_data::ImuSample;
+use icd_data::dataset::{ReadOptions, shared_data_dir};
+use icd_data::formats::{euroc, uzh};
+use nalgebra::Vector3;
+use std::path::Path;
+use std::time::Instant;
+
+fn time_reads(label: &str, lines: usize, mut read: impl FnMut() -> usize) {
+    let mut secs = Vec::new();
+    for _ in 0..5 {
+        let t = Instant::now();
+        let n = read();
+        secs.push(t.elapsed().as_secs_f64());
+        assert_eq!(n, lines, "{label}: read a different number of samples");
+    }
+    secs.sort_by(f64::total_cmp);
+    println!(
+        "{label}: {lines} lines, best {:.3} s = {:.2} M lines/s, median {:.3} s = {:.2} M lines/s",
+        secs[0],
+        lines as f64 / secs[0] / 1e6,
+        secs[2],
+        lines as f64 / secs[2] / 1e6
+    );
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let lines: usize = match std::env::args().nth(1) {
+        Some(a) => a.parse()?,
+        None => 2_000_000,
+    };
+    let dir = std::env::temp_dir().join(format!("icd-bench-parse-{}", std::process::id()));
+    let path = dir.join("imu.txt");
+    let samples: Vec<ImuSample> = (0..lines)
+        .map(|i| {
+            let t = 1_540_820_265.0 + i as f64 * 1e-3;
+            let s = (i as f64 * 0.37).sin();
+            ImuSample {
+                t_s: t,
+                gyro_rad_s: Vector3::new(0.1 * s, -0.2 * s, 1.5 * s),
+                acc_m_s2: Vector3::new(2.0 * s, 0.3 - s, 9.81 + s),
+            }
+        })
+        .collect();
+    uzh::write_imu(&path, &samples, &[])?;
+    let mb = std::fs::metadata(&path)?.len() as f64 / 1e6;
+    println!("synthetic imu.txt: {mb:.1} MB");
+    time_reads("uzh::read_imu (synthetic imu.txt)", lines, || uzh::read_imu(&path).map(|v| v.len()).unwrap_or(0));
+    std::fs::remove_dir_all(&dir)?;
+
+    match shared_data_dir() {
+        Some(d) => {
+            let p = d.join("euroc/MH_01_easy/imu0.csv");
+            let n = euroc::read_imu(&p)?.len();
+            time_reads("euroc::read_imu (real MH_01 imu0.csv)", n, || {
+                euroc::read_imu_with(Path::new(&p), &ReadOptions::default()).map(|v| v.data.len()).unwrap_or(0)
+            });
+        }
+        None => println!("shared data not found: real EuRoC file skipped"),
+    }
+    Ok(())
+}
