@@ -313,7 +313,7 @@ impl SplitSpec {
         let mut out = Vec::with_capacity(spans.len());
         for span in spans {
             let (a, b) = (span.start_s, span.end_s);
-            if !(b > a) {
+            if b.partial_cmp(&a) != Some(std::cmp::Ordering::Greater) {
                 return Err(DataError::Config(format!("sequence {}: empty span {a}..{b} s", span.name)));
             }
             // Pieces (start, end, role) covering the span, before merging.

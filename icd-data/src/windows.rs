@@ -148,7 +148,7 @@ pub fn samples_per_window(sequence: &str, rate_hz: f64, window_s: f64) -> Result
         )));
     }
     let t = t as usize;
-    if t % 2 != 0 {
+    if !t.is_multiple_of(2) {
         return Err(DataError::Config(format!(
             "sequence {sequence}: {rate_hz:.3} Hz × {window_s} s = {t} samples per window, but T must be even (the network predicts T/2 velocities); choose another window_s"
         )));
@@ -190,7 +190,7 @@ fn window_samples(imu: &[ImuSample], i: usize, samples: usize, window_s: f64) ->
 /// sequence does not have the samples, when a gap breaks them, or when the first sample is
 /// more than 1.5 periods after `t_start` (data missing at the start).
 pub fn window_ending_at(seq: &Sequence, t_end_s: f64, window_s: f64, samples: usize) -> Option<ImuInput> {
-    if samples < 2 || !(window_s > 0.0) {
+    if samples < 2 || !window_s.is_finite() || window_s <= 0.0 {
         return None;
     }
     let t_start = t_end_s - window_s;
@@ -390,7 +390,7 @@ impl NormalizationStats {
 
     /// `x ← (x − mean) / std` per channel of a `6 × T` channel-major buffer.
     pub fn apply_in_place(&self, imu: &mut [f32]) -> Result<()> {
-        if imu.is_empty() || imu.len() % CHANNELS != 0 {
+        if imu.is_empty() || !imu.len().is_multiple_of(CHANNELS) {
             return Err(DataError::Config(format!(
                 "an IMU window has 6 × T values; got {} values",
                 imu.len()
@@ -423,13 +423,13 @@ impl NormalizationStats {
             line: e.line(),
             message: format!("not valid normalisation statistics: {e}"),
         })?;
-        for c in 0..CHANNELS {
+        for (c, name) in CHANNEL_NAMES.iter().enumerate() {
             if !s.mean[c].is_finite() || !s.std[c].is_finite() || s.std[c] <= 0.0 {
                 return Err(DataError::Layout {
                     path: path.to_path_buf(),
                     message: format!(
                         "channel {} has mean {} and std {}; need finite values and std > 0",
-                        CHANNEL_NAMES[c], s.mean[c], s.std[c]
+                        name, s.mean[c], s.std[c]
                     ),
                 });
             }

@@ -123,7 +123,7 @@ fn header_without_hash_and_commas() {
 fn euroc_state_groundtruth_has_w_first_and_ns_times() {
     let p = uzh::read_groundtruth(&fixture("euroc_state_gt.csv")).unwrap();
     assert_eq!(p.len(), 2);
-    assert!((p[0].t_s - 1_403_636_580.838_555_648).abs() < 3e-7);
+    assert!((p[0].t_s - 1_403_636_580.838_555_6).abs() < 3e-7);
     let q = p[0].orientation.quaternion();
     // File: w x y z = 0.534108 -0.153029 -0.827383 -0.082152 (norm 0.99999…).
     assert!((q.w - 0.534108).abs() < 1e-5 && (q.i + 0.153029).abs() < 1e-5 && (q.k + 0.082152).abs() < 1e-5);

@@ -150,7 +150,7 @@ pub fn stream_stats(file: &Path, times_s: &[f64], lines: &[usize]) -> (StreamSta
 /// Checks that `t_s` is strictly after the previous sample's time.
 pub(crate) fn check_increasing(file: &TextFile, line: usize, t_s: f64, prev: Option<(f64, usize)>) -> Result<()> {
     if let Some((p, pl)) = prev
-        && !(t_s > p)
+        && t_s.partial_cmp(&p) != Some(std::cmp::Ordering::Greater)
     {
         let what = if t_s == p { "duplicate timestamp" } else { "timestamp goes backwards" };
         return Err(file.invalid(
