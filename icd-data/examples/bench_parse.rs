@@ -53,7 +53,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     uzh::write_imu(&path, &samples, &[])?;
     let mb = std::fs::metadata(&path)?.len() as f64 / 1e6;
     println!("synthetic imu.txt: {mb:.1} MB");
-    time_reads("uzh::read_imu (synthetic imu.txt)", lines, || uzh::read_imu(&path).map(|v| v.len()).unwrap_or(0));
+    time_reads("uzh::read_imu (synthetic imu.txt)", lines, || {
+        uzh::read_imu(&path).map(|v| v.len()).unwrap_or(0)
+    });
     std::fs::remove_dir_all(&dir)?;
 
     match shared_data_dir() {
@@ -61,7 +63,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             let p = d.join("euroc/MH_01_easy/imu0.csv");
             let n = euroc::read_imu(&p)?.len();
             time_reads("euroc::read_imu (real MH_01 imu0.csv)", n, || {
-                euroc::read_imu_with(Path::new(&p), &ReadOptions::default()).map(|v| v.data.len()).unwrap_or(0)
+                euroc::read_imu_with(Path::new(&p), &ReadOptions::default())
+                    .map(|v| v.data.len())
+                    .unwrap_or(0)
             });
         }
         None => println!("shared data not found: real EuRoC file skipped"),

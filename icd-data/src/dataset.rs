@@ -95,8 +95,11 @@ pub struct SequenceFiles {
 
 const UZH_IMU: &str = "imu.txt";
 const EUROC_IMU: [&str; 3] = ["mav0/imu0/data.csv", "imu0/data.csv", "imu0.csv"];
-const GROUNDTRUTH: [&str; 3] =
-    ["groundtruth.txt", "mav0/state_groundtruth_estimate0/data.csv", "state_groundtruth_estimate0/data.csv"];
+const GROUNDTRUTH: [&str; 3] = [
+    "groundtruth.txt",
+    "mav0/state_groundtruth_estimate0/data.csv",
+    "state_groundtruth_estimate0/data.csv",
+];
 
 fn existing(dir: &Path, rel: &str) -> Option<PathBuf> {
     let p = dir.join(rel);
@@ -109,7 +112,12 @@ fn existing(dir: &Path, rel: &str) -> Option<PathBuf> {
 pub fn find_sequence_files(dir: &Path) -> Result<Option<SequenceFiles>> {
     let imu = existing(dir, UZH_IMU)
         .map(|p| (SequenceLayout::Uzh, p))
-        .or_else(|| EUROC_IMU.iter().find_map(|r| existing(dir, r)).map(|p| (SequenceLayout::Euroc, p)));
+        .or_else(|| {
+            EUROC_IMU
+                .iter()
+                .find_map(|r| existing(dir, r))
+                .map(|p| (SequenceLayout::Euroc, p))
+        });
     let gt = GROUNDTRUTH.iter().find_map(|r| existing(dir, r));
     let (layout, imu, groundtruth) = match (imu, gt) {
         (None, None) => return Ok(None),
@@ -197,7 +205,10 @@ fn load_files(files: &SequenceFiles, opts: &ReadOptions) -> Result<(Sequence, Se
         .unwrap_or(dir)
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
-        .ok_or_else(|| DataError::Layout { path: dir.clone(), message: "a sequence directory needs a name".into() })?;
+        .ok_or_else(|| DataError::Layout {
+            path: dir.clone(),
+            message: "a sequence directory needs a name".into(),
+        })?;
     let imu: Loaded<Vec<ImuSample>> = match files.layout {
         SequenceLayout::Uzh => formats::uzh::read_imu_with(&files.imu, opts)?,
         SequenceLayout::Euroc => formats::euroc::read_imu_with(&files.imu, opts)?,
@@ -221,7 +232,10 @@ fn load_files(files: &SequenceFiles, opts: &ReadOptions) -> Result<(Sequence, Se
                 file: images.clone(),
                 line: None,
                 kind: ProblemKind::ImagesWithoutFeatures,
-                message: format!("{} image frames but no features.txt: no camera frames loaded", img.data.len()),
+                message: format!(
+                    "{} image frames but no features.txt: no camera frames loaded",
+                    img.data.len()
+                ),
             });
             (None, None)
         }
@@ -241,7 +255,9 @@ fn load_files(files: &SequenceFiles, opts: &ReadOptions) -> Result<(Sequence, Se
         Some(p) => read_simulated_flag(p)?,
         None => false,
     };
-    let feature_observations = frames.as_ref().map_or(0, |f: &Vec<_>| f.iter().map(|f| f.features.len()).sum());
+    let feature_observations = frames
+        .as_ref()
+        .map_or(0, |f: &Vec<_>| f.iter().map(|f| f.features.len()).sum());
     let sequence = Sequence {
         name: name.clone(),
         imu: imu.data,
@@ -249,7 +265,10 @@ fn load_files(files: &SequenceFiles, opts: &ReadOptions) -> Result<(Sequence, Se
         frames,
         camera: calibration.camera,
         imu_noise: calibration.imu,
-        source: SequenceSource { dir: dir.clone(), simulated },
+        source: SequenceSource {
+            dir: dir.clone(),
+            simulated,
+        },
     };
     let overlap_s = sequence.overlap_s();
     if overlap_s.is_none() {
@@ -257,7 +276,8 @@ fn load_files(files: &SequenceFiles, opts: &ReadOptions) -> Result<(Sequence, Se
             file: dir.clone(),
             line: None,
             kind: ProblemKind::Note,
-            message: "IMU and ground truth do not overlap in time: no windows or split possible".into(),
+            message: "IMU and ground truth do not overlap in time: no windows or split possible"
+                .into(),
         });
     }
     let report = SequenceReport {
@@ -346,7 +366,10 @@ pub fn load_dataset_with(root: &Path, opts: &ReadOptions) -> Result<Dataset> {
 /// Loads a dataset and reports, per sequence, the stream timings and problems found.
 pub fn load_dataset_report(root: &Path, opts: &ReadOptions) -> Result<(Dataset, DatasetReport)> {
     if !root.is_dir() {
-        return Err(DataError::Layout { path: root.to_path_buf(), message: "dataset directory does not exist".into() });
+        return Err(DataError::Layout {
+            path: root.to_path_buf(),
+            message: "dataset directory does not exist".into(),
+        });
     }
     let mut loaded = Vec::new();
     if let Some(files) = find_sequence_files(root)? {
@@ -376,13 +399,21 @@ pub fn load_dataset_report(root: &Path, opts: &ReadOptions) -> Result<(Dataset, 
     loaded.sort_by(|a, b| a.0.name.cmp(&b.0.name));
     let (sequences, reports): (Vec<_>, Vec<_>) = loaded.into_iter().unzip();
     Ok((
-        Dataset { root: root.to_path_buf(), sequences },
-        DatasetReport { root: root.to_path_buf(), sequences: reports },
+        Dataset {
+            root: root.to_path_buf(),
+            sequences,
+        },
+        DatasetReport {
+            root: root.to_path_buf(),
+            sequences: reports,
+        },
     ))
 }
 
 /// Nominal IMU rate of a sequence [Hz]: `1 / median period`. `None` with fewer than two samples.
 pub fn nominal_imu_rate_hz(seq: &Sequence) -> Option<f64> {
     let t: Vec<f64> = seq.imu.iter().map(|s| s.t_s).collect();
-    formats::validate::median_period_s(&t).filter(|p| *p > 0.0).map(|p| 1.0 / p)
+    formats::validate::median_period_s(&t)
+        .filter(|p| *p > 0.0)
+        .map(|p| 1.0 / p)
 }

@@ -77,17 +77,25 @@ pub struct InspectReport {
 
 /// Loads, validates and splits the dataset, returning the report `inspect` prints.
 pub fn inspect(args: &InspectArgs) -> anyhow::Result<InspectReport> {
-    let opts = ReadOptions { clean_spreadsheet_damage: args.clean_spreadsheet_damage };
+    let opts = ReadOptions {
+        clean_spreadsheet_damage: args.clean_spreadsheet_damage,
+    };
     let (dataset, report) = load_dataset_report(&args.data, &opts)?;
     let (spec, rule) = if let Some(path) = &args.split {
-        (SplitSpec::from_toml_file(path)?, format!("file: {}", path.display()))
+        (
+            SplitSpec::from_toml_file(path)?,
+            format!("file: {}", path.display()),
+        )
     } else if !args.test_sequences.is_empty() {
         (
             SplitSpec::with_test_sequences(args.test_sequences.iter().cloned()),
             format!("test-sequences: {}", args.test_sequences.join(",")),
         )
     } else {
-        (SplitSpec::default_for(&dataset.names())?, "paper".to_string())
+        (
+            SplitSpec::default_for(&dataset.names())?,
+            "paper".to_string(),
+        )
     };
     let split = spec.apply(&dataset)?;
     Ok(build_report(&report, split, rule))
@@ -120,7 +128,11 @@ fn build_report(report: &DatasetReport, split: DatasetSplit, rule: String) -> In
         root: report.root.clone(),
         simulated: sequences.iter().any(|s| s.simulated),
         sequences,
-        split: SplitSummary { rule, durations: split.durations(), sequences: split },
+        split: SplitSummary {
+            rule,
+            durations: split.durations(),
+            sequences: split,
+        },
         problems: report.problems().cloned().collect(),
     }
 }
@@ -128,7 +140,12 @@ fn build_report(report: &DatasetReport, split: DatasetSplit, rule: String) -> In
 /// The text form of the report.
 pub fn render_text(r: &InspectReport) -> String {
     let mut s = String::new();
-    let _ = writeln!(s, "dataset {}{}", r.root.display(), if r.simulated { "  [SIMULATED]" } else { "" });
+    let _ = writeln!(
+        s,
+        "dataset {}{}",
+        r.root.display(),
+        if r.simulated { "  [SIMULATED]" } else { "" }
+    );
     let _ = writeln!(
         s,
         "{:<22} {:>9} {:>10} {:>9} {:>9} {:>8} {:>5}",
@@ -158,7 +175,13 @@ pub fn render_text(r: &InspectReport) -> String {
             .ranges
             .iter()
             .map(|x| {
-                format!("{:?} {:.3}–{:.3}", x.role, x.start_s - q.span_s.0, x.end_s - q.span_s.0).to_lowercase()
+                format!(
+                    "{:?} {:.3}–{:.3}",
+                    x.role,
+                    x.start_s - q.span_s.0,
+                    x.end_s - q.span_s.0
+                )
+                .to_lowercase()
             })
             .collect();
         let _ = writeln!(s, "  {:<20} {}", q.name, ranges.join(", "));

@@ -40,7 +40,8 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 /// The paper's test sequences (first two chunks of each are test).
-pub const PAPER_TEST_SEQUENCES: [&str; 3] = ["indoor_forward_3", "indoor_forward_6", "indoor_forward_9"];
+pub const PAPER_TEST_SEQUENCES: [&str; 3] =
+    ["indoor_forward_3", "indoor_forward_6", "indoor_forward_9"];
 
 /// Ranges may exceed a span by this much (rounding of times written with 6 decimals).
 const SPAN_TOLERANCE_S: f64 = 1e-6;
@@ -120,7 +121,10 @@ impl DatasetSplit {
 
     /// True when any range is explicitly for validation.
     pub fn has_validation(&self) -> bool {
-        self.sequences.iter().flat_map(|s| &s.ranges).any(|r| r.role == Role::Validation)
+        self.sequences
+            .iter()
+            .flat_map(|s| &s.ranges)
+            .any(|r| r.role == Role::Validation)
     }
 }
 
@@ -173,11 +177,17 @@ impl SplitSpec {
         I: IntoIterator<Item = S>,
         S: Into<String>,
     {
-        let rule = SequenceRule::Chunks(BTreeMap::from([(1, Some(Role::Test)), (2, Some(Role::Test))]));
+        let rule = SequenceRule::Chunks(BTreeMap::from([
+            (1, Some(Role::Test)),
+            (2, Some(Role::Test)),
+        ]));
         SplitSpec {
             chunks: 3,
             default_role: Some(Role::Train),
-            sequences: names.into_iter().map(|n| (n.into(), rule.clone())).collect(),
+            sequences: names
+                .into_iter()
+                .map(|n| (n.into(), rule.clone()))
+                .collect(),
         }
     }
 
@@ -199,23 +209,37 @@ impl SplitSpec {
     pub fn from_toml_file(path: &Path) -> Result<SplitSpec> {
         let text = std::fs::read_to_string(path).map_err(|e| DataError::io(path, e))?;
         Self::from_toml_str(&text).map_err(|e| match e {
-            TomlError::Syntax { line, message } => DataError::Parse { path: path.to_path_buf(), line, message },
-            TomlError::Content(m) => DataError::Layout { path: path.to_path_buf(), message: m },
+            TomlError::Syntax { line, message } => DataError::Parse {
+                path: path.to_path_buf(),
+                line,
+                message,
+            },
+            TomlError::Content(m) => DataError::Layout {
+                path: path.to_path_buf(),
+                message: m,
+            },
         })
     }
 
     /// [`Self::from_toml_file`] on a string; errors are `DataError::Config`.
     pub fn from_toml(text: &str) -> Result<SplitSpec> {
         Self::from_toml_str(text).map_err(|e| match e {
-            TomlError::Syntax { line, message } => DataError::Config(format!("split file line {line}: {message}")),
+            TomlError::Syntax { line, message } => {
+                DataError::Config(format!("split file line {line}: {message}"))
+            }
             TomlError::Content(m) => DataError::Config(format!("split file: {m}")),
         })
     }
 
     fn from_toml_str(text: &str) -> std::result::Result<SplitSpec, TomlError> {
         let file: SplitFile = toml::from_str(text).map_err(|e| {
-            let line = e.span().map_or(1, |s| text[..s.start.min(text.len())].matches('\n').count() + 1);
-            TomlError::Syntax { line, message: e.message().to_string() }
+            let line = e.span().map_or(1, |s| {
+                text[..s.start.min(text.len())].matches('\n').count() + 1
+            });
+            TomlError::Syntax {
+                line,
+                message: e.message().to_string(),
+            }
         })?;
         let content = TomlError::Content;
         if file.chunks == 0 {
@@ -238,7 +262,11 @@ impl SplitSpec {
             if !entry.ranges.is_empty() {
                 let mut ranges = entry.ranges.clone();
                 for r in &ranges {
-                    if !(r.start_s.is_finite() && r.end_s.is_finite() && r.start_s >= 0.0 && r.end_s > r.start_s) {
+                    if !(r.start_s.is_finite()
+                        && r.end_s.is_finite()
+                        && r.start_s >= 0.0
+                        && r.end_s > r.start_s)
+                    {
                         return Err(content(format!(
                             "sequence {name}: range {}..{} s is empty, negative or not finite",
                             r.start_s, r.end_s
@@ -270,15 +298,24 @@ impl SplitSpec {
                         let msg = if other == key {
                             format!("sequence {name}: chunk {c} is listed twice in `{key}`")
                         } else {
-                            format!("sequence {name}: chunk {c} is listed in both `{other}` and `{key}` (overlapping ranges)")
+                            format!(
+                                "sequence {name}: chunk {c} is listed in both `{other}` and `{key}` (overlapping ranges)"
+                            )
                         };
                         return Err(content(msg));
                     }
                 }
             }
-            sequences.insert(name, SequenceRule::Chunks(chunks.into_iter().map(|(c, (_, r))| (c, r)).collect()));
+            sequences.insert(
+                name,
+                SequenceRule::Chunks(chunks.into_iter().map(|(c, (_, r))| (c, r)).collect()),
+            );
         }
-        Ok(SplitSpec { chunks: file.chunks, default_role: file.default.role(), sequences })
+        Ok(SplitSpec {
+            chunks: file.chunks,
+            default_role: file.default.role(),
+            sequences,
+        })
     }
 
     /// Applies the split to a dataset over each sequence's IMU ∩ ground-truth span.
@@ -288,9 +325,16 @@ impl SplitSpec {
             .iter()
             .map(|s| {
                 let (a, b) = s.overlap_s().ok_or_else(|| {
-                    DataError::Config(format!("sequence {}: IMU and ground truth do not overlap in time", s.name))
+                    DataError::Config(format!(
+                        "sequence {}: IMU and ground truth do not overlap in time",
+                        s.name
+                    ))
                 })?;
-                Ok(SequenceSpan { name: s.name.clone(), start_s: a, end_s: b })
+                Ok(SequenceSpan {
+                    name: s.name.clone(),
+                    start_s: a,
+                    end_s: b,
+                })
             })
             .collect::<Result<Vec<_>>>()?;
         self.apply_spans(&spans)
@@ -299,7 +343,9 @@ impl SplitSpec {
     /// Applies the split to bare spans (for planning and tests without IMU data).
     pub fn apply_spans(&self, spans: &[SequenceSpan]) -> Result<DatasetSplit> {
         if self.chunks == 0 {
-            return Err(DataError::Config("a split needs at least 1 chunk per sequence".into()));
+            return Err(DataError::Config(
+                "a split needs at least 1 chunk per sequence".into(),
+            ));
         }
         for name in self.sequences.keys() {
             if !spans.iter().any(|s| &s.name == name) {
@@ -314,7 +360,10 @@ impl SplitSpec {
         for span in spans {
             let (a, b) = (span.start_s, span.end_s);
             if b.partial_cmp(&a) != Some(std::cmp::Ordering::Greater) {
-                return Err(DataError::Config(format!("sequence {}: empty span {a}..{b} s", span.name)));
+                return Err(DataError::Config(format!(
+                    "sequence {}: empty span {a}..{b} s",
+                    span.name
+                )));
             }
             // Pieces (start, end, role) covering the span, before merging.
             let pieces: Vec<(f64, f64, Option<Role>)> = match self.sequences.get(&span.name) {
@@ -325,7 +374,11 @@ impl SplitSpec {
                         // Chunk edges from the span ends (not by accumulation), so the last
                         // chunk ends exactly at `b`.
                         let s = a + (b - a) * (k - 1) as f64 / n;
-                        let e = if k == self.chunks { b } else { a + (b - a) * k as f64 / n };
+                        let e = if k == self.chunks {
+                            b
+                        } else {
+                            a + (b - a) * k as f64 / n
+                        };
                         (s, e, roles.get(&k).copied().unwrap_or(self.default_role))
                     })
                     .collect(),
@@ -359,11 +412,21 @@ impl SplitSpec {
                     continue;
                 }
                 match ranges.last_mut() {
-                    Some(last) if last.role == role && (last.end_s - s).abs() < 1e-12 => last.end_s = e,
-                    _ => ranges.push(TimeRange { start_s: s, end_s: e, role }),
+                    Some(last) if last.role == role && (last.end_s - s).abs() < 1e-12 => {
+                        last.end_s = e
+                    }
+                    _ => ranges.push(TimeRange {
+                        start_s: s,
+                        end_s: e,
+                        role,
+                    }),
                 }
             }
-            out.push(SequenceSplit { name: span.name.clone(), span_s: (a, b), ranges });
+            out.push(SequenceSplit {
+                name: span.name.clone(),
+                span_s: (a, b),
+                ranges,
+            });
         }
         Ok(DatasetSplit { sequences: out })
     }

@@ -38,7 +38,8 @@ use std::path::Path;
 pub const CHANNELS: usize = 6;
 
 /// Channel names in window order.
-pub const CHANNEL_NAMES: [&str; CHANNELS] = ["acc_x", "acc_y", "acc_z", "gyro_x", "gyro_y", "gyro_z"];
+pub const CHANNEL_NAMES: [&str; CHANNELS] =
+    ["acc_x", "acc_y", "acc_z", "gyro_x", "gyro_y", "gyro_z"];
 
 /// Slack on a window's sample span before it counts as broken by a gap [nominal periods]:
 /// `T` samples normally span `window_s − 1` period; up to `window_s + 1.5` periods is accepted.
@@ -69,7 +70,13 @@ pub struct WindowConfig {
 
 impl Default for WindowConfig {
     fn default() -> Self {
-        WindowConfig { window_s: 1.0, stride_s: 0.2, test_stride_s: 1.0, validation_fraction: 0.1, seed: 0 }
+        WindowConfig {
+            window_s: 1.0,
+            stride_s: 0.2,
+            test_stride_s: 1.0,
+            validation_fraction: 0.1,
+            seed: 0,
+        }
     }
 }
 
@@ -177,7 +184,12 @@ fn first_at_or_after(imu: &[ImuSample], t_s: f64) -> usize {
 }
 
 /// The `T` samples starting at index `i`, if they exist and are not broken by a gap.
-fn window_samples(imu: &[ImuSample], i: usize, samples: usize, window_s: f64) -> Option<&[ImuSample]> {
+fn window_samples(
+    imu: &[ImuSample],
+    i: usize,
+    samples: usize,
+    window_s: f64,
+) -> Option<&[ImuSample]> {
     let w = imu.get(i..i.checked_add(samples)?)?;
     let period = window_s / samples as f64;
     let span = w[samples - 1].t_s - w[0].t_s;
@@ -189,7 +201,12 @@ fn window_samples(imu: &[ImuSample], i: usize, samples: usize, window_s: f64) ->
 /// consecutive samples), so inference sees exactly what training saw. `None` when the
 /// sequence does not have the samples, when a gap breaks them, or when the first sample is
 /// more than 1.5 periods after `t_start` (data missing at the start).
-pub fn window_ending_at(seq: &Sequence, t_end_s: f64, window_s: f64, samples: usize) -> Option<ImuInput> {
+pub fn window_ending_at(
+    seq: &Sequence,
+    t_end_s: f64,
+    window_s: f64,
+    samples: usize,
+) -> Option<ImuInput> {
     if samples < 2 || !window_s.is_finite() || window_s <= 0.0 {
         return None;
     }
@@ -200,7 +217,11 @@ pub fn window_ending_at(seq: &Sequence, t_end_s: f64, window_s: f64, samples: us
     if w[0].t_s - t_start > GAP_SLACK_PERIODS * period {
         return None;
     }
-    Some(ImuInput { t_start_s: w[0].t_s, t_end_s: w[0].t_s + window_s, imu: channel_major(w) })
+    Some(ImuInput {
+        t_start_s: w[0].t_s,
+        t_end_s: w[0].t_s + window_s,
+        imu: channel_major(w),
+    })
 }
 
 /// The training example starting at sample `i`, or `None` (gap, or ground truth missing).
@@ -274,7 +295,11 @@ fn windows_in_range(
 
 /// Cuts the windows of a split. Errors: invalid config, a split sequence missing from the
 /// dataset, an odd or mismatched `T` (naming the sequence), or a split with no time at all.
-pub fn build_windows(dataset: &Dataset, split: &DatasetSplit, cfg: &WindowConfig) -> Result<WindowSet> {
+pub fn build_windows(
+    dataset: &Dataset,
+    split: &DatasetSplit,
+    cfg: &WindowConfig,
+) -> Result<WindowSet> {
     cfg.validate()?;
     let explicit_validation = split.has_validation();
     let mut shared: Option<(usize, String, f64)> = None;
@@ -284,11 +309,12 @@ pub fn build_windows(dataset: &Dataset, split: &DatasetSplit, cfg: &WindowConfig
         if ss.ranges.is_empty() {
             continue;
         }
-        let seq = dataset
-            .get(&ss.name)
-            .ok_or_else(|| DataError::Config(format!("split sequence {} is not in the dataset", ss.name)))?;
-        let rate = nominal_imu_rate_hz(seq)
-            .ok_or_else(|| DataError::Config(format!("sequence {}: fewer than two IMU samples", seq.name)))?;
+        let seq = dataset.get(&ss.name).ok_or_else(|| {
+            DataError::Config(format!("split sequence {} is not in the dataset", ss.name))
+        })?;
+        let rate = nominal_imu_rate_hz(seq).ok_or_else(|| {
+            DataError::Config(format!("sequence {}: fewer than two IMU samples", seq.name))
+        })?;
         let t = samples_per_window(&seq.name, rate, cfg.window_s)?;
         match &shared {
             None => shared = Some((t, seq.name.clone(), rate)),
@@ -303,23 +329,61 @@ pub fn build_windows(dataset: &Dataset, split: &DatasetSplit, cfg: &WindowConfig
         rates.push(rate);
         for r in &ss.ranges {
             match r.role {
-                Role::Test => windows_in_range(seq, r.start_s, r.end_s, cfg.test_stride_s, t, cfg.window_s, &mut test),
-                Role::Validation => {
-                    windows_in_range(seq, r.start_s, r.end_s, cfg.stride_s, t, cfg.window_s, &mut validation)
-                }
+                Role::Test => windows_in_range(
+                    seq,
+                    r.start_s,
+                    r.end_s,
+                    cfg.test_stride_s,
+                    t,
+                    cfg.window_s,
+                    &mut test,
+                ),
+                Role::Validation => windows_in_range(
+                    seq,
+                    r.start_s,
+                    r.end_s,
+                    cfg.stride_s,
+                    t,
+                    cfg.window_s,
+                    &mut validation,
+                ),
                 Role::Train if explicit_validation || cfg.validation_fraction == 0.0 => {
-                    windows_in_range(seq, r.start_s, r.end_s, cfg.stride_s, t, cfg.window_s, &mut train)
+                    windows_in_range(
+                        seq,
+                        r.start_s,
+                        r.end_s,
+                        cfg.stride_s,
+                        t,
+                        cfg.window_s,
+                        &mut train,
+                    )
                 }
                 Role::Train => {
                     let cut = r.end_s - cfg.validation_fraction * (r.end_s - r.start_s);
-                    windows_in_range(seq, r.start_s, cut, cfg.stride_s, t, cfg.window_s, &mut train);
-                    windows_in_range(seq, cut, r.end_s, cfg.stride_s, t, cfg.window_s, &mut validation);
+                    windows_in_range(
+                        seq,
+                        r.start_s,
+                        cut,
+                        cfg.stride_s,
+                        t,
+                        cfg.window_s,
+                        &mut train,
+                    );
+                    windows_in_range(
+                        seq,
+                        cut,
+                        r.end_s,
+                        cfg.stride_s,
+                        t,
+                        cfg.window_s,
+                        &mut validation,
+                    );
                 }
             }
         }
     }
-    let (samples, _, _) =
-        shared.ok_or_else(|| DataError::Config("the split assigns no time to any sequence".into()))?;
+    let (samples, _, _) = shared
+        .ok_or_else(|| DataError::Config("the split assigns no time to any sequence".into()))?;
     Ok(WindowSet {
         samples,
         rate_hz: rates.iter().sum::<f64>() / rates.len() as f64,
@@ -368,12 +432,17 @@ impl NormalizationStats {
                 )));
             }
             for (c, s) in sum.iter_mut().enumerate() {
-                *s += w.imu[c * t..(c + 1) * t].iter().map(|&x| x as f64).sum::<f64>();
+                *s += w.imu[c * t..(c + 1) * t]
+                    .iter()
+                    .map(|&x| x as f64)
+                    .sum::<f64>();
             }
             n += t;
         }
         if n == 0 {
-            return Err(DataError::Config("normalisation statistics need at least one window".into()));
+            return Err(DataError::Config(
+                "normalisation statistics need at least one window".into(),
+            ));
         }
         let mean = sum.map(|s| s / n as f64);
         // Second pass around the mean: no cancellation between E[x²] and mean².
@@ -381,7 +450,10 @@ impl NormalizationStats {
         for w in windows {
             let t = w.samples;
             for (c, s) in sq.iter_mut().enumerate() {
-                *s += w.imu[c * t..(c + 1) * t].iter().map(|&x| (x as f64 - mean[c]).powi(2)).sum::<f64>();
+                *s += w.imu[c * t..(c + 1) * t]
+                    .iter()
+                    .map(|&x| (x as f64 - mean[c]).powi(2))
+                    .sum::<f64>();
             }
         }
         let std = sq.map(|s| (s / n as f64).sqrt().max(MIN_STD));
@@ -408,8 +480,10 @@ impl NormalizationStats {
 
     /// Writes the statistics as JSON, atomically.
     pub fn save_json(&self, path: &Path) -> Result<()> {
-        let mut s = serde_json::to_string_pretty(self)
-            .map_err(|e| DataError::Layout { path: path.to_path_buf(), message: format!("cannot serialise: {e}") })?;
+        let mut s = serde_json::to_string_pretty(self).map_err(|e| DataError::Layout {
+            path: path.to_path_buf(),
+            message: format!("cannot serialise: {e}"),
+        })?;
         s.push('\n');
         write_atomic(path, s.as_bytes())
     }
@@ -441,7 +515,11 @@ impl NormalizationStats {
 /// Normalisation statistics of a dataset's training windows under `spec` with `cfg` — what
 /// the simulator writes to `DIR/normalization.json` (with the paper split and
 /// `WindowConfig::default()`).
-pub fn training_normalization(dataset: &Dataset, spec: &SplitSpec, cfg: &WindowConfig) -> Result<NormalizationStats> {
+pub fn training_normalization(
+    dataset: &Dataset,
+    spec: &SplitSpec,
+    cfg: &WindowConfig,
+) -> Result<NormalizationStats> {
     let split = spec.apply(dataset)?;
     let set = build_windows(dataset, &split, cfg)?;
     NormalizationStats::compute(&set.train)

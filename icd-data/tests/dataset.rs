@@ -3,11 +3,14 @@
 //! `inspect` binary (JSON output, non-zero exit on bad input).
 
 use icd_data::dataset::{
-    SequenceCalibration, SequenceLayout, load_dataset, load_dataset_report, load_sequence, write_calibration,
-    ReadOptions,
+    ReadOptions, SequenceCalibration, SequenceLayout, load_dataset, load_dataset_report,
+    load_sequence, write_calibration,
 };
 use icd_data::formats::{ProblemKind, features::write_features, uzh};
-use icd_data::{CameraCalibration, CameraFrame, DataError, DistortionModel, FeatureObservation, ImuNoiseDensities};
+use icd_data::{
+    CameraCalibration, CameraFrame, DataError, DistortionModel, FeatureObservation,
+    ImuNoiseDensities,
+};
 use icd_data::{ImuSample, PoseSample};
 use nalgebra::{UnitQuaternion, Vector3};
 use std::path::{Path, PathBuf};
@@ -114,9 +117,14 @@ fn write_uzh_sequence(dir: &Path, simulated: bool) {
 fn write_euroc_sequence(dir: &Path) {
     let imu_dir = dir.join("mav0/imu0");
     std::fs::create_dir_all(&imu_dir).unwrap();
-    let mut s = String::from("#timestamp [ns],w_RS_S_x [rad s^-1],w_RS_S_y [rad s^-1],w_RS_S_z [rad s^-1],a_RS_S_x [m s^-2],a_RS_S_y [m s^-2],a_RS_S_z [m s^-2]\r\n");
+    let mut s = String::from(
+        "#timestamp [ns],w_RS_S_x [rad s^-1],w_RS_S_y [rad s^-1],w_RS_S_z [rad s^-1],a_RS_S_x [m s^-2],a_RS_S_y [m s^-2],a_RS_S_z [m s^-2]\r\n",
+    );
     for i in 0..=1000u64 {
-        s.push_str(&format!("{},0.01,0.02,0.03,0.1,0.2,9.8\r\n", 1_403_636_579_000_000_000 + i * 5_000_000));
+        s.push_str(&format!(
+            "{},0.01,0.02,0.03,0.1,0.2,9.8\r\n",
+            1_403_636_579_000_000_000 + i * 5_000_000
+        ));
     }
     std::fs::write(imu_dir.join("data.csv"), s).unwrap();
     let gt: Vec<PoseSample> = (0..=500)
@@ -126,8 +134,12 @@ fn write_euroc_sequence(dir: &Path) {
             orientation: UnitQuaternion::identity(),
         })
         .collect();
-    icd_data::formats::tum::write_tum(&dir.join("groundtruth.txt"), &gt, &["# timestamp(s) tx ty tz qx qy qz qw"])
-        .unwrap();
+    icd_data::formats::tum::write_tum(
+        &dir.join("groundtruth.txt"),
+        &gt,
+        &["# timestamp(s) tx ty tz qx qy qz qw"],
+    )
+    .unwrap();
 }
 
 #[test]
@@ -154,7 +166,10 @@ fn a_mixed_dataset_loads_sorted_with_frames_calibration_and_labels() {
     assert_eq!(u.imu.len(), 6001);
     let frames = u.frames.as_ref().unwrap();
     assert_eq!(frames.len(), 180);
-    assert!(frames[60..90].iter().all(|f| f.features.is_empty()), "blackout frames are kept, empty");
+    assert!(
+        frames[60..90].iter().all(|f| f.features.is_empty()),
+        "blackout frames are kept, empty"
+    );
     assert_eq!(frames[55].features.len(), 2);
     assert_eq!(frames[55].features[1].id, 11);
     assert!((frames[55].features[1].u_px - 101.0).abs() < 1e-9);
@@ -175,7 +190,10 @@ fn a_single_sequence_directory_is_a_dataset_of_one() {
     let (ds, report) = load_dataset_report(&dir, &ReadOptions::default()).unwrap();
     assert_eq!(ds.names(), ["indoor_forward_3"]);
     assert!(ds.sequences[0].frames.is_none());
-    assert_eq!(report.sequences[0].problems[0].kind, ProblemKind::ImagesWithoutFeatures);
+    assert_eq!(
+        report.sequences[0].problems[0].kind,
+        ProblemKind::ImagesWithoutFeatures
+    );
     assert!(!ds.sequences[0].source.simulated);
 }
 
@@ -184,8 +202,11 @@ fn incomplete_or_broken_sequences_are_errors() {
     let root = TempDir::new("broken");
     let gt_only = root.0.join("gt_only");
     std::fs::create_dir_all(&gt_only).unwrap();
-    std::fs::copy(Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/gt_comma_no_hash_header.csv"), gt_only.join("groundtruth.txt"))
-        .unwrap();
+    std::fs::copy(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/gt_comma_no_hash_header.csv"),
+        gt_only.join("groundtruth.txt"),
+    )
+    .unwrap();
     match load_dataset(&root.0).unwrap_err() {
         DataError::Layout { path, message } => {
             assert!(path.ends_with("gt_only"));
@@ -206,7 +227,11 @@ fn incomplete_or_broken_sequences_are_errors() {
     lines[n - 1] = lines[n - 1].replacen("25.966667", "25.970000", 1);
     std::fs::write(seq.join("features.txt"), lines.join("\n")).unwrap();
     match load_sequence(&seq).unwrap_err() {
-        DataError::Invalid { path, line, message } => {
+        DataError::Invalid {
+            path,
+            line,
+            message,
+        } => {
             assert!(path.ends_with("features.txt"));
             assert_eq!(line, n);
             assert!(message.contains("matches no frame"), "{message}");
@@ -215,7 +240,11 @@ fn incomplete_or_broken_sequences_are_errors() {
     }
     // Malformed calibration.json names its line.
     write_uzh_sequence(&seq, true);
-    std::fs::write(seq.join("calibration.json"), "{\n  \"camera\": null,\n  \"imu\": 3\n}\n").unwrap();
+    std::fs::write(
+        seq.join("calibration.json"),
+        "{\n  \"camera\": null,\n  \"imu\": 3\n}\n",
+    )
+    .unwrap();
     match load_sequence(&seq).unwrap_err() {
         DataError::Parse { path, line, .. } => {
             assert!(path.ends_with("calibration.json"));
@@ -230,9 +259,15 @@ fn calibration_round_trips_through_json() {
     let root = TempDir::new("calib");
     let p = root.0.join("calibration.json");
     write_calibration(&p, &calibration()).unwrap();
-    assert_eq!(icd_data::dataset::read_calibration(&p).unwrap(), calibration());
+    assert_eq!(
+        icd_data::dataset::read_calibration(&p).unwrap(),
+        calibration()
+    );
     write_calibration(&p, &SequenceCalibration::default()).unwrap();
-    assert_eq!(icd_data::dataset::read_calibration(&p).unwrap(), SequenceCalibration::default());
+    assert_eq!(
+        icd_data::dataset::read_calibration(&p).unwrap(),
+        SequenceCalibration::default()
+    );
 }
 
 #[test]
@@ -247,7 +282,11 @@ fn inspect_prints_json_and_fails_on_bad_input() {
         .args(["--json", "--test-sequences", "s1"])
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["simulated"], true);
     assert_eq!(v["sequences"][0]["name"], "s1");
@@ -260,22 +299,46 @@ fn inspect_prints_json_and_fails_on_bad_input() {
     assert!((d["test_s"].as_f64().unwrap() - 4.0).abs() < 1e-6, "{d}");
     assert!((d["train_s"].as_f64().unwrap() - 6.0).abs() < 1e-6, "{d}");
     assert!((d["total_s"].as_f64().unwrap() - 10.0).abs() < 1e-6, "{d}");
-    assert_eq!(v["split"]["sequences"]["sequences"][0]["ranges"][0]["role"], "test");
+    assert_eq!(
+        v["split"]["sequences"]["sequences"][0]["ranges"][0]["role"],
+        "test"
+    );
     assert!(v["problems"].as_array().unwrap().is_empty());
 
     // No paper sequences and no split option: an error asking for one, non-zero exit.
-    let out = Command::new(exe).args(["inspect", "--data"]).arg(&root.0).output().unwrap();
+    let out = Command::new(exe)
+        .args(["inspect", "--data"])
+        .arg(&root.0)
+        .output()
+        .unwrap();
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("--test-sequences"));
 
     // A NaN in an IMU file: the error names file and line.
     let imu = root.0.join("s1/imu.txt");
     let text = std::fs::read_to_string(&imu).unwrap();
-    let bad: Vec<String> =
-        text.lines().enumerate().map(|(i, l)| if i == 9 { l.replacen("9.8100000", "NaN", 1) } else { l.to_string() }).collect();
+    let bad: Vec<String> = text
+        .lines()
+        .enumerate()
+        .map(|(i, l)| {
+            if i == 9 {
+                l.replacen("9.8100000", "NaN", 1)
+            } else {
+                l.to_string()
+            }
+        })
+        .collect();
     std::fs::write(&imu, bad.join("\n")).unwrap();
-    let out = Command::new(exe).args(["inspect", "--data"]).arg(&root.0).args(["--test-sequences", "s1"]).output().unwrap();
+    let out = Command::new(exe)
+        .args(["inspect", "--data"])
+        .arg(&root.0)
+        .args(["--test-sequences", "s1"])
+        .output()
+        .unwrap();
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("imu.txt:10:") && err.contains("not a finite number"), "{err}");
+    assert!(
+        err.contains("imu.txt:10:") && err.contains("not a finite number"),
+        "{err}"
+    );
 }

@@ -8,7 +8,9 @@ use icd_data::formats::{ProblemKind, euroc, tum, uzh};
 use std::path::{Path, PathBuf};
 
 fn fixture(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures").join(name)
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/fixtures")
+        .join(name)
 }
 
 /// The (line, message) of a Parse/Invalid error, checking it names the file.
@@ -16,7 +18,9 @@ fn line_error(e: DataError, file: &str) -> (usize, String) {
     let shown = e.to_string();
     assert!(shown.contains(file), "error must name {file}: {shown}");
     match e {
-        DataError::Parse { line, message, .. } | DataError::Invalid { line, message, .. } => (line, message),
+        DataError::Parse { line, message, .. } | DataError::Invalid { line, message, .. } => {
+            (line, message)
+        }
         other => panic!("expected a line error, got {other:?}"),
     }
 }
@@ -26,14 +30,23 @@ fn nan_is_rejected_on_its_line_naming_the_column() {
     let e = uzh::read_imu(&fixture("imu_nan.txt")).unwrap_err();
     let (line, msg) = line_error(e, "imu_nan.txt");
     assert_eq!(line, 4);
-    assert!(msg.contains("ang_vel_y") && msg.contains("not a finite number"), "{msg}");
+    assert!(
+        msg.contains("ang_vel_y") && msg.contains("not a finite number"),
+        "{msg}"
+    );
 }
 
 #[test]
 fn infinity_and_words_are_rejected() {
-    let (line, msg) = line_error(uzh::read_imu(&fixture("imu_infinite.txt")).unwrap_err(), "imu_infinite.txt");
+    let (line, msg) = line_error(
+        uzh::read_imu(&fixture("imu_infinite.txt")).unwrap_err(),
+        "imu_infinite.txt",
+    );
     assert_eq!((line, msg.contains("ang_vel_z")), (2, true), "{msg}");
-    let (line, msg) = line_error(uzh::read_imu(&fixture("imu_text_word.txt")).unwrap_err(), "imu_text_word.txt");
+    let (line, msg) = line_error(
+        uzh::read_imu(&fixture("imu_text_word.txt")).unwrap_err(),
+        "imu_text_word.txt",
+    );
     assert_eq!(line, 2);
     assert!(msg.contains("`abc` is not a number"), "{msg}");
 }
@@ -45,12 +58,18 @@ fn duplicate_timestamp_names_both_lines() {
     assert!(matches!(e, DataError::Invalid { .. }));
     let (line, msg) = line_error(e, "imu_duplicate_timestamp.txt");
     assert_eq!(line, 6);
-    assert!(msg.contains("duplicate timestamp") && msg.contains("(line 4)"), "{msg}");
+    assert!(
+        msg.contains("duplicate timestamp") && msg.contains("(line 4)"),
+        "{msg}"
+    );
 }
 
 #[test]
 fn backwards_timestamp_is_rejected() {
-    let (line, msg) = line_error(uzh::read_imu(&fixture("imu_backwards.txt")).unwrap_err(), "imu_backwards.txt");
+    let (line, msg) = line_error(
+        uzh::read_imu(&fixture("imu_backwards.txt")).unwrap_err(),
+        "imu_backwards.txt",
+    );
     assert_eq!(line, 3);
     assert!(msg.contains("goes backwards"), "{msg}");
 }
@@ -60,13 +79,22 @@ fn groundtruth_with_seven_columns_names_the_line() {
     let e = uzh::read_groundtruth(&fixture("gt_7_columns.txt")).unwrap_err();
     let (line, msg) = line_error(e, "gt_7_columns.txt");
     assert_eq!(line, 3);
-    assert!(msg.contains("expected 8 columns") && msg.contains("found 7"), "{msg}");
+    assert!(
+        msg.contains("expected 8 columns") && msg.contains("found 7"),
+        "{msg}"
+    );
 }
 
 #[test]
 fn empty_and_header_only_files_are_layout_errors() {
-    for (name, needle) in [("empty.txt", "no data lines"), ("header_only.txt", "header only (line 1)")] {
-        for e in [uzh::read_groundtruth(&fixture(name)).unwrap_err(), uzh::read_imu(&fixture(name)).unwrap_err()] {
+    for (name, needle) in [
+        ("empty.txt", "no data lines"),
+        ("header_only.txt", "header only (line 1)"),
+    ] {
+        for e in [
+            uzh::read_groundtruth(&fixture(name)).unwrap_err(),
+            uzh::read_imu(&fixture(name)).unwrap_err(),
+        ] {
             match &e {
                 DataError::Layout { path, message } => {
                     assert!(path.ends_with(name));
@@ -80,7 +108,10 @@ fn empty_and_header_only_files_are_layout_errors() {
 
 #[test]
 fn binary_garbage_is_rejected_with_its_line() {
-    let (line, msg) = line_error(uzh::read_imu(&fixture("garbage.bin")).unwrap_err(), "garbage.bin");
+    let (line, msg) = line_error(
+        uzh::read_imu(&fixture("garbage.bin")).unwrap_err(),
+        "garbage.bin",
+    );
     assert_eq!(line, 3);
     assert!(msg.contains("invalid UTF-8"), "{msg}");
 }
@@ -114,7 +145,11 @@ fn old_layout_with_id_and_crlf() {
 #[test]
 fn header_without_hash_and_commas() {
     let p = uzh::read_groundtruth(&fixture("gt_comma_no_hash_header.csv")).unwrap();
-    assert_eq!(p.len(), 2, "the `timestamp,tx,…` line is a header, not data");
+    assert_eq!(
+        p.len(),
+        2,
+        "the `timestamp,tx,…` line is a header, not data"
+    );
     assert_eq!((p[0].t_s, p[1].t_s), (5.0, 5.25));
     assert_eq!(p[1].position_m.x, 2.0);
 }
@@ -126,7 +161,11 @@ fn euroc_state_groundtruth_has_w_first_and_ns_times() {
     assert!((p[0].t_s - 1_403_636_580.838_555_6).abs() < 3e-7);
     let q = p[0].orientation.quaternion();
     // File: w x y z = 0.534108 -0.153029 -0.827383 -0.082152 (norm 0.99999…).
-    assert!((q.w - 0.534108).abs() < 1e-5 && (q.i + 0.153029).abs() < 1e-5 && (q.k + 0.082152).abs() < 1e-5);
+    assert!(
+        (q.w - 0.534108).abs() < 1e-5
+            && (q.i + 0.153029).abs() < 1e-5
+            && (q.k + 0.082152).abs() < 1e-5
+    );
     assert_eq!(p[0].position_m.z, 0.783338);
 }
 
@@ -147,19 +186,35 @@ fn imu_columns_are_gyro_then_acc() {
 fn spreadsheet_damage_is_rejected_then_cleaned_on_request() {
     let path = fixture("euroc_imu_damaged.csv");
     let (line, msg) = line_error(euroc::read_imu(&path).unwrap_err(), "euroc_imu_damaged.csv");
-    assert_eq!(line, 3, "line 2 is a proper integer; line 3 is the first damaged one");
-    assert!(msg.contains("scientific notation") && msg.contains("1.40363657976356E+018"), "{msg}");
+    assert_eq!(
+        line, 3,
+        "line 2 is a proper integer; line 3 is the first damaged one"
+    );
+    assert!(
+        msg.contains("scientific notation") && msg.contains("1.40363657976356E+018"),
+        "{msg}"
+    );
 
-    let opts = ReadOptions { clean_spreadsheet_damage: true };
+    let opts = ReadOptions {
+        clean_spreadsheet_damage: true,
+    };
     let r = euroc::read_imu_with(&path, &opts).unwrap();
     assert_eq!(r.data.len(), 3);
     // 1.40363657976356E+018 ns = 1403636579.76356 s exactly in decimal.
     assert!((r.data[1].t_s - 1_403_636_579.763_56).abs() < 3e-7);
     assert!((r.stats.median_period_s - 0.005).abs() < 1e-6);
-    let skipped: Vec<usize> =
-        r.problems.iter().filter(|p| p.kind == ProblemKind::SkippedLine).filter_map(|p| p.line).collect();
+    let skipped: Vec<usize> = r
+        .problems
+        .iter()
+        .filter(|p| p.kind == ProblemKind::SkippedLine)
+        .filter_map(|p| p.line)
+        .collect();
     assert_eq!(skipped, [5, 6]);
-    let sci = r.problems.iter().find(|p| p.kind == ProblemKind::ScientificTimestamp).unwrap();
+    let sci = r
+        .problems
+        .iter()
+        .find(|p| p.kind == ProblemKind::ScientificTimestamp)
+        .unwrap();
     assert_eq!(sci.line, Some(3));
     assert!(sci.message.starts_with("2 timestamps"), "{}", sci.message);
 }
@@ -206,11 +261,19 @@ fn tum_round_trip_and_strict_column_count() {
 fn gaps_are_reported_not_rejected() {
     let dir = tempdir("gaps");
     let path = dir.join("imu.txt");
-    let mut s = String::from("# id timestamp ang_vel_x ang_vel_y ang_vel_z lin_acc_x lin_acc_y lin_acc_z\n");
+    let mut s = String::from(
+        "# id timestamp ang_vel_x ang_vel_y ang_vel_z lin_acc_x lin_acc_y lin_acc_z\n",
+    );
     let mut t = 0.0;
     for i in 0..100 {
         // 0.005 s steps, one 0.05 s hole after sample 49 (10 periods).
-        t = if i == 50 { t + 0.05 } else if i == 0 { 0.0 } else { t + 0.005 };
+        t = if i == 50 {
+            t + 0.05
+        } else if i == 0 {
+            0.0
+        } else {
+            t + 0.005
+        };
         s.push_str(&format!("{i} {t:.6} 0 0 0 0 0 9.81\n"));
     }
     std::fs::write(&path, s).unwrap();
@@ -219,8 +282,16 @@ fn gaps_are_reported_not_rejected() {
     assert_eq!(r.stats.gaps, 1);
     let gap = &r.problems[0];
     assert_eq!(gap.kind, ProblemKind::Gap);
-    assert_eq!(gap.line, Some(52), "sample 50 is on line 52 (header + 0-based index + 1)");
-    assert!(gap.message.contains("10.0 nominal periods"), "{}", gap.message);
+    assert_eq!(
+        gap.line,
+        Some(52),
+        "sample 50 is on line 52 (header + 0-based index + 1)"
+    );
+    assert!(
+        gap.message.contains("10.0 nominal periods"),
+        "{}",
+        gap.message
+    );
     std::fs::remove_dir_all(dir).unwrap();
 }
 

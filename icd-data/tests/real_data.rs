@@ -3,7 +3,9 @@
 //! naming its first bad line, and the paper split must come out at the paper's durations.
 //! Each test skips with a message when the shared data is absent.
 
-use icd_data::dataset::{ReadOptions, load_dataset, load_sequence, read_groundtruth, shared_data_dir};
+use icd_data::dataset::{
+    ReadOptions, load_dataset, load_sequence, read_groundtruth, shared_data_dir,
+};
 use icd_data::formats::{ProblemKind, euroc, uzh};
 use icd_data::split::{Role, SequenceSpan, SplitSpec};
 use std::path::PathBuf;
@@ -40,7 +42,9 @@ const UZH_GT: [(&str, usize, f64); 16] = [
 
 #[test]
 fn all_sixteen_v3_groundtruth_files_load_with_the_published_counts() {
-    let Some(root) = data("uzh-fpv-gt") else { return };
+    let Some(root) = data("uzh-fpv-gt") else {
+        return;
+    };
     for (name, n, secs) in UZH_GT {
         let p = read_groundtruth(&root.join(name).join("groundtruth.txt")).unwrap();
         assert_eq!(p.len(), n, "{name}");
@@ -51,7 +55,9 @@ fn all_sixteen_v3_groundtruth_files_load_with_the_published_counts() {
 
 #[test]
 fn the_six_davis_files_in_their_original_formats_load() {
-    let Some(root) = data("uzh-fpv-gt-davis") else { return };
+    let Some(root) = data("uzh-fpv-gt-davis") else {
+        return;
+    };
     // (name, data lines = wc -l − header, first timestamp as printed in the file)
     let expect = [
         ("indoor_45_4", 21600, 1545306120.3335),
@@ -62,27 +68,45 @@ fn the_six_davis_files_in_their_original_formats_load() {
         ("indoor_forward_9", 14400, 1540822844.4948),
     ];
     for (name, n, t0) in expect {
-        let r = uzh::read_groundtruth_with(&root.join(name).join("groundtruth.txt"), &ReadOptions::default()).unwrap();
+        let r = uzh::read_groundtruth_with(
+            &root.join(name).join("groundtruth.txt"),
+            &ReadOptions::default(),
+        )
+        .unwrap();
         assert_eq!(r.data.len(), n, "{name}");
         assert_eq!(r.data[0].t_s, t0, "{name}");
-        assert!((r.stats.rate_hz - 500.0).abs() < 0.5, "{name}: {}", r.stats.rate_hz);
+        assert!(
+            (r.stats.rate_hz - 500.0).abs() < 0.5,
+            "{name}: {}",
+            r.stats.rate_hz
+        );
         assert_eq!(r.stats.gaps, 0, "{name}");
     }
     // indoor_forward_9 also has images.txt: 2931 frames over 77.6 s (~38 Hz).
     let img = uzh::read_images(&root.join("indoor_forward_9/images.txt")).unwrap();
     assert_eq!(img.data.len(), 2931);
     assert_eq!(img.data[2].image_name, "img/image_0_2.png");
-    assert!((img.stats.duration_s - 77.568).abs() < 1e-2, "{}", img.stats.duration_s);
+    assert!(
+        (img.stats.duration_s - 77.568).abs() < 1e-2,
+        "{}",
+        img.stats.duration_s
+    );
 }
 
 #[test]
 fn euroc_imu_loads_at_200_hz() {
-    let Some(root) = data("euroc/MH_01_easy") else { return };
+    let Some(root) = data("euroc/MH_01_easy") else {
+        return;
+    };
     let r = euroc::read_imu_with(&root.join("imu0.csv"), &ReadOptions::default()).unwrap();
     assert_eq!(r.data.len(), 36820);
     // Times are f64 seconds: at Unix-epoch magnitude (1.4e9 s) they resolve 0.24 µs, so the
     // median period is 5 ms ± 0.24 µs, i.e. 200 Hz ± 0.01 Hz.
-    assert!((r.stats.rate_hz - 200.0).abs() < 0.02, "{}", r.stats.rate_hz);
+    assert!(
+        (r.stats.rate_hz - 200.0).abs() < 0.02,
+        "{}",
+        r.stats.rate_hz
+    );
     // First row: 1403636579758560000,-0.0991347015,0.1473057889,0.0272271363,8.1476917083,…
     let s = r.data[0];
     assert!((s.t_s - 1_403_636_579.758_56).abs() < 3e-7);
@@ -92,13 +116,24 @@ fn euroc_imu_loads_at_200_hz() {
 
 #[test]
 fn excel_damaged_euroc_is_rejected_at_line_2_and_cleanable() {
-    let Some(root) = data("euroc/MH_01_easy") else { return };
+    let Some(root) = data("euroc/MH_01_easy") else {
+        return;
+    };
     let path = root.join("imu0.excel-damaged.csv");
     let e = euroc::read_imu(&path).unwrap_err().to_string();
     assert!(e.contains("imu0.excel-damaged.csv:2:"), "{e}");
-    assert!(e.contains("1.40363657975856E+018") && e.contains("spreadsheet"), "{e}");
+    assert!(
+        e.contains("1.40363657975856E+018") && e.contains("spreadsheet"),
+        "{e}"
+    );
 
-    let r = euroc::read_imu_with(&path, &ReadOptions { clean_spreadsheet_damage: true }).unwrap();
+    let r = euroc::read_imu_with(
+        &path,
+        &ReadOptions {
+            clean_spreadsheet_damage: true,
+        },
+    )
+    .unwrap();
     let clean = euroc::read_imu(&root.join("imu0.csv")).unwrap();
     assert_eq!(r.data.len(), clean.len());
     // The converted copy was made from these digits, so the repaired times must match it.
@@ -106,23 +141,34 @@ fn excel_damaged_euroc_is_rejected_at_line_2_and_cleanable() {
         assert_eq!(a.t_s, b.t_s);
         assert_eq!(a.acc_m_s2, b.acc_m_s2);
     }
-    let skipped = r.problems.iter().filter(|p| p.kind == ProblemKind::SkippedLine).count();
+    let skipped = r
+        .problems
+        .iter()
+        .filter(|p| p.kind == ProblemKind::SkippedLine)
+        .count();
     assert_eq!(skipped, 7, "the README lists 7 junk lines");
 }
 
 #[test]
 fn euroc_mh01_loads_as_a_sequence_and_splits_by_test_sequence() {
-    let Some(root) = data("euroc/MH_01_easy") else { return };
+    let Some(root) = data("euroc/MH_01_easy") else {
+        return;
+    };
     let seq = load_sequence(&root).unwrap();
     assert_eq!(seq.name, "MH_01_easy");
     assert_eq!(seq.groundtruth.len(), 36382);
     let ds = load_dataset(&root).unwrap();
     assert_eq!(ds.sequences.len(), 1);
-    let split = SplitSpec::with_test_sequences(["MH_01_easy"]).apply(&ds).unwrap();
+    let split = SplitSpec::with_test_sequences(["MH_01_easy"])
+        .apply(&ds)
+        .unwrap();
     let (a, b) = seq.overlap_s().unwrap();
     let s = &split.sequences[0];
     assert_eq!(s.ranges.len(), 2);
-    assert_eq!((s.ranges[0].role, s.ranges[1].role), (Role::Test, Role::Train));
+    assert_eq!(
+        (s.ranges[0].role, s.ranges[1].role),
+        (Role::Test, Role::Train)
+    );
     assert!((s.ranges[0].end_s - (a + 2.0 * (b - a) / 3.0)).abs() < 1e-9);
     let d = split.durations();
     assert!((d.total_s - (b - a)).abs() < 1e-9 && (d.test_s - 2.0 * d.train_s).abs() < 1e-6);
@@ -132,12 +178,18 @@ fn euroc_mh01_loads_as_a_sequence_and_splits_by_test_sequence() {
 
 #[test]
 fn paper_split_on_the_real_groundtruth_spans() {
-    let Some(root) = data("uzh-fpv-gt") else { return };
+    let Some(root) = data("uzh-fpv-gt") else {
+        return;
+    };
     let spans: Vec<SequenceSpan> = UZH_GT
         .iter()
         .map(|(name, _, _)| {
             let p = read_groundtruth(&root.join(name).join("groundtruth.txt")).unwrap();
-            SequenceSpan { name: name.to_string(), start_s: p[0].t_s, end_s: p.last().unwrap().t_s }
+            SequenceSpan {
+                name: name.to_string(),
+                start_s: p[0].t_s,
+                end_s: p.last().unwrap().t_s,
+            }
         })
         .collect();
     let split = SplitSpec::paper().apply_spans(&spans).unwrap();

@@ -14,7 +14,11 @@ fn p(t: f64) -> Vector3<f64> {
 
 /// IMU samples whose values say which channel they are: acc = (t, 2t, 3t), gyro = (−t, 10+t, 0.5).
 fn imu_sample(t: f64) -> ImuSample {
-    ImuSample { t_s: t, acc_m_s2: Vector3::new(t, 2.0 * t, 3.0 * t), gyro_rad_s: Vector3::new(-t, 10.0 + t, 0.5) }
+    ImuSample {
+        t_s: t,
+        acc_m_s2: Vector3::new(t, 2.0 * t, 3.0 * t),
+        gyro_rad_s: Vector3::new(-t, 10.0 + t, 0.5),
+    }
 }
 
 fn analytic_sequence(name: &str, imu_hz: f64, seconds: f64) -> Sequence {
@@ -26,7 +30,11 @@ fn analytic_sequence(name: &str, imu_hz: f64, seconds: f64) -> Sequence {
         groundtruth: (0..=n_gt)
             .map(|i| {
                 let t = i as f64 / 500.0;
-                PoseSample { t_s: t, position_m: p(t), orientation: UnitQuaternion::from_euler_angles(0.0, 0.0, 0.1 * t) }
+                PoseSample {
+                    t_s: t,
+                    position_m: p(t),
+                    orientation: UnitQuaternion::from_euler_angles(0.0, 0.0, 0.1 * t),
+                }
             })
             .collect(),
         ..Default::default()
@@ -34,21 +42,36 @@ fn analytic_sequence(name: &str, imu_hz: f64, seconds: f64) -> Sequence {
 }
 
 fn dataset(seqs: Vec<Sequence>) -> Dataset {
-    Dataset { root: "mem".into(), sequences: seqs }
+    Dataset {
+        root: "mem".into(),
+        sequences: seqs,
+    }
 }
 
 fn split(name: &str, ranges: &[(f64, f64, Role)]) -> SequenceSplit {
     SequenceSplit {
         name: name.into(),
         span_s: (ranges[0].0, ranges.last().unwrap().1),
-        ranges: ranges.iter().map(|&(start_s, end_s, role)| TimeRange { start_s, end_s, role }).collect(),
+        ranges: ranges
+            .iter()
+            .map(|&(start_s, end_s, role)| TimeRange {
+                start_s,
+                end_s,
+                role,
+            })
+            .collect(),
     }
 }
 
 #[test]
 fn targets_match_the_analytic_trajectory() {
     let ds = dataset(vec![analytic_sequence("a", 1000.0, 10.0)]);
-    let sp = DatasetSplit { sequences: vec![split("a", &[(0.0, 7.0, Role::Train), (7.0, 10.0, Role::Test)])] };
+    let sp = DatasetSplit {
+        sequences: vec![split(
+            "a",
+            &[(0.0, 7.0, Role::Train), (7.0, 10.0, Role::Test)],
+        )],
+    };
     let set = build_windows(&ds, &sp, &WindowConfig::default()).unwrap();
     assert_eq!(set.samples, 1000);
     assert!((set.rate_hz - 1000.0).abs() < 1e-6);
@@ -62,13 +85,25 @@ fn targets_match_the_analytic_trajectory() {
             let tk = t0 + k as f64 / 1000.0;
             let ch = |c: usize| w.imu[c * t_ + k] as f64;
             let tol = 1e-5 * (1.0 + tk);
-            assert!((ch(0) - tk).abs() < tol && (ch(1) - 2.0 * tk).abs() < tol && (ch(2) - 3.0 * tk).abs() < tol);
-            assert!((ch(3) + tk).abs() < tol && (ch(4) - 10.0 - tk).abs() < tol && (ch(5) - 0.5).abs() < 1e-7);
+            assert!(
+                (ch(0) - tk).abs() < tol
+                    && (ch(1) - 2.0 * tk).abs() < tol
+                    && (ch(2) - 3.0 * tk).abs() < tol
+            );
+            assert!(
+                (ch(3) + tk).abs() < tol
+                    && (ch(4) - 10.0 - tk).abs() < tol
+                    && (ch(5) - 0.5).abs() < 1e-7
+            );
         }
         // Displacement = p(t1) − p(t0) analytically.
         let d = p(t1) - p(t0);
         for i in 0..3 {
-            assert!((w.displacement_m[i] as f64 - d[i]).abs() < 1e-4, "{t0}: {:?} vs {d}", w.displacement_m);
+            assert!(
+                (w.displacement_m[i] as f64 - d[i]).abs() < 1e-4,
+                "{t0}: {:?} vs {d}",
+                w.displacement_m
+            );
         }
         // Σ v_k Δt = displacement, and each v_k is the analytic mean velocity of its sub-interval.
         let dt = 1.0 / 500.0;
@@ -79,11 +114,19 @@ fn targets_match_the_analytic_trajectory() {
             for i in 0..3 {
                 let v = w.velocities_m_s[3 * k + i] as f64;
                 sum[i] += v * dt;
-                assert!((v - v_true[i]).abs() < 1e-3, "window {t0} step {k} axis {i}: {v} vs {}", v_true[i]);
+                assert!(
+                    (v - v_true[i]).abs() < 1e-3,
+                    "window {t0} step {k} axis {i}: {v} vs {}",
+                    v_true[i]
+                );
             }
         }
         for i in 0..3 {
-            assert!((sum[i] - w.displacement_m[i] as f64).abs() < 1e-4, "{sum:?} vs {:?}", w.displacement_m);
+            assert!(
+                (sum[i] - w.displacement_m[i] as f64).abs() < 1e-4,
+                "{sum:?} vs {:?}",
+                w.displacement_m
+            );
         }
         // Start orientation: yaw 0.1 t0 as xyzw.
         let q = UnitQuaternion::from_euler_angles(0.0, 0.0, 0.1 * t0);
@@ -96,50 +139,110 @@ fn targets_match_the_analytic_trajectory() {
 fn window_counts_match_hand_arithmetic_and_respect_boundaries() {
     let ds = dataset(vec![analytic_sequence("a", 1000.0, 10.0)]);
     let ranges = [(0.0, 7.0, Role::Train), (7.0, 10.0, Role::Test)];
-    let sp = DatasetSplit { sequences: vec![split("a", &ranges)] };
-    let cfg = WindowConfig { validation_fraction: 0.25, ..Default::default() };
+    let sp = DatasetSplit {
+        sequences: vec![split("a", &ranges)],
+    };
+    let cfg = WindowConfig {
+        validation_fraction: 0.25,
+        ..Default::default()
+    };
     let set = build_windows(&ds, &sp, &cfg).unwrap();
     // Train [0, 5.25]: starts 0, 0.2, …, 4.2 (4.2 + 1 ≤ 5.25 < 4.4 + 1) → 22 windows.
     // Validation = last 25 % of the train range, [5.25, 7]: starts 5.25 … 5.85 → 4 windows.
     // Test [7, 10] at 1 Hz: starts 7, 8, 9 (the last ends exactly at the final GT sample) → 3.
-    assert_eq!((set.train.len(), set.validation.len(), set.test.len()), (22, 4, 3));
+    assert_eq!(
+        (set.train.len(), set.validation.len(), set.test.len()),
+        (22, 4, 3)
+    );
     assert!((set.train[21].t_start_s - 4.2).abs() < 1e-9);
     assert!((set.validation[0].t_start_s - 5.25).abs() < 1e-9);
     assert!((set.test[2].t_end_s - 10.0).abs() < 1e-9);
-    let inside = |w: &icd_data::windows::ImuWindow, a: f64, b: f64| w.t_start_s >= a - 1e-9 && w.t_end_s <= b + 1e-9;
+    let inside = |w: &icd_data::windows::ImuWindow, a: f64, b: f64| {
+        w.t_start_s >= a - 1e-9 && w.t_end_s <= b + 1e-9
+    };
     assert!(set.train.iter().all(|w| inside(w, 0.0, 5.25)));
     assert!(set.validation.iter().all(|w| inside(w, 5.25, 7.0)));
     assert!(set.test.iter().all(|w| inside(w, 7.0, 10.0)));
 
     // Explicit validation ranges replace the hold-out: train [0,5] → 21, validation [5,7] → 6.
     let sp = DatasetSplit {
-        sequences: vec![split("a", &[(0.0, 5.0, Role::Train), (5.0, 7.0, Role::Validation), (7.0, 10.0, Role::Test)])],
+        sequences: vec![split(
+            "a",
+            &[
+                (0.0, 5.0, Role::Train),
+                (5.0, 7.0, Role::Validation),
+                (7.0, 10.0, Role::Test),
+            ],
+        )],
     };
     let set = build_windows(&ds, &sp, &cfg).unwrap();
-    assert_eq!((set.train.len(), set.validation.len(), set.test.len()), (21, 6, 3));
+    assert_eq!(
+        (set.train.len(), set.validation.len(), set.test.len()),
+        (21, 6, 3)
+    );
 }
 
 #[test]
 fn t_follows_the_imu_rate_and_must_be_shared_and_even() {
     let ds = dataset(vec![analytic_sequence("b200", 200.0, 4.0)]);
-    let sp = DatasetSplit { sequences: vec![split("b200", &[(0.0, 4.0, Role::Train)])] };
-    let set = build_windows(&ds, &sp, &WindowConfig { validation_fraction: 0.0, ..Default::default() }).unwrap();
+    let sp = DatasetSplit {
+        sequences: vec![split("b200", &[(0.0, 4.0, Role::Train)])],
+    };
+    let set = build_windows(
+        &ds,
+        &sp,
+        &WindowConfig {
+            validation_fraction: 0.0,
+            ..Default::default()
+        },
+    )
+    .unwrap();
     assert_eq!(set.samples, 200);
     assert_eq!(set.train.len(), 16); // starts 0 … 3.0 in 0.2 s steps
     assert_eq!(set.train[0].velocities_m_s.len(), 300);
 
-    let ds = dataset(vec![analytic_sequence("a1000", 1000.0, 4.0), analytic_sequence("b200", 200.0, 4.0)]);
+    let ds = dataset(vec![
+        analytic_sequence("a1000", 1000.0, 4.0),
+        analytic_sequence("b200", 200.0, 4.0),
+    ]);
     let sp = DatasetSplit {
-        sequences: vec![split("a1000", &[(0.0, 4.0, Role::Train)]), split("b200", &[(0.0, 4.0, Role::Train)])],
+        sequences: vec![
+            split("a1000", &[(0.0, 4.0, Role::Train)]),
+            split("b200", &[(0.0, 4.0, Role::Train)]),
+        ],
     };
-    let e = build_windows(&ds, &sp, &WindowConfig::default()).unwrap_err().to_string();
-    assert!(e.contains("sequence b200 has T = 200") && e.contains("a1000 has T = 1000"), "{e}");
+    let e = build_windows(&ds, &sp, &WindowConfig::default())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("sequence b200 has T = 200") && e.contains("a1000 has T = 1000"),
+        "{e}"
+    );
 
     let ds = dataset(vec![analytic_sequence("a", 1000.0, 4.0)]);
-    let sp = DatasetSplit { sequences: vec![split("a", &[(0.0, 4.0, Role::Train)])] };
-    let e = build_windows(&ds, &sp, &WindowConfig { window_s: 0.999, ..Default::default() }).unwrap_err().to_string();
+    let sp = DatasetSplit {
+        sequences: vec![split("a", &[(0.0, 4.0, Role::Train)])],
+    };
+    let e = build_windows(
+        &ds,
+        &sp,
+        &WindowConfig {
+            window_s: 0.999,
+            ..Default::default()
+        },
+    )
+    .unwrap_err()
+    .to_string();
     assert!(e.contains("999 samples") && e.contains("even"), "{e}");
-    let e = build_windows(&ds, &sp, &WindowConfig { validation_fraction: 1.0, ..Default::default() }).unwrap_err();
+    let e = build_windows(
+        &ds,
+        &sp,
+        &WindowConfig {
+            validation_fraction: 1.0,
+            ..Default::default()
+        },
+    )
+    .unwrap_err();
     assert!(e.to_string().contains("validation_fraction"));
 }
 
@@ -149,11 +252,20 @@ fn a_gap_inside_a_window_drops_it() {
     // Remove 1.5005 s … 1.5045 s (5 samples): windows containing the hole are skipped.
     seq.imu.retain(|s| !(s.t_s > 1.5 && s.t_s < 1.5055));
     let ds = dataset(vec![seq]);
-    let sp = DatasetSplit { sequences: vec![split("a", &[(0.0, 3.0, Role::Train)])] };
-    let cfg = WindowConfig { validation_fraction: 0.0, ..Default::default() };
+    let sp = DatasetSplit {
+        sequences: vec![split("a", &[(0.0, 3.0, Role::Train)])],
+    };
+    let cfg = WindowConfig {
+        validation_fraction: 0.0,
+        ..Default::default()
+    };
     let set = build_windows(&ds, &sp, &cfg).unwrap();
     // Starts 0 … 2.0 (11); those at 0.6 … 1.4 contain the hole (1.6 starts after it) → 6 kept.
-    let starts: Vec<f64> = set.train.iter().map(|w| (w.t_start_s * 10.0).round() / 10.0).collect();
+    let starts: Vec<f64> = set
+        .train
+        .iter()
+        .map(|w| (w.t_start_s * 10.0).round() / 10.0)
+        .collect();
     assert_eq!(starts, [0.0, 0.2, 0.4, 1.6, 1.8, 2.0]);
 }
 
@@ -163,10 +275,15 @@ fn inference_window_uses_the_training_sample_rule() {
     let w = window_ending_at(&seq, 5.0, 1.0, 1000).unwrap();
     assert!((w.t_start_s - 4.0).abs() < 1e-12 && (w.t_end_s - 5.0).abs() < 1e-12);
     assert!((w.imu[0] - 4.0).abs() < 1e-6 && (w.imu[999] - 4.999).abs() < 1e-5);
-    assert!((w.imu[3000] + 4.0).abs() < 1e-6, "gyro_x starts at channel 3");
+    assert!(
+        (w.imu[3000] + 4.0).abs() < 1e-6,
+        "gyro_x starts at channel 3"
+    );
     // Same samples as the training window starting at 4.0.
     let ds = dataset(vec![seq.clone()]);
-    let sp = DatasetSplit { sequences: vec![split("a", &[(4.0, 5.0, Role::Test)])] };
+    let sp = DatasetSplit {
+        sequences: vec![split("a", &[(4.0, 5.0, Role::Test)])],
+    };
     let set = build_windows(&ds, &sp, &WindowConfig::default()).unwrap();
     assert_eq!(set.test[0].imu, w.imu);
     // Off-grid end: first sample at or after 3.2345 is 3.235.
@@ -187,7 +304,10 @@ fn normalization_statistics_are_hand_checkable_and_round_trip() {
         t_start_s: j as f64,
         t_end_s: j as f64 + 1.0,
         samples: 2,
-        imu: (0..6).flat_map(|c| [10 * c + 1 + 4 * j, 10 * c + 3 + 4 * j]).map(|v| v as f32).collect(),
+        imu: (0..6)
+            .flat_map(|c| [10 * c + 1 + 4 * j, 10 * c + 3 + 4 * j])
+            .map(|v| v as f32)
+            .collect(),
         displacement_m: [0.0; 3],
         velocities_m_s: vec![0.0; 3],
         start_orientation: [0.0, 0.0, 0.0, 1.0],
@@ -200,7 +320,10 @@ fn normalization_statistics_are_hand_checkable_and_round_trip() {
     let mut x = win(1).imu;
     s.apply_in_place(&mut x).unwrap();
     // Window 1, channel 0: (5 − 4)/√5 and (7 − 4)/√5.
-    assert!((x[0] as f64 - 1.0 / 5f64.sqrt()).abs() < 1e-6 && (x[1] as f64 - 3.0 / 5f64.sqrt()).abs() < 1e-6);
+    assert!(
+        (x[0] as f64 - 1.0 / 5f64.sqrt()).abs() < 1e-6
+            && (x[1] as f64 - 3.0 / 5f64.sqrt()).abs() < 1e-6
+    );
     assert!(s.apply_in_place(&mut [0.0; 7]).is_err());
     assert!(NormalizationStats::compute(&[]).is_err());
 
@@ -209,7 +332,9 @@ fn normalization_statistics_are_hand_checkable_and_round_trip() {
     s.save_json(&path).unwrap();
     assert_eq!(NormalizationStats::load_json(&path).unwrap(), s);
     std::fs::write(&path, r#"{"mean":[0,0,0,0,0,0],"std":[1,1,0,1,1,1]}"#).unwrap();
-    let e = NormalizationStats::load_json(&path).unwrap_err().to_string();
+    let e = NormalizationStats::load_json(&path)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("acc_z") && e.contains("std > 0"), "{e}");
     std::fs::remove_dir_all(dir).unwrap();
 }

@@ -47,8 +47,13 @@ pub fn write_features(path: &Path, frames: &[CameraFrame], comment_lines: &[&str
 /// values, observation times that decrease or match no frame, a feature id twice in a frame.
 pub fn read_features(path: &Path, frame_times_s: &[f64]) -> Result<Vec<CameraFrame>> {
     let file = TextFile::read(path)?;
-    let mut frames: Vec<CameraFrame> =
-        frame_times_s.iter().map(|&t_s| CameraFrame { t_s, features: Vec::new() }).collect();
+    let mut frames: Vec<CameraFrame> = frame_times_s
+        .iter()
+        .map(|&t_s| CameraFrame {
+            t_s,
+            features: Vec::new(),
+        })
+        .collect();
     let mut scan = TableScan::new(&file, ReadOptions::default());
     // A features file with a header and no observations is valid (e.g. all frames blacked out).
     if let Err(e) = scan.first_data_line() {

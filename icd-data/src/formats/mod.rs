@@ -50,7 +50,10 @@ impl TextFile {
     pub fn read(path: &Path) -> Result<TextFile> {
         let bytes = fs::read(path).map_err(|e| DataError::io(path, e))?;
         match String::from_utf8(bytes) {
-            Ok(text) => Ok(TextFile { path: path.to_path_buf(), text }),
+            Ok(text) => Ok(TextFile {
+                path: path.to_path_buf(),
+                text,
+            }),
             Err(e) => {
                 let good = e.utf8_error().valid_up_to();
                 let bytes = e.as_bytes();
@@ -77,15 +80,26 @@ impl TextFile {
     }
 
     pub fn parse_error(&self, line: usize, message: impl Into<String>) -> DataError {
-        DataError::Parse { path: self.path.clone(), line, message: message.into() }
+        DataError::Parse {
+            path: self.path.clone(),
+            line,
+            message: message.into(),
+        }
     }
 
     pub fn invalid(&self, line: usize, message: impl Into<String>) -> DataError {
-        DataError::Invalid { path: self.path.clone(), line, message: message.into() }
+        DataError::Invalid {
+            path: self.path.clone(),
+            line,
+            message: message.into(),
+        }
     }
 
     pub fn layout(&self, message: impl Into<String>) -> DataError {
-        DataError::Layout { path: self.path.clone(), message: message.into() }
+        DataError::Layout {
+            path: self.path.clone(),
+            message: message.into(),
+        }
     }
 }
 
@@ -122,27 +136,46 @@ pub(crate) fn parse_f64(file: &TextFile, line: usize, field: &str, column: &str)
     }
     match field.parse::<f64>() {
         Ok(v) if v.is_finite() => Ok(v),
-        Ok(v) => Err(file.parse_error(line, format!("column {column}: {v} is not a finite number (`{field}`)"))),
-        Err(_) => Err(file.parse_error(line, format!("column {column}: `{}` is not a number", shorten(field)))),
+        Ok(v) => Err(file.parse_error(
+            line,
+            format!("column {column}: {v} is not a finite number (`{field}`)"),
+        )),
+        Err(_) => Err(file.parse_error(
+            line,
+            format!("column {column}: `{}` is not a number", shorten(field)),
+        )),
     }
 }
 
 /// Parses an unsigned integer id field.
 pub(crate) fn parse_u64(file: &TextFile, line: usize, field: &str, column: &str) -> Result<u64> {
-    field
-        .parse::<u64>()
-        .map_err(|_| file.parse_error(line, format!("column {column}: `{}` is not a non-negative integer", shorten(field))))
+    field.parse::<u64>().map_err(|_| {
+        file.parse_error(
+            line,
+            format!(
+                "column {column}: `{}` is not a non-negative integer",
+                shorten(field)
+            ),
+        )
+    })
 }
 
 /// Keeps error messages readable when a field is a screenful of garbage.
 pub(crate) fn shorten(s: &str) -> String {
-    if s.chars().count() <= 40 { s.to_string() } else { format!("{}…", s.chars().take(40).collect::<String>()) }
+    if s.chars().count() <= 40 {
+        s.to_string()
+    } else {
+        format!("{}…", s.chars().take(40).collect::<String>())
+    }
 }
 
 /// Writes `contents` to `path` atomically: the bytes go to a temporary file in the same
 /// directory, which is flushed and then renamed over `path`. Readers never see a partial file.
 pub fn write_atomic(path: &Path, contents: &[u8]) -> Result<()> {
-    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
     fs::create_dir_all(dir).map_err(|e| DataError::io(dir, e))?;
     let tmp = temp_path(path);
     let result = (|| {
@@ -159,14 +192,16 @@ pub fn write_atomic(path: &Path, contents: &[u8]) -> Result<()> {
 
 /// `dir/.name.PID.tmp`: hidden, unique per process, and on the same file system as the target.
 fn temp_path(path: &Path) -> PathBuf {
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
     path.with_file_name(format!(".{name}.{}.tmp", std::process::id()))
 }
 
 /// Header line every simulated file starts with, so the data is labelled wherever it goes.
 pub const SIMULATED_BANNER: &str =
     "# SIMULATED DATA written by the icd-data simulator (not a real recording); see sim.json";
-
 
 /// What a reader returns besides its data: timing statistics of the stream and the problems
 /// found (gaps, repairs). See [`validate`].
@@ -201,7 +236,13 @@ pub(crate) struct TableScan<'f> {
 
 impl<'f> TableScan<'f> {
     pub fn new(file: &'f TextFile, opts: ReadOptions) -> Self {
-        TableScan { file, opts, problems: Vec::new(), header: None, skipped: 0 }
+        TableScan {
+            file,
+            opts,
+            problems: Vec::new(),
+            header: None,
+            skipped: 0,
+        }
     }
 
     /// Finds the header (if any) without consuming data: layout detection needs it, and the
@@ -213,7 +254,10 @@ impl<'f> TableScan<'f> {
         for (no, line) in self.file.lines() {
             if line.starts_with('#') {
                 let names = header_names(line);
-                if names.first().is_some_and(|n| n.starts_with("timestamp") || n == "id") {
+                if names
+                    .first()
+                    .is_some_and(|n| n.starts_with("timestamp") || n == "id")
+                {
                     self.header = Some((no, names));
                 }
                 continue;
@@ -230,13 +274,20 @@ impl<'f> TableScan<'f> {
             return Ok((no, fields));
         }
         Err(match &self.header {
-            Some((l, _)) => self.file.layout(format!("header only (line {l}), no data lines")),
-            None => self.file.layout("no data lines (empty file or comments only)"),
+            Some((l, _)) => self
+                .file
+                .layout(format!("header only (line {l}), no data lines")),
+            None => self
+                .file
+                .layout("no data lines (empty file or comments only)"),
         })
     }
 
     /// Calls `row` for every data line (after the header). Fields are reused between calls.
-    pub fn for_each_row(&mut self, mut row: impl FnMut(usize, &[&'f str]) -> Result<()>) -> Result<usize> {
+    pub fn for_each_row(
+        &mut self,
+        mut row: impl FnMut(usize, &[&'f str]) -> Result<()>,
+    ) -> Result<usize> {
         let file = self.file;
         let mut fields: Vec<&'f str> = Vec::with_capacity(24);
         let header_line = self.header.as_ref().map(|(l, _)| *l).unwrap_or(0);
@@ -251,7 +302,11 @@ impl<'f> TableScan<'f> {
             let text = looks_like_header(line);
             if all_empty || text || (self.opts.clean_spreadsheet_damage && some_empty) {
                 if !self.opts.clean_spreadsheet_damage {
-                    let what = if all_empty { "a line of empty fields" } else { "a text line in the data" };
+                    let what = if all_empty {
+                        "a line of empty fields"
+                    } else {
+                        "a text line in the data"
+                    };
                     return Err(file.parse_error(
                         no,
                         format!(
@@ -305,7 +360,12 @@ pub(crate) struct TimeParser {
 
 impl TimeParser {
     pub fn new(unit: TimeUnit, opts: ReadOptions) -> Self {
-        TimeParser { unit, clean: opts.clean_spreadsheet_damage, repaired: 0, first_repaired_line: 0 }
+        TimeParser {
+            unit,
+            clean: opts.clean_spreadsheet_damage,
+            repaired: 0,
+            first_repaired_line: 0,
+        }
     }
 
     /// The timestamp in seconds.
@@ -317,11 +377,16 @@ impl TimeParser {
                     return Ok(ns_to_s(ns));
                 }
                 let floating = !field.is_empty()
-                    && field.bytes().all(|b| b.is_ascii_digit() || matches!(b, b'.' | b'e' | b'E' | b'+' | b'-'));
+                    && field.bytes().all(|b| {
+                        b.is_ascii_digit() || matches!(b, b'.' | b'e' | b'E' | b'+' | b'-')
+                    });
                 if !floating {
                     return Err(file.parse_error(
                         line,
-                        format!("column timestamp: `{}` is not an integer nanosecond timestamp", shorten(field)),
+                        format!(
+                            "column timestamp: `{}` is not an integer nanosecond timestamp",
+                            shorten(field)
+                        ),
                     ));
                 }
                 if !self.clean {
@@ -333,7 +398,13 @@ impl TimeParser {
                     ));
                 }
                 let ns = parse_decimal_exact_u64(field).ok_or_else(|| {
-                    file.parse_error(line, format!("column timestamp: `{}` is not a valid nanosecond timestamp", shorten(field)))
+                    file.parse_error(
+                        line,
+                        format!(
+                            "column timestamp: `{}` is not a valid nanosecond timestamp",
+                            shorten(field)
+                        ),
+                    )
                 })?;
                 if self.repaired == 0 {
                     self.first_repaired_line = line;
@@ -377,7 +448,9 @@ pub(crate) fn parse_decimal_exact_u64(s: &str) -> Option<u64> {
         Some((a, b)) => (a, b),
         None => (mantissa, ""),
     };
-    if (int.is_empty() && frac.is_empty()) || !int.bytes().chain(frac.bytes()).all(|b| b.is_ascii_digit()) {
+    if (int.is_empty() && frac.is_empty())
+        || !int.bytes().chain(frac.bytes()).all(|b| b.is_ascii_digit())
+    {
         return None;
     }
     let digits: String = int.chars().chain(frac.chars()).collect();
@@ -385,7 +458,11 @@ pub(crate) fn parse_decimal_exact_u64(s: &str) -> Option<u64> {
     if digits.len() > 38 {
         return None;
     }
-    let mut value: u128 = if digits.is_empty() { 0 } else { digits.parse().ok()? };
+    let mut value: u128 = if digits.is_empty() {
+        0
+    } else {
+        digits.parse().ok()?
+    };
     let shift = exp as i64 - frac.len() as i64;
     if shift >= 0 {
         for _ in 0..shift {
@@ -420,8 +497,14 @@ mod tests {
 
     #[test]
     fn scientific_timestamps_are_converted_digit_exactly() {
-        assert_eq!(parse_decimal_exact_u64("1.40363657975856E+018"), Some(1_403_636_579_758_560_000));
-        assert_eq!(parse_decimal_exact_u64("1403636579758560000"), Some(1_403_636_579_758_560_000));
+        assert_eq!(
+            parse_decimal_exact_u64("1.40363657975856E+018"),
+            Some(1_403_636_579_758_560_000)
+        );
+        assert_eq!(
+            parse_decimal_exact_u64("1403636579758560000"),
+            Some(1_403_636_579_758_560_000)
+        );
         assert_eq!(parse_decimal_exact_u64("1.5e0"), Some(2), "rounds half up");
         assert_eq!(parse_decimal_exact_u64("12.34e1"), Some(123));
         assert_eq!(parse_decimal_exact_u64("1e30"), None, "does not fit u64");
@@ -429,8 +512,14 @@ mod tests {
         assert_eq!(parse_decimal_exact_u64("-1e3"), None);
         assert_eq!(parse_decimal_exact_u64(""), None);
         // Through f64 the last digit would be lost (1403636579758560000): the point of the exact path.
-        assert_eq!(parse_decimal_exact_u64("1.403636579758560001E+018"), Some(1_403_636_579_758_560_001));
-        assert_ne!("1.403636579758560001E+018".parse::<f64>().unwrap() as u64, 1_403_636_579_758_560_001);
+        assert_eq!(
+            parse_decimal_exact_u64("1.403636579758560001E+018"),
+            Some(1_403_636_579_758_560_001)
+        );
+        assert_ne!(
+            "1.403636579758560001E+018".parse::<f64>().unwrap() as u64,
+            1_403_636_579_758_560_001
+        );
     }
 
     #[test]
@@ -449,6 +538,9 @@ mod tests {
         assert_eq!(v, ["1", "2", "", "3"]);
         assert!(looks_like_header("timestamp tx"));
         assert!(!looks_like_header("-1.0 2"));
-        assert_eq!(header_names("#timestamp [ns],w_x"), ["timestamp [ns]", "w_x"]);
+        assert_eq!(
+            header_names("#timestamp [ns],w_x"),
+            ["timestamp [ns]", "w_x"]
+        );
     }
 }

@@ -16,14 +16,24 @@
 //! timestamps and unit quaternions; a failure names file, line and problem.
 
 use super::validate::{check_increasing, stream_stats, unit_quaternion};
-use super::{Loaded, ReadOptions, TableScan, TextFile, TimeParser, TimeUnit, parse_f64, parse_u64, write_atomic};
+use super::{
+    Loaded, ReadOptions, TableScan, TextFile, TimeParser, TimeUnit, parse_f64, parse_u64,
+    write_atomic,
+};
 use crate::error::Result;
 use crate::types::{ImuSample, PoseSample};
 use nalgebra::Vector3;
 use std::fmt::Write as _;
 use std::path::Path;
 
-const IMU_COLUMNS: [&str; 6] = ["ang_vel_x", "ang_vel_y", "ang_vel_z", "lin_acc_x", "lin_acc_y", "lin_acc_z"];
+const IMU_COLUMNS: [&str; 6] = [
+    "ang_vel_x",
+    "ang_vel_y",
+    "ang_vel_z",
+    "lin_acc_x",
+    "lin_acc_y",
+    "lin_acc_z",
+];
 
 /// Reads a UZH-FPV `imu.txt` (`id timestamp ang_vel_xyz lin_acc_xyz`, gyro first; the `id`
 /// column may be absent), strictly.
@@ -38,7 +48,11 @@ pub fn read_imu_with(path: &Path, opts: &ReadOptions) -> Result<Loaded<Vec<ImuSa
 
 /// The IMU table reader behind UZH-FPV `imu.txt` (seconds, optional id column) and EuRoC
 /// `imu0/data.csv` (integer ns, no id). Both store the gyroscope before the accelerometer.
-pub(crate) fn read_imu_table(path: &Path, opts: &ReadOptions, unit: TimeUnit) -> Result<Loaded<Vec<ImuSample>>> {
+pub(crate) fn read_imu_table(
+    path: &Path,
+    opts: &ReadOptions,
+    unit: TimeUnit,
+) -> Result<Loaded<Vec<ImuSample>>> {
     let file = TextFile::read(path)?;
     let mut scan = TableScan::new(&file, *opts);
     let (_, first) = scan.first_data_line()?;
@@ -59,7 +73,10 @@ pub(crate) fn read_imu_table(path: &Path, opts: &ReadOptions, unit: TimeUnit) ->
     {
         return Err(file.parse_error(
             *hl,
-            format!("header has {} columns; an IMU file has {expected} ({layout})", names.len()),
+            format!(
+                "header has {} columns; an IMU file has {expected} ({layout})",
+                names.len()
+            ),
         ));
     }
     let mut times = TimeParser::new(unit, *opts);
@@ -69,7 +86,10 @@ pub(crate) fn read_imu_table(path: &Path, opts: &ReadOptions, unit: TimeUnit) ->
     let off = usize::from(with_id);
     scan.for_each_row(|no, f| {
         if f.len() != expected {
-            return Err(file.parse_error(no, format!("expected {expected} columns ({layout}), found {}", f.len())));
+            return Err(file.parse_error(
+                no,
+                format!("expected {expected} columns ({layout}), found {}", f.len()),
+            ));
         }
         if with_id {
             parse_u64(&file, no, f[0], "id")?;
@@ -94,7 +114,11 @@ pub(crate) fn read_imu_table(path: &Path, opts: &ReadOptions, unit: TimeUnit) ->
     let t: Vec<f64> = out.iter().map(|s| s.t_s).collect();
     let (stats, gaps) = stream_stats(path, &t, &lines);
     problems.extend(gaps);
-    Ok(Loaded { data: out, stats, problems })
+    Ok(Loaded {
+        data: out,
+        stats,
+        problems,
+    })
 }
 
 /// Layout of a ground-truth file.
@@ -122,7 +146,9 @@ impl GroundtruthLayout {
         match self {
             GroundtruthLayout::V3 => "timestamp tx ty tz qx qy qz qw",
             GroundtruthLayout::WithId => "id timestamp tx ty tz qx qy qz qw",
-            GroundtruthLayout::EurocState => "EuRoC state: timestamp[ns] p_xyz q_wxyz v_xyz bw_xyz ba_xyz",
+            GroundtruthLayout::EurocState => {
+                "EuRoC state: timestamp[ns] p_xyz q_wxyz v_xyz bw_xyz ba_xyz"
+            }
         }
     }
 }
@@ -152,7 +178,9 @@ pub(crate) fn read_pose_table(
         let n0 = names.first()?;
         if n0 == "id" {
             Some(GroundtruthLayout::WithId)
-        } else if names.iter().any(|n| n.starts_with("p_rs_r_x")) || (n0.contains("[ns]") && names.len() == 17) {
+        } else if names.iter().any(|n| n.starts_with("p_rs_r_x"))
+            || (n0.contains("[ns]") && names.len() == 17)
+        {
             Some(GroundtruthLayout::EurocState)
         } else if n0.starts_with("timestamp") && names.len() == 8 {
             Some(GroundtruthLayout::V3)
@@ -177,21 +205,29 @@ pub(crate) fn read_pose_table(
         },
     };
     let expected = layout.columns();
-    let unit = if layout == GroundtruthLayout::EurocState { TimeUnit::Nanoseconds } else { TimeUnit::Seconds };
+    let unit = if layout == GroundtruthLayout::EurocState {
+        TimeUnit::Nanoseconds
+    } else {
+        TimeUnit::Seconds
+    };
     let mut times = TimeParser::new(unit, *opts);
     let mut out: Vec<PoseSample> = Vec::with_capacity(file.text.len() / 80);
     let mut lines: Vec<usize> = Vec::with_capacity(file.text.len() / 80);
     let mut prev: Option<(f64, usize)> = None;
     const NAMES: [&str; 7] = ["tx", "ty", "tz", "qx", "qy", "qz", "qw"];
     const EUROC_NAMES: [&str; 16] = [
-        "p_x", "p_y", "p_z", "q_w", "q_x", "q_y", "q_z", "v_x", "v_y", "v_z", "bw_x", "bw_y", "bw_z", "ba_x", "ba_y",
-        "ba_z",
+        "p_x", "p_y", "p_z", "q_w", "q_x", "q_y", "q_z", "v_x", "v_y", "v_z", "bw_x", "bw_y",
+        "bw_z", "ba_x", "ba_y", "ba_z",
     ];
     scan.for_each_row(|no, f| {
         if f.len() != expected {
             return Err(file.parse_error(
                 no,
-                format!("expected {expected} columns ({}), found {}", layout.describe(), f.len()),
+                format!(
+                    "expected {expected} columns ({}), found {}",
+                    layout.describe(),
+                    f.len()
+                ),
             ));
         }
         let (t_s, position, xyzw) = match layout {
@@ -218,7 +254,11 @@ pub(crate) fn read_pose_table(
         };
         check_increasing(&file, no, t_s, prev)?;
         let orientation = unit_quaternion(&file, no, xyzw)?;
-        out.push(PoseSample { t_s, position_m: position, orientation });
+        out.push(PoseSample {
+            t_s,
+            position_m: position,
+            orientation,
+        });
         lines.push(no);
         prev = Some((t_s, no));
         Ok(())
@@ -228,7 +268,11 @@ pub(crate) fn read_pose_table(
     let t: Vec<f64> = out.iter().map(|s| s.t_s).collect();
     let (stats, gaps) = stream_stats(path, &t, &lines);
     problems.extend(gaps);
-    Ok(Loaded { data: out, stats, problems })
+    Ok(Loaded {
+        data: out,
+        stats,
+        problems,
+    })
 }
 
 /// One line of `images.txt`.
@@ -251,19 +295,33 @@ pub fn read_images(path: &Path) -> Result<Loaded<Vec<ImageEntry>>> {
     let mut prev: Option<(f64, usize)> = None;
     scan.for_each_row(|no, f| {
         if f.len() != 3 {
-            return Err(file.parse_error(no, format!("expected 3 columns (id timestamp image_name), found {}", f.len())));
+            return Err(file.parse_error(
+                no,
+                format!(
+                    "expected 3 columns (id timestamp image_name), found {}",
+                    f.len()
+                ),
+            ));
         }
         let id = parse_u64(&file, no, f[0], "id")?;
         let t_s = parse_f64(&file, no, f[1], "timestamp")?;
         check_increasing(&file, no, t_s, prev)?;
-        out.push(ImageEntry { id, t_s, image_name: f[2].to_string() });
+        out.push(ImageEntry {
+            id,
+            t_s,
+            image_name: f[2].to_string(),
+        });
         lines.push(no);
         prev = Some((t_s, no));
         Ok(())
     })?;
     let t: Vec<f64> = out.iter().map(|e| e.t_s).collect();
     let (stats, problems) = stream_stats(path, &t, &lines);
-    Ok(Loaded { data: out, stats, problems })
+    Ok(Loaded {
+        data: out,
+        stats,
+        problems,
+    })
 }
 
 fn header_block(comment_lines: &[&str]) -> String {
@@ -316,7 +374,12 @@ pub(crate) fn push_pose_fields(s: &mut String, p: &PoseSample) {
 }
 
 /// Writes `images.txt` (`# id timestamp image_name`) for the given frame times.
-pub fn write_images(path: &Path, frame_times_s: &[f64], image_names: &[String], comment_lines: &[&str]) -> Result<()> {
+pub fn write_images(
+    path: &Path,
+    frame_times_s: &[f64],
+    image_names: &[String],
+    comment_lines: &[&str],
+) -> Result<()> {
     assert_eq!(frame_times_s.len(), image_names.len(), "one name per frame");
     let mut s = header_block(comment_lines);
     s.push_str("# id timestamp image_name\n");

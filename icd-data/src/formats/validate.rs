@@ -131,7 +131,10 @@ pub fn stream_stats(file: &Path, times_s: &[f64], lines: &[usize]) -> (StreamSta
             file: file.to_path_buf(),
             line: None,
             kind: ProblemKind::Gap,
-            message: format!("{gaps} gaps in all ({} more not listed)", gaps - MAX_GAPS_LISTED),
+            message: format!(
+                "{gaps} gaps in all ({} more not listed)",
+                gaps - MAX_GAPS_LISTED
+            ),
         });
     }
     let stats = StreamStats {
@@ -148,14 +151,25 @@ pub fn stream_stats(file: &Path, times_s: &[f64], lines: &[usize]) -> (StreamSta
 }
 
 /// Checks that `t_s` is strictly after the previous sample's time.
-pub(crate) fn check_increasing(file: &TextFile, line: usize, t_s: f64, prev: Option<(f64, usize)>) -> Result<()> {
+pub(crate) fn check_increasing(
+    file: &TextFile,
+    line: usize,
+    t_s: f64,
+    prev: Option<(f64, usize)>,
+) -> Result<()> {
     if let Some((p, pl)) = prev
         && t_s.partial_cmp(&p) != Some(std::cmp::Ordering::Greater)
     {
-        let what = if t_s == p { "duplicate timestamp" } else { "timestamp goes backwards" };
+        let what = if t_s == p {
+            "duplicate timestamp"
+        } else {
+            "timestamp goes backwards"
+        };
         return Err(file.invalid(
             line,
-            format!("{what}: {t_s} s is not after {p} s (line {pl}); timestamps must strictly increase"),
+            format!(
+                "{what}: {t_s} s is not after {p} s (line {pl}); timestamps must strictly increase"
+            ),
         ));
     }
     Ok(())
@@ -163,7 +177,11 @@ pub(crate) fn check_increasing(file: &TextFile, line: usize, t_s: f64, prev: Opt
 
 /// Validates `(qx, qy, qz, qw)` as a unit quaternion (within [`QUATERNION_NORM_TOLERANCE`])
 /// and returns it renormalised.
-pub(crate) fn unit_quaternion(file: &TextFile, line: usize, xyzw: [f64; 4]) -> Result<UnitQuaternion<f64>> {
+pub(crate) fn unit_quaternion(
+    file: &TextFile,
+    line: usize,
+    xyzw: [f64; 4],
+) -> Result<UnitQuaternion<f64>> {
     let [x, y, z, w] = xyzw;
     let q = Quaternion::new(w, x, y, z);
     let n = q.norm();
@@ -193,7 +211,12 @@ mod tests {
         assert_eq!(s.gaps, 1);
         assert_eq!(p.len(), 1);
         assert!((s.max_step_s - 0.005).abs() < 1e-12);
-        assert!(p[0].message.contains("between t = 0.099000 s and t = 0.104000 s"), "{}", p[0].message);
+        assert!(
+            p[0].message
+                .contains("between t = 0.099000 s and t = 0.104000 s"),
+            "{}",
+            p[0].message
+        );
     }
 
     #[test]
