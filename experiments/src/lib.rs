@@ -1,4 +1,20 @@
 //! # experiments — the paper's tables and figures
 //!
 //! Owns APE (evo-compatible), table arithmetic, figures and report generation. It sits at the
-//! end of the data flow and only consumes the other crates.
+//! end of the data flow (dataset → icd-train → icd-slam → experiments → reports) and only
+//! consumes the other crates.
+//!
+//! * [`tum`]: strict TUM trajectory reader with evo's acceptance rules.
+//! * [`ape`]: association, Umeyama alignment and statistics exactly as `evo_ape`.
+//! * [`metrics`]: Table I position errors, improvement percentages, uncertainty quality.
+//! * [`paper`]: the numbers printed in the paper, shown beside ours.
+//! * [`tables`]: table model, Tables I–III and the uncertainty table; markdown/CSV/JSON.
+
+pub mod ape;
+pub mod error;
+pub mod metrics;
+pub mod paper;
+pub mod tables;
+pub mod tum;
+
+pub use error::{ExpError, Result};
