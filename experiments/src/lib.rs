@@ -9,9 +9,12 @@
 //! * [`metrics`]: Table I position errors, improvement percentages, uncertainty quality.
 //! * [`paper`]: the numbers printed in the paper, shown beside ours.
 //! * [`tables`]: table model, Tables I–III and the uncertainty table; markdown/CSV/JSON.
+//! * [`figures`]: PNG figures (plotters + embedded DejaVu): Fig. 3 bands, trajectories, blackout,
+//!   training curves, calibration.
 
 pub mod ape;
 pub mod error;
+pub mod figures;
 pub mod metrics;
 pub mod paper;
 pub mod tables;
