@@ -9,6 +9,8 @@
 //! * [`metrics`]: Table I position errors, improvement percentages, uncertainty quality.
 //! * [`paper`]: the numbers printed in the paper, shown beside ours.
 //! * [`tables`]: table model, Tables I–III and the uncertainty table; markdown/CSV/JSON.
+//! * [`pipeline`]: the report subcommands (locate upstream artefacts, compute, write reports).
+//! * [`report`]: report directory writer (README with provenance, tables, figure links).
 //! * [`figures`]: PNG figures (plotters + embedded DejaVu): Fig. 3 bands, trajectories, blackout,
 //!   training curves, calibration.
 
@@ -17,6 +19,8 @@ pub mod error;
 pub mod figures;
 pub mod metrics;
 pub mod paper;
+pub mod pipeline;
+pub mod report;
 pub mod tables;
 pub mod tum;
 

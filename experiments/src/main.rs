@@ -1,4 +1,215 @@
-fn main() {
-    eprintln!("experiments: arrives with the experiments issue");
-    std::process::exit(2);
+//! `experiments` command line: evo-compatible APE and the paper's tables, figures and reports.
+//! Thin: parsing and printing only; the work is in the library (`experiments::pipeline`).
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use experiments::ape::{Alignment, ApeOptions, DEFAULT_MAX_DIFF_S, ape};
+use experiments::pipeline::{self, RunInputs};
+use experiments::tum::read_tum;
+use std::path::PathBuf;
+
+#[derive(Parser)]
+#[command(name = "experiments", version, about = "ICD-Net paper tables, figures and evo-compatible APE")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// APE (translation part) exactly as `evo_ape tum REF EST [-a] [-s]`.
+    Ape(ApeArgs),
+    /// Table I: network-only position errors (needs ICD-Net inference).
+    Table1(RunArgs),
+    /// Table II: estimator APE, baseline vs ICD-Net, with trajectory figures.
+    Table2(RunArgs),
+    /// Table III: estimator APE with a camera blackout, with trajectory figures.
+    Table3(RunArgs),
+    /// Uncertainty quality of the predicted variances (needs ICD-Net inference).
+    Uncertainty(RunArgs),
+    /// Every figure whose inputs exist; lists the rest and fails if any is missing.
+    Figures(RunArgs),
+    /// Every table and figure whose inputs exist; lists the rest and fails if any is missing.
+    All(RunArgs),
+}
+
+#[derive(Args)]
+struct ApeArgs {
+    /// Reference trajectory (TUM).
+    reference: PathBuf,
+    /// Estimated trajectory (TUM).
+    estimate: PathBuf,
+    /// Umeyama SE(3) alignment (evo -a).
+    #[arg(short = 'a', long)]
+    align: bool,
+    /// Scale correction (evo -s; with --align: Sim(3)).
+    #[arg(short = 's', long, alias = "correct_scale")]
+    scale: bool,
+    /// Max. time difference for associating poses [s] (evo --t_max_diff).
+    #[arg(long, alias = "t_max_diff", default_value_t = DEFAULT_MAX_DIFF_S)]
+    t_max_diff: f64,
+    /// Time offset added to the estimate's stamps [s] (evo --t_offset).
+    #[arg(long, alias = "t_offset", default_value_t = 0.0, allow_hyphen_values = true)]
+    t_offset: f64,
+    /// Align using only the first N associated poses (evo --n_to_align).
+    #[arg(long, alias = "n_to_align")]
+    n_to_align: Option<usize>,
+    /// Print machine-readable JSON (full precision) instead of evo's text.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum AlignArg {
+    None,
+    Se3,
+    Sim3,
+}
+
+#[derive(Args)]
+struct RunArgs {
+    /// Dataset directory (UZH-FPV layout).
+    #[arg(long)]
+    data: PathBuf,
+    /// Training run directory (weights, metadata, metrics.csv).
+    #[arg(long)]
+    weights: PathBuf,
+    /// Report directory, e.g. reports/NAME.
+    #[arg(long)]
+    out: PathBuf,
+    /// Estimator trajectories (<seq>.baseline.tum, <seq>.icd.tum, ...); default RUN_DIR/trajectories.
+    #[arg(long)]
+    trajectories: Option<PathBuf>,
+    /// Sequences (comma separated); default: the paper's test sequences.
+    #[arg(long, value_delimiter = ',')]
+    sequences: Option<Vec<String>>,
+    /// APE alignment for Tables II/III.
+    #[arg(long, value_enum, default_value = "se3")]
+    align: AlignArg,
+    /// Blackout interval to shade in Fig. 5, SEQ=START:END [s]; repeatable.
+    #[arg(long)]
+    blackout: Vec<String>,
+    /// Training metrics CSV; default RUN_DIR/metrics.csv.
+    #[arg(long)]
+    metrics: Option<PathBuf>,
+}
+
+impl RunArgs {
+    fn inputs(&self) -> Result<RunInputs> {
+        let mut i = RunInputs::new(&self.data, &self.weights, &self.out);
+        if let Some(s) = &self.sequences {
+            i.sequences = s.clone();
+        }
+        i.trajectories = self.trajectories.clone();
+        i.metrics_csv = self.metrics.clone();
+        i.ape.alignment = match self.align {
+            AlignArg::None => Alignment::None,
+            AlignArg::Se3 => Alignment::Se3,
+            AlignArg::Sim3 => Alignment::Sim3,
+        };
+        for b in &self.blackout {
+            i.blackouts.push(pipeline::parse_blackout(b)?);
+        }
+        Ok(i)
+    }
+}
+
+/// Writes to stdout; a closed pipe (`experiments ape … | head`) ends output quietly instead of
+/// panicking as `println!` would.
+fn print_out(text: &str) -> Result<()> {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    match writeln!(out, "{text}").and_then(|()| out.flush()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(e.into()),
+        _ => Ok(()),
+    }
+}
+
+fn command_line() -> String {
+    let mut args = std::env::args();
+    let _ = args.next();
+    std::iter::once("experiments".to_string()).chain(args).collect::<Vec<_>>().join(" ")
+}
+
+fn run_ape(a: &ApeArgs) -> Result<()> {
+    let reference = read_tum(&a.reference)?;
+    let estimate = read_tum(&a.estimate)?;
+    let opts = ApeOptions {
+        alignment: Alignment::from_flags(a.align, a.scale),
+        max_diff_s: a.t_max_diff,
+        offset_s: a.t_offset,
+        n_to_align: a.n_to_align,
+    };
+    let r = ape(&reference, &estimate, &opts)
+        .with_context(|| format!("{} vs {}", a.reference.display(), a.estimate.display()))?;
+    for w in &r.warnings {
+        eprintln!("warning: {w}");
+    }
+    if a.json {
+        let j = serde_json::json!({
+            "reference": a.reference,
+            "estimate": a.estimate,
+            "title": r.title(),
+            "options": r.options,
+            "stats": r.stats,
+            "n_ref": r.n_ref,
+            "n_est": r.n_est,
+            "n_matched": r.errors.len(),
+            "alignment": r.alignment.map(|s| serde_json::json!({
+                "rotation": [s.rotation.row(0).iter().collect::<Vec<_>>(), s.rotation.row(1).iter().collect::<Vec<_>>(), s.rotation.row(2).iter().collect::<Vec<_>>()],
+                "translation": [s.translation.x, s.translation.y, s.translation.z],
+                "scale": s.scale,
+            })),
+            "warnings": r.warnings,
+        });
+        print_out(&serde_json::to_string_pretty(&j)?)?;
+    } else {
+        print_out(&r.evo_text())?;
+    }
+    Ok(())
+}
+
+fn finish(outcome: pipeline::Outcome) -> Result<()> {
+    print_out(&format!("report: {}", outcome.readme.display()))?;
+    if outcome.missing.is_empty() {
+        return Ok(());
+    }
+    eprintln!("not produced ({}):", outcome.missing.len());
+    for (what, why) in &outcome.missing {
+        eprintln!("  - {what}: {why}");
+    }
+    bail!("{} of the requested outputs could not be produced because upstream inputs are missing (listed above and in the report)", outcome.missing.len())
+}
+
+fn main() -> std::process::ExitCode {
+    match run() {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            // The message and its causes, each once (our errors already embed their I/O cause),
+            // without anyhow's debug backtrace.
+            let mut msg = e.to_string();
+            for cause in e.chain().skip(1) {
+                let c = cause.to_string();
+                if !msg.contains(&c) {
+                    msg.push_str(&format!(": {c}"));
+                }
+            }
+            eprintln!("error: {msg}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn run() -> Result<()> {
+    let cli = Cli::parse();
+    let cmd = command_line();
+    match &cli.command {
+        Command::Ape(a) => run_ape(a),
+        Command::Table1(r) => pipeline::table1(&r.inputs()?).map(|_| ()).map_err(Into::into),
+        Command::Uncertainty(r) => pipeline::uncertainty(&r.inputs()?).map(|_| ()).map_err(Into::into),
+        Command::Table2(r) => finish(pipeline::ape_report(&r.inputs()?, false, &cmd)?),
+        Command::Table3(r) => finish(pipeline::ape_report(&r.inputs()?, true, &cmd)?),
+        Command::Figures(r) => finish(pipeline::full_report(&r.inputs()?, false, &cmd)?),
+        Command::All(r) => finish(pipeline::full_report(&r.inputs()?, true, &cmd)?),
+    }
 }

@@ -1,0 +1,369 @@
+//! The subcommands behind `experiments table1|table2|table3|uncertainty|figures|all`: they
+//! locate the upstream artefacts (dataset, run dir, estimator trajectories), compute the
+//! tables and figures with the rest of this crate and write a report.
+//!
+//! Inputs, by layout:
+//! * `--data DIR`: UZH-FPV layout, `DIR/<sequence>/groundtruth.txt` (v3 `# timestamp tx ty tz
+//!   qx qy qz qw`, read with the strict TUM reader); simulated when `DIR/sim.json` or
+//!   `DIR/<sequence>/sim.json` exists.
+//! * `--weights RUN_DIR`: the training run (weights, metadata, `metrics.csv`).
+//! * `--trajectories DIR` (default `RUN_DIR/trajectories`): the estimator's TUM outputs,
+//!   `<sequence>.baseline.tum` and `<sequence>.icd.tum`, and for the blackout experiment
+//!   `<sequence>.baseline.blackout.tum` and `<sequence>.icd.blackout.tum`, as written by
+//!   `icd-slam --out`.
+//!
+//! Tables that need the network's predictions (Table I, uncertainty quality, Fig. 3, the
+//! calibration plot) fail with [`ExpError::Missing`] while `icd-model` exposes no inference
+//! API; Tables II/III and the trajectory figures are computed as soon as the trajectories exist.
+
+use crate::ape::{Alignment, ApeOptions, ApeResult, ape};
+use crate::error::{ExpError, Result};
+use crate::figures::{self, NamedTrajectory, TrajectoryFigure};
+use crate::paper;
+use crate::report::{Provenance, Report};
+use crate::tables::{self, ApeComparisonRow, ApeTableKind, MaxMean, Table};
+use crate::tum::read_tum;
+use icd_data::PoseSample;
+use std::path::{Path, PathBuf};
+
+/// Common inputs of the report subcommands.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunInputs {
+    pub data: PathBuf,
+    pub weights: PathBuf,
+    pub out: PathBuf,
+    /// Sequences to evaluate (default: the paper's test sequences, in its order).
+    pub sequences: Vec<String>,
+    /// Estimator trajectories; `None` = `weights/trajectories`.
+    pub trajectories: Option<PathBuf>,
+    /// APE settings for Tables II/III.
+    pub ape: ApeOptions,
+    /// Blackout interval per sequence [s, estimator clock], for shading Fig. 5.
+    pub blackouts: Vec<(String, (f64, f64))>,
+    /// Training metrics CSV; `None` = `weights/metrics.csv`.
+    pub metrics_csv: Option<PathBuf>,
+}
+
+impl RunInputs {
+    /// Defaults: the paper's sequences, SE(3)-aligned APE with evo's association settings.
+    pub fn new(data: &Path, weights: &Path, out: &Path) -> Self {
+        RunInputs {
+            data: data.into(),
+            weights: weights.into(),
+            out: out.into(),
+            sequences: paper::TEST_SEQUENCES.iter().map(|(s, _)| s.to_string()).collect(),
+            trajectories: None,
+            ape: ApeOptions { alignment: Alignment::Se3, ..Default::default() },
+            blackouts: Vec::new(),
+            metrics_csv: None,
+        }
+    }
+
+    pub fn trajectories_dir(&self) -> PathBuf {
+        self.trajectories.clone().unwrap_or_else(|| self.weights.join("trajectories"))
+    }
+
+    pub fn metrics_path(&self) -> PathBuf {
+        self.metrics_csv.clone().unwrap_or_else(|| self.weights.join("metrics.csv"))
+    }
+}
+
+fn missing(what: impl Into<String>, hint: impl Into<String>) -> ExpError {
+    ExpError::Missing { what: what.into(), hint: hint.into() }
+}
+
+/// The dataset directory must exist; returns whether it is simulated.
+pub fn dataset_is_simulated(data: &Path) -> Result<bool> {
+    if !data.is_dir() {
+        return Err(missing(
+            format!("dataset directory {}", data.display()),
+            "pass --data DIR with a UZH-FPV-layout dataset (make one with `cargo run --release -p icd-data -- synth --out DIR`)",
+        ));
+    }
+    if data.join("sim.json").is_file() {
+        return Ok(true);
+    }
+    let entries = std::fs::read_dir(data).map_err(|e| ExpError::io(data, e))?;
+    for e in entries {
+        let e = e.map_err(|e| ExpError::io(data, e))?;
+        if e.path().join("sim.json").is_file() {
+            return Ok(true);
+        }
+    }
+    Ok(false)
+}
+
+fn require_weights(weights: &Path) -> Result<()> {
+    if weights.is_dir() {
+        Ok(())
+    } else {
+        Err(missing(
+            format!("training run directory {}", weights.display()),
+            "pass --weights RUN_DIR as exported by `cargo run --release -p icd-train -- --out RUN_DIR`",
+        ))
+    }
+}
+
+/// The reason every network-dependent product is unavailable in this build.
+pub fn network_inference_missing(inputs: &RunInputs, product: &str) -> ExpError {
+    missing(
+        "ICD-Net inference",
+        format!(
+            "{product} needs the trained network in {} run on the test windows of {}, but icd-model does not \
+             provide an inference API yet (it arrives with the model/training work); the arithmetic \
+             (experiments::metrics) and the figure (experiments::figures) are ready for its output",
+            inputs.weights.display(),
+            inputs.data.display()
+        ),
+    )
+}
+
+/// Ground truth of one sequence (`DATA/SEQ/groundtruth.txt`, v3 layout).
+pub fn load_ground_truth(data: &Path, sequence: &str) -> Result<Vec<PoseSample>> {
+    let p = data.join(sequence).join("groundtruth.txt");
+    if !p.is_file() {
+        return Err(missing(format!("ground truth {}", p.display()), format!("the dataset has no sequence {sequence:?} with a groundtruth.txt")));
+    }
+    read_tum(&p)
+}
+
+/// `DIR/<sequence>.<mode>[.blackout].tum`.
+pub fn trajectory_path(dir: &Path, sequence: &str, mode: &str, blackout: bool) -> PathBuf {
+    dir.join(format!("{sequence}.{mode}{}.tum", if blackout { ".blackout" } else { "" }))
+}
+
+fn load_estimate(inputs: &RunInputs, sequence: &str, mode: &str, blackout: bool) -> Result<Vec<PoseSample>> {
+    let dir = inputs.trajectories_dir();
+    let p = trajectory_path(&dir, sequence, mode, blackout);
+    if !p.is_file() {
+        let weights = if mode == "icd" { format!(" --weights {}", inputs.weights.display()) } else { String::new() };
+        let bo = if blackout { " --blackout START:END" } else { "" };
+        return Err(missing(
+            format!("estimator trajectory {}", p.display()),
+            format!(
+                "produce it with `cargo run --release -p icd-slam -- --data {} --sequence {sequence}{weights} --mode {mode}{bo} --out {}`",
+                inputs.data.display(),
+                p.display()
+            ),
+        ));
+    }
+    read_tum(&p)
+}
+
+/// One sequence's APE results and trajectories, for a table row and a figure.
+#[derive(Debug, Clone)]
+pub struct SequenceApe {
+    pub sequence: String,
+    pub ground_truth: Vec<PoseSample>,
+    pub baseline: (Vec<PoseSample>, ApeResult),
+    pub icd: (Vec<PoseSample>, ApeResult),
+}
+
+impl SequenceApe {
+    pub fn row(&self) -> ApeComparisonRow {
+        ApeComparisonRow {
+            sequence: self.sequence.clone(),
+            baseline: MaxMean::from(&self.baseline.1.stats),
+            icd: MaxMean::from(&self.icd.1.stats),
+        }
+    }
+}
+
+/// APE of baseline and ICD trajectories of every sequence (Table II, or III with `blackout`).
+pub fn evaluate_ape(inputs: &RunInputs, blackout: bool) -> Result<Vec<SequenceApe>> {
+    dataset_is_simulated(&inputs.data)?;
+    inputs
+        .sequences
+        .iter()
+        .map(|seq| {
+            let gt = load_ground_truth(&inputs.data, seq)?;
+            let eval = |mode: &str| -> Result<(Vec<PoseSample>, ApeResult)> {
+                let est = load_estimate(inputs, seq, mode, blackout)?;
+                let r = ape(&gt, &est, &inputs.ape).map_err(|e| ExpError::Ape(format!("{seq} {mode}: {e}")))?;
+                Ok((est, r))
+            };
+            let baseline = eval("baseline")?;
+            let icd = eval("icd")?;
+            Ok(SequenceApe { sequence: seq.clone(), ground_truth: gt, baseline, icd })
+        })
+        .collect()
+}
+
+/// Human-readable APE settings for table notes and provenance.
+pub fn describe_ape(o: &ApeOptions) -> String {
+    let a = match o.alignment {
+        Alignment::None => "no alignment",
+        Alignment::Se3 => "SE(3) Umeyama alignment (evo -a)",
+        Alignment::Sim3 => "Sim(3) Umeyama alignment (evo -as)",
+        Alignment::ScaleOnly => "scale correction only (evo -s)",
+    };
+    format!("{a}, t_max_diff {} s, t_offset {} s", o.max_diff_s, o.offset_s)
+}
+
+/// Positions of `est` after the alignment APE used (so a figure shows what the table measured).
+pub fn aligned_positions(est: &[PoseSample], r: &ApeResult) -> NamedTrajectory {
+    let positions = est
+        .iter()
+        .map(|p| match (r.options.alignment, &r.alignment) {
+            (Alignment::ScaleOnly, Some(s)) => s.scale * p.position_m,
+            (_, Some(s)) => s.transform_point(&p.position_m),
+            (_, None) => p.position_m,
+        })
+        .collect();
+    NamedTrajectory { name: String::new(), t_s: est.iter().map(|p| p.t_s).collect(), positions }
+}
+
+fn report_for(inputs: &RunInputs, title: &str, command: &str) -> Result<Report> {
+    let simulated = dataset_is_simulated(&inputs.data)?;
+    let mut prov = Provenance::current(command);
+    prov.data_dir = Some(inputs.data.clone());
+    prov.data_simulated = Some(simulated);
+    prov.weights_dir = Some(inputs.weights.clone());
+    prov.extra.push(("sequences".into(), inputs.sequences.join(", ")));
+    prov.extra.push(("APE".into(), describe_ape(&inputs.ape)));
+    prov.extra.push(("trajectories".into(), format!("`{}`", inputs.trajectories_dir().display())));
+    Ok(Report::new(&inputs.out, title, prov, simulated))
+}
+
+/// Adds Table II or III and its trajectory figures to `report`.
+fn add_ape_section(report: &mut Report, inputs: &RunInputs, blackout: bool) -> Result<Table> {
+    let results = evaluate_ape(inputs, blackout)?;
+    let rows: Vec<ApeComparisonRow> = results.iter().map(SequenceApe::row).collect();
+    let kind = if blackout { ApeTableKind::Blackout } else { ApeTableKind::Normal };
+    let table = tables::ape_table(kind, &rows, &describe_ape(&inputs.ape))?;
+    report.add_table(&table)?;
+    for r in &results {
+        let gt = NamedTrajectory::from_poses("ground truth", &r.ground_truth);
+        let mut base = aligned_positions(&r.baseline.0, &r.baseline.1);
+        base.name = "baseline".into();
+        let mut icd = aligned_positions(&r.icd.0, &r.icd.1);
+        icd.name = "ICD-Net".into();
+        let blackout_s = if blackout { inputs.blackouts.iter().find(|(s, _)| s == &r.sequence).map(|(_, iv)| *iv) } else { None };
+        let stem = if blackout { "fig5_blackout" } else { "fig4_trajectory" };
+        let name = format!("{stem}_{}.png", r.sequence);
+        let title = format!(
+            "{}{} — baseline vs ICD-Net (APE mean {:.2} m vs {:.2} m)",
+            r.sequence,
+            if blackout { " with camera blackout" } else { "" },
+            r.baseline.1.stats.mean,
+            r.icd.1.stats.mean
+        );
+        figures::plot_trajectories(
+            &report.figure_path(&name),
+            &TrajectoryFigure {
+                title: &title,
+                ground_truth: &gt,
+                estimates: vec![(&base, figures::BASELINE_COLOR), (&icd, figures::ICD_COLOR)],
+                blackout_s,
+                simulated: report.is_simulated(),
+            },
+        )?;
+        let caption = if blackout && blackout_s.is_none() {
+            format!("{}: trajectories with camera blackout (interval not given: pass --blackout {}=START:END to shade it)", r.sequence, r.sequence)
+        } else {
+            format!("{}: top view and per-axis positions, estimates aligned as for APE", r.sequence)
+        };
+        report.add_figure(&name, &caption)?;
+    }
+    Ok(table)
+}
+
+/// What a report subcommand produced.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Outcome {
+    pub readme: PathBuf,
+    /// Pieces that could not be produced (`(what, why)`); the command fails when non-empty.
+    pub missing: Vec<(String, String)>,
+}
+
+/// `table1`: network-only position errors. Needs ICD-Net inference.
+pub fn table1(inputs: &RunInputs) -> Result<Table> {
+    dataset_is_simulated(&inputs.data)?;
+    require_weights(&inputs.weights)?;
+    Err(network_inference_missing(inputs, "Table I (network-only position errors)"))
+}
+
+/// `uncertainty`: calibration of the predicted variances. Needs ICD-Net inference.
+pub fn uncertainty(inputs: &RunInputs) -> Result<Table> {
+    dataset_is_simulated(&inputs.data)?;
+    require_weights(&inputs.weights)?;
+    Err(network_inference_missing(inputs, "the uncertainty-quality table and calibration plot"))
+}
+
+/// `table2` / `table3`: writes the report with the APE table and trajectory figures.
+pub fn ape_report(inputs: &RunInputs, blackout: bool, command: &str) -> Result<Outcome> {
+    require_weights(&inputs.weights)?;
+    let title = if blackout { "ICD-Net reproduction — Table III (camera blackout)" } else { "ICD-Net reproduction — Table II (APE)" };
+    let mut report = report_for(inputs, title, command)?;
+    add_ape_section(&mut report, inputs, blackout)?;
+    let readme = report.write()?;
+    Ok(Outcome { readme, missing: Vec::new() })
+}
+
+/// Training curves from the run's metrics CSV into `report`.
+fn add_training_curves(report: &mut Report, inputs: &RunInputs) -> Result<()> {
+    let p = inputs.metrics_path();
+    if !p.is_file() {
+        return Err(missing(
+            format!("training metrics {}", p.display()),
+            "written by icd-train into the run directory (or pass --metrics FILE)",
+        ));
+    }
+    let m = figures::TrainingMetrics::read_csv(&p)?;
+    let name = "training_curves.png";
+    let opts = figures::TrainingCurvesOptions { extra_phase_boundaries: Vec::new(), simulated: report.is_simulated() };
+    figures::plot_training_curves(&report.figure_path(name), "ICD-Net training: loss terms and learning rate", &m, &opts)?;
+    report.add_figure(name, &format!("training curves from {}", p.display()))?;
+    if !m.skipped_columns.is_empty() {
+        report.text(&format!("Columns of the metrics file not plotted as losses: {}.", m.skipped_columns.join(", ")));
+    }
+    Ok(())
+}
+
+/// Runs `f`; an [`ExpError::Missing`] is recorded in the report instead of aborting.
+fn attempt(report: &mut Report, what: &str, f: impl FnOnce(&mut Report) -> Result<()>) -> Result<()> {
+    match f(report) {
+        Ok(()) => Ok(()),
+        Err(ExpError::Missing { what: w, hint }) => {
+            report.add_missing(what, &format!("missing {w}: {hint}"));
+            Ok(())
+        }
+        Err(e) => Err(e),
+    }
+}
+
+/// `figures` (`tables = false`) or `all` (`tables = true`): everything whose inputs exist; the
+/// rest is listed in the report's "Not produced" section and in the returned [`Outcome`].
+pub fn full_report(inputs: &RunInputs, tables: bool, command: &str) -> Result<Outcome> {
+    require_weights(&inputs.weights)?;
+    let title = if tables { "ICD-Net reproduction — tables and figures" } else { "ICD-Net reproduction — figures" };
+    let mut report = report_for(inputs, title, command)?;
+    if tables {
+        report.heading("Table I — network only");
+        attempt(&mut report, "Table I", |_| table1(inputs).map(|_| ()))?;
+    }
+    report.heading("Fig. 3 — positions from the network with ±1σ");
+    attempt(&mut report, "Fig. 3 (x/y/z with ±1σ bands)", |_| Err(network_inference_missing(inputs, "Fig. 3")))?;
+    report.heading("Table II / Fig. 4 — estimator APE");
+    attempt(&mut report, if tables { "Table II and Fig. 4" } else { "Fig. 4" }, |r| add_ape_section(r, inputs, false).map(|_| ()))?;
+    report.heading("Table III / Fig. 5 — camera blackout");
+    attempt(&mut report, if tables { "Table III and Fig. 5" } else { "Fig. 5" }, |r| add_ape_section(r, inputs, true).map(|_| ()))?;
+    report.heading("Uncertainty quality");
+    attempt(&mut report, "uncertainty table and calibration plot", |_| uncertainty(inputs).map(|_| ()))?;
+    report.heading("Training");
+    attempt(&mut report, "training curves", |r| add_training_curves(r, inputs))?;
+    let readme = report.write()?;
+    Ok(Outcome { readme, missing: report.missing().to_vec() })
+}
+
+/// Parses `SEQ=START:END` (seconds).
+pub fn parse_blackout(s: &str) -> Result<(String, (f64, f64))> {
+    let err = || ExpError::Input(format!("--blackout {s:?}: expected SEQUENCE=START:END in seconds, e.g. indoor_forward_3=20.5:26.5"));
+    let (seq, iv) = s.split_once('=').ok_or_else(err)?;
+    let (a, b) = iv.split_once(':').ok_or_else(err)?;
+    let (a, b): (f64, f64) = (a.trim().parse().map_err(|_| err())?, b.trim().parse().map_err(|_| err())?);
+    if seq.is_empty() || !(a.is_finite() && b.is_finite() && a < b) {
+        return Err(err());
+    }
+    Ok((seq.to_string(), (a, b)))
+}
