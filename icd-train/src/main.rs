@@ -1,4 +1,11 @@
-fn main() {
-    eprintln!("icd-train: training arrives with the icd-train issue");
-    std::process::exit(2);
+//! `icd-train`: see `icd_train::cli` for the command line.
+
+fn main() -> std::process::ExitCode {
+    match icd_train::cli::run(std::env::args_os()) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
 }

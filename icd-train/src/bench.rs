@@ -1,0 +1,162 @@
+//! `icd-train bench`: training throughput and batch-1 inference latency per compiled backend.
+//!
+//! Training: batch 64 of random windows at T = 1000, the default network, the full phase-2 loss
+//! (L1 + smoothness + reg + NLL), dropout on, AdamW; a few warm-up steps, then timed steps split
+//! into forward+loss, backward and optimizer step. Inference: the predictor path the estimator
+//! uses (raw window → normalisation → forward → displacement and variance), batch 1, median
+//! and 90th percentile over repeated calls. This is a benchmark that prints figures, not a
+//! timed test; on a shared machine compare ratios within one run.
+
+use std::time::Instant;
+
+use burn::optim::GradientsParams;
+use burn::prelude::*;
+use icd_model::export::{ExportMetadata, BURN_VERSION, FORMAT_VERSION};
+use icd_model::loss::{total_loss, LossWeights};
+use icd_model::{BackendKind, IcdNetConfig, IcdNetPredictor, Normalization};
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+use crate::config::{Profile, TrainConfig};
+use crate::error::Result;
+
+/// What to measure.
+#[derive(Debug, Clone)]
+pub struct BenchSettings {
+    pub batch: usize,
+    pub samples: usize,
+    pub warmup_steps: usize,
+    pub steps: usize,
+    pub inference_calls: usize,
+    pub model: IcdNetConfig,
+}
+
+impl Default for BenchSettings {
+    fn default() -> Self {
+        let hyper = TrainConfig::profile(Profile::Paper, 0).model;
+        Self { batch: 64, samples: 1000, warmup_steps: 3, steps: 20, inference_calls: 200, model: hyper.network(1000, 1.0) }
+    }
+}
+
+/// Figures for one backend.
+#[derive(Debug, Clone)]
+pub struct BenchResult {
+    pub backend: BackendKind,
+    pub params: usize,
+    pub train_samples_per_s: f64,
+    pub forward_ms: f64,
+    pub backward_ms: f64,
+    pub step_ms: f64,
+    pub infer_median_ms: f64,
+    pub infer_p90_ms: f64,
+}
+
+fn random_windows(rng: &mut ChaCha8Rng, n: usize) -> Vec<f32> {
+    (0..n).map(|_| rng.random_range(-1.0f32..1.0)).collect()
+}
+
+/// Runs the benchmark on `backend`.
+pub fn run(backend: BackendKind, s: &BenchSettings) -> Result<BenchResult> {
+    let plain = backend.device()?;
+    let ad = plain.clone().autodiff();
+    let cfg = s.model.clone();
+    let mut model = cfg.init(&ad, 0)?;
+    let params = model.num_params();
+    let train_cfg = TrainConfig::profile(Profile::Paper, 0);
+    let mut optim = {
+        let o = &train_cfg.optimizer;
+        burn::optim::AdamWConfig::new()
+            .with_epsilon(o.epsilon as f32)
+            .with_weight_decay(o.weight_decay as f32)
+            .init()
+    };
+    let weights = LossWeights::paper_phase2();
+    let mut rng = ChaCha8Rng::seed_from_u64(1);
+    let xs = random_windows(&mut rng, s.batch * 6 * s.samples);
+    let ys = random_windows(&mut rng, s.batch * 3);
+    let (mut fwd, mut bwd, mut stp) = (0.0, 0.0, 0.0);
+    for i in 0..s.warmup_steps + s.steps {
+        let x = Tensor::<3>::from_data(TensorData::new(xs.clone(), [s.batch, 6, s.samples]), &ad);
+        let y = Tensor::<2>::from_data(TensorData::new(ys.clone(), [s.batch, 3]), &ad);
+        let t0 = Instant::now();
+        let out = model.forward_train(x, &mut rng);
+        let terms = total_loss(&out, y, model.dt(), &weights);
+        let _ = terms.values();
+        let t1 = Instant::now();
+        let grads = GradientsParams::from_grads(terms.total.backward(), &model);
+        let t2 = Instant::now();
+        model = optim.step(2e-3, model, grads);
+        // Make the step's work finish inside the timer (flex is eager; this is cheap).
+        let _ = model.log_var_head.bias.as_ref().map(|b| b.val().into_data());
+        let t3 = Instant::now();
+        if i >= s.warmup_steps {
+            fwd += (t1 - t0).as_secs_f64();
+            bwd += (t2 - t1).as_secs_f64();
+            stp += (t3 - t2).as_secs_f64();
+        }
+    }
+    let n = s.steps as f64;
+    let per_step = (fwd + bwd + stp) / n;
+
+    // Inference through the predictor (normalisation + forward + readback), batch 1.
+    let meta = ExportMetadata {
+        format_version: FORMAT_VERSION,
+        model: cfg.clone(),
+        rate_hz: s.samples as f64 / cfg.window_s,
+        normalization: Normalization::identity(),
+        num_params: params,
+        dataset: "benchmark (random)".into(),
+        profile: "bench".into(),
+        seed: 0,
+        epochs_trained: 0,
+        selected_epoch: 0,
+        git_revision: None,
+        burn_version: BURN_VERSION.into(),
+        trained_backend: backend.name().into(),
+    };
+    let predictor = IcdNetPredictor::from_parts(model.valid(), meta, plain);
+    let window = random_windows(&mut rng, 6 * s.samples);
+    for _ in 0..10 {
+        predictor.predict_one(&window)?;
+    }
+    let mut times: Vec<f64> = (0..s.inference_calls)
+        .map(|_| {
+            let t0 = Instant::now();
+            let _ = predictor.predict_one(&window);
+            t0.elapsed().as_secs_f64() * 1e3
+        })
+        .collect();
+    times.sort_by(f64::total_cmp);
+    let pct = |p: f64| times[((times.len() - 1) as f64 * p).round() as usize];
+    Ok(BenchResult {
+        backend,
+        params,
+        train_samples_per_s: s.batch as f64 / per_step,
+        forward_ms: fwd / n * 1e3,
+        backward_ms: bwd / n * 1e3,
+        step_ms: stp / n * 1e3,
+        infer_median_ms: pct(0.5),
+        infer_p90_ms: pct(0.9),
+    })
+}
+
+impl BenchResult {
+    pub fn report(&self, s: &BenchSettings) -> String {
+        format!(
+            "backend {:<8} params {}  training (batch {}, T = {}, full loss): {:.0} samples/s  [per batch: forward+loss {:.1} ms, backward {:.1} ms, AdamW step {:.1} ms]\n\
+             {:<17} inference batch 1: median {:.3} ms, p90 {:.3} ms ({} calls)",
+            self.backend.name(),
+            self.params,
+            s.batch,
+            s.samples,
+            self.train_samples_per_s,
+            self.forward_ms,
+            self.backward_ms,
+            self.step_ms,
+            "",
+            self.infer_median_ms,
+            self.infer_p90_ms,
+            s.inference_calls
+        )
+    }
+}

@@ -1,0 +1,92 @@
+//! From a dataset directory to [`TrainingData`], through `icd-data`: load the sequences, apply
+//! the split (the paper's three-chunk protocol, named test sequences, or a split file), cut the
+//! windows, compute the normalisation on the training windows.
+//!
+//! `T` follows the IMU rate of the data (`T = rate · window_s`: 1000 at 1 kHz, 200 for EuRoC's
+//! 200 Hz), so training on a user's own logs needs nothing but `--data` and a split.
+
+use std::path::{Path, PathBuf};
+
+use icd_data::dataset::load_dataset;
+use icd_data::split::SplitSpec;
+use icd_data::windows::{build_windows, NormalizationStats};
+use icd_model::Normalization;
+
+use crate::config::TrainConfig;
+use crate::data::{RawWindow, TrainingData};
+use crate::error::{Result, TrainError};
+
+/// Which split to apply.
+#[derive(Debug, Clone, PartialEq)]
+pub enum SplitChoice {
+    /// The paper's split when its test sequences are present, else an error asking for one.
+    Default,
+    /// Chunks 1–2 of these sequences are test, everything else train.
+    TestSequences(Vec<String>),
+    /// A split TOML file (`icd_data::split::SplitSpec::from_toml_file`).
+    File(PathBuf),
+}
+
+/// Loads `root` and builds the windows of `config` under `split`.
+pub fn load(root: &Path, split: &SplitChoice, config: &TrainConfig) -> Result<TrainingData> {
+    let dataset = load_dataset(root)?;
+    let spec = match split {
+        SplitChoice::Default => SplitSpec::default_for(&dataset.names())?,
+        SplitChoice::TestSequences(names) => {
+            if let Some(missing) = names.iter().find(|n| dataset.get(n).is_none()) {
+                return Err(TrainError::Dataset(format!(
+                    "test sequence `{missing}` is not in {} (it has: {})",
+                    root.display(),
+                    dataset.names().join(", ")
+                )));
+            }
+            SplitSpec::with_test_sequences(names.clone())
+        }
+        SplitChoice::File(path) => SplitSpec::from_toml_file(path)?,
+    };
+    let split = spec.apply(&dataset)?;
+    let set = build_windows(&dataset, &split, &config.windows)?;
+    if set.train.is_empty() {
+        return Err(TrainError::Dataset(format!("{}: the split leaves no training windows", root.display())));
+    }
+    if set.validation.is_empty() {
+        return Err(TrainError::Dataset(format!(
+            "{}: no validation windows (validation_fraction {} of the training ranges is shorter than one window)",
+            root.display(),
+            config.windows.validation_fraction
+        )));
+    }
+    let stats = NormalizationStats::compute(&set.train)?;
+    let d = split.durations();
+    let description = format!(
+        "{}{}: {} sequence(s); train {:.1} s, validation {:.1} s, test {:.1} s; {} / {} / {} windows; T = {} at {:.1} Hz",
+        if dataset.any_simulated() { "SIMULATED data " } else { "" },
+        root.display(),
+        dataset.sequences.len(),
+        d.train_s,
+        d.validation_s,
+        d.test_s,
+        set.train.len(),
+        set.validation.len(),
+        set.test.len(),
+        set.samples,
+        set.rate_hz
+    );
+    let raw = |ws: Vec<icd_data::windows::ImuWindow>| -> Vec<RawWindow> {
+        ws.into_iter().map(|w| RawWindow { imu: w.imu, displacement_m: w.displacement_m }).collect()
+    };
+    let mut data = TrainingData::with_normalization(
+        set.samples,
+        set.rate_hz,
+        set.window_s,
+        Normalization { mean: stats.mean, std: stats.std },
+        raw(set.train),
+        raw(set.validation),
+        raw(set.test),
+        description,
+    );
+    if let Some(max) = config.max_train_windows {
+        data.limit_train(max);
+    }
+    Ok(data)
+}
