@@ -7,7 +7,7 @@
 //!  ├─ Conv1D_f(acc)  kernel 2, stride 2, C=7 ─┐ LeakyReLU → dropout → flatten   (2·C·T/2 = C·T)
 //!  ├─ Conv1D_ω(gyro) kernel 2, stride 2, C=7 ─┘
 //!  └─ raw window, flattened                                                      (6·T)
-//! concat [B, (C+6)·T] → FC1 → LayerNorm → LeakyReLU → FC2 → h
+//! concat [B, (C+6)·T] → FC1 → LayerNorm → LeakyReLU → FC2 → h   (FC1 stored as two row blocks)
 //! h → velocity head → v [B, T/2, 3];  d = Σ_i v_i·Δt,  Δt = window_s / (T/2)      (paper eq. 6)
 //! h → log-variance head → clamp([log σ²_min, log σ²_max]) → log σ² [B, 3]
 //! ```
@@ -137,7 +137,15 @@ impl IcdNetConfig {
         let conv_bound = 1.0 / ((3 * 2) as f64).sqrt();
         let conv_weight = uniform_param(&mut rng, [2, 6, c], conv_bound, device);
         let conv_bias = uniform_param(&mut rng, [2, 1, c], conv_bound, device);
-        let fc1 = linear(&mut rng, self.fc1_input(), self.fc1, device);
+        // FC1 acts on [conv features; raw window] and is stored as its two blocks of rows (see
+        // `IcdNet::fc1_conv`); both use the bound of the whole layer, fan_in = fc1_input().
+        let fc1_bound = 1.0 / (self.fc1_input() as f64).sqrt();
+        let conv_len = 2 * c * self.steps();
+        let fc1_conv = Linear {
+            weight: uniform_param(&mut rng, [conv_len, self.fc1], fc1_bound, device),
+            bias: Some(uniform_param(&mut rng, [self.fc1], fc1_bound, device)),
+        };
+        let fc1_raw = Linear { weight: uniform_param(&mut rng, [IMU_CHANNELS * self.samples, self.fc1], fc1_bound, device), bias: None };
         let norm = LayerNormConfig::new(self.fc1).init(device);
         let fc2 = linear(&mut rng, self.fc1, self.fc2, device);
         let velocity_head = linear(&mut rng, self.fc2, 3 * self.steps(), device);
@@ -145,7 +153,8 @@ impl IcdNetConfig {
         Ok(IcdNet {
             conv_weight,
             conv_bias,
-            fc1,
+            fc1_conv,
+            fc1_raw,
             norm,
             fc2,
             velocity_head,
@@ -203,7 +212,13 @@ pub struct IcdNet {
     pub conv_weight: Param<Tensor<3>>,
     /// Convolution biases `[2, 1, C]`.
     pub conv_bias: Param<Tensor<3>>,
-    pub fc1: Linear,
+    /// FC1 rows acting on the flattened conv features `[2·C·T/2, fc1]`, with FC1's bias.
+    /// FC1 on the concatenation `[conv; raw]` is `conv·W_conv + raw·W_raw + b`; keeping the two
+    /// blocks apart skips the concatenation and, in backward, the gradient with respect to the
+    /// raw window (which needs none): about half of FC1's input-gradient product.
+    pub fc1_conv: Linear,
+    /// FC1 rows acting on the raw window `[6·T, fc1]` (no bias of its own).
+    pub fc1_raw: Linear,
     pub norm: LayerNorm,
     pub fc2: Linear,
     pub velocity_head: Linear,
@@ -269,9 +284,8 @@ impl IcdNet {
         if let Some(mask) = mask {
             conv = conv * mask;
         }
-        let features = Tensor::cat(vec![conv.reshape([b, 2 * steps * c]), x.reshape([b, 6 * t])], 1); // [B, (C+6)·T]
-
-        let z = self.fc1.forward(features); // [B, fc1]
+        // FC1([conv; raw]) as two products (see `fc1_conv`).
+        let z = self.fc1_conv.forward(conv.reshape([b, 2 * steps * c])) + self.fc1_raw.forward(x.reshape([b, 6 * t])); // [B, fc1]
         let z = leaky_relu(self.norm.forward(z), self.leaky_slope);
         let h = self.fc2.forward(z); // [B, fc2]
 

@@ -54,7 +54,11 @@ fn reference_forward(net: &IcdNet, cfg: &IcdNetConfig, x: &[f32]) -> (Vec<f64>, 
     features.extend(x.iter().map(|&v| v as f64));
     assert_eq!(features.len(), cfg.fc1_input());
 
-    let z = dense(&features, &vals(net.fc1.weight.val()), &vals(net.fc1.bias.as_ref().unwrap().val()), cfg.fc1);
+    // FC1 on the concatenation: its weight is the conv rows stacked on the raw rows.
+    let mut w1 = vals(net.fc1_conv.weight.val());
+    w1.extend(vals(net.fc1_raw.weight.val()));
+    assert!(net.fc1_raw.bias.is_none());
+    let z = dense(&features, &w1, &vals(net.fc1_conv.bias.as_ref().unwrap().val()), cfg.fc1);
     let mean = z.iter().sum::<f64>() / z.len() as f64;
     let var = z.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / z.len() as f64;
     let gamma = vals(net.norm.gamma.val());
@@ -146,9 +150,9 @@ fn log_variance_is_clamped() {
 #[test]
 fn same_seed_same_weights_and_different_seed_differs() {
     let cfg = IcdNetConfig::new(10).with_fc1(8).with_fc2(4);
-    let a = vals(cfg.init(&dev(), 7).unwrap().fc1.weight.val());
-    let b = vals(cfg.init(&dev(), 7).unwrap().fc1.weight.val());
-    let c = vals(cfg.init(&dev(), 8).unwrap().fc1.weight.val());
+    let a = vals(cfg.init(&dev(), 7).unwrap().fc1_raw.weight.val());
+    let b = vals(cfg.init(&dev(), 7).unwrap().fc1_raw.weight.val());
+    let c = vals(cfg.init(&dev(), 8).unwrap().fc1_raw.weight.val());
     assert_eq!(a, b);
     assert_ne!(a, c);
     // PyTorch-style bound 1/√fan_in.

@@ -13,10 +13,11 @@ use burn::optim::GradientsParams;
 use burn::prelude::*;
 use icd_model::export::{ExportMetadata, BURN_VERSION, FORMAT_VERSION};
 use icd_model::loss::{total_loss, LossWeights};
-use icd_model::{BackendKind, IcdNetConfig, IcdNetPredictor, Normalization};
+use icd_model::{BackendKind, IcdNet, IcdNetConfig, IcdNetPredictor, Normalization};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+use crate::adamw::FusedAdamW;
 use crate::config::{Profile, TrainConfig};
 use crate::error::Result;
 
@@ -47,6 +48,8 @@ pub struct BenchResult {
     pub forward_ms: f64,
     pub backward_ms: f64,
     pub step_ms: f64,
+    /// Burn's own AdamW step on the same model, for comparison.
+    pub burn_adamw_step_ms: f64,
     pub infer_median_ms: f64,
     pub infer_p90_ms: f64,
 }
@@ -60,41 +63,56 @@ pub fn run(backend: BackendKind, s: &BenchSettings) -> Result<BenchResult> {
     let plain = backend.device()?;
     let ad = plain.clone().autodiff();
     let cfg = s.model.clone();
-    let mut model = cfg.init(&ad, 0)?;
+    let model = cfg.init(&ad, 0)?;
     let params = model.num_params();
     let train_cfg = TrainConfig::profile(Profile::Paper, 0);
-    let mut optim = {
-        let o = &train_cfg.optimizer;
-        burn::optim::AdamWConfig::new()
-            .with_epsilon(o.epsilon as f32)
-            .with_weight_decay(o.weight_decay as f32)
-            .init()
-    };
+    let o = train_cfg.optimizer;
     let weights = LossWeights::paper_phase2();
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     let xs = random_windows(&mut rng, s.batch * 6 * s.samples);
     let ys = random_windows(&mut rng, s.batch * 3);
-    let (mut fwd, mut bwd, mut stp) = (0.0, 0.0, 0.0);
-    for i in 0..s.warmup_steps + s.steps {
-        let x = Tensor::<3>::from_data(TensorData::new(xs.clone(), [s.batch, 6, s.samples]), &ad);
-        let y = Tensor::<2>::from_data(TensorData::new(ys.clone(), [s.batch, 3]), &ad);
-        let t0 = Instant::now();
-        let out = model.forward_train(x, &mut rng);
-        let terms = total_loss(&out, y, model.dt(), &weights);
-        let _ = terms.values();
-        let t1 = Instant::now();
-        let grads = GradientsParams::from_grads(terms.total.backward(), &model);
-        let t2 = Instant::now();
-        model = optim.step(2e-3, model, grads);
-        // Make the step's work finish inside the timer (flex is eager; this is cheap).
-        let _ = model.log_var_head.bias.as_ref().map(|b| b.val().into_data());
-        let t3 = Instant::now();
-        if i >= s.warmup_steps {
-            fwd += (t1 - t0).as_secs_f64();
-            bwd += (t2 - t1).as_secs_f64();
-            stp += (t3 - t2).as_secs_f64();
+
+    // One timed training run with the given optimizer step; returns (forward, backward, step)
+    // seconds summed over the timed steps.
+    let mut timed = |model: &mut Option<IcdNet>, step: &mut dyn FnMut(IcdNet, GradientsParams) -> IcdNet| {
+        let (mut fwd, mut bwd, mut stp) = (0.0, 0.0, 0.0);
+        for i in 0..s.warmup_steps + s.steps {
+            let m = model.take().expect("model present");
+            let x = Tensor::<3>::from_data(TensorData::new(xs.clone(), [s.batch, 6, s.samples]), &ad);
+            let y = Tensor::<2>::from_data(TensorData::new(ys.clone(), [s.batch, 3]), &ad);
+            let t0 = Instant::now();
+            let out = m.forward_train(x, &mut rng);
+            let terms = total_loss(&out, y, m.dt(), &weights);
+            let _ = terms.values();
+            let t1 = Instant::now();
+            let grads = GradientsParams::from_grads(terms.total.backward(), &m);
+            let t2 = Instant::now();
+            let m = step(m, grads);
+            // Read a parameter back so the step's work is inside the timer.
+            let _ = m.log_var_head.bias.as_ref().map(|b| b.val().into_data());
+            let t3 = Instant::now();
+            *model = Some(m);
+            if i >= s.warmup_steps {
+                fwd += (t1 - t0).as_secs_f64();
+                bwd += (t2 - t1).as_secs_f64();
+                stp += (t3 - t2).as_secs_f64();
+            }
         }
-    }
+        (fwd, bwd, stp)
+    };
+
+    // Burn's AdamW (composed tensor ops) for comparison, then the fused one training uses.
+    let mut burn_opt = burn::optim::AdamWConfig::new()
+        .with_beta_1(o.beta1 as f32)
+        .with_beta_2(o.beta2 as f32)
+        .with_epsilon(o.epsilon as f32)
+        .with_weight_decay(o.weight_decay as f32)
+        .init();
+    let mut slot = Some(model);
+    let (_, _, burn_step) = timed(&mut slot, &mut |m, g| burn_opt.step(2e-3, m, g));
+    let mut fused = FusedAdamW::new(o);
+    let (fwd, bwd, stp) = timed(&mut slot, &mut |m, g| fused.step(2e-3, m, g));
+    let model = slot.expect("model present");
     let n = s.steps as f64;
     let per_step = (fwd + bwd + stp) / n;
 
@@ -135,6 +153,7 @@ pub fn run(backend: BackendKind, s: &BenchSettings) -> Result<BenchResult> {
         forward_ms: fwd / n * 1e3,
         backward_ms: bwd / n * 1e3,
         step_ms: stp / n * 1e3,
+        burn_adamw_step_ms: burn_step / n * 1e3,
         infer_median_ms: pct(0.5),
         infer_p90_ms: pct(0.9),
     })
@@ -143,7 +162,7 @@ pub fn run(backend: BackendKind, s: &BenchSettings) -> Result<BenchResult> {
 impl BenchResult {
     pub fn report(&self, s: &BenchSettings) -> String {
         format!(
-            "backend {:<8} params {}  training (batch {}, T = {}, full loss): {:.0} samples/s  [per batch: forward+loss {:.1} ms, backward {:.1} ms, AdamW step {:.1} ms]\n\
+            "backend {:<8} params {}  training (batch {}, T = {}, full loss): {:.0} samples/s  [per batch: forward+loss {:.1} ms, backward {:.1} ms, fused AdamW step {:.1} ms (Burn's AdamW: {:.1} ms)]\n\
              {:<17} inference batch 1: median {:.3} ms, p90 {:.3} ms ({} calls)",
             self.backend.name(),
             self.params,
@@ -153,6 +172,7 @@ impl BenchResult {
             self.forward_ms,
             self.backward_ms,
             self.step_ms,
+            self.burn_adamw_step_ms,
             "",
             self.infer_median_ms,
             self.infer_p90_ms,

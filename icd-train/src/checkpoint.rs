@@ -1,7 +1,7 @@
 //! Checkpoints and the training state that `--resume` restores.
 //!
-//! A checkpoint is a directory with `model.bpk` (parameters), `optimizer.bpk` (AdamW moments
-//! and step counts, `optim.to_record()`), and `state.json` ([`TrainState`]: completed epoch,
+//! A checkpoint is a directory with `model.bpk` (parameters), `optimizer.bin` (AdamW step count
+//! and moments, [`FusedAdamW::to_bytes`]), and `state.json` ([`TrainState`]: completed epoch,
 //! plateau scheduler, best-checkpoint tracker, metrics so far). It is written into
 //! `NAME.tmp/` and then swapped in by renames, so a crash never leaves a half-written
 //! checkpoint under `NAME/` (at worst the previous one survives as `NAME.old/`, which
@@ -14,20 +14,20 @@
 use std::fs;
 use std::path::{Path, PathBuf};
 
-use burn::optim::ModuleOptimizer;
 use burn::prelude::*;
-use burn::tensor::Bytes;
 use icd_data::formats::write_atomic;
 use icd_model::export::{load_model_bytes, model_to_bytes};
 use icd_model::{IcdNet, IcdNetConfig};
 use serde::{Deserialize, Serialize};
 
+use crate::adamw::FusedAdamW;
+use crate::config::OptimizerConfig;
 use crate::error::{Result, TrainError};
 use crate::metrics::EpochMetrics;
 use crate::plateau::ReduceLrOnPlateau;
 
 pub const MODEL_FILE: &str = "model.bpk";
-pub const OPTIMIZER_FILE: &str = "optimizer.bpk";
+pub const OPTIMIZER_FILE: &str = "optimizer.bin";
 pub const STATE_FILE: &str = "state.json";
 
 /// Everything besides weights and optimizer moments that `--resume` needs.
@@ -45,7 +45,7 @@ pub struct TrainState {
 }
 
 /// Writes a checkpoint to `dir` (atomically replacing a previous one).
-pub fn save(dir: &Path, model: &IcdNet, optim: Option<&ModuleOptimizer>, state: &TrainState) -> Result<()> {
+pub fn save(dir: &Path, model: &IcdNet, optim: Option<&FusedAdamW>, state: &TrainState) -> Result<()> {
     let tmp = sibling(dir, "tmp");
     let old = sibling(dir, "old");
     let _ = fs::remove_dir_all(&tmp);
@@ -53,8 +53,7 @@ pub fn save(dir: &Path, model: &IcdNet, optim: Option<&ModuleOptimizer>, state: 
     let ck = |message: String| TrainError::Checkpoint { path: tmp.clone(), message };
     write_atomic(&tmp.join(MODEL_FILE), &model_to_bytes(model)?)?;
     if let Some(optim) = optim {
-        let bytes = optim.into_bytes().map_err(|e| ck(e.to_string()))?;
-        write_atomic(&tmp.join(OPTIMIZER_FILE), &bytes)?;
+        write_atomic(&tmp.join(OPTIMIZER_FILE), &optim.to_bytes())?;
     }
     let json = serde_json::to_vec_pretty(state).map_err(|e| ck(e.to_string()))?;
     write_atomic(&tmp.join(STATE_FILE), &json)?;
@@ -96,11 +95,9 @@ pub fn load_model(dir: &Path, config: &IcdNetConfig, device: &Device) -> Result<
     load_model_bytes(config, raw, device).map_err(|e| TrainError::Checkpoint { path, message: e.to_string() })
 }
 
-/// Restores the optimizer state of a checkpoint into `optim`.
-pub fn load_optimizer(dir: &Path, optim: ModuleOptimizer) -> Result<ModuleOptimizer> {
+/// Restores the optimizer state of a checkpoint.
+pub fn load_optimizer(dir: &Path, config: OptimizerConfig) -> Result<FusedAdamW> {
     let path = dir.join(OPTIMIZER_FILE);
     let raw = fs::read(&path).map_err(|e| TrainError::io(&path, e))?;
-    optim
-        .from_bytes(Bytes::from_bytes_vec(raw))
-        .map_err(|e| TrainError::Checkpoint { path, message: e.to_string() })
+    FusedAdamW::from_bytes(config, &raw).map_err(|message| TrainError::Checkpoint { path, message })
 }

@@ -9,6 +9,7 @@
 //! * [`data`]: normalised windows in memory; [`synthetic`]: analytic trajectories for tests.
 //! * [`trainer`]: the loop, evaluation and export; [`checkpoint`]: resumable checkpoints;
 //!   [`metrics`]: `metrics.csv`; [`progress`]: bars or plain lines.
+//! * [`adamw`]: AdamW (PyTorch rule) fused into one host pass per parameter;
 //! * [`bench`]: the `bench` subcommand; [`cli`]: the command line.
 //!
 //! Run directory (default `runs/<profile>-seed<N>/`):
@@ -16,12 +17,13 @@
 //! ```text
 //! config.toml                 the TrainConfig of the run
 //! metrics.csv                 one row per epoch: lr, train/val loss per term, seconds
-//! checkpoints/last/           model.bpk, optimizer.bpk, state.json (resume point)
+//! checkpoints/last/           model.bpk, optimizer.bin, state.json (resume point)
 //! checkpoints/best/           model.bpk, state.json (best validation loss of the last phase)
 //! export/                     model.bpk + metadata.json (what IcdNetPredictor::load reads)
 //! summary.json                test/validation MAE and mean σ per axis of the export
 //! ```
 
+pub mod adamw;
 pub mod bench;
 pub mod checkpoint;
 pub mod cli;

@@ -20,7 +20,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use burn::optim::{AdamWConfig, GradientsParams, ModuleOptimizer};
+use burn::optim::GradientsParams;
 use burn::prelude::*;
 use icd_data::formats::write_atomic;
 use icd_model::export::{self as model_export, ExportMetadata, BURN_VERSION, FORMAT_VERSION};
@@ -31,6 +31,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+use crate::adamw::FusedAdamW;
 use crate::checkpoint::{self, TrainState};
 use crate::config::TrainConfig;
 use crate::data::{batch, Example, TrainingData};
@@ -102,14 +103,9 @@ struct Summary {
     validation: Option<EvalReport>,
 }
 
-fn optimizer(config: &TrainConfig) -> ModuleOptimizer {
-    let o = &config.optimizer;
-    AdamWConfig::new()
-        .with_beta_1(o.beta1 as f32)
-        .with_beta_2(o.beta2 as f32)
-        .with_epsilon(o.epsilon as f32)
-        .with_weight_decay(o.weight_decay as f32)
-        .init()
+/// AdamW as configured (fused host-side update, see [`crate::adamw`]).
+fn optimizer(config: &TrainConfig) -> FusedAdamW {
+    FusedAdamW::new(config.optimizer)
 }
 
 /// The ChaCha8 stream of epoch `epoch`: shuffling and dropout masks.
@@ -226,7 +222,7 @@ pub fn train(config: &TrainConfig, data: &TrainingData, run_dir: &Path, opts: &T
             });
         }
         let model = checkpoint::load_model(&dir, &net_cfg, &ad)?;
-        let optim = if state.epoch > 0 { checkpoint::load_optimizer(&dir, optimizer(config))? } else { optimizer(config) };
+        let optim = if state.epoch > 0 { checkpoint::load_optimizer(&dir, config.optimizer)? } else { optimizer(config) };
         (model, optim, state)
     } else {
         if checkpoint::resolve(&ck_last).is_some() {

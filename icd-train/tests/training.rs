@@ -38,7 +38,7 @@ fn params(m: &IcdNet) -> Vec<Vec<f32>> {
     let v = |t: Tensor<2>| t.into_data().try_to_vec::<f32>().unwrap();
     vec![
         m.conv_weight.val().into_data().try_to_vec::<f32>().unwrap(),
-        v(m.fc1.weight.val()),
+        v(m.fc1_raw.weight.val()),
         m.norm.gamma.val().into_data().try_to_vec::<f32>().unwrap(),
         v(m.fc2.weight.val()),
         v(m.velocity_head.weight.val()),
@@ -64,7 +64,7 @@ fn smoke_profile_trains_exports_and_reloads_bit_identically() {
     // Phase 2 from epoch 3, learning rate recorded.
     assert_eq!(out.metrics.iter().map(|m| m.phase).collect::<Vec<_>>(), vec![1, 1, 2, 2]);
     assert_eq!(out.metrics[0].lr, 0.002);
-    for f in ["config.toml", "metrics.csv", "summary.json", "export/model.bpk", "export/metadata.json", "checkpoints/last/optimizer.bpk", "checkpoints/best/model.bpk"] {
+    for f in ["config.toml", "metrics.csv", "summary.json", "export/model.bpk", "export/metadata.json", "checkpoints/last/optimizer.bin", "checkpoints/best/model.bpk"] {
         assert!(dir.join(f).is_file(), "{f} missing");
     }
     assert_eq!(std::fs::read_to_string(dir.join("metrics.csv")).unwrap().lines().count(), 5);
