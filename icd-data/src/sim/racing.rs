@@ -1,0 +1,501 @@
+//! Built-in drone-racing laps: the embedded default trajectories (no external files).
+//!
+//! Each of the 16 UZH-FPV sequences with ground truth gets a closed lap curve with the real
+//! sequence's name and exact duration. The lap is a truncated Fourier series in a lap phase
+//! θ(t) = θ₀ + Ω·t (per axis, harmonics 1–3): closed, C^∞, with exact derivatives of every
+//! order, and flown repeatedly as on a race track. Its shape is drawn from a per-sequence seed;
+//! the size is fixed to the real sequence's extent, Ω to its mean speed, and among a few
+//! candidate shapes the one whose max speed, p99 ‖a‖ and p99 ‖ω‖ are closest to the real motion
+//! statistics (`../shared/data/README.md`) is kept, so each simulated flight stays within the
+//! real sequence's envelope.
+//!
+//! Attitude follows quadrotor differential flatness: the thrust axis (body z) is parallel to
+//! `a + g·e_z` (a rotor craft can only push along its z axis), and the heading (body x)
+//! follows the horizontal velocity (an FPV pilot flies where the camera looks). The body
+//! rate is computed analytically from the jerk and the horizontal acceleration.
+
+use super::trajectory::{KinematicState, Trajectory, vee};
+use crate::types::GRAVITY_M_S2;
+use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
+use rand::RngExt;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use std::f64::consts::{FRAC_PI_2, TAU};
+
+/// Where a sequence was flown: decides the scene (landmark map) and the exposure time.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Environment {
+    /// The UZH-FPV hangar: a closed room, landmarks on floor, walls and ceiling.
+    Indoor,
+    /// The outdoor field: ground plane, sparse structures and a distant tree line.
+    Outdoor,
+}
+
+/// Camera mounting of the sequence.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CameraRig {
+    /// Optical axis along the body x axis (forward), image x to the right.
+    Forward,
+    /// Optical axis pitched 45° down from body x. Measured on the real data: the Davis frame's
+    /// z axis expressed in the Snapdragon body frame is (0.713, −0.013, −0.701) on indoor_45_4
+    /// and (0.993, −0.112, −0.019) on indoor_forward_3.
+    Down45,
+}
+
+impl Environment {
+    /// From a UZH-FPV sequence name (`indoor_…` / `outdoor_…`).
+    pub fn from_name(name: &str) -> Self {
+        if name.starts_with("outdoor") { Environment::Outdoor } else { Environment::Indoor }
+    }
+}
+
+impl CameraRig {
+    /// From a UZH-FPV sequence name (`…_45_…` / `…_forward_…`).
+    pub fn from_name(name: &str) -> Self {
+        if name.contains("_45") { CameraRig::Down45 } else { CameraRig::Forward }
+    }
+}
+
+/// Motion statistics of a real sequence (finite differences of the v3 ground truth at 500 Hz,
+/// table in `../shared/data/README.md`): the envelope the built-in lap is fitted into.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct MotionEnvelope {
+    pub max_speed_m_s: f64,
+    pub mean_speed_m_s: f64,
+    pub p99_acc_m_s2: f64,
+    pub p99_gyro_rad_s: f64,
+    /// Bounding-box extent x × y × z [m].
+    pub extent_m: [f64; 3],
+}
+
+/// One real sequence: name, exact ground-truth duration and motion statistics.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SequenceSpec {
+    pub name: &'static str,
+    /// `t_last − t_first` of the real v3 ground truth [s].
+    pub duration_s: f64,
+    pub envelope: MotionEnvelope,
+}
+
+impl SequenceSpec {
+    pub fn environment(&self) -> Environment {
+        Environment::from_name(self.name)
+    }
+    pub fn rig(&self) -> CameraRig {
+        CameraRig::from_name(self.name)
+    }
+}
+
+const fn spec(
+    name: &'static str,
+    duration_s: f64,
+    max_speed_m_s: f64,
+    mean_speed_m_s: f64,
+    p99_acc_m_s2: f64,
+    p99_gyro_rad_s: f64,
+    extent_m: [f64; 3],
+) -> SequenceSpec {
+    SequenceSpec {
+        name,
+        duration_s,
+        envelope: MotionEnvelope { max_speed_m_s, mean_speed_m_s, p99_acc_m_s2, p99_gyro_rad_s, extent_m },
+    }
+}
+
+/// The 16 UZH-FPV sequences with ground truth (durations sum to 618.968 s).
+pub const UZH_FPV_SEQUENCES: [SequenceSpec; 16] = [
+    spec("indoor_forward_3", 49.498, 9.3, 5.6, 13.1, 3.2, [19.0, 14.0, 2.6]),
+    spec("indoor_forward_5", 19.298, 4.7, 2.8, 3.3, 1.2, [19.0, 14.0, 1.9]),
+    spec("indoor_forward_6", 30.198, 11.8, 6.9, 20.7, 4.1, [19.0, 16.0, 2.9]),
+    spec("indoor_forward_7", 66.698, 12.1, 4.7, 17.4, 5.8, [21.0, 12.0, 3.4]),
+    spec("indoor_forward_9", 28.798, 7.9, 4.3, 8.1, 2.0, [20.0, 12.0, 2.2]),
+    spec("indoor_forward_10", 29.898, 8.5, 4.4, 11.5, 2.0, [19.0, 13.0, 2.2]),
+    spec("indoor_45_2", 49.398, 7.0, 4.2, 7.5, 2.0, [22.0, 9.0, 2.1]),
+    spec("indoor_45_4", 43.198, 5.9, 3.8, 6.4, 1.5, [21.0, 10.0, 2.0]),
+    spec("indoor_45_9", 21.398, 10.4, 6.0, 17.2, 2.7, [21.0, 9.0, 2.7]),
+    spec("indoor_45_12", 40.298, 4.1, 2.7, 3.6, 1.1, [21.0, 9.0, 2.0]),
+    spec("indoor_45_13", 37.398, 7.7, 4.3, 8.2, 1.8, [21.0, 9.0, 2.1]),
+    spec("indoor_45_14", 36.998, 11.7, 5.8, 17.2, 3.0, [21.0, 11.0, 1.9]),
+    spec("outdoor_forward_1", 42.598, 8.4, 5.4, 8.6, 1.5, [32.0, 38.0, 4.9]),
+    spec("outdoor_forward_3", 85.698, 11.3, 7.9, 12.2, 1.9, [32.0, 43.0, 4.8]),
+    spec("outdoor_forward_5", 17.598, 20.4, 8.0, 11.7, 1.9, [46.0, 65.0, 4.8]),
+    spec("outdoor_45_1", 19.998, 11.9, 6.6, 11.9, 2.1, [26.0, 32.0, 3.2]),
+];
+
+/// Looks a sequence up by name.
+pub fn sequence_spec(name: &str) -> Option<&'static SequenceSpec> {
+    UZH_FPV_SEQUENCES.iter().find(|s| s.name == name)
+}
+
+/// Settings of the built-in generator.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RacingConfig {
+    /// Candidate lap shapes drawn per sequence; the one closest to the real envelope is kept.
+    /// 32: enough for a close fit, cheap (each candidate is evaluated at 2048 lap points).
+    pub candidate_shapes: usize,
+    /// Height of the lowest point of the lap above the floor / ground [m]. Racing gates put
+    /// the lowest passes ~0.5 m above the floor.
+    pub min_height_m: f64,
+    /// Smallest allowed horizontal speed [m/s]: the heading follows the horizontal velocity,
+    /// which is undefined at hover; a racing lap never stops.
+    pub min_horizontal_speed_m_s: f64,
+    /// Smallest allowed mass-normalised thrust [g]: a quadrotor cannot pull down, and the thrust
+    /// axis is undefined in free fall.
+    pub min_thrust_g: f64,
+    /// Largest allowed mass-normalised thrust [g]: racing quadrotors have a thrust-to-weight
+    /// ratio of ~4–8; 5 g keeps every lap flyable.
+    pub max_thrust_g: f64,
+}
+
+impl Default for RacingConfig {
+    fn default() -> Self {
+        RacingConfig {
+            candidate_shapes: 32,
+            min_height_m: 0.5,
+            min_horizontal_speed_m_s: 1.0,
+            min_thrust_g: 0.3,
+            max_thrust_g: 5.0,
+        }
+    }
+}
+
+/// Statistics of a lap as flown, for comparison with the envelope (saved in sim.json).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct LapStats {
+    pub max_speed_m_s: f64,
+    pub mean_speed_m_s: f64,
+    pub p99_acc_m_s2: f64,
+    pub p99_gyro_rad_s: f64,
+    pub min_horizontal_speed_m_s: f64,
+    pub min_thrust_g: f64,
+    pub max_thrust_g: f64,
+    pub lap_time_s: f64,
+}
+
+/// A closed lap `p(θ) = c + Σ_k a_k cos kθ + b_k sin kθ` flown at constant phase rate Ω.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LapTrajectory {
+    pub start_s: f64,
+    pub end_s: f64,
+    pub center_m: [f64; 3],
+    /// `cos_coeffs[k-1]`, `sin_coeffs[k-1]` for harmonic k [m].
+    pub cos_coeffs: Vec<[f64; 3]>,
+    pub sin_coeffs: Vec<[f64; 3]>,
+    pub phase0_rad: f64,
+    /// Ω [rad/s]; lap time 2π/Ω.
+    pub phase_rate_rad_s: f64,
+}
+
+/// Position and its first three time derivatives.
+#[derive(Debug, Clone, Copy)]
+pub struct FlatOutputs {
+    pub p: Vector3<f64>,
+    pub v: Vector3<f64>,
+    pub a: Vector3<f64>,
+    pub j: Vector3<f64>,
+}
+
+impl LapTrajectory {
+    /// Position and derivatives up to jerk at `t_s`, exact: the n-th derivative of
+    /// `a cos φ + b sin φ` (φ = kθ) is `(kΩ)^n (a cos(φ + nπ/2) + b sin(φ + nπ/2))`.
+    pub fn flat_outputs(&self, t_s: f64) -> FlatOutputs {
+        let theta = self.phase0_rad + self.phase_rate_rad_s * (t_s - self.start_s);
+        let mut d = [Vector3::from(self.center_m), Vector3::zeros(), Vector3::zeros(), Vector3::zeros()];
+        for (k0, (a, b)) in self.cos_coeffs.iter().zip(&self.sin_coeffs).enumerate() {
+            let k = (k0 + 1) as f64;
+            let (a, b) = (Vector3::from(*a), Vector3::from(*b));
+            let w = k * self.phase_rate_rad_s;
+            let mut scale = 1.0;
+            for (n, dn) in d.iter_mut().enumerate() {
+                let phi = k * theta + n as f64 * FRAC_PI_2;
+                *dn += (a * phi.cos() + b * phi.sin()) * scale;
+                scale *= w;
+            }
+        }
+        FlatOutputs { p: d[0], v: d[1], a: d[2], j: d[3] }
+    }
+
+    /// Statistics over one lap sampled at `n` points.
+    pub fn lap_stats(&self, n: usize) -> LapStats {
+        let lap_time_s = TAU / self.phase_rate_rad_s;
+        let mut speeds = Vec::with_capacity(n);
+        let mut accs = Vec::with_capacity(n);
+        let mut gyros = Vec::with_capacity(n);
+        let (mut min_h, mut min_thr, mut max_thr) = (f64::INFINITY, f64::INFINITY, 0.0f64);
+        for i in 0..n {
+            let t = self.start_s + lap_time_s * i as f64 / n as f64;
+            let f = self.flat_outputs(t);
+            speeds.push(f.v.norm());
+            accs.push(f.a.norm());
+            min_h = min_h.min(f.v.xy().norm());
+            let thr = (f.a + Vector3::z() * GRAVITY_M_S2).norm() / GRAVITY_M_S2;
+            min_thr = min_thr.min(thr);
+            max_thr = max_thr.max(thr);
+            if let Some((_, w)) = flat_attitude(&f) {
+                gyros.push(w.norm());
+            } else {
+                gyros.push(f64::INFINITY);
+            }
+        }
+        LapStats {
+            max_speed_m_s: speeds.iter().cloned().fold(0.0, f64::max),
+            mean_speed_m_s: speeds.iter().sum::<f64>() / n as f64,
+            p99_acc_m_s2: percentile(&mut accs, 0.99),
+            p99_gyro_rad_s: percentile(&mut gyros, 0.99),
+            min_horizontal_speed_m_s: min_h,
+            min_thrust_g: min_thr,
+            max_thrust_g: max_thr,
+            lap_time_s,
+        }
+    }
+}
+
+impl Trajectory for LapTrajectory {
+    fn start_s(&self) -> f64 {
+        self.start_s
+    }
+    fn end_s(&self) -> f64 {
+        self.end_s
+    }
+    fn state(&self, t_s: f64) -> KinematicState {
+        let t = t_s.clamp(self.start_s, self.end_s);
+        let f = self.flat_outputs(t);
+        // Candidates with a singular attitude are rejected at construction, so this holds on
+        // the whole (periodic) lap.
+        let (r, w) = flat_attitude(&f).expect("lap validated at construction");
+        KinematicState {
+            t_s: t,
+            position_m: f.p,
+            velocity_m_s: f.v,
+            acceleration_m_s2: f.a,
+            orientation: UnitQuaternion::from_rotation_matrix(&r),
+            angular_velocity_rad_s: w,
+        }
+    }
+}
+
+/// Derivative of `u/‖u‖` given `u` and `u̇`: `(I − n nᵀ) u̇ / ‖u‖`.
+fn normalized_with_rate(u: &Vector3<f64>, du: &Vector3<f64>) -> Option<(Vector3<f64>, Vector3<f64>)> {
+    let nu = u.norm();
+    if nu < 1e-9 {
+        return None;
+    }
+    let n = u / nu;
+    Some((n, (du - n * n.dot(du)) / nu))
+}
+
+/// Quadrotor attitude from the flat outputs and its exact body rate.
+///
+/// z_b ∥ a + g e_z; the heading vector x_c = v_xy/‖v_xy‖; y_b ∥ z_b × x_c; x_b = y_b × z_b.
+/// Each unit vector's derivative follows from the normalisation rule, with
+/// d/dt (a + g e_z) = jerk and d/dt v_xy = a_xy; then ω = vee(Rᵀ Ṙ). Returns `None` where the
+/// attitude is undefined (free fall, zero horizontal speed, heading parallel to thrust).
+pub fn flat_attitude(f: &FlatOutputs) -> Option<(Rotation3<f64>, Vector3<f64>)> {
+    let u = f.a + Vector3::z() * GRAVITY_M_S2;
+    let (z, dz) = normalized_with_rate(&u, &f.j)?;
+    let h = Vector3::new(f.v.x, f.v.y, 0.0);
+    let dh = Vector3::new(f.a.x, f.a.y, 0.0);
+    let (xc, dxc) = normalized_with_rate(&h, &dh)?;
+    let w = z.cross(&xc);
+    let dw = dz.cross(&xc) + z.cross(&dxc);
+    if w.norm() < 1e-6 {
+        return None;
+    }
+    let (y, dy) = normalized_with_rate(&w, &dw)?;
+    let x = y.cross(&z);
+    let dx = dy.cross(&z) + y.cross(&dz);
+    let r = Matrix3::from_columns(&[x, y, z]);
+    let dr = Matrix3::from_columns(&[dx, dy, dz]);
+    let omega = vee(&(r.transpose() * dr));
+    Some((Rotation3::from_matrix_unchecked(r), omega))
+}
+
+/// q-quantile by sorting (nearest rank); non-finite values sort last.
+pub fn percentile(v: &mut [f64], q: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(|a, b| a.total_cmp(b));
+    let idx = ((v.len() as f64 - 1.0) * q).round() as usize;
+    v[idx.min(v.len() - 1)]
+}
+
+/// Draws a lap shape with the given extent (unit phase rate; Ω is set afterwards).
+fn draw_shape(rng: &mut ChaCha8Rng, envelope: &MotionEnvelope, min_height_m: f64) -> LapTrajectory {
+    // Horizontal axes: a dominant first harmonic (the oval of a race track) and weaker second
+    // and third harmonics (figure-eights, chicanes, hairpins). Vertical: up to three
+    // harmonics of comparable size (dives and climbs over and under gates).
+    let amp = |rng: &mut ChaCha8Rng, k: usize, axis: usize| -> f64 {
+        match (axis, k) {
+            (2, _) => rng.random_range(0.2..1.0),
+            (_, 1) => 1.0,
+            (_, 2) => rng.random_range(0.0..0.7),
+            _ => rng.random_range(0.0..0.4),
+        }
+    };
+    let mut cos_coeffs = vec![[0.0; 3]; 3];
+    let mut sin_coeffs = vec![[0.0; 3]; 3];
+    for k in 0..3 {
+        for axis in 0..3 {
+            let a = amp(rng, k + 1, axis);
+            let phase: f64 = rng.random_range(0.0..TAU);
+            cos_coeffs[k][axis] = a * phase.cos();
+            sin_coeffs[k][axis] = a * phase.sin();
+        }
+    }
+    let mut lap = LapTrajectory {
+        start_s: 0.0,
+        end_s: 1.0,
+        center_m: [0.0; 3],
+        cos_coeffs,
+        sin_coeffs,
+        phase0_rad: rng.random_range(0.0..TAU),
+        phase_rate_rad_s: 1.0,
+    };
+    // Scale each axis to the real extent and place the lap: centred horizontally, lowest point
+    // `min_height_m` above the floor (z = 0).
+    let n = 2048;
+    let mut lo = [f64::INFINITY; 3];
+    let mut hi = [f64::NEG_INFINITY; 3];
+    for i in 0..n {
+        let p = lap.flat_outputs(TAU * i as f64 / n as f64).p;
+        for a in 0..3 {
+            lo[a] = lo[a].min(p[a]);
+            hi[a] = hi[a].max(p[a]);
+        }
+    }
+    for a in 0..3 {
+        let s = envelope.extent_m[a] / (hi[a] - lo[a]).max(1e-9);
+        for k in 0..3 {
+            lap.cos_coeffs[k][a] *= s;
+            lap.sin_coeffs[k][a] *= s;
+        }
+        let mid = 0.5 * (hi[a] + lo[a]) * s;
+        lap.center_m[a] = if a == 2 { min_height_m + 0.5 * envelope.extent_m[2] - mid } else { -mid };
+    }
+    lap
+}
+
+/// Builds the built-in lap for one sequence: draws `candidate_shapes` shapes, sets Ω so the mean
+/// speed equals the envelope's, rejects unflyable ones (thrust, heading singularities) and keeps
+/// the one whose max speed, p99 ‖a‖ and p99 ‖ω‖ are closest (in log ratio) to the envelope.
+pub fn build_lap(
+    spec: &SequenceSpec,
+    start_s: f64,
+    config: &RacingConfig,
+    rng: &mut ChaCha8Rng,
+) -> crate::error::Result<(LapTrajectory, LapStats)> {
+    let env = &spec.envelope;
+    let mut best: Option<(f64, LapTrajectory, LapStats)> = None;
+    for _ in 0..config.candidate_shapes.max(1) {
+        let mut lap = draw_shape(rng, env, config.min_height_m);
+        let unit = lap.lap_stats(512);
+        lap.phase_rate_rad_s = env.mean_speed_m_s / unit.mean_speed_m_s;
+        let st = lap.lap_stats(2048);
+        if !(st.min_horizontal_speed_m_s >= config.min_horizontal_speed_m_s
+            && st.min_thrust_g >= config.min_thrust_g
+            && st.max_thrust_g <= config.max_thrust_g
+            && st.p99_gyro_rad_s.is_finite())
+        {
+            continue;
+        }
+        let lr = |x: f64, y: f64| (x / y).ln().powi(2);
+        let score = lr(st.max_speed_m_s, env.max_speed_m_s)
+            + lr(st.p99_acc_m_s2, env.p99_acc_m_s2)
+            + lr(st.p99_gyro_rad_s, env.p99_gyro_rad_s);
+        if best.as_ref().is_none_or(|b| score < b.0) {
+            best = Some((score, lap, st));
+        }
+    }
+    let (_, mut lap, st) = best.ok_or_else(|| {
+        crate::error::DataError::Config(format!(
+            "{}: no flyable lap among {} candidate shapes (relax racing limits)",
+            spec.name, config.candidate_shapes
+        ))
+    })?;
+    lap.start_s = start_s;
+    lap.end_s = start_s + spec.duration_s;
+    Ok((lap, st))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::trajectory::central_difference_rate;
+    use rand::SeedableRng;
+
+    fn lap(name: &str, seed: u64) -> LapTrajectory {
+        let spec = sequence_spec(name).unwrap();
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        build_lap(spec, 100.0, &RacingConfig::default(), &mut rng).unwrap().0
+    }
+
+    #[test]
+    fn table_durations_sum_to_the_paper_total() {
+        let total: f64 = UZH_FPV_SEQUENCES.iter().map(|s| s.duration_s).sum();
+        assert!((total - 618.968).abs() < 1e-9, "{total}");
+    }
+
+    #[test]
+    fn derivatives_match_finite_differences() {
+        let l = lap("indoor_forward_6", 3);
+        let h = 1e-4;
+        for i in 0..50 {
+            let t = 100.0 + 0.37 * i as f64;
+            let f = l.flat_outputs(t);
+            let (m, p) = (l.flat_outputs(t - h), l.flat_outputs(t + h));
+            assert!(((p.p - m.p) / (2.0 * h) - f.v).norm() < 1e-5 * (1.0 + f.v.norm()));
+            assert!(((p.v - m.v) / (2.0 * h) - f.a).norm() < 1e-5 * (1.0 + f.a.norm()));
+            assert!(((p.a - m.a) / (2.0 * h) - f.j).norm() < 1e-5 * (1.0 + f.j.norm()));
+        }
+    }
+
+    #[test]
+    fn body_rate_matches_finite_difference_of_attitude_and_thrust_is_along_body_z() {
+        let l = lap("indoor_forward_7", 11);
+        for i in 0..200 {
+            let t = 100.0 + 0.3 + 0.31 * i as f64;
+            let s = l.state(t);
+            let fd = central_difference_rate(|t| l.state(t).orientation, t, 1e-5);
+            let err = (fd - s.angular_velocity_rad_s).norm();
+            assert!(err < 1e-6 * (1.0 + s.angular_velocity_rad_s.norm()), "t={t} err={err}");
+            // Specific force in the body frame has no x/y component (thrust only).
+            let f = s.specific_force_body_m_s2();
+            assert!(f.x.abs() < 1e-9 && f.y.abs() < 1e-9 && f.z > 0.0, "{f:?}");
+            // Heading follows the horizontal velocity: body y is perpendicular to the
+            // horizontal velocity direction (y_b ∥ z_b × x_c), body x points along it.
+            let xc = Vector3::new(s.velocity_m_s.x, s.velocity_m_s.y, 0.0).normalize();
+            let by = s.orientation * Vector3::y();
+            assert!(by.dot(&xc).abs() < 1e-9, "{}", by.dot(&xc));
+            assert!((s.orientation * Vector3::x()).dot(&xc) > 0.0);
+        }
+    }
+
+    #[test]
+    fn laps_respect_the_real_envelope_and_extent() {
+        for spec in &UZH_FPV_SEQUENCES {
+            let mut rng = ChaCha8Rng::seed_from_u64(1);
+            let (l, st) = build_lap(spec, 0.0, &RacingConfig::default(), &mut rng).unwrap();
+            let e = &spec.envelope;
+            assert!((st.mean_speed_m_s / e.mean_speed_m_s - 1.0).abs() < 0.02, "{} {st:?}", spec.name);
+            // Within a factor of two of the real sequence on the other statistics.
+            for (got, want) in [
+                (st.max_speed_m_s, e.max_speed_m_s),
+                (st.p99_acc_m_s2, e.p99_acc_m_s2),
+                (st.p99_gyro_rad_s, e.p99_gyro_rad_s),
+            ] {
+                assert!(got / want < 2.0 && got / want > 0.5, "{} {st:?} vs {e:?}", spec.name);
+            }
+            let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+            for i in 0..1000 {
+                let z = l.flat_outputs(st.lap_time_s * i as f64 / 1000.0).p.z;
+                lo = lo.min(z);
+                hi = hi.max(z);
+            }
+            assert!((hi - lo - e.extent_m[2]).abs() < 0.05 && (lo - 0.5).abs() < 0.05);
+        }
+    }
+}
