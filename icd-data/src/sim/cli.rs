@@ -79,5 +79,9 @@ pub fn run(args: SynthArgs) -> anyhow::Result<()> {
         args.out.display(),
         started.elapsed().as_secs_f64()
     );
+    match &summary.normalization {
+        Ok(p) => eprintln!("synth: training-window normalisation statistics (paper split) in {}", p.display()),
+        Err(why) => eprintln!("synth: normalization.json not written: {why}"),
+    }
     Ok(())
 }

@@ -24,6 +24,7 @@ use super::imu_model::{BiasSample, ImuConfig, ImuErrors, generate_imu};
 use super::racing::{CameraRig, Environment, LapStats, LapTrajectory, MotionEnvelope, RacingConfig, SequenceSpec, UZH_FPV_SEQUENCES, build_lap};
 use super::spline::{FitReport, SplineConfig, SplineTrajectory};
 use super::trajectory::Trajectory;
+use crate::dataset::{CALIBRATION_FILE, SequenceCalibration, write_calibration};
 use crate::error::{DataError, Result};
 use crate::formats::{SIMULATED_BANNER, features::write_features, uzh, write_atomic};
 use crate::types::{CameraCalibration, CameraFrame, ImuNoiseDensities, ImuSample, PoseSample};
@@ -309,21 +310,10 @@ pub fn write_sequence(dir: &Path, seq: &SimulatedSequence) -> Result<()> {
     let no_image = "# no image files exist: image_name is a placeholder; the simulated camera's feature tracks are in features.txt";
     uzh::write_images(&dir.join("images.txt"), &times, &names, &[SIMULATED_BANNER, id_line.as_str(), no_image])?;
     write_features(&dir.join("features.txt"), &seq.frames, &header)?;
-    write_calibration_json(&dir.join("calibration.json"), &seq.camera, &seq.imu_nominal)?;
+    let calibration = SequenceCalibration { camera: Some(seq.camera.clone()), imu: Some(seq.imu_nominal) };
+    write_calibration(&dir.join(CALIBRATION_FILE), &calibration)?;
     let json = serde_json::to_string_pretty(&seq.meta).map_err(|e| DataError::Config(format!("sim.json: {e}")))?;
     write_atomic(&dir.join("sim.json"), json.as_bytes())
-}
-
-/// `calibration.json`: `{ "camera": CameraCalibration, "imu": ImuNoiseDensities }`.
-fn write_calibration_json(path: &Path, camera: &CameraCalibration, imu: &ImuNoiseDensities) -> Result<()> {
-    #[derive(Serialize)]
-    struct Calib<'a> {
-        camera: Option<&'a CameraCalibration>,
-        imu: Option<&'a ImuNoiseDensities>,
-    }
-    let s = serde_json::to_string_pretty(&Calib { camera: Some(camera), imu: Some(imu) })
-        .map_err(|e| DataError::Config(format!("calibration.json: {e}")))?;
-    write_atomic(path, s.as_bytes())
 }
 
 fn write_state(path: &Path, seq: &SimulatedSequence, header: &[&str]) -> Result<()> {
@@ -347,46 +337,6 @@ fn write_state(path: &Path, seq: &SimulatedSequence, header: &[&str]) -> Result<
     write_atomic(path, s.as_bytes())
 }
 
-/// Reads a v3 / TUM ground-truth file (`timestamp tx ty tz qx qy qz qw`; `#` lines and a bare
-/// `timestamp …` header are skipped).
-// TODO(formats): replace by `crate::dataset::read_groundtruth` once it lands on main.
-fn read_groundtruth_v3(path: &Path) -> Result<Vec<PoseSample>> {
-    let text = fs::read_to_string(path).map_err(|e| DataError::io(path, e))?;
-    let mut out = Vec::new();
-    for (i, line) in text.lines().enumerate() {
-        let line = line.trim();
-        if line.is_empty() || line.starts_with('#') || line.starts_with("timestamp") {
-            continue;
-        }
-        let v: Vec<f64> = line
-            .split_whitespace()
-            .map(|f| f.parse::<f64>())
-            .collect::<std::result::Result<_, _>>()
-            .map_err(|e| DataError::Parse { path: path.into(), line: i + 1, message: format!("not a number: {e}") })?;
-        if v.len() != 8 {
-            return Err(DataError::Parse { path: path.into(), line: i + 1, message: format!("expected 8 fields, got {}", v.len()) });
-        }
-        let q = nalgebra::Quaternion::new(v[7], v[4], v[5], v[6]);
-        if !((q.norm() - 1.0).abs() < 1e-3) {
-            return Err(DataError::Invalid { path: path.into(), line: i + 1, message: format!("quaternion norm {}", q.norm()) });
-        }
-        if let Some(last) = out.last().map(|p: &PoseSample| p.t_s) {
-            if !(v[0] > last) {
-                return Err(DataError::Invalid { path: path.into(), line: i + 1, message: "timestamps must increase".into() });
-            }
-        }
-        out.push(PoseSample {
-            t_s: v[0],
-            position_m: Vector3::new(v[1], v[2], v[3]),
-            orientation: nalgebra::UnitQuaternion::from_quaternion(q),
-        });
-    }
-    if out.len() < 8 {
-        return Err(DataError::Layout { path: path.into(), message: format!("only {} poses", out.len()) });
-    }
-    Ok(out)
-}
-
 /// One sequence to simulate.
 enum Job {
     Builtin(&'static SequenceSpec),
@@ -407,6 +357,24 @@ impl Job {
 pub struct SynthSummary {
     pub sequences: Vec<SequenceSummary>,
     pub total_duration_s: f64,
+    /// `Ok(path)` of `normalization.json`, or why it was not written.
+    pub normalization: std::result::Result<PathBuf, String>,
+}
+
+/// File name of the training-window normalisation statistics written beside the sequences.
+pub const NORMALIZATION_FILE: &str = "normalization.json";
+
+/// Writes `out/normalization.json`: per-channel statistics of the training windows of the
+/// dataset in `out` under the paper split with the default window settings (what icd-train
+/// normalises with). Fails when the dataset does not hold the paper's sequences.
+pub fn write_normalization(out: &Path) -> Result<PathBuf> {
+    use crate::split::SplitSpec;
+    use crate::windows::{WindowConfig, training_normalization};
+    let dataset = crate::dataset::load_dataset(out)?;
+    let stats = training_normalization(&dataset, &SplitSpec::paper(), &WindowConfig::default())?;
+    let path = out.join(NORMALIZATION_FILE);
+    stats.save_json(&path)?;
+    Ok(path)
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -463,7 +431,7 @@ fn load_jobs(opts: &SynthOptions) -> Result<Vec<Job>> {
             }
             let mut jobs = Vec::new();
             for (name, file) in found.into_iter().filter(|(n, _)| wanted(n)) {
-                let poses = read_groundtruth_v3(&file)?;
+                let poses = crate::dataset::read_groundtruth(&file)?;
                 jobs.push(Job::Poses { name, file, poses });
             }
             if let Some(s) = &opts.sequences {
@@ -510,7 +478,11 @@ pub fn synthesize(out: &Path, opts: &SynthOptions) -> Result<SynthSummary> {
         Ok(summary)
     });
     let _ = fs::remove_dir_all(&staging);
-    result
+    let mut summary = result?;
+    // Statistics of the dataset now in `out` (only meaningful for the paper's sequences; a
+    // partial `--sequences` run skips it and says why).
+    summary.normalization = write_normalization(out).map_err(|e| e.to_string());
+    Ok(summary)
 }
 
 fn run_jobs(staging: &Path, jobs: &[Job], config: &SimConfig, opts: &SynthOptions) -> Result<SynthSummary> {
@@ -568,5 +540,5 @@ fn run_jobs(staging: &Path, jobs: &[Job], config: &SimConfig, opts: &SynthOption
         sequences.push(r.expect("every job ran")?);
     }
     let total_duration_s = sequences.iter().map(|s| s.duration_s).sum();
-    Ok(SynthSummary { sequences, total_duration_s })
+    Ok(SynthSummary { sequences, total_duration_s, normalization: Err("not computed".into()) })
 }
