@@ -13,7 +13,12 @@ use icd_data::{GRAVITY_M_S2, ImuSample};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
 /// State derivative of (q, v, p) under body rate w and specific force f.
-fn deriv(q: &Quaternion<f64>, v: &Vector3<f64>, w: &Vector3<f64>, f: &Vector3<f64>) -> (Quaternion<f64>, Vector3<f64>, Vector3<f64>) {
+fn deriv(
+    q: &Quaternion<f64>,
+    v: &Vector3<f64>,
+    w: &Vector3<f64>,
+    f: &Vector3<f64>,
+) -> (Quaternion<f64>, Vector3<f64>, Vector3<f64>) {
     let qn = UnitQuaternion::from_quaternion(*q);
     let dq = q * Quaternion::from_imag(*w) * 0.5;
     let dv = qn * f - Vector3::z() * GRAVITY_M_S2;
@@ -21,15 +26,32 @@ fn deriv(q: &Quaternion<f64>, v: &Vector3<f64>, w: &Vector3<f64>, f: &Vector3<f6
 }
 
 /// RK4 with step 2/rate over sample triples (k, k+1, k+2): the middle sample is the midpoint.
-fn integrate(imu: &[ImuSample], k0: usize, steps: usize, q0: UnitQuaternion<f64>, v0: Vector3<f64>, p0: Vector3<f64>) -> (UnitQuaternion<f64>, Vector3<f64>, Vector3<f64>) {
+fn integrate(
+    imu: &[ImuSample],
+    k0: usize,
+    steps: usize,
+    q0: UnitQuaternion<f64>,
+    v0: Vector3<f64>,
+    p0: Vector3<f64>,
+) -> (UnitQuaternion<f64>, Vector3<f64>, Vector3<f64>) {
     let (mut q, mut v, mut p) = (*q0.quaternion(), v0, p0);
     for s in 0..steps {
         let k = k0 + 2 * s;
         let h = imu[k + 2].t_s - imu[k].t_s;
         let (a, m, b) = (&imu[k], &imu[k + 1], &imu[k + 2]);
         let (k1q, k1v, k1p) = deriv(&q, &v, &a.gyro_rad_s, &a.acc_m_s2);
-        let (k2q, k2v, k2p) = deriv(&(q + k1q * (h / 2.0)), &(v + k1v * (h / 2.0)), &m.gyro_rad_s, &m.acc_m_s2);
-        let (k3q, k3v, k3p) = deriv(&(q + k2q * (h / 2.0)), &(v + k2v * (h / 2.0)), &m.gyro_rad_s, &m.acc_m_s2);
+        let (k2q, k2v, k2p) = deriv(
+            &(q + k1q * (h / 2.0)),
+            &(v + k1v * (h / 2.0)),
+            &m.gyro_rad_s,
+            &m.acc_m_s2,
+        );
+        let (k3q, k3v, k3p) = deriv(
+            &(q + k2q * (h / 2.0)),
+            &(v + k2v * (h / 2.0)),
+            &m.gyro_rad_s,
+            &m.acc_m_s2,
+        );
         let (k4q, k4v, k4p) = deriv(&(q + k3q * h), &(v + k3v * h), &b.gyro_rad_s, &b.acc_m_s2);
         q += (k1q + k2q * 2.0 + k3q * 2.0 + k4q) * (h / 6.0);
         q = q.normalize();
@@ -47,10 +69,20 @@ fn integration_error(seq: &SimulatedSequence, imu: &[ImuSample], start_rel_s: f6
     let g1 = g0 + 5000;
     assert!((seq.groundtruth[g0].t_s - imu[k0].t_s).abs() < 1e-9);
     let gt0 = &seq.groundtruth[g0];
-    let (q, _v, p) = integrate(imu, k0, 5000, gt0.orientation, seq.velocities[g0], gt0.position_m);
+    let (q, _v, p) = integrate(
+        imu,
+        k0,
+        5000,
+        gt0.orientation,
+        seq.velocities[g0],
+        gt0.position_m,
+    );
     let gt1 = &seq.groundtruth[g1];
     assert!((gt1.t_s - imu[k0 + 10_000].t_s).abs() < 1e-9);
-    ((p - gt1.position_m).norm(), q.angle_to(&gt1.orientation).to_degrees())
+    (
+        (p - gt1.position_m).norm(),
+        q.angle_to(&gt1.orientation).to_degrees(),
+    )
 }
 
 #[test]
@@ -59,7 +91,10 @@ fn ideal_imu_of_an_aggressive_builtin_lap_integrates_to_the_groundtruth() {
     let seq = simulate_builtin(spec, 1, &SimConfig::default().into_ideal(), true).unwrap();
     let (ep, er) = integration_error(&seq, &seq.imu, 5.0);
     eprintln!("built-in indoor_forward_6, 10 s: position error {ep:.2e} m, rotation {er:.2e}°");
-    assert!(ep < 0.01 && er < 0.01, "position error {ep} m, rotation error {er}°");
+    assert!(
+        ep < 0.01 && er < 0.01,
+        "position error {ep} m, rotation error {er}°"
+    );
 
     // The same through the written file (its decimals are part of the contract).
     let dir = std::env::temp_dir().join(format!("icd-sim-kin-{}", std::process::id()));
@@ -86,11 +121,24 @@ fn ideal_imu_of_a_spline_fitted_to_real_groundtruth_integrates_to_it() {
     // indoor_forward_7 has the fastest rotations of the dataset (p99 |ω| 5.8 rad/s).
     let file = data.join("uzh-fpv-gt/indoor_forward_7/groundtruth.txt");
     let poses = read_groundtruth(&file).unwrap();
-    let seq = simulate_from_poses("indoor_forward_7", &poses, &file, 1, &SimConfig::default().into_ideal(), true).unwrap();
+    let seq = simulate_from_poses(
+        "indoor_forward_7",
+        &poses,
+        &file,
+        1,
+        &SimConfig::default().into_ideal(),
+        true,
+    )
+    .unwrap();
     for start in [20.0, 40.0] {
         let (ep, er) = integration_error(&seq, &seq.imu, start);
-        eprintln!("spline indoor_forward_7 from {start} s, 10 s: position error {ep:.2e} m, rotation {er:.2e}°");
-        assert!(ep < 0.01 && er < 0.01, "from {start} s: position error {ep} m, rotation error {er}°");
+        eprintln!(
+            "spline indoor_forward_7 from {start} s, 10 s: position error {ep:.2e} m, rotation {er:.2e}°"
+        );
+        assert!(
+            ep < 0.01 && er < 0.01,
+            "from {start} s: position error {ep} m, rotation error {er}°"
+        );
     }
 }
 
@@ -101,12 +149,26 @@ fn spline_fit_of_real_groundtruth_keeps_poses_durations_and_motion_statistics() 
         return;
     };
     for spec in &UZH_FPV_SEQUENCES {
-        let poses = read_groundtruth(&data.join("uzh-fpv-gt").join(spec.name).join("groundtruth.txt")).unwrap();
+        let poses = read_groundtruth(
+            &data
+                .join("uzh-fpv-gt")
+                .join(spec.name)
+                .join("groundtruth.txt"),
+        )
+        .unwrap();
         let (traj, fit) = SplineTrajectory::fit(&poses, &SplineConfig::default()).unwrap();
-        assert!(fit.position_max_m < 0.01 && fit.rotation_max_deg < 0.5, "{}: {fit:?}", spec.name);
+        assert!(
+            fit.position_max_m < 0.01 && fit.rotation_max_deg < 0.5,
+            "{}: {fit:?}",
+            spec.name
+        );
         assert_eq!(traj.start_s(), poses[0].t_s);
         assert_eq!(traj.end_s(), poses.last().unwrap().t_s);
-        assert!((traj.end_s() - traj.start_s() - spec.duration_s).abs() < 1e-6, "{}", spec.name);
+        assert!(
+            (traj.end_s() - traj.start_s() - spec.duration_s).abs() < 1e-6,
+            "{}",
+            spec.name
+        );
         // Motion statistics of the fitted spline at 500 Hz against the README table (computed
         // from the files by finite differences): quantisation spikes would inflate the p99.
         let n = (spec.duration_s * 500.0).round() as usize;
@@ -123,10 +185,33 @@ fn spline_fit_of_real_groundtruth_keeps_poses_durations_and_motion_statistics() 
         let vmax = speed.iter().cloned().fold(0.0, f64::max);
         let vmean = speed.iter().sum::<f64>() / speed.len() as f64;
         // The table has two significant digits; allow 10 % (+0.1 for rounding).
-        eprintln!("{:18} fit max {:.1e} m {:.1e}°; p99|a| {a99:.1}/{} p99|ω| {w99:.2}/{} vmax {vmax:.1}/{} vmean {vmean:.1}/{}", spec.name, fit.position_max_m, fit.rotation_max_deg, e.p99_acc_m_s2, e.p99_gyro_rad_s, e.max_speed_m_s, e.mean_speed_m_s);
+        eprintln!(
+            "{:18} fit max {:.1e} m {:.1e}°; p99|a| {a99:.1}/{} p99|ω| {w99:.2}/{} vmax {vmax:.1}/{} vmean {vmean:.1}/{}",
+            spec.name,
+            fit.position_max_m,
+            fit.rotation_max_deg,
+            e.p99_acc_m_s2,
+            e.p99_gyro_rad_s,
+            e.max_speed_m_s,
+            e.mean_speed_m_s
+        );
         let close = |got: f64, want: f64| (got - want).abs() <= 0.1 * want + 0.1;
-        assert!(close(a99, e.p99_acc_m_s2), "{}: p99 |a| {a99} vs {}", spec.name, e.p99_acc_m_s2);
-        assert!(close(w99, e.p99_gyro_rad_s), "{}: p99 |ω| {w99} vs {}", spec.name, e.p99_gyro_rad_s);
-        assert!(close(vmax, e.max_speed_m_s) && close(vmean, e.mean_speed_m_s), "{}: speed {vmax} {vmean}", spec.name);
+        assert!(
+            close(a99, e.p99_acc_m_s2),
+            "{}: p99 |a| {a99} vs {}",
+            spec.name,
+            e.p99_acc_m_s2
+        );
+        assert!(
+            close(w99, e.p99_gyro_rad_s),
+            "{}: p99 |ω| {w99} vs {}",
+            spec.name,
+            e.p99_gyro_rad_s
+        );
+        assert!(
+            close(vmax, e.max_speed_m_s) && close(vmean, e.mean_speed_m_s),
+            "{}: speed {vmax} {vmean}",
+            spec.name
+        );
     }
 }

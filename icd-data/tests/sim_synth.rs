@@ -4,7 +4,9 @@
 use icd_data::formats::SIMULATED_BANNER;
 use icd_data::sim::camera::EquidistantCamera;
 use icd_data::sim::racing::sequence_spec;
-use icd_data::sim::synth::{SimConfig, SynthOptions, TrajectorySource, simulate_builtin, synthesize};
+use icd_data::sim::synth::{
+    SimConfig, SynthOptions, TrajectorySource, simulate_builtin, synthesize,
+};
 use icd_data::{CameraFrame, interpolate_pose};
 use nalgebra::{Isometry3, Vector3};
 use std::collections::{BTreeMap, HashMap, HashSet};
@@ -36,7 +38,11 @@ fn files(dir: &Path) -> BTreeMap<String, Vec<u8>> {
         if seq.is_dir() {
             for f in fs::read_dir(&seq).unwrap() {
                 let f = f.unwrap().path();
-                let key = format!("{}/{}", seq.file_name().unwrap().to_string_lossy(), f.file_name().unwrap().to_string_lossy());
+                let key = format!(
+                    "{}/{}",
+                    seq.file_name().unwrap().to_string_lossy(),
+                    f.file_name().unwrap().to_string_lossy()
+                );
                 m.insert(key, fs::read(&f).unwrap());
             }
         }
@@ -56,14 +62,26 @@ fn synth_writes_labelled_complete_and_deterministic_sequences() {
 
     let (fa, fb, fc) = (files(&a), files(&b), files(&c));
     assert_eq!(fa.len(), 14, "{:?}", fa.keys().collect::<Vec<_>>());
-    assert!(fa == fb, "same seed, different thread count must give byte-identical files");
-    assert_ne!(fa["indoor_forward_5/imu.txt"], fc["indoor_forward_5/imu.txt"]);
-    assert_ne!(fa["indoor_forward_5/features.txt"], fc["indoor_forward_5/features.txt"]);
+    assert!(
+        fa == fb,
+        "same seed, different thread count must give byte-identical files"
+    );
+    assert_ne!(
+        fa["indoor_forward_5/imu.txt"],
+        fc["indoor_forward_5/imu.txt"]
+    );
+    assert_ne!(
+        fa["indoor_forward_5/features.txt"],
+        fc["indoor_forward_5/features.txt"]
+    );
 
     for (name, bytes) in &fa {
         let text = std::str::from_utf8(bytes).unwrap();
         if name.ends_with(".txt") {
-            assert!(text.starts_with(SIMULATED_BANNER), "{name} lacks the banner");
+            assert!(
+                text.starts_with(SIMULATED_BANNER),
+                "{name} lacks the banner"
+            );
         }
         if name.ends_with("sim.json") {
             let v: serde_json::Value = serde_json::from_str(text).unwrap();
@@ -79,7 +97,10 @@ fn synth_writes_labelled_complete_and_deterministic_sequences() {
         let s = ds.get(name).unwrap();
         assert!(s.source.simulated);
         assert_eq!(s.imu.len(), (spec.duration_s * 1000.0).round() as usize + 1);
-        assert_eq!(s.groundtruth.len(), (spec.duration_s * 500.0).round() as usize + 1);
+        assert_eq!(
+            s.groundtruth.len(),
+            (spec.duration_s * 500.0).round() as usize + 1
+        );
         let (t0, t1) = s.overlap_s().unwrap();
         assert!((t1 - t0 - spec.duration_s).abs() < 1e-6);
         let frames = s.frames.as_ref().unwrap();
@@ -89,13 +110,18 @@ fn synth_writes_labelled_complete_and_deterministic_sequences() {
             let ids: HashSet<u64> = f.features.iter().map(|o| o.id).collect();
             assert_eq!(ids.len(), f.features.len());
         }
-        let mean = frames.iter().map(|f| f.features.len()).sum::<usize>() as f64 / frames.len() as f64;
+        let mean =
+            frames.iter().map(|f| f.features.len()).sum::<usize>() as f64 / frames.len() as f64;
         assert!(mean > 50.0, "{name}: {mean} features per frame");
         let calib = s.camera.as_ref().unwrap();
         assert_eq!((calib.width_px, calib.height_px), (346, 260));
     }
     let state = fs::read_to_string(a.join("indoor_forward_5/groundtruth_state.txt")).unwrap();
-    assert!(state.lines().any(|l| l == "# timestamp vx vy vz bax bay baz bgx bgy bgz"));
+    assert!(
+        state
+            .lines()
+            .any(|l| l == "# timestamp vx vy vz bax bay baz bgx bgy bgz")
+    );
     for d in [a, b, c] {
         fs::remove_dir_all(d).unwrap();
     }
@@ -116,7 +142,10 @@ fn bad_inputs_fail_with_clear_errors_and_leave_nothing_behind() {
     let gt = tmp("bad-gt");
     for (name, body) in [
         ("seq_ok", "# timestamp tx ty tz qx qy qz qw\n"),
-        ("seq_bad", "# timestamp tx ty tz qx qy qz qw\n0.0 1 2 3 0 0 0 1\n0.002 1 2 x 0 0 0 1\n"),
+        (
+            "seq_bad",
+            "# timestamp tx ty tz qx qy qz qw\n0.0 1 2 3 0 0 0 1\n0.002 1 2 x 0 0 0 1\n",
+        ),
     ] {
         let mut text = body.to_string();
         if name == "seq_ok" {
@@ -130,34 +159,59 @@ fn bad_inputs_fail_with_clear_errors_and_leave_nothing_behind() {
     }
     o.source = TrajectorySource::GroundTruthDir(gt.clone());
     let e = synthesize(&out, &o).unwrap_err().to_string();
-    assert!(e.contains("seq_bad") && e.contains(":3"), "error must name file and line: {e}");
+    assert!(
+        e.contains("seq_bad") && e.contains(":3"),
+        "error must name file and line: {e}"
+    );
     assert!(!out.exists() || fs::read_dir(&out).unwrap().next().is_none());
 
     // Output path is a regular file.
     let file = tmp("bad-file");
     fs::write(&file, "x").unwrap();
-    let e = synthesize(&file, &opts(&["indoor_forward_5"], 1, 1)).unwrap_err().to_string();
+    let e = synthesize(&file, &opts(&["indoor_forward_5"], 1, 1))
+        .unwrap_err()
+        .to_string();
     assert!(e.contains(&*file.to_string_lossy()), "{e}");
 
     // A real (non-simulated) sequence directory is never overwritten.
     let real = tmp("bad-real");
     fs::create_dir_all(real.join("indoor_forward_5")).unwrap();
     fs::write(real.join("indoor_forward_5/imu.txt"), "real").unwrap();
-    let e = synthesize(&real, &opts(&["indoor_forward_5"], 1, 1)).unwrap_err().to_string();
+    let e = synthesize(&real, &opts(&["indoor_forward_5"], 1, 1))
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("not a simulated sequence"), "{e}");
-    assert_eq!(fs::read_to_string(real.join("indoor_forward_5/imu.txt")).unwrap(), "real");
+    assert_eq!(
+        fs::read_to_string(real.join("indoor_forward_5/imu.txt")).unwrap(),
+        "real"
+    );
 
     // Unknown built-in name.
     assert!(synthesize(&out, &opts(&["indoor_forward_99"], 1, 1)).is_err());
 
     // The command line exits non-zero with a message instead of panicking.
     let bin = env!("CARGO_BIN_EXE_icd-data");
-    let r = std::process::Command::new(bin).args(["synth", "--out"]).arg(&file).args(["--sequences", "indoor_forward_5"]).output().unwrap();
+    let r = std::process::Command::new(bin)
+        .args(["synth", "--out"])
+        .arg(&file)
+        .args(["--sequences", "indoor_forward_5"])
+        .output()
+        .unwrap();
     assert!(!r.status.success());
     assert!(String::from_utf8_lossy(&r.stderr).contains("error"));
-    let r = std::process::Command::new(bin).args(["synth", "--out"]).arg(&out).args(["--trajectories", "/nonexistent/gt"]).output().unwrap();
+    let r = std::process::Command::new(bin)
+        .args(["synth", "--out"])
+        .arg(&out)
+        .args(["--trajectories", "/nonexistent/gt"])
+        .output()
+        .unwrap();
     assert!(!r.status.success() && String::from_utf8_lossy(&r.stderr).contains("/nonexistent/gt"));
-    let r = std::process::Command::new(bin).args(["synth", "--out"]).arg(&out).args(["--blackout", "5:2"]).output().unwrap();
+    let r = std::process::Command::new(bin)
+        .args(["synth", "--out"])
+        .arg(&out)
+        .args(["--blackout", "5:2"])
+        .output()
+        .unwrap();
     assert!(!r.status.success());
 
     for d in [gt, real] {
@@ -181,7 +235,13 @@ fn tracks(frames: &[CameraFrame]) -> HashMap<u64, Vec<(usize, f64, f64)>> {
 #[test]
 fn ideal_feature_tracks_obey_epipolar_geometry_of_the_groundtruth_poses() {
     for name in ["indoor_forward_6", "indoor_45_9", "outdoor_forward_5"] {
-        let seq = simulate_builtin(sequence_spec(name).unwrap(), 3, &SimConfig::default().into_ideal(), true).unwrap();
+        let seq = simulate_builtin(
+            sequence_spec(name).unwrap(),
+            3,
+            &SimConfig::default().into_ideal(),
+            true,
+        )
+        .unwrap();
         let cam = EquidistantCamera::from_calibration(&seq.camera);
         let t_bc: Isometry3<f64> = seq.camera.imu_from_cam();
         let cam_pose = |t: f64| interpolate_pose(&seq.groundtruth, t).unwrap().isometry() * t_bc;
@@ -237,7 +297,10 @@ fn blackouts_empty_frames_and_end_every_track() {
         } else if rel < 4.0 {
             max_before = max_before.max(f.features.iter().map(|o| o.id).max().unwrap_or(0));
         } else {
-            assert!(!f.features.is_empty() || rel > 7.6, "tracking resumes after the blackout");
+            assert!(
+                !f.features.is_empty() || rel > 7.6,
+                "tracking resumes after the blackout"
+            );
             min_after = min_after.min(f.features.iter().map(|o| o.id).min().unwrap_or(u64::MAX));
         }
     }
@@ -254,12 +317,18 @@ fn motion_blur_shortens_tracks_and_outliers_appear_at_their_rate() {
         cfg.camera.exposure_indoor_s = exposure;
         let seq = simulate_builtin(spec, 2, &cfg, false).unwrap();
         let t = tracks(&seq.frames);
-        (t.values().map(|v| v.len()).sum::<usize>() as f64 / t.len() as f64, seq)
+        (
+            t.values().map(|v| v.len()).sum::<usize>() as f64 / t.len() as f64,
+            seq,
+        )
     };
     let (short_exp, seq) = mean_track(0.002);
     let (long_exp, _) = mean_track(0.02);
     eprintln!("mean track length: exposure 2 ms {short_exp:.1} frames, 20 ms {long_exp:.1} frames");
-    assert!(long_exp < 0.7 * short_exp, "blur must shorten tracks: {long_exp} vs {short_exp}");
+    assert!(
+        long_exp < 0.7 * short_exp,
+        "blur must shorten tracks: {long_exp} vs {short_exp}"
+    );
     let st = seq.meta.camera_stats;
     let rate = st.outliers as f64 / st.observations as f64;
     assert!((rate - 0.01).abs() < 0.002, "outlier rate {rate}");

@@ -103,20 +103,59 @@ impl CameraSimConfig {
     /// Where each default comes from (written to sim.json).
     pub fn parameter_sources() -> BTreeMap<&'static str, &'static str> {
         BTreeMap::from([
-            ("camera.rate_hz", "30 Hz: the rate suggested for UZH-FPV-like simulation (vio-digest §4.4); the real Davis frames of indoor_forward_9 run at ~38 Hz"),
-            ("camera.intrinsics", "Davis 346×260 equidistant, fx fy cx cy and distortion from the UZH-FPV Kalibr calibration (data README); indoor_45 intrinsics for the 45° rig"),
-            ("camera.extrinsics", "rotation: optical axis along body x (forward rig) or pitched 45° down (45 rig), measured from the real Davis-vs-Snapdragon ground truth; lever arm: Kalibr Davis T_cam_imu translation (0.00018, −0.00432, −0.02755) m"),
-            ("camera.exposure_indoor_s", "8 ms: auto-exposure of a Davis APS frame in an artificially lit hangar (assumption, order of magnitude)"),
-            ("camera.exposure_outdoor_s", "2 ms: daylight auto-exposure (assumption, order of magnitude)"),
-            ("camera.pixel_noise_px", "0.5 px: sub-pixel KLT accuracy on a low-resolution, noisy APS frame (0.5–1 px range of VIO simulators)"),
+            (
+                "camera.rate_hz",
+                "30 Hz: the rate suggested for UZH-FPV-like simulation (vio-digest §4.4); the real Davis frames of indoor_forward_9 run at ~38 Hz",
+            ),
+            (
+                "camera.intrinsics",
+                "Davis 346×260 equidistant, fx fy cx cy and distortion from the UZH-FPV Kalibr calibration (data README); indoor_45 intrinsics for the 45° rig",
+            ),
+            (
+                "camera.extrinsics",
+                "rotation: optical axis along body x (forward rig) or pitched 45° down (45 rig), measured from the real Davis-vs-Snapdragon ground truth; lever arm: Kalibr Davis T_cam_imu translation (0.00018, −0.00432, −0.02755) m",
+            ),
+            (
+                "camera.exposure_indoor_s",
+                "8 ms: auto-exposure of a Davis APS frame in an artificially lit hangar (assumption, order of magnitude)",
+            ),
+            (
+                "camera.exposure_outdoor_s",
+                "2 ms: daylight auto-exposure (assumption, order of magnitude)",
+            ),
+            (
+                "camera.pixel_noise_px",
+                "0.5 px: sub-pixel KLT accuracy on a low-resolution, noisy APS frame (0.5–1 px range of VIO simulators)",
+            ),
             ("camera.max_features", "150: VINS-Fusion max_cnt"),
-            ("camera.min_dist_px", "15 px: VINS min_dist 30 px at 752 px width, scaled to the 346 px Davis width"),
-            ("camera.track_loss_per_frame", "1 %: KLT forward-backward check failures without blur (mean track life ~3 s at 30 Hz when the landmark stays in view)"),
-            ("camera.blur_scale_px", "10 px: half the 21×21 KLT window; blur length per feature = image speed (rotation and translation) × exposure"),
-            ("camera.max_track_frames", "120 frames (4 s): appearance change ends long KLT tracks"),
-            ("camera.outlier_rate", "1 %: mistracks to neighbouring texture, displaced 3–20 px (within the 21-px window and its pyramid)"),
-            ("camera.time_offset_s", "0 by default (synchronised); Kalibr's Davis timeshift_cam_imu is 0.0055 s and can be set here"),
-            ("camera.map", "indoor: points on floor, walls and ceiling of a hangar around the flight volume; outdoor: ground plane, sparse poles and a tree line; densities chosen so 150+ points are visible at typical depths"),
+            (
+                "camera.min_dist_px",
+                "15 px: VINS min_dist 30 px at 752 px width, scaled to the 346 px Davis width",
+            ),
+            (
+                "camera.track_loss_per_frame",
+                "1 %: KLT forward-backward check failures without blur (mean track life ~3 s at 30 Hz when the landmark stays in view)",
+            ),
+            (
+                "camera.blur_scale_px",
+                "10 px: half the 21×21 KLT window; blur length per feature = image speed (rotation and translation) × exposure",
+            ),
+            (
+                "camera.max_track_frames",
+                "120 frames (4 s): appearance change ends long KLT tracks",
+            ),
+            (
+                "camera.outlier_rate",
+                "1 %: mistracks to neighbouring texture, displaced 3–20 px (within the 21-px window and its pyramid)",
+            ),
+            (
+                "camera.time_offset_s",
+                "0 by default (synchronised); Kalibr's Davis timeshift_cam_imu is 0.0055 s and can be set here",
+            ),
+            (
+                "camera.map",
+                "indoor: points on floor, walls and ceiling of a hangar around the flight volume; outdoor: ground plane, sparse poles and a tree line; densities chosen so 150+ points are visible at typical depths",
+            ),
         ])
     }
 }
@@ -194,7 +233,10 @@ pub fn davis_calibration(rig: CameraRig, config: &CameraSimConfig) -> CameraCali
 pub fn mount_rotation(rig: CameraRig) -> Rotation3<f64> {
     let (c, s) = match rig {
         CameraRig::Forward => (1.0, 0.0),
-        CameraRig::Down45 => (std::f64::consts::FRAC_1_SQRT_2, std::f64::consts::FRAC_1_SQRT_2),
+        CameraRig::Down45 => (
+            std::f64::consts::FRAC_1_SQRT_2,
+            std::f64::consts::FRAC_1_SQRT_2,
+        ),
     };
     let x = Vector3::new(0.0, -1.0, 0.0);
     let y = Vector3::new(-s, 0.0, -c);
@@ -235,7 +277,11 @@ impl EquidistantCamera {
     /// Normalised undistorted (x, y) (z = 1) → distorted pixel.
     pub fn distort(&self, x: f64, y: f64) -> Vector2<f64> {
         let r = (x * x + y * y).sqrt();
-        let s = if r > 1e-12 { self.theta_d(r.atan()) / r } else { 1.0 };
+        let s = if r > 1e-12 {
+            self.theta_d(r.atan()) / r
+        } else {
+            1.0
+        };
         Vector2::new(self.fx * x * s + self.cx, self.fy * y * s + self.cy)
     }
 
@@ -251,7 +297,8 @@ impl EquidistantCamera {
             let t2 = th * th;
             let k = &self.k;
             let f = self.theta_d(th) - rd;
-            let df = 1.0 + t2 * (3.0 * k[0] + t2 * (5.0 * k[1] + t2 * (7.0 * k[2] + t2 * 9.0 * k[3])));
+            let df =
+                1.0 + t2 * (3.0 * k[0] + t2 * (5.0 * k[1] + t2 * (7.0 * k[2] + t2 * 9.0 * k[3])));
             let step = f / df;
             th -= step;
             if step.abs() < 1e-14 {
@@ -269,7 +316,14 @@ pub struct LandmarkMap {
     pub points: Vec<Vector3<f64>>,
 }
 
-fn uniform_rect(rng: &mut ChaCha8Rng, n: usize, origin: Vector3<f64>, e1: Vector3<f64>, e2: Vector3<f64>, out: &mut Vec<Vector3<f64>>) {
+fn uniform_rect(
+    rng: &mut ChaCha8Rng,
+    n: usize,
+    origin: Vector3<f64>,
+    e1: Vector3<f64>,
+    e2: Vector3<f64>,
+    out: &mut Vec<Vector3<f64>>,
+) {
     for _ in 0..n {
         let (a, b): (f64, f64) = (rng.random(), rng.random());
         out.push(origin + e1 * a + e2 * b);
@@ -278,7 +332,13 @@ fn uniform_rect(rng: &mut ChaCha8Rng, n: usize, origin: Vector3<f64>, e1: Vector
 
 impl LandmarkMap {
     /// Builds the scene around the flight volume `[lo, hi]` (bounding box of the trajectory).
-    pub fn build(env: Environment, lo: Vector3<f64>, hi: Vector3<f64>, cfg: &LandmarkMapConfig, rng: &mut ChaCha8Rng) -> Self {
+    pub fn build(
+        env: Environment,
+        lo: Vector3<f64>,
+        hi: Vector3<f64>,
+        cfg: &LandmarkMapConfig,
+        rng: &mut ChaCha8Rng,
+    ) -> Self {
         let mut pts = Vec::new();
         let count = |area: f64, density: f64| (area * density).round() as usize;
         match env {
@@ -301,9 +361,20 @@ impl LandmarkMap {
                 let m = cfg.outdoor_margin_m;
                 let ground = lo.z - cfg.floor_below_lowest_m;
                 let o = Vector3::new(lo.x - m, lo.y - m, ground);
-                let (dx, dy, h) = (hi.x - lo.x + 2.0 * m, hi.y - lo.y + 2.0 * m, cfg.outdoor_treeline_height_m);
+                let (dx, dy, h) = (
+                    hi.x - lo.x + 2.0 * m,
+                    hi.y - lo.y + 2.0 * m,
+                    cfg.outdoor_treeline_height_m,
+                );
                 let (ex, ey, ez) = (Vector3::x() * dx, Vector3::y() * dy, Vector3::z() * h);
-                uniform_rect(rng, count(dx * dy, cfg.outdoor_ground_density_per_m2), o, ex, ey, &mut pts);
+                uniform_rect(
+                    rng,
+                    count(dx * dy, cfg.outdoor_ground_density_per_m2),
+                    o,
+                    ex,
+                    ey,
+                    &mut pts,
+                );
                 let dt = cfg.outdoor_treeline_density_per_m2;
                 uniform_rect(rng, count(dx * h, dt), o, ex, ez, &mut pts);
                 uniform_rect(rng, count(dx * h, dt), o + ey, ex, ez, &mut pts);
@@ -324,7 +395,8 @@ impl LandmarkMap {
                     };
                     let n = count(TAU * radius * height, cfg.outdoor_structure_density_per_m2);
                     for _ in 0..n {
-                        let (phi, z): (f64, f64) = (rng.random_range(0.0..TAU), rng.random_range(0.0..height));
+                        let (phi, z): (f64, f64) =
+                            (rng.random_range(0.0..TAU), rng.random_range(0.0..height));
                         pts.push(c + Vector3::new(radius * phi.cos(), radius * phi.sin(), z));
                     }
                 }
@@ -396,7 +468,10 @@ pub fn simulate_camera(
     let shift = config.time_offset_s;
     let n_frames = ((t1 - t0) * config.rate_hz).floor() as usize;
     let cell = config.min_dist_px.max(1.0);
-    let (gw, gh) = ((cam.width / cell).ceil() as usize, (cam.height / cell).ceil() as usize);
+    let (gw, gh) = (
+        (cam.width / cell).ceil() as usize,
+        (cam.height / cell).ceil() as usize,
+    );
     let mut grid = vec![false; gw * gh];
     let cell_of = |p: &Vector2<f64>| -> usize {
         let cx = ((p.x / cell) as usize).min(gw - 1);
@@ -408,9 +483,16 @@ pub fn simulate_camera(
     let mut tracks: Vec<Track> = Vec::new();
     let mut next_id = 0u64;
     let mut frames = Vec::with_capacity(n_frames + 1);
-    let mut stats = CameraStats { landmarks: map.points.len(), ..Default::default() };
+    let mut stats = CameraStats {
+        landmarks: map.points.len(),
+        ..Default::default()
+    };
     let keep_prob = |blur: f64| -> f64 {
-        if config.blur_scale_px.is_finite() { (-(blur / config.blur_scale_px).powi(2)).exp() } else { 1.0 }
+        if config.blur_scale_px.is_finite() {
+            (-(blur / config.blur_scale_px).powi(2)).exp()
+        } else {
+            1.0
+        }
     };
 
     for k in 0..=n_frames {
@@ -420,7 +502,10 @@ pub fn simulate_camera(
             continue;
         }
         let rel = t_cam - t0;
-        let mut frame = CameraFrame { t_s: t_cam, features: Vec::new() };
+        let mut frame = CameraFrame {
+            t_s: t_cam,
+            features: Vec::new(),
+        };
         if config.blackouts_s.iter().any(|&(a, b)| rel >= a && rel < b) {
             tracks.clear();
             stats.blackout_frames += 1;
@@ -454,7 +539,11 @@ pub fn simulate_camera(
             }
             let px = cam.distort(x, y);
             let b = config.border_px;
-            if !(px.x >= b && px.x <= cam.width - 1.0 - b && px.y >= b && px.y <= cam.height - 1.0 - b) {
+            if !(px.x >= b
+                && px.x <= cam.width - 1.0 - b
+                && px.y >= b
+                && px.y <= cam.height - 1.0 - b)
+            {
                 continue;
             }
             // Image-plane speed of a static point: Ṗ_c = −ω_c × P_c − v_c.
@@ -463,7 +552,11 @@ pub fn simulate_camera(
             let dy = (dp.y - y * dp.z) / pc.z;
             let blur_px = (cam.fx * dx).hypot(cam.fy * dy) * exposure;
             slot[i] = visible.len() as u32;
-            visible.push(Visible { landmark: i, px, blur_px });
+            visible.push(Visible {
+                landmark: i,
+                px,
+                blur_px,
+            });
         }
 
         // Continue tracks.
@@ -502,7 +595,13 @@ pub fn simulate_camera(
                     continue;
                 }
                 grid[c] = true;
-                tracks.push(Track { id: next_id, landmark: v.landmark, frames: 0, last: Vector2::zeros(), last_t: f64::NAN });
+                tracks.push(Track {
+                    id: next_id,
+                    landmark: v.landmark,
+                    frames: 0,
+                    last: Vector2::zeros(),
+                    last_t: f64::NAN,
+                });
                 next_id += 1;
             }
         }
@@ -521,7 +620,11 @@ pub fn simulate_camera(
                 stats.outliers += 1;
             }
             let xy = cam.undistort(px.x, px.y);
-            let vel = if tr.frames > 0 { (xy - tr.last) / (t_cam - tr.last_t) } else { Vector2::zeros() };
+            let vel = if tr.frames > 0 {
+                (xy - tr.last) / (t_cam - tr.last_t)
+            } else {
+                Vector2::zeros()
+            };
             frame.features.push(FeatureObservation {
                 id: tr.id,
                 x: xy.x,
@@ -557,13 +660,18 @@ mod tests {
                 let (u, v) = (346.0 * i as f64 / 20.0, 260.0 * j as f64 / 20.0);
                 let xy = cam.undistort(u, v);
                 let back = cam.distort(xy.x, xy.y);
-                assert!((back - Vector2::new(u, v)).norm() < 1e-8, "{u} {v} {back:?}");
+                assert!(
+                    (back - Vector2::new(u, v)).norm() < 1e-8,
+                    "{u} {v} {back:?}"
+                );
             }
         }
         // Principal point maps to the optical axis; θ_d = θ(1 + k1θ² + …) by hand at θ = 0.5.
         assert!(cam.undistort(c.cx, c.cy).norm() < 1e-12);
         let th: f64 = 0.5;
-        let td = th * (1.0 - 0.02758 * th.powi(2) - 0.00659 * th.powi(4) + 0.00086 * th.powi(6) - 0.00031 * th.powi(8));
+        let td = th
+            * (1.0 - 0.02758 * th.powi(2) - 0.00659 * th.powi(4) + 0.00086 * th.powi(6)
+                - 0.00031 * th.powi(8));
         let px = cam.distort(th.tan(), 0.0);
         assert!((px.x - (c.cx + c.fx * td)).abs() < 1e-9);
     }
@@ -574,7 +682,10 @@ mod tests {
         let d = mount_rotation(CameraRig::Down45);
         for r in [f, d] {
             assert!((r.matrix().determinant() - 1.0).abs() < 1e-12);
-            assert!((r.matrix() * r.matrix().transpose() - nalgebra::Matrix3::identity()).norm() < 1e-12);
+            assert!(
+                (r.matrix() * r.matrix().transpose() - nalgebra::Matrix3::identity()).norm()
+                    < 1e-12
+            );
         }
         assert!((f * Vector3::z() - Vector3::x()).norm() < 1e-12);
         let opt = d * Vector3::z();

@@ -38,9 +38,17 @@ pub struct SynthArgs {
 }
 
 fn parse_blackout(s: &str) -> anyhow::Result<(f64, f64)> {
-    let (a, b) = s.split_once(':').with_context(|| format!("--blackout {s:?}: expected START:END"))?;
-    let a: f64 = a.trim().parse().with_context(|| format!("--blackout {s:?}: bad start"))?;
-    let b: f64 = b.trim().parse().with_context(|| format!("--blackout {s:?}: bad end"))?;
+    let (a, b) = s
+        .split_once(':')
+        .with_context(|| format!("--blackout {s:?}: expected START:END"))?;
+    let a: f64 = a
+        .trim()
+        .parse()
+        .with_context(|| format!("--blackout {s:?}: bad start"))?;
+    let b: f64 = b
+        .trim()
+        .parse()
+        .with_context(|| format!("--blackout {s:?}: bad end"))?;
     if !(b > a && a >= 0.0) {
         bail!("--blackout {s:?}: need 0 <= START < END");
     }
@@ -51,8 +59,10 @@ fn parse_blackout(s: &str) -> anyhow::Result<(f64, f64)> {
 pub fn run(args: SynthArgs) -> anyhow::Result<()> {
     let mut config = match &args.config {
         Some(p) => {
-            let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
-            toml::from_str::<SimConfig>(&text).with_context(|| format!("{}: invalid simulator config", p.display()))?
+            let text =
+                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            toml::from_str::<SimConfig>(&text)
+                .with_context(|| format!("{}: invalid simulator config", p.display()))?
         }
         None => SimConfig::default(),
     };
@@ -64,14 +74,28 @@ pub fn run(args: SynthArgs) -> anyhow::Result<()> {
     } else {
         let dir = PathBuf::from(&args.trajectories);
         if !dir.is_dir() {
-            bail!("--trajectories {}: not `builtin` and not a directory", dir.display());
+            bail!(
+                "--trajectories {}: not `builtin` and not a directory",
+                dir.display()
+            );
         }
         TrajectorySource::GroundTruthDir(dir)
     };
-    let jobs = args.jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()));
-    let opts = SynthOptions { source, seed: args.seed, ideal: args.ideal, config, sequences: args.sequences, jobs, progress: true };
+    let jobs = args
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()));
+    let opts = SynthOptions {
+        source,
+        seed: args.seed,
+        ideal: args.ideal,
+        config,
+        sequences: args.sequences,
+        jobs,
+        progress: true,
+    };
     let started = std::time::Instant::now();
-    let summary = synthesize(&args.out, &opts).with_context(|| format!("synth into {}", args.out.display()))?;
+    let summary = synthesize(&args.out, &opts)
+        .with_context(|| format!("synth into {}", args.out.display()))?;
     eprintln!(
         "synth: wrote {} simulated sequences ({:.3} s in all) to {} in {:.1} s",
         summary.sequences.len(),
@@ -80,7 +104,10 @@ pub fn run(args: SynthArgs) -> anyhow::Result<()> {
         started.elapsed().as_secs_f64()
     );
     match &summary.normalization {
-        Ok(p) => eprintln!("synth: training-window normalisation statistics (paper split) in {}", p.display()),
+        Ok(p) => eprintln!(
+            "synth: training-window normalisation statistics (paper split) in {}",
+            p.display()
+        ),
         Err(why) => eprintln!("synth: normalization.json not written: {why}"),
     }
     Ok(())

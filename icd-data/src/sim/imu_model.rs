@@ -166,23 +166,74 @@ impl ImuConfig {
     /// Where each default comes from (written to sim.json).
     pub fn parameter_sources() -> BTreeMap<&'static str, &'static str> {
         BTreeMap::from([
-            ("imu.rate_hz", "UZH-FPV Davis IMU rate, 1000 Hz (data README)"),
-            ("imu.accel_noise_density_m_s2_sqrt_hz", "300 µg/√Hz: accelerometer noise spectral density of the InvenSense MPU-6500 datasheet, the consumer 6-axis MEMS class of the DAVIS346 IMU; the Kalibr value 0.1 shipped with UZH-FPV is inflated for VIO"),
-            ("imu.gyro_noise_density_rad_s_sqrt_hz", "0.01 °/s/√Hz: gyroscope rate noise spectral density of the MPU-6500 datasheet (Kalibr's 0.05 rad/s/√Hz is inflated ~290×)"),
-            ("imu.accel_random_walk_m_s3_sqrt_hz", "3.0e-3: Allan-variance value of the EuRoC ADIS16448 (sensor.yaml); MEMS datasheets give no random walk, and a consumer part is not better than this"),
-            ("imu.gyro_random_walk_rad_s2_sqrt_hz", "1.9393e-5: Allan-variance value of the EuRoC ADIS16448 (sensor.yaml)"),
-            ("imu.accel_turn_on_bias_sigma_m_s2", "MPU-6500 datasheet initial zero-g tolerance ±60 mg taken as 3σ (raw, uncompensated sensor data)"),
-            ("imu.gyro_turn_on_bias_sigma_rad_s", "MPU-6500 datasheet initial zero-rate tolerance ±5 °/s taken as 3σ"),
-            ("imu.accel_scale_sigma / gyro_scale_sigma", "datasheet sensitivity tolerance ±3 % taken as 3σ"),
-            ("imu.accel_misalignment_sigma / gyro_misalignment_sigma", "datasheet cross-axis sensitivity ±2 % taken as 3σ"),
-            ("imu.vibration.hover_rotor_hz", "5-inch racing quadrotor: ~28k rpm loaded maximum on 4S, thrust-to-weight ~6 ⇒ hover ≈ 28k/√6 ≈ 11k rpm ≈ 180 Hz; frequency ∝ √thrust"),
-            ("imu.vibration.rotor_spread_frac", "3 %: motor/propeller differences and differential thrust of the attitude controller"),
-            ("imu.vibration.accel_amplitude_hover_m_s2", "1 m/s² (~0.1 g) per rotor at hover, ∝ thrust (imbalance force ∝ rpm²): order of magnitude of unfiltered accelerometer traces of hard-mounted flight controllers on racing quadrotors"),
-            ("imu.vibration.gyro_amplitude_hover_rad_s", "0.03 rad/s (~2 °/s) per rotor at hover, ∝ thrust: order of magnitude of raw gyro noise peaks at the motor frequency in racing-quad flight logs"),
-            ("imu.vibration.accel_broadband_hover_m_s2 / gyro_broadband_hover_rad_s", "broadband prop-wash and frame-resonance noise, 0.3 m/s² and 0.01 rad/s per sample at hover, ∝ thrust (same sources, order of magnitude)"),
-            ("imu.accel_range_m_s2 / gyro_range_rad_s", "±16 g, ±2000 °/s: largest MPU-6500 ranges, needed by multi-g racing manoeuvres"),
-            ("imu.accel_lsb_m_s2 / gyro_lsb_rad_s", "16-bit converters over the full-scale range"),
-            ("imu.nominal", "Kalibr values shipped with UZH-FPV (0.1, 0.002, 0.05, 4e-5): what an estimator on the real data is configured with; written to calibration.json"),
+            (
+                "imu.rate_hz",
+                "UZH-FPV Davis IMU rate, 1000 Hz (data README)",
+            ),
+            (
+                "imu.accel_noise_density_m_s2_sqrt_hz",
+                "300 µg/√Hz: accelerometer noise spectral density of the InvenSense MPU-6500 datasheet, the consumer 6-axis MEMS class of the DAVIS346 IMU; the Kalibr value 0.1 shipped with UZH-FPV is inflated for VIO",
+            ),
+            (
+                "imu.gyro_noise_density_rad_s_sqrt_hz",
+                "0.01 °/s/√Hz: gyroscope rate noise spectral density of the MPU-6500 datasheet (Kalibr's 0.05 rad/s/√Hz is inflated ~290×)",
+            ),
+            (
+                "imu.accel_random_walk_m_s3_sqrt_hz",
+                "3.0e-3: Allan-variance value of the EuRoC ADIS16448 (sensor.yaml); MEMS datasheets give no random walk, and a consumer part is not better than this",
+            ),
+            (
+                "imu.gyro_random_walk_rad_s2_sqrt_hz",
+                "1.9393e-5: Allan-variance value of the EuRoC ADIS16448 (sensor.yaml)",
+            ),
+            (
+                "imu.accel_turn_on_bias_sigma_m_s2",
+                "MPU-6500 datasheet initial zero-g tolerance ±60 mg taken as 3σ (raw, uncompensated sensor data)",
+            ),
+            (
+                "imu.gyro_turn_on_bias_sigma_rad_s",
+                "MPU-6500 datasheet initial zero-rate tolerance ±5 °/s taken as 3σ",
+            ),
+            (
+                "imu.accel_scale_sigma / gyro_scale_sigma",
+                "datasheet sensitivity tolerance ±3 % taken as 3σ",
+            ),
+            (
+                "imu.accel_misalignment_sigma / gyro_misalignment_sigma",
+                "datasheet cross-axis sensitivity ±2 % taken as 3σ",
+            ),
+            (
+                "imu.vibration.hover_rotor_hz",
+                "5-inch racing quadrotor: ~28k rpm loaded maximum on 4S, thrust-to-weight ~6 ⇒ hover ≈ 28k/√6 ≈ 11k rpm ≈ 180 Hz; frequency ∝ √thrust",
+            ),
+            (
+                "imu.vibration.rotor_spread_frac",
+                "3 %: motor/propeller differences and differential thrust of the attitude controller",
+            ),
+            (
+                "imu.vibration.accel_amplitude_hover_m_s2",
+                "1 m/s² (~0.1 g) per rotor at hover, ∝ thrust (imbalance force ∝ rpm²): order of magnitude of unfiltered accelerometer traces of hard-mounted flight controllers on racing quadrotors",
+            ),
+            (
+                "imu.vibration.gyro_amplitude_hover_rad_s",
+                "0.03 rad/s (~2 °/s) per rotor at hover, ∝ thrust: order of magnitude of raw gyro noise peaks at the motor frequency in racing-quad flight logs",
+            ),
+            (
+                "imu.vibration.accel_broadband_hover_m_s2 / gyro_broadband_hover_rad_s",
+                "broadband prop-wash and frame-resonance noise, 0.3 m/s² and 0.01 rad/s per sample at hover, ∝ thrust (same sources, order of magnitude)",
+            ),
+            (
+                "imu.accel_range_m_s2 / gyro_range_rad_s",
+                "±16 g, ±2000 °/s: largest MPU-6500 ranges, needed by multi-g racing manoeuvres",
+            ),
+            (
+                "imu.accel_lsb_m_s2 / gyro_lsb_rad_s",
+                "16-bit converters over the full-scale range",
+            ),
+            (
+                "imu.nominal",
+                "Kalibr values shipped with UZH-FPV (0.1, 0.002, 0.05, 4e-5): what an estimator on the real data is configured with; written to calibration.json",
+            ),
         ])
     }
 }
@@ -227,7 +278,11 @@ fn error_matrix(rng: &mut ChaCha8Rng, scale_sigma: f64, mis_sigma: f64) -> [[f64
         }
     }
     let t = m * Matrix3::from_diagonal(&s);
-    [[t[(0, 0)], t[(0, 1)], t[(0, 2)]], [t[(1, 0)], t[(1, 1)], t[(1, 2)]], [t[(2, 0)], t[(2, 1)], t[(2, 2)]]]
+    [
+        [t[(0, 0)], t[(0, 1)], t[(0, 2)]],
+        [t[(1, 0)], t[(1, 1)], t[(1, 2)]],
+        [t[(2, 0)], t[(2, 1)], t[(2, 2)]],
+    ]
 }
 
 impl ImuErrors {
@@ -235,8 +290,13 @@ impl ImuErrors {
     pub fn draw(config: &ImuConfig, rng: &mut ChaCha8Rng) -> Self {
         let ba = normal3(rng) * config.accel_turn_on_bias_sigma_m_s2;
         let bg = normal3(rng) * config.gyro_turn_on_bias_sigma_rad_s;
-        let accel_matrix = error_matrix(rng, config.accel_scale_sigma, config.accel_misalignment_sigma);
-        let gyro_matrix = error_matrix(rng, config.gyro_scale_sigma, config.gyro_misalignment_sigma);
+        let accel_matrix = error_matrix(
+            rng,
+            config.accel_scale_sigma,
+            config.accel_misalignment_sigma,
+        );
+        let gyro_matrix =
+            error_matrix(rng, config.gyro_scale_sigma, config.gyro_misalignment_sigma);
         let mut out = ImuErrors {
             accel_turn_on_bias_m_s2: ba.into(),
             gyro_turn_on_bias_rad_s: bg.into(),
@@ -259,12 +319,18 @@ impl ImuErrors {
 }
 
 fn mat(m: &[[f64; 3]; 3]) -> Matrix3<f64> {
-    Matrix3::new(m[0][0], m[0][1], m[0][2], m[1][0], m[1][1], m[1][2], m[2][0], m[2][1], m[2][2])
+    Matrix3::new(
+        m[0][0], m[0][1], m[0][2], m[1][0], m[1][1], m[1][2], m[2][0], m[2][1], m[2][2],
+    )
 }
 
 fn quantize(x: f64, lsb: f64, range: f64) -> f64 {
     let c = x.clamp(-range, range);
-    if lsb > 0.0 { (c / lsb).round() * lsb } else { c }
+    if lsb > 0.0 {
+        (c / lsb).round() * lsb
+    } else {
+        c
+    }
 }
 
 /// Biases at each IMU sample (for `groundtruth_state.txt`).
@@ -298,8 +364,16 @@ pub fn generate_imu(
     let mut bg = Vector3::from(errors.gyro_turn_on_bias_rad_s);
     let vib = &config.vibration;
     let mut phase = errors.rotor_phase0_rad;
-    let adir: Vec<Vector3<f64>> = errors.accel_vibration_dir.iter().map(|d| Vector3::from(*d)).collect();
-    let gdir: Vec<Vector3<f64>> = errors.gyro_vibration_dir.iter().map(|d| Vector3::from(*d)).collect();
+    let adir: Vec<Vector3<f64>> = errors
+        .accel_vibration_dir
+        .iter()
+        .map(|d| Vector3::from(*d))
+        .collect();
+    let gdir: Vec<Vector3<f64>> = errors
+        .gyro_vibration_dir
+        .iter()
+        .map(|d| Vector3::from(*d))
+        .collect();
     let vibrating = vib.accel_amplitude_hover_m_s2 > 0.0
         || vib.gyro_amplitude_hover_rad_s > 0.0
         || vib.accel_broadband_hover_m_s2 > 0.0
@@ -335,8 +409,15 @@ pub fn generate_imu(
         }
         let acc = acc.map(|x| quantize(x, config.accel_lsb_m_s2, config.accel_range_m_s2));
         let gyro = gyro.map(|x| quantize(x, config.gyro_lsb_rad_s, config.gyro_range_rad_s));
-        imu.push(ImuSample { t_s: t, gyro_rad_s: gyro, acc_m_s2: acc });
-        biases.push(BiasSample { accel_m_s2: ba, gyro_rad_s: bg });
+        imu.push(ImuSample {
+            t_s: t,
+            gyro_rad_s: gyro,
+            acc_m_s2: acc,
+        });
+        biases.push(BiasSample {
+            accel_m_s2: ba,
+            gyro_rad_s: bg,
+        });
         if walking {
             ba += normal3(rng) * rw_a;
             bg += normal3(rng) * rw_g;
@@ -412,11 +493,19 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(1);
         let errors = ImuErrors::draw(&cfg, &mut rng);
         let (imu, _) = generate_imu(&Rest, &cfg, &errors, &mut rng);
-        assert!(imu.iter().all(|m| m.acc_m_s2 == Vector3::z() * GRAVITY_M_S2 && m.gyro_rad_s == Vector3::zeros()));
+        assert!(
+            imu.iter()
+                .all(|m| m.acc_m_s2 == Vector3::z() * GRAVITY_M_S2
+                    && m.gyro_rad_s == Vector3::zeros())
+        );
 
         // Vibration only: the spectrum peaks at the hover rotor frequency.
         let mut cfg = ImuConfig::ideal();
-        cfg.vibration = VibrationConfig { accel_broadband_hover_m_s2: 0.0, gyro_broadband_hover_rad_s: 0.0, ..Default::default() };
+        cfg.vibration = VibrationConfig {
+            accel_broadband_hover_m_s2: 0.0,
+            gyro_broadband_hover_rad_s: 0.0,
+            ..Default::default()
+        };
         let errors = ImuErrors::draw(&cfg, &mut rng);
         let (imu, _) = generate_imu(&Rest, &cfg, &errors, &mut rng);
         let x: Vec<f64> = imu[..2000].iter().map(|m| m.acc_m_s2.x).collect();
@@ -430,7 +519,9 @@ mod tests {
             c * c + s * s
         };
         // The four rotors sit within a few % of 180 Hz; take the strongest bin of that band.
-        let peak = (0..80).map(|i| power(160.0 + 0.5 * i as f64)).fold(0.0, f64::max);
+        let peak = (0..80)
+            .map(|i| power(160.0 + 0.5 * i as f64))
+            .fold(0.0, f64::max);
         assert!(peak > 50.0 * power(100.0) && peak > 50.0 * power(300.0));
     }
 }

@@ -47,14 +47,22 @@ pub enum CameraRig {
 impl Environment {
     /// From a UZH-FPV sequence name (`indoor_…` / `outdoor_…`).
     pub fn from_name(name: &str) -> Self {
-        if name.starts_with("outdoor") { Environment::Outdoor } else { Environment::Indoor }
+        if name.starts_with("outdoor") {
+            Environment::Outdoor
+        } else {
+            Environment::Indoor
+        }
     }
 }
 
 impl CameraRig {
     /// From a UZH-FPV sequence name (`…_45_…` / `…_forward_…`).
     pub fn from_name(name: &str) -> Self {
-        if name.contains("_45") { CameraRig::Down45 } else { CameraRig::Forward }
+        if name.contains("_45") {
+            CameraRig::Down45
+        } else {
+            CameraRig::Forward
+        }
     }
 }
 
@@ -100,28 +108,130 @@ const fn spec(
     SequenceSpec {
         name,
         duration_s,
-        envelope: MotionEnvelope { max_speed_m_s, mean_speed_m_s, p99_acc_m_s2, p99_gyro_rad_s, extent_m },
+        envelope: MotionEnvelope {
+            max_speed_m_s,
+            mean_speed_m_s,
+            p99_acc_m_s2,
+            p99_gyro_rad_s,
+            extent_m,
+        },
     }
 }
 
 /// The 16 UZH-FPV sequences with ground truth (durations sum to 618.968 s).
 pub const UZH_FPV_SEQUENCES: [SequenceSpec; 16] = [
-    spec("indoor_forward_3", 49.498, 9.3, 5.6, 13.1, 3.2, [19.0, 14.0, 2.6]),
-    spec("indoor_forward_5", 19.298, 4.7, 2.8, 3.3, 1.2, [19.0, 14.0, 1.9]),
-    spec("indoor_forward_6", 30.198, 11.8, 6.9, 20.7, 4.1, [19.0, 16.0, 2.9]),
-    spec("indoor_forward_7", 66.698, 12.1, 4.7, 17.4, 5.8, [21.0, 12.0, 3.4]),
-    spec("indoor_forward_9", 28.798, 7.9, 4.3, 8.1, 2.0, [20.0, 12.0, 2.2]),
-    spec("indoor_forward_10", 29.898, 8.5, 4.4, 11.5, 2.0, [19.0, 13.0, 2.2]),
+    spec(
+        "indoor_forward_3",
+        49.498,
+        9.3,
+        5.6,
+        13.1,
+        3.2,
+        [19.0, 14.0, 2.6],
+    ),
+    spec(
+        "indoor_forward_5",
+        19.298,
+        4.7,
+        2.8,
+        3.3,
+        1.2,
+        [19.0, 14.0, 1.9],
+    ),
+    spec(
+        "indoor_forward_6",
+        30.198,
+        11.8,
+        6.9,
+        20.7,
+        4.1,
+        [19.0, 16.0, 2.9],
+    ),
+    spec(
+        "indoor_forward_7",
+        66.698,
+        12.1,
+        4.7,
+        17.4,
+        5.8,
+        [21.0, 12.0, 3.4],
+    ),
+    spec(
+        "indoor_forward_9",
+        28.798,
+        7.9,
+        4.3,
+        8.1,
+        2.0,
+        [20.0, 12.0, 2.2],
+    ),
+    spec(
+        "indoor_forward_10",
+        29.898,
+        8.5,
+        4.4,
+        11.5,
+        2.0,
+        [19.0, 13.0, 2.2],
+    ),
     spec("indoor_45_2", 49.398, 7.0, 4.2, 7.5, 2.0, [22.0, 9.0, 2.1]),
     spec("indoor_45_4", 43.198, 5.9, 3.8, 6.4, 1.5, [21.0, 10.0, 2.0]),
-    spec("indoor_45_9", 21.398, 10.4, 6.0, 17.2, 2.7, [21.0, 9.0, 2.7]),
+    spec(
+        "indoor_45_9",
+        21.398,
+        10.4,
+        6.0,
+        17.2,
+        2.7,
+        [21.0, 9.0, 2.7],
+    ),
     spec("indoor_45_12", 40.298, 4.1, 2.7, 3.6, 1.1, [21.0, 9.0, 2.0]),
     spec("indoor_45_13", 37.398, 7.7, 4.3, 8.2, 1.8, [21.0, 9.0, 2.1]),
-    spec("indoor_45_14", 36.998, 11.7, 5.8, 17.2, 3.0, [21.0, 11.0, 1.9]),
-    spec("outdoor_forward_1", 42.598, 8.4, 5.4, 8.6, 1.5, [32.0, 38.0, 4.9]),
-    spec("outdoor_forward_3", 85.698, 11.3, 7.9, 12.2, 1.9, [32.0, 43.0, 4.8]),
-    spec("outdoor_forward_5", 17.598, 20.4, 8.0, 11.7, 1.9, [46.0, 65.0, 4.8]),
-    spec("outdoor_45_1", 19.998, 11.9, 6.6, 11.9, 2.1, [26.0, 32.0, 3.2]),
+    spec(
+        "indoor_45_14",
+        36.998,
+        11.7,
+        5.8,
+        17.2,
+        3.0,
+        [21.0, 11.0, 1.9],
+    ),
+    spec(
+        "outdoor_forward_1",
+        42.598,
+        8.4,
+        5.4,
+        8.6,
+        1.5,
+        [32.0, 38.0, 4.9],
+    ),
+    spec(
+        "outdoor_forward_3",
+        85.698,
+        11.3,
+        7.9,
+        12.2,
+        1.9,
+        [32.0, 43.0, 4.8],
+    ),
+    spec(
+        "outdoor_forward_5",
+        17.598,
+        20.4,
+        8.0,
+        11.7,
+        1.9,
+        [46.0, 65.0, 4.8],
+    ),
+    spec(
+        "outdoor_45_1",
+        19.998,
+        11.9,
+        6.6,
+        11.9,
+        2.1,
+        [26.0, 32.0, 3.2],
+    ),
 ];
 
 /// Looks a sequence up by name.
@@ -203,7 +313,12 @@ impl LapTrajectory {
     /// `a cos φ + b sin φ` (φ = kθ) is `(kΩ)^n (a cos(φ + nπ/2) + b sin(φ + nπ/2))`.
     pub fn flat_outputs(&self, t_s: f64) -> FlatOutputs {
         let theta = self.phase0_rad + self.phase_rate_rad_s * (t_s - self.start_s);
-        let mut d = [Vector3::from(self.center_m), Vector3::zeros(), Vector3::zeros(), Vector3::zeros()];
+        let mut d = [
+            Vector3::from(self.center_m),
+            Vector3::zeros(),
+            Vector3::zeros(),
+            Vector3::zeros(),
+        ];
         for (k0, (a, b)) in self.cos_coeffs.iter().zip(&self.sin_coeffs).enumerate() {
             let k = (k0 + 1) as f64;
             let (a, b) = (Vector3::from(*a), Vector3::from(*b));
@@ -215,7 +330,12 @@ impl LapTrajectory {
                 scale *= w;
             }
         }
-        FlatOutputs { p: d[0], v: d[1], a: d[2], j: d[3] }
+        FlatOutputs {
+            p: d[0],
+            v: d[1],
+            a: d[2],
+            j: d[3],
+        }
     }
 
     /// Statistics over one lap sampled at `n` points.
@@ -278,7 +398,10 @@ impl Trajectory for LapTrajectory {
 }
 
 /// Derivative of `u/‖u‖` given `u` and `u̇`: `(I − n nᵀ) u̇ / ‖u‖`.
-fn normalized_with_rate(u: &Vector3<f64>, du: &Vector3<f64>) -> Option<(Vector3<f64>, Vector3<f64>)> {
+fn normalized_with_rate(
+    u: &Vector3<f64>,
+    du: &Vector3<f64>,
+) -> Option<(Vector3<f64>, Vector3<f64>)> {
     let nu = u.norm();
     if nu < 1e-9 {
         return None;
@@ -374,7 +497,11 @@ fn draw_shape(rng: &mut ChaCha8Rng, envelope: &MotionEnvelope, min_height_m: f64
             lap.sin_coeffs[k][a] *= s;
         }
         let mid = 0.5 * (hi[a] + lo[a]) * s;
-        lap.center_m[a] = if a == 2 { min_height_m + 0.5 * envelope.extent_m[2] - mid } else { -mid };
+        lap.center_m[a] = if a == 2 {
+            min_height_m + 0.5 * envelope.extent_m[2] - mid
+        } else {
+            -mid
+        };
     }
     lap
 }
@@ -430,7 +557,9 @@ mod tests {
     fn lap(name: &str, seed: u64) -> LapTrajectory {
         let spec = sequence_spec(name).unwrap();
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
-        build_lap(spec, 100.0, &RacingConfig::default(), &mut rng).unwrap().0
+        build_lap(spec, 100.0, &RacingConfig::default(), &mut rng)
+            .unwrap()
+            .0
     }
 
     #[test]
@@ -461,7 +590,10 @@ mod tests {
             let s = l.state(t);
             let fd = central_difference_rate(|t| l.state(t).orientation, t, 1e-5);
             let err = (fd - s.angular_velocity_rad_s).norm();
-            assert!(err < 1e-6 * (1.0 + s.angular_velocity_rad_s.norm()), "t={t} err={err}");
+            assert!(
+                err < 1e-6 * (1.0 + s.angular_velocity_rad_s.norm()),
+                "t={t} err={err}"
+            );
             // Specific force in the body frame has no x/y component (thrust only).
             let f = s.specific_force_body_m_s2();
             assert!(f.x.abs() < 1e-9 && f.y.abs() < 1e-9 && f.z > 0.0, "{f:?}");
@@ -480,14 +612,22 @@ mod tests {
             let mut rng = ChaCha8Rng::seed_from_u64(1);
             let (l, st) = build_lap(spec, 0.0, &RacingConfig::default(), &mut rng).unwrap();
             let e = &spec.envelope;
-            assert!((st.mean_speed_m_s / e.mean_speed_m_s - 1.0).abs() < 0.02, "{} {st:?}", spec.name);
+            assert!(
+                (st.mean_speed_m_s / e.mean_speed_m_s - 1.0).abs() < 0.02,
+                "{} {st:?}",
+                spec.name
+            );
             // Within a factor of two of the real sequence on the other statistics.
             for (got, want) in [
                 (st.max_speed_m_s, e.max_speed_m_s),
                 (st.p99_acc_m_s2, e.p99_acc_m_s2),
                 (st.p99_gyro_rad_s, e.p99_gyro_rad_s),
             ] {
-                assert!(got / want < 2.0 && got / want > 0.5, "{} {st:?} vs {e:?}", spec.name);
+                assert!(
+                    got / want < 2.0 && got / want > 0.5,
+                    "{} {st:?} vs {e:?}",
+                    spec.name
+                );
             }
             let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
             for i in 0..1000 {

@@ -36,7 +36,11 @@ pub struct SplineConfig {
 
 impl Default for SplineConfig {
     fn default() -> Self {
-        SplineConfig { knot_spacing_s: 0.02, smoothing_weight: 1e-6, rotation_iterations: 6 }
+        SplineConfig {
+            knot_spacing_s: 0.02,
+            smoothing_weight: 1e-6,
+            rotation_iterations: 6,
+        }
     }
 }
 
@@ -71,8 +75,18 @@ fn basis(u: f64) -> ([f64; 4], [f64; 4], [f64; 4]) {
     let (u2, u3) = (u * u, u * u * u);
     let om = 1.0 - u;
     (
-        [om * om * om / 6.0, (3.0 * u3 - 6.0 * u2 + 4.0) / 6.0, (-3.0 * u3 + 3.0 * u2 + 3.0 * u + 1.0) / 6.0, u3 / 6.0],
-        [-0.5 * om * om, 1.5 * u2 - 2.0 * u, -1.5 * u2 + u + 0.5, 0.5 * u2],
+        [
+            om * om * om / 6.0,
+            (3.0 * u3 - 6.0 * u2 + 4.0) / 6.0,
+            (-3.0 * u3 + 3.0 * u2 + 3.0 * u + 1.0) / 6.0,
+            u3 / 6.0,
+        ],
+        [
+            -0.5 * om * om,
+            1.5 * u2 - 2.0 * u,
+            -1.5 * u2 + u + 0.5,
+            0.5 * u2,
+        ],
         [om, 3.0 * u - 2.0, 1.0 - 3.0 * u, u],
     )
 }
@@ -85,7 +99,9 @@ struct Band3 {
 
 impl Band3 {
     fn new(n: usize) -> Self {
-        Band3 { band: vec![[0.0; 4]; n] }
+        Band3 {
+            band: vec![[0.0; 4]; n],
+        }
     }
     /// `A[i][j] += v` for `i <= j <= i + 3` (upper triangle only).
     fn add(&mut self, i: usize, j: usize, v: f64) {
@@ -146,13 +162,20 @@ impl SplineTrajectory {
     /// Fits position and orientation splines to `poses` (sorted, strictly increasing times).
     pub fn fit(poses: &[PoseSample], config: &SplineConfig) -> Result<(Self, FitReport)> {
         if poses.len() < 8 {
-            return Err(DataError::Config(format!("spline fit needs at least 8 poses, got {}", poses.len())));
+            return Err(DataError::Config(format!(
+                "spline fit needs at least 8 poses, got {}",
+                poses.len()
+            )));
         }
         if poses.windows(2).any(|w| !(w[1].t_s > w[0].t_s)) {
-            return Err(DataError::Config("spline fit: pose times must increase strictly".into()));
+            return Err(DataError::Config(
+                "spline fit: pose times must increase strictly".into(),
+            ));
         }
         if !(config.knot_spacing_s > 0.0) {
-            return Err(DataError::Config("spline knot_spacing_s must be > 0".into()));
+            return Err(DataError::Config(
+                "spline knot_spacing_s must be > 0".into(),
+            ));
         }
         let start_s = poses[0].t_s;
         let end_s = poses[poses.len() - 1].t_s;
@@ -196,7 +219,9 @@ impl SplineTrajectory {
                 }
             }
         }
-        let chol = a.cholesky().ok_or_else(|| DataError::Config("spline normal equations are singular".into()))?;
+        let chol = a
+            .cholesky()
+            .ok_or_else(|| DataError::Config("spline normal equations are singular".into()))?;
 
         // Position: one linear solve, positions relative to the first sample for round-off.
         let p0 = poses[0].position_m;
@@ -213,11 +238,16 @@ impl SplineTrajectory {
         // Gauss–Newton on the body-frame residuals log(R(t)ᵀ R_gt). To first order a right
         // perturbation δ_k of the controls moves R(t) by Σ_k b_k(u) δ_k (the cumulative form's
         // increments telescope), so each step solves the same banded system.
-        let gt_rot: Vec<Rotation3<f64>> = poses.iter().map(|p| p.orientation.to_rotation_matrix()).collect();
+        let gt_rot: Vec<Rotation3<f64>> = poses
+            .iter()
+            .map(|p| p.orientation.to_rotation_matrix())
+            .collect();
         for k in 0..n {
             // Control k sits at the knot t_{k-1} (= start + (k-1) h) of the standard layout.
             let t = start_s + (k as f64 - 1.0) * h_s;
-            let q = crate::types::interpolate_pose(poses, t.clamp(start_s, end_s)).expect("in range").orientation;
+            let q = crate::types::interpolate_pose(poses, t.clamp(start_s, end_s))
+                .expect("in range")
+                .orientation;
             traj.rot_ctrl[k] = q.to_rotation_matrix();
         }
         // Keep neighbouring controls on the same side of the double cover is automatic for
@@ -250,14 +280,23 @@ impl SplineTrajectory {
         for (p, g) in poses.iter().zip(&gt_rot) {
             let (i, u) = traj.locate(p.t_s);
             let ep = (traj.position_at(i, u).0 - p.position_m).norm();
-            let er = log_so3(&(traj.rotation(p.t_s).transpose() * g)).norm().to_degrees();
+            let er = log_so3(&(traj.rotation(p.t_s).transpose() * g))
+                .norm()
+                .to_degrees();
             sp += ep * ep;
             sr += er * er;
             mp = mp.max(ep);
             mr = mr.max(er);
         }
-        if !(sp.is_finite() && sr.is_finite()) || traj.pos_ctrl.iter().any(|c| !c.iter().all(|x| x.is_finite())) {
-            return Err(DataError::Config("spline fit diverged (non-finite result)".into()));
+        if !(sp.is_finite() && sr.is_finite())
+            || traj
+                .pos_ctrl
+                .iter()
+                .any(|c| !c.iter().all(|x| x.is_finite()))
+        {
+            return Err(DataError::Config(
+                "spline fit diverged (non-finite result)".into(),
+            ));
         }
         let m = poses.len() as f64;
         let report = FitReport {
@@ -296,7 +335,11 @@ impl SplineTrajectory {
         let (b, db, _) = basis(u);
         (
             [b[1] + b[2] + b[3], b[2] + b[3], b[3]],
-            [(db[1] + db[2] + db[3]) / self.h_s, (db[2] + db[3]) / self.h_s, db[3] / self.h_s],
+            [
+                (db[1] + db[2] + db[3]) / self.h_s,
+                (db[2] + db[3]) / self.h_s,
+                db[3] / self.h_s,
+            ],
         )
     }
 
@@ -361,8 +404,16 @@ mod tests {
         (0..=n)
             .map(|k| {
                 let t = 10.0 + k as f64 / 500.0;
-                let p = Vector3::new(5.0 * (0.8 * t).sin(), 3.0 * (1.1 * t).cos(), 1.0 + 0.5 * (2.0 * t).sin());
-                let q = UnitQuaternion::from_scaled_axis(Vector3::new(0.2 * (1.3 * t).sin(), 0.15 * t.cos(), 0.9 * t));
+                let p = Vector3::new(
+                    5.0 * (0.8 * t).sin(),
+                    3.0 * (1.1 * t).cos(),
+                    1.0 + 0.5 * (2.0 * t).sin(),
+                );
+                let q = UnitQuaternion::from_scaled_axis(Vector3::new(
+                    0.2 * (1.3 * t).sin(),
+                    0.15 * t.cos(),
+                    0.9 * t,
+                ));
                 let qc = q.quaternion().coords.map(|c: f64| (c * 1e6).round() / 1e6);
                 PoseSample {
                     t_s: (t * 1e6).round() / 1e6,
@@ -377,22 +428,55 @@ mod tests {
     fn fit_reproduces_analytic_motion_and_derivatives() {
         let poses = samples(12.0);
         let (s, rep) = SplineTrajectory::fit(&poses, &SplineConfig::default()).unwrap();
-        assert!(rep.position_max_m < 1e-4 && rep.rotation_max_deg < 0.01, "{rep:?}");
+        assert!(
+            rep.position_max_m < 1e-4 && rep.rotation_max_deg < 0.01,
+            "{rep:?}"
+        );
         assert_eq!(s.start_s(), poses[0].t_s);
         assert_eq!(s.end_s(), poses.last().unwrap().t_s);
         for k in 1..100 {
             let t = 10.0 + 0.12 * k as f64 + 0.003;
             let st = s.state(t);
-            let v = Vector3::new(4.0 * (0.8 * t).cos(), -3.3 * (1.1 * t).sin(), 1.0 * (2.0 * t).cos());
-            let a = Vector3::new(-3.2 * (0.8 * t).sin(), -3.63 * (1.1 * t).cos(), -2.0 * (2.0 * t).sin());
-            assert!((st.velocity_m_s - v).norm() < 2e-3, "{t} {:?} {v:?}", st.velocity_m_s);
-            assert!((st.acceleration_m_s2 - a).norm() < 0.02, "{t} {:?} {a:?}", st.acceleration_m_s2);
+            let v = Vector3::new(
+                4.0 * (0.8 * t).cos(),
+                -3.3 * (1.1 * t).sin(),
+                1.0 * (2.0 * t).cos(),
+            );
+            let a = Vector3::new(
+                -3.2 * (0.8 * t).sin(),
+                -3.63 * (1.1 * t).cos(),
+                -2.0 * (2.0 * t).sin(),
+            );
+            assert!(
+                (st.velocity_m_s - v).norm() < 2e-3,
+                "{t} {:?} {v:?}",
+                st.velocity_m_s
+            );
+            assert!(
+                (st.acceleration_m_s2 - a).norm() < 0.02,
+                "{t} {:?} {a:?}",
+                st.acceleration_m_s2
+            );
             let fd = central_difference_rate(|t| s.state(t).orientation, t, 1e-5);
-            assert!((fd - st.angular_velocity_rad_s).norm() < 1e-5, "{fd:?} {:?}", st.angular_velocity_rad_s);
+            assert!(
+                (fd - st.angular_velocity_rad_s).norm() < 1e-5,
+                "{fd:?} {:?}",
+                st.angular_velocity_rad_s
+            );
             // Against the analytic rate of the generating rotation.
-            let q = |t: f64| UnitQuaternion::from_scaled_axis(Vector3::new(0.2 * (1.3 * t).sin(), 0.15 * t.cos(), 0.9 * t));
+            let q = |t: f64| {
+                UnitQuaternion::from_scaled_axis(Vector3::new(
+                    0.2 * (1.3 * t).sin(),
+                    0.15 * t.cos(),
+                    0.9 * t,
+                ))
+            };
             let w_true = central_difference_rate(q, t, 1e-5);
-            assert!((w_true - st.angular_velocity_rad_s).norm() < 2e-3, "{w_true:?} {:?} {rep:?}", st.angular_velocity_rad_s);
+            assert!(
+                (w_true - st.angular_velocity_rad_s).norm() < 2e-3,
+                "{w_true:?} {:?} {rep:?}",
+                st.angular_velocity_rad_s
+            );
         }
     }
 

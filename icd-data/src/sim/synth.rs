@@ -19,9 +19,15 @@
 //! the sequence name, so sequences are independent of each other, of their order and of the
 //! number of threads, and the same seed gives byte-identical files.
 
-use super::camera::{CameraSimConfig, CameraStats, LandmarkMap, davis_calibration, simulate_camera, trajectory_bounds};
+use super::camera::{
+    CameraSimConfig, CameraStats, LandmarkMap, davis_calibration, simulate_camera,
+    trajectory_bounds,
+};
 use super::imu_model::{BiasSample, ImuConfig, ImuErrors, generate_imu};
-use super::racing::{CameraRig, Environment, LapStats, LapTrajectory, MotionEnvelope, RacingConfig, SequenceSpec, UZH_FPV_SEQUENCES, build_lap};
+use super::racing::{
+    CameraRig, Environment, LapStats, LapTrajectory, MotionEnvelope, RacingConfig, SequenceSpec,
+    UZH_FPV_SEQUENCES, build_lap,
+};
 use super::spline::{FitReport, SplineConfig, SplineTrajectory};
 use super::trajectory::Trajectory;
 use crate::dataset::{CALIBRATION_FILE, SequenceCalibration, write_calibration};
@@ -71,8 +77,16 @@ impl SimConfig {
     pub fn into_ideal(self) -> Self {
         let blackouts = self.camera.blackouts_s.clone();
         SimConfig {
-            imu: ImuConfig { rate_hz: self.imu.rate_hz, nominal: self.imu.nominal, ..ImuConfig::ideal() },
-            camera: CameraSimConfig { rate_hz: self.camera.rate_hz, blackouts_s: blackouts, ..CameraSimConfig::ideal() },
+            imu: ImuConfig {
+                rate_hz: self.imu.rate_hz,
+                nominal: self.imu.nominal,
+                ..ImuConfig::ideal()
+            },
+            camera: CameraSimConfig {
+                rate_hz: self.camera.rate_hz,
+                blackouts_s: blackouts,
+                ..CameraSimConfig::ideal()
+            },
             ..self
         }
     }
@@ -80,21 +94,33 @@ impl SimConfig {
     /// Rejects values that would make the simulation meaningless.
     pub fn validate(&self) -> Result<()> {
         let pos = |x: f64, what: &str| {
-            if x.is_finite() && x > 0.0 { Ok(()) } else { Err(DataError::Config(format!("{what} must be a positive number, got {x}"))) }
+            if x.is_finite() && x > 0.0 {
+                Ok(())
+            } else {
+                Err(DataError::Config(format!(
+                    "{what} must be a positive number, got {x}"
+                )))
+            }
         };
         pos(self.imu.rate_hz, "imu.rate_hz")?;
         pos(self.camera.rate_hz, "camera.rate_hz")?;
         pos(self.groundtruth.rate_hz, "groundtruth.rate_hz")?;
         pos(self.spline.knot_spacing_s, "spline.knot_spacing_s")?;
-        if !(0.0..=1.0).contains(&self.camera.outlier_rate) || !(0.0..=1.0).contains(&self.camera.track_loss_per_frame) {
+        if !(0.0..=1.0).contains(&self.camera.outlier_rate)
+            || !(0.0..=1.0).contains(&self.camera.track_loss_per_frame)
+        {
             return Err(DataError::Config("camera rates must be in [0, 1]".into()));
         }
         if !(self.camera.outlier_max_px > self.camera.outlier_min_px) {
-            return Err(DataError::Config("camera.outlier_max_px must exceed outlier_min_px".into()));
+            return Err(DataError::Config(
+                "camera.outlier_max_px must exceed outlier_min_px".into(),
+            ));
         }
         for &(a, b) in &self.camera.blackouts_s {
             if !(a.is_finite() && b.is_finite() && b > a && a >= 0.0) {
-                return Err(DataError::Config(format!("blackout ({a}, {b}) must satisfy 0 <= start < end")));
+                return Err(DataError::Config(format!(
+                    "blackout ({a}, {b}) must satisfy 0 <= start < end"
+                )));
             }
         }
         Ok(())
@@ -114,8 +140,15 @@ pub enum TrajectorySource {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum TrajectoryMeta {
-    BuiltinLap { lap: LapTrajectory, achieved: LapStats, target_envelope: MotionEnvelope },
-    GroundTruthSpline { file: PathBuf, fit: FitReport },
+    BuiltinLap {
+        lap: LapTrajectory,
+        achieved: LapStats,
+        target_envelope: MotionEnvelope,
+    },
+    GroundTruthSpline {
+        file: PathBuf,
+        fit: FitReport,
+    },
 }
 
 /// Everything simulated for one sequence, in memory.
@@ -168,7 +201,9 @@ enum Stream {
 
 /// FNV-1a: a hash of the sequence name that is stable across Rust versions and platforms.
 fn fnv1a(s: &str) -> u64 {
-    s.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ b as u64).wrapping_mul(0x0100_0000_01b3))
+    s.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+        (h ^ b as u64).wrapping_mul(0x0100_0000_01b3)
+    })
 }
 
 fn stream_rng(seed: u64, name: &str, stream: Stream) -> ChaCha8Rng {
@@ -183,7 +218,10 @@ fn all_sources() -> BTreeMap<String, String> {
         .chain(CameraSimConfig::parameter_sources())
         .map(|(k, v)| (k.to_string(), v.to_string()))
         .collect();
-    m.insert("groundtruth.rate_hz".into(), "500 Hz like the real UZH-FPV v3 ground truth".into());
+    m.insert(
+        "groundtruth.rate_hz".into(),
+        "500 Hz like the real UZH-FPV v3 ground truth".into(),
+    );
     m.insert("spline.knot_spacing_s".into(), "0.02 s: keeps FPV dynamics (OpenVINS' 0.05 s clamps them, vio-digest §4.4) while averaging 10 samples per knot against the files' 1e-6 quantisation".into());
     m.insert("racing".into(), "lap extent and mean speed from the real sequence's motion statistics (data README); shape chosen among candidates to be closest to its max speed, p99 |a| and p99 |ω|".into());
     m.insert("attitude".into(), "quadrotor differential flatness: body z along a + g e_z, body x along the horizontal velocity (built-in laps); real ground-truth orientation (spline fit)".into());
@@ -202,11 +240,29 @@ fn files_doc() -> BTreeMap<String, String> {
 }
 
 /// Simulates one built-in sequence.
-pub fn simulate_builtin(spec: &SequenceSpec, seed: u64, config: &SimConfig, ideal: bool) -> Result<SimulatedSequence> {
+pub fn simulate_builtin(
+    spec: &SequenceSpec,
+    seed: u64,
+    config: &SimConfig,
+    ideal: bool,
+) -> Result<SimulatedSequence> {
     let mut rng = stream_rng(seed, spec.name, Stream::Trajectory);
     let (lap, achieved) = build_lap(spec, 0.0, &config.racing, &mut rng)?;
-    let meta = TrajectoryMeta::BuiltinLap { lap: lap.clone(), achieved, target_envelope: spec.envelope };
-    Ok(simulate_trajectory(spec.name, &lap, spec.environment(), spec.rig(), meta, seed, config, ideal))
+    let meta = TrajectoryMeta::BuiltinLap {
+        lap: lap.clone(),
+        achieved,
+        target_envelope: spec.envelope,
+    };
+    Ok(simulate_trajectory(
+        spec.name,
+        &lap,
+        spec.environment(),
+        spec.rig(),
+        meta,
+        seed,
+        config,
+        ideal,
+    ))
 }
 
 /// Simulates a sequence whose trajectory is a spline fitted to real ground-truth poses.
@@ -218,10 +274,25 @@ pub fn simulate_from_poses(
     config: &SimConfig,
     ideal: bool,
 ) -> Result<SimulatedSequence> {
-    let (traj, fit) = SplineTrajectory::fit(poses, &config.spline)
-        .map_err(|e| DataError::Layout { path: file.to_path_buf(), message: e.to_string() })?;
-    let meta = TrajectoryMeta::GroundTruthSpline { file: file.to_path_buf(), fit };
-    Ok(simulate_trajectory(name, &traj, Environment::from_name(name), CameraRig::from_name(name), meta, seed, config, ideal))
+    let (traj, fit) =
+        SplineTrajectory::fit(poses, &config.spline).map_err(|e| DataError::Layout {
+            path: file.to_path_buf(),
+            message: e.to_string(),
+        })?;
+    let meta = TrajectoryMeta::GroundTruthSpline {
+        file: file.to_path_buf(),
+        fit,
+    };
+    Ok(simulate_trajectory(
+        name,
+        &traj,
+        Environment::from_name(name),
+        CameraRig::from_name(name),
+        meta,
+        seed,
+        config,
+        ideal,
+    ))
 }
 
 /// Runs the sensor models along any trajectory.
@@ -238,7 +309,12 @@ pub fn simulate_trajectory(
 ) -> SimulatedSequence {
     let (t0, t1) = (traj.start_s(), traj.end_s());
     let errors = ImuErrors::draw(&config.imu, &mut stream_rng(seed, name, Stream::ImuErrors));
-    let (imu, biases) = generate_imu(traj, &config.imu, &errors, &mut stream_rng(seed, name, Stream::ImuNoise));
+    let (imu, biases) = generate_imu(
+        traj,
+        &config.imu,
+        &errors,
+        &mut stream_rng(seed, name, Stream::ImuNoise),
+    );
 
     let n_gt = ((t1 - t0) * config.groundtruth.rate_hz).round() as usize;
     let mut groundtruth = Vec::with_capacity(n_gt + 1);
@@ -252,9 +328,21 @@ pub fn simulate_trajectory(
 
     let camera = davis_calibration(rig, &config.camera);
     let (lo, hi) = trajectory_bounds(traj);
-    let map = LandmarkMap::build(env, lo, hi, &config.camera.map, &mut stream_rng(seed, name, Stream::LandmarkMap));
-    let (frames, camera_stats) =
-        simulate_camera(traj, &camera, env, &map, &config.camera, &mut stream_rng(seed, name, Stream::Tracking));
+    let map = LandmarkMap::build(
+        env,
+        lo,
+        hi,
+        &config.camera.map,
+        &mut stream_rng(seed, name, Stream::LandmarkMap),
+    );
+    let (frames, camera_stats) = simulate_camera(
+        traj,
+        &camera,
+        env,
+        &map,
+        &config.camera,
+        &mut stream_rng(seed, name, Stream::Tracking),
+    );
 
     let meta = SequenceMeta {
         simulated: true,
@@ -295,10 +383,15 @@ pub fn write_sequence(dir: &Path, seq: &SimulatedSequence) -> Result<()> {
         "# sequence {} (seed {}{}), trajectory: {}",
         seq.name,
         seq.meta.seed,
-        if seq.meta.ideal { ", ideal sensors" } else { "" },
+        if seq.meta.ideal {
+            ", ideal sensors"
+        } else {
+            ""
+        },
         match &seq.meta.trajectory {
             TrajectoryMeta::BuiltinLap { .. } => "built-in racing lap".to_string(),
-            TrajectoryMeta::GroundTruthSpline { file, .. } => format!("spline fitted to {}", file.display()),
+            TrajectoryMeta::GroundTruthSpline { file, .. } =>
+                format!("spline fitted to {}", file.display()),
         }
     );
     let header = [SIMULATED_BANNER, id_line.as_str()];
@@ -306,13 +399,24 @@ pub fn write_sequence(dir: &Path, seq: &SimulatedSequence) -> Result<()> {
     uzh::write_groundtruth(&dir.join("groundtruth.txt"), &seq.groundtruth, &header)?;
     write_state(&dir.join("groundtruth_state.txt"), seq, &header)?;
     let times: Vec<f64> = seq.frames.iter().map(|f| f.t_s).collect();
-    let names: Vec<String> = (0..seq.frames.len()).map(|i| format!("sim/frame_{i:06}")).collect();
+    let names: Vec<String> = (0..seq.frames.len())
+        .map(|i| format!("sim/frame_{i:06}"))
+        .collect();
     let no_image = "# no image files exist: image_name is a placeholder; the simulated camera's feature tracks are in features.txt";
-    uzh::write_images(&dir.join("images.txt"), &times, &names, &[SIMULATED_BANNER, id_line.as_str(), no_image])?;
+    uzh::write_images(
+        &dir.join("images.txt"),
+        &times,
+        &names,
+        &[SIMULATED_BANNER, id_line.as_str(), no_image],
+    )?;
     write_features(&dir.join("features.txt"), &seq.frames, &header)?;
-    let calibration = SequenceCalibration { camera: Some(seq.camera.clone()), imu: Some(seq.imu_nominal) };
+    let calibration = SequenceCalibration {
+        camera: Some(seq.camera.clone()),
+        imu: Some(seq.imu_nominal),
+    };
     write_calibration(&dir.join(CALIBRATION_FILE), &calibration)?;
-    let json = serde_json::to_string_pretty(&seq.meta).map_err(|e| DataError::Config(format!("sim.json: {e}")))?;
+    let json = serde_json::to_string_pretty(&seq.meta)
+        .map_err(|e| DataError::Config(format!("sim.json: {e}")))?;
     write_atomic(&dir.join("sim.json"), json.as_bytes())
 }
 
@@ -327,11 +431,23 @@ fn write_state(path: &Path, seq: &SimulatedSequence, header: &[&str]) -> Result<
     let rate = seq.meta.config.imu.rate_hz;
     for (p, v) in seq.groundtruth.iter().zip(&seq.velocities) {
         let k = (((p.t_s - t0) * rate).round() as usize).min(seq.biases.len().saturating_sub(1));
-        let b = seq.biases.get(k).copied().unwrap_or(BiasSample { accel_m_s2: Vector3::zeros(), gyro_rad_s: Vector3::zeros() });
+        let b = seq.biases.get(k).copied().unwrap_or(BiasSample {
+            accel_m_s2: Vector3::zeros(),
+            gyro_rad_s: Vector3::zeros(),
+        });
         let _ = writeln!(
             s,
             "{:.6} {:.7} {:.7} {:.7} {:.9} {:.9} {:.9} {:.9} {:.9} {:.9}",
-            p.t_s, v.x, v.y, v.z, b.accel_m_s2.x, b.accel_m_s2.y, b.accel_m_s2.z, b.gyro_rad_s.x, b.gyro_rad_s.y, b.gyro_rad_s.z
+            p.t_s,
+            v.x,
+            v.y,
+            v.z,
+            b.accel_m_s2.x,
+            b.accel_m_s2.y,
+            b.accel_m_s2.z,
+            b.gyro_rad_s.x,
+            b.gyro_rad_s.y,
+            b.gyro_rad_s.z
         );
     }
     write_atomic(path, s.as_bytes())
@@ -340,7 +456,11 @@ fn write_state(path: &Path, seq: &SimulatedSequence, header: &[&str]) -> Result<
 /// One sequence to simulate.
 enum Job {
     Builtin(&'static SequenceSpec),
-    Poses { name: String, file: PathBuf, poses: Vec<PoseSample> },
+    Poses {
+        name: String,
+        file: PathBuf,
+        poses: Vec<PoseSample>,
+    },
 }
 
 impl Job {
@@ -401,19 +521,46 @@ pub struct SynthOptions {
     pub progress: bool,
 }
 
+impl Default for SynthOptions {
+    /// The embedded default dataset: built-in laps, [`DEFAULT_SEED`], realistic sensors, all 16
+    /// sequences, one worker per core, progress lines on.
+    fn default() -> Self {
+        SynthOptions {
+            source: TrajectorySource::Builtin,
+            seed: DEFAULT_SEED,
+            ideal: false,
+            config: SimConfig::default(),
+            sequences: None,
+            jobs: std::thread::available_parallelism().map_or(2, |n| n.get()),
+            progress: true,
+        }
+    }
+}
+
 fn load_jobs(opts: &SynthOptions) -> Result<Vec<Job>> {
-    let wanted = |n: &str| opts.sequences.as_ref().is_none_or(|s| s.iter().any(|w| w == n));
+    let wanted = |n: &str| {
+        opts.sequences
+            .as_ref()
+            .is_none_or(|s| s.iter().any(|w| w == n))
+    };
     let jobs: Vec<Job> = match &opts.source {
         TrajectorySource::Builtin => {
             if let Some(s) = &opts.sequences {
                 for n in s {
                     if !UZH_FPV_SEQUENCES.iter().any(|sp| sp.name == n) {
                         let names: Vec<_> = UZH_FPV_SEQUENCES.iter().map(|s| s.name).collect();
-                        return Err(DataError::Config(format!("unknown built-in sequence {n:?}; known: {}", names.join(", "))));
+                        return Err(DataError::Config(format!(
+                            "unknown built-in sequence {n:?}; known: {}",
+                            names.join(", ")
+                        )));
                     }
                 }
             }
-            UZH_FPV_SEQUENCES.iter().filter(|s| wanted(s.name)).map(Job::Builtin).collect()
+            UZH_FPV_SEQUENCES
+                .iter()
+                .filter(|s| wanted(s.name))
+                .map(Job::Builtin)
+                .collect()
         }
         TrajectorySource::GroundTruthDir(dir) => {
             let entries = fs::read_dir(dir).map_err(|e| DataError::io(dir, e))?;
@@ -427,7 +574,10 @@ fn load_jobs(opts: &SynthOptions) -> Result<Vec<Job>> {
             }
             found.sort();
             if found.is_empty() {
-                return Err(DataError::Layout { path: dir.clone(), message: "no <sequence>/groundtruth.txt found".into() });
+                return Err(DataError::Layout {
+                    path: dir.clone(),
+                    message: "no <sequence>/groundtruth.txt found".into(),
+                });
             }
             let mut jobs = Vec::new();
             for (name, file) in found.into_iter().filter(|(n, _)| wanted(n)) {
@@ -437,7 +587,10 @@ fn load_jobs(opts: &SynthOptions) -> Result<Vec<Job>> {
             if let Some(s) = &opts.sequences {
                 for n in s {
                     if !jobs.iter().any(|j| j.name() == n) {
-                        return Err(DataError::Layout { path: dir.clone(), message: format!("no sequence {n:?} with groundtruth.txt") });
+                        return Err(DataError::Layout {
+                            path: dir.clone(),
+                            message: format!("no sequence {n:?} with groundtruth.txt"),
+                        });
                     }
                 }
             }
@@ -453,14 +606,20 @@ fn load_jobs(opts: &SynthOptions) -> Result<Vec<Job>> {
 /// if it is itself simulated (has sim.json).
 pub fn synthesize(out: &Path, opts: &SynthOptions) -> Result<SynthSummary> {
     opts.config.validate()?;
-    let config = if opts.ideal { opts.config.clone().into_ideal() } else { opts.config.clone() };
+    let config = if opts.ideal {
+        opts.config.clone().into_ideal()
+    } else {
+        opts.config.clone()
+    };
     let jobs = load_jobs(opts)?;
     for j in &jobs {
         let target = out.join(j.name());
         if target.exists() && !target.join("sim.json").is_file() {
             return Err(DataError::Layout {
                 path: target,
-                message: "exists and is not a simulated sequence (no sim.json); refusing to overwrite".into(),
+                message:
+                    "exists and is not a simulated sequence (no sim.json); refusing to overwrite"
+                        .into(),
             });
         }
     }
@@ -485,12 +644,18 @@ pub fn synthesize(out: &Path, opts: &SynthOptions) -> Result<SynthSummary> {
     Ok(summary)
 }
 
-fn run_jobs(staging: &Path, jobs: &[Job], config: &SimConfig, opts: &SynthOptions) -> Result<SynthSummary> {
+fn run_jobs(
+    staging: &Path,
+    jobs: &[Job],
+    config: &SimConfig,
+    opts: &SynthOptions,
+) -> Result<SynthSummary> {
     use std::sync::Mutex;
     use std::sync::atomic::{AtomicUsize, Ordering};
     let next = AtomicUsize::new(0);
     let done = AtomicUsize::new(0);
-    let results: Mutex<Vec<Option<Result<SequenceSummary>>>> = Mutex::new((0..jobs.len()).map(|_| None).collect());
+    let results: Mutex<Vec<Option<Result<SequenceSummary>>>> =
+        Mutex::new((0..jobs.len()).map(|_| None).collect());
     let workers = opts.jobs.clamp(1, jobs.len().max(1));
     std::thread::scope(|scope| {
         for _ in 0..workers {
@@ -540,5 +705,9 @@ fn run_jobs(staging: &Path, jobs: &[Job], config: &SimConfig, opts: &SynthOption
         sequences.push(r.expect("every job ran")?);
     }
     let total_duration_s = sequences.iter().map(|s| s.duration_s).sum();
-    Ok(SynthSummary { sequences, total_duration_s, normalization: Err("not computed".into()) })
+    Ok(SynthSummary {
+        sequences,
+        total_duration_s,
+        normalization: Err("not computed".into()),
+    })
 }
