@@ -234,20 +234,30 @@ fn tracks(frames: &[CameraFrame]) -> HashMap<u64, Vec<(usize, f64, f64)>> {
 
 #[test]
 fn ideal_feature_tracks_obey_epipolar_geometry_of_the_groundtruth_poses() {
-    for name in ["indoor_forward_6", "indoor_45_9", "outdoor_forward_5"] {
-        let seq = simulate_builtin(
-            sequence_spec(name).unwrap(),
-            3,
-            &SimConfig::default().into_ideal(),
-            true,
-        )
-        .unwrap();
+    // The last case has Kalibr's Davis clock offset: a frame stamped t_cam was taken at IMU
+    // time t_cam + timeshift_cam_imu (calibration.json carries the value).
+    let cases = [
+        ("indoor_forward_6", 0.0),
+        ("indoor_45_9", 0.0),
+        ("outdoor_forward_5", 0.0),
+        ("indoor_forward_3", 0.0055),
+    ];
+    for (name, shift) in cases {
+        let mut cfg = SimConfig::default().into_ideal();
+        cfg.camera.time_offset_s = shift;
+        let seq = simulate_builtin(sequence_spec(name).unwrap(), 3, &cfg, true).unwrap();
+        assert_eq!(seq.camera.timeshift_cam_imu_s, shift);
         let cam = EquidistantCamera::from_calibration(&seq.camera);
         let t_bc: Isometry3<f64> = seq.camera.imu_from_cam();
-        let cam_pose = |t: f64| interpolate_pose(&seq.groundtruth, t).unwrap().isometry() * t_bc;
+        let cam_pose = |t: f64| {
+            interpolate_pose(&seq.groundtruth, t + shift)
+                .unwrap()
+                .isometry()
+                * t_bc
+        };
         let mut checked = 0;
         let mut worst = 0.0f64;
-        for (i, f) in seq.frames.iter().enumerate().skip(1).take(300) {
+        for (i, f) in seq.frames.iter().enumerate().skip(2).take(300) {
             let prev = &seq.frames[i - 1];
             let by_id: HashMap<u64, _> = prev.features.iter().map(|o| (o.id, o)).collect();
             let rel = cam_pose(f.t_s).inverse() * cam_pose(prev.t_s); // T_c2_c1
@@ -332,4 +342,61 @@ fn motion_blur_shortens_tracks_and_outliers_appear_at_their_rate() {
     let st = seq.meta.camera_stats;
     let rate = st.outliers as f64 / st.observations as f64;
     assert!((rate - 0.01).abs() < 0.002, "outlier rate {rate}");
+}
+
+#[test]
+fn cli_ideal_and_config_file_reach_the_output() {
+    let out = tmp("cli");
+    let cfg = tmp("cli-cfg.toml");
+    fs::write(
+        &cfg,
+        "[camera]\nrate_hz = 20.0\nblackouts_s = [[1.0, 2.0]]\n[imu]\nrate_hz = 1000.0\n",
+    )
+    .unwrap();
+    let bin = env!("CARGO_BIN_EXE_icd-data");
+    let r = std::process::Command::new(bin)
+        .args([
+            "synth",
+            "--ideal",
+            "--seed",
+            "5",
+            "--sequences",
+            "indoor_forward_5",
+            "--out",
+        ])
+        .arg(&out)
+        .arg("--config")
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let meta: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(out.join("indoor_forward_5/sim.json")).unwrap())
+            .unwrap();
+    assert_eq!(meta["ideal"], true);
+    assert_eq!(meta["seed"], 5);
+    assert_eq!(
+        meta["config"]["imu"]["accel_noise_density_m_s2_sqrt_hz"],
+        0.0
+    );
+    assert_eq!(meta["config"]["camera"]["rate_hz"], 20.0);
+    assert_eq!(meta["config"]["camera"]["pixel_noise_px"], 0.0);
+    let s = icd_data::dataset::load_sequence(&out.join("indoor_forward_5")).unwrap();
+    let frames = s.frames.unwrap();
+    assert_eq!(frames.len(), (19.298f64 * 20.0).floor() as usize + 1);
+    assert!(
+        frames[20..40].iter().all(|f| f.features.is_empty()) && !frames[41].features.is_empty()
+    );
+    // An unknown key is an error, not silently ignored.
+    fs::write(&cfg, "[camera]\nrate = 20.0\n").unwrap();
+    let r = std::process::Command::new(bin)
+        .args(["synth", "--out"])
+        .arg(&out)
+        .arg("--config")
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    assert!(!r.status.success() && String::from_utf8_lossy(&r.stderr).contains("rate"));
+    fs::remove_dir_all(out).unwrap();
+    fs::remove_file(cfg).unwrap();
 }
