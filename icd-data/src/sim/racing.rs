@@ -20,7 +20,7 @@ use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
 use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
-use std::f64::consts::{FRAC_PI_2, TAU};
+use std::f64::consts::TAU;
 
 /// Where a sequence was flown: decides the scene (landmark map) and the exposure time.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -244,13 +244,15 @@ pub fn sequence_spec(name: &str) -> Option<&'static SequenceSpec> {
 #[serde(default, deny_unknown_fields)]
 pub struct RacingConfig {
     /// Candidate lap shapes drawn per sequence; the one closest to the real envelope is kept.
-    /// 32: enough for a close fit, cheap (each candidate is evaluated at 2048 lap points).
+    /// 64: enough for a close fit and for a flyable lap on slow sequences, cheap (each
+    /// candidate is evaluated at 50 Hz over the sequence).
     pub candidate_shapes: usize,
     /// Height of the lowest point of the lap above the floor / ground [m]. Racing gates put
     /// the lowest passes ~0.5 m above the floor.
     pub min_height_m: f64,
     /// Smallest allowed horizontal speed [m/s]: the heading follows the horizontal velocity,
-    /// which is undefined at hover; a racing lap never stops.
+    /// which is undefined at hover; a racing lap never stops (slow turns keep the yaw rate
+    /// bounded, and the envelope score rejects laps whose yaw rate spikes).
     pub min_horizontal_speed_m_s: f64,
     /// Smallest allowed mass-normalised thrust [g]: a quadrotor cannot pull down, and the thrust
     /// axis is undefined in free fall.
@@ -258,16 +260,24 @@ pub struct RacingConfig {
     /// Largest allowed mass-normalised thrust [g]: racing quadrotors have a thrust-to-weight
     /// ratio of ~4–8; 5 g keeps every lap flyable.
     pub max_thrust_g: f64,
+    /// Lap-to-lap pace variation ε (phase rate Ω(1 + ε sin νt)): human FPV pilots do not fly
+    /// every lap at the same speed; ±15 % is an assumption of the order of lap-time spreads
+    /// within a race.
+    pub pace_variation: f64,
+    /// Period of the pace variation in laps.
+    pub pace_period_laps: f64,
 }
 
 impl Default for RacingConfig {
     fn default() -> Self {
         RacingConfig {
-            candidate_shapes: 32,
+            candidate_shapes: 64,
             min_height_m: 0.5,
-            min_horizontal_speed_m_s: 1.0,
+            min_horizontal_speed_m_s: 0.5,
             min_thrust_g: 0.3,
             max_thrust_g: 5.0,
+            pace_variation: 0.15,
+            pace_period_laps: 2.5,
         }
     }
 }
@@ -295,8 +305,15 @@ pub struct LapTrajectory {
     pub cos_coeffs: Vec<[f64; 3]>,
     pub sin_coeffs: Vec<[f64; 3]>,
     pub phase0_rad: f64,
-    /// Ω [rad/s]; lap time 2π/Ω.
+    /// Ω [rad/s]: mean phase rate; mean lap time 2π/Ω.
     pub phase_rate_rad_s: f64,
+    /// Pace variation ε: the phase rate is `Ω (1 + ε sin(ν t + φ))` (the pilot is faster on
+    /// some laps than on others).
+    pub pace_variation: f64,
+    /// ν [rad/s].
+    pub pace_rate_rad_s: f64,
+    /// φ [rad].
+    pub pace_phase_rad: f64,
 }
 
 /// Position and its first three time derivatives.
@@ -309,11 +326,25 @@ pub struct FlatOutputs {
 }
 
 impl LapTrajectory {
-    /// Position and derivatives up to jerk at `t_s`, exact: the n-th derivative of
-    /// `a cos φ + b sin φ` (φ = kθ) is `(kΩ)^n (a cos(φ + nπ/2) + b sin(φ + nπ/2))`.
+    /// Position and derivatives up to jerk at `t_s`, exact. The n-th θ-derivative of
+    /// `a cos kθ + b sin kθ` is `k^n (a cos(kθ + nπ/2) + b sin(kθ + nπ/2))`; time derivatives
+    /// follow by the chain rule through θ(t) = θ₀ + Ω t + (Ωε/ν)(cos φ − cos(ν t + φ)):
+    /// ṗ = p_θ θ̇, p̈ = p_θθ θ̇² + p_θ θ̈, p⃛ = p_θθθ θ̇³ + 3 p_θθ θ̇ θ̈ + p_θ θ⃛.
     pub fn flat_outputs(&self, t_s: f64) -> FlatOutputs {
-        let theta = self.phase0_rad + self.phase_rate_rad_s * (t_s - self.start_s);
-        let mut d = [
+        let tr = t_s - self.start_s;
+        let (om, eps) = (self.phase_rate_rad_s, self.pace_variation);
+        let nu = self.pace_rate_rad_s;
+        let arg = nu * tr + self.pace_phase_rad;
+        let drift = if nu > 0.0 {
+            om * eps / nu * (self.pace_phase_rad.cos() - arg.cos())
+        } else {
+            0.0
+        };
+        let theta = self.phase0_rad + om * tr + drift;
+        let th1 = om * (1.0 + eps * arg.sin());
+        let th2 = om * eps * nu * arg.cos();
+        let th3 = -om * eps * nu * nu * arg.sin();
+        let mut g = [
             Vector3::from(self.center_m),
             Vector3::zeros(),
             Vector3::zeros(),
@@ -322,31 +353,44 @@ impl LapTrajectory {
         for (k0, (a, b)) in self.cos_coeffs.iter().zip(&self.sin_coeffs).enumerate() {
             let k = (k0 + 1) as f64;
             let (a, b) = (Vector3::from(*a), Vector3::from(*b));
-            let w = k * self.phase_rate_rad_s;
+            // cos/sin of kθ + nπ/2 cycle through (c, s), (−s, c), (−c, −s), (s, −c).
+            let (s, c) = (k * theta).sin_cos();
+            let cs = [(c, s), (-s, c), (-c, -s), (s, -c)];
             let mut scale = 1.0;
-            for (n, dn) in d.iter_mut().enumerate() {
-                let phi = k * theta + n as f64 * FRAC_PI_2;
-                *dn += (a * phi.cos() + b * phi.sin()) * scale;
-                scale *= w;
+            for (gn, (cn, sn)) in g.iter_mut().zip(cs) {
+                *gn += (a * cn + b * sn) * scale;
+                scale *= k;
             }
         }
         FlatOutputs {
-            p: d[0],
-            v: d[1],
-            a: d[2],
-            j: d[3],
+            p: g[0],
+            v: g[1] * th1,
+            a: g[2] * (th1 * th1) + g[1] * th2,
+            j: g[3] * (th1 * th1 * th1) + g[2] * (3.0 * th1 * th2) + g[1] * th3,
         }
     }
 
-    /// Statistics over one lap sampled at `n` points.
-    pub fn lap_stats(&self, n: usize) -> LapStats {
-        let lap_time_s = TAU / self.phase_rate_rad_s;
+    /// τ(t) = t + (ε/ν)(cos φ − cos(ν t + φ)), so that θ(t) = θ₀ + Ω τ(t).
+    pub fn tau(&self, t_rel_s: f64) -> f64 {
+        let nu = self.pace_rate_rad_s;
+        if nu > 0.0 {
+            t_rel_s
+                + self.pace_variation / nu
+                    * (self.pace_phase_rad.cos() - (nu * t_rel_s + self.pace_phase_rad).cos())
+        } else {
+            t_rel_s
+        }
+    }
+
+    /// Statistics over `duration_s` from the start, sampled at `rate_hz`.
+    pub fn stats(&self, duration_s: f64, rate_hz: f64) -> LapStats {
+        let n = ((duration_s * rate_hz).round() as usize).max(16);
         let mut speeds = Vec::with_capacity(n);
         let mut accs = Vec::with_capacity(n);
         let mut gyros = Vec::with_capacity(n);
         let (mut min_h, mut min_thr, mut max_thr) = (f64::INFINITY, f64::INFINITY, 0.0f64);
-        for i in 0..n {
-            let t = self.start_s + lap_time_s * i as f64 / n as f64;
+        for i in 0..=n {
+            let t = self.start_s + duration_s * i as f64 / n as f64;
             let f = self.flat_outputs(t);
             speeds.push(f.v.norm());
             accs.push(f.a.norm());
@@ -362,13 +406,13 @@ impl LapTrajectory {
         }
         LapStats {
             max_speed_m_s: speeds.iter().cloned().fold(0.0, f64::max),
-            mean_speed_m_s: speeds.iter().sum::<f64>() / n as f64,
+            mean_speed_m_s: speeds.iter().sum::<f64>() / speeds.len() as f64,
             p99_acc_m_s2: percentile(&mut accs, 0.99),
             p99_gyro_rad_s: percentile(&mut gyros, 0.99),
             min_horizontal_speed_m_s: min_h,
             min_thrust_g: min_thr,
             max_thrust_g: max_thr,
-            lap_time_s,
+            lap_time_s: TAU / self.phase_rate_rad_s,
         }
     }
 }
@@ -394,6 +438,48 @@ impl Trajectory for LapTrajectory {
             orientation: UnitQuaternion::from_rotation_matrix(&r),
             angular_velocity_rad_s: w,
         }
+    }
+}
+
+/// Arc length of a lap curve as a function of the phase θ (trapezoid on 4096 points per lap,
+/// periodic beyond one lap).
+struct ArcLength {
+    cumulative: Vec<f64>,
+    per_lap: f64,
+}
+
+impl ArcLength {
+    const N: usize = 4096;
+
+    fn new(lap: &LapTrajectory) -> Self {
+        let mut unit = lap.clone();
+        unit.phase_rate_rad_s = 1.0;
+        unit.pace_variation = 0.0;
+        unit.phase0_rad = 0.0;
+        let h = TAU / Self::N as f64;
+        let speed = |i: usize| unit.flat_outputs(unit.start_s + i as f64 * h).v.norm();
+        let mut cumulative = Vec::with_capacity(Self::N + 1);
+        cumulative.push(0.0);
+        let mut prev = speed(0);
+        for i in 1..=Self::N {
+            let cur = speed(i);
+            let last = *cumulative.last().expect("non-empty");
+            cumulative.push(last + 0.5 * (prev + cur) * h);
+            prev = cur;
+        }
+        let per_lap = cumulative[Self::N];
+        ArcLength {
+            cumulative,
+            per_lap,
+        }
+    }
+
+    fn at(&self, theta: f64) -> f64 {
+        let laps = (theta / TAU).floor();
+        let x = (theta - laps * TAU) / TAU * Self::N as f64;
+        let i = (x.floor() as usize).min(Self::N - 1);
+        let f = x - i as f64;
+        laps * self.per_lap + self.cumulative[i] * (1.0 - f) + self.cumulative[i + 1] * f
     }
 }
 
@@ -477,6 +563,9 @@ fn draw_shape(rng: &mut ChaCha8Rng, envelope: &MotionEnvelope, min_height_m: f64
         sin_coeffs,
         phase0_rad: rng.random_range(0.0..TAU),
         phase_rate_rad_s: 1.0,
+        pace_variation: 0.0,
+        pace_rate_rad_s: 0.0,
+        pace_phase_rad: 0.0,
     };
     // Scale each axis to the real extent and place the lap: centred horizontally, lowest point
     // `min_height_m` above the floor (z = 0).
@@ -519,9 +608,25 @@ pub fn build_lap(
     let mut best: Option<(f64, LapTrajectory, LapStats)> = None;
     for _ in 0..config.candidate_shapes.max(1) {
         let mut lap = draw_shape(rng, env, config.min_height_m);
-        let unit = lap.lap_stats(512);
-        lap.phase_rate_rad_s = env.mean_speed_m_s / unit.mean_speed_m_s;
-        let st = lap.lap_stats(2048);
+        // Ω such that the mean speed over the sequence equals the envelope's: the distance
+        // flown is the arc length of the lap curve from θ(0) to θ(T), which increases
+        // monotonically with Ω (θ(T) = θ₀ + Ω τ(T), τ independent of Ω for a fixed pace
+        // rate ν), so bisection on a tabulated arc length is exact and cheap.
+        lap.pace_variation = config.pace_variation;
+        lap.pace_phase_rad = rng.random_range(0.0..TAU);
+        let arc = ArcLength::new(&lap);
+        let omega0 = env.mean_speed_m_s * TAU / arc.per_lap;
+        lap.pace_rate_rad_s = omega0 / config.pace_period_laps.max(1e-3);
+        let tau = lap.tau(spec.duration_s);
+        let target = env.mean_speed_m_s * spec.duration_s;
+        let (mut lo, mut hi) = (0.2 * omega0, 5.0 * omega0);
+        for _ in 0..60 {
+            let mid = 0.5 * (lo + hi);
+            let d = arc.at(lap.phase0_rad + mid * tau) - arc.at(lap.phase0_rad);
+            if d < target { lo = mid } else { hi = mid }
+        }
+        lap.phase_rate_rad_s = 0.5 * (lo + hi);
+        let st = lap.stats(spec.duration_s, 50.0);
         if !(st.min_horizontal_speed_m_s >= config.min_horizontal_speed_m_s
             && st.min_thrust_g >= config.min_thrust_g
             && st.max_thrust_g <= config.max_thrust_g
@@ -631,11 +736,37 @@ mod tests {
             }
             let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
             for i in 0..1000 {
-                let z = l.flat_outputs(st.lap_time_s * i as f64 / 1000.0).p.z;
+                let z = l.flat_outputs(spec.duration_s * i as f64 / 1000.0).p.z;
                 lo = lo.min(z);
                 hi = hi.max(z);
             }
             assert!((hi - lo - e.extent_m[2]).abs() < 0.05 && (lo - 0.5).abs() < 0.05);
+        }
+    }
+}
+
+#[cfg(test)]
+mod seed_tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    /// Every sequence gets a flyable lap for a range of seeds (construction never fails on
+    /// the defaults).
+    #[test]
+    fn every_sequence_is_flyable_for_many_seeds() {
+        for seed in 0..2u64 {
+            for spec in &UZH_FPV_SEQUENCES {
+                let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed);
+                let (_, st) = build_lap(spec, 0.0, &RacingConfig::default(), &mut rng)
+                    .unwrap_or_else(|e| panic!("seed {seed}: {e}"));
+                assert!(st.min_horizontal_speed_m_s >= 0.5 && st.max_thrust_g <= 5.0);
+                let rel = st.mean_speed_m_s / spec.envelope.mean_speed_m_s - 1.0;
+                assert!(
+                    rel.abs() < 0.02,
+                    "{} seed {seed}: mean speed off by {rel}",
+                    spec.name
+                );
+            }
         }
     }
 }
