@@ -2,11 +2,13 @@
 //!
 //! Read-only: it writes nothing. The split is the paper's when the dataset holds the paper's
 //! three test sequences, else `--test-sequences` or `--split FILE.toml` must be given.
-//! `--json` prints one JSON object ([`InspectReport`]); without it, a text summary.
+//! `--json` prints one JSON object ([`InspectReport`]); without it, a text summary. Window
+//! counts are those of `WindowConfig::default()` (what `icd-train` uses by default).
 
 use crate::dataset::{DatasetReport, ReadOptions, load_dataset_report};
-use crate::formats::Problem;
-use crate::split::{DatasetSplit, SplitDurations, SplitSpec};
+use crate::formats::{Problem, ProblemKind};
+use crate::split::{DatasetSplit, SequenceSplit, SplitDurations, SplitSpec};
+use crate::windows::{WindowConfig, build_windows};
 use serde::Serialize;
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -61,7 +63,8 @@ pub struct SplitSummary {
     /// How the split was chosen: `paper`, `test-sequences: …` or `file: …`.
     pub rule: String,
     pub durations: SplitDurations,
-    pub sequences: DatasetSplit,
+    /// Per sequence: the span that was cut and its role ranges (absolute times [s]).
+    pub sequences: Vec<SequenceSplit>,
 }
 
 /// Everything `inspect --json` prints.
@@ -72,7 +75,23 @@ pub struct InspectReport {
     pub simulated: bool,
     pub sequences: Vec<SequenceSummary>,
     pub split: SplitSummary,
+    /// Window counts under `WindowConfig::default()`; `None` when windows cannot be cut (the
+    /// reason is in `problems`).
+    pub windows: Option<WindowSummary>,
     pub problems: Vec<Problem>,
+}
+
+/// How many windows the split gives with the default window settings.
+#[derive(Debug, Clone, Serialize)]
+pub struct WindowSummary {
+    pub window_s: f64,
+    pub stride_s: f64,
+    pub test_stride_s: f64,
+    /// `T`, samples per window.
+    pub samples: usize,
+    pub train: usize,
+    pub validation: usize,
+    pub test: usize,
 }
 
 /// Loads, validates and splits the dataset, returning the report `inspect` prints.
@@ -98,7 +117,29 @@ pub fn inspect(args: &InspectArgs) -> anyhow::Result<InspectReport> {
         )
     };
     let split = spec.apply(&dataset)?;
-    Ok(build_report(&report, split, rule))
+    let cfg = WindowConfig::default();
+    let windows = build_windows(&dataset, &split, &cfg);
+    let mut r = build_report(&report, split, rule);
+    match windows {
+        Ok(w) => {
+            r.windows = Some(WindowSummary {
+                window_s: cfg.window_s,
+                stride_s: cfg.stride_s,
+                test_stride_s: cfg.test_stride_s,
+                samples: w.samples,
+                train: w.train.len(),
+                validation: w.validation.len(),
+                test: w.test.len(),
+            })
+        }
+        Err(e) => r.problems.push(Problem {
+            file: args.data.clone(),
+            line: None,
+            kind: ProblemKind::Note,
+            message: format!("no training windows can be cut: {e}"),
+        }),
+    }
+    Ok(r)
 }
 
 fn build_report(report: &DatasetReport, split: DatasetSplit, rule: String) -> InspectReport {
@@ -131,8 +172,9 @@ fn build_report(report: &DatasetReport, split: DatasetSplit, rule: String) -> In
         split: SplitSummary {
             rule,
             durations: split.durations(),
-            sequences: split,
+            sequences: split.sequences,
         },
+        windows: None,
         problems: report.problems().cloned().collect(),
     }
 }
@@ -170,7 +212,7 @@ pub fn render_text(r: &InspectReport) -> String {
         "split ({}): total {:.2} s, train {:.2} s, validation {:.2} s, test {:.2} s, excluded {:.2} s",
         r.split.rule, d.total_s, d.train_s, d.validation_s, d.test_s, d.excluded_s
     );
-    for q in &r.split.sequences.sequences {
+    for q in &r.split.sequences {
         let ranges: Vec<String> = q
             .ranges
             .iter()
@@ -185,6 +227,13 @@ pub fn render_text(r: &InspectReport) -> String {
             })
             .collect();
         let _ = writeln!(s, "  {:<20} {}", q.name, ranges.join(", "));
+    }
+    if let Some(w) = &r.windows {
+        let _ = writeln!(
+            s,
+            "windows ({} s, T = {}, stride {} s, test stride {} s): train {}, validation {}, test {}",
+            w.window_s, w.samples, w.stride_s, w.test_stride_s, w.train, w.validation, w.test
+        );
     }
     if r.problems.is_empty() {
         let _ = writeln!(s, "problems found: none");

@@ -179,6 +179,22 @@ fn a_mixed_dataset_loads_sorted_with_frames_calibration_and_labels() {
     assert_eq!(r.feature_observations, 150 * 2);
     assert!((r.frames.unwrap().rate_hz - 30.0).abs() < 0.01);
     assert!(r.problems.is_empty(), "{:?}", r.problems);
+
+    // 200 Hz and 1 kHz in one dataset: inspect still reports, windows cannot share one T.
+    let args = icd_data::inspect::InspectArgs {
+        data: root.0.clone(),
+        json: true,
+        test_sequences: vec!["zeta_sim".into()],
+        split: None,
+        clean_spreadsheet_damage: false,
+    };
+    let rep = icd_data::inspect::inspect(&args).unwrap();
+    assert!(rep.windows.is_none());
+    let note = &rep.problems.last().unwrap().message;
+    assert!(
+        note.contains("T = 1000") && note.contains("T = 200"),
+        "{note}"
+    );
 }
 
 #[test]
@@ -274,7 +290,7 @@ fn calibration_round_trips_through_json() {
 fn inspect_prints_json_and_fails_on_bad_input() {
     let root = TempDir::new("inspect");
     write_uzh_sequence(&root.0.join("s1"), true);
-    write_euroc_sequence(&root.0.join("s2"));
+    write_uzh_sequence(&root.0.join("s2"), false);
     let exe = env!("CARGO_BIN_EXE_icd-data");
     let out = Command::new(exe)
         .args(["inspect", "--data"])
@@ -294,16 +310,29 @@ fn inspect_prints_json_and_fails_on_bad_input() {
     assert_eq!(v["sequences"][0]["imu_samples"], 6001);
     assert!((v["sequences"][0]["imu_rate_hz"].as_f64().unwrap() - 1000.0).abs() < 1e-3);
     assert!((v["sequences"][0]["gt_rate_hz"].as_f64().unwrap() - 500.0).abs() < 1e-3);
-    // s1 spans 6 s (test 4 s, train 2 s), s2 spans 4 s (train).
+    // s1 and s2 span 6 s each: s1 test 4 s + train 2 s, s2 train 6 s.
     let d = &v["split"]["durations"];
-    assert!((d["test_s"].as_f64().unwrap() - 4.0).abs() < 1e-6, "{d}");
-    assert!((d["train_s"].as_f64().unwrap() - 6.0).abs() < 1e-6, "{d}");
-    assert!((d["total_s"].as_f64().unwrap() - 10.0).abs() < 1e-6, "{d}");
-    assert_eq!(
-        v["split"]["sequences"]["sequences"][0]["ranges"][0]["role"],
-        "test"
-    );
+    let secs = |k: &str| d[k].as_f64().unwrap();
+    assert!((secs("test_s") - 4.0).abs() < 1e-6, "{d}");
+    assert!((secs("train_s") - 8.0).abs() < 1e-6, "{d}");
+    assert!((secs("total_s") - 12.0).abs() < 1e-6, "{d}");
+    assert_eq!(v["split"]["sequences"][0]["ranges"][0]["role"], "test");
     assert!(v["problems"].as_array().unwrap().is_empty());
+    // Windows with the defaults (1 s, stride 0.2 s, test stride 1 s, 10 % validation):
+    // s1 test [20, 24] at 1 Hz → starts 20, 21, 22, 23 → 4; s1 train [24, 26] → train
+    // [24, 25.8] → starts 24.0 … 24.8 → 5, validation [25.8, 26] too short → 0;
+    // s2 train [20, 26] → train [20, 25.4] → starts 20.0 … 24.4 → 23, validation 0.6 s → 0.
+    let w = &v["windows"];
+    assert_eq!(w["samples"], 1000, "{w}");
+    assert_eq!(
+        (
+            w["train"].as_u64(),
+            w["validation"].as_u64(),
+            w["test"].as_u64()
+        ),
+        (Some(28), Some(0), Some(4)),
+        "{w}"
+    );
 
     // No paper sequences and no split option: an error asking for one, non-zero exit.
     let out = Command::new(exe)

@@ -183,6 +183,20 @@ fn imu_columns_are_gyro_then_acc() {
 }
 
 #[test]
+fn a_byte_order_mark_is_not_data() {
+    let dir = tempdir("bom");
+    let path = dir.join("groundtruth.txt");
+    std::fs::write(
+        &path,
+        "\u{feff}# timestamp tx ty tz qx qy qz qw\n1.0 1 2 3 0 0 0 1\n",
+    )
+    .unwrap();
+    let p = uzh::read_groundtruth(&path).unwrap();
+    assert_eq!((p.len(), p[0].position_m.z), (1, 3.0));
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
 fn spreadsheet_damage_is_rejected_then_cleaned_on_request() {
     let path = fixture("euroc_imu_damaged.csv");
     let (line, msg) = line_error(euroc::read_imu(&path).unwrap_err(), "euroc_imu_damaged.csv");

@@ -205,3 +205,79 @@ fn paper_split_on_the_real_groundtruth_spans() {
     assert_eq!(f3.ranges.len(), 2);
     assert!((f3.ranges[0].duration_s() - 2.0 * 49.498 / 3.0).abs() < 1e-6);
 }
+
+#[test]
+fn paper_split_through_a_dataset_of_real_groundtruth() {
+    // Sequences with the real ground truth and an IMU covering the same times (two samples
+    // suffice: the split reads only Sequence::overlap_s).
+    let Some(root) = data("uzh-fpv-gt") else {
+        return;
+    };
+    let sequences = UZH_GT
+        .iter()
+        .map(|(name, _, _)| {
+            let gt = read_groundtruth(&root.join(name).join("groundtruth.txt")).unwrap();
+            let imu = [gt[0].t_s, gt.last().unwrap().t_s]
+                .map(|t_s| icd_data::ImuSample {
+                    t_s,
+                    gyro_rad_s: Default::default(),
+                    acc_m_s2: Default::default(),
+                })
+                .to_vec();
+            icd_data::Sequence {
+                name: name.to_string(),
+                imu,
+                groundtruth: gt,
+                ..Default::default()
+            }
+        })
+        .collect();
+    let ds = icd_data::dataset::Dataset {
+        root: root.clone(),
+        sequences,
+    };
+    let spec = SplitSpec::default_for(&ds.names()).unwrap();
+    let d = spec.apply(&ds).unwrap().durations();
+    assert!(
+        (d.total_s - 618.97).abs() < 0.05 && (d.train_s - 546.64).abs() < 0.05,
+        "{d:?}"
+    );
+    assert!((d.test_s - 72.33).abs() < 0.05, "{d:?}");
+}
+
+#[test]
+fn euroc_mh01_windows_at_200_hz() {
+    use icd_data::windows::{NormalizationStats, WindowConfig, build_windows};
+    let Some(root) = data("euroc/MH_01_easy") else {
+        return;
+    };
+    let ds = load_dataset(&root).unwrap();
+    let split = SplitSpec::with_test_sequences(["MH_01_easy"])
+        .apply(&ds)
+        .unwrap();
+    let set = build_windows(&ds, &split, &WindowConfig::default()).unwrap();
+    assert_eq!(set.samples, 200);
+    let (a, b) = ds.sequences[0].overlap_s().unwrap();
+    let len = b - a;
+    // Test: chunks 1–2 (2/3 of the span) at 1 Hz; train: the first 90 % of chunk 3 at 5 Hz,
+    // validation its last 10 %. A window may be lost at a range end because it starts at the
+    // first 5 ms sample at or after its nominal start: allow the formula or one fewer.
+    let count = |range_s: f64, stride: f64| ((range_s - 1.0) / stride).floor() as usize + 1;
+    let check = |got: usize, want: usize, what: &str| {
+        assert!(
+            got == want || got + 1 == want,
+            "{what}: {got} windows, formula {want}"
+        )
+    };
+    check(set.test.len(), count(2.0 * len / 3.0, 1.0), "test");
+    check(set.train.len(), count(0.9 * len / 3.0, 0.2), "train");
+    check(
+        set.validation.len(),
+        count(0.1 * len / 3.0, 0.2),
+        "validation",
+    );
+    // A resting-ish handheld MAV: the accelerometer mean norm is near g.
+    let n = NormalizationStats::compute(&set.train).unwrap();
+    let g = (n.mean[0].powi(2) + n.mean[1].powi(2) + n.mean[2].powi(2)).sqrt();
+    assert!((g - 9.81).abs() < 0.5, "mean specific force {g}");
+}

@@ -50,10 +50,16 @@ impl TextFile {
     pub fn read(path: &Path) -> Result<TextFile> {
         let bytes = fs::read(path).map_err(|e| DataError::io(path, e))?;
         match String::from_utf8(bytes) {
-            Ok(text) => Ok(TextFile {
-                path: path.to_path_buf(),
-                text,
-            }),
+            Ok(mut text) => {
+                // A UTF-8 byte-order mark (Windows editors, spreadsheet exports) is not data.
+                if text.starts_with('\u{feff}') {
+                    text.drain(..'\u{feff}'.len_utf8());
+                }
+                Ok(TextFile {
+                    path: path.to_path_buf(),
+                    text,
+                })
+            }
             Err(e) => {
                 let good = e.utf8_error().valid_up_to();
                 let bytes = e.as_bytes();
