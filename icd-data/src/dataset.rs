@@ -198,13 +198,16 @@ pub fn load_sequence_report(dir: &Path, opts: &ReadOptions) -> Result<(Sequence,
 
 fn load_files(files: &SequenceFiles, opts: &ReadOptions) -> Result<(Sequence, SequenceReport)> {
     let dir = &files.dir;
+    // The directory's own name (not a symlink target's); `.` or `..` need the real path.
     let name = dir
-        .canonicalize()
-        .ok()
-        .as_deref()
-        .unwrap_or(dir)
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
+        .or_else(|| {
+            dir.canonicalize()
+                .ok()?
+                .file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+        })
         .ok_or_else(|| DataError::Layout {
             path: dir.clone(),
             message: "a sequence directory needs a name".into(),
