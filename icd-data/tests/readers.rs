@@ -131,6 +131,15 @@ fn non_unit_quaternion_is_rejected_and_near_unit_is_normalised() {
 }
 
 #[test]
+fn a_half_turn_between_poses_is_rejected_but_a_sign_flip_is_not() {
+    // Line 3 is −q of line 2 (the same rotation); line 4 is 180° about x from it.
+    let e = uzh::read_groundtruth(&fixture("gt_half_turn.txt")).unwrap_err();
+    let (line, msg) = line_error(e, "gt_half_turn.txt");
+    assert_eq!(line, 4);
+    assert!(msg.contains("180.00°"), "{msg}");
+}
+
+#[test]
 fn old_layout_with_id_and_crlf() {
     let p = uzh::read_groundtruth(&fixture("gt_old_layout_crlf.txt")).unwrap();
     assert_eq!(p.len(), 2);

@@ -15,7 +15,7 @@
 //! [`read_groundtruth`]). They validate column count, finiteness, strictly increasing
 //! timestamps and unit quaternions; a failure names file, line and problem.
 
-use super::validate::{check_increasing, stream_stats, unit_quaternion};
+use super::validate::{check_increasing, check_rotation_step, stream_stats, unit_quaternion};
 use super::{
     Loaded, ReadOptions, TableScan, TextFile, TimeParser, TimeUnit, parse_f64, parse_u64,
     write_atomic,
@@ -254,6 +254,9 @@ pub(crate) fn read_pose_table(
         };
         check_increasing(&file, no, t_s, prev)?;
         let orientation = unit_quaternion(&file, no, xyzw)?;
+        if let Some(last) = out.last() {
+            check_rotation_step(&file, no, &last.orientation, &orientation)?;
+        }
         out.push(PoseSample {
             t_s,
             position_m: position,

@@ -196,6 +196,32 @@ pub(crate) fn unit_quaternion(
     Ok(UnitQuaternion::new_normalize(q))
 }
 
+/// Largest rotation accepted between two consecutive poses [rad] (π − 1e-3, i.e. 179.94°).
+/// A half-turn between samples is physically implausible at any ground-truth rate (it would
+/// take > 1,800 °/s at 10 Hz) and makes interpolation between them ambiguous (slerp has no
+/// unique path), so it marks a corrupted line.
+pub const MAX_ROTATION_STEP_RAD: f64 = std::f64::consts::PI - 1e-3;
+
+/// Checks the rotation from the previous pose (`q` and `−q` are the same rotation: no jump).
+pub(crate) fn check_rotation_step(
+    file: &TextFile,
+    line: usize,
+    prev: &UnitQuaternion<f64>,
+    q: &UnitQuaternion<f64>,
+) -> Result<()> {
+    let angle = prev.angle_to(q);
+    if angle > MAX_ROTATION_STEP_RAD {
+        return Err(file.invalid(
+            line,
+            format!(
+                "orientation turns by {:.2}° since the previous line: a half-turn between consecutive poses is not physical (corrupted line?)",
+                angle.to_degrees()
+            ),
+        ));
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
