@@ -100,22 +100,11 @@ pub fn inspect(args: &InspectArgs) -> anyhow::Result<InspectReport> {
         clean_spreadsheet_damage: args.clean_spreadsheet_damage,
     };
     let (dataset, report) = load_dataset_report(&args.data, &opts)?;
-    let (spec, rule) = if let Some(path) = &args.split {
-        (
-            SplitSpec::from_toml_file(path)?,
-            format!("file: {}", path.display()),
-        )
-    } else if !args.test_sequences.is_empty() {
-        (
-            SplitSpec::with_test_sequences(args.test_sequences.iter().cloned()),
-            format!("test-sequences: {}", args.test_sequences.join(",")),
-        )
-    } else {
-        (
-            SplitSpec::default_for(&dataset.names())?,
-            "paper".to_string(),
-        )
-    };
+    let (spec, rule) = SplitSpec::resolve(
+        args.split.as_deref(),
+        &args.test_sequences,
+        &dataset.names(),
+    )?;
     let split = spec.apply(&dataset)?;
     let cfg = WindowConfig::default();
     let windows = build_windows(&dataset, &split, &cfg);

@@ -205,6 +205,35 @@ impl SplitSpec {
         }
     }
 
+    /// The split a command line asks for, with a one-line description of the rule: the split
+    /// file if given, else the named test sequences, else [`Self::default_for`] (the paper's,
+    /// or an error asking for one of the options). `inspect` and training use this, so both
+    /// pick the same split from the same options.
+    pub fn resolve(
+        split_file: Option<&Path>,
+        test_sequences: &[String],
+        dataset_names: &[&str],
+    ) -> Result<(SplitSpec, String)> {
+        if let Some(path) = split_file {
+            if !test_sequences.is_empty() {
+                return Err(DataError::Config(
+                    "give either a split file or test sequences, not both".into(),
+                ));
+            }
+            Ok((
+                Self::from_toml_file(path)?,
+                format!("file: {}", path.display()),
+            ))
+        } else if !test_sequences.is_empty() {
+            Ok((
+                Self::with_test_sequences(test_sequences.iter().cloned()),
+                format!("test-sequences: {}", test_sequences.join(",")),
+            ))
+        } else {
+            Ok((Self::default_for(dataset_names)?, "paper".to_string()))
+        }
+    }
+
     /// Reads and checks a TOML split file (schema in the module documentation).
     pub fn from_toml_file(path: &Path) -> Result<SplitSpec> {
         let text = std::fs::read_to_string(path).map_err(|e| DataError::io(path, e))?;

@@ -80,6 +80,26 @@ fn test_sequences_get_their_first_two_thirds() {
 }
 
 #[test]
+fn resolve_picks_file_then_test_sequences_then_paper() {
+    let names = [
+        "indoor_forward_3",
+        "indoor_forward_6",
+        "indoor_forward_9",
+        "x",
+    ];
+    let (spec, rule) = SplitSpec::resolve(None, &[], &names).unwrap();
+    assert_eq!((spec, rule.as_str()), (SplitSpec::paper(), "paper"));
+    let (spec, rule) = SplitSpec::resolve(None, &["x".to_string()], &names).unwrap();
+    assert_eq!(spec, SplitSpec::with_test_sequences(["x"]));
+    assert_eq!(rule, "test-sequences: x");
+    let f = fixture("split_valid.toml");
+    let (spec, _) = SplitSpec::resolve(Some(&f), &[], &names).unwrap();
+    assert_eq!(spec.chunks, 4);
+    assert!(SplitSpec::resolve(Some(&f), &["x".to_string()], &names).is_err());
+    assert!(SplitSpec::resolve(None, &[], &["x"]).is_err());
+}
+
+#[test]
 fn split_file_with_chunks_and_ranges() {
     let spec = SplitSpec::from_toml_file(&fixture("split_valid.toml")).unwrap();
     let split = spec.apply_spans(&spans()).unwrap();
