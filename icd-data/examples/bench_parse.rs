@@ -4,12 +4,13 @@
 //!
 //! Writes a UZH-FPV `imu.txt` of LINES samples (default 2,000,000; 1 kHz, values with the
 //! writer's 7 decimals) to the temp directory, reads it back five times and reports the best
-//! and median lines per second; then the same for the real EuRoC `imu0.csv` when the shared
-//! data is present. Reading includes the file read, UTF-8 check, validation and rate/gap stats.
+//! and median lines per second; then a `features.txt` of about as many lines (40 Hz frames of
+//! 150 features), and the real EuRoC `imu0.csv` when the shared data is present. Reading includes the file read, UTF-8 check, validation and rate/gap stats.
 
-use icd_data::ImuSample;
 use icd_data::dataset::{ReadOptions, shared_data_dir};
+use icd_data::formats::features::{read_features, write_features};
 use icd_data::formats::{euroc, uzh};
+use icd_data::{CameraFrame, FeatureObservation, ImuSample};
 use nalgebra::Vector3;
 use std::path::Path;
 use std::time::Instant;
@@ -56,6 +57,42 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     time_reads("uzh::read_imu (synthetic imu.txt)", lines, || {
         uzh::read_imu(&path).map(|v| v.len()).unwrap_or(0)
     });
+
+    // features.txt: 40 Hz frames with 150 tracked features each (a simulated sequence of
+    // `lines / 6000` seconds would have about this many observations per IMU line / 6).
+    let n_frames = (lines / 150).max(1);
+    let frames: Vec<CameraFrame> = (0..n_frames)
+        .map(|f| CameraFrame {
+            t_s: 1_540_820_265.0 + f as f64 * 0.025,
+            features: (0..150)
+                .map(|k| FeatureObservation {
+                    id: (f / 20 * 150 + k) as u64,
+                    x: 0.001 * k as f64,
+                    y: -0.3,
+                    u_px: 170.0 + k as f64,
+                    v_px: 130.5,
+                    vx_per_s: 0.01,
+                    vy_per_s: -0.02,
+                })
+                .collect(),
+        })
+        .collect();
+    let fpath = dir.join("features.txt");
+    write_features(&fpath, &frames, &[])?;
+    // Frame times as images.txt would give them (written with 6 decimals).
+    let times: Vec<f64> = frames
+        .iter()
+        .map(|f| format!("{:.6}", f.t_s).parse().unwrap_or(f.t_s))
+        .collect();
+    time_reads(
+        "features::read_features (synthetic)",
+        n_frames * 150,
+        || {
+            read_features(&fpath, &times)
+                .map(|f| f.iter().map(|f| f.features.len()).sum())
+                .unwrap_or(0)
+        },
+    );
     std::fs::remove_dir_all(&dir)?;
 
     match shared_data_dir() {

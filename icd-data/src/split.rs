@@ -461,6 +461,47 @@ impl SplitSpec {
     }
 }
 
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The example in the module documentation must stay a valid split file.
+    #[test]
+    fn the_documented_example_parses() {
+        let src = include_str!("split.rs");
+        let start = src.find("//! ```toml\n").expect("doc example") + "//! ```toml\n".len();
+        let end = start + src[start..].find("//! ```\n").expect("end of example");
+        let toml: String = src[start..end]
+            .lines()
+            .map(|l| {
+                l.strip_prefix("//!")
+                    .unwrap_or(l)
+                    .strip_prefix(' ')
+                    .unwrap_or("")
+            })
+            .collect::<Vec<_>>()
+            .join("\n");
+        let spec = SplitSpec::from_toml(&toml).unwrap();
+        assert_eq!(spec.chunks, 3);
+        assert_eq!(spec.default_role, Some(Role::Train));
+        let spans = [
+            SequenceSpan {
+                name: "indoor_forward_3".into(),
+                start_s: 0.0,
+                end_s: 30.0,
+            },
+            SequenceSpan {
+                name: "MH_01_easy".into(),
+                start_s: 100.0,
+                end_s: 280.0,
+            },
+        ];
+        let d = spec.apply_spans(&spans).unwrap().durations();
+        // 20 s test of indoor_forward_3 + 60 s of MH_01_easy; 15 s validation.
+        assert_eq!((d.test_s, d.validation_s, d.train_s), (80.0, 15.0, 115.0));
+    }
+}
+
 enum TomlError {
     Syntax { line: usize, message: String },
     Content(String),
