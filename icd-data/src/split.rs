@@ -347,6 +347,50 @@ impl SplitSpec {
         })
     }
 
+    /// Checks a spec built in code the way a split file is checked when read: at least one
+    /// chunk, chunk numbers in `1..=chunks`, ranges non-empty, finite, sorted and disjoint.
+    pub fn validate(&self) -> Result<()> {
+        if self.chunks == 0 {
+            return Err(DataError::Config(
+                "a split needs at least 1 chunk per sequence".into(),
+            ));
+        }
+        for (name, rule) in &self.sequences {
+            match rule {
+                SequenceRule::Chunks(roles) => {
+                    if let Some(c) = roles.keys().find(|&&c| c == 0 || c > self.chunks) {
+                        return Err(DataError::Config(format!(
+                            "sequence {name}: chunk {c} is outside 1..={}",
+                            self.chunks
+                        )));
+                    }
+                }
+                SequenceRule::Ranges(ranges) => {
+                    for r in ranges {
+                        if !(r.start_s.is_finite() && r.end_s.is_finite())
+                            || r.start_s < 0.0
+                            || r.end_s <= r.start_s
+                        {
+                            return Err(DataError::Config(format!(
+                                "sequence {name}: range {}..{} s is empty, negative or not finite",
+                                r.start_s, r.end_s
+                            )));
+                        }
+                    }
+                    for w in ranges.windows(2) {
+                        if w[1].start_s < w[0].end_s {
+                            return Err(DataError::Config(format!(
+                                "sequence {name}: ranges {}..{} s and {}..{} s overlap or are not in time order",
+                                w[0].start_s, w[0].end_s, w[1].start_s, w[1].end_s
+                            )));
+                        }
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
     /// Applies the split to a dataset over each sequence's IMU ∩ ground-truth span.
     pub fn apply(&self, dataset: &Dataset) -> Result<DatasetSplit> {
         let spans = dataset
@@ -371,11 +415,7 @@ impl SplitSpec {
 
     /// Applies the split to bare spans (for planning and tests without IMU data).
     pub fn apply_spans(&self, spans: &[SequenceSpan]) -> Result<DatasetSplit> {
-        if self.chunks == 0 {
-            return Err(DataError::Config(
-                "a split needs at least 1 chunk per sequence".into(),
-            ));
-        }
+        self.validate()?;
         for name in self.sequences.keys() {
             if !spans.iter().any(|s| &s.name == name) {
                 let known: Vec<&str> = spans.iter().map(|s| s.name.as_str()).collect();

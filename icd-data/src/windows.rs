@@ -48,6 +48,9 @@ const GAP_SLACK_PERIODS: f64 = 1.5;
 /// Comparisons of times against range edges tolerate this (float rounding of `start + k·stride`).
 const EDGE_TOLERANCE_S: f64 = 1e-9;
 
+/// Smallest accepted window length and stride [s].
+pub const MIN_STRIDE_S: f64 = 1e-4;
+
 /// How windows are cut.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -83,10 +86,11 @@ impl Default for WindowConfig {
 impl WindowConfig {
     /// Checks the values are usable.
     pub fn validate(&self) -> Result<()> {
-        let pos = |v: f64| v.is_finite() && v > 0.0;
-        if !pos(self.window_s) || !pos(self.stride_s) || !pos(self.test_stride_s) {
+        // A stride below 0.1 ms is finer than any IMU period: every start would repeat a window.
+        let ok = |v: f64| v.is_finite() && v >= MIN_STRIDE_S;
+        if !ok(self.window_s) || !ok(self.stride_s) || !ok(self.test_stride_s) {
             return Err(DataError::Config(format!(
-                "window_s ({}), stride_s ({}) and test_stride_s ({}) must be positive",
+                "window_s ({}), stride_s ({}) and test_stride_s ({}) must be at least {MIN_STRIDE_S} s",
                 self.window_s, self.stride_s, self.test_stride_s
             )));
         }

@@ -184,6 +184,26 @@ fn bad_split_files_say_what_is_wrong() {
     let e = e.unwrap_err().to_string();
     assert!(e.contains("outside its span of 10.000000 s"), "{e}");
 
+    // A spec built in code is checked like a file.
+    let mut spec = SplitSpec::paper();
+    spec.sequences.insert(
+        "b".into(),
+        icd_data::split::SequenceRule::Ranges(vec![
+            icd_data::split::RelativeRange {
+                start_s: 3.0,
+                end_s: 4.0,
+                role: Role::Test,
+            },
+            icd_data::split::RelativeRange {
+                start_s: 1.0,
+                end_s: 2.0,
+                role: Role::Test,
+            },
+        ]),
+    );
+    let e = spec.validate().unwrap_err().to_string();
+    assert!(e.contains("not in time order"), "{e}");
+
     for (text, needle) in [
         ("chunks = 0", "at least 1"),
         (
