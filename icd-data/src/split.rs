@@ -263,7 +263,9 @@ impl SplitSpec {
     fn from_toml_str(text: &str) -> std::result::Result<SplitSpec, TomlError> {
         let file: SplitFile = toml::from_str(text).map_err(|e| {
             let line = e.span().map_or(1, |s| {
-                text[..s.start.min(text.len())].matches('\n').count() + 1
+                // Count bytes, not chars: a byte offset cannot split a character this way.
+                let head = &text.as_bytes()[..s.start.min(text.len())];
+                head.iter().filter(|&&b| b == b'\n').count() + 1
             });
             TomlError::Syntax {
                 line,
