@@ -3,3 +3,44 @@
 //! Owns IMU preintegration, factors, the sliding-window solver, marginalization,
 //! initialization, the learned velocity factors and the runner. Reads data through `icd-data`
 //! and the network through `icd-model`'s inference API; never reaches into training.
+//!
+//! Reading order (dependencies point upwards):
+//! 1. [`geometry`] — SO(3) exp/log, right Jacobians, skew.
+//! 2. [`state`] — the per-frame state `[p, q, v, ba, bg]` and its 15-dim right retraction.
+//! 3. [`preintegration`] — VINS midpoint preintegration with covariance and bias Jacobians.
+//! 4. [`factors`] — IMU, projection (inverse depth), marginalization prior, NN velocity and
+//!    smoothness residuals, each with analytic Jacobians checked by [`jacobian_check`].
+//! 5. [`solver`] — dense normal equations, landmark Schur elimination, Levenberg–Marquardt.
+//! 6. [`marginalization`] — Schur complement onto the remaining states, prior with a frozen
+//!    linearisation point.
+//! 7. [`estimator`] — window, keyframes, triangulation, outlier rejection, sliding.
+//!
+//! [`synthetic`] holds closed-form motion and landmark scenes used as independent truth.
+
+// (estimator: next)
+pub mod factors;
+pub mod geometry;
+pub mod jacobian_check;
+pub mod marginalization;
+pub mod preintegration;
+pub mod solver;
+pub mod state;
+pub mod synthetic;
+
+/// Errors of the estimator library. None of these is a panic: a degenerate window is reported
+/// and the estimator keeps propagating with the IMU.
+#[derive(Debug, thiserror::Error)]
+pub enum SlamError {
+    /// An IMU sample or interval that cannot be integrated (non-finite, non-positive dt).
+    #[error("bad IMU input: {0}")]
+    BadImu(String),
+    /// A linear system that could not be solved (not positive definite even with damping).
+    #[error("linear solve failed: {0}")]
+    LinearSolve(String),
+    /// The optimisation produced non-finite values; the window is restored to its last state.
+    #[error("optimisation diverged: {0}")]
+    Diverged(String),
+    /// The input data is inconsistent (no IMU, times out of order, missing calibration).
+    #[error("invalid input: {0}")]
+    Input(String),
+}

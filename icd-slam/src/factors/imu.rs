@@ -1,0 +1,175 @@
+//! The IMU preintegration factor (VINS `factor/imu_factor.h`, `SizedCostFunction<15,7,9,7,9>`),
+//! here on two 15-dim frame blocks.
+//!
+//! Residual (before whitening), with `G = (0, 0, g)` and `T = Σdt`:
+//! * `r_p = R_iᵀ(½G·T² + p_j − p_i − v_i·T) − δp_c`
+//! * `r_q = Log(δq_c⁻¹ ⊗ q_i⁻¹ ⊗ q_j)` — VINS uses `2·vec(·)`; `Log` is the same to first order
+//!   and makes the Jacobians exact (`Jr⁻¹` factors below; module doc of `geometry`).
+//! * `r_v = R_iᵀ(G·T + v_j − v_i) − δv_c`, `r_ba = ba_j − ba_i`, `r_bg = bg_j − bg_i`.
+//!
+//! Whitening: `r ← L⁻¹ r` with `P = L·Lᵀ` (VINS uses `LLT(P⁻¹).matrixL()ᵀ`, an equivalent square
+//! root of the same information). Like VINS the factor is skipped when `Σdt > 10 s`.
+
+use super::{FrameFactor, Linearization};
+use crate::geometry::{exp_so3, log_so3, right_jacobian, right_jacobian_inv, skew};
+use crate::preintegration::{Matrix15, Preintegration, O_BA, O_BG, O_P, O_R, O_V};
+use crate::state::FrameState;
+use nalgebra::{DMatrix, DVector, Matrix3, SVector, Vector3};
+
+/// Longest interval an IMU factor is used for (`imu_factor.h`: skipped above 10 s).
+pub const MAX_IMU_INTERVAL_S: f64 = 10.0;
+
+/// The IMU factor between window slots `i` and `j = i + 1`.
+#[derive(Debug, Clone)]
+pub struct ImuFactor<'a> {
+    pub i: usize,
+    pub j: usize,
+    pub pre: &'a Preintegration,
+    /// `L⁻¹` with `P = L·Lᵀ`.
+    sqrt_info: Matrix15,
+}
+
+impl<'a> ImuFactor<'a> {
+    /// `None` when the covariance is not positive definite (empty interval) or the interval is
+    /// longer than [`MAX_IMU_INTERVAL_S`].
+    pub fn new(i: usize, j: usize, pre: &'a Preintegration) -> Option<Self> {
+        if pre.sum_dt <= 0.0 || pre.sum_dt > MAX_IMU_INTERVAL_S {
+            return None;
+        }
+        let chol = pre.covariance.cholesky()?;
+        let l_inv = chol.l().try_inverse()?;
+        l_inv.iter().all(|x| x.is_finite()).then_some(Self { i, j, pre, sqrt_info: l_inv })
+    }
+
+    /// Unwhitened residual and Jacobians with respect to frame i's and frame j's tangents.
+    pub fn evaluate_raw(&self, xi: &FrameState, xj: &FrameState) -> (SVector<f64, 15>, Matrix15, Matrix15) {
+        let pre = self.pre;
+        let g = Vector3::new(0.0, 0.0, icd_data::GRAVITY_M_S2);
+        let t = pre.sum_dt;
+        let (dp_c, dq_c, dv_c) = pre.corrected(&xi.ba, &xi.bg);
+        let ri_t = xi.q.inverse().to_rotation_matrix().into_inner();
+        let a_p = ri_t * (0.5 * g * t * t + xj.p - xi.p - xi.v * t);
+        let a_v = ri_t * (g * t + xj.v - xi.v);
+        let q_err = dq_c.inverse() * xi.q.inverse() * xj.q;
+        let r_q = log_so3(&q_err);
+
+        let mut r = SVector::<f64, 15>::zeros();
+        r.fixed_rows_mut::<3>(O_P).copy_from(&(a_p - dp_c));
+        r.fixed_rows_mut::<3>(O_R).copy_from(&r_q);
+        r.fixed_rows_mut::<3>(O_V).copy_from(&(a_v - dv_c));
+        r.fixed_rows_mut::<3>(O_BA).copy_from(&(xj.ba - xi.ba));
+        r.fixed_rows_mut::<3>(O_BG).copy_from(&(xj.bg - xi.bg));
+
+        let jr_inv = right_jacobian_inv(&r_q);
+        let rj_t_ri = (xj.q.inverse() * xi.q).to_rotation_matrix().into_inner();
+        let id = Matrix3::identity();
+        let mut ji = Matrix15::zeros();
+        ji.fixed_view_mut::<3, 3>(O_P, O_P).copy_from(&(-ri_t));
+        ji.fixed_view_mut::<3, 3>(O_P, O_R).copy_from(&skew(&a_p));
+        ji.fixed_view_mut::<3, 3>(O_P, O_V).copy_from(&(-ri_t * t));
+        ji.fixed_view_mut::<3, 3>(O_P, O_BA).copy_from(&(-pre.j_p_ba()));
+        ji.fixed_view_mut::<3, 3>(O_P, O_BG).copy_from(&(-pre.j_p_bg()));
+        ji.fixed_view_mut::<3, 3>(O_R, O_R).copy_from(&(-jr_inv * rj_t_ri));
+        // ∂/∂bg of Log((δq·Exp(J·δbg))⁻¹·X): −Jr⁻¹(r)·Exp(r)ᵀ·Jr(J·δbg)·J_q_bg.
+        let phi = pre.j_q_bg() * (xi.bg - pre.lin_bg);
+        let exp_r_t = exp_so3(&r_q).inverse().to_rotation_matrix().into_inner();
+        ji.fixed_view_mut::<3, 3>(O_R, O_BG).copy_from(&(-jr_inv * exp_r_t * right_jacobian(&phi) * pre.j_q_bg()));
+        ji.fixed_view_mut::<3, 3>(O_V, O_R).copy_from(&skew(&a_v));
+        ji.fixed_view_mut::<3, 3>(O_V, O_V).copy_from(&(-ri_t));
+        ji.fixed_view_mut::<3, 3>(O_V, O_BA).copy_from(&(-pre.j_v_ba()));
+        ji.fixed_view_mut::<3, 3>(O_V, O_BG).copy_from(&(-pre.j_v_bg()));
+        ji.fixed_view_mut::<3, 3>(O_BA, O_BA).copy_from(&(-id));
+        ji.fixed_view_mut::<3, 3>(O_BG, O_BG).copy_from(&(-id));
+
+        let mut jj = Matrix15::zeros();
+        jj.fixed_view_mut::<3, 3>(O_P, O_P).copy_from(&ri_t);
+        jj.fixed_view_mut::<3, 3>(O_R, O_R).copy_from(&jr_inv);
+        jj.fixed_view_mut::<3, 3>(O_V, O_V).copy_from(&ri_t);
+        jj.fixed_view_mut::<3, 3>(O_BA, O_BA).copy_from(&id);
+        jj.fixed_view_mut::<3, 3>(O_BG, O_BG).copy_from(&id);
+        (r, ji, jj)
+    }
+}
+
+impl FrameFactor for ImuFactor<'_> {
+    fn frames(&self) -> Vec<usize> {
+        vec![self.i, self.j]
+    }
+
+    fn linearize(&self, states: &[FrameState]) -> Option<Linearization> {
+        let (r, ji, jj) = self.evaluate_raw(&states[self.i], &states[self.j]);
+        let r = self.sqrt_info * r;
+        if !r.iter().all(|x| x.is_finite()) {
+            return None;
+        }
+        let to_d = |m: Matrix15| DMatrix::from_iterator(15, 15, m.iter().cloned());
+        Some(Linearization {
+            residual: DVector::from_iterator(15, r.iter().cloned()),
+            jacobians: vec![to_d(self.sqrt_info * ji), to_d(self.sqrt_info * jj)],
+        })
+    }
+
+    fn name(&self) -> &'static str {
+        "imu"
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::factors::test_support::{check_frame_factor, random_state, rng};
+    use crate::preintegration::ImuNoise;
+    use crate::synthetic::LissajousTrajectory;
+
+    fn preintegration(t0: f64, t1: f64) -> Preintegration {
+        let tr = LissajousTrajectory::aggressive();
+        let s = tr.imu(t0, t1, 1000.0);
+        let noise = ImuNoise { acc_n: 0.08, gyr_n: 0.004, acc_w: 0.02, gyr_w: 5e-4 };
+        let mut pre = Preintegration::new(s[0].acc_m_s2, s[0].gyro_rad_s, Vector3::new(0.01, -0.02, 0.03), Vector3::new(0.001, 0.002, -0.001), noise);
+        for w in s.windows(2) {
+            pre.push(w[1].t_s - w[0].t_s, w[1].acc_m_s2, w[1].gyro_rad_s).unwrap();
+        }
+        pre
+    }
+
+    /// Analytic Jacobians against central differences at random states whose biases are away
+    /// from the linearisation point (so the bias-correction terms are exercised).
+    #[test]
+    fn jacobians_match_finite_differences() {
+        let pre = preintegration(0.4, 0.5);
+        let f = ImuFactor::new(0, 1, &pre).unwrap();
+        let mut r = rng(7);
+        for _ in 0..5 {
+            let states = vec![random_state(&mut r, 0.0), random_state(&mut r, 0.1)];
+            check_frame_factor(&f, &states);
+        }
+    }
+
+    /// At the true states (and the biases the measurements were integrated with) the residual
+    /// is at the level of the integration error.
+    #[test]
+    fn residual_vanishes_on_the_true_motion() {
+        let tr = LissajousTrajectory::aggressive();
+        let mut pre = preintegration(1.0, 1.1);
+        pre.repropagate(Vector3::zeros(), Vector3::zeros());
+        let f = ImuFactor::new(0, 1, &pre).unwrap();
+        let st = |t: f64| {
+            let s = tr.state(t);
+            FrameState { t, p: s.p, q: s.q, v: s.v, ba: Vector3::zeros(), bg: Vector3::zeros() }
+        };
+        let (r, _, _) = f.evaluate_raw(&st(1.0), &st(1.1));
+        assert!(r.norm() < 1e-4, "{r}");
+        // A wrong end velocity shows up in r_v.
+        let mut bad = st(1.1);
+        bad.v.x += 0.1;
+        let (r, _, _) = f.evaluate_raw(&st(1.0), &bad);
+        assert!(r.fixed_rows::<3>(O_V).norm() > 0.09);
+    }
+
+    #[test]
+    fn degenerate_intervals_are_refused() {
+        let noise = ImuNoise { acc_n: 0.08, gyr_n: 0.004, acc_w: 0.02, gyr_w: 5e-4 };
+        let pre = Preintegration::new(Vector3::zeros(), Vector3::zeros(), Vector3::zeros(), Vector3::zeros(), noise);
+        assert!(ImuFactor::new(0, 1, &pre).is_none());
+    }
+}

@@ -1,0 +1,91 @@
+//! Residuals of the sliding window with analytic Jacobians.
+//!
+//! Owns the residual functions and their whitening; every Jacobian is with respect to the
+//! 15-dim right tangent of each frame it touches (`state::FrameState::retract`) and is checked by
+//! central differences in its tests. Factors must not modify states or decide which factors
+//! exist (that is the estimator) and must not solve anything (that is the solver).
+//!
+//! * [`imu::ImuFactor`] — 15-dim preintegration residual (`factor/imu_factor.h`).
+//! * [`projection::ProjectionFactor`] — inverse-depth reprojection
+//!   (`factor/projectionTwoFrameOneCamFactor.cpp`), robustified with Huber by the solver.
+//! * [`prior::MarginalizationPrior`] — linear prior left by marginalization
+//!   (`factor/marginalization_factor.cpp`).
+//! * [`nn_velocity::VelocityFactor`] and [`smoothness::SmoothnessFactor`] — the ICD-Net terms.
+
+pub mod imu;
+pub mod nn_velocity;
+pub mod prior;
+pub mod projection;
+pub mod smoothness;
+
+use crate::state::FrameState;
+use nalgebra::{DMatrix, DVector};
+
+/// A whitened residual and its Jacobians, one `dim × 15` block per touched frame, in the order
+/// of [`FrameFactor::frames`].
+#[derive(Debug, Clone)]
+pub struct Linearization {
+    pub residual: DVector<f64>,
+    pub jacobians: Vec<DMatrix<f64>>,
+}
+
+/// A factor on one or more whole frames (no landmarks). Residuals are already whitened
+/// (multiplied by the square-root information) and enter the cost as `½‖r‖²`.
+pub trait FrameFactor {
+    /// Window slots this factor touches.
+    fn frames(&self) -> Vec<usize>;
+    /// Residual and Jacobians at `states[frames()[k]]`; `None` when the factor cannot be
+    /// evaluated (degenerate input); the solver then leaves it out.
+    fn linearize(&self, states: &[FrameState]) -> Option<Linearization>;
+    /// Short name for summaries.
+    fn name(&self) -> &'static str;
+}
+
+#[cfg(test)]
+pub(crate) mod test_support {
+    use crate::geometry::exp_so3;
+    use crate::state::{FrameState, FrameTangent, FRAME_DIM};
+    use nalgebra::{DVector, UnitQuaternion, Vector3};
+    use rand::{RngExt, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    pub fn random_state(rng: &mut ChaCha8Rng, t: f64) -> FrameState {
+        let mut v = || Vector3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0));
+        FrameState { t, p: v() * 2.0, q: exp_so3(&(v() * 1.5)), v: v(), ba: v() * 0.1, bg: v() * 0.02 }
+    }
+
+    pub fn rng(seed: u64) -> ChaCha8Rng {
+        ChaCha8Rng::seed_from_u64(seed)
+    }
+
+    /// Perturbs frames `slots` of `states` by consecutive 15-blocks of `d`.
+    pub fn perturbed(states: &[FrameState], slots: &[usize], d: &DVector<f64>) -> Vec<FrameState> {
+        let mut out = states.to_vec();
+        for (k, &s) in slots.iter().enumerate() {
+            let dk = FrameTangent::from_iterator(d.rows(k * FRAME_DIM, FRAME_DIM).iter().cloned());
+            out[s] = states[s].retract(&dk);
+        }
+        out
+    }
+
+    pub fn _unused(_: UnitQuaternion<f64>) {}
+
+    /// Stacks a linearization's per-frame Jacobians side by side.
+    pub fn stacked(lin: &super::Linearization) -> nalgebra::DMatrix<f64> {
+        let rows = lin.residual.len();
+        let mut j = nalgebra::DMatrix::zeros(rows, FRAME_DIM * lin.jacobians.len());
+        for (k, b) in lin.jacobians.iter().enumerate() {
+            j.view_mut((0, k * FRAME_DIM), (rows, FRAME_DIM)).copy_from(b);
+        }
+        j
+    }
+
+    /// Checks any FrameFactor's Jacobians by finite differences.
+    pub fn check_frame_factor(f: &dyn super::FrameFactor, states: &[FrameState]) {
+        let slots = f.frames();
+        let lin = f.linearize(states).expect("factor evaluates");
+        let j = stacked(&lin);
+        let fun = |d: &DVector<f64>| f.linearize(&perturbed(states, &slots, d)).unwrap().residual;
+        crate::assert_jacobian!(f.name(), fun, j);
+    }
+}

@@ -1,0 +1,240 @@
+//! ICD-Net's velocity residual, its measurement sources and the world-to-SLAM alignment.
+//!
+//! Owns: the [`VelocityFactor`] `r = v_i − R_W→SLAM·d/Δt`, the [`VelocityMeasurementSource`]
+//! trait through which the network and the oracle plug in identically, the
+//! [`OracleVelocitySource`] (ground-truth velocity plus Gaussian noise of a stated σ), and the
+//! Procrustes alignment [`procrustes_rotation`]. It must not run the network (icd-model does)
+//! or decide when factors enter the window (the estimator does).
+//!
+//! Reading of the paper (DESIGN.md §2): `d` is the network's displacement over the **1-s window
+//! ending at frame i**, so `Δt = 1 s` and `d/Δt` is the mean velocity of that second, used as a
+//! measurement of `v_i`. Information: the paper uses `diag(1/σ²_d)` directly
+//! ([`VarianceScaling::Paper`], the default). [`VarianceScaling::Propagated`] uses the variance of
+//! `d/Δt`, `σ²_d/Δt²`; at `Δt = 1 s` the two coincide numerically, and the choice is explicit so a
+//! different window length cannot silently change the weighting. `scale` multiplies the variance
+//! in both modes (1 by default) for sensitivity studies.
+
+use super::{FrameFactor, Linearization};
+use crate::preintegration::O_V;
+use crate::state::{FrameState, FRAME_DIM};
+use nalgebra::{DMatrix, DVector, Matrix3, Rotation3, Vector3};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+
+/// One displacement measurement: over `[t_end − window_s, t_end]`, in the network's frame (the
+/// ground-truth / gravity-aligned world of the IMU data), with per-axis variance.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DisplacementMeasurement {
+    pub t_end: f64,
+    pub window_s: f64,
+    pub displacement_m: Vector3<f64>,
+    pub variance_m2: Vector3<f64>,
+}
+
+/// Anything that yields displacement measurements for windows ending at a time: the network
+/// (icd-model inference over the IMU log) or the oracle.
+pub trait VelocityMeasurementSource {
+    /// The measurement for the window ending at `t_end`, or `None` when unavailable (outside
+    /// the data, or outside the interval where the network factors are active).
+    fn measurement(&mut self, t_end: f64) -> Option<DisplacementMeasurement>;
+}
+
+/// How a displacement variance becomes a velocity information (module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum VarianceScaling {
+    /// `Ω = diag(1/σ²_d)` as in the paper.
+    Paper,
+    /// `Ω = diag(Δt²/σ²_d)`, the variance of `d/Δt`.
+    Propagated,
+}
+
+/// `r = sqrt_info ⊙ (v_i − v_meas)` with `v_meas = R_W→SLAM·d/Δt`.
+#[derive(Debug, Clone)]
+pub struct VelocityFactor {
+    pub slot: usize,
+    pub v_meas: Vector3<f64>,
+    pub sqrt_info: Vector3<f64>,
+}
+
+impl VelocityFactor {
+    /// Builds the factor; `None` for a non-positive or non-finite variance or window.
+    pub fn new(slot: usize, m: &DisplacementMeasurement, r_slam_world: &Matrix3<f64>, scaling: VarianceScaling, scale: f64) -> Option<Self> {
+        if !(m.window_s > 0.0) || !m.displacement_m.iter().all(|x| x.is_finite()) {
+            return None;
+        }
+        let var_v = match scaling {
+            VarianceScaling::Paper => m.variance_m2 * scale,
+            VarianceScaling::Propagated => m.variance_m2 * (scale / (m.window_s * m.window_s)),
+        };
+        if !var_v.iter().all(|x| x.is_finite() && *x > 0.0) {
+            return None;
+        }
+        Some(Self {
+            slot,
+            v_meas: r_slam_world * m.displacement_m / m.window_s,
+            sqrt_info: var_v.map(|x| 1.0 / x.sqrt()),
+        })
+    }
+}
+
+impl FrameFactor for VelocityFactor {
+    fn frames(&self) -> Vec<usize> {
+        vec![self.slot]
+    }
+    fn linearize(&self, states: &[FrameState]) -> Option<Linearization> {
+        let r = (states[self.slot].v - self.v_meas).component_mul(&self.sqrt_info);
+        let mut j = DMatrix::zeros(3, FRAME_DIM);
+        for k in 0..3 {
+            j[(k, O_V + k)] = self.sqrt_info[k];
+        }
+        Some(Linearization { residual: DVector::from_column_slice(r.as_slice()), jacobians: vec![j] })
+    }
+    fn name(&self) -> &'static str {
+        "nn_velocity"
+    }
+}
+
+/// The oracle: the true mean velocity over the window (true displacement / window) plus
+/// Gaussian noise of standard deviation `sigma_m` on the displacement, reported with variance
+/// `sigma_m²`. Seeded, so runs repeat exactly.
+pub struct OracleVelocitySource {
+    /// Ground-truth positions `(t, p)`, sorted by time.
+    positions: Vec<(f64, Vector3<f64>)>,
+    pub window_s: f64,
+    pub sigma_m: f64,
+    /// Measurements are produced only for `t_end` in this interval.
+    pub active: (f64, f64),
+    rng: ChaCha8Rng,
+}
+
+impl OracleVelocitySource {
+    pub fn new(groundtruth: &[icd_data::PoseSample], window_s: f64, sigma_m: f64, seed: u64) -> Self {
+        let positions: Vec<_> = groundtruth.iter().map(|p| (p.t_s, p.position_m)).collect();
+        let active = (f64::NEG_INFINITY, f64::INFINITY);
+        Self { positions, window_s, sigma_m, active, rng: ChaCha8Rng::seed_from_u64(seed) }
+    }
+
+    fn position(&self, t: f64) -> Option<Vector3<f64>> {
+        let hi = self.positions.partition_point(|(s, _)| *s <= t);
+        if hi == 0 || hi > self.positions.len() {
+            return None;
+        }
+        if hi == self.positions.len() {
+            let (s, p) = self.positions[hi - 1];
+            return ((t - s).abs() < 1e-9).then_some(p);
+        }
+        let ((t0, p0), (t1, p1)) = (self.positions[hi - 1], self.positions[hi]);
+        Some(p0.lerp(&p1, (t - t0) / (t1 - t0)))
+    }
+}
+
+impl VelocityMeasurementSource for OracleVelocitySource {
+    fn measurement(&mut self, t_end: f64) -> Option<DisplacementMeasurement> {
+        if t_end < self.active.0 || t_end > self.active.1 {
+            return None;
+        }
+        let d = self.position(t_end)? - self.position(t_end - self.window_s)?;
+        let n: Vector3<f64> = Vector3::from_fn(|_, _| StandardNormal.sample(&mut self.rng));
+        Some(DisplacementMeasurement {
+            t_end,
+            window_s: self.window_s,
+            displacement_m: d + n * self.sigma_m,
+            variance_m2: Vector3::repeat(self.sigma_m * self.sigma_m),
+        })
+    }
+}
+
+/// `R_W→SLAM` from rotation pairs by Procrustes (DESIGN.md §2):
+/// `M = Σ_k R^k_IMU→SLAM · R^k_GT→IMU`, `M = U·S·Vᵀ`, `R = U·diag(1, 1, det(U·Vᵀ))·Vᵀ`.
+/// Pairs are `(R_slam_imu, R_imu_gt)` (i.e. the estimator's orientation and the inverse of the
+/// ground-truth orientation at the same instant). `None` for no pairs or a degenerate SVD.
+pub fn procrustes_rotation(pairs: &[(Matrix3<f64>, Matrix3<f64>)]) -> Option<Rotation3<f64>> {
+    if pairs.is_empty() {
+        return None;
+    }
+    let m: Matrix3<f64> = pairs.iter().map(|(a, b)| a * b).sum();
+    if !m.iter().all(|x| x.is_finite()) {
+        return None;
+    }
+    let svd = m.svd(true, true);
+    let (u, vt) = (svd.u?, svd.v_t?);
+    let d = (u * vt).determinant().signum();
+    let r = u * Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, d)) * vt;
+    Some(Rotation3::from_matrix_unchecked(r))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::factors::test_support::{check_frame_factor, random_state, rng};
+    use crate::geometry::exp_so3;
+    use icd_data::PoseSample;
+    use nalgebra::UnitQuaternion;
+
+    #[test]
+    fn jacobian_and_weighting() {
+        let m = DisplacementMeasurement { t_end: 3.0, window_s: 1.0, displacement_m: Vector3::new(1.0, 2.0, 3.0), variance_m2: Vector3::new(0.04, 0.01, 0.25) };
+        let r = exp_so3(&Vector3::new(0.0, 0.0, 0.7)).to_rotation_matrix().into_inner();
+        let f = VelocityFactor::new(0, &m, &r, VarianceScaling::Paper, 1.0).unwrap();
+        let mut g = rng(1);
+        check_frame_factor(&f, &[random_state(&mut g, 0.0)]);
+        assert!((f.sqrt_info - Vector3::new(5.0, 10.0, 2.0)).norm() < 1e-12);
+        assert!((f.v_meas - r * m.displacement_m).norm() < 1e-12);
+        // A half-second window: the paper weighting ignores Δt, the propagated one does not.
+        let half = DisplacementMeasurement { window_s: 0.5, ..m };
+        let p = VelocityFactor::new(0, &half, &r, VarianceScaling::Paper, 1.0).unwrap();
+        let q = VelocityFactor::new(0, &half, &r, VarianceScaling::Propagated, 1.0).unwrap();
+        assert!((p.sqrt_info - Vector3::new(5.0, 10.0, 2.0)).norm() < 1e-12);
+        // Var(d/Δt) = σ²/Δt²: a shorter window gives a *less* certain velocity.
+        assert!((q.sqrt_info - Vector3::new(2.5, 5.0, 1.0)).norm() < 1e-12);
+        assert!((p.v_meas - r * m.displacement_m * 2.0).norm() < 1e-12);
+        let bad = DisplacementMeasurement { variance_m2: Vector3::new(0.0, 1.0, 1.0), ..m };
+        assert!(VelocityFactor::new(0, &bad, &r, VarianceScaling::Paper, 1.0).is_none());
+    }
+
+    /// The recovered rotation equals the true one from noisy pairs, and is a proper rotation
+    /// even when the plain SVD solution would be a reflection.
+    #[test]
+    fn procrustes_recovers_the_alignment() {
+        let truth = exp_so3(&Vector3::new(0.1, -0.2, 1.3)).to_rotation_matrix().into_inner();
+        let mut g = rng(5);
+        let pairs: Vec<_> = (0..20)
+            .map(|k| {
+                let r_gt_imu = random_state(&mut g, k as f64).q.to_rotation_matrix().into_inner();
+                let noise = exp_so3(&(random_state(&mut g, 0.0).p * 0.005)).to_rotation_matrix().into_inner();
+                // R_slam_imu = truth · R_gt_imu (+ noise); pair = (R_slam_imu, R_imu_gt).
+                (truth * r_gt_imu * noise, r_gt_imu.transpose())
+            })
+            .collect();
+        let r = procrustes_rotation(&pairs).unwrap();
+        let err = UnitQuaternion::from_rotation_matrix(&r).angle_to(&UnitQuaternion::from_matrix(&truth));
+        assert!(err < 0.01, "{err}");
+        assert!((r.matrix().determinant() - 1.0).abs() < 1e-12);
+        assert!(procrustes_rotation(&[]).is_none());
+        let refl = Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, -1.0));
+        let r = procrustes_rotation(&[(refl, Matrix3::identity())]).unwrap();
+        assert!((r.matrix().determinant() - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn oracle_is_the_true_mean_velocity_plus_stated_noise() {
+        let gt: Vec<_> = (0..=300)
+            .map(|k| {
+                let t = k as f64 * 0.01;
+                PoseSample { t_s: t, position_m: Vector3::new(2.0 * t, -t, 0.5 * t * t), orientation: UnitQuaternion::identity() }
+            })
+            .collect();
+        let mut exact = OracleVelocitySource::new(&gt, 1.0, 0.0, 1);
+        let m = exact.measurement(2.5).unwrap();
+        // z: 0.5(2.5² − 1.5²) = 2.0.
+        assert!((m.displacement_m - Vector3::new(2.0, -1.0, 2.0)).norm() < 1e-9);
+        assert!(exact.measurement(0.5).is_none());
+        let mut noisy = OracleVelocitySource::new(&gt, 1.0, 0.1, 2);
+        let errs: Vec<f64> = (0..2000).filter_map(|k| noisy.measurement(1.0 + (k % 200) as f64 * 0.01)).map(|m| m.displacement_m.x - 2.0).collect();
+        let var = errs.iter().map(|e| e * e).sum::<f64>() / errs.len() as f64;
+        assert!((var.sqrt() - 0.1).abs() < 0.006, "σ = {}", var.sqrt());
+        assert!((noisy.measurement(2.0).unwrap().variance_m2 - Vector3::repeat(0.01)).norm() < 1e-15);
+    }
+}

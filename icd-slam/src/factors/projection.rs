@@ -1,0 +1,168 @@
+//! Monocular reprojection with inverse depth anchored at the feature's first observation
+//! (VINS `factor/projectionTwoFrameOneCamFactor.cpp`, without the time-offset term).
+//!
+//! Chain: `P_ci = pts_i/ρ`, `P_bi = ric·P_ci + tic`, `P_w = R_i·P_bi + p_i`,
+//! `P_bj = R_jᵀ(P_w − p_j)`, `P_cj = ricᵀ(P_bj − tic)`, residual
+//! `r = sqrt_info·((P_cj/z).xy − pts_j.xy)`.
+//!
+//! Weight: `sqrt_info = 1/σ` on the normalised plane; VINS's `FOCAL_LENGTH/1.5 = 460/1.5` is the
+//! default (`EstimatorConfig`). The Huber loss (`ceres::HuberLoss(1.0)`) is applied by the
+//! solver to the whitened residual.
+//!
+//! Deviation: the time offset `td` is not estimated (VINS `estimate_td`); the camera timestamps
+//! are shifted by the calibrated offset once, so `pts_td = pts`.
+
+use crate::geometry::skew;
+use crate::state::FrameState;
+use nalgebra::{Isometry3, Matrix2x3, Matrix3, SMatrix, Vector2, Vector3};
+
+/// Camera-to-body extrinsics `T_imu_cam` as VINS's `ric`, `tic`. Held constant (VINS
+/// `estimate_extrinsic 0`).
+#[derive(Debug, Clone, Copy)]
+pub struct Extrinsics {
+    pub ric: Matrix3<f64>,
+    pub tic: Vector3<f64>,
+}
+
+impl Extrinsics {
+    pub fn from_isometry(imu_from_cam: &Isometry3<f64>) -> Self {
+        Self { ric: imu_from_cam.rotation.to_rotation_matrix().into_inner(), tic: imu_from_cam.translation.vector }
+    }
+}
+
+/// One observation `j` of a feature anchored at slot `i`.
+#[derive(Debug, Clone, Copy)]
+pub struct ProjectionFactor {
+    pub i: usize,
+    pub j: usize,
+    /// Index into the problem's inverse depths.
+    pub landmark: usize,
+    /// Normalised coordinates `[x, y, 1]` in the anchor and target frames.
+    pub pts_i: Vector3<f64>,
+    pub pts_j: Vector3<f64>,
+    pub sqrt_info: f64,
+}
+
+/// Whitened residual and Jacobians w.r.t. `[δp_i, δθ_i]`, `[δp_j, δθ_j]` and `ρ`.
+#[derive(Debug, Clone, Copy)]
+pub struct ProjectionJacobians {
+    pub residual: Vector2<f64>,
+    pub j_i: SMatrix<f64, 2, 6>,
+    pub j_j: SMatrix<f64, 2, 6>,
+    pub j_rho: Vector2<f64>,
+}
+
+/// Points closer than this in front of the target camera are not evaluated [m].
+pub const MIN_DEPTH_M: f64 = 1e-3;
+
+impl ProjectionFactor {
+    /// The point in the target camera, or `None` for a non-positive inverse depth.
+    pub fn point_in_target(&self, xi: &FrameState, xj: &FrameState, rho: f64, ext: &Extrinsics) -> Option<Vector3<f64>> {
+        if !(rho > 0.0 && rho.is_finite()) {
+            return None;
+        }
+        let p_ci = self.pts_i / rho;
+        let p_bi = ext.ric * p_ci + ext.tic;
+        let p_w = xi.q * p_bi + xi.p;
+        let p_bj = xj.q.inverse() * (p_w - xj.p);
+        Some(ext.ric.transpose() * (p_bj - ext.tic))
+    }
+
+    /// Whitened residual only (for cost evaluation and outlier rejection).
+    pub fn residual(&self, xi: &FrameState, xj: &FrameState, rho: f64, ext: &Extrinsics) -> Option<Vector2<f64>> {
+        let p = self.point_in_target(xi, xj, rho, ext)?;
+        if p.z < MIN_DEPTH_M {
+            return None;
+        }
+        Some(self.sqrt_info * (Vector2::new(p.x / p.z, p.y / p.z) - self.pts_j.xy()))
+    }
+
+    /// Residual and analytic Jacobians; `None` if the point is behind the target camera.
+    pub fn linearize(&self, xi: &FrameState, xj: &FrameState, rho: f64, ext: &Extrinsics) -> Option<ProjectionJacobians> {
+        if !(rho > 0.0 && rho.is_finite()) {
+            return None;
+        }
+        let p_ci = self.pts_i / rho;
+        let p_bi = ext.ric * p_ci + ext.tic;
+        let p_w = xi.q * p_bi + xi.p;
+        let p_bj = xj.q.inverse() * (p_w - xj.p);
+        let p_cj = ext.ric.transpose() * (p_bj - ext.tic);
+        let z = p_cj.z;
+        if z < MIN_DEPTH_M {
+            return None;
+        }
+        let residual = self.sqrt_info * (Vector2::new(p_cj.x / z, p_cj.y / z) - self.pts_j.xy());
+        // d(xy/z)/dP_cj, scaled by the weight (VINS `reduce`).
+        let reduce = self.sqrt_info * Matrix2x3::new(1.0 / z, 0.0, -p_cj.x / (z * z), 0.0, 1.0 / z, -p_cj.y / (z * z));
+        let ri = xi.q.to_rotation_matrix().into_inner();
+        let rj_t = xj.q.inverse().to_rotation_matrix().into_inner();
+        let ric_t = ext.ric.transpose();
+        let mut j_i = SMatrix::<f64, 2, 6>::zeros();
+        j_i.fixed_view_mut::<2, 3>(0, 0).copy_from(&(reduce * ric_t * rj_t));
+        j_i.fixed_view_mut::<2, 3>(0, 3).copy_from(&(reduce * ric_t * rj_t * ri * -skew(&p_bi)));
+        let mut j_j = SMatrix::<f64, 2, 6>::zeros();
+        j_j.fixed_view_mut::<2, 3>(0, 0).copy_from(&(reduce * -ric_t * rj_t));
+        j_j.fixed_view_mut::<2, 3>(0, 3).copy_from(&(reduce * ric_t * skew(&p_bj)));
+        let j_rho = reduce * ric_t * rj_t * ri * ext.ric * (-self.pts_i / (rho * rho));
+        Some(ProjectionJacobians { residual, j_i, j_j, j_rho })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::factors::test_support::{random_state, rng};
+    use crate::state::FrameTangent;
+    use crate::synthetic::forward_camera;
+    use nalgebra::{DMatrix, DVector};
+
+    /// Builds a visible observation of a world point from two random poses.
+    fn setup(seed: u64) -> (FrameState, FrameState, f64, ProjectionFactor, Extrinsics) {
+        let mut r = rng(seed);
+        let ext = Extrinsics::from_isometry(&forward_camera());
+        let xi = random_state(&mut r, 0.0);
+        let mut xj = random_state(&mut r, 0.1);
+        // Put frame j near frame i so the point is in front of both cameras.
+        xj.p = xi.p + (xj.p - xi.p) * 0.1;
+        xj.q = xi.q * crate::geometry::exp_so3(&(crate::geometry::log_so3(&(xi.q.inverse() * xj.q)) * 0.1));
+        let pts_i = Vector3::new(0.1, -0.2, 1.0);
+        let rho = 0.25;
+        let f = ProjectionFactor { i: 0, j: 1, landmark: 0, pts_i, pts_j: Vector3::new(0.0, 0.0, 1.0), sqrt_info: 460.0 / 1.5 };
+        let pc = f.point_in_target(&xi, &xj, rho, &ext).unwrap();
+        assert!(pc.z > 1.0);
+        // Observation slightly off the true projection, so the residual is non-zero.
+        let f = ProjectionFactor { pts_j: Vector3::new(pc.x / pc.z + 0.01, pc.y / pc.z - 0.02, 1.0), ..f };
+        (xi, xj, rho, f, ext)
+    }
+
+    #[test]
+    fn jacobians_match_finite_differences() {
+        for seed in 0..5 {
+            let (xi, xj, rho, f, ext) = setup(seed);
+            let lin = f.linearize(&xi, &xj, rho, &ext).unwrap();
+            let mut j = DMatrix::zeros(2, 13);
+            j.view_mut((0, 0), (2, 6)).copy_from(&lin.j_i);
+            j.view_mut((0, 6), (2, 6)).copy_from(&lin.j_j);
+            j.view_mut((0, 12), (2, 1)).copy_from(&lin.j_rho);
+            let fun = |d: &DVector<f64>| {
+                let mut di = FrameTangent::zeros();
+                let mut dj = FrameTangent::zeros();
+                di.fixed_rows_mut::<6>(0).copy_from(&d.rows(0, 6));
+                dj.fixed_rows_mut::<6>(0).copy_from(&d.rows(6, 6));
+                let r = f.residual(&xi.retract(&di), &xj.retract(&dj), rho + d[12], &ext).unwrap();
+                DVector::from_column_slice(r.as_slice())
+            };
+            crate::assert_jacobian!("projection", fun, j);
+        }
+    }
+
+    #[test]
+    fn exact_observation_has_zero_residual_and_bad_depth_is_refused() {
+        let (xi, xj, rho, f, ext) = setup(11);
+        let pc = f.point_in_target(&xi, &xj, rho, &ext).unwrap();
+        let exact = ProjectionFactor { pts_j: pc / pc.z, ..f };
+        assert!(exact.residual(&xi, &xj, rho, &ext).unwrap().norm() < 1e-9);
+        assert!(f.linearize(&xi, &xj, -0.1, &ext).is_none());
+        assert!(f.linearize(&xi, &xj, f64::NAN, &ext).is_none());
+    }
+}

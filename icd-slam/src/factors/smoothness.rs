@@ -1,0 +1,64 @@
+//! ICD-Net's smoothness residual `r = (v_j − v_i)/Δt` between consecutive window frames with a
+//! fixed diagonal information `Ω_accel` (an acceleration prior).
+//!
+//! Owns the residual and its Jacobians only. `Δt = t_j − t_i` of the two frames.
+
+use super::{FrameFactor, Linearization};
+use crate::preintegration::O_V;
+use crate::state::{FrameState, FRAME_DIM};
+use nalgebra::{DMatrix, DVector, Vector3};
+
+#[derive(Debug, Clone)]
+pub struct SmoothnessFactor {
+    pub i: usize,
+    pub j: usize,
+    pub dt: f64,
+    /// `√diag(Ω_accel)` [s²/m].
+    pub sqrt_info: Vector3<f64>,
+}
+
+impl SmoothnessFactor {
+    /// `None` for a non-positive interval or information.
+    pub fn new(i: usize, j: usize, dt: f64, omega_accel: Vector3<f64>) -> Option<Self> {
+        (dt > 0.0 && omega_accel.iter().all(|w| w.is_finite() && *w > 0.0))
+            .then(|| Self { i, j, dt, sqrt_info: omega_accel.map(f64::sqrt) })
+    }
+}
+
+impl FrameFactor for SmoothnessFactor {
+    fn frames(&self) -> Vec<usize> {
+        vec![self.i, self.j]
+    }
+    fn linearize(&self, states: &[FrameState]) -> Option<Linearization> {
+        let a = (states[self.j].v - states[self.i].v) / self.dt;
+        let r = a.component_mul(&self.sqrt_info);
+        let mut ji = DMatrix::zeros(3, FRAME_DIM);
+        let mut jj = DMatrix::zeros(3, FRAME_DIM);
+        for k in 0..3 {
+            ji[(k, O_V + k)] = -self.sqrt_info[k] / self.dt;
+            jj[(k, O_V + k)] = self.sqrt_info[k] / self.dt;
+        }
+        Some(Linearization { residual: DVector::from_column_slice(r.as_slice()), jacobians: vec![ji, jj] })
+    }
+    fn name(&self) -> &'static str {
+        "smoothness"
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::factors::test_support::{check_frame_factor, random_state, rng};
+
+    #[test]
+    fn jacobians_and_value() {
+        let mut g = rng(9);
+        let s = vec![random_state(&mut g, 0.0), random_state(&mut g, 0.1)];
+        let f = SmoothnessFactor::new(0, 1, 0.1, Vector3::new(1.0, 4.0, 9.0)).unwrap();
+        check_frame_factor(&f, &s);
+        let r = f.linearize(&s).unwrap().residual;
+        let expect = ((s[1].v - s[0].v) / 0.1).component_mul(&Vector3::new(1.0, 2.0, 3.0));
+        assert!((r - DVector::from_column_slice(expect.as_slice())).norm() < 1e-12);
+        assert!(SmoothnessFactor::new(0, 1, 0.0, Vector3::repeat(1.0)).is_none());
+    }
+}
