@@ -17,7 +17,7 @@
 //!
 //! [`synthetic`] holds closed-form motion and landmark scenes used as independent truth.
 
-// (estimator: next)
+pub mod estimator;
 pub mod factors;
 pub mod geometry;
 pub mod jacobian_check;

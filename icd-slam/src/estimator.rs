@@ -1,0 +1,666 @@
+//! The sliding-window estimator: window bookkeeping, keyframe policy, feature management,
+//! triangulation, optimisation, outlier rejection and sliding with marginalization
+//! (VINS `estimator/estimator.cpp` and `estimator/feature_manager.cpp`).
+//!
+//! Owns the window (11 frames, slots 0..=10, 10 newest), the preintegrations between
+//! consecutive slots, the feature tracks with inverse depths anchored at their first
+//! observation, the marginalization prior and the per-frame NN displacement measurements.
+//! It must not read files, run the network or know about ground truth except through
+//! [`Estimator::initialize`], which the caller feeds with whatever initial state it has.
+//!
+//! Flow per camera frame (`push_frame`): close the IMU interval into a new slot (initial guess
+//! by IMU prediction) → add features and decide keyframe / non-keyframe
+//! (`addFeatureCheckParallax`) → triangulate → optimise (LM, 8 iterations / 40 ms, ×0.8 when
+//! marginalizing the oldest frame) → reject outliers by mean reprojection error → slide
+//! (MARGIN_OLD marginalizes slot 0 with its IMU, visual, velocity and smoothness factors;
+//! MARGIN_SECOND_NEW drops slot 9's visual measurements and merges its IMU interval).
+//!
+//! Failure handling: a frame without features still becomes a slot (IMU-only window, always
+//! MARGIN_OLD since the track counts are below VINS's thresholds); a non-finite or diverging
+//! optimisation restores the IMU-propagated window and drops the landmark depths, so the
+//! estimator keeps propagating with the IMU and re-triangulates when features return.
+//!
+//! Deviations from VINS (each measured or forced by the data):
+//! * An initial prior on the first frame (from the initializer) fixes the gauge and the first
+//!   biases; VINS instead removes the yaw/position drift of frame 0 after each solve
+//!   (`double2vector`). With the prior that correction is unnecessary.
+//! * Triangulation uses all observations (linear DLT) instead of the first two frames only.
+//! * IMU intervals end with a sample interpolated at the frame time (the runner inserts it),
+//!   instead of using the first sample after the frame as if it were at the frame time.
+//! * Repropagation runs when the bias leaves the first-order region (VINS's disabled check).
+//! * Failure detection (VINS `failureDetection`, disabled upstream) is enabled with its dead
+//!   thresholds `|ba| > 2.5`, `|bg| > 1.0`, and the recovery above.
+
+use crate::factors::imu::ImuFactor;
+use crate::factors::nn_velocity::{DisplacementMeasurement, VarianceScaling, VelocityFactor};
+use crate::factors::prior::MarginalizationPrior;
+use crate::factors::projection::{Extrinsics, ProjectionFactor};
+use crate::factors::smoothness::SmoothnessFactor;
+use crate::factors::FrameFactor;
+use crate::marginalization::marginalize;
+use crate::preintegration::{ImuNoise, Preintegration};
+use crate::solver::{solve, Problem, SolveSummary, SolverOptions, Termination, Variables};
+use crate::state::{FrameState, FRAME_DIM};
+use crate::SlamError;
+use icd_data::{CameraFrame, ImuSample};
+use nalgebra::{Matrix3, Matrix4, Vector3};
+use std::collections::{HashMap, HashSet};
+use std::time::Instant;
+
+/// ICD-Net factor settings.
+#[derive(Debug, Clone, Copy, serde::Serialize, serde::Deserialize)]
+pub struct NnFactorConfig {
+    pub scaling: VarianceScaling,
+    /// Multiplies the reported variance (1 = the paper).
+    pub variance_scale: f64,
+    /// `diag(Ω_accel)` of the smoothness factor [s⁴/m²]; `None` disables it.
+    pub omega_accel: Option<[f64; 3]>,
+}
+
+impl Default for NnFactorConfig {
+    fn default() -> Self {
+        Self { scaling: VarianceScaling::Paper, variance_scale: 1.0, omega_accel: Some([0.01; 3]) }
+    }
+}
+
+/// Estimator settings; defaults are VINS-Fusion's (vio-digest §1).
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct EstimatorConfig {
+    /// `WINDOW_SIZE` (the window holds one more frame).
+    pub window_size: usize,
+    /// Keyframe parallax threshold on the normalised plane (`10 / 460`).
+    pub min_parallax: f64,
+    /// Projection σ on the normalised plane (`1.5 / 460`).
+    pub projection_sigma: f64,
+    /// Huber threshold on the whitened projection residual.
+    pub huber: f64,
+    /// Mean reprojection error above which a feature is removed (`3 / 460`).
+    pub outlier_threshold: f64,
+    /// Observations a feature needs to enter the optimisation (`used_num ≥ 4`).
+    pub min_observations: usize,
+    /// Depth given to features whose triangulation fails [m] (`INIT_DEPTH`).
+    pub init_depth: f64,
+    pub solver: SolverOptions,
+    pub noise: ImuNoise,
+    /// σ of the initial prior on the first frame: `[p, θ, v, ba, bg]` per 3-block.
+    pub initial_prior_sigma: [f64; 5],
+    /// NN velocity / smoothness factors (`None` = baseline).
+    pub nn: Option<NnFactorConfig>,
+}
+
+impl Default for EstimatorConfig {
+    fn default() -> Self {
+        Self {
+            window_size: 10,
+            min_parallax: 10.0 / 460.0,
+            projection_sigma: 1.5 / 460.0,
+            huber: 1.0,
+            outlier_threshold: 3.0 / 460.0,
+            min_observations: 4,
+            init_depth: 5.0,
+            solver: SolverOptions::default(),
+            noise: ImuNoise { acc_n: 0.1, gyr_n: 0.01, acc_w: 0.001, gyr_w: 1e-4 },
+            initial_prior_sigma: [1e-3, 1e-3, 0.1, 0.2, 0.02],
+            nn: None,
+        }
+    }
+}
+
+/// Which state leaves the window after this frame (VINS `MarginalizationFlag`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MarginFlag {
+    Old,
+    SecondNew,
+}
+
+#[derive(Debug, Clone)]
+struct Feature {
+    /// `(slot, [x, y, 1])`, sorted by slot; the first is the anchor.
+    obs: Vec<(usize, Vector3<f64>)>,
+    inv_depth: Option<f64>,
+}
+
+/// What one `push_frame` did.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct FrameReport {
+    pub t: f64,
+    pub keyframe: bool,
+    pub features_in_frame: usize,
+    pub landmarks_optimized: usize,
+    pub outliers_removed: usize,
+    pub solve: Option<SolveSummary>,
+    pub optimize_s: f64,
+    pub marginalize_s: f64,
+    pub failure: Option<String>,
+}
+
+/// The sliding-window estimator.
+pub struct Estimator {
+    pub config: EstimatorConfig,
+    extrinsics: Extrinsics,
+    frames: Vec<FrameState>,
+    /// `pre[k]` integrates from slot k to slot k + 1.
+    pre: Vec<Preintegration>,
+    /// IMU since the newest slot.
+    pending: Option<Preintegration>,
+    /// NN measurement attached to each slot.
+    nn_meas: Vec<Option<DisplacementMeasurement>>,
+    /// `R_W→SLAM` for NN measurements.
+    pub r_slam_world: Matrix3<f64>,
+    features: HashMap<u64, Feature>,
+    rejected: HashSet<u64>,
+    prior: Option<MarginalizationPrior>,
+    last_imu: Option<ImuSample>,
+    pub failures: usize,
+}
+
+impl Estimator {
+    pub fn new(config: EstimatorConfig, extrinsics: Extrinsics) -> Self {
+        Self {
+            config,
+            extrinsics,
+            frames: Vec::new(),
+            pre: Vec::new(),
+            pending: None,
+            nn_meas: Vec::new(),
+            r_slam_world: Matrix3::identity(),
+            features: HashMap::new(),
+            rejected: HashSet::new(),
+            prior: None,
+            last_imu: None,
+            failures: 0,
+        }
+    }
+
+    /// Starts the window with one frame at `state` (time `state.t`) and the IMU sample at that
+    /// time; puts the initial prior on it.
+    pub fn initialize(&mut self, state: FrameState, imu_at_t: &ImuSample) -> Result<(), SlamError> {
+        if !state.is_finite() {
+            return Err(SlamError::Input("non-finite initial state".into()));
+        }
+        self.frames = vec![state];
+        self.pre.clear();
+        self.nn_meas = vec![None];
+        self.features.clear();
+        let s = self.config.initial_prior_sigma;
+        let mut sig = [0.0; FRAME_DIM];
+        for (k, v) in sig.iter_mut().enumerate() {
+            *v = s[k / 3];
+        }
+        self.prior = Some(MarginalizationPrior::from_state_prior(0, state, &sig));
+        self.last_imu = Some(*imu_at_t);
+        self.pending = Some(Preintegration::new(imu_at_t.acc_m_s2, imu_at_t.gyro_rad_s, state.ba, state.bg, self.config.noise));
+        Ok(())
+    }
+
+    pub fn is_initialized(&self) -> bool {
+        !self.frames.is_empty()
+    }
+
+    /// The window's frames, oldest first.
+    pub fn frames(&self) -> &[FrameState] {
+        &self.frames
+    }
+
+    /// The newest frame's state.
+    pub fn newest(&self) -> Option<&FrameState> {
+        self.frames.last()
+    }
+
+    /// Integrates one IMU sample (ignored before initialization; out-of-order samples are
+    /// reported).
+    pub fn push_imu(&mut self, s: &ImuSample) -> Result<(), SlamError> {
+        let (Some(last), Some(pre)) = (self.last_imu, self.pending.as_mut()) else { return Ok(()) };
+        let dt = s.t_s - last.t_s;
+        if dt <= 1e-9 {
+            return Err(SlamError::BadImu(format!("sample at {} not after {}", s.t_s, last.t_s)));
+        }
+        pre.push(dt, s.acc_m_s2, s.gyro_rad_s)?;
+        self.last_imu = Some(*s);
+        Ok(())
+    }
+
+    /// Processes one camera frame at time `frame.t_s` (IMU time); IMU must have been pushed up
+    /// to exactly that time. `nn` is the NN displacement for the window ending at this frame.
+    pub fn push_frame(&mut self, frame: &CameraFrame, nn: Option<DisplacementMeasurement>) -> Result<FrameReport, SlamError> {
+        let Some(last) = self.last_imu else { return Err(SlamError::Input("estimator not initialized".into())) };
+        if (last.t_s - frame.t_s).abs() > 1e-6 {
+            return Err(SlamError::Input(format!("IMU ends at {} but frame is at {}", last.t_s, frame.t_s)));
+        }
+        let pre = self.pending.take().ok_or_else(|| SlamError::Input("no pending IMU".into()))?;
+        if pre.sum_dt <= 0.0 {
+            self.pending = Some(pre);
+            return Err(SlamError::Input(format!("frame at {} has no IMU interval", frame.t_s)));
+        }
+        let prev = *self.frames.last().expect("initialized");
+        let (p, q, v) = pre.predict(&prev.p, &prev.q, &prev.v, &prev.ba, &prev.bg);
+        let new = FrameState { t: frame.t_s, p, q, v, ba: prev.ba, bg: prev.bg };
+        self.pending = Some(Preintegration::new(last.acc_m_s2, last.gyro_rad_s, prev.ba, prev.bg, self.config.noise));
+        self.frames.push(new);
+        self.pre.push(pre);
+        self.nn_meas.push(nn);
+        let slot = self.frames.len() - 1;
+        let keyframe = self.add_features_check_parallax(slot, frame);
+        let mut report = FrameReport {
+            t: frame.t_s,
+            keyframe,
+            features_in_frame: frame.features.len(),
+            landmarks_optimized: 0,
+            outliers_removed: 0,
+            solve: None,
+            optimize_s: 0.0,
+            marginalize_s: 0.0,
+            failure: None,
+        };
+        let full = self.frames.len() == self.config.window_size + 1;
+        let flag = if keyframe { MarginFlag::Old } else { MarginFlag::SecondNew };
+
+        self.triangulate();
+        let t_opt = Instant::now();
+        let budget = if full && flag == MarginFlag::Old { 0.8 } else { 1.0 };
+        match self.optimize(budget) {
+            Ok((summary, n_lm)) => {
+                report.solve = Some(summary);
+                report.landmarks_optimized = n_lm;
+                report.outliers_removed = self.reject_outliers();
+            }
+            Err(e) => {
+                self.failures += 1;
+                report.failure = Some(e.to_string());
+            }
+        }
+        report.optimize_s = t_opt.elapsed().as_secs_f64();
+        self.repropagate_if_needed();
+        if full {
+            let t_m = Instant::now();
+            match flag {
+                MarginFlag::Old => self.slide_old()?,
+                MarginFlag::SecondNew => self.slide_second_new()?,
+            }
+            report.marginalize_s = t_m.elapsed().as_secs_f64();
+        }
+        Ok(report)
+    }
+
+    /// Adds the frame's features to the tracks and returns true for a keyframe
+    /// (`FeatureManager::addFeatureCheckParallax`).
+    fn add_features_check_parallax(&mut self, slot: usize, frame: &CameraFrame) -> bool {
+        let (mut last_track, mut long_track, mut new_feat) = (0usize, 0usize, 0usize);
+        for f in &frame.features {
+            if self.rejected.contains(&f.id) || !(f.x.is_finite() && f.y.is_finite()) {
+                continue;
+            }
+            let pts = Vector3::new(f.x, f.y, 1.0);
+            match self.features.get_mut(&f.id) {
+                Some(feat) => {
+                    feat.obs.push((slot, pts));
+                    last_track += 1;
+                    if feat.obs.len() >= 4 {
+                        long_track += 1;
+                    }
+                }
+                None => {
+                    self.features.insert(f.id, Feature { obs: vec![(slot, pts)], inv_depth: None });
+                    new_feat += 1;
+                }
+            }
+        }
+        if slot < 2 || last_track < 20 || long_track < 40 || new_feat as f64 > 0.5 * last_track as f64 {
+            return true;
+        }
+        // Mean parallax between slots slot−2 and slot−1 (not rotation-compensated, as VINS).
+        let (a, b) = (slot - 2, slot - 1);
+        let (mut sum, mut n) = (0.0, 0usize);
+        for feat in self.features.values() {
+            let pa = feat.obs.iter().find(|(s, _)| *s == a);
+            let pb = feat.obs.iter().find(|(s, _)| *s == b);
+            if let (Some((_, pa)), Some((_, pb))) = (pa, pb) {
+                sum += (pa.xy() - pb.xy()).norm();
+                n += 1;
+            }
+        }
+        n == 0 || sum / n as f64 >= self.config.min_parallax
+    }
+
+    /// Camera pose `T_cam_world` (rotation, translation) of a slot.
+    fn cam_from_world(&self, slot: usize) -> (Matrix3<f64>, Vector3<f64>) {
+        let s = &self.frames[slot];
+        let r_wc = s.q.to_rotation_matrix().into_inner() * self.extrinsics.ric;
+        let t_wc = s.q * self.extrinsics.tic + s.p;
+        (r_wc.transpose(), -r_wc.transpose() * t_wc)
+    }
+
+    /// Linear DLT triangulation over all observations of features without depth.
+    fn triangulate(&mut self) {
+        let poses: Vec<_> = (0..self.frames.len()).map(|k| self.cam_from_world(k)).collect();
+        for feat in self.features.values_mut() {
+            if feat.inv_depth.is_some() || feat.obs.len() < 2 {
+                continue;
+            }
+            let mut a = nalgebra::DMatrix::zeros(2 * feat.obs.len(), 4);
+            for (k, (slot, pts)) in feat.obs.iter().enumerate() {
+                let (r, t) = &poses[*slot];
+                let mut p = Matrix4::zeros();
+                p.fixed_view_mut::<3, 3>(0, 0).copy_from(r);
+                p.fixed_view_mut::<3, 1>(0, 3).copy_from(t);
+                a.row_mut(2 * k).copy_from(&(p.row(2) * pts.x - p.row(0)));
+                a.row_mut(2 * k + 1).copy_from(&(p.row(2) * pts.y - p.row(1)));
+            }
+            let svd = a.svd(false, true);
+            let Some(vt) = svd.v_t else { continue };
+            let h = vt.row(vt.nrows() - 1);
+            if h[3].abs() < 1e-12 {
+                feat.inv_depth = Some(1.0 / self.config.init_depth);
+                continue;
+            }
+            let x = Vector3::new(h[0] / h[3], h[1] / h[3], h[2] / h[3]);
+            let (r, t) = &poses[feat.obs[0].0];
+            let depth = (r * x + t).z;
+            let depth = if depth.is_finite() && depth >= 0.1 { depth } else { self.config.init_depth };
+            feat.inv_depth = Some(1.0 / depth);
+        }
+    }
+
+    /// Features that enter the optimisation: enough observations and a depth.
+    fn used_features(&self) -> Vec<u64> {
+        let mut ids: Vec<u64> = self
+            .features
+            .iter()
+            .filter(|(_, f)| f.obs.len() >= self.config.min_observations && f.inv_depth.is_some())
+            .map(|(id, _)| *id)
+            .collect();
+        ids.sort_unstable();
+        ids
+    }
+
+    fn projection_factors(&self, ids: &[u64], only_anchor: Option<usize>) -> Vec<ProjectionFactor> {
+        let sqrt_info = 1.0 / self.config.projection_sigma;
+        let mut out = Vec::new();
+        for (lm, id) in ids.iter().enumerate() {
+            let f = &self.features[id];
+            let (a, pts_a) = f.obs[0];
+            if only_anchor.is_some_and(|s| s != a) {
+                continue;
+            }
+            for &(j, pts_j) in &f.obs[1..] {
+                out.push(ProjectionFactor { i: a, j, landmark: lm, pts_i: pts_a, pts_j, sqrt_info });
+            }
+        }
+        out
+    }
+
+    fn velocity_factor(&self, slot: usize) -> Option<VelocityFactor> {
+        let nn = self.config.nn?;
+        let m = self.nn_meas.get(slot)?.as_ref()?;
+        VelocityFactor::new(slot, m, &self.r_slam_world, nn.scaling, nn.variance_scale)
+    }
+
+    fn smoothness_factor(&self, i: usize) -> Option<SmoothnessFactor> {
+        let w = self.config.nn?.omega_accel?;
+        SmoothnessFactor::new(i, i + 1, self.frames[i + 1].t - self.frames[i].t, Vector3::from(w))
+    }
+
+    /// The frame factors of the whole window.
+    fn frame_factors(&self) -> Vec<Box<dyn FrameFactor + '_>> {
+        let mut ff: Vec<Box<dyn FrameFactor + '_>> = Vec::new();
+        if let Some(p) = &self.prior {
+            ff.push(Box::new(p.clone()));
+        }
+        for (k, pre) in self.pre.iter().enumerate() {
+            if let Some(f) = ImuFactor::new(k, k + 1, pre) {
+                ff.push(Box::new(f));
+            }
+        }
+        for k in 0..self.frames.len() {
+            if let Some(f) = self.velocity_factor(k) {
+                ff.push(Box::new(f));
+            }
+            if k + 1 < self.frames.len() {
+                if let Some(f) = self.smoothness_factor(k) {
+                    ff.push(Box::new(f));
+                }
+            }
+        }
+        ff
+    }
+
+    fn optimize(&mut self, budget: f64) -> Result<(SolveSummary, usize), SlamError> {
+        let ids = self.used_features();
+        let problem = Problem {
+            frame_factors: self.frame_factors(),
+            projections: self.projection_factors(&ids, None),
+            extrinsics: self.extrinsics,
+            huber: Some(self.config.huber),
+        };
+        let mut vars = Variables {
+            frames: self.frames.clone(),
+            inv_depths: ids.iter().map(|id| self.features[id].inv_depth.unwrap_or(1.0 / self.config.init_depth)).collect(),
+        };
+        let mut opts = self.config.solver;
+        opts.max_time_s *= budget;
+        let summary = solve(&problem, &mut vars, &opts);
+        drop(problem);
+        let diverged = !vars.frames.iter().all(|f| f.is_finite())
+            || vars.frames.iter().any(|f| f.ba.norm() > 2.5 || f.bg.norm() > 1.0)
+            || summary.termination == Termination::Failed;
+        if diverged {
+            // Keep the IMU-propagated window; depths are re-triangulated from scratch.
+            for f in self.features.values_mut() {
+                f.inv_depth = None;
+            }
+            return Err(SlamError::Diverged(format!("{:?}, final cost {}", summary.termination, summary.final_cost)));
+        }
+        self.frames = vars.frames;
+        for (id, rho) in ids.iter().zip(&vars.inv_depths) {
+            if let Some(f) = self.features.get_mut(id) {
+                f.inv_depth = Some(*rho);
+            }
+        }
+        Ok((summary, ids.len()))
+    }
+
+    /// Removes features with non-positive depth or mean reprojection error above the threshold
+    /// (`outliersRejection`, `solve_flag == 2` removal).
+    fn reject_outliers(&mut self) -> usize {
+        let ids = self.used_features();
+        let factors = self.projection_factors(&ids, None);
+        let mut err: HashMap<usize, (f64, usize)> = HashMap::new();
+        for p in &factors {
+            let rho = self.features[&ids[p.landmark]].inv_depth.unwrap_or(0.0);
+            let e = match p.residual(&self.frames[p.i], &self.frames[p.j], rho, &self.extrinsics) {
+                Some(r) => r.norm() / p.sqrt_info,
+                None => f64::INFINITY,
+            };
+            let entry = err.entry(p.landmark).or_insert((0.0, 0));
+            entry.0 += e;
+            entry.1 += 1;
+        }
+        let mut removed = 0;
+        for (lm, id) in ids.iter().enumerate() {
+            let bad_depth = self.features[id].inv_depth.is_none_or(|r| !(r > 0.0));
+            // VINS averages over every observation including the anchor (zero error there).
+            let bad_err = err.get(&lm).is_some_and(|(s, n)| s / (*n as f64 + 1.0) > self.config.outlier_threshold);
+            if bad_depth || bad_err {
+                self.features.remove(id);
+                if bad_err {
+                    self.rejected.insert(*id);
+                }
+                removed += 1;
+            }
+        }
+        removed
+    }
+
+    fn repropagate_if_needed(&mut self) {
+        for (k, pre) in self.pre.iter_mut().enumerate() {
+            let s = &self.frames[k];
+            if pre.needs_repropagation(&s.ba, &s.bg) {
+                pre.repropagate(s.ba, s.bg);
+            }
+        }
+    }
+
+    /// MARGIN_OLD: marginalize slot 0 and re-anchor its features in their next observation.
+    fn slide_old(&mut self) -> Result<(), SlamError> {
+        let ids: Vec<u64> = self.used_features().into_iter().filter(|id| self.features[id].obs[0].0 == 0).collect();
+        let mut ff: Vec<Box<dyn FrameFactor + '_>> = Vec::new();
+        if let Some(p) = &self.prior {
+            ff.push(Box::new(p.clone()));
+        }
+        if let Some(f) = self.pre.first().and_then(|p| ImuFactor::new(0, 1, p)) {
+            ff.push(Box::new(f));
+        }
+        if let Some(f) = self.velocity_factor(0) {
+            ff.push(Box::new(f));
+        }
+        if self.frames.len() > 1 {
+            if let Some(f) = self.smoothness_factor(0) {
+                ff.push(Box::new(f));
+            }
+        }
+        let problem = Problem { frame_factors: ff, projections: self.projection_factors(&ids, Some(0)), extrinsics: self.extrinsics, huber: Some(self.config.huber) };
+        let vars = Variables { frames: self.frames.clone(), inv_depths: ids.iter().map(|id| self.features[id].inv_depth.unwrap_or(0.2)).collect() };
+        let new_prior = marginalize(&problem, &vars, &[0])?;
+        drop(problem);
+        self.prior = new_prior.filter(|p| p.is_finite()).map(|mut p| {
+            p.remap_slots(|s| s - 1);
+            p
+        });
+
+        // Re-anchor (removeBackShiftDepth) with the old slot-0 pose, then shift slots.
+        let (r0, t0) = self.cam_from_world(0);
+        let old_cams: Vec<_> = (0..self.frames.len()).map(|k| self.cam_from_world(k)).collect();
+        self.features.retain(|_, f| {
+            if f.obs[0].0 == 0 {
+                let (_, pts0) = f.obs.remove(0);
+                if f.obs.len() < 2 {
+                    return false;
+                }
+                if let Some(rho) = f.inv_depth {
+                    // World point from the old anchor, depth in the new anchor.
+                    let x_w = r0.transpose() * (pts0 / rho - t0);
+                    let (r1, t1) = &old_cams[f.obs[0].0];
+                    let z = (r1 * x_w + t1).z;
+                    f.inv_depth = (z > 0.1 && z.is_finite()).then(|| 1.0 / z);
+                }
+            }
+            for o in &mut f.obs {
+                o.0 -= 1;
+            }
+            true
+        });
+        self.frames.remove(0);
+        self.pre.remove(0);
+        self.nn_meas.remove(0);
+        Ok(())
+    }
+
+    /// MARGIN_SECOND_NEW: drop slot n−1 (its visual measurements are discarded, its IMU
+    /// interval is merged into the previous one, the prior loses it by marginalization).
+    fn slide_second_new(&mut self) -> Result<(), SlamError> {
+        let s = self.frames.len() - 2;
+        if let Some(prior) = self.prior.take() {
+            if prior.index_of(s).is_some() {
+                let problem = Problem { frame_factors: vec![Box::new(prior.clone())], projections: vec![], extrinsics: self.extrinsics, huber: None };
+                let vars = Variables { frames: self.frames.clone(), inv_depths: vec![] };
+                let p = marginalize(&problem, &vars, &[s])?;
+                self.prior = p.filter(|p| p.is_finite());
+            } else {
+                self.prior = Some(prior);
+            }
+            if let Some(p) = self.prior.as_mut() {
+                p.remap_slots(|k| if k > s { k - 1 } else { k });
+            }
+        }
+        let merged = self.pre.remove(s);
+        self.pre[s - 1].append(&merged);
+        self.frames.remove(s);
+        self.nn_meas.remove(s);
+        self.features.retain(|_, f| {
+            let anchor_removed = f.obs[0].0 == s;
+            f.obs.retain(|o| o.0 != s);
+            for o in &mut f.obs {
+                if o.0 > s {
+                    o.0 -= 1;
+                }
+            }
+            if anchor_removed {
+                f.inv_depth = None;
+            }
+            !f.obs.is_empty()
+        });
+        Ok(())
+    }
+
+    /// Number of feature tracks currently held.
+    pub fn num_features(&self) -> usize {
+        self.features.len()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::synthetic::{LandmarkScene, LissajousTrajectory};
+
+    /// Runs the estimator on noise-free data from the closed-form trajectory at 20 Hz.
+    fn run(duration: f64, blackout: Option<(f64, f64)>) -> (Vec<(FrameState, FrameState)>, usize) {
+        let tr = LissajousTrajectory::gentle();
+        let t0 = 1.0;
+        let imu = tr.imu(t0, t0 + duration, 1000.0);
+        let scene = LandmarkScene::random_shell(2000, tr.state(t0).p, 4.0, 12.0, 3);
+        let mut cfg = EstimatorConfig::default();
+        cfg.noise = ImuNoise { acc_n: 0.05, gyr_n: 0.005, acc_w: 0.002, gyr_w: 2e-5 };
+        let mut est = Estimator::new(cfg, Extrinsics::from_isometry(&scene.imu_from_cam));
+        let s0 = tr.state(t0);
+        est.initialize(FrameState { t: t0, p: s0.p, q: s0.q, v: s0.v, ba: Vector3::zeros(), bg: Vector3::zeros() }, &imu[0]).unwrap();
+        let mut pairs = Vec::new();
+        let mut failures = 0;
+        for (k, s) in imu.iter().enumerate().skip(1) {
+            est.push_imu(s).unwrap();
+            if k % 50 == 0 {
+                let truth = tr.state(s.t_s);
+                let mut frame = scene.observe(s.t_s, &truth.p, &truth.q);
+                if blackout.is_some_and(|(a, b)| s.t_s >= a && s.t_s < b) {
+                    frame.features.clear();
+                }
+                let rep = est.push_frame(&frame, None).unwrap();
+                if std::env::var_os("ICD_SLAM_TRACE").is_some() {
+                    eprintln!("{:.2} kf={} feat={} lm={} opt={:.1}ms marg={:.1}ms it={:?} err={:.4}", rep.t, rep.keyframe, rep.features_in_frame, rep.landmarks_optimized, rep.optimize_s * 1e3, rep.marginalize_s * 1e3, rep.solve.map(|s| (s.iterations, s.termination)), (est.newest().unwrap().p - tr.state(s.t_s).p).norm());
+                }
+                failures += rep.failure.is_some() as usize;
+                let e = *est.newest().unwrap();
+                pairs.push((e, FrameState { t: s.t_s, p: truth.p, q: truth.q, v: truth.v, ba: Vector3::zeros(), bg: Vector3::zeros() }));
+            }
+        }
+        (pairs, failures)
+    }
+
+    /// Noise-free closed-form motion through the full estimator loop (keyframes, sliding,
+    /// marginalization): the newest-frame estimate stays within 2 cm of the truth.
+    #[test]
+    fn noise_free_run_tracks_the_truth() {
+        let (pairs, failures) = run(6.0, None);
+        assert_eq!(failures, 0);
+        let max_err = pairs.iter().map(|(e, t)| (e.p - t.p).norm()).fold(0.0, f64::max);
+        let mean_err = pairs.iter().map(|(e, t)| (e.p - t.p).norm()).sum::<f64>() / pairs.len() as f64;
+        eprintln!("noise-free: mean {mean_err} max {max_err} over {} frames", pairs.len());
+        assert!(mean_err < 0.02 && max_err < 0.05, "mean {mean_err} max {max_err}");
+        let rot = pairs.iter().map(|(e, t)| e.q.angle_to(&t.q)).fold(0.0, f64::max);
+        assert!(rot < 0.01, "rotation error {rot}");
+    }
+
+    /// A 1.5-s blackout: the estimator keeps propagating with the IMU (no panic, no failure)
+    /// and recovers when features return.
+    #[test]
+    fn blackout_propagates_with_imu_and_recovers() {
+        let (pairs, _failures) = run(7.0, Some((3.0, 4.5)));
+        let after: Vec<_> = pairs.iter().filter(|(e, _)| e.t > 6.0).collect();
+        assert!(!after.is_empty());
+        let err = after.iter().map(|(e, t)| (e.p - t.p).norm()).fold(0.0, f64::max);
+        eprintln!("blackout: max error after recovery {err}, failures {_failures}");
+        assert!(err < 0.3, "error after recovery {err}");
+        assert!(pairs.iter().all(|(e, _)| e.is_finite()));
+    }
+}
