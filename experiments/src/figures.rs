@@ -5,8 +5,8 @@
 //!   stacked panels (the paper's Fig. 3).
 //! * [`plot_trajectories`]: top view (x–y, equal aspect) of ground truth and estimates plus
 //!   per-axis panels over time (the paper's Fig. 4); with `blackout_s` set, the blackout
-//!   interval is shaded in the time panels and the estimates' blackout stretch is underlaid
-//!   in the top view (the paper's Fig. 5).
+//!   interval is shaded in the time panels and the estimates' blackout stretch is traced in
+//!   grey under them in the top view (the paper's Fig. 5).
 //! * [`plot_training_curves`]: per-term losses (log y) and learning rate against epoch, with
 //!   the phase boundary, from a training run's metrics CSV ([`TrainingMetrics`]).
 //! * [`plot_calibration`]: expected vs observed coverage of the predicted σ per axis.
@@ -369,9 +369,23 @@ pub fn plot_trajectories(path: &Path, fig: &TrajectoryFigure) -> Result<()> {
         };
         let mut top = chart(&left, xr, yr, Some("x [m]"), "y [m]", Some("top view (x–y)"), false)?;
         if fig.blackout_s.is_some() {
+            // A wide opaque light-grey trace under the blackout stretch of each estimate. Thick
+            // polylines get spiky miter joins on noisy paths, so the trace is a chain of discs
+            // (opaque, so overlaps do not darken), densified along each segment.
+            let shade = RGBColor(214, 214, 214);
             for (t, _) in &fig.estimates {
                 for run in runs(&t.t_s, &t.positions, |tt| in_blackout(tt)) {
-                    top.draw_series(LineSeries::new(run.iter().map(|p| (p.x, p.y)), BLACKOUT_COLOR.mix(0.3).stroke_width(14)))?;
+                    let mut pts: Vec<(f64, f64)> = Vec::new();
+                    for w in run.windows(2) {
+                        for k in 0..8 {
+                            let p = w[0].lerp(&w[1], k as f64 / 8.0);
+                            pts.push((p.x, p.y));
+                        }
+                    }
+                    if let Some(last) = run.last() {
+                        pts.push((last.x, last.y));
+                    }
+                    top.draw_series(pts.into_iter().map(|p| Circle::new(p, 8, shade.filled())))?;
                 }
             }
         }

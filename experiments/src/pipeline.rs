@@ -325,6 +325,8 @@ fn attempt(report: &mut Report, what: &str, f: impl FnOnce(&mut Report) -> Resul
     match f(report) {
         Ok(()) => Ok(()),
         Err(ExpError::Missing { what: w, hint }) => {
+            // Said where the piece would have been, and again in the "Not produced" list.
+            report.text(&format!("*Not produced* — missing {w}: {hint}."));
             report.add_missing(what, &format!("missing {w}: {hint}"));
             Ok(())
         }

@@ -118,6 +118,9 @@ fn renders_every_figure_type() {
     let p = dir.join("calibration.png");
     plot_calibration(&p, "Calibration of the predicted σ (test windows)", &c, true).unwrap();
     assert_png(&p);
+    if std::env::var_os("EXP_FIGURE_DIR").is_none() {
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }
 
 #[test]

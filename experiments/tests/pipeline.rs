@@ -1,0 +1,150 @@
+//! End-to-end report commands on a small dataset assembled from the APE fixtures, so the
+//! Table II numbers have an independent truth: evo's own `-a` results for the same files.
+
+use experiments::pipeline::{self, RunInputs};
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn fixtures() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/ape")
+}
+
+fn evo_stats(run_id: &str) -> Value {
+    let e: Value = serde_json::from_str(&std::fs::read_to_string(fixtures().join("expected.json")).unwrap()).unwrap();
+    e["runs"].as_array().unwrap().iter().find(|r| r["id"] == run_id).unwrap()["stats"].clone()
+}
+
+/// DATA/<seq>/groundtruth.txt + sim.json, RUN/trajectories/<seq>.{baseline,icd}[.blackout].tum,
+/// RUN/metrics.csv. indoor_forward_6 uses the `rates` pair, indoor_forward_3 the `sim3` pair
+/// (baseline and ICD are the same file, so the improvement must be exactly 0).
+fn make_world(tag: &str) -> (PathBuf, PathBuf, PathBuf) {
+    let root = std::env::temp_dir().join(format!("exp-pipeline-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    let (data, run) = (root.join("data"), root.join("run"));
+    let traj = run.join("trajectories");
+    std::fs::create_dir_all(&traj).unwrap();
+    for (seq, case) in [("indoor_forward_6", "rates"), ("indoor_forward_3", "sim3")] {
+        let d = data.join(seq);
+        std::fs::create_dir_all(&d).unwrap();
+        std::fs::copy(fixtures().join(format!("{case}_ref.tum")), d.join("groundtruth.txt")).unwrap();
+        std::fs::write(d.join("sim.json"), "{}").unwrap();
+        for name in ["baseline", "icd", "baseline.blackout", "icd.blackout"] {
+            std::fs::copy(fixtures().join(format!("{case}_est.tum")), traj.join(format!("{seq}.{name}.tum"))).unwrap();
+        }
+    }
+    let mut csv = String::from("epoch,phase,train_loss,val_nll,lr\n");
+    for e in 1..=20 {
+        csv.push_str(&format!("{e},{},{},{},{}\n", if e <= 10 { 1 } else { 2 }, 1.0 / e as f64, 0.5 - 0.1 * e as f64, 0.002 / (1 + e / 8) as f64));
+    }
+    std::fs::write(run.join("metrics.csv"), csv).unwrap();
+    (data, run, root.join("reports/test"))
+}
+
+#[test]
+fn all_writes_tables_with_evo_numbers_and_lists_what_is_missing() {
+    let (data, run, out) = make_world("all");
+    let mut inputs = RunInputs::new(&data, &run, &out);
+    inputs.sequences = vec!["indoor_forward_6".into(), "indoor_forward_3".into()];
+    inputs.blackouts = vec![pipeline::parse_blackout("indoor_forward_3=1.0:2.0").unwrap()];
+    let outcome = pipeline::full_report(&inputs, true, "experiments all (test)").unwrap();
+
+    let t2: Value = serde_json::from_str(&std::fs::read_to_string(out.join("tables/table2.json")).unwrap()).unwrap();
+    let rows = t2["rows"].as_array().unwrap();
+    let find = |seq: &str, src: &str| rows.iter().find(|r| r[0] == seq && r[1] == src).unwrap_or_else(|| panic!("{seq}/{src}"));
+    for (seq, run_id) in [("ind_frw_6", "rates_a"), ("ind_frw_3", "sim3_a")] {
+        let s = evo_stats(run_id);
+        let r = find(seq, "ours");
+        for (col, stat) in [(2, "max"), (3, "mean"), (4, "max"), (5, "mean")] {
+            let (ours, evo) = (r[col].as_f64().unwrap(), s[stat].as_f64().unwrap());
+            assert!((ours - evo).abs() < 1e-9, "{seq} col {col}: {ours} vs evo {evo}");
+        }
+        assert_eq!(r[6].as_f64().unwrap(), 0.0);
+        assert_eq!(r[7].as_f64().unwrap(), 0.0);
+    }
+    // Paper rows sit beside ours; a paper-only row for the sequence we did not evaluate.
+    assert_eq!(find("ind_frw_9", "paper")[3].as_f64().unwrap(), 5.35);
+    assert!(!rows.iter().any(|r| r[0] == "ind_frw_9" && r[1] == "ours"));
+    assert!(t2["title"].as_str().unwrap().contains("SIMULATED DATA"));
+    let csv = std::fs::read_to_string(out.join("tables/table2.csv")).unwrap();
+    assert!(csv.starts_with("sequence,source,baseline_max_m,"));
+    assert!(out.join("tables/table3.md").is_file());
+
+    for f in ["fig4_trajectory_indoor_forward_6.png", "fig5_blackout_indoor_forward_3.png", "training_curves.png"] {
+        assert!(experiments::figures::is_nontrivial_png(&out.join("figures").join(f), 20_000), "{f}");
+    }
+    let readme = std::fs::read_to_string(&outcome.readme).unwrap();
+    assert!(readme.contains("> **SIMULATED DATA.**"));
+    assert!(readme.contains("![indoor_forward_6: top view"));
+    assert!(readme.contains("## Not produced"));
+    let missing: Vec<&str> = outcome.missing.iter().map(|(w, _)| w.as_str()).collect();
+    assert_eq!(missing, ["Table I", "Fig. 3 (x/y/z with ±1σ bands)", "uncertainty table and calibration plot"]);
+    assert!(outcome.missing[0].1.contains("ICD-Net inference"));
+    assert!(readme.contains("## Table I — network only\n\n*Not produced* — missing ICD-Net inference"));
+    cleanup(&data);
+}
+
+/// Removes a test world (the parent of `data`) unless EXP_KEEP_OUTPUT is set.
+fn cleanup(data: &Path) {
+    if std::env::var_os("EXP_KEEP_OUTPUT").is_none() {
+        let _ = std::fs::remove_dir_all(data.parent().unwrap());
+    }
+}
+
+#[test]
+fn cli_fails_clearly_when_upstream_pieces_are_missing() {
+    let (data, run, out) = make_world("cli");
+    let exe = env!("CARGO_BIN_EXE_experiments");
+    // No trajectories for indoor_forward_9 (a default sequence): table2 names the file and the
+    // icd-slam command that makes it.
+    let o = Command::new(exe)
+        .args(["table2", "--data", data.to_str().unwrap(), "--weights", run.to_str().unwrap(), "--out", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("missing ground truth") && err.contains("indoor_forward_9"), "{err}");
+    let o = Command::new(exe)
+        .args(["table1", "--data", data.to_str().unwrap(), "--weights", run.to_str().unwrap(), "--out", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("missing ICD-Net inference"));
+    // With the sequences that exist, table2 succeeds; the icd trajectory removed → clear error.
+    std::fs::remove_file(run.join("trajectories/indoor_forward_3.icd.tum")).unwrap();
+    let o = Command::new(exe)
+        .args(["table2", "--data", data.to_str().unwrap(), "--weights", run.to_str().unwrap(), "--out", out.to_str().unwrap()])
+        .args(["--sequences", "indoor_forward_6,indoor_forward_3"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(err.contains("indoor_forward_3.icd.tum") && err.contains("cargo run --release -p icd-slam"), "{err}");
+    // `all` writes what it can and exits non-zero, listing the rest.
+    let o = Command::new(exe)
+        .args(["all", "--data", data.to_str().unwrap(), "--weights", run.to_str().unwrap(), "--out", out.to_str().unwrap()])
+        .args(["--sequences", "indoor_forward_6"])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stdout).contains("report: "));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("not produced (3)"), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(out.join("README.md").is_file());
+    cleanup(&data);
+}
+
+#[test]
+fn ape_cli_json_matches_evo() {
+    let f = fixtures();
+    let o = Command::new(env!("CARGO_BIN_EXE_experiments"))
+        .args(["ape", f.join("sim3_ref.tum").to_str().unwrap(), f.join("sim3_est.tum").to_str().unwrap(), "-a", "-s", "--json"])
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    let j: Value = serde_json::from_slice(&o.stdout).unwrap();
+    let s = evo_stats("sim3_as");
+    for k in ["rmse", "mean", "median", "std", "min", "max", "sse"] {
+        assert!((j["stats"][k].as_f64().unwrap() - s[k].as_f64().unwrap()).abs() < 1e-9, "{k}");
+    }
+    assert_eq!(j["n_matched"], 151);
+}
