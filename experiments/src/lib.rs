@@ -7,6 +7,8 @@
 //! * [`tum`]: strict TUM trajectory reader with evo's acceptance rules.
 //! * [`ape`]: association, Umeyama alignment and statistics exactly as `evo_ape`.
 //! * [`metrics`]: Table I position errors, improvement percentages, uncertainty quality.
+//! * [`network`]: network-only evaluation from per-window predictions (Table I, uncertainty,
+//!   Fig. 3 series, calibration) and the predictions CSV hand-over format.
 //! * [`paper`]: the numbers printed in the paper, shown beside ours.
 //! * [`tables`]: table model, Tables I–III and the uncertainty table; markdown/CSV/JSON.
 //! * [`pipeline`]: the report subcommands (locate upstream artefacts, compute, write reports).
@@ -18,6 +20,7 @@ pub mod ape;
 pub mod error;
 pub mod figures;
 pub mod metrics;
+pub mod network;
 pub mod paper;
 pub mod pipeline;
 pub mod report;

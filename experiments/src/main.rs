@@ -19,13 +19,13 @@ struct Cli {
 enum Command {
     /// APE (translation part) exactly as `evo_ape tum REF EST [-a] [-s]`.
     Ape(ApeArgs),
-    /// Table I: network-only position errors (needs ICD-Net inference).
+    /// Table I and Fig. 3: network-only position errors (needs --predictions until icd-model has inference).
     Table1(RunArgs),
     /// Table II: estimator APE, baseline vs ICD-Net, with trajectory figures.
     Table2(RunArgs),
     /// Table III: estimator APE with a camera blackout, with trajectory figures.
     Table3(RunArgs),
-    /// Uncertainty quality of the predicted variances (needs ICD-Net inference).
+    /// Uncertainty quality and calibration plot (needs --predictions until icd-model has inference).
     Uncertainty(RunArgs),
     /// Every figure whose inputs exist; lists the rest and fails if any is missing.
     Figures(RunArgs),
@@ -92,6 +92,9 @@ struct RunArgs {
     /// Training metrics CSV; default RUN_DIR/metrics.csv.
     #[arg(long)]
     metrics: Option<PathBuf>,
+    /// Directory of <seq>.predictions.csv from ICD-Net inference (t_start_s,t_end_s,dx,dy,dz,logvar_x,logvar_y,logvar_z).
+    #[arg(long)]
+    predictions: Option<PathBuf>,
 }
 
 impl RunArgs {
@@ -102,6 +105,7 @@ impl RunArgs {
         }
         i.trajectories = self.trajectories.clone();
         i.metrics_csv = self.metrics.clone();
+        i.predictions = self.predictions.clone();
         i.ape.alignment = match self.align {
             AlignArg::None => Alignment::None,
             AlignArg::Se3 => Alignment::Se3,
@@ -205,8 +209,8 @@ fn run() -> Result<()> {
     let cmd = command_line();
     match &cli.command {
         Command::Ape(a) => run_ape(a),
-        Command::Table1(r) => pipeline::table1(&r.inputs()?).map(|_| ()).map_err(Into::into),
-        Command::Uncertainty(r) => pipeline::uncertainty(&r.inputs()?).map(|_| ()).map_err(Into::into),
+        Command::Table1(r) => finish(pipeline::table1_report(&r.inputs()?, &cmd)?),
+        Command::Uncertainty(r) => finish(pipeline::uncertainty_report(&r.inputs()?, &cmd)?),
         Command::Table2(r) => finish(pipeline::ape_report(&r.inputs()?, false, &cmd)?),
         Command::Table3(r) => finish(pipeline::ape_report(&r.inputs()?, true, &cmd)?),
         Command::Figures(r) => finish(pipeline::full_report(&r.inputs()?, false, &cmd)?),

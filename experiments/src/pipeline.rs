@@ -12,13 +12,19 @@
 //!   `<sequence>.baseline.blackout.tum` and `<sequence>.icd.blackout.tum`, as written by
 //!   `icd-slam --out`.
 //!
-//! Tables that need the network's predictions (Table I, uncertainty quality, Fig. 3, the
-//! calibration plot) fail with [`ExpError::Missing`] while `icd-model` exposes no inference
-//! API; Tables II/III and the trajectory figures are computed as soon as the trajectories exist.
+//! * `--predictions DIR` (optional): the network's per-window predictions,
+//!   `<sequence>.predictions.csv` (format: [`crate::network::read_predictions_csv`]).
+//!
+//! Products that need the network's predictions (Table I, uncertainty quality, Fig. 3, the
+//! calibration plot) are computed from `--predictions`; without it they fail with
+//! [`ExpError::Missing`], because `icd-model` exposes no inference API yet for this crate to
+//! run the weights itself. Tables II/III and the trajectory figures are computed as soon as the
+//! trajectories exist.
 
 use crate::ape::{Alignment, ApeOptions, ApeResult, ape};
 use crate::error::{ExpError, Result};
-use crate::figures::{self, NamedTrajectory, TrajectoryFigure};
+use crate::figures::{self, NamedTrajectory, TrajectoryFigure, XyzBandsFigure};
+use crate::network::{self, NetworkEvaluation};
 use crate::paper;
 use crate::report::{Provenance, Report};
 use crate::tables::{self, ApeComparisonRow, ApeTableKind, MaxMean, Table};
@@ -42,6 +48,8 @@ pub struct RunInputs {
     pub blackouts: Vec<(String, (f64, f64))>,
     /// Training metrics CSV; `None` = `weights/metrics.csv`.
     pub metrics_csv: Option<PathBuf>,
+    /// Directory of `<sequence>.predictions.csv` from ICD-Net inference, if available.
+    pub predictions: Option<PathBuf>,
 }
 
 impl RunInputs {
@@ -56,6 +64,7 @@ impl RunInputs {
             ape: ApeOptions { alignment: Alignment::Se3, ..Default::default() },
             blackouts: Vec::new(),
             metrics_csv: None,
+            predictions: None,
         }
     }
 
@@ -110,8 +119,9 @@ pub fn network_inference_missing(inputs: &RunInputs, product: &str) -> ExpError 
         "ICD-Net inference",
         format!(
             "{product} needs the trained network in {} run on the test windows of {}, but icd-model does not \
-             provide an inference API yet (it arrives with the model/training work); the arithmetic \
-             (experiments::metrics) and the figure (experiments::figures) are ready for its output",
+             provide an inference API yet (it arrives with the model/training work); pass --predictions DIR \
+             with <sequence>.predictions.csv (columns t_start_s,t_end_s,dx,dy,dz,logvar_x,logvar_y,logvar_z) \
+             to evaluate predictions made elsewhere",
             inputs.weights.display(),
             inputs.data.display()
         ),
@@ -276,18 +286,86 @@ pub struct Outcome {
     pub missing: Vec<(String, String)>,
 }
 
-/// `table1`: network-only position errors. Needs ICD-Net inference.
-pub fn table1(inputs: &RunInputs) -> Result<Table> {
+/// Network predictions of every sequence evaluated against its ground truth.
+pub fn evaluate_network(inputs: &RunInputs, product: &str) -> Result<Vec<(String, Vec<PoseSample>, NetworkEvaluation)>> {
     dataset_is_simulated(&inputs.data)?;
     require_weights(&inputs.weights)?;
-    Err(network_inference_missing(inputs, "Table I (network-only position errors)"))
+    let Some(dir) = &inputs.predictions else { return Err(network_inference_missing(inputs, product)) };
+    inputs
+        .sequences
+        .iter()
+        .map(|seq| {
+            let p = dir.join(format!("{seq}.predictions.csv"));
+            if !p.is_file() {
+                return Err(missing(format!("network predictions {}", p.display()), format!("{product} needs the predictions of sequence {seq}")));
+            }
+            let gt = load_ground_truth(&inputs.data, seq)?;
+            let ev = network::evaluate(&gt, &network::read_predictions_csv(&p)?).map_err(|e| ExpError::Input(format!("{}: {e}", p.display())))?;
+            Ok((seq.clone(), gt, ev))
+        })
+        .collect()
 }
 
-/// `uncertainty`: calibration of the predicted variances. Needs ICD-Net inference.
-pub fn uncertainty(inputs: &RunInputs) -> Result<Table> {
-    dataset_is_simulated(&inputs.data)?;
-    require_weights(&inputs.weights)?;
-    Err(network_inference_missing(inputs, "the uncertainty-quality table and calibration plot"))
+/// Table I and one Fig. 3 per sequence into `report`.
+fn add_table1_section(report: &mut Report, inputs: &RunInputs) -> Result<Table> {
+    let evals = evaluate_network(inputs, "Table I (network-only position errors)")?;
+    let rows: Vec<tables::Table1Row> = evals.iter().map(|(s, _, e)| tables::Table1Row { sequence: s.clone(), summary: e.position_errors }).collect();
+    let mut table = tables::table1(&rows)?;
+    table.note("Ours: positions integrated from the true position at the first window's start; errors at the window ends (the start itself is not counted).");
+    report.add_table(&table)?;
+    for (seq, gt, ev) in &evals {
+        let (t0, t1) = (ev.t_s[0], ev.t_s[ev.t_s.len() - 1]);
+        let gt_part: Vec<&PoseSample> = gt.iter().filter(|p| p.t_s >= t0 && p.t_s <= t1).collect();
+        let gt_t: Vec<f64> = gt_part.iter().map(|p| p.t_s).collect();
+        let gt_p: Vec<_> = gt_part.iter().map(|p| p.position_m).collect();
+        let name = format!("fig3_xyz_{seq}.png");
+        let title = format!("{seq} — ICD-Net positions from IMU only (1 Hz, ±1σ)");
+        figures::plot_xyz_bands(
+            &report.figure_path(&name),
+            &XyzBandsFigure {
+                title: &title,
+                gt_t_s: &gt_t,
+                gt: &gt_p,
+                pred_t_s: &ev.t_s,
+                pred: &ev.positions,
+                pred_sigma: &ev.sigma,
+                simulated: report.is_simulated(),
+            },
+        )?;
+        report.add_figure(&name, &format!("{seq}: ground truth vs network-only positions with ±1σ (accumulated variances)"))?;
+    }
+    Ok(table)
+}
+
+/// The uncertainty table and a pooled calibration plot into `report`.
+fn add_uncertainty_section(report: &mut Report, inputs: &RunInputs) -> Result<Table> {
+    let evals = evaluate_network(inputs, "the uncertainty-quality table and calibration plot")?;
+    let rows: Vec<(String, crate::metrics::UncertaintyQuality)> = evals.iter().map(|(s, _, e)| (s.clone(), e.uncertainty)).collect();
+    let table = tables::uncertainty_table(&rows)?;
+    report.add_table(&table)?;
+    let pooled = NetworkEvaluation {
+        displacement_errors: evals.iter().flat_map(|(_, _, e)| e.displacement_errors.iter().copied()).collect(),
+        log_var: evals.iter().flat_map(|(_, _, e)| e.log_var.iter().copied()).collect(),
+        ..evals[0].2.clone()
+    };
+    let name = "calibration.png";
+    figures::plot_calibration(&report.figure_path(name), "Calibration of the predicted σ (all test windows)", &network::calibration(&pooled)?, report.is_simulated())?;
+    report.add_figure(name, "expected vs observed coverage of ±zσ intervals of the per-window displacement, per axis")?;
+    Ok(table)
+}
+
+/// `table1`: Table I and Fig. 3 (needs network predictions).
+pub fn table1_report(inputs: &RunInputs, command: &str) -> Result<Outcome> {
+    let mut report = report_for(inputs, "ICD-Net reproduction — Table I (network only)", command)?;
+    add_table1_section(&mut report, inputs)?;
+    Ok(Outcome { readme: report.write()?, missing: Vec::new() })
+}
+
+/// `uncertainty`: uncertainty table and calibration plot (needs network predictions).
+pub fn uncertainty_report(inputs: &RunInputs, command: &str) -> Result<Outcome> {
+    let mut report = report_for(inputs, "ICD-Net reproduction — uncertainty quality", command)?;
+    add_uncertainty_section(&mut report, inputs)?;
+    Ok(Outcome { readme: report.write()?, missing: Vec::new() })
 }
 
 /// `table2` / `table3`: writes the report with the APE table and trajectory figures.
@@ -341,17 +419,18 @@ pub fn full_report(inputs: &RunInputs, tables: bool, command: &str) -> Result<Ou
     let title = if tables { "ICD-Net reproduction — tables and figures" } else { "ICD-Net reproduction — figures" };
     let mut report = report_for(inputs, title, command)?;
     if tables {
-        report.heading("Table I — network only");
-        attempt(&mut report, "Table I", |_| table1(inputs).map(|_| ()))?;
+        report.heading("Table I and Fig. 3 — network only");
+        attempt(&mut report, "Table I and Fig. 3", |r| add_table1_section(r, inputs).map(|_| ()))?;
+    } else {
+        report.heading("Fig. 3 — positions from the network with ±1σ");
+        attempt(&mut report, "Fig. 3 (x/y/z with ±1σ bands)", |r| add_table1_section(r, inputs).map(|_| ()))?;
     }
-    report.heading("Fig. 3 — positions from the network with ±1σ");
-    attempt(&mut report, "Fig. 3 (x/y/z with ±1σ bands)", |_| Err(network_inference_missing(inputs, "Fig. 3")))?;
     report.heading("Table II / Fig. 4 — estimator APE");
     attempt(&mut report, if tables { "Table II and Fig. 4" } else { "Fig. 4" }, |r| add_ape_section(r, inputs, false).map(|_| ()))?;
     report.heading("Table III / Fig. 5 — camera blackout");
     attempt(&mut report, if tables { "Table III and Fig. 5" } else { "Fig. 5" }, |r| add_ape_section(r, inputs, true).map(|_| ()))?;
     report.heading("Uncertainty quality");
-    attempt(&mut report, "uncertainty table and calibration plot", |_| uncertainty(inputs).map(|_| ()))?;
+    attempt(&mut report, "uncertainty table and calibration plot", |r| add_uncertainty_section(r, inputs).map(|_| ()))?;
     report.heading("Training");
     attempt(&mut report, "training curves", |r| add_training_curves(r, inputs))?;
     let readme = report.write()?;

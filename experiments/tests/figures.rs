@@ -132,4 +132,7 @@ fn bad_figure_input_is_an_error_and_leaves_no_file() {
     let e = plot_xyz_bands(&p, &XyzBandsFigure { title: "x", gt_t_s: &t, gt: &g, pred_t_s: &t, pred: &g, pred_sigma: &g, simulated: false }).unwrap_err();
     assert!(e.to_string().contains("non-finite"), "{e}");
     assert!(!p.exists());
+    if std::env::var_os("EXP_FIGURE_DIR").is_none() {
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }

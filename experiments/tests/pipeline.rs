@@ -78,9 +78,9 @@ fn all_writes_tables_with_evo_numbers_and_lists_what_is_missing() {
     assert!(readme.contains("![indoor_forward_6: top view"));
     assert!(readme.contains("## Not produced"));
     let missing: Vec<&str> = outcome.missing.iter().map(|(w, _)| w.as_str()).collect();
-    assert_eq!(missing, ["Table I", "Fig. 3 (x/y/z with ±1σ bands)", "uncertainty table and calibration plot"]);
+    assert_eq!(missing, ["Table I and Fig. 3", "uncertainty table and calibration plot"]);
     assert!(outcome.missing[0].1.contains("ICD-Net inference"));
-    assert!(readme.contains("## Table I — network only\n\n*Not produced* — missing ICD-Net inference"));
+    assert!(readme.contains("## Table I and Fig. 3 — network only\n\n*Not produced* — missing ICD-Net inference"));
     cleanup(&data);
 }
 
@@ -128,7 +128,7 @@ fn cli_fails_clearly_when_upstream_pieces_are_missing() {
         .unwrap();
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stdout).contains("report: "));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("not produced (3)"), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("not produced (2)"), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(out.join("README.md").is_file());
     cleanup(&data);
 }
@@ -147,4 +147,55 @@ fn ape_cli_json_matches_evo() {
         assert!((j["stats"][k].as_f64().unwrap() - s[k].as_f64().unwrap()).abs() < 1e-9, "{k}");
     }
     assert_eq!(j["n_matched"], 151);
+}
+
+/// Predictions = true displacement + a constant offset c per window, so the integrated error
+/// at the k-th window end is k·c: Table I values follow by hand.
+#[test]
+fn table1_and_uncertainty_from_predictions_csv() {
+    let (data, run, out) = make_world("pred");
+    let pred_dir = run.join("predictions");
+    std::fs::create_dir_all(&pred_dir).unwrap();
+    let c = [0.1, -0.2, 0.05];
+    let lv = (0.15f64 * 0.15).ln();
+    for (seq, n) in [("indoor_forward_6", 3), ("indoor_forward_3", 4)] {
+        let gt = experiments::tum::read_tum(&data.join(seq).join("groundtruth.txt")).unwrap();
+        let at = |t: f64| gt.iter().find(|p| p.t_s == t).unwrap().position_m;
+        let mut csv = String::from("t_start_s,t_end_s,dx,dy,dz,logvar_x,logvar_y,logvar_z\n");
+        for k in 0..n {
+            let (t0, t1) = (k as f64, k as f64 + 1.0);
+            let d = at(t1) - at(t0);
+            csv.push_str(&format!("{t0},{t1},{},{},{},{lv},{lv},{lv}\n", d.x + c[0], d.y + c[1], d.z + c[2]));
+        }
+        std::fs::write(pred_dir.join(format!("{seq}.predictions.csv")), csv).unwrap();
+    }
+    let mut inputs = RunInputs::new(&data, &run, &out);
+    inputs.sequences = vec!["indoor_forward_6".into(), "indoor_forward_3".into()];
+    inputs.predictions = Some(pred_dir);
+    pipeline::table1_report(&inputs, "experiments table1 (test)").unwrap();
+    let t1: Value = serde_json::from_str(&std::fs::read_to_string(out.join("tables/table1.json")).unwrap()).unwrap();
+    let rows = t1["rows"].as_array().unwrap();
+    let norm_c = (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt();
+    // Mean (= median) of k over k = 1..n is (n+1)/2.
+    for (seq, n) in [("ind_frw_6", 3.0), ("ind_frw_3", 4.0)] {
+        let r = rows.iter().find(|r| r[0] == seq && r[1] == "ours").unwrap();
+        let m = (n + 1.0) / 2.0;
+        let want = [m * 0.1, m * 0.2, m * 0.05, m * 0.1, m * 0.2, m * 0.05, m * norm_c, m * norm_c];
+        for (j, w) in want.iter().enumerate() {
+            let v = r[2 + j].as_f64().unwrap();
+            assert!((v - w).abs() < 1e-9, "{seq} column {}: {v} vs {w}", 2 + j);
+        }
+    }
+    for seq in ["indoor_forward_6", "indoor_forward_3"] {
+        assert!(experiments::figures::is_nontrivial_png(&out.join(format!("figures/fig3_xyz_{seq}.png")), 20_000));
+    }
+    pipeline::uncertainty_report(&inputs, "experiments uncertainty (test)").unwrap();
+    let u: Value = serde_json::from_str(&std::fs::read_to_string(out.join("tables/uncertainty.json")).unwrap()).unwrap();
+    let r = &u["rows"][0];
+    // |e| = (0.1, 0.2, 0.05) against σ = 0.15: x and z inside 1σ, y inside 2σ only.
+    assert_eq!([r[3].as_f64(), r[4].as_f64(), r[5].as_f64()], [Some(100.0), Some(0.0), Some(100.0)]);
+    assert_eq!([r[6].as_f64(), r[7].as_f64(), r[8].as_f64()], [Some(100.0), Some(100.0), Some(100.0)]);
+    assert!((r[9].as_f64().unwrap() - (0.01 + 0.04 + 0.0025) / 0.0225).abs() < 1e-9);
+    assert!(experiments::figures::is_nontrivial_png(&out.join("figures/calibration.png"), 20_000));
+    cleanup(&data);
 }
