@@ -341,7 +341,7 @@ impl ApeResult {
 
 /// APE of `estimate` against `reference` (translation part), as `evo_ape tum`.
 pub fn ape(reference: &[PoseSample], estimate: &[PoseSample], options: &ApeOptions) -> Result<ApeResult> {
-    if !(options.max_diff_s >= 0.0) || !options.offset_s.is_finite() {
+    if options.max_diff_s.is_nan() || options.max_diff_s < 0.0 || !options.offset_s.is_finite() {
         return Err(ExpError::Ape(format!(
             "invalid time association options: max_diff {} s, offset {} s",
             options.max_diff_s, options.offset_s

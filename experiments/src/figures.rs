@@ -374,7 +374,7 @@ pub fn plot_trajectories(path: &Path, fig: &TrajectoryFigure) -> Result<()> {
             // (opaque, so overlaps do not darken), densified along each segment.
             let shade = RGBColor(214, 214, 214);
             for (t, _) in &fig.estimates {
-                for run in runs(&t.t_s, &t.positions, |tt| in_blackout(tt)) {
+                for run in runs(&t.t_s, &t.positions, in_blackout) {
                     let mut pts: Vec<(f64, f64)> = Vec::new();
                     for w in run.windows(2) {
                         for k in 0..8 {

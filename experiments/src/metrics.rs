@@ -9,8 +9,8 @@
 //!   numbers in the tests of [`crate::tables`]).
 //! * Improvement is `(baseline − icd) / baseline × 100`; positive means ICD is better.
 //! * Uncertainty quality compares the per-axis errors `e = d̂ − d` with the predicted
-//!   `σ² = exp(log σ²)`: the Gaussian NLL (the loss' `L_NLL` term, `½ Σ_k [log σ²_k + e²_k/σ²_k
-//!   + log 2π]`, averaged over samples), the fraction of `|e_k| ≤ σ_k` and `≤ 2σ_k` per axis
+//!   `σ² = exp(log σ²)`: the Gaussian NLL (the loss' `L_NLL` term,
+//!   `½ Σ_k [log σ²_k + e²_k/σ²_k + log 2π]`, averaged over samples), the fraction of `|e_k| ≤ σ_k` and `≤ 2σ_k` per axis
 //!   (ideal 68.27 % and 95.45 %), and the mean squared Mahalanobis distance `Σ_k e²_k/σ²_k`
 //!   (ideal 3, the mean of χ²₃).
 
@@ -105,7 +105,7 @@ pub fn position_errors(predicted: &[Vector3<f64>], ground_truth: &[Vector3<f64>]
 
 /// `(baseline − ours) / baseline × 100`. The baseline must be positive and finite.
 pub fn improvement_pct(baseline: f64, ours: f64) -> Result<f64> {
-    if !(baseline > 0.0 && baseline.is_finite()) || !ours.is_finite() {
+    if !(baseline > 0.0 && baseline.is_finite() && ours.is_finite()) {
         return Err(ExpError::Input(format!(
             "improvement needs a positive finite baseline and a finite value (baseline {baseline}, ours {ours})"
         )));

@@ -69,11 +69,11 @@ pub fn evaluate(gt: &[PoseSample], preds: &[WindowPrediction]) -> Result<Network
     if preds.is_empty() {
         return Err(ExpError::Input("no network predictions".into()));
     }
-    if gt.windows(2).any(|w| !(w[1].t_s > w[0].t_s)) {
+    if gt.windows(2).any(|w| w[1].t_s.partial_cmp(&w[0].t_s) != Some(std::cmp::Ordering::Greater)) {
         return Err(ExpError::Input("ground truth stamps must increase strictly for interpolation".into()));
     }
     for (k, w) in preds.iter().enumerate() {
-        if !(w.t_end_s > w.t_start_s) || !w.displacement_m.iter().chain(w.log_var.iter()).all(|x| x.is_finite()) {
+        if w.t_end_s.partial_cmp(&w.t_start_s) != Some(std::cmp::Ordering::Greater) || !w.displacement_m.iter().chain(w.log_var.iter()).all(|x| x.is_finite()) {
             return Err(ExpError::Input(format!("prediction {k}: empty window or non-finite values")));
         }
         if k > 0 && (w.t_start_s - preds[k - 1].t_end_s).abs() > CONTIGUITY_TOLERANCE_S {

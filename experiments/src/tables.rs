@@ -222,7 +222,7 @@ fn display_name(sequence: &str) -> String {
 }
 
 /// Order: the paper's test sequences first (paper order), then the others in input order.
-fn paper_order<'a, T>(rows: &'a [T], name: impl Fn(&T) -> &str) -> (Vec<(&'static str, Option<&'a T>)>, Vec<&'a T>) {
+fn paper_order<T>(rows: &[T], name: impl Fn(&T) -> &str) -> (Vec<(&'static str, Option<&T>)>, Vec<&T>) {
     let known = paper::TEST_SEQUENCES
         .iter()
         .map(|(full, _)| (*full, rows.iter().find(|r| paper::short_name(name(r)) == paper::short_name(full))))

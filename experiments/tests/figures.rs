@@ -8,10 +8,10 @@ use nalgebra::Vector3;
 use std::path::PathBuf;
 
 fn out_dir(name: &str) -> PathBuf {
-    let base = std::env::var_os("EXP_FIGURE_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| std::env::temp_dir().join(format!("experiments-figures-{}", std::process::id())));
-    let d = base.join(name);
+    let d = match std::env::var_os("EXP_FIGURE_DIR") {
+        Some(base) => PathBuf::from(base).join(name),
+        None => std::env::temp_dir().join(format!("experiments-figures-{}-{name}", std::process::id())),
+    };
     std::fs::create_dir_all(&d).unwrap();
     d
 }
