@@ -205,6 +205,35 @@ impl SplitSpec {
         }
     }
 
+    /// The split a command line asks for, with a one-line description of the rule: the split
+    /// file if given, else the named test sequences, else [`Self::default_for`] (the paper's,
+    /// or an error asking for one of the options). `inspect` and training use this, so both
+    /// pick the same split from the same options.
+    pub fn resolve(
+        split_file: Option<&Path>,
+        test_sequences: &[String],
+        dataset_names: &[&str],
+    ) -> Result<(SplitSpec, String)> {
+        if let Some(path) = split_file {
+            if !test_sequences.is_empty() {
+                return Err(DataError::Config(
+                    "give either a split file or test sequences, not both".into(),
+                ));
+            }
+            Ok((
+                Self::from_toml_file(path)?,
+                format!("file: {}", path.display()),
+            ))
+        } else if !test_sequences.is_empty() {
+            Ok((
+                Self::with_test_sequences(test_sequences.iter().cloned()),
+                format!("test-sequences: {}", test_sequences.join(",")),
+            ))
+        } else {
+            Ok((Self::default_for(dataset_names)?, "paper".to_string()))
+        }
+    }
+
     /// Reads and checks a TOML split file (schema in the module documentation).
     pub fn from_toml_file(path: &Path) -> Result<SplitSpec> {
         let text = std::fs::read_to_string(path).map_err(|e| DataError::io(path, e))?;
@@ -234,7 +263,9 @@ impl SplitSpec {
     fn from_toml_str(text: &str) -> std::result::Result<SplitSpec, TomlError> {
         let file: SplitFile = toml::from_str(text).map_err(|e| {
             let line = e.span().map_or(1, |s| {
-                text[..s.start.min(text.len())].matches('\n').count() + 1
+                // Count bytes, not chars: a byte offset cannot split a character this way.
+                let head = &text.as_bytes()[..s.start.min(text.len())];
+                head.iter().filter(|&&b| b == b'\n').count() + 1
             });
             TomlError::Syntax {
                 line,
@@ -318,6 +349,50 @@ impl SplitSpec {
         })
     }
 
+    /// Checks a spec built in code the way a split file is checked when read: at least one
+    /// chunk, chunk numbers in `1..=chunks`, ranges non-empty, finite, sorted and disjoint.
+    pub fn validate(&self) -> Result<()> {
+        if self.chunks == 0 {
+            return Err(DataError::Config(
+                "a split needs at least 1 chunk per sequence".into(),
+            ));
+        }
+        for (name, rule) in &self.sequences {
+            match rule {
+                SequenceRule::Chunks(roles) => {
+                    if let Some(c) = roles.keys().find(|&&c| c == 0 || c > self.chunks) {
+                        return Err(DataError::Config(format!(
+                            "sequence {name}: chunk {c} is outside 1..={}",
+                            self.chunks
+                        )));
+                    }
+                }
+                SequenceRule::Ranges(ranges) => {
+                    for r in ranges {
+                        if !(r.start_s.is_finite() && r.end_s.is_finite())
+                            || r.start_s < 0.0
+                            || r.end_s <= r.start_s
+                        {
+                            return Err(DataError::Config(format!(
+                                "sequence {name}: range {}..{} s is empty, negative or not finite",
+                                r.start_s, r.end_s
+                            )));
+                        }
+                    }
+                    for w in ranges.windows(2) {
+                        if w[1].start_s < w[0].end_s {
+                            return Err(DataError::Config(format!(
+                                "sequence {name}: ranges {}..{} s and {}..{} s overlap or are not in time order",
+                                w[0].start_s, w[0].end_s, w[1].start_s, w[1].end_s
+                            )));
+                        }
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
     /// Applies the split to a dataset over each sequence's IMU ∩ ground-truth span.
     pub fn apply(&self, dataset: &Dataset) -> Result<DatasetSplit> {
         let spans = dataset
@@ -342,11 +417,7 @@ impl SplitSpec {
 
     /// Applies the split to bare spans (for planning and tests without IMU data).
     pub fn apply_spans(&self, spans: &[SequenceSpan]) -> Result<DatasetSplit> {
-        if self.chunks == 0 {
-            return Err(DataError::Config(
-                "a split needs at least 1 chunk per sequence".into(),
-            ));
-        }
+        self.validate()?;
         for name in self.sequences.keys() {
             if !spans.iter().any(|s| &s.name == name) {
                 let known: Vec<&str> = spans.iter().map(|s| s.name.as_str()).collect();
@@ -429,6 +500,47 @@ impl SplitSpec {
             });
         }
         Ok(DatasetSplit { sequences: out })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The example in the module documentation must stay a valid split file.
+    #[test]
+    fn the_documented_example_parses() {
+        let src = include_str!("split.rs");
+        let start = src.find("//! ```toml\n").expect("doc example") + "//! ```toml\n".len();
+        let end = start + src[start..].find("//! ```\n").expect("end of example");
+        let toml: String = src[start..end]
+            .lines()
+            .map(|l| {
+                l.strip_prefix("//!")
+                    .unwrap_or(l)
+                    .strip_prefix(' ')
+                    .unwrap_or("")
+            })
+            .collect::<Vec<_>>()
+            .join("\n");
+        let spec = SplitSpec::from_toml(&toml).unwrap();
+        assert_eq!(spec.chunks, 3);
+        assert_eq!(spec.default_role, Some(Role::Train));
+        let spans = [
+            SequenceSpan {
+                name: "indoor_forward_3".into(),
+                start_s: 0.0,
+                end_s: 30.0,
+            },
+            SequenceSpan {
+                name: "MH_01_easy".into(),
+                start_s: 100.0,
+                end_s: 280.0,
+            },
+        ];
+        let d = spec.apply_spans(&spans).unwrap().durations();
+        // 20 s test of indoor_forward_3 + 60 s of MH_01_easy; 15 s validation.
+        assert_eq!((d.test_s, d.validation_s, d.train_s), (80.0, 15.0, 115.0));
     }
 }
 

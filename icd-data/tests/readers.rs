@@ -131,6 +131,15 @@ fn non_unit_quaternion_is_rejected_and_near_unit_is_normalised() {
 }
 
 #[test]
+fn a_half_turn_between_poses_is_rejected_but_a_sign_flip_is_not() {
+    // Line 3 is −q of line 2 (the same rotation); line 4 is 180° about x from it.
+    let e = uzh::read_groundtruth(&fixture("gt_half_turn.txt")).unwrap_err();
+    let (line, msg) = line_error(e, "gt_half_turn.txt");
+    assert_eq!(line, 4);
+    assert!(msg.contains("180.00°"), "{msg}");
+}
+
+#[test]
 fn old_layout_with_id_and_crlf() {
     let p = uzh::read_groundtruth(&fixture("gt_old_layout_crlf.txt")).unwrap();
     assert_eq!(p.len(), 2);
@@ -179,6 +188,20 @@ fn imu_columns_are_gyro_then_acc() {
     assert_eq!(s[0].gyro_rad_s, nalgebra::Vector3::new(0.1, 0.2, 0.3));
     assert_eq!(s[0].acc_m_s2, nalgebra::Vector3::new(4.0, 5.0, 6.0));
     assert_eq!(s[1].acc_m_s2.z, 9.81);
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn a_byte_order_mark_is_not_data() {
+    let dir = tempdir("bom");
+    let path = dir.join("groundtruth.txt");
+    std::fs::write(
+        &path,
+        "\u{feff}# timestamp tx ty tz qx qy qz qw\n1.0 1 2 3 0 0 0 1\n",
+    )
+    .unwrap();
+    let p = uzh::read_groundtruth(&path).unwrap();
+    assert_eq!((p.len(), p[0].position_m.z), (1, 3.0));
     std::fs::remove_dir_all(dir).unwrap();
 }
 
