@@ -400,3 +400,26 @@ fn cli_ideal_and_config_file_reach_the_output() {
     fs::remove_dir_all(out).unwrap();
     fs::remove_file(cfg).unwrap();
 }
+
+#[test]
+fn degradation_scales_every_imu_error_linearly() {
+    let spec = sequence_spec("indoor_forward_5").unwrap();
+    let run = |k: f64| {
+        let cfg = SimConfig::default().with_degradation(k).unwrap();
+        simulate_builtin(spec, 4, &cfg, false).unwrap()
+    };
+    let (s0, s1, s2) = (run(0.0), run(1.0), run(2.0));
+    assert_eq!(s2.meta.config.degradation_applied, 2.0);
+    // Same random draws, scaled: (m2 − m0) = 2 (m1 − m0) up to the 16-bit quantisation.
+    let lsb_a = s1.meta.config.imu.accel_lsb_m_s2;
+    let lsb_g = s1.meta.config.imu.gyro_lsb_rad_s;
+    let mut dev = 0.0f64;
+    for ((a, b), c) in s0.imu.iter().zip(&s1.imu).zip(&s2.imu) {
+        let ea = (c.acc_m_s2 - a.acc_m_s2) - (b.acc_m_s2 - a.acc_m_s2) * 2.0;
+        let eg = (c.gyro_rad_s - a.gyro_rad_s) - (b.gyro_rad_s - a.gyro_rad_s) * 2.0;
+        assert!(ea.amax() <= 3.0 * lsb_a + 1e-12 && eg.amax() <= 3.0 * lsb_g + 1e-12);
+        dev = dev.max((b.acc_m_s2 - a.acc_m_s2).amax());
+    }
+    assert!(dev > 1.0, "the default model must differ from k = 0: {dev}");
+    assert!(SimConfig::default().with_degradation(-1.0).is_err());
+}

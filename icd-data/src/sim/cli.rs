@@ -32,6 +32,10 @@ pub struct SynthArgs {
     /// still listed but carry no features.
     #[arg(long = "blackout", value_name = "START:END")]
     pub blackouts: Vec<String>,
+    /// Scale every sensor degradation (IMU noise, biases, vibration; pixel noise, outliers,
+    /// track loss, blur) by this factor, for sensitivity sweeps. 1 = the documented model.
+    #[arg(long, default_value_t = 1.0)]
+    pub degradation: f64,
     /// Worker threads (default: available cores).
     #[arg(long)]
     pub jobs: Option<usize>,
@@ -66,6 +70,9 @@ pub fn run(args: SynthArgs) -> anyhow::Result<()> {
         }
         None => SimConfig::default(),
     };
+    if args.degradation != 1.0 {
+        config = config.with_degradation(args.degradation)?;
+    }
     for b in &args.blackouts {
         config.camera.blackouts_s.push(parse_blackout(b)?);
     }

@@ -47,7 +47,7 @@ use std::path::{Path, PathBuf};
 pub const DEFAULT_SEED: u64 = 1;
 
 /// All simulator parameters (saved in every sim.json).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SimConfig {
     pub imu: ImuConfig,
@@ -55,6 +55,8 @@ pub struct SimConfig {
     pub racing: RacingConfig,
     pub spline: SplineConfig,
     pub groundtruth: GroundTruthConfig,
+    /// Product of the factors applied by [`SimConfig::with_degradation`] (1 = as documented).
+    pub degradation_applied: f64,
 }
 
 /// Output ground-truth rate.
@@ -71,7 +73,57 @@ impl Default for GroundTruthConfig {
     }
 }
 
+impl Default for SimConfig {
+    fn default() -> Self {
+        SimConfig {
+            imu: ImuConfig::default(),
+            camera: CameraSimConfig::default(),
+            racing: RacingConfig::default(),
+            spline: SplineConfig::default(),
+            groundtruth: GroundTruthConfig::default(),
+            degradation_applied: 1.0,
+        }
+    }
+}
+
 impl SimConfig {
+    /// Scales every sensor degradation by `k` for sensitivity sweeps (`--degradation K`):
+    /// IMU white noise, bias random walk, turn-on bias, scale and misalignment errors and
+    /// vibration amplitudes; camera pixel noise, outlier rate, per-frame track loss (capped at
+    /// 1) and blur (through the exposure times). k = 1 is the documented model, k = 0 ideal
+    /// sensors (quantisation and saturation stay).
+    pub fn with_degradation(mut self, k: f64) -> Result<Self> {
+        if !(k.is_finite() && k >= 0.0) {
+            return Err(DataError::Config(format!(
+                "degradation must be a finite number >= 0, got {k}"
+            )));
+        }
+        let i = &mut self.imu;
+        i.accel_noise_density_m_s2_sqrt_hz *= k;
+        i.accel_random_walk_m_s3_sqrt_hz *= k;
+        i.gyro_noise_density_rad_s_sqrt_hz *= k;
+        i.gyro_random_walk_rad_s2_sqrt_hz *= k;
+        i.accel_turn_on_bias_sigma_m_s2 *= k;
+        i.gyro_turn_on_bias_sigma_rad_s *= k;
+        i.accel_scale_sigma *= k;
+        i.gyro_scale_sigma *= k;
+        i.accel_misalignment_sigma *= k;
+        i.gyro_misalignment_sigma *= k;
+        let v = &mut i.vibration;
+        v.accel_amplitude_hover_m_s2 *= k;
+        v.gyro_amplitude_hover_rad_s *= k;
+        v.accel_broadband_hover_m_s2 *= k;
+        v.gyro_broadband_hover_rad_s *= k;
+        let c = &mut self.camera;
+        c.pixel_noise_px *= k;
+        c.outlier_rate = (c.outlier_rate * k).min(1.0);
+        c.track_loss_per_frame = (c.track_loss_per_frame * k).min(1.0);
+        c.exposure_indoor_s *= k;
+        c.exposure_outdoor_s *= k;
+        self.degradation_applied *= k;
+        Ok(self)
+    }
+
     /// `--ideal`: noise-free, bias-free, vibration-free IMU and a perfect camera; trajectory
     /// settings unchanged. Blackouts are kept (they are an experiment, not a sensor error).
     pub fn into_ideal(self) -> Self {
