@@ -1,6 +1,34 @@
 //! The simulator: trajectories (built-in racing laps or splines fitted to real ground truth),
 //! the IMU and camera sensor models, and `synth`, which writes UZH-FPV-layout directories.
-//! Everything it writes is labelled simulated.
+//! Everything it writes is labelled simulated: [`crate::formats::SIMULATED_BANNER`] is the
+//! first line of every text file, and each sequence has a `sim.json` with `"simulated": true`,
+//! every parameter, its source, the seed and the trajectory source.
+//!
+//! ```sh
+//! cargo run --release -p icd-data -- synth --out DIR                       # built-in laps
+//! cargo run --release -p icd-data -- synth --out DIR --trajectories ../shared/data/uzh-fpv-gt
+//! #   [--seed N] [--ideal] [--config sim.toml] [--sequences a,b] [--blackout 10:15]
+//! #   [--degradation K] [--jobs N]
+//! ```
+//!
+//! Files per sequence (see [`synth`]): `imu.txt` (1000 Hz), `groundtruth.txt` (500 Hz, v3),
+//! `groundtruth_state.txt` (true velocity and IMU biases), `images.txt` (frame times; no image
+//! files exist), `features.txt` (VINS front-end tracks), `calibration.json`, `sim.json`; and
+//! `DIR/normalization.json` (training-window statistics of the paper split).
+//!
+//! Frames and conventions:
+//! * world z up; the accelerometer reads +g at rest; orientation = `R_world_body`;
+//! * body = IMU frame, x forward, y left, z up at hover, the frame of the published v3 ground
+//!   truth (Snapdragon IMU), so real ground truth drives the simulator unchanged;
+//! * camera: Davis 346×260 equidistant, mounted looking along body x (`forward`) or pitched
+//!   45° down (`_45` sequences; measured from the real Davis-frame ground truth), with the
+//!   Kalibr Davis lever arm; `calibration.json` stores `T_imu_cam`;
+//! * each sequence spans exactly its real duration: IMU at `t0 + k/1000` through
+//!   `t0 + duration`, ground truth at `t0 + k/500`, frames at `t0 + k/30`.
+//!
+//! Modules: [`trajectory`] (the kinematic interface), [`racing`] (built-in laps, differential
+//! flatness), [`spline`] (C² position and SO(3) cumulative B-splines fitted to ground truth),
+//! [`imu_model`], [`camera`] (projection, landmark map, tracker emulation), [`synth`], [`cli`].
 
 // `!(x > 0.0)` is deliberate throughout: it also rejects NaN, which `x <= 0.0` would let pass.
 // Index loops mirror the formulas (basis index j of control i + j) and read better than zips.

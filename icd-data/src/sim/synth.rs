@@ -89,9 +89,9 @@ impl Default for SimConfig {
 impl SimConfig {
     /// Scales every sensor degradation by `k` for sensitivity sweeps (`--degradation K`):
     /// IMU white noise, bias random walk, turn-on bias, scale and misalignment errors and
-    /// vibration amplitudes; camera pixel noise, outlier rate, per-frame track loss (capped at
-    /// 1) and blur (through the exposure times). k = 1 is the documented model, k = 0 ideal
-    /// sensors (quantisation and saturation stay).
+    /// vibration amplitudes; camera pixel noise, outlier rate, per-frame track loss (capped
+    /// at one) and blur (through the exposure times). k = 1 is the documented model, k = 0
+    /// ideal sensors (quantisation and saturation stay).
     pub fn with_degradation(mut self, k: f64) -> Result<Self> {
         if !(k.is_finite() && k >= 0.0) {
             return Err(DataError::Config(format!(
