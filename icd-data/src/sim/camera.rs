@@ -25,38 +25,38 @@ use std::f64::consts::TAU;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct CameraSimConfig {
-    /// Frame rate [Hz].
+    /// Frame rate \[Hz\].
     pub rate_hz: f64,
-    /// Exposure time indoors / outdoors [s] (motion blur = image speed × exposure).
+    /// Exposure time indoors / outdoors \[s\] (motion blur = image speed × exposure).
     pub exposure_indoor_s: f64,
     pub exposure_outdoor_s: f64,
-    /// Pixel noise std of a tracked feature [px] (each of u, v).
+    /// Pixel noise std of a tracked feature \[px\] (each of u, v).
     pub pixel_noise_px: f64,
     /// Most features per frame (VINS `max_cnt`).
     pub max_features: usize,
-    /// Minimum distance between features [px] (VINS `min_dist`, scaled to the sensor width).
+    /// Minimum distance between features \[px\] (VINS `min_dist`, scaled to the sensor width).
     pub min_dist_px: f64,
     /// Per-frame probability that a track is lost without blur (KLT / forward-backward check
     /// failures, occlusion, specularities).
     pub track_loss_per_frame: f64,
-    /// Blur length [px] at which a corner has lost 1 − 1/e of its chance to be detected or
+    /// Blur length \[px\] at which a corner has lost 1 − 1/e of its chance to be detected or
     /// tracked: `p_keep = exp(−(blur / blur_scale)²)`.
     pub blur_scale_px: f64,
-    /// Longest track [frames]; 0 = unlimited.
+    /// Longest track \[frames\]; 0 = unlimited.
     pub max_track_frames: usize,
     /// Fraction of observations that are outliers (mistracks).
     pub outlier_rate: f64,
-    /// Outlier displacement range [px].
+    /// Outlier displacement range \[px\].
     pub outlier_min_px: f64,
     pub outlier_max_px: f64,
-    /// Kalibr `timeshift_cam_imu` applied to the written frame times [s]
+    /// Kalibr `timeshift_cam_imu` applied to the written frame times \[s\]
     /// (t_imu = t_cam + shift). 0 = synchronised.
     pub time_offset_s: f64,
     /// Intervals without features, seconds from the sequence start, `[start, end)`.
     pub blackouts_s: Vec<(f64, f64)>,
-    /// Border [px]: projections closer to the image edge are not tracked (VINS uses 1 px).
+    /// Border \[px\]: projections closer to the image edge are not tracked (VINS uses 1 px).
     pub border_px: f64,
-    /// Depth range of trackable landmarks [m].
+    /// Depth range of trackable landmarks \[m\].
     pub min_depth_m: f64,
     pub max_depth_m: f64,
     pub map: LandmarkMapConfig,
@@ -164,15 +164,15 @@ impl CameraSimConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct LandmarkMapConfig {
-    /// Hangar walls stand this far outside the flight volume's bounding box [m].
+    /// Hangar walls stand this far outside the flight volume's bounding box \[m\].
     pub indoor_wall_margin_m: f64,
-    /// Floor below the lowest point of the flight [m].
+    /// Floor below the lowest point of the flight \[m\].
     pub floor_below_lowest_m: f64,
-    /// Ceiling height above the floor [m] (at least 2 m above the highest point).
+    /// Ceiling height above the floor \[m\] (at least 2 m above the highest point).
     pub indoor_ceiling_height_m: f64,
     /// Landmarks per m² of floor, wall and ceiling.
     pub indoor_density_per_m2: f64,
-    /// Outdoor ground extends this far beyond the flight area [m], where the tree line stands.
+    /// Outdoor ground extends this far beyond the flight area \[m\], where the tree line stands.
     pub outdoor_margin_m: f64,
     pub outdoor_ground_density_per_m2: f64,
     pub outdoor_treeline_height_m: f64,

@@ -31,21 +31,21 @@ use std::f64::consts::TAU;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct VibrationConfig {
-    /// Rotor rotation frequency at hover [Hz]. Rotor speed ∝ √thrust, so the frequency follows
+    /// Rotor rotation frequency at hover \[Hz\]. Rotor speed ∝ √thrust, so the frequency follows
     /// `f_hover · √(T / T_hover)`.
     pub hover_rotor_hz: f64,
     /// Standard deviation of the per-rotor frequency offset (motor/prop differences and the
     /// attitude controller's differential thrust), fraction of the frequency.
     pub rotor_spread_frac: f64,
-    /// Accelerometer vibration amplitude per rotor at hover [m/s²]; scales with thrust / T_hover
+    /// Accelerometer vibration amplitude per rotor at hover \[m/s²\]; scales with thrust / T_hover
     /// (imbalance force ∝ rotor speed²).
     pub accel_amplitude_hover_m_s2: f64,
-    /// Gyroscope vibration amplitude per rotor at hover [rad/s].
+    /// Gyroscope vibration amplitude per rotor at hover \[rad/s\].
     pub gyro_amplitude_hover_rad_s: f64,
-    /// Broadband (prop-wash, frame resonance) accelerometer noise std per sample at hover [m/s²],
+    /// Broadband (prop-wash, frame resonance) accelerometer noise std per sample at hover \[m/s²\],
     /// scaled with thrust / T_hover.
     pub accel_broadband_hover_m_s2: f64,
-    /// Broadband gyroscope noise std per sample at hover [rad/s].
+    /// Broadband gyroscope noise std per sample at hover \[rad/s\].
     pub gyro_broadband_hover_rad_s: f64,
 }
 
@@ -66,7 +66,7 @@ impl Default for VibrationConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ImuConfig {
-    /// Sample rate [Hz].
+    /// Sample rate \[Hz\].
     pub rate_hz: f64,
     pub accel_noise_density_m_s2_sqrt_hz: f64,
     pub accel_random_walk_m_s3_sqrt_hz: f64,
@@ -82,7 +82,7 @@ pub struct ImuConfig {
     pub accel_misalignment_sigma: f64,
     pub gyro_misalignment_sigma: f64,
     pub vibration: VibrationConfig,
-    /// Full-scale range (saturation) [m/s²] and [rad/s].
+    /// Full-scale range (saturation) \[m/s²\] and \[rad/s\].
     pub accel_range_m_s2: f64,
     pub gyro_range_rad_s: f64,
     /// Quantisation step (16-bit over the full-scale range); 0 disables.

@@ -74,7 +74,7 @@ pub struct MotionEnvelope {
     pub mean_speed_m_s: f64,
     pub p99_acc_m_s2: f64,
     pub p99_gyro_rad_s: f64,
-    /// Bounding-box extent x × y × z [m].
+    /// Bounding-box extent x × y × z \[m\].
     pub extent_m: [f64; 3],
 }
 
@@ -82,7 +82,7 @@ pub struct MotionEnvelope {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SequenceSpec {
     pub name: &'static str,
-    /// `t_last − t_first` of the real v3 ground truth [s].
+    /// `t_last − t_first` of the real v3 ground truth \[s\].
     pub duration_s: f64,
     pub envelope: MotionEnvelope,
 }
@@ -247,17 +247,17 @@ pub struct RacingConfig {
     /// 64: enough for a close fit and for a flyable lap on slow sequences, cheap (each
     /// candidate is evaluated at 50 Hz over the sequence).
     pub candidate_shapes: usize,
-    /// Height of the lowest point of the lap above the floor / ground [m]. Racing gates put
+    /// Height of the lowest point of the lap above the floor / ground \[m\]. Racing gates put
     /// the lowest passes ~0.5 m above the floor.
     pub min_height_m: f64,
-    /// Smallest allowed horizontal speed [m/s]: the heading follows the horizontal velocity,
+    /// Smallest allowed horizontal speed \[m/s\]: the heading follows the horizontal velocity,
     /// which is undefined at hover; a racing lap never stops (slow turns keep the yaw rate
     /// bounded, and the envelope score rejects laps whose yaw rate spikes).
     pub min_horizontal_speed_m_s: f64,
-    /// Smallest allowed mass-normalised thrust [g]: a quadrotor cannot pull down, and the thrust
+    /// Smallest allowed mass-normalised thrust \[g\]: a quadrotor cannot pull down, and the thrust
     /// axis is undefined in free fall.
     pub min_thrust_g: f64,
-    /// Largest allowed mass-normalised thrust [g]: racing quadrotors have a thrust-to-weight
+    /// Largest allowed mass-normalised thrust \[g\]: racing quadrotors have a thrust-to-weight
     /// ratio of ~4–8; 5 g keeps every lap flyable.
     pub max_thrust_g: f64,
     /// Lap-to-lap pace variation ε (phase rate Ω(1 + ε sin νt)): human FPV pilots do not fly
@@ -301,18 +301,18 @@ pub struct LapTrajectory {
     pub start_s: f64,
     pub end_s: f64,
     pub center_m: [f64; 3],
-    /// `cos_coeffs[k-1]`, `sin_coeffs[k-1]` for harmonic k [m].
+    /// `cos_coeffs[k-1]`, `sin_coeffs[k-1]` for harmonic k \[m\].
     pub cos_coeffs: Vec<[f64; 3]>,
     pub sin_coeffs: Vec<[f64; 3]>,
     pub phase0_rad: f64,
-    /// Ω [rad/s]: mean phase rate; mean lap time 2π/Ω.
+    /// Ω \[rad/s\]: mean phase rate; mean lap time 2π/Ω.
     pub phase_rate_rad_s: f64,
     /// Pace variation ε: the phase rate is `Ω (1 + ε sin(ν t + φ))` (the pilot is faster on
     /// some laps than on others).
     pub pace_variation: f64,
-    /// ν [rad/s].
+    /// ν \[rad/s\].
     pub pace_rate_rad_s: f64,
-    /// φ [rad].
+    /// φ \[rad\].
     pub pace_phase_rad: f64,
 }
 

@@ -8,7 +8,7 @@
 //! rotations are fitted to every sample by Gauss–Newton.
 //!
 //! Both splines share one uniform knot vector whose spacing divides the sequence duration
-//! exactly, so the fitted trajectory covers exactly the ground truth's [first, last] time.
+//! exactly, so the fitted trajectory covers exactly the ground truth's \[first, last\] time.
 //! The knot spacing (default 0.02 s) keeps the FPV dynamics (the real GT changes acceleration
 //! over ~0.1 s) while averaging ten 500-Hz samples per knot interval, so the files' 1e-6
 //! quantisation does not reach the derivatives (least squares over 10 samples, amplified by
@@ -24,7 +24,7 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SplineConfig {
-    /// Target knot spacing [s]; the actual spacing divides the duration exactly.
+    /// Target knot spacing \[s\]; the actual spacing divides the duration exactly.
     pub knot_spacing_s: f64,
     /// Weight of the second-difference penalty on control points, relative to one sample.
     /// A tiny value only makes the normal equations definite where data is thin; it does not

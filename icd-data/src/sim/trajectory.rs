@@ -15,21 +15,21 @@ use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct KinematicState {
     pub t_s: f64,
-    /// Body origin in the world frame [m].
+    /// Body origin in the world frame \[m\].
     pub position_m: Vector3<f64>,
-    /// World-frame velocity [m/s].
+    /// World-frame velocity \[m/s\].
     pub velocity_m_s: Vector3<f64>,
-    /// World-frame acceleration [m/s²] (gravity not included).
+    /// World-frame acceleration \[m/s²\] (gravity not included).
     pub acceleration_m_s2: Vector3<f64>,
     /// `R_world_body`.
     pub orientation: UnitQuaternion<f64>,
-    /// Body-frame angular rate `vee(Rᵀ Ṙ)` [rad/s].
+    /// Body-frame angular rate `vee(Rᵀ Ṙ)` \[rad/s\].
     pub angular_velocity_rad_s: Vector3<f64>,
 }
 
 impl KinematicState {
     /// Specific force in the body frame, what an ideal accelerometer reads:
-    /// `Rᵀ (a + g e_z)` [m/s²] (world z-up, so a resting sensor reads +g on its up axis).
+    /// `Rᵀ (a + g e_z)` \[m/s²\] (world z-up, so a resting sensor reads +g on its up axis).
     pub fn specific_force_body_m_s2(&self) -> Vector3<f64> {
         self.orientation.inverse_transform_vector(
             &(self.acceleration_m_s2 + Vector3::new(0.0, 0.0, GRAVITY_M_S2)),
@@ -48,9 +48,9 @@ impl KinematicState {
 
 /// A continuous-time trajectory of the IMU body.
 pub trait Trajectory: Send + Sync {
-    /// First time of the domain [s] (the sequence's first IMU / ground-truth time).
+    /// First time of the domain \[s\] (the sequence's first IMU / ground-truth time).
     fn start_s(&self) -> f64;
-    /// Last time of the domain [s]; `end_s() - start_s()` is the sequence duration.
+    /// Last time of the domain \[s\]; `end_s() - start_s()` is the sequence duration.
     fn end_s(&self) -> f64;
     /// State at `t_s`; times outside the domain are clamped to it.
     fn state(&self, t_s: f64) -> KinematicState;
