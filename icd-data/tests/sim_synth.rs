@@ -423,3 +423,49 @@ fn degradation_scales_every_imu_error_linearly() {
     assert!(dev > 1.0, "the default model must differ from k = 0: {dev}");
     assert!(SimConfig::default().with_degradation(-1.0).is_err());
 }
+
+#[test]
+fn synth_from_real_groundtruth_keeps_the_real_time_span() {
+    let Some(data) = icd_data::dataset::shared_data_dir() else {
+        eprintln!("SKIPPED: ../shared/data not present (set ICD_SHARED_DATA)");
+        return;
+    };
+    let gt_dir = data.join("uzh-fpv-gt");
+    let out = tmp("realgt");
+    let mut o = opts(&["indoor_45_9", "outdoor_forward_5"], 1, 2);
+    o.source = TrajectorySource::GroundTruthDir(gt_dir.clone());
+    synthesize(&out, &o).unwrap();
+    for name in ["indoor_45_9", "outdoor_forward_5"] {
+        let real = icd_data::dataset::read_groundtruth(&gt_dir.join(name).join("groundtruth.txt"))
+            .unwrap();
+        let s = icd_data::dataset::load_sequence(&out.join(name)).unwrap();
+        assert!(s.source.simulated);
+        let (t0, t1) = (real[0].t_s, real.last().unwrap().t_s);
+        assert!((s.imu[0].t_s - t0).abs() < 1e-6 && (s.imu.last().unwrap().t_s - t1).abs() < 1e-6);
+        assert!((s.groundtruth[0].t_s - t0).abs() < 1e-6);
+        assert!((s.groundtruth.last().unwrap().t_s - t1).abs() < 1e-6);
+        assert_eq!(s.groundtruth.len(), real.len());
+        // The written ground truth is the fitted spline: within 1 cm of the real poses.
+        for (a, b) in s.groundtruth.iter().zip(&real).step_by(97) {
+            assert!((a.position_m - b.position_m).norm() < 0.01);
+            assert!(a.orientation.angle_to(&b.orientation).to_degrees() < 0.5);
+        }
+        let meta: serde_json::Value =
+            serde_json::from_str(&fs::read_to_string(out.join(name).join("sim.json")).unwrap())
+                .unwrap();
+        assert_eq!(meta["trajectory"]["kind"], "ground_truth_spline");
+        assert!(
+            meta["trajectory"]["file"]
+                .as_str()
+                .unwrap()
+                .ends_with("groundtruth.txt")
+        );
+        let expect_rig = if name.contains("_45") {
+            "down45"
+        } else {
+            "forward"
+        };
+        assert_eq!(meta["camera_rig"], expect_rig);
+    }
+    fs::remove_dir_all(out).unwrap();
+}
