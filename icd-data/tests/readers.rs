@@ -323,3 +323,38 @@ fn tempdir(tag: &str) -> PathBuf {
     std::fs::create_dir_all(&d).unwrap();
     d
 }
+
+#[test]
+fn unit_mixups_in_timestamps_are_named() {
+    let dir = tempdir("units");
+    // Nanoseconds in a TUM (seconds) file.
+    let p = dir.join("gt.tum");
+    std::fs::write(&p, "1403636580838555648 0 0 0 0 0 0 1\n").unwrap();
+    let (line, msg) = line_error(tum::read_tum(&p).unwrap_err(), "gt.tum");
+    assert_eq!(line, 1);
+    assert!(msg.contains("nanoseconds in a seconds column"), "{msg}");
+    // Seconds in a EuRoC (ns) file: rejected even with the clean option (it is no spreadsheet form).
+    let p = dir.join("imu0.csv");
+    std::fs::write(
+        &p,
+        "#timestamp [ns],w_x,w_y,w_z,a_x,a_y,a_z\n1403636579.758,0,0,0,0,0,9.8\n",
+    )
+    .unwrap();
+    for opts in [
+        ReadOptions::default(),
+        ReadOptions {
+            clean_spreadsheet_damage: true,
+        },
+    ] {
+        let (line, msg) = line_error(euroc::read_imu_with(&p, &opts).unwrap_err(), "imu0.csv");
+        assert_eq!(line, 2);
+        assert!(msg.contains("seconds in a nanosecond column"), "{msg}");
+    }
+    // A headerless file starting with a NaN line: data, rejected, not swallowed as a header.
+    let p = dir.join("groundtruth.txt");
+    std::fs::write(&p, "nan 0 0 0 0 0 0 1\n1.0 0 0 0 0 0 0 1\n").unwrap();
+    let (line, msg) = line_error(uzh::read_groundtruth(&p).unwrap_err(), "groundtruth.txt");
+    assert_eq!(line, 1);
+    assert!(msg.contains("not a finite number"), "{msg}");
+    std::fs::remove_dir_all(dir).unwrap();
+}

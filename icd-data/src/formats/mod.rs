@@ -121,10 +121,19 @@ pub(crate) fn split_fields<'a>(line: &'a str, out: &mut Vec<&'a str>) {
     }
 }
 
-/// True when the line looks like a column header rather than data: its first character is a
-/// letter (`timestamp tx ty …`, `id timestamp …`). Data lines start with a digit, sign or dot.
+/// True when the line looks like a column header rather than data: it starts with a letter
+/// (`timestamp tx ty …`, `id timestamp …`) and its first field is not a number. `nan` or
+/// `inf` start with a letter but are numbers: such a line is data (and then rejected as not
+/// finite), never silently taken for a header.
 pub(crate) fn looks_like_header(line: &str) -> bool {
-    line.chars().next().is_some_and(|c| c.is_ascii_alphabetic())
+    if !line.chars().next().is_some_and(|c| c.is_ascii_alphabetic()) {
+        return false;
+    }
+    let first = line
+        .split(|c: char| c == ',' || c.is_ascii_whitespace())
+        .next()
+        .unwrap_or("");
+    first.parse::<f64>().is_err()
 }
 
 /// The names of a header line (`#` removed, split like data), lower-cased.
@@ -347,6 +356,10 @@ impl<'f> TableScan<'f> {
     }
 }
 
+/// Largest plausible timestamp in seconds (~ year 5138 as Unix time). A larger value in a
+/// seconds column is almost surely nanoseconds.
+const MAX_SECONDS: f64 = 1e11;
+
 /// Unit of a file's timestamp column.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) enum TimeUnit {
@@ -377,7 +390,18 @@ impl TimeParser {
     /// The timestamp in seconds.
     pub fn parse(&mut self, file: &TextFile, line: usize, field: &str) -> Result<f64> {
         match self.unit {
-            TimeUnit::Seconds => parse_f64(file, line, field, "timestamp"),
+            TimeUnit::Seconds => {
+                let t = parse_f64(file, line, field, "timestamp")?;
+                if t.abs() > MAX_SECONDS {
+                    return Err(file.parse_error(
+                        line,
+                        format!(
+                            "timestamp {field} is not plausible in seconds (> {MAX_SECONDS:e} s, year 5000+): nanoseconds in a seconds column?"
+                        ),
+                    ));
+                }
+                Ok(t)
+            }
             TimeUnit::Nanoseconds => {
                 if let Ok(ns) = field.parse::<u64>() {
                     return Ok(ns_to_s(ns));
@@ -391,6 +415,21 @@ impl TimeParser {
                         line,
                         format!(
                             "column timestamp: `{}` is not an integer nanosecond timestamp",
+                            shorten(field)
+                        ),
+                    ));
+                }
+                // Only the spreadsheet form is repaired: an exponent, or a fraction of zeros
+                // (`1403636579758560000.0`). `1403636579.758` is seconds in a ns column.
+                let has_exponent = field.contains(['e', 'E']);
+                let zero_fraction = field
+                    .split_once('.')
+                    .is_some_and(|(_, f)| f.bytes().all(|b| b == b'0'));
+                if !has_exponent && !zero_fraction {
+                    return Err(file.parse_error(
+                        line,
+                        format!(
+                            "timestamp `{}` has a fraction, but this column is integer nanoseconds (seconds in a nanosecond column?)",
                             shorten(field)
                         ),
                     ));
@@ -543,6 +582,12 @@ mod tests {
         split_fields("1, 2,,3", &mut v);
         assert_eq!(v, ["1", "2", "", "3"]);
         assert!(looks_like_header("timestamp tx"));
+        assert!(looks_like_header("Step: 0.005"));
+        assert!(
+            !looks_like_header("nan 0 0"),
+            "a NaN data line is data, not a header"
+        );
+        assert!(!looks_like_header("inf,1,2"));
         assert!(!looks_like_header("-1.0 2"));
         assert_eq!(
             header_names("#timestamp [ns],w_x"),
