@@ -358,3 +358,42 @@ fn unit_mixups_in_timestamps_are_named() {
     assert!(msg.contains("not a finite number"), "{msg}");
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+#[test]
+fn implausible_imu_values_are_reported() {
+    let dir = tempdir("plausible");
+    let p = dir.join("imu.txt");
+    // Accelerometer first by mistake: the "gyro" reads gravity, the "acc" ~0; line 4 has a
+    // 200 rad/s rate (deg/s?).
+    std::fs::write(
+        &p,
+        "0 1.000 0.1 0.2 9.8 0.01 0.02 0.03\n1 1.001 0.1 0.2 9.8 0.01 0.02 0.03\n\
+         2 1.002 0.1 0.2 9.8 0.01 0.02 0.03\n3 1.003 200 0.2 9.8 0.01 0.02 0.03\n",
+    )
+    .unwrap();
+    let r = uzh::read_imu_with(&p, &ReadOptions::default()).unwrap();
+    let imp: Vec<_> = r
+        .problems
+        .iter()
+        .filter(|p| p.kind == ProblemKind::Implausible)
+        .collect();
+    assert_eq!(imp.len(), 2, "{imp:?}");
+    assert_eq!(imp[0].line, Some(4));
+    assert!(
+        imp[0]
+            .message
+            .starts_with("1 samples with |angular rate| > 35"),
+        "{}",
+        imp[0].message
+    );
+    assert!(imp[1].message.contains("swapped"), "{}", imp[1].message);
+    // A hovering IMU in the right order is not flagged.
+    std::fs::write(
+        &p,
+        "0 1.000 0.01 0.02 0.03 0.1 0.2 9.8\n1 1.001 0.01 0.02 0.03 0.1 0.2 9.8\n",
+    )
+    .unwrap();
+    let r = uzh::read_imu_with(&p, &ReadOptions::default()).unwrap();
+    assert!(r.problems.is_empty(), "{:?}", r.problems);
+    std::fs::remove_dir_all(dir).unwrap();
+}

@@ -20,6 +20,7 @@ use super::{
     Loaded, ReadOptions, TableScan, TextFile, TimeParser, TimeUnit, parse_f64, parse_u64,
     write_atomic,
 };
+use super::{Problem, ProblemKind};
 use crate::error::Result;
 use crate::types::{ImuSample, PoseSample};
 use nalgebra::Vector3;
@@ -114,12 +115,72 @@ pub(crate) fn read_imu_table(
     let t: Vec<f64> = out.iter().map(|s| s.t_s).collect();
     let (stats, gaps) = stream_stats(path, &t, &lines);
     problems.extend(gaps);
+    problems.extend(imu_plausibility(path, &out, &lines));
     Ok(Loaded {
         data: out,
         stats,
         problems,
     })
 }
+
+/// Usable-but-suspicious IMU content, as problems: readings beyond the full scale of drone
+/// MEMS IMUs (unit mix-ups such as deg/s), and gyro/accelerometer columns that look swapped
+/// (the "gyroscope" reading ~g in the median while the "accelerometer" reads ~0).
+fn imu_plausibility(path: &Path, samples: &[ImuSample], lines: &[usize]) -> Vec<Problem> {
+    let mut problems = Vec::new();
+    let mut flag = |what: &str, limit: f64, unit: &str, get: &dyn Fn(&ImuSample) -> f64| {
+        let over: Vec<usize> = (0..samples.len())
+            .filter(|&i| get(&samples[i]) > limit)
+            .collect();
+        if let Some(&i) = over.first() {
+            problems.push(Problem {
+                file: path.to_path_buf(),
+                line: lines.get(i).copied(),
+                kind: ProblemKind::Implausible,
+                message: format!(
+                    "{} samples with |{what}| > {limit} {unit} (first {:.3} {unit}), beyond a drone IMU's full scale: wrong units or columns?",
+                    over.len(),
+                    get(&samples[i])
+                ),
+            });
+        }
+    };
+    flag("angular rate", MAX_GYRO_RAD_S, "rad/s", &|s| {
+        s.gyro_rad_s.norm()
+    });
+    flag("specific force", MAX_ACC_M_S2, "m/s²", &|s| {
+        s.acc_m_s2.norm()
+    });
+    if !samples.is_empty() {
+        // Medians: a few wild readings must not hide (or fake) a swap.
+        let median = |f: &dyn Fn(&ImuSample) -> f64| {
+            let mut v: Vec<f64> = samples.iter().map(f).collect();
+            let mid = v.len() / 2;
+            *v.select_nth_unstable_by(mid, f64::total_cmp).1
+        };
+        let gyro = median(&|s| s.gyro_rad_s.norm());
+        let acc = median(&|s| s.acc_m_s2.norm());
+        if (7.0..13.0).contains(&gyro) && acc < 3.0 {
+            problems.push(Problem {
+                file: path.to_path_buf(),
+                line: None,
+                kind: ProblemKind::Implausible,
+                message: format!(
+                    "the gyroscope columns have median |ω| = {gyro:.2} (gravity-like) and the accelerometer columns median |f| = {acc:.2}: are gyro and accelerometer swapped? (this format stores the gyroscope first)"
+                ),
+            });
+        }
+    }
+    problems
+}
+
+/// Angular rate above which a reading is implausible [rad/s]: 2000 °/s, the largest full
+/// scale of common MEMS gyroscopes.
+pub const MAX_GYRO_RAD_S: f64 = 35.0;
+
+/// Specific force above which a reading is implausible [m/s²]: 16 g, a common accelerometer
+/// full scale.
+pub const MAX_ACC_M_S2: f64 = 160.0;
 
 /// Layout of a ground-truth file.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -43,6 +43,8 @@ pub enum ProblemKind {
     ScientificTimestamp,
     /// `images.txt` present without `features.txt`: no camera frames were loaded.
     ImagesWithoutFeatures,
+    /// Values beyond a sensor's plausible range, or columns that look swapped.
+    Implausible,
     /// Any other usable-but-odd finding (e.g. an unrecognised header).
     Note,
 }
