@@ -81,6 +81,7 @@ fn the_six_davis_files_in_their_original_formats_load() {
             r.stats.rate_hz
         );
         assert_eq!(r.stats.gaps, 0, "{name}");
+        assert!(r.problems.is_empty(), "{name}: {:?}", r.problems);
     }
     // indoor_forward_9 also has images.txt: 2931 frames over 77.6 s (~38 Hz).
     let img = uzh::read_images(&root.join("indoor_forward_9/images.txt")).unwrap();
@@ -100,6 +101,7 @@ fn euroc_imu_loads_at_200_hz() {
     };
     let r = euroc::read_imu_with(&root.join("imu0.csv"), &ReadOptions::default()).unwrap();
     assert_eq!(r.data.len(), 36820);
+    assert!(r.problems.is_empty(), "a clean real log: {:?}", r.problems);
     // Times are f64 seconds: at Unix-epoch magnitude (1.4e9 s) they resolve 0.24 µs, so the
     // median period is 5 ms ± 0.24 µs, i.e. 200 Hz ± 0.01 Hz.
     assert!(
