@@ -67,7 +67,9 @@ pub fn read_features(path: &Path, frame_times_s: &[f64]) -> Result<Vec<CameraFra
     let mut ids_in_frame: HashSet<u64> = HashSet::new();
     scan.for_each_row(|no, f| {
         if f.len() != 8 {
-            return Err(file.parse_error(no, format!("expected 8 columns ({}), found {}", &FEATURES_HEADER[2..], f.len())));
+            let names = &FEATURES_HEADER[2..];
+            let msg = format!("expected 8 columns ({names}), found {}", f.len());
+            return Err(file.parse_error(no, msg));
         }
         let t = parse_f64(&file, no, f[0], "timestamp")?;
         let id = parse_u64(&file, no, f[1], "feature_id")?;
@@ -86,8 +88,11 @@ pub fn read_features(path: &Path, frame_times_s: &[f64]) -> Result<Vec<CameraFra
         match frames.get(frame) {
             Some(fr) if (fr.t_s - t).abs() <= FRAME_TIME_TOLERANCE_S => {}
             _ => {
-                let what = if frame == start && frames.get(frame).is_some_and(|fr| t < fr.t_s - FRAME_TIME_TOLERANCE_S) {
-                    "is earlier than the previous observation's frame or matches no frame of images.txt"
+                let before = frames
+                    .get(frame)
+                    .is_some_and(|fr| t < fr.t_s - FRAME_TIME_TOLERANCE_S);
+                let what = if frame == start && before {
+                    "is earlier than the previous observation's frame, or matches no frame of images.txt"
                 } else {
                     "matches no frame time of images.txt"
                 };
@@ -95,7 +100,8 @@ pub fn read_features(path: &Path, frame_times_s: &[f64]) -> Result<Vec<CameraFra
             }
         }
         if !ids_in_frame.insert(id) {
-            return Err(file.invalid(no, format!("feature id {id} appears twice in the frame at {t} s")));
+            let msg = format!("feature id {id} appears twice in the frame at {t} s");
+            return Err(file.invalid(no, msg));
         }
         frames[frame].features.push(FeatureObservation {
             id,
