@@ -41,7 +41,7 @@ pub struct SequenceSummary {
     pub dir: PathBuf,
     pub layout: crate::dataset::SequenceLayout,
     pub simulated: bool,
-    /// Length of the span covered by both IMU and ground truth [s] (what the split cuts).
+    /// Length of the span covered by both IMU and ground truth \[s\] (what the split cuts).
     pub duration_s: f64,
     pub imu_duration_s: f64,
     pub groundtruth_duration_s: f64,
@@ -63,7 +63,7 @@ pub struct SplitSummary {
     /// How the split was chosen: `paper`, `test-sequences: …` or `file: …`.
     pub rule: String,
     pub durations: SplitDurations,
-    /// Per sequence: the span that was cut and its role ranges (absolute times [s]).
+    /// Per sequence: the span that was cut and its role ranges (absolute times \[s\]).
     pub sequences: Vec<SequenceSplit>,
 }
 

@@ -55,7 +55,7 @@ pub enum Role {
     Test,
 }
 
-/// A time range of a sequence, in the sequence's own clock [s] (absolute, like its samples).
+/// A time range of a sequence, in the sequence's own clock \[s\] (absolute, like its samples).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct TimeRange {
     pub start_s: f64,
@@ -73,12 +73,12 @@ impl TimeRange {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SequenceSplit {
     pub name: String,
-    /// The span that was cut `(start, end)` [s].
+    /// The span that was cut `(start, end)` \[s\].
     pub span_s: (f64, f64),
     pub ranges: Vec<TimeRange>,
 }
 
-/// Time per role [s]. `total_s` = train + validation + test (excluded time is not counted;
+/// Time per role \[s\]. `total_s` = train + validation + test (excluded time is not counted;
 /// it is `excluded_s`).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct SplitDurations {
@@ -136,7 +136,7 @@ pub struct SequenceSpan {
     pub end_s: f64,
 }
 
-/// A range relative to the start of a sequence's span [s].
+/// A range relative to the start of a sequence's span \[s\].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RelativeRange {

@@ -41,27 +41,27 @@ pub const CHANNELS: usize = 6;
 pub const CHANNEL_NAMES: [&str; CHANNELS] =
     ["acc_x", "acc_y", "acc_z", "gyro_x", "gyro_y", "gyro_z"];
 
-/// Slack on a window's sample span before it counts as broken by a gap [nominal periods]:
+/// Slack on a window's sample span before it counts as broken by a gap \[nominal periods\]:
 /// `T` samples normally span `window_s − 1` period; up to `window_s + 1.5` periods is accepted.
 const GAP_SLACK_PERIODS: f64 = 1.5;
 
 /// Comparisons of times against range edges tolerate this (float rounding of `start + k·stride`).
 const EDGE_TOLERANCE_S: f64 = 1e-9;
 
-/// Smallest accepted window length and stride [s].
+/// Smallest accepted window length and stride \[s\].
 pub const MIN_STRIDE_S: f64 = 1e-4;
 
 /// How windows are cut.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct WindowConfig {
-    /// Window length [s]. Default 1.0 (the paper's one-second windows).
+    /// Window length \[s\]. Default 1.0 (the paper's one-second windows).
     pub window_s: f64,
-    /// Step between training / validation window starts [s]. Default 0.2: 5 windows per
+    /// Step between training / validation window starts \[s\]. Default 0.2: 5 windows per
     /// second, 80 % overlap. The estimator runs the network at 10 Hz, but denser training
     /// windows are near-duplicates, and the paper profile must train in ~20 min on 2 cores.
     pub stride_s: f64,
-    /// Step between test windows [s]. Default 1.0: Table I runs the network at 1 Hz.
+    /// Step between test windows \[s\]. Default 1.0: Table I runs the network at 1 Hz.
     pub test_stride_s: f64,
     /// Fraction of each training range held out (at its end) for validation when the split
     /// has no explicit validation ranges. Default 0.1.
@@ -108,19 +108,19 @@ impl WindowConfig {
 #[derive(Debug, Clone, PartialEq)]
 pub struct ImuWindow {
     pub sequence: String,
-    /// Time of the first sample [s].
+    /// Time of the first sample \[s\].
     pub t_start_s: f64,
-    /// `t_start_s + window_s` [s].
+    /// `t_start_s + window_s` \[s\].
     pub t_end_s: f64,
     /// `T`.
     pub samples: usize,
     /// `6 × T`, channel-major: `[acc_x(T), acc_y, acc_z, gyro_x, gyro_y, gyro_z]`, body frame,
     /// raw (not normalised). Accelerometer first: the paper's (f, ω).
     pub imu: Vec<f32>,
-    /// World-frame `p(t_end) − p(t_start)` [m].
+    /// World-frame `p(t_end) − p(t_start)` \[m\].
     pub displacement_m: [f32; 3],
     /// `(T/2) × 3`, step-major `[v0x v0y v0z v1x …]`: mean world velocity over each
-    /// sub-interval `Δt = window_s / (T/2)` [m/s].
+    /// sub-interval `Δt = window_s / (T/2)` \[m/s\].
     pub velocities_m_s: Vec<f32>,
     /// `R_world_body` at `t_start_s` as `[x, y, z, w]` (for analysis).
     pub start_orientation: [f32; 4],
@@ -131,7 +131,7 @@ pub struct ImuWindow {
 pub struct WindowSet {
     /// `T`, shared by every window.
     pub samples: usize,
-    /// Mean nominal IMU rate of the sequences used [Hz].
+    /// Mean nominal IMU rate of the sequences used \[Hz\].
     pub rate_hz: f64,
     pub window_s: f64,
     pub train: Vec<ImuWindow>,
@@ -142,9 +142,9 @@ pub struct WindowSet {
 /// IMU input of one inference window (no ground truth needed).
 #[derive(Debug, Clone, PartialEq)]
 pub struct ImuInput {
-    /// Time of the first sample [s].
+    /// Time of the first sample \[s\].
     pub t_start_s: f64,
-    /// `t_start_s + window_s` [s]: the displacement the network predicts is `p(t_end) − p(t_start)`.
+    /// `t_start_s + window_s` \[s\]: the displacement the network predicts is `p(t_end) − p(t_start)`.
     pub t_end_s: f64,
     /// `6 × T`, channel-major, as [`ImuWindow::imu`].
     pub imu: Vec<f32>,

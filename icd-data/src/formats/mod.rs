@@ -5,8 +5,8 @@
 //! `../shared/reference/rust-notes.md` §3), and a 20-line tokenizer is as fast.
 //! Writers go through [`write_atomic`], so a crash or an error never leaves a partial file.
 //!
-//! This module also owns what every reader shares: the line tokenizer ([`TextFile`],
-//! [`split_fields`]), number parsing with line-accurate errors, the reader options
+//! This module also owns what every reader shares: the line tokenizer (`TextFile`,
+//! `split_fields`), number parsing with line-accurate errors, the reader options
 //! ([`ReadOptions`]) and the "problems found" that are reported rather than rejected
 //! ([`Problem`], see [`validate`]).
 

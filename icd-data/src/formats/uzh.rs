@@ -174,11 +174,11 @@ fn imu_plausibility(path: &Path, samples: &[ImuSample], lines: &[usize]) -> Vec<
     problems
 }
 
-/// Angular rate above which a reading is implausible [rad/s]: 2000 °/s, the largest full
+/// Angular rate above which a reading is implausible \[rad/s\]: 2000 °/s, the largest full
 /// scale of common MEMS gyroscopes.
 pub const MAX_GYRO_RAD_S: f64 = 35.0;
 
-/// Specific force above which a reading is implausible [m/s²]: 16 g, a common accelerometer
+/// Specific force above which a reading is implausible \[m/s²\]: 16 g, a common accelerometer
 /// full scale.
 pub const MAX_ACC_M_S2: f64 = 160.0;
 

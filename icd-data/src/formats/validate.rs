@@ -74,13 +74,13 @@ pub struct StreamStats {
     pub start_s: f64,
     pub end_s: f64,
     pub duration_s: f64,
-    /// Median time between consecutive samples [s] (0 with fewer than two samples).
+    /// Median time between consecutive samples \[s\] (0 with fewer than two samples).
     pub median_period_s: f64,
-    /// `1 / median_period_s` [Hz] (0 with fewer than two samples).
+    /// `1 / median_period_s` \[Hz\] (0 with fewer than two samples).
     pub rate_hz: f64,
     /// Number of steps longer than [`GAP_FACTOR`] median periods.
     pub gaps: usize,
-    /// Longest step between consecutive samples [s].
+    /// Longest step between consecutive samples \[s\].
     pub max_step_s: f64,
 }
 
@@ -198,7 +198,7 @@ pub(crate) fn unit_quaternion(
     Ok(UnitQuaternion::new_normalize(q))
 }
 
-/// Largest rotation accepted between two consecutive poses [rad] (π − 1e-3, i.e. 179.94°).
+/// Largest rotation accepted between two consecutive poses \[rad\] (π − 1e-3, i.e. 179.94°).
 /// A half-turn between samples is physically implausible at any ground-truth rate (it would
 /// take > 1,800 °/s at 10 Hz) and makes interpolation between them ambiguous (slerp has no
 /// unique path), so it marks a corrupted line.
