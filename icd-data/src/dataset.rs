@@ -413,10 +413,9 @@ pub fn load_dataset_report(root: &Path, opts: &ReadOptions) -> Result<(Dataset, 
     ))
 }
 
-/// Nominal IMU rate of a sequence \[Hz\]: `1 / median period`. `None` with fewer than two samples.
+/// Nominal IMU rate of a sequence \[Hz\] ([`formats::validate::nominal_rate_hz`]: the mean of
+/// the steps within ±50 % of the median step). `None` with fewer than two samples.
 pub fn nominal_imu_rate_hz(seq: &Sequence) -> Option<f64> {
     let t: Vec<f64> = seq.imu.iter().map(|s| s.t_s).collect();
-    formats::validate::median_period_s(&t)
-        .filter(|p| *p > 0.0)
-        .map(|p| 1.0 / p)
+    formats::validate::nominal_rate_hz(&t)
 }

@@ -87,6 +87,9 @@ pub struct WindowSummary {
     pub window_s: f64,
     pub stride_s: f64,
     pub test_stride_s: f64,
+    /// Fraction of each training range held out at its end for validation windows (0 when the
+    /// split has explicit validation ranges, which are used instead).
+    pub validation_holdout_fraction: f64,
     /// `T`, samples per window.
     pub samples: usize,
     pub train: usize,
@@ -108,6 +111,7 @@ pub fn inspect(args: &InspectArgs) -> anyhow::Result<InspectReport> {
     let split = spec.apply(&dataset)?;
     let cfg = WindowConfig::default();
     let windows = build_windows(&dataset, &split, &cfg);
+    let split_has_validation = split.has_validation();
     let mut r = build_report(&report, split, rule);
     match windows {
         Ok(w) => {
@@ -115,6 +119,11 @@ pub fn inspect(args: &InspectArgs) -> anyhow::Result<InspectReport> {
                 window_s: cfg.window_s,
                 stride_s: cfg.stride_s,
                 test_stride_s: cfg.test_stride_s,
+                validation_holdout_fraction: if split_has_validation {
+                    0.0
+                } else {
+                    cfg.validation_fraction
+                },
                 samples: w.samples,
                 train: w.train.len(),
                 validation: w.validation.len(),
@@ -218,9 +227,17 @@ pub fn render_text(r: &InspectReport) -> String {
         let _ = writeln!(s, "  {:<20} {}", q.name, ranges.join(", "));
     }
     if let Some(w) = &r.windows {
+        let validation = if w.validation_holdout_fraction > 0.0 {
+            format!(
+                "last {:.0} % of each train range",
+                100.0 * w.validation_holdout_fraction
+            )
+        } else {
+            "the split's validation ranges".to_string()
+        };
         let _ = writeln!(
             s,
-            "windows ({} s, T = {}, stride {} s, test stride {} s): train {}, validation {}, test {}",
+            "windows ({} s, T = {}, stride {} s, test stride {} s, validation = {validation}): train {}, validation {}, test {}",
             w.window_s, w.samples, w.stride_s, w.test_stride_s, w.train, w.validation, w.test
         );
     }

@@ -3,7 +3,7 @@
 //! This module owns how a split becomes network inputs and targets:
 //!
 //! * **Samples per window** `T = round(rate × window_s)`, where `rate` is the sequence's nominal
-//!   IMU rate (`1 / median period`, [`nominal_imu_rate_hz`]); `T` must be even (the velocity
+//!   IMU rate ([`nominal_imu_rate_hz`]: 1 / mean of the steps near the median step); `T` must be even (the velocity
 //!   head has `T/2` steps) and the same for every sequence of one [`WindowSet`].
 //! * **Sample choice**: a window that should start at `t_start` takes the `T` consecutive IMU
 //!   samples beginning with the first sample at or after `t_start`; its span is

@@ -103,12 +103,13 @@ fn euroc_imu_loads_at_200_hz() {
     assert_eq!(r.data.len(), 36820);
     assert!(r.problems.is_empty(), "a clean real log: {:?}", r.problems);
     // Times are f64 seconds: at Unix-epoch magnitude (1.4e9 s) they resolve 0.24 µs, so the
-    // median period is 5 ms ± 0.24 µs, i.e. 200 Hz ± 0.01 Hz.
+    // median step is 5 ms ± 0.24 µs; the mean of the regular steps is 5 ms to ~1e-9 relative.
     assert!(
-        (r.stats.rate_hz - 200.0).abs() < 0.02,
+        (r.stats.rate_hz - 200.0).abs() < 1e-4,
         "{}",
         r.stats.rate_hz
     );
+    assert!((r.stats.median_period_s - 0.005).abs() < 3e-7);
     // First row: 1403636579758560000,-0.0991347015,0.1473057889,0.0272271363,8.1476917083,…
     let s = r.data[0];
     assert!((s.t_s - 1_403_636_579.758_56).abs() < 3e-7);

@@ -10,8 +10,9 @@
 //!   without `features.txt`. They are collected, never printed by the library; `inspect`
 //!   shows them.
 //!
-//! The nominal rate of a stream is `1 / median period`: the median is robust to the odd
-//! dropped sample and to jitter, unlike `samples / duration`.
+//! The nominal period of a stream is based on the median step, which is robust to the odd
+//! dropped sample and to jitter, unlike `samples / duration`; the rate refines it by averaging
+//! the steps close to the median ([`nominal_rate_hz`]).
 
 use super::TextFile;
 use crate::error::Result;
@@ -76,7 +77,7 @@ pub struct StreamStats {
     pub duration_s: f64,
     /// Median time between consecutive samples \[s\] (0 with fewer than two samples).
     pub median_period_s: f64,
-    /// `1 / median_period_s` \[Hz\] (0 with fewer than two samples).
+    /// Nominal rate \[Hz\], see [`nominal_rate_hz`] (0 with fewer than two samples).
     pub rate_hz: f64,
     /// Number of steps longer than [`GAP_FACTOR`] median periods.
     pub gaps: usize,
@@ -94,6 +95,24 @@ pub fn median_period_s(times_s: &[f64]) -> Option<f64> {
     // select_nth is O(n); the steps are finite (validated), so total_cmp is a plain order.
     let (_, m, _) = d.select_nth_unstable_by(mid, f64::total_cmp);
     Some(*m)
+}
+
+/// Nominal rate \[Hz\]: `1 /` the mean of the "regular" steps, those within ±50 % of the
+/// median step. The median alone is quantised by the time resolution (at Unix-epoch
+/// magnitudes an `f64` resolves 0.24 µs, so a 5 ms median reads 199.995 Hz); averaging the
+/// regular steps telescopes that error away, while gaps and glitches stay excluded.
+pub fn nominal_rate_hz(times_s: &[f64]) -> Option<f64> {
+    let median = median_period_s(times_s).filter(|m| *m > 0.0)?;
+    let (mut sum, mut n) = (0.0, 0usize);
+    for w in times_s.windows(2) {
+        let d = w[1] - w[0];
+        if d >= 0.5 * median && d <= 1.5 * median {
+            sum += d;
+            n += 1;
+        }
+    }
+    // The median step itself is regular, so n ≥ 1.
+    (n > 0 && sum > 0.0).then(|| n as f64 / sum)
 }
 
 /// Timing statistics of a stream and its gap problems. `lines[i]` is the 1-based line of
@@ -145,7 +164,7 @@ pub fn stream_stats(file: &Path, times_s: &[f64], lines: &[usize]) -> (StreamSta
         end_s,
         duration_s: end_s - start_s,
         median_period_s: period,
-        rate_hz: if period > 0.0 { 1.0 / period } else { 0.0 },
+        rate_hz: nominal_rate_hz(times_s).unwrap_or(0.0),
         gaps,
         max_step_s,
     };
@@ -245,6 +264,28 @@ mod tests {
             "{}",
             p[0].message
         );
+    }
+
+    #[test]
+    fn nominal_rate_averages_out_quantisation_but_not_gaps() {
+        // Steps alternating 4 and 6 ms (a jittery 200 Hz clock) plus one 50 ms gap: the median
+        // is 4 or 6 ms, the mean of the regular steps exactly 5 ms.
+        let mut t = vec![0.0];
+        for i in 0..200 {
+            let step = if i == 100 {
+                0.05
+            } else if i % 2 == 0 {
+                0.004
+            } else {
+                0.006
+            };
+            t.push(t[t.len() - 1] + step);
+        }
+        t.push(t[t.len() - 1] + 0.004); // the gap replaced a 4 ms step: 100 of each
+        let r = nominal_rate_hz(&t).unwrap();
+        assert!((r - 200.0).abs() < 1e-6, "{r}");
+        let m = median_period_s(&t).unwrap();
+        assert!((m - 0.004).abs() < 1e-12 || (m - 0.006).abs() < 1e-12);
     }
 
     #[test]
