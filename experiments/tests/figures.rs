@@ -8,10 +8,10 @@ use nalgebra::Vector3;
 use std::path::PathBuf;
 
 fn out_dir(name: &str) -> PathBuf {
-    let base = std::env::var_os("EXP_FIGURE_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| std::env::temp_dir().join(format!("experiments-figures-{}", std::process::id())));
-    let d = base.join(name);
+    let d = match std::env::var_os("EXP_FIGURE_DIR") {
+        Some(base) => PathBuf::from(base).join(name),
+        None => std::env::temp_dir().join(format!("experiments-figures-{}-{name}", std::process::id())),
+    };
     std::fs::create_dir_all(&d).unwrap();
     d
 }
@@ -118,6 +118,9 @@ fn renders_every_figure_type() {
     let p = dir.join("calibration.png");
     plot_calibration(&p, "Calibration of the predicted σ (test windows)", &c, true).unwrap();
     assert_png(&p);
+    if std::env::var_os("EXP_FIGURE_DIR").is_none() {
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }
 
 #[test]
@@ -129,4 +132,7 @@ fn bad_figure_input_is_an_error_and_leaves_no_file() {
     let e = plot_xyz_bands(&p, &XyzBandsFigure { title: "x", gt_t_s: &t, gt: &g, pred_t_s: &t, pred: &g, pred_sigma: &g, simulated: false }).unwrap_err();
     assert!(e.to_string().contains("non-finite"), "{e}");
     assert!(!p.exists());
+    if std::env::var_os("EXP_FIGURE_DIR").is_none() {
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }
