@@ -612,6 +612,8 @@ mod tests {
         let scene = LandmarkScene::random_shell(2000, tr.state(t0).p, 4.0, 12.0, 3);
         let mut cfg = EstimatorConfig::default();
         cfg.noise = ImuNoise { acc_n: 0.05, gyr_n: 0.005, acc_w: 0.002, gyr_w: 2e-5 };
+        // Iteration cap only, so the result does not depend on machine load.
+        cfg.solver.max_time_s = f64::INFINITY;
         let mut est = Estimator::new(cfg, Extrinsics::from_isometry(&scene.imu_from_cam));
         let s0 = tr.state(t0);
         est.initialize(FrameState { t: t0, p: s0.p, q: s0.q, v: s0.v, ba: Vector3::zeros(), bg: Vector3::zeros() }, &imu[0]).unwrap();

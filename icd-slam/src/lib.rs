@@ -14,15 +14,19 @@
 //! 6. [`marginalization`] — Schur complement onto the remaining states, prior with a frozen
 //!    linearisation point.
 //! 7. [`estimator`] — window, keyframes, triangulation, outlier rejection, sliding.
+//! 8. [`runner`] — one sequence through the estimator: time alignment, blackouts, NN schedule,
+//!    summary; [`ape`] is its quick accuracy self-check.
 //!
 //! [`synthetic`] holds closed-form motion and landmark scenes used as independent truth.
 
+pub mod ape;
 pub mod estimator;
 pub mod factors;
 pub mod geometry;
 pub mod jacobian_check;
 pub mod marginalization;
 pub mod preintegration;
+pub mod runner;
 pub mod solver;
 pub mod state;
 pub mod synthetic;

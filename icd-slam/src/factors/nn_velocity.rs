@@ -96,10 +96,24 @@ impl FrameFactor for VelocityFactor {
     }
 }
 
-/// The oracle: the true mean velocity over the window (true displacement / window) plus
-/// Gaussian noise of standard deviation `sigma_m` on the displacement, reported with variance
-/// `sigma_m²`. Seeded, so runs repeat exactly.
+/// What the oracle reports as the displacement of the window ending at `t`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OracleKind {
+    /// `v_true(t)·Δt`: the ground-truth velocity at the frame (the issue's "ground-truth
+    /// velocity plus Gaussian noise"); the velocity factor is then an unbiased measurement of
+    /// `v_i`. The default.
+    Velocity,
+    /// `p(t) − p(t − Δt)`: what a perfect network would output. Under acceleration its mean
+    /// velocity lags the frame's velocity, so the factor is biased by design of the paper.
+    Displacement,
+}
+
+/// The oracle: ground truth plus Gaussian noise of standard deviation `sigma_m` on the
+/// displacement (so `sigma_m/Δt` on the velocity), reported with variance `sigma_m²`. Seeded, so
+/// runs repeat exactly.
 pub struct OracleVelocitySource {
+    pub kind: OracleKind,
     /// Ground-truth positions `(t, p)`, sorted by time.
     positions: Vec<(f64, Vector3<f64>)>,
     pub window_s: f64,
@@ -113,7 +127,7 @@ impl OracleVelocitySource {
     pub fn new(groundtruth: &[icd_data::PoseSample], window_s: f64, sigma_m: f64, seed: u64) -> Self {
         let positions: Vec<_> = groundtruth.iter().map(|p| (p.t_s, p.position_m)).collect();
         let active = (f64::NEG_INFINITY, f64::INFINITY);
-        Self { positions, window_s, sigma_m, active, rng: ChaCha8Rng::seed_from_u64(seed) }
+        Self { kind: OracleKind::Velocity, positions, window_s, sigma_m, active, rng: ChaCha8Rng::seed_from_u64(seed) }
     }
 
     fn position(&self, t: f64) -> Option<Vector3<f64>> {
@@ -135,7 +149,14 @@ impl VelocityMeasurementSource for OracleVelocitySource {
         if t_end < self.active.0 || t_end > self.active.1 {
             return None;
         }
-        let d = self.position(t_end)? - self.position(t_end - self.window_s)?;
+        let d = match self.kind {
+            OracleKind::Displacement => self.position(t_end)? - self.position(t_end - self.window_s)?,
+            OracleKind::Velocity => {
+                // Central difference over ±2 ms of the (500 Hz) ground truth.
+                let h = 2e-3;
+                (self.position(t_end + h)? - self.position(t_end - h)?) / (2.0 * h) * self.window_s
+            }
+        };
         let n: Vector3<f64> = Vector3::from_fn(|_, _| StandardNormal.sample(&mut self.rng));
         Some(DisplacementMeasurement {
             t_end,
@@ -227,10 +248,15 @@ mod tests {
             })
             .collect();
         let mut exact = OracleVelocitySource::new(&gt, 1.0, 0.0, 1);
+        exact.kind = OracleKind::Displacement;
         let m = exact.measurement(2.5).unwrap();
         // z: 0.5(2.5² − 1.5²) = 2.0.
         assert!((m.displacement_m - Vector3::new(2.0, -1.0, 2.0)).norm() < 1e-9);
         assert!(exact.measurement(0.5).is_none());
+        // Velocity kind: v(2.5)·1 s = (2, −1, 2.5).
+        exact.kind = OracleKind::Velocity;
+        let m = exact.measurement(2.5).unwrap();
+        assert!((m.displacement_m - Vector3::new(2.0, -1.0, 2.5)).norm() < 1e-6, "{}", m.displacement_m);
         let mut noisy = OracleVelocitySource::new(&gt, 1.0, 0.1, 2);
         let errs: Vec<f64> = (0..2000).filter_map(|k| noisy.measurement(1.0 + (k % 200) as f64 * 0.01)).map(|m| m.displacement_m.x - 2.0).collect();
         let var = errs.iter().map(|e| e * e).sum::<f64>() / errs.len() as f64;

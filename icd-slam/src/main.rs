@@ -1,0 +1,133 @@
+//! `icd-slam` command line: runs the estimator on one sequence of a dataset directory and writes
+//! the newest-frame trajectory (TUM, evo-compatible) and a JSON summary next to it.
+//!
+//! Thin by design: parses arguments, loads the sequence, builds the measurement source, calls
+//! `runner::run_sequence`, writes the outputs atomically. Exit codes: 0 ok, 2 error.
+
+use anyhow::{bail, Context, Result};
+use clap::{Parser, ValueEnum};
+use icd_slam::factors::nn_velocity::{OracleKind, OracleVelocitySource};
+use icd_slam::runner::{deterministic, run_sequence, Mode, RunConfig};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum ModeArg {
+    Baseline,
+    Icd,
+    Oracle,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum OracleKindArg {
+    Velocity,
+    Displacement,
+}
+
+/// Sliding-window visual-inertial estimator (VINS-Fusion style) with ICD-Net factors.
+#[derive(Debug, Parser)]
+#[command(version)]
+struct Args {
+    /// Dataset directory (one sub-directory per sequence).
+    #[arg(long)]
+    data: PathBuf,
+    /// Sequence name (sub-directory of --data).
+    #[arg(long)]
+    sequence: String,
+    /// Trained run directory (needed for --mode icd).
+    #[arg(long)]
+    weights: Option<PathBuf>,
+    #[arg(long, value_enum, default_value = "baseline")]
+    mode: ModeArg,
+    /// Drop all features in START:END seconds after the first IMU sample.
+    #[arg(long)]
+    blackout: Option<String>,
+    /// Output trajectory (TUM); the summary goes to the same path with extension .json.
+    #[arg(long)]
+    out: PathBuf,
+    /// Start from the ground-truth pose and velocity (controlled experiments).
+    #[arg(long)]
+    init_from_groundtruth: bool,
+    /// Oracle displacement noise σ [m] over the 1-s window.
+    #[arg(long, default_value_t = 0.1)]
+    oracle_sigma: f64,
+    #[arg(long, value_enum, default_value = "velocity")]
+    oracle_kind: OracleKindArg,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Lift the solver's 40-ms time cap so results do not depend on machine speed.
+    #[arg(long)]
+    deterministic: bool,
+}
+
+fn parse_blackout(s: &str) -> Result<(f64, f64)> {
+    let (a, b) = s.split_once(':').context("--blackout must be START:END (seconds)")?;
+    let (a, b): (f64, f64) = (a.trim().parse().context("blackout start")?, b.trim().parse().context("blackout end")?);
+    if !(a.is_finite() && b.is_finite() && b > a && a >= 0.0) {
+        bail!("--blackout {s}: need 0 <= START < END");
+    }
+    Ok((a, b))
+}
+
+fn run(args: Args) -> Result<()> {
+    let dir = args.data.join(&args.sequence);
+    let seq = icd_data::dataset::load_sequence(&dir).with_context(|| format!("loading {}", dir.display()))?;
+    let mode = match args.mode {
+        ModeArg::Baseline => Mode::Baseline,
+        ModeArg::Icd => Mode::Icd,
+        ModeArg::Oracle => Mode::Oracle,
+    };
+    let mut cfg = RunConfig::new(mode);
+    cfg.init_from_groundtruth = args.init_from_groundtruth;
+    cfg.blackout = args.blackout.as_deref().map(parse_blackout).transpose()?;
+    if args.deterministic {
+        cfg = deterministic(cfg);
+    }
+    let mut oracle;
+    let source: Option<&mut dyn icd_slam::factors::nn_velocity::VelocityMeasurementSource> = match mode {
+        Mode::Baseline => None,
+        Mode::Oracle => {
+            oracle = OracleVelocitySource::new(&seq.groundtruth, 1.0, args.oracle_sigma, args.seed);
+            oracle.kind = match args.oracle_kind {
+                OracleKindArg::Velocity => OracleKind::Velocity,
+                OracleKindArg::Displacement => OracleKind::Displacement,
+            };
+            Some(&mut oracle)
+        }
+        Mode::Icd => {
+            let w = args.weights.as_ref().map(|p| p.display().to_string()).unwrap_or_else(|| "(none)".into());
+            bail!("--mode icd needs the icd-model inference API, which this build of icd-slam does not include yet (weights: {w}); use --mode oracle or baseline");
+        }
+    };
+    let out = run_sequence(&seq, &cfg, source).with_context(|| format!("running {}", args.sequence))?;
+    let label = if seq.source.simulated { "# SIMULATED data" } else { "# real data" };
+    let header = format!("# icd-slam {:?} estimate of {} (newest frame after each optimisation)", mode, seq.name);
+    icd_data::formats::tum::write_tum(&args.out, &out.trajectory, &[&header, label]).with_context(|| format!("writing {}", args.out.display()))?;
+    let json_path = args.out.with_extension("json");
+    let mut json = serde_json::to_string_pretty(&out.summary)?;
+    json.push('\n');
+    icd_data::formats::write_atomic(&json_path, json.as_bytes()).with_context(|| format!("writing {}", json_path.display()))?;
+    let s = &out.summary;
+    eprintln!(
+        "{}: {} frames, {} keyframes, {} failures, median step {:.2} ms, {:.1}× real time{}",
+        s.sequence,
+        s.frames,
+        s.keyframes,
+        s.failures,
+        s.optimize_ms_median,
+        s.realtime_factor,
+        s.ape.map(|a| format!(", APE mean {:.3} m (quick check)", a.mean)).unwrap_or_default()
+    );
+    println!("{}", args.out.display());
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    match run(Args::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}

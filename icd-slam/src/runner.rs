@@ -1,0 +1,399 @@
+//! Runs the estimator over one loaded sequence and collects the newest-frame trajectory and a
+//! summary.
+//!
+//! Owns the time alignment of IMU and camera (Kalibr `timeshift_cam_imu`: `t_imu = t_cam +
+//! shift`), the IMU sample interpolated at each frame time, blackouts (all features of frames
+//! in `[start, end)` seconds after the first IMU sample are dropped), initialization from ground
+//! truth, the R_W→SLAM Procrustes alignment from rotation pairs of the first frames, the NN /
+//! oracle measurement schedule (10 Hz, the network rate of the paper) and the summary numbers.
+//! It must not parse command lines or write files (that is `main.rs`).
+
+use crate::ape::{ape, ApeStats};
+use crate::estimator::{Estimator, EstimatorConfig, NnFactorConfig};
+use crate::factors::nn_velocity::{procrustes_rotation, VelocityMeasurementSource};
+use crate::factors::projection::Extrinsics;
+use crate::preintegration::ImuNoise;
+use crate::state::FrameState;
+use crate::SlamError;
+use icd_data::{interpolate_pose, ImuSample, PoseSample, Sequence};
+use nalgebra::Matrix3;
+use std::time::Instant;
+
+/// Which residuals the estimator uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Mode {
+    /// VINS-style visual-inertial baseline (no network).
+    Baseline,
+    /// With ICD-Net velocity and smoothness factors from the network.
+    Icd,
+    /// With the same factors fed by ground-truth velocity plus Gaussian noise.
+    Oracle,
+}
+
+/// Settings of one run.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct RunConfig {
+    pub mode: Mode,
+    /// Blackout `[start, end)` in seconds after the first IMU sample.
+    pub blackout: Option<(f64, f64)>,
+    /// Start from the ground-truth pose and velocity at the first frame (biases zero).
+    pub init_from_groundtruth: bool,
+    pub estimator: EstimatorConfig,
+    /// Rate of NN measurements [Hz] (the paper runs the network at 10 Hz).
+    pub nn_rate_hz: f64,
+    /// Frames after initialization whose rotation pairs feed the Procrustes alignment.
+    pub procrustes_frames: usize,
+}
+
+/// A configuration whose results do not depend on machine speed: the solver's time cap is
+/// lifted so only the iteration cap applies (tests and controlled experiments).
+pub fn deterministic(mut cfg: RunConfig) -> RunConfig {
+    cfg.estimator.solver.max_time_s = f64::INFINITY;
+    cfg
+}
+
+impl RunConfig {
+    pub fn new(mode: Mode) -> Self {
+        let mut estimator = EstimatorConfig::default();
+        if mode != Mode::Baseline {
+            estimator.nn = Some(NnFactorConfig::default());
+        }
+        Self { mode, blackout: None, init_from_groundtruth: true, estimator, nn_rate_hz: 10.0, procrustes_frames: 10 }
+    }
+}
+
+/// Numbers of one run (written as JSON next to the trajectory).
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct RunSummary {
+    pub sequence: String,
+    pub simulated: bool,
+    pub mode: Mode,
+    pub frames: usize,
+    pub keyframes: usize,
+    pub failures: usize,
+    pub failure_messages: Vec<String>,
+    pub mean_features_per_frame: f64,
+    pub mean_landmarks_optimized: f64,
+    pub optimize_ms_median: f64,
+    pub optimize_ms_mean: f64,
+    pub optimize_ms_max: f64,
+    pub solver_iterations_mean: f64,
+    pub ms_per_iteration_median: f64,
+    pub marginalize_ms_median: f64,
+    pub wall_s: f64,
+    pub duration_s: f64,
+    pub realtime_factor: f64,
+    pub nn_measurements: usize,
+    pub blackout: Option<(f64, f64)>,
+    /// Quick APE self-check (SE(3)-aligned, GT interpolated); `experiments ape` is authoritative.
+    pub ape: Option<ApeStats>,
+    pub config: RunConfig,
+}
+
+/// The trajectory and summary of a run.
+pub struct RunOutput {
+    /// Newest-frame estimate after each optimisation (IMU clock).
+    pub trajectory: Vec<PoseSample>,
+    pub summary: RunSummary,
+}
+
+/// Linear interpolation of an IMU sample at `t` between `a` and `b`.
+fn interpolate_imu(a: &ImuSample, b: &ImuSample, t: f64) -> ImuSample {
+    let s = (t - a.t_s) / (b.t_s - a.t_s);
+    ImuSample { t_s: t, gyro_rad_s: a.gyro_rad_s.lerp(&b.gyro_rad_s, s), acc_m_s2: a.acc_m_s2.lerp(&b.acc_m_s2, s) }
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    v.sort_by(|a, b| a.total_cmp(b));
+    let n = v.len();
+    if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
+}
+
+/// Ground-truth state at `t`: interpolated pose, velocity by central differences (±5 ms).
+fn groundtruth_state(gt: &[PoseSample], t: f64) -> Option<FrameState> {
+    let p = interpolate_pose(gt, t)?;
+    let h = 0.005;
+    let (a, b) = (interpolate_pose(gt, t - h)?, interpolate_pose(gt, t + h)?);
+    let v = (b.position_m - a.position_m) / (2.0 * h);
+    Some(FrameState { t, p: p.position_m, q: p.orientation, v, ..FrameState::identity(t) })
+}
+
+/// Runs the estimator over `seq`. `source` provides NN (or oracle) measurements for the
+/// icd/oracle modes.
+pub fn run_sequence(seq: &Sequence, cfg: &RunConfig, mut source: Option<&mut dyn VelocityMeasurementSource>) -> Result<RunOutput, SlamError> {
+    let wall = Instant::now();
+    let frames = seq.frames.as_ref().ok_or_else(|| SlamError::Input(format!("sequence {} has no camera frames (features.txt)", seq.name)))?;
+    let camera = seq.camera.as_ref().ok_or_else(|| SlamError::Input(format!("sequence {} has no camera calibration", seq.name)))?;
+    if seq.imu.len() < 2 {
+        return Err(SlamError::Input(format!("sequence {} has fewer than 2 IMU samples", seq.name)));
+    }
+    if cfg.mode != Mode::Baseline && source.is_none() {
+        return Err(SlamError::Input(format!("mode {:?} needs a velocity measurement source", cfg.mode)));
+    }
+    let mut ecfg = cfg.estimator.clone();
+    if let Some(d) = &seq.imu_noise {
+        ecfg.noise = ImuNoise::from_densities(d);
+    }
+    if cfg.mode == Mode::Baseline {
+        ecfg.nn = None;
+    }
+    let shift = camera.timeshift_cam_imu_s;
+    let imu = &seq.imu;
+    let t_start = imu[0].t_s;
+    let t_end = imu[imu.len() - 1].t_s;
+    let mut est = Estimator::new(ecfg, Extrinsics::from_isometry(&camera.imu_from_cam()));
+
+    // Initialization.
+    if !cfg.init_from_groundtruth {
+        return Err(SlamError::Input(
+            "initialization without ground truth is not implemented yet; pass --init-from-groundtruth".into(),
+        ));
+    }
+    let mut k_imu = 0usize;
+    let mut frame_idx = 0usize;
+    while frame_idx < frames.len() {
+        let t = frames[frame_idx].t_s + shift;
+        if t > t_start && t < t_end && groundtruth_state(&seq.groundtruth, t).is_some() {
+            break;
+        }
+        frame_idx += 1;
+    }
+    if frame_idx >= frames.len() {
+        return Err(SlamError::Input(format!("no camera frame of {} lies inside the IMU and ground-truth span", seq.name)));
+    }
+    let t0 = frames[frame_idx].t_s + shift;
+    while imu[k_imu + 1].t_s <= t0 {
+        k_imu += 1;
+    }
+    let s0 = if (imu[k_imu].t_s - t0).abs() < 1e-9 { imu[k_imu] } else { interpolate_imu(&imu[k_imu], &imu[k_imu + 1], t0) };
+    k_imu += 1;
+    let init = groundtruth_state(&seq.groundtruth, t0).expect("checked above");
+    est.initialize(init, &s0)?;
+
+    let mut trajectory = vec![PoseSample { t_s: t0, position_m: init.p, orientation: init.q }];
+    let (mut opt_ms, mut marg_ms, mut per_iter) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut keyframes, mut feat_sum, mut lm_sum, mut iters, mut nn_count) = (0usize, 0usize, 0usize, 0usize, 0usize);
+    let mut failure_messages = Vec::new();
+    let mut pairs: Vec<(Matrix3<f64>, Matrix3<f64>)> = Vec::new();
+    let mut aligned = false;
+    let mut last_nn_t = f64::NEG_INFINITY;
+    let mut processed = 0usize;
+
+    for frame in &frames[frame_idx + 1..] {
+        let t = frame.t_s + shift;
+        if t <= trajectory.last().map_or(t0, |p| p.t_s) + 1e-6 {
+            continue;
+        }
+        if t >= t_end {
+            break;
+        }
+        while k_imu < imu.len() && imu[k_imu].t_s < t - 1e-9 {
+            est.push_imu(&imu[k_imu]).or_else(|e| if matches!(e, SlamError::BadImu(_)) { Ok(()) } else { Err(e) })?;
+            k_imu += 1;
+        }
+        let at = if (imu[k_imu].t_s - t).abs() <= 1e-9 {
+            let s = imu[k_imu];
+            k_imu += 1;
+            s
+        } else {
+            interpolate_imu(&imu[k_imu - 1], &imu[k_imu], t)
+        };
+        est.push_imu(&at)?;
+
+        let mut f = frame.clone();
+        f.t_s = t;
+        if cfg.blackout.is_some_and(|(a, b)| t - t_start >= a && t - t_start < b) {
+            f.features.clear();
+        }
+        let nn = match (&mut source, aligned) {
+            (Some(src), true) if t - last_nn_t >= 1.0 / cfg.nn_rate_hz - 1e-6 => {
+                let m = src.measurement(t);
+                if m.is_some() {
+                    last_nn_t = t;
+                    nn_count += 1;
+                }
+                m
+            }
+            _ => None,
+        };
+        let rep = est.push_frame(&f, nn)?;
+        processed += 1;
+        keyframes += rep.keyframe as usize;
+        feat_sum += rep.features_in_frame;
+        lm_sum += rep.landmarks_optimized;
+        opt_ms.push(rep.optimize_s * 1e3);
+        marg_ms.push(rep.marginalize_s * 1e3);
+        if let Some(s) = rep.solve {
+            iters += s.iterations;
+            if s.iterations > 0 {
+                per_iter.push(rep.optimize_s * 1e3 / s.iterations as f64);
+            }
+        }
+        if let Some(msg) = rep.failure {
+            if failure_messages.len() < 20 {
+                failure_messages.push(format!("t={t:.3}: {msg}"));
+            }
+        }
+        let newest = *est.newest().expect("initialized");
+        trajectory.push(PoseSample { t_s: t, position_m: newest.p, orientation: newest.q });
+
+        // Procrustes alignment of the NN frame (ground-truth world) to the SLAM world.
+        if !aligned && source.is_some() {
+            if let Some(g) = interpolate_pose(&seq.groundtruth, t) {
+                pairs.push((newest.q.to_rotation_matrix().into_inner(), g.orientation.inverse().to_rotation_matrix().into_inner()));
+            }
+            if pairs.len() >= cfg.procrustes_frames {
+                if let Some(r) = procrustes_rotation(&pairs) {
+                    est.r_slam_world = r.into_inner();
+                    aligned = true;
+                }
+            }
+        }
+    }
+    let duration_s = trajectory.last().map_or(0.0, |p| p.t_s) - t0;
+    let wall_s = wall.elapsed().as_secs_f64();
+    let n = processed.max(1) as f64;
+    let summary = RunSummary {
+        sequence: seq.name.clone(),
+        simulated: seq.source.simulated,
+        mode: cfg.mode,
+        frames: processed,
+        keyframes,
+        failures: est.failures,
+        failure_messages,
+        mean_features_per_frame: feat_sum as f64 / n,
+        mean_landmarks_optimized: lm_sum as f64 / n,
+        optimize_ms_median: median(&mut opt_ms.clone()),
+        optimize_ms_mean: opt_ms.iter().sum::<f64>() / n,
+        optimize_ms_max: opt_ms.iter().cloned().fold(0.0, f64::max),
+        solver_iterations_mean: iters as f64 / n,
+        ms_per_iteration_median: median(&mut per_iter),
+        marginalize_ms_median: median(&mut marg_ms),
+        wall_s,
+        duration_s,
+        realtime_factor: if wall_s > 0.0 { duration_s / wall_s } else { 0.0 },
+        nn_measurements: nn_count,
+        blackout: cfg.blackout,
+        ape: ape(&trajectory, &seq.groundtruth),
+        config: cfg.clone(),
+    };
+    Ok(RunOutput { trajectory, summary })
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use crate::factors::nn_velocity::OracleVelocitySource;
+    use crate::synthetic::{LandmarkScene, LissajousTrajectory};
+    use icd_data::{CameraCalibration, DistortionModel, SequenceSource};
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, Normal};
+
+    /// A sequence from the closed-form trajectory: 1 kHz IMU (optionally noisy, constant bias),
+    /// 500 Hz ground truth, 20 Hz feature frames (optionally with pixel noise).
+    pub fn analytic_sequence(duration: f64, imu_noise: bool, pixel_sigma: f64, seed: u64) -> Sequence {
+        let tr = LissajousTrajectory::gentle();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let mut imu = tr.imu(0.0, duration, 1000.0);
+        if imu_noise {
+            // Kalibr-like densities at 1 kHz: σ = density·√rate.
+            let na = Normal::new(0.0, 2e-3 * 1000f64.sqrt()).unwrap();
+            let ng = Normal::new(0.0, 1.7e-4 * 1000f64.sqrt()).unwrap();
+            let (ba, bg) = (nalgebra::Vector3::new(0.05, -0.03, 0.04), nalgebra::Vector3::new(0.002, -0.001, 0.0015));
+            for s in &mut imu {
+                s.acc_m_s2 += ba + nalgebra::Vector3::from_fn(|_, _| na.sample(&mut rng));
+                s.gyro_rad_s += bg + nalgebra::Vector3::from_fn(|_, _| ng.sample(&mut rng));
+            }
+        }
+        let groundtruth = (0..=(duration * 500.0) as usize)
+            .map(|k| {
+                let t = k as f64 / 500.0;
+                let s = tr.state(t);
+                PoseSample { t_s: t, position_m: s.p, orientation: s.q }
+            })
+            .collect();
+        let scene = LandmarkScene::random_shell(2000, tr.state(0.0).p, 4.0, 12.0, seed);
+        let px = Normal::new(0.0, pixel_sigma.max(1e-12)).unwrap();
+        let frames = (1..(duration * 20.0) as usize)
+            .map(|k| {
+                let t = k as f64 / 20.0;
+                let s = tr.state(t);
+                let mut f = scene.observe(t, &s.p, &s.q);
+                if pixel_sigma > 0.0 {
+                    for o in &mut f.features {
+                        o.x += px.sample(&mut rng);
+                        o.y += px.sample(&mut rng);
+                    }
+                }
+                f
+            })
+            .collect();
+        let iso = scene.imu_from_cam;
+        let q = iso.rotation;
+        let camera = CameraCalibration {
+            width_px: 640,
+            height_px: 480,
+            fx: 300.0,
+            fy: 300.0,
+            cx: 320.0,
+            cy: 240.0,
+            distortion_model: DistortionModel::None,
+            distortion: [0.0; 4],
+            t_imu_cam_translation_m: iso.translation.vector.into(),
+            t_imu_cam_quaternion_xyzw: [q.i, q.j, q.k, q.w],
+            timeshift_cam_imu_s: 0.0,
+            rate_hz: 20.0,
+        };
+        let imu_noise = imu_noise.then_some(icd_data::ImuNoiseDensities {
+            accelerometer_noise_density: 2e-3,
+            accelerometer_random_walk: 3e-3,
+            gyroscope_noise_density: 1.7e-4,
+            gyroscope_random_walk: 2e-5,
+            rate_hz: 1000.0,
+        });
+        Sequence { name: "analytic".into(), imu, groundtruth, frames: Some(frames), camera: Some(camera), imu_noise, source: SequenceSource::default() }
+    }
+
+    #[test]
+    fn noise_free_sequence_ape_is_tiny() {
+        let seq = analytic_sequence(8.0, false, 0.0, 1);
+        let out = run_sequence(&seq, &deterministic(RunConfig::new(Mode::Baseline)), None).unwrap();
+        let a = out.summary.ape.unwrap();
+        eprintln!("noise-free APE {a:?}, {} ms median step", out.summary.optimize_ms_median);
+        assert!(a.mean <= 0.05, "{a:?}");
+        assert_eq!(out.summary.failures, 0);
+        assert_eq!(out.trajectory.len(), out.summary.frames + 1);
+    }
+
+    /// Noisy IMU (with bias) and 1-px-like pixel noise, a 3-s blackout: the oracle velocity
+    /// factor keeps the error lower than the baseline.
+    #[test]
+    fn oracle_beats_baseline_through_a_blackout() {
+        let seq = analytic_sequence(10.0, true, 1.0 / 300.0, 2);
+        let mut cfg = deterministic(RunConfig::new(Mode::Baseline));
+        cfg.blackout = Some((4.0, 7.0));
+        let base = run_sequence(&seq, &cfg, None).unwrap().summary.ape.unwrap();
+        let mut ocfg = deterministic(RunConfig::new(Mode::Oracle));
+        ocfg.blackout = cfg.blackout;
+        let mut oracle = OracleVelocitySource::new(&seq.groundtruth, 1.0, 0.1, 3);
+        let orc = run_sequence(&seq, &ocfg, Some(&mut oracle)).unwrap().summary.ape.unwrap();
+        eprintln!("blackout: baseline {base:?}\noracle {orc:?}");
+        assert!(orc.mean < base.mean, "oracle {orc:?} vs baseline {base:?}");
+    }
+
+    #[test]
+    fn bad_input_is_an_error_not_a_panic() {
+        let mut seq = analytic_sequence(1.0, false, 0.0, 1);
+        seq.frames = None;
+        assert!(run_sequence(&seq, &RunConfig::new(Mode::Baseline), None).is_err());
+        let seq = analytic_sequence(1.0, false, 0.0, 1);
+        assert!(run_sequence(&seq, &RunConfig::new(Mode::Oracle), None).is_err());
+        let mut cfg = RunConfig::new(Mode::Baseline);
+        cfg.init_from_groundtruth = false;
+        assert!(run_sequence(&seq, &cfg, None).is_err());
+    }
+}
