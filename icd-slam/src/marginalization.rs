@@ -92,12 +92,8 @@ pub fn marginalize(problem: &Problem, vars: &Variables, marg_frames: &[usize]) -
         jac.row_mut(row).copy_from(&(v.transpose() * s.sqrt()));
         res[row] = v.dot(&b_star) / s.sqrt();
     }
-    Ok(Some(MarginalizationPrior {
-        slots: kept.clone(),
-        linearization_point: kept.iter().map(|&f| vars.frames[f]).collect(),
-        jacobian: jac,
-        residual: res,
-    }))
+    let lin = kept.iter().map(|&f| vars.frames[f]).collect();
+    Ok(Some(MarginalizationPrior::new(kept, lin, jac, res)))
 }
 
 #[cfg(test)]
@@ -116,12 +112,8 @@ mod tests {
         for k in 0..slots.len() {
             j.columns_mut(k * FRAME_DIM + 3, 3).fill(0.0);
         }
-        MarginalizationPrior {
-            slots: slots.to_vec(),
-            linearization_point: slots.iter().map(|&s| x0[s]).collect(),
-            jacobian: j,
-            residual: DVector::from_fn(rows, |_, _| g.random_range(-1.0..1.0)),
-        }
+        let r = DVector::from_fn(rows, |_, _| g.random_range(-1.0..1.0));
+        MarginalizationPrior::new(slots.to_vec(), slots.iter().map(|&s| x0[s]).collect(), j, r)
     }
 
     fn rotation_prior(slot: usize, x: FrameState) -> MarginalizationPrior {

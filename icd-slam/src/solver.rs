@@ -155,6 +155,18 @@ pub fn linearize(problem: &Problem, vars: &Variables) -> NormalEquations {
     let mut cost = 0.0;
 
     for f in &problem.frame_factors {
+        if let Some(dn) = f.normal_equations(&vars.frames) {
+            cost += dn.cost;
+            for (ka, a) in f.frames().iter().enumerate() {
+                let mut gseg = gx.rows_mut(a * FRAME_DIM, FRAME_DIM);
+                gseg += dn.g.rows(ka * FRAME_DIM, FRAME_DIM);
+                for (kb, b) in f.frames().iter().enumerate() {
+                    let mut blk = hxx.view_mut((a * FRAME_DIM, b * FRAME_DIM), (FRAME_DIM, FRAME_DIM));
+                    blk += dn.h.view((ka * FRAME_DIM, kb * FRAME_DIM), (FRAME_DIM, FRAME_DIM));
+                }
+            }
+            continue;
+        }
         let Some(lin) = f.linearize(&vars.frames) else { continue };
         cost += 0.5 * lin.residual.norm_squared();
         let frames = f.frames();
@@ -542,5 +554,89 @@ pub(crate) mod tests {
         let s = solve(&problem, &mut vars, &SolverOptions::default());
         assert!(vars.frames.iter().all(|f| f.is_finite()));
         assert!(s.final_cost == 0.0);
+    }
+}
+
+/// Timing of the solver's parts on a synthetic 11-frame window (used by
+/// `examples/bench_solver.rs`; a benchmark, not a test).
+#[doc(hidden)]
+pub mod bench {
+    use super::*;
+    use crate::factors::imu::ImuFactor;
+    use crate::factors::prior::MarginalizationPrior;
+    use crate::preintegration::{ImuNoise, Preintegration};
+    use crate::synthetic::{LandmarkScene, LissajousTrajectory};
+    use nalgebra::Vector3;
+
+    pub fn run() {
+        let tr = LissajousTrajectory::gentle();
+        let times: Vec<f64> = (0..11).map(|k| 1.0 + k as f64 * 0.1).collect();
+        let truth: Vec<FrameState> = times
+            .iter()
+            .map(|&t| {
+                let s = tr.state(t);
+                FrameState { t, p: s.p, q: s.q, v: s.v, ba: Vector3::zeros(), bg: Vector3::zeros() }
+            })
+            .collect();
+        let noise = ImuNoise { acc_n: 0.08, gyr_n: 0.004, acc_w: 0.02, gyr_w: 5e-4 };
+        let pre: Vec<Preintegration> = times
+            .windows(2)
+            .map(|w| {
+                let s = tr.imu(w[0], w[1], 1000.0);
+                let mut p = Preintegration::new(s[0].acc_m_s2, s[0].gyro_rad_s, Vector3::zeros(), Vector3::zeros(), noise);
+                for k in s.windows(2) {
+                    p.push(k[1].t_s - k[0].t_s, k[1].acc_m_s2, k[1].gyro_rad_s).unwrap();
+                }
+                p
+            })
+            .collect();
+        let scene = LandmarkScene::random_shell(3000, truth[0].p, 3.0, 8.0, 1);
+        let ext = Extrinsics::from_isometry(&scene.imu_from_cam);
+        let obs: Vec<_> = truth.iter().map(|s| scene.observe(s.t, &s.p, &s.q)).collect();
+        let mut projections = Vec::new();
+        let mut rhos = Vec::new();
+        for id in 0..scene.landmarks.len() {
+            let seen: Vec<_> = obs.iter().enumerate().filter_map(|(k, f)| f.features.iter().find(|o| o.id == id as u64).map(|o| (k, Vector3::new(o.x, o.y, 1.0)))).collect();
+            if seen.len() < 4 {
+                continue;
+            }
+            let lm = rhos.len();
+            rhos.push(0.2);
+            for &(k, p) in &seen[1..] {
+                projections.push(ProjectionFactor { i: seen[0].0, j: k, landmark: lm, pts_i: seen[0].1, pts_j: p, sqrt_info: 306.7 });
+            }
+        }
+        let mut ff: Vec<Box<dyn FrameFactor>> = Vec::new();
+        for (k, p) in pre.iter().enumerate() {
+            ff.push(Box::new(ImuFactor::new(k, k + 1, p).unwrap()));
+        }
+        // A dense prior over frames 0..9 as after marginalization.
+        let m = 150;
+        let jac = DMatrix::from_fn(m, 150, |r, c| if r == c { 10.0 } else { 0.01 * ((r * 7 + c * 3) % 11) as f64 });
+        ff.push(Box::new(MarginalizationPrior::new((0..10).collect(), truth[..10].to_vec(), jac, DVector::zeros(m))));
+        let problem = Problem { frame_factors: ff, projections, extrinsics: ext, huber: Some(1.0) };
+        let vars = Variables { frames: truth.clone(), inv_depths: rhos };
+        println!("{} landmarks, {} projections", vars.inv_depths.len(), problem.projections.len());
+        let reps = 50;
+        let t = Instant::now();
+        let mut ne = linearize(&problem, &vars);
+        for _ in 1..reps {
+            ne = linearize(&problem, &vars);
+        }
+        println!("linearize      {:.3} ms", t.elapsed().as_secs_f64() * 1e3 / reps as f64);
+        let t = Instant::now();
+        for _ in 0..reps {
+            std::hint::black_box(solve_schur(&ne, 1e-4));
+        }
+        println!("solve_schur    {:.3} ms", t.elapsed().as_secs_f64() * 1e3 / reps as f64);
+        let t = Instant::now();
+        for _ in 0..reps {
+            std::hint::black_box(evaluate_cost(&problem, &vars));
+        }
+        println!("evaluate_cost  {:.3} ms", t.elapsed().as_secs_f64() * 1e3 / reps as f64);
+        let t = Instant::now();
+        let mut v = vars.clone();
+        let s = solve(&problem, &mut v, &SolverOptions { max_time_s: f64::INFINITY, function_tolerance: 0.0, ..Default::default() });
+        println!("solve (8 it)   {:.3} ms, {s:?}", t.elapsed().as_secs_f64() * 1e3);
     }
 }

@@ -39,6 +39,19 @@ pub trait FrameFactor {
     fn linearize(&self, states: &[FrameState]) -> Option<Linearization>;
     /// Short name for summaries.
     fn name(&self) -> &'static str;
+    /// Optional shortcut: the factor's own `(JᵀJ, Jᵀr, ½‖r‖²)` over its frames, for factors
+    /// whose residual dimension is large but whose normal equations are cheap (the prior).
+    fn normal_equations(&self, _states: &[FrameState]) -> Option<DenseNormal> {
+        None
+    }
+}
+
+/// `H = JᵀJ`, `g = Jᵀr` and the cost `½‖r‖²` of one factor, blocks in `frames()` order.
+#[derive(Debug, Clone)]
+pub struct DenseNormal {
+    pub h: DMatrix<f64>,
+    pub g: DVector<f64>,
+    pub cost: f64,
 }
 
 #[cfg(test)]

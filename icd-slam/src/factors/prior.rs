@@ -11,7 +11,7 @@
 //! The same type also serves as the initial state prior (`from_state_prior`), which fixes the
 //! gauge (position, yaw) and the first biases before any marginalization has happened.
 
-use super::{FrameFactor, Linearization};
+use super::{DenseNormal, FrameFactor, Linearization};
 use crate::geometry::right_jacobian_inv;
 use crate::preintegration::O_R;
 use crate::state::{FrameState, FRAME_DIM};
@@ -28,9 +28,22 @@ pub struct MarginalizationPrior {
     pub jacobian: DMatrix<f64>,
     /// Residual at the linearisation point (`m`).
     pub residual: DVector<f64>,
+    /// `JᵀJ`, `Jᵀr0`, `‖r0‖²`, computed once: `J` never changes, so the normal equations cost
+    /// O(n²) per iteration instead of O(m·n²).
+    h0: DMatrix<f64>,
+    b0: DVector<f64>,
+    r0_sq: f64,
 }
 
 impl MarginalizationPrior {
+    /// A prior `r = residual + jacobian·dx` over `slots` linearised at `linearization_point`.
+    pub fn new(slots: Vec<usize>, linearization_point: Vec<FrameState>, jacobian: DMatrix<f64>, residual: DVector<f64>) -> Self {
+        let h0 = jacobian.transpose() * &jacobian;
+        let b0 = jacobian.transpose() * &residual;
+        let r0_sq = residual.norm_squared();
+        Self { slots, linearization_point, jacobian, residual, h0, b0, r0_sq }
+    }
+
     /// A prior `x ⊟ x0 ~ N(0, diag(σ²))` on one frame; entries with σ = ∞ are left out.
     pub fn from_state_prior(slot: usize, x0: FrameState, sigmas: &[f64; FRAME_DIM]) -> Self {
         let mut j = DMatrix::zeros(FRAME_DIM, FRAME_DIM);
@@ -39,7 +52,7 @@ impl MarginalizationPrior {
                 j[(k, k)] = 1.0 / s;
             }
         }
-        Self { slots: vec![slot], linearization_point: vec![x0], jacobian: j, residual: DVector::zeros(FRAME_DIM) }
+        Self::new(vec![slot], vec![x0], j, DVector::zeros(FRAME_DIM))
     }
 
     /// Position of `slot` in this prior.
@@ -86,6 +99,35 @@ impl FrameFactor for MarginalizationPrior {
     fn name(&self) -> &'static str {
         "marginalization_prior"
     }
+
+    fn normal_equations(&self, states: &[FrameState]) -> Option<DenseNormal> {
+        let n = self.slots.len() * FRAME_DIM;
+        let mut dx = DVector::zeros(n);
+        let mut jr = Vec::with_capacity(self.slots.len());
+        for (k, (&s, x0)) in self.slots.iter().zip(&self.linearization_point).enumerate() {
+            let d = states[s].local(x0);
+            dx.rows_mut(k * FRAME_DIM, FRAME_DIM).copy_from(&d);
+            jr.push(right_jacobian_inv(&d.fixed_rows::<3>(O_R).into_owned()));
+        }
+        let h0dx = &self.h0 * &dx;
+        let cost = 0.5 * self.r0_sq + self.b0.dot(&dx) + 0.5 * dx.dot(&h0dx);
+        // H = Dᵀ·H0·D and g = Dᵀ·(b0 + H0·dx) with D = blockdiag(I, Jr⁻¹(dθ_k), I, I, I).
+        let mut h = self.h0.clone();
+        let mut g = &self.b0 + h0dx;
+        for (k, m) in jr.iter().enumerate() {
+            let c = k * FRAME_DIM + O_R;
+            let cols = h.columns(c, 3) * m;
+            h.columns_mut(c, 3).copy_from(&cols);
+        }
+        for (k, m) in jr.iter().enumerate() {
+            let c = k * FRAME_DIM + O_R;
+            let rows = m.transpose() * h.rows(c, 3);
+            h.rows_mut(c, 3).copy_from(&rows);
+            let gr = m.transpose() * g.rows(c, 3);
+            g.rows_mut(c, 3).copy_from(&gr);
+        }
+        (cost.is_finite() && g.iter().all(|x| x.is_finite())).then_some(DenseNormal { h, g, cost })
+    }
 }
 
 #[cfg(test)]
@@ -99,17 +141,24 @@ mod tests {
         let mut r = rng(3);
         let x0: Vec<_> = (0..3).map(|k| random_state(&mut r, k as f64)).collect();
         let m = 20;
-        let prior = MarginalizationPrior {
-            slots: vec![2, 0],
-            linearization_point: vec![x0[2], x0[0]],
-            jacobian: DMatrix::from_fn(m, 30, |_, _| r.random_range(-1.0..1.0)),
-            residual: DVector::from_fn(m, |_, _| r.random_range(-1.0..1.0)),
-        };
+        let prior = MarginalizationPrior::new(
+            vec![2, 0],
+            vec![x0[2], x0[0]],
+            DMatrix::from_fn(m, 30, |_, _| r.random_range(-1.0..1.0)),
+            DVector::from_fn(m, |_, _| r.random_range(-1.0..1.0)),
+        );
         // Evaluate away from the linearisation point so Jr⁻¹ is not the identity.
         let states: Vec<_> = x0.iter().map(|x| x.retract(&crate::state::FrameTangent::from_fn(|i, _| 0.05 * i as f64 - 0.3))).collect();
         check_frame_factor(&prior, &states);
         let at_lin = prior.linearize(&x0).unwrap();
         assert!((at_lin.residual - &prior.residual).norm() < 1e-12);
+        // The cached normal equations equal those of the explicit residual.
+        let lin = prior.linearize(&states).unwrap();
+        let j = crate::factors::test_support::stacked(&lin);
+        let ne = prior.normal_equations(&states).unwrap();
+        assert!((&ne.h - j.transpose() * &j).norm() < 1e-9 * ne.h.norm());
+        assert!((&ne.g - j.transpose() * &lin.residual).norm() < 1e-9 * ne.g.norm());
+        assert!((ne.cost - 0.5 * lin.residual.norm_squared()).abs() < 1e-9 * ne.cost);
     }
 
     #[test]
