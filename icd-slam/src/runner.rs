@@ -288,75 +288,7 @@ pub fn run_sequence(seq: &Sequence, cfg: &RunConfig, mut source: Option<&mut dyn
 pub(crate) mod tests {
     use super::*;
     use crate::factors::nn_velocity::OracleVelocitySource;
-    use crate::synthetic::{LandmarkScene, LissajousTrajectory};
-    use icd_data::{CameraCalibration, DistortionModel, SequenceSource};
-    use rand::SeedableRng;
-    use rand_distr::{Distribution, Normal};
-
-    /// A sequence from the closed-form trajectory: 1 kHz IMU (optionally noisy, constant bias),
-    /// 500 Hz ground truth, 20 Hz feature frames (optionally with pixel noise).
-    pub fn analytic_sequence(duration: f64, imu_noise: bool, pixel_sigma: f64, seed: u64) -> Sequence {
-        let tr = LissajousTrajectory::gentle();
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-        let mut imu = tr.imu(0.0, duration, 1000.0);
-        if imu_noise {
-            // Kalibr-like densities at 1 kHz: σ = density·√rate.
-            let na = Normal::new(0.0, 2e-3 * 1000f64.sqrt()).unwrap();
-            let ng = Normal::new(0.0, 1.7e-4 * 1000f64.sqrt()).unwrap();
-            let (ba, bg) = (nalgebra::Vector3::new(0.05, -0.03, 0.04), nalgebra::Vector3::new(0.002, -0.001, 0.0015));
-            for s in &mut imu {
-                s.acc_m_s2 += ba + nalgebra::Vector3::from_fn(|_, _| na.sample(&mut rng));
-                s.gyro_rad_s += bg + nalgebra::Vector3::from_fn(|_, _| ng.sample(&mut rng));
-            }
-        }
-        let groundtruth = (0..=(duration * 500.0) as usize)
-            .map(|k| {
-                let t = k as f64 / 500.0;
-                let s = tr.state(t);
-                PoseSample { t_s: t, position_m: s.p, orientation: s.q }
-            })
-            .collect();
-        let scene = LandmarkScene::random_shell(2000, tr.state(0.0).p, 4.0, 12.0, seed);
-        let px = Normal::new(0.0, pixel_sigma.max(1e-12)).unwrap();
-        let frames = (1..(duration * 20.0) as usize)
-            .map(|k| {
-                let t = k as f64 / 20.0;
-                let s = tr.state(t);
-                let mut f = scene.observe(t, &s.p, &s.q);
-                if pixel_sigma > 0.0 {
-                    for o in &mut f.features {
-                        o.x += px.sample(&mut rng);
-                        o.y += px.sample(&mut rng);
-                    }
-                }
-                f
-            })
-            .collect();
-        let iso = scene.imu_from_cam;
-        let q = iso.rotation;
-        let camera = CameraCalibration {
-            width_px: 640,
-            height_px: 480,
-            fx: 300.0,
-            fy: 300.0,
-            cx: 320.0,
-            cy: 240.0,
-            distortion_model: DistortionModel::None,
-            distortion: [0.0; 4],
-            t_imu_cam_translation_m: iso.translation.vector.into(),
-            t_imu_cam_quaternion_xyzw: [q.i, q.j, q.k, q.w],
-            timeshift_cam_imu_s: 0.0,
-            rate_hz: 20.0,
-        };
-        let imu_noise = imu_noise.then_some(icd_data::ImuNoiseDensities {
-            accelerometer_noise_density: 2e-3,
-            accelerometer_random_walk: 3e-3,
-            gyroscope_noise_density: 1.7e-4,
-            gyroscope_random_walk: 2e-5,
-            rate_hz: 1000.0,
-        });
-        Sequence { name: "analytic".into(), imu, groundtruth, frames: Some(frames), camera: Some(camera), imu_noise, source: SequenceSource::default() }
-    }
+    use crate::synthetic::analytic_sequence;
 
     #[test]
     fn noise_free_sequence_ape_is_tiny() {

@@ -1,0 +1,57 @@
+//! End-to-end through files: an analytic sequence written in the UZH-FPV layout with
+//! icd-data's writers, loaded by `icd_data::dataset::load_sequence` inside the `icd-slam`
+//! binary, and the outputs checked (TUM format as evo parses it, JSON summary, accuracy).
+
+use icd_data::dataset::{write_calibration, SequenceCalibration};
+use icd_data::formats::{features::write_features, uzh};
+use std::path::Path;
+use std::process::Command;
+
+fn write_sequence(dir: &Path) {
+    let seq = icd_slam::synthetic::analytic_sequence(6.0, false, 0.0, 4);
+    std::fs::create_dir_all(dir).unwrap();
+    uzh::write_imu(&dir.join("imu.txt"), &seq.imu, &["# analytic test sequence"]).unwrap();
+    uzh::write_groundtruth(&dir.join("groundtruth.txt"), &seq.groundtruth, &["# analytic test sequence"]).unwrap();
+    let frames = seq.frames.as_ref().unwrap();
+    let times: Vec<f64> = frames.iter().map(|f| f.t_s).collect();
+    let names: Vec<String> = (0..frames.len()).map(|k| format!("img/image_{k}.png")).collect();
+    uzh::write_images(&dir.join("images.txt"), &times, &names, &["# analytic test sequence"]).unwrap();
+    write_features(&dir.join("features.txt"), frames, &[icd_data::formats::features::FEATURES_HEADER]).unwrap();
+    let cal = SequenceCalibration { camera: seq.camera.clone(), imu: None };
+    write_calibration(&dir.join("calibration.json"), &cal).unwrap();
+}
+
+#[test]
+fn cli_writes_an_evo_compatible_trajectory_and_a_summary() {
+    let root = std::env::temp_dir().join(format!("icd-slam-cli-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    write_sequence(&root.join("analytic"));
+    let out = root.join("est.tum");
+    let status = Command::new(env!("CARGO_BIN_EXE_icd-slam"))
+        .args(["--data", root.to_str().unwrap(), "--sequence", "analytic", "--mode", "baseline", "--init-from-groundtruth", "--deterministic", "--blackout", "2:3", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(status.status.success(), "stderr: {}", String::from_utf8_lossy(&status.stderr));
+    let text = std::fs::read_to_string(&out).unwrap();
+    let rows: Vec<&str> = text.lines().filter(|l| !l.starts_with('#')).collect();
+    assert!(rows.len() > 100);
+    for r in &rows {
+        let fields: Vec<&str> = r.split(' ').collect();
+        assert_eq!(fields.len(), 8, "row {r:?}");
+        assert!(fields.iter().all(|f| f.parse::<f64>().is_ok()), "row {r:?}");
+    }
+    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.with_extension("json")).unwrap()).unwrap();
+    let mean = summary["ape"]["mean"].as_f64().unwrap();
+    assert!(mean < 0.05, "APE mean {mean}");
+    assert_eq!(summary["blackout"][0].as_f64(), Some(2.0));
+
+    // Bad input: a missing sequence is a clear error with exit code 2, not a panic.
+    let bad = Command::new(env!("CARGO_BIN_EXE_icd-slam"))
+        .args(["--data", root.to_str().unwrap(), "--sequence", "nope", "--out", "/tmp/x.tum"])
+        .output()
+        .unwrap();
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("nope"));
+    let _ = std::fs::remove_dir_all(&root);
+}
