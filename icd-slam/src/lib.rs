@@ -23,6 +23,7 @@ pub mod ape;
 pub mod estimator;
 pub mod factors;
 pub mod geometry;
+pub mod initialization;
 pub mod jacobian_check;
 pub mod marginalization;
 pub mod preintegration;
