@@ -82,8 +82,11 @@ pub struct EstimatorConfig {
     pub init_depth: f64,
     pub solver: SolverOptions,
     pub noise: ImuNoise,
-    /// σ of the initial prior on the first frame: `[p, θ, v, ba, bg]` per 3-block.
+    /// σ of the initial prior on the first frame: `[p, θ, v, ba, bg]` per 3-block. The θ block
+    /// applies to yaw (world z, a gauge direction); roll and pitch use `initial_tilt_sigma`.
     pub initial_prior_sigma: [f64; 5],
+    /// σ of the initial roll/pitch (world x/y rotation) [rad].
+    pub initial_tilt_sigma: f64,
     /// NN velocity / smoothness factors (`None` = baseline).
     pub nn: Option<NnFactorConfig>,
 }
@@ -101,6 +104,7 @@ impl Default for EstimatorConfig {
             solver: SolverOptions::default(),
             noise: ImuNoise { acc_n: 0.1, gyr_n: 0.01, acc_w: 0.001, gyr_w: 1e-4 },
             initial_prior_sigma: [1e-3, 1e-3, 0.1, 0.2, 0.02],
+            initial_tilt_sigma: 1e-3,
             nn: None,
         }
     }
@@ -188,7 +192,14 @@ impl Estimator {
         for (k, v) in sig.iter_mut().enumerate() {
             *v = s[k / 3];
         }
-        self.prior = Some(MarginalizationPrior::from_state_prior(0, state, &sig));
+        let mut prior = MarginalizationPrior::from_state_prior(0, state, &sig);
+        // Rotation block in world axes: r = diag(1/σ_tilt, 1/σ_tilt, 1/σ_yaw)·R·δθ, since a body
+        // perturbation δθ rotates the world axes by R·δθ.
+        let w = nalgebra::Matrix3::from_diagonal(&Vector3::new(1.0 / self.config.initial_tilt_sigma, 1.0 / self.config.initial_tilt_sigma, 1.0 / s[1]));
+        let block = w * state.q.to_rotation_matrix().into_inner();
+        prior.jacobian.view_mut((3, 3), (3, 3)).copy_from(&block);
+        prior = MarginalizationPrior::new(prior.slots, prior.linearization_point, prior.jacobian, prior.residual);
+        self.prior = Some(prior);
         self.last_imu = Some(*imu_at_t);
         self.pending = Some(Preintegration::new(imu_at_t.acc_m_s2, imu_at_t.gyro_rad_s, state.ba, state.bg, self.config.noise));
         Ok(())

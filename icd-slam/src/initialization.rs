@@ -16,7 +16,7 @@
 //! exact on noise-free data (tested). The gyroscope bias is taken as zero here; the sliding
 //! window estimates it from the first optimisation on (documented deviation from
 //! `solveGyroscopeBias`). It fails cleanly (error, caller retries later) on too little motion,
-//! too few tracked features or a gravity norm off by more than 1 m/s².
+//! too few tracked features or a gravity norm off by more than 0.5 m/s² (VINS's threshold).
 //!
 //! It must not touch the sliding window: it returns states the estimator is initialized with.
 
@@ -124,7 +124,7 @@ pub fn closed_form_init(frames: &[CameraFrame], pre: &[Preintegration], ext: &Ex
     let mut v0: Vector3<f64> = z.fixed_rows::<3>(0).into_owned();
     let mut g: Vector3<f64> = z.fixed_rows::<3>(3).into_owned();
     let linear_gravity_norm = g.norm();
-    if (linear_gravity_norm - GRAVITY_M_S2).abs() > 1.0 || !linear_gravity_norm.is_finite() {
+    if (linear_gravity_norm - GRAVITY_M_S2).abs() > 0.5 || !linear_gravity_norm.is_finite() {
         return Err(SlamError::Input(format!("initialization: gravity norm {linear_gravity_norm:.3} m/s² is not {GRAVITY_M_S2}")));
     }
     // RefineGravity: g = G·normalize(g₀ + B·w), four times.

@@ -12,10 +12,11 @@ use crate::ape::{ape, ApeStats};
 use crate::estimator::{Estimator, EstimatorConfig, NnFactorConfig};
 use crate::factors::nn_velocity::{procrustes_rotation, VelocityMeasurementSource};
 use crate::factors::projection::Extrinsics;
-use crate::preintegration::ImuNoise;
+use crate::initialization::closed_form_init;
+use crate::preintegration::{ImuNoise, Preintegration};
 use crate::state::FrameState;
 use crate::SlamError;
-use icd_data::{interpolate_pose, ImuSample, PoseSample, Sequence};
+use icd_data::{interpolate_pose, CameraFrame, ImuSample, PoseSample, Sequence};
 use nalgebra::Matrix3;
 use std::time::Instant;
 
@@ -44,6 +45,8 @@ pub struct RunConfig {
     pub nn_rate_hz: f64,
     /// Frames after initialization whose rotation pairs feed the Procrustes alignment.
     pub procrustes_frames: usize,
+    /// Length of the frame buffer of the closed-form initializer [s].
+    pub init_window_s: f64,
 }
 
 /// A configuration whose results do not depend on machine speed: the solver's time cap is
@@ -59,7 +62,7 @@ impl RunConfig {
         if mode != Mode::Baseline {
             estimator.nn = Some(NnFactorConfig::default());
         }
-        Self { mode, blackout: None, init_from_groundtruth: true, estimator, nn_rate_hz: 10.0, procrustes_frames: 10 }
+        Self { mode, blackout: None, init_from_groundtruth: true, estimator, nn_rate_hz: 10.0, procrustes_frames: 10, init_window_s: 1.0 }
     }
 }
 
@@ -96,6 +99,46 @@ pub struct RunOutput {
     /// Newest-frame estimate after each optimisation (IMU clock).
     pub trajectory: Vec<PoseSample>,
     pub summary: RunSummary,
+}
+
+/// Walks the IMU log frame interval by frame interval: each interval is the samples strictly
+/// inside it plus one at its end time (the exact sample or one interpolated linearly).
+struct ImuCursor<'a> {
+    imu: &'a [ImuSample],
+    next: usize,
+}
+
+impl<'a> ImuCursor<'a> {
+    /// The sample at `t` and a cursor positioned after it.
+    fn start(imu: &'a [ImuSample], t: f64) -> Option<(Self, ImuSample)> {
+        let hi = imu.partition_point(|s| s.t_s <= t + 1e-9);
+        if hi == 0 || hi >= imu.len() {
+            return None;
+        }
+        let a = &imu[hi - 1];
+        let at = if (a.t_s - t).abs() <= 1e-9 { *a } else { interpolate_imu(a, &imu[hi], t) };
+        Some((Self { imu, next: hi }, at))
+    }
+
+    /// Samples in (previous end, `t`) followed by the sample at `t`; `None` past the log's end.
+    fn advance(&mut self, t: f64) -> Option<Vec<ImuSample>> {
+        let mut out = Vec::new();
+        while self.next < self.imu.len() && self.imu[self.next].t_s < t - 1e-9 {
+            out.push(self.imu[self.next]);
+            self.next += 1;
+        }
+        if self.next >= self.imu.len() {
+            return None;
+        }
+        let n = &self.imu[self.next];
+        if (n.t_s - t).abs() <= 1e-9 {
+            out.push(*n);
+            self.next += 1;
+        } else {
+            out.push(interpolate_imu(&self.imu[self.next - 1], n, t));
+        }
+        Some(out)
+    }
 }
 
 /// Linear interpolation of an IMU sample at `t` between `a` and `b`.
@@ -145,19 +188,21 @@ pub fn run_sequence(seq: &Sequence, cfg: &RunConfig, mut source: Option<&mut dyn
     let imu = &seq.imu;
     let t_start = imu[0].t_s;
     let t_end = imu[imu.len() - 1].t_s;
-    let mut est = Estimator::new(ecfg, Extrinsics::from_isometry(&camera.imu_from_cam()));
-
-    // Initialization.
     if !cfg.init_from_groundtruth {
-        return Err(SlamError::Input(
-            "initialization without ground truth is not implemented yet; pass --init-from-groundtruth".into(),
-        ));
+        // Roll, pitch and velocity come from the closed form, whose errors with 1-px noise reach
+        // ~0.1 rad and ~1 m/s (measured on the analytic sequence): let the window correct them.
+        ecfg.initial_tilt_sigma = ecfg.initial_tilt_sigma.max(0.2);
+        ecfg.initial_prior_sigma[2] = ecfg.initial_prior_sigma[2].max(2.0);
     }
-    let mut k_imu = 0usize;
+    let mut est = Estimator::new(ecfg, Extrinsics::from_isometry(&camera.imu_from_cam()));
+    let mut init_error = String::from("not enough frames yet");
+
+    // Initialization: the first frame inside the IMU (and, for ground-truth init, GT) span.
     let mut frame_idx = 0usize;
     while frame_idx < frames.len() {
         let t = frames[frame_idx].t_s + shift;
-        if t > t_start && t < t_end && groundtruth_state(&seq.groundtruth, t).is_some() {
+        let gt_ok = !cfg.init_from_groundtruth || groundtruth_state(&seq.groundtruth, t).is_some();
+        if t > t_start && t < t_end && gt_ok {
             break;
         }
         frame_idx += 1;
@@ -165,15 +210,73 @@ pub fn run_sequence(seq: &Sequence, cfg: &RunConfig, mut source: Option<&mut dyn
     if frame_idx >= frames.len() {
         return Err(SlamError::Input(format!("no camera frame of {} lies inside the IMU and ground-truth span", seq.name)));
     }
-    let t0 = frames[frame_idx].t_s + shift;
-    while imu[k_imu + 1].t_s <= t0 {
-        k_imu += 1;
-    }
-    let s0 = if (imu[k_imu].t_s - t0).abs() < 1e-9 { imu[k_imu] } else { interpolate_imu(&imu[k_imu], &imu[k_imu + 1], t0) };
-    k_imu += 1;
-    let init = groundtruth_state(&seq.groundtruth, t0).expect("checked above");
-    est.initialize(init, &s0)?;
-
+    let blackout = |t: f64| cfg.blackout.is_some_and(|(a, b)| t - t_start >= a && t - t_start < b);
+    let shifted = |k: usize| {
+        let mut f = frames[k].clone();
+        f.t_s += shift;
+        if blackout(f.t_s) {
+            f.features.clear();
+        }
+        f
+    };
+    let t_first = frames[frame_idx].t_s + shift;
+    let (mut cursor, s_first) = ImuCursor::start(imu, t_first).ok_or_else(|| SlamError::Input("first frame outside the IMU span".into()))?;
+    let (init, s_init) = if cfg.init_from_groundtruth {
+        (groundtruth_state(&seq.groundtruth, t_first).expect("checked above"), s_first)
+    } else {
+        // Closed-form VI initialization over a sliding ~1-s buffer of frames, retried at every
+        // frame until it succeeds.
+        let mut buf: Vec<CameraFrame> = vec![shifted(frame_idx)];
+        let mut pre: Vec<Preintegration> = Vec::new();
+        let mut last = s_first;
+        let mut found = None;
+        let noise = est.config.noise;
+        while found.is_none() {
+            frame_idx += 1;
+            if frame_idx >= frames.len() {
+                return Err(SlamError::Input(format!("initialization never succeeded on {}: {}", seq.name, init_error)));
+            }
+            let f = shifted(frame_idx);
+            if f.t_s <= buf.last().map_or(f64::NEG_INFINITY, |b| b.t_s) + 1e-6 {
+                continue;
+            }
+            let Some(samples) = cursor.advance(f.t_s) else {
+                return Err(SlamError::Input(format!("initialization never succeeded on {} before the IMU ended: {}", seq.name, init_error)));
+            };
+            let mut p = Preintegration::new(last.acc_m_s2, last.gyro_rad_s, nalgebra::Vector3::zeros(), nalgebra::Vector3::zeros(), noise);
+            let mut prev_t = last.t_s;
+            for smp in &samples {
+                p.push(smp.t_s - prev_t, smp.acc_m_s2, smp.gyro_rad_s)?;
+                prev_t = smp.t_s;
+            }
+            last = *samples.last().expect("advance returns the frame sample");
+            buf.push(f);
+            pre.push(p);
+            while buf.len() > 2 && buf[buf.len() - 1].t_s - buf[1].t_s >= cfg.init_window_s {
+                buf.remove(0);
+                pre.remove(0);
+            }
+            if buf.len() >= 4 && buf[buf.len() - 1].t_s - buf[0].t_s >= 0.8 * cfg.init_window_s {
+                match closed_form_init(&buf, &pre, &Extrinsics::from_isometry(&camera.imu_from_cam())) {
+                    Ok(r) => {
+                        if std::env::var_os("ICD_SLAM_TRACE").is_some() {
+                            let st = r.states.last().unwrap();
+                            if let Some(g) = groundtruth_state(&seq.groundtruth, st.t) {
+                                let up_err = (st.q.inverse() * nalgebra::Vector3::z()).angle(&(g.q.inverse() * nalgebra::Vector3::z()));
+                                let v_err = (st.q.inverse() * st.v - g.q.inverse() * g.v).norm();
+                                eprintln!("init at {:.2}: |g|lin={:.3} tilt err {:.4} rad, body-v err {:.3} m/s, {} features", st.t, r.linear_gravity_norm, up_err, v_err, r.features_used);
+                            }
+                        }
+                        found = r.states.last().copied()
+                    }
+                    Err(e) => init_error = e.to_string(),
+                }
+            }
+        }
+        (found.expect("loop exits with a state"), last)
+    };
+    let t0 = init.t;
+    est.initialize(init, &s_init)?;
     let mut trajectory = vec![PoseSample { t_s: t0, position_m: init.p, orientation: init.q }];
     let (mut opt_ms, mut marg_ms, mut per_iter) = (Vec::new(), Vec::new(), Vec::new());
     let (mut keyframes, mut feat_sum, mut lm_sum, mut iters, mut nn_count) = (0usize, 0usize, 0usize, 0usize, 0usize);
@@ -183,6 +286,14 @@ pub fn run_sequence(seq: &Sequence, cfg: &RunConfig, mut source: Option<&mut dyn
     let mut last_nn_t = f64::NEG_INFINITY;
     let mut processed = 0usize;
 
+    let shifted_frame = |frame: &icd_data::CameraFrame, t: f64| {
+        let mut f = frame.clone();
+        f.t_s = t;
+        if blackout(t) {
+            f.features.clear();
+        }
+        f
+    };
     for frame in &frames[frame_idx + 1..] {
         let t = frame.t_s + shift;
         if t <= trajectory.last().map_or(t0, |p| p.t_s) + 1e-6 {
@@ -191,24 +302,11 @@ pub fn run_sequence(seq: &Sequence, cfg: &RunConfig, mut source: Option<&mut dyn
         if t >= t_end {
             break;
         }
-        while k_imu < imu.len() && imu[k_imu].t_s < t - 1e-9 {
-            est.push_imu(&imu[k_imu]).or_else(|e| if matches!(e, SlamError::BadImu(_)) { Ok(()) } else { Err(e) })?;
-            k_imu += 1;
+        let Some(samples) = cursor.advance(t) else { break };
+        for smp in &samples {
+            est.push_imu(smp)?;
         }
-        let at = if (imu[k_imu].t_s - t).abs() <= 1e-9 {
-            let s = imu[k_imu];
-            k_imu += 1;
-            s
-        } else {
-            interpolate_imu(&imu[k_imu - 1], &imu[k_imu], t)
-        };
-        est.push_imu(&at)?;
-
-        let mut f = frame.clone();
-        f.t_s = t;
-        if cfg.blackout.is_some_and(|(a, b)| t - t_start >= a && t - t_start < b) {
-            f.features.clear();
-        }
+        let f = shifted_frame(frame, t);
         let nn = match (&mut source, aligned) {
             (Some(src), true) if t - last_nn_t >= 1.0 / cfg.nn_rate_hz - 1e-6 => {
                 let m = src.measurement(t);
@@ -317,6 +415,25 @@ pub(crate) mod tests {
         assert!(orc.mean < base.mean, "oracle {orc:?} vs baseline {base:?}");
     }
 
+    /// Without ground truth: the closed-form initializer starts the window; SE(3)-aligned APE
+    /// stays small on noise-free data and reasonable with IMU and pixel noise.
+    #[test]
+    fn runs_without_groundtruth_initialization() {
+        let seq = analytic_sequence(8.0, false, 0.0, 6);
+        let mut cfg = deterministic(RunConfig::new(Mode::Baseline));
+        cfg.init_from_groundtruth = false;
+        let out = run_sequence(&seq, &cfg, None).unwrap();
+        let a = out.summary.ape.unwrap();
+        eprintln!("VI init, noise-free: {a:?}, first estimate at {:.2} s", out.trajectory[0].t_s);
+        assert!(a.mean < 0.05, "{a:?}");
+        assert!(out.trajectory[0].t_s < 2.0);
+        let noisy = analytic_sequence(8.0, true, 1.0 / 300.0, 7);
+        let out = run_sequence(&noisy, &cfg, None).unwrap();
+        let a = out.summary.ape.unwrap();
+        eprintln!("VI init, noisy: {a:?}");
+        assert!(a.mean < 0.2, "{a:?}");
+    }
+
     #[test]
     fn bad_input_is_an_error_not_a_panic() {
         let mut seq = analytic_sequence(1.0, false, 0.0, 1);
@@ -324,8 +441,13 @@ pub(crate) mod tests {
         assert!(run_sequence(&seq, &RunConfig::new(Mode::Baseline), None).is_err());
         let seq = analytic_sequence(1.0, false, 0.0, 1);
         assert!(run_sequence(&seq, &RunConfig::new(Mode::Oracle), None).is_err());
+        // Too short for the initializer to see enough motion: an error, not a panic.
+        let short = analytic_sequence(0.5, false, 0.0, 1);
         let mut cfg = RunConfig::new(Mode::Baseline);
         cfg.init_from_groundtruth = false;
-        assert!(run_sequence(&seq, &cfg, None).is_err());
+        assert!(run_sequence(&short, &cfg, None).is_err());
+        let mut no_imu = seq.clone();
+        no_imu.imu.truncate(1);
+        assert!(run_sequence(&no_imu, &RunConfig::new(Mode::Baseline), None).is_err());
     }
 }
