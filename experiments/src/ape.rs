@@ -92,7 +92,11 @@ pub fn matching_time_indices(
         // numpy searchsorted(side="right"): first index whose stamp is > s; clamped.
         let upper = long.partition_point(|&l| l <= s).min(last);
         let diff_ub = long[upper] - s;
-        let diff_lb = if upper > 0 { s - long[upper - 1] } else { f64::INFINITY };
+        let diff_lb = if upper > 0 {
+            s - long[upper - 1]
+        } else {
+            f64::INFINITY
+        };
         let best = if diff_ub <= max_diff && diff_ub < diff_lb {
             upper
         } else if diff_lb <= max_diff && diff_lb <= diff_ub {
@@ -108,16 +112,31 @@ pub fn matching_time_indices(
 
 /// Associates reference and estimate poses as `evo_ape` does (`--t_max_diff`, `--t_offset`;
 /// the offset is in the estimate's favour: `t_est + offset` is compared with `t_ref`).
-pub fn associate(reference: &[PoseSample], estimate: &[PoseSample], max_diff_s: f64, offset_s: f64) -> Association {
+pub fn associate(
+    reference: &[PoseSample],
+    estimate: &[PoseSample],
+    max_diff_s: f64,
+    offset_s: f64,
+) -> Association {
     let t_ref: Vec<f64> = reference.iter().map(|p| p.t_s).collect();
     let t_est: Vec<f64> = estimate.iter().map(|p| p.t_s).collect();
     let est_longer = estimate.len() > reference.len();
     if est_longer {
         let (r, e, linear) = matching_time_indices(&t_ref, &t_est, max_diff_s, offset_s);
-        Association { ref_indices: r, est_indices: e, est_is_short: false, linear_search: linear }
+        Association {
+            ref_indices: r,
+            est_indices: e,
+            est_is_short: false,
+            linear_search: linear,
+        }
     } else {
         let (e, r, linear) = matching_time_indices(&t_est, &t_ref, max_diff_s, -offset_s);
-        Association { ref_indices: r, est_indices: e, est_is_short: true, linear_search: linear }
+        Association {
+            ref_indices: r,
+            est_indices: e,
+            est_is_short: true,
+            linear_search: linear,
+        }
     }
 }
 
@@ -131,7 +150,11 @@ pub struct Sim3 {
 
 impl Sim3 {
     pub fn identity() -> Self {
-        Sim3 { rotation: Matrix3::identity(), translation: Vector3::zeros(), scale: 1.0 }
+        Sim3 {
+            rotation: Matrix3::identity(),
+            translation: Vector3::zeros(),
+            scale: 1.0,
+        }
     }
     /// `s·R·p + t`.
     pub fn transform_point(&self, p: &Vector3<f64>) -> Vector3<f64> {
@@ -140,7 +163,8 @@ impl Sim3 {
     /// The 4×4 matrix `[s·R t; 0 1]` (evo's `lie.sim3(r, t, s)`).
     pub fn matrix(&self) -> Matrix4<f64> {
         let mut m = Matrix4::identity();
-        m.fixed_view_mut::<3, 3>(0, 0).copy_from(&(self.rotation * self.scale));
+        m.fixed_view_mut::<3, 3>(0, 0)
+            .copy_from(&(self.rotation * self.scale));
         m.fixed_view_mut::<3, 1>(0, 3).copy_from(&self.translation);
         m
     }
@@ -159,7 +183,9 @@ pub fn umeyama(src: &[Vector3<f64>], dst: &[Vector3<f64>], with_scale: bool) -> 
         )));
     }
     if src.is_empty() {
-        return Err(ExpError::Ape("Umeyama needs at least one point pair".into()));
+        return Err(ExpError::Ape(
+            "Umeyama needs at least one point pair".into(),
+        ));
     }
     let n = src.len() as f64;
     let mean_x = src.iter().sum::<Vector3<f64>>() / n;
@@ -191,12 +217,22 @@ pub fn umeyama(src: &[Vector3<f64>], dst: &[Vector3<f64>], with_scale: bool) -> 
         s[(2, 2)] = -1.0;
     }
     let rotation = u * s * v_t;
-    let scale = if with_scale { (d[0] * s[(0, 0)] + d[1] * s[(1, 1)] + d[2] * s[(2, 2)]) / sigma_x } else { 1.0 };
+    let scale = if with_scale {
+        (d[0] * s[(0, 0)] + d[1] * s[(1, 1)] + d[2] * s[(2, 2)]) / sigma_x
+    } else {
+        1.0
+    };
     if !scale.is_finite() || scale <= 0.0 {
-        return Err(ExpError::Ape(format!("Umeyama scale is not positive ({scale})")));
+        return Err(ExpError::Ape(format!(
+            "Umeyama scale is not positive ({scale})"
+        )));
     }
     let translation = mean_y - scale * (rotation * mean_x);
-    Ok(Sim3 { rotation, translation, scale })
+    Ok(Sim3 {
+        rotation,
+        translation,
+        scale,
+    })
 }
 
 /// Which alignment is applied before the errors are computed (evo's `-a` / `-s` flags).
@@ -248,7 +284,12 @@ pub struct ApeOptions {
 
 impl Default for ApeOptions {
     fn default() -> Self {
-        ApeOptions { alignment: Alignment::None, max_diff_s: DEFAULT_MAX_DIFF_S, offset_s: 0.0, n_to_align: None }
+        ApeOptions {
+            alignment: Alignment::None,
+            max_diff_s: DEFAULT_MAX_DIFF_S,
+            offset_s: 0.0,
+            n_to_align: None,
+        }
     }
 }
 
@@ -322,8 +363,14 @@ pub struct ApeResult {
 impl ApeResult {
     /// evo's result title, e.g. "APE w.r.t. translation part (m)\n(with SE(3) Umeyama alignment)".
     pub fn title(&self) -> String {
-        let mut t = format!("APE w.r.t. translation part (m)\n{}", self.options.alignment.evo_title_suffix());
-        if let (Some(n), true) = (self.options.n_to_align, self.options.alignment != Alignment::None) {
+        let mut t = format!(
+            "APE w.r.t. translation part (m)\n{}",
+            self.options.alignment.evo_title_suffix()
+        );
+        if let (Some(n), true) = (
+            self.options.n_to_align,
+            self.options.alignment != Alignment::None,
+        ) {
             let _ = write!(t, " (aligned poses: {n})");
         }
         t
@@ -340,7 +387,11 @@ impl ApeResult {
 }
 
 /// APE of `estimate` against `reference` (translation part), as `evo_ape tum`.
-pub fn ape(reference: &[PoseSample], estimate: &[PoseSample], options: &ApeOptions) -> Result<ApeResult> {
+pub fn ape(
+    reference: &[PoseSample],
+    estimate: &[PoseSample],
+    options: &ApeOptions,
+) -> Result<ApeResult> {
     if options.max_diff_s.is_nan() || options.max_diff_s < 0.0 || !options.offset_s.is_finite() {
         return Err(ExpError::Ape(format!(
             "invalid time association options: max_diff {} s, offset {} s",
@@ -362,11 +413,23 @@ pub fn ape(reference: &[PoseSample], estimate: &[PoseSample], options: &ApeOptio
     if association.linear_search {
         warnings.push(format!(
             "the {} timestamps are not sorted; used evo's linear nearest-stamp search",
-            if association.est_is_short { "reference" } else { "estimate" }
+            if association.est_is_short {
+                "reference"
+            } else {
+                "estimate"
+            }
         ));
     }
-    let p_ref: Vec<Vector3<f64>> = association.ref_indices.iter().map(|&i| reference[i].position_m).collect();
-    let mut p_est: Vec<Vector3<f64>> = association.est_indices.iter().map(|&i| estimate[i].position_m).collect();
+    let p_ref: Vec<Vector3<f64>> = association
+        .ref_indices
+        .iter()
+        .map(|&i| reference[i].position_m)
+        .collect();
+    let mut p_est: Vec<Vector3<f64>> = association
+        .est_indices
+        .iter()
+        .map(|&i| estimate[i].position_m)
+        .collect();
 
     let alignment = match options.alignment {
         Alignment::None => None,
@@ -390,13 +453,21 @@ pub fn ape(reference: &[PoseSample], estimate: &[PoseSample], options: &ApeOptio
         }
     };
 
-    let errors: Vec<f64> = p_est.iter().zip(&p_ref).map(|(e, r)| (e - r).norm()).collect();
+    let errors: Vec<f64> = p_est
+        .iter()
+        .zip(&p_ref)
+        .map(|(e, r)| (e - r).norm())
+        .collect();
     let stats = ApeStats::from_errors(&errors)?;
     Ok(ApeResult {
         options: *options,
         stats,
         errors,
-        est_timestamps: association.est_indices.iter().map(|&i| estimate[i].t_s).collect(),
+        est_timestamps: association
+            .est_indices
+            .iter()
+            .map(|&i| estimate[i].t_s)
+            .collect(),
         association,
         alignment,
         n_ref: reference.len(),
@@ -411,7 +482,11 @@ mod tests {
     use nalgebra::{Rotation3, UnitQuaternion};
 
     fn pose(t: f64, p: [f64; 3]) -> PoseSample {
-        PoseSample { t_s: t, position_m: Vector3::from(p), orientation: UnitQuaternion::identity() }
+        PoseSample {
+            t_s: t,
+            position_m: Vector3::from(p),
+            orientation: UnitQuaternion::identity(),
+        }
     }
 
     #[test]
@@ -442,9 +517,13 @@ mod tests {
 
     #[test]
     fn short_side_and_offset_direction() {
-        let r: Vec<_> = (0..5).map(|i| pose(i as f64, [i as f64, 0.0, 0.0])).collect();
+        let r: Vec<_> = (0..5)
+            .map(|i| pose(i as f64, [i as f64, 0.0, 0.0]))
+            .collect();
         // Estimate clock 0.25 s behind: with offset +0.25 its stamps match the reference.
-        let e: Vec<_> = (0..5).map(|i| pose(i as f64 - 0.25, [i as f64, 0.0, 0.0])).collect();
+        let e: Vec<_> = (0..5)
+            .map(|i| pose(i as f64 - 0.25, [i as f64, 0.0, 0.0]))
+            .collect();
         let a = associate(&r, &e, 0.01, 0.25);
         assert!(a.est_is_short); // equal counts: estimate is short
         assert_eq!(a.ref_indices, vec![0, 1, 2, 3, 4]);
@@ -461,10 +540,16 @@ mod tests {
     fn umeyama_recovers_a_known_similarity() {
         let rot = Rotation3::from_euler_angles(0.3, -0.4, 1.1).into_inner();
         let t = Vector3::new(1.0, -2.0, 0.5);
-        let src: Vec<_> = [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 2.0, 0.0], [0.0, 0.0, 3.0], [1.0, 1.0, 1.0]]
-            .iter()
-            .map(|p| Vector3::from(*p))
-            .collect();
+        let src: Vec<_> = [
+            [0.0, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [0.0, 2.0, 0.0],
+            [0.0, 0.0, 3.0],
+            [1.0, 1.0, 1.0],
+        ]
+        .iter()
+        .map(|p| Vector3::from(*p))
+        .collect();
         let dst: Vec<_> = src.iter().map(|p| 2.5 * (rot * p) + t).collect();
         let sim = umeyama(&src, &dst, true).unwrap();
         assert!((sim.rotation - rot).norm() < 1e-12);
@@ -478,10 +563,15 @@ mod tests {
     #[test]
     fn umeyama_handles_reflection_and_rejects_collinear_points() {
         // Planar points mirrored through the plane: the best proper rotation, not a reflection.
-        let src: Vec<_> = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, -2.0, 0.0]]
-            .iter()
-            .map(|p| Vector3::from(*p))
-            .collect();
+        let src: Vec<_> = [
+            [1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [-1.0, 0.0, 0.0],
+            [0.0, -2.0, 0.0],
+        ]
+        .iter()
+        .map(|p| Vector3::from(*p))
+        .collect();
         let sim = umeyama(&src, &src, false).unwrap();
         assert!((sim.rotation.determinant() - 1.0).abs() < 1e-12);
         assert!((sim.rotation - Matrix3::identity()).norm() < 1e-12);
@@ -512,8 +602,12 @@ mod tests {
 
     #[test]
     fn evo_text_layout() {
-        let r: Vec<_> = (0..3).map(|i| pose(i as f64, [i as f64, 0.0, 0.0])).collect();
-        let e: Vec<_> = (0..3).map(|i| pose(i as f64, [i as f64, 3.0, 4.0])).collect();
+        let r: Vec<_> = (0..3)
+            .map(|i| pose(i as f64, [i as f64, 0.0, 0.0]))
+            .collect();
+        let e: Vec<_> = (0..3)
+            .map(|i| pose(i as f64, [i as f64, 3.0, 4.0]))
+            .collect();
         let res = ape(&r, &e, &ApeOptions::default()).unwrap();
         assert_eq!(
             res.evo_text(),

@@ -32,7 +32,8 @@ use std::sync::OnceLock;
 
 type DrawResult<T = ()> = std::result::Result<T, Box<dyn std::error::Error>>;
 type Area<'b> = DrawingArea<BitMapBackend<'b>, Shift>;
-type Chart<'a, 'b> = ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+type Chart<'a, 'b> =
+    ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
 
 const FONT: &str = "sans-serif";
 const TITLE_PX: u32 = 34;
@@ -49,7 +50,11 @@ pub const GT_COLOR: RGBColor = RGBColor(31, 119, 180);
 pub const PRED_COLOR: RGBColor = RGBColor(214, 39, 40);
 pub const BASELINE_COLOR: RGBColor = RGBColor(255, 127, 14);
 pub const ICD_COLOR: RGBColor = RGBColor(44, 160, 44);
-const AXIS_COLORS: [RGBColor; 3] = [RGBColor(31, 119, 180), RGBColor(44, 160, 44), RGBColor(214, 39, 40)];
+const AXIS_COLORS: [RGBColor; 3] = [
+    RGBColor(31, 119, 180),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+];
 const PALETTE: [RGBColor; 8] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
@@ -68,24 +73,40 @@ fn ensure_fonts() -> Result<()> {
     FONTS
         .get_or_init(|| {
             plotters::style::register_font(FONT, FontStyle::Normal, dejavu::sans::regular())
-                .and_then(|_| plotters::style::register_font(FONT, FontStyle::Bold, dejavu::sans::bold()))
+                .and_then(|_| {
+                    plotters::style::register_font(FONT, FontStyle::Bold, dejavu::sans::bold())
+                })
                 .map_err(|_| "the embedded DejaVu Sans font could not be loaded".to_string())
         })
         .clone()
-        .map_err(|message| ExpError::Figure { path: PathBuf::new(), message })
+        .map_err(|message| ExpError::Figure {
+            path: PathBuf::new(),
+            message,
+        })
 }
 
 /// Renders into `.NAME.PID.tmp.png` beside `path` (the encoder picks the format from the
 /// extension, so the temporary name must end in `.png`) and renames it over `path`.
 fn render(path: &Path, size: (u32, u32), draw: impl FnOnce(&Area) -> DrawResult) -> Result<()> {
-    let fig_err = |message: String| ExpError::Figure { path: path.to_path_buf(), message };
+    let fig_err = |message: String| ExpError::Figure {
+        path: path.to_path_buf(),
+        message,
+    };
     if path.extension().and_then(|e| e.to_str()) != Some("png") {
-        return Err(fig_err("figures are PNG files: the path must end in .png".into()));
+        return Err(fig_err(
+            "figures are PNG files: the path must end in .png".into(),
+        ));
     }
     ensure_fonts()?;
-    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
     std::fs::create_dir_all(dir).map_err(|e| ExpError::io(dir, e))?;
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
     let tmp = dir.join(format!(".{name}.{}.tmp.png", std::process::id()));
     let drawn = (|| -> DrawResult {
         let root = BitMapBackend::new(&tmp, size).into_drawing_area();
@@ -94,9 +115,9 @@ fn render(path: &Path, size: (u32, u32), draw: impl FnOnce(&Area) -> DrawResult)
         root.present()?;
         Ok(())
     })();
-    let result = drawn.map_err(|e| fig_err(e.to_string())).and_then(|()| {
-        std::fs::rename(&tmp, path).map_err(|e| ExpError::io(path, e))
-    });
+    let result = drawn
+        .map_err(|e| fig_err(e.to_string()))
+        .and_then(|()| std::fs::rename(&tmp, path).map_err(|e| ExpError::io(path, e)));
     if result.is_err() {
         let _ = std::fs::remove_file(&tmp);
     }
@@ -113,7 +134,13 @@ enum Swatch {
 
 /// Title (bold, centred), an optional red "SIMULATED DATA" line, an optional grey subtitle
 /// (how to read the figure) and a legend row; returns the area below them.
-fn header<'b>(root: &Area<'b>, title: &str, simulated: bool, subtitle: Option<&str>, legend: &[(String, Swatch)]) -> DrawResult<Area<'b>> {
+fn header<'b>(
+    root: &Area<'b>,
+    title: &str,
+    simulated: bool,
+    subtitle: Option<&str>,
+    legend: &[(String, Swatch)],
+) -> DrawResult<Area<'b>> {
     let (w, _) = root.dim_in_pixel();
     let mut h = 14 + TITLE_PX + 10;
     if simulated {
@@ -127,14 +154,23 @@ fn header<'b>(root: &Area<'b>, title: &str, simulated: bool, subtitle: Option<&s
     }
     let (top, body) = root.split_vertically(h);
     let centre = |size: u32, style: FontStyle| {
-        TextStyle::from((FONT, size).into_font().style(style)).pos(Pos::new(HPos::Center, VPos::Top))
+        TextStyle::from((FONT, size).into_font().style(style))
+            .pos(Pos::new(HPos::Center, VPos::Top))
     };
     let mut y = 14i32;
-    top.draw(&Text::new(title.to_string(), (w as i32 / 2, y), centre(TITLE_PX, FontStyle::Bold)))?;
+    top.draw(&Text::new(
+        title.to_string(),
+        (w as i32 / 2, y),
+        centre(TITLE_PX, FontStyle::Bold),
+    ))?;
     y += (TITLE_PX + 10) as i32;
     if simulated {
         let style = centre(BADGE_PX, FontStyle::Bold).color(&RED);
-        top.draw(&Text::new("SIMULATED DATA (not a real recording)", (w as i32 / 2, y), style))?;
+        top.draw(&Text::new(
+            "SIMULATED DATA (not a real recording)",
+            (w as i32 / 2, y),
+            style,
+        ))?;
         y += (BADGE_PX + 8) as i32;
     }
     if let Some(sub) = subtitle {
@@ -148,7 +184,10 @@ fn header<'b>(root: &Area<'b>, title: &str, simulated: bool, subtitle: Option<&s
         let gap = 36i32;
         let widths: Vec<i32> = legend
             .iter()
-            .map(|(label, _)| top.estimate_text_size(label, &font).map(|(tw, _)| tw as i32 + swatch_w + 10))
+            .map(|(label, _)| {
+                top.estimate_text_size(label, &font)
+                    .map(|(tw, _)| tw as i32 + swatch_w + 10)
+            })
             .collect::<std::result::Result<_, _>>()?;
         let total: i32 = widths.iter().sum::<i32>() + gap * (legend.len() as i32 - 1);
         let mut x = (w as i32 - total).max(0) / 2;
@@ -156,16 +195,25 @@ fn header<'b>(root: &Area<'b>, title: &str, simulated: bool, subtitle: Option<&s
         for ((label, swatch), width) in legend.iter().zip(&widths) {
             match *swatch {
                 Swatch::Line(c) => {
-                    top.draw(&PathElement::new(vec![(x, yc), (x + swatch_w, yc)], c.stroke_width(3)))?;
+                    top.draw(&PathElement::new(
+                        vec![(x, yc), (x + swatch_w, yc)],
+                        c.stroke_width(3),
+                    ))?;
                 }
                 Swatch::Dashed(c) => {
                     for k in 0..3 {
                         let x0 = x + k * 16;
-                        top.draw(&PathElement::new(vec![(x0, yc), (x0 + 10, yc)], c.stroke_width(3)))?;
+                        top.draw(&PathElement::new(
+                            vec![(x0, yc), (x0 + 10, yc)],
+                            c.stroke_width(3),
+                        ))?;
                     }
                 }
                 Swatch::Band(c, alpha) => {
-                    top.draw(&Rectangle::new([(x, yc - 9), (x + swatch_w, yc + 9)], c.mix(alpha).filled()))?;
+                    top.draw(&Rectangle::new(
+                        [(x, yc - 9), (x + swatch_w, yc + 9)],
+                        c.mix(alpha).filled(),
+                    ))?;
                 }
             }
             let style = font.pos(Pos::new(HPos::Left, VPos::Center));
@@ -187,7 +235,11 @@ fn chart<'a, 'b>(
     x_integer: bool,
 ) -> DrawResult<Chart<'a, 'b>> {
     let mut builder = ChartBuilder::on(area);
-    builder.margin(12).margin_right(28).x_label_area_size(if x_desc.is_some() { 70 } else { 40 }).y_label_area_size(Y_LABEL_AREA);
+    builder
+        .margin(12)
+        .margin_right(28)
+        .x_label_area_size(if x_desc.is_some() { 70 } else { 40 })
+        .y_label_area_size(Y_LABEL_AREA);
     if let Some(c) = caption {
         builder.caption(c, (FONT, LABEL_PX + 2));
     }
@@ -232,7 +284,9 @@ fn check_finite(what: &str, values: impl IntoIterator<Item = f64>) -> Result<()>
     if values.into_iter().all(f64::is_finite) {
         Ok(())
     } else {
-        Err(ExpError::Input(format!("figure input {what} contains a non-finite value")))
+        Err(ExpError::Input(format!(
+            "figure input {what} contains a non-finite value"
+        )))
     }
 }
 
@@ -240,7 +294,9 @@ fn check_len(what: &str, a: usize, b: usize) -> Result<()> {
     if a == b && a > 0 {
         Ok(())
     } else {
-        Err(ExpError::Input(format!("figure input {what}: lengths {a} and {b} must be equal and non-zero")))
+        Err(ExpError::Input(format!(
+            "figure input {what}: lengths {a} and {b} must be equal and non-zero"
+        )))
     }
 }
 
@@ -262,15 +318,34 @@ pub struct XyzBandsFigure<'a> {
 /// with a shaded ±1σ band, against time.
 pub fn plot_xyz_bands(path: &Path, fig: &XyzBandsFigure) -> Result<()> {
     check_len("ground truth t / positions", fig.gt_t_s.len(), fig.gt.len())?;
-    check_len("prediction t / positions", fig.pred_t_s.len(), fig.pred.len())?;
-    check_len("prediction positions / sigmas", fig.pred.len(), fig.pred_sigma.len())?;
+    check_len(
+        "prediction t / positions",
+        fig.pred_t_s.len(),
+        fig.pred.len(),
+    )?;
+    check_len(
+        "prediction positions / sigmas",
+        fig.pred.len(),
+        fig.pred_sigma.len(),
+    )?;
     check_finite("times", fig.gt_t_s.iter().chain(fig.pred_t_s).copied())?;
-    check_finite("positions", fig.gt.iter().chain(fig.pred).chain(fig.pred_sigma).flat_map(|v| v.iter().copied()))?;
+    check_finite(
+        "positions",
+        fig.gt
+            .iter()
+            .chain(fig.pred)
+            .chain(fig.pred_sigma)
+            .flat_map(|v| v.iter().copied()),
+    )?;
     if fig.pred_sigma.iter().any(|s| s.iter().any(|&x| x < 0.0)) {
-        return Err(ExpError::Input("figure input sigma contains a negative value".into()));
+        return Err(ExpError::Input(
+            "figure input sigma contains a negative value".into(),
+        ));
     }
-    let t_range = padded(fig.gt_t_s.iter().chain(fig.pred_t_s).copied(), 1e-3).expect("non-empty, checked");
-    let t_range = (t_range.start + 0.04 * (t_range.end - t_range.start) / 1.1)..(t_range.end - 0.04 * (t_range.end - t_range.start) / 1.1);
+    let t_range =
+        padded(fig.gt_t_s.iter().chain(fig.pred_t_s).copied(), 1e-3).expect("non-empty, checked");
+    let t_range = (t_range.start + 0.04 * (t_range.end - t_range.start) / 1.1)
+        ..(t_range.end - 0.04 * (t_range.end - t_range.start) / 1.1);
     let legend = vec![
         ("ground truth".to_string(), Swatch::Line(GT_COLOR)),
         ("prediction".to_string(), Swatch::Dashed(PRED_COLOR)),
@@ -280,20 +355,56 @@ pub fn plot_xyz_bands(path: &Path, fig: &XyzBandsFigure) -> Result<()> {
         let body = header(root, fig.title, fig.simulated, None, &legend)?;
         let panels = body.split_evenly((3, 1));
         for (k, (panel, axis)) in panels.iter().zip(["x", "y", "z"]).enumerate() {
-            let vals = fig
-                .gt
-                .iter()
-                .map(|p| p[k])
-                .chain(fig.pred.iter().zip(fig.pred_sigma).flat_map(|(p, s)| [p[k] - s[k], p[k] + s[k]]));
+            let vals = fig.gt.iter().map(|p| p[k]).chain(
+                fig.pred
+                    .iter()
+                    .zip(fig.pred_sigma)
+                    .flat_map(|(p, s)| [p[k] - s[k], p[k] + s[k]]),
+            );
             let y = padded(vals, 0.1).expect("non-empty, checked");
             let x_desc = (k == 2).then_some("time [s]");
-            let mut c = chart(panel, t_range.clone(), y, x_desc, &format!("{axis} [m]"), None, false)?;
-            let mut band: Vec<(f64, f64)> = fig.pred_t_s.iter().zip(fig.pred.iter().zip(fig.pred_sigma)).map(|(t, (p, s))| (*t, p[k] + s[k])).collect();
-            band.extend(fig.pred_t_s.iter().zip(fig.pred.iter().zip(fig.pred_sigma)).rev().map(|(t, (p, s))| (*t, p[k] - s[k])));
-            c.draw_series(std::iter::once(Polygon::new(band, PRED_COLOR.mix(0.2).filled())))?;
-            c.draw_series(LineSeries::new(fig.gt_t_s.iter().zip(fig.gt).map(|(t, p)| (*t, p[k])), GT_COLOR.stroke_width(2)))?;
-            let pred: Vec<(f64, f64)> = fig.pred_t_s.iter().zip(fig.pred).map(|(t, p)| (*t, p[k])).collect();
-            c.draw_series(DashedLineSeries::new(pred, 14, 8, PRED_COLOR.stroke_width(3)))?;
+            let mut c = chart(
+                panel,
+                t_range.clone(),
+                y,
+                x_desc,
+                &format!("{axis} [m]"),
+                None,
+                false,
+            )?;
+            let mut band: Vec<(f64, f64)> = fig
+                .pred_t_s
+                .iter()
+                .zip(fig.pred.iter().zip(fig.pred_sigma))
+                .map(|(t, (p, s))| (*t, p[k] + s[k]))
+                .collect();
+            band.extend(
+                fig.pred_t_s
+                    .iter()
+                    .zip(fig.pred.iter().zip(fig.pred_sigma))
+                    .rev()
+                    .map(|(t, (p, s))| (*t, p[k] - s[k])),
+            );
+            c.draw_series(std::iter::once(Polygon::new(
+                band,
+                PRED_COLOR.mix(0.2).filled(),
+            )))?;
+            c.draw_series(LineSeries::new(
+                fig.gt_t_s.iter().zip(fig.gt).map(|(t, p)| (*t, p[k])),
+                GT_COLOR.stroke_width(2),
+            ))?;
+            let pred: Vec<(f64, f64)> = fig
+                .pred_t_s
+                .iter()
+                .zip(fig.pred)
+                .map(|(t, p)| (*t, p[k]))
+                .collect();
+            c.draw_series(DashedLineSeries::new(
+                pred,
+                14,
+                8,
+                PRED_COLOR.stroke_width(3),
+            ))?;
         }
         Ok(())
     })
@@ -310,7 +421,11 @@ pub struct NamedTrajectory {
 impl NamedTrajectory {
     /// From workspace poses.
     pub fn from_poses(name: &str, poses: &[icd_data::PoseSample]) -> Self {
-        NamedTrajectory { name: name.into(), t_s: poses.iter().map(|p| p.t_s).collect(), positions: poses.iter().map(|p| p.position_m).collect() }
+        NamedTrajectory {
+            name: name.into(),
+            t_s: poses.iter().map(|p| p.t_s).collect(),
+            positions: poses.iter().map(|p| p.position_m).collect(),
+        }
     }
 }
 
@@ -328,23 +443,48 @@ pub struct TrajectoryFigure<'a> {
 
 /// Top view (x–y, equal aspect) on the left, x/y/z against time on the right.
 pub fn plot_trajectories(path: &Path, fig: &TrajectoryFigure) -> Result<()> {
-    let all: Vec<&NamedTrajectory> = std::iter::once(fig.ground_truth).chain(fig.estimates.iter().map(|(t, _)| *t)).collect();
+    let all: Vec<&NamedTrajectory> = std::iter::once(fig.ground_truth)
+        .chain(fig.estimates.iter().map(|(t, _)| *t))
+        .collect();
     for t in &all {
-        check_len(&format!("trajectory {:?} t / positions", t.name), t.t_s.len(), t.positions.len())?;
-        check_finite(&t.name, t.t_s.iter().copied().chain(t.positions.iter().flat_map(|p| p.iter().copied())))?;
+        check_len(
+            &format!("trajectory {:?} t / positions", t.name),
+            t.t_s.len(),
+            t.positions.len(),
+        )?;
+        check_finite(
+            &t.name,
+            t.t_s
+                .iter()
+                .copied()
+                .chain(t.positions.iter().flat_map(|p| p.iter().copied())),
+        )?;
     }
     if let Some((a, b)) = fig.blackout_s
         && !(a.is_finite() && b.is_finite() && a < b)
     {
-        return Err(ExpError::Input(format!("blackout interval {a}..{b} s is not an increasing finite interval")));
+        return Err(ExpError::Input(format!(
+            "blackout interval {a}..{b} s is not an increasing finite interval"
+        )));
     }
-    let mut legend = vec![(fig.ground_truth.name.clone(), Swatch::Dashed(RGBColor(0, 0, 0)))];
-    legend.extend(fig.estimates.iter().map(|(t, c)| (t.name.clone(), Swatch::Line(*c))));
+    let mut legend = vec![(
+        fig.ground_truth.name.clone(),
+        Swatch::Dashed(RGBColor(0, 0, 0)),
+    )];
+    legend.extend(
+        fig.estimates
+            .iter()
+            .map(|(t, c)| (t.name.clone(), Swatch::Line(*c))),
+    );
     if let Some((a, b)) = fig.blackout_s {
-        legend.push((format!("camera blackout {a:.1}–{b:.1} s"), Swatch::Band(BLACKOUT_COLOR, 0.3)));
+        legend.push((
+            format!("camera blackout {a:.1}–{b:.1} s"),
+            Swatch::Band(BLACKOUT_COLOR, 0.3),
+        ));
     }
     let t_range = padded(all.iter().flat_map(|t| t.t_s.iter().copied()), 1e-3).expect("non-empty");
-    let t_range = (t_range.start + 0.04 * (t_range.end - t_range.start) / 1.1)..(t_range.end - 0.04 * (t_range.end - t_range.start) / 1.1);
+    let t_range = (t_range.start + 0.04 * (t_range.end - t_range.start) / 1.1)
+        ..(t_range.end - 0.04 * (t_range.end - t_range.start) / 1.1);
     let in_blackout = |t: f64| fig.blackout_s.is_some_and(|(a, b)| t >= a && t <= b);
     render(path, (2000, 1150), |root| {
         let body = header(root, fig.title, fig.simulated, None, &legend)?;
@@ -355,8 +495,16 @@ pub fn plot_trajectories(path: &Path, fig: &TrajectoryFigure) -> Result<()> {
         // (area minus label areas and margins, as set in `chart`).
         let plot_w = (left.dim_in_pixel().0 as f64 - Y_LABEL_AREA as f64 - 40.0).max(1.0);
         let plot_h = (bh as f64 - 70.0 - 24.0 - 40.0).max(1.0);
-        let xr = padded(all.iter().flat_map(|t| t.positions.iter().map(|p| p.x)), 0.5).expect("non-empty");
-        let yr = padded(all.iter().flat_map(|t| t.positions.iter().map(|p| p.y)), 0.5).expect("non-empty");
+        let xr = padded(
+            all.iter().flat_map(|t| t.positions.iter().map(|p| p.x)),
+            0.5,
+        )
+        .expect("non-empty");
+        let yr = padded(
+            all.iter().flat_map(|t| t.positions.iter().map(|p| p.y)),
+            0.5,
+        )
+        .expect("non-empty");
         let (dx, dy) = (xr.end - xr.start, yr.end - yr.start);
         let (xr, yr) = if dx / dy > plot_w / plot_h {
             let half = dx * plot_h / plot_w / 2.0;
@@ -367,7 +515,15 @@ pub fn plot_trajectories(path: &Path, fig: &TrajectoryFigure) -> Result<()> {
             let mid = 0.5 * (xr.start + xr.end);
             ((mid - half)..(mid + half), yr)
         };
-        let mut top = chart(&left, xr, yr, Some("x [m]"), "y [m]", Some("top view (x–y)"), false)?;
+        let mut top = chart(
+            &left,
+            xr,
+            yr,
+            Some("x [m]"),
+            "y [m]",
+            Some("top view (x–y)"),
+            false,
+        )?;
         if fig.blackout_s.is_some() {
             // A wide opaque light-grey trace under the blackout stretch of each estimate. Thick
             // polylines get spiky miter joins on noisy paths, so the trace is a chain of discs
@@ -389,31 +545,67 @@ pub fn plot_trajectories(path: &Path, fig: &TrajectoryFigure) -> Result<()> {
                 }
             }
         }
-        let gt: Vec<(f64, f64)> = fig.ground_truth.positions.iter().map(|p| (p.x, p.y)).collect();
+        let gt: Vec<(f64, f64)> = fig
+            .ground_truth
+            .positions
+            .iter()
+            .map(|p| (p.x, p.y))
+            .collect();
         top.draw_series(DashedLineSeries::new(gt, 12, 8, BLACK.stroke_width(2)))?;
         for (t, c) in &fig.estimates {
-            top.draw_series(LineSeries::new(t.positions.iter().map(|p| (p.x, p.y)), c.stroke_width(2)))?;
+            top.draw_series(LineSeries::new(
+                t.positions.iter().map(|p| (p.x, p.y)),
+                c.stroke_width(2),
+            ))?;
         }
         // Start marker of the ground truth, so the direction of travel is readable.
         if let Some(p0) = fig.ground_truth.positions.first() {
             let marker = EmptyElement::at((p0.x, p0.y))
                 + Circle::new((0, 0), 7, BLACK.filled())
-                + Text::new("start", (10, -28), TextStyle::from((FONT, TICK_PX).into_font()).color(&BLACK));
+                + Text::new(
+                    "start",
+                    (10, -28),
+                    TextStyle::from((FONT, TICK_PX).into_font()).color(&BLACK),
+                );
             top.draw_series(std::iter::once(marker))?;
         }
 
         let panels = right.split_evenly((3, 1));
         for (k, (panel, axis)) in panels.iter().zip(["x", "y", "z"]).enumerate() {
-            let y = padded(all.iter().flat_map(|t| t.positions.iter().map(|p| p[k])), 0.2).expect("non-empty");
+            let y = padded(
+                all.iter().flat_map(|t| t.positions.iter().map(|p| p[k])),
+                0.2,
+            )
+            .expect("non-empty");
             let x_desc = (k == 2).then_some("time [s]");
-            let mut c = chart(panel, t_range.clone(), y.clone(), x_desc, &format!("{axis} [m]"), None, false)?;
+            let mut c = chart(
+                panel,
+                t_range.clone(),
+                y.clone(),
+                x_desc,
+                &format!("{axis} [m]"),
+                None,
+                false,
+            )?;
             if let Some((a, b)) = fig.blackout_s {
-                c.draw_series(std::iter::once(Rectangle::new([(a, y.start), (b, y.end)], BLACKOUT_COLOR.mix(0.3).filled())))?;
+                c.draw_series(std::iter::once(Rectangle::new(
+                    [(a, y.start), (b, y.end)],
+                    BLACKOUT_COLOR.mix(0.3).filled(),
+                )))?;
             }
-            let gt: Vec<(f64, f64)> = fig.ground_truth.t_s.iter().zip(&fig.ground_truth.positions).map(|(t, p)| (*t, p[k])).collect();
+            let gt: Vec<(f64, f64)> = fig
+                .ground_truth
+                .t_s
+                .iter()
+                .zip(&fig.ground_truth.positions)
+                .map(|(t, p)| (*t, p[k]))
+                .collect();
             c.draw_series(DashedLineSeries::new(gt, 12, 8, BLACK.stroke_width(2)))?;
             for (t, col) in &fig.estimates {
-                c.draw_series(LineSeries::new(t.t_s.iter().zip(&t.positions).map(|(tt, p)| (*tt, p[k])), col.stroke_width(2)))?;
+                c.draw_series(LineSeries::new(
+                    t.t_s.iter().zip(&t.positions).map(|(tt, p)| (*tt, p[k])),
+                    col.stroke_width(2),
+                ))?;
             }
         }
         Ok(())
@@ -421,7 +613,11 @@ pub fn plot_trajectories(path: &Path, fig: &TrajectoryFigure) -> Result<()> {
 }
 
 /// Maximal runs of consecutive points whose stamp satisfies `keep`.
-fn runs<'p>(t: &[f64], p: &'p [Vector3<f64>], keep: impl Fn(f64) -> bool) -> Vec<&'p [Vector3<f64>]> {
+fn runs<'p>(
+    t: &[f64],
+    p: &'p [Vector3<f64>],
+    keep: impl Fn(f64) -> bool,
+) -> Vec<&'p [Vector3<f64>]> {
     let mut out = Vec::new();
     let mut start = None;
     for (i, &ti) in t.iter().enumerate() {
@@ -461,7 +657,17 @@ impl TrainingMetrics {
     /// as times, counts or rates of samples are not.
     pub fn is_loss_column(name: &str) -> bool {
         let n = name.to_ascii_lowercase();
-        let not_loss = ["time", "seconds", "duration", "elapsed", "samples", "step", "batch", "count", "throughput"];
+        let not_loss = [
+            "time",
+            "seconds",
+            "duration",
+            "elapsed",
+            "samples",
+            "step",
+            "batch",
+            "count",
+            "throughput",
+        ];
         !(not_loss.iter().any(|w| n.contains(w)) || n.ends_with("_s") || n.ends_with("_ms"))
     }
 
@@ -474,12 +680,33 @@ impl TrainingMetrics {
 
     /// Parses metrics CSV text; `path` is used in messages.
     pub fn parse_csv(text: &str, path: &Path) -> Result<Self> {
-        let file_err = |m: String| ExpError::File { path: path.into(), message: m };
-        let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty() && !l.starts_with('#'));
-        let (_, header) = lines.next().ok_or_else(|| file_err("empty metrics file (no header row)".into()))?;
-        let names: Vec<String> = header.trim_end_matches('\r').split(',').map(|s| s.trim().to_string()).collect();
-        let find = |cands: &[&str]| names.iter().position(|n| cands.iter().any(|c| n.eq_ignore_ascii_case(c)));
-        let i_epoch = find(&["epoch"]).ok_or_else(|| file_err(format!("no `epoch` column in the header (columns: {})", names.join(", "))))?;
+        let file_err = |m: String| ExpError::File {
+            path: path.into(),
+            message: m,
+        };
+        let mut lines = text
+            .lines()
+            .enumerate()
+            .filter(|(_, l)| !l.trim().is_empty() && !l.starts_with('#'));
+        let (_, header) = lines
+            .next()
+            .ok_or_else(|| file_err("empty metrics file (no header row)".into()))?;
+        let names: Vec<String> = header
+            .trim_end_matches('\r')
+            .split(',')
+            .map(|s| s.trim().to_string())
+            .collect();
+        let find = |cands: &[&str]| {
+            names
+                .iter()
+                .position(|n| cands.iter().any(|c| n.eq_ignore_ascii_case(c)))
+        };
+        let i_epoch = find(&["epoch"]).ok_or_else(|| {
+            file_err(format!(
+                "no `epoch` column in the header (columns: {})",
+                names.join(", ")
+            ))
+        })?;
         let i_lr = find(&["lr", "learning_rate"]);
         let i_phase = find(&["phase"]);
         for (i, n) in names.iter().enumerate() {
@@ -494,17 +721,31 @@ impl TrainingMetrics {
         for (ln, line) in lines {
             let fields: Vec<&str> = line.trim_end_matches('\r').split(',').collect();
             if fields.len() != names.len() {
-                return Err(ExpError::parse(path, ln + 1, format!("{} fields, the header has {}", fields.len(), names.len())));
+                return Err(ExpError::parse(
+                    path,
+                    ln + 1,
+                    format!("{} fields, the header has {}", fields.len(), names.len()),
+                ));
             }
             for (j, f) in fields.iter().enumerate() {
                 let f = f.trim();
                 let v = if f.is_empty() {
                     f64::NAN
                 } else {
-                    f.parse::<f64>().map_err(|_| ExpError::parse(path, ln + 1, format!("column {:?}: {f:?} is not a number", names[j])))?
+                    f.parse::<f64>().map_err(|_| {
+                        ExpError::parse(
+                            path,
+                            ln + 1,
+                            format!("column {:?}: {f:?} is not a number", names[j]),
+                        )
+                    })?
                 };
                 if j == i_epoch && !v.is_finite() {
-                    return Err(ExpError::parse(path, ln + 1, "the epoch field must be a finite number"));
+                    return Err(ExpError::parse(
+                        path,
+                        ln + 1,
+                        "the epoch field must be a finite number",
+                    ));
                 }
                 cols[j].push(v);
             }
@@ -537,7 +778,9 @@ impl TrainingMetrics {
     /// Epoch boundaries where `phase` changes: midway between the last epoch of one phase and
     /// the first of the next.
     pub fn phase_boundaries(&self) -> Vec<f64> {
-        let Some(ph) = &self.phase else { return Vec::new() };
+        let Some(ph) = &self.phase else {
+            return Vec::new();
+        };
         (1..ph.len())
             .filter(|&i| ph[i].is_finite() && ph[i - 1].is_finite() && ph[i] != ph[i - 1])
             .map(|i| 0.5 * (self.epoch[i - 1] + self.epoch[i]))
@@ -583,25 +826,48 @@ pub struct TrainingCurvesOptions {
 
 /// Loss terms on a log scale (all-positive columns), signed terms (e.g. a Gaussian NLL, which
 /// goes negative) on a linear panel, and the learning rate (log scale), against epoch.
-pub fn plot_training_curves(path: &Path, title: &str, m: &TrainingMetrics, opts: &TrainingCurvesOptions) -> Result<()> {
+pub fn plot_training_curves(
+    path: &Path,
+    title: &str,
+    m: &TrainingMetrics,
+    opts: &TrainingCurvesOptions,
+) -> Result<()> {
     if m.losses.is_empty() {
-        return Err(ExpError::File { path: m.path.clone(), message: "no loss columns to plot".into() });
+        return Err(ExpError::File {
+            path: m.path.clone(),
+            message: "no loss columns to plot".into(),
+        });
     }
-    let (positive, signed): (Vec<_>, Vec<_>) =
-        m.losses.iter().enumerate().partition(|(_, (_, v))| v.iter().filter(|x| x.is_finite()).all(|x| *x > 0.0));
-    let lr = m.lr.as_ref().filter(|v| v.iter().any(|x| x.is_finite() && *x > 0.0));
+    let (positive, signed): (Vec<_>, Vec<_>) = m
+        .losses
+        .iter()
+        .enumerate()
+        .partition(|(_, (_, v))| v.iter().filter(|x| x.is_finite()).all(|x| *x > 0.0));
+    let lr =
+        m.lr.as_ref()
+            .filter(|v| v.iter().any(|x| x.is_finite() && *x > 0.0));
     let mut boundaries = m.phase_boundaries();
     boundaries.extend(opts.extra_phase_boundaries.iter().copied());
-    let mut legend: Vec<(String, Swatch)> = m.losses.iter().enumerate().map(|(i, (n, _))| (n.clone(), Swatch::Line(PALETTE[i % PALETTE.len()]))).collect();
+    let mut legend: Vec<(String, Swatch)> = m
+        .losses
+        .iter()
+        .enumerate()
+        .map(|(i, (n, _))| (n.clone(), Swatch::Line(PALETTE[i % PALETTE.len()])))
+        .collect();
     if lr.is_some() {
         legend.push(("learning rate".into(), Swatch::Line(BLACK)));
     }
     if !boundaries.is_empty() {
-        legend.push(("phase boundary".into(), Swatch::Dashed(RGBColor(100, 100, 100))));
+        legend.push((
+            "phase boundary".into(),
+            Swatch::Dashed(RGBColor(100, 100, 100)),
+        ));
     }
     let x = padded(m.epoch.iter().copied(), 1.0).expect("epochs checked non-empty");
     let x = (x.start + 0.04 * (x.end - x.start) / 1.1)..(x.end - 0.04 * (x.end - x.start) / 1.1);
-    let n_panels = usize::from(!positive.is_empty()) + usize::from(!signed.is_empty()) + usize::from(lr.is_some());
+    let n_panels = usize::from(!positive.is_empty())
+        + usize::from(!signed.is_empty())
+        + usize::from(lr.is_some());
     let height = 380 + 330 * n_panels as u32;
     render(path, (1600, height), |root| {
         let body = header(root, title, opts.simulated, None, &legend)?;
@@ -611,42 +877,81 @@ pub fn plot_training_curves(path: &Path, title: &str, m: &TrainingMetrics, opts:
         let mut i_panel = 0usize;
         let draw_boundaries = |c: &mut Chart, y: &Range<f64>| -> DrawResult {
             for &b in &boundaries {
-                c.draw_series(DashedLineSeries::new(vec![(b, y.start), (b, y.end)], 10, 6, RGBColor(100, 100, 100).stroke_width(2)))?;
+                c.draw_series(DashedLineSeries::new(
+                    vec![(b, y.start), (b, y.end)],
+                    10,
+                    6,
+                    RGBColor(100, 100, 100).stroke_width(2),
+                ))?;
             }
             Ok(())
         };
         if !positive.is_empty() {
             let area = next.next().expect("panel count");
-            let y = log_range(positive.iter().flat_map(|(_, (_, v))| v.iter().copied())).expect("positive values");
+            let y = log_range(positive.iter().flat_map(|(_, (_, v))| v.iter().copied()))
+                .expect("positive values");
             let mut c = ChartBuilder::on(area)
                 .margin(12)
                 .margin_right(28)
-                .x_label_area_size(if last_x_desc(i_panel).is_some() { 70 } else { 40 })
+                .x_label_area_size(if last_x_desc(i_panel).is_some() {
+                    70
+                } else {
+                    40
+                })
                 .y_label_area_size(Y_LABEL_AREA)
                 .build_cartesian_2d(x.clone(), y.clone().log_scale())?;
             let mut mesh = c.configure_mesh();
-            mesh.y_desc("loss (log scale)").axis_desc_style((FONT, LABEL_PX)).label_style((FONT, TICK_PX)).light_line_style(RGBColor(235, 235, 235)).bold_line_style(RGBColor(205, 205, 205)).y_label_formatter(&|v| format!("{v:.0e}")).x_label_formatter(&|v| format!("{v:.0}"));
+            mesh.y_desc("loss (log scale)")
+                .axis_desc_style((FONT, LABEL_PX))
+                .label_style((FONT, TICK_PX))
+                .light_line_style(RGBColor(235, 235, 235))
+                .bold_line_style(RGBColor(205, 205, 205))
+                .y_label_formatter(&|v| format!("{v:.0e}"))
+                .x_label_formatter(&|v| format!("{v:.0}"));
             if let Some(d) = last_x_desc(i_panel) {
                 mesh.x_desc(d);
             }
             mesh.draw()?;
             for &(i, (_, v)) in &positive {
                 for run in finite_runs(&m.epoch, v, true) {
-                    c.draw_series(LineSeries::new(run, PALETTE[i % PALETTE.len()].stroke_width(2)))?;
+                    c.draw_series(LineSeries::new(
+                        run,
+                        PALETTE[i % PALETTE.len()].stroke_width(2),
+                    ))?;
                 }
             }
             for &b in &boundaries {
-                c.draw_series(DashedLineSeries::new(vec![(b, y.start), (b, y.end)], 10, 6, RGBColor(100, 100, 100).stroke_width(2)))?;
+                c.draw_series(DashedLineSeries::new(
+                    vec![(b, y.start), (b, y.end)],
+                    10,
+                    6,
+                    RGBColor(100, 100, 100).stroke_width(2),
+                ))?;
             }
             i_panel += 1;
         }
         if !signed.is_empty() {
             let area = next.next().expect("panel count");
-            let y = padded(signed.iter().flat_map(|(_, (_, v))| v.iter().copied()), 1e-6).expect("finite values");
-            let mut c = chart(area, x.clone(), y.clone(), last_x_desc(i_panel), "loss (signed terms)", None, true)?;
+            let y = padded(
+                signed.iter().flat_map(|(_, (_, v))| v.iter().copied()),
+                1e-6,
+            )
+            .expect("finite values");
+            let mut c = chart(
+                area,
+                x.clone(),
+                y.clone(),
+                last_x_desc(i_panel),
+                "loss (signed terms)",
+                None,
+                true,
+            )?;
             for &(i, (_, v)) in &signed {
                 for run in finite_runs(&m.epoch, v, false) {
-                    c.draw_series(LineSeries::new(run, PALETTE[i % PALETTE.len()].stroke_width(2)))?;
+                    c.draw_series(LineSeries::new(
+                        run,
+                        PALETTE[i % PALETTE.len()].stroke_width(2),
+                    ))?;
                 }
             }
             draw_boundaries(&mut c, &y)?;
@@ -674,7 +979,12 @@ pub fn plot_training_curves(path: &Path, title: &str, m: &TrainingMetrics, opts:
                 c.draw_series(LineSeries::new(run, BLACK.stroke_width(2)))?;
             }
             for &b in &boundaries {
-                c.draw_series(DashedLineSeries::new(vec![(b, y.start), (b, y.end)], 10, 6, RGBColor(100, 100, 100).stroke_width(2)))?;
+                c.draw_series(DashedLineSeries::new(
+                    vec![(b, y.start), (b, y.end)],
+                    10,
+                    6,
+                    RGBColor(100, 100, 100).stroke_width(2),
+                ))?;
             }
         }
         Ok(())
@@ -683,13 +993,28 @@ pub fn plot_training_curves(path: &Path, title: &str, m: &TrainingMetrics, opts:
 
 /// Calibration plot: nominal coverage of `±z·σ` intervals against the observed fraction of
 /// errors inside them, per axis, with the ideal diagonal.
-pub fn plot_calibration(path: &Path, title: &str, points: &[CalibrationPoint], simulated: bool) -> Result<()> {
+pub fn plot_calibration(
+    path: &Path,
+    title: &str,
+    points: &[CalibrationPoint],
+    simulated: bool,
+) -> Result<()> {
     if points.is_empty() {
-        return Err(ExpError::Input("calibration plot needs at least one point".into()));
+        return Err(ExpError::Input(
+            "calibration plot needs at least one point".into(),
+        ));
     }
-    check_finite("calibration", points.iter().flat_map(|p| std::iter::once(p.expected).chain(p.observed)))?;
+    check_finite(
+        "calibration",
+        points
+            .iter()
+            .flat_map(|p| std::iter::once(p.expected).chain(p.observed)),
+    )?;
     let legend = vec![
-        ("ideal (calibrated)".to_string(), Swatch::Dashed(RGBColor(90, 90, 90))),
+        (
+            "ideal (calibrated)".to_string(),
+            Swatch::Dashed(RGBColor(90, 90, 90)),
+        ),
         ("x".to_string(), Swatch::Line(AXIS_COLORS[0])),
         ("y".to_string(), Swatch::Line(AXIS_COLORS[1])),
         ("z".to_string(), Swatch::Line(AXIS_COLORS[2])),
@@ -713,9 +1038,17 @@ pub fn plot_calibration(path: &Path, title: &str, points: &[CalibrationPoint], s
             .x_label_formatter(&|v| format!("{v:.0}"))
             .y_label_formatter(&|v| format!("{v:.0}"))
             .draw()?;
-        c.draw_series(DashedLineSeries::new(vec![(0.0, 0.0), (100.0, 100.0)], 12, 8, RGBColor(90, 90, 90).stroke_width(2)))?;
+        c.draw_series(DashedLineSeries::new(
+            vec![(0.0, 0.0), (100.0, 100.0)],
+            12,
+            8,
+            RGBColor(90, 90, 90).stroke_width(2),
+        ))?;
         for (k, col) in AXIS_COLORS.iter().enumerate() {
-            let pts: Vec<(f64, f64)> = points.iter().map(|p| (100.0 * p.expected, 100.0 * p.observed[k])).collect();
+            let pts: Vec<(f64, f64)> = points
+                .iter()
+                .map(|p| (100.0 * p.expected, 100.0 * p.observed[k]))
+                .collect();
             c.draw_series(LineSeries::new(pts.clone(), col.stroke_width(2)))?;
             c.draw_series(pts.into_iter().map(|p| Circle::new(p, 5, col.filled())))?;
         }
@@ -752,9 +1085,14 @@ mod tests {
 
     #[test]
     fn metrics_csv_errors_name_line_and_column() {
-        let e = TrainingMetrics::parse_csv("epoch,loss\n1,0.5\n2,abc\n", Path::new("m.csv")).unwrap_err();
-        assert_eq!(e.to_string(), "m.csv:3: column \"loss\": \"abc\" is not a number");
-        let e = TrainingMetrics::parse_csv("epoch,loss\n1,0.5,7\n", Path::new("m.csv")).unwrap_err();
+        let e = TrainingMetrics::parse_csv("epoch,loss\n1,0.5\n2,abc\n", Path::new("m.csv"))
+            .unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "m.csv:3: column \"loss\": \"abc\" is not a number"
+        );
+        let e =
+            TrainingMetrics::parse_csv("epoch,loss\n1,0.5,7\n", Path::new("m.csv")).unwrap_err();
         assert_eq!(e.to_string(), "m.csv:2: 3 fields, the header has 2");
         let e = TrainingMetrics::parse_csv("step,loss\n1,0.5\n", Path::new("m.csv")).unwrap_err();
         assert!(e.to_string().contains("no `epoch` column"), "{e}");
@@ -762,13 +1100,26 @@ mod tests {
 
     #[test]
     fn runs_split_at_gaps() {
-        let r = finite_runs(&[1.0, 2.0, 3.0, 4.0, 5.0], &[1.0, f64::NAN, 2.0, 3.0, -1.0], true);
+        let r = finite_runs(
+            &[1.0, 2.0, 3.0, 4.0, 5.0],
+            &[1.0, f64::NAN, 2.0, 3.0, -1.0],
+            true,
+        );
         assert_eq!(r, vec![vec![(1.0, 1.0)], vec![(3.0, 2.0), (4.0, 3.0)]]);
     }
 
     #[test]
     fn non_png_path_is_refused() {
-        let e = plot_calibration(Path::new("/tmp/x.jpg"), "t", &[CalibrationPoint { expected: 0.5, observed: [0.5; 3] }], false).unwrap_err();
+        let e = plot_calibration(
+            Path::new("/tmp/x.jpg"),
+            "t",
+            &[CalibrationPoint {
+                expected: 0.5,
+                observed: [0.5; 3],
+            }],
+            false,
+        )
+        .unwrap_err();
         assert!(e.to_string().contains(".png"));
     }
 }

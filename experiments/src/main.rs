@@ -9,7 +9,11 @@ use experiments::tum::read_tum;
 use std::path::PathBuf;
 
 #[derive(Parser)]
-#[command(name = "experiments", version, about = "ICD-Net paper tables, figures and evo-compatible APE")]
+#[command(
+    name = "experiments",
+    version,
+    about = "ICD-Net paper tables, figures and evo-compatible APE"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -49,7 +53,12 @@ struct ApeArgs {
     #[arg(long, alias = "t_max_diff", default_value_t = DEFAULT_MAX_DIFF_S)]
     t_max_diff: f64,
     /// Time offset added to the estimate's stamps [s] (evo --t_offset).
-    #[arg(long, alias = "t_offset", default_value_t = 0.0, allow_hyphen_values = true)]
+    #[arg(
+        long,
+        alias = "t_offset",
+        default_value_t = 0.0,
+        allow_hyphen_values = true
+    )]
     t_offset: f64,
     /// Align using only the first N associated poses (evo --n_to_align).
     #[arg(long, alias = "n_to_align")]
@@ -132,7 +141,10 @@ fn print_out(text: &str) -> Result<()> {
 fn command_line() -> String {
     let mut args = std::env::args();
     let _ = args.next();
-    std::iter::once("experiments".to_string()).chain(args).collect::<Vec<_>>().join(" ")
+    std::iter::once("experiments".to_string())
+        .chain(args)
+        .collect::<Vec<_>>()
+        .join(" ")
 }
 
 fn run_ape(a: &ApeArgs) -> Result<()> {
@@ -182,7 +194,10 @@ fn finish(outcome: pipeline::Outcome) -> Result<()> {
     for (what, why) in &outcome.missing {
         eprintln!("  - {what}: {why}");
     }
-    bail!("{} of the requested outputs could not be produced because upstream inputs are missing (listed above and in the report)", outcome.missing.len())
+    bail!(
+        "{} of the requested outputs could not be produced because upstream inputs are missing (listed above and in the report)",
+        outcome.missing.len()
+    )
 }
 
 fn main() -> std::process::ExitCode {

@@ -29,7 +29,11 @@ pub fn median(values: &[f64]) -> Result<f64> {
     let mut v = values.to_vec();
     v.sort_by(f64::total_cmp);
     let n = v.len();
-    Ok(if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) })
+    Ok(if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    })
 }
 
 /// Arithmetic mean of a non-empty set.
@@ -41,7 +45,10 @@ pub fn mean(values: &[f64]) -> Result<f64> {
 }
 
 /// Network-only positions: `[start, start + d_1, start + d_1 + d_2, …]` (length `n + 1`).
-pub fn integrate_displacements(start: Vector3<f64>, displacements: &[Vector3<f64>]) -> Vec<Vector3<f64>> {
+pub fn integrate_displacements(
+    start: Vector3<f64>,
+    displacements: &[Vector3<f64>],
+) -> Vec<Vector3<f64>> {
     let mut out = Vec::with_capacity(displacements.len() + 1);
     let mut p = start;
     out.push(p);
@@ -77,7 +84,10 @@ pub struct PositionErrorSummary {
 /// Table I metrics of predicted positions against ground truth (same length, same times).
 /// Pass the positions *after* the start pose if the exact start should not count (the paper
 /// does not say; [`crate::tables`] documents the choice made by the caller).
-pub fn position_errors(predicted: &[Vector3<f64>], ground_truth: &[Vector3<f64>]) -> Result<PositionErrorSummary> {
+pub fn position_errors(
+    predicted: &[Vector3<f64>],
+    ground_truth: &[Vector3<f64>],
+) -> Result<PositionErrorSummary> {
     if predicted.len() != ground_truth.len() {
         return Err(ExpError::Input(format!(
             "position errors: {} predicted vs {} ground-truth positions",
@@ -88,9 +98,15 @@ pub fn position_errors(predicted: &[Vector3<f64>], ground_truth: &[Vector3<f64>]
     if predicted.is_empty() {
         return Err(ExpError::Input("position errors: no positions".into()));
     }
-    let diffs: Vec<Vector3<f64>> = predicted.iter().zip(ground_truth).map(|(p, g)| p - g).collect();
+    let diffs: Vec<Vector3<f64>> = predicted
+        .iter()
+        .zip(ground_truth)
+        .map(|(p, g)| p - g)
+        .collect();
     if diffs.iter().any(|d| !d.iter().all(|x| x.is_finite())) {
-        return Err(ExpError::Input("position errors: non-finite position".into()));
+        return Err(ExpError::Input(
+            "position errors: non-finite position".into(),
+        ));
     }
     let mut mae = [0.0; 3];
     let mut medae = [0.0; 3];
@@ -100,7 +116,13 @@ pub fn position_errors(predicted: &[Vector3<f64>], ground_truth: &[Vector3<f64>]
         medae[k] = median(&abs)?;
     }
     let norms: Vec<f64> = diffs.iter().map(|d| d.norm()).collect();
-    Ok(PositionErrorSummary { mae, medae, mae_3d: mean(&norms)?, medae_3d: median(&norms)?, n: diffs.len() })
+    Ok(PositionErrorSummary {
+        mae,
+        medae,
+        mae_3d: mean(&norms)?,
+        medae_3d: median(&norms)?,
+        n: diffs.len(),
+    })
 }
 
 /// `(baseline − ours) / baseline × 100`. The baseline must be positive and finite.
@@ -152,7 +174,9 @@ pub fn normal_coverage(z: f64) -> f64 {
 /// The `z` with `normal_coverage(z) = p`, for `0 ≤ p < 1` (bisection; 1e-14 in z).
 pub fn normal_quantile_two_sided(p: f64) -> Result<f64> {
     if !(0.0..1.0).contains(&p) {
-        return Err(ExpError::Input(format!("coverage level {p} is not in [0, 1)")));
+        return Err(ExpError::Input(format!(
+            "coverage level {p} is not in [0, 1)"
+        )));
     }
     let (mut lo, mut hi) = (0.0f64, 40.0f64);
     for _ in 0..200 {
@@ -203,14 +227,23 @@ fn check_errors_and_log_var(errors: &[Vector3<f64>], log_var: &[Vector3<f64>]) -
     if errors.is_empty() {
         return Err(ExpError::Input("uncertainty: no samples".into()));
     }
-    if errors.iter().chain(log_var).any(|v| !v.iter().all(|x| x.is_finite())) {
-        return Err(ExpError::Input("uncertainty: non-finite error or log-variance".into()));
+    if errors
+        .iter()
+        .chain(log_var)
+        .any(|v| !v.iter().all(|x| x.is_finite()))
+    {
+        return Err(ExpError::Input(
+            "uncertainty: non-finite error or log-variance".into(),
+        ));
     }
     Ok(())
 }
 
 /// Uncertainty quality of errors `e = predicted − true` given predicted `log σ²` per axis.
-pub fn uncertainty_quality(errors: &[Vector3<f64>], log_var: &[Vector3<f64>]) -> Result<UncertaintyQuality> {
+pub fn uncertainty_quality(
+    errors: &[Vector3<f64>],
+    log_var: &[Vector3<f64>],
+) -> Result<UncertaintyQuality> {
     check_errors_and_log_var(errors, log_var)?;
     let n = errors.len() as f64;
     let ln_2pi = (2.0 * std::f64::consts::PI).ln();
@@ -246,7 +279,11 @@ pub struct CalibrationPoint {
 }
 
 /// Expected vs observed coverage at the given nominal levels (each in `[0, 1)`).
-pub fn calibration_curve(errors: &[Vector3<f64>], log_var: &[Vector3<f64>], levels: &[f64]) -> Result<Vec<CalibrationPoint>> {
+pub fn calibration_curve(
+    errors: &[Vector3<f64>],
+    log_var: &[Vector3<f64>],
+    levels: &[f64],
+) -> Result<Vec<CalibrationPoint>> {
     check_errors_and_log_var(errors, log_var)?;
     let n = errors.len() as f64;
     // |e|/σ per axis, computed once.
@@ -260,7 +297,10 @@ pub fn calibration_curve(errors: &[Vector3<f64>], log_var: &[Vector3<f64>], leve
         .map(|&p| {
             let zp = normal_quantile_two_sided(p)?;
             let observed = [0, 1, 2].map(|k| z.iter().filter(|zz| zz[k] <= zp).count() as f64 / n);
-            Ok(CalibrationPoint { expected: p, observed })
+            Ok(CalibrationPoint {
+                expected: p,
+                observed,
+            })
         })
         .collect()
 }
@@ -285,7 +325,10 @@ mod tests {
     #[test]
     fn integration_sums_displacements_from_the_start() {
         let p = integrate_displacements(v(1.0, 2.0, 3.0), &[v(1.0, 0.0, 0.0), v(0.0, -1.0, 0.5)]);
-        assert_eq!(p, vec![v(1.0, 2.0, 3.0), v(2.0, 2.0, 3.0), v(2.0, 1.0, 3.5)]);
+        assert_eq!(
+            p,
+            vec![v(1.0, 2.0, 3.0), v(2.0, 2.0, 3.0), v(2.0, 1.0, 3.5)]
+        );
         let s = integrate_variances(&[v(0.25, 1.0, 4.0), v(0.75, 1.0, 0.0)]);
         assert_eq!(s[2], v(1.0, 2.0, 4.0));
     }
@@ -294,7 +337,12 @@ mod tests {
     fn table1_metrics_by_hand() {
         // errors (pred − gt): (3, 0, 4), (−1, 0, 0), (0, 2, 0), (0, 0, −1)
         let gt = vec![v(0.0, 0.0, 0.0); 4];
-        let pred = vec![v(3.0, 0.0, 4.0), v(-1.0, 0.0, 0.0), v(0.0, 2.0, 0.0), v(0.0, 0.0, -1.0)];
+        let pred = vec![
+            v(3.0, 0.0, 4.0),
+            v(-1.0, 0.0, 0.0),
+            v(0.0, 2.0, 0.0),
+            v(0.0, 0.0, -1.0),
+        ];
         let s = position_errors(&pred, &gt).unwrap();
         assert_eq!(s.mae, [1.0, 0.5, 1.25]);
         assert_eq!(s.medae, [0.5, 0.0, 0.5]);
@@ -325,7 +373,11 @@ mod tests {
             (3.5, 0.999999256901628),
         ];
         for (x, want) in table {
-            assert!((erf(x) - want).abs() < 1e-13, "erf({x}) = {} vs {want}", erf(x));
+            assert!(
+                (erf(x) - want).abs() < 1e-13,
+                "erf({x}) = {} vs {want}",
+                erf(x)
+            );
             assert!((erf(-x) + want).abs() < 1e-13);
         }
         assert!((ideal_within_1sigma() - 0.682689492137086).abs() < 1e-13);
@@ -353,7 +405,12 @@ mod tests {
     #[test]
     fn calibration_curve_counts_inside_quantiles() {
         let lv = vec![v(0.0, 0.0, 0.0); 4];
-        let e = vec![v(0.1, 0.5, 3.0), v(0.9, 1.2, 3.0), v(1.5, 2.5, 3.0), v(-2.5, 0.2, 3.0)];
+        let e = vec![
+            v(0.1, 0.5, 3.0),
+            v(0.9, 1.2, 3.0),
+            v(1.5, 2.5, 3.0),
+            v(-2.5, 0.2, 3.0),
+        ];
         let c = calibration_curve(&e, &lv, &[0.0, 0.6826894921370859, 0.95]).unwrap();
         assert_eq!(c[0].observed, [0.0, 0.0, 0.0]);
         // within 1σ: x 0.1, 0.9 → 0.5; y 0.5, 0.2 → 0.5; z none.

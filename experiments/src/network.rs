@@ -55,13 +55,17 @@ pub struct NetworkEvaluation {
 }
 
 fn gt_at(gt: &[PoseSample], t: f64) -> Result<Vector3<f64>> {
-    interpolate_pose(gt, t).map(|p| p.position_m).ok_or_else(|| {
-        let span = match (gt.first(), gt.last()) {
-            (Some(a), Some(b)) => format!("{:.3}..{:.3} s", a.t_s, b.t_s),
-            _ => "empty".into(),
-        };
-        ExpError::Input(format!("window stamp {t:.3} s lies outside the ground truth ({span})"))
-    })
+    interpolate_pose(gt, t)
+        .map(|p| p.position_m)
+        .ok_or_else(|| {
+            let span = match (gt.first(), gt.last()) {
+                (Some(a), Some(b)) => format!("{:.3}..{:.3} s", a.t_s, b.t_s),
+                _ => "empty".into(),
+            };
+            ExpError::Input(format!(
+                "window stamp {t:.3} s lies outside the ground truth ({span})"
+            ))
+        })
 }
 
 /// Evaluates contiguous window predictions against ground truth (sorted by time).
@@ -69,12 +73,25 @@ pub fn evaluate(gt: &[PoseSample], preds: &[WindowPrediction]) -> Result<Network
     if preds.is_empty() {
         return Err(ExpError::Input("no network predictions".into()));
     }
-    if gt.windows(2).any(|w| w[1].t_s.partial_cmp(&w[0].t_s) != Some(std::cmp::Ordering::Greater)) {
-        return Err(ExpError::Input("ground truth stamps must increase strictly for interpolation".into()));
+    if gt
+        .windows(2)
+        .any(|w| w[1].t_s.partial_cmp(&w[0].t_s) != Some(std::cmp::Ordering::Greater))
+    {
+        return Err(ExpError::Input(
+            "ground truth stamps must increase strictly for interpolation".into(),
+        ));
     }
     for (k, w) in preds.iter().enumerate() {
-        if w.t_end_s.partial_cmp(&w.t_start_s) != Some(std::cmp::Ordering::Greater) || !w.displacement_m.iter().chain(w.log_var.iter()).all(|x| x.is_finite()) {
-            return Err(ExpError::Input(format!("prediction {k}: empty window or non-finite values")));
+        if w.t_end_s.partial_cmp(&w.t_start_s) != Some(std::cmp::Ordering::Greater)
+            || !w
+                .displacement_m
+                .iter()
+                .chain(w.log_var.iter())
+                .all(|x| x.is_finite())
+        {
+            return Err(ExpError::Input(format!(
+                "prediction {k}: empty window or non-finite values"
+            )));
         }
         if k > 0 && (w.t_start_s - preds[k - 1].t_end_s).abs() > CONTIGUITY_TOLERANCE_S {
             return Err(ExpError::Input(format!(
@@ -88,8 +105,14 @@ pub fn evaluate(gt: &[PoseSample], preds: &[WindowPrediction]) -> Result<Network
     let d: Vec<Vector3<f64>> = preds.iter().map(|w| w.displacement_m).collect();
     let positions = metrics::integrate_displacements(start, &d);
     let var: Vec<Vector3<f64>> = preds.iter().map(|w| w.log_var.map(f64::exp)).collect();
-    let sigma = metrics::integrate_variances(&var).iter().map(|v| v.map(f64::sqrt)).collect();
-    let gt_end: Vec<Vector3<f64>> = preds.iter().map(|w| gt_at(gt, w.t_end_s)).collect::<Result<_>>()?;
+    let sigma = metrics::integrate_variances(&var)
+        .iter()
+        .map(|v| v.map(f64::sqrt))
+        .collect();
+    let gt_end: Vec<Vector3<f64>> = preds
+        .iter()
+        .map(|w| gt_at(gt, w.t_end_s))
+        .collect::<Result<_>>()?;
     let position_errors = metrics::position_errors(&positions[1..], &gt_end)?;
     let displacement_errors: Vec<Vector3<f64>> = preds
         .iter()
@@ -98,8 +121,18 @@ pub fn evaluate(gt: &[PoseSample], preds: &[WindowPrediction]) -> Result<Network
         .collect::<Result<_>>()?;
     let log_var: Vec<Vector3<f64>> = preds.iter().map(|w| w.log_var).collect();
     let uncertainty = metrics::uncertainty_quality(&displacement_errors, &log_var)?;
-    let t_s = std::iter::once(preds[0].t_start_s).chain(preds.iter().map(|w| w.t_end_s)).collect();
-    Ok(NetworkEvaluation { position_errors, uncertainty, t_s, positions, sigma, displacement_errors, log_var })
+    let t_s = std::iter::once(preds[0].t_start_s)
+        .chain(preds.iter().map(|w| w.t_end_s))
+        .collect();
+    Ok(NetworkEvaluation {
+        position_errors,
+        uncertainty,
+        t_s,
+        positions,
+        sigma,
+        displacement_errors,
+        log_var,
+    })
 }
 
 /// Calibration curve of an evaluation at the levels 0, 0.05, …, 0.95 and 0.99.
@@ -108,29 +141,54 @@ pub fn calibration(ev: &NetworkEvaluation) -> Result<Vec<CalibrationPoint>> {
     metrics::calibration_curve(&ev.displacement_errors, &ev.log_var, &levels)
 }
 
-const PRED_COLUMNS: [&str; 8] = ["t_start_s", "t_end_s", "dx", "dy", "dz", "logvar_x", "logvar_y", "logvar_z"];
+const PRED_COLUMNS: [&str; 8] = [
+    "t_start_s",
+    "t_end_s",
+    "dx",
+    "dy",
+    "dz",
+    "logvar_x",
+    "logvar_y",
+    "logvar_z",
+];
 
 /// Reads a predictions CSV. Columns are found by name in the header (extra columns are
 /// ignored); every row must hold finite numbers. Errors name file, line and column.
 pub fn read_predictions_csv(path: &Path) -> Result<Vec<WindowPrediction>> {
     let text = std::fs::read_to_string(path).map_err(|e| ExpError::io(path, e))?;
-    let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty() && !l.starts_with('#'));
-    let (_, header) = lines.next().ok_or_else(|| ExpError::File { path: path.into(), message: "empty predictions file (no header)".into() })?;
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty() && !l.starts_with('#'));
+    let (_, header) = lines.next().ok_or_else(|| ExpError::File {
+        path: path.into(),
+        message: "empty predictions file (no header)".into(),
+    })?;
     let names: Vec<&str> = header.split(',').map(str::trim).collect();
     let idx: Vec<usize> = PRED_COLUMNS
         .iter()
         .map(|c| {
-            names.iter().position(|n| n == c).ok_or_else(|| ExpError::File {
-                path: path.into(),
-                message: format!("no column {c:?} in the header (need {})", PRED_COLUMNS.join(",")),
-            })
+            names
+                .iter()
+                .position(|n| n == c)
+                .ok_or_else(|| ExpError::File {
+                    path: path.into(),
+                    message: format!(
+                        "no column {c:?} in the header (need {})",
+                        PRED_COLUMNS.join(",")
+                    ),
+                })
         })
         .collect::<Result<_>>()?;
     let mut out = Vec::new();
     for (ln, line) in lines {
         let fields: Vec<&str> = line.split(',').map(str::trim).collect();
         if fields.len() != names.len() {
-            return Err(ExpError::parse(path, ln + 1, format!("{} fields, the header has {}", fields.len(), names.len())));
+            return Err(ExpError::parse(
+                path,
+                ln + 1,
+                format!("{} fields, the header has {}", fields.len(), names.len()),
+            ));
         }
         let mut v = [0.0; 8];
         for (k, &j) in idx.iter().enumerate() {
@@ -138,7 +196,16 @@ pub fn read_predictions_csv(path: &Path) -> Result<Vec<WindowPrediction>> {
                 .parse::<f64>()
                 .ok()
                 .filter(|x| x.is_finite())
-                .ok_or_else(|| ExpError::parse(path, ln + 1, format!("column {:?}: {:?} is not a finite number", PRED_COLUMNS[k], fields[j])))?;
+                .ok_or_else(|| {
+                    ExpError::parse(
+                        path,
+                        ln + 1,
+                        format!(
+                            "column {:?}: {:?} is not a finite number",
+                            PRED_COLUMNS[k], fields[j]
+                        ),
+                    )
+                })?;
         }
         out.push(WindowPrediction {
             t_start_s: v[0],
@@ -148,7 +215,10 @@ pub fn read_predictions_csv(path: &Path) -> Result<Vec<WindowPrediction>> {
         });
     }
     if out.is_empty() {
-        return Err(ExpError::File { path: path.into(), message: "no prediction rows after the header".into() });
+        return Err(ExpError::File {
+            path: path.into(),
+            message: "no prediction rows after the header".into(),
+        });
     }
     Ok(out)
 }
@@ -161,12 +231,21 @@ mod tests {
     fn gt() -> Vec<PoseSample> {
         // Straight line at 1 m/s along x, 10 Hz, t = 0..5 s.
         (0..=50)
-            .map(|i| PoseSample { t_s: i as f64 / 10.0, position_m: Vector3::new(i as f64 / 10.0, 0.0, 1.0), orientation: UnitQuaternion::identity() })
+            .map(|i| PoseSample {
+                t_s: i as f64 / 10.0,
+                position_m: Vector3::new(i as f64 / 10.0, 0.0, 1.0),
+                orientation: UnitQuaternion::identity(),
+            })
             .collect()
     }
 
     fn w(t: f64, d: [f64; 3], lv: f64) -> WindowPrediction {
-        WindowPrediction { t_start_s: t, t_end_s: t + 1.0, displacement_m: Vector3::from(d), log_var: Vector3::repeat(lv) }
+        WindowPrediction {
+            t_start_s: t,
+            t_end_s: t + 1.0,
+            displacement_m: Vector3::from(d),
+            log_var: Vector3::repeat(lv),
+        }
     }
 
     #[test]
@@ -174,13 +253,21 @@ mod tests {
         // True displacement per window: (1, 0, 0). Predictions overshoot x by 0.5, then are
         // exact, then y is off by −1: from the true start x = 0.5 the integrated positions are
         // x = 2.0, 3.0, 4.0 (y = 0, 0, −1) against GT x = 1.5, 2.5, 3.5 at the window ends.
-        let preds = [w(0.5, [1.5, 0.0, 0.0], 0.0), w(1.5, [1.0, 0.0, 0.0], 0.0), w(2.5, [1.0, -1.0, 0.0], (0.25f64).ln())];
+        let preds = [
+            w(0.5, [1.5, 0.0, 0.0], 0.0),
+            w(1.5, [1.0, 0.0, 0.0], 0.0),
+            w(2.5, [1.0, -1.0, 0.0], (0.25f64).ln()),
+        ];
         let ev = evaluate(&gt(), &preds).unwrap();
         assert_eq!(ev.t_s, vec![0.5, 1.5, 2.5, 3.5]);
         assert!((ev.positions[0] - Vector3::new(0.5, 0.0, 1.0)).norm() < 1e-12);
         // Errors at window ends: (0.5,0,0), (0.5,0,0), (0.5,−1,0).
         let s = ev.position_errors;
-        assert!((s.mae[0] - 0.5).abs() < 1e-12 && (s.mae[1] - 1.0 / 3.0).abs() < 1e-12 && s.mae[2].abs() < 1e-12);
+        assert!(
+            (s.mae[0] - 0.5).abs() < 1e-12
+                && (s.mae[1] - 1.0 / 3.0).abs() < 1e-12
+                && s.mae[2].abs() < 1e-12
+        );
         assert!((s.medae_3d - 0.5).abs() < 1e-12);
         assert!((s.mae_3d - (0.5 + 0.5 + 1.25f64.sqrt()) / 3.0).abs() < 1e-12);
         // Displacement errors (0.5,0,0), (0,0,0), (0,−1,0); σ = 1, 1, 0.5.
@@ -204,12 +291,26 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("exp-pred-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let p = dir.join("p.csv");
-        std::fs::write(&p, "t_end_s,t_start_s,dx,dy,dz,logvar_x,logvar_y,logvar_z,extra\n1,0,0.5,0,0,-1,-1,-1,x\n").unwrap();
+        std::fs::write(
+            &p,
+            "t_end_s,t_start_s,dx,dy,dz,logvar_x,logvar_y,logvar_z,extra\n1,0,0.5,0,0,-1,-1,-1,x\n",
+        )
+        .unwrap();
         let v = read_predictions_csv(&p).unwrap();
-        assert_eq!((v[0].t_start_s, v[0].t_end_s, v[0].displacement_m.x), (0.0, 1.0, 0.5));
-        std::fs::write(&p, "t_start_s,t_end_s,dx,dy,dz,logvar_x,logvar_y,logvar_z\n0,1,0.5,0,nan,-1,-1,-1\n").unwrap();
+        assert_eq!(
+            (v[0].t_start_s, v[0].t_end_s, v[0].displacement_m.x),
+            (0.0, 1.0, 0.5)
+        );
+        std::fs::write(
+            &p,
+            "t_start_s,t_end_s,dx,dy,dz,logvar_x,logvar_y,logvar_z\n0,1,0.5,0,nan,-1,-1,-1\n",
+        )
+        .unwrap();
         let e = read_predictions_csv(&p).unwrap_err().to_string();
-        assert!(e.ends_with("p.csv:2: column \"dz\": \"nan\" is not a finite number"), "{e}");
+        assert!(
+            e.ends_with("p.csv:2: column \"dz\": \"nan\" is not a finite number"),
+            "{e}"
+        );
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

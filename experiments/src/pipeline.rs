@@ -3,9 +3,11 @@
 //! tables and figures with the rest of this crate and write a report.
 //!
 //! Inputs, by layout:
-//! * `--data DIR`: UZH-FPV layout, `DIR/<sequence>/groundtruth.txt` (v3 `# timestamp tx ty tz
-//!   qx qy qz qw`, read with the strict TUM reader); simulated when `DIR/sim.json` or
-//!   `DIR/<sequence>/sim.json` exists.
+//! * `--data DIR`: UZH-FPV layout, `DIR/<sequence>/groundtruth.txt` (read with
+//!   `icd_data::formats::uzh::read_groundtruth`); simulated when `DIR/sim.json` or
+//!   `DIR/<sequence>/sim.json` exists (unless it says `"simulated": false`).
+//! * Estimator trajectories are read with this crate's evo-rule TUM reader ([`crate::tum`]),
+//!   so anything `evo_ape` accepts is accepted here too.
 //! * `--weights RUN_DIR`: the training run (weights, metadata, `metrics.csv`).
 //! * `--trajectories DIR` (default `RUN_DIR/trajectories`): the estimator's TUM outputs,
 //!   `<sequence>.baseline.tum` and `<sequence>.icd.tum`, and for the blackout experiment
@@ -59,9 +61,15 @@ impl RunInputs {
             data: data.into(),
             weights: weights.into(),
             out: out.into(),
-            sequences: paper::TEST_SEQUENCES.iter().map(|(s, _)| s.to_string()).collect(),
+            sequences: paper::TEST_SEQUENCES
+                .iter()
+                .map(|(s, _)| s.to_string())
+                .collect(),
             trajectories: None,
-            ape: ApeOptions { alignment: Alignment::Se3, ..Default::default() },
+            ape: ApeOptions {
+                alignment: Alignment::Se3,
+                ..Default::default()
+            },
             blackouts: Vec::new(),
             metrics_csv: None,
             predictions: None,
@@ -69,19 +77,28 @@ impl RunInputs {
     }
 
     pub fn trajectories_dir(&self) -> PathBuf {
-        self.trajectories.clone().unwrap_or_else(|| self.weights.join("trajectories"))
+        self.trajectories
+            .clone()
+            .unwrap_or_else(|| self.weights.join("trajectories"))
     }
 
     pub fn metrics_path(&self) -> PathBuf {
-        self.metrics_csv.clone().unwrap_or_else(|| self.weights.join("metrics.csv"))
+        self.metrics_csv
+            .clone()
+            .unwrap_or_else(|| self.weights.join("metrics.csv"))
     }
 }
 
 fn missing(what: impl Into<String>, hint: impl Into<String>) -> ExpError {
-    ExpError::Missing { what: what.into(), hint: hint.into() }
+    ExpError::Missing {
+        what: what.into(),
+        hint: hint.into(),
+    }
 }
 
-/// The dataset directory must exist; returns whether it is simulated.
+/// The dataset directory must exist; returns whether it is simulated: a `sim.json` at its root
+/// or in a sequence directory marks it, unless its top-level `"simulated"` is `false` (the
+/// data crate's rule).
 pub fn dataset_is_simulated(data: &Path) -> Result<bool> {
     if !data.is_dir() {
         return Err(missing(
@@ -89,14 +106,30 @@ pub fn dataset_is_simulated(data: &Path) -> Result<bool> {
             "pass --data DIR with a UZH-FPV-layout dataset (make one with `cargo run --release -p icd-data -- synth --out DIR`)",
         ));
     }
-    if data.join("sim.json").is_file() {
-        return Ok(true);
-    }
+    let mut candidates = vec![data.join("sim.json")];
     let entries = std::fs::read_dir(data).map_err(|e| ExpError::io(data, e))?;
     for e in entries {
-        let e = e.map_err(|e| ExpError::io(data, e))?;
-        if e.path().join("sim.json").is_file() {
-            return Ok(true);
+        candidates.push(
+            e.map_err(|e| ExpError::io(data, e))?
+                .path()
+                .join("sim.json"),
+        );
+    }
+    for p in candidates.iter().filter(|p| p.is_file()) {
+        let text = std::fs::read_to_string(p).map_err(|e| ExpError::io(p, e))?;
+        let v: serde_json::Value = serde_json::from_str(&text)
+            .map_err(|e| ExpError::parse(p, e.line(), format!("not valid JSON: {e}")))?;
+        match v.get("simulated") {
+            None | Some(serde_json::Value::Bool(true)) => return Ok(true),
+            Some(serde_json::Value::Bool(false)) => {}
+            Some(other) => {
+                return Err(ExpError::File {
+                    path: p.clone(),
+                    message: format!(
+                        "top-level \"simulated\" must be true or false, found {other}"
+                    ),
+                });
+            }
         }
     }
     Ok(false)
@@ -128,26 +161,46 @@ pub fn network_inference_missing(inputs: &RunInputs, product: &str) -> ExpError 
     )
 }
 
-/// Ground truth of one sequence (`DATA/SEQ/groundtruth.txt`, v3 layout).
+/// Ground truth of one sequence, `DATA/SEQ/groundtruth.txt`, read with the data crate's
+/// UZH-FPV reader (v3 and older `id` layouts, CRLF; strict: increasing stamps, unit quaternions).
 pub fn load_ground_truth(data: &Path, sequence: &str) -> Result<Vec<PoseSample>> {
     let p = data.join(sequence).join("groundtruth.txt");
     if !p.is_file() {
-        return Err(missing(format!("ground truth {}", p.display()), format!("the dataset has no sequence {sequence:?} with a groundtruth.txt")));
+        return Err(missing(
+            format!("ground truth {}", p.display()),
+            format!("the dataset has no sequence {sequence:?} with a groundtruth.txt"),
+        ));
     }
-    read_tum(&p)
+    Ok(icd_data::formats::uzh::read_groundtruth(&p)?)
 }
 
 /// `DIR/<sequence>.<mode>[.blackout].tum`.
 pub fn trajectory_path(dir: &Path, sequence: &str, mode: &str, blackout: bool) -> PathBuf {
-    dir.join(format!("{sequence}.{mode}{}.tum", if blackout { ".blackout" } else { "" }))
+    dir.join(format!(
+        "{sequence}.{mode}{}.tum",
+        if blackout { ".blackout" } else { "" }
+    ))
 }
 
-fn load_estimate(inputs: &RunInputs, sequence: &str, mode: &str, blackout: bool) -> Result<Vec<PoseSample>> {
+fn load_estimate(
+    inputs: &RunInputs,
+    sequence: &str,
+    mode: &str,
+    blackout: bool,
+) -> Result<Vec<PoseSample>> {
     let dir = inputs.trajectories_dir();
     let p = trajectory_path(&dir, sequence, mode, blackout);
     if !p.is_file() {
-        let weights = if mode == "icd" { format!(" --weights {}", inputs.weights.display()) } else { String::new() };
-        let bo = if blackout { " --blackout START:END" } else { "" };
+        let weights = if mode == "icd" {
+            format!(" --weights {}", inputs.weights.display())
+        } else {
+            String::new()
+        };
+        let bo = if blackout {
+            " --blackout START:END"
+        } else {
+            ""
+        };
         return Err(missing(
             format!("estimator trajectory {}", p.display()),
             format!(
@@ -189,12 +242,18 @@ pub fn evaluate_ape(inputs: &RunInputs, blackout: bool) -> Result<Vec<SequenceAp
             let gt = load_ground_truth(&inputs.data, seq)?;
             let eval = |mode: &str| -> Result<(Vec<PoseSample>, ApeResult)> {
                 let est = load_estimate(inputs, seq, mode, blackout)?;
-                let r = ape(&gt, &est, &inputs.ape).map_err(|e| ExpError::Ape(format!("{seq} {mode}: {e}")))?;
+                let r = ape(&gt, &est, &inputs.ape)
+                    .map_err(|e| ExpError::Ape(format!("{seq} {mode}: {e}")))?;
                 Ok((est, r))
             };
             let baseline = eval("baseline")?;
             let icd = eval("icd")?;
-            Ok(SequenceApe { sequence: seq.clone(), ground_truth: gt, baseline, icd })
+            Ok(SequenceApe {
+                sequence: seq.clone(),
+                ground_truth: gt,
+                baseline,
+                icd,
+            })
         })
         .collect()
 }
@@ -207,7 +266,10 @@ pub fn describe_ape(o: &ApeOptions) -> String {
         Alignment::Sim3 => "Sim(3) Umeyama alignment (evo -as)",
         Alignment::ScaleOnly => "scale correction only (evo -s)",
     };
-    format!("{a}, t_max_diff {} s, t_offset {} s", o.max_diff_s, o.offset_s)
+    format!(
+        "{a}, t_max_diff {} s, t_offset {} s",
+        o.max_diff_s, o.offset_s
+    )
 }
 
 /// Positions of `est` after the alignment APE used (so a figure shows what the table measured).
@@ -220,7 +282,11 @@ pub fn aligned_positions(est: &[PoseSample], r: &ApeResult) -> NamedTrajectory {
             (_, None) => p.position_m,
         })
         .collect();
-    NamedTrajectory { name: String::new(), t_s: est.iter().map(|p| p.t_s).collect(), positions }
+    NamedTrajectory {
+        name: String::new(),
+        t_s: est.iter().map(|p| p.t_s).collect(),
+        positions,
+    }
 }
 
 fn report_for(inputs: &RunInputs, title: &str, command: &str) -> Result<Report> {
@@ -229,9 +295,13 @@ fn report_for(inputs: &RunInputs, title: &str, command: &str) -> Result<Report> 
     prov.data_dir = Some(inputs.data.clone());
     prov.data_simulated = Some(simulated);
     prov.weights_dir = Some(inputs.weights.clone());
-    prov.extra.push(("sequences".into(), inputs.sequences.join(", ")));
+    prov.extra
+        .push(("sequences".into(), inputs.sequences.join(", ")));
     prov.extra.push(("APE".into(), describe_ape(&inputs.ape)));
-    prov.extra.push(("trajectories".into(), format!("`{}`", inputs.trajectories_dir().display())));
+    prov.extra.push((
+        "trajectories".into(),
+        format!("`{}`", inputs.trajectories_dir().display()),
+    ));
     Ok(Report::new(&inputs.out, title, prov, simulated))
 }
 
@@ -239,7 +309,11 @@ fn report_for(inputs: &RunInputs, title: &str, command: &str) -> Result<Report> 
 fn add_ape_section(report: &mut Report, inputs: &RunInputs, blackout: bool) -> Result<Table> {
     let results = evaluate_ape(inputs, blackout)?;
     let rows: Vec<ApeComparisonRow> = results.iter().map(SequenceApe::row).collect();
-    let kind = if blackout { ApeTableKind::Blackout } else { ApeTableKind::Normal };
+    let kind = if blackout {
+        ApeTableKind::Blackout
+    } else {
+        ApeTableKind::Normal
+    };
     let table = tables::ape_table(kind, &rows, &describe_ape(&inputs.ape))?;
     report.add_table(&table)?;
     for r in &results {
@@ -248,13 +322,29 @@ fn add_ape_section(report: &mut Report, inputs: &RunInputs, blackout: bool) -> R
         base.name = "baseline".into();
         let mut icd = aligned_positions(&r.icd.0, &r.icd.1);
         icd.name = "ICD-Net".into();
-        let blackout_s = if blackout { inputs.blackouts.iter().find(|(s, _)| s == &r.sequence).map(|(_, iv)| *iv) } else { None };
-        let stem = if blackout { "fig5_blackout" } else { "fig4_trajectory" };
+        let blackout_s = if blackout {
+            inputs
+                .blackouts
+                .iter()
+                .find(|(s, _)| s == &r.sequence)
+                .map(|(_, iv)| *iv)
+        } else {
+            None
+        };
+        let stem = if blackout {
+            "fig5_blackout"
+        } else {
+            "fig4_trajectory"
+        };
         let name = format!("{stem}_{}.png", r.sequence);
         let title = format!(
             "{}{} — baseline vs ICD-Net (APE mean {:.2} m vs {:.2} m)",
             r.sequence,
-            if blackout { " with camera blackout" } else { "" },
+            if blackout {
+                " with camera blackout"
+            } else {
+                ""
+            },
             r.baseline.1.stats.mean,
             r.icd.1.stats.mean
         );
@@ -269,9 +359,15 @@ fn add_ape_section(report: &mut Report, inputs: &RunInputs, blackout: bool) -> R
             },
         )?;
         let caption = if blackout && blackout_s.is_none() {
-            format!("{}: trajectories with camera blackout (interval not given: pass --blackout {}=START:END to shade it)", r.sequence, r.sequence)
+            format!(
+                "{}: trajectories with camera blackout (interval not given: pass --blackout {}=START:END to shade it)",
+                r.sequence, r.sequence
+            )
         } else {
-            format!("{}: top view and per-axis positions, estimates aligned as for APE", r.sequence)
+            format!(
+                "{}: top view and per-axis positions, estimates aligned as for APE",
+                r.sequence
+            )
         };
         report.add_figure(&name, &caption)?;
     }
@@ -287,20 +383,29 @@ pub struct Outcome {
 }
 
 /// Network predictions of every sequence evaluated against its ground truth.
-pub fn evaluate_network(inputs: &RunInputs, product: &str) -> Result<Vec<(String, Vec<PoseSample>, NetworkEvaluation)>> {
+pub fn evaluate_network(
+    inputs: &RunInputs,
+    product: &str,
+) -> Result<Vec<(String, Vec<PoseSample>, NetworkEvaluation)>> {
     dataset_is_simulated(&inputs.data)?;
     require_weights(&inputs.weights)?;
-    let Some(dir) = &inputs.predictions else { return Err(network_inference_missing(inputs, product)) };
+    let Some(dir) = &inputs.predictions else {
+        return Err(network_inference_missing(inputs, product));
+    };
     inputs
         .sequences
         .iter()
         .map(|seq| {
             let p = dir.join(format!("{seq}.predictions.csv"));
             if !p.is_file() {
-                return Err(missing(format!("network predictions {}", p.display()), format!("{product} needs the predictions of sequence {seq}")));
+                return Err(missing(
+                    format!("network predictions {}", p.display()),
+                    format!("{product} needs the predictions of sequence {seq}"),
+                ));
             }
             let gt = load_ground_truth(&inputs.data, seq)?;
-            let ev = network::evaluate(&gt, &network::read_predictions_csv(&p)?).map_err(|e| ExpError::Input(format!("{}: {e}", p.display())))?;
+            let ev = network::evaluate(&gt, &network::read_predictions_csv(&p)?)
+                .map_err(|e| ExpError::Input(format!("{}: {e}", p.display())))?;
             Ok((seq.clone(), gt, ev))
         })
         .collect()
@@ -309,7 +414,13 @@ pub fn evaluate_network(inputs: &RunInputs, product: &str) -> Result<Vec<(String
 /// Table I and one Fig. 3 per sequence into `report`.
 fn add_table1_section(report: &mut Report, inputs: &RunInputs) -> Result<Table> {
     let evals = evaluate_network(inputs, "Table I (network-only position errors)")?;
-    let rows: Vec<tables::Table1Row> = evals.iter().map(|(s, _, e)| tables::Table1Row { sequence: s.clone(), summary: e.position_errors }).collect();
+    let rows: Vec<tables::Table1Row> = evals
+        .iter()
+        .map(|(s, _, e)| tables::Table1Row {
+            sequence: s.clone(),
+            summary: e.position_errors,
+        })
+        .collect();
     let mut table = tables::table1(&rows)?;
     table.note("Ours: positions integrated from the true position at the first window's start; errors at the window ends (the start itself is not counted).");
     report.add_table(&table)?;
@@ -332,7 +443,12 @@ fn add_table1_section(report: &mut Report, inputs: &RunInputs) -> Result<Table> 
                 simulated: report.is_simulated(),
             },
         )?;
-        report.add_figure(&name, &format!("{seq}: ground truth vs network-only positions with ±1σ (accumulated variances)"))?;
+        report.add_figure(
+            &name,
+            &format!(
+                "{seq}: ground truth vs network-only positions with ±1σ (accumulated variances)"
+            ),
+        )?;
     }
     Ok(table)
 }
@@ -340,42 +456,80 @@ fn add_table1_section(report: &mut Report, inputs: &RunInputs) -> Result<Table> 
 /// The uncertainty table and a pooled calibration plot into `report`.
 fn add_uncertainty_section(report: &mut Report, inputs: &RunInputs) -> Result<Table> {
     let evals = evaluate_network(inputs, "the uncertainty-quality table and calibration plot")?;
-    let rows: Vec<(String, crate::metrics::UncertaintyQuality)> = evals.iter().map(|(s, _, e)| (s.clone(), e.uncertainty)).collect();
+    let rows: Vec<(String, crate::metrics::UncertaintyQuality)> = evals
+        .iter()
+        .map(|(s, _, e)| (s.clone(), e.uncertainty))
+        .collect();
     let table = tables::uncertainty_table(&rows)?;
     report.add_table(&table)?;
     let pooled = NetworkEvaluation {
-        displacement_errors: evals.iter().flat_map(|(_, _, e)| e.displacement_errors.iter().copied()).collect(),
-        log_var: evals.iter().flat_map(|(_, _, e)| e.log_var.iter().copied()).collect(),
+        displacement_errors: evals
+            .iter()
+            .flat_map(|(_, _, e)| e.displacement_errors.iter().copied())
+            .collect(),
+        log_var: evals
+            .iter()
+            .flat_map(|(_, _, e)| e.log_var.iter().copied())
+            .collect(),
         ..evals[0].2.clone()
     };
     let name = "calibration.png";
-    figures::plot_calibration(&report.figure_path(name), "Calibration of the predicted σ (all test windows)", &network::calibration(&pooled)?, report.is_simulated())?;
-    report.add_figure(name, "expected vs observed coverage of ±zσ intervals of the per-window displacement, per axis")?;
+    figures::plot_calibration(
+        &report.figure_path(name),
+        "Calibration of the predicted σ (all test windows)",
+        &network::calibration(&pooled)?,
+        report.is_simulated(),
+    )?;
+    report.add_figure(
+        name,
+        "expected vs observed coverage of ±zσ intervals of the per-window displacement, per axis",
+    )?;
     Ok(table)
 }
 
 /// `table1`: Table I and Fig. 3 (needs network predictions).
 pub fn table1_report(inputs: &RunInputs, command: &str) -> Result<Outcome> {
-    let mut report = report_for(inputs, "ICD-Net reproduction — Table I (network only)", command)?;
+    let mut report = report_for(
+        inputs,
+        "ICD-Net reproduction — Table I (network only)",
+        command,
+    )?;
     add_table1_section(&mut report, inputs)?;
-    Ok(Outcome { readme: report.write()?, missing: Vec::new() })
+    Ok(Outcome {
+        readme: report.write()?,
+        missing: Vec::new(),
+    })
 }
 
 /// `uncertainty`: uncertainty table and calibration plot (needs network predictions).
 pub fn uncertainty_report(inputs: &RunInputs, command: &str) -> Result<Outcome> {
-    let mut report = report_for(inputs, "ICD-Net reproduction — uncertainty quality", command)?;
+    let mut report = report_for(
+        inputs,
+        "ICD-Net reproduction — uncertainty quality",
+        command,
+    )?;
     add_uncertainty_section(&mut report, inputs)?;
-    Ok(Outcome { readme: report.write()?, missing: Vec::new() })
+    Ok(Outcome {
+        readme: report.write()?,
+        missing: Vec::new(),
+    })
 }
 
 /// `table2` / `table3`: writes the report with the APE table and trajectory figures.
 pub fn ape_report(inputs: &RunInputs, blackout: bool, command: &str) -> Result<Outcome> {
     require_weights(&inputs.weights)?;
-    let title = if blackout { "ICD-Net reproduction — Table III (camera blackout)" } else { "ICD-Net reproduction — Table II (APE)" };
+    let title = if blackout {
+        "ICD-Net reproduction — Table III (camera blackout)"
+    } else {
+        "ICD-Net reproduction — Table II (APE)"
+    };
     let mut report = report_for(inputs, title, command)?;
     add_ape_section(&mut report, inputs, blackout)?;
     let readme = report.write()?;
-    Ok(Outcome { readme, missing: Vec::new() })
+    Ok(Outcome {
+        readme,
+        missing: Vec::new(),
+    })
 }
 
 /// Training curves from the run's metrics CSV into `report`.
@@ -389,17 +543,32 @@ fn add_training_curves(report: &mut Report, inputs: &RunInputs) -> Result<()> {
     }
     let m = figures::TrainingMetrics::read_csv(&p)?;
     let name = "training_curves.png";
-    let opts = figures::TrainingCurvesOptions { extra_phase_boundaries: Vec::new(), simulated: report.is_simulated() };
-    figures::plot_training_curves(&report.figure_path(name), "ICD-Net training: loss terms and learning rate", &m, &opts)?;
+    let opts = figures::TrainingCurvesOptions {
+        extra_phase_boundaries: Vec::new(),
+        simulated: report.is_simulated(),
+    };
+    figures::plot_training_curves(
+        &report.figure_path(name),
+        "ICD-Net training: loss terms and learning rate",
+        &m,
+        &opts,
+    )?;
     report.add_figure(name, &format!("training curves from {}", p.display()))?;
     if !m.skipped_columns.is_empty() {
-        report.text(&format!("Columns of the metrics file not plotted as losses: {}.", m.skipped_columns.join(", ")));
+        report.text(&format!(
+            "Columns of the metrics file not plotted as losses: {}.",
+            m.skipped_columns.join(", ")
+        ));
     }
     Ok(())
 }
 
 /// Runs `f`; an [`ExpError::Missing`] is recorded in the report instead of aborting.
-fn attempt(report: &mut Report, what: &str, f: impl FnOnce(&mut Report) -> Result<()>) -> Result<()> {
+fn attempt(
+    report: &mut Report,
+    what: &str,
+    f: impl FnOnce(&mut Report) -> Result<()>,
+) -> Result<()> {
     match f(report) {
         Ok(()) => Ok(()),
         Err(ExpError::Missing { what: w, hint }) => {
@@ -416,33 +585,71 @@ fn attempt(report: &mut Report, what: &str, f: impl FnOnce(&mut Report) -> Resul
 /// rest is listed in the report's "Not produced" section and in the returned [`Outcome`].
 pub fn full_report(inputs: &RunInputs, tables: bool, command: &str) -> Result<Outcome> {
     require_weights(&inputs.weights)?;
-    let title = if tables { "ICD-Net reproduction — tables and figures" } else { "ICD-Net reproduction — figures" };
+    let title = if tables {
+        "ICD-Net reproduction — tables and figures"
+    } else {
+        "ICD-Net reproduction — figures"
+    };
     let mut report = report_for(inputs, title, command)?;
     if tables {
         report.heading("Table I and Fig. 3 — network only");
-        attempt(&mut report, "Table I and Fig. 3", |r| add_table1_section(r, inputs).map(|_| ()))?;
+        attempt(&mut report, "Table I and Fig. 3", |r| {
+            add_table1_section(r, inputs).map(|_| ())
+        })?;
     } else {
         report.heading("Fig. 3 — positions from the network with ±1σ");
-        attempt(&mut report, "Fig. 3 (x/y/z with ±1σ bands)", |r| add_table1_section(r, inputs).map(|_| ()))?;
+        attempt(&mut report, "Fig. 3 (x/y/z with ±1σ bands)", |r| {
+            add_table1_section(r, inputs).map(|_| ())
+        })?;
     }
     report.heading("Table II / Fig. 4 — estimator APE");
-    attempt(&mut report, if tables { "Table II and Fig. 4" } else { "Fig. 4" }, |r| add_ape_section(r, inputs, false).map(|_| ()))?;
+    attempt(
+        &mut report,
+        if tables {
+            "Table II and Fig. 4"
+        } else {
+            "Fig. 4"
+        },
+        |r| add_ape_section(r, inputs, false).map(|_| ()),
+    )?;
     report.heading("Table III / Fig. 5 — camera blackout");
-    attempt(&mut report, if tables { "Table III and Fig. 5" } else { "Fig. 5" }, |r| add_ape_section(r, inputs, true).map(|_| ()))?;
+    attempt(
+        &mut report,
+        if tables {
+            "Table III and Fig. 5"
+        } else {
+            "Fig. 5"
+        },
+        |r| add_ape_section(r, inputs, true).map(|_| ()),
+    )?;
     report.heading("Uncertainty quality");
-    attempt(&mut report, "uncertainty table and calibration plot", |r| add_uncertainty_section(r, inputs).map(|_| ()))?;
+    attempt(&mut report, "uncertainty table and calibration plot", |r| {
+        add_uncertainty_section(r, inputs).map(|_| ())
+    })?;
     report.heading("Training");
-    attempt(&mut report, "training curves", |r| add_training_curves(r, inputs))?;
+    attempt(&mut report, "training curves", |r| {
+        add_training_curves(r, inputs)
+    })?;
     let readme = report.write()?;
-    Ok(Outcome { readme, missing: report.missing().to_vec() })
+    Ok(Outcome {
+        readme,
+        missing: report.missing().to_vec(),
+    })
 }
 
 /// Parses `SEQ=START:END` (seconds).
 pub fn parse_blackout(s: &str) -> Result<(String, (f64, f64))> {
-    let err = || ExpError::Input(format!("--blackout {s:?}: expected SEQUENCE=START:END in seconds, e.g. indoor_forward_3=20.5:26.5"));
+    let err = || {
+        ExpError::Input(format!(
+            "--blackout {s:?}: expected SEQUENCE=START:END in seconds, e.g. indoor_forward_3=20.5:26.5"
+        ))
+    };
     let (seq, iv) = s.split_once('=').ok_or_else(err)?;
     let (a, b) = iv.split_once(':').ok_or_else(err)?;
-    let (a, b): (f64, f64) = (a.trim().parse().map_err(|_| err())?, b.trim().parse().map_err(|_| err())?);
+    let (a, b): (f64, f64) = (
+        a.trim().parse().map_err(|_| err())?,
+        b.trim().parse().map_err(|_| err())?,
+    );
     if seq.is_empty() || !(a.is_finite() && b.is_finite() && a < b) {
         return Err(err());
     }

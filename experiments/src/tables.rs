@@ -30,10 +30,20 @@ pub struct Column {
 
 impl Column {
     pub fn text(key: &str, label: &str) -> Self {
-        Column { key: key.into(), label: label.into(), unit: None, decimals: None }
+        Column {
+            key: key.into(),
+            label: label.into(),
+            unit: None,
+            decimals: None,
+        }
     }
     pub fn number(key: &str, label: &str, unit: &str, decimals: usize) -> Self {
-        Column { key: key.into(), label: label.into(), unit: Some(unit.into()), decimals: Some(decimals) }
+        Column {
+            key: key.into(),
+            label: label.into(),
+            unit: Some(unit.into()),
+            decimals: Some(decimals),
+        }
     }
     fn header(&self) -> String {
         match &self.unit {
@@ -88,17 +98,30 @@ pub struct TableFiles {
 
 impl Table {
     pub fn new(name: &str, title: &str, columns: Vec<Column>) -> Self {
-        Table { name: name.into(), title: title.into(), columns, rows: Vec::new(), notes: Vec::new() }
+        Table {
+            name: name.into(),
+            title: title.into(),
+            columns,
+            rows: Vec::new(),
+            notes: Vec::new(),
+        }
     }
 
     fn err(&self, message: String) -> ExpError {
-        ExpError::Table { name: self.name.clone(), message }
+        ExpError::Table {
+            name: self.name.clone(),
+            message,
+        }
     }
 
     /// Appends a row; its cells must match the columns in number and kind.
     pub fn push_row(&mut self, cells: Vec<Cell>) -> Result<()> {
         if cells.len() != self.columns.len() {
-            return Err(self.err(format!("row has {} cells, table has {} columns", cells.len(), self.columns.len())));
+            return Err(self.err(format!(
+                "row has {} cells, table has {} columns",
+                cells.len(),
+                self.columns.len()
+            )));
         }
         for (c, cell) in self.columns.iter().zip(&cells) {
             let ok = match cell {
@@ -122,7 +145,11 @@ impl Table {
     pub fn mark_simulated(&mut self) {
         if !self.title.contains("SIMULATED") {
             self.title.push_str(" — SIMULATED DATA");
-            self.notes.insert(0, "Computed from SIMULATED data (icd-data simulator), not from real recordings.".into());
+            self.notes.insert(
+                0,
+                "Computed from SIMULATED data (icd-data simulator), not from real recordings."
+                    .into(),
+            );
         }
     }
 
@@ -134,7 +161,11 @@ impl Table {
         }
         s.push_str("\n|");
         for c in &self.columns {
-            s.push_str(if c.decimals.is_some() { "---:|" } else { "---|" });
+            s.push_str(if c.decimals.is_some() {
+                "---:|"
+            } else {
+                "---|"
+            });
         }
         s.push('\n');
         for row in &self.rows {
@@ -193,7 +224,10 @@ impl Table {
     pub fn to_csv(&self) -> Result<String> {
         let mut df = self.to_dataframe()?;
         let mut buf = Vec::new();
-        CsvWriter::new(&mut buf).include_header(true).finish(&mut df).map_err(|e| self.err(e.to_string()))?;
+        CsvWriter::new(&mut buf)
+            .include_header(true)
+            .finish(&mut df)
+            .map_err(|e| self.err(e.to_string()))?;
         String::from_utf8(buf).map_err(|e| self.err(e.to_string()))
     }
 
@@ -211,7 +245,8 @@ impl Table {
         };
         write_atomic(&files.markdown, self.to_markdown().as_bytes())?;
         write_atomic(&files.csv, self.to_csv()?.as_bytes())?;
-        let json = serde_json::to_string_pretty(&self.to_json()).map_err(|e| self.err(e.to_string()))?;
+        let json =
+            serde_json::to_string_pretty(&self.to_json()).map_err(|e| self.err(e.to_string()))?;
         write_atomic(&files.json, (json + "\n").as_bytes())?;
         Ok(files)
     }
@@ -222,12 +257,24 @@ fn display_name(sequence: &str) -> String {
 }
 
 /// Order: the paper's test sequences first (paper order), then the others in input order.
-fn paper_order<T>(rows: &[T], name: impl Fn(&T) -> &str) -> (Vec<(&'static str, Option<&T>)>, Vec<&T>) {
+fn paper_order<T>(
+    rows: &[T],
+    name: impl Fn(&T) -> &str,
+) -> (Vec<(&'static str, Option<&T>)>, Vec<&T>) {
     let known = paper::TEST_SEQUENCES
         .iter()
-        .map(|(full, _)| (*full, rows.iter().find(|r| paper::short_name(name(r)) == paper::short_name(full))))
+        .map(|(full, _)| {
+            (
+                *full,
+                rows.iter()
+                    .find(|r| paper::short_name(name(r)) == paper::short_name(full)),
+            )
+        })
         .collect();
-    let others = rows.iter().filter(|r| paper::short_name(name(r)).is_none()).collect();
+    let others = rows
+        .iter()
+        .filter(|r| paper::short_name(name(r)).is_none())
+        .collect();
     (known, others)
 }
 
@@ -238,7 +285,14 @@ pub struct Table1Row {
     pub summary: PositionErrorSummary,
 }
 
-fn table1_cells(seq: &str, source: &str, mae: [f64; 3], medae: [f64; 3], mae_3d: f64, medae_3d: f64) -> Vec<Cell> {
+fn table1_cells(
+    seq: &str,
+    source: &str,
+    mae: [f64; 3],
+    medae: [f64; 3],
+    mae_3d: f64,
+    medae_3d: f64,
+) -> Vec<Cell> {
     let mut c: Vec<Cell> = vec![seq.into(), source.into()];
     c.extend(mae.iter().chain(&medae).map(|&v| Cell::Value(v)));
     c.push(mae_3d.into());
@@ -252,34 +306,75 @@ fn paper_t1_cells(p: &PaperTable1Row, seq: &str) -> Vec<Cell> {
 
 /// Table I (network only): per-sequence MAE/MedAE per axis and 3-D, ours beside the paper's.
 pub fn table1(ours: &[Table1Row]) -> Result<Table> {
-    let mut cols = vec![Column::text("sequence", "Sequence"), Column::text("source", "Source")];
+    let mut cols = vec![
+        Column::text("sequence", "Sequence"),
+        Column::text("source", "Source"),
+    ];
     for (key, label) in [("mae", "MAE"), ("medae", "MedAE")] {
         for ax in ["x", "y", "z"] {
-            cols.push(Column::number(&format!("{key}_{ax}_m"), &format!("{label} {ax}"), "m", 2));
+            cols.push(Column::number(
+                &format!("{key}_{ax}_m"),
+                &format!("{label} {ax}"),
+                "m",
+                2,
+            ));
         }
     }
     cols.push(Column::number("mae_3d_m", "Overall MAE", "m", 2));
     cols.push(Column::number("medae_3d_m", "Overall MedAE", "m", 2));
-    let mut t = Table::new("table1", "Table I — ICD-Net displacement prediction errors (network only, 1 Hz, integrated from the true start pose)", cols);
+    let mut t = Table::new(
+        "table1",
+        "Table I — ICD-Net displacement prediction errors (network only, 1 Hz, integrated from the true start pose)",
+        cols,
+    );
     let (known, others) = paper_order(ours, |r| r.sequence.as_str());
     for (full, row) in known {
         let seq = display_name(full);
         if let Some(r) = row {
             let s = &r.summary;
-            t.push_row(table1_cells(&seq, "ours", s.mae, s.medae, s.mae_3d, s.medae_3d))?;
+            t.push_row(table1_cells(
+                &seq, "ours", s.mae, s.medae, s.mae_3d, s.medae_3d,
+            ))?;
         }
-        let p = paper::TABLE1.iter().find(|p| p.sequence == full).expect("paper rows cover the test sequences");
+        let p = paper::TABLE1
+            .iter()
+            .find(|p| p.sequence == full)
+            .expect("paper rows cover the test sequences");
         t.push_row(paper_t1_cells(p, &seq))?;
     }
     for r in others {
         let s = &r.summary;
-        t.push_row(table1_cells(&r.sequence, "ours", s.mae, s.medae, s.mae_3d, s.medae_3d))?;
+        t.push_row(table1_cells(
+            &r.sequence,
+            "ours",
+            s.mae,
+            s.medae,
+            s.mae_3d,
+            s.medae_3d,
+        ))?;
     }
     if !ours.is_empty() {
-        let avg = |f: &dyn Fn(&PositionErrorSummary) -> f64| metrics::mean(&ours.iter().map(|r| f(&r.summary)).collect::<Vec<_>>());
-        let mae = [avg(&|s| s.mae[0])?, avg(&|s| s.mae[1])?, avg(&|s| s.mae[2])?];
-        let medae = [avg(&|s| s.medae[0])?, avg(&|s| s.medae[1])?, avg(&|s| s.medae[2])?];
-        t.push_row(table1_cells("Average", "ours", mae, medae, avg(&|s| s.mae_3d)?, avg(&|s| s.medae_3d)?))?;
+        let avg = |f: &dyn Fn(&PositionErrorSummary) -> f64| {
+            metrics::mean(&ours.iter().map(|r| f(&r.summary)).collect::<Vec<_>>())
+        };
+        let mae = [
+            avg(&|s| s.mae[0])?,
+            avg(&|s| s.mae[1])?,
+            avg(&|s| s.mae[2])?,
+        ];
+        let medae = [
+            avg(&|s| s.medae[0])?,
+            avg(&|s| s.medae[1])?,
+            avg(&|s| s.medae[2])?,
+        ];
+        t.push_row(table1_cells(
+            "Average",
+            "ours",
+            mae,
+            medae,
+            avg(&|s| s.mae_3d)?,
+            avg(&|s| s.medae_3d)?,
+        ))?;
     }
     t.push_row(paper_t1_cells(&paper::TABLE1_AVERAGE, "Average"))?;
     t.note("Average = mean of the per-sequence rows (the paper's convention).");
@@ -295,7 +390,10 @@ pub struct MaxMean {
 
 impl From<&crate::ape::ApeStats> for MaxMean {
     fn from(s: &crate::ape::ApeStats) -> Self {
-        MaxMean { max: s.max, mean: s.mean }
+        MaxMean {
+            max: s.max,
+            mean: s.mean,
+        }
     }
 }
 
@@ -317,15 +415,30 @@ pub enum ApeTableKind {
 }
 
 fn ape_cells(seq: &str, source: &str, b: MaxMean, i: MaxMean, imp: [f64; 2]) -> Vec<Cell> {
-    vec![seq.into(), source.into(), b.max.into(), b.mean.into(), i.max.into(), i.mean.into(), imp[0].into(), imp[1].into()]
+    vec![
+        seq.into(),
+        source.into(),
+        b.max.into(),
+        b.mean.into(),
+        i.max.into(),
+        i.mean.into(),
+        imp[0].into(),
+        imp[1].into(),
+    ]
 }
 
 fn paper_ape_cells(p: &PaperApeRow, seq: &str) -> Vec<Cell> {
     ape_cells(
         seq,
         "paper",
-        MaxMean { max: p.baseline_max, mean: p.baseline_mean },
-        MaxMean { max: p.icd_max, mean: p.icd_mean },
+        MaxMean {
+            max: p.baseline_max,
+            mean: p.baseline_mean,
+        },
+        MaxMean {
+            max: p.icd_max,
+            mean: p.icd_mean,
+        },
         [p.improvement_max_pct, p.improvement_mean_pct],
     )
 }
@@ -340,12 +453,23 @@ pub fn improvements(row: &ApeComparisonRow) -> Result<[f64; 2]> {
 
 /// The "Average" row: column means, and the mean of the per-sequence improvements.
 pub fn ape_average(rows: &[ApeComparisonRow]) -> Result<(MaxMean, MaxMean, [f64; 2])> {
-    let col = |f: &dyn Fn(&ApeComparisonRow) -> f64| metrics::mean(&rows.iter().map(f).collect::<Vec<_>>());
+    let col = |f: &dyn Fn(&ApeComparisonRow) -> f64| {
+        metrics::mean(&rows.iter().map(f).collect::<Vec<_>>())
+    };
     let imps = rows.iter().map(improvements).collect::<Result<Vec<_>>>()?;
     Ok((
-        MaxMean { max: col(&|r| r.baseline.max)?, mean: col(&|r| r.baseline.mean)? },
-        MaxMean { max: col(&|r| r.icd.max)?, mean: col(&|r| r.icd.mean)? },
-        [metrics::mean(&imps.iter().map(|i| i[0]).collect::<Vec<_>>())?, metrics::mean(&imps.iter().map(|i| i[1]).collect::<Vec<_>>())?],
+        MaxMean {
+            max: col(&|r| r.baseline.max)?,
+            mean: col(&|r| r.baseline.mean)?,
+        },
+        MaxMean {
+            max: col(&|r| r.icd.max)?,
+            mean: col(&|r| r.icd.mean)?,
+        },
+        [
+            metrics::mean(&imps.iter().map(|i| i[0]).collect::<Vec<_>>())?,
+            metrics::mean(&imps.iter().map(|i| i[1]).collect::<Vec<_>>())?,
+        ],
     ))
 }
 
@@ -363,8 +487,18 @@ pub fn ape_table(kind: ApeTableKind, ours: &[ApeComparisonRow], alignment: &str)
         Column::number("improvement_mean_pct", "Improvement mean", "%", 1),
     ];
     let (name, title, paper_rows, paper_avg) = match kind {
-        ApeTableKind::Normal => ("table2", "Table II — VINS-Fusion-style estimator APE, baseline vs ICD-Net", &paper::TABLE2, &paper::TABLE2_AVERAGE),
-        ApeTableKind::Blackout => ("table3", "Table III — APE with a camera blackout (black frames), baseline vs ICD-Net", &paper::TABLE3, &paper::TABLE3_AVERAGE),
+        ApeTableKind::Normal => (
+            "table2",
+            "Table II — VINS-Fusion-style estimator APE, baseline vs ICD-Net",
+            &paper::TABLE2,
+            &paper::TABLE2_AVERAGE,
+        ),
+        ApeTableKind::Blackout => (
+            "table3",
+            "Table III — APE with a camera blackout (black frames), baseline vs ICD-Net",
+            &paper::TABLE3,
+            &paper::TABLE3_AVERAGE,
+        ),
     };
     let mut t = Table::new(name, title, cols);
     let (known, others) = paper_order(ours, |r| r.sequence.as_str());
@@ -373,11 +507,20 @@ pub fn ape_table(kind: ApeTableKind, ours: &[ApeComparisonRow], alignment: &str)
         if let Some(r) = row {
             t.push_row(ape_cells(&seq, "ours", r.baseline, r.icd, improvements(r)?))?;
         }
-        let p = paper_rows.iter().find(|p| p.sequence == full).expect("paper rows cover the test sequences");
+        let p = paper_rows
+            .iter()
+            .find(|p| p.sequence == full)
+            .expect("paper rows cover the test sequences");
         t.push_row(paper_ape_cells(p, &seq))?;
     }
     for r in others {
-        t.push_row(ape_cells(&r.sequence, "ours", r.baseline, r.icd, improvements(r)?))?;
+        t.push_row(ape_cells(
+            &r.sequence,
+            "ours",
+            r.baseline,
+            r.icd,
+            improvements(r)?,
+        ))?;
     }
     if !ours.is_empty() {
         let (b, i, imp) = ape_average(ours)?;
@@ -390,32 +533,68 @@ pub fn ape_table(kind: ApeTableKind, ours: &[ApeComparisonRow], alignment: &str)
     }
     t.push_row(paper_ape_cells(paper_avg, "Average"))?;
     t.note("Improvement = (baseline − ICD) / baseline × 100; Average improvement = mean of the per-sequence improvements (the paper's convention).");
-    t.note(format!("APE: translation part, evo-compatible ({alignment})."));
+    t.note(format!(
+        "APE: translation part, evo-compatible ({alignment})."
+    ));
     Ok(t)
 }
 
 /// Uncertainty quality per sequence with the ideal values of calibrated Gaussians. The paper
 /// reports no such table, so there is no paper column.
 pub fn uncertainty_table(rows: &[(String, UncertaintyQuality)]) -> Result<Table> {
-    let mut cols = vec![Column::text("sequence", "Sequence"), Column::number("n", "Windows", "", 0), Column::number("nll", "NLL", "nats", 3)];
-    for (key, label) in [("within_1sigma", "within ±1σ"), ("within_2sigma", "within ±2σ")] {
+    let mut cols = vec![
+        Column::text("sequence", "Sequence"),
+        Column::number("n", "Windows", "", 0),
+        Column::number("nll", "NLL", "nats", 3),
+    ];
+    for (key, label) in [
+        ("within_1sigma", "within ±1σ"),
+        ("within_2sigma", "within ±2σ"),
+    ] {
         for ax in ["x", "y", "z"] {
-            cols.push(Column::number(&format!("{key}_{ax}_pct"), &format!("{ax} {label}"), "%", 1));
+            cols.push(Column::number(
+                &format!("{key}_{ax}_pct"),
+                &format!("{ax} {label}"),
+                "%",
+                1,
+            ));
         }
     }
     cols.push(Column::number("mean_mahalanobis_sq", "mean d²", "", 2));
-    let mut t = Table::new("uncertainty", "Uncertainty quality of the predicted displacement variances", cols);
-    let cells = |name: &str, n: Option<f64>, nll: Option<f64>, w1: [f64; 3], w2: [f64; 3], d2: f64| {
-        let mut c: Vec<Cell> = vec![name.into(), n.into(), nll.into()];
-        c.extend(w1.iter().chain(&w2).map(|v| Cell::Value(100.0 * v)));
-        c.push(d2.into());
-        c
-    };
+    let mut t = Table::new(
+        "uncertainty",
+        "Uncertainty quality of the predicted displacement variances",
+        cols,
+    );
+    let cells =
+        |name: &str, n: Option<f64>, nll: Option<f64>, w1: [f64; 3], w2: [f64; 3], d2: f64| {
+            let mut c: Vec<Cell> = vec![name.into(), n.into(), nll.into()];
+            c.extend(w1.iter().chain(&w2).map(|v| Cell::Value(100.0 * v)));
+            c.push(d2.into());
+            c
+        };
     for (name, q) in rows {
-        t.push_row(cells(&display_name(name), Some(q.n as f64), Some(q.nll), q.within_1sigma, q.within_2sigma, q.mean_mahalanobis_sq))?;
+        t.push_row(cells(
+            &display_name(name),
+            Some(q.n as f64),
+            Some(q.nll),
+            q.within_1sigma,
+            q.within_2sigma,
+            q.mean_mahalanobis_sq,
+        ))?;
     }
-    let (i1, i2) = (metrics::ideal_within_1sigma(), metrics::ideal_within_2sigma());
-    t.push_row(cells("ideal (calibrated Gaussian)", None, None, [i1; 3], [i2; 3], metrics::IDEAL_MEAN_MAHALANOBIS_SQ))?;
+    let (i1, i2) = (
+        metrics::ideal_within_1sigma(),
+        metrics::ideal_within_2sigma(),
+    );
+    t.push_row(cells(
+        "ideal (calibrated Gaussian)",
+        None,
+        None,
+        [i1; 3],
+        [i2; 3],
+        metrics::IDEAL_MEAN_MAHALANOBIS_SQ,
+    ))?;
     t.note("NLL = mean over windows of ½ Σ_k [log σ²_k + e²_k/σ²_k + log 2π] (the loss' NLL term); e = predicted − true displacement.");
     t.note("d² = Σ_k e²_k/σ²_k (squared Mahalanobis distance with a diagonal covariance); its mean is 3 when the variances are calibrated.");
     Ok(t)
@@ -426,7 +605,13 @@ mod tests {
     use super::*;
 
     fn summary(mae: [f64; 3], medae: [f64; 3], m3: f64, md3: f64) -> PositionErrorSummary {
-        PositionErrorSummary { mae, medae, mae_3d: m3, medae_3d: md3, n: 10 }
+        PositionErrorSummary {
+            mae,
+            medae,
+            mae_3d: m3,
+            medae_3d: md3,
+            n: 10,
+        }
     }
 
     #[test]
@@ -435,29 +620,61 @@ mod tests {
         // (to the printed rounding), which pins down the averaging convention.
         let rows: Vec<Table1Row> = paper::TABLE1
             .iter()
-            .map(|p| Table1Row { sequence: p.sequence.into(), summary: summary(p.mae, p.medae, p.mae_3d, p.medae_3d) })
+            .map(|p| Table1Row {
+                sequence: p.sequence.into(),
+                summary: summary(p.mae, p.medae, p.mae_3d, p.medae_3d),
+            })
             .collect();
         let t = table1(&rows).unwrap();
-        let avg = t.rows.iter().find(|r| r[0] == Cell::Text("Average".into()) && r[1] == Cell::Text("ours".into())).unwrap();
+        let avg = t
+            .rows
+            .iter()
+            .find(|r| r[0] == Cell::Text("Average".into()) && r[1] == Cell::Text("ours".into()))
+            .unwrap();
         let want = paper::TABLE1_AVERAGE;
-        let want: Vec<f64> = want.mae.iter().chain(&want.medae).copied().chain([want.mae_3d, want.medae_3d]).collect();
+        let want: Vec<f64> = want
+            .mae
+            .iter()
+            .chain(&want.medae)
+            .copied()
+            .chain([want.mae_3d, want.medae_3d])
+            .collect();
         for (cell, w) in avg[2..].iter().zip(want) {
-            let Cell::Value(v) = cell else { panic!("not a number") };
+            let Cell::Value(v) = cell else {
+                panic!("not a number")
+            };
             assert!((v - w).abs() <= 0.005 + 1e-12, "{v} vs {w}");
         }
-        for (rows, avg) in [(&paper::TABLE2, &paper::TABLE2_AVERAGE), (&paper::TABLE3, &paper::TABLE3_AVERAGE)] {
+        for (rows, avg) in [
+            (&paper::TABLE2, &paper::TABLE2_AVERAGE),
+            (&paper::TABLE3, &paper::TABLE3_AVERAGE),
+        ] {
             let ours: Vec<ApeComparisonRow> = rows
                 .iter()
                 .map(|p| ApeComparisonRow {
                     sequence: p.sequence.into(),
-                    baseline: MaxMean { max: p.baseline_max, mean: p.baseline_mean },
-                    icd: MaxMean { max: p.icd_max, mean: p.icd_mean },
+                    baseline: MaxMean {
+                        max: p.baseline_max,
+                        mean: p.baseline_mean,
+                    },
+                    icd: MaxMean {
+                        max: p.icd_max,
+                        mean: p.icd_mean,
+                    },
                 })
                 .collect();
             for (o, p) in ours.iter().zip(rows.iter()) {
                 let imp = improvements(o).unwrap();
-                assert!((imp[0] - p.improvement_max_pct).abs() < 0.1, "{} {imp:?}", p.sequence);
-                assert!((imp[1] - p.improvement_mean_pct).abs() < 0.1, "{} {imp:?}", p.sequence);
+                assert!(
+                    (imp[0] - p.improvement_max_pct).abs() < 0.1,
+                    "{} {imp:?}",
+                    p.sequence
+                );
+                assert!(
+                    (imp[1] - p.improvement_mean_pct).abs() < 0.1,
+                    "{} {imp:?}",
+                    p.sequence
+                );
             }
             let (b, i, imp) = ape_average(&ours).unwrap();
             assert!((b.max - avg.baseline_max).abs() < 0.006, "{b:?}");
@@ -474,8 +691,28 @@ mod tests {
     #[test]
     fn table2_layout_markdown_and_csv() {
         let ours = vec![
-            ApeComparisonRow { sequence: "indoor_forward_3".into(), baseline: MaxMean { max: 4.0, mean: 2.0 }, icd: MaxMean { max: 3.0, mean: 1.0 } },
-            ApeComparisonRow { sequence: "my_flight".into(), baseline: MaxMean { max: 2.0, mean: 1.0 }, icd: MaxMean { max: 2.0, mean: 1.5 } },
+            ApeComparisonRow {
+                sequence: "indoor_forward_3".into(),
+                baseline: MaxMean {
+                    max: 4.0,
+                    mean: 2.0,
+                },
+                icd: MaxMean {
+                    max: 3.0,
+                    mean: 1.0,
+                },
+            },
+            ApeComparisonRow {
+                sequence: "my_flight".into(),
+                baseline: MaxMean {
+                    max: 2.0,
+                    mean: 1.0,
+                },
+                icd: MaxMean {
+                    max: 2.0,
+                    mean: 1.5,
+                },
+            },
         ];
         let mut t = ape_table(ApeTableKind::Normal, &ours, "SE(3) Umeyama").unwrap();
         t.mark_simulated();
@@ -490,36 +727,62 @@ mod tests {
             .collect();
         assert_eq!(
             labels,
-            ["ind_frw_6/paper", "ind_frw_3/ours", "ind_frw_3/paper", "ind_frw_9/paper", "my_flight/ours", "Average/ours", "Average/paper"]
+            [
+                "ind_frw_6/paper",
+                "ind_frw_3/ours",
+                "ind_frw_3/paper",
+                "ind_frw_9/paper",
+                "my_flight/ours",
+                "Average/ours",
+                "Average/paper"
+            ]
         );
         // ours frw_3: improvements 25 %, 50 %; my_flight: 0 %, −50 %; average 12.5 %, 0 %.
         assert_eq!(t.rows[1][6..], [Cell::Value(25.0), Cell::Value(50.0)]);
         assert_eq!(t.rows[5][6..], [Cell::Value(12.5), Cell::Value(0.0)]);
         let md = t.to_markdown();
-        assert!(md.starts_with("### Table II — VINS-Fusion-style estimator APE, baseline vs ICD-Net — SIMULATED DATA\n"));
+        assert!(md.starts_with(
+            "### Table II — VINS-Fusion-style estimator APE, baseline vs ICD-Net — SIMULATED DATA\n"
+        ));
         assert!(md.contains("| Sequence | Source | Baseline max [m] |"));
-        assert!(md.contains("| ind_frw_3 | ours | 4.00 | 2.00 | 3.00 | 1.00 | 25.0 | 50.0 |"), "{md}");
-        assert!(md.contains("| Average | paper | 9.60 | 4.59 | 5.35 | 2.79 | 43.8 | 38.8 |"), "{md}");
+        assert!(
+            md.contains("| ind_frw_3 | ours | 4.00 | 2.00 | 3.00 | 1.00 | 25.0 | 50.0 |"),
+            "{md}"
+        );
+        assert!(
+            md.contains("| Average | paper | 9.60 | 4.59 | 5.35 | 2.79 | 43.8 | 38.8 |"),
+            "{md}"
+        );
         let csv = t.to_csv().unwrap();
         let mut lines = csv.lines();
         assert_eq!(
             lines.next().unwrap(),
             "sequence,source,baseline_max_m,baseline_mean_m,icd_max_m,icd_mean_m,improvement_max_pct,improvement_mean_pct"
         );
-        assert_eq!(lines.next().unwrap(), "ind_frw_6,paper,10.73,5.3,3.7,1.7,65.5,67.9");
+        assert_eq!(
+            lines.next().unwrap(),
+            "ind_frw_6,paper,10.73,5.3,3.7,1.7,65.5,67.9"
+        );
         assert_eq!(lines.count(), 6);
     }
 
     #[test]
     fn missing_cells_and_type_checks() {
-        let mut t = Table::new("t", "T", vec![Column::text("a", "A"), Column::number("b", "B", "m", 1)]);
+        let mut t = Table::new(
+            "t",
+            "T",
+            vec![Column::text("a", "A"), Column::number("b", "B", "m", 1)],
+        );
         t.push_row(vec!["x".into(), Cell::Missing]).unwrap();
         t.push_row(vec!["y".into(), 1.25.into()]).unwrap();
         assert!(t.push_row(vec![1.0.into(), 1.0.into()]).is_err());
         assert!(t.push_row(vec!["z".into()]).is_err());
         assert!(t.push_row(vec!["z".into(), f64::NAN.into()]).is_err());
         assert_eq!(t.to_csv().unwrap(), "a,b\nx,\ny,1.25\n");
-        assert!(t.to_markdown().contains("| x | — |\n| y | 1.2 |") || t.to_markdown().contains("| x | — |\n| y | 1.3 |"));
+        assert!(
+            t.to_markdown().contains("| x | — |\n| y | 1.2 |")
+                || t.to_markdown().contains("| x | — |\n| y | 1.3 |")
+        );
         let j = t.to_json();
         assert_eq!(j["rows"][0][1], serde_json::Value::Null);
         assert_eq!(j["rows"][1][1], 1.25);
@@ -527,12 +790,20 @@ mod tests {
 
     #[test]
     fn uncertainty_table_has_ideal_row() {
-        let q = UncertaintyQuality { n: 4, nll: 1.5, within_1sigma: [0.5, 0.75, 1.0], within_2sigma: [1.0; 3], mean_mahalanobis_sq: 2.5 };
+        let q = UncertaintyQuality {
+            n: 4,
+            nll: 1.5,
+            within_1sigma: [0.5, 0.75, 1.0],
+            within_2sigma: [1.0; 3],
+            mean_mahalanobis_sq: 2.5,
+        };
         let t = uncertainty_table(&[("indoor_forward_9".into(), q)]).unwrap();
         assert_eq!(t.rows.len(), 2);
         assert_eq!(t.rows[0][0], Cell::Text("ind_frw_9".into()));
         assert_eq!(t.rows[0][4], Cell::Value(75.0));
-        let Cell::Value(ideal1) = t.rows[1][3] else { panic!() };
+        let Cell::Value(ideal1) = t.rows[1][3] else {
+            panic!()
+        };
         assert!((ideal1 - 68.27).abs() < 0.01);
         assert_eq!(t.rows[1][9], Cell::Value(3.0));
     }

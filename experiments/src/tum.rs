@@ -23,7 +23,11 @@ pub fn read_tum(path: &Path) -> Result<Vec<PoseSample>> {
     let bytes = std::fs::read(path).map_err(|e| ExpError::io(path, e))?;
     let text = std::str::from_utf8(&bytes).map_err(|e| {
         // Name the line of the first invalid byte, counting newlines before it.
-        let line = bytes[..e.valid_up_to()].iter().filter(|&&b| b == b'\n').count() + 1;
+        let line = bytes[..e.valid_up_to()]
+            .iter()
+            .filter(|&&b| b == b'\n')
+            .count()
+            + 1;
         ExpError::parse(path, line, "not valid UTF-8 text")
     })?;
     parse_tum(text, path)
@@ -61,12 +65,16 @@ pub fn parse_tum(text: &str, path: &Path) -> Result<Vec<PoseSample>> {
 fn parse_line(line: &str, line_no: usize, path: &Path) -> Result<PoseSample> {
     let err = |m: String| ExpError::parse(path, line_no, m);
     if line.is_empty() {
-        return Err(err("empty line; TUM rows need 8 single-space separated fields \
+        return Err(err(
+            "empty line; TUM rows need 8 single-space separated fields \
                         (evo rejects empty lines too)"
-            .into()));
+                .into(),
+        ));
     }
     if line.contains('\t') {
-        return Err(err("tab character; TUM fields are separated by single spaces (evo splits on ' ')".into()));
+        return Err(err(
+            "tab character; TUM fields are separated by single spaces (evo splits on ' ')".into(),
+        ));
     }
     let fields: Vec<&str> = line.split(' ').collect();
     if fields.len() != 8 {
@@ -87,19 +95,33 @@ fn parse_line(line: &str, line_no: usize, path: &Path) -> Result<PoseSample> {
     let mut v = [0.0f64; 8];
     for (k, f) in fields.iter().enumerate() {
         if f.is_empty() {
-            return Err(err(format!("empty field {} ({}) (double space?)", k + 1, FIELD_NAMES[k])));
+            return Err(err(format!(
+                "empty field {} ({}) (double space?)",
+                k + 1,
+                FIELD_NAMES[k]
+            )));
         }
-        let x: f64 = f
-            .parse()
-            .map_err(|_| err(format!("field {} ({}) is not a number: {f:?}", k + 1, FIELD_NAMES[k])))?;
+        let x: f64 = f.parse().map_err(|_| {
+            err(format!(
+                "field {} ({}) is not a number: {f:?}",
+                k + 1,
+                FIELD_NAMES[k]
+            ))
+        })?;
         if !x.is_finite() {
-            return Err(err(format!("field {} ({}) is not finite: {f:?}", k + 1, FIELD_NAMES[k])));
+            return Err(err(format!(
+                "field {} ({}) is not finite: {f:?}",
+                k + 1,
+                FIELD_NAMES[k]
+            )));
         }
         v[k] = x;
     }
     let q = Quaternion::new(v[7], v[4], v[5], v[6]);
     if q.norm() < 1e-12 {
-        return Err(err("quaternion (qx qy qz qw) is zero; it is not a rotation".into()));
+        return Err(err(
+            "quaternion (qx qy qz qw) is zero; it is not a rotation".into(),
+        ));
     }
     Ok(PoseSample {
         t_s: v[0],
@@ -143,7 +165,11 @@ mod tests {
             (format!("{ok}1\t0 0 0 0 0 0 1\n"), 2, "tab"),
             (format!("{ok}\n{ok}"), 2, "empty line"),
             (format!("{ok}{ok}1 0 0 0 0 0 1\n"), 3, "found 7"),
-            (format!("{ok}1 0 x 0 0 0 0 1\n"), 2, "field 3 (ty) is not a number"),
+            (
+                format!("{ok}1 0 x 0 0 0 0 1\n"),
+                2,
+                "field 3 (ty) is not a number",
+            ),
             (format!("{ok}1 0 0 nan 0 0 0 1\n"), 2, "not finite"),
             (format!("{ok}1 0 0 0 0 0 0 0\n"), 2, "quaternion"),
         ];

@@ -32,13 +32,18 @@ fn options_from_args(args: &[Value]) -> ApeOptions {
 
 fn close(a: f64, b: f64, what: &str) {
     // 1e-9 absolute for metre-sized values, relative for the larger sse.
-    assert!((a - b).abs() <= 1e-9 * b.abs().max(1.0), "{what}: ours {a:.17e} vs evo {b:.17e} (diff {:.3e})", a - b);
+    assert!(
+        (a - b).abs() <= 1e-9 * b.abs().max(1.0),
+        "{what}: ours {a:.17e} vs evo {b:.17e} (diff {:.3e})",
+        a - b
+    );
 }
 
 #[test]
 fn ape_agrees_with_evo_on_every_fixture_run() {
     let dir = fixtures();
-    let expected: Value = serde_json::from_str(&std::fs::read_to_string(dir.join("expected.json")).unwrap()).unwrap();
+    let expected: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("expected.json")).unwrap()).unwrap();
     assert_eq!(expected["evo_version"], "1.38.1");
     let runs = expected["runs"].as_array().unwrap();
     assert!(runs.len() >= 15);
@@ -54,13 +59,34 @@ fn ape_agrees_with_evo_on_every_fixture_run() {
         // evo logs its warnings into the same stream; ours go to `warnings` (stderr in the CLI).
         let printed = run["printed"].as_str().unwrap();
         let evo_warned = printed.lines().any(|l| l.starts_with("[WARNING]"));
-        let printed: String = printed.lines().filter(|l| !l.starts_with("[WARNING]")).map(|l| format!("{l}\n")).collect();
+        let printed: String = printed
+            .lines()
+            .filter(|l| !l.starts_with("[WARNING]"))
+            .map(|l| format!("{l}\n"))
+            .collect();
         assert_eq!(res.evo_text() + "\n", printed, "{id}: printed text");
         assert_eq!(evo_warned, !res.warnings.is_empty(), "{id}: warnings");
-        let stamps: Vec<f64> = run["est_timestamps"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
-        assert_eq!(res.est_timestamps, stamps, "{id}: associated estimate stamps");
-        let errors: Vec<f64> = run["errors"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
-        assert_eq!(res.errors.len(), errors.len(), "{id}: number of associated poses");
+        let stamps: Vec<f64> = run["est_timestamps"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        assert_eq!(
+            res.est_timestamps, stamps,
+            "{id}: associated estimate stamps"
+        );
+        let errors: Vec<f64> = run["errors"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        assert_eq!(
+            res.errors.len(),
+            errors.len(),
+            "{id}: number of associated poses"
+        );
         for (k, (a, b)) in res.errors.iter().zip(&errors).enumerate() {
             close(*a, *b, &format!("{id}: error[{k}]"));
             worst = worst.max((a - b).abs());
@@ -77,7 +103,11 @@ fn ape_agrees_with_evo_on_every_fixture_run() {
                 let ours = sim.matrix();
                 for (i, row) in m.iter().enumerate() {
                     for (j, v) in row.as_array().unwrap().iter().enumerate() {
-                        close(ours[(i, j)], v.as_f64().unwrap(), &format!("{id}: sim3[{i}][{j}]"));
+                        close(
+                            ours[(i, j)],
+                            v.as_f64().unwrap(),
+                            &format!("{id}: sim3[{i}][{j}]"),
+                        );
                     }
                 }
             }
@@ -94,10 +124,16 @@ fn fixtures_exercise_the_association_rules() {
     let r = |n: &str| read_tum(&dir.join(n)).unwrap();
     let opts = ApeOptions::default();
     let rates = ape(&r("rates_ref.tum"), &r("rates_est.tum"), &opts).unwrap();
-    assert!(rates.association.est_is_short && rates.association.len() < rates.n_est, "some poses must not associate");
+    assert!(
+        rates.association.est_is_short && rates.association.len() < rates.n_est,
+        "some poses must not associate"
+    );
     let ties = ape(&r("ties_ref.tum"), &r("ties_est.tum"), &opts).unwrap();
     let idx = &ties.association.ref_indices;
-    assert!(idx.windows(2).any(|w| w[0] == w[1]), "a reference pose must be used twice");
+    assert!(
+        idx.windows(2).any(|w| w[0] == w[1]),
+        "a reference pose must be used twice"
+    );
     let estlong = ape(&r("estlong_ref.tum"), &r("estlong_est.tum"), &opts).unwrap();
     assert!(!estlong.association.est_is_short);
     let unsorted = ape(&r("unsorted_ref.tum"), &r("unsorted_est.tum"), &opts).unwrap();

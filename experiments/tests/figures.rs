@@ -10,14 +10,20 @@ use std::path::PathBuf;
 fn out_dir(name: &str) -> PathBuf {
     let d = match std::env::var_os("EXP_FIGURE_DIR") {
         Some(base) => PathBuf::from(base).join(name),
-        None => std::env::temp_dir().join(format!("experiments-figures-{}-{name}", std::process::id())),
+        None => {
+            std::env::temp_dir().join(format!("experiments-figures-{}-{name}", std::process::id()))
+        }
     };
     std::fs::create_dir_all(&d).unwrap();
     d
 }
 
 fn lap(t: f64) -> Vector3<f64> {
-    Vector3::new(6.0 * (0.45 * t).sin() + 0.3 * t, 3.0 * (0.9 * t).sin(), 1.2 + 0.4 * (0.6 * t).sin())
+    Vector3::new(
+        6.0 * (0.45 * t).sin() + 0.3 * t,
+        3.0 * (0.9 * t).sin(),
+        1.2 + 0.4 * (0.6 * t).sin(),
+    )
 }
 
 /// A deterministic pseudo-random walk (no RNG crate needed): a fixed sum of sines.
@@ -28,10 +34,19 @@ fn wobble(t: f64, k: usize) -> f64 {
 
 fn assert_png(p: &std::path::Path) {
     let size = std::fs::metadata(p).unwrap().len();
-    assert!(is_nontrivial_png(p, 20_000), "{} is not a non-trivial PNG ({size} bytes)", p.display());
+    assert!(
+        is_nontrivial_png(p, 20_000),
+        "{} is not a non-trivial PNG ({size} bytes)",
+        p.display()
+    );
     // No temporary left behind.
     let dir = p.parent().unwrap();
-    assert!(std::fs::read_dir(dir).unwrap().all(|e| !e.unwrap().file_name().to_string_lossy().ends_with(".tmp.png")));
+    assert!(std::fs::read_dir(dir).unwrap().all(|e| {
+        !e.unwrap()
+            .file_name()
+            .to_string_lossy()
+            .ends_with(".tmp.png")
+    }));
 }
 
 #[test]
@@ -41,7 +56,15 @@ fn renders_every_figure_type() {
     let gt_t: Vec<f64> = (0..1500).map(|i| i as f64 / 50.0).collect();
     let gt: Vec<_> = gt_t.iter().map(|&t| lap(t)).collect();
     let d: Vec<Vector3<f64>> = (1..=30)
-        .map(|k| lap(k as f64) - lap(k as f64 - 1.0) + 0.15 * Vector3::new(wobble(k as f64, 0), wobble(k as f64, 1), 0.3 * wobble(k as f64, 2)))
+        .map(|k| {
+            lap(k as f64) - lap(k as f64 - 1.0)
+                + 0.15
+                    * Vector3::new(
+                        wobble(k as f64, 0),
+                        wobble(k as f64, 1),
+                        0.3 * wobble(k as f64, 2),
+                    )
+        })
         .collect();
     let pred = integrate_displacements(lap(0.0), &d);
     let var = integrate_variances(&vec![Vector3::new(0.04, 0.02, 0.005); 30]);
@@ -64,17 +87,27 @@ fn renders_every_figure_type() {
     assert_png(&p);
 
     // (b) and (c): baseline and ICD estimates at 10 Hz.
-    let ref_tr = NamedTrajectory { name: "ground truth".into(), t_s: gt_t.clone(), positions: gt.clone() };
+    let ref_tr = NamedTrajectory {
+        name: "ground truth".into(),
+        t_s: gt_t.clone(),
+        positions: gt.clone(),
+    };
     let est_t: Vec<f64> = (0..300).map(|i| i as f64 / 10.0).collect();
     let base = NamedTrajectory {
         name: "baseline (VINS-Fusion)".into(),
         t_s: est_t.clone(),
-        positions: est_t.iter().map(|&t| lap(t) + Vector3::new(0.05 * t * wobble(t, 3).abs(), 0.04 * t, 0.01 * t)).collect(),
+        positions: est_t
+            .iter()
+            .map(|&t| lap(t) + Vector3::new(0.05 * t * wobble(t, 3).abs(), 0.04 * t, 0.01 * t))
+            .collect(),
     };
     let icd = NamedTrajectory {
         name: "ICD-Net".into(),
         t_s: est_t.clone(),
-        positions: est_t.iter().map(|&t| lap(t) + 0.1 * Vector3::new(wobble(t, 4), wobble(t, 5), 0.2 * wobble(t, 6))).collect(),
+        positions: est_t
+            .iter()
+            .map(|&t| lap(t) + 0.1 * Vector3::new(wobble(t, 4), wobble(t, 5), 0.2 * wobble(t, 6)))
+            .collect(),
     };
     let p = dir.join("trajectories.png");
     let fig = TrajectoryFigure {
@@ -87,11 +120,21 @@ fn renders_every_figure_type() {
     plot_trajectories(&p, &fig).unwrap();
     assert_png(&p);
     let p = dir.join("blackout.png");
-    plot_trajectories(&p, &TrajectoryFigure { title: "indoor_forward_3 — camera blackout", blackout_s: Some((12.0, 18.5)), ..fig.clone() }).unwrap();
+    plot_trajectories(
+        &p,
+        &TrajectoryFigure {
+            title: "indoor_forward_3 — camera blackout",
+            blackout_s: Some((12.0, 18.5)),
+            ..fig.clone()
+        },
+    )
+    .unwrap();
     assert_png(&p);
 
     // (d) training curves: losses falling, NLL going negative in phase 2, lr halving.
-    let mut csv = String::from("epoch,phase,train_loss,val_loss,train_l1,train_smooth,train_nll,lr,epoch_time_s\n");
+    let mut csv = String::from(
+        "epoch,phase,train_loss,val_loss,train_l1,train_smooth,train_nll,lr,epoch_time_s\n",
+    );
     let mut lr = 0.002;
     for e in 1..=300 {
         let ef = e as f64;
@@ -100,23 +143,61 @@ fn renders_every_figure_type() {
         }
         let phase = if e <= 100 { 1 } else { 2 };
         let l1 = 0.2 + 1.5 * (-ef / 40.0).exp();
-        let nll = if phase == 2 { format!("{}", 2.0 * (-(ef - 100.0) / 30.0).exp() - 1.5) } else { String::new() };
-        let _ = std::fmt::Write::write_fmt(&mut csv, format_args!("{e},{phase},{},{},{l1},{},{nll},{lr},2.5\n", l1 * 1.1, l1 * 1.3, 0.01 * (-ef / 80.0).exp()));
+        let nll = if phase == 2 {
+            format!("{}", 2.0 * (-(ef - 100.0) / 30.0).exp() - 1.5)
+        } else {
+            String::new()
+        };
+        let _ = std::fmt::Write::write_fmt(
+            &mut csv,
+            format_args!(
+                "{e},{phase},{},{},{l1},{},{nll},{lr},2.5\n",
+                l1 * 1.1,
+                l1 * 1.3,
+                0.01 * (-ef / 80.0).exp()
+            ),
+        );
     }
     let mpath = dir.join("metrics.csv");
     std::fs::write(&mpath, csv).unwrap();
     let m = TrainingMetrics::read_csv(&mpath).unwrap();
     let p = dir.join("training.png");
-    plot_training_curves(&p, "ICD-Net training (paper schedule)", &m, &TrainingCurvesOptions { simulated: true, ..Default::default() }).unwrap();
+    plot_training_curves(
+        &p,
+        "ICD-Net training (paper schedule)",
+        &m,
+        &TrainingCurvesOptions {
+            simulated: true,
+            ..Default::default()
+        },
+    )
+    .unwrap();
     assert_png(&p);
 
     // (e) calibration: σ too small by 2× on x, right on y, too large on z.
-    let e: Vec<Vector3<f64>> = (0..400).map(|i| Vector3::new(wobble(i as f64 * 0.37, 7) * 2.0, wobble(i as f64 * 0.53, 8), 0.3 * wobble(i as f64 * 0.71, 9))).collect();
+    let e: Vec<Vector3<f64>> = (0..400)
+        .map(|i| {
+            Vector3::new(
+                wobble(i as f64 * 0.37, 7) * 2.0,
+                wobble(i as f64 * 0.53, 8),
+                0.3 * wobble(i as f64 * 0.71, 9),
+            )
+        })
+        .collect();
     let lv = vec![Vector3::new(0.0, (0.45f64).ln(), 0.0); 400];
-    let levels: Vec<f64> = (0..20).map(|i| i as f64 / 20.0).chain([0.975, 0.99]).collect();
+    let levels: Vec<f64> = (0..20)
+        .map(|i| i as f64 / 20.0)
+        .chain([0.975, 0.99])
+        .collect();
     let c = calibration_curve(&e, &lv, &levels).unwrap();
     let p = dir.join("calibration.png");
-    plot_calibration(&p, "Calibration of the predicted σ (test windows)", &c, true).unwrap();
+    plot_calibration(
+        &p,
+        "Calibration of the predicted σ (test windows)",
+        &c,
+        true,
+    )
+    .unwrap();
     assert_png(&p);
     if std::env::var_os("EXP_FIGURE_DIR").is_none() {
         std::fs::remove_dir_all(&dir).unwrap();
@@ -129,7 +210,19 @@ fn bad_figure_input_is_an_error_and_leaves_no_file() {
     let p = dir.join("bad.png");
     let t = [0.0, 1.0];
     let g = [Vector3::zeros(), Vector3::new(f64::NAN, 0.0, 0.0)];
-    let e = plot_xyz_bands(&p, &XyzBandsFigure { title: "x", gt_t_s: &t, gt: &g, pred_t_s: &t, pred: &g, pred_sigma: &g, simulated: false }).unwrap_err();
+    let e = plot_xyz_bands(
+        &p,
+        &XyzBandsFigure {
+            title: "x",
+            gt_t_s: &t,
+            gt: &g,
+            pred_t_s: &t,
+            pred: &g,
+            pred_sigma: &g,
+            simulated: false,
+        },
+    )
+    .unwrap_err();
     assert!(e.to_string().contains("non-finite"), "{e}");
     assert!(!p.exists());
     if std::env::var_os("EXP_FIGURE_DIR").is_none() {

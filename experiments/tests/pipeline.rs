@@ -11,8 +11,16 @@ fn fixtures() -> PathBuf {
 }
 
 fn evo_stats(run_id: &str) -> Value {
-    let e: Value = serde_json::from_str(&std::fs::read_to_string(fixtures().join("expected.json")).unwrap()).unwrap();
-    e["runs"].as_array().unwrap().iter().find(|r| r["id"] == run_id).unwrap()["stats"].clone()
+    let e: Value =
+        serde_json::from_str(&std::fs::read_to_string(fixtures().join("expected.json")).unwrap())
+            .unwrap();
+    e["runs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|r| r["id"] == run_id)
+        .unwrap()["stats"]
+        .clone()
 }
 
 /// DATA/<seq>/groundtruth.txt + sim.json, RUN/trajectories/<seq>.{baseline,icd}[.blackout].tum,
@@ -27,15 +35,29 @@ fn make_world(tag: &str) -> (PathBuf, PathBuf, PathBuf) {
     for (seq, case) in [("indoor_forward_6", "rates"), ("indoor_forward_3", "sim3")] {
         let d = data.join(seq);
         std::fs::create_dir_all(&d).unwrap();
-        std::fs::copy(fixtures().join(format!("{case}_ref.tum")), d.join("groundtruth.txt")).unwrap();
+        std::fs::copy(
+            fixtures().join(format!("{case}_ref.tum")),
+            d.join("groundtruth.txt"),
+        )
+        .unwrap();
         std::fs::write(d.join("sim.json"), "{}").unwrap();
         for name in ["baseline", "icd", "baseline.blackout", "icd.blackout"] {
-            std::fs::copy(fixtures().join(format!("{case}_est.tum")), traj.join(format!("{seq}.{name}.tum"))).unwrap();
+            std::fs::copy(
+                fixtures().join(format!("{case}_est.tum")),
+                traj.join(format!("{seq}.{name}.tum")),
+            )
+            .unwrap();
         }
     }
     let mut csv = String::from("epoch,phase,train_loss,val_nll,lr\n");
     for e in 1..=20 {
-        csv.push_str(&format!("{e},{},{},{},{}\n", if e <= 10 { 1 } else { 2 }, 1.0 / e as f64, 0.5 - 0.1 * e as f64, 0.002 / (1 + e / 8) as f64));
+        csv.push_str(&format!(
+            "{e},{},{},{},{}\n",
+            if e <= 10 { 1 } else { 2 },
+            1.0 / e as f64,
+            0.5 - 0.1 * e as f64,
+            0.002 / (1 + e / 8) as f64
+        ));
     }
     std::fs::write(run.join("metrics.csv"), csv).unwrap();
     (data, run, root.join("reports/test"))
@@ -49,15 +71,24 @@ fn all_writes_tables_with_evo_numbers_and_lists_what_is_missing() {
     inputs.blackouts = vec![pipeline::parse_blackout("indoor_forward_3=1.0:2.0").unwrap()];
     let outcome = pipeline::full_report(&inputs, true, "experiments all (test)").unwrap();
 
-    let t2: Value = serde_json::from_str(&std::fs::read_to_string(out.join("tables/table2.json")).unwrap()).unwrap();
+    let t2: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("tables/table2.json")).unwrap())
+            .unwrap();
     let rows = t2["rows"].as_array().unwrap();
-    let find = |seq: &str, src: &str| rows.iter().find(|r| r[0] == seq && r[1] == src).unwrap_or_else(|| panic!("{seq}/{src}"));
+    let find = |seq: &str, src: &str| {
+        rows.iter()
+            .find(|r| r[0] == seq && r[1] == src)
+            .unwrap_or_else(|| panic!("{seq}/{src}"))
+    };
     for (seq, run_id) in [("ind_frw_6", "rates_a"), ("ind_frw_3", "sim3_a")] {
         let s = evo_stats(run_id);
         let r = find(seq, "ours");
         for (col, stat) in [(2, "max"), (3, "mean"), (4, "max"), (5, "mean")] {
             let (ours, evo) = (r[col].as_f64().unwrap(), s[stat].as_f64().unwrap());
-            assert!((ours - evo).abs() < 1e-9, "{seq} col {col}: {ours} vs evo {evo}");
+            assert!(
+                (ours - evo).abs() < 1e-9,
+                "{seq} col {col}: {ours} vs evo {evo}"
+            );
         }
         assert_eq!(r[6].as_f64().unwrap(), 0.0);
         assert_eq!(r[7].as_f64().unwrap(), 0.0);
@@ -70,17 +101,32 @@ fn all_writes_tables_with_evo_numbers_and_lists_what_is_missing() {
     assert!(csv.starts_with("sequence,source,baseline_max_m,"));
     assert!(out.join("tables/table3.md").is_file());
 
-    for f in ["fig4_trajectory_indoor_forward_6.png", "fig5_blackout_indoor_forward_3.png", "training_curves.png"] {
-        assert!(experiments::figures::is_nontrivial_png(&out.join("figures").join(f), 20_000), "{f}");
+    for f in [
+        "fig4_trajectory_indoor_forward_6.png",
+        "fig5_blackout_indoor_forward_3.png",
+        "training_curves.png",
+    ] {
+        assert!(
+            experiments::figures::is_nontrivial_png(&out.join("figures").join(f), 20_000),
+            "{f}"
+        );
     }
     let readme = std::fs::read_to_string(&outcome.readme).unwrap();
     assert!(readme.contains("> **SIMULATED DATA.**"));
     assert!(readme.contains("![indoor_forward_6: top view"));
     assert!(readme.contains("## Not produced"));
     let missing: Vec<&str> = outcome.missing.iter().map(|(w, _)| w.as_str()).collect();
-    assert_eq!(missing, ["Table I and Fig. 3", "uncertainty table and calibration plot"]);
+    assert_eq!(
+        missing,
+        [
+            "Table I and Fig. 3",
+            "uncertainty table and calibration plot"
+        ]
+    );
     assert!(outcome.missing[0].1.contains("ICD-Net inference"));
-    assert!(readme.contains("## Table I and Fig. 3 — network only\n\n*Not produced* — missing ICD-Net inference"));
+    assert!(readme.contains(
+        "## Table I and Fig. 3 — network only\n\n*Not produced* — missing ICD-Net inference"
+    ));
     cleanup(&data);
 }
 
@@ -98,14 +144,33 @@ fn cli_fails_clearly_when_upstream_pieces_are_missing() {
     // No trajectories for indoor_forward_9 (a default sequence): table2 names the file and the
     // icd-slam command that makes it.
     let o = Command::new(exe)
-        .args(["table2", "--data", data.to_str().unwrap(), "--weights", run.to_str().unwrap(), "--out", out.to_str().unwrap()])
+        .args([
+            "table2",
+            "--data",
+            data.to_str().unwrap(),
+            "--weights",
+            run.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
         .output()
         .unwrap();
     assert!(!o.status.success());
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("missing ground truth") && err.contains("indoor_forward_9"), "{err}");
+    assert!(
+        err.contains("missing ground truth") && err.contains("indoor_forward_9"),
+        "{err}"
+    );
     let o = Command::new(exe)
-        .args(["table1", "--data", data.to_str().unwrap(), "--weights", run.to_str().unwrap(), "--out", out.to_str().unwrap()])
+        .args([
+            "table1",
+            "--data",
+            data.to_str().unwrap(),
+            "--weights",
+            run.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
         .output()
         .unwrap();
     assert!(!o.status.success());
@@ -113,22 +178,45 @@ fn cli_fails_clearly_when_upstream_pieces_are_missing() {
     // With the sequences that exist, table2 succeeds; the icd trajectory removed → clear error.
     std::fs::remove_file(run.join("trajectories/indoor_forward_3.icd.tum")).unwrap();
     let o = Command::new(exe)
-        .args(["table2", "--data", data.to_str().unwrap(), "--weights", run.to_str().unwrap(), "--out", out.to_str().unwrap()])
+        .args([
+            "table2",
+            "--data",
+            data.to_str().unwrap(),
+            "--weights",
+            run.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
         .args(["--sequences", "indoor_forward_6,indoor_forward_3"])
         .output()
         .unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success());
-    assert!(err.contains("indoor_forward_3.icd.tum") && err.contains("cargo run --release -p icd-slam"), "{err}");
+    assert!(
+        err.contains("indoor_forward_3.icd.tum") && err.contains("cargo run --release -p icd-slam"),
+        "{err}"
+    );
     // `all` writes what it can and exits non-zero, listing the rest.
     let o = Command::new(exe)
-        .args(["all", "--data", data.to_str().unwrap(), "--weights", run.to_str().unwrap(), "--out", out.to_str().unwrap()])
+        .args([
+            "all",
+            "--data",
+            data.to_str().unwrap(),
+            "--weights",
+            run.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
         .args(["--sequences", "indoor_forward_6"])
         .output()
         .unwrap();
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stdout).contains("report: "));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("not produced (2)"), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("not produced (2)"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     assert!(out.join("README.md").is_file());
     cleanup(&data);
 }
@@ -137,14 +225,24 @@ fn cli_fails_clearly_when_upstream_pieces_are_missing() {
 fn ape_cli_json_matches_evo() {
     let f = fixtures();
     let o = Command::new(env!("CARGO_BIN_EXE_experiments"))
-        .args(["ape", f.join("sim3_ref.tum").to_str().unwrap(), f.join("sim3_est.tum").to_str().unwrap(), "-a", "-s", "--json"])
+        .args([
+            "ape",
+            f.join("sim3_ref.tum").to_str().unwrap(),
+            f.join("sim3_est.tum").to_str().unwrap(),
+            "-a",
+            "-s",
+            "--json",
+        ])
         .output()
         .unwrap();
     assert!(o.status.success());
     let j: Value = serde_json::from_slice(&o.stdout).unwrap();
     let s = evo_stats("sim3_as");
     for k in ["rmse", "mean", "median", "std", "min", "max", "sse"] {
-        assert!((j["stats"][k].as_f64().unwrap() - s[k].as_f64().unwrap()).abs() < 1e-9, "{k}");
+        assert!(
+            (j["stats"][k].as_f64().unwrap() - s[k].as_f64().unwrap()).abs() < 1e-9,
+            "{k}"
+        );
     }
     assert_eq!(j["n_matched"], 151);
 }
@@ -165,7 +263,12 @@ fn table1_and_uncertainty_from_predictions_csv() {
         for k in 0..n {
             let (t0, t1) = (k as f64, k as f64 + 1.0);
             let d = at(t1) - at(t0);
-            csv.push_str(&format!("{t0},{t1},{},{},{},{lv},{lv},{lv}\n", d.x + c[0], d.y + c[1], d.z + c[2]));
+            csv.push_str(&format!(
+                "{t0},{t1},{},{},{},{lv},{lv},{lv}\n",
+                d.x + c[0],
+                d.y + c[1],
+                d.z + c[2]
+            ));
         }
         std::fs::write(pred_dir.join(format!("{seq}.predictions.csv")), csv).unwrap();
     }
@@ -173,29 +276,81 @@ fn table1_and_uncertainty_from_predictions_csv() {
     inputs.sequences = vec!["indoor_forward_6".into(), "indoor_forward_3".into()];
     inputs.predictions = Some(pred_dir);
     pipeline::table1_report(&inputs, "experiments table1 (test)").unwrap();
-    let t1: Value = serde_json::from_str(&std::fs::read_to_string(out.join("tables/table1.json")).unwrap()).unwrap();
+    let t1: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("tables/table1.json")).unwrap())
+            .unwrap();
     let rows = t1["rows"].as_array().unwrap();
     let norm_c = (c[0] * c[0] + c[1] * c[1] + c[2] * c[2]).sqrt();
     // Mean (= median) of k over k = 1..n is (n+1)/2.
     for (seq, n) in [("ind_frw_6", 3.0), ("ind_frw_3", 4.0)] {
         let r = rows.iter().find(|r| r[0] == seq && r[1] == "ours").unwrap();
         let m = (n + 1.0) / 2.0;
-        let want = [m * 0.1, m * 0.2, m * 0.05, m * 0.1, m * 0.2, m * 0.05, m * norm_c, m * norm_c];
+        let want = [
+            m * 0.1,
+            m * 0.2,
+            m * 0.05,
+            m * 0.1,
+            m * 0.2,
+            m * 0.05,
+            m * norm_c,
+            m * norm_c,
+        ];
         for (j, w) in want.iter().enumerate() {
             let v = r[2 + j].as_f64().unwrap();
             assert!((v - w).abs() < 1e-9, "{seq} column {}: {v} vs {w}", 2 + j);
         }
     }
     for seq in ["indoor_forward_6", "indoor_forward_3"] {
-        assert!(experiments::figures::is_nontrivial_png(&out.join(format!("figures/fig3_xyz_{seq}.png")), 20_000));
+        assert!(experiments::figures::is_nontrivial_png(
+            &out.join(format!("figures/fig3_xyz_{seq}.png")),
+            20_000
+        ));
     }
     pipeline::uncertainty_report(&inputs, "experiments uncertainty (test)").unwrap();
-    let u: Value = serde_json::from_str(&std::fs::read_to_string(out.join("tables/uncertainty.json")).unwrap()).unwrap();
+    let u: Value = serde_json::from_str(
+        &std::fs::read_to_string(out.join("tables/uncertainty.json")).unwrap(),
+    )
+    .unwrap();
     let r = &u["rows"][0];
     // |e| = (0.1, 0.2, 0.05) against σ = 0.15: x and z inside 1σ, y inside 2σ only.
-    assert_eq!([r[3].as_f64(), r[4].as_f64(), r[5].as_f64()], [Some(100.0), Some(0.0), Some(100.0)]);
-    assert_eq!([r[6].as_f64(), r[7].as_f64(), r[8].as_f64()], [Some(100.0), Some(100.0), Some(100.0)]);
+    assert_eq!(
+        [r[3].as_f64(), r[4].as_f64(), r[5].as_f64()],
+        [Some(100.0), Some(0.0), Some(100.0)]
+    );
+    assert_eq!(
+        [r[6].as_f64(), r[7].as_f64(), r[8].as_f64()],
+        [Some(100.0), Some(100.0), Some(100.0)]
+    );
     assert!((r[9].as_f64().unwrap() - (0.01 + 0.04 + 0.0025) / 0.0225).abs() < 1e-9);
-    assert!(experiments::figures::is_nontrivial_png(&out.join("figures/calibration.png"), 20_000));
+    assert!(experiments::figures::is_nontrivial_png(
+        &out.join("figures/calibration.png"),
+        20_000
+    ));
     cleanup(&data);
+}
+
+/// The real UZH-FPV ground truth beside the checkout (read-only; skipped when absent) loads
+/// through the pipeline's reader and is not labelled simulated.
+#[test]
+fn real_ground_truth_loads_when_present() {
+    let Some(shared) = icd_data::dataset::shared_data_dir() else {
+        eprintln!("skipped: shared data directory not found (set ICD_SHARED_DATA)");
+        return;
+    };
+    let data = shared.join("uzh-fpv-gt");
+    let gt = pipeline::load_ground_truth(&data, "indoor_forward_9").unwrap();
+    assert_eq!(gt.len(), 14400);
+    assert!(!pipeline::dataset_is_simulated(&data).unwrap());
+    // APE of the ground truth against itself shifted by 1 cm in z is 1 cm everywhere.
+    let est: Vec<_> = gt
+        .iter()
+        .step_by(50)
+        .map(|p| icd_data::PoseSample {
+            position_m: p.position_m + nalgebra::Vector3::new(0.0, 0.0, 0.01),
+            ..*p
+        })
+        .collect();
+    let r = experiments::ape::ape(&gt, &est, &Default::default()).unwrap();
+    assert_eq!(r.errors.len(), est.len());
+    assert!((r.stats.max - 0.01).abs() < 1e-9 && (r.stats.min - 0.01).abs() < 1e-9);
 }
