@@ -7,6 +7,10 @@
 //! on the same lines, but says which line and why. It is stricter than evo in one way: values
 //! must be finite numbers (evo would carry a NaN through to NaN statistics).
 //!
+//! `icd_data::formats::tum::read_tum` differs on purpose: it accepts runs of blanks and commas
+//! but requires increasing stamps and unit quaternions, which suits data ingestion. APE must
+//! accept exactly what `evo_ape` accepts, so estimator trajectories are read here.
+//!
 //! Timestamps are not required to increase: evo accepts unsorted and duplicated stamps (it then
 //! switches to a linear search), and [`crate::ape`] reproduces that. The quaternion is
 //! normalised, as evo does when it builds rotation matrices; a zero quaternion is an error.
