@@ -54,6 +54,28 @@ pub struct NetworkEvaluation {
     pub log_var: Vec<Vector3<f64>>,
 }
 
+impl WindowPrediction {
+    /// From a predicted variance `σ²` per axis (the form `icd_model`'s predictor returns).
+    pub fn from_variance(
+        t_start_s: f64,
+        t_end_s: f64,
+        displacement_m: [f64; 3],
+        variance_m2: [f64; 3],
+    ) -> Result<Self> {
+        if variance_m2.iter().any(|v| !(v.is_finite() && *v > 0.0)) {
+            return Err(ExpError::Input(format!(
+                "predicted variances must be positive and finite, got {variance_m2:?}"
+            )));
+        }
+        Ok(WindowPrediction {
+            t_start_s,
+            t_end_s,
+            displacement_m: Vector3::from(displacement_m),
+            log_var: Vector3::from(variance_m2.map(f64::ln)),
+        })
+    }
+}
+
 fn gt_at(gt: &[PoseSample], t: f64) -> Result<Vector3<f64>> {
     interpolate_pose(gt, t)
         .map(|p| p.position_m)
@@ -276,6 +298,14 @@ mod tests {
         assert!((ev.uncertainty.within_1sigma[1] - 2.0 / 3.0).abs() < 1e-12);
         // Accumulated σ after 3 windows: sqrt(1 + 1 + 0.25).
         assert!((ev.sigma[3].x - 2.25f64.sqrt()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn from_variance_takes_logs_and_rejects_non_positive() {
+        let w =
+            WindowPrediction::from_variance(0.0, 1.0, [1.0, 2.0, 3.0], [1.0, 0.25, 4.0]).unwrap();
+        assert_eq!(w.log_var, Vector3::new(0.0, 0.25f64.ln(), 4f64.ln()));
+        assert!(WindowPrediction::from_variance(0.0, 1.0, [0.0; 3], [1.0, 0.0, 1.0]).is_err());
     }
 
     #[test]
