@@ -216,9 +216,11 @@ pub fn umeyama(src: &[Vector3<f64>], dst: &[Vector3<f64>], with_scale: bool) -> 
     if u.determinant() * v_t.determinant() < 0.0 {
         s[(2, 2)] = -1.0;
     }
-    let rotation = u * s * v_t;
+    let rotation = refine_rotation(u * s * v_t, &cov);
     let scale = if with_scale {
-        (d[0] * s[(0, 0)] + d[1] * s[(1, 1)] + d[2] * s[(2, 2)]) / sigma_x
+        // tr(D·S) = tr(Rᵀ·C) for the exact rotation; the refined rotation gives it more
+        // accurately than the SVD's singular values and signs.
+        (rotation.transpose() * cov).trace() / sigma_x
     } else {
         1.0
     };
@@ -233,6 +235,48 @@ pub fn umeyama(src: &[Vector3<f64>], dst: &[Vector3<f64>], with_scale: bool) -> 
         translation,
         scale,
     })
+}
+
+/// `vee` of the skew-symmetric part of `m`: zero exactly when `m` is symmetric.
+fn skew_part(m: &Matrix3<f64>) -> Vector3<f64> {
+    0.5 * Vector3::new(
+        m[(2, 1)] - m[(1, 2)],
+        m[(0, 2)] - m[(2, 0)],
+        m[(1, 0)] - m[(0, 1)],
+    )
+}
+
+/// Newton refinement of the Umeyama rotation. At the optimum `Rᵀ·C = V·S·D·Vᵀ` is symmetric.
+/// nalgebra's SVD leaves an asymmetry of ~1e-13·‖C‖ where LAPACK (numpy, hence evo) leaves
+/// ~1e-15·‖C‖; when the second singular value is small (a short, nearly straight stretch, e.g.
+/// with `n_to_align`) that error divided by it becomes a rotation error of ~1e-10 rad and
+/// metre-level lever arms turn it into ~1e-9 m. Two or three steps of
+/// `R ← R·exp([w]×)`, with `w` solving the linearised `skew(Rᵀ C) = 0`, bring the asymmetry
+/// to rounding level. A step that does not reduce the asymmetry is not taken.
+fn refine_rotation(mut r: Matrix3<f64>, cov: &Matrix3<f64>) -> Matrix3<f64> {
+    for _ in 0..4 {
+        let m = r.transpose() * cov;
+        let g = skew_part(&m);
+        if g.norm() <= 4.0 * f64::EPSILON * m.norm() {
+            break;
+        }
+        // R = R0·(I + [w]×) gives Rᵀ C = M − [w]× M, so skew(Rᵀ C) = g − J w.
+        let mut jac = Matrix3::zeros();
+        for k in 0..3 {
+            let e = Vector3::ith(k, 1.0);
+            jac.set_column(k, &skew_part(&(e.cross_matrix() * m)));
+        }
+        let Some(w) = jac.lu().solve(&g) else { break };
+        if !(w.norm() < 1e-6) {
+            break; // not a small correction: the SVD result is not near a regular optimum
+        }
+        let next = r * nalgebra::Rotation3::new(w).into_inner();
+        if skew_part(&(next.transpose() * cov)).norm() >= g.norm() {
+            break;
+        }
+        r = next;
+    }
+    r
 }
 
 /// Which alignment is applied before the errors are computed (evo's `-a` / `-s` flags).
@@ -578,6 +622,45 @@ mod tests {
         let line: Vec<_> = (0..4).map(|i| Vector3::new(i as f64, 0.0, 0.0)).collect();
         let e = umeyama(&line, &line, false).unwrap_err();
         assert!(e.to_string().contains("degenerate"), "{e}");
+    }
+
+    #[test]
+    fn refined_rotation_makes_rt_c_symmetric_on_a_nearly_straight_stretch() {
+        // The first 25 associated pairs of the `rates` fixture span 0.8 s of a nearly straight
+        // flight: the second singular value of the cross-covariance is 3e-4 of the first, and
+        // nalgebra's SVD alone leaves skew(Rᵀ C) at 4e-14·‖C‖ (numpy/LAPACK, i.e. evo: 8e-15).
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/ape");
+        let r = crate::tum::read_tum(&dir.join("rates_ref.tum")).unwrap();
+        let e = crate::tum::read_tum(&dir.join("rates_est.tum")).unwrap();
+        let a = associate(&r, &e, DEFAULT_MAX_DIFF_S, 0.0);
+        let src: Vec<_> = a.est_indices[..25]
+            .iter()
+            .map(|&i| e[i].position_m)
+            .collect();
+        let dst: Vec<_> = a.ref_indices[..25]
+            .iter()
+            .map(|&i| r[i].position_m)
+            .collect();
+        let sim = umeyama(&src, &dst, false).unwrap();
+        let n = src.len() as f64;
+        let (mx, my) = (
+            src.iter().sum::<Vector3<f64>>() / n,
+            dst.iter().sum::<Vector3<f64>>() / n,
+        );
+        let mut cov = Matrix3::zeros();
+        for (x, y) in src.iter().zip(&dst) {
+            cov += (y - my) * (x - mx).transpose();
+        }
+        cov /= n;
+        let asym = skew_part(&(sim.rotation.transpose() * cov)).norm();
+        assert!(
+            asym <= 1e-15 * cov.norm(),
+            "asymmetry {asym:e} vs ‖C‖ {:e}",
+            cov.norm()
+        );
+        assert!(
+            (sim.rotation.transpose() * sim.rotation - Matrix3::identity()).norm() < 1e-15 * 8.0
+        );
     }
 
     #[test]

@@ -23,6 +23,7 @@ fn options_from_args(args: &[Value]) -> ApeOptions {
             "-s" => scale = true,
             "--t_offset" => o.offset_s = it.next().unwrap().parse().unwrap(),
             "--t_max_diff" => o.max_diff_s = it.next().unwrap().parse().unwrap(),
+            "--n_to_align" => o.n_to_align = Some(it.next().unwrap().parse().unwrap()),
             other => panic!("fixture uses an option this test does not map: {other}"),
         }
     }
@@ -46,7 +47,7 @@ fn ape_agrees_with_evo_on_every_fixture_run() {
         serde_json::from_str(&std::fs::read_to_string(dir.join("expected.json")).unwrap()).unwrap();
     assert_eq!(expected["evo_version"], "1.38.1");
     let runs = expected["runs"].as_array().unwrap();
-    assert!(runs.len() >= 15);
+    assert!(runs.len() >= 19);
     let mut worst: f64 = 0.0;
     for run in runs {
         let id = run["id"].as_str().unwrap();
