@@ -323,3 +323,77 @@ fn tempdir(tag: &str) -> PathBuf {
     std::fs::create_dir_all(&d).unwrap();
     d
 }
+
+#[test]
+fn unit_mixups_in_timestamps_are_named() {
+    let dir = tempdir("units");
+    // Nanoseconds in a TUM (seconds) file.
+    let p = dir.join("gt.tum");
+    std::fs::write(&p, "1403636580838555648 0 0 0 0 0 0 1\n").unwrap();
+    let (line, msg) = line_error(tum::read_tum(&p).unwrap_err(), "gt.tum");
+    assert_eq!(line, 1);
+    assert!(msg.contains("nanoseconds in a seconds column"), "{msg}");
+    // Seconds in a EuRoC (ns) file: rejected even with the clean option (it is no spreadsheet form).
+    let p = dir.join("imu0.csv");
+    std::fs::write(
+        &p,
+        "#timestamp [ns],w_x,w_y,w_z,a_x,a_y,a_z\n1403636579.758,0,0,0,0,0,9.8\n",
+    )
+    .unwrap();
+    for opts in [
+        ReadOptions::default(),
+        ReadOptions {
+            clean_spreadsheet_damage: true,
+        },
+    ] {
+        let (line, msg) = line_error(euroc::read_imu_with(&p, &opts).unwrap_err(), "imu0.csv");
+        assert_eq!(line, 2);
+        assert!(msg.contains("seconds in a nanosecond column"), "{msg}");
+    }
+    // A headerless file starting with a NaN line: data, rejected, not swallowed as a header.
+    let p = dir.join("groundtruth.txt");
+    std::fs::write(&p, "nan 0 0 0 0 0 0 1\n1.0 0 0 0 0 0 0 1\n").unwrap();
+    let (line, msg) = line_error(uzh::read_groundtruth(&p).unwrap_err(), "groundtruth.txt");
+    assert_eq!(line, 1);
+    assert!(msg.contains("not a finite number"), "{msg}");
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
+fn implausible_imu_values_are_reported() {
+    let dir = tempdir("plausible");
+    let p = dir.join("imu.txt");
+    // Accelerometer first by mistake: the "gyro" reads gravity, the "acc" ~0; line 4 has a
+    // 200 rad/s rate (deg/s?).
+    std::fs::write(
+        &p,
+        "0 1.000 0.1 0.2 9.8 0.01 0.02 0.03\n1 1.001 0.1 0.2 9.8 0.01 0.02 0.03\n\
+         2 1.002 0.1 0.2 9.8 0.01 0.02 0.03\n3 1.003 200 0.2 9.8 0.01 0.02 0.03\n",
+    )
+    .unwrap();
+    let r = uzh::read_imu_with(&p, &ReadOptions::default()).unwrap();
+    let imp: Vec<_> = r
+        .problems
+        .iter()
+        .filter(|p| p.kind == ProblemKind::Implausible)
+        .collect();
+    assert_eq!(imp.len(), 2, "{imp:?}");
+    assert_eq!(imp[0].line, Some(4));
+    assert!(
+        imp[0]
+            .message
+            .starts_with("1 samples with |angular rate| > 35"),
+        "{}",
+        imp[0].message
+    );
+    assert!(imp[1].message.contains("swapped"), "{}", imp[1].message);
+    // A hovering IMU in the right order is not flagged.
+    std::fs::write(
+        &p,
+        "0 1.000 0.01 0.02 0.03 0.1 0.2 9.8\n1 1.001 0.01 0.02 0.03 0.1 0.2 9.8\n",
+    )
+    .unwrap();
+    let r = uzh::read_imu_with(&p, &ReadOptions::default()).unwrap();
+    assert!(r.problems.is_empty(), "{:?}", r.problems);
+    std::fs::remove_dir_all(dir).unwrap();
+}
