@@ -41,3 +41,15 @@ pub mod racing;
 pub mod spline;
 pub mod synth;
 pub mod trajectory;
+
+pub use synth::{
+    DEFAULT_SEED, NORMALIZATION_FILE, SimConfig, SynthOptions, SynthSummary, TrajectorySource,
+    synthesize,
+};
+
+/// Writes the embedded default dataset (built-in laps, [`DEFAULT_SEED`], documented sensor
+/// model, all 16 sequences, `normalization.json`) to `dir`: what `icd-train` runs when no
+/// dataset exists. Same as `icd-data synth --out DIR`.
+pub fn synthesize_default(dir: &std::path::Path) -> crate::error::Result<SynthSummary> {
+    synthesize(dir, &SynthOptions::default())
+}
