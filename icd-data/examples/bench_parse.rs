@@ -15,22 +15,42 @@ use nalgebra::Vector3;
 use std::path::Path;
 use std::time::Instant;
 
+/// CPU time of this process \[s\] from `/proc/self/stat` (Linux; `None` elsewhere). Wall
+/// time on a shared machine measures the other jobs too; CPU time measures the parser.
+fn cpu_time_s() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the `(comm)`: state is field 3, utime 14, stime 15 (clock ticks, 100 Hz on
+    // Linux by default).
+    let rest = &stat[stat.rfind(')')? + 2..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+    Some(ticks / 100.0)
+}
+
 fn time_reads(label: &str, lines: usize, mut read: impl FnMut() -> usize) {
     let mut secs = Vec::new();
+    let cpu0 = cpu_time_s();
     for _ in 0..5 {
         let t = Instant::now();
         let n = read();
         secs.push(t.elapsed().as_secs_f64());
         assert_eq!(n, lines, "{label}: read a different number of samples");
     }
+    let cpu = cpu0.zip(cpu_time_s()).map(|(a, b)| b - a);
     secs.sort_by(f64::total_cmp);
     println!(
-        "{label}: {lines} lines, best {:.3} s = {:.2} M lines/s, median {:.3} s = {:.2} M lines/s",
+        "{label}: {lines} lines, wall best {:.3} s = {:.2} M lines/s, median {:.3} s = {:.2} M lines/s",
         secs[0],
         lines as f64 / secs[0] / 1e6,
         secs[2],
         lines as f64 / secs[2] / 1e6
     );
+    if let Some(cpu) = cpu.filter(|c| *c > 0.0) {
+        println!(
+            "    CPU time {cpu:.2} s for 5 reads = {:.2} M lines per CPU-second",
+            5.0 * lines as f64 / cpu / 1e6
+        );
+    }
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {

@@ -102,7 +102,15 @@ pub fn median_period_s(times_s: &[f64]) -> Option<f64> {
 /// magnitudes an `f64` resolves 0.24 µs, so a 5 ms median reads 199.995 Hz); averaging the
 /// regular steps telescopes that error away, while gaps and glitches stay excluded.
 pub fn nominal_rate_hz(times_s: &[f64]) -> Option<f64> {
-    let median = median_period_s(times_s).filter(|m| *m > 0.0)?;
+    let median = median_period_s(times_s)?;
+    rate_around_median(times_s, median)
+}
+
+/// [`nominal_rate_hz`] with the median step already known.
+fn rate_around_median(times_s: &[f64], median: f64) -> Option<f64> {
+    if median <= 0.0 {
+        return None;
+    }
     let (mut sum, mut n) = (0.0, 0usize);
     for w in times_s.windows(2) {
         let d = w[1] - w[0];
@@ -164,7 +172,7 @@ pub fn stream_stats(file: &Path, times_s: &[f64], lines: &[usize]) -> (StreamSta
         end_s,
         duration_s: end_s - start_s,
         median_period_s: period,
-        rate_hz: nominal_rate_hz(times_s).unwrap_or(0.0),
+        rate_hz: rate_around_median(times_s, period).unwrap_or(0.0),
         gaps,
         max_step_s,
     };
