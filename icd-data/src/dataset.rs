@@ -10,7 +10,9 @@
 //! Optional in either layout: `images.txt` + `features.txt` (camera frames with feature tracks;
 //! `images.txt` alone loads no frames and is reported), `calibration.json`
 //! ([`SequenceCalibration`]) and `sim.json` (its presence marks the sequence simulated unless
-//! its top-level `"simulated"` is `false`). The sequence name is the directory name.
+//! its top-level `"simulated"` is `false`). The sequence name is the directory name, minus
+//! the suffix of a UZH-FPV release archive (`indoor_forward_3_davis_with_gt` →
+//! `indoor_forward_3`, see [`sequence_name`]).
 //!
 //! "Problems found" (gaps, repaired or skipped lines, images without features) do not stop
 //! loading; they are returned by [`load_sequence_report`] / [`load_dataset_report`] as a
@@ -199,7 +201,7 @@ pub fn load_sequence_report(dir: &Path, opts: &ReadOptions) -> Result<(Sequence,
 fn load_files(files: &SequenceFiles, opts: &ReadOptions) -> Result<(Sequence, SequenceReport)> {
     let dir = &files.dir;
     // The directory's own name (not a symlink target's); `.` or `..` need the real path.
-    let name = dir
+    let dir_name = dir
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .or_else(|| {
@@ -212,6 +214,7 @@ fn load_files(files: &SequenceFiles, opts: &ReadOptions) -> Result<(Sequence, Se
             path: dir.clone(),
             message: "a sequence directory needs a name".into(),
         })?;
+    let name = sequence_name(&dir_name);
     let imu: Loaded<Vec<ImuSample>> = match files.layout {
         SequenceLayout::Uzh => formats::uzh::read_imu_with(&files.imu, opts)?,
         SequenceLayout::Euroc => formats::euroc::read_imu_with(&files.imu, opts)?,
@@ -273,6 +276,16 @@ fn load_files(files: &SequenceFiles, opts: &ReadOptions) -> Result<(Sequence, Se
             simulated,
         },
     };
+    if name != dir_name {
+        problems.push(Problem {
+            file: dir.clone(),
+            line: None,
+            kind: ProblemKind::Note,
+            message: format!(
+                "sequence named {name} after its UZH-FPV release directory {dir_name}"
+            ),
+        });
+    }
     let overlap_s = sequence.overlap_s();
     if overlap_s.is_none() {
         problems.push(Problem {
@@ -296,6 +309,34 @@ fn load_files(files: &SequenceFiles, opts: &ReadOptions) -> Result<(Sequence, Se
         problems,
     };
     Ok((sequence, report))
+}
+
+/// The sequence name of a directory: its name, with the suffix of a UZH-FPV release archive
+/// removed (`indoor_forward_3_davis_with_gt` → `indoor_forward_3`), so an unpacked real
+/// download gets the names the paper split uses.
+pub fn sequence_name(dir_name: &str) -> String {
+    const SUFFIXES: [&str; 4] = [
+        "_davis_with_gt",
+        "_snapdragon_with_gt",
+        "_davis",
+        "_snapdragon",
+    ];
+    let is_uzh = |base: &str| {
+        let parts: Vec<&str> = base.split('_').collect();
+        matches!(parts.as_slice(), [env, rig, n]
+            if (*env == "indoor" || *env == "outdoor")
+                && (*rig == "forward" || *rig == "45")
+                && !n.is_empty()
+                && n.bytes().all(|b| b.is_ascii_digit()))
+    };
+    for s in SUFFIXES {
+        if let Some(base) = dir_name.strip_suffix(s)
+            && is_uzh(base)
+        {
+            return base.to_string();
+        }
+    }
+    dir_name.to_string()
 }
 
 /// `sim.json` marks a simulated sequence; its top-level `"simulated"` may say `false`.
@@ -400,6 +441,20 @@ pub fn load_dataset_report(root: &Path, opts: &ReadOptions) -> Result<(Dataset, 
         });
     }
     loaded.sort_by(|a, b| a.0.name.cmp(&b.0.name));
+    // Two directories can give one name (a Davis and a Snapdragon release of one flight).
+    for w in loaded.windows(2) {
+        if w[0].0.name == w[1].0.name {
+            return Err(DataError::Layout {
+                path: root.to_path_buf(),
+                message: format!(
+                    "two sequence directories are both named {}: {} and {}; keep one per dataset",
+                    w[0].0.name,
+                    w[0].1.dir.display(),
+                    w[1].1.dir.display()
+                ),
+            });
+        }
+    }
     let (sequences, reports): (Vec<_>, Vec<_>) = loaded.into_iter().unzip();
     Ok((
         Dataset {

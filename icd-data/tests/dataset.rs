@@ -371,3 +371,42 @@ fn inspect_prints_json_and_fails_on_bad_input() {
         "{err}"
     );
 }
+
+#[test]
+fn uzh_release_directory_names_map_to_sequence_names() {
+    use icd_data::dataset::sequence_name;
+    assert_eq!(
+        sequence_name("indoor_forward_3_davis_with_gt"),
+        "indoor_forward_3"
+    );
+    assert_eq!(
+        sequence_name("outdoor_45_1_snapdragon_with_gt"),
+        "outdoor_45_1"
+    );
+    assert_eq!(sequence_name("indoor_45_12_davis"), "indoor_45_12");
+    assert_eq!(sequence_name("indoor_forward_3"), "indoor_forward_3");
+    assert_eq!(sequence_name("MH_01_easy"), "MH_01_easy");
+    assert_eq!(
+        sequence_name("my_davis"),
+        "my_davis",
+        "only UZH-FPV names are rewritten"
+    );
+
+    // Both releases of one flight in one dataset: an error naming both directories.
+    let root = TempDir::new("release-names");
+    write_uzh_sequence(&root.0.join("indoor_forward_3_davis_with_gt"), false);
+    let (ds, rep) = load_dataset_report(&root.0, &ReadOptions::default()).unwrap();
+    assert_eq!(ds.names(), ["indoor_forward_3"]);
+    assert!(
+        rep.sequences[0]
+            .problems
+            .iter()
+            .any(|p| p.message.contains("release directory"))
+    );
+    write_uzh_sequence(&root.0.join("indoor_forward_3_snapdragon_with_gt"), false);
+    let e = load_dataset(&root.0).unwrap_err().to_string();
+    assert!(
+        e.contains("both named indoor_forward_3") && e.contains("snapdragon"),
+        "{e}"
+    );
+}
