@@ -8,7 +8,7 @@
 use crate::dataset::{DatasetReport, ReadOptions, load_dataset_report};
 use crate::formats::{Problem, ProblemKind};
 use crate::split::{DatasetSplit, SequenceSplit, SplitDurations, SplitSpec};
-use crate::windows::{WindowConfig, build_windows};
+use crate::windows::{WindowConfig, build_windows, effective_durations};
 use serde::Serialize;
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -90,6 +90,9 @@ pub struct WindowSummary {
     /// Fraction of each training range held out at its end for validation windows (0 when the
     /// split has explicit validation ranges, which are used instead).
     pub validation_holdout_fraction: f64,
+    /// Durations after the hold-out (what the windows use): `split.durations` with
+    /// `validation_holdout_fraction` of the training time moved to validation.
+    pub durations: SplitDurations,
     /// `T`, samples per window.
     pub samples: usize,
     pub train: usize,
@@ -112,6 +115,7 @@ pub fn inspect(args: &InspectArgs) -> anyhow::Result<InspectReport> {
     let cfg = WindowConfig::default();
     let windows = build_windows(&dataset, &split, &cfg);
     let split_has_validation = split.has_validation();
+    let split_for_durations = split.clone();
     let mut r = build_report(&report, split, rule);
     match windows {
         Ok(w) => {
@@ -124,6 +128,7 @@ pub fn inspect(args: &InspectArgs) -> anyhow::Result<InspectReport> {
                 } else {
                     cfg.validation_fraction
                 },
+                durations: effective_durations(&split_for_durations, &cfg),
                 samples: w.samples,
                 train: w.train.len(),
                 validation: w.validation.len(),
@@ -235,6 +240,12 @@ pub fn render_text(r: &InspectReport) -> String {
         } else {
             "the split's validation ranges".to_string()
         };
+        let e = &w.durations;
+        let _ = writeln!(
+            s,
+            "after the validation hold-out: train {:.2} s, validation {:.2} s, test {:.2} s",
+            e.train_s, e.validation_s, e.test_s
+        );
         let _ = writeln!(
             s,
             "windows ({} s, T = {}, stride {} s, test stride {} s, validation = {validation}): train {}, validation {}, test {}",

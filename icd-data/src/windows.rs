@@ -26,7 +26,7 @@
 use crate::dataset::{Dataset, nominal_imu_rate_hz};
 use crate::error::{DataError, Result};
 use crate::formats::write_atomic;
-use crate::split::{DatasetSplit, Role, SplitSpec};
+use crate::split::{DatasetSplit, Role, SplitDurations, SplitSpec};
 use crate::types::{ImuSample, Sequence, interpolate_pose};
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
@@ -396,6 +396,19 @@ pub fn build_windows(
         validation,
         test,
     })
+}
+
+/// The split's durations after the validation hold-out of [`build_windows`]: when the split
+/// has no explicit validation ranges, `validation_fraction` of every training range moves from
+/// `train_s` to `validation_s` (what the windows actually use). Otherwise the split's own.
+pub fn effective_durations(split: &DatasetSplit, cfg: &WindowConfig) -> SplitDurations {
+    let mut d = split.durations();
+    if !split.has_validation() {
+        let held = cfg.validation_fraction * d.train_s;
+        d.train_s -= held;
+        d.validation_s += held;
+    }
+    d
 }
 
 /// A deterministic permutation of `0..n` for one epoch: ChaCha8 seeded with `seed` and

@@ -164,6 +164,13 @@ fn window_counts_match_hand_arithmetic_and_respect_boundaries() {
     assert!(set.validation.iter().all(|w| inside(w, 5.25, 7.0)));
     assert!(set.test.iter().all(|w| inside(w, 7.0, 10.0)));
 
+    let d = icd_data::windows::effective_durations(&sp, &cfg);
+    assert!(
+        (d.train_s - 5.25).abs() < 1e-12 && (d.validation_s - 1.75).abs() < 1e-12,
+        "{d:?}"
+    );
+    assert_eq!((d.test_s, d.total_s), (3.0, 10.0));
+
     // Explicit validation ranges replace the hold-out: train [0,5] → 21, validation [5,7] → 6.
     let sp = DatasetSplit {
         sequences: vec![split(
@@ -179,6 +186,12 @@ fn window_counts_match_hand_arithmetic_and_respect_boundaries() {
     assert_eq!(
         (set.train.len(), set.validation.len(), set.test.len()),
         (21, 6, 3)
+    );
+    let d = icd_data::windows::effective_durations(&sp, &cfg);
+    assert_eq!(
+        (d.train_s, d.validation_s),
+        (5.0, 2.0),
+        "the split's own validation"
     );
 }
 
