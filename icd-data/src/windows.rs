@@ -22,6 +22,26 @@
 //!
 //! [`window_ending_at`] applies the same sample rule at inference (the estimator at 10 Hz,
 //! Table I at 1 Hz). [`NormalizationStats`] are computed on training windows only.
+//!
+//! From a dataset directory to normalised training inputs:
+//!
+//! ```no_run
+//! use icd_data::dataset::load_dataset;
+//! use icd_data::split::SplitSpec;
+//! use icd_data::windows::{NormalizationStats, WindowConfig, build_windows};
+//!
+//! # fn main() -> icd_data::error::Result<()> {
+//! let dataset = load_dataset("datasets/builtin-sim".as_ref())?;
+//! // The paper split if its test sequences exist, else an error asking for one.
+//! let (spec, _rule) = SplitSpec::resolve(None, &[], &dataset.names())?;
+//! let split = spec.apply(&dataset)?;
+//! let set = build_windows(&dataset, &split, &WindowConfig::default())?;
+//! let stats = NormalizationStats::compute(&set.train)?; // training windows only
+//! let mut x = set.train[0].imu.clone(); // 6 × T, acc then gyro, channel-major
+//! stats.apply_in_place(&mut x)?;
+//! # Ok(())
+//! # }
+//! ```
 
 use crate::dataset::{Dataset, nominal_imu_rate_hz};
 use crate::error::{DataError, Result};
