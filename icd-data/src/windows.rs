@@ -187,6 +187,15 @@ pub fn samples_per_window(sequence: &str, rate_hz: f64, window_s: f64) -> Result
     Ok(t)
 }
 
+/// `T` for one sequence: [`samples_per_window`] at its [`nominal_imu_rate_hz`] — what the
+/// estimator passes to [`window_ending_at`] so inference windows match training windows.
+pub fn samples_for(seq: &Sequence, window_s: f64) -> Result<usize> {
+    let rate = nominal_imu_rate_hz(seq).ok_or_else(|| {
+        DataError::Config(format!("sequence {}: fewer than two IMU samples", seq.name))
+    })?;
+    samples_per_window(&seq.name, rate, window_s)
+}
+
 /// Channel-major copy of `T` samples: acc x y z, then gyro x y z.
 fn channel_major(samples: &[ImuSample]) -> Vec<f32> {
     let t = samples.len();

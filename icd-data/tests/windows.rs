@@ -285,6 +285,8 @@ fn a_gap_inside_a_window_drops_it() {
 #[test]
 fn inference_window_uses_the_training_sample_rule() {
     let seq = analytic_sequence("a", 1000.0, 10.0);
+    assert_eq!(icd_data::windows::samples_for(&seq, 1.0).unwrap(), 1000);
+    assert_eq!(icd_data::windows::samples_for(&seq, 0.5).unwrap(), 500);
     let w = window_ending_at(&seq, 5.0, 1.0, 1000).unwrap();
     assert!((w.t_start_s - 4.0).abs() < 1e-12 && (w.t_end_s - 5.0).abs() < 1e-12);
     assert!((w.imu[0] - 4.0).abs() < 1e-6 && (w.imu[999] - 4.999).abs() < 1e-5);
