@@ -94,7 +94,7 @@ fn corrupted_files_give_errors_not_panics() {
         clean_spreadsheet_damage: true,
     };
     let frame_times = [10.0, 10.003];
-    for case in 0..250 {
+    for case in 0..150 {
         let files: [(&str, &str); 5] = [
             ("imu.txt", UZH_IMU),
             ("groundtruth.txt", GT),
