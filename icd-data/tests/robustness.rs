@@ -94,7 +94,7 @@ fn corrupted_files_give_errors_not_panics() {
         clean_spreadsheet_damage: true,
     };
     let frame_times = [10.0, 10.003];
-    for case in 0..150 {
+    for case in 0..300 {
         let files: [(&str, &str); 5] = [
             ("imu.txt", UZH_IMU),
             ("groundtruth.txt", GT),
@@ -102,7 +102,9 @@ fn corrupted_files_give_errors_not_panics() {
             ("images.txt", IMAGES),
             ("features.txt", FEATURES),
         ];
-        let seq = dir.join(format!("s{}", case % 4));
+        // A fresh directory per case: rewriting a file in place (truncate + write) makes ext4
+        // flush it to disk on close, which turns this test I/O-bound.
+        let seq = dir.join(format!("s{case}"));
         std::fs::create_dir_all(&seq).unwrap();
         for (name, src) in files {
             let bytes = corrupt(&mut rng, src.as_bytes());
@@ -138,6 +140,7 @@ fn corrupted_files_give_errors_not_panics() {
             let _ = load_sequence_with(&seq, &clean);
         }));
         assert!(res.is_ok(), "load_sequence case {case} panicked");
+        std::fs::remove_dir_all(&seq).unwrap();
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }
