@@ -3,7 +3,7 @@
 //! This module owns how a split becomes network inputs and targets:
 //!
 //! * **Samples per window** `T = round(rate × window_s)`, where `rate` is the sequence's nominal
-//!   IMU rate (`1 / median period`, [`nominal_imu_rate_hz`]); `T` must be even (the velocity
+//!   IMU rate ([`nominal_imu_rate_hz`]: 1 / mean of the steps near the median step); `T` must be even (the velocity
 //!   head has `T/2` steps) and the same for every sequence of one [`WindowSet`].
 //! * **Sample choice**: a window that should start at `t_start` takes the `T` consecutive IMU
 //!   samples beginning with the first sample at or after `t_start`; its span is
@@ -22,11 +22,31 @@
 //!
 //! [`window_ending_at`] applies the same sample rule at inference (the estimator at 10 Hz,
 //! Table I at 1 Hz). [`NormalizationStats`] are computed on training windows only.
+//!
+//! From a dataset directory to normalised training inputs:
+//!
+//! ```no_run
+//! use icd_data::dataset::load_dataset;
+//! use icd_data::split::SplitSpec;
+//! use icd_data::windows::{NormalizationStats, WindowConfig, build_windows};
+//!
+//! # fn main() -> icd_data::error::Result<()> {
+//! let dataset = load_dataset("datasets/builtin-sim".as_ref())?;
+//! // The paper split if its test sequences exist, else an error asking for one.
+//! let (spec, _rule) = SplitSpec::resolve(None, &[], &dataset.names())?;
+//! let split = spec.apply(&dataset)?;
+//! let set = build_windows(&dataset, &split, &WindowConfig::default())?;
+//! let stats = NormalizationStats::compute(&set.train)?; // training windows only
+//! let mut x = set.train[0].imu.clone(); // 6 × T, acc then gyro, channel-major
+//! stats.apply_in_place(&mut x)?;
+//! # Ok(())
+//! # }
+//! ```
 
 use crate::dataset::{Dataset, nominal_imu_rate_hz};
 use crate::error::{DataError, Result};
 use crate::formats::write_atomic;
-use crate::split::{DatasetSplit, Role, SplitSpec};
+use crate::split::{DatasetSplit, Role, SplitDurations, SplitSpec};
 use crate::types::{ImuSample, Sequence, interpolate_pose};
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
@@ -41,24 +61,27 @@ pub const CHANNELS: usize = 6;
 pub const CHANNEL_NAMES: [&str; CHANNELS] =
     ["acc_x", "acc_y", "acc_z", "gyro_x", "gyro_y", "gyro_z"];
 
-/// Slack on a window's sample span before it counts as broken by a gap [nominal periods]:
+/// Slack on a window's sample span before it counts as broken by a gap \[nominal periods\]:
 /// `T` samples normally span `window_s − 1` period; up to `window_s + 1.5` periods is accepted.
 const GAP_SLACK_PERIODS: f64 = 1.5;
 
 /// Comparisons of times against range edges tolerate this (float rounding of `start + k·stride`).
 const EDGE_TOLERANCE_S: f64 = 1e-9;
 
+/// Smallest accepted window length and stride \[s\].
+pub const MIN_STRIDE_S: f64 = 1e-4;
+
 /// How windows are cut.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct WindowConfig {
-    /// Window length [s]. Default 1.0 (the paper's one-second windows).
+    /// Window length \[s\]. Default 1.0 (the paper's one-second windows).
     pub window_s: f64,
-    /// Step between training / validation window starts [s]. Default 0.2: 5 windows per
+    /// Step between training / validation window starts \[s\]. Default 0.2: 5 windows per
     /// second, 80 % overlap. The estimator runs the network at 10 Hz, but denser training
     /// windows are near-duplicates, and the paper profile must train in ~20 min on 2 cores.
     pub stride_s: f64,
-    /// Step between test windows [s]. Default 1.0: Table I runs the network at 1 Hz.
+    /// Step between test windows \[s\]. Default 1.0: Table I runs the network at 1 Hz.
     pub test_stride_s: f64,
     /// Fraction of each training range held out (at its end) for validation when the split
     /// has no explicit validation ranges. Default 0.1.
@@ -83,10 +106,11 @@ impl Default for WindowConfig {
 impl WindowConfig {
     /// Checks the values are usable.
     pub fn validate(&self) -> Result<()> {
-        let pos = |v: f64| v.is_finite() && v > 0.0;
-        if !pos(self.window_s) || !pos(self.stride_s) || !pos(self.test_stride_s) {
+        // A stride below 0.1 ms is finer than any IMU period: every start would repeat a window.
+        let ok = |v: f64| v.is_finite() && v >= MIN_STRIDE_S;
+        if !ok(self.window_s) || !ok(self.stride_s) || !ok(self.test_stride_s) {
             return Err(DataError::Config(format!(
-                "window_s ({}), stride_s ({}) and test_stride_s ({}) must be positive",
+                "window_s ({}), stride_s ({}) and test_stride_s ({}) must be at least {MIN_STRIDE_S} s",
                 self.window_s, self.stride_s, self.test_stride_s
             )));
         }
@@ -104,19 +128,19 @@ impl WindowConfig {
 #[derive(Debug, Clone, PartialEq)]
 pub struct ImuWindow {
     pub sequence: String,
-    /// Time of the first sample [s].
+    /// Time of the first sample \[s\].
     pub t_start_s: f64,
-    /// `t_start_s + window_s` [s].
+    /// `t_start_s + window_s` \[s\].
     pub t_end_s: f64,
     /// `T`.
     pub samples: usize,
     /// `6 × T`, channel-major: `[acc_x(T), acc_y, acc_z, gyro_x, gyro_y, gyro_z]`, body frame,
     /// raw (not normalised). Accelerometer first: the paper's (f, ω).
     pub imu: Vec<f32>,
-    /// World-frame `p(t_end) − p(t_start)` [m].
+    /// World-frame `p(t_end) − p(t_start)` \[m\].
     pub displacement_m: [f32; 3],
     /// `(T/2) × 3`, step-major `[v0x v0y v0z v1x …]`: mean world velocity over each
-    /// sub-interval `Δt = window_s / (T/2)` [m/s].
+    /// sub-interval `Δt = window_s / (T/2)` \[m/s\].
     pub velocities_m_s: Vec<f32>,
     /// `R_world_body` at `t_start_s` as `[x, y, z, w]` (for analysis).
     pub start_orientation: [f32; 4],
@@ -127,7 +151,7 @@ pub struct ImuWindow {
 pub struct WindowSet {
     /// `T`, shared by every window.
     pub samples: usize,
-    /// Mean nominal IMU rate of the sequences used [Hz].
+    /// Mean nominal IMU rate of the sequences used \[Hz\].
     pub rate_hz: f64,
     pub window_s: f64,
     pub train: Vec<ImuWindow>,
@@ -138,9 +162,9 @@ pub struct WindowSet {
 /// IMU input of one inference window (no ground truth needed).
 #[derive(Debug, Clone, PartialEq)]
 pub struct ImuInput {
-    /// Time of the first sample [s].
+    /// Time of the first sample \[s\].
     pub t_start_s: f64,
-    /// `t_start_s + window_s` [s]: the displacement the network predicts is `p(t_end) − p(t_start)`.
+    /// `t_start_s + window_s` \[s\]: the displacement the network predicts is `p(t_end) − p(t_start)`.
     pub t_end_s: f64,
     /// `6 × T`, channel-major, as [`ImuWindow::imu`].
     pub imu: Vec<f32>,
@@ -161,6 +185,15 @@ pub fn samples_per_window(sequence: &str, rate_hz: f64, window_s: f64) -> Result
         )));
     }
     Ok(t)
+}
+
+/// `T` for one sequence: [`samples_per_window`] at its [`nominal_imu_rate_hz`] — what the
+/// estimator passes to [`window_ending_at`] so inference windows match training windows.
+pub fn samples_for(seq: &Sequence, window_s: f64) -> Result<usize> {
+    let rate = nominal_imu_rate_hz(seq).ok_or_else(|| {
+        DataError::Config(format!("sequence {}: fewer than two IMU samples", seq.name))
+    })?;
+    samples_per_window(&seq.name, rate, window_s)
 }
 
 /// Channel-major copy of `T` samples: acc x y z, then gyro x y z.
@@ -392,6 +425,19 @@ pub fn build_windows(
         validation,
         test,
     })
+}
+
+/// The split's durations after the validation hold-out of [`build_windows`]: when the split
+/// has no explicit validation ranges, `validation_fraction` of every training range moves from
+/// `train_s` to `validation_s` (what the windows actually use). Otherwise the split's own.
+pub fn effective_durations(split: &DatasetSplit, cfg: &WindowConfig) -> SplitDurations {
+    let mut d = split.durations();
+    if !split.has_validation() {
+        let held = cfg.validation_fraction * d.train_s;
+        d.train_s -= held;
+        d.validation_s += held;
+    }
+    d
 }
 
 /// A deterministic permutation of `0..n` for one epoch: ChaCha8 seeded with `seed` and

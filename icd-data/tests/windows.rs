@@ -164,6 +164,13 @@ fn window_counts_match_hand_arithmetic_and_respect_boundaries() {
     assert!(set.validation.iter().all(|w| inside(w, 5.25, 7.0)));
     assert!(set.test.iter().all(|w| inside(w, 7.0, 10.0)));
 
+    let d = icd_data::windows::effective_durations(&sp, &cfg);
+    assert!(
+        (d.train_s - 5.25).abs() < 1e-12 && (d.validation_s - 1.75).abs() < 1e-12,
+        "{d:?}"
+    );
+    assert_eq!((d.test_s, d.total_s), (3.0, 10.0));
+
     // Explicit validation ranges replace the hold-out: train [0,5] → 21, validation [5,7] → 6.
     let sp = DatasetSplit {
         sequences: vec![split(
@@ -179,6 +186,12 @@ fn window_counts_match_hand_arithmetic_and_respect_boundaries() {
     assert_eq!(
         (set.train.len(), set.validation.len(), set.test.len()),
         (21, 6, 3)
+    );
+    let d = icd_data::windows::effective_durations(&sp, &cfg);
+    assert_eq!(
+        (d.train_s, d.validation_s),
+        (5.0, 2.0),
+        "the split's own validation"
     );
 }
 
@@ -272,6 +285,8 @@ fn a_gap_inside_a_window_drops_it() {
 #[test]
 fn inference_window_uses_the_training_sample_rule() {
     let seq = analytic_sequence("a", 1000.0, 10.0);
+    assert_eq!(icd_data::windows::samples_for(&seq, 1.0).unwrap(), 1000);
+    assert_eq!(icd_data::windows::samples_for(&seq, 0.5).unwrap(), 500);
     let w = window_ending_at(&seq, 5.0, 1.0, 1000).unwrap();
     assert!((w.t_start_s - 4.0).abs() < 1e-12 && (w.t_end_s - 5.0).abs() < 1e-12);
     assert!((w.imu[0] - 4.0).abs() < 1e-6 && (w.imu[999] - 4.999).abs() < 1e-5);
