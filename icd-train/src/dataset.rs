@@ -59,12 +59,16 @@ pub fn load(root: &Path, split: &SplitChoice, config: &TrainConfig) -> Result<Tr
     let stats = NormalizationStats::compute(&set.train)?;
     let d = split.durations();
     let description = format!(
-        "{}{}: {} sequence(s); train {:.1} s, validation {:.1} s, test {:.1} s; {} / {} / {} windows; T = {} at {:.1} Hz",
+        "{}{}: {} sequence(s); train {:.1} s{}, test {:.1} s; train / validation / test windows {} / {} / {}; T = {} at {:.1} Hz",
         if dataset.any_simulated() { "SIMULATED data " } else { "" },
         root.display(),
         dataset.sequences.len(),
         d.train_s,
-        d.validation_s,
+        if d.validation_s > 0.0 {
+            format!(", validation {:.1} s", d.validation_s)
+        } else {
+            format!(" (last {:.0} % of each training range held out for validation)", 100.0 * config.windows.validation_fraction)
+        },
         d.test_s,
         set.train.len(),
         set.validation.len(),
