@@ -88,6 +88,8 @@ pub struct RunSummary {
     pub duration_s: f64,
     pub realtime_factor: f64,
     pub nn_measurements: usize,
+    /// IMU samples skipped because they could not be integrated (non-finite, out of order).
+    pub imu_samples_rejected: usize,
     pub blackout: Option<(f64, f64)>,
     /// Quick APE self-check (SE(3)-aligned, GT interpolated); `experiments ape` is authoritative.
     pub ape: Option<ApeStats>,
@@ -185,7 +187,22 @@ pub fn run_sequence(seq: &Sequence, cfg: &RunConfig, mut source: Option<&mut dyn
         ecfg.nn = None;
     }
     let shift = camera.timeshift_cam_imu_s;
-    let imu = &seq.imu;
+    // Corrupt IMU samples (non-finite, not after their predecessor) are dropped up front and
+    // counted; the intervals are integrated from the neighbouring samples.
+    let mut imu_rejected = 0usize;
+    let mut clean: Vec<ImuSample> = Vec::with_capacity(seq.imu.len());
+    for s in &seq.imu {
+        let finite = s.t_s.is_finite() && s.acc_m_s2.iter().chain(s.gyro_rad_s.iter()).all(|x| x.is_finite());
+        if finite && clean.last().is_none_or(|l| s.t_s > l.t_s + 1e-9) {
+            clean.push(*s);
+        } else {
+            imu_rejected += 1;
+        }
+    }
+    if clean.len() < 2 {
+        return Err(SlamError::Input(format!("sequence {} has fewer than 2 valid IMU samples", seq.name)));
+    }
+    let imu = &clean;
     let t_start = imu[0].t_s;
     let t_end = imu[imu.len() - 1].t_s;
     if !cfg.init_from_groundtruth {
@@ -304,7 +321,14 @@ pub fn run_sequence(seq: &Sequence, cfg: &RunConfig, mut source: Option<&mut dyn
         }
         let Some(samples) = cursor.advance(t) else { break };
         for smp in &samples {
-            est.push_imu(smp)?;
+            // A corrupt sample (NaN, repeated stamp) is skipped and counted; the interval is
+            // integrated from the neighbouring samples.
+            if let Err(e) = est.push_imu(smp) {
+                imu_rejected += 1;
+                if !matches!(e, SlamError::BadImu(_)) {
+                    return Err(e);
+                }
+            }
         }
         let f = shifted_frame(frame, t);
         let nn = match (&mut source, aligned) {
@@ -375,6 +399,7 @@ pub fn run_sequence(seq: &Sequence, cfg: &RunConfig, mut source: Option<&mut dyn
         duration_s,
         realtime_factor: if wall_s > 0.0 { duration_s / wall_s } else { 0.0 },
         nn_measurements: nn_count,
+        imu_samples_rejected: imu_rejected,
         blackout: cfg.blackout,
         ape: ape(&trajectory, &seq.groundtruth),
         config: cfg.clone(),
@@ -472,6 +497,16 @@ pub(crate) mod tests {
         let mut cfg = RunConfig::new(Mode::Baseline);
         cfg.init_from_groundtruth = false;
         assert!(run_sequence(&short, &cfg, None).is_err());
+        // NaN IMU samples and a NaN feature are skipped, not integrated.
+        let mut corrupt = analytic_sequence(3.0, false, 0.0, 1);
+        for k in (500..2500).step_by(97) {
+            corrupt.imu[k].acc_m_s2.x = f64::NAN;
+        }
+        corrupt.frames.as_mut().unwrap()[20].features[0].x = f64::NAN;
+        let out = run_sequence(&corrupt, &deterministic(RunConfig::new(Mode::Baseline)), None).unwrap();
+        assert!(out.summary.imu_samples_rejected >= 20, "{}", out.summary.imu_samples_rejected);
+        assert!(out.trajectory.iter().all(|p| p.position_m.iter().all(|x| x.is_finite())));
+        assert!(out.summary.ape.unwrap().mean < 0.05);
         let mut no_imu = seq.clone();
         no_imu.imu.truncate(1);
         assert!(run_sequence(&no_imu, &RunConfig::new(Mode::Baseline), None).is_err());
