@@ -427,11 +427,10 @@ impl Estimator {
             if let Some(f) = self.velocity_factor(k) {
                 ff.push(Box::new(f));
             }
-            if k + 1 < self.frames.len() {
-                if let Some(f) = self.smoothness_factor(k) {
+            if k + 1 < self.frames.len()
+                && let Some(f) = self.smoothness_factor(k) {
                     ff.push(Box::new(f));
                 }
-            }
         }
         ff
     }
@@ -525,11 +524,10 @@ impl Estimator {
         if let Some(f) = self.velocity_factor(0) {
             ff.push(Box::new(f));
         }
-        if self.frames.len() > 1 {
-            if let Some(f) = self.smoothness_factor(0) {
+        if self.frames.len() > 1
+            && let Some(f) = self.smoothness_factor(0) {
                 ff.push(Box::new(f));
             }
-        }
         let problem = Problem { frame_factors: ff, projections: self.projection_factors(&ids, Some(0)), extrinsics: self.extrinsics, huber: Some(self.config.huber) };
         let vars = Variables { frames: self.frames.clone(), inv_depths: ids.iter().map(|id| self.features[id].inv_depth.unwrap_or(0.2)).collect() };
         let new_prior = marginalize(&problem, &vars, &[0])?;

@@ -19,6 +19,9 @@
 //!
 //! [`synthetic`] holds closed-form motion and landmark scenes used as independent truth.
 
+// `!(x > 0.0)` is deliberate throughout: it is true for NaN, which must be rejected too.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
 pub mod ape;
 pub mod estimator;
 pub mod factors;

@@ -355,11 +355,10 @@ pub fn run_sequence(seq: &Sequence, cfg: &RunConfig, mut source: Option<&mut dyn
                 per_iter.push(rep.optimize_s * 1e3 / s.iterations as f64);
             }
         }
-        if let Some(msg) = rep.failure {
-            if failure_messages.len() < 20 {
+        if let Some(msg) = rep.failure
+            && failure_messages.len() < 20 {
                 failure_messages.push(format!("t={t:.3}: {msg}"));
             }
-        }
         let newest = *est.newest().expect("initialized");
         trajectory.push(PoseSample { t_s: t, position_m: newest.p, orientation: newest.q });
 
@@ -368,12 +367,11 @@ pub fn run_sequence(seq: &Sequence, cfg: &RunConfig, mut source: Option<&mut dyn
             if let Some(g) = interpolate_pose(&seq.groundtruth, t) {
                 pairs.push((newest.q.to_rotation_matrix().into_inner(), g.orientation.inverse().to_rotation_matrix().into_inner()));
             }
-            if pairs.len() >= cfg.procrustes_frames {
-                if let Some(r) = procrustes_rotation(&pairs) {
+            if pairs.len() >= cfg.procrustes_frames
+                && let Some(r) = procrustes_rotation(&pairs) {
                     est.r_slam_world = r.into_inner();
                     aligned = true;
                 }
-            }
         }
     }
     let duration_s = trajectory.last().map_or(0.0, |p| p.t_s) - t0;
