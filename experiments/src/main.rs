@@ -9,7 +9,11 @@ use experiments::tum::read_tum;
 use std::path::PathBuf;
 
 #[derive(Parser)]
-#[command(name = "experiments", version, about = "ICD-Net paper tables, figures and evo-compatible APE")]
+#[command(
+    name = "experiments",
+    version,
+    about = "ICD-Net paper tables, figures and evo-compatible APE"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -19,13 +23,13 @@ struct Cli {
 enum Command {
     /// APE (translation part) exactly as `evo_ape tum REF EST [-a] [-s]`.
     Ape(ApeArgs),
-    /// Table I: network-only position errors (needs ICD-Net inference).
+    /// Table I and Fig. 3: network-only position errors (needs --predictions until icd-model has inference).
     Table1(RunArgs),
     /// Table II: estimator APE, baseline vs ICD-Net, with trajectory figures.
     Table2(RunArgs),
     /// Table III: estimator APE with a camera blackout, with trajectory figures.
     Table3(RunArgs),
-    /// Uncertainty quality of the predicted variances (needs ICD-Net inference).
+    /// Uncertainty quality and calibration plot (needs --predictions until icd-model has inference).
     Uncertainty(RunArgs),
     /// Every figure whose inputs exist; lists the rest and fails if any is missing.
     Figures(RunArgs),
@@ -49,7 +53,12 @@ struct ApeArgs {
     #[arg(long, alias = "t_max_diff", default_value_t = DEFAULT_MAX_DIFF_S)]
     t_max_diff: f64,
     /// Time offset added to the estimate's stamps [s] (evo --t_offset).
-    #[arg(long, alias = "t_offset", default_value_t = 0.0, allow_hyphen_values = true)]
+    #[arg(
+        long,
+        alias = "t_offset",
+        default_value_t = 0.0,
+        allow_hyphen_values = true
+    )]
     t_offset: f64,
     /// Align using only the first N associated poses (evo --n_to_align).
     #[arg(long, alias = "n_to_align")]
@@ -92,6 +101,9 @@ struct RunArgs {
     /// Training metrics CSV; default RUN_DIR/metrics.csv.
     #[arg(long)]
     metrics: Option<PathBuf>,
+    /// Directory of <seq>.predictions.csv from ICD-Net inference (t_start_s,t_end_s,dx,dy,dz,logvar_x,logvar_y,logvar_z).
+    #[arg(long)]
+    predictions: Option<PathBuf>,
 }
 
 impl RunArgs {
@@ -102,6 +114,7 @@ impl RunArgs {
         }
         i.trajectories = self.trajectories.clone();
         i.metrics_csv = self.metrics.clone();
+        i.predictions = self.predictions.clone();
         i.ape.alignment = match self.align {
             AlignArg::None => Alignment::None,
             AlignArg::Se3 => Alignment::Se3,
@@ -128,7 +141,10 @@ fn print_out(text: &str) -> Result<()> {
 fn command_line() -> String {
     let mut args = std::env::args();
     let _ = args.next();
-    std::iter::once("experiments".to_string()).chain(args).collect::<Vec<_>>().join(" ")
+    std::iter::once("experiments".to_string())
+        .chain(args)
+        .collect::<Vec<_>>()
+        .join(" ")
 }
 
 fn run_ape(a: &ApeArgs) -> Result<()> {
@@ -178,7 +194,10 @@ fn finish(outcome: pipeline::Outcome) -> Result<()> {
     for (what, why) in &outcome.missing {
         eprintln!("  - {what}: {why}");
     }
-    bail!("{} of the requested outputs could not be produced because upstream inputs are missing (listed above and in the report)", outcome.missing.len())
+    bail!(
+        "{} of the requested outputs could not be produced because upstream inputs are missing (listed above and in the report)",
+        outcome.missing.len()
+    )
 }
 
 fn main() -> std::process::ExitCode {
@@ -205,8 +224,8 @@ fn run() -> Result<()> {
     let cmd = command_line();
     match &cli.command {
         Command::Ape(a) => run_ape(a),
-        Command::Table1(r) => pipeline::table1(&r.inputs()?).map(|_| ()).map_err(Into::into),
-        Command::Uncertainty(r) => pipeline::uncertainty(&r.inputs()?).map(|_| ()).map_err(Into::into),
+        Command::Table1(r) => finish(pipeline::table1_report(&r.inputs()?, &cmd)?),
+        Command::Uncertainty(r) => finish(pipeline::uncertainty_report(&r.inputs()?, &cmd)?),
         Command::Table2(r) => finish(pipeline::ape_report(&r.inputs()?, false, &cmd)?),
         Command::Table3(r) => finish(pipeline::ape_report(&r.inputs()?, true, &cmd)?),
         Command::Figures(r) => finish(pipeline::full_report(&r.inputs()?, false, &cmd)?),

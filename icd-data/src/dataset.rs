@@ -198,13 +198,16 @@ pub fn load_sequence_report(dir: &Path, opts: &ReadOptions) -> Result<(Sequence,
 
 fn load_files(files: &SequenceFiles, opts: &ReadOptions) -> Result<(Sequence, SequenceReport)> {
     let dir = &files.dir;
+    // The directory's own name (not a symlink target's); `.` or `..` need the real path.
     let name = dir
-        .canonicalize()
-        .ok()
-        .as_deref()
-        .unwrap_or(dir)
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
+        .or_else(|| {
+            dir.canonicalize()
+                .ok()?
+                .file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+        })
         .ok_or_else(|| DataError::Layout {
             path: dir.clone(),
             message: "a sequence directory needs a name".into(),
@@ -410,10 +413,9 @@ pub fn load_dataset_report(root: &Path, opts: &ReadOptions) -> Result<(Dataset, 
     ))
 }
 
-/// Nominal IMU rate of a sequence [Hz]: `1 / median period`. `None` with fewer than two samples.
+/// Nominal IMU rate of a sequence \[Hz\] ([`formats::validate::nominal_rate_hz`]: the mean of
+/// the steps within ±50 % of the median step). `None` with fewer than two samples.
 pub fn nominal_imu_rate_hz(seq: &Sequence) -> Option<f64> {
     let t: Vec<f64> = seq.imu.iter().map(|s| s.t_s).collect();
-    formats::validate::median_period_s(&t)
-        .filter(|p| *p > 0.0)
-        .map(|p| 1.0 / p)
+    formats::validate::nominal_rate_hz(&t)
 }
