@@ -16,7 +16,13 @@
 //! exact on noise-free data (tested). The gyroscope bias is taken as zero here; the sliding
 //! window estimates it from the first optimisation on (documented deviation from
 //! `solveGyroscopeBias`). It fails cleanly (error, caller retries later) on too little motion,
-//! too few tracked features or a gravity norm off by more than 0.5 m/s² (VINS's threshold).
+//! too few tracked features or a gravity norm off by more than `MAX_GRAVITY_NORM_ERROR` (0.5 m/s², VINS's value).
+//!
+//! Known limitation (measured): on the realistic simulated indoor_forward_3 (turn-on gyro bias
+//! σ 0.03 rad/s, accelerometer bias σ 0.2 m/s², vibration) the first accepted solution has a
+//! 0.32-rad tilt and 7.6 m/s velocity error and the run diverges; a 0.15 m/s² gravity-norm gate
+//! still accepts a 0.30-rad solution and breaks the noisy analytic test. Estimating the gyro
+//! bias inside the initializer (or a small bundle adjustment over the buffer) is the next step.
 //!
 //! It must not touch the sliding window: it returns states the estimator is initialized with.
 
@@ -33,6 +39,8 @@ use std::collections::HashMap;
 const MIN_FEATURE_OBS: usize = 3;
 /// Minimum number of such features.
 const MIN_FEATURES: usize = 20;
+/// Largest accepted `| |g_linear| − 9.81 |` [m/s²].
+pub const MAX_GRAVITY_NORM_ERROR: f64 = 0.5;
 
 /// Result: one state per input frame (world z-up, yaw of frame 0 zero, frame 0 at the origin;
 /// biases zero).
@@ -124,7 +132,7 @@ pub fn closed_form_init(frames: &[CameraFrame], pre: &[Preintegration], ext: &Ex
     let mut v0: Vector3<f64> = z.fixed_rows::<3>(0).into_owned();
     let mut g: Vector3<f64> = z.fixed_rows::<3>(3).into_owned();
     let linear_gravity_norm = g.norm();
-    if (linear_gravity_norm - GRAVITY_M_S2).abs() > 0.5 || !linear_gravity_norm.is_finite() {
+    if (linear_gravity_norm - GRAVITY_M_S2).abs() > MAX_GRAVITY_NORM_ERROR || !linear_gravity_norm.is_finite() {
         return Err(SlamError::Input(format!("initialization: gravity norm {linear_gravity_norm:.3} m/s² is not {GRAVITY_M_S2}")));
     }
     // RefineGravity: g = G·normalize(g₀ + B·w), four times.

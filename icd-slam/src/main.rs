@@ -58,6 +58,13 @@ struct Args {
     /// Lift the solver's 40-ms time cap so results do not depend on machine speed.
     #[arg(long)]
     deterministic: bool,
+    /// Multiply the calibration's IMU noise densities by this factor.
+    #[arg(long, default_value_t = 1.0)]
+    imu_noise_scale: f64,
+    /// Use VINS's thresholds as coded (pixels at a hard-coded 460-px focal length) instead of
+    /// at the camera's fx.
+    #[arg(long)]
+    vins_460_thresholds: bool,
 }
 
 fn parse_blackout(s: &str) -> Result<(f64, f64)> {
@@ -80,6 +87,13 @@ fn run(args: Args) -> Result<()> {
     let mut cfg = RunConfig::new(mode);
     cfg.init_from_groundtruth = args.init_from_groundtruth;
     cfg.blackout = args.blackout.as_deref().map(parse_blackout).transpose()?;
+    if !(args.imu_noise_scale > 0.0 && args.imu_noise_scale.is_finite()) {
+        bail!("--imu-noise-scale must be positive");
+    }
+    cfg.imu_noise_scale = args.imu_noise_scale;
+    if args.vins_460_thresholds {
+        cfg.focal_for_thresholds = None;
+    }
     if args.deterministic {
         cfg = deterministic(cfg);
     }
