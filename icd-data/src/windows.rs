@@ -22,11 +22,31 @@
 //!
 //! [`window_ending_at`] applies the same sample rule at inference (the estimator at 10 Hz,
 //! Table I at 1 Hz). [`NormalizationStats`] are computed on training windows only.
+//!
+//! From a dataset directory to normalised training inputs:
+//!
+//! ```no_run
+//! use icd_data::dataset::load_dataset;
+//! use icd_data::split::SplitSpec;
+//! use icd_data::windows::{NormalizationStats, WindowConfig, build_windows};
+//!
+//! # fn main() -> icd_data::error::Result<()> {
+//! let dataset = load_dataset("datasets/builtin-sim".as_ref())?;
+//! // The paper split if its test sequences exist, else an error asking for one.
+//! let (spec, _rule) = SplitSpec::resolve(None, &[], &dataset.names())?;
+//! let split = spec.apply(&dataset)?;
+//! let set = build_windows(&dataset, &split, &WindowConfig::default())?;
+//! let stats = NormalizationStats::compute(&set.train)?; // training windows only
+//! let mut x = set.train[0].imu.clone(); // 6 × T, acc then gyro, channel-major
+//! stats.apply_in_place(&mut x)?;
+//! # Ok(())
+//! # }
+//! ```
 
 use crate::dataset::{Dataset, nominal_imu_rate_hz};
 use crate::error::{DataError, Result};
 use crate::formats::write_atomic;
-use crate::split::{DatasetSplit, Role, SplitSpec};
+use crate::split::{DatasetSplit, Role, SplitDurations, SplitSpec};
 use crate::types::{ImuSample, Sequence, interpolate_pose};
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
@@ -165,6 +185,15 @@ pub fn samples_per_window(sequence: &str, rate_hz: f64, window_s: f64) -> Result
         )));
     }
     Ok(t)
+}
+
+/// `T` for one sequence: [`samples_per_window`] at its [`nominal_imu_rate_hz`] — what the
+/// estimator passes to [`window_ending_at`] so inference windows match training windows.
+pub fn samples_for(seq: &Sequence, window_s: f64) -> Result<usize> {
+    let rate = nominal_imu_rate_hz(seq).ok_or_else(|| {
+        DataError::Config(format!("sequence {}: fewer than two IMU samples", seq.name))
+    })?;
+    samples_per_window(&seq.name, rate, window_s)
 }
 
 /// Channel-major copy of `T` samples: acc x y z, then gyro x y z.
@@ -396,6 +425,19 @@ pub fn build_windows(
         validation,
         test,
     })
+}
+
+/// The split's durations after the validation hold-out of [`build_windows`]: when the split
+/// has no explicit validation ranges, `validation_fraction` of every training range moves from
+/// `train_s` to `validation_s` (what the windows actually use). Otherwise the split's own.
+pub fn effective_durations(split: &DatasetSplit, cfg: &WindowConfig) -> SplitDurations {
+    let mut d = split.durations();
+    if !split.has_validation() {
+        let held = cfg.validation_fraction * d.train_s;
+        d.train_s -= held;
+        d.validation_s += held;
+    }
+    d
 }
 
 /// A deterministic permutation of `0..n` for one epoch: ChaCha8 seeded with `seed` and
