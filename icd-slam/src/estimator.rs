@@ -53,7 +53,9 @@ pub struct NnFactorConfig {
     pub scaling: VarianceScaling,
     /// Multiplies the reported variance (1 = the paper).
     pub variance_scale: f64,
-    /// `diag(Ω_accel)` of the smoothness factor [s⁴/m²]; `None` disables it.
+    /// `diag(Ω_accel)` of the smoothness factor [s⁴/m²]; `None` disables it. The paper gives no
+    /// value; the default 0.01 is σ_accel = 10 m/s² per axis, i.e. about 1 g, a loose bound for
+    /// racing-drone accelerations between consecutive keyframes.
     pub omega_accel: Option<[f64; 3]>,
 }
 
