@@ -664,6 +664,46 @@ mod tests {
         assert!(rot < 0.01, "rotation error {rot}");
     }
 
+    /// The NN velocity factor of the oldest frame enters the MARGIN_OLD marginalization: the
+    /// prior it leaves carries more velocity information on the next frame than without it.
+    #[test]
+    fn velocity_factor_enters_marginalization() {
+        let info_on_v = |with_nn: bool| {
+            let tr = LissajousTrajectory::gentle();
+            let imu = tr.imu(1.0, 2.0, 1000.0);
+            let mut cfg = EstimatorConfig::default();
+            cfg.solver.max_time_s = f64::INFINITY;
+            cfg.nn = with_nn.then(NnFactorConfig::default);
+            let mut est = Estimator::new(cfg, Extrinsics::from_isometry(&crate::synthetic::forward_camera()));
+            let s0 = tr.state(1.0);
+            est.initialize(FrameState { t: 1.0, p: s0.p, q: s0.q, v: s0.v, ba: Vector3::zeros(), bg: Vector3::zeros() }, &imu[0]).unwrap();
+            let mut prior_before = None;
+            for (k, s) in imu.iter().enumerate().skip(1) {
+                est.push_imu(s).unwrap();
+                if k % 50 == 0 {
+                    if est.frames().len() == est.config.window_size {
+                        // Next push fills the window and slides: attach a tight measurement of
+                        // the true velocity to slot 0 first.
+                        est.nn_meas[0] = Some(DisplacementMeasurement { t_end: est.frames[0].t, window_s: 1.0, displacement_m: tr.state(est.frames[0].t).v, variance_m2: Vector3::repeat(1e-4) });
+                        prior_before = Some(());
+                    }
+                    est.push_frame(&CameraFrame { t_s: s.t_s, features: vec![] }, None).unwrap();
+                    if prior_before.is_some() {
+                        break;
+                    }
+                }
+            }
+            let prior = est.prior.as_ref().unwrap();
+            let k = prior.index_of(0).unwrap();
+            let h = prior.jacobian.transpose() * &prior.jacobian;
+            (0..3).map(|i| h[(k * FRAME_DIM + 6 + i, k * FRAME_DIM + 6 + i)]).sum::<f64>()
+        };
+        let (with, without) = (info_on_v(true), info_on_v(false));
+        // Measured: 3.77e4 vs 7.80e3 (the factor adds 1e4 per axis on slot 0, passed on through
+        // the IMU factor); a factor left out of marginalization would give equal values.
+        assert!(with > 3.0 * without, "velocity information with NN {with} vs without {without}");
+    }
+
     /// A 1.5-s blackout: the estimator keeps propagating with the IMU (no panic, no failure)
     /// and recovers when features return.
     #[test]
