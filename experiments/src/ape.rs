@@ -267,7 +267,7 @@ fn refine_rotation(mut r: Matrix3<f64>, cov: &Matrix3<f64>) -> Matrix3<f64> {
             jac.set_column(k, &skew_part(&(e.cross_matrix() * m)));
         }
         let Some(w) = jac.lu().solve(&g) else { break };
-        if !(w.norm() < 1e-6) {
+        if w.norm().is_nan() || w.norm() >= 1e-6 {
             break; // not a small correction: the SVD result is not near a regular optimum
         }
         let next = r * nalgebra::Rotation3::new(w).into_inner();
