@@ -832,16 +832,21 @@ pub fn plot_training_curves(
     m: &TrainingMetrics,
     opts: &TrainingCurvesOptions,
 ) -> Result<()> {
-    if m.losses.is_empty() {
-        return Err(ExpError::File {
-            path: m.path.clone(),
-            message: "no loss columns to plot".into(),
-        });
-    }
-    let (positive, signed): (Vec<_>, Vec<_>) = m
+    // Columns without a single value (e.g. a validation term never logged) are not drawn.
+    let drawable: Vec<(usize, &(String, Vec<f64>))> = m
         .losses
         .iter()
         .enumerate()
+        .filter(|(_, (_, v))| v.iter().any(|x| x.is_finite()))
+        .collect();
+    if drawable.is_empty() {
+        return Err(ExpError::File {
+            path: m.path.clone(),
+            message: "no loss column with any value to plot".into(),
+        });
+    }
+    let (positive, signed): (Vec<_>, Vec<_>) = drawable
+        .into_iter()
         .partition(|(_, (_, v))| v.iter().filter(|x| x.is_finite()).all(|x| *x > 0.0));
     let lr =
         m.lr.as_ref()
@@ -1096,6 +1101,32 @@ mod tests {
         assert_eq!(e.to_string(), "m.csv:2: 3 fields, the header has 2");
         let e = TrainingMetrics::parse_csv("step,loss\n1,0.5\n", Path::new("m.csv")).unwrap_err();
         assert!(e.to_string().contains("no `epoch` column"), "{e}");
+    }
+
+    #[test]
+    fn training_plot_skips_empty_columns_and_refuses_all_empty() {
+        let dir = std::env::temp_dir().join(format!("exp-train-{}", std::process::id()));
+        let m = TrainingMetrics::parse_csv(
+            "epoch,train_loss,val_loss\n1,0.5,\n2,0.4,\n",
+            Path::new("m.csv"),
+        )
+        .unwrap();
+        let p = dir.join("t.png");
+        plot_training_curves(&p, "t", &m, &TrainingCurvesOptions::default()).unwrap();
+        assert!(is_nontrivial_png(&p, 10_000));
+        let m = TrainingMetrics::parse_csv("epoch,val_loss\n1,\n", Path::new("m.csv")).unwrap();
+        let e = plot_training_curves(
+            &dir.join("u.png"),
+            "t",
+            &m,
+            &TrainingCurvesOptions::default(),
+        )
+        .unwrap_err();
+        assert!(
+            e.to_string().contains("no loss column with any value"),
+            "{e}"
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
