@@ -81,6 +81,7 @@ fn the_six_davis_files_in_their_original_formats_load() {
             r.stats.rate_hz
         );
         assert_eq!(r.stats.gaps, 0, "{name}");
+        assert!(r.problems.is_empty(), "{name}: {:?}", r.problems);
     }
     // indoor_forward_9 also has images.txt: 2931 frames over 77.6 s (~38 Hz).
     let img = uzh::read_images(&root.join("indoor_forward_9/images.txt")).unwrap();
@@ -100,13 +101,15 @@ fn euroc_imu_loads_at_200_hz() {
     };
     let r = euroc::read_imu_with(&root.join("imu0.csv"), &ReadOptions::default()).unwrap();
     assert_eq!(r.data.len(), 36820);
+    assert!(r.problems.is_empty(), "a clean real log: {:?}", r.problems);
     // Times are f64 seconds: at Unix-epoch magnitude (1.4e9 s) they resolve 0.24 µs, so the
-    // median period is 5 ms ± 0.24 µs, i.e. 200 Hz ± 0.01 Hz.
+    // median step is 5 ms ± 0.24 µs; the mean of the regular steps is 5 ms to ~1e-9 relative.
     assert!(
-        (r.stats.rate_hz - 200.0).abs() < 0.02,
+        (r.stats.rate_hz - 200.0).abs() < 1e-4,
         "{}",
         r.stats.rate_hz
     );
+    assert!((r.stats.median_period_s - 0.005).abs() < 3e-7);
     // First row: 1403636579758560000,-0.0991347015,0.1473057889,0.0272271363,8.1476917083,…
     let s = r.data[0];
     assert!((s.t_s - 1_403_636_579.758_56).abs() < 3e-7);
@@ -204,4 +207,80 @@ fn paper_split_on_the_real_groundtruth_spans() {
     let f3 = split.get("indoor_forward_3").unwrap();
     assert_eq!(f3.ranges.len(), 2);
     assert!((f3.ranges[0].duration_s() - 2.0 * 49.498 / 3.0).abs() < 1e-6);
+}
+
+#[test]
+fn paper_split_through_a_dataset_of_real_groundtruth() {
+    // Sequences with the real ground truth and an IMU covering the same times (two samples
+    // suffice: the split reads only Sequence::overlap_s).
+    let Some(root) = data("uzh-fpv-gt") else {
+        return;
+    };
+    let sequences = UZH_GT
+        .iter()
+        .map(|(name, _, _)| {
+            let gt = read_groundtruth(&root.join(name).join("groundtruth.txt")).unwrap();
+            let imu = [gt[0].t_s, gt.last().unwrap().t_s]
+                .map(|t_s| icd_data::ImuSample {
+                    t_s,
+                    gyro_rad_s: Default::default(),
+                    acc_m_s2: Default::default(),
+                })
+                .to_vec();
+            icd_data::Sequence {
+                name: name.to_string(),
+                imu,
+                groundtruth: gt,
+                ..Default::default()
+            }
+        })
+        .collect();
+    let ds = icd_data::dataset::Dataset {
+        root: root.clone(),
+        sequences,
+    };
+    let spec = SplitSpec::default_for(&ds.names()).unwrap();
+    let d = spec.apply(&ds).unwrap().durations();
+    assert!(
+        (d.total_s - 618.97).abs() < 0.05 && (d.train_s - 546.64).abs() < 0.05,
+        "{d:?}"
+    );
+    assert!((d.test_s - 72.33).abs() < 0.05, "{d:?}");
+}
+
+#[test]
+fn euroc_mh01_windows_at_200_hz() {
+    use icd_data::windows::{NormalizationStats, WindowConfig, build_windows};
+    let Some(root) = data("euroc/MH_01_easy") else {
+        return;
+    };
+    let ds = load_dataset(&root).unwrap();
+    let split = SplitSpec::with_test_sequences(["MH_01_easy"])
+        .apply(&ds)
+        .unwrap();
+    let set = build_windows(&ds, &split, &WindowConfig::default()).unwrap();
+    assert_eq!(set.samples, 200);
+    let (a, b) = ds.sequences[0].overlap_s().unwrap();
+    let len = b - a;
+    // Test: chunks 1–2 (2/3 of the span) at 1 Hz; train: the first 90 % of chunk 3 at 5 Hz,
+    // validation its last 10 %. A window may be lost at a range end because it starts at the
+    // first 5 ms sample at or after its nominal start: allow the formula or one fewer.
+    let count = |range_s: f64, stride: f64| ((range_s - 1.0) / stride).floor() as usize + 1;
+    let check = |got: usize, want: usize, what: &str| {
+        assert!(
+            got == want || got + 1 == want,
+            "{what}: {got} windows, formula {want}"
+        )
+    };
+    check(set.test.len(), count(2.0 * len / 3.0, 1.0), "test");
+    check(set.train.len(), count(0.9 * len / 3.0, 0.2), "train");
+    check(
+        set.validation.len(),
+        count(0.1 * len / 3.0, 0.2),
+        "validation",
+    );
+    // A resting-ish handheld MAV: the accelerometer mean norm is near g.
+    let n = NormalizationStats::compute(&set.train).unwrap();
+    let g = (n.mean[0].powi(2) + n.mean[1].powi(2) + n.mean[2].powi(2)).sqrt();
+    assert!((g - 9.81).abs() < 0.5, "mean specific force {g}");
 }
