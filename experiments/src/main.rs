@@ -23,13 +23,13 @@ struct Cli {
 enum Command {
     /// APE (translation part) exactly as `evo_ape tum REF EST [-a] [-s]`.
     Ape(ApeArgs),
-    /// Table I and Fig. 3: network-only position errors (needs --predictions until icd-model has inference).
+    /// Table I and Fig. 3: network-only position errors (runs the network of --weights, or reads --predictions).
     Table1(RunArgs),
     /// Table II: estimator APE, baseline vs ICD-Net, with trajectory figures.
     Table2(RunArgs),
     /// Table III: estimator APE with a camera blackout, with trajectory figures.
     Table3(RunArgs),
-    /// Uncertainty quality and calibration plot (needs --predictions until icd-model has inference).
+    /// Uncertainty quality and calibration plot (runs the network of --weights, or reads --predictions).
     Uncertainty(RunArgs),
     /// Every figure whose inputs exist; lists the rest and fails if any is missing.
     Figures(RunArgs),

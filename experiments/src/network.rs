@@ -14,8 +14,11 @@
 //! * Uncertainty quality uses the per-window displacement errors `e = d − d_GT` with
 //!   `d_GT = p_GT(t_end) − p_GT(t_start)`.
 //!
-//! Predictions can be read from a CSV (`t_start_s,t_end_s,dx,dy,dz,logvar_x,logvar_y,logvar_z`,
-//! header required, columns located by name), the hand-over format from inference to this crate.
+//! Predictions come either from running the trained network here ([`predict_test_stretch`],
+//! `icd_model::IcdNetPredictor` on the paper split's test stretch, windows cut by
+//! `icd_data::windows::window_ending_at` exactly as for training) or from a CSV
+//! (`t_start_s,t_end_s,dx,dy,dz,logvar_x,logvar_y,logvar_z`, header required, columns located
+//! by name; [`write_predictions_csv`] writes it, so a run's predictions can be re-used).
 
 use crate::error::{ExpError, Result};
 use crate::metrics::{self, CalibrationPoint, PositionErrorSummary, UncertaintyQuality};
@@ -161,6 +164,117 @@ pub fn evaluate(gt: &[PoseSample], preds: &[WindowPrediction]) -> Result<Network
 pub fn calibration(ev: &NetworkEvaluation) -> Result<Vec<CalibrationPoint>> {
     let levels: Vec<f64> = (0..20).map(|i| i as f64 / 20.0).chain([0.99]).collect();
     metrics::calibration_curve(&ev.displacement_errors, &ev.log_var, &levels)
+}
+
+/// The paper split's test stretch of a sequence: chunks 1–2 of 3 of its IMU ∩ ground-truth
+/// span (`icd_data::split`), merged into one contiguous range.
+pub fn paper_test_stretch(seq: &icd_data::Sequence) -> Result<(f64, f64)> {
+    use icd_data::split::{Role, SequenceSpan, SplitSpec};
+    let (a, b) = seq.overlap_s().ok_or_else(|| {
+        ExpError::Input(format!(
+            "sequence {}: IMU and ground truth do not overlap in time",
+            seq.name
+        ))
+    })?;
+    let split =
+        SplitSpec::with_test_sequences([seq.name.clone()]).apply_spans(&[SequenceSpan {
+            name: seq.name.clone(),
+            start_s: a,
+            end_s: b,
+        }])?;
+    let mut test: Vec<(f64, f64)> = split
+        .sequences
+        .iter()
+        .flat_map(|s| s.ranges.iter())
+        .filter(|r| r.role == Role::Test)
+        .map(|r| (r.start_s, r.end_s))
+        .collect();
+    test.sort_by(|x, y| x.0.total_cmp(&y.0));
+    let first = *test.first().ok_or_else(|| {
+        ExpError::Input(format!(
+            "sequence {}: the split has no test range",
+            seq.name
+        ))
+    })?;
+    let mut stretch = first;
+    for r in &test[1..] {
+        if (r.0 - stretch.1).abs() > 1e-6 {
+            return Err(ExpError::Input(format!(
+                "sequence {}: test ranges are not contiguous",
+                seq.name
+            )));
+        }
+        stretch.1 = r.1;
+    }
+    Ok(stretch)
+}
+
+/// Runs the network at 1 window per window length (1 Hz for 1-s windows) over `stretch`:
+/// consecutive windows ending at `start + k·window_s`, as long as they fit. A window the IMU
+/// cannot fill (gap, missing data) ends the run there, since integration needs contiguity.
+pub fn predict_test_stretch(
+    seq: &icd_data::Sequence,
+    stretch: (f64, f64),
+    predictor: &icd_model::IcdNetPredictor,
+) -> Result<Vec<WindowPrediction>> {
+    let (window_s, samples) = (predictor.window_s(), predictor.samples());
+    let mut inputs = Vec::new();
+    let mut k = 1;
+    while stretch.0 + k as f64 * window_s <= stretch.1 + 1e-9 {
+        match icd_data::windows::window_ending_at(
+            seq,
+            stretch.0 + k as f64 * window_s,
+            window_s,
+            samples,
+        ) {
+            Some(w) => inputs.push(w),
+            None => break,
+        }
+        k += 1;
+    }
+    if inputs.is_empty() {
+        return Err(ExpError::Input(format!(
+            "sequence {}: no complete {window_s} s window of {samples} IMU samples in the test stretch {:.3}..{:.3} s",
+            seq.name, stretch.0, stretch.1
+        )));
+    }
+    let refs: Vec<&[f32]> = inputs.iter().map(|w| w.imu.as_slice()).collect();
+    let preds = predictor
+        .predict(&refs)
+        .map_err(|e| ExpError::Input(format!("ICD-Net inference on {}: {e}", seq.name)))?;
+    inputs
+        .iter()
+        .zip(preds)
+        .map(|(w, p)| {
+            WindowPrediction::from_variance(w.t_start_s, w.t_end_s, p.displacement_m, p.variance_m2)
+        })
+        .collect()
+}
+
+/// Writes predictions in the CSV format [`read_predictions_csv`] reads (full precision).
+pub fn write_predictions_csv(path: &Path, preds: &[WindowPrediction]) -> Result<()> {
+    let mut s = PRED_COLUMNS.join(",");
+    s.push('\n');
+    for w in preds {
+        let v = [
+            w.t_start_s,
+            w.t_end_s,
+            w.displacement_m.x,
+            w.displacement_m.y,
+            w.displacement_m.z,
+            w.log_var.x,
+            w.log_var.y,
+            w.log_var.z,
+        ];
+        s.push_str(
+            &v.iter()
+                .map(|x| format!("{x:?}"))
+                .collect::<Vec<_>>()
+                .join(","),
+        );
+        s.push('\n');
+    }
+    Ok(icd_data::formats::write_atomic(path, s.as_bytes())?)
 }
 
 const PRED_COLUMNS: [&str; 8] = [

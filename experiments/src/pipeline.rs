@@ -18,10 +18,10 @@
 //!   `<sequence>.predictions.csv` (format: [`crate::network::read_predictions_csv`]).
 //!
 //! Products that need the network's predictions (Table I, uncertainty quality, Fig. 3, the
-//! calibration plot) are computed from `--predictions`; without it they fail with
-//! [`ExpError::Missing`], because `icd-model` exposes no inference API yet for this crate to
-//! run the weights itself. Tables II/III and the trajectory figures are computed as soon as the
-//! trajectories exist.
+//! calibration plot) run `icd_model::IcdNetPredictor` from `--weights` on the paper split's
+//! test stretch of each sequence (or read `--predictions`); Tables II/III and the trajectory
+//! figures are computed as soon as the estimator's trajectories exist. Whatever is missing
+//! fails with [`ExpError::Missing`] naming it.
 
 use crate::ape::{Alignment, ApeOptions, ApeResult, ape};
 use crate::error::{ExpError, Result};
@@ -144,21 +144,6 @@ fn require_weights(weights: &Path) -> Result<()> {
             "pass --weights RUN_DIR as exported by `cargo run --release -p icd-train -- --out RUN_DIR`",
         ))
     }
-}
-
-/// The reason every network-dependent product is unavailable in this build.
-pub fn network_inference_missing(inputs: &RunInputs, product: &str) -> ExpError {
-    missing(
-        "ICD-Net inference",
-        format!(
-            "{product} needs the trained network in {} run on the test windows of {}, but icd-model does not \
-             provide an inference API yet (it arrives with the model/training work); pass --predictions DIR \
-             with <sequence>.predictions.csv (columns t_start_s,t_end_s,dx,dy,dz,logvar_x,logvar_y,logvar_z) \
-             to evaluate predictions made elsewhere",
-            inputs.weights.display(),
-            inputs.data.display()
-        ),
-    )
 }
 
 /// Ground truth of one sequence, `DATA/SEQ/groundtruth.txt`, read with the data crate's
@@ -382,31 +367,67 @@ pub struct Outcome {
     pub missing: Vec<(String, String)>,
 }
 
-/// Network predictions of every sequence evaluated against its ground truth.
+/// Network predictions of every sequence evaluated against its ground truth: read from
+/// `--predictions DIR` when given, else computed by running the trained network of
+/// `--weights` on the paper split's test stretch (then saved to `OUT/predictions/` for re-use).
 pub fn evaluate_network(
     inputs: &RunInputs,
     product: &str,
 ) -> Result<Vec<(String, Vec<PoseSample>, NetworkEvaluation)>> {
     dataset_is_simulated(&inputs.data)?;
     require_weights(&inputs.weights)?;
-    let Some(dir) = &inputs.predictions else {
-        return Err(network_inference_missing(inputs, product));
-    };
+    if let Some(dir) = &inputs.predictions {
+        return inputs
+            .sequences
+            .iter()
+            .map(|seq| {
+                let p = dir.join(format!("{seq}.predictions.csv"));
+                if !p.is_file() {
+                    return Err(missing(
+                        format!("network predictions {}", p.display()),
+                        format!("{product} needs the predictions of sequence {seq}"),
+                    ));
+                }
+                let gt = load_ground_truth(&inputs.data, seq)?;
+                let ev = network::evaluate(&gt, &network::read_predictions_csv(&p)?)
+                    .map_err(|e| ExpError::Input(format!("{}: {e}", p.display())))?;
+                Ok((seq.clone(), gt, ev))
+            })
+            .collect();
+    }
+    let predictor = icd_model::IcdNetPredictor::load(&inputs.weights).map_err(|e| {
+        missing(
+            format!("ICD-Net inference: no usable trained export in {}", inputs.weights.display()),
+            format!(
+                "{product} runs the trained network: {e}. Train with `cargo run --release -p icd-train -- --out RUN_DIR`, \
+                 or pass --predictions DIR with <sequence>.predictions.csv"
+            ),
+        )
+    })?;
     inputs
         .sequences
         .iter()
         .map(|seq| {
-            let p = dir.join(format!("{seq}.predictions.csv"));
-            if !p.is_file() {
+            let dir = inputs.data.join(seq);
+            if !dir.is_dir() {
                 return Err(missing(
-                    format!("network predictions {}", p.display()),
-                    format!("{product} needs the predictions of sequence {seq}"),
+                    format!("sequence directory {}", dir.display()),
+                    format!("{product} needs sequence {seq}"),
                 ));
             }
-            let gt = load_ground_truth(&inputs.data, seq)?;
-            let ev = network::evaluate(&gt, &network::read_predictions_csv(&p)?)
-                .map_err(|e| ExpError::Input(format!("{}: {e}", p.display())))?;
-            Ok((seq.clone(), gt, ev))
+            let sequence = icd_data::dataset::load_sequence(&dir)?;
+            let stretch = network::paper_test_stretch(&sequence)?;
+            let preds = network::predict_test_stretch(&sequence, stretch, &predictor)?;
+            network::write_predictions_csv(
+                &inputs
+                    .out
+                    .join("predictions")
+                    .join(format!("{seq}.predictions.csv")),
+                &preds,
+            )?;
+            let ev = network::evaluate(&sequence.groundtruth, &preds)
+                .map_err(|e| ExpError::Input(format!("{seq}: {e}")))?;
+            Ok((seq.clone(), sequence.groundtruth, ev))
         })
         .collect()
 }
