@@ -95,7 +95,7 @@ struct RunArgs {
     /// APE alignment for Tables II/III.
     #[arg(long, value_enum, default_value = "se3")]
     align: AlignArg,
-    /// Blackout interval to shade in Fig. 5, SEQ=START:END [s]; repeatable.
+    /// Blackout to shade in Fig. 5, SEQ=START:END [s after the first IMU sample, as icd-slam --blackout]; repeatable. Default: the icd-slam summary.
     #[arg(long)]
     blackout: Vec<String>,
     /// Training metrics CSV; default RUN_DIR/metrics.csv.

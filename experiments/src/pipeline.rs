@@ -46,7 +46,8 @@ pub struct RunInputs {
     pub trajectories: Option<PathBuf>,
     /// APE settings for Tables II/III.
     pub ape: ApeOptions,
-    /// Blackout interval per sequence [s, estimator clock], for shading Fig. 5.
+    /// Blackout interval per sequence [s after the first IMU sample, as `icd-slam --blackout`],
+    /// for shading Fig. 5; when absent, read from the icd-slam summary.
     pub blackouts: Vec<(String, (f64, f64))>,
     /// Training metrics CSV; `None` = `weights/metrics.csv`.
     pub metrics_csv: Option<PathBuf>,
@@ -307,14 +308,21 @@ fn add_ape_section(report: &mut Report, inputs: &RunInputs, blackout: bool) -> R
         base.name = "baseline".into();
         let mut icd = aligned_positions(&r.icd.0, &r.icd.1);
         icd.name = "ICD-Net".into();
-        let blackout_s = if blackout {
-            inputs
-                .blackouts
-                .iter()
-                .find(|(s, _)| s == &r.sequence)
-                .map(|(_, iv)| *iv)
+        let (blackout_s, blackout_note) = if blackout {
+            match blackout_interval(inputs, &r.sequence) {
+                Ok(Some(iv)) => (Some(iv), None),
+                Ok(None) => (
+                    None,
+                    Some(format!(
+                        "interval unknown: no --blackout {}=START:END and no \"blackout\" in the icd-slam summary {}",
+                        r.sequence,
+                        summary_path(&inputs.trajectories_dir(), &r.sequence).display()
+                    )),
+                ),
+                Err(e) => (None, Some(format!("interval not shaded: {e}"))),
+            }
         } else {
-            None
+            (None, None)
         };
         let stem = if blackout {
             "fig5_blackout"
@@ -343,11 +351,8 @@ fn add_ape_section(report: &mut Report, inputs: &RunInputs, blackout: bool) -> R
                 simulated: report.is_simulated(),
             },
         )?;
-        let caption = if blackout && blackout_s.is_none() {
-            format!(
-                "{}: trajectories with camera blackout (interval not given: pass --blackout {}=START:END to shade it)",
-                r.sequence, r.sequence
-            )
+        let caption = if let Some(note) = blackout_note {
+            format!("{}: trajectories with camera blackout ({note})", r.sequence)
         } else {
             format!(
                 "{}: top view and per-axis positions, estimates aligned as for APE",
@@ -357,6 +362,59 @@ fn add_ape_section(report: &mut Report, inputs: &RunInputs, blackout: bool) -> R
         report.add_figure(&name, &caption)?;
     }
     Ok(table)
+}
+
+/// The icd-slam run summary beside the ICD blackout trajectory (`<out>.json`).
+fn summary_path(dir: &Path, sequence: &str) -> PathBuf {
+    trajectory_path(dir, sequence, "icd", true).with_extension("json")
+}
+
+/// The blackout interval of a sequence on the estimator's (IMU) clock. Given as seconds after
+/// the first IMU sample, like `icd-slam --blackout`: from `--blackout SEQ=START:END`, else from
+/// the `"blackout"` field of the icd-slam summary; the first IMU stamp comes from
+/// `DATA/SEQ/imu.txt`. `Ok(None)` when no interval is known.
+pub fn blackout_interval(inputs: &RunInputs, sequence: &str) -> Result<Option<(f64, f64)>> {
+    let relative = match inputs.blackouts.iter().find(|(s, _)| s == sequence) {
+        Some((_, iv)) => Some(*iv),
+        None => {
+            let p = summary_path(&inputs.trajectories_dir(), sequence);
+            if p.is_file() {
+                let text = std::fs::read_to_string(&p).map_err(|e| ExpError::io(&p, e))?;
+                let v: serde_json::Value = serde_json::from_str(&text)
+                    .map_err(|e| ExpError::parse(&p, e.line(), format!("not valid JSON: {e}")))?;
+                match v.get("blackout").and_then(|b| b.as_array()) {
+                    Some(a) if a.len() == 2 => match (a[0].as_f64(), a[1].as_f64()) {
+                        (Some(x), Some(y)) => Some((x, y)),
+                        _ => {
+                            return Err(ExpError::File {
+                                path: p,
+                                message: "\"blackout\" must be [start, end] in seconds".into(),
+                            });
+                        }
+                    },
+                    _ => None,
+                }
+            } else {
+                None
+            }
+        }
+    };
+    let Some((a, b)) = relative else {
+        return Ok(None);
+    };
+    let imu_path = inputs.data.join(sequence).join("imu.txt");
+    if !imu_path.is_file() {
+        return Err(missing(
+            format!("IMU log {}", imu_path.display()),
+            "the blackout interval counts from the first IMU sample",
+        ));
+    }
+    let imu = icd_data::formats::uzh::read_imu(&imu_path)?;
+    let t0 = imu.first().map(|s| s.t_s).ok_or_else(|| ExpError::File {
+        path: imu_path.clone(),
+        message: "no IMU samples".into(),
+    })?;
+    Ok(Some((t0 + a, t0 + b)))
 }
 
 /// What a report subcommand produced.

@@ -41,6 +41,15 @@ fn make_world(tag: &str) -> (PathBuf, PathBuf, PathBuf) {
         )
         .unwrap();
         std::fs::write(d.join("sim.json"), "{}").unwrap();
+        // A short IMU log: only its first stamp matters here (blackouts count from it).
+        let imu: Vec<icd_data::ImuSample> = (0..5)
+            .map(|i| icd_data::ImuSample {
+                t_s: 0.5 + i as f64 * 0.01,
+                gyro_rad_s: nalgebra::Vector3::zeros(),
+                acc_m_s2: nalgebra::Vector3::new(0.0, 0.0, 9.81),
+            })
+            .collect();
+        icd_data::formats::uzh::write_imu(&d.join("imu.txt"), &imu, &[]).unwrap();
         for name in ["baseline", "icd", "baseline.blackout", "icd.blackout"] {
             std::fs::copy(
                 fixtures().join(format!("{case}_est.tum")),
@@ -49,6 +58,12 @@ fn make_world(tag: &str) -> (PathBuf, PathBuf, PathBuf) {
             .unwrap();
         }
     }
+    // icd-slam's run summary carries the blackout of indoor_forward_6 (relative seconds).
+    std::fs::write(
+        traj.join("indoor_forward_6.icd.blackout.json"),
+        r#"{"sequence":"indoor_forward_6","blackout":[0.5,1.0]}"#,
+    )
+    .unwrap();
     let mut csv = String::from("epoch,phase,train_loss,val_nll,lr\n");
     for e in 1..=20 {
         csv.push_str(&format!(
@@ -115,6 +130,25 @@ fn all_writes_tables_with_evo_numbers_and_lists_what_is_missing() {
     assert!(readme.contains("> **SIMULATED DATA.**"));
     assert!(readme.contains("![indoor_forward_6: top view"));
     assert!(readme.contains("## Not produced"));
+    // Both blackout intervals were found (CLI option for frw_3, icd-slam summary for frw_6).
+    assert!(
+        !readme.contains("interval unknown") && !readme.contains("interval not shaded"),
+        "{readme}"
+    );
+    let iv = pipeline::blackout_interval(&inputs, "indoor_forward_6")
+        .unwrap()
+        .unwrap();
+    assert!(
+        (iv.0 - 1.0).abs() < 1e-12 && (iv.1 - 1.5).abs() < 1e-12,
+        "{iv:?}"
+    );
+    let iv = pipeline::blackout_interval(&inputs, "indoor_forward_3")
+        .unwrap()
+        .unwrap();
+    assert!(
+        (iv.0 - 1.5).abs() < 1e-12 && (iv.1 - 2.5).abs() < 1e-12,
+        "{iv:?}"
+    );
     let missing: Vec<&str> = outcome.missing.iter().map(|(w, _)| w.as_str()).collect();
     assert_eq!(
         missing,
