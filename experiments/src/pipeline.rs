@@ -18,10 +18,10 @@
 //!   `<sequence>.predictions.csv` (format: [`crate::network::read_predictions_csv`]).
 //!
 //! Products that need the network's predictions (Table I, uncertainty quality, Fig. 3, the
-//! calibration plot) are computed from `--predictions`; without it they fail with
-//! [`ExpError::Missing`], because `icd-model` exposes no inference API yet for this crate to
-//! run the weights itself. Tables II/III and the trajectory figures are computed as soon as the
-//! trajectories exist.
+//! calibration plot) run `icd_model::IcdNetPredictor` from `--weights` on the paper split's
+//! test stretch of each sequence (or read `--predictions`); Tables II/III and the trajectory
+//! figures are computed as soon as the estimator's trajectories exist. Whatever is missing
+//! fails with [`ExpError::Missing`] naming it.
 
 use crate::ape::{Alignment, ApeOptions, ApeResult, ape};
 use crate::error::{ExpError, Result};
@@ -46,7 +46,8 @@ pub struct RunInputs {
     pub trajectories: Option<PathBuf>,
     /// APE settings for Tables II/III.
     pub ape: ApeOptions,
-    /// Blackout interval per sequence [s, estimator clock], for shading Fig. 5.
+    /// Blackout interval per sequence [s after the first IMU sample, as `icd-slam --blackout`],
+    /// for shading Fig. 5; when absent, read from the icd-slam summary.
     pub blackouts: Vec<(String, (f64, f64))>,
     /// Training metrics CSV; `None` = `weights/metrics.csv`.
     pub metrics_csv: Option<PathBuf>,
@@ -144,21 +145,6 @@ fn require_weights(weights: &Path) -> Result<()> {
             "pass --weights RUN_DIR as exported by `cargo run --release -p icd-train -- --out RUN_DIR`",
         ))
     }
-}
-
-/// The reason every network-dependent product is unavailable in this build.
-pub fn network_inference_missing(inputs: &RunInputs, product: &str) -> ExpError {
-    missing(
-        "ICD-Net inference",
-        format!(
-            "{product} needs the trained network in {} run on the test windows of {}, but icd-model does not \
-             provide an inference API yet (it arrives with the model/training work); pass --predictions DIR \
-             with <sequence>.predictions.csv (columns t_start_s,t_end_s,dx,dy,dz,logvar_x,logvar_y,logvar_z) \
-             to evaluate predictions made elsewhere",
-            inputs.weights.display(),
-            inputs.data.display()
-        ),
-    )
 }
 
 /// Ground truth of one sequence, `DATA/SEQ/groundtruth.txt`, read with the data crate's
@@ -322,14 +308,21 @@ fn add_ape_section(report: &mut Report, inputs: &RunInputs, blackout: bool) -> R
         base.name = "baseline".into();
         let mut icd = aligned_positions(&r.icd.0, &r.icd.1);
         icd.name = "ICD-Net".into();
-        let blackout_s = if blackout {
-            inputs
-                .blackouts
-                .iter()
-                .find(|(s, _)| s == &r.sequence)
-                .map(|(_, iv)| *iv)
+        let (blackout_s, blackout_note) = if blackout {
+            match blackout_interval(inputs, &r.sequence) {
+                Ok(Some(iv)) => (Some(iv), None),
+                Ok(None) => (
+                    None,
+                    Some(format!(
+                        "interval unknown: no --blackout {}=START:END and no \"blackout\" in the icd-slam summary {}",
+                        r.sequence,
+                        summary_path(&inputs.trajectories_dir(), &r.sequence).display()
+                    )),
+                ),
+                Err(e) => (None, Some(format!("interval not shaded: {e}"))),
+            }
         } else {
-            None
+            (None, None)
         };
         let stem = if blackout {
             "fig5_blackout"
@@ -358,11 +351,8 @@ fn add_ape_section(report: &mut Report, inputs: &RunInputs, blackout: bool) -> R
                 simulated: report.is_simulated(),
             },
         )?;
-        let caption = if blackout && blackout_s.is_none() {
-            format!(
-                "{}: trajectories with camera blackout (interval not given: pass --blackout {}=START:END to shade it)",
-                r.sequence, r.sequence
-            )
+        let caption = if let Some(note) = blackout_note {
+            format!("{}: trajectories with camera blackout ({note})", r.sequence)
         } else {
             format!(
                 "{}: top view and per-axis positions, estimates aligned as for APE",
@@ -374,6 +364,59 @@ fn add_ape_section(report: &mut Report, inputs: &RunInputs, blackout: bool) -> R
     Ok(table)
 }
 
+/// The icd-slam run summary beside the ICD blackout trajectory (`<out>.json`).
+fn summary_path(dir: &Path, sequence: &str) -> PathBuf {
+    trajectory_path(dir, sequence, "icd", true).with_extension("json")
+}
+
+/// The blackout interval of a sequence on the estimator's (IMU) clock. Given as seconds after
+/// the first IMU sample, like `icd-slam --blackout`: from `--blackout SEQ=START:END`, else from
+/// the `"blackout"` field of the icd-slam summary; the first IMU stamp comes from
+/// `DATA/SEQ/imu.txt`. `Ok(None)` when no interval is known.
+pub fn blackout_interval(inputs: &RunInputs, sequence: &str) -> Result<Option<(f64, f64)>> {
+    let relative = match inputs.blackouts.iter().find(|(s, _)| s == sequence) {
+        Some((_, iv)) => Some(*iv),
+        None => {
+            let p = summary_path(&inputs.trajectories_dir(), sequence);
+            if p.is_file() {
+                let text = std::fs::read_to_string(&p).map_err(|e| ExpError::io(&p, e))?;
+                let v: serde_json::Value = serde_json::from_str(&text)
+                    .map_err(|e| ExpError::parse(&p, e.line(), format!("not valid JSON: {e}")))?;
+                match v.get("blackout").and_then(|b| b.as_array()) {
+                    Some(a) if a.len() == 2 => match (a[0].as_f64(), a[1].as_f64()) {
+                        (Some(x), Some(y)) => Some((x, y)),
+                        _ => {
+                            return Err(ExpError::File {
+                                path: p,
+                                message: "\"blackout\" must be [start, end] in seconds".into(),
+                            });
+                        }
+                    },
+                    _ => None,
+                }
+            } else {
+                None
+            }
+        }
+    };
+    let Some((a, b)) = relative else {
+        return Ok(None);
+    };
+    let imu_path = inputs.data.join(sequence).join("imu.txt");
+    if !imu_path.is_file() {
+        return Err(missing(
+            format!("IMU log {}", imu_path.display()),
+            "the blackout interval counts from the first IMU sample",
+        ));
+    }
+    let imu = icd_data::formats::uzh::read_imu(&imu_path)?;
+    let t0 = imu.first().map(|s| s.t_s).ok_or_else(|| ExpError::File {
+        path: imu_path.clone(),
+        message: "no IMU samples".into(),
+    })?;
+    Ok(Some((t0 + a, t0 + b)))
+}
+
 /// What a report subcommand produced.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Outcome {
@@ -382,31 +425,67 @@ pub struct Outcome {
     pub missing: Vec<(String, String)>,
 }
 
-/// Network predictions of every sequence evaluated against its ground truth.
+/// Network predictions of every sequence evaluated against its ground truth: read from
+/// `--predictions DIR` when given, else computed by running the trained network of
+/// `--weights` on the paper split's test stretch (then saved to `OUT/predictions/` for re-use).
 pub fn evaluate_network(
     inputs: &RunInputs,
     product: &str,
 ) -> Result<Vec<(String, Vec<PoseSample>, NetworkEvaluation)>> {
     dataset_is_simulated(&inputs.data)?;
     require_weights(&inputs.weights)?;
-    let Some(dir) = &inputs.predictions else {
-        return Err(network_inference_missing(inputs, product));
-    };
+    if let Some(dir) = &inputs.predictions {
+        return inputs
+            .sequences
+            .iter()
+            .map(|seq| {
+                let p = dir.join(format!("{seq}.predictions.csv"));
+                if !p.is_file() {
+                    return Err(missing(
+                        format!("network predictions {}", p.display()),
+                        format!("{product} needs the predictions of sequence {seq}"),
+                    ));
+                }
+                let gt = load_ground_truth(&inputs.data, seq)?;
+                let ev = network::evaluate(&gt, &network::read_predictions_csv(&p)?)
+                    .map_err(|e| ExpError::Input(format!("{}: {e}", p.display())))?;
+                Ok((seq.clone(), gt, ev))
+            })
+            .collect();
+    }
+    let predictor = icd_model::IcdNetPredictor::load(&inputs.weights).map_err(|e| {
+        missing(
+            format!("ICD-Net inference: no usable trained export in {}", inputs.weights.display()),
+            format!(
+                "{product} runs the trained network: {e}. Train with `cargo run --release -p icd-train -- --out RUN_DIR`, \
+                 or pass --predictions DIR with <sequence>.predictions.csv"
+            ),
+        )
+    })?;
     inputs
         .sequences
         .iter()
         .map(|seq| {
-            let p = dir.join(format!("{seq}.predictions.csv"));
-            if !p.is_file() {
+            let dir = inputs.data.join(seq);
+            if !dir.is_dir() {
                 return Err(missing(
-                    format!("network predictions {}", p.display()),
-                    format!("{product} needs the predictions of sequence {seq}"),
+                    format!("sequence directory {}", dir.display()),
+                    format!("{product} needs sequence {seq}"),
                 ));
             }
-            let gt = load_ground_truth(&inputs.data, seq)?;
-            let ev = network::evaluate(&gt, &network::read_predictions_csv(&p)?)
-                .map_err(|e| ExpError::Input(format!("{}: {e}", p.display())))?;
-            Ok((seq.clone(), gt, ev))
+            let sequence = icd_data::dataset::load_sequence(&dir)?;
+            let stretch = network::paper_test_stretch(&sequence)?;
+            let preds = network::predict_test_stretch(&sequence, stretch, &predictor)?;
+            network::write_predictions_csv(
+                &inputs
+                    .out
+                    .join("predictions")
+                    .join(format!("{seq}.predictions.csv")),
+                &preds,
+            )?;
+            let ev = network::evaluate(&sequence.groundtruth, &preds)
+                .map_err(|e| ExpError::Input(format!("{seq}: {e}")))?;
+            Ok((seq.clone(), sequence.groundtruth, ev))
         })
         .collect()
 }
