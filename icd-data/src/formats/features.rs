@@ -4,7 +4,7 @@
 //! Frames (including frames with no features, e.g. blackouts) are listed in `images.txt`;
 //! an observation's timestamp must be one of those frame times.
 
-use super::{ReadOptions, TableScan, TextFile, parse_f64, parse_u64, write_atomic};
+use super::{ReadOptions, TableScan, TextFile, comment_block, parse_f64, parse_u64, write_atomic};
 use crate::error::Result;
 use crate::types::{CameraFrame, FeatureObservation};
 use std::collections::HashSet;
@@ -21,12 +21,7 @@ pub const FEATURES_HEADER: &str = "# timestamp feature_id x y u v vx vy";
 /// Writes `features.txt` for the given frames.
 pub fn write_features(path: &Path, frames: &[CameraFrame], comment_lines: &[&str]) -> Result<()> {
     let n: usize = frames.iter().map(|f| f.features.len()).sum();
-    let mut s = String::with_capacity(n * 90 + 200);
-    for line in comment_lines {
-        debug_assert!(line.starts_with('#'));
-        s.push_str(line);
-        s.push('\n');
-    }
+    let mut s = comment_block(comment_lines, n * 90 + FEATURES_HEADER.len() + 1);
     s.push_str(FEATURES_HEADER);
     s.push('\n');
     for f in frames {

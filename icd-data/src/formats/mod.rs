@@ -214,6 +214,20 @@ fn temp_path(path: &Path) -> PathBuf {
     path.with_file_name(format!(".{name}.{}.tmp", std::process::id()))
 }
 
+/// The leading `#` comment lines of a written file, one per line, in a string with room for
+/// `capacity` more bytes (the writer's rows). Comment lines must start with `#`: readers skip
+/// `#` lines, and anything else would be read as data.
+pub(crate) fn comment_block(comment_lines: &[&str], capacity: usize) -> String {
+    let mut s =
+        String::with_capacity(capacity + comment_lines.iter().map(|l| l.len() + 1).sum::<usize>());
+    for line in comment_lines {
+        debug_assert!(line.starts_with('#'));
+        s.push_str(line);
+        s.push('\n');
+    }
+    s
+}
+
 /// Header line every simulated file starts with, so the data is labelled wherever it goes.
 pub const SIMULATED_BANNER: &str =
     "# SIMULATED DATA written by the icd-data simulator (not a real recording); see sim.json";

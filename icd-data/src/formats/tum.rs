@@ -7,19 +7,14 @@
 //! quaternions.
 
 use super::uzh::{GroundtruthLayout, push_pose_fields, read_pose_table};
-use super::{Loaded, ReadOptions, write_atomic};
+use super::{Loaded, ReadOptions, comment_block, write_atomic};
 use crate::error::Result;
 use crate::types::PoseSample;
 use std::path::Path;
 
 /// Writes a TUM trajectory that `evo_ape tum` accepts. Comment lines must start with `#`.
 pub fn write_tum(path: &Path, poses: &[PoseSample], comment_lines: &[&str]) -> Result<()> {
-    let mut s = String::with_capacity(poses.len() * 110);
-    for line in comment_lines {
-        debug_assert!(line.starts_with('#'));
-        s.push_str(line);
-        s.push('\n');
-    }
+    let mut s = comment_block(comment_lines, poses.len() * 110);
     for p in poses {
         push_pose_fields(&mut s, p);
     }

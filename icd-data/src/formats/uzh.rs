@@ -17,11 +17,11 @@
 
 use super::validate::{check_increasing, check_rotation_step, stream_stats, unit_quaternion};
 use super::{
-    Loaded, ReadOptions, TableScan, TextFile, TimeParser, TimeUnit, parse_f64, parse_u64,
-    write_atomic,
+    Loaded, ReadOptions, TableScan, TextFile, TimeParser, TimeUnit, comment_block, parse_f64,
+    parse_u64, write_atomic,
 };
 use super::{Problem, ProblemKind};
-use crate::error::Result;
+use crate::error::{DataError, Result};
 use crate::types::{ImuSample, PoseSample};
 use nalgebra::Vector3;
 use std::fmt::Write as _;
@@ -388,20 +388,9 @@ pub fn read_images(path: &Path) -> Result<Loaded<Vec<ImageEntry>>> {
     })
 }
 
-fn header_block(comment_lines: &[&str]) -> String {
-    let mut s = String::new();
-    for line in comment_lines {
-        debug_assert!(line.starts_with('#'));
-        s.push_str(line);
-        s.push('\n');
-    }
-    s
-}
-
 /// Writes `imu.txt` in the UZH-FPV layout. Ids count from 0.
 pub fn write_imu(path: &Path, samples: &[ImuSample], comment_lines: &[&str]) -> Result<()> {
-    let mut s = header_block(comment_lines);
-    s.reserve(samples.len() * 110);
+    let mut s = comment_block(comment_lines, samples.len() * 110);
     s.push_str("# id timestamp ang_vel_x ang_vel_y ang_vel_z lin_acc_x lin_acc_y lin_acc_z\n");
     for (i, m) in samples.iter().enumerate() {
         let (g, a) = (&m.gyro_rad_s, &m.acc_m_s2);
@@ -418,8 +407,7 @@ pub fn write_imu(path: &Path, samples: &[ImuSample], comment_lines: &[&str]) -> 
 
 /// Writes a v3 `groundtruth.txt` (`# timestamp tx ty tz qx qy qz qw`).
 pub fn write_groundtruth(path: &Path, poses: &[PoseSample], comment_lines: &[&str]) -> Result<()> {
-    let mut s = header_block(comment_lines);
-    s.reserve(poses.len() * 110);
+    let mut s = comment_block(comment_lines, poses.len() * 110);
     s.push_str("# timestamp tx ty tz qx qy qz qw\n");
     for p in poses {
         push_pose_fields(&mut s, p);
@@ -437,15 +425,23 @@ pub(crate) fn push_pose_fields(s: &mut String, p: &PoseSample) {
     );
 }
 
-/// Writes `images.txt` (`# id timestamp image_name`) for the given frame times.
+/// Writes `images.txt` (`# id timestamp image_name`) for the given frame times; one image
+/// name per frame time, or a configuration error.
 pub fn write_images(
     path: &Path,
     frame_times_s: &[f64],
     image_names: &[String],
     comment_lines: &[&str],
 ) -> Result<()> {
-    assert_eq!(frame_times_s.len(), image_names.len(), "one name per frame");
-    let mut s = header_block(comment_lines);
+    if frame_times_s.len() != image_names.len() {
+        return Err(DataError::Config(format!(
+            "{}: {} frame times but {} image names (one name per frame)",
+            path.display(),
+            frame_times_s.len(),
+            image_names.len()
+        )));
+    }
+    let mut s = comment_block(comment_lines, frame_times_s.len() * 40);
     s.push_str("# id timestamp image_name\n");
     for (i, (t, name)) in frame_times_s.iter().zip(image_names).enumerate() {
         let _ = writeln!(s, "{i} {t:.6} {name}");

@@ -32,7 +32,9 @@ use super::spline::{FitReport, SplineConfig, SplineTrajectory};
 use super::trajectory::Trajectory;
 use crate::dataset::{CALIBRATION_FILE, SequenceCalibration, write_calibration};
 use crate::error::{DataError, Result};
-use crate::formats::{SIMULATED_BANNER, features::write_features, uzh, write_atomic};
+use crate::formats::{
+    SIMULATED_BANNER, comment_block, features::write_features, uzh, write_atomic,
+};
 use crate::types::{CameraCalibration, CameraFrame, ImuNoiseDensities, ImuSample, PoseSample};
 use nalgebra::Vector3;
 use rand::SeedableRng;
@@ -473,11 +475,7 @@ pub fn write_sequence(dir: &Path, seq: &SimulatedSequence) -> Result<()> {
 }
 
 fn write_state(path: &Path, seq: &SimulatedSequence, header: &[&str]) -> Result<()> {
-    let mut s = String::with_capacity(seq.groundtruth.len() * 120);
-    for h in header {
-        s.push_str(h);
-        s.push('\n');
-    }
+    let mut s = comment_block(header, seq.groundtruth.len() * 120);
     s.push_str("# timestamp vx vy vz bax bay baz bgx bgy bgz\n");
     let t0 = seq.imu.first().map_or(0.0, |m| m.t_s);
     let rate = seq.meta.config.imu.rate_hz;
