@@ -83,7 +83,6 @@ pub(crate) fn read_imu_table(
     let mut times = TimeParser::new(unit, *opts);
     let mut out: Vec<ImuSample> = Vec::with_capacity(file.text.len() / 80);
     let mut lines: Vec<usize> = Vec::with_capacity(file.text.len() / 80);
-    let mut prev: Option<(f64, usize)> = None;
     let off = usize::from(with_id);
     scan.for_each_row(|no, f| {
         if f.len() != expected {
@@ -96,7 +95,7 @@ pub(crate) fn read_imu_table(
             parse_u64(&file, no, f[0], "id")?;
         }
         let t_s = times.parse(&file, no, f[off])?;
-        check_increasing(&file, no, t_s, prev)?;
+        check_increasing(&file, no, t_s, previous(&out, &lines, |s| s.t_s))?;
         let mut v = [0.0; 6];
         for (k, x) in v.iter_mut().enumerate() {
             *x = parse_f64(&file, no, f[off + 1 + k], IMU_COLUMNS[k])?;
@@ -107,20 +106,39 @@ pub(crate) fn read_imu_table(
             acc_m_s2: Vector3::new(v[3], v[4], v[5]),
         });
         lines.push(no);
-        prev = Some((t_s, no));
         Ok(())
     })?;
-    let mut problems = std::mem::take(&mut scan.problems);
+    let mut problems = scan.problems;
     problems.extend(times.into_problem(&file));
-    let t: Vec<f64> = out.iter().map(|s| s.t_s).collect();
-    let (stats, gaps) = stream_stats(path, &t, &lines);
+    let plausibility = imu_plausibility(path, &out, &lines);
+    let mut loaded = with_stream_stats(path, out, &lines, |s| s.t_s, problems);
+    loaded.problems.extend(plausibility);
+    Ok(loaded)
+}
+
+/// The time and line of the last row read, for [`check_increasing`]: derived from what was
+/// read so far rather than tracked beside it.
+fn previous<T>(rows: &[T], lines: &[usize], t_s: impl Fn(&T) -> f64) -> Option<(f64, usize)> {
+    Some((t_s(rows.last()?), *lines.last()?))
+}
+
+/// What every timed reader returns: its rows, the timing statistics of their times, and the
+/// problems found so far followed by the stream's gaps.
+fn with_stream_stats<T>(
+    path: &Path,
+    rows: Vec<T>,
+    lines: &[usize],
+    t_s: impl Fn(&T) -> f64,
+    mut problems: Vec<Problem>,
+) -> Loaded<Vec<T>> {
+    let t: Vec<f64> = rows.iter().map(t_s).collect();
+    let (stats, gaps) = stream_stats(path, &t, lines);
     problems.extend(gaps);
-    problems.extend(imu_plausibility(path, &out, &lines));
-    Ok(Loaded {
-        data: out,
+    Loaded {
+        data: rows,
         stats,
         problems,
-    })
+    }
 }
 
 /// Usable-but-suspicious IMU content, as problems: readings beyond the full scale of drone
@@ -274,7 +292,6 @@ pub(crate) fn read_pose_table(
     let mut times = TimeParser::new(unit, *opts);
     let mut out: Vec<PoseSample> = Vec::with_capacity(file.text.len() / 80);
     let mut lines: Vec<usize> = Vec::with_capacity(file.text.len() / 80);
-    let mut prev: Option<(f64, usize)> = None;
     const NAMES: [&str; 7] = ["tx", "ty", "tz", "qx", "qy", "qz", "qw"];
     const EUROC_NAMES: [&str; 16] = [
         "p_x", "p_y", "p_z", "q_w", "q_x", "q_y", "q_z", "v_x", "v_y", "v_z", "bw_x", "bw_y",
@@ -313,7 +330,7 @@ pub(crate) fn read_pose_table(
                 (t, Vector3::new(v[0], v[1], v[2]), [v[4], v[5], v[6], v[3]])
             }
         };
-        check_increasing(&file, no, t_s, prev)?;
+        check_increasing(&file, no, t_s, previous(&out, &lines, |s| s.t_s))?;
         let orientation = unit_quaternion(&file, no, xyzw)?;
         if let Some(last) = out.last() {
             check_rotation_step(&file, no, &last.orientation, &orientation)?;
@@ -324,19 +341,11 @@ pub(crate) fn read_pose_table(
             orientation,
         });
         lines.push(no);
-        prev = Some((t_s, no));
         Ok(())
     })?;
-    let mut problems = std::mem::take(&mut scan.problems);
+    let mut problems = scan.problems;
     problems.extend(times.into_problem(&file));
-    let t: Vec<f64> = out.iter().map(|s| s.t_s).collect();
-    let (stats, gaps) = stream_stats(path, &t, &lines);
-    problems.extend(gaps);
-    Ok(Loaded {
-        data: out,
-        stats,
-        problems,
-    })
+    Ok(with_stream_stats(path, out, &lines, |s| s.t_s, problems))
 }
 
 /// One line of `images.txt`.
@@ -356,7 +365,6 @@ pub fn read_images(path: &Path) -> Result<Loaded<Vec<ImageEntry>>> {
     scan.first_data_line()?;
     let mut out = Vec::new();
     let mut lines = Vec::new();
-    let mut prev: Option<(f64, usize)> = None;
     scan.for_each_row(|no, f| {
         if f.len() != 3 {
             return Err(file.parse_error(
@@ -369,23 +377,27 @@ pub fn read_images(path: &Path) -> Result<Loaded<Vec<ImageEntry>>> {
         }
         let id = parse_u64(&file, no, f[0], "id")?;
         let t_s = parse_f64(&file, no, f[1], "timestamp")?;
-        check_increasing(&file, no, t_s, prev)?;
+        check_increasing(
+            &file,
+            no,
+            t_s,
+            previous(&out, &lines, |e: &ImageEntry| e.t_s),
+        )?;
         out.push(ImageEntry {
             id,
             t_s,
             image_name: f[2].to_string(),
         });
         lines.push(no);
-        prev = Some((t_s, no));
         Ok(())
     })?;
-    let t: Vec<f64> = out.iter().map(|e| e.t_s).collect();
-    let (stats, problems) = stream_stats(path, &t, &lines);
-    Ok(Loaded {
-        data: out,
-        stats,
-        problems,
-    })
+    Ok(with_stream_stats(
+        path,
+        out,
+        &lines,
+        |e| e.t_s,
+        scan.problems,
+    ))
 }
 
 /// Writes `imu.txt` in the UZH-FPV layout. Ids count from 0.
