@@ -20,7 +20,7 @@
 
 use crate::error::{DataError, Result};
 use crate::formats::uzh::read_images;
-use crate::formats::{self, Loaded, Problem, ProblemKind, StreamStats, write_atomic};
+use crate::formats::{self, Loaded, Problem, ProblemKind, StreamStats};
 use crate::types::{CameraCalibration, ImuNoiseDensities, ImuSample, Sequence, SequenceSource};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -54,22 +54,12 @@ pub const CALIBRATION_FILE: &str = "calibration.json";
 
 /// Writes `calibration.json` (pretty JSON) atomically.
 pub fn write_calibration(path: &Path, c: &SequenceCalibration) -> Result<()> {
-    let mut s = serde_json::to_string_pretty(c).map_err(|e| DataError::Layout {
-        path: path.to_path_buf(),
-        message: format!("cannot serialise calibration: {e}"),
-    })?;
-    s.push('\n');
-    write_atomic(path, s.as_bytes())
+    formats::write_json(path, c, "calibration")
 }
 
 /// Reads `calibration.json`; a malformed file names the line serde stopped at.
 pub fn read_calibration(path: &Path) -> Result<SequenceCalibration> {
-    let text = std::fs::read_to_string(path).map_err(|e| DataError::io(path, e))?;
-    serde_json::from_str(&text).map_err(|e| DataError::Parse {
-        path: path.to_path_buf(),
-        line: e.line(),
-        message: format!("not a valid calibration.json: {e}"),
-    })
+    formats::read_json(path, "not a valid calibration.json")
 }
 
 /// Which reader a sequence's IMU file needs.

@@ -45,7 +45,7 @@
 
 use crate::dataset::{Dataset, nominal_imu_rate_hz};
 use crate::error::{DataError, Result};
-use crate::formats::write_atomic;
+use crate::formats;
 use crate::split::{DatasetSplit, Role, SplitDurations, SplitSpec};
 use crate::types::{ImuSample, Sequence, interpolate_pose};
 use rand::SeedableRng;
@@ -526,23 +526,13 @@ impl NormalizationStats {
 
     /// Writes the statistics as JSON, atomically.
     pub fn save_json(&self, path: &Path) -> Result<()> {
-        let mut s = serde_json::to_string_pretty(self).map_err(|e| DataError::Layout {
-            path: path.to_path_buf(),
-            message: format!("cannot serialise: {e}"),
-        })?;
-        s.push('\n');
-        write_atomic(path, s.as_bytes())
+        formats::write_json(path, self, "normalisation statistics")
     }
 
     /// Reads statistics written by [`Self::save_json`]; rejects non-finite values and
     /// non-positive standard deviations.
     pub fn load_json(path: &Path) -> Result<NormalizationStats> {
-        let text = std::fs::read_to_string(path).map_err(|e| DataError::io(path, e))?;
-        let s: NormalizationStats = serde_json::from_str(&text).map_err(|e| DataError::Parse {
-            path: path.to_path_buf(),
-            line: e.line(),
-            message: format!("not valid normalisation statistics: {e}"),
-        })?;
+        let s: NormalizationStats = formats::read_json(path, "not valid normalisation statistics")?;
         for (c, name) in CHANNEL_NAMES.iter().enumerate() {
             if !s.mean[c].is_finite() || !s.std[c].is_finite() || s.std[c] <= 0.0 {
                 return Err(DataError::Layout {

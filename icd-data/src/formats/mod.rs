@@ -205,6 +205,28 @@ pub fn write_atomic(path: &Path, contents: &[u8]) -> Result<()> {
     })
 }
 
+/// Writes `value` as pretty JSON with a final newline, atomically. `what` names the content
+/// in the (unlikely) serialisation error.
+pub(crate) fn write_json<T: Serialize>(path: &Path, value: &T, what: &str) -> Result<()> {
+    let mut s = serde_json::to_string_pretty(value).map_err(|e| DataError::Layout {
+        path: path.to_path_buf(),
+        message: format!("cannot serialise {what}: {e}"),
+    })?;
+    s.push('\n');
+    write_atomic(path, s.as_bytes())
+}
+
+/// Reads a JSON file. A malformed file is a parse error at the line serde stopped at, with
+/// `invalid` (e.g. "not a valid calibration.json") leading the message.
+pub(crate) fn read_json<T: serde::de::DeserializeOwned>(path: &Path, invalid: &str) -> Result<T> {
+    let text = fs::read_to_string(path).map_err(|e| DataError::io(path, e))?;
+    serde_json::from_str(&text).map_err(|e| DataError::Parse {
+        path: path.to_path_buf(),
+        line: e.line(),
+        message: format!("{invalid}: {e}"),
+    })
+}
+
 /// `dir/.name.PID.tmp`: hidden, unique per process, and on the same file system as the target.
 fn temp_path(path: &Path) -> PathBuf {
     let name = path
