@@ -205,6 +205,28 @@ pub fn write_atomic(path: &Path, contents: &[u8]) -> Result<()> {
     })
 }
 
+/// Writes `value` as pretty JSON with a final newline, atomically. `what` names the content
+/// in the (unlikely) serialisation error.
+pub(crate) fn write_json<T: Serialize>(path: &Path, value: &T, what: &str) -> Result<()> {
+    let mut s = serde_json::to_string_pretty(value).map_err(|e| DataError::Layout {
+        path: path.to_path_buf(),
+        message: format!("cannot serialise {what}: {e}"),
+    })?;
+    s.push('\n');
+    write_atomic(path, s.as_bytes())
+}
+
+/// Reads a JSON file. A malformed file is a parse error at the line serde stopped at, with
+/// `invalid` (e.g. "not a valid calibration.json") leading the message.
+pub(crate) fn read_json<T: serde::de::DeserializeOwned>(path: &Path, invalid: &str) -> Result<T> {
+    let text = fs::read_to_string(path).map_err(|e| DataError::io(path, e))?;
+    serde_json::from_str(&text).map_err(|e| DataError::Parse {
+        path: path.to_path_buf(),
+        line: e.line(),
+        message: format!("{invalid}: {e}"),
+    })
+}
+
 /// `dir/.name.PID.tmp`: hidden, unique per process, and on the same file system as the target.
 fn temp_path(path: &Path) -> PathBuf {
     let name = path
@@ -212,6 +234,20 @@ fn temp_path(path: &Path) -> PathBuf {
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
     path.with_file_name(format!(".{name}.{}.tmp", std::process::id()))
+}
+
+/// The leading `#` comment lines of a written file, one per line, in a string with room for
+/// `capacity` more bytes (the writer's rows). Comment lines must start with `#`: readers skip
+/// `#` lines, and anything else would be read as data.
+pub(crate) fn comment_block(comment_lines: &[&str], capacity: usize) -> String {
+    let mut s =
+        String::with_capacity(capacity + comment_lines.iter().map(|l| l.len() + 1).sum::<usize>());
+    for line in comment_lines {
+        debug_assert!(line.starts_with('#'));
+        s.push_str(line);
+        s.push('\n');
+    }
+    s
 }
 
 /// Header line every simulated file starts with, so the data is labelled wherever it goes.
