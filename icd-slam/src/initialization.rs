@@ -21,8 +21,14 @@
 //! Known limitation (measured): on the realistic simulated indoor_forward_3 (turn-on gyro bias
 //! σ 0.03 rad/s, accelerometer bias σ 0.2 m/s², vibration) the first accepted solution has a
 //! 0.32-rad tilt and 7.6 m/s velocity error and the run diverges; a 0.15 m/s² gravity-norm gate
-//! still accepts a 0.30-rad solution and breaks the noisy analytic test. Estimating the gyro
-//! bias inside the initializer (or a small bundle adjustment over the buffer) is the next step.
+//! still accepts a 0.30-rad solution and breaks the noisy analytic test. The error is the same
+//! (≈0.32 rad, ≈7.6 m/s, |g| ≈ 9.33) with the simulator's turn-on biases, outliers, vibration or
+//! pixel noise switched off one at a time, and a 1e-5 conditioning gate does not reject it; the
+//! `--ideal` simulation initializes exactly. So the cause is a systematic difference between the
+//! ideal and realistic simulations not yet identified (candidates: IMU scale/misalignment,
+//! quantisation, a camera–IMU time offset). Next: find it with the simulator's per-error
+//! switches, then add a nonlinear refinement (bundle adjustment over the buffer with the
+//! existing solver, biases free).
 //!
 //! It must not touch the sliding window: it returns states the estimator is initialized with.
 
@@ -39,6 +45,9 @@ use std::collections::HashMap;
 const MIN_FEATURE_OBS: usize = 3;
 /// Minimum number of such features.
 const MIN_FEATURES: usize = 20;
+/// Smallest accepted eigenvalue of the reduced (v₀, g) system relative to its largest: rejects
+/// poorly excited windows (near-static starts), where tiny sensor errors move the solution far.
+pub const MIN_RELATIVE_EIGENVALUE: f64 = 1e-9;
 /// Largest accepted `| |g_linear| − 9.81 |` [m/s²].
 pub const MAX_GRAVITY_NORM_ERROR: f64 = 0.5;
 
@@ -125,7 +134,7 @@ pub fn closed_form_init(frames: &[CameraFrame], pre: &[Preintegration], ext: &Ex
         return Err(SlamError::Input(format!("initialization: only {used} features seen in ≥ {MIN_FEATURE_OBS} frames with parallax")));
     }
     let eig = a_zz.symmetric_eigenvalues();
-    if !(eig.min() > 1e-9 * eig.max()) {
+    if !(eig.min() > MIN_RELATIVE_EIGENVALUE * eig.max()) {
         return Err(SlamError::Input("initialization: velocity/gravity not observable (too little motion)".into()));
     }
     let z = a_zz.cholesky().ok_or_else(|| SlamError::LinearSolve("initialization system".into()))?.solve(&b_z);
