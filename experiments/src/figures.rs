@@ -551,7 +551,7 @@ pub fn plot_trajectories(path: &Path, fig: &TrajectoryFigure) -> Result<()> {
             .iter()
             .map(|p| (p.x, p.y))
             .collect();
-        top.draw_series(DashedLineSeries::new(gt, 12, 8, BLACK.stroke_width(2)))?;
+        draw_dashed(&mut top, &gt, BLACK)?;
         for (t, c) in &fig.estimates {
             top.draw_series(LineSeries::new(
                 t.positions.iter().map(|p| (p.x, p.y)),
@@ -600,7 +600,7 @@ pub fn plot_trajectories(path: &Path, fig: &TrajectoryFigure) -> Result<()> {
                 .zip(&fig.ground_truth.positions)
                 .map(|(t, p)| (*t, p[k]))
                 .collect();
-            c.draw_series(DashedLineSeries::new(gt, 12, 8, BLACK.stroke_width(2)))?;
+            draw_dashed(&mut c, &gt, BLACK)?;
             for (t, col) in &fig.estimates {
                 c.draw_series(LineSeries::new(
                     t.t_s.iter().zip(&t.positions).map(|(tt, p)| (*tt, p[k])),
@@ -610,6 +610,58 @@ pub fn plot_trajectories(path: &Path, fig: &TrajectoryFigure) -> Result<()> {
         }
         Ok(())
     })
+}
+
+/// Draws a dashed polyline at full resolution: 12-px dashes every 20 px of on-screen arc
+/// length, each dash a solid piece of the original curve. (plotters' `DashedLineSeries`
+/// restarts its pattern on every segment, so a dense series such as 500-Hz ground truth comes
+/// out solid wherever segments are shorter than a dash.)
+fn draw_dashed(chart: &mut Chart, pts: &[(f64, f64)], color: RGBColor) -> DrawResult {
+    const DASH_PX: f64 = 12.0;
+    const PERIOD_PX: f64 = 20.0;
+    if pts.len() < 2 {
+        return Ok(());
+    }
+    let px: Vec<(f64, f64)> = pts
+        .iter()
+        .map(|p| {
+            let q = chart.backend_coord(p);
+            (q.0 as f64, q.1 as f64)
+        })
+        .collect();
+    let mut arc = Vec::with_capacity(pts.len());
+    arc.push(0.0);
+    for w in px.windows(2) {
+        let d = ((w[1].0 - w[0].0).powi(2) + (w[1].1 - w[0].1).powi(2)).sqrt();
+        arc.push(arc.last().copied().unwrap_or(0.0) + d);
+    }
+    let total = *arc.last().unwrap_or(&0.0);
+    // The data point at arc length `s` (linear between the neighbouring samples).
+    let at = |s: f64| {
+        let i = arc.partition_point(|&l| l <= s).clamp(1, pts.len() - 1);
+        let (l0, l1) = (arc[i - 1], arc[i]);
+        let f = if l1 > l0 {
+            ((s - l0) / (l1 - l0)).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        let (a, b) = (pts[i - 1], pts[i]);
+        (a.0 + f * (b.0 - a.0), a.1 + f * (b.1 - a.1))
+    };
+    let mut start = 0.0;
+    while start < total {
+        let end = (start + DASH_PX).min(total);
+        let mut piece = vec![at(start)];
+        let (i0, i1) = (
+            arc.partition_point(|&l| l <= start),
+            arc.partition_point(|&l| l < end),
+        );
+        piece.extend_from_slice(&pts[i0..i1.max(i0)]);
+        piece.push(at(end));
+        chart.draw_series(LineSeries::new(piece, color.stroke_width(2)))?;
+        start += PERIOD_PX;
+    }
+    Ok(())
 }
 
 /// Maximal runs of consecutive points whose stamp satisfies `keep`.
