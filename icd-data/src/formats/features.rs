@@ -4,11 +4,11 @@
 //! Frames (including frames with no features, e.g. blackouts) are listed in `images.txt`;
 //! an observation's timestamp must be one of those frame times.
 
+use super::fixed::{push_fields, push_fixed, push_u64};
 use super::{ReadOptions, TableScan, TextFile, comment_block, parse_f64, parse_u64, write_atomic};
 use crate::error::Result;
 use crate::types::{CameraFrame, FeatureObservation};
 use std::collections::HashSet;
-use std::fmt::Write as _;
 use std::path::Path;
 
 /// Two times closer than this are the same frame. Both files are written with 1 µs
@@ -24,12 +24,26 @@ pub fn write_features(path: &Path, frames: &[CameraFrame], comment_lines: &[&str
     let mut s = comment_block(comment_lines, n * 90 + FEATURES_HEADER.len() + 1);
     s.push_str(FEATURES_HEADER);
     s.push('\n');
+    // Row layout: `{t:.6} {id} {x:.7} {y:.7} {u:.3} {v:.3} {vx:.5} {vy:.5}`. The frame time is
+    // formatted once per frame, not once per observation.
+    let mut t = String::new();
     for f in frames {
+        t.clear();
+        push_fixed(&mut t, f.t_s, 6);
         for o in &f.features {
-            let _ = writeln!(
-                s,
-                "{:.6} {} {:.7} {:.7} {:.3} {:.3} {:.5} {:.5}",
-                f.t_s, o.id, o.x, o.y, o.u_px, o.v_px, o.vx_per_s, o.vy_per_s
+            s.push_str(&t);
+            s.push(' ');
+            push_u64(&mut s, o.id);
+            push_fields(
+                &mut s,
+                &[
+                    (o.x, 7),
+                    (o.y, 7),
+                    (o.u_px, 3),
+                    (o.v_px, 3),
+                    (o.vx_per_s, 5),
+                    (o.vy_per_s, 5),
+                ],
             );
         }
     }

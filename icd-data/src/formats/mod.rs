@@ -12,6 +12,7 @@
 
 pub mod euroc;
 pub mod features;
+pub(crate) mod fixed;
 pub mod tum;
 pub mod uzh;
 pub mod validate;

@@ -15,6 +15,7 @@
 //! [`read_groundtruth`]). They validate column count, finiteness, strictly increasing
 //! timestamps and unit quaternions; a failure names file, line and problem.
 
+use super::fixed::{push_fields, push_fixed, push_u64};
 use super::validate::{check_increasing, check_rotation_step, stream_stats, unit_quaternion};
 use super::{
     Loaded, ReadOptions, TableScan, TextFile, TimeParser, TimeUnit, comment_block, parse_f64,
@@ -24,7 +25,6 @@ use super::{Problem, ProblemKind};
 use crate::error::{DataError, Result};
 use crate::types::{ImuSample, PoseSample};
 use nalgebra::Vector3;
-use std::fmt::Write as _;
 use std::path::Path;
 
 const IMU_COLUMNS: [&str; 6] = [
@@ -406,12 +406,20 @@ pub fn write_imu(path: &Path, samples: &[ImuSample], comment_lines: &[&str]) -> 
     s.push_str("# id timestamp ang_vel_x ang_vel_y ang_vel_z lin_acc_x lin_acc_y lin_acc_z\n");
     for (i, m) in samples.iter().enumerate() {
         let (g, a) = (&m.gyro_rad_s, &m.acc_m_s2);
-        // 1 µs and 1e-7 resolution: far below the sensor noise, and enough for the
-        // noise-free integration check (1 cm over 10 s).
-        let _ = writeln!(
-            s,
-            "{i} {:.6} {:.7} {:.7} {:.7} {:.7} {:.7} {:.7}",
-            m.t_s, g.x, g.y, g.z, a.x, a.y, a.z
+        // `{i} {t:.6} {gyro:.7}×3 {acc:.7}×3`: 1 µs and 1e-7 resolution, far below the sensor
+        // noise, and enough for the noise-free integration check (1 cm over 10 s).
+        push_u64(&mut s, i as u64);
+        push_fields(
+            &mut s,
+            &[
+                (m.t_s, 6),
+                (g.x, 7),
+                (g.y, 7),
+                (g.z, 7),
+                (a.x, 7),
+                (a.y, 7),
+                (a.z, 7),
+            ],
         );
     }
     write_atomic(path, s.as_bytes())
@@ -429,11 +437,20 @@ pub fn write_groundtruth(path: &Path, poses: &[PoseSample], comment_lines: &[&st
 
 /// Appends `t tx ty tz qx qy qz qw\n` with single spaces (also the TUM layout).
 pub(crate) fn push_pose_fields(s: &mut String, p: &PoseSample) {
+    // `{t:.6} {t_xyz:.7}×3 {q_xyzw:.9}×4`.
     let q = p.orientation.quaternion();
-    let _ = writeln!(
+    push_fixed(s, p.t_s, 6);
+    push_fields(
         s,
-        "{:.6} {:.7} {:.7} {:.7} {:.9} {:.9} {:.9} {:.9}",
-        p.t_s, p.position_m.x, p.position_m.y, p.position_m.z, q.i, q.j, q.k, q.w
+        &[
+            (p.position_m.x, 7),
+            (p.position_m.y, 7),
+            (p.position_m.z, 7),
+            (q.i, 9),
+            (q.j, 9),
+            (q.k, 9),
+            (q.w, 9),
+        ],
     );
 }
 
@@ -456,7 +473,12 @@ pub fn write_images(
     let mut s = comment_block(comment_lines, frame_times_s.len() * 40);
     s.push_str("# id timestamp image_name\n");
     for (i, (t, name)) in frame_times_s.iter().zip(image_names).enumerate() {
-        let _ = writeln!(s, "{i} {t:.6} {name}");
+        push_u64(&mut s, i as u64);
+        s.push(' ');
+        push_fixed(&mut s, *t, 6);
+        s.push(' ');
+        s.push_str(name);
+        s.push('\n');
     }
     write_atomic(path, s.as_bytes())
 }

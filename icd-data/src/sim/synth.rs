@@ -32,6 +32,7 @@ use super::spline::{FitReport, SplineConfig, SplineTrajectory};
 use super::trajectory::Trajectory;
 use crate::dataset::{CALIBRATION_FILE, SequenceCalibration, write_calibration};
 use crate::error::{DataError, Result};
+use crate::formats::fixed::{push_fields, push_fixed};
 use crate::formats::{
     SIMULATED_BANNER, comment_block, features::write_features, uzh, write_atomic,
 };
@@ -41,7 +42,6 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
-use std::fmt::Write as _;
 use std::fs;
 use std::path::{Path, PathBuf};
 
@@ -485,19 +485,22 @@ fn write_state(path: &Path, seq: &SimulatedSequence, header: &[&str]) -> Result<
             accel_m_s2: Vector3::zeros(),
             gyro_rad_s: Vector3::zeros(),
         });
-        let _ = writeln!(
-            s,
-            "{:.6} {:.7} {:.7} {:.7} {:.9} {:.9} {:.9} {:.9} {:.9} {:.9}",
-            p.t_s,
-            v.x,
-            v.y,
-            v.z,
-            b.accel_m_s2.x,
-            b.accel_m_s2.y,
-            b.accel_m_s2.z,
-            b.gyro_rad_s.x,
-            b.gyro_rad_s.y,
-            b.gyro_rad_s.z
+        // `{t:.6} {v_xyz:.7}×3 {ba_xyz:.9}×3 {bg_xyz:.9}×3`.
+        push_fixed(&mut s, p.t_s, 6);
+        let (ba, bg) = (&b.accel_m_s2, &b.gyro_rad_s);
+        push_fields(
+            &mut s,
+            &[
+                (v.x, 7),
+                (v.y, 7),
+                (v.z, 7),
+                (ba.x, 9),
+                (ba.y, 9),
+                (ba.z, 9),
+                (bg.x, 9),
+                (bg.y, 9),
+                (bg.z, 9),
+            ],
         );
     }
     write_atomic(path, s.as_bytes())
