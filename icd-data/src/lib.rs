@@ -1,15 +1,27 @@
 //! # icd-data — everything that turns files into IMU windows
 //!
-//! This crate owns the data side of the ICD-Net workspace:
+//! This crate owns the data side of the ICD-Net workspace. Its modules:
 //!
+//! * [`types`]: the in-memory data model every crate shares (IMU samples, poses, camera frames
+//!   and calibration, [`Sequence`]) and its frame and unit conventions.
 //! * [`formats`]: strict, line-validated readers and atomic writers for the real formats
-//!   (UZH-FPV `imu.txt` / `groundtruth.txt` / `images.txt`, EuRoC ASL `imu0/data.csv`,
-//!   TUM trajectories) and for the simulator's feature-track file.
-//! * [`sim`]: the simulator that writes datasets in the UZH-FPV layout (IMU from a trajectory,
-//!   camera feature tracks from a landmark map). Everything it writes is labelled simulated.
-//! * [`split`]: the paper's three-chunk protocol and user split files.
+//!   (UZH-FPV `imu.txt` / `groundtruth.txt` / `images.txt`, EuRoC ASL `imu0/data.csv` and
+//!   state ground truth, TUM trajectories), the simulator's `features.txt`, and the
+//!   "problems found" that are reported rather than rejected.
+//! * [`dataset`]: the on-disk layout of a sequence directory and a dataset (a directory of
+//!   them), layout detection, `calibration.json`, and the shared default data directory.
+//! * [`split`]: the paper's three-chunk protocol, test sequences by name, and TOML split files.
 //! * [`windows`]: one-second IMU windows with ground-truth displacement and velocities, and
 //!   per-channel normalisation statistics computed on training windows only.
+//! * [`sim`]: the simulator that writes datasets in the UZH-FPV layout (built-in racing laps or
+//!   splines fitted to real ground truth; IMU and camera sensor models). Everything it writes
+//!   is labelled simulated.
+//! * [`inspect`]: the read-only `icd-data inspect` report (sequences, rates, gaps, split).
+//! * [`error`]: [`DataError`], whose file errors name the file and, where a line is at fault,
+//!   the line.
+//!
+//! The `icd-data` binary (`synth`, `inspect`) only parses arguments and calls [`sim`] and
+//! [`inspect`].
 //!
 //! It must not know about networks, training or estimation: those crates depend on this one,
 //! never the other way round.

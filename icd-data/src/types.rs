@@ -12,16 +12,16 @@ use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
-/// Magnitude of gravity used by the simulator and the estimator [m/s²].
+/// Magnitude of gravity used by the simulator and the estimator \[m/s²\].
 pub const GRAVITY_M_S2: f64 = 9.81;
 
 /// One IMU measurement: angular rate and specific force in the body frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ImuSample {
     pub t_s: f64,
-    /// Angular rate [rad/s], body frame.
+    /// Angular rate \[rad/s\], body frame.
     pub gyro_rad_s: Vector3<f64>,
-    /// Specific force (gravity included) [m/s²], body frame.
+    /// Specific force (gravity included) \[m/s²\], body frame.
     pub acc_m_s2: Vector3<f64>,
 }
 
@@ -53,7 +53,7 @@ pub struct FeatureObservation {
     /// Distorted pixel coordinates.
     pub u_px: f64,
     pub v_px: f64,
-    /// Normalized-plane velocity from the previous frame of the same track [1/s] (0 for a new track).
+    /// Normalized-plane velocity from the previous frame of the same track \[1/s\] (0 for a new track).
     pub vx_per_s: f64,
     pub vy_per_s: f64,
 }
@@ -90,13 +90,13 @@ pub struct CameraCalibration {
     pub cy: f64,
     pub distortion_model: DistortionModel,
     pub distortion: [f64; 4],
-    /// Pose of the camera in the IMU (body) frame, `T_imu_cam` (translation [m], quaternion
+    /// Pose of the camera in the IMU (body) frame, `T_imu_cam` (translation \[m\], quaternion
     /// `[x, y, z, w]`). Kalibr stores `T_cam_imu`, its inverse.
     pub t_imu_cam_translation_m: [f64; 3],
     pub t_imu_cam_quaternion_xyzw: [f64; 4],
-    /// Camera-to-IMU clock offset [s] as Kalibr's `timeshift_cam_imu`: t_imu = t_cam + shift.
+    /// Camera-to-IMU clock offset \[s\] as Kalibr's `timeshift_cam_imu`: t_imu = t_cam + shift.
     pub timeshift_cam_imu_s: f64,
-    /// Nominal frame rate [Hz].
+    /// Nominal frame rate \[Hz\].
     pub rate_hz: f64,
 }
 
@@ -114,15 +114,15 @@ impl CameraCalibration {
 /// configured with them.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ImuNoiseDensities {
-    /// Accelerometer white noise [m/s²/√Hz].
+    /// Accelerometer white noise \[m/s²/√Hz\].
     pub accelerometer_noise_density: f64,
-    /// Accelerometer bias random walk [m/s³/√Hz].
+    /// Accelerometer bias random walk \[m/s³/√Hz\].
     pub accelerometer_random_walk: f64,
-    /// Gyroscope white noise [rad/s/√Hz].
+    /// Gyroscope white noise \[rad/s/√Hz\].
     pub gyroscope_noise_density: f64,
-    /// Gyroscope bias random walk [rad/s²/√Hz].
+    /// Gyroscope bias random walk \[rad/s²/√Hz\].
     pub gyroscope_random_walk: f64,
-    /// Nominal IMU rate [Hz].
+    /// Nominal IMU rate \[Hz\].
     pub rate_hz: f64,
 }
 
@@ -149,7 +149,7 @@ pub struct Sequence {
 }
 
 impl Sequence {
-    /// Time span covered by both IMU and ground truth `[start, end]` [s], the part of a sequence
+    /// Time span covered by both IMU and ground truth `[start, end]` \[s\], the part of a sequence
     /// that windows and splits use. `None` when the two do not overlap.
     pub fn overlap_s(&self) -> Option<(f64, f64)> {
         let (imu0, imu1) = (self.imu.first()?.t_s, self.imu.last()?.t_s);
