@@ -172,7 +172,9 @@ pub fn interpolate_pose(poses: &[PoseSample], t_s: f64) -> Option<PoseSample> {
     if hi == poses.len() {
         return Some(*last);
     }
-    let (a, b) = (&poses[hi - 1], &poses[hi]);
+    // `hi ≥ 1` for sorted poses (the first is at or before t); unsorted ones give `None`
+    // rather than an index panic.
+    let (a, b) = (poses.get(hi.checked_sub(1)?)?, &poses[hi]);
     let s = (t_s - a.t_s) / (b.t_s - a.t_s);
     Some(PoseSample {
         t_s,
@@ -195,7 +197,11 @@ mod tests {
 
     #[test]
     fn interpolation_is_linear_in_position_and_geodesic_in_rotation() {
-        let poses = [pose(0.0, 0.0, 0.0), pose(1.0, 2.0, 0.4), pose(2.0, 2.0, 0.4)];
+        let poses = [
+            pose(0.0, 0.0, 0.0),
+            pose(1.0, 2.0, 0.4),
+            pose(2.0, 2.0, 0.4),
+        ];
         let p = interpolate_pose(&poses, 0.25).unwrap();
         assert!((p.position_m.x - 0.5).abs() < 1e-12);
         assert!((p.orientation.euler_angles().2 - 0.1).abs() < 1e-12);

@@ -547,8 +547,10 @@ pub(crate) fn parse_decimal_exact_u64(s: &str) -> Option<u64> {
     };
     let shift = exp as i64 - frac.len() as i64;
     if shift >= 0 {
-        for _ in 0..shift {
-            value = value.checked_mul(10)?;
+        // One checked power rather than a loop of `shift` steps: `0e2000000000` must not
+        // spin for two billion iterations (zero times any power is still zero).
+        if value != 0 {
+            value = value.checked_mul(10u128.checked_pow(u32::try_from(shift).ok()?)?)?;
         }
     } else {
         let div = 10u128.checked_pow(u32::try_from(-shift).ok()?)?;
@@ -590,6 +592,12 @@ mod tests {
         assert_eq!(parse_decimal_exact_u64("1.5e0"), Some(2), "rounds half up");
         assert_eq!(parse_decimal_exact_u64("12.34e1"), Some(123));
         assert_eq!(parse_decimal_exact_u64("1e30"), None, "does not fit u64");
+        assert_eq!(
+            parse_decimal_exact_u64("0e2000000000"),
+            Some(0),
+            "instant, not a long loop"
+        );
+        assert_eq!(parse_decimal_exact_u64("1e2000000000"), None);
         assert_eq!(parse_decimal_exact_u64("1.2.3"), None);
         assert_eq!(parse_decimal_exact_u64("-1e3"), None);
         assert_eq!(parse_decimal_exact_u64(""), None);

@@ -246,7 +246,9 @@ impl SplineTrajectory {
             // Control k sits at the knot t_{k-1} (= start + (k-1) h) of the standard layout.
             let t = start_s + (k as f64 - 1.0) * h_s;
             let q = crate::types::interpolate_pose(poses, t.clamp(start_s, end_s))
-                .expect("in range")
+                .ok_or_else(|| {
+                    DataError::Config(format!("spline fit: no pose to interpolate at {t} s"))
+                })?
                 .orientation;
             traj.rot_ctrl[k] = q.to_rotation_matrix();
         }
