@@ -15,7 +15,9 @@
 //!    linearisation point.
 //! 7. [`estimator`] — window, keyframes, triangulation, outlier rejection, sliding.
 //! 8. [`runner`] — one sequence through the estimator: time alignment, blackouts, NN schedule,
-//!    summary; [`ape`] is its quick accuracy self-check.
+//!    active interval, summary; [`ape`] is its quick accuracy self-check.
+//! 9. [`network`] — ICD-Net (icd-model inference) over the IMU log as a velocity measurement
+//!    source for `--mode icd`.
 //!
 //! [`synthetic`] holds closed-form motion and landmark scenes used as independent truth.
 
@@ -29,6 +31,7 @@ pub mod geometry;
 pub mod initialization;
 pub mod jacobian_check;
 pub mod marginalization;
+pub mod network;
 pub mod preintegration;
 pub mod runner;
 pub mod solver;
@@ -51,4 +54,7 @@ pub enum SlamError {
     /// The input data is inconsistent (no IMU, times out of order, missing calibration).
     #[error("invalid input: {0}")]
     Input(String),
+    /// ICD-Net weights that could not be loaded (missing directory, bad metadata or weights).
+    #[error("cannot load ICD-Net weights from {}: {source}", path.display())]
+    Weights { path: std::path::PathBuf, source: icd_model::ModelError },
 }

@@ -1,12 +1,15 @@
 //! `icd-slam` command line: runs the estimator on one sequence of a dataset directory and writes
 //! the newest-frame trajectory (TUM, evo-compatible) and a JSON summary next to it.
 //!
-//! Thin by design: parses arguments, loads the sequence, builds the measurement source, calls
-//! `runner::run_sequence`, writes the outputs atomically. Exit codes: 0 ok, 2 error.
+//! Thin by design: parses arguments, loads the sequence, builds the measurement source (the
+//! oracle, or ICD-Net from `--weights` through `network::NetworkVelocitySource`), calls
+//! `runner::run_sequence`, writes the outputs atomically. Exit codes: 0 ok, 2 error (including
+//! missing / unreadable weights and a network trained at another IMU rate).
 
 use anyhow::{bail, Context, Result};
 use clap::{Parser, ValueEnum};
-use icd_slam::factors::nn_velocity::{OracleKind, OracleVelocitySource};
+use icd_slam::factors::nn_velocity::{OracleKind, OracleVelocitySource, VelocityMeasurementSource};
+use icd_slam::network::NetworkVelocitySource;
 use icd_slam::runner::{deterministic, run_sequence, Mode, RunConfig};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -34,9 +37,14 @@ struct Args {
     /// Sequence name (sub-directory of --data).
     #[arg(long)]
     sequence: String,
-    /// Trained run directory (needed for --mode icd).
+    /// Trained run directory, or its export/ directory (needed for --mode icd).
     #[arg(long)]
     weights: Option<PathBuf>,
+    /// NN / oracle factors only for frames in the first FRACTION of the IMU span, baseline
+    /// after it. The paper activates the network over the first two thirds of each test
+    /// sequence (its test chunks). Default: 0.6667 for --mode icd, 1 for --mode oracle.
+    #[arg(long, value_name = "FRACTION")]
+    nn_active_fraction: Option<f64>,
     #[arg(long, value_enum, default_value = "baseline")]
     mode: ModeArg,
     /// Drop all features in START:END seconds after the first IMU sample.
@@ -97,8 +105,19 @@ fn run(args: Args) -> Result<()> {
     if args.deterministic {
         cfg = deterministic(cfg);
     }
+    cfg.nn_active_fraction = args.nn_active_fraction.unwrap_or(if mode == Mode::Icd { 0.6667 } else { 1.0 });
+    if !(cfg.nn_active_fraction > 0.0 && cfg.nn_active_fraction <= 1.0) {
+        bail!("--nn-active-fraction {} must be in (0, 1]", cfg.nn_active_fraction);
+    }
     let mut oracle;
-    let source: Option<&mut dyn icd_slam::factors::nn_velocity::VelocityMeasurementSource> = match mode {
+    let mut network = match mode {
+        Mode::Icd => {
+            let w = args.weights.as_ref().context("--mode icd needs --weights RUN_DIR (a trained run directory or its export/)")?;
+            Some(NetworkVelocitySource::from_dir(w, &seq, cfg.nn_rate_hz)?)
+        }
+        _ => None,
+    };
+    let source: Option<&mut dyn VelocityMeasurementSource> = match mode {
         Mode::Baseline => None,
         Mode::Oracle => {
             oracle = OracleVelocitySource::new(&seq.groundtruth, 1.0, args.oracle_sigma, args.seed);
@@ -108,17 +127,36 @@ fn run(args: Args) -> Result<()> {
             };
             Some(&mut oracle)
         }
-        Mode::Icd => {
-            let w = args.weights.as_ref().map(|p| p.display().to_string()).unwrap_or_else(|| "(none)".into());
-            bail!("--mode icd needs the icd-model inference API, which this build of icd-slam does not include yet (weights: {w}); use --mode oracle or baseline");
-        }
+        Mode::Icd => network.as_mut().map(|n| n as &mut dyn VelocityMeasurementSource),
     };
     let out = run_sequence(&seq, &cfg, source).with_context(|| format!("running {}", args.sequence))?;
+    let mut summary = serde_json::to_value(&out.summary)?;
+    if let Some(network) = &network {
+        // Which network produced the factors, and how much of it ran.
+        let m = network.predictor().metadata();
+        summary["network"] = serde_json::json!({
+            "weights": args.weights.as_ref().map(|p| p.display().to_string()),
+            "samples": m.model.samples,
+            "window_s": m.model.window_s,
+            "rate_hz": m.rate_hz,
+            "dataset": m.dataset,
+            "profile": m.profile,
+            "seed": m.seed,
+            "selected_epoch": m.selected_epoch,
+            "git_revision": m.git_revision,
+            "windows_predicted": network.windows_predicted,
+            "batches": network.batches,
+            "errors": network.errors,
+        });
+        if !network.errors.is_empty() {
+            eprintln!("warning: {} ICD-Net prediction batches failed; first: {}", network.errors.len(), network.errors[0]);
+        }
+    }
     let label = if seq.source.simulated { "# SIMULATED data" } else { "# real data" };
     let header = format!("# icd-slam {:?} estimate of {} (newest frame after each optimisation)", mode, seq.name);
     icd_data::formats::tum::write_tum(&args.out, &out.trajectory, &[&header, label]).with_context(|| format!("writing {}", args.out.display()))?;
     let json_path = args.out.with_extension("json");
-    let mut json = serde_json::to_string_pretty(&out.summary)?;
+    let mut json = serde_json::to_string_pretty(&summary)?;
     json.push('\n');
     icd_data::formats::write_atomic(&json_path, json.as_bytes()).with_context(|| format!("writing {}", json_path.display()))?;
     let s = &out.summary;

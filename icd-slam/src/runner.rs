@@ -5,7 +5,8 @@
 //! shift`), the IMU sample interpolated at each frame time, blackouts (all features of frames
 //! in `[start, end)` seconds after the first IMU sample are dropped), initialization from ground
 //! truth, the R_W→SLAM Procrustes alignment from rotation pairs of the first frames, the NN /
-//! oracle measurement schedule (10 Hz, the network rate of the paper) and the summary numbers.
+//! oracle measurement schedule (10 Hz, the network rate of the paper, only inside the active
+//! interval: the first `nn_active_fraction` of the IMU span) and the summary numbers.
 //! It must not parse command lines or write files (that is `main.rs`).
 
 use crate::ape::{ape, ApeStats};
@@ -55,6 +56,12 @@ pub struct RunConfig {
     /// 0.5 px noise, GT init): as coded, the 1.1-px outlier threshold rejects most tracks
     /// (61 landmarks optimised on average, mean APE 0.364 m); at fx, 146 landmarks, 0.189 m.
     pub focal_for_thresholds: Option<FocalChoice>,
+    /// NN / oracle factors are queried only for frames in the first `fraction` of the IMU span
+    /// `[t_start, t_start + fraction·(t_end − t_start)]`; after it the estimator runs as the
+    /// baseline. The paper activates the network factors over the first two thirds of each test
+    /// sequence (its test chunks): `icd-slam --mode icd` defaults to 0.6667. In `(0, 1]`;
+    /// default 1 (the whole sequence).
+    pub nn_active_fraction: f64,
 }
 
 /// Which focal length turns VINS's pixel thresholds into normalised-plane thresholds.
@@ -78,7 +85,7 @@ impl RunConfig {
         if mode != Mode::Baseline {
             estimator.nn = Some(NnFactorConfig::default());
         }
-        Self { mode, blackout: None, init_from_groundtruth: true, estimator, nn_rate_hz: 10.0, procrustes_frames: 10, init_window_s: 1.0, imu_noise_scale: 1.0, focal_for_thresholds: Some(FocalChoice::Camera) }
+        Self { mode, blackout: None, init_from_groundtruth: true, estimator, nn_rate_hz: 10.0, procrustes_frames: 10, init_window_s: 1.0, imu_noise_scale: 1.0, focal_for_thresholds: Some(FocalChoice::Camera), nn_active_fraction: 1.0 }
     }
 }
 
@@ -104,6 +111,9 @@ pub struct RunSummary {
     pub duration_s: f64,
     pub realtime_factor: f64,
     pub nn_measurements: usize,
+    /// The `t_end` interval (IMU clock [s]) in which NN / oracle measurements were queried;
+    /// `None` in baseline mode.
+    pub nn_active_s: Option<(f64, f64)>,
     /// IMU samples skipped because they could not be integrated (non-finite, out of order).
     pub imu_samples_rejected: usize,
     pub blackout: Option<(f64, f64)>,
@@ -183,6 +193,14 @@ fn groundtruth_state(gt: &[PoseSample], t: f64) -> Option<FrameState> {
     Some(FrameState { t, p: p.position_m, q: p.orientation, v, ..FrameState::identity(t) })
 }
 
+/// Frame times on the IMU clock (`t_imu = t_cam + timeshift_cam_imu`), computed exactly as the
+/// runner computes them, so a source can precompute measurements for the times it will be
+/// asked about (bitwise-equal keys). Empty without frames.
+pub fn frame_times_imu(seq: &Sequence) -> Vec<f64> {
+    let shift = seq.camera.as_ref().map_or(0.0, |c| c.timeshift_cam_imu_s);
+    seq.frames.as_ref().map_or_else(Vec::new, |f| f.iter().map(|f| f.t_s + shift).collect())
+}
+
 /// Runs the estimator over `seq`. `source` provides NN (or oracle) measurements for the
 /// icd/oracle modes.
 pub fn run_sequence(seq: &Sequence, cfg: &RunConfig, mut source: Option<&mut dyn VelocityMeasurementSource>) -> Result<RunOutput, SlamError> {
@@ -194,6 +212,9 @@ pub fn run_sequence(seq: &Sequence, cfg: &RunConfig, mut source: Option<&mut dyn
     }
     if cfg.mode != Mode::Baseline && source.is_none() {
         return Err(SlamError::Input(format!("mode {:?} needs a velocity measurement source", cfg.mode)));
+    }
+    if !(cfg.nn_active_fraction > 0.0 && cfg.nn_active_fraction <= 1.0) {
+        return Err(SlamError::Input(format!("nn_active_fraction = {} must be in (0, 1]", cfg.nn_active_fraction)));
     }
     let mut ecfg = cfg.estimator.clone();
     if let Some(d) = &seq.imu_noise {
@@ -228,6 +249,13 @@ pub fn run_sequence(seq: &Sequence, cfg: &RunConfig, mut source: Option<&mut dyn
     let imu = &clean;
     let t_start = imu[0].t_s;
     let t_end = imu[imu.len() - 1].t_s;
+    let nn_active = (t_start, t_start + cfg.nn_active_fraction * (t_end - t_start));
+    if cfg.mode == Mode::Baseline {
+        source = None;
+    }
+    if let Some(src) = source.as_mut() {
+        src.set_active_interval(nn_active);
+    }
     if !cfg.init_from_groundtruth {
         // Roll, pitch and velocity come from the closed form, whose errors with 1-px noise reach
         // ~0.1 rad and ~1 m/s (measured on the analytic sequence): let the window correct them.
@@ -355,7 +383,7 @@ pub fn run_sequence(seq: &Sequence, cfg: &RunConfig, mut source: Option<&mut dyn
         }
         let f = shifted_frame(frame, t);
         let nn = match (&mut source, aligned) {
-            (Some(src), true) if t - last_nn_t >= 1.0 / cfg.nn_rate_hz - 1e-6 => {
+            (Some(src), true) if t <= nn_active.1 && t - last_nn_t >= 1.0 / cfg.nn_rate_hz - 1e-6 => {
                 let m = src.measurement(t);
                 if m.is_some() {
                     last_nn_t = t;
@@ -420,6 +448,7 @@ pub fn run_sequence(seq: &Sequence, cfg: &RunConfig, mut source: Option<&mut dyn
         duration_s,
         realtime_factor: if wall_s > 0.0 { duration_s / wall_s } else { 0.0 },
         nn_measurements: nn_count,
+        nn_active_s: (cfg.mode != Mode::Baseline).then_some(nn_active),
         imu_samples_rejected: imu_rejected,
         blackout: cfg.blackout,
         ape: ape(&trajectory, &seq.groundtruth),

@@ -2,6 +2,8 @@
 //! icd-data's writers, loaded by `icd_data::dataset::load_sequence` inside the `icd-slam`
 //! binary, and the outputs checked (TUM format as evo parses it, JSON summary, accuracy).
 
+mod common;
+
 use icd_data::dataset::{write_calibration, SequenceCalibration};
 use icd_data::formats::{features::write_features, uzh};
 use std::path::Path;
@@ -53,5 +55,59 @@ fn cli_writes_an_evo_compatible_trajectory_and_a_summary() {
         .unwrap();
     assert_eq!(bad.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&bad.stderr).contains("nope"));
+    let _ = std::fs::remove_dir_all(&root);
+}
+
+/// `--mode icd --weights RUN_DIR` with a random network: runs to the end and writes both files
+/// (accuracy is meaningless with random weights). Then the error paths: no --weights, a missing
+/// run directory, a network trained at another IMU rate — each exit code 2 with a message.
+#[test]
+fn cli_icd_mode_runs_with_exported_weights() {
+    let root = std::env::temp_dir().join(format!("icd-slam-cli-icd-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    write_sequence(&root.join("analytic"));
+    let run = root.join("run");
+    common::export_random_model(&run, 1000, 1000.0, 7);
+    let out = root.join("icd.tum");
+    let base = ["--data", root.to_str().unwrap(), "--sequence", "analytic", "--mode", "icd", "--init-from-groundtruth", "--deterministic"];
+    let res = Command::new(env!("CARGO_BIN_EXE_icd-slam")).args(base).arg("--weights").arg(&run).arg("--out").arg(&out).output().unwrap();
+    assert!(res.status.success(), "stderr: {}", String::from_utf8_lossy(&res.stderr));
+    let text = std::fs::read_to_string(&out).unwrap();
+    assert!(text.lines().any(|l| l.starts_with('#') && l.contains("icd-slam Icd estimate of analytic")), "header missing");
+    let rows: Vec<&str> = text.lines().filter(|l| !l.starts_with('#')).collect();
+    assert!(rows.len() > 100, "{} rows", rows.len());
+    for r in &rows {
+        let fields: Vec<f64> = r.split(' ').map(|f| f.parse::<f64>().unwrap()).collect();
+        assert_eq!(fields.len(), 8, "row {r:?}");
+        // Unit quaternion (qx qy qz qw), finite position.
+        let qn: f64 = fields[4..].iter().map(|x| x * x).sum();
+        assert!((qn - 1.0).abs() < 1e-6 && fields.iter().all(|x| x.is_finite()), "row {r:?}");
+    }
+    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.with_extension("json")).unwrap()).unwrap();
+    assert_eq!(s["mode"], "icd");
+    assert_eq!(s["config"]["nn_active_fraction"].as_f64(), Some(0.6667), "icd mode defaults to the paper's two thirds");
+    let (a, b) = (s["nn_active_s"][0].as_f64().unwrap(), s["nn_active_s"][1].as_f64().unwrap());
+    assert!((b - a - 0.6667 * 6.0).abs() < 1e-6, "{a} {b}");
+    let n = s["nn_measurements"].as_u64().unwrap();
+    assert!(n >= 25, "{n} NN measurements");
+    assert_eq!(s["network"]["samples"].as_u64(), Some(1000));
+    assert_eq!(s["network"]["windows_predicted"].as_u64(), Some(n));
+    assert_eq!(s["network"]["errors"].as_array().map(Vec::len), Some(0));
+    assert_eq!(s["network"]["weights"].as_str(), run.to_str());
+
+    let fail = |extra: &[&std::ffi::OsStr]| {
+        let r = Command::new(env!("CARGO_BIN_EXE_icd-slam")).args(base).args(extra).arg("--out").arg(root.join("bad.tum")).output().unwrap();
+        assert_eq!(r.status.code(), Some(2), "stderr: {}", String::from_utf8_lossy(&r.stderr));
+        String::from_utf8_lossy(&r.stderr).into_owned()
+    };
+    assert!(fail(&[]).contains("--weights"));
+    let missing = root.join("no-such-run");
+    let msg = fail(&["--weights".as_ref(), missing.as_os_str()]);
+    assert!(msg.contains(missing.to_str().unwrap()), "{msg}");
+    let slow = root.join("run200");
+    common::export_random_model(&slow, 200, 200.0, 1);
+    let msg = fail(&["--weights".as_ref(), slow.as_os_str()]);
+    assert!(msg.contains("IMU rate mismatch"), "{msg}");
+    assert!(!root.join("bad.tum").exists());
     let _ = std::fs::remove_dir_all(&root);
 }

@@ -38,6 +38,11 @@ pub trait VelocityMeasurementSource {
     /// The measurement for the window ending at `t_end`, or `None` when unavailable (outside
     /// the data, or outside the interval where the network factors are active).
     fn measurement(&mut self, t_end: f64) -> Option<DisplacementMeasurement>;
+
+    /// Told once by the runner, before the first query, which `t_end` interval it will query
+    /// (`RunConfig::nn_active_fraction` of the IMU span). The runner gates its queries itself;
+    /// a source may use this to bound precomputation. Default: ignored.
+    fn set_active_interval(&mut self, _active: (f64, f64)) {}
 }
 
 /// How a displacement variance becomes a velocity information (module docs).
@@ -145,6 +150,10 @@ impl OracleVelocitySource {
 }
 
 impl VelocityMeasurementSource for OracleVelocitySource {
+    fn set_active_interval(&mut self, active: (f64, f64)) {
+        self.active = active;
+    }
+
     fn measurement(&mut self, t_end: f64) -> Option<DisplacementMeasurement> {
         if t_end < self.active.0 || t_end > self.active.1 {
             return None;

@@ -1,0 +1,39 @@
+//! Shared by the integration tests: a randomly initialised ICD-Net written in the export format
+//! icd-train produces (`RUN_DIR/export/{model.bpk, metadata.json}`), through icd-model's export
+//! API. Nothing is trained: the tests check plumbing, not accuracy.
+
+use burn::module::Module;
+use icd_model::export::{model_to_bytes, ExportMetadata, Normalization, BURN_VERSION, EXPORT_DIR, FORMAT_VERSION, METADATA_FILE, WEIGHTS_FILE};
+use icd_model::{BackendKind, IcdNetConfig};
+use std::path::Path;
+
+/// Writes a small random network for `samples` per 1-s window at `rate_hz` into
+/// `run_dir/export/`. The normalisation is deliberately not the identity (gravity on acc z,
+/// different scales), so a caller that normalised twice or not at all would get different
+/// outputs from the predictor's.
+#[allow(dead_code)]
+pub fn export_random_model(run_dir: &Path, samples: usize, rate_hz: f64, seed: u64) {
+    let backend = BackendKind::default_compiled().unwrap();
+    let device = backend.device().unwrap();
+    let cfg = IcdNetConfig::new(samples).with_fc1(16).with_fc2(8);
+    let model = cfg.init(&device, seed).unwrap();
+    let meta = ExportMetadata {
+        format_version: FORMAT_VERSION,
+        model: cfg,
+        rate_hz,
+        normalization: Normalization { mean: [0.1, -0.2, 9.81, 0.0, 0.01, -0.01], std: [2.0, 2.5, 3.0, 0.5, 0.6, 0.7] },
+        num_params: model.num_params(),
+        dataset: "none (random weights, icd-slam test)".into(),
+        profile: "test".into(),
+        seed,
+        epochs_trained: 0,
+        selected_epoch: 0,
+        git_revision: None,
+        burn_version: BURN_VERSION.into(),
+        trained_backend: backend.name().into(),
+    };
+    let dir = run_dir.join(EXPORT_DIR);
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join(WEIGHTS_FILE), model_to_bytes(&model).unwrap()).unwrap();
+    std::fs::write(dir.join(METADATA_FILE), meta.to_json()).unwrap();
+}
