@@ -9,13 +9,18 @@
 //! as for the oracle), decide the query schedule or the active interval (the runner does), or
 //! weight the factor (`factors::nn_velocity` does).
 //!
-//! Batching: one forward pass per window costs far more than one pass over a batch of 64, but
-//! the runner only asks for a time when it needs it, and its first query comes after the
-//! Procrustes alignment, whose frame is not known in advance. So on a cache miss at `t` the
+//! Batching: a forward pass streams all of FC1's weights (13,000 × 256 at T = 1000) whatever
+//! the batch size, so one pass over 64 windows is cheaper than 64 passes (measured with the
+//! default network on the shared 2-core machine: 21 ms batched vs 38 ms one by one). The runner
+//! only asks for a time when it needs it, and its first query comes after the Procrustes
+//! alignment, whose frame is not known in advance. So on a cache miss at `t` the
 //! source predicts `t` together with the next frame times that the runner's own 10-Hz rule
 //! would select after `t` (inside the active interval), up to [`NetworkVelocitySource::chunk`]
-//! windows, in one `predict` call: one forward pass per 6.4 s of sequence. The lookahead only decides *what is precomputed*: a query the lookahead did
-//! not foresee is a miss and starts a new batch, so the returned values never depend on it.
+//! windows, in one `predict` call: one forward pass per 6.4 s of sequence. The lookahead only
+//! decides *what is precomputed*: a query it did not foresee is a miss and starts a new batch,
+//! so which windows are returned never depends on it. Their values depend on the batch only
+//! through f32 rounding: a batched matrix product may round differently from a one-row one
+//! (measured ~2e-7 relative on flex); `chunk = 1` gives exactly `predict_one`.
 
 use crate::factors::nn_velocity::{DisplacementMeasurement, VelocityMeasurementSource};
 use crate::runner::frame_times_imu;
