@@ -325,6 +325,31 @@ fn tempdir(tag: &str) -> PathBuf {
 }
 
 #[test]
+fn nanoseconds_in_images_txt_are_named_like_in_the_other_readers() {
+    // Line 4 holds an integer-nanosecond timestamp; it still increases, so only the
+    // seconds-vs-nanoseconds check catches it.
+    let e = uzh::read_images(&fixture("images_nanoseconds.txt")).unwrap_err();
+    let (line, msg) = line_error(e, "images_nanoseconds.txt");
+    assert_eq!(line, 4);
+    assert!(msg.contains("nanoseconds in a seconds column"), "{msg}");
+    assert!(msg.contains("1540822817262930631"), "{msg}");
+    // The same frames in seconds load (the real file's first lines).
+    let dir = tempdir("images");
+    let p = dir.join("images.txt");
+    let text = std::fs::read_to_string(fixture("images_nanoseconds.txt")).unwrap();
+    std::fs::write(
+        &p,
+        text.replace("1540822817262930631", "1540822817.262930631638"),
+    )
+    .unwrap();
+    let img = uzh::read_images(&p).unwrap().data;
+    assert_eq!(img.len(), 4);
+    assert_eq!(img[2].id, 2);
+    assert!((img[2].t_s - 1540822817.262930631638).abs() < 1e-6);
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+#[test]
 fn unit_mixups_in_timestamps_are_named() {
     let dir = tempdir("units");
     // Nanoseconds in a TUM (seconds) file.

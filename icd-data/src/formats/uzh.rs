@@ -363,6 +363,10 @@ pub fn read_images(path: &Path) -> Result<Loaded<Vec<ImageEntry>>> {
     let file = TextFile::read(path)?;
     let mut scan = TableScan::new(&file, ReadOptions::default());
     scan.first_data_line()?;
+    // Same seconds-vs-nanoseconds sanity check as imu.txt and groundtruth.txt: a camera
+    // timestamp in integer nanoseconds would otherwise pass (it still increases) and put the
+    // frames ~1e9 s away from the IMU.
+    let mut times = TimeParser::new(TimeUnit::Seconds, ReadOptions::default());
     let mut out = Vec::new();
     let mut lines = Vec::new();
     scan.for_each_row(|no, f| {
@@ -376,7 +380,7 @@ pub fn read_images(path: &Path) -> Result<Loaded<Vec<ImageEntry>>> {
             ));
         }
         let id = parse_u64(&file, no, f[0], "id")?;
-        let t_s = parse_f64(&file, no, f[1], "timestamp")?;
+        let t_s = times.parse(&file, no, f[1])?;
         check_increasing(
             &file,
             no,
