@@ -165,6 +165,24 @@ fn bad_inputs_fail_with_clear_errors_and_leave_nothing_behind() {
     );
     assert!(!out.exists() || fs::read_dir(&out).unwrap().next().is_none());
 
+    // A ground-truth file whose timestamps span 1e9 s: a clear error naming the file instead
+    // of a spline with 5e10 knot intervals (allocation failure).
+    let span = tmp("bad-span");
+    let mut text = "# timestamp tx ty tz qx qy qz qw\n".to_string();
+    for k in 0..8 {
+        text.push_str(&format!("{:.6} {k}.0 0.0 1.0 0 0 0 1\n", 1e9 * k as f64 / 7.0));
+    }
+    fs::create_dir_all(span.join("seq_span")).unwrap();
+    fs::write(span.join("seq_span/groundtruth.txt"), text).unwrap();
+    o.source = TrajectorySource::GroundTruthDir(span.clone());
+    let e = synthesize(&out, &o).unwrap_err().to_string();
+    assert!(
+        e.contains("seq_span/groundtruth.txt") && e.contains("more than the limit"),
+        "error must name the file and the bound: {e}"
+    );
+    assert!(!out.exists() || fs::read_dir(&out).unwrap().next().is_none());
+    fs::remove_dir_all(&span).unwrap();
+
     // Output path is a regular file.
     let file = tmp("bad-file");
     fs::write(&file, "x").unwrap();

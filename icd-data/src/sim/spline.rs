@@ -44,6 +44,14 @@ impl Default for SplineConfig {
     }
 }
 
+/// Largest number of knot intervals a fit may use. Memory and time grow linearly with it
+/// (~200 bytes per interval for control points, normal equations and right-hand sides, plus
+/// one Cholesky pass per Gauss–Newton step): 500 000 intervals are ~100 MB and 10 000 s at the
+/// default 0.02 s spacing, 50× the longest UZH-FPV or EuRoC sequence (~180 s). A longer span
+/// is a broken file (e.g. one timestamp in nanoseconds, or a ~1e9 s jump), not a flight, and
+/// without the bound it would try to allocate terabytes.
+pub const MAX_SPLINE_SEGMENTS: usize = 500_000;
+
 /// Fit residuals (saved in sim.json).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct FitReport {
@@ -180,7 +188,19 @@ impl SplineTrajectory {
         let start_s = poses[0].t_s;
         let end_s = poses[poses.len() - 1].t_s;
         let duration = end_s - start_s;
-        let segments = ((duration / config.knot_spacing_s).round() as usize).max(1);
+        let wanted = (duration / config.knot_spacing_s).round();
+        // `wanted` is finite and ≥ 0 here (strictly increasing finite times, spacing > 0) unless
+        // it overflows; the comparison also rejects that (NaN/∞ fail `<=`).
+        if !(wanted <= MAX_SPLINE_SEGMENTS as f64) {
+            return Err(DataError::Config(format!(
+                "spline fit: the ground truth spans {duration:.6e} s ({:.6} … {:.6} s), which needs {wanted:.3e} knot intervals of {} s, more than the limit of {MAX_SPLINE_SEGMENTS} ({:.0} s); timestamps in the wrong unit, or a corrupt time on one line?",
+                start_s,
+                end_s,
+                config.knot_spacing_s,
+                MAX_SPLINE_SEGMENTS as f64 * config.knot_spacing_s
+            )));
+        }
+        let segments = (wanted as usize).max(1);
         let h_s = duration / segments as f64;
         let n = segments + 3;
         let mut traj = SplineTrajectory {
@@ -480,6 +500,35 @@ mod tests {
                 st.angular_velocity_rad_s
             );
         }
+    }
+
+    #[test]
+    fn absurd_time_spans_are_rejected_before_allocating() {
+        // Eight poses over 1e9 s: 5e10 knot intervals at the default spacing.
+        let mut poses = samples(1.0)[..8].to_vec();
+        for (k, p) in poses.iter_mut().enumerate() {
+            p.t_s = 1e9 * k as f64 / 7.0;
+        }
+        let e = SplineTrajectory::fit(&poses, &SplineConfig::default())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("1.000000e9 s") && e.contains("500000"), "{e}");
+        // The bound counts intervals, not seconds: on a 1 s spacing 1000 s fit and 500 001 s
+        // (500 001 intervals) do not.
+        let cfg = SplineConfig {
+            knot_spacing_s: 1.0,
+            ..SplineConfig::default()
+        };
+        let span = |d: f64| {
+            let mut p = samples(1.0)[..8].to_vec();
+            for (k, q) in p.iter_mut().enumerate() {
+                q.t_s = d * k as f64 / 7.0;
+            }
+            p
+        };
+        assert!(SplineTrajectory::fit(&span(1000.0), &cfg).is_ok());
+        let e = SplineTrajectory::fit(&span(500_001.0), &cfg).unwrap_err();
+        assert!(e.to_string().contains("more than the limit"), "{e}");
     }
 
     #[test]
