@@ -1,5 +1,10 @@
 //! Errors of the data crate. Every error that comes from a file names the file, and where a
 //! line is at fault, the 1-based line number, so a user can open the file at that line.
+//!
+//! The two command entry points add their own typed errors on top: [`crate::sim::cli::SynthCliError`]
+//! (argument and `--config` problems, plus the context `synth into DIR`) and
+//! [`crate::inspect::InspectError`]; both keep the [`DataError`] as their cause. `anyhow` is
+//! used only in the binary, to print the cause chain.
 
 use std::path::PathBuf;
 

@@ -6,12 +6,24 @@
 //! counts are those of `WindowConfig::default()` (what `icd-train` uses by default).
 
 use crate::dataset::{DatasetReport, ReadOptions, load_dataset_report};
+use crate::error::{DataError, Result};
 use crate::formats::{Problem, ProblemKind};
 use crate::split::{DatasetSplit, SequenceSplit, SplitDurations, SplitSpec};
 use crate::windows::{WindowConfig, build_windows, effective_durations};
 use serde::Serialize;
 use std::fmt::Write as _;
 use std::path::PathBuf;
+
+/// What can go wrong in `icd-data inspect`.
+#[derive(Debug, thiserror::Error)]
+pub enum InspectError {
+    /// Loading, validating or splitting the dataset failed (the error names file and line).
+    #[error(transparent)]
+    Data(#[from] DataError),
+    /// The report could not be written as JSON.
+    #[error(transparent)]
+    Json(#[from] serde_json::Error),
+}
 
 /// Arguments of `icd-data inspect`.
 #[derive(Debug, Clone, clap::Args)]
@@ -101,7 +113,7 @@ pub struct WindowSummary {
 }
 
 /// Loads, validates and splits the dataset, returning the report `inspect` prints.
-pub fn inspect(args: &InspectArgs) -> anyhow::Result<InspectReport> {
+pub fn inspect(args: &InspectArgs) -> Result<InspectReport> {
     let opts = ReadOptions {
         clean_spreadsheet_damage: args.clean_spreadsheet_damage,
     };
@@ -264,7 +276,7 @@ pub fn render_text(r: &InspectReport) -> String {
 }
 
 /// Runs `icd-data inspect`.
-pub fn run(args: InspectArgs) -> anyhow::Result<()> {
+pub fn run(args: InspectArgs) -> Result<(), InspectError> {
     let report = inspect(&args)?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);

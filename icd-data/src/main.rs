@@ -5,7 +5,11 @@ use clap::{Parser, Subcommand};
 use std::process::ExitCode;
 
 #[derive(Parser)]
-#[command(name = "icd-data", version, about = "ICD-Net datasets: simulate, inspect, split")]
+#[command(
+    name = "icd-data",
+    version,
+    about = "ICD-Net datasets: simulate, inspect, split"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -21,9 +25,11 @@ enum Command {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    let result = match cli.command {
-        Command::Synth(args) => icd_data::sim::cli::run(args),
-        Command::Inspect(args) => icd_data::inspect::run(args),
+    // The library errors are typed (thiserror); `anyhow` here prints each with its cause chain
+    // (`{:#}`: "context: cause: cause…"), which is where file, line and problem are.
+    let result: anyhow::Result<()> = match cli.command {
+        Command::Synth(args) => icd_data::sim::cli::run(args).map_err(Into::into),
+        Command::Inspect(args) => icd_data::inspect::run(args).map_err(Into::into),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

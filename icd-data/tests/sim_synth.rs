@@ -170,7 +170,10 @@ fn bad_inputs_fail_with_clear_errors_and_leave_nothing_behind() {
     let span = tmp("bad-span");
     let mut text = "# timestamp tx ty tz qx qy qz qw\n".to_string();
     for k in 0..8 {
-        text.push_str(&format!("{:.6} {k}.0 0.0 1.0 0 0 0 1\n", 1e9 * k as f64 / 7.0));
+        text.push_str(&format!(
+            "{:.6} {k}.0 0.0 1.0 0 0 0 1\n",
+            1e9 * k as f64 / 7.0
+        ));
     }
     fs::create_dir_all(span.join("seq_span")).unwrap();
     fs::write(span.join("seq_span/groundtruth.txt"), text).unwrap();
@@ -231,6 +234,35 @@ fn bad_inputs_fail_with_clear_errors_and_leave_nothing_behind() {
         .output()
         .unwrap();
     assert!(!r.status.success());
+    // The whole cause chain is printed (typed library error, anyhow only in the binary), and
+    // bad input exits with 2.
+    let r = std::process::Command::new(bin)
+        .args(["synth", "--out"])
+        .arg(&out)
+        .args(["--blackout", "x:2"])
+        .output()
+        .unwrap();
+    assert_eq!(r.status.code(), Some(2));
+    assert_eq!(
+        String::from_utf8_lossy(&r.stderr),
+        "error: --blackout \"x:2\": bad start: invalid float literal\n"
+    );
+    let r = std::process::Command::new(bin)
+        .args(["synth", "--out"])
+        .arg(&file)
+        .args(["--sequences", "indoor_forward_5"])
+        .output()
+        .unwrap();
+    assert_eq!(r.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        err.starts_with(&format!(
+            "error: synth into {}: {}: ",
+            file.display(),
+            file.display()
+        )),
+        "{err}"
+    );
 
     for d in [gt, real] {
         fs::remove_dir_all(d).unwrap();
