@@ -345,7 +345,7 @@ fn nanoseconds_in_images_txt_are_named_like_in_the_other_readers() {
     let img = uzh::read_images(&p).unwrap().data;
     assert_eq!(img.len(), 4);
     assert_eq!(img[2].id, 2);
-    assert!((img[2].t_s - 1540822817.262930631638).abs() < 1e-6);
+    assert!((img[2].t_s - 1_540_822_817.262_930_6).abs() < 1e-6);
     std::fs::remove_dir_all(dir).unwrap();
 }
 
