@@ -324,19 +324,126 @@ impl LapTrajectory {
     }
 }
 
-impl Trajectory for LapTrajectory {
+/// A [`LapTrajectory`] whose attitude ([`flat_attitude`]) is proven defined at every time of
+/// its domain: the only [`Trajectory`] made of a lap. A `LapTrajectory` has public fields (it
+/// is also read back from sim.json), so any hand-built one may hover, fall freely or point its
+/// thrust along its heading somewhere; [`FlyableLap::new`] rejects those with an error instead
+/// of a panic at sensor-sampling time.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FlyableLap {
+    // Private: a `FlyableLap` exists only if `certify_attitude` accepted this lap.
+    lap: LapTrajectory,
+}
+
+impl FlyableLap {
+    /// Certifies `lap` (see [`certify_attitude`]); `Err` names the first time where the
+    /// attitude is undefined or too close to a singularity.
+    pub fn new(lap: LapTrajectory) -> crate::error::Result<Self> {
+        certify_attitude(&lap).map_err(crate::error::DataError::Config)?;
+        Ok(FlyableLap { lap })
+    }
+
+    /// The certified lap.
+    pub fn lap(&self) -> &LapTrajectory {
+        &self.lap
+    }
+
+    /// The lap, giving up the certificate.
+    pub fn into_lap(self) -> LapTrajectory {
+        self.lap
+    }
+}
+
+/// Smallest step of [`certify_attitude`] \[s\]: a lap that needs a finer one passes within
+/// ~1e-6 of a singular attitude, where its body rate is far beyond any real flight.
+const CERTIFY_MIN_STEP_S: f64 = 1e-6;
+
+/// Step budget of [`certify_attitude`]: built-in laps need ~1e4 steps (~5 ms each over ≤ 86 s);
+/// the budget only stops absurd hand-built domains (e.g. `end_s = 1e12`) from looping for hours.
+const CERTIFY_MAX_STEPS: usize = 10_000_000;
+
+/// Proves that [`flat_attitude`] is `Some` on all of `[lap.start_s, lap.end_s]`, not just at
+/// sample times.
+///
+/// `flat_attitude` fails only when ‖u‖ < 1e-9 (u = a + g e_z, thrust), ‖h‖ < 1e-9
+/// (h = v_xy, heading) or ‖z × x_c‖ < 1e-6 (thrust along the heading), where
+/// ‖z × x_c‖ = ‖u × h‖ / (‖u‖ ‖h‖). The Fourier series bounds the derivatives on the whole
+/// time axis: with G_n = Σ_k k^n (‖a_k‖ + ‖b_k‖) and the phase-rate bounds θ̇ ≤ Ω(1+ε) = T₁,
+/// |θ̈| ≤ Ωεν = T₂, |θ⃛| ≤ Ωεν² = T₃ (from θ̇ = Ω(1 + ε sin(νt + φ))):
+/// ‖v‖ ≤ V = G₁T₁, ‖a‖ ≤ A = G₂T₁² + G₁T₂, ‖j‖ ≤ J = G₃T₁³ + 3G₂T₁T₂ + G₁T₃, ‖u‖ ≤ U = A + g,
+/// and ‖d(u × h)/dt‖ = ‖j × h + u × a_xy‖ ≤ JV + UA. So from a time t, for a step δ
+/// with ‖h(t)‖ − Aδ ≥ 2e-9, ‖u(t)‖ − Jδ ≥ 2e-9 and ‖u × h‖(t) − (JV + UA)δ ≥ 2e-6·UV, all three
+/// conditions hold on \[t, t + δ\] with a factor-2 margin for round-off. Walking the domain with
+/// the largest such δ covers it completely; a δ below [`CERTIFY_MIN_STEP_S`] (or a non-finite
+/// value) is a failure.
+pub fn certify_attitude(lap: &LapTrajectory) -> Result<(), String> {
+    let harmonic_sum = |n: i32| -> f64 {
+        lap.cos_coeffs
+            .iter()
+            .zip(&lap.sin_coeffs)
+            .enumerate()
+            .map(|(k0, (a, b))| {
+                ((k0 + 1) as f64).powi(n) * (Vector3::from(*a).norm() + Vector3::from(*b).norm())
+            })
+            .sum()
+    };
+    let (g1, g2, g3) = (harmonic_sum(1), harmonic_sum(2), harmonic_sum(3));
+    let om = lap.phase_rate_rad_s.abs();
+    let eps = lap.pace_variation.abs();
+    let nu = lap.pace_rate_rad_s.abs();
+    let (t1, t2, t3) = (om * (1.0 + eps), om * eps * nu, om * eps * nu * nu);
+    let v_max = g1 * t1;
+    let a_max = g2 * t1 * t1 + g1 * t2;
+    let j_max = g3 * t1 * t1 * t1 + 3.0 * g2 * t1 * t2 + g1 * t3;
+    let u_max = a_max + GRAVITY_M_S2;
+    let cross_rate = j_max * v_max + u_max * a_max;
+    let cross_floor = 2e-6 * u_max * v_max;
+    if !(lap.end_s >= lap.start_s) {
+        return Err(format!(
+            "lap domain [{}, {}] s is empty or not a number",
+            lap.start_s, lap.end_s
+        ));
+    }
+    let mut t = lap.start_s;
+    for _ in 0..CERTIFY_MAX_STEPS {
+        let f = lap.flat_outputs(t);
+        let u = f.a + Vector3::z() * GRAVITY_M_S2;
+        let h = Vector3::new(f.v.x, f.v.y, 0.0);
+        let step = ((h.norm() - 2e-9) / a_max)
+            .min((u.norm() - 2e-9) / j_max)
+            .min((u.cross(&h).norm() - cross_floor) / cross_rate);
+        if !(step >= CERTIFY_MIN_STEP_S) {
+            return Err(format!(
+                "lap attitude undefined or nearly singular at t = {t:.6} s (horizontal speed {:.3e} m/s, thrust {:.3e} m/s², thrust-heading sine {:.3e}): the heading follows the horizontal velocity and body z the thrust, so a lap must never hover, fall freely or thrust along its heading",
+                h.norm(),
+                u.norm(),
+                u.cross(&h).norm() / (u.norm() * h.norm())
+            ));
+        }
+        t += step;
+        if t >= lap.end_s {
+            return Ok(());
+        }
+    }
+    Err(format!(
+        "lap [{}, {}] s not certified within {CERTIFY_MAX_STEPS} steps (stopped at t = {t:.6} s): domain too long or attitude too close to singular",
+        lap.start_s, lap.end_s
+    ))
+}
+
+impl Trajectory for FlyableLap {
     fn start_s(&self) -> f64 {
-        self.start_s
+        self.lap.start_s
     }
     fn end_s(&self) -> f64 {
-        self.end_s
+        self.lap.end_s
     }
     fn state(&self, t_s: f64) -> KinematicState {
-        let t = t_s.clamp(self.start_s, self.end_s);
-        let f = self.flat_outputs(t);
-        // Candidates with a singular attitude are rejected at construction, so this holds on
-        // the whole (periodic) lap.
-        let (r, w) = flat_attitude(&f).expect("lap validated at construction");
+        let t = t_s.clamp(self.lap.start_s, self.lap.end_s);
+        let f = self.lap.flat_outputs(t);
+        // Cannot fail: `t` is in the domain, and `FlyableLap::new` (the only constructor) ran
+        // `certify_attitude`, which proves `flat_attitude` is `Some` on the whole domain.
+        let (r, w) = flat_attitude(&f).expect("attitude certified on the whole domain");
         KinematicState {
             t_s: t,
             position_m: f.p,
@@ -504,15 +611,16 @@ fn draw_shape(rng: &mut ChaCha8Rng, envelope: &MotionEnvelope, min_height_m: f64
 
 /// Builds the built-in lap for one sequence: draws `candidate_shapes` shapes, sets Ω so the mean
 /// speed equals the envelope's, rejects unflyable ones (thrust, heading singularities) and keeps
-/// the one whose max speed, p99 ‖a‖ and p99 ‖ω‖ are closest (in log ratio) to the envelope.
+/// the one whose max speed, p99 ‖a‖ and p99 ‖ω‖ are closest (in log ratio) to the envelope
+/// among those [`FlyableLap::new`] certifies.
 pub fn build_lap(
     spec: &SequenceSpec,
     start_s: f64,
     config: &RacingConfig,
     rng: &mut ChaCha8Rng,
-) -> crate::error::Result<(LapTrajectory, LapStats)> {
+) -> crate::error::Result<(FlyableLap, LapStats)> {
     let env = &spec.envelope;
-    let mut best: Option<(f64, LapTrajectory, LapStats)> = None;
+    let mut flyable: Vec<(f64, LapTrajectory, LapStats)> = Vec::new();
     for _ in 0..config.candidate_shapes.max(1) {
         let mut lap = draw_shape(rng, env, config.min_height_m);
         // Ω such that the mean speed over the sequence equals the envelope's: the distance
@@ -545,19 +653,26 @@ pub fn build_lap(
         let score = lr(st.max_speed_m_s, env.max_speed_m_s)
             + lr(st.p99_acc_m_s2, env.p99_acc_m_s2)
             + lr(st.p99_gyro_rad_s, env.p99_gyro_rad_s);
-        if best.as_ref().is_none_or(|b| score < b.0) {
-            best = Some((score, lap, st));
+        flyable.push((score, lap, st));
+    }
+    // Best score first (stable: the first drawn wins ties). The statistics were sampled at
+    // 50 Hz; the best lap that is also certified between the samples is kept.
+    flyable.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut why = None;
+    for (_, mut lap, st) in flyable {
+        lap.start_s = start_s;
+        lap.end_s = start_s + spec.duration_s;
+        match FlyableLap::new(lap) {
+            Ok(l) => return Ok((l, st)),
+            Err(e) => why = why.or(Some(e)),
         }
     }
-    let (_, mut lap, st) = best.ok_or_else(|| {
-        crate::error::DataError::Config(format!(
-            "{}: no flyable lap among {} candidate shapes (relax racing limits)",
-            spec.name, config.candidate_shapes
-        ))
-    })?;
-    lap.start_s = start_s;
-    lap.end_s = start_s + spec.duration_s;
-    Ok((lap, st))
+    Err(crate::error::DataError::Config(format!(
+        "{}: no flyable lap among {} candidate shapes (relax racing limits){}",
+        spec.name,
+        config.candidate_shapes,
+        why.map_or(String::new(), |e| format!("; best rejected: {e}"))
+    )))
 }
 
 #[cfg(test)]
@@ -566,12 +681,90 @@ mod tests {
     use crate::sim::trajectory::central_difference_rate;
     use rand::SeedableRng;
 
-    fn lap(name: &str, seed: u64) -> LapTrajectory {
+    fn lap(name: &str, seed: u64) -> FlyableLap {
         let spec = sequence_spec(name).unwrap();
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         build_lap(spec, 100.0, &RacingConfig::default(), &mut rng)
             .unwrap()
             .0
+    }
+
+    /// A horizontal circle of radius `r_m` at `z = 2 m`, phase rate `omega` (no pace variation).
+    fn circle(r_m: f64, omega: f64, end_s: f64) -> LapTrajectory {
+        LapTrajectory {
+            start_s: 0.0,
+            end_s,
+            center_m: [0.0, 0.0, 2.0],
+            cos_coeffs: vec![[r_m, 0.0, 0.0]],
+            sin_coeffs: vec![[0.0, r_m, 0.0]],
+            phase0_rad: 0.0,
+            phase_rate_rad_s: omega,
+            pace_variation: 0.0,
+            pace_rate_rad_s: 0.0,
+            pace_phase_rad: 0.0,
+        }
+    }
+
+    #[test]
+    fn hand_built_laps_are_certified_or_rejected_instead_of_panicking() {
+        // A flat circle: speed rΩ, centripetal rΩ² (1.6 g at r = 4 m, Ω = 2 rad/s), heading
+        // tangent: certified, and the body turns at exactly Ω about world z.
+        let (r_m, omega) = (4.0, 2.0);
+        let l = FlyableLap::new(circle(r_m, omega, 10.0)).unwrap();
+        for i in 0..50 {
+            let s = l.state(0.2 * i as f64 + 0.01);
+            assert!((s.velocity_m_s.norm() - r_m * omega).abs() < 1e-12);
+            let w_world = s.orientation * s.angular_velocity_rad_s;
+            assert!(
+                (w_world - Vector3::z() * omega).norm() < 1e-9,
+                "{w_world:?}"
+            );
+        }
+        // Back and forth along x: the horizontal velocity vanishes at θ = 0 and π, so the
+        // heading is undefined there. Rejected with the time, whether or not a 50-Hz sample
+        // would land on it (θ = π at t = π/1.3 s, between samples).
+        let mut shuttle = circle(4.0, 1.3, 10.0);
+        shuttle.sin_coeffs = vec![[0.0, 0.0, 0.0]];
+        shuttle.phase0_rad = 0.5;
+        let e = FlyableLap::new(shuttle.clone()).unwrap_err().to_string();
+        assert!(
+            e.contains("nearly singular at t = ") && e.contains("hover"),
+            "{e}"
+        );
+        let t_bad: f64 = e
+            ["configuration: lap attitude undefined or nearly singular at t = ".len()..]
+            .split(' ')
+            .next()
+            .unwrap()
+            .parse()
+            .unwrap();
+        let t_zero = (std::f64::consts::PI - 0.5) / 1.3;
+        assert!(
+            t_bad <= t_zero && t_zero - t_bad < 0.05,
+            "{t_bad} vs {t_zero}"
+        );
+        // Stopping before the singular instant makes the same shuttle certifiable.
+        shuttle.end_s = t_zero - 0.1;
+        assert!(FlyableLap::new(shuttle).is_ok());
+        // A vertical loop of radius g/Ω² is in free fall at its top (a = −g e_z, no thrust,
+        // body z undefined).
+        let r_loop = GRAVITY_M_S2 / 4.0;
+        let mut looping = circle(r_loop, 2.0, 10.0);
+        looping.cos_coeffs = vec![[0.0, 0.0, r_loop]];
+        looping.sin_coeffs = vec![[r_loop, 0.0, 0.0]];
+        looping.phase0_rad = -1.0;
+        let e = FlyableLap::new(looping).unwrap_err().to_string();
+        assert!(e.contains("at t = 0.4"), "{e}");
+        // Degenerate inputs: not a number, an empty domain, a lap standing still.
+        let mut nan = circle(4.0, 2.0, 10.0);
+        nan.phase_rate_rad_s = f64::NAN;
+        assert!(FlyableLap::new(nan).is_err());
+        assert!(FlyableLap::new(circle(4.0, 2.0, -1.0)).is_err());
+        assert!(FlyableLap::new(circle(4.0, 0.0, 10.0)).is_err());
+        let e = FlyableLap::new(circle(4.0, 2.0, 1e12))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("not certified within"), "{e}");
     }
 
     #[test]
@@ -586,8 +779,8 @@ mod tests {
         let h = 1e-4;
         for i in 0..50 {
             let t = 100.0 + 0.37 * i as f64;
-            let f = l.flat_outputs(t);
-            let (m, p) = (l.flat_outputs(t - h), l.flat_outputs(t + h));
+            let f = l.lap().flat_outputs(t);
+            let (m, p) = (l.lap().flat_outputs(t - h), l.lap().flat_outputs(t + h));
             assert!(((p.p - m.p) / (2.0 * h) - f.v).norm() < 1e-5 * (1.0 + f.v.norm()));
             assert!(((p.v - m.v) / (2.0 * h) - f.a).norm() < 1e-5 * (1.0 + f.a.norm()));
             assert!(((p.a - m.a) / (2.0 * h) - f.j).norm() < 1e-5 * (1.0 + f.j.norm()));
@@ -643,7 +836,11 @@ mod tests {
             }
             let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
             for i in 0..1000 {
-                let z = l.flat_outputs(spec.duration_s * i as f64 / 1000.0).p.z;
+                let z = l
+                    .lap()
+                    .flat_outputs(spec.duration_s * i as f64 / 1000.0)
+                    .p
+                    .z;
                 lo = lo.min(z);
                 hi = hi.max(z);
             }

@@ -303,7 +303,7 @@ pub fn simulate_builtin(
     let mut rng = stream_rng(seed, spec.name, Stream::Trajectory);
     let (lap, achieved) = build_lap(spec, 0.0, &config.racing, &mut rng)?;
     let meta = TrajectoryMeta::BuiltinLap {
-        lap: lap.clone(),
+        lap: lap.lap().clone(),
         achieved,
         target_envelope: spec.envelope,
     };
