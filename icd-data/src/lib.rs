@@ -17,6 +17,8 @@
 //!   splines fitted to real ground truth; IMU and camera sensor models). Everything it writes
 //!   is labelled simulated.
 //! * [`inspect`]: the read-only `icd-data inspect` report (sequences, rates, gaps, split).
+//! * [`align`]: Umeyama SE(3)/Sim(3) alignment of matched positions (evo semantics), shared by
+//!   the estimator's self-check and the evo-compatible APE.
 //! * [`error`]: [`DataError`], whose file errors name the file and, where a line is at fault,
 //!   the line.
 //!
@@ -26,6 +28,7 @@
 //! It must not know about networks, training or estimation: those crates depend on this one,
 //! never the other way round.
 
+pub mod align;
 pub mod dataset;
 pub mod error;
 pub mod formats;

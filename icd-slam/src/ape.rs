@@ -5,7 +5,7 @@
 //! timestamps, whereas `evo_ape` associates nearest stamps within 10 ms; the official numbers
 //! come from `experiments ape` (evo-compatible). It must not be used to produce report tables.
 
-use icd_data::{interpolate_pose, PoseSample};
+use icd_data::{PoseSample, interpolate_pose};
 use nalgebra::{Matrix3, Vector3};
 
 /// Mean, RMSE and max of the aligned position error, and the number of associated poses.
@@ -18,26 +18,14 @@ pub struct ApeStats {
 }
 
 /// Umeyama rotation and translation with `y ≈ R·x + t` (no scale). `None` for fewer than 3
-/// points or a rank-deficient cross-covariance.
+/// points or a degenerate (collinear / coincident) point set. The alignment itself is
+/// `icd_data::align::umeyama`, the one shared with `experiments::ape` (evo semantics).
 pub fn umeyama(x: &[Vector3<f64>], y: &[Vector3<f64>]) -> Option<(Matrix3<f64>, Vector3<f64>)> {
     if x.len() < 3 || x.len() != y.len() {
         return None;
     }
-    let n = x.len() as f64;
-    let mx: Vector3<f64> = x.iter().sum::<Vector3<f64>>() / n;
-    let my: Vector3<f64> = y.iter().sum::<Vector3<f64>>() / n;
-    let c: Matrix3<f64> = x.iter().zip(y).map(|(a, b)| (b - my) * (a - mx).transpose()).sum::<Matrix3<f64>>() / n;
-    let svd = c.svd(true, true);
-    if svd.singular_values[1] < 1e-12 {
-        return None;
-    }
-    let (u, vt) = (svd.u?, svd.v_t?);
-    let mut s = Matrix3::identity();
-    if u.determinant() * vt.determinant() < 0.0 {
-        s[(2, 2)] = -1.0;
-    }
-    let r = u * s * vt;
-    Some((r, my - r * mx))
+    let sim = icd_data::align::umeyama(x, y, false).ok()?;
+    Some((sim.rotation, sim.translation))
 }
 
 /// APE of `est` against `gt` (interpolated at the estimate's stamps).
@@ -50,7 +38,11 @@ pub fn ape(est: &[PoseSample], gt: &[PoseSample]) -> Option<ApeStats> {
         }
     }
     let (r, t) = umeyama(&xs, &ys)?;
-    let errs: Vec<f64> = xs.iter().zip(&ys).map(|(x, y)| (r * x + t - y).norm()).collect();
+    let errs: Vec<f64> = xs
+        .iter()
+        .zip(&ys)
+        .map(|(x, y)| (r * x + t - y).norm())
+        .collect();
     let n = errs.len();
     Some(ApeStats {
         mean: errs.iter().sum::<f64>() / n as f64,
@@ -72,10 +64,20 @@ mod tests {
         let gt: Vec<PoseSample> = (0..50)
             .map(|k| {
                 let s = k as f64 * 0.1;
-                PoseSample { t_s: s, position_m: Vector3::new(s.sin(), s * 0.3, (2.0 * s).cos()), orientation: UnitQuaternion::identity() }
+                PoseSample {
+                    t_s: s,
+                    position_m: Vector3::new(s.sin(), s * 0.3, (2.0 * s).cos()),
+                    orientation: UnitQuaternion::identity(),
+                }
             })
             .collect();
-        let est: Vec<PoseSample> = gt.iter().map(|p| PoseSample { position_m: r * p.position_m + t, ..*p }).collect();
+        let est: Vec<PoseSample> = gt
+            .iter()
+            .map(|p| PoseSample {
+                position_m: r * p.position_m + t,
+                ..*p
+            })
+            .collect();
         let a = ape(&est, &gt).unwrap();
         assert!(a.max < 1e-9 && a.n == 50);
         // A 0.1 m offset on one point shows up in the max.
