@@ -19,11 +19,15 @@
 //! 9. [`network`] — ICD-Net (icd-model inference) over the IMU log as a velocity measurement
 //!    source for `--mode icd`.
 //!
+//! 10. [`anchoring`] — the paper's bootstrap anchoring: NN displacements chained into NN
+//!     positions (recorded beside the estimate).
+//!
 //! [`synthetic`] holds closed-form motion and landmark scenes used as independent truth.
 
 // `!(x > 0.0)` is deliberate throughout: it is true for NaN, which must be rejected too.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+pub mod anchoring;
 pub mod ape;
 pub mod estimator;
 pub mod factors;

@@ -9,6 +9,7 @@
 //! interval: the first `nn_active_fraction` of the IMU span) and the summary numbers.
 //! It must not parse command lines or write files (that is `main.rs`).
 
+use crate::anchoring::{Anchor, NnPositionTrack};
 use crate::ape::{ape, ApeStats};
 use crate::estimator::{Estimator, EstimatorConfig, NnFactorConfig};
 use crate::factors::nn_velocity::{procrustes_rotation, VelocityMeasurementSource};
@@ -62,6 +63,20 @@ pub struct RunConfig {
     /// sequence (its test chunks): `icd-slam --mode icd` defaults to 0.6667. In `(0, 1]`;
     /// default 1 (the whole sequence).
     pub nn_active_fraction: f64,
+    /// The paper's NN position track (icd / oracle modes). Default: `Record`.
+    pub nn_anchoring: NnAnchoring,
+}
+
+/// What happens with the paper's NN position track (`anchoring`). Either way the estimator
+/// uses the NN velocity factor only; the track does not enter the optimisation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum NnAnchoring {
+    /// No track.
+    Off,
+    /// Build the track with the paper's bootstrap anchoring (SLAM 1 s earlier for the first 10
+    /// samples, then the track 1 s earlier) and return it in `RunOutput::nn_trajectory`.
+    Record,
 }
 
 /// Which focal length turns VINS's pixel thresholds into normalised-plane thresholds.
@@ -85,7 +100,7 @@ impl RunConfig {
         if mode != Mode::Baseline {
             estimator.nn = Some(NnFactorConfig::default());
         }
-        Self { mode, blackout: None, init_from_groundtruth: true, estimator, nn_rate_hz: 10.0, procrustes_frames: 10, init_window_s: 1.0, imu_noise_scale: 1.0, focal_for_thresholds: Some(FocalChoice::Camera), nn_active_fraction: 1.0 }
+        Self { mode, blackout: None, init_from_groundtruth: true, estimator, nn_rate_hz: 10.0, procrustes_frames: 10, init_window_s: 1.0, imu_noise_scale: 1.0, focal_for_thresholds: Some(FocalChoice::Camera), nn_active_fraction: 1.0, nn_anchoring: NnAnchoring::Record }
     }
 }
 
@@ -119,6 +134,12 @@ pub struct RunSummary {
     pub blackout: Option<(f64, f64)>,
     /// Quick APE self-check (SE(3)-aligned, GT interpolated); `experiments ape` is authoritative.
     pub ape: Option<ApeStats>,
+    /// NN position track (`anchoring`): samples anchored to SLAM (bootstrap and re-anchors
+    /// after gaps) and to the track itself.
+    pub nn_track_slam_anchored: usize,
+    pub nn_track_nn_anchored: usize,
+    /// Quick SE(3)-aligned APE of the NN position track against ground truth.
+    pub nn_track_ape: Option<ApeStats>,
     pub config: RunConfig,
 }
 
@@ -126,6 +147,10 @@ pub struct RunSummary {
 pub struct RunOutput {
     /// Newest-frame estimate after each optimisation (IMU clock).
     pub trajectory: Vec<PoseSample>,
+    /// The paper's NN positions (`anchoring`) in the SLAM world, one per NN measurement, with
+    /// the estimate's orientation at that frame (the network predicts no rotation). Empty in
+    /// baseline mode or with `NnAnchoring::Off`.
+    pub nn_trajectory: Vec<PoseSample>,
     pub summary: RunSummary,
 }
 
@@ -353,6 +378,8 @@ pub fn run_sequence(seq: &Sequence, cfg: &RunConfig, mut source: Option<&mut dyn
     let mut aligned = false;
     let mut last_nn_t = f64::NEG_INFINITY;
     let mut processed = 0usize;
+    let mut nn_track = NnPositionTrack::default();
+    let mut nn_trajectory: Vec<PoseSample> = Vec::new();
 
     let shifted_frame = |frame: &icd_data::CameraFrame, t: f64| {
         let mut f = frame.clone();
@@ -393,6 +420,7 @@ pub fn run_sequence(seq: &Sequence, cfg: &RunConfig, mut source: Option<&mut dyn
             }
             _ => None,
         };
+        let nn_for_track = nn.filter(|_| cfg.nn_anchoring == NnAnchoring::Record);
         let rep = est.push_frame(&f, nn)?;
         processed += 1;
         keyframes += rep.keyframe as usize;
@@ -412,6 +440,14 @@ pub fn run_sequence(seq: &Sequence, cfg: &RunConfig, mut source: Option<&mut dyn
             }
         let newest = *est.newest().expect("initialized");
         trajectory.push(PoseSample { t_s: t, position_m: newest.p, orientation: newest.q });
+        if let Some(m) = nn_for_track {
+            // Bootstrap anchors come from what SLAM published at `t − Δt` (the real-time
+            // trajectory), not from the current window's re-estimate.
+            let slam = |u: f64| interpolate_pose(&trajectory, u).map(|p| p.position_m);
+            if let Some(s) = nn_track.push(m.t_end, m.window_s, &m.displacement_m, &est.r_slam_world, slam) {
+                nn_trajectory.push(PoseSample { t_s: s.t_s, position_m: s.position_m, orientation: newest.q });
+            }
+        }
 
         // Procrustes alignment of the NN frame (ground-truth world) to the SLAM world.
         if !aligned && source.is_some() {
@@ -452,9 +488,12 @@ pub fn run_sequence(seq: &Sequence, cfg: &RunConfig, mut source: Option<&mut dyn
         imu_samples_rejected: imu_rejected,
         blackout: cfg.blackout,
         ape: ape(&trajectory, &seq.groundtruth),
+        nn_track_slam_anchored: nn_track.positions().iter().filter(|s| s.anchor == Anchor::Slam).count(),
+        nn_track_nn_anchored: nn_track.positions().iter().filter(|s| s.anchor == Anchor::Nn).count(),
+        nn_track_ape: ape(&nn_trajectory, &seq.groundtruth),
         config: cfg.clone(),
     };
-    Ok(RunOutput { trajectory, summary })
+    Ok(RunOutput { trajectory, nn_trajectory, summary })
 }
 
 #[cfg(test)]
