@@ -10,7 +10,8 @@ use anyhow::{bail, Context, Result};
 use clap::{Parser, ValueEnum};
 use icd_slam::factors::nn_velocity::{OracleKind, OracleVelocitySource, VelocityMeasurementSource};
 use icd_slam::network::NetworkVelocitySource;
-use icd_slam::runner::{deterministic, run_sequence, Mode, RunConfig};
+use icd_slam::factors::nn_velocity::VarianceScaling;
+use icd_slam::runner::{deterministic, run_sequence, Mode, NnAnchoring, RunConfig};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -19,6 +20,18 @@ enum ModeArg {
     Baseline,
     Icd,
     Oracle,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum AnchoringArg {
+    Off,
+    Record,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum ScalingArg {
+    Paper,
+    Propagated,
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -69,6 +82,23 @@ struct Args {
     /// Multiply the calibration's IMU noise densities by this factor.
     #[arg(long, default_value_t = 1.0)]
     imu_noise_scale: f64,
+    /// The paper's NN position track (bootstrap anchoring: SLAM 1 s earlier for the first 10
+    /// samples, then the track 1 s earlier), written to OUT with extension .nn.tum (icd /
+    /// oracle modes). It does not enter the optimisation (see icd_slam::anchoring).
+    #[arg(long, value_enum, default_value = "record")]
+    nn_anchoring: AnchoringArg,
+    /// NN velocity information: `paper` = diag(1/σ²_d) as in the paper, `propagated` =
+    /// diag(Δt²/σ²_d), the variance of d/Δt (equal at Δt = 1 s).
+    #[arg(long, value_enum, default_value = "paper")]
+    nn_variance_scaling: ScalingArg,
+    /// Multiplies the network's (or oracle's) variance before it becomes the information
+    /// (1 = the paper; 4 = half the weight per residual component).
+    #[arg(long, default_value_t = 1.0)]
+    nn_variance_scale: f64,
+    /// diag(Ω_accel) of the smoothness factor [s⁴/m²], the same on each axis; 0 disables the
+    /// factor. The paper gives no value; 0.01 = σ_accel 10 m/s².
+    #[arg(long, default_value_t = 0.01)]
+    omega_accel: f64,
     /// Use VINS's thresholds as coded (pixels at a hard-coded 460-px focal length) instead of
     /// at the camera's fx.
     #[arg(long)]
@@ -109,6 +139,24 @@ fn run(args: Args) -> Result<()> {
     if !(cfg.nn_active_fraction > 0.0 && cfg.nn_active_fraction <= 1.0) {
         bail!("--nn-active-fraction {} must be in (0, 1]", cfg.nn_active_fraction);
     }
+    if !(args.nn_variance_scale > 0.0 && args.nn_variance_scale.is_finite()) {
+        bail!("--nn-variance-scale {} must be positive", args.nn_variance_scale);
+    }
+    if !(args.omega_accel >= 0.0 && args.omega_accel.is_finite()) {
+        bail!("--omega-accel {} must be >= 0 (0 disables the smoothness factor)", args.omega_accel);
+    }
+    if let Some(nn) = cfg.estimator.nn.as_mut() {
+        nn.scaling = match args.nn_variance_scaling {
+            ScalingArg::Paper => VarianceScaling::Paper,
+            ScalingArg::Propagated => VarianceScaling::Propagated,
+        };
+        nn.variance_scale = args.nn_variance_scale;
+        nn.omega_accel = (args.omega_accel > 0.0).then_some([args.omega_accel; 3]);
+    }
+    cfg.nn_anchoring = match args.nn_anchoring {
+        AnchoringArg::Off => NnAnchoring::Off,
+        AnchoringArg::Record => NnAnchoring::Record,
+    };
     let mut oracle;
     let mut network = match mode {
         Mode::Icd => {
@@ -155,6 +203,11 @@ fn run(args: Args) -> Result<()> {
     let label = if seq.source.simulated { "# SIMULATED data" } else { "# real data" };
     let header = format!("# icd-slam {:?} estimate of {} (newest frame after each optimisation)", mode, seq.name);
     icd_data::formats::tum::write_tum(&args.out, &out.trajectory, &[&header, label]).with_context(|| format!("writing {}", args.out.display()))?;
+    if mode != Mode::Baseline && cfg.nn_anchoring == NnAnchoring::Record {
+        let nn_path = args.out.with_extension("nn.tum");
+        let nn_header = format!("# icd-slam NN position track of {} (paper's bootstrap anchoring; orientation = the estimate's)", seq.name);
+        icd_data::formats::tum::write_tum(&nn_path, &out.nn_trajectory, &[&nn_header, label]).with_context(|| format!("writing {}", nn_path.display()))?;
+    }
     let json_path = args.out.with_extension("json");
     let mut json = serde_json::to_string_pretty(&summary)?;
     json.push('\n');
@@ -170,6 +223,9 @@ fn run(args: Args) -> Result<()> {
         s.realtime_factor,
         s.ape.map(|a| format!(", APE mean {:.3} m (quick check)", a.mean)).unwrap_or_default()
     );
+    if let Some(a) = s.nn_track_ape {
+        eprintln!("NN position track: {} samples ({} SLAM-anchored), APE mean {:.3} m (quick check)", out.nn_trajectory.len(), s.nn_track_slam_anchored, a.mean);
+    }
     println!("{}", args.out.display());
     Ok(())
 }
