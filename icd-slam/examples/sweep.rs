@@ -14,11 +14,11 @@
 //!     --sequence indoor_forward_3 --init-from-groundtruth --out /tmp/sweep [--weights RUN_DIR]
 //! ```
 
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result, bail};
 use clap::Parser;
 use icd_slam::factors::nn_velocity::{OracleVelocitySource, VelocityMeasurementSource};
 use icd_slam::network::NetworkVelocitySource;
-use icd_slam::runner::{deterministic, run_sequence, Mode, NnAnchoring, RunConfig};
+use icd_slam::runner::{Mode, NnAnchoring, RunConfig, deterministic, run_sequence};
 use std::fmt::Write as _;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -62,7 +62,10 @@ struct Args {
 fn list(s: &str, what: &str) -> Result<Vec<f64>> {
     s.split(',')
         .map(|x| {
-            let v: f64 = x.trim().parse().with_context(|| format!("--{what}: {x:?} is not a number"))?;
+            let v: f64 = x
+                .trim()
+                .parse()
+                .with_context(|| format!("--{what}: {x:?} is not a number"))?;
             if !(v.is_finite() && v >= 0.0) {
                 bail!("--{what}: {v} must be finite and >= 0");
             }
@@ -96,7 +99,8 @@ fn main() -> Result<()> {
         bail!("--modes: unknown mode {m:?} (oracle, icd)");
     }
     let dir = a.data.join(&a.sequence);
-    let seq = icd_data::dataset::load_sequence(&dir).with_context(|| format!("loading {}", dir.display()))?;
+    let seq = icd_data::dataset::load_sequence(&dir)
+        .with_context(|| format!("loading {}", dir.display()))?;
     let blackout = match a.blackout.as_deref() {
         None => None,
         Some(s) => {
@@ -116,7 +120,12 @@ fn main() -> Result<()> {
         _ => None,
     };
     let mut rows = Vec::new();
-    let mut run = |mode_name: &'static str, mode: Mode, scale: Option<f64>, omega: Option<f64>, network: &mut Option<NetworkVelocitySource>| -> Result<()> {
+    let mut run = |mode_name: &'static str,
+                   mode: Mode,
+                   scale: Option<f64>,
+                   omega: Option<f64>,
+                   network: &mut Option<NetworkVelocitySource>|
+     -> Result<()> {
         let mut cfg = base_cfg(mode);
         if mode == Mode::Icd {
             cfg.nn_active_fraction = a.icd_active_fraction;
@@ -131,11 +140,17 @@ fn main() -> Result<()> {
             Mode::Baseline => None,
             Mode::Oracle => Some(&mut oracle),
             // One source for the whole grid: its cache means the network runs once per window.
-            Mode::Icd => network.as_mut().map(|n| n as &mut dyn VelocityMeasurementSource),
+            Mode::Icd => network
+                .as_mut()
+                .map(|n| n as &mut dyn VelocityMeasurementSource),
         };
         let t = Instant::now();
-        let out = run_sequence(&seq, &cfg, src).with_context(|| format!("{mode_name} scale {scale:?} Ω {omega:?}"))?;
-        let ape = out.summary.ape.context("no APE (no ground truth overlap)")?;
+        let out = run_sequence(&seq, &cfg, src)
+            .with_context(|| format!("{mode_name} scale {scale:?} Ω {omega:?}"))?;
+        let ape = out
+            .summary
+            .ape
+            .context("no APE (no ground truth overlap)")?;
         let row = Row {
             mode: mode_name,
             scale,
@@ -148,7 +163,14 @@ fn main() -> Result<()> {
             failures: out.summary.failures,
             wall_s: t.elapsed().as_secs_f64(),
         };
-        eprintln!("{mode_name:8} scale {:>6} Ω_accel {:>6}: APE mean {:.3} m max {:.3} m ({:.1} s)", fmt_opt(scale), fmt_opt(omega), row.mean, row.max, row.wall_s);
+        eprintln!(
+            "{mode_name:8} scale {:>6} Ω_accel {:>6}: APE mean {:.3} m max {:.3} m ({:.1} s)",
+            fmt_opt(scale),
+            fmt_opt(omega),
+            row.mean,
+            row.max,
+            row.wall_s
+        );
         rows.push(row);
         Ok(())
     };
@@ -169,16 +191,41 @@ fn main() -> Result<()> {
         }
     }
 
-    let sim = if seq.source.simulated { "SIMULATED data" } else { "real data" };
+    let sim = if seq.source.simulated {
+        "SIMULATED data"
+    } else {
+        "real data"
+    };
     let mut md = String::new();
-    writeln!(md, "Sweep on {} ({sim}); oracle σ = {} m per 1-s window; init from ground truth: {}; blackout: {:?}", seq.name, a.oracle_sigma, a.init_from_groundtruth, blackout)?;
+    writeln!(
+        md,
+        "Sweep on {} ({sim}); oracle σ = {} m per 1-s window; init from ground truth: {}; blackout: {:?}",
+        seq.name, a.oracle_sigma, a.init_from_groundtruth, blackout
+    )?;
     writeln!(md)?;
-    writeln!(md, "| mode | σ² scale | Ω_accel [s⁴/m²] | APE mean [m] | APE rmse [m] | APE max [m] | NN meas. | NN-track APE mean [m] | failures |")?;
+    writeln!(
+        md,
+        "| mode | σ² scale | Ω_accel [s⁴/m²] | APE mean [m] | APE rmse [m] | APE max [m] | NN meas. | NN-track APE mean [m] | failures |"
+    )?;
     writeln!(md, "|---|---:|---:|---:|---:|---:|---:|---:|---:|")?;
-    let mut csv = String::from("mode,variance_scale,omega_accel,ape_mean_m,ape_rmse_m,ape_max_m,nn_measurements,nn_track_ape_mean_m,failures,wall_s\n");
+    let mut csv = String::from(
+        "mode,variance_scale,omega_accel,ape_mean_m,ape_rmse_m,ape_max_m,nn_measurements,nn_track_ape_mean_m,failures,wall_s\n",
+    );
     for r in &rows {
         let track = r.nn_track_mean.map_or("–".into(), |x| format!("{x:.3}"));
-        writeln!(md, "| {} | {} | {} | {:.3} | {:.3} | {:.3} | {} | {} | {} |", r.mode, fmt_opt(r.scale), fmt_opt(r.omega), r.mean, r.rmse, r.max, r.nn, track, r.failures)?;
+        writeln!(
+            md,
+            "| {} | {} | {} | {:.3} | {:.3} | {:.3} | {} | {} | {} |",
+            r.mode,
+            fmt_opt(r.scale),
+            fmt_opt(r.omega),
+            r.mean,
+            r.rmse,
+            r.max,
+            r.nn,
+            track,
+            r.failures
+        )?;
         writeln!(
             csv,
             "{},{},{},{:.6},{:.6},{:.6},{},{},{},{:.2}",

@@ -73,7 +73,11 @@ impl Default for NnPositionTrack {
 
 impl NnPositionTrack {
     pub fn new(bootstrap_samples: usize, tolerance_s: f64) -> Self {
-        Self { bootstrap_samples, tolerance_s, samples: Vec::new() }
+        Self {
+            bootstrap_samples,
+            tolerance_s,
+            samples: Vec::new(),
+        }
     }
 
     /// The track so far, in time order.
@@ -102,7 +106,14 @@ impl NnPositionTrack {
     /// `R_W→SLAM`, `slam_position(t)` the SLAM position estimate at `t` (used for the bootstrap).
     /// Returns the new sample, or `None` when it cannot be anchored (non-finite input, time not
     /// after the last sample, no SLAM position at the anchor time during the bootstrap).
-    pub fn push(&mut self, t_end: f64, window_s: f64, d_nn_world: &Vector3<f64>, r_slam_world: &Matrix3<f64>, slam_position: impl Fn(f64) -> Option<Vector3<f64>>) -> Option<NnPosition> {
+    pub fn push(
+        &mut self,
+        t_end: f64,
+        window_s: f64,
+        d_nn_world: &Vector3<f64>,
+        r_slam_world: &Matrix3<f64>,
+        slam_position: impl Fn(f64) -> Option<Vector3<f64>>,
+    ) -> Option<NnPosition> {
         if !(t_end.is_finite() && window_s > 0.0 && d_nn_world.iter().all(|x| x.is_finite())) {
             return None;
         }
@@ -110,7 +121,11 @@ impl NnPositionTrack {
             return None;
         }
         let tau = t_end - window_s;
-        let from_track = if self.samples.len() >= self.bootstrap_samples { self.position_at(tau) } else { None };
+        let from_track = if self.samples.len() >= self.bootstrap_samples {
+            self.position_at(tau)
+        } else {
+            None
+        };
         let (anchor, p0) = match from_track {
             Some(p) => (Anchor::Nn, p),
             None => (Anchor::Slam, slam_position(tau)?),
@@ -118,7 +133,12 @@ impl NnPositionTrack {
         if !p0.iter().all(|x| x.is_finite()) {
             return None;
         }
-        let s = NnPosition { t_s: t_end, position_m: p0 + r_slam_world * d_nn_world, anchor, anchor_t_s: tau };
+        let s = NnPosition {
+            t_s: t_end,
+            position_m: p0 + r_slam_world * d_nn_world,
+            anchor,
+            anchor_t_s: tau,
+        };
         self.samples.push(s);
         Some(s)
     }
@@ -140,16 +160,36 @@ mod tests {
     /// off by 100 m afterwards, so any SLAM anchor after the switch-over would show.
     #[test]
     fn exact_displacements_reproduce_the_true_positions() {
-        let r = exp_so3(&Vector3::new(0.2, -0.1, 0.9)).to_rotation_matrix().into_inner();
+        let r = exp_so3(&Vector3::new(0.2, -0.1, 0.9))
+            .to_rotation_matrix()
+            .into_inner();
         let t_first = 3.0;
-        let slam = |t: f64| Some(r * p_gt(t) + if t > t_first - 0.05 { Vector3::repeat(100.0) } else { Vector3::zeros() });
+        let slam = |t: f64| {
+            Some(
+                r * p_gt(t)
+                    + if t > t_first - 0.05 {
+                        Vector3::repeat(100.0)
+                    } else {
+                        Vector3::zeros()
+                    },
+            )
+        };
         let mut track = NnPositionTrack::default();
         for i in 0..60 {
             let t = t_first + 0.1 * i as f64;
             let d = p_gt(t) - p_gt(t - 1.0);
             let s = track.push(t, 1.0, &d, &r, slam).expect("anchored");
-            assert!((s.position_m - r * p_gt(t)).norm() < 1e-9, "sample {i}: {} vs {}", s.position_m, r * p_gt(t));
-            assert_eq!(s.anchor, if i < 10 { Anchor::Slam } else { Anchor::Nn }, "sample {i}");
+            assert!(
+                (s.position_m - r * p_gt(t)).norm() < 1e-9,
+                "sample {i}: {} vs {}",
+                s.position_m,
+                r * p_gt(t)
+            );
+            assert_eq!(
+                s.anchor,
+                if i < 10 { Anchor::Slam } else { Anchor::Nn },
+                "sample {i}"
+            );
             if i >= 10 {
                 // Time lookup = the paper's index rule at 10 Hz.
                 let back = track.positions()[i - 10];
@@ -170,7 +210,9 @@ mod tests {
         for i in 0..40 {
             let t = 5.0 + 0.1 * i as f64;
             let d = p_gt(t) - p_gt(t - 1.0);
-            let s = track.push(t, 1.0, &d, &r, |u| Some(p_gt(u) + offset)).unwrap();
+            let s = track
+                .push(t, 1.0, &d, &r, |u| Some(p_gt(u) + offset))
+                .unwrap();
             assert!((s.position_m - p_gt(t) - offset).norm() < 1e-9);
         }
         // +0.01 m on every displacement: sample i carries (⌊i/10⌋ + 1)·0.01 m.
@@ -180,7 +222,10 @@ mod tests {
             let d = p_gt(t) - p_gt(t - 1.0) + Vector3::new(0.01, 0.0, 0.0);
             let s = track.push(t, 1.0, &d, &r, |u| Some(p_gt(u))).unwrap();
             let expect = (i / 10 + 1) as f64 * 0.01;
-            assert!((s.position_m.x - p_gt(t).x - expect).abs() < 1e-9, "sample {i}");
+            assert!(
+                (s.position_m.x - p_gt(t).x - expect).abs() < 1e-9,
+                "sample {i}"
+            );
         }
     }
 
@@ -194,12 +239,18 @@ mod tests {
         let slam = |t: f64| (t >= 1.0).then(|| lin(t));
         let mut track = NnPositionTrack::default();
         // Anchor time 0.5 s < 1.0 s: no SLAM position, dropped.
-        assert!(track.push(1.5, 1.0, &(lin(1.5) - lin(0.5)), &r, slam).is_none());
+        assert!(
+            track
+                .push(1.5, 1.0, &(lin(1.5) - lin(0.5)), &r, slam)
+                .is_none()
+        );
         assert!(track.positions().is_empty());
         let mut t = 2.0;
         let mut k = 0;
         while t < 6.0 {
-            let s = track.push(t, 1.0, &(lin(t) - lin(t - 1.0)), &r, slam).unwrap();
+            let s = track
+                .push(t, 1.0, &(lin(t) - lin(t - 1.0)), &r, slam)
+                .unwrap();
             assert!((s.position_m - lin(t)).norm() < 1e-9);
             assert_eq!(s.anchor, if k < 10 { Anchor::Slam } else { Anchor::Nn });
             k += 1;
@@ -207,10 +258,26 @@ mod tests {
         }
         // 2 s without samples: t − 1 s is not covered by the track, back to SLAM.
         let t_gap = track.positions().last().unwrap().t_s + 2.0;
-        let s = track.push(t_gap, 1.0, &(lin(t_gap) - lin(t_gap - 1.0)), &r, slam).unwrap();
+        let s = track
+            .push(t_gap, 1.0, &(lin(t_gap) - lin(t_gap - 1.0)), &r, slam)
+            .unwrap();
         assert_eq!(s.anchor, Anchor::Slam);
         // Times must increase; non-finite input is refused.
-        assert!(track.push(t_gap, 1.0, &Vector3::zeros(), &r, slam).is_none());
-        assert!(track.push(t_gap + 0.1, 1.0, &Vector3::new(f64::NAN, 0.0, 0.0), &r, slam).is_none());
+        assert!(
+            track
+                .push(t_gap, 1.0, &Vector3::zeros(), &r, slam)
+                .is_none()
+        );
+        assert!(
+            track
+                .push(
+                    t_gap + 0.1,
+                    1.0,
+                    &Vector3::new(f64::NAN, 0.0, 0.0),
+                    &r,
+                    slam
+                )
+                .is_none()
+        );
     }
 }

@@ -8,9 +8,8 @@
 
 use anyhow::{bail, Context, Result};
 use clap::{Parser, ValueEnum};
-use icd_slam::factors::nn_velocity::{OracleKind, OracleVelocitySource, VelocityMeasurementSource};
+use icd_slam::factors::nn_velocity::{OracleKind, OracleVelocitySource, VarianceScaling, VelocityMeasurementSource};
 use icd_slam::network::NetworkVelocitySource;
-use icd_slam::factors::nn_velocity::VarianceScaling;
 use icd_slam::runner::{deterministic, run_sequence, Mode, NnAnchoring, RunConfig};
 use std::path::PathBuf;
 use std::process::ExitCode;

@@ -3,8 +3,10 @@
 //! baseline's), the recorded track follows the ground truth, the first 10 samples are anchored
 //! to SLAM and the rest to the track, one sample per NN measurement; `Off` records nothing.
 
-use icd_slam::factors::nn_velocity::{DisplacementMeasurement, OracleKind, OracleVelocitySource, VelocityMeasurementSource};
-use icd_slam::runner::{deterministic, run_sequence, Mode, NnAnchoring, RunConfig};
+use icd_slam::factors::nn_velocity::{
+    DisplacementMeasurement, OracleKind, OracleVelocitySource, VelocityMeasurementSource,
+};
+use icd_slam::runner::{Mode, NnAnchoring, RunConfig, deterministic, run_sequence};
 use icd_slam::synthetic::analytic_sequence;
 
 /// Keeps the times of the measurements the runner received.
@@ -32,25 +34,51 @@ fn runner_records_the_anchored_track() {
     let cfg = deterministic(RunConfig::new(Mode::Oracle));
     let mut oracle = OracleVelocitySource::new(&seq.groundtruth, 1.0, 0.0, 1);
     oracle.kind = OracleKind::Displacement;
-    let mut logged = Logged { inner: oracle, times: Vec::new() };
+    let mut logged = Logged {
+        inner: oracle,
+        times: Vec::new(),
+    };
     let out = run_sequence(&seq, &cfg, Some(&mut logged)).unwrap();
     let s = &out.summary;
-    eprintln!("estimate {:?}\nNN track {:?}, {} samples of {} measurements", s.ape, s.nn_track_ape, out.nn_trajectory.len(), s.nn_measurements);
+    eprintln!(
+        "estimate {:?}\nNN track {:?}, {} samples of {} measurements",
+        s.ape,
+        s.nn_track_ape,
+        out.nn_trajectory.len(),
+        s.nn_measurements
+    );
     assert!(s.nn_measurements > 40, "{}", s.nn_measurements);
     assert_eq!(logged.times.len(), s.nn_measurements);
     // A measurement whose anchor time (t − 1 s) precedes the first published estimate has no
     // SLAM anchor and is dropped; every other one gives a track sample at its time.
     let t0 = out.trajectory[0].t_s;
-    let anchored: Vec<f64> = logged.times.iter().copied().filter(|t| t - 1.0 >= t0).collect();
-    assert!(anchored.len() < logged.times.len(), "the first measurements come before t0 + 1 s here");
-    assert_eq!(out.nn_trajectory.iter().map(|p| p.t_s).collect::<Vec<_>>(), anchored);
+    let anchored: Vec<f64> = logged
+        .times
+        .iter()
+        .copied()
+        .filter(|t| t - 1.0 >= t0)
+        .collect();
+    assert!(
+        anchored.len() < logged.times.len(),
+        "the first measurements come before t0 + 1 s here"
+    );
+    assert_eq!(
+        out.nn_trajectory.iter().map(|p| p.t_s).collect::<Vec<_>>(),
+        anchored
+    );
     assert_eq!(s.nn_track_slam_anchored, 10);
     assert_eq!(s.nn_track_nn_anchored, anchored.len() - 10);
     // Unaligned error against the true positions (the estimate starts from ground truth, so
     // the SLAM and ground-truth worlds coincide up to the tiny estimation error).
     for p in &out.nn_trajectory {
         let g = icd_data::interpolate_pose(&seq.groundtruth, p.t_s).unwrap();
-        assert!((p.position_m - g.position_m).norm() < 0.01, "t = {}: {} vs {}", p.t_s, p.position_m, g.position_m);
+        assert!(
+            (p.position_m - g.position_m).norm() < 0.01,
+            "t = {}: {} vs {}",
+            p.t_s,
+            p.position_m,
+            g.position_m
+        );
     }
     assert!(s.nn_track_ape.unwrap().mean < 0.005);
 

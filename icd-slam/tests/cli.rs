@@ -94,6 +94,13 @@ fn cli_icd_mode_runs_with_exported_weights() {
     assert_eq!(s["network"]["windows_predicted"].as_u64(), Some(n));
     assert_eq!(s["network"]["errors"].as_array().map(Vec::len), Some(0));
     assert_eq!(s["network"]["weights"].as_str(), run.to_str());
+    // The paper's NN position track beside the estimate (--nn-anchoring record, the default).
+    let nn_text = std::fs::read_to_string(root.join("icd.nn.tum")).unwrap();
+    assert!(nn_text.lines().any(|l| l.starts_with('#') && l.contains("NN position track of analytic")), "nn.tum header");
+    let nn_rows = nn_text.lines().filter(|l| !l.starts_with('#')).count() as u64;
+    let anchored = s["nn_track_slam_anchored"].as_u64().unwrap() + s["nn_track_nn_anchored"].as_u64().unwrap();
+    assert_eq!(nn_rows, anchored);
+    assert!(nn_rows + 10 >= n && s["nn_track_slam_anchored"].as_u64() == Some(10), "{nn_rows} of {n}");
 
     let fail = |extra: &[&std::ffi::OsStr]| {
         let r = Command::new(env!("CARGO_BIN_EXE_icd-slam")).args(base).args(extra).arg("--out").arg(root.join("bad.tum")).output().unwrap();
@@ -101,6 +108,9 @@ fn cli_icd_mode_runs_with_exported_weights() {
         String::from_utf8_lossy(&r.stderr).into_owned()
     };
     assert!(fail(&[]).contains("--weights"));
+    let w: &std::ffi::OsStr = run.as_os_str();
+    assert!(fail(&["--weights".as_ref(), w, "--omega-accel=-1".as_ref()]).contains("--omega-accel"));
+    assert!(fail(&["--weights".as_ref(), w, "--nn-variance-scale=0".as_ref()]).contains("--nn-variance-scale"));
     let missing = root.join("no-such-run");
     let msg = fail(&["--weights".as_ref(), missing.as_os_str()]);
     assert!(msg.contains(missing.to_str().unwrap()), "{msg}");
