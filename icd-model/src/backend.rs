@@ -48,10 +48,14 @@ impl BackendKind {
 
     /// The default backend: flex when compiled (faster, see module docs), else ndarray.
     pub fn default_compiled() -> Result<BackendKind> {
-        Self::compiled().first().copied().ok_or_else(|| ModelError::Backend {
-            name: "any".into(),
-            reason: "this build has no backend; enable the `flex` or `ndarray` cargo feature".into(),
-        })
+        Self::compiled()
+            .first()
+            .copied()
+            .ok_or_else(|| ModelError::Backend {
+                name: "any".into(),
+                reason: "this build has no backend; enable the `flex` or `ndarray` cargo feature"
+                    .into(),
+            })
     }
 
     /// The plain (non-autodiff) device of this backend; call `.autodiff()` on it to train.
@@ -60,7 +64,8 @@ impl BackendKind {
             #[cfg(feature = "flex")]
             BackendKind::Flex => Ok(Device::flex()),
             #[cfg(feature = "ndarray")]
-            #[allow(deprecated)] // burn-ndarray is deprecated upstream; the project asks for it
+            #[allow(deprecated)]
+            // burn-ndarray is deprecated upstream; the project asks for it
             BackendKind::Ndarray => Ok(Device::ndarray()),
             #[allow(unreachable_patterns)]
             other => Err(ModelError::Backend {

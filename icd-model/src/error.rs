@@ -10,7 +10,10 @@ pub enum ModelError {
     #[error("backend `{name}` is not available: {reason}")]
     Backend { name: String, reason: String },
     #[error("{}: {source}", path.display())]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error("{}: malformed export metadata: {message}", path.display())]
     Metadata { path: PathBuf, message: String },
     #[error("{}: cannot load weights: {message}", path.display())]
@@ -18,9 +21,18 @@ pub enum ModelError {
     #[error("no ICD-Net export in {}: expected {} (an export directory) or {} (a run directory)", dir.display(), dir.join(crate::export::METADATA_FILE).display(), dir.join(crate::export::EXPORT_DIR).join(crate::export::METADATA_FILE).display())]
     NoExport { dir: PathBuf },
     #[error("window {index}: expected {expected} values (6 channels × T = {samples}), got {got}")]
-    WindowLength { index: usize, expected: usize, samples: usize, got: usize },
+    WindowLength {
+        index: usize,
+        expected: usize,
+        samples: usize,
+        got: usize,
+    },
     #[error("window {index}: non-finite IMU value at channel {channel}, sample {sample}")]
-    NonFiniteInput { index: usize, channel: usize, sample: usize },
+    NonFiniteInput {
+        index: usize,
+        channel: usize,
+        sample: usize,
+    },
     #[error("reading tensor data back failed: {0}")]
     Readback(String),
 }

@@ -18,7 +18,7 @@ use burn::tensor::Bytes;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{ModelError, Result};
-use crate::model::{IcdNet, IcdNetConfig, IMU_CHANNELS};
+use crate::model::{IMU_CHANNELS, IcdNet, IcdNetConfig};
 
 pub const WEIGHTS_FILE: &str = "model.bpk";
 pub const METADATA_FILE: &str = "metadata.json";
@@ -39,7 +39,10 @@ pub struct Normalization {
 impl Normalization {
     /// The identity transform (mean 0, std 1).
     pub fn identity() -> Self {
-        Self { mean: [0.0; 6], std: [1.0; 6] }
+        Self {
+            mean: [0.0; 6],
+            std: [1.0; 6],
+        }
     }
 
     /// Checks that every std is positive and finite.
@@ -97,10 +100,19 @@ pub struct ExportMetadata {
 impl ExportMetadata {
     /// Reads and validates `metadata.json`.
     pub fn read(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|source| ModelError::Io { path: path.into(), source })?;
-        let meta: ExportMetadata = serde_json::from_str(&text)
-            .map_err(|e| ModelError::Metadata { path: path.into(), message: e.to_string() })?;
-        let bad = |message: String| ModelError::Metadata { path: path.into(), message };
+        let text = std::fs::read_to_string(path).map_err(|source| ModelError::Io {
+            path: path.into(),
+            source,
+        })?;
+        let meta: ExportMetadata =
+            serde_json::from_str(&text).map_err(|e| ModelError::Metadata {
+                path: path.into(),
+                message: e.to_string(),
+            })?;
+        let bad = |message: String| ModelError::Metadata {
+            path: path.into(),
+            message,
+        };
         if meta.format_version != FORMAT_VERSION {
             return Err(bad(format!(
                 "format_version {} is not supported (this build reads {FORMAT_VERSION})",
@@ -131,7 +143,9 @@ pub fn resolve_export_dir(dir: &Path) -> Result<PathBuf> {
     if nested.join(METADATA_FILE).is_file() {
         return Ok(nested);
     }
-    Err(ModelError::NoExport { dir: dir.to_path_buf() })
+    Err(ModelError::NoExport {
+        dir: dir.to_path_buf(),
+    })
 }
 
 /// Serialises the module's parameters to burnpack bytes (for an atomic write by the caller).
@@ -140,25 +154,40 @@ pub fn model_to_bytes(model: &IcdNet) -> Result<Vec<u8>> {
         .valid()
         .into_record()
         .into_bytes()
-        .map_err(|e| ModelError::Weights { path: PathBuf::new(), message: e.to_string() })?;
+        .map_err(|e| ModelError::Weights {
+            path: PathBuf::new(),
+            message: e.to_string(),
+        })?;
     Ok(bytes.to_vec())
 }
 
 /// Builds the network of `config` on `device` and loads burnpack weights from `path`.
 pub fn load_model(config: &IcdNetConfig, path: &Path, device: &Device) -> Result<IcdNet> {
-    let raw = std::fs::read(path).map_err(|source| ModelError::Io { path: path.into(), source })?;
+    let raw = std::fs::read(path).map_err(|source| ModelError::Io {
+        path: path.into(),
+        source,
+    })?;
     load_model_bytes(config, raw, device).map_err(|e| match e {
-        ModelError::Weights { message, .. } => ModelError::Weights { path: path.into(), message },
+        ModelError::Weights { message, .. } => ModelError::Weights {
+            path: path.into(),
+            message,
+        },
         other => other,
     })
 }
 
 /// As [`load_model`], from bytes already in memory.
 pub fn load_model_bytes(config: &IcdNetConfig, raw: Vec<u8>, device: &Device) -> Result<IcdNet> {
-    let weights_err = |message: String| ModelError::Weights { path: PathBuf::new(), message };
-    let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(raw)).map_err(|e| weights_err(e.to_string()))?;
+    let weights_err = |message: String| ModelError::Weights {
+        path: PathBuf::new(),
+        message,
+    };
+    let record = ModuleRecord::from_bytes(Bytes::from_bytes_vec(raw))
+        .map_err(|e| weights_err(e.to_string()))?;
     // The seed only fills the parameters the record then overwrites (all of them: partial
     // loads are refused).
     let model = config.init(device, 0)?;
-    model.try_load_record(record).map_err(|e| weights_err(e.to_string()))
+    model
+        .try_load_record(record)
+        .map_err(|e| weights_err(e.to_string()))
 }

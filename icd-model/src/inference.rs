@@ -13,7 +13,7 @@ use burn::prelude::*;
 use crate::backend::BackendKind;
 use crate::error::{ModelError, Result};
 use crate::export::{self, ExportMetadata};
-use crate::model::{IcdNet, IMU_CHANNELS};
+use crate::model::{IMU_CHANNELS, IcdNet};
 
 /// One window's prediction.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -43,13 +43,22 @@ impl IcdNetPredictor {
         let dir = export::resolve_export_dir(run_dir_or_export_dir)?;
         let meta = ExportMetadata::read(&dir.join(export::METADATA_FILE))?;
         let device = backend.device()?;
-        let model = export::load_model(&meta.model, &dir.join(export::WEIGHTS_FILE), &device)?.valid();
-        Ok(Self { model, meta, device })
+        let model =
+            export::load_model(&meta.model, &dir.join(export::WEIGHTS_FILE), &device)?.valid();
+        Ok(Self {
+            model,
+            meta,
+            device,
+        })
     }
 
     /// Wraps an in-memory model (e.g. right after training) with its metadata.
     pub fn from_parts(model: IcdNet, meta: ExportMetadata, device: Device) -> Self {
-        Self { model: model.valid(), meta, device }
+        Self {
+            model: model.valid(),
+            meta,
+            device,
+        }
     }
 
     /// Samples per window `T`.
@@ -92,10 +101,19 @@ impl IcdNetPredictor {
         let mut input = Vec::with_capacity(windows.len() * n);
         for (index, w) in windows.iter().enumerate() {
             if w.len() != n {
-                return Err(ModelError::WindowLength { index, expected: n, samples: t, got: w.len() });
+                return Err(ModelError::WindowLength {
+                    index,
+                    expected: n,
+                    samples: t,
+                    got: w.len(),
+                });
             }
             if let Some(pos) = w.iter().position(|v| !v.is_finite()) {
-                return Err(ModelError::NonFiniteInput { index, channel: pos / t, sample: pos % t });
+                return Err(ModelError::NonFiniteInput {
+                    index,
+                    channel: pos / t,
+                    sample: pos % t,
+                });
             }
             let start = input.len();
             input.extend_from_slice(w);
@@ -116,5 +134,7 @@ impl IcdNetPredictor {
 }
 
 fn read_f32<const D: usize>(t: Tensor<D>) -> Result<Vec<f32>> {
-    t.into_data().try_to_vec::<f32>().map_err(|e| ModelError::Readback(format!("{e:?}")))
+    t.into_data()
+        .try_to_vec::<f32>()
+        .map_err(|e| ModelError::Readback(format!("{e:?}")))
 }

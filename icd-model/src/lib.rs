@@ -23,4 +23,4 @@ pub use error::{ModelError, Result};
 pub use export::{ExportMetadata, Normalization};
 pub use inference::{IcdNetPredictor, Prediction};
 pub use loss::{LossReduction, LossTerms, LossWeights};
-pub use model::{IcdNet, IcdNetConfig, IcdNetOutput, IMU_CHANNELS};
+pub use model::{IMU_CHANNELS, IcdNet, IcdNetConfig, IcdNetOutput};

@@ -87,14 +87,20 @@ pub fn gaussian_nll(
     // e²/σ² = e²·exp(−log σ²): one exp and no division by a tiny variance.
     let err2 = (target - pred).square();
     let inv_var = log_var.clone().neg().exp();
-    let per_elem = (log_var + err2 * inv_var).mul_scalar(0.5).add_scalar(HALF_LOG_2PI);
+    let per_elem = (log_var + err2 * inv_var)
+        .mul_scalar(0.5)
+        .add_scalar(HALF_LOG_2PI);
     reduce(per_elem, reduction)
 }
 
 /// Log-variance regularisation `Σ_k λ_reg,k (log σ²_k)²` (eq. 11).
 ///
 /// Shapes: `log_var` `[B, 3]`; `weights` are `λ_reg,x, λ_reg,y, λ_reg,z`; result `[1]`.
-pub fn log_var_regularization(log_var: Tensor<2>, weights: [f64; 3], reduction: LossReduction) -> Tensor<1> {
+pub fn log_var_regularization(
+    log_var: Tensor<2>,
+    weights: [f64; 3],
+    reduction: LossReduction,
+) -> Tensor<1> {
     let w = Tensor::<1>::from_data(
         TensorData::new(weights.iter().map(|&v| v as f32).collect::<Vec<_>>(), [3]),
         &log_var.device(),
@@ -122,12 +128,23 @@ pub struct LossWeights {
 impl LossWeights {
     /// Paper phase 1 (epochs 1–100): α = 1, λ_smooth = 5e-5, β = 0, γ = 0.
     pub fn paper_phase1() -> Self {
-        Self { alpha: 1.0, lambda_smooth: 5e-5, beta: 0.0, gamma: 0.0, lambda_reg: [1.0; 3], reduction: LossReduction::Mean }
+        Self {
+            alpha: 1.0,
+            lambda_smooth: 5e-5,
+            beta: 0.0,
+            gamma: 0.0,
+            lambda_reg: [1.0; 3],
+            reduction: LossReduction::Mean,
+        }
     }
 
     /// Paper phase 2 (epochs 101–300): α = 1, λ_smooth = 5e-5, β = 0.1, γ = 8.
     pub fn paper_phase2() -> Self {
-        Self { beta: 0.1, gamma: 8.0, ..Self::paper_phase1() }
+        Self {
+            beta: 0.1,
+            gamma: 8.0,
+            ..Self::paper_phase1()
+        }
     }
 }
 
@@ -145,12 +162,27 @@ impl LossTerms {
     /// Reads the five scalars back to the host in one go: `[total, l1, smooth, nll, reg]`.
     pub fn values(&self) -> [f64; 5] {
         let all = Tensor::cat(
-            vec![self.total.clone(), self.l1.clone(), self.smooth.clone(), self.nll.clone(), self.reg.clone()],
+            vec![
+                self.total.clone(),
+                self.l1.clone(),
+                self.smooth.clone(),
+                self.nll.clone(),
+                self.reg.clone(),
+            ],
             0,
         )
         .detach();
-        let v: Vec<f32> = all.into_data().try_to_vec().unwrap_or_else(|_| vec![f32::NAN; 5]);
-        [v[0] as f64, v[1] as f64, v[2] as f64, v[3] as f64, v[4] as f64]
+        let v: Vec<f32> = all
+            .into_data()
+            .try_to_vec()
+            .unwrap_or_else(|_| vec![f32::NAN; 5]);
+        [
+            v[0] as f64,
+            v[1] as f64,
+            v[2] as f64,
+            v[3] as f64,
+            v[4] as f64,
+        ]
     }
 }
 
@@ -160,7 +192,12 @@ impl LossTerms {
 pub fn total_loss(output: &IcdNetOutput, target: Tensor<2>, dt: f64, w: &LossWeights) -> LossTerms {
     let l1 = l1_displacement(output.displacement.clone(), target.clone(), w.reduction);
     let smooth = velocity_smoothness(output.velocities.clone(), dt, w.reduction);
-    let nll = gaussian_nll(output.displacement.clone(), target, output.log_var.clone(), w.reduction);
+    let nll = gaussian_nll(
+        output.displacement.clone(),
+        target,
+        output.log_var.clone(),
+        w.reduction,
+    );
     let reg = log_var_regularization(output.log_var.clone(), w.lambda_reg, w.reduction);
     // Terms with weight 0 are left out of the graph rather than multiplied by 0, so a non-finite
     // value in an inactive term (phase 1 has β = γ = 0) cannot turn the gradient into NaN.
@@ -171,5 +208,11 @@ pub fn total_loss(output: &IcdNetOutput, target: Tensor<2>, dt: f64, w: &LossWei
     if w.gamma != 0.0 {
         total = total + nll.clone().mul_scalar(w.gamma);
     }
-    LossTerms { total, l1, smooth, nll, reg }
+    LossTerms {
+        total,
+        l1,
+        smooth,
+        nll,
+        reg,
+    }
 }

@@ -108,7 +108,10 @@ impl IcdNetConfig {
             ));
         }
         if !(self.window_s.is_finite() && self.window_s > 0.0) {
-            return bad(format!("window_s = {} must be a positive number of seconds", self.window_s));
+            return bad(format!(
+                "window_s = {} must be a positive number of seconds",
+                self.window_s
+            ));
         }
         if self.conv_channels == 0 || self.fc1 == 0 || self.fc2 == 0 {
             return bad("conv_channels, fc1 and fc2 must be positive".into());
@@ -116,7 +119,10 @@ impl IcdNetConfig {
         if !(0.0..1.0).contains(&self.dropout) {
             return bad(format!("dropout = {} must be in [0, 1)", self.dropout));
         }
-        if !(self.log_var_min.is_finite() && self.log_var_max.is_finite() && self.log_var_min < self.log_var_max) {
+        if !(self.log_var_min.is_finite()
+            && self.log_var_max.is_finite()
+            && self.log_var_min < self.log_var_max)
+        {
             return bad(format!(
                 "log-variance clamp [{}, {}] must be finite with min < max",
                 self.log_var_min, self.log_var_max
@@ -145,7 +151,15 @@ impl IcdNetConfig {
             weight: uniform_param(&mut rng, [conv_len, self.fc1], fc1_bound, device),
             bias: Some(uniform_param(&mut rng, [self.fc1], fc1_bound, device)),
         };
-        let fc1_raw = Linear { weight: uniform_param(&mut rng, [IMU_CHANNELS * self.samples, self.fc1], fc1_bound, device), bias: None };
+        let fc1_raw = Linear {
+            weight: uniform_param(
+                &mut rng,
+                [IMU_CHANNELS * self.samples, self.fc1],
+                fc1_bound,
+                device,
+            ),
+            bias: None,
+        };
         let norm = LayerNormConfig::new(self.fc1).init(device);
         let fc2 = linear(&mut rng, self.fc1, self.fc2, device);
         let velocity_head = linear(&mut rng, self.fc2, 3 * self.steps(), device);
@@ -171,7 +185,9 @@ impl IcdNetConfig {
 }
 
 fn uniform_values(rng: &mut ChaCha8Rng, n: usize, bound: f64) -> Vec<f32> {
-    (0..n).map(|_| ((rng.random::<f64>() * 2.0 - 1.0) * bound) as f32).collect()
+    (0..n)
+        .map(|_| ((rng.random::<f64>() * 2.0 - 1.0) * bound) as f32)
+        .collect()
 }
 
 fn uniform_param<const D: usize>(
@@ -285,17 +301,26 @@ impl IcdNet {
             conv = conv * mask;
         }
         // FC1([conv; raw]) as two products (see `fc1_conv`).
-        let z = self.fc1_conv.forward(conv.reshape([b, 2 * steps * c])) + self.fc1_raw.forward(x.reshape([b, 6 * t])); // [B, fc1]
+        let z = self.fc1_conv.forward(conv.reshape([b, 2 * steps * c]))
+            + self.fc1_raw.forward(x.reshape([b, 6 * t])); // [B, fc1]
         let z = leaky_relu(self.norm.forward(z), self.leaky_slope);
         let h = self.fc2.forward(z); // [B, fc2]
 
         let velocities = self.velocity_head.forward(h.clone()).reshape([b, steps, 3]); // [B, T/2, 3]
-        let displacement = velocities.clone().sum_dim(1).reshape([b, 3]).mul_scalar(self.dt); // [B, 3]
+        let displacement = velocities
+            .clone()
+            .sum_dim(1)
+            .reshape([b, 3])
+            .mul_scalar(self.dt); // [B, 3]
         let log_var = self
             .log_var_head
             .forward(h)
             .clamp(self.log_var_min, self.log_var_max); // [B, 3]
-        IcdNetOutput { velocities, displacement, log_var }
+        IcdNetOutput {
+            velocities,
+            displacement,
+            log_var,
+        }
     }
 }
 

@@ -23,13 +23,23 @@ fn leaky(x: f64, s: f64) -> f64 {
 /// y = x·W + b with Burn's row layout `W [d_in, d_out]`.
 fn dense(x: &[f64], w: &[f32], b: &[f32], d_out: usize) -> Vec<f64> {
     (0..d_out)
-        .map(|o| b[o] as f64 + x.iter().enumerate().map(|(i, xi)| xi * w[i * d_out + o] as f64).sum::<f64>())
+        .map(|o| {
+            b[o] as f64
+                + x.iter()
+                    .enumerate()
+                    .map(|(i, xi)| xi * w[i * d_out + o] as f64)
+                    .sum::<f64>()
+        })
         .collect()
 }
 
 /// The paper's forward pass written out with loops, reading the weights of `net`.
 /// Returns (velocities [T/2·3], displacement [3], log_var [3]) for one window `x [6·T]`.
-fn reference_forward(net: &IcdNet, cfg: &IcdNetConfig, x: &[f32]) -> (Vec<f64>, [f64; 3], [f64; 3]) {
+fn reference_forward(
+    net: &IcdNet,
+    cfg: &IcdNetConfig,
+    x: &[f32],
+) -> (Vec<f64>, [f64; 3], [f64; 3]) {
     let t = cfg.samples;
     let steps = t / 2;
     let c = cfg.conv_channels;
@@ -58,7 +68,12 @@ fn reference_forward(net: &IcdNet, cfg: &IcdNetConfig, x: &[f32]) -> (Vec<f64>, 
     let mut w1 = vals(net.fc1_conv.weight.val());
     w1.extend(vals(net.fc1_raw.weight.val()));
     assert!(net.fc1_raw.bias.is_none());
-    let z = dense(&features, &w1, &vals(net.fc1_conv.bias.as_ref().unwrap().val()), cfg.fc1);
+    let z = dense(
+        &features,
+        &w1,
+        &vals(net.fc1_conv.bias.as_ref().unwrap().val()),
+        cfg.fc1,
+    );
     let mean = z.iter().sum::<f64>() / z.len() as f64;
     let var = z.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / z.len() as f64;
     let gamma = vals(net.norm.gamma.val());
@@ -66,9 +81,19 @@ fn reference_forward(net: &IcdNet, cfg: &IcdNetConfig, x: &[f32]) -> (Vec<f64>, 
     let z: Vec<f64> = z
         .iter()
         .enumerate()
-        .map(|(i, v)| leaky((v - mean) / (var + 1e-5).sqrt() * gamma[i] as f64 + beta[i] as f64, cfg.leaky_slope))
+        .map(|(i, v)| {
+            leaky(
+                (v - mean) / (var + 1e-5).sqrt() * gamma[i] as f64 + beta[i] as f64,
+                cfg.leaky_slope,
+            )
+        })
         .collect();
-    let h = dense(&z, &vals(net.fc2.weight.val()), &vals(net.fc2.bias.as_ref().unwrap().val()), cfg.fc2);
+    let h = dense(
+        &z,
+        &vals(net.fc2.weight.val()),
+        &vals(net.fc2.bias.as_ref().unwrap().val()),
+        cfg.fc2,
+    );
     let v = dense(
         &h,
         &vals(net.velocity_head.weight.val()),
@@ -82,7 +107,12 @@ fn reference_forward(net: &IcdNet, cfg: &IcdNetConfig, x: &[f32]) -> (Vec<f64>, 
             d[k] += v[3 * s + k] * dt;
         }
     }
-    let lv = dense(&h, &vals(net.log_var_head.weight.val()), &vals(net.log_var_head.bias.as_ref().unwrap().val()), 3);
+    let lv = dense(
+        &h,
+        &vals(net.log_var_head.weight.val()),
+        &vals(net.log_var_head.bias.as_ref().unwrap().val()),
+        3,
+    );
     let lv = std::array::from_fn(|k| lv[k].clamp(cfg.log_var_min, cfg.log_var_max));
     (v, d, lv)
 }
@@ -90,16 +120,24 @@ fn reference_forward(net: &IcdNet, cfg: &IcdNetConfig, x: &[f32]) -> (Vec<f64>, 
 fn input(b: usize, t: usize, seed: u64) -> Vec<f32> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     use rand::RngExt;
-    (0..b * 6 * t).map(|_| rng.random::<f32>() * 4.0 - 2.0).collect()
+    (0..b * 6 * t)
+        .map(|_| rng.random::<f32>() * 4.0 - 2.0)
+        .collect()
 }
 
 #[test]
 fn forward_matches_independent_reference() {
-    let cfg = IcdNetConfig::new(20).with_fc1(16).with_fc2(8).with_window_s(0.5);
+    let cfg = IcdNetConfig::new(20)
+        .with_fc1(16)
+        .with_fc2(8)
+        .with_window_s(0.5);
     let net = cfg.init(&dev(), 3).unwrap();
     let (b, t) = (3, 20);
     let x = input(b, t, 11);
-    let out = net.forward(Tensor::from_data(TensorData::new(x.clone(), [b, 6, t]), &dev()));
+    let out = net.forward(Tensor::from_data(
+        TensorData::new(x.clone(), [b, 6, t]),
+        &dev(),
+    ));
     assert_eq!(out.velocities.dims(), [b, 10, 3]);
     let v = vals(out.velocities);
     let d = vals(out.displacement);
@@ -107,11 +145,21 @@ fn forward_matches_independent_reference() {
     for w in 0..b {
         let (rv, rd, rlv) = reference_forward(&net, &cfg, &x[w * 6 * t..(w + 1) * 6 * t]);
         for (i, r) in rv.iter().enumerate() {
-            assert!((v[w * 30 + i] as f64 - r).abs() < 1e-4, "velocity {w}/{i}: {} vs {r}", v[w * 30 + i]);
+            assert!(
+                (v[w * 30 + i] as f64 - r).abs() < 1e-4,
+                "velocity {w}/{i}: {} vs {r}",
+                v[w * 30 + i]
+            );
         }
         for k in 0..3 {
-            assert!((d[3 * w + k] as f64 - rd[k]).abs() < 1e-4, "displacement {w}/{k}");
-            assert!((lv[3 * w + k] as f64 - rlv[k]).abs() < 1e-4, "log var {w}/{k}");
+            assert!(
+                (d[3 * w + k] as f64 - rd[k]).abs() < 1e-4,
+                "displacement {w}/{k}"
+            );
+            assert!(
+                (lv[3 * w + k] as f64 - rlv[k]).abs() < 1e-4,
+                "log var {w}/{k}"
+            );
         }
     }
 }
@@ -122,7 +170,10 @@ fn default_model_has_the_proof_model_parameter_count() {
     let cfg = IcdNetConfig::new(1000);
     let net = cfg.init(&dev(), 0).unwrap();
     assert_eq!(net.num_params(), 3_555_649);
-    assert!((cfg.dt() - 0.002).abs() < 1e-15, "paper: Δt = 0.002 s at T = 1000");
+    assert!(
+        (cfg.dt() - 0.002).abs() < 1e-15,
+        "paper: Δt = 0.002 s at T = 1000"
+    );
 }
 
 #[test]
@@ -130,7 +181,10 @@ fn works_for_imu_rates_of_200_and_100_hz() {
     for t in [200usize, 100] {
         let cfg = IcdNetConfig::new(t).with_fc1(32).with_fc2(16);
         let net = cfg.init(&dev(), 1).unwrap();
-        let out = net.forward(Tensor::from_data(TensorData::new(input(2, t, 5), [2, 6, t]), &dev()));
+        let out = net.forward(Tensor::from_data(
+            TensorData::new(input(2, t, 5), [2, 6, t]),
+            &dev(),
+        ));
         assert_eq!(out.velocities.dims(), [2, t / 2, 3]);
         assert_eq!(out.displacement.dims(), [2, 3]);
         assert!((cfg.dt() - 1.0 / (t / 2) as f64).abs() < 1e-15);
@@ -139,12 +193,25 @@ fn works_for_imu_rates_of_200_and_100_hz() {
 
 #[test]
 fn log_variance_is_clamped() {
-    let cfg = IcdNetConfig::new(10).with_fc1(8).with_fc2(4).with_log_var_min(-0.01).with_log_var_max(0.01);
+    let cfg = IcdNetConfig::new(10)
+        .with_fc1(8)
+        .with_fc2(4)
+        .with_log_var_min(-0.01)
+        .with_log_var_max(0.01);
     let net = cfg.init(&dev(), 2).unwrap();
     let x: Vec<f32> = input(4, 10, 9).iter().map(|v| v * 50.0).collect();
-    let lv = vals(net.forward(Tensor::from_data(TensorData::new(x, [4, 6, 10]), &dev())).log_var);
-    assert!(lv.iter().all(|v| (-0.01001..=0.01001).contains(v)), "{lv:?}");
-    assert!(lv.iter().any(|v| v.abs() > 0.0099), "big inputs should hit the clamp: {lv:?}");
+    let lv = vals(
+        net.forward(Tensor::from_data(TensorData::new(x, [4, 6, 10]), &dev()))
+            .log_var,
+    );
+    assert!(
+        lv.iter().all(|v| (-0.01001..=0.01001).contains(v)),
+        "{lv:?}"
+    );
+    assert!(
+        lv.iter().any(|v| v.abs() > 0.0099),
+        "big inputs should hit the clamp: {lv:?}"
+    );
 }
 
 #[test]
@@ -175,13 +242,19 @@ fn dropout_mask_rate_and_scale() {
 
 #[test]
 fn training_forward_applies_dropout_and_eval_does_not() {
-    let cfg = IcdNetConfig::new(10).with_fc1(8).with_fc2(4).with_dropout(0.5);
+    let cfg = IcdNetConfig::new(10)
+        .with_fc1(8)
+        .with_fc2(4)
+        .with_dropout(0.5);
     let net = cfg.init(&dev(), 2).unwrap();
     let x = Tensor::<3>::from_data(TensorData::new(input(2, 10, 3), [2, 6, 10]), &dev());
     let eval1 = vals(net.forward(x.clone()).displacement);
     let eval2 = vals(net.forward(x.clone()).displacement);
     assert_eq!(eval1, eval2);
-    let train = vals(net.forward_train(x, &mut ChaCha8Rng::seed_from_u64(4)).displacement);
+    let train = vals(
+        net.forward_train(x, &mut ChaCha8Rng::seed_from_u64(4))
+            .displacement,
+    );
     assert_ne!(eval1, train);
 }
 
@@ -191,7 +264,9 @@ fn invalid_configs_are_rejected() {
         IcdNetConfig::new(99),
         IcdNetConfig::new(2),
         IcdNetConfig::new(100).with_dropout(1.0),
-        IcdNetConfig::new(100).with_log_var_min(3.0).with_log_var_max(-3.0),
+        IcdNetConfig::new(100)
+            .with_log_var_min(3.0)
+            .with_log_var_max(-3.0),
         IcdNetConfig::new(100).with_window_s(0.0),
     ] {
         let err = cfg.init(&dev(), 0).unwrap_err().to_string();

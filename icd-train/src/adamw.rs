@@ -45,7 +45,11 @@ pub struct FusedAdamW {
 
 impl FusedAdamW {
     pub fn new(config: OptimizerConfig) -> Self {
-        Self { config, steps: 0, states: BTreeMap::new() }
+        Self {
+            config,
+            steps: 0,
+            states: BTreeMap::new(),
+        }
     }
 
     pub fn steps(&self) -> u64 {
@@ -55,13 +59,23 @@ impl FusedAdamW {
     /// One optimizer step with learning rate `lr` on every parameter that has a gradient.
     pub fn step<M: Module>(&mut self, lr: f64, module: M, grads: GradientsParams) -> M {
         self.steps += 1;
-        let mut mapper = StepMapper { opt: self, grads, lr };
+        let mut mapper = StepMapper {
+            opt: self,
+            grads,
+            lr,
+        };
         module.map(&mut mapper)
     }
 
     /// Serialises `t` and the moments (little-endian binary).
     pub fn to_bytes(&self) -> Vec<u8> {
-        let mut out = Vec::with_capacity(32 + self.states.values().map(|s| 8 * s.m.len() + 16).sum::<usize>());
+        let mut out = Vec::with_capacity(
+            32 + self
+                .states
+                .values()
+                .map(|s| 8 * s.m.len() + 16)
+                .sum::<usize>(),
+        );
         out.extend_from_slice(MAGIC);
         out.extend_from_slice(&VERSION.to_le_bytes());
         out.extend_from_slice(&self.steps.to_le_bytes());
@@ -84,7 +98,9 @@ impl FusedAdamW {
         }
         let version = u32::from_le_bytes(r.take(4)?.try_into().expect("4 bytes"));
         if version != VERSION {
-            return Err(format!("optimizer state version {version} is not supported"));
+            return Err(format!(
+                "optimizer state version {version} is not supported"
+            ));
         }
         let steps = r.u64()?;
         let n = r.u64()?;
@@ -93,7 +109,10 @@ impl FusedAdamW {
             let id = r.u64()?;
             let len = r.u64()? as usize;
             let mut floats = |k: usize| -> Result<Vec<f32>, String> {
-                Ok(r.take(4 * k)?.chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes"))).collect())
+                Ok(r.take(4 * k)?
+                    .chunks_exact(4)
+                    .map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes")))
+                    .collect())
             };
             let m = floats(len)?;
             let v = floats(len)?;
@@ -102,7 +121,11 @@ impl FusedAdamW {
         if r.pos != bytes.len() {
             return Err("trailing bytes after the optimizer state".into());
         }
-        Ok(Self { config, steps, states })
+        Ok(Self {
+            config,
+            steps,
+            states,
+        })
     }
 }
 
@@ -113,14 +136,20 @@ struct Reader<'a> {
 
 impl Reader<'_> {
     fn take(&mut self, n: usize) -> Result<&[u8], String> {
-        let end = self.pos.checked_add(n).filter(|&e| e <= self.b.len()).ok_or("optimizer state file is truncated")?;
+        let end = self
+            .pos
+            .checked_add(n)
+            .filter(|&e| e <= self.b.len())
+            .ok_or("optimizer state file is truncated")?;
         let s = &self.b[self.pos..end];
         self.pos = end;
         Ok(s)
     }
 
     fn u64(&mut self) -> Result<u64, String> {
-        Ok(u64::from_le_bytes(self.take(8)?.try_into().expect("8 bytes")))
+        Ok(u64::from_le_bytes(
+            self.take(8)?.try_into().expect("8 bytes"),
+        ))
     }
 }
 
@@ -150,13 +179,20 @@ fn update(p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32], k: Coeffs) {
 }
 
 fn update_parallel(p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32], k: Coeffs) {
-    let threads = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    let threads = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1);
     if threads < 2 || p.len() < PARALLEL_MIN {
         return update(p, g, m, v, k);
     }
     let chunk = p.len().div_ceil(threads);
     std::thread::scope(|s| {
-        for (((p, g), m), v) in p.chunks_mut(chunk).zip(g.chunks(chunk)).zip(m.chunks_mut(chunk)).zip(v.chunks_mut(chunk)) {
+        for (((p, g), m), v) in p
+            .chunks_mut(chunk)
+            .zip(g.chunks(chunk))
+            .zip(m.chunks_mut(chunk))
+            .zip(v.chunks_mut(chunk))
+        {
             s.spawn(move || update(p, g, m, v, k));
         }
     });
@@ -182,7 +218,10 @@ impl ModuleMapper for StepMapper<'_> {
         let (Ok(p), Ok(g)) = (data.as_mut_slice::<f32>(), g.as_slice::<f32>()) else {
             panic!("ICD-Net parameters and gradients are f32");
         };
-        let state = self.opt.states.entry(id.val()).or_insert_with(|| Moments { m: vec![0.0; p.len()], v: vec![0.0; p.len()] });
+        let state = self.opt.states.entry(id.val()).or_insert_with(|| Moments {
+            m: vec![0.0; p.len()],
+            v: vec![0.0; p.len()],
+        });
         let c = &self.opt.config;
         let t = self.opt.steps as i32;
         let k = Coeffs {
@@ -214,8 +253,14 @@ mod tests {
     #[test]
     fn matches_burns_adamw() {
         let dev = Device::flex().autodiff();
-        let cfg = IcdNetConfig::new(10).with_fc1(8).with_fc2(4).with_dropout(0.0);
-        let oc = OptimizerConfig { weight_decay: 0.05, ..OptimizerConfig::default() };
+        let cfg = IcdNetConfig::new(10)
+            .with_fc1(8)
+            .with_fc2(4)
+            .with_dropout(0.0);
+        let oc = OptimizerConfig {
+            weight_decay: 0.05,
+            ..OptimizerConfig::default()
+        };
         let mut a = cfg.init(&dev, 1).unwrap();
         let mut b = cfg.init(&dev, 1).unwrap();
         let mut fused = FusedAdamW::new(oc);
@@ -227,7 +272,9 @@ mod tests {
             .init();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
         for step in 0..5 {
-            let x: Vec<f32> = (0..2 * 60).map(|_| rng.random_range(-1.0f32..1.0)).collect();
+            let x: Vec<f32> = (0..2 * 60)
+                .map(|_| rng.random_range(-1.0f32..1.0))
+                .collect();
             let loss = |m: &icd_model::IcdNet| {
                 let xt = Tensor::<3>::from_data(TensorData::new(x.clone(), [2, 6, 10]), &dev);
                 let o = m.forward(xt);
@@ -239,7 +286,11 @@ mod tests {
             b = burn_opt.step(1e-2, b, gb);
             let wa: Vec<f32> = a.fc1_raw.weight.val().into_data().try_to_vec().unwrap();
             let wb: Vec<f32> = b.fc1_raw.weight.val().into_data().try_to_vec().unwrap();
-            let max = wa.iter().zip(&wb).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
+            let max = wa
+                .iter()
+                .zip(&wb)
+                .map(|(x, y)| (x - y).abs())
+                .fold(0.0f32, f32::max);
             assert!(max < 1e-6, "step {step}: max |Δw| {max}");
             assert!(a.fc1_raw.weight.val().is_require_grad());
         }
@@ -252,11 +303,27 @@ mod tests {
     #[test]
     fn one_step_by_hand() {
         // t = 1: m̂ = g, v̂ = g², update = lr·g/(|g| + ε) ≈ lr·sign(g); decay first.
-        let k = Coeffs { decay: 1.0 - 0.1 * 0.01, b1: 0.9, b2: 0.999, c1: 0.1, c2: 0.001, lr: 0.1, eps: 1e-8 };
-        let (mut p, g, mut m, mut v) = (vec![1.0f32, -2.0], vec![0.5f32, -4.0], vec![0.0f32; 2], vec![0.0f32; 2]);
+        let k = Coeffs {
+            decay: 1.0 - 0.1 * 0.01,
+            b1: 0.9,
+            b2: 0.999,
+            c1: 0.1,
+            c2: 0.001,
+            lr: 0.1,
+            eps: 1e-8,
+        };
+        let (mut p, g, mut m, mut v) = (
+            vec![1.0f32, -2.0],
+            vec![0.5f32, -4.0],
+            vec![0.0f32; 2],
+            vec![0.0f32; 2],
+        );
         update(&mut p, &g, &mut m, &mut v, k);
         assert!((p[0] - (1.0 * 0.999 - 0.1)).abs() < 1e-6, "{}", p[0]);
         assert!((p[1] - (-2.0 * 0.999 + 0.1)).abs() < 1e-6, "{}", p[1]);
-        assert!((m[0] - 0.05).abs() < 1e-6 && (v[1] - 0.016).abs() < 1e-5, "{m:?} {v:?}");
+        assert!(
+            (m[0] - 0.05).abs() < 1e-6 && (v[1] - 0.016).abs() < 1e-5,
+            "{m:?} {v:?}"
+        );
     }
 }

@@ -11,8 +11,8 @@ use std::time::Instant;
 
 use burn::optim::GradientsParams;
 use burn::prelude::*;
-use icd_model::export::{ExportMetadata, BURN_VERSION, FORMAT_VERSION};
-use icd_model::loss::{total_loss, LossWeights};
+use icd_model::export::{BURN_VERSION, ExportMetadata, FORMAT_VERSION};
+use icd_model::loss::{LossWeights, total_loss};
 use icd_model::{BackendKind, IcdNet, IcdNetConfig, IcdNetPredictor, Normalization};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -35,7 +35,14 @@ pub struct BenchSettings {
 impl Default for BenchSettings {
     fn default() -> Self {
         let hyper = TrainConfig::profile(Profile::Paper, 0).model;
-        Self { batch: 64, samples: 1000, warmup_steps: 3, steps: 20, inference_calls: 200, model: hyper.network(1000, 1.0) }
+        Self {
+            batch: 64,
+            samples: 1000,
+            warmup_steps: 3,
+            steps: 20,
+            inference_calls: 200,
+            model: hyper.network(1000, 1.0),
+        }
     }
 }
 
@@ -74,11 +81,13 @@ pub fn run(backend: BackendKind, s: &BenchSettings) -> Result<BenchResult> {
 
     // One timed training run with the given optimizer step; returns (forward, backward, step)
     // seconds summed over the timed steps.
-    let mut timed = |model: &mut Option<IcdNet>, step: &mut dyn FnMut(IcdNet, GradientsParams) -> IcdNet| {
+    let mut timed = |model: &mut Option<IcdNet>,
+                     step: &mut dyn FnMut(IcdNet, GradientsParams) -> IcdNet| {
         let (mut fwd, mut bwd, mut stp) = (0.0, 0.0, 0.0);
         for i in 0..s.warmup_steps + s.steps {
             let m = model.take().expect("model present");
-            let x = Tensor::<3>::from_data(TensorData::new(xs.clone(), [s.batch, 6, s.samples]), &ad);
+            let x =
+                Tensor::<3>::from_data(TensorData::new(xs.clone(), [s.batch, 6, s.samples]), &ad);
             let y = Tensor::<2>::from_data(TensorData::new(ys.clone(), [s.batch, 3]), &ad);
             let t0 = Instant::now();
             let out = m.forward_train(x, &mut rng);

@@ -45,12 +45,20 @@ pub struct TrainState {
 }
 
 /// Writes a checkpoint to `dir` (atomically replacing a previous one).
-pub fn save(dir: &Path, model: &IcdNet, optim: Option<&FusedAdamW>, state: &TrainState) -> Result<()> {
+pub fn save(
+    dir: &Path,
+    model: &IcdNet,
+    optim: Option<&FusedAdamW>,
+    state: &TrainState,
+) -> Result<()> {
     let tmp = sibling(dir, "tmp");
     let old = sibling(dir, "old");
     let _ = fs::remove_dir_all(&tmp);
     fs::create_dir_all(&tmp).map_err(|e| TrainError::io(&tmp, e))?;
-    let ck = |message: String| TrainError::Checkpoint { path: tmp.clone(), message };
+    let ck = |message: String| TrainError::Checkpoint {
+        path: tmp.clone(),
+        message,
+    };
     write_atomic(&tmp.join(MODEL_FILE), &model_to_bytes(model)?)?;
     if let Some(optim) = optim {
         write_atomic(&tmp.join(OPTIMIZER_FILE), &optim.to_bytes())?;
@@ -68,7 +76,10 @@ pub fn save(dir: &Path, model: &IcdNet, optim: Option<&FusedAdamW>, state: &Trai
 }
 
 fn sibling(dir: &Path, suffix: &str) -> PathBuf {
-    let name = dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let name = dir
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
     dir.with_file_name(format!("{name}.{suffix}"))
 }
 
@@ -85,14 +96,20 @@ pub fn resolve(dir: &Path) -> Option<PathBuf> {
 pub fn load_state(dir: &Path) -> Result<TrainState> {
     let path = dir.join(STATE_FILE);
     let text = fs::read_to_string(&path).map_err(|e| TrainError::io(&path, e))?;
-    serde_json::from_str(&text).map_err(|e| TrainError::Checkpoint { path, message: e.to_string() })
+    serde_json::from_str(&text).map_err(|e| TrainError::Checkpoint {
+        path,
+        message: e.to_string(),
+    })
 }
 
 /// Loads the checkpoint's weights into a network of `config` on `device`.
 pub fn load_model(dir: &Path, config: &IcdNetConfig, device: &Device) -> Result<IcdNet> {
     let path = dir.join(MODEL_FILE);
     let raw = fs::read(&path).map_err(|e| TrainError::io(&path, e))?;
-    load_model_bytes(config, raw, device).map_err(|e| TrainError::Checkpoint { path, message: e.to_string() })
+    load_model_bytes(config, raw, device).map_err(|e| TrainError::Checkpoint {
+        path,
+        message: e.to_string(),
+    })
 }
 
 /// Restores the optimizer state of a checkpoint.

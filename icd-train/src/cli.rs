@@ -12,7 +12,7 @@
 use std::ffi::OsString;
 use std::path::{Path, PathBuf};
 
-use anyhow::{bail, Context};
+use anyhow::{Context, bail};
 use clap::{Args, Parser, Subcommand};
 use icd_data::formats::write_atomic;
 use icd_model::BackendKind;
@@ -22,7 +22,7 @@ use crate::bench::{self, BenchSettings};
 use crate::config::{Profile, TrainConfig};
 use crate::dataset::{self, SplitChoice};
 use crate::progress::ProgressMode;
-use crate::trainer::{self, TrainOptions, CONFIG_FILE};
+use crate::trainer::{self, CONFIG_FILE, TrainOptions};
 
 /// Where the embedded default dataset lives, relative to the current directory.
 pub const DEFAULT_DATA_DIR: &str = "datasets/builtin-sim";
@@ -30,7 +30,11 @@ pub const DEFAULT_DATA_DIR: &str = "datasets/builtin-sim";
 pub const DATA_SOURCE_FILE: &str = "data_source.json";
 
 #[derive(Debug, Parser)]
-#[command(name = "icd-train", about = "Train ICD-Net (paper two-phase schedule) and export weights", version)]
+#[command(
+    name = "icd-train",
+    about = "Train ICD-Net (paper two-phase schedule) and export weights",
+    version
+)]
 pub struct Cli {
     #[command(subcommand)]
     pub command: Option<Command>,
@@ -126,7 +130,10 @@ where
 }
 
 fn run_bench(args: &TrainArgs, b: &BenchArgs) -> anyhow::Result<()> {
-    let settings = BenchSettings { steps: b.steps.max(1), ..BenchSettings::default() };
+    let settings = BenchSettings {
+        steps: b.steps.max(1),
+        ..BenchSettings::default()
+    };
     let threads = std::env::var("RAYON_NUM_THREADS").unwrap_or_else(|_| "unset (all cores)".into());
     println!(
         "icd-train bench: batch {}, T = {}, default network, full loss (phase 2), {} timed steps after {} warm-up; RAYON_NUM_THREADS {threads}; {} CPUs",
@@ -134,10 +141,13 @@ fn run_bench(args: &TrainArgs, b: &BenchArgs) -> anyhow::Result<()> {
         settings.samples,
         settings.steps,
         settings.warmup_steps,
-        std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)
     );
     for backend in backends(&args.backend)? {
-        let r = bench::run(backend, &settings).with_context(|| format!("benchmark on {backend}"))?;
+        let r =
+            bench::run(backend, &settings).with_context(|| format!("benchmark on {backend}"))?;
         println!("{}", r.report(&settings));
     }
     Ok(())
@@ -148,7 +158,10 @@ fn ensure_default_dataset(dir: &Path) -> anyhow::Result<()> {
     if dir.is_dir() {
         return Ok(());
     }
-    eprintln!("default dataset {} is absent: simulating it (16 sequences, 1 kHz IMU; SIMULATED data)", dir.display());
+    eprintln!(
+        "default dataset {} is absent: simulating it (16 sequences, 1 kHz IMU; SIMULATED data)",
+        dir.display()
+    );
     crate::default_data::synthesize(dir)
         .with_context(|| format!("making the embedded default dataset in {}", dir.display()))
 }
@@ -164,32 +177,60 @@ fn run_train(args: &TrainArgs) -> anyhow::Result<()> {
     };
     let (config, run_dir) = if let Some(path) = &args.config {
         let cfg = TrainConfig::from_toml_file(path)?;
-        let dir = args.out.clone().unwrap_or_else(|| PathBuf::from(format!("runs/{}-seed{}", cfg.profile.name(), cfg.seed)));
+        let dir = args.out.clone().unwrap_or_else(|| {
+            PathBuf::from(format!("runs/{}-seed{}", cfg.profile.name(), cfg.seed))
+        });
         (cfg, dir)
     } else {
-        let dir = args.out.clone().unwrap_or_else(|| PathBuf::from(format!("runs/{}-seed{}", args.profile.name(), args.seed)));
+        let dir = args.out.clone().unwrap_or_else(|| {
+            PathBuf::from(format!("runs/{}-seed{}", args.profile.name(), args.seed))
+        });
         (TrainConfig::profile(args.profile, args.seed), dir)
     };
     let (config, source) = if args.resume {
         let cfg_path = run_dir.join(CONFIG_FILE);
         if !cfg_path.is_file() {
-            bail!("--resume: {} has no {CONFIG_FILE}; nothing to resume (train without --resume first)", run_dir.display());
+            bail!(
+                "--resume: {} has no {CONFIG_FILE}; nothing to resume (train without --resume first)",
+                run_dir.display()
+            );
         }
         let saved = TrainConfig::from_toml_file(&cfg_path)?;
         let src_path = run_dir.join(DATA_SOURCE_FILE);
         let saved_src: Option<DataSource> = std::fs::read_to_string(&src_path)
             .ok()
-            .map(|t| serde_json::from_str(&t).with_context(|| format!("{} is malformed", src_path.display())))
+            .map(|t| {
+                serde_json::from_str(&t)
+                    .with_context(|| format!("{} is malformed", src_path.display()))
+            })
             .transpose()?;
         let source = match (&args.data, saved_src) {
-            (Some(d), _) => DataSource { data: d.clone(), test_sequences: args.test_sequences.clone(), split: args.split.clone() },
+            (Some(d), _) => DataSource {
+                data: d.clone(),
+                test_sequences: args.test_sequences.clone(),
+                split: args.split.clone(),
+            },
             (None, Some(s)) => s,
-            (None, None) => DataSource { data: DEFAULT_DATA_DIR.into(), test_sequences: None, split: None },
+            (None, None) => DataSource {
+                data: DEFAULT_DATA_DIR.into(),
+                test_sequences: None,
+                split: None,
+            },
         };
         (saved, source)
     } else {
-        let data = args.data.clone().unwrap_or_else(|| PathBuf::from(DEFAULT_DATA_DIR));
-        (config, DataSource { data, test_sequences: args.test_sequences.clone(), split: args.split.clone() })
+        let data = args
+            .data
+            .clone()
+            .unwrap_or_else(|| PathBuf::from(DEFAULT_DATA_DIR));
+        (
+            config,
+            DataSource {
+                data,
+                test_sequences: args.test_sequences.clone(),
+                split: args.split.clone(),
+            },
+        )
     };
     if args.data.is_none() && source.data == Path::new(DEFAULT_DATA_DIR) {
         ensure_default_dataset(&source.data)?;
@@ -207,25 +248,45 @@ fn run_train(args: &TrainArgs) -> anyhow::Result<()> {
         run_dir.display()
     );
     if !args.resume {
-        std::fs::create_dir_all(&run_dir).with_context(|| format!("creating {}", run_dir.display()))?;
+        std::fs::create_dir_all(&run_dir)
+            .with_context(|| format!("creating {}", run_dir.display()))?;
         if !run_dir.join("checkpoints").exists() {
             let json = serde_json::to_vec_pretty(&source)?;
             write_atomic(&run_dir.join(DATA_SOURCE_FILE), &json)?;
         }
     }
-    let opts = TrainOptions { backend, resume: args.resume, progress: ProgressMode::Auto, stop_after_epoch: None };
+    let opts = TrainOptions {
+        backend,
+        resume: args.resume,
+        progress: ProgressMode::Auto,
+        stop_after_epoch: None,
+    };
     let out = trainer::train(&config, &data, &run_dir, &opts)?;
     println!("run directory: {}", out.run_dir.display());
     if let Some(export) = &out.export_dir {
-        println!("exported weights: {} (selected epoch {})", export.display(), out.best_epoch.unwrap_or(out.epochs_trained));
+        println!(
+            "exported weights: {} (selected epoch {})",
+            export.display(),
+            out.best_epoch.unwrap_or(out.epochs_trained)
+        );
     }
     match &out.test {
         Some(t) => {
             println!(
                 "test windows: {}; displacement MAE per window x/y/z = {:.4} / {:.4} / {:.4} m (3-D {:.4} m; predicting zero: {:.4} / {:.4} / {:.4} m)",
-                t.windows, t.mae_m[0], t.mae_m[1], t.mae_m[2], t.mae_3d_m, t.zero_mae_m[0], t.zero_mae_m[1], t.zero_mae_m[2]
+                t.windows,
+                t.mae_m[0],
+                t.mae_m[1],
+                t.mae_m[2],
+                t.mae_3d_m,
+                t.zero_mae_m[0],
+                t.zero_mae_m[1],
+                t.zero_mae_m[2]
             );
-            println!("mean predicted sigma x/y/z = {:.4} / {:.4} / {:.4} m", t.mean_sigma_m[0], t.mean_sigma_m[1], t.mean_sigma_m[2]);
+            println!(
+                "mean predicted sigma x/y/z = {:.4} / {:.4} / {:.4} m",
+                t.mean_sigma_m[0], t.mean_sigma_m[1], t.mean_sigma_m[2]
+            );
         }
         None => println!("no test windows in this split"),
     }

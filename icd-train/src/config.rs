@@ -64,7 +64,13 @@ pub struct OptimizerConfig {
 
 impl Default for OptimizerConfig {
     fn default() -> Self {
-        Self { lr: 0.002, weight_decay: 0.01, beta1: 0.9, beta2: 0.999, epsilon: 1e-8 }
+        Self {
+            lr: 0.002,
+            weight_decay: 0.01,
+            beta1: 0.9,
+            beta2: 0.999,
+            epsilon: 1e-8,
+        }
     }
 }
 
@@ -149,8 +155,20 @@ impl TrainConfig {
             let p1 = LossWeights::paper_phase1();
             let p2w = LossWeights::paper_phase2();
             vec![
-                PhaseConfig { first_epoch: 1, alpha: p1.alpha, lambda_smooth: p1.lambda_smooth, beta: p1.beta, gamma: p1.gamma },
-                PhaseConfig { first_epoch: p2, alpha: p2w.alpha, lambda_smooth: p2w.lambda_smooth, beta: p2w.beta, gamma: p2w.gamma },
+                PhaseConfig {
+                    first_epoch: 1,
+                    alpha: p1.alpha,
+                    lambda_smooth: p1.lambda_smooth,
+                    beta: p1.beta,
+                    gamma: p1.gamma,
+                },
+                PhaseConfig {
+                    first_epoch: p2,
+                    alpha: p2w.alpha,
+                    lambda_smooth: p2w.lambda_smooth,
+                    beta: p2w.beta,
+                    gamma: p2w.gamma,
+                },
             ]
         };
         let base = TrainConfig {
@@ -173,16 +191,29 @@ impl TrainConfig {
             Profile::Quick => TrainConfig {
                 epochs: 30,
                 phases: phases(11),
-                plateau: PlateauConfig { patience: 3, ..PlateauConfig::default() },
+                plateau: PlateauConfig {
+                    patience: 3,
+                    ..PlateauConfig::default()
+                },
                 ..base
             },
             Profile::Smoke => TrainConfig {
                 epochs: 4,
                 batch_size: 16,
                 phases: phases(3),
-                plateau: PlateauConfig { patience: 1, ..PlateauConfig::default() },
-                model: ModelHyper { fc1: 32, fc2: 16, ..ModelHyper::default() },
-                windows: WindowConfig { stride_s: 0.5, ..WindowConfig::default() },
+                plateau: PlateauConfig {
+                    patience: 1,
+                    ..PlateauConfig::default()
+                },
+                model: ModelHyper {
+                    fc1: 32,
+                    fc2: 16,
+                    ..ModelHyper::default()
+                },
+                windows: WindowConfig {
+                    stride_s: 0.5,
+                    ..WindowConfig::default()
+                },
                 max_train_windows: Some(64),
                 ..base
             },
@@ -191,7 +222,11 @@ impl TrainConfig {
 
     /// The loss weights in force at `epoch` (1-based).
     pub fn phase_at(&self, epoch: usize) -> (usize, LossWeights) {
-        let idx = self.phases.iter().rposition(|p| p.first_epoch <= epoch).unwrap_or(0);
+        let idx = self
+            .phases
+            .iter()
+            .rposition(|p| p.first_epoch <= epoch)
+            .unwrap_or(0);
         let p = self.phases[idx];
         (
             idx + 1,
@@ -219,18 +254,29 @@ impl TrainConfig {
         if self.phases.is_empty() || self.phases[0].first_epoch != 1 {
             return bad("phases must start with one whose first_epoch is 1".into());
         }
-        if self.phases.windows(2).any(|w| w[0].first_epoch >= w[1].first_epoch) {
+        if self
+            .phases
+            .windows(2)
+            .any(|w| w[0].first_epoch >= w[1].first_epoch)
+        {
             return bad("phases must have strictly increasing first_epoch".into());
         }
         let o = &self.optimizer;
-        if !(o.lr > 0.0 && o.epsilon > 0.0 && o.weight_decay >= 0.0 && (0.0..1.0).contains(&o.beta1) && (0.0..1.0).contains(&o.beta2)) {
+        if !(o.lr > 0.0
+            && o.epsilon > 0.0
+            && o.weight_decay >= 0.0
+            && (0.0..1.0).contains(&o.beta1)
+            && (0.0..1.0).contains(&o.beta2))
+        {
             return bad(format!("optimizer settings out of range: {o:?}"));
         }
         let p = &self.plateau;
         if !(p.factor > 0.0 && p.factor < 1.0 && p.threshold >= 0.0 && p.min_lr >= 0.0) {
             return bad(format!("plateau settings out of range: {p:?}"));
         }
-        self.windows.validate().map_err(|e| TrainError::Config(format!("windows: {e}")))?;
+        self.windows
+            .validate()
+            .map_err(|e| TrainError::Config(format!("windows: {e}")))?;
         Ok(())
     }
 
@@ -240,7 +286,8 @@ impl TrainConfig {
 
     pub fn from_toml_file(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|e| TrainError::io(path, e))?;
-        let cfg: TrainConfig = toml::from_str(&text).map_err(|e| TrainError::Config(format!("{}: {e}", path.display())))?;
+        let cfg: TrainConfig = toml::from_str(&text)
+            .map_err(|e| TrainError::Config(format!("{}: {e}", path.display())))?;
         cfg.validate()?;
         Ok(cfg)
     }
@@ -254,12 +301,25 @@ mod tests {
     fn paper_profile_matches_the_paper() {
         let c = TrainConfig::profile(Profile::Paper, 0);
         assert_eq!(c.epochs, 300);
-        assert_eq!((c.optimizer.lr, c.optimizer.weight_decay, c.optimizer.epsilon), (0.002, 0.01, 1e-8));
+        assert_eq!(
+            (
+                c.optimizer.lr,
+                c.optimizer.weight_decay,
+                c.optimizer.epsilon
+            ),
+            (0.002, 0.01, 1e-8)
+        );
         assert_eq!((c.plateau.factor, c.plateau.patience), (0.5, 10));
         let (p, w) = c.phase_at(100);
-        assert_eq!((p, w.alpha, w.lambda_smooth, w.beta, w.gamma), (1, 1.0, 5e-5, 0.0, 0.0));
+        assert_eq!(
+            (p, w.alpha, w.lambda_smooth, w.beta, w.gamma),
+            (1, 1.0, 5e-5, 0.0, 0.0)
+        );
         let (p, w) = c.phase_at(101);
-        assert_eq!((p, w.alpha, w.lambda_smooth, w.beta, w.gamma), (2, 1.0, 5e-5, 0.1, 8.0));
+        assert_eq!(
+            (p, w.alpha, w.lambda_smooth, w.beta, w.gamma),
+            (2, 1.0, 5e-5, 0.1, 8.0)
+        );
         assert_eq!(c.phase_at(300).0, 2);
         assert!(c.is_phase_start(101) && !c.is_phase_start(100) && !c.is_phase_start(1));
     }

@@ -6,7 +6,7 @@
 //! Windows from a dataset directory come from `icd-data` (see [`crate::dataset`]).
 
 use burn::prelude::*;
-use icd_model::{Normalization, IMU_CHANNELS};
+use icd_model::{IMU_CHANNELS, Normalization};
 
 use crate::error::{Result, TrainError};
 
@@ -42,13 +42,19 @@ pub struct TrainingData {
 /// Per-channel mean and (population) standard deviation over all samples of `windows`.
 pub fn compute_normalization(windows: &[RawWindow], samples: usize) -> Result<Normalization> {
     if windows.is_empty() {
-        return Err(TrainError::Dataset("no training windows to compute the input normalisation from".into()));
+        return Err(TrainError::Dataset(
+            "no training windows to compute the input normalisation from".into(),
+        ));
     }
     let mut mean = [0.0f64; 6];
     let mut std = [0.0f64; 6];
     let n = (windows.len() * samples) as f64;
     for c in 0..IMU_CHANNELS {
-        let sum: f64 = windows.iter().flat_map(|w| &w.imu[c * samples..(c + 1) * samples]).map(|&v| v as f64).sum();
+        let sum: f64 = windows
+            .iter()
+            .flat_map(|w| &w.imu[c * samples..(c + 1) * samples])
+            .map(|&v| v as f64)
+            .sum();
         mean[c] = sum / n;
         let ss: f64 = windows
             .iter()
@@ -75,22 +81,42 @@ impl TrainingData {
         description: String,
     ) -> Result<Self> {
         let n = IMU_CHANNELS * samples;
-        for (split, ws) in [("train", &train), ("validation", &validation), ("test", &test)] {
+        for (split, ws) in [
+            ("train", &train),
+            ("validation", &validation),
+            ("test", &test),
+        ] {
             if let Some((i, w)) = ws.iter().enumerate().find(|(_, w)| w.imu.len() != n) {
                 return Err(TrainError::Dataset(format!(
                     "{split} window {i} has {} IMU values, expected 6 × T = {n}",
                     w.imu.len()
                 )));
             }
-            if let Some(i) = ws.iter().position(|w| w.imu.iter().any(|v| !v.is_finite()) || w.displacement_m.iter().any(|v| !v.is_finite())) {
-                return Err(TrainError::Dataset(format!("{split} window {i} contains a non-finite value")));
+            if let Some(i) = ws.iter().position(|w| {
+                w.imu.iter().any(|v| !v.is_finite())
+                    || w.displacement_m.iter().any(|v| !v.is_finite())
+            }) {
+                return Err(TrainError::Dataset(format!(
+                    "{split} window {i} contains a non-finite value"
+                )));
             }
         }
         if validation.is_empty() {
-            return Err(TrainError::Dataset("no validation windows (the plateau scheduler needs them)".into()));
+            return Err(TrainError::Dataset(
+                "no validation windows (the plateau scheduler needs them)".into(),
+            ));
         }
         let normalization = compute_normalization(&train, samples)?;
-        Ok(Self::with_normalization(samples, rate_hz, window_s, normalization, train, validation, test, description))
+        Ok(Self::with_normalization(
+            samples,
+            rate_hz,
+            window_s,
+            normalization,
+            train,
+            validation,
+            test,
+            description,
+        ))
     }
 
     /// Normalises raw windows with given statistics.
@@ -109,7 +135,10 @@ impl TrainingData {
             ws.into_iter()
                 .map(|mut w| {
                     normalization.apply_in_place(&mut w.imu);
-                    Example { imu: w.imu, displacement_m: w.displacement_m }
+                    Example {
+                        imu: w.imu,
+                        displacement_m: w.displacement_m,
+                    }
                 })
                 .collect()
         };
@@ -137,7 +166,12 @@ impl TrainingData {
 }
 
 /// Stacks the examples at `indices` into `x [B, 6, T]` and `d [B, 3]` on `device`.
-pub fn batch(examples: &[Example], indices: &[usize], samples: usize, device: &Device) -> (Tensor<3>, Tensor<2>) {
+pub fn batch(
+    examples: &[Example],
+    indices: &[usize],
+    samples: usize,
+    device: &Device,
+) -> (Tensor<3>, Tensor<2>) {
     let b = indices.len();
     let mut x = Vec::with_capacity(b * IMU_CHANNELS * samples);
     let mut d = Vec::with_capacity(b * 3);
@@ -158,24 +192,71 @@ mod tests {
     #[test]
     fn normalization_uses_train_statistics() {
         // T = 2; channel c of window 0 is (c, c+2), of window 1 (c+4, c+6): mean c+3, std √5.
-        let w = |off: f32| RawWindow { imu: (0..6).flat_map(|c| [c as f32 + off, c as f32 + off + 2.0]).collect(), displacement_m: [0.0; 3] };
+        let w = |off: f32| RawWindow {
+            imu: (0..6)
+                .flat_map(|c| [c as f32 + off, c as f32 + off + 2.0])
+                .collect(),
+            displacement_m: [0.0; 3],
+        };
         let n = compute_normalization(&[w(0.0), w(4.0)], 2).unwrap();
         for c in 0..6 {
             assert!((n.mean[c] - (c as f64 + 3.0)).abs() < 1e-12);
             assert!((n.std[c] - 5f64.sqrt()).abs() < 1e-12);
         }
-        let data = TrainingData::from_raw(2, 2.0, 1.0, vec![w(0.0), w(4.0)], vec![w(4.0)], vec![], "t".into()).unwrap();
+        let data = TrainingData::from_raw(
+            2,
+            2.0,
+            1.0,
+            vec![w(0.0), w(4.0)],
+            vec![w(4.0)],
+            vec![],
+            "t".into(),
+        )
+        .unwrap();
         let v = &data.validation[0].imu;
         assert!((v[0] - (1.0 / 5f32.sqrt())).abs() < 1e-6, "(4 − 3)/√5");
     }
 
     #[test]
     fn bad_windows_are_rejected() {
-        let good = RawWindow { imu: vec![0.0; 12], displacement_m: [0.0; 3] };
-        let short = RawWindow { imu: vec![0.0; 11], displacement_m: [0.0; 3] };
-        let nan = RawWindow { imu: vec![f32::NAN; 12], displacement_m: [0.0; 3] };
-        assert!(TrainingData::from_raw(2, 2.0, 1.0, vec![short], vec![good.clone()], vec![], String::new()).is_err());
-        assert!(TrainingData::from_raw(2, 2.0, 1.0, vec![good.clone()], vec![nan], vec![], String::new()).is_err());
-        assert!(TrainingData::from_raw(2, 2.0, 1.0, vec![good], vec![], vec![], String::new()).is_err());
+        let good = RawWindow {
+            imu: vec![0.0; 12],
+            displacement_m: [0.0; 3],
+        };
+        let short = RawWindow {
+            imu: vec![0.0; 11],
+            displacement_m: [0.0; 3],
+        };
+        let nan = RawWindow {
+            imu: vec![f32::NAN; 12],
+            displacement_m: [0.0; 3],
+        };
+        assert!(
+            TrainingData::from_raw(
+                2,
+                2.0,
+                1.0,
+                vec![short],
+                vec![good.clone()],
+                vec![],
+                String::new()
+            )
+            .is_err()
+        );
+        assert!(
+            TrainingData::from_raw(
+                2,
+                2.0,
+                1.0,
+                vec![good.clone()],
+                vec![nan],
+                vec![],
+                String::new()
+            )
+            .is_err()
+        );
+        assert!(
+            TrainingData::from_raw(2, 2.0, 1.0, vec![good], vec![], vec![], String::new()).is_err()
+        );
     }
 }

@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 
 use icd_data::dataset::load_dataset;
 use icd_data::split::SplitSpec;
-use icd_data::windows::{build_windows, NormalizationStats};
+use icd_data::windows::{NormalizationStats, build_windows};
 use icd_model::Normalization;
 
 use crate::config::TrainConfig;
@@ -47,7 +47,10 @@ pub fn load(root: &Path, split: &SplitChoice, config: &TrainConfig) -> Result<Tr
     let split = spec.apply(&dataset)?;
     let set = build_windows(&dataset, &split, &config.windows)?;
     if set.train.is_empty() {
-        return Err(TrainError::Dataset(format!("{}: the split leaves no training windows", root.display())));
+        return Err(TrainError::Dataset(format!(
+            "{}: the split leaves no training windows",
+            root.display()
+        )));
     }
     if set.validation.is_empty() {
         return Err(TrainError::Dataset(format!(
@@ -60,14 +63,21 @@ pub fn load(root: &Path, split: &SplitChoice, config: &TrainConfig) -> Result<Tr
     let d = split.durations();
     let description = format!(
         "{}{}: {} sequence(s); train {:.1} s{}, test {:.1} s; train / validation / test windows {} / {} / {}; T = {} at {:.1} Hz",
-        if dataset.any_simulated() { "SIMULATED data " } else { "" },
+        if dataset.any_simulated() {
+            "SIMULATED data "
+        } else {
+            ""
+        },
         root.display(),
         dataset.sequences.len(),
         d.train_s,
         if d.validation_s > 0.0 {
             format!(", validation {:.1} s", d.validation_s)
         } else {
-            format!(" (last {:.0} % of each training range held out for validation)", 100.0 * config.windows.validation_fraction)
+            format!(
+                " (last {:.0} % of each training range held out for validation)",
+                100.0 * config.windows.validation_fraction
+            )
         },
         d.test_s,
         set.train.len(),
@@ -77,13 +87,21 @@ pub fn load(root: &Path, split: &SplitChoice, config: &TrainConfig) -> Result<Tr
         set.rate_hz
     );
     let raw = |ws: Vec<icd_data::windows::ImuWindow>| -> Vec<RawWindow> {
-        ws.into_iter().map(|w| RawWindow { imu: w.imu, displacement_m: w.displacement_m }).collect()
+        ws.into_iter()
+            .map(|w| RawWindow {
+                imu: w.imu,
+                displacement_m: w.displacement_m,
+            })
+            .collect()
     };
     let mut data = TrainingData::with_normalization(
         set.samples,
         set.rate_hz,
         set.window_s,
-        Normalization { mean: stats.mean, std: stats.std },
+        Normalization {
+            mean: stats.mean,
+            std: stats.std,
+        },
         raw(set.train),
         raw(set.validation),
         raw(set.test),

@@ -7,7 +7,10 @@ pub enum TrainError {
     #[error("invalid training configuration: {0}")]
     Config(String),
     #[error("{}: {source}", path.display())]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
     #[error(transparent)]
     Model(#[from] icd_model::ModelError),
     #[error(transparent)]
@@ -19,7 +22,14 @@ pub enum TrainError {
         batch.map(|b| format!(", batch {b}")).unwrap_or_default(),
         checkpoint.display()
     )]
-    NonFinite { what: &'static str, epoch: usize, batch: Option<usize>, detail: String, last_good_epoch: usize, checkpoint: PathBuf },
+    NonFinite {
+        what: &'static str,
+        epoch: usize,
+        batch: Option<usize>,
+        detail: String,
+        last_good_epoch: usize,
+        checkpoint: PathBuf,
+    },
     #[error("cannot resume from {}: {message}", dir.display())]
     Resume { dir: PathBuf, message: String },
     #[error("{}: checkpoint error: {message}", path.display())]
@@ -28,7 +38,10 @@ pub enum TrainError {
 
 impl TrainError {
     pub fn io(path: &Path, source: std::io::Error) -> Self {
-        TrainError::Io { path: path.to_path_buf(), source }
+        TrainError::Io {
+            path: path.to_path_buf(),
+            source,
+        }
     }
 }
 

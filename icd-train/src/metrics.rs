@@ -27,8 +27,20 @@ pub fn to_csv(rows: &[EpochMetrics]) -> String {
     let mut s = String::from(CSV_HEADER);
     s.push('\n');
     for r in rows {
-        let v: Vec<String> = r.train.iter().chain(r.val.iter()).map(|x| format!("{x:.8e}")).collect();
-        s.push_str(&format!("{},{},{:.6e},{},{:.3}\n", r.epoch, r.phase, r.lr, v.join(","), r.seconds));
+        let v: Vec<String> = r
+            .train
+            .iter()
+            .chain(r.val.iter())
+            .map(|x| format!("{x:.8e}"))
+            .collect();
+        s.push_str(&format!(
+            "{},{},{:.6e},{},{:.3}\n",
+            r.epoch,
+            r.phase,
+            r.lr,
+            v.join(","),
+            r.seconds
+        ));
     }
     s
 }
@@ -39,7 +51,14 @@ mod tests {
 
     #[test]
     fn csv_has_one_line_per_epoch_and_all_columns() {
-        let row = EpochMetrics { epoch: 3, phase: 1, lr: 0.002, train: [1.0, 0.5, 2.0, 0.0, 0.0], val: [1.5, 0.7, 1.0, 0.1, 0.2], seconds: 1.25 };
+        let row = EpochMetrics {
+            epoch: 3,
+            phase: 1,
+            lr: 0.002,
+            train: [1.0, 0.5, 2.0, 0.0, 0.0],
+            val: [1.5, 0.7, 1.0, 0.1, 0.2],
+            seconds: 1.25,
+        };
         let csv = to_csv(&[row.clone(), EpochMetrics { epoch: 4, ..row }]);
         let lines: Vec<&str> = csv.lines().collect();
         assert_eq!(lines.len(), 3);

@@ -34,7 +34,13 @@ pub struct PlateauConfig {
 
 impl Default for PlateauConfig {
     fn default() -> Self {
-        Self { factor: 0.5, patience: 10, threshold: 1e-4, cooldown: 0, min_lr: 0.0 }
+        Self {
+            factor: 0.5,
+            patience: 10,
+            threshold: 1e-4,
+            cooldown: 0,
+            min_lr: 0.0,
+        }
     }
 }
 
@@ -58,7 +64,14 @@ pub struct ReduceLrOnPlateau {
 
 impl ReduceLrOnPlateau {
     pub fn new(config: PlateauConfig, initial_lr: f64) -> Self {
-        Self { config, lr: initial_lr, best: None, num_bad_epochs: 0, cooldown_counter: 0, reductions: 0 }
+        Self {
+            config,
+            lr: initial_lr,
+            best: None,
+            num_bad_epochs: 0,
+            cooldown_counter: 0,
+            reductions: 0,
+        }
     }
 
     fn is_better(&self, metric: f64) -> bool {
@@ -105,7 +118,13 @@ mod tests {
     use super::*;
 
     fn sched(patience: usize) -> ReduceLrOnPlateau {
-        ReduceLrOnPlateau::new(PlateauConfig { patience, ..Default::default() }, 0.002)
+        ReduceLrOnPlateau::new(
+            PlateauConfig {
+                patience,
+                ..Default::default()
+            },
+            0.002,
+        )
     }
 
     #[test]
@@ -115,7 +134,11 @@ mod tests {
         for bad in 1..=10 {
             assert_eq!(s.step(1.0), 0.002, "bad epoch {bad} of 10 must not reduce");
         }
-        assert_eq!(s.step(1.0), 0.001, "the 11th bad epoch reduces (PyTorch: num_bad > patience)");
+        assert_eq!(
+            s.step(1.0),
+            0.001,
+            "the 11th bad epoch reduces (PyTorch: num_bad > patience)"
+        );
         assert_eq!(s.num_bad_epochs, 0);
         // Counter restarts: another 10 bad epochs keep 0.001, the 11th halves again.
         for _ in 0..10 {
@@ -143,7 +166,11 @@ mod tests {
         // best 1.0, threshold 1e-4: 0.99995 is not better (needs < 0.9999), 0.99989 is.
         let mut s = sched(0);
         s.step(1.0);
-        assert_eq!(s.step(0.99995), 0.001, "patience 0: a non-improving epoch reduces at once");
+        assert_eq!(
+            s.step(0.99995),
+            0.001,
+            "patience 0: a non-improving epoch reduces at once"
+        );
         assert_eq!(s.best, Some(1.0));
         let mut s = sched(0);
         s.step(1.0);
@@ -161,16 +188,33 @@ mod tests {
 
     #[test]
     fn min_lr_bounds_the_reduction_and_tiny_steps_are_skipped() {
-        let mut s = ReduceLrOnPlateau::new(PlateauConfig { patience: 0, min_lr: 0.0015, ..Default::default() }, 0.002);
+        let mut s = ReduceLrOnPlateau::new(
+            PlateauConfig {
+                patience: 0,
+                min_lr: 0.0015,
+                ..Default::default()
+            },
+            0.002,
+        );
         s.step(1.0);
         assert_eq!(s.step(2.0), 0.0015);
         assert_eq!(s.step(2.0), 0.0015);
-        assert_eq!(s.reductions, 1, "a reduction that cannot go below min_lr is not counted");
+        assert_eq!(
+            s.reductions, 1,
+            "a reduction that cannot go below min_lr is not counted"
+        );
     }
 
     #[test]
     fn cooldown_ignores_bad_epochs() {
-        let mut s = ReduceLrOnPlateau::new(PlateauConfig { patience: 1, cooldown: 2, ..Default::default() }, 1.0);
+        let mut s = ReduceLrOnPlateau::new(
+            PlateauConfig {
+                patience: 1,
+                cooldown: 2,
+                ..Default::default()
+            },
+            1.0,
+        );
         s.step(1.0);
         s.step(1.0);
         assert_eq!(s.step(1.0), 0.5); // 2nd bad epoch > patience 1
@@ -188,7 +232,11 @@ mod tests {
         s.reset_best();
         assert_eq!(s.best, None);
         assert_eq!(s.lr, 0.001);
-        assert_eq!(s.step(5.0), 0.001, "after a reset any value is the new best");
+        assert_eq!(
+            s.step(5.0),
+            0.001,
+            "after a reset any value is the new best"
+        );
         assert_eq!(s.best, Some(5.0));
     }
 }

@@ -37,7 +37,15 @@ impl EpochLine {
     fn text(&self) -> String {
         format!(
             "epoch {}/{} phase {} train {:.5} val {:.5} (val L1 {:.4} m) lr {:.2e} {:.1}s{}",
-            self.epoch, self.epochs, self.phase, self.train_loss, self.val_loss, self.val_l1, self.lr, self.seconds, self.note
+            self.epoch,
+            self.epochs,
+            self.phase,
+            self.train_loss,
+            self.val_loss,
+            self.val_l1,
+            self.lr,
+            self.seconds,
+            self.note
         )
     }
 }
@@ -52,24 +60,42 @@ pub struct Progress {
 impl Progress {
     pub fn new(mode: ProgressMode, first_epoch: usize, epochs: usize) -> Self {
         let bars = mode == ProgressMode::Auto && std::io::stderr().is_terminal();
-        let mode = if mode == ProgressMode::Auto && !bars { ProgressMode::Lines } else { mode };
+        let mode = if mode == ProgressMode::Auto && !bars {
+            ProgressMode::Lines
+        } else {
+            mode
+        };
         if !bars {
-            return Self { mode, multi: None, epochs_bar: None, batch_bar: None };
+            return Self {
+                mode,
+                multi: None,
+                epochs_bar: None,
+                batch_bar: None,
+            };
         }
         let multi = MultiProgress::new();
         let bar = multi.add(ProgressBar::new(epochs as u64));
-        if let Ok(style) = ProgressStyle::with_template("{prefix:>7} [{elapsed_precise}] {bar:30.cyan/blue} {pos}/{len} epochs {msg} (eta {eta})") {
+        if let Ok(style) = ProgressStyle::with_template(
+            "{prefix:>7} [{elapsed_precise}] {bar:30.cyan/blue} {pos}/{len} epochs {msg} (eta {eta})",
+        ) {
             bar.set_style(style.progress_chars("=>-"));
         }
         bar.set_prefix("train");
         bar.set_position(first_epoch.saturating_sub(1) as u64);
-        Self { mode, multi: Some(multi), epochs_bar: Some(bar), batch_bar: None }
+        Self {
+            mode,
+            multi: Some(multi),
+            epochs_bar: Some(bar),
+            batch_bar: None,
+        }
     }
 
     pub fn start_epoch(&mut self, epoch: usize, batches: usize) {
         if let Some(multi) = &self.multi {
             let bar = multi.add(ProgressBar::new(batches as u64));
-            if let Ok(style) = ProgressStyle::with_template("{prefix:>7} {bar:30.green/white} {pos}/{len} batches {msg}") {
+            if let Ok(style) = ProgressStyle::with_template(
+                "{prefix:>7} {bar:30.green/white} {pos}/{len} batches {msg}",
+            ) {
                 bar.set_style(style.progress_chars("=>-"));
             }
             bar.set_prefix(format!("ep {epoch}"));
@@ -93,7 +119,10 @@ impl Progress {
             ProgressMode::Lines => eprintln!("{}", line.text()),
             ProgressMode::Auto => {
                 if let Some(bar) = &self.epochs_bar {
-                    bar.set_message(format!("train {:.4} val {:.4} lr {:.1e}", line.train_loss, line.val_loss, line.lr));
+                    bar.set_message(format!(
+                        "train {:.4} val {:.4} lr {:.1e}",
+                        line.train_loss, line.val_loss, line.lr
+                    ));
                     bar.inc(1);
                     if !line.note.is_empty() {
                         bar.println(line.text());

@@ -32,7 +32,14 @@ pub struct SyntheticSpec {
 
 impl Default for SyntheticSpec {
     fn default() -> Self {
-        Self { rate_hz: 100.0, window_s: 1.0, stride_s: 0.25, sequence_s: 10.0, acc_noise: 0.05, gyro_noise: 0.01 }
+        Self {
+            rate_hz: 100.0,
+            window_s: 1.0,
+            stride_s: 0.25,
+            sequence_s: 10.0,
+            acc_noise: 0.05,
+            gyro_noise: 0.01,
+        }
     }
 }
 
@@ -53,9 +60,13 @@ impl Trajectory {
     pub fn random(rng: &mut ChaCha8Rng) -> Self {
         Self {
             amp: std::array::from_fn(|_| {
-                std::array::from_fn(|j| rng.random_range(0.3..1.5) / (std::f64::consts::TAU * FREQS_HZ[j]))
+                std::array::from_fn(|j| {
+                    rng.random_range(0.3..1.5) / (std::f64::consts::TAU * FREQS_HZ[j])
+                })
             }),
-            phase: std::array::from_fn(|_| std::array::from_fn(|_| rng.random_range(0.0..std::f64::consts::TAU))),
+            phase: std::array::from_fn(|_| {
+                std::array::from_fn(|_| rng.random_range(0.0..std::f64::consts::TAU))
+            }),
         }
     }
 
@@ -101,8 +112,12 @@ pub fn windows(spec: &SyntheticSpec, sequences: usize, seed: u64) -> Vec<RawWind
                 }
             }
             let end = start + spec.window_s;
-            let displacement_m = std::array::from_fn(|k| (traj.position(k, end) - traj.position(k, start)) as f32);
-            out.push(RawWindow { imu, displacement_m });
+            let displacement_m =
+                std::array::from_fn(|k| (traj.position(k, end) - traj.position(k, start)) as f32);
+            out.push(RawWindow {
+                imu,
+                displacement_m,
+            });
             start += spec.stride_s;
         }
     }
@@ -111,7 +126,11 @@ pub fn windows(spec: &SyntheticSpec, sequences: usize, seed: u64) -> Vec<RawWind
 
 /// Mean absolute displacement component, i.e. the MAE of always predicting zero.
 pub fn zero_prediction_mae(windows: &[RawWindow]) -> f64 {
-    let s: f64 = windows.iter().flat_map(|w| w.displacement_m).map(|v| v.abs() as f64).sum();
+    let s: f64 = windows
+        .iter()
+        .flat_map(|w| w.displacement_m)
+        .map(|v| v.abs() as f64)
+        .sum();
     s / (3 * windows.len()) as f64
 }
 
@@ -125,22 +144,35 @@ mod tests {
         let h = 1e-3;
         for k in 0..3 {
             for t in [0.0, 0.7, 3.3] {
-                let fd = (traj.position(k, t + h) - 2.0 * traj.position(k, t) + traj.position(k, t - h)) / (h * h);
-                assert!((fd - traj.acceleration(k, t)).abs() < 1e-3, "axis {k} t {t}: {fd}");
+                let fd = (traj.position(k, t + h) - 2.0 * traj.position(k, t)
+                    + traj.position(k, t - h))
+                    / (h * h);
+                assert!(
+                    (fd - traj.acceleration(k, t)).abs() < 1e-3,
+                    "axis {k} t {t}: {fd}"
+                );
             }
         }
     }
 
     #[test]
     fn windows_carry_specific_force_and_exact_displacement() {
-        let spec = SyntheticSpec { acc_noise: 0.0, gyro_noise: 0.0, ..Default::default() };
+        let spec = SyntheticSpec {
+            acc_noise: 0.0,
+            gyro_noise: 0.0,
+            ..Default::default()
+        };
         let ws = windows(&spec, 1, 3);
         assert_eq!(ws.len(), 37, "(10 s − 1 s)/0.25 s + 1 windows");
         let traj = Trajectory::random(&mut ChaCha8Rng::seed_from_u64(3));
         let t_n = spec.samples();
         // Window 4 starts at 1 s: its first z sample is p̈_z(1) + g, its displacement p(2) − p(1).
         assert!((ws[4].imu[2 * t_n] as f64 - (traj.acceleration(2, 1.0) + G)).abs() < 1e-4);
-        assert!((ws[4].displacement_m[0] as f64 - (traj.position(0, 2.0) - traj.position(0, 1.0))).abs() < 1e-5);
+        assert!(
+            (ws[4].displacement_m[0] as f64 - (traj.position(0, 2.0) - traj.position(0, 1.0)))
+                .abs()
+                < 1e-5
+        );
         assert!(zero_prediction_mae(&ws) > 0.1);
     }
 }

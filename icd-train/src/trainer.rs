@@ -23,20 +23,20 @@ use std::time::Instant;
 use burn::optim::GradientsParams;
 use burn::prelude::*;
 use icd_data::formats::write_atomic;
-use icd_model::export::{self as model_export, ExportMetadata, BURN_VERSION, FORMAT_VERSION};
-use icd_model::loss::{total_loss, LossWeights};
+use icd_model::export::{self as model_export, BURN_VERSION, ExportMetadata, FORMAT_VERSION};
+use icd_model::loss::{LossWeights, total_loss};
 use icd_model::{BackendKind, IcdNet, IcdNetConfig};
-use rand::seq::SliceRandom;
 use rand::SeedableRng;
+use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::adamw::FusedAdamW;
 use crate::checkpoint::{self, TrainState};
 use crate::config::TrainConfig;
-use crate::data::{batch, Example, TrainingData};
+use crate::data::{Example, TrainingData, batch};
 use crate::error::{Result, TrainError};
-use crate::metrics::{to_csv, EpochMetrics, LossValues};
+use crate::metrics::{EpochMetrics, LossValues, to_csv};
 use crate::plateau::ReduceLrOnPlateau;
 use crate::progress::{EpochLine, Progress, ProgressMode};
 
@@ -58,7 +58,12 @@ pub struct TrainOptions {
 
 impl Default for TrainOptions {
     fn default() -> Self {
-        Self { backend: BackendKind::Flex, resume: false, progress: ProgressMode::Auto, stop_after_epoch: None }
+        Self {
+            backend: BackendKind::Flex,
+            resume: false,
+            progress: ProgressMode::Auto,
+            stop_after_epoch: None,
+        }
     }
 }
 
@@ -121,7 +126,13 @@ pub fn network_config(config: &TrainConfig, data: &TrainingData) -> IcdNetConfig
 }
 
 /// Loss values of `model` (validation mode) on `examples`, batch-weighted means.
-pub fn evaluate_loss(model: &IcdNet, examples: &[Example], samples: usize, weights: &LossWeights, device: &Device) -> LossValues {
+pub fn evaluate_loss(
+    model: &IcdNet,
+    examples: &[Example],
+    samples: usize,
+    weights: &LossWeights,
+    device: &Device,
+) -> LossValues {
     let mut acc = [0.0; 5];
     let chunk = 256;
     let all: Vec<usize> = (0..examples.len()).collect();
@@ -137,7 +148,12 @@ pub fn evaluate_loss(model: &IcdNet, examples: &[Example], samples: usize, weigh
 }
 
 /// Displacement MAE and mean σ of `model` (validation mode) on `examples`.
-pub fn evaluate(model: &IcdNet, examples: &[Example], samples: usize, device: &Device) -> Result<EvalReport> {
+pub fn evaluate(
+    model: &IcdNet,
+    examples: &[Example],
+    samples: usize,
+    device: &Device,
+) -> Result<EvalReport> {
     let mut abs = [0.0; 3];
     let mut zero = [0.0; 3];
     let mut sigma = [0.0; 3];
@@ -146,8 +162,16 @@ pub fn evaluate(model: &IcdNet, examples: &[Example], samples: usize, device: &D
     for idx in all.chunks(256) {
         let (x, _) = batch(examples, idx, samples, device);
         let out = model.forward(x);
-        let d: Vec<f32> = out.displacement.into_data().try_to_vec().map_err(|e| TrainError::Dataset(format!("readback: {e:?}")))?;
-        let lv: Vec<f32> = out.log_var.into_data().try_to_vec().map_err(|e| TrainError::Dataset(format!("readback: {e:?}")))?;
+        let d: Vec<f32> = out
+            .displacement
+            .into_data()
+            .try_to_vec()
+            .map_err(|e| TrainError::Dataset(format!("readback: {e:?}")))?;
+        let lv: Vec<f32> = out
+            .log_var
+            .into_data()
+            .try_to_vec()
+            .map_err(|e| TrainError::Dataset(format!("readback: {e:?}")))?;
         for (j, &i) in idx.iter().enumerate() {
             let gt = examples[i].displacement_m;
             let mut n2 = 0.0;
@@ -172,26 +196,45 @@ pub fn evaluate(model: &IcdNet, examples: &[Example], samples: usize, device: &D
 }
 
 fn git_revision() -> Option<String> {
-    let out = std::process::Command::new("git").args(["rev-parse", "HEAD"]).output().ok()?;
-    out.status.success().then(|| String::from_utf8_lossy(&out.stdout).trim().to_string()).filter(|s| !s.is_empty())
+    let out = std::process::Command::new("git")
+        .args(["rev-parse", "HEAD"])
+        .output()
+        .ok()?;
+    out.status
+        .success()
+        .then(|| String::from_utf8_lossy(&out.stdout).trim().to_string())
+        .filter(|s| !s.is_empty())
 }
 
 /// Writes `export/model.bpk` + `export/metadata.json` under `run_dir`.
 pub fn write_export(run_dir: &Path, model: &IcdNet, meta: &ExportMetadata) -> Result<PathBuf> {
     let dir = run_dir.join(model_export::EXPORT_DIR);
-    write_atomic(&dir.join(model_export::WEIGHTS_FILE), &model_export::model_to_bytes(model)?)?;
-    write_atomic(&dir.join(model_export::METADATA_FILE), meta.to_json().as_bytes())?;
+    write_atomic(
+        &dir.join(model_export::WEIGHTS_FILE),
+        &model_export::model_to_bytes(model)?,
+    )?;
+    write_atomic(
+        &dir.join(model_export::METADATA_FILE),
+        meta.to_json().as_bytes(),
+    )?;
     Ok(dir)
 }
 
 /// Trains (or resumes) a run in `run_dir`. See the module docs for the loop.
-pub fn train(config: &TrainConfig, data: &TrainingData, run_dir: &Path, opts: &TrainOptions) -> Result<TrainOutcome> {
+pub fn train(
+    config: &TrainConfig,
+    data: &TrainingData,
+    run_dir: &Path,
+    opts: &TrainOptions,
+) -> Result<TrainOutcome> {
     config.validate()?;
     if data.train.is_empty() {
         return Err(TrainError::Dataset("no training windows".into()));
     }
     if data.validation.is_empty() {
-        return Err(TrainError::Dataset("no validation windows (the plateau scheduler needs them)".into()));
+        return Err(TrainError::Dataset(
+            "no validation windows (the plateau scheduler needs them)".into(),
+        ));
     }
     let net_cfg = network_config(config, data);
     net_cfg.validate()?;
@@ -211,18 +254,28 @@ pub fn train(config: &TrainConfig, data: &TrainingData, run_dir: &Path, opts: &T
         if &saved != config {
             return Err(TrainError::Resume {
                 dir: run_dir.into(),
-                message: format!("{} differs from the configuration of this call; resume with the saved one", config_path.display()),
+                message: format!(
+                    "{} differs from the configuration of this call; resume with the saved one",
+                    config_path.display()
+                ),
             });
         }
         let state = checkpoint::load_state(&dir)?;
         if state.backend != opts.backend.name() {
             return Err(TrainError::Resume {
                 dir: run_dir.into(),
-                message: format!("the run trains on `{}`, not `{}`", state.backend, opts.backend),
+                message: format!(
+                    "the run trains on `{}`, not `{}`",
+                    state.backend, opts.backend
+                ),
             });
         }
         let model = checkpoint::load_model(&dir, &net_cfg, &ad)?;
-        let optim = if state.epoch > 0 { checkpoint::load_optimizer(&dir, config.optimizer)? } else { optimizer(config) };
+        let optim = if state.epoch > 0 {
+            checkpoint::load_optimizer(&dir, config.optimizer)?
+        } else {
+            optimizer(config)
+        };
         (model, optim, state)
     } else {
         if checkpoint::resolve(&ck_last).is_some() {
@@ -247,18 +300,25 @@ pub fn train(config: &TrainConfig, data: &TrainingData, run_dir: &Path, opts: &T
         (model, optimizer(config), state)
     };
 
-    let mut best_model: Option<IcdNet> = if state.best_epoch.is_some() && ck_best.join(checkpoint::MODEL_FILE).is_file() {
-        Some(checkpoint::load_model(&ck_best, &net_cfg, &plain)?)
-    } else {
-        None
-    };
+    let mut best_model: Option<IcdNet> =
+        if state.best_epoch.is_some() && ck_best.join(checkpoint::MODEL_FILE).is_file() {
+            Some(checkpoint::load_model(&ck_best, &net_cfg, &plain)?)
+        } else {
+            None
+        };
 
     let n_train = data.train.len();
     let batches = n_train.div_ceil(config.batch_size);
-    let last_epoch = opts.stop_after_epoch.map_or(config.epochs, |s| s.min(config.epochs));
+    let last_epoch = opts
+        .stop_after_epoch
+        .map_or(config.epochs, |s| s.min(config.epochs));
     let mut progress = Progress::new(opts.progress, state.epoch + 1, config.epochs);
     if state.epoch > 0 {
-        progress.message(&format!("resuming {} after epoch {}", run_dir.display(), state.epoch));
+        progress.message(&format!(
+            "resuming {} after epoch {}",
+            run_dir.display(),
+            state.epoch
+        ));
     }
 
     for epoch in state.epoch + 1..=last_epoch {
@@ -288,7 +348,10 @@ pub fn train(config: &TrainConfig, data: &TrainingData, run_dir: &Path, opts: &T
                     what: "training loss",
                     epoch,
                     batch: Some(b + 1),
-                    detail: format!("total {} l1 {} smooth {} nll {} reg {}", v[0], v[1], v[2], v[3], v[4]),
+                    detail: format!(
+                        "total {} l1 {} smooth {} nll {} reg {}",
+                        v[0], v[1], v[2], v[3], v[4]
+                    ),
                     last_good_epoch: state.epoch,
                     checkpoint: ck_last.clone(),
                 });
@@ -303,7 +366,13 @@ pub fn train(config: &TrainConfig, data: &TrainingData, run_dir: &Path, opts: &T
         let train_vals = train_acc.map(|a| a / n_train as f64);
 
         let eval_model = model.valid();
-        let val = evaluate_loss(&eval_model, &data.validation, data.samples, &weights, &plain);
+        let val = evaluate_loss(
+            &eval_model,
+            &data.validation,
+            data.samples,
+            &weights,
+            &plain,
+        );
         if !val.iter().all(|x| x.is_finite()) {
             progress.finish();
             return Err(TrainError::NonFinite {
@@ -317,7 +386,14 @@ pub fn train(config: &TrainConfig, data: &TrainingData, run_dir: &Path, opts: &T
         }
         state.scheduler.step(val[0]);
         let improved = state.best_val.is_none_or(|b| val[0] < b);
-        state.metrics.push(EpochMetrics { epoch, phase, lr, train: train_vals, val, seconds: t0.elapsed().as_secs_f64() });
+        state.metrics.push(EpochMetrics {
+            epoch,
+            phase,
+            lr,
+            train: train_vals,
+            val,
+            seconds: t0.elapsed().as_secs_f64(),
+        });
         state.epoch = epoch;
         if improved {
             state.best_val = Some(val[0]);
@@ -326,7 +402,10 @@ pub fn train(config: &TrainConfig, data: &TrainingData, run_dir: &Path, opts: &T
             best_model = Some(eval_model);
         }
         checkpoint::save(&ck_last, &model, Some(&optim), &state)?;
-        write_atomic(&run_dir.join(METRICS_FILE), to_csv(&state.metrics).as_bytes())?;
+        write_atomic(
+            &run_dir.join(METRICS_FILE),
+            to_csv(&state.metrics).as_bytes(),
+        )?;
         if state.scheduler.lr < lr {
             note.push_str(&format!(" [lr {lr:.2e} → {:.2e}]", state.scheduler.lr));
         }
@@ -375,8 +454,17 @@ pub fn train(config: &TrainConfig, data: &TrainingData, run_dir: &Path, opts: &T
         trained_backend: opts.backend.name().into(),
     };
     let export_dir = write_export(run_dir, &final_model, &meta)?;
-    let test = if data.test.is_empty() { None } else { Some(evaluate(&final_model, &data.test, data.samples, &plain)?) };
-    let validation = Some(evaluate(&final_model, &data.validation, data.samples, &plain)?);
+    let test = if data.test.is_empty() {
+        None
+    } else {
+        Some(evaluate(&final_model, &data.test, data.samples, &plain)?)
+    };
+    let validation = Some(evaluate(
+        &final_model,
+        &data.validation,
+        data.samples,
+        &plain,
+    )?);
     let summary = Summary {
         profile: config.profile.name().into(),
         seed: config.seed,

@@ -5,7 +5,7 @@
 use std::path::PathBuf;
 use std::process::Command;
 
-use icd_data::sim::synth::{synthesize, SynthOptions};
+use icd_data::sim::synth::{SynthOptions, synthesize};
 
 fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_icd-train"))
@@ -19,18 +19,31 @@ fn tmp(name: &str) -> PathBuf {
 
 #[test]
 fn missing_dataset_and_bad_options_fail_clearly() {
-    let out = bin().args(["--data", "/nonexistent/icd-data", "--profile", "smoke"]).output().unwrap();
+    let out = bin()
+        .args(["--data", "/nonexistent/icd-data", "--profile", "smoke"])
+        .output()
+        .unwrap();
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("/nonexistent/icd-data") && err.contains("does not exist"), "{err}");
+    assert!(
+        err.contains("/nonexistent/icd-data") && err.contains("does not exist"),
+        "{err}"
+    );
     assert!(!err.contains("panicked"), "{err}");
 
-    let out = bin().args(["--backend", "cuda", "--data", "/tmp"]).output().unwrap();
+    let out = bin()
+        .args(["--backend", "cuda", "--data", "/tmp"])
+        .output()
+        .unwrap();
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("unknown backend"));
 
     let dir = tmp("noresume");
-    let out = bin().args(["--resume", "--out"]).arg(&dir).output().unwrap();
+    let out = bin()
+        .args(["--resume", "--out"])
+        .arg(&dir)
+        .output()
+        .unwrap();
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("nothing to resume"));
 }
@@ -46,7 +59,13 @@ fn smoke_run_on_simulated_sequences_writes_the_run_directory() {
     synthesize(&data, &opts).unwrap();
     let run = tmp("run");
     let out = bin()
-        .args(["--profile", "smoke", "--test-sequences", "indoor_forward_9", "--data"])
+        .args([
+            "--profile",
+            "smoke",
+            "--test-sequences",
+            "indoor_forward_9",
+            "--data",
+        ])
         .arg(&data)
         .arg("--out")
         .arg(&run)
@@ -55,20 +74,52 @@ fn smoke_run_on_simulated_sequences_writes_the_run_directory() {
     let stdout = String::from_utf8_lossy(&out.stdout);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{stdout}\n{stderr}");
-    assert!(stdout.contains("run directory") && stdout.contains("displacement MAE") && stdout.contains("mean predicted sigma"), "{stdout}");
+    assert!(
+        stdout.contains("run directory")
+            && stdout.contains("displacement MAE")
+            && stdout.contains("mean predicted sigma"),
+        "{stdout}"
+    );
     // Not a terminal here: one plain progress line per epoch.
-    assert_eq!(stderr.lines().filter(|l| l.starts_with("epoch ")).count(), 4, "{stderr}");
-    for f in ["config.toml", "data_source.json", "metrics.csv", "summary.json", "export/model.bpk", "export/metadata.json"] {
+    assert_eq!(
+        stderr.lines().filter(|l| l.starts_with("epoch ")).count(),
+        4,
+        "{stderr}"
+    );
+    for f in [
+        "config.toml",
+        "data_source.json",
+        "metrics.csv",
+        "summary.json",
+        "export/model.bpk",
+        "export/metadata.json",
+    ] {
         assert!(run.join(f).is_file(), "{f}");
     }
-    let meta: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(run.join("export/metadata.json")).unwrap()).unwrap();
+    let meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("export/metadata.json")).unwrap())
+            .unwrap();
     assert_eq!(meta["model"]["samples"], 1000, "1 kHz IMU → T = 1000");
     assert!(meta["dataset"].as_str().unwrap().contains("SIMULATED"));
 
     // Resuming a finished run trains nothing more and exports again.
-    let out = bin().args(["--resume", "--profile", "smoke", "--out"]).arg(&run).output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    assert_eq!(String::from_utf8_lossy(&out.stderr).lines().filter(|l| l.starts_with("epoch ")).count(), 0);
+    let out = bin()
+        .args(["--resume", "--profile", "smoke", "--out"])
+        .arg(&run)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(
+        String::from_utf8_lossy(&out.stderr)
+            .lines()
+            .filter(|l| l.starts_with("epoch "))
+            .count(),
+        0
+    );
     std::fs::remove_dir_all(&data).unwrap();
     std::fs::remove_dir_all(&run).unwrap();
 }

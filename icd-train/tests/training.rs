@@ -7,13 +7,13 @@ use std::path::PathBuf;
 
 use burn::prelude::*;
 use icd_model::{BackendKind, IcdNet, IcdNetPredictor};
+use icd_train::TrainError;
 use icd_train::checkpoint;
 use icd_train::config::{Profile, TrainConfig};
 use icd_train::data::{RawWindow, TrainingData};
 use icd_train::progress::ProgressMode;
 use icd_train::synthetic::{self, SyntheticSpec};
 use icd_train::trainer::{self, TrainOptions};
-use icd_train::TrainError;
 
 fn tmp_dir(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("icd-train-test-{name}-{}", std::process::id()));
@@ -22,15 +22,34 @@ fn tmp_dir(name: &str) -> PathBuf {
 }
 
 fn opts() -> TrainOptions {
-    TrainOptions { backend: BackendKind::Flex, resume: false, progress: ProgressMode::Silent, stop_after_epoch: None }
+    TrainOptions {
+        backend: BackendKind::Flex,
+        resume: false,
+        progress: ProgressMode::Silent,
+        stop_after_epoch: None,
+    }
 }
 
-fn dataset(train_seqs: usize, val_seqs: usize, test_seqs: usize, seed: u64) -> (TrainingData, Vec<RawWindow>) {
+fn dataset(
+    train_seqs: usize,
+    val_seqs: usize,
+    test_seqs: usize,
+    seed: u64,
+) -> (TrainingData, Vec<RawWindow>) {
     let spec = SyntheticSpec::default();
     let train = synthetic::windows(&spec, train_seqs, seed);
     let val = synthetic::windows(&spec, val_seqs, seed + 1000);
     let test = synthetic::windows(&spec, test_seqs, seed + 2000);
-    let data = TrainingData::from_raw(spec.samples(), spec.rate_hz, spec.window_s, train, val, test.clone(), "analytic test trajectories (simulated)".into()).unwrap();
+    let data = TrainingData::from_raw(
+        spec.samples(),
+        spec.rate_hz,
+        spec.window_s,
+        train,
+        val,
+        test.clone(),
+        "analytic test trajectories (simulated)".into(),
+    )
+    .unwrap();
     (data, test)
 }
 
@@ -42,7 +61,14 @@ fn params(m: &IcdNet) -> Vec<Vec<f32>> {
         m.norm.gamma.val().into_data().try_to_vec::<f32>().unwrap(),
         v(m.fc2.weight.val()),
         v(m.velocity_head.weight.val()),
-        m.log_var_head.bias.as_ref().unwrap().val().into_data().try_to_vec::<f32>().unwrap(),
+        m.log_var_head
+            .bias
+            .as_ref()
+            .unwrap()
+            .val()
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap(),
     ]
 }
 
@@ -60,14 +86,34 @@ fn smoke_profile_trains_exports_and_reloads_bit_identically() {
     assert_eq!(out.metrics.len(), 4);
     // The training loss falls within each phase (the loss changes definition at epoch 3).
     let train_total: Vec<f64> = out.metrics.iter().map(|m| m.train[0]).collect();
-    assert!(train_total[1] < train_total[0] && train_total[3] < train_total[2], "{train_total:?}");
+    assert!(
+        train_total[1] < train_total[0] && train_total[3] < train_total[2],
+        "{train_total:?}"
+    );
     // Phase 2 from epoch 3, learning rate recorded.
-    assert_eq!(out.metrics.iter().map(|m| m.phase).collect::<Vec<_>>(), vec![1, 1, 2, 2]);
+    assert_eq!(
+        out.metrics.iter().map(|m| m.phase).collect::<Vec<_>>(),
+        vec![1, 1, 2, 2]
+    );
     assert_eq!(out.metrics[0].lr, 0.002);
-    for f in ["config.toml", "metrics.csv", "summary.json", "export/model.bpk", "export/metadata.json", "checkpoints/last/optimizer.bin", "checkpoints/best/model.bpk"] {
+    for f in [
+        "config.toml",
+        "metrics.csv",
+        "summary.json",
+        "export/model.bpk",
+        "export/metadata.json",
+        "checkpoints/last/optimizer.bin",
+        "checkpoints/best/model.bpk",
+    ] {
         assert!(dir.join(f).is_file(), "{f} missing");
     }
-    assert_eq!(std::fs::read_to_string(dir.join("metrics.csv")).unwrap().lines().count(), 5);
+    assert_eq!(
+        std::fs::read_to_string(dir.join("metrics.csv"))
+            .unwrap()
+            .lines()
+            .count(),
+        5
+    );
     let saved = TrainConfig::from_toml_file(&dir.join("config.toml")).unwrap();
     assert_eq!(saved, cfg);
 
@@ -79,13 +125,22 @@ fn smoke_profile_trains_exports_and_reloads_bit_identically() {
     let windows: Vec<&[f32]> = raw_test.iter().map(|w| w.imu.as_slice()).collect();
     let preds = predictor.predict(&windows).unwrap();
     let model = out.model.unwrap();
-    let (x, _) = icd_train::data::batch(&data.test, &(0..data.test.len()).collect::<Vec<_>>(), data.samples, &dev);
+    let (x, _) = icd_train::data::batch(
+        &data.test,
+        &(0..data.test.len()).collect::<Vec<_>>(),
+        data.samples,
+        &dev,
+    );
     let o = model.forward(x);
     let d: Vec<f32> = o.displacement.into_data().try_to_vec().unwrap();
     let lv: Vec<f32> = o.log_var.into_data().try_to_vec().unwrap();
     for (i, p) in preds.iter().enumerate() {
         for k in 0..3 {
-            assert_eq!(p.displacement_m[k], d[3 * i + k] as f64, "window {i} axis {k}");
+            assert_eq!(
+                p.displacement_m[k],
+                d[3 * i + k] as f64,
+                "window {i} axis {k}"
+            );
             assert_eq!(p.variance_m2[k], (lv[3 * i + k] as f64).exp());
         }
     }
@@ -120,22 +175,44 @@ fn learns_displacement_far_better_than_predicting_zero() {
     let zero = synthetic::zero_prediction_mae(&raw_test);
     let mae = test.mae_m.iter().sum::<f64>() / 3.0;
     assert!((test.zero_mae_m.iter().sum::<f64>() / 3.0 - zero).abs() < 1e-4);
-    eprintln!("learn: test MAE {mae:.4} m vs zero-prediction {zero:.4} m; sigma {:?} mae {:?}", test.mean_sigma_m, test.mae_m);
-    assert!(mae < 0.3 * zero, "test MAE {mae:.4} m vs zero-prediction {zero:.4} m");
+    eprintln!(
+        "learn: test MAE {mae:.4} m vs zero-prediction {zero:.4} m; sigma {:?} mae {:?}",
+        test.mean_sigma_m, test.mae_m
+    );
+    assert!(
+        mae < 0.3 * zero,
+        "test MAE {mae:.4} m vs zero-prediction {zero:.4} m"
+    );
     // After the NLL phase the predicted σ is finite, positive and within 10× of the real error.
     for k in 0..3 {
         let s = test.mean_sigma_m[k];
         assert!(s > 0.0 && s.is_finite());
-        assert!(s < 10.0 * test.mae_m[k] && s > 0.1 * test.mae_m[k], "axis {k}: σ {s} vs MAE {}", test.mae_m[k]);
+        assert!(
+            s < 10.0 * test.mae_m[k] && s > 0.1 * test.mae_m[k],
+            "axis {k}: σ {s} vs MAE {}",
+            test.mae_m[k]
+        );
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
 #[test]
 fn overfits_a_handful_of_windows() {
-    let spec = SyntheticSpec { stride_s: 1.0, ..Default::default() };
+    let spec = SyntheticSpec {
+        stride_s: 1.0,
+        ..Default::default()
+    };
     let train = synthetic::windows(&spec, 1, 42)[..8].to_vec();
-    let data = TrainingData::from_raw(100, 100.0, 1.0, train.clone(), train.clone(), vec![], "8 windows".into()).unwrap();
+    let data = TrainingData::from_raw(
+        100,
+        100.0,
+        1.0,
+        train.clone(),
+        train.clone(),
+        vec![],
+        "8 windows".into(),
+    )
+    .unwrap();
     let mut cfg = TrainConfig::profile(Profile::Smoke, 0);
     cfg.epochs = 400;
     cfg.phases.truncate(1); // L1 + smoothness only
@@ -161,26 +238,61 @@ fn same_seed_same_weights_and_resume_equals_uninterrupted() {
     data.limit_train(cfg.max_train_windows.unwrap());
     let dev = Device::flex();
     let load_last = |dir: &PathBuf| {
-        checkpoint::load_model(&dir.join("checkpoints/last"), &trainer::network_config(&cfg, &data), &dev).unwrap()
+        checkpoint::load_model(
+            &dir.join("checkpoints/last"),
+            &trainer::network_config(&cfg, &data),
+            &dev,
+        )
+        .unwrap()
     };
 
     let a = tmp_dir("det-a");
     trainer::train(&cfg, &data, &a, &opts()).unwrap();
     let b = tmp_dir("det-b");
     trainer::train(&cfg, &data, &b, &opts()).unwrap();
-    assert_eq!(params(&load_last(&a)), params(&load_last(&b)), "same seed → same weights");
+    assert_eq!(
+        params(&load_last(&a)),
+        params(&load_last(&b)),
+        "same seed → same weights"
+    );
 
     // 2 epochs, "crash", then --resume for the remaining 2.
     let c = tmp_dir("det-c");
-    let stopped = trainer::train(&cfg, &data, &c, &TrainOptions { stop_after_epoch: Some(2), ..opts() }).unwrap();
+    let stopped = trainer::train(
+        &cfg,
+        &data,
+        &c,
+        &TrainOptions {
+            stop_after_epoch: Some(2),
+            ..opts()
+        },
+    )
+    .unwrap();
     assert_eq!(stopped.epochs_trained, 2);
     assert!(stopped.export_dir.is_none());
-    let resumed = trainer::train(&cfg, &data, &c, &TrainOptions { resume: true, ..opts() }).unwrap();
+    let resumed = trainer::train(
+        &cfg,
+        &data,
+        &c,
+        &TrainOptions {
+            resume: true,
+            ..opts()
+        },
+    )
+    .unwrap();
     assert_eq!(resumed.epochs_trained, 4);
-    assert_eq!(params(&load_last(&a)), params(&load_last(&c)), "2 + resume 2 must equal 4 epochs");
+    assert_eq!(
+        params(&load_last(&a)),
+        params(&load_last(&c)),
+        "2 + resume 2 must equal 4 epochs"
+    );
     let csv_a = std::fs::read_to_string(a.join("metrics.csv")).unwrap();
     let csv_c = std::fs::read_to_string(c.join("metrics.csv")).unwrap();
-    let strip = |s: &str| s.lines().map(|l| l.rsplit_once(',').unwrap().0.to_string()).collect::<Vec<_>>(); // drop seconds
+    let strip = |s: &str| {
+        s.lines()
+            .map(|l| l.rsplit_once(',').unwrap().0.to_string())
+            .collect::<Vec<_>>()
+    }; // drop seconds
     assert_eq!(strip(&csv_a), strip(&csv_c));
 
     // A different seed gives different weights.
@@ -206,14 +318,23 @@ fn non_finite_loss_stops_and_keeps_the_last_good_checkpoint() {
     // Depending on where the overflow surfaces first (epoch-1 validation or epoch-2 training),
     // the failing epoch is 1 or 2; the checkpoint must be the epoch before it.
     let (epoch, last_good) = match &err {
-        TrainError::NonFinite { epoch, last_good_epoch, .. } => (*epoch, *last_good_epoch),
+        TrainError::NonFinite {
+            epoch,
+            last_good_epoch,
+            ..
+        } => (*epoch, *last_good_epoch),
         other => panic!("expected NonFinite, got {other}"),
     };
     assert_eq!(epoch, last_good + 1, "{err}");
     assert!(err.to_string().contains("training stopped"), "{err}");
     let state = checkpoint::load_state(&dir.join("checkpoints/last")).unwrap();
     assert_eq!(state.epoch, last_good);
-    checkpoint::load_model(&dir.join("checkpoints/last"), &trainer::network_config(&cfg, &data), &Device::flex()).unwrap();
+    checkpoint::load_model(
+        &dir.join("checkpoints/last"),
+        &trainer::network_config(&cfg, &data),
+        &Device::flex(),
+    )
+    .unwrap();
     assert!(!dir.join("export").exists());
     std::fs::remove_dir_all(&dir).unwrap();
 }
