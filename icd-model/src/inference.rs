@@ -13,6 +13,7 @@ use burn::prelude::*;
 use crate::backend::BackendKind;
 use crate::error::{ModelError, Result};
 use crate::export::{self, ExportMetadata};
+use crate::fast::FastForward;
 use crate::model::{IMU_CHANNELS, IcdNet};
 
 /// One window's prediction.
@@ -28,6 +29,8 @@ pub struct Prediction {
 #[derive(Debug)]
 pub struct IcdNetPredictor {
     model: IcdNet,
+    /// Weights prepared for single-window calls (see [`crate::fast`]).
+    fast: FastForward,
     meta: ExportMetadata,
     device: Device,
 }
@@ -45,8 +48,10 @@ impl IcdNetPredictor {
         let device = backend.device()?;
         let model =
             export::load_model(&meta.model, &dir.join(export::WEIGHTS_FILE), &device)?.valid();
+        let fast = FastForward::new(&model);
         Ok(Self {
             model,
+            fast,
             meta,
             device,
         })
@@ -54,8 +59,11 @@ impl IcdNetPredictor {
 
     /// Wraps an in-memory model (e.g. right after training) with its metadata.
     pub fn from_parts(model: IcdNet, meta: ExportMetadata, device: Device) -> Self {
+        let model = model.valid();
+        let fast = FastForward::new(&model);
         Self {
-            model: model.valid(),
+            model,
+            fast,
             meta,
             device,
         }
@@ -86,16 +94,44 @@ impl IcdNetPredictor {
         &self.model
     }
 
-    /// Predicts one raw window (`6 × T` values, channel-major).
+    /// The single-window forward pass `predict_one` uses.
+    pub fn fast_forward(&self) -> &FastForward {
+        &self.fast
+    }
+
+    /// Predicts one raw window (`6 × T` values, channel-major), on the single-window path
+    /// ([`FastForward`]; equal to the module's forward up to f32 summation order).
     pub fn predict_one(&self, window: &[f32]) -> Result<Prediction> {
         Ok(self.predict(&[window])?[0])
     }
 
+    /// As [`predict_one`](Self::predict_one) but through the Burn module (the reference the
+    /// fast path is benchmarked and tested against).
+    pub fn predict_one_module(&self, window: &[f32]) -> Result<Prediction> {
+        let input = self.normalized(&[window])?;
+        Ok(self.predict_module(input, 1)?[0])
+    }
+
     /// Predicts a batch of raw windows (each `6 × T` values, channel-major) in one forward pass.
+    /// A single window takes the single-window path ([`FastForward`]), more go through the Burn
+    /// module (its GEMM wins from two windows on).
     pub fn predict(&self, windows: &[&[f32]]) -> Result<Vec<Prediction>> {
         if windows.is_empty() {
             return Ok(Vec::new());
         }
+        let input = self.normalized(windows)?;
+        if windows.len() == 1 {
+            let (d, lv) = self.fast.forward(&input);
+            return Ok(vec![Prediction {
+                displacement_m: d.map(|v| v as f64),
+                variance_m2: lv.map(|v| (v as f64).exp()),
+            }]);
+        }
+        self.predict_module(input, windows.len())
+    }
+
+    /// Checks and normalises raw windows into one `[B, 6, T]` buffer.
+    fn normalized(&self, windows: &[&[f32]]) -> Result<Vec<f32>> {
         let t = self.samples();
         let n = IMU_CHANNELS * t;
         let mut input = Vec::with_capacity(windows.len() * n);
@@ -119,7 +155,11 @@ impl IcdNetPredictor {
             input.extend_from_slice(w);
             self.meta.normalization.apply_in_place(&mut input[start..]);
         }
-        let b = windows.len();
+        Ok(input)
+    }
+
+    fn predict_module(&self, input: Vec<f32>, b: usize) -> Result<Vec<Prediction>> {
+        let t = self.samples();
         let x = Tensor::<3>::from_data(TensorData::new(input, [b, IMU_CHANNELS, t]), &self.device);
         let out = self.model.forward(x);
         let disp = read_f32(out.displacement)?;

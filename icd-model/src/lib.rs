@@ -9,11 +9,14 @@
 //!   the weighted total, and the [`LossReduction`] choice (means by default, see its docs).
 //! * [`export`]: the on-disk format of trained weights (`model.bpk` + `metadata.json`).
 //! * [`inference`]: [`IcdNetPredictor`], raw IMU windows in, displacement and variance out.
+//! * [`fast`]: [`FastForward`], the batch-1 forward pass (host loops + one FC1 product) the predictor uses for
+//!   single windows (same function, tested against the module).
 //! * [`backend`]: run-time choice among the compiled Burn CPU backends.
 
 pub mod backend;
 pub mod error;
 pub mod export;
+pub mod fast;
 pub mod inference;
 pub mod loss;
 pub mod model;
@@ -21,6 +24,7 @@ pub mod model;
 pub use backend::BackendKind;
 pub use error::{ModelError, Result};
 pub use export::{ExportMetadata, Normalization};
+pub use fast::FastForward;
 pub use inference::{IcdNetPredictor, Prediction};
 pub use loss::{LossReduction, LossTerms, LossWeights};
 pub use model::{IMU_CHANNELS, IcdNet, IcdNetConfig, IcdNetOutput};

@@ -259,6 +259,16 @@ impl IcdNet {
         self.dt
     }
 
+    /// Negative slope of the LeakyReLUs.
+    pub fn leaky_slope(&self) -> f64 {
+        self.leaky_slope
+    }
+
+    /// Clamp range `[log σ²_min, log σ²_max]` of the log-variance head [log m²].
+    pub fn log_var_range(&self) -> (f64, f64) {
+        (self.log_var_min, self.log_var_max)
+    }
+
     /// Forward pass without dropout (evaluation and inference).
     ///
     /// # Shapes
@@ -281,6 +291,32 @@ impl IcdNet {
         self.forward_inner(x, Some(mask))
     }
 
+    /// The training forward written as the plain composition of Burn ops (per-window batched
+    /// conv product, broadcast bias add, `leaky_relu`, dropout multiply), the mask drawn from
+    /// `rng` exactly as [`forward_train`](Self::forward_train) draws it. Same function and same
+    /// gradients as `forward_train` up to f32 rounding; kept as the reference that the fused
+    /// version is tested (`tests/model.rs`) and benchmarked (`icd-train bench`) against.
+    pub fn forward_train_unfused(&self, x: Tensor<3>, rng: &mut ChaCha8Rng) -> IcdNetOutput {
+        let [b, _, t] = x.dims();
+        let (steps, c) = (t / 2, self.conv_channels);
+        let pairs = x
+            .clone()
+            .reshape([b, 2, 3, steps, 2])
+            .permute([0, 1, 3, 2, 4])
+            .reshape([b, 2, steps, 6]);
+        let conv = pairs.matmul(self.conv_weight.val().unsqueeze_dim::<4>(0))
+            + self.conv_bias.val().unsqueeze_dim::<4>(0);
+        let mut conv = leaky_relu(conv, self.leaky_slope);
+        if self.dropout > 0.0 {
+            let shape = [b, 2, steps, c];
+            let mask = dropout_mask(rng, shape.iter().product(), self.dropout);
+            conv = conv * Tensor::<4>::from_data(TensorData::new(mask, shape), &x.device());
+        }
+        let z = self.fc1_conv.forward(conv.reshape([b, 2 * steps * c]))
+            + self.fc1_raw.forward(x.reshape([b, 6 * t]));
+        self.heads(z, b, steps)
+    }
+
     fn forward_inner(&self, x: Tensor<3>, mask: Option<Tensor<4>>) -> IcdNetOutput {
         let [b, channels, t] = x.dims();
         debug_assert_eq!(channels, IMU_CHANNELS);
@@ -289,6 +325,8 @@ impl IcdNet {
         let c = self.conv_channels;
 
         // Stride-2 kernel-2 conv as a matmul: x[b, 3·br + i, 2·s + k] → pairs[b, br, s, 2·i + k].
+        // (One [B·T/2, 7] × [7, C] product per branch with the bias as a 7th input measured no
+        // faster here, `icd-train bench`, so the per-window form stays.)
         let pairs = x
             .clone()
             .reshape([b, 2, 3, steps, 2])
@@ -296,13 +334,28 @@ impl IcdNet {
             .reshape([b, 2, steps, 6]); // [B, 2, T/2, 6]
         let conv = pairs.matmul(self.conv_weight.val().unsqueeze_dim::<4>(0)) // [B, 2, T/2, C]
             + self.conv_bias.val().unsqueeze_dim::<4>(0);
-        let mut conv = leaky_relu(conv, self.leaky_slope);
-        if let Some(mask) = mask {
-            conv = conv * mask;
-        }
+        let conv = conv.reshape([b, 2 * steps * c]); // FC1's [branch, step, channel] order
+        let conv = match mask {
+            None => leaky_relu(conv, self.leaky_slope),
+            // Training: LeakyReLU and dropout are both a per-element factor (1 or slope, times
+            // 0 or 1/(1−p)) that is constant almost everywhere, so `conv · factor` with the
+            // factor computed off the graph has exactly their value and their gradient, in one
+            // tracked product instead of four ops (scale, select, select-backward, mask).
+            Some(mask) => {
+                let values = conv.clone().inner();
+                let ones = values.ones_like();
+                let slope = ones.mask_fill(values.lower_elem(0.0), self.leaky_slope);
+                let factor = slope * mask.inner().reshape([b, 2 * steps * c]);
+                conv * Tensor::from_inner(factor)
+            }
+        };
         // FC1([conv; raw]) as two products (see `fc1_conv`).
-        let z = self.fc1_conv.forward(conv.reshape([b, 2 * steps * c]))
-            + self.fc1_raw.forward(x.reshape([b, 6 * t])); // [B, fc1]
+        let z = self.fc1_conv.forward(conv) + self.fc1_raw.forward(x.reshape([b, 6 * t])); // [B, fc1]
+        self.heads(z, b, steps)
+    }
+
+    /// LayerNorm → LeakyReLU → FC2 → velocity and log-variance heads, from FC1's output `z`.
+    fn heads(&self, z: Tensor<2>, b: usize, steps: usize) -> IcdNetOutput {
         let z = leaky_relu(self.norm.forward(z), self.leaky_slope);
         let h = self.fc2.forward(z); // [B, fc2]
 

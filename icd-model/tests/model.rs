@@ -273,3 +273,78 @@ fn invalid_configs_are_rejected() {
         assert!(err.contains("invalid ICD-Net configuration"), "{err}");
     }
 }
+
+/// The training forward (LeakyReLU and dropout folded into one factor computed off the graph,
+/// bias folded into the conv product) against `forward_train_unfused`, the textbook
+/// composition of Burn ops (batched per-window conv product, bias add, `leaky_relu`, then the
+/// dropout mask from the same stream): same outputs and same gradients for every parameter.
+#[test]
+fn training_forward_and_gradients_equal_the_textbook_composition() {
+    let cfg = IcdNetConfig::new(20)
+        .with_fc1(16)
+        .with_fc2(8)
+        .with_dropout(0.3);
+    let ad = Device::flex().autodiff();
+    let net = cfg.init(&ad, 7).unwrap();
+    let (b, t) = (3, 20);
+    let xdata = input(b, t, 5);
+    let x = || Tensor::<3>::from_data(TensorData::new(xdata.clone(), [b, 6, t]), &ad);
+    let loss =
+        |d: Tensor<2>, lv: Tensor<2>, v: Tensor<3>| d.square().sum() + lv.sum() + v.square().sum();
+
+    let out = net.forward_train(x(), &mut ChaCha8Rng::seed_from_u64(9));
+    let (d, lv, v) = (
+        vals(out.displacement.clone()),
+        vals(out.log_var.clone()),
+        vals(out.velocities.clone()),
+    );
+    let grads = loss(out.displacement, out.log_var, out.velocities).backward();
+
+    let reference = net.forward_train_unfused(x(), &mut ChaCha8Rng::seed_from_u64(9));
+    let (rd, rlv, rv) = (
+        reference.displacement,
+        reference.log_var,
+        reference.velocities,
+    );
+    let close = |a: &[f32], r: &[f32], what: &str| {
+        assert_eq!(a.len(), r.len());
+        for (i, (x, y)) in a.iter().zip(r).enumerate() {
+            assert!(
+                (x - y).abs() <= 1e-5 * y.abs().max(1.0),
+                "{what}[{i}]: {x} vs {y}"
+            );
+        }
+    };
+    close(&d, &vals(rd.clone()), "displacement");
+    close(&lv, &vals(rlv.clone()), "log var");
+    close(&v, &vals(rv.clone()), "velocities");
+    let rgrads = loss(rd, rlv, rv).backward();
+    let g = |p: &burn::module::Param<Tensor<3>>, gr: &burn::tensor::Gradients| {
+        vals(p.val().grad(gr).unwrap())
+    };
+    close(
+        &g(&net.conv_weight, &grads),
+        &g(&net.conv_weight, &rgrads),
+        "conv weight grad",
+    );
+    close(
+        &g(&net.conv_bias, &grads),
+        &g(&net.conv_bias, &rgrads),
+        "conv bias grad",
+    );
+    let w = |p: &burn::module::Param<Tensor<2>>, gr: &burn::tensor::Gradients| {
+        vals(p.val().grad(gr).unwrap())
+    };
+    close(
+        &w(&net.fc1_conv.weight, &grads),
+        &w(&net.fc1_conv.weight, &rgrads),
+        "fc1 conv-block grad",
+    );
+    close(
+        &w(&net.fc1_raw.weight, &grads),
+        &w(&net.fc1_raw.weight, &rgrads),
+        "fc1 raw-block grad",
+    );
+    // The dropout really acted (the comparison is not between two mask-free passes).
+    assert_ne!(d, vals(net.forward(x()).displacement));
+}
