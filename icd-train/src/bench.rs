@@ -13,7 +13,7 @@ use burn::optim::GradientsParams;
 use burn::prelude::*;
 use icd_model::export::{BURN_VERSION, ExportMetadata, FORMAT_VERSION};
 use icd_model::loss::{LossWeights, total_loss};
-use icd_model::{BackendKind, IcdNet, IcdNetConfig, IcdNetPredictor, Normalization};
+use icd_model::{BackendKind, IcdNet, IcdNetConfig, IcdNetOutput, IcdNetPredictor, Normalization};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -52,13 +52,22 @@ pub struct BenchResult {
     pub backend: BackendKind,
     pub params: usize,
     pub train_samples_per_s: f64,
+    /// The same with the unfused reference forward ([`IcdNet::forward_train_unfused`]),
+    /// alternated step by step with the fused one.
+    pub unfused_samples_per_s: f64,
+    pub unfused_forward_ms: f64,
+    pub unfused_backward_ms: f64,
     pub forward_ms: f64,
     pub backward_ms: f64,
     pub step_ms: f64,
     /// Burn's own AdamW step on the same model, for comparison.
     pub burn_adamw_step_ms: f64,
+    /// Batch-1 latency of `predict_one` (single-window path, [`icd_model::FastForward`]).
     pub infer_median_ms: f64,
     pub infer_p90_ms: f64,
+    /// The same window through the Burn module (`predict_one_module`), measured interleaved.
+    pub infer_module_median_ms: f64,
+    pub infer_module_p90_ms: f64,
 }
 
 fn random_windows(rng: &mut ChaCha8Rng, n: usize) -> Vec<f32> {
@@ -79,38 +88,48 @@ pub fn run(backend: BackendKind, s: &BenchSettings) -> Result<BenchResult> {
     let xs = random_windows(&mut rng, s.batch * 6 * s.samples);
     let ys = random_windows(&mut rng, s.batch * 3);
 
-    // One timed training run with the given optimizer step; returns (forward, backward, step)
-    // seconds summed over the timed steps.
+    // Training steps with the given optimizer step, alternating over `forwards` step by step
+    // (so machine load hits every variant alike); returns per variant the (forward, backward,
+    // step) seconds summed over the timed steps.
+    type Forward = fn(&IcdNet, Tensor<3>, &mut ChaCha8Rng) -> IcdNetOutput;
     let mut timed = |model: &mut Option<IcdNet>,
+                     forwards: &[Forward],
                      step: &mut dyn FnMut(IcdNet, GradientsParams) -> IcdNet| {
-        let (mut fwd, mut bwd, mut stp) = (0.0, 0.0, 0.0);
+        let mut sums = vec![(0.0, 0.0, 0.0); forwards.len()];
         for i in 0..s.warmup_steps + s.steps {
-            let m = model.take().expect("model present");
-            let x =
-                Tensor::<3>::from_data(TensorData::new(xs.clone(), [s.batch, 6, s.samples]), &ad);
-            let y = Tensor::<2>::from_data(TensorData::new(ys.clone(), [s.batch, 3]), &ad);
-            let t0 = Instant::now();
-            let out = m.forward_train(x, &mut rng);
-            let terms = total_loss(&out, y, m.dt(), &weights);
-            let _ = terms.values();
-            let t1 = Instant::now();
-            let grads = GradientsParams::from_grads(terms.total.backward(), &m);
-            let t2 = Instant::now();
-            let m = step(m, grads);
-            // Read a parameter back so the step's work is inside the timer.
-            let _ = m.log_var_head.bias.as_ref().map(|b| b.val().into_data());
-            let t3 = Instant::now();
-            *model = Some(m);
-            if i >= s.warmup_steps {
-                fwd += (t1 - t0).as_secs_f64();
-                bwd += (t2 - t1).as_secs_f64();
-                stp += (t3 - t2).as_secs_f64();
+            for (forward, sum) in forwards.iter().zip(sums.iter_mut()) {
+                let m = model.take().expect("model present");
+                let x = Tensor::<3>::from_data(
+                    TensorData::new(xs.clone(), [s.batch, 6, s.samples]),
+                    &ad,
+                );
+                let y = Tensor::<2>::from_data(TensorData::new(ys.clone(), [s.batch, 3]), &ad);
+                let t0 = Instant::now();
+                let out = forward(&m, x, &mut rng);
+                let terms = total_loss(&out, y, m.dt(), &weights);
+                let _ = terms.values();
+                let t1 = Instant::now();
+                let grads = GradientsParams::from_grads(terms.total.backward(), &m);
+                let t2 = Instant::now();
+                let m = step(m, grads);
+                // Read a parameter back so the step's work is inside the timer.
+                let _ = m.log_var_head.bias.as_ref().map(|b| b.val().into_data());
+                let t3 = Instant::now();
+                *model = Some(m);
+                if i >= s.warmup_steps {
+                    sum.0 += (t1 - t0).as_secs_f64();
+                    sum.1 += (t2 - t1).as_secs_f64();
+                    sum.2 += (t3 - t2).as_secs_f64();
+                }
             }
         }
-        (fwd, bwd, stp)
+        sums
     };
+    let fused_forward: Forward = |m, x, rng| m.forward_train(x, rng);
+    let unfused_forward: Forward = |m, x, rng| m.forward_train_unfused(x, rng);
 
-    // Burn's AdamW (composed tensor ops) for comparison, then the fused one training uses.
+    // Burn's AdamW (composed tensor ops) for comparison, then the fused one training uses,
+    // alternating the training forward with its unfused reference.
     let mut burn_opt = burn::optim::AdamWConfig::new()
         .with_beta_1(o.beta1 as f32)
         .with_beta_2(o.beta2 as f32)
@@ -118,12 +137,19 @@ pub fn run(backend: BackendKind, s: &BenchSettings) -> Result<BenchResult> {
         .with_weight_decay(o.weight_decay as f32)
         .init();
     let mut slot = Some(model);
-    let (_, _, burn_step) = timed(&mut slot, &mut |m, g| burn_opt.step(2e-3, m, g));
+    let burn_step = timed(&mut slot, &[fused_forward], &mut |m, g| {
+        burn_opt.step(2e-3, m, g)
+    })[0]
+        .2;
     let mut fused = FusedAdamW::new(o);
-    let (fwd, bwd, stp) = timed(&mut slot, &mut |m, g| fused.step(2e-3, m, g));
+    let sums = timed(&mut slot, &[fused_forward, unfused_forward], &mut |m, g| {
+        fused.step(2e-3, m, g)
+    });
+    let ((fwd, bwd, stp), (ufwd, ubwd, ustp)) = (sums[0], sums[1]);
     let model = slot.expect("model present");
     let n = s.steps as f64;
     let per_step = (fwd + bwd + stp) / n;
+    let unfused_per_step = (ufwd + ubwd + ustp) / n;
 
     // Inference through the predictor (normalisation + forward + readback), batch 1.
     let meta = ExportMetadata {
@@ -145,26 +171,36 @@ pub fn run(backend: BackendKind, s: &BenchSettings) -> Result<BenchResult> {
     let window = random_windows(&mut rng, 6 * s.samples);
     for _ in 0..10 {
         predictor.predict_one(&window)?;
+        predictor.predict_one_module(&window)?;
     }
-    let mut times: Vec<f64> = (0..s.inference_calls)
-        .map(|_| {
-            let t0 = Instant::now();
-            let _ = predictor.predict_one(&window);
-            t0.elapsed().as_secs_f64() * 1e3
-        })
-        .collect();
-    times.sort_by(f64::total_cmp);
-    let pct = |p: f64| times[((times.len() - 1) as f64 * p).round() as usize];
+    // Alternate the two paths call by call so machine load affects both alike.
+    let (mut fast, mut module) = (Vec::new(), Vec::new());
+    for _ in 0..s.inference_calls {
+        let t0 = Instant::now();
+        predictor.predict_one(&window)?;
+        let t1 = Instant::now();
+        predictor.predict_one_module(&window)?;
+        fast.push((t1 - t0).as_secs_f64() * 1e3);
+        module.push(t1.elapsed().as_secs_f64() * 1e3);
+    }
+    fast.sort_by(f64::total_cmp);
+    module.sort_by(f64::total_cmp);
+    let pct = |times: &[f64], p: f64| times[((times.len() - 1) as f64 * p).round() as usize];
     Ok(BenchResult {
         backend,
         params,
         train_samples_per_s: s.batch as f64 / per_step,
+        unfused_samples_per_s: s.batch as f64 / unfused_per_step,
+        unfused_forward_ms: ufwd / n * 1e3,
+        unfused_backward_ms: ubwd / n * 1e3,
         forward_ms: fwd / n * 1e3,
         backward_ms: bwd / n * 1e3,
         step_ms: stp / n * 1e3,
         burn_adamw_step_ms: burn_step / n * 1e3,
-        infer_median_ms: pct(0.5),
-        infer_p90_ms: pct(0.9),
+        infer_median_ms: pct(&fast, 0.5),
+        infer_p90_ms: pct(&fast, 0.9),
+        infer_module_median_ms: pct(&module, 0.5),
+        infer_module_p90_ms: pct(&module, 0.9),
     })
 }
 
@@ -172,7 +208,8 @@ impl BenchResult {
     pub fn report(&self, s: &BenchSettings) -> String {
         format!(
             "backend {:<8} params {}  training (batch {}, T = {}, full loss): {:.0} samples/s  [per batch: forward+loss {:.1} ms, backward {:.1} ms, fused AdamW step {:.1} ms (Burn's AdamW: {:.1} ms)]\n\
-             {:<17} inference batch 1: median {:.3} ms, p90 {:.3} ms ({} calls)",
+             {:<17} unfused reference forward, same run: {:.0} samples/s [forward+loss {:.1} ms, backward {:.1} ms]\n\
+             {:<17} inference batch 1 (predict_one, single-window path): median {:.3} ms, p90 {:.3} ms; through the Burn module: median {:.3} ms, p90 {:.3} ms ({} calls each, interleaved)",
             self.backend.name(),
             self.params,
             s.batch,
@@ -183,8 +220,14 @@ impl BenchResult {
             self.step_ms,
             self.burn_adamw_step_ms,
             "",
+            self.unfused_samples_per_s,
+            self.unfused_forward_ms,
+            self.unfused_backward_ms,
+            "",
             self.infer_median_ms,
             self.infer_p90_ms,
+            self.infer_module_median_ms,
+            self.infer_module_p90_ms,
             s.inference_calls
         )
     }
