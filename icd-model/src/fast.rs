@@ -13,7 +13,7 @@
 //! * Conv, LayerNorm, FC2 and the heads are straight loops on host vectors.
 //!
 //! The product is a single-threaded matrix–vector pass (GEMV) bound by reading the 13 MB, so
-//! the gain over the module is the saved op overhead: a few percent to ~10 % in
+//! the gain over the module is the saved op overhead: 2–10 % (median) in
 //! `icd-train bench` (interleaved calls, loaded machine; see BENCHMARKS.md).
 //!
 //! The result equals [`IcdNet::forward`](crate::IcdNet::forward) up to f32 summation order
