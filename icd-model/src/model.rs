@@ -101,7 +101,7 @@ impl IcdNetConfig {
     /// Checks that the configuration describes a network that can be built.
     pub fn validate(&self) -> Result<()> {
         let bad = |msg: String| Err(ModelError::InvalidConfig(msg));
-        if self.samples < 4 || self.samples % 2 != 0 {
+        if self.samples < 4 || !self.samples.is_multiple_of(2) {
             return bad(format!(
                 "samples per window T = {} must be even and at least 4 (stride-2 convolutions and T/2 velocities)",
                 self.samples
