@@ -13,7 +13,7 @@ use crate::ape::{ape, ApeStats};
 use crate::estimator::{Estimator, EstimatorConfig, NnFactorConfig};
 use crate::factors::nn_velocity::{procrustes_rotation, VelocityMeasurementSource};
 use crate::factors::projection::Extrinsics;
-use crate::initialization::closed_form_init;
+use crate::initialization::{closed_form_init_with, refine_bundle_adjustment, InitOptions, RefineOptions};
 use crate::preintegration::{ImuNoise, Preintegration};
 use crate::state::FrameState;
 use crate::SlamError;
@@ -48,6 +48,13 @@ pub struct RunConfig {
     pub procrustes_frames: usize,
     /// Length of the frame buffer of the closed-form initializer [s].
     pub init_window_s: f64,
+    /// Gyroscope-bias estimation, outlier rejection and acceptance gates of the initializer.
+    /// `outlier_angle_rad: None` here means: `outlier_threshold_px` at the camera's fx.
+    pub init: InitOptions,
+    /// Outlier threshold of the initializer [px] (turned into an angle with the camera's fx).
+    pub init_outlier_px: f64,
+    /// Refine the closed form by the visual-inertial bundle adjustment over its buffer.
+    pub init_refine: bool,
     /// Multiplies the IMU noise taken from the calibration (1 = as given).
     pub imu_noise_scale: f64,
     /// VINS's pixel thresholds (σ 1.5 px, outlier 3 px, parallax 10 px) measured at this
@@ -63,6 +70,15 @@ pub struct RunConfig {
     /// default 1 (the whole sequence).
     pub nn_active_fraction: f64,
 }
+
+/// Initializer buffer length [s]. Measured on the default simulation of indoor_forward_3
+/// (0.5-px pixel noise, ideal IMU): with 1 s the closed form's algebraic error collapses the
+/// scale (tilt error 0.32 rad, velocity error 7.5 m/s); 1.5–3 s give 0.008–0.034 rad.
+pub const INIT_WINDOW_S: f64 = 2.0;
+/// Largest accepted RMS reprojection error of the initial bundle adjustment [px]; a worse
+/// buffer is rejected and the next frame tried. Measured 1.3–1.5 px on the default simulation
+/// of indoor_forward_3/6/9 (0.5-px noise plus 1 % outliers of 3–20 px under the Huber loss).
+pub const INIT_MAX_REPROJECTION_RMS_PX: f64 = 3.0;
 
 /// Which focal length turns VINS's pixel thresholds into normalised-plane thresholds.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
@@ -85,7 +101,7 @@ impl RunConfig {
         if mode != Mode::Baseline {
             estimator.nn = Some(NnFactorConfig::default());
         }
-        Self { mode, blackout: None, init_from_groundtruth: true, estimator, nn_rate_hz: 10.0, procrustes_frames: 10, init_window_s: 1.0, imu_noise_scale: 1.0, focal_for_thresholds: Some(FocalChoice::Camera), nn_active_fraction: 1.0 }
+        Self { mode, blackout: None, init_from_groundtruth: true, estimator, nn_rate_hz: 10.0, procrustes_frames: 10, init_window_s: INIT_WINDOW_S, init: InitOptions::default(), init_outlier_px: 3.0, init_refine: true, imu_noise_scale: 1.0, focal_for_thresholds: Some(FocalChoice::Camera), nn_active_fraction: 1.0 }
     }
 }
 
@@ -117,9 +133,31 @@ pub struct RunSummary {
     /// IMU samples skipped because they could not be integrated (non-finite, out of order).
     pub imu_samples_rejected: usize,
     pub blackout: Option<(f64, f64)>,
+    /// What the initializer did (`None` with `init_from_groundtruth`).
+    pub init: Option<InitSummary>,
     /// Quick APE self-check (SE(3)-aligned, GT interpolated); `experiments ape` is authoritative.
     pub ape: Option<ApeStats>,
     pub config: RunConfig,
+}
+
+/// The initializer's outcome (the state the window starts from and how it was found).
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct InitSummary {
+    /// Time of the frame the window starts at (IMU clock) [s].
+    pub t_s: f64,
+    /// Closed-form attempts until one was accepted (one per frame once the buffer is full).
+    pub attempts: usize,
+    pub features: usize,
+    pub observations: usize,
+    pub observations_rejected: usize,
+    pub linear_gravity_norm_m_s2: f64,
+    /// Velocity (world frame of the estimate) and biases of the initial state.
+    pub velocity_m_s: [f64; 3],
+    pub gyro_bias_rad_s: [f64; 3],
+    pub accel_bias_m_s2: [f64; 3],
+    /// RMS reprojection error after the bundle adjustment [px at the camera's fx]; NaN when
+    /// refinement is off.
+    pub reprojection_rms_px: f64,
 }
 
 /// The trajectory and summary of a run.
@@ -257,8 +295,9 @@ pub fn run_sequence(seq: &Sequence, cfg: &RunConfig, mut source: Option<&mut dyn
         src.set_active_interval(nn_active);
     }
     if !cfg.init_from_groundtruth {
-        // Roll, pitch and velocity come from the closed form, whose errors with 1-px noise reach
-        // ~0.1 rad and ~1 m/s (measured on the analytic sequence): let the window correct them.
+        // Roll, pitch and velocity come from the initializer, whose errors reach 0.05 rad and
+        // 0.4 m/s on the default simulation (module doc of `initialization`): let the window
+        // correct them.
         ecfg.initial_tilt_sigma = ecfg.initial_tilt_sigma.max(0.2);
         ecfg.initial_prior_sigma[2] = ecfg.initial_prior_sigma[2].max(2.0);
     }
@@ -289,6 +328,7 @@ pub fn run_sequence(seq: &Sequence, cfg: &RunConfig, mut source: Option<&mut dyn
     };
     let t_first = frames[frame_idx].t_s + shift;
     let (mut cursor, s_first) = ImuCursor::start(imu, t_first).ok_or_else(|| SlamError::Input("first frame outside the IMU span".into()))?;
+    let mut init_summary = None;
     let (init, s_init) = if cfg.init_from_groundtruth {
         (groundtruth_state(&seq.groundtruth, t_first).expect("checked above"), s_first)
     } else {
@@ -299,6 +339,11 @@ pub fn run_sequence(seq: &Sequence, cfg: &RunConfig, mut source: Option<&mut dyn
         let mut last = s_first;
         let mut found = None;
         let noise = est.config.noise;
+        let mut init_opts = cfg.init;
+        let mut attempts = 0usize;
+        if init_opts.outlier_angle_rad.is_none() && camera.fx > 0.0 && cfg.init_outlier_px > 0.0 {
+            init_opts.outlier_angle_rad = Some(cfg.init_outlier_px / camera.fx);
+        }
         while found.is_none() {
             frame_idx += 1;
             if frame_idx >= frames.len() {
@@ -325,17 +370,50 @@ pub fn run_sequence(seq: &Sequence, cfg: &RunConfig, mut source: Option<&mut dyn
                 pre.remove(0);
             }
             if buf.len() >= 4 && buf[buf.len() - 1].t_s - buf[0].t_s >= 0.8 * cfg.init_window_s {
-                match closed_form_init(&buf, &pre, &Extrinsics::from_isometry(&camera.imu_from_cam())) {
-                    Ok(r) => {
+                let ext = Extrinsics::from_isometry(&camera.imu_from_cam());
+                attempts += 1;
+                let attempt = closed_form_init_with(&buf, &pre, &ext, &init_opts).and_then(|r| {
+                    if !cfg.init_refine {
+                        return Ok((r.clone(), r.states.clone(), f64::NAN));
+                    }
+                    let ropts = RefineOptions { projection_sigma: est.config.projection_sigma, huber: est.config.huber, ..RefineOptions::default() };
+                    let refined = refine_bundle_adjustment(&r, &pre, &ext, &ropts)?;
+                    let rms_px = refined.reprojection_rms * camera.fx;
+                    let bad_bias = refined.states.iter().any(|f| f.ba.norm() > 2.5 || f.bg.norm() > 1.0);
+                    if !(rms_px <= INIT_MAX_REPROJECTION_RMS_PX) || bad_bias {
+                        return Err(SlamError::Input(format!("initial bundle adjustment rejected: RMS {rms_px:.2} px, biases out of range: {bad_bias}")));
+                    }
+                    Ok((r, refined.states, refined.reprojection_rms))
+                });
+                match attempt {
+                    Ok((r, states, rms)) => {
+                        let last = states.last().expect("≥ 4 states");
+                        init_summary = Some(InitSummary {
+                            t_s: last.t,
+                            attempts,
+                            features: r.features_used,
+                            observations: r.observations_used,
+                            observations_rejected: r.observations_rejected,
+                            linear_gravity_norm_m_s2: r.linear_gravity_norm,
+                            velocity_m_s: last.v.into(),
+                            gyro_bias_rad_s: last.bg.into(),
+                            accel_bias_m_s2: last.ba.into(),
+                            reprojection_rms_px: rms * camera.fx,
+                        });
                         if std::env::var_os("ICD_SLAM_TRACE").is_some() {
+                            let err = |st: &FrameState| {
+                                groundtruth_state(&seq.groundtruth, st.t).map(|g| {
+                                    let up_err = (st.q.inverse() * nalgebra::Vector3::z()).angle(&(g.q.inverse() * nalgebra::Vector3::z()));
+                                    let v_err = (st.q.inverse() * st.v - g.q.inverse() * g.v).norm();
+                                    (up_err, v_err)
+                                })
+                            };
                             let st = r.states.last().unwrap();
-                            if let Some(g) = groundtruth_state(&seq.groundtruth, st.t) {
-                                let up_err = (st.q.inverse() * nalgebra::Vector3::z()).angle(&(g.q.inverse() * nalgebra::Vector3::z()));
-                                let v_err = (st.q.inverse() * st.v - g.q.inverse() * g.v).norm();
-                                eprintln!("init at {:.2}: |g|lin={:.3} tilt err {:.4} rad, body-v err {:.3} m/s, {} features", st.t, r.linear_gravity_norm, up_err, v_err, r.features_used);
+                            if let (Some((a, b)), Some((c, d))) = (err(st), err(states.last().unwrap())) {
+                                eprintln!("init at {:.2}: |g|lin={:.3} tilt err {:.4} rad (σ {:.4}), body-v err {:.3} m/s (σ {:.3}), {} features, {} obs, {} rejected bg {:.4?}; refined: tilt {:.4} v {:.3} rms {:.2} px bg {:.4?} ba {:.3?}", st.t, r.linear_gravity_norm, a, r.tilt_sigma_rad, b, r.velocity_sigma_m_s, r.features_used, r.observations_used, r.observations_rejected, r.gyro_bias.as_slice(), c, d, rms * camera.fx, states.last().unwrap().bg.as_slice(), states.last().unwrap().ba.as_slice());
                             }
                         }
-                        found = r.states.last().copied()
+                        found = states.last().copied()
                     }
                     Err(e) => init_error = e.to_string(),
                 }
@@ -451,6 +529,7 @@ pub fn run_sequence(seq: &Sequence, cfg: &RunConfig, mut source: Option<&mut dyn
         nn_active_s: (cfg.mode != Mode::Baseline).then_some(nn_active),
         imu_samples_rejected: imu_rejected,
         blackout: cfg.blackout,
+        init: init_summary,
         ape: ape(&trajectory, &seq.groundtruth),
         config: cfg.clone(),
     };
