@@ -189,8 +189,8 @@ mod tests {
     /// and its landmarks keeps the truth the optimum of the reduced window.
     #[test]
     fn prior_at_the_optimum_keeps_the_truth() {
-        let w = crate::solver::tests::synthetic_window(11, 8);
-        let full = crate::solver::tests::window_problem(&w, true);
+        let w = crate::solver::testbed::synthetic_window(11, 400, 8);
+        let full = crate::solver::testbed::window_problem(&w, true);
         let vars = Variables { frames: w.truth.clone(), inv_depths: w.true_inv_depths.clone() };
         // Factors of frame 0: anchor prior, IMU 0→1, projections anchored at 0.
         let anchored: Vec<_> = full.projections.iter().filter(|p| p.i == 0).copied().collect();

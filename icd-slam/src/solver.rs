@@ -18,10 +18,10 @@
 //! are VINS's (8 iterations, 0.04 s, ×0.8 when marginalizing the oldest frame; the caller sets
 //! the time budget). Each attempted step counts as an iteration, as in Ceres.
 
-use crate::factors::projection::{Extrinsics, ProjectionFactor};
+use crate::factors::projection::{Extrinsics, FramePose, ProjectionFactor};
 use crate::factors::FrameFactor;
 use crate::state::{FrameState, FrameTangent, FRAME_DIM};
-use nalgebra::{DMatrix, DVector, Vector6};
+use nalgebra::{DMatrix, DVector, Matrix6, Vector6};
 use std::time::Instant;
 
 /// Everything the solver optimises.
@@ -127,16 +127,22 @@ fn invalid_projection_cost(f: &ProjectionFactor, delta: Option<f64>) -> f64 {
     0.5 * huber(f.sqrt_info * f.sqrt_info, delta).0
 }
 
+/// The frame poses every projection reads, computed once per evaluation.
+fn frame_poses(vars: &Variables, ext: &Extrinsics) -> Vec<FramePose> {
+    vars.frames.iter().map(|x| FramePose::new(x, ext)).collect()
+}
+
 /// Total cost `½ Σ ρ(‖r‖²)` of `vars`; `None` if any term is non-finite.
 pub fn evaluate_cost(problem: &Problem, vars: &Variables) -> Option<f64> {
     let mut cost = 0.0;
     for f in &problem.frame_factors {
-        if let Some(l) = f.linearize(&vars.frames) {
-            cost += 0.5 * l.residual.norm_squared();
+        if let Some(c) = f.cost(&vars.frames) {
+            cost += c;
         }
     }
+    let poses = frame_poses(vars, &problem.extrinsics);
     for p in &problem.projections {
-        cost += match p.residual(&vars.frames[p.i], &vars.frames[p.j], vars.inv_depths[p.landmark], &problem.extrinsics) {
+        cost += match p.residual_at(&poses[p.i], &poses[p.j], vars.inv_depths[p.landmark], &problem.extrinsics) {
             Some(r) => 0.5 * huber(r.norm_squared(), problem.huber).0,
             None => invalid_projection_cost(p, problem.huber),
         };
@@ -144,8 +150,18 @@ pub fn evaluate_cost(problem: &Problem, vars: &Variables) -> Option<f64> {
     cost.is_finite().then_some(cost)
 }
 
+/// Adds `blk` to the 6×6 pose block `(a, b)` of `hxx` (rows/columns `a·15..a·15+6`).
+fn add_pose_block(hxx: &mut DMatrix<f64>, a: usize, b: usize, blk: &Matrix6<f64>) {
+    let mut v = hxx.fixed_view_mut::<6, 6>(a * FRAME_DIM, b * FRAME_DIM);
+    v += blk;
+}
+
 /// Builds the normal equations at `vars`. Factors that cannot be evaluated are left out (and
 /// charged as in `evaluate_cost`).
+///
+/// The projections' pose–pose blocks are summed in fixed-size 6×6 accumulators, one per frame
+/// pair, and written into `hxx` once at the end: a dynamic-matrix view per projection and block
+/// cost more than the block product itself.
 pub fn linearize(problem: &Problem, vars: &Variables) -> NormalEquations {
     let n = vars.frames.len();
     let dim = n * FRAME_DIM;
@@ -158,11 +174,11 @@ pub fn linearize(problem: &Problem, vars: &Variables) -> NormalEquations {
         if let Some(dn) = f.normal_equations(&vars.frames) {
             cost += dn.cost;
             for (ka, a) in f.frames().iter().enumerate() {
-                let mut gseg = gx.rows_mut(a * FRAME_DIM, FRAME_DIM);
-                gseg += dn.g.rows(ka * FRAME_DIM, FRAME_DIM);
+                let mut gseg = gx.fixed_rows_mut::<FRAME_DIM>(a * FRAME_DIM);
+                gseg += dn.g.fixed_rows::<FRAME_DIM>(ka * FRAME_DIM);
                 for (kb, b) in f.frames().iter().enumerate() {
-                    let mut blk = hxx.view_mut((a * FRAME_DIM, b * FRAME_DIM), (FRAME_DIM, FRAME_DIM));
-                    blk += dn.h.view((ka * FRAME_DIM, kb * FRAME_DIM), (FRAME_DIM, FRAME_DIM));
+                    let mut blk = hxx.fixed_view_mut::<FRAME_DIM, FRAME_DIM>(a * FRAME_DIM, b * FRAME_DIM);
+                    blk += dn.h.fixed_view::<FRAME_DIM, FRAME_DIM>(ka * FRAME_DIM, kb * FRAME_DIM);
                 }
             }
             continue;
@@ -171,20 +187,24 @@ pub fn linearize(problem: &Problem, vars: &Variables) -> NormalEquations {
         cost += 0.5 * lin.residual.norm_squared();
         let frames = f.frames();
         for (a, ja) in frames.iter().zip(&lin.jacobians) {
-            let ga = ja.transpose() * &lin.residual;
+            let ga = ja.tr_mul(&lin.residual);
             let mut gseg = gx.rows_mut(a * FRAME_DIM, FRAME_DIM);
             gseg += ga;
             for (b, jb) in frames.iter().zip(&lin.jacobians) {
-                let hab = ja.transpose() * jb;
+                let hab = ja.tr_mul(jb);
                 let mut blk = hxx.view_mut((a * FRAME_DIM, b * FRAME_DIM), (FRAME_DIM, FRAME_DIM));
                 blk += hab;
             }
         }
     }
 
+    // Pose blocks of the projections: `pose_h[a·n + b]` for a ≤ b (the lower half is its
+    // transpose), `pose_g[a]`.
+    let mut pose_h = vec![Matrix6::<f64>::zeros(); n * n];
+    let mut pose_g = vec![Vector6::<f64>::zeros(); n];
+    let poses = frame_poses(vars, &problem.extrinsics);
     for p in &problem.projections {
-        let (xi, xj) = (&vars.frames[p.i], &vars.frames[p.j]);
-        let Some(lin) = p.linearize(xi, xj, vars.inv_depths[p.landmark], &problem.extrinsics) else {
+        let Some(lin) = p.linearize_at(&poses[p.i], &poses[p.j], vars.inv_depths[p.landmark], &problem.extrinsics) else {
             cost += invalid_projection_cost(p, problem.huber);
             continue;
         };
@@ -193,20 +213,38 @@ pub fn linearize(problem: &Problem, vars: &Variables) -> NormalEquations {
         let w = rho1.sqrt();
         let r = lin.residual * w;
         let (ji, jj, jl) = (lin.j_i * w, lin.j_j * w, lin.j_rho * w);
-        let blocks = [(p.i, ji), (p.j, jj)];
-        for (a, ja) in &blocks {
-            let mut gseg = gx.rows_mut(a * FRAME_DIM, 6);
-            gseg += ja.transpose() * r;
-            for (b, jb) in &blocks {
-                let mut blk = hxx.view_mut((a * FRAME_DIM, b * FRAME_DIM), (6, 6));
-                blk += ja.transpose() * jb;
-            }
-        }
         let lm = &mut landmarks[p.landmark];
         lm.hll += jl.norm_squared();
         lm.gl += jl.dot(&r);
-        lm.add_hxl(p.i, ji.transpose() * jl);
-        lm.add_hxl(p.j, jj.transpose() * jl);
+        if p.i == p.j {
+            // Both Jacobians act on the same frame: its block sees their sum.
+            let jc = ji + jj;
+            pose_h[p.i * n + p.i] += jc.tr_mul(&jc);
+            pose_g[p.i] += jc.tr_mul(&r);
+            lm.add_hxl(p.i, jc.tr_mul(&jl));
+            continue;
+        }
+        pose_h[p.i * n + p.i] += ji.tr_mul(&ji);
+        pose_h[p.j * n + p.j] += jj.tr_mul(&jj);
+        if p.i < p.j {
+            pose_h[p.i * n + p.j] += ji.tr_mul(&jj);
+        } else {
+            pose_h[p.j * n + p.i] += jj.tr_mul(&ji);
+        }
+        pose_g[p.i] += ji.tr_mul(&r);
+        pose_g[p.j] += jj.tr_mul(&r);
+        lm.add_hxl(p.i, ji.tr_mul(&jl));
+        lm.add_hxl(p.j, jj.tr_mul(&jl));
+    }
+    for a in 0..n {
+        let mut gseg = gx.fixed_rows_mut::<6>(a * FRAME_DIM);
+        gseg += pose_g[a];
+        add_pose_block(&mut hxx, a, a, &pose_h[a * n + a]);
+        for b in a + 1..n {
+            let blk = &pose_h[a * n + b];
+            add_pose_block(&mut hxx, a, b, blk);
+            add_pose_block(&mut hxx, b, a, &blk.transpose());
+        }
     }
     NormalEquations { n_frames: n, hxx, gx, landmarks, cost }
 }
@@ -226,32 +264,172 @@ pub struct Step {
     pub model_decrease: f64,
 }
 
+/// Block size of [`cholesky_in_place`]: the trailing updates are GEMMs of this inner dimension.
+const CHOLESKY_BLOCK: usize = 24;
+
+/// Landmarks per GEMM of the Schur complement. Keeps each product below matrixmultiply's
+/// threading threshold (`m·k + k·n < 2¹⁵`), so the solver stays on one thread.
+const SCHUR_CHUNK: usize = 96;
+
+/// In-place Cholesky factorisation `A = L·Lᵀ` of a symmetric positive-definite matrix: reads the
+/// lower triangle, leaves `L` there (the strict upper triangle is overwritten with scratch).
+/// Returns `false` when a pivot is not positive and finite (not positive definite).
+///
+/// Right-looking and blocked: each block column is factorised with scalar loops, and the update
+/// of the trailing lower triangle is a GEMM per block (nalgebra → matrixmultiply, which selects
+/// AVX/AVX-512 kernels at run time; this crate forbids `unsafe`, so there is no other route to
+/// wide SIMD). For the 165×165 reduced camera system this is ~3× faster than nalgebra's
+/// column-by-column `cholesky` (measured with `examples/bench_solver`).
+pub fn cholesky_in_place(a: &mut DMatrix<f64>, panel: &mut Vec<f64>) -> bool {
+    let n = a.nrows();
+    let mut k = 0;
+    while k < n {
+        let nb = CHOLESKY_BLOCK.min(n - k);
+        let end = k + nb;
+        // Diagonal block and the panel below it, column by column (left-looking inside the
+        // block column; earlier block columns were already applied by the trailing updates).
+        for j in k..end {
+            for p in k..j {
+                let ljp = a[(j, p)];
+                if ljp != 0.0 {
+                    // Column j (rows j..n) −= L[j,p]·column p (rows j..n): contiguous axpy.
+                    let (cp, cj) = (p * n, j * n);
+                    let data = a.as_mut_slice();
+                    let (lo, hi) = data.split_at_mut(cj);
+                    for (x, y) in hi[j..n].iter_mut().zip(&lo[cp + j..cp + n]) {
+                        *x -= ljp * y;
+                    }
+                }
+            }
+            let d = a[(j, j)];
+            if !(d > 0.0 && d.is_finite()) {
+                return false;
+            }
+            let d = d.sqrt();
+            let col = &mut a.as_mut_slice()[j * n + j..j * n + n];
+            col[0] = d;
+            let inv = 1.0 / d;
+            for x in &mut col[1..] {
+                *x *= inv;
+            }
+        }
+        let m = n - end;
+        if m > 0 {
+            // Trailing update A22 −= L21·L21ᵀ, lower block triangle only: for each block column
+            // c of A22, rows c..n. L21 is copied out (the GEMM writes into the same matrix).
+            panel.clear();
+            for p in k..end {
+                panel.extend_from_slice(&a.as_slice()[p * n + end..p * n + n]);
+            }
+            let l21 = nalgebra::DMatrixView::from_slice(panel, m, nb);
+            let mut c = 0;
+            while c < m {
+                let cb = CHOLESKY_BLOCK.min(m - c);
+                let rows = l21.rows(c, m - c);
+                let cols_t = l21.rows(c, cb).transpose();
+                let mut target = a.view_mut((end + c, end + c), (m - c, cb));
+                target.gemm(-1.0, &rows, &cols_t, 1.0);
+                c += cb;
+            }
+        }
+        k = end;
+    }
+    true
+}
+
+/// Solves `L·Lᵀ·x = b` in place with the factor of [`cholesky_in_place`].
+pub fn cholesky_solve_in_place(l: &DMatrix<f64>, b: &mut DVector<f64>) {
+    let n = l.nrows();
+    let ls = l.as_slice();
+    let x = b.as_mut_slice();
+    // L·y = b, column-oriented (contiguous axpy down each column).
+    for j in 0..n {
+        let yj = x[j] / ls[j * n + j];
+        x[j] = yj;
+        for (xi, lij) in x[j + 1..].iter_mut().zip(&ls[j * n + j + 1..j * n + n]) {
+            *xi -= lij * yj;
+        }
+    }
+    // Lᵀ·x = y, row-oriented on Lᵀ = column-oriented dots on L.
+    for j in (0..n).rev() {
+        let dot: f64 = x[j + 1..].iter().zip(&ls[j * n + j + 1..j * n + n]).map(|(a, b)| a * b).sum();
+        x[j] = (x[j] - dot) / ls[j * n + j];
+    }
+}
+
+/// Buffers of [`solve_schur_with`], reused across the iterations of one solve.
+#[derive(Debug, Clone, Default)]
+pub struct SchurWorkspace {
+    s: DMatrix<f64>,
+    /// Pose rows only (6 per frame) of the landmark columns `h_xl/√h_ll`.
+    w: DMatrix<f64>,
+    /// `W·Wᵀ` on the pose rows.
+    wwt: DMatrix<f64>,
+    gl: DVector<f64>,
+    panel: Vec<f64>,
+}
+
 /// Solves the damped system with the landmarks eliminated by the Schur complement.
 pub fn solve_schur(ne: &NormalEquations, lambda: f64) -> Option<Step> {
+    solve_schur_with(ne, lambda, &mut SchurWorkspace::default())
+}
+
+/// [`solve_schur`] with caller-owned buffers.
+///
+/// `Σ_l h_xl·h_xlᵀ/h_ll` is one product `W·Wᵀ` with `W`'s columns `h_xl/√h_ll`; a landmark only
+/// touches the 6 pose rows of its anchor and observing frames, so `W` holds only the pose rows
+/// (6n instead of 15n: 6× fewer flops than the full-height product) and `W·Wᵀ` is scattered
+/// into the pose blocks.
+pub fn solve_schur_with(ne: &NormalEquations, lambda: f64, ws: &mut SchurWorkspace) -> Option<Step> {
     let dim = ne.hxx.nrows();
-    let mut s = ne.hxx.clone();
+    let n = ne.n_frames;
+    let np = 6 * n;
+    ws.s.clone_from(&ne.hxx);
     for k in 0..dim {
-        s[(k, k)] += lambda * damping_diag(ne.hxx[(k, k)]);
+        ws.s[(k, k)] += lambda * damping_diag(ne.hxx[(k, k)]);
     }
     let mut g = ne.gx.clone();
-    // Σ_l h_xl·h_xlᵀ/h_ll as one product W·Wᵀ with W's columns h_xl/√h_ll: a single GEMM is
-    // ~3× faster than per-landmark 6×6 block updates (measured with examples/bench_solver).
     let active: Vec<&LandmarkBlock> = ne.landmarks.iter().filter(|l| l.hll > 0.0).collect();
     if !active.is_empty() {
-        let mut w = DMatrix::zeros(dim, active.len());
-        let mut gl = DVector::zeros(active.len());
-        for (c, lm) in active.iter().enumerate() {
-            let inv_sqrt = 1.0 / (lm.hll + lambda * damping_diag(lm.hll)).sqrt();
-            for (a, va) in &lm.hxl {
-                w.view_mut((a * FRAME_DIM, c), (6, 1)).copy_from(&(va * inv_sqrt));
-            }
-            gl[c] = lm.gl * inv_sqrt;
+        if ws.wwt.shape() != (np, np) {
+            ws.wwt = DMatrix::zeros(np, np);
         }
-        s.gemm(-1.0, &w, &w.transpose(), 1.0);
-        g.gemv(-1.0, &w, &gl, 1.0);
+        ws.wwt.fill(0.0);
+        let mut gp = DVector::<f64>::zeros(np);
+        for chunk in active.chunks(SCHUR_CHUNK) {
+            if ws.w.shape() != (np, chunk.len()) {
+                ws.w = DMatrix::zeros(np, chunk.len());
+                ws.gl = DVector::zeros(chunk.len());
+            } else {
+                ws.w.fill(0.0);
+            }
+            for (c, lm) in chunk.iter().enumerate() {
+                let inv_sqrt = 1.0 / (lm.hll + lambda * damping_diag(lm.hll)).sqrt();
+                for (a, va) in &lm.hxl {
+                    let mut col = ws.w.fixed_view_mut::<6, 1>(a * 6, c);
+                    col += va * inv_sqrt;
+                }
+                ws.gl[c] = lm.gl * inv_sqrt;
+            }
+            // Wᵀ as a strided view of W's storage (no transposed copy).
+            let wt = nalgebra::DMatrixView::from_slice_with_strides(ws.w.as_slice(), chunk.len(), np, np, 1);
+            ws.wwt.gemm(1.0, &ws.w, &wt, 1.0);
+            gp.gemv(1.0, &ws.w, &ws.gl, 1.0);
+        }
+        for a in 0..n {
+            let mut gs = g.fixed_rows_mut::<6>(a * FRAME_DIM);
+            gs -= gp.fixed_rows::<6>(a * 6);
+            for b in 0..n {
+                let mut blk = ws.s.fixed_view_mut::<6, 6>(a * FRAME_DIM, b * FRAME_DIM);
+                blk -= ws.wwt.fixed_view::<6, 6>(a * 6, b * 6);
+            }
+        }
     }
-    let chol = s.cholesky()?;
-    let dx = -chol.solve(&g);
+    if !cholesky_in_place(&mut ws.s, &mut ws.panel) {
+        return None;
+    }
+    let mut dx = -g;
+    cholesky_solve_in_place(&ws.s, &mut dx);
     if !dx.iter().all(|x| x.is_finite()) {
         return None;
     }
@@ -263,7 +441,7 @@ pub fn solve_schur(ne: &NormalEquations, lambda: f64) -> Option<Step> {
         }
         let d = damping_diag(lm.hll);
         let hd = lm.hll + lambda * d;
-        let coupling: f64 = lm.hxl.iter().map(|(a, va)| va.dot(&dx.rows(a * FRAME_DIM, 6))).sum();
+        let coupling: f64 = lm.hxl.iter().map(|(a, va)| va.dot(&dx.fixed_rows::<6>(a * FRAME_DIM))).sum();
         dl[k] = -(lm.gl + coupling) / hd;
         model += lambda * d * dl[k] * dl[k] - lm.gl * dl[k];
     }
@@ -335,13 +513,14 @@ pub fn solve(problem: &Problem, vars: &mut Variables, opts: &SolverOptions) -> S
         return SolveSummary { iterations, accepted, initial_cost, final_cost: cost, time_s: 0.0, termination: Termination::Failed };
     }
     let mut failures = 0;
+    let mut ws = SchurWorkspace::default();
     while iterations < opts.max_iterations {
         if start.elapsed().as_secs_f64() > opts.max_time_s {
             termination = Termination::MaxTime;
             break;
         }
         iterations += 1;
-        let Some(step) = solve_schur(&ne, lambda) else {
+        let Some(step) = solve_schur_with(&ne, lambda, &mut ws) else {
             lambda *= nu;
             nu *= 2.0;
             failures += 1;
@@ -385,18 +564,19 @@ pub fn solve(problem: &Problem, vars: &mut Variables, opts: &SolverOptions) -> S
     SolveSummary { iterations, accepted, initial_cost, final_cost: cost, time_s: start.elapsed().as_secs_f64(), termination }
 }
 
-#[cfg(test)]
-pub(crate) mod tests {
+/// A synthetic window shared by the solver's tests, the marginalization tests and
+/// `examples/bench_solver` (simulated: closed-form motion, noise-free measurements).
+#[doc(hidden)]
+pub mod testbed {
     use super::*;
     use crate::factors::imu::ImuFactor;
     use crate::factors::prior::MarginalizationPrior;
     use crate::preintegration::{ImuNoise, Preintegration};
     use crate::synthetic::{LandmarkScene, LissajousTrajectory};
     use nalgebra::Vector3;
-    use rand::{RngExt, SeedableRng};
 
-    /// A synthetic window: true states at 10 Hz, preintegrations from noise-free 1 kHz IMU,
-    /// exact projections of a landmark shell, inverse depths from the truth.
+    /// True states at 10 Hz, preintegrations from noise-free 1 kHz IMU, exact projections of a
+    /// landmark shell (3–8 m) seen in at least 4 frames, inverse depths from the truth.
     pub struct Window {
         pub truth: Vec<FrameState>,
         pub pre: Vec<Preintegration>,
@@ -405,7 +585,9 @@ pub(crate) mod tests {
         pub extrinsics: Extrinsics,
     }
 
-    pub fn synthetic_window(n_frames: usize, seed: u64) -> Window {
+    /// `n_frames` frames from t = 1 s of the gentle Lissajous trajectory, `n_landmarks` points on
+    /// the shell drawn with `seed`; projection weight VINS's `460/1.5`.
+    pub fn synthetic_window(n_frames: usize, n_landmarks: usize, seed: u64) -> Window {
         let tr = LissajousTrajectory::gentle();
         let t0 = 1.0;
         let dt = 0.1;
@@ -424,12 +606,12 @@ pub(crate) mod tests {
                 let s = tr.imu(w[0], w[1], 1000.0);
                 let mut p = Preintegration::new(s[0].acc_m_s2, s[0].gyro_rad_s, Vector3::zeros(), Vector3::zeros(), noise);
                 for k in s.windows(2) {
-                    p.push(k[1].t_s - k[0].t_s, k[1].acc_m_s2, k[1].gyro_rad_s).unwrap();
+                    p.push(k[1].t_s - k[0].t_s, k[1].acc_m_s2, k[1].gyro_rad_s).expect("finite simulated IMU");
                 }
                 p
             })
             .collect();
-        let scene = LandmarkScene::random_shell(400, truth[0].p, 3.0, 8.0, seed);
+        let scene = LandmarkScene::random_shell(n_landmarks, truth[0].p, 3.0, 8.0, seed);
         let ext = Extrinsics::from_isometry(&scene.imu_from_cam);
         let obs: Vec<_> = truth.iter().map(|s| scene.observe(s.t, &s.p, &s.q)).collect();
         let mut projections = Vec::new();
@@ -454,10 +636,13 @@ pub(crate) mod tests {
         Window { truth, pre, projections, true_inv_depths, extrinsics: ext }
     }
 
-    pub fn window_problem<'a>(w: &'a Window, anchor: bool) -> Problem<'a> {
-        let mut frame_factors: Vec<Box<dyn FrameFactor + 'a>> = Vec::new();
+    /// IMU factors between consecutive frames, the window's projections (Huber 1), and with
+    /// `anchor` a tight prior on frame 0's pose, velocity and gyro bias (the gauge; the
+    /// accelerometer bias is left free).
+    pub fn window_problem(w: &Window, anchor: bool) -> Problem<'_> {
+        let mut frame_factors: Vec<Box<dyn FrameFactor + '_>> = Vec::new();
         for (k, p) in w.pre.iter().enumerate() {
-            frame_factors.push(Box::new(ImuFactor::new(k, k + 1, p).unwrap()));
+            frame_factors.push(Box::new(ImuFactor::new(k, k + 1, p).expect("positive-definite IMU covariance")));
         }
         if anchor {
             // Gauge: the first frame's pose, plus the biases (unobservable in 1 s otherwise).
@@ -469,6 +654,13 @@ pub(crate) mod tests {
         }
         Problem { frame_factors, projections: w.projections.clone(), extrinsics: w.extrinsics, huber: Some(1.0) }
     }
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::testbed::{synthetic_window, window_problem, Window};
+    use super::*;
+    use rand::{RngExt, SeedableRng};
 
     fn perturbed_start(w: &Window, seed: u64) -> Variables {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
@@ -494,7 +686,7 @@ pub(crate) mod tests {
     /// Noise-free window, perturbed start: LM recovers the truth exactly.
     #[test]
     fn noise_free_window_is_recovered_exactly() {
-        let w = synthetic_window(11, 1);
+        let w = synthetic_window(11, 400, 1);
         assert!(w.true_inv_depths.len() > 50, "{} landmarks", w.true_inv_depths.len());
         let problem = window_problem(&w, true);
         let mut vars = perturbed_start(&w, 2);
@@ -514,7 +706,7 @@ pub(crate) mod tests {
     /// The Schur path and the dense path solve the same damped system.
     #[test]
     fn schur_and_dense_steps_agree() {
-        let w = synthetic_window(6, 3);
+        let w = synthetic_window(6, 400, 3);
         let problem = window_problem(&w, true);
         let vars = perturbed_start(&w, 4);
         let ne = linearize(&problem, &vars);
@@ -532,7 +724,7 @@ pub(crate) mod tests {
     /// cost by finite differences.
     #[test]
     fn gradient_matches_cost_finite_differences() {
-        let w = synthetic_window(4, 5);
+        let w = synthetic_window(4, 400, 5);
         let problem = window_problem(&w, true);
         let vars = perturbed_start(&w, 6);
         let ne = linearize(&problem, &vars);
@@ -557,93 +749,244 @@ pub(crate) mod tests {
         assert!(vars.frames.iter().all(|f| f.is_finite()));
         assert!(s.final_cost == 0.0);
     }
+
+    /// The normal equations as the solver built them before the fixed-size accumulation: every
+    /// factor's blocks added through dynamic views, projections through the quaternion path,
+    /// frame factors through their stacked Jacobians (no `normal_equations` shortcut except the
+    /// prior's, whose explicit residual has `m` rows). The reference for the optimised builder.
+    fn reference_linearize(problem: &Problem, vars: &Variables) -> NormalEquations {
+        let n = vars.frames.len();
+        let dim = n * FRAME_DIM;
+        let mut hxx = DMatrix::zeros(dim, dim);
+        let mut gx = DVector::zeros(dim);
+        let mut landmarks = vec![LandmarkBlock::default(); vars.inv_depths.len()];
+        let mut cost = 0.0;
+        for f in &problem.frame_factors {
+            let Some(lin) = f.linearize(&vars.frames) else { continue };
+            cost += 0.5 * lin.residual.norm_squared();
+            let frames = f.frames();
+            for (a, ja) in frames.iter().zip(&lin.jacobians) {
+                let mut gseg = gx.rows_mut(a * FRAME_DIM, FRAME_DIM);
+                gseg += ja.transpose() * &lin.residual;
+                for (b, jb) in frames.iter().zip(&lin.jacobians) {
+                    let mut blk = hxx.view_mut((a * FRAME_DIM, b * FRAME_DIM), (FRAME_DIM, FRAME_DIM));
+                    blk += ja.transpose() * jb;
+                }
+            }
+        }
+        for p in &problem.projections {
+            let (xi, xj) = (&vars.frames[p.i], &vars.frames[p.j]);
+            // Independent of `FramePose`: the chain of the projection module doc on quaternions.
+            let rho = vars.inv_depths[p.landmark];
+            let p_bj = xj.q.inverse() * (xi.q * (problem.extrinsics.ric * (p.pts_i / rho) + problem.extrinsics.tic) + xi.p - xj.p);
+            assert!((problem.extrinsics.ric.transpose() * (p_bj - problem.extrinsics.tic) - p.point_in_target(xi, xj, rho, &problem.extrinsics).unwrap()).norm() < 1e-9);
+            let Some(lin) = p.linearize(xi, xj, rho, &problem.extrinsics) else {
+                cost += invalid_projection_cost(p, problem.huber);
+                continue;
+            };
+            let (rh, rho1) = huber(lin.residual.norm_squared(), problem.huber);
+            cost += 0.5 * rh;
+            let w = rho1.sqrt();
+            let r = lin.residual * w;
+            let (ji, jj, jl) = (lin.j_i * w, lin.j_j * w, lin.j_rho * w);
+            let blocks = [(p.i, ji), (p.j, jj)];
+            for (a, ja) in &blocks {
+                let mut gseg = gx.rows_mut(a * FRAME_DIM, 6);
+                gseg += ja.transpose() * r;
+                for (b, jb) in &blocks {
+                    let mut blk = hxx.view_mut((a * FRAME_DIM, b * FRAME_DIM), (6, 6));
+                    blk += ja.transpose() * jb;
+                }
+            }
+            let lm = &mut landmarks[p.landmark];
+            lm.hll += jl.norm_squared();
+            lm.gl += jl.dot(&r);
+            lm.add_hxl(p.i, ji.transpose() * jl);
+            lm.add_hxl(p.j, jj.transpose() * jl);
+        }
+        NormalEquations { n_frames: n, hxx, gx, landmarks, cost }
+    }
+
+    /// A dense prior over all frames but the newest, as marginalization leaves it (so the
+    /// reduced system is dense like the estimator's).
+    fn dense_prior(w: &Window) -> crate::factors::prior::MarginalizationPrior {
+        let k = w.truth.len() - 1;
+        let m = k * FRAME_DIM;
+        let mut g = rand_chacha::ChaCha8Rng::seed_from_u64(17);
+        let jac = DMatrix::from_fn(m, m, |r, c| if r == c { 30.0 } else { g.random_range(-1.0..1.0) });
+        let res = DVector::from_fn(m, |_, _| g.random_range(-1.0..1.0));
+        let lin = w.truth[..k].iter().map(|s| s.retract(&FrameTangent::from_fn(|i, _| 1e-3 * (i as f64 - 7.0)))).collect();
+        crate::factors::prior::MarginalizationPrior::new((0..k).collect(), lin, jac, res)
+    }
+
+    /// The optimised normal-equation builder equals the reference accumulation, on a window
+    /// with IMU factors, a dense prior and ~1000 Huber-weighted projections (some in the Huber
+    /// region: the start is perturbed).
+    #[test]
+    fn normal_equations_match_the_reference_accumulation() {
+        let w = synthetic_window(11, 400, 12);
+        let mut problem = window_problem(&w, true);
+        problem.frame_factors.push(Box::new(dense_prior(&w)));
+        let vars = perturbed_start(&w, 13);
+        let a = linearize(&problem, &vars);
+        let b = reference_linearize(&problem, &vars);
+        assert!(problem.projections.len() > 500, "{} projections", problem.projections.len());
+        let eh = (&a.hxx - &b.hxx).norm() / b.hxx.norm();
+        let eg = (&a.gx - &b.gx).norm() / b.gx.norm();
+        assert!(eh < 1e-12 && eg < 1e-12, "H {eh} g {eg}");
+        assert!((a.cost - b.cost).abs() < 1e-12 * b.cost, "{} {}", a.cost, b.cost);
+        // The cost of a trial point (`FrameFactor::cost`, cached poses) is the builder's cost.
+        let c = evaluate_cost(&problem, &vars).unwrap();
+        assert!((c - b.cost).abs() < 1e-11 * b.cost, "{c} {}", b.cost);
+        for (la, lb) in a.landmarks.iter().zip(&b.landmarks) {
+            assert!((la.hll - lb.hll).abs() <= 1e-12 * lb.hll && (la.gl - lb.gl).abs() <= 1e-10 * lb.hll.sqrt().max(lb.gl.abs()));
+            assert_eq!(la.hxl.len(), lb.hxl.len());
+            for ((fa, va), (fb, vb)) in la.hxl.iter().zip(&lb.hxl) {
+                assert_eq!(fa, fb);
+                assert!((va - vb).norm() <= 1e-12 * vb.norm().max(1e-300));
+            }
+        }
+    }
+
+    /// The blocked Cholesky against nalgebra's on random SPD matrices around the block size and
+    /// at the estimator's size, and refusal of indefinite matrices.
+    #[test]
+    fn blocked_cholesky_matches_nalgebra() {
+        let mut g = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let mut panel = Vec::new();
+        for &n in &[1usize, 5, 23, 24, 25, 49, 97, 165] {
+            let b = DMatrix::from_fn(n, n + 3, |_, _| g.random_range(-1.0..1.0));
+            let a = &b * b.transpose() + DMatrix::identity(n, n) * 1e-3;
+            let mut l = a.clone();
+            assert!(cholesky_in_place(&mut l, &mut panel), "n={n}");
+            let reference = a.clone().cholesky().unwrap().l();
+            let ours = l.lower_triangle();
+            let e = (&ours - &reference).norm() / reference.norm();
+            assert!(e < 1e-12, "n={n}: {e}");
+            let rhs = DVector::from_fn(n, |_, _| g.random_range(-1.0..1.0));
+            let mut x = rhs.clone();
+            cholesky_solve_in_place(&l, &mut x);
+            let res = (&a * &x - &rhs).norm() / rhs.norm();
+            assert!(res < 1e-8, "n={n}: residual {res}");
+        }
+        let mut indefinite = DMatrix::<f64>::identity(30, 30);
+        indefinite[(27, 27)] = -1.0;
+        assert!(!cholesky_in_place(&mut indefinite, &mut panel));
+        let mut nan = DMatrix::<f64>::identity(30, 30);
+        nan[(3, 3)] = f64::NAN;
+        assert!(!cholesky_in_place(&mut nan, &mut panel));
+    }
+
+    /// LM as it was before the optimised linear algebra: reference normal equations, the dense
+    /// LU solve with every landmark explicit and the explicit-residual cost, same damping logic.
+    fn reference_lm(problem: &Problem, vars: &mut Variables, iterations: usize) {
+        let explicit_cost = |v: &Variables| -> f64 { reference_linearize(problem, v).cost };
+        let mut ne = reference_linearize(problem, vars);
+        let mut cost = ne.cost;
+        let (mut lambda, mut nu) = (SolverOptions::default().initial_lambda, 2.0);
+        for _ in 0..iterations {
+            let step = solve_dense(&ne, lambda).unwrap();
+            let trial = apply_step(vars, &step);
+            let c = explicit_cost(&trial);
+            if step.model_decrease > 0.0 && c < cost {
+                let rho = (cost - c) / step.model_decrease;
+                lambda = (lambda * (1.0f64 / 3.0).max(1.0 - (2.0 * rho - 1.0).powi(3))).max(1e-12);
+                nu = 2.0;
+                *vars = trial;
+                cost = c;
+                ne = reference_linearize(problem, vars);
+            } else {
+                lambda *= nu;
+                nu *= 2.0;
+            }
+        }
+    }
+
+    /// The optimised solver reaches the same solution as the reference LM on a synthetic window
+    /// with a dense prior and a perturbed start (8 iterations each, no early stop): states within
+    /// 1e-9 m / rad / m/s, inverse depths within 1e-9 relative. Both run the same damping
+    /// logic, so only round-off separates them.
+    #[test]
+    fn optimised_solver_gives_the_reference_solution() {
+        let w = synthetic_window(11, 400, 14);
+        let mut problem = window_problem(&w, true);
+        problem.frame_factors.push(Box::new(dense_prior(&w)));
+        let start = perturbed_start(&w, 15);
+        let mut a = start.clone();
+        let opts = SolverOptions { max_time_s: f64::INFINITY, function_tolerance: 0.0, ..Default::default() };
+        let s = solve(&problem, &mut a, &opts);
+        assert_eq!(s.iterations, 8, "{s:?}");
+        let mut b = start;
+        reference_lm(&problem, &mut b, 8);
+        for (x, y) in a.frames.iter().zip(&b.frames) {
+            let d = x.local(y);
+            assert!(d.norm() < 1e-9, "{}", d.norm());
+        }
+        for (x, y) in a.inv_depths.iter().zip(&b.inv_depths) {
+            assert!((x - y).abs() < 1e-9 * y.abs(), "{x} {y}");
+        }
+    }
 }
 
 /// Timing of the solver's parts on a synthetic 11-frame window (used by
 /// `examples/bench_solver.rs`; a benchmark, not a test).
 #[doc(hidden)]
 pub mod bench {
+    use super::testbed::{synthetic_window, window_problem};
     use super::*;
-    use crate::factors::imu::ImuFactor;
     use crate::factors::prior::MarginalizationPrior;
-    use crate::preintegration::{ImuNoise, Preintegration};
-    use crate::synthetic::{LandmarkScene, LissajousTrajectory};
-    use nalgebra::Vector3;
+
+    /// CPU time of the calling thread [s] (Linux `/proc/thread-self/schedstat`, first field in ns).
+    pub fn thread_cpu_s() -> Option<f64> {
+        let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+        Some(s.split_whitespace().next()?.parse::<f64>().ok()? * 1e-9)
+    }
 
     pub fn run() {
-        let tr = LissajousTrajectory::gentle();
-        let times: Vec<f64> = (0..11).map(|k| 1.0 + k as f64 * 0.1).collect();
-        let truth: Vec<FrameState> = times
-            .iter()
-            .map(|&t| {
-                let s = tr.state(t);
-                FrameState { t, p: s.p, q: s.q, v: s.v, ba: Vector3::zeros(), bg: Vector3::zeros() }
-            })
-            .collect();
-        let noise = ImuNoise { acc_n: 0.08, gyr_n: 0.004, acc_w: 0.02, gyr_w: 5e-4 };
-        let pre: Vec<Preintegration> = times
-            .windows(2)
-            .map(|w| {
-                let s = tr.imu(w[0], w[1], 1000.0);
-                let mut p = Preintegration::new(s[0].acc_m_s2, s[0].gyro_rad_s, Vector3::zeros(), Vector3::zeros(), noise);
-                for k in s.windows(2) {
-                    p.push(k[1].t_s - k[0].t_s, k[1].acc_m_s2, k[1].gyro_rad_s).unwrap();
-                }
-                p
-            })
-            .collect();
-        let scene = LandmarkScene::random_shell(3000, truth[0].p, 3.0, 8.0, 1);
-        let ext = Extrinsics::from_isometry(&scene.imu_from_cam);
-        let obs: Vec<_> = truth.iter().map(|s| scene.observe(s.t, &s.p, &s.q)).collect();
-        let mut projections = Vec::new();
-        let mut rhos = Vec::new();
-        for id in 0..scene.landmarks.len() {
-            let seen: Vec<_> = obs.iter().enumerate().filter_map(|(k, f)| f.features.iter().find(|o| o.id == id as u64).map(|o| (k, Vector3::new(o.x, o.y, 1.0)))).collect();
-            if seen.len() < 4 {
-                continue;
-            }
-            let lm = rhos.len();
-            rhos.push(0.2);
-            for &(k, p) in &seen[1..] {
-                projections.push(ProjectionFactor { i: seen[0].0, j: k, landmark: lm, pts_i: seen[0].1, pts_j: p, sqrt_info: 306.7 });
-            }
-        }
-        let mut ff: Vec<Box<dyn FrameFactor>> = Vec::new();
-        for (k, p) in pre.iter().enumerate() {
-            ff.push(Box::new(ImuFactor::new(k, k + 1, p).unwrap()));
-        }
+        // 3000 shell points (≈ the estimator's 150 landmarks per window after the ≥ 4
+        // observations rule), all at inverse depth 0.2 as a mid-optimisation linearisation point.
+        let w = synthetic_window(11, 3000, 1);
+        let mut problem = window_problem(&w, false);
         // A dense prior over frames 0..9 as after marginalization.
         let m = 150;
         let jac = DMatrix::from_fn(m, 150, |r, c| if r == c { 10.0 } else { 0.01 * ((r * 7 + c * 3) % 11) as f64 });
-        ff.push(Box::new(MarginalizationPrior::new((0..10).collect(), truth[..10].to_vec(), jac, DVector::zeros(m))));
-        let problem = Problem { frame_factors: ff, projections, extrinsics: ext, huber: Some(1.0) };
-        let vars = Variables { frames: truth.clone(), inv_depths: rhos };
+        problem.frame_factors.push(Box::new(MarginalizationPrior::new((0..10).collect(), w.truth[..10].to_vec(), jac, DVector::zeros(m))));
+        let vars = Variables { frames: w.truth.clone(), inv_depths: vec![0.2; w.true_inv_depths.len()] };
         println!("{} landmarks, {} projections", vars.inv_depths.len(), problem.projections.len());
-        let reps = 50;
-        let t = Instant::now();
-        let mut ne = linearize(&problem, &vars);
-        for _ in 1..reps {
-            ne = linearize(&problem, &vars);
-        }
-        println!("linearize      {:.3} ms", t.elapsed().as_secs_f64() * 1e3 / reps as f64);
-        let t = Instant::now();
-        for _ in 0..reps {
-            std::hint::black_box(solve_schur(&ne, 1e-4));
-        }
-        println!("solve_schur    {:.3} ms", t.elapsed().as_secs_f64() * 1e3 / reps as f64);
-        let t = Instant::now();
-        for _ in 0..reps {
+        let reps = 200;
+        // CPU time of this thread as well as wall time: the machine is shared, and wall time
+        // under load overstates the cost by the number of runnable jobs per core.
+        let time = |label: &str, f: &mut dyn FnMut()| {
+            let (t, c) = (Instant::now(), thread_cpu_s());
+            for _ in 0..reps {
+                f();
+            }
+            let cpu = thread_cpu_s().map(|c1| format!("{:.3} ms CPU", (c1 - c.unwrap_or(c1)) * 1e3 / reps as f64)).unwrap_or_default();
+            println!("{label:<16} {:.3} ms wall, {cpu}", t.elapsed().as_secs_f64() * 1e3 / reps as f64);
+        };
+        let ne = linearize(&problem, &vars);
+        time("linearize", &mut || {
+            std::hint::black_box(linearize(&problem, &vars));
+        });
+        let mut ws = SchurWorkspace::default();
+        time("solve_schur", &mut || {
+            std::hint::black_box(solve_schur_with(&ne, 1e-4, &mut ws));
+        });
+        let mut panel = Vec::new();
+        let mut a = ne.hxx.clone();
+        time("cholesky 165²", &mut || {
+            a.copy_from(&ne.hxx);
+            std::hint::black_box(cholesky_in_place(&mut a, &mut panel));
+        });
+        time("nalgebra chol", &mut || {
             std::hint::black_box(ne.hxx.clone().cholesky());
-        }
-        println!("cholesky 165²  {:.3} ms", t.elapsed().as_secs_f64() * 1e3 / reps as f64);
-        let t = Instant::now();
-        for _ in 0..reps {
+        });
+        time("evaluate_cost", &mut || {
             std::hint::black_box(evaluate_cost(&problem, &vars));
-        }
-        println!("evaluate_cost  {:.3} ms", t.elapsed().as_secs_f64() * 1e3 / reps as f64);
-        let t = Instant::now();
-        let mut v = vars.clone();
-        let s = solve(&problem, &mut v, &SolverOptions { max_time_s: f64::INFINITY, function_tolerance: 0.0, ..Default::default() });
-        println!("solve (8 it)   {:.3} ms, {s:?}", t.elapsed().as_secs_f64() * 1e3);
+        });
+        time("solve (8 it)", &mut || {
+            let mut v = vars.clone();
+            std::hint::black_box(solve(&problem, &mut v, &SolverOptions { max_time_s: f64::INFINITY, function_tolerance: 0.0, ..Default::default() }));
+        });
     }
 }

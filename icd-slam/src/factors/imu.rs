@@ -10,7 +10,7 @@
 //! Whitening: `r ← L⁻¹ r` with `P = L·Lᵀ` (VINS uses `LLT(P⁻¹).matrixL()ᵀ`, an equivalent square
 //! root of the same information). Like VINS the factor is skipped when `Σdt > 10 s`.
 
-use super::{FrameFactor, Linearization};
+use super::{DenseNormal, FrameFactor, Linearization};
 use crate::geometry::{exp_so3, log_so3, right_jacobian, right_jacobian_inv, skew};
 use crate::preintegration::{Matrix15, Preintegration, O_BA, O_BG, O_P, O_R, O_V};
 use crate::state::FrameState;
@@ -41,8 +41,9 @@ impl<'a> ImuFactor<'a> {
         l_inv.iter().all(|x| x.is_finite()).then_some(Self { i, j, pre, sqrt_info: l_inv })
     }
 
-    /// Unwhitened residual and Jacobians with respect to frame i's and frame j's tangents.
-    pub fn evaluate_raw(&self, xi: &FrameState, xj: &FrameState) -> (SVector<f64, 15>, Matrix15, Matrix15) {
+    /// `(R_iᵀ, R_iᵀ(½G·T² + p_j − p_i − v_i·T), R_iᵀ(G·T + v_j − v_i), r_q, r)`: the residual and
+    /// the intermediate terms its Jacobians reuse.
+    fn residual_parts(&self, xi: &FrameState, xj: &FrameState) -> (Matrix3<f64>, Vector3<f64>, Vector3<f64>, Vector3<f64>, SVector<f64, 15>) {
         let pre = self.pre;
         let g = Vector3::new(0.0, 0.0, icd_data::GRAVITY_M_S2);
         let t = pre.sum_dt;
@@ -59,6 +60,14 @@ impl<'a> ImuFactor<'a> {
         r.fixed_rows_mut::<3>(O_V).copy_from(&(a_v - dv_c));
         r.fixed_rows_mut::<3>(O_BA).copy_from(&(xj.ba - xi.ba));
         r.fixed_rows_mut::<3>(O_BG).copy_from(&(xj.bg - xi.bg));
+        (ri_t, a_p, a_v, r_q, r)
+    }
+
+    /// Unwhitened residual and Jacobians with respect to frame i's and frame j's tangents.
+    pub fn evaluate_raw(&self, xi: &FrameState, xj: &FrameState) -> (SVector<f64, 15>, Matrix15, Matrix15) {
+        let pre = self.pre;
+        let t = pre.sum_dt;
+        let (ri_t, a_p, a_v, r_q, r) = self.residual_parts(xi, xj);
 
         let jr_inv = right_jacobian_inv(&r_q);
         let rj_t_ri = (xj.q.inverse() * xi.q).to_rotation_matrix().into_inner();
@@ -111,6 +120,31 @@ impl FrameFactor for ImuFactor<'_> {
 
     fn name(&self) -> &'static str {
         "imu"
+    }
+
+    fn cost(&self, states: &[FrameState]) -> Option<f64> {
+        let (.., r) = self.residual_parts(&states[self.i], &states[self.j]);
+        let c = 0.5 * (self.sqrt_info * r).norm_squared();
+        c.is_finite().then_some(c)
+    }
+
+    /// `JᵀJ`, `Jᵀr` from the fixed-size 15×15 blocks (no dynamic matrices per block product).
+    fn normal_equations(&self, states: &[FrameState]) -> Option<DenseNormal> {
+        let (r, ji, jj) = self.evaluate_raw(&states[self.i], &states[self.j]);
+        let (r, ji, jj) = (self.sqrt_info * r, self.sqrt_info * ji, self.sqrt_info * jj);
+        if !r.iter().chain(ji.iter()).chain(jj.iter()).all(|x| x.is_finite()) {
+            return None;
+        }
+        let mut h = DMatrix::zeros(30, 30);
+        let hij = ji.tr_mul(&jj);
+        h.fixed_view_mut::<15, 15>(0, 0).copy_from(&ji.tr_mul(&ji));
+        h.fixed_view_mut::<15, 15>(0, 15).copy_from(&hij);
+        h.fixed_view_mut::<15, 15>(15, 0).copy_from(&hij.transpose());
+        h.fixed_view_mut::<15, 15>(15, 15).copy_from(&jj.tr_mul(&jj));
+        let mut g = DVector::zeros(30);
+        g.fixed_rows_mut::<15>(0).copy_from(&ji.tr_mul(&r));
+        g.fixed_rows_mut::<15>(15).copy_from(&jj.tr_mul(&r));
+        Some(DenseNormal { h, g, cost: 0.5 * r.norm_squared() })
     }
 }
 

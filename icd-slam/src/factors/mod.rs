@@ -39,6 +39,10 @@ pub trait FrameFactor {
     fn linearize(&self, states: &[FrameState]) -> Option<Linearization>;
     /// Short name for summaries.
     fn name(&self) -> &'static str;
+    /// `½‖r‖²` without Jacobians (the solver's cost of a trial step); `None` as for `linearize`.
+    fn cost(&self, states: &[FrameState]) -> Option<f64> {
+        self.linearize(states).map(|l| 0.5 * l.residual.norm_squared())
+    }
     /// Optional shortcut: the factor's own `(JᵀJ, Jᵀr, ½‖r‖²)` over its frames, for factors
     /// whose residual dimension is large but whose normal equations are cheap (the prior).
     fn normal_equations(&self, _states: &[FrameState]) -> Option<DenseNormal> {

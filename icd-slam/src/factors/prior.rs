@@ -67,6 +67,15 @@ impl MarginalizationPrior {
         }
     }
 
+    /// `x ⊟ x0` of every covered slot, stacked.
+    fn dx(&self, states: &[FrameState]) -> DVector<f64> {
+        let mut dx = DVector::zeros(self.slots.len() * FRAME_DIM);
+        for (k, (&s, x0)) in self.slots.iter().zip(&self.linearization_point).enumerate() {
+            dx.fixed_rows_mut::<FRAME_DIM>(k * FRAME_DIM).copy_from(&states[s].local(x0));
+        }
+        dx
+    }
+
     /// All entries finite (a prior built from a diverged window is refused).
     pub fn is_finite(&self) -> bool {
         self.jacobian.iter().chain(self.residual.iter()).all(|x| x.is_finite())
@@ -100,15 +109,17 @@ impl FrameFactor for MarginalizationPrior {
         "marginalization_prior"
     }
 
+    /// `½‖r0 + J·dx‖²` expanded with the cached `JᵀJ`, `Jᵀr0` (O(n²) instead of O(m·n)); the same
+    /// expression as the cost of `normal_equations`, so LM compares like with like.
+    fn cost(&self, states: &[FrameState]) -> Option<f64> {
+        let dx = self.dx(states);
+        let cost = 0.5 * self.r0_sq + self.b0.dot(&dx) + 0.5 * dx.dot(&(&self.h0 * &dx));
+        cost.is_finite().then_some(cost)
+    }
+
     fn normal_equations(&self, states: &[FrameState]) -> Option<DenseNormal> {
-        let n = self.slots.len() * FRAME_DIM;
-        let mut dx = DVector::zeros(n);
-        let mut jr = Vec::with_capacity(self.slots.len());
-        for (k, (&s, x0)) in self.slots.iter().zip(&self.linearization_point).enumerate() {
-            let d = states[s].local(x0);
-            dx.rows_mut(k * FRAME_DIM, FRAME_DIM).copy_from(&d);
-            jr.push(right_jacobian_inv(&d.fixed_rows::<3>(O_R).into_owned()));
-        }
+        let dx = self.dx(states);
+        let jr: Vec<Matrix3<f64>> = (0..self.slots.len()).map(|k| right_jacobian_inv(&dx.fixed_rows::<3>(k * FRAME_DIM + O_R).into_owned())).collect();
         let h0dx = &self.h0 * &dx;
         let cost = 0.5 * self.r0_sq + self.b0.dot(&dx) + 0.5 * dx.dot(&h0dx);
         // H = Dᵀ·H0·D and g = Dᵀ·(b0 + H0·dx) with D = blockdiag(I, Jr⁻¹(dθ_k), I, I, I).

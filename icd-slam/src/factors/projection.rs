@@ -55,22 +55,50 @@ pub struct ProjectionJacobians {
 /// Points closer than this in front of the target camera are not evaluated [m].
 pub const MIN_DEPTH_M: f64 = 1e-3;
 
+/// The rotation matrices of one frame, computed once per evaluation of the window and shared by
+/// every projection that touches the frame (instead of one quaternion-to-matrix conversion and
+/// up to three quaternion rotations per projection).
+#[derive(Debug, Clone, Copy)]
+pub struct FramePose {
+    pub p: Vector3<f64>,
+    /// `R_i` (body to world).
+    pub r: Matrix3<f64>,
+    /// `ricᵀ·R_iᵀ` (world to camera rotation).
+    pub ric_t_r_t: Matrix3<f64>,
+}
+
+impl FramePose {
+    pub fn new(x: &FrameState, ext: &Extrinsics) -> Self {
+        let r = x.q.to_rotation_matrix().into_inner();
+        Self { p: x.p, r, ric_t_r_t: ext.ric.transpose() * r.transpose() }
+    }
+}
+
 impl ProjectionFactor {
     /// The point in the target camera, or `None` for a non-positive inverse depth.
     pub fn point_in_target(&self, xi: &FrameState, xj: &FrameState, rho: f64, ext: &Extrinsics) -> Option<Vector3<f64>> {
+        self.point_in_target_at(&FramePose::new(xi, ext), &FramePose::new(xj, ext), rho, ext).map(|(_, p)| p)
+    }
+
+    /// `(P_bi, P_cj)` from cached frame poses; `None` for a non-positive inverse depth.
+    fn point_in_target_at(&self, pi: &FramePose, pj: &FramePose, rho: f64, ext: &Extrinsics) -> Option<(Vector3<f64>, Vector3<f64>)> {
         if !(rho > 0.0 && rho.is_finite()) {
             return None;
         }
-        let p_ci = self.pts_i / rho;
-        let p_bi = ext.ric * p_ci + ext.tic;
-        let p_w = xi.q * p_bi + xi.p;
-        let p_bj = xj.q.inverse() * (p_w - xj.p);
-        Some(ext.ric.transpose() * (p_bj - ext.tic))
+        let p_bi = ext.ric * (self.pts_i / rho) + ext.tic;
+        let p_w = pi.r * p_bi + pi.p;
+        // P_cj = ricᵀ(R_jᵀ(P_w − p_j) − tic).
+        Some((p_bi, pj.ric_t_r_t * (p_w - pj.p) - ext.ric.transpose() * ext.tic))
     }
 
     /// Whitened residual only (for cost evaluation and outlier rejection).
     pub fn residual(&self, xi: &FrameState, xj: &FrameState, rho: f64, ext: &Extrinsics) -> Option<Vector2<f64>> {
-        let p = self.point_in_target(xi, xj, rho, ext)?;
+        self.residual_at(&FramePose::new(xi, ext), &FramePose::new(xj, ext), rho, ext)
+    }
+
+    /// [`Self::residual`] from cached frame poses.
+    pub fn residual_at(&self, pi: &FramePose, pj: &FramePose, rho: f64, ext: &Extrinsics) -> Option<Vector2<f64>> {
+        let (_, p) = self.point_in_target_at(pi, pj, rho, ext)?;
         if p.z < MIN_DEPTH_M {
             return None;
         }
@@ -79,14 +107,12 @@ impl ProjectionFactor {
 
     /// Residual and analytic Jacobians; `None` if the point is behind the target camera.
     pub fn linearize(&self, xi: &FrameState, xj: &FrameState, rho: f64, ext: &Extrinsics) -> Option<ProjectionJacobians> {
-        if !(rho > 0.0 && rho.is_finite()) {
-            return None;
-        }
-        let p_ci = self.pts_i / rho;
-        let p_bi = ext.ric * p_ci + ext.tic;
-        let p_w = xi.q * p_bi + xi.p;
-        let p_bj = xj.q.inverse() * (p_w - xj.p);
-        let p_cj = ext.ric.transpose() * (p_bj - ext.tic);
+        self.linearize_at(&FramePose::new(xi, ext), &FramePose::new(xj, ext), rho, ext)
+    }
+
+    /// [`Self::linearize`] from cached frame poses.
+    pub fn linearize_at(&self, pi: &FramePose, pj: &FramePose, rho: f64, ext: &Extrinsics) -> Option<ProjectionJacobians> {
+        let (p_bi, p_cj) = self.point_in_target_at(pi, pj, rho, ext)?;
         let z = p_cj.z;
         if z < MIN_DEPTH_M {
             return None;
@@ -94,16 +120,20 @@ impl ProjectionFactor {
         let residual = self.sqrt_info * (Vector2::new(p_cj.x / z, p_cj.y / z) - self.pts_j.xy());
         // d(xy/z)/dP_cj, scaled by the weight (VINS `reduce`).
         let reduce = self.sqrt_info * Matrix2x3::new(1.0 / z, 0.0, -p_cj.x / (z * z), 0.0, 1.0 / z, -p_cj.y / (z * z));
-        let ri = xi.q.to_rotation_matrix().into_inner();
-        let rj_t = xj.q.inverse().to_rotation_matrix().into_inner();
         let ric_t = ext.ric.transpose();
+        // P_bj = ric·P_cj + tic (the chain of the module doc, inverted).
+        let p_bj = ext.ric * p_cj + ext.tic;
+        // reduce·ricᵀ·R_jᵀ, and the same times R_i: shared by the position, rotation and depth
+        // columns.
+        let a = reduce * pj.ric_t_r_t;
+        let a_ri = a * pi.r;
         let mut j_i = SMatrix::<f64, 2, 6>::zeros();
-        j_i.fixed_view_mut::<2, 3>(0, 0).copy_from(&(reduce * ric_t * rj_t));
-        j_i.fixed_view_mut::<2, 3>(0, 3).copy_from(&(reduce * ric_t * rj_t * ri * -skew(&p_bi)));
+        j_i.fixed_view_mut::<2, 3>(0, 0).copy_from(&a);
+        j_i.fixed_view_mut::<2, 3>(0, 3).copy_from(&(a_ri * -skew(&p_bi)));
         let mut j_j = SMatrix::<f64, 2, 6>::zeros();
-        j_j.fixed_view_mut::<2, 3>(0, 0).copy_from(&(reduce * -ric_t * rj_t));
+        j_j.fixed_view_mut::<2, 3>(0, 0).copy_from(&(-a));
         j_j.fixed_view_mut::<2, 3>(0, 3).copy_from(&(reduce * ric_t * skew(&p_bj)));
-        let j_rho = reduce * ric_t * rj_t * ri * ext.ric * (-self.pts_i / (rho * rho));
+        let j_rho = a_ri * (ext.ric * (-self.pts_i / (rho * rho)));
         Some(ProjectionJacobians { residual, j_i, j_j, j_rho })
     }
 }
