@@ -14,7 +14,8 @@
 //! 4–5. `A = Σ JᵀJ`, `b = Σ Jᵀr` (the solver's accumulation).
 //! 6. `A* = A_rr − A_rm·A_mm⁺·A_mr`, `b* = b_r − A_rm·A_mm⁺·b_m`, with `A_mm⁺` an eigenvalue
 //!    pseudo-inverse (threshold 1e-8). Landmarks are eliminated first (scalar blocks).
-//! 7. `A* = V·S·Vᵀ`, eigenvalues ≤ 1e-8 dropped, `J = S^½·Vᵀ`, `r0 = S^−½·Vᵀ·b*`.
+//! 7. VINS: `A* = V·S·Vᵀ`, eigenvalues ≤ 1e-8 dropped, `J = S^½·Vᵀ`, `r0 = S^−½·Vᵀ·b*`. Here
+//!    the same square root by pivoted Cholesky (`square_root_information`, deviation noted there).
 //! 8. Nothing to marginalize → no prior (VINS marks it invalid).
 
 use crate::factors::prior::MarginalizationPrior;
@@ -32,6 +33,71 @@ fn pseudo_inverse(a: &DMatrix<f64>) -> DMatrix<f64> {
     let eig = sym.symmetric_eigen();
     let inv = eig.eigenvalues.map(|l| if l > EIG_EPS { 1.0 / l } else { 0.0 });
     &eig.eigenvectors * DMatrix::from_diagonal(&inv) * eig.eigenvectors.transpose()
+}
+
+/// Square-root form `(J, r0)` with `JᵀJ = A*`, `Jᵀr0 = b*` (on the range of `A*`), by a
+/// symmetrically pivoted Cholesky factorisation `Pᵀ·A*·P = L·Lᵀ` that stops at the first pivot
+/// `≤ EIG_EPS`: `J = Lᵀ·Pᵀ` (rank × n), `r0 = L₁⁻¹·(Pᵀb*)₁` with `L₁` the leading triangle.
+/// `None` when no pivot exceeds the threshold (no information left).
+///
+/// Deviation from VINS (step 7 of the module doc): VINS takes `J = S^½·Vᵀ` from an eigen
+/// decomposition and drops eigenvalues `≤ 1e-8`. Both are square roots of the same information
+/// (`JᵀJ` equal to round-off on the kept subspace) and `r0` gives the same `Jᵀr0`; the rank is
+/// detected from the Cholesky pivots (conditional information, `≥` the smallest kept eigenvalue)
+/// instead of the eigenvalues. The factorisation is ~n³/3 flops against the eigen solver's ~9n³
+/// (measured on the estimator's 150×150 systems: see BENCHMARKS.md).
+fn square_root_information(a: &DMatrix<f64>, b: &DVector<f64>) -> Option<(DMatrix<f64>, DVector<f64>)> {
+    let n = a.nrows();
+    let mut s = (a + a.transpose()) * 0.5;
+    let mut perm: Vec<usize> = (0..n).collect();
+    let mut rank = 0;
+    while rank < n {
+        let k = rank;
+        let (p, d) = (k..n).map(|i| (i, s[(i, i)])).fold((k, f64::NEG_INFINITY), |best, c| if c.1 > best.1 { c } else { best });
+        if !(d > EIG_EPS) {
+            break;
+        }
+        if p != k {
+            s.swap_rows(k, p);
+            s.swap_columns(k, p);
+            perm.swap(k, p);
+        }
+        let lkk = d.sqrt();
+        s[(k, k)] = lkk;
+        for i in k + 1..n {
+            s[(i, k)] /= lkk;
+        }
+        // Trailing update of the whole (symmetric) square, so later pivot swaps stay consistent.
+        for j in k + 1..n {
+            let f = s[(j, k)];
+            if f != 0.0 {
+                for i in k + 1..n {
+                    let v = s[(i, k)];
+                    s[(i, j)] -= v * f;
+                }
+            }
+        }
+        rank += 1;
+    }
+    if rank == 0 {
+        return None;
+    }
+    let mut jac = DMatrix::zeros(rank, n);
+    for c in 0..rank {
+        for i in c..n {
+            jac[(c, perm[i])] = s[(i, c)];
+        }
+    }
+    // L₁·r0 = (Pᵀb*)₁ by forward substitution.
+    let mut res = DVector::from_fn(rank, |i, _| b[perm[i]]);
+    for i in 0..rank {
+        let mut v = res[i];
+        for c in 0..i {
+            v -= s[(i, c)] * res[c];
+        }
+        res[i] = v / s[(i, i)];
+    }
+    Some((jac, res))
 }
 
 /// Marginalizes `marg_frames` and every landmark of `problem` (all its projections must belong
@@ -78,20 +144,9 @@ pub fn marginalize(problem: &Problem, vars: &Variables, marg_frames: &[usize]) -
     if !a_star.iter().chain(b_star.iter()).all(|x| x.is_finite()) {
         return Err(SlamError::Diverged("non-finite marginalization system".into()));
     }
-    let eig = ((&a_star + a_star.transpose()) * 0.5).symmetric_eigen();
-    let keep: Vec<usize> = (0..eig.eigenvalues.len()).filter(|&k| eig.eigenvalues[k] > EIG_EPS).collect();
-    if keep.is_empty() {
+    let Some((jac, res)) = square_root_information(&a_star, &b_star) else {
         return Ok(None);
-    }
-    let n = ri.len();
-    let mut jac = DMatrix::zeros(keep.len(), n);
-    let mut res = DVector::zeros(keep.len());
-    for (row, &k) in keep.iter().enumerate() {
-        let s = eig.eigenvalues[k];
-        let v = eig.eigenvectors.column(k);
-        jac.row_mut(row).copy_from(&(v.transpose() * s.sqrt()));
-        res[row] = v.dot(&b_star) / s.sqrt();
-    }
+    };
     let lin = kept.iter().map(|&f| vars.frames[f]).collect();
     Ok(Some(MarginalizationPrior::new(kept, lin, jac, res)))
 }
@@ -228,6 +283,32 @@ mod tests {
         for (e, t) in start.frames.iter().zip(&w.truth[1..]) {
             assert!((e.p - t.p).norm() < 1e-5 && e.q.angle_to(&t.q) < 1e-6, "{}", (e.p - t.p).norm());
         }
+    }
+
+    /// The pivoted-Cholesky square root against the eigen one VINS uses: same `JᵀJ` and `Jᵀr0`
+    /// on a full-rank and on a rank-deficient system (where both drop the null space).
+    #[test]
+    fn square_root_matches_the_eigen_square_root() {
+        let mut g = rng(31);
+        for &(n, k) in &[(30usize, 40usize), (45, 20)] {
+            let bm = DMatrix::from_fn(n, k, |_, _| g.random_range(-1.0..1.0));
+            let a = &bm * bm.transpose();
+            // b in the range of A (as b* is: both come from the same stacked Jacobian).
+            let b = &bm * DVector::from_fn(k, |_, _| g.random_range(-1.0..1.0));
+            let (j, r0) = square_root_information(&a, &b).unwrap();
+            assert_eq!(j.nrows(), n.min(k), "rank");
+            let eig = a.clone().symmetric_eigen();
+            let keep: Vec<usize> = (0..n).filter(|&i| eig.eigenvalues[i] > EIG_EPS).collect();
+            let je = DMatrix::from_fn(keep.len(), n, |r, c| eig.eigenvalues[keep[r]].sqrt() * eig.eigenvectors[(c, keep[r])]);
+            let re = DVector::from_fn(keep.len(), |r, _| eig.eigenvectors.column(keep[r]).dot(&b) / eig.eigenvalues[keep[r]].sqrt());
+            assert_eq!(j.nrows(), keep.len());
+            let eh = (j.transpose() * &j - je.transpose() * &je).norm() / a.norm();
+            let eb = (j.transpose() * &r0 - je.transpose() * &re).norm() / b.norm();
+            assert!(eh < 1e-10 && eb < 1e-8, "n={n} k={k}: {eh} {eb}");
+            // Same prior cost at the linearisation point (‖r0‖² = b*ᵀ·A*⁺·b*).
+            assert!((r0.norm_squared() - re.norm_squared()).abs() < 1e-8 * re.norm_squared());
+        }
+        assert!(square_root_information(&DMatrix::zeros(5, 5), &DVector::zeros(5)).is_none());
     }
 
     #[test]
