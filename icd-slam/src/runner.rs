@@ -102,6 +102,8 @@ pub struct RunSummary {
     pub mean_features_per_frame: f64,
     pub mean_landmarks_optimized: f64,
     pub optimize_ms_median: f64,
+    /// 90th percentile of the per-frame optimisation time.
+    pub optimize_ms_p90: f64,
     pub optimize_ms_mean: f64,
     pub optimize_ms_max: f64,
     pub solver_iterations_mean: f64,
@@ -182,6 +184,15 @@ fn median(v: &mut [f64]) -> f64 {
     v.sort_by(|a, b| a.total_cmp(b));
     let n = v.len();
     if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
+}
+
+/// The `q`-quantile (nearest rank) of `v`; 0 for an empty slice.
+fn percentile(v: &mut [f64], q: f64) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[((q * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1]
 }
 
 /// Ground-truth state at `t`: interpolated pose, velocity by central differences (±5 ms).
@@ -439,6 +450,7 @@ pub fn run_sequence(seq: &Sequence, cfg: &RunConfig, mut source: Option<&mut dyn
         mean_features_per_frame: feat_sum as f64 / n,
         mean_landmarks_optimized: lm_sum as f64 / n,
         optimize_ms_median: median(&mut opt_ms.clone()),
+        optimize_ms_p90: percentile(&mut opt_ms.clone(), 0.9),
         optimize_ms_mean: opt_ms.iter().sum::<f64>() / n,
         optimize_ms_max: opt_ms.iter().cloned().fold(0.0, f64::max),
         solver_iterations_mean: iters as f64 / n,

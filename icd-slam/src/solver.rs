@@ -16,7 +16,17 @@
 //! update and Ceres's diagonal scaling (`D = clamp(diag H, 1e-6, 1e32)`, initial `λ = 1e-4`,
 //! i.e. Ceres's initial trust radius 1e4). Both are trust-region Gauss–Newton methods; the caps
 //! are VINS's (8 iterations, 0.04 s, ×0.8 when marginalizing the oldest frame; the caller sets
-//! the time budget). Each attempted step counts as an iteration, as in Ceres.
+//! the time budget). Each attempted step counts as an iteration, as in Ceres. Termination uses
+//! Ceres's defaults as VINS does: `function_tolerance` 1e-6 (relative cost decrease of an
+//! accepted step) and `parameter_tolerance` 1e-8 (negligible step); the gradient tolerance is not
+//! checked.
+//!
+//! Speed (BENCHMARKS.md, icd-slam): projection pose blocks accumulate in fixed-size 6×6 blocks
+//! per frame pair; the Schur product uses only the 6 pose rows a landmark can touch; the reduced
+//! system is factorised by a blocked Cholesky whose trailing updates are GEMMs; trial steps are
+//! costed without Jacobians (`FrameFactor::cost`). Tests compare each against the straightforward
+//! version (reference accumulation, nalgebra's Cholesky, dense LU with explicit landmarks, and a
+//! reference LM run to the same solution).
 
 use crate::factors::projection::{Extrinsics, FramePose, ProjectionFactor};
 use crate::factors::FrameFactor;
@@ -50,11 +60,20 @@ pub struct SolverOptions {
     /// Stop when the relative cost decrease of an accepted step falls below this
     /// (Ceres `function_tolerance` 1e-6).
     pub function_tolerance: f64,
+    /// Stop when a computed step is negligible: `‖δ‖ ≤ tol·(‖x‖ + tol)` over all variables
+    /// (Ceres `parameter_tolerance` 1e-8, the value VINS inherits). Without it, a window already at
+    /// its optimum (IMU-only windows) spends every remaining iteration on rejected ~1e-13 steps.
+    #[serde(default = "default_parameter_tolerance")]
+    pub parameter_tolerance: f64,
+}
+
+fn default_parameter_tolerance() -> f64 {
+    1e-8
 }
 
 impl Default for SolverOptions {
     fn default() -> Self {
-        Self { max_iterations: 8, max_time_s: 0.04, initial_lambda: 1e-4, function_tolerance: 1e-6 }
+        Self { max_iterations: 8, max_time_s: 0.04, initial_lambda: 1e-4, function_tolerance: 1e-6, parameter_tolerance: default_parameter_tolerance() }
     }
 }
 
@@ -530,6 +549,14 @@ pub fn solve(problem: &Problem, vars: &mut Variables, opts: &SolverOptions) -> S
             }
             continue;
         };
+        let x_norm = (vars.frames.iter().map(|f| f.p.norm_squared() + f.q.coords.norm_squared() + f.v.norm_squared() + f.ba.norm_squared() + f.bg.norm_squared()).sum::<f64>()
+            + vars.inv_depths.iter().map(|r| r * r).sum::<f64>())
+        .sqrt();
+        let step_norm = (step.dx.norm_squared() + step.dl.norm_squared()).sqrt();
+        if step_norm <= opts.parameter_tolerance * (x_norm + opts.parameter_tolerance) {
+            termination = Termination::Converged;
+            break;
+        }
         let trial = apply_step(vars, &step);
         let new_cost = evaluate_cost(problem, &trial);
         let (ok, new_cost) = match new_cost {
@@ -913,7 +940,7 @@ pub(crate) mod tests {
         problem.frame_factors.push(Box::new(dense_prior(&w)));
         let start = perturbed_start(&w, 15);
         let mut a = start.clone();
-        let opts = SolverOptions { max_time_s: f64::INFINITY, function_tolerance: 0.0, ..Default::default() };
+        let opts = SolverOptions { max_time_s: f64::INFINITY, function_tolerance: 0.0, parameter_tolerance: 0.0, ..Default::default() };
         let s = solve(&problem, &mut a, &opts);
         assert_eq!(s.iterations, 8, "{s:?}");
         let mut b = start;
@@ -986,7 +1013,7 @@ pub mod bench {
         });
         time("solve (8 it)", &mut || {
             let mut v = vars.clone();
-            std::hint::black_box(solve(&problem, &mut v, &SolverOptions { max_time_s: f64::INFINITY, function_tolerance: 0.0, ..Default::default() }));
+            std::hint::black_box(solve(&problem, &mut v, &SolverOptions { max_time_s: f64::INFINITY, function_tolerance: 0.0, parameter_tolerance: 0.0, ..Default::default() }));
         });
     }
 }
