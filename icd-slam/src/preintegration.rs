@@ -140,7 +140,7 @@ impl Preintegration {
 
     /// Integrates one sample that arrives `dt` after the previous one (`push_back`).
     pub fn push(&mut self, dt: f64, acc: Vector3<f64>, gyr: Vector3<f64>) -> Result<(), SlamError> {
-        if !(dt.is_finite() && dt > 0.0) || !acc.iter().chain(gyr.iter()).all(|x| x.is_finite()) {
+        if !(dt.is_finite() && dt > 0.0 && acc.iter().chain(gyr.iter()).all(|x| x.is_finite())) {
             return Err(SlamError::BadImu(format!("dt={dt}, acc={acc:?}, gyr={gyr:?}")));
         }
         self.buf.push(ImuStep { dt, acc, gyr });

@@ -19,6 +19,9 @@ use nalgebra::{DMatrix, DVector, Matrix3, SVector, Vector3};
 /// Longest interval an IMU factor is used for (`imu_factor.h`: skipped above 10 s).
 pub const MAX_IMU_INTERVAL_S: f64 = 10.0;
 
+/// `(R_iᵀ, a_p, a_v, r_q, r)` of [`ImuFactor::residual_parts`].
+type ResidualParts = (Matrix3<f64>, Vector3<f64>, Vector3<f64>, Vector3<f64>, SVector<f64, 15>);
+
 /// The IMU factor between window slots `i` and `j = i + 1`.
 #[derive(Debug, Clone)]
 pub struct ImuFactor<'a> {
@@ -43,7 +46,7 @@ impl<'a> ImuFactor<'a> {
 
     /// `(R_iᵀ, R_iᵀ(½G·T² + p_j − p_i − v_i·T), R_iᵀ(G·T + v_j − v_i), r_q, r)`: the residual and
     /// the intermediate terms its Jacobians reuse.
-    fn residual_parts(&self, xi: &FrameState, xj: &FrameState) -> (Matrix3<f64>, Vector3<f64>, Vector3<f64>, Vector3<f64>, SVector<f64, 15>) {
+    fn residual_parts(&self, xi: &FrameState, xj: &FrameState) -> ResidualParts {
         let pre = self.pre;
         let g = Vector3::new(0.0, 0.0, icd_data::GRAVITY_M_S2);
         let t = pre.sum_dt;
