@@ -142,6 +142,26 @@ fn header<'b>(
     legend: &[(String, Swatch)],
 ) -> DrawResult<Area<'b>> {
     let (w, _) = root.dim_in_pixel();
+    // Legend entries wrap onto as many centred rows as the width needs.
+    let font = TextStyle::from((FONT, LEGEND_PX).into_font());
+    let (swatch_w, gap) = (44i32, 36i32);
+    let mut rows: Vec<Vec<(usize, i32)>> = Vec::new();
+    let mut row_w = 0i32;
+    for (k, (label, _)) in legend.iter().enumerate() {
+        let width = root
+            .estimate_text_size(label, &font)
+            .map(|(tw, _)| tw as i32 + swatch_w + 10)?;
+        match rows.last_mut() {
+            Some(row) if row_w + gap + width <= w as i32 - 40 => {
+                row.push((k, width));
+                row_w += gap + width;
+            }
+            _ => {
+                rows.push(vec![(k, width)]);
+                row_w = width;
+            }
+        }
+    }
     let mut h = 14 + TITLE_PX + 10;
     if simulated {
         h += BADGE_PX + 8;
@@ -149,9 +169,7 @@ fn header<'b>(
     if subtitle.is_some() {
         h += SUBTITLE_PX + 8;
     }
-    if !legend.is_empty() {
-        h += LEGEND_PX + 14;
-    }
+    h += rows.len() as u32 * (LEGEND_PX + 14);
     let (top, body) = root.split_vertically(h);
     let centre = |size: u32, style: FontStyle| {
         TextStyle::from((FONT, size).into_font().style(style))
@@ -178,21 +196,12 @@ fn header<'b>(
         top.draw(&Text::new(sub.to_string(), (w as i32 / 2, y), style))?;
         y += (SUBTITLE_PX + 8) as i32;
     }
-    if !legend.is_empty() {
-        let font = TextStyle::from((FONT, LEGEND_PX).into_font());
-        let swatch_w = 44i32;
-        let gap = 36i32;
-        let widths: Vec<i32> = legend
-            .iter()
-            .map(|(label, _)| {
-                top.estimate_text_size(label, &font)
-                    .map(|(tw, _)| tw as i32 + swatch_w + 10)
-            })
-            .collect::<std::result::Result<_, _>>()?;
-        let total: i32 = widths.iter().sum::<i32>() + gap * (legend.len() as i32 - 1);
+    for row in &rows {
+        let total: i32 = row.iter().map(|(_, wd)| wd).sum::<i32>() + gap * (row.len() as i32 - 1);
         let mut x = (w as i32 - total).max(0) / 2;
         let yc = y + LEGEND_PX as i32 / 2;
-        for ((label, swatch), width) in legend.iter().zip(&widths) {
+        for &(k, width) in row {
+            let (label, swatch) = &legend[k];
             match *swatch {
                 Swatch::Line(c) => {
                     top.draw(&PathElement::new(
@@ -220,8 +229,17 @@ fn header<'b>(
             top.draw(&Text::new(label.clone(), (x + swatch_w + 10, yc), style))?;
             x += width + gap;
         }
+        y += (LEGEND_PX + 14) as i32;
     }
     Ok(body)
+}
+
+/// Which axes get integer tick labels (epochs, percentages) instead of plotters' default.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum IntegerTicks {
+    None,
+    X,
+    XY,
 }
 
 /// A chart with labelled axes on `area`.
@@ -232,7 +250,7 @@ fn chart<'a, 'b>(
     x_desc: Option<&str>,
     y_desc: &str,
     caption: Option<&str>,
-    x_integer: bool,
+    integer_ticks: IntegerTicks,
 ) -> DrawResult<Chart<'a, 'b>> {
     let mut builder = ChartBuilder::on(area);
     builder
@@ -256,8 +274,11 @@ fn chart<'a, 'b>(
         mesh.x_desc(xd);
     }
     let int_fmt = |v: &f64| format!("{v:.0}");
-    if x_integer {
+    if integer_ticks != IntegerTicks::None {
         mesh.x_label_formatter(&int_fmt);
+    }
+    if integer_ticks == IntegerTicks::XY {
+        mesh.y_label_formatter(&int_fmt);
     }
     mesh.draw()?;
     Ok(chart)
@@ -370,7 +391,7 @@ pub fn plot_xyz_bands(path: &Path, fig: &XyzBandsFigure) -> Result<()> {
                 x_desc,
                 &format!("{axis} [m]"),
                 None,
-                false,
+                IntegerTicks::None,
             )?;
             let mut band: Vec<(f64, f64)> = fig
                 .pred_t_s
@@ -522,7 +543,7 @@ pub fn plot_trajectories(path: &Path, fig: &TrajectoryFigure) -> Result<()> {
             Some("x [m]"),
             "y [m]",
             Some("top view (x–y)"),
-            false,
+            IntegerTicks::None,
         )?;
         if fig.blackout_s.is_some() {
             // A wide opaque light-grey trace under the blackout stretch of each estimate. Thick
@@ -585,7 +606,7 @@ pub fn plot_trajectories(path: &Path, fig: &TrajectoryFigure) -> Result<()> {
                 x_desc,
                 &format!("{axis} [m]"),
                 None,
-                false,
+                IntegerTicks::None,
             )?;
             if let Some((a, b)) = fig.blackout_s {
                 c.draw_series(std::iter::once(Rectangle::new(
@@ -867,6 +888,87 @@ fn log_range(values: impl IntoIterator<Item = f64>) -> Option<Range<f64>> {
     })
 }
 
+/// Loss columns grouped by term: `train_X` and `val_X` share term `X` (other names are their
+/// own term). Returns the terms in order of first appearance and, per column, its colour (by
+/// term) and whether it is drawn dashed (validation).
+fn loss_styles(losses: &[(String, Vec<f64>)]) -> (Vec<String>, Vec<(RGBColor, bool)>) {
+    let split = |n: &str| -> (String, bool) {
+        if let Some(t) = n.strip_prefix("train_") {
+            (t.to_string(), false)
+        } else if let Some(t) = n.strip_prefix("val_") {
+            (t.to_string(), true)
+        } else {
+            (n.to_string(), false)
+        }
+    };
+    let mut terms: Vec<String> = Vec::new();
+    let styles = losses
+        .iter()
+        .map(|(n, _)| {
+            let (t, dashed) = split(n);
+            let k = terms.iter().position(|x| *x == t).unwrap_or_else(|| {
+                terms.push(t);
+                terms.len() - 1
+            });
+            (PALETTE[k % PALETTE.len()], dashed)
+        })
+        .collect();
+    (terms, styles)
+}
+
+/// A panel with a log-scale y axis: lines (each a list of gap-free runs, in one colour) and
+/// dashed vertical lines at `boundaries` (phase changes). `x_desc` only on the bottom panel.
+fn log_y_panel(
+    area: &Area,
+    x: Range<f64>,
+    y: Range<f64>,
+    x_desc: Option<&str>,
+    y_desc: &str,
+    series: &[(Vec<Vec<(f64, f64)>>, RGBColor, bool)],
+    boundaries: &[f64],
+) -> DrawResult {
+    let mut c = ChartBuilder::on(area)
+        .margin(12)
+        .margin_right(28)
+        .x_label_area_size(if x_desc.is_some() { 70 } else { 40 })
+        .y_label_area_size(Y_LABEL_AREA)
+        .build_cartesian_2d(x, y.clone().log_scale())?;
+    let mut mesh = c.configure_mesh();
+    mesh.y_desc(y_desc)
+        .axis_desc_style((FONT, LABEL_PX))
+        .label_style((FONT, TICK_PX))
+        .light_line_style(RGBColor(235, 235, 235))
+        .bold_line_style(RGBColor(205, 205, 205))
+        .y_label_formatter(&|v| format!("{v:.0e}"))
+        .x_label_formatter(&|v| format!("{v:.0}"));
+    if let Some(d) = x_desc {
+        mesh.x_desc(d);
+    }
+    mesh.draw()?;
+    for (runs, color, dashed) in series {
+        for run in runs {
+            if *dashed {
+                c.draw_series(DashedLineSeries::new(
+                    run.clone(),
+                    12,
+                    8,
+                    color.stroke_width(2),
+                ))?;
+            } else {
+                c.draw_series(LineSeries::new(run.clone(), color.stroke_width(2)))?;
+            }
+        }
+    }
+    for &b in boundaries {
+        c.draw_series(DashedLineSeries::new(
+            vec![(b, y.start), (b, y.end)],
+            10,
+            6,
+            RGBColor(100, 100, 100).stroke_width(2),
+        ))?;
+    }
+    Ok(())
+}
 /// Options of [`plot_training_curves`].
 #[derive(Debug, Clone, Default)]
 pub struct TrainingCurvesOptions {
@@ -905,12 +1007,24 @@ pub fn plot_training_curves(
             .filter(|v| v.iter().any(|x| x.is_finite() && *x > 0.0));
     let mut boundaries = m.phase_boundaries();
     boundaries.extend(opts.extra_phase_boundaries.iter().copied());
-    let mut legend: Vec<(String, Swatch)> = m
-        .losses
+    // One colour per loss term, solid for training and dashed for validation: with ten or
+    // more columns, a colour per column would repeat and the pairs would be hard to match.
+    let (terms, styles) = loss_styles(&m.losses);
+    let mut legend: Vec<(String, Swatch)> = terms
         .iter()
-        .enumerate()
-        .map(|(i, (n, _))| (n.clone(), Swatch::Line(PALETTE[i % PALETTE.len()])))
+        .zip(PALETTE.iter().cycle())
+        .map(|(t, c)| (t.clone(), Swatch::Line(*c)))
         .collect();
+    if styles.iter().any(|(_, dashed)| *dashed) {
+        legend.push((
+            "training (solid)".into(),
+            Swatch::Line(RGBColor(70, 70, 70)),
+        ));
+        legend.push((
+            "validation (dashed)".into(),
+            Swatch::Dashed(RGBColor(70, 70, 70)),
+        ));
+    }
     if lr.is_some() {
         legend.push(("learning rate".into(), Swatch::Line(BLACK)));
     }
@@ -947,44 +1061,19 @@ pub fn plot_training_curves(
             let area = next.next().expect("panel count");
             let y = log_range(positive.iter().flat_map(|(_, (_, v))| v.iter().copied()))
                 .expect("positive values");
-            let mut c = ChartBuilder::on(area)
-                .margin(12)
-                .margin_right(28)
-                .x_label_area_size(if last_x_desc(i_panel).is_some() {
-                    70
-                } else {
-                    40
-                })
-                .y_label_area_size(Y_LABEL_AREA)
-                .build_cartesian_2d(x.clone(), y.clone().log_scale())?;
-            let mut mesh = c.configure_mesh();
-            mesh.y_desc("loss (log scale)")
-                .axis_desc_style((FONT, LABEL_PX))
-                .label_style((FONT, TICK_PX))
-                .light_line_style(RGBColor(235, 235, 235))
-                .bold_line_style(RGBColor(205, 205, 205))
-                .y_label_formatter(&|v| format!("{v:.0e}"))
-                .x_label_formatter(&|v| format!("{v:.0}"));
-            if let Some(d) = last_x_desc(i_panel) {
-                mesh.x_desc(d);
-            }
-            mesh.draw()?;
-            for &(i, (_, v)) in &positive {
-                for run in finite_runs(&m.epoch, v, true) {
-                    c.draw_series(LineSeries::new(
-                        run,
-                        PALETTE[i % PALETTE.len()].stroke_width(2),
-                    ))?;
-                }
-            }
-            for &b in &boundaries {
-                c.draw_series(DashedLineSeries::new(
-                    vec![(b, y.start), (b, y.end)],
-                    10,
-                    6,
-                    RGBColor(100, 100, 100).stroke_width(2),
-                ))?;
-            }
+            let series: Vec<_> = positive
+                .iter()
+                .map(|&(i, (_, v))| (finite_runs(&m.epoch, v, true), styles[i].0, styles[i].1))
+                .collect();
+            log_y_panel(
+                area,
+                x.clone(),
+                y,
+                last_x_desc(i_panel),
+                "loss (log scale)",
+                &series,
+                &boundaries,
+            )?;
             i_panel += 1;
         }
         if !signed.is_empty() {
@@ -1001,14 +1090,16 @@ pub fn plot_training_curves(
                 last_x_desc(i_panel),
                 "loss (signed terms)",
                 None,
-                true,
+                IntegerTicks::X,
             )?;
             for &(i, (_, v)) in &signed {
+                let (color, dashed) = styles[i];
                 for run in finite_runs(&m.epoch, v, false) {
-                    c.draw_series(LineSeries::new(
-                        run,
-                        PALETTE[i % PALETTE.len()].stroke_width(2),
-                    ))?;
+                    if dashed {
+                        draw_dashed(&mut c, &run, color)?;
+                    } else {
+                        c.draw_series(LineSeries::new(run, color.stroke_width(2)))?;
+                    }
                 }
             }
             draw_boundaries(&mut c, &y)?;
@@ -1016,33 +1107,16 @@ pub fn plot_training_curves(
         if let Some(lr) = lr {
             let area = next.next().expect("panel count");
             let y = log_range(lr.iter().copied()).expect("positive lr");
-            let mut c = ChartBuilder::on(area)
-                .margin(12)
-                .margin_right(28)
-                .x_label_area_size(70)
-                .y_label_area_size(Y_LABEL_AREA)
-                .build_cartesian_2d(x.clone(), y.clone().log_scale())?;
-            c.configure_mesh()
-                .y_desc("learning rate (log)")
-                .x_desc("epoch")
-                .axis_desc_style((FONT, LABEL_PX))
-                .label_style((FONT, TICK_PX))
-                .light_line_style(RGBColor(235, 235, 235))
-                .bold_line_style(RGBColor(205, 205, 205))
-                .y_label_formatter(&|v| format!("{v:.0e}"))
-                .x_label_formatter(&|v| format!("{v:.0}"))
-                .draw()?;
-            for run in finite_runs(&m.epoch, lr, true) {
-                c.draw_series(LineSeries::new(run, BLACK.stroke_width(2)))?;
-            }
-            for &b in &boundaries {
-                c.draw_series(DashedLineSeries::new(
-                    vec![(b, y.start), (b, y.end)],
-                    10,
-                    6,
-                    RGBColor(100, 100, 100).stroke_width(2),
-                ))?;
-            }
+            let series = [(finite_runs(&m.epoch, lr, true), BLACK, false)];
+            log_y_panel(
+                area,
+                x.clone(),
+                y,
+                Some("epoch"),
+                "learning rate (log)",
+                &series,
+                &boundaries,
+            )?;
         }
         Ok(())
     })
@@ -1079,22 +1153,15 @@ pub fn plot_calibration(
     render(path, (1100, 1200), |root| {
         let sub = "above the diagonal: σ too large (under-confident); below: σ too small (over-confident)";
         let body = header(root, title, simulated, Some(sub), &legend)?;
-        let mut c = ChartBuilder::on(&body)
-            .margin(12)
-            .margin_right(28)
-            .x_label_area_size(70)
-            .y_label_area_size(Y_LABEL_AREA)
-            .build_cartesian_2d(-1.5..101.5, -1.5..101.5)?;
-        c.configure_mesh()
-            .x_desc("expected coverage of ±zσ [%]")
-            .y_desc("observed coverage [%]")
-            .axis_desc_style((FONT, LABEL_PX))
-            .label_style((FONT, TICK_PX))
-            .light_line_style(RGBColor(235, 235, 235))
-            .bold_line_style(RGBColor(205, 205, 205))
-            .x_label_formatter(&|v| format!("{v:.0}"))
-            .y_label_formatter(&|v| format!("{v:.0}"))
-            .draw()?;
+        let mut c = chart(
+            &body,
+            -1.5..101.5,
+            -1.5..101.5,
+            Some("expected coverage of ±zσ [%]"),
+            "observed coverage [%]",
+            None,
+            IntegerTicks::XY,
+        )?;
         c.draw_series(DashedLineSeries::new(
             vec![(0.0, 0.0), (100.0, 100.0)],
             12,
