@@ -12,11 +12,16 @@
 //! * [`paper`]: the numbers printed in the paper, shown beside ours.
 //! * [`tables`]: table model, Tables I–III and the uncertainty table; markdown/CSV/JSON.
 //! * [`pipeline`]: the report subcommands (locate upstream artefacts, compute, write reports).
+//! * [`slam_runs`]: the estimator runs of Tables II/III (icd-slam as a library, fixed blackout
+//!   intervals, deterministic solver settings, parallel runs, re-use by recorded settings).
+//! * [`context`]: what a report states about its inputs (dataset, simulator parameters,
+//!   weights) and the commands that regenerate it.
 //! * [`report`]: report directory writer (README with provenance, tables, figure links).
 //! * [`figures`]: PNG figures (plotters + embedded DejaVu): Fig. 3 bands, trajectories, blackout,
 //!   training curves, calibration.
 
 pub mod ape;
+pub mod context;
 pub mod error;
 pub mod figures;
 pub mod metrics;
@@ -24,6 +29,7 @@ pub mod network;
 pub mod paper;
 pub mod pipeline;
 pub mod report;
+pub mod slam_runs;
 pub mod tables;
 pub mod tum;
 

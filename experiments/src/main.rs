@@ -5,6 +5,7 @@ use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use experiments::ape::{Alignment, ApeOptions, DEFAULT_MAX_DIFF_S, ape};
 use experiments::pipeline::{self, RunInputs};
+use experiments::slam_runs::EstimatorSettings;
 use experiments::tum::read_tum;
 use std::path::PathBuf;
 
@@ -33,7 +34,7 @@ enum Command {
     Uncertainty(RunArgs),
     /// Every figure whose inputs exist; lists the rest and fails if any is missing.
     Figures(RunArgs),
-    /// Every table and figure whose inputs exist; lists the rest and fails if any is missing.
+    /// Everything: runs the estimator for missing trajectories and the network, writes every table and figure; lists what could not be made and fails if anything is missing.
     All(RunArgs),
 }
 
@@ -86,7 +87,7 @@ struct RunArgs {
     /// Report directory, e.g. reports/NAME.
     #[arg(long)]
     out: PathBuf,
-    /// Estimator trajectories (<seq>.baseline.tum, <seq>.icd.tum, ...); default RUN_DIR/trajectories.
+    /// Estimator trajectories (<seq>.baseline.tum, <seq>.icd.tum, ...); default OUT/trajectories.
     #[arg(long)]
     trajectories: Option<PathBuf>,
     /// Sequences (comma separated); default: the paper's test sequences.
@@ -95,7 +96,7 @@ struct RunArgs {
     /// APE alignment for Tables II/III.
     #[arg(long, value_enum, default_value = "se3")]
     align: AlignArg,
-    /// Blackout to shade in Fig. 5, SEQ=START:END [s after the first IMU sample, as icd-slam --blackout]; repeatable. Default: the icd-slam summary.
+    /// Camera blackout of SEQ for Table III, SEQ=START:END [s after the first IMU sample, as icd-slam --blackout]; repeatable. Default: the fixed intervals (experiments::slam_runs::PAPER_BLACKOUTS_S); for shading, the icd-slam summary.
     #[arg(long)]
     blackout: Vec<String>,
     /// Training metrics CSV; default RUN_DIR/metrics.csv.
@@ -104,6 +105,40 @@ struct RunArgs {
     /// Directory of <seq>.predictions.csv from ICD-Net inference (t_start_s,t_end_s,dx,dy,dz,logvar_x,logvar_y,logvar_z).
     #[arg(long)]
     predictions: Option<PathBuf>,
+    #[command(flatten)]
+    estimator: EstimatorArgs,
+    /// Hand-written markdown to include as the report's discussion.
+    #[arg(long)]
+    notes: Option<PathBuf>,
+    /// Train the weights first (icd-train library) when RUN_DIR has no exported weights.
+    #[arg(long)]
+    train: bool,
+    /// Training profile for --train.
+    #[arg(long, default_value = "paper", value_parser = ["paper", "quick", "smoke"])]
+    train_profile: String,
+    /// Training seed for --train.
+    #[arg(long, default_value_t = 0)]
+    train_seed: u64,
+}
+
+/// How table2/table3/figures/all run the estimator (icd-slam library) for missing trajectories.
+#[derive(Args)]
+struct EstimatorArgs {
+    /// Start the estimator from the ground-truth pose and velocity (controlled experiment; stated in the report). Default: the estimator's own initialization.
+    #[arg(long)]
+    init_from_groundtruth: bool,
+    /// Only read existing trajectories; never run the estimator.
+    #[arg(long)]
+    no_estimator: bool,
+    /// Run the estimator again even where a trajectory with the same settings exists.
+    #[arg(long, conflicts_with = "no_estimator")]
+    rerun_estimator: bool,
+    /// Estimator runs in parallel (default: the number of logical CPUs).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// ICD-Net factors only over the first FRACTION of each sequence (the paper's first two thirds).
+    #[arg(long, default_value_t = experiments::slam_runs::NN_ACTIVE_FRACTION)]
+    nn_active_fraction: f64,
 }
 
 impl RunArgs {
@@ -123,8 +158,78 @@ impl RunArgs {
         for b in &self.blackout {
             i.blackouts.push(pipeline::parse_blackout(b)?);
         }
+        i.notes = self.notes.clone();
+        if let Some(n) = &self.notes
+            && !n.is_file()
+        {
+            bail!("--notes {}: no such file", n.display());
+        }
+        let e = &self.estimator;
+        if !(e.nn_active_fraction > 0.0 && e.nn_active_fraction <= 1.0) {
+            bail!(
+                "--nn-active-fraction {} must be in (0, 1]",
+                e.nn_active_fraction
+            );
+        }
+        if !e.no_estimator {
+            let mut s = EstimatorSettings {
+                init_from_groundtruth: e.init_from_groundtruth,
+                nn_active_fraction: e.nn_active_fraction,
+                rerun: e.rerun_estimator,
+                ..Default::default()
+            };
+            if let Some(t) = e.threads {
+                if t == 0 {
+                    bail!("--threads must be at least 1");
+                }
+                s.threads = t;
+            }
+            i.estimator = Some(s);
+        }
         Ok(i)
     }
+}
+
+/// `--train`: trains RUN_DIR with the icd-train library (the same entry point as the
+/// `icd-train` binary) when it has no exported weights. Returns the wall time and a
+/// description for the report, or `None` when nothing had to be trained.
+fn train_if_needed(r: &RunArgs) -> Result<Option<(f64, String)>> {
+    if !r.train || icd_model::IcdNetPredictor::load(&r.weights).is_ok() {
+        return Ok(None);
+    }
+    let args: Vec<std::ffi::OsString> = vec![
+        "icd-train".into(),
+        "--data".into(),
+        r.data.clone().into(),
+        "--out".into(),
+        r.weights.clone().into(),
+        "--profile".into(),
+        r.train_profile.clone().into(),
+        "--seed".into(),
+        r.train_seed.to_string().into(),
+    ];
+    let what = format!(
+        "`icd-train --data {} --out {} --profile {} --seed {}`",
+        r.data.display(),
+        r.weights.display(),
+        r.train_profile,
+        r.train_seed
+    );
+    eprintln!(
+        "--train: {} has no exported weights; training ({what})",
+        r.weights.display()
+    );
+    let t = std::time::Instant::now();
+    icd_train::cli::run(args)
+        .with_context(|| format!("--train: training {}", r.weights.display()))?;
+    Ok(Some((t.elapsed().as_secs_f64(), what)))
+}
+
+fn report_inputs(r: &RunArgs) -> Result<RunInputs> {
+    let training = train_if_needed(r)?;
+    let mut i = r.inputs()?;
+    i.training = training;
+    Ok(i)
 }
 
 /// Writes to stdout; a closed pipe (`experiments ape … | head`) ends output quietly instead of
@@ -226,9 +331,9 @@ fn run() -> Result<()> {
         Command::Ape(a) => run_ape(a),
         Command::Table1(r) => finish(pipeline::table1_report(&r.inputs()?, &cmd)?),
         Command::Uncertainty(r) => finish(pipeline::uncertainty_report(&r.inputs()?, &cmd)?),
-        Command::Table2(r) => finish(pipeline::ape_report(&r.inputs()?, false, &cmd)?),
-        Command::Table3(r) => finish(pipeline::ape_report(&r.inputs()?, true, &cmd)?),
-        Command::Figures(r) => finish(pipeline::full_report(&r.inputs()?, false, &cmd)?),
-        Command::All(r) => finish(pipeline::full_report(&r.inputs()?, true, &cmd)?),
+        Command::Table2(r) => finish(pipeline::ape_report(&report_inputs(r)?, false, &cmd)?),
+        Command::Table3(r) => finish(pipeline::ape_report(&report_inputs(r)?, true, &cmd)?),
+        Command::Figures(r) => finish(pipeline::full_report(&report_inputs(r)?, false, &cmd)?),
+        Command::All(r) => finish(pipeline::full_report(&report_inputs(r)?, true, &cmd)?),
     }
 }

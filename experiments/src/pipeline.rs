@@ -9,10 +9,12 @@
 //! * Estimator trajectories are read with this crate's evo-rule TUM reader ([`crate::tum`]),
 //!   so anything `evo_ape` accepts is accepted here too.
 //! * `--weights RUN_DIR`: the training run (weights, metadata, `metrics.csv`).
-//! * `--trajectories DIR` (default `RUN_DIR/trajectories`): the estimator's TUM outputs,
+//! * `--trajectories DIR` (default `OUT/trajectories`): the estimator's TUM outputs,
 //!   `<sequence>.baseline.tum` and `<sequence>.icd.tum`, and for the blackout experiment
 //!   `<sequence>.baseline.blackout.tum` and `<sequence>.icd.blackout.tum`, as written by
-//!   `icd-slam --out`.
+//!   `icd-slam --out`. With [`RunInputs::estimator`] set (the CLI default for `table2`,
+//!   `table3`, `figures` and `all`) the missing ones, and those made with other settings, are
+//!   produced by running icd-slam as a library ([`crate::slam_runs`]).
 //!
 //! * `--predictions DIR` (optional): the network's per-window predictions,
 //!   `<sequence>.predictions.csv` (format: [`crate::network::read_predictions_csv`]).
@@ -24,15 +26,19 @@
 //! fails with [`ExpError::Missing`] naming it.
 
 use crate::ape::{Alignment, ApeOptions, ApeResult, ape};
+use crate::context;
 use crate::error::{ExpError, Result};
 use crate::figures::{self, NamedTrajectory, TrajectoryFigure, XyzBandsFigure};
 use crate::network::{self, NetworkEvaluation};
 use crate::paper;
 use crate::report::{Provenance, Report};
+use crate::slam_runs::{self, EstimatorSettings, RunRecord};
+use crate::tables::Column;
 use crate::tables::{self, ApeComparisonRow, ApeTableKind, MaxMean, Table};
 use crate::tum::read_tum;
 use icd_data::PoseSample;
 use std::path::{Path, PathBuf};
+use std::time::Instant;
 
 /// Common inputs of the report subcommands.
 #[derive(Debug, Clone, PartialEq)]
@@ -53,6 +59,14 @@ pub struct RunInputs {
     pub metrics_csv: Option<PathBuf>,
     /// Directory of `<sequence>.predictions.csv` from ICD-Net inference, if available.
     pub predictions: Option<PathBuf>,
+    /// Run icd-slam (library) for trajectories that are missing or were made with other
+    /// settings ([`crate::slam_runs`]); `None` = only read existing trajectories.
+    pub estimator: Option<EstimatorSettings>,
+    /// A hand-written markdown discussion to include in the report (`--notes FILE`).
+    pub notes: Option<PathBuf>,
+    /// Training done by this invocation before the report (`--train`): its wall time [s] and
+    /// what was run. Reported, but not counted in the report's own runtime.
+    pub training: Option<(f64, String)>,
 }
 
 impl RunInputs {
@@ -74,13 +88,18 @@ impl RunInputs {
             blackouts: Vec::new(),
             metrics_csv: None,
             predictions: None,
+            estimator: None,
+            notes: None,
+            training: None,
         }
     }
 
+    /// `--trajectories DIR`, else the report's own `OUT/trajectories` (the estimator runs are
+    /// part of the report; nothing is written into the dataset or run directories).
     pub fn trajectories_dir(&self) -> PathBuf {
         self.trajectories
             .clone()
-            .unwrap_or_else(|| self.weights.join("trajectories"))
+            .unwrap_or_else(|| self.out.join("trajectories"))
     }
 
     pub fn metrics_path(&self) -> PathBuf {
@@ -292,7 +311,11 @@ fn report_for(inputs: &RunInputs, title: &str, command: &str) -> Result<Report> 
 }
 
 /// Adds Table II or III and its trajectory figures to `report`.
-fn add_ape_section(report: &mut Report, inputs: &RunInputs, blackout: bool) -> Result<Table> {
+fn add_ape_section(
+    report: &mut Report,
+    inputs: &RunInputs,
+    blackout: bool,
+) -> Result<Vec<ApeComparisonRow>> {
     let results = evaluate_ape(inputs, blackout)?;
     let rows: Vec<ApeComparisonRow> = results.iter().map(SequenceApe::row).collect();
     let kind = if blackout {
@@ -361,12 +384,34 @@ fn add_ape_section(report: &mut Report, inputs: &RunInputs, blackout: bool) -> R
         };
         report.add_figure(&name, &caption)?;
     }
-    Ok(table)
+    Ok(rows)
 }
 
 /// The icd-slam run summary beside the ICD blackout trajectory (`<out>.json`).
 fn summary_path(dir: &Path, sequence: &str) -> PathBuf {
     trajectory_path(dir, sequence, "icd", true).with_extension("json")
+}
+
+/// The `"blackout"` field (`[start, end]`, seconds after the first IMU sample) of the icd-slam
+/// summary beside the ICD blackout trajectory; `None` when there is no summary or no field.
+fn summary_blackout(inputs: &RunInputs, sequence: &str) -> Result<Option<(f64, f64)>> {
+    let p = summary_path(&inputs.trajectories_dir(), sequence);
+    if !p.is_file() {
+        return Ok(None);
+    }
+    let text = std::fs::read_to_string(&p).map_err(|e| ExpError::io(&p, e))?;
+    let v: serde_json::Value = serde_json::from_str(&text)
+        .map_err(|e| ExpError::parse(&p, e.line(), format!("not valid JSON: {e}")))?;
+    match v.get("blackout").and_then(|b| b.as_array()) {
+        Some(a) if a.len() == 2 => match (a[0].as_f64(), a[1].as_f64()) {
+            (Some(x), Some(y)) => Ok(Some((x, y))),
+            _ => Err(ExpError::File {
+                path: p,
+                message: "\"blackout\" must be [start, end] in seconds".into(),
+            }),
+        },
+        _ => Ok(None),
+    }
 }
 
 /// The blackout interval of a sequence on the estimator's (IMU) clock. Given as seconds after
@@ -376,28 +421,7 @@ fn summary_path(dir: &Path, sequence: &str) -> PathBuf {
 pub fn blackout_interval(inputs: &RunInputs, sequence: &str) -> Result<Option<(f64, f64)>> {
     let relative = match inputs.blackouts.iter().find(|(s, _)| s == sequence) {
         Some((_, iv)) => Some(*iv),
-        None => {
-            let p = summary_path(&inputs.trajectories_dir(), sequence);
-            if p.is_file() {
-                let text = std::fs::read_to_string(&p).map_err(|e| ExpError::io(&p, e))?;
-                let v: serde_json::Value = serde_json::from_str(&text)
-                    .map_err(|e| ExpError::parse(&p, e.line(), format!("not valid JSON: {e}")))?;
-                match v.get("blackout").and_then(|b| b.as_array()) {
-                    Some(a) if a.len() == 2 => match (a[0].as_f64(), a[1].as_f64()) {
-                        (Some(x), Some(y)) => Some((x, y)),
-                        _ => {
-                            return Err(ExpError::File {
-                                path: p,
-                                message: "\"blackout\" must be [start, end] in seconds".into(),
-                            });
-                        }
-                    },
-                    _ => None,
-                }
-            } else {
-                None
-            }
-        }
+        None => summary_blackout(inputs, sequence)?,
     };
     let Some((a, b)) = relative else {
         return Ok(None);
@@ -428,10 +452,7 @@ pub struct Outcome {
 /// Network predictions of every sequence evaluated against its ground truth: read from
 /// `--predictions DIR` when given, else computed by running the trained network of
 /// `--weights` on the paper split's test stretch (then saved to `OUT/predictions/` for re-use).
-pub fn evaluate_network(
-    inputs: &RunInputs,
-    product: &str,
-) -> Result<Vec<(String, Vec<PoseSample>, NetworkEvaluation)>> {
+pub fn evaluate_network(inputs: &RunInputs, product: &str) -> Result<Vec<Evaluated>> {
     dataset_is_simulated(&inputs.data)?;
     require_weights(&inputs.weights)?;
     if let Some(dir) = &inputs.predictions {
@@ -490,9 +511,11 @@ pub fn evaluate_network(
         .collect()
 }
 
+/// A sequence's network evaluation: name, ground truth, evaluation.
+pub type Evaluated = (String, Vec<PoseSample>, NetworkEvaluation);
+
 /// Table I and one Fig. 3 per sequence into `report`.
-fn add_table1_section(report: &mut Report, inputs: &RunInputs) -> Result<Table> {
-    let evals = evaluate_network(inputs, "Table I (network-only position errors)")?;
+fn add_table1_section(report: &mut Report, evals: &[Evaluated]) -> Result<Table> {
     let rows: Vec<tables::Table1Row> = evals
         .iter()
         .map(|(s, _, e)| tables::Table1Row {
@@ -503,7 +526,7 @@ fn add_table1_section(report: &mut Report, inputs: &RunInputs) -> Result<Table> 
     let mut table = tables::table1(&rows)?;
     table.note("Ours: positions integrated from the true position at the first window's start; errors at the window ends (the start itself is not counted).");
     report.add_table(&table)?;
-    for (seq, gt, ev) in &evals {
+    for (seq, gt, ev) in evals {
         let (t0, t1) = (ev.t_s[0], ev.t_s[ev.t_s.len() - 1]);
         let gt_part: Vec<&PoseSample> = gt.iter().filter(|p| p.t_s >= t0 && p.t_s <= t1).collect();
         let gt_t: Vec<f64> = gt_part.iter().map(|p| p.t_s).collect();
@@ -533,8 +556,7 @@ fn add_table1_section(report: &mut Report, inputs: &RunInputs) -> Result<Table> 
 }
 
 /// The uncertainty table and a pooled calibration plot into `report`.
-fn add_uncertainty_section(report: &mut Report, inputs: &RunInputs) -> Result<Table> {
-    let evals = evaluate_network(inputs, "the uncertainty-quality table and calibration plot")?;
+fn add_uncertainty_section(report: &mut Report, evals: &[Evaluated]) -> Result<Table> {
     let rows: Vec<(String, crate::metrics::UncertaintyQuality)> = evals
         .iter()
         .map(|(s, _, e)| (s.clone(), e.uncertainty))
@@ -573,7 +595,8 @@ pub fn table1_report(inputs: &RunInputs, command: &str) -> Result<Outcome> {
         "ICD-Net reproduction — Table I (network only)",
         command,
     )?;
-    add_table1_section(&mut report, inputs)?;
+    let evals = evaluate_network(inputs, "Table I (network-only position errors)")?;
+    add_table1_section(&mut report, &evals)?;
     Ok(Outcome {
         readme: report.write()?,
         missing: Vec::new(),
@@ -587,14 +610,16 @@ pub fn uncertainty_report(inputs: &RunInputs, command: &str) -> Result<Outcome> 
         "ICD-Net reproduction — uncertainty quality",
         command,
     )?;
-    add_uncertainty_section(&mut report, inputs)?;
+    let evals = evaluate_network(inputs, "the uncertainty-quality table and calibration plot")?;
+    add_uncertainty_section(&mut report, &evals)?;
     Ok(Outcome {
         readme: report.write()?,
         missing: Vec::new(),
     })
 }
 
-/// `table2` / `table3`: writes the report with the APE table and trajectory figures.
+/// `table2` / `table3`: writes the report with the APE table and trajectory figures, running
+/// the estimator first for missing trajectories when [`RunInputs::estimator`] is set.
 pub fn ape_report(inputs: &RunInputs, blackout: bool, command: &str) -> Result<Outcome> {
     require_weights(&inputs.weights)?;
     let title = if blackout {
@@ -603,12 +628,166 @@ pub fn ape_report(inputs: &RunInputs, blackout: bool, command: &str) -> Result<O
         "ICD-Net reproduction — Table II (APE)"
     };
     let mut report = report_for(inputs, title, command)?;
+    let started = Instant::now();
+    if let Some(records) = run_estimator(inputs, blackout, !blackout)? {
+        add_estimator_runs(&mut report, inputs, &records)?;
+    }
     add_ape_section(&mut report, inputs, blackout)?;
+    report.heading("Runtime");
+    report.text(&format!(
+        "This command took {:.1} s (wall clock) on {} logical CPUs.",
+        started.elapsed().as_secs_f64(),
+        cpus()
+    ));
     let readme = report.write()?;
     Ok(Outcome {
         readme,
         missing: Vec::new(),
     })
+}
+
+/// Runs the estimator for the requested Table II (`without_blackout`) / III (`with_blackout`)
+/// runs when [`RunInputs::estimator`] is set; `None` otherwise.
+pub fn run_estimator(
+    inputs: &RunInputs,
+    with_blackout: bool,
+    without_blackout: bool,
+) -> Result<Option<Vec<RunRecord>>> {
+    let Some(settings) = &inputs.estimator else {
+        return Ok(None);
+    };
+    let reqs = slam_runs::requests(
+        &inputs.sequences,
+        &inputs.blackouts,
+        with_blackout,
+        without_blackout,
+    )?;
+    slam_runs::ensure_runs(
+        &inputs.data,
+        &inputs.weights,
+        &inputs.trajectories_dir(),
+        &reqs,
+        settings,
+    )
+    .map(Some)
+}
+
+fn interval_text(iv: Option<(f64, f64)>) -> String {
+    iv.map_or_else(|| "—".into(), |(a, b)| format!("{a}–{b}"))
+}
+
+/// The estimator settings and the table of runs (status, frames, timing) into `report`.
+fn add_estimator_runs(
+    report: &mut Report,
+    inputs: &RunInputs,
+    records: &[RunRecord],
+) -> Result<()> {
+    let Some(settings) = &inputs.estimator else {
+        return Ok(());
+    };
+    report.text(&format!(
+        "icd-slam was run as a library (`icd_slam::runner::run_sequence`) by this command. Settings of every run: \
+         **initialization {}**; solver time cap lifted (`deterministic`: only VINS's 8-iteration cap ends an \
+         optimisation, so the numbers do not depend on machine speed or load); ICD-Net factors at 10 Hz on 1-s \
+         windows over the first {:.2} % of each sequence (the paper's test chunks), baseline after it; camera \
+         blackouts drop every feature of the frames in `[start, end)` seconds after the first IMU sample; {} runs \
+         in parallel. Trajectories and run summaries: [`{}`]({}).",
+        if settings.init_from_groundtruth {
+            "from ground truth** (`--init-from-groundtruth`: pose and velocity of the first frame from the ground truth, biases zero)"
+        } else {
+            "without ground truth** (the estimator's own visual-inertial initialization)"
+        },
+        100.0 * settings.nn_active_fraction,
+        settings.threads,
+        rel_to_out(inputs, &inputs.trajectories_dir()),
+        rel_to_out(inputs, &inputs.trajectories_dir()),
+    ));
+    let mut t = Table::new(
+        "estimator_runs",
+        "Estimator runs",
+        vec![
+            Column::text("sequence", "Sequence"),
+            Column::text("mode", "Mode"),
+            Column::text("blackout_s", "Blackout [s]"),
+            Column::text("status", "Status"),
+            Column::number("frames", "Frames", "", 0),
+            Column::number("keyframes", "Keyframes", "", 0),
+            Column::number("failures", "Failures", "", 0),
+            Column::number("first_estimate_s", "First estimate after", "s", 2),
+            Column::number("nn_measurements", "NN factors", "", 0),
+            Column::number("median_step_ms", "Median step", "ms", 2),
+            Column::number("wall_s", "Wall", "s", 1),
+            Column::number("realtime_factor", "× real time", "", 1),
+        ],
+    );
+    let u = |v: Option<u64>| v.map(|x| x as f64);
+    for r in records {
+        t.push_row(vec![
+            r.sequence.as_str().into(),
+            r.mode.as_str().into(),
+            interval_text(r.blackout_s).as_str().into(),
+            r.status.as_str().into(),
+            u(r.frames).into(),
+            u(r.keyframes).into(),
+            u(r.failures).into(),
+            r.first_estimate_after_s.into(),
+            u(r.nn_measurements).into(),
+            r.optimize_ms_median.into(),
+            r.wall_s.into(),
+            match (r.duration_s, r.wall_s) {
+                (Some(d), Some(w)) if w > 0.0 => Some(d / w),
+                _ => None,
+            }
+            .into(),
+        ])?;
+    }
+    t.note("Status: ran = in this invocation; reused = same settings, produced by an earlier invocation (its wall time is from then); external = a file without recorded settings, used as given; failed = no trajectory (error below).");
+    t.note("Wall = the estimator's own wall time for the run (network inference included, sequence loading excluded); × real time = sequence time covered / wall time, with the runs sharing the machine's cores.");
+    report.add_table(&t)?;
+    for r in records.iter().filter(|r| r.error.is_some()) {
+        report.text(&format!(
+            "**{} {} (blackout {}) failed:** {}",
+            r.sequence,
+            r.mode,
+            interval_text(r.blackout_s),
+            r.error.as_deref().unwrap_or_default()
+        ));
+    }
+    Ok(())
+}
+
+fn rel_to_out(inputs: &RunInputs, p: &Path) -> String {
+    p.strip_prefix(&inputs.out)
+        .unwrap_or(p)
+        .display()
+        .to_string()
+}
+
+fn cpu_diff(a: Option<f64>, b: Option<f64>) -> Option<f64> {
+    Some(b? - a?)
+}
+
+fn cpus() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+/// CPU time (user + system, all threads) of this process so far [s], from Linux
+/// `/proc/self/stat` (fields 14 and 15, in clock ticks of 1/100 s, the kernel's `USER_HZ` on
+/// every mainstream architecture). On a shared machine it measures the work independently of
+/// the other jobs: on an idle 2-core machine the wall time is about CPU time / 2.
+pub fn process_cpu_s() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // The command name (field 2) is in parentheses and may contain spaces.
+    let rest = &s[s.rfind(')')? + 2..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let (utime, stime): (f64, f64) = (f.get(11)?.parse().ok()?, f.get(12)?.parse().ok()?);
+    Some((utime + stime) / 100.0)
+}
+
+/// The 1-, 5- and 15-minute load averages (Linux `/proc/loadavg`), to judge measured times.
+pub fn load_average() -> Option<String> {
+    let s = std::fs::read_to_string("/proc/loadavg").ok()?;
+    Some(s.split_whitespace().take(3).collect::<Vec<_>>().join(" "))
 }
 
 /// Training curves from the run's metrics CSV into `report`.
@@ -660,9 +839,26 @@ fn attempt(
     }
 }
 
-/// `figures` (`tables = false`) or `all` (`tables = true`): everything whose inputs exist; the
-/// rest is listed in the report's "Not produced" section and in the returned [`Outcome`].
+/// Missing-input error parts, kept to be reported in more than one place.
+type MissingParts = (String, String);
+
+fn missing_or_err<T>(r: Result<T>) -> Result<std::result::Result<T, MissingParts>> {
+    match r {
+        Ok(v) => Ok(Ok(v)),
+        Err(ExpError::Missing { what, hint }) => Ok(Err((what, hint))),
+        Err(e) => Err(e),
+    }
+}
+
+/// `figures` (`tables = false`) or `all` (`tables = true`): runs the estimator where
+/// trajectories are missing ([`RunInputs::estimator`]), the network on the test stretches,
+/// and writes every table and figure whose inputs exist, with the report's data, weights,
+/// settings, runtimes and the regeneration commands; the rest is listed in the report's
+/// "Not produced" section and in the returned [`Outcome`].
 pub fn full_report(inputs: &RunInputs, tables: bool, command: &str) -> Result<Outcome> {
+    let started = Instant::now();
+    let cpu_at_start = process_cpu_s();
+    let load_at_start = load_average();
     require_weights(&inputs.weights)?;
     let title = if tables {
         "ICD-Net reproduction — tables and figures"
@@ -670,50 +866,341 @@ pub fn full_report(inputs: &RunInputs, tables: bool, command: &str) -> Result<Ou
         "ICD-Net reproduction — figures"
     };
     let mut report = report_for(inputs, title, command)?;
+    let mut times: Vec<(String, f64, Option<f64>)> = Vec::new();
+    let ds = context::dataset_info(&inputs.data, &inputs.sequences, &inputs.out)?;
+    let w = context::weights_info(&inputs.weights, &inputs.out)?;
+    let gt_init = inputs.estimator.as_ref().map(|e| e.init_from_groundtruth);
+    report.provenance_row(
+        "estimator initialization",
+        match gt_init {
+            Some(true) => "from ground truth (`--init-from-groundtruth`)",
+            Some(false) => "without ground truth (visual-inertial initialization)",
+            None => "not run by this command (`--no-estimator`): see the trajectories' JSON",
+        },
+    );
+
+    report.heading("Data");
+    report.text(&ds.describe(&inputs.data));
+    if let Some(t) = ds.parameter_table()? {
+        report.add_table(&t)?;
+    }
+    report.heading("Weights");
+    report.text(&w.describe(&inputs.weights));
+    if let Some(cfg) = &w.config_toml {
+        report.text(&format!(
+            "<details><summary>Training config (<code>config.toml</code> of the run)</summary>\n\n```toml\n{}\n```\n\n</details>",
+            cfg.trim_end()
+        ));
+    }
+    if let Some((secs, what)) = &inputs.training {
+        report.text(&format!(
+            "The weights were trained by this invocation (`--train`): {what}, {secs:.0} s wall clock (not counted in the runtime below)."
+        ));
+    }
+
+    report.heading("Estimator runs and camera blackouts");
+    let (t0, c0) = (Instant::now(), process_cpu_s());
+    let records = missing_or_err(run_estimator(inputs, true, true))?;
+    let estimator_s = t0.elapsed().as_secs_f64();
+    let estimator_cpu_s = cpu_diff(c0, process_cpu_s());
+    add_blackout_table(&mut report, inputs)?;
+    match &records {
+        Ok(Some(r)) => {
+            times.push((
+                format!(
+                    "estimator: {} runs ({} ran, {} reused), {} in parallel",
+                    r.len(),
+                    r.iter().filter(|x| x.status == "ran").count(),
+                    r.iter().filter(|x| x.status != "ran").count(),
+                    inputs.estimator.as_ref().map_or(1, |e| e.threads)
+                ),
+                estimator_s,
+                estimator_cpu_s,
+            ));
+            add_estimator_runs(&mut report, inputs, r)?;
+        }
+        Ok(None) => report.text(&format!(
+            "The estimator was not run by this command (`--no-estimator`); trajectories read from `{}`.",
+            inputs.trajectories_dir().display()
+        )),
+        Err((what, hint)) => {
+            report.text(&format!("*Not produced* — missing {what}: {hint}."));
+            report.add_missing("estimator runs", &format!("missing {what}: {hint}"));
+        }
+    }
+
+    let (t0, c0) = (Instant::now(), process_cpu_s());
+    let evals = missing_or_err(evaluate_network(
+        inputs,
+        "Table I, Fig. 3, the uncertainty table and the calibration plot",
+    ))?;
+    times.push((
+        "network inference on the test stretches (Table I, uncertainty)".into(),
+        t0.elapsed().as_secs_f64(),
+        cpu_diff(c0, process_cpu_s()),
+    ));
+    let with_evals =
+        |r: &mut Report, f: &dyn Fn(&mut Report, &[Evaluated]) -> Result<()>| match &evals {
+            Ok(e) => f(r, e),
+            Err((what, hint)) => Err(missing(what.clone(), hint.clone())),
+        };
+    let (t0, c0) = (Instant::now(), process_cpu_s());
     if tables {
         report.heading("Table I and Fig. 3 — network only");
         attempt(&mut report, "Table I and Fig. 3", |r| {
-            add_table1_section(r, inputs).map(|_| ())
+            with_evals(r, &|r, e| add_table1_section(r, e).map(|_| ()))
         })?;
     } else {
         report.heading("Fig. 3 — positions from the network with ±1σ");
         attempt(&mut report, "Fig. 3 (x/y/z with ±1σ bands)", |r| {
-            add_table1_section(r, inputs).map(|_| ())
+            with_evals(r, &|r, e| add_table1_section(r, e).map(|_| ()))
         })?;
     }
-    report.heading("Table II / Fig. 4 — estimator APE");
-    attempt(
-        &mut report,
-        if tables {
-            "Table II and Fig. 4"
+    let mut ape_rows: [Option<Vec<ApeComparisonRow>>; 2] = [None, None];
+    for (k, blackout) in [false, true].into_iter().enumerate() {
+        report.heading(if blackout {
+            "Table III / Fig. 5 — camera blackout"
         } else {
-            "Fig. 4"
-        },
-        |r| add_ape_section(r, inputs, false).map(|_| ()),
-    )?;
-    report.heading("Table III / Fig. 5 — camera blackout");
-    attempt(
-        &mut report,
-        if tables {
-            "Table III and Fig. 5"
-        } else {
-            "Fig. 5"
-        },
-        |r| add_ape_section(r, inputs, true).map(|_| ()),
-    )?;
+            "Table II / Fig. 4 — estimator APE"
+        });
+        let what = match (blackout, tables) {
+            (false, true) => "Table II and Fig. 4",
+            (false, false) => "Fig. 4",
+            (true, true) => "Table III and Fig. 5",
+            (true, false) => "Fig. 5",
+        };
+        attempt(&mut report, what, |r| {
+            ape_rows[k] = Some(add_ape_section(r, inputs, blackout)?);
+            Ok(())
+        })?;
+    }
     report.heading("Uncertainty quality");
     attempt(&mut report, "uncertainty table and calibration plot", |r| {
-        add_uncertainty_section(r, inputs).map(|_| ())
+        with_evals(r, &|r, e| add_uncertainty_section(r, e).map(|_| ()))
     })?;
     report.heading("Training");
     attempt(&mut report, "training curves", |r| {
         add_training_curves(r, inputs)
     })?;
+    times.push((
+        "APE, tables and figures".into(),
+        t0.elapsed().as_secs_f64(),
+        cpu_diff(c0, process_cpu_s()),
+    ));
+
+    report.heading("Agreement with the paper (computed from the tables above)");
+    let findings = findings(evals.as_ref().ok().map(|e| e.as_slice()), &ape_rows);
+    report.text(&if findings.is_empty() {
+        "Nothing to compare: the tables were not produced.".to_string()
+    } else {
+        findings.join("\n")
+    });
+    report.heading("Discussion");
+    match &inputs.notes {
+        Some(p) => {
+            let text = std::fs::read_to_string(p).map_err(|e| ExpError::io(p, e))?;
+            report.text(text.trim_end());
+        }
+        None => {
+            report.text("*No discussion supplied* (`--notes FILE` includes a hand-written one).")
+        }
+    }
+
+    let total_s = started.elapsed().as_secs_f64();
+    let total_cpu_s = cpu_diff(cpu_at_start, process_cpu_s());
+    report.heading("Runtimes");
+    let mut rt = Table::new(
+        "runtimes",
+        "Runtimes of this report",
+        vec![
+            Column::text("step", "Step"),
+            Column::number("wall_s", "Wall clock", "s", 1),
+            Column::number("cpu_s", "CPU time", "s", 1),
+        ],
+    );
+    for (step, secs, cpu) in &times {
+        rt.push_row(vec![step.as_str().into(), (*secs).into(), (*cpu).into()])?;
+    }
+    rt.push_row(vec![
+        "total (training excluded)".into(),
+        total_s.into(),
+        total_cpu_s.into(),
+    ])?;
+    if let Some((secs, _)) = &inputs.training {
+        rt.push_row(vec![
+            "training (--train; not in the total)".into(),
+            (*secs).into(),
+            None.into(),
+        ])?;
+    }
+    rt.note("CPU time = user + system time of this process over all its threads (Linux /proc/self/stat); on an idle machine with N cores the wall time is about CPU time / N for the parallel estimator runs.");
+    rt.note(format!(
+        "{} logical CPUs; load average (1/5/15 min) at start {}, at end {} — a load above the CPU count means other jobs shared the machine and the wall times are longer than on an idle one.",
+        cpus(),
+        load_at_start.as_deref().unwrap_or("unknown"),
+        load_average().as_deref().unwrap_or("unknown"),
+    ));
+    report.add_table(&rt)?;
+
+    let args = command.strip_prefix("experiments ").unwrap_or(command);
+    report.set_preamble(&format!(
+        "Regenerate from a fresh clone (simulate the dataset, train the weights, run every experiment):\n\n{}\n\n\
+         `experiments {}` took **{:.0} s** wall clock and {} CPU time here (training excluded; {} logical CPUs, load average {} at the start); \
+         details under [Runtimes](#runtimes). Estimator initialization: **{}**.",
+        context::regeneration_commands(&inputs.data, &inputs.weights, &ds, &w, args),
+        if tables { "all" } else { "figures" },
+        total_s,
+        total_cpu_s.map_or("unknown".into(), |c| format!("{c:.0} s")),
+        cpus(),
+        load_at_start.as_deref().unwrap_or("unknown"),
+        match gt_init {
+            Some(true) => "from ground truth",
+            Some(false) => "without ground truth",
+            None => "not run here",
+        }
+    ));
     let readme = report.write()?;
     Ok(Outcome {
         readme,
         missing: report.missing().to_vec(),
     })
+}
+
+/// The blackout interval of each sequence: what the estimator ran with (or will use).
+fn add_blackout_table(report: &mut Report, inputs: &RunInputs) -> Result<()> {
+    let mut t = Table::new(
+        "blackouts",
+        "Camera blackouts (Table III)",
+        vec![
+            Column::text("sequence", "Sequence"),
+            Column::number("start_s", "Start", "s", 1),
+            Column::number("end_s", "End", "s", 1),
+            Column::number("duration_s", "Duration", "s", 1),
+            Column::text("origin", "Chosen by"),
+        ],
+    );
+    for seq in &inputs.sequences {
+        let given = inputs
+            .blackouts
+            .iter()
+            .find(|(s, _)| s == seq)
+            .map(|(_, iv)| *iv);
+        let (iv, origin) = match (
+            given,
+            summary_blackout(inputs, seq)?,
+            slam_runs::paper_blackout(seq),
+        ) {
+            (Some(iv), _, _) => (Some(iv), "--blackout option"),
+            (None, Some(iv), _) => (Some(iv), "run summary"),
+            (None, None, Some(iv)) => (
+                Some(iv),
+                "fixed (experiments::slam_runs::PAPER_BLACKOUTS_S)",
+            ),
+            (None, None, None) => (None, "none"),
+        };
+        t.push_row(vec![
+            seq.as_str().into(),
+            iv.map(|v| v.0).into(),
+            iv.map(|v| v.1).into(),
+            iv.map(|v| v.1 - v.0).into(),
+            origin.into(),
+        ])?;
+    }
+    t.note("Seconds after the first IMU sample; every feature of the frames in [start, end) is dropped (the frames still arrive, as the paper's black frames).");
+    t.note("Fixed intervals: chosen once from the ground truth, not from estimator results — each starts >= 8 s in (initialization and R_W→SLAM alignment done), ends >= 6 s before the end of the network-active first two thirds, and covers > 90° of heading change; 4–7 s long as in the paper.");
+    report.add_table(&t).map(|_| ())
+}
+
+/// One-line comparisons with the paper, computed from our rows.
+fn findings(evals: Option<&[Evaluated]>, ape: &[Option<Vec<ApeComparisonRow>>; 2]) -> Vec<String> {
+    let mut out = Vec::new();
+    if let Some(evals) = evals.filter(|e| !e.is_empty()) {
+        let n = evals.len() as f64;
+        let mae: f64 = evals
+            .iter()
+            .map(|(_, _, e)| e.position_errors.mae_3d)
+            .sum::<f64>()
+            / n;
+        let axes: [f64; 3] = std::array::from_fn(|k| {
+            evals
+                .iter()
+                .map(|(_, _, e)| e.position_errors.mae[k])
+                .sum::<f64>()
+                / n
+        });
+        let p = paper::TABLE1_AVERAGE;
+        out.push(format!(
+            "- **Table I**: average 3-D MAE of the network-only positions {mae:.2} m (paper {:.2} m, ratio {:.2}); per axis x/y/z {:.2} / {:.2} / {:.2} m (paper {:.2} / {:.2} / {:.2} m).",
+            p.mae_3d,
+            mae / p.mae_3d,
+            axes[0], axes[1], axes[2], p.mae[0], p.mae[1], p.mae[2]
+        ));
+        let w1: f64 = evals
+            .iter()
+            .map(|(_, _, e)| e.uncertainty.within_1sigma.iter().sum::<f64>() / 3.0)
+            .sum::<f64>()
+            / n;
+        let d2: f64 = evals
+            .iter()
+            .map(|(_, _, e)| e.uncertainty.mean_mahalanobis_sq)
+            .sum::<f64>()
+            / n;
+        out.push(format!(
+            "- **Uncertainty** (the paper claims calibrated σ but reports no measure): on average {:.0} % of the per-window errors lie within ±1σ (calibrated: 68 %) and the mean squared Mahalanobis distance is {d2:.2} (calibrated: 3) — the predicted σ is {}.",
+            100.0 * w1,
+            if d2 > 4.5 { "too small (over-confident)" } else if d2 < 2.0 { "too large (under-confident)" } else { "roughly calibrated" }
+        ));
+    }
+    for (k, rows) in ape.iter().enumerate() {
+        let Some(rows) = rows.as_ref().filter(|r| !r.is_empty()) else {
+            continue;
+        };
+        let (name, paper_rows, paper_avg) = if k == 0 {
+            ("Table II", &paper::TABLE2, &paper::TABLE2_AVERAGE)
+        } else {
+            ("Table III", &paper::TABLE3, &paper::TABLE3_AVERAGE)
+        };
+        let better = rows.iter().filter(|r| r.icd.mean < r.baseline.mean).count();
+        let paper_better = rows
+            .iter()
+            .filter(|r| {
+                paper_rows
+                    .iter()
+                    .any(|p| p.sequence == r.sequence && p.icd_mean < p.baseline_mean)
+            })
+            .count();
+        let avg = tables::ape_average(rows).ok();
+        out.push(format!(
+            "- **{name}**: ICD-Net lowers the mean APE on {better} of {} sequences (paper: {paper_better} of them){}.",
+            rows.len(),
+            avg.map(|(b, i, imp)| format!(
+                "; average mean APE {:.2} m → {:.2} m, average improvement {:.1} % (max) / {:.1} % (mean) against the paper's {:.1} % / {:.1} % ({:.2} m → {:.2} m)",
+                b.mean, i.mean, imp[0], imp[1], paper_avg.improvement_max_pct, paper_avg.improvement_mean_pct, paper_avg.baseline_mean, paper_avg.icd_mean
+            ))
+            .unwrap_or_default()
+        ));
+    }
+    if let (Some(normal), Some(black)) = (&ape[0], &ape[1]) {
+        let ratios: Vec<String> = normal
+            .iter()
+            .filter_map(|n| {
+                let b = black.iter().find(|b| b.sequence == n.sequence)?;
+                Some(format!(
+                    "{} ×{:.1} baseline / ×{:.1} ICD-Net",
+                    n.sequence,
+                    b.baseline.mean / n.baseline.mean,
+                    b.icd.mean / n.icd.mean
+                ))
+            })
+            .collect();
+        if !ratios.is_empty() {
+            out.push(format!(
+                "- **Blackout effect** (mean APE with blackout / without): {}. The paper's baseline grows ×1.8 (ind_frw_6) to ×61 (ind_frw_3).",
+                ratios.join("; ")
+            ));
+        }
+    }
+    out
 }
 
 /// Parses `SEQ=START:END` (seconds).

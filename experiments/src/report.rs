@@ -74,6 +74,9 @@ pub struct Report {
     title: String,
     provenance: Provenance,
     simulated: bool,
+    /// Markdown shown right under the title (and the simulated-data banner), above the
+    /// provenance table: e.g. the regeneration commands.
+    preamble: Option<String>,
     blocks: Vec<Block>,
     missing: Vec<(String, String)>,
 }
@@ -86,6 +89,7 @@ impl Report {
             title: title.into(),
             provenance,
             simulated,
+            preamble: None,
             blocks: Vec::new(),
             missing: Vec::new(),
         }
@@ -96,6 +100,16 @@ impl Report {
     }
     pub fn is_simulated(&self) -> bool {
         self.simulated
+    }
+
+    /// Sets the text shown above the provenance table (see [`Report::to_markdown`]).
+    pub fn set_preamble(&mut self, text: &str) {
+        self.preamble = Some(text.into());
+    }
+
+    /// Adds a `(field, value)` row to the provenance table.
+    pub fn provenance_row(&mut self, field: &str, value: &str) {
+        self.provenance.extra.push((field.into(), value.into()));
     }
 
     pub fn heading(&mut self, text: &str) {
@@ -160,6 +174,9 @@ impl Report {
                 "> **SIMULATED DATA.** Every number and figure in this report was computed from data written by the \
                  `icd-data` simulator, not from real UZH-FPV recordings. Compare trends with the paper, not values.\n\n",
             );
+        }
+        if let Some(p) = &self.preamble {
+            let _ = write!(s, "{}\n\n", p.trim_end());
         }
         s.push_str("## Provenance\n\n| field | value |\n|---|---|\n");
         let p = &self.provenance;
@@ -293,10 +310,21 @@ mod tests {
         )
         .unwrap();
         r.add_figure("cal.png", "Calibration").unwrap();
-        r.add_missing("Table I", "no ICD-Net inference API in icd-model yet");
+        r.add_missing(
+            "Table I",
+            "missing ICD-Net inference: no usable trained export in w",
+        );
+        r.set_preamble("Regenerate: `experiments all`.");
+        r.provenance_row("estimator initialization", "from ground truth");
         let readme = r.write().unwrap();
         let md = std::fs::read_to_string(&readme).unwrap();
         assert!(md.starts_with("# ICD-Net reproduction\n\n> **SIMULATED DATA.**"));
+        // The preamble sits between the banner and the provenance table.
+        let pre = md
+            .find("Regenerate: `experiments all`.\n\n## Provenance")
+            .unwrap();
+        assert!(pre > md.find("SIMULATED DATA").unwrap());
+        assert!(md.contains("| estimator initialization | from ground truth |"));
         assert!(md.contains("| git commit | abc123 |"));
         assert!(md.contains("| data | `d` (simulated) |"));
         assert!(md.contains("| APE | SE(3) Umeyama, t_max_diff 0.01 s |"));
@@ -304,7 +332,7 @@ mod tests {
         assert!(md.contains("Files: [CSV](tables/t1.csv), [JSON](tables/t1.json)."));
         assert!(md.contains("![Calibration](figures/cal.png)"));
         assert!(md.contains(
-            "## Not produced\n\n- **Table I**: no ICD-Net inference API in icd-model yet"
+            "## Not produced\n\n- **Table I**: missing ICD-Net inference: no usable trained export in w"
         ));
         let j: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(dir.join("provenance.json")).unwrap())

@@ -4,7 +4,7 @@
 use experiments::pipeline::{self, RunInputs};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::process::{Command, Output};
 
 fn fixtures() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/ape")
@@ -83,6 +83,7 @@ fn all_writes_tables_with_evo_numbers_and_lists_what_is_missing() {
     let (data, run, out) = make_world("all");
     let mut inputs = RunInputs::new(&data, &run, &out);
     inputs.sequences = vec!["indoor_forward_6".into(), "indoor_forward_3".into()];
+    inputs.trajectories = Some(run.join("trajectories"));
     inputs.blackouts = vec![pipeline::parse_blackout("indoor_forward_3=1.0:2.0").unwrap()];
     let outcome = pipeline::full_report(&inputs, true, "experiments all (test)").unwrap();
 
@@ -171,59 +172,44 @@ fn cleanup(data: &Path) {
     }
 }
 
+/// Runs `experiments SUB --data DATA --weights RUN --out OUT` reading the test world's
+/// trajectories only (`--no-estimator`), plus `extra` arguments.
+fn run_cli(sub: &str, data: &Path, run: &Path, out: &Path, extra: &[&str]) -> Output {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_experiments"));
+    c.arg(sub)
+        .arg("--data")
+        .arg(data)
+        .arg("--weights")
+        .arg(run)
+        .arg("--out")
+        .arg(out);
+    if sub != "table1" {
+        c.arg("--no-estimator")
+            .arg("--trajectories")
+            .arg(run.join("trajectories"));
+    }
+    c.args(extra).output().unwrap()
+}
+
 #[test]
 fn cli_fails_clearly_when_upstream_pieces_are_missing() {
     let (data, run, out) = make_world("cli");
-    let exe = env!("CARGO_BIN_EXE_experiments");
     // No trajectories for indoor_forward_9 (a default sequence): table2 names the file and the
     // icd-slam command that makes it.
-    let o = Command::new(exe)
-        .args([
-            "table2",
-            "--data",
-            data.to_str().unwrap(),
-            "--weights",
-            run.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ])
-        .output()
-        .unwrap();
+    let o = run_cli("table2", &data, &run, &out, &[]);
     assert!(!o.status.success());
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(
         err.contains("missing ground truth") && err.contains("indoor_forward_9"),
         "{err}"
     );
-    let o = Command::new(exe)
-        .args([
-            "table1",
-            "--data",
-            data.to_str().unwrap(),
-            "--weights",
-            run.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ])
-        .output()
-        .unwrap();
+    let o = run_cli("table1", &data, &run, &out, &[]);
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("missing ICD-Net inference"));
     // With the sequences that exist, table2 succeeds; the icd trajectory removed → clear error.
     std::fs::remove_file(run.join("trajectories/indoor_forward_3.icd.tum")).unwrap();
-    let o = Command::new(exe)
-        .args([
-            "table2",
-            "--data",
-            data.to_str().unwrap(),
-            "--weights",
-            run.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ])
-        .args(["--sequences", "indoor_forward_6,indoor_forward_3"])
-        .output()
-        .unwrap();
+    let seqs = ["--sequences", "indoor_forward_6,indoor_forward_3"];
+    let o = run_cli("table2", &data, &run, &out, &seqs);
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success());
     assert!(
@@ -231,19 +217,13 @@ fn cli_fails_clearly_when_upstream_pieces_are_missing() {
         "{err}"
     );
     // `all` writes what it can and exits non-zero, listing the rest.
-    let o = Command::new(exe)
-        .args([
-            "all",
-            "--data",
-            data.to_str().unwrap(),
-            "--weights",
-            run.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ])
-        .args(["--sequences", "indoor_forward_6"])
-        .output()
-        .unwrap();
+    let o = run_cli(
+        "all",
+        &data,
+        &run,
+        &out,
+        &["--sequences", "indoor_forward_6"],
+    );
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stdout).contains("report: "));
     assert!(

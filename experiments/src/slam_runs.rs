@@ -1,0 +1,495 @@
+//! The estimator runs behind Tables II and III: icd-slam, called as a library
+//! (`icd_slam::runner::run_sequence`), over each test sequence × {baseline, ICD-Net} ×
+//! {no blackout, blackout}. Each run writes its newest-frame trajectory (TUM, what
+//! `evo_ape tum` reads) and a JSON run summary into the trajectories directory, in the layout
+//! the table subcommands read (`<seq>.<mode>[.blackout].{tum,json}`), exactly as
+//! `icd-slam --out` would; the JSON also records the settings under `"experiments"`, so a later
+//! invocation re-uses a run only when its settings are the ones asked for.
+//!
+//! Settings shared by every run (stated in the report):
+//! * the solver's time cap is lifted (`icd_slam::runner::deterministic`, the library form of
+//!   `icd-slam --deterministic`): only the iteration cap ends an optimisation, so the numbers do
+//!   not depend on machine speed or load, and runs in parallel threads give the same bytes as
+//!   runs one after the other;
+//! * ICD-Net factors only over the first two thirds of each sequence ([`NN_ACTIVE_FRACTION`],
+//!   the paper's test chunks; `icd-slam --mode icd`'s default), baseline after it;
+//! * initialization from ground truth only when asked (`--init-from-groundtruth`); otherwise
+//!   the estimator's own visual-inertial initialization.
+
+use crate::error::{ExpError, Result};
+use icd_slam::factors::nn_velocity::VelocityMeasurementSource;
+use icd_slam::network::NetworkVelocitySource;
+use icd_slam::runner::{self, Mode, RunConfig};
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::Instant;
+
+/// The fixed camera-blackout intervals of Table III, `[start, end)` in seconds after the first
+/// IMU sample (as `icd-slam --blackout`). The paper removes "between 4 to 7 seconds" of camera
+/// data per sequence without saying where; these were chosen once from the ground truth of
+/// both datasets (same sequence names and durations), not from any estimator result:
+/// each interval starts ≥ 8 s into the sequence (initialization, the R_W→SLAM alignment from
+/// the first frames and the first NN windows are done), ends ≥ 6 s before the end of the
+/// network-active first two thirds (so the recovery with the network still active is part of
+/// the measurement), and covers more than 90° of heading change at 3–11 m/s (the hardest
+/// motion for a visual-inertial estimator without vision). Durations 6, 5 and 4 s span the
+/// paper's range.
+pub const PAPER_BLACKOUTS_S: [(&str, (f64, f64)); 3] = [
+    // 49.5 s; NN active until 33.0 s; two turns (builtin laps: ≈ 300° of heading change).
+    ("indoor_forward_3", (15.0, 21.0)),
+    // 30.2 s; NN active until 20.1 s; the fastest stretch (up to ≈ 12 m/s) with two turns.
+    ("indoor_forward_6", (9.0, 14.0)),
+    // 28.8 s; NN active until 19.2 s; one sustained turn at 3–5 m/s.
+    ("indoor_forward_9", (9.0, 13.0)),
+];
+
+/// The network-active fraction of each sequence: the paper evaluates the network on the first
+/// two thirds of each test sequence (its test chunks). Same value as `icd-slam --mode icd`.
+pub const NN_ACTIVE_FRACTION: f64 = 0.6667;
+
+/// The fixed blackout of `sequence`, if it is one of the paper's test sequences.
+pub fn paper_blackout(sequence: &str) -> Option<(f64, f64)> {
+    PAPER_BLACKOUTS_S
+        .iter()
+        .find(|(s, _)| *s == sequence)
+        .map(|(_, iv)| *iv)
+}
+
+/// How the estimator is run for the tables.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EstimatorSettings {
+    /// Start every run from the ground-truth pose and velocity (biases zero) instead of the
+    /// estimator's own initialization.
+    pub init_from_groundtruth: bool,
+    /// See [`NN_ACTIVE_FRACTION`].
+    pub nn_active_fraction: f64,
+    /// Runs in parallel (each run is single-threaded apart from the network's forward passes).
+    pub threads: usize,
+    /// Run again even when a trajectory with the same settings exists.
+    pub rerun: bool,
+}
+
+impl Default for EstimatorSettings {
+    fn default() -> Self {
+        EstimatorSettings {
+            init_from_groundtruth: false,
+            nn_active_fraction: NN_ACTIVE_FRACTION,
+            threads: std::thread::available_parallelism().map_or(2, |n| n.get()),
+            rerun: false,
+        }
+    }
+}
+
+/// One estimator run to make (or re-use).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunRequest {
+    pub sequence: String,
+    /// `"baseline"` or `"icd"` (the file-name part, as `icd-slam --mode`).
+    pub mode: &'static str,
+    /// Blackout `[start, end)` [s after the first IMU sample].
+    pub blackout_s: Option<(f64, f64)>,
+}
+
+impl RunRequest {
+    /// `DIR/<seq>.<mode>[.blackout].tum`.
+    pub fn trajectory_path(&self, dir: &Path) -> PathBuf {
+        crate::pipeline::trajectory_path(dir, &self.sequence, self.mode, self.blackout_s.is_some())
+    }
+}
+
+/// What happened to one requested run (a row of the report's estimator table).
+#[derive(Debug, Clone, Serialize)]
+pub struct RunRecord {
+    pub sequence: String,
+    pub mode: String,
+    pub blackout_s: Option<(f64, f64)>,
+    pub trajectory: PathBuf,
+    /// `"ran"` (in this invocation), `"reused"` (same settings, earlier invocation) or
+    /// `"external"` (a file without recorded settings, e.g. from the icd-slam CLI: used as given).
+    pub status: String,
+    /// The failure, when the run did not produce a trajectory.
+    pub error: Option<String>,
+    pub frames: Option<u64>,
+    pub keyframes: Option<u64>,
+    pub failures: Option<u64>,
+    /// Estimator wall time of the run (from its summary) [s].
+    pub wall_s: Option<f64>,
+    /// Sequence time covered by the trajectory [s].
+    pub duration_s: Option<f64>,
+    pub optimize_ms_median: Option<f64>,
+    pub nn_measurements: Option<u64>,
+    /// Time of the first estimate after the start of the IMU log [s] (initialization delay).
+    pub first_estimate_after_s: Option<f64>,
+}
+
+/// The twelve runs of Tables II and III for `sequences`; blackouts from `blackouts` (per
+/// sequence), else [`paper_blackout`]. A sequence without either cannot have its blackout runs.
+pub fn requests(
+    sequences: &[String],
+    blackouts: &[(String, (f64, f64))],
+    with_blackout: bool,
+    without_blackout: bool,
+) -> Result<Vec<RunRequest>> {
+    let mut out = Vec::new();
+    for seq in sequences {
+        for mode in ["baseline", "icd"] {
+            if without_blackout {
+                out.push(RunRequest {
+                    sequence: seq.clone(),
+                    mode,
+                    blackout_s: None,
+                });
+            }
+            if with_blackout {
+                let iv = blackouts
+                    .iter()
+                    .find(|(s, _)| s == seq)
+                    .map(|(_, iv)| *iv)
+                    .or_else(|| paper_blackout(seq))
+                    .ok_or_else(|| {
+                        ExpError::Input(format!(
+                            "no blackout interval for {seq}: pass --blackout {seq}=START:END (seconds after the first IMU sample)"
+                        ))
+                    })?;
+                out.push(RunRequest {
+                    sequence: seq.clone(),
+                    mode,
+                    blackout_s: Some(iv),
+                });
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// The settings recorded under `"experiments"` in a run's JSON; a run is re-used only when
+/// they are equal.
+fn settings_record(
+    data: &Path,
+    weights: &Path,
+    req: &RunRequest,
+    s: &EstimatorSettings,
+) -> serde_json::Value {
+    let canonical = |p: &Path| {
+        std::fs::canonicalize(p)
+            .unwrap_or_else(|_| p.to_path_buf())
+            .display()
+            .to_string()
+    };
+    serde_json::json!({
+        "data": canonical(data),
+        "sequence": req.sequence,
+        "mode": req.mode,
+        "blackout_s": req.blackout_s.map(|(a, b)| [a, b]),
+        "init_from_groundtruth": s.init_from_groundtruth,
+        "nn_active_fraction": if req.mode == "icd" { Some(s.nn_active_fraction) } else { None },
+        "weights": (req.mode == "icd").then(|| canonical(weights)),
+        "deterministic": true,
+    })
+}
+
+fn json_u64(v: &serde_json::Value, k: &str) -> Option<u64> {
+    v.get(k).and_then(|x| x.as_u64())
+}
+fn json_f64(v: &serde_json::Value, k: &str) -> Option<f64> {
+    v.get(k).and_then(|x| x.as_f64())
+}
+
+/// A report row from a run summary (icd-slam's JSON layout).
+fn record_from_summary(
+    req: &RunRequest,
+    path: &Path,
+    status: &str,
+    summary: &serde_json::Value,
+    imu_start_s: Option<f64>,
+    first_estimate_s: Option<f64>,
+) -> RunRecord {
+    RunRecord {
+        sequence: req.sequence.clone(),
+        mode: req.mode.into(),
+        blackout_s: req.blackout_s,
+        trajectory: path.to_path_buf(),
+        status: status.into(),
+        error: None,
+        frames: json_u64(summary, "frames"),
+        keyframes: json_u64(summary, "keyframes"),
+        failures: json_u64(summary, "failures"),
+        wall_s: json_f64(summary, "wall_s"),
+        duration_s: json_f64(summary, "duration_s"),
+        optimize_ms_median: json_f64(summary, "optimize_ms_median"),
+        nn_measurements: json_u64(summary, "nn_measurements"),
+        first_estimate_after_s: match (imu_start_s, first_estimate_s) {
+            (Some(a), Some(b)) => Some(b - a),
+            _ => json_f64(summary, "first_estimate_after_s"),
+        },
+    }
+}
+
+/// An existing run that can be used instead of running again: `Some("reused")` when its
+/// recorded settings equal the requested ones, `Some("external")` when the JSON has no
+/// recorded settings (made outside `experiments`; used as given), `None` to run.
+fn reusable(
+    req: &RunRequest,
+    dir: &Path,
+    want: &serde_json::Value,
+) -> Result<Option<(String, serde_json::Value)>> {
+    let tum = req.trajectory_path(dir);
+    if !tum.is_file() {
+        return Ok(None);
+    }
+    let json = tum.with_extension("json");
+    if !json.is_file() {
+        return Ok(Some(("external".into(), serde_json::Value::Null)));
+    }
+    let text = std::fs::read_to_string(&json).map_err(|e| ExpError::io(&json, e))?;
+    let v: serde_json::Value = serde_json::from_str(&text)
+        .map_err(|e| ExpError::parse(&json, e.line(), format!("not valid JSON: {e}")))?;
+    Ok(match v.get("experiments") {
+        None => Some(("external".into(), v)),
+        Some(rec) if rec == want => Some(("reused".into(), v)),
+        Some(_) => None,
+    })
+}
+
+/// Runs (or re-uses) every request, `settings.threads` at a time, writing into `dir`.
+/// A run that fails (e.g. an initialization that never succeeds) is recorded with its error
+/// and leaves no trajectory behind (a stale file of other settings is removed), so the table
+/// that needs it reports it as missing instead of using an old result.
+pub fn ensure_runs(
+    data: &Path,
+    weights: &Path,
+    dir: &Path,
+    reqs: &[RunRequest],
+    settings: &EstimatorSettings,
+) -> Result<Vec<RunRecord>> {
+    let mut records: Vec<Option<RunRecord>> = vec![None; reqs.len()];
+    let mut todo = Vec::new();
+    for (k, req) in reqs.iter().enumerate() {
+        let want = settings_record(data, weights, req, settings);
+        match (settings.rerun, reusable(req, dir, &want)?) {
+            (false, Some((status, summary))) => {
+                records[k] = Some(record_from_summary(
+                    req,
+                    &req.trajectory_path(dir),
+                    &status,
+                    &summary,
+                    None,
+                    None,
+                ));
+            }
+            _ => todo.push(k),
+        }
+    }
+    if todo.is_empty() {
+        return Ok(records.into_iter().flatten().collect());
+    }
+    // Every sequence needed is loaded once and shared by the worker threads.
+    let mut names: Vec<&str> = todo.iter().map(|&k| reqs[k].sequence.as_str()).collect();
+    names.sort_unstable();
+    names.dedup();
+    let mut sequences = Vec::new();
+    for name in names {
+        let sdir = data.join(name);
+        if !sdir.is_dir() {
+            return Err(ExpError::Missing {
+                what: format!("sequence directory {}", sdir.display()),
+                hint: format!("the estimator runs need sequence {name}"),
+            });
+        }
+        sequences.push(icd_data::dataset::load_sequence(&sdir)?);
+    }
+    // Longest runs first, so the last thread to finish is not left with a long one.
+    let duration = |k: usize| {
+        let s = sequences.iter().find(|s| s.name == reqs[k].sequence);
+        s.and_then(|s| Some(s.imu.last()?.t_s - s.imu.first()?.t_s))
+            .unwrap_or(0.0)
+            + if reqs[k].mode == "icd" { 1e3 } else { 0.0 }
+    };
+    todo.sort_by(|&a, &b| duration(b).total_cmp(&duration(a)).then(a.cmp(&b)));
+    let next = AtomicUsize::new(0);
+    let done: Mutex<Vec<(usize, RunRecord)>> = Mutex::new(Vec::new());
+    let threads = settings.threads.clamp(1, todo.len());
+    std::thread::scope(|scope| {
+        for _ in 0..threads {
+            scope.spawn(|| {
+                loop {
+                    let i = next.fetch_add(1, Ordering::SeqCst);
+                    let Some(&k) = todo.get(i) else { break };
+                    let req = &reqs[k];
+                    let seq = sequences
+                        .iter()
+                        .find(|s| s.name == req.sequence)
+                        .expect("loaded above");
+                    let want = settings_record(data, weights, req, settings);
+                    let rec = run_one(seq, weights, dir, req, settings, want);
+                    done.lock().expect("no worker panics").push((k, rec));
+                }
+            });
+        }
+    });
+    for (k, rec) in done.into_inner().expect("no worker panics") {
+        records[k] = Some(rec);
+    }
+    Ok(records.into_iter().flatten().collect())
+}
+
+/// One run: never fails; a failure becomes the record's `error`.
+fn run_one(
+    seq: &icd_data::Sequence,
+    weights: &Path,
+    dir: &Path,
+    req: &RunRequest,
+    settings: &EstimatorSettings,
+    record: serde_json::Value,
+) -> RunRecord {
+    let path = req.trajectory_path(dir);
+    match try_run(seq, weights, &path, req, settings, record) {
+        Ok(rec) => rec,
+        Err(e) => {
+            // No stale trajectory of other settings may stand in for the failed run.
+            let _ = std::fs::remove_file(&path);
+            let _ = std::fs::remove_file(path.with_extension("json"));
+            RunRecord {
+                sequence: req.sequence.clone(),
+                mode: req.mode.into(),
+                blackout_s: req.blackout_s,
+                trajectory: path,
+                status: "failed".into(),
+                error: Some(e.to_string()),
+                frames: None,
+                keyframes: None,
+                failures: None,
+                wall_s: None,
+                duration_s: None,
+                optimize_ms_median: None,
+                nn_measurements: None,
+                first_estimate_after_s: None,
+            }
+        }
+    }
+}
+
+fn try_run(
+    seq: &icd_data::Sequence,
+    weights: &Path,
+    path: &Path,
+    req: &RunRequest,
+    settings: &EstimatorSettings,
+    record: serde_json::Value,
+) -> Result<RunRecord> {
+    let slam = |e: icd_slam::SlamError| ExpError::Input(format!("icd-slam on {}: {e}", seq.name));
+    let mode = if req.mode == "icd" {
+        Mode::Icd
+    } else {
+        Mode::Baseline
+    };
+    let mut cfg = RunConfig::new(mode);
+    cfg.init_from_groundtruth = settings.init_from_groundtruth;
+    cfg.blackout = req.blackout_s;
+    if mode == Mode::Icd {
+        cfg.nn_active_fraction = settings.nn_active_fraction;
+    }
+    let cfg = runner::deterministic(cfg);
+    let started = Instant::now();
+    let mut network = match mode {
+        Mode::Icd => {
+            Some(NetworkVelocitySource::from_dir(weights, seq, cfg.nn_rate_hz).map_err(slam)?)
+        }
+        _ => None,
+    };
+    let source = network
+        .as_mut()
+        .map(|n| n as &mut dyn VelocityMeasurementSource);
+    let out = runner::run_sequence(seq, &cfg, source).map_err(slam)?;
+    let wall_with_loading_s = started.elapsed().as_secs_f64();
+    let mut summary = serde_json::to_value(&out.summary)
+        .map_err(|e| ExpError::Input(format!("run summary of {}: {e}", seq.name)))?;
+    if let Some(n) = &network {
+        // Which network produced the factors and how much of it ran (as icd-slam's CLI writes).
+        let m = n.predictor().metadata();
+        summary["network"] = serde_json::json!({
+            "weights": weights.display().to_string(),
+            "samples": m.model.samples,
+            "window_s": m.model.window_s,
+            "rate_hz": m.rate_hz,
+            "dataset": m.dataset,
+            "profile": m.profile,
+            "seed": m.seed,
+            "selected_epoch": m.selected_epoch,
+            "git_revision": m.git_revision,
+            "windows_predicted": n.windows_predicted,
+            "batches": n.batches,
+            "errors": n.errors,
+        });
+    }
+    let imu_start = seq.imu.first().map(|s| s.t_s);
+    let first = out.trajectory.first().map(|p| p.t_s);
+    if let (Some(a), Some(b)) = (imu_start, first) {
+        summary["first_estimate_after_s"] = serde_json::json!(b - a);
+    }
+    summary["wall_with_loading_s"] = serde_json::json!(wall_with_loading_s);
+    summary["experiments"] = record;
+    let label = if seq.source.simulated {
+        "# SIMULATED data"
+    } else {
+        "# real data"
+    };
+    let header = format!(
+        "# icd-slam {mode:?} estimate of {} (newest frame after each optimisation), run by experiments{}",
+        seq.name,
+        req.blackout_s
+            .map(|(a, b)| format!(", camera blackout {a}–{b} s after the first IMU sample"))
+            .unwrap_or_default()
+    );
+    // The JSON goes first: a TUM file without its JSON would be taken as "external".
+    let mut json = serde_json::to_string_pretty(&summary)
+        .map_err(|e| ExpError::Input(format!("run summary of {}: {e}", seq.name)))?;
+    json.push('\n');
+    icd_data::formats::write_atomic(&path.with_extension("json"), json.as_bytes())?;
+    icd_data::formats::tum::write_tum(path, &out.trajectory, &[&header, label])?;
+    Ok(record_from_summary(
+        req, path, "ran", &summary, imu_start, first,
+    ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn blackouts_are_four_to_seven_seconds_inside_the_network_active_part() {
+        // Durations of the three test sequences (UZH-FPV, same in both simulated datasets).
+        for (seq, dur) in [
+            ("indoor_forward_3", 49.498),
+            ("indoor_forward_6", 30.198),
+            ("indoor_forward_9", 28.798),
+        ] {
+            let (a, b) = paper_blackout(seq).unwrap();
+            assert!((4.0..=7.0).contains(&(b - a)), "{seq}");
+            assert!(a >= 8.0, "{seq}");
+            assert!(b <= NN_ACTIVE_FRACTION * dur - 6.0, "{seq}");
+        }
+        assert_eq!(paper_blackout("indoor_45_2"), None);
+    }
+
+    #[test]
+    fn requests_cover_modes_and_blackouts_with_overrides() {
+        let seqs = vec!["indoor_forward_9".to_string(), "x".to_string()];
+        let over = vec![("x".to_string(), (1.0, 2.0))];
+        let r = requests(&seqs, &over, true, true).unwrap();
+        assert_eq!(r.len(), 8);
+        assert_eq!(r[1].blackout_s, Some((9.0, 13.0)));
+        assert_eq!(r[3].mode, "icd");
+        assert_eq!(r[7].blackout_s, Some((1.0, 2.0)));
+        assert_eq!(
+            r[7].trajectory_path(Path::new("d")),
+            Path::new("d/x.icd.blackout.tum")
+        );
+        // No interval known for a non-paper sequence: a clear error naming the option.
+        let e = requests(&seqs, &[], true, false).unwrap_err();
+        assert!(e.to_string().contains("--blackout x=START:END"), "{e}");
+        assert_eq!(requests(&seqs, &[], false, true).unwrap().len(), 4);
+    }
+}

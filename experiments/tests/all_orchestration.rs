@@ -1,0 +1,201 @@
+//! `experiments all` end to end on a tiny simulated dataset: `--train` makes smoke weights with
+//! the icd-train library, the estimator runs through the icd-slam library (baseline / ICD ×
+//! blackout / none), and the report states what it used. A second invocation re-uses the runs
+//! (same settings), `--rerun-estimator` reproduces them byte for byte (deterministic solver
+//! settings, parallel runs), and the Table II numbers are the APE of the written trajectories.
+
+use experiments::ape::{Alignment, ApeOptions, ape};
+use icd_data::PoseSample;
+use icd_data::sim::{SynthOptions, TrajectorySource, synthesize};
+use nalgebra::{UnitQuaternion, Vector3};
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+const SEQUENCES: [&str; 3] = ["indoor_forward_3", "indoor_forward_6", "indoor_forward_9"];
+
+/// A 4-s flight per test sequence (ellipse at 2–3 m/s with a height wave, heading along the
+/// velocity so the forward camera looks where it flies), written as UZH-FPV ground truth and
+/// turned into IMU + feature tracks by the simulator (spline source, seed 1).
+fn tiny_dataset(root: &Path) -> PathBuf {
+    let gt_dir = root.join("gt");
+    for (k, seq) in SEQUENCES.iter().enumerate() {
+        let phase = k as f64;
+        let poses: Vec<PoseSample> = (0..=2000)
+            .map(|i| {
+                let t = i as f64 / 500.0;
+                let a = 0.8 * t + phase;
+                let p = Vector3::new(3.0 * a.cos(), 2.0 * a.sin(), 1.5 + 0.3 * (1.3 * t).sin());
+                let v = Vector3::new(-3.0 * a.sin(), 2.0 * a.cos(), 0.0);
+                PoseSample {
+                    t_s: 100.0 + t,
+                    position_m: p,
+                    orientation: UnitQuaternion::from_euler_angles(0.0, 0.0, v.y.atan2(v.x)),
+                }
+            })
+            .collect();
+        icd_data::formats::uzh::write_groundtruth(
+            &gt_dir.join(seq).join("groundtruth.txt"),
+            &poses,
+            &["# test trajectory"],
+        )
+        .unwrap();
+    }
+    let data = root.join("data");
+    synthesize(
+        &data,
+        &SynthOptions {
+            source: TrajectorySource::GroundTruthDir(gt_dir),
+            jobs: 2,
+            progress: false,
+            ..SynthOptions::default()
+        },
+    )
+    .unwrap();
+    data
+}
+
+fn all(data: &Path, run: &Path, out: &Path, extra: &[&str]) -> (String, String) {
+    let o = Command::new(env!("CARGO_BIN_EXE_experiments"))
+        .arg("all")
+        .arg("--data")
+        .arg(data)
+        .arg("--weights")
+        .arg(run)
+        .arg("--out")
+        .arg(out)
+        .args([
+            "--sequences",
+            "indoor_forward_9",
+            "--blackout",
+            "indoor_forward_9=1.5:2.5",
+            "--init-from-groundtruth",
+            "--threads",
+            "2",
+        ])
+        .args(extra)
+        .output()
+        .unwrap();
+    let (stdout, stderr) = (
+        String::from_utf8_lossy(&o.stdout).into_owned(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    );
+    assert!(o.status.success(), "stdout:\n{stdout}\nstderr:\n{stderr}");
+    (stdout, stderr)
+}
+
+fn read_json(p: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+}
+
+#[test]
+fn all_trains_runs_the_estimator_and_reports_its_settings() {
+    let root = std::env::temp_dir().join(format!("exp-all-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    let data = tiny_dataset(&root);
+    let (run, out) = (root.join("run"), root.join("report"));
+    all(&data, &run, &out, &["--train", "--train-profile", "smoke"]);
+
+    // --train made the weights with the smoke profile.
+    assert!(run.join("export/metadata.json").is_file());
+    let readme = std::fs::read_to_string(out.join("README.md")).unwrap();
+    assert!(readme.contains("--profile smoke"), "{readme}");
+    assert!(readme.contains("(`--train`)"));
+    // Regeneration commands first, with the spline source of the dataset.
+    let pre = readme
+        .find("```sh\ncargo run --release -p icd-data -- synth")
+        .unwrap();
+    assert!(pre < readme.find("## Provenance").unwrap());
+    assert!(readme.contains("--trajectories") && readme.contains("--seed 1"));
+    assert!(
+        readme.contains("**Real trajectories, simulated sensors**")
+            || readme.contains("Real trajectories")
+    );
+    assert!(readme.contains("Estimator initialization: **from ground truth**"));
+    assert!(
+        readme.contains(
+            "| estimator initialization | from ground truth (`--init-from-groundtruth`) |"
+        )
+    );
+    assert!(!readme.contains("## Not produced"), "{readme}");
+
+    // Four runs, each with its settings recorded next to the trajectory.
+    let runs = read_json(&out.join("tables/estimator_runs.json"));
+    let rows = runs["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 4);
+    assert!(rows.iter().all(|r| r[3] == "ran"), "{rows:?}");
+    let traj = out.join("trajectories");
+    let summary = read_json(&traj.join("indoor_forward_9.icd.blackout.json"));
+    assert_eq!(
+        summary["experiments"]["blackout_s"],
+        serde_json::json!([1.5, 2.5])
+    );
+    assert_eq!(summary["experiments"]["init_from_groundtruth"], true);
+    assert_eq!(summary["experiments"]["deterministic"], true);
+    assert!(summary["nn_measurements"].as_u64().unwrap() > 0);
+    assert_eq!(summary["network"]["profile"], "smoke");
+
+    // Table II is the evo-rule APE of the trajectories written (SE(3)-aligned).
+    let gt = experiments::pipeline::load_ground_truth(&data, "indoor_forward_9").unwrap();
+    let opts = ApeOptions {
+        alignment: Alignment::Se3,
+        ..Default::default()
+    };
+    let t2 = read_json(&out.join("tables/table2.json"));
+    let ours = t2["rows"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|r| r[0] == "ind_frw_9" && r[1] == "ours")
+        .unwrap()
+        .clone();
+    for (mode, col) in [("baseline", 3), ("icd", 5)] {
+        let est =
+            experiments::tum::read_tum(&traj.join(format!("indoor_forward_9.{mode}.tum"))).unwrap();
+        let a = ape(&gt, &est, &opts).unwrap();
+        assert!(
+            (ours[col].as_f64().unwrap() - a.stats.mean).abs() < 1e-12,
+            "{mode}"
+        );
+    }
+
+    // Same settings again: the runs are re-used and the tables do not change.
+    let tum = |name: &str| std::fs::read(traj.join(name)).unwrap();
+    let before = tum("indoor_forward_9.icd.blackout.tum");
+    let t2_before = std::fs::read(out.join("tables/table2.json")).unwrap();
+    all(&data, &run, &out, &[]);
+    let rows = read_json(&out.join("tables/estimator_runs.json"))["rows"].clone();
+    assert!(
+        rows.as_array().unwrap().iter().all(|r| r[3] == "reused"),
+        "{rows:?}"
+    );
+    assert_eq!(
+        std::fs::read(out.join("tables/table2.json")).unwrap(),
+        t2_before
+    );
+    // Forced re-run: byte-identical trajectories (the solver's time cap is lifted).
+    all(&data, &run, &out, &["--rerun-estimator"]);
+    assert_eq!(tum("indoor_forward_9.icd.blackout.tum"), before);
+    // --no-estimator only reads: the blackout comes from the run summaries.
+    let o = Command::new(env!("CARGO_BIN_EXE_experiments"))
+        .args(["all", "--sequences", "indoor_forward_9", "--no-estimator"])
+        .arg("--data")
+        .arg(&data)
+        .arg("--weights")
+        .arg(&run)
+        .arg("--out")
+        .arg(root.join("report2"))
+        .arg("--trajectories")
+        .arg(&traj)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r2 = std::fs::read_to_string(root.join("report2/README.md")).unwrap();
+    assert!(r2.contains("not run by this command (`--no-estimator`)"));
+    let b = read_json(&root.join("report2/tables/blackouts.json"));
+    assert_eq!(b["rows"][0][1].as_f64(), Some(1.5), "{b}");
+    assert_eq!(b["rows"][0][4], "run summary");
+    if std::env::var_os("EXP_KEEP_OUTPUT").is_none() {
+        let _ = std::fs::remove_dir_all(&root);
+    }
+}
