@@ -326,14 +326,23 @@ fn add_ape_section(
     let table = tables::ape_table(kind, &rows, &describe_ape(&inputs.ape))?;
     report.add_table(&table)?;
     for r in &results {
-        let gt = NamedTrajectory::from_poses("ground truth", &r.ground_truth);
-        let mut base = aligned_positions(&r.baseline.0, &r.baseline.1);
+        // Figures count time from the first IMU sample (the origin of the blackout intervals;
+        // real ground truth carries Unix stamps).
+        let t0 = imu_start_s(inputs, &r.sequence)
+            .or(r.ground_truth.first().map(|p| p.t_s))
+            .unwrap_or(0.0);
+        let shift = |mut t: NamedTrajectory| {
+            t.t_s.iter_mut().for_each(|x| *x -= t0);
+            t
+        };
+        let gt = shift(NamedTrajectory::from_poses("ground truth", &r.ground_truth));
+        let mut base = shift(aligned_positions(&r.baseline.0, &r.baseline.1));
         base.name = "baseline".into();
-        let mut icd = aligned_positions(&r.icd.0, &r.icd.1);
+        let mut icd = shift(aligned_positions(&r.icd.0, &r.icd.1));
         icd.name = "ICD-Net".into();
         let (blackout_s, blackout_note) = if blackout {
             match blackout_interval(inputs, &r.sequence) {
-                Ok(Some(iv)) => (Some(iv), None),
+                Ok(Some((a, b))) => (Some((a - t0, b - t0)), None),
                 Ok(None) => (
                     None,
                     Some(format!(
@@ -374,13 +383,18 @@ fn add_ape_section(
                 simulated: report.is_simulated(),
             },
         )?;
-        let caption = if let Some(note) = blackout_note {
-            format!("{}: trajectories with camera blackout ({note})", r.sequence)
-        } else {
-            format!(
-                "{}: top view and per-axis positions, estimates aligned as for APE",
+        let caption = match (blackout, blackout_note, blackout_s) {
+            (true, Some(note), _) => {
+                format!("{}: trajectories with camera blackout ({note})", r.sequence)
+            }
+            (true, None, Some((a, b))) => format!(
+                "{}: top view and per-axis positions (time after the first IMU sample) with the camera blackout {a:.1}–{b:.1} s shaded (grey trace in the top view), estimates aligned as for APE",
                 r.sequence
-            )
+            ),
+            _ => format!(
+                "{}: top view and per-axis positions (time after the first IMU sample), estimates aligned as for APE",
+                r.sequence
+            ),
         };
         report.add_figure(&name, &caption)?;
     }
@@ -439,6 +453,15 @@ pub fn blackout_interval(inputs: &RunInputs, sequence: &str) -> Result<Option<(f
         message: "no IMU samples".into(),
     })?;
     Ok(Some((t0 + a, t0 + b)))
+}
+
+/// The first IMU stamp of a sequence (the origin of blackout intervals), if readable.
+fn imu_start_s(inputs: &RunInputs, sequence: &str) -> Option<f64> {
+    let p = inputs.data.join(sequence).join("imu.txt");
+    icd_data::formats::uzh::read_imu(&p)
+        .ok()?
+        .first()
+        .map(|s| s.t_s)
 }
 
 /// What a report subcommand produced.
@@ -529,7 +552,10 @@ fn add_table1_section(report: &mut Report, evals: &[Evaluated]) -> Result<Table>
     for (seq, gt, ev) in evals {
         let (t0, t1) = (ev.t_s[0], ev.t_s[ev.t_s.len() - 1]);
         let gt_part: Vec<&PoseSample> = gt.iter().filter(|p| p.t_s >= t0 && p.t_s <= t1).collect();
-        let gt_t: Vec<f64> = gt_part.iter().map(|p| p.t_s).collect();
+        // Time from the start of the sequence's ground truth (real ground truth carries Unix stamps).
+        let origin = gt.first().map_or(0.0, |p| p.t_s);
+        let gt_t: Vec<f64> = gt_part.iter().map(|p| p.t_s - origin).collect();
+        let pred_t: Vec<f64> = ev.t_s.iter().map(|t| t - origin).collect();
         let gt_p: Vec<_> = gt_part.iter().map(|p| p.position_m).collect();
         let name = format!("fig3_xyz_{seq}.png");
         let title = format!("{seq} — ICD-Net positions from IMU only (1 Hz, ±1σ)");
@@ -539,7 +565,7 @@ fn add_table1_section(report: &mut Report, evals: &[Evaluated]) -> Result<Table>
                 title: &title,
                 gt_t_s: &gt_t,
                 gt: &gt_p,
-                pred_t_s: &ev.t_s,
+                pred_t_s: &pred_t,
                 pred: &ev.positions,
                 pred_sigma: &ev.sigma,
                 simulated: report.is_simulated(),
@@ -548,7 +574,7 @@ fn add_table1_section(report: &mut Report, evals: &[Evaluated]) -> Result<Table>
         report.add_figure(
             &name,
             &format!(
-                "{seq}: ground truth vs network-only positions with ±1σ (accumulated variances)"
+                "{seq}: ground truth vs network-only positions with ±1σ (accumulated variances) on the test stretch; time after the start of the sequence"
             ),
         )?;
     }
@@ -687,13 +713,13 @@ fn add_estimator_runs(
     };
     report.text(&format!(
         "icd-slam was run as a library (`icd_slam::runner::run_sequence`) by this command. Settings of every run: \
-         **initialization {}**; solver time cap lifted (`deterministic`: only VINS's 8-iteration cap ends an \
+         **initialization {}; solver time cap lifted (`deterministic`: only VINS's 8-iteration cap ends an \
          optimisation, so the numbers do not depend on machine speed or load); ICD-Net factors at 10 Hz on 1-s \
          windows over the first {:.2} % of each sequence (the paper's test chunks), baseline after it; camera \
          blackouts drop every feature of the frames in `[start, end)` seconds after the first IMU sample; {} runs \
          in parallel. Trajectories and run summaries: [`{}`]({}).",
         if settings.init_from_groundtruth {
-            "from ground truth** (`--init-from-groundtruth`: pose and velocity of the first frame from the ground truth, biases zero)"
+            "from ground truth** (`--init-from-groundtruth`: pose and velocity at the first frame from the ground truth, biases zero)"
         } else {
             "without ground truth** (the estimator's own visual-inertial initialization)"
         },

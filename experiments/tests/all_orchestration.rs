@@ -12,16 +12,24 @@ use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-const SEQUENCES: [&str; 3] = ["indoor_forward_3", "indoor_forward_6", "indoor_forward_9"];
+/// The paper's three test sequences (4 s each) and a 12-s training-only one (the paper split
+/// keeps the test sequences' first two chunks for testing; the training ranges must hold a
+/// validation window).
+const SEQUENCES: [(&str, f64); 4] = [
+    ("indoor_forward_3", 4.0),
+    ("indoor_forward_6", 4.0),
+    ("indoor_forward_9", 4.0),
+    ("indoor_forward_5", 12.0),
+];
 
-/// A 4-s flight per test sequence (ellipse at 2–3 m/s with a height wave, heading along the
-/// velocity so the forward camera looks where it flies), written as UZH-FPV ground truth and
-/// turned into IMU + feature tracks by the simulator (spline source, seed 1).
+/// A flight per sequence (ellipse at 2–3 m/s with a height wave, heading along the velocity so
+/// the forward camera looks where it flies), written as UZH-FPV ground truth and turned into
+/// IMU + feature tracks by the simulator (spline source, seed 1).
 fn tiny_dataset(root: &Path) -> PathBuf {
     let gt_dir = root.join("gt");
-    for (k, seq) in SEQUENCES.iter().enumerate() {
+    for (k, (seq, duration_s)) in SEQUENCES.iter().enumerate() {
         let phase = k as f64;
-        let poses: Vec<PoseSample> = (0..=2000)
+        let poses: Vec<PoseSample> = (0..=(duration_s * 500.0) as usize)
             .map(|i| {
                 let t = i as f64 / 500.0;
                 let a = 0.8 * t + phase;
