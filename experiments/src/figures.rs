@@ -916,6 +916,9 @@ fn loss_styles(losses: &[(String, Vec<f64>)]) -> (Vec<String>, Vec<(RGBColor, bo
     (terms, styles)
 }
 
+/// A line as gap-free runs of points, its colour, and whether it is dashed.
+type StyledRuns = (Vec<Vec<(f64, f64)>>, RGBColor, bool);
+
 /// A panel with a log-scale y axis: lines (each a list of gap-free runs, in one colour) and
 /// dashed vertical lines at `boundaries` (phase changes). `x_desc` only on the bottom panel.
 fn log_y_panel(
@@ -924,7 +927,7 @@ fn log_y_panel(
     y: Range<f64>,
     x_desc: Option<&str>,
     y_desc: &str,
-    series: &[(Vec<Vec<(f64, f64)>>, RGBColor, bool)],
+    series: &[StyledRuns],
     boundaries: &[f64],
 ) -> DrawResult {
     let mut c = ChartBuilder::on(area)
