@@ -101,14 +101,17 @@ impl IcdNetConfig {
     /// Checks that the configuration describes a network that can be built.
     pub fn validate(&self) -> Result<()> {
         let bad = |msg: String| Err(ModelError::InvalidConfig(msg));
-        if self.samples < 4 || self.samples % 2 != 0 {
+        if self.samples < 4 || !self.samples.is_multiple_of(2) {
             return bad(format!(
                 "samples per window T = {} must be even and at least 4 (stride-2 convolutions and T/2 velocities)",
                 self.samples
             ));
         }
         if !(self.window_s.is_finite() && self.window_s > 0.0) {
-            return bad(format!("window_s = {} must be a positive number of seconds", self.window_s));
+            return bad(format!(
+                "window_s = {} must be a positive number of seconds",
+                self.window_s
+            ));
         }
         if self.conv_channels == 0 || self.fc1 == 0 || self.fc2 == 0 {
             return bad("conv_channels, fc1 and fc2 must be positive".into());
@@ -116,7 +119,10 @@ impl IcdNetConfig {
         if !(0.0..1.0).contains(&self.dropout) {
             return bad(format!("dropout = {} must be in [0, 1)", self.dropout));
         }
-        if !(self.log_var_min.is_finite() && self.log_var_max.is_finite() && self.log_var_min < self.log_var_max) {
+        if !(self.log_var_min.is_finite()
+            && self.log_var_max.is_finite()
+            && self.log_var_min < self.log_var_max)
+        {
             return bad(format!(
                 "log-variance clamp [{}, {}] must be finite with min < max",
                 self.log_var_min, self.log_var_max
@@ -145,7 +151,15 @@ impl IcdNetConfig {
             weight: uniform_param(&mut rng, [conv_len, self.fc1], fc1_bound, device),
             bias: Some(uniform_param(&mut rng, [self.fc1], fc1_bound, device)),
         };
-        let fc1_raw = Linear { weight: uniform_param(&mut rng, [IMU_CHANNELS * self.samples, self.fc1], fc1_bound, device), bias: None };
+        let fc1_raw = Linear {
+            weight: uniform_param(
+                &mut rng,
+                [IMU_CHANNELS * self.samples, self.fc1],
+                fc1_bound,
+                device,
+            ),
+            bias: None,
+        };
         let norm = LayerNormConfig::new(self.fc1).init(device);
         let fc2 = linear(&mut rng, self.fc1, self.fc2, device);
         let velocity_head = linear(&mut rng, self.fc2, 3 * self.steps(), device);
@@ -171,7 +185,9 @@ impl IcdNetConfig {
 }
 
 fn uniform_values(rng: &mut ChaCha8Rng, n: usize, bound: f64) -> Vec<f32> {
-    (0..n).map(|_| ((rng.random::<f64>() * 2.0 - 1.0) * bound) as f32).collect()
+    (0..n)
+        .map(|_| ((rng.random::<f64>() * 2.0 - 1.0) * bound) as f32)
+        .collect()
 }
 
 fn uniform_param<const D: usize>(
@@ -243,6 +259,16 @@ impl IcdNet {
         self.dt
     }
 
+    /// Negative slope of the LeakyReLUs.
+    pub fn leaky_slope(&self) -> f64 {
+        self.leaky_slope
+    }
+
+    /// Clamp range `[log σ²_min, log σ²_max]` of the log-variance head [log m²].
+    pub fn log_var_range(&self) -> (f64, f64) {
+        (self.log_var_min, self.log_var_max)
+    }
+
     /// Forward pass without dropout (evaluation and inference).
     ///
     /// # Shapes
@@ -265,6 +291,32 @@ impl IcdNet {
         self.forward_inner(x, Some(mask))
     }
 
+    /// The training forward written as the plain composition of Burn ops (per-window batched
+    /// conv product, broadcast bias add, `leaky_relu`, dropout multiply), the mask drawn from
+    /// `rng` exactly as [`forward_train`](Self::forward_train) draws it. Same function and same
+    /// gradients as `forward_train` up to f32 rounding; kept as the reference that the fused
+    /// version is tested (`tests/model.rs`) and benchmarked (`icd-train bench`) against.
+    pub fn forward_train_unfused(&self, x: Tensor<3>, rng: &mut ChaCha8Rng) -> IcdNetOutput {
+        let [b, _, t] = x.dims();
+        let (steps, c) = (t / 2, self.conv_channels);
+        let pairs = x
+            .clone()
+            .reshape([b, 2, 3, steps, 2])
+            .permute([0, 1, 3, 2, 4])
+            .reshape([b, 2, steps, 6]);
+        let conv = pairs.matmul(self.conv_weight.val().unsqueeze_dim::<4>(0))
+            + self.conv_bias.val().unsqueeze_dim::<4>(0);
+        let mut conv = leaky_relu(conv, self.leaky_slope);
+        if self.dropout > 0.0 {
+            let shape = [b, 2, steps, c];
+            let mask = dropout_mask(rng, shape.iter().product(), self.dropout);
+            conv = conv * Tensor::<4>::from_data(TensorData::new(mask, shape), &x.device());
+        }
+        let z = self.fc1_conv.forward(conv.reshape([b, 2 * steps * c]))
+            + self.fc1_raw.forward(x.reshape([b, 6 * t]));
+        self.heads(z, b, steps)
+    }
+
     fn forward_inner(&self, x: Tensor<3>, mask: Option<Tensor<4>>) -> IcdNetOutput {
         let [b, channels, t] = x.dims();
         debug_assert_eq!(channels, IMU_CHANNELS);
@@ -273,6 +325,8 @@ impl IcdNet {
         let c = self.conv_channels;
 
         // Stride-2 kernel-2 conv as a matmul: x[b, 3·br + i, 2·s + k] → pairs[b, br, s, 2·i + k].
+        // (One [B·T/2, 7] × [7, C] product per branch with the bias as a 7th input measured no
+        // faster here, `icd-train bench`, so the per-window form stays.)
         let pairs = x
             .clone()
             .reshape([b, 2, 3, steps, 2])
@@ -280,22 +334,46 @@ impl IcdNet {
             .reshape([b, 2, steps, 6]); // [B, 2, T/2, 6]
         let conv = pairs.matmul(self.conv_weight.val().unsqueeze_dim::<4>(0)) // [B, 2, T/2, C]
             + self.conv_bias.val().unsqueeze_dim::<4>(0);
-        let mut conv = leaky_relu(conv, self.leaky_slope);
-        if let Some(mask) = mask {
-            conv = conv * mask;
-        }
+        let conv = conv.reshape([b, 2 * steps * c]); // FC1's [branch, step, channel] order
+        let conv = match mask {
+            None => leaky_relu(conv, self.leaky_slope),
+            // Training: LeakyReLU and dropout are both a per-element factor (1 or slope, times
+            // 0 or 1/(1−p)) that is constant almost everywhere, so `conv · factor` with the
+            // factor computed off the graph has exactly their value and their gradient, in one
+            // tracked product instead of four ops (scale, select, select-backward, mask).
+            Some(mask) => {
+                let values = conv.clone().inner();
+                let ones = values.ones_like();
+                let slope = ones.mask_fill(values.lower_elem(0.0), self.leaky_slope);
+                let factor = slope * mask.inner().reshape([b, 2 * steps * c]);
+                conv * Tensor::from_inner(factor)
+            }
+        };
         // FC1([conv; raw]) as two products (see `fc1_conv`).
-        let z = self.fc1_conv.forward(conv.reshape([b, 2 * steps * c])) + self.fc1_raw.forward(x.reshape([b, 6 * t])); // [B, fc1]
+        let z = self.fc1_conv.forward(conv) + self.fc1_raw.forward(x.reshape([b, 6 * t])); // [B, fc1]
+        self.heads(z, b, steps)
+    }
+
+    /// LayerNorm → LeakyReLU → FC2 → velocity and log-variance heads, from FC1's output `z`.
+    fn heads(&self, z: Tensor<2>, b: usize, steps: usize) -> IcdNetOutput {
         let z = leaky_relu(self.norm.forward(z), self.leaky_slope);
         let h = self.fc2.forward(z); // [B, fc2]
 
         let velocities = self.velocity_head.forward(h.clone()).reshape([b, steps, 3]); // [B, T/2, 3]
-        let displacement = velocities.clone().sum_dim(1).reshape([b, 3]).mul_scalar(self.dt); // [B, 3]
+        let displacement = velocities
+            .clone()
+            .sum_dim(1)
+            .reshape([b, 3])
+            .mul_scalar(self.dt); // [B, 3]
         let log_var = self
             .log_var_head
             .forward(h)
             .clamp(self.log_var_min, self.log_var_max); // [B, 3]
-        IcdNetOutput { velocities, displacement, log_var }
+        IcdNetOutput {
+            velocities,
+            displacement,
+            log_var,
+        }
     }
 }
 
