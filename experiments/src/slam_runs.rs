@@ -349,8 +349,9 @@ fn run_one(
         Ok(rec) => rec,
         Err(e) => {
             // No stale trajectory of other settings may stand in for the failed run.
-            let _ = std::fs::remove_file(&path);
-            let _ = std::fs::remove_file(path.with_extension("json"));
+            for ext in ["tum", "json", "nn.tum"] {
+                let _ = std::fs::remove_file(path.with_extension(ext));
+            }
             RunRecord {
                 sequence: req.sequence.clone(),
                 mode: req.mode.into(),
@@ -449,6 +450,19 @@ fn try_run(
     json.push('\n');
     icd_data::formats::write_atomic(&path.with_extension("json"), json.as_bytes())?;
     icd_data::formats::tum::write_tum(path, &out.trajectory, &[&header, label])?;
+    if !out.nn_trajectory.is_empty() {
+        // The paper's NN position track (bootstrap anchoring), as `icd-slam` writes it beside
+        // the estimate; it does not enter the optimisation.
+        let nn_header = format!(
+            "# icd-slam NN position track of {} (paper's bootstrap anchoring; orientation = the estimate's)",
+            seq.name
+        );
+        icd_data::formats::tum::write_tum(
+            &path.with_extension("nn.tum"),
+            &out.nn_trajectory,
+            &[&nn_header, label],
+        )?;
+    }
     Ok(record_from_summary(
         req, path, "ran", &summary, imu_start, first,
     ))
