@@ -4,34 +4,14 @@
 //! default simulation, and exactly on the noise-free one. The truth is the simulator's ground
 //! truth (pose interpolated, velocity by central differences of the 500-Hz poses).
 
-use icd_data::dataset::load_sequence;
-use icd_data::sim::synth::{SynthOptions, synthesize};
+mod common;
+
 use icd_data::{Sequence, interpolate_pose};
 use icd_slam::runner::{InitSummary, Mode, RunConfig, deterministic, run_sequence};
 use nalgebra::{UnitQuaternion, Vector3};
 
-/// The first `seconds` of simulated indoor_forward_3.
 fn simulated(ideal: bool, seconds: f64) -> Sequence {
-    let dir = std::env::temp_dir().join(format!("icd-slam-init-{}-{ideal}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    let opts = SynthOptions {
-        ideal,
-        sequences: Some(vec!["indoor_forward_3".into()]),
-        jobs: 1,
-        progress: false,
-        ..SynthOptions::default()
-    };
-    synthesize(&dir, &opts).unwrap();
-    let mut seq = load_sequence(&dir.join("indoor_forward_3")).unwrap();
-    let _ = std::fs::remove_dir_all(&dir);
-    let t_end = seq.imu[0].t_s + seconds;
-    seq.imu.retain(|s| s.t_s <= t_end);
-    seq.groundtruth.retain(|s| s.t_s <= t_end + 0.1);
-    if let Some(f) = seq.frames.as_mut() {
-        f.retain(|f| f.t_s <= t_end);
-    }
-    assert!(seq.source.simulated);
-    seq
+    common::simulated_indoor_forward_3("init", ideal, seconds)
 }
 
 /// Initializes (and runs to the end of the stretch); returns the initializer's summary, the

@@ -2,27 +2,14 @@
 //! of indoor_forward_3, truncated to keep the test short): noise-free APE, and oracle versus
 //! baseline with and without a 5-s blackout on realistic sensors.
 
-use icd_data::dataset::load_sequence;
-use icd_data::sim::synth::{synthesize, SynthOptions};
+mod common;
+
 use icd_data::Sequence;
 use icd_slam::factors::nn_velocity::{OracleVelocitySource, VelocityMeasurementSource};
 use icd_slam::runner::{deterministic, run_sequence, Mode, RunConfig};
 
 fn simulated(ideal: bool, seconds: f64) -> Sequence {
-    let dir = std::env::temp_dir().join(format!("icd-slam-sim-{}-{ideal}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    let opts = SynthOptions { ideal, sequences: Some(vec!["indoor_forward_3".into()]), jobs: 1, progress: false, ..SynthOptions::default() };
-    synthesize(&dir, &opts).unwrap();
-    let mut seq = load_sequence(&dir.join("indoor_forward_3")).unwrap();
-    let _ = std::fs::remove_dir_all(&dir);
-    let t_end = seq.imu[0].t_s + seconds;
-    seq.imu.retain(|s| s.t_s <= t_end);
-    seq.groundtruth.retain(|s| s.t_s <= t_end + 0.1);
-    if let Some(f) = seq.frames.as_mut() {
-        f.retain(|f| f.t_s <= t_end);
-    }
-    assert!(seq.source.simulated);
-    seq
+    common::simulated_indoor_forward_3("sim", ideal, seconds)
 }
 
 #[test]

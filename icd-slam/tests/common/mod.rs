@@ -37,3 +37,25 @@ pub fn export_random_model(run_dir: &Path, samples: usize, rate_hz: f64, seed: u
     std::fs::write(dir.join(WEIGHTS_FILE), model_to_bytes(&model).unwrap()).unwrap();
     std::fs::write(dir.join(METADATA_FILE), meta.to_json()).unwrap();
 }
+
+/// The first `seconds` of the workspace simulator's indoor_forward_3 (built-in racing lap,
+/// SIMULATED; `ideal` = noise-free sensors). `tag` keeps the temporary dataset directories of
+/// concurrently running test binaries apart.
+#[allow(dead_code)]
+pub fn simulated_indoor_forward_3(tag: &str, ideal: bool, seconds: f64) -> icd_data::Sequence {
+    use icd_data::sim::synth::{synthesize, SynthOptions};
+    let dir = std::env::temp_dir().join(format!("icd-slam-{tag}-{}-{ideal}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let opts = SynthOptions { ideal, sequences: Some(vec!["indoor_forward_3".into()]), jobs: 1, progress: false, ..SynthOptions::default() };
+    synthesize(&dir, &opts).unwrap();
+    let mut seq = icd_data::dataset::load_sequence(&dir.join("indoor_forward_3")).unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
+    let t_end = seq.imu[0].t_s + seconds;
+    seq.imu.retain(|s| s.t_s <= t_end);
+    seq.groundtruth.retain(|s| s.t_s <= t_end + 0.1);
+    if let Some(f) = seq.frames.as_mut() {
+        f.retain(|f| f.t_s <= t_end);
+    }
+    assert!(seq.source.simulated);
+    seq
+}
