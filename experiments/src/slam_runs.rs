@@ -408,22 +408,7 @@ fn try_run(
     let mut summary = serde_json::to_value(&out.summary)
         .map_err(|e| ExpError::Input(format!("run summary of {}: {e}", seq.name)))?;
     if let Some(n) = &network {
-        // Which network produced the factors and how much of it ran (as icd-slam's CLI writes).
-        let m = n.predictor().metadata();
-        summary["network"] = serde_json::json!({
-            "weights": weights.display().to_string(),
-            "samples": m.model.samples,
-            "window_s": m.model.window_s,
-            "rate_hz": m.rate_hz,
-            "dataset": m.dataset,
-            "profile": m.profile,
-            "seed": m.seed,
-            "selected_epoch": m.selected_epoch,
-            "git_revision": m.git_revision,
-            "windows_predicted": n.windows_predicted,
-            "batches": n.batches,
-            "errors": n.errors,
-        });
+        summary["network"] = n.summary_json(Some(weights));
     }
     let imu_start = seq.imu.first().map(|s| s.t_s);
     let first = out.trajectory.first().map(|p| p.t_s);

@@ -179,22 +179,7 @@ fn run(args: Args) -> Result<()> {
     let out = run_sequence(&seq, &cfg, source).with_context(|| format!("running {}", args.sequence))?;
     let mut summary = serde_json::to_value(&out.summary)?;
     if let Some(network) = &network {
-        // Which network produced the factors, and how much of it ran.
-        let m = network.predictor().metadata();
-        summary["network"] = serde_json::json!({
-            "weights": args.weights.as_ref().map(|p| p.display().to_string()),
-            "samples": m.model.samples,
-            "window_s": m.model.window_s,
-            "rate_hz": m.rate_hz,
-            "dataset": m.dataset,
-            "profile": m.profile,
-            "seed": m.seed,
-            "selected_epoch": m.selected_epoch,
-            "git_revision": m.git_revision,
-            "windows_predicted": network.windows_predicted,
-            "batches": network.batches,
-            "errors": network.errors,
-        });
+        summary["network"] = network.summary_json(args.weights.as_deref());
         if !network.errors.is_empty() {
             eprintln!("warning: {} ICD-Net prediction batches failed; first: {}", network.errors.len(), network.errors[0]);
         }

@@ -104,6 +104,27 @@ impl<'a> NetworkVelocitySource<'a> {
     }
 
     /// The loaded network.
+    /// Which network produced the factors and how much of it ran, as the `network` block of a
+    /// run summary (written by icd-slam's CLI and by `experiments all`). `weights` is the run
+    /// directory the user named.
+    pub fn summary_json(&self, weights: Option<&std::path::Path>) -> serde_json::Value {
+        let m = self.predictor().metadata();
+        serde_json::json!({
+            "weights": weights.map(|p| p.display().to_string()),
+            "samples": m.model.samples,
+            "window_s": m.model.window_s,
+            "rate_hz": m.rate_hz,
+            "dataset": m.dataset,
+            "profile": m.profile,
+            "seed": m.seed,
+            "selected_epoch": m.selected_epoch,
+            "git_revision": m.git_revision,
+            "windows_predicted": self.windows_predicted,
+            "batches": self.batches,
+            "errors": self.errors,
+        })
+    }
+
     pub fn predictor(&self) -> &IcdNetPredictor {
         &self.predictor
     }
