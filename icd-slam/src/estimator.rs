@@ -31,17 +31,17 @@
 //! * Failure detection (VINS `failureDetection`, disabled upstream) is enabled with its dead
 //!   thresholds `|ba| > 2.5`, `|bg| > 1.0`, and the recovery above.
 
+use crate::SlamError;
+use crate::factors::FrameFactor;
 use crate::factors::imu::ImuFactor;
 use crate::factors::nn_velocity::{DisplacementMeasurement, VarianceScaling, VelocityFactor};
 use crate::factors::prior::MarginalizationPrior;
 use crate::factors::projection::{Extrinsics, ProjectionFactor};
 use crate::factors::smoothness::SmoothnessFactor;
-use crate::factors::FrameFactor;
 use crate::marginalization::marginalize;
 use crate::preintegration::{ImuNoise, Preintegration};
-use crate::solver::{solve, Problem, SolveSummary, SolverOptions, Termination, Variables};
-use crate::state::{FrameState, FRAME_DIM};
-use crate::SlamError;
+use crate::solver::{Problem, SolveSummary, SolverOptions, Termination, Variables, solve};
+use crate::state::{FRAME_DIM, FrameState};
 use icd_data::{CameraFrame, ImuSample};
 use nalgebra::{Matrix3, Matrix4, Vector3};
 use std::collections::{HashMap, HashSet};
@@ -61,7 +61,11 @@ pub struct NnFactorConfig {
 
 impl Default for NnFactorConfig {
     fn default() -> Self {
-        Self { scaling: VarianceScaling::Paper, variance_scale: 1.0, omega_accel: Some([0.01; 3]) }
+        Self {
+            scaling: VarianceScaling::Paper,
+            variance_scale: 1.0,
+            omega_accel: Some([0.01; 3]),
+        }
     }
 }
 
@@ -104,7 +108,12 @@ impl Default for EstimatorConfig {
             min_observations: 4,
             init_depth: 5.0,
             solver: SolverOptions::default(),
-            noise: ImuNoise { acc_n: 0.1, gyr_n: 0.01, acc_w: 0.001, gyr_w: 1e-4 },
+            noise: ImuNoise {
+                acc_n: 0.1,
+                gyr_n: 0.01,
+                acc_w: 0.001,
+                gyr_w: 1e-4,
+            },
             initial_prior_sigma: [1e-3, 1e-3, 0.1, 0.2, 0.02],
             initial_tilt_sigma: 1e-3,
             nn: None,
@@ -197,13 +206,28 @@ impl Estimator {
         let mut prior = MarginalizationPrior::from_state_prior(0, state, &sig);
         // Rotation block in world axes: r = diag(1/σ_tilt, 1/σ_tilt, 1/σ_yaw)·R·δθ, since a body
         // perturbation δθ rotates the world axes by R·δθ.
-        let w = nalgebra::Matrix3::from_diagonal(&Vector3::new(1.0 / self.config.initial_tilt_sigma, 1.0 / self.config.initial_tilt_sigma, 1.0 / s[1]));
+        let w = nalgebra::Matrix3::from_diagonal(&Vector3::new(
+            1.0 / self.config.initial_tilt_sigma,
+            1.0 / self.config.initial_tilt_sigma,
+            1.0 / s[1],
+        ));
         let block = w * state.q.to_rotation_matrix().into_inner();
         prior.jacobian.view_mut((3, 3), (3, 3)).copy_from(&block);
-        prior = MarginalizationPrior::new(prior.slots, prior.linearization_point, prior.jacobian, prior.residual);
+        prior = MarginalizationPrior::new(
+            prior.slots,
+            prior.linearization_point,
+            prior.jacobian,
+            prior.residual,
+        );
         self.prior = Some(prior);
         self.last_imu = Some(*imu_at_t);
-        self.pending = Some(Preintegration::new(imu_at_t.acc_m_s2, imu_at_t.gyro_rad_s, state.ba, state.bg, self.config.noise));
+        self.pending = Some(Preintegration::new(
+            imu_at_t.acc_m_s2,
+            imu_at_t.gyro_rad_s,
+            state.ba,
+            state.bg,
+            self.config.noise,
+        ));
         Ok(())
     }
 
@@ -224,10 +248,15 @@ impl Estimator {
     /// Integrates one IMU sample (ignored before initialization; out-of-order samples are
     /// reported).
     pub fn push_imu(&mut self, s: &ImuSample) -> Result<(), SlamError> {
-        let (Some(last), Some(pre)) = (self.last_imu, self.pending.as_mut()) else { return Ok(()) };
+        let (Some(last), Some(pre)) = (self.last_imu, self.pending.as_mut()) else {
+            return Ok(());
+        };
         let dt = s.t_s - last.t_s;
         if dt <= 1e-9 {
-            return Err(SlamError::BadImu(format!("sample at {} not after {}", s.t_s, last.t_s)));
+            return Err(SlamError::BadImu(format!(
+                "sample at {} not after {}",
+                s.t_s, last.t_s
+            )));
         }
         pre.push(dt, s.acc_m_s2, s.gyro_rad_s)?;
         self.last_imu = Some(*s);
@@ -236,20 +265,48 @@ impl Estimator {
 
     /// Processes one camera frame at time `frame.t_s` (IMU time); IMU must have been pushed up
     /// to exactly that time. `nn` is the NN displacement for the window ending at this frame.
-    pub fn push_frame(&mut self, frame: &CameraFrame, nn: Option<DisplacementMeasurement>) -> Result<FrameReport, SlamError> {
-        let Some(last) = self.last_imu else { return Err(SlamError::Input("estimator not initialized".into())) };
+    pub fn push_frame(
+        &mut self,
+        frame: &CameraFrame,
+        nn: Option<DisplacementMeasurement>,
+    ) -> Result<FrameReport, SlamError> {
+        let Some(last) = self.last_imu else {
+            return Err(SlamError::Input("estimator not initialized".into()));
+        };
         if (last.t_s - frame.t_s).abs() > 1e-6 {
-            return Err(SlamError::Input(format!("IMU ends at {} but frame is at {}", last.t_s, frame.t_s)));
+            return Err(SlamError::Input(format!(
+                "IMU ends at {} but frame is at {}",
+                last.t_s, frame.t_s
+            )));
         }
-        let pre = self.pending.take().ok_or_else(|| SlamError::Input("no pending IMU".into()))?;
+        let pre = self
+            .pending
+            .take()
+            .ok_or_else(|| SlamError::Input("no pending IMU".into()))?;
         if pre.sum_dt <= 0.0 {
             self.pending = Some(pre);
-            return Err(SlamError::Input(format!("frame at {} has no IMU interval", frame.t_s)));
+            return Err(SlamError::Input(format!(
+                "frame at {} has no IMU interval",
+                frame.t_s
+            )));
         }
         let prev = *self.frames.last().expect("initialized");
         let (p, q, v) = pre.predict(&prev.p, &prev.q, &prev.v, &prev.ba, &prev.bg);
-        let new = FrameState { t: frame.t_s, p, q, v, ba: prev.ba, bg: prev.bg };
-        self.pending = Some(Preintegration::new(last.acc_m_s2, last.gyro_rad_s, prev.ba, prev.bg, self.config.noise));
+        let new = FrameState {
+            t: frame.t_s,
+            p,
+            q,
+            v,
+            ba: prev.ba,
+            bg: prev.bg,
+        };
+        self.pending = Some(Preintegration::new(
+            last.acc_m_s2,
+            last.gyro_rad_s,
+            prev.ba,
+            prev.bg,
+            self.config.noise,
+        ));
         self.frames.push(new);
         self.pre.push(pre);
         self.nn_meas.push(nn);
@@ -267,11 +324,19 @@ impl Estimator {
             failure: None,
         };
         let full = self.frames.len() == self.config.window_size + 1;
-        let flag = if keyframe { MarginFlag::Old } else { MarginFlag::SecondNew };
+        let flag = if keyframe {
+            MarginFlag::Old
+        } else {
+            MarginFlag::SecondNew
+        };
 
         self.triangulate();
         let t_opt = Instant::now();
-        let budget = if full && flag == MarginFlag::Old { 0.8 } else { 1.0 };
+        let budget = if full && flag == MarginFlag::Old {
+            0.8
+        } else {
+            1.0
+        };
         match self.optimize(budget) {
             Ok((summary, n_lm)) => {
                 report.solve = Some(summary);
@@ -314,12 +379,22 @@ impl Estimator {
                     }
                 }
                 None => {
-                    self.features.insert(f.id, Feature { obs: vec![(slot, pts)], inv_depth: None });
+                    self.features.insert(
+                        f.id,
+                        Feature {
+                            obs: vec![(slot, pts)],
+                            inv_depth: None,
+                        },
+                    );
                     new_feat += 1;
                 }
             }
         }
-        if slot < 2 || last_track < 20 || long_track < 40 || new_feat as f64 > 0.5 * last_track as f64 {
+        if slot < 2
+            || last_track < 20
+            || long_track < 40
+            || new_feat as f64 > 0.5 * last_track as f64
+        {
             return true;
         }
         // Mean parallax between slots slot−2 and slot−1 (not rotation-compensated, as VINS).
@@ -346,7 +421,9 @@ impl Estimator {
 
     /// Linear DLT triangulation over all observations of features without depth.
     fn triangulate(&mut self) {
-        let poses: Vec<_> = (0..self.frames.len()).map(|k| self.cam_from_world(k)).collect();
+        let poses: Vec<_> = (0..self.frames.len())
+            .map(|k| self.cam_from_world(k))
+            .collect();
         for feat in self.features.values_mut() {
             if feat.inv_depth.is_some() || feat.obs.len() < 2 {
                 continue;
@@ -358,7 +435,8 @@ impl Estimator {
                 p.fixed_view_mut::<3, 3>(0, 0).copy_from(r);
                 p.fixed_view_mut::<3, 1>(0, 3).copy_from(t);
                 a.row_mut(2 * k).copy_from(&(p.row(2) * pts.x - p.row(0)));
-                a.row_mut(2 * k + 1).copy_from(&(p.row(2) * pts.y - p.row(1)));
+                a.row_mut(2 * k + 1)
+                    .copy_from(&(p.row(2) * pts.y - p.row(1)));
             }
             let svd = a.svd(false, true);
             let Some(vt) = svd.v_t else { continue };
@@ -370,7 +448,11 @@ impl Estimator {
             let x = Vector3::new(h[0] / h[3], h[1] / h[3], h[2] / h[3]);
             let (r, t) = &poses[feat.obs[0].0];
             let depth = (r * x + t).z;
-            let depth = if depth.is_finite() && depth >= 0.1 { depth } else { self.config.init_depth };
+            let depth = if depth.is_finite() && depth >= 0.1 {
+                depth
+            } else {
+                self.config.init_depth
+            };
             feat.inv_depth = Some(1.0 / depth);
         }
     }
@@ -397,7 +479,14 @@ impl Estimator {
                 continue;
             }
             for &(j, pts_j) in &f.obs[1..] {
-                out.push(ProjectionFactor { i: a, j, landmark: lm, pts_i: pts_a, pts_j, sqrt_info });
+                out.push(ProjectionFactor {
+                    i: a,
+                    j,
+                    landmark: lm,
+                    pts_i: pts_a,
+                    pts_j,
+                    sqrt_info,
+                });
             }
         }
         out
@@ -411,7 +500,12 @@ impl Estimator {
 
     fn smoothness_factor(&self, i: usize) -> Option<SmoothnessFactor> {
         let w = self.config.nn?.omega_accel?;
-        SmoothnessFactor::new(i, i + 1, self.frames[i + 1].t - self.frames[i].t, Vector3::from(w))
+        SmoothnessFactor::new(
+            i,
+            i + 1,
+            self.frames[i + 1].t - self.frames[i].t,
+            Vector3::from(w),
+        )
     }
 
     /// The frame factors of the whole window.
@@ -430,9 +524,10 @@ impl Estimator {
                 ff.push(Box::new(f));
             }
             if k + 1 < self.frames.len()
-                && let Some(f) = self.smoothness_factor(k) {
-                    ff.push(Box::new(f));
-                }
+                && let Some(f) = self.smoothness_factor(k)
+            {
+                ff.push(Box::new(f));
+            }
         }
         ff
     }
@@ -447,21 +542,34 @@ impl Estimator {
         };
         let mut vars = Variables {
             frames: self.frames.clone(),
-            inv_depths: ids.iter().map(|id| self.features[id].inv_depth.unwrap_or(1.0 / self.config.init_depth)).collect(),
+            inv_depths: ids
+                .iter()
+                .map(|id| {
+                    self.features[id]
+                        .inv_depth
+                        .unwrap_or(1.0 / self.config.init_depth)
+                })
+                .collect(),
         };
         let mut opts = self.config.solver;
         opts.max_time_s *= budget;
         let summary = solve(&problem, &mut vars, &opts);
         drop(problem);
         let diverged = !vars.frames.iter().all(|f| f.is_finite())
-            || vars.frames.iter().any(|f| f.ba.norm() > 2.5 || f.bg.norm() > 1.0)
+            || vars
+                .frames
+                .iter()
+                .any(|f| f.ba.norm() > 2.5 || f.bg.norm() > 1.0)
             || summary.termination == Termination::Failed;
         if diverged {
             // Keep the IMU-propagated window; depths are re-triangulated from scratch.
             for f in self.features.values_mut() {
                 f.inv_depth = None;
             }
-            return Err(SlamError::Diverged(format!("{:?}, final cost {}", summary.termination, summary.final_cost)));
+            return Err(SlamError::Diverged(format!(
+                "{:?}, final cost {}",
+                summary.termination, summary.final_cost
+            )));
         }
         self.frames = vars.frames;
         for (id, rho) in ids.iter().zip(&vars.inv_depths) {
@@ -492,7 +600,9 @@ impl Estimator {
         for (lm, id) in ids.iter().enumerate() {
             let bad_depth = self.features[id].inv_depth.is_none_or(|r| !(r > 0.0));
             // VINS averages over every observation including the anchor (zero error there).
-            let bad_err = err.get(&lm).is_some_and(|(s, n)| s / (*n as f64 + 1.0) > self.config.outlier_threshold);
+            let bad_err = err
+                .get(&lm)
+                .is_some_and(|(s, n)| s / (*n as f64 + 1.0) > self.config.outlier_threshold);
             if bad_depth || bad_err {
                 self.features.remove(id);
                 if bad_err {
@@ -515,7 +625,11 @@ impl Estimator {
 
     /// MARGIN_OLD: marginalize slot 0 and re-anchor its features in their next observation.
     fn slide_old(&mut self) -> Result<(), SlamError> {
-        let ids: Vec<u64> = self.used_features().into_iter().filter(|id| self.features[id].obs[0].0 == 0).collect();
+        let ids: Vec<u64> = self
+            .used_features()
+            .into_iter()
+            .filter(|id| self.features[id].obs[0].0 == 0)
+            .collect();
         let mut ff: Vec<Box<dyn FrameFactor + '_>> = Vec::new();
         if let Some(p) = &self.prior {
             ff.push(Box::new(p.clone()));
@@ -527,11 +641,23 @@ impl Estimator {
             ff.push(Box::new(f));
         }
         if self.frames.len() > 1
-            && let Some(f) = self.smoothness_factor(0) {
-                ff.push(Box::new(f));
-            }
-        let problem = Problem { frame_factors: ff, projections: self.projection_factors(&ids, Some(0)), extrinsics: self.extrinsics, huber: Some(self.config.huber) };
-        let vars = Variables { frames: self.frames.clone(), inv_depths: ids.iter().map(|id| self.features[id].inv_depth.unwrap_or(0.2)).collect() };
+            && let Some(f) = self.smoothness_factor(0)
+        {
+            ff.push(Box::new(f));
+        }
+        let problem = Problem {
+            frame_factors: ff,
+            projections: self.projection_factors(&ids, Some(0)),
+            extrinsics: self.extrinsics,
+            huber: Some(self.config.huber),
+        };
+        let vars = Variables {
+            frames: self.frames.clone(),
+            inv_depths: ids
+                .iter()
+                .map(|id| self.features[id].inv_depth.unwrap_or(0.2))
+                .collect(),
+        };
         let new_prior = marginalize(&problem, &vars, &[0])?;
         drop(problem);
         self.prior = new_prior.filter(|p| p.is_finite()).map(|mut p| {
@@ -541,7 +667,9 @@ impl Estimator {
 
         // Re-anchor (removeBackShiftDepth) with the old slot-0 pose, then shift slots.
         let (r0, t0) = self.cam_from_world(0);
-        let old_cams: Vec<_> = (0..self.frames.len()).map(|k| self.cam_from_world(k)).collect();
+        let old_cams: Vec<_> = (0..self.frames.len())
+            .map(|k| self.cam_from_world(k))
+            .collect();
         self.features.retain(|_, f| {
             if f.obs[0].0 == 0 {
                 let (_, pts0) = f.obs.remove(0);
@@ -573,8 +701,16 @@ impl Estimator {
         let s = self.frames.len() - 2;
         if let Some(prior) = self.prior.take() {
             if prior.index_of(s).is_some() {
-                let problem = Problem { frame_factors: vec![Box::new(prior.clone())], projections: vec![], extrinsics: self.extrinsics, huber: None };
-                let vars = Variables { frames: self.frames.clone(), inv_depths: vec![] };
+                let problem = Problem {
+                    frame_factors: vec![Box::new(prior.clone())],
+                    projections: vec![],
+                    extrinsics: self.extrinsics,
+                    huber: None,
+                };
+                let vars = Variables {
+                    frames: self.frames.clone(),
+                    inv_depths: vec![],
+                };
                 let p = marginalize(&problem, &vars, &[s])?;
                 self.prior = p.filter(|p| p.is_finite());
             } else {
@@ -622,12 +758,28 @@ mod tests {
         let imu = tr.imu(t0, t0 + duration, 1000.0);
         let scene = LandmarkScene::random_shell(2000, tr.state(t0).p, 4.0, 12.0, 3);
         let mut cfg = EstimatorConfig::default();
-        cfg.noise = ImuNoise { acc_n: 0.05, gyr_n: 0.005, acc_w: 0.002, gyr_w: 2e-5 };
+        cfg.noise = ImuNoise {
+            acc_n: 0.05,
+            gyr_n: 0.005,
+            acc_w: 0.002,
+            gyr_w: 2e-5,
+        };
         // Iteration cap only, so the result does not depend on machine load.
         cfg.solver.max_time_s = f64::INFINITY;
         let mut est = Estimator::new(cfg, Extrinsics::from_isometry(&scene.imu_from_cam));
         let s0 = tr.state(t0);
-        est.initialize(FrameState { t: t0, p: s0.p, q: s0.q, v: s0.v, ba: Vector3::zeros(), bg: Vector3::zeros() }, &imu[0]).unwrap();
+        est.initialize(
+            FrameState {
+                t: t0,
+                p: s0.p,
+                q: s0.q,
+                v: s0.v,
+                ba: Vector3::zeros(),
+                bg: Vector3::zeros(),
+            },
+            &imu[0],
+        )
+        .unwrap();
         let mut pairs = Vec::new();
         let mut failures = 0;
         for (k, s) in imu.iter().enumerate().skip(1) {
@@ -640,11 +792,31 @@ mod tests {
                 }
                 let rep = est.push_frame(&frame, None).unwrap();
                 if std::env::var_os("ICD_SLAM_TRACE").is_some() {
-                    eprintln!("{:.2} kf={} feat={} lm={} opt={:.1}ms marg={:.1}ms it={:?} err={:.4}", rep.t, rep.keyframe, rep.features_in_frame, rep.landmarks_optimized, rep.optimize_s * 1e3, rep.marginalize_s * 1e3, rep.solve.map(|s| (s.iterations, s.termination)), (est.newest().unwrap().p - tr.state(s.t_s).p).norm());
+                    eprintln!(
+                        "{:.2} kf={} feat={} lm={} opt={:.1}ms marg={:.1}ms it={:?} err={:.4}",
+                        rep.t,
+                        rep.keyframe,
+                        rep.features_in_frame,
+                        rep.landmarks_optimized,
+                        rep.optimize_s * 1e3,
+                        rep.marginalize_s * 1e3,
+                        rep.solve.map(|s| (s.iterations, s.termination)),
+                        (est.newest().unwrap().p - tr.state(s.t_s).p).norm()
+                    );
                 }
                 failures += rep.failure.is_some() as usize;
                 let e = *est.newest().unwrap();
-                pairs.push((e, FrameState { t: s.t_s, p: truth.p, q: truth.q, v: truth.v, ba: Vector3::zeros(), bg: Vector3::zeros() }));
+                pairs.push((
+                    e,
+                    FrameState {
+                        t: s.t_s,
+                        p: truth.p,
+                        q: truth.q,
+                        v: truth.v,
+                        ba: Vector3::zeros(),
+                        bg: Vector3::zeros(),
+                    },
+                ));
             }
         }
         (pairs, failures)
@@ -656,11 +828,24 @@ mod tests {
     fn noise_free_run_tracks_the_truth() {
         let (pairs, failures) = run(6.0, None);
         assert_eq!(failures, 0);
-        let max_err = pairs.iter().map(|(e, t)| (e.p - t.p).norm()).fold(0.0, f64::max);
-        let mean_err = pairs.iter().map(|(e, t)| (e.p - t.p).norm()).sum::<f64>() / pairs.len() as f64;
-        eprintln!("noise-free: mean {mean_err} max {max_err} over {} frames", pairs.len());
-        assert!(mean_err < 0.02 && max_err < 0.05, "mean {mean_err} max {max_err}");
-        let rot = pairs.iter().map(|(e, t)| e.q.angle_to(&t.q)).fold(0.0, f64::max);
+        let max_err = pairs
+            .iter()
+            .map(|(e, t)| (e.p - t.p).norm())
+            .fold(0.0, f64::max);
+        let mean_err =
+            pairs.iter().map(|(e, t)| (e.p - t.p).norm()).sum::<f64>() / pairs.len() as f64;
+        eprintln!(
+            "noise-free: mean {mean_err} max {max_err} over {} frames",
+            pairs.len()
+        );
+        assert!(
+            mean_err < 0.02 && max_err < 0.05,
+            "mean {mean_err} max {max_err}"
+        );
+        let rot = pairs
+            .iter()
+            .map(|(e, t)| e.q.angle_to(&t.q))
+            .fold(0.0, f64::max);
         assert!(rot < 0.01, "rotation error {rot}");
     }
 
@@ -674,9 +859,23 @@ mod tests {
             let mut cfg = EstimatorConfig::default();
             cfg.solver.max_time_s = f64::INFINITY;
             cfg.nn = with_nn.then(NnFactorConfig::default);
-            let mut est = Estimator::new(cfg, Extrinsics::from_isometry(&crate::synthetic::forward_camera()));
+            let mut est = Estimator::new(
+                cfg,
+                Extrinsics::from_isometry(&crate::synthetic::forward_camera()),
+            );
             let s0 = tr.state(1.0);
-            est.initialize(FrameState { t: 1.0, p: s0.p, q: s0.q, v: s0.v, ba: Vector3::zeros(), bg: Vector3::zeros() }, &imu[0]).unwrap();
+            est.initialize(
+                FrameState {
+                    t: 1.0,
+                    p: s0.p,
+                    q: s0.q,
+                    v: s0.v,
+                    ba: Vector3::zeros(),
+                    bg: Vector3::zeros(),
+                },
+                &imu[0],
+            )
+            .unwrap();
             let mut prior_before = None;
             for (k, s) in imu.iter().enumerate().skip(1) {
                 est.push_imu(s).unwrap();
@@ -684,10 +883,22 @@ mod tests {
                     if est.frames().len() == est.config.window_size {
                         // Next push fills the window and slides: attach a tight measurement of
                         // the true velocity to slot 0 first.
-                        est.nn_meas[0] = Some(DisplacementMeasurement { t_end: est.frames[0].t, window_s: 1.0, displacement_m: tr.state(est.frames[0].t).v, variance_m2: Vector3::repeat(1e-4) });
+                        est.nn_meas[0] = Some(DisplacementMeasurement {
+                            t_end: est.frames[0].t,
+                            window_s: 1.0,
+                            displacement_m: tr.state(est.frames[0].t).v,
+                            variance_m2: Vector3::repeat(1e-4),
+                        });
                         prior_before = Some(());
                     }
-                    est.push_frame(&CameraFrame { t_s: s.t_s, features: vec![] }, None).unwrap();
+                    est.push_frame(
+                        &CameraFrame {
+                            t_s: s.t_s,
+                            features: vec![],
+                        },
+                        None,
+                    )
+                    .unwrap();
                     if prior_before.is_some() {
                         break;
                     }
@@ -696,12 +907,17 @@ mod tests {
             let prior = est.prior.as_ref().unwrap();
             let k = prior.index_of(0).unwrap();
             let h = prior.jacobian.transpose() * &prior.jacobian;
-            (0..3).map(|i| h[(k * FRAME_DIM + 6 + i, k * FRAME_DIM + 6 + i)]).sum::<f64>()
+            (0..3)
+                .map(|i| h[(k * FRAME_DIM + 6 + i, k * FRAME_DIM + 6 + i)])
+                .sum::<f64>()
         };
         let (with, without) = (info_on_v(true), info_on_v(false));
         // Measured: 3.77e4 vs 7.80e3 (the factor adds 1e4 per axis on slot 0, passed on through
         // the IMU factor); a factor left out of marginalization would give equal values.
-        assert!(with > 3.0 * without, "velocity information with NN {with} vs without {without}");
+        assert!(
+            with > 3.0 * without,
+            "velocity information with NN {with} vs without {without}"
+        );
     }
 
     /// A 1.5-s blackout: the estimator keeps propagating with the IMU (no panic, no failure)
@@ -711,7 +927,10 @@ mod tests {
         let (pairs, _failures) = run(7.0, Some((3.0, 4.5)));
         let after: Vec<_> = pairs.iter().filter(|(e, _)| e.t > 6.0).collect();
         assert!(!after.is_empty());
-        let err = after.iter().map(|(e, t)| (e.p - t.p).norm()).fold(0.0, f64::max);
+        let err = after
+            .iter()
+            .map(|(e, t)| (e.p - t.p).norm())
+            .fold(0.0, f64::max);
         eprintln!("blackout: max error after recovery {err}, failures {_failures}");
         assert!(err < 0.3, "error after recovery {err}");
         assert!(pairs.iter().all(|(e, _)| e.is_finite()));

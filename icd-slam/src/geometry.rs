@@ -28,8 +28,17 @@ pub fn exp_so3(omega: &Vector3<f64>) -> UnitQuaternion<f64> {
     let theta = omega.norm();
     let half = 0.5 * theta;
     // sin(θ/2)/θ, with its series below SMALL_ANGLE.
-    let k = if theta < SMALL_ANGLE { 0.5 - theta * theta / 48.0 } else { half.sin() / theta };
-    UnitQuaternion::new_unchecked(Quaternion::new(half.cos(), k * omega.x, k * omega.y, k * omega.z))
+    let k = if theta < SMALL_ANGLE {
+        0.5 - theta * theta / 48.0
+    } else {
+        half.sin() / theta
+    };
+    UnitQuaternion::new_unchecked(Quaternion::new(
+        half.cos(),
+        k * omega.x,
+        k * omega.y,
+        k * omega.z,
+    ))
 }
 
 /// `Log(q)`: the rotation vector in `(-π, π]`. Uses `atan2` rather than `acos` so small
@@ -60,7 +69,10 @@ pub fn right_jacobian(omega: &Vector3<f64>) -> Matrix3<f64> {
     let (a, b) = if theta < SMALL_ANGLE {
         (0.5 - theta2 / 24.0, 1.0 / 6.0 - theta2 / 120.0)
     } else {
-        ((1.0 - theta.cos()) / theta2, (theta - theta.sin()) / (theta2 * theta))
+        (
+            (1.0 - theta.cos()) / theta2,
+            (theta - theta.sin()) / (theta2 * theta),
+        )
     };
     Matrix3::identity() - w * a + w * w * b
 }

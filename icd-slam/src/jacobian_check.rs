@@ -8,7 +8,11 @@ use nalgebra::{DMatrix, DVector};
 
 /// Central finite-difference Jacobian of `f` at `δ = 0`, with step `h` on each of `dim`
 /// tangent coordinates.
-pub fn numeric_jacobian(f: &dyn Fn(&DVector<f64>) -> DVector<f64>, dim: usize, h: f64) -> DMatrix<f64> {
+pub fn numeric_jacobian(
+    f: &dyn Fn(&DVector<f64>) -> DVector<f64>,
+    dim: usize,
+    h: f64,
+) -> DMatrix<f64> {
     let r0 = f(&DVector::zeros(dim));
     let mut j = DMatrix::zeros(r0.len(), dim);
     for c in 0..dim {
@@ -27,7 +31,9 @@ pub fn numeric_jacobian(f: &dyn Fn(&DVector<f64>) -> DVector<f64>, dim: usize, h
 /// while a wrong non-zero column still shows up against the matrix scale.
 pub fn max_relative_error(analytic: &DMatrix<f64>, numeric: &DMatrix<f64>) -> f64 {
     assert_eq!(analytic.shape(), numeric.shape(), "Jacobian shapes differ");
-    let max_col = (0..analytic.ncols()).map(|c| analytic.column(c).norm()).fold(0.0, f64::max);
+    let max_col = (0..analytic.ncols())
+        .map(|c| analytic.column(c).norm())
+        .fold(0.0, f64::max);
     (0..analytic.ncols())
         .map(|c| {
             let denom = analytic.column(c).norm().max(1e-3 * max_col).max(1e-12);
@@ -50,7 +56,11 @@ macro_rules! assert_jacobian {
         assert!(
             err < $tol,
             "{}: Jacobian relative error {:.3e} ≥ {:.1e}\nanalytic {}\nnumeric {}",
-            $name, err, $tol, analytic, numeric
+            $name,
+            err,
+            $tol,
+            analytic,
+            numeric
         );
     }};
 }
@@ -60,7 +70,10 @@ mod tests {
     use nalgebra::{DMatrix, DVector};
 
     fn f(d: &DVector<f64>) -> DVector<f64> {
-        DVector::from_vec(vec![(1.0 + d[0]).sin() * d[1].exp(), d[0] * d[0] + 3.0 * d[1]])
+        DVector::from_vec(vec![
+            (1.0 + d[0]).sin() * d[1].exp(),
+            d[0] * d[0] + 3.0 * d[1],
+        ])
     }
 
     #[test]

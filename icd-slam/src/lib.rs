@@ -60,5 +60,8 @@ pub enum SlamError {
     Input(String),
     /// ICD-Net weights that could not be loaded (missing directory, bad metadata or weights).
     #[error("cannot load ICD-Net weights from {}: {source}", path.display())]
-    Weights { path: std::path::PathBuf, source: icd_model::ModelError },
+    Weights {
+        path: std::path::PathBuf,
+        source: icd_model::ModelError,
+    },
 }

@@ -6,11 +6,13 @@
 //! `runner::run_sequence`, writes the outputs atomically. Exit codes: 0 ok, 2 error (including
 //! missing / unreadable weights and a network trained at another IMU rate).
 
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result, bail};
 use clap::{Parser, ValueEnum};
-use icd_slam::factors::nn_velocity::{OracleKind, OracleVelocitySource, VarianceScaling, VelocityMeasurementSource};
+use icd_slam::factors::nn_velocity::{
+    OracleKind, OracleVelocitySource, VarianceScaling, VelocityMeasurementSource,
+};
 use icd_slam::network::NetworkVelocitySource;
-use icd_slam::runner::{deterministic, run_sequence, Mode, NnAnchoring, RunConfig};
+use icd_slam::runner::{Mode, NnAnchoring, RunConfig, deterministic, run_sequence};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -105,8 +107,13 @@ struct Args {
 }
 
 fn parse_blackout(s: &str) -> Result<(f64, f64)> {
-    let (a, b) = s.split_once(':').context("--blackout must be START:END (seconds)")?;
-    let (a, b): (f64, f64) = (a.trim().parse().context("blackout start")?, b.trim().parse().context("blackout end")?);
+    let (a, b) = s
+        .split_once(':')
+        .context("--blackout must be START:END (seconds)")?;
+    let (a, b): (f64, f64) = (
+        a.trim().parse().context("blackout start")?,
+        b.trim().parse().context("blackout end")?,
+    );
     if !(a.is_finite() && b.is_finite() && b > a && a >= 0.0) {
         bail!("--blackout {s}: need 0 <= START < END");
     }
@@ -115,7 +122,8 @@ fn parse_blackout(s: &str) -> Result<(f64, f64)> {
 
 fn run(args: Args) -> Result<()> {
     let dir = args.data.join(&args.sequence);
-    let seq = icd_data::dataset::load_sequence(&dir).with_context(|| format!("loading {}", dir.display()))?;
+    let seq = icd_data::dataset::load_sequence(&dir)
+        .with_context(|| format!("loading {}", dir.display()))?;
     let mode = match args.mode {
         ModeArg::Baseline => Mode::Baseline,
         ModeArg::Icd => Mode::Icd,
@@ -134,15 +142,26 @@ fn run(args: Args) -> Result<()> {
     if args.deterministic {
         cfg = deterministic(cfg);
     }
-    cfg.nn_active_fraction = args.nn_active_fraction.unwrap_or(if mode == Mode::Icd { 0.6667 } else { 1.0 });
+    cfg.nn_active_fraction =
+        args.nn_active_fraction
+            .unwrap_or(if mode == Mode::Icd { 0.6667 } else { 1.0 });
     if !(cfg.nn_active_fraction > 0.0 && cfg.nn_active_fraction <= 1.0) {
-        bail!("--nn-active-fraction {} must be in (0, 1]", cfg.nn_active_fraction);
+        bail!(
+            "--nn-active-fraction {} must be in (0, 1]",
+            cfg.nn_active_fraction
+        );
     }
     if !(args.nn_variance_scale > 0.0 && args.nn_variance_scale.is_finite()) {
-        bail!("--nn-variance-scale {} must be positive", args.nn_variance_scale);
+        bail!(
+            "--nn-variance-scale {} must be positive",
+            args.nn_variance_scale
+        );
     }
     if !(args.omega_accel >= 0.0 && args.omega_accel.is_finite()) {
-        bail!("--omega-accel {} must be >= 0 (0 disables the smoothness factor)", args.omega_accel);
+        bail!(
+            "--omega-accel {} must be >= 0 (0 disables the smoothness factor)",
+            args.omega_accel
+        );
     }
     if let Some(nn) = cfg.estimator.nn.as_mut() {
         nn.scaling = match args.nn_variance_scaling {
@@ -159,7 +178,9 @@ fn run(args: Args) -> Result<()> {
     let mut oracle;
     let mut network = match mode {
         Mode::Icd => {
-            let w = args.weights.as_ref().context("--mode icd needs --weights RUN_DIR (a trained run directory or its export/)")?;
+            let w = args.weights.as_ref().context(
+                "--mode icd needs --weights RUN_DIR (a trained run directory or its export/)",
+            )?;
             Some(NetworkVelocitySource::from_dir(w, &seq, cfg.nn_rate_hz)?)
         }
         _ => None,
@@ -174,28 +195,48 @@ fn run(args: Args) -> Result<()> {
             };
             Some(&mut oracle)
         }
-        Mode::Icd => network.as_mut().map(|n| n as &mut dyn VelocityMeasurementSource),
+        Mode::Icd => network
+            .as_mut()
+            .map(|n| n as &mut dyn VelocityMeasurementSource),
     };
-    let out = run_sequence(&seq, &cfg, source).with_context(|| format!("running {}", args.sequence))?;
+    let out =
+        run_sequence(&seq, &cfg, source).with_context(|| format!("running {}", args.sequence))?;
     let mut summary = serde_json::to_value(&out.summary)?;
     if let Some(network) = &network {
         summary["network"] = network.summary_json(args.weights.as_deref());
         if !network.errors.is_empty() {
-            eprintln!("warning: {} ICD-Net prediction batches failed; first: {}", network.errors.len(), network.errors[0]);
+            eprintln!(
+                "warning: {} ICD-Net prediction batches failed; first: {}",
+                network.errors.len(),
+                network.errors[0]
+            );
         }
     }
-    let label = if seq.source.simulated { "# SIMULATED data" } else { "# real data" };
-    let header = format!("# icd-slam {:?} estimate of {} (newest frame after each optimisation)", mode, seq.name);
-    icd_data::formats::tum::write_tum(&args.out, &out.trajectory, &[&header, label]).with_context(|| format!("writing {}", args.out.display()))?;
+    let label = if seq.source.simulated {
+        "# SIMULATED data"
+    } else {
+        "# real data"
+    };
+    let header = format!(
+        "# icd-slam {:?} estimate of {} (newest frame after each optimisation)",
+        mode, seq.name
+    );
+    icd_data::formats::tum::write_tum(&args.out, &out.trajectory, &[&header, label])
+        .with_context(|| format!("writing {}", args.out.display()))?;
     if mode != Mode::Baseline && cfg.nn_anchoring == NnAnchoring::Record {
         let nn_path = args.out.with_extension("nn.tum");
-        let nn_header = format!("# icd-slam NN position track of {} (paper's bootstrap anchoring; orientation = the estimate's)", seq.name);
-        icd_data::formats::tum::write_tum(&nn_path, &out.nn_trajectory, &[&nn_header, label]).with_context(|| format!("writing {}", nn_path.display()))?;
+        let nn_header = format!(
+            "# icd-slam NN position track of {} (paper's bootstrap anchoring; orientation = the estimate's)",
+            seq.name
+        );
+        icd_data::formats::tum::write_tum(&nn_path, &out.nn_trajectory, &[&nn_header, label])
+            .with_context(|| format!("writing {}", nn_path.display()))?;
     }
     let json_path = args.out.with_extension("json");
     let mut json = serde_json::to_string_pretty(&summary)?;
     json.push('\n');
-    icd_data::formats::write_atomic(&json_path, json.as_bytes()).with_context(|| format!("writing {}", json_path.display()))?;
+    icd_data::formats::write_atomic(&json_path, json.as_bytes())
+        .with_context(|| format!("writing {}", json_path.display()))?;
     let s = &out.summary;
     eprintln!(
         "{}: {} frames, {} keyframes, {} failures, median step {:.2} ms, {:.1}× real time{}",
@@ -205,10 +246,17 @@ fn run(args: Args) -> Result<()> {
         s.failures,
         s.optimize_ms_median,
         s.realtime_factor,
-        s.ape.map(|a| format!(", APE mean {:.3} m (quick check)", a.mean)).unwrap_or_default()
+        s.ape
+            .map(|a| format!(", APE mean {:.3} m (quick check)", a.mean))
+            .unwrap_or_default()
     );
     if let Some(a) = s.nn_track_ape {
-        eprintln!("NN position track: {} samples ({} SLAM-anchored), APE mean {:.3} m (quick check)", out.nn_trajectory.len(), s.nn_track_slam_anchored, a.mean);
+        eprintln!(
+            "NN position track: {} samples ({} SLAM-anchored), APE mean {:.3} m (quick check)",
+            out.nn_trajectory.len(),
+            s.nn_track_slam_anchored,
+            a.mean
+        );
     }
     println!("{}", args.out.display());
     Ok(())

@@ -18,10 +18,10 @@
 //!    the same square root by pivoted Cholesky (`square_root_information`, deviation noted there).
 //! 8. Nothing to marginalize → no prior (VINS marks it invalid).
 
-use crate::factors::prior::MarginalizationPrior;
-use crate::solver::{linearize, Problem, Variables};
-use crate::state::FRAME_DIM;
 use crate::SlamError;
+use crate::factors::prior::MarginalizationPrior;
+use crate::solver::{Problem, Variables, linearize};
+use crate::state::FRAME_DIM;
 use nalgebra::{DMatrix, DVector};
 
 /// Eigenvalue threshold of the pseudo-inverse and of the prior's square root (VINS `eps`).
@@ -31,7 +31,9 @@ const EIG_EPS: f64 = 1e-8;
 fn pseudo_inverse(a: &DMatrix<f64>) -> DMatrix<f64> {
     let sym = (a + a.transpose()) * 0.5;
     let eig = sym.symmetric_eigen();
-    let inv = eig.eigenvalues.map(|l| if l > EIG_EPS { 1.0 / l } else { 0.0 });
+    let inv = eig
+        .eigenvalues
+        .map(|l| if l > EIG_EPS { 1.0 / l } else { 0.0 });
     &eig.eigenvectors * DMatrix::from_diagonal(&inv) * eig.eigenvectors.transpose()
 }
 
@@ -46,14 +48,22 @@ fn pseudo_inverse(a: &DMatrix<f64>) -> DMatrix<f64> {
 /// detected from the Cholesky pivots (conditional information, `≥` the smallest kept eigenvalue)
 /// instead of the eigenvalues. The factorisation is ~n³/3 flops against the eigen solver's ~9n³
 /// (measured on the estimator's 150×150 systems: see BENCHMARKS.md).
-fn square_root_information(a: &DMatrix<f64>, b: &DVector<f64>) -> Option<(DMatrix<f64>, DVector<f64>)> {
+fn square_root_information(
+    a: &DMatrix<f64>,
+    b: &DVector<f64>,
+) -> Option<(DMatrix<f64>, DVector<f64>)> {
     let n = a.nrows();
     let mut s = (a + a.transpose()) * 0.5;
     let mut perm: Vec<usize> = (0..n).collect();
     let mut rank = 0;
     while rank < n {
         let k = rank;
-        let (p, d) = (k..n).map(|i| (i, s[(i, i)])).fold((k, f64::NEG_INFINITY), |best, c| if c.1 > best.1 { c } else { best });
+        let (p, d) = (k..n)
+            .map(|i| (i, s[(i, i)]))
+            .fold(
+                (k, f64::NEG_INFINITY),
+                |best, c| if c.1 > best.1 { c } else { best },
+            );
         if !(d > EIG_EPS) {
             break;
         }
@@ -103,7 +113,11 @@ fn square_root_information(a: &DMatrix<f64>, b: &DVector<f64>) -> Option<(DMatri
 /// Marginalizes `marg_frames` and every landmark of `problem` (all its projections must belong
 /// to landmarks being marginalized). Returns `Ok(None)` when the factors leave no information
 /// on any kept frame.
-pub fn marginalize(problem: &Problem, vars: &Variables, marg_frames: &[usize]) -> Result<Option<MarginalizationPrior>, SlamError> {
+pub fn marginalize(
+    problem: &Problem,
+    vars: &Variables,
+    marg_frames: &[usize],
+) -> Result<Option<MarginalizationPrior>, SlamError> {
     let ne = linearize(problem, vars);
     let mut h = ne.hxx;
     let mut b = ne.gx;
@@ -122,17 +136,30 @@ pub fn marginalize(problem: &Problem, vars: &Variables, marg_frames: &[usize]) -
         }
     }
     let touched = |f: usize| h.rows(f * FRAME_DIM, FRAME_DIM).iter().any(|x| *x != 0.0);
-    let marg: Vec<usize> = marg_frames.iter().copied().filter(|&f| f < ne.n_frames).collect();
+    let marg: Vec<usize> = marg_frames
+        .iter()
+        .copied()
+        .filter(|&f| f < ne.n_frames)
+        .collect();
     if marg.is_empty() {
         return Ok(None);
     }
-    let kept: Vec<usize> = (0..ne.n_frames).filter(|f| !marg.contains(f) && touched(*f)).collect();
+    let kept: Vec<usize> = (0..ne.n_frames)
+        .filter(|f| !marg.contains(f) && touched(*f))
+        .collect();
     if kept.is_empty() {
         return Ok(None);
     }
-    let idx = |frames: &[usize]| -> Vec<usize> { frames.iter().flat_map(|f| (f * FRAME_DIM)..(f + 1) * FRAME_DIM).collect() };
+    let idx = |frames: &[usize]| -> Vec<usize> {
+        frames
+            .iter()
+            .flat_map(|f| (f * FRAME_DIM)..(f + 1) * FRAME_DIM)
+            .collect()
+    };
     let (mi, ri) = (idx(&marg), idx(&kept));
-    let sub = |rows: &[usize], cols: &[usize]| DMatrix::from_fn(rows.len(), cols.len(), |r, c| h[(rows[r], cols[c])]);
+    let sub = |rows: &[usize], cols: &[usize]| {
+        DMatrix::from_fn(rows.len(), cols.len(), |r, c| h[(rows[r], cols[c])])
+    };
     let amm = sub(&mi, &mi);
     let arm = sub(&ri, &mi);
     let arr = sub(&ri, &ri);
@@ -142,7 +169,9 @@ pub fn marginalize(problem: &Problem, vars: &Variables, marg_frames: &[usize]) -
     let a_star = &arr - &arm * &amm_inv * arm.transpose();
     let b_star = &br - &arm * &amm_inv * &bm;
     if !a_star.iter().chain(b_star.iter()).all(|x| x.is_finite()) {
-        return Err(SlamError::Diverged("non-finite marginalization system".into()));
+        return Err(SlamError::Diverged(
+            "non-finite marginalization system".into(),
+        ));
     }
     let Some((jac, res)) = square_root_information(&a_star, &b_star) else {
         return Ok(None);
@@ -154,16 +183,23 @@ pub fn marginalize(problem: &Problem, vars: &Variables, marg_frames: &[usize]) -
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::factors::projection::Extrinsics;
     use crate::factors::FrameFactor;
+    use crate::factors::projection::Extrinsics;
     use crate::factors::test_support::{random_state, rng};
-    use crate::solver::{solve, solve_schur, SolverOptions};
+    use crate::solver::{SolverOptions, solve, solve_schur};
     use crate::state::{FrameState, FrameTangent};
     use rand::RngExt;
 
     /// A linear Gaussian factor on the non-rotation coordinates of some frames.
-    fn linear_factor(slots: &[usize], x0: &[FrameState], rows: usize, g: &mut rand_chacha::ChaCha8Rng) -> MarginalizationPrior {
-        let mut j = DMatrix::from_fn(rows, FRAME_DIM * slots.len(), |_, _| g.random_range(-1.0..1.0));
+    fn linear_factor(
+        slots: &[usize],
+        x0: &[FrameState],
+        rows: usize,
+        g: &mut rand_chacha::ChaCha8Rng,
+    ) -> MarginalizationPrior {
+        let mut j = DMatrix::from_fn(rows, FRAME_DIM * slots.len(), |_, _| {
+            g.random_range(-1.0..1.0)
+        });
         for k in 0..slots.len() {
             j.columns_mut(k * FRAME_DIM + 3, 3).fill(0.0);
         }
@@ -182,7 +218,12 @@ mod tests {
     }
 
     fn problem<'a>(fs: Vec<Box<dyn FrameFactor + 'a>>) -> Problem<'a> {
-        Problem { frame_factors: fs, projections: vec![], extrinsics: ext(), huber: None }
+        Problem {
+            frame_factors: fs,
+            projections: vec![],
+            extrinsics: ext(),
+            huber: None,
+        }
     }
 
     /// One Gauss–Newton step solves a linear problem exactly.
@@ -207,15 +248,37 @@ mod tests {
         let f3 = linear_factor(&[3], &x0, 14, &mut g);
         let rot: Vec<_> = (0..4).map(|k| rotation_prior(k, x0[k])).collect();
 
-        let mut full_factors: Vec<Box<dyn FrameFactor>> = vec![Box::new(f01.clone()), Box::new(f02.clone()), Box::new(f0.clone()), Box::new(f12.clone()), Box::new(f23.clone()), Box::new(f3.clone())];
-        full_factors.extend(rot.iter().cloned().map(|r| Box::new(r) as Box<dyn FrameFactor>));
+        let mut full_factors: Vec<Box<dyn FrameFactor>> = vec![
+            Box::new(f01.clone()),
+            Box::new(f02.clone()),
+            Box::new(f0.clone()),
+            Box::new(f12.clone()),
+            Box::new(f23.clone()),
+            Box::new(f3.clone()),
+        ];
+        full_factors.extend(
+            rot.iter()
+                .cloned()
+                .map(|r| Box::new(r) as Box<dyn FrameFactor>),
+        );
         let full = problem(full_factors);
-        let mut vars_full = Variables { frames: x0.clone(), inv_depths: vec![] };
+        let mut vars_full = Variables {
+            frames: x0.clone(),
+            inv_depths: vec![],
+        };
         gn(&full, &mut vars_full);
 
         // Marginalize frame 0 with the factors that touch it.
-        let marg_problem = problem(vec![Box::new(f01), Box::new(f02), Box::new(f0), Box::new(rot[0].clone())]);
-        let vars0 = Variables { frames: x0.clone(), inv_depths: vec![] };
+        let marg_problem = problem(vec![
+            Box::new(f01),
+            Box::new(f02),
+            Box::new(f0),
+            Box::new(rot[0].clone()),
+        ]);
+        let vars0 = Variables {
+            frames: x0.clone(),
+            inv_depths: vec![],
+        };
         let mut prior = marginalize(&marg_problem, &vars0, &[0]).unwrap().unwrap();
         assert_eq!(prior.slots, vec![1, 2]);
         // Slide: old slot k becomes k − 1.
@@ -224,8 +287,19 @@ mod tests {
             f.remap_slots(|s| s - 1);
             Box::new(f) as Box<dyn FrameFactor>
         };
-        let reduced = problem(vec![Box::new(prior), shift(f12), shift(f23), shift(f3), shift(rot[1].clone()), shift(rot[2].clone()), shift(rot[3].clone())]);
-        let mut vars_red = Variables { frames: x0[1..].to_vec(), inv_depths: vec![] };
+        let reduced = problem(vec![
+            Box::new(prior),
+            shift(f12),
+            shift(f23),
+            shift(f3),
+            shift(rot[1].clone()),
+            shift(rot[2].clone()),
+            shift(rot[3].clone()),
+        ]);
+        let mut vars_red = Variables {
+            frames: x0[1..].to_vec(),
+            inv_depths: vec![],
+        };
         gn(&reduced, &mut vars_red);
         for k in 0..3 {
             let d = vars_red.frames[k].local(&vars_full.frames[k + 1]);
@@ -234,7 +308,9 @@ mod tests {
         // Information: inverse of the marginal covariance of frames 1..3 in the full problem.
         let h_full = linearize(&full, &vars_full).hxx;
         let cov_full = h_full.try_inverse().unwrap();
-        let marg_cov = cov_full.view((FRAME_DIM, FRAME_DIM), (3 * FRAME_DIM, 3 * FRAME_DIM)).into_owned();
+        let marg_cov = cov_full
+            .view((FRAME_DIM, FRAME_DIM), (3 * FRAME_DIM, 3 * FRAME_DIM))
+            .into_owned();
         let h_red = linearize(&reduced, &vars_red).hxx;
         let err = (h_red.try_inverse().unwrap() - &marg_cov).norm() / marg_cov.norm();
         assert!(err < 1e-8, "marginal covariance mismatch {err}");
@@ -246,42 +322,97 @@ mod tests {
     fn prior_at_the_optimum_keeps_the_truth() {
         let w = crate::solver::testbed::synthetic_window(11, 400, 8);
         let full = crate::solver::testbed::window_problem(&w, true);
-        let vars = Variables { frames: w.truth.clone(), inv_depths: w.true_inv_depths.clone() };
+        let vars = Variables {
+            frames: w.truth.clone(),
+            inv_depths: w.true_inv_depths.clone(),
+        };
         // Factors of frame 0: anchor prior, IMU 0→1, projections anchored at 0.
-        let anchored: Vec<_> = full.projections.iter().filter(|p| p.i == 0).copied().collect();
-        let anchor_ids: std::collections::HashSet<usize> = anchored.iter().map(|p| p.landmark).collect();
+        let anchored: Vec<_> = full
+            .projections
+            .iter()
+            .filter(|p| p.i == 0)
+            .copied()
+            .collect();
+        let anchor_ids: std::collections::HashSet<usize> =
+            anchored.iter().map(|p| p.landmark).collect();
         let marg_factors: Vec<Box<dyn FrameFactor>> = vec![
             Box::new(crate::factors::imu::ImuFactor::new(0, 1, &w.pre[0]).unwrap()),
-            Box::new(MarginalizationPrior::from_state_prior(0, w.truth[0], &[1e-3; FRAME_DIM])),
+            Box::new(MarginalizationPrior::from_state_prior(
+                0,
+                w.truth[0],
+                &[1e-3; FRAME_DIM],
+            )),
         ];
-        let mp = Problem { frame_factors: marg_factors, projections: anchored, extrinsics: w.extrinsics, huber: Some(1.0) };
+        let mp = Problem {
+            frame_factors: marg_factors,
+            projections: anchored,
+            extrinsics: w.extrinsics,
+            huber: Some(1.0),
+        };
         let mut prior = marginalize(&mp, &vars, &[0]).unwrap().unwrap();
-        assert!(prior.slots.contains(&1) && prior.slots.len() > 2, "{:?}", prior.slots);
+        assert!(
+            prior.slots.contains(&1) && prior.slots.len() > 2,
+            "{:?}",
+            prior.slots
+        );
         // The truth is the optimum up to the ~1e-6 m midpoint integration error, which the tight
         // IMU information whitens to O(1e-2).
-        assert!(prior.residual.norm() < 0.1, "prior residual at the optimum {}", prior.residual.norm());
+        assert!(
+            prior.residual.norm() < 0.1,
+            "prior residual at the optimum {}",
+            prior.residual.norm()
+        );
         prior.remap_slots(|s| s - 1);
         // Reduced window: frames 1..10, landmarks not anchored at 0.
         let mut ff: Vec<Box<dyn FrameFactor>> = vec![Box::new(prior)];
         for k in 1..w.pre.len() {
-            ff.push(Box::new(crate::factors::imu::ImuFactor::new(k - 1, k, &w.pre[k]).unwrap()));
+            ff.push(Box::new(
+                crate::factors::imu::ImuFactor::new(k - 1, k, &w.pre[k]).unwrap(),
+            ));
         }
         let projections: Vec<_> = w
             .projections
             .iter()
             .filter(|p| !anchor_ids.contains(&p.landmark))
-            .map(|p| crate::factors::projection::ProjectionFactor { i: p.i - 1, j: p.j - 1, ..*p })
+            .map(|p| crate::factors::projection::ProjectionFactor {
+                i: p.i - 1,
+                j: p.j - 1,
+                ..*p
+            })
             .collect();
-        let reduced = Problem { frame_factors: ff, projections, extrinsics: w.extrinsics, huber: Some(1.0) };
+        let reduced = Problem {
+            frame_factors: ff,
+            projections,
+            extrinsics: w.extrinsics,
+            huber: Some(1.0),
+        };
         let mut g = rng(4);
-        let mut start = Variables { frames: w.truth[1..].to_vec(), inv_depths: w.true_inv_depths.clone() };
+        let mut start = Variables {
+            frames: w.truth[1..].to_vec(),
+            inv_depths: w.true_inv_depths.clone(),
+        };
         for f in &mut start.frames {
-            *f = f.retract(&FrameTangent::from_fn(|i, _| if i < 9 { 0.02 * g.random_range(-1.0..1.0) } else { 0.0 }));
+            *f = f.retract(&FrameTangent::from_fn(|i, _| {
+                if i < 9 {
+                    0.02 * g.random_range(-1.0..1.0)
+                } else {
+                    0.0
+                }
+            }));
         }
-        let opts = SolverOptions { max_iterations: 30, max_time_s: 10.0, function_tolerance: 1e-14, ..Default::default() };
+        let opts = SolverOptions {
+            max_iterations: 30,
+            max_time_s: 10.0,
+            function_tolerance: 1e-14,
+            ..Default::default()
+        };
         solve(&reduced, &mut start, &opts);
         for (e, t) in start.frames.iter().zip(&w.truth[1..]) {
-            assert!((e.p - t.p).norm() < 1e-5 && e.q.angle_to(&t.q) < 1e-6, "{}", (e.p - t.p).norm());
+            assert!(
+                (e.p - t.p).norm() < 1e-5 && e.q.angle_to(&t.q) < 1e-6,
+                "{}",
+                (e.p - t.p).norm()
+            );
         }
     }
 
@@ -299,8 +430,12 @@ mod tests {
             assert_eq!(j.nrows(), n.min(k), "rank");
             let eig = a.clone().symmetric_eigen();
             let keep: Vec<usize> = (0..n).filter(|&i| eig.eigenvalues[i] > EIG_EPS).collect();
-            let je = DMatrix::from_fn(keep.len(), n, |r, c| eig.eigenvalues[keep[r]].sqrt() * eig.eigenvectors[(c, keep[r])]);
-            let re = DVector::from_fn(keep.len(), |r, _| eig.eigenvectors.column(keep[r]).dot(&b) / eig.eigenvalues[keep[r]].sqrt());
+            let je = DMatrix::from_fn(keep.len(), n, |r, c| {
+                eig.eigenvalues[keep[r]].sqrt() * eig.eigenvectors[(c, keep[r])]
+            });
+            let re = DVector::from_fn(keep.len(), |r, _| {
+                eig.eigenvectors.column(keep[r]).dot(&b) / eig.eigenvalues[keep[r]].sqrt()
+            });
             assert_eq!(j.nrows(), keep.len());
             let eh = (j.transpose() * &j - je.transpose() * &je).norm() / a.norm();
             let eb = (j.transpose() * &r0 - je.transpose() * &re).norm() / b.norm();
@@ -315,7 +450,10 @@ mod tests {
     fn nothing_to_marginalize_gives_no_prior() {
         let x = vec![FrameState::identity(0.0); 2];
         let p = problem(vec![Box::new(rotation_prior(1, x[1]))]);
-        let vars = Variables { frames: x, inv_depths: vec![] };
+        let vars = Variables {
+            frames: x,
+            inv_depths: vec![],
+        };
         assert!(marginalize(&p, &vars, &[]).unwrap().is_none());
         // Frame 0 untouched: the factors' information passes through unchanged.
         let prior = marginalize(&p, &vars, &[0]).unwrap().unwrap();

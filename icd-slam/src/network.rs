@@ -22,12 +22,12 @@
 //! through f32 rounding: a batched matrix product may round differently from a one-row one
 //! (measured ~2e-7 relative on flex); `chunk = 1` gives exactly `predict_one`.
 
+use crate::SlamError;
 use crate::factors::nn_velocity::{DisplacementMeasurement, VelocityMeasurementSource};
 use crate::runner::frame_times_imu;
-use crate::SlamError;
+use icd_data::Sequence;
 use icd_data::dataset::nominal_imu_rate_hz;
 use icd_data::windows::window_ending_at;
-use icd_data::Sequence;
 use icd_model::{IcdNetPredictor, Prediction};
 use nalgebra::Vector3;
 use std::collections::HashMap;
@@ -65,15 +65,31 @@ pub struct NetworkVelocitySource<'a> {
 impl<'a> NetworkVelocitySource<'a> {
     /// Loads the export in `weights` (a run directory or its `export/`) on the default backend.
     pub fn from_dir(weights: &Path, seq: &'a Sequence, rate_hz: f64) -> Result<Self, SlamError> {
-        let predictor = IcdNetPredictor::load(weights).map_err(|source| SlamError::Weights { path: weights.to_path_buf(), source })?;
+        let predictor = IcdNetPredictor::load(weights).map_err(|source| SlamError::Weights {
+            path: weights.to_path_buf(),
+            source,
+        })?;
         Self::new(predictor, seq, rate_hz)
     }
 
     /// Wraps a loaded predictor; fails when its `T` or IMU rate does not match the sequence.
     /// `rate_hz` is the runner's measurement rate (`RunConfig::nn_rate_hz`).
-    pub fn new(predictor: IcdNetPredictor, seq: &'a Sequence, rate_hz: f64) -> Result<Self, SlamError> {
-        let seq_rate = nominal_imu_rate_hz(seq).ok_or_else(|| SlamError::Input(format!("sequence {} has too few IMU samples to measure its rate", seq.name)))?;
-        let (net_rate, window_s, t_net) = (predictor.rate_hz(), predictor.window_s(), predictor.samples());
+    pub fn new(
+        predictor: IcdNetPredictor,
+        seq: &'a Sequence,
+        rate_hz: f64,
+    ) -> Result<Self, SlamError> {
+        let seq_rate = nominal_imu_rate_hz(seq).ok_or_else(|| {
+            SlamError::Input(format!(
+                "sequence {} has too few IMU samples to measure its rate",
+                seq.name
+            ))
+        })?;
+        let (net_rate, window_s, t_net) = (
+            predictor.rate_hz(),
+            predictor.window_s(),
+            predictor.samples(),
+        );
         // The same rounding as training (`icd_data::windows::samples_per_window`).
         let t_seq = (seq_rate * window_s).round() as usize;
         if t_seq != t_net || ((seq_rate - net_rate) / net_rate).abs() > RATE_TOLERANCE {
@@ -84,7 +100,9 @@ impl<'a> NetworkVelocitySource<'a> {
             )));
         }
         if !(rate_hz > 0.0 && rate_hz.is_finite()) {
-            return Err(SlamError::Input(format!("network measurement rate {rate_hz} Hz must be positive")));
+            return Err(SlamError::Input(format!(
+                "network measurement rate {rate_hz} Hz must be positive"
+            )));
         }
         let mut candidates = frame_times_imu(seq);
         candidates.retain(|t| t.is_finite());
@@ -131,7 +149,12 @@ impl<'a> NetworkVelocitySource<'a> {
 
     /// The window ending at `t` if one can be cut and fed to the network.
     fn window(&self, t: f64) -> Option<Vec<f32>> {
-        let w = window_ending_at(self.seq, t, self.predictor.window_s(), self.predictor.samples())?;
+        let w = window_ending_at(
+            self.seq,
+            t,
+            self.predictor.window_s(),
+            self.predictor.samples(),
+        )?;
         // A non-finite sample would fail the whole batch: that window alone is unavailable
         // (the runner likewise skips corrupt IMU samples).
         w.imu.iter().all(|v| v.is_finite()).then_some(w.imu)
@@ -150,7 +173,10 @@ impl<'a> NetworkVelocitySource<'a> {
         let mut windows = Vec::new();
         let mut last = f64::NEG_INFINITY;
         let from = self.candidates.partition_point(|c| *c <= t);
-        let next = self.candidates[from..].iter().copied().take_while(|c| *c <= self.active.1);
+        let next = self.candidates[from..]
+            .iter()
+            .copied()
+            .take_while(|c| *c <= self.active.1);
         for c in std::iter::once(t).chain(next) {
             if windows.len() >= self.chunk.max(1) {
                 break;

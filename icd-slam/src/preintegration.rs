@@ -15,8 +15,8 @@
 //! * `push` rejects non-finite or non-positive `dt` and non-finite samples with an error instead
 //!   of integrating NaN into the window.
 
-use crate::geometry::{delta_q_first_order, exp_so3, skew};
 use crate::SlamError;
+use crate::geometry::{delta_q_first_order, exp_so3, skew};
 use nalgebra::{Matrix3, SMatrix, UnitQuaternion, Vector3};
 
 /// 15×15 matrix of the preintegration error state.
@@ -60,7 +60,9 @@ impl ImuNoise {
     /// `n_a0, n_g0, n_a1, n_g1, n_ba, n_bg`.
     fn q_matrix(&self) -> Matrix18 {
         let mut q = Matrix18::zeros();
-        let vals = [self.acc_n, self.gyr_n, self.acc_n, self.gyr_n, self.acc_w, self.gyr_w];
+        let vals = [
+            self.acc_n, self.gyr_n, self.acc_n, self.gyr_n, self.acc_w, self.gyr_w,
+        ];
         for (b, s) in vals.iter().enumerate() {
             for k in 0..3 {
                 q[(3 * b + k, 3 * b + k)] = s * s;
@@ -103,7 +105,13 @@ pub struct Preintegration {
 
 impl Preintegration {
     /// Starts an empty preintegration whose first midpoint uses `(acc0, gyr0)` as sample 0.
-    pub fn new(acc0: Vector3<f64>, gyr0: Vector3<f64>, ba: Vector3<f64>, bg: Vector3<f64>, noise: ImuNoise) -> Self {
+    pub fn new(
+        acc0: Vector3<f64>,
+        gyr0: Vector3<f64>,
+        ba: Vector3<f64>,
+        bg: Vector3<f64>,
+        noise: ImuNoise,
+    ) -> Self {
         Self {
             lin_ba: ba,
             lin_bg: bg,
@@ -141,7 +149,9 @@ impl Preintegration {
     /// Integrates one sample that arrives `dt` after the previous one (`push_back`).
     pub fn push(&mut self, dt: f64, acc: Vector3<f64>, gyr: Vector3<f64>) -> Result<(), SlamError> {
         if !(dt.is_finite() && dt > 0.0 && acc.iter().chain(gyr.iter()).all(|x| x.is_finite())) {
-            return Err(SlamError::BadImu(format!("dt={dt}, acc={acc:?}, gyr={gyr:?}")));
+            return Err(SlamError::BadImu(format!(
+                "dt={dt}, acc={acc:?}, gyr={gyr:?}"
+            )));
         }
         self.buf.push(ImuStep { dt, acc, gyr });
         self.propagate(dt, acc, gyr);
@@ -191,26 +201,37 @@ impl Preintegration {
         f.fixed_view_mut::<3, 3>(O_P, O_R)
             .copy_from(&(-0.25 * r0 * a0x * dt2 - 0.25 * r1 * a1x * e * dt2));
         f.fixed_view_mut::<3, 3>(O_P, O_V).copy_from(&(id * dt));
-        f.fixed_view_mut::<3, 3>(O_P, O_BA).copy_from(&(-0.25 * (r0 + r1) * dt2));
-        f.fixed_view_mut::<3, 3>(O_P, O_BG).copy_from(&(0.25 * r1 * a1x * dt3));
+        f.fixed_view_mut::<3, 3>(O_P, O_BA)
+            .copy_from(&(-0.25 * (r0 + r1) * dt2));
+        f.fixed_view_mut::<3, 3>(O_P, O_BG)
+            .copy_from(&(0.25 * r1 * a1x * dt3));
         f.fixed_view_mut::<3, 3>(O_R, O_R).copy_from(&e);
         f.fixed_view_mut::<3, 3>(O_R, O_BG).copy_from(&(-id * dt));
-        f.fixed_view_mut::<3, 3>(O_V, O_R).copy_from(&(-0.5 * r0 * a0x * dt - 0.5 * r1 * a1x * e * dt));
-        f.fixed_view_mut::<3, 3>(O_V, O_BA).copy_from(&(-0.5 * (r0 + r1) * dt));
-        f.fixed_view_mut::<3, 3>(O_V, O_BG).copy_from(&(0.5 * r1 * a1x * dt2));
+        f.fixed_view_mut::<3, 3>(O_V, O_R)
+            .copy_from(&(-0.5 * r0 * a0x * dt - 0.5 * r1 * a1x * e * dt));
+        f.fixed_view_mut::<3, 3>(O_V, O_BA)
+            .copy_from(&(-0.5 * (r0 + r1) * dt));
+        f.fixed_view_mut::<3, 3>(O_V, O_BG)
+            .copy_from(&(0.5 * r1 * a1x * dt2));
 
         // V (15×18): noise inputs n_a0, n_g0, n_a1, n_g1, n_ba, n_bg.
         let mut v = Matrix15x18::zeros();
-        v.fixed_view_mut::<3, 3>(O_P, 0).copy_from(&(0.25 * r0 * dt2));
-        v.fixed_view_mut::<3, 3>(O_P, 3).copy_from(&(-0.125 * r1 * a1x * dt3));
-        v.fixed_view_mut::<3, 3>(O_P, 6).copy_from(&(0.25 * r1 * dt2));
-        v.fixed_view_mut::<3, 3>(O_P, 9).copy_from(&(-0.125 * r1 * a1x * dt3));
+        v.fixed_view_mut::<3, 3>(O_P, 0)
+            .copy_from(&(0.25 * r0 * dt2));
+        v.fixed_view_mut::<3, 3>(O_P, 3)
+            .copy_from(&(-0.125 * r1 * a1x * dt3));
+        v.fixed_view_mut::<3, 3>(O_P, 6)
+            .copy_from(&(0.25 * r1 * dt2));
+        v.fixed_view_mut::<3, 3>(O_P, 9)
+            .copy_from(&(-0.125 * r1 * a1x * dt3));
         v.fixed_view_mut::<3, 3>(O_R, 3).copy_from(&(0.5 * id * dt));
         v.fixed_view_mut::<3, 3>(O_R, 9).copy_from(&(0.5 * id * dt));
         v.fixed_view_mut::<3, 3>(O_V, 0).copy_from(&(0.5 * r0 * dt));
-        v.fixed_view_mut::<3, 3>(O_V, 3).copy_from(&(-0.25 * r1 * a1x * dt2));
+        v.fixed_view_mut::<3, 3>(O_V, 3)
+            .copy_from(&(-0.25 * r1 * a1x * dt2));
         v.fixed_view_mut::<3, 3>(O_V, 6).copy_from(&(0.5 * r1 * dt));
-        v.fixed_view_mut::<3, 3>(O_V, 9).copy_from(&(-0.25 * r1 * a1x * dt2));
+        v.fixed_view_mut::<3, 3>(O_V, 9)
+            .copy_from(&(-0.25 * r1 * a1x * dt2));
         v.fixed_view_mut::<3, 3>(O_BA, 12).copy_from(&(id * dt));
         v.fixed_view_mut::<3, 3>(O_BG, 15).copy_from(&(id * dt));
 
@@ -245,7 +266,11 @@ impl Preintegration {
 
     /// First-order bias-corrected deltas `(δp_c, δq_c, δv_c)` for biases `(ba, bg)`
     /// (`imu_factor.h` / `integration_base.h::evaluate`).
-    pub fn corrected(&self, ba: &Vector3<f64>, bg: &Vector3<f64>) -> (Vector3<f64>, UnitQuaternion<f64>, Vector3<f64>) {
+    pub fn corrected(
+        &self,
+        ba: &Vector3<f64>,
+        bg: &Vector3<f64>,
+    ) -> (Vector3<f64>, UnitQuaternion<f64>, Vector3<f64>) {
         let dba = ba - self.lin_ba;
         let dbg = bg - self.lin_bg;
         let dq = self.delta_q * exp_so3(&(self.j_q_bg() * dbg));
@@ -287,13 +312,24 @@ mod tests {
     use nalgebra::{DMatrix, DVector};
 
     fn noise() -> ImuNoise {
-        ImuNoise { acc_n: 0.08, gyr_n: 0.004, acc_w: 0.02, gyr_w: 5e-4 }
+        ImuNoise {
+            acc_n: 0.08,
+            gyr_n: 0.004,
+            acc_w: 0.02,
+            gyr_w: 5e-4,
+        }
     }
 
-    fn integrate(samples: &[icd_data::ImuSample], ba: Vector3<f64>, bg: Vector3<f64>) -> Preintegration {
-        let mut pre = Preintegration::new(samples[0].acc_m_s2, samples[0].gyro_rad_s, ba, bg, noise());
+    fn integrate(
+        samples: &[icd_data::ImuSample],
+        ba: Vector3<f64>,
+        bg: Vector3<f64>,
+    ) -> Preintegration {
+        let mut pre =
+            Preintegration::new(samples[0].acc_m_s2, samples[0].gyro_rad_s, ba, bg, noise());
         for w in samples.windows(2) {
-            pre.push(w[1].t_s - w[0].t_s, w[1].acc_m_s2, w[1].gyro_rad_s).unwrap();
+            pre.push(w[1].t_s - w[0].t_s, w[1].acc_m_s2, w[1].gyro_rad_s)
+                .unwrap();
         }
         pre
     }
@@ -321,10 +357,15 @@ mod tests {
             assert!(vel_err < 1e-3, "vel {vel_err}");
             assert!(pos_err < 1e-3, "pos {pos_err}");
             // The midpoint scheme is in fact far better than the bounds (vio-digest §3.3).
-            assert!(rot_err < 1e-6 && vel_err < 1e-4 && pos_err < 1e-5, "{rot_err} {vel_err} {pos_err}");
+            assert!(
+                rot_err < 1e-6 && vel_err < 1e-4 && pos_err < 1e-5,
+                "{rot_err} {vel_err} {pos_err}"
+            );
             // And predict() closes the loop in the world frame.
             let (p, q, v) = pre.predict(&si.p, &si.q, &si.v, &Vector3::zeros(), &Vector3::zeros());
-            assert!((p - sj.p).norm() < 1e-5 && (v - sj.v).norm() < 1e-4 && q.angle_to(&sj.q) < 1e-6);
+            assert!(
+                (p - sj.p).norm() < 1e-5 && (v - sj.v).norm() < 1e-4 && q.angle_to(&sj.q) < 1e-6
+            );
         }
     }
 
@@ -333,13 +374,25 @@ mod tests {
     fn noisy_integration(
         samples: &[icd_data::ImuSample],
         n: &DVector<f64>,
-    ) -> (Vector3<f64>, nalgebra::Rotation3<f64>, Vector3<f64>, Vector3<f64>, Vector3<f64>) {
+    ) -> (
+        Vector3<f64>,
+        nalgebra::Rotation3<f64>,
+        Vector3<f64>,
+        Vector3<f64>,
+        Vector3<f64>,
+    ) {
         let mut r = nalgebra::Rotation3::identity();
         let (mut p, mut v) = (Vector3::zeros(), Vector3::zeros());
         let (mut ba, mut bg) = (Vector3::zeros(), Vector3::zeros());
         for (k, w) in samples.windows(2).enumerate() {
             let dt = w[1].t_s - w[0].t_s;
-            let nk = |b: usize| Vector3::new(n[18 * k + 3 * b], n[18 * k + 3 * b + 1], n[18 * k + 3 * b + 2]);
+            let nk = |b: usize| {
+                Vector3::new(
+                    n[18 * k + 3 * b],
+                    n[18 * k + 3 * b + 1],
+                    n[18 * k + 3 * b + 2],
+                )
+            };
             let (a0, g0) = (w[0].acc_m_s2 + nk(0), w[0].gyro_rad_s + nk(1));
             let (a1, g1) = (w[1].acc_m_s2 + nk(2), w[1].gyro_rad_s + nk(3));
             let wm = 0.5 * (g0 + g1) - bg;
@@ -374,7 +427,9 @@ mod tests {
             nm[c] = -h;
             let (pp, rp, vp, bap, bgp) = noisy_integration(&samples, &np);
             let (pm, rm, vm, bam, bgm) = noisy_integration(&samples, &nm);
-            let th = |r: &nalgebra::Rotation3<f64>| log_so3(&UnitQuaternion::from_rotation_matrix(&(r0.inverse() * r)));
+            let th = |r: &nalgebra::Rotation3<f64>| {
+                log_so3(&UnitQuaternion::from_rotation_matrix(&(r0.inverse() * r)))
+            };
             let col = [
                 (pp - pm) / (2.0 * h),
                 (th(&rp) - th(&rm)) / (2.0 * h),
@@ -390,7 +445,10 @@ mod tests {
         let nz = noise();
         let mut q = DVector::zeros(dim);
         for k in 0..steps {
-            for (b, s) in [nz.acc_n, nz.gyr_n, nz.acc_n, nz.gyr_n, nz.acc_w, nz.gyr_w].iter().enumerate() {
+            for (b, s) in [nz.acc_n, nz.gyr_n, nz.acc_n, nz.gyr_n, nz.acc_w, nz.gyr_w]
+                .iter()
+                .enumerate()
+            {
                 for i in 0..3 {
                     q[18 * k + 3 * b + i] = s * s;
                 }
@@ -403,7 +461,9 @@ mod tests {
             for bj in 0..5 {
                 let a = cov.view((3 * bi, 3 * bj), (3, 3));
                 let b = cov_fd.view((3 * bi, 3 * bj), (3, 3));
-                let scale = (cov.view((3 * bi, 3 * bi), (3, 3)).norm() * cov.view((3 * bj, 3 * bj), (3, 3)).norm()).sqrt();
+                let scale = (cov.view((3 * bi, 3 * bi), (3, 3)).norm()
+                    * cov.view((3 * bj, 3 * bj), (3, 3)).norm())
+                .sqrt();
                 let err = (a - b).norm() / scale;
                 assert!(err < 5e-3, "block ({bi},{bj}): rel err {err}\n{a}\n{b}");
             }
@@ -435,18 +495,34 @@ mod tests {
             minus.repropagate(Vector3::zeros(), -e);
             let dp = (plus.delta_p - minus.delta_p) / (2.0 * h);
             let dv = (plus.delta_v - minus.delta_v) / (2.0 * h);
-            let dth = (log_so3(&(pre.delta_q.inverse() * plus.delta_q)) - log_so3(&(pre.delta_q.inverse() * minus.delta_q))) / (2.0 * h);
-            assert!((dp - pre.j_p_bg().column(axis)).norm() < 1e-2 * pre.j_p_bg().norm(), "p_bg");
-            assert!((dv - pre.j_v_bg().column(axis)).norm() < 1e-2 * pre.j_v_bg().norm(), "v_bg");
-            assert!((dth - pre.j_q_bg().column(axis)).norm() < 1e-3 * pre.j_q_bg().norm(), "q_bg");
+            let dth = (log_so3(&(pre.delta_q.inverse() * plus.delta_q))
+                - log_so3(&(pre.delta_q.inverse() * minus.delta_q)))
+                / (2.0 * h);
+            assert!(
+                (dp - pre.j_p_bg().column(axis)).norm() < 1e-2 * pre.j_p_bg().norm(),
+                "p_bg"
+            );
+            assert!(
+                (dv - pre.j_v_bg().column(axis)).norm() < 1e-2 * pre.j_v_bg().norm(),
+                "v_bg"
+            );
+            assert!(
+                (dth - pre.j_q_bg().column(axis)).norm() < 1e-3 * pre.j_q_bg().norm(),
+                "q_bg"
+            );
         }
         // Correction error shrinks quadratically with the bias offset.
         let err = |s: f64| {
-            let (ba, bg) = (Vector3::new(0.2, -0.1, 0.15) * s, Vector3::new(0.02, 0.01, -0.03) * s);
+            let (ba, bg) = (
+                Vector3::new(0.2, -0.1, 0.15) * s,
+                Vector3::new(0.02, 0.01, -0.03) * s,
+            );
             let (dp, dq, dv) = pre.corrected(&ba, &bg);
             let mut re = pre.clone();
             re.repropagate(ba, bg);
-            (dp - re.delta_p).norm() + (dv - re.delta_v).norm() + log_so3(&(dq.inverse() * re.delta_q)).norm()
+            (dp - re.delta_p).norm()
+                + (dv - re.delta_v).norm()
+                + log_so3(&(dq.inverse() * re.delta_q)).norm()
         };
         let (e1, e2) = (err(1.0), err(0.5));
         assert!(e1 < 1e-4, "{e1}");
@@ -464,7 +540,10 @@ mod tests {
         assert!((a.delta_p - whole.delta_p).norm() < 1e-14);
         assert!((a.covariance - whole.covariance).norm() < 1e-14);
         assert!(a.push(0.0, Vector3::zeros(), Vector3::zeros()).is_err());
-        assert!(a.push(0.001, Vector3::new(f64::NAN, 0.0, 0.0), Vector3::zeros()).is_err());
+        assert!(
+            a.push(0.001, Vector3::new(f64::NAN, 0.0, 0.0), Vector3::zeros())
+                .is_err()
+        );
         assert_eq!(a.steps().len(), 200);
     }
 }

@@ -9,16 +9,18 @@
 //! interval: the first `nn_active_fraction` of the IMU span) and the summary numbers.
 //! It must not parse command lines or write files (that is `main.rs`).
 
+use crate::SlamError;
 use crate::anchoring::{Anchor, NnPositionTrack};
-use crate::ape::{ape, ApeStats};
+use crate::ape::{ApeStats, ape};
 use crate::estimator::{Estimator, EstimatorConfig, NnFactorConfig};
-use crate::factors::nn_velocity::{procrustes_rotation, VelocityMeasurementSource};
+use crate::factors::nn_velocity::{VelocityMeasurementSource, procrustes_rotation};
 use crate::factors::projection::Extrinsics;
-use crate::initialization::{closed_form_init_with, refine_bundle_adjustment, InitOptions, RefineOptions};
+use crate::initialization::{
+    InitOptions, RefineOptions, closed_form_init_with, refine_bundle_adjustment,
+};
 use crate::preintegration::{ImuNoise, Preintegration};
 use crate::state::FrameState;
-use crate::SlamError;
-use icd_data::{interpolate_pose, CameraFrame, ImuSample, PoseSample, Sequence};
+use icd_data::{CameraFrame, ImuSample, PoseSample, Sequence, interpolate_pose};
 use nalgebra::Matrix3;
 use std::time::Instant;
 
@@ -116,7 +118,22 @@ impl RunConfig {
         if mode != Mode::Baseline {
             estimator.nn = Some(NnFactorConfig::default());
         }
-        Self { mode, blackout: None, init_from_groundtruth: true, estimator, nn_rate_hz: 10.0, procrustes_frames: 10, init_window_s: INIT_WINDOW_S, init: InitOptions::default(), init_outlier_px: 3.0, init_refine: true, imu_noise_scale: 1.0, focal_for_thresholds: Some(FocalChoice::Camera), nn_active_fraction: 1.0, nn_anchoring: NnAnchoring::Record }
+        Self {
+            mode,
+            blackout: None,
+            init_from_groundtruth: true,
+            estimator,
+            nn_rate_hz: 10.0,
+            procrustes_frames: 10,
+            init_window_s: INIT_WINDOW_S,
+            init: InitOptions::default(),
+            init_outlier_px: 3.0,
+            init_refine: true,
+            imu_noise_scale: 1.0,
+            focal_for_thresholds: Some(FocalChoice::Camera),
+            nn_active_fraction: 1.0,
+            nn_anchoring: NnAnchoring::Record,
+        }
     }
 }
 
@@ -209,7 +226,11 @@ impl<'a> ImuCursor<'a> {
             return None;
         }
         let a = &imu[hi - 1];
-        let at = if (a.t_s - t).abs() <= 1e-9 { *a } else { interpolate_imu(a, &imu[hi], t) };
+        let at = if (a.t_s - t).abs() <= 1e-9 {
+            *a
+        } else {
+            interpolate_imu(a, &imu[hi], t)
+        };
         Some((Self { imu, next: hi }, at))
     }
 
@@ -237,7 +258,11 @@ impl<'a> ImuCursor<'a> {
 /// Linear interpolation of an IMU sample at `t` between `a` and `b`.
 fn interpolate_imu(a: &ImuSample, b: &ImuSample, t: f64) -> ImuSample {
     let s = (t - a.t_s) / (b.t_s - a.t_s);
-    ImuSample { t_s: t, gyro_rad_s: a.gyro_rad_s.lerp(&b.gyro_rad_s, s), acc_m_s2: a.acc_m_s2.lerp(&b.acc_m_s2, s) }
+    ImuSample {
+        t_s: t,
+        gyro_rad_s: a.gyro_rad_s.lerp(&b.gyro_rad_s, s),
+        acc_m_s2: a.acc_m_s2.lerp(&b.acc_m_s2, s),
+    }
 }
 
 fn median(v: &mut [f64]) -> f64 {
@@ -246,7 +271,11 @@ fn median(v: &mut [f64]) -> f64 {
     }
     v.sort_by(|a, b| a.total_cmp(b));
     let n = v.len();
-    if n % 2 == 1 { v[n / 2] } else { 0.5 * (v[n / 2 - 1] + v[n / 2]) }
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
 }
 
 /// The `q`-quantile (nearest rank) of `v`; 0 for an empty slice.
@@ -264,7 +293,13 @@ fn groundtruth_state(gt: &[PoseSample], t: f64) -> Option<FrameState> {
     let h = 0.005;
     let (a, b) = (interpolate_pose(gt, t - h)?, interpolate_pose(gt, t + h)?);
     let v = (b.position_m - a.position_m) / (2.0 * h);
-    Some(FrameState { t, p: p.position_m, q: p.orientation, v, ..FrameState::identity(t) })
+    Some(FrameState {
+        t,
+        p: p.position_m,
+        q: p.orientation,
+        v,
+        ..FrameState::identity(t)
+    })
 }
 
 /// Frame times on the IMU clock (`t_imu = t_cam + timeshift_cam_imu`), computed exactly as the
@@ -272,30 +307,57 @@ fn groundtruth_state(gt: &[PoseSample], t: f64) -> Option<FrameState> {
 /// asked about (bitwise-equal keys). Empty without frames.
 pub fn frame_times_imu(seq: &Sequence) -> Vec<f64> {
     let shift = seq.camera.as_ref().map_or(0.0, |c| c.timeshift_cam_imu_s);
-    seq.frames.as_ref().map_or_else(Vec::new, |f| f.iter().map(|f| f.t_s + shift).collect())
+    seq.frames
+        .as_ref()
+        .map_or_else(Vec::new, |f| f.iter().map(|f| f.t_s + shift).collect())
 }
 
 /// Runs the estimator over `seq`. `source` provides NN (or oracle) measurements for the
 /// icd/oracle modes.
-pub fn run_sequence(seq: &Sequence, cfg: &RunConfig, mut source: Option<&mut dyn VelocityMeasurementSource>) -> Result<RunOutput, SlamError> {
+pub fn run_sequence(
+    seq: &Sequence,
+    cfg: &RunConfig,
+    mut source: Option<&mut dyn VelocityMeasurementSource>,
+) -> Result<RunOutput, SlamError> {
     let wall = Instant::now();
-    let frames = seq.frames.as_ref().ok_or_else(|| SlamError::Input(format!("sequence {} has no camera frames (features.txt)", seq.name)))?;
-    let camera = seq.camera.as_ref().ok_or_else(|| SlamError::Input(format!("sequence {} has no camera calibration", seq.name)))?;
+    let frames = seq.frames.as_ref().ok_or_else(|| {
+        SlamError::Input(format!(
+            "sequence {} has no camera frames (features.txt)",
+            seq.name
+        ))
+    })?;
+    let camera = seq.camera.as_ref().ok_or_else(|| {
+        SlamError::Input(format!("sequence {} has no camera calibration", seq.name))
+    })?;
     if seq.imu.len() < 2 {
-        return Err(SlamError::Input(format!("sequence {} has fewer than 2 IMU samples", seq.name)));
+        return Err(SlamError::Input(format!(
+            "sequence {} has fewer than 2 IMU samples",
+            seq.name
+        )));
     }
     if cfg.mode != Mode::Baseline && source.is_none() {
-        return Err(SlamError::Input(format!("mode {:?} needs a velocity measurement source", cfg.mode)));
+        return Err(SlamError::Input(format!(
+            "mode {:?} needs a velocity measurement source",
+            cfg.mode
+        )));
     }
     if !(cfg.nn_active_fraction > 0.0 && cfg.nn_active_fraction <= 1.0) {
-        return Err(SlamError::Input(format!("nn_active_fraction = {} must be in (0, 1]", cfg.nn_active_fraction)));
+        return Err(SlamError::Input(format!(
+            "nn_active_fraction = {} must be in (0, 1]",
+            cfg.nn_active_fraction
+        )));
     }
     let mut ecfg = cfg.estimator.clone();
     if let Some(d) = &seq.imu_noise {
         ecfg.noise = ImuNoise::from_densities(d);
     }
     let k = cfg.imu_noise_scale;
-    ecfg.noise = ImuNoise { acc_n: ecfg.noise.acc_n * k, gyr_n: ecfg.noise.gyr_n * k, acc_w: ecfg.noise.acc_w * k, gyr_w: ecfg.noise.gyr_w * k };
+    ecfg.noise = ImuNoise {
+        acc_n: ecfg.noise.acc_n * k,
+        gyr_n: ecfg.noise.gyr_n * k,
+        acc_w: ecfg.noise.acc_w * k,
+        gyr_w: ecfg.noise.gyr_w * k,
+    };
     if cfg.mode == Mode::Baseline {
         ecfg.nn = None;
     }
@@ -310,7 +372,11 @@ pub fn run_sequence(seq: &Sequence, cfg: &RunConfig, mut source: Option<&mut dyn
     let mut imu_rejected = 0usize;
     let mut clean: Vec<ImuSample> = Vec::with_capacity(seq.imu.len());
     for s in &seq.imu {
-        let finite = s.t_s.is_finite() && s.acc_m_s2.iter().chain(s.gyro_rad_s.iter()).all(|x| x.is_finite());
+        let finite = s.t_s.is_finite()
+            && s.acc_m_s2
+                .iter()
+                .chain(s.gyro_rad_s.iter())
+                .all(|x| x.is_finite());
         if finite && clean.last().is_none_or(|l| s.t_s > l.t_s + 1e-9) {
             clean.push(*s);
         } else {
@@ -318,12 +384,18 @@ pub fn run_sequence(seq: &Sequence, cfg: &RunConfig, mut source: Option<&mut dyn
         }
     }
     if clean.len() < 2 {
-        return Err(SlamError::Input(format!("sequence {} has fewer than 2 valid IMU samples", seq.name)));
+        return Err(SlamError::Input(format!(
+            "sequence {} has fewer than 2 valid IMU samples",
+            seq.name
+        )));
     }
     let imu = &clean;
     let t_start = imu[0].t_s;
     let t_end = imu[imu.len() - 1].t_s;
-    let nn_active = (t_start, t_start + cfg.nn_active_fraction * (t_end - t_start));
+    let nn_active = (
+        t_start,
+        t_start + cfg.nn_active_fraction * (t_end - t_start),
+    );
     if cfg.mode == Mode::Baseline {
         source = None;
     }
@@ -351,9 +423,15 @@ pub fn run_sequence(seq: &Sequence, cfg: &RunConfig, mut source: Option<&mut dyn
         frame_idx += 1;
     }
     if frame_idx >= frames.len() {
-        return Err(SlamError::Input(format!("no camera frame of {} lies inside the IMU and ground-truth span", seq.name)));
+        return Err(SlamError::Input(format!(
+            "no camera frame of {} lies inside the IMU and ground-truth span",
+            seq.name
+        )));
     }
-    let blackout = |t: f64| cfg.blackout.is_some_and(|(a, b)| t - t_start >= a && t - t_start < b);
+    let blackout = |t: f64| {
+        cfg.blackout
+            .is_some_and(|(a, b)| t - t_start >= a && t - t_start < b)
+    };
     let shifted = |k: usize| {
         let mut f = frames[k].clone();
         f.t_s += shift;
@@ -363,10 +441,14 @@ pub fn run_sequence(seq: &Sequence, cfg: &RunConfig, mut source: Option<&mut dyn
         f
     };
     let t_first = frames[frame_idx].t_s + shift;
-    let (mut cursor, s_first) = ImuCursor::start(imu, t_first).ok_or_else(|| SlamError::Input("first frame outside the IMU span".into()))?;
+    let (mut cursor, s_first) = ImuCursor::start(imu, t_first)
+        .ok_or_else(|| SlamError::Input("first frame outside the IMU span".into()))?;
     let mut init_summary = None;
     let (init, s_init) = if cfg.init_from_groundtruth {
-        (groundtruth_state(&seq.groundtruth, t_first).expect("checked above"), s_first)
+        (
+            groundtruth_state(&seq.groundtruth, t_first).expect("checked above"),
+            s_first,
+        )
     } else {
         // Closed-form VI initialization over a sliding ~1-s buffer of frames, retried at every
         // frame until it succeeds.
@@ -383,16 +465,28 @@ pub fn run_sequence(seq: &Sequence, cfg: &RunConfig, mut source: Option<&mut dyn
         while found.is_none() {
             frame_idx += 1;
             if frame_idx >= frames.len() {
-                return Err(SlamError::Input(format!("initialization never succeeded on {}: {}", seq.name, init_error)));
+                return Err(SlamError::Input(format!(
+                    "initialization never succeeded on {}: {}",
+                    seq.name, init_error
+                )));
             }
             let f = shifted(frame_idx);
             if f.t_s <= buf.last().map_or(f64::NEG_INFINITY, |b| b.t_s) + 1e-6 {
                 continue;
             }
             let Some(samples) = cursor.advance(f.t_s) else {
-                return Err(SlamError::Input(format!("initialization never succeeded on {} before the IMU ended: {}", seq.name, init_error)));
+                return Err(SlamError::Input(format!(
+                    "initialization never succeeded on {} before the IMU ended: {}",
+                    seq.name, init_error
+                )));
             };
-            let mut p = Preintegration::new(last.acc_m_s2, last.gyro_rad_s, nalgebra::Vector3::zeros(), nalgebra::Vector3::zeros(), noise);
+            let mut p = Preintegration::new(
+                last.acc_m_s2,
+                last.gyro_rad_s,
+                nalgebra::Vector3::zeros(),
+                nalgebra::Vector3::zeros(),
+                noise,
+            );
             let mut prev_t = last.t_s;
             for smp in &samples {
                 p.push(smp.t_s - prev_t, smp.acc_m_s2, smp.gyro_rad_s)?;
@@ -439,14 +533,35 @@ pub fn run_sequence(seq: &Sequence, cfg: &RunConfig, mut source: Option<&mut dyn
                         if std::env::var_os("ICD_SLAM_TRACE").is_some() {
                             let err = |st: &FrameState| {
                                 groundtruth_state(&seq.groundtruth, st.t).map(|g| {
-                                    let up_err = (st.q.inverse() * nalgebra::Vector3::z()).angle(&(g.q.inverse() * nalgebra::Vector3::z()));
-                                    let v_err = (st.q.inverse() * st.v - g.q.inverse() * g.v).norm();
+                                    let up_err = (st.q.inverse() * nalgebra::Vector3::z())
+                                        .angle(&(g.q.inverse() * nalgebra::Vector3::z()));
+                                    let v_err =
+                                        (st.q.inverse() * st.v - g.q.inverse() * g.v).norm();
                                     (up_err, v_err)
                                 })
                             };
                             let st = r.states.last().unwrap();
-                            if let (Some((a, b)), Some((c, d))) = (err(st), err(states.last().unwrap())) {
-                                eprintln!("init at {:.2}: |g|lin={:.3} tilt err {:.4} rad (σ {:.4}), body-v err {:.3} m/s (σ {:.3}), {} features, {} obs, {} rejected bg {:.4?}; refined: tilt {:.4} v {:.3} rms {:.2} px bg {:.4?} ba {:.3?}", st.t, r.linear_gravity_norm, a, r.tilt_sigma_rad, b, r.velocity_sigma_m_s, r.features_used, r.observations_used, r.observations_rejected, r.gyro_bias.as_slice(), c, d, rms * camera.fx, states.last().unwrap().bg.as_slice(), states.last().unwrap().ba.as_slice());
+                            if let (Some((a, b)), Some((c, d))) =
+                                (err(st), err(states.last().unwrap()))
+                            {
+                                eprintln!(
+                                    "init at {:.2}: |g|lin={:.3} tilt err {:.4} rad (σ {:.4}), body-v err {:.3} m/s (σ {:.3}), {} features, {} obs, {} rejected bg {:.4?}; refined: tilt {:.4} v {:.3} rms {:.2} px bg {:.4?} ba {:.3?}",
+                                    st.t,
+                                    r.linear_gravity_norm,
+                                    a,
+                                    r.tilt_sigma_rad,
+                                    b,
+                                    r.velocity_sigma_m_s,
+                                    r.features_used,
+                                    r.observations_used,
+                                    r.observations_rejected,
+                                    r.gyro_bias.as_slice(),
+                                    c,
+                                    d,
+                                    rms * camera.fx,
+                                    states.last().unwrap().bg.as_slice(),
+                                    states.last().unwrap().ba.as_slice()
+                                );
                             }
                         }
                         found = states.last().copied()
@@ -459,9 +574,14 @@ pub fn run_sequence(seq: &Sequence, cfg: &RunConfig, mut source: Option<&mut dyn
     };
     let t0 = init.t;
     est.initialize(init, &s_init)?;
-    let mut trajectory = vec![PoseSample { t_s: t0, position_m: init.p, orientation: init.q }];
+    let mut trajectory = vec![PoseSample {
+        t_s: t0,
+        position_m: init.p,
+        orientation: init.q,
+    }];
     let (mut opt_ms, mut marg_ms, mut per_iter) = (Vec::new(), Vec::new(), Vec::new());
-    let (mut keyframes, mut feat_sum, mut lm_sum, mut iters, mut nn_count) = (0usize, 0usize, 0usize, 0usize, 0usize);
+    let (mut keyframes, mut feat_sum, mut lm_sum, mut iters, mut nn_count) =
+        (0usize, 0usize, 0usize, 0usize, 0usize);
     let mut failure_messages = Vec::new();
     let mut pairs: Vec<(Matrix3<f64>, Matrix3<f64>)> = Vec::new();
     let mut aligned = false;
@@ -486,7 +606,9 @@ pub fn run_sequence(seq: &Sequence, cfg: &RunConfig, mut source: Option<&mut dyn
         if t >= t_end {
             break;
         }
-        let Some(samples) = cursor.advance(t) else { break };
+        let Some(samples) = cursor.advance(t) else {
+            break;
+        };
         for smp in &samples {
             // A corrupt sample (NaN, repeated stamp) is skipped and counted; the interval is
             // integrated from the neighbouring samples.
@@ -499,7 +621,9 @@ pub fn run_sequence(seq: &Sequence, cfg: &RunConfig, mut source: Option<&mut dyn
         }
         let f = shifted_frame(frame, t);
         let nn = match (&mut source, aligned) {
-            (Some(src), true) if t <= nn_active.1 && t - last_nn_t >= 1.0 / cfg.nn_rate_hz - 1e-6 => {
+            (Some(src), true)
+                if t <= nn_active.1 && t - last_nn_t >= 1.0 / cfg.nn_rate_hz - 1e-6 =>
+            {
                 let m = src.measurement(t);
                 if m.is_some() {
                     last_nn_t = t;
@@ -524,30 +648,49 @@ pub fn run_sequence(seq: &Sequence, cfg: &RunConfig, mut source: Option<&mut dyn
             }
         }
         if let Some(msg) = rep.failure
-            && failure_messages.len() < 20 {
-                failure_messages.push(format!("t={t:.3}: {msg}"));
-            }
+            && failure_messages.len() < 20
+        {
+            failure_messages.push(format!("t={t:.3}: {msg}"));
+        }
         let newest = *est.newest().expect("initialized");
-        trajectory.push(PoseSample { t_s: t, position_m: newest.p, orientation: newest.q });
+        trajectory.push(PoseSample {
+            t_s: t,
+            position_m: newest.p,
+            orientation: newest.q,
+        });
         if let Some(m) = nn_for_track {
             // Bootstrap anchors come from what SLAM published at `t − Δt` (the real-time
             // trajectory), not from the current window's re-estimate.
             let slam = |u: f64| interpolate_pose(&trajectory, u).map(|p| p.position_m);
-            if let Some(s) = nn_track.push(m.t_end, m.window_s, &m.displacement_m, &est.r_slam_world, slam) {
-                nn_trajectory.push(PoseSample { t_s: s.t_s, position_m: s.position_m, orientation: newest.q });
+            if let Some(s) = nn_track.push(
+                m.t_end,
+                m.window_s,
+                &m.displacement_m,
+                &est.r_slam_world,
+                slam,
+            ) {
+                nn_trajectory.push(PoseSample {
+                    t_s: s.t_s,
+                    position_m: s.position_m,
+                    orientation: newest.q,
+                });
             }
         }
 
         // Procrustes alignment of the NN frame (ground-truth world) to the SLAM world.
         if !aligned && source.is_some() {
             if let Some(g) = interpolate_pose(&seq.groundtruth, t) {
-                pairs.push((newest.q.to_rotation_matrix().into_inner(), g.orientation.inverse().to_rotation_matrix().into_inner()));
+                pairs.push((
+                    newest.q.to_rotation_matrix().into_inner(),
+                    g.orientation.inverse().to_rotation_matrix().into_inner(),
+                ));
             }
             if pairs.len() >= cfg.procrustes_frames
-                && let Some(r) = procrustes_rotation(&pairs) {
-                    est.r_slam_world = r.into_inner();
-                    aligned = true;
-                }
+                && let Some(r) = procrustes_rotation(&pairs)
+            {
+                est.r_slam_world = r.into_inner();
+                aligned = true;
+            }
         }
     }
     let duration_s = trajectory.last().map_or(0.0, |p| p.t_s) - t0;
@@ -572,19 +715,35 @@ pub fn run_sequence(seq: &Sequence, cfg: &RunConfig, mut source: Option<&mut dyn
         marginalize_ms_median: median(&mut marg_ms),
         wall_s,
         duration_s,
-        realtime_factor: if wall_s > 0.0 { duration_s / wall_s } else { 0.0 },
+        realtime_factor: if wall_s > 0.0 {
+            duration_s / wall_s
+        } else {
+            0.0
+        },
         nn_measurements: nn_count,
         nn_active_s: (cfg.mode != Mode::Baseline).then_some(nn_active),
         imu_samples_rejected: imu_rejected,
         blackout: cfg.blackout,
         init: init_summary,
         ape: ape(&trajectory, &seq.groundtruth),
-        nn_track_slam_anchored: nn_track.positions().iter().filter(|s| s.anchor == Anchor::Slam).count(),
-        nn_track_nn_anchored: nn_track.positions().iter().filter(|s| s.anchor == Anchor::Nn).count(),
+        nn_track_slam_anchored: nn_track
+            .positions()
+            .iter()
+            .filter(|s| s.anchor == Anchor::Slam)
+            .count(),
+        nn_track_nn_anchored: nn_track
+            .positions()
+            .iter()
+            .filter(|s| s.anchor == Anchor::Nn)
+            .count(),
         nn_track_ape: ape(&nn_trajectory, &seq.groundtruth),
         config: cfg.clone(),
     };
-    Ok(RunOutput { trajectory, nn_trajectory, summary })
+    Ok(RunOutput {
+        trajectory,
+        nn_trajectory,
+        summary,
+    })
 }
 
 #[cfg(test)]
@@ -598,7 +757,10 @@ pub(crate) mod tests {
         let seq = analytic_sequence(8.0, false, 0.0, 1);
         let out = run_sequence(&seq, &deterministic(RunConfig::new(Mode::Baseline)), None).unwrap();
         let a = out.summary.ape.unwrap();
-        eprintln!("noise-free APE {a:?}, {} ms median step", out.summary.optimize_ms_median);
+        eprintln!(
+            "noise-free APE {a:?}, {} ms median step",
+            out.summary.optimize_ms_median
+        );
         assert!(a.mean <= 0.05, "{a:?}");
         assert_eq!(out.summary.failures, 0);
         assert_eq!(out.trajectory.len(), out.summary.frames + 1);
@@ -621,15 +783,27 @@ pub(crate) mod tests {
             cfg.blackout = blackout;
             cfg.focal_for_thresholds = None;
             let mut oracle = OracleVelocitySource::new(&seq.groundtruth, 1.0, sigma, 11);
-            let src: Option<&mut dyn VelocityMeasurementSource> = if mode == Mode::Oracle { Some(&mut oracle) } else { None };
-            run_sequence(&seq, &cfg, src).unwrap().summary.ape.unwrap().mean
+            let src: Option<&mut dyn VelocityMeasurementSource> = if mode == Mode::Oracle {
+                Some(&mut oracle)
+            } else {
+                None
+            };
+            run_sequence(&seq, &cfg, src)
+                .unwrap()
+                .summary
+                .ape
+                .unwrap()
+                .mean
         };
         let bo = Some((4.0, 9.0));
         let (b, bb) = (run(Mode::Baseline, None), run(Mode::Baseline, bo));
         let (o, ob) = (run(Mode::Oracle, None), run(Mode::Oracle, bo));
         eprintln!("mean APE: baseline {b:.4} / blackout {bb:.4}; oracle {o:.4} / blackout {ob:.4}");
         assert!(o < b, "oracle {o} not below baseline {b}");
-        assert!(bb > 2.0 * b, "baseline did not drift in the blackout: {bb} vs {b}");
+        assert!(
+            bb > 2.0 * b,
+            "baseline did not drift in the blackout: {bb} vs {b}"
+        );
         assert!(ob <= 2.0 * o, "oracle blackout {ob} > 2× {o}");
     }
 
@@ -644,7 +818,11 @@ pub(crate) mod tests {
         let mut ocfg = deterministic(RunConfig::new(Mode::Oracle));
         ocfg.blackout = cfg.blackout;
         let mut oracle = OracleVelocitySource::new(&seq.groundtruth, 1.0, 0.1, 3);
-        let orc = run_sequence(&seq, &ocfg, Some(&mut oracle)).unwrap().summary.ape.unwrap();
+        let orc = run_sequence(&seq, &ocfg, Some(&mut oracle))
+            .unwrap()
+            .summary
+            .ape
+            .unwrap();
         eprintln!("blackout: baseline {base:?}\noracle {orc:?}");
         assert!(orc.mean < base.mean, "oracle {orc:?} vs baseline {base:?}");
     }
@@ -658,7 +836,10 @@ pub(crate) mod tests {
         cfg.init_from_groundtruth = false;
         let out = run_sequence(&seq, &cfg, None).unwrap();
         let a = out.summary.ape.unwrap();
-        eprintln!("VI init, noise-free: {a:?}, first estimate at {:.2} s", out.trajectory[0].t_s);
+        eprintln!(
+            "VI init, noise-free: {a:?}, first estimate at {:.2} s",
+            out.trajectory[0].t_s
+        );
         assert!(a.mean < 0.05, "{a:?}");
         assert!(out.trajectory[0].t_s < 2.0);
         let noisy = analytic_sequence(8.0, true, 1.0 / 300.0, 7);
@@ -686,9 +867,22 @@ pub(crate) mod tests {
             corrupt.imu[k].acc_m_s2.x = f64::NAN;
         }
         corrupt.frames.as_mut().unwrap()[20].features[0].x = f64::NAN;
-        let out = run_sequence(&corrupt, &deterministic(RunConfig::new(Mode::Baseline)), None).unwrap();
-        assert!(out.summary.imu_samples_rejected >= 20, "{}", out.summary.imu_samples_rejected);
-        assert!(out.trajectory.iter().all(|p| p.position_m.iter().all(|x| x.is_finite())));
+        let out = run_sequence(
+            &corrupt,
+            &deterministic(RunConfig::new(Mode::Baseline)),
+            None,
+        )
+        .unwrap();
+        assert!(
+            out.summary.imu_samples_rejected >= 20,
+            "{}",
+            out.summary.imu_samples_rejected
+        );
+        assert!(
+            out.trajectory
+                .iter()
+                .all(|p| p.position_m.iter().all(|x| x.is_finite()))
+        );
         assert!(out.summary.ape.unwrap().mean < 0.05);
         let mut no_imu = seq.clone();
         no_imu.imu.truncate(1);

@@ -28,9 +28,9 @@
 //! version (reference accumulation, nalgebra's Cholesky, dense LU with explicit landmarks, and a
 //! reference LM run to the same solution).
 
-use crate::factors::projection::{Extrinsics, FramePose, ProjectionFactor};
 use crate::factors::FrameFactor;
-use crate::state::{FrameState, FrameTangent, FRAME_DIM};
+use crate::factors::projection::{Extrinsics, FramePose, ProjectionFactor};
+use crate::state::{FRAME_DIM, FrameState, FrameTangent};
 use nalgebra::{DMatrix, DVector, Matrix6, Vector6};
 use std::time::Instant;
 
@@ -73,7 +73,13 @@ fn default_parameter_tolerance() -> f64 {
 
 impl Default for SolverOptions {
     fn default() -> Self {
-        Self { max_iterations: 8, max_time_s: 0.04, initial_lambda: 1e-4, function_tolerance: 1e-6, parameter_tolerance: default_parameter_tolerance() }
+        Self {
+            max_iterations: 8,
+            max_time_s: 0.04,
+            initial_lambda: 1e-4,
+            function_tolerance: 1e-6,
+            parameter_tolerance: default_parameter_tolerance(),
+        }
     }
 }
 
@@ -161,7 +167,12 @@ pub fn evaluate_cost(problem: &Problem, vars: &Variables) -> Option<f64> {
     }
     let poses = frame_poses(vars, &problem.extrinsics);
     for p in &problem.projections {
-        cost += match p.residual_at(&poses[p.i], &poses[p.j], vars.inv_depths[p.landmark], &problem.extrinsics) {
+        cost += match p.residual_at(
+            &poses[p.i],
+            &poses[p.j],
+            vars.inv_depths[p.landmark],
+            &problem.extrinsics,
+        ) {
             Some(r) => 0.5 * huber(r.norm_squared(), problem.huber).0,
             None => invalid_projection_cost(p, problem.huber),
         };
@@ -196,13 +207,17 @@ pub fn linearize(problem: &Problem, vars: &Variables) -> NormalEquations {
                 let mut gseg = gx.fixed_rows_mut::<FRAME_DIM>(a * FRAME_DIM);
                 gseg += dn.g.fixed_rows::<FRAME_DIM>(ka * FRAME_DIM);
                 for (kb, b) in f.frames().iter().enumerate() {
-                    let mut blk = hxx.fixed_view_mut::<FRAME_DIM, FRAME_DIM>(a * FRAME_DIM, b * FRAME_DIM);
-                    blk += dn.h.fixed_view::<FRAME_DIM, FRAME_DIM>(ka * FRAME_DIM, kb * FRAME_DIM);
+                    let mut blk =
+                        hxx.fixed_view_mut::<FRAME_DIM, FRAME_DIM>(a * FRAME_DIM, b * FRAME_DIM);
+                    blk +=
+                        dn.h.fixed_view::<FRAME_DIM, FRAME_DIM>(ka * FRAME_DIM, kb * FRAME_DIM);
                 }
             }
             continue;
         }
-        let Some(lin) = f.linearize(&vars.frames) else { continue };
+        let Some(lin) = f.linearize(&vars.frames) else {
+            continue;
+        };
         cost += 0.5 * lin.residual.norm_squared();
         let frames = f.frames();
         for (a, ja) in frames.iter().zip(&lin.jacobians) {
@@ -223,7 +238,12 @@ pub fn linearize(problem: &Problem, vars: &Variables) -> NormalEquations {
     let mut pose_g = vec![Vector6::<f64>::zeros(); n];
     let poses = frame_poses(vars, &problem.extrinsics);
     for p in &problem.projections {
-        let Some(lin) = p.linearize_at(&poses[p.i], &poses[p.j], vars.inv_depths[p.landmark], &problem.extrinsics) else {
+        let Some(lin) = p.linearize_at(
+            &poses[p.i],
+            &poses[p.j],
+            vars.inv_depths[p.landmark],
+            &problem.extrinsics,
+        ) else {
             cost += invalid_projection_cost(p, problem.huber);
             continue;
         };
@@ -265,7 +285,13 @@ pub fn linearize(problem: &Problem, vars: &Variables) -> NormalEquations {
             add_pose_block(&mut hxx, b, a, &blk.transpose());
         }
     }
-    NormalEquations { n_frames: n, hxx, gx, landmarks, cost }
+    NormalEquations {
+        n_frames: n,
+        hxx,
+        gx,
+        landmarks,
+        cost,
+    }
 }
 
 /// Ceres's LM diagonal: `clamp(diag, 1e-6, 1e32)`.
@@ -371,7 +397,11 @@ pub fn cholesky_solve_in_place(l: &DMatrix<f64>, b: &mut DVector<f64>) {
     }
     // Lᵀ·x = y, row-oriented on Lᵀ = column-oriented dots on L.
     for j in (0..n).rev() {
-        let dot: f64 = x[j + 1..].iter().zip(&ls[j * n + j + 1..j * n + n]).map(|(a, b)| a * b).sum();
+        let dot: f64 = x[j + 1..]
+            .iter()
+            .zip(&ls[j * n + j + 1..j * n + n])
+            .map(|(a, b)| a * b)
+            .sum();
         x[j] = (x[j] - dot) / ls[j * n + j];
     }
 }
@@ -399,7 +429,11 @@ pub fn solve_schur(ne: &NormalEquations, lambda: f64) -> Option<Step> {
 /// touches the 6 pose rows of its anchor and observing frames, so `W` holds only the pose rows
 /// (6n instead of 15n: 6× fewer flops than the full-height product) and `W·Wᵀ` is scattered
 /// into the pose blocks.
-pub fn solve_schur_with(ne: &NormalEquations, lambda: f64, ws: &mut SchurWorkspace) -> Option<Step> {
+pub fn solve_schur_with(
+    ne: &NormalEquations,
+    lambda: f64,
+    ws: &mut SchurWorkspace,
+) -> Option<Step> {
     let dim = ne.hxx.nrows();
     let n = ne.n_frames;
     let np = 6 * n;
@@ -431,7 +465,13 @@ pub fn solve_schur_with(ne: &NormalEquations, lambda: f64, ws: &mut SchurWorkspa
                 ws.gl[c] = lm.gl * inv_sqrt;
             }
             // Wᵀ as a strided view of W's storage (no transposed copy).
-            let wt = nalgebra::DMatrixView::from_slice_with_strides(ws.w.as_slice(), chunk.len(), np, np, 1);
+            let wt = nalgebra::DMatrixView::from_slice_with_strides(
+                ws.w.as_slice(),
+                chunk.len(),
+                np,
+                np,
+                1,
+            );
             ws.wwt.gemm(1.0, &ws.w, &wt, 1.0);
             gp.gemv(1.0, &ws.w, &ws.gl, 1.0);
         }
@@ -460,14 +500,22 @@ pub fn solve_schur_with(ne: &NormalEquations, lambda: f64, ws: &mut SchurWorkspa
         }
         let d = damping_diag(lm.hll);
         let hd = lm.hll + lambda * d;
-        let coupling: f64 = lm.hxl.iter().map(|(a, va)| va.dot(&dx.fixed_rows::<6>(a * FRAME_DIM))).sum();
+        let coupling: f64 = lm
+            .hxl
+            .iter()
+            .map(|(a, va)| va.dot(&dx.fixed_rows::<6>(a * FRAME_DIM)))
+            .sum();
         dl[k] = -(lm.gl + coupling) / hd;
         model += lambda * d * dl[k] * dl[k] - lm.gl * dl[k];
     }
     for k in 0..dim {
         model += lambda * damping_diag(ne.hxx[(k, k)]) * dx[k] * dx[k] - ne.gx[k] * dx[k];
     }
-    Some(Step { dx, dl, model_decrease: 0.5 * model })
+    Some(Step {
+        dx,
+        dl,
+        model_decrease: 0.5 * model,
+    })
 }
 
 /// Reference solve of the same damped system with every landmark as an explicit variable
@@ -492,7 +540,11 @@ pub fn solve_dense(ne: &NormalEquations, lambda: f64) -> Option<Step> {
     }
     let mut hd = h.clone();
     for k in 0..dim + nl {
-        let base = if k < dim { ne.hxx[(k, k)] } else { ne.landmarks[k - dim].hll };
+        let base = if k < dim {
+            ne.hxx[(k, k)]
+        } else {
+            ne.landmarks[k - dim].hll
+        };
         if k >= dim && ne.landmarks[k - dim].hll <= 0.0 {
             continue;
         }
@@ -502,7 +554,11 @@ pub fn solve_dense(ne: &NormalEquations, lambda: f64) -> Option<Step> {
     let dx = d.rows(0, dim).into_owned();
     let dl = d.rows(dim, nl).into_owned();
     let model = -(g.dot(&d) + 0.5 * d.dot(&(&h * &d)));
-    Some(Step { dx, dl, model_decrease: model })
+    Some(Step {
+        dx,
+        dl,
+        model_decrease: model,
+    })
 }
 
 /// `vars ⊞ step`.
@@ -511,9 +567,18 @@ pub fn apply_step(vars: &Variables, step: &Step) -> Variables {
         .frames
         .iter()
         .enumerate()
-        .map(|(k, f)| f.retract(&FrameTangent::from_iterator(step.dx.rows(k * FRAME_DIM, FRAME_DIM).iter().cloned())))
+        .map(|(k, f)| {
+            f.retract(&FrameTangent::from_iterator(
+                step.dx.rows(k * FRAME_DIM, FRAME_DIM).iter().cloned(),
+            ))
+        })
         .collect();
-    let inv_depths = vars.inv_depths.iter().zip(step.dl.iter()).map(|(r, d)| r + d).collect();
+    let inv_depths = vars
+        .inv_depths
+        .iter()
+        .zip(step.dl.iter())
+        .map(|(r, d)| r + d)
+        .collect();
     Variables { frames, inv_depths }
 }
 
@@ -529,7 +594,14 @@ pub fn solve(problem: &Problem, vars: &mut Variables, opts: &SolverOptions) -> S
     let mut iterations = 0;
     let mut termination = Termination::MaxIterations;
     if !cost.is_finite() {
-        return SolveSummary { iterations, accepted, initial_cost, final_cost: cost, time_s: 0.0, termination: Termination::Failed };
+        return SolveSummary {
+            iterations,
+            accepted,
+            initial_cost,
+            final_cost: cost,
+            time_s: 0.0,
+            termination: Termination::Failed,
+        };
     }
     let mut failures = 0;
     let mut ws = SchurWorkspace::default();
@@ -549,7 +621,17 @@ pub fn solve(problem: &Problem, vars: &mut Variables, opts: &SolverOptions) -> S
             }
             continue;
         };
-        let x_norm = (vars.frames.iter().map(|f| f.p.norm_squared() + f.q.coords.norm_squared() + f.v.norm_squared() + f.ba.norm_squared() + f.bg.norm_squared()).sum::<f64>()
+        let x_norm = (vars
+            .frames
+            .iter()
+            .map(|f| {
+                f.p.norm_squared()
+                    + f.q.coords.norm_squared()
+                    + f.v.norm_squared()
+                    + f.ba.norm_squared()
+                    + f.bg.norm_squared()
+            })
+            .sum::<f64>()
             + vars.inv_depths.iter().map(|r| r * r).sum::<f64>())
         .sqrt();
         let step_norm = (step.dx.norm_squared() + step.dl.norm_squared()).sqrt();
@@ -588,7 +670,14 @@ pub fn solve(problem: &Problem, vars: &mut Variables, opts: &SolverOptions) -> S
             }
         }
     }
-    SolveSummary { iterations, accepted, initial_cost, final_cost: cost, time_s: start.elapsed().as_secs_f64(), termination }
+    SolveSummary {
+        iterations,
+        accepted,
+        initial_cost,
+        final_cost: cost,
+        time_s: start.elapsed().as_secs_f64(),
+        termination,
+    }
 }
 
 /// A synthetic window shared by the solver's tests, the marginalization tests and
@@ -623,44 +712,87 @@ pub mod testbed {
             .iter()
             .map(|&t| {
                 let s = tr.state(t);
-                FrameState { t, p: s.p, q: s.q, v: s.v, ba: Vector3::zeros(), bg: Vector3::zeros() }
+                FrameState {
+                    t,
+                    p: s.p,
+                    q: s.q,
+                    v: s.v,
+                    ba: Vector3::zeros(),
+                    bg: Vector3::zeros(),
+                }
             })
             .collect();
-        let noise = ImuNoise { acc_n: 0.08, gyr_n: 0.004, acc_w: 0.02, gyr_w: 5e-4 };
+        let noise = ImuNoise {
+            acc_n: 0.08,
+            gyr_n: 0.004,
+            acc_w: 0.02,
+            gyr_w: 5e-4,
+        };
         let pre = times
             .windows(2)
             .map(|w| {
                 let s = tr.imu(w[0], w[1], 1000.0);
-                let mut p = Preintegration::new(s[0].acc_m_s2, s[0].gyro_rad_s, Vector3::zeros(), Vector3::zeros(), noise);
+                let mut p = Preintegration::new(
+                    s[0].acc_m_s2,
+                    s[0].gyro_rad_s,
+                    Vector3::zeros(),
+                    Vector3::zeros(),
+                    noise,
+                );
                 for k in s.windows(2) {
-                    p.push(k[1].t_s - k[0].t_s, k[1].acc_m_s2, k[1].gyro_rad_s).expect("finite simulated IMU");
+                    p.push(k[1].t_s - k[0].t_s, k[1].acc_m_s2, k[1].gyro_rad_s)
+                        .expect("finite simulated IMU");
                 }
                 p
             })
             .collect();
         let scene = LandmarkScene::random_shell(n_landmarks, truth[0].p, 3.0, 8.0, seed);
         let ext = Extrinsics::from_isometry(&scene.imu_from_cam);
-        let obs: Vec<_> = truth.iter().map(|s| scene.observe(s.t, &s.p, &s.q)).collect();
+        let obs: Vec<_> = truth
+            .iter()
+            .map(|s| scene.observe(s.t, &s.p, &s.q))
+            .collect();
         let mut projections = Vec::new();
         let mut true_inv_depths = Vec::new();
         for (id, l) in scene.landmarks.iter().enumerate() {
             let seen: Vec<(usize, Vector3<f64>)> = obs
                 .iter()
                 .enumerate()
-                .filter_map(|(k, f)| f.features.iter().find(|o| o.id == id as u64).map(|o| (k, Vector3::new(o.x, o.y, 1.0))))
+                .filter_map(|(k, f)| {
+                    f.features
+                        .iter()
+                        .find(|o| o.id == id as u64)
+                        .map(|o| (k, Vector3::new(o.x, o.y, 1.0)))
+                })
                 .collect();
             if seen.len() < 4 {
                 continue;
             }
             let (a, pts_a) = seen[0];
-            let pc = (nalgebra::Isometry3::from_parts(truth[a].p.into(), truth[a].q) * scene.imu_from_cam).inverse() * nalgebra::Point3::from(*l);
+            let pc = (nalgebra::Isometry3::from_parts(truth[a].p.into(), truth[a].q)
+                * scene.imu_from_cam)
+                .inverse()
+                * nalgebra::Point3::from(*l);
             let lm = true_inv_depths.len();
             true_inv_depths.push(1.0 / pc.z);
             for &(k, pts) in &seen[1..] {
-                projections.push(ProjectionFactor { i: a, j: k, landmark: lm, pts_i: pts_a, pts_j: pts, sqrt_info: 460.0 / 1.5 });
+                projections.push(ProjectionFactor {
+                    i: a,
+                    j: k,
+                    landmark: lm,
+                    pts_i: pts_a,
+                    pts_j: pts,
+                    sqrt_info: 460.0 / 1.5,
+                });
             }
         }
-        Window { truth, pre, projections, true_inv_depths, extrinsics: ext }
+        Window {
+            truth,
+            pre,
+            projections,
+            true_inv_depths,
+            extrinsics: ext,
+        }
     }
 
     /// IMU factors between consecutive frames, the window's projections (Huber 1), and with
@@ -669,7 +801,9 @@ pub mod testbed {
     pub fn window_problem(w: &Window, anchor: bool) -> Problem<'_> {
         let mut frame_factors: Vec<Box<dyn FrameFactor + '_>> = Vec::new();
         for (k, p) in w.pre.iter().enumerate() {
-            frame_factors.push(Box::new(ImuFactor::new(k, k + 1, p).expect("positive-definite IMU covariance")));
+            frame_factors.push(Box::new(
+                ImuFactor::new(k, k + 1, p).expect("positive-definite IMU covariance"),
+            ));
         }
         if anchor {
             // Gauge: the first frame's pose, plus the biases (unobservable in 1 s otherwise).
@@ -677,15 +811,22 @@ pub mod testbed {
             for s in sig.iter_mut().skip(6).take(3) {
                 *s = f64::INFINITY;
             }
-            frame_factors.push(Box::new(MarginalizationPrior::from_state_prior(0, w.truth[0], &sig)));
+            frame_factors.push(Box::new(MarginalizationPrior::from_state_prior(
+                0, w.truth[0], &sig,
+            )));
         }
-        Problem { frame_factors, projections: w.projections.clone(), extrinsics: w.extrinsics, huber: Some(1.0) }
+        Problem {
+            frame_factors,
+            projections: w.projections.clone(),
+            extrinsics: w.extrinsics,
+            huber: Some(1.0),
+        }
     }
 }
 
 #[cfg(test)]
 pub(crate) mod tests {
-    use super::testbed::{synthetic_window, window_problem, Window};
+    use super::testbed::{Window, synthetic_window, window_problem};
     use super::*;
     use rand::{RngExt, SeedableRng};
 
@@ -706,7 +847,11 @@ pub(crate) mod tests {
                 s.retract(&d)
             })
             .collect();
-        let inv_depths = w.true_inv_depths.iter().map(|r| r * rng.random_range(0.8..1.25)).collect();
+        let inv_depths = w
+            .true_inv_depths
+            .iter()
+            .map(|r| r * rng.random_range(0.8..1.25))
+            .collect();
         Variables { frames, inv_depths }
     }
 
@@ -714,12 +859,24 @@ pub(crate) mod tests {
     #[test]
     fn noise_free_window_is_recovered_exactly() {
         let w = synthetic_window(11, 400, 1);
-        assert!(w.true_inv_depths.len() > 50, "{} landmarks", w.true_inv_depths.len());
+        assert!(
+            w.true_inv_depths.len() > 50,
+            "{} landmarks",
+            w.true_inv_depths.len()
+        );
         let problem = window_problem(&w, true);
         let mut vars = perturbed_start(&w, 2);
-        let opts = SolverOptions { max_iterations: 30, max_time_s: 10.0, function_tolerance: 1e-14, ..Default::default() };
+        let opts = SolverOptions {
+            max_iterations: 30,
+            max_time_s: 10.0,
+            function_tolerance: 1e-14,
+            ..Default::default()
+        };
         let summary = solve(&problem, &mut vars, &opts);
-        assert!(summary.final_cost < 1e-6 * summary.initial_cost, "{summary:?}");
+        assert!(
+            summary.final_cost < 1e-6 * summary.initial_cost,
+            "{summary:?}"
+        );
         for (e, t) in vars.frames.iter().zip(&w.truth) {
             assert!((e.p - t.p).norm() < 1e-5, "p {}", (e.p - t.p).norm());
             assert!(e.q.angle_to(&t.q) < 1e-6);
@@ -743,7 +900,12 @@ pub(crate) mod tests {
             let ex = (&a.dx - &b.dx).norm() / b.dx.norm();
             let el = (&a.dl - &b.dl).norm() / b.dl.norm();
             assert!(ex < 1e-7 && el < 1e-7, "λ={lambda}: {ex} {el}");
-            assert!((a.model_decrease - b.model_decrease).abs() < 1e-6 * b.model_decrease.abs(), "{} {}", a.model_decrease, b.model_decrease);
+            assert!(
+                (a.model_decrease - b.model_decrease).abs() < 1e-6 * b.model_decrease.abs(),
+                "{} {}",
+                a.model_decrease,
+                b.model_decrease
+            );
         }
     }
 
@@ -757,21 +919,37 @@ pub(crate) mod tests {
         let ne = linearize(&problem, &vars);
         let h = 1e-6;
         for k in (0..ne.gx.len()).step_by(7) {
-            let mut s = Step { dx: DVector::zeros(ne.gx.len()), dl: DVector::zeros(vars.inv_depths.len()), model_decrease: 0.0 };
+            let mut s = Step {
+                dx: DVector::zeros(ne.gx.len()),
+                dl: DVector::zeros(vars.inv_depths.len()),
+                model_decrease: 0.0,
+            };
             s.dx[k] = h;
             let cp = evaluate_cost(&problem, &apply_step(&vars, &s)).unwrap();
             s.dx[k] = -h;
             let cm = evaluate_cost(&problem, &apply_step(&vars, &s)).unwrap();
             let fd = (cp - cm) / (2.0 * h);
-            assert!((fd - ne.gx[k]).abs() < 1e-4 * ne.gx[k].abs().max(1.0), "g[{k}] {fd} vs {}", ne.gx[k]);
+            assert!(
+                (fd - ne.gx[k]).abs() < 1e-4 * ne.gx[k].abs().max(1.0),
+                "g[{k}] {fd} vs {}",
+                ne.gx[k]
+            );
         }
     }
 
     #[test]
     fn degenerate_problems_do_not_panic() {
         // No factors at all: singular system, reported, state unchanged.
-        let problem = Problem { frame_factors: vec![], projections: vec![], extrinsics: Extrinsics::from_isometry(&crate::synthetic::forward_camera()), huber: Some(1.0) };
-        let mut vars = Variables { frames: vec![FrameState::identity(0.0); 3], inv_depths: vec![] };
+        let problem = Problem {
+            frame_factors: vec![],
+            projections: vec![],
+            extrinsics: Extrinsics::from_isometry(&crate::synthetic::forward_camera()),
+            huber: Some(1.0),
+        };
+        let mut vars = Variables {
+            frames: vec![FrameState::identity(0.0); 3],
+            inv_depths: vec![],
+        };
         let s = solve(&problem, &mut vars, &SolverOptions::default());
         assert!(vars.frames.iter().all(|f| f.is_finite()));
         assert!(s.final_cost == 0.0);
@@ -789,14 +967,17 @@ pub(crate) mod tests {
         let mut landmarks = vec![LandmarkBlock::default(); vars.inv_depths.len()];
         let mut cost = 0.0;
         for f in &problem.frame_factors {
-            let Some(lin) = f.linearize(&vars.frames) else { continue };
+            let Some(lin) = f.linearize(&vars.frames) else {
+                continue;
+            };
             cost += 0.5 * lin.residual.norm_squared();
             let frames = f.frames();
             for (a, ja) in frames.iter().zip(&lin.jacobians) {
                 let mut gseg = gx.rows_mut(a * FRAME_DIM, FRAME_DIM);
                 gseg += ja.transpose() * &lin.residual;
                 for (b, jb) in frames.iter().zip(&lin.jacobians) {
-                    let mut blk = hxx.view_mut((a * FRAME_DIM, b * FRAME_DIM), (FRAME_DIM, FRAME_DIM));
+                    let mut blk =
+                        hxx.view_mut((a * FRAME_DIM, b * FRAME_DIM), (FRAME_DIM, FRAME_DIM));
                     blk += ja.transpose() * jb;
                 }
             }
@@ -805,8 +986,16 @@ pub(crate) mod tests {
             let (xi, xj) = (&vars.frames[p.i], &vars.frames[p.j]);
             // Independent of `FramePose`: the chain of the projection module doc on quaternions.
             let rho = vars.inv_depths[p.landmark];
-            let p_bj = xj.q.inverse() * (xi.q * (problem.extrinsics.ric * (p.pts_i / rho) + problem.extrinsics.tic) + xi.p - xj.p);
-            assert!((problem.extrinsics.ric.transpose() * (p_bj - problem.extrinsics.tic) - p.point_in_target(xi, xj, rho, &problem.extrinsics).unwrap()).norm() < 1e-9);
+            let p_bj = xj.q.inverse()
+                * (xi.q * (problem.extrinsics.ric * (p.pts_i / rho) + problem.extrinsics.tic)
+                    + xi.p
+                    - xj.p);
+            assert!(
+                (problem.extrinsics.ric.transpose() * (p_bj - problem.extrinsics.tic)
+                    - p.point_in_target(xi, xj, rho, &problem.extrinsics).unwrap())
+                .norm()
+                    < 1e-9
+            );
             let Some(lin) = p.linearize(xi, xj, rho, &problem.extrinsics) else {
                 cost += invalid_projection_cost(p, problem.huber);
                 continue;
@@ -831,7 +1020,13 @@ pub(crate) mod tests {
             lm.add_hxl(p.i, ji.transpose() * jl);
             lm.add_hxl(p.j, jj.transpose() * jl);
         }
-        NormalEquations { n_frames: n, hxx, gx, landmarks, cost }
+        NormalEquations {
+            n_frames: n,
+            hxx,
+            gx,
+            landmarks,
+            cost,
+        }
     }
 
     /// A dense prior over all frames but the newest, as marginalization leaves it (so the
@@ -840,9 +1035,18 @@ pub(crate) mod tests {
         let k = w.truth.len() - 1;
         let m = k * FRAME_DIM;
         let mut g = rand_chacha::ChaCha8Rng::seed_from_u64(17);
-        let jac = DMatrix::from_fn(m, m, |r, c| if r == c { 30.0 } else { g.random_range(-1.0..1.0) });
+        let jac = DMatrix::from_fn(m, m, |r, c| {
+            if r == c {
+                30.0
+            } else {
+                g.random_range(-1.0..1.0)
+            }
+        });
         let res = DVector::from_fn(m, |_, _| g.random_range(-1.0..1.0));
-        let lin = w.truth[..k].iter().map(|s| s.retract(&FrameTangent::from_fn(|i, _| 1e-3 * (i as f64 - 7.0)))).collect();
+        let lin = w.truth[..k]
+            .iter()
+            .map(|s| s.retract(&FrameTangent::from_fn(|i, _| 1e-3 * (i as f64 - 7.0))))
+            .collect();
         crate::factors::prior::MarginalizationPrior::new((0..k).collect(), lin, jac, res)
     }
 
@@ -857,16 +1061,28 @@ pub(crate) mod tests {
         let vars = perturbed_start(&w, 13);
         let a = linearize(&problem, &vars);
         let b = reference_linearize(&problem, &vars);
-        assert!(problem.projections.len() > 500, "{} projections", problem.projections.len());
+        assert!(
+            problem.projections.len() > 500,
+            "{} projections",
+            problem.projections.len()
+        );
         let eh = (&a.hxx - &b.hxx).norm() / b.hxx.norm();
         let eg = (&a.gx - &b.gx).norm() / b.gx.norm();
         assert!(eh < 1e-12 && eg < 1e-12, "H {eh} g {eg}");
-        assert!((a.cost - b.cost).abs() < 1e-12 * b.cost, "{} {}", a.cost, b.cost);
+        assert!(
+            (a.cost - b.cost).abs() < 1e-12 * b.cost,
+            "{} {}",
+            a.cost,
+            b.cost
+        );
         // The cost of a trial point (`FrameFactor::cost`, cached poses) is the builder's cost.
         let c = evaluate_cost(&problem, &vars).unwrap();
         assert!((c - b.cost).abs() < 1e-11 * b.cost, "{c} {}", b.cost);
         for (la, lb) in a.landmarks.iter().zip(&b.landmarks) {
-            assert!((la.hll - lb.hll).abs() <= 1e-12 * lb.hll && (la.gl - lb.gl).abs() <= 1e-10 * lb.hll.sqrt().max(lb.gl.abs()));
+            assert!(
+                (la.hll - lb.hll).abs() <= 1e-12 * lb.hll
+                    && (la.gl - lb.gl).abs() <= 1e-10 * lb.hll.sqrt().max(lb.gl.abs())
+            );
             assert_eq!(la.hxl.len(), lb.hxl.len());
             for ((fa, va), (fb, vb)) in la.hxl.iter().zip(&lb.hxl) {
                 assert_eq!(fa, fb);
@@ -940,7 +1156,12 @@ pub(crate) mod tests {
         problem.frame_factors.push(Box::new(dense_prior(&w)));
         let start = perturbed_start(&w, 15);
         let mut a = start.clone();
-        let opts = SolverOptions { max_time_s: f64::INFINITY, function_tolerance: 0.0, parameter_tolerance: 0.0, ..Default::default() };
+        let opts = SolverOptions {
+            max_time_s: f64::INFINITY,
+            function_tolerance: 0.0,
+            parameter_tolerance: 0.0,
+            ..Default::default()
+        };
         let s = solve(&problem, &mut a, &opts);
         assert_eq!(s.iterations, 8, "{s:?}");
         let mut b = start;
@@ -976,10 +1197,30 @@ pub mod bench {
         let mut problem = window_problem(&w, false);
         // A dense prior over frames 0..9 as after marginalization.
         let m = 150;
-        let jac = DMatrix::from_fn(m, 150, |r, c| if r == c { 10.0 } else { 0.01 * ((r * 7 + c * 3) % 11) as f64 });
-        problem.frame_factors.push(Box::new(MarginalizationPrior::new((0..10).collect(), w.truth[..10].to_vec(), jac, DVector::zeros(m))));
-        let vars = Variables { frames: w.truth.clone(), inv_depths: vec![0.2; w.true_inv_depths.len()] };
-        println!("{} landmarks, {} projections", vars.inv_depths.len(), problem.projections.len());
+        let jac = DMatrix::from_fn(m, 150, |r, c| {
+            if r == c {
+                10.0
+            } else {
+                0.01 * ((r * 7 + c * 3) % 11) as f64
+            }
+        });
+        problem
+            .frame_factors
+            .push(Box::new(MarginalizationPrior::new(
+                (0..10).collect(),
+                w.truth[..10].to_vec(),
+                jac,
+                DVector::zeros(m),
+            )));
+        let vars = Variables {
+            frames: w.truth.clone(),
+            inv_depths: vec![0.2; w.true_inv_depths.len()],
+        };
+        println!(
+            "{} landmarks, {} projections",
+            vars.inv_depths.len(),
+            problem.projections.len()
+        );
         let reps = 200;
         // CPU time of this thread as well as wall time: the machine is shared, and wall time
         // under load overstates the cost by the number of runnable jobs per core.
@@ -988,8 +1229,13 @@ pub mod bench {
             for _ in 0..reps {
                 f();
             }
-            let cpu = thread_cpu_s().map(|c1| format!("{:.3} ms CPU", (c1 - c.unwrap_or(c1)) * 1e3 / reps as f64)).unwrap_or_default();
-            println!("{label:<16} {:.3} ms wall, {cpu}", t.elapsed().as_secs_f64() * 1e3 / reps as f64);
+            let cpu = thread_cpu_s()
+                .map(|c1| format!("{:.3} ms CPU", (c1 - c.unwrap_or(c1)) * 1e3 / reps as f64))
+                .unwrap_or_default();
+            println!(
+                "{label:<16} {:.3} ms wall, {cpu}",
+                t.elapsed().as_secs_f64() * 1e3 / reps as f64
+            );
         };
         let ne = linearize(&problem, &vars);
         time("linearize", &mut || {
@@ -1013,7 +1259,16 @@ pub mod bench {
         });
         time("solve (8 it)", &mut || {
             let mut v = vars.clone();
-            std::hint::black_box(solve(&problem, &mut v, &SolverOptions { max_time_s: f64::INFINITY, function_tolerance: 0.0, parameter_tolerance: 0.0, ..Default::default() }));
+            std::hint::black_box(solve(
+                &problem,
+                &mut v,
+                &SolverOptions {
+                    max_time_s: f64::INFINITY,
+                    function_tolerance: 0.0,
+                    parameter_tolerance: 0.0,
+                    ..Default::default()
+                },
+            ));
         });
     }
 }

@@ -52,7 +52,8 @@ impl FrameState {
     pub fn local(&self, x0: &FrameState) -> FrameTangent {
         let mut d = FrameTangent::zeros();
         d.fixed_rows_mut::<3>(0).copy_from(&(self.p - x0.p));
-        d.fixed_rows_mut::<3>(3).copy_from(&log_so3(&(x0.q.inverse() * self.q)));
+        d.fixed_rows_mut::<3>(3)
+            .copy_from(&log_so3(&(x0.q.inverse() * self.q)));
         d.fixed_rows_mut::<3>(6).copy_from(&(self.v - x0.v));
         d.fixed_rows_mut::<3>(9).copy_from(&(self.ba - x0.ba));
         d.fixed_rows_mut::<3>(12).copy_from(&(self.bg - x0.bg));
@@ -61,7 +62,13 @@ impl FrameState {
 
     /// All entries finite.
     pub fn is_finite(&self) -> bool {
-        self.p.iter().chain(self.q.coords.iter()).chain(self.v.iter()).chain(self.ba.iter()).chain(self.bg.iter()).all(|x| x.is_finite())
+        self.p
+            .iter()
+            .chain(self.q.coords.iter())
+            .chain(self.v.iter())
+            .chain(self.ba.iter())
+            .chain(self.bg.iter())
+            .all(|x| x.is_finite())
     }
 }
 

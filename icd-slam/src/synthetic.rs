@@ -7,11 +7,14 @@
 //! checked against. The full simulator with realistic sensor errors lives in `icd-data::sim`.
 
 use crate::geometry::{exp_so3, right_jacobian};
-use icd_data::{CameraCalibration, CameraFrame, DistortionModel, FeatureObservation, ImuSample, PoseSample, Sequence, SequenceSource, GRAVITY_M_S2};
-use rand_distr::{Distribution, Normal};
+use icd_data::{
+    CameraCalibration, CameraFrame, DistortionModel, FeatureObservation, GRAVITY_M_S2, ImuSample,
+    PoseSample, Sequence, SequenceSource,
+};
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
 
 /// Exact kinematic state of the body at one instant.
 #[derive(Debug, Clone, Copy)]
@@ -95,9 +98,15 @@ impl LissajousTrajectory {
         // Yaw spin on top: R = Rz(ψ t)·Exp(φ) → ω_body = Exp(φ)ᵀ·(0,0,ψ) + Jr(φ)·φ̇.
         let r_phi = exp_so3(&phi);
         let rz = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), self.yaw_rate * t);
-        let omega_body =
-            r_phi.inverse() * Vector3::new(0.0, 0.0, self.yaw_rate) + right_jacobian(&phi) * phi_dot;
-        TruthState { p, q: rz * r_phi, v, a_world: a, omega_body }
+        let omega_body = r_phi.inverse() * Vector3::new(0.0, 0.0, self.yaw_rate)
+            + right_jacobian(&phi) * phi_dot;
+        TruthState {
+            p,
+            q: rz * r_phi,
+            v,
+            a_world: a,
+            omega_body,
+        }
     }
 
     /// Noise-free IMU samples on `[t0, t1]` at `rate_hz` (instantaneous, as OpenVINS samples).
@@ -107,7 +116,11 @@ impl LissajousTrajectory {
             .map(|k| {
                 let t = t0 + k as f64 / rate_hz;
                 let s = self.state(t);
-                ImuSample { t_s: t, gyro_rad_s: s.omega_body, acc_m_s2: s.specific_force() }
+                ImuSample {
+                    t_s: t,
+                    gyro_rad_s: s.omega_body,
+                    acc_m_s2: s.specific_force(),
+                }
             })
             .collect()
     }
@@ -147,7 +160,12 @@ impl LandmarkScene {
                 center + d * rng.random_range(r_min..r_max)
             })
             .collect();
-        Self { landmarks, imu_from_cam: forward_camera(), half_fov_normalized: 1.0, max_features: 150 }
+        Self {
+            landmarks,
+            imu_from_cam: forward_camera(),
+            half_fov_normalized: 1.0,
+            max_features: 150,
+        }
     }
 
     /// Exact projections of every visible landmark at body pose `(p, q)`; ids are landmark
@@ -205,7 +223,10 @@ pub fn analytic_sequence(duration: f64, imu_noise: bool, pixel_sigma: f64, seed:
         // Kalibr-like densities at 1 kHz: σ = density·√rate.
         let na = Normal::new(0.0, 2e-3 * 1000f64.sqrt()).unwrap();
         let ng = Normal::new(0.0, 1.7e-4 * 1000f64.sqrt()).unwrap();
-        let (ba, bg) = (nalgebra::Vector3::new(0.05, -0.03, 0.04), nalgebra::Vector3::new(0.002, -0.001, 0.0015));
+        let (ba, bg) = (
+            nalgebra::Vector3::new(0.05, -0.03, 0.04),
+            nalgebra::Vector3::new(0.002, -0.001, 0.0015),
+        );
         for s in &mut imu {
             s.acc_m_s2 += ba + nalgebra::Vector3::from_fn(|_, _| na.sample(&mut rng));
             s.gyro_rad_s += bg + nalgebra::Vector3::from_fn(|_, _| ng.sample(&mut rng));
@@ -215,7 +236,11 @@ pub fn analytic_sequence(duration: f64, imu_noise: bool, pixel_sigma: f64, seed:
         .map(|k| {
             let t = k as f64 / 500.0;
             let s = tr.state(t);
-            PoseSample { t_s: t, position_m: s.p, orientation: s.q }
+            PoseSample {
+                t_s: t,
+                position_m: s.p,
+                orientation: s.q,
+            }
         })
         .collect();
     let scene = LandmarkScene::random_shell(2000, tr.state(0.0).p, 4.0, 12.0, seed);
@@ -257,7 +282,15 @@ pub fn analytic_sequence(duration: f64, imu_noise: bool, pixel_sigma: f64, seed:
         gyroscope_random_walk: 2e-5,
         rate_hz: 1000.0,
     });
-    Sequence { name: "analytic".into(), imu, groundtruth, frames: Some(frames), camera: Some(camera), imu_noise, source: SequenceSource::default() }
+    Sequence {
+        name: "analytic".into(),
+        imu,
+        groundtruth,
+        frames: Some(frames),
+        camera: Some(camera),
+        imu_noise,
+        source: SequenceSource::default(),
+    }
 }
 
 #[cfg(test)]

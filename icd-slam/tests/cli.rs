@@ -4,7 +4,7 @@
 
 mod common;
 
-use icd_data::dataset::{write_calibration, SequenceCalibration};
+use icd_data::dataset::{SequenceCalibration, write_calibration};
 use icd_data::formats::{features::write_features, uzh};
 use std::path::Path;
 use std::process::Command;
@@ -12,14 +12,40 @@ use std::process::Command;
 fn write_sequence(dir: &Path) {
     let seq = icd_slam::synthetic::analytic_sequence(6.0, false, 0.0, 4);
     std::fs::create_dir_all(dir).unwrap();
-    uzh::write_imu(&dir.join("imu.txt"), &seq.imu, &["# analytic test sequence"]).unwrap();
-    uzh::write_groundtruth(&dir.join("groundtruth.txt"), &seq.groundtruth, &["# analytic test sequence"]).unwrap();
+    uzh::write_imu(
+        &dir.join("imu.txt"),
+        &seq.imu,
+        &["# analytic test sequence"],
+    )
+    .unwrap();
+    uzh::write_groundtruth(
+        &dir.join("groundtruth.txt"),
+        &seq.groundtruth,
+        &["# analytic test sequence"],
+    )
+    .unwrap();
     let frames = seq.frames.as_ref().unwrap();
     let times: Vec<f64> = frames.iter().map(|f| f.t_s).collect();
-    let names: Vec<String> = (0..frames.len()).map(|k| format!("img/image_{k}.png")).collect();
-    uzh::write_images(&dir.join("images.txt"), &times, &names, &["# analytic test sequence"]).unwrap();
-    write_features(&dir.join("features.txt"), frames, &[icd_data::formats::features::FEATURES_HEADER]).unwrap();
-    let cal = SequenceCalibration { camera: seq.camera.clone(), imu: None };
+    let names: Vec<String> = (0..frames.len())
+        .map(|k| format!("img/image_{k}.png"))
+        .collect();
+    uzh::write_images(
+        &dir.join("images.txt"),
+        &times,
+        &names,
+        &["# analytic test sequence"],
+    )
+    .unwrap();
+    write_features(
+        &dir.join("features.txt"),
+        frames,
+        &[icd_data::formats::features::FEATURES_HEADER],
+    )
+    .unwrap();
+    let cal = SequenceCalibration {
+        camera: seq.camera.clone(),
+        imu: None,
+    };
     write_calibration(&dir.join("calibration.json"), &cal).unwrap();
 }
 
@@ -30,11 +56,27 @@ fn cli_writes_an_evo_compatible_trajectory_and_a_summary() {
     write_sequence(&root.join("analytic"));
     let out = root.join("est.tum");
     let status = Command::new(env!("CARGO_BIN_EXE_icd-slam"))
-        .args(["--data", root.to_str().unwrap(), "--sequence", "analytic", "--mode", "baseline", "--init-from-groundtruth", "--deterministic", "--blackout", "2:3", "--out"])
+        .args([
+            "--data",
+            root.to_str().unwrap(),
+            "--sequence",
+            "analytic",
+            "--mode",
+            "baseline",
+            "--init-from-groundtruth",
+            "--deterministic",
+            "--blackout",
+            "2:3",
+            "--out",
+        ])
         .arg(&out)
         .output()
         .unwrap();
-    assert!(status.status.success(), "stderr: {}", String::from_utf8_lossy(&status.stderr));
+    assert!(
+        status.status.success(),
+        "stderr: {}",
+        String::from_utf8_lossy(&status.stderr)
+    );
     let text = std::fs::read_to_string(&out).unwrap();
     let rows: Vec<&str> = text.lines().filter(|l| !l.starts_with('#')).collect();
     assert!(rows.len() > 100);
@@ -43,14 +85,23 @@ fn cli_writes_an_evo_compatible_trajectory_and_a_summary() {
         assert_eq!(fields.len(), 8, "row {r:?}");
         assert!(fields.iter().all(|f| f.parse::<f64>().is_ok()), "row {r:?}");
     }
-    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.with_extension("json")).unwrap()).unwrap();
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.with_extension("json")).unwrap())
+            .unwrap();
     let mean = summary["ape"]["mean"].as_f64().unwrap();
     assert!(mean < 0.05, "APE mean {mean}");
     assert_eq!(summary["blackout"][0].as_f64(), Some(2.0));
 
     // Bad input: a missing sequence is a clear error with exit code 2, not a panic.
     let bad = Command::new(env!("CARGO_BIN_EXE_icd-slam"))
-        .args(["--data", root.to_str().unwrap(), "--sequence", "nope", "--out", "/tmp/x.tum"])
+        .args([
+            "--data",
+            root.to_str().unwrap(),
+            "--sequence",
+            "nope",
+            "--out",
+            "/tmp/x.tum",
+        ])
         .output()
         .unwrap();
     assert_eq!(bad.status.code(), Some(2));
@@ -69,11 +120,35 @@ fn cli_icd_mode_runs_with_exported_weights() {
     let run = root.join("run");
     common::export_random_model(&run, 1000, 1000.0, 7);
     let out = root.join("icd.tum");
-    let base = ["--data", root.to_str().unwrap(), "--sequence", "analytic", "--mode", "icd", "--init-from-groundtruth", "--deterministic"];
-    let res = Command::new(env!("CARGO_BIN_EXE_icd-slam")).args(base).arg("--weights").arg(&run).arg("--out").arg(&out).output().unwrap();
-    assert!(res.status.success(), "stderr: {}", String::from_utf8_lossy(&res.stderr));
+    let base = [
+        "--data",
+        root.to_str().unwrap(),
+        "--sequence",
+        "analytic",
+        "--mode",
+        "icd",
+        "--init-from-groundtruth",
+        "--deterministic",
+    ];
+    let res = Command::new(env!("CARGO_BIN_EXE_icd-slam"))
+        .args(base)
+        .arg("--weights")
+        .arg(&run)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        res.status.success(),
+        "stderr: {}",
+        String::from_utf8_lossy(&res.stderr)
+    );
     let text = std::fs::read_to_string(&out).unwrap();
-    assert!(text.lines().any(|l| l.starts_with('#') && l.contains("icd-slam Icd estimate of analytic")), "header missing");
+    assert!(
+        text.lines()
+            .any(|l| l.starts_with('#') && l.contains("icd-slam Icd estimate of analytic")),
+        "header missing"
+    );
     let rows: Vec<&str> = text.lines().filter(|l| !l.starts_with('#')).collect();
     assert!(rows.len() > 100, "{} rows", rows.len());
     for r in &rows {
@@ -81,12 +156,24 @@ fn cli_icd_mode_runs_with_exported_weights() {
         assert_eq!(fields.len(), 8, "row {r:?}");
         // Unit quaternion (qx qy qz qw), finite position.
         let qn: f64 = fields[4..].iter().map(|x| x * x).sum();
-        assert!((qn - 1.0).abs() < 1e-6 && fields.iter().all(|x| x.is_finite()), "row {r:?}");
+        assert!(
+            (qn - 1.0).abs() < 1e-6 && fields.iter().all(|x| x.is_finite()),
+            "row {r:?}"
+        );
     }
-    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.with_extension("json")).unwrap()).unwrap();
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.with_extension("json")).unwrap())
+            .unwrap();
     assert_eq!(s["mode"], "icd");
-    assert_eq!(s["config"]["nn_active_fraction"].as_f64(), Some(0.6667), "icd mode defaults to the paper's two thirds");
-    let (a, b) = (s["nn_active_s"][0].as_f64().unwrap(), s["nn_active_s"][1].as_f64().unwrap());
+    assert_eq!(
+        s["config"]["nn_active_fraction"].as_f64(),
+        Some(0.6667),
+        "icd mode defaults to the paper's two thirds"
+    );
+    let (a, b) = (
+        s["nn_active_s"][0].as_f64().unwrap(),
+        s["nn_active_s"][1].as_f64().unwrap(),
+    );
     assert!((b - a - 0.6667 * 6.0).abs() < 1e-6, "{a} {b}");
     let n = s["nn_measurements"].as_u64().unwrap();
     assert!(n >= 25, "{n} NN measurements");
@@ -96,21 +183,46 @@ fn cli_icd_mode_runs_with_exported_weights() {
     assert_eq!(s["network"]["weights"].as_str(), run.to_str());
     // The paper's NN position track beside the estimate (--nn-anchoring record, the default).
     let nn_text = std::fs::read_to_string(root.join("icd.nn.tum")).unwrap();
-    assert!(nn_text.lines().any(|l| l.starts_with('#') && l.contains("NN position track of analytic")), "nn.tum header");
+    assert!(
+        nn_text
+            .lines()
+            .any(|l| l.starts_with('#') && l.contains("NN position track of analytic")),
+        "nn.tum header"
+    );
     let nn_rows = nn_text.lines().filter(|l| !l.starts_with('#')).count() as u64;
-    let anchored = s["nn_track_slam_anchored"].as_u64().unwrap() + s["nn_track_nn_anchored"].as_u64().unwrap();
+    let anchored =
+        s["nn_track_slam_anchored"].as_u64().unwrap() + s["nn_track_nn_anchored"].as_u64().unwrap();
     assert_eq!(nn_rows, anchored);
-    assert!(nn_rows + 10 >= n && s["nn_track_slam_anchored"].as_u64() == Some(10), "{nn_rows} of {n}");
+    assert!(
+        nn_rows + 10 >= n && s["nn_track_slam_anchored"].as_u64() == Some(10),
+        "{nn_rows} of {n}"
+    );
 
     let fail = |extra: &[&std::ffi::OsStr]| {
-        let r = Command::new(env!("CARGO_BIN_EXE_icd-slam")).args(base).args(extra).arg("--out").arg(root.join("bad.tum")).output().unwrap();
-        assert_eq!(r.status.code(), Some(2), "stderr: {}", String::from_utf8_lossy(&r.stderr));
+        let r = Command::new(env!("CARGO_BIN_EXE_icd-slam"))
+            .args(base)
+            .args(extra)
+            .arg("--out")
+            .arg(root.join("bad.tum"))
+            .output()
+            .unwrap();
+        assert_eq!(
+            r.status.code(),
+            Some(2),
+            "stderr: {}",
+            String::from_utf8_lossy(&r.stderr)
+        );
         String::from_utf8_lossy(&r.stderr).into_owned()
     };
     assert!(fail(&[]).contains("--weights"));
     let w: &std::ffi::OsStr = run.as_os_str();
-    assert!(fail(&["--weights".as_ref(), w, "--omega-accel=-1".as_ref()]).contains("--omega-accel"));
-    assert!(fail(&["--weights".as_ref(), w, "--nn-variance-scale=0".as_ref()]).contains("--nn-variance-scale"));
+    assert!(
+        fail(&["--weights".as_ref(), w, "--omega-accel=-1".as_ref()]).contains("--omega-accel")
+    );
+    assert!(
+        fail(&["--weights".as_ref(), w, "--nn-variance-scale=0".as_ref()])
+            .contains("--nn-variance-scale")
+    );
     let missing = root.join("no-such-run");
     let msg = fail(&["--weights".as_ref(), missing.as_os_str()]);
     assert!(msg.contains(missing.to_str().unwrap()), "{msg}");

@@ -8,11 +8,11 @@ mod common;
 
 use icd_data::windows::window_ending_at;
 use icd_model::IcdNetPredictor;
+use icd_slam::SlamError;
 use icd_slam::factors::nn_velocity::{DisplacementMeasurement, VelocityMeasurementSource};
 use icd_slam::network::NetworkVelocitySource;
-use icd_slam::runner::{deterministic, run_sequence, Mode, RunConfig};
+use icd_slam::runner::{Mode, RunConfig, deterministic, run_sequence};
 use icd_slam::synthetic::analytic_sequence;
-use icd_slam::SlamError;
 
 /// Records every query the runner makes and what the source answered.
 struct Recorder<'s, 'a> {
@@ -58,9 +58,17 @@ fn run_icd(root: &std::path::Path, seq: &icd_data::Sequence, chunk: usize) -> Ru
     source.chunk = chunk;
     let mut cfg = deterministic(RunConfig::new(Mode::Icd));
     cfg.nn_active_fraction = 0.6667;
-    let mut rec = Recorder { inner: &mut source, log: Vec::new(), active: None };
+    let mut rec = Recorder {
+        inner: &mut source,
+        log: Vec::new(),
+        active: None,
+    };
     let out = run_sequence(seq, &cfg, Some(&mut rec)).unwrap();
-    let (log, active) = (rec.log, rec.active.expect("the runner announces the active interval"));
+    let (log, active) = (
+        rec.log,
+        rec.active
+            .expect("the runner announces the active interval"),
+    );
     let (batches, windows_predicted) = (source.batches, source.windows_predicted);
     // Direct queries: outside the active interval, or before a full window exists: nothing.
     assert!(source.measurement(active.1 + 0.05).is_none());
@@ -83,7 +91,9 @@ fn run_icd(root: &std::path::Path, seq: &icd_data::Sequence, chunk: usize) -> Ru
 /// steps with cancellation, so besides 1e-5 relative allow 1 µm absolute (measured: ~3e-8 m),
 /// negligible against any predicted σ.
 fn close(a: &[f64], b: &[f64]) -> bool {
-    a.iter().zip(b).all(|(x, y)| (x - y).abs() <= 1e-6 + 1e-5 * y.abs())
+    a.iter()
+        .zip(b)
+        .all(|(x, y)| (x - y).abs() <= 1e-6 + 1e-5 * y.abs())
 }
 
 /// The same measurements with one window per forward pass (`chunk = 1`: bitwise
@@ -110,7 +120,10 @@ fn network_source_returns_the_predictors_outputs_at_10_hz_inside_the_active_inte
         // exists from t = 1 s (the IMU starts at 0), so earlier queries, at every frame, get
         // nothing.
         for (t, m) in &run.log {
-            assert!(*t >= active.0 && *t <= active.1, "query at t = {t} outside {active:?}");
+            assert!(
+                *t >= active.0 && *t <= active.1,
+                "query at t = {t} outside {active:?}"
+            );
             assert_eq!(m.is_some(), *t >= 1.0, "t = {t}");
         }
         let got: Vec<DisplacementMeasurement> = run.log.iter().filter_map(|(_, m)| *m).collect();
@@ -124,7 +137,11 @@ fn network_source_returns_the_predictors_outputs_at_10_hz_inside_the_active_inte
             assert_eq!(m.window_s, 1.0);
             if k > 0 {
                 let dt = m.t_end - got[k - 1].t_end;
-                assert!((dt - 0.1).abs() < 1e-6, "10 Hz: step {dt} at t = {}", m.t_end);
+                assert!(
+                    (dt - 0.1).abs() < 1e-6,
+                    "10 Hz: step {dt} at t = {}",
+                    m.t_end
+                );
             }
         }
         // No window predicted that was not asked for.
@@ -132,35 +149,85 @@ fn network_source_returns_the_predictors_outputs_at_10_hz_inside_the_active_inte
         assert_eq!(run.errors, 0);
     }
     let times: Vec<f64> = single.log.iter().map(|(t, _)| *t).collect();
-    assert_eq!(times, batched.log.iter().map(|(t, _)| *t).collect::<Vec<_>>(), "the schedule depends only on frame times");
-    let got = |r: &Run| -> Vec<DisplacementMeasurement> { r.log.iter().filter_map(|(_, m)| *m).collect() };
+    assert_eq!(
+        times,
+        batched.log.iter().map(|(t, _)| *t).collect::<Vec<_>>(),
+        "the schedule depends only on frame times"
+    );
+    let got = |r: &Run| -> Vec<DisplacementMeasurement> {
+        r.log.iter().filter_map(|(_, m)| *m).collect()
+    };
     let (one, many) = (got(&single), got(&batched));
-    let windows: Vec<Vec<f32>> = one.iter().map(|m| window_ending_at(&seq, m.t_end, 1.0, 1000).unwrap().imu).collect();
+    let windows: Vec<Vec<f32>> = one
+        .iter()
+        .map(|m| window_ending_at(&seq, m.t_end, 1.0, 1000).unwrap().imu)
+        .collect();
     let refs: Vec<&[f32]> = windows.iter().map(Vec::as_slice).collect();
     let batch_truth = reference.predict(&refs).unwrap();
     for ((a, b), (w, pb)) in one.iter().zip(&many).zip(windows.iter().zip(&batch_truth)) {
         let p = reference.predict_one(w).unwrap();
         // chunk = 1: exactly predict_one on window_ending_at.
-        assert_eq!(a.displacement_m.as_slice(), p.displacement_m.as_slice(), "displacement at t = {}", a.t_end);
-        assert_eq!(a.variance_m2.as_slice(), p.variance_m2.as_slice(), "variance at t = {}", a.t_end);
+        assert_eq!(
+            a.displacement_m.as_slice(),
+            p.displacement_m.as_slice(),
+            "displacement at t = {}",
+            a.t_end
+        );
+        assert_eq!(
+            a.variance_m2.as_slice(),
+            p.variance_m2.as_slice(),
+            "variance at t = {}",
+            a.t_end
+        );
         // chunk = 64: exactly predict over the same windows in the same order, and predict_one
         // up to f32 rounding.
-        assert_eq!(b.displacement_m.as_slice(), pb.displacement_m.as_slice(), "batched displacement at t = {}", b.t_end);
-        assert_eq!(b.variance_m2.as_slice(), pb.variance_m2.as_slice(), "batched variance at t = {}", b.t_end);
-        assert!(close(b.displacement_m.as_slice(), &p.displacement_m), "t = {}: {} vs {:?}", b.t_end, b.displacement_m, p.displacement_m);
-        assert!(close(b.variance_m2.as_slice(), &p.variance_m2), "t = {}", b.t_end);
+        assert_eq!(
+            b.displacement_m.as_slice(),
+            pb.displacement_m.as_slice(),
+            "batched displacement at t = {}",
+            b.t_end
+        );
+        assert_eq!(
+            b.variance_m2.as_slice(),
+            pb.variance_m2.as_slice(),
+            "batched variance at t = {}",
+            b.t_end
+        );
+        assert!(
+            close(b.displacement_m.as_slice(), &p.displacement_m),
+            "t = {}: {} vs {:?}",
+            b.t_end,
+            b.displacement_m,
+            p.displacement_m
+        );
+        assert!(
+            close(b.variance_m2.as_slice(), &p.variance_m2),
+            "t = {}",
+            b.t_end
+        );
     }
     // Windows really differ from one another (the mapping check above is not vacuous).
-    assert!(one.windows(2).all(|w| w[0].displacement_m != w[1].displacement_m));
+    assert!(
+        one.windows(2)
+            .all(|w| w[0].displacement_m != w[1].displacement_m)
+    );
     // One forward pass per window vs one for the whole sequence: the lookahead foresaw the
     // runner's schedule.
     assert_eq!(single.batches, one.len());
     assert_eq!(batched.batches, 1);
     // An off-schedule time is computed on demand: predict_one exactly with chunk = 1; batched
     // (with the frames after it) to f32 rounding.
-    let p = reference.predict_one(&window_ending_at(&seq, 4.53, 1.0, 1000).unwrap().imu).unwrap();
-    assert_eq!(single.off_schedule.unwrap().displacement_m.as_slice(), p.displacement_m.as_slice());
-    assert!(close(batched.off_schedule.unwrap().displacement_m.as_slice(), &p.displacement_m));
+    let p = reference
+        .predict_one(&window_ending_at(&seq, 4.53, 1.0, 1000).unwrap().imu)
+        .unwrap();
+    assert_eq!(
+        single.off_schedule.unwrap().displacement_m.as_slice(),
+        p.displacement_m.as_slice()
+    );
+    assert!(close(
+        batched.off_schedule.unwrap().displacement_m.as_slice(),
+        &p.displacement_m
+    ));
     let _ = std::fs::remove_dir_all(&root);
 }
 
@@ -169,18 +236,27 @@ fn missing_weights_and_rate_mismatch_are_clear_errors() {
     let seq = analytic_sequence(2.0, false, 0.0, 1);
     let root = temp_dir("network-errors");
     let missing = root.join("no-such-run");
-    let e = NetworkVelocitySource::from_dir(&missing, &seq, 10.0).err().unwrap();
+    let e = NetworkVelocitySource::from_dir(&missing, &seq, 10.0)
+        .err()
+        .unwrap();
     assert!(matches!(e, SlamError::Weights { .. }), "{e}");
     assert!(e.to_string().contains(missing.to_str().unwrap()), "{e}");
     // A 200-Hz network (T = 200) on the 1-kHz analytic IMU.
     let slow = root.join("run200");
     common::export_random_model(&slow, 200, 200.0, 1);
-    let e = NetworkVelocitySource::from_dir(&slow, &seq, 10.0).err().unwrap();
+    let e = NetworkVelocitySource::from_dir(&slow, &seq, 10.0)
+        .err()
+        .unwrap();
     let msg = e.to_string();
-    assert!(msg.contains("IMU rate mismatch") && msg.contains("T = 1000") && msg.contains("T = 200"), "{msg}");
+    assert!(
+        msg.contains("IMU rate mismatch") && msg.contains("T = 1000") && msg.contains("T = 200"),
+        "{msg}"
+    );
     // Corrupt weights: an error naming the file, not a panic.
     std::fs::write(slow.join("export").join("model.bpk"), b"not burnpack").unwrap();
-    let e = NetworkVelocitySource::from_dir(&slow, &seq, 10.0).err().unwrap();
+    let e = NetworkVelocitySource::from_dir(&slow, &seq, 10.0)
+        .err()
+        .unwrap();
     assert!(e.to_string().contains("model.bpk"), "{e}");
     let _ = std::fs::remove_dir_all(&root);
 }

@@ -6,7 +6,7 @@ mod common;
 
 use icd_data::Sequence;
 use icd_slam::factors::nn_velocity::{OracleVelocitySource, VelocityMeasurementSource};
-use icd_slam::runner::{deterministic, run_sequence, Mode, RunConfig};
+use icd_slam::runner::{Mode, RunConfig, deterministic, run_sequence};
 
 fn simulated(ideal: bool, seconds: f64) -> Sequence {
     common::simulated_indoor_forward_3("sim", ideal, seconds)
@@ -29,13 +29,24 @@ fn oracle_and_blackout_on_realistic_simulation() {
         let mut cfg = deterministic(RunConfig::new(mode));
         cfg.blackout = blackout;
         let mut oracle = OracleVelocitySource::new(&seq.groundtruth, 1.0, 0.1, 5);
-        let src: Option<&mut dyn VelocityMeasurementSource> = if mode == Mode::Oracle { Some(&mut oracle) } else { None };
-        run_sequence(&seq, &cfg, src).unwrap().summary.ape.unwrap().mean
+        let src: Option<&mut dyn VelocityMeasurementSource> = if mode == Mode::Oracle {
+            Some(&mut oracle)
+        } else {
+            None
+        };
+        run_sequence(&seq, &cfg, src)
+            .unwrap()
+            .summary
+            .ape
+            .unwrap()
+            .mean
     };
     let bo = Some((6.0, 11.0));
     let (b, bb) = (run(Mode::Baseline, None), run(Mode::Baseline, bo));
     let (o, ob) = (run(Mode::Oracle, None), run(Mode::Oracle, bo));
-    eprintln!("realistic sim mean APE: baseline {b:.4} / 5-s blackout {bb:.4}; oracle(σ=0.1 m) {o:.4} / blackout {ob:.4}");
+    eprintln!(
+        "realistic sim mean APE: baseline {b:.4} / 5-s blackout {bb:.4}; oracle(σ=0.1 m) {o:.4} / blackout {ob:.4}"
+    );
     assert!(o < b, "oracle {o} not below baseline {b}");
     assert!(bb > 1.5 * b, "baseline did not drift: {bb} vs {b}");
     assert!(ob <= 2.0 * o, "oracle blackout {ob} > 2× {o}");

@@ -12,7 +12,7 @@
 
 use super::{DenseNormal, FrameFactor, Linearization};
 use crate::geometry::{exp_so3, log_so3, right_jacobian, right_jacobian_inv, skew};
-use crate::preintegration::{Matrix15, Preintegration, O_BA, O_BG, O_P, O_R, O_V};
+use crate::preintegration::{Matrix15, O_BA, O_BG, O_P, O_R, O_V, Preintegration};
 use crate::state::FrameState;
 use nalgebra::{DMatrix, DVector, Matrix3, SVector, Vector3};
 
@@ -20,7 +20,13 @@ use nalgebra::{DMatrix, DVector, Matrix3, SVector, Vector3};
 pub const MAX_IMU_INTERVAL_S: f64 = 10.0;
 
 /// `(R_iᵀ, a_p, a_v, r_q, r)` of [`ImuFactor::residual_parts`].
-type ResidualParts = (Matrix3<f64>, Vector3<f64>, Vector3<f64>, Vector3<f64>, SVector<f64, 15>);
+type ResidualParts = (
+    Matrix3<f64>,
+    Vector3<f64>,
+    Vector3<f64>,
+    Vector3<f64>,
+    SVector<f64, 15>,
+);
 
 /// The IMU factor between window slots `i` and `j = i + 1`.
 #[derive(Debug, Clone)]
@@ -41,7 +47,12 @@ impl<'a> ImuFactor<'a> {
         }
         let chol = pre.covariance.cholesky()?;
         let l_inv = chol.l().try_inverse()?;
-        l_inv.iter().all(|x| x.is_finite()).then_some(Self { i, j, pre, sqrt_info: l_inv })
+        l_inv.iter().all(|x| x.is_finite()).then_some(Self {
+            i,
+            j,
+            pre,
+            sqrt_info: l_inv,
+        })
     }
 
     /// `(R_iᵀ, R_iᵀ(½G·T² + p_j − p_i − v_i·T), R_iᵀ(G·T + v_j − v_i), r_q, r)`: the residual and
@@ -67,7 +78,11 @@ impl<'a> ImuFactor<'a> {
     }
 
     /// Unwhitened residual and Jacobians with respect to frame i's and frame j's tangents.
-    pub fn evaluate_raw(&self, xi: &FrameState, xj: &FrameState) -> (SVector<f64, 15>, Matrix15, Matrix15) {
+    pub fn evaluate_raw(
+        &self,
+        xi: &FrameState,
+        xj: &FrameState,
+    ) -> (SVector<f64, 15>, Matrix15, Matrix15) {
         let pre = self.pre;
         let t = pre.sum_dt;
         let (ri_t, a_p, a_v, r_q, r) = self.residual_parts(xi, xj);
@@ -79,17 +94,23 @@ impl<'a> ImuFactor<'a> {
         ji.fixed_view_mut::<3, 3>(O_P, O_P).copy_from(&(-ri_t));
         ji.fixed_view_mut::<3, 3>(O_P, O_R).copy_from(&skew(&a_p));
         ji.fixed_view_mut::<3, 3>(O_P, O_V).copy_from(&(-ri_t * t));
-        ji.fixed_view_mut::<3, 3>(O_P, O_BA).copy_from(&(-pre.j_p_ba()));
-        ji.fixed_view_mut::<3, 3>(O_P, O_BG).copy_from(&(-pre.j_p_bg()));
-        ji.fixed_view_mut::<3, 3>(O_R, O_R).copy_from(&(-jr_inv * rj_t_ri));
+        ji.fixed_view_mut::<3, 3>(O_P, O_BA)
+            .copy_from(&(-pre.j_p_ba()));
+        ji.fixed_view_mut::<3, 3>(O_P, O_BG)
+            .copy_from(&(-pre.j_p_bg()));
+        ji.fixed_view_mut::<3, 3>(O_R, O_R)
+            .copy_from(&(-jr_inv * rj_t_ri));
         // ∂/∂bg of Log((δq·Exp(J·δbg))⁻¹·X): −Jr⁻¹(r)·Exp(r)ᵀ·Jr(J·δbg)·J_q_bg.
         let phi = pre.j_q_bg() * (xi.bg - pre.lin_bg);
         let exp_r_t = exp_so3(&r_q).inverse().to_rotation_matrix().into_inner();
-        ji.fixed_view_mut::<3, 3>(O_R, O_BG).copy_from(&(-jr_inv * exp_r_t * right_jacobian(&phi) * pre.j_q_bg()));
+        ji.fixed_view_mut::<3, 3>(O_R, O_BG)
+            .copy_from(&(-jr_inv * exp_r_t * right_jacobian(&phi) * pre.j_q_bg()));
         ji.fixed_view_mut::<3, 3>(O_V, O_R).copy_from(&skew(&a_v));
         ji.fixed_view_mut::<3, 3>(O_V, O_V).copy_from(&(-ri_t));
-        ji.fixed_view_mut::<3, 3>(O_V, O_BA).copy_from(&(-pre.j_v_ba()));
-        ji.fixed_view_mut::<3, 3>(O_V, O_BG).copy_from(&(-pre.j_v_bg()));
+        ji.fixed_view_mut::<3, 3>(O_V, O_BA)
+            .copy_from(&(-pre.j_v_ba()));
+        ji.fixed_view_mut::<3, 3>(O_V, O_BG)
+            .copy_from(&(-pre.j_v_bg()));
         ji.fixed_view_mut::<3, 3>(O_BA, O_BA).copy_from(&(-id));
         ji.fixed_view_mut::<3, 3>(O_BG, O_BG).copy_from(&(-id));
 
@@ -135,19 +156,30 @@ impl FrameFactor for ImuFactor<'_> {
     fn normal_equations(&self, states: &[FrameState]) -> Option<DenseNormal> {
         let (r, ji, jj) = self.evaluate_raw(&states[self.i], &states[self.j]);
         let (r, ji, jj) = (self.sqrt_info * r, self.sqrt_info * ji, self.sqrt_info * jj);
-        if !r.iter().chain(ji.iter()).chain(jj.iter()).all(|x| x.is_finite()) {
+        if !r
+            .iter()
+            .chain(ji.iter())
+            .chain(jj.iter())
+            .all(|x| x.is_finite())
+        {
             return None;
         }
         let mut h = DMatrix::zeros(30, 30);
         let hij = ji.tr_mul(&jj);
         h.fixed_view_mut::<15, 15>(0, 0).copy_from(&ji.tr_mul(&ji));
         h.fixed_view_mut::<15, 15>(0, 15).copy_from(&hij);
-        h.fixed_view_mut::<15, 15>(15, 0).copy_from(&hij.transpose());
-        h.fixed_view_mut::<15, 15>(15, 15).copy_from(&jj.tr_mul(&jj));
+        h.fixed_view_mut::<15, 15>(15, 0)
+            .copy_from(&hij.transpose());
+        h.fixed_view_mut::<15, 15>(15, 15)
+            .copy_from(&jj.tr_mul(&jj));
         let mut g = DVector::zeros(30);
         g.fixed_rows_mut::<15>(0).copy_from(&ji.tr_mul(&r));
         g.fixed_rows_mut::<15>(15).copy_from(&jj.tr_mul(&r));
-        Some(DenseNormal { h, g, cost: 0.5 * r.norm_squared() })
+        Some(DenseNormal {
+            h,
+            g,
+            cost: 0.5 * r.norm_squared(),
+        })
     }
 }
 
@@ -161,10 +193,22 @@ mod tests {
     fn preintegration(t0: f64, t1: f64) -> Preintegration {
         let tr = LissajousTrajectory::aggressive();
         let s = tr.imu(t0, t1, 1000.0);
-        let noise = ImuNoise { acc_n: 0.08, gyr_n: 0.004, acc_w: 0.02, gyr_w: 5e-4 };
-        let mut pre = Preintegration::new(s[0].acc_m_s2, s[0].gyro_rad_s, Vector3::new(0.01, -0.02, 0.03), Vector3::new(0.001, 0.002, -0.001), noise);
+        let noise = ImuNoise {
+            acc_n: 0.08,
+            gyr_n: 0.004,
+            acc_w: 0.02,
+            gyr_w: 5e-4,
+        };
+        let mut pre = Preintegration::new(
+            s[0].acc_m_s2,
+            s[0].gyro_rad_s,
+            Vector3::new(0.01, -0.02, 0.03),
+            Vector3::new(0.001, 0.002, -0.001),
+            noise,
+        );
         for w in s.windows(2) {
-            pre.push(w[1].t_s - w[0].t_s, w[1].acc_m_s2, w[1].gyro_rad_s).unwrap();
+            pre.push(w[1].t_s - w[0].t_s, w[1].acc_m_s2, w[1].gyro_rad_s)
+                .unwrap();
         }
         pre
     }
@@ -192,7 +236,14 @@ mod tests {
         let f = ImuFactor::new(0, 1, &pre).unwrap();
         let st = |t: f64| {
             let s = tr.state(t);
-            FrameState { t, p: s.p, q: s.q, v: s.v, ba: Vector3::zeros(), bg: Vector3::zeros() }
+            FrameState {
+                t,
+                p: s.p,
+                q: s.q,
+                v: s.v,
+                ba: Vector3::zeros(),
+                bg: Vector3::zeros(),
+            }
         };
         let (r, _, _) = f.evaluate_raw(&st(1.0), &st(1.1));
         assert!(r.norm() < 1e-4, "{r}");
@@ -205,8 +256,19 @@ mod tests {
 
     #[test]
     fn degenerate_intervals_are_refused() {
-        let noise = ImuNoise { acc_n: 0.08, gyr_n: 0.004, acc_w: 0.02, gyr_w: 5e-4 };
-        let pre = Preintegration::new(Vector3::zeros(), Vector3::zeros(), Vector3::zeros(), Vector3::zeros(), noise);
+        let noise = ImuNoise {
+            acc_n: 0.08,
+            gyr_n: 0.004,
+            acc_w: 0.02,
+            gyr_w: 5e-4,
+        };
+        let pre = Preintegration::new(
+            Vector3::zeros(),
+            Vector3::zeros(),
+            Vector3::zeros(),
+            Vector3::zeros(),
+            noise,
+        );
         assert!(ImuFactor::new(0, 1, &pre).is_none());
     }
 }

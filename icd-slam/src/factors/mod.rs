@@ -41,7 +41,8 @@ pub trait FrameFactor {
     fn name(&self) -> &'static str;
     /// `½‖r‖²` without Jacobians (the solver's cost of a trial step); `None` as for `linearize`.
     fn cost(&self, states: &[FrameState]) -> Option<f64> {
-        self.linearize(states).map(|l| 0.5 * l.residual.norm_squared())
+        self.linearize(states)
+            .map(|l| 0.5 * l.residual.norm_squared())
     }
     /// Optional shortcut: the factor's own `(JᵀJ, Jᵀr, ½‖r‖²)` over its frames, for factors
     /// whose residual dimension is large but whose normal equations are cheap (the prior).
@@ -61,14 +62,27 @@ pub struct DenseNormal {
 #[cfg(test)]
 pub(crate) mod test_support {
     use crate::geometry::exp_so3;
-    use crate::state::{FrameState, FrameTangent, FRAME_DIM};
+    use crate::state::{FRAME_DIM, FrameState, FrameTangent};
     use nalgebra::{DVector, UnitQuaternion, Vector3};
     use rand::{RngExt, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
     pub fn random_state(rng: &mut ChaCha8Rng, t: f64) -> FrameState {
-        let mut v = || Vector3::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0));
-        FrameState { t, p: v() * 2.0, q: exp_so3(&(v() * 1.5)), v: v(), ba: v() * 0.1, bg: v() * 0.02 }
+        let mut v = || {
+            Vector3::new(
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-1.0..1.0),
+            )
+        };
+        FrameState {
+            t,
+            p: v() * 2.0,
+            q: exp_so3(&(v() * 1.5)),
+            v: v(),
+            ba: v() * 0.1,
+            bg: v() * 0.02,
+        }
     }
 
     pub fn rng(seed: u64) -> ChaCha8Rng {
@@ -92,7 +106,8 @@ pub(crate) mod test_support {
         let rows = lin.residual.len();
         let mut j = nalgebra::DMatrix::zeros(rows, FRAME_DIM * lin.jacobians.len());
         for (k, b) in lin.jacobians.iter().enumerate() {
-            j.view_mut((0, k * FRAME_DIM), (rows, FRAME_DIM)).copy_from(b);
+            j.view_mut((0, k * FRAME_DIM), (rows, FRAME_DIM))
+                .copy_from(b);
         }
         j
     }

@@ -16,7 +16,7 @@
 
 use super::{FrameFactor, Linearization};
 use crate::preintegration::O_V;
-use crate::state::{FrameState, FRAME_DIM};
+use crate::state::{FRAME_DIM, FrameState};
 use nalgebra::{DMatrix, DVector, Matrix3, Rotation3, Vector3};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -65,7 +65,13 @@ pub struct VelocityFactor {
 
 impl VelocityFactor {
     /// Builds the factor; `None` for a non-positive or non-finite variance or window.
-    pub fn new(slot: usize, m: &DisplacementMeasurement, r_slam_world: &Matrix3<f64>, scaling: VarianceScaling, scale: f64) -> Option<Self> {
+    pub fn new(
+        slot: usize,
+        m: &DisplacementMeasurement,
+        r_slam_world: &Matrix3<f64>,
+        scaling: VarianceScaling,
+        scale: f64,
+    ) -> Option<Self> {
         if !(m.window_s > 0.0) || !m.displacement_m.iter().all(|x| x.is_finite()) {
             return None;
         }
@@ -94,7 +100,10 @@ impl FrameFactor for VelocityFactor {
         for k in 0..3 {
             j[(k, O_V + k)] = self.sqrt_info[k];
         }
-        Some(Linearization { residual: DVector::from_column_slice(r.as_slice()), jacobians: vec![j] })
+        Some(Linearization {
+            residual: DVector::from_column_slice(r.as_slice()),
+            jacobians: vec![j],
+        })
     }
     fn name(&self) -> &'static str {
         "nn_velocity"
@@ -129,10 +138,22 @@ pub struct OracleVelocitySource {
 }
 
 impl OracleVelocitySource {
-    pub fn new(groundtruth: &[icd_data::PoseSample], window_s: f64, sigma_m: f64, seed: u64) -> Self {
+    pub fn new(
+        groundtruth: &[icd_data::PoseSample],
+        window_s: f64,
+        sigma_m: f64,
+        seed: u64,
+    ) -> Self {
         let positions: Vec<_> = groundtruth.iter().map(|p| (p.t_s, p.position_m)).collect();
         let active = (f64::NEG_INFINITY, f64::INFINITY);
-        Self { kind: OracleKind::Velocity, positions, window_s, sigma_m, active, rng: ChaCha8Rng::seed_from_u64(seed) }
+        Self {
+            kind: OracleKind::Velocity,
+            positions,
+            window_s,
+            sigma_m,
+            active,
+            rng: ChaCha8Rng::seed_from_u64(seed),
+        }
     }
 
     fn position(&self, t: f64) -> Option<Vector3<f64>> {
@@ -159,7 +180,9 @@ impl VelocityMeasurementSource for OracleVelocitySource {
             return None;
         }
         let d = match self.kind {
-            OracleKind::Displacement => self.position(t_end)? - self.position(t_end - self.window_s)?,
+            OracleKind::Displacement => {
+                self.position(t_end)? - self.position(t_end - self.window_s)?
+            }
             OracleKind::Velocity => {
                 // Central difference over ±2 ms of the (500 Hz) ground truth.
                 let h = 2e-3;
@@ -205,8 +228,15 @@ mod tests {
 
     #[test]
     fn jacobian_and_weighting() {
-        let m = DisplacementMeasurement { t_end: 3.0, window_s: 1.0, displacement_m: Vector3::new(1.0, 2.0, 3.0), variance_m2: Vector3::new(0.04, 0.01, 0.25) };
-        let r = exp_so3(&Vector3::new(0.0, 0.0, 0.7)).to_rotation_matrix().into_inner();
+        let m = DisplacementMeasurement {
+            t_end: 3.0,
+            window_s: 1.0,
+            displacement_m: Vector3::new(1.0, 2.0, 3.0),
+            variance_m2: Vector3::new(0.04, 0.01, 0.25),
+        };
+        let r = exp_so3(&Vector3::new(0.0, 0.0, 0.7))
+            .to_rotation_matrix()
+            .into_inner();
         let f = VelocityFactor::new(0, &m, &r, VarianceScaling::Paper, 1.0).unwrap();
         let mut g = rng(1);
         check_frame_factor(&f, &[random_state(&mut g, 0.0)]);
@@ -220,7 +250,10 @@ mod tests {
         // Var(d/Δt) = σ²/Δt²: a shorter window gives a *less* certain velocity.
         assert!((q.sqrt_info - Vector3::new(2.5, 5.0, 1.0)).norm() < 1e-12);
         assert!((p.v_meas - r * m.displacement_m * 2.0).norm() < 1e-12);
-        let bad = DisplacementMeasurement { variance_m2: Vector3::new(0.0, 1.0, 1.0), ..m };
+        let bad = DisplacementMeasurement {
+            variance_m2: Vector3::new(0.0, 1.0, 1.0),
+            ..m
+        };
         assert!(VelocityFactor::new(0, &bad, &r, VarianceScaling::Paper, 1.0).is_none());
     }
 
@@ -228,18 +261,26 @@ mod tests {
     /// even when the plain SVD solution would be a reflection.
     #[test]
     fn procrustes_recovers_the_alignment() {
-        let truth = exp_so3(&Vector3::new(0.1, -0.2, 1.3)).to_rotation_matrix().into_inner();
+        let truth = exp_so3(&Vector3::new(0.1, -0.2, 1.3))
+            .to_rotation_matrix()
+            .into_inner();
         let mut g = rng(5);
         let pairs: Vec<_> = (0..20)
             .map(|k| {
-                let r_gt_imu = random_state(&mut g, k as f64).q.to_rotation_matrix().into_inner();
-                let noise = exp_so3(&(random_state(&mut g, 0.0).p * 0.005)).to_rotation_matrix().into_inner();
+                let r_gt_imu = random_state(&mut g, k as f64)
+                    .q
+                    .to_rotation_matrix()
+                    .into_inner();
+                let noise = exp_so3(&(random_state(&mut g, 0.0).p * 0.005))
+                    .to_rotation_matrix()
+                    .into_inner();
                 // R_slam_imu = truth · R_gt_imu (+ noise); pair = (R_slam_imu, R_imu_gt).
                 (truth * r_gt_imu * noise, r_gt_imu.transpose())
             })
             .collect();
         let r = procrustes_rotation(&pairs).unwrap();
-        let err = UnitQuaternion::from_rotation_matrix(&r).angle_to(&UnitQuaternion::from_matrix(&truth));
+        let err =
+            UnitQuaternion::from_rotation_matrix(&r).angle_to(&UnitQuaternion::from_matrix(&truth));
         assert!(err < 0.01, "{err}");
         assert!((r.matrix().determinant() - 1.0).abs() < 1e-12);
         assert!(procrustes_rotation(&[]).is_none());
@@ -253,7 +294,11 @@ mod tests {
         let gt: Vec<_> = (0..=300)
             .map(|k| {
                 let t = k as f64 * 0.01;
-                PoseSample { t_s: t, position_m: Vector3::new(2.0 * t, -t, 0.5 * t * t), orientation: UnitQuaternion::identity() }
+                PoseSample {
+                    t_s: t,
+                    position_m: Vector3::new(2.0 * t, -t, 0.5 * t * t),
+                    orientation: UnitQuaternion::identity(),
+                }
             })
             .collect();
         let mut exact = OracleVelocitySource::new(&gt, 1.0, 0.0, 1);
@@ -265,11 +310,20 @@ mod tests {
         // Velocity kind: v(2.5)·1 s = (2, −1, 2.5).
         exact.kind = OracleKind::Velocity;
         let m = exact.measurement(2.5).unwrap();
-        assert!((m.displacement_m - Vector3::new(2.0, -1.0, 2.5)).norm() < 1e-6, "{}", m.displacement_m);
+        assert!(
+            (m.displacement_m - Vector3::new(2.0, -1.0, 2.5)).norm() < 1e-6,
+            "{}",
+            m.displacement_m
+        );
         let mut noisy = OracleVelocitySource::new(&gt, 1.0, 0.1, 2);
-        let errs: Vec<f64> = (0..2000).filter_map(|k| noisy.measurement(1.0 + (k % 200) as f64 * 0.01)).map(|m| m.displacement_m.x - 2.0).collect();
+        let errs: Vec<f64> = (0..2000)
+            .filter_map(|k| noisy.measurement(1.0 + (k % 200) as f64 * 0.01))
+            .map(|m| m.displacement_m.x - 2.0)
+            .collect();
         let var = errs.iter().map(|e| e * e).sum::<f64>() / errs.len() as f64;
         assert!((var.sqrt() - 0.1).abs() < 0.006, "σ = {}", var.sqrt());
-        assert!((noisy.measurement(2.0).unwrap().variance_m2 - Vector3::repeat(0.01)).norm() < 1e-15);
+        assert!(
+            (noisy.measurement(2.0).unwrap().variance_m2 - Vector3::repeat(0.01)).norm() < 1e-15
+        );
     }
 }

@@ -14,7 +14,7 @@
 use super::{DenseNormal, FrameFactor, Linearization};
 use crate::geometry::right_jacobian_inv;
 use crate::preintegration::O_R;
-use crate::state::{FrameState, FRAME_DIM};
+use crate::state::{FRAME_DIM, FrameState};
 use nalgebra::{DMatrix, DVector, Matrix3};
 
 /// A Gaussian prior on whole frames, in square-root form.
@@ -37,11 +37,24 @@ pub struct MarginalizationPrior {
 
 impl MarginalizationPrior {
     /// A prior `r = residual + jacobian·dx` over `slots` linearised at `linearization_point`.
-    pub fn new(slots: Vec<usize>, linearization_point: Vec<FrameState>, jacobian: DMatrix<f64>, residual: DVector<f64>) -> Self {
+    pub fn new(
+        slots: Vec<usize>,
+        linearization_point: Vec<FrameState>,
+        jacobian: DMatrix<f64>,
+        residual: DVector<f64>,
+    ) -> Self {
         let h0 = jacobian.transpose() * &jacobian;
         let b0 = jacobian.transpose() * &residual;
         let r0_sq = residual.norm_squared();
-        Self { slots, linearization_point, jacobian, residual, h0, b0, r0_sq }
+        Self {
+            slots,
+            linearization_point,
+            jacobian,
+            residual,
+            h0,
+            b0,
+            r0_sq,
+        }
     }
 
     /// A prior `x ⊟ x0 ~ N(0, diag(σ²))` on one frame; entries with σ = ∞ are left out.
@@ -71,14 +84,18 @@ impl MarginalizationPrior {
     fn dx(&self, states: &[FrameState]) -> DVector<f64> {
         let mut dx = DVector::zeros(self.slots.len() * FRAME_DIM);
         for (k, (&s, x0)) in self.slots.iter().zip(&self.linearization_point).enumerate() {
-            dx.fixed_rows_mut::<FRAME_DIM>(k * FRAME_DIM).copy_from(&states[s].local(x0));
+            dx.fixed_rows_mut::<FRAME_DIM>(k * FRAME_DIM)
+                .copy_from(&states[s].local(x0));
         }
         dx
     }
 
     /// All entries finite (a prior built from a diverged window is refused).
     pub fn is_finite(&self) -> bool {
-        self.jacobian.iter().chain(self.residual.iter()).all(|x| x.is_finite())
+        self.jacobian
+            .iter()
+            .chain(self.residual.iter())
+            .all(|x| x.is_finite())
     }
 }
 
@@ -102,7 +119,13 @@ impl FrameFactor for MarginalizationPrior {
             jacobians.push(jb);
         }
         let residual = &self.residual + &self.jacobian * dx;
-        residual.iter().all(|x| x.is_finite()).then_some(Linearization { residual, jacobians })
+        residual
+            .iter()
+            .all(|x| x.is_finite())
+            .then_some(Linearization {
+                residual,
+                jacobians,
+            })
     }
 
     fn name(&self) -> &'static str {
@@ -119,7 +142,9 @@ impl FrameFactor for MarginalizationPrior {
 
     fn normal_equations(&self, states: &[FrameState]) -> Option<DenseNormal> {
         let dx = self.dx(states);
-        let jr: Vec<Matrix3<f64>> = (0..self.slots.len()).map(|k| right_jacobian_inv(&dx.fixed_rows::<3>(k * FRAME_DIM + O_R).into_owned())).collect();
+        let jr: Vec<Matrix3<f64>> = (0..self.slots.len())
+            .map(|k| right_jacobian_inv(&dx.fixed_rows::<3>(k * FRAME_DIM + O_R).into_owned()))
+            .collect();
         let h0dx = &self.h0 * &dx;
         let cost = 0.5 * self.r0_sq + self.b0.dot(&dx) + 0.5 * dx.dot(&h0dx);
         // H = Dᵀ·H0·D and g = Dᵀ·(b0 + H0·dx) with D = blockdiag(I, Jr⁻¹(dθ_k), I, I, I).
@@ -159,7 +184,14 @@ mod tests {
             DVector::from_fn(m, |_, _| r.random_range(-1.0..1.0)),
         );
         // Evaluate away from the linearisation point so Jr⁻¹ is not the identity.
-        let states: Vec<_> = x0.iter().map(|x| x.retract(&crate::state::FrameTangent::from_fn(|i, _| 0.05 * i as f64 - 0.3))).collect();
+        let states: Vec<_> = x0
+            .iter()
+            .map(|x| {
+                x.retract(&crate::state::FrameTangent::from_fn(|i, _| {
+                    0.05 * i as f64 - 0.3
+                }))
+            })
+            .collect();
         check_frame_factor(&prior, &states);
         let at_lin = prior.linearize(&x0).unwrap();
         assert!((at_lin.residual - &prior.residual).norm() < 1e-12);

@@ -26,7 +26,10 @@ pub struct Extrinsics {
 
 impl Extrinsics {
     pub fn from_isometry(imu_from_cam: &Isometry3<f64>) -> Self {
-        Self { ric: imu_from_cam.rotation.to_rotation_matrix().into_inner(), tic: imu_from_cam.translation.vector }
+        Self {
+            ric: imu_from_cam.rotation.to_rotation_matrix().into_inner(),
+            tic: imu_from_cam.translation.vector,
+        }
     }
 }
 
@@ -70,34 +73,66 @@ pub struct FramePose {
 impl FramePose {
     pub fn new(x: &FrameState, ext: &Extrinsics) -> Self {
         let r = x.q.to_rotation_matrix().into_inner();
-        Self { p: x.p, r, ric_t_r_t: ext.ric.transpose() * r.transpose() }
+        Self {
+            p: x.p,
+            r,
+            ric_t_r_t: ext.ric.transpose() * r.transpose(),
+        }
     }
 }
 
 impl ProjectionFactor {
     /// The point in the target camera, or `None` for a non-positive inverse depth.
-    pub fn point_in_target(&self, xi: &FrameState, xj: &FrameState, rho: f64, ext: &Extrinsics) -> Option<Vector3<f64>> {
-        self.point_in_target_at(&FramePose::new(xi, ext), &FramePose::new(xj, ext), rho, ext).map(|(_, p)| p)
+    pub fn point_in_target(
+        &self,
+        xi: &FrameState,
+        xj: &FrameState,
+        rho: f64,
+        ext: &Extrinsics,
+    ) -> Option<Vector3<f64>> {
+        self.point_in_target_at(&FramePose::new(xi, ext), &FramePose::new(xj, ext), rho, ext)
+            .map(|(_, p)| p)
     }
 
     /// `(P_bi, P_cj)` from cached frame poses; `None` for a non-positive inverse depth.
-    fn point_in_target_at(&self, pi: &FramePose, pj: &FramePose, rho: f64, ext: &Extrinsics) -> Option<(Vector3<f64>, Vector3<f64>)> {
+    fn point_in_target_at(
+        &self,
+        pi: &FramePose,
+        pj: &FramePose,
+        rho: f64,
+        ext: &Extrinsics,
+    ) -> Option<(Vector3<f64>, Vector3<f64>)> {
         if !(rho > 0.0 && rho.is_finite()) {
             return None;
         }
         let p_bi = ext.ric * (self.pts_i / rho) + ext.tic;
         let p_w = pi.r * p_bi + pi.p;
         // P_cj = ricᵀ(R_jᵀ(P_w − p_j) − tic).
-        Some((p_bi, pj.ric_t_r_t * (p_w - pj.p) - ext.ric.transpose() * ext.tic))
+        Some((
+            p_bi,
+            pj.ric_t_r_t * (p_w - pj.p) - ext.ric.transpose() * ext.tic,
+        ))
     }
 
     /// Whitened residual only (for cost evaluation and outlier rejection).
-    pub fn residual(&self, xi: &FrameState, xj: &FrameState, rho: f64, ext: &Extrinsics) -> Option<Vector2<f64>> {
+    pub fn residual(
+        &self,
+        xi: &FrameState,
+        xj: &FrameState,
+        rho: f64,
+        ext: &Extrinsics,
+    ) -> Option<Vector2<f64>> {
         self.residual_at(&FramePose::new(xi, ext), &FramePose::new(xj, ext), rho, ext)
     }
 
     /// [`Self::residual`] from cached frame poses.
-    pub fn residual_at(&self, pi: &FramePose, pj: &FramePose, rho: f64, ext: &Extrinsics) -> Option<Vector2<f64>> {
+    pub fn residual_at(
+        &self,
+        pi: &FramePose,
+        pj: &FramePose,
+        rho: f64,
+        ext: &Extrinsics,
+    ) -> Option<Vector2<f64>> {
         let (_, p) = self.point_in_target_at(pi, pj, rho, ext)?;
         if p.z < MIN_DEPTH_M {
             return None;
@@ -106,12 +141,24 @@ impl ProjectionFactor {
     }
 
     /// Residual and analytic Jacobians; `None` if the point is behind the target camera.
-    pub fn linearize(&self, xi: &FrameState, xj: &FrameState, rho: f64, ext: &Extrinsics) -> Option<ProjectionJacobians> {
+    pub fn linearize(
+        &self,
+        xi: &FrameState,
+        xj: &FrameState,
+        rho: f64,
+        ext: &Extrinsics,
+    ) -> Option<ProjectionJacobians> {
         self.linearize_at(&FramePose::new(xi, ext), &FramePose::new(xj, ext), rho, ext)
     }
 
     /// [`Self::linearize`] from cached frame poses.
-    pub fn linearize_at(&self, pi: &FramePose, pj: &FramePose, rho: f64, ext: &Extrinsics) -> Option<ProjectionJacobians> {
+    pub fn linearize_at(
+        &self,
+        pi: &FramePose,
+        pj: &FramePose,
+        rho: f64,
+        ext: &Extrinsics,
+    ) -> Option<ProjectionJacobians> {
         let (p_bi, p_cj) = self.point_in_target_at(pi, pj, rho, ext)?;
         let z = p_cj.z;
         if z < MIN_DEPTH_M {
@@ -119,7 +166,15 @@ impl ProjectionFactor {
         }
         let residual = self.sqrt_info * (Vector2::new(p_cj.x / z, p_cj.y / z) - self.pts_j.xy());
         // d(xy/z)/dP_cj, scaled by the weight (VINS `reduce`).
-        let reduce = self.sqrt_info * Matrix2x3::new(1.0 / z, 0.0, -p_cj.x / (z * z), 0.0, 1.0 / z, -p_cj.y / (z * z));
+        let reduce = self.sqrt_info
+            * Matrix2x3::new(
+                1.0 / z,
+                0.0,
+                -p_cj.x / (z * z),
+                0.0,
+                1.0 / z,
+                -p_cj.y / (z * z),
+            );
         let ric_t = ext.ric.transpose();
         // P_bj = ric·P_cj + tic (the chain of the module doc, inverted).
         let p_bj = ext.ric * p_cj + ext.tic;
@@ -129,12 +184,19 @@ impl ProjectionFactor {
         let a_ri = a * pi.r;
         let mut j_i = SMatrix::<f64, 2, 6>::zeros();
         j_i.fixed_view_mut::<2, 3>(0, 0).copy_from(&a);
-        j_i.fixed_view_mut::<2, 3>(0, 3).copy_from(&(a_ri * -skew(&p_bi)));
+        j_i.fixed_view_mut::<2, 3>(0, 3)
+            .copy_from(&(a_ri * -skew(&p_bi)));
         let mut j_j = SMatrix::<f64, 2, 6>::zeros();
         j_j.fixed_view_mut::<2, 3>(0, 0).copy_from(&(-a));
-        j_j.fixed_view_mut::<2, 3>(0, 3).copy_from(&(reduce * ric_t * skew(&p_bj)));
+        j_j.fixed_view_mut::<2, 3>(0, 3)
+            .copy_from(&(reduce * ric_t * skew(&p_bj)));
         let j_rho = a_ri * (ext.ric * (-self.pts_i / (rho * rho)));
-        Some(ProjectionJacobians { residual, j_i, j_j, j_rho })
+        Some(ProjectionJacobians {
+            residual,
+            j_i,
+            j_j,
+            j_rho,
+        })
     }
 }
 
@@ -154,14 +216,25 @@ mod tests {
         let mut xj = random_state(&mut r, 0.1);
         // Put frame j near frame i so the point is in front of both cameras.
         xj.p = xi.p + (xj.p - xi.p) * 0.1;
-        xj.q = xi.q * crate::geometry::exp_so3(&(crate::geometry::log_so3(&(xi.q.inverse() * xj.q)) * 0.1));
+        xj.q = xi.q
+            * crate::geometry::exp_so3(&(crate::geometry::log_so3(&(xi.q.inverse() * xj.q)) * 0.1));
         let pts_i = Vector3::new(0.1, -0.2, 1.0);
         let rho = 0.25;
-        let f = ProjectionFactor { i: 0, j: 1, landmark: 0, pts_i, pts_j: Vector3::new(0.0, 0.0, 1.0), sqrt_info: 460.0 / 1.5 };
+        let f = ProjectionFactor {
+            i: 0,
+            j: 1,
+            landmark: 0,
+            pts_i,
+            pts_j: Vector3::new(0.0, 0.0, 1.0),
+            sqrt_info: 460.0 / 1.5,
+        };
         let pc = f.point_in_target(&xi, &xj, rho, &ext).unwrap();
         assert!(pc.z > 1.0);
         // Observation slightly off the true projection, so the residual is non-zero.
-        let f = ProjectionFactor { pts_j: Vector3::new(pc.x / pc.z + 0.01, pc.y / pc.z - 0.02, 1.0), ..f };
+        let f = ProjectionFactor {
+            pts_j: Vector3::new(pc.x / pc.z + 0.01, pc.y / pc.z - 0.02, 1.0),
+            ..f
+        };
         (xi, xj, rho, f, ext)
     }
 
@@ -179,7 +252,9 @@ mod tests {
                 let mut dj = FrameTangent::zeros();
                 di.fixed_rows_mut::<6>(0).copy_from(&d.rows(0, 6));
                 dj.fixed_rows_mut::<6>(0).copy_from(&d.rows(6, 6));
-                let r = f.residual(&xi.retract(&di), &xj.retract(&dj), rho + d[12], &ext).unwrap();
+                let r = f
+                    .residual(&xi.retract(&di), &xj.retract(&dj), rho + d[12], &ext)
+                    .unwrap();
                 DVector::from_column_slice(r.as_slice())
             };
             crate::assert_jacobian!("projection", fun, j);
@@ -190,7 +265,10 @@ mod tests {
     fn exact_observation_has_zero_residual_and_bad_depth_is_refused() {
         let (xi, xj, rho, f, ext) = setup(11);
         let pc = f.point_in_target(&xi, &xj, rho, &ext).unwrap();
-        let exact = ProjectionFactor { pts_j: pc / pc.z, ..f };
+        let exact = ProjectionFactor {
+            pts_j: pc / pc.z,
+            ..f
+        };
         assert!(exact.residual(&xi, &xj, rho, &ext).unwrap().norm() < 1e-9);
         assert!(f.linearize(&xi, &xj, -0.1, &ext).is_none());
         assert!(f.linearize(&xi, &xj, f64::NAN, &ext).is_none());

@@ -5,7 +5,7 @@
 
 use super::{FrameFactor, Linearization};
 use crate::preintegration::O_V;
-use crate::state::{FrameState, FRAME_DIM};
+use crate::state::{FRAME_DIM, FrameState};
 use nalgebra::{DMatrix, DVector, Vector3};
 
 #[derive(Debug, Clone)]
@@ -20,8 +20,12 @@ pub struct SmoothnessFactor {
 impl SmoothnessFactor {
     /// `None` for a non-positive interval or information.
     pub fn new(i: usize, j: usize, dt: f64, omega_accel: Vector3<f64>) -> Option<Self> {
-        (dt > 0.0 && omega_accel.iter().all(|w| w.is_finite() && *w > 0.0))
-            .then(|| Self { i, j, dt, sqrt_info: omega_accel.map(f64::sqrt) })
+        (dt > 0.0 && omega_accel.iter().all(|w| w.is_finite() && *w > 0.0)).then(|| Self {
+            i,
+            j,
+            dt,
+            sqrt_info: omega_accel.map(f64::sqrt),
+        })
     }
 }
 
@@ -38,7 +42,10 @@ impl FrameFactor for SmoothnessFactor {
             ji[(k, O_V + k)] = -self.sqrt_info[k] / self.dt;
             jj[(k, O_V + k)] = self.sqrt_info[k] / self.dt;
         }
-        Some(Linearization { residual: DVector::from_column_slice(r.as_slice()), jacobians: vec![ji, jj] })
+        Some(Linearization {
+            residual: DVector::from_column_slice(r.as_slice()),
+            jacobians: vec![ji, jj],
+        })
     }
     fn name(&self) -> &'static str {
         "smoothness"

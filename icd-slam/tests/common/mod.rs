@@ -3,7 +3,10 @@
 //! API. Nothing is trained: the tests check plumbing, not accuracy.
 
 use burn::module::Module;
-use icd_model::export::{model_to_bytes, ExportMetadata, Normalization, BURN_VERSION, EXPORT_DIR, FORMAT_VERSION, METADATA_FILE, WEIGHTS_FILE};
+use icd_model::export::{
+    BURN_VERSION, EXPORT_DIR, ExportMetadata, FORMAT_VERSION, METADATA_FILE, Normalization,
+    WEIGHTS_FILE, model_to_bytes,
+};
 use icd_model::{BackendKind, IcdNetConfig};
 use std::path::Path;
 
@@ -21,7 +24,10 @@ pub fn export_random_model(run_dir: &Path, samples: usize, rate_hz: f64, seed: u
         format_version: FORMAT_VERSION,
         model: cfg,
         rate_hz,
-        normalization: Normalization { mean: [0.1, -0.2, 9.81, 0.0, 0.01, -0.01], std: [2.0, 2.5, 3.0, 0.5, 0.6, 0.7] },
+        normalization: Normalization {
+            mean: [0.1, -0.2, 9.81, 0.0, 0.01, -0.01],
+            std: [2.0, 2.5, 3.0, 0.5, 0.6, 0.7],
+        },
         num_params: model.num_params(),
         dataset: "none (random weights, icd-slam test)".into(),
         profile: "test".into(),
@@ -43,10 +49,16 @@ pub fn export_random_model(run_dir: &Path, samples: usize, rate_hz: f64, seed: u
 /// concurrently running test binaries apart.
 #[allow(dead_code)]
 pub fn simulated_indoor_forward_3(tag: &str, ideal: bool, seconds: f64) -> icd_data::Sequence {
-    use icd_data::sim::synth::{synthesize, SynthOptions};
+    use icd_data::sim::synth::{SynthOptions, synthesize};
     let dir = std::env::temp_dir().join(format!("icd-slam-{tag}-{}-{ideal}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
-    let opts = SynthOptions { ideal, sequences: Some(vec!["indoor_forward_3".into()]), jobs: 1, progress: false, ..SynthOptions::default() };
+    let opts = SynthOptions {
+        ideal,
+        sequences: Some(vec!["indoor_forward_3".into()]),
+        jobs: 1,
+        progress: false,
+        ..SynthOptions::default()
+    };
     synthesize(&dir, &opts).unwrap();
     let mut seq = icd_data::dataset::load_sequence(&dir.join("indoor_forward_3")).unwrap();
     let _ = std::fs::remove_dir_all(&dir);
