@@ -399,7 +399,7 @@ pub fn ape(
 mod tests {
     use super::*;
     use icd_data::align::skew_part;
-    use nalgebra::{Matrix3, Rotation3, UnitQuaternion};
+    use nalgebra::{Matrix3, UnitQuaternion};
 
     fn pose(t: f64, p: [f64; 3]) -> PoseSample {
         PoseSample {
@@ -454,50 +454,6 @@ mod tests {
         let a = associate(&r, &e6, 0.01, 0.25);
         assert!(!a.est_is_short);
         assert_eq!(a.est_indices, vec![0, 1, 2, 3, 4]);
-    }
-
-    #[test]
-    fn umeyama_recovers_a_known_similarity() {
-        let rot = Rotation3::from_euler_angles(0.3, -0.4, 1.1).into_inner();
-        let t = Vector3::new(1.0, -2.0, 0.5);
-        let src: Vec<_> = [
-            [0.0, 0.0, 0.0],
-            [1.0, 0.0, 0.0],
-            [0.0, 2.0, 0.0],
-            [0.0, 0.0, 3.0],
-            [1.0, 1.0, 1.0],
-        ]
-        .iter()
-        .map(|p| Vector3::from(*p))
-        .collect();
-        let dst: Vec<_> = src.iter().map(|p| 2.5 * (rot * p) + t).collect();
-        let sim = umeyama(&src, &dst, true).unwrap();
-        assert!((sim.rotation - rot).norm() < 1e-12);
-        assert!((sim.scale - 2.5).abs() < 1e-12);
-        assert!((sim.translation - t).norm() < 1e-12);
-        let se3 = umeyama(&src, &dst, false).unwrap();
-        assert_eq!(se3.scale, 1.0);
-        assert!((se3.rotation - rot).norm() < 1e-12);
-    }
-
-    #[test]
-    fn umeyama_handles_reflection_and_rejects_collinear_points() {
-        // Planar points mirrored through the plane: the best proper rotation, not a reflection.
-        let src: Vec<_> = [
-            [1.0, 0.0, 0.0],
-            [0.0, 1.0, 0.0],
-            [-1.0, 0.0, 0.0],
-            [0.0, -2.0, 0.0],
-        ]
-        .iter()
-        .map(|p| Vector3::from(*p))
-        .collect();
-        let sim = umeyama(&src, &src, false).unwrap();
-        assert!((sim.rotation.determinant() - 1.0).abs() < 1e-12);
-        assert!((sim.rotation - Matrix3::identity()).norm() < 1e-12);
-        let line: Vec<_> = (0..4).map(|i| Vector3::new(i as f64, 0.0, 0.0)).collect();
-        let e = umeyama(&line, &line, false).unwrap_err();
-        assert!(e.to_string().contains("degenerate"), "{e}");
     }
 
     #[test]

@@ -197,4 +197,23 @@ mod tests {
         assert!(umeyama(&src, &dst[..2], false).is_err());
         assert!(umeyama(&[], &[], false).is_err());
     }
+
+    #[test]
+    fn planar_mirror_gives_a_proper_rotation_not_a_reflection() {
+        // Planar points onto themselves: the cross-covariance has rank 2, so the sign of the
+        // SVD's third axis is arbitrary and the determinant correction must give the identity,
+        // not the reflection through the plane.
+        let src: Vec<_> = [
+            [1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [-1.0, 0.0, 0.0],
+            [0.0, -2.0, 0.0],
+        ]
+        .iter()
+        .map(|p| Vector3::from(*p))
+        .collect();
+        let sim = umeyama(&src, &src, false).unwrap();
+        assert!((sim.rotation.determinant() - 1.0).abs() < 1e-12);
+        assert!((sim.rotation - Matrix3::identity()).norm() < 1e-12);
+    }
 }
