@@ -32,8 +32,11 @@
 //! dropout masks come from a caller-owned ChaCha8 stream ([`IcdNet::forward_train`]). Burn's
 //! backend RNG (a process-global generator on flex) is never used, so two trainings with the same
 //! seed give bit-identical weights even when other code in the process draws random numbers.
+//! Parameter ids are numbered in construction order ([`IcdNetConfig::init`]) instead of Burn's
+//! random `ParamId::new()`: the ids are written into every weights file, so random ones made two
+//! identical trainings' exported files differ in 104 header bytes.
 
-use burn::module::Param;
+use burn::module::{Param, ParamId};
 use burn::nn::{LayerNorm, LayerNormConfig, Linear};
 use burn::prelude::*;
 use burn::tensor::activation::leaky_relu;
@@ -180,7 +183,8 @@ impl IcdNetConfig {
             leaky_slope: self.leaky_slope,
             log_var_min: self.log_var_min,
             log_var_max: self.log_var_max,
-        })
+        }
+        .with_sequential_param_ids())
     }
 }
 
@@ -249,6 +253,39 @@ pub struct IcdNet {
 }
 
 impl IcdNet {
+    /// Replaces every parameter's id by its position in declaration order (1, 2, …), so that the
+    /// same configuration and seed give byte-identical weights files (see the module docs).
+    fn with_sequential_param_ids(mut self) -> Self {
+        let mut next = 0u64;
+        let mut id = || {
+            next += 1;
+            ParamId::from(next)
+        };
+        self.conv_weight.id = id();
+        self.conv_bias.id = id();
+        for linear in [&mut self.fc1_conv, &mut self.fc1_raw] {
+            linear.weight.id = id();
+            if let Some(bias) = linear.bias.as_mut() {
+                bias.id = id();
+            }
+        }
+        self.norm.gamma.id = id();
+        if let Some(beta) = self.norm.beta.as_mut() {
+            beta.id = id();
+        }
+        for linear in [
+            &mut self.fc2,
+            &mut self.velocity_head,
+            &mut self.log_var_head,
+        ] {
+            linear.weight.id = id();
+            if let Some(bias) = linear.bias.as_mut() {
+                bias.id = id();
+            }
+        }
+        self
+    }
+
     /// Samples per window `T` this network was built for.
     pub fn samples(&self) -> usize {
         self.samples

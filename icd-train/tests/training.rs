@@ -255,6 +255,11 @@ fn same_seed_same_weights_and_resume_equals_uninterrupted() {
         params(&load_last(&b)),
         "same seed → same weights"
     );
+    let file = |dir: &PathBuf| std::fs::read(dir.join("export/model.bpk")).unwrap();
+    assert!(
+        file(&a) == file(&b),
+        "same seed → byte-identical weights file"
+    );
 
     // 2 epochs, "crash", then --resume for the remaining 2.
     let c = tmp_dir("det-c");
