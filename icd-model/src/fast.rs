@@ -1,39 +1,255 @@
 //! The forward pass of ICD-Net for one window at a time (the estimator's 10-Hz calls).
 //!
-//! At batch 1 the network's cost is one pass over FC1's 13,000 × 256 weights (13 MB at
-//! T = 1000); the Burn module adds ~20 further tensor ops, each allocating and dispatching.
-//! [`FastForward`] prepares the weights once and evaluates the same function (module docs of
-//! [`crate::model`]):
+//! At batch 1 the network's cost is one pass over FC1's 13,000 × 256 f32 weights (13.3 MB at
+//! T = 1000): a matrix–vector product (GEMV) bound by how fast the weights stream from memory.
+//! [`FastForward`] prepares the weights once and evaluates the same function as the module
+//! (module docs of [`crate::model`]):
 //!
-//! * FC1 (97 % of the arithmetic) is one `[1, 13000] × [13000, 256]` product on the backend,
-//!   against the two row blocks stacked once at construction: the backend's GEMM selects
-//!   AVX2/FMA at run time (plain Rust here cannot without `unsafe`, which the workspace
-//!   forbids). A hand-written loop measured 1.9 ms against the module's 1.3 ms (same run,
-//!   loaded machine), so FC1 stays on the backend.
-//! * Conv, LayerNorm, FC2 and the heads are straight loops on host vectors.
-//!
-//! The product is a single-threaded matrix–vector pass (GEMV) bound by reading the 13 MB, so
-//! the gain over the module is the saved op overhead: 2–10 % (median) in
-//! `icd-train bench` (interleaved calls, loaded machine; see BENCHMARKS.md).
+//! * FC1 (97 % of the arithmetic) is a host GEMV over a copy of the weights packed at
+//!   construction into column blocks of [`BLOCK`] = 64 outputs, each block's rows contiguous, so
+//!   one pass over a block is one sequential stream into 8 AVX accumulators of 8 lanes (FMA
+//!   latency 4 × 2 FMA ports = 8 independent chains). AVX2/FMA is selected at run time through
+//!   `pulp` (its `V3` token proves the CPU features, so no `unsafe` here; the workspace forbids
+//!   it); other CPUs run the same loop in plain Rust (multiply, then add).
+//! * Both cores: the blocks are split into two halves run concurrently on rayon's pool (the one
+//!   burn-flex's GEMM already uses). Each output is computed by exactly one thread, over the
+//!   rows in their fixed order, so the result does not depend on the split or on scheduling:
+//!   the same window gives the same bits on every call. flex's own product does not thread this
+//!   shape (its GEMM goes parallel only from `m·n·k ≥ 192³`; here `1 · 256 · 13000 ≈ 3.3 M`).
+//! * The velocity head is collapsed at construction: the caller needs only the displacement
+//!   `d = Δt Σ_i v_i = Δt (Σ_i b_i + h · Σ_i W_i)` (paper eq. 6, linear in the head), so the
+//!   `[fc2, 3·T/2]` head (768 KB at T = 1000) becomes an `[fc2, 3]` one, summed in f64.
+//! * Conv, LayerNorm, FC2 and the log-variance head are straight loops on host vectors.
 //!
 //! The result equals [`IcdNet::forward`](crate::IcdNet::forward) up to f32 summation order
 //! (tested to 1e-5 on random inputs in `tests/fast.rs`); batches of more than one window stay on
-//! the Burn module, whose GEMM is faster there.
+//! the Burn module, whose GEMM is faster there. Measured in `icd-train bench` (BENCHMARKS.md).
 
 use burn::nn::LayerNormConfig;
 use burn::prelude::*;
 
 use crate::model::{IMU_CHANNELS, IcdNet};
 
-/// ICD-Net's weights prepared for [`FastForward::forward`] (FC1 stacked on the backend, the
-/// rest as host vectors).
+/// FC1 outputs per packed column block: 8 AVX registers × 8 f32 lanes of accumulators.
+pub const BLOCK: usize = 64;
+
+/// Fewest FC1 weights for which the product is split over two threads. Handing half of the
+/// blocks to a pool thread costs a wake-up and a join (tens of µs on this VM); below a
+/// 1-MB weight (T = 200 with the default widths is 2.7 MB) one thread is as fast. The split
+/// never changes the result (see [`Fc1Gemv`]), only who computes which outputs.
+const SPLIT_MIN_WEIGHTS: usize = 1 << 18;
+
+/// FC1's weight packed for the single-window product `z = xᵀ W` (`W` is `[rows, outputs]`).
+#[derive(Clone)]
+pub struct Fc1Gemv {
+    rows: usize,
+    outputs: usize,
+    /// `packed[(b·rows + r)·BLOCK + i] = W[r, b·BLOCK + i]`, zero for columns past `outputs`.
+    packed: Vec<f32>,
+}
+
+impl std::fmt::Debug for Fc1Gemv {
+    // The 3.3 M packed weights would drown any `{:?}` of the predictor.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Fc1Gemv")
+            .field("rows", &self.rows)
+            .field("outputs", &self.outputs)
+            .finish_non_exhaustive()
+    }
+}
+
+/// How [`Fc1Gemv::product_with`] runs. The thread split never changes the result; `simd`
+/// does in the last bits (fused vs separate multiply–add, see `gemv_blocks`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Fc1Schedule {
+    /// Split the column blocks over two threads.
+    pub two_threads: bool,
+    /// Use AVX2/FMA when the CPU has it (otherwise the portable `f32::mul_add` loops).
+    pub simd: bool,
+}
+
+impl Fc1Gemv {
+    /// Packs a row-major `[rows, outputs]` weight.
+    ///
+    /// # Panics
+    /// If `w.len() != rows · outputs`.
+    pub fn new(w: &[f32], rows: usize, outputs: usize) -> Self {
+        assert_eq!(w.len(), rows * outputs, "FC1 weight shape");
+        let blocks = outputs.div_ceil(BLOCK);
+        let mut packed = vec![0.0f32; blocks * rows * BLOCK];
+        for (b, block) in packed.chunks_exact_mut(rows * BLOCK).enumerate() {
+            let (c0, c1) = (b * BLOCK, ((b + 1) * BLOCK).min(outputs));
+            for (dst, src) in block.chunks_exact_mut(BLOCK).zip(w.chunks_exact(outputs)) {
+                dst[..c1 - c0].copy_from_slice(&src[c0..c1]);
+            }
+        }
+        Self {
+            rows,
+            outputs,
+            packed,
+        }
+    }
+
+    /// Input length (rows of `W`).
+    pub fn rows(&self) -> usize {
+        self.rows
+    }
+
+    /// Output length (columns of `W`).
+    pub fn outputs(&self) -> usize {
+        self.outputs
+    }
+
+    /// The schedule [`product`](Self::product) uses: two threads when there are at least two
+    /// blocks, enough weights to pay for the hand-off and a rayon pool of at least two threads
+    /// (`RAYON_NUM_THREADS=1` keeps the product on the calling thread), AVX2/FMA when available.
+    pub fn default_schedule(&self) -> Fc1Schedule {
+        Fc1Schedule {
+            two_threads: self.packed.len() >= SPLIT_MIN_WEIGHTS
+                && self.blocks() >= 2
+                && rayon::current_num_threads() >= 2,
+            simd: true,
+        }
+    }
+
+    fn blocks(&self) -> usize {
+        self.packed.len() / (self.rows * BLOCK).max(1)
+    }
+
+    /// `z = xᵀ W` for the input `x = [head; tail]` (given in two parts so the caller need not
+    /// concatenate them).
+    ///
+    /// # Panics
+    /// If `head.len() + tail.len() != rows`.
+    pub fn product(&self, head: &[f32], tail: &[f32]) -> Vec<f32> {
+        self.product_with(head, tail, self.default_schedule())
+    }
+
+    /// As [`product`](Self::product) with an explicit schedule (tests compare the schedules).
+    ///
+    /// # Panics
+    /// If `head.len() + tail.len() != rows`.
+    pub fn product_with(&self, head: &[f32], tail: &[f32], schedule: Fc1Schedule) -> Vec<f32> {
+        assert_eq!(head.len() + tail.len(), self.rows, "FC1 input length");
+        let blocks = self.blocks();
+        let mut out = vec![0.0f32; blocks * BLOCK];
+        if schedule.two_threads && blocks >= 2 {
+            // Fixed split: the first ⌊blocks/2⌋ blocks on one thread, the rest on the other.
+            let first = blocks / 2;
+            let (w_lo, w_hi) = self.packed.split_at(first * self.rows * BLOCK);
+            let (o_lo, o_hi) = out.split_at_mut(first * BLOCK);
+            // The calling thread takes the first half while a pool thread takes the second
+            // (one hand-off; `rayon::join` from outside the pool would hand off both halves and
+            // put the caller to sleep). Inside a pool thread, an unclaimed half is taken back.
+            rayon::in_place_scope(|scope| {
+                scope.spawn(|_| gemv_blocks(head, tail, w_hi, o_hi, schedule.simd));
+                gemv_blocks(head, tail, w_lo, o_lo, schedule.simd);
+            });
+        } else {
+            gemv_blocks(head, tail, &self.packed, &mut out, schedule.simd);
+        }
+        out.truncate(self.outputs);
+        out
+    }
+}
+
+/// `out[b·BLOCK + i] = Σ_r x[r] · w[(b·rows + r)·BLOCK + i]` for each block `b` of `w`, where
+/// `x = [head; tail]`, the sum running over `r` in increasing order. The AVX2 path rounds once
+/// per term (FMA); the portable one twice (`f32::mul_add` without hardware FMA is a libm call,
+/// measured 16× slower than the AVX2 path), so the two differ in the last bits — the path is
+/// fixed per CPU, so a machine gives the same bits on every call.
+fn gemv_blocks(head: &[f32], tail: &[f32], w: &[f32], out: &mut [f32], simd: bool) {
+    #[cfg(target_arch = "x86_64")]
+    if simd && let Some(v3) = pulp::x86::V3::try_new() {
+        v3.vectorize(GemvV3 {
+            v3,
+            head,
+            tail,
+            w,
+            out,
+        });
+        return;
+    }
+    let _ = simd;
+    gemv_blocks_portable(head, tail, w, out);
+}
+
+fn gemv_blocks_portable(head: &[f32], tail: &[f32], w: &[f32], out: &mut [f32]) {
+    let rows = head.len() + tail.len();
+    for (wb, ob) in w
+        .chunks_exact(rows * BLOCK)
+        .zip(out.chunks_exact_mut(BLOCK))
+    {
+        let mut acc = [0.0f32; BLOCK];
+        let (w_head, w_tail) = wb.split_at(head.len() * BLOCK);
+        for (x, wseg) in [(head, w_head), (tail, w_tail)] {
+            for (&xr, wr) in x.iter().zip(wseg.chunks_exact(BLOCK)) {
+                for (a, &wv) in acc.iter_mut().zip(wr) {
+                    *a += xr * wv;
+                }
+            }
+        }
+        ob.copy_from_slice(&acc);
+    }
+}
+
+/// [`gemv_blocks`] with AVX2/FMA: a struct rather than a closure because pulp needs the body
+/// inlined into its `#[target_feature]` function (`#[inline(always)]` on `call`).
+#[cfg(target_arch = "x86_64")]
+struct GemvV3<'a> {
+    v3: pulp::x86::V3,
+    head: &'a [f32],
+    tail: &'a [f32],
+    w: &'a [f32],
+    out: &'a mut [f32],
+}
+
+#[cfg(target_arch = "x86_64")]
+impl pulp::NullaryFnOnce for GemvV3<'_> {
+    type Output = ();
+
+    #[inline(always)]
+    fn call(self) {
+        use pulp::f32x8;
+        let Self {
+            v3,
+            head,
+            tail,
+            w,
+            out,
+        } = self;
+        let rows = head.len() + tail.len();
+        let (w_rows, _) = pulp::as_arrays::<BLOCK, f32>(w);
+        let (out_blocks, _) = pulp::as_arrays_mut::<BLOCK, f32>(out);
+        for (wb, ob) in w_rows.chunks_exact(rows).zip(out_blocks) {
+            let mut acc = [v3.splat_f32x8(0.0); BLOCK / 8];
+            let (w_head, w_tail) = wb.split_at(head.len());
+            for (x, wseg) in [(head, w_head), (tail, w_tail)] {
+                for (&xr, wr) in x.iter().zip(wseg) {
+                    let xv = v3.splat_f32x8(xr);
+                    let (wv, _) = pulp::as_arrays::<8, f32>(wr);
+                    for (a, &v) in acc.iter_mut().zip(wv) {
+                        *a = v3.mul_add_f32x8(xv, pulp::cast::<[f32; 8], f32x8>(v), *a);
+                    }
+                }
+            }
+            let (o8, _) = pulp::as_arrays_mut::<8, f32>(ob);
+            for (o, a) in o8.iter_mut().zip(acc) {
+                *o = pulp::cast::<f32x8, [f32; 8]>(a);
+            }
+        }
+    }
+}
+
+/// ICD-Net's weights prepared for [`FastForward::forward`] (FC1 packed for the GEMV, the
+/// velocity head collapsed, the rest as host vectors).
 #[derive(Debug, Clone)]
 pub struct FastForward {
     samples: usize,
     conv_channels: usize,
     fc1: usize,
     fc2: usize,
-    dt: f32,
+    dt: f64,
     leaky_slope: f32,
     log_var_min: f32,
     log_var_max: f32,
@@ -41,18 +257,18 @@ pub struct FastForward {
     /// `[2, 6, C]` and `[2, C]`.
     conv_w: Vec<f32>,
     conv_b: Vec<f32>,
-    /// FC1's two row blocks stacked, `[2·C·T/2 + 6·T, fc1]`, on the module's (plain) device;
-    /// and FC1's bias `[fc1]`.
-    fc1_w: Tensor<2>,
+    /// FC1's two row blocks stacked (`[2·C·T/2 + 6·T, fc1]`: conv features then raw window),
+    /// packed; and FC1's bias `[fc1]`.
+    fc1_w: Fc1Gemv,
     fc1_b: Vec<f32>,
     ln_gamma: Vec<f32>,
     ln_beta: Vec<f32>,
     /// `[fc1, fc2]`, `[fc2]`.
     fc2_w: Vec<f32>,
     fc2_b: Vec<f32>,
-    /// `[fc2, 3·T/2]`, `[3·T/2]`.
-    vel_w: Vec<f32>,
-    vel_b: Vec<f32>,
+    /// The velocity head summed over the `T/2` steps: `[fc2, 3]` and `[3]`, in f64.
+    vel_sum_w: Vec<f64>,
+    vel_sum_b: [f64; 3],
     /// `[fc2, 3]`, `[3]`.
     lv_w: Vec<f32>,
     lv_b: Vec<f32>,
@@ -74,15 +290,38 @@ impl FastForward {
     /// Copies the weights of `net` (any backend, autodiff or not).
     pub fn new(net: &IcdNet) -> Self {
         let samples = net.samples();
+        let steps = samples / 2;
         let [_, _, c] = net.conv_weight.val().dims();
         let [_, fc1] = net.fc1_conv.weight.val().dims();
         let [_, fc2] = net.fc2.weight.val().dims();
+        let mut fc1_rows = host(net.fc1_conv.weight.val());
+        fc1_rows.extend(host(net.fc1_raw.weight.val()));
+        let rows = fc1_rows.len() / fc1;
+        let vel_w = host(net.velocity_head.weight.val()); // [fc2, 3·T/2], column 3·i + k
+        let vel_b = host_or_zeros(net.velocity_head.bias.as_ref().map(|b| b.val()), 3 * steps);
+        let mut vel_sum_w = vec![0.0f64; 3 * fc2];
+        for (sum, row) in vel_sum_w
+            .chunks_exact_mut(3)
+            .zip(vel_w.chunks_exact(3 * steps))
+        {
+            for step in row.chunks_exact(3) {
+                for k in 0..3 {
+                    sum[k] += step[k] as f64;
+                }
+            }
+        }
+        let mut vel_sum_b = [0.0f64; 3];
+        for step in vel_b.chunks_exact(3) {
+            for k in 0..3 {
+                vel_sum_b[k] += step[k] as f64;
+            }
+        }
         Self {
             samples,
             conv_channels: c,
             fc1,
             fc2,
-            dt: net.dt() as f32,
+            dt: net.dt(),
             leaky_slope: net.leaky_slope() as f32,
             log_var_min: net.log_var_range().0 as f32,
             log_var_max: net.log_var_range().1 as f32,
@@ -91,24 +330,14 @@ impl FastForward {
             layer_norm_eps: LayerNormConfig::new(fc1).epsilon,
             conv_w: host(net.conv_weight.val()),
             conv_b: host(net.conv_bias.val()),
-            // Stacked once here so each call is one product; `inner()` drops autodiff tracking.
-            fc1_w: Tensor::cat(
-                vec![
-                    net.fc1_conv.weight.val().inner(),
-                    net.fc1_raw.weight.val().inner(),
-                ],
-                0,
-            ),
+            fc1_w: Fc1Gemv::new(&fc1_rows, rows, fc1),
             fc1_b: host_or_zeros(net.fc1_conv.bias.as_ref().map(|b| b.val()), fc1),
             ln_gamma: host(net.norm.gamma.val()),
             ln_beta: host_or_zeros(net.norm.beta.as_ref().map(|b| b.val()), fc1),
             fc2_w: host(net.fc2.weight.val()),
             fc2_b: host_or_zeros(net.fc2.bias.as_ref().map(|b| b.val()), fc2),
-            vel_w: host(net.velocity_head.weight.val()),
-            vel_b: host_or_zeros(
-                net.velocity_head.bias.as_ref().map(|b| b.val()),
-                3 * (samples / 2),
-            ),
+            vel_sum_w,
+            vel_sum_b,
             lv_w: host(net.log_var_head.weight.val()),
             lv_b: host_or_zeros(net.log_var_head.bias.as_ref().map(|b| b.val()), 3),
         }
@@ -125,6 +354,20 @@ impl FastForward {
     /// # Panics
     /// If `x.len() != 6·T` (the predictor checks lengths before calling).
     pub fn forward(&self, x: &[f32]) -> ([f32; 3], [f32; 3]) {
+        self.forward_with(x, self.fc1_w.default_schedule())
+    }
+
+    /// The schedule [`forward`](Self::forward) runs FC1 with.
+    pub fn fc1_schedule(&self) -> Fc1Schedule {
+        self.fc1_w.default_schedule()
+    }
+
+    /// As [`forward`](Self::forward) with FC1 run on the given schedule (the thread split does
+    /// not change the result; tests and the benchmark compare schedules).
+    ///
+    /// # Panics
+    /// If `x.len() != 6·T`.
+    pub fn forward_with(&self, x: &[f32], fc1: Fc1Schedule) -> ([f32; 3], [f32; 3]) {
         let t = self.samples;
         assert_eq!(x.len(), IMU_CHANNELS * t, "window length");
         let steps = t / 2;
@@ -159,13 +402,8 @@ impl FastForward {
             }
         }
 
-        // FC1 on [conv; raw] as one vector–matrix product on the backend (its GEMM picks the
-        // widest SIMD the CPU has at run time and splits over its thread pool).
-        let mut input = conv;
-        input.extend_from_slice(x);
-        let rows = input.len();
-        let input = Tensor::<2>::from_data(TensorData::new(input, [1, rows]), &self.fc1_w.device());
-        let mut z = host(input.matmul(self.fc1_w.clone()));
+        // FC1 on [conv; raw window] (module docs: packed GEMV, two threads).
+        let mut z = self.fc1_w.product_with(&conv, x, fc1);
         for (v, b) in z.iter_mut().zip(&self.fc1_b) {
             *v += b;
         }
@@ -181,19 +419,18 @@ impl FastForward {
 
         let mut h = self.fc2_b.clone();
         accumulate_rows(&mut h, &z, &self.fc2_w, self.fc2);
-        let mut v = self.vel_b.clone();
-        accumulate_rows(&mut v, &h, &self.vel_w, 3 * steps);
         let mut lv = self.lv_b.clone();
         accumulate_rows(&mut lv, &h, &self.lv_w, 3);
 
-        // d = Σ_i v_i·Δt (paper eq. 6).
-        let mut disp = [0.0f32; 3];
-        for step in v.chunks_exact(3) {
-            for k in 0..3 {
-                disp[k] += step[k];
-            }
-        }
-        let disp = disp.map(|d| d * self.dt);
+        // d = Σ_i v_i·Δt (paper eq. 6) with the head summed over i beforehand (module docs).
+        let disp = std::array::from_fn(|k| {
+            let hw: f64 = h
+                .iter()
+                .zip(self.vel_sum_w.chunks_exact(3))
+                .map(|(&hj, w)| hj as f64 * w[k])
+                .sum();
+            ((self.vel_sum_b[k] + hw) * self.dt) as f32
+        });
         let log_var = std::array::from_fn(|k| lv[k].clamp(self.log_var_min, self.log_var_max));
         (disp, log_var)
     }

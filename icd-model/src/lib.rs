@@ -9,8 +9,9 @@
 //!   the weighted total, and the [`LossReduction`] choice (means by default, see its docs).
 //! * [`export`]: the on-disk format of trained weights (`model.bpk` + `metadata.json`).
 //! * [`inference`]: [`IcdNetPredictor`], raw IMU windows in, displacement and variance out.
-//! * [`fast`]: [`FastForward`], the batch-1 forward pass (host loops + one FC1 product) the predictor uses for
-//!   single windows (same function, tested against the module).
+//! * [`fast`]: [`FastForward`], the batch-1 forward pass (host loops, FC1 as a packed AVX2/FMA
+//!   product over two threads) the predictor uses for single windows (same function, tested
+//!   against the module).
 //! * [`backend`]: run-time choice among the compiled Burn CPU backends.
 
 pub mod backend;
