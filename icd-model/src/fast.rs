@@ -11,11 +11,13 @@
 //!   latency 4 × 2 FMA ports = 8 independent chains). AVX2/FMA is selected at run time through
 //!   `pulp` (its `V3` token proves the CPU features, so no `unsafe` here; the workspace forbids
 //!   it); other CPUs run the same loop in plain Rust (multiply, then add).
-//! * Both cores: the blocks are split into two halves run concurrently on rayon's pool (the one
-//!   burn-flex's GEMM already uses). Each output is computed by exactly one thread, over the
-//!   rows in their fixed order, so the result does not depend on the split or on scheduling:
-//!   the same window gives the same bits on every call. flex's own product does not thread this
-//!   shape (its GEMM goes parallel only from `m·n·k ≥ 192³`; here `1 · 256 · 13000 ≈ 3.3 M`).
+//! * Both cores: the caller shares the blocks (four at FC1 = 256) with one thread of rayon's
+//!   pool (the one burn-flex's GEMM already uses) through a claim counter, never waiting for a
+//!   pool thread that has not started, so a loaded machine degrades to one thread instead of
+//!   stalling ([`Fc1Gemv`]). A block is always computed whole by one kernel call over the rows
+//!   in their fixed order, so the result does not depend on who computed it: the same window
+//!   gives the same bits on every call. flex's own product does not thread this shape (its
+//!   GEMM goes parallel only from `m·n·k ≥ 192³`; here `1 · 256 · 13000 ≈ 3.3 M`).
 //! * The velocity head is collapsed at construction: the caller needs only the displacement
 //!   `d = Δt Σ_i v_i = Δt (Σ_i b_i + h · Σ_i W_i)` (paper eq. 6, linear in the head), so the
 //!   `[fc2, 3·T/2]` head (768 KB at T = 1000) becomes an `[fc2, 3]` one, summed in f64.
@@ -25,6 +27,10 @@
 //! (tested to 1e-5 on random inputs in `tests/fast.rs`); batches of more than one window stay on
 //! the Burn module, whose GEMM is faster there. Measured in `icd-train bench` (BENCHMARKS.md).
 
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU32, AtomicUsize, Ordering};
+use std::time::{Duration, Instant};
+
 use burn::nn::LayerNormConfig;
 use burn::prelude::*;
 
@@ -33,19 +39,28 @@ use crate::model::{IMU_CHANNELS, IcdNet};
 /// FC1 outputs per packed column block: 8 AVX registers × 8 f32 lanes of accumulators.
 pub const BLOCK: usize = 64;
 
-/// Fewest FC1 weights for which the product is split over two threads. Handing half of the
-/// blocks to a pool thread costs a wake-up and a join (tens of µs on this VM); below a
-/// 1-MB weight (T = 200 with the default widths is 2.7 MB) one thread is as fast. The split
-/// never changes the result (see [`Fc1Gemv`]), only who computes which outputs.
+/// Fewest FC1 weights for which the product is shared with a pool thread. Handing blocks to a
+/// pool thread costs a wake-up and a copy of the input (µs); below a 1-MB weight (T = 200 with
+/// the default widths is 2.7 MB) one thread is as fast. Sharing never changes the result (see
+/// [`Fc1Gemv`]), only who computes which outputs.
 const SPLIT_MIN_WEIGHTS: usize = 1 << 18;
 
 /// FC1's weight packed for the single-window product `z = xᵀ W` (`W` is `[rows, outputs]`).
+///
+/// The product runs block by block; a block's 64 outputs are always computed by one call of
+/// the same kernel over the rows in order, so it has the same bits whichever thread runs it.
+/// With [`Fc1Schedule::two_threads`], the calling thread and one rayon pool thread claim blocks
+/// from a shared counter. The caller never waits for a pool thread that has not started (a
+/// loaded machine then just runs the product on one thread), and waits for a block the pool
+/// thread is still computing at most as long as one block takes the caller, after which it
+/// computes that block itself.
 #[derive(Clone)]
 pub struct Fc1Gemv {
     rows: usize,
     outputs: usize,
-    /// `packed[(b·rows + r)·BLOCK + i] = W[r, b·BLOCK + i]`, zero for columns past `outputs`.
-    packed: Vec<f32>,
+    /// `packed[(b·rows + r)·BLOCK + i] = W[r, b·BLOCK + i]`, zero for columns past `outputs`;
+    /// shared with the pool thread's job.
+    packed: Arc<[f32]>,
 }
 
 impl std::fmt::Debug for Fc1Gemv {
@@ -62,10 +77,53 @@ impl std::fmt::Debug for Fc1Gemv {
 /// does in the last bits (fused vs separate multiply–add, see `gemv_blocks`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Fc1Schedule {
-    /// Split the column blocks over two threads.
+    /// Share the column blocks with a rayon pool thread.
     pub two_threads: bool,
-    /// Use AVX2/FMA when the CPU has it (otherwise the portable `f32::mul_add` loops).
+    /// Use AVX2/FMA when the CPU has it (otherwise the portable loops).
     pub simd: bool,
+}
+
+/// One product shared between the caller and a pool thread (owned, so a pool thread that
+/// starts after the caller has returned finds nothing left to claim and exits).
+struct SharedProduct {
+    packed: Arc<[f32]>,
+    /// `[head; tail]`.
+    input: Vec<f32>,
+    /// Next unclaimed block.
+    next: AtomicUsize,
+    /// The pool thread's results as f32 bits, `[blocks · BLOCK]`, valid once `done[b]`.
+    out: Vec<AtomicU32>,
+    done: Vec<AtomicBool>,
+    simd: bool,
+}
+
+impl SharedProduct {
+    fn block_weights(&self, b: usize) -> &[f32] {
+        let n = self.input.len() * BLOCK;
+        &self.packed[b * n..(b + 1) * n]
+    }
+
+    /// The pool thread's side: claim, compute, publish, until no block is left.
+    fn help(&self) {
+        let mut local = [0.0f32; BLOCK];
+        loop {
+            let b = self.next.fetch_add(1, Ordering::Relaxed);
+            if b >= self.done.len() {
+                return;
+            }
+            gemv_blocks(
+                &self.input,
+                &[],
+                self.block_weights(b),
+                &mut local,
+                self.simd,
+            );
+            for (slot, v) in self.out[b * BLOCK..(b + 1) * BLOCK].iter().zip(local) {
+                slot.store(v.to_bits(), Ordering::Relaxed);
+            }
+            self.done[b].store(true, Ordering::Release);
+        }
+    }
 }
 
 impl Fc1Gemv {
@@ -86,7 +144,7 @@ impl Fc1Gemv {
         Self {
             rows,
             outputs,
-            packed,
+            packed: packed.into(),
         }
     }
 
@@ -133,20 +191,68 @@ impl Fc1Gemv {
         assert_eq!(head.len() + tail.len(), self.rows, "FC1 input length");
         let blocks = self.blocks();
         let mut out = vec![0.0f32; blocks * BLOCK];
-        if schedule.two_threads && blocks >= 2 {
-            // Fixed split: the first ⌊blocks/2⌋ blocks on one thread, the rest on the other.
-            let first = blocks / 2;
-            let (w_lo, w_hi) = self.packed.split_at(first * self.rows * BLOCK);
-            let (o_lo, o_hi) = out.split_at_mut(first * BLOCK);
-            // The calling thread takes the first half while a pool thread takes the second
-            // (one hand-off; `rayon::join` from outside the pool would hand off both halves and
-            // put the caller to sleep). Inside a pool thread, an unclaimed half is taken back.
-            rayon::in_place_scope(|scope| {
-                scope.spawn(|_| gemv_blocks(head, tail, w_hi, o_hi, schedule.simd));
-                gemv_blocks(head, tail, w_lo, o_lo, schedule.simd);
-            });
-        } else {
+        let n = self.rows * BLOCK;
+        if !(schedule.two_threads && blocks >= 2) {
             gemv_blocks(head, tail, &self.packed, &mut out, schedule.simd);
+            out.truncate(self.outputs);
+            return out;
+        }
+        let mut input = Vec::with_capacity(self.rows);
+        input.extend_from_slice(head);
+        input.extend_from_slice(tail);
+        let job = Arc::new(SharedProduct {
+            packed: Arc::clone(&self.packed),
+            input,
+            next: AtomicUsize::new(0),
+            out: (0..blocks * BLOCK).map(|_| AtomicU32::new(0)).collect(),
+            done: (0..blocks).map(|_| AtomicBool::new(false)).collect(),
+            simd: schedule.simd,
+        });
+        let helper = Arc::clone(&job);
+        rayon::spawn(move || helper.help());
+        let mut mine = vec![false; blocks];
+        let mut block_time = Duration::ZERO;
+        loop {
+            let b = job.next.fetch_add(1, Ordering::Relaxed);
+            if b >= blocks {
+                break;
+            }
+            let t0 = Instant::now();
+            let o = &mut out[b * BLOCK..(b + 1) * BLOCK];
+            gemv_blocks(
+                head,
+                tail,
+                &self.packed[b * n..(b + 1) * n],
+                o,
+                schedule.simd,
+            );
+            block_time = t0.elapsed();
+            mine[b] = true;
+        }
+        // Blocks the pool thread claimed: take its result if it arrives within one block time
+        // of ours, else compute the block here (same bits either way).
+        for b in (0..blocks).filter(|&b| !mine[b]) {
+            let deadline = Instant::now() + block_time;
+            let o = &mut out[b * BLOCK..(b + 1) * BLOCK];
+            loop {
+                if job.done[b].load(Ordering::Acquire) {
+                    for (v, slot) in o.iter_mut().zip(&job.out[b * BLOCK..(b + 1) * BLOCK]) {
+                        *v = f32::from_bits(slot.load(Ordering::Relaxed));
+                    }
+                    break;
+                }
+                if Instant::now() >= deadline {
+                    gemv_blocks(
+                        head,
+                        tail,
+                        &self.packed[b * n..(b + 1) * n],
+                        o,
+                        schedule.simd,
+                    );
+                    break;
+                }
+                std::hint::spin_loop();
+            }
         }
         out.truncate(self.outputs);
         out
