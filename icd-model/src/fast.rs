@@ -17,7 +17,8 @@
 //!   stalling ([`Fc1Gemv`]). A block is always computed whole by one kernel call over the rows
 //!   in their fixed order, so the result does not depend on who computed it: the same window
 //!   gives the same bits on every call. flex's own product does not thread this shape (its
-//!   GEMM goes parallel only from `m·n·k ≥ 192³`; here `1 · 256 · 13000 ≈ 3.3 M`).
+//!   GEMM goes parallel only from `m·n·k ≥ 192³`, `get_parallelism` in burn-flex 0.22.1
+//!   `src/ops/matmul.rs`; here `1 · 256 · 13000 ≈ 3.3 M`).
 //! * The velocity head is collapsed at construction: the caller needs only the displacement
 //!   `d = Δt Σ_i v_i = Δt (Σ_i b_i + h · Σ_i W_i)` (paper eq. 6, linear in the head), so the
 //!   `[fc2, 3·T/2]` head (768 KB at T = 1000) becomes an `[fc2, 3]` one, summed in f64.
@@ -40,9 +41,10 @@ use crate::model::{IMU_CHANNELS, IcdNet};
 pub const BLOCK: usize = 64;
 
 /// Fewest FC1 weights for which the product is shared with a pool thread. Handing blocks to a
-/// pool thread costs a wake-up and a copy of the input (µs); below a 1-MB weight (T = 200 with
-/// the default widths is 2.7 MB) one thread is as fast. Sharing never changes the result (see
-/// [`Fc1Gemv`]), only who computes which outputs.
+/// pool thread costs a wake-up and a copy of the input; below a 1-MiB weight the whole product
+/// takes a few tens of µs, the order of a wake-up, so it stays on the caller (a chosen bound,
+/// not a measured optimum; T = 1000 and T = 200 with the default widths, 13.3 and 2.7 MB, are
+/// above it). Sharing never changes the result (see [`Fc1Gemv`]), only who computes what.
 const SPLIT_MIN_WEIGHTS: usize = 1 << 18;
 
 /// FC1's weight packed for the single-window product `z = xᵀ W` (`W` is `[rows, outputs]`).
