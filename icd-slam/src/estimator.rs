@@ -512,7 +512,7 @@ impl Estimator {
     fn frame_factors(&self) -> Vec<Box<dyn FrameFactor + '_>> {
         let mut ff: Vec<Box<dyn FrameFactor + '_>> = Vec::new();
         if let Some(p) = &self.prior {
-            ff.push(Box::new(p.clone()));
+            ff.push(Box::new(p));
         }
         for (k, pre) in self.pre.iter().enumerate() {
             if let Some(f) = ImuFactor::new(k, k + 1, pre) {
@@ -632,7 +632,7 @@ impl Estimator {
             .collect();
         let mut ff: Vec<Box<dyn FrameFactor + '_>> = Vec::new();
         if let Some(p) = &self.prior {
-            ff.push(Box::new(p.clone()));
+            ff.push(Box::new(p));
         }
         if let Some(f) = self.pre.first().and_then(|p| ImuFactor::new(0, 1, p)) {
             ff.push(Box::new(f));
@@ -702,7 +702,7 @@ impl Estimator {
         if let Some(prior) = self.prior.take() {
             if prior.index_of(s).is_some() {
                 let problem = Problem {
-                    frame_factors: vec![Box::new(prior.clone())],
+                    frame_factors: vec![Box::new(&prior)],
                     projections: vec![],
                     extrinsics: self.extrinsics,
                     huber: None,

@@ -104,6 +104,11 @@ struct Args {
     /// at the camera's fx.
     #[arg(long)]
     vins_460_thresholds: bool,
+    /// LM stops when an accepted step lowers the cost by less than this fraction (Ceres's
+    /// `function_tolerance`; VINS keeps Ceres's default 1e-6). Looser values trade iterations
+    /// for accuracy: measured in the icd-slam section of BENCHMARKS.md.
+    #[arg(long, default_value_t = 1e-6)]
+    function_tolerance: f64,
 }
 
 fn parse_blackout(s: &str) -> Result<(f64, f64)> {
@@ -139,6 +144,10 @@ fn run(args: Args) -> Result<()> {
     if args.vins_460_thresholds {
         cfg.focal_for_thresholds = None;
     }
+    if !(args.function_tolerance >= 0.0 && args.function_tolerance < 1.0) {
+        bail!("--function-tolerance must be in [0, 1)");
+    }
+    cfg.estimator.solver.function_tolerance = args.function_tolerance;
     if args.deterministic {
         cfg = deterministic(cfg);
     }

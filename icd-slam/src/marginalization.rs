@@ -126,12 +126,15 @@ pub fn marginalize(
         if lm.hll <= EIG_EPS {
             continue;
         }
+        // Fixed-size 6×6 blocks (dynamic views per block cost more than the outer product).
+        let inv = 1.0 / lm.hll;
         for (a, va) in &lm.hxl {
-            let mut bs = b.rows_mut(a * FRAME_DIM, 6);
-            bs -= va * (lm.gl / lm.hll);
+            let mut bs = b.fixed_rows_mut::<6>(a * FRAME_DIM);
+            bs -= va * (lm.gl * inv);
+            let wa = va * inv;
             for (c, vc) in &lm.hxl {
-                let mut blk = h.view_mut((a * FRAME_DIM, c * FRAME_DIM), (6, 6));
-                blk -= va * vc.transpose() / lm.hll;
+                let mut blk = h.fixed_view_mut::<6, 6>(a * FRAME_DIM, c * FRAME_DIM);
+                blk -= wa * vc.transpose();
             }
         }
     }

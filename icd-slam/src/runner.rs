@@ -155,6 +155,8 @@ pub struct RunSummary {
     pub optimize_ms_mean: f64,
     pub optimize_ms_max: f64,
     pub solver_iterations_mean: f64,
+    /// Fraction of LM iterations whose step was rejected (cost not lowered, or no step).
+    pub solver_rejected_fraction: f64,
     pub ms_per_iteration_median: f64,
     pub marginalize_ms_median: f64,
     pub wall_s: f64,
@@ -583,6 +585,7 @@ pub fn run_sequence(
     let (mut keyframes, mut feat_sum, mut lm_sum, mut iters, mut nn_count) =
         (0usize, 0usize, 0usize, 0usize, 0usize);
     let mut failure_messages = Vec::new();
+    let mut rejected = 0usize;
     let mut pairs: Vec<(Matrix3<f64>, Matrix3<f64>)> = Vec::new();
     let mut aligned = false;
     let mut last_nn_t = f64::NEG_INFINITY;
@@ -643,6 +646,7 @@ pub fn run_sequence(
         marg_ms.push(rep.marginalize_s * 1e3);
         if let Some(s) = rep.solve {
             iters += s.iterations;
+            rejected += s.iterations - s.accepted;
             if s.iterations > 0 {
                 per_iter.push(rep.optimize_s * 1e3 / s.iterations as f64);
             }
@@ -711,6 +715,7 @@ pub fn run_sequence(
         optimize_ms_mean: opt_ms.iter().sum::<f64>() / n,
         optimize_ms_max: opt_ms.iter().cloned().fold(0.0, f64::max),
         solver_iterations_mean: iters as f64 / n,
+        solver_rejected_fraction: rejected as f64 / iters.max(1) as f64,
         ms_per_iteration_median: median(&mut per_iter),
         marginalize_ms_median: median(&mut marg_ms),
         wall_s,

@@ -188,55 +188,77 @@ fn add_pose_block(hxx: &mut DMatrix<f64>, a: usize, b: usize, blk: &Matrix6<f64>
 
 /// Builds the normal equations at `vars`. Factors that cannot be evaluated are left out (and
 /// charged as in `evaluate_cost`).
+pub fn linearize(problem: &Problem, vars: &Variables) -> NormalEquations {
+    let mut ne = NormalEquations {
+        n_frames: 0,
+        hxx: DMatrix::zeros(0, 0),
+        gx: DVector::zeros(0),
+        landmarks: Vec::new(),
+        cost: 0.0,
+    };
+    linearize_into(problem, vars, &mut ne, &mut LinearizeWorkspace::default());
+    ne
+}
+
+/// Scratch of [`linearize_into`]: the per-frame-pair pose blocks of the projections.
+#[derive(Debug, Clone, Default)]
+pub struct LinearizeWorkspace {
+    pose_h: Vec<Matrix6<f64>>,
+    pose_g: Vec<Vector6<f64>>,
+    poses: Vec<FramePose>,
+}
+
+/// [`linearize`] into caller-owned buffers (`ne`'s matrices and landmark blocks keep their
+/// allocations from one LM iteration to the next).
 ///
 /// The projections' pose–pose blocks are summed in fixed-size 6×6 accumulators, one per frame
 /// pair, and written into `hxx` once at the end: a dynamic-matrix view per projection and block
 /// cost more than the block product itself.
-pub fn linearize(problem: &Problem, vars: &Variables) -> NormalEquations {
+pub fn linearize_into(
+    problem: &Problem,
+    vars: &Variables,
+    ne: &mut NormalEquations,
+    ws: &mut LinearizeWorkspace,
+) {
     let n = vars.frames.len();
     let dim = n * FRAME_DIM;
-    let mut hxx = DMatrix::zeros(dim, dim);
-    let mut gx = DVector::zeros(dim);
-    let mut landmarks = vec![LandmarkBlock::default(); vars.inv_depths.len()];
+    ne.n_frames = n;
+    if ne.hxx.shape() != (dim, dim) {
+        ne.hxx = DMatrix::zeros(dim, dim);
+        ne.gx = DVector::zeros(dim);
+    } else {
+        ne.hxx.fill(0.0);
+        ne.gx.fill(0.0);
+    }
+    ne.landmarks
+        .resize_with(vars.inv_depths.len(), LandmarkBlock::default);
+    for lm in &mut ne.landmarks {
+        lm.hll = 0.0;
+        lm.gl = 0.0;
+        lm.hxl.clear();
+    }
+    let (hxx, gx, landmarks) = (&mut ne.hxx, &mut ne.gx, &mut ne.landmarks);
     let mut cost = 0.0;
 
     for f in &problem.frame_factors {
-        if let Some(dn) = f.normal_equations(&vars.frames) {
-            cost += dn.cost;
-            for (ka, a) in f.frames().iter().enumerate() {
-                let mut gseg = gx.fixed_rows_mut::<FRAME_DIM>(a * FRAME_DIM);
-                gseg += dn.g.fixed_rows::<FRAME_DIM>(ka * FRAME_DIM);
-                for (kb, b) in f.frames().iter().enumerate() {
-                    let mut blk =
-                        hxx.fixed_view_mut::<FRAME_DIM, FRAME_DIM>(a * FRAME_DIM, b * FRAME_DIM);
-                    blk +=
-                        dn.h.fixed_view::<FRAME_DIM, FRAME_DIM>(ka * FRAME_DIM, kb * FRAME_DIM);
-                }
-            }
-            continue;
-        }
-        let Some(lin) = f.linearize(&vars.frames) else {
-            continue;
-        };
-        cost += 0.5 * lin.residual.norm_squared();
-        let frames = f.frames();
-        for (a, ja) in frames.iter().zip(&lin.jacobians) {
-            let ga = ja.tr_mul(&lin.residual);
-            let mut gseg = gx.rows_mut(a * FRAME_DIM, FRAME_DIM);
-            gseg += ga;
-            for (b, jb) in frames.iter().zip(&lin.jacobians) {
-                let hab = ja.tr_mul(jb);
-                let mut blk = hxx.view_mut((a * FRAME_DIM, b * FRAME_DIM), (FRAME_DIM, FRAME_DIM));
-                blk += hab;
-            }
+        if let Some(c) = f.accumulate(&vars.frames, hxx, gx) {
+            cost += c;
         }
     }
 
     // Pose blocks of the projections: `pose_h[a·n + b]` for a ≤ b (the lower half is its
     // transpose), `pose_g[a]`.
-    let mut pose_h = vec![Matrix6::<f64>::zeros(); n * n];
-    let mut pose_g = vec![Vector6::<f64>::zeros(); n];
-    let poses = frame_poses(vars, &problem.extrinsics);
+    ws.pose_h.clear();
+    ws.pose_h.resize(n * n, Matrix6::zeros());
+    ws.pose_g.clear();
+    ws.pose_g.resize(n, Vector6::zeros());
+    ws.poses.clear();
+    ws.poses.extend(
+        vars.frames
+            .iter()
+            .map(|x| FramePose::new(x, &problem.extrinsics)),
+    );
+    let (pose_h, pose_g, poses) = (&mut ws.pose_h, &mut ws.pose_g, &ws.poses);
     for p in &problem.projections {
         let Some(lin) = p.linearize_at(
             &poses[p.i],
@@ -278,20 +300,14 @@ pub fn linearize(problem: &Problem, vars: &Variables) -> NormalEquations {
     for a in 0..n {
         let mut gseg = gx.fixed_rows_mut::<6>(a * FRAME_DIM);
         gseg += pose_g[a];
-        add_pose_block(&mut hxx, a, a, &pose_h[a * n + a]);
+        add_pose_block(hxx, a, a, &pose_h[a * n + a]);
         for b in a + 1..n {
             let blk = &pose_h[a * n + b];
-            add_pose_block(&mut hxx, a, b, blk);
-            add_pose_block(&mut hxx, b, a, &blk.transpose());
+            add_pose_block(hxx, a, b, blk);
+            add_pose_block(hxx, b, a, &blk.transpose());
         }
     }
-    NormalEquations {
-        n_frames: n,
-        hxx,
-        gx,
-        landmarks,
-        cost,
-    }
+    ne.cost = cost;
 }
 
 /// Ceres's LM diagonal: `clamp(diag, 1e-6, 1e32)`.
@@ -585,7 +601,15 @@ pub fn apply_step(vars: &Variables, step: &Step) -> Variables {
 /// Runs LM from `vars` (updated in place to the best accepted estimate).
 pub fn solve(problem: &Problem, vars: &mut Variables, opts: &SolverOptions) -> SolveSummary {
     let start = Instant::now();
-    let mut ne = linearize(problem, vars);
+    let mut lws = LinearizeWorkspace::default();
+    let mut ne = NormalEquations {
+        n_frames: 0,
+        hxx: DMatrix::zeros(0, 0),
+        gx: DVector::zeros(0),
+        landmarks: Vec::new(),
+        cost: 0.0,
+    };
+    linearize_into(problem, vars, &mut ne, &mut lws);
     let initial_cost = ne.cost;
     let mut cost = ne.cost;
     let mut lambda = opts.initial_lambda;
@@ -659,7 +683,7 @@ pub fn solve(problem: &Problem, vars: &mut Variables, opts: &SolverOptions) -> S
                 break;
             }
             if iterations < opts.max_iterations {
-                ne = linearize(problem, vars);
+                linearize_into(problem, vars, &mut ne, &mut lws);
             }
         } else {
             lambda *= nu;

@@ -36,6 +36,9 @@ pub struct ImuFactor<'a> {
     pub pre: &'a Preintegration,
     /// `L⁻¹` with `P = L·Lᵀ`.
     sqrt_info: Matrix15,
+    /// `Ω = L⁻ᵀ·L⁻¹ = P⁻¹`: the normal equations are formed as `Jᵀ·(Ω·J)` on the raw Jacobians,
+    /// whose 3×3 blocks are about half zero (the whitened ones are dense).
+    info: Matrix15,
 }
 
 impl<'a> ImuFactor<'a> {
@@ -47,11 +50,12 @@ impl<'a> ImuFactor<'a> {
         }
         let chol = pre.covariance.cholesky()?;
         let l_inv = chol.l().try_inverse()?;
-        l_inv.iter().all(|x| x.is_finite()).then_some(Self {
+        l_inv.iter().all(|x| x.is_finite()).then(|| Self {
             i,
             j,
             pre,
             sqrt_info: l_inv,
+            info: l_inv.tr_mul(&l_inv),
         })
     }
 
@@ -181,6 +185,86 @@ impl FrameFactor for ImuFactor<'_> {
             cost: 0.5 * r.norm_squared(),
         })
     }
+
+    /// The blocks of [`Self::normal_equations`] written straight into the window's system, as
+    /// `Jᵀ·(Ω·J)` with the zero 3×3 blocks of the raw Jacobians skipped (`J_j` is block
+    /// diagonal, `J_i` has 13 of 25 blocks): ~2.5× fewer multiplications than the whitened
+    /// dense products.
+    fn accumulate(
+        &self,
+        states: &[FrameState],
+        hxx: &mut DMatrix<f64>,
+        gx: &mut DVector<f64>,
+    ) -> Option<f64> {
+        let (r, ji, jj) = self.evaluate_raw(&states[self.i], &states[self.j]);
+        if !r
+            .iter()
+            .chain(ji.iter())
+            .chain(jj.iter())
+            .all(|x| x.is_finite())
+        {
+            return None;
+        }
+        let (mi, mj) = (block_mask(&ji), block_mask(&jj));
+        let oi = mul_block_sparse(&self.info, &ji, &mi);
+        let oj = mul_block_sparse(&self.info, &jj, &mj);
+        let (a, b) = (self.i * 15, self.j * 15);
+        let hij = tr_mul_block_sparse(&ji, &mi, &oj);
+        let mut blk = hxx.fixed_view_mut::<15, 15>(a, a);
+        blk += tr_mul_block_sparse(&ji, &mi, &oi);
+        let mut blk = hxx.fixed_view_mut::<15, 15>(a, b);
+        blk += hij;
+        let mut blk = hxx.fixed_view_mut::<15, 15>(b, a);
+        blk += hij.transpose();
+        let mut blk = hxx.fixed_view_mut::<15, 15>(b, b);
+        blk += tr_mul_block_sparse(&jj, &mj, &oj);
+        let mut gs = gx.fixed_rows_mut::<15>(a);
+        gs += oi.tr_mul(&r);
+        let mut gs = gx.fixed_rows_mut::<15>(b);
+        gs += oj.tr_mul(&r);
+        let cost = 0.5 * r.dot(&(self.info * r));
+        cost.is_finite().then_some(cost)
+    }
+}
+
+/// Which 3×3 blocks of a 15×15 matrix are non-zero (`[block row][block column]`).
+fn block_mask(j: &Matrix15) -> [[bool; 5]; 5] {
+    let mut m = [[false; 5]; 5];
+    for (b, row) in m.iter_mut().enumerate() {
+        for (c, x) in row.iter_mut().enumerate() {
+            *x = j.fixed_view::<3, 3>(3 * b, 3 * c).iter().any(|v| *v != 0.0);
+        }
+    }
+    m
+}
+
+/// `Ω·J`, skipping the zero blocks of `J` given by `mask`.
+fn mul_block_sparse(omega: &Matrix15, j: &Matrix15, mask: &[[bool; 5]; 5]) -> Matrix15 {
+    let mut out = Matrix15::zeros();
+    for c in 0..5 {
+        for b in 0..5 {
+            if mask[b][c] {
+                let mut o = out.fixed_view_mut::<15, 3>(0, 3 * c);
+                o += omega.fixed_view::<15, 3>(0, 3 * b) * j.fixed_view::<3, 3>(3 * b, 3 * c);
+            }
+        }
+    }
+    out
+}
+
+/// `Jᵀ·M`, skipping the zero blocks of `J` given by `mask`.
+fn tr_mul_block_sparse(j: &Matrix15, mask: &[[bool; 5]; 5], m: &Matrix15) -> Matrix15 {
+    let mut out = Matrix15::zeros();
+    for c in 0..5 {
+        for b in 0..5 {
+            if mask[b][c] {
+                let mut o = out.fixed_view_mut::<3, 15>(3 * c, 0);
+                o += j.fixed_view::<3, 3>(3 * b, 3 * c).transpose()
+                    * m.fixed_view::<3, 15>(3 * b, 0);
+            }
+        }
+    }
+    out
 }
 
 #[cfg(test)]

@@ -49,6 +49,73 @@ pub trait FrameFactor {
     fn normal_equations(&self, _states: &[FrameState]) -> Option<DenseNormal> {
         None
     }
+    /// Adds the factor's `JᵀJ` and `Jᵀr` into the window's system (`hxx`, `gx`: 15 rows and
+    /// columns per slot) and returns its cost `½‖r‖²`; `None` (nothing added) when the factor
+    /// cannot be evaluated. The default goes through [`Self::normal_equations`] or
+    /// [`Self::linearize`]; factors the solver evaluates every iteration (IMU, prior) write their
+    /// blocks directly, without the intermediate dynamic matrices.
+    fn accumulate(
+        &self,
+        states: &[FrameState],
+        hxx: &mut DMatrix<f64>,
+        gx: &mut DVector<f64>,
+    ) -> Option<f64> {
+        use crate::state::FRAME_DIM;
+        let frames = self.frames();
+        if let Some(dn) = self.normal_equations(states) {
+            for (ka, a) in frames.iter().enumerate() {
+                let mut gseg = gx.fixed_rows_mut::<FRAME_DIM>(a * FRAME_DIM);
+                gseg += dn.g.fixed_rows::<FRAME_DIM>(ka * FRAME_DIM);
+                for (kb, b) in frames.iter().enumerate() {
+                    let mut blk =
+                        hxx.fixed_view_mut::<FRAME_DIM, FRAME_DIM>(a * FRAME_DIM, b * FRAME_DIM);
+                    blk +=
+                        dn.h.fixed_view::<FRAME_DIM, FRAME_DIM>(ka * FRAME_DIM, kb * FRAME_DIM);
+                }
+            }
+            return Some(dn.cost);
+        }
+        let lin = self.linearize(states)?;
+        for (a, ja) in frames.iter().zip(&lin.jacobians) {
+            let ga = ja.tr_mul(&lin.residual);
+            let mut gseg = gx.rows_mut(a * FRAME_DIM, FRAME_DIM);
+            gseg += ga;
+            for (b, jb) in frames.iter().zip(&lin.jacobians) {
+                let hab = ja.tr_mul(jb);
+                let mut blk = hxx.view_mut((a * FRAME_DIM, b * FRAME_DIM), (FRAME_DIM, FRAME_DIM));
+                blk += hab;
+            }
+        }
+        Some(0.5 * lin.residual.norm_squared())
+    }
+}
+
+/// A borrowed factor is a factor: the estimator hands the solver its marginalization prior by
+/// reference instead of copying its matrices into every problem.
+impl<T: FrameFactor + ?Sized> FrameFactor for &T {
+    fn frames(&self) -> Vec<usize> {
+        (**self).frames()
+    }
+    fn linearize(&self, states: &[FrameState]) -> Option<Linearization> {
+        (**self).linearize(states)
+    }
+    fn name(&self) -> &'static str {
+        (**self).name()
+    }
+    fn cost(&self, states: &[FrameState]) -> Option<f64> {
+        (**self).cost(states)
+    }
+    fn normal_equations(&self, states: &[FrameState]) -> Option<DenseNormal> {
+        (**self).normal_equations(states)
+    }
+    fn accumulate(
+        &self,
+        states: &[FrameState],
+        hxx: &mut DMatrix<f64>,
+        gx: &mut DVector<f64>,
+    ) -> Option<f64> {
+        (**self).accumulate(states, hxx, gx)
+    }
 }
 
 /// `H = JᵀJ`, `g = Jᵀr` and the cost `½‖r‖²` of one factor, blocks in `frames()` order.

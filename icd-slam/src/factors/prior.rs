@@ -15,7 +15,7 @@ use super::{DenseNormal, FrameFactor, Linearization};
 use crate::geometry::right_jacobian_inv;
 use crate::preintegration::O_R;
 use crate::state::{FRAME_DIM, FrameState};
-use nalgebra::{DMatrix, DVector, Matrix3};
+use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
 
 /// A Gaussian prior on whole frames, in square-root form.
 #[derive(Debug, Clone)]
@@ -163,6 +163,73 @@ impl FrameFactor for MarginalizationPrior {
             g.rows_mut(c, 3).copy_from(&gr);
         }
         (cost.is_finite() && g.iter().all(|x| x.is_finite())).then_some(DenseNormal { h, g, cost })
+    }
+
+    /// [`Self::normal_equations`] block by block into the window's system: `H_kl =
+    /// D_kᵀ·H0_kl·D_l` on fixed-size 15×15 copies, without cloning the dense `H0` per iteration.
+    fn accumulate(
+        &self,
+        states: &[FrameState],
+        hxx: &mut DMatrix<f64>,
+        gx: &mut DVector<f64>,
+    ) -> Option<f64> {
+        let dx = self.dx(states);
+        let jr: Vec<Matrix3<f64>> = (0..self.slots.len())
+            .map(|k| right_jacobian_inv(&dx.fixed_rows::<3>(k * FRAME_DIM + O_R).into_owned()))
+            .collect();
+        let h0dx = &self.h0 * &dx;
+        let cost = 0.5 * self.r0_sq + self.b0.dot(&dx) + 0.5 * dx.dot(&h0dx);
+        let g = &self.b0 + h0dx;
+        if !(cost.is_finite() && g.iter().all(|x| x.is_finite())) {
+            return None;
+        }
+        for (k, &sk) in self.slots.iter().enumerate() {
+            let mut gk = g.fixed_rows::<FRAME_DIM>(k * FRAME_DIM).into_owned();
+            let gr = jr[k].transpose() * gk.fixed_rows::<3>(O_R);
+            gk.fixed_rows_mut::<3>(O_R).copy_from(&gr);
+            let mut gs = gx.fixed_rows_mut::<FRAME_DIM>(sk * FRAME_DIM);
+            gs += gk;
+        }
+        // Column by column on the column-major storage: column `cc` of slot `l` is H0's column
+        // (times Jr⁻¹ for the three rotation columns), added into each slot's rows with the
+        // rotation rows multiplied by Jr⁻ᵀ.
+        let m = self.slots.len() * FRAME_DIM;
+        let dim = hxx.nrows();
+        let h0 = self.h0.as_slice();
+        let hx = hxx.as_mut_slice();
+        let mut rot_col = vec![0.0; m];
+        for (l, &sl) in self.slots.iter().enumerate() {
+            for cc in 0..FRAME_DIM {
+                let src: &[f64] = if (O_R..O_R + 3).contains(&cc) {
+                    let c = cc - O_R;
+                    rot_col.fill(0.0);
+                    for jn in 0..3 {
+                        let f = jr[l][(jn, c)];
+                        let h0c = &h0[(l * FRAME_DIM + O_R + jn) * m..][..m];
+                        for (x, y) in rot_col.iter_mut().zip(h0c) {
+                            *x += f * y;
+                        }
+                    }
+                    &rot_col
+                } else {
+                    &h0[(l * FRAME_DIM + cc) * m..][..m]
+                };
+                let dst = (sl * FRAME_DIM + cc) * dim;
+                for (k, &sk) in self.slots.iter().enumerate() {
+                    let sb = &src[k * FRAME_DIM..][..FRAME_DIM];
+                    let db = &mut hx[dst + sk * FRAME_DIM..][..FRAME_DIM];
+                    let rot = jr[k].transpose() * Vector3::new(sb[O_R], sb[O_R + 1], sb[O_R + 2]);
+                    for (r, (x, y)) in db.iter_mut().zip(sb).enumerate() {
+                        *x += if (O_R..O_R + 3).contains(&r) {
+                            rot[r - O_R]
+                        } else {
+                            *y
+                        };
+                    }
+                }
+            }
+        }
+        Some(cost)
     }
 }
 
