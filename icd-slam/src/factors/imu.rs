@@ -241,9 +241,11 @@ fn block_mask(j: &Matrix15) -> [[bool; 5]; 5] {
 /// `Ω·J`, skipping the zero blocks of `J` given by `mask`.
 fn mul_block_sparse(omega: &Matrix15, j: &Matrix15, mask: &[[bool; 5]; 5]) -> Matrix15 {
     let mut out = Matrix15::zeros();
-    for c in 0..5 {
-        for b in 0..5 {
-            if mask[b][c] {
+    // Block row b outer, block column c inner: each output block still sums over b in
+    // increasing order.
+    for (b, row) in mask.iter().enumerate() {
+        for (c, &nonzero) in row.iter().enumerate() {
+            if nonzero {
                 let mut o = out.fixed_view_mut::<15, 3>(0, 3 * c);
                 o += omega.fixed_view::<15, 3>(0, 3 * b) * j.fixed_view::<3, 3>(3 * b, 3 * c);
             }
@@ -255,9 +257,9 @@ fn mul_block_sparse(omega: &Matrix15, j: &Matrix15, mask: &[[bool; 5]; 5]) -> Ma
 /// `Jᵀ·M`, skipping the zero blocks of `J` given by `mask`.
 fn tr_mul_block_sparse(j: &Matrix15, mask: &[[bool; 5]; 5], m: &Matrix15) -> Matrix15 {
     let mut out = Matrix15::zeros();
-    for c in 0..5 {
-        for b in 0..5 {
-            if mask[b][c] {
+    for (b, row) in mask.iter().enumerate() {
+        for (c, &nonzero) in row.iter().enumerate() {
+            if nonzero {
                 let mut o = out.fixed_view_mut::<3, 15>(3 * c, 0);
                 o += j.fixed_view::<3, 3>(3 * b, 3 * c).transpose()
                     * m.fixed_view::<3, 15>(3 * b, 0);
