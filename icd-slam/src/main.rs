@@ -13,6 +13,7 @@ use icd_slam::factors::nn_velocity::{
 };
 use icd_slam::network::NetworkVelocitySource;
 use icd_slam::runner::{Mode, NnAnchoring, RunConfig, deterministic, run_sequence};
+use icd_slam::solver::TrustRegionStrategy;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -21,6 +22,14 @@ enum ModeArg {
     Baseline,
     Icd,
     Oracle,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum TrustRegionArg {
+    /// Levenberg–Marquardt: every trial step solves a new damped system.
+    Lm,
+    /// Ceres's traditional dogleg (VINS's `DOGLEG`): rejected steps reuse the factorisation.
+    Dogleg,
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -109,6 +118,9 @@ struct Args {
     /// for accuracy: measured in the icd-slam section of BENCHMARKS.md.
     #[arg(long, default_value_t = 1e-6)]
     function_tolerance: f64,
+    /// Trust-region strategy of the sliding-window solver (measured in BENCHMARKS.md).
+    #[arg(long, value_enum, default_value_t = TrustRegionArg::Lm)]
+    trust_region: TrustRegionArg,
 }
 
 fn parse_blackout(s: &str) -> Result<(f64, f64)> {
@@ -148,6 +160,10 @@ fn run(args: Args) -> Result<()> {
         bail!("--function-tolerance must be in [0, 1)");
     }
     cfg.estimator.solver.function_tolerance = args.function_tolerance;
+    cfg.estimator.solver.strategy = match args.trust_region {
+        TrustRegionArg::Lm => TrustRegionStrategy::LevenbergMarquardt,
+        TrustRegionArg::Dogleg => TrustRegionStrategy::Dogleg,
+    };
     if args.deterministic {
         cfg = deterministic(cfg);
     }

@@ -157,6 +157,9 @@ pub struct RunSummary {
     pub solver_iterations_mean: f64,
     /// Fraction of LM iterations whose step was rejected (cost not lowered, or no step).
     pub solver_rejected_fraction: f64,
+    /// Schur complements + Cholesky factorisations per frame (LM: one per iteration; dogleg:
+    /// one per linearisation).
+    pub solver_factorizations_mean: f64,
     pub ms_per_iteration_median: f64,
     pub marginalize_ms_median: f64,
     pub wall_s: f64,
@@ -586,6 +589,7 @@ pub fn run_sequence(
         (0usize, 0usize, 0usize, 0usize, 0usize);
     let mut failure_messages = Vec::new();
     let mut rejected = 0usize;
+    let mut factorizations = 0usize;
     let mut pairs: Vec<(Matrix3<f64>, Matrix3<f64>)> = Vec::new();
     let mut aligned = false;
     let mut last_nn_t = f64::NEG_INFINITY;
@@ -647,6 +651,7 @@ pub fn run_sequence(
         if let Some(s) = rep.solve {
             iters += s.iterations;
             rejected += s.iterations - s.accepted;
+            factorizations += s.factorizations;
             if s.iterations > 0 {
                 per_iter.push(rep.optimize_s * 1e3 / s.iterations as f64);
             }
@@ -716,6 +721,7 @@ pub fn run_sequence(
         optimize_ms_max: opt_ms.iter().cloned().fold(0.0, f64::max),
         solver_iterations_mean: iters as f64 / n,
         solver_rejected_fraction: rejected as f64 / iters.max(1) as f64,
+        solver_factorizations_mean: factorizations as f64 / n,
         ms_per_iteration_median: median(&mut per_iter),
         marginalize_ms_median: median(&mut marg_ms),
         wall_s,

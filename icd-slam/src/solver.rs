@@ -65,6 +65,24 @@ pub struct SolverOptions {
     /// its optimum (IMU-only windows) spends every remaining iteration on rejected ~1e-13 steps.
     #[serde(default = "default_parameter_tolerance")]
     pub parameter_tolerance: f64,
+    /// How the step is controlled: VINS sets Ceres's `DOGLEG`; LM is this crate's older loop.
+    #[serde(default)]
+    pub strategy: TrustRegionStrategy,
+}
+
+/// Trust-region strategy of [`solve`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TrustRegionStrategy {
+    /// Levenberg–Marquardt with Ceres's diagonal `clamp(diag H, 1e-6, 1e32)`: every step,
+    /// accepted or rejected, solves a new damped system (one Schur complement + Cholesky).
+    #[default]
+    LevenbergMarquardt,
+    /// Ceres's traditional dogleg (`DOGLEG` + `TRADITIONAL_DOGLEG`, VINS's setting,
+    /// `estimator.cpp` `optimization()`): one factorisation per linearisation gives the
+    /// Gauss–Newton step; a rejected step halves the radius and re-interpolates between the
+    /// cached Gauss–Newton step and the Cauchy point (no new factorisation).
+    Dogleg,
 }
 
 fn default_parameter_tolerance() -> f64 {
@@ -79,6 +97,7 @@ impl Default for SolverOptions {
             initial_lambda: 1e-4,
             function_tolerance: 1e-6,
             parameter_tolerance: default_parameter_tolerance(),
+            strategy: TrustRegionStrategy::default(),
         }
     }
 }
@@ -103,6 +122,9 @@ pub struct SolveSummary {
     pub final_cost: f64,
     pub time_s: f64,
     pub termination: Termination,
+    /// Schur complements + Cholesky factorisations of the reduced system (each LM trial step
+    /// costs one; dogleg needs one per accepted linearisation).
+    pub factorizations: usize,
 }
 
 /// The landmark column of the normal equations: `H_ll`, `g_l` and the non-zero `H_xl` blocks
@@ -598,9 +620,36 @@ pub fn apply_step(vars: &Variables, step: &Step) -> Variables {
     Variables { frames, inv_depths }
 }
 
-/// Runs LM from `vars` (updated in place to the best accepted estimate).
+/// Runs the trust-region loop of `opts.strategy` from `vars` (updated in place to the best
+/// accepted estimate).
 pub fn solve(problem: &Problem, vars: &mut Variables, opts: &SolverOptions) -> SolveSummary {
+    match opts.strategy {
+        TrustRegionStrategy::LevenbergMarquardt => solve_lm(problem, vars, opts),
+        TrustRegionStrategy::Dogleg => solve_dogleg(problem, vars, opts),
+    }
+}
+
+/// `‖x‖` over every variable (Ceres's `x_norm` of the parameter tolerance test).
+fn variables_norm(vars: &Variables) -> f64 {
+    (vars
+        .frames
+        .iter()
+        .map(|f| {
+            f.p.norm_squared()
+                + f.q.coords.norm_squared()
+                + f.v.norm_squared()
+                + f.ba.norm_squared()
+                + f.bg.norm_squared()
+        })
+        .sum::<f64>()
+        + vars.inv_depths.iter().map(|r| r * r).sum::<f64>())
+    .sqrt()
+}
+
+/// Levenberg–Marquardt (see [`TrustRegionStrategy::LevenbergMarquardt`]).
+fn solve_lm(problem: &Problem, vars: &mut Variables, opts: &SolverOptions) -> SolveSummary {
     let start = Instant::now();
+    let mut factorizations = 0;
     let mut lws = LinearizeWorkspace::default();
     let mut ne = NormalEquations {
         n_frames: 0,
@@ -625,6 +674,7 @@ pub fn solve(problem: &Problem, vars: &mut Variables, opts: &SolverOptions) -> S
             final_cost: cost,
             time_s: 0.0,
             termination: Termination::Failed,
+            factorizations,
         };
     }
     let mut failures = 0;
@@ -635,6 +685,7 @@ pub fn solve(problem: &Problem, vars: &mut Variables, opts: &SolverOptions) -> S
             break;
         }
         iterations += 1;
+        factorizations += 1;
         let Some(step) = solve_schur_with(&ne, lambda, &mut ws) else {
             lambda *= nu;
             nu *= 2.0;
@@ -645,19 +696,7 @@ pub fn solve(problem: &Problem, vars: &mut Variables, opts: &SolverOptions) -> S
             }
             continue;
         };
-        let x_norm = (vars
-            .frames
-            .iter()
-            .map(|f| {
-                f.p.norm_squared()
-                    + f.q.coords.norm_squared()
-                    + f.v.norm_squared()
-                    + f.ba.norm_squared()
-                    + f.bg.norm_squared()
-            })
-            .sum::<f64>()
-            + vars.inv_depths.iter().map(|r| r * r).sum::<f64>())
-        .sqrt();
+        let x_norm = variables_norm(vars);
         let step_norm = (step.dx.norm_squared() + step.dl.norm_squared()).sqrt();
         if step_norm <= opts.parameter_tolerance * (x_norm + opts.parameter_tolerance) {
             termination = Termination::Converged;
@@ -701,7 +740,248 @@ pub fn solve(problem: &Problem, vars: &mut Variables, opts: &SolverOptions) -> S
         final_cost: cost,
         time_s: start.elapsed().as_secs_f64(),
         termination,
+        factorizations,
     }
+}
+
+/// `δᵀ·H·δ` of the full (undamped) normal equations, landmarks included, with `δ = (dx, dl)`.
+fn quadratic_form(ne: &NormalEquations, dx: &DVector<f64>, dl: &DVector<f64>) -> f64 {
+    let mut q = dx.dot(&(&ne.hxx * dx));
+    for (k, lm) in ne.landmarks.iter().enumerate() {
+        if lm.hll <= 0.0 {
+            continue;
+        }
+        let coupling: f64 = lm
+            .hxl
+            .iter()
+            .map(|(a, va)| va.dot(&dx.fixed_rows::<6>(a * FRAME_DIM)))
+            .sum();
+        q += 2.0 * dl[k] * coupling + lm.hll * dl[k] * dl[k];
+    }
+    q
+}
+
+/// Ceres's dogleg constants (`solver.h` / `dogleg_strategy.cc` defaults).
+const DOGLEG_INITIAL_RADIUS: f64 = 1e4;
+const DOGLEG_MAX_RADIUS: f64 = 1e16;
+const DOGLEG_MIN_RADIUS: f64 = 1e-32;
+const DOGLEG_MIN_MU: f64 = 1e-8;
+const DOGLEG_MAX_MU: f64 = 1.0;
+const DOGLEG_MU_INCREASE: f64 = 10.0;
+/// Ceres `min_relative_decrease`: a step is accepted when `ρ` exceeds this.
+const MIN_RELATIVE_DECREASE: f64 = 1e-3;
+
+/// What dogleg caches per linearisation, in the scaled variables `y = D·δ` with
+/// `D = √clamp(diag H, 1e-6, 1e32)` (Ceres's `diagonal_`; Ceres's Jacobi column scaling cancels
+/// out of this choice of `D`, so it is not applied separately).
+struct DoglegCache {
+    /// `D` over the pose variables, then over the landmarks (1 for unobserved landmarks).
+    d: DVector<f64>,
+    /// Scaled gradient `D⁻¹·g`.
+    g: DVector<f64>,
+    /// Scaled Gauss–Newton step `D·δ_GN`.
+    gn: DVector<f64>,
+    /// Cauchy step length `α = ‖D⁻¹g‖² / (gᵀD⁻¹·H·D⁻¹g)`.
+    alpha: f64,
+}
+
+impl DoglegCache {
+    /// Gradient, Cauchy point and Gauss–Newton step of `ne`. The Gauss–Newton system gets
+    /// Ceres's small regulariser `μ·D²` (`μ` starts at `*mu`, ×10 per failed factorisation up
+    /// to 1); returns `None` if no factorisation succeeded.
+    fn new(
+        ne: &NormalEquations,
+        mu: &mut f64,
+        ws: &mut SchurWorkspace,
+        factorizations: &mut usize,
+    ) -> Option<Self> {
+        let dim = ne.hxx.nrows();
+        let nl = ne.landmarks.len();
+        let mut d = DVector::zeros(dim + nl);
+        let mut grad = DVector::zeros(dim + nl);
+        for k in 0..dim {
+            d[k] = damping_diag(ne.hxx[(k, k)]).sqrt();
+            grad[k] = ne.gx[k];
+        }
+        for (k, lm) in ne.landmarks.iter().enumerate() {
+            d[dim + k] = if lm.hll > 0.0 {
+                damping_diag(lm.hll).sqrt()
+            } else {
+                1.0
+            };
+            grad[dim + k] = if lm.hll > 0.0 { lm.gl } else { 0.0 };
+        }
+        let g = grad.component_div(&d);
+        // Cauchy point: minimiser of the model along −D⁻¹g in the scaled space.
+        let u = g.component_div(&d);
+        let curvature = quadratic_form(
+            ne,
+            &u.rows(0, dim).into_owned(),
+            &u.rows(dim, nl).into_owned(),
+        );
+        let alpha = if curvature > 0.0 {
+            g.norm_squared() / curvature
+        } else {
+            0.0
+        };
+        let step = loop {
+            if *mu >= DOGLEG_MAX_MU {
+                return None;
+            }
+            *factorizations += 1;
+            if let Some(step) = solve_schur_with(ne, *mu, ws) {
+                break step;
+            }
+            *mu *= DOGLEG_MU_INCREASE;
+        };
+        let mut gn = DVector::zeros(dim + nl);
+        gn.rows_mut(0, dim).copy_from(&step.dx);
+        gn.rows_mut(dim, nl).copy_from(&step.dl);
+        let gn = gn.component_mul(&d);
+        Some(Self { d, g, gn, alpha })
+    }
+
+    /// Ceres `ComputeTraditionalDoglegStep`: the unscaled step and its scaled norm.
+    fn step(&self, radius: f64) -> (DVector<f64>, f64) {
+        let gn_norm = self.gn.norm();
+        let g_norm = self.g.norm();
+        let (y, norm) = if gn_norm <= radius {
+            (self.gn.clone(), gn_norm)
+        } else if g_norm * self.alpha >= radius {
+            (&self.g * (-radius / g_norm), radius)
+        } else {
+            // Point on the segment Cauchy point a = −αg → b = GN step with ‖·‖ = radius.
+            let b_dot_a = -self.alpha * self.g.dot(&self.gn);
+            let a_sq = (self.alpha * g_norm).powi(2);
+            let b_minus_a_sq = a_sq - 2.0 * b_dot_a + gn_norm * gn_norm;
+            let c = b_dot_a - a_sq;
+            let disc = (c * c + b_minus_a_sq * (radius * radius - a_sq)).sqrt();
+            let beta = if c <= 0.0 {
+                (disc - c) / b_minus_a_sq
+            } else {
+                (radius * radius - a_sq) / (disc + c)
+            };
+            let y = &self.g * (-self.alpha * (1.0 - beta)) + &self.gn * beta;
+            let n = y.norm();
+            (y, n)
+        };
+        (y.component_div(&self.d), norm)
+    }
+}
+
+/// Traditional dogleg (see [`TrustRegionStrategy::Dogleg`]), following Ceres's
+/// `TrustRegionMinimizer` + `DoglegStrategy`: radius `½·min(r, ‖y‖)` on a rejected step (Ceres:
+/// `½·r`; see the comment there; the next step reuses the cached Gauss–Newton step and Cauchy
+/// point), radius `max(r, 3‖y‖)` when `ρ > 0.75`,
+/// ×½ when an accepted step has `ρ < 0.25`; a step is accepted when `ρ > 1e-3`.
+fn solve_dogleg(problem: &Problem, vars: &mut Variables, opts: &SolverOptions) -> SolveSummary {
+    let start = Instant::now();
+    let mut factorizations = 0;
+    let mut lws = LinearizeWorkspace::default();
+    let mut ne = NormalEquations {
+        n_frames: 0,
+        hxx: DMatrix::zeros(0, 0),
+        gx: DVector::zeros(0),
+        landmarks: Vec::new(),
+        cost: 0.0,
+    };
+    linearize_into(problem, vars, &mut ne, &mut lws);
+    let initial_cost = ne.cost;
+    let mut cost = ne.cost;
+    let mut accepted = 0;
+    let mut iterations = 0;
+    let mut termination = Termination::MaxIterations;
+    let summary = |iterations, accepted, cost, termination, factorizations| SolveSummary {
+        iterations,
+        accepted,
+        initial_cost,
+        final_cost: cost,
+        time_s: start.elapsed().as_secs_f64(),
+        termination,
+        factorizations,
+    };
+    if !cost.is_finite() {
+        return summary(0, 0, cost, Termination::Failed, 0);
+    }
+    let dim = ne.hxx.nrows();
+    let mut radius = DOGLEG_INITIAL_RADIUS;
+    let mut mu = DOGLEG_MIN_MU;
+    let mut ws = SchurWorkspace::default();
+    let mut cache: Option<DoglegCache> = None;
+    while iterations < opts.max_iterations {
+        if start.elapsed().as_secs_f64() > opts.max_time_s {
+            termination = Termination::MaxTime;
+            break;
+        }
+        iterations += 1;
+        if cache.is_none() {
+            cache = DoglegCache::new(&ne, &mut mu, &mut ws, &mut factorizations);
+            if cache.is_none() {
+                termination = Termination::Failed;
+                break;
+            }
+        }
+        let Some(c) = cache.as_ref() else { break };
+        let (delta, y_norm) = c.step(radius);
+        let step_norm = delta.norm();
+        if step_norm <= opts.parameter_tolerance * (variables_norm(vars) + opts.parameter_tolerance)
+        {
+            termination = Termination::Converged;
+            break;
+        }
+        let dx = delta.rows(0, dim).into_owned();
+        let dl = delta.rows(dim, delta.len() - dim).into_owned();
+        let model_decrease = -(ne.gx.dot(&dx)
+            + ne.landmarks
+                .iter()
+                .zip(dl.iter())
+                .map(|(lm, d)| lm.gl * d)
+                .sum::<f64>()
+            + 0.5 * quadratic_form(&ne, &dx, &dl));
+        let step = Step {
+            dx,
+            dl,
+            model_decrease,
+        };
+        let trial = apply_step(vars, &step);
+        let (rho, new_cost) = match evaluate_cost(problem, &trial) {
+            Some(c) if model_decrease > 0.0 => ((cost - c) / model_decrease, c),
+            _ => (f64::NEG_INFINITY, f64::INFINITY),
+        };
+        if rho > MIN_RELATIVE_DECREASE {
+            if rho < 0.25 {
+                radius *= 0.5;
+            }
+            if rho > 0.75 {
+                radius = radius.max(3.0 * y_norm);
+            }
+            radius = radius.min(DOGLEG_MAX_RADIUS);
+            mu = DOGLEG_MIN_MU.max(2.0 * mu / DOGLEG_MU_INCREASE);
+            let rel = (cost - new_cost) / cost.max(1e-300);
+            *vars = trial;
+            cost = new_cost;
+            accepted += 1;
+            cache = None;
+            if rel < opts.function_tolerance {
+                termination = Termination::Converged;
+                break;
+            }
+            if iterations < opts.max_iterations {
+                linearize_into(problem, vars, &mut ne, &mut lws);
+            }
+        } else {
+            // Ceres halves the radius itself; when the rejected step was a Gauss–Newton step
+            // well inside the region that repeats the same step (one wasted iteration of the
+            // 8 per halving). Shrinking from the rejected step's length (Nocedal & Wright,
+            // Alg. 4.1, which uses ¼) makes every retry a new, shorter step.
+            radius = 0.5 * radius.min(y_norm);
+            if radius < DOGLEG_MIN_RADIUS {
+                termination = Termination::Converged;
+                break;
+            }
+        }
+    }
+    summary(iterations, accepted, cost, termination, factorizations)
 }
 
 /// A synthetic window shared by the solver's tests, the marginalization tests and
@@ -1184,10 +1464,13 @@ pub(crate) mod tests {
             max_time_s: f64::INFINITY,
             function_tolerance: 0.0,
             parameter_tolerance: 0.0,
+            strategy: TrustRegionStrategy::LevenbergMarquardt,
             ..Default::default()
         };
         let s = solve(&problem, &mut a, &opts);
         assert_eq!(s.iterations, 8, "{s:?}");
+        // LM factorises once per trial step, accepted or not.
+        assert_eq!(s.factorizations, 8, "{s:?}");
         let mut b = start;
         reference_lm(&problem, &mut b, 8);
         for (x, y) in a.frames.iter().zip(&b.frames) {
@@ -1196,6 +1479,84 @@ pub(crate) mod tests {
         }
         for (x, y) in a.inv_depths.iter().zip(&b.inv_depths) {
             assert!((x - y).abs() < 1e-9 * y.abs(), "{x} {y}");
+        }
+    }
+
+    /// Dogleg converges to the minimum the reference LM finds (same window with a dense prior,
+    /// so the minimum is not the noise-free truth), and its rejected steps cost no
+    /// factorisation: at most one per linearisation, i.e. `accepted + 1`.
+    #[test]
+    fn dogleg_reaches_the_reference_minimum_without_refactorising_rejected_steps() {
+        let w = synthetic_window(11, 400, 14);
+        let mut problem = window_problem(&w, true);
+        problem.frame_factors.push(Box::new(dense_prior(&w)));
+        let mut rejected = 0;
+        for seed in [15, 16, 17] {
+            let start = perturbed_start(&w, seed);
+            let mut a = start.clone();
+            let opts = SolverOptions {
+                max_iterations: 60,
+                max_time_s: f64::INFINITY,
+                function_tolerance: 0.0,
+                parameter_tolerance: 0.0,
+                strategy: TrustRegionStrategy::Dogleg,
+                ..Default::default()
+            };
+            let s = solve(&problem, &mut a, &opts);
+            assert!(s.factorizations <= s.accepted + 1, "{s:?}");
+            rejected += s.iterations - s.accepted;
+            let mut b = start;
+            reference_lm(&problem, &mut b, 60);
+            let cost_b = evaluate_cost(&problem, &b).unwrap();
+            assert!(
+                (s.final_cost - cost_b).abs() <= 1e-9 * cost_b.max(1e-12),
+                "{} {cost_b}",
+                s.final_cost
+            );
+            for (x, y) in a.frames.iter().zip(&b.frames) {
+                let d = x.local(y);
+                assert!(d.norm() < 1e-6, "{}", d.norm());
+            }
+            for (x, y) in a.inv_depths.iter().zip(&b.inv_depths) {
+                assert!((x - y).abs() < 1e-6 * y.abs(), "{x} {y}");
+            }
+        }
+        // The runs must exercise the rejected-step path the bound above is about.
+        assert!(rejected > 0, "no rejected step");
+    }
+
+    /// The dogleg step of one linearisation: inside the trust region it is the Gauss–Newton
+    /// step (the Schur solve with μ = 1e-8), on a tiny radius it is the scaled steepest-descent
+    /// direction of length `radius` (in the scaled variables), and in between its scaled norm
+    /// equals the radius.
+    #[test]
+    fn dogleg_step_cases_match_hand_formulas() {
+        let w = synthetic_window(6, 60, 3);
+        let problem = window_problem(&w, true);
+        let vars = perturbed_start(&w, 4);
+        let ne = linearize(&problem, &vars);
+        let mut mu = DOGLEG_MIN_MU;
+        let mut count = 0;
+        let c = DoglegCache::new(&ne, &mut mu, &mut SchurWorkspace::default(), &mut count).unwrap();
+        assert_eq!(count, 1);
+        let gn = solve_dense(&ne, DOGLEG_MIN_MU).unwrap();
+        let dim = ne.hxx.nrows();
+        let (big, _) = c.step(1e30);
+        for k in 0..dim {
+            assert!((big[k] - gn.dx[k]).abs() < 1e-8 * (1.0 + gn.dx[k].abs()));
+        }
+        let r = 1e-9;
+        let (small, n) = c.step(r);
+        assert!((n - r).abs() < 1e-15);
+        let scaled = small.component_mul(&c.d);
+        assert!((scaled.norm() - r).abs() < 1e-12 * r);
+        let cos = -scaled.dot(&c.g) / (scaled.norm() * c.g.norm());
+        assert!((cos - 1.0).abs() < 1e-9, "{cos}");
+        let mid = 0.5 * (c.alpha * c.g.norm() + c.gn.norm());
+        if c.alpha * c.g.norm() < mid && mid < c.gn.norm() {
+            let (s, n) = c.step(mid);
+            assert!((s.component_mul(&c.d).norm() - mid).abs() < 1e-9 * mid);
+            assert!((n - mid).abs() < 1e-9 * mid);
         }
     }
 }
