@@ -646,47 +646,110 @@ fn variables_norm(vars: &Variables) -> f64 {
     .sqrt()
 }
 
+/// What both trust-region minimizers keep between iterations: the current linearisation, its
+/// cost and the counters of the summary, with the bookkeeping they share (time cap, step-size
+/// test, accepting a step, the summary).
+struct TrustRegionRun<'a> {
+    problem: &'a Problem<'a>,
+    opts: &'a SolverOptions,
+    start: Instant,
+    lws: LinearizeWorkspace,
+    ne: NormalEquations,
+    initial_cost: f64,
+    cost: f64,
+    iterations: usize,
+    accepted: usize,
+    factorizations: usize,
+}
+
+impl<'a> TrustRegionRun<'a> {
+    /// Linearises at `vars` (the caller checks that the starting cost is finite).
+    fn start(problem: &'a Problem<'a>, vars: &Variables, opts: &'a SolverOptions) -> Self {
+        let mut run = Self {
+            problem,
+            opts,
+            start: Instant::now(),
+            lws: LinearizeWorkspace::default(),
+            ne: NormalEquations {
+                n_frames: 0,
+                hxx: DMatrix::zeros(0, 0),
+                gx: DVector::zeros(0),
+                landmarks: Vec::new(),
+                cost: 0.0,
+            },
+            initial_cost: 0.0,
+            cost: 0.0,
+            iterations: 0,
+            accepted: 0,
+            factorizations: 0,
+        };
+        linearize_into(problem, vars, &mut run.ne, &mut run.lws);
+        run.initial_cost = run.ne.cost;
+        run.cost = run.ne.cost;
+        run
+    }
+
+    fn out_of_time(&self) -> bool {
+        self.start.elapsed().as_secs_f64() > self.opts.max_time_s
+    }
+
+    /// Ceres's parameter tolerance: `‖δ‖ ≤ ε·(‖x‖ + ε)`.
+    fn step_is_negligible(&self, step_norm: f64, vars: &Variables) -> bool {
+        let eps = self.opts.parameter_tolerance;
+        step_norm <= eps * (variables_norm(vars) + eps)
+    }
+
+    /// Takes the trial point; relinearises there unless the iteration budget is spent.
+    /// Returns whether the relative cost decrease met the function tolerance (converged).
+    fn accept(&mut self, vars: &mut Variables, trial: Variables, new_cost: f64) -> bool {
+        let rel = (self.cost - new_cost) / self.cost.max(1e-300);
+        *vars = trial;
+        self.cost = new_cost;
+        self.accepted += 1;
+        if rel < self.opts.function_tolerance {
+            return true;
+        }
+        if self.iterations < self.opts.max_iterations {
+            linearize_into(self.problem, vars, &mut self.ne, &mut self.lws);
+        }
+        false
+    }
+
+    fn summary(&self, termination: Termination) -> SolveSummary {
+        SolveSummary {
+            iterations: self.iterations,
+            accepted: self.accepted,
+            initial_cost: self.initial_cost,
+            final_cost: self.cost,
+            time_s: self.start.elapsed().as_secs_f64(),
+            termination,
+            factorizations: self.factorizations,
+        }
+    }
+}
+
 /// Levenberg–Marquardt (see [`TrustRegionStrategy::LevenbergMarquardt`]).
 fn solve_lm(problem: &Problem, vars: &mut Variables, opts: &SolverOptions) -> SolveSummary {
-    let start = Instant::now();
-    let mut factorizations = 0;
-    let mut lws = LinearizeWorkspace::default();
-    let mut ne = NormalEquations {
-        n_frames: 0,
-        hxx: DMatrix::zeros(0, 0),
-        gx: DVector::zeros(0),
-        landmarks: Vec::new(),
-        cost: 0.0,
-    };
-    linearize_into(problem, vars, &mut ne, &mut lws);
-    let initial_cost = ne.cost;
-    let mut cost = ne.cost;
-    let mut lambda = opts.initial_lambda;
-    let mut nu = 2.0;
-    let mut accepted = 0;
-    let mut iterations = 0;
-    let mut termination = Termination::MaxIterations;
-    if !cost.is_finite() {
+    let mut run = TrustRegionRun::start(problem, vars, opts);
+    if !run.cost.is_finite() {
         return SolveSummary {
-            iterations,
-            accepted,
-            initial_cost,
-            final_cost: cost,
             time_s: 0.0,
-            termination: Termination::Failed,
-            factorizations,
+            ..run.summary(Termination::Failed)
         };
     }
+    let mut lambda = opts.initial_lambda;
+    let mut nu = 2.0;
+    let mut termination = Termination::MaxIterations;
     let mut failures = 0;
     let mut ws = SchurWorkspace::default();
-    while iterations < opts.max_iterations {
-        if start.elapsed().as_secs_f64() > opts.max_time_s {
+    while run.iterations < opts.max_iterations {
+        if run.out_of_time() {
             termination = Termination::MaxTime;
             break;
         }
-        iterations += 1;
-        factorizations += 1;
-        let Some(step) = solve_schur_with(&ne, lambda, &mut ws) else {
+        run.iterations += 1;
+        run.factorizations += 1;
+        let Some(step) = solve_schur_with(&run.ne, lambda, &mut ws) else {
             lambda *= nu;
             nu *= 2.0;
             failures += 1;
@@ -696,33 +759,25 @@ fn solve_lm(problem: &Problem, vars: &mut Variables, opts: &SolverOptions) -> So
             }
             continue;
         };
-        let x_norm = variables_norm(vars);
         let step_norm = (step.dx.norm_squared() + step.dl.norm_squared()).sqrt();
-        if step_norm <= opts.parameter_tolerance * (x_norm + opts.parameter_tolerance) {
+        if run.step_is_negligible(step_norm, vars) {
             termination = Termination::Converged;
             break;
         }
         let trial = apply_step(vars, &step);
         let new_cost = evaluate_cost(problem, &trial);
         let (ok, new_cost) = match new_cost {
-            Some(c) if step.model_decrease > 0.0 && c < cost => (true, c),
+            Some(c) if step.model_decrease > 0.0 && c < run.cost => (true, c),
             _ => (false, f64::INFINITY),
         };
         if ok {
-            let rho = (cost - new_cost) / step.model_decrease;
+            let rho = (run.cost - new_cost) / step.model_decrease;
             lambda *= (1.0f64 / 3.0).max(1.0 - (2.0 * rho - 1.0).powi(3));
             lambda = lambda.max(1e-12);
             nu = 2.0;
-            let rel = (cost - new_cost) / cost.max(1e-300);
-            *vars = trial;
-            cost = new_cost;
-            accepted += 1;
-            if rel < opts.function_tolerance {
+            if run.accept(vars, trial, new_cost) {
                 termination = Termination::Converged;
                 break;
-            }
-            if iterations < opts.max_iterations {
-                linearize_into(problem, vars, &mut ne, &mut lws);
             }
         } else {
             lambda *= nu;
@@ -733,15 +788,7 @@ fn solve_lm(problem: &Problem, vars: &mut Variables, opts: &SolverOptions) -> So
             }
         }
     }
-    SolveSummary {
-        iterations,
-        accepted,
-        initial_cost,
-        final_cost: cost,
-        time_s: start.elapsed().as_secs_f64(),
-        termination,
-        factorizations,
-    }
+    run.summary(termination)
 }
 
 /// `δᵀ·H·δ` of the full (undamped) normal equations, landmarks included, with `δ = (dx, dl)`.
@@ -875,47 +922,24 @@ impl DoglegCache {
 /// point), radius `max(r, 3‖y‖)` when `ρ > 0.75`,
 /// ×½ when an accepted step has `ρ < 0.25`; a step is accepted when `ρ > 1e-3`.
 fn solve_dogleg(problem: &Problem, vars: &mut Variables, opts: &SolverOptions) -> SolveSummary {
-    let start = Instant::now();
-    let mut factorizations = 0;
-    let mut lws = LinearizeWorkspace::default();
-    let mut ne = NormalEquations {
-        n_frames: 0,
-        hxx: DMatrix::zeros(0, 0),
-        gx: DVector::zeros(0),
-        landmarks: Vec::new(),
-        cost: 0.0,
-    };
-    linearize_into(problem, vars, &mut ne, &mut lws);
-    let initial_cost = ne.cost;
-    let mut cost = ne.cost;
-    let mut accepted = 0;
-    let mut iterations = 0;
-    let mut termination = Termination::MaxIterations;
-    let summary = |iterations, accepted, cost, termination, factorizations| SolveSummary {
-        iterations,
-        accepted,
-        initial_cost,
-        final_cost: cost,
-        time_s: start.elapsed().as_secs_f64(),
-        termination,
-        factorizations,
-    };
-    if !cost.is_finite() {
-        return summary(0, 0, cost, Termination::Failed, 0);
+    let mut run = TrustRegionRun::start(problem, vars, opts);
+    if !run.cost.is_finite() {
+        return run.summary(Termination::Failed);
     }
-    let dim = ne.hxx.nrows();
+    let mut termination = Termination::MaxIterations;
+    let dim = run.ne.hxx.nrows();
     let mut radius = DOGLEG_INITIAL_RADIUS;
     let mut mu = DOGLEG_MIN_MU;
     let mut ws = SchurWorkspace::default();
     let mut cache: Option<DoglegCache> = None;
-    while iterations < opts.max_iterations {
-        if start.elapsed().as_secs_f64() > opts.max_time_s {
+    while run.iterations < opts.max_iterations {
+        if run.out_of_time() {
             termination = Termination::MaxTime;
             break;
         }
-        iterations += 1;
+        run.iterations += 1;
         if cache.is_none() {
-            cache = DoglegCache::new(&ne, &mut mu, &mut ws, &mut factorizations);
+            cache = DoglegCache::new(&run.ne, &mut mu, &mut ws, &mut run.factorizations);
             if cache.is_none() {
                 termination = Termination::Failed;
                 break;
@@ -924,20 +948,21 @@ fn solve_dogleg(problem: &Problem, vars: &mut Variables, opts: &SolverOptions) -
         let Some(c) = cache.as_ref() else { break };
         let (delta, y_norm) = c.step(radius);
         let step_norm = delta.norm();
-        if step_norm <= opts.parameter_tolerance * (variables_norm(vars) + opts.parameter_tolerance)
-        {
+        if run.step_is_negligible(step_norm, vars) {
             termination = Termination::Converged;
             break;
         }
         let dx = delta.rows(0, dim).into_owned();
         let dl = delta.rows(dim, delta.len() - dim).into_owned();
-        let model_decrease = -(ne.gx.dot(&dx)
-            + ne.landmarks
+        let model_decrease = -(run.ne.gx.dot(&dx)
+            + run
+                .ne
+                .landmarks
                 .iter()
                 .zip(dl.iter())
                 .map(|(lm, d)| lm.gl * d)
                 .sum::<f64>()
-            + 0.5 * quadratic_form(&ne, &dx, &dl));
+            + 0.5 * quadratic_form(&run.ne, &dx, &dl));
         let step = Step {
             dx,
             dl,
@@ -945,7 +970,7 @@ fn solve_dogleg(problem: &Problem, vars: &mut Variables, opts: &SolverOptions) -
         };
         let trial = apply_step(vars, &step);
         let (rho, new_cost) = match evaluate_cost(problem, &trial) {
-            Some(c) if model_decrease > 0.0 => ((cost - c) / model_decrease, c),
+            Some(c) if model_decrease > 0.0 => ((run.cost - c) / model_decrease, c),
             _ => (f64::NEG_INFINITY, f64::INFINITY),
         };
         if rho > MIN_RELATIVE_DECREASE {
@@ -957,17 +982,10 @@ fn solve_dogleg(problem: &Problem, vars: &mut Variables, opts: &SolverOptions) -
             }
             radius = radius.min(DOGLEG_MAX_RADIUS);
             mu = DOGLEG_MIN_MU.max(2.0 * mu / DOGLEG_MU_INCREASE);
-            let rel = (cost - new_cost) / cost.max(1e-300);
-            *vars = trial;
-            cost = new_cost;
-            accepted += 1;
             cache = None;
-            if rel < opts.function_tolerance {
+            if run.accept(vars, trial, new_cost) {
                 termination = Termination::Converged;
                 break;
-            }
-            if iterations < opts.max_iterations {
-                linearize_into(problem, vars, &mut ne, &mut lws);
             }
         } else {
             // Ceres halves the radius itself; when the rejected step was a Gauss–Newton step
@@ -981,7 +999,7 @@ fn solve_dogleg(problem: &Problem, vars: &mut Variables, opts: &SolverOptions) -
             }
         }
     }
-    summary(iterations, accepted, cost, termination, factorizations)
+    run.summary(termination)
 }
 
 /// A synthetic window shared by the solver's tests, the marginalization tests and
