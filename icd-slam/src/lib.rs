@@ -37,6 +37,7 @@ pub mod jacobian_check;
 pub mod marginalization;
 pub mod network;
 pub mod preintegration;
+pub mod reduced_system;
 pub mod runner;
 pub mod solver;
 pub mod state;

@@ -435,25 +435,53 @@ pub fn cholesky_solve_in_place(l: &DMatrix<f64>, b: &mut DVector<f64>) {
     }
     // Lᵀ·x = y, row-oriented on Lᵀ = column-oriented dots on L.
     for j in (0..n).rev() {
-        let dot: f64 = x[j + 1..]
-            .iter()
-            .zip(&ls[j * n + j + 1..j * n + n])
-            .map(|(a, b)| a * b)
-            .sum();
+        let dot = dot4(&x[j + 1..], &ls[j * n + j + 1..j * n + n]);
         x[j] = (x[j] - dot) / ls[j * n + j];
     }
 }
 
-/// Buffers of [`solve_schur_with`], reused across the iterations of one solve.
+/// Dot product with four independent partial sums: a plain `.sum()` over `f64` is one serial
+/// chain of dependent adds (the compiler may not reassociate it), four lanes let it vectorise.
+/// Round-off differs from the serial sum only in the order of additions.
+fn dot4(a: &[f64], b: &[f64]) -> f64 {
+    let mut acc = [0.0f64; 4];
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let tail: f64 = ca
+        .remainder()
+        .iter()
+        .zip(cb.remainder())
+        .map(|(x, y)| x * y)
+        .sum();
+    for (x, y) in ca.zip(cb) {
+        for k in 0..4 {
+            acc[k] += x[k] * y[k];
+        }
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+}
+
+/// Buffers of [`solve_schur_with`], reused across the iterations of one solve, and the landmark
+/// Schur term of the current linearisation (see [`solve_schur_cached`]).
 #[derive(Debug, Clone, Default)]
 pub struct SchurWorkspace {
-    s: DMatrix<f64>,
-    /// Pose rows only (6 per frame) of the landmark columns `h_xl/√h_ll`.
+    /// Linearisation whose landmark terms `u`, `up` and structure analysis are held here
+    /// (`None`: nothing valid).
+    key: Option<u64>,
+    /// Pose rows only (6 per frame) of the landmark columns `h_xl/√h_ll` (one chunk).
     w: DMatrix<f64>,
-    /// `W·Wᵀ` on the pose rows.
-    wwt: DMatrix<f64>,
     gl: DVector<f64>,
-    panel: Vec<f64>,
+    /// `Σ_l h_xl·h_xlᵀ / h_ll` on the pose rows (lower triangle), undamped: for every landmark
+    /// with `h_ll ∈ [1e-6, 1e32]` the damped term is this `/ (1 + λ)`.
+    u: DMatrix<f64>,
+    /// `Σ_l h_xl·g_l / h_ll` on the pose rows (same landmarks, same scaling).
+    up: DVector<f64>,
+    /// Active landmarks whose `h_ll` is clamped by the damping diagonal (not scalable; added
+    /// per trial step). Empty in practice.
+    irregular: Vec<usize>,
+    /// `u/(1+λ)` plus the irregular landmarks' terms, when there are any.
+    u_trial: DMatrix<f64>,
+    damping: Vec<f64>,
+    factor: crate::reduced_system::ReducedFactor,
 }
 
 /// Solves the damped system with the landmarks eliminated by the Schur complement.
@@ -461,72 +489,126 @@ pub fn solve_schur(ne: &NormalEquations, lambda: f64) -> Option<Step> {
     solve_schur_with(ne, lambda, &mut SchurWorkspace::default())
 }
 
-/// [`solve_schur`] with caller-owned buffers.
-///
-/// `Σ_l h_xl·h_xlᵀ/h_ll` is one product `W·Wᵀ` with `W`'s columns `h_xl/√h_ll`; a landmark only
-/// touches the 6 pose rows of its anchor and observing frames, so `W` holds only the pose rows
-/// (6n instead of 15n: 6× fewer flops than the full-height product) and `W·Wᵀ` is scattered
-/// into the pose blocks.
+/// [`solve_schur`] with caller-owned buffers (nothing cached from an earlier call is used).
 pub fn solve_schur_with(
     ne: &NormalEquations,
     lambda: f64,
     ws: &mut SchurWorkspace,
 ) -> Option<Step> {
+    ws.key = None;
+    solve_schur_inner(ne, lambda, ws, None)
+}
+
+/// [`solve_schur_with`] for the trial steps of one linearisation: the caller promises that
+/// calls with the same `linearization` key pass the same `ne` (LM: a rejected step retries the
+/// same normal equations with a larger `λ`). Then the undamped landmark term `Σ h_xl·h_xlᵀ/h_ll`
+/// and the block structure are computed once per linearisation and only rescaled by `1/(1+λ)`:
+/// Ceres's damping of a landmark is `λ·h_ll` (unclamped for `h_ll ∈ [1e-6, 1e32]`), so
+/// `h_xl·h_xlᵀ/(h_ll + λ·h_ll) = (h_xl·h_xlᵀ/h_ll)/(1+λ)` — the same step up to round-off.
+pub fn solve_schur_cached(
+    ne: &NormalEquations,
+    lambda: f64,
+    ws: &mut SchurWorkspace,
+    linearization: u64,
+) -> Option<Step> {
+    solve_schur_inner(ne, lambda, ws, Some(linearization))
+}
+
+/// Landmark Schur term of `ne` (undamped, pose rows, lower triangle) into `ws.u` / `ws.up`, the
+/// list of irregular landmarks, and the structure analysis of the reduced system.
+///
+/// `Σ_l h_xl·h_xlᵀ/h_ll` is `W·Wᵀ` with `W`'s columns `h_xl/√h_ll`; a landmark only touches the
+/// 6 pose rows of its anchor and observing frames, so `W` holds only the pose rows (6n instead
+/// of 15n) and only the lower block triangle of the symmetric product is formed (one GEMM per
+/// block column, half the flops of the full product).
+fn landmark_terms(ne: &NormalEquations, ws: &mut SchurWorkspace) {
+    let np = 6 * ne.n_frames;
+    if ws.u.shape() != (np, np) {
+        ws.u = DMatrix::zeros(np, np);
+        ws.up = DVector::zeros(np);
+    } else {
+        ws.u.fill(0.0);
+        ws.up.fill(0.0);
+    }
+    ws.irregular.clear();
+    let mut regular: Vec<&LandmarkBlock> = Vec::new();
+    for (k, lm) in ne.landmarks.iter().enumerate() {
+        if !(lm.hll > 0.0) {
+            continue;
+        }
+        if damping_diag(lm.hll) == lm.hll {
+            regular.push(lm);
+        } else {
+            ws.irregular.push(k);
+        }
+    }
+    for chunk in regular.chunks(SCHUR_CHUNK) {
+        if ws.w.shape() != (np, chunk.len()) {
+            ws.w = DMatrix::zeros(np, chunk.len());
+            ws.gl = DVector::zeros(chunk.len());
+        } else {
+            ws.w.fill(0.0);
+        }
+        for (c, lm) in chunk.iter().enumerate() {
+            let inv_sqrt = 1.0 / lm.hll.sqrt();
+            for (a, va) in &lm.hxl {
+                let mut col = ws.w.fixed_view_mut::<6, 1>(a * 6, c);
+                col += va * inv_sqrt;
+            }
+            ws.gl[c] = lm.gl * inv_sqrt;
+        }
+        crate::reduced_system::syrk_lower(&mut ws.u, 1.0, &ws.w);
+        ws.up.gemv(1.0, &ws.w, &ws.gl, 1.0);
+    }
+    ws.factor.analyse(&ne.hxx);
+}
+
+fn solve_schur_inner(
+    ne: &NormalEquations,
+    lambda: f64,
+    ws: &mut SchurWorkspace,
+    key: Option<u64>,
+) -> Option<Step> {
     let dim = ne.hxx.nrows();
-    let n = ne.n_frames;
-    let np = 6 * n;
-    ws.s.clone_from(&ne.hxx);
-    for k in 0..dim {
-        ws.s[(k, k)] += lambda * damping_diag(ne.hxx[(k, k)]);
+    let np = 6 * ne.n_frames;
+    if key.is_none() || ws.key != key {
+        landmark_terms(ne, ws);
+        ws.key = key;
     }
-    let mut g = ne.gx.clone();
-    let active: Vec<&LandmarkBlock> = ne.landmarks.iter().filter(|l| l.hll > 0.0).collect();
-    if !active.is_empty() {
-        if ws.wwt.shape() != (np, np) {
-            ws.wwt = DMatrix::zeros(np, np);
-        }
-        ws.wwt.fill(0.0);
-        let mut gp = DVector::<f64>::zeros(np);
-        for chunk in active.chunks(SCHUR_CHUNK) {
-            if ws.w.shape() != (np, chunk.len()) {
-                ws.w = DMatrix::zeros(np, chunk.len());
-                ws.gl = DVector::zeros(chunk.len());
-            } else {
-                ws.w.fill(0.0);
-            }
-            for (c, lm) in chunk.iter().enumerate() {
-                let inv_sqrt = 1.0 / (lm.hll + lambda * damping_diag(lm.hll)).sqrt();
-                for (a, va) in &lm.hxl {
-                    let mut col = ws.w.fixed_view_mut::<6, 1>(a * 6, c);
-                    col += va * inv_sqrt;
+    let scale = 1.0 / (1.0 + lambda);
+    ws.damping.clear();
+    ws.damping
+        .extend((0..dim).map(|k| lambda * damping_diag(ne.hxx[(k, k)])));
+    // Right-hand side −(g_x − Σ_l h_xl·g_l/(h_ll + λD_l)) on the pose rows.
+    let mut dx = -&ne.gx;
+    for r in 0..np {
+        dx[crate::reduced_system::pose_index(r)] += scale * ws.up[r];
+    }
+    let ok = if ws.irregular.is_empty() {
+        ws.factor.factor(&ne.hxx, &ws.damping, &ws.u, scale)
+    } else {
+        ws.u_trial.clone_from(&ws.u);
+        ws.u_trial.scale_mut(scale);
+        for &k in &ws.irregular {
+            let lm = &ne.landmarks[k];
+            let hd = lm.hll + lambda * damping_diag(lm.hll);
+            for (a, va) in &lm.hxl {
+                let mut gs = dx.fixed_rows_mut::<6>(a * FRAME_DIM);
+                gs += va * (lm.gl / hd);
+                for (b, vb) in &lm.hxl {
+                    if b <= a {
+                        let mut blk = ws.u_trial.fixed_view_mut::<6, 6>(a * 6, b * 6);
+                        blk += va * (vb.transpose() / hd);
+                    }
                 }
-                ws.gl[c] = lm.gl * inv_sqrt;
-            }
-            // Wᵀ as a strided view of W's storage (no transposed copy).
-            let wt = nalgebra::DMatrixView::from_slice_with_strides(
-                ws.w.as_slice(),
-                chunk.len(),
-                np,
-                np,
-                1,
-            );
-            ws.wwt.gemm(1.0, &ws.w, &wt, 1.0);
-            gp.gemv(1.0, &ws.w, &ws.gl, 1.0);
-        }
-        for a in 0..n {
-            let mut gs = g.fixed_rows_mut::<6>(a * FRAME_DIM);
-            gs -= gp.fixed_rows::<6>(a * 6);
-            for b in 0..n {
-                let mut blk = ws.s.fixed_view_mut::<6, 6>(a * FRAME_DIM, b * FRAME_DIM);
-                blk -= ws.wwt.fixed_view::<6, 6>(a * 6, b * 6);
             }
         }
-    }
-    if !cholesky_in_place(&mut ws.s, &mut ws.panel) {
+        ws.factor.factor(&ne.hxx, &ws.damping, &ws.u_trial, 1.0)
+    };
+    if !ok {
         return None;
     }
-    let mut dx = -g;
-    cholesky_solve_in_place(&ws.s, &mut dx);
+    ws.factor.solve(&mut dx);
     if !dx.iter().all(|x| x.is_finite()) {
         return None;
     }
@@ -547,7 +629,7 @@ pub fn solve_schur_with(
         model += lambda * d * dl[k] * dl[k] - lm.gl * dl[k];
     }
     for k in 0..dim {
-        model += lambda * damping_diag(ne.hxx[(k, k)]) * dx[k] * dx[k] - ne.gx[k] * dx[k];
+        model += ws.damping[k] * dx[k] * dx[k] - ne.gx[k] * dx[k];
     }
     Some(Step {
         dx,
@@ -749,7 +831,8 @@ fn solve_lm(problem: &Problem, vars: &mut Variables, opts: &SolverOptions) -> So
         }
         run.iterations += 1;
         run.factorizations += 1;
-        let Some(step) = solve_schur_with(&run.ne, lambda, &mut ws) else {
+        // Same key while the linearisation is unchanged: every accepted step relinearises.
+        let Some(step) = solve_schur_cached(&run.ne, lambda, &mut ws, run.accepted as u64) else {
             lambda *= nu;
             nu *= 2.0;
             failures += 1;
@@ -1575,6 +1658,142 @@ pub(crate) mod tests {
             let (s, n) = c.step(mid);
             assert!((s.component_mul(&c.d).norm() - mid).abs() < 1e-9 * mid);
             assert!((n - mid).abs() < 1e-9 * mid);
+        }
+    }
+
+    /// A prior shaped like the estimator's after MARGIN_OLD: dense over the poses of frames
+    /// 0..n−2 and the speed/biases of frame 0, exactly zero on the other speed/bias columns.
+    fn estimator_like_prior(w: &Window) -> crate::factors::prior::MarginalizationPrior {
+        let k = w.truth.len() - 1;
+        let m = k * FRAME_DIM;
+        let mut g = rand_chacha::ChaCha8Rng::seed_from_u64(21);
+        let structural = |c: usize| c % FRAME_DIM < 6 || c < FRAME_DIM;
+        let jac = DMatrix::from_fn(m, m, |r, c| match (structural(c), r == c) {
+            (false, _) => 0.0,
+            (true, true) => 30.0,
+            (true, false) => g.random_range(-1.0..1.0),
+        });
+        let res = DVector::from_fn(m, |_, _| g.random_range(-1.0..1.0));
+        let lin = w.truth[..k]
+            .iter()
+            .map(|s| s.retract(&FrameTangent::from_fn(|i, _| 1e-3 * (i as f64 - 7.0))))
+            .collect();
+        crate::factors::prior::MarginalizationPrior::new((0..k).collect(), lin, jac, res)
+    }
+
+    /// The estimator's factor set on a synthetic window: IMU, projections, the MARGIN_OLD-shaped
+    /// prior, an NN velocity factor per frame and smoothness factors between neighbours.
+    fn estimator_like_problem(w: &Window) -> Problem<'_> {
+        use crate::factors::nn_velocity::VelocityFactor;
+        use crate::factors::smoothness::SmoothnessFactor;
+        let mut problem = window_problem(w, false);
+        problem
+            .frame_factors
+            .push(Box::new(estimator_like_prior(w)));
+        for (k, s) in w.truth.iter().enumerate() {
+            problem.frame_factors.push(Box::new(VelocityFactor {
+                slot: k,
+                v_meas: s.v + nalgebra::Vector3::new(0.03, -0.02, 0.01),
+                sqrt_info: nalgebra::Vector3::new(5.0, 6.0, 7.0),
+            }));
+        }
+        for k in 1..w.truth.len() {
+            problem.frame_factors.push(Box::new(
+                SmoothnessFactor::new(k - 1, k, 0.1, nalgebra::Vector3::new(0.01, 0.01, 0.01))
+                    .unwrap(),
+            ));
+        }
+        problem
+    }
+
+    fn assert_steps_agree(a: &Step, b: &Step, tol: f64, what: &str) {
+        let ex = (&a.dx - &b.dx).norm() / b.dx.norm();
+        let el = (&a.dl - &b.dl).norm() / b.dl.norm().max(1e-300);
+        let em = (a.model_decrease - b.model_decrease).abs() / b.model_decrease.abs();
+        assert!(
+            ex < tol && el < tol && em < tol,
+            "{what}: dx {ex} dl {el} model {em}"
+        );
+    }
+
+    /// The structured factorisation (velocity/bias blocks first, zero blocks skipped) on the
+    /// estimator's structure — block-tridiagonal speed/bias part, dense poses — and on a window
+    /// whose prior is dense over every variable of all frames but the newest: the Schur step equals the dense LU reference
+    /// with explicit landmarks, and the structure analysis found the tridiagonal pattern.
+    #[test]
+    fn structured_reduced_solve_matches_the_dense_reference() {
+        let w = synthetic_window(11, 400, 22);
+        let n = w.truth.len();
+        let vars = perturbed_start(&w, 23);
+        let structured = estimator_like_problem(&w);
+        let mut dense = window_problem(&w, true);
+        dense.frame_factors.push(Box::new(dense_prior(&w)));
+        // Dense prior over frames 0..n−2 (all pairs), the newest frame tied to its neighbour by IMU.
+        for (problem, blocks) in [(&structured, 2 * n - 1), (&dense, n * (n - 1) / 2 + 2)] {
+            let ne = linearize(problem, &vars);
+            let mut ws = SchurWorkspace::default();
+            for &lambda in &[0.0, 1e-6, 1e-4, 1e-1, 10.0] {
+                let a = solve_schur_with(&ne, lambda, &mut ws).unwrap();
+                assert_eq!(ws.factor.structural_blocks(), blocks);
+                let b = solve_dense(&ne, lambda).unwrap();
+                assert_steps_agree(&a, &b, 1e-7, &format!("λ={lambda}"));
+            }
+        }
+    }
+
+    /// Trial steps of one linearisation reuse the landmark term scaled by `1/(1+λ)`: the same
+    /// steps as fresh solves to round-off, for a rising λ sequence as LM's rejections produce,
+    /// also with landmarks whose `h_ll` is below the damping clamp (added per trial); a new key
+    /// recomputes everything.
+    #[test]
+    fn cached_landmark_term_gives_the_fresh_step() {
+        let w = synthetic_window(11, 400, 24);
+        let problem = estimator_like_problem(&w);
+        let vars = perturbed_start(&w, 25);
+        let mut ne = linearize(&problem, &vars);
+        let mut cached = SchurWorkspace::default();
+        let mut fresh = SchurWorkspace::default();
+        for &lambda in &[1e-4, 2e-4, 8e-4, 6.4e-3, 1.0] {
+            let a = solve_schur_cached(&ne, lambda, &mut cached, 1).unwrap();
+            let b = solve_schur_with(&ne, lambda, &mut fresh).unwrap();
+            assert_steps_agree(&a, &b, 1e-10, &format!("λ={lambda}"));
+        }
+        // Two landmarks with tiny information (clamped damping: not scalable).
+        let mut irregular = 0;
+        for lm in ne.landmarks.iter_mut().filter(|l| l.hll > 0.0).take(2) {
+            lm.hll *= 1e-12;
+            lm.gl *= 1e-6;
+            for (_, v) in &mut lm.hxl {
+                *v *= 1e-6;
+            }
+            irregular += 1;
+        }
+        assert_eq!(irregular, 2);
+        for &lambda in &[1e-4, 3e-3] {
+            let a = solve_schur_cached(&ne, lambda, &mut cached, 2).unwrap();
+            assert_eq!(cached.irregular.len(), 2);
+            let b = solve_dense(&ne, lambda).unwrap();
+            assert_steps_agree(&a, &b, 1e-7, &format!("irregular λ={lambda}"));
+        }
+    }
+
+    /// The triangular solves of `cholesky_solve_in_place` (four-lane dot products) against
+    /// nalgebra's Cholesky solve.
+    #[test]
+    fn cholesky_solve_matches_nalgebra() {
+        let mut g = rand_chacha::ChaCha8Rng::seed_from_u64(8);
+        let mut panel = Vec::new();
+        for &n in &[1usize, 3, 4, 5, 66, 165] {
+            let b = DMatrix::from_fn(n, n + 2, |_, _| g.random_range(-1.0..1.0));
+            let a = &b * b.transpose() + DMatrix::identity(n, n);
+            let rhs = DVector::from_fn(n, |_, _| g.random_range(-1.0..1.0));
+            let mut l = a.clone();
+            assert!(cholesky_in_place(&mut l, &mut panel));
+            let mut x = rhs.clone();
+            cholesky_solve_in_place(&l, &mut x);
+            let reference = a.cholesky().unwrap().solve(&rhs);
+            let e = (&x - &reference).norm() / reference.norm();
+            assert!(e < 1e-12, "n={n}: {e}");
         }
     }
 }
