@@ -42,7 +42,7 @@ type SbBlock = SMatrix<f64, SB_DIM, SB_DIM>;
 type SbVector = SVector<f64, SB_DIM>;
 
 /// Block-column width of the `X·Xᵀ` GEMMs (lower block triangle only).
-const PRODUCT_BLOCK: usize = 24;
+const PRODUCT_BLOCK: usize = 12;
 
 /// Row of `H_xx` of pose variable `r` (`6·frame + offset`).
 #[inline]
@@ -50,18 +50,29 @@ pub fn pose_index(r: usize) -> usize {
     (r / POSE_DIM) * FRAME_DIM + r % POSE_DIM
 }
 
-/// `C[c.., c..] += alpha · M[c.., :]·M[c.., :]ᵀ` on the lower block triangle of `c` (block columns
-/// of [`PRODUCT_BLOCK`]; the upper part of each diagonal block is written too and is scratch).
-/// One GEMM per block column: the symmetric product costs half the full one.
-pub fn syrk_lower(c: &mut DMatrix<f64>, alpha: f64, m: &DMatrix<f64>) {
+/// `C[c.., c..] += alpha · M[c.., :k]·M[c.., :k]ᵀ` on the lower block triangle of `C` (block
+/// columns of [`PRODUCT_BLOCK`]; the upper part of each diagonal block is written too and is
+/// scratch), where block column `[c, c+cb)` uses only the first `k = leading(c + cb)` columns of
+/// `M`: the caller orders `M`'s columns so that the later ones are zero in rows `< c + cb`
+/// (their contribution to this block column would be exactly zero). One GEMM per block column:
+/// the symmetric product costs about half the full one, less with the prefix.
+pub fn syrk_lower_prefix(
+    c: &mut DMatrix<f64>,
+    alpha: f64,
+    m: &DMatrix<f64>,
+    leading: impl Fn(usize) -> usize,
+) {
     let n = m.nrows();
     let mut col = 0;
     while col < n {
         let cb = PRODUCT_BLOCK.min(n - col);
-        let rows = m.rows(col, n - col);
-        let cols_t = m.rows(col, cb).transpose();
-        let mut target = c.view_mut((col, col), (n - col, cb));
-        target.gemm(alpha, &rows, &cols_t, 1.0);
+        let k = leading(col + cb).min(m.ncols());
+        if k > 0 {
+            let rows = m.view((col, 0), (n - col, k));
+            let cols_t = m.view((col, 0), (cb, k)).transpose();
+            let mut target = c.view_mut((col, col), (n - col, cb));
+            target.gemm(alpha, &rows, &cols_t, 1.0);
+        }
         col += cb;
     }
 }
@@ -113,7 +124,7 @@ impl ReducedFactor {
         let block_nonzero = |r0: usize, rows: usize, f: usize| {
             (0..SB_DIM).any(|c| {
                 let col = (f * FRAME_DIM + POSE_DIM + c) * d;
-                hs[col + r0..col + r0 + rows].iter().any(|v| *v != 0.0)
+                any_nonzero(&hs[col + r0..col + r0 + rows])
             })
         };
         self.nz.clear();
@@ -275,22 +286,13 @@ impl ReducedFactor {
         // Lower block triangle of X·Xᵀ; block column [c, c+cb) only needs the panels whose
         // first non-zero row is above c+cb (a prefix of the frames for the estimator's
         // structure; panels inside the prefix that are zero there contribute exact zeros).
-        let mut c = 0;
-        while c < np {
-            let cb = PRODUCT_BLOCK.min(np - c);
-            let panels = (0..n)
+        let first_row = &self.first_row;
+        syrk_lower_prefix(&mut self.c, -1.0, &self.x, |end| {
+            (0..n)
                 .rev()
-                .find(|&f| self.first_row[f] < c + cb)
-                .map_or(0, |f| f + 1);
-            if panels > 0 {
-                let k = panels * SB_DIM;
-                let rows = self.x.view((c, 0), (np - c, k));
-                let cols_t = self.x.view((c, 0), (cb, k)).transpose();
-                let mut target = self.c.view_mut((c, c), (np - c, cb));
-                target.gemm(-1.0, &rows, &cols_t, 1.0);
-            }
-            c += cb;
-        }
+                .find(|&f| first_row[f] < end)
+                .map_or(0, |f| (f + 1) * SB_DIM)
+        });
         cholesky_in_place(&mut self.c, &mut self.panel)
     }
 
@@ -337,6 +339,13 @@ impl ReducedFactor {
                 .copy_from(&ys.fixed_rows::<SB_DIM>(f * SB_DIM));
         }
     }
+}
+
+/// Whether any entry is not `±0.0` (NaN counts as non-zero): an OR of the bit patterns without
+/// the sign bit, branch-free so that it vectorises (a compare per entry does not).
+#[inline]
+fn any_nonzero(v: &[f64]) -> bool {
+    v.iter().fold(0u64, |acc, x| acc | (x.to_bits() << 1)) != 0
 }
 
 /// `y += a·x` on equal-length slices.

@@ -531,25 +531,29 @@ fn landmark_terms(ne: &NormalEquations, ws: &mut SchurWorkspace) {
         ws.up.fill(0.0);
     }
     ws.irregular.clear();
-    let mut regular: Vec<&LandmarkBlock> = Vec::new();
+    // Regular landmarks sorted by their oldest observing frame: for the pose block column of
+    // frames [f0, f1] only the landmarks seen first at or before f1 can be non-zero (a prefix).
+    let mut regular: Vec<(usize, &LandmarkBlock)> = Vec::new();
     for (k, lm) in ne.landmarks.iter().enumerate() {
         if !(lm.hll > 0.0) {
             continue;
         }
         if damping_diag(lm.hll) == lm.hll {
-            regular.push(lm);
+            let first = lm.hxl.iter().map(|(f, _)| *f).min().unwrap_or(0);
+            regular.push((first, lm));
         } else {
             ws.irregular.push(k);
         }
     }
+    regular.sort_by_key(|(first, _)| *first);
     for chunk in regular.chunks(SCHUR_CHUNK) {
         if ws.w.shape() != (np, chunk.len()) {
             ws.w = DMatrix::zeros(np, chunk.len());
             ws.gl = DVector::zeros(chunk.len());
         } else {
-            ws.w.fill(0.0);
+            ws.w.as_mut_slice().fill(0.0);
         }
-        for (c, lm) in chunk.iter().enumerate() {
+        for (c, (_, lm)) in chunk.iter().enumerate() {
             let inv_sqrt = 1.0 / lm.hll.sqrt();
             for (a, va) in &lm.hxl {
                 let mut col = ws.w.fixed_view_mut::<6, 1>(a * 6, c);
@@ -557,7 +561,10 @@ fn landmark_terms(ne: &NormalEquations, ws: &mut SchurWorkspace) {
             }
             ws.gl[c] = lm.gl * inv_sqrt;
         }
-        crate::reduced_system::syrk_lower(&mut ws.u, 1.0, &ws.w);
+        crate::reduced_system::syrk_lower_prefix(&mut ws.u, 1.0, &ws.w, |end| {
+            // Rows < end are pose rows of frames ≤ (end − 1)/6.
+            chunk.partition_point(|(first, _)| *first * 6 < end)
+        });
         ws.up.gemv(1.0, &ws.w, &ws.gl, 1.0);
     }
     ws.factor.analyse(&ne.hxx);
@@ -954,12 +961,14 @@ impl DoglegCache {
         } else {
             0.0
         };
+        // A retry with a larger μ (failed factorisation) keeps the landmark term of `ne`.
+        ws.key = None;
         let step = loop {
             if *mu >= DOGLEG_MAX_MU {
                 return None;
             }
             *factorizations += 1;
-            if let Some(step) = solve_schur_with(ne, *mu, ws) {
+            if let Some(step) = solve_schur_cached(ne, *mu, ws, 0) {
                 break step;
             }
             *mu *= DOGLEG_MU_INCREASE;
