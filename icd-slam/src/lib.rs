@@ -10,7 +10,8 @@
 //! 3. [`preintegration`] — VINS midpoint preintegration with covariance and bias Jacobians.
 //! 4. [`factors`] — IMU, projection (inverse depth), marginalization prior, NN velocity and
 //!    smoothness residuals, each with analytic Jacobians checked by [`jacobian_check`].
-//! 5. [`solver`] — dense normal equations, landmark Schur elimination, Levenberg–Marquardt.
+//! 5. [`solver`] — dense normal equations, landmark Schur elimination, Levenberg–Marquardt;
+//!    [`reduced_system`] factorises the reduced camera system (velocity/bias blocks first).
 //! 6. [`marginalization`] — Schur complement onto the remaining states, prior with a frozen
 //!    linearisation point.
 //! 7. [`estimator`] — window, keyframes, triangulation, outlier rejection, sliding.

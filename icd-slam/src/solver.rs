@@ -22,9 +22,11 @@
 //! checked.
 //!
 //! Speed (BENCHMARKS.md, icd-slam): projection pose blocks accumulate in fixed-size 6×6 blocks
-//! per frame pair; the Schur product uses only the 6 pose rows a landmark can touch; the reduced
-//! system is factorised by a blocked Cholesky whose trailing updates are GEMMs; trial steps are
-//! costed without Jacobians (`FrameFactor::cost`). Tests compare each against the straightforward
+//! per frame pair; the Schur product uses only the 6 pose rows a landmark can touch and only its
+//! lower triangle, once per linearisation (LM's trial steps rescale it by `1/(1+λ)`); the reduced
+//! system is factorised with the velocity/bias blocks first ([`crate::reduced_system`]: block
+//! tridiagonal there, so the work is one GEMM and a 66×66 blocked Cholesky of the pose part);
+//! trial steps are costed without Jacobians (`FrameFactor::cost`). Tests compare each against the straightforward
 //! version (reference accumulation, nalgebra's Cholesky, dense LU with explicit landmarks, and a
 //! reference LM run to the same solution).
 
