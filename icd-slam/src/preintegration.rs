@@ -80,6 +80,68 @@ pub struct ImuStep {
     pub gyr: Vector3<f64>,
 }
 
+/// The non-zero entries of each row of a 15-row matrix with at most 18 columns, in increasing
+/// column order: the sparse operand of [`Preintegration::propagate`]'s products.
+struct SparseRows {
+    cols: [[u8; 18]; 15],
+    vals: [[f64; 18]; 15],
+    len: [usize; 15],
+}
+
+impl SparseRows {
+    fn of<const C: usize>(m: &SMatrix<f64, 15, C>) -> Self {
+        let mut s = Self {
+            cols: [[0; 18]; 15],
+            vals: [[0.0; 18]; 15],
+            len: [0; 15],
+        };
+        for i in 0..15 {
+            for k in 0..C {
+                let x = m[(i, k)];
+                if x != 0.0 {
+                    let n = s.len[i];
+                    s.cols[i][n] = k as u8;
+                    s.vals[i][n] = x;
+                    s.len[i] = n + 1;
+                }
+            }
+        }
+        s
+    }
+
+    /// `self·x`, each entry summed over increasing `k` (as nalgebra's dense product; the
+    /// skipped terms are exact zeros).
+    fn mul(&self, x: &Matrix15) -> Matrix15 {
+        let mut out = Matrix15::zeros();
+        for j in 0..15 {
+            let xj = x.column(j);
+            for i in 0..15 {
+                let mut acc = 0.0;
+                for n in 0..self.len[i] {
+                    acc += self.vals[i][n] * xj[self.cols[i][n] as usize];
+                }
+                out[(i, j)] = acc;
+            }
+        }
+        out
+    }
+
+    /// `x·selfᵀ` for `x` with the same number of columns, each entry summed over increasing `k`.
+    fn mul_tr<const C: usize>(&self, x: &SMatrix<f64, 15, C>) -> Matrix15 {
+        let mut out = Matrix15::zeros();
+        for j in 0..15 {
+            for i in 0..15 {
+                let mut acc = 0.0;
+                for n in 0..self.len[j] {
+                    acc += x[(i, self.cols[j][n] as usize)] * self.vals[j][n];
+                }
+                out[(i, j)] = acc;
+            }
+        }
+        out
+    }
+}
+
 /// Preintegrated IMU measurement between two frames (VINS `IntegrationBase`).
 #[derive(Debug, Clone)]
 pub struct Preintegration {
@@ -235,8 +297,20 @@ impl Preintegration {
         v.fixed_view_mut::<3, 3>(O_BA, 12).copy_from(&(id * dt));
         v.fixed_view_mut::<3, 3>(O_BG, 15).copy_from(&(id * dt));
 
-        self.jacobian = f * self.jacobian;
-        self.covariance = f * self.covariance * f.transpose() + v * self.q_noise * v.transpose();
+        // `J ← F·J`, `P ← F·P·Fᵀ + V·Q·Vᵀ` on the non-zero entries only: F has 81 of 225, V 84
+        // of 270, Q is diagonal (≈ 4× fewer products than the dense 15×15 / 15×18 products,
+        // which were ~5 % of a whole run). Each entry sums the same non-zero products in the
+        // same increasing order as nalgebra's dense product, so the result is bit-identical
+        // (test `sparse_propagation_equals_the_dense_products`).
+        let fs = SparseRows::of(&f);
+        let vs = SparseRows::of(&v);
+        self.jacobian = fs.mul(&self.jacobian);
+        let fp = fs.mul(&self.covariance);
+        let mut vq = v;
+        for (k, mut col) in vq.column_iter_mut().enumerate() {
+            col *= self.q_noise[(k, k)];
+        }
+        self.covariance = fs.mul_tr(&fp) + vs.mul_tr(&vq);
 
         self.delta_p = dp;
         self.delta_v = dv;
@@ -527,6 +601,41 @@ mod tests {
         let (e1, e2) = (err(1.0), err(0.5));
         assert!(e1 < 1e-4, "{e1}");
         assert!(e2 < 0.35 * e1, "not second order: {e1} {e2}");
+    }
+
+    /// The sparse products of `propagate` equal nalgebra's dense `F·J`, `F·P·Fᵀ + V·Q·Vᵀ`
+    /// bit for bit, on matrices with the sparsity of F and V plus random extra zeros.
+    #[test]
+    fn sparse_propagation_equals_the_dense_products() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        for _ in 0..20 {
+            let mut f = Matrix15::from_fn(|_, _| rng.random_range(-1.0..1.0));
+            let mut v = Matrix15x18::from_fn(|_, _| rng.random_range(-1.0..1.0));
+            // Structural zeros: F's block rows R, BA, BG; V's bias columns; plus random ones.
+            f.fixed_view_mut::<3, 9>(O_R, 0).fill(0.0);
+            f.fixed_view_mut::<6, 12>(O_BA, 0).fill(0.0);
+            v.fixed_view_mut::<15, 6>(0, 12).fill(0.0);
+            for x in f.iter_mut().chain(v.iter_mut()) {
+                if rng.random_range(0.0..1.0) < 0.3 {
+                    *x = 0.0;
+                }
+            }
+            let j = Matrix15::from_fn(|_, _| rng.random_range(-2.0..2.0));
+            let a = Matrix15::from_fn(|_, _| rng.random_range(-1.0..1.0));
+            let p = a * a.transpose();
+            let q = noise().q_matrix();
+
+            let (fs, vs) = (SparseRows::of(&f), SparseRows::of(&v));
+            assert_eq!(fs.mul(&j), f * j);
+            let mut vq = v;
+            for (k, mut col) in vq.column_iter_mut().enumerate() {
+                col *= q[(k, k)];
+            }
+            let sparse = fs.mul_tr(&fs.mul(&p)) + vs.mul_tr(&vq);
+            let dense = f * p * f.transpose() + v * q * v.transpose();
+            assert_eq!(sparse, dense);
+        }
     }
 
     #[test]

@@ -30,7 +30,7 @@
 
 use crate::factors::FrameFactor;
 use crate::factors::projection::{Extrinsics, FramePose, ProjectionFactor};
-use crate::state::{FRAME_DIM, FrameState, FrameTangent};
+use crate::state::{FRAME_DIM, FrameState};
 use nalgebra::{DMatrix, DVector, Matrix6, Vector6};
 use std::time::Instant;
 
@@ -174,20 +174,32 @@ fn invalid_projection_cost(f: &ProjectionFactor, delta: Option<f64>) -> f64 {
     0.5 * huber(f.sqrt_info * f.sqrt_info, delta).0
 }
 
-/// The frame poses every projection reads, computed once per evaluation.
-fn frame_poses(vars: &Variables, ext: &Extrinsics) -> Vec<FramePose> {
-    vars.frames.iter().map(|x| FramePose::new(x, ext)).collect()
+/// The frame poses every projection reads, computed once per evaluation into `poses` (a
+/// buffer the trust-region loop reuses).
+fn frame_poses(vars: &Variables, ext: &Extrinsics, poses: &mut Vec<FramePose>) {
+    poses.clear();
+    poses.extend(vars.frames.iter().map(|x| FramePose::new(x, ext)));
 }
 
 /// Total cost `½ Σ ρ(‖r‖²)` of `vars`; `None` if any term is non-finite.
 pub fn evaluate_cost(problem: &Problem, vars: &Variables) -> Option<f64> {
+    evaluate_cost_with(problem, vars, &mut LinearizeWorkspace::default())
+}
+
+/// [`evaluate_cost`] with the frame poses in `ws` (no allocation per trial step).
+fn evaluate_cost_with(
+    problem: &Problem,
+    vars: &Variables,
+    ws: &mut LinearizeWorkspace,
+) -> Option<f64> {
     let mut cost = 0.0;
     for f in &problem.frame_factors {
         if let Some(c) = f.cost(&vars.frames) {
             cost += c;
         }
     }
-    let poses = frame_poses(vars, &problem.extrinsics);
+    frame_poses(vars, &problem.extrinsics, &mut ws.poses);
+    let poses = &ws.poses;
     for p in &problem.projections {
         cost += match p.residual_at(
             &poses[p.i],
@@ -249,8 +261,10 @@ pub fn linearize_into(
         ne.hxx = DMatrix::zeros(dim, dim);
         ne.gx = DVector::zeros(dim);
     } else {
-        ne.hxx.fill(0.0);
-        ne.gx.fill(0.0);
+        // On the slices: nalgebra's `fill` walks a dynamic matrix element by element through
+        // its 2-D iterator (3 % of a run for the 165×165 `hxx`); this is one memset.
+        ne.hxx.as_mut_slice().fill(0.0);
+        ne.gx.as_mut_slice().fill(0.0);
     }
     ne.landmarks
         .resize_with(vars.inv_depths.len(), LandmarkBlock::default);
@@ -274,12 +288,7 @@ pub fn linearize_into(
     ws.pose_h.resize(n * n, Matrix6::zeros());
     ws.pose_g.clear();
     ws.pose_g.resize(n, Vector6::zeros());
-    ws.poses.clear();
-    ws.poses.extend(
-        vars.frames
-            .iter()
-            .map(|x| FramePose::new(x, &problem.extrinsics)),
-    );
+    frame_poses(vars, &problem.extrinsics, &mut ws.poses);
     let (pose_h, pose_g, poses) = (&mut ws.pose_h, &mut ws.pose_g, &ws.poses);
     for p in &problem.projections {
         let Some(lin) = p.linearize_at(
@@ -302,26 +311,32 @@ pub fn linearize_into(
         if p.i == p.j {
             // Both Jacobians act on the same frame: its block sees their sum.
             let jc = ji + jj;
-            pose_h[p.i * n + p.i] += jc.tr_mul(&jc);
-            pose_g[p.i] += jc.tr_mul(&r);
-            lm.add_hxl(p.i, jc.tr_mul(&jl));
+            add_tr_mul_upper(&mut pose_h[p.i * n + p.i], &jc);
+            add_tr_mul_vec(&mut pose_g[p.i], &jc, &r);
+            lm.add_hxl(p.i, tr_mul_vec(&jc, &jl));
             continue;
         }
-        pose_h[p.i * n + p.i] += ji.tr_mul(&ji);
-        pose_h[p.j * n + p.j] += jj.tr_mul(&jj);
+        add_tr_mul_upper(&mut pose_h[p.i * n + p.i], &ji);
+        add_tr_mul_upper(&mut pose_h[p.j * n + p.j], &jj);
         if p.i < p.j {
-            pose_h[p.i * n + p.j] += ji.tr_mul(&jj);
+            add_tr_mul(&mut pose_h[p.i * n + p.j], &ji, &jj);
         } else {
-            pose_h[p.j * n + p.i] += jj.tr_mul(&ji);
+            add_tr_mul(&mut pose_h[p.j * n + p.i], &jj, &ji);
         }
-        pose_g[p.i] += ji.tr_mul(&r);
-        pose_g[p.j] += jj.tr_mul(&r);
-        lm.add_hxl(p.i, ji.tr_mul(&jl));
-        lm.add_hxl(p.j, jj.tr_mul(&jl));
+        add_tr_mul_vec(&mut pose_g[p.i], &ji, &r);
+        add_tr_mul_vec(&mut pose_g[p.j], &jj, &r);
+        lm.add_hxl(p.i, tr_mul_vec(&ji, &jl));
+        lm.add_hxl(p.j, tr_mul_vec(&jj, &jl));
     }
     for a in 0..n {
         let mut gseg = gx.fixed_rows_mut::<6>(a * FRAME_DIM);
         gseg += pose_g[a];
+        let d = &mut pose_h[a * n + a];
+        for c in 0..6 {
+            for r in c + 1..6 {
+                d[(r, c)] = d[(c, r)];
+            }
+        }
         add_pose_block(hxx, a, a, &pose_h[a * n + a]);
         for b in a + 1..n {
             let blk = &pose_h[a * n + b];
@@ -330,6 +345,48 @@ pub fn linearize_into(
         }
     }
     ne.cost = cost;
+}
+
+/// One projection's 2-row Jacobian block.
+type Jac2x6 = nalgebra::SMatrix<f64, 2, 6>;
+
+/// `acc += aᵀ·b` for 2-row `a`, `b`, written out: each entry adds `a₀ᵣb₀꜀ + a₁ᵣb₁꜀`, the value
+/// nalgebra's `a.tr_mul(&b)` gives it, without that call's per-entry column views and the
+/// separate 6×6 `+=` (together ~5 % of a run).
+#[inline]
+fn add_tr_mul(acc: &mut Matrix6<f64>, a: &Jac2x6, b: &Jac2x6) {
+    for c in 0..6 {
+        let (b0, b1) = (b[(0, c)], b[(1, c)]);
+        for r in 0..6 {
+            acc[(r, c)] += a[(0, r)] * b0 + a[(1, r)] * b1;
+        }
+    }
+}
+
+/// The upper triangle (`r ≤ c`) of `acc += aᵀ·a`; the caller mirrors it once at the end (the
+/// mirrored entries are the same products, so the result equals the full product's).
+#[inline]
+fn add_tr_mul_upper(acc: &mut Matrix6<f64>, a: &Jac2x6) {
+    for c in 0..6 {
+        let (b0, b1) = (a[(0, c)], a[(1, c)]);
+        for r in 0..=c {
+            acc[(r, c)] += a[(0, r)] * b0 + a[(1, r)] * b1;
+        }
+    }
+}
+
+/// `aᵀ·v` for a 2-row `a` (the entries of nalgebra's `a.tr_mul(&v)`).
+#[inline]
+fn tr_mul_vec(a: &Jac2x6, v: &nalgebra::Vector2<f64>) -> Vector6<f64> {
+    Vector6::from_fn(|r, _| a[(0, r)] * v[0] + a[(1, r)] * v[1])
+}
+
+/// `acc += aᵀ·v`.
+#[inline]
+fn add_tr_mul_vec(acc: &mut Vector6<f64>, a: &Jac2x6, v: &nalgebra::Vector2<f64>) {
+    for r in 0..6 {
+        acc[r] += a[(0, r)] * v[0] + a[(1, r)] * v[1];
+    }
 }
 
 /// Ceres's LM diagonal: `clamp(diag, 1e-6, 1e32)`.
@@ -601,23 +658,31 @@ pub fn solve_dense(ne: &NormalEquations, lambda: f64) -> Option<Step> {
 
 /// `vars ⊞ step`.
 pub fn apply_step(vars: &Variables, step: &Step) -> Variables {
-    let frames = vars
-        .frames
-        .iter()
-        .enumerate()
-        .map(|(k, f)| {
-            f.retract(&FrameTangent::from_iterator(
-                step.dx.rows(k * FRAME_DIM, FRAME_DIM).iter().cloned(),
-            ))
-        })
-        .collect();
-    let inv_depths = vars
-        .inv_depths
-        .iter()
-        .zip(step.dl.iter())
-        .map(|(r, d)| r + d)
-        .collect();
-    Variables { frames, inv_depths }
+    let mut out = Variables {
+        frames: Vec::new(),
+        inv_depths: Vec::new(),
+    };
+    apply_step_into(vars, step, &mut out);
+    out
+}
+
+/// [`apply_step`] into `out`, reusing its allocations (the trust-region loops keep one trial
+/// point for the whole solve instead of allocating a new one per attempted step).
+pub fn apply_step_into(vars: &Variables, step: &Step, out: &mut Variables) {
+    out.frames.clear();
+    out.frames.extend(
+        vars.frames
+            .iter()
+            .enumerate()
+            .map(|(k, f)| f.retract(&step.dx.fixed_rows::<FRAME_DIM>(k * FRAME_DIM).into_owned())),
+    );
+    out.inv_depths.clear();
+    out.inv_depths.extend(
+        vars.inv_depths
+            .iter()
+            .zip(step.dl.iter())
+            .map(|(r, d)| r + d),
+    );
 }
 
 /// Runs the trust-region loop of `opts.strategy` from `vars` (updated in place to the best
@@ -701,9 +766,10 @@ impl<'a> TrustRegionRun<'a> {
 
     /// Takes the trial point; relinearises there unless the iteration budget is spent.
     /// Returns whether the relative cost decrease met the function tolerance (converged).
-    fn accept(&mut self, vars: &mut Variables, trial: Variables, new_cost: f64) -> bool {
+    /// `trial` is swapped into `vars` (its old contents become the next trial's buffer).
+    fn accept(&mut self, vars: &mut Variables, trial: &mut Variables, new_cost: f64) -> bool {
         let rel = (self.cost - new_cost) / self.cost.max(1e-300);
-        *vars = trial;
+        std::mem::swap(vars, trial);
         self.cost = new_cost;
         self.accepted += 1;
         if rel < self.opts.function_tolerance {
@@ -742,6 +808,7 @@ fn solve_lm(problem: &Problem, vars: &mut Variables, opts: &SolverOptions) -> So
     let mut termination = Termination::MaxIterations;
     let mut failures = 0;
     let mut ws = SchurWorkspace::default();
+    let mut trial = vars.clone();
     while run.iterations < opts.max_iterations {
         if run.out_of_time() {
             termination = Termination::MaxTime;
@@ -764,8 +831,8 @@ fn solve_lm(problem: &Problem, vars: &mut Variables, opts: &SolverOptions) -> So
             termination = Termination::Converged;
             break;
         }
-        let trial = apply_step(vars, &step);
-        let new_cost = evaluate_cost(problem, &trial);
+        apply_step_into(vars, &step, &mut trial);
+        let new_cost = evaluate_cost_with(problem, &trial, &mut run.lws);
         let (ok, new_cost) = match new_cost {
             Some(c) if step.model_decrease > 0.0 && c < run.cost => (true, c),
             _ => (false, f64::INFINITY),
@@ -775,7 +842,7 @@ fn solve_lm(problem: &Problem, vars: &mut Variables, opts: &SolverOptions) -> So
             lambda *= (1.0f64 / 3.0).max(1.0 - (2.0 * rho - 1.0).powi(3));
             lambda = lambda.max(1e-12);
             nu = 2.0;
-            if run.accept(vars, trial, new_cost) {
+            if run.accept(vars, &mut trial, new_cost) {
                 termination = Termination::Converged;
                 break;
             }
@@ -932,6 +999,7 @@ fn solve_dogleg(problem: &Problem, vars: &mut Variables, opts: &SolverOptions) -
     let mut mu = DOGLEG_MIN_MU;
     let mut ws = SchurWorkspace::default();
     let mut cache: Option<DoglegCache> = None;
+    let mut trial = vars.clone();
     while run.iterations < opts.max_iterations {
         if run.out_of_time() {
             termination = Termination::MaxTime;
@@ -968,8 +1036,8 @@ fn solve_dogleg(problem: &Problem, vars: &mut Variables, opts: &SolverOptions) -
             dl,
             model_decrease,
         };
-        let trial = apply_step(vars, &step);
-        let (rho, new_cost) = match evaluate_cost(problem, &trial) {
+        apply_step_into(vars, &step, &mut trial);
+        let (rho, new_cost) = match evaluate_cost_with(problem, &trial, &mut run.lws) {
             Some(c) if model_decrease > 0.0 => ((run.cost - c) / model_decrease, c),
             _ => (f64::NEG_INFINITY, f64::INFINITY),
         };
@@ -983,7 +1051,7 @@ fn solve_dogleg(problem: &Problem, vars: &mut Variables, opts: &SolverOptions) -
             radius = radius.min(DOGLEG_MAX_RADIUS);
             mu = DOGLEG_MIN_MU.max(2.0 * mu / DOGLEG_MU_INCREASE);
             cache = None;
-            if run.accept(vars, trial, new_cost) {
+            if run.accept(vars, &mut trial, new_cost) {
                 termination = Termination::Converged;
                 break;
             }
@@ -1150,6 +1218,7 @@ pub mod testbed {
 pub(crate) mod tests {
     use super::testbed::{Window, synthetic_window, window_problem};
     use super::*;
+    use crate::state::FrameTangent;
     use rand::{RngExt, SeedableRng};
 
     fn perturbed_start(w: &Window, seed: u64) -> Variables {

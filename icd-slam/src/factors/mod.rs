@@ -60,34 +60,46 @@ pub trait FrameFactor {
         hxx: &mut DMatrix<f64>,
         gx: &mut DVector<f64>,
     ) -> Option<f64> {
-        use crate::state::FRAME_DIM;
-        let frames = self.frames();
-        if let Some(dn) = self.normal_equations(states) {
-            for (ka, a) in frames.iter().enumerate() {
-                let mut gseg = gx.fixed_rows_mut::<FRAME_DIM>(a * FRAME_DIM);
-                gseg += dn.g.fixed_rows::<FRAME_DIM>(ka * FRAME_DIM);
-                for (kb, b) in frames.iter().enumerate() {
-                    let mut blk =
-                        hxx.fixed_view_mut::<FRAME_DIM, FRAME_DIM>(a * FRAME_DIM, b * FRAME_DIM);
-                    blk +=
-                        dn.h.fixed_view::<FRAME_DIM, FRAME_DIM>(ka * FRAME_DIM, kb * FRAME_DIM);
-                }
-            }
-            return Some(dn.cost);
-        }
-        let lin = self.linearize(states)?;
-        for (a, ja) in frames.iter().zip(&lin.jacobians) {
-            let ga = ja.tr_mul(&lin.residual);
-            let mut gseg = gx.rows_mut(a * FRAME_DIM, FRAME_DIM);
-            gseg += ga;
-            for (b, jb) in frames.iter().zip(&lin.jacobians) {
-                let hab = ja.tr_mul(jb);
-                let mut blk = hxx.view_mut((a * FRAME_DIM, b * FRAME_DIM), (FRAME_DIM, FRAME_DIM));
-                blk += hab;
-            }
-        }
-        Some(0.5 * lin.residual.norm_squared())
+        accumulate_dense(self, states, hxx, gx)
     }
+}
+
+/// The default [`FrameFactor::accumulate`]: through [`FrameFactor::normal_equations`] if the
+/// factor has it, else through [`FrameFactor::linearize`]'s dynamic matrices. Factors with their
+/// own `accumulate` are tested against it.
+pub(crate) fn accumulate_dense<F: FrameFactor + ?Sized>(
+    f: &F,
+    states: &[FrameState],
+    hxx: &mut DMatrix<f64>,
+    gx: &mut DVector<f64>,
+) -> Option<f64> {
+    use crate::state::FRAME_DIM;
+    let frames = f.frames();
+    if let Some(dn) = f.normal_equations(states) {
+        for (ka, a) in frames.iter().enumerate() {
+            let mut gseg = gx.fixed_rows_mut::<FRAME_DIM>(a * FRAME_DIM);
+            gseg += dn.g.fixed_rows::<FRAME_DIM>(ka * FRAME_DIM);
+            for (kb, b) in frames.iter().enumerate() {
+                let mut blk =
+                    hxx.fixed_view_mut::<FRAME_DIM, FRAME_DIM>(a * FRAME_DIM, b * FRAME_DIM);
+                blk +=
+                    dn.h.fixed_view::<FRAME_DIM, FRAME_DIM>(ka * FRAME_DIM, kb * FRAME_DIM);
+            }
+        }
+        return Some(dn.cost);
+    }
+    let lin = f.linearize(states)?;
+    for (a, ja) in frames.iter().zip(&lin.jacobians) {
+        let ga = ja.tr_mul(&lin.residual);
+        let mut gseg = gx.rows_mut(a * FRAME_DIM, FRAME_DIM);
+        gseg += ga;
+        for (b, jb) in frames.iter().zip(&lin.jacobians) {
+            let hab = ja.tr_mul(jb);
+            let mut blk = hxx.view_mut((a * FRAME_DIM, b * FRAME_DIM), (FRAME_DIM, FRAME_DIM));
+            blk += hab;
+        }
+    }
+    Some(0.5 * lin.residual.norm_squared())
 }
 
 /// A borrowed factor is a factor: the estimator hands the solver its marginalization prior by
@@ -177,6 +189,25 @@ pub(crate) mod test_support {
                 .copy_from(b);
         }
         j
+    }
+
+    /// Checks a factor's own `accumulate` and `cost` against the generic path through
+    /// `linearize` ([`super::accumulate_dense`], `½‖r‖²`): the same numbers bit for bit (the
+    /// direct forms sum the same non-zero products in the same order).
+    pub fn check_direct_accumulate(f: &dyn super::FrameFactor, states: &[FrameState]) {
+        let dim = FRAME_DIM * states.len();
+        // A non-zero starting system, as in the solver (other factors already added).
+        let h0 = nalgebra::DMatrix::from_fn(dim, dim, |r, c| ((r * 7 + c * 3) % 11) as f64 - 5.0);
+        let g0 = DVector::from_fn(dim, |r, _| (r % 5) as f64 - 2.0);
+        let (mut h_direct, mut g_direct) = (h0.clone(), g0.clone());
+        let (mut h_dense, mut g_dense) = (h0, g0);
+        let c_direct = f.accumulate(states, &mut h_direct, &mut g_direct);
+        let c_dense = super::accumulate_dense(f, states, &mut h_dense, &mut g_dense);
+        assert_eq!(c_direct, c_dense, "{} cost", f.name());
+        assert_eq!(h_direct, h_dense, "{} H", f.name());
+        assert_eq!(g_direct, g_dense, "{} g", f.name());
+        let lin = f.linearize(states).expect("factor evaluates");
+        assert_eq!(f.cost(states), Some(0.5 * lin.residual.norm_squared()));
     }
 
     /// Checks any FrameFactor's Jacobians by finite differences.

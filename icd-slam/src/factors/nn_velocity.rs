@@ -108,6 +108,27 @@ impl FrameFactor for VelocityFactor {
     fn name(&self) -> &'static str {
         "nn_velocity"
     }
+    fn cost(&self, states: &[FrameState]) -> Option<f64> {
+        let r = (states[self.slot].v - self.v_meas).component_mul(&self.sqrt_info);
+        Some(0.5 * r.norm_squared())
+    }
+    /// `J` is diagonal on the velocity block: three entries of `JᵀJ` and `Jᵀr` (the generic
+    /// path allocates a 3×15 Jacobian and two dynamic products per evaluation).
+    fn accumulate(
+        &self,
+        states: &[FrameState],
+        hxx: &mut DMatrix<f64>,
+        gx: &mut DVector<f64>,
+    ) -> Option<f64> {
+        let r = (states[self.slot].v - self.v_meas).component_mul(&self.sqrt_info);
+        let o = self.slot * FRAME_DIM + O_V;
+        for k in 0..3 {
+            let s = self.sqrt_info[k];
+            gx[o + k] += s * r[k];
+            hxx[(o + k, o + k)] += s * s;
+        }
+        Some(0.5 * r.norm_squared())
+    }
 }
 
 /// What the oracle reports as the displacement of the window ending at `t`.
@@ -221,7 +242,9 @@ pub fn procrustes_rotation(pairs: &[(Matrix3<f64>, Matrix3<f64>)]) -> Option<Rot
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::factors::test_support::{check_frame_factor, random_state, rng};
+    use crate::factors::test_support::{
+        check_direct_accumulate, check_frame_factor, random_state, rng,
+    };
     use crate::geometry::exp_so3;
     use icd_data::PoseSample;
     use nalgebra::UnitQuaternion;
@@ -239,7 +262,14 @@ mod tests {
             .into_inner();
         let f = VelocityFactor::new(0, &m, &r, VarianceScaling::Paper, 1.0).unwrap();
         let mut g = rng(1);
-        check_frame_factor(&f, &[random_state(&mut g, 0.0)]);
+        let states = [random_state(&mut g, 0.0), random_state(&mut g, 0.1)];
+        check_frame_factor(&f, &states[..1]);
+        check_direct_accumulate(&f, &states);
+        let f1 = VelocityFactor {
+            slot: 1,
+            ..f.clone()
+        };
+        check_direct_accumulate(&f1, &states);
         assert!((f.sqrt_info - Vector3::new(5.0, 10.0, 2.0)).norm() < 1e-12);
         assert!((f.v_meas - r * m.displacement_m).norm() < 1e-12);
         // A half-second window: the paper weighting ignores Δt, the propagated one does not.

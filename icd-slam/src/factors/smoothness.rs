@@ -50,12 +50,40 @@ impl FrameFactor for SmoothnessFactor {
     fn name(&self) -> &'static str {
         "smoothness"
     }
+    fn cost(&self, states: &[FrameState]) -> Option<f64> {
+        let a = (states[self.j].v - states[self.i].v) / self.dt;
+        Some(0.5 * a.component_mul(&self.sqrt_info).norm_squared())
+    }
+    /// `J_i = −J_j` is diagonal on the velocity blocks: 12 entries of `JᵀJ` and 6 of `Jᵀr`,
+    /// as [`Self::linearize`]'s Jacobians give them (same products, no dynamic matrices).
+    fn accumulate(
+        &self,
+        states: &[FrameState],
+        hxx: &mut DMatrix<f64>,
+        gx: &mut DVector<f64>,
+    ) -> Option<f64> {
+        let a = (states[self.j].v - states[self.i].v) / self.dt;
+        let r = a.component_mul(&self.sqrt_info);
+        let (oi, oj) = (self.i * FRAME_DIM + O_V, self.j * FRAME_DIM + O_V);
+        for k in 0..3 {
+            let (ji, jj) = (-self.sqrt_info[k] / self.dt, self.sqrt_info[k] / self.dt);
+            gx[oi + k] += ji * r[k];
+            gx[oj + k] += jj * r[k];
+            hxx[(oi + k, oi + k)] += ji * ji;
+            hxx[(oi + k, oj + k)] += ji * jj;
+            hxx[(oj + k, oi + k)] += jj * ji;
+            hxx[(oj + k, oj + k)] += jj * jj;
+        }
+        Some(0.5 * r.norm_squared())
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::factors::test_support::{check_frame_factor, random_state, rng};
+    use crate::factors::test_support::{
+        check_direct_accumulate, check_frame_factor, random_state, rng,
+    };
 
     #[test]
     fn jacobians_and_value() {
@@ -63,6 +91,9 @@ mod tests {
         let s = vec![random_state(&mut g, 0.0), random_state(&mut g, 0.1)];
         let f = SmoothnessFactor::new(0, 1, 0.1, Vector3::new(1.0, 4.0, 9.0)).unwrap();
         check_frame_factor(&f, &s);
+        check_direct_accumulate(&f, &s);
+        let backwards = SmoothnessFactor::new(1, 0, 0.1, Vector3::new(1.0, 4.0, 9.0)).unwrap();
+        check_direct_accumulate(&backwards, &s);
         let r = f.linearize(&s).unwrap().residual;
         let expect = ((s[1].v - s[0].v) / 0.1).component_mul(&Vector3::new(1.0, 2.0, 3.0));
         assert!((r - DVector::from_column_slice(expect.as_slice())).norm() < 1e-12);
