@@ -80,66 +80,47 @@ pub struct ImuStep {
     pub gyr: Vector3<f64>,
 }
 
-/// The non-zero entries of each row of a 15-row matrix with at most 18 columns, in increasing
-/// column order: the sparse operand of [`Preintegration::propagate`]'s products.
-struct SparseRows {
-    cols: [[u8; 18]; 15],
-    vals: [[f64; 18]; 15],
-    len: [usize; 15],
+/// `f·x` for a sparse `f` (F of [`Preintegration::propagate`]): column by column, each column
+/// `k` of `f` is added only over its span of non-zero rows. Every entry sums `f[i,k]·x[k,j]`
+/// over increasing `k` like nalgebra's dense product; the skipped terms are exact zeros.
+fn mul_sparse(f: &Matrix15, x: &Matrix15) -> Matrix15 {
+    let mut span = [(0usize, 0usize); 15];
+    for (k, s) in span.iter_mut().enumerate() {
+        let col = &f.as_slice()[15 * k..15 * k + 15];
+        if let Some(lo) = col.iter().position(|v| *v != 0.0) {
+            let hi = 15 - col.iter().rev().position(|v| *v != 0.0).unwrap_or(0);
+            *s = (lo, hi);
+        }
+    }
+    let mut out = Matrix15::zeros();
+    let (fs, xs) = (f.as_slice(), x.as_slice());
+    for (j, oc) in out.as_mut_slice().chunks_exact_mut(15).enumerate() {
+        for (k, &(lo, hi)) in span.iter().enumerate() {
+            let xk = xs[15 * j + k];
+            for (o, fv) in oc[lo..hi].iter_mut().zip(&fs[15 * k + lo..15 * k + hi]) {
+                *o += fv * xk;
+            }
+        }
+    }
+    out
 }
 
-impl SparseRows {
-    fn of<const C: usize>(m: &SMatrix<f64, 15, C>) -> Self {
-        let mut s = Self {
-            cols: [[0; 18]; 15],
-            vals: [[0.0; 18]; 15],
-            len: [0; 15],
-        };
-        for i in 0..15 {
-            for k in 0..C {
-                let x = m[(i, k)];
-                if x != 0.0 {
-                    let n = s.len[i];
-                    s.cols[i][n] = k as u8;
-                    s.vals[i][n] = x;
-                    s.len[i] = n + 1;
+/// `x·fᵀ` for a sparse `f` with `C` columns: column `j` of the result adds column `k` of `x`
+/// times `f[j,k]` for the non-zero `f[j,k]` only, in increasing `k` (nalgebra's order).
+fn mul_tr_sparse<const C: usize>(x: &SMatrix<f64, 15, C>, f: &SMatrix<f64, 15, C>) -> Matrix15 {
+    let mut out = Matrix15::zeros();
+    let xs = x.as_slice();
+    for (j, oc) in out.as_mut_slice().chunks_exact_mut(15).enumerate() {
+        for k in 0..C {
+            let v = f[(j, k)];
+            if v != 0.0 {
+                for (o, xv) in oc.iter_mut().zip(&xs[15 * k..15 * k + 15]) {
+                    *o += xv * v;
                 }
             }
         }
-        s
     }
-
-    /// `self·x`, each entry summed over increasing `k` (as nalgebra's dense product; the
-    /// skipped terms are exact zeros).
-    fn mul(&self, x: &Matrix15) -> Matrix15 {
-        let mut out = Matrix15::zeros();
-        for j in 0..15 {
-            let xj = x.column(j);
-            for i in 0..15 {
-                let mut acc = 0.0;
-                for n in 0..self.len[i] {
-                    acc += self.vals[i][n] * xj[self.cols[i][n] as usize];
-                }
-                out[(i, j)] = acc;
-            }
-        }
-        out
-    }
-
-    /// `x·selfᵀ` for `x` with the same number of columns, each entry summed over increasing `k`.
-    fn mul_tr<const C: usize>(&self, x: &SMatrix<f64, 15, C>) -> Matrix15 {
-        let mut out = Matrix15::zeros();
-        for j in 0..15 {
-            for i in 0..15 {
-                let mut acc = 0.0;
-                for n in 0..self.len[j] {
-                    acc += x[(i, self.cols[j][n] as usize)] * self.vals[j][n];
-                }
-                out[(i, j)] = acc;
-            }
-        }
-        out
-    }
+    out
 }
 
 /// Preintegrated IMU measurement between two frames (VINS `IntegrationBase`).
@@ -297,20 +278,19 @@ impl Preintegration {
         v.fixed_view_mut::<3, 3>(O_BA, 12).copy_from(&(id * dt));
         v.fixed_view_mut::<3, 3>(O_BG, 15).copy_from(&(id * dt));
 
-        // `J ← F·J`, `P ← F·P·Fᵀ + V·Q·Vᵀ` on the non-zero entries only: F has 81 of 225, V 84
-        // of 270, Q is diagonal (≈ 4× fewer products than the dense 15×15 / 15×18 products,
-        // which were ~5 % of a whole run). Each entry sums the same non-zero products in the
-        // same increasing order as nalgebra's dense product, so the result is bit-identical
-        // (test `sparse_propagation_equals_the_dense_products`).
-        let fs = SparseRows::of(&f);
-        let vs = SparseRows::of(&v);
-        self.jacobian = fs.mul(&self.jacobian);
-        let fp = fs.mul(&self.covariance);
+        // `J ← F·J`, `P ← F·P·Fᵀ + V·Q·Vᵀ` skipping zeros: F has 81 non-zeros of 225, V 84 of
+        // 270, Q is diagonal; ~6.7k multiply-adds instead of the dense products' 19k (which
+        // were ~6 % of a whole run, one propagation per 1 kHz sample plus repropagations). Each
+        // entry sums the same non-zero products in the same increasing order as nalgebra's
+        // dense product, so the result is bit-identical (test
+        // `sparse_propagation_equals_the_dense_products`).
+        self.jacobian = mul_sparse(&f, &self.jacobian);
+        let fp = mul_sparse(&f, &self.covariance);
         let mut vq = v;
         for (k, mut col) in vq.column_iter_mut().enumerate() {
             col *= self.q_noise[(k, k)];
         }
-        self.covariance = fs.mul_tr(&fp) + vs.mul_tr(&vq);
+        self.covariance = mul_tr_sparse(&fp, &f) + mul_tr_sparse(&vq, &v);
 
         self.delta_p = dp;
         self.delta_v = dv;
@@ -626,13 +606,12 @@ mod tests {
             let p = a * a.transpose();
             let q = noise().q_matrix();
 
-            let (fs, vs) = (SparseRows::of(&f), SparseRows::of(&v));
-            assert_eq!(fs.mul(&j), f * j);
+            assert_eq!(mul_sparse(&f, &j), f * j);
             let mut vq = v;
             for (k, mut col) in vq.column_iter_mut().enumerate() {
                 col *= q[(k, k)];
             }
-            let sparse = fs.mul_tr(&fs.mul(&p)) + vs.mul_tr(&vq);
+            let sparse = mul_tr_sparse(&mul_sparse(&f, &p), &f) + mul_tr_sparse(&vq, &v);
             let dense = f * p * f.transpose() + v * q * v.transpose();
             assert_eq!(sparse, dense);
         }

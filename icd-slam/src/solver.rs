@@ -29,7 +29,7 @@
 //! reference LM run to the same solution).
 
 use crate::factors::FrameFactor;
-use crate::factors::projection::{Extrinsics, FramePose, ProjectionFactor};
+use crate::factors::projection::{Extrinsics, FramePose, PairPose, ProjectionFactor};
 use crate::state::{FRAME_DIM, FrameState};
 use nalgebra::{DMatrix, DVector, Matrix6, Vector6};
 use std::time::Instant;
@@ -174,11 +174,27 @@ fn invalid_projection_cost(f: &ProjectionFactor, delta: Option<f64>) -> f64 {
     0.5 * huber(f.sqrt_info * f.sqrt_info, delta).0
 }
 
-/// The frame poses every projection reads, computed once per evaluation into `poses` (a
-/// buffer the trust-region loop reuses).
-fn frame_poses(vars: &Variables, ext: &Extrinsics, poses: &mut Vec<FramePose>) {
-    poses.clear();
-    poses.extend(vars.frames.iter().map(|x| FramePose::new(x, ext)));
+/// The frame poses every projection reads, computed once per evaluation into `ws.poses` (a
+/// buffer the trust-region loop reuses), and the frame-pair cache `ws.pairs` emptied for it.
+fn frame_poses(vars: &Variables, ext: &Extrinsics, ws: &mut LinearizeWorkspace) {
+    ws.poses.clear();
+    ws.poses
+        .extend(vars.frames.iter().map(|x| FramePose::new(x, ext)));
+    let n = vars.frames.len();
+    ws.pairs.clear();
+    ws.pairs.resize(n * n, None);
+}
+
+/// The [`PairPose`] of anchor `i` and target `j`, computed on first use in this evaluation.
+#[inline]
+fn pair_pose<'w>(
+    pairs: &'w mut [Option<PairPose>],
+    poses: &[FramePose],
+    i: usize,
+    j: usize,
+    ext: &Extrinsics,
+) -> &'w PairPose {
+    pairs[i * poses.len() + j].get_or_insert_with(|| PairPose::new(&poses[i], &poses[j], ext))
 }
 
 /// Total cost `½ Σ ρ(‖r‖²)` of `vars`; `None` if any term is non-finite.
@@ -198,15 +214,11 @@ fn evaluate_cost_with(
             cost += c;
         }
     }
-    frame_poses(vars, &problem.extrinsics, &mut ws.poses);
-    let poses = &ws.poses;
+    frame_poses(vars, &problem.extrinsics, ws);
+    let (poses, pairs) = (&ws.poses, &mut ws.pairs);
     for p in &problem.projections {
-        cost += match p.residual_at(
-            &poses[p.i],
-            &poses[p.j],
-            vars.inv_depths[p.landmark],
-            &problem.extrinsics,
-        ) {
+        let pair = pair_pose(pairs, poses, p.i, p.j, &problem.extrinsics);
+        cost += match p.residual_pair(pair, vars.inv_depths[p.landmark]) {
             Some(r) => 0.5 * huber(r.norm_squared(), problem.huber).0,
             None => invalid_projection_cost(p, problem.huber),
         };
@@ -234,12 +246,15 @@ pub fn linearize(problem: &Problem, vars: &Variables) -> NormalEquations {
     ne
 }
 
-/// Scratch of [`linearize_into`]: the per-frame-pair pose blocks of the projections.
+/// Scratch of [`linearize_into`] (and of the trial costs): the per-frame-pair pose blocks of the
+/// projections, the frame poses and the frame-pair transforms of the current evaluation.
 #[derive(Debug, Clone, Default)]
 pub struct LinearizeWorkspace {
     pose_h: Vec<Matrix6<f64>>,
     pose_g: Vec<Vector6<f64>>,
     poses: Vec<FramePose>,
+    /// `pairs[i·n + j]`: [`PairPose`] of anchor `i`, target `j`, filled on first use.
+    pairs: Vec<Option<PairPose>>,
 }
 
 /// [`linearize`] into caller-owned buffers (`ne`'s matrices and landmark blocks keep their
@@ -288,11 +303,12 @@ pub fn linearize_into(
     ws.pose_h.resize(n * n, Matrix6::zeros());
     ws.pose_g.clear();
     ws.pose_g.resize(n, Vector6::zeros());
-    frame_poses(vars, &problem.extrinsics, &mut ws.poses);
-    let (pose_h, pose_g, poses) = (&mut ws.pose_h, &mut ws.pose_g, &ws.poses);
+    frame_poses(vars, &problem.extrinsics, ws);
+    let (pose_h, pose_g, poses, pairs) = (&mut ws.pose_h, &mut ws.pose_g, &ws.poses, &mut ws.pairs);
     for p in &problem.projections {
-        let Some(lin) = p.linearize_at(
-            &poses[p.i],
+        let pair = pair_pose(pairs, poses, p.i, p.j, &problem.extrinsics);
+        let Some(lin) = p.linearize_pair(
+            pair,
             &poses[p.j],
             vars.inv_depths[p.landmark],
             &problem.extrinsics,

@@ -81,7 +81,100 @@ impl FramePose {
     }
 }
 
+/// What every projection from anchor frame `i` into target frame `j` shares, computed once per
+/// evaluation of the window for each frame pair that has projections (a window has ~10² pairs
+/// but ~10³ projections): the rigid transform camera i → camera j and the rotation body i →
+/// camera j. With it a projection's point costs one 3×3 product instead of four
+/// (`point_in_target_at`), and its Jacobians two fewer.
+#[derive(Debug, Clone, Copy)]
+pub struct PairPose {
+    /// `R_cj_ci = ricᵀ·R_jᵀ·R_i·ric`.
+    pub r_cj_ci: Matrix3<f64>,
+    /// `t_cj_ci = ricᵀ·(R_jᵀ·(R_i·tic + p_i − p_j) − tic)`.
+    pub t_cj_ci: Vector3<f64>,
+    /// `ricᵀ·R_jᵀ·R_i` (body i → camera j).
+    pub r_cj_bi: Matrix3<f64>,
+}
+
+impl PairPose {
+    pub fn new(pi: &FramePose, pj: &FramePose, ext: &Extrinsics) -> Self {
+        let r_cj_bi = pj.ric_t_r_t * pi.r;
+        Self {
+            r_cj_ci: r_cj_bi * ext.ric,
+            t_cj_ci: pj.ric_t_r_t * (pi.r * ext.tic + (pi.p - pj.p)) - ext.ric.tr_mul(&ext.tic),
+            r_cj_bi,
+        }
+    }
+}
+
 impl ProjectionFactor {
+    /// `P_cj` from the pair's transform, or `None` for a non-positive inverse depth.
+    #[inline]
+    fn point_in_target_pair(&self, pair: &PairPose, rho: f64) -> Option<Vector3<f64>> {
+        if !(rho > 0.0 && rho.is_finite()) {
+            return None;
+        }
+        Some(pair.r_cj_ci * (self.pts_i / rho) + pair.t_cj_ci)
+    }
+
+    /// [`Self::residual`] from the pair's cached transform (what the solver's cost uses).
+    #[inline]
+    pub fn residual_pair(&self, pair: &PairPose, rho: f64) -> Option<Vector2<f64>> {
+        let p = self.point_in_target_pair(pair, rho)?;
+        if p.z < MIN_DEPTH_M {
+            return None;
+        }
+        Some(self.sqrt_info * (Vector2::new(p.x / p.z, p.y / p.z) - self.pts_j.xy()))
+    }
+
+    /// [`Self::linearize`] from the pair's cached transform and the target frame's pose (what the
+    /// solver's linearisation uses). Same chain as [`Self::linearize_at`]; the products that only
+    /// depend on the frames come from `pair`, and the depth column is
+    /// `reduce·R_cj_ci·(−pts_i/ρ²)` (`= reduce·ricᵀR_jᵀR_i·ric·(−pts_i/ρ²)`).
+    pub fn linearize_pair(
+        &self,
+        pair: &PairPose,
+        pj: &FramePose,
+        rho: f64,
+        ext: &Extrinsics,
+    ) -> Option<ProjectionJacobians> {
+        let p_cj = self.point_in_target_pair(pair, rho)?;
+        let z = p_cj.z;
+        if z < MIN_DEPTH_M {
+            return None;
+        }
+        let residual = self.sqrt_info * (Vector2::new(p_cj.x / z, p_cj.y / z) - self.pts_j.xy());
+        let reduce = self.sqrt_info
+            * Matrix2x3::new(
+                1.0 / z,
+                0.0,
+                -p_cj.x / (z * z),
+                0.0,
+                1.0 / z,
+                -p_cj.y / (z * z),
+            );
+        let p_ci = self.pts_i / rho;
+        let p_bi = ext.ric * p_ci + ext.tic;
+        let p_bj = ext.ric * p_cj + ext.tic;
+        let a = reduce * pj.ric_t_r_t;
+        let a_ri = reduce * pair.r_cj_bi;
+        let mut j_i = SMatrix::<f64, 2, 6>::zeros();
+        j_i.fixed_view_mut::<2, 3>(0, 0).copy_from(&a);
+        j_i.fixed_view_mut::<2, 3>(0, 3)
+            .copy_from(&(a_ri * -skew(&p_bi)));
+        let mut j_j = SMatrix::<f64, 2, 6>::zeros();
+        j_j.fixed_view_mut::<2, 3>(0, 0).copy_from(&(-a));
+        j_j.fixed_view_mut::<2, 3>(0, 3)
+            .copy_from(&(reduce * ext.ric.transpose() * skew(&p_bj)));
+        let j_rho = reduce * (pair.r_cj_ci * (-p_ci / rho));
+        Some(ProjectionJacobians {
+            residual,
+            j_i,
+            j_j,
+            j_rho,
+        })
+    }
+
     /// The point in the target camera, or `None` for a non-positive inverse depth.
     pub fn point_in_target(
         &self,
@@ -258,6 +351,61 @@ mod tests {
                 DVector::from_column_slice(r.as_slice())
             };
             crate::assert_jacobian!("projection", fun, j);
+        }
+    }
+
+    /// The pair-cached path (what the solver uses) against the uncached one and against finite
+    /// differences of its own residual.
+    #[test]
+    fn pair_path_matches_the_uncached_path_and_finite_differences() {
+        for seed in 0..5 {
+            let (xi, xj, rho, f, ext) = setup(seed);
+            let (pi, pj) = (FramePose::new(&xi, &ext), FramePose::new(&xj, &ext));
+            let pair = PairPose::new(&pi, &pj, &ext);
+            let r0 = f.residual(&xi, &xj, rho, &ext).unwrap();
+            let r1 = f.residual_pair(&pair, rho).unwrap();
+            assert!((r0 - r1).norm() < 1e-9 * (1.0 + r0.norm()), "{r0} {r1}");
+            let l0 = f.linearize(&xi, &xj, rho, &ext).unwrap();
+            let l1 = f.linearize_pair(&pair, &pj, rho, &ext).unwrap();
+            let close = |a: &[f64], b: &[f64]| {
+                let scale = a.iter().map(|x| x.abs()).fold(1.0, f64::max);
+                a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-10 * scale)
+            };
+            assert!(close(l0.residual.as_slice(), l1.residual.as_slice()));
+            assert!(
+                close(l0.j_i.as_slice(), l1.j_i.as_slice()),
+                "{} {}",
+                l0.j_i,
+                l1.j_i
+            );
+            assert!(
+                close(l0.j_j.as_slice(), l1.j_j.as_slice()),
+                "{} {}",
+                l0.j_j,
+                l1.j_j
+            );
+            assert!(close(l0.j_rho.as_slice(), l1.j_rho.as_slice()));
+
+            let mut j = DMatrix::zeros(2, 13);
+            j.view_mut((0, 0), (2, 6)).copy_from(&l1.j_i);
+            j.view_mut((0, 6), (2, 6)).copy_from(&l1.j_j);
+            j.view_mut((0, 12), (2, 1)).copy_from(&l1.j_rho);
+            let fun = |d: &DVector<f64>| {
+                let mut di = FrameTangent::zeros();
+                let mut dj = FrameTangent::zeros();
+                di.fixed_rows_mut::<6>(0).copy_from(&d.rows(0, 6));
+                dj.fixed_rows_mut::<6>(0).copy_from(&d.rows(6, 6));
+                let pi = FramePose::new(&xi.retract(&di), &ext);
+                let pj = FramePose::new(&xj.retract(&dj), &ext);
+                let r = f
+                    .residual_pair(&PairPose::new(&pi, &pj, &ext), rho + d[12])
+                    .unwrap();
+                DVector::from_column_slice(r.as_slice())
+            };
+            crate::assert_jacobian!("projection (pair)", fun, j);
+            // Refused like the uncached path.
+            assert!(f.residual_pair(&pair, -0.1).is_none());
+            assert!(f.linearize_pair(&pair, &pj, f64::NAN, &ext).is_none());
         }
     }
 
