@@ -80,29 +80,13 @@ pub struct ImuStep {
     pub gyr: Vector3<f64>,
 }
 
-/// `f·x` for a sparse `f` (F of [`Preintegration::propagate`]): column by column, each column
-/// `k` of `f` is added only over its span of non-zero rows. Every entry sums `f[i,k]·x[k,j]`
-/// over increasing `k` like nalgebra's dense product; the skipped terms are exact zeros.
+/// `f·x` for a sparse `f` (F of [`Preintegration::propagate`]), as `(xᵀ·fᵀ)ᵀ`: column `i` of
+/// `xᵀ·fᵀ` is a sum of contiguous 15-long columns of `xᵀ` scaled by the non-zeros of row `i`
+/// of `f` (vectorisable axpys; a column-by-column sparse product of `f·x` runs on 1–15-long
+/// spans instead and was no faster than the dense one). Every entry sums `f[i,k]·x[k,j]` over
+/// increasing `k` like nalgebra's dense product; the skipped terms are exact zeros.
 fn mul_sparse(f: &Matrix15, x: &Matrix15) -> Matrix15 {
-    let mut span = [(0usize, 0usize); 15];
-    for (k, s) in span.iter_mut().enumerate() {
-        let col = &f.as_slice()[15 * k..15 * k + 15];
-        if let Some(lo) = col.iter().position(|v| *v != 0.0) {
-            let hi = 15 - col.iter().rev().position(|v| *v != 0.0).unwrap_or(0);
-            *s = (lo, hi);
-        }
-    }
-    let mut out = Matrix15::zeros();
-    let (fs, xs) = (f.as_slice(), x.as_slice());
-    for (j, oc) in out.as_mut_slice().chunks_exact_mut(15).enumerate() {
-        for (k, &(lo, hi)) in span.iter().enumerate() {
-            let xk = xs[15 * j + k];
-            for (o, fv) in oc[lo..hi].iter_mut().zip(&fs[15 * k + lo..15 * k + hi]) {
-                *o += fv * xk;
-            }
-        }
-    }
-    out
+    mul_tr_sparse(&x.transpose(), f).transpose()
 }
 
 /// `x·fᵀ` for a sparse `f` with `C` columns: column `j` of the result adds column `k` of `x`
@@ -111,14 +95,18 @@ fn mul_tr_sparse<const C: usize>(x: &SMatrix<f64, 15, C>, f: &SMatrix<f64, 15, C
     let mut out = Matrix15::zeros();
     let xs = x.as_slice();
     for (j, oc) in out.as_mut_slice().chunks_exact_mut(15).enumerate() {
+        // A fixed-size accumulator stays in registers across the axpys.
+        let mut acc = [0.0f64; 15];
         for k in 0..C {
             let v = f[(j, k)];
             if v != 0.0 {
-                for (o, xv) in oc.iter_mut().zip(&xs[15 * k..15 * k + 15]) {
-                    *o += xv * v;
+                let xk: &[f64; 15] = xs[15 * k..15 * k + 15].try_into().expect("15 rows");
+                for (a, xv) in acc.iter_mut().zip(xk) {
+                    *a += xv * v;
                 }
             }
         }
+        oc.copy_from_slice(&acc);
     }
     out
 }

@@ -318,22 +318,26 @@ pub fn linearize_into(
         };
         let (rho, rho1) = huber(lin.residual.norm_squared(), problem.huber);
         cost += 0.5 * rho;
-        let w = rho1.sqrt();
-        let r = lin.residual * w;
-        let (ji, jj, jl) = (lin.j_i * w, lin.j_j * w, lin.j_rho * w);
+        // Inliers (ρ' = 1, most terms) keep their Jacobians as they are: √1·x = x exactly.
+        let (r, ji, jj, jl) = if rho1 == 1.0 {
+            (lin.residual, lin.j_i, lin.j_j, lin.j_rho)
+        } else {
+            let w = rho1.sqrt();
+            (lin.residual * w, lin.j_i * w, lin.j_j * w, lin.j_rho * w)
+        };
         let lm = &mut landmarks[p.landmark];
         lm.hll += jl.norm_squared();
         lm.gl += jl.dot(&r);
         if p.i == p.j {
             // Both Jacobians act on the same frame: its block sees their sum.
             let jc = ji + jj;
-            add_tr_mul_upper(&mut pose_h[p.i * n + p.i], &jc);
+            add_tr_mul(&mut pose_h[p.i * n + p.i], &jc, &jc);
             add_tr_mul_vec(&mut pose_g[p.i], &jc, &r);
             lm.add_hxl(p.i, tr_mul_vec(&jc, &jl));
             continue;
         }
-        add_tr_mul_upper(&mut pose_h[p.i * n + p.i], &ji);
-        add_tr_mul_upper(&mut pose_h[p.j * n + p.j], &jj);
+        add_tr_mul(&mut pose_h[p.i * n + p.i], &ji, &ji);
+        add_tr_mul(&mut pose_h[p.j * n + p.j], &jj, &jj);
         if p.i < p.j {
             add_tr_mul(&mut pose_h[p.i * n + p.j], &ji, &jj);
         } else {
@@ -347,12 +351,6 @@ pub fn linearize_into(
     for a in 0..n {
         let mut gseg = gx.fixed_rows_mut::<6>(a * FRAME_DIM);
         gseg += pose_g[a];
-        let d = &mut pose_h[a * n + a];
-        for c in 0..6 {
-            for r in c + 1..6 {
-                d[(r, c)] = d[(c, r)];
-            }
-        }
         add_pose_block(hxx, a, a, &pose_h[a * n + a]);
         for b in a + 1..n {
             let blk = &pose_h[a * n + b];
@@ -366,27 +364,28 @@ pub fn linearize_into(
 /// One projection's 2-row Jacobian block.
 type Jac2x6 = nalgebra::SMatrix<f64, 2, 6>;
 
+/// The two rows of a projection's 2×6 Jacobian block as plain arrays (contiguous, so the
+/// products below vectorise and need no bounds checks).
+#[inline]
+fn rows_of(a: &Jac2x6) -> [[f64; 6]; 2] {
+    let s = a.as_slice();
+    [
+        std::array::from_fn(|r| s[2 * r]),
+        std::array::from_fn(|r| s[2 * r + 1]),
+    ]
+}
+
 /// `acc += aᵀ·b` for 2-row `a`, `b`, written out: each entry adds `a₀ᵣb₀꜀ + a₁ᵣb₁꜀`, the value
 /// nalgebra's `a.tr_mul(&b)` gives it, without that call's per-entry column views and the
 /// separate 6×6 `+=` (together ~5 % of a run).
 #[inline]
 fn add_tr_mul(acc: &mut Matrix6<f64>, a: &Jac2x6, b: &Jac2x6) {
+    let ([a0, a1], [b0, b1]) = (rows_of(a), rows_of(b));
+    let m: &mut [f64; 36] = acc.as_mut_slice().try_into().expect("6×6");
     for c in 0..6 {
-        let (b0, b1) = (b[(0, c)], b[(1, c)]);
+        let col: &mut [f64; 6] = (&mut m[6 * c..6 * c + 6]).try_into().expect("6 rows");
         for r in 0..6 {
-            acc[(r, c)] += a[(0, r)] * b0 + a[(1, r)] * b1;
-        }
-    }
-}
-
-/// The upper triangle (`r ≤ c`) of `acc += aᵀ·a`; the caller mirrors it once at the end (the
-/// mirrored entries are the same products, so the result equals the full product's).
-#[inline]
-fn add_tr_mul_upper(acc: &mut Matrix6<f64>, a: &Jac2x6) {
-    for c in 0..6 {
-        let (b0, b1) = (a[(0, c)], a[(1, c)]);
-        for r in 0..=c {
-            acc[(r, c)] += a[(0, r)] * b0 + a[(1, r)] * b1;
+            col[r] += a0[r] * b0[c] + a1[r] * b1[c];
         }
     }
 }
@@ -394,14 +393,16 @@ fn add_tr_mul_upper(acc: &mut Matrix6<f64>, a: &Jac2x6) {
 /// `aᵀ·v` for a 2-row `a` (the entries of nalgebra's `a.tr_mul(&v)`).
 #[inline]
 fn tr_mul_vec(a: &Jac2x6, v: &nalgebra::Vector2<f64>) -> Vector6<f64> {
-    Vector6::from_fn(|r, _| a[(0, r)] * v[0] + a[(1, r)] * v[1])
+    let [a0, a1] = rows_of(a);
+    Vector6::from_fn(|r, _| a0[r] * v[0] + a1[r] * v[1])
 }
 
 /// `acc += aᵀ·v`.
 #[inline]
 fn add_tr_mul_vec(acc: &mut Vector6<f64>, a: &Jac2x6, v: &nalgebra::Vector2<f64>) {
+    let [a0, a1] = rows_of(a);
     for r in 0..6 {
-        acc[r] += a[(0, r)] * v[0] + a[(1, r)] * v[1];
+        acc[r] += a0[r] * v[0] + a1[r] * v[1];
     }
 }
 

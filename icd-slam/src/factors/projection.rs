@@ -131,6 +131,7 @@ impl ProjectionFactor {
     /// solver's linearisation uses). Same chain as [`Self::linearize_at`]; the products that only
     /// depend on the frames come from `pair`, and the depth column is
     /// `reduce·R_cj_ci·(−pts_i/ρ²)` (`= reduce·ricᵀR_jᵀR_i·ric·(−pts_i/ρ²)`).
+    #[inline]
     pub fn linearize_pair(
         &self,
         pair: &PairPose,
