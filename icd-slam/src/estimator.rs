@@ -471,7 +471,7 @@ impl Estimator {
 
     fn projection_factors(&self, ids: &[u64], only_anchor: Option<usize>) -> Vec<ProjectionFactor> {
         let sqrt_info = 1.0 / self.config.projection_sigma;
-        let mut out = Vec::new();
+        let mut out = Vec::with_capacity(ids.iter().map(|id| self.features[id].obs.len()).sum());
         for (lm, id) in ids.iter().enumerate() {
             let f = &self.features[id];
             let (a, pts_a) = f.obs[0];
@@ -585,14 +585,20 @@ impl Estimator {
     fn reject_outliers(&mut self) -> usize {
         let ids = self.used_features();
         let factors = self.projection_factors(&ids, None);
-        let mut err: HashMap<usize, (f64, usize)> = HashMap::new();
+        // Indexed by landmark (the factors' `landmark` is the position in `ids`); `n = 0` for a
+        // landmark without factors.
+        let mut err: Vec<(f64, usize)> = vec![(0.0, 0); ids.len()];
+        let rhos: Vec<f64> = ids
+            .iter()
+            .map(|id| self.features[id].inv_depth.unwrap_or(0.0))
+            .collect();
         for p in &factors {
-            let rho = self.features[&ids[p.landmark]].inv_depth.unwrap_or(0.0);
+            let rho = rhos[p.landmark];
             let e = match p.residual(&self.frames[p.i], &self.frames[p.j], rho, &self.extrinsics) {
                 Some(r) => r.norm() / p.sqrt_info,
                 None => f64::INFINITY,
             };
-            let entry = err.entry(p.landmark).or_insert((0.0, 0));
+            let entry = &mut err[p.landmark];
             entry.0 += e;
             entry.1 += 1;
         }
@@ -600,9 +606,8 @@ impl Estimator {
         for (lm, id) in ids.iter().enumerate() {
             let bad_depth = self.features[id].inv_depth.is_none_or(|r| !(r > 0.0));
             // VINS averages over every observation including the anchor (zero error there).
-            let bad_err = err
-                .get(&lm)
-                .is_some_and(|(s, n)| s / (*n as f64 + 1.0) > self.config.outlier_threshold);
+            let (s, n) = err[lm];
+            let bad_err = n > 0 && s / (n as f64 + 1.0) > self.config.outlier_threshold;
             if bad_depth || bad_err {
                 self.features.remove(id);
                 if bad_err {

@@ -262,7 +262,9 @@ pub struct LinearizeWorkspace {
 ///
 /// The projections' pose–pose blocks are summed in fixed-size 6×6 accumulators, one per frame
 /// pair, and written into `hxx` once at the end: a dynamic-matrix view per projection and block
-/// cost more than the block product itself.
+/// cost more than the block product itself. Each projection reads its frame pair's
+/// [`PairPose`] (computed on first use), and its 2-row products are written out on plain arrays
+/// (`add_tr_mul`), with the same values as nalgebra's `tr_mul` + `+=`.
 pub fn linearize_into(
     problem: &Problem,
     vars: &Variables,

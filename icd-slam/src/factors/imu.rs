@@ -160,12 +160,7 @@ impl FrameFactor for ImuFactor<'_> {
     fn normal_equations(&self, states: &[FrameState]) -> Option<DenseNormal> {
         let (r, ji, jj) = self.evaluate_raw(&states[self.i], &states[self.j]);
         let (r, ji, jj) = (self.sqrt_info * r, self.sqrt_info * ji, self.sqrt_info * jj);
-        if !r
-            .iter()
-            .chain(ji.iter())
-            .chain(jj.iter())
-            .all(|x| x.is_finite())
-        {
+        if !all_finite(&r, &ji, &jj) {
             return None;
         }
         let mut h = DMatrix::zeros(30, 30);
@@ -197,12 +192,7 @@ impl FrameFactor for ImuFactor<'_> {
         gx: &mut DVector<f64>,
     ) -> Option<f64> {
         let (r, ji, jj) = self.evaluate_raw(&states[self.i], &states[self.j]);
-        if !r
-            .iter()
-            .chain(ji.iter())
-            .chain(jj.iter())
-            .all(|x| x.is_finite())
-        {
+        if !all_finite(&r, &ji, &jj) {
             return None;
         }
         let (mi, mj) = (block_mask(&ji), block_mask(&jj));
@@ -225,6 +215,14 @@ impl FrameFactor for ImuFactor<'_> {
         let cost = 0.5 * r.dot(&(self.info * r));
         cost.is_finite().then_some(cost)
     }
+}
+
+/// The residual and both Jacobians are finite (else the factor is left out of the system).
+fn all_finite(r: &SVector<f64, 15>, ji: &Matrix15, jj: &Matrix15) -> bool {
+    r.iter()
+        .chain(ji.iter())
+        .chain(jj.iter())
+        .all(|x| x.is_finite())
 }
 
 /// Which 3×3 blocks of a 15×15 matrix are non-zero (`[block row][block column]`).
