@@ -80,6 +80,37 @@ pub struct ImuStep {
     pub gyr: Vector3<f64>,
 }
 
+/// `f·x` for a sparse `f` (F of [`Preintegration::propagate`]), as `(xᵀ·fᵀ)ᵀ`: column `i` of
+/// `xᵀ·fᵀ` is a sum of contiguous 15-long columns of `xᵀ` scaled by the non-zeros of row `i`
+/// of `f` (vectorisable axpys; a column-by-column sparse product of `f·x` runs on 1–15-long
+/// spans instead and was no faster than the dense one). Every entry sums `f[i,k]·x[k,j]` over
+/// increasing `k` like nalgebra's dense product; the skipped terms are exact zeros.
+fn mul_sparse(f: &Matrix15, x: &Matrix15) -> Matrix15 {
+    mul_tr_sparse(&x.transpose(), f).transpose()
+}
+
+/// `x·fᵀ` for a sparse `f` with `C` columns: column `j` of the result adds column `k` of `x`
+/// times `f[j,k]` for the non-zero `f[j,k]` only, in increasing `k` (nalgebra's order).
+fn mul_tr_sparse<const C: usize>(x: &SMatrix<f64, 15, C>, f: &SMatrix<f64, 15, C>) -> Matrix15 {
+    let mut out = Matrix15::zeros();
+    let xs = x.as_slice();
+    for (j, oc) in out.as_mut_slice().chunks_exact_mut(15).enumerate() {
+        // A fixed-size accumulator stays in registers across the axpys.
+        let mut acc = [0.0f64; 15];
+        for k in 0..C {
+            let v = f[(j, k)];
+            if v != 0.0 {
+                let xk: &[f64; 15] = xs[15 * k..15 * k + 15].try_into().expect("15 rows");
+                for (a, xv) in acc.iter_mut().zip(xk) {
+                    *a += xv * v;
+                }
+            }
+        }
+        oc.copy_from_slice(&acc);
+    }
+    out
+}
+
 /// Preintegrated IMU measurement between two frames (VINS `IntegrationBase`).
 #[derive(Debug, Clone)]
 pub struct Preintegration {
@@ -235,8 +266,19 @@ impl Preintegration {
         v.fixed_view_mut::<3, 3>(O_BA, 12).copy_from(&(id * dt));
         v.fixed_view_mut::<3, 3>(O_BG, 15).copy_from(&(id * dt));
 
-        self.jacobian = f * self.jacobian;
-        self.covariance = f * self.covariance * f.transpose() + v * self.q_noise * v.transpose();
+        // `J ← F·J`, `P ← F·P·Fᵀ + V·Q·Vᵀ` skipping zeros: F has 81 non-zeros of 225, V 84 of
+        // 270, Q is diagonal; ~6.7k multiply-adds instead of the dense products' 19k (which
+        // were ~6 % of a whole run, one propagation per 1 kHz sample plus repropagations). Each
+        // entry sums the same non-zero products in the same increasing order as nalgebra's
+        // dense product, so the result is bit-identical (test
+        // `sparse_propagation_equals_the_dense_products`).
+        self.jacobian = mul_sparse(&f, &self.jacobian);
+        let fp = mul_sparse(&f, &self.covariance);
+        let mut vq = v;
+        for (k, mut col) in vq.column_iter_mut().enumerate() {
+            col *= self.q_noise[(k, k)];
+        }
+        self.covariance = mul_tr_sparse(&fp, &f) + mul_tr_sparse(&vq, &v);
 
         self.delta_p = dp;
         self.delta_v = dv;
@@ -527,6 +569,40 @@ mod tests {
         let (e1, e2) = (err(1.0), err(0.5));
         assert!(e1 < 1e-4, "{e1}");
         assert!(e2 < 0.35 * e1, "not second order: {e1} {e2}");
+    }
+
+    /// The sparse products of `propagate` equal nalgebra's dense `F·J`, `F·P·Fᵀ + V·Q·Vᵀ`
+    /// bit for bit, on matrices with the sparsity of F and V plus random extra zeros.
+    #[test]
+    fn sparse_propagation_equals_the_dense_products() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        for _ in 0..20 {
+            let mut f = Matrix15::from_fn(|_, _| rng.random_range(-1.0..1.0));
+            let mut v = Matrix15x18::from_fn(|_, _| rng.random_range(-1.0..1.0));
+            // Structural zeros: F's block rows R, BA, BG; V's bias columns; plus random ones.
+            f.fixed_view_mut::<3, 9>(O_R, 0).fill(0.0);
+            f.fixed_view_mut::<6, 12>(O_BA, 0).fill(0.0);
+            v.fixed_view_mut::<15, 6>(0, 12).fill(0.0);
+            for x in f.iter_mut().chain(v.iter_mut()) {
+                if rng.random_range(0.0..1.0) < 0.3 {
+                    *x = 0.0;
+                }
+            }
+            let j = Matrix15::from_fn(|_, _| rng.random_range(-2.0..2.0));
+            let a = Matrix15::from_fn(|_, _| rng.random_range(-1.0..1.0));
+            let p = a * a.transpose();
+            let q = noise().q_matrix();
+
+            assert_eq!(mul_sparse(&f, &j), f * j);
+            let mut vq = v;
+            for (k, mut col) in vq.column_iter_mut().enumerate() {
+                col *= q[(k, k)];
+            }
+            let sparse = mul_tr_sparse(&mul_sparse(&f, &p), &f) + mul_tr_sparse(&vq, &v);
+            let dense = f * p * f.transpose() + v * q * v.transpose();
+            assert_eq!(sparse, dense);
+        }
     }
 
     #[test]

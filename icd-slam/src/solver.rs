@@ -31,8 +31,8 @@
 //! reference LM run to the same solution).
 
 use crate::factors::FrameFactor;
-use crate::factors::projection::{Extrinsics, FramePose, ProjectionFactor};
-use crate::state::{FRAME_DIM, FrameState, FrameTangent};
+use crate::factors::projection::{Extrinsics, FramePose, PairPose, ProjectionFactor};
+use crate::state::{FRAME_DIM, FrameState};
 use nalgebra::{DMatrix, DVector, Matrix6, Vector6};
 use std::time::Instant;
 
@@ -176,27 +176,51 @@ fn invalid_projection_cost(f: &ProjectionFactor, delta: Option<f64>) -> f64 {
     0.5 * huber(f.sqrt_info * f.sqrt_info, delta).0
 }
 
-/// The frame poses every projection reads, computed once per evaluation.
-fn frame_poses(vars: &Variables, ext: &Extrinsics) -> Vec<FramePose> {
-    vars.frames.iter().map(|x| FramePose::new(x, ext)).collect()
+/// The frame poses every projection reads, computed once per evaluation into `ws.poses` (a
+/// buffer the trust-region loop reuses), and the frame-pair cache `ws.pairs` emptied for it.
+fn frame_poses(vars: &Variables, ext: &Extrinsics, ws: &mut LinearizeWorkspace) {
+    ws.poses.clear();
+    ws.poses
+        .extend(vars.frames.iter().map(|x| FramePose::new(x, ext)));
+    let n = vars.frames.len();
+    ws.pairs.clear();
+    ws.pairs.resize(n * n, None);
+}
+
+/// The [`PairPose`] of anchor `i` and target `j`, computed on first use in this evaluation.
+#[inline]
+fn pair_pose<'w>(
+    pairs: &'w mut [Option<PairPose>],
+    poses: &[FramePose],
+    i: usize,
+    j: usize,
+    ext: &Extrinsics,
+) -> &'w PairPose {
+    pairs[i * poses.len() + j].get_or_insert_with(|| PairPose::new(&poses[i], &poses[j], ext))
 }
 
 /// Total cost `½ Σ ρ(‖r‖²)` of `vars`; `None` if any term is non-finite.
 pub fn evaluate_cost(problem: &Problem, vars: &Variables) -> Option<f64> {
+    evaluate_cost_with(problem, vars, &mut LinearizeWorkspace::default())
+}
+
+/// [`evaluate_cost`] with the frame poses in `ws` (no allocation per trial step).
+fn evaluate_cost_with(
+    problem: &Problem,
+    vars: &Variables,
+    ws: &mut LinearizeWorkspace,
+) -> Option<f64> {
     let mut cost = 0.0;
     for f in &problem.frame_factors {
         if let Some(c) = f.cost(&vars.frames) {
             cost += c;
         }
     }
-    let poses = frame_poses(vars, &problem.extrinsics);
+    frame_poses(vars, &problem.extrinsics, ws);
+    let (poses, pairs) = (&ws.poses, &mut ws.pairs);
     for p in &problem.projections {
-        cost += match p.residual_at(
-            &poses[p.i],
-            &poses[p.j],
-            vars.inv_depths[p.landmark],
-            &problem.extrinsics,
-        ) {
+        let pair = pair_pose(pairs, poses, p.i, p.j, &problem.extrinsics);
+        cost += match p.residual_pair(pair, vars.inv_depths[p.landmark]) {
             Some(r) => 0.5 * huber(r.norm_squared(), problem.huber).0,
             None => invalid_projection_cost(p, problem.huber),
         };
@@ -224,12 +248,15 @@ pub fn linearize(problem: &Problem, vars: &Variables) -> NormalEquations {
     ne
 }
 
-/// Scratch of [`linearize_into`]: the per-frame-pair pose blocks of the projections.
+/// Scratch of [`linearize_into`] (and of the trial costs): the per-frame-pair pose blocks of the
+/// projections, the frame poses and the frame-pair transforms of the current evaluation.
 #[derive(Debug, Clone, Default)]
 pub struct LinearizeWorkspace {
     pose_h: Vec<Matrix6<f64>>,
     pose_g: Vec<Vector6<f64>>,
     poses: Vec<FramePose>,
+    /// `pairs[i·n + j]`: [`PairPose`] of anchor `i`, target `j`, filled on first use.
+    pairs: Vec<Option<PairPose>>,
 }
 
 /// [`linearize`] into caller-owned buffers (`ne`'s matrices and landmark blocks keep their
@@ -237,7 +264,9 @@ pub struct LinearizeWorkspace {
 ///
 /// The projections' pose–pose blocks are summed in fixed-size 6×6 accumulators, one per frame
 /// pair, and written into `hxx` once at the end: a dynamic-matrix view per projection and block
-/// cost more than the block product itself.
+/// cost more than the block product itself. Each projection reads its frame pair's
+/// [`PairPose`] (computed on first use), and its 2-row products are written out on plain arrays
+/// (`add_tr_mul`), with the same values as nalgebra's `tr_mul` + `+=`.
 pub fn linearize_into(
     problem: &Problem,
     vars: &Variables,
@@ -251,8 +280,10 @@ pub fn linearize_into(
         ne.hxx = DMatrix::zeros(dim, dim);
         ne.gx = DVector::zeros(dim);
     } else {
-        ne.hxx.fill(0.0);
-        ne.gx.fill(0.0);
+        // On the slices: nalgebra's `fill` walks a dynamic matrix element by element through
+        // its 2-D iterator (3 % of a run for the 165×165 `hxx`); this is one memset.
+        ne.hxx.as_mut_slice().fill(0.0);
+        ne.gx.as_mut_slice().fill(0.0);
     }
     ne.landmarks
         .resize_with(vars.inv_depths.len(), LandmarkBlock::default);
@@ -276,16 +307,12 @@ pub fn linearize_into(
     ws.pose_h.resize(n * n, Matrix6::zeros());
     ws.pose_g.clear();
     ws.pose_g.resize(n, Vector6::zeros());
-    ws.poses.clear();
-    ws.poses.extend(
-        vars.frames
-            .iter()
-            .map(|x| FramePose::new(x, &problem.extrinsics)),
-    );
-    let (pose_h, pose_g, poses) = (&mut ws.pose_h, &mut ws.pose_g, &ws.poses);
+    frame_poses(vars, &problem.extrinsics, ws);
+    let (pose_h, pose_g, poses, pairs) = (&mut ws.pose_h, &mut ws.pose_g, &ws.poses, &mut ws.pairs);
     for p in &problem.projections {
-        let Some(lin) = p.linearize_at(
-            &poses[p.i],
+        let pair = pair_pose(pairs, poses, p.i, p.j, &problem.extrinsics);
+        let Some(lin) = p.linearize_pair(
+            pair,
             &poses[p.j],
             vars.inv_depths[p.landmark],
             &problem.extrinsics,
@@ -295,31 +322,35 @@ pub fn linearize_into(
         };
         let (rho, rho1) = huber(lin.residual.norm_squared(), problem.huber);
         cost += 0.5 * rho;
-        let w = rho1.sqrt();
-        let r = lin.residual * w;
-        let (ji, jj, jl) = (lin.j_i * w, lin.j_j * w, lin.j_rho * w);
+        // Inliers (ρ' = 1, most terms) keep their Jacobians as they are: √1·x = x exactly.
+        let (r, ji, jj, jl) = if rho1 == 1.0 {
+            (lin.residual, lin.j_i, lin.j_j, lin.j_rho)
+        } else {
+            let w = rho1.sqrt();
+            (lin.residual * w, lin.j_i * w, lin.j_j * w, lin.j_rho * w)
+        };
         let lm = &mut landmarks[p.landmark];
         lm.hll += jl.norm_squared();
         lm.gl += jl.dot(&r);
         if p.i == p.j {
             // Both Jacobians act on the same frame: its block sees their sum.
             let jc = ji + jj;
-            pose_h[p.i * n + p.i] += jc.tr_mul(&jc);
-            pose_g[p.i] += jc.tr_mul(&r);
-            lm.add_hxl(p.i, jc.tr_mul(&jl));
+            add_tr_mul(&mut pose_h[p.i * n + p.i], &jc, &jc);
+            add_tr_mul_vec(&mut pose_g[p.i], &jc, &r);
+            lm.add_hxl(p.i, tr_mul_vec(&jc, &jl));
             continue;
         }
-        pose_h[p.i * n + p.i] += ji.tr_mul(&ji);
-        pose_h[p.j * n + p.j] += jj.tr_mul(&jj);
+        add_tr_mul(&mut pose_h[p.i * n + p.i], &ji, &ji);
+        add_tr_mul(&mut pose_h[p.j * n + p.j], &jj, &jj);
         if p.i < p.j {
-            pose_h[p.i * n + p.j] += ji.tr_mul(&jj);
+            add_tr_mul(&mut pose_h[p.i * n + p.j], &ji, &jj);
         } else {
-            pose_h[p.j * n + p.i] += jj.tr_mul(&ji);
+            add_tr_mul(&mut pose_h[p.j * n + p.i], &jj, &ji);
         }
-        pose_g[p.i] += ji.tr_mul(&r);
-        pose_g[p.j] += jj.tr_mul(&r);
-        lm.add_hxl(p.i, ji.tr_mul(&jl));
-        lm.add_hxl(p.j, jj.tr_mul(&jl));
+        add_tr_mul_vec(&mut pose_g[p.i], &ji, &r);
+        add_tr_mul_vec(&mut pose_g[p.j], &jj, &r);
+        lm.add_hxl(p.i, tr_mul_vec(&ji, &jl));
+        lm.add_hxl(p.j, tr_mul_vec(&jj, &jl));
     }
     for a in 0..n {
         let mut gseg = gx.fixed_rows_mut::<6>(a * FRAME_DIM);
@@ -332,6 +363,51 @@ pub fn linearize_into(
         }
     }
     ne.cost = cost;
+}
+
+/// One projection's 2-row Jacobian block.
+type Jac2x6 = nalgebra::SMatrix<f64, 2, 6>;
+
+/// The two rows of a projection's 2×6 Jacobian block as plain arrays (contiguous, so the
+/// products below vectorise and need no bounds checks).
+#[inline]
+fn rows_of(a: &Jac2x6) -> [[f64; 6]; 2] {
+    let s = a.as_slice();
+    [
+        std::array::from_fn(|r| s[2 * r]),
+        std::array::from_fn(|r| s[2 * r + 1]),
+    ]
+}
+
+/// `acc += aᵀ·b` for 2-row `a`, `b`, written out: each entry adds `a₀ᵣb₀꜀ + a₁ᵣb₁꜀`, the value
+/// nalgebra's `a.tr_mul(&b)` gives it, without that call's per-entry column views and the
+/// separate 6×6 `+=` (together ~5 % of a run).
+#[inline]
+fn add_tr_mul(acc: &mut Matrix6<f64>, a: &Jac2x6, b: &Jac2x6) {
+    let ([a0, a1], [b0, b1]) = (rows_of(a), rows_of(b));
+    let m: &mut [f64; 36] = acc.as_mut_slice().try_into().expect("6×6");
+    for c in 0..6 {
+        let col: &mut [f64; 6] = (&mut m[6 * c..6 * c + 6]).try_into().expect("6 rows");
+        for r in 0..6 {
+            col[r] += a0[r] * b0[c] + a1[r] * b1[c];
+        }
+    }
+}
+
+/// `aᵀ·v` for a 2-row `a` (the entries of nalgebra's `a.tr_mul(&v)`).
+#[inline]
+fn tr_mul_vec(a: &Jac2x6, v: &nalgebra::Vector2<f64>) -> Vector6<f64> {
+    let [a0, a1] = rows_of(a);
+    Vector6::from_fn(|r, _| a0[r] * v[0] + a1[r] * v[1])
+}
+
+/// `acc += aᵀ·v`.
+#[inline]
+fn add_tr_mul_vec(acc: &mut Vector6<f64>, a: &Jac2x6, v: &nalgebra::Vector2<f64>) {
+    let [a0, a1] = rows_of(a);
+    for r in 0..6 {
+        acc[r] += a0[r] * v[0] + a1[r] * v[1];
+    }
 }
 
 /// Ceres's LM diagonal: `clamp(diag, 1e-6, 1e32)`.
@@ -692,23 +768,31 @@ pub fn solve_dense(ne: &NormalEquations, lambda: f64) -> Option<Step> {
 
 /// `vars ⊞ step`.
 pub fn apply_step(vars: &Variables, step: &Step) -> Variables {
-    let frames = vars
-        .frames
-        .iter()
-        .enumerate()
-        .map(|(k, f)| {
-            f.retract(&FrameTangent::from_iterator(
-                step.dx.rows(k * FRAME_DIM, FRAME_DIM).iter().cloned(),
-            ))
-        })
-        .collect();
-    let inv_depths = vars
-        .inv_depths
-        .iter()
-        .zip(step.dl.iter())
-        .map(|(r, d)| r + d)
-        .collect();
-    Variables { frames, inv_depths }
+    let mut out = Variables {
+        frames: Vec::new(),
+        inv_depths: Vec::new(),
+    };
+    apply_step_into(vars, step, &mut out);
+    out
+}
+
+/// [`apply_step`] into `out`, reusing its allocations (the trust-region loops keep one trial
+/// point for the whole solve instead of allocating a new one per attempted step).
+pub fn apply_step_into(vars: &Variables, step: &Step, out: &mut Variables) {
+    out.frames.clear();
+    out.frames.extend(
+        vars.frames
+            .iter()
+            .enumerate()
+            .map(|(k, f)| f.retract(&step.dx.fixed_rows::<FRAME_DIM>(k * FRAME_DIM).into_owned())),
+    );
+    out.inv_depths.clear();
+    out.inv_depths.extend(
+        vars.inv_depths
+            .iter()
+            .zip(step.dl.iter())
+            .map(|(r, d)| r + d),
+    );
 }
 
 /// Runs the trust-region loop of `opts.strategy` from `vars` (updated in place to the best
@@ -792,9 +876,10 @@ impl<'a> TrustRegionRun<'a> {
 
     /// Takes the trial point; relinearises there unless the iteration budget is spent.
     /// Returns whether the relative cost decrease met the function tolerance (converged).
-    fn accept(&mut self, vars: &mut Variables, trial: Variables, new_cost: f64) -> bool {
+    /// `trial` is swapped into `vars` (its old contents become the next trial's buffer).
+    fn accept(&mut self, vars: &mut Variables, trial: &mut Variables, new_cost: f64) -> bool {
         let rel = (self.cost - new_cost) / self.cost.max(1e-300);
-        *vars = trial;
+        std::mem::swap(vars, trial);
         self.cost = new_cost;
         self.accepted += 1;
         if rel < self.opts.function_tolerance {
@@ -833,6 +918,7 @@ fn solve_lm(problem: &Problem, vars: &mut Variables, opts: &SolverOptions) -> So
     let mut termination = Termination::MaxIterations;
     let mut failures = 0;
     let mut ws = SchurWorkspace::default();
+    let mut trial = vars.clone();
     while run.iterations < opts.max_iterations {
         if run.out_of_time() {
             termination = Termination::MaxTime;
@@ -856,8 +942,8 @@ fn solve_lm(problem: &Problem, vars: &mut Variables, opts: &SolverOptions) -> So
             termination = Termination::Converged;
             break;
         }
-        let trial = apply_step(vars, &step);
-        let new_cost = evaluate_cost(problem, &trial);
+        apply_step_into(vars, &step, &mut trial);
+        let new_cost = evaluate_cost_with(problem, &trial, &mut run.lws);
         let (ok, new_cost) = match new_cost {
             Some(c) if step.model_decrease > 0.0 && c < run.cost => (true, c),
             _ => (false, f64::INFINITY),
@@ -867,7 +953,7 @@ fn solve_lm(problem: &Problem, vars: &mut Variables, opts: &SolverOptions) -> So
             lambda *= (1.0f64 / 3.0).max(1.0 - (2.0 * rho - 1.0).powi(3));
             lambda = lambda.max(1e-12);
             nu = 2.0;
-            if run.accept(vars, trial, new_cost) {
+            if run.accept(vars, &mut trial, new_cost) {
                 termination = Termination::Converged;
                 break;
             }
@@ -1026,6 +1112,7 @@ fn solve_dogleg(problem: &Problem, vars: &mut Variables, opts: &SolverOptions) -
     let mut mu = DOGLEG_MIN_MU;
     let mut ws = SchurWorkspace::default();
     let mut cache: Option<DoglegCache> = None;
+    let mut trial = vars.clone();
     while run.iterations < opts.max_iterations {
         if run.out_of_time() {
             termination = Termination::MaxTime;
@@ -1062,8 +1149,8 @@ fn solve_dogleg(problem: &Problem, vars: &mut Variables, opts: &SolverOptions) -
             dl,
             model_decrease,
         };
-        let trial = apply_step(vars, &step);
-        let (rho, new_cost) = match evaluate_cost(problem, &trial) {
+        apply_step_into(vars, &step, &mut trial);
+        let (rho, new_cost) = match evaluate_cost_with(problem, &trial, &mut run.lws) {
             Some(c) if model_decrease > 0.0 => ((run.cost - c) / model_decrease, c),
             _ => (f64::NEG_INFINITY, f64::INFINITY),
         };
@@ -1077,7 +1164,7 @@ fn solve_dogleg(problem: &Problem, vars: &mut Variables, opts: &SolverOptions) -
             radius = radius.min(DOGLEG_MAX_RADIUS);
             mu = DOGLEG_MIN_MU.max(2.0 * mu / DOGLEG_MU_INCREASE);
             cache = None;
-            if run.accept(vars, trial, new_cost) {
+            if run.accept(vars, &mut trial, new_cost) {
                 termination = Termination::Converged;
                 break;
             }
@@ -1244,6 +1331,7 @@ pub mod testbed {
 pub(crate) mod tests {
     use super::testbed::{Window, synthetic_window, window_problem};
     use super::*;
+    use crate::state::FrameTangent;
     use rand::{RngExt, SeedableRng};
 
     fn perturbed_start(w: &Window, seed: u64) -> Variables {
