@@ -20,9 +20,9 @@
 
 use crate::SlamError;
 use crate::factors::prior::MarginalizationPrior;
-use crate::solver::{Problem, Variables, linearize};
+use crate::solver::{LandmarkBlock, Problem, Variables, linearize};
 use crate::state::FRAME_DIM;
-use nalgebra::{DMatrix, DVector};
+use nalgebra::{DMatrix, DVector, Matrix6};
 
 /// Eigenvalue threshold of the pseudo-inverse and of the prior's square root (VINS `eps`).
 const EIG_EPS: f64 = 1e-8;
@@ -37,10 +37,123 @@ fn pseudo_inverse(a: &DMatrix<f64>) -> DMatrix<f64> {
     &eig.eigenvectors * DMatrix::from_diagonal(&inv) * eig.eigenvectors.transpose()
 }
 
+/// Symmetrically pivoted Cholesky factorisation `Pᵀ·S·P = L·Lᵀ` of a symmetric positive
+/// semi-definite `m × m` matrix, in place on its lower triangle, stopping at the first pivot
+/// `≤ EIG_EPS` (the largest remaining diagonal of the Schur complement: no direction with more
+/// information is left). Returns the pivot order (`perm[k]` = row of `S` eliminated k-th) and the
+/// rank; columns `0..rank` of `s` then hold `L` on and below the diagonal (rows in pivot order).
+///
+/// Right-looking like LAPACK `dpstf2`, on the contiguous columns of the column-major storage and
+/// only the lower triangle: the entry updates are exactly those of the textbook full-square
+/// version (`s_ij −= l_ik·l_jk`, the mirrored entry gets the same product), so the factor is the
+/// same, at half the flops. The strict upper triangle is left as it was (stale).
+fn pivoted_cholesky_lower(s: &mut DMatrix<f64>) -> (Vec<usize>, usize) {
+    let m = s.nrows();
+    debug_assert_eq!(s.ncols(), m);
+    let mut perm: Vec<usize> = (0..m).collect();
+    let data = s.as_mut_slice();
+    let mut rank = 0;
+    while rank < m {
+        let k = rank;
+        // First largest diagonal (NaN never wins; all-NaN gives −∞ and stops).
+        let (p, d) =
+            (k..m)
+                .map(|i| (i, data[i * m + i]))
+                .fold(
+                    (k, f64::NEG_INFINITY),
+                    |best, c| if c.1 > best.1 { c } else { best },
+                );
+        if !(d > EIG_EPS) {
+            break;
+        }
+        if p != k {
+            swap_symmetric_lower(data, m, k, p);
+            perm.swap(k, p);
+        }
+        let lkk = d.sqrt();
+        let col_k = &mut data[k * m + k..(k + 1) * m];
+        col_k[0] = lkk;
+        for x in &mut col_k[1..] {
+            *x /= lkk;
+        }
+        // Trailing update of the lower triangle: column j (rows j..m) −= l_jk · column k.
+        let (head, tail) = data.split_at_mut((k + 1) * m);
+        let lk = &head[k * m..];
+        for j in k + 1..m {
+            let f = lk[j];
+            if f != 0.0 {
+                let col_j = &mut tail[(j - k - 1) * m + j..(j - k) * m];
+                for (x, v) in col_j.iter_mut().zip(&lk[j..m]) {
+                    *x -= v * f;
+                }
+            }
+        }
+        rank += 1;
+    }
+    (perm, rank)
+}
+
+/// Swaps rows and columns `k < p` of the symmetric matrix whose lower triangle is stored in
+/// `data` (column-major, `m × m`), including rows `k`, `p` of the factor columns `0..k`
+/// (LAPACK `dsyswapr` on the lower triangle).
+fn swap_symmetric_lower(data: &mut [f64], m: usize, k: usize, p: usize) {
+    debug_assert!(k < p && p < m);
+    for c in 0..k {
+        data.swap(c * m + k, c * m + p);
+    }
+    data.swap(k * m + k, p * m + p);
+    // (i, k) ↔ (p, i) for k < i < p; (p, k) maps onto itself.
+    for i in k + 1..p {
+        data.swap(k * m + i, i * m + p);
+    }
+    // (i, k) ↔ (i, p) for i > p.
+    for i in p + 1..m {
+        data.swap(k * m + i, p * m + i);
+    }
+}
+
+/// Square root of a compressed system: `s` (`m × m`, symmetric, lower triangle read) and `b` over
+/// the coordinates `cols` of an `n`-dim space; every other coordinate has exactly zero rows,
+/// columns and right-hand side. Returns `(J, r0, L-factor rank == m)` with `J` rank × n.
+fn square_root_compressed(
+    mut s: DMatrix<f64>,
+    b: &[f64],
+    cols: &[usize],
+    n: usize,
+) -> Option<(DMatrix<f64>, DVector<f64>, bool)> {
+    let m = s.nrows();
+    let (perm, rank) = pivoted_cholesky_lower(&mut s);
+    if rank == 0 {
+        return None;
+    }
+    let l = s.as_slice();
+    let mut jac = DMatrix::zeros(rank, n);
+    for c in 0..rank {
+        for i in c..m {
+            jac[(c, cols[perm[i]])] = l[c * m + i];
+        }
+    }
+    // L₁·r0 = (Pᵀb)₁ by forward substitution.
+    let mut res = DVector::from_fn(rank, |i, _| b[perm[i]]);
+    for i in 0..rank {
+        let mut v = res[i];
+        for c in 0..i {
+            v -= l[c * m + i] * res[c];
+        }
+        res[i] = v / l[i * m + i];
+    }
+    Some((jac, res, rank == m))
+}
+
 /// Square-root form `(J, r0)` with `JᵀJ = A*`, `Jᵀr0 = b*` (on the range of `A*`), by a
 /// symmetrically pivoted Cholesky factorisation `Pᵀ·A*·P = L·Lᵀ` that stops at the first pivot
 /// `≤ EIG_EPS`: `J = Lᵀ·Pᵀ` (rank × n), `r0 = L₁⁻¹·(Pᵀb*)₁` with `L₁` the leading triangle.
 /// `None` when no pivot exceeds the threshold (no information left).
+///
+/// Coordinates whose row, column and right-hand side are exactly zero (in the estimator: the
+/// velocity and biases of every kept frame but the first, ~half of `A*`) are dropped before the
+/// factorisation: their diagonal 0 never becomes a pivot and they never enter another entry's
+/// update, so the factor is the same as on the full matrix, for ~1/10 of the flops.
 ///
 /// Deviation from VINS (step 7 of the module doc): VINS takes `J = S^½·Vᵀ` from an eigen
 /// decomposition and drops eigenvalues `≤ 1e-8`. Both are square roots of the same information
@@ -48,66 +161,73 @@ fn pseudo_inverse(a: &DMatrix<f64>) -> DMatrix<f64> {
 /// detected from the Cholesky pivots (conditional information, `≥` the smallest kept eigenvalue)
 /// instead of the eigenvalues. The factorisation is ~n³/3 flops against the eigen solver's ~9n³
 /// (measured on the estimator's 150×150 systems: see BENCHMARKS.md).
+#[cfg(test)]
 fn square_root_information(
     a: &DMatrix<f64>,
     b: &DVector<f64>,
 ) -> Option<(DMatrix<f64>, DVector<f64>)> {
     let n = a.nrows();
-    let mut s = (a + a.transpose()) * 0.5;
-    let mut perm: Vec<usize> = (0..n).collect();
-    let mut rank = 0;
-    while rank < n {
-        let k = rank;
-        let (p, d) = (k..n)
-            .map(|i| (i, s[(i, i)]))
-            .fold(
-                (k, f64::NEG_INFINITY),
-                |best, c| if c.1 > best.1 { c } else { best },
-            );
-        if !(d > EIG_EPS) {
-            break;
+    let sym = (a + a.transpose()) * 0.5;
+    let cols: Vec<usize> = (0..n)
+        .filter(|&i| b[i] != 0.0 || sym.column(i).iter().any(|x| *x != 0.0))
+        .collect();
+    let s = DMatrix::from_fn(cols.len(), cols.len(), |r, c| sym[(cols[r], cols[c])]);
+    let bc: Vec<f64> = cols.iter().map(|&i| b[i]).collect();
+    square_root_compressed(s, &bc, &cols, n).map(|(j, r, _)| (j, r))
+}
+
+/// Eliminates every landmark (scalar Schur complement each; pseudo-inverse: landmarks with
+/// `H_ll ≤ EIG_EPS` carry no information and are skipped) from the frame system `h`, `b`.
+///
+/// The `H_xl·H_ll⁻¹·H_lx` terms are summed per frame pair in fixed-size 6×6 accumulators (upper
+/// pairs only) and subtracted from `h` once: a dynamic-matrix view per landmark and block
+/// costs more than the block product itself.
+fn eliminate_landmarks(
+    h: &mut DMatrix<f64>,
+    b: &mut DVector<f64>,
+    landmarks: &[LandmarkBlock],
+    n_frames: usize,
+) {
+    let n = n_frames;
+    let mut acc = vec![Matrix6::<f64>::zeros(); n * n];
+    let mut used = vec![false; n * n];
+    for lm in landmarks {
+        if lm.hll <= EIG_EPS {
+            continue;
         }
-        if p != k {
-            s.swap_rows(k, p);
-            s.swap_columns(k, p);
-            perm.swap(k, p);
-        }
-        let lkk = d.sqrt();
-        s[(k, k)] = lkk;
-        for i in k + 1..n {
-            s[(i, k)] /= lkk;
-        }
-        // Trailing update of the whole (symmetric) square, so later pivot swaps stay consistent.
-        for j in k + 1..n {
-            let f = s[(j, k)];
-            if f != 0.0 {
-                for i in k + 1..n {
-                    let v = s[(i, k)];
-                    s[(i, j)] -= v * f;
-                }
+        let inv = 1.0 / lm.hll;
+        for (ka, (a, va)) in lm.hxl.iter().enumerate() {
+            let mut bs = b.fixed_rows_mut::<6>(a * FRAME_DIM);
+            bs -= va * (lm.gl * inv);
+            let wa = va * inv;
+            acc[a * n + a] += wa * va.transpose();
+            used[a * n + a] = true;
+            for (c, vc) in &lm.hxl[ka + 1..] {
+                // Block (lo, hi) of W·Vᵀ with lo < hi; (hi, lo) is its transpose.
+                let (lo, hi, blk) = if a < c {
+                    (*a, *c, wa * vc.transpose())
+                } else {
+                    (*c, *a, (vc * inv) * va.transpose())
+                };
+                acc[lo * n + hi] += blk;
+                used[lo * n + hi] = true;
             }
         }
-        rank += 1;
     }
-    if rank == 0 {
-        return None;
-    }
-    let mut jac = DMatrix::zeros(rank, n);
-    for c in 0..rank {
-        for i in c..n {
-            jac[(c, perm[i])] = s[(i, c)];
+    for a in 0..n {
+        for c in a..n {
+            if !used[a * n + c] {
+                continue;
+            }
+            let blk = &acc[a * n + c];
+            let mut v = h.fixed_view_mut::<6, 6>(a * FRAME_DIM, c * FRAME_DIM);
+            v -= blk;
+            if c != a {
+                let mut v = h.fixed_view_mut::<6, 6>(c * FRAME_DIM, a * FRAME_DIM);
+                v -= blk.transpose();
+            }
         }
     }
-    // L₁·r0 = (Pᵀb*)₁ by forward substitution.
-    let mut res = DVector::from_fn(rank, |i, _| b[perm[i]]);
-    for i in 0..rank {
-        let mut v = res[i];
-        for c in 0..i {
-            v -= s[(i, c)] * res[c];
-        }
-        res[i] = v / s[(i, i)];
-    }
-    Some((jac, res))
 }
 
 /// Marginalizes `marg_frames` and every landmark of `problem` (all its projections must belong
@@ -119,68 +239,128 @@ pub fn marginalize(
     marg_frames: &[usize],
 ) -> Result<Option<MarginalizationPrior>, SlamError> {
     let ne = linearize(problem, vars);
-    let mut h = ne.hxx;
-    let mut b = ne.gx;
-    // Landmarks: scalar Schur complement each (pseudo-inverse: skip ~zero information).
-    for lm in &ne.landmarks {
-        if lm.hll <= EIG_EPS {
-            continue;
+    let (mut h, mut b) = (ne.hxx, ne.gx);
+    let n_frames = ne.n_frames;
+    eliminate_landmarks(&mut h, &mut b, &ne.landmarks, n_frames);
+    let dim = h.nrows();
+    // Which rows and columns of h hold anything (NaN counts as something).
+    let mut row_nz = vec![false; dim];
+    let mut col_nz = vec![false; dim];
+    for (j, col) in h.as_slice().chunks_exact(dim.max(1)).enumerate() {
+        for (r, x) in row_nz.iter_mut().zip(col) {
+            *r |= *x != 0.0;
         }
-        // Fixed-size 6×6 blocks (dynamic views per block cost more than the outer product).
-        let inv = 1.0 / lm.hll;
-        for (a, va) in &lm.hxl {
-            let mut bs = b.fixed_rows_mut::<6>(a * FRAME_DIM);
-            bs -= va * (lm.gl * inv);
-            let wa = va * inv;
-            for (c, vc) in &lm.hxl {
-                let mut blk = h.fixed_view_mut::<6, 6>(a * FRAME_DIM, c * FRAME_DIM);
-                blk -= wa * vc.transpose();
-            }
-        }
+        col_nz[j] = col.iter().any(|x| *x != 0.0);
     }
-    let touched = |f: usize| h.rows(f * FRAME_DIM, FRAME_DIM).iter().any(|x| *x != 0.0);
+    let touched = |f: usize| {
+        row_nz[f * FRAME_DIM..(f + 1) * FRAME_DIM]
+            .iter()
+            .any(|x| *x)
+    };
     let marg: Vec<usize> = marg_frames
         .iter()
         .copied()
-        .filter(|&f| f < ne.n_frames)
+        .filter(|&f| f < n_frames)
         .collect();
     if marg.is_empty() {
         return Ok(None);
     }
-    let kept: Vec<usize> = (0..ne.n_frames)
+    let kept: Vec<usize> = (0..n_frames)
         .filter(|f| !marg.contains(f) && touched(*f))
         .collect();
     if kept.is_empty() {
         return Ok(None);
     }
-    let idx = |frames: &[usize]| -> Vec<usize> {
-        frames
-            .iter()
-            .flat_map(|f| (f * FRAME_DIM)..(f + 1) * FRAME_DIM)
-            .collect()
+    let n = kept.len() * FRAME_DIM;
+    // Kept coordinates with anything in their row, column or right-hand side (`pos`: index in
+    // the prior's n-dim space, `ri`: index in h). The others have exactly zero rows, columns
+    // and right-hand side in A*, b* (their A_rm row is zero, so the Schur term adds 0 to them).
+    let (mut pos, mut ri) = (Vec::with_capacity(n), Vec::with_capacity(n));
+    for (k, &f) in kept.iter().enumerate() {
+        for d in 0..FRAME_DIM {
+            let i = f * FRAME_DIM + d;
+            if row_nz[i] || col_nz[i] || b[i] != 0.0 {
+                pos.push(k * FRAME_DIM + d);
+                ri.push(i);
+            }
+        }
+    }
+    let mi: Vec<usize> = marg
+        .iter()
+        .flat_map(|f| (f * FRAME_DIM)..(f + 1) * FRAME_DIM)
+        .collect();
+    let hs = h.as_slice();
+    let gather = |rows: &[usize], cols: &[usize]| {
+        let mut out = DMatrix::zeros(rows.len(), cols.len());
+        for (dst, &c) in out
+            .as_mut_slice()
+            .chunks_exact_mut(rows.len().max(1))
+            .zip(cols)
+        {
+            let src = &hs[c * dim..(c + 1) * dim];
+            for (x, &r) in dst.iter_mut().zip(rows) {
+                *x = src[r];
+            }
+        }
+        out
     };
-    let (mi, ri) = (idx(&marg), idx(&kept));
-    let sub = |rows: &[usize], cols: &[usize]| {
-        DMatrix::from_fn(rows.len(), cols.len(), |r, c| h[(rows[r], cols[c])])
-    };
-    let amm = sub(&mi, &mi);
-    let arm = sub(&ri, &mi);
-    let arr = sub(&ri, &ri);
-    let bm = DVector::from_fn(mi.len(), |r, _| b[mi[r]]);
-    let br = DVector::from_fn(ri.len(), |r, _| b[ri[r]]);
-    let amm_inv = pseudo_inverse(&amm);
-    let a_star = &arr - &arm * &amm_inv * arm.transpose();
-    let b_star = &br - &arm * &amm_inv * &bm;
-    if !a_star.iter().chain(b_star.iter()).all(|x| x.is_finite()) {
+    // Step 6: A* = A_rr − A_rm·A_mm⁺·A_mr, b* = b_r − A_rm·A_mm⁺·b_m on the active coordinates.
+    let amm = gather(&mi, &mi);
+    let arm = gather(&ri, &mi);
+    let mut a_star = gather(&ri, &ri);
+    let bm = DVector::from_iterator(mi.len(), mi.iter().map(|&i| b[i]));
+    let mut b_star = DVector::from_iterator(ri.len(), ri.iter().map(|&i| b[i]));
+    let w = &arm * pseudo_inverse(&amm);
+    a_star.gemm(-1.0, &w, &arm.transpose(), 1.0);
+    b_star.gemv(-1.0, &w, &bm, 1.0);
+    if !a_star
+        .as_slice()
+        .iter()
+        .chain(b_star.as_slice())
+        .all(|x| x.is_finite())
+    {
         return Err(SlamError::Diverged(
             "non-finite marginalization system".into(),
         ));
     }
-    let Some((jac, res)) = square_root_information(&a_star, &b_star) else {
+    // Symmetrise (round-off of the Schur product) before the factorisation.
+    let m = ri.len();
+    {
+        let d = a_star.as_mut_slice();
+        for j in 0..m {
+            for i in j + 1..m {
+                let v = (d[j * m + i] + d[i * m + j]) * 0.5;
+                d[j * m + i] = v;
+                d[i * m + j] = v;
+            }
+        }
+    }
+    let Some((jac, res, full_rank)) =
+        square_root_compressed(a_star.clone(), b_star.as_slice(), &pos, n)
+    else {
         return Ok(None);
     };
     let lin = kept.iter().map(|&f| vars.frames[f]).collect();
-    Ok(Some(MarginalizationPrior::new(kept, lin, jac, res)))
+    if !full_rank {
+        // Some active direction fell below the threshold: the prior's information is the
+        // truncated JᵀJ, not A*.
+        return Ok(Some(MarginalizationPrior::new(kept, lin, jac, res)));
+    }
+    // Full rank on the active coordinates: JᵀJ = A* and Jᵀr0 = b* (to round-off), so the prior's
+    // normal equations are A*, b* themselves instead of a rank × n × n product.
+    let mut h0 = DMatrix::zeros(n, n);
+    let mut b0 = DVector::zeros(n);
+    for (c, &pc) in pos.iter().enumerate() {
+        b0[pc] = b_star[c];
+        let src = a_star.column(c);
+        let dst = &mut h0.as_mut_slice()[pc * n..(pc + 1) * n];
+        for (r, &pr) in pos.iter().enumerate() {
+            dst[pr] = src[r];
+        }
+    }
+    Ok(Some(MarginalizationPrior::with_normal_equations(
+        kept, lin, jac, res, h0, b0,
+    )))
 }
 
 #[cfg(test)]
@@ -447,6 +627,230 @@ mod tests {
             assert!((r0.norm_squared() - re.norm_squared()).abs() < 1e-8 * re.norm_squared());
         }
         assert!(square_root_information(&DMatrix::zeros(5, 5), &DVector::zeros(5)).is_none());
+    }
+
+    /// The textbook version the lower-triangle factorisation replaces: full symmetric square
+    /// updated at every pivot, rows and columns swapped with nalgebra.
+    fn pivoted_cholesky_full_square(a: &DMatrix<f64>) -> (DMatrix<f64>, Vec<usize>, usize) {
+        let n = a.nrows();
+        let mut s = (a + a.transpose()) * 0.5;
+        let mut perm: Vec<usize> = (0..n).collect();
+        let mut rank = 0;
+        while rank < n {
+            let k = rank;
+            let (p, d) = (k..n)
+                .map(|i| (i, s[(i, i)]))
+                .fold(
+                    (k, f64::NEG_INFINITY),
+                    |best, c| if c.1 > best.1 { c } else { best },
+                );
+            if !(d > EIG_EPS) {
+                break;
+            }
+            s.swap_rows(k, p);
+            s.swap_columns(k, p);
+            perm.swap(k, p);
+            let lkk = d.sqrt();
+            s[(k, k)] = lkk;
+            for i in k + 1..n {
+                s[(i, k)] /= lkk;
+            }
+            for j in k + 1..n {
+                for i in k + 1..n {
+                    let v = s[(i, k)] * s[(j, k)];
+                    s[(i, j)] -= v;
+                }
+            }
+            rank += 1;
+        }
+        (s, perm, rank)
+    }
+
+    /// The in-place lower-triangle factorisation against (a) the full-square textbook version
+    /// (same pivots, same factor) and (b) nalgebra's Cholesky of the permuted matrix, on a
+    /// full-rank and a rank-deficient matrix.
+    #[test]
+    fn lower_triangle_pivoted_cholesky_matches_references() {
+        let mut g = rng(41);
+        for &(n, k) in &[(37usize, 60usize), (50, 23)] {
+            let bm = DMatrix::from_fn(n, k, |_, _| g.random_range(-1.0..1.0));
+            let mut a = &bm * bm.transpose();
+            // Spread the diagonal so that pivoting actually reorders.
+            for i in 0..n {
+                let f = 1.0 + 3.0 * g.random_range(0.0..1.0);
+                a.row_mut(i).scale_mut(f);
+                a.column_mut(i).scale_mut(f);
+            }
+            let mut s = (&a + a.transpose()) * 0.5;
+            let (perm, rank) = pivoted_cholesky_lower(&mut s);
+            let (s_ref, perm_ref, rank_ref) = pivoted_cholesky_full_square(&a);
+            assert_eq!((rank, &perm), (rank_ref, &perm_ref), "n={n} k={k}");
+            assert_eq!(rank, n.min(k));
+            for c in 0..rank {
+                for i in c..n {
+                    let (x, y) = (s[(i, c)], s_ref[(i, c)]);
+                    assert!(
+                        (x - y).abs() <= 1e-13 * y.abs().max(1.0),
+                        "L[{i},{c}] {x} {y}"
+                    );
+                }
+            }
+            if rank == n {
+                let ap = DMatrix::from_fn(n, n, |i, j| a[(perm[i], perm[j])]);
+                let l_ref = ap.cholesky().expect("positive definite").l();
+                let l = DMatrix::from_fn(n, n, |i, j| if i >= j { s[(i, j)] } else { 0.0 });
+                assert!((&l - &l_ref).norm() < 1e-11 * l_ref.norm());
+            }
+            // Pivots in non-increasing order (each the largest remaining conditional variance).
+            for c in 1..rank {
+                assert!(s[(c, c)] <= s[(c - 1, c - 1)] * (1.0 + 1e-12));
+            }
+        }
+    }
+
+    /// Exactly-zero coordinates (the estimator's untouched velocity and bias blocks) are
+    /// dropped before the factorisation: the square root equals the eigen one on the full
+    /// matrix and has zero columns there.
+    #[test]
+    fn square_root_with_zero_coordinates_matches_the_eigen_square_root() {
+        let mut g = rng(43);
+        let (n, k) = (60usize, 80usize);
+        let zero: Vec<usize> = (0..n).filter(|i| i % 15 >= 6 && *i >= 15).collect();
+        let mut bm = DMatrix::from_fn(n, k, |_, _| g.random_range(-1.0..1.0));
+        for &i in &zero {
+            bm.row_mut(i).fill(0.0);
+        }
+        let a = &bm * bm.transpose();
+        let b = &bm * DVector::from_fn(k, |_, _| g.random_range(-1.0..1.0));
+        let (j, r0) = square_root_information(&a, &b).unwrap();
+        assert_eq!(j.nrows(), n - zero.len());
+        for &i in &zero {
+            assert!(j.column(i).iter().all(|x| *x == 0.0));
+        }
+        let eig = a.clone().symmetric_eigen();
+        let keep: Vec<usize> = (0..n).filter(|&i| eig.eigenvalues[i] > EIG_EPS).collect();
+        assert_eq!(keep.len(), j.nrows());
+        let je = DMatrix::from_fn(keep.len(), n, |r, c| {
+            eig.eigenvalues[keep[r]].sqrt() * eig.eigenvectors[(c, keep[r])]
+        });
+        let re = DVector::from_fn(keep.len(), |r, _| {
+            eig.eigenvectors.column(keep[r]).dot(&b) / eig.eigenvalues[keep[r]].sqrt()
+        });
+        let eh = (j.transpose() * &j - je.transpose() * &je).norm() / a.norm();
+        let eb = (j.transpose() * &r0 - je.transpose() * &re).norm() / b.norm();
+        assert!(eh < 1e-10 && eb < 1e-8, "{eh} {eb}");
+        assert!((r0.norm_squared() - re.norm_squared()).abs() < 1e-8 * re.norm_squared());
+    }
+
+    /// The prior's normal equations (`A*`, `b*` at its linearisation point) against a dense
+    /// reference: the full frame + landmark system of the marginalized factors, with frame 0 and
+    /// all landmarks eliminated at once by an eigen pseudo-inverse of their joint block; and its
+    /// square root reproduces them (`JᵀJ`, `Jᵀr0`).
+    #[test]
+    fn prior_equals_the_dense_schur_complement() {
+        let w = crate::solver::testbed::synthetic_window(11, 400, 8);
+        let full = crate::solver::testbed::window_problem(&w, true);
+        let mut g = rng(5);
+        // Off the optimum, so that b* is not ~0.
+        let vars = Variables {
+            frames: w
+                .truth
+                .iter()
+                .map(|x| {
+                    x.retract(&FrameTangent::from_fn(|_, _| {
+                        0.01 * g.random_range(-1.0..1.0)
+                    }))
+                })
+                .collect(),
+            inv_depths: w
+                .true_inv_depths
+                .iter()
+                .map(|r| r * (1.0 + 0.05 * g.random_range(-1.0..1.0)))
+                .collect(),
+        };
+        let anchored: Vec<_> = full
+            .projections
+            .iter()
+            .filter(|p| p.i == 0)
+            .copied()
+            .collect();
+        let mp = Problem {
+            frame_factors: vec![
+                Box::new(crate::factors::imu::ImuFactor::new(0, 1, &w.pre[0]).unwrap()),
+                Box::new(MarginalizationPrior::from_state_prior(
+                    0,
+                    vars.frames[0],
+                    &[1e-2; FRAME_DIM],
+                )),
+            ],
+            projections: anchored,
+            extrinsics: w.extrinsics,
+            huber: Some(1.0),
+        };
+        let prior = marginalize(&mp, &vars, &[0]).unwrap().unwrap();
+
+        // Dense reference system: frames (15 each) then landmarks (1 each).
+        let ne = linearize(&mp, &vars);
+        let nx = ne.n_frames * FRAME_DIM;
+        let lms: Vec<usize> = (0..ne.landmarks.len())
+            .filter(|&l| ne.landmarks[l].hll > EIG_EPS)
+            .collect();
+        let dim = nx + lms.len();
+        let mut h = DMatrix::zeros(dim, dim);
+        let mut b = DVector::zeros(dim);
+        h.view_mut((0, 0), (nx, nx)).copy_from(&ne.hxx);
+        b.rows_mut(0, nx).copy_from(&ne.gx);
+        for (c, &l) in lms.iter().enumerate() {
+            let lm = &ne.landmarks[l];
+            h[(nx + c, nx + c)] = lm.hll;
+            b[nx + c] = lm.gl;
+            for (f, v) in &lm.hxl {
+                h.view_mut((f * FRAME_DIM, nx + c), (6, 1)).copy_from(v);
+                h.view_mut((nx + c, f * FRAME_DIM), (1, 6))
+                    .copy_from(&v.transpose());
+            }
+        }
+        let m_idx: Vec<usize> = (0..FRAME_DIM).chain(nx..dim).collect();
+        let r_idx: Vec<usize> = prior
+            .slots
+            .iter()
+            .flat_map(|&f| f * FRAME_DIM..(f + 1) * FRAME_DIM)
+            .collect();
+        let sub =
+            |r: &[usize], c: &[usize]| DMatrix::from_fn(r.len(), c.len(), |i, j| h[(r[i], c[j])]);
+        let hmm_pinv = pseudo_inverse(&sub(&m_idx, &m_idx));
+        let hrm = sub(&r_idx, &m_idx);
+        let a_ref = sub(&r_idx, &r_idx) - &hrm * &hmm_pinv * hrm.transpose();
+        let bm = DVector::from_fn(m_idx.len(), |i, _| b[m_idx[i]]);
+        let br = DVector::from_fn(r_idx.len(), |i, _| b[r_idx[i]]);
+        let b_ref = br - &hrm * &hmm_pinv * bm;
+
+        let at_lin = prior
+            .normal_equations(&prior_states(&prior, &vars))
+            .unwrap();
+        let eh = (&at_lin.h - &a_ref).norm() / a_ref.norm();
+        let eb = (&at_lin.g - &b_ref).norm() / b_ref.norm();
+        assert!(eh < 1e-8 && eb < 1e-8, "A* {eh}, b* {eb}");
+        let j = &prior.jacobian;
+        let ej = (j.transpose() * j - &at_lin.h).norm() / a_ref.norm();
+        let er = (j.transpose() * &prior.residual - &at_lin.g).norm() / b_ref.norm();
+        assert!(ej < 1e-10 && er < 1e-8, "JᵀJ {ej}, Jᵀr0 {er}");
+        // Rank: the 6-dim poses of the observing frames plus the whole of frame 1 (IMU).
+        assert!(
+            j.nrows() < r_idx.len(),
+            "rank {} of {}",
+            j.nrows(),
+            r_idx.len()
+        );
+    }
+
+    /// States with each prior slot at its linearisation point.
+    fn prior_states(prior: &MarginalizationPrior, vars: &Variables) -> Vec<FrameState> {
+        let mut s = vars.frames.clone();
+        for (&k, x) in prior.slots.iter().zip(&prior.linearization_point) {
+            s[k] = *x;
+        }
+        s
     }
 
     #[test]

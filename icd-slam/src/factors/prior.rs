@@ -57,6 +57,32 @@ impl MarginalizationPrior {
         }
     }
 
+    /// [`Self::new`] with the normal equations `JᵀJ`, `Jᵀr0` supplied by the caller, who already
+    /// has them (marginalization: `A*`, `b*`), instead of recomputed from the square root.
+    pub(crate) fn with_normal_equations(
+        slots: Vec<usize>,
+        linearization_point: Vec<FrameState>,
+        jacobian: DMatrix<f64>,
+        residual: DVector<f64>,
+        h0: DMatrix<f64>,
+        b0: DVector<f64>,
+    ) -> Self {
+        let n = slots.len() * FRAME_DIM;
+        debug_assert_eq!(jacobian.shape(), (residual.len(), n));
+        debug_assert_eq!(h0.shape(), (n, n));
+        debug_assert_eq!(b0.len(), n);
+        let r0_sq = residual.norm_squared();
+        Self {
+            slots,
+            linearization_point,
+            jacobian,
+            residual,
+            h0,
+            b0,
+            r0_sq,
+        }
+    }
+
     /// A prior `x ⊟ x0 ~ N(0, diag(σ²))` on one frame; entries with σ = ∞ are left out.
     pub fn from_state_prior(slot: usize, x0: FrameState, sigmas: &[f64; FRAME_DIM]) -> Self {
         let mut j = DMatrix::zeros(FRAME_DIM, FRAME_DIM);
