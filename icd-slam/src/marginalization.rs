@@ -37,60 +37,91 @@ fn pseudo_inverse(a: &DMatrix<f64>) -> DMatrix<f64> {
     &eig.eigenvectors * DMatrix::from_diagonal(&inv) * eig.eigenvectors.transpose()
 }
 
+/// Panel width of [`pivoted_cholesky_lower`].
+const PIVOT_PANEL: usize = 8;
+
 /// Symmetrically pivoted Cholesky factorisation `Pᵀ·S·P = L·Lᵀ` of a symmetric positive
 /// semi-definite `m × m` matrix, in place on its lower triangle, stopping at the first pivot
 /// `≤ EIG_EPS` (the largest remaining diagonal of the Schur complement: no direction with more
 /// information is left). Returns the pivot order (`perm[k]` = row of `S` eliminated k-th) and the
 /// rank; columns `0..rank` of `s` then hold `L` on and below the diagonal (rows in pivot order).
 ///
-/// Right-looking like LAPACK `dpstf2`, on the contiguous columns of the column-major storage and
-/// only the lower triangle: the entry updates are exactly those of the textbook full-square
-/// version (`s_ij −= l_ik·l_jk`, the mirrored entry gets the same product), so the factor is the
-/// same, at half the flops. The strict upper triangle is left as it was (stale).
+/// Blocked like LAPACK `dpstrf`: inside a panel of `PIVOT_PANEL` columns the pivots are chosen on
+/// the diagonal of the Schur complement (kept up to date by `work`, the squares of the panel's
+/// columns so far) and each column is computed left-looking from the panel's earlier columns;
+/// the trailing lower triangle then gets the whole panel at once, four columns per pass over
+/// each target column (contiguous slices of the column-major storage). Same factor as the
+/// textbook full-square version up to the summation order. The strict upper triangle is left
+/// stale.
 fn pivoted_cholesky_lower(s: &mut DMatrix<f64>) -> (Vec<usize>, usize) {
     let m = s.nrows();
     debug_assert_eq!(s.ncols(), m);
     let mut perm: Vec<usize> = (0..m).collect();
+    let mut work = vec![0.0; m];
     let data = s.as_mut_slice();
-    let mut rank = 0;
-    while rank < m {
-        let k = rank;
-        // First largest diagonal (NaN never wins; all-NaN gives −∞ and stops).
-        let (p, d) =
-            (k..m)
-                .map(|i| (i, data[i * m + i]))
-                .fold(
-                    (k, f64::NEG_INFINITY),
-                    |best, c| if c.1 > best.1 { c } else { best },
-                );
-        if !(d > EIG_EPS) {
-            break;
+    let mut k = 0;
+    while k < m {
+        let end = (k + PIVOT_PANEL).min(m);
+        work[k..].fill(0.0);
+        for j in k..end {
+            // First largest diagonal of the Schur complement (NaN never wins; all-NaN gives −∞
+            // and stops).
+            let (p, d) = (j..m).map(|i| (i, data[i * m + i] - work[i])).fold(
+                (j, f64::NEG_INFINITY),
+                |best, c| if c.1 > best.1 { c } else { best },
+            );
+            if !(d > EIG_EPS) {
+                return (perm, j);
+            }
+            if p != j {
+                swap_symmetric_lower(data, m, j, p);
+                perm.swap(j, p);
+                work.swap(j, p);
+            }
+            // Column j below the diagonal −= the panel's earlier columns (left-looking).
+            let (head, tail) = data.split_at_mut(j * m);
+            let col_j = &mut tail[j + 1..m];
+            for q in k..j {
+                let f = head[q * m + j];
+                if f != 0.0 {
+                    for (x, v) in col_j.iter_mut().zip(&head[q * m + j + 1..(q + 1) * m]) {
+                        *x -= v * f;
+                    }
+                }
+            }
+            let lkk = d.sqrt();
+            tail[j] = lkk;
+            for (x, w) in tail[j + 1..m].iter_mut().zip(&mut work[j + 1..]) {
+                *x /= lkk;
+                *w += *x * *x;
+            }
         }
-        if p != k {
-            swap_symmetric_lower(data, m, k, p);
-            perm.swap(k, p);
-        }
-        let lkk = d.sqrt();
-        let col_k = &mut data[k * m + k..(k + 1) * m];
-        col_k[0] = lkk;
-        for x in &mut col_k[1..] {
-            *x /= lkk;
-        }
-        // Trailing update of the lower triangle: column j (rows j..m) −= l_jk · column k.
-        let (head, tail) = data.split_at_mut((k + 1) * m);
-        let lk = &head[k * m..];
-        for j in k + 1..m {
-            let f = lk[j];
-            if f != 0.0 {
-                let col_j = &mut tail[(j - k - 1) * m + j..(j - k) * m];
-                for (x, v) in col_j.iter_mut().zip(&lk[j..m]) {
-                    *x -= v * f;
+        // Trailing lower triangle −= L21·L21ᵀ with L21 the panel's rows end..m.
+        let (head, tail) = data.split_at_mut(end * m);
+        let panel = &head[k * m..];
+        for t in end..m {
+            let col_t = &mut tail[(t - end) * m + t..(t - end + 1) * m];
+            let mut q = 0;
+            while q + 4 <= end - k {
+                let c = |i: usize| &panel[(q + i) * m + t..(q + i + 1) * m];
+                let (c0, c1, c2, c3) = (c(0), c(1), c(2), c(3));
+                let (f0, f1, f2, f3) = (c0[0], c1[0], c2[0], c3[0]);
+                for ((((x, a0), a1), a2), a3) in col_t.iter_mut().zip(c0).zip(c1).zip(c2).zip(c3) {
+                    *x -= a0 * f0 + a1 * f1 + a2 * f2 + a3 * f3;
+                }
+                q += 4;
+            }
+            for q in q..end - k {
+                let cq = &panel[q * m + t..(q + 1) * m];
+                let f = cq[0];
+                for (x, a) in col_t.iter_mut().zip(cq) {
+                    *x -= a * f;
                 }
             }
         }
-        rank += 1;
+        k = end;
     }
-    (perm, rank)
+    (perm, m)
 }
 
 /// Swaps rows and columns `k < p` of the symmetric matrix whose lower triangle is stored in
@@ -243,15 +274,21 @@ pub fn marginalize(
     let n_frames = ne.n_frames;
     eliminate_landmarks(&mut h, &mut b, &ne.landmarks, n_frames);
     let dim = h.nrows();
-    // Which rows and columns of h hold anything (NaN counts as something).
-    let mut row_nz = vec![false; dim];
+    // Which rows and columns of h hold anything (NaN counts as something): OR of the magnitude
+    // bits, which is zero exactly for ±0 (integer ops, so the scan vectorises).
+    const MAGNITUDE: u64 = !(1 << 63);
+    let mut row_bits = vec![0u64; dim];
     let mut col_nz = vec![false; dim];
     for (j, col) in h.as_slice().chunks_exact(dim.max(1)).enumerate() {
-        for (r, x) in row_nz.iter_mut().zip(col) {
-            *r |= *x != 0.0;
+        let mut c = 0u64;
+        for (r, x) in row_bits.iter_mut().zip(col) {
+            let v = x.to_bits() & MAGNITUDE;
+            *r |= v;
+            c |= v;
         }
-        col_nz[j] = col.iter().any(|x| *x != 0.0);
+        col_nz[j] = c != 0;
     }
+    let row_nz: Vec<bool> = row_bits.iter().map(|r| *r != 0).collect();
     let touched = |f: usize| {
         row_nz[f * FRAME_DIM..(f + 1) * FRAME_DIM]
             .iter()
@@ -348,18 +385,8 @@ pub fn marginalize(
     }
     // Full rank on the active coordinates: JᵀJ = A* and Jᵀr0 = b* (to round-off), so the prior's
     // normal equations are A*, b* themselves instead of a rank × n × n product.
-    let mut h0 = DMatrix::zeros(n, n);
-    let mut b0 = DVector::zeros(n);
-    for (c, &pc) in pos.iter().enumerate() {
-        b0[pc] = b_star[c];
-        let src = a_star.column(c);
-        let dst = &mut h0.as_mut_slice()[pc * n..(pc + 1) * n];
-        for (r, &pr) in pos.iter().enumerate() {
-            dst[pr] = src[r];
-        }
-    }
     Ok(Some(MarginalizationPrior::with_normal_equations(
-        kept, lin, jac, res, h0, b0,
+        kept, lin, jac, res, &pos, a_star, b_star,
     )))
 }
 
