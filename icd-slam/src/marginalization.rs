@@ -13,9 +13,14 @@
 //! 3. The linearisation point of the prior is the current estimate of the kept frames.
 //! 4–5. `A = Σ JᵀJ`, `b = Σ Jᵀr` (the solver's accumulation).
 //! 6. `A* = A_rr − A_rm·A_mm⁺·A_mr`, `b* = b_r − A_rm·A_mm⁺·b_m`, with `A_mm⁺` an eigenvalue
-//!    pseudo-inverse (threshold 1e-8). Landmarks are eliminated first (scalar blocks).
+//!    pseudo-inverse (threshold 1e-8). Landmarks are eliminated first (scalar blocks, summed per
+//!    frame pair). Only the kept coordinates whose row, column or right-hand side is non-zero
+//!    are formed: the others (in the estimator the velocity and biases of every kept frame but
+//!    the first, ~half of `A*`) are exactly zero in `A*` and `b*`.
 //! 7. VINS: `A* = V·S·Vᵀ`, eigenvalues ≤ 1e-8 dropped, `J = S^½·Vᵀ`, `r0 = S^−½·Vᵀ·b*`. Here
-//!    the same square root by pivoted Cholesky (`square_root_information`, deviation noted there).
+//!    the same square root by pivoted Cholesky on those coordinates (`square_root_information`,
+//!    deviation noted there). When no pivot is dropped there, `JᵀJ = A*` and `Jᵀr0 = b*`, and
+//!    the prior keeps `A*`, `b*` as its normal equations instead of recomputing them from `J`.
 //! 8. Nothing to marginalize → no prior (VINS marks it invalid).
 
 use crate::SlamError;
