@@ -108,6 +108,32 @@ impl PairPose {
 }
 
 impl ProjectionFactor {
+    /// Whitened residual of the point `P_cj` in the target camera; `None` closer than
+    /// `MIN_DEPTH_M`.
+    #[inline]
+    fn residual_of(&self, p_cj: &Vector3<f64>) -> Option<Vector2<f64>> {
+        let z = p_cj.z;
+        if z < MIN_DEPTH_M {
+            return None;
+        }
+        Some(self.sqrt_info * (Vector2::new(p_cj.x / z, p_cj.y / z) - self.pts_j.xy()))
+    }
+
+    /// `d(xy/z)/dP_cj`, scaled by the weight (VINS `reduce`).
+    #[inline]
+    fn reduce(&self, p_cj: &Vector3<f64>) -> Matrix2x3<f64> {
+        let z = p_cj.z;
+        self.sqrt_info
+            * Matrix2x3::new(
+                1.0 / z,
+                0.0,
+                -p_cj.x / (z * z),
+                0.0,
+                1.0 / z,
+                -p_cj.y / (z * z),
+            )
+    }
+
     /// `P_cj` from the pair's transform, or `None` for a non-positive inverse depth.
     #[inline]
     fn point_in_target_pair(&self, pair: &PairPose, rho: f64) -> Option<Vector3<f64>> {
@@ -120,11 +146,7 @@ impl ProjectionFactor {
     /// [`Self::residual`] from the pair's cached transform (what the solver's cost uses).
     #[inline]
     pub fn residual_pair(&self, pair: &PairPose, rho: f64) -> Option<Vector2<f64>> {
-        let p = self.point_in_target_pair(pair, rho)?;
-        if p.z < MIN_DEPTH_M {
-            return None;
-        }
-        Some(self.sqrt_info * (Vector2::new(p.x / p.z, p.y / p.z) - self.pts_j.xy()))
+        self.residual_of(&self.point_in_target_pair(pair, rho)?)
     }
 
     /// [`Self::linearize`] from the pair's cached transform and the target frame's pose (what the
@@ -140,20 +162,8 @@ impl ProjectionFactor {
         ext: &Extrinsics,
     ) -> Option<ProjectionJacobians> {
         let p_cj = self.point_in_target_pair(pair, rho)?;
-        let z = p_cj.z;
-        if z < MIN_DEPTH_M {
-            return None;
-        }
-        let residual = self.sqrt_info * (Vector2::new(p_cj.x / z, p_cj.y / z) - self.pts_j.xy());
-        let reduce = self.sqrt_info
-            * Matrix2x3::new(
-                1.0 / z,
-                0.0,
-                -p_cj.x / (z * z),
-                0.0,
-                1.0 / z,
-                -p_cj.y / (z * z),
-            );
+        let residual = self.residual_of(&p_cj)?;
+        let reduce = self.reduce(&p_cj);
         let p_ci = self.pts_i / rho;
         let p_bi = ext.ric * p_ci + ext.tic;
         let p_bj = ext.ric * p_cj + ext.tic;
@@ -228,10 +238,7 @@ impl ProjectionFactor {
         ext: &Extrinsics,
     ) -> Option<Vector2<f64>> {
         let (_, p) = self.point_in_target_at(pi, pj, rho, ext)?;
-        if p.z < MIN_DEPTH_M {
-            return None;
-        }
-        Some(self.sqrt_info * (Vector2::new(p.x / p.z, p.y / p.z) - self.pts_j.xy()))
+        self.residual_of(&p)
     }
 
     /// Residual and analytic Jacobians; `None` if the point is behind the target camera.
@@ -254,21 +261,8 @@ impl ProjectionFactor {
         ext: &Extrinsics,
     ) -> Option<ProjectionJacobians> {
         let (p_bi, p_cj) = self.point_in_target_at(pi, pj, rho, ext)?;
-        let z = p_cj.z;
-        if z < MIN_DEPTH_M {
-            return None;
-        }
-        let residual = self.sqrt_info * (Vector2::new(p_cj.x / z, p_cj.y / z) - self.pts_j.xy());
-        // d(xy/z)/dP_cj, scaled by the weight (VINS `reduce`).
-        let reduce = self.sqrt_info
-            * Matrix2x3::new(
-                1.0 / z,
-                0.0,
-                -p_cj.x / (z * z),
-                0.0,
-                1.0 / z,
-                -p_cj.y / (z * z),
-            );
+        let residual = self.residual_of(&p_cj)?;
+        let reduce = self.reduce(&p_cj);
         let ric_t = ext.ric.transpose();
         // P_bj = ric·P_cj + tic (the chain of the module doc, inverted).
         let p_bj = ext.ric * p_cj + ext.tic;
