@@ -762,12 +762,14 @@ mod tests {
         let t0 = 1.0;
         let imu = tr.imu(t0, t0 + duration, 1000.0);
         let scene = LandmarkScene::random_shell(2000, tr.state(t0).p, 4.0, 12.0, 3);
-        let mut cfg = EstimatorConfig::default();
-        cfg.noise = ImuNoise {
-            acc_n: 0.05,
-            gyr_n: 0.005,
-            acc_w: 0.002,
-            gyr_w: 2e-5,
+        let mut cfg = EstimatorConfig {
+            noise: ImuNoise {
+                acc_n: 0.05,
+                gyr_n: 0.005,
+                acc_w: 0.002,
+                gyr_w: 2e-5,
+            },
+            ..EstimatorConfig::default()
         };
         // Iteration cap only, so the result does not depend on machine load.
         cfg.solver.max_time_s = f64::INFINITY;

@@ -411,18 +411,18 @@ mod tests {
         }
     }
 
-    /// Independent midpoint integrator with injected per-step noise (rotation matrices, written
-    /// separately from `propagate`). Returns `[δp, δq, δv, ba_end, bg_end]`.
-    fn noisy_integration(
-        samples: &[icd_data::ImuSample],
-        n: &DVector<f64>,
-    ) -> (
+    /// `(δp, δR, δv, ba_end, bg_end)` of [`noisy_integration`].
+    type IntegratedMotion = (
         Vector3<f64>,
         nalgebra::Rotation3<f64>,
         Vector3<f64>,
         Vector3<f64>,
         Vector3<f64>,
-    ) {
+    );
+
+    /// Independent midpoint integrator with injected per-step noise (rotation matrices, written
+    /// separately from `propagate`). Returns `[δp, δq, δv, ba_end, bg_end]`.
+    fn noisy_integration(samples: &[icd_data::ImuSample], n: &DVector<f64>) -> IntegratedMotion {
         let mut r = nalgebra::Rotation3::identity();
         let (mut p, mut v) = (Vector3::zeros(), Vector3::zeros());
         let (mut ba, mut bg) = (Vector3::zeros(), Vector3::zeros());
