@@ -129,13 +129,9 @@ fn main() {
         time("structured, new linearisation", &mut |_| {
             std::hint::black_box(solve_schur_with(&ne, lambda, &mut ws));
         });
-        time("structured, retry (same lin.)", &mut |r| {
-            std::hint::black_box(solve_schur_cached(
-                &ne,
-                lambda * 2.0,
-                &mut ws,
-                r as u64 / 400,
-            ));
+        // The first call computes the landmark term of `ne`; the others reuse it.
+        time("structured, retry (same lin.)", &mut |_| {
+            std::hint::black_box(solve_schur_cached(&ne, lambda * 2.0, &mut ws));
         });
     }
 }

@@ -23,7 +23,8 @@
 //!
 //! Speed (BENCHMARKS.md, icd-slam): projection pose blocks accumulate in fixed-size 6×6 blocks
 //! per frame pair; the Schur product uses only the 6 pose rows a landmark can touch and only its
-//! lower triangle, once per linearisation (LM's trial steps rescale it by `1/(1+λ)`); the reduced
+//! lower triangle, once per linearisation (LM's trial steps and dogleg's μ retries rescale it by
+//! `1/(1+λ)`); the reduced
 //! system is factorised with the velocity/bias blocks first ([`crate::reduced_system`]: block
 //! tridiagonal there, so the work is one GEMM and a 66×66 blocked Cholesky of the pose part);
 //! trial steps are costed without Jacobians (`FrameFactor::cost`). Tests compare each against the straightforward
@@ -34,6 +35,7 @@ use crate::factors::FrameFactor;
 use crate::factors::projection::{Extrinsics, FramePose, PairPose, ProjectionFactor};
 use crate::state::{FRAME_DIM, FrameState};
 use nalgebra::{DMatrix, DVector, Matrix6, Vector6};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
 /// Everything the solver optimises.
@@ -155,6 +157,32 @@ pub struct NormalEquations {
     pub gx: DVector<f64>,
     pub landmarks: Vec<LandmarkBlock>,
     pub cost: f64,
+    /// Which linearisation this is: unique in the process, renewed by every
+    /// [`linearize_into`]. [`solve_schur_cached`] keys its landmark term on it, so code that
+    /// edits the public fields afterwards must call [`Self::mark_changed`].
+    generation: u64,
+}
+
+/// Source of [`NormalEquations::generation`] (0 is never handed out: an empty system).
+static NEXT_GENERATION: AtomicU64 = AtomicU64::new(1);
+
+impl NormalEquations {
+    fn empty() -> Self {
+        Self {
+            n_frames: 0,
+            hxx: DMatrix::zeros(0, 0),
+            gx: DVector::zeros(0),
+            landmarks: Vec::new(),
+            cost: 0.0,
+            generation: 0,
+        }
+    }
+
+    /// Gives these equations a new generation after their fields were edited, so no cached
+    /// Schur term of the old contents is used.
+    pub fn mark_changed(&mut self) {
+        self.generation = NEXT_GENERATION.fetch_add(1, Ordering::Relaxed);
+    }
 }
 
 /// Huber `(ρ(s), ρ'(s))` of a squared norm `s` (Ceres `HuberLoss`).
@@ -237,13 +265,7 @@ fn add_pose_block(hxx: &mut DMatrix<f64>, a: usize, b: usize, blk: &Matrix6<f64>
 /// Builds the normal equations at `vars`. Factors that cannot be evaluated are left out (and
 /// charged as in `evaluate_cost`).
 pub fn linearize(problem: &Problem, vars: &Variables) -> NormalEquations {
-    let mut ne = NormalEquations {
-        n_frames: 0,
-        hxx: DMatrix::zeros(0, 0),
-        gx: DVector::zeros(0),
-        landmarks: Vec::new(),
-        cost: 0.0,
-    };
+    let mut ne = NormalEquations::empty();
     linearize_into(problem, vars, &mut ne, &mut LinearizeWorkspace::default());
     ne
 }
@@ -275,6 +297,7 @@ pub fn linearize_into(
 ) {
     let n = vars.frames.len();
     let dim = n * FRAME_DIM;
+    ne.mark_changed();
     ne.n_frames = n;
     if ne.hxx.shape() != (dim, dim) {
         ne.hxx = DMatrix::zeros(dim, dim);
@@ -439,8 +462,9 @@ const SCHUR_CHUNK: usize = 96;
 /// Right-looking and blocked: each block column is factorised with scalar loops, and the update
 /// of the trailing lower triangle is a GEMM per block (nalgebra → matrixmultiply, which selects
 /// AVX/AVX-512 kernels at run time; this crate forbids `unsafe`, so there is no other route to
-/// wide SIMD). For the 165×165 reduced camera system this is ~3× faster than nalgebra's
-/// column-by-column `cholesky` (measured with `examples/bench_solver`).
+/// wide SIMD). On the 165×165 reduced camera system this was ~3× faster than nalgebra's
+/// column-by-column `cholesky` (measured with `examples/bench_solver`); the estimator now uses it
+/// for the 66×66 pose part left by [`crate::reduced_system`].
 pub fn cholesky_in_place(a: &mut DMatrix<f64>, panel: &mut Vec<f64>) -> bool {
     let n = a.nrows();
     let mut k = 0;
@@ -573,13 +597,12 @@ pub fn solve_schur_with(
     lambda: f64,
     ws: &mut SchurWorkspace,
 ) -> Option<Step> {
-    ws.key = None;
     solve_schur_inner(ne, lambda, ws, None)
 }
 
-/// [`solve_schur_with`] for the trial steps of one linearisation: the caller promises that
-/// calls with the same `linearization` key pass the same `ne` (LM: a rejected step retries the
-/// same normal equations with a larger `λ`). Then the undamped landmark term `Σ h_xl·h_xlᵀ/h_ll`
+/// [`solve_schur_with`] for the trial steps of one linearisation (LM: a rejected step retries
+/// the same normal equations with a larger `λ`; dogleg: a failed factorisation retries with a
+/// larger `μ`), keyed on `ne`'s generation. The undamped landmark term `Σ h_xl·h_xlᵀ/h_ll`
 /// and the block structure are computed once per linearisation and only rescaled by `1/(1+λ)`:
 /// Ceres's damping of a landmark is `λ·h_ll` (unclamped for `h_ll ∈ [1e-6, 1e32]`), so
 /// `h_xl·h_xlᵀ/(h_ll + λ·h_ll) = (h_xl·h_xlᵀ/h_ll)/(1+λ)` — the same step up to round-off.
@@ -587,9 +610,8 @@ pub fn solve_schur_cached(
     ne: &NormalEquations,
     lambda: f64,
     ws: &mut SchurWorkspace,
-    linearization: u64,
 ) -> Option<Step> {
-    solve_schur_inner(ne, lambda, ws, Some(linearization))
+    solve_schur_inner(ne, lambda, ws, Some(ne.generation))
 }
 
 /// Landmark Schur term of `ne` (undamped, pose rows, lower triangle) into `ws.u` / `ws.up`, the
@@ -700,7 +722,7 @@ fn solve_schur_inner(
     let mut dl = DVector::zeros(ne.landmarks.len());
     let mut model = 0.0;
     for (k, lm) in ne.landmarks.iter().enumerate() {
-        if lm.hll <= 0.0 {
+        if !(lm.hll > 0.0) {
             continue;
         }
         let d = damping_diag(lm.hll);
@@ -750,7 +772,7 @@ pub fn solve_dense(ne: &NormalEquations, lambda: f64) -> Option<Step> {
         } else {
             ne.landmarks[k - dim].hll
         };
-        if k >= dim && ne.landmarks[k - dim].hll <= 0.0 {
+        if k >= dim && !(ne.landmarks[k - dim].hll > 0.0) {
             continue;
         }
         hd[(k, k)] += lambda * damping_diag(base);
@@ -845,13 +867,7 @@ impl<'a> TrustRegionRun<'a> {
             opts,
             start: Instant::now(),
             lws: LinearizeWorkspace::default(),
-            ne: NormalEquations {
-                n_frames: 0,
-                hxx: DMatrix::zeros(0, 0),
-                gx: DVector::zeros(0),
-                landmarks: Vec::new(),
-                cost: 0.0,
-            },
+            ne: NormalEquations::empty(),
             initial_cost: 0.0,
             cost: 0.0,
             iterations: 0,
@@ -926,8 +942,7 @@ fn solve_lm(problem: &Problem, vars: &mut Variables, opts: &SolverOptions) -> So
         }
         run.iterations += 1;
         run.factorizations += 1;
-        // Same key while the linearisation is unchanged: every accepted step relinearises.
-        let Some(step) = solve_schur_cached(&run.ne, lambda, &mut ws, run.accepted as u64) else {
+        let Some(step) = solve_schur_cached(&run.ne, lambda, &mut ws) else {
             lambda *= nu;
             nu *= 2.0;
             failures += 1;
@@ -973,7 +988,7 @@ fn solve_lm(problem: &Problem, vars: &mut Variables, opts: &SolverOptions) -> So
 fn quadratic_form(ne: &NormalEquations, dx: &DVector<f64>, dl: &DVector<f64>) -> f64 {
     let mut q = dx.dot(&(&ne.hxx * dx));
     for (k, lm) in ne.landmarks.iter().enumerate() {
-        if lm.hll <= 0.0 {
+        if !(lm.hll > 0.0) {
             continue;
         }
         let coupling: f64 = lm
@@ -1050,13 +1065,12 @@ impl DoglegCache {
             0.0
         };
         // A retry with a larger μ (failed factorisation) keeps the landmark term of `ne`.
-        ws.key = None;
         let step = loop {
             if *mu >= DOGLEG_MAX_MU {
                 return None;
             }
             *factorizations += 1;
-            if let Some(step) = solve_schur_cached(ne, *mu, ws, 0) {
+            if let Some(step) = solve_schur_cached(ne, *mu, ws) {
                 break step;
             }
             *mu *= DOGLEG_MU_INCREASE;
@@ -1524,13 +1538,16 @@ pub(crate) mod tests {
             lm.add_hxl(p.i, ji.transpose() * jl);
             lm.add_hxl(p.j, jj.transpose() * jl);
         }
-        NormalEquations {
+        let mut ne = NormalEquations {
             n_frames: n,
             hxx,
             gx,
             landmarks,
             cost,
-        }
+            generation: 0,
+        };
+        ne.mark_changed();
+        ne
     }
 
     /// A dense prior over all frames but the newest, as marginalization leaves it (so the
@@ -1842,8 +1859,8 @@ pub(crate) mod tests {
 
     /// Trial steps of one linearisation reuse the landmark term scaled by `1/(1+λ)`: the same
     /// steps as fresh solves to round-off, for a rising λ sequence as LM's rejections produce,
-    /// also with landmarks whose `h_ll` is below the damping clamp (added per trial); a new key
-    /// recomputes everything.
+    /// also with landmarks whose `h_ll` is below the damping clamp (added per trial); edited
+    /// equations (a new generation) recompute everything.
     #[test]
     fn cached_landmark_term_gives_the_fresh_step() {
         let w = synthetic_window(11, 400, 24);
@@ -1853,7 +1870,7 @@ pub(crate) mod tests {
         let mut cached = SchurWorkspace::default();
         let mut fresh = SchurWorkspace::default();
         for &lambda in &[1e-4, 2e-4, 8e-4, 6.4e-3, 1.0] {
-            let a = solve_schur_cached(&ne, lambda, &mut cached, 1).unwrap();
+            let a = solve_schur_cached(&ne, lambda, &mut cached).unwrap();
             let b = solve_schur_with(&ne, lambda, &mut fresh).unwrap();
             assert_steps_agree(&a, &b, 1e-10, &format!("λ={lambda}"));
         }
@@ -1868,8 +1885,9 @@ pub(crate) mod tests {
             irregular += 1;
         }
         assert_eq!(irregular, 2);
+        ne.mark_changed();
         for &lambda in &[1e-4, 3e-3] {
-            let a = solve_schur_cached(&ne, lambda, &mut cached, 2).unwrap();
+            let a = solve_schur_cached(&ne, lambda, &mut cached).unwrap();
             assert_eq!(cached.irregular.len(), 2);
             let b = solve_dense(&ne, lambda).unwrap();
             assert_steps_agree(&a, &b, 1e-7, &format!("irregular λ={lambda}"));

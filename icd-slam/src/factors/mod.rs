@@ -52,8 +52,8 @@ pub trait FrameFactor {
     /// Adds the factor's `JᵀJ` and `Jᵀr` into the window's system (`hxx`, `gx`: 15 rows and
     /// columns per slot) and returns its cost `½‖r‖²`; `None` (nothing added) when the factor
     /// cannot be evaluated. The default goes through [`Self::normal_equations`] or
-    /// [`Self::linearize`]; factors the solver evaluates every iteration (IMU, prior) write their
-    /// blocks directly, without the intermediate dynamic matrices.
+    /// [`Self::linearize`]; the IMU, prior, NN velocity and smoothness factors write their blocks
+    /// directly, without the intermediate dynamic matrices (the solver calls this every iteration).
     fn accumulate(
         &self,
         states: &[FrameState],

@@ -90,12 +90,19 @@ impl VelocityFactor {
     }
 }
 
+impl VelocityFactor {
+    /// Whitened residual `Σ^-½·(v_i − v_meas)`; its Jacobian is `diag(sqrt_info)` on `v_i`.
+    fn residual(&self, states: &[FrameState]) -> Vector3<f64> {
+        (states[self.slot].v - self.v_meas).component_mul(&self.sqrt_info)
+    }
+}
+
 impl FrameFactor for VelocityFactor {
     fn frames(&self) -> Vec<usize> {
         vec![self.slot]
     }
     fn linearize(&self, states: &[FrameState]) -> Option<Linearization> {
-        let r = (states[self.slot].v - self.v_meas).component_mul(&self.sqrt_info);
+        let r = self.residual(states);
         let mut j = DMatrix::zeros(3, FRAME_DIM);
         for k in 0..3 {
             j[(k, O_V + k)] = self.sqrt_info[k];
@@ -109,7 +116,7 @@ impl FrameFactor for VelocityFactor {
         "nn_velocity"
     }
     fn cost(&self, states: &[FrameState]) -> Option<f64> {
-        let r = (states[self.slot].v - self.v_meas).component_mul(&self.sqrt_info);
+        let r = self.residual(states);
         Some(0.5 * r.norm_squared())
     }
     /// `J` is diagonal on the velocity block: three entries of `JᵀJ` and `Jᵀr` (the generic
@@ -120,7 +127,7 @@ impl FrameFactor for VelocityFactor {
         hxx: &mut DMatrix<f64>,
         gx: &mut DVector<f64>,
     ) -> Option<f64> {
-        let r = (states[self.slot].v - self.v_meas).component_mul(&self.sqrt_info);
+        let r = self.residual(states);
         let o = self.slot * FRAME_DIM + O_V;
         for k in 0..3 {
             let s = self.sqrt_info[k];

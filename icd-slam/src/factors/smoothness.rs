@@ -29,18 +29,30 @@ impl SmoothnessFactor {
     }
 }
 
+impl SmoothnessFactor {
+    /// Whitened residual `Ω^½·(v_j − v_i)/Δt`.
+    fn residual(&self, states: &[FrameState]) -> Vector3<f64> {
+        ((states[self.j].v - states[self.i].v) / self.dt).component_mul(&self.sqrt_info)
+    }
+
+    /// Diagonal of `∂r/∂v_i = −∂r/∂v_j`.
+    fn jacobian_vi_diagonal(&self) -> Vector3<f64> {
+        -self.sqrt_info / self.dt
+    }
+}
+
 impl FrameFactor for SmoothnessFactor {
     fn frames(&self) -> Vec<usize> {
         vec![self.i, self.j]
     }
     fn linearize(&self, states: &[FrameState]) -> Option<Linearization> {
-        let a = (states[self.j].v - states[self.i].v) / self.dt;
-        let r = a.component_mul(&self.sqrt_info);
+        let r = self.residual(states);
+        let d = self.jacobian_vi_diagonal();
         let mut ji = DMatrix::zeros(3, FRAME_DIM);
         let mut jj = DMatrix::zeros(3, FRAME_DIM);
         for k in 0..3 {
-            ji[(k, O_V + k)] = -self.sqrt_info[k] / self.dt;
-            jj[(k, O_V + k)] = self.sqrt_info[k] / self.dt;
+            ji[(k, O_V + k)] = d[k];
+            jj[(k, O_V + k)] = -d[k];
         }
         Some(Linearization {
             residual: DVector::from_column_slice(r.as_slice()),
@@ -51,8 +63,7 @@ impl FrameFactor for SmoothnessFactor {
         "smoothness"
     }
     fn cost(&self, states: &[FrameState]) -> Option<f64> {
-        let a = (states[self.j].v - states[self.i].v) / self.dt;
-        Some(0.5 * a.component_mul(&self.sqrt_info).norm_squared())
+        Some(0.5 * self.residual(states).norm_squared())
     }
     /// `J_i = −J_j` is diagonal on the velocity blocks: 12 entries of `JᵀJ` and 6 of `Jᵀr`,
     /// as [`Self::linearize`]'s Jacobians give them (same products, no dynamic matrices).
@@ -62,11 +73,11 @@ impl FrameFactor for SmoothnessFactor {
         hxx: &mut DMatrix<f64>,
         gx: &mut DVector<f64>,
     ) -> Option<f64> {
-        let a = (states[self.j].v - states[self.i].v) / self.dt;
-        let r = a.component_mul(&self.sqrt_info);
+        let r = self.residual(states);
+        let d = self.jacobian_vi_diagonal();
         let (oi, oj) = (self.i * FRAME_DIM + O_V, self.j * FRAME_DIM + O_V);
         for k in 0..3 {
-            let (ji, jj) = (-self.sqrt_info[k] / self.dt, self.sqrt_info[k] / self.dt);
+            let (ji, jj) = (d[k], -d[k]);
             gx[oi + k] += ji * r[k];
             gx[oj + k] += jj * r[k];
             hxx[(oi + k, oi + k)] += ji * ji;
