@@ -57,7 +57,19 @@ pub struct NnFactorConfig {
     /// value; the default 0.01 is σ_accel = 10 m/s² per axis, i.e. about 1 g, a loose bound for
     /// racing-drone accelerations between consecutive keyframes.
     pub omega_accel: Option<[f64; 3]>,
+    /// Innovation gate on each NN measurement (opt-in; `None` = the paper, every measurement
+    /// enters the window). The measurement is dropped when the squared Mahalanobis distance
+    /// `Σ_k ((v̂_k − v_meas,k)·sqrt_info_k)²` between the IMU-predicted velocity of its frame and
+    /// the measured velocity, under the measurement's own (scaled) covariance, exceeds this
+    /// value. The state's own covariance is left out (not available without inverting the
+    /// window), so the gate is conservative: it rejects at least as often as the exact
+    /// `rᵀ(P + R)⁻¹r` test. A principled value is the χ²(3) quantile, 7.81 at 95 %
+    /// ([`CHI2_3DOF_95`]).
+    pub gate_chi2: Option<f64>,
 }
+
+/// 95 % quantile of the χ² distribution with 3 degrees of freedom (a velocity residual).
+pub const CHI2_3DOF_95: f64 = 7.814_727_903_251_178;
 
 impl Default for NnFactorConfig {
     fn default() -> Self {
@@ -65,6 +77,7 @@ impl Default for NnFactorConfig {
             scaling: VarianceScaling::Paper,
             variance_scale: 1.0,
             omega_accel: Some([0.01; 3]),
+            gate_chi2: None,
         }
     }
 }
@@ -168,6 +181,8 @@ pub struct Estimator {
     prior: Option<MarginalizationPrior>,
     last_imu: Option<ImuSample>,
     pub failures: usize,
+    /// NN measurements dropped by the innovation gate (`NnFactorConfig::gate_chi2`).
+    pub nn_gated: usize,
 }
 
 impl Estimator {
@@ -185,6 +200,7 @@ impl Estimator {
             prior: None,
             last_imu: None,
             failures: 0,
+            nn_gated: 0,
         }
     }
 
@@ -307,6 +323,7 @@ impl Estimator {
             prev.bg,
             self.config.noise,
         ));
+        let nn = nn.filter(|m| self.passes_nn_gate(&new, m));
         self.frames.push(new);
         self.pre.push(pre);
         self.nn_meas.push(nn);
@@ -490,6 +507,28 @@ impl Estimator {
             }
         }
         out
+    }
+
+    /// The innovation gate of `NnFactorConfig::gate_chi2` on the IMU-predicted state of the new
+    /// frame; true without a gate. A measurement that cannot form a factor passes (it is
+    /// dropped later by `VelocityFactor::new` anyway).
+    fn passes_nn_gate(&mut self, predicted: &FrameState, m: &DisplacementMeasurement) -> bool {
+        let Some(nn) = self.config.nn else {
+            return true;
+        };
+        let Some(gate) = nn.gate_chi2 else {
+            return true;
+        };
+        let Some(f) = VelocityFactor::new(0, m, &self.r_slam_world, nn.scaling, nn.variance_scale)
+        else {
+            return true;
+        };
+        let d2 = (predicted.v - f.v_meas)
+            .component_mul(&f.sqrt_info)
+            .norm_squared();
+        let pass = d2 <= gate;
+        self.nn_gated += (!pass) as usize;
+        pass
     }
 
     fn velocity_factor(&self, slot: usize) -> Option<VelocityFactor> {
@@ -941,5 +980,50 @@ mod tests {
         eprintln!("blackout: max error after recovery {err}, failures {_failures}");
         assert!(err < 0.3, "error after recovery {err}");
         assert!(pairs.iter().all(|(e, _)| e.is_finite()));
+    }
+
+    /// The innovation gate against hand-computed Mahalanobis distances: predicted velocity
+    /// (1, 0, 0) m/s, σ_d = 0.1 m over 1 s (Paper scaling, so σ_v = 0.1 m/s). A measurement
+    /// 0.2 m/s off gives d² = 4 ≤ 7.81 (kept), 0.3 m/s off gives d² = 9 > 7.81 (dropped); with a
+    /// variance scale of 4 (σ_v = 0.2 m/s) the 0.3-m/s one gives 2.25 (kept). The measurement
+    /// is rotated by R_W→SLAM before the test: 90° about z maps d = (0, −1, 0) to (1, 0, 0).
+    #[test]
+    fn nn_gate_uses_the_rotated_measurement_and_its_variance() {
+        let m = |d: Vector3<f64>| DisplacementMeasurement {
+            t_end: 1.0,
+            window_s: 1.0,
+            displacement_m: d,
+            variance_m2: Vector3::repeat(0.01),
+        };
+        let predicted = FrameState {
+            v: Vector3::new(1.0, 0.0, 0.0),
+            ..FrameState::identity(1.0)
+        };
+        let cfg = |gate: Option<f64>, scale: f64| EstimatorConfig {
+            nn: Some(NnFactorConfig {
+                variance_scale: scale,
+                gate_chi2: gate,
+                ..NnFactorConfig::default()
+            }),
+            ..EstimatorConfig::default()
+        };
+        let ext = Extrinsics::from_isometry(&nalgebra::Isometry3::identity());
+        let mut est = Estimator::new(cfg(Some(CHI2_3DOF_95), 1.0), ext);
+        assert!(est.passes_nn_gate(&predicted, &m(Vector3::new(1.2, 0.0, 0.0))));
+        assert!(!est.passes_nn_gate(&predicted, &m(Vector3::new(1.3, 0.0, 0.0))));
+        assert!(!est.passes_nn_gate(&predicted, &m(Vector3::new(1.0, 0.0, 0.3))));
+        assert_eq!(est.nn_gated, 2);
+        est.r_slam_world =
+            nalgebra::Rotation3::from_axis_angle(&Vector3::z_axis(), std::f64::consts::FRAC_PI_2)
+                .into_inner();
+        assert!(est.passes_nn_gate(&predicted, &m(Vector3::new(0.0, -1.0, 0.0))));
+        assert!(!est.passes_nn_gate(&predicted, &m(Vector3::new(1.0, 0.0, 0.0))));
+        let mut loose = Estimator::new(cfg(Some(CHI2_3DOF_95), 4.0), ext);
+        assert!(loose.passes_nn_gate(&predicted, &m(Vector3::new(1.3, 0.0, 0.0))));
+        // Without a gate (the default) every measurement passes.
+        let mut off = Estimator::new(cfg(None, 1.0), ext);
+        assert!(off.passes_nn_gate(&predicted, &m(Vector3::new(50.0, 0.0, 0.0))));
+        assert_eq!(off.nn_gated, 0);
+        assert_eq!(NnFactorConfig::default().gate_chi2, None);
     }
 }

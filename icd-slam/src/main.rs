@@ -109,6 +109,11 @@ struct Args {
     /// factor. The paper gives no value; 0.01 = σ_accel 10 m/s².
     #[arg(long, default_value_t = 0.01)]
     omega_accel: f64,
+    /// Drop an NN / oracle measurement whose squared Mahalanobis distance to the IMU-predicted
+    /// velocity (under the measurement's own variance) exceeds this; e.g. 7.81 = χ²(3) at 95 %.
+    /// Default: no gate (the paper).
+    #[arg(long)]
+    nn_gate_chi2: Option<f64>,
     /// Use VINS's thresholds as coded (pixels at a hard-coded 460-px focal length) instead of
     /// at the camera's fx.
     #[arg(long)]
@@ -195,6 +200,12 @@ fn run(args: Args) -> Result<()> {
         };
         nn.variance_scale = args.nn_variance_scale;
         nn.omega_accel = (args.omega_accel > 0.0).then_some([args.omega_accel; 3]);
+        nn.gate_chi2 = args.nn_gate_chi2;
+    }
+    if let Some(g) = args.nn_gate_chi2
+        && !(g > 0.0 && g.is_finite())
+    {
+        bail!("--nn-gate-chi2 {g} must be positive");
     }
     cfg.nn_anchoring = match args.nn_anchoring {
         AnchoringArg::Off => NnAnchoring::Off,

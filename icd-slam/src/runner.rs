@@ -166,6 +166,8 @@ pub struct RunSummary {
     pub duration_s: f64,
     pub realtime_factor: f64,
     pub nn_measurements: usize,
+    /// NN measurements the estimator's innovation gate dropped (`NnFactorConfig::gate_chi2`).
+    pub nn_gated: usize,
     /// The `t_end` interval (IMU clock [s]) in which NN / oracle measurements were queried;
     /// `None` in baseline mode.
     pub nn_active_s: Option<(f64, f64)>,
@@ -732,6 +734,7 @@ pub fn run_sequence(
             0.0
         },
         nn_measurements: nn_count,
+        nn_gated: est.nn_gated,
         nn_active_s: (cfg.mode != Mode::Baseline).then_some(nn_active),
         imu_samples_rejected: imu_rejected,
         blackout: cfg.blackout,
