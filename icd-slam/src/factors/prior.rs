@@ -116,6 +116,19 @@ impl MarginalizationPrior {
         let ja = jacobian.select_columns(&cols);
         let h0 = ja.tr_mul(&ja);
         let b0 = ja.tr_mul(&residual);
+        Self::from_parts(slots, linearization_point, jacobian, residual, runs, h0, b0)
+    }
+
+    /// The prior from its parts, `h0`/`b0` already restricted to the coordinates of `runs`.
+    fn from_parts(
+        slots: Vec<usize>,
+        linearization_point: Vec<FrameState>,
+        jacobian: DMatrix<f64>,
+        residual: DVector<f64>,
+        runs: Vec<Run>,
+        h0: DMatrix<f64>,
+        b0: DVector<f64>,
+    ) -> Self {
         let r0_sq = residual.norm_squared();
         Self {
             slots,
@@ -171,17 +184,7 @@ impl MarginalizationPrior {
             });
             (h, g)
         };
-        let r0_sq = residual.norm_squared();
-        Self {
-            slots,
-            linearization_point,
-            jacobian,
-            residual,
-            h0,
-            b0,
-            r0_sq,
-            runs,
-        }
+        Self::from_parts(slots, linearization_point, jacobian, residual, runs, h0, b0)
     }
 
     /// A prior `x ⊟ x0 ~ N(0, diag(σ²))` on one frame; entries with σ = ∞ are left out.
