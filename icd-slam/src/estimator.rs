@@ -16,9 +16,14 @@
 //! MARGIN_SECOND_NEW drops slot 9's visual measurements and merges its IMU interval).
 //!
 //! Failure handling: a frame without features still becomes a slot (IMU-only window, always
-//! MARGIN_OLD since the track counts are below VINS's thresholds); a non-finite or diverging
-//! optimisation restores the IMU-propagated window and drops the landmark depths, so the
-//! estimator keeps propagating with the IMU and re-triangulates when features return.
+//! MARGIN_OLD since the track counts are below VINS's thresholds). A non-finite or diverging
+//! optimisation (or biases past VINS's bounds) discards the solve and resets the window like
+//! VINS's `clearState`, without VINS's re-initialization: the IMU-propagated states stay, the
+//! biases go back to the initial ones, the marginalization prior becomes a loose state prior on
+//! slot 0, the window's NN measurements and the landmark depths are dropped. The estimator
+//! keeps propagating with the IMU and re-triangulates when features return. Keeping the prior
+//! and the NN measurements instead made a bias-bound failure
+//! repeat at every following frame (measured: icd-slam README, "Failure recovery").
 //!
 //! Deviations from VINS (each measured or forced by the data):
 //! * An initial prior on the first frame (from the initializer) fixes the gauge and the first
@@ -29,7 +34,8 @@
 //!   instead of using the first sample after the frame as if it were at the frame time.
 //! * Repropagation runs when the bias leaves the first-order region (VINS's disabled check).
 //! * Failure detection (VINS `failureDetection`, disabled upstream) is enabled with its dead
-//!   thresholds `|ba| > 2.5`, `|bg| > 1.0`, and the recovery above.
+//!   thresholds `|ba| > 2.5`, `|bg| > 1.0`; the recovery above replaces VINS's full
+//!   re-initialization (visual SfM + alignment) by the reset state prior.
 
 use crate::SlamError;
 use crate::factors::FrameFactor;
@@ -67,6 +73,11 @@ pub struct NnFactorConfig {
     /// ([`CHI2_3DOF_95`]).
     pub gate_chi2: Option<f64>,
 }
+
+/// Accelerometer-bias norm above which a solve counts as diverged (VINS `failureDetection`).
+pub const ACC_BIAS_BOUND_M_S2: f64 = 2.5;
+/// Gyroscope-bias norm above which a solve counts as diverged (VINS `failureDetection`).
+pub const GYR_BIAS_BOUND_RAD_S: f64 = 1.0;
 
 /// 95 % quantile of the χ² distribution with 3 degrees of freedom (a velocity residual).
 pub const CHI2_3DOF_95: f64 = 7.814_727_903_251_178;
@@ -106,6 +117,15 @@ pub struct EstimatorConfig {
     pub initial_prior_sigma: [f64; 5],
     /// σ of the initial roll/pitch (world x/y rotation) [rad].
     pub initial_tilt_sigma: f64,
+    /// σ of the state prior that replaces the marginalization prior after a failure
+    /// (`[p, θ_yaw, v, ba, bg]`, module docs). Position and yaw stay at the gauge values of
+    /// `initial_prior_sigma`; velocity (2 m/s) and roll/pitch (`reset_tilt_sigma`, 0.2 rad) are
+    /// the runner's bounds for a state from the visual-inertial initializer, because the state
+    /// a failure leaves (IMU-propagated from the last accepted solve) is no better known than
+    /// that; the biases, reset to the initial ones, keep their initial σ.
+    pub reset_prior_sigma: [f64; 5],
+    /// σ of roll/pitch in the reset prior [rad].
+    pub reset_tilt_sigma: f64,
     /// NN velocity / smoothness factors (`None` = baseline).
     pub nn: Option<NnFactorConfig>,
 }
@@ -129,6 +149,8 @@ impl Default for EstimatorConfig {
             },
             initial_prior_sigma: [1e-3, 1e-3, 0.1, 0.2, 0.02],
             initial_tilt_sigma: 1e-3,
+            reset_prior_sigma: [1e-3, 1e-3, 2.0, 0.2, 0.02],
+            reset_tilt_sigma: 0.2,
             nn: None,
         }
     }
@@ -163,6 +185,33 @@ pub struct FrameReport {
     pub failure: Option<String>,
 }
 
+/// A prior `x ⊟ state ~ N(0, Σ)` on slot 0 with σ `[p, θ_yaw, v, ba, bg]` per 3-block and
+/// `tilt_sigma` on roll/pitch.
+fn frame_prior(state: &FrameState, sigma: &[f64; 5], tilt_sigma: f64) -> MarginalizationPrior {
+    let mut j = nalgebra::DMatrix::zeros(FRAME_DIM, FRAME_DIM);
+    for k in 0..FRAME_DIM {
+        let s = sigma[k / 3];
+        if s.is_finite() && s > 0.0 {
+            j[(k, k)] = 1.0 / s;
+        }
+    }
+    // Rotation block in world axes: r = diag(1/σ_tilt, 1/σ_tilt, 1/σ_yaw)·R·δθ, since a body
+    // perturbation δθ rotates the world axes by R·δθ.
+    let w = Matrix3::from_diagonal(&Vector3::new(
+        1.0 / tilt_sigma,
+        1.0 / tilt_sigma,
+        1.0 / sigma[1],
+    ));
+    let block = w * state.q.to_rotation_matrix().into_inner();
+    j.view_mut((3, 3), (3, 3)).copy_from(&block);
+    MarginalizationPrior::new(
+        vec![0],
+        vec![*state],
+        j,
+        nalgebra::DVector::zeros(FRAME_DIM),
+    )
+}
+
 /// The sliding-window estimator.
 pub struct Estimator {
     pub config: EstimatorConfig,
@@ -180,6 +229,8 @@ pub struct Estimator {
     rejected: HashSet<u64>,
     prior: Option<MarginalizationPrior>,
     last_imu: Option<ImuSample>,
+    /// `(ba, bg)` of the initial state: what a failure resets the biases to.
+    initial_biases: (Vector3<f64>, Vector3<f64>),
     pub failures: usize,
     /// NN measurements dropped by the innovation gate (`NnFactorConfig::gate_chi2`).
     pub nn_gated: usize,
@@ -199,6 +250,7 @@ impl Estimator {
             rejected: HashSet::new(),
             prior: None,
             last_imu: None,
+            initial_biases: (Vector3::zeros(), Vector3::zeros()),
             failures: 0,
             nn_gated: 0,
         }
@@ -211,29 +263,14 @@ impl Estimator {
             return Err(SlamError::Input("non-finite initial state".into()));
         }
         self.frames = vec![state];
+        self.initial_biases = (state.ba, state.bg);
         self.pre.clear();
         self.nn_meas = vec![None];
         self.features.clear();
-        let s = self.config.initial_prior_sigma;
-        let mut sig = [0.0; FRAME_DIM];
-        for (k, v) in sig.iter_mut().enumerate() {
-            *v = s[k / 3];
-        }
-        let mut prior = MarginalizationPrior::from_state_prior(0, state, &sig);
-        // Rotation block in world axes: r = diag(1/σ_tilt, 1/σ_tilt, 1/σ_yaw)·R·δθ, since a body
-        // perturbation δθ rotates the world axes by R·δθ.
-        let w = nalgebra::Matrix3::from_diagonal(&Vector3::new(
-            1.0 / self.config.initial_tilt_sigma,
-            1.0 / self.config.initial_tilt_sigma,
-            1.0 / s[1],
-        ));
-        let block = w * state.q.to_rotation_matrix().into_inner();
-        prior.jacobian.view_mut((3, 3), (3, 3)).copy_from(&block);
-        prior = MarginalizationPrior::new(
-            prior.slots,
-            prior.linearization_point,
-            prior.jacobian,
-            prior.residual,
+        let prior = frame_prior(
+            &state,
+            &self.config.initial_prior_sigma,
+            self.config.initial_tilt_sigma,
         );
         self.prior = Some(prior);
         self.last_imu = Some(*imu_at_t);
@@ -594,19 +631,23 @@ impl Estimator {
         opts.max_time_s *= budget;
         let summary = solve(&problem, &mut vars, &opts);
         drop(problem);
-        let diverged = !vars.frames.iter().all(|f| f.is_finite())
-            || vars
-                .frames
-                .iter()
-                .any(|f| f.ba.norm() > 2.5 || f.bg.norm() > 1.0)
-            || summary.termination == Termination::Failed;
-        if diverged {
-            // Keep the IMU-propagated window; depths are re-triangulated from scratch.
-            for f in self.features.values_mut() {
-                f.inv_depth = None;
-            }
+        let max_ba = vars.frames.iter().map(|f| f.ba.norm()).fold(0.0, f64::max);
+        let max_bg = vars.frames.iter().map(|f| f.bg.norm()).fold(0.0, f64::max);
+        let reason = if !vars.frames.iter().all(|f| f.is_finite()) {
+            Some("non-finite state".to_string())
+        } else if summary.termination == Termination::Failed {
+            Some("solver failed".to_string())
+        } else if max_ba > ACC_BIAS_BOUND_M_S2 || max_bg > GYR_BIAS_BOUND_RAD_S {
+            Some(format!(
+                "bias bound, |ba| {max_ba:.2} m/s², |bg| {max_bg:.3} rad/s"
+            ))
+        } else {
+            None
+        };
+        if let Some(reason) = reason {
+            self.reset_after_failure();
             return Err(SlamError::Diverged(format!(
-                "{:?}, final cost {}",
+                "{reason} ({:?}, final cost {:.1}); window reset",
                 summary.termination, summary.final_cost
             )));
         }
@@ -617,6 +658,36 @@ impl Estimator {
             }
         }
         Ok((summary, ids.len()))
+    }
+
+    /// The recovery after a failed solve (VINS `failureDetection` → `clearState`, module docs).
+    /// The window keeps its IMU-propagated states (the solve's result is discarded) but loses
+    /// everything that carried the failure into the next solve: the marginalization prior is
+    /// replaced by a loose state prior on slot 0 (`reset_prior_sigma`), the biases go back to
+    /// the initial ones with every preintegration repropagated there, the window's NN
+    /// measurements are dropped and the landmark depths are re-triangulated from scratch.
+    /// Keeping the prior and the NN measurements made the failure absorbing (icd-slam README,
+    /// "Failure recovery").
+    fn reset_after_failure(&mut self) {
+        let (ba, bg) = self.initial_biases;
+        for f in &mut self.frames {
+            f.ba = ba;
+            f.bg = bg;
+        }
+        for pre in self.pre.iter_mut().chain(self.pending.as_mut()) {
+            pre.repropagate(ba, bg);
+        }
+        self.prior = Some(frame_prior(
+            &self.frames[0],
+            &self.config.reset_prior_sigma,
+            self.config.reset_tilt_sigma,
+        ));
+        self.nn_meas.iter_mut().for_each(|m| *m = None);
+        for f in self.features.values_mut() {
+            f.inv_depth = None;
+        }
+        // Rejections were judged against the failed window's states.
+        self.rejected.clear();
     }
 
     /// Removes features with non-positive depth or mean reprojection error above the threshold
@@ -797,6 +868,18 @@ mod tests {
 
     /// Runs the estimator on noise-free data from the closed-form trajectory at 20 Hz.
     fn run(duration: f64, blackout: Option<(f64, f64)>) -> (Vec<(FrameState, FrameState)>, usize) {
+        let (pairs, failures) = run_with_nn(duration, blackout, None, |_, _| None);
+        (pairs, failures.len())
+    }
+
+    /// [`run`] with NN factors configured by `nn` and the measurement of the frame at `t` given
+    /// by `meas(t, true state)`; returns the times of the failed frames.
+    fn run_with_nn(
+        duration: f64,
+        blackout: Option<(f64, f64)>,
+        nn: Option<NnFactorConfig>,
+        meas: impl Fn(f64, &crate::synthetic::TruthState) -> Option<DisplacementMeasurement>,
+    ) -> (Vec<(FrameState, FrameState)>, Vec<f64>) {
         let tr = LissajousTrajectory::gentle();
         let t0 = 1.0;
         let imu = tr.imu(t0, t0 + duration, 1000.0);
@@ -808,6 +891,7 @@ mod tests {
                 acc_w: 0.002,
                 gyr_w: 2e-5,
             },
+            nn,
             ..EstimatorConfig::default()
         };
         // Iteration cap only, so the result does not depend on machine load.
@@ -827,7 +911,7 @@ mod tests {
         )
         .unwrap();
         let mut pairs = Vec::new();
-        let mut failures = 0;
+        let mut failures = Vec::new();
         for (k, s) in imu.iter().enumerate().skip(1) {
             est.push_imu(s).unwrap();
             if k % 50 == 0 {
@@ -836,7 +920,7 @@ mod tests {
                 if blackout.is_some_and(|(a, b)| s.t_s >= a && s.t_s < b) {
                     frame.features.clear();
                 }
-                let rep = est.push_frame(&frame, None).unwrap();
+                let rep = est.push_frame(&frame, meas(s.t_s, &truth)).unwrap();
                 if std::env::var_os("ICD_SLAM_TRACE").is_some() {
                     eprintln!(
                         "{:.2} kf={} feat={} lm={} opt={:.1}ms marg={:.1}ms it={:?} err={:.4}",
@@ -850,7 +934,9 @@ mod tests {
                         (est.newest().unwrap().p - tr.state(s.t_s).p).norm()
                     );
                 }
-                failures += rep.failure.is_some() as usize;
+                if rep.failure.is_some() {
+                    failures.push(s.t_s);
+                }
                 let e = *est.newest().unwrap();
                 pairs.push((
                     e,
@@ -980,6 +1066,52 @@ mod tests {
         eprintln!("blackout: max error after recovery {err}, failures {_failures}");
         assert!(err < 0.3, "error after recovery {err}");
         assert!(pairs.iter().all(|(e, _)| e.is_finite()));
+    }
+
+    /// A failure is not absorbing. Two NN measurements 6 m/s off the true velocity with
+    /// σ = 1 cm (frames at 2.00 s and 2.05 s) drive the accelerometer bias past its bound at
+    /// 2.05 s. The reset (state prior instead of the marginalization prior, biases back to the
+    /// initial ones, NN measurements dropped) lets the visual-inertial window find the truth
+    /// again. Measured: one failure; the velocity error peaks at 2.7 m/s and is below 5 cm/s
+    /// from 7.6 s on (after 8 s: ≤ 0.048 m/s, roll/pitch ≤ 0.038 rad, position ≤ 0.143 m).
+    /// Without the reset (prior and NN measurements kept, depths dropped) the same run fails
+    /// at every frame from 2.05 s to 2.6 s and again from 8.6 s, with a velocity error of
+    /// 17–22 m/s after 8 s.
+    #[test]
+    fn failure_from_biased_nn_measurements_recovers() {
+        let offset = Vector3::new(6.0, 0.0, 0.0);
+        let (pairs, failures) =
+            run_with_nn(9.0, None, Some(NnFactorConfig::default()), |t, truth| {
+                (2.0..2.1).contains(&t).then(|| DisplacementMeasurement {
+                    t_end: t,
+                    window_s: 1.0,
+                    displacement_m: (truth.v + offset) * 1.0,
+                    variance_m2: Vector3::repeat(1e-4),
+                })
+            });
+        assert!(
+            !failures.is_empty(),
+            "the biased measurements forced no failure"
+        );
+        assert!(
+            failures.iter().all(|&t| t < 3.0),
+            "failures after the reset: {failures:?}"
+        );
+        let tilt = |e: &FrameState, t: &FrameState| {
+            (e.q.inverse() * Vector3::z()).angle(&(t.q.inverse() * Vector3::z()))
+        };
+        let after: Vec<_> = pairs.iter().filter(|(e, _)| e.t > 8.0).collect();
+        let max = |f: &dyn Fn(&FrameState, &FrameState) -> f64| {
+            after.iter().map(|(e, t)| f(e, t)).fold(0.0, f64::max)
+        };
+        let dv = max(&|e, t| (e.v - t.v).norm());
+        let dp = max(&|e, t| (e.p - t.p).norm());
+        let dtilt = max(&tilt);
+        eprintln!("biased NN: failures at {failures:?}; after 8 s: dv {dv} dp {dp} tilt {dtilt}");
+        assert!(
+            dv < 0.1 && dtilt < 0.05 && dp < 0.3,
+            "after 8 s: velocity error {dv} m/s, tilt {dtilt} rad, position {dp} m"
+        );
     }
 
     /// The innovation gate against hand-computed Mahalanobis distances: predicted velocity
