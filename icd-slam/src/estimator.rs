@@ -93,6 +93,13 @@ impl Default for NnFactorConfig {
     }
 }
 
+/// See `EstimatorConfig::rough_state_sigma`.
+#[derive(Debug, Clone, Copy, serde::Serialize, serde::Deserialize)]
+pub struct RoughStateSigma {
+    pub tilt_rad: f64,
+    pub velocity_m_s: f64,
+}
+
 /// Estimator settings; defaults are VINS-Fusion's (vio-digest §1).
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub struct EstimatorConfig {
@@ -117,15 +124,11 @@ pub struct EstimatorConfig {
     pub initial_prior_sigma: [f64; 5],
     /// σ of the initial roll/pitch (world x/y rotation) [rad].
     pub initial_tilt_sigma: f64,
-    /// σ of the state prior that replaces the marginalization prior after a failure
-    /// (`[p, θ_yaw, v, ba, bg]`, module docs). Position and yaw stay at the gauge values of
-    /// `initial_prior_sigma`; velocity (2 m/s) and roll/pitch (`reset_tilt_sigma`, 0.2 rad) are
-    /// the runner's bounds for a state from the visual-inertial initializer, because the state
-    /// a failure leaves (IMU-propagated from the last accepted solve) is no better known than
-    /// that; the biases, reset to the initial ones, keep their initial σ.
-    pub reset_prior_sigma: [f64; 5],
-    /// σ of roll/pitch in the reset prior [rad].
-    pub reset_tilt_sigma: f64,
+    /// σ of roll/pitch [rad] and velocity [m/s] of a state that is only roughly known: the
+    /// visual-inertial initializer's (its errors reach 0.05 rad and 0.4 m/s on the default
+    /// simulation, `initialization` module doc; the runner widens the initial prior to these)
+    /// and the one a failed window leaves (the reset prior, module docs).
+    pub rough_state_sigma: RoughStateSigma,
     /// NN velocity / smoothness factors (`None` = baseline).
     pub nn: Option<NnFactorConfig>,
 }
@@ -149,8 +152,10 @@ impl Default for EstimatorConfig {
             },
             initial_prior_sigma: [1e-3, 1e-3, 0.1, 0.2, 0.02],
             initial_tilt_sigma: 1e-3,
-            reset_prior_sigma: [1e-3, 1e-3, 2.0, 0.2, 0.02],
-            reset_tilt_sigma: 0.2,
+            rough_state_sigma: RoughStateSigma {
+                tilt_rad: 0.2,
+                velocity_m_s: 2.0,
+            },
             nn: None,
         }
     }
@@ -398,6 +403,7 @@ impl Estimator {
                 report.outliers_removed = self.reject_outliers();
             }
             Err(e) => {
+                self.reset_after_failure();
                 self.failures += 1;
                 report.failure = Some(e.to_string());
             }
@@ -608,6 +614,8 @@ impl Estimator {
         ff
     }
 
+    /// One solve over the window; `Err(Diverged)` when its result is discarded (non-finite,
+    /// solver failure, biases past the bounds), the window then being as before the solve.
     fn optimize(&mut self, budget: f64) -> Result<(SolveSummary, usize), SlamError> {
         let ids = self.used_features();
         let problem = Problem {
@@ -645,7 +653,6 @@ impl Estimator {
             None
         };
         if let Some(reason) = reason {
-            self.reset_after_failure();
             return Err(SlamError::Diverged(format!(
                 "{reason} ({:?}, final cost {:.1}); window reset",
                 summary.termination, summary.final_cost
@@ -661,13 +668,11 @@ impl Estimator {
     }
 
     /// The recovery after a failed solve (VINS `failureDetection` → `clearState`, module docs).
-    /// The window keeps its IMU-propagated states (the solve's result is discarded) but loses
-    /// everything that carried the failure into the next solve: the marginalization prior is
-    /// replaced by a loose state prior on slot 0 (`reset_prior_sigma`), the biases go back to
-    /// the initial ones with every preintegration repropagated there, the window's NN
-    /// measurements are dropped and the landmark depths are re-triangulated from scratch.
-    /// Keeping the prior and the NN measurements made the failure absorbing (icd-slam README,
-    /// "Failure recovery").
+    /// The window keeps its states from before the solve but loses what would carry the
+    /// failure into the next one: the marginalization prior becomes a state prior on slot 0
+    /// (the initial prior's σ, widened to `rough_state_sigma` on roll/pitch and velocity), the
+    /// biases go back to the initial ones with every preintegration repropagated there, and
+    /// the window's NN measurements, the landmark depths and the outlier blacklist are dropped.
     fn reset_after_failure(&mut self) {
         let (ba, bg) = self.initial_biases;
         for f in &mut self.frames {
@@ -677,11 +682,11 @@ impl Estimator {
         for pre in self.pre.iter_mut().chain(self.pending.as_mut()) {
             pre.repropagate(ba, bg);
         }
-        self.prior = Some(frame_prior(
-            &self.frames[0],
-            &self.config.reset_prior_sigma,
-            self.config.reset_tilt_sigma,
-        ));
+        let rough = self.config.rough_state_sigma;
+        let mut sigma = self.config.initial_prior_sigma;
+        sigma[2] = sigma[2].max(rough.velocity_m_s);
+        let tilt = self.config.initial_tilt_sigma.max(rough.tilt_rad);
+        self.prior = Some(frame_prior(&self.frames[0], &sigma, tilt));
         self.nn_meas.iter_mut().for_each(|m| *m = None);
         for f in self.features.values_mut() {
             f.inv_depth = None;
@@ -1072,8 +1077,10 @@ mod tests {
     /// σ = 1 cm (frames at 2.00 s and 2.05 s) drive the accelerometer bias past its bound at
     /// 2.05 s. The reset (state prior instead of the marginalization prior, biases back to the
     /// initial ones, NN measurements dropped) lets the visual-inertial window find the truth
-    /// again. Measured: one failure; the velocity error peaks at 2.7 m/s and is below 5 cm/s
-    /// from 7.6 s on (after 8 s: ≤ 0.048 m/s, roll/pitch ≤ 0.038 rad, position ≤ 0.143 m).
+    /// again. Asserted: a failure, none after 3 s, and after 8 s errors below 0.1 m/s,
+    /// 0.05 rad roll/pitch and 0.3 m. Measured: one failure (2.05 s); the velocity error peaks
+    /// at 2.7 m/s and is below 5 cm/s from 7.6 s on (after 8 s: ≤ 0.048 m/s, ≤ 0.038 rad,
+    /// ≤ 0.143 m).
     /// Without the reset (prior and NN measurements kept, depths dropped) the same run fails
     /// at every frame from 2.05 s to 2.6 s and again from 8.6 s, with a velocity error of
     /// 17–22 m/s after 8 s.

@@ -12,13 +12,11 @@
 use crate::SlamError;
 use crate::anchoring::{Anchor, NnPositionTrack};
 use crate::ape::{ApeStats, ape};
-use crate::estimator::{
-    ACC_BIAS_BOUND_M_S2, Estimator, EstimatorConfig, GYR_BIAS_BOUND_RAD_S, NnFactorConfig,
-};
+use crate::estimator::{Estimator, EstimatorConfig, NnFactorConfig};
 use crate::factors::nn_velocity::{VelocityMeasurementSource, procrustes_rotation};
 use crate::factors::projection::Extrinsics;
 use crate::initialization::{
-    InitOptions, InitResult, RefineOptions, closed_form_init_with, refine_bundle_adjustment,
+    InitOptions, RefineOptions, closed_form_init_with, refine_bundle_adjustment,
 };
 use crate::preintegration::{ImuNoise, Preintegration};
 use crate::state::FrameState;
@@ -264,143 +262,6 @@ impl<'a> ImuCursor<'a> {
     }
 }
 
-/// The closed-form visual-inertial initializer over a sliding frame buffer
-/// (`RunConfig::init_window_s`), fed frame by frame and retried at every frame until one
-/// attempt is accepted (VINS `initialStructure` / `visualInitialAlign` at the start of a run).
-struct InitBuffer {
-    frames: Vec<CameraFrame>,
-    /// `pre[k]` integrates from `frames[k]` to `frames[k + 1]` at zero biases.
-    pre: Vec<Preintegration>,
-    /// The IMU sample at the newest frame's time.
-    last: ImuSample,
-    /// Closed-form attempts so far.
-    attempts: usize,
-    /// Why the last attempt was rejected.
-    error: String,
-    noise: ImuNoise,
-    opts: InitOptions,
-    refine: Option<RefineOptions>,
-    window_s: f64,
-    ext: Extrinsics,
-    fx: f64,
-}
-
-/// An accepted initialization: the closed form, the (refined) states over the buffer and the
-/// RMS reprojection error on the normalised plane (NaN without refinement).
-struct AcceptedInit {
-    result: InitResult,
-    states: Vec<FrameState>,
-    rms: f64,
-}
-
-impl InitBuffer {
-    fn new(
-        first: CameraFrame,
-        imu_at_first: ImuSample,
-        cfg: &RunConfig,
-        ecfg: &EstimatorConfig,
-        ext: &Extrinsics,
-        fx: f64,
-    ) -> Self {
-        let mut opts = cfg.init;
-        if opts.outlier_angle_rad.is_none() && fx > 0.0 && cfg.init_outlier_px > 0.0 {
-            opts.outlier_angle_rad = Some(cfg.init_outlier_px / fx);
-        }
-        Self {
-            frames: vec![first],
-            pre: Vec::new(),
-            last: imu_at_first,
-            attempts: 0,
-            error: String::from("not enough frames yet"),
-            noise: ecfg.noise,
-            opts,
-            refine: cfg.init_refine.then(|| RefineOptions {
-                projection_sigma: ecfg.projection_sigma,
-                huber: ecfg.huber,
-                ..RefineOptions::default()
-            }),
-            window_s: cfg.init_window_s,
-            ext: *ext,
-            fx,
-        }
-    }
-
-    /// Time of the newest buffered frame.
-    fn newest_t(&self) -> f64 {
-        self.frames.last().map_or(f64::NEG_INFINITY, |f| f.t_s)
-    }
-
-    /// Adds frame `f` with the IMU samples since the previous frame (the last one at `f.t_s`)
-    /// and attempts the initialization once the buffer spans 80 % of the window.
-    fn push(
-        &mut self,
-        f: CameraFrame,
-        samples: &[ImuSample],
-    ) -> Result<Option<AcceptedInit>, SlamError> {
-        let zero = nalgebra::Vector3::zeros();
-        let mut p = Preintegration::new(
-            self.last.acc_m_s2,
-            self.last.gyro_rad_s,
-            zero,
-            zero,
-            self.noise,
-        );
-        let mut prev_t = self.last.t_s;
-        for smp in samples {
-            p.push(smp.t_s - prev_t, smp.acc_m_s2, smp.gyro_rad_s)?;
-            prev_t = smp.t_s;
-        }
-        self.last = *samples
-            .last()
-            .ok_or_else(|| SlamError::Input("frame interval without IMU samples".into()))?;
-        self.frames.push(f);
-        self.pre.push(p);
-        while self.frames.len() > 2 && self.newest_t() - self.frames[1].t_s >= self.window_s {
-            self.frames.remove(0);
-            self.pre.remove(0);
-        }
-        if self.frames.len() < 4 || self.newest_t() - self.frames[0].t_s < 0.8 * self.window_s {
-            return Ok(None);
-        }
-        self.attempts += 1;
-        match self.attempt() {
-            Ok(a) => Ok(Some(a)),
-            Err(e) => {
-                self.error = e.to_string();
-                Ok(None)
-            }
-        }
-    }
-
-    fn attempt(&self) -> Result<AcceptedInit, SlamError> {
-        let r = closed_form_init_with(&self.frames, &self.pre, &self.ext, &self.opts)?;
-        let Some(ropts) = &self.refine else {
-            let states = r.states.clone();
-            return Ok(AcceptedInit {
-                result: r,
-                states,
-                rms: f64::NAN,
-            });
-        };
-        let refined = refine_bundle_adjustment(&r, &self.pre, &self.ext, ropts)?;
-        let rms_px = refined.reprojection_rms * self.fx;
-        let bad_bias = refined
-            .states
-            .iter()
-            .any(|f| f.ba.norm() > ACC_BIAS_BOUND_M_S2 || f.bg.norm() > GYR_BIAS_BOUND_RAD_S);
-        if !(rms_px <= INIT_MAX_REPROJECTION_RMS_PX) || bad_bias {
-            return Err(SlamError::Input(format!(
-                "initial bundle adjustment rejected: RMS {rms_px:.2} px, biases out of range: {bad_bias}"
-            )));
-        }
-        Ok(AcceptedInit {
-            result: r,
-            states: refined.states,
-            rms: refined.reprojection_rms,
-        })
-    }
-}
-
 /// Linear interpolation of an IMU sample at `t` between `a` and `b`.
 fn interpolate_imu(a: &ImuSample, b: &ImuSample, t: f64) -> ImuSample {
     let s = (t - a.t_s) / (b.t_s - a.t_s);
@@ -549,14 +410,13 @@ pub fn run_sequence(
         src.set_active_interval(nn_active);
     }
     if !cfg.init_from_groundtruth {
-        // Roll, pitch and velocity come from the initializer, whose errors reach 0.05 rad and
-        // 0.4 m/s on the default simulation (module doc of `initialization`): let the window
-        // correct them.
-        ecfg.initial_tilt_sigma = ecfg.initial_tilt_sigma.max(0.2);
-        ecfg.initial_prior_sigma[2] = ecfg.initial_prior_sigma[2].max(2.0);
+        // Roll, pitch and velocity come from the initializer: let the window correct them.
+        let rough = ecfg.rough_state_sigma;
+        ecfg.initial_tilt_sigma = ecfg.initial_tilt_sigma.max(rough.tilt_rad);
+        ecfg.initial_prior_sigma[2] = ecfg.initial_prior_sigma[2].max(rough.velocity_m_s);
     }
-    let ext = Extrinsics::from_isometry(&camera.imu_from_cam());
-    let mut est = Estimator::new(ecfg, ext);
+    let mut est = Estimator::new(ecfg, Extrinsics::from_isometry(&camera.imu_from_cam()));
+    let mut init_error = String::from("not enough frames yet");
 
     // Initialization: the first frame inside the IMU (and, for ground-truth init, GT) span.
     let mut frame_idx = 0usize;
@@ -598,83 +458,125 @@ pub fn run_sequence(
     } else {
         // Closed-form VI initialization over a sliding ~1-s buffer of frames, retried at every
         // frame until it succeeds.
-        let mut vi = InitBuffer::new(
-            shifted(frame_idx),
-            s_first,
-            cfg,
-            &est.config,
-            &ext,
-            camera.fx,
-        );
+        let mut buf: Vec<CameraFrame> = vec![shifted(frame_idx)];
+        let mut pre: Vec<Preintegration> = Vec::new();
+        let mut last = s_first;
         let mut found = None;
+        let noise = est.config.noise;
+        let mut init_opts = cfg.init;
+        let mut attempts = 0usize;
+        if init_opts.outlier_angle_rad.is_none() && camera.fx > 0.0 && cfg.init_outlier_px > 0.0 {
+            init_opts.outlier_angle_rad = Some(cfg.init_outlier_px / camera.fx);
+        }
         while found.is_none() {
             frame_idx += 1;
             if frame_idx >= frames.len() {
                 return Err(SlamError::Input(format!(
                     "initialization never succeeded on {}: {}",
-                    seq.name, vi.error
+                    seq.name, init_error
                 )));
             }
             let f = shifted(frame_idx);
-            if f.t_s <= vi.newest_t() + 1e-6 {
+            if f.t_s <= buf.last().map_or(f64::NEG_INFINITY, |b| b.t_s) + 1e-6 {
                 continue;
             }
             let Some(samples) = cursor.advance(f.t_s) else {
                 return Err(SlamError::Input(format!(
                     "initialization never succeeded on {} before the IMU ended: {}",
-                    seq.name, vi.error
+                    seq.name, init_error
                 )));
             };
-            if let Some(acc) = vi.push(f, &samples)? {
-                let (r, states, rms) = (&acc.result, &acc.states, acc.rms);
-                let last = states.last().expect("≥ 4 states");
-                init_summary = Some(InitSummary {
-                    t_s: last.t,
-                    attempts: vi.attempts,
-                    features: r.features_used,
-                    observations: r.observations_used,
-                    observations_rejected: r.observations_rejected,
-                    linear_gravity_norm_m_s2: r.linear_gravity_norm,
-                    velocity_m_s: last.v.into(),
-                    gyro_bias_rad_s: last.bg.into(),
-                    accel_bias_m_s2: last.ba.into(),
-                    reprojection_rms_px: rms * camera.fx,
-                });
-                if std::env::var_os("ICD_SLAM_TRACE").is_some() {
-                    let err = |st: &FrameState| {
-                        groundtruth_state(&seq.groundtruth, st.t).map(|g| {
-                            let up_err = (st.q.inverse() * nalgebra::Vector3::z())
-                                .angle(&(g.q.inverse() * nalgebra::Vector3::z()));
-                            let v_err = (st.q.inverse() * st.v - g.q.inverse() * g.v).norm();
-                            (up_err, v_err)
-                        })
-                    };
-                    let st = r.states.last().unwrap();
-                    if let (Some((a, b)), Some((c, d))) = (err(st), err(states.last().unwrap())) {
-                        eprintln!(
-                            "init at {:.2}: |g|lin={:.3} tilt err {:.4} rad (σ {:.4}), body-v err {:.3} m/s (σ {:.3}), {} features, {} obs, {} rejected bg {:.4?}; refined: tilt {:.4} v {:.3} rms {:.2} px bg {:.4?} ba {:.3?}",
-                            st.t,
-                            r.linear_gravity_norm,
-                            a,
-                            r.tilt_sigma_rad,
-                            b,
-                            r.velocity_sigma_m_s,
-                            r.features_used,
-                            r.observations_used,
-                            r.observations_rejected,
-                            r.gyro_bias.as_slice(),
-                            c,
-                            d,
-                            rms * camera.fx,
-                            states.last().unwrap().bg.as_slice(),
-                            states.last().unwrap().ba.as_slice()
-                        );
+            let mut p = Preintegration::new(
+                last.acc_m_s2,
+                last.gyro_rad_s,
+                nalgebra::Vector3::zeros(),
+                nalgebra::Vector3::zeros(),
+                noise,
+            );
+            let mut prev_t = last.t_s;
+            for smp in &samples {
+                p.push(smp.t_s - prev_t, smp.acc_m_s2, smp.gyro_rad_s)?;
+                prev_t = smp.t_s;
+            }
+            last = *samples.last().expect("advance returns the frame sample");
+            buf.push(f);
+            pre.push(p);
+            while buf.len() > 2 && buf[buf.len() - 1].t_s - buf[1].t_s >= cfg.init_window_s {
+                buf.remove(0);
+                pre.remove(0);
+            }
+            if buf.len() >= 4 && buf[buf.len() - 1].t_s - buf[0].t_s >= 0.8 * cfg.init_window_s {
+                let ext = Extrinsics::from_isometry(&camera.imu_from_cam());
+                attempts += 1;
+                let attempt = closed_form_init_with(&buf, &pre, &ext, &init_opts).and_then(|r| {
+                    if !cfg.init_refine {
+                        return Ok((r.clone(), r.states.clone(), f64::NAN));
                     }
+                    let ropts = RefineOptions { projection_sigma: est.config.projection_sigma, huber: est.config.huber, ..RefineOptions::default() };
+                    let refined = refine_bundle_adjustment(&r, &pre, &ext, &ropts)?;
+                    let rms_px = refined.reprojection_rms * camera.fx;
+                    let bad_bias = refined.states.iter().any(|f| f.ba.norm() > 2.5 || f.bg.norm() > 1.0);
+                    if !(rms_px <= INIT_MAX_REPROJECTION_RMS_PX) || bad_bias {
+                        return Err(SlamError::Input(format!("initial bundle adjustment rejected: RMS {rms_px:.2} px, biases out of range: {bad_bias}")));
+                    }
+                    Ok((r, refined.states, refined.reprojection_rms))
+                });
+                match attempt {
+                    Ok((r, states, rms)) => {
+                        let last = states.last().expect("≥ 4 states");
+                        init_summary = Some(InitSummary {
+                            t_s: last.t,
+                            attempts,
+                            features: r.features_used,
+                            observations: r.observations_used,
+                            observations_rejected: r.observations_rejected,
+                            linear_gravity_norm_m_s2: r.linear_gravity_norm,
+                            velocity_m_s: last.v.into(),
+                            gyro_bias_rad_s: last.bg.into(),
+                            accel_bias_m_s2: last.ba.into(),
+                            reprojection_rms_px: rms * camera.fx,
+                        });
+                        if std::env::var_os("ICD_SLAM_TRACE").is_some() {
+                            let err = |st: &FrameState| {
+                                groundtruth_state(&seq.groundtruth, st.t).map(|g| {
+                                    let up_err = (st.q.inverse() * nalgebra::Vector3::z())
+                                        .angle(&(g.q.inverse() * nalgebra::Vector3::z()));
+                                    let v_err =
+                                        (st.q.inverse() * st.v - g.q.inverse() * g.v).norm();
+                                    (up_err, v_err)
+                                })
+                            };
+                            let st = r.states.last().unwrap();
+                            if let (Some((a, b)), Some((c, d))) =
+                                (err(st), err(states.last().unwrap()))
+                            {
+                                eprintln!(
+                                    "init at {:.2}: |g|lin={:.3} tilt err {:.4} rad (σ {:.4}), body-v err {:.3} m/s (σ {:.3}), {} features, {} obs, {} rejected bg {:.4?}; refined: tilt {:.4} v {:.3} rms {:.2} px bg {:.4?} ba {:.3?}",
+                                    st.t,
+                                    r.linear_gravity_norm,
+                                    a,
+                                    r.tilt_sigma_rad,
+                                    b,
+                                    r.velocity_sigma_m_s,
+                                    r.features_used,
+                                    r.observations_used,
+                                    r.observations_rejected,
+                                    r.gyro_bias.as_slice(),
+                                    c,
+                                    d,
+                                    rms * camera.fx,
+                                    states.last().unwrap().bg.as_slice(),
+                                    states.last().unwrap().ba.as_slice()
+                                );
+                            }
+                        }
+                        found = states.last().copied()
+                    }
+                    Err(e) => init_error = e.to_string(),
                 }
-                found = Some(*last);
             }
         }
-        (found.expect("loop exits with a state"), vi.last)
+        (found.expect("loop exits with a state"), last)
     };
     let t0 = init.t;
     est.initialize(init, &s_init)?;
