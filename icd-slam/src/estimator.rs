@@ -18,12 +18,12 @@
 //! Failure handling: a frame without features still becomes a slot (IMU-only window, always
 //! MARGIN_OLD since the track counts are below VINS's thresholds). A non-finite or diverging
 //! optimisation (or biases past VINS's bounds) discards the solve and resets the window like
-//! VINS's `clearState`, without VINS's re-initialization: the IMU-propagated states stay, the
-//! biases go back to the initial ones, the marginalization prior becomes a loose state prior on
-//! slot 0, the window's NN measurements and the landmark depths are dropped. The estimator
-//! keeps propagating with the IMU and re-triangulates when features return. Keeping the prior
-//! and the NN measurements instead made a bias-bound failure
-//! repeat at every following frame (measured: icd-slam README, "Failure recovery").
+//! VINS's `clearState`, without VINS's re-initialization: the states from before the solve
+//! stay, the biases go back to the initial ones, the marginalization prior becomes a loose
+//! state prior on slot 0, and the window's NN measurements, landmark depths and outlier
+//! blacklist are dropped. The estimator keeps propagating with the IMU and re-triangulates
+//! when features return. Keeping the prior and the NN measurements instead made a bias-bound
+//! failure repeat at every following frame (measured: icd-slam README, "Failure recovery").
 //!
 //! Deviations from VINS (each measured or forced by the data):
 //! * An initial prior on the first frame (from the initializer) fixes the gauge and the first
