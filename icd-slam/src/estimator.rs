@@ -18,12 +18,16 @@
 //! Failure handling: a frame without features still becomes a slot (IMU-only window, always
 //! MARGIN_OLD since the track counts are below VINS's thresholds). A non-finite or diverging
 //! optimisation (or biases past VINS's bounds) discards the solve and resets the window like
-//! VINS's `clearState`, without VINS's re-initialization: the states from before the solve
-//! stay, the biases go back to the initial ones, the marginalization prior becomes a loose
-//! state prior on slot 0, and the window's NN measurements, landmark depths and outlier
-//! blacklist are dropped. The estimator keeps propagating with the IMU and re-triangulates
-//! when features return. Keeping the prior and the NN measurements instead made a bias-bound
-//! failure repeat at every following frame (measured: icd-slam README, "Failure recovery").
+//! VINS's `clearState`: the states from before the solve stay, the biases go back to the
+//! initial ones, the marginalization prior becomes a loose state prior on slot 0, and the
+//! window's NN measurements, landmark depths and outlier blacklist are dropped. The estimator
+//! keeps propagating with the IMU and re-triangulates when features return; VINS's
+//! re-initialization is the caller's (the runner re-runs the initializer and restarts the
+//! window with [`Estimator::initialize_with_prior`]). Keeping the prior and the NN measurements
+//! instead made a bias-bound failure repeat at every following frame (measured: icd-slam
+//! README, "Failure recovery"). A solve after which more than half of the optimised
+//! landmarks (at least 20) fail outlier rejection is a failure too: independent tracks do not
+//! go bad together, so the solve is undone and the window reset, the tracks kept.
 //!
 //! Deviations from VINS (each measured or forced by the data):
 //! * An initial prior on the first frame (from the initializer) fixes the gauge and the first
@@ -34,8 +38,9 @@
 //!   instead of using the first sample after the frame as if it were at the frame time.
 //! * Repropagation runs when the bias leaves the first-order region (VINS's disabled check).
 //! * Failure detection (VINS `failureDetection`, disabled upstream) is enabled with its dead
-//!   thresholds `|ba| > 2.5`, `|bg| > 1.0`; the recovery above replaces VINS's full
-//!   re-initialization (visual SfM + alignment) by the reset state prior.
+//!   bias thresholds `|ba| > 2.5`, `|bg| > 1.0`, plus the mass-rejection check (not in VINS);
+//!   until the caller re-initializes, the reset state prior stands in for VINS's full
+//!   re-initialization (visual SfM + alignment).
 
 use crate::SlamError;
 use crate::factors::FrameFactor;
@@ -73,6 +78,10 @@ pub struct NnFactorConfig {
     /// ([`CHI2_3DOF_95`]).
     pub gate_chi2: Option<f64>,
 }
+
+/// Fewest optimised landmarks for which `EstimatorConfig::mass_rejection_fraction` applies
+/// (a window with few landmarks can lose half of them to ordinary outliers).
+pub const MASS_REJECTION_MIN_LANDMARKS: usize = 20;
 
 /// Accelerometer-bias norm above which a solve counts as diverged (VINS `failureDetection`).
 pub const ACC_BIAS_BOUND_M_S2: f64 = 2.5;
@@ -129,6 +138,11 @@ pub struct EstimatorConfig {
     /// simulation, `initialization` module doc; the runner widens the initial prior to these)
     /// and the one a failed window leaves (the reset prior, module docs).
     pub rough_state_sigma: RoughStateSigma,
+    /// A solve after which more than this fraction of the optimised landmarks (at least
+    /// [`MASS_REJECTION_MIN_LANDMARKS`]) fail outlier rejection is a failure: the camera
+    /// contradicts the solved state, so the solve is undone and the window reset with its
+    /// tracks kept. Not in VINS; default 0.5; `f64::INFINITY` turns it off.
+    pub mass_rejection_fraction: f64,
     /// NN velocity / smoothness factors (`None` = baseline).
     pub nn: Option<NnFactorConfig>,
 }
@@ -156,6 +170,7 @@ impl Default for EstimatorConfig {
                 tilt_rad: 0.2,
                 velocity_m_s: 2.0,
             },
+            mass_rejection_fraction: 0.5,
             nn: None,
         }
     }
@@ -262,8 +277,24 @@ impl Estimator {
     }
 
     /// Starts the window with one frame at `state` (time `state.t`) and the IMU sample at that
-    /// time; puts the initial prior on it.
+    /// time; puts the initial prior (`initial_prior_sigma`, `initial_tilt_sigma`) on it.
     pub fn initialize(&mut self, state: FrameState, imu_at_t: &ImuSample) -> Result<(), SlamError> {
+        let (sigma, tilt) = (
+            self.config.initial_prior_sigma,
+            self.config.initial_tilt_sigma,
+        );
+        self.initialize_with_prior(state, imu_at_t, &sigma, tilt)
+    }
+
+    /// [`Self::initialize`] with the prior's σ given (`[p, θ_yaw, v, ba, bg]`, roll/pitch);
+    /// also a re-initialization, which drops the whole window, its tracks and rejections.
+    pub fn initialize_with_prior(
+        &mut self,
+        state: FrameState,
+        imu_at_t: &ImuSample,
+        sigma: &[f64; 5],
+        tilt_sigma: f64,
+    ) -> Result<(), SlamError> {
         if !state.is_finite() {
             return Err(SlamError::Input("non-finite initial state".into()));
         }
@@ -272,11 +303,8 @@ impl Estimator {
         self.pre.clear();
         self.nn_meas = vec![None];
         self.features.clear();
-        let prior = frame_prior(
-            &state,
-            &self.config.initial_prior_sigma,
-            self.config.initial_tilt_sigma,
-        );
+        self.rejected.clear();
+        let prior = frame_prior(&state, sigma, tilt_sigma);
         self.prior = Some(prior);
         self.last_imu = Some(*imu_at_t);
         self.pending = Some(Preintegration::new(
@@ -396,11 +424,28 @@ impl Estimator {
         } else {
             1.0
         };
+        // A solve that the mass-rejection check refuses is undone like a failed one.
+        let frames_before = self.frames.clone();
         match self.optimize(budget) {
             Ok((summary, n_lm)) => {
                 report.solve = Some(summary);
                 report.landmarks_optimized = n_lm;
-                report.outliers_removed = self.reject_outliers();
+                let outliers = self.find_outliers();
+                let n_bad = outliers.len();
+                if n_lm >= MASS_REJECTION_MIN_LANDMARKS
+                    && n_bad as f64 > self.config.mass_rejection_fraction * n_lm as f64
+                {
+                    // Independent tracks do not turn bad together: the window's state did. The
+                    // tracks are the evidence against it, so they stay (re-triangulated).
+                    self.frames = frames_before;
+                    self.reset_after_failure();
+                    self.failures += 1;
+                    report.failure = Some(format!(
+                        "{n_bad} of {n_lm} landmarks fail outlier rejection; solve undone, window reset, tracks kept"
+                    ));
+                } else {
+                    report.outliers_removed = self.remove_outliers(&outliers);
+                }
             }
             Err(e) => {
                 self.reset_after_failure();
@@ -695,9 +740,10 @@ impl Estimator {
         self.rejected.clear();
     }
 
-    /// Removes features with non-positive depth or mean reprojection error above the threshold
-    /// (`outliersRejection`, `solve_flag == 2` removal).
-    fn reject_outliers(&mut self) -> usize {
+    /// Features with non-positive depth or mean reprojection error above the threshold
+    /// (`outliersRejection`, `solve_flag == 2` removal), each with whether its error (not only
+    /// its depth) is bad.
+    fn find_outliers(&self) -> Vec<(u64, bool)> {
         let ids = self.used_features();
         let factors = self.projection_factors(&ids, None);
         // Indexed by landmark (the factors' `landmark` is the position in `ids`); `n = 0` for a
@@ -717,21 +763,28 @@ impl Estimator {
             entry.0 += e;
             entry.1 += 1;
         }
-        let mut removed = 0;
+        let mut outliers = Vec::new();
         for (lm, id) in ids.iter().enumerate() {
             let bad_depth = self.features[id].inv_depth.is_none_or(|r| !(r > 0.0));
             // VINS averages over every observation including the anchor (zero error there).
             let (s, n) = err[lm];
             let bad_err = n > 0 && s / (n as f64 + 1.0) > self.config.outlier_threshold;
             if bad_depth || bad_err {
-                self.features.remove(id);
-                if bad_err {
-                    self.rejected.insert(*id);
-                }
-                removed += 1;
+                outliers.push((*id, bad_err));
             }
         }
-        removed
+        outliers
+    }
+
+    /// Drops the outliers' tracks; those with a bad error are blacklisted.
+    fn remove_outliers(&mut self, outliers: &[(u64, bool)]) -> usize {
+        for &(id, bad_err) in outliers {
+            self.features.remove(&id);
+            if bad_err {
+                self.rejected.insert(id);
+            }
+        }
+        outliers.len()
     }
 
     fn repropagate_if_needed(&mut self) {
@@ -873,16 +926,18 @@ mod tests {
 
     /// Runs the estimator on noise-free data from the closed-form trajectory at 20 Hz.
     fn run(duration: f64, blackout: Option<(f64, f64)>) -> (Vec<(FrameState, FrameState)>, usize) {
-        let (pairs, failures) = run_with_nn(duration, blackout, None, |_, _| None);
+        let (pairs, failures) = run_with_nn(duration, blackout, None, 0.5, |_, _| None);
         (pairs, failures.len())
     }
 
-    /// [`run`] with NN factors configured by `nn` and the measurement of the frame at `t` given
-    /// by `meas(t, true state)`; returns the times of the failed frames.
+    /// [`run`] with NN factors configured by `nn`, the measurement of the frame at `t` given
+    /// by `meas(t, true state)` and `EstimatorConfig::mass_rejection_fraction`; returns the
+    /// times of the failed frames.
     fn run_with_nn(
         duration: f64,
         blackout: Option<(f64, f64)>,
         nn: Option<NnFactorConfig>,
+        mass_rejection_fraction: f64,
         meas: impl Fn(f64, &crate::synthetic::TruthState) -> Option<DisplacementMeasurement>,
     ) -> (Vec<(FrameState, FrameState)>, Vec<f64>) {
         let tr = LissajousTrajectory::gentle();
@@ -897,6 +952,7 @@ mod tests {
                 gyr_w: 2e-5,
             },
             nn,
+            mass_rejection_fraction,
             ..EstimatorConfig::default()
         };
         // Iteration cap only, so the result does not depend on machine load.
@@ -1073,29 +1129,77 @@ mod tests {
         assert!(pairs.iter().all(|(e, _)| e.is_finite()));
     }
 
-    /// A failure is not absorbing. Two NN measurements 6 m/s off the true velocity with
-    /// σ = 1 cm (frames at 2.00 s and 2.05 s) drive the accelerometer bias past its bound at
-    /// 2.05 s. The reset (state prior instead of the marginalization prior, biases back to the
-    /// initial ones, NN measurements dropped) lets the visual-inertial window find the truth
-    /// again. Asserted: a failure, none after 3 s, and after 8 s errors below 0.1 m/s,
-    /// 0.05 rad roll/pitch and 0.3 m. Measured: one failure (2.05 s); the velocity error peaks
-    /// at 2.7 m/s and is below 5 cm/s from 7.6 s on (after 8 s: ≤ 0.048 m/s, ≤ 0.038 rad,
-    /// ≤ 0.143 m).
-    /// Without the reset (prior and NN measurements kept, depths dropped) the same run fails
-    /// at every frame from 2.05 s to 2.6 s and again from 8.6 s, with a velocity error of
-    /// 17–22 m/s after 8 s.
-    #[test]
-    fn failure_from_biased_nn_measurements_recovers() {
+    /// Two NN measurements 6 m/s off the true velocity with σ = 1 cm (frames at 2.00 s and
+    /// 2.05 s) run through [`run_with_nn`] with the mass-rejection check set to
+    /// `mass_rejection_fraction`; returns the failure times and, over the frames after
+    /// `after_s`, the largest velocity [m/s], position [m] and roll/pitch [rad] errors.
+    fn biased_burst(mass_rejection_fraction: f64, after_s: f64) -> (Vec<f64>, f64, f64, f64) {
         let offset = Vector3::new(6.0, 0.0, 0.0);
-        let (pairs, failures) =
-            run_with_nn(9.0, None, Some(NnFactorConfig::default()), |t, truth| {
+        let (pairs, failures) = run_with_nn(
+            9.0,
+            None,
+            Some(NnFactorConfig::default()),
+            mass_rejection_fraction,
+            |t, truth| {
                 (2.0..2.1).contains(&t).then(|| DisplacementMeasurement {
                     t_end: t,
                     window_s: 1.0,
                     displacement_m: (truth.v + offset) * 1.0,
                     variance_m2: Vector3::repeat(1e-4),
                 })
-            });
+            },
+        );
+        let tilt = |e: &FrameState, t: &FrameState| {
+            (e.q.inverse() * Vector3::z()).angle(&(t.q.inverse() * Vector3::z()))
+        };
+        let after: Vec<_> = pairs.iter().filter(|(e, _)| e.t > after_s).collect();
+        assert!(!after.is_empty());
+        let max = |f: &dyn Fn(&FrameState, &FrameState) -> f64| {
+            after.iter().map(|(e, t)| f(e, t)).fold(0.0, f64::max)
+        };
+        let dv = max(&|e, t| (e.v - t.v).norm());
+        let dp = max(&|e, t| (e.p - t.p).norm());
+        let dtilt = max(&tilt);
+        eprintln!(
+            "biased NN (mass rejection {mass_rejection_fraction}): failures at {failures:?}; \
+             after {after_s} s: dv {dv} dp {dp} tilt {dtilt}"
+        );
+        (failures, dv, dp, dtilt)
+    }
+
+    /// The burst's solves are refused. Each pulls the window ≈ 4 m/s and 0.5 rad off the camera,
+    /// so more than half of the landmarks fail outlier rejection; the check undoes the solve
+    /// and resets the window with its tracks kept. Asserted: one failure per biased frame, no
+    /// other, and the estimate never more than 1 cm, 1 cm/s, 1 mrad off. Measured: failures at
+    /// 2.00 s and 2.05 s, errors from 2 s on ≤ 1.5e-4 m/s, 1.5e-4 m, 1.5e-5 rad. With the solve
+    /// kept (the check resetting around the solved state) the window fails at every second or
+    /// third frame until 6.3 s and stays 0.55 rad off, the velocity error growing to 50 m/s.
+    #[test]
+    fn biased_nn_solves_are_undone_by_the_mass_rejection_check() {
+        let (failures, dv, dp, dtilt) = biased_burst(0.5, 2.0);
+        assert!(
+            failures.len() == 2 && failures.iter().all(|t| (2.0..2.1).contains(t)),
+            "failures at {failures:?}"
+        );
+        assert!(
+            dv < 0.01 && dp < 0.01 && dtilt < 1e-3,
+            "after the burst: velocity error {dv} m/s, tilt {dtilt} rad, position {dp} m"
+        );
+    }
+
+    /// A failure is not absorbing. With the mass-rejection check off, the same burst drives
+    /// the accelerometer bias past its bound at 2.05 s. The reset (state prior instead of the
+    /// marginalization prior, biases back to the initial ones, NN measurements dropped) lets
+    /// the visual-inertial window find the truth again. Asserted: a failure, none after 3 s,
+    /// and after 8 s errors below 0.1 m/s, 0.05 rad roll/pitch and 0.3 m. Measured: one
+    /// failure (2.05 s); the velocity error peaks at 2.7 m/s and is below 5 cm/s from 7.6 s on
+    /// (after 8 s: ≤ 0.048 m/s, ≤ 0.038 rad, ≤ 0.143 m).
+    /// Without the reset (prior and NN measurements kept, depths dropped) the same run fails
+    /// at every frame from 2.05 s to 2.6 s and again from 8.6 s, with a velocity error of
+    /// 17–22 m/s after 8 s.
+    #[test]
+    fn failure_from_biased_nn_measurements_recovers() {
+        let (failures, dv, dp, dtilt) = biased_burst(f64::INFINITY, 8.0);
         assert!(
             !failures.is_empty(),
             "the biased measurements forced no failure"
@@ -1104,17 +1208,6 @@ mod tests {
             failures.iter().all(|&t| t < 3.0),
             "failures after the reset: {failures:?}"
         );
-        let tilt = |e: &FrameState, t: &FrameState| {
-            (e.q.inverse() * Vector3::z()).angle(&(t.q.inverse() * Vector3::z()))
-        };
-        let after: Vec<_> = pairs.iter().filter(|(e, _)| e.t > 8.0).collect();
-        let max = |f: &dyn Fn(&FrameState, &FrameState) -> f64| {
-            after.iter().map(|(e, t)| f(e, t)).fold(0.0, f64::max)
-        };
-        let dv = max(&|e, t| (e.v - t.v).norm());
-        let dp = max(&|e, t| (e.p - t.p).norm());
-        let dtilt = max(&tilt);
-        eprintln!("biased NN: failures at {failures:?}; after 8 s: dv {dv} dp {dp} tilt {dtilt}");
         assert!(
             dv < 0.1 && dtilt < 0.05 && dp < 0.3,
             "after 8 s: velocity error {dv} m/s, tilt {dtilt} rad, position {dp} m"

@@ -275,11 +275,12 @@ fn run(args: Args) -> Result<()> {
         .with_context(|| format!("writing {}", json_path.display()))?;
     let s = &out.summary;
     eprintln!(
-        "{}: {} frames, {} keyframes, {} failures, median step {:.2} ms, {:.1}× real time{}",
+        "{}: {} frames, {} keyframes, {} failures ({} re-initializations), median step {:.2} ms, {:.1}× real time{}",
         s.sequence,
         s.frames,
         s.keyframes,
         s.failures,
+        s.reinitialized_at_s.len(),
         s.optimize_ms_median,
         s.realtime_factor,
         s.ape

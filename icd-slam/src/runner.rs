@@ -6,22 +6,26 @@
 //! in `[start, end)` seconds after the first IMU sample are dropped), initialization from ground
 //! truth, the R_W→SLAM Procrustes alignment from rotation pairs of the first frames, the NN /
 //! oracle measurement schedule (10 Hz, the network rate of the paper, only inside the active
-//! interval: the first `nn_active_fraction` of the IMU span) and the summary numbers.
+//! interval: the first `nn_active_fraction` of the IMU span), the re-initialization after an
+//! estimator failure (the visual-inertial initializer re-run on the following frames, its state
+//! moved into the estimate's position and yaw) and the summary numbers.
 //! It must not parse command lines or write files (that is `main.rs`).
 
 use crate::SlamError;
 use crate::anchoring::{Anchor, NnPositionTrack};
 use crate::ape::{ApeStats, ape};
-use crate::estimator::{Estimator, EstimatorConfig, NnFactorConfig};
+use crate::estimator::{
+    ACC_BIAS_BOUND_M_S2, Estimator, EstimatorConfig, GYR_BIAS_BOUND_RAD_S, NnFactorConfig,
+};
 use crate::factors::nn_velocity::{VelocityMeasurementSource, procrustes_rotation};
 use crate::factors::projection::Extrinsics;
 use crate::initialization::{
-    InitOptions, RefineOptions, closed_form_init_with, refine_bundle_adjustment,
+    InitOptions, InitResult, RefineOptions, closed_form_init_with, refine_bundle_adjustment,
 };
 use crate::preintegration::{ImuNoise, Preintegration};
 use crate::state::FrameState;
 use icd_data::{CameraFrame, ImuSample, PoseSample, Sequence, interpolate_pose};
-use nalgebra::Matrix3;
+use nalgebra::{Matrix3, UnitQuaternion, Vector3};
 use std::time::Instant;
 
 /// Which residuals the estimator uses.
@@ -147,6 +151,8 @@ pub struct RunSummary {
     pub keyframes: usize,
     pub failures: usize,
     pub failure_messages: Vec<String>,
+    /// Frame times (IMU clock) [s] at which a re-initialization after a failure was accepted.
+    pub reinitialized_at_s: Vec<f64>,
     pub mean_features_per_frame: f64,
     pub mean_landmarks_optimized: f64,
     pub optimize_ms_median: f64,
@@ -259,6 +265,158 @@ impl<'a> ImuCursor<'a> {
             out.push(interpolate_imu(&self.imu[self.next - 1], n, t));
         }
         Some(out)
+    }
+}
+
+/// The closed-form visual-inertial initializer over a sliding frame buffer
+/// (`RunConfig::init_window_s`), fed frame by frame and retried at every frame until one
+/// attempt is accepted (VINS `initialStructure` / `visualInitialAlign` at the start of a run).
+struct InitBuffer {
+    frames: Vec<CameraFrame>,
+    /// `pre[k]` integrates from `frames[k]` to `frames[k + 1]` at zero biases.
+    pre: Vec<Preintegration>,
+    /// The IMU sample at the newest frame's time.
+    last: ImuSample,
+    /// Closed-form attempts so far.
+    attempts: usize,
+    /// Why the last attempt was rejected.
+    error: String,
+    noise: ImuNoise,
+    opts: InitOptions,
+    refine: Option<RefineOptions>,
+    window_s: f64,
+    ext: Extrinsics,
+    fx: f64,
+}
+
+/// An accepted initialization: the closed form, the (refined) states over the buffer and the
+/// RMS reprojection error on the normalised plane (NaN without refinement).
+struct AcceptedInit {
+    result: InitResult,
+    states: Vec<FrameState>,
+    rms: f64,
+}
+
+impl InitBuffer {
+    fn new(
+        first: CameraFrame,
+        imu_at_first: ImuSample,
+        cfg: &RunConfig,
+        ecfg: &EstimatorConfig,
+        ext: &Extrinsics,
+        fx: f64,
+    ) -> Self {
+        let mut opts = cfg.init;
+        if opts.outlier_angle_rad.is_none() && fx > 0.0 && cfg.init_outlier_px > 0.0 {
+            opts.outlier_angle_rad = Some(cfg.init_outlier_px / fx);
+        }
+        Self {
+            frames: vec![first],
+            pre: Vec::new(),
+            last: imu_at_first,
+            attempts: 0,
+            error: String::from("not enough frames yet"),
+            noise: ecfg.noise,
+            opts,
+            refine: cfg.init_refine.then(|| RefineOptions {
+                projection_sigma: ecfg.projection_sigma,
+                huber: ecfg.huber,
+                ..RefineOptions::default()
+            }),
+            window_s: cfg.init_window_s,
+            ext: *ext,
+            fx,
+        }
+    }
+
+    /// Time of the newest buffered frame.
+    fn newest_t(&self) -> f64 {
+        self.frames.last().map_or(f64::NEG_INFINITY, |f| f.t_s)
+    }
+
+    /// Adds frame `f` with the IMU samples since the previous frame (the last one at `f.t_s`)
+    /// and attempts the initialization once the buffer spans 80 % of the window.
+    fn push(
+        &mut self,
+        f: CameraFrame,
+        samples: &[ImuSample],
+    ) -> Result<Option<AcceptedInit>, SlamError> {
+        let zero = nalgebra::Vector3::zeros();
+        let mut p = Preintegration::new(
+            self.last.acc_m_s2,
+            self.last.gyro_rad_s,
+            zero,
+            zero,
+            self.noise,
+        );
+        let mut prev_t = self.last.t_s;
+        for smp in samples {
+            p.push(smp.t_s - prev_t, smp.acc_m_s2, smp.gyro_rad_s)?;
+            prev_t = smp.t_s;
+        }
+        self.last = *samples
+            .last()
+            .ok_or_else(|| SlamError::Input("frame interval without IMU samples".into()))?;
+        self.frames.push(f);
+        self.pre.push(p);
+        while self.frames.len() > 2 && self.newest_t() - self.frames[1].t_s >= self.window_s {
+            self.frames.remove(0);
+            self.pre.remove(0);
+        }
+        if self.frames.len() < 4 || self.newest_t() - self.frames[0].t_s < 0.8 * self.window_s {
+            return Ok(None);
+        }
+        self.attempts += 1;
+        match self.attempt() {
+            Ok(a) => Ok(Some(a)),
+            Err(e) => {
+                self.error = e.to_string();
+                Ok(None)
+            }
+        }
+    }
+
+    fn attempt(&self) -> Result<AcceptedInit, SlamError> {
+        let r = closed_form_init_with(&self.frames, &self.pre, &self.ext, &self.opts)?;
+        let Some(ropts) = &self.refine else {
+            let states = r.states.clone();
+            return Ok(AcceptedInit {
+                result: r,
+                states,
+                rms: f64::NAN,
+            });
+        };
+        let refined = refine_bundle_adjustment(&r, &self.pre, &self.ext, ropts)?;
+        let rms_px = refined.reprojection_rms * self.fx;
+        let bad_bias = refined
+            .states
+            .iter()
+            .any(|f| f.ba.norm() > ACC_BIAS_BOUND_M_S2 || f.bg.norm() > GYR_BIAS_BOUND_RAD_S);
+        if !(rms_px <= INIT_MAX_REPROJECTION_RMS_PX) || bad_bias {
+            return Err(SlamError::Input(format!(
+                "initial bundle adjustment rejected: RMS {rms_px:.2} px, biases out of range: {bad_bias}"
+            )));
+        }
+        Ok(AcceptedInit {
+            result: r,
+            states: refined.states,
+            rms: refined.reprojection_rms,
+        })
+    }
+}
+
+/// An initializer state moved into the estimate's world: position and yaw (the gauge the
+/// initializer cannot know) from `estimate`, roll, pitch, velocity and biases from `init`.
+fn align_to_estimate(init: &FrameState, estimate: &FrameState) -> FrameState {
+    let yaw = |q: &UnitQuaternion<f64>| q.euler_angles().2;
+    let r = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw(&estimate.q) - yaw(&init.q));
+    FrameState {
+        t: estimate.t,
+        p: estimate.p,
+        q: r * init.q,
+        v: r * init.v,
+        ba: init.ba,
+        bg: init.bg,
     }
 }
 
@@ -409,14 +567,19 @@ pub fn run_sequence(
     if let Some(src) = source.as_mut() {
         src.set_active_interval(nn_active);
     }
+    // Roll, pitch and velocity come from the initializer: let the window correct them. The
+    // same prior starts the window at every re-initialization.
+    let rough = ecfg.rough_state_sigma;
+    let mut vi_prior = (
+        ecfg.initial_prior_sigma,
+        ecfg.initial_tilt_sigma.max(rough.tilt_rad),
+    );
+    vi_prior.0[2] = vi_prior.0[2].max(rough.velocity_m_s);
     if !cfg.init_from_groundtruth {
-        // Roll, pitch and velocity come from the initializer: let the window correct them.
-        let rough = ecfg.rough_state_sigma;
-        ecfg.initial_tilt_sigma = ecfg.initial_tilt_sigma.max(rough.tilt_rad);
-        ecfg.initial_prior_sigma[2] = ecfg.initial_prior_sigma[2].max(rough.velocity_m_s);
+        (ecfg.initial_prior_sigma, ecfg.initial_tilt_sigma) = vi_prior;
     }
-    let mut est = Estimator::new(ecfg, Extrinsics::from_isometry(&camera.imu_from_cam()));
-    let mut init_error = String::from("not enough frames yet");
+    let ext = Extrinsics::from_isometry(&camera.imu_from_cam());
+    let mut est = Estimator::new(ecfg, ext);
 
     // Initialization: the first frame inside the IMU (and, for ground-truth init, GT) span.
     let mut frame_idx = 0usize;
@@ -458,125 +621,83 @@ pub fn run_sequence(
     } else {
         // Closed-form VI initialization over a sliding ~1-s buffer of frames, retried at every
         // frame until it succeeds.
-        let mut buf: Vec<CameraFrame> = vec![shifted(frame_idx)];
-        let mut pre: Vec<Preintegration> = Vec::new();
-        let mut last = s_first;
+        let mut vi = InitBuffer::new(
+            shifted(frame_idx),
+            s_first,
+            cfg,
+            &est.config,
+            &ext,
+            camera.fx,
+        );
         let mut found = None;
-        let noise = est.config.noise;
-        let mut init_opts = cfg.init;
-        let mut attempts = 0usize;
-        if init_opts.outlier_angle_rad.is_none() && camera.fx > 0.0 && cfg.init_outlier_px > 0.0 {
-            init_opts.outlier_angle_rad = Some(cfg.init_outlier_px / camera.fx);
-        }
         while found.is_none() {
             frame_idx += 1;
             if frame_idx >= frames.len() {
                 return Err(SlamError::Input(format!(
                     "initialization never succeeded on {}: {}",
-                    seq.name, init_error
+                    seq.name, vi.error
                 )));
             }
             let f = shifted(frame_idx);
-            if f.t_s <= buf.last().map_or(f64::NEG_INFINITY, |b| b.t_s) + 1e-6 {
+            if f.t_s <= vi.newest_t() + 1e-6 {
                 continue;
             }
             let Some(samples) = cursor.advance(f.t_s) else {
                 return Err(SlamError::Input(format!(
                     "initialization never succeeded on {} before the IMU ended: {}",
-                    seq.name, init_error
+                    seq.name, vi.error
                 )));
             };
-            let mut p = Preintegration::new(
-                last.acc_m_s2,
-                last.gyro_rad_s,
-                nalgebra::Vector3::zeros(),
-                nalgebra::Vector3::zeros(),
-                noise,
-            );
-            let mut prev_t = last.t_s;
-            for smp in &samples {
-                p.push(smp.t_s - prev_t, smp.acc_m_s2, smp.gyro_rad_s)?;
-                prev_t = smp.t_s;
-            }
-            last = *samples.last().expect("advance returns the frame sample");
-            buf.push(f);
-            pre.push(p);
-            while buf.len() > 2 && buf[buf.len() - 1].t_s - buf[1].t_s >= cfg.init_window_s {
-                buf.remove(0);
-                pre.remove(0);
-            }
-            if buf.len() >= 4 && buf[buf.len() - 1].t_s - buf[0].t_s >= 0.8 * cfg.init_window_s {
-                let ext = Extrinsics::from_isometry(&camera.imu_from_cam());
-                attempts += 1;
-                let attempt = closed_form_init_with(&buf, &pre, &ext, &init_opts).and_then(|r| {
-                    if !cfg.init_refine {
-                        return Ok((r.clone(), r.states.clone(), f64::NAN));
-                    }
-                    let ropts = RefineOptions { projection_sigma: est.config.projection_sigma, huber: est.config.huber, ..RefineOptions::default() };
-                    let refined = refine_bundle_adjustment(&r, &pre, &ext, &ropts)?;
-                    let rms_px = refined.reprojection_rms * camera.fx;
-                    let bad_bias = refined.states.iter().any(|f| f.ba.norm() > 2.5 || f.bg.norm() > 1.0);
-                    if !(rms_px <= INIT_MAX_REPROJECTION_RMS_PX) || bad_bias {
-                        return Err(SlamError::Input(format!("initial bundle adjustment rejected: RMS {rms_px:.2} px, biases out of range: {bad_bias}")));
-                    }
-                    Ok((r, refined.states, refined.reprojection_rms))
+            if let Some(acc) = vi.push(f, &samples)? {
+                let (r, states, rms) = (&acc.result, &acc.states, acc.rms);
+                let last = states.last().expect("≥ 4 states");
+                init_summary = Some(InitSummary {
+                    t_s: last.t,
+                    attempts: vi.attempts,
+                    features: r.features_used,
+                    observations: r.observations_used,
+                    observations_rejected: r.observations_rejected,
+                    linear_gravity_norm_m_s2: r.linear_gravity_norm,
+                    velocity_m_s: last.v.into(),
+                    gyro_bias_rad_s: last.bg.into(),
+                    accel_bias_m_s2: last.ba.into(),
+                    reprojection_rms_px: rms * camera.fx,
                 });
-                match attempt {
-                    Ok((r, states, rms)) => {
-                        let last = states.last().expect("≥ 4 states");
-                        init_summary = Some(InitSummary {
-                            t_s: last.t,
-                            attempts,
-                            features: r.features_used,
-                            observations: r.observations_used,
-                            observations_rejected: r.observations_rejected,
-                            linear_gravity_norm_m_s2: r.linear_gravity_norm,
-                            velocity_m_s: last.v.into(),
-                            gyro_bias_rad_s: last.bg.into(),
-                            accel_bias_m_s2: last.ba.into(),
-                            reprojection_rms_px: rms * camera.fx,
-                        });
-                        if std::env::var_os("ICD_SLAM_TRACE").is_some() {
-                            let err = |st: &FrameState| {
-                                groundtruth_state(&seq.groundtruth, st.t).map(|g| {
-                                    let up_err = (st.q.inverse() * nalgebra::Vector3::z())
-                                        .angle(&(g.q.inverse() * nalgebra::Vector3::z()));
-                                    let v_err =
-                                        (st.q.inverse() * st.v - g.q.inverse() * g.v).norm();
-                                    (up_err, v_err)
-                                })
-                            };
-                            let st = r.states.last().unwrap();
-                            if let (Some((a, b)), Some((c, d))) =
-                                (err(st), err(states.last().unwrap()))
-                            {
-                                eprintln!(
-                                    "init at {:.2}: |g|lin={:.3} tilt err {:.4} rad (σ {:.4}), body-v err {:.3} m/s (σ {:.3}), {} features, {} obs, {} rejected bg {:.4?}; refined: tilt {:.4} v {:.3} rms {:.2} px bg {:.4?} ba {:.3?}",
-                                    st.t,
-                                    r.linear_gravity_norm,
-                                    a,
-                                    r.tilt_sigma_rad,
-                                    b,
-                                    r.velocity_sigma_m_s,
-                                    r.features_used,
-                                    r.observations_used,
-                                    r.observations_rejected,
-                                    r.gyro_bias.as_slice(),
-                                    c,
-                                    d,
-                                    rms * camera.fx,
-                                    states.last().unwrap().bg.as_slice(),
-                                    states.last().unwrap().ba.as_slice()
-                                );
-                            }
-                        }
-                        found = states.last().copied()
+                if std::env::var_os("ICD_SLAM_TRACE").is_some() {
+                    let err = |st: &FrameState| {
+                        groundtruth_state(&seq.groundtruth, st.t).map(|g| {
+                            let up_err = (st.q.inverse() * nalgebra::Vector3::z())
+                                .angle(&(g.q.inverse() * nalgebra::Vector3::z()));
+                            let v_err = (st.q.inverse() * st.v - g.q.inverse() * g.v).norm();
+                            (up_err, v_err)
+                        })
+                    };
+                    let st = r.states.last().unwrap();
+                    if let (Some((a, b)), Some((c, d))) = (err(st), err(states.last().unwrap())) {
+                        eprintln!(
+                            "init at {:.2}: |g|lin={:.3} tilt err {:.4} rad (σ {:.4}), body-v err {:.3} m/s (σ {:.3}), {} features, {} obs, {} rejected bg {:.4?}; refined: tilt {:.4} v {:.3} rms {:.2} px bg {:.4?} ba {:.3?}",
+                            st.t,
+                            r.linear_gravity_norm,
+                            a,
+                            r.tilt_sigma_rad,
+                            b,
+                            r.velocity_sigma_m_s,
+                            r.features_used,
+                            r.observations_used,
+                            r.observations_rejected,
+                            r.gyro_bias.as_slice(),
+                            c,
+                            d,
+                            rms * camera.fx,
+                            states.last().unwrap().bg.as_slice(),
+                            states.last().unwrap().ba.as_slice()
+                        );
                     }
-                    Err(e) => init_error = e.to_string(),
                 }
+                found = Some(*last);
             }
         }
-        (found.expect("loop exits with a state"), last)
+        (found.expect("loop exits with a state"), vi.last)
     };
     let t0 = init.t;
     est.initialize(init, &s_init)?;
@@ -597,6 +718,11 @@ pub fn run_sequence(
     let mut processed = 0usize;
     let mut nn_track = NnPositionTrack::default();
     let mut nn_trajectory: Vec<PoseSample> = Vec::new();
+    let mut reinit: Option<InitBuffer> = None;
+    let mut reinitialized_at_s = Vec::new();
+    // As after the first initialization, NN measurements enter a re-initialized window only
+    // once it is `procrustes_frames` old.
+    let mut nn_resume_at = 0usize;
 
     let shifted_frame = |frame: &icd_data::CameraFrame, t: f64| {
         let mut f = frame.clone();
@@ -630,7 +756,9 @@ pub fn run_sequence(
         let f = shifted_frame(frame, t);
         let nn = match (&mut source, aligned) {
             (Some(src), true)
-                if t <= nn_active.1 && t - last_nn_t >= 1.0 / cfg.nn_rate_hz - 1e-6 =>
+                if t <= nn_active.1
+                    && t - last_nn_t >= 1.0 / cfg.nn_rate_hz - 1e-6
+                    && processed >= nn_resume_at =>
             {
                 let m = src.measurement(t);
                 if m.is_some() {
@@ -643,6 +771,29 @@ pub fn run_sequence(
         };
         let nn_for_track = nn.filter(|_| cfg.nn_anchoring == NnAnchoring::Record);
         let rep = est.push_frame(&f, nn)?;
+        // Re-initialization after a failure (VINS `clearState` → `initialStructure`): the
+        // initializer runs on the frames from the failed one on while the estimator goes on
+        // from its reset window; once accepted, its state restarts the window.
+        if let Some(vi) = reinit.as_mut() {
+            if let Some(acc) = vi.push(f.clone(), &samples)? {
+                let newest = *est.newest().expect("initialized");
+                let state = align_to_estimate(acc.states.last().expect("≥ 4 states"), &newest);
+                est.initialize_with_prior(state, &vi.last, &vi_prior.0, vi_prior.1)?;
+                reinitialized_at_s.push(t);
+                reinit = None;
+                nn_resume_at = processed + 1 + cfg.procrustes_frames;
+            }
+        } else if rep.failure.is_some() {
+            let at_t = *samples.last().expect("advance returns the frame sample");
+            reinit = Some(InitBuffer::new(
+                f.clone(),
+                at_t,
+                cfg,
+                &est.config,
+                &ext,
+                camera.fx,
+            ));
+        }
         processed += 1;
         keyframes += rep.keyframe as usize;
         feat_sum += rep.features_in_frame;
@@ -714,6 +865,7 @@ pub fn run_sequence(
         keyframes,
         failures: est.failures,
         failure_messages,
+        reinitialized_at_s,
         mean_features_per_frame: feat_sum as f64 / n,
         mean_landmarks_optimized: lm_sum as f64 / n,
         optimize_ms_median: median(&mut opt_ms.clone()),
@@ -764,6 +916,40 @@ pub(crate) mod tests {
     use super::*;
     use crate::factors::nn_velocity::OracleVelocitySource;
     use crate::synthetic::analytic_sequence;
+
+    /// The re-initialization's gauge: the initializer's world differs from the estimate's by a
+    /// yaw and a translation. The aligned state must take position and yaw from the estimate and
+    /// roll, pitch, velocity and biases from the initializer. Here the estimate has the true yaw
+    /// but wrong roll, pitch, velocity and biases, the initializer the true tilt in a world
+    /// turned by −2.5 rad: the result is the true state.
+    #[test]
+    fn reinitialized_state_keeps_the_gauge_of_the_estimate() {
+        let q_true = UnitQuaternion::from_euler_angles(0.3, -0.2, 1.0);
+        let v_true = Vector3::new(2.0, -1.0, 0.5);
+        let world = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), -2.5);
+        let init = FrameState {
+            t: 4.0,
+            p: Vector3::new(-3.0, 1.0, 0.2),
+            q: world * q_true,
+            v: world * v_true,
+            ba: Vector3::new(0.1, -0.2, 0.05),
+            bg: Vector3::new(0.01, 0.0, -0.02),
+        };
+        let estimate = FrameState {
+            t: 4.0,
+            p: Vector3::new(5.0, 6.0, 7.0),
+            q: UnitQuaternion::from_euler_angles(0.1, 0.05, 1.0),
+            v: Vector3::new(9.0, 0.0, 0.0),
+            ba: Vector3::repeat(2.0),
+            bg: Vector3::repeat(0.5),
+        };
+        let a = align_to_estimate(&init, &estimate);
+        assert_eq!(a.t, estimate.t);
+        assert_eq!(a.p, estimate.p);
+        assert!(a.q.angle_to(&q_true) < 1e-12, "{}", a.q.angle_to(&q_true));
+        assert!((a.v - v_true).norm() < 1e-12, "{}", a.v - v_true);
+        assert_eq!((a.ba, a.bg), (init.ba, init.bg));
+    }
 
     #[test]
     fn noise_free_sequence_ape_is_tiny() {

@@ -5,7 +5,9 @@
 mod common;
 
 use icd_data::Sequence;
-use icd_slam::factors::nn_velocity::{OracleVelocitySource, VelocityMeasurementSource};
+use icd_slam::factors::nn_velocity::{
+    DisplacementMeasurement, OracleVelocitySource, VelocityMeasurementSource,
+};
 use icd_slam::runner::{Mode, RunConfig, deterministic, run_sequence};
 
 fn simulated(ideal: bool, seconds: f64) -> Sequence {
@@ -50,4 +52,67 @@ fn oracle_and_blackout_on_realistic_simulation() {
     assert!(o < b, "oracle {o} not below baseline {b}");
     assert!(bb > 1.5 * b, "baseline did not drift: {bb} vs {b}");
     assert!(ob <= 2.0 * o, "oracle blackout {ob} > 2× {o}");
+}
+
+/// Failure recovery on realistic sensors. Three measurements with σ = 1 cm, 6 m/s off the
+/// truth (6.0–6.3 s), pull the window away from the camera. The drift shows 0.5 s later:
+/// more than half of the landmarks fail outlier rejection, the solves are undone and the
+/// window reset; the runner then re-initializes it from the camera and the IMU. The position
+/// error the burst caused is unobservable afterwards and stays, but the velocity is recovered:
+/// from 10 s to the end (16 s) the error moves by less than 2.5 m. Measured: mass-rejection
+/// failures at 6.80–6.93 s, a bias-bound failure at 8.43 s, a re-initialization at 9.03 s,
+/// the error 11.8 m at 10 s, moving by 1.39 m after it. Without the checks and the
+/// re-initialization (the reset alone, or session 5's estimator) no failure fires and the
+/// error moves by 9 m in those 6 s (25 m at 10 s, 15.8 m at 15 s).
+#[test]
+fn biased_measurements_are_detected_and_the_window_recovers() {
+    struct Burst {
+        oracle: OracleVelocitySource,
+        window: (f64, f64),
+    }
+    impl VelocityMeasurementSource for Burst {
+        fn measurement(&mut self, t_end: f64) -> Option<DisplacementMeasurement> {
+            if !(t_end >= self.window.0 && t_end < self.window.1) {
+                return None;
+            }
+            let mut m = self.oracle.measurement(t_end)?;
+            m.displacement_m.x += 6.0 * m.window_s;
+            m.variance_m2 = nalgebra::Vector3::repeat(1e-4);
+            Some(m)
+        }
+    }
+    let seq = simulated(false, 16.0);
+    let t0 = seq.imu[0].t_s;
+    let mut burst = Burst {
+        oracle: OracleVelocitySource::new(&seq.groundtruth, 1.0, 0.1, 5),
+        window: (t0 + 6.0, t0 + 6.3),
+    };
+    let cfg = deterministic(RunConfig::new(Mode::Oracle));
+    let out = run_sequence(&seq, &cfg, Some(&mut burst)).unwrap();
+    let s = &out.summary;
+    let err = |p: &icd_data::PoseSample| {
+        p.position_m
+            - icd_data::interpolate_pose(&seq.groundtruth, p.t_s)
+                .unwrap()
+                .position_m
+    };
+    let after: Vec<_> = out
+        .trajectory
+        .iter()
+        .filter(|p| p.t_s >= t0 + 10.0)
+        .collect();
+    let e10 = err(after[0]);
+    let moved = after
+        .iter()
+        .map(|p| (err(p) - e10).norm())
+        .fold(0.0, f64::max);
+    eprintln!(
+        "burst: failures {:?}, re-initialized at {:?}, error at 10 s {:.2} m, moved by {moved:.2} m",
+        s.failure_messages,
+        s.reinitialized_at_s,
+        e10.norm()
+    );
+    assert!(s.failures >= 1, "the burst was not detected");
+    assert!(!s.reinitialized_at_s.is_empty(), "no re-initialization");
+    assert!(moved < 2.5, "the error moved by {moved} m after 10 s");
 }
