@@ -1176,14 +1176,14 @@ mod tests {
     /// third frame until 6.3 s and stays 0.55 rad off, the velocity error growing to 50 m/s.
     #[test]
     fn biased_nn_solves_are_undone_by_the_mass_rejection_check() {
-        let (failures, dv, dp, dtilt) = biased_burst(0.5, 2.0);
+        let (failures, dv, dp, dtilt) = biased_burst(0.5, 0.0);
         assert!(
             failures.len() == 2 && failures.iter().all(|t| (2.0..2.1).contains(t)),
             "failures at {failures:?}"
         );
         assert!(
             dv < 0.01 && dp < 0.01 && dtilt < 1e-3,
-            "after the burst: velocity error {dv} m/s, tilt {dtilt} rad, position {dp} m"
+            "velocity error {dv} m/s, tilt {dtilt} rad, position {dp} m"
         );
     }
 

@@ -407,9 +407,14 @@ impl InitBuffer {
 
 /// An initializer state moved into the estimate's world: position and yaw (the gauge the
 /// initializer cannot know) from `estimate`, roll, pitch, velocity and biases from `init`.
+/// The yaw is the one of the rotation about z closest to `R_estimate·R_initᵀ`, which stays
+/// well conditioned when the body x axis is near vertical (Euler yaw would amplify the tilt
+/// difference there).
 fn align_to_estimate(init: &FrameState, estimate: &FrameState) -> FrameState {
-    let yaw = |q: &UnitQuaternion<f64>| q.euler_angles().2;
-    let r = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw(&estimate.q) - yaw(&init.q));
+    let m = (estimate.q * init.q.inverse()).to_rotation_matrix();
+    let m = m.matrix();
+    let yaw = (m[(1, 0)] - m[(0, 1)]).atan2(m[(0, 0)] + m[(1, 1)]);
+    let r = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw);
     FrameState {
         t: estimate.t,
         p: estimate.p,
@@ -919,36 +924,49 @@ pub(crate) mod tests {
 
     /// The re-initialization's gauge: the initializer's world differs from the estimate's by a
     /// yaw and a translation. The aligned state must take position and yaw from the estimate and
-    /// roll, pitch, velocity and biases from the initializer. Here the estimate has the true yaw
-    /// but wrong roll, pitch, velocity and biases, the initializer the true tilt in a world
-    /// turned by −2.5 rad: the result is the true state.
+    /// roll, pitch, velocity and biases from the initializer. Here the initializer has the true
+    /// attitude in a world turned by −2.5 rad, the estimate a 0.15-rad tilt error (about a
+    /// horizontal axis, so no yaw error) and wrong velocity and biases: the result is the true
+    /// state. Also with the body x axis 4° from vertical, where differences of Euler yaws would
+    /// amplify the tilt error by ≈ 1 / sin 4°.
     #[test]
     fn reinitialized_state_keeps_the_gauge_of_the_estimate() {
-        let q_true = UnitQuaternion::from_euler_angles(0.3, -0.2, 1.0);
-        let v_true = Vector3::new(2.0, -1.0, 0.5);
         let world = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), -2.5);
-        let init = FrameState {
-            t: 4.0,
-            p: Vector3::new(-3.0, 1.0, 0.2),
-            q: world * q_true,
-            v: world * v_true,
-            ba: Vector3::new(0.1, -0.2, 0.05),
-            bg: Vector3::new(0.01, 0.0, -0.02),
-        };
-        let estimate = FrameState {
-            t: 4.0,
-            p: Vector3::new(5.0, 6.0, 7.0),
-            q: UnitQuaternion::from_euler_angles(0.1, 0.05, 1.0),
-            v: Vector3::new(9.0, 0.0, 0.0),
-            ba: Vector3::repeat(2.0),
-            bg: Vector3::repeat(0.5),
-        };
-        let a = align_to_estimate(&init, &estimate);
-        assert_eq!(a.t, estimate.t);
-        assert_eq!(a.p, estimate.p);
-        assert!(a.q.angle_to(&q_true) < 1e-12, "{}", a.q.angle_to(&q_true));
-        assert!((a.v - v_true).norm() < 1e-12, "{}", a.v - v_true);
-        assert_eq!((a.ba, a.bg), (init.ba, init.bg));
+        let tilt = UnitQuaternion::from_axis_angle(
+            &nalgebra::Unit::new_normalize(Vector3::new(0.6, 0.8, 0.0)),
+            0.15,
+        );
+        for pitch in [-0.2, 1.5] {
+            let q_true = UnitQuaternion::from_euler_angles(0.3, pitch, 1.0);
+            let v_true = Vector3::new(2.0, -1.0, 0.5);
+            let init = FrameState {
+                t: 4.0,
+                p: Vector3::new(-3.0, 1.0, 0.2),
+                q: world * q_true,
+                v: world * v_true,
+                ba: Vector3::new(0.1, -0.2, 0.05),
+                bg: Vector3::new(0.01, 0.0, -0.02),
+            };
+            let estimate = FrameState {
+                t: 4.0,
+                p: Vector3::new(5.0, 6.0, 7.0),
+                q: tilt * q_true,
+                v: Vector3::new(9.0, 0.0, 0.0),
+                ba: Vector3::repeat(2.0),
+                bg: Vector3::repeat(0.5),
+            };
+            let a = align_to_estimate(&init, &estimate);
+            assert_eq!(a.t, estimate.t);
+            assert_eq!(a.p, estimate.p);
+            let dq = a.q.angle_to(&q_true);
+            assert!(dq < 1e-9, "pitch {pitch}: attitude {dq} rad off");
+            assert!(
+                (a.v - v_true).norm() < 1e-9,
+                "pitch {pitch}: {}",
+                a.v - v_true
+            );
+            assert_eq!((a.ba, a.bg), (init.ba, init.bg));
+        }
     }
 
     #[test]

@@ -61,7 +61,7 @@ fn oracle_and_blackout_on_realistic_simulation() {
 /// error the burst caused is unobservable afterwards and stays, but the velocity is recovered:
 /// from 10 s to the end (16 s) the error moves by less than 2.5 m. Measured: mass-rejection
 /// failures at 6.80–6.93 s, a bias-bound failure at 8.43 s, a re-initialization at 9.03 s,
-/// the error 11.8 m at 10 s, moving by 1.39 m after it. Without the checks and the
+/// the error 11.7 m at 10 s, moving by 1.12 m after it. Without the checks and the
 /// re-initialization (the reset alone, or session 5's estimator) no failure fires and the
 /// error moves by 9 m in those 6 s (25 m at 10 s, 15.8 m at 15 s).
 #[test]
@@ -112,7 +112,13 @@ fn biased_measurements_are_detected_and_the_window_recovers() {
         s.reinitialized_at_s,
         e10.norm()
     );
-    assert!(s.failures >= 1, "the burst was not detected");
+    assert!(
+        s.failure_messages
+            .iter()
+            .any(|m| m.contains("fail outlier rejection")),
+        "the mass-rejection check did not fire: {:?}",
+        s.failure_messages
+    );
     assert!(!s.reinitialized_at_s.is_empty(), "no re-initialization");
     assert!(moved < 2.5, "the error moved by {moved} m after 10 s");
 }
