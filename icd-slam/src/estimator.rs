@@ -205,6 +205,17 @@ pub struct FrameReport {
     pub failure: Option<String>,
 }
 
+impl EstimatorConfig {
+    /// The prior σ (`[p, θ_yaw, v, ba, bg]`, roll/pitch) for a roughly known state: the
+    /// initial prior's, widened on roll/pitch and velocity to `rough_state_sigma`.
+    pub fn rough_prior_sigma(&self) -> ([f64; 5], f64) {
+        let rough = self.rough_state_sigma;
+        let mut sigma = self.initial_prior_sigma;
+        sigma[2] = sigma[2].max(rough.velocity_m_s);
+        (sigma, self.initial_tilt_sigma.max(rough.tilt_rad))
+    }
+}
+
 /// A prior `x ⊟ state ~ N(0, Σ)` on slot 0 with σ `[p, θ_yaw, v, ba, bg]` per 3-block and
 /// `tilt_sigma` on roll/pitch.
 fn frame_prior(state: &FrameState, sigma: &[f64; 5], tilt_sigma: f64) -> MarginalizationPrior {
@@ -727,10 +738,7 @@ impl Estimator {
         for pre in self.pre.iter_mut().chain(self.pending.as_mut()) {
             pre.repropagate(ba, bg);
         }
-        let rough = self.config.rough_state_sigma;
-        let mut sigma = self.config.initial_prior_sigma;
-        sigma[2] = sigma[2].max(rough.velocity_m_s);
-        let tilt = self.config.initial_tilt_sigma.max(rough.tilt_rad);
+        let (sigma, tilt) = self.config.rough_prior_sigma();
         self.prior = Some(frame_prior(&self.frames[0], &sigma, tilt));
         self.nn_meas.iter_mut().for_each(|m| *m = None);
         for f in self.features.values_mut() {

@@ -574,12 +574,7 @@ pub fn run_sequence(
     }
     // Roll, pitch and velocity come from the initializer: let the window correct them. The
     // same prior starts the window at every re-initialization.
-    let rough = ecfg.rough_state_sigma;
-    let mut vi_prior = (
-        ecfg.initial_prior_sigma,
-        ecfg.initial_tilt_sigma.max(rough.tilt_rad),
-    );
-    vi_prior.0[2] = vi_prior.0[2].max(rough.velocity_m_s);
+    let vi_prior = ecfg.rough_prior_sigma();
     if !cfg.init_from_groundtruth {
         (ecfg.initial_prior_sigma, ecfg.initial_tilt_sigma) = vi_prior;
     }
