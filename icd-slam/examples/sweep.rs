@@ -11,12 +11,21 @@
 //!
 //! ```sh
 //! cargo run --release -p icd-slam --example sweep -- --data datasets/builtin-sim \
-//!     --sequence indoor_forward_3 --init-from-groundtruth --out /tmp/sweep [--weights RUN_DIR]
+//!     --sequence indoor_forward_3 --init-from-groundtruth --out /tmp/sweep [--weights RUN_DIR] \
+//!     [--nn-factor displacement|paper-velocity] [--oracle-kind displacement|velocity] \
+//!     [--oracle-frame world|body]
 //! ```
+//!
+//! Defaults: the displacement factor with the displacement oracle in the world frame. The
+//! README's tables of the paper's factor were made with `--nn-factor paper-velocity
+//! --oracle-kind velocity`.
 
 use anyhow::{Context, Result, bail};
 use clap::Parser;
-use icd_slam::factors::nn_velocity::{OracleVelocitySource, VelocityMeasurementSource};
+use icd_slam::estimator::NnFactorConfig;
+use icd_slam::factors::nn_velocity::{
+    MeasurementFrame, OracleKind, OracleVelocitySource, VelocityMeasurementSource,
+};
 use icd_slam::network::NetworkVelocitySource;
 use icd_slam::runner::{Mode, NnAnchoring, RunConfig, deterministic, run_sequence};
 use std::fmt::Write as _;
@@ -57,6 +66,15 @@ struct Args {
     init_from_groundtruth: bool,
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// `displacement` or `paper-velocity`.
+    #[arg(long, default_value = "displacement")]
+    nn_factor: String,
+    /// `displacement` (p(t) − p(t − 1 s)) or `velocity` (v(t)·1 s).
+    #[arg(long, default_value = "displacement")]
+    oracle_kind: String,
+    /// `world` or `body`.
+    #[arg(long, default_value = "world")]
+    oracle_frame: String,
 }
 
 fn list(s: &str, what: &str) -> Result<Vec<f64>> {
@@ -108,8 +126,26 @@ fn main() -> Result<()> {
             Some((x.trim().parse::<f64>()?, y.trim().parse::<f64>()?))
         }
     };
+    let nn_base = match a.nn_factor.as_str() {
+        "displacement" => NnFactorConfig::displacement(),
+        "paper-velocity" => NnFactorConfig::paper(),
+        o => bail!("--nn-factor {o:?}: displacement or paper-velocity"),
+    };
+    let oracle_kind = match a.oracle_kind.as_str() {
+        "displacement" => OracleKind::Displacement,
+        "velocity" => OracleKind::Velocity,
+        o => bail!("--oracle-kind {o:?}: displacement or velocity"),
+    };
+    let oracle_frame = match a.oracle_frame.as_str() {
+        "world" => MeasurementFrame::World,
+        "body" => MeasurementFrame::Body,
+        o => bail!("--oracle-frame {o:?}: world or body"),
+    };
     let base_cfg = |mode: Mode| {
         let mut c = deterministic(RunConfig::new(mode));
+        if mode != Mode::Baseline {
+            c.estimator.nn = Some(nn_base);
+        }
         c.init_from_groundtruth = a.init_from_groundtruth;
         c.blackout = blackout;
         c.nn_anchoring = NnAnchoring::Record;
@@ -136,6 +172,8 @@ fn main() -> Result<()> {
         }
         // The same noise realisation at every grid point: the grid compares weightings only.
         let mut oracle = OracleVelocitySource::new(&seq.groundtruth, 1.0, a.oracle_sigma, a.seed);
+        oracle.kind = oracle_kind;
+        oracle.frame = oracle_frame;
         let src: Option<&mut dyn VelocityMeasurementSource> = match mode {
             Mode::Baseline => None,
             Mode::Oracle => Some(&mut oracle),
@@ -199,8 +237,14 @@ fn main() -> Result<()> {
     let mut md = String::new();
     writeln!(
         md,
-        "Sweep on {} ({sim}); oracle σ = {} m per 1-s window; init from ground truth: {}; blackout: {:?}",
-        seq.name, a.oracle_sigma, a.init_from_groundtruth, blackout
+        "Sweep on {} ({sim}); NN factor {}; oracle {} kind, {} frame, σ = {} m per 1-s window; init from ground truth: {}; blackout: {:?}",
+        seq.name,
+        a.nn_factor,
+        a.oracle_kind,
+        a.oracle_frame,
+        a.oracle_sigma,
+        a.init_from_groundtruth,
+        blackout
     )?;
     writeln!(md)?;
     writeln!(

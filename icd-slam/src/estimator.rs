@@ -44,6 +44,7 @@
 
 use crate::SlamError;
 use crate::factors::FrameFactor;
+use crate::factors::displacement::DisplacementFactor;
 use crate::factors::imu::ImuFactor;
 use crate::factors::nn_velocity::{DisplacementMeasurement, VarianceScaling, VelocityFactor};
 use crate::factors::prior::MarginalizationPrior;
@@ -53,14 +54,30 @@ use crate::marginalization::marginalize;
 use crate::preintegration::{ImuNoise, Preintegration};
 use crate::solver::{Problem, SolveSummary, SolverOptions, Termination, Variables, solve};
 use crate::state::{FRAME_DIM, FrameState};
+use crate::window_preintegration::{DEFAULT_COV_STEP_S, WindowPreintegration};
 use icd_data::{CameraFrame, ImuSample};
 use nalgebra::{Matrix3, Matrix4, Vector3};
-use std::collections::{HashMap, HashSet};
+use std::collections::{HashMap, HashSet, VecDeque};
 use std::time::Instant;
+
+/// Which residual an NN displacement measurement becomes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum NnFactorKind {
+    /// The paper's velocity factor `v_i − R_W→SLAM·d/Δt` (`factors::nn_velocity`): biased under
+    /// acceleration (it reads the mean velocity of the last second as `v_i`).
+    PaperVelocity,
+    /// The displacement factor `v_i·T + ½G·T² + R_i·u(b) − d` (`factors::displacement`): models
+    /// `p(t_i) − p(t_i − T)` through the window's IMU; world or body frame.
+    Displacement,
+}
 
 /// ICD-Net factor settings.
 #[derive(Debug, Clone, Copy, serde::Serialize, serde::Deserialize)]
 pub struct NnFactorConfig {
+    pub factor: NnFactorKind,
+    /// Velocity information of the paper's factor (ignored by the displacement factor, which
+    /// weights the displacement itself).
     pub scaling: VarianceScaling,
     /// Multiplies the reported variance (1 = the paper).
     pub variance_scale: f64,
@@ -77,6 +94,9 @@ pub struct NnFactorConfig {
     /// `rᵀ(P + R)⁻¹r` test. A principled value is the χ²(3) quantile, 7.81 at 95 %
     /// ([`CHI2_3DOF_95`]).
     pub gate_chi2: Option<f64>,
+    /// Displacement factor: add the IMU-noise covariance of the window's backward term to the
+    /// network's (`window_preintegration`); `false` weights by the network's σ² alone.
+    pub window_imu_covariance: bool,
 }
 
 /// Fewest optimised landmarks for which `EstimatorConfig::mass_rejection_fraction` applies
@@ -91,15 +111,54 @@ pub const GYR_BIAS_BOUND_RAD_S: f64 = 1.0;
 /// 95 % quantile of the χ² distribution with 3 degrees of freedom (a velocity residual).
 pub const CHI2_3DOF_95: f64 = 7.814_727_903_251_178;
 
-impl Default for NnFactorConfig {
-    fn default() -> Self {
+/// `diag(Ω_accel)` of the smoothness factor with the displacement factor; see
+/// [`NnFactorConfig::displacement`].
+pub const DISPLACEMENT_OMEGA_ACCEL: Option<[f64; 3]> = None;
+
+impl NnFactorConfig {
+    /// The paper's factors: velocity factor with `diag(1/σ²)` and the smoothness factor at
+    /// `Ω_accel = 0.01` s⁴/m² (σ_accel 10 m/s²; the paper gives no value).
+    pub fn paper() -> Self {
         Self {
+            factor: NnFactorKind::PaperVelocity,
             scaling: VarianceScaling::Paper,
             variance_scale: 1.0,
             omega_accel: Some([0.01; 3]),
             gate_chi2: None,
+            window_imu_covariance: false,
         }
     }
+
+    /// The project's default: the unbiased displacement factor with the window's IMU
+    /// covariance, and the smoothness factor at [`DISPLACEMENT_OMEGA_ACCEL`] (chosen by
+    /// measurement, icd-slam README "Displacement factor").
+    pub fn displacement() -> Self {
+        Self {
+            factor: NnFactorKind::Displacement,
+            omega_accel: DISPLACEMENT_OMEGA_ACCEL,
+            window_imu_covariance: true,
+            ..Self::paper()
+        }
+    }
+}
+
+impl Default for NnFactorConfig {
+    /// [`NnFactorConfig::displacement`].
+    fn default() -> Self {
+        Self::displacement()
+    }
+}
+
+/// IMU history the estimator keeps for the displacement factor's windows [s] (the network's
+/// window is 1 s; the margin covers frame spacing).
+pub const IMU_HISTORY_S: f64 = 2.0;
+
+/// An NN measurement attached to a window slot, with its window's IMU when the displacement
+/// factor uses it.
+#[derive(Debug, Clone)]
+struct NnEntry {
+    m: DisplacementMeasurement,
+    window: Option<WindowPreintegration>,
 }
 
 /// See `EstimatorConfig::rough_state_sigma`.
@@ -253,7 +312,9 @@ pub struct Estimator {
     /// IMU since the newest slot.
     pending: Option<Preintegration>,
     /// NN measurement attached to each slot.
-    nn_meas: Vec<Option<DisplacementMeasurement>>,
+    nn_meas: Vec<Option<NnEntry>>,
+    /// The last [`IMU_HISTORY_S`] of IMU samples (the displacement factor's windows).
+    imu_history: VecDeque<ImuSample>,
     /// `R_W→SLAM` for NN measurements.
     pub r_slam_world: Matrix3<f64>,
     features: HashMap<u64, Feature>,
@@ -265,6 +326,8 @@ pub struct Estimator {
     pub failures: usize,
     /// NN measurements dropped by the innovation gate (`NnFactorConfig::gate_chi2`).
     pub nn_gated: usize,
+    /// NN measurements dropped because the IMU history did not cover their window.
+    pub nn_no_imu: usize,
 }
 
 impl Estimator {
@@ -276,6 +339,7 @@ impl Estimator {
             pre: Vec::new(),
             pending: None,
             nn_meas: Vec::new(),
+            imu_history: VecDeque::new(),
             r_slam_world: Matrix3::identity(),
             features: HashMap::new(),
             rejected: HashSet::new(),
@@ -284,6 +348,7 @@ impl Estimator {
             initial_biases: (Vector3::zeros(), Vector3::zeros()),
             failures: 0,
             nn_gated: 0,
+            nn_no_imu: 0,
         }
     }
 
@@ -317,6 +382,7 @@ impl Estimator {
         self.rejected.clear();
         let prior = frame_prior(&state, sigma, tilt_sigma);
         self.prior = Some(prior);
+        self.record_imu(imu_at_t);
         self.last_imu = Some(*imu_at_t);
         self.pending = Some(Preintegration::new(
             imu_at_t.acc_m_s2,
@@ -342,10 +408,61 @@ impl Estimator {
         self.frames.last()
     }
 
-    /// Integrates one IMU sample (ignored before initialization; out-of-order samples are
-    /// reported).
+    /// Adds IMU samples (sorted) that precede the next `push_imu` to the history the
+    /// displacement factor's windows are cut from, e.g. the samples the caller consumed before
+    /// initializing. Samples not after the newest one held are skipped.
+    pub fn prime_imu_history(&mut self, samples: &[ImuSample]) {
+        for s in samples {
+            self.record_imu(s);
+        }
+    }
+
+    fn record_imu(&mut self, s: &ImuSample) {
+        if self
+            .imu_history
+            .back()
+            .is_some_and(|l| s.t_s <= l.t_s + 1e-9)
+        {
+            return;
+        }
+        self.imu_history.push_back(*s);
+        while self
+            .imu_history
+            .front()
+            .is_some_and(|f| f.t_s < s.t_s - IMU_HISTORY_S)
+        {
+            self.imu_history.pop_front();
+        }
+    }
+
+    /// The history's samples on `[t0, t1]`, the first interpolated at `t0`; `None` when the
+    /// history does not cover `t0`.
+    fn imu_window(&self, t0: f64, t1: f64) -> Option<Vec<ImuSample>> {
+        let h = &self.imu_history;
+        if h.front()?.t_s > t0 + 1e-9 || h.back()?.t_s < t1 - 1e-9 {
+            return None;
+        }
+        let k = h.partition_point(|s| s.t_s < t0 - 1e-9);
+        let mut out = Vec::with_capacity(h.len() - k + 1);
+        let first = &h[k];
+        if (first.t_s - t0).abs() > 1e-9 {
+            let a = &h[k - 1];
+            let w = (t0 - a.t_s) / (first.t_s - a.t_s);
+            out.push(ImuSample {
+                t_s: t0,
+                gyro_rad_s: a.gyro_rad_s.lerp(&first.gyro_rad_s, w),
+                acc_m_s2: a.acc_m_s2.lerp(&first.acc_m_s2, w),
+            });
+        }
+        out.extend(h.range(k..).take_while(|s| s.t_s <= t1 + 1e-9).copied());
+        Some(out)
+    }
+
+    /// Integrates one IMU sample (ignored before initialization, except for the history;
+    /// out-of-order samples are reported).
     pub fn push_imu(&mut self, s: &ImuSample) -> Result<(), SlamError> {
         let (Some(last), Some(pre)) = (self.last_imu, self.pending.as_mut()) else {
+            self.record_imu(s);
             return Ok(());
         };
         let dt = s.t_s - last.t_s;
@@ -357,6 +474,7 @@ impl Estimator {
         }
         pre.push(dt, s.acc_m_s2, s.gyro_rad_s)?;
         self.last_imu = Some(*s);
+        self.record_imu(s);
         Ok(())
     }
 
@@ -404,7 +522,9 @@ impl Estimator {
             prev.bg,
             self.config.noise,
         ));
-        let nn = nn.filter(|m| self.passes_nn_gate(&new, m));
+        let nn = nn
+            .and_then(|m| self.nn_entry(m, &new))
+            .filter(|e| self.passes_nn_gate(&new, e));
         self.frames.push(new);
         self.pre.push(pre);
         self.nn_meas.push(nn);
@@ -608,32 +728,103 @@ impl Estimator {
         out
     }
 
+    /// The measurement with what its factor needs: for the displacement factor, the IMU over
+    /// its window integrated at the new frame's biases. `None` (counted in `nn_no_imu`) when
+    /// the IMU history does not cover the window or the window does not end at the frame.
+    fn nn_entry(&mut self, m: DisplacementMeasurement, new: &FrameState) -> Option<NnEntry> {
+        let nn = self.config.nn?;
+        let window = match nn.factor {
+            NnFactorKind::PaperVelocity => None,
+            NnFactorKind::Displacement => {
+                let w = ((m.t_end - new.t).abs() <= 1e-6)
+                    .then(|| self.imu_window(m.t_end - m.window_s, m.t_end))
+                    .flatten()
+                    .and_then(|samples| {
+                        WindowPreintegration::new(
+                            samples,
+                            new.ba,
+                            new.bg,
+                            self.config.noise,
+                            DEFAULT_COV_STEP_S,
+                        )
+                        .ok()
+                    });
+                if w.is_none() {
+                    self.nn_no_imu += 1;
+                    return None;
+                }
+                w
+            }
+        };
+        Some(NnEntry { m, window })
+    }
+
     /// The innovation gate of `NnFactorConfig::gate_chi2` on the IMU-predicted state of the new
     /// frame; true without a gate. A measurement that cannot form a factor passes (it is
-    /// dropped later by `VelocityFactor::new` anyway).
-    fn passes_nn_gate(&mut self, predicted: &FrameState, m: &DisplacementMeasurement) -> bool {
+    /// dropped later by the factor's constructor anyway).
+    fn passes_nn_gate(&mut self, predicted: &FrameState, e: &NnEntry) -> bool {
         let Some(nn) = self.config.nn else {
             return true;
         };
         let Some(gate) = nn.gate_chi2 else {
             return true;
         };
-        let Some(f) = VelocityFactor::new(0, m, &self.r_slam_world, nn.scaling, nn.variance_scale)
-        else {
-            return true;
+        let m = &e.m;
+        let d2 = match (nn.factor, &e.window) {
+            (NnFactorKind::Displacement, Some(w)) => {
+                let Some(f) = DisplacementFactor::new(
+                    0,
+                    m,
+                    w,
+                    &self.r_slam_world,
+                    predicted,
+                    nn.variance_scale,
+                    nn.window_imu_covariance,
+                ) else {
+                    return true;
+                };
+                f.mahalanobis2(predicted)
+            }
+            _ => {
+                let Some(f) =
+                    VelocityFactor::new(0, m, &self.r_slam_world, nn.scaling, nn.variance_scale)
+                else {
+                    return true;
+                };
+                (predicted.v - f.v_meas)
+                    .component_mul(&f.sqrt_info)
+                    .norm_squared()
+            }
         };
-        let d2 = (predicted.v - f.v_meas)
-            .component_mul(&f.sqrt_info)
-            .norm_squared();
         let pass = d2 <= gate;
         self.nn_gated += (!pass) as usize;
         pass
     }
 
-    fn velocity_factor(&self, slot: usize) -> Option<VelocityFactor> {
+    /// The NN factor of a slot (the configured kind), if it has a usable measurement.
+    fn nn_factor(&self, slot: usize) -> Option<Box<dyn FrameFactor + '_>> {
         let nn = self.config.nn?;
-        let m = self.nn_meas.get(slot)?.as_ref()?;
-        VelocityFactor::new(slot, m, &self.r_slam_world, nn.scaling, nn.variance_scale)
+        let e = self.nn_meas.get(slot)?.as_ref()?;
+        match nn.factor {
+            NnFactorKind::PaperVelocity => VelocityFactor::new(
+                slot,
+                &e.m,
+                &self.r_slam_world,
+                nn.scaling,
+                nn.variance_scale,
+            )
+            .map(|f| Box::new(f) as Box<dyn FrameFactor>),
+            NnFactorKind::Displacement => DisplacementFactor::new(
+                slot,
+                &e.m,
+                e.window.as_ref()?,
+                &self.r_slam_world,
+                &self.frames[slot],
+                nn.variance_scale,
+                nn.window_imu_covariance,
+            )
+            .map(|f| Box::new(f) as Box<dyn FrameFactor + '_>),
+        }
     }
 
     fn smoothness_factor(&self, i: usize) -> Option<SmoothnessFactor> {
@@ -658,8 +849,8 @@ impl Estimator {
             }
         }
         for k in 0..self.frames.len() {
-            if let Some(f) = self.velocity_factor(k) {
-                ff.push(Box::new(f));
+            if let Some(f) = self.nn_factor(k) {
+                ff.push(f);
             }
             if k + 1 < self.frames.len()
                 && let Some(f) = self.smoothness_factor(k)
@@ -802,6 +993,13 @@ impl Estimator {
                 pre.repropagate(s.ba, s.bg);
             }
         }
+        for (e, s) in self.nn_meas.iter_mut().zip(&self.frames) {
+            if let Some(w) = e.as_mut().and_then(|e| e.window.as_mut())
+                && w.needs_repropagation(&s.ba, &s.bg)
+            {
+                w.repropagate(s.ba, s.bg);
+            }
+        }
     }
 
     /// MARGIN_OLD: marginalize slot 0 and re-anchor its features in their next observation.
@@ -818,8 +1016,8 @@ impl Estimator {
         if let Some(f) = self.pre.first().and_then(|p| ImuFactor::new(0, 1, p)) {
             ff.push(Box::new(f));
         }
-        if let Some(f) = self.velocity_factor(0) {
-            ff.push(Box::new(f));
+        if let Some(f) = self.nn_factor(0) {
+            ff.push(f);
         }
         if self.frames.len() > 1
             && let Some(f) = self.smoothness_factor(0)
@@ -930,6 +1128,7 @@ impl Estimator {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::factors::nn_velocity::MeasurementFrame;
     use crate::synthetic::{LandmarkScene, LissajousTrajectory};
 
     /// Runs the estimator on noise-free data from the closed-form trajectory at 20 Hz.
@@ -1059,7 +1258,7 @@ mod tests {
             let imu = tr.imu(1.0, 2.0, 1000.0);
             let mut cfg = EstimatorConfig::default();
             cfg.solver.max_time_s = f64::INFINITY;
-            cfg.nn = with_nn.then(NnFactorConfig::default);
+            cfg.nn = with_nn.then(NnFactorConfig::paper);
             let mut est = Estimator::new(
                 cfg,
                 Extrinsics::from_isometry(&crate::synthetic::forward_camera()),
@@ -1084,11 +1283,15 @@ mod tests {
                     if est.frames().len() == est.config.window_size {
                         // Next push fills the window and slides: attach a tight measurement of
                         // the true velocity to slot 0 first.
-                        est.nn_meas[0] = Some(DisplacementMeasurement {
-                            t_end: est.frames[0].t,
-                            window_s: 1.0,
-                            displacement_m: tr.state(est.frames[0].t).v,
-                            variance_m2: Vector3::repeat(1e-4),
+                        est.nn_meas[0] = Some(NnEntry {
+                            m: DisplacementMeasurement {
+                                t_end: est.frames[0].t,
+                                window_s: 1.0,
+                                displacement_m: tr.state(est.frames[0].t).v,
+                                variance_m2: Vector3::repeat(1e-4),
+                                frame: MeasurementFrame::World,
+                            },
+                            window: None,
                         });
                         prior_before = Some(());
                     }
@@ -1146,7 +1349,7 @@ mod tests {
         let (pairs, failures) = run_with_nn(
             9.0,
             None,
-            Some(NnFactorConfig::default()),
+            Some(NnFactorConfig::paper()),
             mass_rejection_fraction,
             |t, truth| {
                 (2.0..2.1).contains(&t).then(|| DisplacementMeasurement {
@@ -1154,6 +1357,7 @@ mod tests {
                     window_s: 1.0,
                     displacement_m: (truth.v + offset) * 1.0,
                     variance_m2: Vector3::repeat(1e-4),
+                    frame: MeasurementFrame::World,
                 })
             },
         );
@@ -1229,11 +1433,15 @@ mod tests {
     /// is rotated by R_W→SLAM before the test: 90° about z maps d = (0, −1, 0) to (1, 0, 0).
     #[test]
     fn nn_gate_uses_the_rotated_measurement_and_its_variance() {
-        let m = |d: Vector3<f64>| DisplacementMeasurement {
-            t_end: 1.0,
-            window_s: 1.0,
-            displacement_m: d,
-            variance_m2: Vector3::repeat(0.01),
+        let m = |d: Vector3<f64>| NnEntry {
+            m: DisplacementMeasurement {
+                t_end: 1.0,
+                window_s: 1.0,
+                displacement_m: d,
+                variance_m2: Vector3::repeat(0.01),
+                frame: MeasurementFrame::World,
+            },
+            window: None,
         };
         let predicted = FrameState {
             v: Vector3::new(1.0, 0.0, 0.0),
@@ -1243,7 +1451,7 @@ mod tests {
             nn: Some(NnFactorConfig {
                 variance_scale: scale,
                 gate_chi2: gate,
-                ..NnFactorConfig::default()
+                ..NnFactorConfig::paper()
             }),
             ..EstimatorConfig::default()
         };
@@ -1265,5 +1473,193 @@ mod tests {
         assert!(off.passes_nn_gate(&predicted, &m(Vector3::new(50.0, 0.0, 0.0))));
         assert_eq!(off.nn_gated, 0);
         assert_eq!(NnFactorConfig::default().gate_chi2, None);
+    }
+    /// Exact window displacements `p(t) − p(t − 1 s)` of analytic motion (σ = 1 cm) at 10 Hz:
+    /// through the displacement factor the estimate stays on the truth, in the world frame
+    /// (R_W→SLAM = I here) and in the body frame; through the paper's velocity factor the same
+    /// measurements drag the velocity off, because on this motion the mean velocity of the
+    /// last second differs from `v_i` by up to ≈ 1 m/s. The last check is what makes the first
+    /// two meaningful: the measurements carry information the factor must model correctly.
+    #[test]
+    fn exact_displacements_keep_the_estimate_on_the_truth() {
+        let tr = LissajousTrajectory::gentle();
+        let meas = |frame: MeasurementFrame| {
+            let tr = tr.clone();
+            move |t: f64, truth: &crate::synthetic::TruthState| {
+                let k = (t * 1000.0).round() as i64;
+                (t >= 2.0 && k % 100 == 0).then(|| {
+                    let d = truth.p - tr.state(t - 1.0).p;
+                    DisplacementMeasurement {
+                        t_end: t,
+                        window_s: 1.0,
+                        displacement_m: match frame {
+                            MeasurementFrame::World => d,
+                            MeasurementFrame::Body => truth.q.inverse() * d,
+                        },
+                        variance_m2: Vector3::repeat(1e-4),
+                        frame,
+                    }
+                })
+            }
+        };
+        let errors = |nn: NnFactorConfig, frame: MeasurementFrame| {
+            let (pairs, failures) = run_with_nn(6.0, None, Some(nn), 0.5, meas(frame));
+            let after: Vec<_> = pairs.iter().filter(|(e, _)| e.t >= 2.0).collect();
+            let dv = after
+                .iter()
+                .map(|(e, t)| (e.v - t.v).norm())
+                .fold(0.0, f64::max);
+            let dp = after
+                .iter()
+                .map(|(e, t)| (e.p - t.p).norm())
+                .fold(0.0, f64::max);
+            (dv, dp, failures.len())
+        };
+        for frame in [MeasurementFrame::World, MeasurementFrame::Body] {
+            let (dv, dp, failures) = errors(NnFactorConfig::displacement(), frame);
+            eprintln!("displacement factor, {frame:?}: dv {dv} dp {dp} failures {failures}");
+            assert!(
+                dv < 0.03 && dp < 0.03 && failures == 0,
+                "{frame:?}: dv {dv} dp {dp}"
+            );
+        }
+        let (dv, dp, failures) = errors(NnFactorConfig::paper(), MeasurementFrame::World);
+        eprintln!("paper velocity factor: dv {dv} dp {dp} failures {failures}");
+        assert!(dv > 0.2 || failures > 0, "paper factor: dv {dv} dp {dp}");
+    }
+
+    /// The displacement factor of the oldest frame enters the MARGIN_OLD marginalization: the
+    /// prior it leaves carries more velocity information on the next frame than without it.
+    #[test]
+    fn displacement_factor_enters_marginalization() {
+        let info_on_v = |with_nn: bool| {
+            let tr = LissajousTrajectory::gentle();
+            let imu = tr.imu(1.0, 3.0, 1000.0);
+            let mut cfg = EstimatorConfig::default();
+            cfg.solver.max_time_s = f64::INFINITY;
+            cfg.nn = with_nn.then(NnFactorConfig::displacement);
+            let mut est = Estimator::new(
+                cfg,
+                Extrinsics::from_isometry(&crate::synthetic::forward_camera()),
+            );
+            // Start at 2 s with the second before it in the IMU history.
+            est.prime_imu_history(&imu[..1000]);
+            let s0 = tr.state(2.0);
+            est.initialize(
+                FrameState {
+                    t: 2.0,
+                    p: s0.p,
+                    q: s0.q,
+                    v: s0.v,
+                    ba: Vector3::zeros(),
+                    bg: Vector3::zeros(),
+                },
+                &imu[1000],
+            )
+            .unwrap();
+            for (k, s) in imu.iter().enumerate().skip(1001) {
+                est.push_imu(s).unwrap();
+                if k % 50 == 0 {
+                    if est.frames().len() == est.config.window_size {
+                        // Next push fills the window and slides: attach the exact window
+                        // displacement of slot 0 first.
+                        let x0 = est.frames[0];
+                        let m = DisplacementMeasurement {
+                            t_end: x0.t,
+                            window_s: 1.0,
+                            displacement_m: tr.state(x0.t).p - tr.state(x0.t - 1.0).p,
+                            variance_m2: Vector3::repeat(1e-4),
+                            frame: MeasurementFrame::World,
+                        };
+                        if with_nn {
+                            est.nn_meas[0] = Some(est.nn_entry(m, &x0).expect("IMU covers it"));
+                        }
+                        est.push_frame(
+                            &CameraFrame {
+                                t_s: s.t_s,
+                                features: vec![],
+                            },
+                            None,
+                        )
+                        .unwrap();
+                        break;
+                    }
+                    est.push_frame(
+                        &CameraFrame {
+                            t_s: s.t_s,
+                            features: vec![],
+                        },
+                        None,
+                    )
+                    .unwrap();
+                }
+            }
+            let prior = est.prior.as_ref().unwrap();
+            let k = prior.index_of(0).unwrap();
+            let h = prior.jacobian.transpose() * &prior.jacobian;
+            (0..3)
+                .map(|i| h[(k * FRAME_DIM + 6 + i, k * FRAME_DIM + 6 + i)])
+                .sum::<f64>()
+        };
+        let (with, without) = (info_on_v(true), info_on_v(false));
+        eprintln!("velocity information with the displacement factor {with}, without {without}");
+        assert!(
+            with > 3.0 * without,
+            "velocity information with NN {with} vs without {without}"
+        );
+    }
+
+    /// The innovation gate for the displacement factor: the squared Mahalanobis distance of
+    /// the predicted window displacement under `σ²_NN` (IMU covariance off: hand-computable).
+    /// At rest (predicted displacement 0), σ = 0.1 m: 0.2 m off gives 4 (kept), 0.3 m gives 9
+    /// (dropped).
+    #[test]
+    fn displacement_gate_uses_the_window_prediction() {
+        let cfg = EstimatorConfig {
+            nn: Some(NnFactorConfig {
+                gate_chi2: Some(CHI2_3DOF_95),
+                window_imu_covariance: false,
+                ..NnFactorConfig::displacement()
+            }),
+            ..EstimatorConfig::default()
+        };
+        let ext = Extrinsics::from_isometry(&nalgebra::Isometry3::identity());
+        let mut est = Estimator::new(cfg, ext);
+        let rest: Vec<ImuSample> = (0..=1000)
+            .map(|k| ImuSample {
+                t_s: 1.0 + k as f64 * 1e-3,
+                gyro_rad_s: Vector3::zeros(),
+                acc_m_s2: Vector3::new(0.0, 0.0, icd_data::GRAVITY_M_S2),
+            })
+            .collect();
+        est.prime_imu_history(&rest);
+        let x = FrameState::identity(2.0);
+        for (d, frame, pass) in [
+            (Vector3::new(0.2, 0.0, 0.0), MeasurementFrame::World, true),
+            (Vector3::new(0.0, 0.3, 0.0), MeasurementFrame::World, false),
+            (Vector3::new(0.0, 0.0, 0.2), MeasurementFrame::Body, true),
+            (Vector3::new(0.3, 0.0, 0.0), MeasurementFrame::Body, false),
+        ] {
+            let m = DisplacementMeasurement {
+                t_end: 2.0,
+                window_s: 1.0,
+                displacement_m: d,
+                variance_m2: Vector3::repeat(0.01),
+                frame,
+            };
+            let e = est.nn_entry(m, &x).expect("history covers the window");
+            assert_eq!(est.passes_nn_gate(&x, &e), pass, "{d} {frame:?}");
+        }
+        assert_eq!(est.nn_gated, 2);
+        // A window the history does not cover is dropped and counted.
+        let early = DisplacementMeasurement {
+            t_end: 1.5,
+            window_s: 1.0,
+            displacement_m: Vector3::zeros(),
+            variance_m2: Vector3::repeat(0.01),
+            frame: MeasurementFrame::Body,
+        };
+        assert!(est.nn_entry(early, &FrameState::identity(1.5)).is_none());
+        assert_eq!(est.nn_no_imu, 1);
     }
 }

@@ -8,8 +8,10 @@
 //! 1. [`geometry`] — SO(3) exp/log, right Jacobians, skew.
 //! 2. [`state`] — the per-frame state `[p, q, v, ba, bg]` and its 15-dim right retraction.
 //! 3. [`preintegration`] — VINS midpoint preintegration with covariance and bias Jacobians.
-//! 4. [`factors`] — IMU, projection (inverse depth), marginalization prior, NN velocity and
-//!    smoothness residuals, each with analytic Jacobians checked by [`jacobian_check`].
+//! 4. [`factors`] — IMU, projection (inverse depth), marginalization prior, the NN
+//!    displacement factor (on [`window_preintegration`], the IMU over the network's window),
+//!    the paper's NN velocity and smoothness residuals, each with analytic Jacobians checked by
+//!    [`jacobian_check`].
 //! 5. [`solver`] — dense normal equations, landmark Schur elimination, Levenberg–Marquardt;
 //!    [`reduced_system`] factorises the reduced camera system (velocity/bias blocks first).
 //! 6. [`marginalization`] — Schur complement onto the remaining states, prior with a frozen
@@ -43,6 +45,7 @@ pub mod runner;
 pub mod solver;
 pub mod state;
 pub mod synthetic;
+pub mod window_preintegration;
 
 /// Errors of the estimator library. None of these is a panic: a degenerate window is reported
 /// and the estimator keeps propagating with the IMU.

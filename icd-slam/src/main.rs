@@ -8,8 +8,9 @@
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, ValueEnum};
+use icd_slam::estimator::NnFactorConfig;
 use icd_slam::factors::nn_velocity::{
-    OracleKind, OracleVelocitySource, VarianceScaling, VelocityMeasurementSource,
+    MeasurementFrame, OracleKind, OracleVelocitySource, VarianceScaling, VelocityMeasurementSource,
 };
 use icd_slam::network::NetworkVelocitySource;
 use icd_slam::runner::{Mode, NnAnchoring, RunConfig, deterministic, run_sequence};
@@ -50,6 +51,29 @@ enum OracleKindArg {
     Displacement,
 }
 
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum NnFactorArg {
+    /// The paper's velocity factor v_i − R·d/Δt with its smoothness factor (reproduction).
+    PaperVelocity,
+    /// The unbiased displacement factor: p(t_i) − p(t_i − 1 s) from frame i's state and the
+    /// window's IMU.
+    Displacement,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum FrameArg {
+    /// Ground-truth world (needs the Procrustes alignment on ground-truth rotations).
+    World,
+    /// Body frame at the window's end (no ground truth at run time).
+    Body,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum OnOff {
+    On,
+    Off,
+}
+
 /// Sliding-window visual-inertial estimator (VINS-Fusion style) with ICD-Net factors.
 #[derive(Debug, Parser)]
 #[command(version)]
@@ -82,8 +106,21 @@ struct Args {
     /// Oracle displacement noise σ [m] over the 1-s window.
     #[arg(long, default_value_t = 0.1)]
     oracle_sigma: f64,
-    #[arg(long, value_enum, default_value = "velocity")]
+    /// What the oracle reports: `velocity` = v(t)·1 s (not what a network measures),
+    /// `displacement` = p(t) − p(t − 1 s) (a perfect network).
+    #[arg(long, value_enum, default_value = "displacement")]
     oracle_kind: OracleKindArg,
+    /// Frame of the oracle's displacement: the ground-truth world (the paper's network) or the
+    /// body frame at the window's end.
+    #[arg(long, value_enum, default_value = "world")]
+    oracle_frame: FrameArg,
+    /// The residual NN / oracle measurements become (icd-slam README, "Displacement factor").
+    #[arg(long, value_enum, default_value = "displacement")]
+    nn_factor: NnFactorArg,
+    /// Displacement factor: add the IMU-noise covariance of the window's backward integration
+    /// to the network's variance.
+    #[arg(long, value_enum, default_value = "on")]
+    nn_imu_covariance: OnOff,
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Lift the solver's 40-ms time cap so results do not depend on machine speed.
@@ -106,9 +143,10 @@ struct Args {
     #[arg(long, default_value_t = 1.0)]
     nn_variance_scale: f64,
     /// diag(Ω_accel) of the smoothness factor [s⁴/m²], the same on each axis; 0 disables the
-    /// factor. The paper gives no value; 0.01 = σ_accel 10 m/s².
-    #[arg(long, default_value_t = 0.01)]
-    omega_accel: f64,
+    /// factor. The paper gives no value; default 0.01 (σ_accel 10 m/s²) with
+    /// `--nn-factor paper-velocity`, and the measured choice with `displacement` (off).
+    #[arg(long)]
+    omega_accel: Option<f64>,
     /// Drop an NN / oracle measurement whose squared Mahalanobis distance to the IMU-predicted
     /// velocity (under the measurement's own variance) exceeds this; e.g. 7.81 = χ²(3) at 95 %.
     /// Default: no gate (the paper).
@@ -187,19 +225,26 @@ fn run(args: Args) -> Result<()> {
             args.nn_variance_scale
         );
     }
-    if !(args.omega_accel >= 0.0 && args.omega_accel.is_finite()) {
-        bail!(
-            "--omega-accel {} must be >= 0 (0 disables the smoothness factor)",
-            args.omega_accel
-        );
+    if let Some(w) = args.omega_accel
+        && !(w >= 0.0 && w.is_finite())
+    {
+        bail!("--omega-accel {w} must be >= 0 (0 disables the smoothness factor)");
     }
     if let Some(nn) = cfg.estimator.nn.as_mut() {
+        *nn = match args.nn_factor {
+            NnFactorArg::PaperVelocity => NnFactorConfig::paper(),
+            NnFactorArg::Displacement => NnFactorConfig::displacement(),
+        };
+        nn.window_imu_covariance = nn.factor == icd_slam::estimator::NnFactorKind::Displacement
+            && matches!(args.nn_imu_covariance, OnOff::On);
         nn.scaling = match args.nn_variance_scaling {
             ScalingArg::Paper => VarianceScaling::Paper,
             ScalingArg::Propagated => VarianceScaling::Propagated,
         };
         nn.variance_scale = args.nn_variance_scale;
-        nn.omega_accel = (args.omega_accel > 0.0).then_some([args.omega_accel; 3]);
+        if let Some(w) = args.omega_accel {
+            nn.omega_accel = (w > 0.0).then_some([w; 3]);
+        }
         nn.gate_chi2 = args.nn_gate_chi2;
     }
     if let Some(g) = args.nn_gate_chi2
@@ -228,6 +273,10 @@ fn run(args: Args) -> Result<()> {
             oracle.kind = match args.oracle_kind {
                 OracleKindArg::Velocity => OracleKind::Velocity,
                 OracleKindArg::Displacement => OracleKind::Displacement,
+            };
+            oracle.frame = match args.oracle_frame {
+                FrameArg::World => MeasurementFrame::World,
+                FrameArg::Body => MeasurementFrame::Body,
             };
             Some(&mut oracle)
         }
@@ -287,6 +336,12 @@ fn run(args: Args) -> Result<()> {
             .map(|a| format!(", APE mean {:.3} m (quick check)", a.mean))
             .unwrap_or_default()
     );
+    if !s.groundtruth_at_run_time.is_empty() {
+        eprintln!(
+            "ground truth used at run time: {}",
+            s.groundtruth_at_run_time.join("; ")
+        );
+    }
     if let Some(a) = s.nn_track_ape {
         eprintln!(
             "NN position track: {} samples ({} SLAM-anchored), APE mean {:.3} m (quick check)",

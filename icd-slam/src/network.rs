@@ -23,7 +23,9 @@
 //! (measured ~2e-7 relative on flex); `chunk = 1` gives exactly `predict_one`.
 
 use crate::SlamError;
-use crate::factors::nn_velocity::{DisplacementMeasurement, VelocityMeasurementSource};
+use crate::factors::nn_velocity::{
+    DisplacementMeasurement, MeasurementFrame, VelocityMeasurementSource,
+};
 use crate::runner::frame_times_imu;
 use icd_data::Sequence;
 use icd_data::dataset::nominal_imu_rate_hz;
@@ -240,6 +242,7 @@ impl VelocityMeasurementSource for NetworkVelocitySource<'_> {
             window_s: self.predictor.window_s(),
             displacement_m: Vector3::from(p.displacement_m),
             variance_m2: Vector3::from(p.variance_m2),
+            frame: MeasurementFrame::World,
         })
     }
 

@@ -15,9 +15,12 @@ use crate::SlamError;
 use crate::anchoring::{Anchor, NnPositionTrack};
 use crate::ape::{ApeStats, ape};
 use crate::estimator::{
-    ACC_BIAS_BOUND_M_S2, Estimator, EstimatorConfig, GYR_BIAS_BOUND_RAD_S, NnFactorConfig,
+    ACC_BIAS_BOUND_M_S2, Estimator, EstimatorConfig, GYR_BIAS_BOUND_RAD_S, IMU_HISTORY_S,
+    NnFactorConfig, NnFactorKind,
 };
-use crate::factors::nn_velocity::{VelocityMeasurementSource, procrustes_rotation};
+use crate::factors::nn_velocity::{
+    MeasurementFrame, VelocityMeasurementSource, procrustes_rotation,
+};
 use crate::factors::projection::Extrinsics;
 use crate::initialization::{
     InitOptions, InitResult, RefineOptions, closed_form_init_with, refine_bundle_adjustment,
@@ -174,6 +177,15 @@ pub struct RunSummary {
     pub nn_measurements: usize,
     /// NN measurements the estimator's innovation gate dropped (`NnFactorConfig::gate_chi2`).
     pub nn_gated: usize,
+    /// NN measurements dropped because the IMU did not cover their window (displacement
+    /// factor).
+    pub nn_no_imu: usize,
+    /// The NN factor and the frame of the measurements (`None` in baseline mode).
+    pub nn_factor: Option<NnFactorKind>,
+    pub nn_frame: Option<MeasurementFrame>,
+    /// Every use of ground truth while the estimator ran (empty: none). The APE self-check
+    /// below reads ground truth after the run, for evaluation only, and is not listed.
+    pub groundtruth_at_run_time: Vec<String>,
     /// The `t_end` interval (IMU clock [s]) in which NN / oracle measurements were queried;
     /// `None` in baseline mode.
     pub nn_active_s: Option<(f64, f64)>,
@@ -572,6 +584,33 @@ pub fn run_sequence(
     if let Some(src) = source.as_mut() {
         src.set_active_interval(nn_active);
     }
+    let nn_frame = source.as_ref().map(|s| s.frame());
+    let nn_factor = source.as_ref().and(ecfg.nn.map(|n| n.factor));
+    if nn_factor == Some(NnFactorKind::PaperVelocity) && nn_frame == Some(MeasurementFrame::Body) {
+        return Err(SlamError::Input(
+            "the paper's velocity factor takes world-frame displacements; body-frame \
+             measurements need the displacement factor"
+                .into(),
+        ));
+    }
+    if nn_frame == Some(MeasurementFrame::World) && seq.groundtruth.is_empty() {
+        return Err(SlamError::Input(format!(
+            "world-frame NN measurements need ground-truth rotations for the Procrustes \
+             alignment R_W→SLAM, and {} has none; use body-frame measurements",
+            seq.name
+        )));
+    }
+    let mut groundtruth_at_run_time = Vec::new();
+    if cfg.init_from_groundtruth {
+        groundtruth_at_run_time.push("initial state (--init-from-groundtruth)".to_string());
+    }
+    if nn_frame == Some(MeasurementFrame::World) {
+        groundtruth_at_run_time
+            .push("R_W→SLAM: Procrustes on ground-truth rotations (world-frame NN)".to_string());
+    }
+    if let Some(u) = source.as_ref().and_then(|s| s.groundtruth_use()) {
+        groundtruth_at_run_time.push(u);
+    }
     // Roll, pitch and velocity come from the initializer: let the window correct them. The
     // same prior starts the window at every re-initialization.
     let vi_prior = ecfg.rough_prior_sigma();
@@ -700,6 +739,11 @@ pub fn run_sequence(
         (found.expect("loop exits with a state"), vi.last)
     };
     let t0 = init.t;
+    // The displacement factor's windows reach a second back: hand the estimator the IMU
+    // before its start.
+    let lo = imu.partition_point(|s| s.t_s < t0 - IMU_HISTORY_S);
+    let hi = imu.partition_point(|s| s.t_s < t0 - 1e-9);
+    est.prime_imu_history(&imu[lo..hi]);
     est.initialize(init, &s_init)?;
     let mut trajectory = vec![PoseSample {
         t_s: t0,
@@ -838,8 +882,12 @@ pub fn run_sequence(
             }
         }
 
-        // Procrustes alignment of the NN frame (ground-truth world) to the SLAM world.
-        if !aligned && source.is_some() {
+        // Procrustes alignment of the NN frame (ground-truth world) to the SLAM world. Body-frame
+        // measurements need none; they wait the same number of frames, so that both frames
+        // start their factors at the same time.
+        if !aligned && nn_frame == Some(MeasurementFrame::Body) {
+            aligned = processed >= cfg.procrustes_frames;
+        } else if !aligned && source.is_some() {
             if let Some(g) = interpolate_pose(&seq.groundtruth, t) {
                 pairs.push((
                     newest.q.to_rotation_matrix().into_inner(),
@@ -886,6 +934,10 @@ pub fn run_sequence(
         },
         nn_measurements: nn_count,
         nn_gated: est.nn_gated,
+        nn_no_imu: est.nn_no_imu,
+        nn_factor,
+        nn_frame,
+        groundtruth_at_run_time,
         nn_active_s: (cfg.mode != Mode::Baseline).then_some(nn_active),
         imu_samples_rejected: imu_rejected,
         blackout: cfg.blackout,
@@ -994,6 +1046,10 @@ pub(crate) mod tests {
             let mut cfg = deterministic(RunConfig::new(mode));
             cfg.blackout = blackout;
             cfg.focal_for_thresholds = None;
+            // The paper's factor with the velocity-kind oracle (what these numbers measured).
+            if mode == Mode::Oracle {
+                cfg.estimator.nn = Some(NnFactorConfig::paper());
+            }
             let mut oracle = OracleVelocitySource::new(&seq.groundtruth, 1.0, sigma, 11);
             let src: Option<&mut dyn VelocityMeasurementSource> = if mode == Mode::Oracle {
                 Some(&mut oracle)
@@ -1028,6 +1084,7 @@ pub(crate) mod tests {
         cfg.blackout = Some((4.0, 7.0));
         let base = run_sequence(&seq, &cfg, None).unwrap().summary.ape.unwrap();
         let mut ocfg = deterministic(RunConfig::new(Mode::Oracle));
+        ocfg.estimator.nn = Some(NnFactorConfig::paper());
         ocfg.blackout = cfg.blackout;
         let mut oracle = OracleVelocitySource::new(&seq.groundtruth, 1.0, 0.1, 3);
         let orc = run_sequence(&seq, &ocfg, Some(&mut oracle))

@@ -5,13 +5,28 @@
 mod common;
 
 use icd_data::Sequence;
+use icd_slam::estimator::NnFactorConfig;
 use icd_slam::factors::nn_velocity::{
-    DisplacementMeasurement, OracleVelocitySource, VelocityMeasurementSource,
+    DisplacementMeasurement, MeasurementFrame, OracleKind, OracleVelocitySource,
+    VelocityMeasurementSource,
 };
-use icd_slam::runner::{Mode, RunConfig, deterministic, run_sequence};
+use icd_slam::runner::{Mode, RunConfig, deterministic, frame_times_imu, run_sequence};
 
+/// Synthesized once per test binary and configuration: the tests run in parallel threads of
+/// one process, and one synthesis directory per process would otherwise be written by several
+/// of them at once.
 fn simulated(ideal: bool, seconds: f64) -> Sequence {
-    common::simulated_indoor_forward_3("sim", ideal, seconds)
+    static CACHE: std::sync::Mutex<Vec<(bool, u64, Sequence)>> = std::sync::Mutex::new(Vec::new());
+    let mut cache = CACHE.lock().unwrap();
+    if let Some((.., seq)) = cache
+        .iter()
+        .find(|(i, s, _)| *i == ideal && *s == seconds.to_bits())
+    {
+        return seq.clone();
+    }
+    let seq = common::simulated_indoor_forward_3("sim", ideal, seconds);
+    cache.push((ideal, seconds.to_bits(), seq.clone()));
+    seq
 }
 
 #[test]
@@ -30,6 +45,10 @@ fn oracle_and_blackout_on_realistic_simulation() {
     let run = |mode: Mode, blackout: Option<(f64, f64)>| {
         let mut cfg = deterministic(RunConfig::new(mode));
         cfg.blackout = blackout;
+        // The paper's factor with the velocity-kind oracle (what these numbers measured).
+        if mode == Mode::Oracle {
+            cfg.estimator.nn = Some(NnFactorConfig::paper());
+        }
         let mut oracle = OracleVelocitySource::new(&seq.groundtruth, 1.0, 0.1, 5);
         let src: Option<&mut dyn VelocityMeasurementSource> = if mode == Mode::Oracle {
             Some(&mut oracle)
@@ -87,7 +106,8 @@ fn biased_measurements_are_detected_and_the_window_recovers() {
         oracle: OracleVelocitySource::new(&seq.groundtruth, 1.0, 0.1, 5),
         window: (t0 + 6.0, t0 + 6.3),
     };
-    let cfg = deterministic(RunConfig::new(Mode::Oracle));
+    let mut cfg = deterministic(RunConfig::new(Mode::Oracle));
+    cfg.estimator.nn = Some(NnFactorConfig::paper());
     let out = run_sequence(&seq, &cfg, Some(&mut burst)).unwrap();
     let s = &out.summary;
     let err = |p: &icd_data::PoseSample| {
@@ -121,4 +141,109 @@ fn biased_measurements_are_detected_and_the_window_recovers() {
     );
     assert!(!s.reinitialized_at_s.is_empty(), "no re-initialization");
     assert!(moved < 2.5, "the error moved by {moved} m after 10 s");
+}
+
+/// The body-frame displacement oracle needs no ground truth at run time. Its measurements are
+/// made from ground truth in advance (`precompute`), then the ground truth is taken out of the
+/// sequence and the estimator runs from the visual-inertial initializer: the trajectory is
+/// bit-identical to the run with ground truth present, so nothing else in this mode read it.
+/// The world frame, which needs the ground-truth Procrustes alignment, is refused without it,
+/// and the summary lists every ground-truth use.
+#[test]
+fn body_frame_oracle_runs_with_groundtruth_withheld() {
+    let seq = simulated(false, 16.0);
+    let mut cfg = deterministic(RunConfig::new(Mode::Oracle));
+    cfg.init_from_groundtruth = false;
+    let table = |frame: MeasurementFrame| {
+        let mut oracle = OracleVelocitySource::new(&seq.groundtruth, 1.0, 0.1, 5);
+        oracle.kind = OracleKind::Displacement;
+        oracle.frame = frame;
+        oracle.precompute(&frame_times_imu(&seq))
+    };
+    let body = table(MeasurementFrame::Body);
+    let mut blind = seq.clone();
+    blind.groundtruth.clear();
+    let with_gt = run_sequence(&seq, &cfg, Some(&mut body.clone())).unwrap();
+    let without = run_sequence(&blind, &cfg, Some(&mut body.clone())).unwrap();
+    let s = &without.summary;
+    eprintln!(
+        "body-frame oracle without ground truth: {} NN measurements, {} failures, ground truth used: {:?}",
+        s.nn_measurements, s.failures, s.groundtruth_at_run_time
+    );
+    assert!(s.nn_measurements > 100, "{}", s.nn_measurements);
+    assert_eq!(with_gt.trajectory, without.trajectory);
+    assert!(s.ape.is_none(), "an APE without ground truth");
+    assert_eq!(
+        s.groundtruth_at_run_time.len(),
+        1,
+        "{:?}",
+        s.groundtruth_at_run_time
+    );
+    assert!(s.groundtruth_at_run_time[0].contains("precomputed"));
+    // The estimate is the oracle's, not the dead-reckoned IMU: check it against the truth.
+    let a = with_gt.summary.ape.unwrap();
+    assert!(a.mean < 0.5, "{a:?}");
+    // World frame: refused without ground truth, and says so when it has it.
+    let world = table(MeasurementFrame::World);
+    let err = run_sequence(&blind, &cfg, Some(&mut world.clone()))
+        .err()
+        .unwrap();
+    assert!(err.to_string().contains("Procrustes"), "{err}");
+    let w = run_sequence(&seq, &cfg, Some(&mut world.clone())).unwrap();
+    assert!(
+        w.summary
+            .groundtruth_at_run_time
+            .iter()
+            .any(|u| u.contains("Procrustes")),
+        "{:?}",
+        w.summary.groundtruth_at_run_time
+    );
+}
+
+/// A perfect network (ground-truth window displacement, σ = 0.1 m) through the displacement
+/// factor improves on the baseline in both frames, also through a 5-s blackout; through the
+/// paper's velocity factor the same measurements make the estimate worse than the baseline
+/// (the 60× on the whole sequence).
+#[test]
+fn displacement_oracle_beats_the_baseline_in_both_frames() {
+    let seq = simulated(false, 16.0);
+    let run = |nn: Option<(NnFactorConfig, MeasurementFrame)>, blackout: Option<(f64, f64)>| {
+        let mode = if nn.is_some() {
+            Mode::Oracle
+        } else {
+            Mode::Baseline
+        };
+        let mut cfg = deterministic(RunConfig::new(mode));
+        cfg.blackout = blackout;
+        let mut oracle = OracleVelocitySource::new(&seq.groundtruth, 1.0, 0.1, 5);
+        oracle.kind = OracleKind::Displacement;
+        if let Some((n, frame)) = nn {
+            cfg.estimator.nn = Some(n);
+            oracle.frame = frame;
+        }
+        let src: Option<&mut dyn VelocityMeasurementSource> = nn.map(|_| &mut oracle as _);
+        run_sequence(&seq, &cfg, src)
+            .unwrap()
+            .summary
+            .ape
+            .unwrap()
+            .mean
+    };
+    let bo = Some((6.0, 11.0));
+    let (b, bb) = (run(None, None), run(None, bo));
+    let d = NnFactorConfig::displacement();
+    for frame in [MeasurementFrame::World, MeasurementFrame::Body] {
+        let (o, ob) = (run(Some((d, frame)), None), run(Some((d, frame)), bo));
+        eprintln!(
+            "displacement oracle σ = 0.1 m, {frame:?}: {o:.4} (baseline {b:.4}), 5-s blackout {ob:.4} (baseline {bb:.4})"
+        );
+        assert!(o < b, "{frame:?}: {o} not below the baseline {b}");
+        assert!(ob < 0.5 * bb, "{frame:?} blackout: {ob} vs baseline {bb}");
+    }
+    let paper = run(
+        Some((NnFactorConfig::paper(), MeasurementFrame::World)),
+        None,
+    );
+    eprintln!("the same through the paper's velocity factor: {paper:.4}");
+    assert!(paper > b, "paper factor {paper} vs baseline {b}");
 }

@@ -10,8 +10,11 @@
 //!   (`factor/projectionTwoFrameOneCamFactor.cpp`), robustified with Huber by the solver.
 //! * [`prior::MarginalizationPrior`] — linear prior left by marginalization
 //!   (`factor/marginalization_factor.cpp`).
-//! * [`nn_velocity::VelocityFactor`] and [`smoothness::SmoothnessFactor`] — the ICD-Net terms.
+//! * [`displacement::DisplacementFactor`] — the unbiased ICD-Net displacement residual (default).
+//! * [`nn_velocity::VelocityFactor`] and [`smoothness::SmoothnessFactor`] — the paper's ICD-Net
+//!   terms.
 
+pub mod displacement;
 pub mod imu;
 pub mod nn_velocity;
 pub mod prior;

@@ -17,19 +17,33 @@
 use super::{FrameFactor, Linearization};
 use crate::preintegration::O_V;
 use crate::state::{FRAME_DIM, FrameState};
+use icd_data::interpolate_pose;
 use nalgebra::{DMatrix, DVector, Matrix3, Rotation3, Vector3};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
-/// One displacement measurement: over `[t_end − window_s, t_end]`, in the network's frame (the
-/// ground-truth / gravity-aligned world of the IMU data), with per-axis variance.
+/// The frame a displacement measurement is expressed in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MeasurementFrame {
+    /// The ground-truth (gravity-aligned) world of the IMU data: the paper's network output. The
+    /// runner maps it into the SLAM world with the Procrustes `R_W→SLAM`, which needs
+    /// ground-truth rotations at run time.
+    World,
+    /// The body frame at the window's end, `R_endᵀ(p_end − p_start)`: needs no ground truth.
+    Body,
+}
+
+/// One displacement measurement: over `[t_end − window_s, t_end]`, in `frame`, with per-axis
+/// variance (in the same frame).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DisplacementMeasurement {
     pub t_end: f64,
     pub window_s: f64,
     pub displacement_m: Vector3<f64>,
     pub variance_m2: Vector3<f64>,
+    pub frame: MeasurementFrame,
 }
 
 /// Anything that yields displacement measurements for windows ending at a time: the network
@@ -43,6 +57,18 @@ pub trait VelocityMeasurementSource {
     /// (`RunConfig::nn_active_fraction` of the IMU span). The runner gates its queries itself;
     /// a source may use this to bound precomputation. Default: ignored.
     fn set_active_interval(&mut self, _active: (f64, f64)) {}
+
+    /// The frame of this source's measurements (decides whether the runner needs the
+    /// ground-truth Procrustes alignment). Default: the paper's world frame.
+    fn frame(&self) -> MeasurementFrame {
+        MeasurementFrame::World
+    }
+
+    /// How this source uses ground truth while the estimator runs, for the run summary
+    /// (`None`: it does not, e.g. the network).
+    fn groundtruth_use(&self) -> Option<String> {
+        None
+    }
 }
 
 /// How a displacement variance becomes a velocity information (module docs).
@@ -72,7 +98,12 @@ impl VelocityFactor {
         scaling: VarianceScaling,
         scale: f64,
     ) -> Option<Self> {
-        if !(m.window_s > 0.0) || !m.displacement_m.iter().all(|x| x.is_finite()) {
+        // The paper's factor reads a world-frame displacement; a body-frame one would need the
+        // window-end attitude, which is the displacement factor's job.
+        if !(m.window_s > 0.0)
+            || !m.displacement_m.iter().all(|x| x.is_finite())
+            || m.frame != MeasurementFrame::World
+        {
             return None;
         }
         let var_v = match scaling {
@@ -152,12 +183,14 @@ pub enum OracleKind {
 }
 
 /// The oracle: ground truth plus Gaussian noise of standard deviation `sigma_m` on the
-/// displacement (so `sigma_m/Δt` on the velocity), reported with variance `sigma_m²`. Seeded, so
-/// runs repeat exactly.
+/// displacement (so `sigma_m/Δt` on the velocity), reported with variance `sigma_m²`, in
+/// `frame` (the ground-truth world, or the ground-truth body frame at the window's end; the
+/// noise is drawn in that frame). Seeded, so runs repeat exactly.
 pub struct OracleVelocitySource {
     pub kind: OracleKind,
-    /// Ground-truth positions `(t, p)`, sorted by time.
-    positions: Vec<(f64, Vector3<f64>)>,
+    pub frame: MeasurementFrame,
+    /// Ground-truth poses, sorted by time.
+    groundtruth: Vec<icd_data::PoseSample>,
     pub window_s: f64,
     pub sigma_m: f64,
     /// Measurements are produced only for `t_end` in this interval.
@@ -172,11 +205,11 @@ impl OracleVelocitySource {
         sigma_m: f64,
         seed: u64,
     ) -> Self {
-        let positions: Vec<_> = groundtruth.iter().map(|p| (p.t_s, p.position_m)).collect();
         let active = (f64::NEG_INFINITY, f64::INFINITY);
         Self {
             kind: OracleKind::Velocity,
-            positions,
+            frame: MeasurementFrame::World,
+            groundtruth: groundtruth.to_vec(),
             window_s,
             sigma_m,
             active,
@@ -185,16 +218,37 @@ impl OracleVelocitySource {
     }
 
     fn position(&self, t: f64) -> Option<Vector3<f64>> {
-        let hi = self.positions.partition_point(|(s, _)| *s <= t);
-        if hi == 0 || hi > self.positions.len() {
+        let gt = &self.groundtruth;
+        let hi = gt.partition_point(|s| s.t_s <= t);
+        if hi == 0 || hi > gt.len() {
             return None;
         }
-        if hi == self.positions.len() {
-            let (s, p) = self.positions[hi - 1];
-            return ((t - s).abs() < 1e-9).then_some(p);
+        if hi == gt.len() {
+            let s = &gt[hi - 1];
+            return ((t - s.t_s).abs() < 1e-9).then_some(s.position_m);
         }
-        let ((t0, p0), (t1, p1)) = (self.positions[hi - 1], self.positions[hi]);
-        Some(p0.lerp(&p1, (t - t0) / (t1 - t0)))
+        let (a, b) = (&gt[hi - 1], &gt[hi]);
+        Some(
+            a.position_m
+                .lerp(&b.position_m, (t - a.t_s) / (b.t_s - a.t_s)),
+        )
+    }
+
+    /// Measurements for every time in `times` (in order, each drawing its noise), as a table
+    /// that needs no ground truth afterwards.
+    pub fn precompute(&mut self, times: &[f64]) -> MeasurementTable {
+        let rows = times
+            .iter()
+            .filter_map(|&t| self.measurement(t).map(|m| (t, m)))
+            .collect();
+        MeasurementTable {
+            rows,
+            frame: self.frame,
+            groundtruth_use: Some(
+                "oracle measurements precomputed from ground truth (none read during the run)"
+                    .into(),
+            ),
+        }
     }
 }
 
@@ -217,13 +271,64 @@ impl VelocityMeasurementSource for OracleVelocitySource {
                 (self.position(t_end + h)? - self.position(t_end - h)?) / (2.0 * h) * self.window_s
             }
         };
+        let d = match self.frame {
+            MeasurementFrame::World => d,
+            MeasurementFrame::Body => {
+                interpolate_pose(&self.groundtruth, t_end)?
+                    .orientation
+                    .inverse()
+                    * d
+            }
+        };
         let n: Vector3<f64> = Vector3::from_fn(|_, _| StandardNormal.sample(&mut self.rng));
         Some(DisplacementMeasurement {
             t_end,
             window_s: self.window_s,
             displacement_m: d + n * self.sigma_m,
             variance_m2: Vector3::repeat(self.sigma_m * self.sigma_m),
+            frame: self.frame,
         })
+    }
+
+    fn frame(&self) -> MeasurementFrame {
+        self.frame
+    }
+
+    fn groundtruth_use(&self) -> Option<String> {
+        Some(format!(
+            "oracle measurements from ground truth ({:?} kind, {:?} frame)",
+            self.kind, self.frame
+        ))
+    }
+}
+
+/// Measurements recorded in advance, looked up by the exact query time (the runner's frame
+/// times, `runner::frame_times_imu`). Holds no ground truth: a run fed by it proves that nothing
+/// else needs ground truth.
+#[derive(Debug, Clone)]
+pub struct MeasurementTable {
+    /// `(t_end, measurement)` sorted by time.
+    pub rows: Vec<(f64, DisplacementMeasurement)>,
+    pub frame: MeasurementFrame,
+    /// Where the rows came from, if from ground truth (reported, not used).
+    pub groundtruth_use: Option<String>,
+}
+
+impl VelocityMeasurementSource for MeasurementTable {
+    fn measurement(&mut self, t_end: f64) -> Option<DisplacementMeasurement> {
+        let k = self.rows.partition_point(|(t, _)| *t < t_end - 1e-9);
+        self.rows
+            .get(k)
+            .filter(|(t, _)| (t - t_end).abs() <= 1e-9)
+            .map(|(_, m)| *m)
+    }
+
+    fn frame(&self) -> MeasurementFrame {
+        self.frame
+    }
+
+    fn groundtruth_use(&self) -> Option<String> {
+        self.groundtruth_use.clone()
     }
 }
 
@@ -263,6 +368,7 @@ mod tests {
             window_s: 1.0,
             displacement_m: Vector3::new(1.0, 2.0, 3.0),
             variance_m2: Vector3::new(0.04, 0.01, 0.25),
+            frame: MeasurementFrame::World,
         };
         let r = exp_so3(&Vector3::new(0.0, 0.0, 0.7))
             .to_rotation_matrix()
