@@ -4,7 +4,9 @@
 //!
 //! Owns the window (11 frames, slots 0..=10, 10 newest), the preintegrations between
 //! consecutive slots, the feature tracks with inverse depths anchored at their first
-//! observation, the marginalization prior and the per-frame NN displacement measurements.
+//! observation, the marginalization prior, the per-frame NN displacement measurements (with
+//! the IMU over each one's window, `window_preintegration`, for the displacement factor) and
+//! the last [`IMU_HISTORY_S`] of IMU samples those windows are cut from.
 //! It must not read files, run the network or know about ground truth except through
 //! [`Estimator::initialize`], which the caller feeds with whatever initial state it has.
 //!
@@ -12,8 +14,9 @@
 //! by IMU prediction) → add features and decide keyframe / non-keyframe
 //! (`addFeatureCheckParallax`) → triangulate → optimise (LM, 8 iterations / 40 ms, ×0.8 when
 //! marginalizing the oldest frame) → reject outliers by mean reprojection error → slide
-//! (MARGIN_OLD marginalizes slot 0 with its IMU, visual, velocity and smoothness factors;
-//! MARGIN_SECOND_NEW drops slot 9's visual measurements and merges its IMU interval).
+//! (MARGIN_OLD marginalizes slot 0 with its IMU, visual, NN (displacement or the paper's
+//! velocity) and smoothness factors; MARGIN_SECOND_NEW drops slot 9's visual and NN
+//! measurements and merges its IMU interval).
 //!
 //! Failure handling: a frame without features still becomes a slot (IMU-only window, always
 //! MARGIN_OLD since the track counts are below VINS's thresholds). A non-finite or diverging
@@ -328,6 +331,9 @@ pub struct Estimator {
     pub nn_gated: usize,
     /// NN measurements dropped because the IMU history did not cover their window.
     pub nn_no_imu: usize,
+    /// NN measurements lost with their frame in MARGIN_SECOND_NEW (VINS discards a
+    /// non-keyframe's measurements; only its IMU interval is kept).
+    pub nn_dropped_second_new: usize,
 }
 
 impl Estimator {
@@ -349,6 +355,7 @@ impl Estimator {
             failures: 0,
             nn_gated: 0,
             nn_no_imu: 0,
+            nn_dropped_second_new: 0,
         }
     }
 
@@ -1102,7 +1109,7 @@ impl Estimator {
         let merged = self.pre.remove(s);
         self.pre[s - 1].append(&merged);
         self.frames.remove(s);
-        self.nn_meas.remove(s);
+        self.nn_dropped_second_new += self.nn_meas.remove(s).is_some() as usize;
         self.features.retain(|_, f| {
             let anchor_removed = f.obs[0].0 == s;
             f.obs.retain(|o| o.0 != s);

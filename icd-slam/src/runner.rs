@@ -4,11 +4,14 @@
 //! Owns the time alignment of IMU and camera (Kalibr `timeshift_cam_imu`: `t_imu = t_cam +
 //! shift`), the IMU sample interpolated at each frame time, blackouts (all features of frames
 //! in `[start, end)` seconds after the first IMU sample are dropped), initialization from ground
-//! truth, the R_W→SLAM Procrustes alignment from rotation pairs of the first frames, the NN /
+//! truth, the R_W→SLAM Procrustes alignment from rotation pairs of the first frames (world-frame
+//! NN measurements only; body-frame ones need no ground truth), the IMU history handed to the
+//! estimator at its start (the displacement factor's first windows reach back 1 s), the NN /
 //! oracle measurement schedule (10 Hz, the network rate of the paper, only inside the active
 //! interval: the first `nn_active_fraction` of the IMU span), the re-initialization after an
 //! estimator failure (the visual-inertial initializer re-run on the following frames, its state
-//! moved into the estimate's position and yaw) and the summary numbers.
+//! moved into the estimate's position and yaw) and the summary numbers, including every use of
+//! ground truth while the estimator runs (`RunSummary::groundtruth_at_run_time`).
 //! It must not parse command lines or write files (that is `main.rs`).
 
 use crate::SlamError;
@@ -180,6 +183,8 @@ pub struct RunSummary {
     /// NN measurements dropped because the IMU did not cover their window (displacement
     /// factor).
     pub nn_no_imu: usize,
+    /// NN measurements lost with a non-keyframe (MARGIN_SECOND_NEW drops its measurements).
+    pub nn_dropped_second_new: usize,
     /// The NN factor and the frame of the measurements (`None` in baseline mode).
     pub nn_factor: Option<NnFactorKind>,
     pub nn_frame: Option<MeasurementFrame>,
@@ -768,6 +773,7 @@ pub fn run_sequence(
     // once it is `procrustes_frames` old.
     let mut nn_resume_at = 0usize;
 
+    let trace = std::env::var_os("ICD_SLAM_TRACE").is_some();
     let shifted_frame = |frame: &icd_data::CameraFrame, t: f64| {
         let mut f = frame.clone();
         f.t_s = t;
@@ -858,6 +864,19 @@ pub fn run_sequence(
             failure_messages.push(format!("t={t:.3}: {msg}"));
         }
         let newest = *est.newest().expect("initialized");
+        if trace && ((t - t_start).fract() < 0.034 || (25.0..27.0).contains(&(t - t_start))) {
+            eprintln!(
+                "trace t={:.2} ba={:.3?} bg={:.4?} features={} landmarks={} outliers={} kf={} failures so far={}",
+                t - t_start,
+                newest.ba.as_slice(),
+                newest.bg.as_slice(),
+                rep.features_in_frame,
+                rep.landmarks_optimized,
+                rep.outliers_removed,
+                rep.keyframe,
+                failure_messages.len()
+            );
+        }
         trajectory.push(PoseSample {
             t_s: t,
             position_m: newest.p,
@@ -867,13 +886,13 @@ pub fn run_sequence(
             // Bootstrap anchors come from what SLAM published at `t − Δt` (the real-time
             // trajectory), not from the current window's re-estimate.
             let slam = |u: f64| interpolate_pose(&trajectory, u).map(|p| p.position_m);
-            if let Some(s) = nn_track.push(
-                m.t_end,
-                m.window_s,
-                &m.displacement_m,
-                &est.r_slam_world,
-                slam,
-            ) {
+            // A body-frame displacement enters the track through the estimate's attitude at the
+            // window's end (no ground-truth world to map).
+            let (d, r) = match m.frame {
+                MeasurementFrame::World => (m.displacement_m, est.r_slam_world),
+                MeasurementFrame::Body => (newest.q * m.displacement_m, Matrix3::identity()),
+            };
+            if let Some(s) = nn_track.push(m.t_end, m.window_s, &d, &r, slam) {
                 nn_trajectory.push(PoseSample {
                     t_s: s.t_s,
                     position_m: s.position_m,
@@ -935,6 +954,7 @@ pub fn run_sequence(
         nn_measurements: nn_count,
         nn_gated: est.nn_gated,
         nn_no_imu: est.nn_no_imu,
+        nn_dropped_second_new: est.nn_dropped_second_new,
         nn_factor,
         nn_frame,
         groundtruth_at_run_time,

@@ -469,4 +469,52 @@ mod tests {
             (noisy.measurement(2.0).unwrap().variance_m2 - Vector3::repeat(0.01)).norm() < 1e-15
         );
     }
+    /// The body-frame oracle reports `R(t)ᵀ(p(t) − p(t − Δt))` with the ground-truth attitude
+    /// at the window's end; a precomputed table answers exactly the times it was made for.
+    #[test]
+    fn body_frame_oracle_and_table() {
+        let q_at = |t: f64| UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.4 * t);
+        let gt: Vec<_> = (0..=300)
+            .map(|k| {
+                let t = k as f64 * 0.01;
+                PoseSample {
+                    t_s: t,
+                    position_m: Vector3::new(2.0 * t, -t, 0.5 * t * t),
+                    orientation: q_at(t),
+                }
+            })
+            .collect();
+        let mut o = OracleVelocitySource::new(&gt, 1.0, 0.0, 1);
+        o.kind = OracleKind::Displacement;
+        o.frame = MeasurementFrame::Body;
+        let m = o.measurement(2.5).unwrap();
+        let expect = q_at(2.5).inverse() * Vector3::new(2.0, -1.0, 2.0);
+        assert!(
+            (m.displacement_m - expect).norm() < 1e-9,
+            "{}",
+            m.displacement_m
+        );
+        assert_eq!(m.frame, MeasurementFrame::Body);
+        assert_eq!(o.frame(), MeasurementFrame::Body);
+        let mut table = o.precompute(&[0.5, 1.5, 2.5]);
+        // 0.5 s has no full window before it: no row.
+        assert_eq!(table.rows.len(), 2);
+        assert_eq!(table.measurement(2.5), Some(m));
+        assert!(table.measurement(2.4).is_none());
+        assert!(table.measurement(0.5).is_none());
+        assert_eq!(table.frame(), MeasurementFrame::Body);
+        assert!(table.groundtruth_use().unwrap().contains("precomputed"));
+        // The paper's velocity factor refuses body-frame measurements.
+        let r = Matrix3::identity();
+        let body = DisplacementMeasurement {
+            variance_m2: Vector3::repeat(0.01),
+            ..m
+        };
+        assert!(VelocityFactor::new(0, &body, &r, VarianceScaling::Paper, 1.0).is_none());
+        let world = DisplacementMeasurement {
+            frame: MeasurementFrame::World,
+            ..body
+        };
+        assert!(VelocityFactor::new(0, &world, &r, VarianceScaling::Paper, 1.0).is_some());
+    }
 }
