@@ -864,7 +864,7 @@ pub fn run_sequence(
             failure_messages.push(format!("t={t:.3}: {msg}"));
         }
         let newest = *est.newest().expect("initialized");
-        if trace && ((t - t_start).fract() < 0.034 || (25.0..27.0).contains(&(t - t_start))) {
+        if trace && (t - t_start).fract() < 1.0 / 30.0 {
             eprintln!(
                 "trace t={:.2} ba={:.3?} bg={:.4?} features={} landmarks={} outliers={} kf={} failures so far={}",
                 t - t_start,
