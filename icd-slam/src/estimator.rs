@@ -465,6 +465,25 @@ impl Estimator {
         Some(out)
     }
 
+    /// The newest frame propagated by the IMU pushed since it (VINS's `Ps/Rs/Vs[frame_count]`
+    /// prediction in `processIMU`), biases unchanged: the state a frame at the last IMU time
+    /// would start from. `None` before initialization or before any IMU after the newest frame.
+    pub fn propagated_newest(&self) -> Option<FrameState> {
+        let (last, pre, prev) = (self.last_imu?, self.pending.as_ref()?, self.frames.last()?);
+        if pre.sum_dt <= 0.0 {
+            return None;
+        }
+        let (p, q, v) = pre.predict(&prev.p, &prev.q, &prev.v, &prev.ba, &prev.bg);
+        Some(FrameState {
+            t: last.t_s,
+            p,
+            q,
+            v,
+            ba: prev.ba,
+            bg: prev.bg,
+        })
+    }
+
     /// Integrates one IMU sample (ignored before initialization, except for the history;
     /// out-of-order samples are reported).
     pub fn push_imu(&mut self, s: &ImuSample) -> Result<(), SlamError> {
@@ -1258,6 +1277,47 @@ mod tests {
 
     /// The NN velocity factor of the oldest frame enters the MARGIN_OLD marginalization: the
     /// prior it leaves carries more velocity information on the next frame than without it.
+    /// `propagated_newest` is the IMU prediction a frame at the last IMU time starts from:
+    /// on noise-free closed-form motion it matches the truth at that time (the attitude a
+    /// body-frame network receives), and it equals the state `push_frame` then creates.
+    #[test]
+    fn propagated_newest_is_the_frame_prediction() {
+        let tr = LissajousTrajectory::gentle();
+        let t0 = 1.0;
+        let imu = tr.imu(t0, t0 + 0.3, 1000.0);
+        let scene = LandmarkScene::random_shell(500, tr.state(t0).p, 4.0, 12.0, 3);
+        let mut est = Estimator::new(
+            EstimatorConfig::default(),
+            Extrinsics::from_isometry(&scene.imu_from_cam),
+        );
+        let s0 = tr.state(t0);
+        let init = FrameState {
+            t: t0,
+            p: s0.p,
+            q: s0.q,
+            v: s0.v,
+            ba: Vector3::zeros(),
+            bg: Vector3::zeros(),
+        };
+        est.initialize(init, &imu[0]).unwrap();
+        assert!(est.propagated_newest().is_none(), "no IMU after the newest frame yet");
+        for s in &imu[1..=200] {
+            est.push_imu(s).unwrap();
+        }
+        let t = imu[200].t_s;
+        let pred = est.propagated_newest().unwrap();
+        let truth = tr.state(t);
+        assert!((pred.t - t).abs() < 1e-12);
+        assert!(pred.q.angle_to(&truth.q) < 1e-5, "attitude {}", pred.q.angle_to(&truth.q));
+        assert!((pred.p - truth.p).norm() < 1e-4 && (pred.v - truth.v).norm() < 1e-4);
+        let frame = scene.observe(t, &truth.p, &truth.q);
+        est.push_frame(&frame, None).unwrap();
+        // The solve moves the newest frame only by what the (exact) features say: the
+        // prediction it started from is the one reported above.
+        let after = est.frames().last().unwrap();
+        assert!(after.q.angle_to(&pred.q) < 1e-4 && (after.p - pred.p).norm() < 1e-3);
+    }
+
     #[test]
     fn velocity_factor_enters_marginalization() {
         let info_on_v = |with_nn: bool| {

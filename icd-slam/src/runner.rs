@@ -810,7 +810,12 @@ pub fn run_sequence(
                     && t - last_nn_t >= 1.0 / cfg.nn_rate_hz - 1e-6
                     && processed >= nn_resume_at =>
             {
-                let m = src.measurement(t);
+                // The attitude the frame will start from: what a body-frame network takes as
+                // its gravity reference (no ground truth).
+                let m = match est.propagated_newest() {
+                    Some(pred) => src.measurement_at_attitude(t, &pred.q),
+                    None => src.measurement(t),
+                };
                 if m.is_some() {
                     last_nn_t = t;
                     nn_count += 1;

@@ -18,7 +18,7 @@ use super::{FrameFactor, Linearization};
 use crate::preintegration::O_V;
 use crate::state::{FRAME_DIM, FrameState};
 use icd_data::interpolate_pose;
-use nalgebra::{DMatrix, DVector, Matrix3, Rotation3, Vector3};
+use nalgebra::{DMatrix, DVector, Matrix3, Rotation3, UnitQuaternion, Vector3};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
@@ -52,6 +52,19 @@ pub trait VelocityMeasurementSource {
     /// The measurement for the window ending at `t_end`, or `None` when unavailable (outside
     /// the data, or outside the interval where the network factors are active).
     fn measurement(&mut self, t_end: f64) -> Option<DisplacementMeasurement>;
+
+    /// The measurement for the window ending at `t_end`, given the estimator's attitude of the
+    /// body at `t_end` (`q_slam_body`: body → SLAM world, gravity-aligned like VINS's world,
+    /// from the IMU propagation of the newest frame). A body-frame network needs it for its
+    /// gravity input (icd-model's `predict_body_one`); sources that do not use it keep the
+    /// default, [`measurement`](Self::measurement). The runner always calls this one.
+    fn measurement_at_attitude(
+        &mut self,
+        t_end: f64,
+        _q_slam_body: &UnitQuaternion<f64>,
+    ) -> Option<DisplacementMeasurement> {
+        self.measurement(t_end)
+    }
 
     /// Told once by the runner, before the first query, which `t_end` interval it will query
     /// (`RunConfig::nn_active_fraction` of the IMU span). The runner gates its queries itself;
