@@ -53,6 +53,8 @@ fn predictor() -> IcdNetPredictor {
         git_revision: None,
         burn_version: icd_model::export::BURN_VERSION.into(),
         trained_backend: "test".into(),
+        variance_calibration: None,
+        selection: None,
     };
     IcdNetPredictor::from_parts(model, meta, device)
 }

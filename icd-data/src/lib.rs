@@ -17,6 +17,8 @@
 //!   splines fitted to real ground truth; IMU and camera sensor models). Everything it writes
 //!   is labelled simulated.
 //! * [`inspect`]: the read-only `icd-data inspect` report (sequences, rates, gaps, split).
+//! * [`mounting`]: the constant IMU-to-ground-truth-body rotation estimated from the data
+//!   (for ground truth of another frame than the IMU's, as ansfl-quadrotor's airframe attitude).
 //! * [`align`]: Umeyama SE(3)/Sim(3) alignment of matched positions (evo semantics), shared by
 //!   the estimator's self-check and the evo-compatible APE.
 //! * [`error`]: [`DataError`], whose file errors name the file and, where a line is at fault,
@@ -33,6 +35,7 @@ pub mod dataset;
 pub mod error;
 pub mod formats;
 pub mod inspect;
+pub mod mounting;
 pub mod sim;
 pub mod split;
 pub mod types;

@@ -1,4 +1,5 @@
-//! `icd-data` command line: `synth` writes a simulated dataset, `inspect` reports on one.
+//! `icd-data` command line: `synth` writes a simulated dataset, `inspect` reports on one,
+//! `mounting` estimates an IMU's rotation in its ground truth's body frame.
 //! The work lives in the library; this file only parses arguments and maps errors to exit codes.
 
 use clap::{Parser, Subcommand};
@@ -21,6 +22,9 @@ enum Command {
     Synth(icd_data::sim::cli::SynthArgs),
     /// Load a dataset, validate it and report sequences, rates, gaps and the split.
     Inspect(icd_data::inspect::InspectArgs),
+    /// Estimate the constant rotation of the IMU in the ground truth's body frame (gyro and
+    /// accelerometer against the ground truth), for ground truth of another frame.
+    Mounting(icd_data::mounting::MountingArgs),
 }
 
 fn main() -> ExitCode {
@@ -30,6 +34,7 @@ fn main() -> ExitCode {
     let result: anyhow::Result<()> = match cli.command {
         Command::Synth(args) => icd_data::sim::cli::run(args).map_err(Into::into),
         Command::Inspect(args) => icd_data::inspect::run(args).map_err(Into::into),
+        Command::Mounting(args) => icd_data::mounting::run(args).map_err(Into::into),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

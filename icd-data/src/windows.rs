@@ -12,7 +12,12 @@
 //!   the same threshold as a reported gap) is skipped rather than stretched.
 //! * **Targets**: `displacement_m = p(t_first + window_s) − p(t_first)` and `T/2` mean
 //!   velocities over sub-intervals `Δt = window_s / (T/2)`, from linearly interpolated ground
-//!   truth, so `Σ v_k Δt = displacement` (exactly in `f64`, to `f32` rounding in the output).
+//!   truth, so `Σ v_k Δt = displacement` (exactly in `f64`, to `f32` rounding in the output);
+//!   for the `body` formulation also `displacement_body_m = R_endᵀ · displacement_m` and the
+//!   orientation `R_end` (slerp of the ground truth) at the window's end.
+//! * **Ground truth of another frame or clock** ([`WindowConfig::gt_alignment`]): the ground
+//!   truth is read at IMU time + the sequence's offset, and its attitude is turned into the
+//!   IMU's by `R_gt_imu` (`icd-data mounting` estimates both). The IMU samples are untouched.
 //! * **Boundaries**: windows start every `stride_s` (train / validation) or `test_stride_s`
 //!   (test) inside each split range and never cross a range's end.
 //! * **Validation**: when the split has no explicit validation ranges, the last
@@ -47,7 +52,9 @@ use crate::dataset::{Dataset, nominal_imu_rate_hz};
 use crate::error::{DataError, Result};
 use crate::formats;
 use crate::split::{DatasetSplit, Role, SplitDurations, SplitSpec};
+use crate::mounting::GroundTruthAlignment;
 use crate::types::{ImuSample, Sequence, interpolate_pose};
+use nalgebra::UnitQuaternion;
 use rand::SeedableRng;
 use rand::seq::SliceRandom;
 use rand_chacha::ChaCha8Rng;
@@ -89,6 +96,10 @@ pub struct WindowConfig {
     /// Seed of the training-order shuffle ([`shuffled_order`]); windows themselves are cut
     /// deterministically. Default 0.
     pub seed: u64,
+    /// How the ground truth relates to the IMU when it is not the IMU's own pose on the IMU's
+    /// clock ([`GroundTruthAlignment`], e.g. ansfl-quadrotor's airframe attitude and per-flight
+    /// clock offsets). Default none: the ground truth is the IMU's (UZH-FPV, EuRoC, simulator).
+    pub gt_alignment: Option<GroundTruthAlignment>,
 }
 
 impl Default for WindowConfig {
@@ -99,6 +110,7 @@ impl Default for WindowConfig {
             test_stride_s: 1.0,
             validation_fraction: 0.1,
             seed: 0,
+            gt_alignment: None,
         }
     }
 }
@@ -119,6 +131,9 @@ impl WindowConfig {
                 "validation_fraction must be in [0, 1), got {}",
                 self.validation_fraction
             )));
+        }
+        if let Some(a) = &self.gt_alignment {
+            a.validate()?;
         }
         Ok(())
     }
@@ -142,8 +157,16 @@ pub struct ImuWindow {
     /// `(T/2) × 3`, step-major `[v0x v0y v0z v1x …]`: mean world velocity over each
     /// sub-interval `Δt = window_s / (T/2)` \[m/s\].
     pub velocities_m_s: Vec<f32>,
-    /// `R_world_body` at `t_start_s` as `[x, y, z, w]` (for analysis).
+    /// `R_world_body` at `t_start_s` as `[x, y, z, w]` (for analysis). The body is the IMU:
+    /// with a [`GroundTruthAlignment`] the ground truth's attitude times `R_gt_imu`.
     pub start_orientation: [f32; 4],
+    /// `R_world_body` at `t_end_s` as `[x, y, z, w]`, as `start_orientation`: the orientation
+    /// the `body` formulation's gravity input starts from (icd-model's `body` module).
+    pub end_orientation: [f32; 4],
+    /// The displacement in the body frame at the window's end, `R_endᵀ(p(t_end) − p(t_start))`
+    /// \[m\] (the `body` formulation's target; its velocities are `R_endᵀ` times
+    /// `velocities_m_s`).
+    pub displacement_body_m: [f32; 3],
 }
 
 /// All windows of a dataset split.
@@ -257,21 +280,53 @@ pub fn window_ending_at(
     })
 }
 
+/// How one sequence's ground truth is read: its clock offset and `R_gt_imu`.
+#[derive(Debug, Clone, Copy)]
+struct GtFrame {
+    /// IMU time + `offset_s` = ground-truth time \[s\].
+    offset_s: f64,
+    rotation_gt_imu: UnitQuaternion<f64>,
+}
+
+impl GtFrame {
+    const IDENTITY: GtFrame = GtFrame {
+        offset_s: 0.0,
+        rotation_gt_imu: UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(
+            1.0, 0.0, 0.0, 0.0,
+        )),
+    };
+}
+
+fn xyzw(q: &UnitQuaternion<f64>) -> [f32; 4] {
+    let q = q.quaternion();
+    [q.i as f32, q.j as f32, q.k as f32, q.w as f32]
+}
+
 /// The training example starting at sample `i`, or `None` (gap, or ground truth missing).
-fn make_window(seq: &Sequence, i: usize, samples: usize, window_s: f64) -> Option<ImuWindow> {
+fn make_window(
+    seq: &Sequence,
+    i: usize,
+    samples: usize,
+    window_s: f64,
+    frame: GtFrame,
+) -> Option<ImuWindow> {
     let w = window_samples(&seq.imu, i, samples, window_s)?;
     let t0 = w[0].t_s;
     let half = samples / 2;
     let dt = window_s / half as f64;
     // Positions at the T/2 + 1 sub-interval edges; the last edge is exactly t0 + window_s.
+    // Times are the IMU's; the ground truth is read at IMU time + offset.
     let mut pos = Vec::with_capacity(half + 1);
-    let mut start_orientation = [0.0f32; 4];
+    let mut start = UnitQuaternion::identity();
+    let mut end = UnitQuaternion::identity();
     for k in 0..=half {
         let t = t0 + window_s * k as f64 / half as f64;
-        let p = interpolate_pose(&seq.groundtruth, t)?;
+        let p = interpolate_pose(&seq.groundtruth, t + frame.offset_s)?;
         if k == 0 {
-            let q = p.orientation.quaternion();
-            start_orientation = [q.i as f32, q.j as f32, q.k as f32, q.w as f32];
+            start = p.orientation * frame.rotation_gt_imu;
+        }
+        if k == half {
+            end = p.orientation * frame.rotation_gt_imu;
         }
         pos.push(p.position_m);
     }
@@ -281,6 +336,7 @@ fn make_window(seq: &Sequence, i: usize, samples: usize, window_s: f64) -> Optio
         velocities_m_s.extend([v.x as f32, v.y as f32, v.z as f32]);
     }
     let d = pos[half] - pos[0];
+    let db = end.inverse_transform_vector(&d);
     Some(ImuWindow {
         sequence: seq.name.clone(),
         t_start_s: t0,
@@ -289,11 +345,14 @@ fn make_window(seq: &Sequence, i: usize, samples: usize, window_s: f64) -> Optio
         imu: channel_major(w),
         displacement_m: [d.x as f32, d.y as f32, d.z as f32],
         velocities_m_s,
-        start_orientation,
+        start_orientation: xyzw(&start),
+        end_orientation: xyzw(&end),
+        displacement_body_m: [db.x as f32, db.y as f32, db.z as f32],
     })
 }
 
 /// Windows starting every `stride_s` inside `[start_s, end_s]`, none crossing `end_s`.
+#[allow(clippy::too_many_arguments)]
 fn windows_in_range(
     seq: &Sequence,
     start_s: f64,
@@ -301,6 +360,7 @@ fn windows_in_range(
     stride_s: f64,
     samples: usize,
     window_s: f64,
+    frame: GtFrame,
     out: &mut Vec<ImuWindow>,
 ) {
     let mut last_first: Option<usize> = None;
@@ -320,7 +380,7 @@ fn windows_in_range(
             continue;
         }
         last_first = Some(i);
-        if let Some(w) = make_window(seq, i, samples, window_s) {
+        if let Some(w) = make_window(seq, i, samples, window_s, frame) {
             out.push(w);
         }
     }
@@ -360,6 +420,13 @@ pub fn build_windows(
             Some(_) => {}
         }
         rates.push(rate);
+        let frame = match &cfg.gt_alignment {
+            None => GtFrame::IDENTITY,
+            Some(a) => GtFrame {
+                offset_s: a.offset_s(&seq.name)?,
+                rotation_gt_imu: a.rotation(),
+            },
+        };
         for r in &ss.ranges {
             match r.role {
                 Role::Test => windows_in_range(
@@ -369,6 +436,7 @@ pub fn build_windows(
                     cfg.test_stride_s,
                     t,
                     cfg.window_s,
+                    frame,
                     &mut test,
                 ),
                 Role::Validation => windows_in_range(
@@ -378,6 +446,7 @@ pub fn build_windows(
                     cfg.stride_s,
                     t,
                     cfg.window_s,
+                    frame,
                     &mut validation,
                 ),
                 Role::Train if explicit_validation || cfg.validation_fraction == 0.0 => {
@@ -388,6 +457,7 @@ pub fn build_windows(
                         cfg.stride_s,
                         t,
                         cfg.window_s,
+                        frame,
                         &mut train,
                     )
                 }
@@ -400,6 +470,7 @@ pub fn build_windows(
                         cfg.stride_s,
                         t,
                         cfg.window_s,
+                        frame,
                         &mut train,
                     );
                     windows_in_range(
@@ -409,6 +480,7 @@ pub fn build_windows(
                         cfg.stride_s,
                         t,
                         cfg.window_s,
+                        frame,
                         &mut validation,
                     );
                 }

@@ -326,6 +326,8 @@ fn normalization_statistics_are_hand_checkable_and_round_trip() {
         displacement_m: [0.0; 3],
         velocities_m_s: vec![0.0; 3],
         start_orientation: [0.0, 0.0, 0.0, 1.0],
+        end_orientation: [0.0, 0.0, 0.0, 1.0],
+        displacement_body_m: [0.0; 3],
     };
     let s = NormalizationStats::compute(&[win(0), win(1)]).unwrap();
     for c in 0..6 {

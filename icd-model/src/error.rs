@@ -20,7 +20,7 @@ pub enum ModelError {
     Weights { path: PathBuf, message: String },
     #[error("no ICD-Net export in {}: expected {} (an export directory) or {} (a run directory)", dir.display(), dir.join(crate::export::METADATA_FILE).display(), dir.join(crate::export::EXPORT_DIR).join(crate::export::METADATA_FILE).display())]
     NoExport { dir: PathBuf },
-    #[error("window {index}: expected {expected} values (6 channels × T = {samples}), got {got}")]
+    #[error("window {index}: expected {expected} values (channels × T = {samples}), got {got}")]
     WindowLength {
         index: usize,
         expected: usize,
@@ -33,6 +33,12 @@ pub enum ModelError {
         channel: usize,
         sample: usize,
     },
+    #[error("this export is the `body` formulation: each window needs the orientation at its end (predict_body)")]
+    NeedsOrientation,
+    #[error("this export is the `paper` formulation: it takes IMU windows alone (predict), not orientations")]
+    NotBody,
+    #[error("window {index}: orientation {q:?} is not a unit quaternion [x, y, z, w]")]
+    BadOrientation { index: usize, q: [f64; 4] },
     #[error("reading tensor data back failed: {0}")]
     Readback(String),
 }

@@ -29,25 +29,43 @@ pub const FORMAT_VERSION: u32 = 1;
 pub const BURN_VERSION: &str = "0.22.1";
 
 /// Per-channel input normalisation `x' = (x − mean)/std`, computed on training windows only.
-/// Channel order: acc x, y, z [m/s²], gyro x, y, z [rad/s].
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+/// Channel order: acc x, y, z [m/s²], gyro x, y, z [rad/s], and for the body formulation the
+/// gravity direction x, y, z [unit vector] (6 or 9 channels; the JSON is the same arrays).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Normalization {
-    pub mean: [f64; 6],
-    pub std: [f64; 6],
+    pub mean: Vec<f64>,
+    pub std: Vec<f64>,
 }
 
 impl Normalization {
-    /// The identity transform (mean 0, std 1).
+    /// The identity transform (mean 0, std 1) of the paper's 6 channels.
     pub fn identity() -> Self {
+        Self::identity_of(IMU_CHANNELS)
+    }
+
+    /// The identity transform of `channels` channels.
+    pub fn identity_of(channels: usize) -> Self {
         Self {
-            mean: [0.0; 6],
-            std: [1.0; 6],
+            mean: vec![0.0; channels],
+            std: vec![1.0; channels],
         }
     }
 
-    /// Checks that every std is positive and finite.
-    pub fn validate(&self) -> Result<(), String> {
-        for c in 0..IMU_CHANNELS {
+    /// Number of channels.
+    pub fn channels(&self) -> usize {
+        self.mean.len()
+    }
+
+    /// Checks that there are `channels` channels and every std is positive and finite.
+    pub fn validate(&self, channels: usize) -> Result<(), String> {
+        if self.mean.len() != channels || self.std.len() != channels {
+            return Err(format!(
+                "{} means and {} standard deviations for a network of {channels} input channels",
+                self.mean.len(),
+                self.std.len()
+            ));
+        }
+        for c in 0..channels {
             if !(self.mean[c].is_finite() && self.std[c].is_finite() && self.std[c] > 0.0) {
                 return Err(format!(
                     "channel {c}: mean {} / std {} must be finite with std > 0",
@@ -58,9 +76,9 @@ impl Normalization {
         Ok(())
     }
 
-    /// Normalises one channel-major window `6 × T` in place.
+    /// Normalises one channel-major window `channels × T` in place.
     pub fn apply_in_place(&self, window: &mut [f32]) {
-        let t = window.len() / IMU_CHANNELS;
+        let t = window.len() / self.channels();
         for (c, chunk) in window.chunks_exact_mut(t).enumerate() {
             let (m, s) = (self.mean[c], self.std[c]);
             for v in chunk {
@@ -70,11 +88,58 @@ impl Normalization {
     }
 }
 
+/// The per-axis variance scale fitted after training (issue 14): on held-out windows with
+/// errors `e_k` and predicted variances `σ²_k`, `s_k = mean(e_k² / σ²_k)`, the maximum-likelihood
+/// scale of a Gaussian whose variance is `s_k σ²_k`. Calibrated variance = `s_k · σ²_k`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct VarianceCalibration {
+    /// `s_x, s_y, s_z`.
+    pub scale: [f64; 3],
+    /// The windows it was fitted on (`validation`) and how many.
+    pub fitted_on: String,
+    pub windows: usize,
+    /// Whether the predictor's `variance_m2` applies it (the `body` profile) or reports the raw
+    /// variance (the `paper` profile, as the paper; the scale is then only recorded).
+    pub applied: bool,
+}
+
+impl VarianceCalibration {
+    /// The scale `s_k = mean(e_k²/σ²_k)` of windows with errors `e` and variances `var`
+    /// (per window `[x, y, z]`). `None` without windows or with a non-positive variance.
+    pub fn fit(errors: &[[f64; 3]], variances: &[[f64; 3]]) -> Option<[f64; 3]> {
+        if errors.is_empty() || errors.len() != variances.len() {
+            return None;
+        }
+        let mut s = [0.0; 3];
+        for (e, v) in errors.iter().zip(variances) {
+            for k in 0..3 {
+                if !(v[k] > 0.0 && v[k].is_finite()) {
+                    return None;
+                }
+                s[k] += e[k] * e[k] / v[k];
+            }
+        }
+        Some(s.map(|x| x / errors.len() as f64))
+    }
+
+    fn validate(&self) -> Result<(), String> {
+        if self.scale.iter().all(|s| s.is_finite() && *s > 0.0) {
+            Ok(())
+        } else {
+            Err(format!(
+                "variance_calibration.scale {:?} must be finite and positive",
+                self.scale
+            ))
+        }
+    }
+}
+
 /// Metadata stored beside the weights (`metadata.json`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ExportMetadata {
     pub format_version: u32,
-    /// The network; `model.samples` is `T`, `model.window_s` the window length.
+    /// The network; `model.samples` is `T`, `model.window_s` the window length,
+    /// `model.formulation` what it predicts (`paper` when absent: older exports).
     pub model: IcdNetConfig,
     /// IMU rate the network was trained at [Hz] (`T = rate · window_s`).
     pub rate_hz: f64,
@@ -95,6 +160,13 @@ pub struct ExportMetadata {
     pub burn_version: String,
     /// Backend the network was trained on (`flex` / `ndarray`).
     pub trained_backend: String,
+    /// The per-axis variance scale fitted on validation windows (absent in older exports).
+    #[serde(default)]
+    pub variance_calibration: Option<VarianceCalibration>,
+    /// How the exported epoch was chosen (free text; absent in older exports, which used the
+    /// lowest total validation loss of the last phase).
+    #[serde(default)]
+    pub selection: Option<String>,
 }
 
 impl ExportMetadata {
@@ -120,7 +192,12 @@ impl ExportMetadata {
             )));
         }
         meta.model.validate().map_err(|e| bad(e.to_string()))?;
-        meta.normalization.validate().map_err(bad)?;
+        meta.normalization
+            .validate(meta.model.input_channels())
+            .map_err(bad)?;
+        if let Some(c) = &meta.variance_calibration {
+            c.validate().map_err(bad)?;
+        }
         if !(meta.rate_hz.is_finite() && meta.rate_hz > 0.0) {
             return Err(bad(format!("rate_hz = {} must be positive", meta.rate_hz)));
         }

@@ -354,6 +354,12 @@ impl pulp::NullaryFnOnce for GemvV3<'_> {
 #[derive(Debug, Clone)]
 pub struct FastForward {
     samples: usize,
+    /// Channels of one input window (6 paper, 9 body).
+    input_channels: usize,
+    /// Inputs of one conv output (6, or 12 with the body formulation's gravity in the convs).
+    conv_inputs: usize,
+    /// Channels of the raw window FC1 sees (6, or 9 with gravity in FC1's raw rows).
+    raw_channels: usize,
     conv_channels: usize,
     fc1: usize,
     fc2: usize,
@@ -362,10 +368,10 @@ pub struct FastForward {
     log_var_min: f32,
     log_var_max: f32,
     layer_norm_eps: f64,
-    /// `[2, 6, C]` and `[2, C]`.
+    /// `[2, conv_inputs, C]` and `[2, C]`.
     conv_w: Vec<f32>,
     conv_b: Vec<f32>,
-    /// FC1's two row blocks stacked (`[2·C·T/2 + 6·T, fc1]`: conv features then raw window),
+    /// FC1's two row blocks stacked (`[2·C·T/2 + raw·T, fc1]`: conv features then raw window),
     /// packed; and FC1's bias `[fc1]`.
     fc1_w: Fc1Gemv,
     fc1_b: Vec<f32>,
@@ -399,7 +405,13 @@ impl FastForward {
     pub fn new(net: &IcdNet) -> Self {
         let samples = net.samples();
         let steps = samples / 2;
-        let [_, _, c] = net.conv_weight.val().dims();
+        let [_, conv_inputs, c] = net.conv_weight.val().dims();
+        let input_channels = net.input_channels();
+        let raw_channels = if net.gravity_in_raw() {
+            input_channels
+        } else {
+            IMU_CHANNELS
+        };
         let [_, fc1] = net.fc1_conv.weight.val().dims();
         let [_, fc2] = net.fc2.weight.val().dims();
         let mut fc1_rows = host(net.fc1_conv.weight.val());
@@ -426,6 +438,9 @@ impl FastForward {
         }
         Self {
             samples,
+            input_channels,
+            conv_inputs,
+            raw_channels,
             conv_channels: c,
             fc1,
             fc2,
@@ -456,11 +471,17 @@ impl FastForward {
         self.samples
     }
 
-    /// Forward pass (no dropout) of one **normalised** window `x` (`6 × T`, channel-major).
-    /// Returns the displacement [m] and the clamped log-variance [log m²].
+    /// Channels of one input window (6 paper, 9 body).
+    pub fn input_channels(&self) -> usize {
+        self.input_channels
+    }
+
+    /// Forward pass (no dropout) of one **normalised** window `x` (`C × T`, channel-major,
+    /// `C` = [`input_channels`](Self::input_channels)). Returns the displacement [m] and the
+    /// clamped log-variance [log m²].
     ///
     /// # Panics
-    /// If `x.len() != 6·T` (the predictor checks lengths before calling).
+    /// If `x.len() != C·T` (the predictor checks lengths before calling).
     pub fn forward(&self, x: &[f32]) -> ([f32; 3], [f32; 3]) {
         self.forward_with(x, self.fc1_w.default_schedule())
     }
@@ -474,35 +495,36 @@ impl FastForward {
     /// not change the result; tests and the benchmark compare schedules).
     ///
     /// # Panics
-    /// If `x.len() != 6·T`.
+    /// If `x.len() != C·T`.
     pub fn forward_with(&self, x: &[f32], fc1: Fc1Schedule) -> ([f32; 3], [f32; 3]) {
         let t = self.samples;
-        assert_eq!(x.len(), IMU_CHANNELS * t, "window length");
+        assert_eq!(x.len(), self.input_channels * t, "window length");
         let steps = t / 2;
         let c = self.conv_channels;
         let slope = self.leaky_slope;
         let leaky = |v: f32| if v >= 0.0 { v } else { slope * v };
 
         // Conv branches (kernel 2, stride 2), features in FC1's [branch, step, channel] order.
+        // With the body formulation's gravity in the convolutions, both branches also see the
+        // gravity channels 6–8 as taps 6..12 (model docs of `IcdNet::conv_weight`).
+        let ni = self.conv_inputs;
         let mut conv = vec![0.0f32; 2 * steps * c];
+        let mut taps = [0.0f32; 12];
         for br in 0..2 {
-            let w = &self.conv_w[br * 6 * c..(br + 1) * 6 * c]; // [6 (i·2 + k), C]
+            let w = &self.conv_w[br * ni * c..(br + 1) * ni * c]; // [ni (i·2 + k), C]
             let b = &self.conv_b[br * c..(br + 1) * c];
-            let ch = |i: usize| &x[(3 * br + i) * t..(3 * br + i + 1) * t];
-            let (c0, c1, c2) = (ch(0), ch(1), ch(2));
+            let ch = |i: usize| &x[i * t..(i + 1) * t];
+            let channels: [usize; 6] = [3 * br, 3 * br + 1, 3 * br + 2, 6, 7, 8];
             for s in 0..steps {
-                let taps = [
-                    c0[2 * s],
-                    c0[2 * s + 1],
-                    c1[2 * s],
-                    c1[2 * s + 1],
-                    c2[2 * s],
-                    c2[2 * s + 1],
-                ];
+                for (q, &chn) in channels[..ni / 2].iter().enumerate() {
+                    let v = ch(chn);
+                    taps[2 * q] = v[2 * s];
+                    taps[2 * q + 1] = v[2 * s + 1];
+                }
                 let out = &mut conv[(br * steps + s) * c..(br * steps + s + 1) * c];
                 for (o, y) in out.iter_mut().enumerate() {
                     let mut acc = b[o];
-                    for (q, &tap) in taps.iter().enumerate() {
+                    for (q, &tap) in taps[..ni].iter().enumerate() {
                         acc += tap * w[q * c + o];
                     }
                     *y = leaky(acc);
@@ -511,7 +533,9 @@ impl FastForward {
         }
 
         // FC1 on [conv; raw window] (module docs: packed GEMV, two threads).
-        let mut z = self.fc1_w.product_with(&conv, x, fc1);
+        let mut z = self
+            .fc1_w
+            .product_with(&conv, &x[..self.raw_channels * t], fc1);
         for (v, b) in z.iter_mut().zip(&self.fc1_b) {
             *v += b;
         }

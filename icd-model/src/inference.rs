@@ -5,24 +5,67 @@
 //! normalisation stored with the weights, so callers pass **raw** IMU: one window is `6 × T`
 //! `f32` values, channel-major (acc x, y, z [m/s²] then gyro x, y, z [rad/s], body frame), the
 //! same layout as `icd_data::windows::ImuWindow::imu`.
+//!
+//! # The two formulations
+//!
+//! * `paper` exports ([`IcdNetPredictor::predict`], [`IcdNetPredictor::predict_one`]): the
+//!   window alone; the displacement is in the world frame of the training data
+//!   ([`OutputFrame::World`]), which the caller must align to its own (the paper's Procrustes).
+//! * `body` exports ([`IcdNetPredictor::predict_body`], [`IcdNetPredictor::predict_body_one`]):
+//!   the window **and the caller's orientation at the window's end**, `R_world_body(t_end)` as a
+//!   unit quaternion `[x, y, z, w]` of the IMU body in a z-up world (only its gravity direction
+//!   is used; yaw is irrelevant). The window's gyro carries it back over the window to give the
+//!   gravity direction at each sample ([`crate::body`]). The displacement is
+//!   `R_endᵀ (p(t_end) − p(t_start))`, in the body frame at the window's end
+//!   ([`OutputFrame::BodyAtWindowEnd`]): a caller with its own estimate `R̂_end` uses
+//!   `p(t_end) − p(t_start) ≈ R̂_end · d`. No ground truth is involved.
+//!
+//! # Variances
+//!
+//! [`Prediction::variance_m2`] is what the export says to use: the raw network variance times
+//! the per-axis scale fitted on validation windows when the export applies one (the `body`
+//! profile), else the raw variance (the `paper` profile, as the paper).
+//! [`Prediction::raw_variance_m2`] is always the network's own `exp(log σ²)`.
 
 use std::path::Path;
 
 use burn::prelude::*;
 
 use crate::backend::BackendKind;
+use crate::body;
 use crate::error::{ModelError, Result};
 use crate::export::{self, ExportMetadata};
 use crate::fast::FastForward;
-use crate::model::{IMU_CHANNELS, IcdNet};
+use crate::model::{Formulation, IMU_CHANNELS, IcdNet};
+
+/// The frame a prediction's displacement is expressed in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum OutputFrame {
+    /// The world frame of the training data (`paper`).
+    World,
+    /// The IMU body frame at the window's end (`body`).
+    BodyAtWindowEnd,
+}
 
 /// One window's prediction.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Prediction {
-    /// Displacement over the window, world frame of the training data [m].
+    /// Displacement over the window [m], in [`IcdNetPredictor::output_frame`].
     pub displacement_m: [f64; 3],
-    /// Predicted variance of each displacement component, `σ² = exp(log σ²)` [m²].
+    /// Variance of each displacement component to use [m²]: calibrated (`s_k · σ²_k`) when the
+    /// export applies its variance calibration, else the raw `σ²_k` (module docs).
     pub variance_m2: [f64; 3],
+    /// The network's own variance `σ² = exp(log σ²)` [m²], never scaled.
+    pub raw_variance_m2: [f64; 3],
+}
+
+/// One `body` window: raw IMU and the caller's orientation at the window's end.
+#[derive(Debug, Clone, Copy)]
+pub struct BodyWindow<'a> {
+    /// `6 × T` raw IMU values, channel-major (as for `paper`).
+    pub imu: &'a [f32],
+    /// `R_world_body(t_end)` as `[x, y, z, w]` (Hamilton), z-up world.
+    pub orientation_end_xyzw: [f64; 4],
 }
 
 /// A loaded ICD-Net ready for inference.
@@ -99,41 +142,122 @@ impl IcdNetPredictor {
         &self.fast
     }
 
-    /// Predicts one raw window (`6 × T` values, channel-major), on the single-window path
-    /// ([`FastForward`]; equal to the module's forward up to f32 summation order).
+    /// `paper` or `body`.
+    pub fn formulation(&self) -> Formulation {
+        self.meta.model.formulation
+    }
+
+    /// The frame of [`Prediction::displacement_m`].
+    pub fn output_frame(&self) -> OutputFrame {
+        match self.formulation() {
+            Formulation::Paper => OutputFrame::World,
+            Formulation::Body => OutputFrame::BodyAtWindowEnd,
+        }
+    }
+
+    /// The per-axis factor [`Prediction::variance_m2`] applies to the raw variance (ones when
+    /// the export applies no calibration).
+    pub fn variance_scale(&self) -> [f64; 3] {
+        match &self.meta.variance_calibration {
+            Some(c) if c.applied => c.scale,
+            _ => [1.0; 3],
+        }
+    }
+
+    /// Predicts one raw window (`6 × T` values, channel-major) of a `paper` export, on the
+    /// single-window path ([`FastForward`]; equal to the module's forward up to f32 summation
+    /// order).
     pub fn predict_one(&self, window: &[f32]) -> Result<Prediction> {
         Ok(self.predict(&[window])?[0])
     }
 
     /// As [`predict_one`](Self::predict_one) but through the Burn module (the reference the
-    /// fast path is benchmarked and tested against).
-    pub fn predict_one_module(&self, window: &[f32]) -> Result<Prediction> {
-        let input = self.normalized(&[window])?;
+    /// fast path is benchmarked and tested against). Takes the network input: `6 × T` for
+    /// `paper`, `9 × T` ([`body::body_input`]) for `body`.
+    pub fn predict_one_module(&self, input: &[f32]) -> Result<Prediction> {
+        let input = self.normalized(&[input])?;
         Ok(self.predict_module(input, 1)?[0])
     }
 
-    /// Predicts a batch of raw windows (each `6 × T` values, channel-major) in one forward pass.
-    /// A single window takes the single-window path ([`FastForward`]), more go through the Burn
-    /// module (its GEMM wins from two windows on).
+    /// Predicts a batch of raw windows of a `paper` export (each `6 × T` values,
+    /// channel-major) in one forward pass. A single window takes the single-window path
+    /// ([`FastForward`]), more go through the Burn module (its GEMM wins from two windows on).
+    /// A `body` export needs each window's orientation: [`predict_body`](Self::predict_body).
     pub fn predict(&self, windows: &[&[f32]]) -> Result<Vec<Prediction>> {
+        if self.formulation() == Formulation::Body {
+            return Err(ModelError::NeedsOrientation);
+        }
+        self.predict_inputs(windows)
+    }
+
+    /// Predicts `body` windows (module docs): each window's raw IMU and the orientation at its
+    /// end. Displacements are in the body frame at each window's end.
+    pub fn predict_body(&self, windows: &[BodyWindow<'_>]) -> Result<Vec<Prediction>> {
+        if self.formulation() != Formulation::Body {
+            return Err(ModelError::NotBody);
+        }
+        let n = IMU_CHANNELS * self.samples();
+        let mut inputs = Vec::with_capacity(windows.len());
+        for (index, w) in windows.iter().enumerate() {
+            if w.imu.len() != n {
+                return Err(ModelError::WindowLength {
+                    index,
+                    expected: n,
+                    samples: self.samples(),
+                    got: w.imu.len(),
+                });
+            }
+            let q = w.orientation_end_xyzw;
+            let norm = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+            if !(norm.is_finite() && (norm - 1.0).abs() < 1e-3) {
+                return Err(ModelError::BadOrientation { index, q });
+            }
+            // Non-finite IMU values are reported by `normalized` with their channel/sample.
+            inputs.push(body::body_input(w.imu, q, self.window_s()));
+        }
+        let refs: Vec<&[f32]> = inputs.iter().map(Vec::as_slice).collect();
+        self.predict_inputs(&refs)
+    }
+
+    /// One `body` window ([`predict_body`](Self::predict_body)) on the single-window path.
+    pub fn predict_body_one(&self, imu: &[f32], orientation_end_xyzw: [f64; 4]) -> Result<Prediction> {
+        Ok(self.predict_body(&[BodyWindow {
+            imu,
+            orientation_end_xyzw,
+        }])?[0])
+    }
+
+    /// Predicts network inputs that are already built (raw, not normalised): `6 × T` for
+    /// `paper`, `9 × T` for `body` ([`body::body_input`]). What [`predict`](Self::predict) and
+    /// [`predict_body`](Self::predict_body) end in; training's evaluation uses it with the
+    /// ground-truth orientation.
+    pub fn predict_inputs(&self, windows: &[&[f32]]) -> Result<Vec<Prediction>> {
         if windows.is_empty() {
             return Ok(Vec::new());
         }
         let input = self.normalized(windows)?;
         if windows.len() == 1 {
             let (d, lv) = self.fast.forward(&input);
-            return Ok(vec![Prediction {
-                displacement_m: d.map(|v| v as f64),
-                variance_m2: lv.map(|v| (v as f64).exp()),
-            }]);
+            return Ok(vec![self.prediction(d, lv)]);
         }
         self.predict_module(input, windows.len())
     }
 
-    /// Checks and normalises raw windows into one `[B, 6, T]` buffer.
+    fn prediction(&self, d: [f32; 3], log_var: [f32; 3]) -> Prediction {
+        let raw = log_var.map(|v| (v as f64).exp());
+        let s = self.variance_scale();
+        Prediction {
+            displacement_m: d.map(|v| v as f64),
+            variance_m2: std::array::from_fn(|k| raw[k] * s[k]),
+            raw_variance_m2: raw,
+        }
+    }
+
+    /// Checks and normalises raw inputs into one `[B, C, T]` buffer.
     fn normalized(&self, windows: &[&[f32]]) -> Result<Vec<f32>> {
         let t = self.samples();
-        let n = IMU_CHANNELS * t;
+        let channels = self.meta.model.input_channels();
+        let n = channels * t;
         let mut input = Vec::with_capacity(windows.len() * n);
         for (index, w) in windows.iter().enumerate() {
             if w.len() != n {
@@ -160,14 +284,17 @@ impl IcdNetPredictor {
 
     fn predict_module(&self, input: Vec<f32>, b: usize) -> Result<Vec<Prediction>> {
         let t = self.samples();
-        let x = Tensor::<3>::from_data(TensorData::new(input, [b, IMU_CHANNELS, t]), &self.device);
+        let channels = self.meta.model.input_channels();
+        let x = Tensor::<3>::from_data(TensorData::new(input, [b, channels, t]), &self.device);
         let out = self.model.forward(x);
         let disp = read_f32(out.displacement)?;
         let log_var = read_f32(out.log_var)?;
         Ok((0..b)
-            .map(|i| Prediction {
-                displacement_m: std::array::from_fn(|k| disp[3 * i + k] as f64),
-                variance_m2: std::array::from_fn(|k| (log_var[3 * i + k] as f64).exp()),
+            .map(|i| {
+                self.prediction(
+                    std::array::from_fn(|k| disp[3 * i + k]),
+                    std::array::from_fn(|k| log_var[3 * i + k]),
+                )
             })
             .collect())
     }

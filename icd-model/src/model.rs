@@ -41,6 +41,7 @@ use burn::nn::{LayerNorm, LayerNormConfig, Linear};
 use burn::prelude::*;
 use burn::tensor::activation::leaky_relu;
 use rand::{Rng, RngExt, SeedableRng};
+use serde::{Deserialize, Serialize};
 use rand_chacha::ChaCha8Rng;
 
 use crate::error::{ModelError, Result};
@@ -48,44 +49,235 @@ use crate::error::{ModelError, Result};
 /// Number of IMU channels: accelerometer x, y, z then gyroscope x, y, z.
 pub const IMU_CHANNELS: usize = 6;
 
+/// What the network is asked to predict, from what (DESIGN.md §7, issue 14).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Formulation {
+    /// The paper's: the raw body-frame IMU window in (6 channels), the displacement in the
+    /// world frame of the training data out. Exports written before the field existed are this.
+    #[default]
+    Paper,
+    /// Body-frame IMU plus the gravity direction in the body frame at each sample in
+    /// (9 channels, see [`crate::body`]), the displacement in the body frame at the window's
+    /// end, `R_endᵀ(p_end − p_start)`, out; the velocity head predicts in that frame too.
+    Body,
+}
+
+impl Formulation {
+    pub fn name(self) -> &'static str {
+        match self {
+            Formulation::Paper => "paper",
+            Formulation::Body => "body",
+        }
+    }
+
+    /// Input channels of one window: 6 (acc, gyro) or 9 (acc, gyro, gravity direction).
+    pub fn input_channels(self) -> usize {
+        match self {
+            Formulation::Paper => IMU_CHANNELS,
+            Formulation::Body => IMU_CHANNELS + GRAVITY_CHANNELS,
+        }
+    }
+}
+
+/// How the three gravity-direction channels of the `body` formulation enter the network
+/// (ignored by `paper`). Measured in icd-train's README ("How gravity enters").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GravityInput {
+    /// Into both convolution branches as three more input channels (each branch sees its own
+    /// three channels and the gravity direction, kernel 2 / stride 2: `Conv1D(6 → C)`), so the
+    /// first layer can form `f + g·ĝ`, the body-frame kinematic acceleration. FC1 keeps the
+    /// paper's size (its inputs are the conv features and the 6-channel raw window).
+    #[default]
+    Conv,
+    /// Appended to the raw window that FC1 sees (`9·T` instead of `6·T` rows of FC1); the
+    /// convolutions stay the paper's.
+    Raw,
+    /// Both of the above.
+    ConvAndRaw,
+}
+
+impl GravityInput {
+    pub fn in_conv(self) -> bool {
+        matches!(self, GravityInput::Conv | GravityInput::ConvAndRaw)
+    }
+    pub fn in_raw(self) -> bool {
+        matches!(self, GravityInput::Raw | GravityInput::ConvAndRaw)
+    }
+}
+
+/// Number of gravity-direction channels of the `body` formulation (x, y, z of a unit vector).
+pub const GRAVITY_CHANNELS: usize = 3;
+
+fn default_window_s() -> f64 {
+    1.0
+}
+fn default_conv_channels() -> usize {
+    7
+}
+fn default_fc1() -> usize {
+    256
+}
+fn default_fc2() -> usize {
+    128
+}
+fn default_dropout() -> f64 {
+    0.1
+}
+fn default_leaky_slope() -> f64 {
+    0.01
+}
+fn default_log_var_min() -> f64 {
+    -12.0
+}
+fn default_log_var_max() -> f64 {
+    6.0
+}
+
 /// Hyperparameters of ICD-Net. Saved in every run directory and export (metadata JSON), so the
-/// exact network can be rebuilt for inference.
-#[derive(Config, Debug, PartialEq)]
+/// exact network can be rebuilt for inference. Fields missing from a JSON file take their
+/// defaults, so exports written before `formulation` existed load as the paper's network.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct IcdNetConfig {
     /// Samples per window `T` (IMU rate × window length; 1000 for UZH-FPV's 1 kHz Davis IMU).
     /// Must be even: the stride-2 convolutions and the velocity head work on `T/2` steps.
     pub samples: usize,
     /// Window length in seconds (1 s in the paper). Sets the integration step
     /// `Δt = window_s / (T/2)` of the velocity head (paper eq. 6: Δt = 0.002 s at T = 1000).
-    #[config(default = 1.0)]
+    #[serde(default = "default_window_s")]
     pub window_s: f64,
     /// Output channels of each convolution branch (paper: 7).
-    #[config(default = 7)]
+    #[serde(default = "default_conv_channels")]
     pub conv_channels: usize,
     /// Width of FC1 (not given in the paper; 256 as in the measured proof model).
-    #[config(default = 256)]
+    #[serde(default = "default_fc1")]
     pub fc1: usize,
     /// Width of FC2, i.e. of `h` (not given in the paper; 128 as in the proof model).
-    #[config(default = 128)]
+    #[serde(default = "default_fc2")]
     pub fc2: usize,
     /// Dropout probability after the convolutions (paper: "dropout", rate not given; 0.1).
-    #[config(default = 0.1)]
+    #[serde(default = "default_dropout")]
     pub dropout: f64,
     /// Negative slope of every LeakyReLU (PyTorch's default 0.01).
-    #[config(default = 0.01)]
+    #[serde(default = "default_leaky_slope")]
     pub leaky_slope: f64,
     /// Lower clamp of the log-variance head, `log σ²_min` [log m²]. Default −12 ⇒ σ ≥ 2.5 mm,
     /// below any error a 1-s IMU window can reach, so the clamp only guards `exp`/`1/σ²`
     /// against underflow and does not cap the network's confidence in practice.
-    #[config(default = -12.0)]
+    #[serde(default = "default_log_var_min")]
     pub log_var_min: f64,
     /// Upper clamp of the log-variance head, `log σ²_max` [log m²]. Default 6 ⇒ σ ≤ 20 m,
     /// far above the displacement of a 1-s drone window (racing drones reach ~20 m/s).
-    #[config(default = 6.0)]
+    #[serde(default = "default_log_var_max")]
     pub log_var_max: f64,
+    /// `paper` (default) or `body` ([`Formulation`]).
+    #[serde(default)]
+    pub formulation: Formulation,
+    /// Where the gravity channels of the `body` formulation enter ([`GravityInput`]; default
+    /// `conv`). Ignored by `paper`.
+    #[serde(default)]
+    pub gravity_input: GravityInput,
 }
 
 impl IcdNetConfig {
+    /// The paper's network for windows of `samples` IMU samples, every other field at its
+    /// documented default.
+    pub fn new(samples: usize) -> Self {
+        Self {
+            samples,
+            window_s: default_window_s(),
+            conv_channels: default_conv_channels(),
+            fc1: default_fc1(),
+            fc2: default_fc2(),
+            dropout: default_dropout(),
+            leaky_slope: default_leaky_slope(),
+            log_var_min: default_log_var_min(),
+            log_var_max: default_log_var_max(),
+            formulation: Formulation::Paper,
+            gravity_input: GravityInput::Conv,
+        }
+    }
+
+    pub fn with_window_s(self, window_s: f64) -> Self {
+        Self { window_s, ..self }
+    }
+    pub fn with_conv_channels(self, conv_channels: usize) -> Self {
+        Self {
+            conv_channels,
+            ..self
+        }
+    }
+    pub fn with_fc1(self, fc1: usize) -> Self {
+        Self { fc1, ..self }
+    }
+    pub fn with_fc2(self, fc2: usize) -> Self {
+        Self { fc2, ..self }
+    }
+    pub fn with_dropout(self, dropout: f64) -> Self {
+        Self { dropout, ..self }
+    }
+    pub fn with_leaky_slope(self, leaky_slope: f64) -> Self {
+        Self {
+            leaky_slope,
+            ..self
+        }
+    }
+    pub fn with_log_var_min(self, log_var_min: f64) -> Self {
+        Self {
+            log_var_min,
+            ..self
+        }
+    }
+    pub fn with_log_var_max(self, log_var_max: f64) -> Self {
+        Self {
+            log_var_max,
+            ..self
+        }
+    }
+    pub fn with_formulation(self, formulation: Formulation) -> Self {
+        Self {
+            formulation,
+            ..self
+        }
+    }
+    pub fn with_gravity_input(self, gravity_input: GravityInput) -> Self {
+        Self {
+            gravity_input,
+            ..self
+        }
+    }
+
+    /// Input channels of one window (6 for `paper`, 9 for `body`).
+    pub fn input_channels(&self) -> usize {
+        self.formulation.input_channels()
+    }
+
+    /// Whether the gravity channels enter the convolutions (`body` with `conv`/`conv_and_raw`).
+    pub fn gravity_in_conv(&self) -> bool {
+        self.formulation == Formulation::Body && self.gravity_input.in_conv()
+    }
+
+    /// Whether the gravity channels enter FC1's raw-window rows (`body` with `raw`/`conv_and_raw`).
+    pub fn gravity_in_raw(&self) -> bool {
+        self.formulation == Formulation::Body && self.gravity_input.in_raw()
+    }
+
+    /// Inputs of one convolution output: 3 channels × 2 taps, plus the 3 gravity channels ×
+    /// 2 taps when gravity enters the convolutions.
+    pub fn conv_inputs(&self) -> usize {
+        if self.gravity_in_conv() { 12 } else { 6 }
+    }
+
+    /// Channels of the raw window FC1 sees (6, or 9 with gravity in the raw rows).
+    pub fn raw_channels(&self) -> usize {
+        if self.gravity_in_raw() {
+            IMU_CHANNELS + GRAVITY_CHANNELS
+        } else {
+            IMU_CHANNELS
+        }
+    }
+
     /// Steps of the velocity head, `T/2`.
     pub fn steps(&self) -> usize {
         self.samples / 2
@@ -96,9 +288,10 @@ impl IcdNetConfig {
         self.window_s / self.steps() as f64
     }
 
-    /// Length of FC1's input: conv features `2·C·T/2` plus the raw window `6·T`.
+    /// Length of FC1's input: conv features `2·C·T/2` plus the raw window
+    /// (`6·T`, or `9·T` with gravity in the raw rows).
     pub fn fc1_input(&self) -> usize {
-        2 * self.conv_channels * self.steps() + IMU_CHANNELS * self.samples
+        2 * self.conv_channels * self.steps() + self.raw_channels() * self.samples
     }
 
     /// Checks that the configuration describes a network that can be built.
@@ -142,9 +335,11 @@ impl IcdNetConfig {
         self.validate()?;
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let c = self.conv_channels;
-        // Conv weight [branch, in·tap, out]; fan_in = 3 channels × 2 taps.
-        let conv_bound = 1.0 / ((3 * 2) as f64).sqrt();
-        let conv_weight = uniform_param(&mut rng, [2, 6, c], conv_bound, device);
+        // Conv weight [branch, in·tap, out]; fan_in = 3 channels × 2 taps (plus 3 gravity
+        // channels × 2 taps in the body formulation's `conv` gravity input).
+        let conv_in = self.conv_inputs();
+        let conv_bound = 1.0 / (conv_in as f64).sqrt();
+        let conv_weight = uniform_param(&mut rng, [2, conv_in, c], conv_bound, device);
         let conv_bias = uniform_param(&mut rng, [2, 1, c], conv_bound, device);
         // FC1 acts on [conv features; raw window] and is stored as its two blocks of rows (see
         // `IcdNet::fc1_conv`); both use the bound of the whole layer, fan_in = fc1_input().
@@ -157,7 +352,7 @@ impl IcdNetConfig {
         let fc1_raw = Linear {
             weight: uniform_param(
                 &mut rng,
-                [IMU_CHANNELS * self.samples, self.fc1],
+                [self.raw_channels() * self.samples, self.fc1],
                 fc1_bound,
                 device,
             ),
@@ -178,6 +373,9 @@ impl IcdNetConfig {
             log_var_head,
             samples: self.samples,
             conv_channels: c,
+            input_channels: self.input_channels(),
+            gravity_in_conv: self.gravity_in_conv(),
+            gravity_in_raw: self.gravity_in_raw(),
             dt: self.dt(),
             dropout: self.dropout,
             leaky_slope: self.leaky_slope,
@@ -228,7 +426,9 @@ pub struct IcdNetOutput {
 /// ICD-Net (see the module docs for the architecture).
 #[derive(Module, Debug)]
 pub struct IcdNet {
-    /// Both convolution branches as one weight `[2 (acc, gyro), 6 (3 channels × 2 taps), C]`.
+    /// Both convolution branches as one weight `[2 (acc, gyro), 6 (3 channels × 2 taps), C]`;
+    /// `[2, 12, C]` when the body formulation's gravity enters the convolutions (rows 6..12:
+    /// the 3 gravity channels × 2 taps, the same order as rows 0..6).
     pub conv_weight: Param<Tensor<3>>,
     /// Convolution biases `[2, 1, C]`.
     pub conv_bias: Param<Tensor<3>>,
@@ -237,7 +437,8 @@ pub struct IcdNet {
     /// blocks apart skips the concatenation and, in backward, the gradient with respect to the
     /// raw window (which needs none): about half of FC1's input-gradient product.
     pub fc1_conv: Linear,
-    /// FC1 rows acting on the raw window `[6·T, fc1]` (no bias of its own).
+    /// FC1 rows acting on the raw window `[6·T, fc1]` (no bias of its own); `[9·T, fc1]` when
+    /// the body formulation's gravity enters the raw rows.
     pub fc1_raw: Linear,
     pub norm: LayerNorm,
     pub fc2: Linear,
@@ -245,6 +446,9 @@ pub struct IcdNet {
     pub log_var_head: Linear,
     samples: usize,
     conv_channels: usize,
+    input_channels: usize,
+    gravity_in_conv: bool,
+    gravity_in_raw: bool,
     dt: f64,
     dropout: f64,
     leaky_slope: f64,
@@ -291,6 +495,19 @@ impl IcdNet {
         self.samples
     }
 
+    /// Channels of one input window (6 paper, 9 body).
+    pub fn input_channels(&self) -> usize {
+        self.input_channels
+    }
+
+    /// Whether the gravity channels enter the convolutions / FC1's raw rows.
+    pub fn gravity_in_conv(&self) -> bool {
+        self.gravity_in_conv
+    }
+    pub fn gravity_in_raw(&self) -> bool {
+        self.gravity_in_raw
+    }
+
     /// Integration step `Δt` of the velocity head [s].
     pub fn dt(&self) -> f64 {
         self.dt
@@ -309,7 +526,8 @@ impl IcdNet {
     /// Forward pass without dropout (evaluation and inference).
     ///
     /// # Shapes
-    /// - `x`: `[B, 6, T]`, normalised IMU window (acc xyz, gyro xyz)
+    /// - `x`: `[B, 6, T]`, normalised IMU window (acc xyz, gyro xyz); `[B, 9, T]` for the body
+    ///   formulation (then gravity direction xyz, see [`crate::body`])
     /// - output: see [`IcdNetOutput`]
     pub fn forward(&self, x: Tensor<3>) -> IcdNetOutput {
         self.forward_inner(x, None)
@@ -336,11 +554,7 @@ impl IcdNet {
     pub fn forward_train_unfused(&self, x: Tensor<3>, rng: &mut ChaCha8Rng) -> IcdNetOutput {
         let [b, _, t] = x.dims();
         let (steps, c) = (t / 2, self.conv_channels);
-        let pairs = x
-            .clone()
-            .reshape([b, 2, 3, steps, 2])
-            .permute([0, 1, 3, 2, 4])
-            .reshape([b, 2, steps, 6]);
+        let pairs = self.conv_pairs(&x);
         let conv = pairs.matmul(self.conv_weight.val().unsqueeze_dim::<4>(0))
             + self.conv_bias.val().unsqueeze_dim::<4>(0);
         let mut conv = leaky_relu(conv, self.leaky_slope);
@@ -350,25 +564,60 @@ impl IcdNet {
             conv = conv * Tensor::<4>::from_data(TensorData::new(mask, shape), &x.device());
         }
         let z = self.fc1_conv.forward(conv.reshape([b, 2 * steps * c]))
-            + self.fc1_raw.forward(x.reshape([b, 6 * t]));
+            + self.fc1_raw.forward(self.raw_rows(x));
         self.heads(z, b, steps)
+    }
+
+    /// The convolutions' inputs: `[B, 2, T/2, 6]` pairs `x[b, 3·br + i, 2·s + k] →
+    /// pairs[b, br, s, 2·i + k]`; with gravity in the convolutions, both branches get the
+    /// gravity pairs appended (`[B, 2, T/2, 12]`).
+    fn conv_pairs(&self, x: &Tensor<3>) -> Tensor<4> {
+        let [b, _, t] = x.dims();
+        let steps = t / 2;
+        let imu = if self.input_channels == IMU_CHANNELS {
+            x.clone()
+        } else {
+            x.clone().narrow(1, 0, IMU_CHANNELS)
+        };
+        let pairs = imu
+            .reshape([b, 2, 3, steps, 2])
+            .permute([0, 1, 3, 2, 4])
+            .reshape([b, 2, steps, 6]); // [B, 2, T/2, 6]
+        if !self.gravity_in_conv {
+            return pairs;
+        }
+        let g = x
+            .clone()
+            .narrow(1, IMU_CHANNELS, GRAVITY_CHANNELS)
+            .reshape([b, 1, 3, steps, 2])
+            .permute([0, 1, 3, 2, 4])
+            .reshape([b, 1, steps, 6])
+            .repeat_dim(1, 2); // [B, 2, T/2, 6]
+        Tensor::cat(vec![pairs, g], 3) // [B, 2, T/2, 12]
+    }
+
+    /// The raw window FC1's raw rows see: `[B, 6·T]`, or `[B, 9·T]` with gravity in the raw
+    /// rows (channel-major, as the input).
+    fn raw_rows(&self, x: Tensor<3>) -> Tensor<2> {
+        let [b, _, t] = x.dims();
+        if self.input_channels == IMU_CHANNELS || self.gravity_in_raw {
+            x.reshape([b, self.input_channels * t])
+        } else {
+            x.narrow(1, 0, IMU_CHANNELS).reshape([b, IMU_CHANNELS * t])
+        }
     }
 
     fn forward_inner(&self, x: Tensor<3>, mask: Option<Tensor<4>>) -> IcdNetOutput {
         let [b, channels, t] = x.dims();
-        debug_assert_eq!(channels, IMU_CHANNELS);
+        debug_assert_eq!(channels, self.input_channels);
         debug_assert_eq!(t, self.samples);
         let steps = t / 2;
         let c = self.conv_channels;
 
-        // Stride-2 kernel-2 conv as a matmul: x[b, 3·br + i, 2·s + k] → pairs[b, br, s, 2·i + k].
+        // Stride-2 kernel-2 conv as a matmul over the sample pairs (`conv_pairs`).
         // (One [B·T/2, 7] × [7, C] product per branch with the bias as a 7th input measured no
         // faster here, `icd-train bench`, so the per-window form stays.)
-        let pairs = x
-            .clone()
-            .reshape([b, 2, 3, steps, 2])
-            .permute([0, 1, 3, 2, 4])
-            .reshape([b, 2, steps, 6]); // [B, 2, T/2, 6]
+        let pairs = self.conv_pairs(&x);
         let conv = pairs.matmul(self.conv_weight.val().unsqueeze_dim::<4>(0)) // [B, 2, T/2, C]
             + self.conv_bias.val().unsqueeze_dim::<4>(0);
         let conv = conv.reshape([b, 2 * steps * c]); // FC1's [branch, step, channel] order
@@ -387,7 +636,7 @@ impl IcdNet {
             }
         };
         // FC1([conv; raw]) as two products (see `fc1_conv`).
-        let z = self.fc1_conv.forward(conv) + self.fc1_raw.forward(x.reshape([b, 6 * t])); // [B, fc1]
+        let z = self.fc1_conv.forward(conv) + self.fc1_raw.forward(self.raw_rows(x)); // [B, fc1]
         self.heads(z, b, steps)
     }
 

@@ -114,8 +114,8 @@ fn predictor_single_window_path_matches_module_path() {
     let cfg = IcdNetConfig::new(200).with_fc1(32).with_fc2(16);
     let net = network(&cfg, 5);
     let normalization = Normalization {
-        mean: [0.1, -0.2, 9.8, 0.01, 0.0, -0.02],
-        std: [2.0, 1.5, 3.0, 0.5, 0.4, 0.3],
+        mean: vec![0.1, -0.2, 9.8, 0.01, 0.0, -0.02],
+        std: vec![2.0, 1.5, 3.0, 0.5, 0.4, 0.3],
     };
     let meta = ExportMetadata {
         format_version: FORMAT_VERSION,
@@ -131,6 +131,8 @@ fn predictor_single_window_path_matches_module_path() {
         git_revision: None,
         burn_version: BURN_VERSION.into(),
         trained_backend: "flex".into(),
+        variance_calibration: None,
+        selection: None,
     };
     let p = IcdNetPredictor::from_parts(net, meta, dev());
     let mut rng = ChaCha8Rng::seed_from_u64(6);

@@ -166,6 +166,8 @@ pub fn run(backend: BackendKind, s: &BenchSettings) -> Result<BenchResult> {
         git_revision: None,
         burn_version: BURN_VERSION.into(),
         trained_backend: backend.name().into(),
+        variance_calibration: None,
+        selection: None,
     };
     let predictor = IcdNetPredictor::from_parts(model.valid(), meta, plain);
     let window = random_windows(&mut rng, 6 * s.samples);

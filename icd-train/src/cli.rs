@@ -1,8 +1,9 @@
 //! The `icd-train` command line (the binary's `main` only calls [`run`]).
 //!
 //! ```text
-//! icd-train [--data DIR] [--out RUN_DIR] [--profile paper|quick|smoke] [--resume] [--seed N]
-//!           [--test-sequences a,b | --split FILE] [--backend flex|ndarray] [--config FILE]
+//! icd-train [--data DIR] [--out RUN_DIR] [--profile paper|quick|smoke|body|body-quick]
+//!           [--resume] [--seed N] [--test-sequences a,b | --split FILE]
+//!           [--backend flex|ndarray] [--config FILE] [--gt-alignment FILE]
 //! icd-train bench [--backend flex|ndarray] [--steps N]
 //! ```
 //!
@@ -78,6 +79,11 @@ pub struct TrainArgs {
     /// A TrainConfig TOML file (e.g. a run's config.toml, edited) instead of a profile.
     #[arg(long, conflicts_with = "profile", global = true)]
     pub config: Option<PathBuf>,
+    /// A ground-truth alignment TOML (`icd-data mounting --write FILE`: the IMU's rotation in
+    /// the ground truth's body frame and per-sequence clock offsets), stored in the run's
+    /// config.toml (`windows.gt_alignment`).
+    #[arg(long, global = true)]
+    pub gt_alignment: Option<PathBuf>,
 }
 
 #[derive(Debug, Args)]
@@ -187,6 +193,17 @@ fn run_train(args: &TrainArgs) -> anyhow::Result<()> {
         });
         (TrainConfig::profile(args.profile, args.seed), dir)
     };
+    let config = match &args.gt_alignment {
+        Some(path) if !args.resume => {
+            let a = icd_data::mounting::GroundTruthAlignment::from_toml_file(path)
+                .with_context(|| format!("reading the ground-truth alignment {}", path.display()))?;
+            let mut c = config;
+            c.windows.gt_alignment = Some(a);
+            c
+        }
+        Some(_) => bail!("--gt-alignment with --resume: the run's config.toml already holds its alignment"),
+        None => config,
+    };
     let (config, source) = if args.resume {
         let cfg_path = run_dir.join(CONFIG_FILE);
         if !cfg_path.is_file() {
@@ -273,7 +290,7 @@ fn run_train(args: &TrainArgs) -> anyhow::Result<()> {
     match &out.test {
         Some(t) => {
             println!(
-                "test windows: {}; displacement MAE per window x/y/z = {:.4} / {:.4} / {:.4} m (3-D {:.4} m; predicting zero: {:.4} / {:.4} / {:.4} m)",
+                "test windows: {}; displacement MAE per window x/y/z = {:.4} / {:.4} / {:.4} m (3-D {:.4} m; predicting zero: {:.4} / {:.4} / {:.4} m, 3-D {:.4} m)",
                 t.windows,
                 t.mae_m[0],
                 t.mae_m[1],
@@ -281,12 +298,31 @@ fn run_train(args: &TrainArgs) -> anyhow::Result<()> {
                 t.mae_3d_m,
                 t.zero_mae_m[0],
                 t.zero_mae_m[1],
-                t.zero_mae_m[2]
+                t.zero_mae_m[2],
+                t.zero_mae_3d_m
             );
             println!(
                 "mean predicted sigma x/y/z = {:.4} / {:.4} / {:.4} m",
                 t.mean_sigma_m[0], t.mean_sigma_m[1], t.mean_sigma_m[2]
             );
+            for (name, u) in [
+                ("raw", &t.uncertainty_raw),
+                ("calibrated", &t.uncertainty_calibrated),
+            ] {
+                if let Some(u) = u {
+                    println!(
+                        "{name} sigma: ±1σ coverage {:.0} / {:.0} / {:.0} %, ±2σ {:.0} / {:.0} / {:.0} %, mean d² {:.2}, NLL {:.3}",
+                        100.0 * u.coverage_1sigma[0],
+                        100.0 * u.coverage_1sigma[1],
+                        100.0 * u.coverage_1sigma[2],
+                        100.0 * u.coverage_2sigma[0],
+                        100.0 * u.coverage_2sigma[1],
+                        100.0 * u.coverage_2sigma[2],
+                        u.mean_d2,
+                        u.nll
+                    );
+                }
+            }
         }
         None => println!("no test windows in this split"),
     }

@@ -8,25 +8,34 @@
 //!   patience 3) for demos.
 //! * `smoke`: tiny (4 epochs, phase 2 from epoch 3, FC 32/16, at most 64 training windows), for
 //!   tests and CI.
+//! * `body` (issue 14, DESIGN.md §7): the paper's schedule and network with the `body`
+//!   formulation (gravity direction in, displacement in the body frame at the window's end
+//!   out), TLIO's augmentation ([`AugmentationConfig::tlio`]), the exported epoch chosen by the
+//!   lowest calibrated validation NLL of the last phase ([`Selection`]) and the variance
+//!   calibration applied at inference.
+//! * `body-quick`: `body` on the `quick` schedule, for development.
 //!
 //! The batch size is not given in the paper; 64 (the size the speed figures are measured at).
 
 use std::path::Path;
 
 use icd_data::windows::WindowConfig;
-use icd_model::{IcdNetConfig, LossReduction, LossWeights};
+use icd_model::{Formulation, GravityInput, IcdNetConfig, LossReduction, LossWeights};
 use serde::{Deserialize, Serialize};
 
+pub use crate::augment::AugmentationConfig;
 use crate::error::{Result, TrainError};
 use crate::plateau::PlateauConfig;
 
 /// A named training profile.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
-#[serde(rename_all = "snake_case")]
+#[serde(rename_all = "kebab-case")]
 pub enum Profile {
     Paper,
     Quick,
     Smoke,
+    Body,
+    BodyQuick,
 }
 
 impl Profile {
@@ -35,8 +44,27 @@ impl Profile {
             Profile::Paper => "paper",
             Profile::Quick => "quick",
             Profile::Smoke => "smoke",
+            Profile::Body => "body",
+            Profile::BodyQuick => "body-quick",
         }
     }
+}
+
+/// How the exported epoch is chosen, always among the epochs of the last loss phase (the
+/// validation loss changes meaning at a phase boundary).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Selection {
+    /// The lowest total validation loss (`paper`). In phase 2 that loss is dominated by
+    /// γ·L_NLL, which grows as soon as σ shrinks below the validation error, so this picks an
+    /// epoch right after the phase starts (measured: 101–104 of 300).
+    #[default]
+    TotalLoss,
+    /// The lowest validation NLL after the per-axis variance calibration fitted on the same
+    /// windows, `½ Σ_k [mean log σ²_k + log s_k + 1 + log 2π]`: invariant to a constant
+    /// over- or under-confidence (which the calibration removes anyway), so it measures the
+    /// displacement error and how well σ ranks the windows (`body`).
+    CalibratedNll,
 }
 
 /// One phase of the loss schedule: the weights of eq. 7 from `first_epoch` (1-based) on.
@@ -85,6 +113,10 @@ pub struct ModelHyper {
     pub leaky_slope: f64,
     pub log_var_min: f64,
     pub log_var_max: f64,
+    /// `paper` (default) or `body`.
+    pub formulation: Formulation,
+    /// Where the `body` formulation's gravity channels enter (default `conv`).
+    pub gravity_input: GravityInput,
 }
 
 impl Default for ModelHyper {
@@ -98,6 +130,8 @@ impl Default for ModelHyper {
             leaky_slope: d.leaky_slope,
             log_var_min: d.log_var_min,
             log_var_max: d.log_var_max,
+            formulation: d.formulation,
+            gravity_input: d.gravity_input,
         }
     }
 }
@@ -114,6 +148,8 @@ impl ModelHyper {
             .with_leaky_slope(self.leaky_slope)
             .with_log_var_min(self.log_var_min)
             .with_log_var_max(self.log_var_max)
+            .with_formulation(self.formulation)
+            .with_gravity_input(self.gravity_input)
     }
 }
 
@@ -147,6 +183,17 @@ pub struct TrainConfig {
     /// Keep at most this many training windows (evenly spaced); `None` = all. For smoke runs.
     #[serde(default)]
     pub max_train_windows: Option<usize>,
+    /// Training-batch augmentation (default off; `body`: TLIO's).
+    #[serde(default)]
+    pub augmentation: AugmentationConfig,
+    /// How the exported epoch is chosen (default `total_loss`; `body`: `calibrated_nll`).
+    #[serde(default)]
+    pub selection: Selection,
+    /// Whether the exported predictor applies the variance scale fitted on the validation
+    /// windows (default false, the paper's raw σ; `body`: true). The scale is fitted, stored
+    /// and reported either way.
+    #[serde(default)]
+    pub apply_variance_calibration: bool,
 }
 
 impl TrainConfig {
@@ -185,18 +232,34 @@ impl TrainConfig {
             model: ModelHyper::default(),
             windows: WindowConfig::default(),
             max_train_windows: None,
+            augmentation: AugmentationConfig::default(),
+            selection: Selection::TotalLoss,
+            apply_variance_calibration: false,
+        };
+        let quick = |base: TrainConfig| TrainConfig {
+            epochs: 30,
+            phases: phases(11),
+            plateau: PlateauConfig {
+                patience: 3,
+                ..PlateauConfig::default()
+            },
+            ..base
+        };
+        let body = |base: TrainConfig| TrainConfig {
+            model: ModelHyper {
+                formulation: Formulation::Body,
+                ..base.model
+            },
+            augmentation: AugmentationConfig::tlio(),
+            selection: Selection::CalibratedNll,
+            apply_variance_calibration: true,
+            ..base
         };
         match profile {
             Profile::Paper => base,
-            Profile::Quick => TrainConfig {
-                epochs: 30,
-                phases: phases(11),
-                plateau: PlateauConfig {
-                    patience: 3,
-                    ..PlateauConfig::default()
-                },
-                ..base
-            },
+            Profile::Quick => quick(base),
+            Profile::Body => body(base),
+            Profile::BodyQuick => body(quick(base)),
             Profile::Smoke => TrainConfig {
                 epochs: 4,
                 batch_size: 16,
@@ -277,6 +340,9 @@ impl TrainConfig {
         self.windows
             .validate()
             .map_err(|e| TrainError::Config(format!("windows: {e}")))?;
+        self.augmentation
+            .validate()
+            .map_err(|e| TrainError::Config(format!("augmentation: {e}")))?;
         Ok(())
     }
 
@@ -322,11 +388,49 @@ mod tests {
         );
         assert_eq!(c.phase_at(300).0, 2);
         assert!(c.is_phase_start(101) && !c.is_phase_start(100) && !c.is_phase_start(1));
+        // The paper profile keeps the paper's choices.
+        assert_eq!(c.model.formulation, Formulation::Paper);
+        assert!(c.augmentation.is_off() && !c.apply_variance_calibration);
+        assert_eq!(c.selection, Selection::TotalLoss);
+    }
+
+    #[test]
+    fn body_profile_is_the_paper_schedule_with_the_body_choices() {
+        let p = TrainConfig::profile(Profile::Paper, 0);
+        let b = TrainConfig::profile(Profile::Body, 0);
+        assert_eq!(b.model.formulation, Formulation::Body);
+        assert_eq!(b.augmentation, AugmentationConfig::tlio());
+        assert_eq!(b.selection, Selection::CalibratedNll);
+        assert!(b.apply_variance_calibration);
+        let undo = TrainConfig {
+            profile: Profile::Paper,
+            model: p.model,
+            augmentation: p.augmentation,
+            selection: p.selection,
+            apply_variance_calibration: false,
+            ..b.clone()
+        };
+        assert_eq!(undo, p, "nothing else differs from the paper profile");
+        // A config saved before these fields existed still loads (as the paper's choices).
+        let old = p.to_toml().replace("apply_variance_calibration = false\n", "");
+        let old: String = old
+            .lines()
+            .filter(|l| !l.starts_with("selection") && !l.starts_with("formulation") && !l.starts_with("gravity_input"))
+            .collect::<Vec<_>>()
+            .join("\n");
+        let back: TrainConfig = toml::from_str(&old).unwrap();
+        assert_eq!(back, p);
     }
 
     #[test]
     fn toml_round_trip_and_errors() {
-        for p in [Profile::Paper, Profile::Quick, Profile::Smoke] {
+        for p in [
+            Profile::Paper,
+            Profile::Quick,
+            Profile::Smoke,
+            Profile::Body,
+            Profile::BodyQuick,
+        ] {
             let c = TrainConfig::profile(p, 7);
             c.validate().unwrap();
             let back: TrainConfig = toml::from_str(&c.to_toml()).unwrap();

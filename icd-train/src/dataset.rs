@@ -10,7 +10,8 @@ use std::path::{Path, PathBuf};
 use icd_data::dataset::load_dataset;
 use icd_data::split::SplitSpec;
 use icd_data::windows::{NormalizationStats, build_windows};
-use icd_model::Normalization;
+use icd_model::body::gravity_in_body;
+use icd_model::{Formulation, Normalization};
 
 use crate::config::TrainConfig;
 use crate::data::{RawWindow, TrainingData};
@@ -86,25 +87,55 @@ pub fn load(root: &Path, split: &SplitChoice, config: &TrainConfig) -> Result<Tr
         set.samples,
         set.rate_hz
     );
+    let formulation = config.model.formulation;
+    // `paper`: the world-frame displacement; `body`: the body-frame one at the window's end and
+    // the gravity direction there, from the (aligned) ground-truth orientation.
     let raw = |ws: Vec<icd_data::windows::ImuWindow>| -> Vec<RawWindow> {
         ws.into_iter()
-            .map(|w| RawWindow {
-                imu: w.imu,
-                displacement_m: w.displacement_m,
+            .map(|w| match formulation {
+                Formulation::Paper => RawWindow {
+                    imu: w.imu,
+                    displacement_m: w.displacement_m,
+                    gravity_end: None,
+                },
+                Formulation::Body => RawWindow {
+                    gravity_end: Some(
+                        gravity_in_body(w.end_orientation.map(|v| v as f64)).map(|v| v as f32),
+                    ),
+                    imu: w.imu,
+                    displacement_m: w.displacement_body_m,
+                },
             })
             .collect()
     };
+    let (train, validation, test) = (raw(set.train), raw(set.validation), raw(set.test));
+    let mut normalization = Normalization {
+        mean: stats.mean.to_vec(),
+        std: stats.std.to_vec(),
+    };
+    if formulation == Formulation::Body {
+        let (m, sd) =
+            crate::data::compute_gravity_normalization(&train, set.samples, set.window_s)?;
+        normalization.mean.extend(m);
+        normalization.std.extend(sd);
+    }
+    let description = format!(
+        "{description}; formulation {}{}",
+        formulation.name(),
+        match &config.windows.gt_alignment {
+            Some(_) => "; ground truth aligned to the IMU (rotation and clock offsets from the config)",
+            None => "",
+        }
+    );
     let mut data = TrainingData::with_normalization(
+        formulation,
         set.samples,
         set.rate_hz,
         set.window_s,
-        Normalization {
-            mean: stats.mean,
-            std: stats.std,
-        },
-        raw(set.train),
-        raw(set.validation),
-        raw(set.test),
+        normalization,
+        train,
+        validation,
+        test,
         description,
     );
     if let Some(max) = config.max_train_windows {

@@ -4,11 +4,12 @@
 //! `icd-data`, the network through `icd-model`; never depends on the estimator.
 //!
 //! * [`config`]: [`TrainConfig`](config::TrainConfig) (saved as `config.toml`) and the
-//!   `paper` / `quick` / `smoke` profiles.
+//!   `paper` / `quick` / `smoke` / `body` / `body-quick` profiles.
 //! * [`plateau`]: ReduceLROnPlateau with PyTorch semantics (Burn has none).
 //! * [`data`]: normalised windows in memory; [`synthetic`]: analytic trajectories for tests.
 //! * [`trainer`]: the loop, evaluation and export; [`checkpoint`]: resumable checkpoints;
 //!   [`metrics`]: `metrics.csv`; [`progress`]: bars or plain lines.
+//! * [`augment`]: per-window bias offsets, gravity tilt and noise for training batches;
 //! * [`adamw`]: AdamW (PyTorch rule) fused into one host pass per parameter;
 //! * [`bench`]: the `bench` subcommand; [`cli`]: the command line.
 //!
@@ -20,10 +21,11 @@
 //! checkpoints/last/           model.bpk, optimizer.bin, state.json (resume point)
 //! checkpoints/best/           model.bpk, state.json (best validation loss of the last phase)
 //! export/                     model.bpk + metadata.json (what IcdNetPredictor::load reads)
-//! summary.json                test/validation MAE and mean σ per axis of the export
+//! summary.json                test/validation MAE, raw and calibrated coverage / mean d² / NLL
 //! ```
 
 pub mod adamw;
+pub mod augment;
 pub mod bench;
 pub mod checkpoint;
 pub mod cli;

@@ -16,11 +16,20 @@ pub struct EpochMetrics {
     pub train: LossValues,
     /// On the validation windows, without dropout, with this epoch's loss weights.
     pub val: LossValues,
+    /// Validation NLL after the per-axis variance calibration fitted on the same windows
+    /// (`trainer::calibrated_nll`; the `calibrated_nll` selection criterion). NaN in
+    /// state files written before it existed.
+    #[serde(default = "nan")]
+    pub val_cal_nll: f64,
     /// Wall-clock time of the epoch (training + validation) [s].
     pub seconds: f64,
 }
 
-pub const CSV_HEADER: &str = "epoch,phase,lr,train_total,train_l1,train_smooth,train_nll,train_reg,val_total,val_l1,val_smooth,val_nll,val_reg,seconds";
+fn nan() -> f64 {
+    f64::NAN
+}
+
+pub const CSV_HEADER: &str = "epoch,phase,lr,train_total,train_l1,train_smooth,train_nll,train_reg,val_total,val_l1,val_smooth,val_nll,val_reg,val_cal_nll,seconds";
 
 /// The CSV text of `rows` (header included).
 pub fn to_csv(rows: &[EpochMetrics]) -> String {
@@ -31,6 +40,7 @@ pub fn to_csv(rows: &[EpochMetrics]) -> String {
             .train
             .iter()
             .chain(r.val.iter())
+            .chain(std::iter::once(&r.val_cal_nll))
             .map(|x| format!("{x:.8e}"))
             .collect();
         s.push_str(&format!(
@@ -57,6 +67,7 @@ mod tests {
             lr: 0.002,
             train: [1.0, 0.5, 2.0, 0.0, 0.0],
             val: [1.5, 0.7, 1.0, 0.1, 0.2],
+            val_cal_nll: 0.5,
             seconds: 1.25,
         };
         let csv = to_csv(&[row.clone(), EpochMetrics { epoch: 4, ..row }]);
@@ -68,5 +79,6 @@ mod tests {
         assert_eq!(cells[0], "3");
         assert_eq!(cells[2].parse::<f64>().unwrap(), 0.002);
         assert_eq!(cells[9].parse::<f64>().unwrap(), 0.7);
+        assert_eq!(cells[13].parse::<f64>().unwrap(), 0.5);
     }
 }

@@ -117,11 +117,24 @@ pub fn windows(spec: &SyntheticSpec, sequences: usize, seed: u64) -> Vec<RawWind
             out.push(RawWindow {
                 imu,
                 displacement_m,
+                gravity_end: None,
             });
             start += spec.stride_s;
         }
     }
     out
+}
+
+/// The same windows as `body` examples: the synthetic body stays aligned with the world, so the
+/// displacement in the body frame is the world one and gravity points along body −z.
+pub fn as_body(windows: Vec<RawWindow>) -> Vec<RawWindow> {
+    windows
+        .into_iter()
+        .map(|w| RawWindow {
+            gravity_end: Some([0.0, 0.0, -1.0]),
+            ..w
+        })
+        .collect()
 }
 
 /// Mean absolute displacement component, i.e. the MAE of always predicting zero.

@@ -16,6 +16,19 @@
 //! A non-finite training or validation loss stops training with an error naming the epoch and
 //! batch; the checkpoint of the last completed epoch stays untouched. The export (weights +
 //! metadata) is the `best` checkpoint of the last phase.
+//!
+//! # Which epoch is exported, and the variance calibration (issue 14)
+//!
+//! "Best" follows [`Selection`]: the lowest total validation loss (`paper`, as before: in
+//! phase 2 that loss is dominated by γ·NLL, which rises once σ shrinks below the validation
+//! error, so it picks an epoch right after the phase starts, 101–104 of 300 measured), or the
+//! lowest *calibrated* validation NLL (`body`, [`calibrated_nll`]): the NLL after the per-axis
+//! variance scale is fitted on the same windows, which removes the over-confidence a later
+//! epoch has and keeps what a scale cannot fix, the displacement error and how well σ ranks
+//! the windows. After training, the exported network's scale `s_k = mean(e_k²/σ²_k)` on the
+//! validation windows is stored in the metadata (applied by the predictor when
+//! `apply_variance_calibration`) and `summary.json` reports raw and calibrated coverage, mean
+//! d² and NLL on validation and test.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -23,7 +36,9 @@ use std::time::Instant;
 use burn::optim::GradientsParams;
 use burn::prelude::*;
 use icd_data::formats::write_atomic;
-use icd_model::export::{self as model_export, BURN_VERSION, ExportMetadata, FORMAT_VERSION};
+use icd_model::export::{
+    self as model_export, BURN_VERSION, ExportMetadata, FORMAT_VERSION, VarianceCalibration,
+};
 use icd_model::loss::{LossWeights, total_loss};
 use icd_model::{BackendKind, IcdNet, IcdNetConfig};
 use rand::SeedableRng;
@@ -33,8 +48,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::adamw::FusedAdamW;
 use crate::checkpoint::{self, TrainState};
-use crate::config::TrainConfig;
-use crate::data::{Example, TrainingData, batch};
+use crate::config::{Selection, TrainConfig};
+use crate::data::{Example, TrainingData, input_batch};
 use crate::error::{Result, TrainError};
 use crate::metrics::{EpochMetrics, LossValues, to_csv};
 use crate::plateau::ReduceLrOnPlateau;
@@ -67,18 +82,135 @@ impl Default for TrainOptions {
     }
 }
 
-/// Window-displacement accuracy and predicted uncertainty on a set of windows.
+/// How well predicted variances describe the errors of a set of windows.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct UncertaintyReport {
+    /// Fraction of windows with `|e_k| ≤ σ_k`, per axis (68.3 % for a Gaussian).
+    pub coverage_1sigma: [f64; 3],
+    /// Fraction with `|e_k| ≤ 2σ_k`, per axis (95.4 %).
+    pub coverage_2sigma: [f64; 3],
+    /// Mean squared Mahalanobis distance `Σ_k e_k²/σ_k²` (3 for a calibrated 3-D Gaussian).
+    pub mean_d2: f64,
+    /// Mean per-window Gaussian NLL `½ Σ_k [log σ²_k + e_k²/σ²_k + log 2π]` (eq. 10) [nats].
+    pub nll: f64,
+    /// Mean σ per axis [m].
+    pub mean_sigma_m: [f64; 3],
+}
+
+impl UncertaintyReport {
+    /// From per-window errors and variances (the variances already scaled if calibrated).
+    pub fn new(errors: &[[f64; 3]], variances: &[[f64; 3]]) -> Self {
+        let n = errors.len().max(1) as f64;
+        let (mut c1, mut c2, mut sig) = ([0.0; 3], [0.0; 3], [0.0; 3]);
+        let (mut d2, mut nll) = (0.0, 0.0);
+        for (e, v) in errors.iter().zip(variances) {
+            for k in 0..3 {
+                let s = v[k].sqrt();
+                c1[k] += f64::from(u8::from(e[k].abs() <= s));
+                c2[k] += f64::from(u8::from(e[k].abs() <= 2.0 * s));
+                sig[k] += s;
+                let r = e[k] * e[k] / v[k];
+                d2 += r;
+                nll += 0.5 * (v[k].ln() + r + (2.0 * std::f64::consts::PI).ln());
+            }
+        }
+        Self {
+            coverage_1sigma: c1.map(|c| c / n),
+            coverage_2sigma: c2.map(|c| c / n),
+            mean_d2: d2 / n,
+            nll: nll / n,
+            mean_sigma_m: sig.map(|s| s / n),
+        }
+    }
+}
+
+/// Window-displacement accuracy and predicted uncertainty on a set of windows, in the frame of
+/// the formulation (world for `paper`, body at the window's end for `body`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EvalReport {
     pub windows: usize,
     /// Mean absolute error per axis [m].
     pub mae_m: [f64; 3],
-    /// Mean Euclidean norm of the error [m].
+    /// Mean Euclidean norm of the error [m] (frame-independent: the two formulations compare
+    /// on this).
     pub mae_3d_m: f64,
-    /// MAE of predicting zero displacement, per axis [m] (the trivial baseline).
+    /// MAE of predicting zero displacement, per axis [m] (the trivial baseline, in the
+    /// formulation's own frame).
     pub zero_mae_m: [f64; 3],
-    /// Mean predicted σ per axis [m].
+    /// Mean norm of the displacement, i.e. the 3-D MAE of predicting zero [m].
+    #[serde(default)]
+    pub zero_mae_3d_m: f64,
+    /// Mean predicted (raw) σ per axis [m].
     pub mean_sigma_m: [f64; 3],
+    /// The raw network variances against the errors.
+    #[serde(default)]
+    pub uncertainty_raw: Option<UncertaintyReport>,
+    /// The same with the validation-fitted per-axis scale applied (whether or not the export
+    /// applies it by default).
+    #[serde(default)]
+    pub uncertainty_calibrated: Option<UncertaintyReport>,
+}
+
+/// Per-window errors (prediction − ground truth) [m] and raw variances [m²] of a set.
+#[derive(Debug, Clone, Default)]
+pub struct WindowErrors {
+    pub errors: Vec<[f64; 3]>,
+    pub variances: Vec<[f64; 3]>,
+    /// Ground-truth displacements [m].
+    pub targets: Vec<[f64; 3]>,
+}
+
+impl WindowErrors {
+    /// The accuracy and uncertainty report, with `scale` (the calibration) for the calibrated
+    /// part.
+    pub fn report(&self, scale: Option<[f64; 3]>) -> EvalReport {
+        let n = self.errors.len().max(1) as f64;
+        let (mut abs, mut zero) = ([0.0; 3], [0.0; 3]);
+        let (mut norm, mut zero3) = (0.0, 0.0);
+        for (e, g) in self.errors.iter().zip(&self.targets) {
+            for k in 0..3 {
+                abs[k] += e[k].abs();
+                zero[k] += g[k].abs();
+            }
+            norm += (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt();
+            zero3 += (g[0] * g[0] + g[1] * g[1] + g[2] * g[2]).sqrt();
+        }
+        let raw = UncertaintyReport::new(&self.errors, &self.variances);
+        let calibrated = scale.map(|s| {
+            let v: Vec<[f64; 3]> = self
+                .variances
+                .iter()
+                .map(|v| std::array::from_fn(|k| v[k] * s[k]))
+                .collect();
+            UncertaintyReport::new(&self.errors, &v)
+        });
+        EvalReport {
+            windows: self.errors.len(),
+            mae_m: abs.map(|v| v / n),
+            mae_3d_m: norm / n,
+            zero_mae_m: zero.map(|v| v / n),
+            zero_mae_3d_m: zero3 / n,
+            mean_sigma_m: raw.mean_sigma_m,
+            uncertainty_raw: Some(raw),
+            uncertainty_calibrated: calibrated,
+        }
+    }
+}
+
+/// The validation NLL after the per-axis variance calibration fitted on the same windows:
+/// with `s_k = mean(e_k²/σ²_k)`, `mean_windows ½ Σ_k [log(s_k σ²_k) + e_k²/(s_k σ²_k) + log 2π]
+/// = ½ Σ_k [mean log σ²_k + log s_k + 1 + log 2π]`. NaN without windows.
+pub fn calibrated_nll(w: &WindowErrors) -> f64 {
+    let Some(s) = VarianceCalibration::fit(&w.errors, &w.variances) else {
+        return f64::NAN;
+    };
+    let n = w.variances.len() as f64;
+    (0..3)
+        .map(|k| {
+            let mean_log = w.variances.iter().map(|v| v[k].ln()).sum::<f64>() / n;
+            0.5 * (mean_log + s[k].ln() + 1.0 + (2.0 * std::f64::consts::PI).ln())
+        })
+        .sum()
 }
 
 /// What a finished (or deliberately stopped) training returns.
@@ -99,13 +231,35 @@ pub struct TrainOutcome {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 struct Summary {
     profile: String,
+    formulation: String,
     seed: u64,
     epochs_trained: usize,
     best_epoch: Option<usize>,
+    /// How `best_epoch` was chosen.
+    selection: String,
     final_lr: f64,
+    /// Sum of the epochs' wall-clock times (training + validation) [s].
+    train_seconds: f64,
     dataset: String,
+    /// The variance scale fitted on the validation windows and whether inference applies it.
+    variance_calibration: Option<VarianceCalibration>,
     test: Option<EvalReport>,
     validation: Option<EvalReport>,
+}
+
+/// Seed offset of the augmentation stream (`epoch_rng(seed ^ this, epoch)`).
+const AUGMENTATION_STREAM: u64 = 0xA06_2014;
+
+/// How the exported epoch was chosen, for the metadata and the summary.
+fn selection_text(config: &TrainConfig) -> String {
+    match config.selection {
+        Selection::TotalLoss => {
+            "lowest total validation loss of the last phase".into()
+        }
+        Selection::CalibratedNll => {
+            "lowest calibrated validation NLL of the last phase".into()
+        }
+    }
 }
 
 /// AdamW as configured (fused host-side update, see [`crate::adamw`]).
@@ -125,74 +279,82 @@ pub fn network_config(config: &TrainConfig, data: &TrainingData) -> IcdNetConfig
     config.model.network(data.samples, data.window_s)
 }
 
-/// Loss values of `model` (validation mode) on `examples`, batch-weighted means.
+/// Loss values of `model` (validation mode) on `examples`, batch-weighted means, and the
+/// per-window errors and raw variances of the same forward passes.
 pub fn evaluate_loss(
     model: &IcdNet,
+    data: &TrainingData,
     examples: &[Example],
-    samples: usize,
     weights: &LossWeights,
     device: &Device,
-) -> LossValues {
+) -> Result<(LossValues, WindowErrors)> {
     let mut acc = [0.0; 5];
     let chunk = 256;
     let all: Vec<usize> = (0..examples.len()).collect();
+    let mut w = WindowErrors::default();
     for idx in all.chunks(chunk) {
-        let (x, y) = batch(examples, idx, samples, device);
+        let (x, y) = input_batch(data, examples, idx, None, device);
         let out = model.forward(x);
         let v = total_loss(&out, y, model.dt(), weights).values();
         for k in 0..5 {
             acc[k] += v[k] * idx.len() as f64;
         }
+        collect_errors(&out, examples, idx, &mut w)?;
     }
-    acc.map(|a| a / examples.len().max(1) as f64)
+    Ok((acc.map(|a| a / examples.len().max(1) as f64), w))
 }
 
-/// Displacement MAE and mean σ of `model` (validation mode) on `examples`.
-pub fn evaluate(
-    model: &IcdNet,
+fn collect_errors(
+    out: &icd_model::IcdNetOutput,
     examples: &[Example],
-    samples: usize,
+    idx: &[usize],
+    w: &mut WindowErrors,
+) -> Result<()> {
+    let read = |t: Tensor<2>| -> Result<Vec<f32>> {
+        t.into_data()
+            .try_to_vec()
+            .map_err(|e| TrainError::Dataset(format!("readback: {e:?}")))
+    };
+    let d = read(out.displacement.clone())?;
+    let lv = read(out.log_var.clone())?;
+    for (j, &i) in idx.iter().enumerate() {
+        let gt = examples[i].displacement_m.map(|v| v as f64);
+        w.errors
+            .push(std::array::from_fn(|k| d[3 * j + k] as f64 - gt[k]));
+        w.variances
+            .push(std::array::from_fn(|k| (lv[3 * j + k] as f64).exp()));
+        w.targets.push(gt);
+    }
+    Ok(())
+}
+
+/// Per-window errors and raw variances of `model` (validation mode) on `examples`.
+pub fn window_errors(
+    model: &IcdNet,
+    data: &TrainingData,
+    examples: &[Example],
     device: &Device,
-) -> Result<EvalReport> {
-    let mut abs = [0.0; 3];
-    let mut zero = [0.0; 3];
-    let mut sigma = [0.0; 3];
-    let mut norm = 0.0;
+) -> Result<WindowErrors> {
+    let mut w = WindowErrors::default();
     let all: Vec<usize> = (0..examples.len()).collect();
     for idx in all.chunks(256) {
-        let (x, _) = batch(examples, idx, samples, device);
+        let (x, _) = input_batch(data, examples, idx, None, device);
         let out = model.forward(x);
-        let d: Vec<f32> = out
-            .displacement
-            .into_data()
-            .try_to_vec()
-            .map_err(|e| TrainError::Dataset(format!("readback: {e:?}")))?;
-        let lv: Vec<f32> = out
-            .log_var
-            .into_data()
-            .try_to_vec()
-            .map_err(|e| TrainError::Dataset(format!("readback: {e:?}")))?;
-        for (j, &i) in idx.iter().enumerate() {
-            let gt = examples[i].displacement_m;
-            let mut n2 = 0.0;
-            for k in 0..3 {
-                let e = d[3 * j + k] as f64 - gt[k] as f64;
-                abs[k] += e.abs();
-                n2 += e * e;
-                zero[k] += (gt[k] as f64).abs();
-                sigma[k] += (0.5 * lv[3 * j + k] as f64).exp();
-            }
-            norm += n2.sqrt();
-        }
+        collect_errors(&out, examples, idx, &mut w)?;
     }
-    let n = examples.len().max(1) as f64;
-    Ok(EvalReport {
-        windows: examples.len(),
-        mae_m: abs.map(|v| v / n),
-        mae_3d_m: norm / n,
-        zero_mae_m: zero.map(|v| v / n),
-        mean_sigma_m: sigma.map(|v| v / n),
-    })
+    Ok(w)
+}
+
+/// Displacement MAE and uncertainty of `model` (validation mode) on `examples`; `scale` is
+/// the variance calibration for the report's calibrated part.
+pub fn evaluate(
+    model: &IcdNet,
+    data: &TrainingData,
+    examples: &[Example],
+    scale: Option<[f64; 3]>,
+    device: &Device,
+) -> Result<EvalReport> {
+    Ok(window_errors(model, data, examples, device)?.report(scale))
 }
 
 fn git_revision() -> Option<String> {
@@ -332,13 +494,22 @@ pub fn train(
         }
         let lr = state.scheduler.lr;
         let mut rng = epoch_rng(config.seed, epoch);
+        // Augmentation draws from a stream of its own, so turning it on changes neither the
+        // shuffling nor the dropout masks (and `paper`, with it off, draws nothing).
+        let mut aug_rng = epoch_rng(config.seed ^ AUGMENTATION_STREAM, epoch);
         let mut order: Vec<usize> = (0..n_train).collect();
         order.shuffle(&mut rng);
 
         progress.start_epoch(epoch, batches);
         let mut train_acc = [0.0; 5];
         for (b, idx) in order.chunks(config.batch_size).enumerate() {
-            let (x, y) = batch(&data.train, idx, data.samples, &ad);
+            let (x, y) = input_batch(
+                data,
+                &data.train,
+                idx,
+                Some((&config.augmentation, &mut aug_rng)),
+                &ad,
+            );
             let out = model.forward_train(x, &mut rng);
             let terms = total_loss(&out, y, model.dt(), &weights);
             let v = terms.values();
@@ -366,13 +537,9 @@ pub fn train(
         let train_vals = train_acc.map(|a| a / n_train as f64);
 
         let eval_model = model.valid();
-        let val = evaluate_loss(
-            &eval_model,
-            &data.validation,
-            data.samples,
-            &weights,
-            &plain,
-        );
+        let (val, val_windows) =
+            evaluate_loss(&eval_model, data, &data.validation, &weights, &plain)?;
+        let val_cal_nll = calibrated_nll(&val_windows);
         if !val.iter().all(|x| x.is_finite()) {
             progress.finish();
             return Err(TrainError::NonFinite {
@@ -385,18 +552,24 @@ pub fn train(
             });
         }
         state.scheduler.step(val[0]);
-        let improved = state.best_val.is_none_or(|b| val[0] < b);
+        // The selection criterion (the scheduler always follows the total validation loss).
+        let criterion = match config.selection {
+            Selection::TotalLoss => val[0],
+            Selection::CalibratedNll => val_cal_nll,
+        };
+        let improved = criterion.is_finite() && state.best_val.is_none_or(|b| criterion < b);
         state.metrics.push(EpochMetrics {
             epoch,
             phase,
             lr,
             train: train_vals,
             val,
+            val_cal_nll,
             seconds: t0.elapsed().as_secs_f64(),
         });
         state.epoch = epoch;
         if improved {
-            state.best_val = Some(val[0]);
+            state.best_val = Some(criterion);
             state.best_epoch = Some(epoch);
             checkpoint::save(&ck_best, &eval_model, None, &state)?;
             best_model = Some(eval_model);
@@ -438,11 +611,21 @@ pub fn train(
 
     // Export the best checkpoint of the last phase (the last weights if none was recorded).
     let final_model = best_model.unwrap_or_else(|| model.valid());
+    // The variance scale on the validation windows (issue 14: s_k = mean(e_k²/σ²_k)).
+    let val_windows = window_errors(&final_model, data, &data.validation, &plain)?;
+    let scale = VarianceCalibration::fit(&val_windows.errors, &val_windows.variances);
+    let variance_calibration = scale.map(|scale| VarianceCalibration {
+        scale,
+        fitted_on: "validation".into(),
+        windows: val_windows.errors.len(),
+        applied: config.apply_variance_calibration,
+    });
+    let selection = selection_text(config);
     let meta = ExportMetadata {
         format_version: FORMAT_VERSION,
         model: net_cfg.clone(),
         rate_hz: data.rate_hz,
-        normalization: data.normalization,
+        normalization: data.normalization.clone(),
         num_params: final_model.num_params(),
         dataset: data.description.clone(),
         profile: config.profile.name().into(),
@@ -452,26 +635,27 @@ pub fn train(
         git_revision: git_revision(),
         burn_version: BURN_VERSION.into(),
         trained_backend: opts.backend.name().into(),
+        variance_calibration: variance_calibration.clone(),
+        selection: Some(selection.clone()),
     };
     let export_dir = write_export(run_dir, &final_model, &meta)?;
     let test = if data.test.is_empty() {
         None
     } else {
-        Some(evaluate(&final_model, &data.test, data.samples, &plain)?)
+        Some(evaluate(&final_model, data, &data.test, scale, &plain)?)
     };
-    let validation = Some(evaluate(
-        &final_model,
-        &data.validation,
-        data.samples,
-        &plain,
-    )?);
+    let validation = Some(val_windows.report(scale));
     let summary = Summary {
         profile: config.profile.name().into(),
+        formulation: data.formulation.name().into(),
         seed: config.seed,
         epochs_trained: state.epoch,
         best_epoch: state.best_epoch,
+        selection,
         final_lr: state.scheduler.lr,
+        train_seconds: state.metrics.iter().map(|m| m.seconds).sum(),
         dataset: data.description.clone(),
+        variance_calibration,
         test: test.clone(),
         validation: validation.clone(),
     };

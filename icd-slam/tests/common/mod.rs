@@ -25,8 +25,8 @@ pub fn export_random_model(run_dir: &Path, samples: usize, rate_hz: f64, seed: u
         model: cfg,
         rate_hz,
         normalization: Normalization {
-            mean: [0.1, -0.2, 9.81, 0.0, 0.01, -0.01],
-            std: [2.0, 2.5, 3.0, 0.5, 0.6, 0.7],
+            mean: vec![0.1, -0.2, 9.81, 0.0, 0.01, -0.01],
+            std: vec![2.0, 2.5, 3.0, 0.5, 0.6, 0.7],
         },
         num_params: model.num_params(),
         dataset: "none (random weights, icd-slam test)".into(),
@@ -37,6 +37,8 @@ pub fn export_random_model(run_dir: &Path, samples: usize, rate_hz: f64, seed: u
         git_revision: None,
         burn_version: BURN_VERSION.into(),
         trained_backend: backend.name().into(),
+        variance_calibration: None,
+        selection: None,
     };
     let dir = run_dir.join(EXPORT_DIR);
     std::fs::create_dir_all(&dir).unwrap();
