@@ -83,11 +83,12 @@ impl GroundTruthAlignment {
         })
     }
 
-    /// Checks the values are usable (unit quaternion within 1e-6, finite offsets below 10 s).
+    /// Checks the values are usable (unit quaternion within 1e-4, as written with six
+    /// decimals; finite offsets below 10 s).
     pub fn validate(&self) -> Result<()> {
         if let Some(q) = self.rotation_gt_imu_xyzw {
             let n = q.iter().map(|v| v * v).sum::<f64>().sqrt();
-            if !(n.is_finite() && (n - 1.0).abs() < 1e-6) {
+            if !(n.is_finite() && (n - 1.0).abs() < 1e-4) {
                 return Err(DataError::Config(format!(
                     "rotation_gt_imu_xyzw {q:?} is not a unit quaternion (norm {n})"
                 )));
@@ -256,14 +257,20 @@ fn log_so3(r: &Matrix3<f64>) -> Vector3<f64> {
 fn pieces(imu: &[ImuSample], period: f64, a: f64, b: f64, offset_s: f64) -> Vec<(usize, f64, f64)> {
     let t = |j: usize| imu[j].t_s + offset_s;
     // The last sample at or before `a` covers `a`.
-    let first = imu.partition_point(|s| s.t_s + offset_s <= a).saturating_sub(1);
+    let first = imu
+        .partition_point(|s| s.t_s + offset_s <= a)
+        .saturating_sub(1);
     let mut out = Vec::new();
     for j in first..imu.len() {
         let s = t(j);
         if s >= b {
             break;
         }
-        let e = if j + 1 < imu.len() { t(j + 1) } else { s + period };
+        let e = if j + 1 < imu.len() {
+            t(j + 1)
+        } else {
+            s + period
+        };
         let (lo, hi) = (s.max(a), e.min(b));
         if hi > lo {
             out.push((j, lo, hi));
@@ -273,7 +280,13 @@ fn pieces(imu: &[ImuSample], period: f64, a: f64, b: f64, offset_s: f64) -> Vec<
 }
 
 /// The gyro's rotation over `[a, b]`, or `None` if the IMU does not cover it without a gap.
-fn gyro_increment(imu: &[ImuSample], period: f64, a: f64, b: f64, offset_s: f64) -> Option<Matrix3<f64>> {
+fn gyro_increment(
+    imu: &[ImuSample],
+    period: f64,
+    a: f64,
+    b: f64,
+    offset_s: f64,
+) -> Option<Matrix3<f64>> {
     let p = pieces(imu, period, a, b, offset_s);
     let covered: f64 = p.iter().map(|(_, lo, hi)| hi - lo).sum();
     let longest = p.iter().map(|(_, lo, hi)| hi - lo).fold(0.0, f64::max);
@@ -287,10 +300,17 @@ fn gyro_increment(imu: &[ImuSample], period: f64, a: f64, b: f64, offset_s: f64)
     Some(r)
 }
 
-fn step_integrals(imu: &[ImuSample], period: f64, a: &PoseSample, b: &PoseSample) -> Option<StepIntegrals> {
+fn step_integrals(
+    imu: &[ImuSample],
+    period: f64,
+    a: &PoseSample,
+    b: &PoseSample,
+) -> Option<StepIntegrals> {
     let p = pieces(imu, period, a.t_s, b.t_s, 0.0);
     let covered: f64 = p.iter().map(|(_, lo, hi)| hi - lo).sum();
-    if (covered - (b.t_s - a.t_s)).abs() > 1e-9 || p.iter().any(|(_, lo, hi)| hi - lo > 2.5 * period) {
+    if (covered - (b.t_s - a.t_s)).abs() > 1e-9
+        || p.iter().any(|(_, lo, hi)| hi - lo > 2.5 * period)
+    {
         return None;
     }
     let mut r = Matrix3::<f64>::identity();
@@ -321,7 +341,11 @@ fn step_integrals(imu: &[ImuSample], period: f64, a: &PoseSample, b: &PoseSample
 /// Median step of a sorted time series.
 fn median_step(t: impl Iterator<Item = f64>) -> Option<f64> {
     let t: Vec<f64> = t.collect();
-    let mut d: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).filter(|d| *d > 0.0).collect();
+    let mut d: Vec<f64> = t
+        .windows(2)
+        .map(|w| w[1] - w[0])
+        .filter(|d| *d > 0.0)
+        .collect();
     if d.is_empty() {
         return None;
     }
@@ -359,11 +383,15 @@ fn collect(seqs: &[&Sequence], opts: &MountingOptions) -> Result<Evidence> {
         for k in 0..gt.len().saturating_sub(1) {
             let (a, b) = (&gt[k], &gt[k + 1]);
             let regular = (b.t_s - a.t_s) < 1.5 * gt_step;
-            let st = regular.then(|| step_integrals(imu, imu_period, a, b)).flatten();
+            let st = regular
+                .then(|| step_integrals(imu, imu_period, a, b))
+                .flatten();
             match st {
                 Some(st) => {
-                    let phi_gt = log_so3(&(a.orientation.to_rotation_matrix().matrix().transpose()
-                        * b.orientation.to_rotation_matrix().matrix()));
+                    let phi_gt = log_so3(
+                        &(a.orientation.to_rotation_matrix().matrix().transpose()
+                            * b.orientation.to_rotation_matrix().matrix()),
+                    );
                     let inc = gyro_increment(imu, imu_period, a.t_s, b.t_s, 0.0)
                         .expect("covered, as the step integrals were");
                     ev.gyro.push(GyroBlock {
@@ -463,6 +491,9 @@ fn rms(v: &[f64]) -> f64 {
 
 /// Gauss–Newton over `δ` (`R ← R Exp(δ)`), the gyro biases (if `wg > 0`) and the accelerometer
 /// biases (if `wa > 0`). `keep_*` select the blocks used.
+// The weights and masks are the three fits' (gyro-only, accelerometer-only, joint) only
+// differences; a struct for them would be read at one call site each.
+#[allow(clippy::too_many_arguments)]
 fn gauss_newton(
     ev: &Evidence,
     nseq: usize,
@@ -477,27 +508,28 @@ fn gauss_newton(
     for _ in 0..iterations {
         let mut h = DMatrix::<f64>::zeros(n, n);
         let mut g = DVector::<f64>::zeros(n);
-        let mut add = |j_rot: Matrix3<f64>, j_b: Option<(usize, Matrix3<f64>)>, r: Vector3<f64>, w: f64| {
-            // Columns: 0..3 rotation, then the bias block's 3 columns.
-            let mut cols: Vec<(usize, Matrix3<f64>)> = vec![(0, j_rot)];
-            if let Some(b) = j_b {
-                cols.push(b);
-            }
-            for &(ci, ref ji) in &cols {
-                let gi = ji.transpose() * r * w;
-                for a in 0..3 {
-                    g[ci + a] += gi[a];
+        let mut add =
+            |j_rot: Matrix3<f64>, j_b: Option<(usize, Matrix3<f64>)>, r: Vector3<f64>, w: f64| {
+                // Columns: 0..3 rotation, then the bias block's 3 columns.
+                let mut cols: Vec<(usize, Matrix3<f64>)> = vec![(0, j_rot)];
+                if let Some(b) = j_b {
+                    cols.push(b);
                 }
-                for &(cj, ref jj) in &cols {
-                    let hij = ji.transpose() * jj * w;
+                for &(ci, ref ji) in &cols {
+                    let gi = ji.transpose() * r * w;
                     for a in 0..3 {
-                        for b in 0..3 {
-                            h[(ci + a, cj + b)] += hij[(a, b)];
+                        g[ci + a] += gi[a];
+                    }
+                    for &(cj, ref jj) in &cols {
+                        let hij = ji.transpose() * jj * w;
+                        for a in 0..3 {
+                            for b in 0..3 {
+                                h[(ci + a, cj + b)] += hij[(a, b)];
+                            }
                         }
                     }
                 }
-            }
-        };
+            };
         if wg > 0.0 {
             for (b, _) in ev.gyro.iter().zip(keep_g).filter(|(_, k)| **k) {
                 let v = b.phi_imu - s.bg[b.seq] * b.dt;
@@ -582,7 +614,11 @@ fn angle_between(a: &Matrix3<f64>, b: &Matrix3<f64>) -> f64 {
 }
 
 /// The fits of one set of sequences (all pooled): gyro-only, accelerometer-only, joint.
-fn fit_all(ev: &Evidence, nseq: usize, opts: &MountingOptions) -> (State, State, State, Vec<bool>, Vec<bool>) {
+fn fit_all(
+    ev: &Evidence,
+    nseq: usize,
+    opts: &MountingOptions,
+) -> (State, State, State, Vec<bool>, Vec<bool>) {
     let r0 = wahba(ev.gyro.iter().map(|b| (b.phi_gt, b.phi_imu)));
     let zero = State {
         r: r0,
@@ -594,13 +630,34 @@ fn fit_all(ev: &Evidence, nseq: usize, opts: &MountingOptions) -> (State, State,
     let none_a = vec![false; ev.accel.len()];
     let none_g = vec![false; ev.gyro.len()];
     // Gyro only, then once more without its outliers.
-    let sg = gauss_newton(ev, nseq, zero.clone(), 1.0, 0.0, &all_g, &none_a, opts.iterations);
+    let sg = gauss_newton(
+        ev,
+        nseq,
+        zero.clone(),
+        1.0,
+        0.0,
+        &all_g,
+        &none_a,
+        opts.iterations,
+    );
     let keep_g = inliers(
-        &ev.gyro.iter().map(|b| gyro_residual(b, &sg).norm()).collect::<Vec<_>>(),
+        &ev.gyro
+            .iter()
+            .map(|b| gyro_residual(b, &sg).norm())
+            .collect::<Vec<_>>(),
         opts.outlier_rms,
     );
     let sg = gauss_newton(ev, nseq, sg, 1.0, 0.0, &keep_g, &none_a, opts.iterations);
-    let sa = gauss_newton(ev, nseq, zero.clone(), 0.0, 1.0, &none_g, &all_a, opts.iterations);
+    let sa = gauss_newton(
+        ev,
+        nseq,
+        zero.clone(),
+        0.0,
+        1.0,
+        &none_g,
+        &all_a,
+        opts.iterations,
+    );
     let keep_a = inliers(
         &ev.accel
             .iter()
@@ -670,7 +727,11 @@ fn offset_scan(seqs: &[&Sequence], opts: &MountingOptions) -> (f64, f64, f64) {
             best = (tau, e);
         }
     }
-    (best.0, best.1, offset_residual(seqs, 0.0).unwrap_or(f64::NAN))
+    (
+        best.0,
+        best.1,
+        offset_residual(seqs, 0.0).unwrap_or(f64::NAN),
+    )
 }
 
 /// Estimates `R_gt_imu` (see the module documentation) from `seqs`, pooled, and reports each
@@ -750,10 +811,9 @@ impl MountingReport {
     pub fn alignment(&self) -> GroundTruthAlignment {
         let q = self.joint.rotation_xyzw;
         let round = |v: f64, d: f64| (v * d).round() / d;
-        let qn = q.map(|v| round(v, 1e6));
-        let n = qn.iter().map(|v| v * v).sum::<f64>().sqrt();
         GroundTruthAlignment {
-            rotation_gt_imu_xyzw: Some(qn.map(|v| v / n)),
+            // Six decimals (1e-6 rad); `rotation()` renormalises.
+            rotation_gt_imu_xyzw: Some(q.map(|v| round(v, 1e6))),
             imu_time_offset_s: if self.offsets_applied {
                 self.sequences
                     .iter()
@@ -796,7 +856,10 @@ impl MountingReport {
         let _ = writeln!(
             s,
             "gyro-only vs accel-only rotation: {:.2}°; blocks: {} gyro steps, {} accelerometer segments ({baseline_s} s baseline); IMU clocks shifted by their offsets: {}",
-            self.gyro_vs_accel_deg, self.joint.gyro_blocks, self.joint.accel_blocks, self.offsets_applied
+            self.gyro_vs_accel_deg,
+            self.joint.gyro_blocks,
+            self.joint.accel_blocks,
+            self.offsets_applied
         );
         let _ = writeln!(
             s,
@@ -874,10 +937,12 @@ pub fn run(args: MountingArgs) -> Result<()> {
     if let Some(path) = &args.write {
         let a = report.alignment();
         let mut text = format!(
-            "# Ground-truth alignment of {} estimated by `icd-data mounting` (gyro and accelerometer\n\
-             # against the ground truth; icd-data/src/mounting.rs). Joint fit: {:.2}° from identity,\n\
-             # gyro residual {:.4} rad per ground-truth step, gyro-only vs accelerometer-only {:.2}°.\n",
+            "# Ground-truth alignment of {} ({} sequences) estimated by `icd-data mounting`\n\
+             # (gyro and accelerometer against the ground truth; icd-data/src/mounting.rs). Joint fit:\n\
+             # {:.2}° from identity, gyro residual {:.4} rad per ground-truth step, gyro-only vs\n\
+             # accelerometer-only {:.2}°.\n",
             args.data.display(),
+            report.sequences.len(),
             report.joint.angle_deg,
             report.joint.gyro_rms_rad,
             report.gyro_vs_accel_deg

@@ -51,8 +51,8 @@
 use crate::dataset::{Dataset, nominal_imu_rate_hz};
 use crate::error::{DataError, Result};
 use crate::formats;
-use crate::split::{DatasetSplit, Role, SplitDurations, SplitSpec};
 use crate::mounting::GroundTruthAlignment;
+use crate::split::{DatasetSplit, Role, SplitDurations, SplitSpec};
 use crate::types::{ImuSample, Sequence, interpolate_pose};
 use nalgebra::UnitQuaternion;
 use rand::SeedableRng;

@@ -366,3 +366,114 @@ fn shuffled_order_is_a_seeded_permutation() {
     sorted.sort();
     assert_eq!(sorted, (0..100).collect::<Vec<_>>());
 }
+
+/// A body turning at a constant yaw rate `w` while moving at a constant world velocity `v`:
+/// `R(t) = R_z(w t)`, `p(t) = v t`. Over `[t0, t0 + 1]` the world displacement is `v` and the
+/// displacement in the body frame at the window's end is `R_z(w (t0 + 1))ᵀ v`, by hand.
+fn turning_sequence(v: Vector3<f64>, w: f64, tau: f64, r_gt_imu: UnitQuaternion<f64>) -> Sequence {
+    // Ground truth of a frame `gt` on a clock `tau` ahead of the IMU's: the IMU attitude is
+    // R_z(w t), so the ground truth's is R_z(w t)·R_gt_imuᵀ, stamped t + tau.
+    Sequence {
+        name: "turn".into(),
+        imu: (0..=6000).map(|i| imu_sample(i as f64 / 1000.0)).collect(),
+        groundtruth: (0..=3000)
+            .map(|i| {
+                let t = i as f64 / 500.0;
+                PoseSample {
+                    t_s: t + tau,
+                    position_m: v * t,
+                    orientation: UnitQuaternion::from_euler_angles(0.0, 0.0, w * t)
+                        * r_gt_imu.inverse(),
+                }
+            })
+            .collect(),
+        ..Default::default()
+    }
+}
+
+#[test]
+fn body_frame_targets_of_a_turning_body_by_hand() {
+    let v = Vector3::new(2.0, -1.0, 0.5);
+    let w = 0.8;
+    let ds = dataset(vec![turning_sequence(
+        v,
+        w,
+        0.0,
+        UnitQuaternion::identity(),
+    )]);
+    let sp = DatasetSplit {
+        sequences: vec![split("turn", &[(0.0, 6.0, Role::Test)])],
+    };
+    let set = build_windows(&ds, &sp, &WindowConfig::default()).unwrap();
+    assert_eq!(set.test.len(), 6); // starts 0, 1, …, 5 s (test stride 1 s; the last ends at 6 s)
+    for win in &set.test {
+        let t_end = win.t_end_s;
+        let r_end = UnitQuaternion::from_euler_angles(0.0, 0.0, w * t_end);
+        let want = r_end.inverse_transform_vector(&v);
+        for k in 0..3 {
+            assert!((win.displacement_m[k] as f64 - v[k]).abs() < 1e-5);
+            assert!(
+                (win.displacement_body_m[k] as f64 - want[k]).abs() < 1e-5,
+                "window at {}: {:?} vs {want:?}",
+                win.t_start_s,
+                win.displacement_body_m
+            );
+        }
+        // The end orientation is the body's at t_end (slerp between 500-Hz samples).
+        let q = win.end_orientation;
+        let got = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+            q[3] as f64,
+            q[0] as f64,
+            q[1] as f64,
+            q[2] as f64,
+        ));
+        assert!(got.angle_to(&r_end) < 1e-6);
+    }
+}
+
+#[test]
+fn ground_truth_alignment_undoes_a_rotation_and_a_clock_offset() {
+    use icd_data::mounting::GroundTruthAlignment;
+    let v = Vector3::new(1.5, 0.5, -0.2);
+    let w = 0.6;
+    let r_gt_imu = UnitQuaternion::from_euler_angles(0.05, -0.03, 0.4);
+    let tau = 0.137;
+    let ds = dataset(vec![turning_sequence(v, w, tau, r_gt_imu)]);
+    let sp = DatasetSplit {
+        sequences: vec![split("turn", &[(0.5, 5.5, Role::Test)])],
+    };
+    let q = r_gt_imu.quaternion();
+    let aligned = WindowConfig {
+        gt_alignment: Some(GroundTruthAlignment {
+            rotation_gt_imu_xyzw: Some([q.i, q.j, q.k, q.w]),
+            imu_time_offset_s: [("turn".to_string(), tau)].into_iter().collect(),
+        }),
+        ..WindowConfig::default()
+    };
+    let set = build_windows(&ds, &sp, &aligned).unwrap();
+    assert!(!set.test.is_empty());
+    for win in &set.test {
+        // On the IMU clock and in the IMU frame, as if the ground truth were the IMU's.
+        let r_end = UnitQuaternion::from_euler_angles(0.0, 0.0, w * win.t_end_s);
+        let want = r_end.inverse_transform_vector(&v);
+        for k in 0..3 {
+            assert!((win.displacement_body_m[k] as f64 - want[k]).abs() < 1e-5);
+        }
+    }
+    // Without the alignment the body-frame target is in the wrong frame.
+    let raw = build_windows(&ds, &sp, &WindowConfig::default()).unwrap();
+    let win = &raw.test[0];
+    let r_end = UnitQuaternion::from_euler_angles(0.0, 0.0, w * win.t_end_s);
+    let want = r_end.inverse_transform_vector(&v);
+    assert!((0..3).any(|k| (win.displacement_body_m[k] as f64 - want[k]).abs() > 0.05));
+    // Offsets for some sequences but not this one: an error naming it.
+    let other = WindowConfig {
+        gt_alignment: Some(GroundTruthAlignment {
+            rotation_gt_imu_xyzw: None,
+            imu_time_offset_s: [("elsewhere".to_string(), 0.1)].into_iter().collect(),
+        }),
+        ..WindowConfig::default()
+    };
+    let err = build_windows(&ds, &sp, &other).unwrap_err().to_string();
+    assert!(err.contains("turn"), "{err}");
+}

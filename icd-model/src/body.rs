@@ -134,7 +134,10 @@ pub fn body_input(imu: &[f32], q_world_body_end_xyzw: [f64; 4], window_s: f64) -
 /// # Panics
 /// If `imu.len()` is not a multiple of 6.
 pub fn body_input_from_gravity(imu: &[f32], gravity_end_body: [f64; 3], window_s: f64) -> Vec<f32> {
-    assert!(imu.len().is_multiple_of(IMU_CHANNELS), "imu is 6 × T values");
+    assert!(
+        imu.len().is_multiple_of(IMU_CHANNELS),
+        "imu is 6 × T values"
+    );
     let t = imu.len() / IMU_CHANNELS;
     let mut out = Vec::with_capacity((IMU_CHANNELS + GRAVITY_CHANNELS) * t);
     out.extend_from_slice(imu);
@@ -144,4 +147,110 @@ pub fn body_input_from_gravity(imu: &[f32], gravity_end_body: [f64; 3], window_s
         window_s / t as f64,
     ));
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn close(a: [f64; 3], b: [f64; 3], tol: f64) -> bool {
+        a.iter().zip(b).all(|(x, y)| (x - y).abs() < tol)
+    }
+
+    #[test]
+    fn gravity_in_body_by_hand() {
+        // Level: straight down. Rolled +90° about x: body y points down, so ĝ_b = (0, −1, 0)
+        // ... R_x(90°)ᵀ (0, 0, −1) = (0, −1, 0)? R_x(θ)ᵀ e_z = (0, −sin θ, cos θ)·(−1) → (0, 1, 0)·…
+        assert!(close(
+            gravity_in_body([0.0, 0.0, 0.0, 1.0]),
+            [0.0, 0.0, -1.0],
+            1e-15
+        ));
+        let h = std::f64::consts::FRAC_1_SQRT_2;
+        // R_x(90°): body z = world −y, body y = world z. Gravity (world −z) = body −y.
+        assert!(close(
+            gravity_in_body([h, 0.0, 0.0, h]),
+            [0.0, -1.0, 0.0],
+            1e-15
+        ));
+        // R_y(90°): body x = world −z, so gravity is body +x.
+        assert!(close(
+            gravity_in_body([0.0, h, 0.0, h]),
+            [1.0, 0.0, 0.0],
+            1e-15
+        ));
+        // Yaw changes nothing.
+        let (s, c) = (0.7f64 / 2.0).sin_cos();
+        assert!(close(
+            gravity_in_body([0.0, 0.0, s, c]),
+            [0.0, 0.0, -1.0],
+            1e-15
+        ));
+        // A non-unit quaternion is normalised.
+        assert!(close(
+            gravity_in_body([0.0, 2.0, 0.0, 2.0]),
+            [1.0, 0.0, 0.0],
+            1e-15
+        ));
+    }
+
+    #[test]
+    fn gravity_channels_follow_a_constant_roll_rate_exactly() {
+        // ω = (w, 0, 0) for the whole window: R(t_j) = R_end · R_x(w (T − j) Δt)ᵀ, so
+        // ĝ(t_j) = R_x(w (T − j) Δt) ĝ_end; with ĝ_end = (0, 0, −1):
+        // R_x(a) (0, 0, −1) = (0, sin a, −cos a).
+        let (t, w, window_s) = (100usize, 1.3f64, 1.0);
+        let dt = window_s / t as f64;
+        let mut gyro = vec![0.0f32; 3 * t];
+        gyro[..t].fill(w as f32);
+        let ch = gravity_channels(&gyro, [0.0, 0.0, -1.0], dt);
+        for j in [0, 1, 50, 99] {
+            let a = (w as f32 as f64) * (t - j) as f64 * dt;
+            let want = [0.0, a.sin(), -a.cos()];
+            let got = [ch[j] as f64, ch[t + j] as f64, ch[2 * t + j] as f64];
+            assert!(close(got, want, 2e-7), "sample {j}: {got:?} vs {want:?}");
+        }
+        // Zero rate: every sample is the end direction.
+        let ch = gravity_channels(&vec![0.0; 3 * t], [0.6, 0.0, -0.8], dt);
+        assert!(ch[..t].iter().all(|&v| v == 0.6f32) && ch[2 * t..].iter().all(|&v| v == -0.8f32));
+    }
+
+    #[test]
+    fn large_steps_use_the_exact_rotation() {
+        // θ = 0.5 rad per step (above the series threshold) about z on ĝ = (1, 0, 0).
+        let ch = gravity_channels(&[0.0, 0.0, 0.5], [1.0, 0.0, 0.0], 1.0);
+        assert!(close(
+            [ch[0] as f64, ch[1] as f64, ch[2] as f64],
+            [0.5f64.cos(), 0.5f64.sin(), 0.0],
+            1e-7
+        ));
+        // Series and exact form agree at the threshold.
+        let phi: [f64; 3] = [0.006, -0.005, 0.0045];
+        let v: [f64; 3] = [0.3, -0.2, 0.93];
+        let th = (phi[0] * phi[0] + phi[1] * phi[1] + phi[2] * phi[2]).sqrt();
+        let k = phi.map(|c| c / th);
+        let kxv = [
+            k[1] * v[2] - k[2] * v[1],
+            k[2] * v[0] - k[0] * v[2],
+            k[0] * v[1] - k[1] * v[0],
+        ];
+        let kdv = k[0] * v[0] + k[1] * v[1] + k[2] * v[2];
+        let exact: [f64; 3] = std::array::from_fn(|i| {
+            v[i] * th.cos() + kxv[i] * th.sin() + k[i] * kdv * (1.0 - th.cos())
+        });
+        assert!(close(rotate_by_vector(phi, v), exact, 1e-15));
+    }
+
+    #[test]
+    fn body_input_is_imu_then_gravity() {
+        let t = 4;
+        let imu: Vec<f32> = (0..6 * t).map(|i| i as f32 * 0.01).collect();
+        let x = body_input(&imu, [0.0, 0.0, 0.0, 1.0], 1.0);
+        assert_eq!(x.len(), 9 * t);
+        assert_eq!(&x[..6 * t], &imu[..]);
+        assert_eq!(
+            &x[6 * t..],
+            &gravity_channels(&imu[3 * t..], [0.0, 0.0, -1.0], 0.25)[..]
+        );
+    }
 }

@@ -33,9 +33,13 @@ pub enum ModelError {
         channel: usize,
         sample: usize,
     },
-    #[error("this export is the `body` formulation: each window needs the orientation at its end (predict_body)")]
+    #[error(
+        "this export is the `body` formulation: each window needs the orientation at its end (predict_body)"
+    )]
     NeedsOrientation,
-    #[error("this export is the `paper` formulation: it takes IMU windows alone (predict), not orientations")]
+    #[error(
+        "this export is the `paper` formulation: it takes IMU windows alone (predict), not orientations"
+    )]
     NotBody,
     #[error("window {index}: orientation {q:?} is not a unit quaternion [x, y, z, w]")]
     BadOrientation { index: usize, q: [f64; 4] },

@@ -4,9 +4,12 @@
 //!
 //! * [`WEIGHTS_FILE`] (`model.bpk`): the parameters in Burn's burnpack format;
 //! * [`METADATA_FILE`] (`metadata.json`): [`ExportMetadata`] — the network config (so the exact
-//!   module can be rebuilt), `T`, IMU rate, window length, the per-channel input normalisation
-//!   computed on the training windows, and provenance (dataset, training profile, git revision,
-//!   Burn version).
+//!   module can be rebuilt, its `formulation` included), `T`, IMU rate, window length, the
+//!   per-channel input normalisation computed on the training windows (6 channels, 9 for
+//!   `body`), the variance calibration fitted on the validation windows
+//!   ([`VarianceCalibration`]), how the exported epoch was chosen, and provenance (dataset,
+//!   training profile, git revision, Burn version). Files written before issue 14 have no
+//!   `formulation`, calibration or selection: they load as the `paper` network with raw σ.
 //!
 //! A run directory keeps its export in [`EXPORT_DIR`] (`export/`); the loaders accept either.
 

@@ -220,7 +220,11 @@ impl IcdNetPredictor {
     }
 
     /// One `body` window ([`predict_body`](Self::predict_body)) on the single-window path.
-    pub fn predict_body_one(&self, imu: &[f32], orientation_end_xyzw: [f64; 4]) -> Result<Prediction> {
+    pub fn predict_body_one(
+        &self,
+        imu: &[f32],
+        orientation_end_xyzw: [f64; 4],
+    ) -> Result<Prediction> {
         Ok(self.predict_body(&[BodyWindow {
             imu,
             orientation_end_xyzw,

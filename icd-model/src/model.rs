@@ -16,6 +16,17 @@
 //! sizes of the measured proof model in `rust-notes.md` §1.8 (FC1 = 256, FC2 = 128, dropout 0.1,
 //! LeakyReLU slope 0.01: 3,555,649 parameters at T = 1000), so the speed figures compare.
 //!
+//! # The `body` formulation (issue 14, DESIGN.md §7)
+//!
+//! [`Formulation::Body`] adds three input channels, the gravity direction in the body frame at
+//! each sample (`x [B, 9, T]`, made by [`crate::body`]), and predicts the displacement in the
+//! body frame at the window's end. Where the gravity channels enter is [`GravityInput`]: into
+//! both conv branches (`[2, 12, C]` conv weight, each branch seeing its 3 channels and the 3
+//! gravity channels), into FC1's raw rows (`[9·T, fc1]`), or both (the default,
+//! 4,323,733 parameters at T = 1000). Everything else, heads and loss included, is the paper's;
+//! the `paper` network is built, initialised and run exactly as before (same weights for the
+//! same seed).
+//!
 //! # Why the convolutions are matrix products
 //!
 //! A kernel-2 / stride-2 convolution sees disjoint sample pairs, so it is exactly a reshape
@@ -41,8 +52,8 @@ use burn::nn::{LayerNorm, LayerNormConfig, Linear};
 use burn::prelude::*;
 use burn::tensor::activation::leaky_relu;
 use rand::{Rng, RngExt, SeedableRng};
-use serde::{Deserialize, Serialize};
 use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
 
 use crate::error::{ModelError, Result};
 
@@ -81,7 +92,8 @@ impl Formulation {
 }
 
 /// How the three gravity-direction channels of the `body` formulation enter the network
-/// (ignored by `paper`). Measured in icd-train's README ("How gravity enters").
+/// (ignored by `paper`). Measured in icd-train's README ("How gravity enters"): `conv_and_raw`
+/// (the default) had the lowest validation error, at 1.23× the paper's training-step time.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum GravityInput {
@@ -89,12 +101,12 @@ pub enum GravityInput {
     /// three channels and the gravity direction, kernel 2 / stride 2: `Conv1D(6 → C)`), so the
     /// first layer can form `f + g·ĝ`, the body-frame kinematic acceleration. FC1 keeps the
     /// paper's size (its inputs are the conv features and the 6-channel raw window).
-    #[default]
     Conv,
     /// Appended to the raw window that FC1 sees (`9·T` instead of `6·T` rows of FC1); the
     /// convolutions stay the paper's.
     Raw,
-    /// Both of the above.
+    /// Both of the above (default).
+    #[default]
     ConvAndRaw,
 }
 
@@ -175,7 +187,7 @@ pub struct IcdNetConfig {
     #[serde(default)]
     pub formulation: Formulation,
     /// Where the gravity channels of the `body` formulation enter ([`GravityInput`]; default
-    /// `conv`). Ignored by `paper`.
+    /// `conv_and_raw`). Ignored by `paper`.
     #[serde(default)]
     pub gravity_input: GravityInput,
 }
@@ -195,7 +207,7 @@ impl IcdNetConfig {
             log_var_min: default_log_var_min(),
             log_var_max: default_log_var_max(),
             formulation: Formulation::Paper,
-            gravity_input: GravityInput::Conv,
+            gravity_input: GravityInput::ConvAndRaw,
         }
     }
 

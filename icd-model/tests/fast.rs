@@ -49,16 +49,18 @@ fn assert_close(got: f32, want: f32, what: &str) {
 fn check(cfg: &IcdNetConfig, seed: u64, windows: usize) {
     let net = network(cfg, seed);
     let t = cfg.samples;
+    let ch = cfg.input_channels();
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let x = random(&mut rng, windows * 6 * t, -3.0, 3.0);
+    let x = random(&mut rng, windows * ch * t, -3.0, 3.0);
     let out = net.forward(Tensor::from_data(
-        TensorData::new(x.clone(), [windows, 6, t]),
+        TensorData::new(x.clone(), [windows, ch, t]),
         &dev(),
     ));
     let (d, lv) = (vals(out.displacement), vals(out.log_var));
     let fast = FastForward::new(&net);
+    assert_eq!(fast.input_channels(), ch);
     for w in 0..windows {
-        let (fd, flv) = fast.forward(&x[w * 6 * t..(w + 1) * 6 * t]);
+        let (fd, flv) = fast.forward(&x[w * ch * t..(w + 1) * ch * t]);
         for k in 0..3 {
             assert_close(
                 fd[k],
@@ -92,6 +94,27 @@ fn fast_forward_matches_module_other_rates_and_sizes() {
         3,
         4,
     );
+}
+
+#[test]
+fn fast_forward_matches_module_body_formulation() {
+    use icd_model::{Formulation, GravityInput};
+    for g in [
+        GravityInput::Conv,
+        GravityInput::Raw,
+        GravityInput::ConvAndRaw,
+    ] {
+        let body = |cfg: IcdNetConfig| {
+            cfg.with_formulation(Formulation::Body)
+                .with_gravity_input(g)
+        };
+        check(&body(IcdNetConfig::new(1000)), 7, 2);
+        check(
+            &body(IcdNetConfig::new(120).with_fc1(33).with_fc2(17)),
+            8,
+            3,
+        );
+    }
 }
 
 #[test]

@@ -34,7 +34,9 @@ fn dense(x: &[f64], w: &[f32], b: &[f32], d_out: usize) -> Vec<f64> {
 }
 
 /// The paper's forward pass written out with loops, reading the weights of `net`.
-/// Returns (velocities [T/2·3], displacement [3], log_var [3]) for one window `x [6·T]`.
+/// Returns (velocities [T/2·3], displacement [3], log_var [3]) for one window `x [C·T]`
+/// (C = 6; 9 for the body formulation, whose gravity channels 6–8 are three more inputs of
+/// both conv branches and/or more raw rows of FC1, as its `gravity_input` says).
 fn reference_forward(
     net: &IcdNet,
     cfg: &IcdNetConfig,
@@ -43,25 +45,28 @@ fn reference_forward(
     let t = cfg.samples;
     let steps = t / 2;
     let c = cfg.conv_channels;
-    let cw = vals(net.conv_weight.val()); // [2, 6, C]: (branch, 2·in + tap, out)
+    let ni = cfg.conv_inputs(); // 6, or 12 with gravity in the convolutions
+    let cw = vals(net.conv_weight.val()); // [2, ni, C]: (branch, 2·in + tap, out)
     let cb = vals(net.conv_bias.val()); // [2, 1, C]
-    // Conv1d(3 → C, kernel 2, stride 2) per branch: y[o, s] = b[o] + Σ_i Σ_k w[o, i, k]·x[i, 2s + k].
+    // Conv1d(3 → C, kernel 2, stride 2) per branch: y[o, s] = b[o] + Σ_i Σ_k w[o, i, k]·x[i, 2s + k],
+    // the inputs i being the branch's 3 channels, then (body) the 3 gravity channels.
     let mut features = Vec::new();
     for br in 0..2 {
         for s in 0..steps {
             for o in 0..c {
                 let mut y = cb[br * c + o] as f64;
-                for i in 0..3 {
+                for i in 0..ni / 2 {
+                    let channel = if i < 3 { 3 * br + i } else { 6 + (i - 3) };
                     for k in 0..2 {
-                        let w = cw[br * 6 * c + (2 * i + k) * c + o] as f64;
-                        y += w * x[(3 * br + i) * t + 2 * s + k] as f64;
+                        let w = cw[br * ni * c + (2 * i + k) * c + o] as f64;
+                        y += w * x[channel * t + 2 * s + k] as f64;
                     }
                 }
                 features.push(leaky(y, cfg.leaky_slope));
             }
         }
     }
-    features.extend(x.iter().map(|&v| v as f64));
+    features.extend(x[..cfg.raw_channels() * t].iter().map(|&v| v as f64));
     assert_eq!(features.len(), cfg.fc1_input());
 
     // FC1 on the concatenation: its weight is the conv rows stacked on the raw rows.
@@ -162,6 +167,78 @@ fn forward_matches_independent_reference() {
             );
         }
     }
+}
+
+#[test]
+fn body_networks_match_the_independent_reference() {
+    use icd_model::{Formulation, GravityInput};
+    for (g, conv_in, raw_rows) in [
+        (GravityInput::Conv, 12, 6 * 20),
+        (GravityInput::Raw, 6, 9 * 20),
+        (GravityInput::ConvAndRaw, 12, 9 * 20),
+    ] {
+        let cfg = IcdNetConfig::new(20)
+            .with_fc1(16)
+            .with_fc2(8)
+            .with_formulation(Formulation::Body)
+            .with_gravity_input(g);
+        let net = cfg.init(&dev(), 4).unwrap();
+        assert_eq!(net.conv_weight.val().dims(), [2, conv_in, 7], "{g:?}");
+        assert_eq!(net.fc1_raw.weight.val().dims(), [raw_rows, 16], "{g:?}");
+        let (b, t) = (2, 20);
+        use rand::RngExt;
+        let mut rng = ChaCha8Rng::seed_from_u64(12);
+        let x: Vec<f32> = (0..b * 9 * t)
+            .map(|_| rng.random::<f32>() * 4.0 - 2.0)
+            .collect();
+        let out = net.forward(Tensor::from_data(
+            TensorData::new(x.clone(), [b, 9, t]),
+            &dev(),
+        ));
+        let d = vals(out.displacement);
+        let lv = vals(out.log_var);
+        for w in 0..b {
+            let (_, rd, rlv) = reference_forward(&net, &cfg, &x[w * 9 * t..(w + 1) * 9 * t]);
+            for k in 0..3 {
+                assert!(
+                    (d[3 * w + k] as f64 - rd[k]).abs() < 1e-4,
+                    "{g:?} displacement {w}/{k}"
+                );
+                assert!(
+                    (lv[3 * w + k] as f64 - rlv[k]).abs() < 1e-4,
+                    "{g:?} log var {w}/{k}"
+                );
+            }
+        }
+        // The gravity channels matter: changing them changes the output.
+        let mut x2 = x.clone();
+        for v in &mut x2[6 * t..9 * t] {
+            *v += 0.5;
+        }
+        let d2 = vals(
+            net.forward(Tensor::from_data(TensorData::new(x2, [b, 9, t]), &dev()))
+                .displacement,
+        );
+        assert!(
+            d2.iter().zip(&d).any(|(a, b)| (a - b).abs() > 1e-4),
+            "{g:?}"
+        );
+    }
+}
+
+#[test]
+fn paper_network_and_weights_are_unchanged_by_the_body_formulation() {
+    // The paper config draws exactly the same weights whatever gravity_input says (it is
+    // ignored), and its shapes are the paper's.
+    let a = IcdNetConfig::new(20).with_fc1(16).with_fc2(8);
+    let b = a.clone().with_gravity_input(icd_model::GravityInput::Conv);
+    let (na, nb) = (a.init(&dev(), 5).unwrap(), b.init(&dev(), 5).unwrap());
+    assert_eq!(na.conv_weight.val().dims(), [2, 6, 7]);
+    assert_eq!(vals(na.fc1_raw.weight.val()), vals(nb.fc1_raw.weight.val()));
+    assert_eq!(
+        icd_model::export::model_to_bytes(&na).unwrap(),
+        icd_model::export::model_to_bytes(&nb).unwrap()
+    );
 }
 
 #[test]

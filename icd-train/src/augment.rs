@@ -163,7 +163,11 @@ impl Perturbation {
 
 /// Perturbs one raw `6 × T` window in place (biases and noise, drawn from `rng` after the
 /// per-window part) and returns the per-window perturbation (for the gravity tilt).
-pub fn perturb_raw(cfg: &AugmentationConfig, imu: &mut [f32], rng: &mut ChaCha8Rng) -> Perturbation {
+pub fn perturb_raw(
+    cfg: &AugmentationConfig,
+    imu: &mut [f32],
+    rng: &mut ChaCha8Rng,
+) -> Perturbation {
     let p = Perturbation::draw(cfg, rng);
     let t = imu.len() / 6;
     for (c, chunk) in imu.chunks_exact_mut(t).enumerate() {
@@ -173,7 +177,11 @@ pub fn perturb_raw(cfg: &AugmentationConfig, imu: &mut [f32], rng: &mut ChaCha8R
             (p.gyro_bias_rad_s[c - 3], cfg.gyro_noise_rad_s)
         };
         for v in chunk.iter_mut() {
-            let noise = if sigma > 0.0 { sigma * normal(rng) } else { 0.0 };
+            let noise = if sigma > 0.0 {
+                sigma * normal(rng)
+            } else {
+                0.0
+            };
             *v = (*v as f64 + bias + noise) as f32;
         }
     }

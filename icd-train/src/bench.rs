@@ -234,3 +234,175 @@ impl BenchResult {
         )
     }
 }
+
+/// One variant of [`formulations`]: a name and its network.
+fn variant_configs(samples: usize) -> Vec<(&'static str, IcdNetConfig)> {
+    use icd_model::{Formulation, GravityInput};
+    let paper = TrainConfig::profile(Profile::Paper, 0)
+        .model
+        .network(samples, 1.0);
+    let body = |g| {
+        paper
+            .clone()
+            .with_formulation(Formulation::Body)
+            .with_gravity_input(g)
+    };
+    vec![
+        ("paper", paper.clone()),
+        ("body conv", body(GravityInput::Conv)),
+        ("body raw", body(GravityInput::Raw)),
+        ("body conv_and_raw", body(GravityInput::ConvAndRaw)),
+    ]
+}
+
+/// Training-step time of each formulation (issue 14: `body` within 1.3× of `paper`) and batch-1
+/// inference latency, interleaved step by step so machine load hits all alike. A training step
+/// here is what the trainer does per batch: build the batch from normalised examples
+/// (`data::input_batch`; for `body` with the profile's augmentation and the gravity channels),
+/// forward with dropout, full phase-2 loss, backward, fused AdamW step. Inference is
+/// `predict_one` (paper) or `predict_body_one` (body) through the single-window path.
+pub fn formulations(backend: BackendKind, steps: usize, calls: usize) -> Result<String> {
+    use crate::augment::AugmentationConfig;
+    use crate::data::{RawWindow, TrainingData, input_batch};
+    let samples = 1000;
+    let batch = 64;
+    let plain = backend.device()?;
+    let ad = plain.clone().autodiff();
+    let mut rng = ChaCha8Rng::seed_from_u64(2);
+    // Random but plausible windows (gravity on acc z, small rates), one batch's worth.
+    let raw: Vec<RawWindow> = (0..batch)
+        .map(|_| RawWindow {
+            imu: (0..6 * samples)
+                .map(|i| {
+                    let c = i / samples;
+                    let base = if c == 2 { 9.81 } else { 0.0 };
+                    base + rng.random_range(-1.0f32..1.0)
+                })
+                .collect(),
+            displacement_m: [0.5, -0.2, 0.1],
+            gravity_end: Some([0.05, -0.03, -0.998]),
+        })
+        .collect();
+    let weights = LossWeights::paper_phase2();
+    let o = TrainConfig::profile(Profile::Paper, 0).optimizer;
+    let variants = variant_configs(samples);
+    struct Slot {
+        name: &'static str,
+        data: TrainingData,
+        model: Option<IcdNet>,
+        optim: FusedAdamW,
+        aug: AugmentationConfig,
+        seconds: f64,
+        predictor: IcdNetPredictor,
+        infer: Vec<f64>,
+        params: usize,
+    }
+    let mut slots = Vec::new();
+    for (name, cfg) in variants {
+        let data = TrainingData::from_raw_formulation(
+            cfg.formulation,
+            samples,
+            1000.0,
+            1.0,
+            raw.clone(),
+            raw[..4].to_vec(),
+            vec![],
+            "bench".into(),
+        )?;
+        let model = cfg.init(&ad, 0)?;
+        let params = model.num_params();
+        let meta = ExportMetadata {
+            format_version: FORMAT_VERSION,
+            model: cfg.clone(),
+            rate_hz: 1000.0,
+            normalization: data.normalization.clone(),
+            num_params: params,
+            dataset: "benchmark (random)".into(),
+            profile: "bench".into(),
+            seed: 0,
+            epochs_trained: 0,
+            selected_epoch: 0,
+            git_revision: None,
+            burn_version: BURN_VERSION.into(),
+            trained_backend: backend.name().into(),
+            variance_calibration: None,
+            selection: None,
+        };
+        let predictor = IcdNetPredictor::from_parts(cfg.init(&plain, 0)?, meta, plain.clone());
+        slots.push(Slot {
+            name,
+            aug: if name == "paper" {
+                AugmentationConfig::default()
+            } else {
+                AugmentationConfig::tlio()
+            },
+            data,
+            model: Some(model),
+            optim: FusedAdamW::new(o),
+            seconds: 0.0,
+            predictor,
+            infer: Vec::new(),
+            params,
+        });
+    }
+    let idx: Vec<usize> = (0..batch).collect();
+    let warmup = 2;
+    for i in 0..warmup + steps {
+        for s in slots.iter_mut() {
+            let t0 = Instant::now();
+            let (x, y) = input_batch(&s.data, &s.data.train, &idx, Some((&s.aug, &mut rng)), &ad);
+            let m = s.model.take().expect("model present");
+            let out = m.forward_train(x, &mut rng);
+            let terms = total_loss(&out, y, m.dt(), &weights);
+            let _ = terms.values();
+            let grads = GradientsParams::from_grads(terms.total.backward(), &m);
+            let m = s.optim.step(2e-3, m, grads);
+            let _ = m.log_var_head.bias.as_ref().map(|b| b.val().into_data());
+            s.model = Some(m);
+            if i >= warmup {
+                s.seconds += t0.elapsed().as_secs_f64();
+            }
+        }
+    }
+    let window = &raw[0].imu;
+    let q = [
+        0.02,
+        -0.01,
+        0.3,
+        (1.0f64 - 0.02 * 0.02 - 0.01 * 0.01 - 0.09).sqrt(),
+    ];
+    for i in 0..10 + calls {
+        for s in slots.iter_mut() {
+            let t0 = Instant::now();
+            if s.name == "paper" {
+                s.predictor.predict_one(window)?;
+            } else {
+                s.predictor.predict_body_one(window, q)?;
+            }
+            if i >= 10 {
+                s.infer.push(t0.elapsed().as_secs_f64() * 1e3);
+            }
+        }
+    }
+    let paper_s = slots[0].seconds;
+    let mut out = format!(
+        "formulations (backend {}, batch {batch}, T = {samples}, {steps} timed training steps each after {warmup} warm-up, interleaved; {calls} batch-1 inference calls each):\n",
+        backend.name()
+    );
+    for s in slots.iter_mut() {
+        s.infer.sort_by(f64::total_cmp);
+        let med = s.infer[s.infer.len() / 2];
+        let p90 = s.infer[((s.infer.len() - 1) as f64 * 0.9).round() as usize];
+        out.push_str(&format!(
+            "  {:<18} params {:>9}  training {:>7.1} ms/step ({:.2}× paper, {:.0} samples/s)  inference batch 1: median {:.3} ms, p90 {:.3} ms\n",
+            s.name,
+            s.params,
+            s.seconds / steps as f64 * 1e3,
+            s.seconds / paper_s,
+            (batch * steps) as f64 / s.seconds,
+            med,
+            p90
+        ));
+    }
+    Ok(out)
+}

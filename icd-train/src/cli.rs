@@ -91,6 +91,10 @@ pub struct BenchArgs {
     /// Timed training steps per backend (after 3 warm-up steps).
     #[arg(long, default_value_t = 20)]
     pub steps: usize,
+    /// Instead: training-step time and batch-1 inference of the paper and body formulations
+    /// (each gravity input), interleaved.
+    #[arg(long)]
+    pub formulations: bool,
 }
 
 /// Dataset path and split of a run (`data_source.json`).
@@ -136,6 +140,12 @@ where
 }
 
 fn run_bench(args: &TrainArgs, b: &BenchArgs) -> anyhow::Result<()> {
+    if b.formulations {
+        for backend in backends(&args.backend)? {
+            print!("{}", bench::formulations(backend, b.steps.max(1), 200)?);
+        }
+        return Ok(());
+    }
     let settings = BenchSettings {
         steps: b.steps.max(1),
         ..BenchSettings::default()
@@ -195,13 +205,16 @@ fn run_train(args: &TrainArgs) -> anyhow::Result<()> {
     };
     let config = match &args.gt_alignment {
         Some(path) if !args.resume => {
-            let a = icd_data::mounting::GroundTruthAlignment::from_toml_file(path)
-                .with_context(|| format!("reading the ground-truth alignment {}", path.display()))?;
+            let a = icd_data::mounting::GroundTruthAlignment::from_toml_file(path).with_context(
+                || format!("reading the ground-truth alignment {}", path.display()),
+            )?;
             let mut c = config;
             c.windows.gt_alignment = Some(a);
             c
         }
-        Some(_) => bail!("--gt-alignment with --resume: the run's config.toml already holds its alignment"),
+        Some(_) => {
+            bail!("--gt-alignment with --resume: the run's config.toml already holds its alignment")
+        }
         None => config,
     };
     let (config, source) = if args.resume {

@@ -115,7 +115,7 @@ pub struct ModelHyper {
     pub log_var_max: f64,
     /// `paper` (default) or `body`.
     pub formulation: Formulation,
-    /// Where the `body` formulation's gravity channels enter (default `conv`).
+    /// Where the `body` formulation's gravity channels enter (default `conv_and_raw`).
     pub gravity_input: GravityInput,
 }
 
@@ -412,10 +412,16 @@ mod tests {
         };
         assert_eq!(undo, p, "nothing else differs from the paper profile");
         // A config saved before these fields existed still loads (as the paper's choices).
-        let old = p.to_toml().replace("apply_variance_calibration = false\n", "");
+        let old = p
+            .to_toml()
+            .replace("apply_variance_calibration = false\n", "");
         let old: String = old
             .lines()
-            .filter(|l| !l.starts_with("selection") && !l.starts_with("formulation") && !l.starts_with("gravity_input"))
+            .filter(|l| {
+                !l.starts_with("selection")
+                    && !l.starts_with("formulation")
+                    && !l.starts_with("gravity_input")
+            })
             .collect::<Vec<_>>()
             .join("\n");
         let back: TrainConfig = toml::from_str(&old).unwrap();

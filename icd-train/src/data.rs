@@ -182,7 +182,8 @@ impl TrainingData {
             if let Some(i) = ws.iter().position(|w| {
                 w.imu.iter().any(|v| !v.is_finite())
                     || w.displacement_m.iter().any(|v| !v.is_finite())
-                    || w.gravity_end.is_some_and(|g| g.iter().any(|v| !v.is_finite()))
+                    || w.gravity_end
+                        .is_some_and(|g| g.iter().any(|v| !v.is_finite()))
             }) {
                 return Err(TrainError::Dataset(format!(
                     "{split} window {i} contains a non-finite value"
@@ -308,7 +309,9 @@ pub fn input_batch(
                 *r = (v as f64 * s + m) as f32;
             }
         }
-        let perturbation = aug.as_mut().map(|(cfg, rng)| perturb_raw(cfg, &mut raw, rng));
+        let perturbation = aug
+            .as_mut()
+            .map(|(cfg, rng)| perturb_raw(cfg, &mut raw, rng));
         let start = x.len();
         x.extend_from_slice(&raw);
         if data.formulation == Formulation::Body {
@@ -320,11 +323,7 @@ pub fn input_batch(
                 Some(p) if p.tilt_rad > 0.0 => tilt(g, p.tilt_rad, p.tilt_axis_rad),
                 _ => g,
             };
-            x.extend(gravity_channels(
-                &raw[3 * t..],
-                g,
-                data.window_s / t as f64,
-            ));
+            x.extend(gravity_channels(&raw[3 * t..], g, data.window_s / t as f64));
         }
         debug_assert_eq!(x.len() - start, channels * t);
         norm.apply_in_place(&mut x[start..]);

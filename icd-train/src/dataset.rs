@@ -123,7 +123,8 @@ pub fn load(root: &Path, split: &SplitChoice, config: &TrainConfig) -> Result<Tr
         "{description}; formulation {}{}",
         formulation.name(),
         match &config.windows.gt_alignment {
-            Some(_) => "; ground truth aligned to the IMU (rotation and clock offsets from the config)",
+            Some(_) =>
+                "; ground truth aligned to the IMU (rotation and clock offsets from the config)",
             None => "",
         }
     );

@@ -253,12 +253,8 @@ const AUGMENTATION_STREAM: u64 = 0xA06_2014;
 /// How the exported epoch was chosen, for the metadata and the summary.
 fn selection_text(config: &TrainConfig) -> String {
     match config.selection {
-        Selection::TotalLoss => {
-            "lowest total validation loss of the last phase".into()
-        }
-        Selection::CalibratedNll => {
-            "lowest calibrated validation NLL of the last phase".into()
-        }
+        Selection::TotalLoss => "lowest total validation loss of the last phase".into(),
+        Selection::CalibratedNll => "lowest calibrated validation NLL of the last phase".into(),
     }
 }
 

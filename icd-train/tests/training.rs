@@ -343,3 +343,122 @@ fn non_finite_loss_stops_and_keeps_the_last_good_checkpoint() {
     assert!(!dir.join("export").exists());
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// Body-formulation data from the analytic trajectories (body aligned with the world).
+fn body_dataset(seed: u64) -> TrainingData {
+    let spec = SyntheticSpec::default();
+    TrainingData::from_raw_formulation(
+        icd_model::Formulation::Body,
+        spec.samples(),
+        spec.rate_hz,
+        spec.window_s,
+        synthetic::as_body(synthetic::windows(&spec, 4, seed)),
+        synthetic::as_body(synthetic::windows(&spec, 1, seed + 1000)),
+        synthetic::as_body(synthetic::windows(&spec, 1, seed + 2000)),
+        "analytic test trajectories, body formulation (simulated)".into(),
+    )
+    .unwrap()
+}
+
+#[test]
+fn body_batches_are_the_inference_inputs_and_augmentation_is_seeded() {
+    use icd_model::body::body_input_from_gravity;
+    use icd_train::augment::AugmentationConfig;
+    use icd_train::data::input_batch;
+    use rand::SeedableRng;
+    let data = body_dataset(3);
+    assert_eq!(data.normalization.mean.len(), 9);
+    let dev = Device::flex();
+    let idx = [0usize, 5, 9];
+    let (x, _) = input_batch(&data, &data.validation, &idx, None, &dev);
+    assert_eq!(x.dims(), [3, 9, 100]);
+    let x: Vec<f32> = x.into_data().try_to_vec().unwrap();
+    // The un-augmented batch is the normalised inference input of the raw window (the raw
+    // window recovered from the stored normalised one, as the batch builder does).
+    let raw_val = synthetic::as_body(synthetic::windows(&SyntheticSpec::default(), 1, 1003));
+    for (j, &i) in idx.iter().enumerate() {
+        let mut want = body_input_from_gravity(&raw_val[i].imu, [0.0, 0.0, -1.0], 1.0);
+        data.normalization.apply_in_place(&mut want);
+        for (a, b) in x[j * 900..(j + 1) * 900].iter().zip(&want) {
+            assert!((a - b).abs() < 1e-4, "{a} vs {b}");
+        }
+    }
+    // Augmented batches: the same seed gives the same batch, another seed another one, and
+    // the perturbation is bounded (bias offsets ≤ 0.2 m/s² on the accelerometer).
+    let aug = AugmentationConfig::tlio();
+    let mk = |seed| {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let (x, _) = input_batch(&data, &data.validation, &idx, Some((&aug, &mut rng)), &dev);
+        x.into_data().try_to_vec::<f32>().unwrap()
+    };
+    let (a, b, c) = (mk(1), mk(1), mk(2));
+    assert_eq!(a, b);
+    assert_ne!(a, c);
+    let std0 = data.normalization.std[0] as f32;
+    for j in 0..3 {
+        let shift = (a[j * 900] - x[j * 900]) * std0;
+        assert!(shift.abs() <= 0.2 + 1e-4, "{shift}");
+        // A constant offset over the window.
+        let shift_last = (a[j * 900 + 99] - x[j * 900 + 99]) * std0;
+        assert!((shift - shift_last).abs() < 1e-4);
+    }
+}
+
+#[test]
+fn body_smoke_profile_trains_calibrates_and_exports() {
+    use icd_train::config::Selection;
+    let mut data = body_dataset(11);
+    let mut cfg = TrainConfig::profile(Profile::Smoke, 2);
+    cfg.model.formulation = icd_model::Formulation::Body;
+    cfg.augmentation = icd_train::augment::AugmentationConfig::tlio();
+    cfg.selection = Selection::CalibratedNll;
+    cfg.apply_variance_calibration = true;
+    data.limit_train(cfg.max_train_windows.unwrap());
+    let dir = tmp_dir("body-smoke");
+    let out = trainer::train(&cfg, &data, &dir, &opts()).unwrap();
+    // Selection among the last phase's epochs (3 and 4) by the calibrated NLL.
+    let best = out.best_epoch.unwrap();
+    assert!(best >= 3, "{best}");
+    let m = &out.metrics;
+    let cal: Vec<f64> = m.iter().map(|r| r.val_cal_nll).collect();
+    assert!(cal.iter().all(|v| v.is_finite()), "{cal:?}");
+    assert!(cal[best - 1] <= cal[2].min(cal[3]) + 1e-12);
+    // The export: body formulation, calibration fitted on validation and applied.
+    let p = IcdNetPredictor::load(&dir).unwrap();
+    assert_eq!(p.formulation(), icd_model::Formulation::Body);
+    let c = p.metadata().variance_calibration.clone().unwrap();
+    assert!(c.applied && c.windows == data.validation.len());
+    // The summary's calibrated validation report uses exactly that scale: mean d² = 3
+    // (s_k = mean(e²/σ²) makes the mean of each axis' term 1).
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(s["formulation"], "body");
+    let d2 = s["validation"]["uncertainty_calibrated"]["mean_d2"]
+        .as_f64()
+        .unwrap();
+    assert!((d2 - 3.0).abs() < 1e-6, "{d2}");
+    assert!(
+        s["test"]["uncertainty_raw"]["coverage_1sigma"][0]
+            .as_f64()
+            .is_some()
+    );
+    assert!(s["train_seconds"].as_f64().unwrap() > 0.0);
+    // The predictor on the raw test windows equals the in-memory network on the test batch.
+    let raw_test = synthetic::as_body(synthetic::windows(&SyntheticSpec::default(), 1, 2011));
+    let model = out.model.unwrap();
+    let all: Vec<usize> = (0..data.test.len()).collect();
+    let (x, _) = icd_train::data::input_batch(&data, &data.test, &all, None, &Device::flex());
+    let o = model.forward(x);
+    let d: Vec<f32> = o.displacement.into_data().try_to_vec().unwrap();
+    let lv: Vec<f32> = o.log_var.into_data().try_to_vec().unwrap();
+    for (i, w) in raw_test.iter().enumerate().take(4) {
+        let pr = p.predict_body_one(&w.imu, [0.0, 0.0, 0.0, 1.0]).unwrap();
+        for k in 0..3 {
+            assert!((pr.displacement_m[k] - d[3 * i + k] as f64).abs() < 1e-4);
+            let raw = (lv[3 * i + k] as f64).exp();
+            assert!((pr.raw_variance_m2[k] / raw - 1.0).abs() < 1e-3);
+            assert!((pr.variance_m2[k] / pr.raw_variance_m2[k] - c.scale[k]).abs() < 1e-9);
+        }
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
