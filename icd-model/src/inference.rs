@@ -26,6 +26,26 @@
 //! the per-axis scale fitted on validation windows when the export applies one (the `body`
 //! profile), else the raw variance (the `paper` profile, as the paper).
 //! [`Prediction::raw_variance_m2`] is always the network's own `exp(log σ²)`.
+//! [`Prediction::sigma_m`] gives either as a standard deviation ([`Sigma::Calibrated`], the
+//! default, or [`Sigma::Raw`]).
+//!
+//! # Use from the estimator (icd-slam, `body` exports)
+//!
+//! ```text
+//! let net = IcdNetPredictor::load(Path::new("runs/ansfl-body"))?;   // run or export dir
+//! assert_eq!(net.output_frame(), OutputFrame::BodyAtWindowEnd);
+//! // imu: the T = rate_hz · window_s samples of [t_end − window_s, t_end), 6 × T f32,
+//! // channel-major (acc x y z [m/s²], gyro x y z [rad/s]), raw (bias included), IMU frame;
+//! // q_end: the estimator's R_world_imu at t_end, [x, y, z, w], z-up world (yaw unused).
+//! let p = net.predict_body_one(&imu, q_end)?;                        // fast batch-1 path
+//! // Measurement: p.displacement_m ≈ R_endᵀ (p(t_end) − p(t_end − window_s)),
+//! // per-axis variance p.variance_m2 (calibrated; p.raw_variance_m2 uncalibrated),
+//! // or σ: p.sigma_m(Sigma::Calibrated) / p.sigma_m(Sigma::Raw).
+//! ```
+//!
+//! The orientation is the only state the network sees, and only its gravity direction:
+//! an attitude error of ε rad tilts every gravity channel by ε (training augments the
+//! gravity direction by ±5° so that small tilts are expected). No ground truth is involved.
 
 use std::path::Path;
 
@@ -57,6 +77,27 @@ pub struct Prediction {
     pub variance_m2: [f64; 3],
     /// The network's own variance `σ² = exp(log σ²)` [m²], never scaled.
     pub raw_variance_m2: [f64; 3],
+}
+
+/// Which standard deviation [`Prediction::sigma_m`] returns.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Sigma {
+    /// What the export says to use (`s_k · σ²_k` when it applies its calibration, as the
+    /// `body` profile does; else raw): [`Prediction::variance_m2`].
+    #[default]
+    Calibrated,
+    /// The network's own `σ_k`: [`Prediction::raw_variance_m2`].
+    Raw,
+}
+
+impl Prediction {
+    /// Per-axis standard deviation [m] of [`Prediction::displacement_m`].
+    pub fn sigma_m(&self, which: Sigma) -> [f64; 3] {
+        match which {
+            Sigma::Calibrated => self.variance_m2.map(f64::sqrt),
+            Sigma::Raw => self.raw_variance_m2.map(f64::sqrt),
+        }
+    }
 }
 
 /// One `body` window: raw IMU and the caller's orientation at the window's end.
@@ -219,7 +260,16 @@ impl IcdNetPredictor {
         self.predict_inputs(&refs)
     }
 
-    /// One `body` window ([`predict_body`](Self::predict_body)) on the single-window path.
+    /// One `body` window on the single-window path: the API icd-slam calls (module docs).
+    ///
+    /// `imu`: the window's `6 × T` raw IMU values, channel-major, `T` = [`samples`](Self::samples)
+    /// samples at [`rate_hz`](Self::rate_hz) ending at the window's end; `orientation_end_xyzw`:
+    /// `R_world_body` at the window's end, `[x, y, z, w]`, z-up world (norm within 1e-3 of 1;
+    /// only the gravity direction is used, the gyro carries it back over the window). Returns
+    /// the displacement over the window in the body frame at its end,
+    /// `R_endᵀ (p(t_end) − p(t_start))` [m], with calibrated (`variance_m2`) and raw
+    /// (`raw_variance_m2`) variances. Errors: not a `body` export, wrong length, a
+    /// non-unit orientation, non-finite IMU values.
     pub fn predict_body_one(
         &self,
         imu: &[f32],

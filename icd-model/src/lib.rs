@@ -31,7 +31,7 @@ pub use backend::BackendKind;
 pub use error::{ModelError, Result};
 pub use export::{ExportMetadata, Normalization, VarianceCalibration};
 pub use fast::FastForward;
-pub use inference::{BodyWindow, IcdNetPredictor, OutputFrame, Prediction};
+pub use inference::{BodyWindow, IcdNetPredictor, OutputFrame, Prediction, Sigma};
 pub use loss::{LossReduction, LossTerms, LossWeights};
 pub use model::{
     Formulation, GRAVITY_CHANNELS, GravityInput, IMU_CHANNELS, IcdNet, IcdNetConfig, IcdNetOutput,

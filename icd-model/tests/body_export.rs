@@ -12,7 +12,7 @@ use icd_model::export::{
 };
 use icd_model::{
     BodyWindow, ExportMetadata, Formulation, IcdNetConfig, IcdNetPredictor, ModelError,
-    Normalization, OutputFrame,
+    Normalization, OutputFrame, Sigma,
 };
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -201,6 +201,10 @@ fn body_predictor_uses_the_gravity_channels_and_calibrates_variance() {
             assert!((batch[i].displacement_m[k] - reference.displacement_m[k]).abs() < 1e-5);
             // Calibrated = raw × s_k; raw = exp(log σ²).
             assert!((one.variance_m2[k] / one.raw_variance_m2[k] - cal.scale[k]).abs() < 1e-12);
+            // σ: calibrated by default, √s_k times the raw one.
+            let (sc, sr) = (one.sigma_m(Sigma::default()), one.sigma_m(Sigma::Raw));
+            assert!((sc[k] / sr[k] - cal.scale[k].sqrt()).abs() < 1e-12);
+            assert!((sr[k] * sr[k] / reference.raw_variance_m2[k] - 1.0).abs() < 1e-4);
             assert!(
                 (batch[i].raw_variance_m2[k] / reference.raw_variance_m2[k] - 1.0).abs() < 1e-4
             );
