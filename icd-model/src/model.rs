@@ -92,8 +92,10 @@ impl Formulation {
 }
 
 /// How the three gravity-direction channels of the `body` formulation enter the network
-/// (ignored by `paper`). Measured in icd-train's README ("How gravity enters"): `conv_and_raw`
-/// (the default) had the lowest validation error, at 1.23× the paper's training-step time.
+/// (ignored by `paper`). Measured in the workspace README ("How gravity enters", one seed,
+/// quick schedule, EuRoC MH_01 → V1_01): `conv_and_raw` (the default) had the lowest calibrated
+/// validation NLL; its training step costs 1.16–1.57× `paper`'s in short loaded benchmarks
+/// (BENCHMARKS.md), 1.10–1.22× over whole trainings.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum GravityInput {
