@@ -49,16 +49,18 @@ fn assert_close(got: f32, want: f32, what: &str) {
 fn check(cfg: &IcdNetConfig, seed: u64, windows: usize) {
     let net = network(cfg, seed);
     let t = cfg.samples;
+    let ch = cfg.input_channels();
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let x = random(&mut rng, windows * 6 * t, -3.0, 3.0);
+    let x = random(&mut rng, windows * ch * t, -3.0, 3.0);
     let out = net.forward(Tensor::from_data(
-        TensorData::new(x.clone(), [windows, 6, t]),
+        TensorData::new(x.clone(), [windows, ch, t]),
         &dev(),
     ));
     let (d, lv) = (vals(out.displacement), vals(out.log_var));
     let fast = FastForward::new(&net);
+    assert_eq!(fast.input_channels(), ch);
     for w in 0..windows {
-        let (fd, flv) = fast.forward(&x[w * 6 * t..(w + 1) * 6 * t]);
+        let (fd, flv) = fast.forward(&x[w * ch * t..(w + 1) * ch * t]);
         for k in 0..3 {
             assert_close(
                 fd[k],
@@ -95,6 +97,27 @@ fn fast_forward_matches_module_other_rates_and_sizes() {
 }
 
 #[test]
+fn fast_forward_matches_module_body_formulation() {
+    use icd_model::{Formulation, GravityInput};
+    for g in [
+        GravityInput::Conv,
+        GravityInput::Raw,
+        GravityInput::ConvAndRaw,
+    ] {
+        let body = |cfg: IcdNetConfig| {
+            cfg.with_formulation(Formulation::Body)
+                .with_gravity_input(g)
+        };
+        check(&body(IcdNetConfig::new(1000)), 7, 2);
+        check(
+            &body(IcdNetConfig::new(120).with_fc1(33).with_fc2(17)),
+            8,
+            3,
+        );
+    }
+}
+
+#[test]
 fn fast_forward_applies_the_log_variance_clamp() {
     // A clamp range narrower than the head's outputs: every value lands on a bound.
     let cfg = IcdNetConfig::new(20)
@@ -114,8 +137,8 @@ fn predictor_single_window_path_matches_module_path() {
     let cfg = IcdNetConfig::new(200).with_fc1(32).with_fc2(16);
     let net = network(&cfg, 5);
     let normalization = Normalization {
-        mean: [0.1, -0.2, 9.8, 0.01, 0.0, -0.02],
-        std: [2.0, 1.5, 3.0, 0.5, 0.4, 0.3],
+        mean: vec![0.1, -0.2, 9.8, 0.01, 0.0, -0.02],
+        std: vec![2.0, 1.5, 3.0, 0.5, 0.4, 0.3],
     };
     let meta = ExportMetadata {
         format_version: FORMAT_VERSION,
@@ -131,6 +154,8 @@ fn predictor_single_window_path_matches_module_path() {
         git_revision: None,
         burn_version: BURN_VERSION.into(),
         trained_backend: "flex".into(),
+        variance_calibration: None,
+        selection: None,
     };
     let p = IcdNetPredictor::from_parts(net, meta, dev());
     let mut rng = ChaCha8Rng::seed_from_u64(6);
