@@ -1300,7 +1300,10 @@ mod tests {
             bg: Vector3::zeros(),
         };
         est.initialize(init, &imu[0]).unwrap();
-        assert!(est.propagated_newest().is_none(), "no IMU after the newest frame yet");
+        assert!(
+            est.propagated_newest().is_none(),
+            "no IMU after the newest frame yet"
+        );
         for s in &imu[1..=200] {
             est.push_imu(s).unwrap();
         }
@@ -1308,7 +1311,11 @@ mod tests {
         let pred = est.propagated_newest().unwrap();
         let truth = tr.state(t);
         assert!((pred.t - t).abs() < 1e-12);
-        assert!(pred.q.angle_to(&truth.q) < 1e-5, "attitude {}", pred.q.angle_to(&truth.q));
+        assert!(
+            pred.q.angle_to(&truth.q) < 1e-5,
+            "attitude {}",
+            pred.q.angle_to(&truth.q)
+        );
         assert!((pred.p - truth.p).norm() < 1e-4 && (pred.v - truth.v).norm() < 1e-4);
         let frame = scene.observe(t, &truth.p, &truth.q);
         est.push_frame(&frame, None).unwrap();

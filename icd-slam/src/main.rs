@@ -12,7 +12,7 @@ use icd_slam::estimator::NnFactorConfig;
 use icd_slam::factors::nn_velocity::{
     MeasurementFrame, OracleKind, OracleVelocitySource, VarianceScaling, VelocityMeasurementSource,
 };
-use icd_slam::network::NetworkVelocitySource;
+use icd_slam::network::{NetworkVelocitySource, NnVariance};
 use icd_slam::runner::{Mode, NnAnchoring, RunConfig, deterministic, run_sequence};
 use icd_slam::solver::TrustRegionStrategy;
 use std::path::PathBuf;
@@ -58,6 +58,14 @@ enum NnFactorArg {
     /// The unbiased displacement factor: p(t_i) − p(t_i − 1 s) from frame i's state and the
     /// window's IMU.
     Displacement,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum NnVarianceArg {
+    /// The export's calibrated variance (validation-fitted scale, when it carries one).
+    Calibrated,
+    /// The network's own variance.
+    Raw,
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -121,6 +129,12 @@ struct Args {
     /// to the network's variance.
     #[arg(long, value_enum, default_value = "on")]
     nn_imu_covariance: OnOff,
+    /// icd mode: the export's calibrated σ² (default) or the network's raw one. The frame of
+    /// the network's displacement follows its export (`paper`: ground-truth world, mapped by
+    /// Procrustes; `body`: body frame at the window's end, gravity from the estimator's own
+    /// attitude, no ground truth).
+    #[arg(long, value_enum, default_value = "calibrated")]
+    nn_variance: NnVarianceArg,
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// Lift the solver's 40-ms time cap so results do not depend on machine speed.
@@ -262,7 +276,12 @@ fn run(args: Args) -> Result<()> {
             let w = args.weights.as_ref().context(
                 "--mode icd needs --weights RUN_DIR (a trained run directory or its export/)",
             )?;
-            Some(NetworkVelocitySource::from_dir(w, &seq, cfg.nn_rate_hz)?)
+            let mut n = NetworkVelocitySource::from_dir(w, &seq, cfg.nn_rate_hz)?;
+            n.variance = match args.nn_variance {
+                NnVarianceArg::Calibrated => NnVariance::Calibrated,
+                NnVarianceArg::Raw => NnVariance::Raw,
+            };
+            Some(n)
         }
         _ => None,
     };

@@ -21,6 +21,18 @@
 //! so which windows are returned never depends on it. Their values depend on the batch only
 //! through f32 rounding: a batched matrix product may round differently from a one-row one
 //! (measured ~2e-7 relative on flex); `chunk = 1` gives exactly `predict_one`.
+//!
+//! A `body` export (icd-model's body formulation, issue 14) predicts the displacement in the
+//! body frame at the window's end from the IMU and the gravity direction, which it takes from
+//! the body's attitude at the window's end. Here that attitude is the estimator's own IMU
+//! propagation of its newest frame (the runner's `measurement_at_attitude` call; the SLAM world
+//! is gravity-aligned like the training world, and only the gravity direction reaches the
+//! network, not the yaw). So a body network reads no ground truth, needs no Procrustes
+//! alignment, and is queried one window at a time, when the runner asks (its attitude is not
+//! known in advance; single windows take icd-model's fast path).
+//!
+//! σ: the export's calibrated variance by default ([`NnVariance::Calibrated`]; raw × the
+//! validation-fitted scale when the export carries one), the network's own on request.
 
 use crate::SlamError;
 use crate::factors::nn_velocity::{
@@ -30,8 +42,8 @@ use crate::runner::frame_times_imu;
 use icd_data::Sequence;
 use icd_data::dataset::nominal_imu_rate_hz;
 use icd_data::windows::window_ending_at;
-use icd_model::{IcdNetPredictor, Prediction};
-use nalgebra::Vector3;
+use icd_model::{Formulation, IcdNetPredictor, Prediction};
+use nalgebra::{UnitQuaternion, Vector3};
 use std::collections::HashMap;
 use std::path::Path;
 
@@ -43,6 +55,18 @@ const RATE_TOLERANCE: f64 = 0.01;
 /// Default number of windows per forward pass.
 pub const DEFAULT_CHUNK: usize = 64;
 
+/// Which of the export's variances becomes the measurement's `σ²`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum NnVariance {
+    /// The export's calibrated variance (icd-model `Prediction::variance_m2`: the raw one
+    /// scaled per axis on validation windows when the export applies a calibration).
+    #[default]
+    Calibrated,
+    /// The network's own `σ² = exp(log σ²)`, unscaled.
+    Raw,
+}
+
 /// The network over one sequence, with a cache of predictions keyed by the query time's bits.
 pub struct NetworkVelocitySource<'a> {
     predictor: IcdNetPredictor,
@@ -53,8 +77,11 @@ pub struct NetworkVelocitySource<'a> {
     rate_hz: f64,
     /// Measurements are produced only for `t_end` in this interval.
     pub active: (f64, f64),
-    /// Windows per forward pass (≥ 1).
+    /// Windows per forward pass (≥ 1; `paper` exports only, a `body` one predicts each window
+    /// when asked).
     pub chunk: usize,
+    /// Calibrated (default) or raw σ².
+    pub variance: NnVariance,
     cache: HashMap<u64, Option<Prediction>>,
     /// Windows run through the network so far.
     pub windows_predicted: usize,
@@ -116,6 +143,7 @@ impl<'a> NetworkVelocitySource<'a> {
             rate_hz,
             active: (f64::NEG_INFINITY, f64::INFINITY),
             chunk: DEFAULT_CHUNK,
+            variance: NnVariance::default(),
             cache: HashMap::new(),
             windows_predicted: 0,
             batches: 0,
@@ -138,6 +166,10 @@ impl<'a> NetworkVelocitySource<'a> {
             "profile": m.profile,
             "seed": m.seed,
             "selected_epoch": m.selected_epoch,
+            "formulation": format!("{:?}", self.predictor.formulation()).to_lowercase(),
+            "measurement_frame": format!("{:?}", self.frame()).to_lowercase(),
+            "variance": self.variance,
+            "variance_scale": self.predictor.variance_scale(),
             "git_revision": m.git_revision,
             "windows_predicted": self.windows_predicted,
             "batches": self.batches,
@@ -217,9 +249,7 @@ impl<'a> NetworkVelocitySource<'a> {
                 }
             }
             Err(e) => {
-                if self.errors.len() < 10 {
-                    self.errors.push(e.to_string());
-                }
+                self.record_error(e);
                 for k in keys {
                     self.cache.insert(k, None);
                 }
@@ -228,25 +258,82 @@ impl<'a> NetworkVelocitySource<'a> {
     }
 }
 
+impl NetworkVelocitySource<'_> {
+    fn is_body(&self) -> bool {
+        self.predictor.formulation() == Formulation::Body
+    }
+
+    fn to_measurement(&self, t_end: f64, p: &Prediction) -> DisplacementMeasurement {
+        let variance = match self.variance {
+            NnVariance::Calibrated => p.variance_m2,
+            NnVariance::Raw => p.raw_variance_m2,
+        };
+        DisplacementMeasurement {
+            t_end,
+            window_s: self.predictor.window_s(),
+            displacement_m: Vector3::from(p.displacement_m),
+            variance_m2: Vector3::from(variance),
+            frame: self.frame(),
+        }
+    }
+
+    fn record_error(&mut self, e: impl std::fmt::Display) {
+        if self.errors.len() < 10 {
+            self.errors.push(e.to_string());
+        }
+    }
+}
+
 impl VelocityMeasurementSource for NetworkVelocitySource<'_> {
+    /// A `paper` export's measurement (batched, cached). A `body` export needs the attitude
+    /// at `t_end` ([`measurement_at_attitude`](Self::measurement_at_attitude)): `None` here.
     fn measurement(&mut self, t_end: f64) -> Option<DisplacementMeasurement> {
-        if !(t_end >= self.active.0 && t_end <= self.active.1) {
+        if self.is_body() || !(t_end >= self.active.0 && t_end <= self.active.1) {
             return None;
         }
         if !self.cache.contains_key(&t_end.to_bits()) {
             self.fill_from(t_end);
         }
         let p = (*self.cache.get(&t_end.to_bits())?)?;
-        Some(DisplacementMeasurement {
-            t_end,
-            window_s: self.predictor.window_s(),
-            displacement_m: Vector3::from(p.displacement_m),
-            variance_m2: Vector3::from(p.variance_m2),
-            frame: MeasurementFrame::World,
-        })
+        Some(self.to_measurement(t_end, &p))
+    }
+
+    fn measurement_at_attitude(
+        &mut self,
+        t_end: f64,
+        q_slam_body: &UnitQuaternion<f64>,
+    ) -> Option<DisplacementMeasurement> {
+        if !self.is_body() {
+            return self.measurement(t_end);
+        }
+        if !(t_end >= self.active.0 && t_end <= self.active.1) {
+            return None;
+        }
+        let w = self.window(t_end)?;
+        let q = q_slam_body.quaternion();
+        let xyzw = [q.i, q.j, q.k, q.w];
+        self.batches += 1;
+        self.windows_predicted += 1;
+        match self.predictor.predict_body_one(&w, xyzw) {
+            Ok(p) => Some(self.to_measurement(t_end, &p)),
+            Err(e) => {
+                self.record_error(e);
+                None
+            }
+        }
     }
 
     fn set_active_interval(&mut self, active: (f64, f64)) {
         self.active = active;
+    }
+
+    /// `body` exports predict in the body frame at the window's end, `paper` ones in the
+    /// training data's (ground-truth) world.
+    fn frame(&self) -> MeasurementFrame {
+        if self.is_body() {
+            MeasurementFrame::Body
+        } else {
+            MeasurementFrame::World
+        }
     }
 }

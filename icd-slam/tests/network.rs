@@ -7,12 +7,15 @@
 mod common;
 
 use icd_data::windows::window_ending_at;
-use icd_model::IcdNetPredictor;
+use icd_model::{IcdNetPredictor, VarianceCalibration};
 use icd_slam::SlamError;
-use icd_slam::factors::nn_velocity::{DisplacementMeasurement, VelocityMeasurementSource};
-use icd_slam::network::NetworkVelocitySource;
+use icd_slam::factors::nn_velocity::{
+    DisplacementMeasurement, MeasurementFrame, VelocityMeasurementSource,
+};
+use icd_slam::network::{NetworkVelocitySource, NnVariance};
 use icd_slam::runner::{Mode, RunConfig, deterministic, run_sequence};
 use icd_slam::synthetic::analytic_sequence;
+use nalgebra::{UnitQuaternion, Vector3};
 
 /// Records every query the runner makes and what the source answered.
 struct Recorder<'s, 'a> {
@@ -258,5 +261,135 @@ fn missing_weights_and_rate_mismatch_are_clear_errors() {
         .err()
         .unwrap();
     assert!(e.to_string().contains("model.bpk"), "{e}");
+    let _ = std::fs::remove_dir_all(&root);
+}
+
+/// Records the runner's attitude-carrying queries of a body-network source.
+struct AttitudeRecorder<'s, 'a> {
+    inner: &'s mut NetworkVelocitySource<'a>,
+    log: Vec<(f64, UnitQuaternion<f64>, Option<DisplacementMeasurement>)>,
+}
+
+impl VelocityMeasurementSource for AttitudeRecorder<'_, '_> {
+    fn measurement(&mut self, t_end: f64) -> Option<DisplacementMeasurement> {
+        self.inner.measurement(t_end)
+    }
+    fn measurement_at_attitude(
+        &mut self,
+        t_end: f64,
+        q: &UnitQuaternion<f64>,
+    ) -> Option<DisplacementMeasurement> {
+        let m = self.inner.measurement_at_attitude(t_end, q);
+        self.log.push((t_end, *q, m));
+        m
+    }
+    fn set_active_interval(&mut self, active: (f64, f64)) {
+        self.inner.set_active_interval(active);
+    }
+    fn frame(&self) -> MeasurementFrame {
+        self.inner.frame()
+    }
+}
+
+/// A `body` export through the runner (issue 14, item 5): body-frame measurements, each one
+/// exactly `predict_body_one` on the window and the attitude the runner handed over; that
+/// attitude is the estimator's own at the window's end (the analytic truth's tilt to 1e-4 rad
+/// on noise-free data, not the previous frame's); σ² calibrated by default and raw on request; and the
+/// whole run is bit-identical with the ground truth removed from the sequence (VI start), so
+/// nothing in that mode reads ground truth.
+#[test]
+fn body_network_uses_the_estimators_attitude_and_no_groundtruth() {
+    let root = temp_dir("network-body");
+    // Variances inflated 1e6× by the calibration: random weights must not steer the estimate
+    // (this test checks plumbing); the raw/calibrated switch is checked on the source.
+    let scale = [1e6, 2e6, 4e6];
+    common::export_random_body_model(
+        &root,
+        1000,
+        1000.0,
+        5,
+        Some(VarianceCalibration {
+            scale,
+            fitted_on: "test".into(),
+            windows: 1,
+            applied: true,
+        }),
+    );
+    let seq = analytic_sequence(6.0, false, 0.0, 4);
+    let reference = IcdNetPredictor::load(&root).unwrap();
+    let mut cfg = deterministic(RunConfig::new(Mode::Icd));
+    cfg.init_from_groundtruth = false;
+    let run = |seq: &icd_data::Sequence| {
+        let mut source = NetworkVelocitySource::from_dir(&root, seq, 10.0).unwrap();
+        assert_eq!(source.frame(), MeasurementFrame::Body);
+        let mut rec = AttitudeRecorder {
+            inner: &mut source,
+            log: Vec::new(),
+        };
+        let out = run_sequence(seq, &cfg, Some(&mut rec)).unwrap();
+        (out, rec.log, source.errors.len())
+    };
+    let (out, log, errors) = run(&seq);
+    assert_eq!(errors, 0);
+    let got: Vec<_> = log.iter().filter(|(_, _, m)| m.is_some()).collect();
+    assert!(got.len() >= 15, "{} body measurements", got.len());
+    assert_eq!(out.summary.nn_measurements, got.len());
+    assert!(
+        out.summary.groundtruth_at_run_time.is_empty(),
+        "{:?}",
+        out.summary.groundtruth_at_run_time
+    );
+    let (traj_t, traj_q): (Vec<f64>, Vec<UnitQuaternion<f64>>) = {
+        let gt = &seq.groundtruth;
+        (
+            gt.iter().map(|s| s.t_s).collect(),
+            gt.iter().map(|s| s.orientation).collect(),
+        )
+    };
+    for (t, q, m) in &got {
+        let m = m.unwrap();
+        assert_eq!(m.frame, MeasurementFrame::Body);
+        let w = window_ending_at(&seq, *t, 1.0, 1000).unwrap().imu;
+        let c = q.quaternion();
+        let p = reference
+            .predict_body_one(&w, [c.i, c.j, c.k, c.w])
+            .unwrap();
+        assert_eq!(m.displacement_m.as_slice(), p.displacement_m.as_slice());
+        assert_eq!(m.variance_m2.as_slice(), p.variance_m2.as_slice());
+        for ((v, raw), s) in p.variance_m2.iter().zip(p.raw_variance_m2).zip(scale) {
+            assert!((v / raw / s - 1.0).abs() < 1e-9);
+        }
+        // The estimator's attitude at t (VI start: its SLAM world differs from the truth's
+        // by a yaw only, which the network never sees) — compare the gravity direction.
+        let k = traj_t.partition_point(|x| *x < *t).min(traj_t.len() - 1);
+        let truth = traj_q[k];
+        let g = |q: &UnitQuaternion<f64>| q.inverse() * Vector3::z();
+        let tilt = g(q).angle(&g(&truth));
+        // Measured ≤ 1e-7 rad (noise-free data); the newest frame's attitude, one 50-ms frame
+        // earlier, would be off by up to ~0.01 rad here.
+        assert!(tilt < 1e-4, "t = {t}: tilt error {tilt} rad");
+    }
+    // Raw σ² on request, directly on the source.
+    let mut raw = NetworkVelocitySource::from_dir(&root, &seq, 10.0).unwrap();
+    raw.variance = NnVariance::Raw;
+    let (t, q, m) = got[0];
+    let r = raw.measurement_at_attitude(*t, q).unwrap();
+    assert_eq!(r.displacement_m, m.unwrap().displacement_m);
+    let p = reference
+        .predict_body_one(
+            &window_ending_at(&seq, *t, 1.0, 1000).unwrap().imu,
+            [q.i, q.j, q.k, q.w],
+        )
+        .unwrap();
+    assert_eq!(r.variance_m2.as_slice(), p.raw_variance_m2.as_slice());
+    // Without an attitude a body network has nothing to say.
+    assert!(raw.measurement(*t).is_none());
+    // Ground truth removed: the same run, bit for bit.
+    let mut blind = seq.clone();
+    blind.groundtruth.clear();
+    let (out_blind, log_blind, _) = run(&blind);
+    assert_eq!(out.trajectory, out_blind.trajectory);
+    assert_eq!(log.len(), log_blind.len());
+    assert!(out_blind.summary.ape.is_none());
     let _ = std::fs::remove_dir_all(&root);
 }

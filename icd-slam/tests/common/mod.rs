@@ -7,7 +7,7 @@ use icd_model::export::{
     BURN_VERSION, EXPORT_DIR, ExportMetadata, FORMAT_VERSION, METADATA_FILE, Normalization,
     WEIGHTS_FILE, model_to_bytes,
 };
-use icd_model::{BackendKind, IcdNetConfig};
+use icd_model::{BackendKind, Formulation, IcdNetConfig, VarianceCalibration};
 use std::path::Path;
 
 /// Writes a small random network for `samples` per 1-s window at `rate_hz` into
@@ -16,17 +16,47 @@ use std::path::Path;
 /// outputs from the predictor's.
 #[allow(dead_code)]
 pub fn export_random_model(run_dir: &Path, samples: usize, rate_hz: f64, seed: u64) {
+    export_random(run_dir, IcdNetConfig::new(samples), rate_hz, seed, None);
+}
+
+/// [`export_random_model`] for the `body` formulation (IMU + gravity channels, displacement in
+/// the body frame at the window's end), with an optional variance calibration.
+#[allow(dead_code)]
+pub fn export_random_body_model(
+    run_dir: &Path,
+    samples: usize,
+    rate_hz: f64,
+    seed: u64,
+    calibration: Option<VarianceCalibration>,
+) {
+    let cfg = IcdNetConfig::new(samples).with_formulation(Formulation::Body);
+    export_random(run_dir, cfg, rate_hz, seed, calibration);
+}
+
+fn export_random(
+    run_dir: &Path,
+    cfg: IcdNetConfig,
+    rate_hz: f64,
+    seed: u64,
+    variance_calibration: Option<VarianceCalibration>,
+) {
     let backend = BackendKind::default_compiled().unwrap();
     let device = backend.device().unwrap();
-    let cfg = IcdNetConfig::new(samples).with_fc1(16).with_fc2(8);
+    let cfg = cfg.with_fc1(16).with_fc2(8);
     let model = cfg.init(&device, seed).unwrap();
+    // Gravity channels (body) are unit vectors: mean near (0, 0, −1) at level flight.
+    let (mean, std) = (
+        [0.1, -0.2, 9.81, 0.0, 0.01, -0.01, 0.0, 0.0, -0.95],
+        [2.0, 2.5, 3.0, 0.5, 0.6, 0.7, 0.2, 0.2, 0.05],
+    );
+    let ch = cfg.input_channels();
     let meta = ExportMetadata {
         format_version: FORMAT_VERSION,
         model: cfg,
         rate_hz,
         normalization: Normalization {
-            mean: vec![0.1, -0.2, 9.81, 0.0, 0.01, -0.01],
-            std: vec![2.0, 2.5, 3.0, 0.5, 0.6, 0.7],
+            mean: mean[..ch].to_vec(),
+            std: std[..ch].to_vec(),
         },
         num_params: model.num_params(),
         dataset: "none (random weights, icd-slam test)".into(),
@@ -37,7 +67,7 @@ pub fn export_random_model(run_dir: &Path, samples: usize, rate_hz: f64, seed: u
         git_revision: None,
         burn_version: BURN_VERSION.into(),
         trained_backend: backend.name().into(),
-        variance_calibration: None,
+        variance_calibration,
         selection: None,
     };
     let dir = run_dir.join(EXPORT_DIR);
