@@ -1,4 +1,5 @@
-//! `icd-data` command line: `synth` writes a simulated dataset, `inspect` reports on one.
+//! `icd-data` command line: `synth` writes a simulated dataset, `inspect` reports on one,
+//! `identify-drag` / `identify-laps` measure simulator parameters on real ground truth.
 //! The work lives in the library; this file only parses arguments and maps errors to exit codes.
 
 use clap::{Parser, Subcommand};
@@ -21,6 +22,10 @@ enum Command {
     Synth(icd_data::sim::cli::SynthArgs),
     /// Load a dataset, validate it and report sequences, rates, gaps and the split.
     Inspect(icd_data::inspect::InspectArgs),
+    /// Fit linear rotor drag (body specific force on body velocity) to real ground truth.
+    IdentifyDrag(icd_data::sim::cli::IdentifyDragArgs),
+    /// Measure how successive laps of real flights differ at matched phase.
+    IdentifyLaps(icd_data::sim::cli::IdentifyLapsArgs),
 }
 
 fn main() -> ExitCode {
@@ -30,6 +35,12 @@ fn main() -> ExitCode {
     let result: anyhow::Result<()> = match cli.command {
         Command::Synth(args) => icd_data::sim::cli::run(args).map_err(Into::into),
         Command::Inspect(args) => icd_data::inspect::run(args).map_err(Into::into),
+        Command::IdentifyDrag(args) => {
+            icd_data::sim::cli::run_identify_drag(args).map_err(Into::into)
+        }
+        Command::IdentifyLaps(args) => {
+            icd_data::sim::cli::run_identify_laps(args).map_err(Into::into)
+        }
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

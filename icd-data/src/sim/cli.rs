@@ -1,5 +1,10 @@
-//! `icd-data synth` arguments and entry point.
+//! `icd-data synth`, `identify-drag` and `identify-laps`: arguments and entry points.
 
+use super::identify::{
+    DragIdentification, DragIdentificationConfig, LapConfig, LapIdentification, LapSpread,
+    LinearFit, identify_drag, identify_laps,
+};
+use super::spline::SplineConfig;
 use super::synth::{DEFAULT_SEED, SimConfig, SynthOptions, TrajectorySource, synthesize};
 use crate::error::DataError;
 use std::path::PathBuf;
@@ -174,6 +179,211 @@ pub fn run(args: SynthArgs) -> Result<(), SynthCliError> {
             p.display()
         ),
         Err(why) => eprintln!("synth: normalization.json not written: {why}"),
+    }
+    Ok(())
+}
+
+/// Arguments of `icd-data identify-drag`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct IdentifyDragArgs {
+    /// Directory of `<sequence>/groundtruth.txt` files (e.g. ../shared/data/uzh-fpv-gt).
+    #[arg(long)]
+    pub trajectories: PathBuf,
+    /// Only these sequences (comma-separated names).
+    #[arg(long, value_delimiter = ',')]
+    pub sequences: Option<Vec<String>>,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    pub json: bool,
+    /// Worker threads (default: available cores).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+}
+
+/// Arguments of `icd-data identify-laps`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct IdentifyLapsArgs {
+    /// Directory of `<sequence>/groundtruth.txt` files (e.g. ../shared/data/uzh-fpv-gt).
+    #[arg(long)]
+    pub trajectories: PathBuf,
+    /// Only these sequences (comma-separated names).
+    #[arg(long, value_delimiter = ',')]
+    pub sequences: Option<Vec<String>>,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    pub json: bool,
+    /// Worker threads (default: available cores).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+}
+
+fn jobs_or_cores(jobs: Option<usize>) -> usize {
+    jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()))
+}
+
+/// The text form of a drag identification.
+pub fn render_drag(r: &DragIdentification) -> String {
+    use std::fmt::Write as _;
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "rotor drag from {} (real ground truth; body specific force Rᵀ(a + g e_z) on body velocity, least squares per axis)",
+        r.source.display()
+    );
+    let _ = writeln!(
+        s,
+        "{:<20} {:>7}  {:>7} {:>6} {:>6}  {:>7} {:>6} {:>6}  {:>7} {:>6}",
+        "sequence", "span s", "d_x 1/s", "corr", "R²", "d_y 1/s", "corr", "R²", "z slope", "corr"
+    );
+    let row = |s: &mut String, name: &str, span: f64, a: &[LinearFit; 3]| {
+        let _ = writeln!(
+            s,
+            "{:<20} {:>7.1}  {:>7.3} {:>6.2} {:>6.2}  {:>7.3} {:>6.2} {:>6.2}  {:>7.3} {:>6.2}",
+            name,
+            span,
+            -a[0].slope,
+            a[0].corr,
+            a[0].r2,
+            -a[1].slope,
+            a[1].corr,
+            a[1].r2,
+            a[2].slope,
+            a[2].corr
+        );
+    };
+    for q in &r.sequences {
+        row(&mut s, &q.name, q.duration_s, &q.axes);
+    }
+    for e in &r.by_environment {
+        let name = format!("{:?} (pooled)", e.environment).to_lowercase();
+        row(&mut s, &name, e.duration_s, &e.axes);
+    }
+    let total: f64 = r.sequences.iter().map(|q| q.duration_s).sum();
+    row(&mut s, "all (pooled)", total, &r.overall);
+    for (axis, sp) in ["d_x", "d_y"].iter().zip(&r.spread) {
+        let _ = writeln!(
+            s,
+            "per-sequence {axis}: mean {:.3}, std {:.3}, min {:.3} ({}), max {:.3} ({}) 1/s",
+            sp.mean_1_s, sp.std_1_s, sp.min_1_s, sp.min_sequence, sp.max_1_s, sp.max_sequence
+        );
+    }
+    let _ = writeln!(
+        s,
+        "identified D = diag({:.3}, {:.3}, {:.3}) 1/s (overall fit; d_z = 0: not identifiable, the collective thrust along z is unknown — the z column is the thrust's correlation with v_z, not drag)",
+        r.drag_1_s[0], r.drag_1_s[1], r.drag_1_s[2]
+    );
+    s
+}
+
+/// The text form of a lap identification.
+pub fn render_laps(r: &LapIdentification) -> String {
+    use std::fmt::Write as _;
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "successive-lap spread at matched phase from {} (real ground truth)",
+        r.source.display()
+    );
+    let _ = writeln!(
+        s,
+        "{:<20} {:>7} {:>7} {:>6} {:>8} {:>8} {:>7} {:>7} {:>8} {:>7}",
+        "sequence",
+        "span s",
+        "lap s",
+        "match",
+        "rms m",
+        "median m",
+        "horiz m",
+        "vert m",
+        "dv m/s",
+        "dv/v"
+    );
+    let row = |s: &mut String, name: &str, span: f64, l: &Option<LapSpread>| match l {
+        Some(l) => {
+            let _ = writeln!(
+                s,
+                "{:<20} {:>7.1} {:>7.2} {:>5.0}% {:>8.3} {:>8.3} {:>7.3} {:>7.3} {:>8.3} {:>7.3}",
+                name,
+                span,
+                l.lap_time_s,
+                100.0 * l.matched_fraction,
+                l.position_rms_m,
+                l.position_median_m,
+                l.horizontal_rms_m,
+                l.vertical_rms_m,
+                l.speed_diff_rms_m_s,
+                l.relative_speed_diff_rms
+            );
+        }
+        None => {
+            let _ = writeln!(s, "{name:<20} {span:>7.1}  no repeated lap found");
+        }
+    };
+    for q in &r.sequences {
+        row(&mut s, &q.name, q.duration_s, &q.spread);
+    }
+    let total: f64 = r
+        .sequences
+        .iter()
+        .filter(|q| r.pooled_sequences.contains(&q.name))
+        .map(|q| q.duration_s)
+        .sum();
+    row(&mut s, "lap flights (pooled)", total, &r.pooled);
+    let _ = writeln!(
+        s,
+        "lap flights (≥ {:.0} % of the samples after the first lap matched one lap on): {}",
+        100.0 * r.config.min_matched_fraction,
+        if r.pooled_sequences.is_empty() {
+            "none".to_string()
+        } else {
+            r.pooled_sequences.join(", ")
+        }
+    );
+    if let Some(p) = &r.pooled {
+        let _ = writeln!(
+            s,
+            "pooled: lap time {:.2} s (relative std {:.3}), mean speed {:.2} m/s",
+            p.lap_time_s, p.lap_time_rel_std, p.mean_speed_m_s
+        );
+    }
+    s
+}
+
+/// Runs `icd-data identify-drag`.
+pub fn run_identify_drag(args: IdentifyDragArgs) -> Result<(), SynthCliError> {
+    let r = identify_drag(
+        &args.trajectories,
+        args.sequences.as_deref(),
+        &DragIdentificationConfig::default(),
+        jobs_or_cores(args.jobs),
+    )?;
+    if args.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&r).map_err(|e| DataError::Config(e.to_string()))?
+        );
+    } else {
+        print!("{}", render_drag(&r));
+    }
+    Ok(())
+}
+
+/// Runs `icd-data identify-laps`.
+pub fn run_identify_laps(args: IdentifyLapsArgs) -> Result<(), SynthCliError> {
+    let r = identify_laps(
+        &args.trajectories,
+        args.sequences.as_deref(),
+        &LapConfig::default(),
+        &SplineConfig::default(),
+        jobs_or_cores(args.jobs),
+    )?;
+    if args.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&r).map_err(|e| DataError::Config(e.to_string()))?
+        );
+    } else {
+        print!("{}", render_laps(&r));
     }
     Ok(())
 }

@@ -36,6 +36,7 @@
 
 pub mod camera;
 pub mod cli;
+pub mod identify;
 pub mod imu_model;
 pub mod racing;
 pub mod spline;
