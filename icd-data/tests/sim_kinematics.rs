@@ -1,13 +1,16 @@
 //! Kinematic consistency of the simulator against independent truth:
 //! * the noise-free IMU, integrated with RK4 from the true initial state, reproduces the
-//!   ground truth (built-in aggressive lap, and a spline fitted to real ground truth);
+//!   ground truth (built-in aggressive lap with rotor drag and a leading heading, and a spline
+//!   fitted to real ground truth);
 //! * the spline fitted to the real UZH-FPV ground truth reproduces its poses and its motion
 //!   statistics (no spurious acceleration from the files' quantisation).
 
 use icd_data::dataset::{read_groundtruth, shared_data_dir};
 use icd_data::sim::racing::{UZH_FPV_SEQUENCES, percentile, sequence_spec};
 use icd_data::sim::spline::{SplineConfig, SplineTrajectory};
-use icd_data::sim::synth::{SimConfig, SimulatedSequence, simulate_builtin, simulate_from_poses};
+use icd_data::sim::synth::{
+    SimConfig, SimulatedSequence, TrajectoryMeta, simulate_builtin, simulate_from_poses,
+};
 use icd_data::sim::trajectory::Trajectory;
 use icd_data::{GRAVITY_M_S2, ImuSample};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
@@ -89,6 +92,20 @@ fn integration_error(seq: &SimulatedSequence, imu: &[ImuSample], start_rel_s: f6
 fn ideal_imu_of_an_aggressive_builtin_lap_integrates_to_the_groundtruth() {
     let spec = sequence_spec("indoor_forward_6").unwrap(); // p99 |a| 20.7 m/s², 4.1 rad/s
     let seq = simulate_builtin(spec, 1, &SimConfig::default().into_ideal(), true).unwrap();
+    // The lap flies with rotor drag and a heading that leads the course: the IMU's horizontal
+    // specific force is −D v_body, not zero, and the integration must still close.
+    let TrajectoryMeta::BuiltinLap { lap, .. } = &seq.meta.trajectory else {
+        panic!("a built-in sequence has a built-in lap")
+    };
+    assert!(
+        lap.rotor_drag_1_s[0] > 0.1 && lap.rotor_drag_1_s[1] > 0.1 && lap.heading_lookahead_s > 0.5
+    );
+    let horizontal: f64 =
+        seq.imu.iter().map(|m| m.acc_m_s2.xy().norm()).sum::<f64>() / seq.imu.len() as f64;
+    assert!(
+        horizontal > 0.5,
+        "mean horizontal specific force {horizontal} m/s²"
+    );
     let (ep, er) = integration_error(&seq, &seq.imu, 5.0);
     eprintln!("built-in indoor_forward_6, 10 s: position error {ep:.2e} m, rotation {er:.2e}°");
     assert!(

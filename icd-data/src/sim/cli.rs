@@ -2,7 +2,8 @@
 
 use super::identify::{
     DragIdentification, DragIdentificationConfig, LapConfig, LapIdentification, LapSpread,
-    LinearFit, identify_drag, identify_laps,
+    LinearFit, SIDESLIP_MIN_SPEED_M_S, SequenceSignature, Sideslip, identify_drag, identify_laps,
+    simulated_drag_signature,
 };
 use super::spline::SplineConfig;
 use super::synth::{DEFAULT_SEED, SimConfig, SynthOptions, TrajectorySource, synthesize};
@@ -185,10 +186,16 @@ pub fn run(args: SynthArgs) -> Result<(), SynthCliError> {
 
 /// Arguments of `icd-data identify-drag`.
 #[derive(Debug, Clone, clap::Args)]
+#[command(group(clap::ArgGroup::new("source").required(true).args(["trajectories", "data"])))]
 pub struct IdentifyDragArgs {
-    /// Directory of `<sequence>/groundtruth.txt` files (e.g. ../shared/data/uzh-fpv-gt).
+    /// Directory of `<sequence>/groundtruth.txt` files (e.g. ../shared/data/uzh-fpv-gt): fit
+    /// the specific force implied by the real ground truth.
     #[arg(long)]
-    pub trajectories: PathBuf,
+    pub trajectories: Option<PathBuf>,
+    /// A simulated dataset: measure its accelerometer (21-sample mean minus the true bias) on
+    /// the true body velocity, per sequence (`--sequences` does not apply).
+    #[arg(long)]
+    pub data: Option<PathBuf>,
     /// Only these sequences (comma-separated names).
     #[arg(long, value_delimiter = ',')]
     pub sequences: Option<Vec<String>>,
@@ -286,41 +293,46 @@ pub fn render_laps(r: &LapIdentification) -> String {
     );
     let _ = writeln!(
         s,
-        "{:<20} {:>7} {:>7} {:>6} {:>8} {:>8} {:>7} {:>7} {:>8} {:>7}",
+        "{:<20} {:>6} {:>6} {:>5} {:>6} {:>6} {:>6} {:>6} {:>6} {:>6}  slip mean°/std°, lead s (corr)",
         "sequence",
         "span s",
         "lap s",
         "match",
         "rms m",
-        "median m",
-        "horiz m",
-        "vert m",
+        "med m",
+        "hor m",
+        "ver m",
         "dv m/s",
         "dv/v"
     );
-    let row = |s: &mut String, name: &str, span: f64, l: &Option<LapSpread>| match l {
-        Some(l) => {
-            let _ = writeln!(
-                s,
-                "{:<20} {:>7.1} {:>7.2} {:>5.0}% {:>8.3} {:>8.3} {:>7.3} {:>7.3} {:>8.3} {:>7.3}",
-                name,
-                span,
-                l.lap_time_s,
-                100.0 * l.matched_fraction,
-                l.position_rms_m,
-                l.position_median_m,
-                l.horizontal_rms_m,
-                l.vertical_rms_m,
-                l.speed_diff_rms_m_s,
-                l.relative_speed_diff_rms
-            );
-        }
-        None => {
-            let _ = writeln!(s, "{name:<20} {span:>7.1}  no repeated lap found");
-        }
+    let slip = |q: &Option<Sideslip>| {
+        q.map_or("-".to_string(), |q| {
+            format!(
+                "{:.0}/{:.0}, {:.2} ({:.2})",
+                q.mean_deg, q.std_deg, q.on_course_rate.slope, q.on_course_rate.corr
+            )
+        })
     };
+    let row =
+        |s: &mut String, name: &str, span: f64, l: &Option<LapSpread>, q: &Option<Sideslip>| {
+            let laps = match l {
+                Some(l) => format!(
+                    "{:>6.2} {:>4.0}% {:>6.3} {:>6.3} {:>6.3} {:>6.3} {:>6.3} {:>6.3}",
+                    l.lap_time_s,
+                    100.0 * l.matched_fraction,
+                    l.position_rms_m,
+                    l.position_median_m,
+                    l.horizontal_rms_m,
+                    l.vertical_rms_m,
+                    l.speed_diff_rms_m_s,
+                    l.relative_speed_diff_rms
+                ),
+                None => format!("{:<61}", "no repeated lap found"),
+            };
+            let _ = writeln!(s, "{name:<20} {span:>6.1} {laps}  {}", slip(q));
+        };
     for q in &r.sequences {
-        row(&mut s, &q.name, q.duration_s, &q.spread);
+        row(&mut s, &q.name, q.duration_s, &q.spread, &q.sideslip);
     }
     let total: f64 = r
         .sequences
@@ -328,7 +340,13 @@ pub fn render_laps(r: &LapIdentification) -> String {
         .filter(|q| r.pooled_sequences.contains(&q.name))
         .map(|q| q.duration_s)
         .sum();
-    row(&mut s, "lap flights (pooled)", total, &r.pooled);
+    row(
+        &mut s,
+        "lap flights (pooled)",
+        total,
+        &r.pooled,
+        &r.pooled_sideslip,
+    );
     let _ = writeln!(
         s,
         "lap flights (≥ {:.0} % of the samples after the first lap matched one lap on): {}",
@@ -346,16 +364,67 @@ pub fn render_laps(r: &LapIdentification) -> String {
             p.lap_time_s, p.lap_time_rel_std, p.mean_speed_m_s
         );
     }
+    let _ = writeln!(
+        s,
+        "slip = heading − course where the horizontal speed is at least {SIDESLIP_MIN_SPEED_M_S} m/s; lead = slope of its line on the course rate"
+    );
+    s
+}
+
+/// The text form of a simulated dataset's drag signature.
+pub fn render_signature(dir: &std::path::Path, r: &[SequenceSignature]) -> String {
+    use std::fmt::Write as _;
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "drag signature of {} (SIMULATED data: 21-sample accelerometer mean minus the true bias, on the true body velocity, 100 Hz)",
+        dir.display()
+    );
+    let _ = writeln!(
+        s,
+        "{:<20} {:>7}  {:>9} {:>6}  {:>9} {:>6}",
+        "sequence", "span s", "slope x", "corr", "slope y", "corr"
+    );
+    for q in r {
+        let _ = writeln!(
+            s,
+            "{:<20} {:>7.1}  {:>9.3} {:>6.2}  {:>9.3} {:>6.2}",
+            q.name,
+            q.duration_s,
+            -q.axes[0].slope,
+            q.axes[0].corr,
+            -q.axes[1].slope,
+            q.axes[1].corr
+        );
+    }
+    let _ = writeln!(
+        s,
+        "(slope = −(fitted slope) [1/s], the drag coefficient a linear model would read)"
+    );
     s
 }
 
 /// Runs `icd-data identify-drag`.
 pub fn run_identify_drag(args: IdentifyDragArgs) -> Result<(), SynthCliError> {
+    let jobs = jobs_or_cores(args.jobs);
+    let Some(trajectories) = &args.trajectories else {
+        let data = args.data.as_ref().expect("clap requires one source");
+        let r = simulated_drag_signature(data, jobs)?;
+        if args.json {
+            println!(
+                "{}",
+                serde_json::to_string_pretty(&r).map_err(|e| DataError::Config(e.to_string()))?
+            );
+        } else {
+            print!("{}", render_signature(data, &r));
+        }
+        return Ok(());
+    };
     let r = identify_drag(
-        &args.trajectories,
+        trajectories,
         args.sequences.as_deref(),
         &DragIdentificationConfig::default(),
-        jobs_or_cores(args.jobs),
+        jobs,
     )?;
     if args.json {
         println!(

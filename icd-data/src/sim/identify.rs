@@ -33,7 +33,8 @@ use super::spline::{FitReport, SplineConfig, SplineTrajectory};
 use super::trajectory::Trajectory;
 use crate::dataset::read_groundtruth;
 use crate::error::{DataError, Result};
-use nalgebra::Vector3;
+use crate::types::ImuSample;
+use nalgebra::{UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -124,6 +125,119 @@ pub fn drag_fit(samples: &[BodyMotion]) -> Option<[LinearFit; 3]> {
         fit_line(&v, &f)
     };
     Some([axis(0)?, axis(1)?, axis(2)?])
+}
+
+/// Where the truth is known at one IMU sample: the simulator's orientation, world velocity and
+/// accelerometer bias there.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ImuTruth {
+    pub imu_index: usize,
+    pub orientation: UnitQuaternion<f64>,
+    pub velocity_m_s: Vector3<f64>,
+    pub accel_bias_m_s2: Vector3<f64>,
+}
+
+/// Samples of measured body specific force on body velocity: at each truth point, the mean of
+/// the `2·half_window + 1` accelerometer samples centred on it minus the true bias (the mean
+/// averages the white noise and the motor vibration down; 21 samples at 1 kHz span 21 ms, over
+/// which the flight's specific force is constant to ~1 %), against `Rᵀ v`. Truth points whose
+/// window leaves the IMU stream are skipped.
+pub fn imu_body_motion(
+    imu: &[ImuSample],
+    truth: &[ImuTruth],
+    half_window: usize,
+) -> Vec<BodyMotion> {
+    truth
+        .iter()
+        .filter(|p| p.imu_index >= half_window && p.imu_index + half_window < imu.len())
+        .map(|p| {
+            let w = &imu[p.imu_index - half_window..=p.imu_index + half_window];
+            let mean = w.iter().map(|s| s.acc_m_s2).sum::<Vector3<f64>>() / w.len() as f64;
+            BodyMotion {
+                t_s: imu[p.imu_index].t_s,
+                velocity_body_m_s: p.orientation.inverse_transform_vector(&p.velocity_m_s),
+                specific_force_body_m_s2: mean - p.accel_bias_m_s2,
+            }
+        })
+        .collect()
+}
+
+/// Half width of the accelerometer mean of [`simulated_drag_signature`]: 21 samples.
+pub const SIGNATURE_HALF_WINDOW: usize = 10;
+
+/// Rate of the truth points of [`simulated_drag_signature`] \[Hz\].
+pub const SIGNATURE_RATE_HZ: f64 = 100.0;
+
+/// The drag signature of one simulated sequence as its files show it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SequenceSignature {
+    pub name: String,
+    pub duration_s: f64,
+    /// Lines of measured body specific force on true body velocity, per body axis.
+    pub axes: [LinearFit; 3],
+}
+
+/// What `identify-drag --data` measures on a simulated dataset: per sequence, the line of the
+/// 21-sample accelerometer mean minus the true bias (`imu.txt`, `groundtruth_state.txt`) on the
+/// true body velocity (`groundtruth_state.txt` rotated by `groundtruth.txt`), at 100 Hz.
+pub fn simulated_drag_signature(dir: &Path, jobs: usize) -> Result<Vec<SequenceSignature>> {
+    let mut dirs: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map_err(|e| DataError::io(dir, e))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.join("groundtruth_state.txt").is_file())
+        .collect();
+    if dir.join("groundtruth_state.txt").is_file() {
+        dirs = vec![dir.to_path_buf()];
+    }
+    dirs.sort();
+    if dirs.is_empty() {
+        return Err(DataError::Layout {
+            path: dir.to_path_buf(),
+            message: "no simulated sequence (a directory with groundtruth_state.txt) found".into(),
+        });
+    }
+    parallel_map(&dirs, jobs, |d| {
+        let imu = crate::formats::uzh::read_imu(&d.join("imu.txt"))?;
+        let poses = read_groundtruth(&d.join("groundtruth.txt"))?;
+        let states = super::synth::read_state(&d.join("groundtruth_state.txt"))?;
+        let (Some(first), Some(last)) = (imu.first(), imu.last()) else {
+            return Err(DataError::Layout {
+                path: d.join("imu.txt"),
+                message: "no IMU samples".into(),
+            });
+        };
+        let rate = (imu.len() - 1) as f64 / (last.t_s - first.t_s);
+        let stride = ((rate / SIGNATURE_RATE_HZ).round() as usize).max(1);
+        // The simulator writes pose and state rows at the same times, on IMU sample times.
+        let truth: Vec<ImuTruth> = poses
+            .iter()
+            .zip(&states)
+            .filter_map(|(p, st)| {
+                let k = ((p.t_s - first.t_s) * rate).round() as usize;
+                (k.is_multiple_of(stride)
+                    && imu.get(k).is_some_and(|s| (s.t_s - p.t_s).abs() < 1e-5))
+                .then_some(ImuTruth {
+                    imu_index: k,
+                    orientation: p.orientation,
+                    velocity_m_s: st.velocity_m_s,
+                    accel_bias_m_s2: st.accel_bias_m_s2,
+                })
+            })
+            .collect();
+        let samples = imu_body_motion(&imu, &truth, SIGNATURE_HALF_WINDOW);
+        let axes = drag_fit(&samples).ok_or_else(|| DataError::Layout {
+            path: d.clone(),
+            message: "too short or motionless for a drag fit".into(),
+        })?;
+        Ok(SequenceSignature {
+            name: d.file_name().map_or_else(
+                || d.display().to_string(),
+                |n| n.to_string_lossy().into_owned(),
+            ),
+            duration_s: last.t_s - first.t_s,
+            axes,
+        })
+    })
 }
 
 /// Ground-truth files of a trajectory directory (`<sequence>/groundtruth.txt`), sorted by name,
@@ -642,6 +756,61 @@ pub fn pool_spreads(spreads: &[LapSpread]) -> Option<LapSpread> {
     })
 }
 
+/// Heading against course: the sideslip `ψ − χ` (ψ the yaw of body x, χ the direction of the
+/// horizontal velocity) and its least-squares line on the course rate χ̇. A pilot who turns
+/// the camera into a turn before the drone's velocity follows gives a positive slope: the
+/// heading leads the course by that many seconds.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Sideslip {
+    pub mean_deg: f64,
+    pub std_deg: f64,
+    /// Line of sideslip \[rad\] on course rate \[rad/s\]: slope in seconds.
+    pub on_course_rate: LinearFit,
+}
+
+/// Samples of (course rate χ̇ \[rad/s\], sideslip ψ − χ \[rad\]) at `rate_hz` where the horizontal
+/// speed is at least `min_speed_m_s` (the course is undefined at hover).
+pub fn sideslip_samples(
+    traj: &dyn Trajectory,
+    rate_hz: f64,
+    min_speed_m_s: f64,
+) -> Vec<(f64, f64)> {
+    let (t0, t1) = (traj.start_s(), traj.end_s());
+    let n = ((t1 - t0) * rate_hz).floor().max(0.0) as usize;
+    (0..=n)
+        .filter_map(|k| {
+            let s = traj.state(t0 + k as f64 / rate_hz);
+            let (v, a) = (s.velocity_m_s, s.acceleration_m_s2);
+            let vh2 = v.x * v.x + v.y * v.y;
+            if vh2 < min_speed_m_s * min_speed_m_s {
+                return None;
+            }
+            let x = s.orientation * Vector3::x();
+            let slip = (x.y.atan2(x.x) - v.y.atan2(v.x) + std::f64::consts::PI)
+                .rem_euclid(std::f64::consts::TAU)
+                - std::f64::consts::PI;
+            Some(((v.x * a.y - v.y * a.x) / vh2, slip))
+        })
+        .collect()
+}
+
+/// [`Sideslip`] of a set of samples from [`sideslip_samples`].
+pub fn sideslip(samples: &[(f64, f64)]) -> Option<Sideslip> {
+    let rate: Vec<f64> = samples.iter().map(|s| s.0).collect();
+    let slip: Vec<f64> = samples.iter().map(|s| s.1).collect();
+    let fit = fit_line(&rate, &slip)?;
+    let n = slip.len() as f64;
+    let mean = slip.iter().sum::<f64>() / n;
+    Some(Sideslip {
+        mean_deg: mean.to_degrees(),
+        std_deg: fit.y_std.to_degrees(),
+        on_course_rate: fit,
+    })
+}
+
+/// Smallest horizontal speed of a sideslip sample \[m/s\].
+pub const SIDESLIP_MIN_SPEED_M_S: f64 = 2.0;
+
 /// The lap spread of one sequence.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SequenceLaps {
@@ -649,6 +818,8 @@ pub struct SequenceLaps {
     pub duration_s: f64,
     /// `None` when the flight holds no repeated lap.
     pub spread: Option<LapSpread>,
+    /// `None` when it is never faster than [`SIDESLIP_MIN_SPEED_M_S`].
+    pub sideslip: Option<Sideslip>,
 }
 
 /// What `identify-laps --trajectories` measures.
@@ -663,6 +834,8 @@ pub struct LapIdentification {
     pub pooled: Option<LapSpread>,
     /// Their names.
     pub pooled_sequences: Vec<String>,
+    /// The sideslip of the lap flights, pooled.
+    pub pooled_sideslip: Option<Sideslip>,
     pub method: String,
 }
 
@@ -682,14 +855,20 @@ pub fn identify_laps(
         )));
     }
     let files = trajectory_files(dir, only)?;
-    let sequences = parallel_map(&files, jobs, |(name, file)| {
+    let per = parallel_map(&files, jobs, |(name, file)| {
         let (traj, _) = fit_file(file, spline)?;
-        Ok(SequenceLaps {
-            name: name.clone(),
-            duration_s: traj.end_s() - traj.start_s(),
-            spread: successive_lap_spread(&path_samples(&traj, config.sample_rate_hz), config),
-        })
+        let slip = sideslip_samples(&traj, config.sample_rate_hz, SIDESLIP_MIN_SPEED_M_S);
+        Ok((
+            SequenceLaps {
+                name: name.clone(),
+                duration_s: traj.end_s() - traj.start_s(),
+                spread: successive_lap_spread(&path_samples(&traj, config.sample_rate_hz), config),
+                sideslip: sideslip(&slip),
+            },
+            slip,
+        ))
     })?;
+    let sequences: Vec<SequenceLaps> = per.iter().map(|(s, _)| s.clone()).collect();
     let laps: Vec<&SequenceLaps> = sequences
         .iter()
         .filter(|s| {
@@ -698,12 +877,18 @@ pub fn identify_laps(
         })
         .collect();
     let spreads: Vec<LapSpread> = laps.iter().filter_map(|s| s.spread).collect();
+    let pooled_slip: Vec<(f64, f64)> = per
+        .iter()
+        .filter(|(s, _)| laps.iter().any(|l| l.name == s.name))
+        .flat_map(|(_, slip)| slip.iter().copied())
+        .collect();
     Ok(LapIdentification {
         source: dir.to_path_buf(),
         config: config.clone(),
         spline: spline.clone(),
         pooled: pool_spreads(&spreads),
         pooled_sequences: laps.iter().map(|s| s.name.clone()).collect(),
+        pooled_sideslip: sideslip(&pooled_slip),
         sequences,
         method: format!(
             "spline fit of each ground truth sampled at {} Hz; each sample's partner one lap later is the closest point (same direction of travel, within ±{:.0} % of the median lap time, at most {} m away) of the path one lap on; spread = distance to it (horizontal / vertical parts), speed spread = partner speed − sample speed; the first {} lap(s) (take-off) are not compared; pooled over the flights with at least {:.0} % of their samples matched",

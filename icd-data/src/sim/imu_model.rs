@@ -10,7 +10,7 @@
 //! with discrete white noise `n ~ N(0, σ_c² · rate)` (σ_d = σ_c·√rate), bias random walk
 //! `b_{k+1} = b_k + σ_rw·√dt·N(0, I)` from a per-sequence turn-on bias, fixed scale factors
 //! `S = diag(1 + s)`, misalignment `M` (off-diagonal), motor vibration (four rotor sinusoids at
-//! a frequency following the thrust, amplitude ∝ thrust, plus broadband), then saturation at
+//! a frequency following the collective thrust, amplitude ∝ thrust, plus broadband), then saturation at
 //! the full-scale range and quantisation to the LSB.
 //!
 //! Defaults describe the class of 6-axis consumer MEMS in the DAVIS346 (an InvenSense
@@ -390,9 +390,10 @@ pub fn generate_imu(
         let mut acc = ma * f + ba;
         let mut gyro = mg * s.angular_velocity_rad_s + bg;
         if vibrating {
-            // Mass-normalised thrust over hover thrust; drag is not modelled, so the specific
-            // force magnitude is the thrust.
-            let thrust = f.norm() / GRAVITY_M_S2;
+            // Mass-normalised collective thrust over hover thrust: the body-z specific force
+            // (with linear rotor drag, f = c e_z − D v_body and the simulator's d_z = 0, so
+            // f_z = c; the horizontal drag force does not set the rotor speed).
+            let thrust = f.z.max(0.0) / GRAVITY_M_S2;
             let f_rotor = vib.hover_rotor_hz * thrust.max(0.0).sqrt();
             for r in 0..4 {
                 let sn = phase[r].sin();

@@ -25,8 +25,8 @@ use super::camera::{
 };
 use super::imu_model::{BiasSample, ImuConfig, ImuErrors, generate_imu};
 use super::racing::{
-    CameraRig, Environment, LapStats, LapTrajectory, MotionEnvelope, RacingConfig, SequenceSpec,
-    UZH_FPV_SEQUENCES, build_lap,
+    CameraRig, Environment, FlyableLap, LapStats, LapTrajectory, MotionEnvelope, RacingConfig,
+    SequenceSpec, UZH_FPV_SEQUENCES, build_lap,
 };
 use super::spline::{FitReport, SplineConfig, SplineTrajectory};
 use super::trajectory::Trajectory;
@@ -278,7 +278,10 @@ fn all_sources() -> BTreeMap<String, String> {
     );
     m.insert("spline.knot_spacing_s".into(), "0.02 s: keeps FPV dynamics (OpenVINS' 0.05 s clamps them, vio-digest §4.4) while averaging 10 samples per knot against the files' 1e-6 quantisation".into());
     m.insert("racing".into(), "lap extent and mean speed from the real sequence's motion statistics (data README); shape chosen among candidates to be closest to its max speed, p99 |a| and p99 |ω|".into());
-    m.insert("attitude".into(), "quadrotor differential flatness: body z along a + g e_z, body x along the horizontal velocity (built-in laps); real ground-truth orientation (spline fit)".into());
+    m.insert("attitude".into(), "built-in laps: quadrotor differential flatness with linear rotor drag (Faessler, Franchi, Scaramuzza, RA-L 2018, §IV): a = −g e_z + c R e_z − R D Rᵀ v, so x_b ⟂ a + g e_z + d_x v, y_b ⟂ a + g e_z + d_y v, body x in the vertical plane of the heading, which is the horizontal chord to the position 2 × heading_lead_s ahead (leads the velocity in turns, as the real pilots' does); the accelerometer reads c e_z − D v_body. Spline fit: the real ground-truth orientation".into());
+    m.insert("racing.rotor_drag".into(), "identified, not chosen: `icd-data identify-drag --trajectories ../shared/data/uzh-fpv-gt` (least-squares line of the body specific force Rᵀ(a + g e_z) implied by the spline-fitted real ground truth on the body velocity Rᵀv, per body axis). Indoor sequences pooled (12 flights, 453 s): d_x 0.252 (R² 0.77), d_y 0.383 (R² 0.78) 1/s; outdoor pooled (4 flights, 166 s): d_x 0.372 (R² 0.86), d_y 0.315 (R² 0.95); per sequence d_x 0.199–0.460 (std 0.064), d_y 0.280–0.392 (std 0.033); all 16 pooled 0.301 / 0.346, not used because it mixes the faster outdoor flights (the x slope grows with speed) into the indoor laps. d_z = 0: not identifiable (the collective thrust along z is unknown) and without effect on the simulated IMU".into());
+    m.insert("racing.lap_variation".into(), "measured, not chosen: `icd-data identify-laps --trajectories ../shared/data/uzh-fpv-gt --sequences indoor_forward_3,indoor_forward_5,indoor_forward_6,indoor_forward_7,indoor_forward_9,indoor_forward_10`: each point of a lap against the closest point of the next lap (same direction, take-off lap excluded), pooled over the lap flights indoor_forward_3, 6, 9, 10 (5: no repeated lap; 7: free flight, 39 % matched): RMS horizontal 0.625 m, vertical 0.408 m, relative speed difference 0.174, relative lap-time spread 0.032. Deformation terms at k + μ cycles per lap (k = 0–3, μ in [0.3, 0.7]) are sized to 1.15 × the position spread (a 2–6-lap realization scatters ±10 % around its expectation; the built-in laps must vary at least as much as the real ones), pace terms (k = 0–2) to the lap-time spread; the speed spread follows from the deformation".into());
+    m.insert("racing.heading_lead_s".into(), "measured, not chosen: `icd-data identify-laps` (same lap flights pooled): the real sideslip (yaw of body x minus course) follows the course rate with a slope of 0.38 s (correlation 0.81, sideslip std 27°); the built-in heading is the chord to the position 2 × 0.38 s ahead, which leads the course by 0.38 s × the course rate".into());
     m
 }
 
@@ -293,6 +296,17 @@ fn files_doc() -> BTreeMap<String, String> {
     ])
 }
 
+/// The built-in lap of one sequence exactly as [`simulate_builtin`] flies it (same random
+/// stream), without the sensor models.
+pub fn builtin_lap(
+    spec: &SequenceSpec,
+    seed: u64,
+    config: &SimConfig,
+) -> Result<(FlyableLap, LapStats)> {
+    let mut rng = stream_rng(seed, spec.name, Stream::Trajectory);
+    build_lap(spec, 0.0, &config.racing, &mut rng)
+}
+
 /// Simulates one built-in sequence.
 pub fn simulate_builtin(
     spec: &SequenceSpec,
@@ -300,8 +314,7 @@ pub fn simulate_builtin(
     config: &SimConfig,
     ideal: bool,
 ) -> Result<SimulatedSequence> {
-    let mut rng = stream_rng(seed, spec.name, Stream::Trajectory);
-    let (lap, achieved) = build_lap(spec, 0.0, &config.racing, &mut rng)?;
+    let (lap, achieved) = builtin_lap(spec, seed, config)?;
     let meta = TrajectoryMeta::BuiltinLap {
         lap: lap.lap().clone(),
         achieved,
@@ -504,6 +517,78 @@ fn write_state(path: &Path, seq: &SimulatedSequence, header: &[&str]) -> Result<
         );
     }
     write_atomic(path, s.as_bytes())
+}
+
+/// One row of `groundtruth_state.txt`: the simulator's truth beside the pose.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StateSample {
+    pub t_s: f64,
+    /// True world velocity \[m/s\].
+    pub velocity_m_s: Vector3<f64>,
+    /// Accelerometer and gyroscope biases in effect \[m/s², rad/s\].
+    pub accel_bias_m_s2: Vector3<f64>,
+    pub gyro_bias_rad_s: Vector3<f64>,
+}
+
+/// Reads a simulated sequence's `groundtruth_state.txt`
+/// (`timestamp vx vy vz bax bay baz bgx bgy bgz`), strictly: ten finite columns, strictly
+/// increasing times; errors name file and line.
+pub fn read_state(path: &Path) -> Result<Vec<StateSample>> {
+    use crate::formats::{ReadOptions, TableScan, TextFile, parse_f64};
+    const COLUMNS: [&str; 10] = [
+        "timestamp",
+        "vx",
+        "vy",
+        "vz",
+        "bax",
+        "bay",
+        "baz",
+        "bgx",
+        "bgy",
+        "bgz",
+    ];
+    let file = TextFile::read(path)?;
+    let mut scan = TableScan::new(&file, ReadOptions::default());
+    scan.first_data_line()?;
+    let mut out: Vec<StateSample> = Vec::new();
+    let mut prev_line = 0usize;
+    scan.for_each_row(|no, f| {
+        if f.len() != COLUMNS.len() {
+            return Err(file.parse_error(
+                no,
+                format!(
+                    "expected {} columns ({}), found {}",
+                    COLUMNS.len(),
+                    COLUMNS.join(" "),
+                    f.len()
+                ),
+            ));
+        }
+        let mut v = [0.0; 10];
+        for (k, x) in v.iter_mut().enumerate() {
+            *x = parse_f64(&file, no, f[k], COLUMNS[k])?;
+        }
+        if let Some(p) = out.last()
+            && !(v[0] > p.t_s)
+        {
+            return Err(file.invalid(
+                no,
+                format!(
+                    "timestamp {} s is not after {} s (line {prev_line})",
+                    v[0], p.t_s
+                ),
+            ));
+        }
+        prev_line = no;
+        out.push(StateSample {
+            t_s: v[0],
+            velocity_m_s: Vector3::new(v[1], v[2], v[3]),
+            accel_bias_m_s2: Vector3::new(v[4], v[5], v[6]),
+            gyro_bias_rad_s: Vector3::new(v[7], v[8], v[9]),
+        });
+        Ok(())
+    })?;
+    Ok(out)
 }
 
 /// One sequence to simulate.
