@@ -25,8 +25,8 @@ use crate::types::{CameraCalibration, ImuNoiseDensities, ImuSample, Sequence, Se
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
-pub use crate::formats::ReadOptions;
 pub use crate::formats::uzh::read_groundtruth;
+pub use crate::formats::{ReadArgs, ReadOptions};
 
 /// The project's read-only real data (`shared/data`, beside the workspace checkout), if present.
 /// `ICD_SHARED_DATA` overrides the location. Tests that need it skip with a message when absent.
@@ -264,6 +264,11 @@ fn load_files(files: &SequenceFiles, opts: &ReadOptions) -> Result<(Sequence, Se
         source: SequenceSource {
             dir: dir.clone(),
             simulated,
+            repairs: problems
+                .iter()
+                .filter(|p| p.kind.is_repair())
+                .cloned()
+                .collect(),
         },
     };
     if name != dir_name {
@@ -369,6 +374,12 @@ impl Dataset {
     pub fn any_simulated(&self) -> bool {
         self.sequences.iter().any(|s| s.source.simulated)
     }
+
+    /// The repairs the reader options made, over all sequences (file and line each); empty
+    /// after a strict load.
+    pub fn repairs(&self) -> impl Iterator<Item = &Problem> {
+        self.sequences.iter().flat_map(|s| s.source.repairs.iter())
+    }
 }
 
 /// Per-sequence reports of a dataset load, in the dataset's order.
@@ -456,6 +467,99 @@ pub fn load_dataset_report(root: &Path, opts: &ReadOptions) -> Result<(Dataset, 
             sequences: reports,
         },
     ))
+}
+
+/// What a dataset directory holds, as far as `inspect` is concerned.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DatasetContent {
+    /// Sequences with IMU and ground truth: loadable by [`load_dataset`], trainable.
+    ImuAndGroundTruth,
+    /// Ground-truth trajectories without any IMU file (e.g. `../shared/data/uzh-fpv-gt`): a
+    /// trajectory source for `synth --trajectories`, not a training set.
+    GroundTruthOnly,
+}
+
+/// Decides [`DatasetContent`]: ground truth only when neither `root` nor any of its
+/// sub-directories holds an IMU file but at least one holds ground truth. Anything else
+/// (including a mix) is [`DatasetContent::ImuAndGroundTruth`], for [`load_dataset`] to accept
+/// or reject with its own error.
+pub fn dataset_content(root: &Path) -> Result<DatasetContent> {
+    let mut dirs = vec![root.to_path_buf()];
+    if root.is_dir() {
+        dirs.extend(
+            std::fs::read_dir(root)
+                .map_err(|e| DataError::io(root, e))?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| p.is_dir()),
+        );
+    }
+    let has = |d: &Path, rels: &[&str]| rels.iter().any(|r| d.join(r).is_file());
+    let mut imu_rels = vec![UZH_IMU];
+    imu_rels.extend(EUROC_IMU);
+    let any_imu = dirs.iter().any(|d| has(d, &imu_rels));
+    let any_gt = dirs.iter().any(|d| has(d, &GROUNDTRUTH));
+    Ok(if !any_imu && any_gt {
+        DatasetContent::GroundTruthOnly
+    } else {
+        DatasetContent::ImuAndGroundTruth
+    })
+}
+
+/// One ground-truth trajectory of a [`DatasetContent::GroundTruthOnly`] directory.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrajectoryReport {
+    pub name: String,
+    pub dir: PathBuf,
+    pub file: PathBuf,
+    pub groundtruth: StreamStats,
+    pub problems: Vec<Problem>,
+}
+
+/// Reads every ground-truth file of a ground-truth-only directory (`root` itself, or its
+/// sub-directories, sorted by name) with `opts`, validating each line as [`load_dataset`]
+/// would.
+pub fn load_trajectories_report(root: &Path, opts: &ReadOptions) -> Result<Vec<TrajectoryReport>> {
+    let one = |dir: &Path| -> Result<Option<TrajectoryReport>> {
+        let Some(file) = GROUNDTRUTH.iter().find_map(|r| existing(dir, r)) else {
+            return Ok(None);
+        };
+        let gt = formats::uzh::read_groundtruth_with(&file, opts)?;
+        let dir_name = dir
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_else(|| dir.display().to_string());
+        Ok(Some(TrajectoryReport {
+            name: sequence_name(&dir_name),
+            dir: dir.to_path_buf(),
+            file,
+            groundtruth: gt.stats,
+            problems: gt.problems,
+        }))
+    };
+    if let Some(r) = one(root)? {
+        return Ok(vec![r]);
+    }
+    let mut dirs: Vec<PathBuf> = std::fs::read_dir(root)
+        .map_err(|e| DataError::io(root, e))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.is_dir())
+        .collect();
+    dirs.sort();
+    let mut out = Vec::new();
+    for d in dirs {
+        out.extend(one(&d)?);
+    }
+    if out.is_empty() {
+        return Err(DataError::Layout {
+            path: root.to_path_buf(),
+            message: format!(
+                "no ground truth found (looked for {})",
+                GROUNDTRUTH.join(", ")
+            ),
+        });
+    }
+    Ok(out)
 }
 
 /// Nominal IMU rate of a sequence \[Hz\] ([`formats::validate::nominal_rate_hz`]: the mean of

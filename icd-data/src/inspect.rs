@@ -1,14 +1,22 @@
-//! `icd-data inspect`: load a dataset, validate it, report sequences, rates, gaps and the split.
+//! `icd-data inspect`: load a dataset, validate it, report sequences, rates, gaps, problems and,
+//! where one applies, the split.
 //!
-//! Read-only: it writes nothing. The split is the paper's when the dataset holds the paper's
-//! three test sequences, else `--test-sequences` or `--split FILE.toml` must be given.
+//! Read-only: it writes nothing. Sequences, rates, gaps and problems (including every repair
+//! the opt-in reader options made, with file and line) come first. The split section follows
+//! only where a split applies: the one given by `--test-sequences` or `--split FILE.toml`, else
+//! the paper's when the dataset holds its three test sequences; any other dataset is reported
+//! without a split, with a note saying why. A directory of ground-truth files without IMU
+//! (`../shared/data/uzh-fpv-gt`) is reported as trajectories (a `synth --trajectories` source).
 //! `--json` prints one JSON object ([`InspectReport`]); without it, a text summary. Window
 //! counts are those of `WindowConfig::default()` (what `icd-train` uses by default).
 
-use crate::dataset::{DatasetReport, ReadOptions, load_dataset_report};
+use crate::dataset::{
+    DatasetContent, DatasetReport, ReadArgs, ReadOptions, SequenceLayout, TrajectoryReport,
+    dataset_content, load_dataset_report, load_trajectories_report,
+};
 use crate::error::{DataError, Result};
 use crate::formats::{Problem, ProblemKind};
-use crate::split::{DatasetSplit, SequenceSplit, SplitDurations, SplitSpec};
+use crate::split::{SequenceSplit, SplitDurations, SplitSpec};
 use crate::windows::{WindowConfig, build_windows, effective_durations};
 use serde::Serialize;
 use std::fmt::Write as _;
@@ -40,10 +48,8 @@ pub struct InspectArgs {
     /// TOML split file (schema: `icd_data::split` documentation).
     #[arg(long)]
     pub split: Option<PathBuf>,
-    /// Repair spreadsheet damage (junk lines, timestamps in scientific notation) and report it,
-    /// instead of rejecting the file.
-    #[arg(long)]
-    pub clean_spreadsheet_damage: bool,
+    #[command(flatten)]
+    pub read: ReadArgs,
 }
 
 /// One sequence in the report.
@@ -51,7 +57,8 @@ pub struct InspectArgs {
 pub struct SequenceSummary {
     pub name: String,
     pub dir: PathBuf,
-    pub layout: crate::dataset::SequenceLayout,
+    /// `None` for a ground-truth-only trajectory.
+    pub layout: Option<SequenceLayout>,
     pub simulated: bool,
     /// Length of the span covered by both IMU and ground truth \[s\] (what the split cuts).
     pub duration_s: f64,
@@ -83,14 +90,22 @@ pub struct SplitSummary {
 #[derive(Debug, Clone, Serialize)]
 pub struct InspectReport {
     pub root: PathBuf,
+    pub content: DatasetContent,
     /// True when any sequence is simulated.
     pub simulated: bool,
+    /// The reader options used (all `false`: strict).
+    pub read_options: ReadOptions,
     pub sequences: Vec<SequenceSummary>,
-    pub split: SplitSummary,
-    /// Window counts under `WindowConfig::default()`; `None` when windows cannot be cut (the
-    /// reason is in `problems`).
-    pub windows: Option<WindowSummary>,
+    /// Every problem found, repairs included.
     pub problems: Vec<Problem>,
+    /// The repairs among them (dropped samples, skipped lines, repaired timestamps).
+    pub repairs: usize,
+    /// `None` when no split applies (`split_note` says why).
+    pub split: Option<SplitSummary>,
+    pub split_note: Option<String>,
+    /// Window counts under `WindowConfig::default()`; `None` without a split or when windows
+    /// cannot be cut (the reason is in `problems`).
+    pub windows: Option<WindowSummary>,
 }
 
 /// How many windows the split gives with the default window settings.
@@ -112,23 +127,50 @@ pub struct WindowSummary {
     pub test: usize,
 }
 
-/// Loads, validates and splits the dataset, returning the report `inspect` prints.
+/// Loads and validates the dataset and splits it where a split applies, returning the report
+/// `inspect` prints.
 pub fn inspect(args: &InspectArgs) -> Result<InspectReport> {
-    let opts = ReadOptions {
-        clean_spreadsheet_damage: args.clean_spreadsheet_damage,
-    };
+    let opts = args.read.options();
+    let explicit_split = args.split.is_some() || !args.test_sequences.is_empty();
+    if dataset_content(&args.data)? == DatasetContent::GroundTruthOnly {
+        let trajectories = load_trajectories_report(&args.data, &opts)?;
+        if explicit_split {
+            return Err(DataError::Layout {
+                path: args.data.clone(),
+                message: "holds ground truth only (no IMU file): there is nothing to split into IMU windows".into(),
+            });
+        }
+        return Ok(trajectory_report(&args.data, opts, &trajectories));
+    }
     let (dataset, report) = load_dataset_report(&args.data, &opts)?;
-    let (spec, rule) = SplitSpec::resolve(
-        args.split.as_deref(),
-        &args.test_sequences,
-        &dataset.names(),
-    )?;
+    let resolved = if explicit_split {
+        Some(SplitSpec::resolve(
+            args.split.as_deref(),
+            &args.test_sequences,
+            &dataset.names(),
+        )?)
+    } else {
+        // The paper split where its sequences are present; otherwise no split, and why.
+        SplitSpec::resolve(None, &[], &dataset.names()).ok()
+    };
+    let mut r = build_report(&report, opts);
+    let Some((spec, rule)) = resolved else {
+        r.split_note = Some(format!(
+            "no split applies: the paper split needs {}; give --test-sequences a,b or --split FILE.toml to see one",
+            crate::split::PAPER_TEST_SEQUENCES.join(", ")
+        ));
+        return Ok(r);
+    };
     let split = spec.apply(&dataset)?;
     let cfg = WindowConfig::default();
     let windows = build_windows(&dataset, &split, &cfg);
     let split_has_validation = split.has_validation();
-    let split_for_durations = split.clone();
-    let mut r = build_report(&report, split, rule);
+    let durations = effective_durations(&split, &cfg);
+    r.split = Some(SplitSummary {
+        rule,
+        durations: split.durations(),
+        sequences: split.sequences,
+    });
     match windows {
         Ok(w) => {
             r.windows = Some(WindowSummary {
@@ -140,7 +182,7 @@ pub fn inspect(args: &InspectArgs) -> Result<InspectReport> {
                 } else {
                     cfg.validation_fraction
                 },
-                durations: effective_durations(&split_for_durations, &cfg),
+                durations,
                 samples: w.samples,
                 train: w.train.len(),
                 validation: w.validation.len(),
@@ -157,14 +199,14 @@ pub fn inspect(args: &InspectArgs) -> Result<InspectReport> {
     Ok(r)
 }
 
-fn build_report(report: &DatasetReport, split: DatasetSplit, rule: String) -> InspectReport {
+fn build_report(report: &DatasetReport, read_options: ReadOptions) -> InspectReport {
     let sequences = report
         .sequences
         .iter()
         .map(|s| SequenceSummary {
             name: s.name.clone(),
             dir: s.dir.clone(),
-            layout: s.layout,
+            layout: Some(s.layout),
             simulated: s.simulated,
             duration_s: s.overlap_s.map_or(0.0, |(a, b)| b - a),
             imu_duration_s: s.imu.duration_s,
@@ -180,68 +222,157 @@ fn build_report(report: &DatasetReport, split: DatasetSplit, rule: String) -> In
             feature_observations: s.feature_observations,
         })
         .collect::<Vec<_>>();
+    let problems: Vec<Problem> = report.problems().cloned().collect();
     InspectReport {
         root: report.root.clone(),
+        content: DatasetContent::ImuAndGroundTruth,
         simulated: sequences.iter().any(|s| s.simulated),
+        read_options,
         sequences,
-        split: SplitSummary {
-            rule,
-            durations: split.durations(),
-            sequences: split.sequences,
-        },
+        repairs: problems.iter().filter(|p| p.kind.is_repair()).count(),
+        problems,
+        split: None,
+        split_note: None,
         windows: None,
-        problems: report.problems().cloned().collect(),
     }
 }
 
-/// The text form of the report.
+fn trajectory_report(
+    root: &std::path::Path,
+    read_options: ReadOptions,
+    trajectories: &[TrajectoryReport],
+) -> InspectReport {
+    let sequences = trajectories
+        .iter()
+        .map(|t| SequenceSummary {
+            name: t.name.clone(),
+            dir: t.dir.clone(),
+            layout: None,
+            simulated: false,
+            duration_s: t.groundtruth.duration_s,
+            imu_duration_s: 0.0,
+            groundtruth_duration_s: t.groundtruth.duration_s,
+            imu_rate_hz: 0.0,
+            gt_rate_hz: t.groundtruth.rate_hz,
+            imu_samples: 0,
+            groundtruth_samples: t.groundtruth.samples,
+            imu_gaps: 0,
+            groundtruth_gaps: t.groundtruth.gaps,
+            frames: None,
+            camera_rate_hz: None,
+            feature_observations: 0,
+        })
+        .collect();
+    let problems: Vec<Problem> = trajectories
+        .iter()
+        .flat_map(|t| t.problems.iter().cloned())
+        .collect();
+    InspectReport {
+        root: root.to_path_buf(),
+        content: DatasetContent::GroundTruthOnly,
+        simulated: false,
+        read_options,
+        sequences,
+        repairs: problems.iter().filter(|p| p.kind.is_repair()).count(),
+        problems,
+        split: None,
+        split_note: Some(
+            "ground truth only (no IMU files): a trajectory source for `icd-data synth --trajectories`, no IMU windows or split".into(),
+        ),
+        windows: None,
+    }
+}
+
+/// The text form of the report: sequences, rates, gaps, problems, then the split where one
+/// applies.
 pub fn render_text(r: &InspectReport) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "dataset {}{}",
+        "dataset {}{}{}",
         r.root.display(),
-        if r.simulated { "  [SIMULATED]" } else { "" }
+        if r.simulated { "  [SIMULATED]" } else { "" },
+        match r.content {
+            DatasetContent::ImuAndGroundTruth => "",
+            DatasetContent::GroundTruthOnly => "  [ground truth only]",
+        }
     );
+    let o = &r.read_options;
+    if !o.is_strict() {
+        let mut on = Vec::new();
+        if o.clean_spreadsheet_damage {
+            on.push("--clean-spreadsheet-damage");
+        }
+        if o.drop_nonincreasing_samples {
+            on.push("--drop-nonincreasing-samples");
+        }
+        let _ = writeln!(s, "read with repairs: {}", on.join(" "));
+    }
     let _ = writeln!(
         s,
-        "{:<22} {:>9} {:>10} {:>9} {:>9} {:>8} {:>5}",
-        "sequence", "span [s]", "IMU [Hz]", "GT [Hz]", "IMU n", "frames", "sim"
+        "{:<22} {:>9} {:>10} {:>9} {:>9} {:>9} {:>9} {:>8} {:>5}",
+        "sequence", "span [s]", "IMU [Hz]", "GT [Hz]", "IMU n", "GT n", "gaps I/G", "frames", "sim"
     );
     for q in &r.sequences {
+        let imu_rate = if q.imu_samples > 0 {
+            format!("{:.2}", q.imu_rate_hz)
+        } else {
+            "-".to_string()
+        };
         let _ = writeln!(
             s,
-            "{:<22} {:>9.3} {:>10.2} {:>9.2} {:>9} {:>8} {:>5}",
+            "{:<22} {:>9.3} {:>10} {:>9.2} {:>9} {:>9} {:>9} {:>8} {:>5}",
             q.name,
             q.duration_s,
-            q.imu_rate_hz,
+            imu_rate,
             q.gt_rate_hz,
             q.imu_samples,
+            q.groundtruth_samples,
+            format!("{}/{}", q.imu_gaps, q.groundtruth_gaps),
             q.frames.map_or("-".to_string(), |f| f.to_string()),
             if q.simulated { "yes" } else { "no" }
         );
     }
-    let d = &r.split.durations;
-    let _ = writeln!(
-        s,
-        "split ({}): total {:.2} s, train {:.2} s, validation {:.2} s, test {:.2} s, excluded {:.2} s",
-        r.split.rule, d.total_s, d.train_s, d.validation_s, d.test_s, d.excluded_s
-    );
-    for q in &r.split.sequences {
-        let ranges: Vec<String> = q
-            .ranges
-            .iter()
-            .map(|x| {
-                format!(
-                    "{:?} {:.3}–{:.3}",
-                    x.role,
-                    x.start_s - q.span_s.0,
-                    x.end_s - q.span_s.0
-                )
-                .to_lowercase()
-            })
-            .collect();
-        let _ = writeln!(s, "  {:<20} {}", q.name, ranges.join(", "));
+    if r.problems.is_empty() {
+        let _ = writeln!(s, "problems found: none");
+    } else {
+        let _ = writeln!(
+            s,
+            "problems found: {} ({} repair{})",
+            r.problems.len(),
+            r.repairs,
+            if r.repairs == 1 { "" } else { "s" }
+        );
+        for p in &r.problems {
+            let _ = writeln!(s, "  {p}");
+        }
+    }
+    if let Some(note) = &r.split_note {
+        let _ = writeln!(s, "split: {note}");
+    }
+    if let Some(split) = &r.split {
+        let d = &split.durations;
+        let _ = writeln!(
+            s,
+            "split ({}): total {:.2} s, train {:.2} s, validation {:.2} s, test {:.2} s, excluded {:.2} s",
+            split.rule, d.total_s, d.train_s, d.validation_s, d.test_s, d.excluded_s
+        );
+        for q in &split.sequences {
+            let ranges: Vec<String> = q
+                .ranges
+                .iter()
+                .map(|x| {
+                    format!(
+                        "{:?} {:.3}–{:.3}",
+                        x.role,
+                        x.start_s - q.span_s.0,
+                        x.end_s - q.span_s.0
+                    )
+                    .to_lowercase()
+                })
+                .collect();
+            let _ = writeln!(s, "  {:<20} {}", q.name, ranges.join(", "));
+        }
     }
     if let Some(w) = &r.windows {
         let validation = if w.validation_holdout_fraction > 0.0 {
@@ -263,14 +394,6 @@ pub fn render_text(r: &InspectReport) -> String {
             "windows ({} s, T = {}, stride {} s, test stride {} s, validation = {validation}): train {}, validation {}, test {}",
             w.window_s, w.samples, w.stride_s, w.test_stride_s, w.train, w.validation, w.test
         );
-    }
-    if r.problems.is_empty() {
-        let _ = writeln!(s, "problems found: none");
-    } else {
-        let _ = writeln!(s, "problems found: {}", r.problems.len());
-        for p in &r.problems {
-            let _ = writeln!(s, "  {p}");
-        }
     }
     s
 }

@@ -132,6 +132,10 @@ pub struct SequenceSource {
     pub dir: PathBuf,
     /// True when the data was written by this workspace's simulator (`sim.json` present).
     pub simulated: bool,
+    /// Every change the opt-in reader repairs made while loading (dropped samples, skipped
+    /// lines, repaired timestamps), each with file and line; empty for a strict load. A run's
+    /// data source lists them.
+    pub repairs: Vec<crate::formats::Problem>,
 }
 
 /// One recorded (or simulated) flight.

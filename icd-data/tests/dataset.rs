@@ -186,7 +186,7 @@ fn a_mixed_dataset_loads_sorted_with_frames_calibration_and_labels() {
         json: true,
         test_sequences: vec!["zeta_sim".into()],
         split: None,
-        clean_spreadsheet_damage: false,
+        read: Default::default(),
     };
     let rep = icd_data::inspect::inspect(&args).unwrap();
     assert!(rep.windows.is_none());
@@ -334,14 +334,44 @@ fn inspect_prints_json_and_fails_on_bad_input() {
         "{w}"
     );
 
-    // No paper sequences and no split option: an error asking for one, non-zero exit.
+    // No paper sequences and no split option: sequences, rates and problems are reported,
+    // without a split section but with a note saying how to get one.
+    let out = Command::new(exe)
+        .args(["inspect", "--json", "--data"])
+        .arg(&root.0)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["sequences"][1]["name"], "s2");
+    assert!(v["split"].is_null() && v["windows"].is_null(), "{v}");
+    assert!(
+        v["split_note"]
+            .as_str()
+            .unwrap()
+            .contains("--test-sequences"),
+        "{v}"
+    );
     let out = Command::new(exe)
         .args(["inspect", "--data"])
         .arg(&root.0)
         .output()
         .unwrap();
-    assert!(!out.status.success());
-    assert!(String::from_utf8_lossy(&out.stderr).contains("--test-sequences"));
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success() && text.contains("split: no split applies"),
+        "{text}"
+    );
+    let (seq_at, problems_at, split_at) = (
+        text.find("s1 ").unwrap(),
+        text.find("problems found").unwrap(),
+        text.find("split:").unwrap(),
+    );
+    assert!(seq_at < problems_at && problems_at < split_at, "{text}");
 
     // A NaN in an IMU file: the error names file and line.
     let imu = root.0.join("s1/imu.txt");

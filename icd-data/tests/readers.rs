@@ -220,6 +220,7 @@ fn spreadsheet_damage_is_rejected_then_cleaned_on_request() {
 
     let opts = ReadOptions {
         clean_spreadsheet_damage: true,
+        ..ReadOptions::default()
     };
     let r = euroc::read_imu_with(&path, &opts).unwrap();
     assert_eq!(r.data.len(), 3);
@@ -369,6 +370,7 @@ fn unit_mixups_in_timestamps_are_named() {
         ReadOptions::default(),
         ReadOptions {
             clean_spreadsheet_damage: true,
+            ..ReadOptions::default()
         },
     ] {
         let (line, msg) = line_error(euroc::read_imu_with(&p, &opts).unwrap_err(), "imu0.csv");
@@ -420,5 +422,109 @@ fn implausible_imu_values_are_reported() {
     .unwrap();
     let r = uzh::read_imu_with(&p, &ReadOptions::default()).unwrap();
     assert!(r.problems.is_empty(), "{:?}", r.problems);
+    std::fs::remove_dir_all(dir).unwrap();
+}
+
+/// Repeated and backwards timestamps: strictly an error on the first one (naming the option
+/// that repairs it); with `drop_nonincreasing_samples` each such sample is dropped and
+/// reported on its line, the first of a repeated time and everything after the last kept
+/// sample are kept, and a malformed line is still an error.
+#[test]
+fn nonincreasing_samples_are_an_error_or_dropped_and_reported_line_by_line() {
+    let dir = tempdir("nonincreasing");
+    let p = dir.join("imu.txt");
+    // Lines 2–9 (line 1 is the header): 1.003 repeats on line 5, line 7 goes back to 1.002.
+    std::fs::write(
+        &p,
+        "# id timestamp ang_vel_x ang_vel_y ang_vel_z lin_acc_x lin_acc_y lin_acc_z\n\
+         0 1.000 0 0 0 0 0 9.8\n1 1.001 0 0 0 0 0 9.8\n2 1.002 0 0 0 0 0 9.8\n\
+         3 1.003 0 0 0 0 0 9.8\n4 1.003 9 9 9 9 9 9\n5 1.004 0 0 0 0 0 9.8\n\
+         6 1.002 0 0 0 0 0 9.8\n7 1.005 0 0 0 0 0 9.8\n",
+    )
+    .unwrap();
+    let (line, msg) = line_error(uzh::read_imu(&p).unwrap_err(), "imu.txt");
+    assert_eq!(line, 6);
+    assert!(
+        msg.contains("duplicate timestamp") && msg.contains("drop-nonincreasing-samples"),
+        "{msg}"
+    );
+    let drop = ReadOptions {
+        drop_nonincreasing_samples: true,
+        ..ReadOptions::default()
+    };
+    let r = uzh::read_imu_with(&p, &drop).unwrap();
+    let t: Vec<f64> = r.data.iter().map(|s| s.t_s).collect();
+    assert_eq!(t, [1.000, 1.001, 1.002, 1.003, 1.004, 1.005]);
+    assert_eq!(
+        r.data[3].acc_m_s2.z, 9.8,
+        "the first of a repeated time is kept"
+    );
+    let dropped: Vec<_> = r
+        .problems
+        .iter()
+        .filter(|p| p.kind == ProblemKind::DroppedSample)
+        .collect();
+    assert_eq!(dropped.len(), 2, "{:?}", r.problems);
+    assert_eq!((dropped[0].line, dropped[1].line), (Some(6), Some(8)));
+    assert!(
+        dropped[0]
+            .message
+            .contains("repeats the timestamp 1.003 s of line 5")
+    );
+    assert!(
+        dropped[1]
+            .message
+            .contains("goes back from the timestamp 1.004 s of line 7")
+    );
+    assert!(dropped.iter().all(|d| d.kind.is_repair() && d.file == p));
+    assert_eq!(r.stats.samples, 6);
+
+    // A dropped line is still parsed: garbage in it is an error, not a silent drop.
+    let text = std::fs::read_to_string(&p)
+        .unwrap()
+        .replace("4 1.003 9 9 9", "4 1.003 x 9 9");
+    std::fs::write(&p, text).unwrap();
+    let (line, msg) = line_error(uzh::read_imu_with(&p, &drop).unwrap_err(), "imu.txt");
+    assert_eq!(line, 6);
+    assert!(msg.contains("ang_vel_x"), "{msg}");
+
+    // Ground truth and EuRoC's nanosecond IMU go through the same rule.
+    let g = dir.join("groundtruth.txt");
+    std::fs::write(
+        &g,
+        "# timestamp tx ty tz qx qy qz qw\n0.0 0 0 0 0 0 0 1\n0.1 1 0 0 0 0 0 1\n\
+         0.1 2 0 0 0 0 0 1\n0.2 3 0 0 0 0 0 1\n",
+    )
+    .unwrap();
+    let (line, _) = line_error(uzh::read_groundtruth(&g).unwrap_err(), "groundtruth.txt");
+    assert_eq!(line, 4);
+    let r = uzh::read_groundtruth_with(&g, &drop).unwrap();
+    assert_eq!(r.data.len(), 3);
+    assert_eq!(r.data[1].position_m.x, 1.0);
+    assert_eq!(r.problems[0].line, Some(4));
+    let e = dir.join("imu0.csv");
+    std::fs::write(
+        &e,
+        "#timestamp [ns],w_x,w_y,w_z,a_x,a_y,a_z\n1000000000,0,0,0,0,0,9.8\n\
+         1005000000,0,0,0,0,0,9.8\n1005000000,0,0,0,0,0,9.8\n1010000000,0,0,0,0,0,9.8\n",
+    )
+    .unwrap();
+    assert!(euroc::read_imu_with(&e, &ReadOptions::default()).is_err());
+    let r = euroc::read_imu_with(&e, &drop).unwrap();
+    assert_eq!(r.data.len(), 3);
+    assert_eq!(r.problems[0].line, Some(4));
+
+    // Beyond 50 drops the rest are summarised in one problem.
+    let mut many = String::from("# timestamp tx ty tz qx qy qz qw\n");
+    for i in 0..120 {
+        let t = if i % 2 == 0 { i as f64 } else { (i - 1) as f64 };
+        many.push_str(&format!("{t} 0 0 0 0 0 0 1\n"));
+    }
+    std::fs::write(&g, many).unwrap();
+    let r = uzh::read_groundtruth_with(&g, &drop).unwrap();
+    assert_eq!(r.data.len(), 60);
+    assert_eq!(r.problems.len(), 51);
+    assert_eq!(r.problems[50].line, None);
+    assert!(r.problems[50].message.starts_with("60 samples dropped"));
     std::fs::remove_dir_all(dir).unwrap();
 }

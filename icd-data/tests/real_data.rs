@@ -134,6 +134,7 @@ fn excel_damaged_euroc_is_rejected_at_line_2_and_cleanable() {
         &path,
         &ReadOptions {
             clean_spreadsheet_damage: true,
+            ..ReadOptions::default()
         },
     )
     .unwrap();
@@ -283,4 +284,93 @@ fn euroc_mh01_windows_at_200_hz() {
     let n = NormalizationStats::compute(&set.train).unwrap();
     let g = (n.mean[0].powi(2) + n.mean[1].powi(2) + n.mean[2].powi(2)).sqrt();
     assert!((g - 9.81).abs() < 0.5, "mean specific force {g}");
+}
+
+/// `inspect` runs on every dataset in `shared/data`, each either clean or repaired with its
+/// repairs listed: the two ground-truth collections as trajectories, both EuRoC flights, and
+/// the 31 ansfl-quadrotor flights, whose one repeated IMU timestamp (horizontal_path_13,
+/// line 4806) is an error strictly and the only repair with `--drop-nonincreasing-samples`.
+/// The 10-Hz RTK ground truth under the 120-Hz IMU gives 1-s windows of T = 120.
+#[test]
+fn inspect_runs_on_every_shared_dataset_clean_or_with_the_repairs_listed() {
+    use icd_data::dataset::{DatasetContent, ReadArgs};
+    use icd_data::inspect::{InspectArgs, inspect};
+    let Some(root) = shared_data_dir() else {
+        eprintln!("SKIPPED: shared data not found (set ICD_SHARED_DATA)");
+        return;
+    };
+    let args = |sub: &str, read: ReadArgs, test: &[&str]| InspectArgs {
+        data: root.join(sub),
+        json: true,
+        test_sequences: test.iter().map(|s| s.to_string()).collect(),
+        split: None,
+        read,
+    };
+    for (sub, n) in [("uzh-fpv-gt", 16), ("uzh-fpv-gt-davis", 6)] {
+        let r = inspect(&args(sub, ReadArgs::default(), &[])).unwrap();
+        assert_eq!(r.content, DatasetContent::GroundTruthOnly);
+        assert_eq!(r.sequences.len(), n);
+        assert!(
+            r.problems.is_empty() && r.split.is_none(),
+            "{sub}: {:?}",
+            r.problems
+        );
+        assert!(
+            r.sequences
+                .iter()
+                .all(|q| (q.gt_rate_hz - 500.0).abs() < 0.1)
+        );
+    }
+    for sub in ["euroc/MH_01_easy", "euroc/V1_01_easy", "euroc"] {
+        let r = inspect(&args(sub, ReadArgs::default(), &[])).unwrap();
+        assert_eq!(r.content, DatasetContent::ImuAndGroundTruth);
+        assert!(r.problems.is_empty() && r.split.is_none() && r.split_note.is_some());
+        assert!(
+            r.sequences
+                .iter()
+                .all(|q| (q.imu_rate_hz - 200.0).abs() < 0.01)
+        );
+    }
+    let e = inspect(&args("ansfl-quadrotor", ReadArgs::default(), &[])).unwrap_err();
+    let shown = e.to_string();
+    assert!(
+        shown.contains("horizontal_path_13/imu.txt:4806")
+            && shown.contains("drop-nonincreasing-samples"),
+        "{shown}"
+    );
+    let repair = ReadArgs {
+        drop_nonincreasing_samples: true,
+        ..ReadArgs::default()
+    };
+    let r = inspect(&args("ansfl-quadrotor", repair, &["straightline_path_1"])).unwrap();
+    assert_eq!(r.sequences.len(), 31);
+    assert_eq!(r.repairs, 1);
+    let p = &r.problems[0];
+    assert_eq!(p.kind, ProblemKind::DroppedSample);
+    assert!(
+        p.file.ends_with("horizontal_path_13/imu.txt") && p.line == Some(4806),
+        "{p}"
+    );
+    assert!(
+        r.sequences
+            .iter()
+            .all(|q| (q.imu_rate_hz - 120.0).abs() < 0.05 && (q.gt_rate_hz - 10.0).abs() < 0.01)
+    );
+    let w = r
+        .windows
+        .expect("windows at 120 Hz with 10-Hz ground truth");
+    assert_eq!(w.samples, 120);
+    // Test: the first two thirds of straightline_path_1 (15.87 s) at 1 window per second.
+    assert!(w.test == 15 && w.train > 4000, "{w:?}");
+    // The loaded dataset carries the repair as provenance (what icd-train's data_source.json
+    // lists).
+    let ds = icd_data::dataset::load_dataset_with(&root.join("ansfl-quadrotor"), &repair.options())
+        .unwrap();
+    let repairs: Vec<_> = ds.repairs().collect();
+    assert_eq!(repairs.len(), 1);
+    assert_eq!(repairs[0], p);
+    assert_eq!(
+        ds.get("horizontal_path_13").unwrap().source.repairs.len(),
+        1
+    );
 }

@@ -92,6 +92,7 @@ fn corrupted_files_give_errors_not_panics() {
     let mut rng = ChaCha8Rng::seed_from_u64(20260101);
     let clean = ReadOptions {
         clean_spreadsheet_damage: true,
+        ..ReadOptions::default()
     };
     let frame_times = [10.0, 10.003];
     for case in 0..300 {

@@ -364,3 +364,62 @@ fn shuffled_order_is_a_seeded_permutation() {
     sorted.sort();
     assert_eq!(sorted, (0..100).collect::<Vec<_>>());
 }
+
+/// Ground truth at 10 Hz (the RTK rate of `ansfl-quadrotor`) under a 120-Hz IMU: every 1-s
+/// window still starts on an IMU sample and spans exactly 1 s, its displacement is the
+/// linearly interpolated ground truth — exact along a constant-velocity axis, within the
+/// interpolation bound h²/8 · max|p̈| per end on a curved one — and its sub-interval velocities
+/// sum to it.
+#[test]
+fn ten_hz_groundtruth_gives_correct_one_second_windows() {
+    let q = |t: f64| Vector3::new(3.0 * t, (0.8 * t).sin(), 0.0);
+    let seconds = 30.0;
+    let seq = Sequence {
+        name: "rtk".into(),
+        imu: (0..=(seconds * 120.0) as usize)
+            .map(|i| imu_sample(i as f64 / 120.0))
+            .collect(),
+        groundtruth: (0..=(seconds * 10.0) as usize)
+            .map(|i| {
+                let t = i as f64 / 10.0;
+                PoseSample {
+                    t_s: t,
+                    position_m: q(t),
+                    orientation: UnitQuaternion::identity(),
+                }
+            })
+            .collect(),
+        ..Default::default()
+    };
+    let ds = dataset(vec![seq]);
+    let sp = DatasetSplit {
+        sequences: vec![split(
+            "rtk",
+            &[(0.0, 20.0, Role::Train), (20.0, 30.0, Role::Test)],
+        )],
+    };
+    let set = build_windows(&ds, &sp, &WindowConfig::default()).unwrap();
+    assert_eq!(set.samples, 120);
+    // Train 0–18 s (validation 18–20 s): starts every 0.2 s up to 17 s; test: 20, 21, … 29 s.
+    assert_eq!(set.train.len(), 86);
+    assert_eq!(set.test.len(), 10);
+    let bound = 2.0 * 0.1f64.powi(2) / 8.0 * 0.8f64.powi(2) + 1e-6;
+    for w in set.train.iter().chain(&set.validation).chain(&set.test) {
+        assert!((w.t_end_s - w.t_start_s - 1.0).abs() < 1e-12);
+        let k = (w.t_start_s * 120.0).round();
+        assert!(
+            (w.t_start_s - k / 120.0).abs() < 1e-9,
+            "starts on an IMU sample"
+        );
+        let d = q(w.t_end_s) - q(w.t_start_s);
+        assert!((w.displacement_m[0] as f64 - d.x).abs() < 1e-5, "{w:?}");
+        assert!((w.displacement_m[1] as f64 - d.y).abs() < bound, "{w:?}");
+        let dt = 1.0 / 60.0;
+        for axis in 0..3 {
+            let sum: f64 = (0..60)
+                .map(|i| w.velocities_m_s[3 * i + axis] as f64 * dt)
+                .sum();
+            assert!((sum - w.displacement_m[axis] as f64).abs() < 1e-4);
+        }
+    }
+}

@@ -35,6 +35,44 @@ pub struct ReadOptions {
     /// whose digits are taken exactly (no `f64` rounding; the precision lost by the
     /// spreadsheet stays lost). Every repair is reported as a [`Problem`].
     pub clean_spreadsheet_damage: bool,
+    /// Drop IMU and ground-truth samples whose timestamp repeats or goes back (default
+    /// `false`: such a file is an error), keeping the first of a repeated time and every
+    /// sample after the last kept one. Each dropped sample is reported as a [`Problem`] with
+    /// its line. Real logs have them: `ansfl-quadrotor/horizontal_path_13/imu.txt` repeats
+    /// the timestamp of line 4805 on line 4806.
+    pub drop_nonincreasing_samples: bool,
+}
+
+impl ReadOptions {
+    /// True when no repair is enabled.
+    pub fn is_strict(&self) -> bool {
+        *self == ReadOptions::default()
+    }
+}
+
+/// The command-line form of [`ReadOptions`], shared by every command that loads data
+/// (`#[command(flatten)]` it into a clap parser). Both repairs are opt-in; without them a
+/// damaged file is an error naming file and line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, clap::Args)]
+pub struct ReadArgs {
+    /// Repair spreadsheet damage (junk lines, timestamps in scientific notation) and report it,
+    /// instead of rejecting the file.
+    #[arg(long)]
+    pub clean_spreadsheet_damage: bool,
+    /// Drop IMU / ground-truth samples whose timestamp repeats or goes back, and report each
+    /// (file:line), instead of rejecting the file.
+    #[arg(long)]
+    pub drop_nonincreasing_samples: bool,
+}
+
+impl ReadArgs {
+    /// The reader options these flags select.
+    pub fn options(&self) -> ReadOptions {
+        ReadOptions {
+            clean_spreadsheet_damage: self.clean_spreadsheet_damage,
+            drop_nonincreasing_samples: self.drop_nonincreasing_samples,
+        }
+    }
 }
 
 /// A text file read whole into memory, for line-by-line parsing with 1-based line numbers.

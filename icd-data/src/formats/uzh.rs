@@ -16,7 +16,9 @@
 //! timestamps and unit quaternions; a failure names file, line and problem.
 
 use super::fixed::{push_fields, push_fixed, push_u64};
-use super::validate::{check_increasing, check_rotation_step, stream_stats, unit_quaternion};
+use super::validate::{
+    SampleOrder, check_increasing, check_rotation_step, stream_stats, unit_quaternion,
+};
 use super::{
     Loaded, ReadOptions, TableScan, TextFile, TimeParser, TimeUnit, comment_block, parse_f64,
     parse_u64, write_atomic,
@@ -81,6 +83,7 @@ pub(crate) fn read_imu_table(
         ));
     }
     let mut times = TimeParser::new(unit, *opts);
+    let mut order = SampleOrder::new(*opts);
     let mut out: Vec<ImuSample> = Vec::with_capacity(file.text.len() / 80);
     let mut lines: Vec<usize> = Vec::with_capacity(file.text.len() / 80);
     let off = usize::from(with_id);
@@ -95,10 +98,13 @@ pub(crate) fn read_imu_table(
             parse_u64(&file, no, f[0], "id")?;
         }
         let t_s = times.parse(&file, no, f[off])?;
-        check_increasing(&file, no, t_s, previous(&out, &lines, |s| s.t_s))?;
         let mut v = [0.0; 6];
         for (k, x) in v.iter_mut().enumerate() {
             *x = parse_f64(&file, no, f[off + 1 + k], IMU_COLUMNS[k])?;
+        }
+        // A dropped line is still parsed in full: a malformed line is an error either way.
+        if !order.admit(&file, no, t_s, previous(&out, &lines, |s| s.t_s))? {
+            return Ok(());
         }
         out.push(ImuSample {
             t_s,
@@ -110,13 +116,14 @@ pub(crate) fn read_imu_table(
     })?;
     let mut problems = scan.problems;
     problems.extend(times.into_problem(&file));
+    problems.extend(order.into_problems(&file));
     let plausibility = imu_plausibility(path, &out, &lines);
     let mut loaded = with_stream_stats(path, out, &lines, |s| s.t_s, problems);
     loaded.problems.extend(plausibility);
     Ok(loaded)
 }
 
-/// The time and line of the last row read, for [`check_increasing`]: derived from what was
+/// The time and line of the last row kept, for [`check_increasing`]: derived from what was
 /// read so far rather than tracked beside it.
 fn previous<T>(rows: &[T], lines: &[usize], t_s: impl Fn(&T) -> f64) -> Option<(f64, usize)> {
     Some((t_s(rows.last()?), *lines.last()?))
@@ -290,6 +297,7 @@ pub(crate) fn read_pose_table(
         TimeUnit::Seconds
     };
     let mut times = TimeParser::new(unit, *opts);
+    let mut order = SampleOrder::new(*opts);
     let mut out: Vec<PoseSample> = Vec::with_capacity(file.text.len() / 80);
     let mut lines: Vec<usize> = Vec::with_capacity(file.text.len() / 80);
     const NAMES: [&str; 7] = ["tx", "ty", "tz", "qx", "qy", "qz", "qw"];
@@ -330,8 +338,10 @@ pub(crate) fn read_pose_table(
                 (t, Vector3::new(v[0], v[1], v[2]), [v[4], v[5], v[6], v[3]])
             }
         };
-        check_increasing(&file, no, t_s, previous(&out, &lines, |s| s.t_s))?;
         let orientation = unit_quaternion(&file, no, xyzw)?;
+        if !order.admit(&file, no, t_s, previous(&out, &lines, |s| s.t_s))? {
+            return Ok(());
+        }
         if let Some(last) = out.last() {
             check_rotation_step(&file, no, &last.orientation, &orientation)?;
         }
@@ -345,6 +355,7 @@ pub(crate) fn read_pose_table(
     })?;
     let mut problems = scan.problems;
     problems.extend(times.into_problem(&file));
+    problems.extend(order.into_problems(&file));
     Ok(with_stream_stats(path, out, &lines, |s| s.t_s, problems))
 }
 

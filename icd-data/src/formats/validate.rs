@@ -42,6 +42,8 @@ pub enum ProblemKind {
     SkippedLine,
     /// Integer-nanosecond timestamps found in scientific notation and repaired.
     ScientificTimestamp,
+    /// A sample whose timestamp repeats or goes back, dropped by `drop_nonincreasing_samples`.
+    DroppedSample,
     /// `images.txt` present without `features.txt`: no camera frames were loaded.
     ImagesWithoutFeatures,
     /// Values beyond a sensor's plausible range, or columns that look swapped.
@@ -177,6 +179,100 @@ pub fn stream_stats(file: &Path, times_s: &[f64], lines: &[usize]) -> (StreamSta
         max_step_s,
     };
     (stats, problems)
+}
+
+impl ProblemKind {
+    /// True for the findings that record a change made to the data while reading (the
+    /// opt-in repairs), which a run's data source lists.
+    pub fn is_repair(self) -> bool {
+        matches!(
+            self,
+            ProblemKind::SkippedLine
+                | ProblemKind::ScientificTimestamp
+                | ProblemKind::DroppedSample
+        )
+    }
+}
+
+/// At most this many dropped samples are listed one by one per file; the rest are summarised.
+const MAX_DROPPED_LISTED: usize = 50;
+
+/// Strictly increasing timestamps for one file: an error at the first violation, or with
+/// [`super::ReadOptions::drop_nonincreasing_samples`] the offending sample is dropped and
+/// reported (its line, its time and the kept sample it does not follow).
+pub(crate) struct SampleOrder {
+    drop: bool,
+    dropped: usize,
+    problems: Vec<Problem>,
+}
+
+impl SampleOrder {
+    pub fn new(opts: super::ReadOptions) -> Self {
+        SampleOrder {
+            drop: opts.drop_nonincreasing_samples,
+            dropped: 0,
+            problems: Vec::new(),
+        }
+    }
+
+    /// `Ok(true)` to keep the sample at `line`, `Ok(false)` to drop it; `prev` is the time and
+    /// line of the last kept sample.
+    pub fn admit(
+        &mut self,
+        file: &TextFile,
+        line: usize,
+        t_s: f64,
+        prev: Option<(f64, usize)>,
+    ) -> Result<bool> {
+        match check_increasing(file, line, t_s, prev) {
+            Ok(()) => Ok(true),
+            Err(crate::DataError::Invalid {
+                path,
+                line,
+                message,
+            }) if !self.drop => Err(crate::DataError::Invalid {
+                path,
+                line,
+                message: format!(
+                    "{message} — or read with the drop-nonincreasing-samples option to drop such samples"
+                ),
+            }),
+            Err(e) if !self.drop => Err(e),
+            Err(_) => {
+                self.dropped += 1;
+                if self.dropped <= MAX_DROPPED_LISTED {
+                    let (p, pl) = prev.expect("only a later sample can fail the order");
+                    let what = if t_s == p {
+                        "repeats the timestamp"
+                    } else {
+                        "goes back from the timestamp"
+                    };
+                    self.problems.push(Problem {
+                        file: file.path.clone(),
+                        line: Some(line),
+                        kind: ProblemKind::DroppedSample,
+                        message: format!(
+                            "dropped sample at t = {t_s} s: {what} {p} s of line {pl}"
+                        ),
+                    });
+                }
+                Ok(false)
+            }
+        }
+    }
+
+    /// The problems: one per dropped sample (up to a limit), then a summary.
+    pub fn into_problems(mut self, file: &TextFile) -> Vec<Problem> {
+        if self.dropped > MAX_DROPPED_LISTED {
+            self.problems.push(Problem {
+                file: file.path.clone(),
+                line: None,
+                kind: ProblemKind::DroppedSample,
+                message: format!("{} samples dropped in all", self.dropped),
+            });
+        }
+        self.problems
+    }
 }
 
 /// Checks that `t_s` is strictly after the previous sample's time.
