@@ -107,6 +107,9 @@ struct RunArgs {
     predictions: Option<PathBuf>,
     #[command(flatten)]
     estimator: EstimatorArgs,
+    /// Opt-in repairs of damaged real logs (each printed on stderr; passed on to --train).
+    #[command(flatten)]
+    read: icd_data::dataset::ReadArgs,
     /// Hand-written markdown to include as the report's discussion.
     #[arg(long)]
     notes: Option<PathBuf>,
@@ -158,6 +161,7 @@ impl RunArgs {
         for b in &self.blackout {
             i.blackouts.push(pipeline::parse_blackout(b)?);
         }
+        i.read = self.read.options();
         i.notes = self.notes.clone();
         if let Some(n) = &self.notes
             && !n.is_file()
@@ -176,6 +180,7 @@ impl RunArgs {
                 init_from_groundtruth: e.init_from_groundtruth,
                 nn_active_fraction: e.nn_active_fraction,
                 rerun: e.rerun_estimator,
+                read: i.read,
                 ..Default::default()
             };
             if let Some(t) = e.threads {
@@ -197,7 +202,7 @@ fn train_if_needed(r: &RunArgs) -> Result<Option<(f64, String)>> {
     if !r.train || icd_model::IcdNetPredictor::load(&r.weights).is_ok() {
         return Ok(None);
     }
-    let args: Vec<std::ffi::OsString> = vec![
+    let mut args: Vec<std::ffi::OsString> = vec![
         "icd-train".into(),
         "--data".into(),
         r.data.clone().into(),
@@ -208,6 +213,12 @@ fn train_if_needed(r: &RunArgs) -> Result<Option<(f64, String)>> {
         "--seed".into(),
         r.train_seed.to_string().into(),
     ];
+    if r.read.clean_spreadsheet_damage {
+        args.push("--clean-spreadsheet-damage".into());
+    }
+    if r.read.drop_nonincreasing_samples {
+        args.push("--drop-nonincreasing-samples".into());
+    }
     let what = format!(
         "`icd-train --data {} --out {} --profile {} --seed {}`",
         r.data.display(),

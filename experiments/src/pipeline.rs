@@ -62,6 +62,9 @@ pub struct RunInputs {
     /// Run icd-slam (library) for trajectories that are missing or were made with other
     /// settings ([`crate::slam_runs`]); `None` = only read existing trajectories.
     pub estimator: Option<EstimatorSettings>,
+    /// Reader options for the sequences (the opt-in repairs of damaged real logs; default
+    /// strict).
+    pub read: icd_data::dataset::ReadOptions,
     /// A hand-written markdown discussion to include in the report (`--notes FILE`).
     pub notes: Option<PathBuf>,
     /// Training done by this invocation before the report (`--train`): its wall time [s] and
@@ -89,6 +92,7 @@ impl RunInputs {
             metrics_csv: None,
             predictions: None,
             estimator: None,
+            read: Default::default(),
             notes: None,
             training: None,
         }
@@ -517,7 +521,10 @@ pub fn evaluate_network(inputs: &RunInputs, product: &str) -> Result<Vec<Evaluat
                     format!("{product} needs sequence {seq}"),
                 ));
             }
-            let sequence = icd_data::dataset::load_sequence(&dir)?;
+            let sequence = icd_data::dataset::load_sequence_with(&dir, &inputs.read)?;
+            for r in &sequence.source.repairs {
+                eprintln!("repaired: {r}");
+            }
             let stretch = network::paper_test_stretch(&sequence)?;
             let preds = network::predict_test_stretch(&sequence, stretch, &predictor)?;
             network::write_predictions_csv(

@@ -69,6 +69,8 @@ pub struct EstimatorSettings {
     pub threads: usize,
     /// Run again even when a trajectory with the same settings exists.
     pub rerun: bool,
+    /// Reader options for the sequences (the opt-in repairs of damaged real logs).
+    pub read: icd_data::dataset::ReadOptions,
 }
 
 impl Default for EstimatorSettings {
@@ -78,6 +80,7 @@ impl Default for EstimatorSettings {
             nn_active_fraction: NN_ACTIVE_FRACTION,
             threads: std::thread::available_parallelism().map_or(2, |n| n.get()),
             rerun: false,
+            read: Default::default(),
         }
     }
 }
@@ -298,7 +301,11 @@ pub fn ensure_runs(
                 hint: format!("the estimator runs need sequence {name}"),
             });
         }
-        sequences.push(icd_data::dataset::load_sequence(&sdir)?);
+        let seq = icd_data::dataset::load_sequence_with(&sdir, &settings.read)?;
+        for r in &seq.source.repairs {
+            eprintln!("repaired: {r}");
+        }
+        sequences.push(seq);
     }
     // Longest runs first, so the last thread to finish is not left with a long one.
     let duration = |k: usize| {

@@ -60,6 +60,9 @@ struct Args {
     /// Sequence name (sub-directory of --data).
     #[arg(long)]
     sequence: String,
+    /// Opt-in repairs of damaged real logs (each printed on stderr).
+    #[command(flatten)]
+    read: icd_data::dataset::ReadArgs,
     /// Trained run directory, or its export/ directory (needed for --mode icd).
     #[arg(long)]
     weights: Option<PathBuf>,
@@ -144,8 +147,11 @@ fn parse_blackout(s: &str) -> Result<(f64, f64)> {
 
 fn run(args: Args) -> Result<()> {
     let dir = args.data.join(&args.sequence);
-    let seq = icd_data::dataset::load_sequence(&dir)
+    let seq = icd_data::dataset::load_sequence_with(&dir, &args.read.options())
         .with_context(|| format!("loading {}", dir.display()))?;
+    for r in &seq.source.repairs {
+        eprintln!("repaired: {r}");
+    }
     let mode = match args.mode {
         ModeArg::Baseline => Mode::Baseline,
         ModeArg::Icd => Mode::Icd,

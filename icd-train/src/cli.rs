@@ -14,7 +14,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
 use clap::{Args, Parser, Subcommand};
-use icd_data::formats::write_atomic;
+use icd_data::dataset::{ReadArgs, ReadOptions};
+use icd_data::formats::{Problem, write_atomic};
 use icd_model::BackendKind;
 use serde::{Deserialize, Serialize};
 
@@ -78,6 +79,9 @@ pub struct TrainArgs {
     /// A TrainConfig TOML file (e.g. a run's config.toml, edited) instead of a profile.
     #[arg(long, conflicts_with = "profile", global = true)]
     pub config: Option<PathBuf>,
+    /// Opt-in repairs of damaged real logs (each listed in data_source.json).
+    #[command(flatten)]
+    pub read: ReadArgs,
 }
 
 #[derive(Debug, Args)]
@@ -93,6 +97,12 @@ struct DataSource {
     data: PathBuf,
     test_sequences: Option<Vec<String>>,
     split: Option<PathBuf>,
+    /// Reader options (all `false`: strict); absent in runs made before they existed.
+    #[serde(default)]
+    read_options: ReadOptions,
+    /// The repairs those options made (file, line, what), so a run says what was changed.
+    #[serde(default)]
+    repairs: Vec<Problem>,
 }
 
 impl DataSource {
@@ -187,7 +197,7 @@ fn run_train(args: &TrainArgs) -> anyhow::Result<()> {
         });
         (TrainConfig::profile(args.profile, args.seed), dir)
     };
-    let (config, source) = if args.resume {
+    let (config, mut source) = if args.resume {
         let cfg_path = run_dir.join(CONFIG_FILE);
         if !cfg_path.is_file() {
             bail!(
@@ -209,12 +219,16 @@ fn run_train(args: &TrainArgs) -> anyhow::Result<()> {
                 data: d.clone(),
                 test_sequences: args.test_sequences.clone(),
                 split: args.split.clone(),
+                read_options: args.read.options(),
+                repairs: Vec::new(),
             },
             (None, Some(s)) => s,
             (None, None) => DataSource {
                 data: DEFAULT_DATA_DIR.into(),
                 test_sequences: None,
                 split: None,
+                read_options: args.read.options(),
+                repairs: Vec::new(),
             },
         };
         (saved, source)
@@ -229,6 +243,8 @@ fn run_train(args: &TrainArgs) -> anyhow::Result<()> {
                 data,
                 test_sequences: args.test_sequences.clone(),
                 split: args.split.clone(),
+                read_options: args.read.options(),
+                repairs: Vec::new(),
             },
         )
     };
@@ -236,8 +252,17 @@ fn run_train(args: &TrainArgs) -> anyhow::Result<()> {
         ensure_default_dataset(&source.data)?;
     }
     eprintln!("loading {} ...", source.data.display());
-    let data = dataset::load(&source.data, &source.split_choice(), &config)
-        .with_context(|| format!("loading the dataset {}", source.data.display()))?;
+    let (data, repairs) = dataset::load_with(
+        &source.data,
+        &source.read_options,
+        &source.split_choice(),
+        &config,
+    )
+    .with_context(|| format!("loading the dataset {}", source.data.display()))?;
+    for r in &repairs {
+        eprintln!("repaired: {r}");
+    }
+    source.repairs = repairs;
     eprintln!(
         "{}\nprofile {} (seed {}), {} epochs, batch {}, backend {backend}; run directory {}",
         data.description,

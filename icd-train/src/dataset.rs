@@ -7,7 +7,8 @@
 
 use std::path::{Path, PathBuf};
 
-use icd_data::dataset::load_dataset;
+use icd_data::dataset::{ReadOptions, load_dataset_with};
+use icd_data::formats::Problem;
 use icd_data::split::SplitSpec;
 use icd_data::windows::{NormalizationStats, build_windows};
 use icd_model::Normalization;
@@ -27,9 +28,21 @@ pub enum SplitChoice {
     File(PathBuf),
 }
 
-/// Loads `root` and builds the windows of `config` under `split`.
+/// Loads `root` (strict reader options) and builds the windows of `config` under `split`.
 pub fn load(root: &Path, split: &SplitChoice, config: &TrainConfig) -> Result<TrainingData> {
-    let dataset = load_dataset(root)?;
+    Ok(load_with(root, &ReadOptions::default(), split, config)?.0)
+}
+
+/// [`load`] with reader options (the opt-in repairs of real logs); also returns the repairs
+/// made, each naming file and line, for the run's data source.
+pub fn load_with(
+    root: &Path,
+    read: &ReadOptions,
+    split: &SplitChoice,
+    config: &TrainConfig,
+) -> Result<(TrainingData, Vec<Problem>)> {
+    let dataset = load_dataset_with(root, read)?;
+    let repairs: Vec<Problem> = dataset.repairs().cloned().collect();
     let spec = match split {
         SplitChoice::Default => SplitSpec::default_for(&dataset.names())?,
         SplitChoice::TestSequences(names) => {
@@ -110,5 +123,5 @@ pub fn load(root: &Path, split: &SplitChoice, config: &TrainConfig) -> Result<Tr
     if let Some(max) = config.max_train_windows {
         data.limit_train(max);
     }
-    Ok(data)
+    Ok((data, repairs))
 }
