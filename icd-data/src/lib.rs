@@ -7,23 +7,30 @@
 //! * [`formats`]: strict, line-validated readers and atomic writers for the real formats
 //!   (UZH-FPV `imu.txt` / `groundtruth.txt` / `images.txt`, EuRoC ASL `imu0/data.csv` and
 //!   state ground truth, TUM trajectories), the simulator's `features.txt`, and the
-//!   "problems found" that are reported rather than rejected.
+//!   "problems found" that are reported rather than rejected. Strict by default; two opt-in
+//!   repairs of damaged real logs ([`formats::ReadOptions`]: `--clean-spreadsheet-damage`,
+//!   `--drop-nonincreasing-samples`, the flags [`formats::ReadArgs`] gives every command that
+//!   loads data) report each change with file and line, and a loaded sequence keeps them as
+//!   provenance ([`types::SequenceSource::repairs`]).
 //! * [`dataset`]: the on-disk layout of a sequence directory and a dataset (a directory of
 //!   them), layout detection, `calibration.json`, and the shared default data directory.
 //! * [`split`]: the paper's three-chunk protocol, test sequences by name, and TOML split files.
 //! * [`windows`]: one-second IMU windows with ground-truth displacement and velocities, and
 //!   per-channel normalisation statistics computed on training windows only.
-//! * [`sim`]: the simulator that writes datasets in the UZH-FPV layout (built-in racing laps or
-//!   splines fitted to real ground truth; IMU and camera sensor models). Everything it writes
-//!   is labelled simulated.
-//! * [`inspect`]: the read-only `icd-data inspect` report (sequences, rates, gaps, split).
+//! * [`sim`]: the simulator that writes datasets in the UZH-FPV layout (built-in racing laps
+//!   with linear rotor drag and lap-to-lap variation, or splines fitted to real ground truth;
+//!   IMU and camera sensor models), and the identification of its drag and lap-variation
+//!   parameters from the real ground truth ([`sim::identify`]). Everything it writes is
+//!   labelled simulated.
+//! * [`inspect`]: the read-only `icd-data inspect` report (sequences, rates, gaps, problems and
+//!   repairs; the split only where one applies).
 //! * [`align`]: Umeyama SE(3)/Sim(3) alignment of matched positions (evo semantics), shared by
 //!   the estimator's self-check and the evo-compatible APE.
 //! * [`error`]: [`DataError`], whose file errors name the file and, where a line is at fault,
 //!   the line.
 //!
-//! The `icd-data` binary (`synth`, `inspect`) only parses arguments and calls [`sim`] and
-//! [`inspect`].
+//! The `icd-data` binary (`synth`, `inspect`, `identify-drag`, `identify-laps`) only parses
+//! arguments and calls [`sim`] and [`inspect`].
 //!
 //! It must not know about networks, training or estimation: those crates depend on this one,
 //! never the other way round.

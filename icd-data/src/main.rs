@@ -20,7 +20,8 @@ struct Cli {
 enum Command {
     /// Simulate a dataset in the UZH-FPV layout (labelled simulated).
     Synth(icd_data::sim::cli::SynthArgs),
-    /// Load a dataset, validate it and report sequences, rates, gaps and the split.
+    /// Load a dataset, validate it and report sequences, rates, gaps, problems and repairs, and
+    /// the split where one applies.
     Inspect(icd_data::inspect::InspectArgs),
     /// Fit linear rotor drag (body specific force on body velocity) to real ground truth.
     IdentifyDrag(icd_data::sim::cli::IdentifyDragArgs),

@@ -3,11 +3,14 @@
 //! Two kinds of findings:
 //! * **errors** ([`crate::DataError`]) for input that cannot be trusted: a non-finite number,
 //!   a timestamp that does not increase, a quaternion that is not unit norm, a wrong column
-//!   count. The reader stops at the first one and names file and line.
+//!   count. The reader stops at the first one and names file and line. A timestamp that
+//!   repeats or goes back is the one error with an opt-in repair
+//!   ([`super::ReadOptions::drop_nonincreasing_samples`]): the sample is dropped and reported.
 //! * **problems** ([`Problem`]) for input that is usable but worth knowing about: gaps in a
 //!   stream (more than [`GAP_FACTOR`] nominal periods between samples), lines skipped or
-//!   timestamps repaired by [`super::ReadOptions::clean_spreadsheet_damage`], an `images.txt`
-//!   without `features.txt`. They are collected, never printed by the library; `inspect`
+//!   timestamps repaired by [`super::ReadOptions::clean_spreadsheet_damage`], samples dropped
+//!   by `drop_nonincreasing_samples`, an `images.txt` without `features.txt`. The repairs among
+//!   them ([`ProblemKind::is_repair`]) are also kept with the loaded sequence. They are collected, never printed by the library; `inspect`
 //!   shows them.
 //!
 //! The nominal period of a stream is based on the median step, which is robust to the odd

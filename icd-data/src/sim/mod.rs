@@ -26,8 +26,22 @@
 //! * each sequence spans exactly its real duration: IMU at `t0 + k/1000` through
 //!   `t0 + duration`, ground truth at `t0 + k/500`, frames at `t0 + k/30`.
 //!
+//! What the built-in laps model, and from what (values in `sim.json`, each with its source):
+//! * linear rotor drag, `a = −g e_z + c R e_z − R D Rᵀ v` with attitude and thrust from the
+//!   flatness result with drag (Faessler et al., RA-L 2018, §IV), D identified by least squares
+//!   on the real ground truth (`icd-data identify-drag`): indoor d_x 0.252 (R² 0.77), d_y 0.383
+//!   (R² 0.78) 1/s, outdoor 0.372 (R² 0.86) / 0.315 (R² 0.95); d_z = 0 (not identifiable:
+//!   the collective thrust along z is unknown);
+//! * lap-to-lap variation (shape and pace) sized to the successive-lap spread of the real lap
+//!   flights at matched phase (`icd-data identify-laps`), and a heading that leads the course
+//!   as the real pilots' does.
+//!
+//! Ground-truth-driven datasets (`--trajectories`) need neither: the real motion carries its
+//! own drag and lap variation.
+//!
 //! Modules: [`trajectory`] (the kinematic interface), [`racing`] (built-in laps, differential
-//! flatness), [`spline`] (C² position and SO(3) cumulative B-splines fitted to ground truth),
+//! flatness with rotor drag, lap variation), [`identify`] (drag and lap-spread measurement on
+//! real ground truth and on simulated datasets), [`spline`] (C² position and SO(3) cumulative B-splines fitted to ground truth),
 //! [`imu_model`], [`camera`] (projection, landmark map, tracker emulation), [`synth`], [`cli`].
 
 // `!(x > 0.0)` is deliberate throughout: it also rejects NaN, which `x <= 0.0` would let pass.
