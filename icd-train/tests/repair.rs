@@ -39,9 +39,9 @@ fn a_repeated_imu_sample_is_an_error_or_a_listed_repair() {
     let split = SplitChoice::TestSequences(vec!["indoor_forward_9".into()]);
     let config = TrainConfig::profile(Profile::Smoke, 0);
 
-    let err = load_with(&data, &ReadOptions::default(), &split, &config)
-        .err()
-        .expect("strict load must fail");
+    let Err(err) = load_with(&data, &ReadOptions::default(), &split, &config) else {
+        panic!("strict load must fail");
+    };
     let shown = err.to_string();
     assert!(
         shown.contains("indoor_forward_10/imu.txt:501")
