@@ -1,5 +1,6 @@
 //! `icd-data` command line: `synth` writes a simulated dataset, `inspect` reports on one,
 //! `mounting` estimates an IMU's rotation in its ground truth's body frame.
+//! `identify-drag` / `identify-laps` measure simulator parameters on real ground truth.
 //! The work lives in the library; this file only parses arguments and maps errors to exit codes.
 
 use clap::{Parser, Subcommand};
@@ -20,11 +21,16 @@ struct Cli {
 enum Command {
     /// Simulate a dataset in the UZH-FPV layout (labelled simulated).
     Synth(icd_data::sim::cli::SynthArgs),
-    /// Load a dataset, validate it and report sequences, rates, gaps and the split.
+    /// Load a dataset, validate it and report sequences, rates, gaps, problems and repairs, and
+    /// the split where one applies.
     Inspect(icd_data::inspect::InspectArgs),
     /// Estimate the constant rotation of the IMU in the ground truth's body frame (gyro and
     /// accelerometer against the ground truth), for ground truth of another frame.
     Mounting(icd_data::mounting::MountingArgs),
+    /// Fit linear rotor drag (body specific force on body velocity) to real ground truth.
+    IdentifyDrag(icd_data::sim::cli::IdentifyDragArgs),
+    /// Measure how successive laps of real flights differ at matched phase.
+    IdentifyLaps(icd_data::sim::cli::IdentifyLapsArgs),
 }
 
 fn main() -> ExitCode {
@@ -35,6 +41,12 @@ fn main() -> ExitCode {
         Command::Synth(args) => icd_data::sim::cli::run(args).map_err(Into::into),
         Command::Inspect(args) => icd_data::inspect::run(args).map_err(Into::into),
         Command::Mounting(args) => icd_data::mounting::run(args).map_err(Into::into),
+        Command::IdentifyDrag(args) => {
+            icd_data::sim::cli::run_identify_drag(args).map_err(Into::into)
+        }
+        Command::IdentifyLaps(args) => {
+            icd_data::sim::cli::run_identify_laps(args).map_err(Into::into)
+        }
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,5 +1,11 @@
-//! `icd-data synth` arguments and entry point.
+//! `icd-data synth`, `identify-drag` and `identify-laps`: arguments and entry points.
 
+use super::identify::{
+    DragIdentification, DragIdentificationConfig, LapConfig, LapIdentification, LapSpread,
+    LinearFit, SIDESLIP_MIN_SPEED_M_S, SequenceSignature, Sideslip, identify_drag, identify_laps,
+    simulated_drag_signature,
+};
+use super::spline::SplineConfig;
 use super::synth::{DEFAULT_SEED, SimConfig, SynthOptions, TrajectorySource, synthesize};
 use crate::error::DataError;
 use std::path::PathBuf;
@@ -174,6 +180,279 @@ pub fn run(args: SynthArgs) -> Result<(), SynthCliError> {
             p.display()
         ),
         Err(why) => eprintln!("synth: normalization.json not written: {why}"),
+    }
+    Ok(())
+}
+
+/// Arguments of `icd-data identify-drag`.
+#[derive(Debug, Clone, clap::Args)]
+#[command(group(clap::ArgGroup::new("source").required(true).args(["trajectories", "data"])))]
+pub struct IdentifyDragArgs {
+    /// Directory of `<sequence>/groundtruth.txt` files (e.g. ../shared/data/uzh-fpv-gt): fit
+    /// the specific force implied by the real ground truth.
+    #[arg(long)]
+    pub trajectories: Option<PathBuf>,
+    /// A simulated dataset: measure its accelerometer (21-sample mean minus the true bias) on
+    /// the true body velocity, per sequence (`--sequences` does not apply).
+    #[arg(long)]
+    pub data: Option<PathBuf>,
+    /// Only these sequences (comma-separated names).
+    #[arg(long, value_delimiter = ',')]
+    pub sequences: Option<Vec<String>>,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    pub json: bool,
+    /// Worker threads (default: available cores).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+}
+
+/// Arguments of `icd-data identify-laps`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct IdentifyLapsArgs {
+    /// Directory of `<sequence>/groundtruth.txt` files (e.g. ../shared/data/uzh-fpv-gt).
+    #[arg(long)]
+    pub trajectories: PathBuf,
+    /// Only these sequences (comma-separated names).
+    #[arg(long, value_delimiter = ',')]
+    pub sequences: Option<Vec<String>>,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    pub json: bool,
+    /// Worker threads (default: available cores).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+}
+
+fn jobs_or_cores(jobs: Option<usize>) -> usize {
+    jobs.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()))
+}
+
+/// The text form of a drag identification.
+pub fn render_drag(r: &DragIdentification) -> String {
+    use std::fmt::Write as _;
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "rotor drag from {} (real ground truth; body specific force Rᵀ(a + g e_z) on body velocity, least squares per axis)",
+        r.source.display()
+    );
+    let _ = writeln!(
+        s,
+        "{:<20} {:>7}  {:>7} {:>6} {:>6}  {:>7} {:>6} {:>6}  {:>7} {:>6}",
+        "sequence", "span s", "d_x 1/s", "corr", "R²", "d_y 1/s", "corr", "R²", "z slope", "corr"
+    );
+    let row = |s: &mut String, name: &str, span: f64, a: &[LinearFit; 3]| {
+        let _ = writeln!(
+            s,
+            "{:<20} {:>7.1}  {:>7.3} {:>6.2} {:>6.2}  {:>7.3} {:>6.2} {:>6.2}  {:>7.3} {:>6.2}",
+            name,
+            span,
+            -a[0].slope,
+            a[0].corr,
+            a[0].r2,
+            -a[1].slope,
+            a[1].corr,
+            a[1].r2,
+            a[2].slope,
+            a[2].corr
+        );
+    };
+    for q in &r.sequences {
+        row(&mut s, &q.name, q.duration_s, &q.axes);
+    }
+    for e in &r.by_environment {
+        let name = format!("{:?} (pooled)", e.environment).to_lowercase();
+        row(&mut s, &name, e.duration_s, &e.axes);
+    }
+    let total: f64 = r.sequences.iter().map(|q| q.duration_s).sum();
+    row(&mut s, "all (pooled)", total, &r.overall);
+    for (axis, sp) in ["d_x", "d_y"].iter().zip(&r.spread) {
+        let _ = writeln!(
+            s,
+            "per-sequence {axis}: mean {:.3}, std {:.3}, min {:.3} ({}), max {:.3} ({}) 1/s",
+            sp.mean_1_s, sp.std_1_s, sp.min_1_s, sp.min_sequence, sp.max_1_s, sp.max_sequence
+        );
+    }
+    let _ = writeln!(
+        s,
+        "identified D = diag({:.3}, {:.3}, {:.3}) 1/s (overall fit; d_z = 0: not identifiable, the collective thrust along z is unknown — the z column is the thrust's correlation with v_z, not drag)",
+        r.drag_1_s[0], r.drag_1_s[1], r.drag_1_s[2]
+    );
+    s
+}
+
+/// The text form of a lap identification.
+pub fn render_laps(r: &LapIdentification) -> String {
+    use std::fmt::Write as _;
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "successive-lap spread at matched phase from {} (real ground truth)",
+        r.source.display()
+    );
+    let _ = writeln!(
+        s,
+        "{:<20} {:>6} {:>6} {:>5} {:>6} {:>6} {:>6} {:>6} {:>6} {:>6}  slip mean°/std°, lead s (corr)",
+        "sequence",
+        "span s",
+        "lap s",
+        "match",
+        "rms m",
+        "med m",
+        "hor m",
+        "ver m",
+        "dv m/s",
+        "dv/v"
+    );
+    let slip = |q: &Option<Sideslip>| {
+        q.map_or("-".to_string(), |q| {
+            format!(
+                "{:.0}/{:.0}, {:.2} ({:.2})",
+                q.mean_deg, q.std_deg, q.on_course_rate.slope, q.on_course_rate.corr
+            )
+        })
+    };
+    let row =
+        |s: &mut String, name: &str, span: f64, l: &Option<LapSpread>, q: &Option<Sideslip>| {
+            let laps = match l {
+                Some(l) => format!(
+                    "{:>6.2} {:>4.0}% {:>6.3} {:>6.3} {:>6.3} {:>6.3} {:>6.3} {:>6.3}",
+                    l.lap_time_s,
+                    100.0 * l.matched_fraction,
+                    l.position_rms_m,
+                    l.position_median_m,
+                    l.horizontal_rms_m,
+                    l.vertical_rms_m,
+                    l.speed_diff_rms_m_s,
+                    l.relative_speed_diff_rms
+                ),
+                None => format!("{:<61}", "no repeated lap found"),
+            };
+            let _ = writeln!(s, "{name:<20} {span:>6.1} {laps}  {}", slip(q));
+        };
+    for q in &r.sequences {
+        row(&mut s, &q.name, q.duration_s, &q.spread, &q.sideslip);
+    }
+    let total: f64 = r
+        .sequences
+        .iter()
+        .filter(|q| r.pooled_sequences.contains(&q.name))
+        .map(|q| q.duration_s)
+        .sum();
+    row(
+        &mut s,
+        "lap flights (pooled)",
+        total,
+        &r.pooled,
+        &r.pooled_sideslip,
+    );
+    let _ = writeln!(
+        s,
+        "lap flights (≥ {:.0} % of the samples after the first lap matched one lap on): {}",
+        100.0 * r.config.min_matched_fraction,
+        if r.pooled_sequences.is_empty() {
+            "none".to_string()
+        } else {
+            r.pooled_sequences.join(", ")
+        }
+    );
+    if let Some(p) = &r.pooled {
+        let _ = writeln!(
+            s,
+            "pooled: lap time {:.2} s (relative std {:.3}), mean speed {:.2} m/s",
+            p.lap_time_s, p.lap_time_rel_std, p.mean_speed_m_s
+        );
+    }
+    let _ = writeln!(
+        s,
+        "slip = heading − course where the horizontal speed is at least {SIDESLIP_MIN_SPEED_M_S} m/s; lead = slope of its line on the course rate"
+    );
+    s
+}
+
+/// The text form of a simulated dataset's drag signature.
+pub fn render_signature(dir: &std::path::Path, r: &[SequenceSignature]) -> String {
+    use std::fmt::Write as _;
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "drag signature of {} (SIMULATED data: 21-sample accelerometer mean minus the true bias, on the true body velocity, 100 Hz)",
+        dir.display()
+    );
+    let _ = writeln!(
+        s,
+        "{:<20} {:>7}  {:>9} {:>6}  {:>9} {:>6}",
+        "sequence", "span s", "slope x", "corr", "slope y", "corr"
+    );
+    for q in r {
+        let _ = writeln!(
+            s,
+            "{:<20} {:>7.1}  {:>9.3} {:>6.2}  {:>9.3} {:>6.2}",
+            q.name,
+            q.duration_s,
+            -q.axes[0].slope,
+            q.axes[0].corr,
+            -q.axes[1].slope,
+            q.axes[1].corr
+        );
+    }
+    let _ = writeln!(
+        s,
+        "(slope = −(fitted slope) [1/s], the drag coefficient a linear model would read)"
+    );
+    s
+}
+
+/// Runs `icd-data identify-drag`.
+pub fn run_identify_drag(args: IdentifyDragArgs) -> Result<(), SynthCliError> {
+    let jobs = jobs_or_cores(args.jobs);
+    let Some(trajectories) = &args.trajectories else {
+        let data = args.data.as_ref().expect("clap requires one source");
+        let r = simulated_drag_signature(data, jobs)?;
+        if args.json {
+            println!(
+                "{}",
+                serde_json::to_string_pretty(&r).map_err(|e| DataError::Config(e.to_string()))?
+            );
+        } else {
+            print!("{}", render_signature(data, &r));
+        }
+        return Ok(());
+    };
+    let r = identify_drag(
+        trajectories,
+        args.sequences.as_deref(),
+        &DragIdentificationConfig::default(),
+        jobs,
+    )?;
+    if args.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&r).map_err(|e| DataError::Config(e.to_string()))?
+        );
+    } else {
+        print!("{}", render_drag(&r));
+    }
+    Ok(())
+}
+
+/// Runs `icd-data identify-laps`.
+pub fn run_identify_laps(args: IdentifyLapsArgs) -> Result<(), SynthCliError> {
+    let r = identify_laps(
+        &args.trajectories,
+        args.sequences.as_deref(),
+        &LapConfig::default(),
+        &SplineConfig::default(),
+        jobs_or_cores(args.jobs),
+    )?;
+    if args.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&r).map_err(|e| DataError::Config(e.to_string()))?
+        );
+    } else {
+        print!("{}", render_laps(&r));
     }
     Ok(())
 }
