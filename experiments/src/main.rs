@@ -7,6 +7,7 @@ use experiments::ape::{Alignment, ApeOptions, DEFAULT_MAX_DIFF_S, ape};
 use experiments::pipeline::{self, RunInputs};
 use experiments::slam_runs::EstimatorSettings;
 use experiments::tum::read_tum;
+use icd_slam::estimator::NnFactorKind;
 use std::path::PathBuf;
 
 #[derive(Parser)]
@@ -142,6 +143,18 @@ struct EstimatorArgs {
     /// ICD-Net factors only over the first FRACTION of each sequence (the paper's first two thirds).
     #[arg(long, default_value_t = experiments::slam_runs::NN_ACTIVE_FRACTION)]
     nn_active_fraction: f64,
+    /// The residual the network's measurements become (icd-slam README, "The displacement
+    /// factor"): `displacement` (default, unbiased) or `paper-velocity` (the paper's velocity +
+    /// smoothness factors, for the reproduction). Stated in the report and part of the
+    /// settings a trajectory is re-used under.
+    #[arg(long, value_enum, default_value = "displacement")]
+    nn_factor: NnFactorArg,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum NnFactorArg {
+    Displacement,
+    PaperVelocity,
 }
 
 impl RunArgs {
@@ -179,6 +192,10 @@ impl RunArgs {
             let mut s = EstimatorSettings {
                 init_from_groundtruth: e.init_from_groundtruth,
                 nn_active_fraction: e.nn_active_fraction,
+                nn_factor: match e.nn_factor {
+                    NnFactorArg::Displacement => NnFactorKind::Displacement,
+                    NnFactorArg::PaperVelocity => NnFactorKind::PaperVelocity,
+                },
                 rerun: e.rerun_estimator,
                 read: i.read,
                 ..Default::default()

@@ -722,7 +722,8 @@ fn add_estimator_runs(
         "icd-slam was run as a library (`icd_slam::runner::run_sequence`) by this command. Settings of every run: \
          **initialization {}; solver time cap lifted (`deterministic`: only VINS's 8-iteration cap ends an \
          optimisation, so the numbers do not depend on machine speed or load); ICD-Net factors at 10 Hz on 1-s \
-         windows over the first {:.2} % of each sequence (the paper's test chunks), baseline after it; camera \
+         windows over the first {:.2} % of each sequence (the paper's test chunks), baseline after it, entering as \
+         **{}**; camera \
          blackouts drop every feature of the frames in `[start, end)` seconds after the first IMU sample; {} runs \
          in parallel. Trajectories and run summaries: [`{}`]({}).",
         if settings.init_from_groundtruth {
@@ -731,6 +732,12 @@ fn add_estimator_runs(
             "without ground truth** (the estimator's own visual-inertial initialization)"
         },
         100.0 * settings.nn_active_fraction,
+        match settings.nn_factor {
+            icd_slam::estimator::NnFactorKind::PaperVelocity =>
+                "the paper's velocity and smoothness factors (`--nn-factor paper-velocity`)",
+            icd_slam::estimator::NnFactorKind::Displacement =>
+                "the unbiased displacement factor (`--nn-factor displacement`, icd-slam README; the paper's velocity factor is `--nn-factor paper-velocity`)",
+        },
         settings.threads,
         rel_to_out(inputs, &inputs.trajectories_dir()),
         rel_to_out(inputs, &inputs.trajectories_dir()),

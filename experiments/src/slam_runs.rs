@@ -17,6 +17,7 @@
 //!   the estimator's own visual-inertial initialization.
 
 use crate::error::{ExpError, Result};
+use icd_slam::estimator::{NnFactorConfig, NnFactorKind};
 use icd_slam::factors::nn_velocity::VelocityMeasurementSource;
 use icd_slam::network::NetworkVelocitySource;
 use icd_slam::runner::{self, Mode, RunConfig};
@@ -65,6 +66,9 @@ pub struct EstimatorSettings {
     pub init_from_groundtruth: bool,
     /// See [`NN_ACTIVE_FRACTION`].
     pub nn_active_fraction: f64,
+    /// The residual of the network's measurements (default: the unbiased displacement factor;
+    /// `PaperVelocity`: the paper's velocity and smoothness factors, with their own defaults).
+    pub nn_factor: NnFactorKind,
     /// Runs in parallel (each run is single-threaded apart from the network's forward passes).
     pub threads: usize,
     /// Run again even when a trajectory with the same settings exists.
@@ -78,6 +82,7 @@ impl Default for EstimatorSettings {
         EstimatorSettings {
             init_from_groundtruth: false,
             nn_active_fraction: NN_ACTIVE_FRACTION,
+            nn_factor: NnFactorKind::Displacement,
             threads: std::thread::available_parallelism().map_or(2, |n| n.get()),
             rerun: false,
             read: Default::default(),
@@ -189,6 +194,7 @@ fn settings_record(
         "init_from_groundtruth": s.init_from_groundtruth,
         "nn_active_fraction": if req.mode == "icd" { Some(s.nn_active_fraction) } else { None },
         "weights": (req.mode == "icd").then(|| canonical(weights)),
+        "nn_factor": (req.mode == "icd").then_some(s.nn_factor),
         "deterministic": true,
     })
 }
@@ -398,6 +404,10 @@ fn try_run(
     cfg.blackout = req.blackout_s;
     if mode == Mode::Icd {
         cfg.nn_active_fraction = settings.nn_active_fraction;
+        cfg.estimator.nn = Some(match settings.nn_factor {
+            NnFactorKind::PaperVelocity => NnFactorConfig::paper(),
+            NnFactorKind::Displacement => NnFactorConfig::displacement(),
+        });
     }
     let cfg = runner::deterministic(cfg);
     let started = Instant::now();
@@ -463,6 +473,34 @@ fn try_run(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A trajectory made with one NN factor is never re-used for the other: the factor is part
+    /// of the recorded settings of icd runs (and absent from baseline runs, which it does not
+    /// affect).
+    #[test]
+    fn the_nn_factor_is_part_of_the_reuse_settings() {
+        let req = |mode| RunRequest {
+            sequence: "indoor_forward_3".into(),
+            mode,
+            blackout_s: None,
+        };
+        let paper = EstimatorSettings {
+            nn_factor: NnFactorKind::PaperVelocity,
+            ..Default::default()
+        };
+        let new = EstimatorSettings::default();
+        assert_eq!(new.nn_factor, NnFactorKind::Displacement);
+        let (d, w) = (Path::new("data"), Path::new("weights"));
+        let icd_paper = settings_record(d, w, &req("icd"), &paper);
+        let icd_new = settings_record(d, w, &req("icd"), &new);
+        assert_ne!(icd_paper, icd_new);
+        assert_eq!(icd_paper["nn_factor"], "paper-velocity");
+        assert_eq!(icd_new["nn_factor"], "displacement");
+        assert_eq!(
+            settings_record(d, w, &req("baseline"), &paper),
+            settings_record(d, w, &req("baseline"), &new)
+        );
+    }
 
     #[test]
     fn blackouts_are_four_to_seven_seconds_inside_the_network_active_part() {
