@@ -1325,71 +1325,89 @@ mod tests {
         assert!(after.q.angle_to(&pred.q) < 1e-4 && (after.p - pred.p).norm() < 1e-3);
     }
 
-    #[test]
-    fn velocity_factor_enters_marginalization() {
-        let info_on_v = |with_nn: bool| {
-            let tr = LissajousTrajectory::gentle();
-            let imu = tr.imu(1.0, 2.0, 1000.0);
-            let mut cfg = EstimatorConfig::default();
-            cfg.solver.max_time_s = f64::INFINITY;
-            cfg.nn = with_nn.then(NnFactorConfig::paper);
-            let mut est = Estimator::new(
-                cfg,
-                Extrinsics::from_isometry(&crate::synthetic::forward_camera()),
-            );
-            let s0 = tr.state(1.0);
-            est.initialize(
-                FrameState {
-                    t: 1.0,
-                    p: s0.p,
-                    q: s0.q,
-                    v: s0.v,
-                    ba: Vector3::zeros(),
-                    bg: Vector3::zeros(),
-                },
-                &imu[0],
-            )
-            .unwrap();
-            let mut prior_before = None;
-            for (k, s) in imu.iter().enumerate().skip(1) {
-                est.push_imu(s).unwrap();
-                if k % 50 == 0 {
-                    if est.frames().len() == est.config.window_size {
-                        // Next push fills the window and slides: attach a tight measurement of
-                        // the true velocity to slot 0 first.
-                        est.nn_meas[0] = Some(NnEntry {
-                            m: DisplacementMeasurement {
-                                t_end: est.frames[0].t,
-                                window_s: 1.0,
-                                displacement_m: tr.state(est.frames[0].t).v,
-                                variance_m2: Vector3::repeat(1e-4),
-                                frame: MeasurementFrame::World,
-                            },
-                            window: None,
-                        });
-                        prior_before = Some(());
-                    }
-                    est.push_frame(
-                        &CameraFrame {
-                            t_s: s.t_s,
-                            features: vec![],
-                        },
-                        None,
-                    )
-                    .unwrap();
-                    if prior_before.is_some() {
-                        break;
-                    }
+    /// Velocity information on the frame after slot 0 in the prior that MARGIN_OLD leaves,
+    /// on the noise-free closed-form motion from `t0` (IMU from `t0 − history_s`, that part
+    /// primed into the IMU history), frames every 50 ms without features. Just before the
+    /// push that fills the window and slides, `attach` gives slot 0's NN entry (only when
+    /// `nn` is set: without NN factors an entry builds no factor anyway).
+    fn prior_velocity_information(
+        nn: Option<NnFactorConfig>,
+        t0: f64,
+        history_s: f64,
+        attach: impl Fn(&mut Estimator, &LissajousTrajectory) -> Option<NnEntry>,
+    ) -> f64 {
+        let tr = LissajousTrajectory::gentle();
+        let imu = tr.imu(t0 - history_s, t0 + 1.0, 1000.0);
+        let first = (history_s * 1000.0).round() as usize;
+        let mut cfg = EstimatorConfig::default();
+        cfg.solver.max_time_s = f64::INFINITY;
+        cfg.nn = nn;
+        let mut est = Estimator::new(
+            cfg,
+            Extrinsics::from_isometry(&crate::synthetic::forward_camera()),
+        );
+        if first > 0 {
+            est.prime_imu_history(&imu[..first]);
+        }
+        let s0 = tr.state(t0);
+        est.initialize(
+            FrameState {
+                t: t0,
+                p: s0.p,
+                q: s0.q,
+                v: s0.v,
+                ba: Vector3::zeros(),
+                bg: Vector3::zeros(),
+            },
+            &imu[first],
+        )
+        .unwrap();
+        for (k, s) in imu.iter().enumerate().skip(first + 1) {
+            est.push_imu(s).unwrap();
+            if (k - first).is_multiple_of(50) {
+                let slides = est.frames().len() == est.config.window_size;
+                if slides && nn.is_some() {
+                    est.nn_meas[0] = attach(&mut est, &tr);
+                }
+                est.push_frame(
+                    &CameraFrame {
+                        t_s: s.t_s,
+                        features: vec![],
+                    },
+                    None,
+                )
+                .unwrap();
+                if slides {
+                    break;
                 }
             }
-            let prior = est.prior.as_ref().unwrap();
-            let k = prior.index_of(0).unwrap();
-            let h = prior.jacobian.transpose() * &prior.jacobian;
-            (0..3)
-                .map(|i| h[(k * FRAME_DIM + 6 + i, k * FRAME_DIM + 6 + i)])
-                .sum::<f64>()
+        }
+        let prior = est.prior.as_ref().unwrap();
+        let k = prior.index_of(0).unwrap();
+        let h = prior.jacobian.transpose() * &prior.jacobian;
+        (0..3)
+            .map(|i| h[(k * FRAME_DIM + 6 + i, k * FRAME_DIM + 6 + i)])
+            .sum::<f64>()
+    }
+
+    #[test]
+    fn velocity_factor_enters_marginalization() {
+        // A tight measurement of the true velocity on slot 0 (the paper's factor).
+        let info_on_v = |nn| {
+            prior_velocity_information(nn, 1.0, 0.0, |est, tr| {
+                Some(NnEntry {
+                    m: DisplacementMeasurement {
+                        t_end: est.frames[0].t,
+                        window_s: 1.0,
+                        displacement_m: tr.state(est.frames[0].t).v,
+                        variance_m2: Vector3::repeat(1e-4),
+                        frame: MeasurementFrame::World,
+                    },
+                    window: None,
+                })
+            })
         };
-        let (with, without) = (info_on_v(true), info_on_v(false));
+        let (with, without) = (info_on_v(Some(NnFactorConfig::paper())), info_on_v(None));
         // Measured: 3.77e4 vs 7.80e3 (the factor adds 1e4 per axis on slot 0, passed on through
         // the IMU factor); a factor left out of marginalization would give equal values.
         assert!(
@@ -1606,76 +1624,25 @@ mod tests {
     /// prior it leaves carries more velocity information on the next frame than without it.
     #[test]
     fn displacement_factor_enters_marginalization() {
-        let info_on_v = |with_nn: bool| {
-            let tr = LissajousTrajectory::gentle();
-            let imu = tr.imu(1.0, 3.0, 1000.0);
-            let mut cfg = EstimatorConfig::default();
-            cfg.solver.max_time_s = f64::INFINITY;
-            cfg.nn = with_nn.then(NnFactorConfig::displacement);
-            let mut est = Estimator::new(
-                cfg,
-                Extrinsics::from_isometry(&crate::synthetic::forward_camera()),
-            );
-            // Start at 2 s with the second before it in the IMU history.
-            est.prime_imu_history(&imu[..1000]);
-            let s0 = tr.state(2.0);
-            est.initialize(
-                FrameState {
-                    t: 2.0,
-                    p: s0.p,
-                    q: s0.q,
-                    v: s0.v,
-                    ba: Vector3::zeros(),
-                    bg: Vector3::zeros(),
-                },
-                &imu[1000],
-            )
-            .unwrap();
-            for (k, s) in imu.iter().enumerate().skip(1001) {
-                est.push_imu(s).unwrap();
-                if k % 50 == 0 {
-                    if est.frames().len() == est.config.window_size {
-                        // Next push fills the window and slides: attach the exact window
-                        // displacement of slot 0 first.
-                        let x0 = est.frames[0];
-                        let m = DisplacementMeasurement {
-                            t_end: x0.t,
-                            window_s: 1.0,
-                            displacement_m: tr.state(x0.t).p - tr.state(x0.t - 1.0).p,
-                            variance_m2: Vector3::repeat(1e-4),
-                            frame: MeasurementFrame::World,
-                        };
-                        if with_nn {
-                            est.nn_meas[0] = Some(est.nn_entry(m, &x0).expect("IMU covers it"));
-                        }
-                        est.push_frame(
-                            &CameraFrame {
-                                t_s: s.t_s,
-                                features: vec![],
-                            },
-                            None,
-                        )
-                        .unwrap();
-                        break;
-                    }
-                    est.push_frame(
-                        &CameraFrame {
-                            t_s: s.t_s,
-                            features: vec![],
-                        },
-                        None,
-                    )
-                    .unwrap();
-                }
-            }
-            let prior = est.prior.as_ref().unwrap();
-            let k = prior.index_of(0).unwrap();
-            let h = prior.jacobian.transpose() * &prior.jacobian;
-            (0..3)
-                .map(|i| h[(k * FRAME_DIM + 6 + i, k * FRAME_DIM + 6 + i)])
-                .sum::<f64>()
+        // Start at 2 s with the second before it in the IMU history; slot 0 gets the exact
+        // window displacement.
+        let info_on_v = |nn| {
+            prior_velocity_information(nn, 2.0, 1.0, |est, tr| {
+                let x0 = est.frames[0];
+                let m = DisplacementMeasurement {
+                    t_end: x0.t,
+                    window_s: 1.0,
+                    displacement_m: tr.state(x0.t).p - tr.state(x0.t - 1.0).p,
+                    variance_m2: Vector3::repeat(1e-4),
+                    frame: MeasurementFrame::World,
+                };
+                Some(est.nn_entry(m, &x0).expect("IMU covers it"))
+            })
         };
-        let (with, without) = (info_on_v(true), info_on_v(false));
+        let (with, without) = (
+            info_on_v(Some(NnFactorConfig::displacement())),
+            info_on_v(None),
+        );
         eprintln!("velocity information with the displacement factor {with}, without {without}");
         assert!(
             with > 3.0 * without,
