@@ -278,16 +278,26 @@ pub struct WeightsInfo {
     /// Test-window MAE per axis printed by icd-train (`summary.json`).
     pub test_mae_m: Option<[f64; 3]>,
     pub test_zero_mae_m: Option<[f64; 3]>,
+    /// The split file the run was trained with (`data_source.json`), if not the paper's.
+    pub split: Option<String>,
+    /// Where its files were copied, relative to the report (`inputs/weights`).
+    pub copied_to: String,
 }
 
 /// Reads the run's `config.toml`, `export/metadata.json`, `summary.json` and
 /// `data_source.json` (whichever exist) and copies them to `OUT/inputs/weights/`.
 pub fn weights_info(weights: &Path, out: &Path) -> Result<WeightsInfo> {
+    weights_info_into(weights, out, "inputs/weights")
+}
+
+/// [`weights_info`], copying into `OUT/<subdir>/` (a second network: `inputs/body-weights`).
+pub fn weights_info_into(weights: &Path, out: &Path, subdir: &str) -> Result<WeightsInfo> {
     let mut info = WeightsInfo {
         run_id: weights
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_else(|| weights.display().to_string()),
+        copied_to: subdir.to_string(),
         ..Default::default()
     };
     let copy = |from: &Path, name: &str| -> Result<Option<Vec<u8>>> {
@@ -295,13 +305,18 @@ pub fn weights_info(weights: &Path, out: &Path) -> Result<WeightsInfo> {
             return Ok(None);
         }
         let bytes = std::fs::read(from).map_err(|e| ExpError::io(from, e))?;
-        write_atomic(&out.join("inputs/weights").join(name), &bytes)?;
+        write_atomic(&out.join(subdir).join(name), &bytes)?;
         Ok(Some(bytes))
     };
     if let Some(b) = copy(&weights.join("config.toml"), "config.toml")? {
         info.config_toml = Some(String::from_utf8_lossy(&b).into_owned());
     }
-    copy(&weights.join("data_source.json"), "data_source.json")?;
+    let source = weights.join("data_source.json");
+    if copy(&source, "data_source.json")?.is_some() {
+        info.split = read_json(&source)?["split"]
+            .as_str()
+            .map(|p| shorten_shared(Path::new(p)).display().to_string());
+    }
     let meta = weights.join("export/metadata.json");
     if copy(&meta, "metadata.json")?.is_some() {
         let m = read_json(&meta)?;
@@ -356,7 +371,13 @@ impl WeightsInfo {
                 m[0], m[1], m[2], z[0], z[1], z[2]
             ));
         }
-        s.push_str(" Training config, export metadata and training summary are copied to [`inputs/weights/`](inputs/weights/).");
+        if let Some(sp) = &self.split {
+            s.push_str(&format!(" Split file: `{sp}`."));
+        }
+        s.push_str(&format!(
+            " Training config, export metadata and training summary are copied to [`{0}/`]({0}/).",
+            self.copied_to
+        ));
         s
     }
 }
@@ -366,9 +387,8 @@ impl WeightsInfo {
 /// `cargo run`).
 pub fn regeneration_commands(
     data: &Path,
-    weights: &Path,
+    trainings: &[(&Path, &WeightsInfo)],
     ds: &DatasetInfo,
-    w: &WeightsInfo,
     experiments_args: &str,
 ) -> String {
     let mut cmds = Vec::new();
@@ -396,13 +416,19 @@ pub fn regeneration_commands(
         }
         cmds.push(c);
     }
-    cmds.push(format!(
-        "cargo run --release -p icd-train -- --data {} --out {} --profile {} --seed {}",
-        data.display(),
-        weights.display(),
-        w.profile.as_deref().unwrap_or("paper"),
-        w.seed.unwrap_or(0)
-    ));
+    for (weights, w) in trainings {
+        cmds.push(format!(
+            "cargo run --release -p icd-train -- --data {} --out {} --profile {} --seed {}{}",
+            data.display(),
+            weights.display(),
+            w.profile.as_deref().unwrap_or("paper"),
+            w.seed.unwrap_or(0),
+            w.split
+                .as_ref()
+                .map(|s| format!(" --split {s}"))
+                .unwrap_or_default()
+        ));
+    }
     cmds.push(format!(
         "cargo run --release -p experiments -- {experiments_args}"
     ));
@@ -439,17 +465,23 @@ mod tests {
             seed: Some(0),
             ..Default::default()
         };
+        let body = WeightsInfo {
+            profile: Some("body".into()),
+            seed: Some(0),
+            split: Some("icd-data/splits/uzh-fpv-leakage-free.toml".into()),
+            ..Default::default()
+        };
         let c = regeneration_commands(
             Path::new("datasets/u"),
-            Path::new("runs/r"),
+            &[(Path::new("runs/r"), &w), (Path::new("runs/b"), &body)],
             &ds,
-            &w,
             "all --data datasets/u --weights runs/r --out reports/u",
         );
         assert_eq!(
             c,
             "```sh\ncargo run --release -p icd-data -- synth --out datasets/u --trajectories ../shared/data/uzh-fpv-gt --seed 1\n\
              cargo run --release -p icd-train -- --data datasets/u --out runs/r --profile paper --seed 0\n\
+             cargo run --release -p icd-train -- --data datasets/u --out runs/b --profile body --seed 0 --split icd-data/splits/uzh-fpv-leakage-free.toml\n\
              cargo run --release -p experiments -- all --data datasets/u --weights runs/r --out reports/u\n```"
         );
     }

@@ -14,6 +14,8 @@
 //! * [`pipeline`]: the report subcommands (locate upstream artefacts, compute, write reports).
 //! * [`slam_runs`]: the estimator runs of Tables II/III (icd-slam as a library, fixed blackout
 //!   intervals, deterministic solver settings, parallel runs, re-use by recorded settings).
+//! * [`studies`]: beyond the paper's tables — the ablation and the blackout-length sweep
+//!   (`all --ablation --blackout-sweep`).
 //! * [`context`]: what a report states about its inputs (dataset, simulator parameters,
 //!   weights) and the commands that regenerate it.
 //! * [`report`]: report directory writer (README with provenance, tables, figure links).
@@ -30,6 +32,7 @@ pub mod paper;
 pub mod pipeline;
 pub mod report;
 pub mod slam_runs;
+pub mod studies;
 pub mod tables;
 pub mod tum;
 

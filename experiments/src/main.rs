@@ -123,6 +123,17 @@ struct RunArgs {
     /// Training seed for --train.
     #[arg(long, default_value_t = 0)]
     train_seed: u64,
+    /// `all`: add the ablation (paper factor / displacement factor × paper / body network ×
+    /// raw / calibrated σ, χ² gate, oracle; experiments::studies).
+    #[arg(long)]
+    ablation: bool,
+    /// `all`: add the blackout-length sweep (0, 2, 4, 8, 16 s × baseline, oracle, paper, body).
+    #[arg(long)]
+    blackout_sweep: bool,
+    /// The body-formulation run directory for the ablation's and the sweep's body rows
+    /// (without it those rows are left out).
+    #[arg(long)]
+    body_weights: Option<PathBuf>,
 }
 
 /// How table2/table3/figures/all run the estimator (icd-slam library) for missing trajectories.
@@ -176,6 +187,22 @@ impl RunArgs {
         }
         i.read = self.read.options();
         i.notes = self.notes.clone();
+        i.studies = experiments::studies::StudyOptions {
+            ablation: self.ablation,
+            blackout_sweep: self.blackout_sweep,
+            body_weights: self.body_weights.clone(),
+        };
+        if let Some(b) = &self.body_weights {
+            let p = icd_model::IcdNetPredictor::load(b)
+                .with_context(|| format!("--body-weights {}", b.display()))?;
+            if p.formulation() != icd_model::Formulation::Body {
+                bail!(
+                    "--body-weights {}: a {:?} export; the body rows need a `body` one (icd-train --profile body)",
+                    b.display(),
+                    p.formulation()
+                );
+            }
+        }
         if let Some(n) = &self.notes
             && !n.is_file()
         {

@@ -13,12 +13,19 @@
 //!   [`CONTIGUITY_TOLERANCE_S`]); a gap would make the integrated positions meaningless.
 //! * Uncertainty quality uses the per-window displacement errors `e = d − d_GT` with
 //!   `d_GT = p_GT(t_end) − p_GT(t_start)`.
+//! * A `body` network (icd-model's body formulation) predicts `d` in the body frame at the
+//!   window's end. Network-only evaluation gives it the ground-truth attitude at the window's
+//!   end as its gravity input (as in training; the estimator gives its own). Its errors and
+//!   σ are scored in that frame, `d_GT = R_GT(t_end)ᵀ (p_GT(t_end) − p_GT(t_start))`, so each
+//!   axis is compared with predicting zero in its own frame (issue 14); Table I integrates
+//!   `R_GT(t_end) d` and Fig. 3's bands the rotated variances `Σ_j R_ij² σ_j²`.
 //!
 //! Predictions come either from running the trained network here ([`predict_test_stretch`],
 //! `icd_model::IcdNetPredictor` on the paper split's test stretch, windows cut by
 //! `icd_data::windows::window_ending_at` exactly as for training) or from a CSV
 //! (`t_start_s,t_end_s,dx,dy,dz,logvar_x,logvar_y,logvar_z`, header required, columns located
-//! by name; [`write_predictions_csv`] writes it, so a run's predictions can be re-used).
+//! by name, an optional `frame` column `world` / `body`, default `world`;
+//! [`write_predictions_csv`] writes it, so a run's predictions can be re-used).
 
 use crate::error::{ExpError, Result};
 use crate::metrics::{self, CalibrationPoint, PositionErrorSummary, UncertaintyQuality};
@@ -29,15 +36,36 @@ use std::path::Path;
 /// Allowed mismatch between one window's end and the next one's start [s].
 pub const CONTIGUITY_TOLERANCE_S: f64 = 5e-3;
 
+/// The frame of a prediction's displacement.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum PredictionFrame {
+    /// The ground-truth world frame (the paper's network).
+    #[default]
+    World,
+    /// The body frame at the window's end (the `body` network).
+    BodyAtWindowEnd,
+}
+
+impl PredictionFrame {
+    /// The CSV / report name.
+    pub fn name(self) -> &'static str {
+        match self {
+            PredictionFrame::World => "world",
+            PredictionFrame::BodyAtWindowEnd => "body",
+        }
+    }
+}
+
 /// One network prediction.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct WindowPrediction {
     pub t_start_s: f64,
     pub t_end_s: f64,
-    /// Displacement over the window [m], ground-truth world frame.
+    /// Displacement over the window [m], in `frame`.
     pub displacement_m: Vector3<f64>,
-    /// Predicted `log σ²` per axis (σ in metres).
+    /// Predicted `log σ²` per axis of `frame` (σ in metres).
     pub log_var: Vector3<f64>,
+    pub frame: PredictionFrame,
 }
 
 /// Network-only results of one sequence.
@@ -54,7 +82,49 @@ pub struct NetworkEvaluation {
     pub sigma: Vec<Vector3<f64>>,
     /// Per-window displacement errors `d − d_GT`.
     pub displacement_errors: Vec<Vector3<f64>>,
+    /// The true displacements in the same frame: the error of predicting zero.
+    pub groundtruth_displacements: Vec<Vector3<f64>>,
     pub log_var: Vec<Vector3<f64>>,
+    /// The frame of the displacement errors, the true displacements and `log_var`.
+    pub frame: PredictionFrame,
+}
+
+impl NetworkEvaluation {
+    /// Per-axis MAE of the window displacements [m] (in [`NetworkEvaluation::frame`]).
+    pub fn window_mae(&self) -> Vector3<f64> {
+        mean_abs(&self.displacement_errors)
+    }
+
+    /// Per-axis MAE of predicting zero displacement for every window [m].
+    pub fn zero_window_mae(&self) -> Vector3<f64> {
+        mean_abs(&self.groundtruth_displacements)
+    }
+
+    /// Mean 3-D window error ‖d − d_GT‖ [m] (frame-independent).
+    pub fn window_mae_3d(&self) -> f64 {
+        mean_norm(&self.displacement_errors)
+    }
+
+    /// Mean ‖d_GT‖ [m]: the 3-D error of predicting zero.
+    pub fn zero_window_mae_3d(&self) -> f64 {
+        mean_norm(&self.groundtruth_displacements)
+    }
+
+    /// The uncertainty quality with every variance scaled per axis by `scale` (a
+    /// validation-fitted calibration: `σ²_k → s_k σ²_k`).
+    pub fn uncertainty_scaled(&self, scale: [f64; 3]) -> Result<UncertaintyQuality> {
+        let shift = Vector3::from(scale.map(f64::ln));
+        let lv: Vec<Vector3<f64>> = self.log_var.iter().map(|v| v + shift).collect();
+        metrics::uncertainty_quality(&self.displacement_errors, &lv)
+    }
+}
+
+fn mean_abs(v: &[Vector3<f64>]) -> Vector3<f64> {
+    v.iter().map(|e| e.abs()).sum::<Vector3<f64>>() / v.len().max(1) as f64
+}
+
+fn mean_norm(v: &[Vector3<f64>]) -> f64 {
+    v.iter().map(|e| e.norm()).sum::<f64>() / v.len().max(1) as f64
 }
 
 impl WindowPrediction {
@@ -75,22 +145,25 @@ impl WindowPrediction {
             t_end_s,
             displacement_m: Vector3::from(displacement_m),
             log_var: Vector3::from(variance_m2.map(f64::ln)),
+            frame: PredictionFrame::World,
         })
     }
 }
 
 fn gt_at(gt: &[PoseSample], t: f64) -> Result<Vector3<f64>> {
-    interpolate_pose(gt, t)
-        .map(|p| p.position_m)
-        .ok_or_else(|| {
-            let span = match (gt.first(), gt.last()) {
-                (Some(a), Some(b)) => format!("{:.3}..{:.3} s", a.t_s, b.t_s),
-                _ => "empty".into(),
-            };
-            ExpError::Input(format!(
-                "window stamp {t:.3} s lies outside the ground truth ({span})"
-            ))
-        })
+    Ok(gt_pose_at(gt, t)?.position_m)
+}
+
+fn gt_pose_at(gt: &[PoseSample], t: f64) -> Result<PoseSample> {
+    interpolate_pose(gt, t).ok_or_else(|| {
+        let span = match (gt.first(), gt.last()) {
+            (Some(a), Some(b)) => format!("{:.3}..{:.3} s", a.t_s, b.t_s),
+            _ => "empty".into(),
+        };
+        ExpError::Input(format!(
+            "window stamp {t:.3} s lies outside the ground truth ({span})"
+        ))
+    })
 }
 
 /// Evaluates contiguous window predictions against ground truth (sorted by time).
@@ -126,24 +199,57 @@ pub fn evaluate(gt: &[PoseSample], preds: &[WindowPrediction]) -> Result<Network
             )));
         }
     }
+    let frame = preds[0].frame;
+    if let Some(k) = preds.iter().position(|w| w.frame != frame) {
+        return Err(ExpError::Input(format!(
+            "prediction {k} is in the {} frame, the first in the {} frame: one frame per sequence",
+            preds[k].frame.name(),
+            frame.name()
+        )));
+    }
     let start = gt_at(gt, preds[0].t_start_s)?;
-    let d: Vec<Vector3<f64>> = preds.iter().map(|w| w.displacement_m).collect();
-    let positions = metrics::integrate_displacements(start, &d);
-    let var: Vec<Vector3<f64>> = preds.iter().map(|w| w.log_var.map(f64::exp)).collect();
-    let sigma = metrics::integrate_variances(&var)
+    let ends: Vec<PoseSample> = preds
+        .iter()
+        .map(|w| gt_pose_at(gt, w.t_end_s))
+        .collect::<Result<_>>()?;
+    // World-frame displacement and per-axis variance, for Table I and Fig. 3.
+    let (d_world, var_world): (Vec<Vector3<f64>>, Vec<Vector3<f64>>) = preds
+        .iter()
+        .zip(&ends)
+        .map(|(w, end)| {
+            let var = w.log_var.map(f64::exp);
+            match frame {
+                PredictionFrame::World => (w.displacement_m, var),
+                PredictionFrame::BodyAtWindowEnd => {
+                    let r = end.orientation.to_rotation_matrix().into_inner();
+                    (r * w.displacement_m, r.component_mul(&r) * var)
+                }
+            }
+        })
+        .unzip();
+    let positions = metrics::integrate_displacements(start, &d_world);
+    let sigma = metrics::integrate_variances(&var_world)
         .iter()
         .map(|v| v.map(f64::sqrt))
         .collect();
-    let gt_end: Vec<Vector3<f64>> = preds
-        .iter()
-        .map(|w| gt_at(gt, w.t_end_s))
-        .collect::<Result<_>>()?;
+    let gt_end: Vec<Vector3<f64>> = ends.iter().map(|p| p.position_m).collect();
     let position_errors = metrics::position_errors(&positions[1..], &gt_end)?;
+    let groundtruth_displacements: Vec<Vector3<f64>> = preds
+        .iter()
+        .zip(&ends)
+        .map(|(w, end)| {
+            let d = end.position_m - gt_at(gt, w.t_start_s)?;
+            Ok(match frame {
+                PredictionFrame::World => d,
+                PredictionFrame::BodyAtWindowEnd => end.orientation.inverse_transform_vector(&d),
+            })
+        })
+        .collect::<Result<_>>()?;
     let displacement_errors: Vec<Vector3<f64>> = preds
         .iter()
-        .zip(&gt_end)
-        .map(|(w, end)| Ok(w.displacement_m - (end - gt_at(gt, w.t_start_s)?)))
-        .collect::<Result<_>>()?;
+        .zip(&groundtruth_displacements)
+        .map(|(w, d)| w.displacement_m - d)
+        .collect();
     let log_var: Vec<Vector3<f64>> = preds.iter().map(|w| w.log_var).collect();
     let uncertainty = metrics::uncertainty_quality(&displacement_errors, &log_var)?;
     let t_s = std::iter::once(preds[0].t_start_s)
@@ -156,7 +262,9 @@ pub fn evaluate(gt: &[PoseSample], preds: &[WindowPrediction]) -> Result<Network
         positions,
         sigma,
         displacement_errors,
+        groundtruth_displacements,
         log_var,
+        frame,
     })
 }
 
@@ -238,15 +346,50 @@ pub fn predict_test_stretch(
             seq.name, stretch.0, stretch.1
         )));
     }
-    let refs: Vec<&[f32]> = inputs.iter().map(|w| w.imu.as_slice()).collect();
-    let preds = predictor
-        .predict(&refs)
-        .map_err(|e| ExpError::Input(format!("ICD-Net inference on {}: {e}", seq.name)))?;
+    let body = predictor.formulation() == icd_model::Formulation::Body;
+    let preds = if body {
+        // Network-only evaluation: the ground-truth attitude at each window's end is the
+        // gravity input (module docs).
+        let q: Vec<[f64; 4]> = inputs
+            .iter()
+            .map(|w| {
+                let c = gt_pose_at(&seq.groundtruth, w.t_end_s)?
+                    .orientation
+                    .into_inner();
+                Ok([c.i, c.j, c.k, c.w])
+            })
+            .collect::<Result<_>>()?;
+        let windows: Vec<icd_model::BodyWindow<'_>> = inputs
+            .iter()
+            .zip(&q)
+            .map(|(w, q)| icd_model::BodyWindow {
+                imu: &w.imu,
+                orientation_end_xyzw: *q,
+            })
+            .collect();
+        predictor.predict_body(&windows)
+    } else {
+        let refs: Vec<&[f32]> = inputs.iter().map(|w| w.imu.as_slice()).collect();
+        predictor.predict(&refs)
+    }
+    .map_err(|e| ExpError::Input(format!("ICD-Net inference on {}: {e}", seq.name)))?;
+    let frame = if body {
+        PredictionFrame::BodyAtWindowEnd
+    } else {
+        PredictionFrame::World
+    };
     inputs
         .iter()
         .zip(preds)
         .map(|(w, p)| {
-            WindowPrediction::from_variance(w.t_start_s, w.t_end_s, p.displacement_m, p.variance_m2)
+            let mut wp = WindowPrediction::from_variance(
+                w.t_start_s,
+                w.t_end_s,
+                p.displacement_m,
+                p.variance_m2,
+            )?;
+            wp.frame = frame;
+            Ok(wp)
         })
         .collect()
 }
@@ -254,7 +397,7 @@ pub fn predict_test_stretch(
 /// Writes predictions in the CSV format [`read_predictions_csv`] reads (full precision).
 pub fn write_predictions_csv(path: &Path, preds: &[WindowPrediction]) -> Result<()> {
     let mut s = PRED_COLUMNS.join(",");
-    s.push('\n');
+    s.push_str(",frame\n");
     for w in preds {
         let v = [
             w.t_start_s,
@@ -272,6 +415,8 @@ pub fn write_predictions_csv(path: &Path, preds: &[WindowPrediction]) -> Result<
                 .collect::<Vec<_>>()
                 .join(","),
         );
+        s.push(',');
+        s.push_str(w.frame.name());
         s.push('\n');
     }
     Ok(icd_data::formats::write_atomic(path, s.as_bytes())?)
@@ -316,6 +461,7 @@ pub fn read_predictions_csv(path: &Path) -> Result<Vec<WindowPrediction>> {
                 })
         })
         .collect::<Result<_>>()?;
+    let frame_col = names.iter().position(|n| *n == "frame");
     let mut out = Vec::new();
     for (ln, line) in lines {
         let fields: Vec<&str> = line.split(',').map(str::trim).collect();
@@ -343,11 +489,23 @@ pub fn read_predictions_csv(path: &Path) -> Result<Vec<WindowPrediction>> {
                     )
                 })?;
         }
+        let frame = match frame_col.map(|j| fields[j]) {
+            None | Some("world") => PredictionFrame::World,
+            Some("body") => PredictionFrame::BodyAtWindowEnd,
+            Some(other) => {
+                return Err(ExpError::parse(
+                    path,
+                    ln + 1,
+                    format!("column \"frame\": {other:?} is neither \"world\" nor \"body\""),
+                ));
+            }
+        };
         out.push(WindowPrediction {
             t_start_s: v[0],
             t_end_s: v[1],
             displacement_m: Vector3::new(v[2], v[3], v[4]),
             log_var: Vector3::new(v[5], v[6], v[7]),
+            frame,
         });
     }
     if out.is_empty() {
@@ -381,6 +539,7 @@ mod tests {
             t_end_s: t + 1.0,
             displacement_m: Vector3::from(d),
             log_var: Vector3::repeat(lv),
+            frame: PredictionFrame::World,
         }
     }
 
@@ -412,6 +571,54 @@ mod tests {
         assert!((ev.uncertainty.within_1sigma[1] - 2.0 / 3.0).abs() < 1e-12);
         // Accumulated σ after 3 windows: sqrt(1 + 1 + 0.25).
         assert!((ev.sigma[3].x - 2.25f64.sqrt()).abs() < 1e-12);
+    }
+
+    /// A body-frame prediction on a track whose body is yawed +90° (body x = world y): the
+    /// true body-frame displacement of a 1 m/s world-x motion is (0, −1, 0). A body network
+    /// that predicts it exactly integrates to the true positions; one that predicts (0, −1.5,
+    /// 0) with σ = (1, 2, 0.5) overshoots world x by 0.5 m per window, and its world σ bands
+    /// carry σ_y onto x.
+    #[test]
+    fn body_frame_predictions_are_scored_in_their_frame_and_integrated_in_the_world() {
+        let yaw = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::FRAC_PI_2);
+        let track: Vec<PoseSample> = gt()
+            .into_iter()
+            .map(|p| PoseSample {
+                orientation: yaw,
+                ..p
+            })
+            .collect();
+        let body = |t: f64, d: [f64; 3], var: [f64; 3]| {
+            let mut p = WindowPrediction::from_variance(t, t + 1.0, d, var).unwrap();
+            p.frame = PredictionFrame::BodyAtWindowEnd;
+            p
+        };
+        let exact = [
+            body(0.0, [0.0, -1.0, 0.0], [1.0; 3]),
+            body(1.0, [0.0, -1.0, 0.0], [1.0; 3]),
+        ];
+        let ev = evaluate(&track, &exact).unwrap();
+        assert_eq!(ev.frame, PredictionFrame::BodyAtWindowEnd);
+        assert!(ev.position_errors.mae_3d < 1e-12);
+        assert!((ev.positions[2] - Vector3::new(2.0, 0.0, 1.0)).norm() < 1e-12);
+        assert!((ev.groundtruth_displacements[0] - Vector3::new(0.0, -1.0, 0.0)).norm() < 1e-12);
+        assert!((ev.zero_window_mae() - Vector3::new(0.0, 1.0, 0.0)).norm() < 1e-12);
+        let off = [body(0.0, [0.0, -1.5, 0.0], [1.0, 4.0, 0.25])];
+        let ev = evaluate(&track, &off).unwrap();
+        assert!((ev.positions[1] - Vector3::new(1.5, 0.0, 1.0)).norm() < 1e-12);
+        assert!((ev.window_mae() - Vector3::new(0.0, 0.5, 0.0)).norm() < 1e-12);
+        assert!((ev.window_mae_3d() - 0.5).abs() < 1e-12);
+        assert!((ev.zero_window_mae_3d() - 1.0).abs() < 1e-12);
+        // World σ: x carries body y's σ (2), y body x's (1).
+        assert!((ev.sigma[1] - Vector3::new(2.0, 1.0, 0.5)).norm() < 1e-12);
+        // |e_y| = 0.5 ≤ σ_y = 2: inside ±1σ; scaled by 1/64 (σ_y = 0.25) it is not.
+        assert_eq!(ev.uncertainty.within_1sigma[1], 1.0);
+        let scaled = ev.uncertainty_scaled([1.0, 1.0 / 64.0, 1.0]).unwrap();
+        assert_eq!(scaled.within_1sigma[1], 0.0);
+        // Mixed frames in one sequence are refused.
+        let mixed = [exact[0], w(1.0, [1.0, 0.0, 0.0], 0.0)];
+        let e = evaluate(&track, &mixed).unwrap_err();
+        assert!(e.to_string().contains("one frame per sequence"), "{e}");
     }
 
     #[test]
@@ -455,6 +662,18 @@ mod tests {
             e.ends_with("p.csv:2: column \"dz\": \"nan\" is not a finite number"),
             "{e}"
         );
+        // The frame column round-trips; an unknown frame is an error naming the line.
+        let mut body = w(0.0, [0.5, 0.0, 0.0], -1.0);
+        body.frame = PredictionFrame::BodyAtWindowEnd;
+        write_predictions_csv(&p, &[body]).unwrap();
+        assert_eq!(read_predictions_csv(&p).unwrap(), vec![body]);
+        std::fs::write(
+            &p,
+            "t_start_s,t_end_s,dx,dy,dz,logvar_x,logvar_y,logvar_z,frame\n0,1,0,0,0,-1,-1,-1,imu\n",
+        )
+        .unwrap();
+        let e = read_predictions_csv(&p).unwrap_err().to_string();
+        assert!(e.contains("p.csv:2: column \"frame\""), "{e}");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

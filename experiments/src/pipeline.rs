@@ -70,6 +70,8 @@ pub struct RunInputs {
     /// Training done by this invocation before the report (`--train`): its wall time [s] and
     /// what was run. Reported, but not counted in the report's own runtime.
     pub training: Option<(f64, String)>,
+    /// The ablation and the blackout-length sweep of `all` (off by default).
+    pub studies: crate::studies::StudyOptions,
 }
 
 impl RunInputs {
@@ -95,6 +97,7 @@ impl RunInputs {
             read: Default::default(),
             notes: None,
             training: None,
+            studies: Default::default(),
         }
     }
 
@@ -501,9 +504,26 @@ pub fn evaluate_network(inputs: &RunInputs, product: &str) -> Result<Vec<Evaluat
             })
             .collect();
     }
-    let predictor = icd_model::IcdNetPredictor::load(&inputs.weights).map_err(|e| {
+    predict_and_evaluate(
+        inputs,
+        &inputs.weights,
+        &inputs.out.join("predictions"),
+        product,
+    )
+}
+
+/// Runs the network of `weights` on the paper split's test stretch of every sequence (a
+/// `body` network with the ground-truth attitude as its gravity input, [`network`]), saves
+/// the predictions to `pred_dir/<seq>.predictions.csv` and evaluates them.
+pub fn predict_and_evaluate(
+    inputs: &RunInputs,
+    weights: &Path,
+    pred_dir: &Path,
+    product: &str,
+) -> Result<Vec<Evaluated>> {
+    let predictor = icd_model::IcdNetPredictor::load(weights).map_err(|e| {
         missing(
-            format!("ICD-Net inference: no usable trained export in {}", inputs.weights.display()),
+            format!("ICD-Net inference: no usable trained export in {}", weights.display()),
             format!(
                 "{product} runs the trained network: {e}. Train with `cargo run --release -p icd-train -- --out RUN_DIR`, \
                  or pass --predictions DIR with <sequence>.predictions.csv"
@@ -528,10 +548,7 @@ pub fn evaluate_network(inputs: &RunInputs, product: &str) -> Result<Vec<Evaluat
             let stretch = network::paper_test_stretch(&sequence)?;
             let preds = network::predict_test_stretch(&sequence, stretch, &predictor)?;
             network::write_predictions_csv(
-                &inputs
-                    .out
-                    .join("predictions")
-                    .join(format!("{seq}.predictions.csv")),
+                &pred_dir.join(format!("{seq}.predictions.csv")),
                 &preds,
             )?;
             let ev = network::evaluate(&sequence.groundtruth, &preds)
@@ -694,15 +711,10 @@ pub fn run_estimator(
         &inputs.blackouts,
         with_blackout,
         without_blackout,
-    )?;
-    slam_runs::ensure_runs(
-        &inputs.data,
         &inputs.weights,
-        &inputs.trajectories_dir(),
-        &reqs,
-        settings,
-    )
-    .map(Some)
+        settings.nn_factor,
+    )?;
+    slam_runs::ensure_runs(&inputs.data, &inputs.trajectories_dir(), &reqs, settings).map(Some)
 }
 
 fn interval_text(iv: Option<(f64, f64)>) -> String {
@@ -909,6 +921,14 @@ pub fn full_report(inputs: &RunInputs, tables: bool, command: &str) -> Result<Ou
     let mut times: Vec<(String, f64, Option<f64>)> = Vec::new();
     let ds = context::dataset_info(&inputs.data, &inputs.sequences, &inputs.out)?;
     let w = context::weights_info(&inputs.weights, &inputs.out)?;
+    let body_w = match &inputs.studies.body_weights {
+        Some(b) => Some(context::weights_info_into(
+            b,
+            &inputs.out,
+            "inputs/body-weights",
+        )?),
+        None => None,
+    };
     let gt_init = inputs.estimator.as_ref().map(|e| e.init_from_groundtruth);
     report.provenance_row(
         "estimator initialization",
@@ -930,6 +950,12 @@ pub fn full_report(inputs: &RunInputs, tables: bool, command: &str) -> Result<Ou
         report.text(&format!(
             "<details><summary>Training config (<code>config.toml</code> of the run)</summary>\n\n```toml\n{}\n```\n\n</details>",
             cfg.trim_end()
+        ));
+    }
+    if let (Some(b), Some(bw)) = (&inputs.studies.body_weights, &body_w) {
+        report.text(&format!(
+            "Body network of the ablation / sweep rows (`--body-weights`): {}",
+            bw.describe(b)
         ));
     }
     if let Some((secs, what)) = &inputs.training {
@@ -1018,6 +1044,30 @@ pub fn full_report(inputs: &RunInputs, tables: bool, command: &str) -> Result<Ou
     attempt(&mut report, "uncertainty table and calibration plot", |r| {
         with_evals(r, &|r, e| add_uncertainty_section(r, e).map(|_| ()))
     })?;
+    if tables && inputs.studies.ablation {
+        report.heading("Ablation");
+        let (t0, c0) = (Instant::now(), process_cpu_s());
+        attempt(&mut report, "ablation table and figure", |r| {
+            crate::studies::add_ablation(r, inputs, &inputs.studies)
+        })?;
+        times.push((
+            "ablation (--ablation): estimator runs, network, table, figure".into(),
+            t0.elapsed().as_secs_f64(),
+            cpu_diff(c0, process_cpu_s()),
+        ));
+    }
+    if tables && inputs.studies.blackout_sweep {
+        report.heading("Blackout-length sweep");
+        let (t0, c0) = (Instant::now(), process_cpu_s());
+        attempt(&mut report, "blackout-length sweep table and figure", |r| {
+            crate::studies::add_blackout_sweep(r, inputs, &inputs.studies)
+        })?;
+        times.push((
+            "blackout sweep (--blackout-sweep): estimator runs, table, figure".into(),
+            t0.elapsed().as_secs_f64(),
+            cpu_diff(c0, process_cpu_s()),
+        ));
+    }
     report.heading("Training");
     attempt(&mut report, "training curves", |r| {
         add_training_curves(r, inputs)
@@ -1087,7 +1137,20 @@ pub fn full_report(inputs: &RunInputs, tables: bool, command: &str) -> Result<Ou
         "Regenerate from a fresh clone (simulate the dataset, train the weights, run every experiment):\n\n{}\n\n\
          `experiments {}` took **{:.0} s** wall clock and {} CPU time here (training excluded; {} logical CPUs, load average {} at the start); \
          details under [Runtimes](#runtimes). Estimator initialization: **{}**.",
-        context::regeneration_commands(&inputs.data, &inputs.weights, &ds, &w, args),
+        context::regeneration_commands(
+            &inputs.data,
+            &std::iter::once((inputs.weights.as_path(), &w))
+                .chain(
+                    inputs
+                        .studies
+                        .body_weights
+                        .as_deref()
+                        .zip(body_w.as_ref()),
+                )
+                .collect::<Vec<_>>(),
+            &ds,
+            args
+        ),
         if tables { "all" } else { "figures" },
         total_s,
         total_cpu_s.map_or("unknown".into(), |c| format!("{c:.0} s")),

@@ -18,8 +18,10 @@
 
 use crate::error::{ExpError, Result};
 use icd_slam::estimator::{NnFactorConfig, NnFactorKind};
-use icd_slam::factors::nn_velocity::VelocityMeasurementSource;
-use icd_slam::network::NetworkVelocitySource;
+use icd_slam::factors::nn_velocity::{
+    MeasurementFrame, OracleKind, OracleVelocitySource, VelocityMeasurementSource,
+};
+use icd_slam::network::{NetworkVelocitySource, NnVariance};
 use icd_slam::runner::{self, Mode, RunConfig};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -90,20 +92,90 @@ impl Default for EstimatorSettings {
     }
 }
 
+/// What feeds the estimator's learned-factor slot in one run (the rows of Tables II/III, the
+/// ablation and the blackout sweep).
+#[derive(Debug, Clone, PartialEq)]
+pub enum Variant {
+    /// No learned factor: the VINS-style visual-inertial baseline.
+    Baseline,
+    /// ICD-Net from an exported run directory: its measurements become `factor`, with the
+    /// σ² `variance` selects and, optionally, icd-slam's χ² innovation gate.
+    Network {
+        weights: PathBuf,
+        factor: NnFactorKind,
+        variance: NnVariance,
+        gate_chi2: Option<f64>,
+    },
+    /// icd-slam's oracle: the ground-truth displacement over each 1-s window (world frame)
+    /// plus Gaussian noise of `sigma_m` per axis, reported with that σ, through the
+    /// displacement factor. The ceiling a network could reach at that accuracy.
+    Oracle { sigma_m: f64, seed: u64 },
+}
+
+impl Variant {
+    /// The ICD-Net run of Tables II/III: `weights` through `factor`, the export's calibrated
+    /// σ² (raw for a `paper` export, which does not apply its scale), no gate.
+    pub fn table_icd(weights: &Path, factor: NnFactorKind) -> Self {
+        Variant::Network {
+            weights: weights.to_path_buf(),
+            factor,
+            variance: NnVariance::Calibrated,
+            gate_chi2: None,
+        }
+    }
+
+    /// The icd-slam mode it runs in.
+    pub fn mode(&self) -> Mode {
+        match self {
+            Variant::Baseline => Mode::Baseline,
+            Variant::Network { .. } => Mode::Icd,
+            Variant::Oracle { .. } => Mode::Oracle,
+        }
+    }
+}
+
 /// One estimator run to make (or re-use).
 #[derive(Debug, Clone, PartialEq)]
 pub struct RunRequest {
     pub sequence: String,
-    /// `"baseline"` or `"icd"` (the file-name part, as `icd-slam --mode`).
-    pub mode: &'static str,
+    /// The file-name part: `"baseline"` / `"icd"` for Tables II and III (as `icd-slam --mode`),
+    /// the row's tag for the ablation and the sweep.
+    pub mode: String,
+    pub variant: Variant,
     /// Blackout `[start, end)` [s after the first IMU sample].
     pub blackout_s: Option<(f64, f64)>,
+    /// The file-name part of the blackout when it is not Table III's `"blackout"` (the sweep's
+    /// `"bo4s"`, …).
+    pub blackout_tag: Option<String>,
 }
 
 impl RunRequest {
-    /// `DIR/<seq>.<mode>[.blackout].tum`.
+    /// A Table II/III request (`mode` `"baseline"` or `"icd"`).
+    pub fn table(sequence: &str, variant: Variant, blackout_s: Option<(f64, f64)>) -> Self {
+        let mode = match variant {
+            Variant::Baseline => "baseline",
+            _ => "icd",
+        };
+        RunRequest {
+            sequence: sequence.into(),
+            mode: mode.into(),
+            variant,
+            blackout_s,
+            blackout_tag: None,
+        }
+    }
+
+    /// `DIR/<seq>.<mode>[.blackout].tum` (`.<blackout_tag>` instead of `.blackout` when set).
     pub fn trajectory_path(&self, dir: &Path) -> PathBuf {
-        crate::pipeline::trajectory_path(dir, &self.sequence, self.mode, self.blackout_s.is_some())
+        match (&self.blackout_tag, self.blackout_s) {
+            (Some(tag), Some(_)) => dir.join(format!("{}.{}.{tag}.tum", self.sequence, self.mode)),
+            _ => crate::pipeline::trajectory_path(
+                dir,
+                &self.sequence,
+                &self.mode,
+                self.blackout_s.is_some(),
+            ),
+        }
     }
 }
 
@@ -134,38 +206,38 @@ pub struct RunRecord {
 
 /// The twelve runs of Tables II and III for `sequences`; blackouts from `blackouts` (per
 /// sequence), else [`paper_blackout`]. A sequence without either cannot have its blackout runs.
+/// The blackout of `sequence`: from `blackouts` (per sequence), else [`paper_blackout`], else
+/// an error naming the option.
+pub fn blackout_of(sequence: &str, blackouts: &[(String, (f64, f64))]) -> Result<(f64, f64)> {
+    blackouts
+        .iter()
+        .find(|(s, _)| s == sequence)
+        .map(|(_, iv)| *iv)
+        .or_else(|| paper_blackout(sequence))
+        .ok_or_else(|| {
+            ExpError::Input(format!(
+                "no blackout interval for {sequence}: pass --blackout {sequence}=START:END (seconds after the first IMU sample)"
+            ))
+        })
+}
+
 pub fn requests(
     sequences: &[String],
     blackouts: &[(String, (f64, f64))],
     with_blackout: bool,
     without_blackout: bool,
+    weights: &Path,
+    nn_factor: NnFactorKind,
 ) -> Result<Vec<RunRequest>> {
     let mut out = Vec::new();
     for seq in sequences {
-        for mode in ["baseline", "icd"] {
+        for variant in [Variant::Baseline, Variant::table_icd(weights, nn_factor)] {
             if without_blackout {
-                out.push(RunRequest {
-                    sequence: seq.clone(),
-                    mode,
-                    blackout_s: None,
-                });
+                out.push(RunRequest::table(seq, variant.clone(), None));
             }
             if with_blackout {
-                let iv = blackouts
-                    .iter()
-                    .find(|(s, _)| s == seq)
-                    .map(|(_, iv)| *iv)
-                    .or_else(|| paper_blackout(seq))
-                    .ok_or_else(|| {
-                        ExpError::Input(format!(
-                            "no blackout interval for {seq}: pass --blackout {seq}=START:END (seconds after the first IMU sample)"
-                        ))
-                    })?;
-                out.push(RunRequest {
-                    sequence: seq.clone(),
-                    mode,
-                    blackout_s: Some(iv),
-                });
+                let iv = blackout_of(seq, blackouts)?;
+                out.push(RunRequest::table(seq, variant, Some(iv)));
             }
         }
     }
@@ -174,29 +246,46 @@ pub fn requests(
 
 /// The settings recorded under `"experiments"` in a run's JSON; a run is re-used only when
 /// they are equal.
-fn settings_record(
-    data: &Path,
-    weights: &Path,
-    req: &RunRequest,
-    s: &EstimatorSettings,
-) -> serde_json::Value {
+fn settings_record(data: &Path, req: &RunRequest, s: &EstimatorSettings) -> serde_json::Value {
     let canonical = |p: &Path| {
         std::fs::canonicalize(p)
             .unwrap_or_else(|_| p.to_path_buf())
             .display()
             .to_string()
     };
-    serde_json::json!({
+    let mut v = serde_json::json!({
         "data": canonical(data),
         "sequence": req.sequence,
         "mode": req.mode,
         "blackout_s": req.blackout_s.map(|(a, b)| [a, b]),
         "init_from_groundtruth": s.init_from_groundtruth,
-        "nn_active_fraction": if req.mode == "icd" { Some(s.nn_active_fraction) } else { None },
-        "weights": (req.mode == "icd").then(|| canonical(weights)),
-        "nn_factor": (req.mode == "icd").then_some(s.nn_factor),
+        "nn_active_fraction": (req.variant != Variant::Baseline).then_some(s.nn_active_fraction),
         "deterministic": true,
-    })
+    });
+    match &req.variant {
+        Variant::Baseline => {}
+        Variant::Network {
+            weights,
+            factor,
+            variance,
+            gate_chi2,
+        } => {
+            v["weights"] = serde_json::json!(canonical(weights));
+            v["nn_factor"] = serde_json::json!(factor);
+            v["nn_variance"] = serde_json::json!(variance);
+            v["nn_gate_chi2"] = serde_json::json!(gate_chi2);
+        }
+        Variant::Oracle { sigma_m, seed } => {
+            v["oracle"] = serde_json::json!({
+                "kind": "displacement",
+                "frame": "world",
+                "sigma_m": sigma_m,
+                "seed": seed,
+            });
+            v["nn_factor"] = serde_json::json!(NnFactorKind::Displacement);
+        }
+    }
+    v
 }
 
 fn json_u64(v: &serde_json::Value, k: &str) -> Option<u64> {
@@ -217,7 +306,7 @@ fn record_from_summary(
 ) -> RunRecord {
     RunRecord {
         sequence: req.sequence.clone(),
-        mode: req.mode.into(),
+        mode: req.mode.clone(),
         blackout_s: req.blackout_s,
         trajectory: path.to_path_buf(),
         status: status.into(),
@@ -268,7 +357,6 @@ fn reusable(
 /// that needs it reports it as missing instead of using an old result.
 pub fn ensure_runs(
     data: &Path,
-    weights: &Path,
     dir: &Path,
     reqs: &[RunRequest],
     settings: &EstimatorSettings,
@@ -276,7 +364,7 @@ pub fn ensure_runs(
     let mut records: Vec<Option<RunRecord>> = vec![None; reqs.len()];
     let mut todo = Vec::new();
     for (k, req) in reqs.iter().enumerate() {
-        let want = settings_record(data, weights, req, settings);
+        let want = settings_record(data, req, settings);
         match (settings.rerun, reusable(req, dir, &want)?) {
             (false, Some((status, summary))) => {
                 records[k] = Some(record_from_summary(
@@ -318,7 +406,11 @@ pub fn ensure_runs(
         let s = sequences.iter().find(|s| s.name == reqs[k].sequence);
         s.and_then(|s| Some(s.imu.last()?.t_s - s.imu.first()?.t_s))
             .unwrap_or(0.0)
-            + if reqs[k].mode == "icd" { 1e3 } else { 0.0 }
+            + if reqs[k].variant != Variant::Baseline {
+                1e3
+            } else {
+                0.0
+            }
     };
     todo.sort_by(|&a, &b| duration(b).total_cmp(&duration(a)).then(a.cmp(&b)));
     let next = AtomicUsize::new(0);
@@ -335,8 +427,8 @@ pub fn ensure_runs(
                         .iter()
                         .find(|s| s.name == req.sequence)
                         .expect("loaded above");
-                    let want = settings_record(data, weights, req, settings);
-                    let rec = run_one(seq, weights, dir, req, settings, want);
+                    let want = settings_record(data, req, settings);
+                    let rec = run_one(seq, dir, req, settings, want);
                     done.lock().expect("no worker panics").push((k, rec));
                 }
             });
@@ -351,14 +443,13 @@ pub fn ensure_runs(
 /// One run: never fails; a failure becomes the record's `error`.
 fn run_one(
     seq: &icd_data::Sequence,
-    weights: &Path,
     dir: &Path,
     req: &RunRequest,
     settings: &EstimatorSettings,
     record: serde_json::Value,
 ) -> RunRecord {
     let path = req.trajectory_path(dir);
-    match try_run(seq, weights, &path, req, settings, record) {
+    match try_run(seq, &path, req, settings, record) {
         Ok(rec) => rec,
         Err(e) => {
             // No stale trajectory of other settings may stand in for the failed run.
@@ -367,7 +458,7 @@ fn run_one(
             }
             RunRecord {
                 sequence: req.sequence.clone(),
-                mode: req.mode.into(),
+                mode: req.mode.clone(),
                 blackout_s: req.blackout_s,
                 trajectory: path,
                 status: "failed".into(),
@@ -387,44 +478,63 @@ fn run_one(
 
 fn try_run(
     seq: &icd_data::Sequence,
-    weights: &Path,
     path: &Path,
     req: &RunRequest,
     settings: &EstimatorSettings,
     record: serde_json::Value,
 ) -> Result<RunRecord> {
     let slam = |e: icd_slam::SlamError| ExpError::Input(format!("icd-slam on {}: {e}", seq.name));
-    let mode = if req.mode == "icd" {
-        Mode::Icd
-    } else {
-        Mode::Baseline
-    };
+    let mode = req.variant.mode();
     let mut cfg = RunConfig::new(mode);
     cfg.init_from_groundtruth = settings.init_from_groundtruth;
     cfg.blackout = req.blackout_s;
-    if mode == Mode::Icd {
+    if mode != Mode::Baseline {
         cfg.nn_active_fraction = settings.nn_active_fraction;
-        cfg.estimator.nn = Some(match settings.nn_factor {
-            NnFactorKind::PaperVelocity => NnFactorConfig::paper(),
-            NnFactorKind::Displacement => NnFactorConfig::displacement(),
-        });
+    }
+    match &req.variant {
+        Variant::Baseline => {}
+        Variant::Network {
+            factor, gate_chi2, ..
+        } => {
+            let mut nn = match factor {
+                NnFactorKind::PaperVelocity => NnFactorConfig::paper(),
+                NnFactorKind::Displacement => NnFactorConfig::displacement(),
+            };
+            nn.gate_chi2 = *gate_chi2;
+            cfg.estimator.nn = Some(nn);
+        }
+        Variant::Oracle { .. } => cfg.estimator.nn = Some(NnFactorConfig::displacement()),
     }
     let cfg = runner::deterministic(cfg);
     let started = Instant::now();
-    let mut network = match mode {
-        Mode::Icd => {
-            Some(NetworkVelocitySource::from_dir(weights, seq, cfg.nn_rate_hz).map_err(slam)?)
+    let (mut network, mut oracle) = (None, None);
+    match &req.variant {
+        Variant::Baseline => {}
+        Variant::Network {
+            weights, variance, ..
+        } => {
+            let mut n =
+                NetworkVelocitySource::from_dir(weights, seq, cfg.nn_rate_hz).map_err(slam)?;
+            n.variance = *variance;
+            network = Some(n);
         }
+        Variant::Oracle { sigma_m, seed } => {
+            let mut o = OracleVelocitySource::new(&seq.groundtruth, 1.0, *sigma_m, *seed);
+            o.kind = OracleKind::Displacement;
+            o.frame = MeasurementFrame::World;
+            oracle = Some(o);
+        }
+    }
+    let source: Option<&mut dyn VelocityMeasurementSource> = match (&mut network, &mut oracle) {
+        (Some(n), _) => Some(n),
+        (None, Some(o)) => Some(o),
         _ => None,
     };
-    let source = network
-        .as_mut()
-        .map(|n| n as &mut dyn VelocityMeasurementSource);
     let out = runner::run_sequence(seq, &cfg, source).map_err(slam)?;
     let wall_with_loading_s = started.elapsed().as_secs_f64();
     let mut summary = serde_json::to_value(&out.summary)
         .map_err(|e| ExpError::Input(format!("run summary of {}: {e}", seq.name)))?;
-    if let Some(n) = &network {
+    if let (Some(n), Variant::Network { weights, .. }) = (&network, &req.variant) {
         summary["network"] = n.summary_json(Some(weights));
     }
     let imu_start = seq.imu.first().map(|s| s.t_s);
@@ -479,27 +589,45 @@ mod tests {
     /// affect).
     #[test]
     fn the_nn_factor_is_part_of_the_reuse_settings() {
-        let req = |mode| RunRequest {
-            sequence: "indoor_forward_3".into(),
-            mode,
-            blackout_s: None,
-        };
+        let w = Path::new("weights");
+        let req = |variant| RunRequest::table("indoor_forward_3", variant, None);
         let paper = EstimatorSettings {
             nn_factor: NnFactorKind::PaperVelocity,
             ..Default::default()
         };
         let new = EstimatorSettings::default();
         assert_eq!(new.nn_factor, NnFactorKind::Displacement);
-        let (d, w) = (Path::new("data"), Path::new("weights"));
-        let icd_paper = settings_record(d, w, &req("icd"), &paper);
-        let icd_new = settings_record(d, w, &req("icd"), &new);
+        let d = Path::new("data");
+        let icd = |f| req(Variant::table_icd(w, f));
+        let icd_paper = settings_record(d, &icd(NnFactorKind::PaperVelocity), &paper);
+        let icd_new = settings_record(d, &icd(NnFactorKind::Displacement), &new);
         assert_ne!(icd_paper, icd_new);
         assert_eq!(icd_paper["nn_factor"], "paper-velocity");
         assert_eq!(icd_new["nn_factor"], "displacement");
+        assert_eq!(icd_new["mode"], "icd");
         assert_eq!(
-            settings_record(d, w, &req("baseline"), &paper),
-            settings_record(d, w, &req("baseline"), &new)
+            settings_record(d, &req(Variant::Baseline), &paper),
+            settings_record(d, &req(Variant::Baseline), &new)
         );
+        // Variance choice, gate and oracle σ are part of the settings too.
+        let with = |variance, gate_chi2| {
+            req(Variant::Network {
+                weights: w.into(),
+                factor: NnFactorKind::Displacement,
+                variance,
+                gate_chi2,
+            })
+        };
+        let base = settings_record(d, &with(NnVariance::Calibrated, None), &new);
+        assert_eq!(base, icd_new);
+        assert_ne!(base, settings_record(d, &with(NnVariance::Raw, None), &new));
+        assert_ne!(
+            base,
+            settings_record(d, &with(NnVariance::Calibrated, Some(7.81)), &new)
+        );
+        let oracle = |sigma_m| settings_record(d, &req(Variant::Oracle { sigma_m, seed: 0 }), &new);
+        assert_ne!(oracle(0.3), oracle(0.1));
+        assert_eq!(oracle(0.3)["oracle"]["sigma_m"], 0.3);
     }
 
     #[test]
@@ -522,18 +650,28 @@ mod tests {
     fn requests_cover_modes_and_blackouts_with_overrides() {
         let seqs = vec!["indoor_forward_9".to_string(), "x".to_string()];
         let over = vec![("x".to_string(), (1.0, 2.0))];
-        let r = requests(&seqs, &over, true, true).unwrap();
+        let w = Path::new("w");
+        let f = NnFactorKind::Displacement;
+        let r = requests(&seqs, &over, true, true, w, f).unwrap();
         assert_eq!(r.len(), 8);
         assert_eq!(r[1].blackout_s, Some((9.0, 13.0)));
         assert_eq!(r[3].mode, "icd");
+        assert_eq!(r[3].variant, Variant::table_icd(w, f));
         assert_eq!(r[7].blackout_s, Some((1.0, 2.0)));
         assert_eq!(
             r[7].trajectory_path(Path::new("d")),
             Path::new("d/x.icd.blackout.tum")
         );
+        // A sweep request names its blackout in the file.
+        let mut sweep = r[7].clone();
+        sweep.blackout_tag = Some("bo4s".into());
+        assert_eq!(
+            sweep.trajectory_path(Path::new("d")),
+            Path::new("d/x.icd.bo4s.tum")
+        );
         // No interval known for a non-paper sequence: a clear error naming the option.
-        let e = requests(&seqs, &[], true, false).unwrap_err();
+        let e = requests(&seqs, &[], true, false, w, f).unwrap_err();
         assert!(e.to_string().contains("--blackout x=START:END"), "{e}");
-        assert_eq!(requests(&seqs, &[], false, true).unwrap().len(), 4);
+        assert_eq!(requests(&seqs, &[], false, true, w, f).unwrap().len(), 4);
     }
 }

@@ -207,3 +207,167 @@ fn all_trains_runs_the_estimator_and_reports_its_settings() {
         let _ = std::fs::remove_dir_all(&root);
     }
 }
+
+/// `all --ablation --blackout-sweep` with a smoke-trained paper network and a smoke-trained
+/// body network: every ablation and sweep APE cell is the evo-rule APE of the trajectory the
+/// row wrote, the shared runs (baseline, no blackout) equal Table II's, the body rows read no
+/// ground truth while the paper and oracle rows say they do, and the regeneration commands
+/// train both networks.
+#[test]
+fn ablation_and_sweep_cells_are_the_ape_of_their_runs() {
+    use icd_train::config::{Profile, Selection, TrainConfig};
+    let root = std::env::temp_dir().join(format!("exp-studies-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    let data = tiny_dataset(&root);
+    let (run, body, out) = (root.join("run"), root.join("body"), root.join("report"));
+    // A smoke-sized body network (the body profile's formulation, augmentation, selection
+    // and calibration on the smoke schedule).
+    let mut cfg = TrainConfig::profile(Profile::Smoke, 0);
+    cfg.model.formulation = icd_model::Formulation::Body;
+    cfg.augmentation = icd_train::augment::AugmentationConfig::tlio();
+    cfg.selection = Selection::CalibratedNll;
+    cfg.apply_variance_calibration = true;
+    let cfg_path = root.join("body.toml");
+    std::fs::write(&cfg_path, cfg.to_toml()).unwrap();
+    icd_train::cli::run(
+        [
+            "icd-train".into(),
+            "--data".into(),
+            data.clone().into_os_string(),
+            "--out".into(),
+            body.clone().into_os_string(),
+            "--config".into(),
+            cfg_path.into_os_string(),
+        ]
+        .to_vec(),
+    )
+    .unwrap();
+    let body_arg = body.to_str().unwrap();
+    all(
+        &data,
+        &run,
+        &out,
+        &[
+            "--train",
+            "--train-profile",
+            "smoke",
+            "--ablation",
+            "--blackout-sweep",
+            "--body-weights",
+            body_arg,
+        ],
+    );
+    let readme = std::fs::read_to_string(out.join("README.md")).unwrap();
+    assert!(!readme.contains("## Not produced"), "{readme}");
+    assert!(readme.contains("## Ablation") && readme.contains("## Blackout-length sweep"));
+    // Both networks' training commands (the body run's profile is its config's, smoke).
+    assert!(
+        readme.contains(&format!("--out {body_arg} --profile smoke --seed 0")),
+        "{readme}"
+    );
+    for f in ["ablation.png", "blackout_sweep.png"] {
+        assert!(experiments::figures::is_nontrivial_png(
+            &out.join("figures").join(f),
+            10_000
+        ));
+    }
+    let gt = experiments::pipeline::load_ground_truth(&data, "indoor_forward_9").unwrap();
+    let opts = ApeOptions {
+        alignment: Alignment::Se3,
+        ..Default::default()
+    };
+    let traj = out.join("trajectories");
+    let mean_ape = |file: &str| {
+        let est = experiments::tum::read_tum(&traj.join(file)).unwrap();
+        ape(&gt, &est, &opts).unwrap().stats.mean
+    };
+    let close = |a: &Value, b: f64, what: &str| {
+        assert!(
+            (a.as_f64().unwrap() - b).abs() < 1e-12,
+            "{what}: {a} vs {b}"
+        );
+    };
+    let ab = read_json(&out.join("tables/ablation.json"));
+    let rows = ab["rows"].as_array().unwrap();
+    let tags = [
+        "baseline",
+        "paper",
+        "disp-paper-raw",
+        "disp-paper-cal",
+        "body-cal",
+        "body-cal-gate",
+        "oracle-0.3",
+    ];
+    assert_eq!(rows.len(), tags.len());
+    // Columns: 8 = Table II mean APE, 9 = its improvement, 10 = Table III, 13 = ground truth.
+    let base = mean_ape("indoor_forward_9.baseline.tum");
+    for (row, tag) in rows.iter().zip(tags) {
+        let normal = mean_ape(&format!("indoor_forward_9.{tag}.tum"));
+        close(&row[8], normal, tag);
+        close(
+            &row[10],
+            mean_ape(&format!("indoor_forward_9.{tag}.blackout.tum")),
+            tag,
+        );
+        if tag != "baseline" {
+            close(&row[9], 100.0 * (base - normal) / base, tag);
+        }
+        // Every run here starts from the ground truth (`--init-from-groundtruth`); beyond
+        // that only the world-frame paper network (Procrustes) and the oracle read it.
+        let gt_used = row[13].as_str().unwrap();
+        assert!(
+            gt_used.contains("--init-from-groundtruth"),
+            "{tag}: {gt_used}"
+        );
+        let (procrustes, oracle) = (gt_used.contains("Procrustes"), gt_used.contains("oracle"));
+        match tag {
+            "baseline" | "body-cal" | "body-cal-gate" => assert!(!procrustes && !oracle, "{tag}"),
+            "oracle-0.3" => assert!(oracle, "{tag}: {gt_used}"),
+            _ => assert!(procrustes && !oracle, "{tag}: {gt_used}"),
+        }
+    }
+    // The ablation's baseline is Table II's baseline run.
+    let t2 = read_json(&out.join("tables/table2.json"));
+    let ours = t2["rows"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|r| r[0] == "ind_frw_9" && r[1] == "ours")
+        .unwrap()
+        .clone();
+    close(&ours[3], rows[0][8].as_f64().unwrap(), "Table II baseline");
+    // Raw and calibrated σ rows of the paper network differ only in coverage.
+    assert_eq!(rows[2][2], rows[3][2]);
+    // The gated run's summary records the gate.
+    let s = read_json(&traj.join("indoor_forward_9.body-cal-gate.json"));
+    assert_eq!(s["experiments"]["nn_gate_chi2"], 7.81);
+    assert_eq!(s["network"]["formulation"], "body");
+
+    let sw = read_json(&out.join("tables/blackout_sweep.json"));
+    let rows = sw["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 4 * 5);
+    for row in rows {
+        let mode = row[0].as_str().unwrap();
+        let tag = match mode {
+            m if m.starts_with("baseline") => "baseline",
+            m if m.starts_with("paper factor") => "paper",
+            m if m.contains("body network") => "body-cal",
+            _ => "oracle-0.3",
+        };
+        let l = row[1].as_f64().unwrap();
+        let file = if l == 0.0 {
+            format!("indoor_forward_9.{tag}.tum")
+        } else {
+            format!("indoor_forward_9.{tag}.bo{l}s.tum")
+        };
+        close(&row[2], mean_ape(&file), &file);
+    }
+    let s = read_json(&traj.join("indoor_forward_9.baseline.bo4s.json"));
+    assert_eq!(
+        s["experiments"]["blackout_s"],
+        serde_json::json!([1.5, 5.5])
+    );
+    if std::env::var_os("EXP_KEEP_OUTPUT").is_none() {
+        let _ = std::fs::remove_dir_all(&root);
+    }
+}

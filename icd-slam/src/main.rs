@@ -66,6 +66,9 @@ enum NnVarianceArg {
     Calibrated,
     /// The network's own variance.
     Raw,
+    /// The raw variance × the export's recorded validation-fitted scale, applied even where
+    /// the export does not apply it (a `paper` export).
+    Fitted,
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -286,6 +289,7 @@ fn run(args: Args) -> Result<()> {
             n.variance = match args.nn_variance {
                 NnVarianceArg::Calibrated => NnVariance::Calibrated,
                 NnVarianceArg::Raw => NnVariance::Raw,
+                NnVarianceArg::Fitted => NnVariance::Fitted,
             };
             Some(n)
         }

@@ -65,6 +65,12 @@ pub enum NnVariance {
     Calibrated,
     /// The network's own `σ² = exp(log σ²)`, unscaled.
     Raw,
+    /// The raw `σ²` times the validation-fitted scale the export records, whether or not the
+    /// export applies it: a `paper` export records its scale without applying it (as the
+    /// paper, whose σ is used raw), so this is how its calibrated σ is tried in the estimator
+    /// (issue 15's ablation). The same as `Calibrated` for an export that applies its scale;
+    /// raw for one without a recorded scale.
+    Fitted,
 }
 
 /// The network over one sequence, with a cache of predictions keyed by the query time's bits.
@@ -169,7 +175,11 @@ impl<'a> NetworkVelocitySource<'a> {
             "formulation": self.predictor.formulation(),
             "measurement_frame": self.frame(),
             "variance": self.variance,
-            "variance_scale": self.predictor.variance_scale(),
+            "variance_scale": match self.variance {
+                NnVariance::Calibrated => self.predictor.variance_scale(),
+                NnVariance::Raw => [1.0; 3],
+                NnVariance::Fitted => self.fitted_scale(),
+            },
             "git_revision": m.git_revision,
             "windows_predicted": self.windows_predicted,
             "batches": self.batches,
@@ -259,6 +269,15 @@ impl<'a> NetworkVelocitySource<'a> {
 }
 
 impl NetworkVelocitySource<'_> {
+    /// The scale the export records (applied or not); ones without one.
+    fn fitted_scale(&self) -> [f64; 3] {
+        self.predictor
+            .metadata()
+            .variance_calibration
+            .as_ref()
+            .map_or([1.0; 3], |c| c.scale)
+    }
+
     fn is_body(&self) -> bool {
         self.predictor.formulation() == Formulation::Body
     }
@@ -267,6 +286,10 @@ impl NetworkVelocitySource<'_> {
         let variance = match self.variance {
             NnVariance::Calibrated => p.variance_m2,
             NnVariance::Raw => p.raw_variance_m2,
+            NnVariance::Fitted => {
+                let s = self.fitted_scale();
+                std::array::from_fn(|k| p.raw_variance_m2[k] * s[k])
+            }
         };
         DisplacementMeasurement {
             t_end,

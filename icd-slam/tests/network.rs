@@ -264,6 +264,53 @@ fn missing_weights_and_rate_mismatch_are_clear_errors() {
     let _ = std::fs::remove_dir_all(&root);
 }
 
+/// A `paper` export records its validation-fitted scale without applying it: `Calibrated`
+/// then gives the raw σ² (what the export says to use), `Fitted` the raw σ² × the recorded
+/// scale — checked against a separately loaded predictor's raw variance.
+#[test]
+fn fitted_variance_applies_a_recorded_but_unapplied_scale() {
+    let root = temp_dir("network-fitted");
+    let scale = [2.0, 3.0, 5.0];
+    common::export_random_model_with_calibration(
+        &root,
+        1000,
+        1000.0,
+        2,
+        VarianceCalibration {
+            scale,
+            fitted_on: "validation".into(),
+            windows: 10,
+            applied: false,
+        },
+    );
+    let seq = analytic_sequence(3.0, false, 0.0, 4);
+    let reference = IcdNetPredictor::load(&root).unwrap();
+    let t = 2.0;
+    let p = reference
+        .predict_one(&window_ending_at(&seq, t, 1.0, 1000).unwrap().imu)
+        .unwrap();
+    assert_eq!(p.variance_m2, p.raw_variance_m2);
+    let at = |variance| {
+        let mut s = NetworkVelocitySource::from_dir(&root, &seq, 10.0).unwrap();
+        s.chunk = 1;
+        s.variance = variance;
+        let m = s.measurement(t).unwrap();
+        (m, s.summary_json(None)["variance_scale"].clone())
+    };
+    let (cal, cal_scale) = at(NnVariance::Calibrated);
+    let (raw, _) = at(NnVariance::Raw);
+    let (fit, fit_scale) = at(NnVariance::Fitted);
+    assert_eq!(cal.variance_m2, raw.variance_m2);
+    assert_eq!(raw.variance_m2.as_slice(), p.raw_variance_m2.as_slice());
+    for (k, s) in scale.iter().enumerate() {
+        assert_eq!(fit.variance_m2[k], p.raw_variance_m2[k] * s);
+    }
+    assert_eq!(fit.displacement_m, raw.displacement_m);
+    assert_eq!(cal_scale, serde_json::json!([1.0, 1.0, 1.0]));
+    assert_eq!(fit_scale, serde_json::json!(scale));
+    let _ = std::fs::remove_dir_all(&root);
+}
+
 /// Records the runner's attitude-carrying queries of a body-network source.
 struct AttitudeRecorder<'s, 'a> {
     inner: &'s mut NetworkVelocitySource<'a>,

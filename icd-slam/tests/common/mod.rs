@@ -19,6 +19,25 @@ pub fn export_random_model(run_dir: &Path, samples: usize, rate_hz: f64, seed: u
     export_random(run_dir, IcdNetConfig::new(samples), rate_hz, seed, None);
 }
 
+/// [`export_random_model`] with a variance calibration (e.g. recorded but not applied, as the
+/// `paper` profile writes it).
+#[allow(dead_code)]
+pub fn export_random_model_with_calibration(
+    run_dir: &Path,
+    samples: usize,
+    rate_hz: f64,
+    seed: u64,
+    calibration: VarianceCalibration,
+) {
+    export_random(
+        run_dir,
+        IcdNetConfig::new(samples),
+        rate_hz,
+        seed,
+        Some(calibration),
+    );
+}
+
 /// [`export_random_model`] for the `body` formulation (IMU + gravity channels, displacement in
 /// the body frame at the window's end), with an optional variance calibration.
 #[allow(dead_code)]
