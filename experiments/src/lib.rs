@@ -9,6 +9,8 @@
 //! * [`metrics`]: Table I position errors, improvement percentages, uncertainty quality.
 //! * [`network`]: network-only evaluation from per-window predictions (Table I, uncertainty,
 //!   Fig. 3 series, calibration) and the predictions CSV hand-over format.
+//! * [`network_report`]: `experiments network` — network-only report of one or more networks
+//!   on a split's test flights (real recordings, ground-truth alignment from the runs).
 //! * [`paper`]: the numbers printed in the paper, shown beside ours.
 //! * [`tables`]: table model, Tables I–III and the uncertainty table; markdown/CSV/JSON.
 //! * [`pipeline`]: the report subcommands (locate upstream artefacts, compute, write reports).
@@ -28,6 +30,7 @@ pub mod error;
 pub mod figures;
 pub mod metrics;
 pub mod network;
+pub mod network_report;
 pub mod paper;
 pub mod pipeline;
 pub mod report;

@@ -35,6 +35,9 @@ enum Command {
     Uncertainty(RunArgs),
     /// Every figure whose inputs exist; lists the rest and fails if any is missing.
     Figures(RunArgs),
+    /// Network only, on the test flights of a split (real recordings too): Table I, window
+    /// errors against zero, uncertainty raw and calibrated, calibration plots, x/y/z ±1σ per flight.
+    Network(NetworkArgs),
     /// Everything: runs the estimator for missing trajectories and the network, writes every table and figure; lists what could not be made and fails if anything is missing.
     All(RunArgs),
 }
@@ -68,6 +71,61 @@ struct ApeArgs {
     /// Print machine-readable JSON (full precision) instead of evo's text.
     #[arg(long)]
     json: bool,
+}
+
+#[derive(Args)]
+struct NetworkArgs {
+    /// Dataset directory (UZH-FPV or EuRoC layout).
+    #[arg(long)]
+    data: PathBuf,
+    /// Split file whose test ranges are evaluated (the one the networks were trained with); default: the paper split.
+    #[arg(long)]
+    split: Option<PathBuf>,
+    /// A network to evaluate, LABEL=RUN_DIR (repeatable; e.g. paper=runs/ansfl-paper).
+    #[arg(long = "weights", value_name = "LABEL=RUN_DIR", required = true)]
+    weights: Vec<String>,
+    /// Report directory.
+    #[arg(long)]
+    out: PathBuf,
+    /// Hand-written markdown placed at the top of the report (data sources, licences).
+    #[arg(long)]
+    notes: Option<PathBuf>,
+    #[command(flatten)]
+    read: icd_data::dataset::ReadArgs,
+}
+
+impl NetworkArgs {
+    fn inputs(&self) -> Result<experiments::network_report::NetworkReportInputs> {
+        let mut networks = Vec::new();
+        for w in &self.weights {
+            let (label, dir) = w
+                .split_once('=')
+                .with_context(|| format!("--weights {w}: expected LABEL=RUN_DIR"))?;
+            if label.is_empty()
+                || !label
+                    .chars()
+                    .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+            {
+                bail!(
+                    "--weights {w}: the label must be letters, digits, '-' or '_' (it names files)"
+                );
+            }
+            networks.push((label.to_string(), PathBuf::from(dir)));
+        }
+        if let Some(n) = &self.notes
+            && !n.is_file()
+        {
+            bail!("--notes {}: no such file", n.display());
+        }
+        Ok(experiments::network_report::NetworkReportInputs {
+            data: self.data.clone(),
+            split: self.split.clone(),
+            networks,
+            out: self.out.clone(),
+            read: self.read.options(),
+            notes: self.notes.clone(),
+        })
+    }
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -390,5 +448,9 @@ fn run() -> Result<()> {
         Command::Table3(r) => finish(pipeline::ape_report(&report_inputs(r)?, true, &cmd)?),
         Command::Figures(r) => finish(pipeline::full_report(&report_inputs(r)?, false, &cmd)?),
         Command::All(r) => finish(pipeline::full_report(&report_inputs(r)?, true, &cmd)?),
+        Command::Network(n) => {
+            let readme = experiments::network_report::network_report(&n.inputs()?, &cmd)?;
+            print_out(&format!("report: {}", readme.display()))
+        }
     }
 }

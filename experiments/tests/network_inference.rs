@@ -36,14 +36,18 @@ fn sequence() -> Sequence {
 }
 
 fn predictor() -> IcdNetPredictor {
-    let config = IcdNetConfig::new(100);
+    predictor_of(IcdNetConfig::new(100))
+}
+
+fn predictor_of(config: IcdNetConfig) -> IcdNetPredictor {
+    let channels = config.input_channels();
     let device = BackendKind::default_compiled().unwrap().device().unwrap();
     let model = config.init(&device, 7).unwrap();
     let meta = ExportMetadata {
         format_version: icd_model::export::FORMAT_VERSION,
         model: config,
         rate_hz: 100.0,
-        normalization: Normalization::identity(),
+        normalization: Normalization::identity_of(channels),
         num_params: 0,
         dataset: "test".into(),
         profile: "test".into(),
@@ -104,4 +108,38 @@ fn predicts_contiguous_windows_over_the_test_stretch() {
     network::write_predictions_csv(&path, &preds).unwrap();
     assert_eq!(network::read_predictions_csv(&path).unwrap(), preds);
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// A `body` network gets the ground-truth attitude at each window's end as its gravity input
+/// (network-only evaluation) and its predictions are marked as body-frame: they equal the
+/// predictor's own `predict_body` with the interpolated ground-truth orientation.
+#[test]
+fn body_network_predicts_with_the_groundtruth_attitude_in_the_body_frame() {
+    let seq = sequence();
+    let stretch = network::paper_test_stretch(&seq).unwrap();
+    let p = predictor_of(IcdNetConfig::new(100).with_formulation(icd_model::Formulation::Body));
+    let preds = network::predict_test_stretch(&seq, stretch, &p).unwrap();
+    assert_eq!(preds.len(), 20);
+    assert!(
+        preds
+            .iter()
+            .all(|w| w.frame == network::PredictionFrame::BodyAtWindowEnd)
+    );
+    let w5 = icd_data::windows::window_ending_at(&seq, 106.0, 1.0, 100).unwrap();
+    let q = icd_data::interpolate_pose(&seq.groundtruth, 106.0)
+        .unwrap()
+        .orientation
+        .into_inner();
+    let direct = p.predict_body_one(&w5.imu, [q.i, q.j, q.k, q.w]).unwrap();
+    assert!((preds[5].displacement_m - Vector3::from(direct.displacement_m)).norm() < 1e-5);
+    // Scored in the body frame: the true body-frame displacement of the circle is R_endᵀ Δp.
+    let ev = network::evaluate(&seq.groundtruth, &preds).unwrap();
+    let (a, b) = (
+        icd_data::interpolate_pose(&seq.groundtruth, 105.0).unwrap(),
+        icd_data::interpolate_pose(&seq.groundtruth, 106.0).unwrap(),
+    );
+    let d_body = b
+        .orientation
+        .inverse_transform_vector(&(b.position_m - a.position_m));
+    assert!((ev.groundtruth_displacements[5] - d_body).norm() < 1e-9);
 }

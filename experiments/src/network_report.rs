@@ -1,0 +1,548 @@
+//! `experiments network`: a network-only report of one or more trained ICD-Nets on the test
+//! flights of a split file — real recordings included (issue 15's `reports/real-imu`).
+//!
+//! * Test stretches come from the split (`--split FILE`, the one the networks were trained
+//!   with; default: the paper split), one contiguous test range per sequence; the network runs
+//!   on consecutive 1-s windows over it, as for Table I.
+//! * Ground truth of another clock or frame: each run's `config.toml` records the alignment it
+//!   was trained with (`windows.gt_alignment`, `icd-train --gt-alignment`); the ground truth is
+//!   read at IMU time + the sequence's offset and its attitude turned into the IMU's
+//!   (`R_world_imu = R_world_gt · R_gt_imu`), exactly as training cut its windows. The networks
+//!   of one report must agree on it.
+//! * Each network's figures are in its own frame (world for `paper`, body for `body`,
+//!   [`crate::network`]); Table I integrates both in the world frame. σ figures are given raw
+//!   and with the validation-fitted scale the export records.
+
+use crate::error::{ExpError, Result};
+use crate::figures::{self, XyzBandsFigure};
+use crate::metrics;
+use crate::network::{self, NetworkEvaluation, WindowPrediction};
+use crate::pipeline::dataset_is_simulated;
+use crate::report::{Provenance, Report};
+use crate::tables::{Cell, Column, Table};
+use icd_data::mounting::GroundTruthAlignment;
+use icd_data::split::{Role, SplitSpec};
+use icd_data::{PoseSample, Sequence};
+use nalgebra::Vector3;
+use std::path::{Path, PathBuf};
+
+/// Inputs of `experiments network`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NetworkReportInputs {
+    pub data: PathBuf,
+    /// The split whose test ranges are evaluated (`None` = the paper split).
+    pub split: Option<PathBuf>,
+    /// `(label, run directory)` per network, in report order.
+    pub networks: Vec<(String, PathBuf)>,
+    pub out: PathBuf,
+    pub read: icd_data::dataset::ReadOptions,
+    /// Hand-written markdown placed after the title (data sources, licences).
+    pub notes: Option<PathBuf>,
+}
+
+/// The alignment a run was trained with (its `config.toml`), `None` without one.
+fn run_alignment(run: &Path) -> Result<Option<GroundTruthAlignment>> {
+    let p = run.join("config.toml");
+    if !p.is_file() {
+        return Ok(None);
+    }
+    let cfg = icd_train::config::TrainConfig::from_toml_file(&p)
+        .map_err(|e| ExpError::Input(format!("{}: {e}", p.display())))?;
+    Ok(cfg.windows.gt_alignment)
+}
+
+/// The ground truth on the IMU's clock and in the IMU's attitude.
+fn aligned_groundtruth(
+    seq: &Sequence,
+    alignment: Option<&GroundTruthAlignment>,
+) -> Result<Vec<PoseSample>> {
+    let Some(a) = alignment else {
+        return Ok(seq.groundtruth.clone());
+    };
+    let tau = a
+        .offset_s(&seq.name)
+        .map_err(|e| ExpError::Input(format!("ground-truth alignment: {e}")))?;
+    let r = a.rotation();
+    Ok(seq
+        .groundtruth
+        .iter()
+        .map(|p| PoseSample {
+            t_s: p.t_s - tau,
+            position_m: p.position_m,
+            orientation: p.orientation * r,
+        })
+        .collect())
+}
+
+/// The contiguous test range of every sequence the split tests, in dataset order.
+fn test_stretches(
+    dataset: &icd_data::dataset::Dataset,
+    split: &SplitSpec,
+) -> Result<Vec<(String, (f64, f64))>> {
+    let applied = split.apply(dataset)?;
+    let mut out = Vec::new();
+    for s in &applied.sequences {
+        let mut test: Vec<(f64, f64)> = s
+            .ranges
+            .iter()
+            .filter(|r| r.role == Role::Test)
+            .map(|r| (r.start_s, r.end_s))
+            .collect();
+        if test.is_empty() {
+            continue;
+        }
+        test.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let mut stretch = test[0];
+        for r in &test[1..] {
+            if (r.0 - stretch.1).abs() > 1e-6 {
+                return Err(ExpError::Input(format!(
+                    "sequence {}: its test ranges are not contiguous (Table I integrates one stretch per sequence)",
+                    s.name
+                )));
+            }
+            stretch.1 = r.1;
+        }
+        out.push((s.name.clone(), stretch));
+    }
+    if out.is_empty() {
+        return Err(ExpError::Input("the split has no test range".into()));
+    }
+    Ok(out)
+}
+
+/// One network's evaluations, per test sequence.
+struct Evaluations {
+    label: String,
+    formulation: icd_model::Formulation,
+    /// The scale the export records (applied or not) and the one its predictions carry.
+    recorded_scale: [f64; 3],
+    applied_scale: [f64; 3],
+    per_sequence: Vec<(String, Vec<PoseSample>, NetworkEvaluation)>,
+}
+
+impl Evaluations {
+    /// All windows pooled into one evaluation (errors, true displacements, log σ²).
+    fn pooled(&self) -> NetworkEvaluation {
+        let first = &self.per_sequence[0].2;
+        NetworkEvaluation {
+            displacement_errors: self
+                .per_sequence
+                .iter()
+                .flat_map(|(_, _, e)| e.displacement_errors.iter().copied())
+                .collect(),
+            groundtruth_displacements: self
+                .per_sequence
+                .iter()
+                .flat_map(|(_, _, e)| e.groundtruth_displacements.iter().copied())
+                .collect(),
+            log_var: self
+                .per_sequence
+                .iter()
+                .flat_map(|(_, _, e)| e.log_var.iter().copied())
+                .collect(),
+            ..first.clone()
+        }
+    }
+
+    /// Per-axis factor from the predictions' σ² to the raw / calibrated one.
+    fn to_raw(&self) -> [f64; 3] {
+        std::array::from_fn(|k| 1.0 / self.applied_scale[k])
+    }
+    fn to_calibrated(&self) -> [f64; 3] {
+        std::array::from_fn(|k| self.recorded_scale[k] / self.applied_scale[k])
+    }
+}
+
+/// `experiments network`: writes the report; returns its README path.
+pub fn network_report(inputs: &NetworkReportInputs, command: &str) -> Result<PathBuf> {
+    if inputs.networks.is_empty() {
+        return Err(ExpError::Input("no network given (--weights)".into()));
+    }
+    let simulated = dataset_is_simulated(&inputs.data)?;
+    let dataset = icd_data::dataset::load_dataset_with(&inputs.data, &inputs.read)?;
+    for s in &dataset.sequences {
+        for r in &s.source.repairs {
+            eprintln!("repaired: {r}");
+        }
+    }
+    let split = match &inputs.split {
+        Some(p) => SplitSpec::from_toml_file(p)?,
+        None => SplitSpec::paper(),
+    };
+    let stretches = test_stretches(&dataset, &split)?;
+    // One alignment for the report: the networks must have been trained on the same one.
+    let alignments: Vec<Option<GroundTruthAlignment>> = inputs
+        .networks
+        .iter()
+        .map(|(_, w)| run_alignment(w))
+        .collect::<Result<_>>()?;
+    if alignments.windows(2).any(|a| a[0] != a[1]) {
+        return Err(ExpError::Input(
+            "the networks were trained with different ground-truth alignments (config.toml windows.gt_alignment): evaluate them in separate reports".into(),
+        ));
+    }
+    let alignment = alignments[0].as_ref();
+
+    let mut evals = Vec::new();
+    for (label, weights) in &inputs.networks {
+        let predictor = icd_model::IcdNetPredictor::load(weights)
+            .map_err(|e| ExpError::Input(format!("--weights {}: {e}", weights.display())))?;
+        let mut per_sequence = Vec::new();
+        for (name, stretch) in &stretches {
+            let seq = dataset
+                .sequences
+                .iter()
+                .find(|s| &s.name == name)
+                .expect("the split was applied to this dataset");
+            let mut aligned = seq.clone();
+            aligned.groundtruth = aligned_groundtruth(seq, alignment)?;
+            // The aligned ground truth covers IMU time shifted by the offset: keep the
+            // windows inside it.
+            let gt_span = match (aligned.groundtruth.first(), aligned.groundtruth.last()) {
+                (Some(a), Some(b)) => (a.t_s, b.t_s),
+                _ => return Err(ExpError::Input(format!("{name}: no ground truth"))),
+            };
+            let stretch = (stretch.0.max(gt_span.0), stretch.1.min(gt_span.1));
+            let preds: Vec<WindowPrediction> =
+                network::predict_test_stretch(&aligned, stretch, &predictor)?;
+            network::write_predictions_csv(
+                &inputs
+                    .out
+                    .join("predictions")
+                    .join(label)
+                    .join(format!("{name}.predictions.csv")),
+                &preds,
+            )?;
+            let ev = network::evaluate(&aligned.groundtruth, &preds)
+                .map_err(|e| ExpError::Input(format!("{label} on {name}: {e}")))?;
+            per_sequence.push((name.clone(), aligned.groundtruth, ev));
+        }
+        evals.push(Evaluations {
+            label: label.clone(),
+            formulation: predictor.formulation(),
+            recorded_scale: predictor
+                .metadata()
+                .variance_calibration
+                .as_ref()
+                .map_or([1.0; 3], |c| c.scale),
+            applied_scale: predictor.variance_scale(),
+            per_sequence,
+        });
+    }
+
+    let mut prov = Provenance::current(command);
+    prov.data_dir = Some(inputs.data.clone());
+    prov.data_simulated = Some(simulated);
+    prov.extra.push((
+        "split".into(),
+        inputs
+            .split
+            .as_ref()
+            .map_or("the paper split".into(), |p| format!("`{}`", p.display())),
+    ));
+    prov.extra.push((
+        "networks".into(),
+        inputs
+            .networks
+            .iter()
+            .map(|(l, w)| format!("{l} = `{}`", w.display()))
+            .collect::<Vec<_>>()
+            .join(", "),
+    ));
+    prov.extra.push((
+        "ground-truth alignment".into(),
+        match alignment {
+            Some(a) => format!(
+                "from the runs' config.toml: R_gt_imu {:?}, clock offsets for {} sequences",
+                a.rotation_gt_imu_xyzw,
+                a.imu_time_offset_s.len()
+            ),
+            None => "none (ground truth on the IMU's clock and frame)".into(),
+        },
+    ));
+    let mut report = Report::new(
+        &inputs.out,
+        "ICD-Net — network only on the test flights of a split",
+        prov,
+        simulated,
+    );
+    if let Some(n) = &inputs.notes {
+        let text = std::fs::read_to_string(n).map_err(|e| ExpError::io(n, e))?;
+        report.text(text.trim_end());
+    }
+    report.heading("Networks");
+    for ((label, w), e) in inputs.networks.iter().zip(&evals) {
+        let info =
+            crate::context::weights_info_into(w, &inputs.out, &format!("inputs/weights-{label}"))?;
+        report.text(&format!(
+            "**{label}** ({} formulation): {}",
+            e.formulation.name(),
+            info.describe(w)
+        ));
+    }
+    report.text(&format!(
+        "Test stretches: {}.",
+        stretches
+            .iter()
+            .map(|(s, (a, b))| format!("{s} {:.1} s", b - a))
+            .collect::<Vec<_>>()
+            .join(", ")
+    ));
+
+    report.heading("Table I — positions integrated from the network's displacements");
+    report.add_table(&table1(&evals)?)?;
+    report.heading("Window errors against predicting zero");
+    report.add_table(&window_table(&evals)?)?;
+    report.heading("Uncertainty quality");
+    report.add_table(&uncertainty_table(&evals)?)?;
+    for e in &evals {
+        let name = format!("calibration_{}.png", e.label);
+        let pooled = NetworkEvaluation {
+            log_var: e
+                .pooled()
+                .log_var
+                .iter()
+                .map(|v| v + Vector3::from(e.to_calibrated().map(f64::ln)))
+                .collect(),
+            ..e.pooled()
+        };
+        figures::plot_calibration(
+            &report.figure_path(&name),
+            &format!(
+                "{} network: calibration of the calibrated σ (all test windows)",
+                e.label
+            ),
+            &network::calibration(&pooled)?,
+            simulated,
+        )?;
+        report.add_figure(
+            &name,
+            &format!(
+                "{}: expected vs observed coverage of ±zσ intervals per axis ({} frame), σ with the validation-fitted scale",
+                e.label,
+                pooled.frame.name()
+            ),
+        )?;
+    }
+    report.heading("Positions from the network with ±1σ, per test flight");
+    for e in &evals {
+        for (seq, gt, ev) in &e.per_sequence {
+            let (t0, t1) = (ev.t_s[0], ev.t_s[ev.t_s.len() - 1]);
+            let part: Vec<&PoseSample> = gt.iter().filter(|p| p.t_s >= t0 && p.t_s <= t1).collect();
+            let origin = t0;
+            let gt_t: Vec<f64> = part.iter().map(|p| p.t_s - origin).collect();
+            let gt_p: Vec<Vector3<f64>> = part.iter().map(|p| p.position_m).collect();
+            let pred_t: Vec<f64> = ev.t_s.iter().map(|t| t - origin).collect();
+            let name = format!("fig3_xyz_{seq}_{}.png", e.label);
+            let title = format!(
+                "{seq} — {} network, positions from IMU only (1 Hz, ±1σ)",
+                e.label
+            );
+            figures::plot_xyz_bands(
+                &report.figure_path(&name),
+                &XyzBandsFigure {
+                    title: &title,
+                    gt_t_s: &gt_t,
+                    gt: &gt_p,
+                    pred_t_s: &pred_t,
+                    pred: &ev.positions,
+                    pred_sigma: &ev.sigma,
+                    simulated,
+                },
+            )?;
+            report.add_figure(
+                &name,
+                &format!(
+                    "{seq}, {} network: ground truth vs integrated network positions with ±1σ (the σ the export uses); time after the start of the test stretch",
+                    e.label
+                ),
+            )?;
+        }
+    }
+    report.write()
+}
+
+fn table1(evals: &[Evaluations]) -> Result<Table> {
+    let mut t = Table::new(
+        "table1",
+        "Table I — network-only position errors (integrated from the true start, 1 Hz)",
+        vec![
+            Column::text("sequence", "Sequence"),
+            Column::text("network", "Network"),
+            Column::number("mae_x_m", "MAE x", "m", 2),
+            Column::number("mae_y_m", "MAE y", "m", 2),
+            Column::number("mae_z_m", "MAE z", "m", 2),
+            Column::number("mae_3d_m", "Overall MAE", "m", 2),
+            Column::number("medae_3d_m", "Overall MedAE", "m", 2),
+        ],
+    );
+    for e in evals {
+        for (seq, _, ev) in &e.per_sequence {
+            let p = &ev.position_errors;
+            t.push_row(vec![
+                seq.as_str().into(),
+                e.label.as_str().into(),
+                p.mae[0].into(),
+                p.mae[1].into(),
+                p.mae[2].into(),
+                p.mae_3d.into(),
+                p.medae_3d.into(),
+            ])?;
+        }
+        let n = e.per_sequence.len() as f64;
+        let avg = |f: &dyn Fn(&metrics::PositionErrorSummary) -> f64| {
+            e.per_sequence
+                .iter()
+                .map(|(_, _, ev)| f(&ev.position_errors))
+                .sum::<f64>()
+                / n
+        };
+        t.push_row(vec![
+            "Average".into(),
+            e.label.as_str().into(),
+            avg(&|p| p.mae[0]).into(),
+            avg(&|p| p.mae[1]).into(),
+            avg(&|p| p.mae[2]).into(),
+            avg(&|p| p.mae_3d).into(),
+            avg(&|p| p.medae_3d).into(),
+        ])?;
+    }
+    t.note("World frame for both formulations: a body network's displacements are rotated by the ground-truth attitude at each window's end before integration. Average = mean of the per-flight rows.");
+    Ok(t)
+}
+
+fn window_table(evals: &[Evaluations]) -> Result<Table> {
+    let mut t = Table::new(
+        "window_errors",
+        "Per-window displacement MAE against predicting zero (each axis in the network's own frame)",
+        vec![
+            Column::text("sequence", "Sequence"),
+            Column::text("network", "Network"),
+            Column::text("frame", "Frame"),
+            Column::number("windows", "Windows", "", 0),
+            Column::number("mae_x_m", "MAE x", "m", 3),
+            Column::number("mae_y_m", "MAE y", "m", 3),
+            Column::number("mae_z_m", "MAE z", "m", 3),
+            Column::number("zero_x_m", "zero x", "m", 3),
+            Column::number("zero_y_m", "zero y", "m", 3),
+            Column::number("zero_z_m", "zero z", "m", 3),
+            Column::number("mae_3d_m", "3-D MAE", "m", 3),
+            Column::number("zero_3d_m", "zero 3-D", "m", 3),
+        ],
+    );
+    let row = |t: &mut Table, name: &str, e: &Evaluations, ev: &NetworkEvaluation| {
+        let (m, z) = (ev.window_mae(), ev.zero_window_mae());
+        t.push_row(vec![
+            name.into(),
+            e.label.as_str().into(),
+            ev.frame.name().into(),
+            (ev.displacement_errors.len() as f64).into(),
+            m.x.into(),
+            m.y.into(),
+            m.z.into(),
+            z.x.into(),
+            z.y.into(),
+            z.z.into(),
+            ev.window_mae_3d().into(),
+            ev.zero_window_mae_3d().into(),
+        ])
+    };
+    for e in evals {
+        for (seq, _, ev) in &e.per_sequence {
+            row(&mut t, seq, e, ev)?;
+        }
+        row(&mut t, "all test windows", e, &e.pooled())?;
+    }
+    t.note("zero = the error of predicting no motion, |d_GT| per axis, in the same frame; 3-D = mean ‖d − d_GT‖, frame-independent, so the two formulations compare on it. 'all test windows' pools every window (as icd-train's summary.json).");
+    Ok(t)
+}
+
+fn uncertainty_table(evals: &[Evaluations]) -> Result<Table> {
+    let mut cols = vec![
+        Column::text("network", "Network"),
+        Column::text("sigma", "σ"),
+        Column::text("scale", "Scale s x/y/z"),
+        Column::number("nll", "NLL", "nats", 3),
+    ];
+    for (key, label) in [("within_1sigma", "±1σ"), ("within_2sigma", "±2σ")] {
+        for ax in ["x", "y", "z"] {
+            cols.push(Column::number(
+                &format!("{key}_{ax}_pct"),
+                &format!("{ax} {label}"),
+                "%",
+                0,
+            ));
+        }
+    }
+    cols.push(Column::number("mean_d2", "mean d²", "", 2));
+    let mut t = Table::new(
+        "uncertainty",
+        "Uncertainty quality over all test windows (raw σ and validation-calibrated σ)",
+        cols,
+    );
+    for e in evals {
+        let pooled = e.pooled();
+        for (which, scale, s) in [
+            ("raw", e.to_raw(), [1.0; 3]),
+            ("calibrated", e.to_calibrated(), e.recorded_scale),
+        ] {
+            let q = pooled.uncertainty_scaled(scale)?;
+            let mut c: Vec<Cell> = vec![
+                e.label.as_str().into(),
+                which.into(),
+                format!("{:.2} / {:.2} / {:.2}", s[0], s[1], s[2])
+                    .as_str()
+                    .into(),
+                q.nll.into(),
+            ];
+            c.extend(
+                q.within_1sigma
+                    .iter()
+                    .chain(&q.within_2sigma)
+                    .map(|v| Cell::Value(100.0 * v)),
+            );
+            c.push(q.mean_mahalanobis_sq.into());
+            t.push_row(c)?;
+        }
+    }
+    t.note(format!(
+        "Calibrated = σ² × the per-axis scale s_k = mean(e_k²/σ_k²) fitted on the validation windows at training (recorded in the export's metadata.json; applied by the `body` profile, only recorded by `paper`). Ideal: ±1σ {:.0} %, ±2σ {:.0} %, mean d² 3.",
+        100.0 * metrics::ideal_within_1sigma(),
+        100.0 * metrics::ideal_within_2sigma()
+    ));
+    Ok(t)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::UnitQuaternion;
+    use std::collections::BTreeMap;
+
+    #[test]
+    fn alignment_shifts_the_clock_and_turns_the_attitude_into_the_imus() {
+        let q = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.3);
+        let r = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 0.1);
+        let mut seq = icd_slam::synthetic::analytic_sequence(1.0, false, 0.0, 1);
+        seq.name = "s".into();
+        seq.groundtruth = vec![PoseSample {
+            t_s: 10.0,
+            position_m: Vector3::new(1.0, 2.0, 3.0),
+            orientation: q,
+        }];
+        let c = r.into_inner();
+        let a = GroundTruthAlignment {
+            rotation_gt_imu_xyzw: Some([c.i, c.j, c.k, c.w]),
+            imu_time_offset_s: BTreeMap::from([("s".to_string(), 0.25)]),
+        };
+        let g = aligned_groundtruth(&seq, Some(&a)).unwrap();
+        // IMU time + τ = ground-truth time: the sample at GT 10 s is IMU time 9.75 s.
+        assert_eq!(g[0].t_s, 9.75);
+        assert!(g[0].orientation.angle_to(&(q * r)) < 1e-12);
+        assert_eq!(g[0].position_m, Vector3::new(1.0, 2.0, 3.0));
+        // A sequence missing from a non-empty offset table is an error, not a silent zero.
+        seq.name = "other".into();
+        assert!(aligned_groundtruth(&seq, Some(&a)).is_err());
+        assert_eq!(aligned_groundtruth(&seq, None).unwrap(), seq.groundtruth);
+    }
+}
