@@ -218,6 +218,11 @@ struct EstimatorArgs {
     /// settings a trajectory is re-used under.
     #[arg(long, value_enum, default_value = "displacement")]
     nn_factor: NnFactorArg,
+    /// Multiply the calibration's IMU noise densities (icd-slam --imu-noise-scale): 1 = the
+    /// calibration's (Kalibr, inflated as VIO configs do); 0.1 ≈ the simulated sensor's noise.
+    /// Stated in the report and part of the re-use settings.
+    #[arg(long, default_value_t = 1.0)]
+    imu_noise_scale: f64,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -273,8 +278,12 @@ impl RunArgs {
                 e.nn_active_fraction
             );
         }
+        if !(e.imu_noise_scale > 0.0 && e.imu_noise_scale.is_finite()) {
+            bail!("--imu-noise-scale {} must be positive", e.imu_noise_scale);
+        }
         if !e.no_estimator {
             let mut s = EstimatorSettings {
+                imu_noise_scale: e.imu_noise_scale,
                 init_from_groundtruth: e.init_from_groundtruth,
                 nn_active_fraction: e.nn_active_fraction,
                 nn_factor: match e.nn_factor {

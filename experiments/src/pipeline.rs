@@ -736,8 +736,8 @@ fn add_estimator_runs(
          optimisation, so the numbers do not depend on machine speed or load); ICD-Net factors at 10 Hz on 1-s \
          windows over the first {:.2} % of each sequence (the paper's test chunks), baseline after it, entering as \
          **{}**; camera \
-         blackouts drop every feature of the frames in `[start, end)` seconds after the first IMU sample; {} runs \
-         in parallel. Trajectories and run summaries: [`{}`]({}).",
+         blackouts drop every feature of the frames in `[start, end)` seconds after the first IMU sample; IMU noise \
+         {}; {} runs in parallel. Trajectories and run summaries: [`{}`]({}).",
         if settings.init_from_groundtruth {
             "from ground truth** (`--init-from-groundtruth`: pose and velocity at the first frame from the ground truth, biases zero)"
         } else {
@@ -749,6 +749,14 @@ fn add_estimator_runs(
                 "the paper's velocity and smoothness factors (`--nn-factor paper-velocity`)",
             icd_slam::estimator::NnFactorKind::Displacement =>
                 "the unbiased displacement factor (`--nn-factor displacement`, icd-slam README; the paper's velocity factor is `--nn-factor paper-velocity`)",
+        },
+        if settings.imu_noise_scale == 1.0 {
+            "the calibration's (Kalibr) densities, as VINS configs use them".to_string()
+        } else {
+            format!(
+                "**{} × the calibration's densities** (`--imu-noise-scale {}`)",
+                settings.imu_noise_scale, settings.imu_noise_scale
+            )
         },
         settings.threads,
         rel_to_out(inputs, &inputs.trajectories_dir()),

@@ -77,6 +77,9 @@ pub struct EstimatorSettings {
     pub rerun: bool,
     /// Reader options for the sequences (the opt-in repairs of damaged real logs).
     pub read: icd_data::dataset::ReadOptions,
+    /// Multiplies the calibration's IMU noise densities (icd-slam `--imu-noise-scale`; 1 = the
+    /// calibration's Kalibr values, which VIO configs inflate well above a simulated sensor's).
+    pub imu_noise_scale: f64,
 }
 
 impl Default for EstimatorSettings {
@@ -88,6 +91,7 @@ impl Default for EstimatorSettings {
             threads: std::thread::available_parallelism().map_or(2, |n| n.get()),
             rerun: false,
             read: Default::default(),
+            imu_noise_scale: 1.0,
         }
     }
 }
@@ -262,6 +266,11 @@ fn settings_record(data: &Path, req: &RunRequest, s: &EstimatorSettings) -> serd
         "nn_active_fraction": (req.variant != Variant::Baseline).then_some(s.nn_active_fraction),
         "deterministic": true,
     });
+    // Recorded only when not the default, so runs made before the option existed stay
+    // re-usable.
+    if s.imu_noise_scale != 1.0 {
+        v["imu_noise_scale"] = serde_json::json!(s.imu_noise_scale);
+    }
     match &req.variant {
         Variant::Baseline => {}
         Variant::Network {
@@ -487,6 +496,7 @@ fn try_run(
     let mode = req.variant.mode();
     let mut cfg = RunConfig::new(mode);
     cfg.init_from_groundtruth = settings.init_from_groundtruth;
+    cfg.imu_noise_scale = settings.imu_noise_scale;
     cfg.blackout = req.blackout_s;
     if mode != Mode::Baseline {
         cfg.nn_active_fraction = settings.nn_active_fraction;
@@ -627,6 +637,17 @@ mod tests {
         );
         let oracle = |sigma_m| settings_record(d, &req(Variant::Oracle { sigma_m, seed: 0 }), &new);
         assert_ne!(oracle(0.3), oracle(0.1));
+        let quiet = EstimatorSettings {
+            imu_noise_scale: 0.1,
+            ..Default::default()
+        };
+        let b = req(Variant::Baseline);
+        assert_ne!(settings_record(d, &b, &quiet), settings_record(d, &b, &new));
+        assert!(
+            settings_record(d, &b, &new)
+                .get("imu_noise_scale")
+                .is_none()
+        );
         assert_eq!(oracle(0.3)["oracle"]["sigma_m"], 0.3);
     }
 
