@@ -277,7 +277,7 @@ pub fn calibration(ev: &NetworkEvaluation) -> Result<Vec<CalibrationPoint>> {
 /// The paper split's test stretch of a sequence: chunks 1–2 of 3 of its IMU ∩ ground-truth
 /// span (`icd_data::split`), merged into one contiguous range.
 pub fn paper_test_stretch(seq: &icd_data::Sequence) -> Result<(f64, f64)> {
-    use icd_data::split::{Role, SequenceSpan, SplitSpec};
+    use icd_data::split::{SequenceSpan, SplitSpec};
     let (a, b) = seq.overlap_s().ok_or_else(|| {
         ExpError::Input(format!(
             "sequence {}: IMU and ground truth do not overlap in time",
@@ -290,31 +290,44 @@ pub fn paper_test_stretch(seq: &icd_data::Sequence) -> Result<(f64, f64)> {
             start_s: a,
             end_s: b,
         }])?;
-    let mut test: Vec<(f64, f64)> = split
-        .sequences
-        .iter()
-        .flat_map(|s| s.ranges.iter())
-        .filter(|r| r.role == Role::Test)
-        .map(|r| (r.start_s, r.end_s))
-        .collect();
-    test.sort_by(|x, y| x.0.total_cmp(&y.0));
-    let first = *test.first().ok_or_else(|| {
+    test_stretch_of(
+        &seq.name,
+        split.sequences.iter().flat_map(|s| s.ranges.iter()),
+    )?
+    .ok_or_else(|| {
         ExpError::Input(format!(
             "sequence {}: the split has no test range",
             seq.name
         ))
-    })?;
+    })
+}
+
+/// The test ranges among `ranges` (one sequence's) merged into one contiguous stretch; `None`
+/// without a test range, an error when they are not contiguous (Table I integrates one
+/// stretch per sequence).
+pub fn test_stretch_of<'a>(
+    sequence: &str,
+    ranges: impl IntoIterator<Item = &'a icd_data::split::TimeRange>,
+) -> Result<Option<(f64, f64)>> {
+    let mut test: Vec<(f64, f64)> = ranges
+        .into_iter()
+        .filter(|r| r.role == icd_data::split::Role::Test)
+        .map(|r| (r.start_s, r.end_s))
+        .collect();
+    test.sort_by(|x, y| x.0.total_cmp(&y.0));
+    let Some(&first) = test.first() else {
+        return Ok(None);
+    };
     let mut stretch = first;
     for r in &test[1..] {
         if (r.0 - stretch.1).abs() > 1e-6 {
             return Err(ExpError::Input(format!(
-                "sequence {}: test ranges are not contiguous",
-                seq.name
+                "sequence {sequence}: test ranges are not contiguous"
             )));
         }
         stretch.1 = r.1;
     }
-    Ok(stretch)
+    Ok(Some(stretch))
 }
 
 /// Runs the network at 1 window per window length (1 Hz for 1-s windows) over `stretch`:

@@ -21,7 +21,7 @@ use crate::pipeline::dataset_is_simulated;
 use crate::report::{Provenance, Report};
 use crate::tables::{Cell, Column, Table};
 use icd_data::mounting::GroundTruthAlignment;
-use icd_data::split::{Role, SplitSpec};
+use icd_data::split::SplitSpec;
 use icd_data::{PoseSample, Sequence};
 use nalgebra::Vector3;
 use std::path::{Path, PathBuf};
@@ -82,27 +82,9 @@ fn test_stretches(
     let applied = split.apply(dataset)?;
     let mut out = Vec::new();
     for s in &applied.sequences {
-        let mut test: Vec<(f64, f64)> = s
-            .ranges
-            .iter()
-            .filter(|r| r.role == Role::Test)
-            .map(|r| (r.start_s, r.end_s))
-            .collect();
-        if test.is_empty() {
-            continue;
+        if let Some(stretch) = network::test_stretch_of(&s.name, &s.ranges)? {
+            out.push((s.name.clone(), stretch));
         }
-        test.sort_by(|a, b| a.0.total_cmp(&b.0));
-        let mut stretch = test[0];
-        for r in &test[1..] {
-            if (r.0 - stretch.1).abs() > 1e-6 {
-                return Err(ExpError::Input(format!(
-                    "sequence {}: its test ranges are not contiguous (Table I integrates one stretch per sequence)",
-                    s.name
-                )));
-            }
-            stretch.1 = r.1;
-        }
-        out.push((s.name.clone(), stretch));
     }
     if out.is_empty() {
         return Err(ExpError::Input("the split has no test range".into()));
