@@ -407,6 +407,31 @@ pub fn predict_test_stretch(
         .collect()
 }
 
+/// [`predict_test_stretch`], the predictions written to `csv` ([`write_predictions_csv`]) and
+/// [`evaluate`]d against the sequence's ground truth; an evaluation error is prefixed with
+/// `context`.
+pub fn predict_save_evaluate(
+    seq: &icd_data::Sequence,
+    stretch: (f64, f64),
+    predictor: &icd_model::IcdNetPredictor,
+    csv: &Path,
+    context: &str,
+) -> Result<NetworkEvaluation> {
+    let preds = predict_test_stretch(seq, stretch, predictor)?;
+    write_predictions_csv(csv, &preds)?;
+    evaluate(&seq.groundtruth, &preds).map_err(|e| ExpError::Input(format!("{context}: {e}")))
+}
+
+/// The per-axis variance scales of an export: `(recorded, applied)` — the validation-fitted
+/// scale its metadata records (ones without one) and the one its predictions' `variance_m2`
+/// carry (the recorded one when the export applies it, else ones).
+pub fn variance_scales(meta: &icd_model::ExportMetadata) -> ([f64; 3], [f64; 3]) {
+    match &meta.variance_calibration {
+        Some(c) => (c.scale, if c.applied { c.scale } else { [1.0; 3] }),
+        None => ([1.0; 3], [1.0; 3]),
+    }
+}
+
 /// Writes predictions in the CSV format [`read_predictions_csv`] reads (full precision).
 pub fn write_predictions_csv(path: &Path, preds: &[WindowPrediction]) -> Result<()> {
     let mut s = PRED_COLUMNS.join(",");

@@ -16,7 +16,7 @@
 use crate::error::{ExpError, Result};
 use crate::figures::{self, XyzBandsFigure};
 use crate::metrics;
-use crate::network::{self, NetworkEvaluation, WindowPrediction};
+use crate::network::{self, NetworkEvaluation};
 use crate::pipeline::dataset_is_simulated;
 use crate::report::{Provenance, Report};
 use crate::tables::{Cell, Column, Table};
@@ -185,29 +185,25 @@ pub fn network_report(inputs: &NetworkReportInputs, command: &str) -> Result<Pat
                 _ => return Err(ExpError::Input(format!("{name}: no ground truth"))),
             };
             let stretch = (stretch.0.max(gt_span.0), stretch.1.min(gt_span.1));
-            let preds: Vec<WindowPrediction> =
-                network::predict_test_stretch(&aligned, stretch, &predictor)?;
-            network::write_predictions_csv(
+            let ev = network::predict_save_evaluate(
+                &aligned,
+                stretch,
+                &predictor,
                 &inputs
                     .out
                     .join("predictions")
                     .join(label)
                     .join(format!("{name}.predictions.csv")),
-                &preds,
+                &format!("{label} on {name}"),
             )?;
-            let ev = network::evaluate(&aligned.groundtruth, &preds)
-                .map_err(|e| ExpError::Input(format!("{label} on {name}: {e}")))?;
             per_sequence.push((name.clone(), aligned.groundtruth, ev));
         }
+        let (recorded_scale, applied_scale) = network::variance_scales(predictor.metadata());
         evals.push(Evaluations {
             label: label.clone(),
             formulation: predictor.formulation(),
-            recorded_scale: predictor
-                .metadata()
-                .variance_calibration
-                .as_ref()
-                .map_or([1.0; 3], |c| c.scale),
-            applied_scale: predictor.variance_scale(),
+            recorded_scale,
+            applied_scale,
             per_sequence,
         });
     }
@@ -279,14 +275,11 @@ pub fn network_report(inputs: &NetworkReportInputs, command: &str) -> Result<Pat
     report.add_table(&uncertainty_table(&evals)?)?;
     for e in &evals {
         let name = format!("calibration_{}.png", e.label);
+        let all = e.pooled();
+        let shift = Vector3::from(e.to_calibrated().map(f64::ln));
         let pooled = NetworkEvaluation {
-            log_var: e
-                .pooled()
-                .log_var
-                .iter()
-                .map(|v| v + Vector3::from(e.to_calibrated().map(f64::ln)))
-                .collect(),
-            ..e.pooled()
+            log_var: all.log_var.iter().map(|v| v + shift).collect(),
+            ..all
         };
         figures::plot_calibration(
             &report.figure_path(&name),

@@ -546,13 +546,13 @@ pub fn predict_and_evaluate(
                 eprintln!("repaired: {r}");
             }
             let stretch = network::paper_test_stretch(&sequence)?;
-            let preds = network::predict_test_stretch(&sequence, stretch, &predictor)?;
-            network::write_predictions_csv(
+            let ev = network::predict_save_evaluate(
+                &sequence,
+                stretch,
+                &predictor,
                 &pred_dir.join(format!("{seq}.predictions.csv")),
-                &preds,
+                seq,
             )?;
-            let ev = network::evaluate(&sequence.groundtruth, &preds)
-                .map_err(|e| ExpError::Input(format!("{seq}: {e}")))?;
             Ok((seq.clone(), sequence.groundtruth, ev))
         })
         .collect()

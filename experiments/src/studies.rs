@@ -24,8 +24,10 @@ use crate::pipeline::{self, Evaluated, RunInputs};
 use crate::report::Report;
 use crate::slam_runs::{self, RunRecord, RunRequest, Variant};
 use crate::tables::{Cell, Column, Table};
+use icd_data::PoseSample;
 use icd_slam::estimator::NnFactorKind;
 use icd_slam::network::NnVariance;
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 /// σ of the displacement oracle row [m] (issue 15: "the ceiling").
@@ -182,16 +184,28 @@ fn ensure(inputs: &RunInputs, reqs: &[RunRequest]) -> Result<Option<Vec<RunRecor
     }
 }
 
+/// The ground truth of every sequence of the report, loaded once.
+fn ground_truths(inputs: &RunInputs) -> Result<HashMap<String, Vec<PoseSample>>> {
+    inputs
+        .sequences
+        .iter()
+        .map(|s| Ok((s.clone(), pipeline::load_ground_truth(&inputs.data, s)?)))
+        .collect()
+}
+
 /// Mean APE [m] of one request's trajectory, `None` when it does not exist (a failed run).
-fn mean_ape(inputs: &RunInputs, req: &RunRequest) -> Result<Option<f64>> {
+fn mean_ape(
+    inputs: &RunInputs,
+    gt: &HashMap<String, Vec<PoseSample>>,
+    req: &RunRequest,
+) -> Result<Option<f64>> {
     let p = req.trajectory_path(&inputs.trajectories_dir());
     if !p.is_file() {
         return Ok(None);
     }
-    let gt = pipeline::load_ground_truth(&inputs.data, &req.sequence)?;
     let est = crate::tum::read_tum(&p)?;
-    let r =
-        ape(&gt, &est, &inputs.ape).map_err(|e| ExpError::Ape(format!("{}: {e}", p.display())))?;
+    let r = ape(&gt[&req.sequence], &est, &inputs.ape)
+        .map_err(|e| ExpError::Ape(format!("{}: {e}", p.display())))?;
     Ok(Some(r.stats.mean))
 }
 
@@ -271,16 +285,15 @@ fn network_figures(evals: &[Evaluated], weights: &Path) -> Result<NetworkFigures
     let ev: Vec<&NetworkEvaluation> = evals.iter().map(|(_, _, e)| e).collect();
     let n = ev.len().max(1) as f64;
     let avg = |f: &dyn Fn(&NetworkEvaluation) -> f64| ev.iter().map(|e| f(e)).sum::<f64>() / n;
-    let predictor = icd_model::IcdNetPredictor::load(weights)
-        .map_err(|e| ExpError::Input(format!("loading {}: {e}", weights.display())))?;
+    // Only the metadata is needed (the weights were loaded for the predictions).
+    let meta_path = icd_model::export::resolve_export_dir(weights)
+        .map_err(|e| ExpError::Input(format!("{}: {e}", weights.display())))?
+        .join(icd_model::export::METADATA_FILE);
+    let meta = icd_model::ExportMetadata::read(&meta_path)
+        .map_err(|e| ExpError::Input(format!("{}: {e}", meta_path.display())))?;
     // The predictions hold what the export says to use (calibrated for `body`, raw for
     // `paper`); undo / apply the recorded scale for the other view.
-    let applied = predictor.variance_scale();
-    let recorded = predictor
-        .metadata()
-        .variance_calibration
-        .as_ref()
-        .map_or([1.0; 3], |c| c.scale);
+    let (recorded, applied) = crate::network::variance_scales(&meta);
     let to_raw: [f64; 3] = std::array::from_fn(|k| 1.0 / applied[k]);
     let to_cal: [f64; 3] = std::array::from_fn(|k| recorded[k] / applied[k]);
     Ok(NetworkFigures {
@@ -360,23 +373,35 @@ pub fn add_ablation(report: &mut Report, inputs: &RunInputs, opts: &StudyOptions
         None => None,
     };
     let dir = inputs.trajectories_dir();
+    let gt = ground_truths(inputs)?;
+    let ape_of = |row: &StudyRow, blackout: bool| -> Result<Vec<Option<f64>>> {
+        inputs
+            .sequences
+            .iter()
+            .map(|seq| {
+                let bo = if blackout {
+                    let (a, b) = slam_runs::blackout_of(seq, &inputs.blackouts)?;
+                    Some((a, b, "blackout"))
+                } else {
+                    None
+                };
+                mean_ape(inputs, &gt, &request(row, seq, bo))
+            })
+            .collect()
+    };
+    // The baseline's APE, per sequence, without and with the blackout: computed once.
+    let baseline = [ape_of(&rows[0], false)?, ape_of(&rows[0], true)?];
     let ape_col = |row: &StudyRow, blackout: bool| -> Result<ApeColumn> {
-        let baseline = &rows[0];
-        let mut per_sequence = Vec::new();
-        for seq in &inputs.sequences {
-            let bo = if blackout {
-                let (a, b) = slam_runs::blackout_of(seq, &inputs.blackouts)?;
-                Some((a, b, "blackout"))
-            } else {
-                None
-            };
-            per_sequence.push((
-                seq.clone(),
-                mean_ape(inputs, &request(row, seq, bo))?,
-                mean_ape(inputs, &request(baseline, seq, bo))?,
-            ));
-        }
-        Ok(ApeColumn { per_sequence })
+        let base = &baseline[blackout as usize];
+        Ok(ApeColumn {
+            per_sequence: inputs
+                .sequences
+                .iter()
+                .zip(ape_of(row, blackout)?)
+                .zip(base)
+                .map(|((seq, r), b)| (seq.clone(), r, *b))
+                .collect(),
+        })
     };
     let mut t = Table::new(
         "ablation",
@@ -581,13 +606,14 @@ pub fn add_blackout_sweep(
         cols,
     );
     // [row][length] → per-sequence APE.
+    let gt = ground_truths(inputs)?;
     let mut grid: Vec<Vec<Vec<Option<f64>>>> = Vec::new();
     for row in &rows {
         let mut per_len = Vec::new();
         for &l in &SWEEP_LENGTHS_S {
             let mut v = Vec::new();
             for seq in &inputs.sequences {
-                v.push(mean_ape(inputs, &req(row, seq, l)?)?);
+                v.push(mean_ape(inputs, &gt, &req(row, seq, l)?)?);
             }
             per_len.push(v);
         }
