@@ -422,16 +422,6 @@ pub fn predict_save_evaluate(
     evaluate(&seq.groundtruth, &preds).map_err(|e| ExpError::Input(format!("{context}: {e}")))
 }
 
-/// The per-axis variance scales of an export: `(recorded, applied)` — the validation-fitted
-/// scale its metadata records (ones without one) and the one its predictions' `variance_m2`
-/// carry (the recorded one when the export applies it, else ones).
-pub fn variance_scales(meta: &icd_model::ExportMetadata) -> ([f64; 3], [f64; 3]) {
-    match &meta.variance_calibration {
-        Some(c) => (c.scale, if c.applied { c.scale } else { [1.0; 3] }),
-        None => ([1.0; 3], [1.0; 3]),
-    }
-}
-
 /// Writes predictions in the CSV format [`read_predictions_csv`] reads (full precision).
 pub fn write_predictions_csv(path: &Path, preds: &[WindowPrediction]) -> Result<()> {
     let mut s = PRED_COLUMNS.join(",");

@@ -198,12 +198,11 @@ pub fn network_report(inputs: &NetworkReportInputs, command: &str) -> Result<Pat
             )?;
             per_sequence.push((name.clone(), aligned.groundtruth, ev));
         }
-        let (recorded_scale, applied_scale) = network::variance_scales(predictor.metadata());
         evals.push(Evaluations {
             label: label.clone(),
             formulation: predictor.formulation(),
-            recorded_scale,
-            applied_scale,
+            recorded_scale: predictor.metadata().recorded_variance_scale(),
+            applied_scale: predictor.metadata().applied_variance_scale(),
             per_sequence,
         });
     }

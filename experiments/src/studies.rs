@@ -293,7 +293,10 @@ fn network_figures(evals: &[Evaluated], weights: &Path) -> Result<NetworkFigures
         .map_err(|e| ExpError::Input(format!("{}: {e}", meta_path.display())))?;
     // The predictions hold what the export says to use (calibrated for `body`, raw for
     // `paper`); undo / apply the recorded scale for the other view.
-    let (recorded, applied) = crate::network::variance_scales(&meta);
+    let (recorded, applied) = (
+        meta.recorded_variance_scale(),
+        meta.applied_variance_scale(),
+    );
     let to_raw: [f64; 3] = std::array::from_fn(|k| 1.0 / applied[k]);
     let to_cal: [f64; 3] = std::array::from_fn(|k| recorded[k] / applied[k]);
     Ok(NetworkFigures {

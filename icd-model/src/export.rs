@@ -207,6 +207,24 @@ impl ExportMetadata {
         Ok(meta)
     }
 
+    /// The per-axis variance scale fitted on validation windows, applied or not (ones when the
+    /// export records none). The estimator's `--nn-variance fitted` uses it on the raw variance.
+    pub fn recorded_variance_scale(&self) -> [f64; 3] {
+        self.variance_calibration
+            .as_ref()
+            .map_or([1.0; 3], |c| c.scale)
+    }
+
+    /// The per-axis factor the predictor's calibrated variance carries over the raw one: the
+    /// recorded scale when the export applies it (the `body` profile), else ones (the `paper`
+    /// profile records it only, as the paper reports raw σ).
+    pub fn applied_variance_scale(&self) -> [f64; 3] {
+        match &self.variance_calibration {
+            Some(c) if c.applied => c.scale,
+            _ => [1.0; 3],
+        }
+    }
+
     /// Pretty JSON of the metadata.
     pub fn to_json(&self) -> String {
         serde_json::to_string_pretty(self).expect("metadata serialises (plain data)")

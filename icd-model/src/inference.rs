@@ -199,10 +199,7 @@ impl IcdNetPredictor {
     /// The per-axis factor [`Prediction::variance_m2`] applies to the raw variance (ones when
     /// the export applies no calibration).
     pub fn variance_scale(&self) -> [f64; 3] {
-        match &self.meta.variance_calibration {
-            Some(c) if c.applied => c.scale,
-            _ => [1.0; 3],
-        }
+        self.meta.applied_variance_scale()
     }
 
     /// Predicts one raw window (`6 × T` values, channel-major) of a `paper` export, on the

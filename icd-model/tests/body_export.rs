@@ -93,6 +93,26 @@ fn calibration_scale_of_a_hand_made_set() {
 }
 
 #[test]
+fn recorded_and_applied_variance_scales_follow_the_calibration_flag() {
+    let cal = |applied| VarianceCalibration {
+        scale: [2.0, 0.5, 3.0],
+        fitted_on: "validation".into(),
+        windows: 12,
+        applied,
+    };
+    let body = meta(&body_cfg(), Some(cal(true)));
+    assert_eq!(body.recorded_variance_scale(), [2.0, 0.5, 3.0]);
+    assert_eq!(body.applied_variance_scale(), [2.0, 0.5, 3.0]);
+    // The paper profile records the scale but reports the raw variance.
+    let paper = meta(&body_cfg(), Some(cal(false)));
+    assert_eq!(paper.recorded_variance_scale(), [2.0, 0.5, 3.0]);
+    assert_eq!(paper.applied_variance_scale(), [1.0; 3]);
+    let none = meta(&body_cfg(), None);
+    assert_eq!(none.recorded_variance_scale(), [1.0; 3]);
+    assert_eq!(none.applied_variance_scale(), [1.0; 3]);
+}
+
+#[test]
 fn body_metadata_round_trips_and_old_exports_load_as_paper() {
     let cal = VarianceCalibration {
         scale: [2.0, 0.5, 3.0],

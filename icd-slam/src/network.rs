@@ -178,7 +178,7 @@ impl<'a> NetworkVelocitySource<'a> {
             "variance_scale": match self.variance {
                 NnVariance::Calibrated => self.predictor.variance_scale(),
                 NnVariance::Raw => [1.0; 3],
-                NnVariance::Fitted => self.fitted_scale(),
+                NnVariance::Fitted => self.predictor.metadata().recorded_variance_scale(),
             },
             "git_revision": m.git_revision,
             "windows_predicted": self.windows_predicted,
@@ -269,15 +269,6 @@ impl<'a> NetworkVelocitySource<'a> {
 }
 
 impl NetworkVelocitySource<'_> {
-    /// The scale the export records (applied or not); ones without one.
-    fn fitted_scale(&self) -> [f64; 3] {
-        self.predictor
-            .metadata()
-            .variance_calibration
-            .as_ref()
-            .map_or([1.0; 3], |c| c.scale)
-    }
-
     fn is_body(&self) -> bool {
         self.predictor.formulation() == Formulation::Body
     }
@@ -287,7 +278,7 @@ impl NetworkVelocitySource<'_> {
             NnVariance::Calibrated => p.variance_m2,
             NnVariance::Raw => p.raw_variance_m2,
             NnVariance::Fitted => {
-                let s = self.fitted_scale();
+                let s = self.predictor.metadata().recorded_variance_scale();
                 std::array::from_fn(|k| p.raw_variance_m2[k] * s[k])
             }
         };
