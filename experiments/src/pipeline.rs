@@ -1052,16 +1052,21 @@ pub fn full_report(inputs: &RunInputs, tables: bool, command: &str) -> Result<Ou
     attempt(&mut report, "uncertainty table and calibration plot", |r| {
         with_evals(r, &|r, e| add_uncertainty_section(r, e).map(|_| ()))
     })?;
+    // The studies get rows of their own; the row below holds the rest, so the rows add up.
+    let (mut studies_s, mut studies_cpu_s) = (0.0, Some(0.0));
     if tables && inputs.studies.ablation {
         report.heading("Ablation");
         let (t0, c0) = (Instant::now(), process_cpu_s());
         attempt(&mut report, "ablation table and figure", |r| {
             crate::studies::add_ablation(r, inputs, &inputs.studies)
         })?;
+        let (wall, cpu) = (t0.elapsed().as_secs_f64(), cpu_diff(c0, process_cpu_s()));
+        studies_s += wall;
+        studies_cpu_s = studies_cpu_s.zip(cpu).map(|(a, b)| a + b);
         times.push((
             "ablation (--ablation): estimator runs, network, table, figure".into(),
-            t0.elapsed().as_secs_f64(),
-            cpu_diff(c0, process_cpu_s()),
+            wall,
+            cpu,
         ));
     }
     if tables && inputs.studies.blackout_sweep {
@@ -1070,10 +1075,13 @@ pub fn full_report(inputs: &RunInputs, tables: bool, command: &str) -> Result<Ou
         attempt(&mut report, "blackout-length sweep table and figure", |r| {
             crate::studies::add_blackout_sweep(r, inputs, &inputs.studies)
         })?;
+        let (wall, cpu) = (t0.elapsed().as_secs_f64(), cpu_diff(c0, process_cpu_s()));
+        studies_s += wall;
+        studies_cpu_s = studies_cpu_s.zip(cpu).map(|(a, b)| a + b);
         times.push((
             "blackout sweep (--blackout-sweep): estimator runs, table, figure".into(),
-            t0.elapsed().as_secs_f64(),
-            cpu_diff(c0, process_cpu_s()),
+            wall,
+            cpu,
         ));
     }
     report.heading("Training");
@@ -1081,9 +1089,11 @@ pub fn full_report(inputs: &RunInputs, tables: bool, command: &str) -> Result<Ou
         add_training_curves(r, inputs)
     })?;
     times.push((
-        "APE, tables and figures".into(),
-        t0.elapsed().as_secs_f64(),
-        cpu_diff(c0, process_cpu_s()),
+        "APE, tables and figures (Tables I–III, Figs. 3–5, uncertainty, training curves)".into(),
+        t0.elapsed().as_secs_f64() - studies_s,
+        cpu_diff(c0, process_cpu_s())
+            .zip(studies_cpu_s)
+            .map(|(all, studies)| all - studies),
     ));
 
     report.heading("Agreement with the paper (computed from the tables above)");
