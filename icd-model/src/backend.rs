@@ -2,7 +2,7 @@
 //!
 //! Cargo features decide what is compiled (`flex`, the default, and `ndarray`); [`BackendKind`]
 //! picks one of those at run time (`--backend flex|ndarray`). `flex` is the default because it
-//! benchmarks faster here (see `icd-train -- bench` and `rust-notes.md` §1.8).
+//! benchmarks faster here (`icd-train bench` measures both; BENCHMARKS.md).
 
 use std::fmt;
 use std::str::FromStr;

@@ -18,8 +18,13 @@ pub enum ModelError {
     Metadata { path: PathBuf, message: String },
     #[error("{}: cannot load weights: {message}", path.display())]
     Weights { path: PathBuf, message: String },
-    #[error("no ICD-Net export in {}: expected {} (an export directory) or {} (a run directory)", dir.display(), dir.join(crate::export::METADATA_FILE).display(), dir.join(crate::export::EXPORT_DIR).join(crate::export::METADATA_FILE).display())]
-    NoExport { dir: PathBuf },
+    /// `as_export` / `as_run` are the two metadata files that were looked for.
+    #[error("no ICD-Net export in {}: expected {} (an export directory) or {} (a run directory)", dir.display(), as_export.display(), as_run.display())]
+    NoExport {
+        dir: PathBuf,
+        as_export: PathBuf,
+        as_run: PathBuf,
+    },
     #[error("window {index}: expected {expected} values (channels × T = {samples}), got {got}")]
     WindowLength {
         index: usize,

@@ -8,7 +8,7 @@
 //!   per-channel input normalisation computed on the training windows (6 channels, 9 for
 //!   `body`), the variance calibration fitted on the validation windows
 //!   ([`VarianceCalibration`]), how the exported epoch was chosen, and provenance (dataset,
-//!   training profile, git revision, Burn version). Files written before issue 14 have no
+//!   training profile, git revision, Burn version). Files written before the `body` formulation existed have no
 //!   `formulation`, calibration or selection: they load as the `paper` network with raw σ.
 //!
 //! A run directory keeps its export in [`EXPORT_DIR`] (`export/`); the loaders accept either.
@@ -91,7 +91,7 @@ impl Normalization {
     }
 }
 
-/// The per-axis variance scale fitted after training (issue 14): on held-out windows with
+/// The per-axis variance scale fitted after training: on held-out windows with
 /// errors `e_k` and predicted variances `σ²_k`, `s_k = mean(e_k² / σ²_k)`, the maximum-likelihood
 /// scale of a Gaussian whose variance is `s_k σ²_k`. Calibrated variance = `s_k · σ²_k`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -243,6 +243,8 @@ pub fn resolve_export_dir(dir: &Path) -> Result<PathBuf> {
     }
     Err(ModelError::NoExport {
         dir: dir.to_path_buf(),
+        as_export: dir.join(METADATA_FILE),
+        as_run: nested.join(METADATA_FILE),
     })
 }
 

@@ -7,7 +7,7 @@
 //! L_reg  = Σ_k λ_reg,k (log σ²_k)²                                        (eq. 11)
 //! ```
 //!
-//! # Reduction (DESIGN.md §2)
+//! # Reduction (the paper leaves it open)
 //!
 //! Taken literally the terms are sums over axes (and the smoothness term over all `T/2 − 1`
 //! steps). At T = 1000 (Δt = 2 ms) the summed smoothness term is ~1,000× the L1 term at the start
@@ -64,7 +64,7 @@ pub fn l1_displacement(pred: Tensor<2>, target: Tensor<2>, reduction: LossReduct
 
 /// Velocity smoothness `Σ_{t=2}^{T/2} ‖(v[t] − v[t−1])/Δt‖²` (eq. 8, second part, without
 /// `λ_smooth`). The paper writes `d_pred[t]`; those are the per-step outputs of the velocity
-/// head (DESIGN.md §2).
+/// head (eq. 6 sums them into the displacement).
 ///
 /// Shapes: `velocities` `[B, N, 3]` with `N = T/2 ≥ 2`; result `[1]`.
 pub fn velocity_smoothness(velocities: Tensor<3>, dt: f64, reduction: LossReduction) -> Tensor<1> {

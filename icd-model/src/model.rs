@@ -1,6 +1,6 @@
 //! The ICD-Net network: [`IcdNetConfig`] (hyperparameters) and [`IcdNet`] (the Burn module).
 //!
-//! Architecture (paper §III-A "Network Structure", DESIGN.md §2):
+//! Architecture (paper §III-A "Network Structure"):
 //!
 //! ```text
 //! x [B, 6, T]  (normalised; channels acc x,y,z then gyro x,y,z)
@@ -13,10 +13,10 @@
 //! ```
 //!
 //! The paper gives no hidden sizes, dropout rate or clamp range; the defaults below are the
-//! sizes of the measured proof model in `rust-notes.md` §1.8 (FC1 = 256, FC2 = 128, dropout 0.1,
+//! sizes of the project's first measured model (FC1 = 256, FC2 = 128, dropout 0.1,
 //! LeakyReLU slope 0.01: 3,555,649 parameters at T = 1000), so the speed figures compare.
 //!
-//! # The `body` formulation (issue 14, DESIGN.md §7)
+//! # The `body` formulation (this project's, not the paper's)
 //!
 //! [`Formulation::Body`] adds three input channels, the gravity direction in the body frame at
 //! each sample (`x [B, 9, T]`, made by [`crate::body`]), and predicts the displacement in the
@@ -60,7 +60,8 @@ use crate::error::{ModelError, Result};
 /// Number of IMU channels: accelerometer x, y, z then gyroscope x, y, z.
 pub const IMU_CHANNELS: usize = 6;
 
-/// What the network is asked to predict, from what (DESIGN.md §7, issue 14).
+/// What the network is asked to predict, from what: the paper's world-frame displacement, or
+/// the body-frame displacement with the gravity direction as input.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Formulation {

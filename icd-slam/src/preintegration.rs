@@ -44,7 +44,7 @@ pub struct ImuNoise {
 
 impl ImuNoise {
     /// From Kalibr continuous-time densities at sample period `dt`, with the mapping that makes
-    /// VINS's covariance equal GTSAM's continuous one (vio-digest §1.4):
+    /// VINS's covariance equal GTSAM's continuous one (GTSAM `PreintegrationParams`, VINS `integration_base.h`):
     /// `ACC_N = σ_a·√(2/dt)`, `GYR_N = σ_g·√(2/dt)`, `ACC_W = σ_ba/√dt`, `GYR_W = σ_bg/√dt`.
     pub fn from_densities(d: &icd_data::ImuNoiseDensities) -> Self {
         let dt = 1.0 / d.rate_hz;
@@ -227,7 +227,7 @@ impl Preintegration {
         let e = id - wx * dt;
         let (dt2, dt3) = (dt * dt, dt * dt * dt);
 
-        // F (15×15), blocks as in vio-digest §1.4.
+        // F (15×15), blocks as in VINS-Fusion's `integration_base.h` `midPointIntegration`.
         let mut f = Matrix15::identity();
         f.fixed_view_mut::<3, 3>(O_P, O_R)
             .copy_from(&(-0.25 * r0 * a0x * dt2 - 0.25 * r1 * a1x * e * dt2));
@@ -377,7 +377,7 @@ mod tests {
     }
 
     /// Noise-free IMU from the closed-form trajectory reproduces the true relative motion over
-    /// 0.1 s of aggressive motion (issue bounds: 1e-4 rad, 1e-3 m/s, 1e-3 m).
+    /// 0.1 s of aggressive motion (required bounds: 1e-4 rad, 1e-3 m/s, 1e-3 m).
     #[test]
     fn noise_free_preintegration_matches_analytic_motion() {
         let tr = LissajousTrajectory::aggressive();
@@ -398,7 +398,8 @@ mod tests {
             assert!(rot_err < 1e-4, "rot {rot_err}");
             assert!(vel_err < 1e-3, "vel {vel_err}");
             assert!(pos_err < 1e-3, "pos {pos_err}");
-            // The midpoint scheme is in fact far better than the bounds (vio-digest §3.3).
+            // The midpoint scheme is in fact far better than those bounds (second order: the
+            // trapezoidal rule over each 1-ms step).
             assert!(
                 rot_err < 1e-6 && vel_err < 1e-4 && pos_err < 1e-5,
                 "{rot_err} {vel_err} {pos_err}"

@@ -27,7 +27,7 @@
 //! block at its mid rotation. Over a 1-s window the block error is O(|ω|·10 ms) ≈ 3 % of the
 //! covariance (tested against the full-rate VINS propagation), and the cost is ~1/10 of it: a
 //! full-rate 15×15 propagation of every 1-s window at the network's 10 Hz would be ten times the
-//! estimator's whole IMU integration (measured, BENCHMARKS.md, icd-slam, issue 12). Noise:
+//! estimator's whole IMU integration (measured: `examples/bench_window`, BENCHMARKS.md). Noise:
 //! VINS's per-sample `ACC_N`, `GYR_N` at sample period `dt` correspond to the continuous
 //! densities `q = N²·dt/2` (`ImuNoise::from_densities`), which is what the coarse blocks use.
 

@@ -2,7 +2,7 @@
 //!
 //! Burn's `AdamW` composes ~14 whole-tensor operations per parameter (each allocating and
 //! writing a full tensor: 13 MB for FC1 at T = 1000), which made the optimizer step a third of
-//! the training time (rust-notes §1.8: 20 ms of 65 ms per batch). This optimizer reads the
+//! the training time (measured: 20 ms of 65 ms per batch at T = 1000). This optimizer reads the
 //! parameter and its gradient once, updates the two moment buffers and the parameter in a
 //! single loop (split over the available cores for large tensors), and hands the parameter back
 //! to the autodiff device. The rule is PyTorch's `torch.optim.AdamW` (and Burn's):

@@ -1,4 +1,4 @@
-//! Training-time IMU augmentation (issue 14): per-window sensor-bias offsets, a tilt of the
+//! Training-time IMU augmentation (as TLIO's): per-window sensor-bias offsets, a tilt of the
 //! gravity direction the `body` formulation is given, optional white noise.
 //!
 //! The magnitudes of the `body` profile are TLIO's (Liu et al., RA-L 2020, §IV-C): bias offsets

@@ -255,7 +255,7 @@ fn variant_configs(samples: usize) -> Vec<(&'static str, IcdNetConfig)> {
     ]
 }
 
-/// Training-step time of each formulation (issue 14: `body` within 1.3× of `paper`) and batch-1
+/// Training-step time of each formulation (the target: `body` within 1.3× of `paper`) and batch-1
 /// inference latency, interleaved step by step so machine load hits all alike. A training step
 /// here is what the trainer does per batch: build the batch from normalised examples
 /// (`data::input_batch`; for `body` with the profile's augmentation and the gravity channels),

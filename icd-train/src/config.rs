@@ -8,7 +8,7 @@
 //!   patience 3) for demos.
 //! * `smoke`: tiny (4 epochs, phase 2 from epoch 3, FC 32/16, at most 64 training windows), for
 //!   tests and CI.
-//! * `body` (issue 14, DESIGN.md §7): the paper's schedule and network with the `body`
+//! * `body` (this project's formulation): the paper's schedule and network with the `body`
 //!   formulation (gravity direction in, displacement in the body frame at the window's end
 //!   out), TLIO's augmentation ([`AugmentationConfig::tlio`]), the exported epoch chosen by the
 //!   lowest calibrated validation NLL of the last phase ([`Selection`]) and the variance

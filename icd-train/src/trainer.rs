@@ -17,7 +17,7 @@
 //! batch; the checkpoint of the last completed epoch stays untouched. The export (weights +
 //! metadata) is the `best` checkpoint of the last phase.
 //!
-//! # Which epoch is exported, and the variance calibration (issue 14)
+//! # Which epoch is exported, and the variance calibration
 //!
 //! "Best" follows [`Selection`]: the lowest total validation loss (`paper`, as before: in
 //! phase 2 that loss is dominated by γ·NLL, which rises once σ shrinks below the validation
@@ -607,7 +607,7 @@ pub fn train(
 
     // Export the best checkpoint of the last phase (the last weights if none was recorded).
     let final_model = best_model.unwrap_or_else(|| model.valid());
-    // The variance scale on the validation windows (issue 14: s_k = mean(e_k²/σ²_k)).
+    // The variance scale on the validation windows, s_k = mean(e_k²/σ²_k) (the Gaussian ML scale).
     let val_windows = window_errors(&final_model, data, &data.validation, &plain)?;
     let scale = VarianceCalibration::fit(&val_windows.errors, &val_windows.variances);
     let variance_calibration = scale.map(|scale| VarianceCalibration {

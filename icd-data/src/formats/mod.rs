@@ -1,8 +1,8 @@
 //! File formats: strict readers (each error names file, line and problem) and atomic writers.
 //!
 //! Readers are hand-written line parsers rather than polars: polars' CSV reader silently shifts
-//! columns on a double space and cannot name the offending line (measured, see
-//! `../shared/reference/rust-notes.md` §3), and a 20-line tokenizer is as fast.
+//! columns on a double space and cannot name the offending line (measured on
+//! polars 0.55), and a 20-line tokenizer is as fast.
 //! Writers go through [`write_atomic`], so a crash or an error never leaves a partial file.
 //!
 //! This module also owns what every reader shares: the line tokenizer (`TextFile`,
