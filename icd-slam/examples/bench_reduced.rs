@@ -1,23 +1,32 @@
 //! Benchmark (not a test): one LM trial step's reduced-system solve on an 11-frame synthetic
 //! window shaped like the estimator's (IMU, ~160 landmarks, a MARGIN_OLD-shaped prior over the
 //! poses of frames 0–9 and the speed/biases of frame 0, NN velocity and smoothness factors).
-//! Compares the dense path this crate used before session 5 (reduced matrix `H_xx + λD − W·Wᵀ`
-//! with the full `W·Wᵀ`, 165×165 blocked Cholesky; re-implemented here) against
-//! `solve_schur_with` (new linearisation) and `solve_schur_cached` (a retry after a rejected
-//! step: same linearisation, larger λ).
-//! `cargo run --release -p icd-slam --example bench_reduced`.
+//! Compares a dense reduced solve (reduced matrix `H_xx + λD − W·Wᵀ` with the full `W·Wᵀ`,
+//! 165×165 blocked Cholesky of all 15n variables; the path the solver took before the
+//! structured factorisation of `reduced_system`, re-implemented here on the public
+//! `NormalEquations` and the `linalg` kernels) against `solve_schur_with` (new linearisation)
+//! and `solve_schur_cached` (a retry after a rejected step: same linearisation, larger λ).
+//! `cargo run --release -p icd-slam --features test-support --example bench_reduced`.
 use icd_slam::factors::FrameFactor;
 use icd_slam::factors::nn_velocity::VelocityFactor;
 use icd_slam::factors::prior::MarginalizationPrior;
 use icd_slam::factors::smoothness::SmoothnessFactor;
-use icd_slam::solver::bench::thread_cpu_s;
+use icd_slam::linalg::{LandmarkBlock, cholesky_in_place, cholesky_solve_in_place};
 use icd_slam::solver::testbed::{synthetic_window, window_problem};
-use icd_slam::solver::*;
+use icd_slam::solver::{
+    NormalEquations, SchurWorkspace, Variables, linearize, solve_schur_cached, solve_schur_with,
+};
 use icd_slam::state::{FRAME_DIM, FrameTangent};
 use nalgebra::{DMatrix, DVector, Vector3};
 
-/// The pre-session-5 solve: dense damped reduced matrix with the full `W·Wᵀ` on the pose rows,
-/// blocked Cholesky of all 15n variables.
+/// CPU time of the calling thread [s] (Linux `/proc/thread-self/schedstat`, first field in ns).
+fn thread_cpu_s() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    Some(s.split_whitespace().next()?.parse::<f64>().ok()? * 1e-9)
+}
+
+/// The dense solve: damped reduced matrix with the full `W·Wᵀ` on the pose rows, blocked
+/// Cholesky of all 15n variables.
 fn dense_reduced_solve(ne: &NormalEquations, lambda: f64, panel: &mut Vec<f64>) -> DVector<f64> {
     let dd = |x: f64| x.clamp(1e-6, 1e32);
     let (dim, n) = (ne.hxx.nrows(), ne.n_frames);

@@ -12,8 +12,10 @@
 //!    displacement factor (on [`window_preintegration`], the IMU over the network's window),
 //!    the paper's NN velocity and smoothness residuals, each with analytic Jacobians checked by
 //!    [`jacobian_check`].
-//! 5. [`solver`] — dense normal equations, landmark Schur elimination, Levenberg–Marquardt;
-//!    [`reduced_system`] factorises the reduced camera system (velocity/bias blocks first).
+//! 5. [`linalg`] — the dense kernels (Cholesky, SYRK, triangular solves, pivoted Cholesky) and
+//!    the landmark Schur block; [`reduced_system`] factorises the reduced camera system
+//!    (velocity/bias blocks first) with them; [`solver`] — problem types, linearisation, the
+//!    Schur step, Levenberg–Marquardt and dogleg, one file each.
 //! 6. [`marginalization`] — Schur complement onto the remaining states, prior with a frozen
 //!    linearisation point.
 //! 7. [`estimator`] — window, keyframes, triangulation, outlier rejection, sliding.
@@ -37,6 +39,7 @@ pub mod factors;
 pub mod geometry;
 pub mod initialization;
 pub mod jacobian_check;
+pub mod linalg;
 pub mod marginalization;
 pub mod network;
 pub mod preintegration;

@@ -8,7 +8,7 @@
 //! eliminates every landmark they contain and the given frames, and returns the prior on the
 //! remaining frames that those factors touch. It must not choose factors or slide the window.
 //!
-//! Steps (VINS numbering, §1.8 of vio-digest):
+//! Steps (numbered as in VINS `marginalization_factor.cpp`):
 //! 1–2. Evaluate the factors; Huber terms use the Ceres corrector (here: `√ρ'` scaling).
 //! 3. The linearisation point of the prior is the current estimate of the kept frames.
 //! 4–5. `A = Σ JᵀJ`, `b = Σ Jᵀr` (the solver's accumulation).
@@ -18,139 +18,31 @@
 //!    are formed: the others (in the estimator the velocity and biases of every kept frame but
 //!    the first, ~half of `A*`) are exactly zero in `A*` and `b*`.
 //! 7. VINS: `A* = V·S·Vᵀ`, eigenvalues ≤ 1e-8 dropped, `J = S^½·Vᵀ`, `r0 = S^−½·Vᵀ·b*`. Here
-//!    the same square root by pivoted Cholesky on those coordinates (`square_root_information`,
+//!    the same square root by pivoted Cholesky on those coordinates (`square_root_compressed`,
 //!    deviation noted there). When no pivot is dropped there, `JᵀJ = A*` and `Jᵀr0 = b*`, and
 //!    the prior keeps `A*`, `b*` as its normal equations instead of recomputing them from `J`.
 //! 8. Nothing to marginalize → no prior (VINS marks it invalid).
 
 use crate::SlamError;
 use crate::factors::prior::MarginalizationPrior;
-use crate::solver::{LandmarkBlock, Problem, Variables, linearize};
+use crate::linalg::{eliminate_landmarks, pivoted_cholesky_lower, pseudo_inverse};
+use crate::solver::{Problem, Variables, linearize};
 use crate::state::FRAME_DIM;
-use nalgebra::{DMatrix, DVector, Matrix6};
+use nalgebra::{DMatrix, DVector};
 
 /// Eigenvalue threshold of the pseudo-inverse and of the prior's square root (VINS `eps`).
 const EIG_EPS: f64 = 1e-8;
 
-/// Symmetric eigen pseudo-inverse (eigenvalues ≤ `EIG_EPS` treated as zero).
-fn pseudo_inverse(a: &DMatrix<f64>) -> DMatrix<f64> {
-    let sym = (a + a.transpose()) * 0.5;
-    let eig = sym.symmetric_eigen();
-    let inv = eig
-        .eigenvalues
-        .map(|l| if l > EIG_EPS { 1.0 / l } else { 0.0 });
-    &eig.eigenvectors * DMatrix::from_diagonal(&inv) * eig.eigenvectors.transpose()
-}
-
-/// Panel width of [`pivoted_cholesky_lower`].
-const PIVOT_PANEL: usize = 8;
-
-/// Symmetrically pivoted Cholesky factorisation `Pᵀ·S·P = L·Lᵀ` of a symmetric positive
-/// semi-definite `m × m` matrix, in place on its lower triangle, stopping at the first pivot
-/// `≤ EIG_EPS` (the largest remaining diagonal of the Schur complement: no direction with more
-/// information is left). Returns the pivot order (`perm[k]` = row of `S` eliminated k-th) and the
-/// rank; columns `0..rank` of `s` then hold `L` on and below the diagonal (rows in pivot order).
-///
-/// Blocked like LAPACK `dpstrf`: inside a panel of `PIVOT_PANEL` columns the pivots are chosen on
-/// the diagonal of the Schur complement (kept up to date by `work`, the squares of the panel's
-/// columns so far) and each column is computed left-looking from the panel's earlier columns;
-/// the trailing lower triangle then gets the whole panel at once, four columns per pass over
-/// each target column (contiguous slices of the column-major storage). Same factor as the
-/// textbook full-square version up to the summation order. The strict upper triangle is left
-/// stale.
-fn pivoted_cholesky_lower(s: &mut DMatrix<f64>) -> (Vec<usize>, usize) {
-    let m = s.nrows();
-    debug_assert_eq!(s.ncols(), m);
-    let mut perm: Vec<usize> = (0..m).collect();
-    let mut work = vec![0.0; m];
-    let data = s.as_mut_slice();
-    let mut k = 0;
-    while k < m {
-        let end = (k + PIVOT_PANEL).min(m);
-        work[k..].fill(0.0);
-        for j in k..end {
-            // First largest diagonal of the Schur complement (NaN never wins; all-NaN gives −∞
-            // and stops).
-            let (p, d) = (j..m).map(|i| (i, data[i * m + i] - work[i])).fold(
-                (j, f64::NEG_INFINITY),
-                |best, c| if c.1 > best.1 { c } else { best },
-            );
-            if !(d > EIG_EPS) {
-                return (perm, j);
-            }
-            if p != j {
-                swap_symmetric_lower(data, m, j, p);
-                perm.swap(j, p);
-                work.swap(j, p);
-            }
-            // Column j below the diagonal −= the panel's earlier columns (left-looking).
-            let (head, tail) = data.split_at_mut(j * m);
-            let col_j = &mut tail[j + 1..m];
-            for q in k..j {
-                let f = head[q * m + j];
-                if f != 0.0 {
-                    for (x, v) in col_j.iter_mut().zip(&head[q * m + j + 1..(q + 1) * m]) {
-                        *x -= v * f;
-                    }
-                }
-            }
-            let lkk = d.sqrt();
-            tail[j] = lkk;
-            for (x, w) in tail[j + 1..m].iter_mut().zip(&mut work[j + 1..]) {
-                *x /= lkk;
-                *w += *x * *x;
-            }
-        }
-        // Trailing lower triangle −= L21·L21ᵀ with L21 the panel's rows end..m.
-        let (head, tail) = data.split_at_mut(end * m);
-        let panel = &head[k * m..];
-        for t in end..m {
-            let col_t = &mut tail[(t - end) * m + t..(t - end + 1) * m];
-            let mut q = 0;
-            while q + 4 <= end - k {
-                let c = |i: usize| &panel[(q + i) * m + t..(q + i + 1) * m];
-                let (c0, c1, c2, c3) = (c(0), c(1), c(2), c(3));
-                let (f0, f1, f2, f3) = (c0[0], c1[0], c2[0], c3[0]);
-                for ((((x, a0), a1), a2), a3) in col_t.iter_mut().zip(c0).zip(c1).zip(c2).zip(c3) {
-                    *x -= a0 * f0 + a1 * f1 + a2 * f2 + a3 * f3;
-                }
-                q += 4;
-            }
-            for q in q..end - k {
-                let cq = &panel[q * m + t..(q + 1) * m];
-                let f = cq[0];
-                for (x, a) in col_t.iter_mut().zip(cq) {
-                    *x -= a * f;
-                }
-            }
-        }
-        k = end;
-    }
-    (perm, m)
-}
-
-/// Swaps rows and columns `k < p` of the symmetric matrix whose lower triangle is stored in
-/// `data` (column-major, `m × m`), including rows `k`, `p` of the factor columns `0..k`
-/// (LAPACK `dsyswapr` on the lower triangle).
-fn swap_symmetric_lower(data: &mut [f64], m: usize, k: usize, p: usize) {
-    debug_assert!(k < p && p < m);
-    for c in 0..k {
-        data.swap(c * m + k, c * m + p);
-    }
-    data.swap(k * m + k, p * m + p);
-    // (i, k) ↔ (p, i) for k < i < p; (p, k) maps onto itself.
-    for i in k + 1..p {
-        data.swap(k * m + i, i * m + p);
-    }
-    // (i, k) ↔ (i, p) for i > p.
-    for i in p + 1..m {
-        data.swap(k * m + i, p * m + i);
-    }
-}
-
 /// Square root of a compressed system: `s` (`m × m`, symmetric, lower triangle read) and `b` over
 /// the coordinates `cols` of an `n`-dim space; every other coordinate has exactly zero rows,
 /// columns and right-hand side. Returns `(J, r0, L-factor rank == m)` with `J` rank × n.
+///
+/// Deviation from VINS (step 7 of the module doc): VINS takes `J = S^½·Vᵀ` from an eigen
+/// decomposition and drops eigenvalues `≤ 1e-8`. Both are square roots of the same information
+/// (`JᵀJ` equal to round-off on the kept subspace) and `r0` gives the same `Jᵀr0`; the rank is
+/// detected from the Cholesky pivots (conditional information, `≥` the smallest kept eigenvalue)
+/// instead of the eigenvalues. The factorisation is ~n³/3 flops against the eigen solver's ~9n³
+/// (measured on the estimator's 150×150 systems: see BENCHMARKS.md).
 fn square_root_compressed(
     mut s: DMatrix<f64>,
     b: &[f64],
@@ -158,7 +50,7 @@ fn square_root_compressed(
     n: usize,
 ) -> Option<(DMatrix<f64>, DVector<f64>, bool)> {
     let m = s.nrows();
-    let (perm, rank) = pivoted_cholesky_lower(&mut s);
+    let (perm, rank) = pivoted_cholesky_lower(&mut s, EIG_EPS);
     if rank == 0 {
         return None;
     }
@@ -181,91 +73,6 @@ fn square_root_compressed(
     Some((jac, res, rank == m))
 }
 
-/// Square-root form `(J, r0)` with `JᵀJ = A*`, `Jᵀr0 = b*` (on the range of `A*`), by a
-/// symmetrically pivoted Cholesky factorisation `Pᵀ·A*·P = L·Lᵀ` that stops at the first pivot
-/// `≤ EIG_EPS`: `J = Lᵀ·Pᵀ` (rank × n), `r0 = L₁⁻¹·(Pᵀb*)₁` with `L₁` the leading triangle.
-/// `None` when no pivot exceeds the threshold (no information left).
-///
-/// Coordinates whose row, column and right-hand side are exactly zero (in the estimator: the
-/// velocity and biases of every kept frame but the first, ~half of `A*`) are dropped before the
-/// factorisation: their diagonal 0 never becomes a pivot and they never enter another entry's
-/// update, so the factor is the same as on the full matrix, for ~1/10 of the flops.
-///
-/// Deviation from VINS (step 7 of the module doc): VINS takes `J = S^½·Vᵀ` from an eigen
-/// decomposition and drops eigenvalues `≤ 1e-8`. Both are square roots of the same information
-/// (`JᵀJ` equal to round-off on the kept subspace) and `r0` gives the same `Jᵀr0`; the rank is
-/// detected from the Cholesky pivots (conditional information, `≥` the smallest kept eigenvalue)
-/// instead of the eigenvalues. The factorisation is ~n³/3 flops against the eigen solver's ~9n³
-/// (measured on the estimator's 150×150 systems: see BENCHMARKS.md).
-#[cfg(test)]
-fn square_root_information(
-    a: &DMatrix<f64>,
-    b: &DVector<f64>,
-) -> Option<(DMatrix<f64>, DVector<f64>)> {
-    let n = a.nrows();
-    let sym = (a + a.transpose()) * 0.5;
-    let cols: Vec<usize> = (0..n)
-        .filter(|&i| b[i] != 0.0 || sym.column(i).iter().any(|x| *x != 0.0))
-        .collect();
-    let s = DMatrix::from_fn(cols.len(), cols.len(), |r, c| sym[(cols[r], cols[c])]);
-    let bc: Vec<f64> = cols.iter().map(|&i| b[i]).collect();
-    square_root_compressed(s, &bc, &cols, n).map(|(j, r, _)| (j, r))
-}
-
-/// Eliminates every landmark (scalar Schur complement each; pseudo-inverse: landmarks with
-/// `H_ll ≤ EIG_EPS` carry no information and are skipped) from the frame system `h`, `b`.
-///
-/// The `H_xl·H_ll⁻¹·H_lx` terms are summed per frame pair in fixed-size 6×6 accumulators (upper
-/// pairs only) and subtracted from `h` once: a dynamic-matrix view per landmark and block
-/// costs more than the block product itself.
-fn eliminate_landmarks(
-    h: &mut DMatrix<f64>,
-    b: &mut DVector<f64>,
-    landmarks: &[LandmarkBlock],
-    n_frames: usize,
-) {
-    let n = n_frames;
-    let mut acc = vec![Matrix6::<f64>::zeros(); n * n];
-    let mut used = vec![false; n * n];
-    for lm in landmarks {
-        if lm.hll <= EIG_EPS {
-            continue;
-        }
-        let inv = 1.0 / lm.hll;
-        for (ka, (a, va)) in lm.hxl.iter().enumerate() {
-            let mut bs = b.fixed_rows_mut::<6>(a * FRAME_DIM);
-            bs -= va * (lm.gl * inv);
-            let wa = va * inv;
-            acc[a * n + a] += wa * va.transpose();
-            used[a * n + a] = true;
-            for (c, vc) in &lm.hxl[ka + 1..] {
-                // Block (lo, hi) of W·Vᵀ with lo < hi; (hi, lo) is its transpose.
-                let (lo, hi, blk) = if a < c {
-                    (*a, *c, wa * vc.transpose())
-                } else {
-                    (*c, *a, (vc * inv) * va.transpose())
-                };
-                acc[lo * n + hi] += blk;
-                used[lo * n + hi] = true;
-            }
-        }
-    }
-    for a in 0..n {
-        for c in a..n {
-            if !used[a * n + c] {
-                continue;
-            }
-            let blk = &acc[a * n + c];
-            let mut v = h.fixed_view_mut::<6, 6>(a * FRAME_DIM, c * FRAME_DIM);
-            v -= blk;
-            if c != a {
-                let mut v = h.fixed_view_mut::<6, 6>(c * FRAME_DIM, a * FRAME_DIM);
-                v -= blk.transpose();
-            }
-        }
-    }
-}
-
 /// Marginalizes `marg_frames` and every landmark of `problem` (all its projections must belong
 /// to landmarks being marginalized). Returns `Ok(None)` when the factors leave no information
 /// on any kept frame.
@@ -277,7 +84,7 @@ pub fn marginalize(
     let ne = linearize(problem, vars);
     let (mut h, mut b) = (ne.hxx, ne.gx);
     let n_frames = ne.n_frames;
-    eliminate_landmarks(&mut h, &mut b, &ne.landmarks, n_frames);
+    eliminate_landmarks(&mut h, &mut b, &ne.landmarks, n_frames, EIG_EPS);
     let dim = h.nrows();
     // Which rows and columns of h hold anything (NaN counts as something): OR of the magnitude
     // bits, which is zero exactly for ±0 (integer ops, so the scan vectorises).
@@ -352,7 +159,7 @@ pub fn marginalize(
     let mut a_star = gather(&ri, &ri);
     let bm = DVector::from_iterator(mi.len(), mi.iter().map(|&i| b[i]));
     let mut b_star = DVector::from_iterator(ri.len(), ri.iter().map(|&i| b[i]));
-    let w = &arm * pseudo_inverse(&amm);
+    let w = &arm * pseudo_inverse(&amm, EIG_EPS);
     a_star.gemm(-1.0, &w, &arm.transpose(), 1.0);
     b_star.gemv(-1.0, &w, &bm, 1.0);
     if !a_star
@@ -404,6 +211,32 @@ mod tests {
     use crate::solver::{SolverOptions, solve, solve_schur};
     use crate::state::{FrameState, FrameTangent};
     use rand::RngExt;
+
+    /// Square-root form `(J, r0)` with `JᵀJ = A*`, `Jᵀr0 = b*` (on the range of `A*`), by a
+    /// symmetrically pivoted Cholesky factorisation `Pᵀ·A*·P = L·Lᵀ` that stops at the first pivot
+    /// `≤ EIG_EPS`: `J = Lᵀ·Pᵀ` (rank × n), `r0 = L₁⁻¹·(Pᵀb*)₁` with `L₁` the leading triangle.
+    /// `None` when no pivot exceeds the threshold (no information left).
+    ///
+    /// Coordinates whose row, column and right-hand side are exactly zero (in the estimator: the
+    /// velocity and biases of every kept frame but the first, ~half of `A*`) are dropped before the
+    /// factorisation: their diagonal 0 never becomes a pivot and they never enter another entry's
+    /// update, so the factor is the same as on the full matrix, for ~1/10 of the flops.
+    ///
+    /// The square root of the full system `a`, `b` through [`square_root_compressed`] (the
+    /// marginalization entry point without the caller's compression).
+    fn square_root_information(
+        a: &DMatrix<f64>,
+        b: &DVector<f64>,
+    ) -> Option<(DMatrix<f64>, DVector<f64>)> {
+        let n = a.nrows();
+        let sym = (a + a.transpose()) * 0.5;
+        let cols: Vec<usize> = (0..n)
+            .filter(|&i| b[i] != 0.0 || sym.column(i).iter().any(|x| *x != 0.0))
+            .collect();
+        let s = DMatrix::from_fn(cols.len(), cols.len(), |r, c| sym[(cols[r], cols[c])]);
+        let bc: Vec<f64> = cols.iter().map(|&i| b[i]).collect();
+        square_root_compressed(s, &bc, &cols, n).map(|(j, r, _)| (j, r))
+    }
 
     /// A linear Gaussian factor on the non-rotation coordinates of some frames.
     fn linear_factor(
@@ -661,85 +494,6 @@ mod tests {
         assert!(square_root_information(&DMatrix::zeros(5, 5), &DVector::zeros(5)).is_none());
     }
 
-    /// The textbook version the lower-triangle factorisation replaces: full symmetric square
-    /// updated at every pivot, rows and columns swapped with nalgebra.
-    fn pivoted_cholesky_full_square(a: &DMatrix<f64>) -> (DMatrix<f64>, Vec<usize>, usize) {
-        let n = a.nrows();
-        let mut s = (a + a.transpose()) * 0.5;
-        let mut perm: Vec<usize> = (0..n).collect();
-        let mut rank = 0;
-        while rank < n {
-            let k = rank;
-            let (p, d) = (k..n)
-                .map(|i| (i, s[(i, i)]))
-                .fold(
-                    (k, f64::NEG_INFINITY),
-                    |best, c| if c.1 > best.1 { c } else { best },
-                );
-            if !(d > EIG_EPS) {
-                break;
-            }
-            s.swap_rows(k, p);
-            s.swap_columns(k, p);
-            perm.swap(k, p);
-            let lkk = d.sqrt();
-            s[(k, k)] = lkk;
-            for i in k + 1..n {
-                s[(i, k)] /= lkk;
-            }
-            for j in k + 1..n {
-                for i in k + 1..n {
-                    let v = s[(i, k)] * s[(j, k)];
-                    s[(i, j)] -= v;
-                }
-            }
-            rank += 1;
-        }
-        (s, perm, rank)
-    }
-
-    /// The in-place lower-triangle factorisation against (a) the full-square textbook version
-    /// (same pivots, same factor) and (b) nalgebra's Cholesky of the permuted matrix, on a
-    /// full-rank and a rank-deficient matrix.
-    #[test]
-    fn lower_triangle_pivoted_cholesky_matches_references() {
-        let mut g = rng(41);
-        for &(n, k) in &[(37usize, 60usize), (50, 23)] {
-            let bm = DMatrix::from_fn(n, k, |_, _| g.random_range(-1.0..1.0));
-            let mut a = &bm * bm.transpose();
-            // Spread the diagonal so that pivoting actually reorders.
-            for i in 0..n {
-                let f = 1.0 + 3.0 * g.random_range(0.0..1.0);
-                a.row_mut(i).scale_mut(f);
-                a.column_mut(i).scale_mut(f);
-            }
-            let mut s = (&a + a.transpose()) * 0.5;
-            let (perm, rank) = pivoted_cholesky_lower(&mut s);
-            let (s_ref, perm_ref, rank_ref) = pivoted_cholesky_full_square(&a);
-            assert_eq!((rank, &perm), (rank_ref, &perm_ref), "n={n} k={k}");
-            assert_eq!(rank, n.min(k));
-            for c in 0..rank {
-                for i in c..n {
-                    let (x, y) = (s[(i, c)], s_ref[(i, c)]);
-                    assert!(
-                        (x - y).abs() <= 1e-13 * y.abs().max(1.0),
-                        "L[{i},{c}] {x} {y}"
-                    );
-                }
-            }
-            if rank == n {
-                let ap = DMatrix::from_fn(n, n, |i, j| a[(perm[i], perm[j])]);
-                let l_ref = ap.cholesky().expect("positive definite").l();
-                let l = DMatrix::from_fn(n, n, |i, j| if i >= j { s[(i, j)] } else { 0.0 });
-                assert!((&l - &l_ref).norm() < 1e-11 * l_ref.norm());
-            }
-            // Pivots in non-increasing order (each the largest remaining conditional variance).
-            for c in 1..rank {
-                assert!(s[(c, c)] <= s[(c - 1, c - 1)] * (1.0 + 1e-12));
-            }
-        }
-    }
-
     /// Exactly-zero coordinates (the estimator's untouched velocity and bias blocks) are
     /// dropped before the factorisation: the square root equals the eigen one on the full
     /// matrix and has zero columns there.
@@ -850,7 +604,7 @@ mod tests {
             .collect();
         let sub =
             |r: &[usize], c: &[usize]| DMatrix::from_fn(r.len(), c.len(), |i, j| h[(r[i], c[j])]);
-        let hmm_pinv = pseudo_inverse(&sub(&m_idx, &m_idx));
+        let hmm_pinv = pseudo_inverse(&sub(&m_idx, &m_idx), EIG_EPS);
         let hrm = sub(&r_idx, &m_idx);
         let a_ref = sub(&r_idx, &r_idx) - &hrm * &hmm_pinv * hrm.transpose();
         let bm = DVector::from_fn(m_idx.len(), |i, _| b[m_idx[i]]);

@@ -6,7 +6,7 @@
 //! variables) first and every pose block (6 variables) last, and the solve with that factor.
 //! It must not build the normal equations or the landmark Schur complement (that is
 //! [`crate::solver`]'s job: it hands in `H_xx`, the damping and the landmark term of the pose
-//! rows).
+//! rows), and it does not depend on the solver: its kernels are those of [`crate::linalg`].
 //!
 //! Why this order: landmarks couple only pose blocks, so the pose part of `S` is dense, while the
 //! velocity/bias blocks are coupled only by IMU factors (frame `i` ↔ `i+1`), the NN velocity and
@@ -24,12 +24,13 @@
 //! `A` is factorised in 9×9 blocks, skipping the blocks that are zero in `H_xx` and stay zero in
 //! `L_A` (symbolic fill computed from the exact zero pattern, so any structure is handled; a
 //! dense `A` just costs more), `X` in 9-column panels, `X·Xᵀ` is one GEMM (lower block triangle
-//! only) and `L_C` the blocked [`crate::solver::cholesky_in_place`] of the 66×66 pose part.
+//! only) and `L_C` the blocked [`crate::linalg::cholesky_in_place`] of the 66×66 pose part.
 //! For the estimator's 11-frame windows this is ~3.5× fewer flops than the dense 165×165
 //! Cholesky. The factor is that of the same matrix, so the step equals the dense
 //! factorisation's to round-off (tests in `solver`).
 
-use crate::solver::{cholesky_in_place, cholesky_solve_in_place};
+use crate::linalg::block::{backward_block, chol_block, forward_block, right_solve_lt};
+use crate::linalg::{any_nonzero, cholesky_in_place, cholesky_solve_in_place, syrk_lower_prefix};
 use crate::state::FRAME_DIM;
 use nalgebra::{DMatrix, DVector, SMatrix, SVector};
 
@@ -41,40 +42,10 @@ pub const SB_DIM: usize = FRAME_DIM - POSE_DIM;
 type SbBlock = SMatrix<f64, SB_DIM, SB_DIM>;
 type SbVector = SVector<f64, SB_DIM>;
 
-/// Block-column width of the `X·Xᵀ` GEMMs (lower block triangle only).
-const PRODUCT_BLOCK: usize = 12;
-
 /// Row of `H_xx` of pose variable `r` (`6·frame + offset`).
 #[inline]
 pub fn pose_index(r: usize) -> usize {
     (r / POSE_DIM) * FRAME_DIM + r % POSE_DIM
-}
-
-/// `C[c.., c..] += alpha · M[c.., :k]·M[c.., :k]ᵀ` on the lower block triangle of `C` (block
-/// columns of [`PRODUCT_BLOCK`]; the upper part of each diagonal block is written too and is
-/// scratch), where block column `[c, c+cb)` uses only the first `k = leading(c + cb)` columns of
-/// `M`: the caller orders `M`'s columns so that the later ones are zero in rows `< c + cb`
-/// (their contribution to this block column would be exactly zero). One GEMM per block column:
-/// the symmetric product costs about half the full one, less with the prefix.
-pub fn syrk_lower_prefix(
-    c: &mut DMatrix<f64>,
-    alpha: f64,
-    m: &DMatrix<f64>,
-    leading: impl Fn(usize) -> usize,
-) {
-    let n = m.nrows();
-    let mut col = 0;
-    while col < n {
-        let cb = PRODUCT_BLOCK.min(n - col);
-        let k = leading(col + cb).min(m.ncols());
-        if k > 0 {
-            let rows = m.view((col, 0), (n - col, k));
-            let cols_t = m.view((col, 0), (cb, k)).transpose();
-            let mut target = c.view_mut((col, col), (n - col, cb));
-            target.gemm(alpha, &rows, &cols_t, 1.0);
-        }
-        col += cb;
-    }
 }
 
 /// Cholesky factor of the permuted reduced system, with the buffers it reuses.
@@ -338,90 +309,5 @@ impl ReducedFactor {
             b.fixed_rows_mut::<SB_DIM>(f * FRAME_DIM + POSE_DIM)
                 .copy_from(&ys.fixed_rows::<SB_DIM>(f * SB_DIM));
         }
-    }
-}
-
-/// Whether any entry is not `±0.0` (NaN counts as non-zero): an OR of the bit patterns without
-/// the sign bit, branch-free so that it vectorises (a compare per entry does not).
-#[inline]
-fn any_nonzero(v: &[f64]) -> bool {
-    v.iter().fold(0u64, |acc, x| acc | (x.to_bits() << 1)) != 0
-}
-
-/// `y += a·x` on equal-length slices.
-#[inline]
-fn axpy(y: &mut [f64], a: f64, x: &[f64]) {
-    for (yi, xi) in y.iter_mut().zip(x) {
-        *yi += a * xi;
-    }
-}
-
-/// In-place Cholesky of a 9×9 block (lower triangle read and written; the strict upper
-/// triangle is zeroed so the block can be used as `L` in products). `false` on a pivot that is
-/// not positive and finite.
-fn chol_block(a: &mut SbBlock) -> bool {
-    for j in 0..SB_DIM {
-        let mut d = a[(j, j)];
-        for k in 0..j {
-            d -= a[(j, k)] * a[(j, k)];
-        }
-        if !(d > 0.0 && d.is_finite()) {
-            return false;
-        }
-        let d = d.sqrt();
-        a[(j, j)] = d;
-        for i in j + 1..SB_DIM {
-            let mut v = a[(i, j)];
-            for k in 0..j {
-                v -= a[(i, k)] * a[(j, k)];
-            }
-            a[(i, j)] = v / d;
-        }
-        for i in 0..j {
-            a[(i, j)] = 0.0;
-        }
-    }
-    true
-}
-
-/// `M ← M·L⁻ᵀ` on rows `r0..rows` of a column-major `M` with `rows` rows and 9 columns
-/// (`m.len() = 9·rows`) and the 9×9 lower-triangular `l`: column `c` of the result is
-/// `(M[:, c] − Σ_{d<c} L[c, d]·result[:, d]) / L[c, c]` (contiguous axpys).
-fn right_solve_lt(l: &SbBlock, m: &mut [f64], rows: usize, r0: usize) {
-    for c in 0..SB_DIM {
-        let (done, rest) = m.split_at_mut(c * rows);
-        let col = &mut rest[r0..rows];
-        for d in 0..c {
-            let f = l[(c, d)];
-            if f != 0.0 {
-                axpy(col, -f, &done[d * rows + r0..(d + 1) * rows]);
-            }
-        }
-        let inv = 1.0 / l[(c, c)];
-        for v in col.iter_mut() {
-            *v *= inv;
-        }
-    }
-}
-
-/// `v ← L⁻¹·v` for a 9×9 lower-triangular `L`.
-fn forward_block(l: &SbBlock, v: &mut SbVector) {
-    for i in 0..SB_DIM {
-        let mut s = v[i];
-        for k in 0..i {
-            s -= l[(i, k)] * v[k];
-        }
-        v[i] = s / l[(i, i)];
-    }
-}
-
-/// `v ← L⁻ᵀ·v` for a 9×9 lower-triangular `L`.
-fn backward_block(l: &SbBlock, v: &mut SbVector) {
-    for i in (0..SB_DIM).rev() {
-        let mut s = v[i];
-        for k in i + 1..SB_DIM {
-            s -= l[(k, i)] * v[k];
-        }
-        v[i] = s / l[(i, i)];
     }
 }

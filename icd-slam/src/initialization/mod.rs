@@ -1,7 +1,8 @@
 //! Visual-inertial initialization without ground truth.
 //!
 //! Owns a closed-form linear initializer (Martinelli 2014; Kaiser, Martinelli, Fontana &
-//! Scaramuzza, RA-L 2017) instead of VINS's SfM + `VisualIMUAlignment` (vio-digest §1.9):
+//! Scaramuzza, RA-L 2017) instead of VINS's SfM + `VisualIMUAlignment`
+//! (`initial/initial_aligment.cpp`):
 //! rotations between frames come from gyroscope preintegration, so with frame 0 as the origin
 //! every frame position is linear in the unknown initial velocity `v₀` and gravity `g`:
 //! `p_k = v₀·t_k + ½g·t_k² + S_k`, `S_k = Σ_{m<k} R_m·δp_m + (t_k − t_{m+1})·R_m·δv_m`. A
@@ -50,18 +51,16 @@
 //! It must not touch the sliding window: it returns states the estimator is initialized with.
 
 use crate::SlamError;
-use crate::factors::FrameFactor;
-use crate::factors::imu::ImuFactor;
-use crate::factors::prior::MarginalizationPrior;
-use crate::factors::projection::{Extrinsics, ProjectionFactor};
+use crate::factors::projection::Extrinsics;
 use crate::geometry::{gravity_aligned_rotation, skew};
 use crate::preintegration::Preintegration;
-use crate::solver::{Problem, SolveSummary, SolverOptions, Termination, Variables, solve};
-use crate::state::FRAME_DIM;
 use crate::state::FrameState;
 use icd_data::{CameraFrame, GRAVITY_M_S2};
 use nalgebra::{Matrix3, Matrix6, SMatrix, UnitQuaternion, Vector3, Vector6};
 use std::collections::HashMap;
+
+mod refine;
+pub use refine::{RefineOptions, Refined, refine_bundle_adjustment};
 
 /// Minimum frames in which a feature must be seen to enter the initializer.
 const MIN_FEATURE_OBS: usize = 3;
@@ -316,6 +315,11 @@ pub fn closed_form_init(
 }
 
 /// As [`closed_form_init`] with explicit options.
+///
+/// Steps: the observations per feature ([`observations_by_feature`]); gyroscope bias and
+/// outlier rounds ([`bias_and_inliers`]); the linear `(v₀, g)` with its gates
+/// ([`linear_solution`]); VINS `RefineGravity` ([`refine_gravity`]); the gravity-aligned states
+/// and tracks ([`aligned_states`], [`aligned_tracks`]).
 pub fn closed_form_init_with(
     frames: &[CameraFrame],
     pre: &[Preintegration],
@@ -329,6 +333,32 @@ pub fn closed_form_init_with(
             pre.len()
         )));
     }
+    let obs = observations_by_feature(frames);
+    let mut mask: Vec<Vec<bool>> = obs.iter().map(|o| vec![true; o.len()]).collect();
+    let (bg, rejected) = bias_and_inliers(&obs, &mut mask, pre, ext, opts);
+    let chain = imu_chain(pre, &bg);
+    let sys = build_system(&obs, &mask, &chain, ext);
+    let lin = linear_solution(&sys, opts)?;
+    let (v0, g) = refine_gravity(&sys.a_zz, &sys.b_z, lin.g)?;
+    // Rotate so that gravity is −z (up = −g) with zero yaw at frame 0 (VINS `g2R`).
+    let r_align =
+        gravity_aligned_rotation(&(-g)).ok_or_else(|| SlamError::Input("zero gravity".into()))?;
+    Ok(InitResult {
+        states: aligned_states(frames, &chain, &v0, &g, &bg, &r_align),
+        linear_gravity_norm: lin.linear_gravity_norm,
+        features_used: sys.features,
+        observations_used: sys.observations,
+        observations_rejected: rejected,
+        gyro_bias: bg,
+        tilt_sigma_rad: lin.tilt_sigma_rad,
+        velocity_sigma_m_s: lin.velocity_sigma_m_s,
+        tracks: aligned_tracks(&obs, &mask, &sys, &v0, &g, &r_align),
+    })
+}
+
+/// Observations per feature seen in at least `MIN_FEATURE_OBS` frames: `(frame index,
+/// normalised [x, y, 1])`, frames in order, features by ascending id (deterministic order).
+fn observations_by_feature(frames: &[CameraFrame]) -> Vec<Vec<(usize, Vector3<f64>)>> {
     // Observations per feature id (sorted ids: deterministic order).
     let mut by_id: HashMap<u64, Vec<(usize, Vector3<f64>)>> = HashMap::new();
     for (k, f) in frames.iter().enumerate() {
@@ -347,12 +377,21 @@ pub fn closed_form_init_with(
         .filter(|id| by_id[id].len() >= MIN_FEATURE_OBS)
         .collect();
     ids.sort_unstable();
-    let obs: Vec<Vec<(usize, Vector3<f64>)>> = ids
-        .iter()
+    ids.iter()
         .map(|id| by_id.remove(id).expect("key listed"))
-        .collect();
-    let mut mask: Vec<Vec<bool>> = obs.iter().map(|o| vec![true; o.len()]).collect();
+        .collect()
+}
 
+/// Gyroscope bias and inlier mask: the bias estimate ([`estimate_gyro_bias`], if enabled),
+/// then with an outlier threshold one round of [`reject_outliers`] and the bias again. Returns
+/// the bias and the number of observations dropped.
+fn bias_and_inliers(
+    obs: &[Vec<(usize, Vector3<f64>)>],
+    mask: &mut [Vec<bool>],
+    pre: &[Preintegration],
+    ext: &Extrinsics,
+    opts: &InitOptions,
+) -> (Vector3<f64>, usize) {
     let mut bg = Vector3::zeros();
     let mut rejected = 0usize;
     // Two rounds: bias, then outliers against the biased-corrected solution, then bias again.
@@ -363,7 +402,7 @@ pub fn closed_form_init_with(
     };
     for round in 0..rounds {
         if opts.estimate_gyro_bias {
-            bg = estimate_gyro_bias(&obs, &mask, pre, ext, bg);
+            bg = estimate_gyro_bias(obs, mask, pre, ext, bg);
         }
         if round + 1 == rounds {
             break;
@@ -371,43 +410,75 @@ pub fn closed_form_init_with(
         let Some(thr) = opts.outlier_angle_rad else {
             break;
         };
-        let chain = imu_chain(pre, &bg);
-        let sys = build_system(&obs, &mask, &chain, ext);
-        let Some((z, _)) = sys.solve() else { break };
-        let v0: Vector3<f64> = z.fixed_rows::<3>(0).into_owned();
-        let g: Vector3<f64> = z.fixed_rows::<3>(3).into_owned();
-        for ((o, m), e) in obs.iter().zip(mask.iter_mut()).zip(&sys.elim) {
-            let Some((a_ff_inv, a_fz, b_f)) = e else {
-                continue;
+        let Some(dropped) = reject_outliers(obs, mask, pre, &bg, ext, thr) else {
+            break;
+        };
+        rejected += dropped;
+    }
+    (bg, rejected)
+}
+
+/// Drops the observations more than `thr` off the ray to their point in the linear solution at
+/// gyroscope bias `bg` (a point behind the camera is an outlier). Returns how many were dropped,
+/// `None` if the system is singular.
+fn reject_outliers(
+    obs: &[Vec<(usize, Vector3<f64>)>],
+    mask: &mut [Vec<bool>],
+    pre: &[Preintegration],
+    bg: &Vector3<f64>,
+    ext: &Extrinsics,
+    thr: f64,
+) -> Option<usize> {
+    let mut rejected = 0usize;
+    let chain = imu_chain(pre, bg);
+    let sys = build_system(obs, mask, &chain, ext);
+    let (z, _) = sys.solve()?;
+    let v0: Vector3<f64> = z.fixed_rows::<3>(0).into_owned();
+    let g: Vector3<f64> = z.fixed_rows::<3>(3).into_owned();
+    for ((o, m), e) in obs.iter().zip(mask.iter_mut()).zip(&sys.elim) {
+        let Some((a_ff_inv, a_fz, b_f)) = e else {
+            continue;
+        };
+        let x = a_ff_inv * (b_f - a_fz * z);
+        for (&(k, b), keep) in o.iter().zip(m.iter_mut()) {
+            let tk = chain.t[k];
+            let centre = chain.s[k] + chain.rot[k] * ext.tic + v0 * tk + 0.5 * g * tk * tk;
+            let u = (chain.rot[k] * (ext.ric * b)).normalize();
+            let ray = x - centre;
+            // Angle between the observed bearing and the ray to the point (behind = outlier).
+            let ang = if ray.dot(&u) > 0.0 {
+                u.cross(&ray).norm().atan2(u.dot(&ray))
+            } else {
+                std::f64::consts::PI
             };
-            let x = a_ff_inv * (b_f - a_fz * z);
-            for (&(k, b), keep) in o.iter().zip(m.iter_mut()) {
-                let tk = chain.t[k];
-                let centre = chain.s[k] + chain.rot[k] * ext.tic + v0 * tk + 0.5 * g * tk * tk;
-                let u = (chain.rot[k] * (ext.ric * b)).normalize();
-                let ray = x - centre;
-                // Angle between the observed bearing and the ray to the point (behind = outlier).
-                let ang = if ray.dot(&u) > 0.0 {
-                    u.cross(&ray).norm().atan2(u.dot(&ray))
-                } else {
-                    std::f64::consts::PI
-                };
-                if *keep && ang > thr {
-                    *keep = false;
-                    rejected += 1;
-                }
+            if *keep && ang > thr {
+                *keep = false;
+                rejected += 1;
             }
         }
     }
-    let chain = imu_chain(pre, &bg);
-    let sys = build_system(&obs, &mask, &chain, ext);
+    Some(rejected)
+}
+
+/// The unconstrained linear solution's gravity with its quality numbers.
+struct LinearSolution {
+    g: Vector3<f64>,
+    linear_gravity_norm: f64,
+    tilt_sigma_rad: f64,
+    velocity_sigma_m_s: f64,
+}
+
+/// Solves the reduced system for `(v₀, g)` and applies the gates, in this order: enough
+/// features, an observable system (`MIN_RELATIVE_EIGENVALUE`), the gravity norm
+/// (`MAX_GRAVITY_NORM_ERROR`) and the uncertainty limits of `opts`.
+fn linear_solution(sys: &System, opts: &InitOptions) -> Result<LinearSolution, SlamError> {
     let used = sys.features;
     if used < MIN_FEATURES {
         return Err(SlamError::Input(format!(
             "initialization: only {used} features seen in ≥ {MIN_FEATURE_OBS} frames with parallax"
         )));
     }
-    let (a_zz, b_z) = (sys.a_zz, sys.b_z);
+    let a_zz = sys.a_zz;
     let eig = a_zz.symmetric_eigenvalues();
     if !(eig.min() > MIN_RELATIVE_EIGENVALUE * eig.max()) {
         return Err(SlamError::Input(
@@ -417,8 +488,7 @@ pub fn closed_form_init_with(
     let (z, cost) = sys
         .solve()
         .ok_or_else(|| SlamError::LinearSolve("initialization system".into()))?;
-    let mut v0: Vector3<f64> = z.fixed_rows::<3>(0).into_owned();
-    let mut g: Vector3<f64> = z.fixed_rows::<3>(3).into_owned();
+    let g: Vector3<f64> = z.fixed_rows::<3>(3).into_owned();
     let linear_gravity_norm = g.norm();
     // Uncertainty: residual variance per scalar row (a cross product has rank 2) times A⁻¹.
     let dof = (2 * sys.observations).saturating_sub(3 * used + 6).max(1) as f64;
@@ -446,7 +516,23 @@ pub fn closed_form_init_with(
             "initialization: solution too uncertain (tilt σ {tilt_sigma_rad:.4} rad, velocity σ {velocity_sigma_m_s:.3} m/s)"
         )));
     }
-    // RefineGravity: g = G·normalize(g₀ + B·w), four times.
+    Ok(LinearSolution {
+        g,
+        linear_gravity_norm,
+        tilt_sigma_rad,
+        velocity_sigma_m_s,
+    })
+}
+
+/// VINS `RefineGravity` (`initial_aligment.cpp`): `g = G·normalize(g₀ + B·w)` on the tangent
+/// plane of the current direction, four times, re-solving `v₀` with it. Returns `(v₀, g)`.
+fn refine_gravity(
+    a_zz: &Matrix6<f64>,
+    b_z: &Vector6<f64>,
+    g_linear: Vector3<f64>,
+) -> Result<(Vector3<f64>, Vector3<f64>), SlamError> {
+    let mut v0 = Vector3::zeros();
+    let mut g = g_linear;
     for _ in 0..4 {
         let g0 = g.normalize() * GRAVITY_M_S2;
         let tmp = if g0.normalize().x.abs() < 0.9 {
@@ -473,16 +559,24 @@ pub fn closed_form_init_with(
         v0 = y.fixed_rows::<3>(0).into_owned();
         g = (g0 + b1 * y[3] + b2 * y[4]).normalize() * GRAVITY_M_S2;
     }
-    // Rotate so that gravity is −z (up = −g) with zero yaw at frame 0.
-    let r_align =
-        gravity_aligned_rotation(&(-g)).ok_or_else(|| SlamError::Input("zero gravity".into()))?;
-    let (rot, t, s, vsum) = (&chain.rot, &chain.t, &chain.s, &chain.vsum);
+    Ok((v0, g))
+}
+
+/// The eliminated feature points at the solution `(v₀, g)`, rotated by `r_align`, with their
+/// inlier observations (back-substitution `X_f = A_ff⁻¹·(b_f − A_fz·z)`).
+fn aligned_tracks(
+    obs: &[Vec<(usize, Vector3<f64>)>],
+    mask: &[Vec<bool>],
+    sys: &System,
+    v0: &Vector3<f64>,
+    g: &Vector3<f64>,
+    r_align: &UnitQuaternion<f64>,
+) -> Vec<InitTrack> {
     let mut z_final = Vector6::zeros();
-    z_final.fixed_rows_mut::<3>(0).copy_from(&v0);
-    z_final.fixed_rows_mut::<3>(3).copy_from(&g);
-    let tracks = obs
-        .iter()
-        .zip(&mask)
+    z_final.fixed_rows_mut::<3>(0).copy_from(v0);
+    z_final.fixed_rows_mut::<3>(3).copy_from(g);
+    obs.iter()
+        .zip(mask)
         .zip(&sys.elim)
         .filter_map(|((o, m), e)| {
             let (a_ff_inv, a_fz, b_f) = e.as_ref()?;
@@ -497,8 +591,22 @@ pub fn closed_form_init_with(
                     .collect(),
             })
         })
-        .collect();
-    let states = (0..n)
+        .collect()
+}
+
+/// One state per frame from the solution `(v₀, g)`: `p_k = v₀·t_k + ½g·t_k² + S_k`,
+/// `v_k = v₀ + g·t_k + V_k`, rotated by `r_align`; gyroscope bias `bg`, accelerometer bias zero.
+fn aligned_states(
+    frames: &[CameraFrame],
+    chain: &ImuChain,
+    v0: &Vector3<f64>,
+    g: &Vector3<f64>,
+    bg: &Vector3<f64>,
+    r_align: &UnitQuaternion<f64>,
+) -> Vec<FrameState> {
+    let (v0, g, bg) = (*v0, *g, *bg);
+    let (rot, t, s, vsum) = (&chain.rot, &chain.t, &chain.s, &chain.vsum);
+    (0..frames.len())
         .map(|k| {
             let p = v0 * t[k] + 0.5 * g * t[k] * t[k] + s[k];
             let v = v0 + g * t[k] + vsum[k];
@@ -511,199 +619,7 @@ pub fn closed_form_init_with(
                 ..FrameState::identity(frames[k].t_s)
             }
         })
-        .collect();
-    Ok(InitResult {
-        states,
-        linear_gravity_norm,
-        features_used: used,
-        observations_used: sys.observations,
-        observations_rejected: rejected,
-        gyro_bias: bg,
-        tilt_sigma_rad,
-        velocity_sigma_m_s,
-        tracks,
-    })
-}
-
-/// Settings of [`refine_bundle_adjustment`].
-#[derive(Debug, Clone, Copy, serde::Serialize, serde::Deserialize)]
-pub struct RefineOptions {
-    /// Projection σ on the normalised plane (the estimator's).
-    pub projection_sigma: f64,
-    /// Huber threshold on the whitened projection residual (the estimator's).
-    pub huber: f64,
-    /// LM iterations (each attempted step counts).
-    pub max_iterations: usize,
-    /// σ of the prior on frame 0 that fixes the gauge: position [m] and yaw [rad] tight, tilt,
-    /// velocity and biases loose (they are what the refinement is for).
-    pub gauge_sigma: f64,
-    pub tilt_sigma_rad: f64,
-    pub velocity_sigma_m_s: f64,
-    pub accel_bias_sigma_m_s2: f64,
-    pub gyro_bias_sigma_rad_s: f64,
-}
-
-impl Default for RefineOptions {
-    fn default() -> Self {
-        // Bias σ: 0.2 m/s² and 0.1 rad/s, about the MPU-6500-class turn-on tolerances (3σ 0.6
-        // m/s², 0.09 rad/s), so the prior only regularises.
-        Self {
-            projection_sigma: 1.5 / 460.0,
-            huber: 1.0,
-            max_iterations: 30,
-            gauge_sigma: 1e-3,
-            tilt_sigma_rad: 1.0,
-            velocity_sigma_m_s: 10.0,
-            accel_bias_sigma_m_s2: 0.2,
-            gyro_bias_sigma_rad_s: 0.1,
-        }
-    }
-}
-
-/// What the refinement returns.
-#[derive(Debug, Clone)]
-pub struct Refined {
-    pub states: Vec<FrameState>,
-    pub summary: SolveSummary,
-    /// RMS reprojection error of the projections at the solution [normalised-plane units].
-    pub reprojection_rms: f64,
-    pub projections: usize,
-}
-
-/// Visual-inertial bundle adjustment over the initializer's buffer (the role of VINS's
-/// `GlobalSFM` bundle adjustment + the first window optimisation): IMU factors between
-/// consecutive frames (repropagated at the estimated gyroscope bias), inverse-depth
-/// projections anchored at each track's first observation (Huber), a prior on frame 0 that
-/// fixes position and yaw. The closed form minimises an algebraic error whose weight grows with
-/// depth; this replaces it by the reprojection error, and frees both biases.
-pub fn refine_bundle_adjustment(
-    init: &InitResult,
-    pre: &[Preintegration],
-    ext: &Extrinsics,
-    opts: &RefineOptions,
-) -> Result<Refined, SlamError> {
-    let n = init.states.len();
-    if pre.len() + 1 != n {
-        return Err(SlamError::Input(format!(
-            "refinement needs n−1 = {} preintegrations, got {}",
-            n - 1,
-            pre.len()
-        )));
-    }
-    let pre: Vec<Preintegration> = pre
-        .iter()
-        .map(|p| {
-            let mut p = p.clone();
-            p.repropagate(Vector3::zeros(), init.gyro_bias);
-            p
-        })
-        .collect();
-    let s0 = init.states[0];
-    let mut sig = [0.0; FRAME_DIM];
-    for (k, v) in sig.iter_mut().enumerate() {
-        *v = [
-            opts.gauge_sigma,
-            opts.gauge_sigma,
-            opts.velocity_sigma_m_s,
-            opts.accel_bias_sigma_m_s2,
-            opts.gyro_bias_sigma_rad_s,
-        ][k / 3];
-    }
-    let prior = MarginalizationPrior::from_state_prior(0, s0, &sig);
-    // Rotation block in world axes (as `Estimator::initialize`): tilt loose, yaw tight.
-    let mut jac = prior.jacobian.clone();
-    let w = Matrix3::from_diagonal(&Vector3::new(
-        1.0 / opts.tilt_sigma_rad,
-        1.0 / opts.tilt_sigma_rad,
-        1.0 / opts.gauge_sigma,
-    ));
-    jac.view_mut((3, 3), (3, 3))
-        .copy_from(&(w * s0.q.to_rotation_matrix().into_inner()));
-    let prior =
-        MarginalizationPrior::new(prior.slots, prior.linearization_point, jac, prior.residual);
-    let mut frame_factors: Vec<Box<dyn FrameFactor + '_>> = vec![Box::new(prior)];
-    for (k, p) in pre.iter().enumerate() {
-        if let Some(f) = ImuFactor::new(k, k + 1, p) {
-            frame_factors.push(Box::new(f));
-        }
-    }
-    let sqrt_info = 1.0 / opts.projection_sigma;
-    let mut projections = Vec::new();
-    let mut inv_depths = Vec::new();
-    for tr in &init.tracks {
-        let Some(&(a, pts_a)) = tr.obs.first() else {
-            continue;
-        };
-        if tr.obs.len() < MIN_FEATURE_OBS {
-            continue;
-        }
-        let st = &init.states[a];
-        let r_wc = st.q.to_rotation_matrix().into_inner() * ext.ric;
-        let pc = r_wc.transpose() * (tr.point_w - (st.q * ext.tic + st.p));
-        if !(pc.z > 0.1) {
-            continue;
-        }
-        let lm = inv_depths.len();
-        inv_depths.push(1.0 / pc.z);
-        for &(j, pts_j) in &tr.obs[1..] {
-            projections.push(ProjectionFactor {
-                i: a,
-                j,
-                landmark: lm,
-                pts_i: pts_a,
-                pts_j,
-                sqrt_info,
-            });
-        }
-    }
-    if inv_depths.len() < MIN_FEATURES {
-        return Err(SlamError::Input(format!(
-            "refinement: only {} features in front of the cameras",
-            inv_depths.len()
-        )));
-    }
-    let problem = Problem {
-        frame_factors,
-        projections,
-        extrinsics: *ext,
-        huber: Some(opts.huber),
-    };
-    let mut vars = Variables {
-        frames: init.states.clone(),
-        inv_depths,
-    };
-    let solver = SolverOptions {
-        max_iterations: opts.max_iterations,
-        max_time_s: f64::INFINITY,
-        ..SolverOptions::default()
-    };
-    let summary = solve(&problem, &mut vars, &solver);
-    if summary.termination == Termination::Failed || !vars.frames.iter().all(|f| f.is_finite()) {
-        return Err(SlamError::Diverged(format!(
-            "initial bundle adjustment: {:?}",
-            summary.termination
-        )));
-    }
-    let mut sq = 0.0;
-    let mut cnt = 0usize;
-    for p in &problem.projections {
-        if let Some(r) = p.residual(
-            &vars.frames[p.i],
-            &vars.frames[p.j],
-            vars.inv_depths[p.landmark],
-            ext,
-        ) {
-            sq += (r / sqrt_info).norm_squared();
-            cnt += 1;
-        }
-    }
-    let reprojection_rms = (sq / cnt.max(1) as f64).sqrt();
-    Ok(Refined {
-        states: vars.frames,
-        summary,
-        reprojection_rms,
-        projections: cnt,
-    })
+        .collect()
 }
 
 #[cfg(test)]
