@@ -140,7 +140,7 @@ impl DoglegCache {
     }
 }
 
-/// Traditional dogleg (see [`TrustRegionStrategy::Dogleg`]), following Ceres's
+/// Traditional dogleg (see [`super::TrustRegionStrategy::Dogleg`]), following Ceres's
 /// `TrustRegionMinimizer` + `DoglegStrategy`: radius `½·min(r, ‖y‖)` on a rejected step (Ceres:
 /// `½·r`; see the comment there; the next step reuses the cached Gauss–Newton step and Cauchy
 /// point), radius `max(r, 3‖y‖)` when `ρ > 0.75`,

@@ -11,7 +11,7 @@ use super::schur::{SchurWorkspace, solve_schur_cached};
 use super::trust_region::TrustRegionRun;
 use super::{Problem, SolveSummary, SolverOptions, Termination, Variables, apply_step_into};
 
-/// Levenberg–Marquardt (see [`TrustRegionStrategy::LevenbergMarquardt`]).
+/// Levenberg–Marquardt (see [`super::TrustRegionStrategy::LevenbergMarquardt`]).
 pub(super) fn solve_lm(
     problem: &Problem,
     vars: &mut Variables,

@@ -22,7 +22,7 @@ pub struct NormalEquations {
     pub landmarks: Vec<LandmarkBlock>,
     pub cost: f64,
     /// Which linearisation this is: unique in the process, renewed by every
-    /// [`linearize_into`]. [`solve_schur_cached`] keys its landmark term on it, so code that
+    /// [`linearize_into`]. [`super::solve_schur_cached`] keys its landmark term on it, so code that
     /// edits the public fields afterwards must call [`Self::mark_changed`].
     pub(super) generation: u64,
 }

@@ -46,7 +46,7 @@ pub struct SolverOptions {
     pub strategy: TrustRegionStrategy,
 }
 
-/// Trust-region strategy of [`solve`].
+/// Trust-region strategy of [`super::solve`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum TrustRegionStrategy {
