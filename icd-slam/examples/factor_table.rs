@@ -21,10 +21,11 @@
 use anyhow::{Context, Result, bail};
 use clap::Parser;
 use icd_slam::estimator::NnFactorConfig;
-use icd_slam::factors::nn_velocity::{
-    MeasurementFrame, OracleKind, OracleVelocitySource, VelocityMeasurementSource,
+use icd_slam::measurement::{MeasurementFrame, OracleKind};
+use icd_slam::runner::{
+    Mode, ModeSource, NnAnchoring, OracleSpec, RunConfig, SourceSpec, deterministic,
+    parse_blackout, run_sequence,
 };
-use icd_slam::runner::{Mode, NnAnchoring, RunConfig, deterministic, run_sequence};
 use std::fmt::Write as _;
 use std::path::PathBuf;
 use std::sync::Mutex;
@@ -121,13 +122,7 @@ fn main() -> Result<()> {
                 .with_context(|| format!("unknown variant {v:?} (one of {VARIANTS:?})"))
         })
         .collect::<Result<_>>()?;
-    let blackout = match a.blackout.as_deref() {
-        None => None,
-        Some(s) => {
-            let (x, y) = s.split_once(':').context("--blackout START:END")?;
-            Some((x.trim().parse::<f64>()?, y.trim().parse::<f64>()?))
-        }
-    };
+    let blackout = a.blackout.as_deref().map(parse_blackout).transpose()?;
     let starts: Vec<bool> = a
         .starts
         .split(',')
@@ -263,9 +258,12 @@ fn run_job(seq: &icd_data::Sequence, job: &Job, seed: u64) -> Result<Row> {
     cfg.init_from_groundtruth = job.start_gt;
     cfg.blackout = job.blackout;
     cfg.nn_anchoring = NnAnchoring::Off;
-    let mut oracle =
-        OracleVelocitySource::new(&seq.groundtruth, 1.0, job.sigma.unwrap_or(0.1), seed);
-    oracle.kind = OracleKind::Displacement;
+    let mut oracle = OracleSpec {
+        sigma_m: job.sigma.unwrap_or(0.1),
+        seed,
+        kind: OracleKind::Displacement,
+        frame: MeasurementFrame::World,
+    };
     if let Some(v) = job.variant {
         let mut nn = match v {
             "paper-velocity" | "velocity-oracle" => NnFactorConfig::paper(),
@@ -285,10 +283,12 @@ fn run_job(seq: &icd_data::Sequence, job: &Job, seed: u64) -> Result<Row> {
         }
         cfg.estimator.nn = Some(nn);
     }
-    let src: Option<&mut dyn VelocityMeasurementSource> = job
-        .variant
-        .map(|_| &mut oracle as &mut dyn VelocityMeasurementSource);
-    let out = run_sequence(seq, &cfg, src)?;
+    let spec = SourceSpec {
+        oracle,
+        ..SourceSpec::default()
+    };
+    let mut source = ModeSource::new(mode, seq, cfg.nn_rate_hz, &spec)?;
+    let out = run_sequence(seq, &cfg, source.as_source())?;
     let ape = out.summary.ape.context("no APE")?;
     Ok(Row {
         job: job.clone(),

@@ -23,11 +23,11 @@
 use anyhow::{Context, Result, bail};
 use clap::Parser;
 use icd_slam::estimator::NnFactorConfig;
-use icd_slam::factors::nn_velocity::{
-    MeasurementFrame, OracleKind, OracleVelocitySource, VelocityMeasurementSource,
+use icd_slam::measurement::{MeasurementFrame, OracleKind, VelocityMeasurementSource};
+use icd_slam::runner::{
+    Mode, ModeSource, NnAnchoring, OracleSpec, RunConfig, SourceSpec, deterministic,
+    parse_blackout, run_sequence,
 };
-use icd_slam::network::NetworkVelocitySource;
-use icd_slam::runner::{Mode, NnAnchoring, RunConfig, deterministic, run_sequence};
 use std::fmt::Write as _;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -119,13 +119,7 @@ fn main() -> Result<()> {
     let dir = a.data.join(&a.sequence);
     let seq = icd_data::dataset::load_sequence(&dir)
         .with_context(|| format!("loading {}", dir.display()))?;
-    let blackout = match a.blackout.as_deref() {
-        None => None,
-        Some(s) => {
-            let (x, y) = s.split_once(':').context("--blackout START:END")?;
-            Some((x.trim().parse::<f64>()?, y.trim().parse::<f64>()?))
-        }
-    };
+    let blackout = a.blackout.as_deref().map(parse_blackout).transpose()?;
     let nn_base = match a.nn_factor.as_str() {
         "displacement" => NnFactorConfig::displacement(),
         "paper-velocity" => NnFactorConfig::paper(),
@@ -151,8 +145,18 @@ fn main() -> Result<()> {
         c.nn_anchoring = NnAnchoring::Record;
         c
     };
+    let spec = SourceSpec {
+        weights: a.weights.as_deref(),
+        oracle: OracleSpec {
+            sigma_m: a.oracle_sigma,
+            seed: a.seed,
+            kind: oracle_kind,
+            frame: oracle_frame,
+        },
+        ..SourceSpec::default()
+    };
     let mut network = match (&a.weights, modes.contains(&"icd")) {
-        (Some(w), true) => Some(NetworkVelocitySource::from_dir(w, &seq, 10.0)?),
+        (Some(_), true) => Some(ModeSource::new(Mode::Icd, &seq, 10.0, &spec)?),
         _ => None,
     };
     let mut rows = Vec::new();
@@ -160,7 +164,7 @@ fn main() -> Result<()> {
                    mode: Mode,
                    scale: Option<f64>,
                    omega: Option<f64>,
-                   network: &mut Option<NetworkVelocitySource>|
+                   network: &mut Option<ModeSource>|
      -> Result<()> {
         let mut cfg = base_cfg(mode);
         if mode == Mode::Icd {
@@ -171,16 +175,12 @@ fn main() -> Result<()> {
             nn.omega_accel = (w > 0.0).then_some([w; 3]);
         }
         // The same noise realisation at every grid point: the grid compares weightings only.
-        let mut oracle = OracleVelocitySource::new(&seq.groundtruth, 1.0, a.oracle_sigma, a.seed);
-        oracle.kind = oracle_kind;
-        oracle.frame = oracle_frame;
+        let mut oracle = ModeSource::new(Mode::Oracle, &seq, 10.0, &spec)?;
         let src: Option<&mut dyn VelocityMeasurementSource> = match mode {
             Mode::Baseline => None,
-            Mode::Oracle => Some(&mut oracle),
+            Mode::Oracle => oracle.as_source(),
             // One source for the whole grid: its cache means the network runs once per window.
-            Mode::Icd => network
-                .as_mut()
-                .map(|n| n as &mut dyn VelocityMeasurementSource),
+            Mode::Icd => network.as_mut().and_then(ModeSource::as_source),
         };
         let t = Instant::now();
         let out = run_sequence(&seq, &cfg, src)

@@ -16,11 +16,14 @@
 //!    [`reduced_system`] factorises the reduced camera system (velocity/bias blocks first).
 //! 6. [`marginalization`] — Schur complement onto the remaining states, prior with a frozen
 //!    linearisation point.
-//! 7. [`estimator`] — window, keyframes, triangulation, outlier rejection, sliding.
-//! 8. [`runner`] — one sequence through the estimator: time alignment, blackouts, NN schedule,
-//!    active interval, summary; [`ape`] is its quick accuracy self-check.
-//! 9. [`network`] — ICD-Net (icd-model inference) over the IMU log as a velocity measurement
-//!    source for `--mode icd`.
+//! 7. [`measurement`] — the NN displacement measurement, the source trait, the oracle, ICD-Net
+//!    over the IMU log ([`measurement::network`], also at [`network`]) and the Procrustes
+//!    alignment of world-frame measurements.
+//! 8. [`estimator`] — the sliding window: configs, feature manager (tracks, keyframes,
+//!    triangulation, outliers), NN bookkeeping, the flow per frame and the slide.
+//! 9. [`runner`] — one sequence through the estimator: time alignment, IMU handling,
+//!    blackouts, NN schedule, re-initialization, summary, the measurement source of a mode and
+//!    the run's output files; [`ape`] is its quick accuracy self-check.
 //!
 //! 10. [`anchoring`] — the paper's bootstrap anchoring: NN displacements chained into NN
 //!     positions (recorded beside the estimate).
@@ -38,7 +41,7 @@ pub mod geometry;
 pub mod initialization;
 pub mod jacobian_check;
 pub mod marginalization;
-pub mod network;
+pub mod measurement;
 pub mod preintegration;
 pub mod reduced_system;
 pub mod runner;
@@ -46,6 +49,9 @@ pub mod solver;
 pub mod state;
 pub mod synthetic;
 pub mod window_preintegration;
+
+/// ICD-Net as a measurement source, at its former path.
+pub use measurement::network;
 
 /// Errors of the estimator library. None of these is a panic: a degenerate window is reported
 /// and the estimator keeps propagating with the IMU.

@@ -1,19 +1,21 @@
 //! `icd-slam` command line: runs the estimator on one sequence of a dataset directory and writes
 //! the newest-frame trajectory (TUM, evo-compatible) and a JSON summary next to it.
 //!
-//! Thin by design: parses arguments, loads the sequence, builds the measurement source (the
-//! oracle, or ICD-Net from `--weights` through `network::NetworkVelocitySource`), calls
-//! `runner::run_sequence`, writes the outputs atomically. Exit codes: 0 ok, 2 error (including
-//! missing / unreadable weights and a network trained at another IMU rate).
+//! Thin by design: parses arguments into a `RunConfig` and a `SourceSpec`, loads the sequence,
+//! and calls the library: `runner::ModeSource` (the oracle, or ICD-Net from `--weights`),
+//! `runner::run_sequence`, `runner::write_run_outputs` (atomic writes). Exit codes: 0 ok, 2
+//! error (including missing / unreadable weights and a network trained at another IMU rate).
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, ValueEnum};
-use icd_slam::estimator::NnFactorConfig;
-use icd_slam::factors::nn_velocity::{
-    MeasurementFrame, OracleKind, OracleVelocitySource, VarianceScaling, VelocityMeasurementSource,
+use icd_slam::estimator::{NnFactorConfig, NnFactorKind};
+use icd_slam::factors::nn_velocity::VarianceScaling;
+use icd_slam::measurement::network::NnVariance;
+use icd_slam::measurement::{MeasurementFrame, OracleKind};
+use icd_slam::runner::{
+    Mode, ModeSource, NnAnchoring, OracleSpec, OutputOptions, RunConfig, RunOutput, SourceSpec,
+    deterministic, parse_blackout, run_sequence, summary_json, write_run_outputs,
 };
-use icd_slam::network::{NetworkVelocitySource, NnVariance};
-use icd_slam::runner::{Mode, NnAnchoring, RunConfig, deterministic, run_sequence};
 use icd_slam::solver::TrustRegionStrategy;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -186,20 +188,6 @@ struct Args {
     trust_region: TrustRegionArg,
 }
 
-fn parse_blackout(s: &str) -> Result<(f64, f64)> {
-    let (a, b) = s
-        .split_once(':')
-        .context("--blackout must be START:END (seconds)")?;
-    let (a, b): (f64, f64) = (
-        a.trim().parse().context("blackout start")?,
-        b.trim().parse().context("blackout end")?,
-    );
-    if !(a.is_finite() && b.is_finite() && b > a && a >= 0.0) {
-        bail!("--blackout {s}: need 0 <= START < END");
-    }
-    Ok((a, b))
-}
-
 fn run(args: Args) -> Result<()> {
     let dir = args.data.join(&args.sequence);
     let seq = icd_data::dataset::load_sequence_with(&dir, &args.read.options())
@@ -207,6 +195,32 @@ fn run(args: Args) -> Result<()> {
     for r in &seq.source.repairs {
         eprintln!("repaired: {r}");
     }
+    let cfg = run_config(&args)?;
+    if cfg.mode == Mode::Icd && args.weights.is_none() {
+        bail!("--mode icd needs --weights RUN_DIR (a trained run directory or its export/)");
+    }
+    let mut source = ModeSource::new(cfg.mode, &seq, cfg.nn_rate_hz, &source_spec(&args))?;
+    let out = run_sequence(&seq, &cfg, source.as_source())
+        .with_context(|| format!("running {}", args.sequence))?;
+    let network = source.network();
+    let summary = summary_json(&out, network.map(|n| (n, args.weights.as_deref())))?;
+    if let Some(n) = network
+        && !n.errors.is_empty()
+    {
+        eprintln!(
+            "warning: {} ICD-Net prediction batches failed; first: {}",
+            n.errors.len(),
+            n.errors[0]
+        );
+    }
+    write_run_outputs(&args.out, &seq, &out, &summary, &OutputOptions::default())?;
+    print_summary(&out);
+    println!("{}", args.out.display());
+    Ok(())
+}
+
+/// The run's settings from the arguments, each range-checked.
+fn run_config(args: &Args) -> Result<RunConfig> {
     let mode = match args.mode {
         ModeArg::Baseline => Mode::Baseline,
         ModeArg::Icd => Mode::Icd,
@@ -258,8 +272,8 @@ fn run(args: Args) -> Result<()> {
             NnFactorArg::PaperVelocity => NnFactorConfig::paper(),
             NnFactorArg::Displacement => NnFactorConfig::displacement(),
         };
-        nn.window_imu_covariance = nn.factor == icd_slam::estimator::NnFactorKind::Displacement
-            && matches!(args.nn_imu_covariance, OnOff::On);
+        nn.window_imu_covariance =
+            nn.factor == NnFactorKind::Displacement && matches!(args.nn_imu_covariance, OnOff::On);
         nn.scaling = match args.nn_variance_scaling {
             ScalingArg::Paper => VarianceScaling::Paper,
             ScalingArg::Propagated => VarianceScaling::Propagated,
@@ -279,78 +293,35 @@ fn run(args: Args) -> Result<()> {
         AnchoringArg::Off => NnAnchoring::Off,
         AnchoringArg::Record => NnAnchoring::Record,
     };
-    let mut oracle;
-    let mut network = match mode {
-        Mode::Icd => {
-            let w = args.weights.as_ref().context(
-                "--mode icd needs --weights RUN_DIR (a trained run directory or its export/)",
-            )?;
-            let mut n = NetworkVelocitySource::from_dir(w, &seq, cfg.nn_rate_hz)?;
-            n.variance = match args.nn_variance {
-                NnVarianceArg::Calibrated => NnVariance::Calibrated,
-                NnVarianceArg::Raw => NnVariance::Raw,
-                NnVarianceArg::Fitted => NnVariance::Fitted,
-            };
-            Some(n)
-        }
-        _ => None,
-    };
-    let source: Option<&mut dyn VelocityMeasurementSource> = match mode {
-        Mode::Baseline => None,
-        Mode::Oracle => {
-            oracle = OracleVelocitySource::new(&seq.groundtruth, 1.0, args.oracle_sigma, args.seed);
-            oracle.kind = match args.oracle_kind {
+    Ok(cfg)
+}
+
+/// What the measurement source of `--mode icd` / `--mode oracle` is built from.
+fn source_spec(args: &Args) -> SourceSpec<'_> {
+    SourceSpec {
+        weights: args.weights.as_deref(),
+        variance: match args.nn_variance {
+            NnVarianceArg::Calibrated => NnVariance::Calibrated,
+            NnVarianceArg::Raw => NnVariance::Raw,
+            NnVarianceArg::Fitted => NnVariance::Fitted,
+        },
+        oracle: OracleSpec {
+            sigma_m: args.oracle_sigma,
+            seed: args.seed,
+            kind: match args.oracle_kind {
                 OracleKindArg::Velocity => OracleKind::Velocity,
                 OracleKindArg::Displacement => OracleKind::Displacement,
-            };
-            oracle.frame = match args.oracle_frame {
+            },
+            frame: match args.oracle_frame {
                 FrameArg::World => MeasurementFrame::World,
                 FrameArg::Body => MeasurementFrame::Body,
-            };
-            Some(&mut oracle)
-        }
-        Mode::Icd => network
-            .as_mut()
-            .map(|n| n as &mut dyn VelocityMeasurementSource),
-    };
-    let out =
-        run_sequence(&seq, &cfg, source).with_context(|| format!("running {}", args.sequence))?;
-    let mut summary = serde_json::to_value(&out.summary)?;
-    if let Some(network) = &network {
-        summary["network"] = network.summary_json(args.weights.as_deref());
-        if !network.errors.is_empty() {
-            eprintln!(
-                "warning: {} ICD-Net prediction batches failed; first: {}",
-                network.errors.len(),
-                network.errors[0]
-            );
-        }
+            },
+        },
     }
-    let label = if seq.source.simulated {
-        "# SIMULATED data"
-    } else {
-        "# real data"
-    };
-    let header = format!(
-        "# icd-slam {:?} estimate of {} (newest frame after each optimisation)",
-        mode, seq.name
-    );
-    icd_data::formats::tum::write_tum(&args.out, &out.trajectory, &[&header, label])
-        .with_context(|| format!("writing {}", args.out.display()))?;
-    if mode != Mode::Baseline && cfg.nn_anchoring == NnAnchoring::Record {
-        let nn_path = args.out.with_extension("nn.tum");
-        let nn_header = format!(
-            "# icd-slam NN position track of {} (paper's bootstrap anchoring; orientation = the estimate's)",
-            seq.name
-        );
-        icd_data::formats::tum::write_tum(&nn_path, &out.nn_trajectory, &[&nn_header, label])
-            .with_context(|| format!("writing {}", nn_path.display()))?;
-    }
-    let json_path = args.out.with_extension("json");
-    let mut json = serde_json::to_string_pretty(&summary)?;
-    json.push('\n');
-    icd_data::formats::write_atomic(&json_path, json.as_bytes())
-        .with_context(|| format!("writing {}", json_path.display()))?;
+}
+
+/// The run's numbers on stderr (the files hold them all).
+fn print_summary(out: &RunOutput) {
     let s = &out.summary;
     eprintln!(
         "{}: {} frames, {} keyframes, {} failures ({} re-initializations), median step {:.2} ms, {:.1}× real time{}",
@@ -379,8 +350,6 @@ fn run(args: Args) -> Result<()> {
             a.mean
         );
     }
-    println!("{}", args.out.display());
-    Ok(())
 }
 
 fn main() -> ExitCode {

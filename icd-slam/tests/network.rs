@@ -338,7 +338,7 @@ impl VelocityMeasurementSource for AttitudeRecorder<'_, '_> {
     }
 }
 
-/// A `body` export through the runner (issue 14, item 5): body-frame measurements, each one
+/// A `body` export through the runner: body-frame measurements, each one
 /// exactly `predict_body_one` on the window and the attitude the runner handed over; that
 /// attitude is the estimator's own at the window's end (the analytic truth's tilt to 1e-4 rad
 /// on noise-free data, not the previous frame's); σ² calibrated by default and raw on request; and the

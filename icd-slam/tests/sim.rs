@@ -81,10 +81,10 @@ fn oracle_and_blackout_on_realistic_simulation() {
 /// from 10 s to the end (16 s) the error moves by less than 2.5 m. Measured: mass-rejection
 /// failures at 6.80–6.93 s, a bias-bound failure at 8.43 s, a re-initialization at 9.03 s,
 /// the error 11.7 m at 10 s, moving by 1.12 m after it. Without the checks and the
-/// re-initialization (the reset alone, or session 5's estimator) no failure fires and the
-/// error moves by 9 m in those 6 s (25 m at 10 s, 15.8 m at 15 s).
+/// re-initialization (the reset alone, or no recovery at all) no failure
+/// fires and the error moves by 9 m in those 6 s (25 m at 10 s, 15.8 m at 15 s).
 ///
-/// Ignored since issue 13 changed the built-in laps (rotor drag, lap-to-lap variation): on the
+/// Ignored since the built-in laps changed (rotor drag, lap-to-lap variation): on the
 /// new indoor_forward_3 the same burst at 6.0 s triggers no failure check (error 14.10 m at
 /// 10 s, moving by 8.96 m after it). Scanning the burst start (same burst, error measured from
 /// 4 s after it): the bias-bound check fires for bursts at 3 and 4 s (re-initialized, moved

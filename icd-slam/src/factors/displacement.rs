@@ -12,7 +12,7 @@
 //!
 //! a function of frame i's velocity, attitude and biases only (its position drops out). Why not
 //! the paper's `v_i − d/Δt`: the mean velocity of the last second lags `v_i` by `½a·T` under
-//! acceleration, metres per second on a racing drone (icd-slam README, issue 12). Why not a
+//! acceleration, metres per second on a racing drone (icd-slam README, "Displacement factor"). Why not a
 //! two-state factor against a state 1 s back (TLIO's displacement between clones): the VINS window
 //! holds keyframes at irregular times (0.03–2 s apart), so no window frame sits at `t_i − 1 s`;
 //! it would need an extra cloned state, and the IMU factor already ties `v_i` to that past, which
@@ -30,9 +30,9 @@
 //! IMU-noise covariance of `u` (body frame; `R_i·Σ_u·R_iᵀ` in the world frame, at the state the
 //! factor is built from). `Σ_u` can be left out (`imu_covariance = false`) for comparison.
 
-use super::nn_velocity::{DisplacementMeasurement, MeasurementFrame};
 use super::{FrameFactor, Linearization};
 use crate::geometry::skew;
+use crate::measurement::{DisplacementMeasurement, MeasurementFrame};
 use crate::preintegration::{O_BA, O_BG, O_R, O_V};
 use crate::state::{FRAME_DIM, FrameState};
 use crate::window_preintegration::WindowPreintegration;

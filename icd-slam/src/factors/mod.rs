@@ -13,6 +13,10 @@
 //! * [`displacement::DisplacementFactor`] — the unbiased ICD-Net displacement residual (default).
 //! * [`nn_velocity::VelocityFactor`] and [`smoothness::SmoothnessFactor`] — the paper's ICD-Net
 //!   terms.
+//!
+//! The measurements these factors read come from [`crate::measurement`] (the source trait, the
+//! oracle, the network, the frame alignment); `nn_velocity` re-exports them under their former
+//! paths.
 
 pub mod displacement;
 pub mod imu;

@@ -7,7 +7,7 @@
 //! ending at `t`, `Δt` = the network's window, per-axis `σ²`). It must not align frames (the
 //! runner's Procrustes step maps the network's ground-truth world into the SLAM world, exactly
 //! as for the oracle), decide the query schedule or the active interval (the runner does), or
-//! weight the factor (`factors::nn_velocity` does).
+//! weight the factor (`factors` does).
 //!
 //! Batching: a forward pass streams all of FC1's weights (13,000 × 256 at T = 1000) whatever
 //! the batch size, so one pass over 64 windows is cheaper than 64 passes (measured with the
@@ -22,7 +22,7 @@
 //! through f32 rounding: a batched matrix product may round differently from a one-row one
 //! (measured ~2e-7 relative on flex); `chunk = 1` gives exactly `predict_one`.
 //!
-//! A `body` export (icd-model's body formulation, issue 14) predicts the displacement in the
+//! A `body` export (icd-model's body formulation) predicts the displacement in the
 //! body frame at the window's end from the IMU and the gravity direction, which it takes from
 //! the body's attitude at the window's end. Here that attitude is the estimator's own IMU
 //! propagation of its newest frame (the runner's `measurement_at_attitude` call; the SLAM world
@@ -34,11 +34,10 @@
 //! σ: the export's calibrated variance by default ([`NnVariance::Calibrated`]; raw × the
 //! validation-fitted scale when the export carries one), the network's own on request.
 
-use crate::SlamError;
-use crate::factors::nn_velocity::{
-    DisplacementMeasurement, MeasurementFrame, VelocityMeasurementSource,
+use super::{
+    DisplacementMeasurement, MeasurementFrame, VelocityMeasurementSource, frame_times_imu,
 };
-use crate::runner::frame_times_imu;
+use crate::SlamError;
 use icd_data::Sequence;
 use icd_data::dataset::nominal_imu_rate_hz;
 use icd_data::windows::window_ending_at;
@@ -68,7 +67,7 @@ pub enum NnVariance {
     /// The raw `σ²` times the validation-fitted scale the export records, whether or not the
     /// export applies it: a `paper` export records its scale without applying it (as the
     /// paper, whose σ is used raw), so this is how its calibrated σ is tried in the estimator
-    /// (issue 15's ablation). The same as `Calibrated` for an export that applies its scale;
+    /// (the variance ablation of `experiments`). The same as `Calibrated` for an export that applies its scale;
     /// raw for one without a recorded scale.
     Fitted,
 }
@@ -157,7 +156,6 @@ impl<'a> NetworkVelocitySource<'a> {
         })
     }
 
-    /// The loaded network.
     /// Which network produced the factors and how much of it ran, as the `network` block of a
     /// run summary (written by icd-slam's CLI and by `experiments all`). `weights` is the run
     /// directory the user named.
@@ -187,6 +185,7 @@ impl<'a> NetworkVelocitySource<'a> {
         })
     }
 
+    /// The loaded network.
     pub fn predictor(&self) -> &IcdNetPredictor {
         &self.predictor
     }

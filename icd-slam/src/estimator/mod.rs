@@ -44,214 +44,40 @@
 //!   bias thresholds `|ba| > 2.5`, `|bg| > 1.0`, plus the mass-rejection check (not in VINS);
 //!   until the caller re-initializes, the reset state prior stands in for VINS's full
 //!   re-initialization (visual SfM + alignment).
+//!
+//! Layout: `config` (settings and bounds), `features` (the feature manager: tracks,
+//! keyframe decision, triangulation, outlier detection), `nn` (NN measurements per slot,
+//! the IMU history, the gate, the NN and smoothness factors), `slide` (MARGIN_OLD /
+//! MARGIN_SECOND_NEW); this file holds the window itself and its flow per frame: IMU
+//! propagation, `push_frame`, the solve and the failure handling.
+
+mod config;
+mod features;
+mod nn;
+mod slide;
+
+pub use config::{
+    ACC_BIAS_BOUND_M_S2, CHI2_3DOF_95, DISPLACEMENT_OMEGA_ACCEL, EstimatorConfig,
+    GYR_BIAS_BOUND_RAD_S, MASS_REJECTION_MIN_LANDMARKS, NnFactorConfig, NnFactorKind,
+    RoughStateSigma,
+};
+pub use nn::IMU_HISTORY_S;
+pub use slide::MarginFlag;
 
 use crate::SlamError;
 use crate::factors::FrameFactor;
-use crate::factors::displacement::DisplacementFactor;
 use crate::factors::imu::ImuFactor;
-use crate::factors::nn_velocity::{DisplacementMeasurement, VarianceScaling, VelocityFactor};
 use crate::factors::prior::MarginalizationPrior;
 use crate::factors::projection::{Extrinsics, ProjectionFactor};
-use crate::factors::smoothness::SmoothnessFactor;
-use crate::marginalization::marginalize;
-use crate::preintegration::{ImuNoise, Preintegration};
-use crate::solver::{Problem, SolveSummary, SolverOptions, Termination, Variables, solve};
+use crate::measurement::DisplacementMeasurement;
+use crate::preintegration::Preintegration;
+use crate::solver::{Problem, SolveSummary, Termination, Variables, solve};
 use crate::state::{FRAME_DIM, FrameState};
-use crate::window_preintegration::{DEFAULT_COV_STEP_S, WindowPreintegration};
+use features::{CamPose, FeatureManager, Outlier, cam_from_world};
 use icd_data::{CameraFrame, ImuSample};
-use nalgebra::{Matrix3, Matrix4, Vector3};
-use std::collections::{HashMap, HashSet, VecDeque};
+use nalgebra::{Matrix3, Vector3};
+use nn::{ImuHistory, NnEntry};
 use std::time::Instant;
-
-/// Which residual an NN displacement measurement becomes.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum NnFactorKind {
-    /// The paper's velocity factor `v_i − R_W→SLAM·d/Δt` (`factors::nn_velocity`): biased under
-    /// acceleration (it reads the mean velocity of the last second as `v_i`).
-    PaperVelocity,
-    /// The displacement factor `v_i·T + ½G·T² + R_i·u(b) − d` (`factors::displacement`): models
-    /// `p(t_i) − p(t_i − T)` through the window's IMU; world or body frame.
-    Displacement,
-}
-
-/// ICD-Net factor settings.
-#[derive(Debug, Clone, Copy, serde::Serialize, serde::Deserialize)]
-pub struct NnFactorConfig {
-    pub factor: NnFactorKind,
-    /// Velocity information of the paper's factor (ignored by the displacement factor, which
-    /// weights the displacement itself).
-    pub scaling: VarianceScaling,
-    /// Multiplies the reported variance (1 = the paper).
-    pub variance_scale: f64,
-    /// `diag(Ω_accel)` of the smoothness factor [s⁴/m²]; `None` disables it. The paper gives no
-    /// value; the default 0.01 is σ_accel = 10 m/s² per axis, i.e. about 1 g, a loose bound for
-    /// racing-drone accelerations between consecutive keyframes.
-    pub omega_accel: Option<[f64; 3]>,
-    /// Innovation gate on each NN measurement (opt-in; `None` = the paper, every measurement
-    /// enters the window). The measurement is dropped when the squared Mahalanobis distance
-    /// `Σ_k ((v̂_k − v_meas,k)·sqrt_info_k)²` between the IMU-predicted velocity of its frame and
-    /// the measured velocity, under the measurement's own (scaled) covariance, exceeds this
-    /// value. The state's own covariance is left out (not available without inverting the
-    /// window), so the gate is conservative: it rejects at least as often as the exact
-    /// `rᵀ(P + R)⁻¹r` test. A principled value is the χ²(3) quantile, 7.81 at 95 %
-    /// ([`CHI2_3DOF_95`]).
-    pub gate_chi2: Option<f64>,
-    /// Displacement factor: add the IMU-noise covariance of the window's backward term to the
-    /// network's (`window_preintegration`); `false` weights by the network's σ² alone.
-    pub window_imu_covariance: bool,
-}
-
-/// Fewest optimised landmarks for which `EstimatorConfig::mass_rejection_fraction` applies
-/// (a window with few landmarks can lose half of them to ordinary outliers).
-pub const MASS_REJECTION_MIN_LANDMARKS: usize = 20;
-
-/// Accelerometer-bias norm above which a solve counts as diverged (VINS `failureDetection`).
-pub const ACC_BIAS_BOUND_M_S2: f64 = 2.5;
-/// Gyroscope-bias norm above which a solve counts as diverged (VINS `failureDetection`).
-pub const GYR_BIAS_BOUND_RAD_S: f64 = 1.0;
-
-/// 95 % quantile of the χ² distribution with 3 degrees of freedom (a velocity residual).
-pub const CHI2_3DOF_95: f64 = 7.814_727_903_251_178;
-
-/// `diag(Ω_accel)` of the smoothness factor with the displacement factor; see
-/// [`NnFactorConfig::displacement`].
-pub const DISPLACEMENT_OMEGA_ACCEL: Option<[f64; 3]> = None;
-
-impl NnFactorConfig {
-    /// The paper's factors: velocity factor with `diag(1/σ²)` and the smoothness factor at
-    /// `Ω_accel = 0.01` s⁴/m² (σ_accel 10 m/s²; the paper gives no value).
-    pub fn paper() -> Self {
-        Self {
-            factor: NnFactorKind::PaperVelocity,
-            scaling: VarianceScaling::Paper,
-            variance_scale: 1.0,
-            omega_accel: Some([0.01; 3]),
-            gate_chi2: None,
-            window_imu_covariance: false,
-        }
-    }
-
-    /// The project's default: the unbiased displacement factor with the window's IMU
-    /// covariance, and the smoothness factor at [`DISPLACEMENT_OMEGA_ACCEL`] (chosen by
-    /// measurement, icd-slam README "Displacement factor").
-    pub fn displacement() -> Self {
-        Self {
-            factor: NnFactorKind::Displacement,
-            omega_accel: DISPLACEMENT_OMEGA_ACCEL,
-            window_imu_covariance: true,
-            ..Self::paper()
-        }
-    }
-}
-
-impl Default for NnFactorConfig {
-    /// [`NnFactorConfig::displacement`].
-    fn default() -> Self {
-        Self::displacement()
-    }
-}
-
-/// IMU history the estimator keeps for the displacement factor's windows [s] (the network's
-/// window is 1 s; the margin covers frame spacing).
-pub const IMU_HISTORY_S: f64 = 2.0;
-
-/// An NN measurement attached to a window slot, with its window's IMU when the displacement
-/// factor uses it.
-#[derive(Debug, Clone)]
-struct NnEntry {
-    m: DisplacementMeasurement,
-    window: Option<WindowPreintegration>,
-}
-
-/// See `EstimatorConfig::rough_state_sigma`.
-#[derive(Debug, Clone, Copy, serde::Serialize, serde::Deserialize)]
-pub struct RoughStateSigma {
-    pub tilt_rad: f64,
-    pub velocity_m_s: f64,
-}
-
-/// Estimator settings; defaults are VINS-Fusion's (vio-digest §1).
-#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
-pub struct EstimatorConfig {
-    /// `WINDOW_SIZE` (the window holds one more frame).
-    pub window_size: usize,
-    /// Keyframe parallax threshold on the normalised plane (`10 / 460`).
-    pub min_parallax: f64,
-    /// Projection σ on the normalised plane (`1.5 / 460`).
-    pub projection_sigma: f64,
-    /// Huber threshold on the whitened projection residual.
-    pub huber: f64,
-    /// Mean reprojection error above which a feature is removed (`3 / 460`).
-    pub outlier_threshold: f64,
-    /// Observations a feature needs to enter the optimisation (`used_num ≥ 4`).
-    pub min_observations: usize,
-    /// Depth given to features whose triangulation fails [m] (`INIT_DEPTH`).
-    pub init_depth: f64,
-    pub solver: SolverOptions,
-    pub noise: ImuNoise,
-    /// σ of the initial prior on the first frame: `[p, θ, v, ba, bg]` per 3-block. The θ block
-    /// applies to yaw (world z, a gauge direction); roll and pitch use `initial_tilt_sigma`.
-    pub initial_prior_sigma: [f64; 5],
-    /// σ of the initial roll/pitch (world x/y rotation) [rad].
-    pub initial_tilt_sigma: f64,
-    /// σ of roll/pitch [rad] and velocity [m/s] of a state that is only roughly known: the
-    /// visual-inertial initializer's (its errors reach 0.05 rad and 0.4 m/s on the default
-    /// simulation, `initialization` module doc; the runner widens the initial prior to these)
-    /// and the one a failed window leaves (the reset prior, module docs).
-    pub rough_state_sigma: RoughStateSigma,
-    /// A solve after which more than this fraction of the optimised landmarks (at least
-    /// [`MASS_REJECTION_MIN_LANDMARKS`]) fail outlier rejection is a failure: the camera
-    /// contradicts the solved state, so the solve is undone and the window reset with its
-    /// tracks kept. Not in VINS; default 0.5; `f64::INFINITY` turns it off.
-    pub mass_rejection_fraction: f64,
-    /// NN velocity / smoothness factors (`None` = baseline).
-    pub nn: Option<NnFactorConfig>,
-}
-
-impl Default for EstimatorConfig {
-    fn default() -> Self {
-        Self {
-            window_size: 10,
-            min_parallax: 10.0 / 460.0,
-            projection_sigma: 1.5 / 460.0,
-            huber: 1.0,
-            outlier_threshold: 3.0 / 460.0,
-            min_observations: 4,
-            init_depth: 5.0,
-            solver: SolverOptions::default(),
-            noise: ImuNoise {
-                acc_n: 0.1,
-                gyr_n: 0.01,
-                acc_w: 0.001,
-                gyr_w: 1e-4,
-            },
-            initial_prior_sigma: [1e-3, 1e-3, 0.1, 0.2, 0.02],
-            initial_tilt_sigma: 1e-3,
-            rough_state_sigma: RoughStateSigma {
-                tilt_rad: 0.2,
-                velocity_m_s: 2.0,
-            },
-            mass_rejection_fraction: 0.5,
-            nn: None,
-        }
-    }
-}
-
-/// Which state leaves the window after this frame (VINS `MarginalizationFlag`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum MarginFlag {
-    Old,
-    SecondNew,
-}
-
-#[derive(Debug, Clone)]
-struct Feature {
-    /// `(slot, [x, y, 1])`, sorted by slot; the first is the anchor.
-    obs: Vec<(usize, Vector3<f64>)>,
-    inv_depth: Option<f64>,
-}
 
 /// What one `push_frame` did.
 #[derive(Debug, Clone, serde::Serialize)]
@@ -265,17 +91,6 @@ pub struct FrameReport {
     pub optimize_s: f64,
     pub marginalize_s: f64,
     pub failure: Option<String>,
-}
-
-impl EstimatorConfig {
-    /// The prior σ (`[p, θ_yaw, v, ba, bg]`, roll/pitch) for a roughly known state: the
-    /// initial prior's, widened on roll/pitch and velocity to `rough_state_sigma`.
-    pub fn rough_prior_sigma(&self) -> ([f64; 5], f64) {
-        let rough = self.rough_state_sigma;
-        let mut sigma = self.initial_prior_sigma;
-        sigma[2] = sigma[2].max(rough.velocity_m_s);
-        (sigma, self.initial_tilt_sigma.max(rough.tilt_rad))
-    }
 }
 
 /// A prior `x ⊟ state ~ N(0, Σ)` on slot 0 with σ `[p, θ_yaw, v, ba, bg]` per 3-block and
@@ -317,11 +132,11 @@ pub struct Estimator {
     /// NN measurement attached to each slot.
     nn_meas: Vec<Option<NnEntry>>,
     /// The last [`IMU_HISTORY_S`] of IMU samples (the displacement factor's windows).
-    imu_history: VecDeque<ImuSample>,
+    imu_history: ImuHistory,
     /// `R_W→SLAM` for NN measurements.
     pub r_slam_world: Matrix3<f64>,
-    features: HashMap<u64, Feature>,
-    rejected: HashSet<u64>,
+    /// Feature tracks and the outlier blacklist.
+    features: FeatureManager,
     prior: Option<MarginalizationPrior>,
     last_imu: Option<ImuSample>,
     /// `(ba, bg)` of the initial state: what a failure resets the biases to.
@@ -345,10 +160,9 @@ impl Estimator {
             pre: Vec::new(),
             pending: None,
             nn_meas: Vec::new(),
-            imu_history: VecDeque::new(),
+            imu_history: ImuHistory::default(),
             r_slam_world: Matrix3::identity(),
-            features: HashMap::new(),
-            rejected: HashSet::new(),
+            features: FeatureManager::default(),
             prior: None,
             last_imu: None,
             initial_biases: (Vector3::zeros(), Vector3::zeros()),
@@ -386,7 +200,6 @@ impl Estimator {
         self.pre.clear();
         self.nn_meas = vec![None];
         self.features.clear();
-        self.rejected.clear();
         let prior = frame_prior(&state, sigma, tilt_sigma);
         self.prior = Some(prior);
         self.record_imu(imu_at_t);
@@ -425,44 +238,7 @@ impl Estimator {
     }
 
     fn record_imu(&mut self, s: &ImuSample) {
-        if self
-            .imu_history
-            .back()
-            .is_some_and(|l| s.t_s <= l.t_s + 1e-9)
-        {
-            return;
-        }
-        self.imu_history.push_back(*s);
-        while self
-            .imu_history
-            .front()
-            .is_some_and(|f| f.t_s < s.t_s - IMU_HISTORY_S)
-        {
-            self.imu_history.pop_front();
-        }
-    }
-
-    /// The history's samples on `[t0, t1]`, the first interpolated at `t0`; `None` when the
-    /// history does not cover `t0`.
-    fn imu_window(&self, t0: f64, t1: f64) -> Option<Vec<ImuSample>> {
-        let h = &self.imu_history;
-        if h.front()?.t_s > t0 + 1e-9 || h.back()?.t_s < t1 - 1e-9 {
-            return None;
-        }
-        let k = h.partition_point(|s| s.t_s < t0 - 1e-9);
-        let mut out = Vec::with_capacity(h.len() - k + 1);
-        let first = &h[k];
-        if (first.t_s - t0).abs() > 1e-9 {
-            let a = &h[k - 1];
-            let w = (t0 - a.t_s) / (first.t_s - a.t_s);
-            out.push(ImuSample {
-                t_s: t0,
-                gyro_rad_s: a.gyro_rad_s.lerp(&first.gyro_rad_s, w),
-                acc_m_s2: a.acc_m_s2.lerp(&first.acc_m_s2, w),
-            });
-        }
-        out.extend(h.range(k..).take_while(|s| s.t_s <= t1 + 1e-9).copied());
-        Some(out)
+        self.imu_history.record(s);
     }
 
     /// The newest frame propagated by the IMU pushed since it (VINS's `Ps/Rs/Vs[frame_count]`
@@ -555,7 +331,9 @@ impl Estimator {
         self.pre.push(pre);
         self.nn_meas.push(nn);
         let slot = self.frames.len() - 1;
-        let keyframe = self.add_features_check_parallax(slot, frame);
+        let keyframe =
+            self.features
+                .add_frame_check_parallax(slot, frame, self.config.min_parallax);
         let mut report = FrameReport {
             t: frame.t_s,
             keyframe,
@@ -623,244 +401,29 @@ impl Estimator {
         Ok(report)
     }
 
-    /// Adds the frame's features to the tracks and returns true for a keyframe
-    /// (`FeatureManager::addFeatureCheckParallax`).
-    fn add_features_check_parallax(&mut self, slot: usize, frame: &CameraFrame) -> bool {
-        let (mut last_track, mut long_track, mut new_feat) = (0usize, 0usize, 0usize);
-        for f in &frame.features {
-            if self.rejected.contains(&f.id) || !(f.x.is_finite() && f.y.is_finite()) {
-                continue;
-            }
-            let pts = Vector3::new(f.x, f.y, 1.0);
-            match self.features.get_mut(&f.id) {
-                Some(feat) => {
-                    feat.obs.push((slot, pts));
-                    last_track += 1;
-                    if feat.obs.len() >= 4 {
-                        long_track += 1;
-                    }
-                }
-                None => {
-                    self.features.insert(
-                        f.id,
-                        Feature {
-                            obs: vec![(slot, pts)],
-                            inv_depth: None,
-                        },
-                    );
-                    new_feat += 1;
-                }
-            }
-        }
-        if slot < 2
-            || last_track < 20
-            || long_track < 40
-            || new_feat as f64 > 0.5 * last_track as f64
-        {
-            return true;
-        }
-        // Mean parallax between slots slot−2 and slot−1 (not rotation-compensated, as VINS).
-        let (a, b) = (slot - 2, slot - 1);
-        let (mut sum, mut n) = (0.0, 0usize);
-        for feat in self.features.values() {
-            let pa = feat.obs.iter().find(|(s, _)| *s == a);
-            let pb = feat.obs.iter().find(|(s, _)| *s == b);
-            if let (Some((_, pa)), Some((_, pb))) = (pa, pb) {
-                sum += (pa.xy() - pb.xy()).norm();
-                n += 1;
-            }
-        }
-        n == 0 || sum / n as f64 >= self.config.min_parallax
-    }
-
-    /// Camera pose `T_cam_world` (rotation, translation) of a slot.
-    fn cam_from_world(&self, slot: usize) -> (Matrix3<f64>, Vector3<f64>) {
-        let s = &self.frames[slot];
-        let r_wc = s.q.to_rotation_matrix().into_inner() * self.extrinsics.ric;
-        let t_wc = s.q * self.extrinsics.tic + s.p;
-        (r_wc.transpose(), -r_wc.transpose() * t_wc)
+    /// Camera poses `T_cam_world` of every slot.
+    fn cam_poses(&self) -> Vec<CamPose> {
+        self.frames
+            .iter()
+            .map(|s| cam_from_world(s, &self.extrinsics))
+            .collect()
     }
 
     /// Linear DLT triangulation over all observations of features without depth.
     fn triangulate(&mut self) {
-        let poses: Vec<_> = (0..self.frames.len())
-            .map(|k| self.cam_from_world(k))
-            .collect();
-        for feat in self.features.values_mut() {
-            if feat.inv_depth.is_some() || feat.obs.len() < 2 {
-                continue;
-            }
-            let mut a = nalgebra::DMatrix::zeros(2 * feat.obs.len(), 4);
-            for (k, (slot, pts)) in feat.obs.iter().enumerate() {
-                let (r, t) = &poses[*slot];
-                let mut p = Matrix4::zeros();
-                p.fixed_view_mut::<3, 3>(0, 0).copy_from(r);
-                p.fixed_view_mut::<3, 1>(0, 3).copy_from(t);
-                a.row_mut(2 * k).copy_from(&(p.row(2) * pts.x - p.row(0)));
-                a.row_mut(2 * k + 1)
-                    .copy_from(&(p.row(2) * pts.y - p.row(1)));
-            }
-            let svd = a.svd(false, true);
-            let Some(vt) = svd.v_t else { continue };
-            let h = vt.row(vt.nrows() - 1);
-            if h[3].abs() < 1e-12 {
-                feat.inv_depth = Some(1.0 / self.config.init_depth);
-                continue;
-            }
-            let x = Vector3::new(h[0] / h[3], h[1] / h[3], h[2] / h[3]);
-            let (r, t) = &poses[feat.obs[0].0];
-            let depth = (r * x + t).z;
-            let depth = if depth.is_finite() && depth >= 0.1 {
-                depth
-            } else {
-                self.config.init_depth
-            };
-            feat.inv_depth = Some(1.0 / depth);
-        }
+        let poses = self.cam_poses();
+        self.features.triangulate(&poses, self.config.init_depth);
     }
 
     /// Features that enter the optimisation: enough observations and a depth.
     fn used_features(&self) -> Vec<u64> {
-        let mut ids: Vec<u64> = self
-            .features
-            .iter()
-            .filter(|(_, f)| f.obs.len() >= self.config.min_observations && f.inv_depth.is_some())
-            .map(|(id, _)| *id)
-            .collect();
-        ids.sort_unstable();
-        ids
+        self.features.used(self.config.min_observations)
     }
 
     fn projection_factors(&self, ids: &[u64], only_anchor: Option<usize>) -> Vec<ProjectionFactor> {
         let sqrt_info = 1.0 / self.config.projection_sigma;
-        let mut out = Vec::with_capacity(ids.iter().map(|id| self.features[id].obs.len()).sum());
-        for (lm, id) in ids.iter().enumerate() {
-            let f = &self.features[id];
-            let (a, pts_a) = f.obs[0];
-            if only_anchor.is_some_and(|s| s != a) {
-                continue;
-            }
-            for &(j, pts_j) in &f.obs[1..] {
-                out.push(ProjectionFactor {
-                    i: a,
-                    j,
-                    landmark: lm,
-                    pts_i: pts_a,
-                    pts_j,
-                    sqrt_info,
-                });
-            }
-        }
-        out
-    }
-
-    /// The measurement with what its factor needs: for the displacement factor, the IMU over
-    /// its window integrated at the new frame's biases. `None` (counted in `nn_no_imu`) when
-    /// the IMU history does not cover the window or the window does not end at the frame.
-    fn nn_entry(&mut self, m: DisplacementMeasurement, new: &FrameState) -> Option<NnEntry> {
-        let nn = self.config.nn?;
-        let window = match nn.factor {
-            NnFactorKind::PaperVelocity => None,
-            NnFactorKind::Displacement => {
-                let w = ((m.t_end - new.t).abs() <= 1e-6)
-                    .then(|| self.imu_window(m.t_end - m.window_s, m.t_end))
-                    .flatten()
-                    .and_then(|samples| {
-                        WindowPreintegration::new(
-                            samples,
-                            new.ba,
-                            new.bg,
-                            self.config.noise,
-                            DEFAULT_COV_STEP_S,
-                        )
-                        .ok()
-                    });
-                if w.is_none() {
-                    self.nn_no_imu += 1;
-                    return None;
-                }
-                w
-            }
-        };
-        Some(NnEntry { m, window })
-    }
-
-    /// The innovation gate of `NnFactorConfig::gate_chi2` on the IMU-predicted state of the new
-    /// frame; true without a gate. A measurement that cannot form a factor passes (it is
-    /// dropped later by the factor's constructor anyway).
-    fn passes_nn_gate(&mut self, predicted: &FrameState, e: &NnEntry) -> bool {
-        let Some(nn) = self.config.nn else {
-            return true;
-        };
-        let Some(gate) = nn.gate_chi2 else {
-            return true;
-        };
-        let m = &e.m;
-        let d2 = match (nn.factor, &e.window) {
-            (NnFactorKind::Displacement, Some(w)) => {
-                let Some(f) = DisplacementFactor::new(
-                    0,
-                    m,
-                    w,
-                    &self.r_slam_world,
-                    predicted,
-                    nn.variance_scale,
-                    nn.window_imu_covariance,
-                ) else {
-                    return true;
-                };
-                f.mahalanobis2(predicted)
-            }
-            _ => {
-                let Some(f) =
-                    VelocityFactor::new(0, m, &self.r_slam_world, nn.scaling, nn.variance_scale)
-                else {
-                    return true;
-                };
-                (predicted.v - f.v_meas)
-                    .component_mul(&f.sqrt_info)
-                    .norm_squared()
-            }
-        };
-        let pass = d2 <= gate;
-        self.nn_gated += (!pass) as usize;
-        pass
-    }
-
-    /// The NN factor of a slot (the configured kind), if it has a usable measurement.
-    fn nn_factor(&self, slot: usize) -> Option<Box<dyn FrameFactor + '_>> {
-        let nn = self.config.nn?;
-        let e = self.nn_meas.get(slot)?.as_ref()?;
-        match nn.factor {
-            NnFactorKind::PaperVelocity => VelocityFactor::new(
-                slot,
-                &e.m,
-                &self.r_slam_world,
-                nn.scaling,
-                nn.variance_scale,
-            )
-            .map(|f| Box::new(f) as Box<dyn FrameFactor>),
-            NnFactorKind::Displacement => DisplacementFactor::new(
-                slot,
-                &e.m,
-                e.window.as_ref()?,
-                &self.r_slam_world,
-                &self.frames[slot],
-                nn.variance_scale,
-                nn.window_imu_covariance,
-            )
-            .map(|f| Box::new(f) as Box<dyn FrameFactor + '_>),
-        }
-    }
-
-    fn smoothness_factor(&self, i: usize) -> Option<SmoothnessFactor> {
-        let w = self.config.nn?.omega_accel?;
-        SmoothnessFactor::new(
-            i,
-            i + 1,
-            self.frames[i + 1].t - self.frames[i].t,
-            Vector3::from(w),
-        )
+        self.features
+            .projection_factors(ids, only_anchor, sqrt_info)
     }
 
     /// The frame factors of the whole window.
@@ -899,14 +462,7 @@ impl Estimator {
         };
         let mut vars = Variables {
             frames: self.frames.clone(),
-            inv_depths: ids
-                .iter()
-                .map(|id| {
-                    self.features[id]
-                        .inv_depth
-                        .unwrap_or(1.0 / self.config.init_depth)
-                })
-                .collect(),
+            inv_depths: self.features.inv_depths(&ids, 1.0 / self.config.init_depth),
         };
         let mut opts = self.config.solver;
         opts.max_time_s *= budget;
@@ -932,11 +488,7 @@ impl Estimator {
             )));
         }
         self.frames = vars.frames;
-        for (id, rho) in ids.iter().zip(&vars.inv_depths) {
-            if let Some(f) = self.features.get_mut(id) {
-                f.inv_depth = Some(*rho);
-            }
-        }
+        self.features.set_inv_depths(&ids, &vars.inv_depths);
         Ok((summary, ids.len()))
     }
 
@@ -958,58 +510,27 @@ impl Estimator {
         let (sigma, tilt) = self.config.rough_prior_sigma();
         self.prior = Some(frame_prior(&self.frames[0], &sigma, tilt));
         self.nn_meas.iter_mut().for_each(|m| *m = None);
-        for f in self.features.values_mut() {
-            f.inv_depth = None;
-        }
-        // Rejections were judged against the failed window's states.
-        self.rejected.clear();
+        self.features.forget_depths_and_rejections();
     }
 
     /// Features with non-positive depth or mean reprojection error above the threshold
     /// (`outliersRejection`, `solve_flag == 2` removal), each with whether its error (not only
     /// its depth) is bad.
-    fn find_outliers(&self) -> Vec<(u64, bool)> {
+    fn find_outliers(&self) -> Vec<Outlier> {
         let ids = self.used_features();
         let factors = self.projection_factors(&ids, None);
-        // Indexed by landmark (the factors' `landmark` is the position in `ids`); `n = 0` for a
-        // landmark without factors.
-        let mut err: Vec<(f64, usize)> = vec![(0.0, 0); ids.len()];
-        let rhos: Vec<f64> = ids
-            .iter()
-            .map(|id| self.features[id].inv_depth.unwrap_or(0.0))
-            .collect();
-        for p in &factors {
-            let rho = rhos[p.landmark];
-            let e = match p.residual(&self.frames[p.i], &self.frames[p.j], rho, &self.extrinsics) {
-                Some(r) => r.norm() / p.sqrt_info,
-                None => f64::INFINITY,
-            };
-            let entry = &mut err[p.landmark];
-            entry.0 += e;
-            entry.1 += 1;
-        }
-        let mut outliers = Vec::new();
-        for (lm, id) in ids.iter().enumerate() {
-            let bad_depth = self.features[id].inv_depth.is_none_or(|r| !(r > 0.0));
-            // VINS averages over every observation including the anchor (zero error there).
-            let (s, n) = err[lm];
-            let bad_err = n > 0 && s / (n as f64 + 1.0) > self.config.outlier_threshold;
-            if bad_depth || bad_err {
-                outliers.push((*id, bad_err));
-            }
-        }
-        outliers
+        self.features.find_outliers(
+            &ids,
+            &factors,
+            &self.frames,
+            &self.extrinsics,
+            self.config.outlier_threshold,
+        )
     }
 
     /// Drops the outliers' tracks; those with a bad error are blacklisted.
-    fn remove_outliers(&mut self, outliers: &[(u64, bool)]) -> usize {
-        for &(id, bad_err) in outliers {
-            self.features.remove(&id);
-            if bad_err {
-                self.rejected.insert(id);
-            }
-        }
-        outliers.len()
+    fn remove_outliers(&mut self, outliers: &[Outlier]) -> usize {
+        self.features.remove_outliers(outliers)
     }
 
     fn repropagate_if_needed(&mut self) {
@@ -1028,123 +549,6 @@ impl Estimator {
         }
     }
 
-    /// MARGIN_OLD: marginalize slot 0 and re-anchor its features in their next observation.
-    fn slide_old(&mut self) -> Result<(), SlamError> {
-        let ids: Vec<u64> = self
-            .used_features()
-            .into_iter()
-            .filter(|id| self.features[id].obs[0].0 == 0)
-            .collect();
-        let mut ff: Vec<Box<dyn FrameFactor + '_>> = Vec::new();
-        if let Some(p) = &self.prior {
-            ff.push(Box::new(p));
-        }
-        if let Some(f) = self.pre.first().and_then(|p| ImuFactor::new(0, 1, p)) {
-            ff.push(Box::new(f));
-        }
-        if let Some(f) = self.nn_factor(0) {
-            ff.push(f);
-        }
-        if self.frames.len() > 1
-            && let Some(f) = self.smoothness_factor(0)
-        {
-            ff.push(Box::new(f));
-        }
-        let problem = Problem {
-            frame_factors: ff,
-            projections: self.projection_factors(&ids, Some(0)),
-            extrinsics: self.extrinsics,
-            huber: Some(self.config.huber),
-        };
-        let vars = Variables {
-            frames: self.frames.clone(),
-            inv_depths: ids
-                .iter()
-                .map(|id| self.features[id].inv_depth.unwrap_or(0.2))
-                .collect(),
-        };
-        let new_prior = marginalize(&problem, &vars, &[0])?;
-        drop(problem);
-        self.prior = new_prior.filter(|p| p.is_finite()).map(|mut p| {
-            p.remap_slots(|s| s - 1);
-            p
-        });
-
-        // Re-anchor (removeBackShiftDepth) with the old slot-0 pose, then shift slots.
-        let (r0, t0) = self.cam_from_world(0);
-        let old_cams: Vec<_> = (0..self.frames.len())
-            .map(|k| self.cam_from_world(k))
-            .collect();
-        self.features.retain(|_, f| {
-            if f.obs[0].0 == 0 {
-                let (_, pts0) = f.obs.remove(0);
-                if f.obs.len() < 2 {
-                    return false;
-                }
-                if let Some(rho) = f.inv_depth {
-                    // World point from the old anchor, depth in the new anchor.
-                    let x_w = r0.transpose() * (pts0 / rho - t0);
-                    let (r1, t1) = &old_cams[f.obs[0].0];
-                    let z = (r1 * x_w + t1).z;
-                    f.inv_depth = (z > 0.1 && z.is_finite()).then(|| 1.0 / z);
-                }
-            }
-            for o in &mut f.obs {
-                o.0 -= 1;
-            }
-            true
-        });
-        self.frames.remove(0);
-        self.pre.remove(0);
-        self.nn_meas.remove(0);
-        Ok(())
-    }
-
-    /// MARGIN_SECOND_NEW: drop slot n−1 (its visual measurements are discarded, its IMU
-    /// interval is merged into the previous one, the prior loses it by marginalization).
-    fn slide_second_new(&mut self) -> Result<(), SlamError> {
-        let s = self.frames.len() - 2;
-        if let Some(prior) = self.prior.take() {
-            if prior.index_of(s).is_some() {
-                let problem = Problem {
-                    frame_factors: vec![Box::new(&prior)],
-                    projections: vec![],
-                    extrinsics: self.extrinsics,
-                    huber: None,
-                };
-                let vars = Variables {
-                    frames: self.frames.clone(),
-                    inv_depths: vec![],
-                };
-                let p = marginalize(&problem, &vars, &[s])?;
-                self.prior = p.filter(|p| p.is_finite());
-            } else {
-                self.prior = Some(prior);
-            }
-            if let Some(p) = self.prior.as_mut() {
-                p.remap_slots(|k| if k > s { k - 1 } else { k });
-            }
-        }
-        let merged = self.pre.remove(s);
-        self.pre[s - 1].append(&merged);
-        self.frames.remove(s);
-        self.nn_dropped_second_new += self.nn_meas.remove(s).is_some() as usize;
-        self.features.retain(|_, f| {
-            let anchor_removed = f.obs[0].0 == s;
-            f.obs.retain(|o| o.0 != s);
-            for o in &mut f.obs {
-                if o.0 > s {
-                    o.0 -= 1;
-                }
-            }
-            if anchor_removed {
-                f.inv_depth = None;
-            }
-            !f.obs.is_empty()
-        });
-        Ok(())
-    }
-
     /// Number of feature tracks currently held.
     pub fn num_features(&self) -> usize {
         self.features.len()
@@ -1154,7 +558,8 @@ impl Estimator {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::factors::nn_velocity::MeasurementFrame;
+    use crate::measurement::MeasurementFrame;
+    use crate::preintegration::ImuNoise;
     use crate::synthetic::{LandmarkScene, LissajousTrajectory};
 
     /// Runs the estimator on noise-free data from the closed-form trajectory at 20 Hz.

@@ -1,0 +1,213 @@
+//! Settings of one run and what follows from them alone.
+//!
+//! Owns [`Mode`], [`RunConfig`] with its defaults, [`NnAnchoring`], [`FocalChoice`], the
+//! initializer's constants, [`deterministic`], the estimator settings a run derives from its
+//! configuration and the sequence's calibration ([`estimator_config`]), and the parser of a
+//! blackout interval ([`parse_blackout`]). It must not run anything or read files.
+
+use crate::estimator::{EstimatorConfig, NnFactorConfig};
+use crate::initialization::InitOptions;
+use crate::preintegration::ImuNoise;
+use icd_data::{CameraCalibration, Sequence};
+
+/// Which residuals the estimator uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Mode {
+    /// VINS-style visual-inertial baseline (no network).
+    Baseline,
+    /// With ICD-Net velocity and smoothness factors from the network.
+    Icd,
+    /// With the same factors fed by ground-truth velocity plus Gaussian noise.
+    Oracle,
+}
+
+/// Settings of one run.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct RunConfig {
+    pub mode: Mode,
+    /// Blackout `[start, end)` in seconds after the first IMU sample.
+    pub blackout: Option<(f64, f64)>,
+    /// Start from the ground-truth pose and velocity at the first frame (biases zero).
+    pub init_from_groundtruth: bool,
+    pub estimator: EstimatorConfig,
+    /// Rate of NN measurements [Hz] (the paper runs the network at 10 Hz).
+    pub nn_rate_hz: f64,
+    /// Frames after initialization whose rotation pairs feed the Procrustes alignment.
+    pub procrustes_frames: usize,
+    /// Length of the frame buffer of the closed-form initializer [s].
+    pub init_window_s: f64,
+    /// Gyroscope-bias estimation, outlier rejection and acceptance gates of the initializer.
+    /// `outlier_angle_rad: None` here means: `outlier_threshold_px` at the camera's fx.
+    pub init: InitOptions,
+    /// Outlier threshold of the initializer [px] (turned into an angle with the camera's fx).
+    pub init_outlier_px: f64,
+    /// Refine the closed form by the visual-inertial bundle adjustment over its buffer.
+    pub init_refine: bool,
+    /// Multiplies the IMU noise taken from the calibration (1 = as given).
+    pub imu_noise_scale: f64,
+    /// VINS's pixel thresholds (σ 1.5 px, outlier 3 px, parallax 10 px) measured at this
+    /// camera's focal length instead of VINS's hard-coded 460 px (`None` = VINS as coded).
+    /// Default: the camera's fx. Measured on simulated indoor_forward_3 (Davis, fx = 173 px,
+    /// 0.5 px noise, GT init): as coded, the 1.1-px outlier threshold rejects most tracks
+    /// (61 landmarks optimised on average, mean APE 0.364 m); at fx, 146 landmarks, 0.189 m.
+    pub focal_for_thresholds: Option<FocalChoice>,
+    /// NN / oracle factors are queried only for frames in the first `fraction` of the IMU span
+    /// `[t_start, t_start + fraction·(t_end − t_start)]`; after it the estimator runs as the
+    /// baseline. The paper activates the network factors over the first two thirds of each test
+    /// sequence (its test chunks): `icd-slam --mode icd` defaults to 0.6667. In `(0, 1]`;
+    /// default 1 (the whole sequence).
+    pub nn_active_fraction: f64,
+    /// The paper's NN position track (icd / oracle modes). Default: `Record`.
+    pub nn_anchoring: NnAnchoring,
+}
+
+/// What happens with the paper's NN position track (`anchoring`). Either way the estimator
+/// uses the NN velocity factor only; the track does not enter the optimisation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum NnAnchoring {
+    /// No track.
+    Off,
+    /// Build the track with the paper's bootstrap anchoring (SLAM 1 s earlier for the first 10
+    /// samples, then the track 1 s earlier) and return it in `RunOutput::nn_trajectory`.
+    Record,
+}
+
+/// Initializer buffer length [s]. Measured on the default simulation of indoor_forward_3
+/// (0.5-px pixel noise, ideal IMU): with 1 s the closed form's algebraic error collapses the
+/// scale (tilt error 0.32 rad, velocity error 7.5 m/s); 1.5–3 s give 0.008–0.034 rad.
+pub const INIT_WINDOW_S: f64 = 2.0;
+/// Largest accepted RMS reprojection error of the initial bundle adjustment [px]; a worse
+/// buffer is rejected and the next frame tried. Measured 1.3–1.5 px on the default simulation
+/// of indoor_forward_3/6/9 (0.5-px noise plus 1 % outliers of 3–20 px under the Huber loss).
+pub const INIT_MAX_REPROJECTION_RMS_PX: f64 = 3.0;
+
+/// Which focal length turns VINS's pixel thresholds into normalised-plane thresholds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FocalChoice {
+    /// The calibrated `fx` of the camera.
+    Camera,
+}
+
+/// A configuration whose results do not depend on machine speed: the solver's time cap is
+/// lifted so only the iteration cap applies (tests and controlled experiments).
+pub fn deterministic(mut cfg: RunConfig) -> RunConfig {
+    cfg.estimator.solver.max_time_s = f64::INFINITY;
+    cfg
+}
+
+impl RunConfig {
+    pub fn new(mode: Mode) -> Self {
+        let mut estimator = EstimatorConfig::default();
+        if mode != Mode::Baseline {
+            estimator.nn = Some(NnFactorConfig::default());
+        }
+        Self {
+            mode,
+            blackout: None,
+            init_from_groundtruth: true,
+            estimator,
+            nn_rate_hz: 10.0,
+            procrustes_frames: 10,
+            init_window_s: INIT_WINDOW_S,
+            init: InitOptions::default(),
+            init_outlier_px: 3.0,
+            init_refine: true,
+            imu_noise_scale: 1.0,
+            focal_for_thresholds: Some(FocalChoice::Camera),
+            nn_active_fraction: 1.0,
+            nn_anchoring: NnAnchoring::Record,
+        }
+    }
+}
+
+/// The estimator settings of a run on `seq` seen by `camera`: the sequence's IMU noise
+/// densities (when it has them) times `imu_noise_scale`, no NN factors in baseline mode, and
+/// VINS's pixel thresholds at the camera's focal length unless `focal_for_thresholds` is
+/// `None`. The initial prior is the runner's to widen (it depends on how the run starts).
+pub fn estimator_config(
+    cfg: &RunConfig,
+    seq: &Sequence,
+    camera: &CameraCalibration,
+) -> EstimatorConfig {
+    let mut ecfg = cfg.estimator.clone();
+    if let Some(d) = &seq.imu_noise {
+        ecfg.noise = ImuNoise::from_densities(d);
+    }
+    let k = cfg.imu_noise_scale;
+    ecfg.noise = ImuNoise {
+        acc_n: ecfg.noise.acc_n * k,
+        gyr_n: ecfg.noise.gyr_n * k,
+        acc_w: ecfg.noise.acc_w * k,
+        gyr_w: ecfg.noise.gyr_w * k,
+    };
+    if cfg.mode == Mode::Baseline {
+        ecfg.nn = None;
+    }
+    if cfg.focal_for_thresholds == Some(FocalChoice::Camera) && camera.fx > 0.0 {
+        ecfg.projection_sigma = 1.5 / camera.fx;
+        ecfg.outlier_threshold = 3.0 / camera.fx;
+        ecfg.min_parallax = 10.0 / camera.fx;
+    }
+    ecfg
+}
+
+/// A blackout `START:END` in seconds after the first IMU sample (`icd-slam --blackout`):
+/// `0 <= START < END`, both finite. The error says what is wrong, naming the option.
+pub fn parse_blackout(s: &str) -> Result<(f64, f64), BlackoutError> {
+    let (a, b) = s
+        .split_once(':')
+        .ok_or_else(|| BlackoutError("--blackout must be START:END (seconds)".into()))?;
+    let parse = |x: &str, what: &str| {
+        x.trim()
+            .parse::<f64>()
+            .map_err(|e| BlackoutError(format!("{what}: {e}")))
+    };
+    let (a, b) = (parse(a, "blackout start")?, parse(b, "blackout end")?);
+    if !(a.is_finite() && b.is_finite() && b > a && a >= 0.0) {
+        return Err(BlackoutError(format!(
+            "--blackout {s}: need 0 <= START < END"
+        )));
+    }
+    Ok((a, b))
+}
+
+/// Why a blackout interval could not be parsed ([`parse_blackout`]).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct BlackoutError(pub String);
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn blackout_intervals_parse_and_are_checked() {
+        assert_eq!(parse_blackout("2:3.5"), Ok((2.0, 3.5)));
+        assert_eq!(parse_blackout(" 0 : 1 "), Ok((0.0, 1.0)));
+        assert_eq!(
+            parse_blackout("2-3").unwrap_err().0,
+            "--blackout must be START:END (seconds)"
+        );
+        assert!(
+            parse_blackout("x:3")
+                .unwrap_err()
+                .0
+                .starts_with("blackout start: ")
+        );
+        assert!(
+            parse_blackout("1:y")
+                .unwrap_err()
+                .0
+                .starts_with("blackout end: ")
+        );
+        assert_eq!(
+            parse_blackout("3:2").unwrap_err().0,
+            "--blackout 3:2: need 0 <= START < END"
+        );
+        assert!(parse_blackout("-1:2").is_err());
+        assert!(parse_blackout("1:inf").is_err());
+    }
+}

@@ -1,0 +1,327 @@
+//! The run's loop over camera frames once the window has started.
+//!
+//! Owns what changes from frame to frame: the IMU interval pushed into the estimator, the NN /
+//! oracle query schedule (the network rate, only inside the active interval, only once the
+//! frame alignment holds and, after a re-initialization, once the window is
+//! `procrustes_frames` old), the re-initialization after a failure (VINS `clearState` →
+//! `initialStructure`), the newest-frame trajectory, the paper's NN position track and the
+//! per-frame statistics; and at the end, the run's summary. It must not start the window
+//! (`init` does), decide settings (`config` does) or write files.
+
+use super::imu::ImuCursor;
+use super::init::{InitBuffer, align_to_estimate};
+use super::summary::{FrameStats, InitSummary, RunSummary, median, percentile};
+use super::{NnAnchoring, NnSetup, RunContext, RunOutput};
+use crate::SlamError;
+use crate::anchoring::{Anchor, NnPositionTrack};
+use crate::ape::ape;
+use crate::estimator::{Estimator, FrameReport};
+use crate::measurement::alignment::FrameAlignment;
+use crate::measurement::{DisplacementMeasurement, MeasurementFrame, VelocityMeasurementSource};
+use crate::state::FrameState;
+use icd_data::{CameraFrame, ImuSample, PoseSample, interpolate_pose};
+use nalgebra::Matrix3;
+use std::time::Instant;
+
+/// What one frame did to the run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum Step {
+    /// The frame is not after the newest estimate: skipped.
+    Skipped,
+    Processed,
+    /// Past the IMU log: the run ends.
+    End,
+}
+
+/// The run's state between frames.
+pub(super) struct WindowRun {
+    /// Time of the window's first state.
+    t0: f64,
+    trajectory: Vec<PoseSample>,
+    nn_track: NnPositionTrack,
+    nn_trajectory: Vec<PoseSample>,
+    stats: FrameStats,
+    processed: usize,
+    nn_count: usize,
+    imu_rejected: usize,
+    reinitialized_at_s: Vec<f64>,
+    alignment: FrameAlignment,
+    last_nn_t: f64,
+    reinit: Option<InitBuffer>,
+    /// As after the first initialization, NN measurements enter a re-initialized window only
+    /// once it is `procrustes_frames` old.
+    nn_resume_at: usize,
+    /// The prior σ that starts a re-initialized window (`EstimatorConfig::rough_prior_sigma`).
+    vi_prior: ([f64; 5], f64),
+    trace: bool,
+}
+
+impl WindowRun {
+    /// A run whose window starts at `init`; `imu_rejected` samples were dropped before it.
+    pub(super) fn new(
+        run: &RunContext<'_>,
+        init: &FrameState,
+        setup: &NnSetup,
+        imu_rejected: usize,
+        vi_prior: ([f64; 5], f64),
+    ) -> Self {
+        Self {
+            t0: init.t,
+            trajectory: vec![PoseSample {
+                t_s: init.t,
+                position_m: init.p,
+                orientation: init.q,
+            }],
+            nn_track: NnPositionTrack::default(),
+            nn_trajectory: Vec::new(),
+            stats: FrameStats::default(),
+            processed: 0,
+            nn_count: 0,
+            imu_rejected,
+            reinitialized_at_s: Vec::new(),
+            alignment: FrameAlignment::new(setup.frame, run.cfg.procrustes_frames),
+            last_nn_t: f64::NEG_INFINITY,
+            reinit: None,
+            nn_resume_at: 0,
+            vi_prior,
+            trace: std::env::var_os("ICD_SLAM_TRACE").is_some(),
+        }
+    }
+
+    /// Processes one camera frame: its IMU interval, its NN measurement, the window update,
+    /// the re-initialization, the trajectory, the NN track and the frame alignment.
+    pub(super) fn step(
+        &mut self,
+        run: &RunContext<'_>,
+        est: &mut Estimator,
+        cursor: &mut ImuCursor<'_>,
+        source: &mut Option<&mut dyn VelocityMeasurementSource>,
+        frame: &CameraFrame,
+    ) -> Result<Step, SlamError> {
+        let t = frame.t_s + run.timeline.shift;
+        if t <= self.trajectory.last().map_or(self.t0, |p| p.t_s) + 1e-6 {
+            return Ok(Step::Skipped);
+        }
+        if t >= run.timeline.t_end {
+            return Ok(Step::End);
+        }
+        let Some(samples) = cursor.advance(t) else {
+            return Ok(Step::End);
+        };
+        for smp in &samples {
+            // A corrupt sample (NaN, repeated stamp) is skipped and counted; the interval is
+            // integrated from the neighbouring samples.
+            if let Err(e) = est.push_imu(smp) {
+                self.imu_rejected += 1;
+                if !matches!(e, SlamError::BadImu(_)) {
+                    return Err(e);
+                }
+            }
+        }
+        let f = run.timeline.camera_frame(frame);
+        let nn = self.query_nn(run, est, source, t);
+        let nn_for_track = nn.filter(|_| run.cfg.nn_anchoring == NnAnchoring::Record);
+        let rep = est.push_frame(&f, nn)?;
+        self.reinitialize(run, est, &f, &samples, &rep, t)?;
+        self.processed += 1;
+        self.stats.record(&rep, t);
+        let newest = *est.newest().expect("initialized");
+        if self.trace && (t - run.timeline.t_start).fract() < 1.0 / 30.0 {
+            eprintln!(
+                "trace t={:.2} ba={:.3?} bg={:.4?} features={} landmarks={} outliers={} kf={} failures so far={}",
+                t - run.timeline.t_start,
+                newest.ba.as_slice(),
+                newest.bg.as_slice(),
+                rep.features_in_frame,
+                rep.landmarks_optimized,
+                rep.outliers_removed,
+                rep.keyframe,
+                self.stats.failure_messages.len()
+            );
+        }
+        self.trajectory.push(PoseSample {
+            t_s: t,
+            position_m: newest.p,
+            orientation: newest.q,
+        });
+        if let Some(m) = nn_for_track {
+            self.extend_nn_track(est, &newest, &m);
+        }
+        // Procrustes alignment of the NN frame (ground-truth world) to the SLAM world.
+        if let Some(r) = self.alignment.observe(self.processed, &newest.q, || {
+            interpolate_pose(&run.seq.groundtruth, t)
+        }) {
+            est.r_slam_world = r;
+        }
+        Ok(Step::Processed)
+    }
+
+    /// The NN measurement of the frame at `t`, when the schedule asks for one: the source is
+    /// aligned, `t` inside the active interval, one period since the last measurement, and
+    /// the window old enough after a re-initialization.
+    fn query_nn(
+        &mut self,
+        run: &RunContext<'_>,
+        est: &Estimator,
+        source: &mut Option<&mut dyn VelocityMeasurementSource>,
+        t: f64,
+    ) -> Option<DisplacementMeasurement> {
+        match (source, self.alignment.is_aligned()) {
+            (Some(src), true)
+                if t <= run.timeline.nn_active.1
+                    && t - self.last_nn_t >= 1.0 / run.cfg.nn_rate_hz - 1e-6
+                    && self.processed >= self.nn_resume_at =>
+            {
+                // The attitude the frame will start from: what a body-frame network takes as
+                // its gravity reference (no ground truth).
+                let m = match est.propagated_newest() {
+                    Some(pred) => src.measurement_at_attitude(t, &pred.q),
+                    None => src.measurement(t),
+                };
+                if m.is_some() {
+                    self.last_nn_t = t;
+                    self.nn_count += 1;
+                }
+                m
+            }
+            _ => None,
+        }
+    }
+
+    /// Re-initialization after a failure (VINS `clearState` → `initialStructure`): the
+    /// initializer runs on the frames from the failed one on while the estimator goes on from
+    /// its reset window; once accepted, its state restarts the window.
+    fn reinitialize(
+        &mut self,
+        run: &RunContext<'_>,
+        est: &mut Estimator,
+        f: &CameraFrame,
+        samples: &[ImuSample],
+        rep: &FrameReport,
+        t: f64,
+    ) -> Result<(), SlamError> {
+        if let Some(vi) = self.reinit.as_mut() {
+            if let Some(acc) = vi.push(f.clone(), samples)? {
+                let newest = *est.newest().expect("initialized");
+                let state = align_to_estimate(acc.states.last().expect("≥ 4 states"), &newest);
+                let (sigma, tilt) = &self.vi_prior;
+                est.initialize_with_prior(state, &vi.last, sigma, *tilt)?;
+                self.reinitialized_at_s.push(t);
+                self.reinit = None;
+                self.nn_resume_at = self.processed + 1 + run.cfg.procrustes_frames;
+            }
+        } else if rep.failure.is_some() {
+            let at_t = *samples.last().expect("advance returns the frame sample");
+            self.reinit = Some(InitBuffer::new(
+                f.clone(),
+                at_t,
+                run.cfg,
+                &est.config,
+                &run.ext,
+                run.camera.fx,
+            ));
+        }
+        Ok(())
+    }
+
+    /// The paper's NN position track: measurement `m` chained onto the published trajectory.
+    fn extend_nn_track(
+        &mut self,
+        est: &Estimator,
+        newest: &FrameState,
+        m: &DisplacementMeasurement,
+    ) {
+        // Bootstrap anchors come from what SLAM published at `t − Δt` (the real-time
+        // trajectory), not from the current window's re-estimate.
+        let trajectory = &self.trajectory;
+        let slam = |u: f64| interpolate_pose(trajectory, u).map(|p| p.position_m);
+        // A body-frame displacement enters the track through the estimate's attitude at the
+        // window's end (no ground-truth world to map).
+        let (d, r) = match m.frame {
+            MeasurementFrame::World => (m.displacement_m, est.r_slam_world),
+            MeasurementFrame::Body => (newest.q * m.displacement_m, Matrix3::identity()),
+        };
+        if let Some(s) = self.nn_track.push(m.t_end, m.window_s, &d, &r, slam) {
+            self.nn_trajectory.push(PoseSample {
+                t_s: s.t_s,
+                position_m: s.position_m,
+                orientation: newest.q,
+            });
+        }
+    }
+
+    /// The run's trajectory, NN track and summary; `wall` started with the run.
+    pub(super) fn finish(
+        self,
+        run: &RunContext<'_>,
+        est: &Estimator,
+        setup: NnSetup,
+        init: Option<InitSummary>,
+        wall: Instant,
+    ) -> RunOutput {
+        let (seq, cfg) = (run.seq, run.cfg);
+        let mut st = self.stats;
+        let duration_s = self.trajectory.last().map_or(0.0, |p| p.t_s) - self.t0;
+        let wall_s = wall.elapsed().as_secs_f64();
+        let n = self.processed.max(1) as f64;
+        let summary = RunSummary {
+            sequence: seq.name.clone(),
+            simulated: seq.source.simulated,
+            mode: cfg.mode,
+            frames: self.processed,
+            keyframes: st.keyframes,
+            failures: est.failures,
+            failure_messages: st.failure_messages,
+            reinitialized_at_s: self.reinitialized_at_s,
+            mean_features_per_frame: st.feat_sum as f64 / n,
+            mean_landmarks_optimized: st.lm_sum as f64 / n,
+            optimize_ms_median: median(&mut st.opt_ms.clone()),
+            optimize_ms_p90: percentile(&mut st.opt_ms.clone(), 0.9),
+            optimize_ms_mean: st.opt_ms.iter().sum::<f64>() / n,
+            optimize_ms_max: st.opt_ms.iter().cloned().fold(0.0, f64::max),
+            solver_iterations_mean: st.iters as f64 / n,
+            solver_rejected_fraction: st.rejected as f64 / st.iters.max(1) as f64,
+            solver_factorizations_mean: st.factorizations as f64 / n,
+            ms_per_iteration_median: median(&mut st.per_iter),
+            marginalize_ms_median: median(&mut st.marg_ms),
+            wall_s,
+            duration_s,
+            realtime_factor: if wall_s > 0.0 {
+                duration_s / wall_s
+            } else {
+                0.0
+            },
+            nn_measurements: self.nn_count,
+            nn_gated: est.nn_gated,
+            nn_no_imu: est.nn_no_imu,
+            nn_dropped_second_new: est.nn_dropped_second_new,
+            nn_factor: setup.factor,
+            nn_frame: setup.frame,
+            groundtruth_at_run_time: setup.groundtruth_at_run_time,
+            nn_active_s: (cfg.mode != super::Mode::Baseline).then_some(run.timeline.nn_active),
+            imu_samples_rejected: self.imu_rejected,
+            blackout: cfg.blackout,
+            init,
+            ape: ape(&self.trajectory, &seq.groundtruth),
+            nn_track_slam_anchored: self
+                .nn_track
+                .positions()
+                .iter()
+                .filter(|s| s.anchor == Anchor::Slam)
+                .count(),
+            nn_track_nn_anchored: self
+                .nn_track
+                .positions()
+                .iter()
+                .filter(|s| s.anchor == Anchor::Nn)
+                .count(),
+            nn_track_ape: ape(&self.nn_trajectory, &seq.groundtruth),
+            config: cfg.clone(),
+        };
+        RunOutput {
+            trajectory: self.trajectory,
+            nn_trajectory: self.nn_trajectory,
+            summary,
+        }
+    }
+}
