@@ -51,6 +51,13 @@ impl ExpError {
             source,
         }
     }
+    /// An upstream artefact `what` is missing; `hint` says what produces it.
+    pub(crate) fn missing(what: impl Into<String>, hint: impl Into<String>) -> Self {
+        ExpError::Missing {
+            what: what.into(),
+            hint: hint.into(),
+        }
+    }
     pub(crate) fn parse(path: impl Into<PathBuf>, line: usize, message: impl Into<String>) -> Self {
         ExpError::Parse {
             path: path.into(),

@@ -4,39 +4,43 @@
 //! end of the data flow (dataset → icd-train → icd-slam → experiments → reports) and only
 //! consumes the other crates.
 //!
-//! * [`tum`]: strict TUM trajectory reader with evo's acceptance rules.
-//! * [`ape`]: association, Umeyama alignment and statistics exactly as `evo_ape`.
-//! * [`metrics`]: Table I position errors, improvement percentages, uncertainty quality.
-//! * [`network`]: network-only evaluation from per-window predictions (Table I, uncertainty,
-//!   Fig. 3 series, calibration) and the predictions CSV hand-over format.
-//! * [`network_report`]: `experiments network` — network-only report of one or more networks
-//!   on a split's test flights (real recordings, ground-truth alignment from the runs).
-//! * [`paper`]: the numbers printed in the paper, shown beside ours.
-//! * [`tables`]: table model, Tables I–III and the uncertainty table; markdown/CSV/JSON.
-//! * [`pipeline`]: the report subcommands (locate upstream artefacts, compute, write reports).
-//! * [`slam_runs`]: the estimator runs of Tables II/III (icd-slam as a library, fixed blackout
-//!   intervals, deterministic solver settings, parallel runs, re-use by recorded settings).
+//! Modules, from inputs to reports:
+//!
+//! * [`inputs`]: what a report subcommand was asked for ([`inputs::RunInputs`]).
+//! * [`locate`]: finding and reading the upstream artefacts (dataset, run directory, ground
+//!   truth, estimator trajectories and their summaries).
+//! * [`evaluation`]: TUM reader, APE exactly as `evo_ape`, the table arithmetic, network-only
+//!   scoring, and the APE and network evaluations of a report's sequences.
+//! * [`runs`]: the estimator runs (icd-slam as a library): settings, requests and variants,
+//!   a typed run status, execution in parallel with re-use by recorded settings.
+//! * [`report`]: the report writer, its context (dataset, weights, regeneration commands),
+//!   the table model and Tables I–III, the sections and the runtime measurements.
+//! * [`figures`]: PNG figures (plotters + embedded DejaVu): one plot toolkit, one file per
+//!   figure family (Fig. 3 bands, trajectories, training curves, calibration, log lines).
 //! * [`studies`]: beyond the paper's tables — the ablation and the blackout-length sweep
 //!   (`all --ablation --blackout-sweep`).
-//! * [`context`]: what a report states about its inputs (dataset, simulator parameters,
-//!   weights) and the commands that regenerate it.
-//! * [`report`]: report directory writer (README with provenance, tables, figure links).
-//! * [`figures`]: PNG figures (plotters + embedded DejaVu): Fig. 3 bands, trajectories, blackout,
-//!   training curves, calibration.
+//! * [`commands`]: the report subcommands (`table1`, `uncertainty`, `table2`/`table3`,
+//!   `figures`/`all`, `network`).
+//! * [`paper`]: the numbers printed in the paper, shown beside ours.
+//! * [`pipeline`]: the subcommands' entry points and helpers in one import.
+//!
+//! The older module paths (`experiments::ape`, `tables`, `slam_runs`, `network_report`, …)
+//! are re-exported below.
 
-pub mod ape;
-pub mod context;
+pub mod commands;
 pub mod error;
+pub mod evaluation;
 pub mod figures;
-pub mod metrics;
-pub mod network;
-pub mod network_report;
+pub mod inputs;
+pub mod locate;
 pub mod paper;
 pub mod pipeline;
 pub mod report;
-pub mod slam_runs;
+pub mod runs;
 pub mod studies;
-pub mod tables;
-pub mod tum;
 
+pub use commands::network as network_report;
 pub use error::{ExpError, Result};
+pub use evaluation::{ape, metrics, network, tum};
+pub use report::{context, tables};
+pub use runs as slam_runs;

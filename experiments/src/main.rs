@@ -1,10 +1,11 @@
 //! `experiments` command line: evo-compatible APE and the paper's tables, figures and reports.
-//! Thin: parsing and printing only; the work is in the library (`experiments::pipeline`).
+//! Thin: parsing and printing only; the work is in the library (`experiments::pipeline`,
+//! `experiments::commands`).
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use experiments::ape::{Alignment, ApeOptions, DEFAULT_MAX_DIFF_S, ape};
-use experiments::pipeline::{self, RunInputs};
+use experiments::pipeline::{self, FullReport, Protocol, RunInputs};
 use experiments::slam_runs::EstimatorSettings;
 use experiments::tum::read_tum;
 use icd_slam::estimator::NnFactorKind;
@@ -453,10 +454,26 @@ fn run() -> Result<()> {
         Command::Ape(a) => run_ape(a),
         Command::Table1(r) => finish(pipeline::table1_report(&r.inputs()?, &cmd)?),
         Command::Uncertainty(r) => finish(pipeline::uncertainty_report(&r.inputs()?, &cmd)?),
-        Command::Table2(r) => finish(pipeline::ape_report(&report_inputs(r)?, false, &cmd)?),
-        Command::Table3(r) => finish(pipeline::ape_report(&report_inputs(r)?, true, &cmd)?),
-        Command::Figures(r) => finish(pipeline::full_report(&report_inputs(r)?, false, &cmd)?),
-        Command::All(r) => finish(pipeline::full_report(&report_inputs(r)?, true, &cmd)?),
+        Command::Table2(r) => finish(pipeline::ape_report(
+            &report_inputs(r)?,
+            Protocol::NoBlackout,
+            &cmd,
+        )?),
+        Command::Table3(r) => finish(pipeline::ape_report(
+            &report_inputs(r)?,
+            Protocol::Blackout,
+            &cmd,
+        )?),
+        Command::Figures(r) => finish(pipeline::full_report(
+            &report_inputs(r)?,
+            FullReport::Figures,
+            &cmd,
+        )?),
+        Command::All(r) => finish(pipeline::full_report(
+            &report_inputs(r)?,
+            FullReport::All,
+            &cmd,
+        )?),
         Command::Network(n) => {
             let readme = experiments::network_report::network_report(&n.inputs()?, &cmd)?;
             print_out(&format!("report: {}", readme.display()))

@@ -2,7 +2,7 @@
 //! show them beside ours. Sequence order is the paper's (ind_frw_6, ind_frw_3, ind_frw_9).
 //! The "Average" rows are the paper's own; they are the means of its per-sequence rows (the
 //! improvement averages are means of the per-sequence percentages), which the tests of
-//! [`crate::tables`] re-derive.
+//! [`crate::report::tables`] re-derive.
 
 /// The paper's test sequences: (full UZH-FPV name, the paper's abbreviation).
 pub const TEST_SEQUENCES: [(&str, &str); 3] = [

@@ -132,9 +132,7 @@ fn renders_every_figure_type() {
     assert_png(&p);
 
     // (d) training curves: losses falling, NLL going negative in phase 2, lr halving.
-    let mut csv = String::from(
-        "epoch,phase,train_loss,val_loss,train_l1,train_smooth,train_nll,lr,epoch_time_s\n",
-    );
+    let mut rows = Vec::new();
     let mut lr = 0.002;
     for e in 1..=300 {
         let ef = e as f64;
@@ -144,20 +142,27 @@ fn renders_every_figure_type() {
         let phase = if e <= 100 { 1 } else { 2 };
         let l1 = 0.2 + 1.5 * (-ef / 40.0).exp();
         let nll = if phase == 2 {
-            format!("{}", 2.0 * (-(ef - 100.0) / 30.0).exp() - 1.5)
+            2.0 * (-(ef - 100.0) / 30.0).exp() - 1.5
         } else {
-            String::new()
+            f64::NAN
         };
-        let _ = std::fmt::Write::write_fmt(
-            &mut csv,
-            format_args!(
-                "{e},{phase},{},{},{l1},{},{nll},{lr},2.5\n",
-                l1 * 1.1,
-                l1 * 1.3,
-                0.01 * (-ef / 80.0).exp()
-            ),
-        );
+        rows.push(icd_train::metrics::EpochMetrics {
+            epoch: e,
+            phase,
+            lr,
+            train: [l1 * 1.1, l1, l1 * 1.3, nll, 0.01 * (-ef / 80.0).exp()],
+            val: [
+                l1 * 1.2,
+                l1 * 1.05,
+                l1 * 1.35,
+                nll + 0.1,
+                0.01 * (-ef / 80.0).exp(),
+            ],
+            val_cal_nll: nll + 0.05,
+            seconds: 2.5,
+        });
     }
+    let csv = icd_train::metrics::to_csv(&rows);
     let mpath = dir.join("metrics.csv");
     std::fs::write(&mpath, csv).unwrap();
     let m = TrainingMetrics::read_csv(&mpath).unwrap();

@@ -85,7 +85,9 @@ fn all_writes_tables_with_evo_numbers_and_lists_what_is_missing() {
     inputs.sequences = vec!["indoor_forward_6".into(), "indoor_forward_3".into()];
     inputs.trajectories = Some(run.join("trajectories"));
     inputs.blackouts = vec![pipeline::parse_blackout("indoor_forward_3=1.0:2.0").unwrap()];
-    let outcome = pipeline::full_report(&inputs, true, "experiments all (test)").unwrap();
+    let outcome =
+        pipeline::full_report(&inputs, pipeline::FullReport::All, "experiments all (test)")
+            .unwrap();
 
     let t2: Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("tables/table2.json")).unwrap())

@@ -1,7 +1,7 @@
 //! Network-only evaluation: from ICD-Net's per-window predictions to Table I, the
 //! uncertainty-quality rows, the Fig. 3 series and the calibration curve.
 //!
-//! Conventions (the paper's §IV-C and DESIGN §2):
+//! Conventions (the paper's §IV-C):
 //! * The network runs at 1 Hz on consecutive, non-overlapping 1-s windows of a test stretch.
 //!   Each prediction gives the displacement `d` over its window and `log σ²` per axis, in the
 //!   ground-truth world frame (the frame Table I integrates in).
@@ -17,7 +17,7 @@
 //!   window's end. Network-only evaluation gives it the ground-truth attitude at the window's
 //!   end as its gravity input (as in training; the estimator gives its own). Its errors and
 //!   σ are scored in that frame, `d_GT = R_GT(t_end)ᵀ (p_GT(t_end) − p_GT(t_start))`, so each
-//!   axis is compared with predicting zero in its own frame (issue 14); Table I integrates
+//!   axis is compared with predicting zero in its own frame; Table I integrates
 //!   `R_GT(t_end) d` and Fig. 3's bands the rotated variances `Σ_j R_ij² σ_j²`.
 //!
 //! Predictions come either from running the trained network here ([`predict_test_stretch`],
@@ -28,7 +28,9 @@
 //! [`write_predictions_csv`] writes it, so a run's predictions can be re-used).
 
 use crate::error::{ExpError, Result};
-use crate::metrics::{self, CalibrationPoint, PositionErrorSummary, UncertaintyQuality};
+use crate::evaluation::metrics::{
+    self, CalibrationPoint, PositionErrorSummary, UncertaintyQuality,
+};
 use icd_data::{PoseSample, interpolate_pose};
 use nalgebra::Vector3;
 use std::path::Path;

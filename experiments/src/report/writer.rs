@@ -8,7 +8,7 @@
 
 use crate::error::{ExpError, Result};
 use crate::figures::is_nontrivial_png;
-use crate::tables::{Table, TableFiles};
+use crate::report::tables::{Table, TableFiles};
 use icd_data::formats::write_atomic;
 use serde::Serialize;
 use std::fmt::Write as _;
@@ -272,7 +272,7 @@ impl Report {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::tables::{Column, Table};
+    use crate::report::tables::{Column, Table};
 
     #[test]
     fn writes_readme_with_provenance_tables_figures_and_missing() {
@@ -302,7 +302,7 @@ mod tests {
         crate::figures::plot_calibration(
             &r.figure_path("cal.png"),
             "cal",
-            &[crate::metrics::CalibrationPoint {
+            &[crate::evaluation::metrics::CalibrationPoint {
                 expected: 0.5,
                 observed: [0.4, 0.5, 0.6],
             }],

@@ -5,7 +5,7 @@
 //! stays self-describing when the dataset and run directories are gone.
 
 use crate::error::{ExpError, Result};
-use crate::tables::{Column, Table};
+use crate::report::tables::{Column, Table};
 use icd_data::formats::write_atomic;
 use std::path::{Path, PathBuf};
 

@@ -9,7 +9,7 @@
 //! because the two differ.
 
 use crate::error::{ExpError, Result};
-use crate::metrics::{self, PositionErrorSummary, UncertaintyQuality};
+use crate::evaluation::metrics::{self, PositionErrorSummary, UncertaintyQuality};
 use crate::paper::{self, PaperApeRow, PaperTable1Row};
 use icd_data::formats::write_atomic;
 use polars::prelude::{Column as PlColumn, CsvWriter, DataFrame, SerWriter};
@@ -388,8 +388,8 @@ pub struct MaxMean {
     pub mean: f64,
 }
 
-impl From<&crate::ape::ApeStats> for MaxMean {
-    fn from(s: &crate::ape::ApeStats) -> Self {
+impl From<&crate::evaluation::ape::ApeStats> for MaxMean {
+    fn from(s: &crate::evaluation::ape::ApeStats) -> Self {
         MaxMean {
             max: s.max,
             mean: s.mean,

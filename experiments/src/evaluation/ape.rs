@@ -2,7 +2,7 @@
 //! (evo 1.38.1, `pose_relation = translation_part`, `sync_method = nearest_time`).
 //!
 //! The rules, from evo's `core/sync.py`, `core/geometry.py`, `core/trajectory.py` and
-//! `core/metrics.py` (see also `shared/reference/vio-digest.md` §2):
+//! `core/metrics.py`:
 //!
 //! * **Association.** The trajectory with fewer poses is "short" (on equal counts the estimate
 //!   is). Every short stamp is matched to the nearest stamp of the long trajectory after the
@@ -238,7 +238,7 @@ impl ApeStats {
         Ok(ApeStats {
             rmse: (sse / n).sqrt(),
             mean,
-            median: crate::metrics::median(errors)?,
+            median: crate::evaluation::metrics::median(errors)?,
             std: var.sqrt(),
             min: errors.iter().copied().fold(f64::INFINITY, f64::min),
             max: errors.iter().copied().fold(f64::NEG_INFINITY, f64::max),
@@ -462,8 +462,8 @@ mod tests {
         // flight: the second singular value of the cross-covariance is 3e-4 of the first, and
         // nalgebra's SVD alone leaves skew(Rᵀ C) at 4e-14·‖C‖ (numpy/LAPACK, i.e. evo: 8e-15).
         let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/ape");
-        let r = crate::tum::read_tum(&dir.join("rates_ref.tum")).unwrap();
-        let e = crate::tum::read_tum(&dir.join("rates_est.tum")).unwrap();
+        let r = crate::evaluation::tum::read_tum(&dir.join("rates_ref.tum")).unwrap();
+        let e = crate::evaluation::tum::read_tum(&dir.join("rates_est.tum")).unwrap();
         let a = associate(&r, &e, DEFAULT_MAX_DIFF_S, 0.0);
         let src: Vec<_> = a.est_indices[..25]
             .iter()

@@ -12,7 +12,7 @@
 //! accept exactly what `evo_ape` accepts, so estimator trajectories are read here.
 //!
 //! Timestamps are not required to increase: evo accepts unsorted and duplicated stamps (it then
-//! switches to a linear search), and [`crate::ape`] reproduces that. The quaternion is
+//! switches to a linear search), and [`crate::evaluation::ape`] reproduces that. The quaternion is
 //! normalised, as evo does when it builds rotation matrices; a zero quaternion is an error.
 
 use crate::error::{ExpError, Result};

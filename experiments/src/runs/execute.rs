@@ -1,252 +1,24 @@
-//! The estimator runs behind Tables II and III: icd-slam, called as a library
-//! (`icd_slam::runner::run_sequence`), over each test sequence × {baseline, ICD-Net} ×
-//! {no blackout, blackout}. Each run writes its newest-frame trajectory (TUM, what
-//! `evo_ape tum` reads) and a JSON run summary into the trajectories directory, in the layout
-//! the table subcommands read (`<seq>.<mode>[.blackout].{tum,json}`), exactly as
-//! `icd-slam --out` would; the JSON also records the settings under `"experiments"`, so a later
-//! invocation re-uses a run only when its settings are the ones asked for.
+//! Running (or re-using) estimator runs: the settings record a run is re-used under, the
+//! worker pool over the requests, one icd-slam run as a library call and the files it
+//! writes beside the trajectory (`.json` summary, `.nn.tum` track).
 //!
-//! Settings shared by every run (stated in the report):
-//! * the solver's time cap is lifted (`icd_slam::runner::deterministic`, the library form of
-//!   `icd-slam --deterministic`): only the iteration cap ends an optimisation, so the numbers do
-//!   not depend on machine speed or load, and runs in parallel threads give the same bytes as
-//!   runs one after the other;
-//! * ICD-Net factors only over the first two thirds of each sequence ([`NN_ACTIVE_FRACTION`],
-//!   the paper's test chunks; `icd-slam --mode icd`'s default), baseline after it;
-//! * initialization from ground truth only when asked (`--init-from-groundtruth`); otherwise
-//!   the estimator's own visual-inertial initialization.
+//! Must not decide which runs a report needs (that is the caller's, through
+//! [`super::request`]) nor read any other artefact than the run files.
 
+use super::request::{RunRequest, Variant};
+use super::settings::EstimatorSettings;
+use super::status::{RunRecord, RunStatus};
 use crate::error::{ExpError, Result};
 use icd_slam::estimator::{NnFactorConfig, NnFactorKind};
 use icd_slam::factors::nn_velocity::{
     MeasurementFrame, OracleKind, OracleVelocitySource, VelocityMeasurementSource,
 };
-use icd_slam::network::{NetworkVelocitySource, NnVariance};
+use icd_slam::network::NetworkVelocitySource;
 use icd_slam::runner::{self, Mode, RunConfig};
-use serde::Serialize;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
-
-/// The fixed camera-blackout intervals of Table III, `[start, end)` in seconds after the first
-/// IMU sample (as `icd-slam --blackout`). The paper removes "between 4 to 7 seconds" of camera
-/// data per sequence without saying where; these were chosen once from the ground truth of
-/// both datasets (same sequence names and durations), not from any estimator result:
-/// each interval starts ≥ 8 s into the sequence (initialization, the R_W→SLAM alignment from
-/// the first frames and the first NN windows are done), ends ≥ 6 s before the end of the
-/// network-active first two thirds (so the recovery with the network still active is part of
-/// the measurement), and covers more than 90° of heading change at 3–11 m/s (the hardest
-/// motion for a visual-inertial estimator without vision). Durations 6, 5 and 4 s span the
-/// paper's range.
-pub const PAPER_BLACKOUTS_S: [(&str, (f64, f64)); 3] = [
-    // 49.5 s; NN active until 33.0 s; two turns (builtin laps: ≈ 300° of heading change).
-    ("indoor_forward_3", (15.0, 21.0)),
-    // 30.2 s; NN active until 20.1 s; the fastest stretch (up to ≈ 12 m/s) with two turns.
-    ("indoor_forward_6", (9.0, 14.0)),
-    // 28.8 s; NN active until 19.2 s; one sustained turn at 3–5 m/s.
-    ("indoor_forward_9", (9.0, 13.0)),
-];
-
-/// The network-active fraction of each sequence: the paper evaluates the network on the first
-/// two thirds of each test sequence (its test chunks). Same value as `icd-slam --mode icd`.
-pub const NN_ACTIVE_FRACTION: f64 = 0.6667;
-
-/// The fixed blackout of `sequence`, if it is one of the paper's test sequences.
-pub fn paper_blackout(sequence: &str) -> Option<(f64, f64)> {
-    PAPER_BLACKOUTS_S
-        .iter()
-        .find(|(s, _)| *s == sequence)
-        .map(|(_, iv)| *iv)
-}
-
-/// How the estimator is run for the tables.
-#[derive(Debug, Clone, PartialEq)]
-pub struct EstimatorSettings {
-    /// Start every run from the ground-truth pose and velocity (biases zero) instead of the
-    /// estimator's own initialization.
-    pub init_from_groundtruth: bool,
-    /// See [`NN_ACTIVE_FRACTION`].
-    pub nn_active_fraction: f64,
-    /// The residual of the network's measurements (default: the unbiased displacement factor;
-    /// `PaperVelocity`: the paper's velocity and smoothness factors, with their own defaults).
-    pub nn_factor: NnFactorKind,
-    /// Runs in parallel (each run is single-threaded apart from the network's forward passes).
-    pub threads: usize,
-    /// Run again even when a trajectory with the same settings exists.
-    pub rerun: bool,
-    /// Reader options for the sequences (the opt-in repairs of damaged real logs).
-    pub read: icd_data::dataset::ReadOptions,
-    /// Multiplies the calibration's IMU noise densities (icd-slam `--imu-noise-scale`; 1 = the
-    /// calibration's Kalibr values, which VIO configs inflate well above a simulated sensor's).
-    pub imu_noise_scale: f64,
-}
-
-impl Default for EstimatorSettings {
-    fn default() -> Self {
-        EstimatorSettings {
-            init_from_groundtruth: false,
-            nn_active_fraction: NN_ACTIVE_FRACTION,
-            nn_factor: NnFactorKind::Displacement,
-            threads: std::thread::available_parallelism().map_or(2, |n| n.get()),
-            rerun: false,
-            read: Default::default(),
-            imu_noise_scale: 1.0,
-        }
-    }
-}
-
-/// What feeds the estimator's learned-factor slot in one run (the rows of Tables II/III, the
-/// ablation and the blackout sweep).
-#[derive(Debug, Clone, PartialEq)]
-pub enum Variant {
-    /// No learned factor: the VINS-style visual-inertial baseline.
-    Baseline,
-    /// ICD-Net from an exported run directory: its measurements become `factor`, with the
-    /// σ² `variance` selects and, optionally, icd-slam's χ² innovation gate.
-    Network {
-        weights: PathBuf,
-        factor: NnFactorKind,
-        variance: NnVariance,
-        gate_chi2: Option<f64>,
-    },
-    /// icd-slam's oracle: the ground-truth displacement over each 1-s window (world frame)
-    /// plus Gaussian noise of `sigma_m` per axis, reported with that σ, through the
-    /// displacement factor. The ceiling a network could reach at that accuracy.
-    Oracle { sigma_m: f64, seed: u64 },
-}
-
-impl Variant {
-    /// The ICD-Net run of Tables II/III: `weights` through `factor`, the export's calibrated
-    /// σ² (raw for a `paper` export, which does not apply its scale), no gate.
-    pub fn table_icd(weights: &Path, factor: NnFactorKind) -> Self {
-        Variant::Network {
-            weights: weights.to_path_buf(),
-            factor,
-            variance: NnVariance::Calibrated,
-            gate_chi2: None,
-        }
-    }
-
-    /// The icd-slam mode it runs in.
-    pub fn mode(&self) -> Mode {
-        match self {
-            Variant::Baseline => Mode::Baseline,
-            Variant::Network { .. } => Mode::Icd,
-            Variant::Oracle { .. } => Mode::Oracle,
-        }
-    }
-}
-
-/// One estimator run to make (or re-use).
-#[derive(Debug, Clone, PartialEq)]
-pub struct RunRequest {
-    pub sequence: String,
-    /// The file-name part: `"baseline"` / `"icd"` for Tables II and III (as `icd-slam --mode`),
-    /// the row's tag for the ablation and the sweep.
-    pub mode: String,
-    pub variant: Variant,
-    /// Blackout `[start, end)` [s after the first IMU sample].
-    pub blackout_s: Option<(f64, f64)>,
-    /// The file-name part of the blackout when it is not Table III's `"blackout"` (the sweep's
-    /// `"bo4s"`, …).
-    pub blackout_tag: Option<String>,
-}
-
-impl RunRequest {
-    /// A Table II/III request (`mode` `"baseline"` or `"icd"`).
-    pub fn table(sequence: &str, variant: Variant, blackout_s: Option<(f64, f64)>) -> Self {
-        let mode = match variant {
-            Variant::Baseline => "baseline",
-            _ => "icd",
-        };
-        RunRequest {
-            sequence: sequence.into(),
-            mode: mode.into(),
-            variant,
-            blackout_s,
-            blackout_tag: None,
-        }
-    }
-
-    /// `DIR/<seq>.<mode>[.blackout].tum` (`.<blackout_tag>` instead of `.blackout` when set).
-    pub fn trajectory_path(&self, dir: &Path) -> PathBuf {
-        match (&self.blackout_tag, self.blackout_s) {
-            (Some(tag), Some(_)) => dir.join(format!("{}.{}.{tag}.tum", self.sequence, self.mode)),
-            _ => crate::pipeline::trajectory_path(
-                dir,
-                &self.sequence,
-                &self.mode,
-                self.blackout_s.is_some(),
-            ),
-        }
-    }
-}
-
-/// What happened to one requested run (a row of the report's estimator table).
-#[derive(Debug, Clone, Serialize)]
-pub struct RunRecord {
-    pub sequence: String,
-    pub mode: String,
-    pub blackout_s: Option<(f64, f64)>,
-    pub trajectory: PathBuf,
-    /// `"ran"` (in this invocation), `"reused"` (same settings, earlier invocation) or
-    /// `"external"` (a file without recorded settings, e.g. from the icd-slam CLI: used as given).
-    pub status: String,
-    /// The failure, when the run did not produce a trajectory.
-    pub error: Option<String>,
-    pub frames: Option<u64>,
-    pub keyframes: Option<u64>,
-    pub failures: Option<u64>,
-    /// Estimator wall time of the run (from its summary) [s].
-    pub wall_s: Option<f64>,
-    /// Sequence time covered by the trajectory [s].
-    pub duration_s: Option<f64>,
-    pub optimize_ms_median: Option<f64>,
-    pub nn_measurements: Option<u64>,
-    /// Time of the first estimate after the start of the IMU log [s] (initialization delay).
-    pub first_estimate_after_s: Option<f64>,
-}
-
-/// The twelve runs of Tables II and III for `sequences`; blackouts from `blackouts` (per
-/// sequence), else [`paper_blackout`]. A sequence without either cannot have its blackout runs.
-/// The blackout of `sequence`: from `blackouts` (per sequence), else [`paper_blackout`], else
-/// an error naming the option.
-pub fn blackout_of(sequence: &str, blackouts: &[(String, (f64, f64))]) -> Result<(f64, f64)> {
-    blackouts
-        .iter()
-        .find(|(s, _)| s == sequence)
-        .map(|(_, iv)| *iv)
-        .or_else(|| paper_blackout(sequence))
-        .ok_or_else(|| {
-            ExpError::Input(format!(
-                "no blackout interval for {sequence}: pass --blackout {sequence}=START:END (seconds after the first IMU sample)"
-            ))
-        })
-}
-
-pub fn requests(
-    sequences: &[String],
-    blackouts: &[(String, (f64, f64))],
-    with_blackout: bool,
-    without_blackout: bool,
-    weights: &Path,
-    nn_factor: NnFactorKind,
-) -> Result<Vec<RunRequest>> {
-    let mut out = Vec::new();
-    for seq in sequences {
-        for variant in [Variant::Baseline, Variant::table_icd(weights, nn_factor)] {
-            if without_blackout {
-                out.push(RunRequest::table(seq, variant.clone(), None));
-            }
-            if with_blackout {
-                let iv = blackout_of(seq, blackouts)?;
-                out.push(RunRequest::table(seq, variant, Some(iv)));
-            }
-        }
-    }
-    Ok(out)
-}
 
 /// The settings recorded under `"experiments"` in a run's JSON; a run is re-used only when
 /// they are equal.
@@ -308,7 +80,7 @@ fn json_f64(v: &serde_json::Value, k: &str) -> Option<f64> {
 fn record_from_summary(
     req: &RunRequest,
     path: &Path,
-    status: &str,
+    status: RunStatus,
     summary: &serde_json::Value,
     imu_start_s: Option<f64>,
     first_estimate_s: Option<f64>,
@@ -318,7 +90,7 @@ fn record_from_summary(
         mode: req.mode.clone(),
         blackout_s: req.blackout_s,
         trajectory: path.to_path_buf(),
-        status: status.into(),
+        status,
         error: None,
         frames: json_u64(summary, "frames"),
         keyframes: json_u64(summary, "keyframes"),
@@ -334,28 +106,28 @@ fn record_from_summary(
     }
 }
 
-/// An existing run that can be used instead of running again: `Some("reused")` when its
-/// recorded settings equal the requested ones, `Some("external")` when the JSON has no
+/// An existing run that can be used instead of running again: `Some(Reused)` when its
+/// recorded settings equal the requested ones, `Some(External)` when the JSON has no
 /// recorded settings (made outside `experiments`; used as given), `None` to run.
 fn reusable(
     req: &RunRequest,
     dir: &Path,
     want: &serde_json::Value,
-) -> Result<Option<(String, serde_json::Value)>> {
+) -> Result<Option<(RunStatus, serde_json::Value)>> {
     let tum = req.trajectory_path(dir);
     if !tum.is_file() {
         return Ok(None);
     }
     let json = tum.with_extension("json");
     if !json.is_file() {
-        return Ok(Some(("external".into(), serde_json::Value::Null)));
+        return Ok(Some((RunStatus::External, serde_json::Value::Null)));
     }
     let text = std::fs::read_to_string(&json).map_err(|e| ExpError::io(&json, e))?;
     let v: serde_json::Value = serde_json::from_str(&text)
         .map_err(|e| ExpError::parse(&json, e.line(), format!("not valid JSON: {e}")))?;
     Ok(match v.get("experiments") {
-        None => Some(("external".into(), v)),
-        Some(rec) if rec == want => Some(("reused".into(), v)),
+        None => Some((RunStatus::External, v)),
+        Some(rec) if rec == want => Some((RunStatus::Reused, v)),
         Some(_) => None,
     })
 }
@@ -379,7 +151,7 @@ pub fn ensure_runs(
                 records[k] = Some(record_from_summary(
                     req,
                     &req.trajectory_path(dir),
-                    &status,
+                    status,
                     &summary,
                     None,
                     None,
@@ -470,7 +242,7 @@ fn run_one(
                 mode: req.mode.clone(),
                 blackout_s: req.blackout_s,
                 trajectory: path,
-                status: "failed".into(),
+                status: RunStatus::Failed,
                 error: Some(e.to_string()),
                 frames: None,
                 keyframes: None,
@@ -586,13 +358,20 @@ fn try_run(
         )?;
     }
     Ok(record_from_summary(
-        req, path, "ran", &summary, imu_start, first,
+        req,
+        path,
+        RunStatus::Ran,
+        &summary,
+        imu_start,
+        first,
     ))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::runs::{NN_ACTIVE_FRACTION, TableRuns, paper_blackout, requests};
+    use icd_slam::network::NnVariance;
 
     /// A trajectory made with one NN factor is never re-used for the other: the factor is part
     /// of the recorded settings of icd runs (and absent from baseline runs, which it does not
@@ -673,7 +452,7 @@ mod tests {
         let over = vec![("x".to_string(), (1.0, 2.0))];
         let w = Path::new("w");
         let f = NnFactorKind::Displacement;
-        let r = requests(&seqs, &over, true, true, w, f).unwrap();
+        let r = requests(&seqs, &over, TableRuns::Both, w, f).unwrap();
         assert_eq!(r.len(), 8);
         assert_eq!(r[1].blackout_s, Some((9.0, 13.0)));
         assert_eq!(r[3].mode, "icd");
@@ -691,8 +470,13 @@ mod tests {
             Path::new("d/x.icd.bo4s.tum")
         );
         // No interval known for a non-paper sequence: a clear error naming the option.
-        let e = requests(&seqs, &[], true, false, w, f).unwrap_err();
+        let e = requests(&seqs, &[], TableRuns::TableIII, w, f).unwrap_err();
         assert!(e.to_string().contains("--blackout x=START:END"), "{e}");
-        assert_eq!(requests(&seqs, &[], false, true, w, f).unwrap().len(), 4);
+        assert_eq!(
+            requests(&seqs, &[], TableRuns::TableII, w, f)
+                .unwrap()
+                .len(),
+            4
+        );
     }
 }

@@ -1,5 +1,5 @@
 //! `experiments network`: a network-only report of one or more trained ICD-Nets on the test
-//! flights of a split file — real recordings included (issue 15's `reports/real-imu`).
+//! flights of a split file — real recordings included (`reports/real-imu`).
 //!
 //! * Test stretches come from the split (`--split FILE`, the one the networks were trained
 //!   with; default: the paper split), one contiguous test range per sequence; the network runs
@@ -10,16 +10,16 @@
 //!   (`R_world_imu = R_world_gt · R_gt_imu`), exactly as training cut its windows. The networks
 //!   of one report must agree on it.
 //! * Each network's figures are in its own frame (world for `paper`, body for `body`,
-//!   [`crate::network`]); Table I integrates both in the world frame. σ figures are given raw
+//!   [`crate::evaluation::network`]); Table I integrates both in the world frame. σ figures are given raw
 //!   and with the validation-fitted scale the export records.
 
 use crate::error::{ExpError, Result};
+use crate::evaluation::metrics;
+use crate::evaluation::network::{self, NetworkEvaluation};
 use crate::figures::{self, XyzBandsFigure};
-use crate::metrics;
-use crate::network::{self, NetworkEvaluation};
-use crate::pipeline::dataset_is_simulated;
-use crate::report::{Provenance, Report};
-use crate::tables::{Cell, Column, Table};
+use crate::locate::dataset_is_simulated;
+use crate::report::tables::{Cell, Column, Table};
+use crate::report::writer::{Provenance, Report};
 use icd_data::mounting::GroundTruthAlignment;
 use icd_data::split::SplitSpec;
 use icd_data::{PoseSample, Sequence};
@@ -152,6 +152,35 @@ pub fn network_report(inputs: &NetworkReportInputs, command: &str) -> Result<Pat
         None => SplitSpec::paper(),
     };
     let stretches = test_stretches(&dataset, &split)?;
+    let alignment = common_alignment(inputs)?;
+    let alignment = alignment.as_ref();
+    let evals = evaluate_networks(inputs, &dataset, &stretches, alignment)?;
+    let mut report = Report::new(
+        &inputs.out,
+        "ICD-Net — network only on the test flights of a split",
+        provenance(inputs, command, simulated, alignment),
+        simulated,
+    );
+    if let Some(n) = &inputs.notes {
+        let text = std::fs::read_to_string(n).map_err(|e| ExpError::io(n, e))?;
+        report.text(text.trim_end());
+    }
+    add_networks_section(&mut report, inputs, &evals, &stretches)?;
+    report.heading("Table I — positions integrated from the network's displacements");
+    report.add_table(&table1(&evals)?)?;
+    report.heading("Window errors against predicting zero");
+    report.add_table(&window_table(&evals)?)?;
+    report.heading("Uncertainty quality");
+    report.add_table(&uncertainty_table(&evals)?)?;
+    add_calibration_figures(&mut report, &evals, simulated)?;
+    report.heading("Positions from the network with ±1σ, per test flight");
+    add_position_figures(&mut report, &evals, simulated)?;
+    report.write()
+}
+
+/// The ground-truth alignment of the report: the networks must have been trained with the
+/// same one (their `config.toml`).
+fn common_alignment(inputs: &NetworkReportInputs) -> Result<Option<GroundTruthAlignment>> {
     // One alignment for the report: the networks must have been trained on the same one.
     let alignments: Vec<Option<GroundTruthAlignment>> = inputs
         .networks
@@ -163,14 +192,22 @@ pub fn network_report(inputs: &NetworkReportInputs, command: &str) -> Result<Pat
             "the networks were trained with different ground-truth alignments (config.toml windows.gt_alignment): evaluate them in separate reports".into(),
         ));
     }
-    let alignment = alignments[0].as_ref();
+    Ok(alignments.into_iter().next().flatten())
+}
 
+/// Runs every network on every test stretch (ground truth aligned), saving the predictions.
+fn evaluate_networks(
+    inputs: &NetworkReportInputs,
+    dataset: &icd_data::dataset::Dataset,
+    stretches: &[(String, (f64, f64))],
+    alignment: Option<&GroundTruthAlignment>,
+) -> Result<Vec<Evaluations>> {
     let mut evals = Vec::new();
     for (label, weights) in &inputs.networks {
         let predictor = icd_model::IcdNetPredictor::load(weights)
             .map_err(|e| ExpError::Input(format!("--weights {}: {e}", weights.display())))?;
         let mut per_sequence = Vec::new();
-        for (name, stretch) in &stretches {
+        for (name, stretch) in stretches {
             let seq = dataset
                 .sequences
                 .iter()
@@ -206,7 +243,16 @@ pub fn network_report(inputs: &NetworkReportInputs, command: &str) -> Result<Pat
             per_sequence,
         });
     }
+    Ok(evals)
+}
 
+/// The report's provenance: data, split, networks and ground-truth alignment.
+fn provenance(
+    inputs: &NetworkReportInputs,
+    command: &str,
+    simulated: bool,
+    alignment: Option<&GroundTruthAlignment>,
+) -> Provenance {
     let mut prov = Provenance::current(command);
     prov.data_dir = Some(inputs.data.clone());
     prov.data_simulated = Some(simulated);
@@ -237,20 +283,23 @@ pub fn network_report(inputs: &NetworkReportInputs, command: &str) -> Result<Pat
             None => "none (ground truth on the IMU's clock and frame)".into(),
         },
     ));
-    let mut report = Report::new(
-        &inputs.out,
-        "ICD-Net — network only on the test flights of a split",
-        prov,
-        simulated,
-    );
-    if let Some(n) = &inputs.notes {
-        let text = std::fs::read_to_string(n).map_err(|e| ExpError::io(n, e))?;
-        report.text(text.trim_end());
-    }
+    prov
+}
+
+/// "Networks": each network's formulation and weights, and the test stretches.
+fn add_networks_section(
+    report: &mut Report,
+    inputs: &NetworkReportInputs,
+    evals: &[Evaluations],
+    stretches: &[(String, (f64, f64))],
+) -> Result<()> {
     report.heading("Networks");
-    for ((label, w), e) in inputs.networks.iter().zip(&evals) {
-        let info =
-            crate::context::weights_info_into(w, &inputs.out, &format!("inputs/weights-{label}"))?;
+    for ((label, w), e) in inputs.networks.iter().zip(evals) {
+        let info = crate::report::context::weights_info_into(
+            w,
+            &inputs.out,
+            &format!("inputs/weights-{label}"),
+        )?;
         report.text(&format!(
             "**{label}** ({} formulation): {}",
             e.formulation.name(),
@@ -265,14 +314,16 @@ pub fn network_report(inputs: &NetworkReportInputs, command: &str) -> Result<Pat
             .collect::<Vec<_>>()
             .join(", ")
     ));
+    Ok(())
+}
 
-    report.heading("Table I — positions integrated from the network's displacements");
-    report.add_table(&table1(&evals)?)?;
-    report.heading("Window errors against predicting zero");
-    report.add_table(&window_table(&evals)?)?;
-    report.heading("Uncertainty quality");
-    report.add_table(&uncertainty_table(&evals)?)?;
-    for e in &evals {
+/// One calibration plot per network, σ with the validation-fitted scale.
+fn add_calibration_figures(
+    report: &mut Report,
+    evals: &[Evaluations],
+    simulated: bool,
+) -> Result<()> {
+    for e in evals {
         let name = format!("calibration_{}.png", e.label);
         let all = e.pooled();
         let shift = Vector3::from(e.to_calibrated().map(f64::ln));
@@ -298,8 +349,12 @@ pub fn network_report(inputs: &NetworkReportInputs, command: &str) -> Result<Pat
             ),
         )?;
     }
-    report.heading("Positions from the network with ±1σ, per test flight");
-    for e in &evals {
+    Ok(())
+}
+
+/// One Fig. 3 per network and test flight.
+fn add_position_figures(report: &mut Report, evals: &[Evaluations], simulated: bool) -> Result<()> {
+    for e in evals {
         for (seq, gt, ev) in &e.per_sequence {
             let (t0, t1) = (ev.t_s[0], ev.t_s[ev.t_s.len() - 1]);
             let part: Vec<&PoseSample> = gt.iter().filter(|p| p.t_s >= t0 && p.t_s <= t1).collect();
@@ -333,7 +388,7 @@ pub fn network_report(inputs: &NetworkReportInputs, command: &str) -> Result<Pat
             )?;
         }
     }
-    report.write()
+    Ok(())
 }
 
 fn table1(evals: &[Evaluations]) -> Result<Table> {

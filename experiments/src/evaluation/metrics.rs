@@ -6,7 +6,7 @@
 //!   (`p_0 = p_GT,0`, `p_k = p_{k−1} + d_k`) and compares them with the ground truth at the
 //!   window ends: per-axis MAE/MedAE of `|p̂_k − p_k|` and MAE/MedAE of the 3-D distance.
 //!   Its "Average" row is the mean of the per-sequence values (checked against the paper's
-//!   numbers in the tests of [`crate::tables`]).
+//!   numbers in the tests of [`crate::report::tables`]).
 //! * Improvement is `(baseline − icd) / baseline × 100`; positive means ICD is better.
 //! * Uncertainty quality compares the per-axis errors `e = d̂ − d` with the predicted
 //!   `σ² = exp(log σ²)`: the Gaussian NLL (the loss' `L_NLL` term,
@@ -83,7 +83,7 @@ pub struct PositionErrorSummary {
 
 /// Table I metrics of predicted positions against ground truth (same length, same times).
 /// Pass the positions *after* the start pose if the exact start should not count (the paper
-/// does not say; [`crate::tables`] documents the choice made by the caller).
+/// does not say; [`crate::report::tables`] documents the choice made by the caller).
 pub fn position_errors(
     predicted: &[Vector3<f64>],
     ground_truth: &[Vector3<f64>],

@@ -1,0 +1,20 @@
+//! The report subcommands: `table1`, `uncertainty`, `table2` / `table3` ([`single`]),
+//! `figures` / `all` ([`full`]) and `network` ([`network`]).
+//!
+//! Each decides which sections its report has and in which order, and returns an
+//! [`Outcome`]; the sections themselves are in [`crate::report::sections`]. Parsing the
+//! command line is the binary's.
+
+pub mod full;
+pub mod network;
+pub mod single;
+
+use std::path::PathBuf;
+
+/// What a report subcommand produced.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Outcome {
+    pub readme: PathBuf,
+    /// Pieces that could not be produced (`(what, why)`); the command fails when non-empty.
+    pub missing: Vec<(String, String)>,
+}

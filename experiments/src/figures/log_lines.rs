@@ -1,0 +1,181 @@
+//! Values on a log y axis against a numeric or categorical x, one marked line (or marker set)
+//! per series: the ablation and the blackout-length sweep figures.
+
+use super::toolkit::*;
+use crate::error::{ExpError, Result};
+use plotters::prelude::*;
+use std::path::Path;
+
+/// One series of [`plot_log_lines`].
+#[derive(Debug, Clone)]
+pub struct LogLineSeries {
+    pub name: String,
+    /// `(x, y)`, `y > 0`; non-finite or non-positive y are left out (a missing run).
+    pub points: Vec<(f64, f64)>,
+    /// Joined by a line (a sweep) or markers only (categories).
+    pub connect: bool,
+    /// Dashed (a reference such as the baseline).
+    pub dashed: bool,
+}
+
+/// Inputs of [`plot_log_lines`].
+#[derive(Debug, Clone)]
+pub struct LogLinesFigure<'a> {
+    pub title: &'a str,
+    pub subtitle: Option<&'a str>,
+    pub x_desc: &'a str,
+    pub y_desc: &'a str,
+    /// Tick labels of a categorical x axis (x = 0, 1, …); `None` = numeric x.
+    pub x_categories: Option<&'a [String]>,
+    pub series: &'a [LogLineSeries],
+    pub simulated: bool,
+}
+
+/// Values on a log-scale y axis, one colour per series, each point marked.
+pub fn plot_log_lines(path: &Path, fig: &LogLinesFigure) -> Result<()> {
+    let pts = |s: &LogLineSeries| -> Vec<(f64, f64)> {
+        s.points
+            .iter()
+            .copied()
+            .filter(|(x, y)| x.is_finite() && y.is_finite() && *y > 0.0)
+            .collect()
+    };
+    let all: Vec<(f64, f64)> = fig.series.iter().flat_map(pts).collect();
+    if all.is_empty() {
+        return Err(ExpError::Input(format!(
+            "{}: no positive finite value to plot",
+            fig.title
+        )));
+    }
+    let y = log_range(all.iter().map(|p| p.1)).expect("non-empty positive values");
+    let x = match fig.x_categories {
+        Some(c) => -0.5..(c.len() as f64 - 0.5),
+        None => padded(all.iter().map(|p| p.0), 1.0).expect("non-empty"),
+    };
+    let legend: Vec<(String, Swatch)> = fig
+        .series
+        .iter()
+        .enumerate()
+        .map(|(k, s)| {
+            let c = PALETTE[k % PALETTE.len()];
+            let sw = if s.dashed {
+                Swatch::Dashed(c)
+            } else {
+                Swatch::Line(c)
+            };
+            (s.name.clone(), sw)
+        })
+        .collect();
+    render(path, (1600, 1000), |root| {
+        let body = header(root, fig.title, fig.simulated, fig.subtitle, &legend)?;
+        let mut c = ChartBuilder::on(&body)
+            .margin(12)
+            .margin_right(40)
+            .x_label_area_size(if fig.x_categories.is_some() { 90 } else { 70 })
+            .y_label_area_size(Y_LABEL_AREA)
+            .build_cartesian_2d(x.clone(), y.clone().log_scale())?;
+        let cats = fig.x_categories;
+        let x_fmt = |v: &f64| match cats {
+            Some(c) => {
+                let k = v.round();
+                if (v - k).abs() < 1e-6 && k >= 0.0 && (k as usize) < c.len() {
+                    c[k as usize].clone()
+                } else {
+                    String::new()
+                }
+            }
+            None => format!("{v}"),
+        };
+        let y_fmt = |v: &f64| {
+            if *v >= 1.0 {
+                format!("{v:.0}")
+            } else if *v >= 0.1 {
+                format!("{v:.1}")
+            } else {
+                format!("{v:.2}")
+            }
+        };
+        let mut mesh = c.configure_mesh();
+        mesh.x_desc(fig.x_desc)
+            .y_desc(fig.y_desc)
+            .axis_desc_style((FONT, LABEL_PX))
+            .label_style((FONT, TICK_PX))
+            .light_line_style(RGBColor(235, 235, 235))
+            .bold_line_style(RGBColor(205, 205, 205))
+            .x_label_formatter(&x_fmt)
+            .y_label_formatter(&y_fmt);
+        if let Some(cats) = cats {
+            mesh.x_labels(cats.len());
+        }
+        mesh.draw()?;
+        for (k, s) in fig.series.iter().enumerate() {
+            let col = PALETTE[k % PALETTE.len()];
+            let p = pts(s);
+            if s.connect {
+                if s.dashed {
+                    c.draw_series(DashedLineSeries::new(p.clone(), 12, 8, col.stroke_width(3)))?;
+                } else {
+                    c.draw_series(LineSeries::new(p.clone(), col.stroke_width(3)))?;
+                }
+            }
+            c.draw_series(p.into_iter().map(|q| Circle::new(q, 7, col.filled())))?;
+        }
+        Ok(())
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::figures::is_nontrivial_png;
+
+    #[test]
+    fn log_lines_plot_numeric_and_categorical_and_refuses_nothing_to_plot() {
+        let dir = std::env::temp_dir().join(format!("exp-loglines-{}", std::process::id()));
+        let series = vec![
+            LogLineSeries {
+                name: "a".into(),
+                points: vec![(0.0, 0.2), (4.0, 1.5), (16.0, f64::NAN)],
+                connect: true,
+                dashed: false,
+            },
+            LogLineSeries {
+                name: "b".into(),
+                points: vec![(0.0, 0.3), (4.0, 0.0)],
+                connect: true,
+                dashed: true,
+            },
+        ];
+        let fig = LogLinesFigure {
+            title: "t",
+            subtitle: None,
+            x_desc: "x [s]",
+            y_desc: "y [m]",
+            x_categories: None,
+            series: &series,
+            simulated: true,
+        };
+        plot_log_lines(&dir.join("n.png"), &fig).unwrap();
+        assert!(is_nontrivial_png(&dir.join("n.png"), 10_000));
+        let cats = vec!["one".to_string(), "two".to_string()];
+        let fig = LogLinesFigure {
+            x_categories: Some(&cats),
+            ..fig
+        };
+        plot_log_lines(&dir.join("c.png"), &fig).unwrap();
+        let empty = vec![LogLineSeries {
+            name: "e".into(),
+            points: vec![(0.0, -1.0)],
+            connect: false,
+            dashed: false,
+        }];
+        let fig = LogLinesFigure {
+            series: &empty,
+            ..fig
+        };
+        let e = plot_log_lines(&dir.join("e.png"), &fig).unwrap_err();
+        assert!(e.to_string().contains("no positive finite value"), "{e}");
+        assert!(!dir.join("e.png").exists());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

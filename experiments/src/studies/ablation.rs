@@ -1,0 +1,391 @@
+//! The ablation: which part of the paper's recipe fails and what each new piece buys
+//! ([`super::ablation_rows`]): per row the network-only figures, the Table II / III mean APE
+//! and improvement over the baseline, estimator failures and whether the runs read ground
+//! truth; one table and one figure.
+//!
+//! Runs go through [`crate::runs`]; must not add rows of its own (the rows are the module's).
+
+use super::{
+    GATE_CHI2, ORACLE_SEED, ORACLE_SIGMA_M, RowNetwork, StudyOptions, StudyRow, ablation_rows,
+    blackout_request, ensure, ground_truths, mean, mean_ape, summary_facts,
+};
+use crate::error::{ExpError, Result};
+use crate::evaluation::network::NetworkEvaluation;
+use crate::evaluation::predictions::{Evaluated, predict_and_evaluate};
+use crate::figures::{self, LogLineSeries, LogLinesFigure};
+use crate::inputs::{Protocol, RunInputs};
+use crate::report::tables::{Column, Table};
+use crate::report::writer::Report;
+use crate::runs::{RunRecord, Variant, count_ran};
+use icd_data::PoseSample;
+use std::collections::HashMap;
+use std::path::Path;
+
+/// Per-sequence mean APE of `row` and of the baseline, with or without the Table III blackout.
+struct ApeColumn {
+    /// Per sequence: `(row, baseline)`.
+    per_sequence: Vec<(String, Option<f64>, Option<f64>)>,
+}
+
+impl ApeColumn {
+    /// Mean over sequences of the row's mean APE (only when every sequence has one).
+    fn mean(&self) -> Option<f64> {
+        let v: Option<Vec<f64>> = self.per_sequence.iter().map(|(_, r, _)| *r).collect();
+        mean(&v?)
+    }
+
+    /// Mean of the per-sequence improvements over the baseline [%] (the paper's convention).
+    fn improvement_pct(&self) -> Option<f64> {
+        let v: Option<Vec<f64>> = self
+            .per_sequence
+            .iter()
+            .map(|(_, r, b)| Some(100.0 * (b.as_ref()? - r.as_ref()?) / b.as_ref()?))
+            .collect();
+        mean(&v?)
+    }
+}
+
+/// Network-only figures of one network for the ablation.
+struct NetworkFigures {
+    table1_mae_3d: f64,
+    window_mae_3d: f64,
+    zero_window_mae_3d: f64,
+    raw: [f64; 4],
+    calibrated: [f64; 4],
+}
+
+/// `[±1σ x, y, z, mean d²]` averaged over sequences.
+fn coverage(evals: &[&NetworkEvaluation], scale: [f64; 3]) -> Result<[f64; 4]> {
+    let mut out = [0.0; 4];
+    for e in evals {
+        let u = e.uncertainty_scaled(scale)?;
+        for (o, w) in out.iter_mut().zip(u.within_1sigma) {
+            *o += w / evals.len() as f64;
+        }
+        out[3] += u.mean_mahalanobis_sq / evals.len() as f64;
+    }
+    Ok(out)
+}
+
+fn network_figures(evals: &[Evaluated], weights: &Path) -> Result<NetworkFigures> {
+    let ev: Vec<&NetworkEvaluation> = evals.iter().map(|(_, _, e)| e).collect();
+    let n = ev.len().max(1) as f64;
+    let avg = |f: &dyn Fn(&NetworkEvaluation) -> f64| ev.iter().map(|e| f(e)).sum::<f64>() / n;
+    // Only the metadata is needed (the weights were loaded for the predictions).
+    let meta_path = icd_model::export::resolve_export_dir(weights)
+        .map_err(|e| ExpError::Input(format!("{}: {e}", weights.display())))?
+        .join(icd_model::export::METADATA_FILE);
+    let meta = icd_model::ExportMetadata::read(&meta_path)
+        .map_err(|e| ExpError::Input(format!("{}: {e}", meta_path.display())))?;
+    // The predictions hold what the export says to use (calibrated for `body`, raw for
+    // `paper`); undo / apply the recorded scale for the other view.
+    let (recorded, applied) = (
+        meta.recorded_variance_scale(),
+        meta.applied_variance_scale(),
+    );
+    let to_raw: [f64; 3] = std::array::from_fn(|k| 1.0 / applied[k]);
+    let to_cal: [f64; 3] = std::array::from_fn(|k| recorded[k] / applied[k]);
+    Ok(NetworkFigures {
+        table1_mae_3d: avg(&|e| e.position_errors.mae_3d),
+        window_mae_3d: avg(&|e| e.window_mae_3d()),
+        zero_window_mae_3d: avg(&|e| e.zero_window_mae_3d()),
+        raw: coverage(&ev, to_raw)?,
+        calibrated: coverage(&ev, to_cal)?,
+    })
+}
+
+/// The ablation section: runs, table and figure.
+pub fn add_ablation(report: &mut Report, inputs: &RunInputs, opts: &StudyOptions) -> Result<()> {
+    let rows = ablation_rows(&inputs.weights, opts.body_weights.as_deref());
+    let mut reqs = Vec::new();
+    for row in &rows {
+        for seq in &inputs.sequences {
+            for protocol in Protocol::BOTH {
+                reqs.push(blackout_request(inputs, row, seq, protocol)?);
+            }
+        }
+    }
+    if let Some(r) = ensure(inputs, &reqs)? {
+        describe_runs(report, &r);
+    }
+    let paper_evals = predict_and_evaluate(
+        inputs,
+        &inputs.weights,
+        &inputs.out.join("predictions"),
+        "the ablation's paper-network columns",
+    )?;
+    let paper_fig = network_figures(&paper_evals, &inputs.weights)?;
+    let body_fig = match &opts.body_weights {
+        Some(b) => {
+            let ev = predict_and_evaluate(
+                inputs,
+                b,
+                &inputs.out.join("predictions").join("body"),
+                "the ablation's body-network columns",
+            )?;
+            Some(network_figures(&ev, b)?)
+        }
+        None => None,
+    };
+    let gt = ground_truths(inputs)?;
+    let figs = RowFigures {
+        paper: &paper_fig,
+        body: body_fig.as_ref(),
+    };
+    let (t, plot_rows) = ablation_table(inputs, &gt, &rows, &figs, report.is_simulated())?;
+    report.add_table(&t)?;
+    plot_ablation(report, &plot_rows)
+}
+
+/// How many runs there are, ran and re-used, and which failed.
+fn describe_runs(report: &mut Report, r: &[RunRecord]) {
+    let ran = count_ran(r);
+    let failed: Vec<String> = r
+        .iter()
+        .filter(|x| x.error.is_some())
+        .map(|x| {
+            format!(
+                "{} {} ({})",
+                x.sequence,
+                x.mode,
+                x.error.as_deref().unwrap_or("")
+            )
+        })
+        .collect();
+    report.text(&format!(
+        "{} estimator runs ({ran} ran here, {} re-used), under the settings of the estimator section above.{}",
+        r.len(),
+        r.len() - ran,
+        if failed.is_empty() {
+            String::new()
+        } else {
+            format!(" Failed (no trajectory): {}.", failed.join("; "))
+        }
+    ));
+}
+
+/// The network-only figures of the paper network and, with body weights, the body network.
+struct RowFigures<'a> {
+    paper: &'a NetworkFigures,
+    body: Option<&'a NetworkFigures>,
+}
+
+/// Mean APE of one row on every sequence under `protocol`.
+fn ape_of(
+    inputs: &RunInputs,
+    gt: &HashMap<String, Vec<PoseSample>>,
+    row: &StudyRow,
+    protocol: Protocol,
+) -> Result<Vec<Option<f64>>> {
+    inputs
+        .sequences
+        .iter()
+        .map(|seq| mean_ape(inputs, gt, &blackout_request(inputs, row, seq, protocol)?))
+        .collect()
+}
+
+/// The ablation table and, per row, `(tag, Table II mean APE, Table III mean APE)` for the
+/// figure.
+fn ablation_table(
+    inputs: &RunInputs,
+    gt: &HashMap<String, Vec<PoseSample>>,
+    rows: &[StudyRow],
+    figs: &RowFigures,
+    simulated: bool,
+) -> Result<(Table, Vec<(String, Option<f64>, Option<f64>)>)> {
+    // The baseline's APE, per sequence, without and with the blackout: computed once.
+    let baseline = [
+        ape_of(inputs, gt, &rows[0], Protocol::NoBlackout)?,
+        ape_of(inputs, gt, &rows[0], Protocol::Blackout)?,
+    ];
+    let ape_col = |row: &StudyRow, protocol: Protocol| -> Result<ApeColumn> {
+        let base = &baseline[protocol.is_blackout() as usize];
+        Ok(ApeColumn {
+            per_sequence: inputs
+                .sequences
+                .iter()
+                .zip(ape_of(inputs, gt, row, protocol)?)
+                .zip(base)
+                .map(|((seq, r), b)| (seq.clone(), r, *b))
+                .collect(),
+        })
+    };
+    let mut t = Table::new(
+        "ablation",
+        "Ablation — which part fails, what each piece buys",
+        vec![
+            Column::text("row", "Row"),
+            Column::number("table1_mae_3d_m", "Table I avg overall MAE", "m", 2),
+            Column::number("window_mae_3d_m", "Test-window 3-D MAE", "m", 3),
+            Column::number("zero_window_mae_3d_m", "… predicting zero", "m", 3),
+            Column::number("within_1sigma_x_pct", "±1σ x", "%", 0),
+            Column::number("within_1sigma_y_pct", "±1σ y", "%", 0),
+            Column::number("within_1sigma_z_pct", "±1σ z", "%", 0),
+            Column::number("mean_d2", "Mean d²", "", 2),
+            Column::number("table2_mean_ape_m", "Table II mean APE", "m", 3),
+            Column::number("table2_improvement_pct", "Table II impr.", "%", 1),
+            Column::number("table3_mean_ape_m", "Table III mean APE", "m", 3),
+            Column::number("table3_improvement_pct", "Table III impr.", "%", 1),
+            Column::number("failures", "Estimator failures", "", 0),
+            Column::text("groundtruth_at_run_time", "Ground truth at run time"),
+        ],
+    );
+    let mut plot_rows: Vec<(String, Option<f64>, Option<f64>)> = Vec::new();
+    for row in rows {
+        let fig = match row.network {
+            RowNetwork::Paper => Some(figs.paper),
+            RowNetwork::Body => figs.body,
+            RowNetwork::None => None,
+        };
+        let sigma = fig.map(|f| {
+            if row.calibrated_sigma {
+                f.calibrated
+            } else {
+                f.raw
+            }
+        });
+        let (normal, black) = (
+            ape_col(row, Protocol::NoBlackout)?,
+            ape_col(row, Protocol::Blackout)?,
+        );
+        let (failures, gt_used, complete) = run_facts(inputs, row)?;
+        let is_baseline = row.variant == Variant::Baseline;
+        t.push_row(vec![
+            row.label.into(),
+            fig.map(|f| f.table1_mae_3d).into(),
+            fig.map(|f| f.window_mae_3d).into(),
+            fig.map(|f| f.zero_window_mae_3d).into(),
+            sigma.map(|s| 100.0 * s[0]).into(),
+            sigma.map(|s| 100.0 * s[1]).into(),
+            sigma.map(|s| 100.0 * s[2]).into(),
+            sigma.map(|s| s[3]).into(),
+            normal.mean().into(),
+            (!is_baseline)
+                .then(|| normal.improvement_pct())
+                .flatten()
+                .into(),
+            black.mean().into(),
+            (!is_baseline)
+                .then(|| black.improvement_pct())
+                .flatten()
+                .into(),
+            complete.then_some(failures as f64).into(),
+            if gt_used.is_empty() {
+                if complete { "no" } else { "—" }.to_string()
+            } else {
+                format!("yes: {}", gt_used.join("; "))
+            }
+            .as_str()
+            .into(),
+        ])?;
+        plot_rows.push((row.tag.to_string(), normal.mean(), black.mean()));
+    }
+    if simulated {
+        t.mark_simulated();
+    }
+    t.note("Network-only columns (Table I, test-window MAE, ±1σ, d²) are the network's, on the test stretches; the paper network's rows share them, with the σ the row uses (raw, or × the scale fitted on the validation windows and recorded in the export). The body network there gets the ground-truth attitude as gravity input (network-only evaluation); in the estimator it gets the estimator's own.");
+    t.note("Test-window 3-D MAE = mean ‖d − d_GT‖ over the 1-s test windows (frame-independent); predicting zero = mean ‖d_GT‖.");
+    t.note("Table II / III: mean over the sequences of each run's mean APE (SE(3)-aligned, as Tables II/III); improvement = mean of the per-sequence (baseline − row) / baseline. Table III uses the fixed blackouts of the blackout table.");
+    t.note("Ground truth at run time: what the runs' summaries record (`groundtruth_at_run_time`): the paper network's world-frame output needs the Procrustes alignment to ground truth, the oracle reads the ground-truth trajectory; — = a run missing.");
+    t.note(format!(
+        "Oracle: icd-slam's displacement oracle (ground-truth displacement over each 1-s window, world frame, Gaussian noise σ = {ORACLE_SIGMA_M} m per axis, seed {ORACLE_SEED}), through the displacement factor. Gate: χ²(3) 95 % = {GATE_CHI2} on the NN innovation (icd-slam `--nn-gate-chi2`)."
+    ));
+    Ok((t, plot_rows))
+}
+
+/// Estimator failures summed over a row's runs, the ground truth they read (first-seen
+/// order), and whether every run's summary exists.
+fn run_facts(inputs: &RunInputs, row: &StudyRow) -> Result<(u64, Vec<String>, bool)> {
+    let dir = inputs.trajectories_dir();
+    let mut failures = 0u64;
+    let mut gt_used: Vec<String> = Vec::new();
+    let mut complete = true;
+    for seq in &inputs.sequences {
+        for protocol in Protocol::BOTH {
+            match summary_facts(&blackout_request(inputs, row, seq, protocol)?, &dir)? {
+                Some((f, gt)) => {
+                    failures += f;
+                    for g in gt {
+                        if !gt_used.contains(&g) {
+                            gt_used.push(g);
+                        }
+                    }
+                }
+                None => complete = false,
+            }
+        }
+    }
+    Ok((failures, gt_used, complete))
+}
+
+/// The ablation figure: each row's mean APE without and with the blackout.
+fn plot_ablation(
+    report: &mut Report,
+    plot_rows: &[(String, Option<f64>, Option<f64>)],
+) -> Result<()> {
+    let cats: Vec<String> = plot_rows.iter().map(|r| r.0.clone()).collect();
+    let series = vec![
+        LogLineSeries {
+            name: "Table II (no blackout)".into(),
+            points: plot_rows
+                .iter()
+                .enumerate()
+                .map(|(k, r)| (k as f64, r.1.unwrap_or(f64::NAN)))
+                .collect(),
+            connect: false,
+            dashed: false,
+        },
+        LogLineSeries {
+            name: "Table III (camera blackout)".into(),
+            points: plot_rows
+                .iter()
+                .enumerate()
+                .map(|(k, r)| (k as f64, r.2.unwrap_or(f64::NAN)))
+                .collect(),
+            connect: false,
+            dashed: false,
+        },
+    ];
+    let name = "ablation.png";
+    figures::plot_log_lines(
+        &report.figure_path(name),
+        &LogLinesFigure {
+            title: "Ablation: mean APE over the test sequences",
+            subtitle: Some("lower is better; the rows of the ablation table"),
+            x_desc: "estimator configuration",
+            y_desc: "mean APE [m] (log scale)",
+            x_categories: Some(&cats),
+            series: &series,
+            simulated: report.is_simulated(),
+        },
+    )?;
+    report.add_figure(
+        name,
+        "mean APE (mean over the test sequences) of each ablation row, without and with the camera blackout",
+    )?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn improvement_is_the_mean_of_per_sequence_improvements() {
+        // Row 0.5 vs baseline 1.0 (+50 %) and row 3.0 vs baseline 2.0 (−50 %): mean 0 %,
+        // although the mean APE rises from 1.5 to 1.75 m.
+        let c = ApeColumn {
+            per_sequence: vec![
+                ("a".into(), Some(0.5), Some(1.0)),
+                ("b".into(), Some(3.0), Some(2.0)),
+            ],
+        };
+        assert_eq!(c.mean(), Some(1.75));
+        assert_eq!(c.improvement_pct(), Some(0.0));
+        let gap = ApeColumn {
+            per_sequence: vec![("a".into(), None, Some(1.0))],
+        };
+        assert_eq!(gap.mean(), None);
+        assert_eq!(gap.improvement_pct(), None);
+    }
+}

@@ -1,0 +1,302 @@
+//! Studies beyond the paper's tables, behind `experiments all --ablation` and
+//! `--blackout-sweep`:
+//!
+//! * **Ablation** ([`ablation_rows`]): which part of the paper's recipe fails and what each new
+//!   piece buys — the paper's factor with the paper's network, the unbiased displacement
+//!   factor with the same network (raw, then validation-calibrated σ), the `body` network
+//!   (calibrated σ, with and without icd-slam's χ² innovation gate), and the displacement
+//!   oracle at σ = [`ORACLE_SIGMA_M`] as the ceiling. Each row: network-only figures (Table I,
+//!   window error against predicting zero, ±1σ coverage, mean d²), Table II / III mean APE and
+//!   improvement over the baseline, estimator failures, and whether the run read ground truth
+//!   (from the run summaries' `groundtruth_at_run_time`, measured, not declared).
+//! * **Blackout-length sweep** ([`SWEEP_LENGTHS_S`]): camera blackouts of 0–16 s starting where
+//!   Table III's start, for the baseline, the oracle, the paper and the body network: where a
+//!   learned factor starts to pay.
+//!
+//! This module owns the rows of both studies and the helpers they share (requests, run
+//! summaries, mean APE); [`ablation`] and [`sweep`] build one section each. Runs go through
+//! [`crate::runs`] (same deterministic settings and re-use rule as Tables II/III); nothing
+//! here reaches upstream of the estimator.
+
+mod ablation;
+mod sweep;
+
+pub use ablation::add_ablation;
+pub use sweep::add_blackout_sweep;
+
+use crate::error::{ExpError, Result};
+use crate::evaluation::ape::ape;
+pub use crate::inputs::StudyOptions;
+use crate::inputs::{Protocol, RunInputs};
+use crate::locate::load_ground_truth;
+use crate::runs::{self, RunRecord, RunRequest, Variant};
+use icd_data::PoseSample;
+use icd_slam::estimator::NnFactorKind;
+use icd_slam::network::NnVariance;
+use std::collections::HashMap;
+use std::path::Path;
+
+/// σ of the displacement oracle row [m]: the ceiling a network could reach at that accuracy.
+pub const ORACLE_SIGMA_M: f64 = 0.3;
+/// Seed of the oracle's noise.
+pub const ORACLE_SEED: u64 = 0;
+/// χ²(3) at 95 %: the NN innovation gate of the gated row (icd-slam `--nn-gate-chi2`).
+pub const GATE_CHI2: f64 = 7.81;
+/// Blackout lengths of the sweep [s]; 0 = the run without blackout.
+pub const SWEEP_LENGTHS_S: [f64; 5] = [0.0, 2.0, 4.0, 8.0, 16.0];
+
+/// Which network a row's measurements come from (and so which network-only figures it has).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RowNetwork {
+    /// The paper's formulation (`--weights`).
+    Paper,
+    /// The body formulation (`--body-weights`).
+    Body,
+    /// No network (baseline, oracle).
+    None,
+}
+
+/// One configuration of the ablation / sweep.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StudyRow {
+    /// File-name tag of its trajectories (`<seq>.<tag>[...].tum`).
+    pub tag: &'static str,
+    pub label: &'static str,
+    pub variant: Variant,
+    pub network: RowNetwork,
+    /// Whether the row's network-only σ figures use the validation-fitted scale.
+    pub calibrated_sigma: bool,
+}
+
+/// The ablation's rows, baseline first. Body rows need `body_weights`.
+pub fn ablation_rows(paper_weights: &Path, body_weights: Option<&Path>) -> Vec<StudyRow> {
+    let net = |w: &Path, factor, variance, gate_chi2| Variant::Network {
+        weights: w.to_path_buf(),
+        factor,
+        variance,
+        gate_chi2,
+    };
+    let mut rows = vec![
+        StudyRow {
+            tag: "baseline",
+            label: "baseline (no network)",
+            variant: Variant::Baseline,
+            network: RowNetwork::None,
+            calibrated_sigma: false,
+        },
+        StudyRow {
+            tag: "paper",
+            label: "paper factor + paper network (the paper)",
+            variant: net(
+                paper_weights,
+                NnFactorKind::PaperVelocity,
+                NnVariance::Raw,
+                None,
+            ),
+            network: RowNetwork::Paper,
+            calibrated_sigma: false,
+        },
+        StudyRow {
+            tag: "disp-paper-raw",
+            label: "displacement factor + paper network, raw σ",
+            variant: net(
+                paper_weights,
+                NnFactorKind::Displacement,
+                NnVariance::Raw,
+                None,
+            ),
+            network: RowNetwork::Paper,
+            calibrated_sigma: false,
+        },
+        StudyRow {
+            tag: "disp-paper-cal",
+            label: "displacement factor + paper network, calibrated σ",
+            variant: net(
+                paper_weights,
+                NnFactorKind::Displacement,
+                NnVariance::Fitted,
+                None,
+            ),
+            network: RowNetwork::Paper,
+            calibrated_sigma: true,
+        },
+    ];
+    if let Some(b) = body_weights {
+        rows.push(StudyRow {
+            tag: "body-cal",
+            label: "displacement factor + body network, calibrated σ",
+            variant: net(b, NnFactorKind::Displacement, NnVariance::Calibrated, None),
+            network: RowNetwork::Body,
+            calibrated_sigma: true,
+        });
+        rows.push(StudyRow {
+            tag: "body-cal-gate",
+            label: "same + χ² gate (7.81)",
+            variant: net(
+                b,
+                NnFactorKind::Displacement,
+                NnVariance::Calibrated,
+                Some(GATE_CHI2),
+            ),
+            network: RowNetwork::Body,
+            calibrated_sigma: true,
+        });
+    }
+    rows.push(StudyRow {
+        tag: "oracle-0.3",
+        label: "displacement oracle, σ 0.3 m (ceiling)",
+        variant: Variant::Oracle {
+            sigma_m: ORACLE_SIGMA_M,
+            seed: ORACLE_SEED,
+        },
+        network: RowNetwork::None,
+        calibrated_sigma: false,
+    });
+    rows
+}
+
+/// The sweep's modes: baseline, oracle, the paper, body calibrated (when body weights exist).
+pub fn sweep_rows(paper_weights: &Path, body_weights: Option<&Path>) -> Vec<StudyRow> {
+    ablation_rows(paper_weights, body_weights)
+        .into_iter()
+        .filter(|r| matches!(r.tag, "baseline" | "oracle-0.3" | "paper" | "body-cal"))
+        .collect()
+}
+
+/// A request for `row` on `seq` with a blackout of `length_s` from `start_s` (0 = none).
+fn request(row: &StudyRow, seq: &str, blackout: Option<(f64, f64, &str)>) -> RunRequest {
+    RunRequest {
+        sequence: seq.into(),
+        mode: row.tag.into(),
+        variant: row.variant.clone(),
+        blackout_s: blackout.map(|(a, b, _)| (a, b)),
+        blackout_tag: blackout.map(|(_, _, t)| t.to_string()),
+    }
+}
+
+/// The request of `row` on `seq` without blackout, or with the sequence's Table III blackout.
+fn blackout_request(
+    inputs: &RunInputs,
+    row: &StudyRow,
+    seq: &str,
+    protocol: Protocol,
+) -> Result<RunRequest> {
+    let blackout = match protocol {
+        Protocol::NoBlackout => None,
+        Protocol::Blackout => {
+            let (a, b) = runs::blackout_of(seq, &inputs.blackouts)?;
+            Some((a, b, "blackout"))
+        }
+    };
+    Ok(request(row, seq, blackout))
+}
+
+/// The file-name tag of a sweep blackout: `bo4s`, `bo16s`.
+pub fn sweep_tag(length_s: f64) -> String {
+    format!("bo{length_s}s")
+}
+
+/// Runs (or re-uses) `reqs` when the estimator is enabled; records, or `None` with
+/// `--no-estimator` (then only existing trajectories are read).
+fn ensure(inputs: &RunInputs, reqs: &[RunRequest]) -> Result<Option<Vec<RunRecord>>> {
+    match &inputs.estimator {
+        Some(s) => runs::ensure_runs(&inputs.data, &inputs.trajectories_dir(), reqs, s).map(Some),
+        None => Ok(None),
+    }
+}
+
+/// The ground truth of every sequence of the report, loaded once.
+fn ground_truths(inputs: &RunInputs) -> Result<HashMap<String, Vec<PoseSample>>> {
+    inputs
+        .sequences
+        .iter()
+        .map(|s| Ok((s.clone(), load_ground_truth(&inputs.data, s)?)))
+        .collect()
+}
+
+/// Mean APE [m] of one request's trajectory, `None` when it does not exist (a failed run).
+fn mean_ape(
+    inputs: &RunInputs,
+    gt: &HashMap<String, Vec<PoseSample>>,
+    req: &RunRequest,
+) -> Result<Option<f64>> {
+    let p = req.trajectory_path(&inputs.trajectories_dir());
+    if !p.is_file() {
+        return Ok(None);
+    }
+    let est = crate::evaluation::tum::read_tum(&p)?;
+    let r = ape(&gt[&req.sequence], &est, &inputs.ape)
+        .map_err(|e| ExpError::Ape(format!("{}: {e}", p.display())))?;
+    Ok(Some(r.stats.mean))
+}
+
+/// What a run's JSON summary says: estimator failures and the ground truth it read.
+fn summary_facts(req: &RunRequest, dir: &Path) -> Result<Option<(u64, Vec<String>)>> {
+    let p = req.trajectory_path(dir).with_extension("json");
+    if !p.is_file() {
+        return Ok(None);
+    }
+    let text = std::fs::read_to_string(&p).map_err(|e| ExpError::io(&p, e))?;
+    let v: serde_json::Value = serde_json::from_str(&text)
+        .map_err(|e| ExpError::parse(&p, e.line(), format!("not valid JSON: {e}")))?;
+    let failures = v.get("failures").and_then(|x| x.as_u64()).unwrap_or(0);
+    let gt = v
+        .get("groundtruth_at_run_time")
+        .and_then(|x| x.as_array())
+        .map(|a| {
+            a.iter()
+                .filter_map(|s| s.as_str().map(String::from))
+                .collect()
+        })
+        .unwrap_or_default();
+    Ok(Some((failures, gt)))
+}
+
+fn mean(v: &[f64]) -> Option<f64> {
+    (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ablation_rows_are_the_issues_rows_and_tags_are_unique() {
+        let p = Path::new("paper");
+        let b = Path::new("body");
+        let rows = ablation_rows(p, Some(b));
+        let tags: Vec<&str> = rows.iter().map(|r| r.tag).collect();
+        assert_eq!(
+            tags,
+            [
+                "baseline",
+                "paper",
+                "disp-paper-raw",
+                "disp-paper-cal",
+                "body-cal",
+                "body-cal-gate",
+                "oracle-0.3"
+            ]
+        );
+        assert_eq!(
+            rows[1].variant,
+            Variant::Network {
+                weights: p.into(),
+                factor: NnFactorKind::PaperVelocity,
+                variance: NnVariance::Raw,
+                gate_chi2: None
+            }
+        );
+        assert!(matches!(
+            rows[5].variant,
+            Variant::Network { gate_chi2: Some(g), .. } if g == GATE_CHI2
+        ));
+        // Without body weights the body rows are left out, not run with the paper network.
+        let rows = ablation_rows(p, None);
+        assert!(rows.iter().all(|r| r.network != RowNetwork::Body));
+        let sweep: Vec<&str> = sweep_rows(p, Some(b)).iter().map(|r| r.tag).collect();
+        assert_eq!(sweep, ["baseline", "paper", "body-cal", "oracle-0.3"]);
+        assert_eq!(sweep_tag(4.0), "bo4s");
+        assert_eq!(sweep_tag(16.0), "bo16s");
+    }
+}
