@@ -64,16 +64,23 @@ fn make_world(tag: &str) -> (PathBuf, PathBuf, PathBuf) {
         r#"{"sequence":"indoor_forward_6","blackout":[0.5,1.0]}"#,
     )
     .unwrap();
-    let mut csv = String::from("epoch,phase,train_loss,val_nll,lr\n");
-    for e in 1..=20 {
-        csv.push_str(&format!(
-            "{e},{},{},{},{}\n",
-            if e <= 10 { 1 } else { 2 },
-            1.0 / e as f64,
-            0.5 - 0.1 * e as f64,
-            0.002 / (1 + e / 8) as f64
-        ));
-    }
+    // metrics.csv as icd-train writes it: losses falling, the NLL going negative in phase 2.
+    let rows: Vec<icd_train::metrics::EpochMetrics> = (1..=20)
+        .map(|e| {
+            let loss = 1.0 / e as f64;
+            let nll = 0.5 - 0.1 * e as f64;
+            icd_train::metrics::EpochMetrics {
+                epoch: e,
+                phase: if e <= 10 { 1 } else { 2 },
+                lr: 0.002 / (1 + e / 8) as f64,
+                train: [loss, loss, loss, nll, 0.0],
+                val: [loss, loss, loss, nll, 0.0],
+                val_cal_nll: nll,
+                seconds: 1.0,
+            }
+        })
+        .collect();
+    let csv = icd_train::metrics::to_csv(&rows);
     std::fs::write(run.join("metrics.csv"), csv).unwrap();
     (data, run, root.join("reports/test"))
 }

@@ -291,35 +291,38 @@ fn add_studies(
     times: &mut StepTimes,
 ) -> Result<(f64, Option<f64>)> {
     let (mut studies_s, mut studies_cpu_s) = (0.0, Some(0.0));
-    if inputs.studies.ablation {
-        report.heading("Ablation");
+    let mut study = |report: &mut Report,
+                     heading: &str,
+                     what: &str,
+                     step: &str,
+                     f: &dyn Fn(&mut Report) -> Result<()>|
+     -> Result<()> {
+        report.heading(heading);
         let clock = Stopwatch::start();
-        attempt(report, "ablation table and figure", |r| {
-            studies::add_ablation(r, inputs, &inputs.studies)
-        })?;
+        attempt(report, what, f)?;
         let (wall, cpu) = (clock.wall_s(), clock.cpu_s());
         studies_s += wall;
         studies_cpu_s = studies_cpu_s.zip(cpu).map(|(a, b)| a + b);
-        times.push(
+        times.push(step, wall, cpu);
+        Ok(())
+    };
+    if inputs.studies.ablation {
+        study(
+            report,
+            "Ablation",
+            "ablation table and figure",
             "ablation (--ablation): estimator runs, network, table, figure",
-            wall,
-            cpu,
-        );
+            &|r| studies::add_ablation(r, inputs, &inputs.studies),
+        )?;
     }
     if inputs.studies.blackout_sweep {
-        report.heading("Blackout-length sweep");
-        let clock = Stopwatch::start();
-        attempt(report, "blackout-length sweep table and figure", |r| {
-            studies::add_blackout_sweep(r, inputs, &inputs.studies)
-        })?;
-        let (wall, cpu) = (clock.wall_s(), clock.cpu_s());
-        studies_s += wall;
-        studies_cpu_s = studies_cpu_s.zip(cpu).map(|(a, b)| a + b);
-        times.push(
+        study(
+            report,
+            "Blackout-length sweep",
+            "blackout-length sweep table and figure",
             "blackout sweep (--blackout-sweep): estimator runs, table, figure",
-            wall,
-            cpu,
-        );
+            &|r| studies::add_blackout_sweep(r, inputs, &inputs.studies),
+        )?;
     }
     Ok((studies_s, studies_cpu_s))
 }

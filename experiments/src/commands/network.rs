@@ -16,8 +16,9 @@
 use crate::error::{ExpError, Result};
 use crate::evaluation::metrics;
 use crate::evaluation::network::{self, NetworkEvaluation};
-use crate::figures::{self, XyzBandsFigure};
+use crate::figures;
 use crate::locate::dataset_is_simulated;
+use crate::report::sections::network::plot_network_positions;
 use crate::report::tables::{Cell, Column, Table};
 use crate::report::writer::{Provenance, Report};
 use icd_data::mounting::GroundTruthAlignment;
@@ -356,28 +357,19 @@ fn add_calibration_figures(
 fn add_position_figures(report: &mut Report, evals: &[Evaluations], simulated: bool) -> Result<()> {
     for e in evals {
         for (seq, gt, ev) in &e.per_sequence {
-            let (t0, t1) = (ev.t_s[0], ev.t_s[ev.t_s.len() - 1]);
-            let part: Vec<&PoseSample> = gt.iter().filter(|p| p.t_s >= t0 && p.t_s <= t1).collect();
-            let origin = t0;
-            let gt_t: Vec<f64> = part.iter().map(|p| p.t_s - origin).collect();
-            let gt_p: Vec<Vector3<f64>> = part.iter().map(|p| p.position_m).collect();
-            let pred_t: Vec<f64> = ev.t_s.iter().map(|t| t - origin).collect();
             let name = format!("fig3_xyz_{seq}_{}.png", e.label);
             let title = format!(
                 "{seq} — {} network, positions from IMU only (1 Hz, ±1σ)",
                 e.label
             );
-            figures::plot_xyz_bands(
+            // Time from the start of the test stretch.
+            plot_network_positions(
                 &report.figure_path(&name),
-                &XyzBandsFigure {
-                    title: &title,
-                    gt_t_s: &gt_t,
-                    gt: &gt_p,
-                    pred_t_s: &pred_t,
-                    pred: &ev.positions,
-                    pred_sigma: &ev.sigma,
-                    simulated,
-                },
+                &title,
+                gt,
+                ev,
+                ev.t_s[0],
+                simulated,
             )?;
             report.add_figure(
                 &name,

@@ -458,6 +458,18 @@ pub(super) fn log_y_panel(
             }
         }
     }
+    draw_boundaries(&mut c, boundaries, &y)
+}
+
+/// Dashed vertical lines at `boundaries` (phase changes) over the y range `y`.
+pub(super) fn draw_boundaries<'a, 'b, Y>(
+    c: &mut ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, Y>>,
+    boundaries: &[f64],
+    y: &Range<f64>,
+) -> DrawResult
+where
+    Y: Ranged<ValueType = f64>,
+{
     for &b in boundaries {
         c.draw_series(DashedLineSeries::new(
             vec![(b, y.start), (b, y.end)],

@@ -4,11 +4,9 @@
 //! The file is read by icd-train's reader (`icd_train::metrics::read_csv`, the format's
 //! owner); [`TrainingMetrics`] is the figure's column view of those rows.
 
-use super::toolkit::DrawResult;
 use super::toolkit::*;
 use crate::error::{ExpError, Result};
 use plotters::prelude::*;
-use std::ops::Range;
 use std::path::Path;
 use std::path::PathBuf;
 
@@ -232,17 +230,6 @@ pub fn plot_training_curves(
         let mut next = panels.iter();
         let last_x_desc = |i: usize| (i + 1 == n_panels).then_some("epoch");
         let mut i_panel = 0usize;
-        let draw_boundaries = |c: &mut Chart, y: &Range<f64>| -> DrawResult {
-            for &b in &boundaries {
-                c.draw_series(DashedLineSeries::new(
-                    vec![(b, y.start), (b, y.end)],
-                    10,
-                    6,
-                    RGBColor(100, 100, 100).stroke_width(2),
-                ))?;
-            }
-            Ok(())
-        };
         if !positive.is_empty() {
             let area = next.next().expect("panel count");
             let y = log_range(positive.iter().flat_map(|(_, (_, v))| v.iter().copied()))
@@ -288,7 +275,7 @@ pub fn plot_training_curves(
                     }
                 }
             }
-            draw_boundaries(&mut c, &y)?;
+            draw_boundaries(&mut c, &boundaries, &y)?;
         }
         if let Some(lr) = lr {
             let area = next.next().expect("panel count");

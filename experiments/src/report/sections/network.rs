@@ -10,6 +10,7 @@ use crate::figures::{self, XyzBandsFigure};
 use crate::report::tables::{self, Table};
 use crate::report::writer::Report;
 use icd_data::PoseSample;
+use std::path::Path;
 
 /// Table I and one Fig. 3 per sequence into `report`.
 pub(crate) fn add_table1_section(report: &mut Report, evals: &[Evaluated]) -> Result<Table> {
@@ -24,26 +25,17 @@ pub(crate) fn add_table1_section(report: &mut Report, evals: &[Evaluated]) -> Re
     table.note("Ours: positions integrated from the true position at the first window's start; errors at the window ends (the start itself is not counted).");
     report.add_table(&table)?;
     for (seq, gt, ev) in evals {
-        let (t0, t1) = (ev.t_s[0], ev.t_s[ev.t_s.len() - 1]);
-        let gt_part: Vec<&PoseSample> = gt.iter().filter(|p| p.t_s >= t0 && p.t_s <= t1).collect();
         // Time from the start of the sequence's ground truth (real ground truth carries Unix stamps).
         let origin = gt.first().map_or(0.0, |p| p.t_s);
-        let gt_t: Vec<f64> = gt_part.iter().map(|p| p.t_s - origin).collect();
-        let pred_t: Vec<f64> = ev.t_s.iter().map(|t| t - origin).collect();
-        let gt_p: Vec<_> = gt_part.iter().map(|p| p.position_m).collect();
         let name = format!("fig3_xyz_{seq}.png");
         let title = format!("{seq} — ICD-Net positions from IMU only (1 Hz, ±1σ)");
-        figures::plot_xyz_bands(
+        plot_network_positions(
             &report.figure_path(&name),
-            &XyzBandsFigure {
-                title: &title,
-                gt_t_s: &gt_t,
-                gt: &gt_p,
-                pred_t_s: &pred_t,
-                pred: &ev.positions,
-                pred_sigma: &ev.sigma,
-                simulated: report.is_simulated(),
-            },
+            &title,
+            gt,
+            ev,
+            origin,
+            report.is_simulated(),
         )?;
         report.add_figure(
             &name,
@@ -53,6 +45,35 @@ pub(crate) fn add_table1_section(report: &mut Report, evals: &[Evaluated]) -> Re
         )?;
     }
     Ok(table)
+}
+
+/// Fig. 3 of one sequence: the ground truth over the span of the evaluated windows and the
+/// network's integrated positions with ±1σ, time counted from `origin`.
+pub(crate) fn plot_network_positions(
+    path: &Path,
+    title: &str,
+    gt: &[PoseSample],
+    ev: &NetworkEvaluation,
+    origin: f64,
+    simulated: bool,
+) -> Result<()> {
+    let (t0, t1) = (ev.t_s[0], ev.t_s[ev.t_s.len() - 1]);
+    let gt_part: Vec<&PoseSample> = gt.iter().filter(|p| p.t_s >= t0 && p.t_s <= t1).collect();
+    let gt_t: Vec<f64> = gt_part.iter().map(|p| p.t_s - origin).collect();
+    let pred_t: Vec<f64> = ev.t_s.iter().map(|t| t - origin).collect();
+    let gt_p: Vec<_> = gt_part.iter().map(|p| p.position_m).collect();
+    figures::plot_xyz_bands(
+        path,
+        &XyzBandsFigure {
+            title,
+            gt_t_s: &gt_t,
+            gt: &gt_p,
+            pred_t_s: &pred_t,
+            pred: &ev.positions,
+            pred_sigma: &ev.sigma,
+            simulated,
+        },
+    )
 }
 
 /// The uncertainty table and a pooled calibration plot into `report`.
