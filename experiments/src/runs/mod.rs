@@ -15,11 +15,16 @@
 //!   the paper's test chunks; `icd-slam --mode icd`'s default), baseline after it;
 //! * initialization from ground truth only when asked (`--init-from-groundtruth`); otherwise
 //!   the estimator's own visual-inertial initialization.
+//!
+//! Files: [`settings`] (shared settings, fixed blackouts), [`request`] (variant, request, file
+//! names, the Table II / III requests), [`status`] (typed run status, the report's record) and
+//! [`execute`] (re-use rule, worker pool, one run). Must not evaluate trajectories or write a
+//! report.
 
-mod execute;
-mod request;
-mod settings;
-mod status;
+pub mod execute;
+pub mod request;
+pub mod settings;
+pub mod status;
 
 pub use execute::ensure_runs;
 pub use request::{RunRequest, TableRuns, Variant, requests, trajectory_path};
