@@ -314,23 +314,17 @@ fn train_if_needed(r: &RunArgs) -> Result<Option<(f64, String)>> {
     if !r.train || icd_model::IcdNetPredictor::load(&r.weights).is_ok() {
         return Ok(None);
     }
-    let mut args: Vec<std::ffi::OsString> = vec![
-        "icd-train".into(),
-        "--data".into(),
-        r.data.clone().into(),
-        "--out".into(),
-        r.weights.clone().into(),
-        "--profile".into(),
-        r.train_profile.clone().into(),
-        "--seed".into(),
-        r.train_seed.to_string().into(),
-    ];
-    if r.read.clean_spreadsheet_damage {
-        args.push("--clean-spreadsheet-damage".into());
-    }
-    if r.read.drop_nonincreasing_samples {
-        args.push("--drop-nonincreasing-samples".into());
-    }
+    // `--train-profile` accepts only profile names, so this parse cannot fail on user input.
+    let profile = <icd_train::config::Profile as ValueEnum>::from_str(&r.train_profile, false)
+        .map_err(|e| anyhow::anyhow!("--train-profile {}: {e}", r.train_profile))?;
+    let request = icd_train::request::TrainRequest {
+        data: Some(r.data.clone()),
+        out: Some(r.weights.clone()),
+        profile,
+        seed: r.train_seed,
+        read: r.read.options(),
+        ..icd_train::request::TrainRequest::default()
+    };
     let what = format!(
         "`icd-train --data {} --out {} --profile {} --seed {}`",
         r.data.display(),
@@ -343,7 +337,8 @@ fn train_if_needed(r: &RunArgs) -> Result<Option<(f64, String)>> {
         r.weights.display()
     );
     let t = std::time::Instant::now();
-    icd_train::cli::run(args)
+    request
+        .run()
         .with_context(|| format!("--train: training {}", r.weights.display()))?;
     Ok(Some((t.elapsed().as_secs_f64(), what)))
 }

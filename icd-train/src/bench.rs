@@ -152,23 +152,13 @@ pub fn run(backend: BackendKind, s: &BenchSettings) -> Result<BenchResult> {
     let unfused_per_step = (ufwd + ubwd + ustp) / n;
 
     // Inference through the predictor (normalisation + forward + readback), batch 1.
-    let meta = ExportMetadata {
-        format_version: FORMAT_VERSION,
-        model: cfg.clone(),
-        rate_hz: s.samples as f64 / cfg.window_s,
-        normalization: Normalization::identity(),
-        num_params: params,
-        dataset: "benchmark (random)".into(),
-        profile: "bench".into(),
-        seed: 0,
-        epochs_trained: 0,
-        selected_epoch: 0,
-        git_revision: None,
-        burn_version: BURN_VERSION.into(),
-        trained_backend: backend.name().into(),
-        variance_calibration: None,
-        selection: None,
-    };
+    let meta = bench_metadata(
+        &cfg,
+        s.samples as f64 / cfg.window_s,
+        Normalization::identity(),
+        params,
+        backend,
+    );
     let predictor = IcdNetPredictor::from_parts(model.valid(), meta, plain);
     let window = random_windows(&mut rng, 6 * s.samples);
     for _ in 0..10 {
@@ -255,6 +245,34 @@ fn variant_configs(samples: usize) -> Vec<(&'static str, IcdNetConfig)> {
     ]
 }
 
+/// The metadata of a benchmark network (random weights, never trained), so the predictor path
+/// can be timed.
+fn bench_metadata(
+    cfg: &IcdNetConfig,
+    rate_hz: f64,
+    normalization: Normalization,
+    num_params: usize,
+    backend: BackendKind,
+) -> ExportMetadata {
+    ExportMetadata {
+        format_version: FORMAT_VERSION,
+        model: cfg.clone(),
+        rate_hz,
+        normalization,
+        num_params,
+        dataset: "benchmark (random)".into(),
+        profile: "bench".into(),
+        seed: 0,
+        epochs_trained: 0,
+        selected_epoch: 0,
+        git_revision: None,
+        burn_version: BURN_VERSION.into(),
+        trained_backend: backend.name().into(),
+        variance_calibration: None,
+        selection: None,
+    }
+}
+
 /// Training-step time of each formulation (the target: `body` within 1.3× of `paper`) and batch-1
 /// inference latency, interleaved step by step so machine load hits all alike. A training step
 /// here is what the trainer does per batch: build the batch from normalised examples
@@ -263,7 +281,7 @@ fn variant_configs(samples: usize) -> Vec<(&'static str, IcdNetConfig)> {
 /// `predict_one` (paper) or `predict_body_one` (body) through the single-window path.
 pub fn formulations(backend: BackendKind, steps: usize, calls: usize) -> Result<String> {
     use crate::augment::AugmentationConfig;
-    use crate::data::{RawWindow, TrainingData, input_batch};
+    use crate::data::{RawSplits, RawWindow, TrainingData, WindowShape, input_batch};
     let samples = 1000;
     let batch = 64;
     let plain = backend.device()?;
@@ -301,33 +319,21 @@ pub fn formulations(backend: BackendKind, steps: usize, calls: usize) -> Result<
     for (name, cfg) in variants {
         let data = TrainingData::from_raw_formulation(
             cfg.formulation,
-            samples,
-            1000.0,
-            1.0,
-            raw.clone(),
-            raw[..4].to_vec(),
-            vec![],
+            WindowShape {
+                samples,
+                rate_hz: 1000.0,
+                window_s: 1.0,
+            },
+            RawSplits {
+                train: raw.clone(),
+                validation: raw[..4].to_vec(),
+                test: vec![],
+            },
             "bench".into(),
         )?;
         let model = cfg.init(&ad, 0)?;
         let params = model.num_params();
-        let meta = ExportMetadata {
-            format_version: FORMAT_VERSION,
-            model: cfg.clone(),
-            rate_hz: 1000.0,
-            normalization: data.normalization.clone(),
-            num_params: params,
-            dataset: "benchmark (random)".into(),
-            profile: "bench".into(),
-            seed: 0,
-            epochs_trained: 0,
-            selected_epoch: 0,
-            git_revision: None,
-            burn_version: BURN_VERSION.into(),
-            trained_backend: backend.name().into(),
-            variance_calibration: None,
-            selection: None,
-        };
+        let meta = bench_metadata(&cfg, 1000.0, data.normalization.clone(), params, backend);
         let predictor = IcdNetPredictor::from_parts(cfg.init(&plain, 0)?, meta, plain.clone());
         slots.push(Slot {
             name,

@@ -1,4 +1,5 @@
-//! The `icd-train` command line (the binary's `main` only calls [`run`]).
+//! The `icd-train` command line (the binary's `main` only calls [`run`]). Training flags
+//! become a [`TrainRequest`] ([`TrainArgs::request`]), which library callers build directly.
 //!
 //! ```text
 //! icd-train [--data DIR] [--out RUN_DIR] [--profile paper|quick|smoke|body|body-quick]
@@ -11,25 +12,18 @@
 //! first if absent), the `paper` profile, seed 0, run directory `runs/paper-seed0/`.
 
 use std::ffi::OsString;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
-use anyhow::{Context, bail};
+use anyhow::Context;
 use clap::{Args, Parser, Subcommand};
-use icd_data::dataset::{ReadArgs, ReadOptions};
-use icd_data::formats::{Problem, write_atomic};
+use icd_data::dataset::ReadArgs;
 use icd_model::BackendKind;
-use serde::{Deserialize, Serialize};
 
 use crate::bench::{self, BenchSettings};
-use crate::config::{Profile, TrainConfig};
-use crate::dataset::{self, SplitChoice};
-use crate::progress::ProgressMode;
-use crate::trainer::{self, CONFIG_FILE, TrainOptions};
+use crate::config::Profile;
+use crate::request::TrainRequest;
 
-/// Where the embedded default dataset lives, relative to the current directory.
-pub const DEFAULT_DATA_DIR: &str = "datasets/builtin-sim";
-/// Records which data a run was trained on, so `--resume` can find it again.
-pub const DATA_SOURCE_FILE: &str = "data_source.json";
+pub use crate::request::{DATA_SOURCE_FILE, DEFAULT_DATA_DIR};
 
 #[derive(Debug, Parser)]
 #[command(
@@ -101,30 +95,6 @@ pub struct BenchArgs {
     pub formulations: bool,
 }
 
-/// Dataset path and split of a run (`data_source.json`).
-#[derive(Debug, Clone, Serialize, Deserialize)]
-struct DataSource {
-    data: PathBuf,
-    test_sequences: Option<Vec<String>>,
-    split: Option<PathBuf>,
-    /// Reader options (all `false`: strict); absent in runs made before they existed.
-    #[serde(default)]
-    read_options: ReadOptions,
-    /// The repairs those options made (file, line, what), so a run says what was changed.
-    #[serde(default)]
-    repairs: Vec<Problem>,
-}
-
-impl DataSource {
-    fn split_choice(&self) -> SplitChoice {
-        match (&self.test_sequences, &self.split) {
-            (Some(t), _) => SplitChoice::TestSequences(t.clone()),
-            (None, Some(f)) => SplitChoice::File(f.clone()),
-            (None, None) => SplitChoice::Default,
-        }
-    }
-}
-
 fn backends(arg: &Option<String>) -> anyhow::Result<Vec<BackendKind>> {
     match arg {
         Some(name) => {
@@ -145,7 +115,7 @@ where
     let cli = Cli::parse_from(args);
     match cli.command {
         Some(Command::Bench(b)) => run_bench(&cli.train, &b),
-        None => run_train(&cli.train),
+        None => cli.train.request().run().map(|_| ()),
     }
 }
 
@@ -179,190 +149,55 @@ fn run_bench(args: &TrainArgs, b: &BenchArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Makes the embedded default dataset if it is absent.
-fn ensure_default_dataset(dir: &Path) -> anyhow::Result<()> {
-    if dir.is_dir() {
-        return Ok(());
+impl TrainArgs {
+    /// The typed request these flags describe (what [`run`] trains without a subcommand).
+    pub fn request(&self) -> TrainRequest {
+        TrainRequest {
+            data: self.data.clone(),
+            out: self.out.clone(),
+            profile: self.profile,
+            resume: self.resume,
+            seed: self.seed,
+            test_sequences: self.test_sequences.clone(),
+            split: self.split.clone(),
+            backend: self.backend.clone(),
+            config: self.config.clone(),
+            gt_alignment: self.gt_alignment.clone(),
+            read: self.read.options(),
+        }
     }
-    eprintln!(
-        "default dataset {} is absent: simulating it (16 sequences, 1 kHz IMU; SIMULATED data)",
-        dir.display()
-    );
-    crate::default_data::synthesize(dir)
-        .with_context(|| format!("making the embedded default dataset in {}", dir.display()))
 }
 
-fn run_train(args: &TrainArgs) -> anyhow::Result<()> {
-    let backend = match &args.backend {
-        Some(name) => {
-            let b: BackendKind = name.parse()?;
-            b.device()?;
-            b
-        }
-        None => BackendKind::default_compiled()?,
-    };
-    let (config, run_dir) = if let Some(path) = &args.config {
-        let cfg = TrainConfig::from_toml_file(path)?;
-        let dir = args.out.clone().unwrap_or_else(|| {
-            PathBuf::from(format!("runs/{}-seed{}", cfg.profile.name(), cfg.seed))
-        });
-        (cfg, dir)
-    } else {
-        let dir = args.out.clone().unwrap_or_else(|| {
-            PathBuf::from(format!("runs/{}-seed{}", args.profile.name(), args.seed))
-        });
-        (TrainConfig::profile(args.profile, args.seed), dir)
-    };
-    let config = match &args.gt_alignment {
-        Some(path) if !args.resume => {
-            let a = icd_data::mounting::GroundTruthAlignment::from_toml_file(path).with_context(
-                || format!("reading the ground-truth alignment {}", path.display()),
-            )?;
-            let mut c = config;
-            c.windows.gt_alignment = Some(a);
-            c
-        }
-        Some(_) => {
-            bail!("--gt-alignment with --resume: the run's config.toml already holds its alignment")
-        }
-        None => config,
-    };
-    let (config, mut source) = if args.resume {
-        let cfg_path = run_dir.join(CONFIG_FILE);
-        if !cfg_path.is_file() {
-            bail!(
-                "--resume: {} has no {CONFIG_FILE}; nothing to resume (train without --resume first)",
-                run_dir.display()
-            );
-        }
-        let saved = TrainConfig::from_toml_file(&cfg_path)?;
-        let src_path = run_dir.join(DATA_SOURCE_FILE);
-        let saved_src: Option<DataSource> = std::fs::read_to_string(&src_path)
-            .ok()
-            .map(|t| {
-                serde_json::from_str(&t)
-                    .with_context(|| format!("{} is malformed", src_path.display()))
-            })
-            .transpose()?;
-        let source = match (&args.data, saved_src) {
-            (Some(d), _) => DataSource {
-                data: d.clone(),
-                test_sequences: args.test_sequences.clone(),
-                split: args.split.clone(),
-                read_options: args.read.options(),
-                repairs: Vec::new(),
-            },
-            (None, Some(s)) => s,
-            (None, None) => DataSource {
-                data: DEFAULT_DATA_DIR.into(),
-                test_sequences: None,
-                split: None,
-                read_options: args.read.options(),
-                repairs: Vec::new(),
-            },
-        };
-        (saved, source)
-    } else {
-        let data = args
-            .data
-            .clone()
-            .unwrap_or_else(|| PathBuf::from(DEFAULT_DATA_DIR));
-        (
-            config,
-            DataSource {
-                data,
-                test_sequences: args.test_sequences.clone(),
-                split: args.split.clone(),
-                read_options: args.read.options(),
-                repairs: Vec::new(),
-            },
-        )
-    };
-    if args.data.is_none() && source.data == Path::new(DEFAULT_DATA_DIR) {
-        ensure_default_dataset(&source.data)?;
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn flags_become_the_typed_request() {
+        let cli = Cli::parse_from(["icd-train"]);
+        assert_eq!(cli.train.request(), TrainRequest::default());
+
+        let cli = Cli::parse_from([
+            "icd-train",
+            "--data",
+            "d",
+            "--out",
+            "o",
+            "--profile",
+            "body-quick",
+            "--seed",
+            "3",
+            "--test-sequences",
+            "a,b",
+            "--drop-nonincreasing-samples",
+        ]);
+        let r = cli.train.request();
+        assert_eq!(r.data, Some(PathBuf::from("d")));
+        assert_eq!(r.out, Some(PathBuf::from("o")));
+        assert_eq!(r.profile, Profile::BodyQuick);
+        assert_eq!(r.seed, 3);
+        assert_eq!(r.test_sequences, Some(vec!["a".into(), "b".into()]));
+        assert!(r.read.drop_nonincreasing_samples && !r.read.clean_spreadsheet_damage);
+        assert!(!r.resume && r.config.is_none() && r.backend.is_none());
     }
-    eprintln!("loading {} ...", source.data.display());
-    let (data, repairs) = dataset::load_with(
-        &source.data,
-        &source.read_options,
-        &source.split_choice(),
-        &config,
-    )
-    .with_context(|| format!("loading the dataset {}", source.data.display()))?;
-    for r in &repairs {
-        eprintln!("repaired: {r}");
-    }
-    source.repairs = repairs;
-    eprintln!(
-        "{}\nprofile {} (seed {}), {} epochs, batch {}, backend {backend}; run directory {}",
-        data.description,
-        config.profile.name(),
-        config.seed,
-        config.epochs,
-        config.batch_size,
-        run_dir.display()
-    );
-    if !args.resume {
-        std::fs::create_dir_all(&run_dir)
-            .with_context(|| format!("creating {}", run_dir.display()))?;
-        if !run_dir.join("checkpoints").exists() {
-            let json = serde_json::to_vec_pretty(&source)?;
-            write_atomic(&run_dir.join(DATA_SOURCE_FILE), &json)?;
-        }
-    }
-    let opts = TrainOptions {
-        backend,
-        resume: args.resume,
-        progress: ProgressMode::Auto,
-        stop_after_epoch: None,
-    };
-    let out = trainer::train(&config, &data, &run_dir, &opts)?;
-    println!("run directory: {}", out.run_dir.display());
-    if let Some(export) = &out.export_dir {
-        println!(
-            "exported weights: {} (selected epoch {})",
-            export.display(),
-            out.best_epoch.unwrap_or(out.epochs_trained)
-        );
-    }
-    match &out.test {
-        Some(t) => {
-            println!(
-                "test windows: {}; displacement MAE per window x/y/z = {:.4} / {:.4} / {:.4} m (3-D {:.4} m; predicting zero: {:.4} / {:.4} / {:.4} m, 3-D {:.4} m)",
-                t.windows,
-                t.mae_m[0],
-                t.mae_m[1],
-                t.mae_m[2],
-                t.mae_3d_m,
-                t.zero_mae_m[0],
-                t.zero_mae_m[1],
-                t.zero_mae_m[2],
-                t.zero_mae_3d_m
-            );
-            println!(
-                "mean predicted sigma x/y/z = {:.4} / {:.4} / {:.4} m",
-                t.mean_sigma_m[0], t.mean_sigma_m[1], t.mean_sigma_m[2]
-            );
-            for (name, u) in [
-                ("raw", &t.uncertainty_raw),
-                ("calibrated", &t.uncertainty_calibrated),
-            ] {
-                if let Some(u) = u {
-                    println!(
-                        "{name} sigma: ±1σ coverage {:.0} / {:.0} / {:.0} %, ±2σ {:.0} / {:.0} / {:.0} %, mean d² {:.2}, NLL {:.3}",
-                        100.0 * u.coverage_1sigma[0],
-                        100.0 * u.coverage_1sigma[1],
-                        100.0 * u.coverage_1sigma[2],
-                        100.0 * u.coverage_2sigma[0],
-                        100.0 * u.coverage_2sigma[1],
-                        100.0 * u.coverage_2sigma[2],
-                        u.mean_d2,
-                        u.nll
-                    );
-                }
-            }
-        }
-        None => println!("no test windows in this split"),
-    }
-    Ok(())
 }

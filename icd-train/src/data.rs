@@ -131,6 +131,25 @@ pub fn compute_gravity_normalization(
     Ok((mean, std))
 }
 
+/// The geometry every window of a data set shares.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WindowShape {
+    /// IMU samples per window (`T`).
+    pub samples: usize,
+    /// IMU rate [Hz].
+    pub rate_hz: f64,
+    /// Window length [s].
+    pub window_s: f64,
+}
+
+/// Raw windows of the three splits.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RawSplits {
+    pub train: Vec<RawWindow>,
+    pub validation: Vec<RawWindow>,
+    pub test: Vec<RawWindow>,
+}
+
 impl TrainingData {
     /// Normalises raw `paper` windows with statistics of `train`.
     pub fn from_raw(
@@ -144,29 +163,36 @@ impl TrainingData {
     ) -> Result<Self> {
         Self::from_raw_formulation(
             Formulation::Paper,
-            samples,
-            rate_hz,
-            window_s,
-            train,
-            validation,
-            test,
+            WindowShape {
+                samples,
+                rate_hz,
+                window_s,
+            },
+            RawSplits {
+                train,
+                validation,
+                test,
+            },
             description,
         )
     }
 
     /// As [`from_raw`](Self::from_raw) for either formulation (`body` windows must carry
     /// `gravity_end`).
-    #[allow(clippy::too_many_arguments)]
     pub fn from_raw_formulation(
         formulation: Formulation,
-        samples: usize,
-        rate_hz: f64,
-        window_s: f64,
-        train: Vec<RawWindow>,
-        validation: Vec<RawWindow>,
-        test: Vec<RawWindow>,
+        shape: WindowShape,
+        splits: RawSplits,
         description: String,
     ) -> Result<Self> {
+        let WindowShape {
+            samples, window_s, ..
+        } = shape;
+        let RawSplits {
+            train,
+            validation,
+            test,
+        } = splits;
         let n = IMU_CHANNELS * samples;
         for (split, ws) in [
             ("train", &train),
@@ -210,29 +236,24 @@ impl TrainingData {
         }
         Ok(Self::with_normalization(
             formulation,
-            samples,
-            rate_hz,
-            window_s,
+            shape,
             normalization,
-            train,
-            validation,
-            test,
+            RawSplits {
+                train,
+                validation,
+                test,
+            },
             description,
         ))
     }
 
     /// Normalises raw windows with given statistics (6 channels for `paper`, 9 for `body`;
     /// the windows' six IMU channels use the first six).
-    #[allow(clippy::too_many_arguments)]
     pub fn with_normalization(
         formulation: Formulation,
-        samples: usize,
-        rate_hz: f64,
-        window_s: f64,
+        shape: WindowShape,
         normalization: Normalization,
-        train: Vec<RawWindow>,
-        validation: Vec<RawWindow>,
-        test: Vec<RawWindow>,
+        splits: RawSplits,
         description: String,
     ) -> Self {
         let imu_norm = Normalization {
@@ -252,14 +273,14 @@ impl TrainingData {
                 .collect()
         };
         Self {
-            samples,
-            rate_hz,
-            window_s,
+            samples: shape.samples,
+            rate_hz: shape.rate_hz,
+            window_s: shape.window_s,
             formulation,
             normalization,
-            train: norm(train),
-            validation: norm(validation),
-            test: norm(test),
+            train: norm(splits.train),
+            validation: norm(splits.validation),
+            test: norm(splits.test),
             description,
         }
     }

@@ -15,7 +15,7 @@ use icd_model::body::gravity_in_body;
 use icd_model::{Formulation, Normalization};
 
 use crate::config::TrainConfig;
-use crate::data::{RawWindow, TrainingData};
+use crate::data::{RawSplits, RawWindow, TrainingData, WindowShape};
 use crate::error::{Result, TrainError};
 
 /// Which split to apply.
@@ -141,17 +141,18 @@ pub fn load_with(
             None => "",
         }
     );
-    let mut data = TrainingData::with_normalization(
-        formulation,
-        set.samples,
-        set.rate_hz,
-        set.window_s,
-        normalization,
+    let shape = WindowShape {
+        samples: set.samples,
+        rate_hz: set.rate_hz,
+        window_s: set.window_s,
+    };
+    let splits = RawSplits {
         train,
         validation,
         test,
-        description,
-    );
+    };
+    let mut data =
+        TrainingData::with_normalization(formulation, shape, normalization, splits, description);
     if let Some(max) = config.max_train_windows {
         data.limit_train(max);
     }

@@ -7,10 +7,12 @@
 //!   `paper` / `quick` / `smoke` / `body` / `body-quick` profiles.
 //! * [`plateau`]: ReduceLROnPlateau with PyTorch semantics (Burn has none).
 //! * [`data`]: normalised windows in memory; [`synthetic`]: analytic trajectories for tests.
-//! * [`trainer`]: the loop, evaluation and export; [`checkpoint`]: resumable checkpoints;
+//! * [`trainer`]: the loop (start / epoch / evaluation / export, one file each); [`checkpoint`]: resumable checkpoints;
 //!   [`metrics`]: `metrics.csv`; [`progress`]: bars or plain lines.
 //! * [`augment`]: per-window bias offsets, gravity tilt and noise for training batches;
 //! * [`adamw`]: AdamW (PyTorch rule) fused into one host pass per parameter;
+//! * [`request`]: [`TrainRequest`](request::TrainRequest), a training run as a typed library
+//!   call (what the binary runs; experiments' `--train` calls it);
 //! * [`bench`]: the `bench` subcommand; [`cli`]: the command line.
 //!
 //! Run directory (default `runs/<profile>-seed<N>/`):
@@ -37,6 +39,7 @@ pub mod error;
 pub mod metrics;
 pub mod plateau;
 pub mod progress;
+pub mod request;
 pub mod synthetic;
 pub mod trainer;
 

@@ -2,19 +2,12 @@
 //! small simulated dataset in the UZH-FPV layout (made with icd-data's simulator) that writes
 //! the documented run directory and can be resumed.
 
-use std::path::PathBuf;
-use std::process::Command;
+mod common;
 
-use icd_data::sim::synth::{SynthOptions, synthesize};
+use common::{bin, smoke_command, two_sequence_dataset};
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_icd-train"))
-}
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("icd-train-cli-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+fn tmp(name: &str) -> std::path::PathBuf {
+    common::tmp("cli", name)
 }
 
 #[test]
@@ -51,26 +44,9 @@ fn missing_dataset_and_bad_options_fail_clearly() {
 #[test]
 fn smoke_run_on_simulated_sequences_writes_the_run_directory() {
     let data = tmp("data");
-    let opts = SynthOptions {
-        sequences: Some(vec!["indoor_forward_9".into(), "indoor_forward_10".into()]),
-        progress: false,
-        ..SynthOptions::default()
-    };
-    synthesize(&data, &opts).unwrap();
+    two_sequence_dataset(&data);
     let run = tmp("run");
-    let out = bin()
-        .args([
-            "--profile",
-            "smoke",
-            "--test-sequences",
-            "indoor_forward_9",
-            "--data",
-        ])
-        .arg(&data)
-        .arg("--out")
-        .arg(&run)
-        .output()
-        .unwrap();
+    let out = smoke_command(&data, &run).output().unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{stdout}\n{stderr}");

@@ -2,18 +2,15 @@
 //! opt-in repair suggested) unless `--drop-nonincreasing-samples` is given, and then the run's
 //! `data_source.json` lists the repair with its line.
 
-use std::path::PathBuf;
-use std::process::Command;
+mod common;
 
+use common::{smoke_command, two_sequence_dataset};
 use icd_data::dataset::ReadOptions;
-use icd_data::sim::synth::{SynthOptions, synthesize};
 use icd_train::config::{Profile, TrainConfig};
 use icd_train::dataset::{SplitChoice, load_with};
 
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("icd-train-repair-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+fn tmp(name: &str) -> std::path::PathBuf {
+    common::tmp("repair", name)
 }
 
 /// Writes line `n` (1-based) of `path` twice, as `horizontal_path_13/imu.txt` of
@@ -28,12 +25,7 @@ fn repeat_line(path: &std::path::Path, n: usize) {
 #[test]
 fn a_repeated_imu_sample_is_an_error_or_a_listed_repair() {
     let data = tmp("data");
-    let opts = SynthOptions {
-        sequences: Some(vec!["indoor_forward_9".into(), "indoor_forward_10".into()]),
-        progress: false,
-        ..SynthOptions::default()
-    };
-    synthesize(&data, &opts).unwrap();
+    two_sequence_dataset(&data);
     let imu = data.join("indoor_forward_10/imu.txt");
     repeat_line(&imu, 500);
     let split = SplitChoice::TestSequences(vec!["indoor_forward_9".into()]);
@@ -59,19 +51,7 @@ fn a_repeated_imu_sample_is_an_error_or_a_listed_repair() {
 
     // The binary: strict fails before training with the same message, no run directory.
     let run = tmp("run");
-    let out = Command::new(env!("CARGO_BIN_EXE_icd-train"))
-        .args([
-            "--profile",
-            "smoke",
-            "--test-sequences",
-            "indoor_forward_9",
-            "--data",
-        ])
-        .arg(&data)
-        .arg("--out")
-        .arg(&run)
-        .output()
-        .unwrap();
+    let out = smoke_command(&data, &run).output().unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(
         !out.status.success() && stderr.contains("imu.txt:501"),
@@ -82,13 +62,8 @@ fn a_repeated_imu_sample_is_an_error_or_a_listed_repair() {
     // With the repair: data_source.json (written once the data has loaded, before training)
     // records the option and the repair. The training itself is not this test's business, so
     // the child is stopped as soon as the file is there.
-    let mut child = Command::new(env!("CARGO_BIN_EXE_icd-train"))
-        .args(["--profile", "smoke", "--test-sequences", "indoor_forward_9"])
+    let mut child = smoke_command(&data, &run)
         .arg("--drop-nonincreasing-samples")
-        .arg("--data")
-        .arg(&data)
-        .arg("--out")
-        .arg(&run)
         .stdout(std::process::Stdio::null())
         .stderr(std::process::Stdio::null())
         .spawn()

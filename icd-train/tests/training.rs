@@ -10,7 +10,7 @@ use icd_model::{BackendKind, IcdNet, IcdNetPredictor};
 use icd_train::TrainError;
 use icd_train::checkpoint;
 use icd_train::config::{Profile, TrainConfig};
-use icd_train::data::{RawWindow, TrainingData};
+use icd_train::data::{RawSplits, RawWindow, TrainingData, WindowShape};
 use icd_train::progress::ProgressMode;
 use icd_train::synthetic::{self, SyntheticSpec};
 use icd_train::trainer::{self, TrainOptions};
@@ -349,12 +349,16 @@ fn body_dataset(seed: u64) -> TrainingData {
     let spec = SyntheticSpec::default();
     TrainingData::from_raw_formulation(
         icd_model::Formulation::Body,
-        spec.samples(),
-        spec.rate_hz,
-        spec.window_s,
-        synthetic::as_body(synthetic::windows(&spec, 4, seed)),
-        synthetic::as_body(synthetic::windows(&spec, 1, seed + 1000)),
-        synthetic::as_body(synthetic::windows(&spec, 1, seed + 2000)),
+        WindowShape {
+            samples: spec.samples(),
+            rate_hz: spec.rate_hz,
+            window_s: spec.window_s,
+        },
+        RawSplits {
+            train: synthetic::as_body(synthetic::windows(&spec, 4, seed)),
+            validation: synthetic::as_body(synthetic::windows(&spec, 1, seed + 1000)),
+            test: synthetic::as_body(synthetic::windows(&spec, 1, seed + 2000)),
+        },
         "analytic test trajectories, body formulation (simulated)".into(),
     )
     .unwrap()
