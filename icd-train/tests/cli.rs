@@ -99,3 +99,55 @@ fn smoke_run_on_simulated_sequences_writes_the_run_directory() {
     std::fs::remove_dir_all(&data).unwrap();
     std::fs::remove_dir_all(&run).unwrap();
 }
+
+/// `TrainRequest::run` (what experiments' `--train` calls) is the binary's run: the same
+/// weights, metrics and data_source.json for the same flags.
+#[test]
+fn the_library_request_trains_what_the_binary_trains() {
+    use icd_train::config::Profile;
+    use icd_train::request::TrainRequest;
+
+    let data = tmp("libdata");
+    two_sequence_dataset(&data);
+    let by_bin = tmp("librun-bin");
+    let out = smoke_command(&data, &by_bin).output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let by_lib = tmp("librun-lib");
+    let request = TrainRequest {
+        data: Some(data.clone()),
+        out: Some(by_lib.clone()),
+        profile: Profile::Smoke,
+        test_sequences: Some(vec!["indoor_forward_9".into()]),
+        ..TrainRequest::default()
+    };
+    let outcome = request.run().unwrap();
+    assert_eq!(outcome.export_dir, Some(by_lib.join("export")));
+    let read = |dir: &std::path::Path, f: &str| std::fs::read(dir.join(f)).unwrap();
+    assert_eq!(
+        read(&by_bin, "export/model.bpk"),
+        read(&by_lib, "export/model.bpk")
+    );
+    assert_eq!(read(&by_bin, "config.toml"), read(&by_lib, "config.toml"));
+    let without_seconds = |dir: &std::path::Path| {
+        icd_train::metrics::read_csv(&dir.join("metrics.csv"))
+            .unwrap()
+            .into_iter()
+            .map(|mut m| {
+                m.seconds = 0.0;
+                m
+            })
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(without_seconds(&by_bin), without_seconds(&by_lib));
+    assert_eq!(
+        read(&by_bin, "data_source.json"),
+        read(&by_lib, "data_source.json")
+    );
+    for d in [&data, &by_bin, &by_lib] {
+        std::fs::remove_dir_all(d).unwrap();
+    }
+}

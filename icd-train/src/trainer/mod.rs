@@ -19,7 +19,7 @@
 //!
 //! # Which epoch is exported, and the variance calibration
 //!
-//! "Best" follows [`Selection`]: the lowest total validation loss (`paper`, as before: in
+//! "Best" follows [`Selection`](crate::config::Selection): the lowest total validation loss (`paper`, as before: in
 //! phase 2 that loss is dominated by γ·NLL, which rises once σ shrinks below the validation
 //! error, so it picks an epoch right after the phase starts, 101–104 of 300 measured), or the
 //! lowest *calibrated* validation NLL (`body`, [`calibrated_nll`]): the NLL after the per-axis
@@ -39,6 +39,9 @@
 //!   `metrics.csv`);
 //! * `evaluation`: loss and accuracy / uncertainty reports of a network on a set of windows;
 //! * `export`: the exported weights, metadata and `summary.json` of a finished run.
+//!
+//! The trainer gets its configuration, data and run directory from the caller; it must not
+//! parse command lines or choose the data source (that is [`crate::request`]).
 
 use std::path::{Path, PathBuf};
 
