@@ -2,19 +2,12 @@
 //! small simulated dataset in the UZH-FPV layout (made with icd-data's simulator) that writes
 //! the documented run directory and can be resumed.
 
-use std::path::PathBuf;
-use std::process::Command;
+mod common;
 
-use icd_data::sim::synth::{SynthOptions, synthesize};
+use common::{bin, smoke_command, two_sequence_dataset};
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_icd-train"))
-}
-
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("icd-train-cli-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+fn tmp(name: &str) -> std::path::PathBuf {
+    common::tmp("cli", name)
 }
 
 #[test]
@@ -51,26 +44,9 @@ fn missing_dataset_and_bad_options_fail_clearly() {
 #[test]
 fn smoke_run_on_simulated_sequences_writes_the_run_directory() {
     let data = tmp("data");
-    let opts = SynthOptions {
-        sequences: Some(vec!["indoor_forward_9".into(), "indoor_forward_10".into()]),
-        progress: false,
-        ..SynthOptions::default()
-    };
-    synthesize(&data, &opts).unwrap();
+    two_sequence_dataset(&data);
     let run = tmp("run");
-    let out = bin()
-        .args([
-            "--profile",
-            "smoke",
-            "--test-sequences",
-            "indoor_forward_9",
-            "--data",
-        ])
-        .arg(&data)
-        .arg("--out")
-        .arg(&run)
-        .output()
-        .unwrap();
+    let out = smoke_command(&data, &run).output().unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{stdout}\n{stderr}");
@@ -122,4 +98,56 @@ fn smoke_run_on_simulated_sequences_writes_the_run_directory() {
     );
     std::fs::remove_dir_all(&data).unwrap();
     std::fs::remove_dir_all(&run).unwrap();
+}
+
+/// `TrainRequest::run` (what experiments' `--train` calls) is the binary's run: the same
+/// weights, metrics and data_source.json for the same flags.
+#[test]
+fn the_library_request_trains_what_the_binary_trains() {
+    use icd_train::config::Profile;
+    use icd_train::request::TrainRequest;
+
+    let data = tmp("libdata");
+    two_sequence_dataset(&data);
+    let by_bin = tmp("librun-bin");
+    let out = smoke_command(&data, &by_bin).output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let by_lib = tmp("librun-lib");
+    let request = TrainRequest {
+        data: Some(data.clone()),
+        out: Some(by_lib.clone()),
+        profile: Profile::Smoke,
+        test_sequences: Some(vec!["indoor_forward_9".into()]),
+        ..TrainRequest::default()
+    };
+    let outcome = request.run().unwrap();
+    assert_eq!(outcome.export_dir, Some(by_lib.join("export")));
+    let read = |dir: &std::path::Path, f: &str| std::fs::read(dir.join(f)).unwrap();
+    assert_eq!(
+        read(&by_bin, "export/model.bpk"),
+        read(&by_lib, "export/model.bpk")
+    );
+    assert_eq!(read(&by_bin, "config.toml"), read(&by_lib, "config.toml"));
+    let without_seconds = |dir: &std::path::Path| {
+        icd_train::metrics::read_csv(&dir.join("metrics.csv"))
+            .unwrap()
+            .into_iter()
+            .map(|mut m| {
+                m.seconds = 0.0;
+                m
+            })
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(without_seconds(&by_bin), without_seconds(&by_lib));
+    assert_eq!(
+        read(&by_bin, "data_source.json"),
+        read(&by_lib, "data_source.json")
+    );
+    for d in [&data, &by_bin, &by_lib] {
+        std::fs::remove_dir_all(d).unwrap();
+    }
 }
