@@ -177,6 +177,28 @@ impl Preintegration {
         &self.buf
     }
 
+    /// The preintegration over consecutive samples: the first is sample 0 ([`Self::new`]), each
+    /// further one is pushed `t_k − t_(k−1)` after its predecessor. An error for no samples and
+    /// for a sample [`Self::push`] rejects.
+    pub fn over<'s>(
+        samples: impl IntoIterator<Item = &'s icd_data::ImuSample>,
+        ba: Vector3<f64>,
+        bg: Vector3<f64>,
+        noise: ImuNoise,
+    ) -> Result<Self, SlamError> {
+        let mut samples = samples.into_iter();
+        let first = samples
+            .next()
+            .ok_or_else(|| SlamError::Input("preintegration over no IMU samples".into()))?;
+        let mut p = Self::new(first.acc_m_s2, first.gyro_rad_s, ba, bg, noise);
+        let mut prev_t = first.t_s;
+        for smp in samples {
+            p.push(smp.t_s - prev_t, smp.acc_m_s2, smp.gyro_rad_s)?;
+            prev_t = smp.t_s;
+        }
+        Ok(p)
+    }
+
     /// Integrates one sample that arrives `dt` after the previous one (`push_back`).
     pub fn push(&mut self, dt: f64, acc: Vector3<f64>, gyr: Vector3<f64>) -> Result<(), SlamError> {
         if !(dt.is_finite() && dt > 0.0 && acc.iter().chain(gyr.iter()).all(|x| x.is_finite())) {
@@ -367,13 +389,7 @@ mod tests {
         ba: Vector3<f64>,
         bg: Vector3<f64>,
     ) -> Preintegration {
-        let mut pre =
-            Preintegration::new(samples[0].acc_m_s2, samples[0].gyro_rad_s, ba, bg, noise());
-        for w in samples.windows(2) {
-            pre.push(w[1].t_s - w[0].t_s, w[1].acc_m_s2, w[1].gyro_rad_s)
-                .unwrap();
-        }
-        pre
+        Preintegration::over(samples, ba, bg, noise()).unwrap()
     }
 
     /// Noise-free IMU from the closed-form trajectory reproduces the true relative motion over

@@ -7,6 +7,7 @@
 //! checked against. The full simulator with realistic sensor errors lives in `icd-data::sim`.
 
 use crate::geometry::{exp_so3, right_jacobian};
+use crate::state::FrameState;
 use icd_data::{
     CameraCalibration, CameraFrame, DistortionModel, FeatureObservation, GRAVITY_M_S2, ImuSample,
     PoseSample, Sequence, SequenceSource,
@@ -29,6 +30,19 @@ pub struct TruthState {
 }
 
 impl TruthState {
+    /// This truth as the window state at time `t`: its pose and velocity, zero biases (the
+    /// simulated IMU has none).
+    pub fn frame_state(&self, t: f64) -> FrameState {
+        FrameState {
+            t,
+            p: self.p,
+            q: self.q,
+            v: self.v,
+            ba: Vector3::zeros(),
+            bg: Vector3::zeros(),
+        }
+    }
+
     /// Noise-free accelerometer reading (specific force, body frame): `Rᵀ(a + (0,0,g))`.
     pub fn specific_force(&self) -> Vector3<f64> {
         self.q.inverse() * (self.a_world + Vector3::new(0.0, 0.0, GRAVITY_M_S2))

@@ -452,16 +452,7 @@ mod tests {
         );
         let w = WindowPreintegration::new(samples.clone(), ba, bg, noise(), DEFAULT_COV_STEP_S)
             .unwrap();
-        let mut p =
-            Preintegration::new(samples[0].acc_m_s2, samples[0].gyro_rad_s, ba, bg, noise());
-        for k in 1..samples.len() {
-            p.push(
-                samples[k].t_s - samples[k - 1].t_s,
-                samples[k].acc_m_s2,
-                samples[k].gyro_rad_s,
-            )
-            .unwrap();
-        }
+        let p = Preintegration::over(&samples, ba, bg, noise()).unwrap();
         // Same mean (the same midpoint rule).
         assert!((p.delta_p - w.alpha).norm() < 1e-12);
         assert!((p.delta_v - w.beta).norm() < 1e-12);

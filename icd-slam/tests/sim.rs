@@ -10,7 +10,10 @@ use icd_slam::factors::nn_velocity::{
     DisplacementMeasurement, MeasurementFrame, OracleKind, OracleVelocitySource,
     VelocityMeasurementSource,
 };
-use icd_slam::runner::{Mode, RunConfig, deterministic, frame_times_imu, run_sequence};
+use icd_slam::runner::{
+    Mode, ModeSource, OracleSpec, RunConfig, SourceSpec, deterministic, frame_times_imu,
+    run_sequence,
+};
 
 /// Synthesized once per test binary and configuration: the tests run in parallel threads of
 /// one process, and one synthesis directory per process would otherwise be written by several
@@ -29,6 +32,66 @@ fn simulated(ideal: bool, seconds: f64) -> Sequence {
     seq
 }
 
+/// Mean APE of one run of `cfg` with its mode's measurement source built from `spec`.
+fn mean_ape(seq: &Sequence, cfg: &RunConfig, spec: &SourceSpec) -> f64 {
+    let mut source = ModeSource::new(cfg.mode, seq, cfg.nn_rate_hz, spec).unwrap();
+    run_sequence(seq, cfg, source.as_source())
+        .unwrap()
+        .summary
+        .ape
+        .unwrap()
+        .mean
+}
+
+/// The oracle of `kind` in `frame` with displacement noise `sigma_m`, noise seed `seed`.
+fn oracle(
+    sigma_m: f64,
+    seed: u64,
+    kind: OracleKind,
+    frame: MeasurementFrame,
+) -> SourceSpec<'static> {
+    SourceSpec {
+        oracle: OracleSpec {
+            sigma_m,
+            seed,
+            kind,
+            frame,
+        },
+        ..SourceSpec::default()
+    }
+}
+
+/// Mean APE of a run in `mode` with the camera blacked out over `blackout`; in oracle mode the
+/// paper's velocity factor with the velocity-kind world-frame oracle (what the numbers of the
+/// tests below measured), with the pixel thresholds `thresholds` assumes.
+fn paper_oracle_ape(
+    seq: &Sequence,
+    mode: Mode,
+    blackout: Option<(f64, f64)>,
+    thresholds: Thresholds,
+    (sigma_m, seed): (f64, u64),
+) -> f64 {
+    let mut cfg = deterministic(RunConfig::new(mode));
+    cfg.blackout = blackout;
+    if thresholds == Thresholds::Vins460 {
+        cfg.focal_for_thresholds = None;
+    }
+    if mode == Mode::Oracle {
+        cfg.estimator.nn = Some(NnFactorConfig::paper());
+    }
+    let spec = oracle(sigma_m, seed, OracleKind::Velocity, MeasurementFrame::World);
+    mean_ape(seq, &cfg, &spec)
+}
+
+/// Which focal length the runner's pixel thresholds assume.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Thresholds {
+    /// The camera's (the runner's default).
+    CameraFocal,
+    /// VINS's thresholds as coded, for its 460-px focal length.
+    Vins460,
+}
+
 #[test]
 fn noise_free_simulated_sequence_ape_below_5cm() {
     let seq = simulated(true, 12.0);
@@ -43,24 +106,7 @@ fn noise_free_simulated_sequence_ape_below_5cm() {
 fn oracle_and_blackout_on_realistic_simulation() {
     let seq = simulated(false, 16.0);
     let run = |mode: Mode, blackout: Option<(f64, f64)>| {
-        let mut cfg = deterministic(RunConfig::new(mode));
-        cfg.blackout = blackout;
-        // The paper's factor with the velocity-kind oracle (what these numbers measured).
-        if mode == Mode::Oracle {
-            cfg.estimator.nn = Some(NnFactorConfig::paper());
-        }
-        let mut oracle = OracleVelocitySource::new(&seq.groundtruth, 1.0, 0.1, 5);
-        let src: Option<&mut dyn VelocityMeasurementSource> = if mode == Mode::Oracle {
-            Some(&mut oracle)
-        } else {
-            None
-        };
-        run_sequence(&seq, &cfg, src)
-            .unwrap()
-            .summary
-            .ape
-            .unwrap()
-            .mean
+        paper_oracle_ape(&seq, mode, blackout, Thresholds::CameraFocal, (0.1, 5))
     };
     let bo = Some((6.0, 11.0));
     let (b, bb) = (run(Mode::Baseline, None), run(Mode::Baseline, bo));
@@ -224,19 +270,12 @@ fn displacement_oracle_beats_the_baseline_in_both_frames() {
         };
         let mut cfg = deterministic(RunConfig::new(mode));
         cfg.blackout = blackout;
-        let mut oracle = OracleVelocitySource::new(&seq.groundtruth, 1.0, 0.1, 5);
-        oracle.kind = OracleKind::Displacement;
-        if let Some((n, frame)) = nn {
+        let mut frame = MeasurementFrame::World;
+        if let Some((n, f)) = nn {
             cfg.estimator.nn = Some(n);
-            oracle.frame = frame;
+            frame = f;
         }
-        let src: Option<&mut dyn VelocityMeasurementSource> = nn.map(|_| &mut oracle as _);
-        run_sequence(&seq, &cfg, src)
-            .unwrap()
-            .summary
-            .ape
-            .unwrap()
-            .mean
+        mean_ape(&seq, &cfg, &oracle(0.1, 5, OracleKind::Displacement, frame))
     };
     let bo = Some((6.0, 11.0));
     let (b, bb) = (run(None, None), run(None, bo));
@@ -255,4 +294,30 @@ fn displacement_oracle_beats_the_baseline_in_both_frames() {
     );
     eprintln!("the same through the paper's velocity factor: {paper:.4}");
     assert!(paper > b, "paper factor {paper} vs baseline {b}");
+}
+
+/// The oracle checks on noisy analytic data (1-px pixel noise, Kalibr-level IMU noise,
+/// constant biases): the oracle (σ = 0.05 m per 1-s window) lowers APE against the baseline;
+/// with a 5-s blackout the baseline drifts and the oracle stays within 2× its no-blackout
+/// APE. Run with VINS's thresholds as coded (460-px focal). Measured (seed 9/11): baseline
+/// 0.042 → 0.594 m in the blackout; oracle σ = 0.05 m: 0.0345 → 0.0418 m (1.2×). With
+/// σ = 0.1 m the oracle gives 0.0420 → 0.103 m (2.5×), i.e. the 2× bar is *not* met at that
+/// noise level here. With the default camera-focal thresholds the baseline is tighter
+/// (0.0199 → 0.0561 m) and the σ = 0.05 m oracle does *not* beat it (0.0228 → 0.0332 m).
+#[test]
+fn oracle_and_five_second_blackout() {
+    let seq = icd_slam::synthetic::analytic_sequence(14.0, true, 1.0 / 300.0, 9);
+    let run = |mode: Mode, blackout: Option<(f64, f64)>| {
+        paper_oracle_ape(&seq, mode, blackout, Thresholds::Vins460, (0.05, 11))
+    };
+    let bo = Some((4.0, 9.0));
+    let (b, bb) = (run(Mode::Baseline, None), run(Mode::Baseline, bo));
+    let (o, ob) = (run(Mode::Oracle, None), run(Mode::Oracle, bo));
+    eprintln!("mean APE: baseline {b:.4} / blackout {bb:.4}; oracle {o:.4} / blackout {ob:.4}");
+    assert!(o < b, "oracle {o} not below baseline {b}");
+    assert!(
+        bb > 2.0 * b,
+        "baseline did not drift in the blackout: {bb} vs {b}"
+    );
+    assert!(ob <= 2.0 * o, "oracle blackout {ob} > 2× {o}");
 }

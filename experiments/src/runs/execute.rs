@@ -1,6 +1,8 @@
 //! Running (or re-using) estimator runs: the settings record a run is re-used under, the
-//! worker pool over the requests, one icd-slam run as a library call and the files it
-//! writes beside the trajectory (`.json` summary, `.nn.tum` track).
+//! worker pool over the requests and one icd-slam run as a library call. The run's source
+//! comes from icd-slam's `runner::ModeSource` and its files (TUM, `.json` summary with the
+//! settings record, `.nn.tum` track) from `runner::write_run_outputs`, the writer icd-slam's
+//! binary uses too.
 //!
 //! Must not decide which runs a report needs (that is the caller's, through
 //! [`super::request`]) nor read any other artefact than the run files.
@@ -10,11 +12,11 @@ use super::settings::EstimatorSettings;
 use super::status::{RunRecord, RunStatus};
 use crate::error::{ExpError, Result};
 use icd_slam::estimator::{NnFactorConfig, NnFactorKind};
-use icd_slam::factors::nn_velocity::{
-    MeasurementFrame, OracleKind, OracleVelocitySource, VelocityMeasurementSource,
+use icd_slam::measurement::{MeasurementFrame, OracleKind};
+use icd_slam::runner::{
+    self, Mode, ModeSource, NnTrackFile, OracleSpec, OutputError, OutputOptions, RunConfig,
+    SourceSpec,
 };
-use icd_slam::network::NetworkVelocitySource;
-use icd_slam::runner::{self, Mode, RunConfig};
 use std::path::Path;
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -289,36 +291,40 @@ fn try_run(
     }
     let cfg = runner::deterministic(cfg);
     let started = Instant::now();
-    let (mut network, mut oracle) = (None, None);
-    match &req.variant {
-        Variant::Baseline => {}
+    let (weights, spec) = match &req.variant {
         Variant::Network {
             weights, variance, ..
-        } => {
-            let mut n =
-                NetworkVelocitySource::from_dir(weights, seq, cfg.nn_rate_hz).map_err(slam)?;
-            n.variance = *variance;
-            network = Some(n);
-        }
-        Variant::Oracle { sigma_m, seed } => {
-            let mut o = OracleVelocitySource::new(&seq.groundtruth, 1.0, *sigma_m, *seed);
-            o.kind = OracleKind::Displacement;
-            o.frame = MeasurementFrame::World;
-            oracle = Some(o);
-        }
-    }
-    let source: Option<&mut dyn VelocityMeasurementSource> = match (&mut network, &mut oracle) {
-        (Some(n), _) => Some(n),
-        (None, Some(o)) => Some(o),
-        _ => None,
+        } => (
+            Some(weights.as_path()),
+            SourceSpec {
+                weights: Some(weights.as_path()),
+                variance: *variance,
+                ..SourceSpec::default()
+            },
+        ),
+        Variant::Oracle { sigma_m, seed } => (
+            None,
+            SourceSpec {
+                oracle: OracleSpec {
+                    sigma_m: *sigma_m,
+                    seed: *seed,
+                    kind: OracleKind::Displacement,
+                    frame: MeasurementFrame::World,
+                },
+                ..SourceSpec::default()
+            },
+        ),
+        Variant::Baseline => (None, SourceSpec::default()),
     };
-    let out = runner::run_sequence(seq, &cfg, source).map_err(slam)?;
+    let mut source = ModeSource::new(mode, seq, cfg.nn_rate_hz, &spec).map_err(slam)?;
+    let out = runner::run_sequence(seq, &cfg, source.as_source()).map_err(slam)?;
     let wall_with_loading_s = started.elapsed().as_secs_f64();
-    let mut summary = serde_json::to_value(&out.summary)
-        .map_err(|e| ExpError::Input(format!("run summary of {}: {e}", seq.name)))?;
-    if let (Some(n), Variant::Network { weights, .. }) = (&network, &req.variant) {
-        summary["network"] = n.summary_json(Some(weights));
-    }
+    let output = |e: OutputError| match e {
+        OutputError::Write { source, .. } => ExpError::Data(source),
+        OutputError::Json(e) => ExpError::Input(format!("run summary of {}: {e}", seq.name)),
+    };
+    let mut summary =
+        runner::summary_json(&out, source.network().map(|n| (n, weights))).map_err(output)?;
     let imu_start = seq.imu.first().map(|s| s.t_s);
     let first = out.trajectory.first().map(|p| p.t_s);
     if let (Some(a), Some(b)) = (imu_start, first) {
@@ -326,37 +332,18 @@ fn try_run(
     }
     summary["wall_with_loading_s"] = serde_json::json!(wall_with_loading_s);
     summary["experiments"] = record;
-    let label = if seq.source.simulated {
-        "# SIMULATED data"
-    } else {
-        "# real data"
+    let opts = OutputOptions {
+        header_suffix: format!(
+            ", run by experiments{}",
+            req.blackout_s
+                .map(|(a, b)| format!(", camera blackout {a}–{b} s after the first IMU sample"))
+                .unwrap_or_default()
+        ),
+        // The paper's NN position track only where the run has one (icd-slam's binary writes
+        // it whenever recorded).
+        nn_track: NnTrackFile::IfNonEmpty,
     };
-    let header = format!(
-        "# icd-slam {mode:?} estimate of {} (newest frame after each optimisation), run by experiments{}",
-        seq.name,
-        req.blackout_s
-            .map(|(a, b)| format!(", camera blackout {a}–{b} s after the first IMU sample"))
-            .unwrap_or_default()
-    );
-    // The JSON goes first: a TUM file without its JSON would be taken as "external".
-    let mut json = serde_json::to_string_pretty(&summary)
-        .map_err(|e| ExpError::Input(format!("run summary of {}: {e}", seq.name)))?;
-    json.push('\n');
-    icd_data::formats::write_atomic(&path.with_extension("json"), json.as_bytes())?;
-    icd_data::formats::tum::write_tum(path, &out.trajectory, &[&header, label])?;
-    if !out.nn_trajectory.is_empty() {
-        // The paper's NN position track (bootstrap anchoring), as `icd-slam` writes it beside
-        // the estimate; it does not enter the optimisation.
-        let nn_header = format!(
-            "# icd-slam NN position track of {} (paper's bootstrap anchoring; orientation = the estimate's)",
-            seq.name
-        );
-        icd_data::formats::tum::write_tum(
-            &path.with_extension("nn.tum"),
-            &out.nn_trajectory,
-            &[&nn_header, label],
-        )?;
-    }
+    runner::write_run_outputs(path, seq, &out, &summary, &opts).map_err(output)?;
     Ok(record_from_summary(
         req,
         path,

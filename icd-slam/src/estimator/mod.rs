@@ -597,18 +597,7 @@ mod tests {
         cfg.solver.max_time_s = f64::INFINITY;
         let mut est = Estimator::new(cfg, Extrinsics::from_isometry(&scene.imu_from_cam));
         let s0 = tr.state(t0);
-        est.initialize(
-            FrameState {
-                t: t0,
-                p: s0.p,
-                q: s0.q,
-                v: s0.v,
-                ba: Vector3::zeros(),
-                bg: Vector3::zeros(),
-            },
-            &imu[0],
-        )
-        .unwrap();
+        est.initialize(s0.frame_state(t0), &imu[0]).unwrap();
         let mut pairs = Vec::new();
         let mut failures = Vec::new();
         for (k, s) in imu.iter().enumerate().skip(1) {
@@ -637,17 +626,7 @@ mod tests {
                     failures.push(s.t_s);
                 }
                 let e = *est.newest().unwrap();
-                pairs.push((
-                    e,
-                    FrameState {
-                        t: s.t_s,
-                        p: truth.p,
-                        q: truth.q,
-                        v: truth.v,
-                        ba: Vector3::zeros(),
-                        bg: Vector3::zeros(),
-                    },
-                ));
+                pairs.push((e, truth.frame_state(s.t_s)));
             }
         }
         (pairs, failures)
@@ -696,14 +675,7 @@ mod tests {
             Extrinsics::from_isometry(&scene.imu_from_cam),
         );
         let s0 = tr.state(t0);
-        let init = FrameState {
-            t: t0,
-            p: s0.p,
-            q: s0.q,
-            v: s0.v,
-            ba: Vector3::zeros(),
-            bg: Vector3::zeros(),
-        };
+        let init = s0.frame_state(t0);
         est.initialize(init, &imu[0]).unwrap();
         assert!(
             est.propagated_newest().is_none(),
@@ -755,18 +727,7 @@ mod tests {
             est.prime_imu_history(&imu[..first]);
         }
         let s0 = tr.state(t0);
-        est.initialize(
-            FrameState {
-                t: t0,
-                p: s0.p,
-                q: s0.q,
-                v: s0.v,
-                ba: Vector3::zeros(),
-                bg: Vector3::zeros(),
-            },
-            &imu[first],
-        )
-        .unwrap();
+        est.initialize(s0.frame_state(t0), &imu[first]).unwrap();
         for (k, s) in imu.iter().enumerate().skip(first + 1) {
             est.push_imu(s).unwrap();
             if (k - first).is_multiple_of(50) {

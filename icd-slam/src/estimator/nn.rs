@@ -9,7 +9,7 @@
 
 use super::{Estimator, NnFactorKind};
 use crate::factors::FrameFactor;
-use crate::factors::displacement::DisplacementFactor;
+use crate::factors::displacement::{DisplacementFactor, WindowImuCovariance};
 use crate::factors::nn_velocity::VelocityFactor;
 use crate::factors::smoothness::SmoothnessFactor;
 use crate::measurement::DisplacementMeasurement;
@@ -134,7 +134,7 @@ impl Estimator {
                     &self.r_slam_world,
                     predicted,
                     nn.variance_scale,
-                    nn.window_imu_covariance,
+                    WindowImuCovariance::from_flag(nn.window_imu_covariance),
                 ) else {
                     return true;
                 };
@@ -176,7 +176,7 @@ impl Estimator {
                 &self.r_slam_world,
                 &self.frames[slot],
                 nn.variance_scale,
-                nn.window_imu_covariance,
+                WindowImuCovariance::from_flag(nn.window_imu_covariance),
             )
             .map(|f| Box::new(f) as Box<dyn FrameFactor + '_>),
         }

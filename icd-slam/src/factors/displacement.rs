@@ -28,9 +28,9 @@
 //! Covariance: `Σ = S·Σ_NN + Σ_u`, with `Σ_NN = diag(σ²)` of the network in its frame
 //! (`R_W→SLAM·diag(σ²)·R_W→SLAMᵀ` in the SLAM world), `S` the variance scale, and `Σ_u` the
 //! IMU-noise covariance of `u` (body frame; `R_i·Σ_u·R_iᵀ` in the world frame, at the state the
-//! factor is built from). `Σ_u` can be left out (`imu_covariance = false`) for comparison.
+//! factor is built from). `Σ_u` can be left out ([`WindowImuCovariance::Omit`]) for comparison.
 
-use super::{FrameFactor, Linearization};
+use super::{FrameFactor, FrameSystem, Linearization};
 use crate::geometry::skew;
 use crate::measurement::{DisplacementMeasurement, MeasurementFrame};
 use crate::preintegration::{O_BA, O_BG, O_R, O_V};
@@ -39,6 +39,22 @@ use crate::window_preintegration::WindowPreintegration;
 use nalgebra::{DMatrix, DVector, Matrix3, SMatrix, Vector3};
 
 type Jacobian3x15 = SMatrix<f64, 3, FRAME_DIM>;
+
+/// Whether the factor's covariance holds the IMU-noise term `Σ_u` of the window (module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WindowImuCovariance {
+    /// `Σ = S·Σ_NN + Σ_u`: the network's and the window's IMU noise.
+    Include,
+    /// `Σ = S·Σ_NN`: the network's σ² alone, for comparison.
+    Omit,
+}
+
+impl WindowImuCovariance {
+    /// `Include` when `include` (the estimator's `NnFactorConfig::window_imu_covariance`).
+    pub fn from_flag(include: bool) -> Self {
+        if include { Self::Include } else { Self::Omit }
+    }
+}
 
 /// `r = Σ^-½·(d̂(x_i) − d_meas)` (module docs).
 #[derive(Debug, Clone)]
@@ -64,7 +80,7 @@ impl<'a> DisplacementFactor<'a> {
         r_slam_world: &Matrix3<f64>,
         state: &FrameState,
         variance_scale: f64,
-        imu_covariance: bool,
+        imu_covariance: WindowImuCovariance,
     ) -> Option<Self> {
         let valid = m.displacement_m.iter().all(|x| x.is_finite())
             && m.variance_m2.iter().all(|x| x.is_finite() && *x > 0.0)
@@ -75,10 +91,9 @@ impl<'a> DisplacementFactor<'a> {
             return None;
         }
         let nn = Matrix3::from_diagonal(&(m.variance_m2 * variance_scale));
-        let imu = if imu_covariance {
-            window.backward_covariance()
-        } else {
-            Matrix3::zeros()
+        let imu = match imu_covariance {
+            WindowImuCovariance::Include => window.backward_covariance(),
+            WindowImuCovariance::Omit => Matrix3::zeros(),
         };
         let (d_meas, cov) = match m.frame {
             MeasurementFrame::World => {
@@ -193,12 +208,8 @@ impl FrameFactor for DisplacementFactor<'_> {
     }
 
     /// `JᵀJ` (15×15) and `Jᵀr` of the one slot from fixed-size matrices.
-    fn accumulate(
-        &self,
-        states: &[FrameState],
-        hxx: &mut DMatrix<f64>,
-        gx: &mut DVector<f64>,
-    ) -> Option<f64> {
+    fn accumulate(&self, states: &[FrameState], sys: FrameSystem<'_>) -> Option<f64> {
+        let FrameSystem { hxx, gx } = sys;
         let (e, j) = self.evaluate_raw(&states[self.slot]);
         let r = self.sqrt_info * e;
         let j = self.sqrt_info * j;
@@ -269,14 +280,7 @@ mod tests {
         let (traj, w) = truth_window(t_end);
         let (s0, s1) = (traj.state(t_end - 1.0), traj.state(t_end));
         let d_world = s1.p - s0.p;
-        let x = FrameState {
-            t: t_end,
-            p: s1.p,
-            q: s1.q,
-            v: s1.v,
-            ba: Vector3::zeros(),
-            bg: Vector3::zeros(),
-        };
+        let x = s1.frame_state(t_end);
         // Both worlds are gravity-aligned, so they differ by a yaw; the state lives in the
         // SLAM world, the measurement in the ground-truth world.
         let yaw = exp_so3(&Vector3::new(0.0, 0.0, 0.9))
@@ -289,11 +293,15 @@ mod tests {
             ..x
         };
         let mw = measurement(t_end, d_world, MeasurementFrame::World);
-        let fw = DisplacementFactor::new(0, &mw, &w, &yaw, &x_yaw, 1.0, true).unwrap();
+        let fw =
+            DisplacementFactor::new(0, &mw, &w, &yaw, &x_yaw, 1.0, WindowImuCovariance::Include)
+                .unwrap();
         let (ew, _) = fw.evaluate_raw(&x_yaw);
         assert!(ew.norm() < 2e-5, "world residual {ew}");
         let mb = measurement(t_end, s1.q.inverse() * d_world, MeasurementFrame::Body);
-        let fb = DisplacementFactor::new(0, &mb, &w, &yaw, &x_yaw, 1.0, true).unwrap();
+        let fb =
+            DisplacementFactor::new(0, &mb, &w, &yaw, &x_yaw, 1.0, WindowImuCovariance::Include)
+                .unwrap();
         let (eb, _) = fb.evaluate_raw(&x_yaw);
         assert!(eb.norm() < 2e-5, "body residual {eb}");
         // The paper's factor reads d/Δt as v_i: metres per second off here.
@@ -313,7 +321,16 @@ mod tests {
         for frame in [MeasurementFrame::World, MeasurementFrame::Body] {
             let states = [random_state(&mut g, 3.1), random_state(&mut g, 3.2)];
             let m = measurement(3.1, Vector3::new(4.0, -2.0, 0.5), frame);
-            let f = DisplacementFactor::new(1, &m, &w, &r_sw, &states[1], 1.0, true).unwrap();
+            let f = DisplacementFactor::new(
+                1,
+                &m,
+                &w,
+                &r_sw,
+                &states[1],
+                1.0,
+                WindowImuCovariance::Include,
+            )
+            .unwrap();
             check_frame_factor(&f, &states);
             let (_, j) = f.evaluate_raw(&states[1]);
             assert!(j.fixed_view::<3, 3>(0, 0).norm() == 0.0, "position block");
@@ -336,14 +353,18 @@ mod tests {
             (l_inv.transpose() * l_inv).try_inverse().unwrap()
         };
         let mb = measurement(2.0, Vector3::zeros(), MeasurementFrame::Body);
-        let fb = DisplacementFactor::new(0, &mb, &w, &r_sw, &x, 4.0, false).unwrap();
+        let fb =
+            DisplacementFactor::new(0, &mb, &w, &r_sw, &x, 4.0, WindowImuCovariance::Omit).unwrap();
         let expect = Matrix3::from_diagonal(&(mb.variance_m2 * 4.0));
         assert!((cov_of(&fb) - expect).norm() < 1e-12);
         let mw = measurement(2.0, Vector3::zeros(), MeasurementFrame::World);
-        let fw = DisplacementFactor::new(0, &mw, &w, &r_sw, &x, 1.0, false).unwrap();
+        let fw =
+            DisplacementFactor::new(0, &mw, &w, &r_sw, &x, 1.0, WindowImuCovariance::Omit).unwrap();
         let expect_w = r_sw * Matrix3::from_diagonal(&mw.variance_m2) * r_sw.transpose();
         assert!((cov_of(&fw) - expect_w).norm() < 1e-12);
-        let fb_imu = DisplacementFactor::new(0, &mb, &w, &r_sw, &x, 4.0, true).unwrap();
+        let fb_imu =
+            DisplacementFactor::new(0, &mb, &w, &r_sw, &x, 4.0, WindowImuCovariance::Include)
+                .unwrap();
         let extra = cov_of(&fb_imu) - expect;
         assert!((extra - w.backward_covariance()).norm() < 1e-9 * (1.0 + extra.norm()));
         assert!(w.backward_covariance().trace() > 0.0);
@@ -352,8 +373,14 @@ mod tests {
             variance_m2: Vector3::new(0.0, 1.0, 1.0),
             ..mb
         };
-        assert!(DisplacementFactor::new(0, &bad, &w, &r_sw, &x, 1.0, true).is_none());
+        assert!(
+            DisplacementFactor::new(0, &bad, &w, &r_sw, &x, 1.0, WindowImuCovariance::Include)
+                .is_none()
+        );
         let late = DisplacementMeasurement { t_end: 2.1, ..mb };
-        assert!(DisplacementFactor::new(0, &late, &w, &r_sw, &x, 1.0, true).is_none());
+        assert!(
+            DisplacementFactor::new(0, &late, &w, &r_sw, &x, 1.0, WindowImuCovariance::Include)
+                .is_none()
+        );
     }
 }

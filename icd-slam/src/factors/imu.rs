@@ -10,7 +10,7 @@
 //! Whitening: `r ← L⁻¹ r` with `P = L·Lᵀ` (VINS uses `LLT(P⁻¹).matrixL()ᵀ`, an equivalent square
 //! root of the same information). Like VINS the factor is skipped when `Σdt > 10 s`.
 
-use super::{DenseNormal, FrameFactor, Linearization};
+use super::{DenseNormal, FrameFactor, FrameSystem, Linearization};
 use crate::geometry::{exp_so3, log_so3, right_jacobian, right_jacobian_inv, skew};
 use crate::preintegration::{Matrix15, O_BA, O_BG, O_P, O_R, O_V, Preintegration};
 use crate::state::FrameState;
@@ -185,12 +185,8 @@ impl FrameFactor for ImuFactor<'_> {
     /// `Jᵀ·(Ω·J)` with the zero 3×3 blocks of the raw Jacobians skipped (`J_j` is block
     /// diagonal, `J_i` has 13 of 25 blocks): ~2.5× fewer multiplications than the whitened
     /// dense products.
-    fn accumulate(
-        &self,
-        states: &[FrameState],
-        hxx: &mut DMatrix<f64>,
-        gx: &mut DVector<f64>,
-    ) -> Option<f64> {
+    fn accumulate(&self, states: &[FrameState], sys: FrameSystem<'_>) -> Option<f64> {
+        let FrameSystem { hxx, gx } = sys;
         let (r, ji, jj) = self.evaluate_raw(&states[self.i], &states[self.j]);
         if !all_finite(&r, &ji, &jj) {
             return None;
@@ -283,18 +279,13 @@ mod tests {
             acc_w: 0.02,
             gyr_w: 5e-4,
         };
-        let mut pre = Preintegration::new(
-            s[0].acc_m_s2,
-            s[0].gyro_rad_s,
+        Preintegration::over(
+            &s,
             Vector3::new(0.01, -0.02, 0.03),
             Vector3::new(0.001, 0.002, -0.001),
             noise,
-        );
-        for w in s.windows(2) {
-            pre.push(w[1].t_s - w[0].t_s, w[1].acc_m_s2, w[1].gyro_rad_s)
-                .unwrap();
-        }
-        pre
+        )
+        .unwrap()
     }
 
     /// Analytic Jacobians against central differences at random states whose biases are away
@@ -320,14 +311,7 @@ mod tests {
         let f = ImuFactor::new(0, 1, &pre).unwrap();
         let st = |t: f64| {
             let s = tr.state(t);
-            FrameState {
-                t,
-                p: s.p,
-                q: s.q,
-                v: s.v,
-                ba: Vector3::zeros(),
-                bg: Vector3::zeros(),
-            }
+            s.frame_state(t)
         };
         let (r, _, _) = f.evaluate_raw(&st(1.0), &st(1.1));
         assert!(r.norm() < 1e-4, "{r}");

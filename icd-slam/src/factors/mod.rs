@@ -56,19 +56,22 @@ pub trait FrameFactor {
     fn normal_equations(&self, _states: &[FrameState]) -> Option<DenseNormal> {
         None
     }
-    /// Adds the factor's `JᵀJ` and `Jᵀr` into the window's system (`hxx`, `gx`: 15 rows and
-    /// columns per slot) and returns its cost `½‖r‖²`; `None` (nothing added) when the factor
+    /// Adds the factor's `JᵀJ` and `Jᵀr` into the window's system ([`FrameSystem`]: 15 rows
+    /// and columns per slot) and returns its cost `½‖r‖²`; `None` (nothing added) when the factor
     /// cannot be evaluated. The default goes through [`Self::normal_equations`] or
     /// [`Self::linearize`]; the IMU, prior, NN velocity and smoothness factors write their blocks
     /// directly, without the intermediate dynamic matrices (the solver calls this every iteration).
-    fn accumulate(
-        &self,
-        states: &[FrameState],
-        hxx: &mut DMatrix<f64>,
-        gx: &mut DVector<f64>,
-    ) -> Option<f64> {
-        accumulate_dense(self, states, hxx, gx)
+    fn accumulate(&self, states: &[FrameState], sys: FrameSystem<'_>) -> Option<f64> {
+        accumulate_dense(self, states, sys.hxx, sys.gx)
     }
+}
+
+/// The frame block of the window's normal equations that [`FrameFactor::accumulate`] adds
+/// into: `hxx = Σ JᵀJ` and `gx = Σ Jᵀr` over the factors, 15 rows (and columns) per slot.
+#[derive(Debug)]
+pub struct FrameSystem<'a> {
+    pub hxx: &'a mut DMatrix<f64>,
+    pub gx: &'a mut DVector<f64>,
 }
 
 /// The default [`FrameFactor::accumulate`]: through [`FrameFactor::normal_equations`] if the
@@ -127,13 +130,8 @@ impl<T: FrameFactor + ?Sized> FrameFactor for &T {
     fn normal_equations(&self, states: &[FrameState]) -> Option<DenseNormal> {
         (**self).normal_equations(states)
     }
-    fn accumulate(
-        &self,
-        states: &[FrameState],
-        hxx: &mut DMatrix<f64>,
-        gx: &mut DVector<f64>,
-    ) -> Option<f64> {
-        (**self).accumulate(states, hxx, gx)
+    fn accumulate(&self, states: &[FrameState], sys: FrameSystem<'_>) -> Option<f64> {
+        (**self).accumulate(states, sys)
     }
 }
 
@@ -208,7 +206,13 @@ pub(crate) mod test_support {
         let g0 = DVector::from_fn(dim, |r, _| (r % 5) as f64 - 2.0);
         let (mut h_direct, mut g_direct) = (h0.clone(), g0.clone());
         let (mut h_dense, mut g_dense) = (h0, g0);
-        let c_direct = f.accumulate(states, &mut h_direct, &mut g_direct);
+        let c_direct = f.accumulate(
+            states,
+            super::FrameSystem {
+                hxx: &mut h_direct,
+                gx: &mut g_direct,
+            },
+        );
         let c_dense = super::accumulate_dense(f, states, &mut h_dense, &mut g_dense);
         assert_eq!(c_direct, c_dense, "{} cost", f.name());
         assert_eq!(h_direct, h_dense, "{} H", f.name());

@@ -14,7 +14,7 @@
 //! different window length cannot silently change the weighting. `scale` multiplies the variance
 //! in both modes (1 by default) for sensitivity studies.
 
-use super::{FrameFactor, Linearization};
+use super::{FrameFactor, FrameSystem, Linearization};
 use crate::preintegration::O_V;
 use crate::state::{FRAME_DIM, FrameState};
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
@@ -105,12 +105,8 @@ impl FrameFactor for VelocityFactor {
     }
     /// `J` is diagonal on the velocity block: three entries of `JᵀJ` and `Jᵀr` (the generic
     /// path allocates a 3×15 Jacobian and two dynamic products per evaluation).
-    fn accumulate(
-        &self,
-        states: &[FrameState],
-        hxx: &mut DMatrix<f64>,
-        gx: &mut DVector<f64>,
-    ) -> Option<f64> {
+    fn accumulate(&self, states: &[FrameState], sys: FrameSystem<'_>) -> Option<f64> {
+        let FrameSystem { hxx, gx } = sys;
         let r = self.residual(states);
         let o = self.slot * FRAME_DIM + O_V;
         for k in 0..3 {

@@ -11,7 +11,7 @@
 //! The same type also serves as the initial state prior (`from_state_prior`), which fixes the
 //! gauge (position, yaw) and the first biases before any marginalization has happened.
 
-use super::{DenseNormal, FrameFactor, Linearization};
+use super::{DenseNormal, FrameFactor, FrameSystem, Linearization};
 use crate::geometry::right_jacobian_inv;
 use crate::preintegration::O_R;
 use crate::state::{FRAME_DIM, FrameState};
@@ -327,12 +327,8 @@ impl FrameFactor for MarginalizationPrior {
 
     /// [`Self::normal_equations`] run by run into the window's system: `H_kl = D_kᵀ·H0_kl·D_l`
     /// on the stored coordinates only, without a dense copy of `H0` per iteration.
-    fn accumulate(
-        &self,
-        states: &[FrameState],
-        hxx: &mut DMatrix<f64>,
-        gx: &mut DVector<f64>,
-    ) -> Option<f64> {
+    fn accumulate(&self, states: &[FrameState], sys: FrameSystem<'_>) -> Option<f64> {
+        let FrameSystem { hxx, gx } = sys;
         let dx_full = self.dx(states);
         let dx = self.compact_dx(&dx_full)?;
         let jr: Vec<Matrix3<f64>> = (0..self.slots.len())
@@ -491,7 +487,11 @@ mod tests {
             let dim = 4 * FRAME_DIM;
             let mut hxx = DMatrix::from_element(dim, dim, 0.5);
             let mut gx = DVector::from_element(dim, -0.5);
-            let cost = prior.accumulate(&states, &mut hxx, &mut gx).unwrap();
+            let sys = FrameSystem {
+                hxx: &mut hxx,
+                gx: &mut gx,
+            };
+            let cost = prior.accumulate(&states, sys).unwrap();
             assert!((cost - cost_ref).abs() < 1e-10 * cost_ref);
             assert!((prior.cost(&states).unwrap() - cost_ref).abs() < 1e-10 * cost_ref);
             for (ka, &a) in slots.iter().enumerate() {

@@ -3,7 +3,7 @@
 //!
 //! Owns the residual and its Jacobians only. `Δt = t_j − t_i` of the two frames.
 
-use super::{FrameFactor, Linearization};
+use super::{FrameFactor, FrameSystem, Linearization};
 use crate::preintegration::O_V;
 use crate::state::{FRAME_DIM, FrameState};
 use nalgebra::{DMatrix, DVector, Vector3};
@@ -67,12 +67,8 @@ impl FrameFactor for SmoothnessFactor {
     }
     /// `J_i = −J_j` is diagonal on the velocity blocks: 12 entries of `JᵀJ` and 6 of `Jᵀr`,
     /// as [`Self::linearize`]'s Jacobians give them (same products, no dynamic matrices).
-    fn accumulate(
-        &self,
-        states: &[FrameState],
-        hxx: &mut DMatrix<f64>,
-        gx: &mut DVector<f64>,
-    ) -> Option<f64> {
+    fn accumulate(&self, states: &[FrameState], sys: FrameSystem<'_>) -> Option<f64> {
+        let FrameSystem { hxx, gx } = sys;
         let r = self.residual(states);
         let d = self.jacobian_vi_diagonal();
         let (oi, oj) = (self.i * FRAME_DIM + O_V, self.j * FRAME_DIM + O_V);

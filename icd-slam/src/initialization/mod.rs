@@ -648,18 +648,7 @@ mod tests {
                     .iter()
                     .filter(|s| s.t_s >= w[0].t_s - 1e-9 && s.t_s <= w[1].t_s + 1e-9)
                     .collect();
-                let mut p = Preintegration::new(
-                    s[0].acc_m_s2,
-                    s[0].gyro_rad_s,
-                    Vector3::zeros(),
-                    Vector3::zeros(),
-                    noise,
-                );
-                for k in s.windows(2) {
-                    p.push(k[1].t_s - k[0].t_s, k[1].acc_m_s2, k[1].gyro_rad_s)
-                        .unwrap();
-                }
-                p
+                Preintegration::over(s, Vector3::zeros(), Vector3::zeros(), noise).unwrap()
             })
             .collect();
         let ext = Extrinsics::from_isometry(&seq.camera.as_ref().unwrap().imu_from_cam());

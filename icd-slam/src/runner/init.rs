@@ -97,18 +97,12 @@ impl InitBuffer {
         samples: &[ImuSample],
     ) -> Result<Option<AcceptedInit>, SlamError> {
         let zero = nalgebra::Vector3::zeros();
-        let mut p = Preintegration::new(
-            self.last.acc_m_s2,
-            self.last.gyro_rad_s,
+        let p = Preintegration::over(
+            std::iter::once(&self.last).chain(samples),
             zero,
             zero,
             self.noise,
-        );
-        let mut prev_t = self.last.t_s;
-        for smp in samples {
-            p.push(smp.t_s - prev_t, smp.acc_m_s2, smp.gyro_rad_s)?;
-            prev_t = smp.t_s;
-        }
+        )?;
         self.last = *samples
             .last()
             .ok_or_else(|| SlamError::Input("frame interval without IMU samples".into()))?;

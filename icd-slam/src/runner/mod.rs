@@ -319,51 +319,6 @@ mod tests {
         assert_eq!(out.trajectory.len(), out.summary.frames + 1);
     }
 
-    /// The checks on noisy analytic data (1-px pixel noise, Kalibr-level IMU noise,
-    /// constant biases): the oracle (σ = 0.05 m per 1-s window) lowers APE against the baseline;
-    /// with a 5-s blackout the baseline drifts and the oracle stays within 2× its no-blackout
-    /// APE. Run with VINS's thresholds as coded (460-px focal). Measured (seed 9/11): baseline
-    /// 0.042 → 0.594 m in the blackout; oracle σ = 0.05 m: 0.0345 → 0.0418 m (1.2×). With
-    /// σ = 0.1 m the oracle gives 0.0420 → 0.103 m (2.5×), i.e. the 2× bar is *not* met at that
-    /// noise level here. With the default camera-focal thresholds the baseline is tighter
-    /// (0.0199 → 0.0561 m) and the σ = 0.05 m oracle does *not* beat it (0.0228 → 0.0332 m).
-    #[test]
-    fn oracle_and_five_second_blackout() {
-        let seq = analytic_sequence(14.0, true, 1.0 / 300.0, 9);
-        let sigma = 0.05;
-        let run = |mode: Mode, blackout: Option<(f64, f64)>| {
-            let mut cfg = deterministic(RunConfig::new(mode));
-            cfg.blackout = blackout;
-            cfg.focal_for_thresholds = None;
-            // The paper's factor with the velocity-kind oracle (what these numbers measured).
-            if mode == Mode::Oracle {
-                cfg.estimator.nn = Some(NnFactorConfig::paper());
-            }
-            let mut oracle = OracleVelocitySource::new(&seq.groundtruth, 1.0, sigma, 11);
-            let src: Option<&mut dyn VelocityMeasurementSource> = if mode == Mode::Oracle {
-                Some(&mut oracle)
-            } else {
-                None
-            };
-            run_sequence(&seq, &cfg, src)
-                .unwrap()
-                .summary
-                .ape
-                .unwrap()
-                .mean
-        };
-        let bo = Some((4.0, 9.0));
-        let (b, bb) = (run(Mode::Baseline, None), run(Mode::Baseline, bo));
-        let (o, ob) = (run(Mode::Oracle, None), run(Mode::Oracle, bo));
-        eprintln!("mean APE: baseline {b:.4} / blackout {bb:.4}; oracle {o:.4} / blackout {ob:.4}");
-        assert!(o < b, "oracle {o} not below baseline {b}");
-        assert!(
-            bb > 2.0 * b,
-            "baseline did not drift in the blackout: {bb} vs {b}"
-        );
-        assert!(ob <= 2.0 * o, "oracle blackout {ob} > 2× {o}");
-    }
-
     /// Noisy IMU (with bias) and 1-px-like pixel noise, a 3-s blackout: the oracle velocity
     /// factor keeps the error lower than the baseline.
     #[test]

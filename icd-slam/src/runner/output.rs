@@ -1,8 +1,8 @@
 //! The files of one run: the newest-frame trajectory (TUM, what `evo_ape tum` reads), the JSON
 //! summary beside it and the paper's NN position track (`.nn.tum`).
 //!
-//! Owns the one writer of those files ([`write_run_outputs`], used by icd-slam's binary; the
-//! layout `experiments` reads) and the summary JSON with the network block
+//! Owns the one writer of those files ([`write_run_outputs`], used by icd-slam's binary and by
+//! `experiments`) and the summary JSON with the network block
 //! ([`summary_json`]). Files are written atomically, the JSON first: a TUM file without its
 //! JSON would be taken as an external trajectory. It must not run anything.
 

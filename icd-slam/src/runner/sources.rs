@@ -1,7 +1,7 @@
 //! The measurement source of a run's mode: none for the baseline, the oracle, or ICD-Net.
 //!
 //! Owns the one wiring from a [`Mode`] and its settings ([`SourceSpec`]) to a source
-//! ([`ModeSource`]), used by icd-slam's binary and its examples. It must not run the estimator
+//! ([`ModeSource`]), used by icd-slam's binary, its examples and `experiments`. It must not run the estimator
 //! or decide the query schedule (the runner does).
 
 use super::config::Mode;

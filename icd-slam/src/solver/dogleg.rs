@@ -161,12 +161,7 @@ pub(super) fn solve_dogleg(
     let mut ws = SchurWorkspace::default();
     let mut cache: Option<DoglegCache> = None;
     let mut trial = vars.clone();
-    while run.iterations < opts.max_iterations {
-        if run.out_of_time() {
-            termination = Termination::MaxTime;
-            break;
-        }
-        run.iterations += 1;
+    while run.begin_iteration(&mut termination) {
         if cache.is_none() {
             cache = DoglegCache::new(&run.ne, &mut mu, &mut ws, &mut run.factorizations);
             if cache.is_none() {

@@ -30,12 +30,7 @@ pub(super) fn solve_lm(
     let mut failures = 0;
     let mut ws = SchurWorkspace::default();
     let mut trial = vars.clone();
-    while run.iterations < opts.max_iterations {
-        if run.out_of_time() {
-            termination = Termination::MaxTime;
-            break;
-        }
-        run.iterations += 1;
+    while run.begin_iteration(&mut termination) {
         run.factorizations += 1;
         let Some(step) = solve_schur_cached(&run.ne, lambda, &mut ws) else {
             lambda *= nu;

@@ -7,6 +7,7 @@
 //! charge of a projection that cannot be evaluated. It must not solve or damp the system.
 
 use super::{Problem, Variables};
+use crate::factors::FrameSystem;
 use crate::factors::projection::{Extrinsics, FramePose, PairPose, ProjectionFactor};
 use crate::linalg::LandmarkBlock;
 use crate::state::FRAME_DIM;
@@ -183,7 +184,7 @@ pub fn linearize_into(
     let mut cost = 0.0;
 
     for f in &problem.frame_factors {
-        if let Some(c) = f.accumulate(&vars.frames, hxx, gx) {
+        if let Some(c) = f.accumulate(&vars.frames, FrameSystem { hxx, gx }) {
             cost += c;
         }
     }

@@ -58,7 +58,7 @@ pub use problem::{
     Problem, SolveSummary, SolverOptions, Step, Termination, TrustRegionStrategy, Variables,
     apply_step, apply_step_into,
 };
-pub use schur::{SchurWorkspace, solve_dense, solve_schur, solve_schur_cached, solve_schur_with};
+pub use schur::{SchurWorkspace, solve_schur, solve_schur_cached, solve_schur_with};
 
 /// Runs the trust-region loop of `opts.strategy` from `vars` (updated in place to the best
 /// accepted estimate).

@@ -1,6 +1,7 @@
 //! The damped Gauss–Newton step of the window with the inverse depths eliminated by the Schur
-//! complement (Ceres `DENSE_SCHUR`, as VINS configures it in `Estimator::optimization`), and a
-//! dense reference solve with every landmark explicit.
+//! complement (Ceres `DENSE_SCHUR`, as VINS configures it in `Estimator::optimization`). The
+//! dense reference solve with every landmark explicit, which the tests check this path against,
+//! is the test fixture `testbed::solve_dense`.
 //!
 //! Owns Ceres's damping diagonal `D = clamp(diag H, 1e-6, 1e32)`, the reduced right-hand side,
 //! the caching of the landmark term per linearisation (trial steps rescale it by `1/(1+λ)`),
@@ -144,49 +145,5 @@ fn solve_schur_inner(
         dx,
         dl,
         model_decrease: 0.5 * model,
-    })
-}
-
-/// Reference solve of the same damped system with every landmark as an explicit variable
-
-/// (dense LU on the full matrix). Used by tests to check the Schur path.
-pub fn solve_dense(ne: &NormalEquations, lambda: f64) -> Option<Step> {
-    let dim = ne.hxx.nrows();
-    let nl = ne.landmarks.len();
-    let mut h = DMatrix::zeros(dim + nl, dim + nl);
-    let mut g = DVector::zeros(dim + nl);
-    h.view_mut((0, 0), (dim, dim)).copy_from(&ne.hxx);
-    g.rows_mut(0, dim).copy_from(&ne.gx);
-    for (k, lm) in ne.landmarks.iter().enumerate() {
-        // Landmarks without observations get a unit diagonal so the system stays regular.
-        h[(dim + k, dim + k)] = if lm.hll > 0.0 { lm.hll } else { 1.0 };
-        g[dim + k] = lm.gl;
-        for (a, va) in &lm.hxl {
-            for r in 0..6 {
-                h[(a * FRAME_DIM + r, dim + k)] = va[r];
-                h[(dim + k, a * FRAME_DIM + r)] = va[r];
-            }
-        }
-    }
-    let mut hd = h.clone();
-    for k in 0..dim + nl {
-        let base = if k < dim {
-            ne.hxx[(k, k)]
-        } else {
-            ne.landmarks[k - dim].hll
-        };
-        if k >= dim && !(ne.landmarks[k - dim].hll > 0.0) {
-            continue;
-        }
-        hd[(k, k)] += lambda * damping_diag(base);
-    }
-    let d = -hd.lu().solve(&g)?;
-    let dx = d.rows(0, dim).into_owned();
-    let dl = d.rows(dim, nl).into_owned();
-    let model = -(g.dot(&d) + 0.5 * d.dot(&(&h * &d)));
-    Some(Step {
-        dx,
-        dl,
-        model_decrease: model,
     })
 }

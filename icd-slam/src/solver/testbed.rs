@@ -5,15 +5,16 @@
 //! integration tests, with the `test-support` cargo feature. It must not be used by the
 //! estimator or the runner.
 
-use super::Problem;
+use super::schur::damping_diag;
+use super::{NormalEquations, Problem, Step};
 use crate::factors::FrameFactor;
 use crate::factors::imu::ImuFactor;
 use crate::factors::prior::MarginalizationPrior;
 use crate::factors::projection::{Extrinsics, ProjectionFactor};
 use crate::preintegration::{ImuNoise, Preintegration};
-use crate::state::FrameState;
+use crate::state::{FRAME_DIM, FrameState};
 use crate::synthetic::{LandmarkScene, LissajousTrajectory};
-use nalgebra::Vector3;
+use nalgebra::{DMatrix, DVector, Vector3};
 
 /// True states at 10 Hz, preintegrations from noise-free 1 kHz IMU, exact projections of a
 /// landmark shell (3–8 m) seen in at least 4 frames, inverse depths from the truth.
@@ -36,14 +37,7 @@ pub fn synthetic_window(n_frames: usize, n_landmarks: usize, seed: u64) -> Windo
         .iter()
         .map(|&t| {
             let s = tr.state(t);
-            FrameState {
-                t,
-                p: s.p,
-                q: s.q,
-                v: s.v,
-                ba: Vector3::zeros(),
-                bg: Vector3::zeros(),
-            }
+            s.frame_state(t)
         })
         .collect();
     let noise = ImuNoise {
@@ -56,18 +50,8 @@ pub fn synthetic_window(n_frames: usize, n_landmarks: usize, seed: u64) -> Windo
         .windows(2)
         .map(|w| {
             let s = tr.imu(w[0], w[1], 1000.0);
-            let mut p = Preintegration::new(
-                s[0].acc_m_s2,
-                s[0].gyro_rad_s,
-                Vector3::zeros(),
-                Vector3::zeros(),
-                noise,
-            );
-            for k in s.windows(2) {
-                p.push(k[1].t_s - k[0].t_s, k[1].acc_m_s2, k[1].gyro_rad_s)
-                    .expect("finite simulated IMU");
-            }
-            p
+            Preintegration::over(&s, Vector3::zeros(), Vector3::zeros(), noise)
+                .expect("finite simulated IMU")
         })
         .collect();
     let scene = LandmarkScene::random_shell(n_landmarks, truth[0].p, 3.0, 8.0, seed);
@@ -145,4 +129,48 @@ pub fn window_problem(w: &Window, anchor: bool) -> Problem<'_> {
         extrinsics: w.extrinsics,
         huber: Some(1.0),
     }
+}
+
+/// Reference solve of the same damped system with every landmark as an explicit variable
+
+/// (dense LU on the full matrix): what the tests check the Schur path against.
+pub fn solve_dense(ne: &NormalEquations, lambda: f64) -> Option<Step> {
+    let dim = ne.hxx.nrows();
+    let nl = ne.landmarks.len();
+    let mut h = DMatrix::zeros(dim + nl, dim + nl);
+    let mut g = DVector::zeros(dim + nl);
+    h.view_mut((0, 0), (dim, dim)).copy_from(&ne.hxx);
+    g.rows_mut(0, dim).copy_from(&ne.gx);
+    for (k, lm) in ne.landmarks.iter().enumerate() {
+        // Landmarks without observations get a unit diagonal so the system stays regular.
+        h[(dim + k, dim + k)] = if lm.hll > 0.0 { lm.hll } else { 1.0 };
+        g[dim + k] = lm.gl;
+        for (a, va) in &lm.hxl {
+            for r in 0..6 {
+                h[(a * FRAME_DIM + r, dim + k)] = va[r];
+                h[(dim + k, a * FRAME_DIM + r)] = va[r];
+            }
+        }
+    }
+    let mut hd = h.clone();
+    for k in 0..dim + nl {
+        let base = if k < dim {
+            ne.hxx[(k, k)]
+        } else {
+            ne.landmarks[k - dim].hll
+        };
+        if k >= dim && !(ne.landmarks[k - dim].hll > 0.0) {
+            continue;
+        }
+        hd[(k, k)] += lambda * damping_diag(base);
+    }
+    let d = -hd.lu().solve(&g)?;
+    let dx = d.rows(0, dim).into_owned();
+    let dl = d.rows(dim, nl).into_owned();
+    let model = -(g.dot(&d) + 0.5 * d.dot(&(&h * &d)));
+    Some(Step {
+        dx,
+        dl,
+        model_decrease: model,
+    })
 }

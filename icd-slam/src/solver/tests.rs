@@ -2,7 +2,7 @@
 
 use super::dogleg::{DOGLEG_MIN_MU, DoglegCache};
 use super::linearize::{huber, invalid_projection_cost};
-use super::testbed::{Window, synthetic_window, window_problem};
+use super::testbed::{Window, solve_dense, synthetic_window, window_problem};
 use super::*;
 use crate::factors::projection::Extrinsics;
 use crate::state::FrameTangent;

@@ -67,6 +67,22 @@ impl<'a> TrustRegionRun<'a> {
         run
     }
 
+    /// Starts the next iteration (counts it), or `false` when the iteration cap is reached
+    /// (`termination` left as it is) or the time budget is spent (`termination` set to
+    /// `MaxTime`): the loop head both strategies share (Ceres's `TrustRegionMinimizer` checks
+    /// the same two limits before each iteration).
+    pub(super) fn begin_iteration(&mut self, termination: &mut Termination) -> bool {
+        if self.iterations >= self.opts.max_iterations {
+            return false;
+        }
+        if self.out_of_time() {
+            *termination = Termination::MaxTime;
+            return false;
+        }
+        self.iterations += 1;
+        true
+    }
+
     pub(super) fn out_of_time(&self) -> bool {
         self.start.elapsed().as_secs_f64() > self.opts.max_time_s
     }
