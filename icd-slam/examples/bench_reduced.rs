@@ -12,7 +12,7 @@ use icd_slam::factors::nn_velocity::VelocityFactor;
 use icd_slam::factors::prior::MarginalizationPrior;
 use icd_slam::factors::smoothness::SmoothnessFactor;
 use icd_slam::linalg::{LandmarkBlock, cholesky_in_place, cholesky_solve_in_place};
-use icd_slam::solver::testbed::{synthetic_window, window_problem};
+use icd_slam::solver::testbed::{Gauge, synthetic_window, window_problem};
 use icd_slam::solver::{
     NormalEquations, SchurWorkspace, Variables, linearize, solve_schur_cached, solve_schur_with,
 };
@@ -66,7 +66,7 @@ fn dense_reduced_solve(ne: &NormalEquations, lambda: f64, panel: &mut Vec<f64>) 
 fn main() {
     let w = synthetic_window(11, 3000, 1);
     let n = w.truth.len();
-    let mut problem = window_problem(&w, false);
+    let mut problem = window_problem(&w, Gauge::Free);
     let k = n - 1;
     let m = k * FRAME_DIM;
     // Non-zero columns: poses of frames 0..9 and the speed/biases of frame 0.

@@ -3,7 +3,7 @@
 //! `cargo run --release -p icd-slam --features test-support --example bench_solver`.
 use icd_slam::factors::prior::MarginalizationPrior;
 use icd_slam::linalg::cholesky_in_place;
-use icd_slam::solver::testbed::{synthetic_window, window_problem};
+use icd_slam::solver::testbed::{Gauge, synthetic_window, window_problem};
 use icd_slam::solver::{
     SchurWorkspace, SolverOptions, Variables, evaluate_cost, linearize, solve, solve_schur_with,
 };
@@ -20,7 +20,7 @@ fn main() {
     // 3000 shell points (≈ the estimator's 150 landmarks per window after the ≥ 4
     // observations rule), all at inverse depth 0.2 as a mid-optimisation linearisation point.
     let w = synthetic_window(11, 3000, 1);
-    let mut problem = window_problem(&w, false);
+    let mut problem = window_problem(&w, Gauge::Free);
     // A dense prior over frames 0..9 as after marginalization.
     let m = 150;
     let jac = DMatrix::from_fn(m, 150, |r, c| {

@@ -369,7 +369,10 @@ mod tests {
     #[test]
     fn prior_at_the_optimum_keeps_the_truth() {
         let w = crate::solver::testbed::synthetic_window(11, 400, 8);
-        let full = crate::solver::testbed::window_problem(&w, true);
+        let full = crate::solver::testbed::window_problem(
+            &w,
+            crate::solver::testbed::Gauge::AnchorFirstFrame,
+        );
         let vars = Variables {
             frames: w.truth.clone(),
             inv_depths: w.true_inv_depths.clone(),
@@ -535,7 +538,10 @@ mod tests {
     #[test]
     fn prior_equals_the_dense_schur_complement() {
         let w = crate::solver::testbed::synthetic_window(11, 400, 8);
-        let full = crate::solver::testbed::window_problem(&w, true);
+        let full = crate::solver::testbed::window_problem(
+            &w,
+            crate::solver::testbed::Gauge::AnchorFirstFrame,
+        );
         let mut g = rng(5);
         // Off the optimum, so that b* is not ~0.
         let vars = Variables {

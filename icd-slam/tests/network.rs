@@ -90,6 +90,23 @@ fn run_icd(root: &std::path::Path, seq: &icd_data::Sequence, chunk: usize) -> Ru
     }
 }
 
+/// The measurement `m` is the prediction `p` bit for bit (displacement and variance); `what`
+/// prefixes the failure message.
+fn assert_measures_exactly(what: &str, m: &DisplacementMeasurement, p: &icd_model::Prediction) {
+    assert_eq!(
+        m.displacement_m.as_slice(),
+        p.displacement_m.as_slice(),
+        "{what}displacement at t = {}",
+        m.t_end
+    );
+    assert_eq!(
+        m.variance_m2.as_slice(),
+        p.variance_m2.as_slice(),
+        "{what}variance at t = {}",
+        m.t_end
+    );
+}
+
 /// Equal up to f32 rounding of a re-associated sum: the displacement is Σ v_i·Δt over 500
 /// steps with cancellation, so besides 1e-5 relative allow 1 µm absolute (measured: ~3e-8 m),
 /// negligible against any predicted σ.
@@ -170,32 +187,10 @@ fn network_source_returns_the_predictors_outputs_at_10_hz_inside_the_active_inte
     for ((a, b), (w, pb)) in one.iter().zip(&many).zip(windows.iter().zip(&batch_truth)) {
         let p = reference.predict_one(w).unwrap();
         // chunk = 1: exactly predict_one on window_ending_at.
-        assert_eq!(
-            a.displacement_m.as_slice(),
-            p.displacement_m.as_slice(),
-            "displacement at t = {}",
-            a.t_end
-        );
-        assert_eq!(
-            a.variance_m2.as_slice(),
-            p.variance_m2.as_slice(),
-            "variance at t = {}",
-            a.t_end
-        );
+        assert_measures_exactly("", a, &p);
         // chunk = 64: exactly predict over the same windows in the same order, and predict_one
         // up to f32 rounding.
-        assert_eq!(
-            b.displacement_m.as_slice(),
-            pb.displacement_m.as_slice(),
-            "batched displacement at t = {}",
-            b.t_end
-        );
-        assert_eq!(
-            b.variance_m2.as_slice(),
-            pb.variance_m2.as_slice(),
-            "batched variance at t = {}",
-            b.t_end
-        );
+        assert_measures_exactly("batched ", b, pb);
         assert!(
             close(b.displacement_m.as_slice(), &p.displacement_m),
             "t = {}: {} vs {:?}",

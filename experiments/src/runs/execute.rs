@@ -291,30 +291,24 @@ fn try_run(
     }
     let cfg = runner::deterministic(cfg);
     let started = Instant::now();
-    let (weights, spec) = match &req.variant {
+    let spec = match &req.variant {
         Variant::Network {
             weights, variance, ..
-        } => (
-            Some(weights.as_path()),
-            SourceSpec {
-                weights: Some(weights.as_path()),
-                variance: *variance,
-                ..SourceSpec::default()
+        } => SourceSpec {
+            weights: Some(weights.as_path()),
+            variance: *variance,
+            ..SourceSpec::default()
+        },
+        Variant::Oracle { sigma_m, seed } => SourceSpec {
+            oracle: OracleSpec {
+                sigma_m: *sigma_m,
+                seed: *seed,
+                kind: OracleKind::Displacement,
+                frame: MeasurementFrame::World,
             },
-        ),
-        Variant::Oracle { sigma_m, seed } => (
-            None,
-            SourceSpec {
-                oracle: OracleSpec {
-                    sigma_m: *sigma_m,
-                    seed: *seed,
-                    kind: OracleKind::Displacement,
-                    frame: MeasurementFrame::World,
-                },
-                ..SourceSpec::default()
-            },
-        ),
-        Variant::Baseline => (None, SourceSpec::default()),
+            ..SourceSpec::default()
+        },
+        Variant::Baseline => SourceSpec::default(),
     };
     let mut source = ModeSource::new(mode, seq, cfg.nn_rate_hz, &spec).map_err(slam)?;
     let out = runner::run_sequence(seq, &cfg, source.as_source()).map_err(slam)?;
@@ -324,7 +318,7 @@ fn try_run(
         OutputError::Json(e) => ExpError::Input(format!("run summary of {}: {e}", seq.name)),
     };
     let mut summary =
-        runner::summary_json(&out, source.network().map(|n| (n, weights))).map_err(output)?;
+        runner::summary_json(&out, source.network().map(|n| (n, spec.weights))).map_err(output)?;
     let imu_start = seq.imu.first().map(|s| s.t_s);
     let first = out.trajectory.first().map(|p| p.t_s);
     if let (Some(a), Some(b)) = (imu_start, first) {

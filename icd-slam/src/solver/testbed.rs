@@ -103,17 +103,26 @@ pub fn synthetic_window(n_frames: usize, n_landmarks: usize, seed: u64) -> Windo
     }
 }
 
-/// IMU factors between consecutive frames, the window's projections (Huber 1), and with
-/// `anchor` a tight prior on frame 0's pose, velocity and gyro bias (the gauge; the
-/// accelerometer bias is left free).
-pub fn window_problem(w: &Window, anchor: bool) -> Problem<'_> {
+/// How [`window_problem`] fixes the window's gauge.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Gauge {
+    /// A tight prior on frame 0's pose, velocity and gyro bias (the accelerometer bias is left
+    /// free).
+    AnchorFirstFrame,
+    /// No prior: the gauge stays free.
+    Free,
+}
+
+/// IMU factors between consecutive frames, the window's projections (Huber 1) and the prior
+/// `gauge` says.
+pub fn window_problem(w: &Window, gauge: Gauge) -> Problem<'_> {
     let mut frame_factors: Vec<Box<dyn FrameFactor + '_>> = Vec::new();
     for (k, p) in w.pre.iter().enumerate() {
         frame_factors.push(Box::new(
             ImuFactor::new(k, k + 1, p).expect("positive-definite IMU covariance"),
         ));
     }
-    if anchor {
+    if gauge == Gauge::AnchorFirstFrame {
         // Gauge: the first frame's pose, plus the biases (unobservable in 1 s otherwise).
         let mut sig = [1e-3; 15];
         for s in sig.iter_mut().skip(6).take(3) {
@@ -132,7 +141,6 @@ pub fn window_problem(w: &Window, anchor: bool) -> Problem<'_> {
 }
 
 /// Reference solve of the same damped system with every landmark as an explicit variable
-
 /// (dense LU on the full matrix): what the tests check the Schur path against.
 pub fn solve_dense(ne: &NormalEquations, lambda: f64) -> Option<Step> {
     let dim = ne.hxx.nrows();

@@ -2,7 +2,7 @@
 
 use super::dogleg::{DOGLEG_MIN_MU, DoglegCache};
 use super::linearize::{huber, invalid_projection_cost};
-use super::testbed::{Window, solve_dense, synthetic_window, window_problem};
+use super::testbed::{Gauge, Window, solve_dense, synthetic_window, window_problem};
 use super::*;
 use crate::factors::projection::Extrinsics;
 use crate::state::FrameTangent;
@@ -44,7 +44,7 @@ fn noise_free_window_is_recovered_exactly() {
         "{} landmarks",
         w.true_inv_depths.len()
     );
-    let problem = window_problem(&w, true);
+    let problem = window_problem(&w, Gauge::AnchorFirstFrame);
     let mut vars = perturbed_start(&w, 2);
     let opts = SolverOptions {
         max_iterations: 30,
@@ -71,7 +71,7 @@ fn noise_free_window_is_recovered_exactly() {
 #[test]
 fn schur_and_dense_steps_agree() {
     let w = synthetic_window(6, 400, 3);
-    let problem = window_problem(&w, true);
+    let problem = window_problem(&w, Gauge::AnchorFirstFrame);
     let vars = perturbed_start(&w, 4);
     let ne = linearize(&problem, &vars);
     for &lambda in &[0.0, 1e-4, 1e-1] {
@@ -94,7 +94,7 @@ fn schur_and_dense_steps_agree() {
 #[test]
 fn gradient_matches_cost_finite_differences() {
     let w = synthetic_window(4, 400, 5);
-    let problem = window_problem(&w, true);
+    let problem = window_problem(&w, Gauge::AnchorFirstFrame);
     let vars = perturbed_start(&w, 6);
     let ne = linearize(&problem, &vars);
     let h = 1e-6;
@@ -237,7 +237,7 @@ fn dense_prior(w: &Window) -> crate::factors::prior::MarginalizationPrior {
 #[test]
 fn normal_equations_match_the_reference_accumulation() {
     let w = synthetic_window(11, 400, 12);
-    let mut problem = window_problem(&w, true);
+    let mut problem = window_problem(&w, Gauge::AnchorFirstFrame);
     problem.frame_factors.push(Box::new(dense_prior(&w)));
     let vars = perturbed_start(&w, 13);
     let a = linearize(&problem, &vars);
@@ -304,7 +304,7 @@ fn reference_lm(problem: &Problem, vars: &mut Variables, iterations: usize) {
 #[test]
 fn optimised_solver_gives_the_reference_solution() {
     let w = synthetic_window(11, 400, 14);
-    let mut problem = window_problem(&w, true);
+    let mut problem = window_problem(&w, Gauge::AnchorFirstFrame);
     problem.frame_factors.push(Box::new(dense_prior(&w)));
     let start = perturbed_start(&w, 15);
     let mut a = start.clone();
@@ -336,7 +336,7 @@ fn optimised_solver_gives_the_reference_solution() {
 #[test]
 fn dogleg_reaches_the_reference_minimum_without_refactorising_rejected_steps() {
     let w = synthetic_window(11, 400, 14);
-    let mut problem = window_problem(&w, true);
+    let mut problem = window_problem(&w, Gauge::AnchorFirstFrame);
     problem.frame_factors.push(Box::new(dense_prior(&w)));
     let mut rejected = 0;
     for seed in [15, 16, 17] {
@@ -380,7 +380,7 @@ fn dogleg_reaches_the_reference_minimum_without_refactorising_rejected_steps() {
 #[test]
 fn dogleg_step_cases_match_hand_formulas() {
     let w = synthetic_window(6, 60, 3);
-    let problem = window_problem(&w, true);
+    let problem = window_problem(&w, Gauge::AnchorFirstFrame);
     let vars = perturbed_start(&w, 4);
     let ne = linearize(&problem, &vars);
     let mut mu = DOGLEG_MIN_MU;
@@ -433,7 +433,7 @@ fn estimator_like_prior(w: &Window) -> crate::factors::prior::MarginalizationPri
 fn estimator_like_problem(w: &Window) -> Problem<'_> {
     use crate::factors::nn_velocity::VelocityFactor;
     use crate::factors::smoothness::SmoothnessFactor;
-    let mut problem = window_problem(w, false);
+    let mut problem = window_problem(w, Gauge::Free);
     problem
         .frame_factors
         .push(Box::new(estimator_like_prior(w)));
@@ -472,7 +472,7 @@ fn structured_reduced_solve_matches_the_dense_reference() {
     let n = w.truth.len();
     let vars = perturbed_start(&w, 23);
     let structured = estimator_like_problem(&w);
-    let mut dense = window_problem(&w, true);
+    let mut dense = window_problem(&w, Gauge::AnchorFirstFrame);
     dense.frame_factors.push(Box::new(dense_prior(&w)));
     // Dense prior over frames 0..n−2 (all pairs), the newest frame tied to its neighbour by IMU.
     for (problem, blocks) in [(&structured, 2 * n - 1), (&dense, n * (n - 1) / 2 + 2)] {
