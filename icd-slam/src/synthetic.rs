@@ -227,9 +227,24 @@ pub fn forward_camera() -> Isometry3<f64> {
     )
 }
 
-/// A sequence from the closed-form trajectory: 1 kHz IMU (optionally noisy, constant bias),
-/// 500 Hz ground truth, 20 Hz feature frames (optionally with pixel noise).
-pub fn analytic_sequence(duration: f64, imu_noise: bool, pixel_sigma: f64, seed: u64) -> Sequence {
+/// The IMU readings of [`analytic_sequence`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SimulatedImu {
+    /// The closed-form trajectory's exact readings.
+    NoiseFree,
+    /// Kalibr-like white noise at 1 kHz (from the sequence's seed) and a constant bias.
+    Noisy,
+}
+
+/// A sequence from the closed-form trajectory: 1 kHz IMU (`imu`), 500 Hz ground truth, 20 Hz
+/// feature frames (pixel noise σ `pixel_sigma`, none at 0).
+pub fn analytic_sequence(
+    duration: f64,
+    imu: SimulatedImu,
+    pixel_sigma: f64,
+    seed: u64,
+) -> Sequence {
+    let imu_noise = imu == SimulatedImu::Noisy;
     let tr = LissajousTrajectory::gentle();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let mut imu = tr.imu(0.0, duration, 1000.0);

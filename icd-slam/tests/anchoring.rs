@@ -7,7 +7,7 @@ use icd_slam::factors::nn_velocity::{
     DisplacementMeasurement, OracleKind, OracleVelocitySource, VelocityMeasurementSource,
 };
 use icd_slam::runner::{Mode, NnAnchoring, RunConfig, deterministic, run_sequence};
-use icd_slam::synthetic::analytic_sequence;
+use icd_slam::synthetic::{SimulatedImu, analytic_sequence};
 
 /// Keeps the times of the measurements the runner received.
 struct Logged {
@@ -30,7 +30,7 @@ impl VelocityMeasurementSource for Logged {
 
 #[test]
 fn runner_records_the_anchored_track() {
-    let seq = analytic_sequence(8.0, false, 0.0, 1);
+    let seq = analytic_sequence(8.0, SimulatedImu::NoiseFree, 0.0, 1);
     let cfg = deterministic(RunConfig::new(Mode::Oracle));
     let mut oracle = OracleVelocitySource::new(&seq.groundtruth, 1.0, 0.0, 1);
     oracle.kind = OracleKind::Displacement;

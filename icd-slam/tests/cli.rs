@@ -10,7 +10,12 @@ use std::path::Path;
 use std::process::Command;
 
 fn write_sequence(dir: &Path) {
-    let seq = icd_slam::synthetic::analytic_sequence(6.0, false, 0.0, 4);
+    let seq = icd_slam::synthetic::analytic_sequence(
+        6.0,
+        icd_slam::synthetic::SimulatedImu::NoiseFree,
+        0.0,
+        4,
+    );
     std::fs::create_dir_all(dir).unwrap();
     uzh::write_imu(
         &dir.join("imu.txt"),

@@ -14,7 +14,7 @@ use icd_slam::factors::nn_velocity::{
 };
 use icd_slam::network::{NetworkVelocitySource, NnVariance};
 use icd_slam::runner::{Mode, RunConfig, deterministic, run_sequence};
-use icd_slam::synthetic::analytic_sequence;
+use icd_slam::synthetic::{SimulatedImu, analytic_sequence};
 use nalgebra::{UnitQuaternion, Vector3};
 
 /// Records every query the runner makes and what the source answered.
@@ -125,7 +125,7 @@ fn close(a: &[f64], b: &[f64]) -> bool {
 fn network_source_returns_the_predictors_outputs_at_10_hz_inside_the_active_interval() {
     let root = temp_dir("network");
     common::export_random_model(&root, 1000, 1000.0, 3);
-    let seq = analytic_sequence(6.0, false, 0.0, 4);
+    let seq = analytic_sequence(6.0, SimulatedImu::NoiseFree, 0.0, 4);
     // Independent truth: a second predictor loaded from the same directory.
     let reference = IcdNetPredictor::load(&root).unwrap();
     let single = run_icd(&root, &seq, 1);
@@ -231,7 +231,7 @@ fn network_source_returns_the_predictors_outputs_at_10_hz_inside_the_active_inte
 
 #[test]
 fn missing_weights_and_rate_mismatch_are_clear_errors() {
-    let seq = analytic_sequence(2.0, false, 0.0, 1);
+    let seq = analytic_sequence(2.0, SimulatedImu::NoiseFree, 0.0, 1);
     let root = temp_dir("network-errors");
     let missing = root.join("no-such-run");
     let e = NetworkVelocitySource::from_dir(&missing, &seq, 10.0)
@@ -278,7 +278,7 @@ fn fitted_variance_applies_a_recorded_but_unapplied_scale() {
             applied: false,
         },
     );
-    let seq = analytic_sequence(3.0, false, 0.0, 4);
+    let seq = analytic_sequence(3.0, SimulatedImu::NoiseFree, 0.0, 4);
     let reference = IcdNetPredictor::load(&root).unwrap();
     let t = 2.0;
     let p = reference
@@ -357,7 +357,7 @@ fn body_network_uses_the_estimators_attitude_and_no_groundtruth() {
             applied: true,
         }),
     );
-    let seq = analytic_sequence(6.0, false, 0.0, 4);
+    let seq = analytic_sequence(6.0, SimulatedImu::NoiseFree, 0.0, 4);
     let reference = IcdNetPredictor::load(&root).unwrap();
     let mut cfg = deterministic(RunConfig::new(Mode::Icd));
     cfg.init_from_groundtruth = false;

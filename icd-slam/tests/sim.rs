@@ -14,6 +14,7 @@ use icd_slam::runner::{
     Mode, ModeSource, OracleSpec, RunConfig, SourceSpec, deterministic, frame_times_imu,
     run_sequence,
 };
+use icd_slam::synthetic::{SimulatedImu, analytic_sequence};
 
 /// Synthesized once per test binary and configuration: the tests run in parallel threads of
 /// one process, and one synthesis directory per process would otherwise be written by several
@@ -306,7 +307,7 @@ fn displacement_oracle_beats_the_baseline_in_both_frames() {
 /// (0.0199 → 0.0561 m) and the σ = 0.05 m oracle does *not* beat it (0.0228 → 0.0332 m).
 #[test]
 fn oracle_and_five_second_blackout() {
-    let seq = icd_slam::synthetic::analytic_sequence(14.0, true, 1.0 / 300.0, 9);
+    let seq = analytic_sequence(14.0, SimulatedImu::Noisy, 1.0 / 300.0, 9);
     let run = |mode: Mode, blackout: Option<(f64, f64)>| {
         paper_oracle_ape(&seq, mode, blackout, Thresholds::Vins460, (0.05, 11))
     };

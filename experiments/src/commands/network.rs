@@ -544,7 +544,12 @@ mod tests {
     fn alignment_shifts_the_clock_and_turns_the_attitude_into_the_imus() {
         let q = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.3);
         let r = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 0.1);
-        let mut seq = icd_slam::synthetic::analytic_sequence(1.0, false, 0.0, 1);
+        let mut seq = icd_slam::synthetic::analytic_sequence(
+            1.0,
+            icd_slam::synthetic::SimulatedImu::NoiseFree,
+            0.0,
+            1,
+        );
         seq.name = "s".into();
         seq.groundtruth = vec![PoseSample {
             t_s: 10.0,

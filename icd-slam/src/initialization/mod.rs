@@ -626,13 +626,13 @@ fn aligned_states(
 mod tests {
     use super::*;
     use crate::preintegration::ImuNoise;
-    use crate::synthetic::analytic_sequence;
+    use crate::synthetic::{SimulatedImu, analytic_sequence};
 
     /// Noise-free analytic sequence: the closed form recovers gravity direction (roll, pitch)
     /// and the body-frame velocity exactly (up to the integration error).
     #[test]
     fn recovers_gravity_and_velocity_on_noise_free_data() {
-        let seq = analytic_sequence(3.0, false, 0.0, 5);
+        let seq = analytic_sequence(3.0, SimulatedImu::NoiseFree, 0.0, 5);
         let frames: Vec<CameraFrame> = seq.frames.as_ref().unwrap()[10..30].to_vec();
         let noise = ImuNoise {
             acc_n: 0.1,

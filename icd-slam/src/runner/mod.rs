@@ -255,7 +255,7 @@ mod tests {
     use crate::estimator::NnFactorConfig;
     use crate::measurement::OracleVelocitySource;
     use crate::state::FrameState;
-    use crate::synthetic::analytic_sequence;
+    use crate::synthetic::{SimulatedImu, analytic_sequence};
     use nalgebra::{UnitQuaternion, Vector3};
 
     /// The re-initialization's gauge: the initializer's world differs from the estimate's by a
@@ -307,7 +307,7 @@ mod tests {
 
     #[test]
     fn noise_free_sequence_ape_is_tiny() {
-        let seq = analytic_sequence(8.0, false, 0.0, 1);
+        let seq = analytic_sequence(8.0, SimulatedImu::NoiseFree, 0.0, 1);
         let out = run_sequence(&seq, &deterministic(RunConfig::new(Mode::Baseline)), None).unwrap();
         let a = out.summary.ape.unwrap();
         eprintln!(
@@ -323,7 +323,7 @@ mod tests {
     /// factor keeps the error lower than the baseline.
     #[test]
     fn oracle_beats_baseline_through_a_blackout() {
-        let seq = analytic_sequence(10.0, true, 1.0 / 300.0, 2);
+        let seq = analytic_sequence(10.0, SimulatedImu::Noisy, 1.0 / 300.0, 2);
         let mut cfg = deterministic(RunConfig::new(Mode::Baseline));
         cfg.blackout = Some((4.0, 7.0));
         let base = run_sequence(&seq, &cfg, None).unwrap().summary.ape.unwrap();
@@ -344,7 +344,7 @@ mod tests {
     /// stays small on noise-free data and reasonable with IMU and pixel noise.
     #[test]
     fn runs_without_groundtruth_initialization() {
-        let seq = analytic_sequence(8.0, false, 0.0, 6);
+        let seq = analytic_sequence(8.0, SimulatedImu::NoiseFree, 0.0, 6);
         let mut cfg = deterministic(RunConfig::new(Mode::Baseline));
         cfg.init_from_groundtruth = false;
         let out = run_sequence(&seq, &cfg, None).unwrap();
@@ -355,7 +355,7 @@ mod tests {
         );
         assert!(a.mean < 0.05, "{a:?}");
         assert!(out.trajectory[0].t_s < 2.0);
-        let noisy = analytic_sequence(8.0, true, 1.0 / 300.0, 7);
+        let noisy = analytic_sequence(8.0, SimulatedImu::Noisy, 1.0 / 300.0, 7);
         let out = run_sequence(&noisy, &cfg, None).unwrap();
         let a = out.summary.ape.unwrap();
         eprintln!("VI init, noisy: {a:?}");
@@ -364,18 +364,18 @@ mod tests {
 
     #[test]
     fn bad_input_is_an_error_not_a_panic() {
-        let mut seq = analytic_sequence(1.0, false, 0.0, 1);
+        let mut seq = analytic_sequence(1.0, SimulatedImu::NoiseFree, 0.0, 1);
         seq.frames = None;
         assert!(run_sequence(&seq, &RunConfig::new(Mode::Baseline), None).is_err());
-        let seq = analytic_sequence(1.0, false, 0.0, 1);
+        let seq = analytic_sequence(1.0, SimulatedImu::NoiseFree, 0.0, 1);
         assert!(run_sequence(&seq, &RunConfig::new(Mode::Oracle), None).is_err());
         // Too short for the initializer to see enough motion: an error, not a panic.
-        let short = analytic_sequence(0.5, false, 0.0, 1);
+        let short = analytic_sequence(0.5, SimulatedImu::NoiseFree, 0.0, 1);
         let mut cfg = RunConfig::new(Mode::Baseline);
         cfg.init_from_groundtruth = false;
         assert!(run_sequence(&short, &cfg, None).is_err());
         // NaN IMU samples and a NaN feature are skipped, not integrated.
-        let mut corrupt = analytic_sequence(3.0, false, 0.0, 1);
+        let mut corrupt = analytic_sequence(3.0, SimulatedImu::NoiseFree, 0.0, 1);
         for k in (500..2500).step_by(97) {
             corrupt.imu[k].acc_m_s2.x = f64::NAN;
         }
