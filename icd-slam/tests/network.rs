@@ -14,7 +14,7 @@ use icd_slam::factors::nn_velocity::{
 };
 use icd_slam::network::{NetworkVelocitySource, NnVariance};
 use icd_slam::runner::{Mode, RunConfig, deterministic, run_sequence};
-use icd_slam::synthetic::analytic_sequence;
+use icd_slam::synthetic::{SimulatedImu, analytic_sequence};
 use nalgebra::{UnitQuaternion, Vector3};
 
 /// Records every query the runner makes and what the source answered.
@@ -90,6 +90,23 @@ fn run_icd(root: &std::path::Path, seq: &icd_data::Sequence, chunk: usize) -> Ru
     }
 }
 
+/// The measurement `m` is the prediction `p` bit for bit (displacement and variance); `what`
+/// prefixes the failure message.
+fn assert_measures_exactly(what: &str, m: &DisplacementMeasurement, p: &icd_model::Prediction) {
+    assert_eq!(
+        m.displacement_m.as_slice(),
+        p.displacement_m.as_slice(),
+        "{what}displacement at t = {}",
+        m.t_end
+    );
+    assert_eq!(
+        m.variance_m2.as_slice(),
+        p.variance_m2.as_slice(),
+        "{what}variance at t = {}",
+        m.t_end
+    );
+}
+
 /// Equal up to f32 rounding of a re-associated sum: the displacement is Σ v_i·Δt over 500
 /// steps with cancellation, so besides 1e-5 relative allow 1 µm absolute (measured: ~3e-8 m),
 /// negligible against any predicted σ.
@@ -108,7 +125,7 @@ fn close(a: &[f64], b: &[f64]) -> bool {
 fn network_source_returns_the_predictors_outputs_at_10_hz_inside_the_active_interval() {
     let root = temp_dir("network");
     common::export_random_model(&root, 1000, 1000.0, 3);
-    let seq = analytic_sequence(6.0, false, 0.0, 4);
+    let seq = analytic_sequence(6.0, SimulatedImu::NoiseFree, 0.0, 4);
     // Independent truth: a second predictor loaded from the same directory.
     let reference = IcdNetPredictor::load(&root).unwrap();
     let single = run_icd(&root, &seq, 1);
@@ -170,32 +187,10 @@ fn network_source_returns_the_predictors_outputs_at_10_hz_inside_the_active_inte
     for ((a, b), (w, pb)) in one.iter().zip(&many).zip(windows.iter().zip(&batch_truth)) {
         let p = reference.predict_one(w).unwrap();
         // chunk = 1: exactly predict_one on window_ending_at.
-        assert_eq!(
-            a.displacement_m.as_slice(),
-            p.displacement_m.as_slice(),
-            "displacement at t = {}",
-            a.t_end
-        );
-        assert_eq!(
-            a.variance_m2.as_slice(),
-            p.variance_m2.as_slice(),
-            "variance at t = {}",
-            a.t_end
-        );
+        assert_measures_exactly("", a, &p);
         // chunk = 64: exactly predict over the same windows in the same order, and predict_one
         // up to f32 rounding.
-        assert_eq!(
-            b.displacement_m.as_slice(),
-            pb.displacement_m.as_slice(),
-            "batched displacement at t = {}",
-            b.t_end
-        );
-        assert_eq!(
-            b.variance_m2.as_slice(),
-            pb.variance_m2.as_slice(),
-            "batched variance at t = {}",
-            b.t_end
-        );
+        assert_measures_exactly("batched ", b, pb);
         assert!(
             close(b.displacement_m.as_slice(), &p.displacement_m),
             "t = {}: {} vs {:?}",
@@ -236,7 +231,7 @@ fn network_source_returns_the_predictors_outputs_at_10_hz_inside_the_active_inte
 
 #[test]
 fn missing_weights_and_rate_mismatch_are_clear_errors() {
-    let seq = analytic_sequence(2.0, false, 0.0, 1);
+    let seq = analytic_sequence(2.0, SimulatedImu::NoiseFree, 0.0, 1);
     let root = temp_dir("network-errors");
     let missing = root.join("no-such-run");
     let e = NetworkVelocitySource::from_dir(&missing, &seq, 10.0)
@@ -283,7 +278,7 @@ fn fitted_variance_applies_a_recorded_but_unapplied_scale() {
             applied: false,
         },
     );
-    let seq = analytic_sequence(3.0, false, 0.0, 4);
+    let seq = analytic_sequence(3.0, SimulatedImu::NoiseFree, 0.0, 4);
     let reference = IcdNetPredictor::load(&root).unwrap();
     let t = 2.0;
     let p = reference
@@ -362,7 +357,7 @@ fn body_network_uses_the_estimators_attitude_and_no_groundtruth() {
             applied: true,
         }),
     );
-    let seq = analytic_sequence(6.0, false, 0.0, 4);
+    let seq = analytic_sequence(6.0, SimulatedImu::NoiseFree, 0.0, 4);
     let reference = IcdNetPredictor::load(&root).unwrap();
     let mut cfg = deterministic(RunConfig::new(Mode::Icd));
     cfg.init_from_groundtruth = false;

@@ -626,13 +626,13 @@ fn aligned_states(
 mod tests {
     use super::*;
     use crate::preintegration::ImuNoise;
-    use crate::synthetic::analytic_sequence;
+    use crate::synthetic::{SimulatedImu, analytic_sequence};
 
     /// Noise-free analytic sequence: the closed form recovers gravity direction (roll, pitch)
     /// and the body-frame velocity exactly (up to the integration error).
     #[test]
     fn recovers_gravity_and_velocity_on_noise_free_data() {
-        let seq = analytic_sequence(3.0, false, 0.0, 5);
+        let seq = analytic_sequence(3.0, SimulatedImu::NoiseFree, 0.0, 5);
         let frames: Vec<CameraFrame> = seq.frames.as_ref().unwrap()[10..30].to_vec();
         let noise = ImuNoise {
             acc_n: 0.1,
@@ -648,18 +648,7 @@ mod tests {
                     .iter()
                     .filter(|s| s.t_s >= w[0].t_s - 1e-9 && s.t_s <= w[1].t_s + 1e-9)
                     .collect();
-                let mut p = Preintegration::new(
-                    s[0].acc_m_s2,
-                    s[0].gyro_rad_s,
-                    Vector3::zeros(),
-                    Vector3::zeros(),
-                    noise,
-                );
-                for k in s.windows(2) {
-                    p.push(k[1].t_s - k[0].t_s, k[1].acc_m_s2, k[1].gyro_rad_s)
-                        .unwrap();
-                }
-                p
+                Preintegration::over(s, Vector3::zeros(), Vector3::zeros(), noise).unwrap()
             })
             .collect();
         let ext = Extrinsics::from_isometry(&seq.camera.as_ref().unwrap().imu_from_cam());

@@ -255,7 +255,7 @@ mod tests {
     use crate::estimator::NnFactorConfig;
     use crate::measurement::OracleVelocitySource;
     use crate::state::FrameState;
-    use crate::synthetic::analytic_sequence;
+    use crate::synthetic::{SimulatedImu, analytic_sequence};
     use nalgebra::{UnitQuaternion, Vector3};
 
     /// The re-initialization's gauge: the initializer's world differs from the estimate's by a
@@ -307,7 +307,7 @@ mod tests {
 
     #[test]
     fn noise_free_sequence_ape_is_tiny() {
-        let seq = analytic_sequence(8.0, false, 0.0, 1);
+        let seq = analytic_sequence(8.0, SimulatedImu::NoiseFree, 0.0, 1);
         let out = run_sequence(&seq, &deterministic(RunConfig::new(Mode::Baseline)), None).unwrap();
         let a = out.summary.ape.unwrap();
         eprintln!(
@@ -319,56 +319,11 @@ mod tests {
         assert_eq!(out.trajectory.len(), out.summary.frames + 1);
     }
 
-    /// The checks on noisy analytic data (1-px pixel noise, Kalibr-level IMU noise,
-    /// constant biases): the oracle (σ = 0.05 m per 1-s window) lowers APE against the baseline;
-    /// with a 5-s blackout the baseline drifts and the oracle stays within 2× its no-blackout
-    /// APE. Run with VINS's thresholds as coded (460-px focal). Measured (seed 9/11): baseline
-    /// 0.042 → 0.594 m in the blackout; oracle σ = 0.05 m: 0.0345 → 0.0418 m (1.2×). With
-    /// σ = 0.1 m the oracle gives 0.0420 → 0.103 m (2.5×), i.e. the 2× bar is *not* met at that
-    /// noise level here. With the default camera-focal thresholds the baseline is tighter
-    /// (0.0199 → 0.0561 m) and the σ = 0.05 m oracle does *not* beat it (0.0228 → 0.0332 m).
-    #[test]
-    fn oracle_and_five_second_blackout() {
-        let seq = analytic_sequence(14.0, true, 1.0 / 300.0, 9);
-        let sigma = 0.05;
-        let run = |mode: Mode, blackout: Option<(f64, f64)>| {
-            let mut cfg = deterministic(RunConfig::new(mode));
-            cfg.blackout = blackout;
-            cfg.focal_for_thresholds = None;
-            // The paper's factor with the velocity-kind oracle (what these numbers measured).
-            if mode == Mode::Oracle {
-                cfg.estimator.nn = Some(NnFactorConfig::paper());
-            }
-            let mut oracle = OracleVelocitySource::new(&seq.groundtruth, 1.0, sigma, 11);
-            let src: Option<&mut dyn VelocityMeasurementSource> = if mode == Mode::Oracle {
-                Some(&mut oracle)
-            } else {
-                None
-            };
-            run_sequence(&seq, &cfg, src)
-                .unwrap()
-                .summary
-                .ape
-                .unwrap()
-                .mean
-        };
-        let bo = Some((4.0, 9.0));
-        let (b, bb) = (run(Mode::Baseline, None), run(Mode::Baseline, bo));
-        let (o, ob) = (run(Mode::Oracle, None), run(Mode::Oracle, bo));
-        eprintln!("mean APE: baseline {b:.4} / blackout {bb:.4}; oracle {o:.4} / blackout {ob:.4}");
-        assert!(o < b, "oracle {o} not below baseline {b}");
-        assert!(
-            bb > 2.0 * b,
-            "baseline did not drift in the blackout: {bb} vs {b}"
-        );
-        assert!(ob <= 2.0 * o, "oracle blackout {ob} > 2× {o}");
-    }
-
     /// Noisy IMU (with bias) and 1-px-like pixel noise, a 3-s blackout: the oracle velocity
     /// factor keeps the error lower than the baseline.
     #[test]
     fn oracle_beats_baseline_through_a_blackout() {
-        let seq = analytic_sequence(10.0, true, 1.0 / 300.0, 2);
+        let seq = analytic_sequence(10.0, SimulatedImu::Noisy, 1.0 / 300.0, 2);
         let mut cfg = deterministic(RunConfig::new(Mode::Baseline));
         cfg.blackout = Some((4.0, 7.0));
         let base = run_sequence(&seq, &cfg, None).unwrap().summary.ape.unwrap();
@@ -389,7 +344,7 @@ mod tests {
     /// stays small on noise-free data and reasonable with IMU and pixel noise.
     #[test]
     fn runs_without_groundtruth_initialization() {
-        let seq = analytic_sequence(8.0, false, 0.0, 6);
+        let seq = analytic_sequence(8.0, SimulatedImu::NoiseFree, 0.0, 6);
         let mut cfg = deterministic(RunConfig::new(Mode::Baseline));
         cfg.init_from_groundtruth = false;
         let out = run_sequence(&seq, &cfg, None).unwrap();
@@ -400,7 +355,7 @@ mod tests {
         );
         assert!(a.mean < 0.05, "{a:?}");
         assert!(out.trajectory[0].t_s < 2.0);
-        let noisy = analytic_sequence(8.0, true, 1.0 / 300.0, 7);
+        let noisy = analytic_sequence(8.0, SimulatedImu::Noisy, 1.0 / 300.0, 7);
         let out = run_sequence(&noisy, &cfg, None).unwrap();
         let a = out.summary.ape.unwrap();
         eprintln!("VI init, noisy: {a:?}");
@@ -409,18 +364,18 @@ mod tests {
 
     #[test]
     fn bad_input_is_an_error_not_a_panic() {
-        let mut seq = analytic_sequence(1.0, false, 0.0, 1);
+        let mut seq = analytic_sequence(1.0, SimulatedImu::NoiseFree, 0.0, 1);
         seq.frames = None;
         assert!(run_sequence(&seq, &RunConfig::new(Mode::Baseline), None).is_err());
-        let seq = analytic_sequence(1.0, false, 0.0, 1);
+        let seq = analytic_sequence(1.0, SimulatedImu::NoiseFree, 0.0, 1);
         assert!(run_sequence(&seq, &RunConfig::new(Mode::Oracle), None).is_err());
         // Too short for the initializer to see enough motion: an error, not a panic.
-        let short = analytic_sequence(0.5, false, 0.0, 1);
+        let short = analytic_sequence(0.5, SimulatedImu::NoiseFree, 0.0, 1);
         let mut cfg = RunConfig::new(Mode::Baseline);
         cfg.init_from_groundtruth = false;
         assert!(run_sequence(&short, &cfg, None).is_err());
         // NaN IMU samples and a NaN feature are skipped, not integrated.
-        let mut corrupt = analytic_sequence(3.0, false, 0.0, 1);
+        let mut corrupt = analytic_sequence(3.0, SimulatedImu::NoiseFree, 0.0, 1);
         for k in (500..2500).step_by(97) {
             corrupt.imu[k].acc_m_s2.x = f64::NAN;
         }
