@@ -28,6 +28,10 @@
 //!   (for ground truth of another frame than the IMU's, as ansfl-quadrotor's airframe attitude).
 //! * [`align`]: Umeyama SE(3)/Sim(3) alignment of matched positions (evo semantics), shared by
 //!   the estimator's self-check and the evo-compatible APE.
+//! * [`so3`]: SO(3) skew, vee, exponential and logarithm, one implementation for every
+//!   crate (the estimator's quaternion maps and the simulator's Rodrigues matrix).
+//! * [`stats`]: median and percentile with one rule for empty samples (`None`) and one
+//!   percentile rank, shared by every crate.
 //! * [`error`]: [`DataError`], whose file errors name the file and, where a line is at fault,
 //!   the line.
 //!
@@ -44,7 +48,9 @@ pub mod formats;
 pub mod inspect;
 pub mod mounting;
 pub mod sim;
+pub mod so3;
 pub mod split;
+pub mod stats;
 pub mod types;
 pub mod windows;
 

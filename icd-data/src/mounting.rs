@@ -32,6 +32,7 @@
 //! `WindowConfig::gt_imu_rotation_xyzw` (used by `icd-data windows`), chosen by the user.
 
 use crate::error::{DataError, Result};
+use crate::so3::{self, skew};
 use crate::types::{GRAVITY_M_S2, ImuSample, PoseSample, Sequence};
 use nalgebra::{DMatrix, DVector, Matrix3, Quaternion, Rotation3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
@@ -240,14 +241,13 @@ struct AccelBlock {
     terms: Vec<(usize, f64, f64)>,
 }
 
-fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
-    Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
-}
-
+/// [`so3::exp_rotation`] as a matrix (the Rodrigues form the estimate is defined with).
 fn exp_so3(phi: &Vector3<f64>) -> Matrix3<f64> {
-    *Rotation3::from_scaled_axis(*phi).matrix()
+    *so3::exp_rotation(phi).matrix()
 }
 
+/// nalgebra's own logarithm (`acos` of the trace): the mounting estimate is defined with it;
+/// [`so3::log`] agrees to round-off, not bit for bit.
 fn log_so3(r: &Matrix3<f64>) -> Vector3<f64> {
     Rotation3::from_matrix_unchecked(*r).scaled_axis()
 }
@@ -489,21 +489,35 @@ fn rms(v: &[f64]) -> f64 {
     (v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64).sqrt()
 }
 
-/// Gauss–Newton over `δ` (`R ← R Exp(δ)`), the gyro biases (if `wg > 0`) and the accelerometer
-/// biases (if `wa > 0`). `keep_*` select the blocks used.
-// The weights and masks are the three fits' (gyro-only, accelerometer-only, joint) only
-// differences; a struct for them would be read at one call site each.
-#[allow(clippy::too_many_arguments)]
+/// Which evidence a Gauss–Newton fit uses and how much: the only differences between the
+/// gyro-only, accelerometer-only and joint fits.
+#[derive(Clone, Copy)]
+struct Weighting<'a> {
+    /// Weight of the gyro blocks (0: gyro biases not estimated).
+    gyro: f64,
+    /// Weight of the accelerometer blocks (0: accelerometer biases not estimated).
+    accel: f64,
+    /// Gyro blocks used (inliers).
+    keep_gyro: &'a [bool],
+    /// Accelerometer blocks used (inliers).
+    keep_accel: &'a [bool],
+}
+
+/// Gauss–Newton over `δ` (`R ← R Exp(δ)`), the gyro biases (if `weighting.gyro > 0`) and the
+/// accelerometer biases (if `weighting.accel > 0`), on the blocks the weighting keeps.
 fn gauss_newton(
     ev: &Evidence,
     nseq: usize,
     mut s: State,
-    wg: f64,
-    wa: f64,
-    keep_g: &[bool],
-    keep_a: &[bool],
+    weighting: Weighting<'_>,
     iterations: usize,
 ) -> State {
+    let Weighting {
+        gyro: wg,
+        accel: wa,
+        keep_gyro: keep_g,
+        keep_accel: keep_a,
+    } = weighting;
     let n = 3 + 6 * nseq;
     for _ in 0..iterations {
         let mut h = DMatrix::<f64>::zeros(n, n);
@@ -634,10 +648,12 @@ fn fit_all(
         ev,
         nseq,
         zero.clone(),
-        1.0,
-        0.0,
-        &all_g,
-        &none_a,
+        Weighting {
+            gyro: 1.0,
+            accel: 0.0,
+            keep_gyro: &all_g,
+            keep_accel: &none_a,
+        },
         opts.iterations,
     );
     let keep_g = inliers(
@@ -647,15 +663,28 @@ fn fit_all(
             .collect::<Vec<_>>(),
         opts.outlier_rms,
     );
-    let sg = gauss_newton(ev, nseq, sg, 1.0, 0.0, &keep_g, &none_a, opts.iterations);
+    let sg = gauss_newton(
+        ev,
+        nseq,
+        sg,
+        Weighting {
+            gyro: 1.0,
+            accel: 0.0,
+            keep_gyro: &keep_g,
+            keep_accel: &none_a,
+        },
+        opts.iterations,
+    );
     let sa = gauss_newton(
         ev,
         nseq,
         zero.clone(),
-        0.0,
-        1.0,
-        &none_g,
-        &all_a,
+        Weighting {
+            gyro: 0.0,
+            accel: 1.0,
+            keep_gyro: &none_g,
+            keep_accel: &all_a,
+        },
         opts.iterations,
     );
     let keep_a = inliers(
@@ -665,7 +694,18 @@ fn fit_all(
             .collect::<Vec<_>>(),
         opts.outlier_rms,
     );
-    let sa = gauss_newton(ev, nseq, sa, 0.0, 1.0, &none_g, &keep_a, opts.iterations);
+    let sa = gauss_newton(
+        ev,
+        nseq,
+        sa,
+        Weighting {
+            gyro: 0.0,
+            accel: 1.0,
+            keep_gyro: &none_g,
+            keep_accel: &keep_a,
+        },
+        opts.iterations,
+    );
     let fg = fit_of(ev, &sg, &keep_g, &keep_a);
     let fa = fit_of(ev, &sa, &keep_g, &keep_a);
     let wg = 1.0 / fg.gyro_rms_rad.max(1e-12).powi(2);
@@ -675,7 +715,18 @@ fn fit_all(
         bg: sg.bg.clone(),
         ba: sa.ba.clone(),
     };
-    let sj = gauss_newton(ev, nseq, start, wg, wa, &keep_g, &keep_a, opts.iterations);
+    let sj = gauss_newton(
+        ev,
+        nseq,
+        start,
+        Weighting {
+            gyro: wg,
+            accel: wa,
+            keep_gyro: &keep_g,
+            keep_accel: &keep_a,
+        },
+        opts.iterations,
+    );
     (sg, sa, sj, keep_g, keep_a)
 }
 

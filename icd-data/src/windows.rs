@@ -351,37 +351,44 @@ fn make_window(
     })
 }
 
-/// Windows starting every `stride_s` inside `[start_s, end_s]`, none crossing `end_s`.
-#[allow(clippy::too_many_arguments)]
-fn windows_in_range(
-    seq: &Sequence,
-    start_s: f64,
-    end_s: f64,
-    stride_s: f64,
+/// What every window of one sequence shares: the sequence, `T` samples over `window_s`, and the
+/// ground-truth frame.
+struct WindowCutter<'a> {
+    seq: &'a Sequence,
     samples: usize,
     window_s: f64,
     frame: GtFrame,
-    out: &mut Vec<ImuWindow>,
-) {
-    let mut last_first: Option<usize> = None;
-    for k in 0usize.. {
-        // From the range start each time (no accumulated rounding).
-        let t0 = start_s + k as f64 * stride_s;
-        if t0 + window_s > end_s + EDGE_TOLERANCE_S {
-            break;
-        }
-        let i = first_at_or_after(&seq.imu, t0);
-        let Some(first) = seq.imu.get(i) else { break };
-        if first.t_s + window_s > end_s + EDGE_TOLERANCE_S {
-            break;
-        }
-        // A stride shorter than the sample period would repeat a window.
-        if last_first == Some(i) {
-            continue;
-        }
-        last_first = Some(i);
-        if let Some(w) = make_window(seq, i, samples, window_s, frame) {
-            out.push(w);
+}
+
+impl WindowCutter<'_> {
+    /// Windows starting every `stride_s` inside `[start_s, end_s]`, none crossing `end_s`.
+    fn cut(&self, start_s: f64, end_s: f64, stride_s: f64, out: &mut Vec<ImuWindow>) {
+        let WindowCutter {
+            seq,
+            samples,
+            window_s,
+            frame,
+        } = *self;
+        let mut last_first: Option<usize> = None;
+        for k in 0usize.. {
+            // From the range start each time (no accumulated rounding).
+            let t0 = start_s + k as f64 * stride_s;
+            if t0 + window_s > end_s + EDGE_TOLERANCE_S {
+                break;
+            }
+            let i = first_at_or_after(&seq.imu, t0);
+            let Some(first) = seq.imu.get(i) else { break };
+            if first.t_s + window_s > end_s + EDGE_TOLERANCE_S {
+                break;
+            }
+            // A stride shorter than the sample period would repeat a window.
+            if last_first == Some(i) {
+                continue;
+            }
+            last_first = Some(i);
+            if let Some(w) = make_window(seq, i, samples, window_s, frame) {
+                out.push(w);
+            }
         }
     }
 }
@@ -427,62 +434,23 @@ pub fn build_windows(
                 rotation_gt_imu: a.rotation(),
             },
         };
+        let cutter = WindowCutter {
+            seq,
+            samples: t,
+            window_s: cfg.window_s,
+            frame,
+        };
         for r in &ss.ranges {
             match r.role {
-                Role::Test => windows_in_range(
-                    seq,
-                    r.start_s,
-                    r.end_s,
-                    cfg.test_stride_s,
-                    t,
-                    cfg.window_s,
-                    frame,
-                    &mut test,
-                ),
-                Role::Validation => windows_in_range(
-                    seq,
-                    r.start_s,
-                    r.end_s,
-                    cfg.stride_s,
-                    t,
-                    cfg.window_s,
-                    frame,
-                    &mut validation,
-                ),
+                Role::Test => cutter.cut(r.start_s, r.end_s, cfg.test_stride_s, &mut test),
+                Role::Validation => cutter.cut(r.start_s, r.end_s, cfg.stride_s, &mut validation),
                 Role::Train if explicit_validation || cfg.validation_fraction == 0.0 => {
-                    windows_in_range(
-                        seq,
-                        r.start_s,
-                        r.end_s,
-                        cfg.stride_s,
-                        t,
-                        cfg.window_s,
-                        frame,
-                        &mut train,
-                    )
+                    cutter.cut(r.start_s, r.end_s, cfg.stride_s, &mut train)
                 }
                 Role::Train => {
                     let cut = r.end_s - cfg.validation_fraction * (r.end_s - r.start_s);
-                    windows_in_range(
-                        seq,
-                        r.start_s,
-                        cut,
-                        cfg.stride_s,
-                        t,
-                        cfg.window_s,
-                        frame,
-                        &mut train,
-                    );
-                    windows_in_range(
-                        seq,
-                        cut,
-                        r.end_s,
-                        cfg.stride_s,
-                        t,
-                        cfg.window_s,
-                        frame,
-                        &mut validation,
-                    );
+                    cutter.cut(r.start_s, cut, cfg.stride_s, &mut train);
+                    cutter.cut(cut, r.end_s, cfg.stride_s, &mut validation);
                 }
             }
         }

@@ -6,12 +6,13 @@
 //!   statistics (no spurious acceleration from the files' quantisation).
 
 use icd_data::dataset::{read_groundtruth, shared_data_dir};
-use icd_data::sim::racing::{UZH_FPV_SEQUENCES, percentile, sequence_spec};
+use icd_data::sim::racing::{UZH_FPV_SEQUENCES, sequence_spec};
 use icd_data::sim::spline::{SplineConfig, SplineTrajectory};
 use icd_data::sim::synth::{
     SimConfig, SimulatedSequence, TrajectoryMeta, simulate_builtin, simulate_from_poses,
 };
 use icd_data::sim::trajectory::Trajectory;
+use icd_data::stats::percentile;
 use icd_data::{GRAVITY_M_S2, ImuSample};
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 
@@ -197,8 +198,8 @@ fn spline_fit_of_real_groundtruth_keeps_poses_durations_and_motion_statistics() 
             speed.push(s.velocity_m_s.norm());
         }
         let e = &spec.envelope;
-        let a99 = percentile(&mut acc, 0.99);
-        let w99 = percentile(&mut gyro, 0.99);
+        let a99 = percentile(&mut acc, 0.99).unwrap();
+        let w99 = percentile(&mut gyro, 0.99).unwrap();
         let vmax = speed.iter().cloned().fold(0.0, f64::max);
         let vmean = speed.iter().sum::<f64>() / speed.len() as f64;
         // The table has two significant digits; allow 10 % (+0.1 for rounding).

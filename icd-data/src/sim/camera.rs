@@ -447,72 +447,48 @@ pub struct CameraStats {
     pub outliers: usize,
 }
 
-/// Simulates the feature tracks of one sequence. Frame times are on the camera clock
-/// (`t_imu = t_cam + time_offset_s`); frames whose true time falls outside the trajectory are
-/// not produced.
-pub fn simulate_camera(
-    traj: &dyn Trajectory,
-    calib: &CameraCalibration,
-    env: Environment,
-    map: &LandmarkMap,
-    config: &CameraSimConfig,
-    rng: &mut ChaCha8Rng,
-) -> (Vec<CameraFrame>, CameraStats) {
-    let cam = EquidistantCamera::from_calibration(calib);
-    let t_bc: Isometry3<f64> = calib.imu_from_cam();
-    let exposure = match env {
-        Environment::Indoor => config.exposure_indoor_s,
-        Environment::Outdoor => config.exposure_outdoor_s,
-    };
-    let (t0, t1) = (traj.start_s(), traj.end_s());
-    let shift = config.time_offset_s;
-    let n_frames = ((t1 - t0) * config.rate_hz).floor() as usize;
-    let cell = config.min_dist_px.max(1.0);
-    let (gw, gh) = (
-        (cam.width / cell).ceil() as usize,
-        (cam.height / cell).ceil() as usize,
-    );
-    let mut grid = vec![false; gw * gh];
-    let cell_of = |p: &Vector2<f64>| -> usize {
-        let cx = ((p.x / cell) as usize).min(gw - 1);
-        let cy = ((p.y / cell) as usize).min(gh - 1);
-        cy * gw + cx
-    };
-    let mut slot = vec![u32::MAX; map.points.len()];
-    let mut visible: Vec<Visible> = Vec::with_capacity(1024);
-    let mut tracks: Vec<Track> = Vec::new();
-    let mut next_id = 0u64;
-    let mut frames = Vec::with_capacity(n_frames + 1);
-    let mut stats = CameraStats {
-        landmarks: map.points.len(),
-        ..Default::default()
-    };
-    let keep_prob = |blur: f64| -> f64 {
-        if config.blur_scale_px.is_finite() {
-            (-(blur / config.blur_scale_px).powi(2)).exp()
-        } else {
-            1.0
-        }
-    };
+/// Free-cell grid of the image, one cell per `min_dist_px`: a new track starts only in a cell
+/// no live track occupies.
+struct CellGrid {
+    cell: f64,
+    width: usize,
+    height: usize,
+    taken: Vec<bool>,
+}
 
-    for k in 0..=n_frames {
-        let t_cam = t0 + k as f64 / config.rate_hz;
-        let t_true = t_cam + shift;
-        if t_true < t0 - 1e-9 || t_true > t1 + 1e-9 {
-            continue;
+impl CellGrid {
+    fn new(cam: &EquidistantCamera, min_dist_px: f64) -> Self {
+        let cell = min_dist_px.max(1.0);
+        let (width, height) = (
+            (cam.width / cell).ceil() as usize,
+            (cam.height / cell).ceil() as usize,
+        );
+        CellGrid {
+            cell,
+            width,
+            height,
+            taken: vec![false; width * height],
         }
-        let rel = t_cam - t0;
-        let mut frame = CameraFrame {
-            t_s: t_cam,
-            features: Vec::new(),
-        };
-        if config.blackouts_s.iter().any(|&(a, b)| rel >= a && rel < b) {
-            tracks.clear();
-            stats.blackout_frames += 1;
-            frames.push(frame);
-            continue;
-        }
-        // Camera pose and velocity.
+    }
+
+    /// Index of the cell holding pixel `p` (clamped to the image).
+    fn of(&self, p: &Vector2<f64>) -> usize {
+        let cx = ((p.x / self.cell) as usize).min(self.width - 1);
+        let cy = ((p.y / self.cell) as usize).min(self.height - 1);
+        cy * self.width + cx
+    }
+}
+
+/// The camera at one frame: `T_cam_world`, and the angular and linear velocity of the camera
+/// origin, both in the camera frame.
+struct CameraMotion {
+    t_cw: Isometry3<f64>,
+    w_c: Vector3<f64>,
+    v_c: Vector3<f64>,
+}
+
+impl CameraMotion {
+    fn at(traj: &dyn Trajectory, t_bc: &Isometry3<f64>, t_true: f64) -> Self {
         let s = traj.state(t_true);
         let t_wb = Isometry3::from_parts(s.position_m.into(), s.orientation);
         let t_cw = (t_wb * t_bc).inverse();
@@ -522,13 +498,68 @@ pub fn simulate_camera(
         let v_oc_body = s.orientation.inverse_transform_vector(&s.velocity_m_s)
             + s.angular_velocity_rad_s.cross(&t_bc.translation.vector);
         let v_c = r_cb * v_oc_body;
+        CameraMotion { t_cw, w_c, v_c }
+    }
+}
 
-        // Visibility of every landmark.
-        for v in visible.drain(..) {
-            slot[v.landmark] = u32::MAX;
+/// Probability that a feature with motion blur `blur_px` is detected or kept.
+fn keep_probability(config: &CameraSimConfig, blur_px: f64) -> f64 {
+    if config.blur_scale_px.is_finite() {
+        (-(blur_px / config.blur_scale_px).powi(2)).exp()
+    } else {
+        1.0
+    }
+}
+
+/// The emulated front-end along one sequence: the landmarks visible in the current frame
+/// (`slot[landmark]` indexes `visible`, `u32::MAX` when not visible), the live tracks, the next
+/// track id and the running counts. One frame is the steps [`Tracker::find_visible`],
+/// [`Tracker::continue_tracks`], [`Tracker::start_tracks`], [`Tracker::observe`], in this order
+/// (it is the order of the random draws).
+struct Tracker<'a> {
+    cam: &'a EquidistantCamera,
+    config: &'a CameraSimConfig,
+    exposure_s: f64,
+    grid: CellGrid,
+    slot: Vec<u32>,
+    visible: Vec<Visible>,
+    tracks: Vec<Track>,
+    next_id: u64,
+    stats: CameraStats,
+}
+
+impl<'a> Tracker<'a> {
+    fn new(
+        cam: &'a EquidistantCamera,
+        config: &'a CameraSimConfig,
+        exposure_s: f64,
+        landmarks: usize,
+    ) -> Self {
+        Tracker {
+            cam,
+            config,
+            exposure_s,
+            grid: CellGrid::new(cam, config.min_dist_px),
+            slot: vec![u32::MAX; landmarks],
+            visible: Vec::with_capacity(1024),
+            tracks: Vec::new(),
+            next_id: 0,
+            stats: CameraStats {
+                landmarks,
+                ..Default::default()
+            },
+        }
+    }
+
+    /// Projects every landmark; keeps those in the depth range, inside the lens model's range
+    /// and the image border, with their pixel and motion blur.
+    fn find_visible(&mut self, map: &LandmarkMap, motion: &CameraMotion) {
+        let (cam, config) = (self.cam, self.config);
+        for v in self.visible.drain(..) {
+            self.slot[v.landmark] = u32::MAX;
         }
         for (i, pw) in map.points.iter().enumerate() {
-            let pc = t_cw.transform_point(&(*pw).into()).coords;
+            let pc = motion.t_cw.transform_point(&(*pw).into()).coords;
             if !(pc.z > config.min_depth_m && pc.z < config.max_depth_m) {
                 continue;
             }
@@ -547,21 +578,26 @@ pub fn simulate_camera(
                 continue;
             }
             // Image-plane speed of a static point: Ṗ_c = −ω_c × P_c − v_c.
-            let dp = -w_c.cross(&pc) - v_c;
+            let dp = -motion.w_c.cross(&pc) - motion.v_c;
             let dx = (dp.x - x * dp.z) / pc.z;
             let dy = (dp.y - y * dp.z) / pc.z;
-            let blur_px = (cam.fx * dx).hypot(cam.fy * dy) * exposure;
-            slot[i] = visible.len() as u32;
-            visible.push(Visible {
+            let blur_px = (cam.fx * dx).hypot(cam.fy * dy) * self.exposure_s;
+            self.slot[i] = self.visible.len() as u32;
+            self.visible.push(Visible {
                 landmark: i,
                 px,
                 blur_px,
             });
         }
+    }
 
-        // Continue tracks.
-        grid.iter_mut().for_each(|g| *g = false);
-        tracks.retain_mut(|tr| {
+    /// Continues the live tracks whose landmark is still visible, not too old, and survives
+    /// track loss and blur; marks their cells taken.
+    fn continue_tracks(&mut self, rng: &mut ChaCha8Rng) {
+        let config = self.config;
+        let (slot, visible, grid) = (&self.slot, &self.visible, &mut self.grid);
+        grid.taken.iter_mut().for_each(|g| *g = false);
+        self.tracks.retain_mut(|tr| {
             let sl = slot[tr.landmark];
             if sl == u32::MAX {
                 return false;
@@ -570,44 +606,56 @@ pub fn simulate_camera(
                 return false;
             }
             let v = &visible[sl as usize];
-            let p_keep = (1.0 - config.track_loss_per_frame) * keep_prob(v.blur_px);
+            let p_keep = (1.0 - config.track_loss_per_frame) * keep_probability(config, v.blur_px);
             if p_keep < 1.0 && rng.random::<f64>() >= p_keep {
                 return false;
             }
-            grid[cell_of(&v.px)] = true;
+            let c = grid.of(&v.px);
+            grid.taken[c] = true;
             true
         });
-        // New tracks in free cells, candidates in random order (corner strength is not modelled).
-        if tracks.len() < config.max_features {
-            let mut cand: Vec<u32> = (0..visible.len() as u32).collect();
+    }
+
+    /// Starts new tracks in free cells, candidates in random order (corner strength is not
+    /// modelled), up to `max_features`.
+    fn start_tracks(&mut self, rng: &mut ChaCha8Rng) {
+        let config = self.config;
+        if self.tracks.len() < config.max_features {
+            let mut cand: Vec<u32> = (0..self.visible.len() as u32).collect();
             cand.shuffle(rng);
             for ci in cand {
-                if tracks.len() >= config.max_features {
+                if self.tracks.len() >= config.max_features {
                     break;
                 }
-                let v = &visible[ci as usize];
-                let c = cell_of(&v.px);
-                if grid[c] || tracks.iter().any(|t| t.landmark == v.landmark) {
+                let v = &self.visible[ci as usize];
+                let c = self.grid.of(&v.px);
+                if self.grid.taken[c] || self.tracks.iter().any(|t| t.landmark == v.landmark) {
                     continue;
                 }
-                let p_det = keep_prob(v.blur_px);
+                let p_det = keep_probability(config, v.blur_px);
                 if p_det < 1.0 && rng.random::<f64>() >= p_det {
                     continue;
                 }
-                grid[c] = true;
-                tracks.push(Track {
-                    id: next_id,
+                self.grid.taken[c] = true;
+                self.tracks.push(Track {
+                    id: self.next_id,
                     landmark: v.landmark,
                     frames: 0,
                     last: Vector2::zeros(),
                     last_t: f64::NAN,
                 });
-                next_id += 1;
+                self.next_id += 1;
             }
         }
-        // Observations.
-        for tr in &mut tracks {
-            let v = &visible[slot[tr.landmark] as usize];
+    }
+
+    /// One observation per live track at camera time `t_cam`: pixel noise, outliers, the
+    /// undistorted coordinates and their velocity since the track's last observation.
+    fn observe(&mut self, t_cam: f64, rng: &mut ChaCha8Rng) -> Vec<FeatureObservation> {
+        let (cam, config) = (self.cam, self.config);
+        let mut features = Vec::new();
+        for tr in &mut self.tracks {
+            let v = &self.visible[self.slot[tr.landmark] as usize];
             let mut px = v.px;
             if config.pixel_noise_px > 0.0 {
                 let (nu, nv): (f64, f64) = (StandardNormal.sample(rng), StandardNormal.sample(rng));
@@ -617,7 +665,7 @@ pub fn simulate_camera(
                 let mag = rng.random_range(config.outlier_min_px..config.outlier_max_px);
                 let dir: f64 = rng.random_range(0.0..TAU);
                 px += Vector2::new(dir.cos(), dir.sin()) * mag;
-                stats.outliers += 1;
+                self.stats.outliers += 1;
             }
             let xy = cam.undistort(px.x, px.y);
             let vel = if tr.frames > 0 {
@@ -625,7 +673,7 @@ pub fn simulate_camera(
             } else {
                 Vector2::zeros()
             };
-            frame.features.push(FeatureObservation {
+            features.push(FeatureObservation {
                 id: tr.id,
                 x: xy.x,
                 y: xy.y,
@@ -638,11 +686,60 @@ pub fn simulate_camera(
             tr.last_t = t_cam;
             tr.frames += 1;
         }
-        stats.observations += frame.features.len();
+        features
+    }
+}
+
+/// Simulates the feature tracks of one sequence. Frame times are on the camera clock
+/// (`t_imu = t_cam + time_offset_s`); frames whose true time falls outside the trajectory are
+/// not produced. A blackout frame is written without features and ends every track.
+pub fn simulate_camera(
+    traj: &dyn Trajectory,
+    calib: &CameraCalibration,
+    env: Environment,
+    map: &LandmarkMap,
+    config: &CameraSimConfig,
+    rng: &mut ChaCha8Rng,
+) -> (Vec<CameraFrame>, CameraStats) {
+    let cam = EquidistantCamera::from_calibration(calib);
+    let t_bc: Isometry3<f64> = calib.imu_from_cam();
+    let exposure = match env {
+        Environment::Indoor => config.exposure_indoor_s,
+        Environment::Outdoor => config.exposure_outdoor_s,
+    };
+    let (t0, t1) = (traj.start_s(), traj.end_s());
+    let shift = config.time_offset_s;
+    let n_frames = ((t1 - t0) * config.rate_hz).floor() as usize;
+    let mut tracker = Tracker::new(&cam, config, exposure, map.points.len());
+    let mut frames = Vec::with_capacity(n_frames + 1);
+    for k in 0..=n_frames {
+        let t_cam = t0 + k as f64 / config.rate_hz;
+        let t_true = t_cam + shift;
+        if t_true < t0 - 1e-9 || t_true > t1 + 1e-9 {
+            continue;
+        }
+        let rel = t_cam - t0;
+        let mut frame = CameraFrame {
+            t_s: t_cam,
+            features: Vec::new(),
+        };
+        if config.blackouts_s.iter().any(|&(a, b)| rel >= a && rel < b) {
+            tracker.tracks.clear();
+            tracker.stats.blackout_frames += 1;
+            frames.push(frame);
+            continue;
+        }
+        let motion = CameraMotion::at(traj, &t_bc, t_true);
+        tracker.find_visible(map, &motion);
+        tracker.continue_tracks(rng);
+        tracker.start_tracks(rng);
+        frame.features = tracker.observe(t_cam, rng);
+        tracker.stats.observations += frame.features.len();
         frames.push(frame);
     }
+    let mut stats = tracker.stats;
     stats.frames = frames.len();
-    stats.tracks = next_id;
+    stats.tracks = tracker.next_id;
     stats.mean_features_per_frame = stats.observations as f64 / stats.frames.max(1) as f64;
     (frames, stats)
 }

@@ -33,6 +33,7 @@ use super::spline::{FitReport, SplineConfig, SplineTrajectory};
 use super::trajectory::Trajectory;
 use crate::dataset::read_groundtruth;
 use crate::error::{DataError, Result};
+use crate::stats::median;
 use crate::types::ImuSample;
 use nalgebra::{UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
@@ -643,19 +644,6 @@ fn partner(
     (d <= cfg.max_match_m).then_some(m)
 }
 
-fn median(v: &mut [f64]) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
-}
-
 /// How successive laps of a path differ at matched phase (`None` when the path holds no
 /// repeated lap, e.g. it is shorter than two laps).
 pub fn successive_lap_spread(samples: &[PathSample], cfg: &LapConfig) -> Option<LapSpread> {
@@ -677,7 +665,7 @@ pub fn successive_lap_spread(samples: &[PathSample], cfg: &LapConfig) -> Option<
             .map(|m| m.lap_time_s)
         })
         .collect();
-    let lap = median(&mut times);
+    let lap = median(&mut times).unwrap_or(f64::NAN);
     if !lap.is_finite() {
         return None;
     }
@@ -700,7 +688,7 @@ pub fn successive_lap_spread(samples: &[PathSample], cfg: &LapConfig) -> Option<
     let rms =
         |f: &dyn Fn(&Match) -> f64| (matches.iter().map(|m| f(m).powi(2)).sum::<f64>() / n).sqrt();
     let mut lap_times: Vec<f64> = matches.iter().map(|m| m.lap_time_s).collect();
-    let lap_time = median(&mut lap_times);
+    let lap_time = median(&mut lap_times).expect("matches is non-empty");
     let lap_mean = lap_times.iter().sum::<f64>() / n;
     let lap_std = (lap_times
         .iter()
@@ -715,7 +703,7 @@ pub fn successive_lap_spread(samples: &[PathSample], cfg: &LapConfig) -> Option<
         matched: matches.len(),
         matched_fraction: matches.len() as f64 / candidates as f64,
         position_rms_m: rms(&|m| m.offset.norm()),
-        position_median_m: median(&mut dist),
+        position_median_m: median(&mut dist).expect("matches is non-empty"),
         horizontal_rms_m: rms(&|m| m.offset.xy().norm()),
         vertical_rms_m: rms(&|m| m.offset.z),
         speed_diff_rms_m_s: rms(&|m| m.partner_speed - m.speed),

@@ -9,7 +9,7 @@
 //! explain.
 
 use crate::types::{GRAVITY_M_S2, PoseSample};
-use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
+use nalgebra::{Rotation3, UnitQuaternion, Vector3};
 
 /// Everything a sensor model needs at one instant.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -56,23 +56,12 @@ pub trait Trajectory: Send + Sync {
     fn state(&self, t_s: f64) -> KinematicState;
 }
 
-/// `[v]×`, the cross-product matrix.
-pub fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
-    Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
-}
+pub use crate::so3::{skew, vee};
 
-/// Inverse of [`skew`], taking the antisymmetric part (robust to round-off).
-pub fn vee(m: &Matrix3<f64>) -> Vector3<f64> {
-    Vector3::new(
-        0.5 * (m[(2, 1)] - m[(1, 2)]),
-        0.5 * (m[(0, 2)] - m[(2, 0)]),
-        0.5 * (m[(1, 0)] - m[(0, 1)]),
-    )
-}
-
-/// SO(3) exponential of a rotation vector.
+/// SO(3) exponential of a rotation vector: the Rodrigues matrix [`crate::so3::exp_rotation`],
+/// which the splines integrate with.
 pub fn exp_so3(w: &Vector3<f64>) -> Rotation3<f64> {
-    Rotation3::new(*w)
+    crate::so3::exp_rotation(w)
 }
 
 /// SO(3) logarithm as a rotation vector (angle in [0, π]), through the unit quaternion with
@@ -82,7 +71,10 @@ pub fn log_so3(r: &Rotation3<f64>) -> Vector3<f64> {
     log_quat(&UnitQuaternion::from_rotation_matrix(r))
 }
 
-/// Logarithm of a unit quaternion as a rotation vector (shortest rotation).
+/// Logarithm of a unit quaternion as a rotation vector (shortest rotation). The simulator's
+/// own form: `atan2` down to 1e-12 rad, where [`crate::so3::log`] switches to its series below
+/// 1e-5 rad; the two agree to round-off, and the spline fit of the ground-truth datasets is
+/// defined with this one, so it stays.
 pub fn log_quat(q: &UnitQuaternion<f64>) -> Vector3<f64> {
     let q = q.quaternion();
     let (mut v, mut w) = (q.imag(), q.scalar());
