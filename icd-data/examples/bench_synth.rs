@@ -3,7 +3,9 @@
 //! `cargo run --release -p icd-data --example bench_synth [OUT_DIR]`.
 
 use icd_data::sim::racing::UZH_FPV_SEQUENCES;
-use icd_data::sim::synth::{DEFAULT_SEED, SimConfig, simulate_builtin, write_sequence};
+use icd_data::sim::synth::{
+    DEFAULT_SEED, Sensors, SimConfig, SimRun, simulate_builtin, write_sequence,
+};
 use std::time::Instant;
 
 fn main() -> anyhow::Result<()> {
@@ -16,7 +18,14 @@ fn main() -> anyhow::Result<()> {
     let (mut imu, mut obs) = (0usize, 0usize);
     for spec in &UZH_FPV_SEQUENCES {
         let t = Instant::now();
-        let seq = simulate_builtin(spec, DEFAULT_SEED, &cfg, false)?;
+        let seq = simulate_builtin(
+            spec,
+            &SimRun {
+                seed: DEFAULT_SEED,
+                config: &cfg,
+                sensors: Sensors::Modelled,
+            },
+        )?;
         t_sim += t.elapsed().as_secs_f64();
         let t = Instant::now();
         write_sequence(&out.join(spec.name), &seq)?;

@@ -9,7 +9,8 @@ use icd_data::dataset::{read_groundtruth, shared_data_dir};
 use icd_data::sim::racing::{UZH_FPV_SEQUENCES, sequence_spec};
 use icd_data::sim::spline::{SplineConfig, SplineTrajectory};
 use icd_data::sim::synth::{
-    SimConfig, SimulatedSequence, TrajectoryMeta, simulate_builtin, simulate_from_poses,
+    Sensors, SimConfig, SimRun, SimulatedSequence, TrajectoryMeta, simulate_builtin,
+    simulate_from_poses,
 };
 use icd_data::sim::trajectory::Trajectory;
 use icd_data::stats::percentile;
@@ -92,7 +93,15 @@ fn integration_error(seq: &SimulatedSequence, imu: &[ImuSample], start_rel_s: f6
 #[test]
 fn ideal_imu_of_an_aggressive_builtin_lap_integrates_to_the_groundtruth() {
     let spec = sequence_spec("indoor_forward_6").unwrap(); // p99 |a| 20.7 m/s², 4.1 rad/s
-    let seq = simulate_builtin(spec, 1, &SimConfig::default().into_ideal(), true).unwrap();
+    let seq = simulate_builtin(
+        spec,
+        &SimRun {
+            seed: 1,
+            config: &SimConfig::default().into_ideal(),
+            sensors: Sensors::Ideal,
+        },
+    )
+    .unwrap();
     // The lap flies with rotor drag and a heading that leads the course: the IMU's horizontal
     // specific force is −D v_body, not zero, and the integration must still close.
     let TrajectoryMeta::BuiltinLap { lap, .. } = &seq.meta.trajectory else {
@@ -124,7 +133,15 @@ fn ideal_imu_of_an_aggressive_builtin_lap_integrates_to_the_groundtruth() {
     assert!(ep2 < 0.01, "from imu.txt: position error {ep2} m");
 
     // A non-ideal IMU does drift: the test can fail.
-    let noisy = simulate_builtin(spec, 1, &SimConfig::default(), false).unwrap();
+    let noisy = simulate_builtin(
+        spec,
+        &SimRun {
+            seed: 1,
+            config: &SimConfig::default(),
+            sensors: Sensors::Modelled,
+        },
+    )
+    .unwrap();
     let (ep3, _) = integration_error(&noisy, &noisy.imu, 5.0);
     eprintln!("noisy IMU: from imu.txt {ep2:.2e} m; default sensor model {ep3:.2} m");
     assert!(ep3 > 0.1, "noisy IMU should not integrate to 1 cm: {ep3}");
@@ -143,9 +160,11 @@ fn ideal_imu_of_a_spline_fitted_to_real_groundtruth_integrates_to_it() {
         "indoor_forward_7",
         &poses,
         &file,
-        1,
-        &SimConfig::default().into_ideal(),
-        true,
+        &SimRun {
+            seed: 1,
+            config: &SimConfig::default().into_ideal(),
+            sensors: Sensors::Ideal,
+        },
     )
     .unwrap();
     for start in [20.0, 40.0] {

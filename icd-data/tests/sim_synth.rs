@@ -5,7 +5,7 @@ use icd_data::formats::SIMULATED_BANNER;
 use icd_data::sim::camera::EquidistantCamera;
 use icd_data::sim::racing::sequence_spec;
 use icd_data::sim::synth::{
-    SimConfig, SynthOptions, TrajectorySource, simulate_builtin, synthesize,
+    Sensors, SimConfig, SimRun, SynthOptions, TrajectorySource, simulate_builtin, synthesize,
 };
 use icd_data::{CameraFrame, interpolate_pose};
 use nalgebra::{Isometry3, Vector3};
@@ -295,7 +295,15 @@ fn ideal_feature_tracks_obey_epipolar_geometry_of_the_groundtruth_poses() {
     for (name, shift) in cases {
         let mut cfg = SimConfig::default().into_ideal();
         cfg.camera.time_offset_s = shift;
-        let seq = simulate_builtin(sequence_spec(name).unwrap(), 3, &cfg, true).unwrap();
+        let seq = simulate_builtin(
+            sequence_spec(name).unwrap(),
+            &SimRun {
+                seed: 3,
+                config: &cfg,
+                sensors: Sensors::Ideal,
+            },
+        )
+        .unwrap();
         assert_eq!(seq.camera.timeshift_cam_imu_s, shift);
         let cam = EquidistantCamera::from_calibration(&seq.camera);
         let t_bc: Isometry3<f64> = seq.camera.imu_from_cam();
@@ -344,7 +352,15 @@ fn ideal_feature_tracks_obey_epipolar_geometry_of_the_groundtruth_poses() {
 fn blackouts_empty_frames_and_end_every_track() {
     let mut cfg = SimConfig::default();
     cfg.camera.blackouts_s = vec![(4.0, 7.5)];
-    let seq = simulate_builtin(sequence_spec("indoor_forward_9").unwrap(), 1, &cfg, false).unwrap();
+    let seq = simulate_builtin(
+        sequence_spec("indoor_forward_9").unwrap(),
+        &SimRun {
+            seed: 1,
+            config: &cfg,
+            sensors: Sensors::Modelled,
+        },
+    )
+    .unwrap();
     let t0 = seq.imu[0].t_s;
     let mut max_before = 0;
     let mut min_after = u64::MAX;
@@ -375,7 +391,15 @@ fn motion_blur_shortens_tracks_and_outliers_appear_at_their_rate() {
     let mean_track = |exposure: f64| {
         let mut cfg = SimConfig::default();
         cfg.camera.exposure_indoor_s = exposure;
-        let seq = simulate_builtin(spec, 2, &cfg, false).unwrap();
+        let seq = simulate_builtin(
+            spec,
+            &SimRun {
+                seed: 2,
+                config: &cfg,
+                sensors: Sensors::Modelled,
+            },
+        )
+        .unwrap();
         let t = tracks(&seq.frames);
         (
             t.values().map(|v| v.len()).sum::<usize>() as f64 / t.len() as f64,
@@ -456,7 +480,15 @@ fn degradation_scales_every_imu_error_linearly() {
     let spec = sequence_spec("indoor_forward_5").unwrap();
     let run = |k: f64| {
         let cfg = SimConfig::default().with_degradation(k).unwrap();
-        simulate_builtin(spec, 4, &cfg, false).unwrap()
+        simulate_builtin(
+            spec,
+            &SimRun {
+                seed: 4,
+                config: &cfg,
+                sensors: Sensors::Modelled,
+            },
+        )
+        .unwrap()
     };
     let (s0, s1, s2) = (run(0.0), run(1.0), run(2.0));
     assert_eq!(s2.meta.config.degradation_applied, 2.0);

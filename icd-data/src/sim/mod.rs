@@ -58,8 +58,8 @@ pub mod synth;
 pub mod trajectory;
 
 pub use synth::{
-    DEFAULT_SEED, NORMALIZATION_FILE, SimConfig, SynthOptions, SynthSummary, TrajectorySource,
-    synthesize,
+    DEFAULT_SEED, NORMALIZATION_FILE, Sensors, SequenceIdentity, SimConfig, SimRun, SynthOptions,
+    SynthSummary, TrajectorySource, synthesize,
 };
 
 /// Writes the embedded default dataset (built-in laps, [`DEFAULT_SEED`], documented sensor

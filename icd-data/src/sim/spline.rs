@@ -99,6 +99,9 @@ fn basis(u: f64) -> ([f64; 4], [f64; 4], [f64; 4]) {
     )
 }
 
+/// Segment index and cubic B-spline basis values of one pose time.
+type PoseBasis = (usize, [f64; 4]);
+
 /// Banded symmetric positive-definite matrix with half-bandwidth 3 (cubic B-spline normal
 /// equations), stored as `band[i][d] = A[i][i+d]`, and its in-place Cholesky factorisation.
 struct Band3 {
@@ -169,6 +172,22 @@ impl SplineTrajectory {
 
     /// Fits position and orientation splines to `poses` (sorted, strictly increasing times).
     pub fn fit(poses: &[PoseSample], config: &SplineConfig) -> Result<(Self, FitReport)> {
+        let mut traj = Self::layout(poses, config)?;
+        let (located, chol) = traj.normal_equations(poses, config.smoothing_weight)?;
+        traj.fit_positions(poses, &located, &chol);
+        let gt_rot: Vec<Rotation3<f64>> = poses
+            .iter()
+            .map(|p| p.orientation.to_rotation_matrix())
+            .collect();
+        traj.init_rotations(poses)?;
+        traj.refine_rotations(poses, &gt_rot, &located, &chol, config.rotation_iterations);
+        let report = traj.fit_report(poses, &gt_rot)?;
+        Ok((traj, report))
+    }
+
+    /// Checks the poses and the knot spacing and lays out the knots: `segments` intervals of
+    /// equal length over the pose times, controls zero / identity.
+    fn layout(poses: &[PoseSample], config: &SplineConfig) -> Result<Self> {
         if poses.len() < 8 {
             return Err(DataError::Config(format!(
                 "spline fit needs at least 8 poses, got {}",
@@ -203,7 +222,7 @@ impl SplineTrajectory {
         let segments = (wanted as usize).max(1);
         let h_s = duration / segments as f64;
         let n = segments + 3;
-        let mut traj = SplineTrajectory {
+        Ok(SplineTrajectory {
             start_s,
             end_s,
             h_s,
@@ -211,12 +230,21 @@ impl SplineTrajectory {
             pos_ctrl: vec![Vector3::zeros(); n],
             rot_ctrl: vec![Rotation3::identity(); n],
             rot_incr: vec![Vector3::zeros(); n - 1],
-        };
+        })
+    }
 
-        // Normal equations BᵀB + λ DᵀD (D: second differences), shared by position and the
-        // rotation Gauss–Newton steps (same basis).
+    /// The factorised normal equations `BᵀB + λ DᵀD` (D: second differences of the controls),
+    /// shared by the position solve and every rotation Gauss–Newton step (same basis), and the
+    /// segment and basis values of every pose.
+    fn normal_equations(
+        &self,
+        poses: &[PoseSample],
+        lambda: f64,
+    ) -> Result<(Vec<PoseBasis>, Band3)> {
+        let traj = self;
+        let n = traj.pos_ctrl.len();
         let mut a = Band3::new(n);
-        let located: Vec<(usize, [f64; 4])> = poses
+        let located: Vec<PoseBasis> = poses
             .iter()
             .map(|p| {
                 let (i, u) = traj.locate(p.t_s);
@@ -230,7 +258,6 @@ impl SplineTrajectory {
                 }
             }
         }
-        let lambda = config.smoothing_weight;
         for k in 0..n - 2 {
             let d = [1.0, -2.0, 1.0];
             for r in 0..3 {
@@ -243,7 +270,13 @@ impl SplineTrajectory {
             .cholesky()
             .ok_or_else(|| DataError::Config("spline normal equations are singular".into()))?;
 
-        // Position: one linear solve, positions relative to the first sample for round-off.
+        Ok((located, chol))
+    }
+
+    /// Position: one linear solve, positions relative to the first sample for round-off.
+    fn fit_positions(&mut self, poses: &[PoseSample], located: &[PoseBasis], chol: &Band3) {
+        let traj = self;
+        let n = traj.pos_ctrl.len();
         let p0 = poses[0].position_m;
         let mut rhs = vec![Vector3::zeros(); n];
         for ((i, b), p) in located.iter().zip(poses) {
@@ -253,15 +286,13 @@ impl SplineTrajectory {
         }
         chol.solve(&mut rhs);
         traj.pos_ctrl = rhs.into_iter().map(|c| c + p0).collect();
+    }
 
-        // Orientation: initialise control k with the ground truth at its knot time, then
-        // Gauss–Newton on the body-frame residuals log(R(t)ᵀ R_gt). To first order a right
-        // perturbation δ_k of the controls moves R(t) by Σ_k b_k(u) δ_k (the cumulative form's
-        // increments telescope), so each step solves the same banded system.
-        let gt_rot: Vec<Rotation3<f64>> = poses
-            .iter()
-            .map(|p| p.orientation.to_rotation_matrix())
-            .collect();
+    /// Orientation start: control k is the ground truth at its knot time.
+    fn init_rotations(&mut self, poses: &[PoseSample]) -> Result<()> {
+        let traj = self;
+        let n = traj.rot_ctrl.len();
+        let (start_s, end_s, h_s) = (traj.start_s, traj.end_s, traj.h_s);
         for k in 0..n {
             // Control k sits at the knot t_{k-1} (= start + (k-1) h) of the standard layout.
             let t = start_s + (k as f64 - 1.0) * h_s;
@@ -275,9 +306,25 @@ impl SplineTrajectory {
         // Keep neighbouring controls on the same side of the double cover is automatic for
         // rotation matrices; only increments are needed.
         traj.update_increments();
-        for _ in 0..config.rotation_iterations {
+        Ok(())
+    }
+
+    /// Gauss–Newton on the body-frame residuals log(R(t)ᵀ R_gt). To first order a right
+    /// perturbation δ_k of the controls moves R(t) by Σ_k b_k(u) δ_k (the cumulative form's
+    /// increments telescope), so each step solves the same banded system.
+    fn refine_rotations(
+        &mut self,
+        poses: &[PoseSample],
+        gt_rot: &[Rotation3<f64>],
+        located: &[PoseBasis],
+        chol: &Band3,
+        iterations: usize,
+    ) {
+        let traj = self;
+        let n = traj.rot_ctrl.len();
+        for _ in 0..iterations {
             let mut rhs = vec![Vector3::zeros(); n];
-            for ((i, b), (p, g)) in located.iter().zip(poses.iter().zip(&gt_rot)) {
+            for ((i, b), (p, g)) in located.iter().zip(poses.iter().zip(gt_rot)) {
                 let r = traj.rotation(p.t_s);
                 let res = log_so3(&(r.transpose() * g));
                 for j in 0..4 {
@@ -296,10 +343,15 @@ impl SplineTrajectory {
                 break;
             }
         }
+    }
 
-        // Residuals.
+    /// Residuals of the fit at the poses; `Err` when the fit diverged (non-finite result).
+    fn fit_report(&self, poses: &[PoseSample], gt_rot: &[Rotation3<f64>]) -> Result<FitReport> {
+        let traj = self;
+        let n = traj.pos_ctrl.len();
+        let h_s = traj.h_s;
         let (mut sp, mut mp, mut sr, mut mr) = (0.0, 0.0f64, 0.0, 0.0f64);
-        for (p, g) in poses.iter().zip(&gt_rot) {
+        for (p, g) in poses.iter().zip(gt_rot) {
             let (i, u) = traj.locate(p.t_s);
             let ep = (traj.position_at(i, u).0 - p.position_m).norm();
             let er = log_so3(&(traj.rotation(p.t_s).transpose() * g))
@@ -321,7 +373,7 @@ impl SplineTrajectory {
             ));
         }
         let m = poses.len() as f64;
-        let report = FitReport {
+        Ok(FitReport {
             samples: poses.len(),
             knots: n,
             knot_spacing_s: h_s,
@@ -329,8 +381,7 @@ impl SplineTrajectory {
             position_max_m: mp,
             rotation_rms_deg: (sr / m).sqrt(),
             rotation_max_deg: mr,
-        };
-        Ok((traj, report))
+        })
     }
 
     fn update_increments(&mut self) {

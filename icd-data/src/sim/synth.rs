@@ -307,29 +307,49 @@ pub fn builtin_lap(
     build_lap(spec, 0.0, &config.racing, &mut rng)
 }
 
+/// Which sensor model a run's settings are: recorded in `sim.json` (`"ideal"`). The settings
+/// themselves already carry it ([`SimConfig::into_ideal`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Sensors {
+    /// The documented sensor model (noise, biases, tracker losses).
+    Modelled,
+    /// Ideal sensors ([`SimConfig::into_ideal`]).
+    Ideal,
+}
+
+/// The settings one sequence is simulated with: the seed, the settings and which sensor model
+/// they are.
+#[derive(Debug, Clone, Copy)]
+pub struct SimRun<'a> {
+    pub seed: u64,
+    pub config: &'a SimConfig,
+    pub sensors: Sensors,
+}
+
+/// What a simulated sequence is, besides its trajectory: its name, where and with which camera
+/// mounting it was flown, and the trajectory's provenance.
+#[derive(Debug, Clone)]
+pub struct SequenceIdentity<'a> {
+    pub name: &'a str,
+    pub environment: Environment,
+    pub rig: CameraRig,
+    pub trajectory: TrajectoryMeta,
+}
+
 /// Simulates one built-in sequence.
-pub fn simulate_builtin(
-    spec: &SequenceSpec,
-    seed: u64,
-    config: &SimConfig,
-    ideal: bool,
-) -> Result<SimulatedSequence> {
-    let (lap, achieved) = builtin_lap(spec, seed, config)?;
-    let meta = TrajectoryMeta::BuiltinLap {
-        lap: lap.lap().clone(),
-        achieved,
-        target_envelope: spec.envelope,
+pub fn simulate_builtin(spec: &SequenceSpec, run: &SimRun<'_>) -> Result<SimulatedSequence> {
+    let (lap, achieved) = builtin_lap(spec, run.seed, run.config)?;
+    let identity = SequenceIdentity {
+        name: spec.name,
+        environment: spec.environment(),
+        rig: spec.rig(),
+        trajectory: TrajectoryMeta::BuiltinLap {
+            lap: lap.lap().clone(),
+            achieved,
+            target_envelope: spec.envelope,
+        },
     };
-    Ok(simulate_trajectory(
-        spec.name,
-        &lap,
-        spec.environment(),
-        spec.rig(),
-        meta,
-        seed,
-        config,
-        ideal,
-    ))
+    Ok(simulate_trajectory(&lap, identity, run))
 }
 
 /// Simulates a sequence whose trajectory is a spline fitted to real ground-truth poses.
@@ -337,43 +357,43 @@ pub fn simulate_from_poses(
     name: &str,
     poses: &[PoseSample],
     file: &Path,
-    seed: u64,
-    config: &SimConfig,
-    ideal: bool,
+    run: &SimRun<'_>,
 ) -> Result<SimulatedSequence> {
     let (traj, fit) =
-        SplineTrajectory::fit(poses, &config.spline).map_err(|e| DataError::Layout {
+        SplineTrajectory::fit(poses, &run.config.spline).map_err(|e| DataError::Layout {
             path: file.to_path_buf(),
             message: e.to_string(),
         })?;
-    let meta = TrajectoryMeta::GroundTruthSpline {
-        file: file.to_path_buf(),
-        fit,
-    };
-    Ok(simulate_trajectory(
+    let identity = SequenceIdentity {
         name,
-        &traj,
-        Environment::from_name(name),
-        CameraRig::from_name(name),
-        meta,
-        seed,
-        config,
-        ideal,
-    ))
+        environment: Environment::from_name(name),
+        rig: CameraRig::from_name(name),
+        trajectory: TrajectoryMeta::GroundTruthSpline {
+            file: file.to_path_buf(),
+            fit,
+        },
+    };
+    Ok(simulate_trajectory(&traj, identity, run))
 }
 
 /// Runs the sensor models along any trajectory.
-#[allow(clippy::too_many_arguments)]
 pub fn simulate_trajectory(
-    name: &str,
     traj: &dyn Trajectory,
-    env: Environment,
-    rig: CameraRig,
-    trajectory: TrajectoryMeta,
-    seed: u64,
-    config: &SimConfig,
-    ideal: bool,
+    identity: SequenceIdentity<'_>,
+    run: &SimRun<'_>,
 ) -> SimulatedSequence {
+    let SequenceIdentity {
+        name,
+        environment: env,
+        rig,
+        trajectory,
+    } = identity;
+    let SimRun {
+        seed,
+        config,
+        sensors,
+    } = *run;
+    let ideal = sensors == Sensors::Ideal;
     let (t0, t1) = (traj.start_s(), traj.end_s());
     let errors = ImuErrors::draw(&config.imu, &mut stream_rng(seed, name, Stream::ImuErrors));
     let (imu, biases) = generate_imu(
@@ -790,6 +810,15 @@ fn run_jobs(
 ) -> Result<SynthSummary> {
     use std::sync::Mutex;
     use std::sync::atomic::{AtomicUsize, Ordering};
+    let run = SimRun {
+        seed: opts.seed,
+        config,
+        sensors: if opts.ideal {
+            Sensors::Ideal
+        } else {
+            Sensors::Modelled
+        },
+    };
     let next = AtomicUsize::new(0);
     let done = AtomicUsize::new(0);
     let results: Mutex<Vec<Option<Result<SequenceSummary>>>> =
@@ -806,8 +835,8 @@ fn run_jobs(
                     let job = &jobs[i];
                     let r = (|| {
                         let seq = match job {
-                            Job::Builtin(spec) => simulate_builtin(spec, opts.seed, config, opts.ideal)?,
-                            Job::Poses { name, file, poses } => simulate_from_poses(name, poses, file, opts.seed, config, opts.ideal)?,
+                            Job::Builtin(spec) => simulate_builtin(spec, &run)?,
+                            Job::Poses { name, file, poses } => simulate_from_poses(name, poses, file, &run)?,
                         };
                         write_sequence(&staging.join(&seq.name), &seq)?;
                         Ok(SequenceSummary {
