@@ -1,6 +1,7 @@
 //! SO(3) helpers on nalgebra: skew matrices, the exponential and logarithm maps, right Jacobians.
 //!
-//! Owns the Lie-group arithmetic every other module relies on. It must not know about frames,
+//! Owns the Lie-group arithmetic every other module relies on (the skew matrix and the `Exp` /
+//! `Log` maps are [`icd_data::so3`]'s, re-exported here). It must not know about frames,
 //! factors or the window.
 //!
 //! Conventions (the same as VINS-Fusion's `utility.h` and `pose_local_parameterization.cpp`):
@@ -14,52 +15,11 @@
 
 use nalgebra::{Matrix3, Quaternion, UnitQuaternion, Vector3};
 
-/// Below this angle [rad] the closed forms switch to Taylor series (their cancellation error
-/// would otherwise exceed ~1e-10).
-const SMALL_ANGLE: f64 = 1e-5;
-
-/// The skew-symmetric matrix `[v]×` with `[v]× w = v × w`.
-pub fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
-    Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
-}
-
-/// `Exp(ω)`: the rotation by angle `|ω|` about `ω/|ω|`.
-pub fn exp_so3(omega: &Vector3<f64>) -> UnitQuaternion<f64> {
-    let theta = omega.norm();
-    let half = 0.5 * theta;
-    // sin(θ/2)/θ, with its series below SMALL_ANGLE.
-    let k = if theta < SMALL_ANGLE {
-        0.5 - theta * theta / 48.0
-    } else {
-        half.sin() / theta
-    };
-    UnitQuaternion::new_unchecked(Quaternion::new(
-        half.cos(),
-        k * omega.x,
-        k * omega.y,
-        k * omega.z,
-    ))
-}
-
-/// `Log(q)`: the rotation vector in `(-π, π]`. Uses `atan2` rather than `acos` so small
-/// rotations keep full precision (nalgebra's `scaled_axis` uses `acos(w)`, which loses half the
-/// digits near the identity and would spoil finite-difference Jacobian checks).
-pub fn log_so3(q: &UnitQuaternion<f64>) -> Vector3<f64> {
-    let (mut w, mut v) = (q.w, q.imag());
-    // q and -q are the same rotation; pick w >= 0 so the angle is in [0, π].
-    if w < 0.0 {
-        w = -w;
-        v = -v;
-    }
-    let s = v.norm();
-    if s < SMALL_ANGLE {
-        // θ = 2·atan(s/w) ≈ 2s/w·(1 − s²/(3w²)); the factor is θ/s.
-        let k = 2.0 / w * (1.0 - s * s / (3.0 * w * w));
-        return v * k;
-    }
-    let theta = 2.0 * s.atan2(w);
-    v * (theta / s)
-}
+// The SO(3) maps are icd-data's, shared with the simulator and the mounting estimate (one
+// implementation in the lowest crate that needs them); re-exported under the estimator's names.
+use icd_data::so3::SMALL_ANGLE;
+pub use icd_data::so3::skew;
+pub use icd_data::so3::{exp as exp_so3, log as log_so3};
 
 /// Right Jacobian of SO(3): `Exp(ω + δ) ≈ Exp(ω)·Exp(Jr(ω)·δ)`.
 pub fn right_jacobian(omega: &Vector3<f64>) -> Matrix3<f64> {

@@ -18,7 +18,8 @@ use crate::error::{ExpError, Result};
 use nalgebra::Vector3;
 use serde::Serialize;
 
-/// Median with numpy's convention (mean of the two middle values for an even count).
+/// Median with numpy's convention (mean of the two middle values for an even count,
+/// [`icd_data::stats::median`]); an error for an empty set or one containing NaN.
 pub fn median(values: &[f64]) -> Result<f64> {
     if values.is_empty() {
         return Err(ExpError::Input("median of an empty set".into()));
@@ -26,14 +27,8 @@ pub fn median(values: &[f64]) -> Result<f64> {
     if values.iter().any(|v| v.is_nan()) {
         return Err(ExpError::Input("median of a set containing NaN".into()));
     }
-    let mut v = values.to_vec();
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    Ok(if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    })
+    icd_data::stats::median(&mut values.to_vec())
+        .ok_or_else(|| ExpError::Input("median of an empty set".into()))
 }
 
 /// Arithmetic mean of a non-empty set.

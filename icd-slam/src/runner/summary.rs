@@ -2,7 +2,7 @@
 //!
 //! Owns [`RunSummary`] (serialised as the run's JSON; field names and order are the file
 //! format), [`InitSummary`], the per-frame accumulator [`FrameStats`] and the median /
-//! nearest-rank percentile used for the timing numbers (0 for no frames). It must not run the
+//! percentile of the timing numbers (icd-data's shared statistics, 0 for no frames). It must not run the
 //! estimator or write files.
 
 use super::config::{Mode, RunConfig};
@@ -134,25 +134,14 @@ impl FrameStats {
     }
 }
 
-/// The median of `v` (mean of the middle two for an even count); 0 for an empty slice.
+/// The median of `v` ([`icd_data::stats::median`]); 0 for an empty slice (a run without
+/// frames reports zero time).
 pub(super) fn median(v: &mut [f64]) -> f64 {
-    if v.is_empty() {
-        return 0.0;
-    }
-    v.sort_by(|a, b| a.total_cmp(b));
-    let n = v.len();
-    if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        0.5 * (v[n / 2 - 1] + v[n / 2])
-    }
+    icd_data::stats::median(v).unwrap_or(0.0)
 }
 
-/// The `q`-quantile (nearest rank) of `v`; 0 for an empty slice.
+/// The `q`-percentile of `v` ([`icd_data::stats::percentile`]: rank `round((n − 1) q)`); 0 for
+/// an empty slice. Only timing numbers use it, which differ from run to run anyway.
 pub(super) fn percentile(v: &mut [f64], q: f64) -> f64 {
-    if v.is_empty() {
-        return 0.0;
-    }
-    v.sort_by(|a, b| a.total_cmp(b));
-    v[((q * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1]
+    icd_data::stats::percentile(v, q).unwrap_or(0.0)
 }
