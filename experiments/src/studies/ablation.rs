@@ -184,15 +184,17 @@ fn ape_of(
         .collect()
 }
 
-/// The ablation table and, per row, `(tag, Table II mean APE, Table III mean APE)` for the
-/// figure.
+/// Per ablation row, `(tag, Table II mean APE, Table III mean APE)` [m], for the figure.
+type RowMeans = Vec<(String, Option<f64>, Option<f64>)>;
+
+/// The ablation table and, per row, its [`RowMeans`] entry.
 fn ablation_table(
     inputs: &RunInputs,
     gt: &HashMap<String, Vec<PoseSample>>,
     rows: &[StudyRow],
     figs: &RowFigures,
     simulated: bool,
-) -> Result<(Table, Vec<(String, Option<f64>, Option<f64>)>)> {
+) -> Result<(Table, RowMeans)> {
     // The baseline's APE, per sequence, without and with the blackout: computed once.
     let baseline = [
         ape_of(inputs, gt, &rows[0], Protocol::NoBlackout)?,

@@ -52,6 +52,9 @@ pub struct SourceSpec<'p> {
 }
 
 /// The measurement source of one mode.
+// One value per run, built once: the network variant's size (weights, normalisation) costs
+// nothing here, and boxing it would only add an indirection at every measurement.
+#[allow(clippy::large_enum_variant)]
 pub enum ModeSource<'a> {
     /// `Mode::Baseline`: no source.
     Baseline,
