@@ -125,13 +125,10 @@ pub fn parse_blackout(s: &str) -> Result<(String, (f64, f64))> {
         ))
     };
     let (seq, iv) = s.split_once('=').ok_or_else(err)?;
-    let (a, b) = iv.split_once(':').ok_or_else(err)?;
-    let (a, b): (f64, f64) = (
-        a.trim().parse().map_err(|_| err())?,
-        b.trim().parse().map_err(|_| err())?,
-    );
-    if seq.is_empty() || !(a.is_finite() && b.is_finite() && a < b) {
+    // One rule for every command's blackout (icd-data's interval parser): 0 <= START < END.
+    let interval = icd_data::interval::parse_seconds_interval(iv).map_err(|_| err())?;
+    if seq.is_empty() {
         return Err(err());
     }
-    Ok((seq.to_string(), (a, b)))
+    Ok((seq.to_string(), interval))
 }

@@ -46,6 +46,7 @@ pub mod dataset;
 pub mod error;
 pub mod formats;
 pub mod inspect;
+pub mod interval;
 pub mod mounting;
 pub mod sim;
 pub mod so3;

@@ -30,7 +30,7 @@ pub enum SynthCliError {
         #[source]
         source: std::num::ParseFloatError,
     },
-    /// `--blackout` with `START < 0` or `END <= START`.
+    /// `--blackout` with `START < 0`, `END <= START` or a non-finite number.
     #[error("--blackout {arg:?}: need 0 <= START < END")]
     BlackoutRange { arg: String },
     /// The `--config` file could not be read.
@@ -101,23 +101,15 @@ pub struct SynthArgs {
 }
 
 fn parse_blackout(s: &str) -> Result<(f64, f64), SynthCliError> {
-    let (a, b) = s
-        .split_once(':')
-        .ok_or_else(|| SynthCliError::BlackoutFormat { arg: s.to_string() })?;
-    let number = |x: &str, which| {
-        x.trim()
-            .parse::<f64>()
-            .map_err(|source| SynthCliError::BlackoutNumber {
-                arg: s.to_string(),
-                which,
-                source,
-            })
-    };
-    let (a, b) = (number(a, "start")?, number(b, "end")?);
-    if !(b > a && a >= 0.0) {
-        return Err(SynthCliError::BlackoutRange { arg: s.to_string() });
-    }
-    Ok((a, b))
+    use crate::interval::{IntervalError, parse_seconds_interval};
+    let arg = s.to_string();
+    parse_seconds_interval(s).map_err(|e| match e {
+        IntervalError::Format => SynthCliError::BlackoutFormat { arg },
+        IntervalError::Number { which, source } => {
+            SynthCliError::BlackoutNumber { arg, which, source }
+        }
+        IntervalError::Range => SynthCliError::BlackoutRange { arg },
+    })
 }
 
 /// Runs `icd-data synth`.

@@ -157,21 +157,14 @@ pub fn estimator_config(
 /// A blackout `START:END` in seconds after the first IMU sample (`icd-slam --blackout`):
 /// `0 <= START < END`, both finite. The error says what is wrong, naming the option.
 pub fn parse_blackout(s: &str) -> Result<(f64, f64), BlackoutError> {
-    let (a, b) = s
-        .split_once(':')
-        .ok_or_else(|| BlackoutError("--blackout must be START:END (seconds)".into()))?;
-    let parse = |x: &str, what: &str| {
-        x.trim()
-            .parse::<f64>()
-            .map_err(|e| BlackoutError(format!("{what}: {e}")))
-    };
-    let (a, b) = (parse(a, "blackout start")?, parse(b, "blackout end")?);
-    if !(a.is_finite() && b.is_finite() && b > a && a >= 0.0) {
-        return Err(BlackoutError(format!(
-            "--blackout {s}: need 0 <= START < END"
-        )));
-    }
-    Ok((a, b))
+    use icd_data::interval::{IntervalError, parse_seconds_interval};
+    parse_seconds_interval(s).map_err(|e| {
+        BlackoutError(match e {
+            IntervalError::Format => "--blackout must be START:END (seconds)".into(),
+            IntervalError::Number { which, source } => format!("blackout {which}: {source}"),
+            IntervalError::Range => format!("--blackout {s}: need 0 <= START < END"),
+        })
+    })
 }
 
 /// Why a blackout interval could not be parsed ([`parse_blackout`]).
