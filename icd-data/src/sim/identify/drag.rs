@@ -5,7 +5,7 @@
 //!
 //! It measures; it must not change a simulator default.
 
-use super::{LinearFit, fit_file, fit_line, parallel_map, trajectory_files};
+use super::{LinearFit, check_sample_rate, fit_file, fit_line, parallel_map, trajectory_files};
 use crate::dataset::read_groundtruth;
 use crate::error::{DataError, Result};
 use crate::sim::racing::Environment;
@@ -271,12 +271,7 @@ pub fn identify_drag(
     config: &DragIdentificationConfig,
     jobs: usize,
 ) -> Result<DragIdentification> {
-    if !(config.sample_rate_hz > 0.0 && config.sample_rate_hz.is_finite()) {
-        return Err(DataError::Config(format!(
-            "sample_rate_hz must be positive, got {}",
-            config.sample_rate_hz
-        )));
-    }
+    check_sample_rate(config.sample_rate_hz)?;
     let files = trajectory_files(dir, only)?;
     let per = parallel_map(&files, jobs, |(name, file)| {
         let (traj, spline_fit) = fit_file(file, &config.spline)?;

@@ -4,8 +4,8 @@
 //!
 //! It measures; it must not change a simulator default.
 
-use super::{LinearFit, fit_file, fit_line, parallel_map, trajectory_files};
-use crate::error::{DataError, Result};
+use super::{LinearFit, check_sample_rate, fit_file, fit_line, parallel_map, trajectory_files};
+use crate::error::Result;
 use crate::sim::spline::SplineConfig;
 use crate::sim::trajectory::Trajectory;
 use crate::stats::median;
@@ -366,12 +366,7 @@ pub fn identify_laps(
     spline: &SplineConfig,
     jobs: usize,
 ) -> Result<LapIdentification> {
-    if !(config.sample_rate_hz > 0.0 && config.sample_rate_hz.is_finite()) {
-        return Err(DataError::Config(format!(
-            "sample_rate_hz must be positive, got {}",
-            config.sample_rate_hz
-        )));
-    }
+    check_sample_rate(config.sample_rate_hz)?;
     let files = trajectory_files(dir, only)?;
     let per = parallel_map(&files, jobs, |(name, file)| {
         let (traj, _) = fit_file(file, spline)?;

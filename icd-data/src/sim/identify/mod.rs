@@ -126,6 +126,17 @@ pub fn trajectory_files(dir: &Path, only: Option<&[String]>) -> Result<Vec<(Stri
     Ok(found)
 }
 
+/// The rate at which both identifications sample the fitted spline must be a positive, finite
+/// number of hertz.
+pub(super) fn check_sample_rate(sample_rate_hz: f64) -> Result<()> {
+    if !(sample_rate_hz > 0.0 && sample_rate_hz.is_finite()) {
+        return Err(DataError::Config(format!(
+            "sample_rate_hz must be positive, got {sample_rate_hz}"
+        )));
+    }
+    Ok(())
+}
+
 /// Runs `f` on every item with `jobs` worker threads, keeping the order; the first error wins.
 pub(super) fn parallel_map<T: Sync, U: Send>(
     items: &[T],
