@@ -3,7 +3,7 @@
 //! baseline's), the recorded track follows the ground truth, the first 10 samples are anchored
 //! to SLAM and the rest to the track, one sample per NN measurement; `Off` records nothing.
 
-use icd_slam::factors::nn_velocity::{
+use icd_slam::measurement::{
     DisplacementMeasurement, OracleKind, OracleVelocitySource, VelocityMeasurementSource,
 };
 use icd_slam::runner::{Mode, NnAnchoring, RunConfig, deterministic, run_sequence};

@@ -9,9 +9,7 @@ mod common;
 use icd_data::windows::window_ending_at;
 use icd_model::{IcdNetPredictor, VarianceCalibration};
 use icd_slam::SlamError;
-use icd_slam::factors::nn_velocity::{
-    DisplacementMeasurement, MeasurementFrame, VelocityMeasurementSource,
-};
+use icd_slam::measurement::{DisplacementMeasurement, MeasurementFrame, VelocityMeasurementSource};
 use icd_slam::network::{NetworkVelocitySource, NnVariance};
 use icd_slam::runner::{Mode, RunConfig, deterministic, run_sequence};
 use icd_slam::synthetic::{SimulatedImu, analytic_sequence};

@@ -6,7 +6,7 @@ mod common;
 
 use icd_data::Sequence;
 use icd_slam::estimator::NnFactorConfig;
-use icd_slam::factors::nn_velocity::{
+use icd_slam::measurement::{
     DisplacementMeasurement, MeasurementFrame, OracleKind, OracleVelocitySource,
     VelocityMeasurementSource,
 };

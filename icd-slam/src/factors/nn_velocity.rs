@@ -2,9 +2,8 @@
 //!
 //! Owns the [`VelocityFactor`] `r = v_i − R_W→SLAM·d/Δt` and [`VarianceScaling`]. It must not
 //! produce measurements (`measurement` does: the network, the oracle, the Procrustes
-//! alignment) or decide when factors enter the window (the estimator does). The measurement
-//! types, the source trait, the oracle and the alignment moved to [`crate::measurement`]; they
-//! are re-exported here under their old paths.
+//! alignment: [`crate::measurement`]) or decide when factors enter the window (the estimator
+//! does).
 //!
 //! Reading of the paper: `d` is the network's displacement over the **1-s window ending at
 //! frame i**, so `Δt = 1 s` and `d/Δt` is the mean velocity of that second, used as a
@@ -15,14 +14,10 @@
 //! in both modes (1 by default) for sensitivity studies.
 
 use super::{FrameFactor, FrameSystem, Linearization};
+use crate::measurement::{DisplacementMeasurement, MeasurementFrame};
 use crate::preintegration::O_V;
 use crate::state::{FRAME_DIM, FrameState};
 use nalgebra::{DMatrix, DVector, Matrix3, Vector3};
-
-pub use crate::measurement::{
-    DisplacementMeasurement, MeasurementFrame, MeasurementTable, OracleKind, OracleVelocitySource,
-    VelocityMeasurementSource, procrustes_rotation,
-};
 
 /// How a displacement variance becomes a velocity information (module docs).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
