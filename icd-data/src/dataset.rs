@@ -7,8 +7,12 @@
 //! | UZH-FPV | `imu.txt` | `groundtruth.txt` (v3, `id`-first or TUM, detected) |
 //! | EuRoC ASL | `mav0/imu0/data.csv`, `imu0/data.csv` or a flat `imu0.csv` | `groundtruth.txt` (TUM), else `[mav0/]state_groundtruth_estimate0/data.csv` |
 //!
-//! Optional in either layout: `images.txt` + `features.txt` (camera frames with feature tracks;
-//! `images.txt` alone loads no frames and is reported), `calibration.json`
+//! Optional in either layout: `images.txt` + `features.txt` (camera frames with feature tracks,
+//! as the simulator writes them), camera images with their calibration ([`cameras`]: EuRoC
+//! `[mav0/]camN/data.csv` + `sensor.yaml`, UZH-FPV `images.txt` or `left_images.txt` /
+//! `right_images.txt` + a Kalibr `camchain-imucam-*.yaml`; loaded as [`Sequence::images`] only
+//! without `features.txt`; an image list whose files are all absent, such as the simulator's,
+//! loads no images and is reported), `calibration.json`
 //! ([`SequenceCalibration`]) and `sim.json` (its presence marks the sequence simulated unless
 //! its top-level `"simulated"` is `false`). The sequence name is the directory name, minus
 //! the suffix of a UZH-FPV release archive (`indoor_forward_3_davis_with_gt` →
@@ -24,6 +28,13 @@ use crate::formats::{self, Loaded, Problem, ProblemKind, StreamStats};
 use crate::types::{CameraCalibration, ImuNoiseDensities, ImuSample, Sequence, SequenceSource};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
+
+pub mod cameras;
+
+pub use cameras::{
+    CameraCalibrationFiles, CameraFiles, ImageListFile, ImageListFormat, ImageStreamReport,
+    find_camera_files, find_camera_images,
+};
 
 pub use crate::formats::uzh::read_groundtruth;
 pub use crate::formats::{ReadArgs, ReadOptions};
@@ -83,6 +94,8 @@ pub struct SequenceFiles {
     pub features: Option<PathBuf>,
     pub calibration: Option<PathBuf>,
     pub sim_json: Option<PathBuf>,
+    /// Camera image lists and where their calibration is ([`find_camera_files`]).
+    pub camera: Option<CameraFiles>,
 }
 
 const UZH_IMU: &str = "imu.txt";
@@ -144,6 +157,7 @@ pub fn find_sequence_files(dir: &Path) -> Result<Option<SequenceFiles>> {
         features: existing(dir, "features.txt"),
         calibration: existing(dir, CALIBRATION_FILE),
         sim_json: existing(dir, "sim.json"),
+        camera: find_camera_files(dir)?,
     }))
 }
 
@@ -160,6 +174,9 @@ pub struct SequenceReport {
     pub frames: Option<StreamStats>,
     /// Total feature observations over all frames.
     pub feature_observations: usize,
+    /// The camera image streams loaded (cam0, then cam1), empty without images.
+    #[serde(default)]
+    pub camera_images: Vec<ImageStreamReport>,
     /// `Sequence::overlap_s` (IMU ∩ ground truth), `None` if they do not overlap.
     pub overlap_s: Option<(f64, f64)>,
     pub problems: Vec<Problem>,
@@ -221,20 +238,8 @@ fn load_files(files: &SequenceFiles, opts: &ReadOptions) -> Result<(Sequence, Se
             problems.extend(img.problems);
             (Some(frames), Some(img.stats))
         }
-        (Some(images), None) => {
-            // Validate it anyway, so a broken images.txt is not silently ignored.
-            let img = read_images(images)?;
-            problems.push(Problem {
-                file: images.clone(),
-                line: None,
-                kind: ProblemKind::ImagesWithoutFeatures,
-                message: format!(
-                    "{} image frames but no features.txt: no camera frames loaded",
-                    img.data.len()
-                ),
-            });
-            (None, None)
-        }
+        // Without features.txt an images.txt is an image list (below, with the other layouts').
+        (Some(_), None) => (None, None),
         (None, Some(features)) => {
             return Err(DataError::Layout {
                 path: features.clone(),
@@ -247,6 +252,49 @@ fn load_files(files: &SequenceFiles, opts: &ReadOptions) -> Result<(Sequence, Se
         Some(p) => read_calibration(p)?,
         None => SequenceCalibration::default(),
     };
+    // Camera images, unless the sequence has feature tracks (the simulator's: its images.txt
+    // names placeholders, and the frames come from features.txt).
+    let mut images = None;
+    let mut camera_images = Vec::new();
+    let mut camera = calibration.camera.clone();
+    if let (None, Some(camera_files)) = (&files.features, &files.camera) {
+        let fallback = match (&calibration.camera, &files.calibration) {
+            (Some(c), Some(p)) => Some((c, p.as_path())),
+            _ => None,
+        };
+        match cameras::load_camera_images(camera_files, fallback)? {
+            cameras::ImagesFound::Loaded {
+                images: found,
+                reports,
+                problems: found_problems,
+            } => {
+                problems.extend(found_problems);
+                camera_images = reports;
+                camera = camera.or_else(|| Some(found.cam0.calibration.clone()));
+                images = Some(found);
+            }
+            cameras::ImagesFound::Absent { list, frames } => problems.push(Problem {
+                file: list,
+                line: None,
+                kind: ProblemKind::ImagesWithoutFeatures,
+                message: format!(
+                    "{frames} image frames but no features.txt, and none of the listed image files exists: no camera frames or images loaded"
+                ),
+            }),
+            cameras::ImagesFound::Uncalibrated {
+                list,
+                frames,
+                looked_for,
+            } => problems.push(Problem {
+                file: list,
+                line: None,
+                kind: ProblemKind::ImagesWithoutCalibration,
+                message: format!(
+                    "{frames} images but no camera calibration (looked for {looked_for}): images not loaded"
+                ),
+            }),
+        }
+    }
     let simulated = match &files.sim_json {
         Some(p) => read_simulated_flag(p)?,
         None => false,
@@ -259,7 +307,8 @@ fn load_files(files: &SequenceFiles, opts: &ReadOptions) -> Result<(Sequence, Se
         imu: imu.data,
         groundtruth: gt.data,
         frames,
-        camera: calibration.camera,
+        camera,
+        images,
         imu_noise: calibration.imu,
         source: SequenceSource {
             dir: dir.clone(),
@@ -300,6 +349,7 @@ fn load_files(files: &SequenceFiles, opts: &ReadOptions) -> Result<(Sequence, Se
         groundtruth: gt.stats,
         frames: frame_stats,
         feature_observations,
+        camera_images,
         overlap_s,
         problems,
     };

@@ -8,11 +8,12 @@
 //! without a split, with a note saying why. A directory of ground-truth files without IMU
 //! (`../shared/data/uzh-fpv-gt`) is reported as trajectories (a `synth --trajectories` source).
 //! `--json` prints one JSON object ([`InspectReport`]); without it, a text summary. Window
-//! counts are those of `WindowConfig::default()` (what `icd-train` uses by default).
+//! counts are those of `WindowConfig::default()` (what `icd-train` uses by default). Camera
+//! image streams (count, rate, resolution, lens model) are listed under the sequence table.
 
 use crate::dataset::{
-    DatasetContent, DatasetReport, ReadArgs, ReadOptions, SequenceLayout, TrajectoryReport,
-    dataset_content, load_dataset_report, load_trajectories_report,
+    DatasetContent, DatasetReport, ImageStreamReport, ReadArgs, ReadOptions, SequenceLayout,
+    TrajectoryReport, dataset_content, load_dataset_report, load_trajectories_report,
 };
 use crate::error::{DataError, Result};
 use crate::formats::{Problem, ProblemKind};
@@ -74,6 +75,8 @@ pub struct SequenceSummary {
     pub frames: Option<usize>,
     pub camera_rate_hz: Option<f64>,
     pub feature_observations: usize,
+    /// Camera image streams (cam0, cam1), when the sequence has images and no features.
+    pub image_streams: Vec<ImageStreamReport>,
 }
 
 /// The split part of the report.
@@ -220,6 +223,7 @@ fn build_report(report: &DatasetReport, read_options: ReadOptions) -> InspectRep
             frames: s.frames.map(|f| f.samples),
             camera_rate_hz: s.frames.map(|f| f.rate_hz),
             feature_observations: s.feature_observations,
+            image_streams: s.camera_images.clone(),
         })
         .collect::<Vec<_>>();
     let problems: Vec<Problem> = report.problems().cloned().collect();
@@ -261,6 +265,7 @@ fn trajectory_report(
             frames: None,
             camera_rate_hz: None,
             feature_observations: 0,
+            image_streams: Vec::new(),
         })
         .collect();
     let problems: Vec<Problem> = trajectories
@@ -332,6 +337,28 @@ pub fn render_text(r: &InspectReport) -> String {
             q.frames.map_or("-".to_string(), |f| f.to_string()),
             if q.simulated { "yes" } else { "no" }
         );
+    }
+    for q in &r.sequences {
+        for c in &q.image_streams {
+            let _ = writeln!(
+                s,
+                "  {} {}: {} images over {:.3} s, {:.2} Hz, {}x{}, pinhole {}, from {} (calibration {})",
+                q.name,
+                c.camera,
+                c.frames.samples,
+                c.frames.duration_s,
+                c.rate_hz,
+                c.width_px,
+                c.height_px,
+                match c.distortion_model {
+                    crate::types::DistortionModel::Equidistant => "equidistant",
+                    crate::types::DistortionModel::Radtan => "radtan",
+                    crate::types::DistortionModel::None => "undistorted",
+                },
+                c.list_file.display(),
+                c.calibration_file.display()
+            );
+        }
     }
     if r.problems.is_empty() {
         let _ = writeln!(s, "problems found: none");

@@ -3,17 +3,21 @@
 //! This crate owns the data side of the ICD-Net workspace. Its modules:
 //!
 //! * [`types`]: the in-memory data model every crate shares (IMU samples, poses, camera frames
-//!   and calibration, [`Sequence`]) and its frame and unit conventions.
+//!   and calibration, camera image lists, [`Sequence`]) and its frame and unit conventions.
 //! * [`formats`]: strict, line-validated readers and atomic writers for the real formats
 //!   (UZH-FPV `imu.txt` / `groundtruth.txt` / `images.txt`, EuRoC ASL `imu0/data.csv` and
-//!   state ground truth, TUM trajectories), the simulator's `features.txt`, and the
+//!   state ground truth and camera lists, TUM trajectories, camera calibration YAML: EuRoC
+//!   `sensor.yaml` and Kalibr `camchain-imucam-*.yaml`), the simulator's `features.txt`, and the
 //!   "problems found" that are reported rather than rejected. Strict by default; two opt-in
 //!   repairs of damaged real logs ([`formats::ReadOptions`]: `--clean-spreadsheet-damage`,
 //!   `--drop-nonincreasing-samples`, the flags [`formats::ReadArgs`] gives every command that
 //!   loads data) report each change with file and line, and a loaded sequence keeps them as
 //!   provenance ([`types::SequenceSource::repairs`]).
+//! * [`image`]: the shared 8-bit [`image::GrayImage`] of the visual front-end and the PNG reader
+//!   ([`image::read_png_gray`]) that decodes a camera frame on demand.
 //! * [`dataset`]: the on-disk layout of a sequence directory and a dataset (a directory of
-//!   them), layout detection, `calibration.json`, and the shared default data directory.
+//!   them), layout detection, `calibration.json`, camera image streams
+//!   ([`dataset::cameras`]), and the shared default data directory.
 //! * [`split`]: the paper's three-chunk protocol, test sequences by name, and TOML split files.
 //! * [`windows`]: one-second IMU windows with ground-truth displacement and velocities, and
 //!   per-channel normalisation statistics computed on training windows only.
@@ -45,6 +49,7 @@ pub mod align;
 pub mod dataset;
 pub mod error;
 pub mod formats;
+pub mod image;
 pub mod inspect;
 pub mod interval;
 pub mod mounting;

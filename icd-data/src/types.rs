@@ -110,6 +110,41 @@ impl CameraCalibration {
     }
 }
 
+/// One camera image of a stream: its time and its file. Pixels are not loaded; the front-end
+/// decodes a frame when it needs it ([`crate::image::read_png_gray`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ImageEntry {
+    /// Capture time \[s\] on the camera clock as the image list gives it (EuRoC: the shared
+    /// sensor clock; UZH-FPV: add the calibration's `timeshift_cam_imu_s` for the IMU clock).
+    pub t_s: f64,
+    /// The image file (the list's name joined to the directory it is relative to).
+    pub path: PathBuf,
+}
+
+/// The images of one camera and its calibration.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ImageStream {
+    pub calibration: CameraCalibration,
+    /// Strictly increasing in time; every file existed when the sequence was loaded.
+    pub frames: Vec<ImageEntry>,
+    /// The image list the frames came from (`cam0/data.csv`, `images.txt`, `left_images.txt`).
+    pub list_file: PathBuf,
+    /// The file the calibration came from (`sensor.yaml`, `camchain-imucam-*.yaml`, or
+    /// `calibration.json`).
+    pub calibration_file: PathBuf,
+}
+
+/// The camera images of a sequence: cam0 (the left camera of a stereo pair) and, for stereo,
+/// cam1 with the extrinsic between the two.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CameraImages {
+    pub cam0: ImageStream,
+    pub cam1: Option<ImageStream>,
+    /// `T_cam1_cam0`, mapping points from cam0's frame into cam1's; `Some` exactly when `cam1`
+    /// is.
+    pub t_cam1_cam0: Option<Isometry3<f64>>,
+}
+
 /// Nominal noise figures of an IMU in Kalibr's continuous-time units, as an estimator would be
 /// configured with them.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -145,9 +180,14 @@ pub struct Sequence {
     pub name: String,
     pub imu: Vec<ImuSample>,
     pub groundtruth: Vec<PoseSample>,
-    /// Camera frames with feature tracks, when the sequence has them.
+    /// Camera frames with feature tracks, when the sequence has them (`features.txt`).
     pub frames: Option<Vec<CameraFrame>>,
+    /// The camera the frames (or cam0's images) come from.
     pub camera: Option<CameraCalibration>,
+    /// Camera image files with their calibration, when the sequence has real images (EuRoC
+    /// `mav0/cam0/data.csv`, UZH-FPV `images.txt` / `left_images.txt` with a Kalibr chain), and
+    /// no `features.txt` (a sequence with feature tracks is read from them, images ignored).
+    pub images: Option<CameraImages>,
     pub imu_noise: Option<ImuNoiseDensities>,
     pub source: SequenceSource,
 }

@@ -317,6 +317,7 @@ pub fn analytic_sequence(
         groundtruth,
         frames: Some(frames),
         camera: Some(camera),
+        images: None,
         imu_noise,
         source: SequenceSource::default(),
     }

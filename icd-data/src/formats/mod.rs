@@ -1,5 +1,8 @@
 //! File formats: strict readers (each error names file, line and problem) and atomic writers.
 //!
+//! Camera calibration files (EuRoC `sensor.yaml`, Kalibr `camchain-imucam-*.yaml`) are read by
+//! [`camera_yaml`] through a strict reader of the YAML subset they are written in (`yaml`).
+//!
 //! Readers are hand-written line parsers rather than polars: polars' CSV reader silently shifts
 //! columns on a double space and cannot name the offending line (measured on
 //! polars 0.55), and a 20-line tokenizer is as fast.
@@ -10,12 +13,14 @@
 //! ([`ReadOptions`]) and the "problems found" that are reported rather than rejected
 //! ([`Problem`], see [`validate`]).
 
+pub mod camera_yaml;
 pub mod euroc;
 pub mod features;
 pub(crate) mod fixed;
 pub mod tum;
 pub mod uzh;
 pub mod validate;
+pub(crate) mod yaml;
 
 use crate::error::{DataError, Result};
 use serde::{Deserialize, Serialize};

@@ -3,7 +3,8 @@
 //! * `imu.txt`: `# id timestamp ang_vel_x ang_vel_y ang_vel_z lin_acc_x lin_acc_y lin_acc_z`
 //!   (s, rad/s, m/s², gravity included).
 //! * `groundtruth.txt`: v3 `# timestamp tx ty tz qx qy qz qw`; older releases `# id timestamp …`.
-//! * `images.txt`: `# id timestamp image_name`.
+//! * `images.txt`: `# id timestamp image_name` (also the Snapdragon release's `left_images.txt`
+//!   and `right_images.txt`); names are relative to the sequence directory (`img/image_0_0.png`).
 //!
 //! Writers emit exactly the published layout (space-separated, `#` header, LF), with an
 //! optional leading comment block (the simulator's banner).
@@ -365,6 +366,8 @@ pub struct ImageEntry {
     pub id: u64,
     pub t_s: f64,
     pub image_name: String,
+    /// 1-based line of the entry in the file, for errors about the image it names.
+    pub line: usize,
 }
 
 /// Reads `images.txt` (`id timestamp image_name`): ids are non-negative integers, timestamps
@@ -402,6 +405,7 @@ pub fn read_images(path: &Path) -> Result<Loaded<Vec<ImageEntry>>> {
             id,
             t_s,
             image_name: f[2].to_string(),
+            line: no,
         });
         lines.push(no);
         Ok(())

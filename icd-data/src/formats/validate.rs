@@ -9,7 +9,7 @@
 //! * **problems** ([`Problem`]) for input that is usable but worth knowing about: gaps in a
 //!   stream (more than [`GAP_FACTOR`] nominal periods between samples), lines skipped or
 //!   timestamps repaired by [`super::ReadOptions::clean_spreadsheet_damage`], samples dropped
-//!   by `drop_nonincreasing_samples`, an `images.txt` without `features.txt`. The repairs among
+//!   by `drop_nonincreasing_samples`, an `images.txt` without `features.txt` or image files, images without a calibration. The repairs among
 //!   them ([`ProblemKind::is_repair`]) are also kept with the loaded sequence. They are collected, never printed by the library; `inspect`
 //!   shows them.
 //!
@@ -47,8 +47,15 @@ pub enum ProblemKind {
     ScientificTimestamp,
     /// A sample whose timestamp repeats or goes back, dropped by `drop_nonincreasing_samples`.
     DroppedSample,
-    /// `images.txt` present without `features.txt`: no camera frames were loaded.
+    /// `images.txt` (or another image list) without `features.txt`, and none of the image
+    /// files it names exists: no camera frames or images were loaded.
     ImagesWithoutFeatures,
+    /// Camera images on disk but no calibration for them (no `sensor.yaml`, Kalibr chain or
+    /// `calibration.json` camera): that camera's images were not loaded.
+    ImagesWithoutCalibration,
+    /// The last entries of an image list have no image file (a copy trimmed to fewer images
+    /// than its list names): they were dropped.
+    ImagesMissingAtEnd,
     /// Values beyond a sensor's plausible range, or columns that look swapped.
     Implausible,
     /// Any other usable-but-odd finding (e.g. an unrecognised header).
