@@ -39,6 +39,9 @@ enum Command {
     /// Network only, on the test flights of a split (real recordings too): Table I, window
     /// errors against zero, uncertainty raw and calibrated, calibration plots, x/y/z ±1σ per flight.
     Network(NetworkArgs),
+    /// One camera frame with the front-end's tracks (points coloured by track length, lines
+    /// from their previous positions), over its image: what the tracker does.
+    Tracks(TracksArgs),
     /// Everything: runs the estimator for missing trajectories and the network, writes every table and figure; lists what could not be made and fails if anything is missing.
     All(RunArgs),
 }
@@ -91,6 +94,27 @@ struct NetworkArgs {
     /// Hand-written markdown placed at the top of the report (data sources, licences).
     #[arg(long)]
     notes: Option<PathBuf>,
+    #[command(flatten)]
+    read: icd_data::dataset::ReadArgs,
+}
+
+#[derive(Args)]
+struct TracksArgs {
+    /// Dataset directory (one sub-directory per sequence).
+    #[arg(long)]
+    data: PathBuf,
+    /// Sequence name (sub-directory of --data).
+    #[arg(long)]
+    sequence: String,
+    /// Frame index to draw (default: the last frame).
+    #[arg(long)]
+    frame: Option<usize>,
+    /// Camera observations, as icd-slam --frontend.
+    #[arg(long, value_enum, default_value = "auto")]
+    frontend: FrontendArg,
+    /// Output PNG.
+    #[arg(long)]
+    out: PathBuf,
     #[command(flatten)]
     read: icd_data::dataset::ReadArgs,
 }
@@ -224,6 +248,28 @@ struct EstimatorArgs {
     /// Stated in the report and part of the re-use settings.
     #[arg(long, default_value_t = 1.0)]
     imu_noise_scale: f64,
+    /// Camera observations of every run (icd-slam --frontend): `tracks` = features.txt,
+    /// `images` = the sequence's images through the VINS-style tracker, `auto` = features.txt
+    /// when it exists, else images. Stated in the report and part of the re-use settings.
+    #[arg(long, value_enum, default_value = "auto")]
+    frontend: FrontendArg,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum FrontendArg {
+    Auto,
+    Images,
+    Tracks,
+}
+
+impl From<FrontendArg> for icd_slam::frontend::FrontendChoice {
+    fn from(a: FrontendArg) -> Self {
+        match a {
+            FrontendArg::Auto => Self::Auto,
+            FrontendArg::Images => Self::Images,
+            FrontendArg::Tracks => Self::Tracks,
+        }
+    }
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -293,6 +339,7 @@ impl RunArgs {
                 },
                 rerun: e.rerun_estimator,
                 read: i.read,
+                frontend: e.frontend.into(),
                 ..Default::default()
             };
             if let Some(t) = e.threads {
@@ -472,6 +519,19 @@ fn run() -> Result<()> {
         Command::Network(n) => {
             let readme = experiments::network_report::network_report(&n.inputs()?, &cmd)?;
             print_out(&format!("report: {}", readme.display()))
+        }
+        Command::Tracks(t) => {
+            let req = experiments::commands::tracks::TracksRequest {
+                data: &t.data,
+                sequence: &t.sequence,
+                frame: t.frame,
+                frontend: t.frontend.into(),
+                tracker: Default::default(),
+                read: t.read.options(),
+                out: &t.out,
+            };
+            let n = experiments::commands::tracks::draw_tracks(&req)?;
+            print_out(&format!("{} ({n} tracks)", t.out.display()))
         }
     }
 }

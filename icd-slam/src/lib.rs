@@ -23,11 +23,14 @@
 //!    alignment of world-frame measurements.
 //! 8. [`estimator`] — the sliding window: configs, feature manager (tracks, keyframes,
 //!    triangulation, outliers), NN bookkeeping, the flow per frame and the slide.
-//! 9. [`runner`] — one sequence through the estimator: time alignment, IMU handling,
-//!    blackouts, NN schedule, re-initialization, summary, the measurement source of a mode and
-//!    the run's output files; [`ape`] is its quick accuracy self-check.
+//! 9. [`frontend`] — camera images to the observations the estimator reads: camera models,
+//!    CLAHE, Shi–Tomasi corners, pyramidal LK and VINS's feature-tracker state machine (the
+//!    same `[id, x, y, u, v, vx, vy]` as `features.txt`, so one code path serves both).
+//! 10. [`runner`] — one sequence through the estimator: time alignment, IMU handling,
+//!     blackouts, NN schedule, re-initialization, summary, the measurement source of a mode and
+//!     the run's output files; [`ape`] is its quick accuracy self-check.
 //!
-//! 10. [`anchoring`] — the paper's bootstrap anchoring: NN displacements chained into NN
+//! 11. [`anchoring`] — the paper's bootstrap anchoring: NN displacements chained into NN
 //!     positions (recorded beside the estimate).
 //!
 //! [`synthetic`] holds closed-form motion and landmark scenes used as independent truth.
@@ -39,6 +42,7 @@ pub mod anchoring;
 pub mod ape;
 pub mod estimator;
 pub mod factors;
+pub mod frontend;
 pub mod geometry;
 pub mod initialization;
 pub mod jacobian_check;
@@ -72,6 +76,11 @@ pub enum SlamError {
     /// The input data is inconsistent (no IMU, times out of order, missing calibration).
     #[error("invalid input: {0}")]
     Input(String),
+    /// The visual-inertial initializer never succeeded before the frames or the IMU ended
+    /// (e.g. a sequence without motion: no parallax, no observable scale). The binary exits
+    /// with code 3 for it.
+    #[error("{0}")]
+    NotInitialized(String),
     /// ICD-Net weights that could not be loaded (missing directory, bad metadata or weights).
     #[error("cannot load ICD-Net weights from {}: {source}", path.display())]
     Weights {

@@ -4,10 +4,12 @@
 //! Thin by design: parses arguments into a `RunConfig` and a `SourceSpec`, loads the sequence,
 //! and calls the library: `runner::ModeSource` (the oracle, or ICD-Net from `--weights`),
 //! `runner::run_sequence`, `runner::write_run_outputs` (atomic writes). Exit codes: 0 ok, 2
-//! error (including missing / unreadable weights and a network trained at another IMU rate).
+//! error (including missing / unreadable weights and a network trained at another IMU rate), 3
+//! the initializer never succeeded (e.g. a sequence without motion; nothing is written).
 
 use anyhow::{Context, Result, bail};
 use clap::{Parser, ValueEnum};
+use icd_slam::SlamError;
 use icd_slam::estimator::{NnFactorConfig, NnFactorKind};
 use icd_slam::factors::nn_velocity::VarianceScaling;
 use icd_slam::measurement::network::NnVariance;
@@ -19,6 +21,9 @@ use icd_slam::runner::{
 use icd_slam::solver::TrustRegionStrategy;
 use std::path::PathBuf;
 use std::process::ExitCode;
+
+mod frontend_cli;
+use frontend_cli::{FrontendArg, FrontendCommand, TrackerArgs};
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
 enum ModeArg {
@@ -89,7 +94,10 @@ enum OnOff {
 
 /// Sliding-window visual-inertial estimator (VINS-Fusion style) with ICD-Net factors.
 #[derive(Debug, Parser)]
-#[command(version)]
+#[command(
+    version,
+    after_help = "Images to tracks only: icd-slam frontend --data DIR --sequence NAME --out DIR (see icd-slam frontend --help)."
+)]
 struct Args {
     /// Dataset directory (one sub-directory per sequence).
     #[arg(long)]
@@ -116,6 +124,12 @@ struct Args {
     /// Output trajectory (TUM); the summary goes to the same path with extension .json.
     #[arg(long)]
     out: PathBuf,
+    /// Camera observations: `tracks` reads features.txt, `images` tracks the camera images
+    /// (VINS-Fusion's feature tracker), `auto` takes features.txt when it exists, else images.
+    #[arg(long, value_enum, default_value = "auto")]
+    frontend: FrontendArg,
+    #[command(flatten)]
+    tracker: TrackerArgs,
     /// Start from the ground-truth pose and velocity (controlled experiments).
     #[arg(long)]
     init_from_groundtruth: bool,
@@ -190,11 +204,17 @@ struct Args {
 
 fn run(args: Args) -> Result<()> {
     let dir = args.data.join(&args.sequence);
-    let seq = icd_data::dataset::load_sequence_with(&dir, &args.read.options())
+    let mut seq = icd_data::dataset::load_sequence_with(&dir, &args.read.options())
         .with_context(|| format!("loading {}", dir.display()))?;
     for r in &seq.source.repairs {
         eprintln!("repaired: {r}");
     }
+    let frontend = icd_slam::frontend::prepare_frames(
+        &mut seq,
+        args.frontend.into(),
+        &args.tracker.config(false)?,
+    )
+    .with_context(|| format!("camera input of {}", args.sequence))?;
     let cfg = run_config(&args)?;
     if cfg.mode == Mode::Icd && args.weights.is_none() {
         bail!("--mode icd needs --weights RUN_DIR (a trained run directory or its export/)");
@@ -203,7 +223,8 @@ fn run(args: Args) -> Result<()> {
     let out = run_sequence(&seq, &cfg, source.as_source())
         .with_context(|| format!("running {}", args.sequence))?;
     let network = source.network();
-    let summary = summary_json(&out, network.map(|n| (n, args.weights.as_deref())))?;
+    let mut summary = summary_json(&out, network.map(|n| (n, args.weights.as_deref())))?;
+    summary["frontend"] = serde_json::to_value(&frontend)?;
     if let Some(n) = network
         && !n.errors.is_empty()
     {
@@ -353,11 +374,20 @@ fn print_summary(out: &RunOutput) {
 }
 
 fn main() -> ExitCode {
-    match run(Args::parse()) {
+    // `frontend` is the one subcommand; the estimator keeps its flat command line.
+    let result = if std::env::args_os().nth(1).is_some_and(|a| a == "frontend") {
+        FrontendCommand::parse_from(std::env::args_os().skip(1)).run()
+    } else {
+        run(Args::parse())
+    };
+    match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
-            ExitCode::from(2)
+            let not_initialized = e
+                .chain()
+                .any(|c| matches!(c.downcast_ref(), Some(SlamError::NotInitialized(_))));
+            ExitCode::from(if not_initialized { 3 } else { 2 })
         }
     }
 }

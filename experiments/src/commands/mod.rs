@@ -1,5 +1,6 @@
 //! The report subcommands: `table1`, `uncertainty`, `table2` / `table3` ([`single`]),
-//! `figures` / `all` ([`full`]) and `network` ([`network`]).
+//! `figures` / `all` ([`full`]), `network` ([`network`]) and `tracks` ([`tracks`]: one frame with
+//! the front-end's tracks).
 //!
 //! Each decides which sections its report has and in which order, and returns an
 //! [`Outcome`]; the sections themselves are in [`crate::report::sections`]. Parsing the
@@ -8,6 +9,7 @@
 pub mod full;
 pub mod network;
 pub mod single;
+pub mod tracks;
 
 use std::path::PathBuf;
 

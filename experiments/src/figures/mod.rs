@@ -13,6 +13,9 @@
 //! * [`plot_log_lines`]: values on a log y axis against a numeric or categorical x, one
 //!   marked line (or marker set) per series (the ablation and the blackout-length sweep).
 //!
+//! * [`plot_frame_tracks`]: one camera frame with the front-end's tracks (points coloured by
+//!   track length, lines from their previous positions), over the image when there is one.
+//!
 //! Every figure has a title, axis labels with units and a legend. Legends are drawn in a row
 //! under the title rather than inside the plot, so they can never hide data; a
 //! "SIMULATED DATA" line is added under the title when the data is simulated. Files are
@@ -26,6 +29,7 @@
 mod calibration;
 mod log_lines;
 mod toolkit;
+mod tracks;
 mod training;
 mod trajectories;
 mod xyz_bands;
@@ -33,6 +37,7 @@ mod xyz_bands;
 pub use calibration::plot_calibration;
 pub use log_lines::{LogLineSeries, LogLinesFigure, plot_log_lines};
 pub use toolkit::{BASELINE_COLOR, GT_COLOR, ICD_COLOR, PRED_COLOR};
+pub use tracks::{TrackPoint, TracksFigure, plot_frame_tracks};
 pub use training::{TrainingCurvesOptions, TrainingMetrics, plot_training_curves};
 pub use trajectories::{NamedTrajectory, TrajectoryFigure, plot_trajectories};
 pub use xyz_bands::{XyzBandsFigure, plot_xyz_bands};

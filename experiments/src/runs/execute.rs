@@ -45,6 +45,9 @@ fn settings_record(data: &Path, req: &RunRequest, s: &EstimatorSettings) -> serd
     if s.imu_noise_scale != 1.0 {
         v["imu_noise_scale"] = serde_json::json!(s.imu_noise_scale);
     }
+    if s.frontend != icd_slam::frontend::FrontendChoice::Auto {
+        v["frontend"] = serde_json::json!(s.frontend);
+    }
     match &req.variant {
         Variant::Baseline => {}
         Variant::Network {
@@ -178,16 +181,25 @@ pub fn ensure_runs(
                 hint: format!("the estimator runs need sequence {name}"),
             });
         }
-        let seq = icd_data::dataset::load_sequence_with(&sdir, &settings.read)?;
+        let mut seq = icd_data::dataset::load_sequence_with(&sdir, &settings.read)?;
         for r in &seq.source.repairs {
             eprintln!("repaired: {r}");
         }
-        sequences.push(seq);
+        let frontend =
+            icd_slam::frontend::prepare_frames(&mut seq, settings.frontend, &settings.tracker)
+                .map_err(|e| ExpError::Input(format!("camera input of {name}: {e}")))?;
+        if frontend.input == "images" {
+            eprintln!(
+                "{name}: tracked {} frames from images, {:.1} features per frame",
+                frontend.frames, frontend.mean_features_per_frame
+            );
+        }
+        sequences.push((seq, frontend));
     }
     // Longest runs first, so the last thread to finish is not left with a long one.
     let duration = |k: usize| {
-        let s = sequences.iter().find(|s| s.name == reqs[k].sequence);
-        s.and_then(|s| Some(s.imu.last()?.t_s - s.imu.first()?.t_s))
+        let s = sequences.iter().find(|(s, _)| s.name == reqs[k].sequence);
+        s.and_then(|(s, _)| Some(s.imu.last()?.t_s - s.imu.first()?.t_s))
             .unwrap_or(0.0)
             + if reqs[k].variant != Variant::Baseline {
                 1e3
@@ -206,12 +218,12 @@ pub fn ensure_runs(
                     let i = next.fetch_add(1, Ordering::SeqCst);
                     let Some(&k) = todo.get(i) else { break };
                     let req = &reqs[k];
-                    let seq = sequences
+                    let (seq, frontend) = sequences
                         .iter()
-                        .find(|s| s.name == req.sequence)
+                        .find(|(s, _)| s.name == req.sequence)
                         .expect("loaded above");
                     let want = settings_record(data, req, settings);
-                    let rec = run_one(seq, dir, req, settings, want);
+                    let rec = run_one(seq, frontend, dir, req, settings, want);
                     done.lock().expect("no worker panics").push((k, rec));
                 }
             });
@@ -226,13 +238,14 @@ pub fn ensure_runs(
 /// One run: never fails; a failure becomes the record's `error`.
 fn run_one(
     seq: &icd_data::Sequence,
+    frontend: &icd_slam::frontend::FrontendReport,
     dir: &Path,
     req: &RunRequest,
     settings: &EstimatorSettings,
     record: serde_json::Value,
 ) -> RunRecord {
     let path = req.trajectory_path(dir);
-    match try_run(seq, &path, req, settings, record) {
+    match try_run(seq, frontend, &path, req, settings, record) {
         Ok(rec) => rec,
         Err(e) => {
             // No stale trajectory of other settings may stand in for the failed run.
@@ -261,6 +274,7 @@ fn run_one(
 
 fn try_run(
     seq: &icd_data::Sequence,
+    frontend: &icd_slam::frontend::FrontendReport,
     path: &Path,
     req: &RunRequest,
     settings: &EstimatorSettings,
@@ -326,6 +340,8 @@ fn try_run(
     }
     summary["wall_with_loading_s"] = serde_json::json!(wall_with_loading_s);
     summary["experiments"] = record;
+    summary["frontend"] = serde_json::to_value(frontend)
+        .map_err(|e| ExpError::Input(format!("front-end report of {}: {e}", seq.name)))?;
     let opts = OutputOptions {
         header_suffix: format!(
             ", run by experiments{}",

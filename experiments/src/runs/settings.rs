@@ -57,6 +57,11 @@ pub struct EstimatorSettings {
     /// Multiplies the calibration's IMU noise densities (icd-slam `--imu-noise-scale`; 1 = the
     /// calibration's Kalibr values, which VIO configs inflate well above a simulated sensor's).
     pub imu_noise_scale: f64,
+    /// Where the camera observations come from (icd-slam `--frontend`: `features.txt`, or the
+    /// sequence's images through the tracker).
+    pub frontend: icd_slam::frontend::FrontendChoice,
+    /// The tracker's settings when images are tracked.
+    pub tracker: icd_slam::frontend::TrackerConfig,
 }
 
 impl Default for EstimatorSettings {
@@ -69,6 +74,8 @@ impl Default for EstimatorSettings {
             rerun: false,
             read: Default::default(),
             imu_noise_scale: 1.0,
+            frontend: icd_slam::frontend::FrontendChoice::Auto,
+            tracker: Default::default(),
         }
     }
 }

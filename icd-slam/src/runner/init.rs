@@ -248,7 +248,7 @@ pub(super) fn start_window<'a>(
     loop {
         frame_idx += 1;
         if frame_idx >= frames.len() {
-            return Err(SlamError::Input(format!(
+            return Err(SlamError::NotInitialized(format!(
                 "initialization never succeeded on {}: {}",
                 seq.name, vi.error
             )));
@@ -258,7 +258,7 @@ pub(super) fn start_window<'a>(
             continue;
         }
         let Some(samples) = cursor.advance(f.t_s) else {
-            return Err(SlamError::Input(format!(
+            return Err(SlamError::NotInitialized(format!(
                 "initialization never succeeded on {} before the IMU ended: {}",
                 seq.name, vi.error
             )));

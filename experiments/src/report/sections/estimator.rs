@@ -47,7 +47,7 @@ pub(crate) fn add_estimator_runs(
          windows over the first {:.2} % of each sequence (the paper's test chunks), baseline after it, entering as \
          **{}**; camera \
          blackouts drop every feature of the frames in `[start, end)` seconds after the first IMU sample; IMU noise \
-         {}; {} runs in parallel. Trajectories and run summaries: [`{}`]({}).",
+         {}; camera observations {}; {} runs in parallel. Trajectories and run summaries: [`{}`]({}).",
         if settings.init_from_groundtruth {
             "from ground truth** (`--init-from-groundtruth`: pose and velocity at the first frame from the ground truth, biases zero)"
         } else {
@@ -67,6 +67,14 @@ pub(crate) fn add_estimator_runs(
                 "**{} × the calibration's densities** (`--imu-noise-scale {}`)",
                 settings.imu_noise_scale, settings.imu_noise_scale
             )
+        },
+        match settings.frontend {
+            icd_slam::frontend::FrontendChoice::Auto =>
+                "from each sequence's `features.txt` where it has one, else tracked from its camera images by icd-slam's VINS-style front-end (`--frontend auto`; each run's summary JSON says which under `frontend`)",
+            icd_slam::frontend::FrontendChoice::Tracks =>
+                "from each sequence's `features.txt` (`--frontend tracks`)",
+            icd_slam::frontend::FrontendChoice::Images =>
+                "**tracked from each sequence's camera images** by icd-slam's VINS-style front-end (`--frontend images`: CLAHE, Shi–Tomasi, pyramidal LK with the forward–backward check)",
         },
         settings.threads,
         rel_to_out(inputs, &inputs.trajectories_dir()),
