@@ -234,3 +234,65 @@ fn bad_figure_input_is_an_error_and_leaves_no_file() {
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }
+
+#[test]
+fn tracks_figure_over_an_image_and_without_one() {
+    let dir = out_dir("tracks");
+    // A 346×260 frame with a gradient and a few bright squares, and points of every length class.
+    let (w, h) = (346usize, 260usize);
+    let mut data = vec![0u8; w * h];
+    for y in 0..h {
+        for x in 0..w {
+            let square = (x / 40 + y / 40) % 2 == 0;
+            data[y * w + x] = if square { 200 } else { (40 + x / 3) as u8 };
+        }
+    }
+    let image = icd_data::image::GrayImage::from_vec(w, h, data).unwrap();
+    let points: Vec<TrackPoint> = (0..60)
+        .map(|k| {
+            let (u, v) = (10.0 + (k % 10) as f64 * 33.0, 15.0 + (k / 10) as f64 * 40.0);
+            TrackPoint {
+                u_px: u,
+                v_px: v,
+                previous_px: (k % 7 != 0).then_some((u - 4.0, v + 2.0)),
+                length: [1, 3, 7, 15, 40][k % 5],
+            }
+        })
+        .collect();
+    let fig = TracksFigure {
+        title: "test: frame 10 of 20 with its tracks".into(),
+        subtitle: "60 points; lines: motion since the previous frame".into(),
+        simulated: true,
+        width_px: w as u32,
+        height_px: h as u32,
+        image: Some(&image),
+        points: points.clone(),
+    };
+    let with_image = dir.join("tracks_image.png");
+    plot_frame_tracks(&with_image, &fig).unwrap();
+    assert_png(&with_image);
+    let without = dir.join("tracks_no_image.png");
+    plot_frame_tracks(
+        &without,
+        &TracksFigure {
+            image: None,
+            ..fig.clone()
+        },
+    )
+    .unwrap();
+    assert_png(&without);
+    // An image of another size than the frame is refused, and nothing is written.
+    let small = icd_data::image::GrayImage::new(10, 10);
+    let bad = dir.join("tracks_bad.png");
+    assert!(
+        plot_frame_tracks(
+            &bad,
+            &TracksFigure {
+                image: Some(&small),
+                ..fig
+            }
+        )
+        .is_err()
+    );
+    assert!(!bad.exists());
+}

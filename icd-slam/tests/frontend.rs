@@ -597,3 +597,131 @@ fn tempdir(name: &str) -> PathBuf {
     std::fs::create_dir_all(&dir).unwrap();
     dir
 }
+
+#[test]
+fn frontend_choice_errors_say_what_is_missing() {
+    let Some(images_dir) = euroc_images_dir() else {
+        return;
+    };
+    let shared = icd_data::dataset::shared_data_dir().unwrap();
+    let tmp = tempdir("frontend-choice");
+    let seq = tmp.join("V1_01_easy");
+    std::fs::create_dir_all(seq.join("mav0/imu0")).unwrap();
+    std::os::unix::fs::symlink(images_dir.join("mav0/cam0"), seq.join("mav0/cam0")).unwrap();
+    std::os::unix::fs::symlink(
+        shared.join("euroc/V1_01_easy/imu0.csv"),
+        seq.join("mav0/imu0/data.csv"),
+    )
+    .unwrap();
+    std::os::unix::fs::symlink(
+        shared.join("euroc/V1_01_easy/groundtruth.txt"),
+        seq.join("groundtruth.txt"),
+    )
+    .unwrap();
+    // Images but no features.txt: `--frontend tracks` says so and names the alternative.
+    let run = Command::new(env!("CARGO_BIN_EXE_icd-slam"))
+        .args([
+            "--data",
+            tmp.to_str().unwrap(),
+            "--sequence",
+            "V1_01_easy",
+            "--frontend",
+            "tracks",
+        ])
+        .arg("--out")
+        .arg(tmp.join("est.tum"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert_eq!(run.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("no feature tracks (features.txt)"),
+        "{stderr}"
+    );
+    assert!(stderr.contains("--frontend images"), "{stderr}");
+    // `--stereo` without a second camera.
+    let fe = Command::new(env!("CARGO_BIN_EXE_icd-slam"))
+        .args([
+            "frontend",
+            "--data",
+            tmp.to_str().unwrap(),
+            "--sequence",
+            "V1_01_easy",
+            "--stereo",
+        ])
+        .arg("--out")
+        .arg(tmp.join("tracks"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&fe.stderr);
+    assert_eq!(fe.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("--stereo needs a second camera"),
+        "{stderr}"
+    );
+}
+
+/// Pixel → normalised → pixel over the whole image (every 2nd pixel plus the border), for a
+/// camera read from its published calibration file; returns the largest error [px].
+fn worst_round_trip_px(c: &CameraCalibration) -> f64 {
+    let cam = CameraModel::from_calibration(c);
+    let (w, h) = (c.width_px as usize, c.height_px as usize);
+    let mut worst: f64 = 0.0;
+    let mut check = |u: f64, v: f64| {
+        let uv = Vector2::new(u, v);
+        let xy = cam
+            .undistort(&uv)
+            .unwrap_or_else(|| panic!("({u}, {v}) does not lift"));
+        worst = worst.max((cam.distort(&xy) - uv).norm());
+    };
+    for y in (0..h).step_by(2) {
+        for x in (0..w).step_by(2) {
+            check(x as f64, y as f64);
+        }
+    }
+    for x in 0..w {
+        check(x as f64, 0.0);
+        check(x as f64, (h - 1) as f64);
+    }
+    for y in 0..h {
+        check(0.0, y as f64);
+        check((w - 1) as f64, y as f64);
+    }
+    worst
+}
+
+#[test]
+fn undistortion_round_trips_with_the_published_calibration_files() {
+    let Some(shared) = icd_data::dataset::shared_data_dir() else {
+        eprintln!("skipped: no shared data");
+        return;
+    };
+    let euroc = shared.join("euroc/V1_01_easy_first5s_images/mav0");
+    let kalibr = shared.join(
+        "calib/indoor_forward_snapdragon/camchain-imucam-..indoor_forward_calib_snapdragon_imu.yaml",
+    );
+    if !euroc.is_dir() || !kalibr.is_file() {
+        eprintln!("skipped: calibration files not found");
+        return;
+    }
+    let chain = icd_data::formats::camera_yaml::read_kalibr_camchain(&kalibr, 30.0).unwrap();
+    let cameras = [
+        (
+            "EuRoC cam0 (radtan)",
+            icd_data::formats::camera_yaml::read_euroc_sensor_yaml(&euroc.join("cam0/sensor.yaml"))
+                .unwrap(),
+        ),
+        (
+            "EuRoC cam1 (radtan)",
+            icd_data::formats::camera_yaml::read_euroc_sensor_yaml(&euroc.join("cam1/sensor.yaml"))
+                .unwrap(),
+        ),
+        ("Snapdragon cam0 (equidistant)", chain.cam0.clone()),
+        ("Snapdragon cam1 (equidistant)", chain.cam1.clone().unwrap()),
+    ];
+    for (name, c) in &cameras {
+        let worst = worst_round_trip_px(c);
+        eprintln!("{name}: worst round trip {worst:.2e} px");
+        assert!(worst <= 1e-3, "{name}: {worst} px");
+    }
+}

@@ -238,21 +238,22 @@ fn corner(p: [f32; 2], win: usize, w: usize, h: usize) -> Option<(isize, isize)>
     Some((floor(p[0]), floor(p[1])))
 }
 
-fn track_level(
+/// The previous image's window around `prev_pt` (intensities and derivatives into `ws`) and
+/// its gradient matrix; `None` when the window misses the image or the matrix is too weak
+/// (OpenCV's `minEigThreshold` test).
+fn previous_window(
     pl: &PyramidLevel,
-    nl: &PyramidLevel,
     prev_pt: [f32; 2],
-    est: [f32; 2],
     half: f32,
     c: &Criteria,
     ws: &mut Workspace,
-) -> LevelResult {
+) -> Option<Gradient> {
     let win = ws.win;
     let stride = ws.stride;
     let (w, h) = (pl.image.width, pl.image.height);
     let p0 = [prev_pt[0] - half, prev_pt[1] - half];
     let Some((ix, iy)) = corner(p0, win, w, h) else {
-        return LevelResult::Lost(est);
+        return None;
     };
     let wt = weights(p0[0] - ix as f32, p0[1] - iy as f32);
 
@@ -322,8 +323,32 @@ fn track_level(
     let min_eig =
         (a22 + a11 - ((a11 - a22) * (a11 - a22) + 4.0 * a12 * a12).sqrt()) / (2 * win * win) as f32;
     if min_eig.is_nan() || min_eig < c.min_eig_threshold || det < f32::EPSILON {
-        return LevelResult::Lost(est);
+        return None;
     }
+    Some(Gradient { a11, a12, a22, det })
+}
+
+/// The spatial gradient matrix `[[a11, a12], [a12, a22]]` of a window and its determinant.
+struct Gradient {
+    a11: f32,
+    a12: f32,
+    a22: f32,
+    det: f32,
+}
+
+fn track_level(
+    pl: &PyramidLevel,
+    nl: &PyramidLevel,
+    prev_pt: [f32; 2],
+    est: [f32; 2],
+    half: f32,
+    c: &Criteria,
+    ws: &mut Workspace,
+) -> LevelResult {
+    let Some(Gradient { a11, a12, a22, det }) = previous_window(pl, prev_pt, half, c, ws) else {
+        return LevelResult::Lost(est);
+    };
+    let (win, stride) = (ws.win, ws.stride);
     let inv_det = 1.0 / det;
     // `sum I dx`, `sum I dy` of the fixed previous window, in the scale of [`mismatch`]'s sums.
     let (cx, cy) = (
