@@ -160,24 +160,23 @@ fn euroc_stereo_matches_satisfy_the_calibrated_epipolar_geometry() {
     assert!(med <= 1.0, "median epipolar distance {med} px");
 }
 
-#[test]
-fn estimator_binary_runs_from_the_euroc_images() {
-    let Some(images_dir) = euroc_images_dir() else {
-        return;
-    };
-    let shared = icd_data::dataset::shared_data_dir().unwrap();
-    let tmp = tempdir("frontend-e2e");
+/// A EuRoC sequence directory in a fresh temporary dataset: the real images (cam0, and cam1
+/// with `stereo`) and their calibration, with the IMU log and ground truth of the same flight,
+/// all linked from the shared data. Returns the dataset directory (`None` without the data).
+fn euroc_dataset(name: &str, stereo: bool) -> Option<PathBuf> {
+    let images_dir = euroc_images_dir()?;
+    let shared = icd_data::dataset::shared_data_dir()?;
+    let tmp = tempdir(name);
     let seq = tmp.join("V1_01_easy");
-    std::fs::create_dir_all(seq.join("mav0")).unwrap();
-    // The images and their calibration, the IMU log and ground truth of the same flight.
-    for cam in ["cam0", "cam1"] {
+    std::fs::create_dir_all(seq.join("mav0/imu0")).unwrap();
+    let cameras: &[&str] = if stereo { &["cam0", "cam1"] } else { &["cam0"] };
+    for cam in cameras {
         std::os::unix::fs::symlink(
             images_dir.join("mav0").join(cam),
             seq.join("mav0").join(cam),
         )
         .unwrap();
     }
-    std::fs::create_dir_all(seq.join("mav0/imu0")).unwrap();
     std::os::unix::fs::symlink(
         shared.join("euroc/V1_01_easy/imu0.csv"),
         seq.join("mav0/imu0/data.csv"),
@@ -188,6 +187,14 @@ fn estimator_binary_runs_from_the_euroc_images() {
         seq.join("groundtruth.txt"),
     )
     .unwrap();
+    Some(tmp)
+}
+
+#[test]
+fn estimator_binary_runs_from_the_euroc_images() {
+    let Some(tmp) = euroc_dataset("frontend-e2e", true) else {
+        return;
+    };
     let out = tmp.join("run/V1_01_easy.tum");
     let run = Command::new(env!("CARGO_BIN_EXE_icd-slam"))
         .args([
@@ -600,24 +607,9 @@ fn tempdir(name: &str) -> PathBuf {
 
 #[test]
 fn frontend_choice_errors_say_what_is_missing() {
-    let Some(images_dir) = euroc_images_dir() else {
+    let Some(tmp) = euroc_dataset("frontend-choice", false) else {
         return;
     };
-    let shared = icd_data::dataset::shared_data_dir().unwrap();
-    let tmp = tempdir("frontend-choice");
-    let seq = tmp.join("V1_01_easy");
-    std::fs::create_dir_all(seq.join("mav0/imu0")).unwrap();
-    std::os::unix::fs::symlink(images_dir.join("mav0/cam0"), seq.join("mav0/cam0")).unwrap();
-    std::os::unix::fs::symlink(
-        shared.join("euroc/V1_01_easy/imu0.csv"),
-        seq.join("mav0/imu0/data.csv"),
-    )
-    .unwrap();
-    std::os::unix::fs::symlink(
-        shared.join("euroc/V1_01_easy/groundtruth.txt"),
-        seq.join("groundtruth.txt"),
-    )
-    .unwrap();
     // Images but no features.txt: `--frontend tracks` says so and names the alternative.
     let run = Command::new(env!("CARGO_BIN_EXE_icd-slam"))
         .args([
