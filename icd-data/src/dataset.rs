@@ -10,9 +10,11 @@
 //! Optional in either layout: `images.txt` + `features.txt` (camera frames with feature tracks,
 //! as the simulator writes them), camera images with their calibration ([`cameras`]: EuRoC
 //! `[mav0/]camN/data.csv` + `sensor.yaml`, UZH-FPV `images.txt` or `left_images.txt` /
-//! `right_images.txt` + a Kalibr `camchain-imucam-*.yaml`; loaded as [`Sequence::images`] only
-//! without `features.txt`; an image list whose files are all absent, such as the simulator's,
-//! loads no images and is reported), `calibration.json`
+//! `right_images.txt` + a Kalibr `camchain-imucam-*.yaml`; loaded as [`Sequence::images`],
+//! beside `features.txt` too (a simulated sequence whose images `icd-data render` drew has
+//! both, and the estimator's front-end choice decides which it uses); an image list whose
+//! files are all absent, such as the simulator's placeholders, loads no images, which is
+//! reported when no `features.txt` gives the frames instead), `calibration.json`
 //! ([`SequenceCalibration`]) and `sim.json` (its presence marks the sequence simulated unless
 //! its top-level `"simulated"` is `false`). The sequence name is the directory name, minus
 //! the suffix of a UZH-FPV release archive (`indoor_forward_3_davis_with_gt` →
@@ -252,12 +254,13 @@ fn load_files(files: &SequenceFiles, opts: &ReadOptions) -> Result<(Sequence, Se
         Some(p) => read_calibration(p)?,
         None => SequenceCalibration::default(),
     };
-    // Camera images, unless the sequence has feature tracks (the simulator's: its images.txt
-    // names placeholders, and the frames come from features.txt).
+    // Camera images, validated as strictly beside features.txt as without it: a simulated
+    // sequence with rendered images has both. The simulator's placeholder images.txt (no
+    // listed file exists) is only a problem when no features.txt gives the frames.
     let mut images = None;
     let mut camera_images = Vec::new();
     let mut camera = calibration.camera.clone();
-    if let (None, Some(camera_files)) = (&files.features, &files.camera) {
+    if let Some(camera_files) = &files.camera {
         let fallback = match (&calibration.camera, &files.calibration) {
             (Some(c), Some(p)) => Some((c, p.as_path())),
             _ => None,
@@ -273,6 +276,7 @@ fn load_files(files: &SequenceFiles, opts: &ReadOptions) -> Result<(Sequence, Se
                 camera = camera.or_else(|| Some(found.cam0.calibration.clone()));
                 images = Some(found);
             }
+            cameras::ImagesFound::Absent { .. } if files.features.is_some() => {}
             cameras::ImagesFound::Absent { list, frames } => problems.push(Problem {
                 file: list,
                 line: None,

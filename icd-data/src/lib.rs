@@ -24,8 +24,9 @@
 //! * [`sim`]: the simulator that writes datasets in the UZH-FPV layout (built-in racing laps
 //!   with linear rotor drag and lap-to-lap variation, or splines fitted to real ground truth;
 //!   IMU and camera sensor models), and the identification of its drag and lap-variation
-//!   parameters from the real ground truth ([`sim::identify`]). Everything it writes is
-//!   labelled simulated.
+//!   parameters from the real ground truth ([`sim::identify`]), and an idealised renderer of
+//!   camera images for simulated sequences ([`sim::render`]: a textured room, no blur or
+//!   noise). Everything it writes is labelled simulated.
 //! * [`inspect`]: the read-only `icd-data inspect` report (sequences, rates, gaps, problems and
 //!   repairs; the split only where one applies).
 //! * [`mounting`]: the constant IMU-to-ground-truth-body rotation estimated from the data
@@ -39,7 +40,8 @@
 //! * [`error`]: [`DataError`], whose file errors name the file and, where a line is at fault,
 //!   the line.
 //!
-//! The `icd-data` binary (`synth`, `inspect`, `identify-drag`, `identify-laps`) only parses
+//! The `icd-data` binary (`synth`, `render`, `inspect`, `mounting`, `identify-drag`,
+//! `identify-laps`) only parses
 //! arguments and calls [`sim`] and [`inspect`].
 //!
 //! It must not know about networks, training or estimation: those crates depend on this one,

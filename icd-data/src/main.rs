@@ -1,4 +1,5 @@
-//! `icd-data` command line: `synth` writes a simulated dataset, `inspect` reports on one,
+//! `icd-data` command line: `synth` writes a simulated dataset, `render` draws camera images
+//! for its frames, `inspect` reports on one,
 //! `mounting` estimates an IMU's rotation in its ground truth's body frame.
 //! `identify-drag` / `identify-laps` measure simulator parameters on real ground truth.
 //! The work lives in the library; this file only parses arguments and maps errors to exit codes.
@@ -24,6 +25,9 @@ enum Command {
     /// Load a dataset, validate it and report sequences, rates, gaps, problems and repairs, and
     /// the split where one applies.
     Inspect(icd_data::inspect::InspectArgs),
+    /// Render camera images (SIMULATED, idealised: a textured room, no blur or noise) for the
+    /// frames of simulated sequences, and point their images.txt at them.
+    Render(icd_data::sim::cli::RenderArgs),
     /// Estimate the constant rotation of the IMU in the ground truth's body frame (gyro and
     /// accelerometer against the ground truth), for ground truth of another frame.
     Mounting(icd_data::mounting::MountingArgs),
@@ -39,6 +43,7 @@ fn main() -> ExitCode {
     // (`{:#}`: "context: cause: cause…"), which is where file, line and problem are.
     let result: anyhow::Result<()> = match cli.command {
         Command::Synth(args) => icd_data::sim::cli::run(args).map_err(Into::into),
+        Command::Render(args) => icd_data::sim::cli::run_render(args).map_err(Into::into),
         Command::Inspect(args) => icd_data::inspect::run(args).map_err(Into::into),
         Command::Mounting(args) => icd_data::mounting::run(args).map_err(Into::into),
         Command::IdentifyDrag(args) => {

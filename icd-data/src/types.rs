@@ -185,8 +185,9 @@ pub struct Sequence {
     /// The camera the frames (or cam0's images) come from.
     pub camera: Option<CameraCalibration>,
     /// Camera image files with their calibration, when the sequence has real images (EuRoC
-    /// `mav0/cam0/data.csv`, UZH-FPV `images.txt` / `left_images.txt` with a Kalibr chain), and
-    /// no `features.txt` (a sequence with feature tracks is read from them, images ignored).
+    /// `mav0/cam0/data.csv`, UZH-FPV `images.txt` / `left_images.txt` with a Kalibr chain, or a
+    /// simulated sequence's rendered `img/` with `calibration.json`'s camera). Set beside
+    /// `frames` too when the sequence has both feature tracks and images.
     pub images: Option<CameraImages>,
     pub imu_noise: Option<ImuNoiseDensities>,
     pub source: SequenceSource,

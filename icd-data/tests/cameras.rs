@@ -792,7 +792,7 @@ fn image_list_errors_name_the_list_file_and_line() {
 }
 
 #[test]
-fn simulated_placeholder_images_and_features_load_as_before() {
+fn simulated_placeholder_images_and_features_load_and_images_beside_features_too() {
     let root = TempDir::new("placeholder");
     let dir = root.0.join("seq");
     write_imu_and_gt(&dir, 100.0);
@@ -810,18 +810,30 @@ fn simulated_placeholder_images_and_features_load_as_before() {
     assert!(seq.images.is_none() && seq.frames.is_none());
     assert_eq!(report.problems[0].kind, ProblemKind::ImagesWithoutFeatures);
     assert_eq!(find_camera_images(&dir).unwrap(), None);
-    // With features.txt the frames come from it and image files are not looked at, even
-    // when they exist.
+    // With features.txt the frames come from it, and the placeholders are no problem.
     std::fs::write(
         dir.join("features.txt"),
         "# timestamp feature_id x y u v vx vy\n",
     )
     .unwrap();
-    write_uzh_images(&dir, "images.txt", 0, 10, 100.1);
-    std::fs::remove_file(dir.join("img/image_0_3.png")).unwrap();
-    let seq = load_sequence(&dir).unwrap();
+    let (seq, report) = load_sequence_report(&dir, &ReadOptions::default()).unwrap();
     assert_eq!(seq.frames.as_ref().unwrap().len(), 10);
     assert!(seq.images.is_none() && seq.camera.is_none());
+    assert!(report.problems.is_empty(), "{:?}", report.problems);
+    // Images that exist beside features.txt (a rendered simulated sequence) are loaded too,
+    // and validated as strictly as without it.
+    write_uzh_images(&dir, "images.txt", 0, 10, 100.1);
+    let seq = load_sequence(&dir).unwrap();
+    assert_eq!(seq.frames.as_ref().unwrap().len(), 10);
+    let images = seq.images.as_ref().expect("images beside features.txt");
+    assert_eq!(images.cam0.frames.len(), 10);
+    assert_eq!(seq.camera.as_ref(), Some(&images.cam0.calibration));
+    std::fs::remove_file(dir.join("img/image_0_3.png")).unwrap();
+    let e = load_sequence(&dir).unwrap_err().to_string();
+    assert!(
+        e.contains("image_0_3.png") && e.contains("does not exist"),
+        "{e}"
+    );
 }
 
 #[test]

@@ -522,3 +522,166 @@ mod tests {
         std::fs::remove_dir_all(dir).unwrap();
     }
 }
+
+/// Arguments of `icd-data render`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct RenderArgs {
+    /// A simulated dataset (sequence directories with sim.json, as `synth --out` wrote), or
+    /// one simulated sequence directory.
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Only these sequences (comma-separated names).
+    #[arg(long, value_delimiter = ',')]
+    pub sequences: Option<Vec<String>>,
+    /// Texture seed (default: the `--config` file's `seed`, else each sequence's sim.json seed).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// TOML file with renderer settings (any subset of render.json's `config` object).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Worker threads rendering frames (default: available cores).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+}
+
+/// The simulated sequence directories `--data` names, sorted, filtered by `--sequences`.
+fn render_targets(args: &RenderArgs) -> Result<Vec<PathBuf>, DataError> {
+    let data = &args.data;
+    let mut found: Vec<(String, PathBuf)> = Vec::new();
+    if data.join("sim.json").is_file() {
+        let name = data
+            .canonicalize()
+            .ok()
+            .and_then(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()))
+            .unwrap_or_default();
+        found.push((name, data.clone()));
+    } else {
+        let entries = std::fs::read_dir(data).map_err(|e| DataError::io(data, e))?;
+        for e in entries {
+            let e = e.map_err(|e| DataError::io(data, e))?;
+            if e.path().join("sim.json").is_file() {
+                found.push((e.file_name().to_string_lossy().into_owned(), e.path()));
+            }
+        }
+        found.sort();
+    }
+    if found.is_empty() {
+        return Err(DataError::Layout {
+            path: data.clone(),
+            message: "holds no simulated sequence (no sim.json in it or its sub-directories)"
+                .into(),
+        });
+    }
+    if let Some(wanted) = &args.sequences {
+        for w in wanted {
+            if !found.iter().any(|(n, _)| n == w) {
+                let names: Vec<&str> = found.iter().map(|(n, _)| n.as_str()).collect();
+                return Err(DataError::Layout {
+                    path: data.clone(),
+                    message: format!("no simulated sequence {w:?}; found: {}", names.join(", ")),
+                });
+            }
+        }
+        found.retain(|(n, _)| wanted.contains(n));
+    }
+    Ok(found.into_iter().map(|(_, p)| p).collect())
+}
+
+/// The `seed` of a sequence's sim.json, if it has one.
+fn sim_json_seed(dir: &std::path::Path) -> Option<u64> {
+    let text = std::fs::read_to_string(dir.join("sim.json")).ok()?;
+    serde_json::from_str::<serde_json::Value>(&text)
+        .ok()?
+        .get("seed")?
+        .as_u64()
+}
+
+/// Runs `icd-data render`: renders the camera images of each simulated sequence.
+pub fn run_render(args: RenderArgs) -> Result<(), DataError> {
+    use super::render::{RenderConfig, render_sequence_images};
+    let (config, config_sets_seed) = match &args.config {
+        Some(p) => {
+            let text = std::fs::read_to_string(p).map_err(|e| DataError::io(p, e))?;
+            let bad = |e: toml::de::Error| {
+                DataError::Config(format!("{}: invalid renderer config: {e}", p.display()))
+            };
+            let table: toml::Table = toml::from_str(&text).map_err(bad)?;
+            let sets_seed = table.contains_key("seed");
+            (
+                toml::from_str::<RenderConfig>(&text).map_err(bad)?,
+                sets_seed,
+            )
+        }
+        None => (RenderConfig::default(), false),
+    };
+    config.validate()?;
+    let targets = render_targets(&args)?;
+    let jobs = jobs_or_cores(args.jobs);
+    let started = std::time::Instant::now();
+    let mut total_frames = 0usize;
+    for (k, dir) in targets.iter().enumerate() {
+        let mut cfg = config.clone();
+        cfg.seed = match args.seed {
+            Some(s) => s,
+            None if config_sets_seed => config.seed,
+            None => sim_json_seed(dir).unwrap_or(config.seed),
+        };
+        let bar = indicatif::ProgressBar::new(0);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{prefix} [{bar:40}] {pos}/{len} frames, {per_sec}, eta {eta}",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+            .progress_chars("=> "),
+        );
+        bar.set_prefix(format!(
+            "render [{}/{}] {}",
+            k + 1,
+            targets.len(),
+            dir.display()
+        ));
+        let progress = |done: usize, total: usize| {
+            bar.set_length(total as u64);
+            bar.set_position(done as u64);
+        };
+        let summary = render_sequence_images(dir, &cfg, jobs, &progress);
+        bar.finish_and_clear();
+        let s = summary?;
+        total_frames += s.frames;
+        eprintln!(
+            "render [{}/{}] {}: {} SIMULATED frames (texture seed {}) in {:.1} s + {:.1} s for the room; {:.1} ms render + {:.1} ms PNG write per frame on one core, {} threads{}{}",
+            k + 1,
+            targets.len(),
+            s.name,
+            s.frames,
+            s.texture_seed,
+            s.frames_s,
+            s.scene_s,
+            s.render_ms_per_frame,
+            s.write_ms_per_frame,
+            s.jobs,
+            if s.frames_outside_groundtruth > 0 {
+                format!(
+                    "; {} frames outside the ground truth (rendered at its nearest end)",
+                    s.frames_outside_groundtruth
+                )
+            } else {
+                String::new()
+            },
+            if s.frames_outside_room > 0 {
+                format!(
+                    "; {} frames with the camera outside the room (mid-grey)",
+                    s.frames_outside_room
+                )
+            } else {
+                String::new()
+            }
+        );
+    }
+    eprintln!(
+        "render: {} sequences, {total_frames} frames in {:.1} s",
+        targets.len(),
+        started.elapsed().as_secs_f64()
+    );
+    Ok(())
+}

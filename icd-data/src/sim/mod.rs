@@ -9,12 +9,14 @@
 //! cargo run --release -p icd-data -- synth --out DIR --trajectories ../shared/data/uzh-fpv-gt
 //! #   [--seed N] [--ideal] [--config sim.toml] [--sequences a,b] [--blackout 10:15]
 //! #   [--degradation K] [--jobs N]
+//! cargo run --release -p icd-data -- render --data DIR [--sequences a,b] [--seed N]  # camera images
 //! ```
 //!
 //! Files per sequence (see [`synth`]): `imu.txt` (1000 Hz), `groundtruth.txt` (500 Hz, v3),
 //! `groundtruth_state.txt` (true velocity and IMU biases), `images.txt` (frame times; no image
-//! files exist), `features.txt` (VINS front-end tracks), `calibration.json`, `sim.json`; and
-//! `DIR/normalization.json` (training-window statistics of the paper split).
+//! files exist until `render` draws them, see [`render`]), `features.txt` (VINS front-end
+//! tracks), `calibration.json`, `sim.json`; and `DIR/normalization.json` (training-window
+//! statistics of the paper split).
 //!
 //! Frames and conventions:
 //! * world z up; the accelerometer reads +g at rest; orientation = `R_world_body`;
@@ -42,7 +44,8 @@
 //! Modules: [`trajectory`] (the kinematic interface), [`racing`] (built-in laps, differential
 //! flatness with rotor drag, lap variation), [`identify`] (drag and lap-spread measurement on
 //! real ground truth and on simulated datasets), [`spline`] (C² position and SO(3) cumulative B-splines fitted to ground truth),
-//! [`imu_model`], [`camera`] (projection, landmark map, tracker emulation), [`synth`], [`cli`].
+//! [`imu_model`], [`camera`] (projection, landmark map, tracker emulation), [`synth`],
+//! [`render`] (camera images of a textured room for a simulated sequence), [`cli`].
 
 // `!(x > 0.0)` is deliberate throughout: it also rejects NaN, which `x <= 0.0` would let pass.
 // Index loops mirror the formulas (basis index j of control i + j) and read better than zips.
@@ -53,6 +56,7 @@ pub mod cli;
 pub mod identify;
 pub mod imu_model;
 pub mod racing;
+pub mod render;
 pub mod spline;
 pub mod synth;
 pub mod trajectory;

@@ -271,7 +271,7 @@ enum Stream {
 }
 
 /// FNV-1a: a hash of the sequence name that is stable across Rust versions and platforms.
-fn fnv1a(s: &str) -> u64 {
+pub(crate) fn fnv1a(s: &str) -> u64 {
     s.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
         (h ^ b as u64).wrapping_mul(0x0100_0000_01b3)
     })

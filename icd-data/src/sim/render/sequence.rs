@@ -1,0 +1,327 @@
+//! Rendering the images of a simulated sequence directory (SIMULATED): one PNG per frame of
+//! `images.txt`, the list rewritten to name them, and `render.json` (see the parent module).
+//!
+//! Only directories written by `icd-data synth` (a `sim.json` saying `"simulated": true`) are
+//! rendered into: a real recording's `images.txt` is never rewritten.
+
+use super::RenderConfig;
+use super::frame::{CameraRays, accumulate_frame, finish_frame};
+use super::scene::{Face, Patch, PlaneWave, Room, RoomScene};
+use crate::dataset::{CALIBRATION_FILE, read_calibration, read_groundtruth, sequence_name};
+use crate::error::{DataError, Result};
+use crate::formats::{SIMULATED_BANNER, uzh, write_atomic};
+use crate::image::GrayImage;
+use crate::sim::synth::fnv1a;
+use crate::types::interpolate_pose;
+use nalgebra::Vector3;
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+/// The render record written beside `sim.json`.
+pub const RENDER_JSON: &str = "render.json";
+
+/// Directory of the rendered frames, relative to the sequence directory.
+pub const IMAGE_DIR: &str = "img";
+
+/// What [`render_sequence_images`] did.
+#[derive(Debug, Clone, Serialize)]
+pub struct RenderSummary {
+    pub name: String,
+    pub dir: PathBuf,
+    pub frames: usize,
+    /// Frames whose time (plus the clock offset) falls outside the ground truth: rendered at
+    /// the nearest ground-truth end.
+    pub frames_outside_groundtruth: usize,
+    /// Frames whose camera was not inside the room (uniform mid-grey images).
+    pub frames_outside_room: usize,
+    pub texture_seed: u64,
+    /// Wall time to build the room's textures and lift the camera's rays \[s\].
+    pub scene_s: f64,
+    /// Wall time to render, encode and write every frame \[s\].
+    pub frames_s: f64,
+    /// Render time alone per frame, summed over the workers \[ms\] (one core's cost).
+    pub render_ms_per_frame: f64,
+    /// Encode and write time per frame, summed over the workers \[ms\].
+    pub write_ms_per_frame: f64,
+    pub jobs: usize,
+}
+
+#[derive(Serialize)]
+struct FaceRecord<'a> {
+    face: Face,
+    size_m: (f64, f64),
+    texel_m: f64,
+    raster_levels: usize,
+    waves: &'a [PlaneWave],
+    patches: &'a [Patch],
+    patch_edge_m: f64,
+}
+
+#[derive(Serialize)]
+struct RenderRecord<'a> {
+    simulated: bool,
+    generator: String,
+    sequence: &'a str,
+    description: &'static str,
+    config: &'a RenderConfig,
+    texture_seed: u64,
+    randomness: &'static str,
+    camera_pose: &'static str,
+    room: Room,
+    faces: Vec<FaceRecord<'a>>,
+    frames: usize,
+    frames_outside_groundtruth: usize,
+    frames_outside_room: usize,
+    images: String,
+}
+
+/// The sequence name `sim.json` gives (else the directory's); refuses a directory that is not
+/// simulated.
+fn simulated_name(dir: &Path) -> Result<String> {
+    let path = dir.join("sim.json");
+    if !path.is_file() {
+        return Err(DataError::Layout {
+            path: dir.to_path_buf(),
+            message: "has no sim.json: not a simulated sequence; refusing to render into it".into(),
+        });
+    }
+    let text = std::fs::read_to_string(&path).map_err(|e| DataError::io(&path, e))?;
+    let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| DataError::Parse {
+        path: path.clone(),
+        line: e.line(),
+        message: format!("not valid JSON: {e}"),
+    })?;
+    if v.get("simulated") != Some(&serde_json::Value::Bool(true)) {
+        return Err(DataError::Layout {
+            path,
+            message: "does not say \"simulated\": true; refusing to render into its sequence"
+                .into(),
+        });
+    }
+    let dir_name = dir
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .or_else(|| {
+            dir.canonicalize()
+                .ok()?
+                .file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+        })
+        .unwrap_or_default();
+    Ok(v.get("sequence")
+        .and_then(|s| s.as_str())
+        .map(str::to_string)
+        .unwrap_or_else(|| sequence_name(&dir_name)))
+}
+
+/// The texture seed of a sequence: `seed XOR FNV-1a(name)`, as `synth`'s random streams.
+pub fn texture_seed(seed: u64, sequence: &str) -> u64 {
+    seed ^ fnv1a(sequence)
+}
+
+/// 8-bit grayscale PNG bytes of an image.
+pub fn encode_png(image: &GrayImage, path_for_errors: &Path) -> Result<Vec<u8>> {
+    let err = |e: png::EncodingError| DataError::Layout {
+        path: path_for_errors.to_path_buf(),
+        message: format!("cannot encode PNG: {e}"),
+    };
+    let mut out = Vec::with_capacity(image.data.len());
+    {
+        let mut encoder = png::Encoder::new(&mut out, image.width as u32, image.height as u32);
+        encoder.set_color(png::ColorType::Grayscale);
+        encoder.set_depth(png::BitDepth::Eight);
+        let mut writer = encoder.write_header().map_err(err)?;
+        writer.write_image_data(&image.data).map_err(err)?;
+        writer.finish().map_err(err)?;
+    }
+    Ok(out)
+}
+
+/// The comment lines of the old `images.txt` worth keeping (the sequence line), without the
+/// banner, the placeholder note, an earlier render note and the column header.
+fn kept_comments(images_txt: &Path) -> Result<Vec<String>> {
+    let text = std::fs::read_to_string(images_txt).map_err(|e| DataError::io(images_txt, e))?;
+    Ok(text
+        .lines()
+        .take_while(|l| l.starts_with('#'))
+        .filter(|l| {
+            *l != SIMULATED_BANNER
+                && !l.starts_with("# no image files exist")
+                && !l.starts_with("# images rendered")
+                && !l.starts_with("# id timestamp")
+        })
+        .map(str::to_string)
+        .collect())
+}
+
+/// Renders one PNG per frame of the simulated sequence in `dir` (written by `icd-data
+/// synth`), rewrites its `images.txt` to name them and writes `render.json`. `jobs` worker
+/// threads render frames in parallel; `progress(done, total)` is called after each frame.
+/// Every file is written atomically, and `images.txt` only after every image exists.
+pub fn render_sequence_images(
+    dir: &Path,
+    config: &RenderConfig,
+    jobs: usize,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<RenderSummary> {
+    config.validate()?;
+    let name = simulated_name(dir)?;
+    let calibration_path = dir.join(CALIBRATION_FILE);
+    let camera = read_calibration(&calibration_path)?
+        .camera
+        .ok_or_else(|| DataError::Layout {
+            path: calibration_path.clone(),
+            message: "has no camera: nothing to render".into(),
+        })?;
+    let groundtruth = read_groundtruth(&dir.join("groundtruth.txt"))?;
+    let (Some(first), Some(last)) = (groundtruth.first(), groundtruth.last()) else {
+        return Err(DataError::Layout {
+            path: dir.join("groundtruth.txt"),
+            message: "has no poses: the camera cannot be placed".into(),
+        });
+    };
+    let (t_first, t_last) = (first.t_s, last.t_s);
+    let images_txt = dir.join("images.txt");
+    let frames = uzh::read_images(&images_txt)?.data;
+    let comments = kept_comments(&images_txt)?;
+
+    let started = std::time::Instant::now();
+    let mut lo = Vector3::repeat(f64::INFINITY);
+    let mut hi = Vector3::repeat(f64::NEG_INFINITY);
+    for p in &groundtruth {
+        lo = lo.inf(&p.position_m);
+        hi = hi.sup(&p.position_m);
+    }
+    let seed = texture_seed(config.seed, &name);
+    let scene = RoomScene::new(&lo, &hi, config, seed)?;
+    let rays = CameraRays::new(&camera, config.supersampling)?;
+    let scene_s = started.elapsed().as_secs_f64();
+
+    let t_imu_cam = camera.imu_from_cam();
+    let shift = camera.timeshift_cam_imu_s;
+    let names: Vec<String> = (0..frames.len())
+        .map(|i| format!("{IMAGE_DIR}/frame_{i:06}.png"))
+        .collect();
+    let outside_gt = AtomicUsize::new(0);
+    let outside_room = AtomicUsize::new(0);
+    let next = AtomicUsize::new(0);
+    let done = AtomicUsize::new(0);
+    let render_ns = AtomicUsize::new(0);
+    let write_ns = AtomicUsize::new(0);
+    let first_error: Mutex<Option<DataError>> = Mutex::new(None);
+    let workers = jobs.clamp(1, frames.len().max(1));
+    let frames_started = std::time::Instant::now();
+    std::thread::scope(|scope| {
+        for _ in 0..workers {
+            scope.spawn(|| {
+                let mut acc = vec![0.0f32; rays.width() * rays.height()];
+                loop {
+                    let i = next.fetch_add(1, Ordering::SeqCst);
+                    if i >= frames.len() {
+                        break;
+                    }
+                    if first_error.lock().map(|e| e.is_some()).unwrap_or(true) {
+                        break;
+                    }
+                    let t0 = std::time::Instant::now();
+                    // t_imu = t_cam + timeshift_cam_imu (Kalibr); clamped to the ground truth.
+                    let t = frames[i].t_s + shift;
+                    if !(t >= t_first && t <= t_last) {
+                        outside_gt.fetch_add(1, Ordering::Relaxed);
+                    }
+                    let t = t.clamp(t_first, t_last);
+                    let pose = interpolate_pose(&groundtruth, t).unwrap_or(*last);
+                    let t_world_cam = pose.isometry() * t_imu_cam;
+                    acc.iter_mut().for_each(|a| *a = 0.0);
+                    if !accumulate_frame(&scene, &rays, &t_world_cam, 1.0, &mut acc) {
+                        outside_room.fetch_add(1, Ordering::Relaxed);
+                    }
+                    let image = finish_frame(&acc, rays.width(), rays.height())
+                        .expect("one value per pixel");
+                    let t1 = std::time::Instant::now();
+                    let path = dir.join(&names[i]);
+                    let r = encode_png(&image, &path).and_then(|b| write_atomic(&path, &b));
+                    let t2 = std::time::Instant::now();
+                    render_ns.fetch_add((t1 - t0).as_nanos() as usize, Ordering::Relaxed);
+                    write_ns.fetch_add((t2 - t1).as_nanos() as usize, Ordering::Relaxed);
+                    if let Err(e) = r {
+                        if let Ok(mut slot) = first_error.lock() {
+                            slot.get_or_insert(e);
+                        }
+                        break;
+                    }
+                    progress(done.fetch_add(1, Ordering::SeqCst) + 1, frames.len());
+                }
+            });
+        }
+    });
+    if let Some(e) = first_error.into_inner().ok().flatten() {
+        return Err(e);
+    }
+    let frames_s = frames_started.elapsed().as_secs_f64();
+
+    let times: Vec<f64> = frames.iter().map(|f| f.t_s).collect();
+    let note = format!(
+        "# images rendered by icd-data render (SIMULATED): an idealised textured room, texture seed {seed}; no motion blur, no noise, no exposure model; see {RENDER_JSON}"
+    );
+    let mut header: Vec<&str> = vec![SIMULATED_BANNER];
+    header.extend(comments.iter().map(String::as_str));
+    header.push(&note);
+    uzh::write_images(&images_txt, &times, &names, &header)?;
+
+    let (n_gt, n_room) = (
+        outside_gt.load(Ordering::SeqCst),
+        outside_room.load(Ordering::SeqCst),
+    );
+    let record = RenderRecord {
+        simulated: true,
+        generator: format!("icd-data {} renderer", env!("CARGO_PKG_VERSION")),
+        sequence: &name,
+        description: "SIMULATED camera images: an idealised render of a textured box room around the ground-truth trajectory (plane-wave textures and soft-edged rectangles per face, mip-mapped, n×n rays per pixel); no motion blur, no noise, no exposure or vignetting model",
+        config,
+        texture_seed: seed,
+        randomness: "each face's texture: ChaCha8Rng seeded with texture_seed = config.seed XOR FNV-1a(sequence name), stream 16 + face index (x_min, x_max, y_min, y_max, floor, ceiling)",
+        camera_pose: "T_world_cam = T_world_imu(t_cam + timeshift_cam_imu) × T_imu_cam: groundtruth.txt interpolated (linear position, slerp orientation), calibration.json's camera; frames inside a blackout are rendered too (the estimator applies blackouts)",
+        room: scene.room,
+        faces: scene
+            .faces
+            .iter()
+            .map(|f| FaceRecord {
+                face: f.face,
+                size_m: f.size_m,
+                texel_m: f.texel_m(),
+                raster_levels: f.levels(),
+                waves: &f.waves,
+                patches: &f.patches,
+                patch_edge_m: f.patch_edge_m,
+            })
+            .collect(),
+        frames: frames.len(),
+        frames_outside_groundtruth: n_gt,
+        frames_outside_room: n_room,
+        images: format!(
+            "{IMAGE_DIR}/frame_NNNNNN.png, one per images.txt line (NNNNNN = line index), {}x{} 8-bit gray",
+            camera.width_px, camera.height_px
+        ),
+    };
+    let json = serde_json::to_string_pretty(&record)
+        .map_err(|e| DataError::Config(format!("{RENDER_JSON}: {e}")))?;
+    write_atomic(&dir.join(RENDER_JSON), format!("{json}\n").as_bytes())?;
+
+    let n = frames.len().max(1) as f64;
+    Ok(RenderSummary {
+        name,
+        dir: dir.to_path_buf(),
+        frames: frames.len(),
+        frames_outside_groundtruth: n_gt,
+        frames_outside_room: n_room,
+        texture_seed: seed,
+        scene_s,
+        frames_s,
+        render_ms_per_frame: render_ns.load(Ordering::SeqCst) as f64 / n / 1e6,
+        write_ms_per_frame: write_ns.load(Ordering::SeqCst) as f64 / n / 1e6,
+        jobs: workers,
+    })
+}
