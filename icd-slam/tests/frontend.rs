@@ -717,3 +717,68 @@ fn undistortion_round_trips_with_the_published_calibration_files() {
         assert!(worst <= 1e-3, "{name}: {worst} px");
     }
 }
+
+/// The first 10 s of the built-in racing laps of indoor_forward_9 (SIMULATED: the simulator's
+/// IMU and camera model), its images rendered in a textured room.
+fn rendered_sequence(root: &std::path::Path) -> PathBuf {
+    use icd_data::sim::racing::sequence_spec;
+    use icd_data::sim::synth::{Sensors, SimConfig, SimRun, simulate_builtin, write_sequence};
+    let mut spec = *sequence_spec("indoor_forward_9").unwrap();
+    spec.duration_s = 10.0;
+    let config = SimConfig::default();
+    let run = SimRun {
+        seed: 11,
+        config: &config,
+        sensors: Sensors::Modelled,
+    };
+    let seq = simulate_builtin(&spec, &run).unwrap();
+    let dir = root.join("indoor_forward_9");
+    write_sequence(&dir, &seq).unwrap();
+    let render = icd_data::sim::render::RenderConfig::default();
+    icd_data::sim::render::render_sequence_images(&dir, &render, 2, &|_, _| {}).unwrap();
+    dir
+}
+
+#[test]
+fn the_estimator_runs_from_rendered_images_faster_than_real_time() {
+    let root = tempdir("frontend-rendered");
+    let dir = rendered_sequence(&root);
+    let out = root.join("run/images.tum");
+    let started = std::time::Instant::now();
+    let run = Command::new(env!("CARGO_BIN_EXE_icd-slam"))
+        .args([
+            "--data",
+            root.to_str().unwrap(),
+            "--sequence",
+            "indoor_forward_9",
+        ])
+        .args(["--frontend", "images", "--deterministic", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let wall_s = started.elapsed().as_secs_f64();
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(run.status.success(), "{stderr}");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.with_extension("json")).unwrap())
+            .unwrap();
+    assert_eq!(summary["frontend"]["input"], "images");
+    let features = summary["frontend"]["mean_features_per_frame"]
+        .as_f64()
+        .unwrap();
+    let ape = summary["ape"]["mean"].as_f64().unwrap();
+    let span = {
+        let seq = icd_data::dataset::load_sequence(&dir).unwrap();
+        seq.imu.last().unwrap().t_s - seq.imu.first().unwrap().t_s
+    };
+    eprintln!(
+        "{stderr}images → tracks → estimator: {span:.1} s of data in {wall_s:.2} s ({:.1}× real time, the binary's start and loading included), {features:.0} features per frame, APE mean {ape:.3} m",
+        span / wall_s
+    );
+    assert!(features >= 100.0, "{features} features per frame");
+    // Measured 0.397 m (deterministic solver, fixed seeds); the full 28.8-s sequence gives
+    // 0.189 m from the images (BENCHMARKS.md).
+    assert!(ape < 0.6, "APE mean {ape} m");
+    // A debug or loaded machine may be slower; real time is the requirement.
+    assert!(wall_s < span, "{wall_s} s for {span} s of data");
+}
