@@ -254,51 +254,11 @@ fn load_files(files: &SequenceFiles, opts: &ReadOptions) -> Result<(Sequence, Se
         Some(p) => read_calibration(p)?,
         None => SequenceCalibration::default(),
     };
-    // Camera images, validated as strictly beside features.txt as without it: a simulated
-    // sequence with rendered images has both. The simulator's placeholder images.txt (no
-    // listed file exists) is only a problem when no features.txt gives the frames.
-    let mut images = None;
-    let mut camera_images = Vec::new();
-    let mut camera = calibration.camera.clone();
-    if let Some(camera_files) = &files.camera {
-        let fallback = match (&calibration.camera, &files.calibration) {
-            (Some(c), Some(p)) => Some((c, p.as_path())),
-            _ => None,
-        };
-        match cameras::load_camera_images(camera_files, fallback)? {
-            cameras::ImagesFound::Loaded {
-                images: found,
-                reports,
-                problems: found_problems,
-            } => {
-                problems.extend(found_problems);
-                camera_images = reports;
-                camera = camera.or_else(|| Some(found.cam0.calibration.clone()));
-                images = Some(found);
-            }
-            cameras::ImagesFound::Absent { .. } if files.features.is_some() => {}
-            cameras::ImagesFound::Absent { list, frames } => problems.push(Problem {
-                file: list,
-                line: None,
-                kind: ProblemKind::ImagesWithoutFeatures,
-                message: format!(
-                    "{frames} image frames but no features.txt, and none of the listed image files exists: no camera frames or images loaded"
-                ),
-            }),
-            cameras::ImagesFound::Uncalibrated {
-                list,
-                frames,
-                looked_for,
-            } => problems.push(Problem {
-                file: list,
-                line: None,
-                kind: ProblemKind::ImagesWithoutCalibration,
-                message: format!(
-                    "{frames} images but no camera calibration (looked for {looked_for}): images not loaded"
-                ),
-            }),
-        }
-    }
+    let LoadedImages {
+        images,
+        reports: camera_images,
+        camera,
+    } = load_images(files, &calibration, &mut problems)?;
     let simulated = match &files.sim_json {
         Some(p) => read_simulated_flag(p)?,
         None => false,
@@ -358,6 +318,70 @@ fn load_files(files: &SequenceFiles, opts: &ReadOptions) -> Result<(Sequence, Se
         problems,
     };
     Ok((sequence, report))
+}
+
+/// A sequence's camera images and the camera it ends with (`calibration.json`'s, else cam0's).
+struct LoadedImages {
+    images: Option<crate::CameraImages>,
+    reports: Vec<cameras::ImageStreamReport>,
+    camera: Option<crate::CameraCalibration>,
+}
+
+/// Camera images, validated as strictly beside features.txt as without it: a simulated
+/// sequence with rendered images has both. The simulator's placeholder images.txt (no listed
+/// file exists) is only a problem when no features.txt gives the frames.
+fn load_images(
+    files: &SequenceFiles,
+    calibration: &SequenceCalibration,
+    problems: &mut Vec<Problem>,
+) -> Result<LoadedImages> {
+    let mut images = None;
+    let mut camera_images = Vec::new();
+    let mut camera = calibration.camera.clone();
+    if let Some(camera_files) = &files.camera {
+        let fallback = match (&calibration.camera, &files.calibration) {
+            (Some(c), Some(p)) => Some((c, p.as_path())),
+            _ => None,
+        };
+        match cameras::load_camera_images(camera_files, fallback)? {
+            cameras::ImagesFound::Loaded {
+                images: found,
+                reports,
+                problems: found_problems,
+            } => {
+                problems.extend(found_problems);
+                camera_images = reports;
+                camera = camera.or_else(|| Some(found.cam0.calibration.clone()));
+                images = Some(found);
+            }
+            cameras::ImagesFound::Absent { .. } if files.features.is_some() => {}
+            cameras::ImagesFound::Absent { list, frames } => problems.push(Problem {
+                file: list,
+                line: None,
+                kind: ProblemKind::ImagesWithoutFeatures,
+                message: format!(
+                    "{frames} image frames but no features.txt, and none of the listed image files exists: no camera frames or images loaded"
+                ),
+            }),
+            cameras::ImagesFound::Uncalibrated {
+                list,
+                frames,
+                looked_for,
+            } => problems.push(Problem {
+                file: list,
+                line: None,
+                kind: ProblemKind::ImagesWithoutCalibration,
+                message: format!(
+                    "{frames} images but no camera calibration (looked for {looked_for}): images not loaded"
+                ),
+            }),
+        }
+    }
+    Ok(LoadedImages {
+        images,
+        reports: camera_images,
+        camera,
+    })
 }
 
 /// The sequence name of a directory: its name, with the suffix of a UZH-FPV release archive

@@ -781,4 +781,36 @@ fn the_estimator_runs_from_rendered_images_faster_than_real_time() {
     assert!(ape < 0.6, "APE mean {ape} m");
     // A debug or loaded machine may be slower; real time is the requirement.
     assert!(wall_s < span, "{wall_s} s for {span} s of data");
+
+    // VINS's `rejectWithF` on the same images: a static, rigid scene has no outliers to reject,
+    // so the RANSAC on F must keep nearly every track (and a frame pair without translation,
+    // which determines no F, keeps them all).
+    let seq = icd_data::dataset::load_sequence(&dir).unwrap();
+    let images = seq.images.as_ref().unwrap();
+    let plain = track_stream(images, &seq.imu, &TrackerConfig::default()).unwrap();
+    let with_f = TrackerConfig {
+        reject_with_f: true,
+        ..TrackerConfig::default()
+    };
+    let ransac = track_stream(images, &seq.imu, &with_f).unwrap();
+    let continued = |frames: &[icd_data::CameraFrame]| {
+        let mut kept = 0usize;
+        for w in frames.windows(2) {
+            let before: std::collections::HashSet<u64> =
+                w[0].features.iter().map(|o| o.id).collect();
+            kept += w[1]
+                .features
+                .iter()
+                .filter(|o| before.contains(&o.id))
+                .count();
+        }
+        kept
+    };
+    let (a, b) = (continued(&plain.frames), continued(&ransac.frames));
+    eprintln!("tracks continued frame to frame: {a} without, {b} with rejectWithF");
+    assert!(
+        b as f64 >= 0.97 * a as f64,
+        "rejectWithF dropped too many: {b} of {a}"
+    );
+    assert!(b <= a);
 }

@@ -87,7 +87,7 @@ pub fn draw_tracks(req: &TracksRequest) -> Result<usize> {
     let t_rel = frames[k].t_s - frames[0].t_s;
     let settings = match &report.tracker {
         Some(t) => format!(
-            "tracked from the images: max {} features, min distance {:.0} px, CLAHE {}, forward–backward ≤ {} px",
+            "tracked from the images (≤ {} features, {:.0}-px spacing, CLAHE {}, forward–backward ≤ {} px)",
             t.max_features,
             t.min_distance_px(camera.width_px as usize),
             if t.equalize { "on" } else { "off" },
@@ -102,7 +102,7 @@ pub fn draw_tracks(req: &TracksRequest) -> Result<usize> {
             frames.len()
         ),
         subtitle: format!(
-            "t = {t_rel:.2} s, {} points; lines: motion since the previous frame; {settings}",
+            "t = {t_rel:.2} s, {} points, {settings}; lines: motion since the previous frame",
             points.len()
         ),
         simulated: seq.source.simulated,

@@ -55,11 +55,12 @@ pub fn plot_frame_tracks(path: &Path, fig: &TracksFigure) -> Result<()> {
             img.width, img.height, fig.width_px, fig.height_px
         )));
     }
-    // About 1500 px wide whatever the camera, so a 346-px Davis frame is readable.
-    let scale = (1500.0 / fig.width_px as f64).clamp(1.0, 4.0);
-    let plot_w = (fig.width_px as f64 * scale).round() as u32;
-    let plot_h = (fig.height_px as f64 * scale).round() as u32;
-    let size = (plot_w + Y_LABEL_AREA + 40, plot_h + 330);
+    // 1700 px wide whatever the camera, so a 346-px Davis frame is readable and the subtitle
+    // fits; the plot keeps the image's aspect (square pixels).
+    const WIDTH_PX: u32 = 1700;
+    let plot_w = (WIDTH_PX - Y_LABEL_AREA - 70) as f64;
+    let plot_h = (fig.height_px as f64 * plot_w / fig.width_px as f64).round() as u32;
+    let size = (WIDTH_PX, plot_h + 330);
     render(path, size, |root| draw(root, fig))
 }
 

@@ -314,7 +314,8 @@ impl ListRead {
         // The stream's timing describes the images that remain (the gap and rate problems of
         // the cut part were reported when the list was read).
         let lines: Vec<usize> = self.entries.iter().map(|(_, l)| *l).collect();
-        self.stats = crate::formats::validate::stream_stats(&self.file.list, &self.times(), &lines).0;
+        self.stats =
+            crate::formats::validate::stream_stats(&self.file.list, &self.times(), &lines).0;
         Ok(Some(problem))
     }
 

@@ -26,6 +26,10 @@
 use crate::error::{DataError, Result};
 use std::path::{Path, PathBuf};
 
+/// A flow map's opening brace (this reader rejects flow maps). Named, so brace-matching tools
+/// that read the source as text are not misled by a brace in a character literal.
+const FLOW_MAP_OPEN: u8 = 0x7b;
+
 /// One parsed value and the line it starts on.
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) struct Node {
@@ -443,7 +447,7 @@ impl Parser {
     fn inline(&self, logical: usize, text: &str, at: usize) -> Result<Node> {
         let l = &self.lines[logical];
         let line = l.line_at(at);
-        if text.starts_with('{') {
+        if text.starts_with(FLOW_MAP_OPEN as char) {
             return Err(self.error(
                 line,
                 "flow maps `{…}` are not supported: write the map in block style, one key per line",
@@ -514,7 +518,7 @@ impl Parser {
                         Some(_) => {}
                         None if b == b'\'' || b == b'"' => quote = Some(b),
                         None if b == b',' || b == b']' => break,
-                        None if b == b'[' || b == b'{' => {
+                        None if b == b'[' || b == FLOW_MAP_OPEN => {
                             return Err(self
                                 .error(item_line, "unexpected `[` or `{` inside a list element"));
                         }
@@ -560,7 +564,7 @@ fn split_key(text: &str) -> Option<(String, &str, usize)> {
             Some(q) if b == q => quote = None,
             Some(_) => {}
             None if (b == b'\'' || b == b'"') && i == 0 => quote = Some(b),
-            None if b == b'[' || b == b'{' => return None,
+            None if b == b'[' || b == FLOW_MAP_OPEN => return None,
             None if b == b':' && (i + 1 == bytes.len() || bytes[i + 1] == b' ') => {
                 let key = scalar(text[..i].trim()).ok()?;
                 if key.is_empty() {

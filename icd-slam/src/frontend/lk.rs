@@ -252,9 +252,7 @@ fn previous_window(
     let stride = ws.stride;
     let (w, h) = (pl.image.width, pl.image.height);
     let p0 = [prev_pt[0] - half, prev_pt[1] - half];
-    let Some((ix, iy)) = corner(p0, win, w, h) else {
-        return None;
-    };
+    let (ix, iy) = corner(p0, win, w, h)?;
     let wt = weights(p0[0] - ix as f32, p0[1] - iy as f32);
 
     // Previous window: intensities and derivatives, and the gradient matrix sums.

@@ -74,7 +74,7 @@ pub(crate) fn add_estimator_runs(
             icd_slam::frontend::FrontendChoice::Tracks =>
                 "from each sequence's `features.txt` (`--frontend tracks`)",
             icd_slam::frontend::FrontendChoice::Images =>
-                "**tracked from each sequence's camera images** by icd-slam's VINS-style front-end (`--frontend images`: CLAHE, Shi–Tomasi, pyramidal LK with the forward–backward check)",
+                "**tracked from each sequence's camera images** by icd-slam's VINS-style front-end (`--frontend images`: CLAHE, Shi–Tomasi, pyramidal LK with the forward–backward check; a simulated sequence's images are rendered by `icd-data render`: a textured room, no blur, no noise)",
         },
         settings.threads,
         rel_to_out(inputs, &inputs.trajectories_dir()),

@@ -156,6 +156,118 @@ fn kept_comments(images_txt: &Path) -> Result<Vec<String>> {
         .collect())
 }
 
+/// The frames of one sequence to render and write, shared by the worker threads.
+struct FrameJob<'a> {
+    dir: &'a Path,
+    frames: &'a [uzh::ImageEntry],
+    names: &'a [String],
+    scene: &'a RoomScene,
+    rays: &'a CameraRays,
+    groundtruth: &'a [crate::PoseSample],
+    camera: &'a crate::CameraCalibration,
+}
+
+/// What rendering the frames counted and cost.
+struct FrameCounts {
+    outside_groundtruth: usize,
+    outside_room: usize,
+    workers: usize,
+    frames_s: f64,
+    render_ns: usize,
+    write_ns: usize,
+}
+
+impl FrameJob<'_> {
+    /// Renders and writes every frame on `jobs` threads; the first error stops them all.
+    fn run(&self, jobs: usize, progress: &(dyn Fn(usize, usize) + Sync)) -> Result<FrameCounts> {
+        let Self {
+            dir,
+            frames,
+            names,
+            scene,
+            rays,
+            groundtruth,
+            camera,
+        } = *self;
+        let (t_first, t_last) = match (groundtruth.first(), groundtruth.last()) {
+            (Some(a), Some(b)) => (a.t_s, b.t_s),
+            _ => {
+                return Err(DataError::Config(
+                    "rendering needs ground-truth poses".into(),
+                ));
+            }
+        };
+        let last = groundtruth[groundtruth.len() - 1];
+        let t_imu_cam = camera.imu_from_cam();
+        let shift = camera.timeshift_cam_imu_s;
+        let outside_gt = AtomicUsize::new(0);
+        let outside_room = AtomicUsize::new(0);
+        let next = AtomicUsize::new(0);
+        let done = AtomicUsize::new(0);
+        let render_ns = AtomicUsize::new(0);
+        let write_ns = AtomicUsize::new(0);
+        let first_error: Mutex<Option<DataError>> = Mutex::new(None);
+        let workers = jobs.clamp(1, frames.len().max(1));
+        let frames_started = std::time::Instant::now();
+        std::thread::scope(|scope| {
+            for _ in 0..workers {
+                scope.spawn(|| {
+                    let mut acc = vec![0.0f32; rays.width() * rays.height()];
+                    loop {
+                        let i = next.fetch_add(1, Ordering::SeqCst);
+                        if i >= frames.len() {
+                            break;
+                        }
+                        if first_error.lock().map(|e| e.is_some()).unwrap_or(true) {
+                            break;
+                        }
+                        let t0 = std::time::Instant::now();
+                        // t_imu = t_cam + timeshift_cam_imu (Kalibr); clamped to the ground truth.
+                        let t = frames[i].t_s + shift;
+                        if !(t >= t_first && t <= t_last) {
+                            outside_gt.fetch_add(1, Ordering::Relaxed);
+                        }
+                        let t = t.clamp(t_first, t_last);
+                        let pose = interpolate_pose(groundtruth, t).unwrap_or(last);
+                        let t_world_cam = pose.isometry() * t_imu_cam;
+                        acc.iter_mut().for_each(|a| *a = 0.0);
+                        if !accumulate_frame(scene, rays, &t_world_cam, 1.0, &mut acc) {
+                            outside_room.fetch_add(1, Ordering::Relaxed);
+                        }
+                        let image = finish_frame(&acc, rays.width(), rays.height())
+                            .expect("one value per pixel");
+                        let t1 = std::time::Instant::now();
+                        let path = dir.join(&names[i]);
+                        let r = encode_png(&image, &path).and_then(|b| write_atomic(&path, &b));
+                        let t2 = std::time::Instant::now();
+                        render_ns.fetch_add((t1 - t0).as_nanos() as usize, Ordering::Relaxed);
+                        write_ns.fetch_add((t2 - t1).as_nanos() as usize, Ordering::Relaxed);
+                        if let Err(e) = r {
+                            if let Ok(mut slot) = first_error.lock() {
+                                slot.get_or_insert(e);
+                            }
+                            break;
+                        }
+                        progress(done.fetch_add(1, Ordering::SeqCst) + 1, frames.len());
+                    }
+                });
+            }
+        });
+        if let Some(e) = first_error.into_inner().ok().flatten() {
+            return Err(e);
+        }
+        let frames_s = frames_started.elapsed().as_secs_f64();
+        Ok(FrameCounts {
+            outside_groundtruth: outside_gt.load(Ordering::SeqCst),
+            outside_room: outside_room.load(Ordering::SeqCst),
+            workers,
+            frames_s,
+            render_ns: render_ns.load(Ordering::SeqCst),
+            write_ns: write_ns.load(Ordering::SeqCst),
+        })
+    }
+}
+
 /// Renders one PNG per frame of the simulated sequence in `dir` (written by `icd-data
 /// synth`), rewrites its `images.txt` to name them and writes `render.json`. `jobs` worker
 /// threads render frames in parallel; `progress(done, total)` is called after each frame.
@@ -176,13 +288,12 @@ pub fn render_sequence_images(
             message: "has no camera: nothing to render".into(),
         })?;
     let groundtruth = read_groundtruth(&dir.join("groundtruth.txt"))?;
-    let (Some(first), Some(last)) = (groundtruth.first(), groundtruth.last()) else {
+    if groundtruth.is_empty() {
         return Err(DataError::Layout {
             path: dir.join("groundtruth.txt"),
             message: "has no poses: the camera cannot be placed".into(),
         });
-    };
-    let (t_first, t_last) = (first.t_s, last.t_s);
+    }
     let images_txt = dir.join("images.txt");
     let frames = uzh::read_images(&images_txt)?.data;
     let comments = kept_comments(&images_txt)?;
@@ -199,68 +310,26 @@ pub fn render_sequence_images(
     let rays = CameraRays::new(&camera, config.supersampling)?;
     let scene_s = started.elapsed().as_secs_f64();
 
-    let t_imu_cam = camera.imu_from_cam();
-    let shift = camera.timeshift_cam_imu_s;
     let names: Vec<String> = (0..frames.len())
         .map(|i| format!("{IMAGE_DIR}/frame_{i:06}.png"))
         .collect();
-    let outside_gt = AtomicUsize::new(0);
-    let outside_room = AtomicUsize::new(0);
-    let next = AtomicUsize::new(0);
-    let done = AtomicUsize::new(0);
-    let render_ns = AtomicUsize::new(0);
-    let write_ns = AtomicUsize::new(0);
-    let first_error: Mutex<Option<DataError>> = Mutex::new(None);
-    let workers = jobs.clamp(1, frames.len().max(1));
-    let frames_started = std::time::Instant::now();
-    std::thread::scope(|scope| {
-        for _ in 0..workers {
-            scope.spawn(|| {
-                let mut acc = vec![0.0f32; rays.width() * rays.height()];
-                loop {
-                    let i = next.fetch_add(1, Ordering::SeqCst);
-                    if i >= frames.len() {
-                        break;
-                    }
-                    if first_error.lock().map(|e| e.is_some()).unwrap_or(true) {
-                        break;
-                    }
-                    let t0 = std::time::Instant::now();
-                    // t_imu = t_cam + timeshift_cam_imu (Kalibr); clamped to the ground truth.
-                    let t = frames[i].t_s + shift;
-                    if !(t >= t_first && t <= t_last) {
-                        outside_gt.fetch_add(1, Ordering::Relaxed);
-                    }
-                    let t = t.clamp(t_first, t_last);
-                    let pose = interpolate_pose(&groundtruth, t).unwrap_or(*last);
-                    let t_world_cam = pose.isometry() * t_imu_cam;
-                    acc.iter_mut().for_each(|a| *a = 0.0);
-                    if !accumulate_frame(&scene, &rays, &t_world_cam, 1.0, &mut acc) {
-                        outside_room.fetch_add(1, Ordering::Relaxed);
-                    }
-                    let image = finish_frame(&acc, rays.width(), rays.height())
-                        .expect("one value per pixel");
-                    let t1 = std::time::Instant::now();
-                    let path = dir.join(&names[i]);
-                    let r = encode_png(&image, &path).and_then(|b| write_atomic(&path, &b));
-                    let t2 = std::time::Instant::now();
-                    render_ns.fetch_add((t1 - t0).as_nanos() as usize, Ordering::Relaxed);
-                    write_ns.fetch_add((t2 - t1).as_nanos() as usize, Ordering::Relaxed);
-                    if let Err(e) = r {
-                        if let Ok(mut slot) = first_error.lock() {
-                            slot.get_or_insert(e);
-                        }
-                        break;
-                    }
-                    progress(done.fetch_add(1, Ordering::SeqCst) + 1, frames.len());
-                }
-            });
-        }
-    });
-    if let Some(e) = first_error.into_inner().ok().flatten() {
-        return Err(e);
-    }
-    let frames_s = frames_started.elapsed().as_secs_f64();
+    let job = FrameJob {
+        dir,
+        frames: &frames,
+        names: &names,
+        scene: &scene,
+        rays: &rays,
+        groundtruth: &groundtruth,
+        camera: &camera,
+    };
+    let counts = job.run(jobs, progress)?;
+    let (n_gt, n_room, workers, frames_s) = (
+        counts.outside_groundtruth,
+        counts.outside_room,
+        counts.workers,
+        counts.frames_s,
+    );
+    let (render_ns, write_ns) = (counts.render_ns, counts.write_ns);
 
     let times: Vec<f64> = frames.iter().map(|f| f.t_s).collect();
     let note = format!(
@@ -271,10 +340,6 @@ pub fn render_sequence_images(
     header.push(&note);
     uzh::write_images(&images_txt, &times, &names, &header)?;
 
-    let (n_gt, n_room) = (
-        outside_gt.load(Ordering::SeqCst),
-        outside_room.load(Ordering::SeqCst),
-    );
     let record = RenderRecord {
         simulated: true,
         generator: format!("icd-data {} renderer", env!("CARGO_PKG_VERSION")),
@@ -320,8 +385,8 @@ pub fn render_sequence_images(
         texture_seed: seed,
         scene_s,
         frames_s,
-        render_ms_per_frame: render_ns.load(Ordering::SeqCst) as f64 / n / 1e6,
-        write_ms_per_frame: write_ns.load(Ordering::SeqCst) as f64 / n / 1e6,
+        render_ms_per_frame: render_ns as f64 / n / 1e6,
+        write_ms_per_frame: write_ns as f64 / n / 1e6,
         jobs: workers,
     })
 }
