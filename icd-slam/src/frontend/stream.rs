@@ -184,3 +184,63 @@ pub fn integrate_gyro(imu: &[ImuSample], t0_s: f64, t1_s: f64) -> Option<Rotatio
     }
     Some(q.to_rotation_matrix())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Vector3;
+
+    fn samples(rate_hz: f64, t1: f64, omega: impl Fn(f64) -> Vector3<f64>) -> Vec<ImuSample> {
+        (0..=(t1 * rate_hz) as usize)
+            .map(|k| {
+                let t = k as f64 / rate_hz;
+                ImuSample {
+                    t_s: t,
+                    gyro_rad_s: omega(t),
+                    acc_m_s2: Vector3::zeros(),
+                }
+            })
+            .collect()
+    }
+
+    /// The rotation angle between two rotations, from the matrix difference (‖R − T‖_F = 2√2
+    /// sin(θ/2)): accurate at tiny angles, where the trace-based `angle_to` is not.
+    fn angle_between(r: &Rotation3<f64>, t: &Rotation3<f64>) -> f64 {
+        let d = (r.matrix() - t.matrix()).norm();
+        2.0 * (d / (2.0 * 2f64.sqrt())).asin()
+    }
+
+    #[test]
+    fn a_constant_rate_integrates_to_its_exponential() {
+        let w = Vector3::new(0.4, -1.3, 2.2);
+        let imu = samples(200.0, 1.0, |_| w);
+        // Interval ends between samples: clipped, not rounded to the samples.
+        let r = integrate_gyro(&imu, 0.1234, 0.1567).unwrap();
+        let truth = Rotation3::from_scaled_axis(w * (0.1567 - 0.1234));
+        let e = angle_between(&r, &truth);
+        assert!(e < 1e-13, "{e}");
+    }
+
+    #[test]
+    fn a_varying_rate_matches_the_analytic_rotation_about_a_fixed_axis() {
+        // ω(t) = a (1 + t) about a fixed axis: angle = a (Δt + (t1² − t0²)/2), exact for the
+        // piecewise-linear signal the midpoint rule integrates.
+        let axis = Vector3::new(0.0, 0.6, 0.8);
+        let imu = samples(1000.0, 2.0, |t| axis * (1.0 + t));
+        let (t0, t1) = (0.3, 0.9);
+        let r = integrate_gyro(&imu, t0, t1).unwrap();
+        let angle = (t1 - t0) + (t1 * t1 - t0 * t0) / 2.0;
+        let truth = Rotation3::from_scaled_axis(axis * angle);
+        let e = angle_between(&r, &truth);
+        assert!(e < 1e-12, "{e}");
+    }
+
+    #[test]
+    fn intervals_outside_the_log_give_no_rotation() {
+        let imu = samples(100.0, 1.0, |_| Vector3::new(0.0, 0.0, 1.0));
+        assert!(integrate_gyro(&imu, -0.1, 0.5).is_none());
+        assert!(integrate_gyro(&imu, 0.5, 1.5).is_none());
+        assert!(integrate_gyro(&imu, 0.5, 0.5).is_none());
+        assert!(integrate_gyro(&[], 0.0, 0.1).is_none());
+    }
+}

@@ -377,21 +377,14 @@ impl FeatureTracker {
         ids: &mut Vec<u64>,
         track_count: &mut Vec<u32>,
     ) -> GrayImage {
-        let mut mask = GrayImage::from_vec(
-            image.width,
-            image.height,
-            vec![255; image.width * image.height],
-        )
-        .expect("a mask of the image's size");
+        let mut mask = GrayImage::new(image.width, image.height);
+        mask.data.fill(255);
         let mut order: Vec<usize> = (0..points.len()).collect();
         order.sort_by(|&a, &b| track_count[b].cmp(&track_count[a]));
         let radius = self.config.min_distance_px(image.width).round() as i64;
         let (mut p2, mut i2, mut c2) = (Vec::new(), Vec::new(), Vec::new());
         for i in order {
-            let (x, y) = (
-                round_half_even_free(points[i][0]),
-                round_half_even_free(points[i][1]),
-            );
+            let (x, y) = (cv_round(points[i][0]), cv_round(points[i][1]));
             let inside =
                 x >= 0 && y >= 0 && (x as usize) < image.width && (y as usize) < image.height;
             if inside && mask.get(x as usize, y as usize) == 255 {
@@ -484,16 +477,15 @@ fn distance(a: &[f32; 2], b: &[f32; 2]) -> f32 {
     ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
 }
 
-/// OpenCV's `cvRound` for the coordinate ranges of an image (round half away from zero is
-/// what `f32::round` does; `cvRound` rounds half to even — the difference only matters
-/// exactly at .5, where either neighbour is a valid pixel).
-fn round_half_even_free(v: f32) -> i64 {
-    v.round() as i64
+/// OpenCV's `cvRound`: to the nearest integer, ties to even (what `cv::Point2f` → `cv::Point`
+/// and VINS's `inBorder` do).
+fn cv_round(v: f32) -> i64 {
+    v.round_ties_even() as i64
 }
 
 /// VINS's `inBorder`: the rounded point at least `BORDER_SIZE` inside the image.
 fn in_border(p: &[f32; 2], width: usize, height: usize) -> bool {
-    let (x, y) = (round_half_even_free(p[0]), round_half_even_free(p[1]));
+    let (x, y) = (cv_round(p[0]), cv_round(p[1]));
     BORDER_PX <= x
         && x < width as i64 - BORDER_PX
         && BORDER_PX <= y
@@ -521,4 +513,83 @@ fn fill_disc(mask: &mut GrayImage, cx: i64, cy: i64, r: i64) {
 fn retain<T>(v: &mut Vec<T>, keep: &[bool]) {
     let mut k = keep.iter();
     v.retain(|_| *k.next().unwrap_or(&false));
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use icd_data::DistortionModel;
+
+    fn pinhole(width: u32, height: u32) -> CameraModel {
+        CameraModel::from_calibration(&icd_data::CameraCalibration {
+            width_px: width,
+            height_px: height,
+            fx: 200.0,
+            fy: 200.0,
+            cx: width as f64 / 2.0,
+            cy: height as f64 / 2.0,
+            distortion_model: DistortionModel::None,
+            distortion: [0.0; 4],
+            t_imu_cam_translation_m: [0.0; 3],
+            t_imu_cam_quaternion_xyzw: [0.0, 0.0, 0.0, 1.0],
+            timeshift_cam_imu_s: 0.0,
+            rate_hz: 30.0,
+        })
+    }
+
+    #[test]
+    fn a_filled_disc_covers_the_lattice_points_within_its_radius() {
+        let mut mask = GrayImage::new(11, 11);
+        mask.data.fill(255);
+        fill_disc(&mut mask, 5, 5, 3);
+        // The lattice points with dx² + dy² ≤ 9, counted directly.
+        let expected = (-3i64..=3)
+            .flat_map(|dy| (-3i64..=3).map(move |dx| (dx, dy)))
+            .filter(|(dx, dy)| dx * dx + dy * dy <= 9)
+            .count();
+        assert_eq!(mask.data.iter().filter(|&&v| v == 0).count(), expected);
+        // Clipped at the image's edge without a panic.
+        fill_disc(&mut mask, 0, 10, 4);
+        assert_eq!(mask.get(0, 10), 0);
+    }
+
+    #[test]
+    fn in_border_is_vins_one_pixel_rule_on_rounded_positions() {
+        assert!(in_border(&[1.0, 1.0], 10, 8));
+        assert!(!in_border(&[0.49, 3.0], 10, 8));
+        assert!(in_border(&[0.51, 3.0], 10, 8));
+        assert!(in_border(&[8.49, 6.0], 10, 8));
+        assert!(!in_border(&[8.51, 3.0], 10, 8));
+        assert!(!in_border(&[3.0, 6.6], 10, 8));
+        // cvRound ties to even: 0.5 → 0 (out), 1.5 → 2 (in).
+        assert!(!in_border(&[0.5, 3.0], 10, 8));
+        assert!(in_border(&[1.5, 3.0], 10, 8));
+    }
+
+    #[test]
+    fn the_mask_keeps_the_longest_track_of_two_close_points() {
+        let tracker = FeatureTracker::new(TrackerConfig::default(), pinhole(752, 480), None);
+        let image = GrayImage::new(752, 480);
+        // Two points 10 px apart (min_dist 30 px): the 7-frame track wins over the 2-frame one,
+        // whatever their order; a far point stays.
+        let mut points = vec![[100.0, 100.0], [110.0, 100.0], [400.0, 300.0]];
+        let mut ids = vec![1, 2, 3];
+        let mut counts = vec![2, 7, 1];
+        let mask = tracker.set_mask(&image, &mut points, &mut ids, &mut counts);
+        assert_eq!(ids, vec![2, 3]);
+        assert_eq!(counts, vec![7, 1]);
+        assert_eq!(points, vec![[110.0, 100.0], [400.0, 300.0]]);
+        // The detection mask is closed around the kept points only.
+        assert_eq!(mask.get(110, 100), 0);
+        assert_eq!(mask.get(110 + 29, 100), 0);
+        assert_eq!(mask.get(110 + 31, 100), 255);
+        assert_eq!(mask.get(600, 50), 255);
+    }
+
+    #[test]
+    fn min_distance_scales_with_the_image_width() {
+        let c = TrackerConfig::default();
+        assert_eq!(c.min_distance_px(752), 30.0);
+        assert!((c.min_distance_px(346) - 30.0 * 346.0 / 752.0).abs() < 1e-12);
+    }
 }
