@@ -64,7 +64,7 @@ impl TrackerArgs {
 /// truth, `calibration.json` and `frontend.json`. Repeat a run from these tracks with
 /// `icd-slam --data <parent of OUT> --sequence <name of OUT> --frontend tracks`.
 #[derive(Debug, Parser)]
-#[command(name = "icd-slam frontend")]
+#[command(name = "icd-slam frontend", bin_name = "icd-slam frontend")]
 pub struct FrontendCommand {
     /// Dataset directory (one sub-directory per sequence).
     #[arg(long)]
