@@ -7,7 +7,7 @@
 mod lk {
 
     use icd_data::image::GrayImage;
-    use icd_slam::frontend::lk::{LkParams, track};
+    use icd_slam::frontend::lk::{LkParams, track, track_with_simd};
     use icd_slam::frontend::pyramid::build;
 
     /// Band-limited texture: a sum of 24 sinusoids with periods 10–80 px (by default) and fixed-seed (LCG)
@@ -401,6 +401,87 @@ mod lk {
         assert!(n >= 300);
         assert!(med < 0.3, "median flow {med}");
         assert!(ok as f64 >= 0.95 * n as f64, "{ok}/{n}");
+    }
+
+    /// Bits of the results, so that equal means bit-identical (and `None` matches `None`).
+    fn bits(v: &[Option<[f32; 2]>]) -> Vec<Option<[u32; 2]>> {
+        v.iter().map(|o| o.map(|p| p.map(f32::to_bits))).collect()
+    }
+
+    #[test]
+    fn simd_and_portable_kernels_give_the_same_bits() {
+        // The AVX2 kernels (used when the CPU has them) and the portable loops must agree bit
+        // for bit: on a moving texture, with points at and past the borders (gathered windows)
+        // and a window width that is not 21, and on a real frame pair when present. On a CPU
+        // without AVX2 both runs take the portable loops and the test is trivially true.
+        let tex = Texture::new(5);
+        let (w, h) = (320, 240);
+        let prev = tex.render(w, h, |x, y| (x, y));
+        let next = tex.render(w, h, |x, y| (x - 3.7, y + 1.2));
+        let (pp, np) = (build(&prev, 3), build(&next, 3));
+        let mut pts = grid(w, h, 4, 13);
+        pts.extend([
+            [0.0, 0.0],
+            [-3.5, 10.2],
+            [w as f32 - 0.5, h as f32 + 2.0],
+            [160.3, -8.0],
+        ]);
+        for window in [21, 15, 9] {
+            let p = LkParams {
+                window,
+                ..LkParams::default()
+            };
+            let a = track_with_simd(&pp, &np, &pts, None, &p, true);
+            let b = track_with_simd(&pp, &np, &pts, None, &p, false);
+            assert_eq!(bits(&a), bits(&b), "window {window}");
+            assert!(a.iter().flatten().count() > pts.len() / 2);
+            assert_eq!(bits(&a), bits(&track(&pp, &np, &pts, None, &p)));
+        }
+        if let Some(frames) = euroc_frames(2) {
+            let (a, b) = (build(&frames[0], 3), build(&frames[1], 3));
+            let pts = grid(frames[0].width, frames[0].height, 0, 17);
+            let p = LkParams::default();
+            assert_eq!(
+                bits(&track_with_simd(&a, &b, &pts, None, &p, true)),
+                bits(&track_with_simd(&a, &b, &pts, None, &p, false))
+            );
+        }
+    }
+
+    #[test]
+    fn high_contrast_window_sums_do_not_overflow() {
+        // A checkerboard of 2-px cells (0/255): every pixel has |dx| = |dy| = 2550, so a 21 x 21
+        // window's sum dx^2 is 441 * 2550^2 = 2.87e9, past i32 (summing it in i32 wrapped to a
+        // negative gradient matrix and lost the point). Identical frames: the point stays put.
+        let (w, h) = (96, 96);
+        let data = (0..w * h)
+            .map(|i| {
+                if ((i % w) / 2 + (i / w) / 2) % 2 == 0 {
+                    0
+                } else {
+                    255
+                }
+            })
+            .collect();
+        let img = GrayImage::from_vec(w, h, data).unwrap();
+        let pyr = build(&img, 3);
+        let pts = [[48.5f32, 47.5], [40.0, 52.0]];
+        for max_level in [0, 3] {
+            let p = LkParams {
+                max_level,
+                ..LkParams::default()
+            };
+            for simd in [true, false] {
+                let got = track_with_simd(&pyr, &pyr, &pts, None, &p, simd);
+                for (g, q) in got.iter().zip(&pts) {
+                    let g = g.unwrap_or_else(|| panic!("lost {q:?} (maxLevel {max_level})"));
+                    assert!(
+                        (g[0] - q[0]).abs() < 1e-3 && (g[1] - q[1]).abs() < 1e-3,
+                        "{g:?} vs {q:?}"
+                    );
+                }
+            }
+        }
     }
 
     #[test]

@@ -10,8 +10,24 @@
 //! takes back half of it and stops). Windows may reach past the image into OpenCV's border
 //! (`BORDER_REFLECT_101` for the images, zero derivatives), and a point is lost only when its
 //! window lies wholly outside it at level 0, as in OpenCV.
+//!
+//! The window loops (bilinear sampling of the previous window, the gradient sums and the
+//! next-window split sums of `kernels::mismatch`) run on AVX2 when the CPU has it, selected at run
+//! time through `pulp` (its `V3` token proves the CPU features, so no `unsafe` here; the
+//! workspace forbids it); other CPUs and targets run the portable loops. Both give the same
+//! bits: the sums are exact integer arithmetic in any order, and the sampling does the same f32
+//! operations in the same order per pixel (multiplies and adds, never fused).
 
-use super::pyramid::{Pyramid, PyramidLevel, reflect101};
+use super::pyramid::{Pyramid, PyramidLevel};
+
+#[cfg(target_arch = "x86_64")]
+mod avx2;
+mod kernels;
+
+use kernels::{
+    NARROW_BLOCK, PrevRows, PrevWindow, SplitSums, WIDE_BLOCK, WindowRows, float_weights,
+    gather_i16, gather_u8, round_ties_even_i32,
+};
 
 /// Parameters of [`track`]; `Default` is VINS-Fusion's call of `calcOpticalFlowPyrLK`.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -47,7 +63,7 @@ impl Default for LkParams {
 const W_BITS: u32 = 14;
 /// Scale from the integer sums of derivative products to OpenCV's float `A` and `b`.
 const FLT_SCALE: f32 = 1.0 / (1u32 << 20) as f32;
-/// [`mismatch`] sums carry the weights' `2^W_BITS` where OpenCV's carry `2^5`.
+/// `kernels::mismatch` sums carry the weights' `2^W_BITS` where OpenCV's carry `2^5`.
 const B_SCALE: f32 = FLT_SCALE / (1u32 << (W_BITS - 5)) as f32;
 
 /// Tracks `points` (pixel coordinates in `prev`'s level 0) into `next`.
@@ -63,6 +79,19 @@ pub fn track(
     points: &[[f32; 2]],
     initial: Option<&[[f32; 2]]>,
     p: &LkParams,
+) -> Vec<Option<[f32; 2]>> {
+    track_with_simd(prev, next, points, initial, p, true)
+}
+
+/// [`track`] with the choice of kernels: `simd = false` runs the portable loops even on a CPU
+/// with AVX2 (the results are the same bits either way; this exists to test that).
+pub fn track_with_simd(
+    prev: &Pyramid,
+    next: &Pyramid,
+    points: &[[f32; 2]],
+    initial: Option<&[[f32; 2]]>,
+    p: &LkParams,
+    simd: bool,
 ) -> Vec<Option<[f32; 2]>> {
     let win = p.window;
     let n_levels = prev.levels.len().min(next.levels.len());
@@ -94,7 +123,7 @@ pub fn track(
         },
         min_eig_threshold: p.min_eig_threshold,
     };
-    let mut ws = Workspace::new(win);
+    let mut ws = Workspace::new(win, simd);
     points
         .iter()
         .enumerate()
@@ -119,8 +148,9 @@ struct Criteria {
 }
 
 /// Per-call scratch buffers. Window rows are stored with a stride rounded up to a multiple of
-/// 8 so row loops run on whole vectors; the padding columns of the derivative windows are zero,
-/// so they add nothing to the sums.
+/// 8 so row loops run on whole vectors, and the flat windows are padded to a multiple of 16
+/// elements (one AVX2 vector of i16); the padding of the derivative windows is zero, so it adds
+/// nothing to the sums.
 struct Workspace {
     win: usize,
     stride: usize,
@@ -132,24 +162,49 @@ struct Workspace {
     patch_u8: Vec<u8>,
     patch_dx: Vec<i16>,
     patch_dy: Vec<i16>,
-    /// The next-image window widened to i16, at offsets 0 and 1 (see [`mismatch`]).
+    /// Reflected column indices of a border gather (`stride + 1`).
+    col_map: Vec<usize>,
+    /// The next-image window widened to i16, at offsets 0 and 1 (see `kernels::mismatch`), two planes
+    /// of `stride + len` elements (`len` that of the flat windows).
     j_row: Vec<i16>,
+    kernels: Kernels,
 }
 
 impl Workspace {
-    fn new(win: usize) -> Self {
+    fn new(win: usize, simd: bool) -> Self {
         let stride = win.div_ceil(8) * 8;
+        // The flat windows' length: `win * stride` rounded up to whole AVX2 vectors.
+        let len = (win * stride).div_ceil(16) * 16;
         let patch = (win + 1) * (stride + 1);
         Workspace {
             win,
             stride,
-            i_win: vec![0; win * stride],
-            dx_win: vec![0; win * stride],
-            dy_win: vec![0; win * stride],
+            i_win: vec![0; len],
+            dx_win: vec![0; len],
+            dy_win: vec![0; len],
             patch_u8: vec![0; patch],
             patch_dx: vec![0; patch],
             patch_dy: vec![0; patch],
-            j_row: vec![0; 2 * (win + 1) * stride],
+            col_map: vec![0; stride + 1],
+            j_row: vec![0; 2 * (stride + len)],
+            kernels: Kernels::new(simd),
+        }
+    }
+}
+
+/// The window kernels in use: AVX2 (through `pulp`'s `V3` token) or the portable loops.
+#[derive(Clone, Copy)]
+struct Kernels {
+    #[cfg(target_arch = "x86_64")]
+    v3: Option<pulp::x86::V3>,
+}
+
+impl Kernels {
+    fn new(simd: bool) -> Self {
+        let _ = simd;
+        Kernels {
+            #[cfg(target_arch = "x86_64")]
+            v3: if simd { pulp::x86::V3::try_new() } else { None },
         }
     }
 }
@@ -257,61 +312,55 @@ fn previous_window(
 
     // Previous window: intensities and derivatives, and the gradient matrix sums.
     let inside = ix >= 0 && iy >= 0 && ix as usize + stride < w && iy as usize + win < h;
-    {
-        let Workspace {
-            i_win,
-            dx_win,
-            dy_win,
-            patch_u8,
-            patch_dx,
-            patch_dy,
-            ..
-        } = ws;
-        // Rows of the source region: either straight from the level or from the gathered patch.
-        let (img, dxs, dys, row_step, off) = if inside {
-            let off = iy as usize * w + ix as usize;
-            (&pl.image.data[..], &pl.dx[..], &pl.dy[..], w, off)
-        } else {
-            gather_u8(&pl.image.data, w, h, ix, iy, win + 1, stride + 1, patch_u8);
-            gather_i16(&pl.dx, w, h, ix, iy, win + 1, stride + 1, patch_dx);
-            gather_i16(&pl.dy, w, h, ix, iy, win + 1, stride + 1, patch_dy);
-            (&patch_u8[..], &patch_dx[..], &patch_dy[..], stride + 1, 0)
-        };
-        for y in 0..win {
-            let r0 = off + y * row_step;
-            let r1 = r0 + row_step;
-            let out = y * stride..(y + 1) * stride;
-            interp_u8_row(
-                &img[r0..r0 + stride + 1],
-                &img[r1..r1 + stride + 1],
-                wt,
-                &mut i_win[out.clone()],
-            );
-            let dxr = &mut dx_win[out.clone()];
-            interp_i16_row(
-                &dxs[r0..r0 + stride + 1],
-                &dxs[r1..r1 + stride + 1],
-                wt,
-                dxr,
-            );
-            dxr[win..].fill(0);
-            let dyr = &mut dy_win[out];
-            interp_i16_row(
-                &dys[r0..r0 + stride + 1],
-                &dys[r1..r1 + stride + 1],
-                wt,
-                dyr,
-            );
-            dyr[win..].fill(0);
+    let Workspace {
+        i_win,
+        dx_win,
+        dy_win,
+        patch_u8,
+        patch_dx,
+        patch_dy,
+        col_map,
+        kernels,
+        ..
+    } = ws;
+    // Rows of the source region: either straight from the level or from the gathered patch.
+    let src = if inside {
+        let off = iy as usize * w + ix as usize;
+        PrevRows {
+            img: &pl.image.data,
+            dx: &pl.dx,
+            dy: &pl.dy,
+            off,
+            step: w,
         }
-    }
-    // The window's padding columns are zero in dx and dy, so whole-window dot products are the
-    // window sums.
-    let (a11, a12, a22) = (
-        dot_blocked(&ws.dx_win, &ws.dx_win, WIDE_BLOCK),
-        dot_blocked(&ws.dx_win, &ws.dy_win, WIDE_BLOCK),
-        dot_blocked(&ws.dy_win, &ws.dy_win, WIDE_BLOCK),
-    );
+    } else {
+        gather_u8(
+            &pl.image.data,
+            w,
+            h,
+            ix,
+            iy,
+            win + 1,
+            stride + 1,
+            patch_u8,
+            col_map,
+        );
+        gather_i16(&pl.dx, w, h, ix, iy, win + 1, stride + 1, patch_dx);
+        gather_i16(&pl.dy, w, h, ix, iy, win + 1, stride + 1, patch_dy);
+        PrevRows {
+            img: patch_u8,
+            dx: patch_dx,
+            dy: patch_dy,
+            off: 0,
+            step: stride + 1,
+        }
+    };
+    let out = PrevWindow {
+        i: i_win,
+        dx: dx_win,
+        dy: dy_win,
+    };
+    let [a11, a12, a22, cx, cy] = kernels.previous_window(&src, wt, win, stride, out);
     let (a11, a12, a22) = (
         a11 as f32 * FLT_SCALE,
         a12 as f32 * FLT_SCALE,
@@ -323,15 +372,25 @@ fn previous_window(
     if min_eig.is_nan() || min_eig < c.min_eig_threshold || det < f32::EPSILON {
         return None;
     }
-    Some(Gradient { a11, a12, a22, det })
+    Some(Gradient {
+        a11,
+        a12,
+        a22,
+        det,
+        cx,
+        cy,
+    })
 }
 
-/// The spatial gradient matrix `[[a11, a12], [a12, a22]]` of a window and its determinant.
+/// The spatial gradient matrix `[[a11, a12], [a12, a22]]` of a window and its determinant,
+/// with the window's `sum I dx`, `sum I dy` (integer sums, intensities x 32).
 struct Gradient {
     a11: f32,
     a12: f32,
     a22: f32,
     det: f32,
+    cx: i64,
+    cy: i64,
 }
 
 fn track_level(
@@ -343,23 +402,27 @@ fn track_level(
     c: &Criteria,
     ws: &mut Workspace,
 ) -> LevelResult {
-    let Some(Gradient { a11, a12, a22, det }) = previous_window(pl, prev_pt, half, c, ws) else {
+    let Some(Gradient {
+        a11,
+        a12,
+        a22,
+        det,
+        cx,
+        cy,
+    }) = previous_window(pl, prev_pt, half, c, ws)
+    else {
         return LevelResult::Lost(est);
     };
     let (win, stride) = (ws.win, ws.stride);
     let inv_det = 1.0 / det;
-    // `sum I dx`, `sum I dy` of the fixed previous window, in the scale of [`mismatch`]'s sums.
-    let (cx, cy) = (
-        dot_blocked(&ws.i_win, &ws.dx_win, WIDE_BLOCK),
-        dot_blocked(&ws.i_win, &ws.dy_win, WIDE_BLOCK),
-    );
+    // `sum I dx`, `sum I dy` of the fixed previous window, in the scale of `kernels::mismatch`'s sums.
     let (cx, cy) = (cx << (W_BITS - 5), cy << (W_BITS - 5));
 
     let (nw, nh) = (nl.image.width, nl.image.height);
     let mut np = [est[0] - half, est[1] - half];
     let mut out = est;
     let mut prev_delta = [0.0f32; 2];
-    // The split sums of [`mismatch`] depend only on the window's integer corner, not on the
+    // The split sums of `kernels::mismatch` depend only on the window's integer corner, not on the
     // bilinear weights: once the steps are sub-pixel the corner repeats, and the sums are
     // re-used (the result is the same as recomputing them).
     let mut cached: Option<((isize, isize), SplitSums)> = None;
@@ -385,6 +448,7 @@ fn track_level(
                         win + 1,
                         stride + 1,
                         &mut ws.patch_u8,
+                        &mut ws.col_map,
                     );
                     (&ws.patch_u8[..], stride + 1, 0)
                 };
@@ -393,7 +457,9 @@ fn track_level(
                     off,
                     step: row_step,
                 };
-                let sums = mismatch(&rows, win, &ws.dx_win, &ws.dy_win, &mut ws.j_row);
+                let sums =
+                    ws.kernels
+                        .mismatch(&rows, win, stride, &ws.dx_win, &ws.dy_win, &mut ws.j_row);
                 cached = Some(((jx, jy), sums));
                 sums
             }
@@ -420,220 +486,4 @@ fn track_level(
         prev_delta = delta;
     }
     LevelResult::Tracked(out)
-}
-
-/// Rounds to the nearest integer (ties to even) by adding `1.5 * 2^23`, which leaves the
-/// integer in the low mantissa bits; valid for `|s| < 2^22`. Unlike `round()` and `as`, this is
-/// plain vector arithmetic on baseline x86-64.
-#[inline(always)]
-fn round_to_i16(s: f32) -> i16 {
-    const MAGIC: f32 = 12_582_912.0;
-    ((s + MAGIC).to_bits() as i32 - 0x4B40_0000) as i16
-}
-
-/// `round_ties_even()` of `|s| < 2^22` without the library call baseline x86-64 needs for it
-/// (same magic-number rounding as [`round_to_i16`]).
-#[inline(always)]
-fn round_ties_even_i32(s: f32) -> i32 {
-    const MAGIC: f32 = 12_582_912.0;
-    (s + MAGIC).to_bits() as i32 - 0x4B40_0000
-}
-
-/// Integer weights `wt` (sum `2^W_BITS`) as floats that also apply the output scale `2^-shift`.
-fn float_weights(wt: [i32; 4], shift: u32) -> [f32; 4] {
-    wt.map(|w| w as f32 / (1u32 << shift) as f32)
-}
-
-/// `out[x] = bilinear(r0, r1)` with 5 fractional bits kept (OpenCV's `W_BITS1 - 5` descale).
-/// Computed in f32, which baseline x86-64 vectorises (it has no 32-bit integer multiply); the
-/// products are exact or within 2^-24 relative, so results equal OpenCV's fixed point up to
-/// one unit on exact rounding ties.
-fn interp_u8_row(r0: &[u8], r1: &[u8], wt: [i32; 4], out: &mut [i16]) {
-    let n = out.len();
-    let (a, a1, b, b1) = (&r0[..n], &r0[1..n + 1], &r1[..n], &r1[1..n + 1]);
-    let [w00, w01, w10, w11] = float_weights(wt, W_BITS - 5);
-    for ((((o, &p00), &p01), &p10), &p11) in out.iter_mut().zip(a).zip(a1).zip(b).zip(b1) {
-        let s = p00 as f32 * w00 + p01 as f32 * w01 + p10 as f32 * w10 + p11 as f32 * w11;
-        *o = round_to_i16(s);
-    }
-}
-
-/// Bilinear interpolation of a derivative row, rounded back to derivative units.
-fn interp_i16_row(r0: &[i16], r1: &[i16], wt: [i32; 4], out: &mut [i16]) {
-    let n = out.len();
-    let (a, a1, b, b1) = (&r0[..n], &r0[1..n + 1], &r1[..n], &r1[1..n + 1]);
-    let [w00, w01, w10, w11] = float_weights(wt, W_BITS);
-    for ((((o, &p00), &p01), &p10), &p11) in out.iter_mut().zip(a).zip(a1).zip(b).zip(b1) {
-        let s = p00 as f32 * w00 + p01 as f32 * w01 + p10 as f32 * w10 + p11 as f32 * w11;
-        *o = round_to_i16(s);
-    }
-}
-
-/// Rows of a window: row `r` starts at `img[off + r * step]`.
-struct WindowRows<'a> {
-    img: &'a [u8],
-    off: usize,
-    step: usize,
-}
-
-/// The split sums `S_ab` (see below) of the next image over the window whose top-left pixel is
-/// `img[off]` (rows `row_step` apart); [`SplitSums::weighted`] turns them into
-/// `sum_window dx * J~` and `sum_window dy * J~` for bilinear weights `wt` (scaled by
-/// `2^W_BITS`), `J~` the next image sampled at the window's sub-pixel position.
-///
-/// Instead of interpolating every pixel and rounding it (OpenCV's `CV_DESCALE` per pixel), the
-/// sum is split by weight: `sum dx J~ = w00 S00 + w01 S01 + w10 S10 + w11 S11` with
-/// `S_ab = sum_(y,x) dx(y, x) J(y + a, x + b)`. Each `S` is an i16 dot product that maps onto
-/// the SIMD multiply-add of even baseline x86-64, every next-image row is widened once, and the
-/// result is the exact bilinear sum (no per-pixel rounding).
-fn mismatch(
-    rows: &WindowRows,
-    win: usize,
-    dx_win: &[i16],
-    dy_win: &[i16],
-    jb: &mut [i16],
-) -> SplitSums {
-    // jb holds the next-image window twice, widened to i16 with the window's stride:
-    // columns 0..stride (offset 0) then columns 1..=stride (offset 1), win + 1 rows each, so
-    // that every S is one flat dot product (rows r of J against rows r or r - 1 of dx).
-    let stride = dx_win.len() / win.max(1);
-    let plane = (win + 1) * stride;
-    let (j0, j1) = jb.split_at_mut(plane);
-    for r in 0..=win {
-        let start = rows.off + r * rows.step;
-        let src = &rows.img[start..start + stride + 1];
-        for (d, &s) in j0[r * stride..(r + 1) * stride].iter_mut().zip(src) {
-            *d = s as i16;
-        }
-        for (d, &s) in j1[r * stride..(r + 1) * stride].iter_mut().zip(&src[1..]) {
-            *d = s as i16;
-        }
-    }
-    let n = win * stride;
-    let (top0, bot0) = (&j0[..n], &j0[stride..stride + n]);
-    let (top1, bot1) = (&j1[..n], &j1[stride..stride + n]);
-    SplitSums {
-        x: [
-            dot(top0, dx_win),
-            dot(top1, dx_win),
-            dot(bot0, dx_win),
-            dot(bot1, dx_win),
-        ],
-        y: [
-            dot(top0, dy_win),
-            dot(top1, dy_win),
-            dot(bot0, dy_win),
-            dot(bot1, dy_win),
-        ],
-    }
-}
-
-/// `S_ab` of [`mismatch`] for dx (`x`) and dy (`y`), in the order `00, 01, 10, 11`.
-#[derive(Debug, Clone, Copy)]
-struct SplitSums {
-    x: [i64; 4],
-    y: [i64; 4],
-}
-
-impl SplitSums {
-    /// `(sum dx J~, sum dy J~)` for the bilinear weights `wt`.
-    fn weighted(&self, wt: [i32; 4]) -> (i64, i64) {
-        let w = wt.map(|w| w as i64);
-        let combine = |s: &[i64; 4]| w[0] * s[0] + w[1] * s[1] + w[2] * s[2] + w[3] * s[3];
-        (combine(&self.x), combine(&self.y))
-    }
-}
-
-/// `sum a b` of next-image pixels (0..=255) and derivatives (|d| <= 4080): products below
-/// 2^20, so blocks of 2^13 elements (512 per i32 lane) cannot overflow.
-fn dot(a: &[i16], b: &[i16]) -> i64 {
-    dot_blocked(a, b, 1 << 13)
-}
-
-/// Blocks for products below 2^25 in magnitude (derivative × derivative, |d| <= 4080, and
-/// previous intensity × 32 × derivative, <= 8160 × 4080): 32 products per i32 lane.
-const WIDE_BLOCK: usize = 512;
-
-/// `sum a b` of i16 vectors in blocks of `block` elements, each summed in 16 i32 lanes (the
-/// plain reduction the compiler maps onto SIMD multiply-adds).
-fn dot_blocked(a: &[i16], b: &[i16], block: usize) -> i64 {
-    let mut t = 0i64;
-    for (ca, cb) in a.chunks(block).zip(b.chunks(block)) {
-        let mut lanes = [0i32; 16];
-        let mut ia = ca.chunks_exact(16);
-        let mut ib = cb.chunks_exact(16);
-        for (x, y) in (&mut ia).zip(&mut ib) {
-            for k in 0..16 {
-                lanes[k] += x[k] as i32 * y[k] as i32;
-            }
-        }
-        let tail: i32 = ia
-            .remainder()
-            .iter()
-            .zip(ib.remainder())
-            .map(|(&x, &y)| x as i32 * y as i32)
-            .sum();
-        t += lanes.iter().sum::<i32>() as i64 + tail as i64;
-    }
-    t
-}
-
-/// Copies `rows x cols` pixels with top-left `(x0, y0)` into `out`, reflecting coordinates
-/// outside the image (`BORDER_REFLECT_101`, OpenCV's pyramid border).
-#[allow(clippy::too_many_arguments)]
-fn gather_u8(
-    src: &[u8],
-    w: usize,
-    h: usize,
-    x0: isize,
-    y0: isize,
-    rows: usize,
-    cols: usize,
-    out: &mut [u8],
-) {
-    for (r, orow) in out.chunks_exact_mut(cols).take(rows).enumerate() {
-        let sy = reflect101(y0 + r as isize, h);
-        let srow = &src[sy * w..(sy + 1) * w];
-        // The in-image span is one copy; only the columns past the edges are reflected.
-        let lo = (-x0).clamp(0, cols as isize) as usize;
-        let hi = (w as isize - x0).clamp(lo as isize, cols as isize) as usize;
-        if hi > lo {
-            let s0 = (x0 + lo as isize) as usize;
-            orow[lo..hi].copy_from_slice(&srow[s0..s0 + hi - lo]);
-        }
-        for c in (0..lo).chain(hi..cols) {
-            orow[c] = srow[reflect101(x0 + c as isize, w)];
-        }
-    }
-}
-
-/// As [`gather_u8`] for derivatives, with zeros outside the image (OpenCV pads the derivative
-/// planes with `BORDER_CONSTANT`).
-#[allow(clippy::too_many_arguments)]
-fn gather_i16(
-    src: &[i16],
-    w: usize,
-    h: usize,
-    x0: isize,
-    y0: isize,
-    rows: usize,
-    cols: usize,
-    out: &mut [i16],
-) {
-    for (r, orow) in out.chunks_exact_mut(cols).take(rows).enumerate() {
-        let sy = y0 + r as isize;
-        if sy < 0 || sy >= h as isize {
-            orow.fill(0);
-            continue;
-        }
-        let srow = &src[sy as usize * w..(sy as usize + 1) * w];
-        for (c, o) in orow.iter_mut().enumerate() {
-            let sx = x0 + c as isize;
-            *o = if sx >= 0 && sx < w as isize {
-                srow[sx as usize]
-            } else {
-                0
-            };
-        }
-    }
 }
