@@ -58,7 +58,7 @@ pub struct FrontendReport {
     pub mean_features_per_frame: f64,
     /// The tracker's settings, with images.
     pub tracker: Option<TrackerConfig>,
-    /// Decode + track time per frame [ms], with images.
+    /// Decode + track time per frame \[ms\], with images.
     pub ms_per_frame: Option<f64>,
 }
 

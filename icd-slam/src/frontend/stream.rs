@@ -13,7 +13,7 @@ use nalgebra::{Rotation3, UnitQuaternion};
 use std::path::PathBuf;
 use std::time::Instant;
 
-/// Two images closer than this [s] are one stereo pair (EuRoC's cameras are triggered together;
+/// Two images closer than this \[s\] are one stereo pair (EuRoC's cameras are triggered together;
 /// their timestamps are equal to the nanosecond).
 const STEREO_PAIR_TOLERANCE_S: f64 = 1e-3;
 
@@ -45,7 +45,7 @@ pub struct FrontendOutput {
     pub timing: FrontendTiming,
 }
 
-/// Wall-clock cost of the stream [s].
+/// Wall-clock cost of the stream \[s\].
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct FrontendTiming {
     /// PNG decoding.

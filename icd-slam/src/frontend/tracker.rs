@@ -31,7 +31,7 @@ use std::collections::HashMap;
 pub struct TrackerConfig {
     /// `max_cnt`: features kept per frame.
     pub max_features: usize,
-    /// `min_dist` at a 752-px-wide image [px]; scaled by width / 752 for other resolutions
+    /// `min_dist` at a 752-px-wide image \[px\]; scaled by width / 752 for other resolutions
     /// ([`TrackerConfig::min_distance_px`]), so a 346-px Davis frame gets the same coverage.
     pub min_distance_px_at_752: f64,
     /// Shi–Tomasi quality level (VINS passes 0.01 to `goodFeaturesToTrack`).
@@ -40,7 +40,7 @@ pub struct TrackerConfig {
     pub equalize: bool,
     /// CLAHE clip limit and tile grid.
     pub clahe: Clahe,
-    /// Forward–backward check (`flow_back`) and its tolerance [px].
+    /// Forward–backward check (`flow_back`) and its tolerance \[px\].
     pub flow_back: bool,
     pub flow_back_max_px: f32,
     /// Pyramidal LK parameters of the temporal and stereo tracking (`max_level` = 3).
@@ -50,7 +50,7 @@ pub struct TrackerConfig {
     /// pixel threshold fits every camera. A degenerate frame pair (pure rotation, no motion)
     /// determines no F: then every track is kept.
     pub reject_with_f: bool,
-    /// Its threshold on the virtual 460-px pinhole (`F_THRESHOLD`) [px].
+    /// Its threshold on the virtual 460-px pinhole (`F_THRESHOLD`) \[px\].
     pub f_threshold_px: f64,
     /// Predict each point's next position from the gyroscope's rotation between the frames
     /// (bearing rotated, then projected). Used when the caller passes a rotation.
