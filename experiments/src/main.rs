@@ -111,7 +111,7 @@ struct TracksArgs {
     frame: Option<usize>,
     /// Camera observations, as icd-slam --frontend.
     #[arg(long, value_enum, default_value = "auto")]
-    frontend: FrontendArg,
+    frontend: icd_slam::frontend::FrontendChoice,
     /// Output PNG.
     #[arg(long)]
     out: PathBuf,
@@ -252,24 +252,7 @@ struct EstimatorArgs {
     /// `images` = the sequence's images through the VINS-style tracker, `auto` = features.txt
     /// when it exists, else images. Stated in the report and part of the re-use settings.
     #[arg(long, value_enum, default_value = "auto")]
-    frontend: FrontendArg,
-}
-
-#[derive(Clone, Copy, ValueEnum)]
-enum FrontendArg {
-    Auto,
-    Images,
-    Tracks,
-}
-
-impl From<FrontendArg> for icd_slam::frontend::FrontendChoice {
-    fn from(a: FrontendArg) -> Self {
-        match a {
-            FrontendArg::Auto => Self::Auto,
-            FrontendArg::Images => Self::Images,
-            FrontendArg::Tracks => Self::Tracks,
-        }
-    }
+    frontend: icd_slam::frontend::FrontendChoice,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -339,7 +322,7 @@ impl RunArgs {
                 },
                 rerun: e.rerun_estimator,
                 read: i.read,
-                frontend: e.frontend.into(),
+                frontend: e.frontend,
                 ..Default::default()
             };
             if let Some(t) = e.threads {
@@ -525,7 +508,7 @@ fn run() -> Result<()> {
                 data: &t.data,
                 sequence: &t.sequence,
                 frame: t.frame,
-                frontend: t.frontend.into(),
+                frontend: t.frontend,
                 tracker: Default::default(),
                 read: t.read.options(),
                 out: &t.out,

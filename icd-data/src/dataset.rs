@@ -209,20 +209,10 @@ pub fn load_sequence_report(dir: &Path, opts: &ReadOptions) -> Result<(Sequence,
 
 fn load_files(files: &SequenceFiles, opts: &ReadOptions) -> Result<(Sequence, SequenceReport)> {
     let dir = &files.dir;
-    // The directory's own name (not a symlink target's); `.` or `..` need the real path.
-    let dir_name = dir
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .or_else(|| {
-            dir.canonicalize()
-                .ok()?
-                .file_name()
-                .map(|n| n.to_string_lossy().into_owned())
-        })
-        .ok_or_else(|| DataError::Layout {
-            path: dir.clone(),
-            message: "a sequence directory needs a name".into(),
-        })?;
+    let dir_name = directory_name(dir).ok_or_else(|| DataError::Layout {
+        path: dir.clone(),
+        message: "a sequence directory needs a name".into(),
+    })?;
     let name = sequence_name(&dir_name);
     let imu: Loaded<Vec<ImuSample>> = match files.layout {
         SequenceLayout::Uzh => formats::uzh::read_imu_with(&files.imu, opts)?,
@@ -382,6 +372,19 @@ fn load_images(
         reports: camera_images,
         camera,
     })
+}
+
+/// A directory's own name (not a symlink target's); `.` or `..` need the real path. `None` for
+/// a root or a path that cannot be resolved.
+pub(crate) fn directory_name(dir: &Path) -> Option<String> {
+    dir.file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .or_else(|| {
+            dir.canonicalize()
+                .ok()?
+                .file_name()
+                .map(|n| n.to_string_lossy().into_owned())
+        })
 }
 
 /// The sequence name of a directory: its name, with the suffix of a UZH-FPV release archive

@@ -33,6 +33,8 @@
 //!   (for ground truth of another frame than the IMU's, as ansfl-quadrotor's airframe attitude).
 //! * [`align`]: Umeyama SE(3)/Sim(3) alignment of matched positions (evo semantics), shared by
 //!   the estimator's self-check and the evo-compatible APE.
+//! * [`camera`]: the pinhole + radial–tangential / equidistant camera models (projection,
+//!   lift to machine accuracy, Jacobians), shared by the renderer and icd-slam's front-end.
 //! * [`so3`]: SO(3) skew, vee, exponential and logarithm, one implementation for every
 //!   crate (the estimator's quaternion maps and the simulator's Rodrigues matrix).
 //! * [`stats`]: median and percentile with one rule for empty samples (`None`) and one
@@ -48,6 +50,7 @@
 //! never the other way round.
 
 pub mod align;
+pub mod camera;
 pub mod dataset;
 pub mod error;
 pub mod formats;

@@ -2,30 +2,10 @@
 //! Parsing and file plumbing only; the tracking is `icd_slam::frontend`.
 
 use anyhow::{Context, Result};
-use clap::{Args, Parser, ValueEnum};
+use clap::{Args, Parser};
 use icd_slam::frontend::output::write_frontend_outputs;
 use icd_slam::frontend::{FrontendChoice, FrontendReport, TrackerConfig, track_stream};
 use std::path::PathBuf;
-
-#[derive(Debug, Clone, Copy, ValueEnum)]
-pub enum FrontendArg {
-    /// `features.txt` when the sequence has it, else its camera images.
-    Auto,
-    /// Track the camera images (EuRoC `mav0/cam0`, UZH-FPV `images.txt` + `img/`).
-    Images,
-    /// Read `features.txt` only.
-    Tracks,
-}
-
-impl From<FrontendArg> for FrontendChoice {
-    fn from(a: FrontendArg) -> Self {
-        match a {
-            FrontendArg::Auto => FrontendChoice::Auto,
-            FrontendArg::Images => FrontendChoice::Images,
-            FrontendArg::Tracks => FrontendChoice::Tracks,
-        }
-    }
-}
 
 /// The tracker's settings on the command line (defaults: VINS-Fusion's, with `equalize`).
 #[derive(Debug, Clone, Args)]

@@ -23,7 +23,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 mod frontend_cli;
-use frontend_cli::{FrontendArg, FrontendCommand, TrackerArgs};
+use frontend_cli::{FrontendCommand, TrackerArgs};
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
 enum ModeArg {
@@ -127,7 +127,7 @@ struct Args {
     /// Camera observations: `tracks` reads features.txt, `images` tracks the camera images
     /// (VINS-Fusion's feature tracker), `auto` takes features.txt when it exists, else images.
     #[arg(long, value_enum, default_value = "auto")]
-    frontend: FrontendArg,
+    frontend: icd_slam::frontend::FrontendChoice,
     #[command(flatten)]
     tracker: TrackerArgs,
     /// Start from the ground-truth pose and velocity (controlled experiments).
@@ -209,12 +209,9 @@ fn run(args: Args) -> Result<()> {
     for r in &seq.source.repairs {
         eprintln!("repaired: {r}");
     }
-    let frontend = icd_slam::frontend::prepare_frames(
-        &mut seq,
-        args.frontend.into(),
-        &args.tracker.config(false)?,
-    )
-    .with_context(|| format!("camera input of {}", args.sequence))?;
+    let frontend =
+        icd_slam::frontend::prepare_frames(&mut seq, args.frontend, &args.tracker.config(false)?)
+            .with_context(|| format!("camera input of {}", args.sequence))?;
     let cfg = run_config(&args)?;
     if cfg.mode == Mode::Icd && args.weights.is_none() {
         bail!("--mode icd needs --weights RUN_DIR (a trained run directory or its export/)");

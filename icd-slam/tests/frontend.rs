@@ -44,11 +44,9 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 /// Undistorted pixel coordinates (the pinhole image of the normalised point) of a pixel.
-fn undistorted_px(cam: &CameraModel, c: &CameraCalibration, u: f64, v: f64) -> Vector2<f64> {
-    let xy = cam
-        .undistort(&Vector2::new(u, v))
-        .expect("inside the lens field");
-    Vector2::new(c.fx * xy.x + c.cx, c.fy * xy.y + c.cy)
+fn undistorted_px(cam: &CameraModel, u: f64, v: f64) -> Vector2<f64> {
+    cam.undistort_pixel(&Vector2::new(u, v))
+        .expect("inside the lens field")
 }
 
 #[test]
@@ -96,11 +94,11 @@ fn euroc_static_scene_tracks_stay_put_and_fit_one_homography() {
     let cam = CameraModel::from_calibration(c);
     let x0: Vec<Vector2<f64>> = alive
         .iter()
-        .map(|(a, _)| undistorted_px(&cam, c, a.0, a.1))
+        .map(|(a, _)| undistorted_px(&cam, a.0, a.1))
         .collect();
     let x1: Vec<Vector2<f64>> = alive
         .iter()
-        .map(|(_, b)| undistorted_px(&cam, c, b.0, b.1))
+        .map(|(_, b)| undistorted_px(&cam, b.0, b.1))
         .collect();
     let h = fit_homography(&x0, &x1).expect("a homography fits");
     let residuals: Vec<f64> = x0

@@ -16,6 +16,7 @@
 //!    tiles, as `CLAHE_Interpolation_Body` (same f32 operation order, so the result matches bit
 //!    for bit).
 
+use super::border::reflect101;
 use icd_data::image::GrayImage;
 
 const HIST_SIZE: usize = 256;
@@ -42,21 +43,6 @@ impl Default for Clahe {
             tiles_y: 8,
         }
     }
-}
-
-/// `BORDER_REFLECT_101` index mapping (`gfedcb|abcdefgh|gfedcba`), as OpenCV's
-/// `borderInterpolate`, valid for any offset (repeated reflection) and any `len >= 1`.
-pub(crate) fn reflect101(i: isize, len: usize) -> usize {
-    if len <= 1 {
-        return 0;
-    }
-    let len = len as isize;
-    let period = 2 * (len - 1);
-    let mut m = i.rem_euclid(period);
-    if m >= len {
-        m = period - m;
-    }
-    m as usize
 }
 
 impl Clahe {
@@ -311,14 +297,6 @@ mod tests {
         data.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| {
             (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3)
         })
-    }
-
-    #[test]
-    fn reflect101_mirrors_without_repeating_the_edge() {
-        let got: Vec<usize> = (-4..9).map(|i| reflect101(i, 4)).collect();
-        assert_eq!(got, [2, 3, 2, 1, 0, 1, 2, 3, 2, 1, 0, 1, 2]);
-        assert_eq!(reflect101(-3, 1), 0);
-        assert_eq!(reflect101(5, 2), 1);
     }
 
     #[test]

@@ -17,7 +17,7 @@
 //! 3x3 sum of 8-bit Sobel responses is an integer below 2^24), so the response map differs from
 //! OpenCV's only by the rounding of its pre-scaled float Sobel.
 
-use super::clahe::reflect101;
+use super::border::reflect101;
 use icd_data::image::GrayImage;
 
 /// Parameters of [`good_features_to_track`], in OpenCV's vocabulary.

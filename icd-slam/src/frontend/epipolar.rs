@@ -600,7 +600,42 @@ impl SplitMix64 {
 
 #[cfg(test)]
 mod tests {
-    use super::super::camera::tests::{euroc_cam0, euroc_cam1};
+    use icd_data::camera::CameraModel;
+    use icd_data::{CameraCalibration, DistortionModel};
+
+    /// EuRoC V1_01 cam0 and cam1, from `mav0/cam{0,1}/sensor.yaml` of the EuRoC sequence
+    /// (shared data `euroc/V1_01_easy_first5s_images`).
+    fn euroc_cam(intrinsics: [f64; 4], distortion: [f64; 4]) -> CameraModel {
+        let [fx, fy, cx, cy] = intrinsics;
+        CameraModel::from_calibration(&CameraCalibration {
+            width_px: 752,
+            height_px: 480,
+            fx,
+            fy,
+            cx,
+            cy,
+            distortion_model: DistortionModel::Radtan,
+            distortion,
+            t_imu_cam_translation_m: [0.0; 3],
+            t_imu_cam_quaternion_xyzw: [0.0, 0.0, 0.0, 1.0],
+            timeshift_cam_imu_s: 0.0,
+            rate_hz: 20.0,
+        })
+    }
+
+    fn euroc_cam0() -> CameraModel {
+        euroc_cam(
+            [458.654, 457.296, 367.215, 248.375],
+            [-0.28340811, 0.07395907, 0.00019359, 1.76187114e-05],
+        )
+    }
+
+    fn euroc_cam1() -> CameraModel {
+        euroc_cam(
+            [457.587, 456.134, 379.999, 255.238],
+            [-0.28368365, 0.07451284, -0.00010473, -3.55590700e-05],
+        )
+    }
     use super::*;
     use nalgebra::Matrix4;
 

@@ -7,7 +7,7 @@
 //!
 //! Reading order:
 //! 1. [`camera`] — pinhole + radial–tangential (EuRoC) and + equidistant (UZH-FPV, Kalibr)
-//!    models: projection, undistortion, Jacobians.
+//!    models: projection, undistortion, Jacobians (icd-data's, shared with the renderer).
 //! 2. [`clahe`], [`pyramid`], [`corners`], [`lk`] — the image primitives: CLAHE, the Gaussian
 //!    pyramid with Scharr derivatives, Shi–Tomasi corners, pyramidal Lucas–Kanade.
 //! 3. [`epipolar`] — essential / fundamental matrices, RANSAC, homographies (outlier rejection
@@ -20,7 +20,8 @@
 //!
 //! It must not know about the estimator's state or factors.
 
-pub mod camera;
+mod border;
+pub use icd_data::camera;
 pub mod clahe;
 pub mod corners;
 pub mod epipolar;
@@ -36,13 +37,15 @@ pub use tracker::{FeatureTracker, TrackedFrame, TrackerConfig};
 use icd_data::Sequence;
 use serde::Serialize;
 
-/// Where a run's camera observations come from (`--frontend`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+/// Where a run's camera observations come from (`--frontend`, the same values in `icd-slam` and
+/// `experiments`; the doc lines are their help).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
 pub enum FrontendChoice {
-    /// `features.txt` when the sequence has it, else its images.
+    /// `features.txt` when the sequence has it, else its camera images.
     Auto,
-    /// Track the sequence's images (even when `features.txt` exists).
+    /// Track the camera images (EuRoC `mav0/cam0`, UZH-FPV `images.txt` + `img/`), even when
+    /// `features.txt` exists.
     Images,
     /// Read `features.txt` only.
     Tracks,

@@ -5,6 +5,7 @@
 //! (consistency) track and stereo, instead of rebuilding pyramids inside every LK call as
 //! OpenCV does when it is handed plain images.
 
+use super::border::reflect101;
 use icd_data::image::GrayImage;
 
 /// One pyramid level: the image and its Scharr derivatives.
@@ -67,19 +68,6 @@ pub fn build(img: &GrayImage, max_level: usize) -> Pyramid {
 fn with_derivatives(image: GrayImage) -> PyramidLevel {
     let (dx, dy) = scharr_derivatives(&image);
     PyramidLevel { image, dx, dy }
-}
-
-/// Index `p` mapped into `0..len` by `BORDER_REFLECT_101` (`gfedcb|abcdefgh|gfedcba`), as
-/// OpenCV's `borderInterpolate`. `len` must be at least 1.
-pub(crate) fn reflect101(mut p: isize, len: usize) -> usize {
-    let n = len as isize;
-    if n == 1 {
-        return 0;
-    }
-    while p < 0 || p >= n {
-        p = if p < 0 { -p } else { 2 * n - 2 - p };
-    }
-    p as usize
 }
 
 /// OpenCV's `pyrDown` with its default border: output `((w+1)/2, (h+1)/2)`,

@@ -13,6 +13,7 @@
 //! (beyond its valid range) are [`MID_GREY`] too.
 
 use super::scene::{Face, RoomScene};
+use crate::camera::CameraModel;
 use crate::error::{DataError, Result};
 use crate::image::GrayImage;
 use crate::sim::camera::EquidistantCamera;
@@ -28,8 +29,9 @@ const MAX_SIDE_PX: u32 = 16_384;
 /// Unit bearing (camera frame: x right, y down, z optical axis) of the distorted pixel
 /// `(u, v)`; `None` where the lens model has no inverse (an equidistant angle past 90°, a
 /// radial-tangential fold) or the calibration is not finite. Equidistant: Newton on
-/// `θ_d(θ) = r_d` ([`EquidistantCamera::undistort`]); radtan: the fixed-point iteration of
-/// OpenCV's `undistortPoints`; both checked by distorting back (within 1e-3 px).
+/// `θ_d(θ) = r_d` ([`EquidistantCamera::undistort`], the simulator's own model, so rendered
+/// rays and the simulated tracks share their lens), checked by distorting back (within 1e-3
+/// px); radtan: [`CameraModel::undistort`].
 pub fn lift_pixel(camera: &CameraCalibration, u: f64, v: f64) -> Option<Vector3<f64>> {
     let (fx, fy, cx, cy) = (camera.fx, camera.fy, camera.cx, camera.cy);
     let xy = match camera.distortion_model {
@@ -43,31 +45,10 @@ pub fn lift_pixel(camera: &CameraCalibration, u: f64, v: f64) -> Option<Vector3<
             }
             xy
         }
+        // The shared camera model's lift (Newton to machine accuracy, never past the lens's
+        // fold).
         DistortionModel::Radtan => {
-            let [k1, k2, p1, p2] = camera.distortion;
-            let distort = |x: f64, y: f64| {
-                let r2 = x * x + y * y;
-                let radial = 1.0 + r2 * (k1 + r2 * k2);
-                (
-                    x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x),
-                    y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y,
-                )
-            };
-            let (xd, yd) = ((u - cx) / fx, (v - cy) / fy);
-            let (mut x, mut y) = (xd, yd);
-            for _ in 0..40 {
-                let r2 = x * x + y * y;
-                let radial = 1.0 + r2 * (k1 + r2 * k2);
-                let dx = 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x);
-                let dy = p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y;
-                x = (xd - dx) / radial;
-                y = (yd - dy) / radial;
-            }
-            let (bx, by) = distort(x, y);
-            if !((bx - xd).hypot(by - yd) * fx.max(fy) < 1e-3) {
-                return None;
-            }
-            Vector2::new(x, y)
+            CameraModel::from_calibration(camera).undistort(&Vector2::new(u, v))?
         }
     };
     let b = Vector3::new(xy.x, xy.y, 1.0);

@@ -100,16 +100,7 @@ fn simulated_name(dir: &Path) -> Result<String> {
                 .into(),
         });
     }
-    let dir_name = dir
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .or_else(|| {
-            dir.canonicalize()
-                .ok()?
-                .file_name()
-                .map(|n| n.to_string_lossy().into_owned())
-        })
-        .unwrap_or_default();
+    let dir_name = crate::dataset::directory_name(dir).unwrap_or_default();
     Ok(v.get("sequence")
         .and_then(|s| s.as_str())
         .map(str::to_string)

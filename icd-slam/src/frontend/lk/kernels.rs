@@ -4,7 +4,7 @@
 #[cfg(target_arch = "x86_64")]
 use super::avx2;
 use super::{Kernels, W_BITS};
-use crate::frontend::pyramid::reflect101;
+use crate::frontend::border::reflect101;
 
 /// Rounds to the nearest integer (ties to even) by adding `1.5 * 2^23`, which leaves the
 /// integer in the low mantissa bits; valid for `|s| < 2^22`. Unlike `round()` and `as`, this is

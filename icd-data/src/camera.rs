@@ -1,5 +1,8 @@
-//! Camera models of the visual front-end: pinhole with Kalibr/OpenCV `radtan` distortion (EuRoC),
-//! pinhole with Kalibr `equidistant` (Kannala–Brandt) distortion (UZH-FPV), and plain pinhole.
+//! Camera models: pinhole with Kalibr/OpenCV `radtan` distortion (EuRoC), pinhole with Kalibr
+//! `equidistant` (Kannala–Brandt) distortion (UZH-FPV), and plain pinhole. One implementation
+//! for the crates that lift or project pixels: icd-slam's visual front-end and the renderer's
+//! rays (`sim::render`). The simulator's own `sim::camera::EquidistantCamera` predates it and
+//! is kept, so the simulated datasets stay byte-identical.
 //!
 //! Conventions: a camera-frame point `p_cam = (X, Y, Z)` (Z forward) has normalized coordinates
 //! `xy = (X/Z, Y/Z)`; the lens maps `xy` to distorted normalized coordinates `xy_d`, and the
@@ -15,7 +18,7 @@
 
 use nalgebra::{Matrix2, Matrix2x3, Matrix3, Vector2, Vector3};
 
-use icd_data::{CameraCalibration, DistortionModel};
+use crate::{CameraCalibration, DistortionModel};
 
 /// Lens distortion of a [`CameraModel`], with its coefficients.
 #[derive(Debug, Clone, Copy, PartialEq)]
