@@ -92,6 +92,12 @@ enum OnOff {
     Off,
 }
 
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum NnSpanArg {
+    Anchored,
+    WholeSecond,
+}
+
 /// Sliding-window visual-inertial estimator (VINS-Fusion style) with ICD-Net factors.
 #[derive(Debug, Parser)]
 #[command(
@@ -188,6 +194,23 @@ struct Args {
     /// Default: no gate (the paper).
     #[arg(long)]
     nn_gate_chi2: Option<f64>,
+    /// Displacement factor: `anchored` ties each measurement to the first window state after its
+    /// window's start (the IMU before that state is counted once); `whole-second` to its frame
+    /// alone, through the whole second of IMU (double-counted; for comparison).
+    #[arg(long, value_enum, default_value = "anchored")]
+    nn_span: NnSpanArg,
+    /// Displacement factor: re-attach the measurement of a frame that MARGIN_SECOND_NEW drops
+    /// to the next frame (`off`: lost with its frame, as in VINS).
+    #[arg(long, value_enum, default_value = "on")]
+    nn_reattach: OnOff,
+    /// Displacement factor: Huber threshold on the whitened residual's norm; 0 = plain least
+    /// squares. Default √χ²(3, 95 %) ≈ 2.80.
+    #[arg(long, default_value_t = icd_slam::estimator::NN_HUBER)]
+    nn_huber: f64,
+    /// Displacement factor: multiplies the network's variance for the correlation of
+    /// overlapping windows (1 = independent measurements).
+    #[arg(long, default_value_t = icd_slam::estimator::NN_CORRELATION_INFLATION)]
+    nn_correlation_inflation: f64,
     /// Use VINS's thresholds as coded (pixels at a hard-coded 460-px focal length) instead of
     /// at the camera's fx.
     #[arg(long)]
@@ -301,6 +324,21 @@ fn run_config(args: &Args) -> Result<RunConfig> {
             nn.omega_accel = (w > 0.0).then_some([w; 3]);
         }
         nn.gate_chi2 = args.nn_gate_chi2;
+        if nn.factor == NnFactorKind::Displacement {
+            nn.anchored = matches!(args.nn_span, NnSpanArg::Anchored);
+            nn.reattach_dropped = matches!(args.nn_reattach, OnOff::On);
+            nn.huber = (args.nn_huber > 0.0).then_some(args.nn_huber);
+            nn.correlation_inflation = args.nn_correlation_inflation;
+        }
+    }
+    if !(args.nn_huber >= 0.0 && args.nn_huber.is_finite()) {
+        bail!("--nn-huber {} must be >= 0 (0 disables it)", args.nn_huber);
+    }
+    if !(args.nn_correlation_inflation >= 1.0 && args.nn_correlation_inflation.is_finite()) {
+        bail!(
+            "--nn-correlation-inflation {} must be >= 1",
+            args.nn_correlation_inflation
+        );
     }
     if let Some(g) = args.nn_gate_chi2
         && !(g > 0.0 && g.is_finite())

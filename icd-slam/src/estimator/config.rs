@@ -45,7 +45,36 @@ pub struct NnFactorConfig {
     /// Displacement factor: add the IMU-noise covariance of the window's backward term to the
     /// network's (`window_preintegration`); `false` weights by the network's σ² alone.
     pub window_imu_covariance: bool,
+    /// Displacement factor: anchor each measurement at the first window state at or after its
+    /// window's start, so it shares IMU samples with the window's IMU factors only over the
+    /// stretch before that state (`factors::displacement`); `false` = the single-slot form
+    /// over the whole second (double-counts the IMU; for comparison).
+    #[serde(default)]
+    pub anchored: bool,
+    /// Displacement factor: a measurement whose frame MARGIN_SECOND_NEW drops is re-attached
+    /// to the next frame (through the IMU between them) instead of being lost with it (VINS
+    /// discards a non-keyframe's measurements; the paper's factor keeps doing so).
+    #[serde(default)]
+    pub reattach_dropped: bool,
+    /// Displacement factor: Huber threshold on the norm of the whitened residual (`None` =
+    /// plain least squares, the paper). Default [`NN_HUBER`].
+    #[serde(default)]
+    pub huber: Option<f64>,
+    /// Displacement factor: multiplies the network's variance for the correlation of its
+    /// overlapping windows (1 = each measurement independent, the paper). Default
+    /// [`NN_CORRELATION_INFLATION`].
+    #[serde(default = "one")]
+    pub correlation_inflation: f64,
 }
+
+fn one() -> f64 {
+    1.0
+}
+
+/// Huber threshold of the displacement factor: `√χ²(3, 95 %)` ≈ 2.80, so a measurement
+/// consistent with its covariance is weighted as least squares and only the worst 5 % of
+/// consistent ones (and every gross error) get a bounded pull.
+pub const NN_HUBER: f64 = 2.795_483_482_915_107;
 
 /// Fewest optimised landmarks for which `EstimatorConfig::mass_rejection_fraction` applies
 /// (a window with few landmarks can lose half of them to ordinary outliers).
@@ -58,6 +87,10 @@ pub const GYR_BIAS_BOUND_RAD_S: f64 = 1.0;
 
 /// 95 % quantile of the χ² distribution with 3 degrees of freedom (a velocity residual).
 pub const CHI2_3DOF_95: f64 = 7.814_727_903_251_178;
+
+/// Variance inflation of the displacement factor's network measurements at the runner's
+/// 10 Hz: placeholder until measured (`experiments nn-correlation`).
+pub const NN_CORRELATION_INFLATION: f64 = 1.0;
 
 /// `diag(Ω_accel)` of the smoothness factor with the displacement factor; see
 /// [`NnFactorConfig::displacement`].
@@ -74,6 +107,10 @@ impl NnFactorConfig {
             omega_accel: Some([0.01; 3]),
             gate_chi2: None,
             window_imu_covariance: false,
+            anchored: false,
+            reattach_dropped: false,
+            huber: None,
+            correlation_inflation: 1.0,
         }
     }
 
@@ -85,6 +122,10 @@ impl NnFactorConfig {
             factor: NnFactorKind::Displacement,
             omega_accel: DISPLACEMENT_OMEGA_ACCEL,
             window_imu_covariance: true,
+            anchored: true,
+            reattach_dropped: true,
+            huber: Some(NN_HUBER),
+            correlation_inflation: NN_CORRELATION_INFLATION,
             ..Self::paper()
         }
     }

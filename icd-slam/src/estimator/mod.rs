@@ -58,7 +58,8 @@ mod slide;
 
 pub use config::{
     ACC_BIAS_BOUND_M_S2, CHI2_3DOF_95, DISPLACEMENT_OMEGA_ACCEL, EstimatorConfig,
-    GYR_BIAS_BOUND_RAD_S, MASS_REJECTION_MIN_LANDMARKS, NnFactorConfig, NnFactorKind,
+    GYR_BIAS_BOUND_RAD_S, MASS_REJECTION_MIN_LANDMARKS, NN_CORRELATION_INFLATION, NN_HUBER,
+    NnFactorConfig, NnFactorKind,
     RoughStateSigma,
 };
 pub use nn::IMU_HISTORY_S;
@@ -129,8 +130,8 @@ pub struct Estimator {
     pre: Vec<Preintegration>,
     /// IMU since the newest slot.
     pending: Option<Preintegration>,
-    /// NN measurement attached to each slot.
-    nn_meas: Vec<Option<NnEntry>>,
+    /// NN measurements ending at each slot (`nn` module docs).
+    nn_meas: Vec<Vec<NnEntry>>,
     /// The last [`IMU_HISTORY_S`] of IMU samples (the displacement factor's windows).
     imu_history: ImuHistory,
     /// `R_W→SLAM` for NN measurements.
@@ -198,7 +199,7 @@ impl Estimator {
         self.frames = vec![state];
         self.initial_biases = (state.ba, state.bg);
         self.pre.clear();
-        self.nn_meas = vec![None];
+        self.nn_meas = vec![Vec::new()];
         self.features.clear();
         let prior = frame_prior(&state, sigma, tilt_sigma);
         self.prior = Some(prior);
@@ -329,7 +330,7 @@ impl Estimator {
             .filter(|e| self.passes_nn_gate(&new, e));
         self.frames.push(new);
         self.pre.push(pre);
-        self.nn_meas.push(nn);
+        self.nn_meas.push(nn.into_iter().collect());
         let slot = self.frames.len() - 1;
         let keyframe =
             self.features
@@ -438,9 +439,7 @@ impl Estimator {
             }
         }
         for k in 0..self.frames.len() {
-            if let Some(f) = self.nn_factor(k) {
-                ff.push(f);
-            }
+            ff.extend(self.nn_factors(k, None));
             if k + 1 < self.frames.len()
                 && let Some(f) = self.smoothness_factor(k)
             {
@@ -509,7 +508,7 @@ impl Estimator {
         }
         let (sigma, tilt) = self.config.rough_prior_sigma();
         self.prior = Some(frame_prior(&self.frames[0], &sigma, tilt));
-        self.nn_meas.iter_mut().for_each(|m| *m = None);
+        self.nn_meas.iter_mut().for_each(Vec::clear);
         self.features.forget_depths_and_rejections();
     }
 
@@ -540,13 +539,7 @@ impl Estimator {
                 pre.repropagate(s.ba, s.bg);
             }
         }
-        for (e, s) in self.nn_meas.iter_mut().zip(&self.frames) {
-            if let Some(w) = e.as_mut().and_then(|e| e.window.as_mut())
-                && w.needs_repropagation(&s.ba, &s.bg)
-            {
-                w.repropagate(s.ba, s.bg);
-            }
-        }
+        self.repropagate_nn_segments();
     }
 
     /// Number of feature tracks currently held.
@@ -733,7 +726,7 @@ mod tests {
             if (k - first).is_multiple_of(50) {
                 let slides = est.frames().len() == est.config.window_size;
                 if slides && nn.is_some() {
-                    est.nn_meas[0] = attach(&mut est, &tr);
+                    est.nn_meas[0] = attach(&mut est, &tr).into_iter().collect();
                 }
                 est.push_frame(
                     &CameraFrame {
@@ -769,7 +762,9 @@ mod tests {
                         variance_m2: Vector3::repeat(1e-4),
                         frame: MeasurementFrame::World,
                     },
-                    window: None,
+                    anchor_t: est.frames[0].t,
+                    before: None,
+                    after: None,
                 })
             })
         };
@@ -899,7 +894,9 @@ mod tests {
                 variance_m2: Vector3::repeat(0.01),
                 frame: MeasurementFrame::World,
             },
-            window: None,
+            anchor_t: 1.0,
+            before: None,
+            after: None,
         };
         let predicted = FrameState {
             v: Vector3::new(1.0, 0.0, 0.0),

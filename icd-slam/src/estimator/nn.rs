@@ -1,15 +1,23 @@
 //! The window's learned-factor bookkeeping: NN measurements per slot and the IMU history
-//! their windows are cut from.
+//! their factors' IMU segments are cut from.
 //!
 //! Owns the [`ImuHistory`] (the last [`IMU_HISTORY_S`] of IMU samples), the per-slot
-//! [`NnEntry`] (a measurement with the IMU over its window, `window_preintegration`, for the
-//! displacement factor), the innovation gate of `NnFactorConfig::gate_chi2`, and the NN and
-//! smoothness factors of a slot. It must not query measurement sources (the runner hands
+//! [`NnEntry`] list (a measurement with the time of its anchor state and the IMU segments of
+//! its displacement factor, `factors::displacement`), the anchoring, the re-attachment of a
+//! dropped frame's measurements, the innovation gate of `NnFactorConfig::gate_chi2`, and the NN
+//! and smoothness factors of a slot. It must not query measurement sources (the runner hands
 //! measurements to `Estimator::push_frame`) or change states.
+//!
+//! A measurement lives at its *end* slot (its own frame, or the next one after a
+//! MARGIN_SECOND_NEW re-attachment) and is tied to its *anchor* slot, found by time: the first
+//! window state at or after its window's start (the end slot itself when unanchored, and always
+//! for the paper's velocity factor). MARGIN_OLD marginalizes every factor anchored at slot 0.
 
 use super::{Estimator, NnFactorKind};
 use crate::factors::FrameFactor;
-use crate::factors::displacement::{DisplacementFactor, WindowImuCovariance};
+use crate::factors::displacement::{
+    DisplacementFactor, DisplacementSpan, DisplacementWeighting, WindowImuCovariance,
+};
 use crate::factors::nn_velocity::VelocityFactor;
 use crate::factors::smoothness::SmoothnessFactor;
 use crate::measurement::DisplacementMeasurement;
@@ -19,17 +27,12 @@ use icd_data::ImuSample;
 use nalgebra::Vector3;
 use std::collections::VecDeque;
 
+/// Time tolerance when matching a window's ends to states [s].
+const TIME_TOLERANCE_S: f64 = 1e-6;
+
 /// IMU history the estimator keeps for the displacement factor's windows [s] (the network's
 /// window is 1 s; the margin covers frame spacing).
 pub const IMU_HISTORY_S: f64 = 2.0;
-
-/// An NN measurement attached to a window slot, with its window's IMU when the displacement
-/// factor uses it.
-#[derive(Debug, Clone)]
-pub(super) struct NnEntry {
-    pub(super) m: DisplacementMeasurement,
-    pub(super) window: Option<WindowPreintegration>,
-}
 
 /// The last [`IMU_HISTORY_S`] of IMU samples, strictly increasing in time.
 #[derive(Debug, Clone, Default)]
@@ -78,40 +81,157 @@ impl ImuHistory {
     }
 }
 
+/// An NN measurement attached to a window slot, with what its displacement factor needs.
+#[derive(Debug, Clone)]
+pub(super) struct NnEntry {
+    pub(super) m: DisplacementMeasurement,
+    /// Time of the anchor state (the end slot's for the paper's factor).
+    pub(super) anchor_t: f64,
+    /// IMU over `[t_e − T, t_anchor]` at the anchor's biases (`None`: paper factor, or τ = 0).
+    pub(super) before: Option<WindowPreintegration>,
+    /// IMU over `[t_e, t_end slot]` at the end slot's biases (`None` at the measurement's frame).
+    pub(super) after: Option<WindowPreintegration>,
+}
+
 impl Estimator {
-    /// The measurement with what its factor needs: for the displacement factor, the IMU over
-    /// its window integrated at the new frame's biases. `None` (counted in `nn_no_imu`) when
-    /// the IMU history does not cover the window or the window does not end at the frame.
+    /// The IMU history on `[t0, t1]` integrated at `(ba, bg)`; `None` when the history does
+    /// not cover it. An empty span (`t1 ≈ t0`) is `Some(None)`.
+    fn imu_segment(
+        &self,
+        t0: f64,
+        t1: f64,
+        x: &FrameState,
+    ) -> Option<Option<WindowPreintegration>> {
+        if t1 - t0 <= TIME_TOLERANCE_S {
+            return Some(None);
+        }
+        let samples = self.imu_history.window(t0, t1)?;
+        WindowPreintegration::new(samples, x.ba, x.bg, self.config.noise, DEFAULT_COV_STEP_S)
+            .ok()
+            .map(Some)
+    }
+
+    /// The first state at or after `t` among `states` (the last one when none is).
+    fn anchor_for(states: &[FrameState], t: f64) -> Option<&FrameState> {
+        states
+            .iter()
+            .find(|x| x.t >= t - TIME_TOLERANCE_S)
+            .or(states.last())
+    }
+
+    /// The slot of the state at time `t`.
+    pub(super) fn slot_at(&self, t: f64) -> Option<usize> {
+        self.frames
+            .iter()
+            .position(|x| (x.t - t).abs() <= TIME_TOLERANCE_S)
+    }
+
+    /// Builds the entry of measurement `m` ending at the frame `new` (not yet in the window):
+    /// its anchor and IMU segments. `None` (counted in `nn_no_imu`) when the IMU history does
+    /// not cover them or the window does not end at the frame.
     pub(super) fn nn_entry(
         &mut self,
         m: DisplacementMeasurement,
         new: &FrameState,
     ) -> Option<NnEntry> {
         let nn = self.config.nn?;
-        let window = match nn.factor {
-            NnFactorKind::PaperVelocity => None,
-            NnFactorKind::Displacement => {
-                let w = ((m.t_end - new.t).abs() <= 1e-6)
-                    .then(|| self.imu_history.window(m.t_end - m.window_s, m.t_end))
-                    .flatten()
-                    .and_then(|samples| {
-                        WindowPreintegration::new(
-                            samples,
-                            new.ba,
-                            new.bg,
-                            self.config.noise,
-                            DEFAULT_COV_STEP_S,
-                        )
-                        .ok()
-                    });
-                if w.is_none() {
+        let paper = NnEntry {
+            m,
+            anchor_t: new.t,
+            before: None,
+            after: None,
+        };
+        if nn.factor == NnFactorKind::PaperVelocity {
+            return Some(paper);
+        }
+        let start = m.t_end - m.window_s;
+        let anchor = if nn.anchored {
+            let mut states = self.frames.clone();
+            states.push(*new);
+            *Self::anchor_for(&states, start)?
+        } else {
+            *new
+        };
+        let before = ((m.t_end - new.t).abs() <= TIME_TOLERANCE_S)
+            .then(|| self.imu_segment(start, anchor.t, &anchor))
+            .flatten();
+        match before {
+            Some(before) => Some(NnEntry {
+                anchor_t: anchor.t,
+                before,
+                ..paper
+            }),
+            None => {
+                self.nn_no_imu += 1;
+                None
+            }
+        }
+    }
+
+    /// Moves entry `e` to end at `end` (a later frame than its measurement's) and, when its
+    /// anchor left the window, re-anchors it at the first remaining state after its window's
+    /// start; `None` (counted in `nn_no_imu`) when the IMU history does not cover the segments.
+    pub(super) fn reattach(&mut self, mut e: NnEntry, end: &FrameState) -> Option<NnEntry> {
+        let start = e.m.t_end - e.m.window_s;
+        if self.slot_at(e.anchor_t).is_none() {
+            let anchor = *Self::anchor_for(&self.frames, start)?;
+            match self.imu_segment(start, anchor.t, &anchor) {
+                Some(before) => {
+                    e.anchor_t = anchor.t;
+                    e.before = before;
+                }
+                None => {
                     self.nn_no_imu += 1;
                     return None;
                 }
-                w
             }
+        }
+        if (end.t - e.m.t_end).abs() > TIME_TOLERANCE_S {
+            match self.imu_segment(e.m.t_end, end.t, end) {
+                Some(after) => e.after = after,
+                None => {
+                    self.nn_no_imu += 1;
+                    return None;
+                }
+            }
+        }
+        Some(e)
+    }
+
+    /// The weighting of the displacement factor from the configuration.
+    fn displacement_weighting(&self) -> Option<DisplacementWeighting> {
+        let nn = self.config.nn?;
+        Some(DisplacementWeighting {
+            variance_scale: nn.variance_scale,
+            correlation_inflation: nn.correlation_inflation,
+            imu_covariance: WindowImuCovariance::from_flag(nn.window_imu_covariance),
+            huber: nn.huber,
+        })
+    }
+
+    /// The displacement factor of entry `e` ending at slot `end` over `states`.
+    fn displacement_factor<'a>(
+        &self,
+        end: usize,
+        e: &'a NnEntry,
+        states: &[FrameState],
+    ) -> Option<DisplacementFactor<'a>> {
+        let anchor = states
+            .iter()
+            .position(|x| (x.t - e.anchor_t).abs() <= TIME_TOLERANCE_S)?;
+        let span = DisplacementSpan {
+            anchor,
+            end,
+            before: e.before.as_ref(),
+            after: e.after.as_ref(),
         };
-        Some(NnEntry { m, window })
+        DisplacementFactor::new(
+            span,
+            &e.m,
+            &self.r_slam_world,
+            states,
+            &self.displacement_weighting()?,
+        )
     }
 
     /// The innovation gate of `NnFactorConfig::gate_chi2` on the IMU-predicted state of the new
@@ -125,22 +245,16 @@ impl Estimator {
             return true;
         };
         let m = &e.m;
-        let d2 = match (nn.factor, &e.window) {
-            (NnFactorKind::Displacement, Some(w)) => {
-                let Some(f) = DisplacementFactor::new(
-                    0,
-                    m,
-                    w,
-                    &self.r_slam_world,
-                    predicted,
-                    nn.variance_scale,
-                    WindowImuCovariance::from_flag(nn.window_imu_covariance),
-                ) else {
+        let d2 = match nn.factor {
+            NnFactorKind::Displacement => {
+                let mut states = self.frames.clone();
+                states.push(*predicted);
+                let Some(f) = self.displacement_factor(states.len() - 1, e, &states) else {
                     return true;
                 };
-                f.mahalanobis2(predicted)
+                f.mahalanobis2(&states)
             }
-            _ => {
+            NnFactorKind::PaperVelocity => {
                 let Some(f) =
                     VelocityFactor::new(0, m, &self.r_slam_world, nn.scaling, nn.variance_scale)
                 else {
@@ -156,29 +270,59 @@ impl Estimator {
         pass
     }
 
-    /// The NN factor of a slot (the configured kind), if it has a usable measurement.
-    pub(super) fn nn_factor(&self, slot: usize) -> Option<Box<dyn FrameFactor + '_>> {
-        let nn = self.config.nn?;
-        let e = self.nn_meas.get(slot)?.as_ref()?;
-        match nn.factor {
-            NnFactorKind::PaperVelocity => VelocityFactor::new(
-                slot,
-                &e.m,
-                &self.r_slam_world,
-                nn.scaling,
-                nn.variance_scale,
-            )
-            .map(|f| Box::new(f) as Box<dyn FrameFactor>),
-            NnFactorKind::Displacement => DisplacementFactor::new(
-                slot,
-                &e.m,
-                e.window.as_ref()?,
-                &self.r_slam_world,
-                &self.frames[slot],
-                nn.variance_scale,
-                WindowImuCovariance::from_flag(nn.window_imu_covariance),
-            )
-            .map(|f| Box::new(f) as Box<dyn FrameFactor + '_>),
+    /// The NN factors of the entries ending at `slot` whose anchor is `anchor` (any anchor when
+    /// `None`).
+    pub(super) fn nn_factors(
+        &self,
+        slot: usize,
+        anchor: Option<usize>,
+    ) -> Vec<Box<dyn FrameFactor + '_>> {
+        let Some(nn) = self.config.nn else {
+            return Vec::new();
+        };
+        let Some(entries) = self.nn_meas.get(slot) else {
+            return Vec::new();
+        };
+        entries
+            .iter()
+            .filter(|e| anchor.is_none_or(|a| self.slot_at(e.anchor_t) == Some(a)))
+            .filter_map(|e| match nn.factor {
+                NnFactorKind::PaperVelocity => VelocityFactor::new(
+                    slot,
+                    &e.m,
+                    &self.r_slam_world,
+                    nn.scaling,
+                    nn.variance_scale,
+                )
+                .map(|f| Box::new(f) as Box<dyn FrameFactor>),
+                NnFactorKind::Displacement => self
+                    .displacement_factor(slot, e, &self.frames)
+                    .map(|f| Box::new(f) as Box<dyn FrameFactor + '_>),
+            })
+            .collect()
+    }
+
+    /// Re-integrates every entry's IMU segments whose state's biases left the first-order
+    /// region (the anchor's for `before`, the end slot's for `after`).
+    pub(super) fn repropagate_nn_segments(&mut self) {
+        let frames = &self.frames;
+        for (slot, entries) in self.nn_meas.iter_mut().enumerate() {
+            for e in entries.iter_mut() {
+                let anchor = frames
+                    .iter()
+                    .find(|x| (x.t - e.anchor_t).abs() <= TIME_TOLERANCE_S);
+                if let (Some(w), Some(x)) = (e.before.as_mut(), anchor)
+                    && w.needs_repropagation(&x.ba, &x.bg)
+                {
+                    w.repropagate(x.ba, x.bg);
+                }
+                let x = &frames[slot];
+                if let Some(w) = e.after.as_mut()
+                    && w.needs_repropagation(&x.ba, &x.bg)
+                {
+                    w.repropagate(x.ba, x.bg);
+                }
+            }
         }
     }
 

@@ -39,8 +39,10 @@ impl Estimator {
         if let Some(f) = self.pre.first().and_then(|p| ImuFactor::new(0, 1, p)) {
             ff.push(Box::new(f));
         }
-        if let Some(f) = self.nn_factor(0) {
-            ff.push(f);
+        // Every NN factor anchored at slot 0 (those ending there, and the anchored ones ending
+        // later) leaves with it.
+        for k in 0..self.frames.len() {
+            ff.extend(self.nn_factors(k, Some(0)));
         }
         if self.frames.len() > 1
             && let Some(f) = self.smoothness_factor(0)
@@ -71,9 +73,13 @@ impl Estimator {
             .map(|s| cam_from_world(s, &self.extrinsics))
             .collect();
         self.features.shift_out_oldest(&old_cams);
+        let t0 = self.frames[0].t;
         self.frames.remove(0);
         self.pre.remove(0);
         self.nn_meas.remove(0);
+        for entries in &mut self.nn_meas {
+            entries.retain(|e| (e.anchor_t - t0).abs() > 1e-6);
+        }
         Ok(())
     }
 
@@ -105,8 +111,32 @@ impl Estimator {
         let merged = self.pre.remove(s);
         self.pre[s - 1].append(&merged);
         self.frames.remove(s);
-        self.nn_dropped_second_new += self.nn_meas.remove(s).is_some() as usize;
+        let dropped = self.nn_meas.remove(s);
+        self.reattach_after_second_new(s, dropped);
         self.features.remove_slot(s);
         Ok(())
+    }
+
+    /// After slot `s` left by MARGIN_SECOND_NEW (the next frame is now slot `s`): its
+    /// measurements move to the next frame when `NnFactorConfig::reattach_dropped` (else they
+    /// are lost, as in VINS, and counted), and the next frame's measurements anchored at the
+    /// dropped state are re-anchored.
+    fn reattach_after_second_new(&mut self, s: usize, dropped: Vec<super::nn::NnEntry>) {
+        let reattach = self.config.nn.is_some_and(|nn| {
+            nn.reattach_dropped && nn.factor == super::NnFactorKind::Displacement
+        });
+        let next = self.frames[s];
+        let mut moved = Vec::new();
+        for e in std::mem::take(&mut self.nn_meas[s]) {
+            moved.extend(self.reattach(e, &next));
+        }
+        if reattach {
+            for e in dropped {
+                moved.extend(self.reattach(e, &next));
+            }
+        } else {
+            self.nn_dropped_second_new += dropped.len();
+        }
+        self.nn_meas[s] = moved;
     }
 }

@@ -30,6 +30,36 @@ pub fn procrustes_rotation(pairs: &[(Matrix3<f64>, Matrix3<f64>)]) -> Option<Rot
     Some(Rotation3::from_matrix_unchecked(r))
 }
 
+/// `R_W→SLAM` restricted to a rotation about gravity: both worlds are gravity-aligned (the
+/// estimator's by its initialization, the ground truth's by its motion-capture frame), so the
+/// only unknown between them is a yaw. With `M` as in [`procrustes_rotation`], the yaw that
+/// maximises `tr(R_z(ψ)ᵀ·M)` is `ψ = atan2(M₁₀ − M₀₁, M₀₀ + M₁₁)`. Why: the full rotation also
+/// absorbs the estimator's *tilt* error over the first frames (up to 0.05 rad after the
+/// visual-inertial initializer, which the window later corrects), and a world-frame
+/// displacement of ~10 m rotated by it is ~0.5 m off vertically for the rest of the run.
+/// `None` as for [`procrustes_rotation`].
+pub fn yaw_procrustes_rotation(pairs: &[(Matrix3<f64>, Matrix3<f64>)]) -> Option<Rotation3<f64>> {
+    if pairs.is_empty() {
+        return None;
+    }
+    let m: Matrix3<f64> = pairs.iter().map(|(a, b)| a * b).sum();
+    let (s, c) = (m[(1, 0)] - m[(0, 1)], m[(0, 0)] + m[(1, 1)]);
+    if !(s.is_finite() && c.is_finite()) || s.hypot(c) == 0.0 {
+        return None;
+    }
+    Some(Rotation3::from_axis_angle(&Vector3::z_axis(), s.atan2(c)))
+}
+
+/// Which rotation [`FrameAlignment`] fits between the ground-truth world and the SLAM world.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum WorldAlignment {
+    /// A full rotation ([`procrustes_rotation`]): the paper's.
+    Rotation,
+    /// A yaw about gravity ([`yaw_procrustes_rotation`]).
+    Yaw,
+}
+
 /// Whether the NN measurements of a run may enter the window yet, and the rotation pairs that
 /// decide it for world-frame measurements.
 #[derive(Debug, Clone)]
@@ -39,18 +69,26 @@ pub struct FrameAlignment {
     frames_needed: usize,
     pairs: Vec<(Matrix3<f64>, Matrix3<f64>)>,
     aligned: bool,
+    fit: WorldAlignment,
 }
 
 impl FrameAlignment {
     /// Alignment of measurements in `frame` after `frames_needed` frames
-    /// (`RunConfig::procrustes_frames`).
+    /// (`RunConfig::procrustes_frames`), a full rotation (the paper's).
     pub fn new(frame: Option<MeasurementFrame>, frames_needed: usize) -> Self {
         Self {
             frame,
             frames_needed,
             pairs: Vec::new(),
             aligned: false,
+            fit: WorldAlignment::Rotation,
         }
+    }
+
+    /// The same with the rotation `fit` fits.
+    pub fn with_fit(mut self, fit: WorldAlignment) -> Self {
+        self.fit = fit;
+        self
     }
 
     /// True once measurements may enter the window.
@@ -85,8 +123,12 @@ impl FrameAlignment {
                         g.orientation.inverse().to_rotation_matrix().into_inner(),
                     ));
                 }
+                let fit = match self.fit {
+                    WorldAlignment::Rotation => procrustes_rotation,
+                    WorldAlignment::Yaw => yaw_procrustes_rotation,
+                };
                 if self.pairs.len() >= self.frames_needed
-                    && let Some(r) = procrustes_rotation(&self.pairs)
+                    && let Some(r) = fit(&self.pairs)
                 {
                     self.aligned = true;
                     return Some(r.into_inner());
@@ -133,6 +175,39 @@ mod tests {
         let refl = Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, -1.0));
         let r = procrustes_rotation(&[(refl, Matrix3::identity())]).unwrap();
         assert!((r.matrix().determinant() - 1.0).abs() < 1e-12);
+    }
+
+    /// The yaw fit recovers a pure yaw from noisy pairs, and from pairs whose SLAM attitudes
+    /// carry a common tilt error it still returns the yaw (the full fit absorbs the tilt).
+    #[test]
+    fn yaw_procrustes_recovers_the_yaw_and_ignores_a_tilt_error() {
+        let yaw = exp_so3(&Vector3::new(0.0, 0.0, -2.4))
+            .to_rotation_matrix()
+            .into_inner();
+        let tilt = exp_so3(&Vector3::new(0.04, -0.03, 0.0))
+            .to_rotation_matrix()
+            .into_inner();
+        let mut g = rng(8);
+        let pairs: Vec<_> = (0..10)
+            .map(|k| {
+                let r_gt_imu = random_state(&mut g, k as f64)
+                    .q
+                    .to_rotation_matrix()
+                    .into_inner();
+                (tilt * yaw * r_gt_imu, r_gt_imu.transpose())
+            })
+            .collect();
+        let angle = |r: &Rotation3<f64>| {
+            UnitQuaternion::from_rotation_matrix(r).angle_to(&UnitQuaternion::from_matrix(&yaw))
+        };
+        let r_yaw = yaw_procrustes_rotation(&pairs).unwrap();
+        let r_full = procrustes_rotation(&pairs).unwrap();
+        assert!(angle(&r_yaw) < 2e-3, "yaw fit off by {}", angle(&r_yaw));
+        assert!(angle(&r_full) > 0.04, "the full fit takes the tilt: {}", angle(&r_full));
+        // A tilted direction stays tilted only in the full fit.
+        let z = Vector3::z();
+        assert!(((r_yaw * z) - z).norm() < 1e-12);
+        assert!(yaw_procrustes_rotation(&[]).is_none());
     }
 
     /// World-frame measurements align after `frames_needed` pairs (frames without ground truth

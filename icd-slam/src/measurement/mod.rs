@@ -21,7 +21,7 @@ pub mod alignment;
 pub mod network;
 pub mod oracle;
 
-pub use alignment::procrustes_rotation;
+pub use alignment::{WorldAlignment, procrustes_rotation, yaw_procrustes_rotation};
 pub use oracle::{MeasurementTable, OracleKind, OracleVelocitySource};
 
 use icd_data::Sequence;

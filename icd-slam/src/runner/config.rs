@@ -5,7 +5,8 @@
 //! configuration and the sequence's calibration ([`estimator_config`]), and the parser of a
 //! blackout interval ([`parse_blackout`]). It must not run anything or read files.
 
-use crate::estimator::{EstimatorConfig, NnFactorConfig};
+use crate::estimator::{EstimatorConfig, NnFactorConfig, NnFactorKind};
+use crate::measurement::alignment::WorldAlignment;
 use crate::initialization::InitOptions;
 use crate::preintegration::ImuNoise;
 use icd_data::{CameraCalibration, Sequence};
@@ -119,6 +120,18 @@ impl RunConfig {
             focal_for_thresholds: Some(FocalChoice::Camera),
             nn_active_fraction: 1.0,
             nn_anchoring: NnAnchoring::Record,
+        }
+    }
+}
+
+impl RunConfig {
+    /// The rotation fitted between the ground-truth world and the SLAM world for world-frame
+    /// measurements: the paper's full rotation with its velocity factor, a yaw about gravity
+    /// with the displacement factor (`measurement::alignment::yaw_procrustes_rotation`).
+    pub fn world_alignment(&self) -> WorldAlignment {
+        match self.estimator.nn.map(|nn| nn.factor) {
+            Some(NnFactorKind::Displacement) => WorldAlignment::Yaw,
+            _ => WorldAlignment::Rotation,
         }
     }
 }

@@ -79,7 +79,8 @@ impl WindowRun {
             nn_count: 0,
             imu_rejected,
             reinitialized_at_s: Vec::new(),
-            alignment: FrameAlignment::new(setup.frame, run.cfg.procrustes_frames),
+            alignment: FrameAlignment::new(setup.frame, run.cfg.procrustes_frames)
+                .with_fit(run.cfg.world_alignment()),
             last_nn_t: f64::NEG_INFINITY,
             reinit: None,
             nn_resume_at: 0,

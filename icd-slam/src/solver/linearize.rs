@@ -51,7 +51,7 @@ impl NormalEquations {
 }
 
 /// Huber `(ρ(s), ρ'(s))` of a squared norm `s` (Ceres `HuberLoss`).
-pub(super) fn huber(s: f64, delta: Option<f64>) -> (f64, f64) {
+pub(crate) fn huber(s: f64, delta: Option<f64>) -> (f64, f64) {
     match delta {
         Some(d) if s > d * d => {
             let r = s.sqrt();

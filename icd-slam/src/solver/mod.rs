@@ -51,6 +51,7 @@ pub mod trust_region;
 
 // The solver's public surface under its historical paths (`crate::solver::X`).
 pub use crate::linalg::{LandmarkBlock, cholesky_in_place, cholesky_solve_in_place};
+pub(crate) use linearize::huber;
 pub use linearize::{
     LinearizeWorkspace, NormalEquations, evaluate_cost, linearize, linearize_into,
 };
