@@ -27,7 +27,9 @@
 use crate::error::{DataError, Result};
 use crate::formats::uzh::read_images;
 use crate::formats::{self, Loaded, Problem, ProblemKind, StreamStats};
-use crate::types::{CameraCalibration, ImuNoiseDensities, ImuSample, Sequence, SequenceSource};
+use crate::types::{
+    CameraCalibration, ImuNoiseDensities, ImuSample, ImuSensorNoise, Sequence, SequenceSource,
+};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
@@ -60,6 +62,9 @@ pub struct SequenceCalibration {
     pub camera: Option<CameraCalibration>,
     #[serde(default)]
     pub imu: Option<ImuNoiseDensities>,
+    /// The simulator's own IMU noise model (simulated sequences only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub imu_sensor_model: Option<ImuSensorNoise>,
 }
 
 /// File name of the calibration inside a sequence directory.
@@ -264,6 +269,7 @@ fn load_files(files: &SequenceFiles, opts: &ReadOptions) -> Result<(Sequence, Se
         camera,
         images,
         imu_noise: calibration.imu,
+        imu_sensor_noise: calibration.imu_sensor_model,
         source: SequenceSource {
             dir: dir.clone(),
             simulated,

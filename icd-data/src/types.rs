@@ -161,6 +161,19 @@ pub struct ImuNoiseDensities {
     pub rate_hz: f64,
 }
 
+/// The noise of a simulated IMU as the simulator derives it from its own sensor model
+/// (`calibration.json` → `imu_sensor_model`): white-noise densities that include the motor
+/// vibration and quantisation as an equivalent white density at the sample rate, and the
+/// random walks, each with its derivation. Real datasets have none (their calibration's
+/// [`ImuNoiseDensities`] is all there is).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ImuSensorNoise {
+    pub densities: ImuNoiseDensities,
+    /// How each figure follows from the sensor model, keyed by the field name.
+    pub derivation: std::collections::BTreeMap<String, String>,
+}
+
 /// Which files a sequence directory provided, and where it lives.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct SequenceSource {
@@ -189,7 +202,10 @@ pub struct Sequence {
     /// simulated sequence's rendered `img/` with `calibration.json`'s camera). Set beside
     /// `frames` too when the sequence has both feature tracks and images.
     pub images: Option<CameraImages>,
+    /// The calibration's IMU noise figures (Kalibr's, for UZH-FPV and EuRoC).
     pub imu_noise: Option<ImuNoiseDensities>,
+    /// A simulated sequence's own IMU noise model ([`ImuSensorNoise`]); `None` on real data.
+    pub imu_sensor_noise: Option<ImuSensorNoise>,
     pub source: SequenceSource,
 }
 

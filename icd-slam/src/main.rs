@@ -15,8 +15,8 @@ use icd_slam::factors::nn_velocity::VarianceScaling;
 use icd_slam::measurement::network::NnVariance;
 use icd_slam::measurement::{MeasurementFrame, OracleKind};
 use icd_slam::runner::{
-    Mode, ModeSource, NnAnchoring, OracleSpec, OutputOptions, RunConfig, RunOutput, SourceSpec,
-    deterministic, parse_blackout, run_sequence, summary_json, write_run_outputs,
+    ImuNoiseChoice, Mode, ModeSource, NnAnchoring, OracleSpec, OutputOptions, RunConfig, RunOutput,
+    SourceSpec, deterministic, parse_blackout, run_sequence, summary_json, write_run_outputs,
 };
 use icd_slam::solver::TrustRegionStrategy;
 use std::path::PathBuf;
@@ -90,6 +90,12 @@ enum FrameArg {
 enum OnOff {
     On,
     Off,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+enum ImuNoiseArg {
+    SensorModel,
+    Calibration,
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -168,7 +174,12 @@ struct Args {
     /// Lift the solver's 40-ms time cap so results do not depend on machine speed.
     #[arg(long)]
     deterministic: bool,
-    /// Multiply the calibration's IMU noise densities by this factor.
+    /// The estimator's IMU noise: `sensor-model` = a simulated sequence's own sensor model
+    /// (calibration.json `imu_sensor_model`; real data: its calibration), `calibration` = the
+    /// calibration's figures (Kalibr's on UZH-FPV and EuRoC, and on the simulation).
+    #[arg(long, value_enum, default_value = "sensor-model")]
+    imu_noise: ImuNoiseArg,
+    /// Multiply the chosen IMU noise densities (white noise and random walks) by this factor.
     #[arg(long, default_value_t = 1.0)]
     imu_noise_scale: f64,
     /// The paper's NN position track (bootstrap anchoring: SLAM 1 s earlier for the first 10
@@ -274,6 +285,10 @@ fn run_config(args: &Args) -> Result<RunConfig> {
         bail!("--imu-noise-scale must be positive");
     }
     cfg.imu_noise_scale = args.imu_noise_scale;
+    cfg.imu_noise = match args.imu_noise {
+        ImuNoiseArg::SensorModel => ImuNoiseChoice::SensorModel,
+        ImuNoiseArg::Calibration => ImuNoiseChoice::Calibration,
+    };
     if args.vins_460_thresholds {
         cfg.focal_for_thresholds = None;
     }

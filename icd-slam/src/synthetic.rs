@@ -319,6 +319,7 @@ pub fn analytic_sequence(
         camera: Some(camera),
         images: None,
         imu_noise,
+        imu_sensor_noise: None,
         source: SequenceSource::default(),
     }
 }

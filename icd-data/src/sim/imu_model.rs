@@ -18,7 +18,7 @@
 //! [`ImuConfig::parameter_sources`] and in sim.json.
 
 use super::trajectory::Trajectory;
-use crate::types::{GRAVITY_M_S2, ImuNoiseDensities, ImuSample};
+use crate::types::{GRAVITY_M_S2, ImuNoiseDensities, ImuSample, ImuSensorNoise};
 use nalgebra::{Matrix3, Vector3};
 use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
@@ -238,6 +238,243 @@ impl ImuConfig {
     }
 }
 
+/// The span an estimator's error budget is matched over [s]: the noise model's white
+/// densities give each error term's variance over integrals of this length. VINS's window of
+/// eleven keyframes spans 0.3–1 s on the simulated racing flights (18 keyframes per second on
+/// indoor_forward_3 at 30-Hz frames), and the network's window is 1 s.
+pub const NOISE_MATCHING_SPAN_S: f64 = 1.0;
+
+/// What the sensor noise of a flight depends on besides the sensor ([`flight_stats`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FlightStats {
+    /// `E[(T/T_hover)²]`: the vibration amplitudes scale with the thrust ratio.
+    pub thrust_ms: f64,
+    /// `Σ_axes Var(∫₀ᵀ x̃ dt)/T` of the fluctuation `x̃ = x − E[x]` of the angular rate
+    /// \[rad²/s\] and of the specific force \[m²/s³\] (body axes), `T` =
+    /// [`NOISE_MATCHING_SPAN_S`]: the low-frequency power the scale-factor and misalignment
+    /// errors see. The mean is left out: a constant error is a bias (a state of the estimator).
+    pub angular_rate_density2: f64,
+    pub specific_force_density2: f64,
+}
+
+/// `Var(∫₀ᵀ x dt)/T = 2∫₀ᵀ (1 − τ/T)·R(τ) dτ` of a zero-mean stationary signal sampled every
+/// `dt` (its autocovariance `R` estimated from the samples, trapezoidal rule): the white
+/// density² that gives the same variance of integrals over `T`.
+pub fn span_density2(x: &[f64], dt: f64, span_s: f64) -> f64 {
+    let n = x.len();
+    let lags = ((span_s / dt).round() as usize).min(n.saturating_sub(1));
+    if n < 2 || lags == 0 {
+        return 0.0;
+    }
+    let r = |k: usize| {
+        x[..n - k]
+            .iter()
+            .zip(&x[k..])
+            .map(|(a, b)| a * b)
+            .sum::<f64>()
+            / (n - k) as f64
+    };
+    let w = |k: usize| 1.0 - k as f64 * dt / span_s;
+    let mut sum = 0.5 * r(0);
+    for k in 1..lags {
+        sum += w(k) * r(k);
+    }
+    sum += 0.5 * w(lags) * r(lags);
+    2.0 * sum * dt
+}
+
+/// [`FlightStats`] of a trajectory on a 100-Hz grid: the collective thrust ratio is the body-z
+/// specific force over g, as [`generate_imu`] sets the vibration amplitude.
+pub fn flight_stats(traj: &dyn Trajectory) -> FlightStats {
+    let (t0, t1) = (traj.start_s(), traj.end_s());
+    let dt = 0.01;
+    let n = ((t1 - t0) / dt).floor() as usize + 1;
+    let (mut c2, mut w, mut f) = (0.0, Vec::with_capacity(n), Vec::with_capacity(n));
+    for k in 0..n {
+        let s = traj.state(t0 + k as f64 * dt);
+        let sf = s.specific_force_body_m_s2();
+        let c = sf.z.max(0.0) / GRAVITY_M_S2;
+        c2 += c * c;
+        w.push(s.angular_velocity_rad_s);
+        f.push(sf);
+    }
+    let fluctuation_density2 = |v: &[Vector3<f64>]| {
+        let mean = v.iter().sum::<Vector3<f64>>() / v.len().max(1) as f64;
+        (0..3)
+            .map(|a| {
+                let x: Vec<f64> = v.iter().map(|s| s[a] - mean[a]).collect();
+                span_density2(&x, dt, NOISE_MATCHING_SPAN_S)
+            })
+            .sum::<f64>()
+    };
+    FlightStats {
+        thrust_ms: c2 / n.max(1) as f64,
+        angular_rate_density2: fluctuation_density2(&w),
+        specific_force_density2: fluctuation_density2(&f),
+    }
+}
+
+/// The terms of one channel's equivalent white density², per axis \[unit²/Hz\].
+struct ChannelTerms {
+    white: f64,
+    broadband: f64,
+    rotors: f64,
+    quantisation: f64,
+    scale_misalignment: f64,
+}
+
+impl ChannelTerms {
+    fn total(&self) -> f64 {
+        self.white + self.broadband + self.rotors + self.quantisation + self.scale_misalignment
+    }
+}
+
+/// One channel's parameters for [`channel_terms`].
+struct Channel {
+    density: f64,
+    broadband_hover: f64,
+    amplitude_hover: f64,
+    lsb: f64,
+    scale_sigma: f64,
+    misalignment_sigma: f64,
+    /// [`FlightStats`]' low-frequency density² of the measured signal, summed over the axes.
+    signal_density2: f64,
+}
+
+/// The equivalent white density² of each error term of one channel: the density whose
+/// integral over the matching span `span` ([`NOISE_MATCHING_SPAN_S`]) has the term's variance.
+/// * white noise `σ_c²`, and the broadband vibration `(b·c)²` per sample, white at the sample
+///   rate: `(b·c)²/rate`;
+/// * four rotor lines of amplitude `A·c` at `f ≥ f_hover` along random directions (per axis
+///   `V = ⅔A²c²` in all): their integral over `T` is a bounded oscillation of variance
+///   `2V/(2πf)²·(1 − cos 2πf·T)`, which averages to `2V/(2πf)²` over the rotor speeds of a
+///   flight, i.e. `2V/((2πf)²·T)`;
+/// * quantisation `LSB²/12` per sample: `LSB²/(12·rate)`;
+/// * the scale-factor and misalignment tolerances (`σ_s`, `σ_m`): per axis an error
+///   `s_i·x_i + Σ_j m_ij·x_j` of the signal's fluctuation, whose density² over `T` is on
+///   average `(σ_s² + 2σ_m²)/3 · Σ_axes Var(∫₀ᵀ x̃)/T` ([`FlightStats`]): unlike white noise
+///   it does not average out between consecutive preintegration intervals.
+fn channel_terms(
+    ch: &Channel,
+    rate_hz: f64,
+    f_rotor_hz: f64,
+    thrust_ms: f64,
+    span: f64,
+) -> ChannelTerms {
+    let v_rot = 4.0 * ch.amplitude_hover * ch.amplitude_hover / 2.0 / 3.0 * thrust_ms;
+    let w = std::f64::consts::TAU * f_rotor_hz;
+    ChannelTerms {
+        white: ch.density * ch.density,
+        broadband: ch.broadband_hover * ch.broadband_hover * thrust_ms / rate_hz,
+        rotors: if f_rotor_hz > 0.0 {
+            2.0 * v_rot / (w * w * span)
+        } else {
+            0.0
+        },
+        quantisation: ch.lsb * ch.lsb / (12.0 * rate_hz),
+        scale_misalignment: (ch.scale_sigma.powi(2) + 2.0 * ch.misalignment_sigma.powi(2)) / 3.0
+            * ch.signal_density2,
+    }
+}
+
+/// The sensor's noise as an estimator should be told it ([`ImuSensorNoise`]) for a flight
+/// ([`FlightStats`]); `None` for a sensor without white noise (the `--ideal` model: an
+/// estimator then keeps the nominal figures).
+///
+/// White densities: every error term that is not a bias, each as the white density that gives
+/// its variance over integrals of [`NOISE_MATCHING_SPAN_S`] ([`channel_terms`]). Random walks:
+/// the model's own. Not included: turn-on biases (estimated as states) and clipping. The
+/// scale-factor and misalignment tolerances enter from the datasheet σ, not from the
+/// sequence's drawn errors.
+pub fn sensor_noise(config: &ImuConfig, flight: &FlightStats) -> Option<ImuSensorNoise> {
+    let positive = |x: f64| x > 0.0 && x.is_finite();
+    if !(positive(config.accel_noise_density_m_s2_sqrt_hz)
+        && positive(config.gyro_noise_density_rad_s_sqrt_hz))
+    {
+        return None;
+    }
+    let (rate, span) = (config.rate_hz, NOISE_MATCHING_SPAN_S);
+    let vib = &config.vibration;
+    let f_rotor = vib.hover_rotor_hz;
+    let acc = channel_terms(
+        &Channel {
+            density: config.accel_noise_density_m_s2_sqrt_hz,
+            broadband_hover: vib.accel_broadband_hover_m_s2,
+            amplitude_hover: vib.accel_amplitude_hover_m_s2,
+            lsb: config.accel_lsb_m_s2,
+            scale_sigma: config.accel_scale_sigma,
+            misalignment_sigma: config.accel_misalignment_sigma,
+            signal_density2: flight.specific_force_density2,
+        },
+        rate,
+        f_rotor,
+        flight.thrust_ms,
+        span,
+    );
+    let gyr = channel_terms(
+        &Channel {
+            density: config.gyro_noise_density_rad_s_sqrt_hz,
+            broadband_hover: vib.gyro_broadband_hover_rad_s,
+            amplitude_hover: vib.gyro_amplitude_hover_rad_s,
+            lsb: config.gyro_lsb_rad_s,
+            scale_sigma: config.gyro_scale_sigma,
+            misalignment_sigma: config.gyro_misalignment_sigma,
+            signal_density2: flight.angular_rate_density2,
+        },
+        rate,
+        f_rotor,
+        flight.thrust_ms,
+        span,
+    );
+    let densities = ImuNoiseDensities {
+        accelerometer_noise_density: acc.total().sqrt(),
+        accelerometer_random_walk: config.accel_random_walk_m_s3_sqrt_hz,
+        gyroscope_noise_density: gyr.total().sqrt(),
+        gyroscope_random_walk: config.gyro_random_walk_rad_s2_sqrt_hz,
+        rate_hz: rate,
+    };
+    let explain = |t: &ChannelTerms, unit: &str| {
+        format!(
+            "√(sum of equivalent white densities² per axis, each giving its term's variance over {span} s integrals) = {:.4e} {unit}/√Hz; white {:.3e} + broadband vibration {:.3e} + rotor lines {:.3e} (at ≥ {f_rotor} Hz, bounded when integrated) + quantisation {:.3e} + scale-factor and misalignment tolerances {:.3e} ({unit})²/Hz, at this flight's E[(T/T_hover)²] = {:.3} and low-frequency signal densities² ω {:.3e} rad²/s, f {:.3e} m²/s³",
+            t.total().sqrt(),
+            t.white,
+            t.broadband,
+            t.rotors,
+            t.quantisation,
+            t.scale_misalignment,
+            flight.thrust_ms,
+            flight.angular_rate_density2,
+            flight.specific_force_density2,
+        )
+    };
+    let derivation = BTreeMap::from([
+        (
+            "accelerometer_noise_density".to_string(),
+            explain(&acc, "m/s²"),
+        ),
+        (
+            "gyroscope_noise_density".to_string(),
+            explain(&gyr, "rad/s"),
+        ),
+        (
+            "accelerometer_random_walk".to_string(),
+            "the simulated bias random walk (imu.accel_random_walk_m_s3_sqrt_hz)".to_string(),
+        ),
+        (
+            "gyroscope_random_walk".to_string(),
+            "the simulated bias random walk (imu.gyro_random_walk_rad_s2_sqrt_hz)".to_string(),
+        ),
+        (
+            "not included".to_string(),
+            "turn-on biases (estimated as states) and clipping".to_string(),
+        ),
+    ]);
+    Some(ImuSensorNoise {
+        densities,
+        derivation,
+    })
+}
+
 /// The per-sequence realisation of the sensor errors (saved in sim.json: the truth an
 /// estimator or calibration study can compare against).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -453,6 +690,77 @@ mod tests {
                 angular_velocity_rad_s: Vector3::zeros(),
             }
         }
+    }
+
+    /// The derived sensor noise is what the generator produces: at rest and level (thrust
+    /// ratio 1, no rotation, so the scale and misalignment terms vanish), with the errors and
+    /// biases known, the variance of the integral of `a − M·f − b` over disjoint 1-s spans
+    /// (averaged over the three axes) is `σ_eq²·T` within 10 % (200 spans), for both channels.
+    #[test]
+    fn sensor_noise_matches_the_generated_scatter_at_hover() {
+        let cfg = ImuConfig::default();
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let errors = ImuErrors::draw(&cfg, &mut rng);
+        let (imu, biases) = generate_imu(&Rest, &cfg, &errors, &mut rng);
+        let flight = flight_stats(&Rest);
+        assert!((flight.thrust_ms - 1.0).abs() < 1e-12);
+        assert!(flight.angular_rate_density2 == 0.0 && flight.specific_force_density2 < 1e-20);
+        let model = sensor_noise(&cfg, &flight).unwrap().densities;
+        let span = NOISE_MATCHING_SPAN_S;
+        let f = Vector3::new(0.0, 0.0, GRAVITY_M_S2);
+        let ma = mat(&errors.accel_matrix);
+        let per = (span * cfg.rate_hz).round() as usize;
+        let (mut va, mut vg, mut n) = (0.0, 0.0, 0.0);
+        for (chunk, b) in imu.chunks_exact(per).zip(biases.chunks_exact(per)) {
+            let mut ia = Vector3::zeros();
+            let mut ig = Vector3::zeros();
+            for (s, b) in chunk.iter().zip(b) {
+                ia += (s.acc_m_s2 - ma * f - b.accel_m_s2) / cfg.rate_hz;
+                ig += (s.gyro_rad_s - b.gyro_rad_s) / cfg.rate_hz;
+            }
+            va += ia.norm_squared() / 3.0;
+            vg += ig.norm_squared() / 3.0;
+            n += 1.0;
+        }
+        let want_a = model.accelerometer_noise_density.powi(2) * span;
+        let want_g = model.gyroscope_noise_density.powi(2) * span;
+        assert!(
+            (va / n / want_a - 1.0).abs() < 0.1,
+            "accel {} vs {want_a}",
+            va / n
+        );
+        assert!(
+            (vg / n / want_g - 1.0).abs() < 0.1,
+            "gyro {} vs {want_g}",
+            vg / n
+        );
+        // Far below the Kalibr figures an estimator on the real data is configured with.
+        assert!(model.accelerometer_noise_density < cfg.nominal.accelerometer_noise_density);
+        assert!(model.gyroscope_noise_density < cfg.nominal.gyroscope_noise_density / 10.0);
+        assert_eq!(
+            model.accelerometer_random_walk,
+            cfg.accel_random_walk_m_s3_sqrt_hz
+        );
+        assert!(sensor_noise(&ImuConfig::ideal(), &flight).is_none());
+    }
+
+    /// `span_density2` against the analytic variance of integrals of a sinusoid,
+    /// `Var(∫₀ᵀ A·sin(ωt + φ))/T = A²(1 − cos ωT)/(ω²T)`, and of white noise (`σ²·dt`).
+    #[test]
+    fn span_density_matches_analytic_signals() {
+        let (a, w, dt, span) = (1.3, 2.0, 0.001, 1.0);
+        let x: Vec<f64> = (0..400_000)
+            .map(|k| a * (w * k as f64 * dt).sin())
+            .collect();
+        let want = a * a * (1.0 - (w * span).cos()) / (w * w * span);
+        let got = span_density2(&x, dt, span);
+        assert!((got / want - 1.0).abs() < 0.01, "{got} vs {want}");
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let white: Vec<f64> = (0..200_000)
+            .map(|_| StandardNormal.sample(&mut rng))
+            .collect();
+        let got = span_density2(&white, 0.01, span);
+        assert!((got / 0.01 - 1.0).abs() < 0.1, "{got}");
     }
 
     #[test]

@@ -89,8 +89,14 @@ pub const GYR_BIAS_BOUND_RAD_S: f64 = 1.0;
 pub const CHI2_3DOF_95: f64 = 7.814_727_903_251_178;
 
 /// Variance inflation of the displacement factor's network measurements at the runner's
-/// 10 Hz: placeholder until measured (`experiments nn-correlation`).
-pub const NN_CORRELATION_INFLATION: f64 = 1.0;
+/// 10 Hz: `F = 1 + 2·Σ_{k=1}^{9} (1 − k/10)·ρ(k·0.1 s)`, the factor by which ten consecutive
+/// measurements treated as independent overstate their information. Measured by
+/// `experiments nn-correlation` on the validation windows of the builtin body network
+/// (reports/builtin/tables/nn_correlation.md): F = 6.29 pooled over the axes (6.16–6.40 per
+/// axis; the paper network 7.03); pure window overlap with independent per-0.1-s errors would
+/// give 6.7. Errors of windows 1 s apart are nearly independent (ρ = 0.05), so a 1-Hz spacing
+/// is the alternative (`RunConfig::nn_rate_hz`, the ablation).
+pub const NN_CORRELATION_INFLATION: f64 = 6.29;
 
 /// `diag(Ω_accel)` of the smoothness factor with the displacement factor; see
 /// [`NnFactorConfig::displacement`].

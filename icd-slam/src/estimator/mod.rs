@@ -59,8 +59,7 @@ mod slide;
 pub use config::{
     ACC_BIAS_BOUND_M_S2, CHI2_3DOF_95, DISPLACEMENT_OMEGA_ACCEL, EstimatorConfig,
     GYR_BIAS_BOUND_RAD_S, MASS_REJECTION_MIN_LANDMARKS, NN_CORRELATION_INFLATION, NN_HUBER,
-    NnFactorConfig, NnFactorKind,
-    RoughStateSigma,
+    NnFactorConfig, NnFactorKind, RoughStateSigma,
 };
 pub use nn::IMU_HISTORY_S;
 pub use slide::MarginFlag;
@@ -150,6 +149,37 @@ pub struct Estimator {
     /// NN measurements lost with their frame in MARGIN_SECOND_NEW (VINS discards a
     /// non-keyframe's measurements; only its IMU interval is kept).
     pub nn_dropped_second_new: usize,
+    /// NN measurements of MARGIN_SECOND_NEW-dropped frames re-attached to the next frame
+    /// (`NnFactorConfig::reattach_dropped`).
+    pub nn_reattached: usize,
+    /// The normalised IMU-factor residuals (`ImuChi2`).
+    pub imu_chi2: ImuChi2,
+}
+
+/// `χ² = ‖Σ^-½·r‖²` of the IMU factor between slots 0 and 1 at the estimate it is marginalized
+/// with (MARGIN_OLD: the most data it will ever see), summed over the run. With an IMU noise
+/// model that matches the sensor, `sum / (15·count)` is about 1 (each factor has 15
+/// components); far above 1 says the noise is understated, far below overstated.
+#[derive(Debug, Clone, Copy, Default, serde::Serialize)]
+pub struct ImuChi2 {
+    pub sum: f64,
+    pub count: usize,
+    /// Sums of the per-block statistics `[p, θ, v, b_a, b_g]` (`ImuFactor::block_chi2`, 3
+    /// degrees of freedom each).
+    pub block_sum: [f64; 5],
+}
+
+impl ImuChi2 {
+    /// Mean χ² per degree of freedom; `None` before any factor was marginalized.
+    pub fn per_dof(&self) -> Option<f64> {
+        (self.count > 0).then(|| self.sum / (15.0 * self.count as f64))
+    }
+
+    /// Mean χ² per degree of freedom of each block `[p, θ, v, b_a, b_g]` under its marginal
+    /// covariance.
+    pub fn block_per_dof(&self) -> Option<[f64; 5]> {
+        (self.count > 0).then(|| self.block_sum.map(|s| s / (3.0 * self.count as f64)))
+    }
 }
 
 impl Estimator {
@@ -171,6 +201,8 @@ impl Estimator {
             nn_gated: 0,
             nn_no_imu: 0,
             nn_dropped_second_new: 0,
+            nn_reattached: 0,
+            imu_chi2: ImuChi2::default(),
         }
     }
 

@@ -37,6 +37,17 @@ impl Estimator {
             ff.push(Box::new(p));
         }
         if let Some(f) = self.pre.first().and_then(|p| ImuFactor::new(0, 1, p)) {
+            let blocks = f.block_chi2(&self.frames);
+            if let Some(c) = f.cost(&self.frames)
+                && c.is_finite()
+                && blocks.iter().all(|b| b.is_finite())
+            {
+                self.imu_chi2.sum += 2.0 * c;
+                self.imu_chi2.count += 1;
+                for (s, b) in self.imu_chi2.block_sum.iter_mut().zip(blocks) {
+                    *s += b;
+                }
+            }
             ff.push(Box::new(f));
         }
         // Every NN factor anchored at slot 0 (those ending there, and the anchored ones ending
@@ -132,7 +143,9 @@ impl Estimator {
         }
         if reattach {
             for e in dropped {
-                moved.extend(self.reattach(e, &next));
+                let kept = self.reattach(e, &next);
+                self.nn_reattached += kept.is_some() as usize;
+                moved.extend(kept);
             }
         } else {
             self.nn_dropped_second_new += dropped.len();

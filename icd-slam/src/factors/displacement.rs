@@ -311,12 +311,19 @@ impl<'a> DisplacementFactor<'a> {
             self.sqrt_info * ev.j_anchor * w,
             self.sqrt_info * ev.j_end * w,
         );
-        let finite = r.iter().chain(ja.iter()).chain(jj.iter()).all(|x| x.is_finite());
+        let finite = r
+            .iter()
+            .chain(ja.iter())
+            .chain(jj.iter())
+            .all(|x| x.is_finite());
         (finite && rho.is_finite()).then_some((r, ja, jj, 0.5 * rho))
     }
 
     /// The unwhitened residual and its Jacobians (anchor, end) w.r.t. the slots' tangents.
-    pub fn evaluate_raw(&self, states: &[FrameState]) -> (Vector3<f64>, Jacobian3x15, Jacobian3x15) {
+    pub fn evaluate_raw(
+        &self,
+        states: &[FrameState],
+    ) -> (Vector3<f64>, Jacobian3x15, Jacobian3x15) {
         let ev = self.evaluate(states);
         (ev.e, ev.j_anchor, ev.j_end)
     }
@@ -348,7 +355,11 @@ fn end_attitude(span: &DisplacementSpan, xj: &FrameState) -> EndAttitude {
         },
         Some(w) => {
             // γ of [t_e, t_j] is R(t_e)ᵀ·R_j.
-            let gamma = w.corrected(&xj.ba, &xj.bg).1.to_rotation_matrix().into_inner();
+            let gamma = w
+                .corrected(&xj.ba, &xj.bg)
+                .1
+                .to_rotation_matrix()
+                .into_inner();
             let j_q_bg = w.jacobian.fixed_view::<3, 3>(3, 3).into_owned();
             let phi = j_q_bg * (xj.bg - w.lin_bg);
             EndAttitude {
@@ -417,7 +428,9 @@ impl FrameFactor for DisplacementFactor<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::factors::test_support::{check_direct_accumulate, check_frame_factor, random_state, rng};
+    use crate::factors::test_support::{
+        check_direct_accumulate, check_frame_factor, random_state, rng,
+    };
     use crate::geometry::exp_so3;
     use crate::preintegration::ImuNoise;
     use crate::synthetic::LissajousTrajectory;
@@ -439,7 +452,11 @@ mod tests {
             .unwrap()
     }
 
-    fn measurement(t_end: f64, d: Vector3<f64>, frame: MeasurementFrame) -> DisplacementMeasurement {
+    fn measurement(
+        t_end: f64,
+        d: Vector3<f64>,
+        frame: MeasurementFrame,
+    ) -> DisplacementMeasurement {
         DisplacementMeasurement {
             t_end,
             window_s: 1.0,
@@ -560,11 +577,18 @@ mod tests {
         let mut g = rng(21);
         let r_sw = yaw(-1.2);
         for frame in [MeasurementFrame::World, MeasurementFrame::Body] {
-            let states: Vec<FrameState> = s.times.iter().map(|&t| random_state(&mut g, t)).collect();
+            let states: Vec<FrameState> =
+                s.times.iter().map(|&t| random_state(&mut g, t)).collect();
             let m = measurement(s.t_e, Vector3::new(4.0, -2.0, 0.5), frame);
             for span in s.all() {
-                let f = DisplacementFactor::new(span, &m, &r_sw, &states, &DisplacementWeighting::plain(1.0))
-                    .unwrap();
+                let f = DisplacementFactor::new(
+                    span,
+                    &m,
+                    &r_sw,
+                    &states,
+                    &DisplacementWeighting::plain(1.0),
+                )
+                .unwrap();
                 check_frame_factor(&f, &states);
                 check_direct_accumulate(&f, &states);
                 let (_, ja, jj) = f.evaluate_raw(&states);
@@ -580,7 +604,9 @@ mod tests {
     }
 
     fn cov_of(f: &DisplacementFactor) -> Matrix3<f64> {
-        (f.sqrt_info.transpose() * f.sqrt_info).try_inverse().unwrap()
+        (f.sqrt_info.transpose() * f.sqrt_info)
+            .try_inverse()
+            .unwrap()
     }
 
     /// Whitening: with the IMU covariance off, `Σ = F·S·diag(σ²)` (body) and its rotation by
@@ -610,13 +636,15 @@ mod tests {
             ..omit
         };
         let rot = |k: usize| states[k].q.to_rotation_matrix().into_inner();
-        let fw_imu = DisplacementFactor::new(s.reattached(), &mw, &r_sw, &states, &include).unwrap();
+        let fw_imu =
+            DisplacementFactor::new(s.reattached(), &mw, &r_sw, &states, &include).unwrap();
         let extra = cov_of(&fw_imu) - expect_w;
         let want = rot(0) * s.before.backward_covariance() * rot(0).transpose()
             + rot(2) * s.after.backward_covariance() * rot(2).transpose();
         assert!((extra - want).norm() < 1e-9 * (1.0 + want.norm()));
         // Body frame: the same IMU part seen from the attitude at t_e (Γ·R_jᵀ).
-        let fb_imu = DisplacementFactor::new(s.reattached(), &mb, &r_sw, &states, &include).unwrap();
+        let fb_imu =
+            DisplacementFactor::new(s.reattached(), &mb, &r_sw, &states, &include).unwrap();
         let r_e_t = end_attitude(&s.reattached(), &states[2]).r_e_t;
         let extra_b = cov_of(&fb_imu) - expect;
         let want_b = r_e_t * want * r_e_t.transpose();
@@ -649,7 +677,10 @@ mod tests {
             assert!(DisplacementFactor::new(span, &late, &r, &states, &w).is_none());
         }
         // The re-attached span needs its `after` segment to end at the end slot's time.
-        let wrong_end = DisplacementSpan { end: 1, ..s.reattached() };
+        let wrong_end = DisplacementSpan {
+            end: 1,
+            ..s.reattached()
+        };
         assert!(DisplacementFactor::new(wrong_end, &m, &r, &states, &w).is_none());
     }
 
@@ -661,8 +692,19 @@ mod tests {
         let mut g = rng(9);
         let states: Vec<FrameState> = s.times.iter().map(|&t| random_state(&mut g, t)).collect();
         let r = Matrix3::identity();
-        let m = measurement(s.t_e, Vector3::new(30.0, -20.0, 5.0), MeasurementFrame::World);
-        let plain = DisplacementFactor::new(s.anchored(), &m, &r, &states, &DisplacementWeighting::plain(1.0)).unwrap();
+        let m = measurement(
+            s.t_e,
+            Vector3::new(30.0, -20.0, 5.0),
+            MeasurementFrame::World,
+        );
+        let plain = DisplacementFactor::new(
+            s.anchored(),
+            &m,
+            &r,
+            &states,
+            &DisplacementWeighting::plain(1.0),
+        )
+        .unwrap();
         let k = 2.0;
         let robust_w = DisplacementWeighting {
             huber: Some(k),
@@ -681,14 +723,24 @@ mod tests {
             assert!((a - b * w).norm() < 1e-9 * (1.0 + b.norm()));
         }
         // A near measurement is untouched.
-        let near = measurement(s.t_e, plain.evaluate_raw(&states).0 + m.displacement_m, MeasurementFrame::World);
+        let near = measurement(
+            s.t_e,
+            plain.evaluate_raw(&states).0 + m.displacement_m,
+            MeasurementFrame::World,
+        );
         let fr = DisplacementFactor::new(s.anchored(), &near, &r, &states, &robust_w).unwrap();
         assert!(fr.cost(&states).unwrap() < 1e-12);
         // The system's cost is the robust one, the trial-step cost's (not ½‖√ρ'·r‖²).
         let n_dim = states.len() * FRAME_DIM;
         let (mut h, mut g) = (DMatrix::zeros(n_dim, n_dim), DVector::zeros(n_dim));
         let c = robust
-            .accumulate(&states, FrameSystem { hxx: &mut h, gx: &mut g })
+            .accumulate(
+                &states,
+                FrameSystem {
+                    hxx: &mut h,
+                    gx: &mut g,
+                },
+            )
             .unwrap();
         assert!((c - want_cost).abs() < 1e-9 * want_cost);
         let j1 = &lr.jacobians[1];

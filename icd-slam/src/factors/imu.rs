@@ -81,6 +81,22 @@ impl<'a> ImuFactor<'a> {
         (ri_t, a_p, a_v, r_q, r)
     }
 
+    /// `r_bᵀ·P_bb⁻¹·r_b` of each 3-block `[p, θ, v, b_a, b_g]` of the residual at `states`
+    /// under its own marginal covariance (3 degrees of freedom each): where a noise model is
+    /// too tight or too loose. A block whose covariance is singular gives NaN.
+    pub fn block_chi2(&self, states: &[FrameState]) -> [f64; 5] {
+        let r = self.residual_parts(&states[self.i], &states[self.j]).4;
+        std::array::from_fn(|b| {
+            let rb = r.fixed_rows::<3>(3 * b).into_owned();
+            let p = self
+                .pre
+                .covariance
+                .fixed_view::<3, 3>(3 * b, 3 * b)
+                .into_owned();
+            p.cholesky().map_or(f64::NAN, |c| rb.dot(&c.solve(&rb)))
+        })
+    }
+
     /// Unwhitened residual and Jacobians with respect to frame i's and frame j's tangents.
     pub fn evaluate_raw(
         &self,

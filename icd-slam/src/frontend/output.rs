@@ -60,6 +60,7 @@ pub fn write_frontend_outputs(
     let calibration = SequenceCalibration {
         camera: Some(camera.clone()),
         imu: seq.imu_noise,
+        imu_sensor_model: seq.imu_sensor_noise.clone(),
     };
     write_calibration(&dir.join(icd_data::dataset::CALIBRATION_FILE), &calibration)?;
     let json = serde_json::to_string_pretty(report)

@@ -203,7 +203,11 @@ mod tests {
         let r_yaw = yaw_procrustes_rotation(&pairs).unwrap();
         let r_full = procrustes_rotation(&pairs).unwrap();
         assert!(angle(&r_yaw) < 2e-3, "yaw fit off by {}", angle(&r_yaw));
-        assert!(angle(&r_full) > 0.04, "the full fit takes the tilt: {}", angle(&r_full));
+        assert!(
+            angle(&r_full) > 0.04,
+            "the full fit takes the tilt: {}",
+            angle(&r_full)
+        );
         // A tilted direction stays tilted only in the full fit.
         let z = Vector3::z();
         assert!(((r_yaw * z) - z).norm() < 1e-12);

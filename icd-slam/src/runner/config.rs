@@ -6,8 +6,8 @@
 //! blackout interval ([`parse_blackout`]). It must not run anything or read files.
 
 use crate::estimator::{EstimatorConfig, NnFactorConfig, NnFactorKind};
-use crate::measurement::alignment::WorldAlignment;
 use crate::initialization::InitOptions;
+use crate::measurement::alignment::WorldAlignment;
 use crate::preintegration::ImuNoise;
 use icd_data::{CameraCalibration, Sequence};
 
@@ -45,6 +45,8 @@ pub struct RunConfig {
     pub init_outlier_px: f64,
     /// Refine the closed form by the visual-inertial bundle adjustment over its buffer.
     pub init_refine: bool,
+    /// Where the estimator's IMU noise comes from. Default: the sensor model.
+    pub imu_noise: ImuNoiseChoice,
     /// Multiplies the IMU noise taken from the calibration (1 = as given).
     pub imu_noise_scale: f64,
     /// VINS's pixel thresholds (σ 1.5 px, outlier 3 px, parallax 10 px) measured at this
@@ -61,6 +63,21 @@ pub struct RunConfig {
     pub nn_active_fraction: f64,
     /// The paper's NN position track (icd / oracle modes). Default: `Record`.
     pub nn_anchoring: NnAnchoring,
+}
+
+/// Which of a sequence's IMU noise figures the estimator uses (`icd-slam --imu-noise`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ImuNoiseChoice {
+    /// The simulator's model of its own sensor (`calibration.json` → `imu_sensor_model`) when
+    /// the sequence has one, else the calibration's figures: on a simulation the estimator is
+    /// told the noise it gets; a real dataset keeps its own calibration.
+    SensorModel,
+    /// The calibration's figures (`calibration.json` → `imu`): on the simulation, the Kalibr
+    /// values shipped with UZH-FPV, ≈ 3× the simulated accelerometer's noise and ≈ 50× its
+    /// gyroscope's, as a user of the real data would configure them (the reports before
+    /// issue 23).
+    Calibration,
 }
 
 /// What happens with the paper's NN position track (`anchoring`). Either way the estimator
@@ -116,6 +133,7 @@ impl RunConfig {
             init: InitOptions::default(),
             init_outlier_px: 3.0,
             init_refine: true,
+            imu_noise: ImuNoiseChoice::SensorModel,
             imu_noise_scale: 1.0,
             focal_for_thresholds: Some(FocalChoice::Camera),
             nn_active_fraction: 1.0,
@@ -136,8 +154,24 @@ impl RunConfig {
     }
 }
 
+/// The IMU noise densities `choice` takes from `seq` (`None`: the sequence has none, the
+/// estimator keeps its defaults).
+pub fn imu_noise_densities(
+    choice: ImuNoiseChoice,
+    seq: &Sequence,
+) -> Option<icd_data::ImuNoiseDensities> {
+    match choice {
+        ImuNoiseChoice::SensorModel => seq
+            .imu_sensor_noise
+            .as_ref()
+            .map(|n| n.densities)
+            .or(seq.imu_noise),
+        ImuNoiseChoice::Calibration => seq.imu_noise,
+    }
+}
+
 /// The estimator settings of a run on `seq` seen by `camera`: the sequence's IMU noise
-/// densities (when it has them) times `imu_noise_scale`, no NN factors in baseline mode, and
+/// densities of `imu_noise` ([`imu_noise_densities`], when it has them) times `imu_noise_scale`, no NN factors in baseline mode, and
 /// VINS's pixel thresholds at the camera's focal length unless `focal_for_thresholds` is
 /// `None`. The initial prior is the runner's to widen (it depends on how the run starts).
 pub fn estimator_config(
@@ -146,8 +180,8 @@ pub fn estimator_config(
     camera: &CameraCalibration,
 ) -> EstimatorConfig {
     let mut ecfg = cfg.estimator.clone();
-    if let Some(d) = &seq.imu_noise {
-        ecfg.noise = ImuNoise::from_densities(d);
+    if let Some(d) = imu_noise_densities(cfg.imu_noise, seq) {
+        ecfg.noise = ImuNoise::from_densities(&d);
     }
     let k = cfg.imu_noise_scale;
     ecfg.noise = ImuNoise {

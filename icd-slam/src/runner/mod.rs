@@ -25,6 +25,7 @@
 pub mod config;
 mod frames;
 mod imu;
+mod imu_check;
 mod init;
 pub mod output;
 pub mod sources;
@@ -32,9 +33,10 @@ pub mod summary;
 
 pub use crate::measurement::frame_times_imu;
 pub use config::{
-    BlackoutError, FocalChoice, INIT_MAX_REPROJECTION_RMS_PX, INIT_WINDOW_S, Mode, NnAnchoring,
-    RunConfig, deterministic, estimator_config, parse_blackout,
+    BlackoutError, FocalChoice, INIT_MAX_REPROJECTION_RMS_PX, INIT_WINDOW_S, ImuNoiseChoice, Mode,
+    NnAnchoring, RunConfig, deterministic, estimator_config, imu_noise_densities, parse_blackout,
 };
+pub use imu_check::{ImuConsistency, imu_consistency_at_truth};
 pub use output::{NnTrackFile, OutputError, OutputOptions, summary_json, write_run_outputs};
 pub use sources::{ModeSource, OracleSpec, SourceSpec};
 pub use summary::{InitSummary, RunSummary};

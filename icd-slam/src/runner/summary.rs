@@ -5,10 +5,11 @@
 //! percentile of the timing numbers (icd-data's shared statistics, 0 for no frames). It must not run the
 //! estimator or write files.
 
-use super::config::{Mode, RunConfig};
+use super::config::{ImuNoiseChoice, Mode, RunConfig};
 use crate::ape::ApeStats;
 use crate::estimator::{FrameReport, NnFactorKind};
 use crate::measurement::MeasurementFrame;
+use crate::preintegration::ImuNoise;
 
 /// Numbers of one run (written as JSON next to the trajectory).
 #[derive(Debug, Clone, serde::Serialize)]
@@ -48,6 +49,17 @@ pub struct RunSummary {
     pub nn_no_imu: usize,
     /// NN measurements lost with a non-keyframe (MARGIN_SECOND_NEW drops its measurements).
     pub nn_dropped_second_new: usize,
+    /// NN measurements of dropped non-keyframes re-attached to the next frame.
+    pub nn_reattached: usize,
+    /// The IMU noise the estimator used (VINS per-sample figures) and where it came from.
+    pub imu_noise: ImuNoise,
+    pub imu_noise_source: ImuNoiseChoice,
+    /// Mean χ² per degree of freedom of the IMU factors at marginalization
+    /// (`estimator::ImuChi2`; ≈ 1 when the noise model matches the sensor), and their number.
+    pub imu_chi2_per_dof: Option<f64>,
+    /// The same per block `[p, θ, v, b_a, b_g]` under each block's marginal covariance.
+    pub imu_chi2_per_dof_blocks: Option<[f64; 5]>,
+    pub imu_chi2_factors: usize,
     /// The NN factor and the frame of the measurements (`None` in baseline mode).
     pub nn_factor: Option<NnFactorKind>,
     pub nn_frame: Option<MeasurementFrame>,

@@ -43,6 +43,7 @@ pub fn write_sequence(dir: &Path, seq: &SimulatedSequence) -> Result<()> {
     let calibration = SequenceCalibration {
         camera: Some(seq.camera.clone()),
         imu: Some(seq.imu_nominal),
+        imu_sensor_model: seq.imu_sensor_noise.clone(),
     };
     write_calibration(&dir.join(CALIBRATION_FILE), &calibration)?;
     let json = serde_json::to_string_pretty(&seq.meta)

@@ -29,7 +29,9 @@ use super::camera::{
     CameraSimConfig, CameraStats, LandmarkMap, davis_calibration, simulate_camera,
     trajectory_bounds,
 };
-use super::imu_model::{BiasSample, ImuConfig, ImuErrors, generate_imu};
+use super::imu_model::{
+    BiasSample, ImuConfig, ImuErrors, flight_stats, generate_imu, sensor_noise,
+};
 use super::racing::{
     CameraRig, Environment, FlyableLap, LapStats, LapTrajectory, MotionEnvelope, RacingConfig,
     SequenceSpec, UZH_FPV_SEQUENCES, build_lap,
@@ -42,7 +44,9 @@ use crate::formats::fixed::{push_fields, push_fixed};
 use crate::formats::{
     SIMULATED_BANNER, comment_block, features::write_features, uzh, write_atomic,
 };
-use crate::types::{CameraCalibration, CameraFrame, ImuNoiseDensities, ImuSample, PoseSample};
+use crate::types::{
+    CameraCalibration, CameraFrame, ImuNoiseDensities, ImuSample, ImuSensorNoise, PoseSample,
+};
 use nalgebra::Vector3;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -234,6 +238,8 @@ pub struct SimulatedSequence {
     pub frames: Vec<CameraFrame>,
     pub camera: CameraCalibration,
     pub imu_nominal: ImuNoiseDensities,
+    /// The simulated sensor's own noise (`imu_model::sensor_noise`), for `calibration.json`.
+    pub imu_sensor_noise: Option<ImuSensorNoise>,
     pub meta: SequenceMeta,
 }
 
@@ -446,6 +452,7 @@ pub fn simulate_trajectory(
         frames,
         camera,
         imu_nominal: config.imu.nominal,
+        imu_sensor_noise: sensor_noise(&config.imu, &flight_stats(traj)),
         meta,
     }
 }
