@@ -177,8 +177,10 @@ struct Args {
     /// The estimator's IMU noise: `sensor-model` = a simulated sequence's own sensor model
     /// (calibration.json `imu_sensor_model`; real data: its calibration), `calibration` = the
     /// calibration's figures (Kalibr's on UZH-FPV and EuRoC, and on the simulation).
-    #[arg(long, value_enum, default_value = "sensor-model")]
-    imu_noise: ImuNoiseArg,
+    /// Default: `sensor-model`, and `calibration` with `--nn-factor paper-velocity` (the
+    /// paper's configuration, as it would be set up on the real dataset).
+    #[arg(long, value_enum)]
+    imu_noise: Option<ImuNoiseArg>,
     /// Multiply the chosen IMU noise densities (white noise and random walks) by this factor.
     #[arg(long, default_value_t = 1.0)]
     imu_noise_scale: f64,
@@ -219,9 +221,11 @@ struct Args {
     #[arg(long, default_value_t = icd_slam::estimator::NN_HUBER)]
     nn_huber: f64,
     /// Displacement factor: multiplies the network's variance for the correlation of
-    /// overlapping windows (1 = independent measurements).
-    #[arg(long, default_value_t = icd_slam::estimator::NN_CORRELATION_INFLATION)]
-    nn_correlation_inflation: f64,
+    /// overlapping windows (1 = independent measurements). Default: the measured 6.29 for the
+    /// network (`icd_slam::estimator::NN_CORRELATION_INFLATION`), 1 for the oracle (its noise
+    /// is drawn independently per measurement).
+    #[arg(long)]
+    nn_correlation_inflation: Option<f64>,
     /// Use VINS's thresholds as coded (pixels at a hard-coded 460-px focal length) instead of
     /// at the camera's fx.
     #[arg(long)]
@@ -286,8 +290,12 @@ fn run_config(args: &Args) -> Result<RunConfig> {
     }
     cfg.imu_noise_scale = args.imu_noise_scale;
     cfg.imu_noise = match args.imu_noise {
-        ImuNoiseArg::SensorModel => ImuNoiseChoice::SensorModel,
-        ImuNoiseArg::Calibration => ImuNoiseChoice::Calibration,
+        Some(ImuNoiseArg::SensorModel) => ImuNoiseChoice::SensorModel,
+        Some(ImuNoiseArg::Calibration) => ImuNoiseChoice::Calibration,
+        None => ImuNoiseChoice::default_for(match args.nn_factor {
+            NnFactorArg::PaperVelocity => NnFactorKind::PaperVelocity,
+            NnFactorArg::Displacement => NnFactorKind::Displacement,
+        }),
     };
     if args.vins_460_thresholds {
         cfg.focal_for_thresholds = None;
@@ -343,17 +351,19 @@ fn run_config(args: &Args) -> Result<RunConfig> {
             nn.anchored = matches!(args.nn_span, NnSpanArg::Anchored);
             nn.reattach_dropped = matches!(args.nn_reattach, OnOff::On);
             nn.huber = (args.nn_huber > 0.0).then_some(args.nn_huber);
-            nn.correlation_inflation = args.nn_correlation_inflation;
+            nn.correlation_inflation = args.nn_correlation_inflation.unwrap_or(match mode {
+                Mode::Oracle => 1.0,
+                _ => icd_slam::estimator::NN_CORRELATION_INFLATION,
+            });
         }
     }
     if !(args.nn_huber >= 0.0 && args.nn_huber.is_finite()) {
         bail!("--nn-huber {} must be >= 0 (0 disables it)", args.nn_huber);
     }
-    if !(args.nn_correlation_inflation >= 1.0 && args.nn_correlation_inflation.is_finite()) {
-        bail!(
-            "--nn-correlation-inflation {} must be >= 1",
-            args.nn_correlation_inflation
-        );
+    if let Some(f) = args.nn_correlation_inflation
+        && !(f >= 1.0 && f.is_finite())
+    {
+        bail!("--nn-correlation-inflation {f} must be >= 1");
     }
     if let Some(g) = args.nn_gate_chi2
         && !(g > 0.0 && g.is_finite())

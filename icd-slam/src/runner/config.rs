@@ -80,6 +80,18 @@ pub enum ImuNoiseChoice {
     Calibration,
 }
 
+impl ImuNoiseChoice {
+    /// The default with `factor`: the sensor model, and the calibration's figures with the
+    /// paper's velocity factor (the paper's configuration as a user of the real dataset would
+    /// set it up, so that the paper's runs stay what they were).
+    pub fn default_for(factor: NnFactorKind) -> Self {
+        match factor {
+            NnFactorKind::PaperVelocity => Self::Calibration,
+            NnFactorKind::Displacement => Self::SensorModel,
+        }
+    }
+}
+
 /// What happens with the paper's NN position track (`anchoring`). Either way the estimator
 /// uses the NN velocity factor only; the track does not enter the optimisation.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
