@@ -39,6 +39,10 @@ enum Command {
     /// Network only, on the test flights of a split (real recordings too): Table I, window
     /// errors against zero, uncertainty raw and calibrated, calibration plots, x/y/z ±1σ per flight.
     Network(NetworkArgs),
+    /// Network only, on its validation windows every --stride-s: autocorrelation of the
+    /// normalised errors between overlapping windows and the variance inflation of treating
+    /// them as independent (OUT/nn_correlation.{md,csv,json}).
+    NnCorrelation(NnCorrelationArgs),
     /// One camera frame with the front-end's tracks (points coloured by track length, lines
     /// from their previous positions), over its image: what the tracker does.
     Tracks(TracksArgs),
@@ -94,6 +98,30 @@ struct NetworkArgs {
     /// Hand-written markdown placed at the top of the report (data sources, licences).
     #[arg(long)]
     notes: Option<PathBuf>,
+    #[command(flatten)]
+    read: icd_data::dataset::ReadArgs,
+}
+
+#[derive(Args)]
+struct NnCorrelationArgs {
+    /// Dataset directory (UZH-FPV or EuRoC layout) the run was trained on.
+    #[arg(long)]
+    data: PathBuf,
+    /// Training run directory (export, config.toml, data_source.json).
+    #[arg(long)]
+    weights: PathBuf,
+    /// Output directory.
+    #[arg(long)]
+    out: PathBuf,
+    /// Split file whose validation ranges are used; default: the split the run records (data_source.json).
+    #[arg(long)]
+    split: Option<PathBuf>,
+    /// Step between window ends [s] (the estimator's 10 Hz).
+    #[arg(long, default_value_t = experiments::commands::correlation::DEFAULT_STRIDE_S)]
+    stride_s: f64,
+    /// Largest lag [s].
+    #[arg(long, default_value_t = experiments::commands::correlation::DEFAULT_MAX_LAG_S)]
+    max_lag_s: f64,
     #[command(flatten)]
     read: icd_data::dataset::ReadArgs,
 }
@@ -502,6 +530,25 @@ fn run() -> Result<()> {
         Command::Network(n) => {
             let readme = experiments::network_report::network_report(&n.inputs()?, &cmd)?;
             print_out(&format!("report: {}", readme.display()))
+        }
+        Command::NnCorrelation(a) => {
+            let inputs = experiments::commands::correlation::CorrelationInputs {
+                data: a.data.clone(),
+                weights: a.weights.clone(),
+                out: a.out.clone(),
+                split: a.split.clone(),
+                stride_s: a.stride_s,
+                max_lag_s: a.max_lag_s,
+                read: a.read.options(),
+            };
+            let o = experiments::commands::correlation::nn_correlation(&inputs, &cmd)?;
+            print_out(&o.table.to_markdown())?;
+            print_out(&format!(
+                "{} ({} windows in {} validation ranges)",
+                o.files.markdown.display(),
+                o.windows,
+                o.ranges
+            ))
         }
         Command::Tracks(t) => {
             let req = experiments::commands::tracks::TracksRequest {

@@ -52,7 +52,7 @@ use crate::dataset::{Dataset, nominal_imu_rate_hz};
 use crate::error::{DataError, Result};
 use crate::formats;
 use crate::mounting::GroundTruthAlignment;
-use crate::split::{DatasetSplit, Role, SplitDurations, SplitSpec};
+use crate::split::{DatasetSplit, Role, SequenceSplit, SplitDurations, SplitSpec, TimeRange};
 use crate::types::{ImuSample, Sequence, interpolate_pose};
 use nalgebra::UnitQuaternion;
 use rand::SeedableRng;
@@ -440,18 +440,15 @@ pub fn build_windows(
             window_s: cfg.window_s,
             frame,
         };
-        for r in &ss.ranges {
+        for r in ss
+            .ranges
+            .iter()
+            .flat_map(|r| held_out(r, explicit_validation, cfg))
+        {
             match r.role {
                 Role::Test => cutter.cut(r.start_s, r.end_s, cfg.test_stride_s, &mut test),
                 Role::Validation => cutter.cut(r.start_s, r.end_s, cfg.stride_s, &mut validation),
-                Role::Train if explicit_validation || cfg.validation_fraction == 0.0 => {
-                    cutter.cut(r.start_s, r.end_s, cfg.stride_s, &mut train)
-                }
-                Role::Train => {
-                    let cut = r.end_s - cfg.validation_fraction * (r.end_s - r.start_s);
-                    cutter.cut(r.start_s, cut, cfg.stride_s, &mut train);
-                    cutter.cut(cut, r.end_s, cfg.stride_s, &mut validation);
-                }
+                Role::Train => cutter.cut(r.start_s, r.end_s, cfg.stride_s, &mut train),
             }
         }
     }
@@ -465,6 +462,47 @@ pub fn build_windows(
         validation,
         test,
     })
+}
+
+/// One split range as [`build_windows`] cuts it: a training range of a split without explicit
+/// validation ranges (and `validation_fraction > 0`) becomes its first part (train) followed by
+/// its last `validation_fraction` (validation); every other range is kept as it is.
+fn held_out(r: &TimeRange, explicit_validation: bool, cfg: &WindowConfig) -> Vec<TimeRange> {
+    if r.role != Role::Train || explicit_validation || cfg.validation_fraction == 0.0 {
+        return vec![*r];
+    }
+    let cut = r.end_s - cfg.validation_fraction * (r.end_s - r.start_s);
+    vec![
+        TimeRange { end_s: cut, ..*r },
+        TimeRange {
+            start_s: cut,
+            role: Role::Validation,
+            ..*r
+        },
+    ]
+}
+
+/// The split with the validation hold-out of [`build_windows`] applied: the ranges its train,
+/// validation and test windows are cut from, in the same order. Without explicit validation
+/// ranges the last `validation_fraction` of every training range is a validation range of its
+/// own (one contiguous block per training range); with them, the split is returned unchanged.
+/// Windows never cross a range, so each validation range is a contiguous stretch of windows.
+pub fn with_validation_holdout(split: &DatasetSplit, cfg: &WindowConfig) -> DatasetSplit {
+    let explicit_validation = split.has_validation();
+    DatasetSplit {
+        sequences: split
+            .sequences
+            .iter()
+            .map(|ss| SequenceSplit {
+                ranges: ss
+                    .ranges
+                    .iter()
+                    .flat_map(|r| held_out(r, explicit_validation, cfg))
+                    .collect(),
+                ..ss.clone()
+            })
+            .collect(),
+    }
 }
 
 /// The split's durations after the validation hold-out of [`build_windows`]: when the split

@@ -170,6 +170,21 @@ fn window_counts_match_hand_arithmetic_and_respect_boundaries() {
         "{d:?}"
     );
     assert_eq!((d.test_s, d.total_s), (3.0, 10.0));
+    // The ranges those windows come from, as with_validation_holdout reports them.
+    let held = icd_data::windows::with_validation_holdout(&sp, &cfg);
+    let r: Vec<(f64, f64, Role)> = held.sequences[0]
+        .ranges
+        .iter()
+        .map(|r| (r.start_s, r.end_s, r.role))
+        .collect();
+    assert_eq!(
+        r,
+        [
+            (0.0, 5.25, Role::Train),
+            (5.25, 7.0, Role::Validation),
+            (7.0, 10.0, Role::Test)
+        ]
+    );
 
     // Explicit validation ranges replace the hold-out: train [0,5] → 21, validation [5,7] → 6.
     let sp = DatasetSplit {
@@ -187,6 +202,7 @@ fn window_counts_match_hand_arithmetic_and_respect_boundaries() {
         (set.train.len(), set.validation.len(), set.test.len()),
         (21, 6, 3)
     );
+    assert_eq!(icd_data::windows::with_validation_holdout(&sp, &cfg), sp);
     let d = icd_data::windows::effective_durations(&sp, &cfg);
     assert_eq!(
         (d.train_s, d.validation_s),

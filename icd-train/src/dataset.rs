@@ -7,7 +7,7 @@
 
 use std::path::{Path, PathBuf};
 
-use icd_data::dataset::{ReadOptions, load_dataset_with};
+use icd_data::dataset::{Dataset, ReadOptions, load_dataset_with};
 use icd_data::formats::Problem;
 use icd_data::split::SplitSpec;
 use icd_data::windows::{NormalizationStats, build_windows};
@@ -29,6 +29,26 @@ pub enum SplitChoice {
     File(PathBuf),
 }
 
+/// The split `choice` names for `dataset`, as training resolves it: the paper's (or an error
+/// asking for one), chunks 1–2 of the named test sequences (each must be in the dataset), or
+/// the split file.
+pub fn split_spec(dataset: &Dataset, choice: &SplitChoice) -> Result<SplitSpec> {
+    Ok(match choice {
+        SplitChoice::Default => SplitSpec::default_for(&dataset.names())?,
+        SplitChoice::TestSequences(names) => {
+            if let Some(missing) = names.iter().find(|n| dataset.get(n).is_none()) {
+                return Err(TrainError::Dataset(format!(
+                    "test sequence `{missing}` is not in {} (it has: {})",
+                    dataset.root.display(),
+                    dataset.names().join(", ")
+                )));
+            }
+            SplitSpec::with_test_sequences(names.clone())
+        }
+        SplitChoice::File(path) => SplitSpec::from_toml_file(path)?,
+    })
+}
+
 /// Loads `root` (strict reader options) and builds the windows of `config` under `split`.
 pub fn load(root: &Path, split: &SplitChoice, config: &TrainConfig) -> Result<TrainingData> {
     Ok(load_with(root, &ReadOptions::default(), split, config)?.0)
@@ -44,21 +64,7 @@ pub fn load_with(
 ) -> Result<(TrainingData, Vec<Problem>)> {
     let dataset = load_dataset_with(root, read)?;
     let repairs: Vec<Problem> = dataset.repairs().cloned().collect();
-    let spec = match split {
-        SplitChoice::Default => SplitSpec::default_for(&dataset.names())?,
-        SplitChoice::TestSequences(names) => {
-            if let Some(missing) = names.iter().find(|n| dataset.get(n).is_none()) {
-                return Err(TrainError::Dataset(format!(
-                    "test sequence `{missing}` is not in {} (it has: {})",
-                    root.display(),
-                    dataset.names().join(", ")
-                )));
-            }
-            SplitSpec::with_test_sequences(names.clone())
-        }
-        SplitChoice::File(path) => SplitSpec::from_toml_file(path)?,
-    };
-    let split = spec.apply(&dataset)?;
+    let split = split_spec(&dataset, split)?.apply(&dataset)?;
     let set = build_windows(&dataset, &split, &config.windows)?;
     if set.train.is_empty() {
         return Err(TrainError::Dataset(format!(

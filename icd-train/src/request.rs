@@ -98,6 +98,20 @@ impl DataSource {
     }
 }
 
+/// The split `run_dir` was trained with, as its `data_source.json` records it (named test
+/// sequences, a split file, or the default); `None` when the run has no `data_source.json`.
+pub fn recorded_split(run_dir: &Path) -> anyhow::Result<Option<SplitChoice>> {
+    let path = run_dir.join(DATA_SOURCE_FILE);
+    if !path.is_file() {
+        return Ok(None);
+    }
+    let text =
+        std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+    let source: DataSource =
+        serde_json::from_str(&text).with_context(|| format!("{} is malformed", path.display()))?;
+    Ok(Some(source.split_choice()))
+}
+
 impl TrainRequest {
     /// The request's own data source (dataset, split and reader options; no repairs yet).
     fn data_source(&self, data: PathBuf) -> DataSource {

@@ -1,11 +1,13 @@
 //! The report subcommands: `table1`, `uncertainty`, `table2` / `table3` ([`single`]),
-//! `figures` / `all` ([`full`]), `network` ([`network`]) and `tracks` ([`tracks`]: one frame with
-//! the front-end's tracks).
+//! `figures` / `all` ([`full`]), `network` ([`network`]), `nn-correlation` ([`correlation`]:
+//! the network's error correlation between overlapping validation windows) and `tracks`
+//! ([`tracks`]: one frame with the front-end's tracks).
 //!
 //! Each decides which sections its report has and in which order, and returns an
 //! [`Outcome`]; the sections themselves are in [`crate::report::sections`]. Parsing the
 //! command line is the binary's.
 
+pub mod correlation;
 pub mod full;
 pub mod network;
 pub mod single;

@@ -41,19 +41,25 @@ pub struct NetworkReportInputs {
     pub notes: Option<PathBuf>,
 }
 
-/// The alignment a run was trained with (its `config.toml`), `None` without one.
-fn run_alignment(run: &Path) -> Result<Option<GroundTruthAlignment>> {
+/// How a run's windows were cut (its `config.toml` `[windows]`: validation hold-out,
+/// ground-truth alignment), icd-data's defaults without a `config.toml`.
+pub(crate) fn run_windows(run: &Path) -> Result<icd_data::windows::WindowConfig> {
     let p = run.join("config.toml");
     if !p.is_file() {
-        return Ok(None);
+        return Ok(Default::default());
     }
     let cfg = icd_train::config::TrainConfig::from_toml_file(&p)
         .map_err(|e| ExpError::Input(format!("{}: {e}", p.display())))?;
-    Ok(cfg.windows.gt_alignment)
+    Ok(cfg.windows)
+}
+
+/// The alignment a run was trained with (its `config.toml`), `None` without one.
+pub(crate) fn run_alignment(run: &Path) -> Result<Option<GroundTruthAlignment>> {
+    Ok(run_windows(run)?.gt_alignment)
 }
 
 /// The ground truth on the IMU's clock and in the IMU's attitude.
-fn aligned_groundtruth(
+pub(crate) fn aligned_groundtruth(
     seq: &Sequence,
     alignment: Option<&GroundTruthAlignment>,
 ) -> Result<Vec<PoseSample>> {
@@ -73,6 +79,21 @@ fn aligned_groundtruth(
             orientation: p.orientation * r,
         })
         .collect())
+}
+
+/// The sequence with its ground truth aligned ([`aligned_groundtruth`]) and the time span that
+/// ground truth covers on the IMU's clock (windows must stay inside it).
+pub(crate) fn aligned_sequence(
+    seq: &Sequence,
+    alignment: Option<&GroundTruthAlignment>,
+) -> Result<(Sequence, (f64, f64))> {
+    let mut aligned = seq.clone();
+    aligned.groundtruth = aligned_groundtruth(seq, alignment)?;
+    let span = match (aligned.groundtruth.first(), aligned.groundtruth.last()) {
+        (Some(a), Some(b)) => (a.t_s, b.t_s),
+        _ => return Err(ExpError::Input(format!("{}: no ground truth", seq.name))),
+    };
+    Ok((aligned, span))
 }
 
 /// The contiguous test range of every sequence the split tests, in dataset order.
@@ -214,14 +235,9 @@ fn evaluate_networks(
                 .iter()
                 .find(|s| &s.name == name)
                 .expect("the split was applied to this dataset");
-            let mut aligned = seq.clone();
-            aligned.groundtruth = aligned_groundtruth(seq, alignment)?;
+            let (aligned, gt_span) = aligned_sequence(seq, alignment)?;
             // The aligned ground truth covers IMU time shifted by the offset: keep the
             // windows inside it.
-            let gt_span = match (aligned.groundtruth.first(), aligned.groundtruth.last()) {
-                (Some(a), Some(b)) => (a.t_s, b.t_s),
-                _ => return Err(ExpError::Input(format!("{name}: no ground truth"))),
-            };
             let stretch = (stretch.0.max(gt_span.0), stretch.1.min(gt_span.1));
             let ev = network::predict_save_evaluate(
                 &aligned,

@@ -26,6 +26,9 @@
 //! (`t_start_s,t_end_s,dx,dy,dz,logvar_x,logvar_y,logvar_z`, header required, columns located
 //! by name, an optional `frame` column `world` / `body`, default `world`;
 //! [`write_predictions_csv`] writes it, so a run's predictions can be re-used).
+//! [`predict_range`] runs the network on windows ending every `stride` over any range (overlapping
+//! windows, `experiments nn-correlation`); [`groundtruth_displacement`] gives a window's target in
+//! its prediction's frame.
 
 use crate::error::{ExpError, Result};
 use crate::evaluation::metrics::{
@@ -168,6 +171,18 @@ fn gt_pose_at(gt: &[PoseSample], t: f64) -> Result<PoseSample> {
     })
 }
 
+/// The true displacement over a prediction's window in the prediction's frame:
+/// `d_GT = p_GT(t_end) − p_GT(t_start)` in the world frame, `R_GT(t_end)ᵀ d_GT` for a `body`
+/// prediction (module docs). The error of the prediction is `displacement_m − d_GT`.
+pub fn groundtruth_displacement(gt: &[PoseSample], w: &WindowPrediction) -> Result<Vector3<f64>> {
+    let end = gt_pose_at(gt, w.t_end_s)?;
+    let d = end.position_m - gt_at(gt, w.t_start_s)?;
+    Ok(match w.frame {
+        PredictionFrame::World => d,
+        PredictionFrame::BodyAtWindowEnd => end.orientation.inverse_transform_vector(&d),
+    })
+}
+
 /// Evaluates contiguous window predictions against ground truth (sorted by time).
 pub fn evaluate(gt: &[PoseSample], preds: &[WindowPrediction]) -> Result<NetworkEvaluation> {
     if preds.is_empty() {
@@ -238,14 +253,7 @@ pub fn evaluate(gt: &[PoseSample], preds: &[WindowPrediction]) -> Result<Network
     let position_errors = metrics::position_errors(&positions[1..], &gt_end)?;
     let groundtruth_displacements: Vec<Vector3<f64>> = preds
         .iter()
-        .zip(&ends)
-        .map(|(w, end)| {
-            let d = end.position_m - gt_at(gt, w.t_start_s)?;
-            Ok(match frame {
-                PredictionFrame::World => d,
-                PredictionFrame::BodyAtWindowEnd => end.orientation.inverse_transform_vector(&d),
-            })
-        })
+        .map(|w| groundtruth_displacement(gt, w))
         .collect::<Result<_>>()?;
     let displacement_errors: Vec<Vector3<f64>> = preds
         .iter()
@@ -340,26 +348,55 @@ pub fn predict_test_stretch(
     stretch: (f64, f64),
     predictor: &icd_model::IcdNetPredictor,
 ) -> Result<Vec<WindowPrediction>> {
+    let preds: Vec<WindowPrediction> =
+        predict_range(seq, stretch, predictor.window_s(), predictor)?
+            .into_iter()
+            .map_while(|p| p)
+            .collect();
+    if preds.is_empty() {
+        return Err(ExpError::Input(format!(
+            "sequence {}: no complete {} s window of {} IMU samples in the test stretch {:.3}..{:.3} s",
+            seq.name,
+            predictor.window_s(),
+            predictor.samples(),
+            stretch.0,
+            stretch.1
+        )));
+    }
+    Ok(preds)
+}
+
+/// Runs the network on the windows ending every `stride_s` over `range`: the `k`-th (from 0)
+/// ends at `range.0 + window_s + k·stride_s`, the last at or before `range.1`, each cut by
+/// `icd_data::windows::window_ending_at` as for training. Entry `k` is `None` where the IMU
+/// cannot fill that window (gap, missing data), so the entries stay on the stride's grid.
+/// A `body` network gets the ground-truth attitude at each window's end (module docs).
+pub fn predict_range(
+    seq: &icd_data::Sequence,
+    range: (f64, f64),
+    stride_s: f64,
+    predictor: &icd_model::IcdNetPredictor,
+) -> Result<Vec<Option<WindowPrediction>>> {
+    if !(stride_s.is_finite() && stride_s > 0.0) {
+        return Err(ExpError::Input(format!(
+            "the stride must be positive, got {stride_s} s"
+        )));
+    }
     let (window_s, samples) = (predictor.window_s(), predictor.samples());
-    let mut inputs = Vec::new();
-    let mut k = 1;
-    while stretch.0 + k as f64 * window_s <= stretch.1 + 1e-9 {
-        match icd_data::windows::window_ending_at(
+    let mut slots = Vec::new();
+    let mut k = 0;
+    while range.0 + window_s + k as f64 * stride_s <= range.1 + 1e-9 {
+        slots.push(icd_data::windows::window_ending_at(
             seq,
-            stretch.0 + k as f64 * window_s,
+            range.0 + window_s + k as f64 * stride_s,
             window_s,
             samples,
-        ) {
-            Some(w) => inputs.push(w),
-            None => break,
-        }
+        ));
         k += 1;
     }
+    let inputs: Vec<&icd_data::windows::ImuInput> = slots.iter().flatten().collect();
     if inputs.is_empty() {
-        return Err(ExpError::Input(format!(
-            "sequence {}: no complete {window_s} s window of {samples} IMU samples in the test stretch {:.3}..{:.3} s",
-            seq.name, stretch.0, stretch.1
-        )));
+        return Ok(vec![None; slots.len()]);
     }
     let body = predictor.formulation() == icd_model::Formulation::Body;
     let preds = if body {
@@ -393,18 +430,22 @@ pub fn predict_test_stretch(
     } else {
         PredictionFrame::World
     };
-    inputs
+    let mut preds = inputs.iter().zip(preds).map(|(w, p)| {
+        let mut wp = WindowPrediction::from_variance(
+            w.t_start_s,
+            w.t_end_s,
+            p.displacement_m,
+            p.variance_m2,
+        )?;
+        wp.frame = frame;
+        Ok(wp)
+    });
+    slots
         .iter()
-        .zip(preds)
-        .map(|(w, p)| {
-            let mut wp = WindowPrediction::from_variance(
-                w.t_start_s,
-                w.t_end_s,
-                p.displacement_m,
-                p.variance_m2,
-            )?;
-            wp.frame = frame;
-            Ok(wp)
+        .map(|slot| {
+            slot.as_ref()
+                .map(|_| preds.next().expect("one prediction per input"))
+                .transpose()
         })
         .collect()
 }
