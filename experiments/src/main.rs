@@ -9,6 +9,7 @@ use experiments::pipeline::{self, FullReport, Protocol, RunInputs};
 use experiments::slam_runs::EstimatorSettings;
 use experiments::tum::read_tum;
 use icd_slam::estimator::NnFactorKind;
+use icd_slam::runner::ImuNoiseChoice;
 use std::path::PathBuf;
 
 #[derive(Parser)]
@@ -271,8 +272,14 @@ struct EstimatorArgs {
     /// settings a trajectory is re-used under.
     #[arg(long, value_enum, default_value = "displacement")]
     nn_factor: NnFactorArg,
-    /// Multiply the calibration's IMU noise densities (icd-slam --imu-noise-scale): 1 = the
-    /// calibration's (Kalibr, inflated as VIO configs do); 0.1 ≈ the simulated sensor's noise.
+    /// The estimator's IMU noise (icd-slam --imu-noise): `sensor-model` = a simulated
+    /// sequence's own sensor model (calibration.json `imu_sensor_model`; real data: its
+    /// calibration), `calibration` = the calibration's (Kalibr) figures. Default: the sensor
+    /// model, the calibration with `--nn-factor paper-velocity` (the paper's configuration).
+    /// Stated in the report and part of the re-use settings.
+    #[arg(long, value_enum)]
+    imu_noise: Option<ImuNoiseArg>,
+    /// Multiply the chosen IMU noise densities (icd-slam --imu-noise-scale; 1 = as given).
     /// Stated in the report and part of the re-use settings.
     #[arg(long, default_value_t = 1.0)]
     imu_noise_scale: f64,
@@ -281,6 +288,12 @@ struct EstimatorArgs {
     /// when it exists, else images. Stated in the report and part of the re-use settings.
     #[arg(long, value_enum, default_value = "auto")]
     frontend: icd_slam::frontend::FrontendChoice,
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum ImuNoiseArg {
+    SensorModel,
+    Calibration,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -340,14 +353,20 @@ impl RunArgs {
             bail!("--imu-noise-scale {} must be positive", e.imu_noise_scale);
         }
         if !e.no_estimator {
+            let nn_factor = match e.nn_factor {
+                NnFactorArg::Displacement => NnFactorKind::Displacement,
+                NnFactorArg::PaperVelocity => NnFactorKind::PaperVelocity,
+            };
             let mut s = EstimatorSettings {
+                imu_noise: match e.imu_noise {
+                    Some(ImuNoiseArg::SensorModel) => ImuNoiseChoice::SensorModel,
+                    Some(ImuNoiseArg::Calibration) => ImuNoiseChoice::Calibration,
+                    None => ImuNoiseChoice::default_for(nn_factor),
+                },
                 imu_noise_scale: e.imu_noise_scale,
                 init_from_groundtruth: e.init_from_groundtruth,
                 nn_active_fraction: e.nn_active_fraction,
-                nn_factor: match e.nn_factor {
-                    NnFactorArg::Displacement => NnFactorKind::Displacement,
-                    NnFactorArg::PaperVelocity => NnFactorKind::PaperVelocity,
-                },
+                nn_factor,
                 rerun: e.rerun_estimator,
                 read: i.read,
                 frontend: e.frontend,

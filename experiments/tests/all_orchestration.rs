@@ -291,38 +291,59 @@ fn ablation_and_sweep_cells_are_the_ape_of_their_runs() {
     let rows = ab["rows"].as_array().unwrap();
     let tags = [
         "baseline",
+        "baseline-kalibr",
         "paper",
         "disp-paper-raw",
         "disp-paper-cal",
         "body-cal",
+        "body-whole-second",
+        "body-no-reattach",
+        "body-kalibr",
+        "body-no-huber",
+        "body-independent",
+        "body-1hz",
         "body-cal-gate",
         "oracle-0.3",
+        "oracle-0.3-body",
+        "oracle-0.3-full-rotation",
     ];
     assert_eq!(rows.len(), tags.len());
-    // Columns: 8 = Table II mean APE, 9 = its improvement, 10 = Table III, 13 = ground truth.
+    // Columns: 8 = Table II mean APE, 9 = its improvement, 10 = its worst ratio, 11 = Table
+    // III mean APE, 15 = ground truth. The Kalibr rows are compared with the Kalibr baseline.
     let base = mean_ape("indoor_forward_9.baseline.tum");
+    let base_kalibr = mean_ape("indoor_forward_9.baseline-kalibr.tum");
     for (row, tag) in rows.iter().zip(tags) {
         let normal = mean_ape(&format!("indoor_forward_9.{tag}.tum"));
         close(&row[8], normal, tag);
         close(
-            &row[10],
+            &row[11],
             mean_ape(&format!("indoor_forward_9.{tag}.blackout.tum")),
             tag,
         );
-        if tag != "baseline" {
-            close(&row[9], 100.0 * (base - normal) / base, tag);
+        if !tag.starts_with("baseline") {
+            let b = if matches!(tag, "paper" | "body-kalibr") {
+                base_kalibr
+            } else {
+                base
+            };
+            close(&row[9], 100.0 * (b - normal) / b, tag);
+            close(&row[10], normal / b, tag);
         }
         // Every run here starts from the ground truth (`--init-from-groundtruth`); beyond
-        // that only the world-frame paper network (Procrustes) and the oracle read it.
-        let gt_used = row[13].as_str().unwrap();
+        // that only the world-frame paper network and oracle (Procrustes) and the oracles
+        // read it.
+        let gt_used = row[15].as_str().unwrap();
         assert!(
             gt_used.contains("--init-from-groundtruth"),
             "{tag}: {gt_used}"
         );
         let (procrustes, oracle) = (gt_used.contains("Procrustes"), gt_used.contains("oracle"));
         match tag {
-            "baseline" | "body-cal" | "body-cal-gate" => assert!(!procrustes && !oracle, "{tag}"),
-            "oracle-0.3" => assert!(oracle, "{tag}: {gt_used}"),
+            t if t.starts_with("baseline") || t.starts_with("body-") => {
+                assert!(!procrustes && !oracle, "{tag}")
+            }
+            "oracle-0.3-body" => assert!(oracle && !procrustes, "{tag}: {gt_used}"),
+            t if t.starts_with("oracle") => assert!(oracle && procrustes, "{tag}: {gt_used}"),
             _ => assert!(procrustes && !oracle, "{tag}: {gt_used}"),
         }
     }
@@ -337,7 +358,7 @@ fn ablation_and_sweep_cells_are_the_ape_of_their_runs() {
         .clone();
     close(&ours[3], rows[0][8].as_f64().unwrap(), "Table II baseline");
     // Raw and calibrated σ rows of the paper network differ only in coverage.
-    assert_eq!(rows[2][2], rows[3][2]);
+    assert_eq!(rows[3][2], rows[4][2]);
     // The gated run's summary records the gate.
     let s = read_json(&traj.join("indoor_forward_9.body-cal-gate.json"));
     assert_eq!(s["experiments"]["nn_gate_chi2"], 7.81);

@@ -54,6 +54,7 @@ fn calibration() -> SequenceCalibration {
             gyroscope_random_walk: 4e-5,
             rate_hz: 1000.0,
         }),
+        imu_sensor_model: None,
     }
 }
 

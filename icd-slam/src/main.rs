@@ -178,7 +178,8 @@ struct Args {
     /// (calibration.json `imu_sensor_model`; real data: its calibration), `calibration` = the
     /// calibration's figures (Kalibr's on UZH-FPV and EuRoC, and on the simulation).
     /// Default: `sensor-model`, and `calibration` with `--nn-factor paper-velocity` (the
-    /// paper's configuration, as it would be set up on the real dataset).
+    /// paper's configuration, as it would be set up on the real dataset; that factor also
+    /// keeps VINS's failure recovery, icd_slam::runner::RunConfig::configure_for).
     #[arg(long, value_enum)]
     imu_noise: Option<ImuNoiseArg>,
     /// Multiply the chosen IMU noise densities (white noise and random walks) by this factor.
@@ -289,14 +290,18 @@ fn run_config(args: &Args) -> Result<RunConfig> {
         bail!("--imu-noise-scale must be positive");
     }
     cfg.imu_noise_scale = args.imu_noise_scale;
-    cfg.imu_noise = match args.imu_noise {
-        Some(ImuNoiseArg::SensorModel) => ImuNoiseChoice::SensorModel,
-        Some(ImuNoiseArg::Calibration) => ImuNoiseChoice::Calibration,
-        None => ImuNoiseChoice::default_for(match args.nn_factor {
-            NnFactorArg::PaperVelocity => NnFactorKind::PaperVelocity,
-            NnFactorArg::Displacement => NnFactorKind::Displacement,
-        }),
-    };
+    // The paper's velocity factor comes with its configuration (Kalibr IMU noise, VINS's
+    // recovery), the displacement factor with the project's; the baseline takes the one of
+    // the factor it is compared with.
+    cfg.configure_for(match args.nn_factor {
+        NnFactorArg::PaperVelocity => NnFactorKind::PaperVelocity,
+        NnFactorArg::Displacement => NnFactorKind::Displacement,
+    });
+    match args.imu_noise {
+        Some(ImuNoiseArg::SensorModel) => cfg.imu_noise = ImuNoiseChoice::SensorModel,
+        Some(ImuNoiseArg::Calibration) => cfg.imu_noise = ImuNoiseChoice::Calibration,
+        None => {}
+    }
     if args.vins_460_thresholds {
         cfg.focal_for_thresholds = None;
     }

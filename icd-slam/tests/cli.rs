@@ -49,7 +49,7 @@ fn write_sequence(dir: &Path) {
     .unwrap();
     let cal = SequenceCalibration {
         camera: seq.camera.clone(),
-        imu: None,
+        ..SequenceCalibration::default()
     };
     write_calibration(&dir.join("calibration.json"), &cal).unwrap();
 }

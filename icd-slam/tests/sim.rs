@@ -36,12 +36,14 @@ fn simulated(ideal: bool, seconds: f64) -> Sequence {
 /// Mean APE of one run of `cfg` with its mode's measurement source built from `spec`.
 fn mean_ape(seq: &Sequence, cfg: &RunConfig, spec: &SourceSpec) -> f64 {
     let mut source = ModeSource::new(cfg.mode, seq, cfg.nn_rate_hz, spec).unwrap();
-    run_sequence(seq, cfg, source.as_source())
-        .unwrap()
-        .summary
-        .ape
-        .unwrap()
-        .mean
+    let s = run_sequence(seq, cfg, source.as_source()).unwrap().summary;
+    if std::env::var_os("TMPDBG").is_some() {
+        eprintln!(
+            "TMPDBG failures {:?} reinit {:?}",
+            s.failure_messages, s.reinitialized_at_s
+        );
+    }
+    s.ape.unwrap().mean
 }
 
 /// The oracle of `kind` in `frame` with displacement noise `sigma_m`, noise seed `seed`.
@@ -73,6 +75,9 @@ fn paper_oracle_ape(
     (sigma_m, seed): (f64, u64),
 ) -> f64 {
     let mut cfg = deterministic(RunConfig::new(mode));
+    // The paper's configuration (Kalibr-level IMU noise here either way, VINS's recovery), for
+    // the baseline too: what these tests measured.
+    cfg.configure_for(icd_slam::estimator::NnFactorKind::PaperVelocity);
     cfg.blackout = blackout;
     if thresholds == Thresholds::Vins460 {
         cfg.focal_for_thresholds = None;
@@ -121,25 +126,18 @@ fn oracle_and_blackout_on_realistic_simulation() {
 }
 
 /// Failure recovery on realistic sensors. Three measurements with σ = 1 cm, 6 m/s off the
-/// truth (6.0–6.3 s), pull the window away from the camera. The drift shows 0.5 s later:
-/// more than half of the landmarks fail outlier rejection, the solves are undone and the
-/// window reset; the runner then re-initializes it from the camera and the IMU. The position
-/// error the burst caused is unobservable afterwards and stays, but the velocity is recovered:
-/// from 10 s to the end (16 s) the error moves by less than 2.5 m. Measured: mass-rejection
-/// failures at 6.80–6.93 s, a bias-bound failure at 8.43 s, a re-initialization at 9.03 s,
-/// the error 11.7 m at 10 s, moving by 1.12 m after it. Without the checks and the
-/// re-initialization (the reset alone, or no recovery at all) no failure
-/// fires and the error moves by 9 m in those 6 s (25 m at 10 s, 15.8 m at 15 s).
-///
-/// Ignored since the built-in laps changed (rotor drag, lap-to-lap variation): on the
-/// new indoor_forward_3 the same burst at 6.0 s triggers no failure check (error 14.10 m at
-/// 10 s, moving by 8.96 m after it). Scanning the burst start (same burst, error measured from
-/// 4 s after it): the bias-bound check fires for bursts at 3 and 4 s (re-initialized, moved
-/// 1.08 / 0.85 m), mass rejection at 7 s (moved 1.43 m), nothing at 5, 5.5, 6.5 and 8 s (moved
-/// 3.64, 1.89, 12.60, 11.25 m). The detection depends on the trajectory; that is an estimator
-/// limit to fix in icd-slam, not a tolerance to re-pick here.
+/// truth (6.0–6.3 s), pull the window away from the camera. The window loses its landmarks a
+/// few per solve (10–20 outliers per frame against 2–4 normally), never half in one solve, so
+/// the span check of the mass rejection (`EstimatorConfig::mass_rejection_span_s`: more than
+/// half of the landmarks lost within 0.3 s) declares the failure; the solve is undone, the
+/// window reset and re-initialized from the last 2 s of frames, its position and yaw taken from
+/// what was published at the start of those frames. The velocity and the pose are recovered:
+/// from 10 s to the end (16 s) the error moves by less than 2.5 m. Measured (issue 23):
+/// failure at 6.37 s, re-initialization at 6.67 s, error 0.63 m at 10 s, moving by 0.43 m
+/// after it. Before (issue 13's laps, failures only from single solves, re-initialization
+/// from new frames after the failure, aligned to the failed estimate): the first detection
+/// at 6.97 s, re-initialization at 10.13 s, 36.9 m at 10 s, moving by 3.15 m.
 #[test]
-#[ignore = "failure detection misses this burst on the issue-13 built-in laps; see the doc comment"]
 fn biased_measurements_are_detected_and_the_window_recovers() {
     struct Burst {
         oracle: OracleVelocitySource,

@@ -15,7 +15,9 @@ use crate::locate::require_weights;
 use crate::report::context::{self, DatasetInfo, WeightsInfo};
 use crate::report::runtime::{StepTimes, Stopwatch, cpus, load_average};
 use crate::report::sections::ape::add_ape_section;
-use crate::report::sections::estimator::{add_blackout_table, add_estimator_runs, run_estimator};
+use crate::report::sections::estimator::{
+    add_blackout_table, add_estimator_runs, add_imu_noise_table, run_estimator,
+};
 use crate::report::sections::findings::findings;
 use crate::report::sections::network::{add_table1_section, add_uncertainty_section};
 use crate::report::sections::training::add_training_curves;
@@ -180,6 +182,7 @@ fn add_estimator_step(
                 estimator_cpu_s,
             );
             add_estimator_runs(report, inputs, r)?;
+            add_imu_noise_table(report, inputs)?;
         }
         Ok(None) => report.text(&format!(
             "The estimator was not run by this command (`--no-estimator`); trajectories read from `{}`.",

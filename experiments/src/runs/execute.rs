@@ -12,7 +12,7 @@ use super::settings::EstimatorSettings;
 use super::status::{RunRecord, RunStatus};
 use crate::error::{ExpError, Result};
 use icd_slam::estimator::{NnFactorConfig, NnFactorKind};
-use icd_slam::measurement::{MeasurementFrame, OracleKind};
+use icd_slam::measurement::OracleKind;
 use icd_slam::runner::{
     self, Mode, ModeSource, NnTrackFile, OracleSpec, OutputError, OutputOptions, RunConfig,
     SourceSpec,
@@ -45,6 +45,17 @@ fn settings_record(data: &Path, req: &RunRequest, s: &EstimatorSettings) -> serd
     if s.imu_noise_scale != 1.0 {
         v["imu_noise_scale"] = serde_json::json!(s.imu_noise_scale);
     }
+    // What the run's estimator is (its IMU noise source and, with a learned factor, the whole
+    // factor configuration): a run made by another version of the factor is not re-used.
+    let cfg = run_config(req, s);
+    v["imu_noise"] = serde_json::json!(cfg.imu_noise);
+    v["reinit_from"] = serde_json::json!(cfg.reinit_from);
+    v["mass_rejection_span_s"] = serde_json::json!(cfg.estimator.mass_rejection_span_s);
+    if let Some(nn) = cfg.estimator.nn {
+        v["nn_factor_config"] = serde_json::json!(nn);
+        v["nn_rate_hz"] = serde_json::json!(cfg.nn_rate_hz);
+        v["world_alignment"] = serde_json::json!(cfg.world_alignment());
+    }
     if s.frontend != icd_slam::frontend::FrontendChoice::Auto {
         v["frontend"] = serde_json::json!(s.frontend);
     }
@@ -61,10 +72,14 @@ fn settings_record(data: &Path, req: &RunRequest, s: &EstimatorSettings) -> serd
             v["nn_variance"] = serde_json::json!(variance);
             v["nn_gate_chi2"] = serde_json::json!(gate_chi2);
         }
-        Variant::Oracle { sigma_m, seed } => {
+        Variant::Oracle {
+            sigma_m,
+            seed,
+            frame,
+        } => {
             v["oracle"] = serde_json::json!({
                 "kind": "displacement",
-                "frame": "world",
+                "frame": frame,
                 "sigma_m": sigma_m,
                 "seed": seed,
             });
@@ -108,6 +123,7 @@ fn record_from_summary(
             (Some(a), Some(b)) => Some(b - a),
             _ => json_f64(summary, "first_estimate_after_s"),
         },
+        imu_chi2_per_dof: json_f64(summary, "imu_chi2_per_dof"),
     }
 }
 
@@ -267,9 +283,58 @@ fn run_one(
                 optimize_ms_median: None,
                 nn_measurements: None,
                 first_estimate_after_s: None,
+                imu_chi2_per_dof: None,
             }
         }
     }
+}
+
+/// The icd-slam settings of `req` under `settings`: the variant's factor preset (the oracle's
+/// with a correlation inflation of 1, its noise being independent per measurement), then the
+/// request's overrides; deterministic (no solver time cap).
+pub fn run_config(req: &RunRequest, settings: &EstimatorSettings) -> RunConfig {
+    let mode = req.variant.mode();
+    let o = &req.overrides;
+    let mut cfg = RunConfig::new(mode);
+    cfg.init_from_groundtruth = settings.init_from_groundtruth;
+    cfg.configure_for(settings.nn_factor);
+    cfg.imu_noise_scale = settings.imu_noise_scale;
+    cfg.imu_noise = o.imu_noise.unwrap_or(settings.imu_noise);
+    cfg.blackout = req.blackout_s;
+    if mode != Mode::Baseline {
+        cfg.nn_active_fraction = settings.nn_active_fraction;
+    }
+    let mut nn = match &req.variant {
+        Variant::Baseline => None,
+        Variant::Network {
+            factor, gate_chi2, ..
+        } => {
+            let mut nn = match factor {
+                NnFactorKind::PaperVelocity => NnFactorConfig::paper(),
+                NnFactorKind::Displacement => NnFactorConfig::displacement(),
+            };
+            nn.gate_chi2 = *gate_chi2;
+            Some(nn)
+        }
+        Variant::Oracle { .. } => Some(NnFactorConfig {
+            correlation_inflation: 1.0,
+            ..NnFactorConfig::displacement()
+        }),
+    };
+    if let Some(nn) = nn.as_mut()
+        && nn.factor == NnFactorKind::Displacement
+    {
+        nn.anchored = o.anchored.unwrap_or(nn.anchored);
+        nn.reattach_dropped = o.reattach.unwrap_or(nn.reattach_dropped);
+        nn.huber = o.huber.unwrap_or(nn.huber);
+        nn.correlation_inflation = o.correlation_inflation.unwrap_or(nn.correlation_inflation);
+    }
+    cfg.estimator.nn = nn;
+    if let Some(r) = o.nn_rate_hz {
+        cfg.nn_rate_hz = r;
+    }
+    cfg.world_alignment_override = o.world_alignment;
+    runner::deterministic(cfg)
 }
 
 fn try_run(
@@ -282,28 +347,7 @@ fn try_run(
 ) -> Result<RunRecord> {
     let slam = |e: icd_slam::SlamError| ExpError::Input(format!("icd-slam on {}: {e}", seq.name));
     let mode = req.variant.mode();
-    let mut cfg = RunConfig::new(mode);
-    cfg.init_from_groundtruth = settings.init_from_groundtruth;
-    cfg.imu_noise_scale = settings.imu_noise_scale;
-    cfg.blackout = req.blackout_s;
-    if mode != Mode::Baseline {
-        cfg.nn_active_fraction = settings.nn_active_fraction;
-    }
-    match &req.variant {
-        Variant::Baseline => {}
-        Variant::Network {
-            factor, gate_chi2, ..
-        } => {
-            let mut nn = match factor {
-                NnFactorKind::PaperVelocity => NnFactorConfig::paper(),
-                NnFactorKind::Displacement => NnFactorConfig::displacement(),
-            };
-            nn.gate_chi2 = *gate_chi2;
-            cfg.estimator.nn = Some(nn);
-        }
-        Variant::Oracle { .. } => cfg.estimator.nn = Some(NnFactorConfig::displacement()),
-    }
-    let cfg = runner::deterministic(cfg);
+    let cfg = run_config(req, settings);
     let started = Instant::now();
     let spec = match &req.variant {
         Variant::Network {
@@ -313,12 +357,16 @@ fn try_run(
             variance: *variance,
             ..SourceSpec::default()
         },
-        Variant::Oracle { sigma_m, seed } => SourceSpec {
+        Variant::Oracle {
+            sigma_m,
+            seed,
+            frame,
+        } => SourceSpec {
             oracle: OracleSpec {
                 sigma_m: *sigma_m,
                 seed: *seed,
                 kind: OracleKind::Displacement,
-                frame: MeasurementFrame::World,
+                frame: *frame,
             },
             ..SourceSpec::default()
         },
@@ -368,6 +416,7 @@ fn try_run(
 mod tests {
     use super::*;
     use crate::runs::{NN_ACTIVE_FRACTION, TableRuns, paper_blackout, requests};
+    use icd_slam::measurement::MeasurementFrame;
     use icd_slam::network::NnVariance;
 
     /// A trajectory made with one NN factor is never re-used for the other: the factor is part
@@ -391,10 +440,17 @@ mod tests {
         assert_eq!(icd_paper["nn_factor"], "paper-velocity");
         assert_eq!(icd_new["nn_factor"], "displacement");
         assert_eq!(icd_new["mode"], "icd");
-        assert_eq!(
+        // The baseline has no factor, but takes the recovery of the report's factor
+        // (`RunConfig::configure_for`): VINS's with the paper's, the span check and the
+        // re-initialization from recent frames with the displacement factor.
+        let (base_paper, base_new) = (
             settings_record(d, &req(Variant::Baseline), &paper),
-            settings_record(d, &req(Variant::Baseline), &new)
+            settings_record(d, &req(Variant::Baseline), &new),
         );
+        assert!(base_paper.get("nn_factor").is_none() && base_new.get("nn_factor").is_none());
+        assert_eq!(base_paper["reinit_from"], "new-frames");
+        assert_eq!(base_new["reinit_from"], "recent-frames");
+        assert_eq!(base_paper["mass_rejection_span_s"], 0.0);
         // Variance choice, gate and oracle σ are part of the settings too.
         let with = |variance, gate_chi2| {
             req(Variant::Network {
@@ -411,7 +467,14 @@ mod tests {
             base,
             settings_record(d, &with(NnVariance::Calibrated, Some(7.81)), &new)
         );
-        let oracle = |sigma_m| settings_record(d, &req(Variant::Oracle { sigma_m, seed: 0 }), &new);
+        let oracle = |sigma_m| {
+            let v = Variant::Oracle {
+                sigma_m,
+                seed: 0,
+                frame: MeasurementFrame::World,
+            };
+            settings_record(d, &req(v), &new)
+        };
         assert_ne!(oracle(0.3), oracle(0.1));
         let quiet = EstimatorSettings {
             imu_noise_scale: 0.1,

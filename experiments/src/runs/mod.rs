@@ -27,7 +27,7 @@ pub mod settings;
 pub mod status;
 
 pub use execute::ensure_runs;
-pub use request::{RunRequest, TableRuns, Variant, requests, trajectory_path};
+pub use request::{RunOverrides, RunRequest, TableRuns, Variant, requests, trajectory_path};
 pub use settings::{
     EstimatorSettings, NN_ACTIVE_FRACTION, PAPER_BLACKOUTS_S, blackout_of, paper_blackout,
 };

@@ -8,8 +8,9 @@ use super::settings::blackout_of;
 use crate::error::Result;
 use crate::inputs::Protocol;
 use icd_slam::estimator::NnFactorKind;
+use icd_slam::measurement::{MeasurementFrame, WorldAlignment};
 use icd_slam::network::NnVariance;
-use icd_slam::runner::Mode;
+use icd_slam::runner::{ImuNoiseChoice, Mode};
 use std::path::{Path, PathBuf};
 
 /// What feeds the estimator's learned-factor slot in one run (the rows of Tables II/III, the
@@ -26,10 +27,14 @@ pub enum Variant {
         variance: NnVariance,
         gate_chi2: Option<f64>,
     },
-    /// icd-slam's oracle: the ground-truth displacement over each 1-s window (world frame)
+    /// icd-slam's oracle: the ground-truth displacement over each 1-s window (in `frame`)
     /// plus Gaussian noise of `sigma_m` per axis, reported with that σ, through the
     /// displacement factor. The ceiling a network could reach at that accuracy.
-    Oracle { sigma_m: f64, seed: u64 },
+    Oracle {
+        sigma_m: f64,
+        seed: u64,
+        frame: MeasurementFrame,
+    },
 }
 
 impl Variant {
@@ -54,6 +59,26 @@ impl Variant {
     }
 }
 
+/// Per-run departures from the report's estimator settings (the ablation's rows switch one
+/// piece off at a time). `None` everywhere = the settings' own choice.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RunOverrides {
+    /// The estimator's IMU noise (icd-slam `--imu-noise`).
+    pub imu_noise: Option<ImuNoiseChoice>,
+    /// Displacement factor anchored (`--nn-span anchored`) or over the whole second.
+    pub anchored: Option<bool>,
+    /// Re-attach the measurements of MARGIN_SECOND_NEW-dropped frames (`--nn-reattach`).
+    pub reattach: Option<bool>,
+    /// Huber threshold of the displacement factor (`Some(None)`: plain least squares).
+    pub huber: Option<Option<f64>>,
+    /// Variance inflation for correlated windows (`--nn-correlation-inflation`).
+    pub correlation_inflation: Option<f64>,
+    /// Rate of NN measurements [Hz] (10 = the paper's).
+    pub nn_rate_hz: Option<f64>,
+    /// Rotation fitted between the ground-truth world and the SLAM world (world-frame rows).
+    pub world_alignment: Option<WorldAlignment>,
+}
+
 /// One estimator run to make (or re-use).
 #[derive(Debug, Clone, PartialEq)]
 pub struct RunRequest {
@@ -67,6 +92,8 @@ pub struct RunRequest {
     /// The file-name part of the blackout when it is not Table III's `"blackout"` (the sweep's
     /// `"bo4s"`, …).
     pub blackout_tag: Option<String>,
+    /// Departures from the report's settings (the ablation's).
+    pub overrides: RunOverrides,
 }
 
 impl RunRequest {
@@ -82,6 +109,7 @@ impl RunRequest {
             variant,
             blackout_s,
             blackout_tag: None,
+            overrides: RunOverrides::default(),
         }
     }
 

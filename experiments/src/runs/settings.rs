@@ -54,8 +54,10 @@ pub struct EstimatorSettings {
     pub rerun: bool,
     /// Reader options for the sequences (the opt-in repairs of damaged real logs).
     pub read: icd_data::dataset::ReadOptions,
-    /// Multiplies the calibration's IMU noise densities (icd-slam `--imu-noise-scale`; 1 = the
-    /// calibration's Kalibr values, which VIO configs inflate well above a simulated sensor's).
+    /// Where the estimator's IMU noise comes from (icd-slam `--imu-noise`): the simulator's
+    /// sensor model by default, the calibration's (Kalibr) figures for the paper's factor.
+    pub imu_noise: icd_slam::runner::ImuNoiseChoice,
+    /// Multiplies the chosen IMU noise densities (icd-slam `--imu-noise-scale`; 1 = as given).
     pub imu_noise_scale: f64,
     /// Where the camera observations come from (icd-slam `--frontend`: `features.txt`, or the
     /// sequence's images through the tracker).
@@ -73,6 +75,7 @@ impl Default for EstimatorSettings {
             threads: std::thread::available_parallelism().map_or(2, |n| n.get()),
             rerun: false,
             read: Default::default(),
+            imu_noise: icd_slam::runner::ImuNoiseChoice::SensorModel,
             imu_noise_scale: 1.0,
             frontend: icd_slam::frontend::FrontendChoice::Auto,
             tracker: Default::default(),

@@ -53,6 +53,9 @@ pub struct RunRecord {
     pub nn_measurements: Option<u64>,
     /// Time of the first estimate after the start of the IMU log [s] (initialization delay).
     pub first_estimate_after_s: Option<f64>,
+    /// Mean χ² per degree of freedom of the IMU factors at marginalization (icd-slam summary
+    /// `imu_chi2_per_dof`).
+    pub imu_chi2_per_dof: Option<f64>,
 }
 
 /// How many of `records` ran in this invocation (the rest were re-used or failed).

@@ -34,6 +34,16 @@ impl ApeColumn {
         mean(&v?)
     }
 
+    /// Largest per-sequence ratio row / baseline (the "every sequence" goals).
+    fn worst_ratio(&self) -> Option<f64> {
+        let v: Option<Vec<f64>> = self
+            .per_sequence
+            .iter()
+            .map(|(_, r, b)| Some(r.as_ref()? / b.as_ref()?))
+            .collect();
+        v?.into_iter().reduce(f64::max)
+    }
+
     /// Mean of the per-sequence improvements over the baseline [%] (the paper's convention).
     fn improvement_pct(&self) -> Option<f64> {
         let v: Option<Vec<f64>> = self
@@ -195,13 +205,24 @@ fn ablation_table(
     figs: &RowFigures,
     simulated: bool,
 ) -> Result<(Table, RowMeans)> {
-    // The baseline's APE, per sequence, without and with the blackout: computed once.
-    let baseline = [
-        ape_of(inputs, gt, &rows[0], Protocol::NoBlackout)?,
-        ape_of(inputs, gt, &rows[0], Protocol::Blackout)?,
-    ];
+    // The baselines' APE (one per IMU noise among the rows), per sequence, without and with
+    // the blackout: computed once. A row is compared with the baseline of its own IMU noise.
+    let mut baselines = Vec::new();
+    for b in rows.iter().filter(|r| r.variant == Variant::Baseline) {
+        baselines.push((
+            b.overrides.imu_noise,
+            [
+                ape_of(inputs, gt, b, Protocol::NoBlackout)?,
+                ape_of(inputs, gt, b, Protocol::Blackout)?,
+            ],
+        ));
+    }
     let ape_col = |row: &StudyRow, protocol: Protocol| -> Result<ApeColumn> {
-        let base = &baseline[protocol.is_blackout() as usize];
+        let base = &baselines
+            .iter()
+            .find(|(n, _)| *n == row.overrides.imu_noise)
+            .unwrap_or(&baselines[0])
+            .1[protocol.is_blackout() as usize];
         Ok(ApeColumn {
             per_sequence: inputs
                 .sequences
@@ -226,8 +247,10 @@ fn ablation_table(
             Column::number("mean_d2", "Mean d²", "", 2),
             Column::number("table2_mean_ape_m", "Table II mean APE", "m", 3),
             Column::number("table2_improvement_pct", "Table II impr.", "%", 1),
+            Column::number("table2_worst_ratio", "Table II worst ×", "", 2),
             Column::number("table3_mean_ape_m", "Table III mean APE", "m", 3),
             Column::number("table3_improvement_pct", "Table III impr.", "%", 1),
+            Column::number("table3_worst_ratio", "Table III worst ×", "", 2),
             Column::number("failures", "Estimator failures", "", 0),
             Column::text("groundtruth_at_run_time", "Ground truth at run time"),
         ],
@@ -266,11 +289,16 @@ fn ablation_table(
                 .then(|| normal.improvement_pct())
                 .flatten()
                 .into(),
+            (!is_baseline)
+                .then(|| normal.worst_ratio())
+                .flatten()
+                .into(),
             black.mean().into(),
             (!is_baseline)
                 .then(|| black.improvement_pct())
                 .flatten()
                 .into(),
+            (!is_baseline).then(|| black.worst_ratio()).flatten().into(),
             complete.then_some(failures as f64).into(),
             if gt_used.is_empty() {
                 if complete { "no" } else { "—" }.to_string()
@@ -287,10 +315,15 @@ fn ablation_table(
     }
     t.note("Network-only columns (Table I, test-window MAE, ±1σ, d²) are the network's, on the test stretches; the paper network's rows share them, with the σ the row uses (raw, or × the scale fitted on the validation windows and recorded in the export). The body network there gets the ground-truth attitude as gravity input (network-only evaluation); in the estimator it gets the estimator's own.");
     t.note("Test-window 3-D MAE = mean ‖d − d_GT‖ over the 1-s test windows (frame-independent); predicting zero = mean ‖d_GT‖.");
-    t.note("Table II / III: mean over the sequences of each run's mean APE (SE(3)-aligned, as Tables II/III); improvement = mean of the per-sequence (baseline − row) / baseline. Table III uses the fixed blackouts of the blackout table.");
+    t.note("Table II / III: mean over the sequences of each run's mean APE (SE(3)-aligned, as Tables II/III); improvement = mean of the per-sequence (baseline − row) / baseline; worst × = the largest per-sequence row / baseline. Each row is compared with the baseline of its own IMU noise (the Kalibr rows with the Kalibr baseline). Table III uses the fixed blackouts of the blackout table.");
     t.note("Ground truth at run time: what the runs' summaries record (`groundtruth_at_run_time`): the paper network's world-frame output needs the Procrustes alignment to ground truth, the oracle reads the ground-truth trajectory; — = a run missing.");
     t.note(format!(
-        "Oracle: icd-slam's displacement oracle (ground-truth displacement over each 1-s window, world frame, Gaussian noise σ = {ORACLE_SIGMA_M} m per axis, seed {ORACLE_SEED}), through the displacement factor. Gate: χ²(3) 95 % = {GATE_CHI2} on the NN innovation (icd-slam `--nn-gate-chi2`)."
+        "Oracle: icd-slam's displacement oracle (ground-truth displacement over each 1-s window, in the row's frame, Gaussian noise σ = {ORACLE_SIGMA_M} m per axis drawn independently per measurement (so no correlation inflation), seed {ORACLE_SEED}), through the displacement factor; world-frame rows align the ground-truth world by a yaw about gravity unless marked (the paper's full rotation). Gate: χ²(3) 95 % = {GATE_CHI2} on the NN innovation (icd-slam `--nn-gate-chi2`)."
+    ));
+    t.note(format!(
+        "The body rows switch one piece of the default off at a time: the anchoring (factor over the whole second of IMU before its frame), the re-attachment of MARGIN_SECOND_NEW-dropped measurements, the simulated sensor's IMU noise model (Kalibr's instead, against the Kalibr baseline), the Huber loss (k = {:.2}), the correlation inflation (F = {} → 1), or the 10-Hz rate (1 Hz, disjoint windows, F = 1).",
+        icd_slam::estimator::NN_HUBER,
+        icd_slam::estimator::NN_CORRELATION_INFLATION
     ));
     Ok((t, plot_rows))
 }

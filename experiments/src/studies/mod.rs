@@ -29,10 +29,12 @@ use crate::evaluation::ape::ape;
 pub use crate::inputs::StudyOptions;
 use crate::inputs::{Protocol, RunInputs};
 use crate::locate::load_ground_truth;
-use crate::runs::{self, RunRecord, RunRequest, Variant};
+use crate::runs::{self, RunOverrides, RunRecord, RunRequest, Variant};
 use icd_data::PoseSample;
 use icd_slam::estimator::NnFactorKind;
+use icd_slam::measurement::{MeasurementFrame, WorldAlignment};
 use icd_slam::network::NnVariance;
+use icd_slam::runner::ImuNoiseChoice;
 use std::collections::HashMap;
 use std::path::Path;
 
@@ -66,9 +68,15 @@ pub struct StudyRow {
     pub network: RowNetwork,
     /// Whether the row's network-only σ figures use the validation-fitted scale.
     pub calibrated_sigma: bool,
+    /// Departures from the report's estimator settings (one piece switched off).
+    pub overrides: RunOverrides,
 }
 
-/// The ablation's rows, baseline first. Body rows need `body_weights`.
+/// The ablation's rows, baseline first. Body rows need `body_weights`. Besides the paper's
+/// recipe and the networks, one row per piece of the displacement factor switched off on the
+/// body network (anchoring, re-attachment, the sensor's IMU noise — against a baseline with
+/// the same noise —, the Huber loss, the correlation inflation, or a 1-Hz spacing instead),
+/// and the oracle in both frames and with the paper's full-rotation alignment.
 pub fn ablation_rows(paper_weights: &Path, body_weights: Option<&Path>) -> Vec<StudyRow> {
     let net = |w: &Path, factor, variance, gate_chi2| Variant::Network {
         weights: w.to_path_buf(),
@@ -76,81 +84,179 @@ pub fn ablation_rows(paper_weights: &Path, body_weights: Option<&Path>) -> Vec<S
         variance,
         gate_chi2,
     };
+    let row = |tag, label, variant, network, calibrated_sigma| StudyRow {
+        tag,
+        label,
+        variant,
+        network,
+        calibrated_sigma,
+        overrides: RunOverrides::default(),
+    };
+    let kalibr = RunOverrides {
+        imu_noise: Some(ImuNoiseChoice::Calibration),
+        ..RunOverrides::default()
+    };
+    let oracle = |frame| Variant::Oracle {
+        sigma_m: ORACLE_SIGMA_M,
+        seed: ORACLE_SEED,
+        frame,
+    };
     let mut rows = vec![
+        row(
+            "baseline",
+            "baseline (no network)",
+            Variant::Baseline,
+            RowNetwork::None,
+            false,
+        ),
         StudyRow {
-            tag: "baseline",
-            label: "baseline (no network)",
-            variant: Variant::Baseline,
-            network: RowNetwork::None,
-            calibrated_sigma: false,
+            overrides: kalibr.clone(),
+            ..row(
+                "baseline-kalibr",
+                "baseline, the calibration's (Kalibr) IMU noise",
+                Variant::Baseline,
+                RowNetwork::None,
+                false,
+            )
         },
         StudyRow {
-            tag: "paper",
-            label: "paper factor + paper network (the paper)",
-            variant: net(
-                paper_weights,
-                NnFactorKind::PaperVelocity,
-                NnVariance::Raw,
-                None,
-            ),
-            network: RowNetwork::Paper,
-            calibrated_sigma: false,
+            overrides: kalibr.clone(),
+            ..row(
+                "paper",
+                "paper factor + paper network, Kalibr IMU noise (the paper)",
+                net(
+                    paper_weights,
+                    NnFactorKind::PaperVelocity,
+                    NnVariance::Raw,
+                    None,
+                ),
+                RowNetwork::Paper,
+                false,
+            )
         },
-        StudyRow {
-            tag: "disp-paper-raw",
-            label: "displacement factor + paper network, raw σ",
-            variant: net(
+        row(
+            "disp-paper-raw",
+            "displacement factor + paper network, raw σ",
+            net(
                 paper_weights,
                 NnFactorKind::Displacement,
                 NnVariance::Raw,
                 None,
             ),
-            network: RowNetwork::Paper,
-            calibrated_sigma: false,
-        },
-        StudyRow {
-            tag: "disp-paper-cal",
-            label: "displacement factor + paper network, calibrated σ",
-            variant: net(
+            RowNetwork::Paper,
+            false,
+        ),
+        row(
+            "disp-paper-cal",
+            "displacement factor + paper network, calibrated σ",
+            net(
                 paper_weights,
                 NnFactorKind::Displacement,
                 NnVariance::Fitted,
                 None,
             ),
-            network: RowNetwork::Paper,
-            calibrated_sigma: true,
-        },
+            RowNetwork::Paper,
+            true,
+        ),
     ];
     if let Some(b) = body_weights {
-        rows.push(StudyRow {
-            tag: "body-cal",
-            label: "displacement factor + body network, calibrated σ",
-            variant: net(b, NnFactorKind::Displacement, NnVariance::Calibrated, None),
-            network: RowNetwork::Body,
-            calibrated_sigma: true,
-        });
-        rows.push(StudyRow {
-            tag: "body-cal-gate",
-            label: "same + χ² gate (7.81)",
-            variant: net(
+        let body = net(b, NnFactorKind::Displacement, NnVariance::Calibrated, None);
+        let body_without = |tag, label, overrides| StudyRow {
+            overrides,
+            ..row(tag, label, body.clone(), RowNetwork::Body, true)
+        };
+        rows.push(row(
+            "body-cal",
+            "displacement factor + body network, calibrated σ (the default)",
+            body.clone(),
+            RowNetwork::Body,
+            true,
+        ));
+        rows.push(body_without(
+            "body-whole-second",
+            "same, not anchored (the whole second of IMU counted twice)",
+            RunOverrides {
+                anchored: Some(false),
+                ..RunOverrides::default()
+            },
+        ));
+        rows.push(body_without(
+            "body-no-reattach",
+            "same, dropped frames' measurements lost (not re-attached)",
+            RunOverrides {
+                reattach: Some(false),
+                ..RunOverrides::default()
+            },
+        ));
+        rows.push(body_without(
+            "body-kalibr",
+            "same, Kalibr IMU noise (against the Kalibr baseline)",
+            kalibr.clone(),
+        ));
+        rows.push(body_without(
+            "body-no-huber",
+            "same, plain least squares (no Huber)",
+            RunOverrides {
+                huber: Some(None),
+                ..RunOverrides::default()
+            },
+        ));
+        rows.push(body_without(
+            "body-independent",
+            "same, windows weighted as independent (F = 1)",
+            RunOverrides {
+                correlation_inflation: Some(1.0),
+                ..RunOverrides::default()
+            },
+        ));
+        rows.push(body_without(
+            "body-1hz",
+            "same, 1-Hz measurements (disjoint windows, F = 1) instead",
+            RunOverrides {
+                correlation_inflation: Some(1.0),
+                nn_rate_hz: Some(1.0),
+                ..RunOverrides::default()
+            },
+        ));
+        rows.push(row(
+            "body-cal-gate",
+            "same + χ² gate (7.81)",
+            net(
                 b,
                 NnFactorKind::Displacement,
                 NnVariance::Calibrated,
                 Some(GATE_CHI2),
             ),
-            network: RowNetwork::Body,
-            calibrated_sigma: true,
-        });
+            RowNetwork::Body,
+            true,
+        ));
     }
+    rows.push(row(
+        "oracle-0.3",
+        "displacement oracle, σ 0.3 m, world frame (ceiling)",
+        oracle(MeasurementFrame::World),
+        RowNetwork::None,
+        false,
+    ));
+    rows.push(row(
+        "oracle-0.3-body",
+        "displacement oracle, σ 0.3 m, body frame",
+        oracle(MeasurementFrame::Body),
+        RowNetwork::None,
+        false,
+    ));
     rows.push(StudyRow {
-        tag: "oracle-0.3",
-        label: "displacement oracle, σ 0.3 m (ceiling)",
-        variant: Variant::Oracle {
-            sigma_m: ORACLE_SIGMA_M,
-            seed: ORACLE_SEED,
+        overrides: RunOverrides {
+            world_alignment: Some(WorldAlignment::Rotation),
+            ..RunOverrides::default()
         },
-        network: RowNetwork::None,
-        calibrated_sigma: false,
+        ..row(
+            "oracle-0.3-full-rotation",
+            "displacement oracle, world frame, the paper's full-rotation alignment",
+            oracle(MeasurementFrame::World),
+            RowNetwork::None,
+            false,
+        )
     });
     rows
 }
@@ -171,6 +277,7 @@ fn request(row: &StudyRow, seq: &str, blackout: Option<(f64, f64, &str)>) -> Run
         variant: row.variant.clone(),
         blackout_s: blackout.map(|(a, b, _)| (a, b)),
         blackout_tag: blackout.map(|(_, _, t)| t.to_string()),
+        overrides: row.overrides.clone(),
     }
 }
 
@@ -270,16 +377,40 @@ mod tests {
             tags,
             [
                 "baseline",
+                "baseline-kalibr",
                 "paper",
                 "disp-paper-raw",
                 "disp-paper-cal",
                 "body-cal",
+                "body-whole-second",
+                "body-no-reattach",
+                "body-kalibr",
+                "body-no-huber",
+                "body-independent",
+                "body-1hz",
                 "body-cal-gate",
-                "oracle-0.3"
+                "oracle-0.3",
+                "oracle-0.3-body",
+                "oracle-0.3-full-rotation"
             ]
         );
+        let mut unique = tags.clone();
+        unique.sort_unstable();
+        unique.dedup();
+        assert_eq!(unique.len(), tags.len());
+        // Each body ablation row differs from the default in exactly one override group.
+        assert_eq!(rows[5].overrides, RunOverrides::default());
+        assert_eq!(rows[6].overrides.anchored, Some(false));
         assert_eq!(
-            rows[1].variant,
+            rows[8].overrides.imu_noise,
+            Some(ImuNoiseChoice::Calibration)
+        );
+        assert_eq!(
+            rows[1].overrides.imu_noise,
+            Some(ImuNoiseChoice::Calibration)
+        );
+        assert_eq!(
+            rows[2].variant,
             Variant::Network {
                 weights: p.into(),
                 factor: NnFactorKind::PaperVelocity,
@@ -288,7 +419,7 @@ mod tests {
             }
         );
         assert!(matches!(
-            rows[5].variant,
+            rows[12].variant,
             Variant::Network { gate_chi2: Some(g), .. } if g == GATE_CHI2
         ));
         // Without body weights the body rows are left out, not run with the paper network.

@@ -186,6 +186,18 @@ pub struct EstimatorConfig {
     /// contradicts the solved state, so the solve is undone and the window reset with its
     /// tracks kept. Not in VINS; default 0.5; `f64::INFINITY` turns it off.
     pub mass_rejection_fraction: f64,
+    /// The same check summed over a span [s]: a failure when the outliers removed over the
+    /// last `mass_rejection_span_s` exceed `mass_rejection_fraction` of the landmarks the
+    /// window held at the span's start (at least [`MASS_REJECTION_MIN_LANDMARKS`]) and the
+    /// window kept fewer than the rest of them (removed, not replaced), while the window holds
+    /// NN factors (only they can pull it away from its camera). A state
+    /// pulled away from the camera gradually (a burst of biased NN measurements) loses its
+    /// landmarks a few per frame, never half in one solve: measured on the simulated
+    /// indoor_forward_3 with a 6-m/s burst, 10–20 outliers per frame against 2–4 normally,
+    /// the window shrinking from 150 to 15 landmarks in 0.9 s (icd-slam README, "Failure
+    /// recovery"). 0 turns the span check off. Default 0.3 s (ten frames at 30 Hz).
+    #[serde(default)]
+    pub mass_rejection_span_s: f64,
     /// NN velocity / smoothness factors (`None` = baseline).
     pub nn: Option<NnFactorConfig>,
 }
@@ -214,6 +226,7 @@ impl Default for EstimatorConfig {
                 velocity_m_s: 2.0,
             },
             mass_rejection_fraction: 0.5,
+            mass_rejection_span_s: 0.3,
             nn: None,
         }
     }

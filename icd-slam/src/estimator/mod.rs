@@ -142,6 +142,9 @@ pub struct Estimator {
     /// `(ba, bg)` of the initial state: what a failure resets the biases to.
     initial_biases: (Vector3<f64>, Vector3<f64>),
     pub failures: usize,
+    /// `(t, outliers removed, landmarks optimised)` of the solves in the last
+    /// `mass_rejection_span_s` (the span check of the mass rejection).
+    recent_rejections: std::collections::VecDeque<(f64, usize, usize)>,
     /// NN measurements dropped by the innovation gate (`NnFactorConfig::gate_chi2`).
     pub nn_gated: usize,
     /// NN measurements dropped because the IMU history did not cover their window.
@@ -198,6 +201,7 @@ impl Estimator {
             last_imu: None,
             initial_biases: (Vector3::zeros(), Vector3::zeros()),
             failures: 0,
+            recent_rejections: std::collections::VecDeque::new(),
             nn_gated: 0,
             nn_no_imu: 0,
             nn_dropped_second_new: 0,
@@ -230,6 +234,7 @@ impl Estimator {
         }
         self.frames = vec![state];
         self.initial_biases = (state.ba, state.bg);
+        self.recent_rejections.clear();
         self.pre.clear();
         self.nn_meas = vec![Vec::new()];
         self.features.clear();
@@ -411,6 +416,13 @@ impl Estimator {
                     report.failure = Some(format!(
                         "{n_bad} of {n_lm} landmarks fail outlier rejection; solve undone, window reset, tracks kept"
                     ));
+                } else if let Some(msg) = self.span_rejection(frame.t_s, n_bad, n_lm) {
+                    // The state drifted away from the camera over several solves: undo the
+                    // last one and reset as above.
+                    self.frames = frames_before;
+                    self.reset_after_failure();
+                    self.failures += 1;
+                    report.failure = Some(msg);
                 } else {
                     report.outliers_removed = self.remove_outliers(&outliers);
                 }
@@ -523,6 +535,45 @@ impl Estimator {
         Ok((summary, ids.len()))
     }
 
+    /// The span check of the mass rejection (`EstimatorConfig::mass_rejection_span_s`) after a
+    /// solve at `t` that would remove `n_bad` of `n_lm` landmarks: the failure message when
+    /// the outliers of the span exceed the fraction of the landmarks at its start.
+    fn span_rejection(&mut self, t: f64, n_bad: usize, n_lm: usize) -> Option<String> {
+        let span = self.config.mass_rejection_span_s;
+        // Only a window with learned factors can be pulled away from its camera by anything
+        // but its camera; without them a shrinking window is the tracker's (thresholds tight
+        // for the pixel noise), and the single-solve check stays the only one.
+        if span <= 0.0 || self.nn_meas.iter().all(Vec::is_empty) {
+            self.recent_rejections.clear();
+            return None;
+        }
+        self.recent_rejections.push_back((t, n_bad, n_lm));
+        while self
+            .recent_rejections
+            .front()
+            .is_some_and(|(t0, _, _)| *t0 < t - span - 1e-9)
+        {
+            self.recent_rejections.pop_front();
+        }
+        let (t0, _, lm0) = *self.recent_rejections.front()?;
+        let removed: usize = self.recent_rejections.iter().map(|r| r.1).sum();
+        // Removed *and* not replaced: a window that keeps its size while tracks come and go
+        // (steady outlier removal on noisy pixels) is healthy.
+        let f = self.config.mass_rejection_fraction;
+        let kept = n_lm.saturating_sub(n_bad);
+        (t - t0 >= span - 1e-6
+            && lm0 >= MASS_REJECTION_MIN_LANDMARKS
+            && removed as f64 > f * lm0 as f64
+            && (kept as f64) < (1.0 - f) * lm0 as f64)
+            .then(|| {
+                self.recent_rejections.clear();
+                format!(
+                    "{removed} of {lm0} landmarks fail outlier rejection within {:.2} s; solve undone, window reset, tracks kept",
+                    t - t0
+                )
+            })
+    }
+
     /// The recovery after a failed solve (VINS `failureDetection` → `clearState`, module docs).
     /// The window keeps its states from before the solve but loses what would carry the
     /// failure into the next one: the marginalization prior becomes a state prior on slot 0
@@ -541,6 +592,7 @@ impl Estimator {
         let (sigma, tilt) = self.config.rough_prior_sigma();
         self.prior = Some(frame_prior(&self.frames[0], &sigma, tilt));
         self.nn_meas.iter_mut().for_each(Vec::clear);
+        self.recent_rejections.clear();
         self.features.forget_depths_and_rejections();
     }
 
@@ -1034,10 +1086,12 @@ mod tests {
                 Some(est.nn_entry(m, &x0).expect("IMU covers it"))
             })
         };
-        let (with, without) = (
-            info_on_v(Some(NnFactorConfig::displacement())),
-            info_on_v(None),
-        );
+        // One measurement, weighted by its own σ (no correlation inflation).
+        let nn = NnFactorConfig {
+            correlation_inflation: 1.0,
+            ..NnFactorConfig::displacement()
+        };
+        let (with, without) = (info_on_v(Some(nn)), info_on_v(None));
         eprintln!("velocity information with the displacement factor {with}, without {without}");
         assert!(
             with > 3.0 * without,
@@ -1055,6 +1109,7 @@ mod tests {
             nn: Some(NnFactorConfig {
                 gate_chi2: Some(CHI2_3DOF_95),
                 window_imu_covariance: false,
+                correlation_inflation: 1.0,
                 ..NnFactorConfig::displacement()
             }),
             ..EstimatorConfig::default()

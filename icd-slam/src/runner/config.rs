@@ -63,6 +63,11 @@ pub struct RunConfig {
     pub nn_active_fraction: f64,
     /// The paper's NN position track (icd / oracle modes). Default: `Record`.
     pub nn_anchoring: NnAnchoring,
+    /// Where a re-initialization after a failure starts. Default: `RecentFrames`.
+    pub reinit_from: ReinitFrom,
+    /// The rotation fitted for world-frame measurements when not [`RunConfig::world_alignment`]'s
+    /// default (an ablation). Default: `None`.
+    pub world_alignment_override: Option<WorldAlignment>,
 }
 
 /// Which of a sequence's IMU noise figures the estimator uses (`icd-slam --imu-noise`).
@@ -78,6 +83,41 @@ pub enum ImuNoiseChoice {
     /// gyroscope's, as a user of the real data would configure them (the reports before
     /// issue 23).
     Calibration,
+}
+
+/// Where the runner's re-initialization after a failure starts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ReinitFrom {
+    /// VINS's `clearState`: the initializer collects frames from the failed one on, and the
+    /// restarted window takes its position and yaw from the failed estimate.
+    NewFrames,
+    /// The initializer starts on the last `init_window_s` of frames up to the failed one (sound
+    /// camera data: what failed is the window's state), and the restarted window takes its
+    /// position and yaw from what was published at the first of those frames, carried over
+    /// the buffer by the initializer's motion (the newest estimate is the failed one).
+    RecentFrames,
+}
+
+impl RunConfig {
+    /// The defaults that go with `factor`: for the paper's velocity factor its configuration
+    /// as before issue 23 (the calibration's Kalibr IMU noise, VINS's recovery: failures from
+    /// single solves only, re-initialization from new frames), so that its runs stay what they
+    /// were; for the displacement factor the sensor model, the span check of the mass
+    /// rejection and the re-initialization from recent frames. The baseline of a report takes
+    /// the defaults of the report's factor, so both columns share them.
+    pub fn configure_for(&mut self, factor: NnFactorKind) {
+        self.imu_noise = ImuNoiseChoice::default_for(factor);
+        let paper = factor == NnFactorKind::PaperVelocity;
+        self.reinit_from = if paper {
+            ReinitFrom::NewFrames
+        } else {
+            ReinitFrom::RecentFrames
+        };
+        if paper {
+            self.estimator.mass_rejection_span_s = 0.0;
+        }
+    }
 }
 
 impl ImuNoiseChoice {
@@ -150,6 +190,8 @@ impl RunConfig {
             focal_for_thresholds: Some(FocalChoice::Camera),
             nn_active_fraction: 1.0,
             nn_anchoring: NnAnchoring::Record,
+            world_alignment_override: None,
+            reinit_from: ReinitFrom::RecentFrames,
         }
     }
 }
@@ -157,8 +199,12 @@ impl RunConfig {
 impl RunConfig {
     /// The rotation fitted between the ground-truth world and the SLAM world for world-frame
     /// measurements: the paper's full rotation with its velocity factor, a yaw about gravity
-    /// with the displacement factor (`measurement::alignment::yaw_procrustes_rotation`).
+    /// with the displacement factor (`measurement::alignment::yaw_procrustes_rotation`), unless
+    /// `world_alignment_override` says otherwise.
     pub fn world_alignment(&self) -> WorldAlignment {
+        if let Some(a) = self.world_alignment_override {
+            return a;
+        }
         match self.estimator.nn.map(|nn| nn.factor) {
             Some(NnFactorKind::Displacement) => WorldAlignment::Yaw,
             _ => WorldAlignment::Rotation,

@@ -11,7 +11,7 @@
 use super::imu::ImuCursor;
 use super::init::{InitBuffer, align_to_estimate};
 use super::summary::{FrameStats, InitSummary, RunSummary, median, percentile};
-use super::{NnAnchoring, NnSetup, RunContext, RunOutput};
+use super::{NnAnchoring, NnSetup, ReinitFrom, RunContext, RunOutput};
 use crate::SlamError;
 use crate::anchoring::{Anchor, NnPositionTrack};
 use crate::ape::ape;
@@ -21,6 +21,7 @@ use crate::measurement::{DisplacementMeasurement, MeasurementFrame, VelocityMeas
 use crate::state::FrameState;
 use icd_data::{CameraFrame, ImuSample, PoseSample, interpolate_pose};
 use nalgebra::Matrix3;
+use std::collections::VecDeque;
 use std::time::Instant;
 
 /// What one frame did to the run.
@@ -48,6 +49,10 @@ pub(super) struct WindowRun {
     alignment: FrameAlignment,
     last_nn_t: f64,
     reinit: Option<InitBuffer>,
+    /// The last `init_window_s` of frames with their IMU intervals: a re-initialization starts
+    /// from them instead of waiting for new ones (the camera data before a failure is sound;
+    /// what failed is the window's state).
+    recent: VecDeque<(CameraFrame, Vec<ImuSample>)>,
     /// As after the first initialization, NN measurements enter a re-initialized window only
     /// once it is `procrustes_frames` old.
     nn_resume_at: usize,
@@ -83,6 +88,7 @@ impl WindowRun {
                 .with_fit(run.cfg.world_alignment()),
             last_nn_t: f64::NEG_INFINITY,
             reinit: None,
+            recent: VecDeque::new(),
             nn_resume_at: 0,
             vi_prior,
             trace: std::env::var_os("ICD_SLAM_TRACE").is_some(),
@@ -190,8 +196,12 @@ impl WindowRun {
     }
 
     /// Re-initialization after a failure (VINS `clearState` → `initialStructure`): the
-    /// initializer runs on the frames from the failed one on while the estimator goes on from
-    /// its reset window; once accepted, its state restarts the window.
+    /// initializer runs on the last `init_window_s` of frames up to the failed one and on the
+    /// frames after it, while the estimator goes on from its reset window; once accepted, its
+    /// state restarts the window. Deviation from VINS, which collects new frames only: the
+    /// frames before a failure are sound camera data (what failed is the window's state), and
+    /// waiting for two new seconds left a burst of bad NN measurements 3 s to corrupt the
+    /// window (icd-slam tests/sim.rs, the biased-burst test).
     fn reinitialize(
         &mut self,
         run: &RunContext<'_>,
@@ -201,17 +211,18 @@ impl WindowRun {
         rep: &FrameReport,
         t: f64,
     ) -> Result<(), SlamError> {
-        if let Some(vi) = self.reinit.as_mut() {
-            if let Some(acc) = vi.push(f.clone(), samples)? {
-                let newest = *est.newest().expect("initialized");
-                let state = align_to_estimate(acc.states.last().expect("≥ 4 states"), &newest);
-                let (sigma, tilt) = &self.vi_prior;
-                est.initialize_with_prior(state, &vi.last, sigma, *tilt)?;
-                self.reinitialized_at_s.push(t);
-                self.reinit = None;
-                self.nn_resume_at = self.processed + 1 + run.cfg.procrustes_frames;
-            }
-        } else if rep.failure.is_some() {
+        self.recent.push_back((f.clone(), samples.to_vec()));
+        while self
+            .recent
+            .front()
+            .is_some_and(|(g, _)| g.t_s < f.t_s - run.cfg.init_window_s)
+        {
+            self.recent.pop_front();
+        }
+        let recent_frames = run.cfg.reinit_from == ReinitFrom::RecentFrames;
+        let accepted = if let Some(vi) = self.reinit.as_mut() {
+            vi.push(f.clone(), samples)?
+        } else if rep.failure.is_some() && !recent_frames {
             let at_t = *samples.last().expect("advance returns the frame sample");
             self.reinit = Some(InitBuffer::new(
                 f.clone(),
@@ -221,6 +232,90 @@ impl WindowRun {
                 &run.ext,
                 run.camera.fx,
             ));
+            None
+        } else if rep.failure.is_some() {
+            // The buffer from the oldest recent frame; only the newest (this one) attempts.
+            let mut recent: Vec<_> = std::mem::take(&mut self.recent).into_iter().collect();
+            let (newest, newest_samples) = recent.pop().expect("holds this frame");
+            let mut vi = match recent.first() {
+                Some((first, first_samples)) => {
+                    let at_t = *first_samples
+                        .last()
+                        .expect("advance returns the frame sample");
+                    let mut vi = InitBuffer::new(
+                        first.clone(),
+                        at_t,
+                        run.cfg,
+                        &est.config,
+                        &run.ext,
+                        run.camera.fx,
+                    );
+                    for (g, smp) in recent.into_iter().skip(1) {
+                        vi.add(g, &smp)?;
+                    }
+                    vi
+                }
+                None => {
+                    let at_t = *newest_samples
+                        .last()
+                        .expect("advance returns the frame sample");
+                    self.reinit = Some(InitBuffer::new(
+                        newest,
+                        at_t,
+                        run.cfg,
+                        &est.config,
+                        &run.ext,
+                        run.camera.fx,
+                    ));
+                    return Ok(());
+                }
+            };
+            let accepted = vi.push(newest, &newest_samples)?;
+            self.reinit = Some(vi);
+            accepted
+        } else {
+            None
+        };
+        if let Some(acc) = accepted {
+            let vi = self.reinit.take().expect("set above");
+            let newest = *est.newest().expect("initialized");
+            let last = acc.states.last().expect("≥ 4 states");
+            // Position and yaw (the gauge the initializer cannot know) from what was published
+            // at the buffer's first frame, before the failure took hold, carried over the
+            // buffer by the initializer's own motion; the newest estimate is the failed one.
+            let first = &acc.states[0];
+            let before = self
+                .trajectory
+                .iter()
+                .rev()
+                .find(|p| recent_frames && (p.t_s - first.t).abs() <= 1e-6);
+            let state = match before {
+                Some(p) => {
+                    let at_first = align_to_estimate(
+                        first,
+                        &FrameState {
+                            t: p.t_s,
+                            p: p.position_m,
+                            q: p.orientation,
+                            ..newest
+                        },
+                    );
+                    let r = at_first.q * first.q.inverse();
+                    FrameState {
+                        t: last.t,
+                        p: at_first.p + r * (last.p - first.p),
+                        q: r * last.q,
+                        v: r * last.v,
+                        ba: last.ba,
+                        bg: last.bg,
+                    }
+                }
+                None => align_to_estimate(last, &newest),
+            };
+            let (sigma, tilt) = &self.vi_prior;
+            est.initialize_with_prior(state, &vi.last, sigma, *tilt)?;
+            self.reinitialized_at_s.push(t);
+            self.nn_resume_at = self.processed + 1 + run.cfg.procrustes_frames;
         }
         Ok(())
     }

@@ -96,6 +96,23 @@ impl InitBuffer {
         f: CameraFrame,
         samples: &[ImuSample],
     ) -> Result<Option<AcceptedInit>, SlamError> {
+        self.add(f, samples)?;
+        if self.frames.len() < 4 || self.newest_t() - self.frames[0].t_s < 0.8 * self.window_s {
+            return Ok(None);
+        }
+        self.attempts += 1;
+        match self.attempt() {
+            Ok(a) => Ok(Some(a)),
+            Err(e) => {
+                self.error = e.to_string();
+                Ok(None)
+            }
+        }
+    }
+
+    /// Adds frame `f` as [`Self::push`] does, without attempting the initialization (a buffer
+    /// refilled from past frames attempts only at the newest).
+    pub(super) fn add(&mut self, f: CameraFrame, samples: &[ImuSample]) -> Result<(), SlamError> {
         let zero = nalgebra::Vector3::zeros();
         let p = Preintegration::over(
             std::iter::once(&self.last).chain(samples),
@@ -112,17 +129,7 @@ impl InitBuffer {
             self.frames.remove(0);
             self.pre.remove(0);
         }
-        if self.frames.len() < 4 || self.newest_t() - self.frames[0].t_s < 0.8 * self.window_s {
-            return Ok(None);
-        }
-        self.attempts += 1;
-        match self.attempt() {
-            Ok(a) => Ok(Some(a)),
-            Err(e) => {
-                self.error = e.to_string();
-                Ok(None)
-            }
-        }
+        Ok(())
     }
 
     fn attempt(&self) -> Result<AcceptedInit, SlamError> {

@@ -34,7 +34,8 @@ pub mod summary;
 pub use crate::measurement::frame_times_imu;
 pub use config::{
     BlackoutError, FocalChoice, INIT_MAX_REPROJECTION_RMS_PX, INIT_WINDOW_S, ImuNoiseChoice, Mode,
-    NnAnchoring, RunConfig, deterministic, estimator_config, imu_noise_densities, parse_blackout,
+    NnAnchoring, ReinitFrom, RunConfig, deterministic, estimator_config, imu_noise_densities,
+    parse_blackout,
 };
 pub use imu_check::{ImuConsistency, imu_consistency_at_truth};
 pub use output::{NnTrackFile, OutputError, OutputOptions, summary_json, write_run_outputs};

@@ -60,13 +60,19 @@ pub(crate) fn add_estimator_runs(
             icd_slam::estimator::NnFactorKind::Displacement =>
                 "the unbiased displacement factor (`--nn-factor displacement`, icd-slam README; the paper's velocity factor is `--nn-factor paper-velocity`)",
         },
-        if settings.imu_noise_scale == 1.0 {
-            "the calibration's (Kalibr) densities, as VINS configs use them".to_string()
-        } else {
-            format!(
-                "**{} × the calibration's densities** (`--imu-noise-scale {}`)",
-                settings.imu_noise_scale, settings.imu_noise_scale
-            )
+        {
+            let source = match settings.imu_noise {
+                icd_slam::runner::ImuNoiseChoice::SensorModel => "**the simulated sensor's own noise model** where the dataset has one (calibration.json `imu_sensor_model`, written by the simulator with its derivation; `--imu-noise sensor-model`), else the calibration's densities",
+                icd_slam::runner::ImuNoiseChoice::Calibration => "**the calibration's (Kalibr) densities**, as VINS configs use them (`--imu-noise calibration`)",
+            };
+            if settings.imu_noise_scale == 1.0 {
+                source.to_string()
+            } else {
+                format!(
+                    "{source}, **× {}** (`--imu-noise-scale {}`)",
+                    settings.imu_noise_scale, settings.imu_noise_scale
+                )
+            }
         },
         match settings.frontend {
             icd_slam::frontend::FrontendChoice::Auto =>
@@ -94,6 +100,7 @@ pub(crate) fn add_estimator_runs(
             Column::number("first_estimate_s", "First estimate after", "s", 2),
             Column::number("nn_measurements", "NN factors", "", 0),
             Column::number("median_step_ms", "Median step", "ms", 2),
+            Column::number("imu_chi2_per_dof", "IMU χ²/dof", "", 2),
             Column::number("wall_s", "Wall", "s", 1),
             Column::number("realtime_factor", "× real time", "", 1),
         ],
@@ -111,6 +118,7 @@ pub(crate) fn add_estimator_runs(
             r.first_estimate_after_s.into(),
             u(r.nn_measurements).into(),
             r.optimize_ms_median.into(),
+            r.imu_chi2_per_dof.into(),
             r.wall_s.into(),
             match (r.duration_s, r.wall_s) {
                 (Some(d), Some(w)) if w > 0.0 => Some(d / w),
@@ -120,6 +128,7 @@ pub(crate) fn add_estimator_runs(
         ])?;
     }
     t.note("Status: ran = in this invocation; reused = same settings, produced by an earlier invocation (its wall time is from then); external = a file without recorded settings, used as given; failed = no trajectory (error below).");
+    t.note("IMU χ²/dof = mean ‖Σ^-½·r‖²/15 of the IMU factors at the estimate they are marginalized with (icd-slam summary `imu_chi2_per_dof`): lowered by what the window fits, so below 1 even for a matching noise model; the noise model itself is checked at the true states in the IMU noise table.");
     t.note("Wall = the estimator's own wall time for the run (network inference included, sequence loading excluded); × real time = sequence time covered / wall time, with the runs sharing the machine's cores.");
     report.add_table(&t)?;
     for r in records.iter().filter(|r| r.error.is_some()) {
@@ -131,6 +140,71 @@ pub(crate) fn add_estimator_runs(
             r.error.as_deref().unwrap_or_default()
         ));
     }
+    Ok(())
+}
+
+/// The IMU noise model checked at the true states of a simulation
+/// (`icd_slam::runner::imu_consistency_at_truth`): per test sequence, the sensor model and the
+/// calibration's figures, over the window's frame intervals and over 1-s integrals. Nothing
+/// for real data (no true velocity and biases).
+pub(crate) fn add_imu_noise_table(report: &mut Report, inputs: &RunInputs) -> Result<()> {
+    use icd_slam::runner::{ImuNoiseChoice, Mode, RunConfig, imu_consistency_at_truth};
+    let mut t = Table::new(
+        "imu_noise",
+        "IMU noise model against the truth (χ² per degree of freedom of the IMU factors at the true states)",
+        vec![
+            Column::text("sequence", "Sequence"),
+            Column::text("noise", "IMU noise"),
+            Column::text("span", "Interval"),
+            Column::number("factors", "Factors", "", 0),
+            Column::number("chi2_p", "χ²/dof p", "", 2),
+            Column::number("chi2_theta", "χ²/dof θ", "", 2),
+            Column::number("chi2_v", "χ²/dof v", "", 2),
+            Column::number("chi2_ba", "χ²/dof b_a", "", 2),
+            Column::number("chi2_bg", "χ²/dof b_g", "", 2),
+            Column::number("chi2_motion", "χ²/dof p, θ, v", "", 2),
+        ],
+    );
+    for name in &inputs.sequences {
+        let dir = inputs.data.join(name);
+        let state_file = dir.join("groundtruth_state.txt");
+        if !state_file.is_file() {
+            return Ok(());
+        }
+        let seq = icd_data::dataset::load_sequence_with(&dir, &inputs.read)?;
+        let states = icd_data::sim::synth::read_state(&state_file)?;
+        for (choice, label) in [
+            (ImuNoiseChoice::SensorModel, "sensor model"),
+            (ImuNoiseChoice::Calibration, "calibration (Kalibr)"),
+        ] {
+            for (stride, span) in [(1, "frame interval"), (30, "1 s (30 frames)")] {
+                let mut cfg = RunConfig::new(Mode::Baseline);
+                cfg.imu_noise = choice;
+                let c = imu_consistency_at_truth(&seq, &states, &cfg, stride).map_err(|e| {
+                    crate::error::ExpError::Input(format!("IMU noise check of {name}: {e}"))
+                })?;
+                let b = c.per_dof_blocks;
+                t.push_row(vec![
+                    name.as_str().into(),
+                    label.into(),
+                    span.into(),
+                    (c.factors as f64).into(),
+                    b[0].into(),
+                    b[1].into(),
+                    b[2].into(),
+                    b[3].into(),
+                    b[4].into(),
+                    c.per_dof_motion.into(),
+                ])?;
+            }
+        }
+    }
+    if report.is_simulated() {
+        t.mark_simulated();
+    }
+    t.note("The IMU factor between camera frames (or between every 30th frame: 1-s integrals, the span the sensor model's densities are matched over) evaluated at the simulator's true pose, velocity and biases (groundtruth_state.txt), each 3-block under its own marginal covariance: 1 = the noise model matches the sensor, below 1 = the model overstates the noise, above = understates it.");
+    t.note("Reference (icd-slam's test on white noise of known density): 1 at frame intervals; over 1-s integrals VINS's discrete covariance itself gives 0.71 (p) and 0.57 (v), θ 1.0. Kalibr's accelerometer random walk (0.002) is below the simulated 0.003: its b_a block reads (0.003/0.002)² ≈ 2.25.");
+    report.add_table(&t)?;
     Ok(())
 }
 
