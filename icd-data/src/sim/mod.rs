@@ -15,8 +15,10 @@
 //! Files per sequence (see [`synth`]): `imu.txt` (1000 Hz), `groundtruth.txt` (500 Hz, v3),
 //! `groundtruth_state.txt` (true velocity and IMU biases), `images.txt` (frame times; no image
 //! files exist until `render` draws them, see [`render`]), `features.txt` (VINS front-end
-//! tracks), `calibration.json`, `sim.json`; and `DIR/normalization.json` (training-window
-//! statistics of the paper split).
+//! tracks), `calibration.json` (camera; `imu`: the Kalibr figures shipped with UZH-FPV, what
+//! a user of the real data configures; `imu_sensor_model`: the simulated sensor's own noise,
+//! derived term by term, [`imu_model::sensor_noise`]), `sim.json`; and
+//! `DIR/normalization.json` (training-window statistics of the paper split).
 //!
 //! Frames and conventions:
 //! * world z up; the accelerometer reads +g at rest; orientation = `R_world_body`;

@@ -44,7 +44,8 @@
 //! Robust loss: Huber on the whitened residual's norm (`ρ(s) = s` for `s ≤ k²`, `2k√s − k²`
 //! beyond; the solver's projection loss), through Ceres's `√ρ'` corrector: a network window
 //! that is far off (a manoeuvre outside the training data) pulls with a bounded force instead of
-//! its squared error.
+//! its squared error. The threshold applies to the measurement against its own σ, so on the
+//! inflated whitening it is `k/√F`.
 
 use super::{FrameFactor, FrameSystem, Linearization};
 use crate::geometry::{right_jacobian, skew};
@@ -84,7 +85,8 @@ pub struct DisplacementWeighting {
     /// `F`: multiplies it again for the correlation of overlapping windows (1 = independent).
     pub correlation_inflation: f64,
     pub imu_covariance: WindowImuCovariance,
-    /// Huber threshold on the whitened residual's norm; `None` = plain least squares.
+    /// Huber threshold on the norm of the residual whitened by the measurement's own
+    /// covariance (before `F`); `None` = plain least squares.
     pub huber: Option<f64>,
 }
 
@@ -142,7 +144,7 @@ pub struct DisplacementFactor<'a> {
     pub d_meas: Vector3<f64>,
     /// `L⁻¹` with `Σ = L·Lᵀ`.
     pub sqrt_info: Matrix3<f64>,
-    /// Huber threshold on `‖Σ^-½·e‖`.
+    /// Huber threshold on `‖Σ^-½·e‖` (the weighting's `k/√F`).
     pub huber: Option<f64>,
 }
 
@@ -202,12 +204,18 @@ impl<'a> DisplacementFactor<'a> {
         let cov = 0.5 * (cov + cov.transpose());
         let l = cov.cholesky()?.l();
         let sqrt_info = l.try_inverse()?;
+        // The loss judges one measurement against its own σ: the correlation inflation only
+        // says how much a set of them is worth, so the threshold on the inflated whitening
+        // is k/√F.
+        let huber = weighting
+            .huber
+            .map(|k| k / weighting.correlation_inflation.sqrt());
         sqrt_info.iter().all(|x| x.is_finite()).then_some(Self {
             span,
             frame: m.frame,
             d_meas,
             sqrt_info,
-            huber: weighting.huber,
+            huber,
         })
     }
 
@@ -711,6 +719,13 @@ mod tests {
             ..DisplacementWeighting::plain(1.0)
         };
         let robust = DisplacementFactor::new(s.anchored(), &m, &r, &states, &robust_w).unwrap();
+        // With F = 4 the measurement's own σ is half the whitening's: the threshold halves.
+        let inflated = DisplacementWeighting {
+            correlation_inflation: 4.0,
+            ..robust_w
+        };
+        let fi = DisplacementFactor::new(s.anchored(), &m, &r, &states, &inflated).unwrap();
+        assert_eq!(fi.huber, Some(k / 2.0));
         let lp = plain.linearize(&states).unwrap();
         let lr = robust.linearize(&states).unwrap();
         let n = lp.residual.norm();
