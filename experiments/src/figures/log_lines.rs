@@ -4,6 +4,7 @@
 use super::toolkit::*;
 use crate::error::{ExpError, Result};
 use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 use std::path::Path;
 
 /// One series of [`plot_log_lines`].
@@ -71,7 +72,11 @@ pub fn plot_log_lines(path: &Path, fig: &LogLinesFigure) -> Result<()> {
         let mut c = ChartBuilder::on(&body)
             .margin(12)
             .margin_right(40)
-            .x_label_area_size(if fig.x_categories.is_some() { 90 } else { 70 })
+            // Category names stand vertically (a dozen tags side by side overlap).
+            .x_label_area_size(match fig.x_categories {
+                Some(c) => 30 + 11 * c.iter().map(|s| s.chars().count()).max().unwrap_or(4) as u32,
+                None => 70,
+            })
             .y_label_area_size(Y_LABEL_AREA)
             .build_cartesian_2d(x.clone(), y.clone().log_scale())?;
         let cats = fig.x_categories;
@@ -104,10 +109,25 @@ pub fn plot_log_lines(path: &Path, fig: &LogLinesFigure) -> Result<()> {
             .bold_line_style(RGBColor(205, 205, 205))
             .x_label_formatter(&x_fmt)
             .y_label_formatter(&y_fmt);
-        if let Some(cats) = cats {
-            mesh.x_labels(cats.len());
+        // Category names are drawn below the axis, standing vertically (a dozen tags side by
+        // side overlap), instead of as the mesh's centred labels.
+        if cats.is_some() {
+            mesh.x_labels(0);
         }
         mesh.draw()?;
+        if let Some(cats) = cats {
+            let vertical = TextStyle::from((FONT, TICK_PX).into_font())
+                .transform(FontTransform::Rotate90)
+                .pos(Pos::new(HPos::Left, VPos::Top));
+            for (k, name) in cats.iter().enumerate() {
+                let (px, py) = c.backend_coord(&(k as f64, y.start));
+                root.draw(&Text::new(
+                    name.clone(),
+                    (px + TICK_PX as i32 / 2, py + 10),
+                    vertical.clone(),
+                ))?;
+            }
+        }
         for (k, s) in fig.series.iter().enumerate() {
             let col = PALETTE[k % PALETTE.len()];
             let p = pts(s);

@@ -406,7 +406,9 @@ pub(super) fn log_range(values: impl IntoIterator<Item = f64>) -> Option<Range<f
         hi = hi.max(v);
     }
     (lo <= hi).then(|| {
-        let (l, h) = (lo.log10().floor(), hi.log10().ceil());
+        // Whole decades, with a point that sits on a decade's edge moved inside (its marker
+        // would be cut in half).
+        let (l, h) = ((lo.log10() - 0.02).floor(), (hi.log10() + 0.02).ceil());
         let h = if h <= l { l + 1.0 } else { h };
         10f64.powf(l)..10f64.powf(h)
     })

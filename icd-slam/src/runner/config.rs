@@ -79,9 +79,9 @@ pub enum ImuNoiseChoice {
     /// told the noise it gets; a real dataset keeps its own calibration.
     SensorModel,
     /// The calibration's figures (`calibration.json` → `imu`): on the simulation, the Kalibr
-    /// values shipped with UZH-FPV, ≈ 3× the simulated accelerometer's noise and ≈ 50× its
-    /// gyroscope's, as a user of the real data would configure them (the reports before
-    /// issue 23).
+    /// values shipped with UZH-FPV, 4–7× the simulated accelerometer's and gyroscope's white
+    /// densities of the sensor model, as a user of the real data would configure them (what
+    /// the estimator used before it knew the sensor model).
     Calibration,
 }
 
@@ -101,7 +101,7 @@ pub enum ReinitFrom {
 
 impl RunConfig {
     /// The defaults that go with `factor`: for the paper's velocity factor its configuration
-    /// as before issue 23 (the calibration's Kalibr IMU noise, VINS's recovery: failures from
+    /// as it always was (the calibration's Kalibr IMU noise, VINS's recovery: failures from
     /// single solves only, re-initialization from new frames), so that its runs stay what they
     /// were; for the displacement factor the sensor model, the span check of the mass
     /// rejection and the re-initialization from recent frames. The baseline of a report takes
