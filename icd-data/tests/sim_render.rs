@@ -116,7 +116,8 @@ fn a_rendered_sequence_loads_with_its_tracks_and_one_image_per_frame() {
     let list = fs::read_to_string(dir.join("images.txt")).unwrap();
     let mut lines = list.lines();
     assert_eq!(lines.next(), Some(SIMULATED_BANNER));
-    assert!(list.contains("images rendered") && list.contains("no motion blur, no noise"));
+    assert!(list.contains("images rendered") && list.contains("no motion blur"));
+    assert!(list.contains("no noise"));
     assert!(!list.contains("no image files exist"));
     let record: serde_json::Value =
         serde_json::from_str(&fs::read_to_string(dir.join(RENDER_JSON)).unwrap()).unwrap();

@@ -542,6 +542,13 @@ pub struct RenderArgs {
     /// Worker threads rendering frames (default: available cores).
     #[arg(long)]
     pub jobs: Option<usize>,
+    /// Exposure time [ms]: motion blur over the exposure along the true trajectory (overrides
+    /// the config file's `exposure.exposure_s`; default 0, no blur).
+    #[arg(long)]
+    pub exposure_ms: Option<f64>,
+    /// Add the DAVIS346 APS pixel's shot and read noise (`PixelNoise::davis346`).
+    #[arg(long)]
+    pub pixel_noise: bool,
 }
 
 /// The simulated sequence directories `--data` names, sorted, filtered by `--sequences`.
@@ -614,6 +621,13 @@ pub fn run_render(args: RenderArgs) -> Result<(), DataError> {
         }
         None => (RenderConfig::default(), false),
     };
+    let mut config = config;
+    if let Some(ms) = args.exposure_ms {
+        config.exposure.exposure_s = ms * 1e-3;
+    }
+    if args.pixel_noise {
+        config.exposure.noise = Some(super::render::PixelNoise::davis346());
+    }
     config.validate()?;
     let targets = render_targets(&args)?;
     let jobs = jobs_or_cores(args.jobs);

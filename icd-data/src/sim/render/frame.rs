@@ -66,6 +66,8 @@ pub struct CameraRays {
     /// Per pixel (row-major) its `n²` rays: `[x, y, z, δθ]`; `δθ < 0` marks a ray the lens
     /// model cannot lift.
     rays: Vec<[f32; 4]>,
+    /// The smallest angle one pixel spans \[rad\] (the exposure model's motion bound).
+    min_pixel_angle_rad: f64,
 }
 
 impl CameraRays {
@@ -134,12 +136,27 @@ impl CameraRays {
                 rays[k] = [b.x as f32, b.y as f32, b.z as f32, spacing as f32];
             }
         }
+        let min_pixel_angle_rad = rays
+            .iter()
+            .filter(|r| r[3] > 0.0)
+            .map(|r| f64::from(r[3]) * n as f64)
+            .fold(f64::INFINITY, f64::min);
         Ok(CameraRays {
             width: w,
             height: h,
             supersampling: n,
             rays,
+            min_pixel_angle_rad: if min_pixel_angle_rad.is_finite() {
+                min_pixel_angle_rad
+            } else {
+                fallback * n as f64
+            },
         })
+    }
+
+    /// The smallest angle one pixel spans \[rad\].
+    pub fn min_pixel_angle_rad(&self) -> f64 {
+        self.min_pixel_angle_rad
     }
 
     pub fn width(&self) -> usize {

@@ -21,10 +21,10 @@
 //!   sub-pixel rays (a box filter over the pixel), each intersected with the box and sampled
 //!   from a mip-mapped raster of the face's texture at the level of the ray's footprint
 //!   (pre-filtering, so the far walls do not alias);
-//! * idealised: no motion blur, no noise, no exposure or vignetting model. The renderer is a
-//!   function of one time instant ([`frame::accumulate_frame`] adds one instant into a
-//!   floating-point buffer), so a later exposure model integrates sub-instants over the
-//!   exposure and quantises once.
+//! * by default idealised: one instant per frame, no noise, no vignetting. Opt-in
+//!   ([`RenderConfig::exposure`], `icd-data render --exposure-ms E [--pixel-noise]`): motion
+//!   blur by integrating sub-frame instants over the exposure along the true trajectory, and
+//!   the shot and read noise of the DAVIS346's APS pixel ([`exposure`]), quantised once.
 //!
 //! On disk ([`sequence::render_sequence_images`]): one 8-bit gray PNG per frame of
 //! `images.txt`, `img/frame_NNNNNN.png`, rendered at the frame's camera time plus the
@@ -42,12 +42,16 @@
 
 use serde::{Deserialize, Serialize};
 
+pub mod exposure;
 pub mod frame;
 pub mod scene;
 pub mod sequence;
 #[cfg(test)]
 mod tests;
 
+pub use exposure::{
+    Exposure, ExposureConfig, PixelNoise, add_pixel_noise, expose_frame, subframe_count,
+};
 pub use frame::{
     CameraRays, MID_GREY, accumulate_frame, finish_frame, lift_pixel, render_frame,
     render_frame_with,
@@ -92,6 +96,8 @@ pub struct RenderConfig {
     pub max_texels_per_face: usize,
     /// Sub-pixel rays per pixel side (`n × n` rays, averaged: a box filter over the pixel).
     pub supersampling: usize,
+    /// Exposure (motion blur) and pixel noise ([`exposure`]); default: the idealised render.
+    pub exposure: ExposureConfig,
 }
 
 impl Default for RenderConfig {
@@ -115,6 +121,7 @@ impl Default for RenderConfig {
             texel_m: 0.01,
             max_texels_per_face: 8_000_000,
             supersampling: 2,
+            exposure: ExposureConfig::default(),
         }
     }
 }
@@ -167,6 +174,7 @@ impl RenderConfig {
                 self.supersampling
             )));
         }
+        self.exposure.validate()?;
         if self.max_texels_per_face < 16 {
             return Err(DataError::Config(
                 "render: max_texels_per_face must be at least 16".into(),

@@ -5,7 +5,8 @@
 //! rendered into: a real recording's `images.txt` is never rewritten.
 
 use super::RenderConfig;
-use super::frame::{CameraRays, accumulate_frame, finish_frame};
+use super::exposure::{add_pixel_noise, expose_frame};
+use super::frame::{CameraRays, finish_frame};
 use super::scene::{Face, Patch, PlaneWave, Room, RoomScene};
 use crate::dataset::{CALIBRATION_FILE, read_calibration, read_groundtruth, sequence_name};
 use crate::error::{DataError, Result};
@@ -65,6 +66,10 @@ struct RenderRecord<'a> {
     generator: String,
     sequence: &'a str,
     description: &'static str,
+    image_formation: &'a str,
+    /// Sub-frame instants per frame on average, and frames that wanted more than the cap.
+    subframes_mean: f64,
+    frames_subframes_capped: usize,
     config: &'a RenderConfig,
     texture_seed: u64,
     randomness: &'static str,
@@ -105,6 +110,29 @@ fn simulated_name(dir: &Path) -> Result<String> {
         .and_then(|s| s.as_str())
         .map(str::to_string)
         .unwrap_or_else(|| sequence_name(&dir_name)))
+}
+
+/// What `config` makes of a frame, in words (`images.txt`'s note, `render.json`).
+fn image_formation(config: &RenderConfig) -> String {
+    let e = &config.exposure;
+    let blur = if e.exposure_s > 0.0 {
+        format!(
+            "motion blur over a {:.1}-ms exposure centred on the frame time (sub-frame instants ≤ {} px of image motion apart, at most {})",
+            e.exposure_s * 1e3,
+            e.blur_step_px,
+            e.max_subframes
+        )
+    } else {
+        "no motion blur (one instant per frame)".to_string()
+    };
+    let noise = match e.noise {
+        Some(n) => format!(
+            "shot and read noise (full well {} e-, read noise {:.1} e-)",
+            n.full_well_e, n.read_noise_e
+        ),
+        None => "no noise".to_string(),
+    };
+    format!("{blur}; {noise}; 8-bit quantisation")
 }
 
 /// The texture seed of a sequence: `seed XOR FNV-1a(name)`, as `synth`'s random streams.
@@ -149,6 +177,9 @@ fn kept_comments(images_txt: &Path) -> Result<Vec<String>> {
 
 /// The frames of one sequence to render and write, shared by the worker threads.
 struct FrameJob<'a> {
+    config: &'a RenderConfig,
+    /// Seed of the per-frame pixel-noise streams (the texture seed).
+    seed: u64,
     dir: &'a Path,
     frames: &'a [uzh::ImageEntry],
     names: &'a [String],
@@ -166,12 +197,17 @@ struct FrameCounts {
     frames_s: f64,
     render_ns: usize,
     write_ns: usize,
+    /// Sub-frame instants over all frames, and frames whose motion wanted more than the cap.
+    subframes: usize,
+    capped: usize,
 }
 
 impl FrameJob<'_> {
     /// Renders and writes every frame on `jobs` threads; the first error stops them all.
     fn run(&self, jobs: usize, progress: &(dyn Fn(usize, usize) + Sync)) -> Result<FrameCounts> {
         let Self {
+            config,
+            seed,
             dir,
             frames,
             names,
@@ -197,6 +233,13 @@ impl FrameJob<'_> {
         let done = AtomicUsize::new(0);
         let render_ns = AtomicUsize::new(0);
         let write_ns = AtomicUsize::new(0);
+        let subframes = AtomicUsize::new(0);
+        let capped = AtomicUsize::new(0);
+        // T_world_cam at IMU time t, clamped to the ground truth.
+        let pose_at = |t: f64| {
+            let t = t.clamp(t_first, t_last);
+            interpolate_pose(groundtruth, t).unwrap_or(last).isometry() * t_imu_cam
+        };
         let first_error: Mutex<Option<DataError>> = Mutex::new(None);
         let workers = jobs.clamp(1, frames.len().max(1));
         let frames_started = std::time::Instant::now();
@@ -218,12 +261,15 @@ impl FrameJob<'_> {
                         if !(t >= t_first && t <= t_last) {
                             outside_gt.fetch_add(1, Ordering::Relaxed);
                         }
-                        let t = t.clamp(t_first, t_last);
-                        let pose = interpolate_pose(groundtruth, t).unwrap_or(last);
-                        let t_world_cam = pose.isometry() * t_imu_cam;
                         acc.iter_mut().for_each(|a| *a = 0.0);
-                        if !accumulate_frame(scene, rays, &t_world_cam, 1.0, &mut acc) {
+                        let ex = expose_frame(scene, rays, &pose_at, t, &config.exposure, &mut acc);
+                        if !ex.inside_room {
                             outside_room.fetch_add(1, Ordering::Relaxed);
+                        }
+                        subframes.fetch_add(ex.subframes, Ordering::Relaxed);
+                        capped.fetch_add(ex.capped as usize, Ordering::Relaxed);
+                        if let Some(noise) = &config.exposure.noise {
+                            add_pixel_noise(&mut acc, noise, &mut noise_rng(seed, i));
                         }
                         let image = finish_frame(&acc, rays.width(), rays.height())
                             .expect("one value per pixel");
@@ -255,8 +301,19 @@ impl FrameJob<'_> {
             frames_s,
             render_ns: render_ns.load(Ordering::SeqCst),
             write_ns: write_ns.load(Ordering::SeqCst),
+            subframes: subframes.load(Ordering::SeqCst),
+            capped: capped.load(Ordering::SeqCst),
         })
     }
+}
+
+/// The pixel-noise stream of frame `index`: ChaCha8 seeded with the texture seed on stream
+/// `32 + index` (independent of the order and the threads frames are rendered in).
+fn noise_rng(seed: u64, index: usize) -> rand_chacha::ChaCha8Rng {
+    use rand::SeedableRng;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    rng.set_stream(32 + index as u64);
+    rng
 }
 
 /// Renders one PNG per frame of the simulated sequence in `dir` (written by `icd-data
@@ -305,6 +362,8 @@ pub fn render_sequence_images(
         .map(|i| format!("{IMAGE_DIR}/frame_{i:06}.png"))
         .collect();
     let job = FrameJob {
+        config,
+        seed,
         dir,
         frames: &frames,
         names: &names,
@@ -323,8 +382,9 @@ pub fn render_sequence_images(
     let (render_ns, write_ns) = (counts.render_ns, counts.write_ns);
 
     let times: Vec<f64> = frames.iter().map(|f| f.t_s).collect();
+    let formation = image_formation(config);
     let note = format!(
-        "# images rendered by icd-data render (SIMULATED): an idealised textured room, texture seed {seed}; no motion blur, no noise, no exposure model; see {RENDER_JSON}"
+        "# images rendered by icd-data render (SIMULATED): a textured room, texture seed {seed}; {formation}; see {RENDER_JSON}"
     );
     let mut header: Vec<&str> = vec![SIMULATED_BANNER];
     header.extend(comments.iter().map(String::as_str));
@@ -335,7 +395,10 @@ pub fn render_sequence_images(
         simulated: true,
         generator: format!("icd-data {} renderer", env!("CARGO_PKG_VERSION")),
         sequence: &name,
-        description: "SIMULATED camera images: an idealised render of a textured box room around the ground-truth trajectory (plane-wave textures and soft-edged rectangles per face, mip-mapped, n×n rays per pixel); no motion blur, no noise, no exposure or vignetting model",
+        description: "SIMULATED camera images: a render of a textured box room around the ground-truth trajectory (plane-wave textures and soft-edged rectangles per face, mip-mapped, n×n rays per pixel); image formation as in `image_formation`, no vignetting",
+        image_formation: &formation,
+        subframes_mean: counts.subframes as f64 / frames.len().max(1) as f64,
+        frames_subframes_capped: counts.capped,
         config,
         texture_seed: seed,
         randomness: "each face's texture: ChaCha8Rng seeded with texture_seed = config.seed XOR FNV-1a(sequence name), stream 16 + face index (x_min, x_max, y_min, y_max, floor, ceiling)",

@@ -397,3 +397,197 @@ fn lifted_rays_project_back_to_their_pixels_for_every_lens_model() {
     let b = lift_pixel(&davis, davis.cx, davis.cy).unwrap();
     assert!((b - Vector3::z()).norm() < 1e-12);
 }
+
+/// A camera at the room's centre looking at the wall x = 10 (x right = −y, y down = −z),
+/// turned about its own y axis by `angle` (the image moves horizontally).
+fn turning_pose(angle: f64) -> Isometry3<f64> {
+    let base = pose(
+        [5.0, 4.0, 2.0],
+        [0.0, -1.0, 0.0],
+        [0.0, 0.0, -1.0],
+        [1.0, 0.0, 0.0],
+    );
+    base * Isometry3::rotation(Vector3::new(0.0, angle, 0.0))
+}
+
+/// `sharp` box-filtered along rows over `len` px (64 sub-positions, linear interpolation),
+/// on the central columns `c0..c1` of every row.
+fn row_box_filter(sharp: &[f32], w: usize, h: usize, len: f64, c0: usize, c1: usize) -> Vec<f64> {
+    let at = |row: &[f32], x: f64| {
+        let x = x.clamp(0.0, (w - 1) as f64);
+        let i = (x.floor() as usize).min(w - 2);
+        let f = x - i as f64;
+        f64::from(row[i]) * (1.0 - f) + f64::from(row[i + 1]) * f
+    };
+    let mut out = Vec::new();
+    for y in 0..h {
+        let row = &sharp[y * w..(y + 1) * w];
+        for x in c0..c1 {
+            let m = (0..64)
+                .map(|k| at(row, x as f64 + ((k as f64 + 0.5) / 64.0 - 0.5) * len))
+                .sum::<f64>()
+                / 64.0;
+            out.push(m);
+        }
+    }
+    out
+}
+
+#[test]
+fn exposure_zero_is_the_idealised_render_bit_for_bit() {
+    let scene = RoomScene::with_room(
+        room([0.0, 0.0, 0.0], [10.0, 8.0, 4.0]),
+        &RenderConfig::default(),
+        3,
+    )
+    .unwrap();
+    let cam = davis_calibration(CameraRig::Forward, &CameraSimConfig::default());
+    let rays = CameraRays::new(&cam, 2).unwrap();
+    let p = turning_pose(0.3);
+    let mut acc = vec![0.0f32; rays.width() * rays.height()];
+    let ex = expose_frame(
+        &scene,
+        &rays,
+        &|_| p,
+        1.0,
+        &ExposureConfig::default(),
+        &mut acc,
+    );
+    assert_eq!(ex.subframes, 1);
+    let img = finish_frame(&acc, rays.width(), rays.height()).unwrap();
+    assert_eq!(img, render_frame_with(&scene, &rays, &p));
+}
+
+/// A camera turning at ω = 2 rad/s about its y axis moves the central image by ω·f px/s; over
+/// a 50-ms exposure at f = 80 px that is a streak of 8 px. The blurred frame equals the sharp
+/// mid-exposure frame box-filtered along its rows over the streak length: the best-fitting
+/// length is within 10 % of 8 px, and lengths 25 % off fit worse. The sub-frame count keeps
+/// the instants ≤ 0.5 px apart.
+#[test]
+fn the_blur_streak_is_the_image_speed_times_the_exposure() {
+    let config = RenderConfig {
+        patches_per_m2: 0.0,
+        min_patches_per_face: 0,
+        ..RenderConfig::default()
+    };
+    let scene = RoomScene::with_room(room([0.0, 0.0, 0.0], [10.0, 8.0, 4.0]), &config, 7).unwrap();
+    let (w, h, f) = (96usize, 64usize, 80.0);
+    let cam = pinhole(w as u32, h as u32, f);
+    let rays = CameraRays::new(&cam, 2).unwrap();
+    let (omega, exposure) = (2.0, 0.05);
+    let expected_px = omega * f * exposure;
+    let pose_at = |t: f64| turning_pose(omega * t);
+    let ex_config = ExposureConfig {
+        exposure_s: exposure,
+        ..ExposureConfig::default()
+    };
+    let mut blurred = vec![0.0f32; w * h];
+    let ex = expose_frame(&scene, &rays, &pose_at, 0.0, &ex_config, &mut blurred);
+    assert!(ex.inside_room && !ex.capped);
+    assert!(ex.subframes as f64 >= expected_px / 0.5, "{ex:?}");
+    let mut sharp = vec![0.0f32; w * h];
+    assert!(accumulate_frame(
+        &scene,
+        &rays,
+        &pose_at(0.0),
+        1.0,
+        &mut sharp
+    ));
+    // Central columns: there the image motion of a turn is a horizontal shift (to 1 %).
+    let (c0, c1) = (w / 2 - 12, w / 2 + 12);
+    let measured: Vec<f64> = (0..h)
+        .flat_map(|y| (c0..c1).map(move |x| (y, x)))
+        .map(|(y, x)| f64::from(blurred[y * w + x]))
+        .collect();
+    let misfit = |len: f64| {
+        row_box_filter(&sharp, w, h, len, c0, c1)
+            .iter()
+            .zip(&measured)
+            .map(|(a, b)| (a - b) * (a - b))
+            .sum::<f64>()
+    };
+    let candidates: Vec<f64> = (0..=40)
+        .map(|k| expected_px * (0.5 + k as f64 * 0.025))
+        .collect();
+    let best = candidates
+        .iter()
+        .copied()
+        .min_by(|a, b| misfit(*a).total_cmp(&misfit(*b)))
+        .unwrap();
+    assert!(
+        (best / expected_px - 1.0).abs() <= 0.1,
+        "best-fitting streak {best:.2} px, expected {expected_px:.2} px"
+    );
+    assert!(misfit(expected_px) < 0.5 * misfit(0.75 * expected_px));
+    assert!(misfit(expected_px) < 0.5 * misfit(1.25 * expected_px));
+    // A standing camera needs one instant whatever the exposure.
+    let still = |_: f64| turning_pose(0.0);
+    let mut acc = vec![0.0f32; w * h];
+    assert_eq!(
+        expose_frame(&scene, &rays, &still, 0.0, &ex_config, &mut acc).subframes,
+        1
+    );
+}
+
+/// Shot and read noise against their definition: a uniform grey level 100 with a full well of
+/// 10 000 e⁻ (3 922 e⁻) and 20 e⁻ read noise has a variance of (3 922 + 400)·(255/10 000)² ≈
+/// 2.81 grey levels², within 3 % over 200 000 pixels, and an unchanged mean; the same stream
+/// gives the same noise, another stream other noise; the DAVIS346 figures give 55 dB.
+#[test]
+fn pixel_noise_has_the_configured_shot_and_read_noise() {
+    use rand::SeedableRng;
+    let noise = PixelNoise {
+        full_well_e: 10_000.0,
+        read_noise_e: 20.0,
+    };
+    let mut acc = vec![100.0f32; 200_000];
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+    add_pixel_noise(&mut acc, &noise, &mut rng);
+    let n = acc.len() as f64;
+    let mean = acc.iter().map(|&g| f64::from(g)).sum::<f64>() / n;
+    let var = acc
+        .iter()
+        .map(|&g| (f64::from(g) - mean).powi(2))
+        .sum::<f64>()
+        / n;
+    let electrons = 100.0 / 255.0 * noise.full_well_e;
+    let want = (electrons + noise.read_noise_e.powi(2)) * (255.0 / noise.full_well_e).powi(2);
+    assert!((var / want - 1.0).abs() < 0.03, "variance {var} vs {want}");
+    assert!((mean - 100.0).abs() < 0.02, "{mean}");
+    let mut again = vec![100.0f32; 1000];
+    let mut other = vec![100.0f32; 1000];
+    add_pixel_noise(
+        &mut again,
+        &noise,
+        &mut rand_chacha::ChaCha8Rng::seed_from_u64(4),
+    );
+    add_pixel_noise(
+        &mut other,
+        &noise,
+        &mut rand_chacha::ChaCha8Rng::seed_from_u64(5),
+    );
+    assert_eq!(&again[..], &acc[..1000]);
+    assert_ne!(again, other);
+    let d = PixelNoise::davis346();
+    assert!((20.0 * (d.full_well_e / d.read_noise_e).log10() - 55.0).abs() < 1e-9);
+    // Settings without meaning are refused.
+    for bad in [
+        ExposureConfig {
+            exposure_s: -1.0,
+            ..ExposureConfig::default()
+        },
+        ExposureConfig {
+            blur_step_px: 0.0,
+            ..ExposureConfig::default()
+        },
+        ExposureConfig {
+            noise: Some(PixelNoise {
+                full_well_e: 0.0,
+                read_noise_e: 1.0,
+            }),
+            ..ExposureConfig::default()
+        },
+    ] {
+        assert!(bad.validate().is_err(), "{bad:?}");
+    }
+}

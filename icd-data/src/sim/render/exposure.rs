@@ -1,0 +1,212 @@
+//! Image formation over an exposure (SIMULATED): motion blur by integrating sub-frame renders
+//! along the true trajectory, and the shot and read noise of an APS pixel.
+//!
+//! Owns [`ExposureConfig`], [`PixelNoise`], the sub-frame count ([`subframe_count`]), the
+//! exposure integral ([`expose_frame`]) and the noise ([`add_pixel_noise`]). It must not read
+//! files or decide when frames are taken (that is `sequence`).
+//!
+//! Blur: the shutter is open over `[t − e/2, t + e/2]` around the frame's time `t` (the
+//! frame's timestamp is taken as mid-exposure), and the image is the mean of `n` instants at
+//! the midpoints of `n` equal sub-intervals, each rendered by [`super::accumulate_frame`].
+//! `n` is chosen per frame so that no scene point moves more than `blur_step_px` between two
+//! instants: a rotation by `θ` moves a point by at most `θ / δ_min` pixels (`δ_min` = the
+//! smallest angle a pixel spans), a translation by `Δp` at most `|Δp| / d_min / δ_min` with
+//! `d_min` the camera's distance to the nearest face of the room. At exposure 0 the frame is
+//! the single instant `t`, bit for bit the idealised render.
+//!
+//! Noise (optional): the accumulated grey level `g` (0–255 = 0 to the full well) becomes
+//! `N_e = g/255·FW` electrons; shot noise `√N_e` (the Gaussian limit of Poisson, exact enough
+//! above a few electrons) and read noise `σ_r` are added, and the sum scaled back and
+//! quantised once to 8 bits.
+
+use super::frame::{CameraRays, accumulate_frame};
+use super::scene::{Room, RoomScene};
+use nalgebra::Isometry3;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+use serde::{Deserialize, Serialize};
+
+/// The shot and read noise of a pixel.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PixelNoise {
+    /// Electrons at grey level 255 (the full well the 8-bit range spans).
+    pub full_well_e: f64,
+    /// Read noise \[e⁻ rms\].
+    pub read_noise_e: f64,
+}
+
+impl PixelNoise {
+    /// The DAVIS346 APS: 55 dB dynamic range (iniVation DAVIS346 specifications), taken as
+    /// `FW / σ_r` with an assumed full well of 10 000 e⁻ (a typical 18.5-µm APS pixel; the
+    /// datasheet gives the ratio, not the two), so σ_r = 10 000 / 10^(55/20) ≈ 17.8 e⁻.
+    pub fn davis346() -> Self {
+        let full_well_e = 10_000.0;
+        PixelNoise {
+            full_well_e,
+            read_noise_e: full_well_e / 10f64.powf(55.0 / 20.0),
+        }
+    }
+}
+
+/// How a frame is exposed (part of `RenderConfig`; saved in `render.json`). The default is
+/// the idealised render: exposure 0, no noise.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ExposureConfig {
+    /// Exposure time \[s\]; 0 = one instant (no blur).
+    pub exposure_s: f64,
+    /// Largest image motion between two sub-frame instants \[px\] (the blur streak is a
+    /// continuous smear when this is below a pixel).
+    pub blur_step_px: f64,
+    /// Most sub-frame instants per frame (a frame whose motion would need more is rendered
+    /// with this many, and counted in `render.json`).
+    pub max_subframes: usize,
+    /// Shot and read noise; `None` = noise-free.
+    pub noise: Option<PixelNoise>,
+}
+
+impl Default for ExposureConfig {
+    fn default() -> Self {
+        ExposureConfig {
+            exposure_s: 0.0,
+            blur_step_px: 0.5,
+            max_subframes: 64,
+            noise: None,
+        }
+    }
+}
+
+impl ExposureConfig {
+    /// Rejects settings without meaning (negative exposure, no sub-frames, a noise model
+    /// without a full well).
+    pub fn validate(&self) -> crate::error::Result<()> {
+        use crate::error::DataError;
+        let bad = |m: String| Err(DataError::Config(format!("render: {m}")));
+        if !(self.exposure_s.is_finite() && self.exposure_s >= 0.0) {
+            return bad(format!("exposure_s must be >= 0, got {}", self.exposure_s));
+        }
+        if !(self.blur_step_px.is_finite() && self.blur_step_px > 0.0) {
+            return bad(format!(
+                "blur_step_px must be > 0, got {}",
+                self.blur_step_px
+            ));
+        }
+        if !(1..=1024).contains(&self.max_subframes) {
+            return bad(format!(
+                "max_subframes must be 1..=1024, got {}",
+                self.max_subframes
+            ));
+        }
+        if let Some(n) = self.noise
+            && !(n.full_well_e.is_finite()
+                && n.full_well_e > 0.0
+                && n.read_noise_e.is_finite()
+                && n.read_noise_e >= 0.0)
+        {
+            return bad(format!(
+                "noise needs full_well_e > 0 and read_noise_e >= 0, got {} / {}",
+                n.full_well_e, n.read_noise_e
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The camera's distance to the nearest face of `room` from `pose` (∞ outside the room).
+fn distance_to_walls(room: &Room, pose: &Isometry3<f64>) -> f64 {
+    let o = pose.translation.vector;
+    if !room.contains(&o) {
+        return f64::INFINITY;
+    }
+    (0..3)
+        .map(|a| (o[a] - room.lo_m[a]).min(room.hi_m[a] - o[a]))
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// Sub-frame instants for an exposure from pose `a` to pose `b` (module docs): the bound on
+/// the image motion over `blur_step_px`, rounded up, in `1..=max_subframes`.
+pub fn subframe_count(
+    rays: &CameraRays,
+    room: &Room,
+    a: &Isometry3<f64>,
+    b: &Isometry3<f64>,
+    config: &ExposureConfig,
+) -> usize {
+    let rotation = a.rotation.angle_to(&b.rotation);
+    let d = distance_to_walls(room, a).min(distance_to_walls(room, b));
+    let shift = (b.translation.vector - a.translation.vector).norm();
+    let translation = if d.is_finite() && d > 0.0 {
+        shift / d
+    } else {
+        0.0
+    };
+    let motion_px = (rotation + translation) / rays.min_pixel_angle_rad();
+    let n = (motion_px / config.blur_step_px).ceil();
+    if n.is_finite() {
+        (n as usize).clamp(1, config.max_subframes)
+    } else {
+        config.max_subframes
+    }
+}
+
+/// What exposing one frame did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Exposure {
+    pub subframes: usize,
+    /// The motion bound asked for more than `max_subframes` instants.
+    pub capped: bool,
+    /// Every instant had the camera inside the room.
+    pub inside_room: bool,
+}
+
+/// Adds the frame exposed around `t_s` into `acc` (which must be zero or hold what the caller
+/// wants added to): `pose_at(t)` gives `T_world_cam` at any time of the exposure. At exposure 0,
+/// exactly [`accumulate_frame`] at `t_s` with weight 1.
+pub fn expose_frame(
+    scene: &RoomScene,
+    rays: &CameraRays,
+    pose_at: &dyn Fn(f64) -> Isometry3<f64>,
+    t_s: f64,
+    config: &ExposureConfig,
+    acc: &mut [f32],
+) -> Exposure {
+    if config.exposure_s <= 0.0 {
+        let inside = accumulate_frame(scene, rays, &pose_at(t_s), 1.0, acc);
+        return Exposure {
+            subframes: 1,
+            capped: false,
+            inside_room: inside,
+        };
+    }
+    let (t0, t1) = (t_s - 0.5 * config.exposure_s, t_s + 0.5 * config.exposure_s);
+    let uncapped = ExposureConfig {
+        max_subframes: usize::MAX,
+        ..config.clone()
+    };
+    let wanted = subframe_count(rays, &scene.room, &pose_at(t0), &pose_at(t1), &uncapped);
+    let n = wanted.clamp(1, config.max_subframes);
+    let weight = 1.0 / n as f32;
+    let mut inside = true;
+    for k in 0..n {
+        let t = t0 + (k as f64 + 0.5) / n as f64 * (t1 - t0);
+        inside &= accumulate_frame(scene, rays, &pose_at(t), weight, acc);
+    }
+    Exposure {
+        subframes: n,
+        capped: wanted > n,
+        inside_room: inside,
+    }
+}
+
+/// Shot and read noise on an accumulated frame (module docs), in place.
+pub fn add_pixel_noise(acc: &mut [f32], noise: &PixelNoise, rng: &mut ChaCha8Rng) {
+    let to_e = noise.full_well_e / 255.0;
+    for g in acc.iter_mut() {
+        let e = (f64::from(*g) * to_e).max(0.0);
+        let shot: f64 = StandardNormal.sample(rng);
+        let read: f64 = StandardNormal.sample(rng);
+        let noisy = e + e.sqrt() * shot + noise.read_noise_e * read;
+        *g = (noisy / to_e) as f32;
+    }
+}
