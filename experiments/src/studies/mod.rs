@@ -78,24 +78,8 @@ pub struct StudyRow {
 /// the same noise —, the Huber loss, the correlation inflation, or a 1-Hz spacing instead),
 /// and the oracle in both frames and with the paper's full-rotation alignment.
 pub fn ablation_rows(paper_weights: &Path, body_weights: Option<&Path>) -> Vec<StudyRow> {
-    let net = |w: &Path, factor, variance, gate_chi2| Variant::Network {
-        weights: w.to_path_buf(),
-        factor,
-        variance,
-        gate_chi2,
-    };
-    let row = |tag, label, variant, network, calibrated_sigma| StudyRow {
-        tag,
-        label,
-        variant,
-        network,
-        calibrated_sigma,
-        overrides: RunOverrides::default(),
-    };
-    let kalibr = RunOverrides {
-        imu_noise: Some(ImuNoiseChoice::Calibration),
-        ..RunOverrides::default()
-    };
+    let (net, row) = (network_variant, study_row);
+    let kalibr = kalibr_noise();
     let oracle = |frame| Variant::Oracle {
         sigma_m: ORACLE_SIGMA_M,
         seed: ORACLE_SEED,
@@ -160,76 +144,7 @@ pub fn ablation_rows(paper_weights: &Path, body_weights: Option<&Path>) -> Vec<S
         ),
     ];
     if let Some(b) = body_weights {
-        let body = net(b, NnFactorKind::Displacement, NnVariance::Calibrated, None);
-        let body_without = |tag, label, overrides| StudyRow {
-            overrides,
-            ..row(tag, label, body.clone(), RowNetwork::Body, true)
-        };
-        rows.push(row(
-            "body-cal",
-            "displacement factor + body network, calibrated σ (the default)",
-            body.clone(),
-            RowNetwork::Body,
-            true,
-        ));
-        rows.push(body_without(
-            "body-whole-second",
-            "same, not anchored (the whole second of IMU counted twice)",
-            RunOverrides {
-                anchored: Some(false),
-                ..RunOverrides::default()
-            },
-        ));
-        rows.push(body_without(
-            "body-no-reattach",
-            "same, dropped frames' measurements lost (not re-attached)",
-            RunOverrides {
-                reattach: Some(false),
-                ..RunOverrides::default()
-            },
-        ));
-        rows.push(body_without(
-            "body-kalibr",
-            "same, Kalibr IMU noise (against the Kalibr baseline)",
-            kalibr.clone(),
-        ));
-        rows.push(body_without(
-            "body-no-huber",
-            "same, plain least squares (no Huber)",
-            RunOverrides {
-                huber: Some(None),
-                ..RunOverrides::default()
-            },
-        ));
-        rows.push(body_without(
-            "body-independent",
-            "same, windows weighted as independent (F = 1)",
-            RunOverrides {
-                correlation_inflation: Some(1.0),
-                ..RunOverrides::default()
-            },
-        ));
-        rows.push(body_without(
-            "body-1hz",
-            "same, 1-Hz measurements (disjoint windows, F = 1) instead",
-            RunOverrides {
-                correlation_inflation: Some(1.0),
-                nn_rate_hz: Some(1.0),
-                ..RunOverrides::default()
-            },
-        ));
-        rows.push(row(
-            "body-cal-gate",
-            "same + χ² gate (7.81)",
-            net(
-                b,
-                NnFactorKind::Displacement,
-                NnVariance::Calibrated,
-                Some(GATE_CHI2),
-            ),
-            RowNetwork::Body,
-            true,
-        ));
+        rows.extend(body_rows(b));
     }
     rows.push(row(
         "oracle-0.3",
@@ -259,6 +174,125 @@ pub fn ablation_rows(paper_weights: &Path, body_weights: Option<&Path>) -> Vec<S
         )
     });
     rows
+}
+
+/// The ablation's body-network rows: the default, then one piece of the displacement factor
+/// or its IMU noise off at a time, and the χ² gate.
+fn body_rows(b: &Path) -> Vec<StudyRow> {
+    let (net, row) = (network_variant, study_row);
+    let mut rows = Vec::new();
+    let body = net(b, NnFactorKind::Displacement, NnVariance::Calibrated, None);
+    let body_without = |tag, label, overrides| StudyRow {
+        overrides,
+        ..row(tag, label, body.clone(), RowNetwork::Body, true)
+    };
+    rows.push(row(
+        "body-cal",
+        "displacement factor + body network, calibrated σ (the default)",
+        body.clone(),
+        RowNetwork::Body,
+        true,
+    ));
+    rows.push(body_without(
+        "body-whole-second",
+        "same, not anchored (the whole second of IMU counted twice)",
+        RunOverrides {
+            anchored: Some(false),
+            ..RunOverrides::default()
+        },
+    ));
+    rows.push(body_without(
+        "body-no-reattach",
+        "same, dropped frames' measurements lost (not re-attached)",
+        RunOverrides {
+            reattach: Some(false),
+            ..RunOverrides::default()
+        },
+    ));
+    rows.push(body_without(
+        "body-kalibr",
+        "same, Kalibr IMU noise (against the Kalibr baseline)",
+        kalibr_noise(),
+    ));
+    rows.push(body_without(
+        "body-no-huber",
+        "same, plain least squares (no Huber)",
+        RunOverrides {
+            huber: Some(None),
+            ..RunOverrides::default()
+        },
+    ));
+    rows.push(body_without(
+        "body-independent",
+        "same, windows weighted as independent (F = 1)",
+        RunOverrides {
+            correlation_inflation: Some(1.0),
+            ..RunOverrides::default()
+        },
+    ));
+    rows.push(body_without(
+        "body-1hz",
+        "same, 1-Hz measurements (disjoint windows, F = 1) instead",
+        RunOverrides {
+            correlation_inflation: Some(1.0),
+            nn_rate_hz: Some(1.0),
+            ..RunOverrides::default()
+        },
+    ));
+    rows.push(row(
+        "body-cal-gate",
+        "same + χ² gate (7.81)",
+        net(
+            b,
+            NnFactorKind::Displacement,
+            NnVariance::Calibrated,
+            Some(GATE_CHI2),
+        ),
+        RowNetwork::Body,
+        true,
+    ));
+    rows
+}
+
+/// A network variant of the ablation.
+fn network_variant(
+    weights: &Path,
+    factor: NnFactorKind,
+    variance: NnVariance,
+    gate_chi2: Option<f64>,
+) -> Variant {
+    Variant::Network {
+        weights: weights.to_path_buf(),
+        factor,
+        variance,
+        gate_chi2,
+    }
+}
+
+/// A row without overrides.
+fn study_row(
+    tag: &'static str,
+    label: &'static str,
+    variant: Variant,
+    network: RowNetwork,
+    calibrated_sigma: bool,
+) -> StudyRow {
+    StudyRow {
+        tag,
+        label,
+        variant,
+        network,
+        calibrated_sigma,
+        overrides: RunOverrides::default(),
+    }
+}
+
+/// The override of the Kalibr-noise rows.
+fn kalibr_noise() -> RunOverrides {
+    RunOverrides {
+        imu_noise: Some(ImuNoiseChoice::Calibration),
+        ..RunOverrides::default()
+    }
 }
 
 /// The sweep's modes: baseline, oracle, the paper, body calibrated (when body weights exist).

@@ -9,7 +9,7 @@
 //! (`init` does), decide settings (`config` does) or write files.
 
 use super::imu::ImuCursor;
-use super::init::{InitBuffer, align_to_estimate};
+use super::init::{InitBuffer, align_to_estimate, carry_from_published};
 use super::summary::{FrameStats, InitSummary, RunSummary, median, percentile};
 use super::{NnAnchoring, NnSetup, ReinitFrom, RunContext, RunOutput};
 use crate::SlamError;
@@ -211,66 +211,42 @@ impl WindowRun {
         rep: &FrameReport,
         t: f64,
     ) -> Result<(), SlamError> {
-        self.recent.push_back((f.clone(), samples.to_vec()));
-        while self
-            .recent
-            .front()
-            .is_some_and(|(g, _)| g.t_s < f.t_s - run.cfg.init_window_s)
-        {
-            self.recent.pop_front();
-        }
         let recent_frames = run.cfg.reinit_from == ReinitFrom::RecentFrames;
+        if recent_frames {
+            self.recent.push_back((f.clone(), samples.to_vec()));
+            while self
+                .recent
+                .front()
+                .is_some_and(|(g, _)| g.t_s < f.t_s - run.cfg.init_window_s)
+            {
+                self.recent.pop_front();
+            }
+        }
         let accepted = if let Some(vi) = self.reinit.as_mut() {
             vi.push(f.clone(), samples)?
-        } else if rep.failure.is_some() && !recent_frames {
-            let at_t = *samples.last().expect("advance returns the frame sample");
-            self.reinit = Some(InitBuffer::new(
-                f.clone(),
-                at_t,
-                run.cfg,
-                &est.config,
-                &run.ext,
-                run.camera.fx,
-            ));
-            None
         } else if rep.failure.is_some() {
-            // The buffer from the oldest recent frame; only the newest (this one) attempts.
-            let mut recent: Vec<_> = std::mem::take(&mut self.recent).into_iter().collect();
-            let (newest, newest_samples) = recent.pop().expect("holds this frame");
-            let mut vi = match recent.first() {
-                Some((first, first_samples)) => {
-                    let at_t = *first_samples
-                        .last()
-                        .expect("advance returns the frame sample");
-                    let mut vi = InitBuffer::new(
-                        first.clone(),
-                        at_t,
-                        run.cfg,
-                        &est.config,
-                        &run.ext,
-                        run.camera.fx,
-                    );
-                    for (g, smp) in recent.into_iter().skip(1) {
-                        vi.add(g, &smp)?;
-                    }
-                    vi
-                }
-                None => {
-                    let at_t = *newest_samples
-                        .last()
-                        .expect("advance returns the frame sample");
-                    self.reinit = Some(InitBuffer::new(
-                        newest,
-                        at_t,
-                        run.cfg,
-                        &est.config,
-                        &run.ext,
-                        run.camera.fx,
-                    ));
-                    return Ok(());
-                }
+            // The buffer starts at this frame (NewFrames) or at the oldest recent one, and only
+            // the newest of several attempts.
+            let mut frames: Vec<_> = if recent_frames {
+                std::mem::take(&mut self.recent).into_iter().collect()
+            } else {
+                vec![(f.clone(), samples.to_vec())]
             };
-            let accepted = vi.push(newest, &newest_samples)?;
+            let newest = if frames.len() > 1 { frames.pop() } else { None };
+            let mut frames = frames.into_iter();
+            let (first, first_samples) = frames.next().expect("holds this frame");
+            let at_t = *first_samples
+                .last()
+                .expect("advance returns the frame sample");
+            let mut vi =
+                InitBuffer::new(first, at_t, run.cfg, &est.config, &run.ext, run.camera.fx);
+            for (g, smp) in frames {
+                vi.add(g, &smp)?;
+            }
+            let accepted = match newest {
+                Some((g, smp)) => vi.push(g, &smp)?,
+                None => None,
+            };
             self.reinit = Some(vi);
             accepted
         } else {
@@ -281,8 +257,8 @@ impl WindowRun {
             let newest = *est.newest().expect("initialized");
             let last = acc.states.last().expect("≥ 4 states");
             // Position and yaw (the gauge the initializer cannot know) from what was published
-            // at the buffer's first frame, before the failure took hold, carried over the
-            // buffer by the initializer's own motion; the newest estimate is the failed one.
+            // at the buffer's first frame, before the failure took hold; the newest estimate
+            // is the failed one.
             let first = &acc.states[0];
             let before = self
                 .trajectory
@@ -290,26 +266,7 @@ impl WindowRun {
                 .rev()
                 .find(|p| recent_frames && (p.t_s - first.t).abs() <= 1e-6);
             let state = match before {
-                Some(p) => {
-                    let at_first = align_to_estimate(
-                        first,
-                        &FrameState {
-                            t: p.t_s,
-                            p: p.position_m,
-                            q: p.orientation,
-                            ..newest
-                        },
-                    );
-                    let r = at_first.q * first.q.inverse();
-                    FrameState {
-                        t: last.t,
-                        p: at_first.p + r * (last.p - first.p),
-                        q: r * last.q,
-                        v: r * last.v,
-                        ba: last.ba,
-                        bg: last.bg,
-                    }
-                }
+                Some(p) => carry_from_published(first, last, p),
                 None => align_to_estimate(last, &newest),
             };
             let (sigma, tilt) = &self.vi_prior;

@@ -181,6 +181,35 @@ pub(super) fn align_to_estimate(init: &FrameState, estimate: &FrameState) -> Fra
     }
 }
 
+/// The initializer's newest state `last` moved into the estimate's world by the pose
+/// published at its first state's time: position and yaw from `published` at `first`
+/// ([`align_to_estimate`]), carried to `last` by the initializer's own motion; roll, pitch,
+/// velocity and biases the initializer's.
+pub(super) fn carry_from_published(
+    first: &FrameState,
+    last: &FrameState,
+    published: &PoseSample,
+) -> FrameState {
+    let at_first = align_to_estimate(
+        first,
+        &FrameState {
+            t: published.t_s,
+            p: published.position_m,
+            q: published.orientation,
+            ..*first
+        },
+    );
+    let r = at_first.q * first.q.inverse();
+    FrameState {
+        t: last.t,
+        p: at_first.p + r * (last.p - first.p),
+        q: r * last.q,
+        v: r * last.v,
+        ba: last.ba,
+        bg: last.bg,
+    }
+}
+
 /// Ground-truth state at `t`: interpolated pose, velocity by central differences (±5 ms).
 pub(super) fn groundtruth_state(gt: &[PoseSample], t: f64) -> Option<FrameState> {
     let p = interpolate_pose(gt, t)?;

@@ -1,7 +1,7 @@
 //! Image formation over an exposure (SIMULATED): motion blur by integrating sub-frame renders
 //! along the true trajectory, and the shot and read noise of an APS pixel.
 //!
-//! Owns [`ExposureConfig`], [`PixelNoise`], the sub-frame count ([`subframe_count`]), the
+//! Owns [`ExposureConfig`], [`PixelNoise`], the sub-frame count ([`subframes_needed`]), the
 //! exposure integral ([`expose_frame`]) and the noise ([`add_pixel_noise`]). It must not read
 //! files or decide when frames are taken (that is `sequence`).
 //!
@@ -124,14 +124,16 @@ fn distance_to_walls(room: &Room, pose: &Isometry3<f64>) -> f64 {
         .fold(f64::INFINITY, f64::min)
 }
 
-/// Sub-frame instants for an exposure from pose `a` to pose `b` (module docs): the bound on
-/// the image motion over `blur_step_px`, rounded up, in `1..=max_subframes`.
-pub fn subframe_count(
+/// Sub-frame instants an exposure from pose `a` to pose `b` needs (module docs): the bound on
+/// the image motion between the two poses over `blur_step_px`, rounded up, at least 1 (not
+/// capped: [`expose_frame`] caps it at `max_subframes`). The bound reads the exposure's two end poses only:
+/// over the 2–20 ms of an exposure the motion is close to uniform.
+pub fn subframes_needed(
     rays: &CameraRays,
     room: &Room,
     a: &Isometry3<f64>,
     b: &Isometry3<f64>,
-    config: &ExposureConfig,
+    blur_step_px: f64,
 ) -> usize {
     let rotation = a.rotation.angle_to(&b.rotation);
     let d = distance_to_walls(room, a).min(distance_to_walls(room, b));
@@ -142,11 +144,11 @@ pub fn subframe_count(
         0.0
     };
     let motion_px = (rotation + translation) / rays.min_pixel_angle_rad();
-    let n = (motion_px / config.blur_step_px).ceil();
+    let n = (motion_px / blur_step_px).ceil();
     if n.is_finite() {
-        (n as usize).clamp(1, config.max_subframes)
+        (n as usize).max(1)
     } else {
-        config.max_subframes
+        usize::MAX
     }
 }
 
@@ -180,12 +182,14 @@ pub fn expose_frame(
         };
     }
     let (t0, t1) = (t_s - 0.5 * config.exposure_s, t_s + 0.5 * config.exposure_s);
-    let uncapped = ExposureConfig {
-        max_subframes: usize::MAX,
-        ..config.clone()
-    };
-    let wanted = subframe_count(rays, &scene.room, &pose_at(t0), &pose_at(t1), &uncapped);
-    let n = wanted.clamp(1, config.max_subframes);
+    let wanted = subframes_needed(
+        rays,
+        &scene.room,
+        &pose_at(t0),
+        &pose_at(t1),
+        config.blur_step_px,
+    );
+    let n = wanted.min(config.max_subframes);
     let weight = 1.0 / n as f32;
     let mut inside = true;
     for k in 0..n {

@@ -50,7 +50,7 @@ pub mod sequence;
 mod tests;
 
 pub use exposure::{
-    Exposure, ExposureConfig, PixelNoise, add_pixel_noise, expose_frame, subframe_count,
+    Exposure, ExposureConfig, PixelNoise, add_pixel_noise, expose_frame, subframes_needed,
 };
 pub use frame::{
     CameraRays, MID_GREY, accumulate_frame, finish_frame, lift_pixel, render_frame,
