@@ -53,10 +53,13 @@ pub fn plot_log_lines(path: &Path, fig: &LogLinesFigure) -> Result<()> {
         Some(c) => -0.5..(c.len() as f64 - 0.5),
         None => padded(all.iter().map(|p| p.0), 1.0).expect("non-empty"),
     };
+    // A series with nothing to plot (every run of it failed) gets no legend entry: a legend
+    // line without a line in the plot reads as a line hidden behind another.
     let legend: Vec<(String, Swatch)> = fig
         .series
         .iter()
         .enumerate()
+        .filter(|(_, s)| !pts(s).is_empty())
         .map(|(k, s)| {
             let c = PALETTE[k % PALETTE.len()];
             let sw = if s.dashed {

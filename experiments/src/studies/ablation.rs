@@ -7,7 +7,7 @@
 
 use super::{
     GATE_CHI2, ORACLE_SEED, ORACLE_SIGMA_M, RowNetwork, StudyOptions, StudyRow, ablation_rows,
-    blackout_request, ensure, ground_truths, mean, mean_ape, summary_facts,
+    blackout_request, ensure, failed_runs_text, ground_truths, mean, mean_ape, summary_facts,
 };
 use crate::error::{ExpError, Result};
 use crate::evaluation::network::NetworkEvaluation;
@@ -150,27 +150,11 @@ pub fn add_ablation(report: &mut Report, inputs: &RunInputs, opts: &StudyOptions
 /// How many runs there are, ran and re-used, and which failed.
 fn describe_runs(report: &mut Report, r: &[RunRecord]) {
     let ran = count_ran(r);
-    let failed: Vec<String> = r
-        .iter()
-        .filter(|x| x.error.is_some())
-        .map(|x| {
-            format!(
-                "{} {} ({})",
-                x.sequence,
-                x.mode,
-                x.error.as_deref().unwrap_or("")
-            )
-        })
-        .collect();
     report.text(&format!(
         "{} estimator runs ({ran} ran here, {} re-used), under the settings of the estimator section above.{}",
         r.len(),
         r.len() - ran,
-        if failed.is_empty() {
-            String::new()
-        } else {
-            format!(" Failed (no trajectory): {}.", failed.join("; "))
-        }
+        failed_runs_text(r)
     ));
 }
 

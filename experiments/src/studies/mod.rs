@@ -346,6 +346,28 @@ fn ensure(inputs: &RunInputs, reqs: &[RunRequest]) -> Result<Option<Vec<RunRecor
     }
 }
 
+/// `" Failed (no trajectory): <sequence> <mode> (<error>); …."` for the runs of `r` that
+/// failed, empty when none did: the studies' run summaries say which cells are missing and why.
+fn failed_runs_text(r: &[RunRecord]) -> String {
+    let failed: Vec<String> = r
+        .iter()
+        .filter(|x| x.error.is_some())
+        .map(|x| {
+            format!(
+                "{} {} ({})",
+                x.sequence,
+                x.mode,
+                x.error.as_deref().unwrap_or("")
+            )
+        })
+        .collect();
+    if failed.is_empty() {
+        String::new()
+    } else {
+        format!(" Failed (no trajectory): {}.", failed.join("; "))
+    }
+}
+
 /// The ground truth of every sequence of the report, loaded once.
 fn ground_truths(inputs: &RunInputs) -> Result<HashMap<String, Vec<PoseSample>>> {
     inputs

@@ -7,8 +7,8 @@
 //! [`super::sweep_rows`]).
 
 use super::{
-    SWEEP_LENGTHS_S, StudyOptions, StudyRow, ensure, ground_truths, mean, mean_ape, request,
-    sweep_rows, sweep_tag,
+    SWEEP_LENGTHS_S, StudyOptions, StudyRow, ensure, failed_runs_text, ground_truths, mean,
+    mean_ape, request, sweep_rows, sweep_tag,
 };
 use crate::error::Result;
 use crate::figures::{self, LogLineSeries, LogLinesFigure};
@@ -39,14 +39,15 @@ pub fn add_blackout_sweep(
     if let Some(r) = &records {
         let ran = count_ran(r);
         report.text(&format!(
-            "{} estimator runs ({ran} ran here, {} re-used). Each blackout starts where the sequence's Table III blackout starts and lasts 0 (none), {} s; a blackout may run past the network-active first two thirds of a sequence (indoor_forward_9: 19.2 s), after which no learned factor helps.",
+            "{} estimator runs ({ran} ran here, {} re-used). Each blackout starts where the sequence's Table III blackout starts and lasts 0 (none), {} s; a blackout may run past the network-active first two thirds of a sequence (indoor_forward_9: 19.2 s), after which no learned factor helps.{}",
             r.len(),
             r.len() - ran,
             SWEEP_LENGTHS_S[1..]
                 .iter()
                 .map(|l| l.to_string())
                 .collect::<Vec<_>>()
-                .join(", ")
+                .join(", "),
+            failed_runs_text(r)
         ));
     }
     let mut t = sweep_table_header(inputs);
