@@ -6,7 +6,8 @@ use icd_data::dataset::load_sequence;
 use icd_data::formats::SIMULATED_BANNER;
 use icd_data::image::{png_dimensions, read_png_gray};
 use icd_data::sim::render::{
-    CameraRays, RENDER_JSON, RenderConfig, RoomScene, render_frame_with, render_sequence_images,
+    CameraRays, RENDER_JSON, RenderConfig, render_frame_with, render_sequence_images,
+    scene_for_sequence,
 };
 use icd_data::sim::synth::{Sensors, SimConfig, SimRun, simulate_from_poses, write_sequence};
 use icd_data::{PoseSample, interpolate_pose};
@@ -66,7 +67,10 @@ fn a_rendered_sequence_loads_with_its_tracks_and_one_image_per_frame() {
     );
     let frames_before = before.frames.clone().unwrap();
 
-    let config = RenderConfig::default();
+    // The idealised render (one instant, no noise): each image is then one exact frame.
+    let mut config = RenderConfig::default();
+    config.exposure.exposure_s = Some(0.0);
+    config.exposure.noise = None;
     let calls = std::sync::atomic::AtomicUsize::new(0);
     let started = std::time::Instant::now();
     let summary = render_sequence_images(&dir, &config, 2, &|done, total| {
@@ -124,18 +128,10 @@ fn a_rendered_sequence_loads_with_its_tracks_and_one_image_per_frame() {
     assert_eq!(record["simulated"], serde_json::Value::Bool(true));
     assert_eq!(record["frames"].as_u64(), Some(summary.frames as u64));
 
-    // Each image is the room seen from T_world_imu(t_cam + timeshift) T_imu_cam.
-    let lo = seq
-        .groundtruth
-        .iter()
-        .fold(Vector3::repeat(f64::INFINITY), |a, p| a.inf(&p.position_m));
-    let hi = seq
-        .groundtruth
-        .iter()
-        .fold(Vector3::repeat(f64::NEG_INFINITY), |a, p| {
-            a.sup(&p.position_m)
-        });
-    let scene = RoomScene::new(&lo, &hi, &config, summary.texture_seed).unwrap();
+    // Each image is the scene seen from T_world_imu(t_cam + timeshift) T_imu_cam.
+    let built = scene_for_sequence(&dir, &config).unwrap();
+    assert_eq!(built.texture_seed, summary.texture_seed);
+    let scene = built.scene;
     let rays = CameraRays::new(&cam, config.supersampling).unwrap();
     assert_eq!(cam.timeshift_cam_imu_s, shift);
     for k in [
@@ -184,6 +180,15 @@ fn rendering_is_deterministic_across_threads_and_refuses_real_directories() {
         v
     };
     let (fa, fb) = (read_all(&a), read_all(&b));
+    // By default the exposure is the simulator's (8 ms indoors, with its source) and the
+    // DAVIS346's pixel noise is on.
+    let record: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(a.join(RENDER_JSON)).unwrap()).unwrap();
+    assert_eq!(record["exposure_s"].as_f64(), Some(0.008));
+    let source = record["exposure_source"].as_str().unwrap();
+    assert!(source.contains("exposure_indoor_s"), "{source}");
+    let list = fs::read_to_string(a.join("images.txt")).unwrap();
+    assert!(list.contains("8.0-ms exposure") && list.contains("shot and read noise"));
     assert!(fa.len() > 50);
     assert!(
         fa == fb,

@@ -717,7 +717,8 @@ fn undistortion_round_trips_with_the_published_calibration_files() {
 }
 
 /// The first 10 s of the built-in racing laps of indoor_forward_9 (SIMULATED: the simulator's
-/// IMU and camera model), its images rendered in a textured room.
+/// IMU and camera model), its images rendered (idealised: one instant per frame, no noise;
+/// the blurred, noisy renders are measured in reports/rendered).
 fn rendered_sequence(root: &std::path::Path) -> PathBuf {
     use icd_data::sim::racing::sequence_spec;
     use icd_data::sim::synth::{Sensors, SimConfig, SimRun, simulate_builtin, write_sequence};
@@ -732,7 +733,13 @@ fn rendered_sequence(root: &std::path::Path) -> PathBuf {
     let seq = simulate_builtin(&spec, &run).unwrap();
     let dir = root.join("indoor_forward_9");
     write_sequence(&dir, &seq).unwrap();
-    let render = icd_data::sim::render::RenderConfig::default();
+    let mut render = icd_data::sim::render::RenderConfig::default();
+    render.exposure.exposure_s = Some(0.0);
+    render.exposure.noise = None;
+    // No racing gates: their occluding edges make T-junction corners that move like no 3-D
+    // point, which rejectWithF rightly drops (5 % of the continued tracks, measured), and the
+    // check below is of a rigid scene.
+    render.gates = 0;
     icd_data::sim::render::render_sequence_images(&dir, &render, 2, &|_, _| {}).unwrap();
     dir
 }

@@ -542,13 +542,19 @@ pub struct RenderArgs {
     /// Worker threads rendering frames (default: available cores).
     #[arg(long)]
     pub jobs: Option<usize>,
-    /// Exposure time [ms]: motion blur over the exposure along the true trajectory (overrides
-    /// the config file's `exposure.exposure_s`; default 0, no blur).
+    /// Exposure time [ms]: motion blur over the exposure along the true trajectory; 0 = one
+    /// instant, no blur (overrides the config file's `exposure.exposure_s`; default: the
+    /// simulator's exposure for the sequence's environment in sim.json, 8 ms indoors, 2 ms
+    /// outdoors).
     #[arg(long)]
     pub exposure_ms: Option<f64>,
-    /// Add the DAVIS346 APS pixel's shot and read noise (`PixelNoise::davis346`).
+    /// No pixel noise (default: the DAVIS346 APS pixel's shot and read noise).
     #[arg(long)]
-    pub pixel_noise: bool,
+    pub no_pixel_noise: bool,
+    /// The idealised render: one instant per frame and no noise (`--exposure-ms 0
+    /// --no-pixel-noise`).
+    #[arg(long, conflicts_with_all = ["exposure_ms", "no_pixel_noise"])]
+    pub ideal: bool,
 }
 
 /// The simulated sequence directories `--data` names, sorted, filtered by `--sequences`.
@@ -623,10 +629,14 @@ pub fn run_render(args: RenderArgs) -> Result<(), DataError> {
     };
     let mut config = config;
     if let Some(ms) = args.exposure_ms {
-        config.exposure.exposure_s = ms * 1e-3;
+        config.exposure.exposure_s = Some(ms * 1e-3);
     }
-    if args.pixel_noise {
-        config.exposure.noise = Some(super::render::PixelNoise::davis346());
+    if args.no_pixel_noise {
+        config.exposure.noise = None;
+    }
+    if args.ideal {
+        config.exposure.exposure_s = Some(0.0);
+        config.exposure.noise = None;
     }
     config.validate()?;
     let targets = render_targets(&args)?;

@@ -7,20 +7,23 @@
 //!
 //! Blur: the shutter is open over `[t − e/2, t + e/2]` around the frame's time `t` (the
 //! frame's timestamp is taken as mid-exposure), and the image is the mean of `n` instants at
-//! the midpoints of `n` equal sub-intervals, each rendered by [`super::accumulate_frame`].
-//! `n` is chosen per frame so that no scene point moves more than `blur_step_px` between two
-//! instants: a rotation by `θ` moves a point by at most `θ / δ_min` pixels (`δ_min` = the
-//! smallest angle a pixel spans), a translation by `Δp` at most `|Δp| / d_min / δ_min` with
-//! `d_min` the camera's distance to the nearest face of the room. At exposure 0 the frame is
-//! the single instant `t`, bit for bit the idealised render.
+//! the midpoints of `n` equal sub-intervals. `n` is chosen per frame so that no scene point
+//! moves more than `blur_step_px` between two instants: a rotation by `θ` moves a point by at
+//! most `θ / δ_min` pixels (`δ_min` = the smallest angle a pixel spans), a translation by `Δp`
+//! at most `|Δp| / d_min / δ_min` with `d_min` the camera's distance to the nearest surface
+//! (room face or solid). With more than one instant, instant `k` traces only sub-pixel ray
+//! `k mod n²` of each pixel and `n` is rounded up to a multiple of `n²`: a stratified Monte
+//! Carlo integral over the pixel's area and the exposure together, `n²` times cheaper than
+//! tracing every ray at every instant. At exposure 0 (or a motion under one step) the frame is
+//! the single instant `t` with all rays, bit for bit the idealised render.
 //!
 //! Noise (optional): the accumulated grey level `g` (0–255 = 0 to the full well) becomes
 //! `N_e = g/255·FW` electrons; shot noise `√N_e` (the Gaussian limit of Poisson, exact enough
 //! above a few electrons) and read noise `σ_r` are added, and the sum scaled back and
 //! quantised once to 8 bits.
 
-use super::frame::{CameraRays, accumulate_frame};
-use super::scene::{Room, RoomScene};
+use super::frame::{CameraRays, RaySelection, accumulate_frame, accumulate_frame_with};
+use super::scene::RoomScene;
 use nalgebra::Isometry3;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
@@ -50,29 +53,32 @@ impl PixelNoise {
 }
 
 /// How a frame is exposed (part of `RenderConfig`; saved in `render.json`). The default is
-/// the idealised render: exposure 0, no noise.
+/// physical: the simulator's exposure time and the DAVIS346's pixel noise; exposure 0 and no
+/// noise is the idealised render.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ExposureConfig {
-    /// Exposure time \[s\]; 0 = one instant (no blur).
-    pub exposure_s: f64,
+    /// Exposure time \[s\]; 0 = one instant (no blur); `None` = the simulator's for the
+    /// sequence's environment (`sim.json`: `config.camera.exposure_indoor_s` /
+    /// `exposure_outdoor_s`, with their source), resolved when the sequence is rendered.
+    pub exposure_s: Option<f64>,
     /// Largest image motion between two sub-frame instants \[px\] (the blur streak is a
     /// continuous smear when this is below a pixel).
     pub blur_step_px: f64,
     /// Most sub-frame instants per frame (a frame whose motion would need more is rendered
     /// with this many, and counted in `render.json`).
     pub max_subframes: usize,
-    /// Shot and read noise; `None` = noise-free.
+    /// Shot and read noise; `None` = noise-free. Default: the DAVIS346's.
     pub noise: Option<PixelNoise>,
 }
 
 impl Default for ExposureConfig {
     fn default() -> Self {
         ExposureConfig {
-            exposure_s: 0.0,
+            exposure_s: None,
             blur_step_px: 0.5,
             max_subframes: 64,
-            noise: None,
+            noise: Some(PixelNoise::davis346()),
         }
     }
 }
@@ -83,8 +89,10 @@ impl ExposureConfig {
     pub fn validate(&self) -> crate::error::Result<()> {
         use crate::error::DataError;
         let bad = |m: String| Err(DataError::Config(format!("render: {m}")));
-        if !(self.exposure_s.is_finite() && self.exposure_s >= 0.0) {
-            return bad(format!("exposure_s must be >= 0, got {}", self.exposure_s));
+        if let Some(e) = self.exposure_s
+            && !(e.is_finite() && e >= 0.0)
+        {
+            return bad(format!("exposure_s must be >= 0, got {e}"));
         }
         if !(self.blur_step_px.is_finite() && self.blur_step_px > 0.0) {
             return bad(format!(
@@ -113,30 +121,21 @@ impl ExposureConfig {
     }
 }
 
-/// The camera's distance to the nearest face of `room` from `pose` (∞ outside the room).
-fn distance_to_walls(room: &Room, pose: &Isometry3<f64>) -> f64 {
-    let o = pose.translation.vector;
-    if !room.contains(&o) {
-        return f64::INFINITY;
-    }
-    (0..3)
-        .map(|a| (o[a] - room.lo_m[a]).min(room.hi_m[a] - o[a]))
-        .fold(f64::INFINITY, f64::min)
-}
-
 /// Sub-frame instants an exposure from pose `a` to pose `b` needs (module docs): the bound on
 /// the image motion between the two poses over `blur_step_px`, rounded up, at least 1 (not
 /// capped: [`expose_frame`] caps it at `max_subframes`). The bound reads the exposure's two end poses only:
 /// over the 2–20 ms of an exposure the motion is close to uniform.
 pub fn subframes_needed(
     rays: &CameraRays,
-    room: &Room,
+    scene: &RoomScene,
     a: &Isometry3<f64>,
     b: &Isometry3<f64>,
     blur_step_px: f64,
 ) -> usize {
     let rotation = a.rotation.angle_to(&b.rotation);
-    let d = distance_to_walls(room, a).min(distance_to_walls(room, b));
+    let d = scene
+        .clearance_m(&a.translation.vector)
+        .min(scene.clearance_m(&b.translation.vector));
     let shift = (b.translation.vector - a.translation.vector).norm();
     let translation = if d.is_finite() && d > 0.0 {
         shift / d
@@ -163,8 +162,8 @@ pub struct Exposure {
 }
 
 /// Adds the frame exposed around `t_s` into `acc` (which must be zero or hold what the caller
-/// wants added to): `pose_at(t)` gives `T_world_cam` at any time of the exposure. At exposure 0,
-/// exactly [`accumulate_frame`] at `t_s` with weight 1.
+/// wants added to): `pose_at(t)` gives `T_world_cam` at any time of the exposure. At exposure 0
+/// (or `None`: not resolved), exactly [`accumulate_frame`] at `t_s` with weight 1.
 pub fn expose_frame(
     scene: &RoomScene,
     rays: &CameraRays,
@@ -173,7 +172,8 @@ pub fn expose_frame(
     config: &ExposureConfig,
     acc: &mut [f32],
 ) -> Exposure {
-    if config.exposure_s <= 0.0 {
+    let exposure_s = config.exposure_s.unwrap_or(0.0);
+    if exposure_s <= 0.0 {
         let inside = accumulate_frame(scene, rays, &pose_at(t_s), 1.0, acc);
         return Exposure {
             subframes: 1,
@@ -181,21 +181,26 @@ pub fn expose_frame(
             inside_room: inside,
         };
     }
-    let (t0, t1) = (t_s - 0.5 * config.exposure_s, t_s + 0.5 * config.exposure_s);
-    let wanted = subframes_needed(
-        rays,
-        &scene.room,
-        &pose_at(t0),
-        &pose_at(t1),
-        config.blur_step_px,
-    );
-    let n = wanted.min(config.max_subframes);
-    let weight = 1.0 / n as f32;
+    let (t0, t1) = (t_s - 0.5 * exposure_s, t_s + 0.5 * exposure_s);
+    let wanted = subframes_needed(rays, scene, &pose_at(t0), &pose_at(t1), config.blur_step_px);
+    let capped = wanted.min(config.max_subframes);
     let mut inside = true;
-    for k in 0..n {
-        let t = t0 + (k as f64 + 0.5) / n as f64 * (t1 - t0);
-        inside &= accumulate_frame(scene, rays, &pose_at(t), weight, acc);
-    }
+    let n = if capped <= 1 {
+        inside &= accumulate_frame(scene, rays, &pose_at(t_s), 1.0, acc);
+        1
+    } else {
+        // Each instant traces one of the pixel's n² rays in turn, and the count is a multiple
+        // of n², so every sub-pixel position has the same weight.
+        let n2 = rays.supersampling() * rays.supersampling();
+        let n = capped.div_ceil(n2) * n2;
+        let weight = 1.0 / n as f32;
+        for k in 0..n {
+            let t = t0 + (k as f64 + 0.5) / n as f64 * (t1 - t0);
+            let which = RaySelection::One(k);
+            inside &= accumulate_frame_with(scene, rays, &pose_at(t), weight, which, acc);
+        }
+        n
+    };
     Exposure {
         subframes: n,
         capped: wanted > n,

@@ -7,14 +7,17 @@
 use super::RenderConfig;
 use super::exposure::{add_pixel_noise, expose_frame};
 use super::frame::{CameraRays, finish_frame};
-use super::scene::{Face, Patch, PlaneWave, Room, RoomScene};
+use super::layout::SceneLayout;
+use super::scene::RoomScene;
+use super::texture::{Blob, FaceTexture, Patch, PlaneWave, Skyline};
 use crate::dataset::{CALIBRATION_FILE, read_calibration, read_groundtruth, sequence_name};
 use crate::error::{DataError, Result};
 use crate::formats::{SIMULATED_BANNER, uzh, write_atomic};
 use crate::image::GrayImage;
+use crate::sim::camera::LandmarkMapConfig;
+use crate::sim::racing::Environment;
 use crate::sim::synth::fnv1a;
 use crate::types::interpolate_pose;
-use nalgebra::Vector3;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
@@ -51,13 +54,39 @@ pub struct RenderSummary {
 
 #[derive(Serialize)]
 struct FaceRecord<'a> {
-    face: Face,
+    surface: &'a str,
     size_m: (f64, f64),
     texel_m: f64,
     raster_levels: usize,
+    mean_grey: f64,
     waves: &'a [PlaneWave],
+    envelope: &'a [PlaneWave],
+    poor_below_std: f64,
+    poor_contrast: f64,
     patches: &'a [Patch],
-    patch_edge_m: f64,
+    blobs: &'a [Blob],
+    edge_m: f64,
+    skyline: &'a Option<Skyline>,
+}
+
+impl<'a> FaceRecord<'a> {
+    fn of(f: &'a FaceTexture) -> Self {
+        FaceRecord {
+            surface: &f.name,
+            size_m: f.size_m,
+            texel_m: f.texel_m(),
+            raster_levels: f.levels(),
+            mean_grey: f.mean_grey,
+            waves: &f.waves,
+            envelope: &f.envelope,
+            poor_below_std: f.poor_below_std,
+            poor_contrast: f.poor_contrast,
+            patches: &f.patches,
+            blobs: &f.blobs,
+            edge_m: f.edge_m,
+            skyline: &f.skyline,
+        }
+    }
 }
 
 #[derive(Serialize)]
@@ -74,17 +103,30 @@ struct RenderRecord<'a> {
     texture_seed: u64,
     randomness: &'static str,
     camera_pose: &'static str,
-    room: Room,
+    exposure_s: f64,
+    exposure_source: &'a str,
+    layout: &'a SceneLayout,
     faces: Vec<FaceRecord<'a>>,
+    solid_textures: Vec<FaceRecord<'a>>,
     frames: usize,
     frames_outside_groundtruth: usize,
     frames_outside_room: usize,
     images: String,
 }
 
-/// The sequence name `sim.json` gives (else the directory's); refuses a directory that is not
-/// simulated.
-fn simulated_name(dir: &Path) -> Result<String> {
+/// What the renderer needs from a simulated sequence's `sim.json`.
+#[derive(Debug, Clone)]
+pub struct SimFacts {
+    pub name: String,
+    pub environment: Environment,
+    pub map: LandmarkMapConfig,
+    /// The simulator's exposure time for the sequence's environment \[s\] and its source.
+    pub exposure_s: f64,
+    pub exposure_source: String,
+}
+
+/// Reads [`SimFacts`] from `dir/sim.json`; refuses a directory that is not simulated.
+pub fn sim_facts(dir: &Path) -> Result<SimFacts> {
     let path = dir.join("sim.json");
     if !path.is_file() {
         return Err(DataError::Layout {
@@ -105,20 +147,109 @@ fn simulated_name(dir: &Path) -> Result<String> {
                 .into(),
         });
     }
+    let field = |what: &str, message: String| DataError::Layout {
+        path: path.clone(),
+        message: format!("{what}: {message}"),
+    };
     let dir_name = crate::dataset::directory_name(dir).unwrap_or_default();
-    Ok(v.get("sequence")
+    let name = v
+        .get("sequence")
         .and_then(|s| s.as_str())
         .map(str::to_string)
-        .unwrap_or_else(|| sequence_name(&dir_name)))
+        .unwrap_or_else(|| sequence_name(&dir_name));
+    let environment: Environment = match v.get("environment") {
+        Some(e) => serde_json::from_value(e.clone())
+            .map_err(|e| field("environment", format!("not indoor/outdoor: {e}")))?,
+        None => Environment::Indoor,
+    };
+    let camera = v.pointer("/config/camera");
+    let map: LandmarkMapConfig = match camera.and_then(|c| c.get("map")) {
+        Some(m) => serde_json::from_value(m.clone())
+            .map_err(|e| field("config.camera.map", e.to_string()))?,
+        None => LandmarkMapConfig::default(),
+    };
+    let key = match environment {
+        Environment::Indoor => "exposure_indoor_s",
+        Environment::Outdoor => "exposure_outdoor_s",
+    };
+    let exposure_s = camera
+        .and_then(|c| c.get(key))
+        .and_then(|x| x.as_f64())
+        .ok_or_else(|| field(&format!("config.camera.{key}"), "missing".into()))?;
+    let source = v
+        .pointer(&format!("/parameter_sources/camera.{key}"))
+        .and_then(|x| x.as_str())
+        .unwrap_or("no source recorded");
+    Ok(SimFacts {
+        name,
+        environment,
+        map,
+        exposure_s,
+        exposure_source: format!("sim.json config.camera.{key} = {exposure_s} s: {source}"),
+    })
+}
+
+/// A sequence's scene, as the renderer builds it (the evaluation rebuilds it from
+/// `render.json`'s `config` to find what a pixel saw).
+#[derive(Debug, Clone)]
+pub struct SequenceScene {
+    pub facts: SimFacts,
+    pub layout: SceneLayout,
+    pub scene: RoomScene,
+    pub texture_seed: u64,
+}
+
+/// The scene of the simulated sequence in `dir` under `config`: the layout around its ground
+/// truth, textured from `texture_seed(config.seed, name)`.
+pub fn scene_for_sequence(dir: &Path, config: &RenderConfig) -> Result<SequenceScene> {
+    config.validate()?;
+    let facts = sim_facts(dir)?;
+    let groundtruth = read_groundtruth(&dir.join("groundtruth.txt"))?;
+    let map = config.map.clone().unwrap_or_else(|| facts.map.clone());
+    let seed = texture_seed(config.seed, &facts.name);
+    let layout = SceneLayout::for_trajectory(facts.environment, &map, &groundtruth, config, seed)?;
+    let scene = RoomScene::build(&layout, config, seed)?;
+    Ok(SequenceScene {
+        facts,
+        layout,
+        scene,
+        texture_seed: seed,
+    })
+}
+
+/// The renderer settings a rendered sequence's `render.json` records (`None` when the
+/// sequence has no `render.json`).
+pub fn read_render_config(dir: &Path) -> Result<Option<RenderConfig>> {
+    let path = dir.join(RENDER_JSON);
+    if !path.is_file() {
+        return Ok(None);
+    }
+    let text = std::fs::read_to_string(&path).map_err(|e| DataError::io(&path, e))?;
+    let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| DataError::Parse {
+        path: path.clone(),
+        line: e.line(),
+        message: format!("not valid JSON: {e}"),
+    })?;
+    let config = v.get("config").cloned().ok_or_else(|| DataError::Layout {
+        path: path.clone(),
+        message: "has no \"config\"".into(),
+    })?;
+    serde_json::from_value(config)
+        .map(Some)
+        .map_err(|e| DataError::Layout {
+            path,
+            message: format!("config: {e}"),
+        })
 }
 
 /// What `config` makes of a frame, in words (`images.txt`'s note, `render.json`).
 fn image_formation(config: &RenderConfig) -> String {
     let e = &config.exposure;
-    let blur = if e.exposure_s > 0.0 {
+    let exposure_s = e.exposure_s.unwrap_or(0.0);
+    let blur = if exposure_s > 0.0 {
         format!(
             "motion blur over a {:.1}-ms exposure centred on the frame time (sub-frame instants ≤ {} px of image motion apart, at most {})",
-            e.exposure_s * 1e3,
+            exposure_s * 1e3,
             e.blur_step_px,
             e.max_subframes
         )
@@ -132,7 +263,11 @@ fn image_formation(config: &RenderConfig) -> String {
         ),
         None => "no noise".to_string(),
     };
-    format!("{blur}; {noise}; 8-bit quantisation")
+    let vignetting = match config.vignetting_exponent {
+        Some(k) => format!("; vignetting cos^{k} θ"),
+        None => String::new(),
+    };
+    format!("{blur}; {noise}{vignetting}; 8-bit quantisation")
 }
 
 /// The texture seed of a sequence: `seed XOR FNV-1a(name)`, as `synth`'s random streams.
@@ -240,6 +375,7 @@ impl FrameJob<'_> {
             let t = t.clamp(t_first, t_last);
             interpolate_pose(groundtruth, t).unwrap_or(last).isometry() * t_imu_cam
         };
+        let gains = config.vignetting_exponent.map(|k| rays.vignetting_gains(k));
         let first_error: Mutex<Option<DataError>> = Mutex::new(None);
         let workers = jobs.clamp(1, frames.len().max(1));
         let frames_started = std::time::Instant::now();
@@ -268,6 +404,9 @@ impl FrameJob<'_> {
                         }
                         subframes.fetch_add(ex.subframes, Ordering::Relaxed);
                         capped.fetch_add(ex.capped as usize, Ordering::Relaxed);
+                        if let Some(g) = &gains {
+                            acc.iter_mut().zip(g).for_each(|(a, g)| *a *= g);
+                        }
                         if let Some(noise) = &config.exposure.noise {
                             add_pixel_noise(&mut acc, noise, &mut noise_rng(seed, i));
                         }
@@ -327,7 +466,6 @@ pub fn render_sequence_images(
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<RenderSummary> {
     config.validate()?;
-    let name = simulated_name(dir)?;
     let calibration_path = dir.join(CALIBRATION_FILE);
     let camera = read_calibration(&calibration_path)?
         .camera
@@ -347,14 +485,18 @@ pub fn render_sequence_images(
     let comments = kept_comments(&images_txt)?;
 
     let started = std::time::Instant::now();
-    let mut lo = Vector3::repeat(f64::INFINITY);
-    let mut hi = Vector3::repeat(f64::NEG_INFINITY);
-    for p in &groundtruth {
-        lo = lo.inf(&p.position_m);
-        hi = hi.sup(&p.position_m);
-    }
-    let seed = texture_seed(config.seed, &name);
-    let scene = RoomScene::new(&lo, &hi, config, seed)?;
+    let built = scene_for_sequence(dir, config)?;
+    let (name, seed, scene) = (built.facts.name.clone(), built.texture_seed, &built.scene);
+    // The exposure: as asked, else the simulator's for the sequence's environment.
+    let mut resolved = config.clone();
+    let exposure_source = match config.exposure.exposure_s {
+        Some(e) => format!("set for this render: {e} s"),
+        None => {
+            resolved.exposure.exposure_s = Some(built.facts.exposure_s);
+            built.facts.exposure_source.clone()
+        }
+    };
+    let config = &resolved;
     let rays = CameraRays::new(&camera, config.supersampling)?;
     let scene_s = started.elapsed().as_secs_f64();
 
@@ -367,7 +509,7 @@ pub fn render_sequence_images(
         dir,
         frames: &frames,
         names: &names,
-        scene: &scene,
+        scene,
         rays: &rays,
         groundtruth: &groundtruth,
         camera: &camera,
@@ -384,7 +526,12 @@ pub fn render_sequence_images(
     let times: Vec<f64> = frames.iter().map(|f| f.t_s).collect();
     let formation = image_formation(config);
     let note = format!(
-        "# images rendered by icd-data render (SIMULATED): a textured room, texture seed {seed}; {formation}; see {RENDER_JSON}"
+        "# images rendered by icd-data render (SIMULATED): the landmark map's {} scene with {} gates, texture seed {seed}; {formation}; see {RENDER_JSON}",
+        match built.layout.environment {
+            Environment::Indoor => "hangar",
+            Environment::Outdoor => "outdoor",
+        },
+        built.layout.gate_times_s.len()
     );
     let mut header: Vec<&str> = vec![SIMULATED_BANNER];
     header.extend(comments.iter().map(String::as_str));
@@ -395,28 +542,19 @@ pub fn render_sequence_images(
         simulated: true,
         generator: format!("icd-data {} renderer", env!("CARGO_PKG_VERSION")),
         sequence: &name,
-        description: "SIMULATED camera images: a render of a textured box room around the ground-truth trajectory (plane-wave textures and soft-edged rectangles per face, mip-mapped, n×n rays per pixel); image formation as in `image_formation`, no vignetting",
+        description: "SIMULATED camera images: a render of the landmark map's scene around the ground-truth trajectory (the hangar, or the ground, tree line and sky outdoors; racing gates; outdoor structures), procedural textures with a 1/f spectrum, a contrast envelope, rectangles and blobs, mip-mapped, n×n rays per pixel; image formation as in `image_formation`",
         image_formation: &formation,
         subframes_mean: counts.subframes as f64 / frames.len().max(1) as f64,
         frames_subframes_capped: counts.capped,
         config,
         texture_seed: seed,
-        randomness: "each face's texture: ChaCha8Rng seeded with texture_seed = config.seed XOR FNV-1a(sequence name), stream 16 + face index (x_min, x_max, y_min, y_max, floor, ceiling)",
+        randomness: "texture_seed = config.seed XOR FNV-1a(sequence name); ChaCha8Rng streams: 16 + room face index (x_min, x_max, y_min, y_max, floor, ceiling), 24 + solid kind (gate, structure) for the textures, 40 for the outdoor structures' placement, 32 + frame index for the pixel noise; gates are placed deterministically from the ground truth",
         camera_pose: "T_world_cam = T_world_imu(t_cam + timeshift_cam_imu) × T_imu_cam: groundtruth.txt interpolated (linear position, slerp orientation), calibration.json's camera; frames inside a blackout are rendered too (the estimator applies blackouts)",
-        room: scene.room,
-        faces: scene
-            .faces
-            .iter()
-            .map(|f| FaceRecord {
-                face: f.face,
-                size_m: f.size_m,
-                texel_m: f.texel_m(),
-                raster_levels: f.levels(),
-                waves: &f.waves,
-                patches: &f.patches,
-                patch_edge_m: f.patch_edge_m,
-            })
-            .collect(),
+        exposure_s: config.exposure.exposure_s.unwrap_or(0.0),
+        exposure_source: &exposure_source,
+        layout: &built.layout,
+        faces: scene.faces.iter().map(FaceRecord::of).collect(),
+        solid_textures: scene.solid_textures.iter().map(FaceRecord::of).collect(),
         frames: frames.len(),
         frames_outside_groundtruth: n_gt,
         frames_outside_room: n_room,

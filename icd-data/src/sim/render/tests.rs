@@ -35,6 +35,23 @@ fn pose(o: [f64; 3], x: [f64; 3], y: [f64; 3], z: [f64; 3]) -> Isometry3<f64> {
     )
 }
 
+/// Settings whose room faces carry waves only (no envelope, rectangles or blobs), of
+/// 0.15–1.5 m: the geometry tests compare a pixel (a box filter over 1–2 cm at 1 m) with the
+/// texture at its centre, which agree to a grey level only for waves several pixels long.
+fn waves_only() -> RenderConfig {
+    RenderConfig {
+        envelope_waves: 0,
+        wavelength_min_m: 0.15,
+        wavelength_max_m: 1.5,
+        hangar: SurfaceLook {
+            patches_per_m2: 0.0,
+            blobs_per_m2: 0.0,
+            ..SurfaceLook::default()
+        },
+        ..RenderConfig::default()
+    }
+}
+
 /// The texture of a face written out by hand from its parameters (waves only).
 fn waves_by_hand(t: &FaceTexture, u: f64, v: f64) -> f64 {
     t.mean_grey
@@ -51,11 +68,7 @@ fn waves_by_hand(t: &FaceTexture, u: f64, v: f64) -> f64 {
 
 #[test]
 fn rendered_pixels_equal_the_texture_at_the_hand_computed_ray_plane_intersection() {
-    let config = RenderConfig {
-        patches_per_m2: 0.0,
-        min_patches_per_face: 0,
-        ..RenderConfig::default()
-    };
+    let config = waves_only();
     let scene = RoomScene::with_room(room([0.0, 0.0, 0.0], [10.0, 8.0, 4.0]), &config, 5).unwrap();
     let cam = pinhole(64, 48, 60.0);
     let (cx, cy, f) = (cam.cx, cam.cy, cam.fx);
@@ -152,11 +165,23 @@ fn the_raster_follows_the_exact_texture_and_the_texture_stays_in_range() {
         assert!(
             inside as f64 >= 0.99 * total as f64,
             "{:?}: {inside}/{total} in 30..=225",
-            t.face
+            t.name
         );
-        // Bilinear between 1-cm texels: the waves within ~0.3 grey levels, the 5-cm soft
-        // edges of the rectangles within ~1 (h²/8 × the smoothstep's curvature).
-        assert!(worst < 1.2, "{:?}: raster off by {worst}", t.face);
+        // Bilinear between texels of h: at most h²/8 × the curvature, Σ a k² for the waves
+        // (the envelope only lowers it), and for the 5-cm soft edges of the rectangles and
+        // blobs ~1 grey level (h²/8 × the smoothstep's 6/edge² × their contrast).
+        let h = t.texel_m();
+        let waves: f64 = t
+            .waves
+            .iter()
+            .map(|w| w.amplitude * (TAU / w.wavelength_m).powi(2))
+            .sum();
+        let bound = h * h / 8.0 * waves + 1.0;
+        assert!(
+            worst < bound,
+            "{:?}: raster off by {worst} > {bound}",
+            t.name
+        );
         // Wavelengths span the band, stratified; patches at several sizes.
         let mut l: Vec<f64> = t.waves.iter().map(|w| w.wavelength_m).collect();
         l.sort_by(f64::total_cmp);
@@ -174,7 +199,7 @@ fn the_raster_follows_the_exact_texture_and_the_texture_stays_in_range() {
             s.iter().map(|x| (x - m).powi(2)).sum::<f64>() / s.len() as f64
         };
         let (sharp, blurred) = (var(0.0, &mut next), var(0.5, &mut next));
-        assert!(blurred < 0.6 * sharp, "{:?}: {sharp} vs {blurred}", t.face);
+        assert!(blurred < 0.6 * sharp, "{:?}: {sharp} vs {blurred}", t.name);
     }
 }
 
@@ -205,7 +230,7 @@ fn exit_point(room: &Room, o: &Vector3<f64>, d: &Vector3<f64>) -> Vector3<f64> {
 
 #[test]
 fn a_textured_point_appears_where_its_projection_into_a_second_pose_predicts() {
-    let config = RenderConfig::default();
+    let config = waves_only();
     let scene = RoomScene::with_room(room([-6.0, -5.0, 0.0], [6.0, 5.0, 4.0]), &config, 3).unwrap();
     let cam = davis_calibration(CameraRig::Forward, &CameraSimConfig::default());
     let lens = EquidistantCamera::from_calibration(&cam);
@@ -465,11 +490,7 @@ fn exposure_zero_is_the_idealised_render_bit_for_bit() {
 /// the instants ≤ 0.5 px apart.
 #[test]
 fn the_blur_streak_is_the_image_speed_times_the_exposure() {
-    let config = RenderConfig {
-        patches_per_m2: 0.0,
-        min_patches_per_face: 0,
-        ..RenderConfig::default()
-    };
+    let config = waves_only();
     let scene = RoomScene::with_room(room([0.0, 0.0, 0.0], [10.0, 8.0, 4.0]), &config, 7).unwrap();
     let (w, h, f) = (96usize, 64usize, 80.0);
     let cam = pinhole(w as u32, h as u32, f);
@@ -478,7 +499,7 @@ fn the_blur_streak_is_the_image_speed_times_the_exposure() {
     let expected_px = omega * f * exposure;
     let pose_at = |t: f64| turning_pose(omega * t);
     let ex_config = ExposureConfig {
-        exposure_s: exposure,
+        exposure_s: Some(exposure),
         ..ExposureConfig::default()
     };
     let mut blurred = vec![0.0f32; w * h];
@@ -573,7 +594,7 @@ fn pixel_noise_has_the_configured_shot_and_read_noise() {
     // Settings without meaning are refused.
     for bad in [
         ExposureConfig {
-            exposure_s: -1.0,
+            exposure_s: Some(-1.0),
             ..ExposureConfig::default()
         },
         ExposureConfig {
