@@ -49,6 +49,8 @@ enum Command {
     Tracks(TracksArgs),
     /// Everything: runs the estimator for missing trajectories and the network, writes every table and figure; lists what could not be made and fails if anything is missing.
     All(RunArgs),
+    /// The test sequences rendered with motion blur at several exposures, tracked from their images: track statistics, the blur sweep (baseline / body network / oracle), frames with tracks, and Tables II/III on the images (OUT/tables)
+    Rendered(RenderedArgs),
 }
 
 #[derive(Args)]
@@ -125,6 +127,24 @@ struct NnCorrelationArgs {
     max_lag_s: f64,
     #[command(flatten)]
     read: icd_data::dataset::ReadArgs,
+}
+
+#[derive(Args)]
+struct RenderedArgs {
+    #[command(flatten)]
+    run: RunArgs,
+    /// Where the rendered datasets go (one directory per exposure).
+    #[arg(long, default_value = "runs/rendered")]
+    work: PathBuf,
+    /// Exposure times of the blur sweep [ms].
+    #[arg(long, value_delimiter = ',', default_values_t = experiments::commands::rendered::DEFAULT_EXPOSURES_MS)]
+    exposures_ms: Vec<f64>,
+    /// Rendering threads (default: available cores).
+    #[arg(long)]
+    jobs: Option<usize>,
+    /// Render again even when the render settings are unchanged.
+    #[arg(long)]
+    rerender: bool,
 }
 
 #[derive(Args)]
@@ -546,6 +566,25 @@ fn run() -> Result<()> {
             FullReport::All,
             &cmd,
         )?),
+        Command::Rendered(r) => {
+            for &e in &r.exposures_ms {
+                if !(e.is_finite() && e >= 0.0) {
+                    bail!("--exposures-ms: {e} is not an exposure time >= 0");
+                }
+            }
+            let req = experiments::commands::rendered::RenderedRequest {
+                inputs: report_inputs(&r.run)?,
+                work: r.work.clone(),
+                exposures_ms: r.exposures_ms.clone(),
+                jobs: r
+                    .jobs
+                    .unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get())),
+                rerender: r.rerender,
+            };
+            finish(experiments::commands::rendered::rendered_report(
+                &req, &cmd,
+            )?)
+        }
         Command::Network(n) => {
             let readme = experiments::network_report::network_report(&n.inputs()?, &cmd)?;
             print_out(&format!("report: {}", readme.display()))

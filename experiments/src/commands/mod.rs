@@ -1,7 +1,8 @@
 //! The report subcommands: `table1`, `uncertainty`, `table2` / `table3` ([`single`]),
 //! `figures` / `all` ([`full`]), `network` ([`network`]), `nn-correlation` ([`correlation`]:
 //! the network's error correlation between overlapping validation windows) and `tracks`
-//! ([`tracks`]: one frame with the front-end's tracks).
+//! ([`tracks`]: one frame with the front-end's tracks), `rendered` ([`rendered`]: the test
+//! sequences rendered with motion blur, tracked from their images, the blur sweep).
 //!
 //! Each decides which sections its report has and in which order, and returns an
 //! [`Outcome`]; the sections themselves are in [`crate::report::sections`]. Parsing the
@@ -10,6 +11,7 @@
 pub mod correlation;
 pub mod full;
 pub mod network;
+pub mod rendered;
 pub mod single;
 pub mod tracks;
 

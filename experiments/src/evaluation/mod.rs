@@ -9,6 +9,7 @@
 //!   and the variance inflation of treating them as independent.
 //! * [`estimates`]: APE of a report's estimator trajectories (Tables II and III).
 //! * [`predictions`]: the network's predictions of a report's sequences, run or read, scored.
+//! * [`track_stats`]: feature-track statistics against the rendered scene's true landmarks.
 //!
 //! Nothing here writes a report, draws a figure or runs the estimator.
 
@@ -18,4 +19,5 @@ pub mod estimates;
 pub mod metrics;
 pub mod network;
 pub mod predictions;
+pub mod track_stats;
 pub mod tum;

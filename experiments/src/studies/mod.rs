@@ -19,6 +19,7 @@
 //! here reaches upstream of the estimator.
 
 mod ablation;
+pub mod blur;
 mod sweep;
 
 pub use ablation::add_ablation;

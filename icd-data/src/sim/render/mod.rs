@@ -63,7 +63,9 @@ pub use frame::{
 };
 pub use layout::SceneLayout;
 pub use scene::{Face, Room, RoomScene, Solid, SolidKind};
-pub use sequence::{RENDER_JSON, RenderSummary, render_sequence_images, scene_for_sequence};
+pub use sequence::{
+    RENDER_JSON, RenderSummary, read_render_config, render_sequence_images, scene_for_sequence,
+};
 pub use texture::{Blob, FaceTexture, Patch, PlaneWave, SurfaceLook};
 
 /// Settings of the scene, its textures and the sampling (saved in `render.json`). Sources of

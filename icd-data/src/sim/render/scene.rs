@@ -256,6 +256,50 @@ impl RoomScene {
         &self.faces[face.index()]
     }
 
+    /// The first surface point the ray from `origin` along `direction` meets (a room face from
+    /// inside, or a solid from outside), in f64: the true landmark behind a pixel. `None`
+    /// from outside the room or for a zero direction.
+    pub fn cast(&self, origin: &Vector3<f64>, direction: &Vector3<f64>) -> Option<Vector3<f64>> {
+        let n = direction.norm();
+        if !(self.room.contains(origin) && n > 0.0 && n.is_finite()) {
+            return None;
+        }
+        let d = direction / n;
+        let mut best = (0..3)
+            .filter(|&a| d[a] != 0.0)
+            .map(|a| {
+                let wall = if d[a] > 0.0 {
+                    self.room.hi_m[a]
+                } else {
+                    self.room.lo_m[a]
+                };
+                (wall - origin[a]) / d[a]
+            })
+            .fold(f64::INFINITY, f64::min);
+        for s in &self.solids {
+            let p = s.to_local(origin);
+            let (sn, c) = s.yaw_rad.sin_cos();
+            let dl = [c * d.x + sn * d.y, -sn * d.x + c * d.y, d.z];
+            let (mut near, mut far) = (f64::NEG_INFINITY, f64::INFINITY);
+            for k in 0..3 {
+                let h = s.half_extents_m[k];
+                if dl[k] == 0.0 {
+                    if p[k].abs() > h {
+                        near = f64::INFINITY;
+                    }
+                    continue;
+                }
+                let (t1, t2) = ((-h - p[k]) / dl[k], (h - p[k]) / dl[k]);
+                near = near.max(t1.min(t2));
+                far = far.min(t1.max(t2));
+            }
+            if near > 0.0 && near <= far && near < best {
+                best = near;
+            }
+        }
+        best.is_finite().then(|| origin + d * best)
+    }
+
     /// The camera's distance to the nearest surface it could see (a room face or a solid), for
     /// the exposure's motion bound; ∞ outside the room.
     pub fn clearance_m(&self, p: &Vector3<f64>) -> f64 {

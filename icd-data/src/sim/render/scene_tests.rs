@@ -166,12 +166,25 @@ fn solids_cover_exactly_the_pixels_whose_rays_meet_them() {
                 .filter(|(dx, dy)| meets(x as f64 + dx, y as f64 + dy))
                 .count();
             let g = img.get(x, y);
+            // The f64 ray cast (the evaluation's true landmark) agrees.
+            let hit = lift_pixel(&cam, x as f64, y as f64)
+                .and_then(|b| scene.cast(&o, &(t_wc.rotation * b)))
+                .unwrap();
             match hits {
                 4 => {
+                    assert!(post.distance_m(&hit) < 1e-9, "({x}, {y}): {hit:?}");
                     assert_eq!(g, 200, "pixel ({x}, {y}) should show the post");
                     inside += 1;
                 }
                 0 => {
+                    let r = &layout.room;
+                    let on_face = (0..3).any(|a| {
+                        (hit[a] - r.lo_m[a]).abs() < 1e-9 || (hit[a] - r.hi_m[a]).abs() < 1e-9
+                    });
+                    assert!(
+                        on_face && post.distance_m(&hit) > 1e-6,
+                        "({x}, {y}): {hit:?}"
+                    );
                     assert_eq!(g, 50, "pixel ({x}, {y}) should show the wall");
                     outside += 1;
                 }
