@@ -49,7 +49,7 @@ enum Command {
     Tracks(TracksArgs),
     /// Everything: runs the estimator for missing trajectories and the network, writes every table and figure; lists what could not be made and fails if anything is missing.
     All(RunArgs),
-    /// The test sequences rendered with motion blur at several exposures, tracked from their images: track statistics, the blur sweep (baseline / body network / oracle), frames with tracks, and Tables II/III on the images (OUT/tables)
+    /// The test sequences rendered with motion blur at several exposures, tracked from their images: track statistics, the blur sweep (baseline / body network / oracle), frames with tracks, and Tables II/III on the images (OUT/tables-ii-iii)
     Rendered(RenderedArgs),
 }
 

@@ -3,7 +3,7 @@
 //! pixel noise) at several exposure times, the front-end tracks the images, and the estimator
 //! runs on those tracks: track statistics beside the emulated `features.txt`, the blur sweep
 //! ([`crate::studies::blur`]), frames at low and high image speed with their tracks, and the
-//! full Tables II/III report at the simulator's exposure (`OUT/tables/`).
+//! full Tables II/III report at the simulator's exposure (`OUT/tables-ii-iii/`).
 //!
 //! Each exposure is a dataset directory under `--work` holding the test sequences: their
 //! small files copied (`images.txt`, `sim.json` and `calibration.json`, which rendering
@@ -32,6 +32,9 @@ use std::path::{Path, PathBuf};
 /// The blur sweep's exposure times \[ms\] (the issue's: none, 2, 5, 10, 20).
 pub const DEFAULT_EXPOSURES_MS: [f64; 5] = [0.0, 2.0, 5.0, 10.0, 20.0];
 
+/// The sub-directory of the Tables II/III report (beside the report's own `tables/`).
+pub const TABLES_REPORT: &str = "tables-ii-iii";
+
 /// The sequence whose frames are drawn at low and high image speed.
 const FRAMES_SEQUENCE: &str = "indoor_forward_9";
 
@@ -56,8 +59,11 @@ struct Rendered {
     label: String,
     exposure_ms: f64,
     dir: PathBuf,
-    /// Seconds spent rendering now (0 when re-used), and the sub-frame instants per frame.
-    render_s: f64,
+    /// Wall seconds the render of these images took (recorded beside them; `None` for a
+    /// render made before the time was recorded), whether it was re-used, and the sub-frame
+    /// instants per frame.
+    render_s: Option<f64>,
+    reused: bool,
     frames: usize,
     subframes_mean: f64,
 }
@@ -110,24 +116,40 @@ fn link(from: &Path, to: &Path) -> Result<()> {
 }
 
 /// Stages and (when needed) renders one exposure's dataset; `None` = the simulator's exposure.
-fn render_dataset(req: &RenderedRequest, exposure_ms: Option<f64>) -> Result<Rendered> {
-    let label = match exposure_ms {
-        Some(e) => format!("exposure-{e}ms"),
-        None => "exposure-sim".to_string(),
+/// `ideal`: no pixel noise either (exposure 0).
+fn render_dataset(
+    req: &RenderedRequest,
+    exposure_ms: Option<f64>,
+    ideal: bool,
+) -> Result<Rendered> {
+    let label = match (exposure_ms, ideal) {
+        (_, true) => "ideal".to_string(),
+        (Some(e), false) => format!("exposure-{e}ms"),
+        (None, false) => "exposure-sim".to_string(),
     };
     let dir = req.work.join(&label);
     let seqs = &req.inputs.sequences;
     stage_dataset(&req.inputs.data, &dir, seqs)?;
     let mut config = RenderConfig::default();
     config.exposure.exposure_s = exposure_ms.map(|e| e * 1e-3);
+    if ideal {
+        config.exposure.exposure_s = Some(0.0);
+        config.exposure.noise = None;
+    }
     let request = serde_json::json!({ "source": std::fs::canonicalize(&req.inputs.data)
         .map_err(|e| ExpError::io(&req.inputs.data, e))?, "config": config });
     let marker = dir.join("render-request.json");
     let current = std::fs::read_to_string(&marker)
         .ok()
-        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok());
-    let mut render_s = 0.0;
-    if req.rerender || current.as_ref() != Some(&request) {
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .unwrap_or_default();
+    let same = current.get("source") == request.get("source")
+        && current.get("config") == request.get("config");
+    // The wall time of the render that made the images (recorded with them).
+    let mut render_s = current.get("render_s").and_then(|x| x.as_f64());
+    let mut reused = true;
+    if req.rerender || !same {
+        reused = false;
         let _ = std::fs::remove_dir_all(dir.join("trajectories"));
         let t = Stopwatch::start();
         for seq in seqs {
@@ -137,7 +159,10 @@ fn render_dataset(req: &RenderedRequest, exposure_ms: Option<f64>) -> Result<Ren
                 s.frames, s.render_ms_per_frame
             );
         }
-        render_s = t.wall_s();
+        render_s = Some(t.wall_s());
+        let mut request = request.clone();
+        request["render_s"] = serde_json::json!(render_s);
+        request["jobs"] = serde_json::json!(req.jobs);
         let text = serde_json::to_string_pretty(&request)
             .map_err(|e| ExpError::Input(format!("render-request.json: {e}")))?;
         icd_data::formats::write_atomic(&marker, format!("{text}\n").as_bytes())?;
@@ -169,6 +194,7 @@ fn render_dataset(req: &RenderedRequest, exposure_ms: Option<f64>) -> Result<Ren
         exposure_ms,
         dir,
         render_s,
+        reused,
         frames,
         subframes_mean: subframes / frames.max(1) as f64,
     })
@@ -204,11 +230,16 @@ fn sequence_stats(
 }
 
 /// The track-statistics table: the emulated tracks, then the images at each exposure.
+/// Per exposure, the mean over the sequences of: median residual \[px\], median track length
+/// \[frames\], features per frame, starved fraction.
+type TrackTrend = Vec<(f64, [f64; 4])>;
+
 fn tracks_table(
     req: &RenderedRequest,
     sim: &Rendered,
+    ideal: &Rendered,
     sweep: &[Rendered],
-) -> Result<(Table, Vec<(f64, f64)>)> {
+) -> Result<(Table, TrackTrend)> {
     let mut t = Table::new(
         "track_statistics",
         "Feature tracks: emulated (features.txt) against the front-end on the rendered images",
@@ -245,18 +276,61 @@ fn tracks_table(
         let s = sequence_stats(&sim.dir, seq, FrontendChoice::Tracks, &req.inputs)?;
         push(&mut t, "emulated tracks (features.txt)", seq, &s)?;
     }
+    for seq in &req.inputs.sequences {
+        let s = sequence_stats(&ideal.dir, seq, FrontendChoice::Images, &req.inputs)?;
+        push(&mut t, "images, idealised (0 ms, no noise)", seq, &s)?;
+    }
     for r in sweep {
-        let mut m = Vec::new();
+        let mut m = [0.0; 4];
+        let n = req.inputs.sequences.len() as f64;
         for seq in &req.inputs.sequences {
             let s = sequence_stats(&r.dir, seq, FrontendChoice::Images, &req.inputs)?;
             push(&mut t, &format!("images, {} ms", r.exposure_ms), seq, &s)?;
-            m.push(s.residual_median_px);
+            let v = [
+                s.residual_median_px,
+                s.track_length_median,
+                s.mean_features_per_frame,
+                s.starved_fraction,
+            ];
+            m.iter_mut().zip(v).for_each(|(a, x)| *a += x / n);
         }
-        medians.push((r.exposure_ms, m.iter().sum::<f64>() / m.len() as f64));
+        medians.push((r.exposure_ms, m));
     }
     t.mark_simulated();
-    t.note(&format!("Residual = distance between a later observation of a track and the projection, at the frame's true pose, of the scene point its first observation's pixel sees (first observations left out); frames < {STARVED_FEATURES} features count as starved. The emulated tracks' landmarks lie on the same room faces as the rendered scene (the gates occlude a few)."));
+    t.note(format!("Residual = distance between a later observation of a track and the projection, at the frame's true pose, of the scene point its first observation's pixel sees (first observations left out); frames < {STARVED_FEATURES} features count as starved. The emulated tracks' landmarks lie on the same room faces as the rendered scene (the gates occlude a few)."));
     Ok((t, medians))
+}
+
+/// What the track table says as blur grows, and the no-blur residual goal, from its numbers.
+fn track_trend_text(trend: &TrackTrend) -> String {
+    let (Some((e0, a)), Some((e1, b))) = (trend.first(), trend.last()) else {
+        return String::new();
+    };
+    let goal = if a[0] <= 0.5 { "met" } else { "missed" };
+    let rising = trend.windows(2).all(|w| w[1].1[0] >= w[0].1[0]);
+    let shrinking = trend.windows(2).all(|w| w[1].1[1] <= w[0].1[1]);
+    format!(
+        "Computed from the table (means over the three sequences): from {e0} ms to {e1} ms of exposure the median residual against the true landmark goes from {:.2} px to {:.2} px ({}), the median track length from {:.0} to {:.0} frames ({}), features per frame from {:.1} to {:.1}, frames below 20 features from {:.1} % to {:.1} %. Goal \"no blur: median residual ≤ 0.5 px\": {goal} ({:.2} px).",
+        a[0],
+        b[0],
+        if rising {
+            "rising at every step"
+        } else {
+            "not monotonic"
+        },
+        a[1],
+        b[1],
+        if shrinking {
+            "shrinking at every step"
+        } else {
+            "not monotonic"
+        },
+        a[2],
+        b[2],
+        100.0 * a[3],
+        100.0 * b[3],
+        a[0]
+    )
 }
 
 /// Frames of [`FRAMES_SEQUENCE`] at the lowest and highest angular speed of the camera (after
@@ -294,14 +368,18 @@ fn slow_and_fast_frames(dir: &Path, inputs: &RunInputs) -> Result<(usize, usize)
 /// `experiments rendered` (module docs).
 pub fn rendered_report(req: &RenderedRequest, command: &str) -> Result<Outcome> {
     let started = Stopwatch::start();
-    let sim = render_dataset(req, None)?;
+    let sim = render_dataset(req, None, false)?;
+    let ideal = render_dataset(req, Some(0.0), true)?;
     let mut sweep = Vec::new();
     for &e in &req.exposures_ms {
-        sweep.push(render_dataset(req, Some(e))?);
+        sweep.push(render_dataset(req, Some(e), false)?);
     }
-    let render_s: f64 = std::iter::once(&sim)
+    // Rendering done by this invocation.
+    let render_s: f64 = [&sim, &ideal]
+        .into_iter()
         .chain(&sweep)
-        .map(|r| r.render_s)
+        .filter(|r| !r.reused)
+        .filter_map(|r| r.render_s)
         .sum();
 
     // Tables II / III (the full report) at the simulator's exposure.
@@ -312,7 +390,7 @@ pub fn rendered_report(req: &RenderedRequest, command: &str) -> Result<Outcome> 
     let mut tables = inputs.clone();
     tables.data = sim.dir.clone();
     tables.trajectories = Some(sim.dir.join("trajectories"));
-    tables.out = req.inputs.out.join("tables");
+    tables.out = req.inputs.out.join(TABLES_REPORT);
     let tables_started = Stopwatch::start();
     let tables_outcome = full_report(&tables, FullReport::All, command)?;
     let tables_s = tables_started.wall_s();
@@ -334,26 +412,29 @@ pub fn rendered_report(req: &RenderedRequest, command: &str) -> Result<Outcome> 
             Column::number("exposure_ms", "Exposure", "ms", 0),
             Column::number("frames", "Frames", "", 0),
             Column::number("subframes_mean", "Sub-frame instants / frame", "", 1),
-            Column::number("render_s", "Rendered now in", "s", 1),
+            Column::number("render_s", "Render wall time", "s", 1),
+            Column::text("made", "Made"),
         ],
     );
-    for r in std::iter::once(&sim).chain(&sweep) {
+    for r in [&sim, &ideal].into_iter().chain(&sweep) {
         rt.push_row(vec![
             Cell::from(format!("`{}`", r.dir.display()).as_str()),
             r.exposure_ms.into(),
             (r.frames as f64).into(),
             r.subframes_mean.into(),
             r.render_s.into(),
+            if r.reused { "re-used" } else { "now" }.into(),
         ])?;
     }
     rt.mark_simulated();
-    rt.note("0 s = re-used (same render settings). Every frame: the landmark map's hangar with racing gates, 1/f textures, the DAVIS346 346×260 equidistant camera at 30 Hz, 2×2 rays per pixel, the DAVIS346's shot and read noise; sub-frame instants ≤ 0.5 px of image motion apart, one sub-pixel ray each (icd-data/src/sim/render/).");
+    rt.note("Render wall time: of the render that made the images (recorded in the dataset's render-request.json; re-used when the settings are unchanged), 3 sequences, all cores of the machine. Every frame: the landmark map's hangar with racing gates, 1/f textures, the DAVIS346 346×260 equidistant camera at 30 Hz, 2×2 rays per pixel, the DAVIS346's shot and read noise; sub-frame instants ≤ 0.5 px of image motion apart, one sub-pixel ray each (icd-data/src/sim/render/).");
     report.add_table(&rt)?;
 
     report.heading("Feature tracks");
     let stats_started = Stopwatch::start();
-    let (tt, _medians) = tracks_table(req, &sim, &sweep)?;
+    let (tt, trend) = tracks_table(req, &sim, &ideal, &sweep)?;
     report.add_table(&tt)?;
+    report.text(&track_trend_text(&trend));
     let stats_s = stats_started.wall_s();
 
     report.heading("Frames at low and high image speed");
@@ -396,7 +477,7 @@ pub fn rendered_report(req: &RenderedRequest, command: &str) -> Result<Outcome> 
 
     report.heading("Tables II and III on the rendered images");
     report.text(&format!(
-        "The full report at the simulator's exposure ({} ms, `{}`), every estimator run tracking the images: [tables/README.md](tables/README.md).",
+        "The full report at the simulator's exposure ({} ms, `{}`), every estimator run tracking the images, its ICD-Net column the network of `--weights`: [{TABLES_REPORT}/README.md]({TABLES_REPORT}/README.md).",
         sim.exposure_ms, sim.label
     ));
     report.heading("Runtime");

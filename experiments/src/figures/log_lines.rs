@@ -32,6 +32,27 @@ pub struct LogLinesFigure<'a> {
     pub simulated: bool,
 }
 
+/// The 1–2–3–5 values inside `range` (0.1, 0.2, 0.3, 0.5, 1, 2, …): labels a log axis can
+/// carry readably at any span, where plotters labels only the decades.
+fn one_two_five(range: &std::ops::Range<f64>) -> Vec<f64> {
+    let (lo, hi) = (range.start.min(range.end), range.start.max(range.end));
+    if !(lo > 0.0 && hi.is_finite()) {
+        return Vec::new();
+    }
+    let mut out = Vec::new();
+    let mut decade = 10f64.powi(lo.log10().floor() as i32);
+    while decade <= hi {
+        for m in [1.0, 2.0, 3.0, 5.0] {
+            let v = m * decade;
+            if v >= lo && v <= hi {
+                out.push(v);
+            }
+        }
+        decade *= 10.0;
+    }
+    out
+}
+
 /// Values on a log-scale y axis, one colour per series, each point marked.
 pub fn plot_log_lines(path: &Path, fig: &LogLinesFigure) -> Result<()> {
     let pts = |s: &LogLineSeries| -> Vec<(f64, f64)> {
@@ -81,7 +102,10 @@ pub fn plot_log_lines(path: &Path, fig: &LogLinesFigure) -> Result<()> {
                 None => 70,
             })
             .y_label_area_size(Y_LABEL_AREA)
-            .build_cartesian_2d(x.clone(), y.clone().log_scale())?;
+            .build_cartesian_2d(
+                x.clone(),
+                y.clone().log_scale().with_key_points(one_two_five(&y)),
+            )?;
         let cats = fig.x_categories;
         let x_fmt = |v: &f64| match cats {
             Some(c) => {
@@ -99,8 +123,10 @@ pub fn plot_log_lines(path: &Path, fig: &LogLinesFigure) -> Result<()> {
                 format!("{v:.0}")
             } else if *v >= 0.1 {
                 format!("{v:.1}")
-            } else {
+            } else if *v >= 0.01 {
                 format!("{v:.2}")
+            } else {
+                format!("{v:.0e}")
             }
         };
         let mut mesh = c.configure_mesh();
@@ -200,5 +226,19 @@ mod tests {
         assert!(e.to_string().contains("no positive finite value"), "{e}");
         assert!(!dir.join("e.png").exists());
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
+
+#[cfg(test)]
+mod axis_tests {
+    #[test]
+    fn log_axis_labels_are_the_one_two_three_five_values_in_range() {
+        let v = super::one_two_five(&(0.15..0.7));
+        assert_eq!(v.len(), 3);
+        for (a, b) in v.iter().zip([0.2, 0.3, 0.5]) {
+            assert!((a - b).abs() < 1e-12, "{v:?}");
+        }
+        assert_eq!(super::one_two_five(&(0.9..25.0)).len(), 6);
+        assert!(super::one_two_five(&(0.0..1.0)).is_empty());
     }
 }

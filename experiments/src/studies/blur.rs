@@ -258,3 +258,44 @@ fn findings(rows: &[StudyRow], datasets: &[BlurDataset], grid: &BlurGrid) -> Str
     }
     format!("Computed from the table: {}", out.join(" "))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn datasets(e: &[f64]) -> Vec<BlurDataset> {
+        e.iter()
+            .map(|&exposure_ms| BlurDataset {
+                exposure_ms,
+                dir: PathBuf::new(),
+            })
+            .collect()
+    }
+
+    /// The findings name the first exposure at which the baseline passes 1.5 × its unblurred
+    /// APE, with the other modes' values and ratios there, per protocol; and say so when it
+    /// never does.
+    #[test]
+    fn findings_name_the_exposure_where_the_baseline_degrades() {
+        let rows = blur_rows(Path::new("paper"), Some(Path::new("body")));
+        assert_eq!(
+            rows.iter().map(|r| r.tag).collect::<Vec<_>>(),
+            ["baseline", "body-cal", "oracle-0.3"]
+        );
+        let d = datasets(&[0.0, 5.0, 10.0]);
+        let cell = |a: f64, b: f64| [Some(a), Some(b)];
+        let grid: BlurGrid = vec![
+            vec![cell(0.2, 1.0), cell(0.22, 0.9), cell(0.1, 0.5)],
+            vec![cell(0.29, 1.2), cell(0.25, 1.0), cell(0.12, 0.6)],
+            vec![cell(0.4, 1.4), cell(0.3, 1.1), cell(0.15, 0.7)],
+        ];
+        let text = findings(&rows, &d, &grid);
+        // Without blackout: 0.29 < 0.30, 0.40 > 0.30 → 10 ms, body 0.300 m = × 0.75.
+        assert!(text.contains("**without blackout**: the baseline first degrades (mean APE over 1.5 × its unblurred 0.200 m) at **10 ms**: 0.400 m"), "{text}");
+        assert!(text.contains("(× 0.75)"), "{text}");
+        // With the blackout it never passes 1.5 × 1.0 m.
+        assert!(text.contains("**with the blackout**: the baseline does not degrade past 1.5 × its unblurred 1.000 m at any exposure up to 10 ms (largest: 1.400 m)"), "{text}");
+        let t = blur_table(&rows, &d, &grid, true).unwrap();
+        assert_eq!(t.rows.len(), 9);
+    }
+}
