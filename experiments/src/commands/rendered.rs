@@ -257,6 +257,18 @@ fn tracks_table(
                 2,
             ),
             Column::number("residual_p90_px", "Residual, p90", "px", 2),
+            Column::number(
+                "residual_age1_median_px",
+                "Residual 1 frame after detection, median",
+                "px",
+                2,
+            ),
+            Column::number(
+                "residual_age10_median_px",
+                "Residual ≥ 10 frames after, median",
+                "px",
+                2,
+            ),
         ],
     );
     let mut medians = Vec::new();
@@ -270,6 +282,8 @@ fn tracks_table(
             s.track_length_p90.into(),
             s.residual_median_px.into(),
             s.residual_p90_px.into(),
+            s.residual_age1_median_px.into(),
+            s.residual_age10_median_px.into(),
         ])
     };
     for seq in &req.inputs.sequences {
@@ -435,6 +449,7 @@ pub fn rendered_report(req: &RenderedRequest, command: &str) -> Result<Outcome> 
     let (tt, trend) = tracks_table(req, &sim, &ideal, &sweep)?;
     report.add_table(&tt)?;
     report.text(&track_trend_text(&trend));
+    report.text("How to read the residuals: one frame after detection they measure the renderer's geometry, the lens model and the tracker's sub-pixel accuracy together; ten and more frames after it they add the drift of frame-to-frame KLT (VINS-Fusion tracks each point from the previous frame, not from where it was detected), which is what lifts the median over all observations. The emulated tracks' residual is their configured 0.5-px Gaussian noise on both observations compared.");
     let stats_s = stats_started.wall_s();
 
     report.heading("Frames at low and high image speed");
@@ -473,6 +488,7 @@ pub fn rendered_report(req: &RenderedRequest, command: &str) -> Result<Outcome> 
         })
         .collect();
     add_blur_sweep(&mut report, &main, &datasets)?;
+    report.text("What the sweep can and cannot say: the renderer holds the well fill fixed at every exposure (as if the light scaled with the exposure), so the sweep isolates motion blur; a real camera in a given light trades blur against noise (a shorter exposure collects fewer electrons, and auto-gain amplifies the read noise). The blur of a frame is the image motion over its exposure, and both frames of a KLT pair are blurred alike along similar motion, which the 21 × 21 window over the image pyramid tolerates. Regimes this sweep does not reach: exposures beyond the frame interval (33 ms at 30 Hz), rolling shutter, dim scenes, texture-poor walls at close range.");
     let sweep_s = sweep_started.wall_s();
 
     report.heading("Tables II and III on the rendered images");

@@ -38,6 +38,11 @@ pub struct TrackStats {
     pub residual_median_px: f64,
     pub residual_p90_px: f64,
     pub residual_observations: usize,
+    /// Median residual one frame after detection, and 10 or more frames after it \[px\]:
+    /// an offset already at one frame is the detection's (or the geometry's), growth with age
+    /// is the tracker's drift.
+    pub residual_age1_median_px: f64,
+    pub residual_age10_median_px: f64,
 }
 
 /// Percentile `p` (0–1) of `v` by the nearest-rank rule on the sorted values; NaN if empty.
@@ -69,6 +74,7 @@ pub fn track_stats(
     let mut landmark: HashMap<u64, Option<Vector3<f64>>> = HashMap::new();
     let mut length: HashMap<u64, usize> = HashMap::new();
     let mut residuals = Vec::new();
+    let (mut age1, mut age10) = (Vec::new(), Vec::new());
     let mut starved = 0usize;
     let mut features = 0usize;
     for f in frames {
@@ -79,6 +85,7 @@ pub fn track_stats(
         };
         let inverse = pose.inverse();
         for o in &f.features {
+            let age = *length.get(&o.id).unwrap_or(&0);
             *length.entry(o.id).or_insert(0) += 1;
             let seen = Vector2::new(o.u_px, o.v_px);
             match landmark.get(&o.id) {
@@ -92,7 +99,13 @@ pub fn track_stats(
                 Some(Some(p)) => {
                     let in_cam = inverse.transform_point(&(*p).into()).coords;
                     if let Some(q) = lens.project(&in_cam) {
-                        residuals.push((q - seen).norm());
+                        let r = (q - seen).norm();
+                        residuals.push(r);
+                        match age {
+                            1 => age1.push(r),
+                            a if a >= 10 => age10.push(r),
+                            _ => {}
+                        }
                     }
                 }
                 Some(None) => {}
@@ -111,6 +124,8 @@ pub fn track_stats(
         residual_observations: residuals.len(),
         residual_median_px: percentile(&mut residuals, 0.5),
         residual_p90_px: percentile(&mut residuals, 0.9),
+        residual_age1_median_px: percentile(&mut age1, 0.5),
+        residual_age10_median_px: percentile(&mut age10, 0.5),
     })
 }
 
