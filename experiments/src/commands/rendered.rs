@@ -396,19 +396,12 @@ pub fn rendered_report(req: &RenderedRequest, command: &str) -> Result<Outcome> 
         .filter_map(|r| r.render_s)
         .sum();
 
-    // Tables II / III (the full report) at the simulator's exposure.
+    // Tables II / III (the full report) at the simulator's exposure. The report's own
+    // provenance is taken first: the sub-report's files would make the tree look modified.
     let mut inputs = req.inputs.clone();
     if let Some(e) = inputs.estimator.as_mut() {
         e.frontend = FrontendChoice::Images;
     }
-    let mut tables = inputs.clone();
-    tables.data = sim.dir.clone();
-    tables.trajectories = Some(sim.dir.join("trajectories"));
-    tables.out = req.inputs.out.join(TABLES_REPORT);
-    let tables_started = Stopwatch::start();
-    let tables_outcome = full_report(&tables, FullReport::All, command)?;
-    let tables_s = tables_started.wall_s();
-
     let mut main = inputs.clone();
     main.data = sim.dir.clone();
     main.trajectories = Some(sim.dir.join("trajectories"));
@@ -417,6 +410,12 @@ pub fn rendered_report(req: &RenderedRequest, command: &str) -> Result<Outcome> 
         "ICD-Net on rendered images: motion blur and the front-end",
         command,
     )?;
+    let mut tables = main.clone();
+    tables.out = req.inputs.out.join(TABLES_REPORT);
+    let tables_started = Stopwatch::start();
+    let tables_outcome = full_report(&tables, FullReport::All, command)?;
+    let tables_s = tables_started.wall_s();
+
     report.heading("What was rendered");
     let mut rt = Table::new(
         "renders",

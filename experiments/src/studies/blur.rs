@@ -255,6 +255,21 @@ fn findings(rows: &[StudyRow], datasets: &[BlurDataset], grid: &BlurGrid) -> Str
             ),
         };
         out.push(line);
+        // Every other mode's ratio to the baseline over the exposures.
+        for (r, row) in rows.iter().enumerate().skip(1) {
+            let ratios: Vec<f64> = (0..datasets.len())
+                .filter_map(|d| ratio(grid[d][r][k], grid[d][0][k]))
+                .collect();
+            if let (Some(lo), Some(hi)) = (
+                ratios.iter().copied().reduce(f64::min),
+                ratios.iter().copied().reduce(f64::max),
+            ) {
+                out.push(format!(
+                    "{} {what}: × {lo:.2}–{hi:.2} the baseline over the exposures.",
+                    row.label
+                ));
+            }
+        }
     }
     format!("Computed from the table: {}", out.join(" "))
 }
@@ -295,6 +310,8 @@ mod tests {
         assert!(text.contains("(× 0.75)"), "{text}");
         // With the blackout it never passes 1.5 × 1.0 m.
         assert!(text.contains("**with the blackout**: the baseline does not degrade past 1.5 × its unblurred 1.000 m at any exposure up to 10 ms (largest: 1.400 m)"), "{text}");
+        // Body with the blackout: 0.9, 1.0/1.2, 1.1/1.4 → × 0.79–0.90.
+        assert!(text.contains("body network, calibrated σ (the default) with the blackout: × 0.79–0.90 the baseline over the exposures."), "{text}");
         let t = blur_table(&rows, &d, &grid, true).unwrap();
         assert_eq!(t.rows.len(), 9);
     }
