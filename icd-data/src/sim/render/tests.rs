@@ -612,3 +612,28 @@ fn pixel_noise_has_the_configured_shot_and_read_noise() {
         assert!(bad.validate().is_err(), "{bad:?}");
     }
 }
+
+/// Vignetting `cos^k θ`: 1 on the optical axis, and at a corner of a pinhole camera the thin
+/// lens's cos⁴ of the corner ray's angle (within the 2 × 2 rays' averaging); 0 = no fall-off.
+#[test]
+fn vignetting_gains_follow_cos_to_the_k() {
+    let cam = pinhole(65, 49, 40.0);
+    let rays = CameraRays::new(&cam, 2).unwrap();
+    let g = rays.vignetting_gains(4.0);
+    let at = |x: usize, y: usize| f64::from(g[y * 65 + x]);
+    // The centre pixel's rays are ±¼ px off the axis: 1 − 4·(0.35/40)²/2 ≈ 0.9998.
+    assert!((at(32, 24) - 1.0).abs() < 5e-4, "{}", at(32, 24));
+    let r = (32f64.powi(2) + 24f64.powi(2)).sqrt();
+    let want = (r / 40.0).atan().cos().powi(4);
+    assert!((at(0, 0) - want).abs() < 5e-3, "{} vs {want}", at(0, 0));
+    assert!(
+        rays.vignetting_gains(0.0)
+            .iter()
+            .all(|&x| (x - 1.0).abs() < 1e-6)
+    );
+    let bad = RenderConfig {
+        vignetting_exponent: Some(-1.0),
+        ..RenderConfig::default()
+    };
+    assert!(bad.validate().is_err());
+}
