@@ -1,7 +1,8 @@
 //! Where the scene stands (SIMULATED): the simulator's landmark map made visible, around a
 //! sequence's ground-truth trajectory.
 //!
-//! Owns [`SceneLayout`]: the room box and the solids in it. It must not texture or render.
+//! Owns the placement ([`SceneLayout::for_trajectory`]: the room box and the solids in it). It
+//! must not texture or render.
 //!
 //! * **Room** — the same box as the landmark map of `icd-data synth` ([`crate::sim::camera::LandmarkMap::build`],
 //!   with the sequence's `camera.map` settings from `sim.json`), so rendered corners and
@@ -26,7 +27,7 @@
 //! deterministic from the trajectory.
 
 use super::RenderConfig;
-use super::scene::{Room, Solid, SolidKind};
+use super::scene::{Room, SceneLayout, Solid, SolidKind};
 use crate::error::{DataError, Result};
 use crate::sim::camera::LandmarkMapConfig;
 use crate::sim::racing::Environment;
@@ -34,21 +35,7 @@ use crate::types::{PoseSample, interpolate_pose};
 use nalgebra::Vector3;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use serde::Serialize;
 use std::f64::consts::TAU;
-
-/// The room and the solids of one sequence's scene.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct SceneLayout {
-    pub environment: Environment,
-    pub room: Room,
-    pub solids: Vec<Solid>,
-    /// Gates placed, and the times (s of the ground truth) their openings are centred on.
-    pub gate_times_s: Vec<f64>,
-    /// Outdoors: the tree line's mean height above the ground \[m\] (the map's
-    /// `outdoor_treeline_height_m`).
-    pub treeline_height_m: f64,
-}
 
 /// The bounding box of the ground-truth positions.
 pub fn trajectory_box(groundtruth: &[PoseSample]) -> Result<(Vector3<f64>, Vector3<f64>)> {

@@ -61,8 +61,7 @@ pub use frame::{
     CameraRays, MID_GREY, RaySelection, accumulate_frame, accumulate_frame_with, finish_frame,
     lift_pixel, render_frame, render_frame_with,
 };
-pub use layout::SceneLayout;
-pub use scene::{Face, Room, RoomScene, Solid, SolidKind};
+pub use scene::{Face, Room, RoomScene, SceneLayout, Solid, SolidKind};
 pub use sequence::{
     RENDER_JSON, RenderSummary, read_render_config, render_sequence_images, scene_for_sequence,
 };

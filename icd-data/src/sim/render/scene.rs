@@ -11,7 +11,6 @@
 //! into its texture's extent (solids of a kind share one texture).
 
 use super::RenderConfig;
-use super::layout::SceneLayout;
 use super::texture::{FaceTexture, SurfaceLook, TextureStream};
 use crate::error::{DataError, Result};
 use crate::sim::racing::Environment;
@@ -105,6 +104,19 @@ impl Room {
         let (a, b) = face.tangent_axes();
         (p[a] - self.lo_m[a], p[b] - self.lo_m[b])
     }
+}
+
+/// The room and the solids of one sequence's scene.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SceneLayout {
+    pub environment: Environment,
+    pub room: Room,
+    pub solids: Vec<Solid>,
+    /// Gates placed, and the times (s of the ground truth) their openings are centred on.
+    pub gate_times_s: Vec<f64>,
+    /// Outdoors: the tree line's mean height above the ground \[m\] (the map's
+    /// `outdoor_treeline_height_m`).
+    pub treeline_height_m: f64,
 }
 
 /// What a solid is (which texture it wears).

@@ -7,8 +7,8 @@
 use super::RenderConfig;
 use super::exposure::{add_pixel_noise, expose_frame};
 use super::frame::{CameraRays, finish_frame};
-use super::layout::SceneLayout;
 use super::scene::RoomScene;
+use super::scene::SceneLayout;
 use super::texture::{Blob, FaceTexture, Patch, PlaneWave, Skyline};
 use crate::dataset::{CALIBRATION_FILE, read_calibration, read_groundtruth, sequence_name};
 use crate::error::{DataError, Result};
