@@ -261,6 +261,7 @@ fn load_files(files: &SequenceFiles, opts: &ReadOptions) -> Result<(Sequence, Se
     let feature_observations = frames
         .as_ref()
         .map_or(0, |f: &Vec<_>| f.iter().map(|f| f.features.len()).sum());
+    let imu_gaps = crate::types::find_imu_gaps(&imu.data);
     let sequence = Sequence {
         name: name.clone(),
         imu: imu.data,
@@ -278,6 +279,7 @@ fn load_files(files: &SequenceFiles, opts: &ReadOptions) -> Result<(Sequence, Se
                 .filter(|p| p.kind.is_repair())
                 .cloned()
                 .collect(),
+            imu_gaps,
         },
     };
     if name != dir_name {

@@ -184,6 +184,59 @@ pub struct SequenceSource {
     /// lines, repaired timestamps), each with file and line; empty for a strict load. A run's
     /// data source lists them.
     pub repairs: Vec<crate::formats::Problem>,
+    /// Stretches without IMU samples longer than `GAP_FACTOR` nominal periods, in time order
+    /// (a warning, printed once per sequence by every command: see [`Sequence::gap_warning`]).
+    pub imu_gaps: Vec<ImuGap>,
+}
+
+/// A stretch of an IMU log without samples.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ImuGap {
+    /// Time of the last sample before the gap \[s\].
+    pub t_s: f64,
+    /// Time to the next sample \[s\].
+    pub duration_s: f64,
+}
+
+/// The gaps of an IMU log: steps longer than `GAP_FACTOR` times the median step.
+pub fn find_imu_gaps(imu: &[ImuSample]) -> Vec<ImuGap> {
+    let mut steps: Vec<f64> = imu.windows(2).map(|w| w[1].t_s - w[0].t_s).collect();
+    if steps.is_empty() {
+        return Vec::new();
+    }
+    let mid = steps.len() / 2;
+    let median = *steps.select_nth_unstable_by(mid, f64::total_cmp).1;
+    let limit = crate::formats::validate::GAP_FACTOR * median;
+    imu.windows(2)
+        .filter(|w| w[1].t_s - w[0].t_s > limit)
+        .map(|w| ImuGap {
+            t_s: w[0].t_s,
+            duration_s: w[1].t_s - w[0].t_s,
+        })
+        .collect()
+}
+
+impl Sequence {
+    /// The one-line warning about the IMU log's gaps (count, longest with its time), `None`
+    /// without gaps. Every command that loads data prints it once per sequence.
+    pub fn gap_warning(&self) -> Option<String> {
+        let gaps = &self.source.imu_gaps;
+        let longest = gaps
+            .iter()
+            .copied()
+            .reduce(|a, b| if b.duration_s > a.duration_s { b } else { a })?;
+        let t0 = self.imu.first().map_or(0.0, |s| s.t_s);
+        Some(format!(
+            "warning: {}: the IMU log has {} gap{} (steps over {} sample periods), the longest {:.3} s from t = {:.3} s ({:.3} s after the first sample)",
+            self.name,
+            gaps.len(),
+            if gaps.len() == 1 { "" } else { "s" },
+            crate::formats::validate::GAP_FACTOR,
+            longest.duration_s,
+            longest.t_s,
+            longest.t_s - t0
+        ))
+    }
 }
 
 /// One recorded (or simulated) flight.

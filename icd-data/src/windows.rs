@@ -581,7 +581,28 @@ impl NormalizationStats {
             }
         }
         let std = sq.map(|s| (s / n as f64).sqrt().max(MIN_STD));
-        Ok(NormalizationStats { mean, std })
+        let stats = NormalizationStats { mean, std };
+        stats.check()?;
+        Ok(stats)
+    }
+
+    /// Refuses statistics no drone IMU can produce: non-finite, or a mean or spread beyond
+    /// the full scale ([`crate::formats::uzh::MAX_GYRO_RAD_S`], `MAX_ACC_M_S2`). The readers
+    /// refuse such samples already; this guards windows built by other means (one sample of
+    /// 1e30 rad/s would otherwise erase its channel for every window, silently).
+    pub fn check(&self) -> Result<()> {
+        use crate::formats::uzh::{MAX_ACC_M_S2, MAX_GYRO_RAD_S};
+        for (c, name) in CHANNEL_NAMES.iter().enumerate() {
+            // Window order: acc x y z, then gyro x y z.
+            let limit = if c < 3 { MAX_ACC_M_S2 } else { MAX_GYRO_RAD_S };
+            let (m, s) = (self.mean[c], self.std[c]);
+            if !(m.is_finite() && s.is_finite() && m.abs() <= limit && s <= limit) {
+                return Err(DataError::Config(format!(
+                    "normalisation statistics of channel {name}: mean {m:e}, std {s:e} are beyond the sensor's full scale ({limit}): a corrupted sample in the training windows (read with --drop-implausible-samples to drop such samples)"
+                )));
+            }
+        }
+        Ok(())
     }
 
     /// `x ← (x − mean) / std` per channel of a `6 × T` channel-major buffer.

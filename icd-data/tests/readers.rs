@@ -387,7 +387,7 @@ fn unit_mixups_in_timestamps_are_named() {
 }
 
 #[test]
-fn implausible_imu_values_are_reported() {
+fn implausible_imu_values_are_refused_or_dropped_and_reported() {
     let dir = tempdir("plausible");
     let p = dir.join("imu.txt");
     // Accelerometer first by mistake: the "gyro" reads gravity, the "acc" ~0; line 4 has a
@@ -398,22 +398,65 @@ fn implausible_imu_values_are_reported() {
          2 1.002 0.1 0.2 9.8 0.01 0.02 0.03\n3 1.003 200 0.2 9.8 0.01 0.02 0.03\n",
     )
     .unwrap();
-    let r = uzh::read_imu_with(&p, &ReadOptions::default()).unwrap();
+    // Beyond the full scale: strictly an error naming the line and the repair.
+    let e = uzh::read_imu_with(&p, &ReadOptions::default()).unwrap_err();
+    let msg = e.to_string();
+    assert!(
+        msg.contains("imu.txt:4") && msg.contains("beyond a drone IMU's full scale"),
+        "{msg}"
+    );
+    assert!(msg.contains("--drop-implausible-samples"), "{msg}");
+    // Repaired: the sample is dropped and reported on its line; the swap is still noticed.
+    let drop = ReadOptions {
+        drop_implausible_samples: true,
+        ..ReadOptions::default()
+    };
+    let r = uzh::read_imu_with(&p, &drop).unwrap();
+    assert_eq!(r.data.len(), 3);
+    let dropped: Vec<_> = r
+        .problems
+        .iter()
+        .filter(|p| p.kind == ProblemKind::DroppedImplausible)
+        .collect();
+    assert_eq!(dropped.len(), 1, "{:?}", r.problems);
+    assert_eq!(dropped[0].line, Some(4));
+    assert!(dropped[0].kind.is_repair());
     let imp: Vec<_> = r
         .problems
         .iter()
         .filter(|p| p.kind == ProblemKind::Implausible)
         .collect();
-    assert_eq!(imp.len(), 2, "{imp:?}");
-    assert_eq!(imp[0].line, Some(4));
+    assert_eq!(imp.len(), 1, "{imp:?}");
+    assert!(imp[0].message.contains("swapped"), "{}", imp[0].message);
+    // A bit flip (1e30 rad/s) and a non-finite-free but absurd accelerometer: both refused.
+    std::fs::write(
+        &p,
+        "0 1.000 0.01 0.02 0.03 0.1 0.2 9.8
+1 1.001 1e30 0.02 0.03 0.1 0.2 9.8
+",
+    )
+    .unwrap();
+    let msg = uzh::read_imu_with(&p, &ReadOptions::default())
+        .unwrap_err()
+        .to_string();
     assert!(
-        imp[0]
-            .message
-            .starts_with("1 samples with |angular rate| > 35"),
-        "{}",
-        imp[0].message
+        msg.contains("imu.txt:2") && msg.contains("1.0000e30"),
+        "{msg}"
     );
-    assert!(imp[1].message.contains("swapped"), "{}", imp[1].message);
+    std::fs::write(
+        &p,
+        "0 1.000 0.01 0.02 0.03 0.1 0.2 9.8
+1 1.001 0.01 0.02 0.03 0.1 0.2 300
+",
+    )
+    .unwrap();
+    let msg = uzh::read_imu_with(&p, &ReadOptions::default())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        msg.contains("imu.txt:2") && msg.contains("specific force"),
+        "{msg}"
+    );
     // A hovering IMU in the right order is not flagged.
     std::fs::write(
         &p,

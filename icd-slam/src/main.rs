@@ -248,6 +248,9 @@ fn run(args: Args) -> Result<()> {
     for r in &seq.source.repairs {
         eprintln!("repaired: {r}");
     }
+    if let Some(w) = seq.gap_warning() {
+        eprintln!("{w}");
+    }
     let frontend =
         icd_slam::frontend::prepare_frames(&mut seq, args.frontend, &args.tracker.config(false)?)
             .with_context(|| format!("camera input of {}", args.sequence))?;
@@ -422,6 +425,24 @@ fn print_summary(out: &RunOutput) {
             .map(|a| format!(", APE mean {:.3} m (quick check)", a.mean))
             .unwrap_or_default()
     );
+    for f in &s.faults {
+        eprintln!(
+            "warning: {} at t = {:.3} s: {}; {}",
+            f.kind.replace('_', " "),
+            f.t_s,
+            f.detail,
+            match f.recovered_after_s {
+                Some(r) => format!("tracking again {r:.2} s later"),
+                None => "not recovered before the end: the trajectory stops there".into(),
+            }
+        );
+    }
+    if s.frames_withheld > 0 {
+        eprintln!(
+            "warning: {} frames' estimates were not written (after a fault, until the re-initialization)",
+            s.frames_withheld
+        );
+    }
     if !s.groundtruth_at_run_time.is_empty() {
         eprintln!(
             "ground truth used at run time: {}",

@@ -54,16 +54,32 @@ pub fn load(root: &Path, split: &SplitChoice, config: &TrainConfig) -> Result<Tr
     Ok(load_with(root, &ReadOptions::default(), split, config)?.0)
 }
 
-/// [`load`] with reader options (the opt-in repairs of real logs); also returns the repairs
-/// made, each naming file and line, for the run's data source.
+/// What loading the training data found besides the windows: the repairs the reader options
+/// made (file and line each, for the run's data source) and one warning per sequence whose
+/// IMU log has gaps.
+#[derive(Debug, Clone, Default)]
+pub struct LoadFindings {
+    pub repairs: Vec<Problem>,
+    pub gap_warnings: Vec<String>,
+}
+
+/// [`load`] with reader options (the opt-in repairs of real logs); also returns what loading
+/// found ([`LoadFindings`]).
 pub fn load_with(
     root: &Path,
     read: &ReadOptions,
     split: &SplitChoice,
     config: &TrainConfig,
-) -> Result<(TrainingData, Vec<Problem>)> {
+) -> Result<(TrainingData, LoadFindings)> {
     let dataset = load_dataset_with(root, read)?;
-    let repairs: Vec<Problem> = dataset.repairs().cloned().collect();
+    let findings = LoadFindings {
+        repairs: dataset.repairs().cloned().collect(),
+        gap_warnings: dataset
+            .sequences
+            .iter()
+            .filter_map(|s| s.gap_warning())
+            .collect(),
+    };
     let split = split_spec(&dataset, split)?.apply(&dataset)?;
     let set = build_windows(&dataset, &split, &config.windows)?;
     if set.train.is_empty() {
@@ -162,5 +178,5 @@ pub fn load_with(
     if let Some(max) = config.max_train_windows {
         data.limit_train(max);
     }
-    Ok((data, repairs))
+    Ok((data, findings))
 }

@@ -226,17 +226,20 @@ impl TrainRequest {
             ensure_default_dataset(&source.data)?;
         }
         eprintln!("loading {} ...", source.data.display());
-        let (data, repairs) = dataset::load_with(
+        let (data, findings) = dataset::load_with(
             &source.data,
             &source.read_options,
             &source.split_choice(),
             &config,
         )
         .with_context(|| format!("loading the dataset {}", source.data.display()))?;
-        for r in &repairs {
+        for r in &findings.repairs {
             eprintln!("repaired: {r}");
         }
-        source.repairs = repairs;
+        for w in &findings.gap_warnings {
+            eprintln!("{w}");
+        }
+        source.repairs = findings.repairs;
         eprintln!(
             "{}\nprofile {} (seed {}), {} epochs, batch {}, backend {backend}; run directory {}",
             data.description,

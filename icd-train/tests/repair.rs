@@ -44,7 +44,8 @@ fn a_repeated_imu_sample_is_an_error_or_a_listed_repair() {
         drop_nonincreasing_samples: true,
         ..ReadOptions::default()
     };
-    let (set, repairs) = load_with(&data, &repair, &split, &config).unwrap();
+    let (set, findings) = load_with(&data, &repair, &split, &config).unwrap();
+    let repairs = findings.repairs;
     assert!(!set.train.is_empty());
     assert_eq!(repairs.len(), 1, "{repairs:?}");
     assert!(repairs[0].file.ends_with("indoor_forward_10/imu.txt") && repairs[0].line == Some(501));
@@ -97,4 +98,86 @@ fn a_repeated_imu_sample_is_an_error_or_a_listed_repair() {
     );
     let _ = std::fs::remove_dir_all(&data);
     let _ = std::fs::remove_dir_all(&run);
+}
+
+/// Replaces the gyroscope x of line `n` (1-based) of a UZH-FPV `imu.txt` with `value`.
+fn corrupt_gyro(path: &std::path::Path, n: usize, value: &str) {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
+    let mut f: Vec<String> = lines[n - 1]
+        .split_whitespace()
+        .map(str::to_string)
+        .collect();
+    f[2] = value.to_string();
+    lines[n - 1] = f.join(" ");
+    std::fs::write(path, lines.join("\n") + "\n").unwrap();
+}
+
+/// One gyroscope sample of 1e30 rad/s (a bit flip) in a training sequence: the strict load
+/// refuses it with file:line and the repair flag; with `--drop-implausible-samples` it is
+/// dropped, listed, and no channel's normalisation statistics move by more than 0.1 % of that
+/// channel's standard deviation from the clean data's (one of ~20 000 samples replaced by its
+/// neighbours' interpolation). A gap in the IMU log is a warning, not an error.
+#[test]
+fn a_corrupted_sample_is_refused_or_dropped_and_leaves_the_statistics_alone() {
+    let data = tmp("bitflip");
+    two_sequence_dataset(&data);
+    let split = SplitChoice::TestSequences(vec!["indoor_forward_9".into()]);
+    let config = TrainConfig::profile(Profile::Smoke, 0);
+    let (clean, found) = load_with(&data, &ReadOptions::default(), &split, &config).unwrap();
+    assert!(found.gap_warnings.is_empty(), "{:?}", found.gap_warnings);
+
+    let imu = data.join("indoor_forward_10/imu.txt");
+    corrupt_gyro(&imu, 1200, "1e30");
+    let Err(err) = load_with(&data, &ReadOptions::default(), &split, &config) else {
+        panic!("strict load must refuse the corrupted sample");
+    };
+    let shown = err.to_string();
+    assert!(
+        shown.contains("indoor_forward_10/imu.txt:1200")
+            && shown.contains("--drop-implausible-samples"),
+        "{shown}"
+    );
+    let repair = ReadOptions {
+        drop_implausible_samples: true,
+        ..ReadOptions::default()
+    };
+    let (repaired, found) = load_with(&data, &repair, &split, &config).unwrap();
+    assert_eq!(found.repairs.len(), 1, "{:?}", found.repairs);
+    assert_eq!(found.repairs[0].line, Some(1200));
+    let (a, b) = (&clean.normalization, &repaired.normalization);
+    for c in 0..a.mean.len() {
+        let moved = (a.mean[c] - b.mean[c])
+            .abs()
+            .max((a.std[c] - b.std[c]).abs());
+        assert!(
+            moved <= 1e-3 * a.std[c],
+            "channel {c}: mean {} → {}, std {} → {}",
+            a.mean[c],
+            b.mean[c],
+            a.std[c],
+            b.std[c]
+        );
+    }
+
+    // Windows built around the reader (a corrupted value straight into the statistics) are
+    // refused by the statistics themselves, naming the channel.
+    let mut w = icd_data::windows::ImuWindow {
+        sequence: "synthetic".into(),
+        t_start_s: 0.0,
+        t_end_s: 1.0,
+        samples: 4,
+        imu: vec![0.1; 6 * 4],
+        displacement_m: [0.0; 3],
+        velocities_m_s: vec![0.0; 6],
+        start_orientation: [0.0, 0.0, 0.0, 1.0],
+        end_orientation: [0.0, 0.0, 0.0, 1.0],
+        displacement_body_m: [0.0; 3],
+    };
+    w.imu[3 * 4] = 1e30;
+    let e = icd_data::windows::NormalizationStats::compute(&[w])
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("gyro_x") && e.contains("full scale"), "{e}");
+    let _ = std::fs::remove_dir_all(&data);
 }

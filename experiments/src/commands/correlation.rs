@@ -224,6 +224,9 @@ pub fn nn_correlation(inputs: &CorrelationInputs, command: &str) -> Result<Corre
         for r in &s.source.repairs {
             eprintln!("repaired: {r}");
         }
+        if let Some(w) = s.gap_warning() {
+            eprintln!("{w}");
+        }
     }
     let ranges = validation_errors(inputs, &dataset, &predictor)?;
     let z = series(&ranges);

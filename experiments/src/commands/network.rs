@@ -168,6 +168,9 @@ pub fn network_report(inputs: &NetworkReportInputs, command: &str) -> Result<Pat
         for r in &s.source.repairs {
             eprintln!("repaired: {r}");
         }
+        if let Some(w) = s.gap_warning() {
+            eprintln!("{w}");
+        }
     }
     let split = match &inputs.split {
         Some(p) => SplitSpec::from_toml_file(p)?,

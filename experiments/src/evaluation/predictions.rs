@@ -77,6 +77,9 @@ pub fn predict_and_evaluate(
             for r in &sequence.source.repairs {
                 eprintln!("repaired: {r}");
             }
+            if let Some(w) = sequence.gap_warning() {
+                eprintln!("{w}");
+            }
             let stretch = network::paper_test_stretch(&sequence)?;
             let ev = network::predict_save_evaluate(
                 &sequence,

@@ -201,6 +201,9 @@ pub fn ensure_runs(
         for r in &seq.source.repairs {
             eprintln!("repaired: {r}");
         }
+        if let Some(w) = seq.gap_warning() {
+            eprintln!("{w}");
+        }
         let frontend =
             icd_slam::frontend::prepare_frames(&mut seq, settings.frontend, &settings.tracker)
                 .map_err(|e| ExpError::Input(format!("camera input of {name}: {e}")))?;

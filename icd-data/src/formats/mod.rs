@@ -46,6 +46,11 @@ pub struct ReadOptions {
     /// its line. Real logs have them: `ansfl-quadrotor/horizontal_path_13/imu.txt` repeats
     /// the timestamp of line 4805 on line 4806.
     pub drop_nonincreasing_samples: bool,
+    /// Drop IMU samples beyond a drone IMU's full scale (|ω| > 35 rad/s = 2000 °/s or |f| >
+    /// 160 m/s² ≈ 16 g; default `false`: such a sample is an error naming its line). Each
+    /// dropped sample is reported as a [`Problem`]; the interval is integrated from its
+    /// neighbours. Real logs have them: bit errors, corrupted USB packets.
+    pub drop_implausible_samples: bool,
 }
 
 impl ReadOptions {
@@ -68,6 +73,10 @@ pub struct ReadArgs {
     /// (file:line), instead of rejecting the file.
     #[arg(long)]
     pub drop_nonincreasing_samples: bool,
+    /// Drop IMU samples beyond a drone IMU's full scale (|ω| > 2000 °/s, |f| > 16 g) and report
+    /// each (file:line), instead of rejecting the file.
+    #[arg(long)]
+    pub drop_implausible_samples: bool,
 }
 
 impl ReadArgs {
@@ -76,6 +85,7 @@ impl ReadArgs {
         ReadOptions {
             clean_spreadsheet_damage: self.clean_spreadsheet_damage,
             drop_nonincreasing_samples: self.drop_nonincreasing_samples,
+            drop_implausible_samples: self.drop_implausible_samples,
         }
     }
 }

@@ -18,7 +18,8 @@
 
 use super::fixed::{push_fields, push_fixed, push_u64};
 use super::validate::{
-    SampleOrder, check_increasing, check_rotation_step, stream_stats, unit_quaternion,
+    FullScaleCheck, SampleOrder, check_increasing, check_rotation_step, stream_stats,
+    unit_quaternion,
 };
 use super::{
     Loaded, ReadOptions, TableScan, TextFile, TimeParser, TimeUnit, comment_block, parse_f64,
@@ -85,6 +86,7 @@ pub(crate) fn read_imu_table(
     }
     let mut times = TimeParser::new(unit, *opts);
     let mut order = SampleOrder::new(*opts);
+    let mut full_scale = FullScaleCheck::new(*opts);
     let mut out: Vec<ImuSample> = Vec::with_capacity(file.text.len() / 80);
     let mut lines: Vec<usize> = Vec::with_capacity(file.text.len() / 80);
     let off = usize::from(with_id);
@@ -103,21 +105,26 @@ pub(crate) fn read_imu_table(
         for (k, x) in v.iter_mut().enumerate() {
             *x = parse_f64(&file, no, f[off + 1 + k], IMU_COLUMNS[k])?;
         }
+        let sample = ImuSample {
+            t_s,
+            gyro_rad_s: Vector3::new(v[0], v[1], v[2]),
+            acc_m_s2: Vector3::new(v[3], v[4], v[5]),
+        };
+        if !full_scale.admit(&file, no, sample.gyro_rad_s.norm(), sample.acc_m_s2.norm())? {
+            return Ok(());
+        }
         // A dropped line is still parsed in full: a malformed line is an error either way.
         if !order.admit(&file, no, t_s, previous(&out, &lines, |s| s.t_s))? {
             return Ok(());
         }
-        out.push(ImuSample {
-            t_s,
-            gyro_rad_s: Vector3::new(v[0], v[1], v[2]),
-            acc_m_s2: Vector3::new(v[3], v[4], v[5]),
-        });
+        out.push(sample);
         lines.push(no);
         Ok(())
     })?;
     let mut problems = scan.problems;
     problems.extend(times.into_problem(&file));
     problems.extend(order.into_problems(&file));
+    problems.extend(full_scale.into_problems(&file));
     let plausibility = imu_plausibility(path, &out, &lines);
     let mut loaded = with_stream_stats(path, out, &lines, |s| s.t_s, problems);
     loaded.problems.extend(plausibility);
@@ -149,34 +156,11 @@ fn with_stream_stats<T>(
     }
 }
 
-/// Usable-but-suspicious IMU content, as problems: readings beyond the full scale of drone
-/// MEMS IMUs (unit mix-ups such as deg/s), and gyro/accelerometer columns that look swapped
-/// (the "gyroscope" reading ~g in the median while the "accelerometer" reads ~0).
-fn imu_plausibility(path: &Path, samples: &[ImuSample], lines: &[usize]) -> Vec<Problem> {
+/// Usable-but-suspicious IMU content, as problems: gyro/accelerometer columns that look
+/// swapped (the "gyroscope" reading ~g in the median while the "accelerometer" reads ~0).
+/// Readings beyond the full scale are not usable: `FullScaleCheck` refuses (or drops) them.
+fn imu_plausibility(path: &Path, samples: &[ImuSample], _lines: &[usize]) -> Vec<Problem> {
     let mut problems = Vec::new();
-    let mut flag = |what: &str, limit: f64, unit: &str, get: &dyn Fn(&ImuSample) -> f64| {
-        let over: Vec<usize> = (0..samples.len())
-            .filter(|&i| get(&samples[i]) > limit)
-            .collect();
-        if let Some(&i) = over.first() {
-            problems.push(Problem {
-                file: path.to_path_buf(),
-                line: lines.get(i).copied(),
-                kind: ProblemKind::Implausible,
-                message: format!(
-                    "{} samples with |{what}| > {limit} {unit} (first {:.3} {unit}), beyond a drone IMU's full scale: wrong units or columns?",
-                    over.len(),
-                    get(&samples[i])
-                ),
-            });
-        }
-    };
-    flag("angular rate", MAX_GYRO_RAD_S, "rad/s", &|s| {
-        s.gyro_rad_s.norm()
-    });
-    flag("specific force", MAX_ACC_M_S2, "m/s²", &|s| {
-        s.acc_m_s2.norm()
-    });
     if !samples.is_empty() {
         // Medians: a few wild readings must not hide (or fake) a swap.
         let median = |f: &dyn Fn(&ImuSample) -> f64| {

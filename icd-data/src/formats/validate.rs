@@ -47,6 +47,9 @@ pub enum ProblemKind {
     ScientificTimestamp,
     /// A sample whose timestamp repeats or goes back, dropped by `drop_nonincreasing_samples`.
     DroppedSample,
+    /// An IMU sample beyond the sensor's full scale (a bit flip, a corrupted packet), dropped
+    /// by `drop_implausible_samples`.
+    DroppedImplausible,
     /// `images.txt` (or another image list) without `features.txt`, and none of the image
     /// files it names exists: no camera frames or images were loaded.
     ImagesWithoutFeatures,
@@ -200,7 +203,81 @@ impl ProblemKind {
             ProblemKind::SkippedLine
                 | ProblemKind::ScientificTimestamp
                 | ProblemKind::DroppedSample
+                | ProblemKind::DroppedImplausible
         )
+    }
+}
+
+/// IMU readings beyond the full scale of drone MEMS IMUs ([`super::uzh::MAX_GYRO_RAD_S`],
+/// [`super::uzh::MAX_ACC_M_S2`]): an error naming the line and the repair, or with
+/// [`super::ReadOptions::drop_implausible_samples`] a dropped sample reported with its line.
+/// A reading at the full scale (a saturated sensor) is plausible and kept: the estimator must
+/// cope with it.
+pub(crate) struct FullScaleCheck {
+    drop: bool,
+    dropped: usize,
+    problems: Vec<Problem>,
+}
+
+impl FullScaleCheck {
+    pub fn new(opts: super::ReadOptions) -> Self {
+        FullScaleCheck {
+            drop: opts.drop_implausible_samples,
+            dropped: 0,
+            problems: Vec::new(),
+        }
+    }
+
+    /// `Ok(true)` to keep the sample of `line` with angular rate `gyro` \[rad/s\] and specific
+    /// force `acc` \[m/s²\], `Ok(false)` to drop it, an error without the repair.
+    pub fn admit(&mut self, file: &TextFile, line: usize, gyro: f64, acc: f64) -> Result<bool> {
+        use super::uzh::{MAX_ACC_M_S2, MAX_GYRO_RAD_S};
+        // Non-finite values are refused earlier by the number parser; NaN-safe anyway.
+        let what = if gyro.is_nan() || gyro > MAX_GYRO_RAD_S {
+            format!(
+                "|angular rate| = {gyro:.4e} rad/s is beyond a drone IMU's full scale ({MAX_GYRO_RAD_S} rad/s, 2000 °/s)"
+            )
+        } else if acc.is_nan() || acc > MAX_ACC_M_S2 {
+            format!(
+                "|specific force| = {acc:.4e} m/s² is beyond a drone IMU's full scale ({MAX_ACC_M_S2} m/s², 16 g)"
+            )
+        } else {
+            return Ok(true);
+        };
+        if !self.drop {
+            return Err(file.invalid(
+                line,
+                format!(
+                    "{what}: a corrupted sample, or the wrong units or columns for the whole file? --drop-implausible-samples drops such samples and reports each"
+                ),
+            ));
+        }
+        self.dropped += 1;
+        if self.dropped <= MAX_DROPPED_LISTED {
+            self.problems.push(Problem {
+                file: file.path.clone(),
+                line: Some(line),
+                kind: ProblemKind::DroppedImplausible,
+                message: format!("dropped IMU sample: {what}"),
+            });
+        }
+        Ok(false)
+    }
+
+    /// The dropped samples, with a summary line when more were dropped than listed.
+    pub fn into_problems(mut self, file: &TextFile) -> Vec<Problem> {
+        if self.dropped > MAX_DROPPED_LISTED {
+            self.problems.push(Problem {
+                file: file.path.clone(),
+                line: None,
+                kind: ProblemKind::DroppedImplausible,
+                message: format!(
+                    "{} implausible IMU samples dropped in all ({MAX_DROPPED_LISTED} listed)",
+                    self.dropped
+                ),
+            });
+        }
+        self.problems
     }
 }
 

@@ -68,6 +68,16 @@ pub struct RunConfig {
     /// The rotation fitted for world-frame measurements when not [`RunConfig::world_alignment`]'s
     /// default (an ablation). Default: `None`.
     pub world_alignment_override: Option<WorldAlignment>,
+    /// An IMU log step longer than this is a fault, not an interval to integrate \[s\]
+    /// (default 0.1 s = 100 periods at 1 kHz: over it the unknown motion of a racing drone,
+    /// metres and radians, dwarfs what the noise model allows the preintegration). Frames
+    /// inside the gap are skipped (no IMU covers them, as OpenVINS refuses to propagate over
+    /// missing readings) and the window re-initializes from the frames after it.
+    pub max_imu_gap_s: f64,
+    /// A newest estimate farther than this from the first one is a divergence \[m\] (default
+    /// 1 km: no flight of these datasets leaves a 100-m box): it is not written, and the
+    /// window re-initializes.
+    pub divergence_bound_m: f64,
 }
 
 /// Which of a sequence's IMU noise figures the estimator uses (`icd-slam --imu-noise`).
@@ -192,6 +202,8 @@ impl RunConfig {
             nn_anchoring: NnAnchoring::Record,
             world_alignment_override: None,
             reinit_from: ReinitFrom::RecentFrames,
+            max_imu_gap_s: 0.1,
+            divergence_bound_m: 1000.0,
         }
     }
 }

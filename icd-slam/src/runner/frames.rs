@@ -10,7 +10,7 @@
 
 use super::imu::ImuCursor;
 use super::init::{InitBuffer, align_to_estimate, carry_from_published};
-use super::summary::{FrameStats, InitSummary, RunSummary, median, percentile};
+use super::summary::{FrameStats, InitSummary, RunFault, RunSummary, median, percentile};
 use super::{NnAnchoring, NnSetup, ReinitFrom, RunContext, RunOutput};
 use crate::SlamError;
 use crate::anchoring::{Anchor, NnPositionTrack};
@@ -58,18 +58,35 @@ pub(super) struct WindowRun {
     nn_resume_at: usize,
     /// The prior σ that starts a re-initialized window (`EstimatorConfig::rough_prior_sigma`).
     vi_prior: ([f64; 5], f64),
+    /// The IMU log's gaps over `max_imu_gap_s`: `(last sample before, first after)` \[s\].
+    imu_gaps: Vec<(f64, f64)>,
+    /// Time of the last frame handled (processed or skipped in a gap).
+    last_t: f64,
+    faults: Vec<RunFault>,
+    /// Set by a fault until the re-initialization it forced is accepted: the estimate is not
+    /// written meanwhile. The index into `faults`.
+    untrusted: Option<usize>,
+    frames_without_imu: usize,
+    frames_withheld: usize,
     trace: bool,
 }
 
 impl WindowRun {
-    /// A run whose window starts at `init`; `imu_rejected` samples were dropped before it.
+    /// A run whose window starts at `init`; `imu_rejected` samples were dropped before it;
+    /// `imu` is the log, whose gaps over `max_imu_gap_s` are faults.
     pub(super) fn new(
         run: &RunContext<'_>,
         init: &FrameState,
         setup: &NnSetup,
-        imu_rejected: usize,
+        imu: (&[ImuSample], usize),
         vi_prior: ([f64; 5], f64),
     ) -> Self {
+        let (samples, imu_rejected) = imu;
+        let imu_gaps = samples
+            .windows(2)
+            .filter(|w| w[1].t_s - w[0].t_s > run.cfg.max_imu_gap_s)
+            .map(|w| (w[0].t_s, w[1].t_s))
+            .collect();
         Self {
             t0: init.t,
             trajectory: vec![PoseSample {
@@ -91,8 +108,34 @@ impl WindowRun {
             recent: VecDeque::new(),
             nn_resume_at: 0,
             vi_prior,
+            imu_gaps,
+            last_t: init.t,
+            faults: Vec::new(),
+            untrusted: None,
+            frames_without_imu: 0,
+            frames_withheld: 0,
             trace: std::env::var_os("ICD_SLAM_TRACE").is_some(),
         }
+    }
+
+    /// The IMU gap this frame's interval `(last_t, t]` meets: `Some(true)` when `t` is inside
+    /// it (no IMU covers the frame), `Some(false)` for the first frame after it.
+    fn gap_at(&self, t: f64) -> Option<(f64, f64, bool)> {
+        self.imu_gaps
+            .iter()
+            .find(|(a, b)| *b > self.last_t && *a < t)
+            .map(|&(a, b)| (a, b, t < b))
+    }
+
+    /// Records a fault and withholds the estimate until the re-initialization it forces.
+    fn fault(&mut self, run: &RunContext<'_>, kind: &'static str, t: f64, detail: String) {
+        self.faults.push(RunFault {
+            kind,
+            t_s: t - run.timeline.t_start,
+            detail,
+            recovered_after_s: None,
+        });
+        self.untrusted = Some(self.faults.len() - 1);
     }
 
     /// Processes one camera frame: its IMU interval, its NN measurement, the window update,
@@ -115,6 +158,29 @@ impl WindowRun {
         let Some(samples) = cursor.advance(t) else {
             return Ok(Step::End);
         };
+        let mut forced = false;
+        if let Some((a, b, inside)) = self.gap_at(t) {
+            self.last_t = t;
+            if inside {
+                self.frames_without_imu += 1;
+                return Ok(Step::Skipped);
+            }
+            self.fault(
+                run,
+                "imu_gap",
+                a,
+                format!(
+                    "no IMU samples for {:.3} s (over {} s): frames inside skipped, window re-initialized from the frames after it",
+                    b - a,
+                    run.cfg.max_imu_gap_s
+                ),
+            );
+            // The frames before the gap cannot be joined to those after it by the IMU.
+            self.recent.clear();
+            self.reinit = None;
+            forced = true;
+        }
+        self.last_t = t;
         for smp in &samples {
             // A corrupt sample (NaN, repeated stamp) is skipped and counted; the interval is
             // integrated from the neighbouring samples.
@@ -129,7 +195,22 @@ impl WindowRun {
         let nn = self.query_nn(run, est, source, t);
         let nn_for_track = nn.filter(|_| run.cfg.nn_anchoring == NnAnchoring::Record);
         let rep = est.push_frame(&f, nn)?;
-        self.reinitialize(run, est, &f, &samples, &rep, t)?;
+        let origin = self.trajectory[0].position_m;
+        let newest = *est.newest().expect("initialized");
+        let distance = (newest.p - origin).norm();
+        if !(distance <= run.cfg.divergence_bound_m) && self.untrusted.is_none() {
+            self.fault(
+                run,
+                "divergence",
+                t,
+                format!(
+                    "the estimate is {distance:.3e} m from the first one (bound {} m): not written, window re-initialized",
+                    run.cfg.divergence_bound_m
+                ),
+            );
+            forced = true;
+        }
+        self.reinitialize(run, est, &f, &samples, &rep, t, forced)?;
         self.processed += 1;
         self.stats.record(&rep, t);
         let newest = *est.newest().expect("initialized");
@@ -145,6 +226,10 @@ impl WindowRun {
                 rep.keyframe,
                 self.stats.failure_messages.len()
             );
+        }
+        if self.untrusted.is_some() {
+            self.frames_withheld += 1;
+            return Ok(Step::Processed);
         }
         self.trajectory.push(PoseSample {
             t_s: t,
@@ -202,6 +287,8 @@ impl WindowRun {
     /// frames before a failure are sound camera data (what failed is the window's state), and
     /// waiting for two new seconds left a burst of bad NN measurements 3 s to corrupt the
     /// window (icd-slam tests/sim.rs, the biased-burst test).
+    /// `forced`: a fault (IMU gap, divergence) asks for it whatever the solve reported.
+    #[allow(clippy::too_many_arguments)]
     fn reinitialize(
         &mut self,
         run: &RunContext<'_>,
@@ -210,6 +297,7 @@ impl WindowRun {
         samples: &[ImuSample],
         rep: &FrameReport,
         t: f64,
+        forced: bool,
     ) -> Result<(), SlamError> {
         let recent_frames = run.cfg.reinit_from == ReinitFrom::RecentFrames;
         if recent_frames {
@@ -224,7 +312,7 @@ impl WindowRun {
         }
         let accepted = if let Some(vi) = self.reinit.as_mut() {
             vi.push(f.clone(), samples)?
-        } else if rep.failure.is_some() {
+        } else if rep.failure.is_some() || forced {
             // The buffer starts at this frame (NewFrames) or at the oldest recent one, and only
             // the newest of several attempts.
             let mut frames: Vec<_> = if recent_frames {
@@ -265,14 +353,40 @@ impl WindowRun {
                 .iter()
                 .rev()
                 .find(|p| recent_frames && (p.t_s - first.t).abs() <= 1e-6);
+            // After a fault the newest estimate may be the broken one: the gauge then comes
+            // from it only while it is within the bound, else from the last pose written.
+            let bound = run.cfg.divergence_bound_m;
+            let anchor = match self.trajectory.last() {
+                Some(p) if !((newest.p - self.trajectory[0].position_m).norm() <= bound) => {
+                    FrameState {
+                        p: p.position_m,
+                        q: p.orientation,
+                        ..newest
+                    }
+                }
+                _ => newest,
+            };
             let state = match before {
                 Some(p) => carry_from_published(first, last, p),
-                None => align_to_estimate(last, &newest),
+                None => align_to_estimate(last, &anchor),
             };
             let (sigma, tilt) = &self.vi_prior;
             est.initialize_with_prior(state, &vi.last, sigma, *tilt)?;
             self.reinitialized_at_s.push(t);
             self.nn_resume_at = self.processed + 1 + run.cfg.procrustes_frames;
+            if let Some(k) = self.untrusted.take() {
+                let fault = &mut self.faults[k];
+                let from = match fault.kind {
+                    // Counted from the gap's end: the first moment recovery is possible.
+                    "imu_gap" => self
+                        .imu_gaps
+                        .iter()
+                        .find(|(a, _)| (a - run.timeline.t_start - fault.t_s).abs() < 1e-9)
+                        .map_or(fault.t_s, |(_, b)| b - run.timeline.t_start),
+                    _ => fault.t_s,
+                };
+                fault.recovered_after_s = Some(t - run.timeline.t_start - from);
+            }
         }
         Ok(())
     }
@@ -359,6 +473,9 @@ impl WindowRun {
             groundtruth_at_run_time: setup.groundtruth_at_run_time,
             nn_active_s: (cfg.mode != super::Mode::Baseline).then_some(run.timeline.nn_active),
             imu_samples_rejected: self.imu_rejected,
+            faults: self.faults,
+            frames_without_imu: self.frames_without_imu,
+            frames_withheld: self.frames_withheld,
             blackout: cfg.blackout,
             init,
             ape: ape(&self.trajectory, &seq.groundtruth),

@@ -241,7 +241,13 @@ pub fn run_sequence(
     let mut start = init::start_window(&run, &imu.samples, &est.config)?;
     imu.prime_history(&mut est, start.state.t);
     est.initialize(start.state, &start.imu_at)?;
-    let mut window = WindowRun::new(&run, &start.state, &setup, imu.rejected, vi_prior);
+    let mut window = WindowRun::new(
+        &run,
+        &start.state,
+        &setup,
+        (&imu.samples, imu.rejected),
+        vi_prior,
+    );
     for frame in &frames[start.frame_idx + 1..] {
         let step = window.step(&run, &mut est, &mut start.cursor, &mut source, frame)?;
         if step == Step::End {

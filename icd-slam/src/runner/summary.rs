@@ -11,6 +11,19 @@ use crate::estimator::{FrameReport, NnFactorKind};
 use crate::measurement::MeasurementFrame;
 use crate::preintegration::ImuNoise;
 
+/// A fault the run met and how it ended.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct RunFault {
+    /// `"imu_gap"` or `"divergence"`.
+    pub kind: &'static str,
+    /// When it started \[s after the first IMU sample\].
+    pub t_s: f64,
+    pub detail: String,
+    /// Seconds from the fault (the gap's end for a gap) to the re-initialization that ended
+    /// it; `None` when the run ended first.
+    pub recovered_after_s: Option<f64>,
+}
+
 /// Numbers of one run (written as JSON next to the trajectory).
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct RunSummary {
@@ -71,6 +84,12 @@ pub struct RunSummary {
     pub nn_active_s: Option<(f64, f64)>,
     /// IMU samples skipped because they could not be integrated (non-finite, out of order).
     pub imu_samples_rejected: usize,
+    /// IMU gaps and divergences met, with their recovery.
+    pub faults: Vec<RunFault>,
+    /// Frames skipped because no IMU covers them (inside a gap).
+    pub frames_without_imu: usize,
+    /// Frames whose estimate was not written: after a fault, until the re-initialization.
+    pub frames_withheld: usize,
     pub blackout: Option<(f64, f64)>,
     /// What the initializer did (`None` with `init_from_groundtruth`).
     pub init: Option<InitSummary>,
