@@ -51,6 +51,8 @@ enum Command {
     All(RunArgs),
     /// The test sequences rendered with motion blur at several exposures, tracked from their images: track statistics, the blur sweep (baseline / body network / oracle), frames with tracks, and Tables II/III on the images (OUT/tables-ii-iii)
     Rendered(RenderedArgs),
+    /// Sensor faults (a gyro bit flip, a gyro burst, a 5-s IMU gap, 2 s of frames dropped, a 50-ms camera clock jump, a saturated accelerometer) injected into copies of the test sequences: what a strict load refuses, and the estimator's APE, failures and recovery (baseline / body network)
+    Faults(FaultsArgs),
 }
 
 #[derive(Args)]
@@ -145,6 +147,15 @@ struct RenderedArgs {
     /// Render again even when the render settings are unchanged.
     #[arg(long)]
     rerender: bool,
+}
+
+#[derive(Args)]
+struct FaultsArgs {
+    #[command(flatten)]
+    run: RunArgs,
+    /// Where the faulted copies of the test sequences go (one directory per fault).
+    #[arg(long, default_value = "runs/faults")]
+    work: PathBuf,
 }
 
 #[derive(Args)]
@@ -585,6 +596,11 @@ fn run() -> Result<()> {
                 &req, &cmd,
             )?)
         }
+        Command::Faults(f) => finish(experiments::commands::faults::fault_report(
+            &report_inputs(&f.run)?,
+            &f.work,
+            &cmd,
+        )?),
         Command::Network(n) => {
             let readme = experiments::network_report::network_report(&n.inputs()?, &cmd)?;
             print_out(&format!("report: {}", readme.display()))

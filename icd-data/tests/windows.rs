@@ -328,15 +328,16 @@ fn inference_window_uses_the_training_sample_rule() {
 
 #[test]
 fn normalization_statistics_are_hand_checkable_and_round_trip() {
-    // Two windows of T = 2: channel c of window j holds values (10c + 1 + 4j, 10c + 3 + 4j):
-    // per channel {1, 3, 5, 7} + 10c → mean 4 + 10c, population std √5.
+    // Two windows of T = 2: channel c of window j holds values (2c + 1 + 4j, 2c + 3 + 4j):
+    // per channel {1, 3, 5, 7} + 2c → mean 4 + 2c, population std √5 (within every channel's
+    // full scale, which the statistics check).
     let win = |j: usize| icd_data::windows::ImuWindow {
         sequence: "x".into(),
         t_start_s: j as f64,
         t_end_s: j as f64 + 1.0,
         samples: 2,
         imu: (0..6)
-            .flat_map(|c| [10 * c + 1 + 4 * j, 10 * c + 3 + 4 * j])
+            .flat_map(|c| [2 * c + 1 + 4 * j, 2 * c + 3 + 4 * j])
             .map(|v| v as f32)
             .collect(),
         displacement_m: [0.0; 3],
@@ -347,7 +348,7 @@ fn normalization_statistics_are_hand_checkable_and_round_trip() {
     };
     let s = NormalizationStats::compute(&[win(0), win(1)]).unwrap();
     for c in 0..6 {
-        assert!((s.mean[c] - (4.0 + 10.0 * c as f64)).abs() < 1e-12);
+        assert!((s.mean[c] - (4.0 + 2.0 * c as f64)).abs() < 1e-12);
         assert!((s.std[c] - 5f64.sqrt()).abs() < 1e-12);
     }
     let mut x = win(1).imu;

@@ -20,6 +20,7 @@
 
 mod ablation;
 pub mod blur;
+pub mod faults;
 mod sweep;
 
 pub use ablation::add_ablation;

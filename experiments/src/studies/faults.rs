@@ -1,0 +1,418 @@
+//! The fault-injection study of `experiments faults`: each sensor fault of issue 25 written
+//! into copies of the test sequences at a stated time, the commands' answer (refused with
+//! file:line, or run — repaired where a repair flag exists), and the estimator's APE, failures
+//! and recovery for the baseline and the body network against the fault-free run.
+//!
+//! Faults are injected by editing the sequence's text files (the simulator's UZH-FPV layout)
+//! at `FAULT_AT_FRACTION` of the sequence's IMU span, inside the network-active first two
+//! thirds. Owns the injection and the study's table and figure; runs go through
+//! [`crate::runs`]. Must not change the source dataset.
+
+use super::{StudyRow, ablation_rows, blackout_request, ensure, ground_truths, mean, mean_ape};
+use crate::error::{ExpError, Result};
+use crate::figures::{self, LogLineSeries, LogLinesFigure};
+use crate::inputs::{Protocol, RunInputs};
+use crate::report::tables::{Cell, Column, Table};
+use crate::report::writer::Report;
+use crate::runs::Variant;
+use std::path::{Path, PathBuf};
+
+/// Where in a sequence a fault starts: this fraction of its IMU span.
+pub const FAULT_AT_FRACTION: f64 = 0.4;
+
+/// One injected fault.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Fault {
+    /// No fault (the reference run).
+    None,
+    /// One gyroscope sample of 1e30 rad/s (a bit flip).
+    GyroSpike,
+    /// +500 rad/s on gyro x for 0.4 s.
+    GyroBurst,
+    /// 5 s of IMU samples missing.
+    ImuGap,
+    /// 2 s of camera frames missing.
+    FramesDropped,
+    /// Camera timestamps jump by +50 ms from the fault on.
+    CameraClockJump,
+    /// The accelerometer's z axis stuck at +16 g for 0.2 s.
+    AccSaturated,
+}
+
+impl Fault {
+    pub const ALL: [Fault; 7] = [
+        Fault::None,
+        Fault::GyroSpike,
+        Fault::GyroBurst,
+        Fault::ImuGap,
+        Fault::FramesDropped,
+        Fault::CameraClockJump,
+        Fault::AccSaturated,
+    ];
+
+    pub fn tag(self) -> &'static str {
+        match self {
+            Fault::None => "none",
+            Fault::GyroSpike => "gyro-spike",
+            Fault::GyroBurst => "gyro-burst",
+            Fault::ImuGap => "imu-gap-5s",
+            Fault::FramesDropped => "frames-dropped-2s",
+            Fault::CameraClockJump => "camera-clock-jump",
+            Fault::AccSaturated => "acc-saturated",
+        }
+    }
+
+    pub fn describe(self) -> &'static str {
+        match self {
+            Fault::None => "none (the fault-free run)",
+            Fault::GyroSpike => "one gyro sample of 1e30 rad/s",
+            Fault::GyroBurst => "+500 rad/s on gyro x for 0.4 s",
+            Fault::ImuGap => "5 s of IMU samples missing",
+            Fault::FramesDropped => "2 s of camera frames missing",
+            Fault::CameraClockJump => "camera timestamps +50 ms from the fault on",
+            Fault::AccSaturated => "accelerometer z stuck at +16 g for 0.2 s",
+        }
+    }
+
+    /// The faults a reader refuses, and with the repair flag drops.
+    pub fn needs_repair(self) -> bool {
+        matches!(self, Fault::GyroSpike | Fault::GyroBurst)
+    }
+}
+
+/// Rewrites the data lines of `path` (comment lines kept): `edit(fields)` returns the new
+/// fields, or `None` to drop the line.
+fn edit_lines(path: &Path, mut edit: impl FnMut(&mut Vec<String>) -> bool) -> Result<()> {
+    let text = std::fs::read_to_string(path).map_err(|e| ExpError::io(path, e))?;
+    let mut out = String::with_capacity(text.len());
+    for line in text.lines() {
+        if line.starts_with('#') || line.trim().is_empty() {
+            out.push_str(line);
+            out.push('\n');
+            continue;
+        }
+        let mut f: Vec<String> = line.split_whitespace().map(str::to_string).collect();
+        if edit(&mut f) {
+            out.push_str(&f.join(" "));
+            out.push('\n');
+        }
+    }
+    icd_data::formats::write_atomic(path, out.as_bytes())?;
+    Ok(())
+}
+
+/// Copies `src` (one sequence) into `dst` with `fault` at `FAULT_AT_FRACTION` of its IMU span;
+/// returns the fault's time \[s after the first IMU sample\].
+pub fn inject(src: &Path, dst: &Path, fault: Fault) -> Result<f64> {
+    let io = |p: &Path, e: std::io::Error| ExpError::io(p, e);
+    std::fs::create_dir_all(dst).map_err(|e| io(dst, e))?;
+    for e in std::fs::read_dir(src).map_err(|e| io(src, e))? {
+        let p = e.map_err(|e| io(src, e))?.path();
+        if p.is_file() {
+            let to = dst.join(p.file_name().unwrap_or_default());
+            std::fs::copy(&p, &to).map_err(|e| io(&to, e))?;
+        }
+    }
+    let imu = icd_data::formats::uzh::read_imu(&src.join("imu.txt"))?;
+    let (t0, t1) = match (imu.first(), imu.last()) {
+        (Some(a), Some(b)) => (a.t_s, b.t_s),
+        _ => return Err(ExpError::Input(format!("{}: no IMU", src.display()))),
+    };
+    let tf = t0 + FAULT_AT_FRACTION * (t1 - t0);
+    let time = |f: &[String], k: usize| f.get(k).and_then(|x| x.parse::<f64>().ok());
+    let imu_txt = dst.join("imu.txt");
+    // UZH-FPV imu.txt: id t wx wy wz ax ay az.
+    let mut spiked = false;
+    match fault {
+        Fault::None => {}
+        Fault::GyroSpike => edit_lines(&imu_txt, |f| {
+            if !spiked && time(f, 1).is_some_and(|t| t >= tf) {
+                f[2] = "1e30".into();
+                spiked = true;
+            }
+            true
+        })?,
+        Fault::GyroBurst => edit_lines(&imu_txt, |f| {
+            if time(f, 1).is_some_and(|t| t >= tf && t < tf + 0.4) {
+                let w: f64 = f[2].parse().unwrap_or(0.0);
+                f[2] = format!("{:.7}", w + 500.0);
+            }
+            true
+        })?,
+        Fault::ImuGap => edit_lines(&imu_txt, |f| {
+            !time(f, 1).is_some_and(|t| t >= tf && t < tf + 5.0)
+        })?,
+        Fault::AccSaturated => edit_lines(&imu_txt, |f| {
+            if time(f, 1).is_some_and(|t| t >= tf && t < tf + 0.2) {
+                f[7] = format!("{:.7}", 16.0 * 9.80665);
+            }
+            true
+        })?,
+        Fault::FramesDropped | Fault::CameraClockJump => {
+            let jump = fault == Fault::CameraClockJump;
+            // images.txt: id t name; features.txt: t id x y u v vx vy.
+            for (file, col) in [("images.txt", 1usize), ("features.txt", 0)] {
+                edit_lines(&dst.join(file), |f| {
+                    let Some(t) = time(f, col) else {
+                        return true;
+                    };
+                    if jump {
+                        if t >= tf {
+                            f[col] = format!("{:.6}", t + 0.05);
+                        }
+                        true
+                    } else {
+                        !(t >= tf && t < tf + 2.0)
+                    }
+                })?;
+            }
+        }
+    }
+    Ok(tf - t0)
+}
+
+/// The study's modes: the baseline and the body network (calibrated σ).
+fn fault_rows(inputs: &RunInputs) -> Vec<StudyRow> {
+    ablation_rows(&inputs.weights, inputs.studies.body_weights.as_deref())
+        .into_iter()
+        .filter(|r| matches!(r.tag, "baseline" | "body-cal"))
+        .collect()
+}
+
+/// One fault's outcome per mode.
+#[derive(Debug, Clone, Default)]
+struct Outcome {
+    /// What a strict load said (`None` = accepted).
+    refused: Option<String>,
+    /// Per mode: mean APE over the sequences, failures, the longest recovery from a reported
+    /// fault \[s\].
+    per_mode: Vec<(Option<f64>, u64, Option<f64>)>,
+}
+
+/// The run summaries' failure counts and longest fault recovery of `req`s; a reported fault
+/// that was never recovered from makes the recovery infinite.
+fn summary_numbers(paths: &[PathBuf]) -> (u64, Option<f64>) {
+    let (mut failures, mut recovery) = (0u64, None::<f64>);
+    for p in paths {
+        let Some(v) = std::fs::read_to_string(p.with_extension("json"))
+            .ok()
+            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        else {
+            continue;
+        };
+        failures += v["failures"].as_u64().unwrap_or(0);
+        for f in v["faults"].as_array().into_iter().flatten() {
+            let r = f["recovered_after_s"].as_f64().unwrap_or(f64::INFINITY);
+            recovery = Some(recovery.map_or(r, |x: f64| x.max(r)));
+        }
+    }
+    (failures, recovery)
+}
+
+/// Injects every fault into `work`, runs the modes and adds the table and the figure.
+pub fn add_fault_study(report: &mut Report, inputs: &RunInputs, work: &Path) -> Result<()> {
+    let rows = fault_rows(inputs);
+    let mut outcomes = Vec::new();
+    let mut times = Vec::new();
+    for fault in Fault::ALL {
+        let dir = work.join(fault.tag());
+        let mut at = Vec::new();
+        for seq in &inputs.sequences {
+            at.push((
+                seq.clone(),
+                inject(&inputs.data.join(seq), &dir.join(seq), fault)?,
+            ));
+        }
+        times = at;
+        let refused = inputs.sequences.iter().find_map(|seq| {
+            icd_data::dataset::load_sequence(&dir.join(seq))
+                .err()
+                .map(|e| e.to_string())
+        });
+        let mut fi = inputs.clone();
+        fi.data = dir.clone();
+        fi.trajectories = Some(dir.join("trajectories"));
+        if let Some(e) = fi.estimator.as_mut() {
+            e.read.drop_implausible_samples = fault.needs_repair();
+        }
+        let mut reqs = Vec::new();
+        for row in &rows {
+            for seq in &fi.sequences {
+                reqs.push(blackout_request(&fi, row, seq, Protocol::NoBlackout)?);
+            }
+        }
+        ensure(&fi, &reqs)?;
+        let gt = ground_truths(&fi)?;
+        let mut per_mode = Vec::new();
+        for row in &rows {
+            let mut apes = Vec::new();
+            let mut paths = Vec::new();
+            for seq in &fi.sequences {
+                let req = blackout_request(&fi, row, seq, Protocol::NoBlackout)?;
+                paths.push(req.trajectory_path(&fi.trajectories_dir()));
+                apes.push(mean_ape(&fi, &gt, &req)?);
+            }
+            let all: Option<Vec<f64>> = apes.into_iter().collect();
+            let (failures, recovery) = summary_numbers(&paths);
+            per_mode.push((all.and_then(|a| mean(&a)), failures, recovery));
+        }
+        outcomes.push(Outcome { refused, per_mode });
+    }
+    report.text(&format!(
+        "Each fault starts at {:.0} % of the sequence's IMU span ({}), inside the network-active first two thirds. The spike and the burst are refused by a strict load (the message is in the table); their runs read with `--drop-implausible-samples`. Every run reads the emulated feature tracks (features.txt).",
+        100.0 * FAULT_AT_FRACTION,
+        times
+            .iter()
+            .map(|(s, t)| format!("{s}: {t:.1} s"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    ));
+    let t = fault_table(&rows, &outcomes, report.is_simulated())?;
+    report.add_table(&t)?;
+    plot_faults(report, &rows, &outcomes)?;
+    report.text(&fault_findings(&rows, &outcomes));
+    Ok(())
+}
+
+fn fault_table(rows: &[StudyRow], outcomes: &[Outcome], simulated: bool) -> Result<Table> {
+    let mut cols = vec![
+        Column::text("fault", "Fault"),
+        Column::text("strict_load", "Strict load"),
+    ];
+    for row in rows {
+        cols.push(Column::number(
+            &format!("{}_mean_ape_m", row.tag),
+            &format!("{} mean APE", row.tag),
+            "m",
+            3,
+        ));
+        cols.push(Column::number(
+            &format!("{}_ratio", row.tag),
+            &format!("{} × fault-free", row.tag),
+            "",
+            2,
+        ));
+        cols.push(Column::number(
+            &format!("{}_failures", row.tag),
+            &format!("{} failures", row.tag),
+            "",
+            0,
+        ));
+        cols.push(Column::number(
+            &format!("{}_recovery_s", row.tag),
+            &format!("{} recovery", row.tag),
+            "s",
+            2,
+        ));
+    }
+    let mut t = Table::new(
+        "fault_study",
+        "Sensor faults injected into the test sequences — APE, failures, recovery",
+        cols,
+    );
+    for (fault, o) in Fault::ALL.iter().zip(outcomes) {
+        let refused = match &o.refused {
+            Some(e) => format!("refused: {}", e.lines().next().unwrap_or("")),
+            None => "accepted".into(),
+        };
+        let mut cells: Vec<Cell> = vec![fault.describe().into(), refused.as_str().into()];
+        for (r, (ape, failures, recovery)) in o.per_mode.iter().enumerate() {
+            let base = outcomes[0].per_mode[r].0;
+            cells.push((*ape).into());
+            cells.push(
+                match (ape, base) {
+                    (Some(a), Some(b)) if b > 0.0 => Some(a / b),
+                    _ => None,
+                }
+                .into(),
+            );
+            cells.push((*failures as f64).into());
+            cells.push((*recovery).into());
+        }
+        t.push_row(cells)?;
+    }
+    if simulated {
+        t.mark_simulated();
+    }
+    t.note("Mean APE = mean over the three test sequences of each run's mean APE (SE(3)-aligned over the whole run); × fault-free = against the first row; failures = the estimator's failure detections over the three runs; recovery = the longest time from a fault the estimator reported (an IMU gap's end, a divergence) to the re-initialization that ended it, — when none was reported, ∞ when one was never recovered from.");
+    Ok(t)
+}
+
+fn plot_faults(report: &mut Report, rows: &[StudyRow], outcomes: &[Outcome]) -> Result<()> {
+    let names: Vec<String> = Fault::ALL.iter().map(|f| f.tag().to_string()).collect();
+    let series: Vec<LogLineSeries> = rows
+        .iter()
+        .enumerate()
+        .map(|(r, row)| LogLineSeries {
+            name: row.label.to_string(),
+            points: outcomes
+                .iter()
+                .enumerate()
+                .map(|(k, o)| (k as f64, o.per_mode[r].0.unwrap_or(f64::NAN)))
+                .collect(),
+            connect: false,
+            dashed: row.variant == Variant::Baseline,
+        })
+        .collect();
+    let name = "fault_study.png";
+    figures::plot_log_lines(
+        &report.figure_path(name),
+        &LogLinesFigure {
+            title: "Sensor faults against mean APE",
+            subtitle: Some(
+                "mean over the three test sequences; each fault at 40 % of the sequence; spike and burst read with --drop-implausible-samples",
+            ),
+            x_desc: "fault",
+            y_desc: "mean APE [m] (log scale)",
+            x_categories: Some(&names),
+            series: &series,
+            simulated: report.is_simulated(),
+        },
+    )?;
+    report.add_figure(
+        name,
+        "mean APE over the test sequences for each injected fault, one marker per mode",
+    )
+}
+
+/// The goal (each short fault within 1.5 × the fault-free APE; the 5-s gap reported and
+/// recovered within 3 s), from the table's numbers.
+fn fault_findings(rows: &[StudyRow], outcomes: &[Outcome]) -> String {
+    let mut out = Vec::new();
+    for (r, row) in rows.iter().enumerate() {
+        let base = outcomes[0].per_mode[r].0;
+        let over: Vec<String> = Fault::ALL
+            .iter()
+            .zip(outcomes)
+            .skip(1)
+            .filter(|(f, _)| **f != Fault::ImuGap)
+            .filter_map(|(f, o)| match (o.per_mode[r].0, base) {
+                (Some(a), Some(b)) if a > 1.5 * b => Some(format!("{} (× {:.2})", f.tag(), a / b)),
+                (None, _) => Some(format!("{} (a run failed)", f.tag())),
+                _ => None,
+            })
+            .collect();
+        let gap = outcomes
+            .iter()
+            .zip(Fault::ALL)
+            .find(|(_, f)| *f == Fault::ImuGap)
+            .map(|(o, _)| o.per_mode[r].2);
+        out.push(format!(
+            "{}: short faults within 1.5 × the fault-free APE: {}; the 5-s IMU gap {}.",
+            row.label,
+            if over.is_empty() {
+                "all (goal met)".to_string()
+            } else {
+                format!("not {} (goal missed)", over.join(", "))
+            },
+            match gap {
+                Some(Some(s)) if s <= 3.0 =>
+                    format!("reported and recovered from in {s:.2} s (goal met)"),
+                Some(Some(s)) if s.is_finite() =>
+                    format!("reported, recovered from in {s:.2} s (goal of 3 s missed)"),
+                _ => "not recovered from in every run (goal missed)".to_string(),
+            }
+        ));
+    }
+    format!("Computed from the table: {}", out.join(" "))
+}
