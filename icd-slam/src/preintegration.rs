@@ -25,6 +25,16 @@ type Matrix15x18 = SMatrix<f64, 15, 18>;
 type Matrix18 = SMatrix<f64, 18, 18>;
 
 /// Offsets of the error-state blocks (VINS `StateOrder`).
+/// An IMU step longer than this is a gap in the log \[s\]: 1.8 periods of the slowest IMU
+/// here (ansfl 120 Hz: 8.3 ms; EuRoC 5 ms, UZH-FPV 1–2 ms), and shorter than a 30-Hz frame
+/// interval, the step the runner interpolates across a gap.
+pub const GAP_STEP_S: f64 = 0.015;
+/// Spread of a racing drone's specific force over a gap \[m/s²\]: 2 g, the order of the
+/// UZH-FPV flights' (up to 3–4 g in the turns).
+pub const GAP_ACC_SIGMA_M_S2: f64 = 20.0;
+/// Spread of its body rate over a gap \[rad/s\] (UZH-FPV flights reach 5–10 rad/s).
+pub const GAP_GYRO_SIGMA_RAD_S: f64 = 5.0;
+
 pub const O_P: usize = 0;
 pub const O_R: usize = 3;
 pub const O_V: usize = 6;
@@ -301,6 +311,19 @@ impl Preintegration {
             col *= self.q_noise[(k, k)];
         }
         self.covariance = mul_tr_sparse(&fp, &f) + mul_tr_sparse(&vq, &v);
+        if dt > GAP_STEP_S {
+            // A gap in the log (the runner interpolates across gaps up to its fault limit):
+            // the motion inside it is unknown, so the step adds the spread of a racing drone's
+            // motion over `dt` (white acceleration and rate of GAP_ACC_SIGMA_M_S2 /
+            // GAP_GYRO_SIGMA_RAD_S held over the step), not the sensor's noise alone. VINS
+            // integrates any dt with the sensor noise; OpenVINS warns and propagates.
+            let (sa, sw) = (GAP_ACC_SIGMA_M_S2 * dt, GAP_GYRO_SIGMA_RAD_S * dt);
+            for k in 0..3 {
+                self.covariance[(O_P + k, O_P + k)] += (0.5 * sa * dt).powi(2);
+                self.covariance[(O_V + k, O_V + k)] += sa * sa;
+                self.covariance[(O_R + k, O_R + k)] += sw * sw;
+            }
+        }
 
         self.delta_p = dp;
         self.delta_v = dv;

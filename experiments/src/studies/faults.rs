@@ -102,8 +102,8 @@ fn edit_lines(path: &Path, mut edit: impl FnMut(&mut Vec<String>) -> bool) -> Re
 }
 
 /// Copies `src` (one sequence) into `dst` with `fault` at `FAULT_AT_FRACTION` of its IMU span;
-/// returns the fault's time \[s after the first IMU sample\].
-pub fn inject(src: &Path, dst: &Path, fault: Fault) -> Result<f64> {
+/// returns the fault's time: after the first IMU sample, and on the log's clock \[s\].
+pub fn inject(src: &Path, dst: &Path, fault: Fault) -> Result<(f64, f64)> {
     let io = |p: &Path, e: std::io::Error| ExpError::io(p, e);
     std::fs::create_dir_all(dst).map_err(|e| io(dst, e))?;
     for e in std::fs::read_dir(src).map_err(|e| io(src, e))? {
@@ -168,7 +168,28 @@ pub fn inject(src: &Path, dst: &Path, fault: Fault) -> Result<f64> {
             }
         }
     }
-    Ok(tf - t0)
+    Ok((tf - t0, tf))
+}
+
+/// Mean APE of the parts of `req`'s trajectory before `a` and after `b` (clock of the log),
+/// each SE(3)-aligned on its own; `None` where a part is too short or missing.
+fn stretch_apes(
+    inputs: &RunInputs,
+    gt: &[icd_data::PoseSample],
+    req: &crate::runs::RunRequest,
+    (a, b): (f64, f64),
+) -> (Option<f64>, Option<f64>) {
+    let p = req.trajectory_path(&inputs.trajectories_dir());
+    let Ok(est) = crate::evaluation::tum::read_tum(&p) else {
+        return (None, None);
+    };
+    let part = |keep: &dyn Fn(f64) -> bool| {
+        let s: Vec<_> = est.iter().copied().filter(|x| keep(x.t_s)).collect();
+        crate::evaluation::ape::ape(gt, &s, &inputs.ape)
+            .ok()
+            .map(|r| r.stats.mean)
+    };
+    (part(&|t| t < a), part(&|t| t > b))
 }
 
 /// The study's modes: the baseline and the body network (calibrated σ).
@@ -178,6 +199,9 @@ fn fault_rows(inputs: &RunInputs) -> Vec<StudyRow> {
         .filter(|r| matches!(r.tag, "baseline" | "body-cal"))
         .collect()
 }
+
+/// Per sequence the APE before and after the gap: `[fault-free run, gap run]`.
+type GapStretches = [Vec<(Option<f64>, Option<f64>)>; 2];
 
 /// One fault's outcome per mode.
 #[derive(Debug, Clone, Default)]
@@ -214,14 +238,18 @@ pub fn add_fault_study(report: &mut Report, inputs: &RunInputs, work: &Path) -> 
     let rows = fault_rows(inputs);
     let mut outcomes = Vec::new();
     let mut times = Vec::new();
+    // Per mode, the mean over the sequences of the APE before and after the 5-s gap (each
+    // stretch aligned alone), for the gap's run and for the fault-free run.
+    let mut gap_stretches: Vec<GapStretches> = vec![Default::default(); rows.len()];
+    let mut at_abs: Vec<f64> = Vec::new();
     for fault in Fault::ALL {
         let dir = work.join(fault.tag());
         let mut at = Vec::new();
+        at_abs.clear();
         for seq in &inputs.sequences {
-            at.push((
-                seq.clone(),
-                inject(&inputs.data.join(seq), &dir.join(seq), fault)?,
-            ));
+            let (rel, abs) = inject(&inputs.data.join(seq), &dir.join(seq), fault)?;
+            at.push((seq.clone(), rel));
+            at_abs.push(abs);
         }
         times = at;
         let refused = inputs.sequences.iter().find_map(|seq| {
@@ -244,13 +272,21 @@ pub fn add_fault_study(report: &mut Report, inputs: &RunInputs, work: &Path) -> 
         ensure(&fi, &reqs)?;
         let gt = ground_truths(&fi)?;
         let mut per_mode = Vec::new();
-        for row in &rows {
+        for (r, row) in rows.iter().enumerate() {
             let mut apes = Vec::new();
             let mut paths = Vec::new();
-            for seq in &fi.sequences {
+            for (k, seq) in fi.sequences.iter().enumerate() {
                 let req = blackout_request(&fi, row, seq, Protocol::NoBlackout)?;
                 paths.push(req.trajectory_path(&fi.trajectories_dir()));
                 apes.push(mean_ape(&fi, &gt, &req)?);
+                let gap = (at_abs[k], at_abs[k] + 5.0);
+                match fault {
+                    Fault::None => gap_stretches[r][0].push(stretch_apes(&fi, &gt[seq], &req, gap)),
+                    Fault::ImuGap => {
+                        gap_stretches[r][1].push(stretch_apes(&fi, &gt[seq], &req, gap))
+                    }
+                    _ => {}
+                }
             }
             let all: Option<Vec<f64>> = apes.into_iter().collect();
             let (failures, recovery) = summary_numbers(&paths);
@@ -271,7 +307,36 @@ pub fn add_fault_study(report: &mut Report, inputs: &RunInputs, work: &Path) -> 
     report.add_table(&t)?;
     plot_faults(report, &rows, &outcomes)?;
     report.text(&fault_findings(&rows, &outcomes));
+    report.text(&gap_stretch_text(&rows, &gap_stretches));
     Ok(())
+}
+
+/// The APE before and after the 5-s gap, each stretch aligned alone, against the fault-free
+/// run over the same stretches (the issue asks for both stretches).
+fn gap_stretch_text(rows: &[StudyRow], s: &[GapStretches]) -> String {
+    let avg = |v: &[(Option<f64>, Option<f64>)], after: bool| {
+        let x: Option<Vec<f64>> = v.iter().map(|p| if after { p.1 } else { p.0 }).collect();
+        x.and_then(|x| mean(&x))
+    };
+    let f = |x: Option<f64>| x.map_or("—".to_string(), |v| format!("{v:.3} m"));
+    let parts: Vec<String> = rows
+        .iter()
+        .zip(s)
+        .map(|(row, [free, gap])| {
+            format!(
+                "{}: before the gap {} (fault-free {}), after it {} (fault-free {})",
+                row.label,
+                f(avg(gap, false)),
+                f(avg(free, false)),
+                f(avg(gap, true)),
+                f(avg(free, true))
+            )
+        })
+        .collect();
+    format!(
+        "The 5-s IMU gap, mean APE over the sequences of the stretch before the gap and of the one after it, each SE(3)-aligned on its own (the whole-run APE above also pays for the position the drone covered unseen by the IMU, which no estimator without it can know): {}.",
+        parts.join("; ")
+    )
 }
 
 fn fault_table(rows: &[StudyRow], outcomes: &[Outcome], simulated: bool) -> Result<Table> {

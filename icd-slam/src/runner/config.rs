@@ -69,10 +69,11 @@ pub struct RunConfig {
     /// default (an ablation). Default: `None`.
     pub world_alignment_override: Option<WorldAlignment>,
     /// An IMU log step longer than this is a fault, not an interval to integrate \[s\]
-    /// (default 0.1 s = 100 periods at 1 kHz: over it the unknown motion of a racing drone,
-    /// metres and radians, dwarfs what the noise model allows the preintegration). Frames
-    /// inside the gap are skipped (no IMU covers them, as OpenVINS refuses to propagate over
-    /// missing readings) and the window re-initializes from the frames after it.
+    /// (default 0.5 s). Shorter gaps are integrated across with the unknown motion's spread
+    /// added to the covariance (`preintegration::GAP_ACC_SIGMA_M_S2`); over 0.5 s that
+    /// spread reaches 2.5 rad of rotation, past what a linearised preintegration can carry.
+    /// Frames inside a longer gap are skipped (no IMU covers them, as OpenVINS refuses to
+    /// propagate over missing readings) and the window re-initializes from the frames after it.
     pub max_imu_gap_s: f64,
     /// A newest estimate farther than this from the first one is a divergence \[m\] (default
     /// 1 km: no flight of these datasets leaves a 100-m box): it is not written, and the
@@ -202,7 +203,7 @@ impl RunConfig {
             nn_anchoring: NnAnchoring::Record,
             world_alignment_override: None,
             reinit_from: ReinitFrom::RecentFrames,
-            max_imu_gap_s: 0.1,
+            max_imu_gap_s: 0.5,
             divergence_bound_m: 1000.0,
         }
     }

@@ -68,6 +68,8 @@ pub(super) struct WindowRun {
     untrusted: Option<usize>,
     frames_without_imu: usize,
     frames_withheld: usize,
+    /// IMU samples dropped as saturated before the run.
+    imu_saturated: usize,
     trace: bool,
 }
 
@@ -78,10 +80,10 @@ impl WindowRun {
         run: &RunContext<'_>,
         init: &FrameState,
         setup: &NnSetup,
-        imu: (&[ImuSample], usize),
+        imu: (&[ImuSample], usize, usize),
         vi_prior: ([f64; 5], f64),
     ) -> Self {
-        let (samples, imu_rejected) = imu;
+        let (samples, imu_rejected, imu_saturated) = imu;
         let imu_gaps = samples
             .windows(2)
             .filter(|w| w[1].t_s - w[0].t_s > run.cfg.max_imu_gap_s)
@@ -114,6 +116,7 @@ impl WindowRun {
             untrusted: None,
             frames_without_imu: 0,
             frames_withheld: 0,
+            imu_saturated,
             trace: std::env::var_os("ICD_SLAM_TRACE").is_some(),
         }
     }
@@ -353,17 +356,19 @@ impl WindowRun {
                 .iter()
                 .rev()
                 .find(|p| recent_frames && (p.t_s - first.t).abs() <= 1e-6);
-            // After a fault the newest estimate may be the broken one: the gauge then comes
-            // from it only while it is within the bound, else from the last pose written.
+            // After a fault the newest estimate may be the broken one (it integrated across an
+            // IMU gap, or left the bound): the gauge then comes from the last pose written.
             let bound = run.cfg.divergence_bound_m;
+            let broken = self
+                .untrusted
+                .is_some_and(|k| self.faults[k].kind == "imu_gap")
+                || !((newest.p - self.trajectory[0].position_m).norm() <= bound);
             let anchor = match self.trajectory.last() {
-                Some(p) if !((newest.p - self.trajectory[0].position_m).norm() <= bound) => {
-                    FrameState {
-                        p: p.position_m,
-                        q: p.orientation,
-                        ..newest
-                    }
-                }
+                Some(p) if broken => FrameState {
+                    p: p.position_m,
+                    q: p.orientation,
+                    ..newest
+                },
                 _ => newest,
             };
             let state = match before {
@@ -476,6 +481,7 @@ impl WindowRun {
             faults: self.faults,
             frames_without_imu: self.frames_without_imu,
             frames_withheld: self.frames_withheld,
+            imu_samples_saturated: self.imu_saturated,
             blackout: cfg.blackout,
             init,
             ape: ape(&self.trajectory, &seq.groundtruth),

@@ -10,21 +10,42 @@ use crate::SlamError;
 use crate::estimator::{Estimator, IMU_HISTORY_S};
 use icd_data::{ImuSample, Sequence};
 
+/// A reading this close to a drone IMU's per-axis full scale (±16 g, ±2000 °/s:
+/// `icd_data::formats::uzh`'s bounds) is saturated: the true value is somewhere beyond it.
+const SATURATION_FRACTION: f64 = 0.995;
+
 /// The IMU samples of a sequence that can be integrated, and how many were dropped.
 pub(super) struct CleanImu {
     pub(super) samples: Vec<ImuSample>,
     /// Samples dropped as corrupt (non-finite, not after their predecessor).
     pub(super) rejected: usize,
+    /// Samples dropped as saturated (an axis at the full scale): the interval is integrated
+    /// across them as a gap, with the unknown motion's covariance.
+    pub(super) saturated: usize,
+}
+
+/// True when an axis of `s` reads at a drone IMU's full scale.
+fn saturated(s: &ImuSample) -> bool {
+    use icd_data::formats::uzh::{MAX_ACC_M_S2, MAX_GYRO_RAD_S};
+    // The readers' bounds are on the norm (16 g ≈ 157 m/s² per axis, 160 on the norm).
+    let acc = 16.0 * 9.80665 * SATURATION_FRACTION;
+    let gyro = MAX_GYRO_RAD_S * SATURATION_FRACTION;
+    debug_assert!(acc < MAX_ACC_M_S2);
+    s.acc_m_s2.iter().any(|a| a.abs() >= acc) || s.gyro_rad_s.iter().any(|w| w.abs() >= gyro)
 }
 
 impl CleanImu {
-    /// Corrupt IMU samples (non-finite, not after their predecessor) are dropped up front and
-    /// counted; the intervals are integrated from the neighbouring samples. An error for fewer
-    /// than two valid samples.
+    /// Corrupt IMU samples (non-finite, not after their predecessor) and saturated ones are
+    /// dropped up front and counted; the intervals are integrated from the neighbouring
+    /// samples. An error for fewer than two valid samples.
     pub(super) fn of(seq: &Sequence) -> Result<Self, SlamError> {
-        let mut rejected = 0usize;
+        let (mut rejected, mut n_saturated) = (0usize, 0usize);
         let mut clean: Vec<ImuSample> = Vec::with_capacity(seq.imu.len());
         for s in &seq.imu {
+            if saturated(s) {
+                n_saturated += 1;
+                continue;
+            }
             let finite = s.t_s.is_finite()
                 && s.acc_m_s2
                     .iter()
@@ -45,6 +66,7 @@ impl CleanImu {
         Ok(Self {
             samples: clean,
             rejected,
+            saturated: n_saturated,
         })
     }
 

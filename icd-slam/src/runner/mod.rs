@@ -245,7 +245,7 @@ pub fn run_sequence(
         &run,
         &start.state,
         &setup,
-        (&imu.samples, imu.rejected),
+        (&imu.samples, imu.rejected, imu.saturated),
         vi_prior,
     );
     for frame in &frames[start.frame_idx + 1..] {

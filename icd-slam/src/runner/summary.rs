@@ -90,6 +90,8 @@ pub struct RunSummary {
     pub frames_without_imu: usize,
     /// Frames whose estimate was not written: after a fault, until the re-initialization.
     pub frames_withheld: usize,
+    /// IMU samples dropped as saturated (an axis at the full scale) and integrated across.
+    pub imu_samples_saturated: usize,
     pub blackout: Option<(f64, f64)>,
     /// What the initializer did (`None` with `init_from_groundtruth`).
     pub init: Option<InitSummary>,
