@@ -399,7 +399,7 @@ fn fault_table(rows: &[StudyRow], outcomes: &[Outcome], simulated: bool) -> Resu
     if simulated {
         t.mark_simulated();
     }
-    t.note("Mean APE = mean over the three test sequences of each run's mean APE (SE(3)-aligned over the whole run); × fault-free = against the first row; failures = the estimator's failure detections over the three runs; recovery = the longest time from a fault the estimator reported (an IMU gap's end, a divergence) to the re-initialization that ended it, — when none was reported, ∞ when one was never recovered from.");
+    t.note("Mean APE = mean over the three test sequences of each run's mean APE (SE(3)-aligned over the whole run); × fault-free = against the first row; failures = the estimator's failure detections over the three runs (after a 5-s IMU gap most of them are the broken window's, reset frame after frame until the re-initialization replaces it; nothing of it is written); recovery = the longest time from a fault the estimator reported (an IMU gap's end, a divergence) to the re-initialization that ended it, — when none was reported, ∞ when one was never recovered from.");
     Ok(t)
 }
 
