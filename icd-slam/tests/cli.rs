@@ -238,3 +238,76 @@ fn cli_icd_mode_runs_with_exported_weights() {
     assert!(!root.join("bad.tum").exists());
     let _ = std::fs::remove_dir_all(&root);
 }
+
+/// Sensor faults through the binary: a gyro bit flip (1e30 rad/s) is refused with file:line,
+/// exit code 2 and the repair flag named; with `--drop-implausible-samples` the run goes on and
+/// says what it dropped. A 1-s IMU gap is a warning at load and a fault in the run, reported on
+/// stderr and in the summary, and no written coordinate leaves a 1-km box.
+#[test]
+fn cli_refuses_a_bit_flip_repairs_it_on_request_and_reports_an_imu_gap() {
+    let root = std::env::temp_dir().join(format!("icd-slam-cli-faults-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&root);
+    let dir = root.join("analytic");
+    write_sequence(&dir);
+    let imu_path = dir.join("imu.txt");
+    let clean = uzh::read_imu(&imu_path).unwrap();
+    let run = |extra: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_icd-slam"))
+            .args(["--data", root.to_str().unwrap(), "--sequence", "analytic"])
+            .args([
+                "--mode",
+                "baseline",
+                "--init-from-groundtruth",
+                "--deterministic",
+            ])
+            .args(extra)
+            .arg("--out")
+            .arg(root.join("est.tum"))
+            .output()
+            .unwrap()
+    };
+    // The bit flip: sample 3000 (t ≈ 3 s).
+    let mut flipped = clean.clone();
+    flipped[3000].gyro_rad_s.y = 1e30;
+    uzh::write_imu(&imu_path, &flipped, &["# analytic test sequence"]).unwrap();
+    let out = run(&[]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    // Line = 1 comment + the header + 3000 earlier samples + 1.
+    assert!(
+        stderr.contains("imu.txt:3003") && stderr.contains("--drop-implausible-samples"),
+        "{stderr}"
+    );
+    let out = run(&["--drop-implausible-samples"]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("repaired:") && stderr.contains("imu.txt:3003"),
+        "{stderr}"
+    );
+
+    // A 1-s gap from t = 2.5 s.
+    let t0 = clean[0].t_s;
+    let gap: Vec<_> = clean
+        .iter()
+        .copied()
+        .filter(|s| !(s.t_s >= t0 + 2.5 && s.t_s < t0 + 3.5))
+        .collect();
+    uzh::write_imu(&imu_path, &gap, &["# analytic test sequence"]).unwrap();
+    let out = run(&[]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("the IMU log has 1 gap") && stderr.contains("warning: imu gap at t = 2.4"),
+        "{stderr}"
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(root.join("est.json")).unwrap()).unwrap();
+    assert_eq!(summary["faults"][0]["kind"], "imu_gap", "{summary}");
+    let text = std::fs::read_to_string(root.join("est.tum")).unwrap();
+    for r in text.lines().filter(|l| !l.starts_with('#')) {
+        let f: Vec<f64> = r.split(' ').map(|x| x.parse().unwrap()).collect();
+        assert!(f[1..4].iter().all(|x| x.abs() < 1000.0), "row {r:?}");
+    }
+    let _ = std::fs::remove_dir_all(&root);
+}

@@ -1,4 +1,4 @@
-//! The fault-injection study of `experiments faults`: each sensor fault of issue 25 written
+//! The fault-injection study of `experiments faults`: each sensor fault of the study written
 //! into copies of the test sequences at a stated time, the commands' answer (refused with
 //! file:line, or run — repaired where a repair flag exists), and the estimator's APE, failures
 //! and recovery for the baseline and the body network against the fault-free run.
@@ -480,4 +480,109 @@ fn fault_findings(rows: &[StudyRow], outcomes: &[Outcome]) -> String {
         ));
     }
     format!("Computed from the table: {}", out.join(" "))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Each fault edits exactly what it says, at 40 % of the IMU span (10 s of 100-Hz IMU and
+    /// 10-Hz frames: the fault at t = 4 s).
+    #[test]
+    fn each_fault_edits_what_it_says_and_nothing_else() {
+        let root = std::env::temp_dir().join(format!("exp-faults-{}", std::process::id()));
+        let src = root.join("src");
+        std::fs::create_dir_all(&src).unwrap();
+        let mut imu = String::from(
+            "# id timestamp ang_vel_x ang_vel_y ang_vel_z lin_acc_x lin_acc_y lin_acc_z\n",
+        );
+        for k in 0..=1000 {
+            imu.push_str(&format!(
+                "{k} {:.6} 0.1 0.2 0.3 0.5 0.6 9.8\n",
+                k as f64 * 0.01
+            ));
+        }
+        std::fs::write(src.join("imu.txt"), imu).unwrap();
+        let (mut images, mut features) = (
+            String::from("# id timestamp image_name\n"),
+            String::from("# timestamp feature_id x y u v vx vy\n"),
+        );
+        for k in 0..100 {
+            let t = k as f64 * 0.1;
+            images.push_str(&format!("{k} {t:.6} sim/frame_{k}\n"));
+            features.push_str(&format!("{t:.6} 7 0.1 0.2 10.0 20.0 0.0 0.0\n"));
+        }
+        std::fs::write(src.join("images.txt"), &images).unwrap();
+        std::fs::write(src.join("features.txt"), &features).unwrap();
+        let rows = |dir: &Path, file: &str| -> Vec<Vec<f64>> {
+            std::fs::read_to_string(dir.join(file))
+                .unwrap()
+                .lines()
+                .filter(|l| !l.starts_with('#'))
+                .map(|l| {
+                    l.split_whitespace()
+                        .map(|x| x.parse().unwrap_or(f64::NAN))
+                        .collect()
+                })
+                .collect()
+        };
+        let base = rows(&src, "imu.txt");
+        for fault in Fault::ALL {
+            let dst = root.join(fault.tag());
+            let (rel, abs) = inject(&src, &dst, fault).unwrap();
+            assert!((rel - 4.0).abs() < 1e-9 && (abs - 4.0).abs() < 1e-9);
+            let imu = rows(&dst, "imu.txt");
+            let in_span = |t: f64, len: f64| t >= 4.0 - 1e-9 && t < 4.0 + len - 1e-9;
+            match fault {
+                Fault::None => assert_eq!(imu, base),
+                Fault::GyroSpike => {
+                    let hit: Vec<_> = imu.iter().filter(|r| r[2] == 1e30).collect();
+                    assert_eq!(hit.len(), 1);
+                    assert!((hit[0][1] - 4.0).abs() < 1e-9);
+                }
+                Fault::GyroBurst => {
+                    for (a, b) in imu.iter().zip(&base) {
+                        let want = if in_span(b[1], 0.4) {
+                            b[2] + 500.0
+                        } else {
+                            b[2]
+                        };
+                        assert!((a[2] - want).abs() < 1e-6, "{a:?}");
+                    }
+                }
+                Fault::ImuGap => {
+                    assert_eq!(imu.len(), base.len() - 500);
+                    assert!(imu.iter().all(|r| !in_span(r[1], 5.0)));
+                }
+                Fault::AccSaturated => {
+                    let stuck = imu
+                        .iter()
+                        .filter(|r| (r[7] - 156.90640).abs() < 1e-4)
+                        .count();
+                    assert_eq!(stuck, 20);
+                }
+                Fault::FramesDropped => {
+                    let img = rows(&dst, "images.txt");
+                    let feat = rows(&dst, "features.txt");
+                    assert_eq!((img.len(), feat.len()), (80, 80));
+                    assert!(img.iter().all(|r| !in_span(r[1], 2.0)));
+                    assert!(feat.iter().all(|r| !in_span(r[0], 2.0)));
+                }
+                Fault::CameraClockJump => {
+                    let img = rows(&dst, "images.txt");
+                    let feat = rows(&dst, "features.txt");
+                    for (k, (i, f)) in img.iter().zip(&feat).enumerate() {
+                        let t = k as f64 * 0.1;
+                        let want = if t >= 4.0 - 1e-9 { t + 0.05 } else { t };
+                        assert!((i[1] - want).abs() < 1e-6 && (f[0] - want).abs() < 1e-6);
+                    }
+                }
+            }
+            if fault != Fault::FramesDropped && fault != Fault::CameraClockJump {
+                let text = |d: &Path| std::fs::read_to_string(d.join("images.txt")).unwrap();
+                assert_eq!(text(&dst), text(&src));
+            }
+        }
+        let _ = std::fs::remove_dir_all(&root);
+    }
 }

@@ -184,13 +184,7 @@ fn imu_plausibility(path: &Path, samples: &[ImuSample], _lines: &[usize]) -> Vec
     problems
 }
 
-/// Angular rate above which a reading is implausible \[rad/s\]: 2000 °/s, the largest full
-/// scale of common MEMS gyroscopes.
-pub const MAX_GYRO_RAD_S: f64 = 35.0;
-
-/// Specific force above which a reading is implausible \[m/s²\]: 16 g, a common accelerometer
-/// full scale.
-pub const MAX_ACC_M_S2: f64 = 160.0;
+pub use super::validate::{MAX_ACC_M_S2, MAX_GYRO_RAD_S};
 
 /// Layout of a ground-truth file.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

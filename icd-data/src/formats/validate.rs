@@ -24,6 +24,14 @@ use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::path::{Path, PathBuf};
 
+/// Angular rate above which a reading is implausible \[rad/s\]: 2000 °/s, the largest full
+/// scale of common MEMS gyroscopes.
+pub const MAX_GYRO_RAD_S: f64 = 35.0;
+
+/// Specific force above which a reading is implausible \[m/s²\]: 16 g, a common accelerometer
+/// full scale.
+pub const MAX_ACC_M_S2: f64 = 160.0;
+
 /// A step longer than this many nominal periods is reported as a gap.
 pub const GAP_FACTOR: f64 = 3.0;
 
@@ -208,8 +216,8 @@ impl ProblemKind {
     }
 }
 
-/// IMU readings beyond the full scale of drone MEMS IMUs ([`super::uzh::MAX_GYRO_RAD_S`],
-/// [`super::uzh::MAX_ACC_M_S2`]): an error naming the line and the repair, or with
+/// IMU readings beyond the full scale of drone MEMS IMUs ([`MAX_GYRO_RAD_S`],
+/// [`MAX_ACC_M_S2`]): an error naming the line and the repair, or with
 /// [`super::ReadOptions::drop_implausible_samples`] a dropped sample reported with its line.
 /// A reading at the full scale (a saturated sensor) is plausible and kept: the estimator must
 /// cope with it.
@@ -231,7 +239,6 @@ impl FullScaleCheck {
     /// `Ok(true)` to keep the sample of `line` with angular rate `gyro` \[rad/s\] and specific
     /// force `acc` \[m/s²\], `Ok(false)` to drop it, an error without the repair.
     pub fn admit(&mut self, file: &TextFile, line: usize, gyro: f64, acc: f64) -> Result<bool> {
-        use super::uzh::{MAX_ACC_M_S2, MAX_GYRO_RAD_S};
         // Non-finite values are refused earlier by the number parser; NaN-safe anyway.
         let what = if gyro.is_nan() || gyro > MAX_GYRO_RAD_S {
             format!(
