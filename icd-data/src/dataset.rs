@@ -261,7 +261,7 @@ fn load_files(files: &SequenceFiles, opts: &ReadOptions) -> Result<(Sequence, Se
     let feature_observations = frames
         .as_ref()
         .map_or(0, |f: &Vec<_>| f.iter().map(|f| f.features.len()).sum());
-    let imu_gaps = crate::types::find_imu_gaps(&imu.data);
+    let imu_gaps = crate::types::find_imu_gaps(&imu.data, imu.stats.median_period_s);
     let sequence = Sequence {
         name: name.clone(),
         imu: imu.data,

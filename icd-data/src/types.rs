@@ -198,17 +198,13 @@ pub struct ImuGap {
     pub duration_s: f64,
 }
 
-/// The gaps of an IMU log: steps longer than `GAP_FACTOR` times the median step.
-pub fn find_imu_gaps(imu: &[ImuSample]) -> Vec<ImuGap> {
-    let mut steps: Vec<f64> = imu.windows(2).map(|w| w[1].t_s - w[0].t_s).collect();
-    if steps.is_empty() {
-        return Vec::new();
-    }
-    let mid = steps.len() / 2;
-    let median = *steps.select_nth_unstable_by(mid, f64::total_cmp).1;
-    let limit = crate::formats::validate::GAP_FACTOR * median;
+/// The gaps of an IMU log: steps longer than `GAP_FACTOR` times its median period, the
+/// criterion (and the period) of the reader's stream statistics, so the gaps listed are the
+/// ones `inspect` counts.
+pub fn find_imu_gaps(imu: &[ImuSample], median_period_s: f64) -> Vec<ImuGap> {
+    let limit = crate::formats::validate::GAP_FACTOR * median_period_s;
     imu.windows(2)
-        .filter(|w| w[1].t_s - w[0].t_s > limit)
+        .filter(|w| median_period_s > 0.0 && w[1].t_s - w[0].t_s > limit)
         .map(|w| ImuGap {
             t_s: w[0].t_s,
             duration_s: w[1].t_s - w[0].t_s,

@@ -167,7 +167,9 @@ fn render_dataset(
             .map_err(|e| ExpError::Input(format!("render-request.json: {e}")))?;
         icd_data::formats::write_atomic(&marker, format!("{text}\n").as_bytes())?;
     }
-    let (mut frames, mut subframes) = (0usize, 0.0);
+    // Frames and sub-frame instants over the sequences, and the exposure the first one's
+    // render resolved (the simulator's, when none was asked for).
+    let (mut frames, mut subframes, mut resolved_ms) = (0usize, 0.0, None);
     for seq in seqs {
         let p = dir.join(seq).join("render.json");
         let v: serde_json::Value = std::fs::read_to_string(&p)
@@ -177,18 +179,9 @@ fn render_dataset(
         let n = v["frames"].as_u64().unwrap_or(0) as usize;
         frames += n;
         subframes += v["subframes_mean"].as_f64().unwrap_or(0.0) * n as f64;
+        resolved_ms.get_or_insert(v["exposure_s"].as_f64().unwrap_or(0.0) * 1e3);
     }
-    let exposure_ms = match exposure_ms {
-        Some(e) => e,
-        None => {
-            let p = dir.join(&seqs[0]).join("render.json");
-            let v: serde_json::Value = std::fs::read_to_string(&p)
-                .ok()
-                .and_then(|t| serde_json::from_str(&t).ok())
-                .unwrap_or_default();
-            v["exposure_s"].as_f64().unwrap_or(0.0) * 1e3
-        }
-    };
+    let exposure_ms = exposure_ms.or(resolved_ms).unwrap_or(0.0);
     Ok(Rendered {
         label,
         exposure_ms,

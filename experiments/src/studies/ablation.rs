@@ -322,9 +322,9 @@ fn run_facts(inputs: &RunInputs, row: &StudyRow) -> Result<(u64, Vec<String>, bo
     for seq in &inputs.sequences {
         for protocol in Protocol::BOTH {
             match summary_facts(&blackout_request(inputs, row, seq, protocol)?, &dir)? {
-                Some((f, gt)) => {
-                    failures += f;
-                    for g in gt {
+                Some(facts) => {
+                    failures += facts.failures;
+                    for g in facts.groundtruth {
                         if !gt_used.contains(&g) {
                             gt_used.push(g);
                         }

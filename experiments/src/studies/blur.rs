@@ -8,8 +8,8 @@
 //! directory's `trajectories/`. Runs go through [`crate::runs`]; must not render.
 
 use super::{
-    StudyRow, ablation_rows, blackout_request, ensure, failed_runs_text, ground_truths, mean,
-    mean_ape,
+    StudyRow, ablation_rows, avg, blackout_request, ensure, failed_runs_text, ground_truths,
+    mean_ape, ratio,
 };
 use crate::error::Result;
 use crate::figures::{self, LogLineSeries, LogLinesFigure};
@@ -78,8 +78,7 @@ pub fn add_blur_sweep(
                 for seq in &di.sequences {
                     v.push(mean_ape(&di, &gt, &blackout_request(&di, row, seq, *p)?)?);
                 }
-                let all: Option<Vec<f64>> = v.into_iter().collect();
-                cell[k] = all.and_then(|a| mean(&a));
+                cell[k] = avg(&v);
             }
             per_row.push(cell);
         }
@@ -101,13 +100,6 @@ pub fn add_blur_sweep(
     }
     report.text(&findings(&rows, datasets, &grid));
     Ok(grid)
-}
-
-fn ratio(a: Option<f64>, b: Option<f64>) -> Option<f64> {
-    match (a, b) {
-        (Some(a), Some(b)) if b > 0.0 => Some(a / b),
-        _ => None,
-    }
 }
 
 fn blur_table(

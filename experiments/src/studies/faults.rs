@@ -8,14 +8,17 @@
 //! thirds. Owns the injection and the study's table and figure; runs go through
 //! [`crate::runs`]. Must not change the source dataset.
 
-use super::{StudyRow, ablation_rows, blackout_request, ensure, ground_truths, mean, mean_ape};
+use super::{
+    StudyRow, ablation_rows, avg, blackout_request, ensure, ground_truths, mean_ape, ratio,
+    summary_facts,
+};
 use crate::error::{ExpError, Result};
 use crate::figures::{self, LogLineSeries, LogLinesFigure};
 use crate::inputs::{Protocol, RunInputs};
 use crate::report::tables::{Cell, Column, Table};
 use crate::report::writer::Report;
 use crate::runs::Variant;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// Where in a sequence a fault starts: this fraction of its IMU span.
 pub const FAULT_AT_FRACTION: f64 = 0.4;
@@ -213,26 +216,6 @@ struct Outcome {
     per_mode: Vec<(Option<f64>, u64, Option<f64>)>,
 }
 
-/// The run summaries' failure counts and longest fault recovery of `req`s; a reported fault
-/// that was never recovered from makes the recovery infinite.
-fn summary_numbers(paths: &[PathBuf]) -> (u64, Option<f64>) {
-    let (mut failures, mut recovery) = (0u64, None::<f64>);
-    for p in paths {
-        let Some(v) = std::fs::read_to_string(p.with_extension("json"))
-            .ok()
-            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-        else {
-            continue;
-        };
-        failures += v["failures"].as_u64().unwrap_or(0);
-        for f in v["faults"].as_array().into_iter().flatten() {
-            let r = f["recovered_after_s"].as_f64().unwrap_or(f64::INFINITY);
-            recovery = Some(recovery.map_or(r, |x: f64| x.max(r)));
-        }
-    }
-    (failures, recovery)
-}
-
 /// Injects every fault into `work`, runs the modes and adds the table and the figure.
 pub fn add_fault_study(report: &mut Report, inputs: &RunInputs, work: &Path) -> Result<()> {
     let rows = fault_rows(inputs);
@@ -274,11 +257,17 @@ pub fn add_fault_study(report: &mut Report, inputs: &RunInputs, work: &Path) -> 
         let mut per_mode = Vec::new();
         for (r, row) in rows.iter().enumerate() {
             let mut apes = Vec::new();
-            let mut paths = Vec::new();
+            let (mut failures, mut recovery) = (0u64, None::<f64>);
             for (k, seq) in fi.sequences.iter().enumerate() {
                 let req = blackout_request(&fi, row, seq, Protocol::NoBlackout)?;
-                paths.push(req.trajectory_path(&fi.trajectories_dir()));
                 apes.push(mean_ape(&fi, &gt, &req)?);
+                if let Some(facts) = summary_facts(&req, &fi.trajectories_dir())? {
+                    failures += facts.failures;
+                    recovery = match (recovery, facts.longest_recovery_s) {
+                        (Some(a), Some(b)) => Some(a.max(b)),
+                        (a, b) => a.or(b),
+                    };
+                }
                 let gap = (at_abs[k], at_abs[k] + 5.0);
                 match fault {
                     Fault::None => gap_stretches[r][0].push(stretch_apes(&fi, &gt[seq], &req, gap)),
@@ -288,9 +277,7 @@ pub fn add_fault_study(report: &mut Report, inputs: &RunInputs, work: &Path) -> 
                     _ => {}
                 }
             }
-            let all: Option<Vec<f64>> = apes.into_iter().collect();
-            let (failures, recovery) = summary_numbers(&paths);
-            per_mode.push((all.and_then(|a| mean(&a)), failures, recovery));
+            per_mode.push((avg(&apes), failures, recovery));
         }
         outcomes.push(Outcome { refused, per_mode });
     }
@@ -314,9 +301,9 @@ pub fn add_fault_study(report: &mut Report, inputs: &RunInputs, work: &Path) -> 
 /// The APE before and after the 5-s gap, each stretch aligned alone, against the fault-free
 /// run over the same stretches (the issue asks for both stretches).
 fn gap_stretch_text(rows: &[StudyRow], s: &[GapStretches]) -> String {
-    let avg = |v: &[(Option<f64>, Option<f64>)], after: bool| {
-        let x: Option<Vec<f64>> = v.iter().map(|p| if after { p.1 } else { p.0 }).collect();
-        x.and_then(|x| mean(&x))
+    let side_mean = |v: &[(Option<f64>, Option<f64>)], after: bool| {
+        let x: Vec<Option<f64>> = v.iter().map(|p| if after { p.1 } else { p.0 }).collect();
+        avg(&x)
     };
     let f = |x: Option<f64>| x.map_or("—".to_string(), |v| format!("{v:.3} m"));
     let parts: Vec<String> = rows
@@ -326,10 +313,10 @@ fn gap_stretch_text(rows: &[StudyRow], s: &[GapStretches]) -> String {
             format!(
                 "{}: before the gap {} (fault-free {}), after it {} (fault-free {})",
                 row.label,
-                f(avg(gap, false)),
-                f(avg(free, false)),
-                f(avg(gap, true)),
-                f(avg(free, true))
+                f(side_mean(gap, false)),
+                f(side_mean(free, false)),
+                f(side_mean(gap, true)),
+                f(side_mean(free, true))
             )
         })
         .collect();
@@ -384,13 +371,7 @@ fn fault_table(rows: &[StudyRow], outcomes: &[Outcome], simulated: bool) -> Resu
         for (r, (ape, failures, recovery)) in o.per_mode.iter().enumerate() {
             let base = outcomes[0].per_mode[r].0;
             cells.push((*ape).into());
-            cells.push(
-                match (ape, base) {
-                    (Some(a), Some(b)) if b > 0.0 => Some(a / b),
-                    _ => None,
-                }
-                .into(),
-            );
+            cells.push(ratio(*ape, base).into());
             cells.push((*failures as f64).into());
             cells.push((*recovery).into());
         }

@@ -395,8 +395,20 @@ fn mean_ape(
     Ok(Some(r.stats.mean))
 }
 
-/// What a run's JSON summary says: estimator failures and the ground truth it read.
-fn summary_facts(req: &RunRequest, dir: &Path) -> Result<Option<(u64, Vec<String>)>> {
+/// What a run's JSON summary says.
+struct RunFacts {
+    /// The estimator's failure detections.
+    failures: u64,
+    /// The ground truth the run read at run time.
+    groundtruth: Vec<String>,
+    /// The longest time from a fault the run reported (an IMU gap, a divergence) to the
+    /// re-initialization that ended it; infinite for one never recovered from, `None`
+    /// without faults.
+    longest_recovery_s: Option<f64>,
+}
+
+/// The [`RunFacts`] of `req`'s run in `dir`, `None` when it has no summary.
+fn summary_facts(req: &RunRequest, dir: &Path) -> Result<Option<RunFacts>> {
     let p = req.trajectory_path(dir).with_extension("json");
     if !p.is_file() {
         return Ok(None);
@@ -405,7 +417,7 @@ fn summary_facts(req: &RunRequest, dir: &Path) -> Result<Option<(u64, Vec<String
     let v: serde_json::Value = serde_json::from_str(&text)
         .map_err(|e| ExpError::parse(&p, e.line(), format!("not valid JSON: {e}")))?;
     let failures = v.get("failures").and_then(|x| x.as_u64()).unwrap_or(0);
-    let gt = v
+    let groundtruth = v
         .get("groundtruth_at_run_time")
         .and_then(|x| x.as_array())
         .map(|a| {
@@ -414,7 +426,32 @@ fn summary_facts(req: &RunRequest, dir: &Path) -> Result<Option<(u64, Vec<String
                 .collect()
         })
         .unwrap_or_default();
-    Ok(Some((failures, gt)))
+    let longest_recovery_s = v
+        .get("faults")
+        .and_then(|x| x.as_array())
+        .into_iter()
+        .flatten()
+        .map(|f| f["recovered_after_s"].as_f64().unwrap_or(f64::INFINITY))
+        .reduce(f64::max);
+    Ok(Some(RunFacts {
+        failures,
+        groundtruth,
+        longest_recovery_s,
+    }))
+}
+
+/// Mean over the sequences, `None` when one is missing (a failed run).
+fn avg(v: &[Option<f64>]) -> Option<f64> {
+    let all: Option<Vec<f64>> = v.iter().copied().collect();
+    mean(&all?)
+}
+
+/// `a / b`, `None` when either is missing or `b` is not positive.
+fn ratio(a: Option<f64>, b: Option<f64>) -> Option<f64> {
+    match (a, b) {
+        (Some(a), Some(b)) if b > 0.0 => Some(a / b),
+        _ => None,
+    }
 }
 
 fn mean(v: &[f64]) -> Option<f64> {

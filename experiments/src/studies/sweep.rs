@@ -7,8 +7,8 @@
 //! [`super::sweep_rows`]).
 
 use super::{
-    SWEEP_LENGTHS_S, StudyOptions, StudyRow, ensure, failed_runs_text, ground_truths, mean,
-    mean_ape, request, sweep_rows, sweep_tag,
+    SWEEP_LENGTHS_S, StudyOptions, StudyRow, avg, ensure, failed_runs_text, ground_truths,
+    mean_ape, ratio, request, sweep_rows, sweep_tag,
 };
 use crate::error::Result;
 use crate::figures::{self, LogLineSeries, LogLinesFigure};
@@ -88,12 +88,6 @@ fn sweep_request(
     ))
 }
 
-/// Mean over the sequences, `None` when one is missing.
-fn avg(v: &[Option<f64>]) -> Option<f64> {
-    let all: Option<Vec<f64>> = v.iter().copied().collect();
-    mean(&all?)
-}
-
 /// The sweep table's columns: mode, blackout, one per sequence, mean, ratio to the baseline.
 fn sweep_table_header(inputs: &RunInputs) -> Table {
     let mut cols = vec![
@@ -144,13 +138,7 @@ fn fill_sweep_table(t: &mut Table, rows: &[StudyRow], grid: &Grid, simulated: bo
             cells.extend(grid[r][k].iter().map(|v| Cell::from(*v)));
             let m = avg(&grid[r][k]);
             cells.push(m.into());
-            cells.push(
-                match (m, avg(&grid[0][k])) {
-                    (Some(a), Some(b)) if b > 0.0 => Some(a / b),
-                    _ => None,
-                }
-                .into(),
-            );
+            cells.push(ratio(m, avg(&grid[0][k])).into());
             t.push_row(cells)?;
         }
     }

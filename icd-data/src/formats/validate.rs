@@ -223,16 +223,14 @@ impl ProblemKind {
 /// cope with it.
 pub(crate) struct FullScaleCheck {
     drop: bool,
-    dropped: usize,
-    problems: Vec<Problem>,
+    log: DropLog,
 }
 
 impl FullScaleCheck {
     pub fn new(opts: super::ReadOptions) -> Self {
         FullScaleCheck {
             drop: opts.drop_implausible_samples,
-            dropped: 0,
-            problems: Vec::new(),
+            log: DropLog::new(ProblemKind::DroppedImplausible),
         }
     }
 
@@ -259,53 +257,83 @@ impl FullScaleCheck {
                 ),
             ));
         }
-        self.dropped += 1;
-        if self.dropped <= MAX_DROPPED_LISTED {
-            self.problems.push(Problem {
-                file: file.path.clone(),
-                line: Some(line),
-                kind: ProblemKind::DroppedImplausible,
-                message: format!("dropped IMU sample: {what}"),
-            });
-        }
+        self.log
+            .record(file, line, || format!("dropped IMU sample: {what}"));
         Ok(false)
     }
 
     /// The dropped samples, with a summary line when more were dropped than listed.
-    pub fn into_problems(mut self, file: &TextFile) -> Vec<Problem> {
-        if self.dropped > MAX_DROPPED_LISTED {
-            self.problems.push(Problem {
-                file: file.path.clone(),
-                line: None,
-                kind: ProblemKind::DroppedImplausible,
-                message: format!(
-                    "{} implausible IMU samples dropped in all ({MAX_DROPPED_LISTED} listed)",
-                    self.dropped
-                ),
-            });
-        }
-        self.problems
+    pub fn into_problems(self, file: &TextFile) -> Vec<Problem> {
+        self.log.into_problems(file, |n| {
+            format!("{n} implausible IMU samples dropped in all ({MAX_DROPPED_LISTED} listed)")
+        })
     }
 }
 
 /// At most this many dropped samples are listed one by one per file; the rest are summarised.
 const MAX_DROPPED_LISTED: usize = 50;
 
+/// What a repair dropped from one file: one problem of `kind` per sample up to
+/// [`MAX_DROPPED_LISTED`], then a summary of the count.
+struct DropLog {
+    kind: ProblemKind,
+    dropped: usize,
+    problems: Vec<Problem>,
+}
+
+impl DropLog {
+    fn new(kind: ProblemKind) -> Self {
+        DropLog {
+            kind,
+            dropped: 0,
+            problems: Vec::new(),
+        }
+    }
+
+    /// Counts one dropped sample at `line`; `message` is asked for only while it is listed.
+    fn record(&mut self, file: &TextFile, line: usize, message: impl FnOnce() -> String) {
+        self.dropped += 1;
+        if self.dropped <= MAX_DROPPED_LISTED {
+            self.problems.push(Problem {
+                file: file.path.clone(),
+                line: Some(line),
+                kind: self.kind,
+                message: message(),
+            });
+        }
+    }
+
+    /// The listed samples, then `summary(count)` when more were dropped than listed.
+    fn into_problems(
+        mut self,
+        file: &TextFile,
+        summary: impl FnOnce(usize) -> String,
+    ) -> Vec<Problem> {
+        if self.dropped > MAX_DROPPED_LISTED {
+            self.problems.push(Problem {
+                file: file.path.clone(),
+                line: None,
+                kind: self.kind,
+                message: summary(self.dropped),
+            });
+        }
+        self.problems
+    }
+}
+
 /// Strictly increasing timestamps for one file: an error at the first violation, or with
 /// [`super::ReadOptions::drop_nonincreasing_samples`] the offending sample is dropped and
 /// reported (its line, its time and the kept sample it does not follow).
 pub(crate) struct SampleOrder {
     drop: bool,
-    dropped: usize,
-    problems: Vec<Problem>,
+    log: DropLog,
 }
 
 impl SampleOrder {
     pub fn new(opts: super::ReadOptions) -> Self {
         SampleOrder {
             drop: opts.drop_nonincreasing_samples,
-            dropped: 0,
-            problems: Vec::new(),
+            log: DropLog::new(ProblemKind::DroppedSample),
         }
     }
 
@@ -333,39 +361,24 @@ impl SampleOrder {
             }),
             Err(e) if !self.drop => Err(e),
             Err(_) => {
-                self.dropped += 1;
-                if self.dropped <= MAX_DROPPED_LISTED {
+                self.log.record(file, line, || {
                     let (p, pl) = prev.expect("only a later sample can fail the order");
                     let what = if t_s == p {
                         "repeats the timestamp"
                     } else {
                         "goes back from the timestamp"
                     };
-                    self.problems.push(Problem {
-                        file: file.path.clone(),
-                        line: Some(line),
-                        kind: ProblemKind::DroppedSample,
-                        message: format!(
-                            "dropped sample at t = {t_s} s: {what} {p} s of line {pl}"
-                        ),
-                    });
-                }
+                    format!("dropped sample at t = {t_s} s: {what} {p} s of line {pl}")
+                });
                 Ok(false)
             }
         }
     }
 
     /// The problems: one per dropped sample (up to a limit), then a summary.
-    pub fn into_problems(mut self, file: &TextFile) -> Vec<Problem> {
-        if self.dropped > MAX_DROPPED_LISTED {
-            self.problems.push(Problem {
-                file: file.path.clone(),
-                line: None,
-                kind: ProblemKind::DroppedSample,
-                message: format!("{} samples dropped in all", self.dropped),
-            });
-        }
-        self.problems
+    pub fn into_problems(self, file: &TextFile) -> Vec<Problem> {
+        self.log
+            .into_problems(file, |n| format!("{n} samples dropped in all"))
     }
 }
 

@@ -34,6 +34,17 @@ pub(super) enum Step {
     End,
 }
 
+/// A fault waiting for the re-initialization it forced.
+#[derive(Debug, Clone, Copy)]
+struct Untrusted {
+    /// Index into `WindowRun::faults`.
+    fault: usize,
+    /// When recovery becomes possible (an IMU gap's end, else the fault itself) \[s, log clock\].
+    recover_from_s: f64,
+    /// The estimator integrated across an IMU gap: its newest state is no gauge.
+    across_gap: bool,
+}
+
 /// The run's state between frames.
 pub(super) struct WindowRun {
     /// Time of the window's first state.
@@ -64,8 +75,8 @@ pub(super) struct WindowRun {
     last_t: f64,
     faults: Vec<RunFault>,
     /// Set by a fault until the re-initialization it forced is accepted: the estimate is not
-    /// written meanwhile. The index into `faults`.
-    untrusted: Option<usize>,
+    /// written meanwhile.
+    untrusted: Option<Untrusted>,
     frames_without_imu: usize,
     frames_withheld: usize,
     /// IMU samples dropped as saturated before the run.
@@ -130,15 +141,26 @@ impl WindowRun {
             .map(|&(a, b)| (a, b, t < b))
     }
 
-    /// Records a fault and withholds the estimate until the re-initialization it forces.
-    fn fault(&mut self, run: &RunContext<'_>, kind: &'static str, t: f64, detail: String) {
+    /// Records a fault that started at `t` and withholds the estimate until the
+    /// re-initialization it forces; recovery is counted from `recover_from_s`.
+    fn fault(
+        &mut self,
+        run: &RunContext<'_>,
+        kind: &'static str,
+        (t, recover_from_s): (f64, f64),
+        detail: String,
+    ) {
         self.faults.push(RunFault {
             kind,
             t_s: t - run.timeline.t_start,
             detail,
             recovered_after_s: None,
         });
-        self.untrusted = Some(self.faults.len() - 1);
+        self.untrusted = Some(Untrusted {
+            fault: self.faults.len() - 1,
+            recover_from_s,
+            across_gap: kind == "imu_gap",
+        });
     }
 
     /// Processes one camera frame: its IMU interval, its NN measurement, the window update,
@@ -168,10 +190,11 @@ impl WindowRun {
                 self.frames_without_imu += 1;
                 return Ok(Step::Skipped);
             }
+            // Counted from the gap's end: the first moment recovery is possible.
             self.fault(
                 run,
                 "imu_gap",
-                a,
+                (a, b),
                 format!(
                     "no IMU samples for {:.3} s (over {} s): frames inside skipped, window re-initialized from the frames after it",
                     b - a,
@@ -205,7 +228,7 @@ impl WindowRun {
             self.fault(
                 run,
                 "divergence",
-                t,
+                (t, t),
                 format!(
                     "the estimate is {distance:.3e} m from the first one (bound {} m): not written, window re-initialized",
                     run.cfg.divergence_bound_m
@@ -359,9 +382,7 @@ impl WindowRun {
             // After a fault the newest estimate may be the broken one (it integrated across an
             // IMU gap, or left the bound): the gauge then comes from the last pose written.
             let bound = run.cfg.divergence_bound_m;
-            let broken = self
-                .untrusted
-                .is_some_and(|k| self.faults[k].kind == "imu_gap")
+            let broken = self.untrusted.is_some_and(|u| u.across_gap)
                 || !((newest.p - self.trajectory[0].position_m).norm() <= bound);
             let anchor = match self.trajectory.last() {
                 Some(p) if broken => FrameState {
@@ -379,18 +400,8 @@ impl WindowRun {
             est.initialize_with_prior(state, &vi.last, sigma, *tilt)?;
             self.reinitialized_at_s.push(t);
             self.nn_resume_at = self.processed + 1 + run.cfg.procrustes_frames;
-            if let Some(k) = self.untrusted.take() {
-                let fault = &mut self.faults[k];
-                let from = match fault.kind {
-                    // Counted from the gap's end: the first moment recovery is possible.
-                    "imu_gap" => self
-                        .imu_gaps
-                        .iter()
-                        .find(|(a, _)| (a - run.timeline.t_start - fault.t_s).abs() < 1e-9)
-                        .map_or(fault.t_s, |(_, b)| b - run.timeline.t_start),
-                    _ => fault.t_s,
-                };
-                fault.recovered_after_s = Some(t - run.timeline.t_start - from);
+            if let Some(u) = self.untrusted.take() {
+                self.faults[u.fault].recovered_after_s = Some(t - u.recover_from_s);
             }
         }
         Ok(())

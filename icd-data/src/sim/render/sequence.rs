@@ -134,12 +134,7 @@ pub fn sim_facts(dir: &Path) -> Result<SimFacts> {
             message: "has no sim.json: not a simulated sequence; refusing to render into it".into(),
         });
     }
-    let text = std::fs::read_to_string(&path).map_err(|e| DataError::io(&path, e))?;
-    let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| DataError::Parse {
-        path: path.clone(),
-        line: e.line(),
-        message: format!("not valid JSON: {e}"),
-    })?;
+    let v: serde_json::Value = crate::formats::read_json(&path, "not valid JSON")?;
     if v.get("simulated") != Some(&serde_json::Value::Bool(true)) {
         return Err(DataError::Layout {
             path,
@@ -224,12 +219,7 @@ pub fn read_render_config(dir: &Path) -> Result<Option<RenderConfig>> {
     if !path.is_file() {
         return Ok(None);
     }
-    let text = std::fs::read_to_string(&path).map_err(|e| DataError::io(&path, e))?;
-    let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| DataError::Parse {
-        path: path.clone(),
-        line: e.line(),
-        message: format!("not valid JSON: {e}"),
-    })?;
+    let v: serde_json::Value = crate::formats::read_json(&path, "not valid JSON")?;
     let config = v.get("config").cloned().ok_or_else(|| DataError::Layout {
         path: path.clone(),
         message: "has no \"config\"".into(),
