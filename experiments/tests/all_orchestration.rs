@@ -127,10 +127,19 @@ fn all_trains_runs_the_estimator_and_reports_its_settings() {
     );
     assert!(!readme.contains("## Not produced"), "{readme}");
 
-    // Four runs, each with its settings recorded next to the trajectory.
+    // Eight runs, each with its settings recorded next to the trajectory: the report's
+    // baseline and ICD run, and the paper's recipe with its Kalibr-noise baseline, each
+    // without and with the blackout (no body weights: no working version, and the tables
+    // say how to make it).
     let runs = read_json(&out.join("tables/estimator_runs.json"));
     let rows = runs["rows"].as_array().unwrap();
-    assert_eq!(rows.len(), 4);
+    assert_eq!(rows.len(), 8);
+    let t2 = std::fs::read_to_string(out.join("tables/table2.md")).unwrap();
+    assert!(
+        t2.contains("the paper's recipe: paper factor + paper network, raw σ, Kalibr IMU noise"),
+        "{t2}"
+    );
+    assert!(t2.contains("The working version (displacement factor + body network, calibrated σ) is not in this table: no `--body-weights`"), "{t2}");
     assert!(rows.iter().all(|r| r[3] == "ran"), "{rows:?}");
     let traj = out.join("trajectories");
     let summary = read_json(&traj.join("indoor_forward_9.icd.blackout.json"));
@@ -154,7 +163,12 @@ fn all_trains_runs_the_estimator_and_reports_its_settings() {
         .as_array()
         .unwrap()
         .iter()
-        .find(|r| r[0] == "ind_frw_9" && r[1] == "ours")
+        .find(|r| {
+            r[0] == "ind_frw_9"
+                && r[1]
+                    .as_str()
+                    .is_some_and(|m| m.starts_with("this report's run"))
+        })
         .unwrap()
         .clone();
     for (mode, col) in [("baseline", 3), ("icd", 5)] {
@@ -308,15 +322,15 @@ fn ablation_and_sweep_cells_are_the_ape_of_their_runs() {
         "oracle-0.3-full-rotation",
     ];
     assert_eq!(rows.len(), tags.len());
-    // Columns: 8 = Table II mean APE, 9 = its improvement, 10 = its worst ratio, 11 = Table
-    // III mean APE, 15 = ground truth. The Kalibr rows are compared with the Kalibr baseline.
+    // Columns: 8 = Table II mean APE, 9 = its improvement, 10 / 11 = its mean / worst ratio
+    // (equal on one sequence), 12 = Table III mean APE, 17 = ground truth. The Kalibr rows are compared with the Kalibr baseline.
     let base = mean_ape("indoor_forward_9.baseline.tum");
     let base_kalibr = mean_ape("indoor_forward_9.baseline-kalibr.tum");
     for (row, tag) in rows.iter().zip(tags) {
         let normal = mean_ape(&format!("indoor_forward_9.{tag}.tum"));
         close(&row[8], normal, tag);
         close(
-            &row[11],
+            &row[12],
             mean_ape(&format!("indoor_forward_9.{tag}.blackout.tum")),
             tag,
         );
@@ -328,11 +342,12 @@ fn ablation_and_sweep_cells_are_the_ape_of_their_runs() {
             };
             close(&row[9], 100.0 * (b - normal) / b, tag);
             close(&row[10], normal / b, tag);
+            close(&row[11], normal / b, tag);
         }
         // Every run here starts from the ground truth (`--init-from-groundtruth`); beyond
         // that only the world-frame paper network and oracle (Procrustes) and the oracles
         // read it.
-        let gt_used = row[15].as_str().unwrap();
+        let gt_used = row[17].as_str().unwrap();
         assert!(
             gt_used.contains("--init-from-groundtruth"),
             "{tag}: {gt_used}"
@@ -353,7 +368,12 @@ fn ablation_and_sweep_cells_are_the_ape_of_their_runs() {
         .as_array()
         .unwrap()
         .iter()
-        .find(|r| r[0] == "ind_frw_9" && r[1] == "ours")
+        .find(|r| {
+            r[0] == "ind_frw_9"
+                && r[1]
+                    .as_str()
+                    .is_some_and(|m| m.starts_with("this report's run"))
+        })
         .unwrap()
         .clone();
     close(&ours[3], rows[0][8].as_f64().unwrap(), "Table II baseline");

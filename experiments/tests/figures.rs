@@ -115,6 +115,7 @@ fn renders_every_figure_type() {
         ground_truth: &ref_tr,
         estimates: vec![(&base, BASELINE_COLOR), (&icd, ICD_COLOR)],
         blackout_s: None,
+        nn_active_end_s: Some(10.0),
         simulated: true,
     };
     plot_trajectories(&p, &fig).unwrap();

@@ -100,9 +100,17 @@ fn all_writes_tables_with_evo_numbers_and_lists_what_is_missing() {
         serde_json::from_str(&std::fs::read_to_string(out.join("tables/table2.json")).unwrap())
             .unwrap();
     let rows = t2["rows"].as_array().unwrap();
+    // Methods by the start of their cell: the report's own run, the paper's published row.
+    let method = |src: &str| match src {
+        "ours" => "this report's run",
+        _ => experiments::report::tables::PAPER_PUBLISHED,
+    };
+    let is = |r: &Value, seq: &str, src: &str| {
+        r[0] == seq && r[1].as_str().is_some_and(|m| m.starts_with(method(src)))
+    };
     let find = |seq: &str, src: &str| {
         rows.iter()
-            .find(|r| r[0] == seq && r[1] == src)
+            .find(|r| is(r, seq, src))
             .unwrap_or_else(|| panic!("{seq}/{src}"))
     };
     for (seq, run_id) in [("ind_frw_6", "rates_a"), ("ind_frw_3", "sim3_a")] {
@@ -120,10 +128,10 @@ fn all_writes_tables_with_evo_numbers_and_lists_what_is_missing() {
     }
     // Paper rows sit beside ours; a paper-only row for the sequence we did not evaluate.
     assert_eq!(find("ind_frw_9", "paper")[3].as_f64().unwrap(), 5.35);
-    assert!(!rows.iter().any(|r| r[0] == "ind_frw_9" && r[1] == "ours"));
+    assert!(!rows.iter().any(|r| is(r, "ind_frw_9", "ours")));
     assert!(t2["title"].as_str().unwrap().contains("SIMULATED DATA"));
     let csv = std::fs::read_to_string(out.join("tables/table2.csv")).unwrap();
-    assert!(csv.starts_with("sequence,source,baseline_max_m,"));
+    assert!(csv.starts_with("sequence,method,baseline_max_m,"));
     assert!(out.join("tables/table3.md").is_file());
 
     for f in [

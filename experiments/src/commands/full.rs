@@ -385,6 +385,13 @@ fn add_runtimes(
         total_s.into(),
         total_cpu_s.into(),
     ])?;
+    if let Some((n, secs)) = runs_cost_s(&inputs.trajectories_dir()) {
+        rt.push_row(vec![
+            format!("the {n} estimator runs of this report when they were made (sum of their summaries' wall_with_loading_s, one core each; not in the total)").as_str().into(),
+            secs.into(),
+            None.into(),
+        ])?;
+    }
     if let Some((secs, _)) = &inputs.training {
         rt.push_row(vec![
             "training (--train; not in the total)".into(),
@@ -402,6 +409,31 @@ fn add_runtimes(
     report.add_table(&rt).map(|_| ())
 }
 
+/// How many run summaries `dir` holds and the sum of their `wall_with_loading_s` [s]: what
+/// the report's numbers cost when the runs were made (a report that re-uses every run takes
+/// seconds itself). `None` without summaries.
+fn runs_cost_s(dir: &std::path::Path) -> Option<(usize, f64)> {
+    let mut n = 0;
+    let mut total = 0.0;
+    for e in std::fs::read_dir(dir).ok()?.flatten() {
+        let p = e.path();
+        if p.extension().is_none_or(|x| x != "json") {
+            continue;
+        }
+        let Ok(text) = std::fs::read_to_string(&p) else {
+            continue;
+        };
+        let Ok(v) = serde_json::from_str::<serde_json::Value>(&text) else {
+            continue;
+        };
+        if let Some(w) = v["wall_with_loading_s"].as_f64() {
+            n += 1;
+            total += w;
+        }
+    }
+    (n > 0).then_some((n, total))
+}
+
 /// The preamble: the commands that regenerate the report from a fresh clone, its runtime and
 /// the estimator's initialization.
 fn set_preamble(
@@ -416,7 +448,7 @@ fn set_preamble(
     let args = command.strip_prefix("experiments ").unwrap_or(command);
     report.set_preamble(&format!(
         "Regenerate from a fresh clone (simulate the dataset, train the weights, run every experiment):\n\n{}\n\n\
-         `experiments {}` took **{:.0} s** wall clock and {} CPU time here (training excluded; {} logical CPUs, load average {} at the start); \
+         `experiments {}` took **{:.0} s** wall clock and {} CPU time here (training excluded; {} logical CPUs, load average {} at the start){}; \
          details under [Runtimes](#runtimes). Estimator initialization: **{}**.",
         context::regeneration_commands(
             &inputs.data,
@@ -437,6 +469,9 @@ fn set_preamble(
         total_cpu_s.map_or("unknown".into(), |c| format!("{c:.0} s")),
         cpus(),
         load_at_start.unwrap_or("unknown"),
+        runs_cost_s(&inputs.trajectories_dir()).map_or(String::new(), |(n, secs)| format!(
+            "; the {n} estimator runs whose trajectories it reads cost **{secs:.0} s** of one core when they were made (re-used runs are not run again)"
+        )),
         match info.gt_init {
             Some(true) => "from ground truth",
             Some(false) => "without ground truth",

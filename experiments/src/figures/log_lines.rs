@@ -8,7 +8,7 @@ use plotters::style::text_anchor::{HPos, Pos, VPos};
 use std::path::Path;
 
 /// One series of [`plot_log_lines`].
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub struct LogLineSeries {
     pub name: String,
     /// `(x, y)`, `y > 0`; non-finite or non-positive y are left out (a missing run).
@@ -17,6 +17,9 @@ pub struct LogLineSeries {
     pub connect: bool,
     /// Dashed (a reference such as the baseline).
     pub dashed: bool,
+    /// Per member (a sequence, in [`LogLinesFigure::member_names`] order) its own points,
+    /// drawn as small hollow markers in the series' colour; empty = none.
+    pub members: Vec<Vec<(f64, f64)>>,
 }
 
 /// Inputs of [`plot_log_lines`].
@@ -29,28 +32,11 @@ pub struct LogLinesFigure<'a> {
     /// Tick labels of a categorical x axis (x = 0, 1, …); `None` = numeric x.
     pub x_categories: Option<&'a [String]>,
     pub series: &'a [LogLineSeries],
+    /// Names of the members of [`LogLineSeries::members`] (marker shapes in the legend).
+    pub member_names: &'a [String],
+    /// Write each point's value beside it.
+    pub value_labels: bool,
     pub simulated: bool,
-}
-
-/// The 1–2–3–5 values inside `range` (0.1, 0.2, 0.3, 0.5, 1, 2, …): labels a log axis can
-/// carry readably at any span, where plotters labels only the decades.
-fn one_two_five(range: &std::ops::Range<f64>) -> Vec<f64> {
-    let (lo, hi) = (range.start.min(range.end), range.start.max(range.end));
-    if !(lo > 0.0 && hi.is_finite()) {
-        return Vec::new();
-    }
-    let mut out = Vec::new();
-    let mut decade = 10f64.powi(lo.log10().floor() as i32);
-    while decade <= hi {
-        for m in [1.0, 2.0, 3.0, 5.0] {
-            let v = m * decade;
-            if v >= lo && v <= hi {
-                out.push(v);
-            }
-        }
-        decade *= 10.0;
-    }
-    out
 }
 
 /// Values on a log-scale y axis, one colour per series, each point marked.
@@ -62,7 +48,16 @@ pub fn plot_log_lines(path: &Path, fig: &LogLinesFigure) -> Result<()> {
             .filter(|(x, y)| x.is_finite() && y.is_finite() && *y > 0.0)
             .collect()
     };
-    let all: Vec<(f64, f64)> = fig.series.iter().flat_map(pts).collect();
+    let positive = |p: &(f64, f64)| p.0.is_finite() && p.1.is_finite() && p.1 > 0.0;
+    let all: Vec<(f64, f64)> = fig
+        .series
+        .iter()
+        .flat_map(|s| {
+            pts(s)
+                .into_iter()
+                .chain(s.members.iter().flatten().copied().filter(positive))
+        })
+        .collect();
     if all.is_empty() {
         return Err(ExpError::Input(format!(
             "{}: no positive finite value to plot",
@@ -91,6 +86,13 @@ pub fn plot_log_lines(path: &Path, fig: &LogLinesFigure) -> Result<()> {
             (s.name.clone(), sw)
         })
         .collect();
+    let mut legend = legend;
+    legend.extend(
+        fig.member_names
+            .iter()
+            .enumerate()
+            .map(|(k, m)| (m.clone(), Swatch::Marker(k))),
+    );
     render(path, (1600, 1000), |root| {
         let body = header(root, fig.title, fig.simulated, fig.subtitle, &legend)?;
         let mut c = ChartBuilder::on(&body)
@@ -167,6 +169,24 @@ pub fn plot_log_lines(path: &Path, fig: &LogLinesFigure) -> Result<()> {
                     c.draw_series(LineSeries::new(p.clone(), col.stroke_width(3)))?;
                 }
             }
+            for (j, member) in s.members.iter().enumerate() {
+                for q in member.iter().filter(|q| positive(q)) {
+                    draw_member_marker(root, c.backend_coord(q), j, col)?;
+                }
+            }
+            if fig.value_labels {
+                let style = TextStyle::from((FONT, TICK_PX).into_font())
+                    .color(&col)
+                    .pos(Pos::new(HPos::Left, VPos::Center));
+                for q in &p {
+                    let (px, py) = c.backend_coord(q);
+                    root.draw(&Text::new(
+                        log_value_label(q.1),
+                        (px + 10, py - 14),
+                        style.clone(),
+                    ))?;
+                }
+            }
             c.draw_series(p.into_iter().map(|q| Circle::new(q, 7, col.filled())))?;
         }
         Ok(())
@@ -187,12 +207,14 @@ mod tests {
                 points: vec![(0.0, 0.2), (4.0, 1.5), (16.0, f64::NAN)],
                 connect: true,
                 dashed: false,
+                members: Vec::new(),
             },
             LogLineSeries {
                 name: "b".into(),
                 points: vec![(0.0, 0.3), (4.0, 0.0)],
                 connect: true,
                 dashed: true,
+                members: Vec::new(),
             },
         ];
         let fig = LogLinesFigure {
@@ -202,6 +224,8 @@ mod tests {
             y_desc: "y [m]",
             x_categories: None,
             series: &series,
+            member_names: &[],
+            value_labels: false,
             simulated: true,
         };
         plot_log_lines(&dir.join("n.png"), &fig).unwrap();
@@ -217,6 +241,7 @@ mod tests {
             points: vec![(0.0, -1.0)],
             connect: false,
             dashed: false,
+            members: Vec::new(),
         }];
         let fig = LogLinesFigure {
             series: &empty,

@@ -28,6 +28,7 @@
 
 mod calibration;
 mod log_lines;
+mod log_rows;
 mod toolkit;
 mod tracks;
 mod training;
@@ -36,7 +37,8 @@ mod xyz_bands;
 
 pub use calibration::plot_calibration;
 pub use log_lines::{LogLineSeries, LogLinesFigure, plot_log_lines};
-pub use toolkit::{BASELINE_COLOR, GT_COLOR, ICD_COLOR, PRED_COLOR};
+pub use log_rows::{LogRowsFigure, LogRowsSeries, RowValues, plot_log_rows};
+pub use toolkit::{BASELINE_COLOR, GT_COLOR, ICD_COLOR, METHOD_COLORS, PRED_COLOR};
 pub use tracks::{TrackPoint, TracksFigure, plot_frame_tracks};
 pub use training::{TrainingCurvesOptions, TrainingMetrics, plot_training_curves};
 pub use trajectories::{NamedTrajectory, TrajectoryFigure, plot_trajectories};

@@ -34,6 +34,14 @@ pub const GT_COLOR: RGBColor = RGBColor(31, 119, 180);
 pub const PRED_COLOR: RGBColor = RGBColor(214, 39, 40);
 pub const BASELINE_COLOR: RGBColor = RGBColor(255, 127, 14);
 pub const ICD_COLOR: RGBColor = RGBColor(44, 160, 44);
+/// Colours of the compared methods of Figs. 4/5 after the baseline (the report's run, the
+/// paper's recipe, the working version, …).
+pub const METHOD_COLORS: [RGBColor; 4] = [
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(31, 119, 180),
+    RGBColor(148, 103, 189),
+];
 pub(super) const AXIS_COLORS: [RGBColor; 3] = [
     RGBColor(31, 119, 180),
     RGBColor(44, 160, 44),
@@ -118,6 +126,76 @@ pub(super) enum Swatch {
     Line(RGBColor),
     Dashed(RGBColor),
     Band(RGBColor, f64),
+    /// A hollow member marker of [`draw_member_marker`] (shape index), in grey.
+    Marker(usize),
+}
+
+/// A small hollow marker of member `shape` (circle, triangle, square, diamond, …) at pixel
+/// `at`: the per-sequence points beside a mean.
+pub(super) fn draw_member_marker(
+    area: &Area,
+    at: (i32, i32),
+    shape: usize,
+    color: RGBColor,
+) -> DrawResult {
+    let style = color.stroke_width(2);
+    let (x, y) = at;
+    let r = 7;
+    match shape % 4 {
+        0 => area.draw(&Circle::new(at, r, style))?,
+        1 => area.draw(&PathElement::new(
+            vec![
+                (x, y - r),
+                (x + r, y + r - 2),
+                (x - r, y + r - 2),
+                (x, y - r),
+            ],
+            style,
+        ))?,
+        2 => area.draw(&Rectangle::new(
+            [(x - r + 1, y - r + 1), (x + r - 1, y + r - 1)],
+            style,
+        ))?,
+        _ => area.draw(&PathElement::new(
+            vec![(x, y - r), (x + r, y), (x, y + r), (x - r, y), (x, y - r)],
+            style,
+        ))?,
+    }
+    Ok(())
+}
+
+/// The 1–2–3–5 values inside `range` (0.1, 0.2, 0.3, 0.5, 1, 2, …): labels a log axis can
+/// carry readably at any span, where plotters labels only the decades.
+pub(super) fn one_two_five(range: &std::ops::Range<f64>) -> Vec<f64> {
+    let (lo, hi) = (range.start.min(range.end), range.start.max(range.end));
+    if !(lo > 0.0 && hi.is_finite()) {
+        return Vec::new();
+    }
+    let mut out = Vec::new();
+    let mut decade = 10f64.powi(lo.log10().floor() as i32);
+    while decade <= hi {
+        for m in [1.0, 2.0, 3.0, 5.0] {
+            let v = m * decade;
+            if v >= lo && v <= hi {
+                out.push(v);
+            }
+        }
+        decade *= 10.0;
+    }
+    out
+}
+
+/// Formats a value of a log axis or its label: two significant digits below 10.
+pub(super) fn log_value_label(v: f64) -> String {
+    if v >= 10.0 {
+        format!("{v:.0}")
+    } else if v >= 1.0 {
+        format!("{v:.1}")
+    } else if v >= 0.01 {
+        format!("{v:.2}")
+    } else {
+        format!("{v:.1e}")
+    }
 }
 
 /// Title (bold, centred), an optional red "SIMULATED DATA" line, an optional grey subtitle
@@ -211,6 +289,9 @@ pub(super) fn header<'b>(
                         [(x, yc - 9), (x + swatch_w, yc + 9)],
                         c.mix(alpha).filled(),
                     ))?;
+                }
+                Swatch::Marker(shape) => {
+                    draw_member_marker(&top, (x + swatch_w / 2, yc), shape, RGBColor(60, 60, 60))?;
                 }
             }
             let style = font.pos(Pos::new(HPos::Left, VPos::Center));

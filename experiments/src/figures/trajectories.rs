@@ -1,6 +1,9 @@
 //! Figs. 4 and 5: top view (x–y, equal aspect) of ground truth and estimates beside the
 //! per-axis positions over time; with a blackout, the interval is shaded in the time panels
-//! and each estimate's blackout stretch traced in grey under it in the top view.
+//! and each estimate's blackout stretch traced in grey under it in the top view. The view is
+//! the ground truth's (with a margin): a diverged estimate is clipped at the frame instead of
+//! squashing the flight. Ground truth is drawn last so good estimates do not hide it; the end
+//! of the stretch with network factors and each estimate's first pose are marked.
 //!
 //! Drawing only (inputs checked; the alignment is the caller's).
 
@@ -39,6 +42,8 @@ pub struct TrajectoryFigure<'a> {
     pub estimates: Vec<(&'a NamedTrajectory, RGBColor)>,
     /// Camera blackout interval [s] on the trajectories' clock, if any.
     pub blackout_s: Option<(f64, f64)>,
+    /// End of the stretch with network factors [s] on the trajectories' clock, if any.
+    pub nn_active_end_s: Option<f64>,
     pub simulated: bool,
 }
 
@@ -93,11 +98,25 @@ fn legend(fig: &TrajectoryFigure) -> Vec<(String, Swatch)> {
         fig.ground_truth.name.clone(),
         Swatch::Dashed(RGBColor(0, 0, 0)),
     )];
-    legend.extend(
-        fig.estimates
+    let views = [view(fig, 0), view(fig, 1), view(fig, 2)];
+    legend.extend(fig.estimates.iter().map(|(t, c)| {
+        let leaves = t
+            .positions
             .iter()
-            .map(|(t, c)| (t.name.clone(), Swatch::Line(*c))),
-    );
+            .any(|p| (0..3).any(|k| !views[k].contains(&p[k])));
+        let name = if leaves {
+            format!("{} (leaves the view)", t.name)
+        } else {
+            t.name.clone()
+        };
+        (name, Swatch::Line(*c))
+    }));
+    if fig.nn_active_end_s.is_some() {
+        legend.push((
+            "end of the network factors".into(),
+            Swatch::Dashed(RGBColor(90, 90, 90)),
+        ));
+    }
     if let Some((a, b)) = fig.blackout_s {
         legend.push((
             format!("camera blackout {a:.1}–{b:.1} s"),
@@ -119,16 +138,8 @@ fn draw_top_view(
     // (area minus label areas and margins, as set in `chart`).
     let plot_w = (left.dim_in_pixel().0 as f64 - Y_LABEL_AREA as f64 - 40.0).max(1.0);
     let plot_h = (bh as f64 - 70.0 - 24.0 - 40.0).max(1.0);
-    let xr = padded(
-        all.iter().flat_map(|t| t.positions.iter().map(|p| p.x)),
-        0.5,
-    )
-    .expect("non-empty");
-    let yr = padded(
-        all.iter().flat_map(|t| t.positions.iter().map(|p| p.y)),
-        0.5,
-    )
-    .expect("non-empty");
+    let _ = all;
+    let (xr, yr) = (view(fig, 0), view(fig, 1));
     let (dx, dy) = (xr.end - xr.start, yr.end - yr.start);
     let (xr, yr) = if dx / dy > plot_w / plot_h {
         let half = dx * plot_h / plot_w / 2.0;
@@ -141,8 +152,8 @@ fn draw_top_view(
     };
     let mut top = chart(
         left,
-        xr,
-        yr,
+        xr.clone(),
+        yr.clone(),
         Some("x [m]"),
         "y [m]",
         Some("top view (x–y)"),
@@ -169,6 +180,15 @@ fn draw_top_view(
             }
         }
     }
+    let inside = |p: &Vector3<f64>| xr.contains(&p.x) && yr.contains(&p.y);
+    for (t, c) in &fig.estimates {
+        for piece in inside_runs(&t.positions, inside) {
+            top.draw_series(LineSeries::new(
+                piece.iter().map(|p| (p.x, p.y)),
+                c.stroke_width(2),
+            ))?;
+        }
+    }
     let gt: Vec<(f64, f64)> = fig
         .ground_truth
         .positions
@@ -176,24 +196,107 @@ fn draw_top_view(
         .map(|p| (p.x, p.y))
         .collect();
     draw_dashed(&mut top, &gt, BLACK)?;
-    for (t, c) in &fig.estimates {
-        top.draw_series(LineSeries::new(
-            t.positions.iter().map(|p| (p.x, p.y)),
-            c.stroke_width(2),
-        ))?;
-    }
-    // Start marker of the ground truth, so the direction of travel is readable.
+    draw_top_markers(&mut top, fig, &inside)
+}
+
+/// The ground truth's start, each estimate's first pose (in its colour, the earliest
+/// labelled with its time), and the ground-truth position where the network factors end.
+fn draw_top_markers(
+    top: &mut Chart,
+    fig: &TrajectoryFigure,
+    inside: &dyn Fn(&Vector3<f64>) -> bool,
+) -> DrawResult {
     if let Some(p0) = fig.ground_truth.positions.first() {
-        let marker = EmptyElement::at((p0.x, p0.y))
-            + Circle::new((0, 0), 7, BLACK.filled())
-            + Text::new(
-                "start",
-                (10, -28),
-                TextStyle::from((FONT, TICK_PX).into_font()).color(&BLACK),
-            );
+        let marker = EmptyElement::at((p0.x, p0.y)) + Circle::new((0, 0), 7, BLACK.filled());
         top.draw_series(std::iter::once(marker))?;
+        draw_label(top, (p0.x, p0.y), "start (ground truth)", 10)?;
+    }
+    let earliest = fig
+        .estimates
+        .iter()
+        .filter_map(|(t, _)| t.t_s.first().copied())
+        .reduce(f64::min);
+    let mut labelled = false;
+    for (t, c) in &fig.estimates {
+        let (Some(p), Some(&t0)) = (t.positions.first(), t.t_s.first()) else {
+            continue;
+        };
+        if !inside(p) {
+            continue;
+        }
+        let marker = EmptyElement::at((p.x, p.y))
+            + Circle::new((0, 0), 7, c.filled())
+            + Circle::new((0, 0), 7, BLACK.stroke_width(1));
+        top.draw_series(std::iter::once(marker))?;
+        if !labelled && Some(t0) == earliest {
+            labelled = true;
+            draw_label(top, (p.x, p.y), &format!("first estimate ({t0:.1} s)"), -40)?;
+        }
+    }
+    if let Some(te) = fig.nn_active_end_s {
+        let gt = fig.ground_truth;
+        let i = gt.t_s.partition_point(|&t| t < te).min(gt.t_s.len() - 1);
+        let p = gt.positions[i];
+        let marker = EmptyElement::at((p.x, p.y)) + TriangleMarker::new((0, 0), 9, BLACK.filled());
+        top.draw_series(std::iter::once(marker))?;
+        draw_label(
+            top,
+            (p.x, p.y),
+            &format!("network factors end ({te:.1} s)"),
+            14,
+        )?;
     }
     Ok(())
+}
+
+/// `text` beside the data point `at`, `dy` pixels below it, on a white box so crossing
+/// traces do not make it unreadable.
+fn draw_label(top: &mut Chart, at: (f64, f64), text: &str, dy: i32) -> DrawResult {
+    let w = (text.chars().count() as f64 * 0.58 * TICK_PX as f64) as i32 + 8;
+    let h = TICK_PX as i32 + 6;
+    let element = EmptyElement::at(at)
+        + Rectangle::new(
+            [(10, dy - 3), (10 + w, dy + h - 3)],
+            WHITE.mix(0.85).filled(),
+        )
+        + Text::new(
+            text.to_string(),
+            (14, dy),
+            TextStyle::from((FONT, TICK_PX).into_font()).color(&BLACK),
+        );
+    top.draw_series(std::iter::once(element))?;
+    Ok(())
+}
+
+/// Maximal runs of consecutive points with `inside` (a clipped polyline's pieces).
+fn inside_runs(
+    p: &[Vector3<f64>],
+    inside: impl Fn(&Vector3<f64>) -> bool,
+) -> Vec<&[Vector3<f64>]> {
+    p.split(|q| !inside(q)).filter(|r| !r.is_empty()).collect()
+}
+
+/// The plotted range of position axis `k`: the ground truth's with a margin of a quarter of
+/// its extent (at least 1 m), widened to take in estimates that stay within it.
+fn view(fig: &TrajectoryFigure, k: usize) -> std::ops::Range<f64> {
+    let gt = padded(fig.ground_truth.positions.iter().map(|p| p[k]), 0.0).expect("non-empty");
+    let margin = (0.25 * (gt.end - gt.start)).max(1.0);
+    let limit = (gt.start - margin)..(gt.end + margin);
+    let estimates = fig
+        .estimates
+        .iter()
+        .flat_map(|(t, _)| t.positions.iter().map(move |p| p[k]))
+        .filter(|v| limit.contains(v));
+    let all = padded(
+        fig.ground_truth
+            .positions
+            .iter()
+            .map(|p| p[k])
+            .chain(estimates),
+        0.3,
+    )
+    .expect("non-empty");
+    all.start.max(limit.start)..all.end.min(limit.end)
 }
 
 /// x, y and z against time in `right`, the blackout shaded.
@@ -205,11 +308,8 @@ fn draw_time_panels(
 ) -> DrawResult {
     let panels = right.split_evenly((3, 1));
     for (k, (panel, axis)) in panels.iter().zip(["x", "y", "z"]).enumerate() {
-        let y = padded(
-            all.iter().flat_map(|t| t.positions.iter().map(|p| p[k])),
-            0.2,
-        )
-        .expect("non-empty");
+        let _ = all;
+        let y = view(fig, k);
         let x_desc = (k == 2).then_some("time [s]");
         let mut c = chart(
             panel,
@@ -226,6 +326,20 @@ fn draw_time_panels(
                 BLACKOUT_COLOR.mix(0.3).filled(),
             )))?;
         }
+        if let Some(te) = fig.nn_active_end_s {
+            draw_dashed(&mut c, &[(te, y.start), (te, y.end)], RGBColor(90, 90, 90))?;
+        }
+        for (t, col) in &fig.estimates {
+            let pts: Vec<(f64, f64)> = t
+                .t_s
+                .iter()
+                .zip(&t.positions)
+                .map(|(tt, p)| (*tt, p[k]))
+                .collect();
+            for piece in pts.split(|q| !y.contains(&q.1)).filter(|r| !r.is_empty()) {
+                c.draw_series(LineSeries::new(piece.iter().copied(), col.stroke_width(2)))?;
+            }
+        }
         let gt: Vec<(f64, f64)> = fig
             .ground_truth
             .t_s
@@ -234,12 +348,6 @@ fn draw_time_panels(
             .map(|(t, p)| (*t, p[k]))
             .collect();
         draw_dashed(&mut c, &gt, BLACK)?;
-        for (t, col) in &fig.estimates {
-            c.draw_series(LineSeries::new(
-                t.t_s.iter().zip(&t.positions).map(|(tt, p)| (*tt, p[k])),
-                col.stroke_width(2),
-            ))?;
-        }
     }
     Ok(())
 }

@@ -284,6 +284,23 @@ pub struct WeightsInfo {
     pub copied_to: String,
 }
 
+/// The export's profile and whether it applies its variance calibration (the σ the
+/// estimator gets by default), from `RUN/export/metadata.json`; `(None, false)` when unreadable.
+pub fn export_profile(weights: &Path) -> (Option<String>, bool) {
+    let Ok(text) = std::fs::read_to_string(weights.join("export/metadata.json")) else {
+        return (None, false);
+    };
+    let Ok(m) = serde_json::from_str::<serde_json::Value>(&text) else {
+        return (None, false);
+    };
+    (
+        m["profile"].as_str().map(str::to_string),
+        m["variance_calibration"]["applied"]
+            .as_bool()
+            .unwrap_or(false),
+    )
+}
+
 /// Reads the run's `config.toml`, `export/metadata.json`, `summary.json` and
 /// `data_source.json` (whichever exist) and copies them to `OUT/inputs/weights/`.
 pub fn weights_info(weights: &Path, out: &Path) -> Result<WeightsInfo> {

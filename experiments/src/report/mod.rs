@@ -6,12 +6,14 @@
 //! * [`context`]: the dataset, the weights and the commands that regenerate a report.
 //! * [`tables`]: table model, Tables I–III and the uncertainty table; markdown/CSV/JSON.
 //! * [`sections`]: the sections of the table and figure reports (one file per section).
+//! * [`quoted`]: the check that a hand-written text quotes the report's own tables.
 //! * [`runtime`]: wall-clock and CPU time of the report's steps (Linux `/proc`).
 //!
 //! Sections compute nothing themselves: they call [`crate::evaluation`] and
 //! [`crate::figures`] and put the results into a [`Report`].
 
 pub mod context;
+pub mod quoted;
 pub mod runtime;
 pub mod sections;
 pub mod tables;

@@ -397,10 +397,14 @@ impl From<&crate::evaluation::ape::ApeStats> for MaxMean {
     }
 }
 
-/// Our Table II/III result for one sequence.
+/// Our Table II/III result for one sequence and one method.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ApeComparisonRow {
     pub sequence: String,
+    /// What the row's estimate used, named by factor, network and σ (and the IMU noise when
+    /// it is not the report's), e.g. `"working version: displacement factor + body network,
+    /// calibrated σ"`; its baseline is the run without network under the same IMU noise.
+    pub method: String,
     pub baseline: MaxMean,
     pub icd: MaxMean,
 }
@@ -430,7 +434,7 @@ fn ape_cells(seq: &str, source: &str, b: MaxMean, i: MaxMean, imp: [f64; 2]) -> 
 fn paper_ape_cells(p: &PaperApeRow, seq: &str) -> Vec<Cell> {
     ape_cells(
         seq,
-        "paper",
+        PAPER_PUBLISHED,
         MaxMean {
             max: p.baseline_max,
             mean: p.baseline_mean,
@@ -442,6 +446,9 @@ fn paper_ape_cells(p: &PaperApeRow, seq: &str) -> Vec<Cell> {
         [p.improvement_max_pct, p.improvement_mean_pct],
     )
 }
+
+/// The method cell of the paper's own rows.
+pub const PAPER_PUBLISHED: &str = "the paper (published figures)";
 
 /// Per-sequence improvements `[max, mean]` in percent.
 pub fn improvements(row: &ApeComparisonRow) -> Result<[f64; 2]> {
@@ -473,66 +480,96 @@ pub fn ape_average(rows: &[ApeComparisonRow]) -> Result<(MaxMean, MaxMean, [f64;
     ))
 }
 
-/// Table II (kind `Normal`) or III (`Blackout`): APE max/mean of baseline vs ICD and the
-/// improvement, ours beside the paper's. `alignment` describes how APE was computed.
+/// The methods of `rows` in order of first appearance.
+pub fn ape_methods(rows: &[ApeComparisonRow]) -> Vec<&str> {
+    let mut out: Vec<&str> = Vec::new();
+    for r in rows {
+        if !out.contains(&r.method.as_str()) {
+            out.push(&r.method);
+        }
+    }
+    out
+}
+
+/// Table II (kind `Normal`) or III (`Blackout`): APE max/mean of each method against its
+/// baseline and the improvement, per sequence our methods then the paper's published row,
+/// and one average row per method. `alignment` describes how APE was computed.
 pub fn ape_table(kind: ApeTableKind, ours: &[ApeComparisonRow], alignment: &str) -> Result<Table> {
     let cols = vec![
         Column::text("sequence", "Sequence"),
-        Column::text("source", "Source"),
+        Column::text("method", "Method"),
         Column::number("baseline_max_m", "Baseline max", "m", 2),
         Column::number("baseline_mean_m", "Baseline mean", "m", 2),
-        Column::number("icd_max_m", "ICD-Net max", "m", 2),
-        Column::number("icd_mean_m", "ICD-Net mean", "m", 2),
+        Column::number("icd_max_m", "Method max", "m", 2),
+        Column::number("icd_mean_m", "Method mean", "m", 2),
         Column::number("improvement_max_pct", "Improvement max", "%", 1),
         Column::number("improvement_mean_pct", "Improvement mean", "%", 1),
     ];
     let (name, title, paper_rows, paper_avg) = match kind {
         ApeTableKind::Normal => (
             "table2",
-            "Table II — VINS-Fusion-style estimator APE, baseline vs ICD-Net",
+            "Table II — VINS-Fusion-style estimator APE, baseline vs the network's factors",
             &paper::TABLE2,
             &paper::TABLE2_AVERAGE,
         ),
         ApeTableKind::Blackout => (
             "table3",
-            "Table III — APE with a camera blackout (black frames), baseline vs ICD-Net",
+            "Table III — APE with a camera blackout (black frames), baseline vs the network's factors",
             &paper::TABLE3,
             &paper::TABLE3_AVERAGE,
         ),
     };
     let mut t = Table::new(name, title, cols);
-    let (known, others) = paper_order(ours, |r| r.sequence.as_str());
-    for (full, row) in known {
-        let seq = display_name(full);
-        if let Some(r) = row {
-            t.push_row(ape_cells(&seq, "ours", r.baseline, r.icd, improvements(r)?))?;
+    let methods = ape_methods(ours);
+    let mut sequences: Vec<&str> = Vec::new();
+    for r in ours {
+        if !sequences.contains(&r.sequence.as_str()) {
+            sequences.push(&r.sequence);
+        }
+    }
+    let push_ours = |t: &mut Table, seq: &str, shown: &str| -> Result<()> {
+        for r in ours.iter().filter(|r| r.sequence == seq) {
+            t.push_row(ape_cells(
+                shown,
+                &r.method,
+                r.baseline,
+                r.icd,
+                improvements(r)?,
+            ))?;
+        }
+        Ok(())
+    };
+    let (known, others) = paper_order(&sequences, |s| s);
+    for (full, seq) in known {
+        let shown = display_name(full);
+        if let Some(seq) = seq {
+            push_ours(&mut t, seq, &shown)?;
         }
         let p = paper_rows
             .iter()
             .find(|p| p.sequence == full)
             .expect("paper rows cover the test sequences");
-        t.push_row(paper_ape_cells(p, &seq))?;
+        t.push_row(paper_ape_cells(p, &shown))?;
     }
-    for r in others {
-        t.push_row(ape_cells(
-            &r.sequence,
-            "ours",
-            r.baseline,
-            r.icd,
-            improvements(r)?,
-        ))?;
+    for seq in others {
+        push_ours(&mut t, seq, seq)?;
     }
-    if !ours.is_empty() {
-        let (b, i, imp) = ape_average(ours)?;
-        t.push_row(ape_cells("Average", "ours", b, i, imp))?;
+    for method in &methods {
+        let rows: Vec<ApeComparisonRow> = ours
+            .iter()
+            .filter(|r| r.method == *method)
+            .cloned()
+            .collect();
+        let (b, i, imp) = ape_average(&rows)?;
+        t.push_row(ape_cells("Average", method, b, i, imp))?;
         t.note(format!(
-            "Ours: improvement of the averaged APE (rather than the average of the improvements): max {:.1} %, mean {:.1} %.",
+            "{method}: improvement of the averaged APE (rather than the average of the improvements): max {:.1} %, mean {:.1} %.",
             metrics::improvement_pct(b.max, i.max)?,
             metrics::improvement_pct(b.mean, i.mean)?
         ));
     }
     t.push_row(paper_ape_cells(paper_avg, "Average"))?;
-    t.note("Improvement = (baseline − ICD) / baseline × 100; Average improvement = mean of the per-sequence improvements (the paper's convention).");
+    t.note("Improvement = (baseline − method) / baseline × 100, against the baseline of the method's own IMU noise; Average improvement = mean of the per-sequence improvements (the paper's convention).");
     t.note(format!(
         "APE: translation part, evo-compatible ({alignment})."
     ));
@@ -581,6 +618,22 @@ pub fn uncertainty_table(rows: &[(String, UncertaintyQuality)]) -> Result<Table>
             q.within_1sigma,
             q.within_2sigma,
             q.mean_mahalanobis_sq,
+        ))?;
+    }
+    let total: usize = rows.iter().map(|(_, q)| q.n).sum();
+    if rows.len() > 1 && total > 0 {
+        // Every window once: the test-window definition of icd-train and the ablation.
+        let share = |q: &UncertaintyQuality| q.n as f64 / total as f64;
+        let pool = |f: &dyn Fn(&UncertaintyQuality) -> f64| {
+            rows.iter().map(|(_, q)| f(q) * share(q)).sum::<f64>()
+        };
+        t.push_row(cells(
+            "all test windows (pooled)",
+            Some(total as f64),
+            Some(pool(&|q| q.nll)),
+            std::array::from_fn(|k| pool(&|q| q.within_1sigma[k])),
+            std::array::from_fn(|k| pool(&|q| q.within_2sigma[k])),
+            pool(&|q| q.mean_mahalanobis_sq),
         ))?;
     }
     let (i1, i2) = (
@@ -653,6 +706,7 @@ mod tests {
                 .iter()
                 .map(|p| ApeComparisonRow {
                     sequence: p.sequence.into(),
+                    method: "m".into(),
                     baseline: MaxMean {
                         max: p.baseline_max,
                         mean: p.baseline_mean,
@@ -693,6 +747,7 @@ mod tests {
         let ours = vec![
             ApeComparisonRow {
                 sequence: "indoor_forward_3".into(),
+                method: "ours".into(),
                 baseline: MaxMean {
                     max: 4.0,
                     mean: 2.0,
@@ -704,6 +759,7 @@ mod tests {
             },
             ApeComparisonRow {
                 sequence: "my_flight".into(),
+                method: "ours".into(),
                 baseline: MaxMean {
                     max: 2.0,
                     mean: 1.0,
@@ -728,13 +784,13 @@ mod tests {
         assert_eq!(
             labels,
             [
-                "ind_frw_6/paper",
+                "ind_frw_6/the paper (published figures)",
                 "ind_frw_3/ours",
-                "ind_frw_3/paper",
-                "ind_frw_9/paper",
+                "ind_frw_3/the paper (published figures)",
+                "ind_frw_9/the paper (published figures)",
                 "my_flight/ours",
                 "Average/ours",
-                "Average/paper"
+                "Average/the paper (published figures)"
             ]
         );
         // ours frw_3: improvements 25 %, 50 %; my_flight: 0 %, −50 %; average 12.5 %, 0 %.
@@ -742,26 +798,26 @@ mod tests {
         assert_eq!(t.rows[5][6..], [Cell::Value(12.5), Cell::Value(0.0)]);
         let md = t.to_markdown();
         assert!(md.starts_with(
-            "### Table II — VINS-Fusion-style estimator APE, baseline vs ICD-Net — SIMULATED DATA\n"
+            "### Table II — VINS-Fusion-style estimator APE, baseline vs the network's factors — SIMULATED DATA\n"
         ));
-        assert!(md.contains("| Sequence | Source | Baseline max [m] |"));
+        assert!(md.contains("| Sequence | Method | Baseline max [m] |"));
         assert!(
             md.contains("| ind_frw_3 | ours | 4.00 | 2.00 | 3.00 | 1.00 | 25.0 | 50.0 |"),
             "{md}"
         );
         assert!(
-            md.contains("| Average | paper | 9.60 | 4.59 | 5.35 | 2.79 | 43.8 | 38.8 |"),
+            md.contains("| Average | the paper (published figures) | 9.60 | 4.59 | 5.35 | 2.79 | 43.8 | 38.8 |"),
             "{md}"
         );
         let csv = t.to_csv().unwrap();
         let mut lines = csv.lines();
         assert_eq!(
             lines.next().unwrap(),
-            "sequence,source,baseline_max_m,baseline_mean_m,icd_max_m,icd_mean_m,improvement_max_pct,improvement_mean_pct"
+            "sequence,method,baseline_max_m,baseline_mean_m,icd_max_m,icd_mean_m,improvement_max_pct,improvement_mean_pct"
         );
         assert_eq!(
             lines.next().unwrap(),
-            "ind_frw_6,paper,10.73,5.3,3.7,1.7,65.5,67.9"
+            "ind_frw_6,the paper (published figures),10.73,5.3,3.7,1.7,65.5,67.9"
         );
         assert_eq!(lines.count(), 6);
     }
@@ -806,5 +862,27 @@ mod tests {
         };
         assert!((ideal1 - 68.27).abs() < 0.01);
         assert_eq!(t.rows[1][9], Cell::Value(3.0));
+        // Two sequences: a pooled row counts every window once (1 + 3 windows).
+        let q1 = UncertaintyQuality {
+            n: 1,
+            nll: 0.0,
+            within_1sigma: [0.0; 3],
+            within_2sigma: [0.0; 3],
+            mean_mahalanobis_sq: 10.0,
+        };
+        let q3 = UncertaintyQuality {
+            n: 3,
+            nll: 4.0,
+            within_1sigma: [1.0; 3],
+            within_2sigma: [1.0; 3],
+            mean_mahalanobis_sq: 2.0,
+        };
+        let t = uncertainty_table(&[("a".into(), q1), ("b".into(), q3)]).unwrap();
+        assert_eq!(t.rows.len(), 4);
+        assert_eq!(t.rows[2][0], Cell::Text("all test windows (pooled)".into()));
+        assert_eq!(t.rows[2][1], Cell::Value(4.0));
+        assert_eq!(t.rows[2][2], Cell::Value(3.0));
+        assert_eq!(t.rows[2][3], Cell::Value(75.0));
+        assert_eq!(t.rows[2][9], Cell::Value(4.0));
     }
 }

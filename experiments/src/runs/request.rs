@@ -164,6 +164,17 @@ impl TableRuns {
         }
     }
 
+    /// The protocols of the tables it covers.
+    pub fn protocols(self) -> Vec<Protocol> {
+        Protocol::BOTH
+            .into_iter()
+            .filter(|p| match p {
+                Protocol::NoBlackout => self.without_blackout(),
+                Protocol::Blackout => self.with_blackout(),
+            })
+            .collect()
+    }
+
     fn without_blackout(self) -> bool {
         matches!(self, TableRuns::TableII | TableRuns::Both)
     }

@@ -12,7 +12,7 @@ use super::{
 use crate::error::{ExpError, Result};
 use crate::evaluation::network::NetworkEvaluation;
 use crate::evaluation::predictions::{Evaluated, predict_and_evaluate};
-use crate::figures::{self, LogLineSeries, LogLinesFigure};
+use crate::figures::{self, LogRowsFigure, LogRowsSeries, RowValues};
 use crate::inputs::{Protocol, RunInputs};
 use crate::report::tables::{Column, Table};
 use crate::report::writer::Report;
@@ -32,6 +32,12 @@ impl ApeColumn {
     fn mean(&self) -> Option<f64> {
         let v: Option<Vec<f64>> = self.per_sequence.iter().map(|(_, r, _)| *r).collect();
         mean(&v?)
+    }
+
+    /// The row's mean over the baseline's mean.
+    fn mean_ratio(&self) -> Option<f64> {
+        let b: Option<Vec<f64>> = self.per_sequence.iter().map(|(_, _, b)| *b).collect();
+        super::ratio(self.mean(), mean(&b?))
     }
 
     /// Largest per-sequence ratio row / baseline (the issue's "every sequence" goals).
@@ -64,15 +70,26 @@ struct NetworkFigures {
     calibrated: [f64; 4],
 }
 
-/// `[±1σ x, y, z, mean d²]` averaged over sequences.
+/// Each sequence's share of the pooled test windows (the windows of all test stretches
+/// counted once each, as icd-train's `summary.json` and the real-IMU reports' "all test
+/// windows": one definition of the test-window figures everywhere).
+fn window_weights(evals: &[&NetworkEvaluation]) -> Vec<f64> {
+    let total: usize = evals.iter().map(|e| e.displacement_errors.len()).sum();
+    evals
+        .iter()
+        .map(|e| e.displacement_errors.len() as f64 / total.max(1) as f64)
+        .collect()
+}
+
+/// `[±1σ x, y, z, mean d²]` over the pooled test windows.
 fn coverage(evals: &[&NetworkEvaluation], scale: [f64; 3]) -> Result<[f64; 4]> {
     let mut out = [0.0; 4];
-    for e in evals {
+    for (e, share) in evals.iter().zip(window_weights(evals)) {
         let u = e.uncertainty_scaled(scale)?;
         for (o, w) in out.iter_mut().zip(u.within_1sigma) {
-            *o += w / evals.len() as f64;
+            *o += w * share;
         }
-        out[3] += u.mean_mahalanobis_sq / evals.len() as f64;
+        out[3] += u.mean_mahalanobis_sq * share;
     }
     Ok(out)
 }
@@ -80,7 +97,12 @@ fn coverage(evals: &[&NetworkEvaluation], scale: [f64; 3]) -> Result<[f64; 4]> {
 fn network_figures(evals: &[Evaluated], weights: &Path) -> Result<NetworkFigures> {
     let ev: Vec<&NetworkEvaluation> = evals.iter().map(|(_, _, e)| e).collect();
     let n = ev.len().max(1) as f64;
+    // Table I is the paper's mean over sequences; the window figures pool the windows.
     let avg = |f: &dyn Fn(&NetworkEvaluation) -> f64| ev.iter().map(|e| f(e)).sum::<f64>() / n;
+    let shares = window_weights(&ev);
+    let pooled = |f: &dyn Fn(&NetworkEvaluation) -> f64| {
+        ev.iter().zip(&shares).map(|(e, w)| f(e) * w).sum::<f64>()
+    };
     // Only the metadata is needed (the weights were loaded for the predictions).
     let meta_path = icd_model::export::resolve_export_dir(weights)
         .map_err(|e| ExpError::Input(format!("{}: {e}", weights.display())))?
@@ -97,8 +119,8 @@ fn network_figures(evals: &[Evaluated], weights: &Path) -> Result<NetworkFigures
     let to_cal: [f64; 3] = std::array::from_fn(|k| recorded[k] / applied[k]);
     Ok(NetworkFigures {
         table1_mae_3d: avg(&|e| e.position_errors.mae_3d),
-        window_mae_3d: avg(&|e| e.window_mae_3d()),
-        zero_window_mae_3d: avg(&|e| e.zero_window_mae_3d()),
+        window_mae_3d: pooled(&|e| e.window_mae_3d()),
+        zero_window_mae_3d: pooled(&|e| e.zero_window_mae_3d()),
         raw: coverage(&ev, to_raw)?,
         calibrated: coverage(&ev, to_cal)?,
     })
@@ -144,7 +166,46 @@ pub fn add_ablation(report: &mut Report, inputs: &RunInputs, opts: &StudyOptions
     };
     let (t, plot_rows) = ablation_table(inputs, &gt, &rows, &figs, report.is_simulated())?;
     report.add_table(&t)?;
-    plot_ablation(report, &plot_rows)
+    report.add_table(&per_sequence_table(&plot_rows, report.is_simulated())?)?;
+    plot_ablation(report, &inputs.sequences, &plot_rows)
+}
+
+/// The ablation per sequence: each row's and its baseline's mean APE on every sequence,
+/// without and with the blackout (the means of the ablation table hide a dominating one).
+fn per_sequence_table(plot_rows: &RowMeans, simulated: bool) -> Result<Table> {
+    let mut t = Table::new(
+        "ablation_per_sequence",
+        "Ablation per sequence — mean APE of each row and of its baseline",
+        vec![
+            Column::text("row", "Row"),
+            Column::text("sequence", "Sequence"),
+            Column::number("table2_ape_m", "Table II APE", "m", 3),
+            Column::number("table2_baseline_ape_m", "… its baseline", "m", 3),
+            Column::number("table2_ratio", "Table II ×", "", 2),
+            Column::number("table3_ape_m", "Table III APE", "m", 3),
+            Column::number("table3_baseline_ape_m", "… its baseline", "m", 3),
+            Column::number("table3_ratio", "Table III ×", "", 2),
+        ],
+    );
+    for (label, normal, black) in plot_rows {
+        for ((seq, r2, b2), (_, r3, b3)) in normal.per_sequence.iter().zip(&black.per_sequence) {
+            t.push_row(vec![
+                label.as_str().into(),
+                seq.as_str().into(),
+                (*r2).into(),
+                (*b2).into(),
+                super::ratio(*r2, *b2).into(),
+                (*r3).into(),
+                (*b3).into(),
+                super::ratio(*r3, *b3).into(),
+            ])?;
+        }
+    }
+    if simulated {
+        t.mark_simulated();
+    }
+    t.note("Mean APE of each run (SE(3)-aligned); × = row / its baseline (the baseline of the row's IMU noise); — = a failed run.");
+    Ok(t)
 }
 
 /// How many runs there are, ran and re-used, and which failed.
@@ -178,8 +239,9 @@ fn ape_of(
         .collect()
 }
 
-/// Per ablation row, `(tag, Table II mean APE, Table III mean APE)` [m], for the figure.
-type RowMeans = Vec<(String, Option<f64>, Option<f64>)>;
+/// Per ablation row, `(label, Table II APE, Table III APE)` per sequence, for the figure and
+/// the per-sequence table.
+type RowMeans = Vec<(String, ApeColumn, ApeColumn)>;
 
 /// The ablation table and, per row, its [`RowMeans`] entry.
 fn ablation_table(
@@ -231,15 +293,17 @@ fn ablation_table(
             Column::number("mean_d2", "Mean d²", "", 2),
             Column::number("table2_mean_ape_m", "Table II mean APE", "m", 3),
             Column::number("table2_improvement_pct", "Table II impr.", "%", 1),
+            Column::number("table2_mean_ratio", "Table II mean ×", "", 2),
             Column::number("table2_worst_ratio", "Table II worst ×", "", 2),
             Column::number("table3_mean_ape_m", "Table III mean APE", "m", 3),
             Column::number("table3_improvement_pct", "Table III impr.", "%", 1),
+            Column::number("table3_mean_ratio", "Table III mean ×", "", 2),
             Column::number("table3_worst_ratio", "Table III worst ×", "", 2),
             Column::number("failures", "Estimator failures", "", 0),
             Column::text("groundtruth_at_run_time", "Ground truth at run time"),
         ],
     );
-    let mut plot_rows: Vec<(String, Option<f64>, Option<f64>)> = Vec::new();
+    let mut plot_rows: RowMeans = Vec::new();
     for row in rows {
         let fig = match row.network {
             RowNetwork::Paper => Some(figs.paper),
@@ -273,6 +337,7 @@ fn ablation_table(
                 .then(|| normal.improvement_pct())
                 .flatten()
                 .into(),
+            (!is_baseline).then(|| normal.mean_ratio()).flatten().into(),
             (!is_baseline)
                 .then(|| normal.worst_ratio())
                 .flatten()
@@ -282,6 +347,7 @@ fn ablation_table(
                 .then(|| black.improvement_pct())
                 .flatten()
                 .into(),
+            (!is_baseline).then(|| black.mean_ratio()).flatten().into(),
             (!is_baseline).then(|| black.worst_ratio()).flatten().into(),
             complete.then_some(failures as f64).into(),
             if gt_used.is_empty() {
@@ -292,14 +358,14 @@ fn ablation_table(
             .as_str()
             .into(),
         ])?;
-        plot_rows.push((row.tag.to_string(), normal.mean(), black.mean()));
+        plot_rows.push((row.label.to_string(), normal, black));
     }
     if simulated {
         t.mark_simulated();
     }
     t.note("Network-only columns (Table I, test-window MAE, ±1σ, d²) are the network's, on the test stretches; the paper network's rows share them, with the σ the row uses (raw, or × the scale fitted on the validation windows and recorded in the export). The body network there gets the ground-truth attitude as gravity input (network-only evaluation); in the estimator it gets the estimator's own.");
-    t.note("Test-window 3-D MAE = mean ‖d − d_GT‖ over the 1-s test windows (frame-independent); predicting zero = mean ‖d_GT‖.");
-    t.note("Table II / III: mean over the sequences of each run's mean APE (SE(3)-aligned, as Tables II/III); improvement = mean of the per-sequence (baseline − row) / baseline; worst × = the largest per-sequence row / baseline. Each row is compared with the baseline of its own IMU noise (the Kalibr rows with the Kalibr baseline). Table III uses the fixed blackouts of the blackout table.");
+    t.note("Test windows (one definition everywhere: this table, icd-train's summary.json, the real-IMU reports' \"all test windows\"): the consecutive 1-s windows of every test stretch, pooled (each window counts once); Table I alone is the paper's mean over sequences. Test-window 3-D MAE = mean ‖d − d_GT‖ over them (frame-independent); predicting zero = mean ‖d_GT‖; ±1σ and d² over the same windows.");
+    t.note("Table II / III: mean over the sequences of each run's mean APE (SE(3)-aligned, as Tables II/III); improvement = mean of the per-sequence (baseline − row) / baseline; mean × = the row's mean / its baseline's mean; worst × = the largest per-sequence row / baseline. Each row is compared with the baseline of its own IMU noise (the Kalibr rows with the Kalibr baseline). Table III uses the fixed blackouts of the blackout table.");
     t.note("Ground truth at run time: what the runs' summaries record (`groundtruth_at_run_time`): the paper network's world-frame output needs the Procrustes alignment to ground truth, the oracle reads the ground-truth trajectory; — = a run missing.");
     t.note(format!(
         "Oracle: icd-slam's displacement oracle (ground-truth displacement over each 1-s window, in the row's frame, Gaussian noise σ = {ORACLE_SIGMA_M} m per axis drawn independently per measurement (so no correlation inflation), seed {ORACLE_SEED}), through the displacement factor; world-frame rows align the ground-truth world by a yaw about gravity unless marked (the paper's full rotation). Gate: χ²(3) 95 % = {GATE_CHI2} on the NN innovation (icd-slam `--nn-gate-chi2`)."
@@ -337,50 +403,47 @@ fn run_facts(inputs: &RunInputs, row: &StudyRow) -> Result<(u64, Vec<String>, bo
     Ok((failures, gt_used, complete))
 }
 
-/// The ablation figure: each row's mean APE without and with the blackout.
-fn plot_ablation(
-    report: &mut Report,
-    plot_rows: &[(String, Option<f64>, Option<f64>)],
-) -> Result<()> {
-    let cats: Vec<String> = plot_rows.iter().map(|r| r.0.clone()).collect();
+/// The ablation figure: each row's mean APE without and with the blackout, its value
+/// written beside it, and the per-sequence values as hollow markers.
+fn plot_ablation(report: &mut Report, sequences: &[String], plot_rows: &RowMeans) -> Result<()> {
+    let names: Vec<String> = plot_rows.iter().map(|r| r.0.clone()).collect();
+    let values = |col: &dyn Fn(&(String, ApeColumn, ApeColumn)) -> &ApeColumn| {
+        plot_rows
+            .iter()
+            .map(|r| RowValues {
+                mean: col(r).mean(),
+                members: col(r).per_sequence.iter().map(|p| p.1).collect(),
+            })
+            .collect()
+    };
     let series = vec![
-        LogLineSeries {
+        LogRowsSeries {
             name: "Table II (no blackout)".into(),
-            points: plot_rows
-                .iter()
-                .enumerate()
-                .map(|(k, r)| (k as f64, r.1.unwrap_or(f64::NAN)))
-                .collect(),
-            connect: false,
-            dashed: false,
+            values: values(&|r| &r.1),
         },
-        LogLineSeries {
+        LogRowsSeries {
             name: "Table III (camera blackout)".into(),
-            points: plot_rows
-                .iter()
-                .enumerate()
-                .map(|(k, r)| (k as f64, r.2.unwrap_or(f64::NAN)))
-                .collect(),
-            connect: false,
-            dashed: false,
+            values: values(&|r| &r.2),
         },
     ];
     let name = "ablation.png";
-    figures::plot_log_lines(
+    figures::plot_log_rows(
         &report.figure_path(name),
-        &LogLinesFigure {
+        &LogRowsFigure {
             title: "Ablation: mean APE over the test sequences",
-            subtitle: Some("lower is better; the rows of the ablation table"),
-            x_desc: "estimator configuration",
-            y_desc: "mean APE [m] (log scale)",
-            x_categories: Some(&cats),
+            subtitle: Some(
+                "lower is better; filled = mean over the sequences (value beside it), hollow = one sequence",
+            ),
+            x_desc: "mean APE [m] (log scale)",
+            rows: &names,
+            member_names: sequences,
             series: &series,
             simulated: report.is_simulated(),
         },
     )?;
     report.add_figure(
         name,
-        "mean APE (mean over the test sequences) of each ablation row, without and with the camera blackout",
+        "mean APE of each ablation row without and with the camera blackout: the mean over the test sequences (filled, value written beside it) and each sequence (hollow markers, one shape per sequence)",
     )?;
     Ok(())
 }

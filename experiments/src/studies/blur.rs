@@ -160,6 +160,7 @@ fn plot_blur(
                 .collect(),
             connect: true,
             dashed: row.variant == Variant::Baseline,
+            members: Vec::new(),
         })
         .collect();
     let (name, title, what) = match protocol {
@@ -184,6 +185,8 @@ fn plot_blur(
             y_desc: "mean APE [m] (log scale)",
             x_categories: None,
             series: &series,
+            member_names: &[],
+            value_labels: false,
             simulated: report.is_simulated(),
         },
     )?;

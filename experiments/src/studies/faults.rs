@@ -398,6 +398,7 @@ fn plot_faults(report: &mut Report, rows: &[StudyRow], outcomes: &[Outcome]) -> 
                 .collect(),
             connect: false,
             dashed: row.variant == Variant::Baseline,
+            members: Vec::new(),
         })
         .collect();
     let name = "fault_study.png";
@@ -412,6 +413,8 @@ fn plot_faults(report: &mut Report, rows: &[StudyRow], outcomes: &[Outcome]) -> 
             y_desc: "mean APE [m] (log scale)",
             x_categories: Some(&names),
             series: &series,
+            member_names: &[],
+            value_labels: false,
             simulated: report.is_simulated(),
         },
     )?;

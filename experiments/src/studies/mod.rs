@@ -21,6 +21,7 @@
 mod ablation;
 pub mod blur;
 pub mod faults;
+pub mod methods;
 mod sweep;
 
 pub use ablation::add_ablation;

@@ -54,7 +54,7 @@ pub fn add_blackout_sweep(
     let grid = sweep_grid(inputs, &rows)?;
     fill_sweep_table(&mut t, &rows, &grid, report.is_simulated())?;
     report.add_table(&t)?;
-    plot_sweep(report, &rows, &grid)?;
+    plot_sweep(report, &inputs.sequences, &rows, &grid)?;
     add_goals(report, inputs, &rows, &grid);
     Ok(())
 }
@@ -104,6 +104,14 @@ fn sweep_table_header(inputs: &RunInputs) -> Table {
     }
     cols.push(Column::number("mean_ape_m", "Mean", "m", 3));
     cols.push(Column::number("ratio_to_baseline", "× baseline", "", 2));
+    for seq in &inputs.sequences {
+        cols.push(Column::number(
+            &format!("{seq}_ratio_to_baseline"),
+            &format!("{seq} × baseline"),
+            "",
+            2,
+        ));
+    }
     Table::new(
         "blackout_sweep",
         "Blackout-length sweep — mean APE against blackout length",
@@ -139,18 +147,26 @@ fn fill_sweep_table(t: &mut Table, rows: &[StudyRow], grid: &Grid, simulated: bo
             let m = avg(&grid[r][k]);
             cells.push(m.into());
             cells.push(ratio(m, avg(&grid[0][k])).into());
+            for (v, b) in grid[r][k].iter().zip(&grid[0][k]) {
+                cells.push(ratio(*v, *b).into());
+            }
             t.push_row(cells)?;
         }
     }
     if simulated {
         t.mark_simulated();
     }
-    t.note("Mean APE of each run (SE(3)-aligned); Mean = over the sequences; × baseline = Mean / the baseline's Mean at the same length.");
+    t.note("Mean APE of each run (SE(3)-aligned); Mean = over the sequences; × baseline = Mean / the baseline's Mean at the same length; SEQ × baseline = the sequence's APE / the baseline's on it.");
     Ok(())
 }
 
 /// The sweep figure: mean APE against blackout length, one line per mode.
-fn plot_sweep(report: &mut Report, rows: &[StudyRow], grid: &Grid) -> Result<()> {
+fn plot_sweep(
+    report: &mut Report,
+    inputs_sequences: &[String],
+    rows: &[StudyRow],
+    grid: &Grid,
+) -> Result<()> {
     let series: Vec<LogLineSeries> = rows
         .iter()
         .enumerate()
@@ -163,6 +179,15 @@ fn plot_sweep(report: &mut Report, rows: &[StudyRow], grid: &Grid) -> Result<()>
                 .collect(),
             connect: true,
             dashed: row.variant == Variant::Baseline,
+            members: (0..inputs_sequences.len())
+                .map(|j| {
+                    SWEEP_LENGTHS_S
+                        .iter()
+                        .enumerate()
+                        .filter_map(|(k, &l)| grid[r][k][j].map(|v| (l, v)))
+                        .collect()
+                })
+                .collect(),
         })
         .collect();
     let name = "blackout_sweep.png";
@@ -170,17 +195,21 @@ fn plot_sweep(report: &mut Report, rows: &[StudyRow], grid: &Grid) -> Result<()>
         &report.figure_path(name),
         &LogLinesFigure {
             title: "Camera blackout length against mean APE",
-            subtitle: Some("mean over the test sequences; blackouts start where Table III's do"),
+            subtitle: Some(
+                "filled = mean over the test sequences (value beside it), hollow = one sequence; blackouts start where Table III's do",
+            ),
             x_desc: "blackout length [s]",
             y_desc: "mean APE [m] (log scale)",
             x_categories: None,
             series: &series,
+            member_names: inputs_sequences,
+            value_labels: true,
             simulated: report.is_simulated(),
         },
     )?;
     report.add_figure(
         name,
-        "mean APE over the test sequences against the camera-blackout length, one line per mode (baseline dashed)",
+        "mean APE over the test sequences against the camera-blackout length, one line per mode (baseline dashed), each sequence's value as a hollow marker of the mode's colour (one shape per sequence)",
     )?;
     Ok(())
 }

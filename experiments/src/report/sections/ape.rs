@@ -18,17 +18,51 @@ pub(crate) fn add_ape_section(
     protocol: Protocol,
 ) -> Result<Vec<ApeComparisonRow>> {
     let results = evaluate_ape(inputs, protocol)?;
-    let rows: Vec<ApeComparisonRow> = results.iter().map(SequenceApe::row).collect();
+    let rows: Vec<ApeComparisonRow> = results.iter().flat_map(SequenceApe::rows).collect();
     let kind = match protocol {
         Protocol::Blackout => ApeTableKind::Blackout,
         Protocol::NoBlackout => ApeTableKind::Normal,
     };
-    let table = tables::ape_table(kind, &rows, &describe_ape(&inputs.ape))?;
+    let mut table = tables::ape_table(kind, &rows, &describe_ape(&inputs.ape))?;
+    for r in &results {
+        for m in &r.missing {
+            table.note(format!("Not in the table for {}: {m}.", r.sequence));
+        }
+    }
+    if inputs.studies.body_weights.is_none() {
+        table.note(working_version_absent(inputs));
+    }
+    if let Some(scale) = inputs
+        .estimator
+        .as_ref()
+        .map(|s| s.imu_noise_scale)
+        .filter(|s| *s != 1.0)
+    {
+        table.note(format!(
+            "Every run of this table, baselines included, uses its IMU noise densities × {scale} (`--imu-noise-scale`)."
+        ));
+    }
+    if !rows
+        .iter()
+        .any(|r| r.method.starts_with("the paper's recipe"))
+    {
+        table.note("The paper's recipe (paper factor + paper network, raw σ, Kalibr IMU noise) is not in this table: `--weights` is not a `paper`-profile network (train one with `icd-train --profile paper`, the main job's default).");
+    }
     report.add_table(&table)?;
     for r in &results {
         add_trajectory_figure(report, inputs, r, protocol)?;
     }
     Ok(rows)
+}
+
+/// The note of a report without body weights: what is missing and the commands that make it.
+pub(crate) fn working_version_absent(inputs: &RunInputs) -> String {
+    format!(
+        "The working version (displacement factor + body network, calibrated σ) is not in this table: no `--body-weights`. \
+         Train it and add it with `cargo run --release -p icd-train -- --data {} --out runs/body-seed0 --profile body --seed 0`, \
+         then this command again with `--body-weights runs/body-seed0`.",
+        inputs.data.display()
+    )
 }
 
 /// One sequence's trajectory figure (Fig. 4, or Fig. 5 with the blackout shaded) and its
@@ -52,9 +86,20 @@ fn add_trajectory_figure(
         };
         let gt = shift(NamedTrajectory::from_poses("ground truth", &r.ground_truth));
         let mut base = shift(aligned_positions(&r.baseline.0, &r.baseline.1));
-        base.name = "baseline".into();
-        let mut icd = shift(aligned_positions(&r.icd.0, &r.icd.1));
-        icd.name = "ICD-Net".into();
+        base.name = format!(
+            "baseline (no network): APE mean {:.2} m",
+            r.baseline.1.stats.mean
+        );
+        let methods: Vec<NamedTrajectory> = r
+            .methods
+            .iter()
+            .map(|m| {
+                let mut t = shift(aligned_positions(&m.estimate, &m.ape));
+                t.name = format!("{}: APE mean {:.2} m", m.legend, m.ape.stats.mean);
+                t
+            })
+            .collect();
+        let nn_active_end_s = r.methods.iter().find_map(|m| m.nn_active_s).map(|(_, b)| b);
         let (blackout_s, blackout_note) = if blackout {
             match blackout_interval(inputs, &r.sequence) {
                 Ok(Some((a, b))) => (Some((a - t0, b - t0)), None),
@@ -78,23 +123,24 @@ fn add_trajectory_figure(
         };
         let name = format!("{stem}_{}.png", r.sequence);
         let title = format!(
-            "{}{} — baseline vs ICD-Net (APE mean {:.2} m vs {:.2} m)",
+            "{}{} — estimates aligned as for APE",
             r.sequence,
             if blackout {
                 " with camera blackout"
             } else {
                 ""
             },
-            r.baseline.1.stats.mean,
-            r.icd.1.stats.mean
         );
+        let mut estimates = vec![(&base, figures::BASELINE_COLOR)];
+        estimates.extend(methods.iter().zip(figures::METHOD_COLORS));
         figures::plot_trajectories(
             &report.figure_path(&name),
             &TrajectoryFigure {
                 title: &title,
                 ground_truth: &gt,
-                estimates: vec![(&base, figures::BASELINE_COLOR), (&icd, figures::ICD_COLOR)],
+                estimates,
                 blackout_s,
+                nn_active_end_s,
                 simulated: report.is_simulated(),
             },
         )?;
@@ -111,6 +157,10 @@ fn add_trajectory_figure(
                 r.sequence
             ),
         };
+        let caption = format!(
+            "{caption}. Ground truth drawn last (dashed black); the dotted vertical line ends the stretch with network factors (first {:.0} % of the IMU span); an estimate leaving the ground truth's view is clipped at the frame (its APE is in the legend); dots mark the ground truth's start and each estimate's first pose.",
+            100.0 * crate::runs::NN_ACTIVE_FRACTION
+        );
         report.add_figure(&name, &caption)?;
     }
     Ok(())

@@ -11,19 +11,30 @@ use crate::report::tables::{Column, Table};
 use crate::report::writer::Report;
 use crate::runs::{self, RunRecord, TableRuns};
 
-/// Runs the estimator for the requested Table II / III runs when [`RunInputs::estimator`] is
+/// Runs the estimator for the requested Table II / III runs (the report's own, then the
+/// compared methods of [`crate::studies::methods`]) when [`RunInputs::estimator`] is
 /// set; `None` otherwise.
 pub fn run_estimator(inputs: &RunInputs, which: TableRuns) -> Result<Option<Vec<RunRecord>>> {
     let Some(settings) = &inputs.estimator else {
         return Ok(None);
     };
-    let reqs = runs::requests(
+    let mut reqs = runs::requests(
         &inputs.sequences,
         &inputs.blackouts,
         which,
         &inputs.weights,
         settings.nn_factor,
     )?;
+    // A method's baseline can be the report's own baseline run (the same file): run once.
+    let dir = inputs.trajectories_dir();
+    for r in crate::studies::methods::table_method_requests(inputs, &which.protocols())? {
+        if !reqs
+            .iter()
+            .any(|q| q.trajectory_path(&dir) == r.trajectory_path(&dir))
+        {
+            reqs.push(r);
+        }
+    }
     runs::ensure_runs(&inputs.data, &inputs.trajectories_dir(), &reqs, settings).map(Some)
 }
 

@@ -45,7 +45,7 @@ pub(crate) fn findings(
             .sum::<f64>()
             / n;
         out.push(format!(
-            "- **Uncertainty** (the paper claims calibrated σ but reports no measure): on average {:.0} % of the per-window errors lie within ±1σ (calibrated: 68 %) and the mean squared Mahalanobis distance is {d2:.2} (calibrated: 3) — the predicted σ is {}.",
+            "- **Uncertainty** (the paper claims calibrated σ but reports no measure): on average {:.0} % of the per-window errors lie within ±1σ (ideal: 68 %) and the mean squared Mahalanobis distance is {d2:.2} (ideal: 3) — the predicted σ is {}.",
             100.0 * w1,
             if d2 > 4.5 { "too small (over-confident)" } else if d2 < 2.0 { "too large (under-confident)" } else { "roughly calibrated" }
         ));
@@ -59,42 +59,52 @@ pub(crate) fn findings(
         } else {
             ("Table III", &paper::TABLE3, &paper::TABLE3_AVERAGE)
         };
-        let better = rows.iter().filter(|r| r.icd.mean < r.baseline.mean).count();
-        let paper_better = rows
-            .iter()
-            .filter(|r| {
-                paper_rows
-                    .iter()
-                    .any(|p| p.sequence == r.sequence && p.icd_mean < p.baseline_mean)
-            })
-            .count();
-        let avg = tables::ape_average(rows).ok();
-        out.push(format!(
-            "- **{name}**: ICD-Net lowers the mean APE on {better} of {} sequences (paper: {paper_better} of them){}.",
-            rows.len(),
-            avg.map(|(b, i, imp)| format!(
-                "; average mean APE {:.2} m → {:.2} m, average improvement {:.1} % (max) / {:.1} % (mean) against the paper's {:.1} % / {:.1} % ({:.2} m → {:.2} m)",
-                b.mean, i.mean, imp[0], imp[1], paper_avg.improvement_max_pct, paper_avg.improvement_mean_pct, paper_avg.baseline_mean, paper_avg.icd_mean
-            ))
-            .unwrap_or_default()
-        ));
+        for method in tables::ape_methods(rows) {
+            let rows: Vec<ApeComparisonRow> = rows
+                .iter()
+                .filter(|r| r.method == method)
+                .cloned()
+                .collect();
+            let better = rows.iter().filter(|r| r.icd.mean < r.baseline.mean).count();
+            let paper_better = rows
+                .iter()
+                .filter(|r| {
+                    paper_rows
+                        .iter()
+                        .any(|p| p.sequence == r.sequence && p.icd_mean < p.baseline_mean)
+                })
+                .count();
+            let avg = tables::ape_average(&rows).ok();
+            out.push(format!(
+                "- **{name}**, {method}: lowers the mean APE on {better} of {} sequences (the paper's ICD-Net: {paper_better} of them){}.",
+                rows.len(),
+                avg.map(|(b, i, imp)| format!(
+                    "; average mean APE {:.2} m → {:.2} m, average improvement {:.1} % (max) / {:.1} % (mean) against the paper's {:.1} % / {:.1} % ({:.2} m → {:.2} m)",
+                    b.mean, i.mean, imp[0], imp[1], paper_avg.improvement_max_pct, paper_avg.improvement_mean_pct, paper_avg.baseline_mean, paper_avg.icd_mean
+                ))
+                .unwrap_or_default()
+            ));
+        }
     }
     if let (Some(normal), Some(black)) = (&ape[0], &ape[1]) {
         let ratios: Vec<String> = normal
             .iter()
             .filter_map(|n| {
-                let b = black.iter().find(|b| b.sequence == n.sequence)?;
+                let b = black
+                    .iter()
+                    .find(|b| b.sequence == n.sequence && b.method == n.method)?;
                 Some(format!(
-                    "{} ×{:.1} baseline / ×{:.1} ICD-Net",
+                    "{} ×{:.1} baseline / ×{:.1} {}",
                     n.sequence,
                     b.baseline.mean / n.baseline.mean,
-                    b.icd.mean / n.icd.mean
+                    b.icd.mean / n.icd.mean,
+                    n.method.split(':').next().unwrap_or(&n.method)
                 ))
             })
             .collect();
         if !ratios.is_empty() {
             out.push(format!(
-                "- **Blackout effect** (mean APE with blackout / without): {}. The paper's baseline grows ×1.8 (ind_frw_6) to ×61 (ind_frw_3).",
+                "- **Blackout effect** (mean APE with blackout / without, each method against its own baseline): {}. The paper's baseline grows ×1.8 (ind_frw_6) to ×61 (ind_frw_3).",
                 ratios.join("; ")
             ));
         }
