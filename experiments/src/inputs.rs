@@ -62,6 +62,9 @@ pub struct RunInputs {
     pub training: Option<(f64, String)>,
     /// The ablation and the blackout-length sweep of `all` (off by default).
     pub studies: StudyOptions,
+    /// `--allow-other-data`: evaluate weights whose recorded training data differ from the
+    /// evaluated dataset (refused by default, [`crate::locate::check_training_data`]).
+    pub allow_other_data: bool,
 }
 
 impl RunInputs {
@@ -88,6 +91,7 @@ impl RunInputs {
             notes: None,
             training: None,
             studies: Default::default(),
+            allow_other_data: false,
         }
     }
 

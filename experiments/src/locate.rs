@@ -62,6 +62,62 @@ pub(crate) fn require_weights(weights: &Path) -> Result<()> {
     }
 }
 
+/// Whether `weights` were trained on the data `inputs` evaluates: the export's recorded
+/// fingerprint of each evaluated sequence (`training_data` in `export/metadata.json`,
+/// `icd_data::fingerprint`) against the dataset's. Differing data is refused unless
+/// `--allow-other-data`; returns the sentence the report states (checked, differing but
+/// allowed, or not recorded by an older export).
+pub fn check_training_data(weights: &Path, inputs: &RunInputs) -> Result<String> {
+    let meta_path = weights.join("export").join("metadata.json");
+    let trained: Option<std::collections::BTreeMap<String, String>> =
+        std::fs::read_to_string(&meta_path)
+            .ok()
+            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+            .and_then(|m| serde_json::from_value(m["training_data"].clone()).ok());
+    let Some(trained) = trained else {
+        return Ok(format!(
+            "Training data of `{}`: not recorded (an export older than the training-data fingerprints), so not checked against `{}`.",
+            weights.display(),
+            inputs.data.display()
+        ));
+    };
+    let evaluated = icd_data::fingerprint::fingerprints(
+        inputs
+            .sequences
+            .iter()
+            .map(|s| (s.as_str(), inputs.data.join(s)))
+            .filter(|(_, d)| d.is_dir())
+            .collect::<Vec<_>>()
+            .iter()
+            .map(|(s, d)| (*s, d.as_path())),
+    )?;
+    let differ = icd_data::fingerprint::differing(&trained, &evaluated);
+    let compared = evaluated
+        .keys()
+        .filter(|k| trained.contains_key(*k))
+        .count();
+    match (differ.is_empty(), inputs.allow_other_data) {
+        (true, _) => Ok(format!(
+            "Training data of `{}`: the same as `{}` for the {compared} evaluated sequence(s) it was trained with (content fingerprints in its export).",
+            weights.display(),
+            inputs.data.display()
+        )),
+        (false, true) => Ok(format!(
+            "**Training data of `{}` differ from `{}`** on {} (`--allow-other-data`): the network is evaluated on data other than it was trained on.",
+            weights.display(),
+            inputs.data.display(),
+            differ.join(", ")
+        )),
+        (false, false) => Err(ExpError::Input(format!(
+            "{}: the weights were trained on other data than {} — the fingerprint of {} differs (simulator settings, or the files of a real sequence; {}). Evaluate on the dataset they were trained on, retrain, or pass --allow-other-data to evaluate anyway",
+            meta_path.display(),
+            inputs.data.display(),
+            differ.join(", "),
+            "icd_data::fingerprint"
+        ))),
+    }
+}
+
 /// Ground truth of one sequence, `DATA/SEQ/groundtruth.txt`, read with the data crate's
 /// UZH-FPV reader (v3 and older `id` layouts, CRLF; strict: increasing stamps, unit quaternions).
 pub fn load_ground_truth(data: &Path, sequence: &str) -> Result<Vec<PoseSample>> {

@@ -277,6 +277,10 @@ struct RunArgs {
     /// (without it those rows are left out).
     #[arg(long)]
     body_weights: Option<PathBuf>,
+    /// Evaluate weights whose recorded training data (the content fingerprints in their
+    /// export) differ from the evaluated dataset; refused without it. The report says so.
+    #[arg(long)]
+    allow_other_data: bool,
 }
 
 /// How table2/table3/figures/all run the estimator (icd-slam library) for missing trajectories.
@@ -336,6 +340,7 @@ enum NnFactorArg {
 impl RunArgs {
     fn inputs(&self) -> Result<RunInputs> {
         let mut i = RunInputs::new(&self.data, &self.weights, &self.out);
+        i.allow_other_data = self.allow_other_data;
         if let Some(s) = &self.sequences {
             i.sequences = s.clone();
         }

@@ -80,6 +80,8 @@ fn renders_every_figure_type() {
             pred_t_s: &pred_t,
             pred: &pred,
             pred_sigma: &sigma,
+            band_label: "±1σ calibrated",
+            second_band: Some(("±1σ raw", &sigma)),
             simulated: true,
         },
     )
@@ -225,6 +227,8 @@ fn bad_figure_input_is_an_error_and_leaves_no_file() {
             pred_t_s: &t,
             pred: &g,
             pred_sigma: &g,
+            band_label: "±1σ",
+            second_band: None,
             simulated: false,
         },
     )

@@ -59,6 +59,7 @@ fn predictor_of(config: IcdNetConfig) -> IcdNetPredictor {
         trained_backend: "test".into(),
         variance_calibration: None,
         selection: None,
+        training_data: None,
     };
     IcdNetPredictor::from_parts(model, meta, device)
 }

@@ -1,5 +1,5 @@
 //! Every committed report's hand-written text quotes its own tables: each decimal number of
-//! a `discussion.md` is a value of one of the report's CSVs, and each number of a row of the
+//! a `discussion.md` or a hand-written index README (no `provenance.json` beside it) is a value of one of the report's CSVs, and each number of a row of the
 //! workspace README's "Current results" table is one of the linked report's
 //! (`experiments::report::quoted`). A text that disagrees with its CSVs fails here.
 
@@ -21,7 +21,12 @@ fn discussions() -> Vec<(PathBuf, PathBuf)> {
             let p = e.unwrap().path();
             if p.is_dir() {
                 stack.push(p);
-            } else if p.file_name().is_some_and(|n| n == "discussion.md") {
+            } else if p.file_name().is_some_and(|n| n == "discussion.md")
+                || (p.file_name().is_some_and(|n| n == "README.md")
+                    && !p.with_file_name("provenance.json").is_file())
+            {
+                // A discussion, or a hand-written index README (a generated report has
+                // provenance.json beside its README; its text is computed from its tables).
                 out.push((p.clone(), p.parent().unwrap().to_path_buf()));
             }
         }

@@ -53,6 +53,7 @@ pub mod align;
 pub mod camera;
 pub mod dataset;
 pub mod error;
+pub mod fingerprint;
 pub mod formats;
 pub mod image;
 pub mod inspect;

@@ -170,6 +170,12 @@ pub struct ExportMetadata {
     /// lowest total validation loss of the last phase).
     #[serde(default)]
     pub selection: Option<String>,
+    /// Per training-data sequence its content fingerprint (`icd_data::fingerprint`: the
+    /// simulator settings of a simulated sequence, the text files of a real one), so an
+    /// evaluation can tell whether it reads the data the network was trained on (absent in
+    /// older exports).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub training_data: Option<std::collections::BTreeMap<String, String>>,
 }
 
 impl ExportMetadata {

@@ -50,6 +50,7 @@ fn meta(cfg: &IcdNetConfig, calibration: Option<VarianceCalibration>) -> ExportM
         trained_backend: "flex".into(),
         variance_calibration: calibration,
         selection: Some("lowest calibrated validation NLL of the last phase".into()),
+        training_data: None,
     }
 }
 

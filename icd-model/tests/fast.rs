@@ -156,6 +156,7 @@ fn predictor_single_window_path_matches_module_path() {
         trained_backend: "flex".into(),
         variance_calibration: None,
         selection: None,
+        training_data: None,
     };
     let p = IcdNetPredictor::from_parts(net, meta, dev());
     let mut rng = ChaCha8Rng::seed_from_u64(6);

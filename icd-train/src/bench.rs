@@ -270,6 +270,7 @@ fn bench_metadata(
         trained_backend: backend.name().into(),
         variance_calibration: None,
         selection: None,
+        training_data: None,
     }
 }
 

@@ -58,6 +58,9 @@ pub struct TrainingData {
     pub test: Vec<Example>,
     /// Human-readable description of where the windows came from (goes into the metadata).
     pub description: String,
+    /// Content fingerprint of every sequence of the dataset, by name (goes into the metadata:
+    /// `icd_data::fingerprint`); empty for windows not loaded from a dataset directory.
+    pub fingerprints: std::collections::BTreeMap<String, String>,
 }
 
 /// Per-channel mean and (population) standard deviation over all samples of `windows`.
@@ -282,6 +285,7 @@ impl TrainingData {
             validation: norm(splits.validation),
             test: norm(splits.test),
             description,
+            fingerprints: Default::default(),
         }
     }
 

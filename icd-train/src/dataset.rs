@@ -178,5 +178,11 @@ pub fn load_with(
     if let Some(max) = config.max_train_windows {
         data.limit_train(max);
     }
+    data.fingerprints = icd_data::fingerprint::fingerprints(
+        dataset
+            .sequences
+            .iter()
+            .map(|s| (s.name.as_str(), s.source.dir.as_path())),
+    )?;
     Ok((data, findings))
 }

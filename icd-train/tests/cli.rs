@@ -77,6 +77,15 @@ fn smoke_run_on_simulated_sequences_writes_the_run_directory() {
             .unwrap();
     assert_eq!(meta["model"]["samples"], 1000, "1 kHz IMU → T = 1000");
     assert!(meta["dataset"].as_str().unwrap().contains("SIMULATED"));
+    // Every sequence's content fingerprint: its simulator settings.
+    let recorded = meta["training_data"].as_object().unwrap();
+    assert_eq!(recorded.len(), 2, "{recorded:?}");
+    let seq = "indoor_forward_10";
+    assert_eq!(
+        recorded[seq],
+        icd_data::fingerprint::sequence_fingerprint(&data.join(seq)).unwrap()
+    );
+    assert!(recorded[seq].as_str().unwrap().starts_with("sim.json:"));
 
     // Resuming a finished run trains nothing more and exports again.
     let out = bin()

@@ -9,6 +9,7 @@
 
 use super::Outcome;
 use crate::error::{ExpError, Result};
+use crate::evaluation::network::VarianceViews;
 use crate::evaluation::predictions::{Evaluated, evaluate_network};
 use crate::inputs::{Protocol, RunInputs};
 use crate::locate::require_weights;
@@ -19,7 +20,10 @@ use crate::report::sections::estimator::{
     add_blackout_table, add_estimator_runs, add_imu_noise_table, run_estimator,
 };
 use crate::report::sections::findings::findings;
-use crate::report::sections::network::{add_table1_section, add_uncertainty_section};
+use crate::report::sections::network::{
+    NetworkSet, add_position_figures, add_table1_section, add_uncertainty_section,
+    network_bias_table,
+};
 use crate::report::sections::training::add_training_curves;
 use crate::report::sections::{MissingParts, attempt, missing_or_err, report_for};
 use crate::report::tables::{ApeComparisonRow, Column, Table};
@@ -73,7 +77,14 @@ pub fn full_report(inputs: &RunInputs, which: FullReport, command: &str) -> Resu
     let info = add_inputs_sections(&mut report, inputs)?;
     add_estimator_step(&mut report, inputs, &mut times)?;
     let evals = network_step(inputs, &mut times)?;
-    let ape_rows = add_tables_and_figures(&mut report, inputs, which, &evals, &mut times)?;
+    let body_evals = body_network_step(inputs, &mut times)?;
+    let ape_rows = add_tables_and_figures(
+        &mut report,
+        inputs,
+        which,
+        (&evals, body_evals.as_deref()),
+        &mut times,
+    )?;
     add_findings_and_discussion(&mut report, inputs, &evals, &ape_rows)?;
     let total_s = started.wall_s();
     let total_cpu_s = started.cpu_s();
@@ -114,6 +125,10 @@ fn add_inputs_sections(report: &mut Report, inputs: &RunInputs) -> Result<Inputs
         None => None,
     };
     let gt_init = inputs.estimator.as_ref().map(|e| e.init_from_groundtruth);
+    let mut data_checks = vec![crate::locate::check_training_data(&inputs.weights, inputs)?];
+    if let Some(b) = &inputs.studies.body_weights {
+        data_checks.push(crate::locate::check_training_data(b, inputs)?);
+    }
     report.provenance_row(
         "estimator initialization",
         match gt_init {
@@ -142,6 +157,7 @@ fn add_inputs_sections(report: &mut Report, inputs: &RunInputs) -> Result<Inputs
             bw.describe(b)
         ));
     }
+    report.text(&data_checks.join(" "));
     if let Some((secs, what)) = &inputs.training {
         report.text(&format!(
             "The weights were trained by this invocation (`--train`): {what}, {secs:.0} s wall clock (not counted in the runtime below)."
@@ -215,6 +231,27 @@ fn network_step(
     Ok(evals)
 }
 
+/// The body network's predictions on the test stretches when `--body-weights` is given (its
+/// Fig. 3 and calibration panels), timed; `None` without body weights.
+fn body_network_step(inputs: &RunInputs, times: &mut StepTimes) -> Result<Option<Vec<Evaluated>>> {
+    let Some(b) = &inputs.studies.body_weights else {
+        return Ok(None);
+    };
+    let clock = Stopwatch::start();
+    let evals = crate::evaluation::predictions::predict_and_evaluate(
+        inputs,
+        b,
+        &inputs.out.join("predictions").join("body"),
+        "the body network's Fig. 3 and calibration panels",
+    )?;
+    times.push(
+        "body network inference on the test stretches (its Fig. 3, calibration)",
+        clock.wall_s(),
+        clock.cpu_s(),
+    );
+    Ok(Some(evals))
+}
+
 /// Tables I–III with Figs. 3–5, the uncertainty section, the studies (`all` only) and the
 /// training curves; returns the APE rows of Tables II and III for the findings. The studies
 /// get runtime rows of their own; the row of this step holds the rest, so the rows add up.
@@ -222,10 +259,42 @@ fn add_tables_and_figures(
     report: &mut Report,
     inputs: &RunInputs,
     which: FullReport,
-    evals: &std::result::Result<Vec<Evaluated>, MissingParts>,
+    (evals, body_evals): (
+        &std::result::Result<Vec<Evaluated>, MissingParts>,
+        Option<&[Evaluated]>,
+    ),
     times: &mut StepTimes,
 ) -> Result<[Option<Vec<ApeComparisonRow>>; 2]> {
     let tables = which.with_tables();
+    let main_set = |e: &'_ [Evaluated]| -> (String, Option<VarianceViews>) {
+        let set = NetworkSet::of(&inputs.weights, e);
+        (set.name, set.views)
+    };
+    let body_weights = inputs.studies.body_weights.as_deref();
+    let table1 = |r: &mut Report, e: &[Evaluated]| -> Result<()> {
+        let (name, views) = main_set(e);
+        add_table1_section(r, e, &name, views.as_ref())?;
+        let mut sets = vec![NetworkSet::of(&inputs.weights, e)];
+        if let (Some(b), Some(be)) = (body_weights, body_evals)
+            && b != inputs.weights.as_path()
+        {
+            let set = NetworkSet::of(b, be);
+            add_position_figures(r, be, &set.name, set.views.as_ref(), "_body")?;
+            sets.push(set);
+        }
+        let simulated = r.is_simulated();
+        r.add_table(&network_bias_table(&sets, simulated)?)?;
+        Ok(())
+    };
+    let uncertainty = |r: &mut Report, e: &[Evaluated]| -> Result<()> {
+        let mut sets = vec![NetworkSet::of(&inputs.weights, e)];
+        if let (Some(b), Some(be)) = (body_weights, body_evals)
+            && b != inputs.weights.as_path()
+        {
+            sets.push(NetworkSet::of(b, be));
+        }
+        add_uncertainty_section(r, &sets).map(|_| ())
+    };
     let with_evals =
         |r: &mut Report, f: &dyn Fn(&mut Report, &[Evaluated]) -> Result<()>| match evals {
             Ok(e) => f(r, e),
@@ -234,13 +303,11 @@ fn add_tables_and_figures(
     let clock = Stopwatch::start();
     if tables {
         report.heading("Table I and Fig. 3 — network only");
-        attempt(report, "Table I and Fig. 3", |r| {
-            with_evals(r, &|r, e| add_table1_section(r, e).map(|_| ()))
-        })?;
+        attempt(report, "Table I and Fig. 3", |r| with_evals(r, &table1))?;
     } else {
         report.heading("Fig. 3 — positions from the network with ±1σ");
         attempt(report, "Fig. 3 (x/y/z with ±1σ bands)", |r| {
-            with_evals(r, &|r, e| add_table1_section(r, e).map(|_| ()))
+            with_evals(r, &table1)
         })?;
     }
     let mut ape_rows: [Option<Vec<ApeComparisonRow>>; 2] = [None, None];
@@ -264,7 +331,7 @@ fn add_tables_and_figures(
     }
     report.heading("Uncertainty quality");
     attempt(report, "uncertainty table and calibration plot", |r| {
-        with_evals(r, &|r, e| add_uncertainty_section(r, e).map(|_| ()))
+        with_evals(r, &uncertainty)
     })?;
     let (studies_s, studies_cpu_s) = if tables {
         add_studies(report, inputs, times)?

@@ -155,6 +155,15 @@ impl Evaluations {
     fn to_calibrated(&self) -> [f64; 3] {
         std::array::from_fn(|k| self.recorded_scale[k] / self.applied_scale[k])
     }
+
+    /// The raw and calibrated views of the predictions' variances.
+    fn views(&self) -> network::VarianceViews {
+        network::VarianceViews {
+            to_raw: std::array::from_fn(|k| 1.0 / self.applied_scale[k]),
+            to_calibrated: self.to_calibrated(),
+            applied: self.applied_scale.iter().any(|a| *a != 1.0),
+        }
+    }
 }
 
 /// `experiments network`: writes the report; returns its README path.
@@ -388,12 +397,13 @@ fn add_position_figures(report: &mut Report, evals: &[Evaluations], simulated: b
                 gt,
                 ev,
                 ev.t_s[0],
+                Some(&e.views()),
                 simulated,
             )?;
             report.add_figure(
                 &name,
                 &format!(
-                    "{seq}, {} network: ground truth vs integrated network positions with ±1σ (the σ the export uses); time after the start of the test stretch",
+                    "{seq}, {} network: ground truth vs integrated network positions with ±1σ, calibrated (shaded) and raw (lines); time after the start of the test stretch",
                     e.label
                 ),
             )?;

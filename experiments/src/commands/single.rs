@@ -10,7 +10,7 @@ use crate::locate::require_weights;
 use crate::report::runtime::cpus;
 use crate::report::sections::ape::add_ape_section;
 use crate::report::sections::estimator::{add_estimator_runs, run_estimator};
-use crate::report::sections::network::{add_table1_section, add_uncertainty_section};
+use crate::report::sections::network::{NetworkSet, add_table1_section, add_uncertainty_section};
 use crate::report::sections::report_for;
 use crate::runs::TableRuns;
 use std::time::Instant;
@@ -23,7 +23,8 @@ pub fn table1_report(inputs: &RunInputs, command: &str) -> Result<Outcome> {
         command,
     )?;
     let evals = evaluate_network(inputs, "Table I (network-only position errors)")?;
-    add_table1_section(&mut report, &evals)?;
+    let set = NetworkSet::of(&inputs.weights, &evals);
+    add_table1_section(&mut report, &evals, &set.name, set.views.as_ref())?;
     Ok(Outcome {
         readme: report.write()?,
         missing: Vec::new(),
@@ -38,7 +39,7 @@ pub fn uncertainty_report(inputs: &RunInputs, command: &str) -> Result<Outcome> 
         command,
     )?;
     let evals = evaluate_network(inputs, "the uncertainty-quality table and calibration plot")?;
-    add_uncertainty_section(&mut report, &evals)?;
+    add_uncertainty_section(&mut report, &[NetworkSet::of(&inputs.weights, &evals)])?;
     Ok(Outcome {
         readme: report.write()?,
         missing: Vec::new(),

@@ -279,6 +279,51 @@ pub fn evaluate(gt: &[PoseSample], preds: &[WindowPrediction]) -> Result<Network
 }
 
 /// Calibration curve of an evaluation at the levels 0, 0.05, …, 0.95 and 0.99.
+/// How to turn the variances a network's predictions hold (what its export applies:
+/// calibrated for `body`, raw for `paper`) into each view: multiply σ² per axis by `to_raw`
+/// or `to_calibrated` (the validation-fitted scale recorded in the export).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VarianceViews {
+    pub to_raw: [f64; 3],
+    pub to_calibrated: [f64; 3],
+    /// Whether the predictions hold calibrated variances (the export applies its scale).
+    pub applied: bool,
+}
+
+/// The [`VarianceViews`] of the export in `weights` (only its metadata is read).
+pub fn variance_views(weights: &Path) -> Result<VarianceViews> {
+    let meta_path = icd_model::export::resolve_export_dir(weights)
+        .map_err(|e| ExpError::Input(format!("{}: {e}", weights.display())))?
+        .join(icd_model::export::METADATA_FILE);
+    let meta = icd_model::ExportMetadata::read(&meta_path)
+        .map_err(|e| ExpError::Input(format!("{}: {e}", meta_path.display())))?;
+    let (recorded, applied) = (
+        meta.recorded_variance_scale(),
+        meta.applied_variance_scale(),
+    );
+    Ok(VarianceViews {
+        to_raw: std::array::from_fn(|k| 1.0 / applied[k]),
+        to_calibrated: std::array::from_fn(|k| recorded[k] / applied[k]),
+        applied: applied.iter().any(|a| *a != 1.0),
+    })
+}
+
+impl NetworkEvaluation {
+    /// The same evaluation with every variance multiplied per axis by `scale` (log σ² and
+    /// the integrated σ of the positions; the accumulated variances scale the same way).
+    pub fn with_variance_scale(&self, scale: [f64; 3]) -> Result<NetworkEvaluation> {
+        let ln: Vector3<f64> = Vector3::from_fn(|k, _| scale[k].ln());
+        let sq: Vector3<f64> = Vector3::from_fn(|k, _| scale[k].sqrt());
+        Ok(NetworkEvaluation {
+            uncertainty: self.uncertainty_scaled(scale)?,
+            sigma: self.sigma.iter().map(|s| s.component_mul(&sq)).collect(),
+            log_var: self.log_var.iter().map(|l| l + ln).collect(),
+            ..self.clone()
+        })
+    }
+}
+
+/// Expected against observed coverage of `±zσ` per axis over `ev`'s windows.
 pub fn calibration(ev: &NetworkEvaluation) -> Result<Vec<CalibrationPoint>> {
     let levels: Vec<f64> = (0..20).map(|i| i as f64 / 20.0).chain([0.99]).collect();
     metrics::calibration_curve(&ev.displacement_errors, &ev.log_var, &levels)

@@ -1,6 +1,7 @@
 //! Values on a log y axis against a numeric or categorical x, one marked line (or marker set)
 //! per series: the ablation and the blackout-length sweep figures.
 
+use super::toolkit::DrawResult;
 use super::toolkit::*;
 use crate::error::{ExpError, Result};
 use plotters::prelude::*;
@@ -169,28 +170,47 @@ pub fn plot_log_lines(path: &Path, fig: &LogLinesFigure) -> Result<()> {
                     c.draw_series(LineSeries::new(p.clone(), col.stroke_width(3)))?;
                 }
             }
-            for (j, member) in s.members.iter().enumerate() {
-                for q in member.iter().filter(|q| positive(q)) {
-                    draw_member_marker(root, c.backend_coord(q), j, col)?;
-                }
-            }
-            if fig.value_labels {
-                let style = TextStyle::from((FONT, TICK_PX).into_font())
-                    .color(&col)
-                    .pos(Pos::new(HPos::Left, VPos::Center));
-                for q in &p {
-                    let (px, py) = c.backend_coord(q);
-                    root.draw(&Text::new(
-                        log_value_label(q.1),
-                        (px + 10, py - 14),
-                        style.clone(),
-                    ))?;
-                }
-            }
+            let to_px = |q: &(f64, f64)| c.backend_coord(q);
+            draw_members_and_values(root, &to_px, s, &p, col, fig.value_labels)?;
             c.draw_series(p.into_iter().map(|q| Circle::new(q, 7, col.filled())))?;
         }
         Ok(())
     })
+}
+
+/// Data coordinates to backend pixels.
+type ToPixel<'a> = &'a dyn Fn(&(f64, f64)) -> (i32, i32);
+
+/// A series' per-member hollow markers and, when asked, the value beside each point
+/// (`to_px`: data to backend pixels).
+fn draw_members_and_values(
+    root: &Area,
+    to_px: ToPixel,
+    s: &LogLineSeries,
+    p: &[(f64, f64)],
+    col: RGBColor,
+    value_labels: bool,
+) -> DrawResult {
+    let positive = |q: &(f64, f64)| q.0.is_finite() && q.1.is_finite() && q.1 > 0.0;
+    for (j, member) in s.members.iter().enumerate() {
+        for q in member.iter().filter(|q| positive(q)) {
+            draw_member_marker(root, to_px(q), j, col)?;
+        }
+    }
+    if value_labels {
+        let style = TextStyle::from((FONT, TICK_PX).into_font())
+            .color(&col)
+            .pos(Pos::new(HPos::Left, VPos::Center));
+        for q in p {
+            let (px, py) = to_px(q);
+            root.draw(&Text::new(
+                log_value_label(q.1),
+                (px + 10, py - 14),
+                style.clone(),
+            ))?;
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]

@@ -35,7 +35,10 @@ mod training;
 mod trajectories;
 mod xyz_bands;
 
-pub use calibration::plot_calibration;
+pub use calibration::{
+    CalibrationPanel, ErrorSigmaPanel, plot_calibration, plot_calibration_panels,
+    plot_error_vs_sigma,
+};
 pub use log_lines::{LogLineSeries, LogLinesFigure, plot_log_lines};
 pub use log_rows::{LogRowsFigure, LogRowsSeries, RowValues, plot_log_rows};
 pub use toolkit::{BASELINE_COLOR, GT_COLOR, ICD_COLOR, METHOD_COLORS, PRED_COLOR};

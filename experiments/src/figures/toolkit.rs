@@ -185,6 +185,19 @@ pub(super) fn one_two_five(range: &std::ops::Range<f64>) -> Vec<f64> {
     out
 }
 
+/// The labelled values of a log axis of `range`: 1–2–3–5 over up to 3.5 decades, the
+/// decades only beyond (more labels collide on a panel of ordinary size).
+pub(super) fn log_keys(range: &Range<f64>) -> Vec<f64> {
+    let all = one_two_five(range);
+    if (range.end / range.start).log10() > 3.5 {
+        all.into_iter()
+            .filter(|v| (v.log10() - v.log10().round()).abs() < 1e-9)
+            .collect()
+    } else {
+        all
+    }
+}
+
 /// Formats a value of a log axis or its label: two significant digits below 10.
 pub(super) fn log_value_label(v: f64) -> String {
     if v >= 10.0 {
@@ -493,75 +506,6 @@ pub(super) fn log_range(values: impl IntoIterator<Item = f64>) -> Option<Range<f
         let h = if h <= l { l + 1.0 } else { h };
         10f64.powf(l)..10f64.powf(h)
     })
-}
-
-/// A line as gap-free runs of points, its colour, and whether it is dashed.
-pub(super) type StyledRuns = (Vec<Vec<(f64, f64)>>, RGBColor, bool);
-
-/// A panel with a log-scale y axis: lines (each a list of gap-free runs, in one colour) and
-/// dashed vertical lines at `boundaries` (phase changes). `x_desc` only on the bottom panel.
-pub(super) fn log_y_panel(
-    area: &Area,
-    x: Range<f64>,
-    y: Range<f64>,
-    x_desc: Option<&str>,
-    y_desc: &str,
-    series: &[StyledRuns],
-    boundaries: &[f64],
-) -> DrawResult {
-    let mut c = ChartBuilder::on(area)
-        .margin(12)
-        .margin_right(28)
-        .x_label_area_size(if x_desc.is_some() { 70 } else { 40 })
-        .y_label_area_size(Y_LABEL_AREA)
-        .build_cartesian_2d(x, y.clone().log_scale())?;
-    let mut mesh = c.configure_mesh();
-    mesh.y_desc(y_desc)
-        .axis_desc_style((FONT, LABEL_PX))
-        .label_style((FONT, TICK_PX))
-        .light_line_style(RGBColor(235, 235, 235))
-        .bold_line_style(RGBColor(205, 205, 205))
-        .y_label_formatter(&|v| format!("{v:.0e}"))
-        .x_label_formatter(&|v| format!("{v:.0}"));
-    if let Some(d) = x_desc {
-        mesh.x_desc(d);
-    }
-    mesh.draw()?;
-    for (runs, color, dashed) in series {
-        for run in runs {
-            if *dashed {
-                c.draw_series(DashedLineSeries::new(
-                    run.clone(),
-                    12,
-                    8,
-                    color.stroke_width(2),
-                ))?;
-            } else {
-                c.draw_series(LineSeries::new(run.clone(), color.stroke_width(2)))?;
-            }
-        }
-    }
-    draw_boundaries(&mut c, boundaries, &y)
-}
-
-/// Dashed vertical lines at `boundaries` (phase changes) over the y range `y`.
-pub(super) fn draw_boundaries<'a, 'b, Y>(
-    c: &mut ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, Y>>,
-    boundaries: &[f64],
-    y: &Range<f64>,
-) -> DrawResult
-where
-    Y: Ranged<ValueType = f64>,
-{
-    for &b in boundaries {
-        c.draw_series(DashedLineSeries::new(
-            vec![(b, y.start), (b, y.end)],
-            10,
-            6,
-            RGBColor(100, 100, 100).stroke_width(2),
-        ))?;
-    }
-    Ok(())
 }
 
 #[cfg(test)]

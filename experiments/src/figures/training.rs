@@ -4,6 +4,7 @@
 //! The file is read by icd-train's reader (`icd_train::metrics::read_csv`, the format's
 //! owner); [`TrainingMetrics`] is the figure's column view of those rows.
 
+use super::toolkit::DrawResult;
 use super::toolkit::*;
 use crate::error::{ExpError, Result};
 use plotters::prelude::*;
@@ -159,11 +160,20 @@ pub struct TrainingCurvesOptions {
     /// Phase boundaries [epochs] to mark in addition to those found in a `phase` column
     /// (e.g. 100.5 for the paper schedule).
     pub extra_phase_boundaries: Vec<f64>,
+    /// The epoch whose weights were exported, marked in every panel.
+    pub exported_epoch: Option<f64>,
     pub simulated: bool,
 }
 
-/// Loss terms on a log scale (all-positive columns), signed terms (e.g. a Gaussian NLL, which
-/// goes negative) on a linear panel, and the learning rate (log scale), against epoch.
+/// One drawn line of a panel: its points, colour, and whether it is dashed (validation).
+type Curve = (Vec<(f64, f64)>, RGBColor, bool);
+
+/// Colour of the exported-epoch mark.
+const EXPORTED_COLOR: RGBColor = RGBColor(214, 39, 40);
+
+/// One panel per loss term (training solid, validation dashed; log y when every value is
+/// positive, linear otherwise, so a term that changes sign keeps its panel) and the learning
+/// rate, two columns, against epoch; the phase boundaries and the exported epoch marked.
 pub fn plot_training_curves(
     path: &Path,
     title: &str,
@@ -171,128 +181,186 @@ pub fn plot_training_curves(
     opts: &TrainingCurvesOptions,
 ) -> Result<()> {
     // Columns without a single value (e.g. a validation term never logged) are not drawn.
-    let drawable: Vec<(usize, &(String, Vec<f64>))> = m
-        .losses
+    let (terms, styles) = loss_styles(&m.losses);
+    let styles = &styles;
+    let per_term: Vec<(String, Vec<usize>)> = terms
         .iter()
         .enumerate()
-        .filter(|(_, (_, v))| v.iter().any(|x| x.is_finite()))
+        .map(|(t, name)| {
+            let cols = (0..m.losses.len())
+                .filter(|&i| styles[i].0 == PALETTE[t % PALETTE.len()])
+                .filter(|&i| term_of(&m.losses[i].0) == *name)
+                .filter(|&i| m.losses[i].1.iter().any(|x| x.is_finite()))
+                .collect();
+            (name.clone(), cols)
+        })
+        .filter(|(_, cols): &(String, Vec<usize>)| !cols.is_empty())
         .collect();
-    if drawable.is_empty() {
+    if per_term.is_empty() {
         return Err(ExpError::File {
             path: m.path.clone(),
             message: "no loss column with any value to plot".into(),
         });
     }
-    let (positive, signed): (Vec<_>, Vec<_>) = drawable
-        .into_iter()
-        .partition(|(_, (_, v))| v.iter().filter(|x| x.is_finite()).all(|x| *x > 0.0));
     let lr =
         m.lr.as_ref()
             .filter(|v| v.iter().any(|x| x.is_finite() && *x > 0.0));
     let mut boundaries = m.phase_boundaries();
     boundaries.extend(opts.extra_phase_boundaries.iter().copied());
-    // One colour per loss term, solid for training and dashed for validation: with ten or
-    // more columns, a colour per column would repeat and the pairs would be hard to match.
-    let (terms, styles) = loss_styles(&m.losses);
-    let mut legend: Vec<(String, Swatch)> = terms
-        .iter()
-        .zip(PALETTE.iter().cycle())
-        .map(|(t, c)| (t.clone(), Swatch::Line(*c)))
-        .collect();
-    if styles.iter().any(|(_, dashed)| *dashed) {
-        legend.push((
-            "training (solid)".into(),
-            Swatch::Line(RGBColor(70, 70, 70)),
-        ));
-        legend.push((
-            "validation (dashed)".into(),
-            Swatch::Dashed(RGBColor(70, 70, 70)),
-        ));
-    }
-    if lr.is_some() {
-        legend.push(("learning rate".into(), Swatch::Line(BLACK)));
-    }
+    let mut legend: Vec<(String, Swatch)> = vec![
+        ("training".into(), Swatch::Line(RGBColor(70, 70, 70))),
+        ("validation".into(), Swatch::Dashed(RGBColor(70, 70, 70))),
+    ];
     if !boundaries.is_empty() {
         legend.push((
             "phase boundary".into(),
             Swatch::Dashed(RGBColor(100, 100, 100)),
         ));
     }
+    if let Some(e) = opts.exported_epoch {
+        legend.push((
+            format!("exported weights (epoch {e:.0})"),
+            Swatch::Line(EXPORTED_COLOR),
+        ));
+    }
     let x = padded(m.epoch.iter().copied(), 1.0).expect("epochs checked non-empty");
     let x = (x.start + 0.04 * (x.end - x.start) / 1.1)..(x.end - 0.04 * (x.end - x.start) / 1.1);
-    let n_panels = usize::from(!positive.is_empty())
-        + usize::from(!signed.is_empty())
-        + usize::from(lr.is_some());
-    let height = 380 + 330 * n_panels as u32;
-    render(path, (1600, height), |root| {
+    let n_panels = per_term.len() + usize::from(lr.is_some());
+    let rows = n_panels.div_ceil(2);
+    let height = 300 + 360 * rows as u32;
+    let mut marks: Vec<(f64, RGBColor, bool)> = boundaries
+        .iter()
+        .map(|b| (*b, RGBColor(100, 100, 100), true))
+        .collect();
+    if let Some(e) = opts.exported_epoch {
+        marks.push((e, EXPORTED_COLOR, false));
+    }
+    render(path, (1800, height), |root| {
         let body = header(root, title, opts.simulated, None, &legend)?;
-        let panels = body.split_evenly((n_panels, 1));
-        let mut next = panels.iter();
-        let last_x_desc = |i: usize| (i + 1 == n_panels).then_some("epoch");
-        let mut i_panel = 0usize;
-        if !positive.is_empty() {
-            let area = next.next().expect("panel count");
-            let y = log_range(positive.iter().flat_map(|(_, (_, v))| v.iter().copied()))
-                .expect("positive values");
-            let series: Vec<_> = positive
+        let panels = body.split_evenly((rows, 2));
+        for (k, (term, cols)) in per_term.iter().enumerate() {
+            let series: Vec<Curve> = cols
                 .iter()
-                .map(|&(i, (_, v))| (finite_runs(&m.epoch, v, true), styles[i].0, styles[i].1))
+                .flat_map(|&i| {
+                    finite_runs(&m.epoch, &m.losses[i].1, false)
+                        .into_iter()
+                        .map(move |r| (r, styles[i].0, styles[i].1))
+                })
                 .collect();
-            log_y_panel(
-                area,
+            epoch_panel(
+                &panels[k],
                 x.clone(),
-                y,
-                last_x_desc(i_panel),
-                "loss (log scale)",
+                &format!("{term} loss"),
                 &series,
-                &boundaries,
+                &marks,
             )?;
-            i_panel += 1;
-        }
-        if !signed.is_empty() {
-            let area = next.next().expect("panel count");
-            let y = padded(
-                signed.iter().flat_map(|(_, (_, v))| v.iter().copied()),
-                1e-6,
-            )
-            .expect("finite values");
-            let mut c = chart(
-                area,
-                x.clone(),
-                y.clone(),
-                last_x_desc(i_panel),
-                "loss (signed terms)",
-                None,
-                IntegerTicks::X,
-            )?;
-            for &(i, (_, v)) in &signed {
-                let (color, dashed) = styles[i];
-                for run in finite_runs(&m.epoch, v, false) {
-                    if dashed {
-                        draw_dashed(&mut c, &run, color)?;
-                    } else {
-                        c.draw_series(LineSeries::new(run, color.stroke_width(2)))?;
-                    }
-                }
-            }
-            draw_boundaries(&mut c, &boundaries, &y)?;
         }
         if let Some(lr) = lr {
-            let area = next.next().expect("panel count");
-            let y = log_range(lr.iter().copied()).expect("positive lr");
-            let series = [(finite_runs(&m.epoch, lr, true), BLACK, false)];
-            log_y_panel(
-                area,
+            let series = vec![(finite_runs(&m.epoch, lr, true).concat(), BLACK, false)];
+            epoch_panel(
+                &panels[per_term.len()],
                 x.clone(),
-                y,
-                Some("epoch"),
-                "learning rate (log)",
+                "learning rate",
                 &series,
-                &boundaries,
+                &marks,
             )?;
         }
         Ok(())
     })
+}
+
+/// The term a `train_X` / `val_X` column belongs to (`X`; other names are their own).
+fn term_of(name: &str) -> String {
+    name.strip_prefix("train_")
+        .or_else(|| name.strip_prefix("val_"))
+        .unwrap_or(name)
+        .to_string()
+}
+
+/// One captioned panel against epoch: log y when every value is positive, else linear;
+/// vertical `marks` (epoch, colour, dashed).
+fn epoch_panel(
+    area: &Area,
+    x: std::ops::Range<f64>,
+    caption: &str,
+    series: &[Curve],
+    marks: &[(f64, RGBColor, bool)],
+) -> DrawResult {
+    let values = || series.iter().flat_map(|(r, _, _)| r.iter().map(|p| p.1));
+    let positive = values().all(|v| v > 0.0);
+    if positive {
+        let y = log_range(values()).expect("positive values");
+        let keys = log_keys(&y);
+        let mut c = ChartBuilder::on(area)
+            .margin(12)
+            .margin_right(28)
+            .caption(caption, (FONT, LABEL_PX + 2))
+            .x_label_area_size(60)
+            .y_label_area_size(Y_LABEL_AREA)
+            .build_cartesian_2d(x, y.clone().log_scale().with_key_points(keys))?;
+        c.configure_mesh()
+            .x_desc("epoch")
+            .axis_desc_style((FONT, LABEL_PX))
+            .label_style((FONT, TICK_PX))
+            .light_line_style(RGBColor(235, 235, 235))
+            .bold_line_style(RGBColor(205, 205, 205))
+            .y_label_formatter(&|v: &f64| {
+                if *v >= 0.01 && *v < 1e4 {
+                    log_value_label(*v)
+                } else {
+                    format!("{v:.0e}")
+                }
+            })
+            .x_label_formatter(&|v: &f64| format!("{v:.0}"))
+            .draw()?;
+        for (run, color, dashed) in series {
+            if *dashed {
+                c.draw_series(DashedLineSeries::new(
+                    run.clone(),
+                    12,
+                    8,
+                    color.stroke_width(2),
+                ))?;
+            } else {
+                c.draw_series(LineSeries::new(run.clone(), color.stroke_width(2)))?;
+            }
+        }
+        for (e, col, dashed) in marks {
+            let line = vec![(*e, y.start), (*e, y.end)];
+            if *dashed {
+                c.draw_series(DashedLineSeries::new(line, 10, 6, col.stroke_width(2)))?;
+            } else {
+                c.draw_series(LineSeries::new(line, col.stroke_width(2)))?;
+            }
+        }
+    } else {
+        let y = padded(values(), 1e-6).expect("finite values");
+        let mut c = chart(
+            area,
+            x,
+            y.clone(),
+            Some("epoch"),
+            "",
+            Some(caption),
+            IntegerTicks::X,
+        )?;
+        for (run, color, dashed) in series {
+            if *dashed {
+                draw_dashed(&mut c, run, *color)?;
+            } else {
+                c.draw_series(LineSeries::new(run.clone(), color.stroke_width(2)))?;
+            }
+        }
+        for (e, col, dashed) in marks {
+            let line = [(*e, y.start), (*e, y.end)];
+            if *dashed {
+                draw_dashed(&mut c, &line, *col)?;
+            } else {
+                c.draw_series(LineSeries::new(line, col.stroke_width(2)))?;
+            }
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]

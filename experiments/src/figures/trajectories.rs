@@ -269,10 +269,7 @@ fn draw_label(top: &mut Chart, at: (f64, f64), text: &str, dy: i32) -> DrawResul
 }
 
 /// Maximal runs of consecutive points with `inside` (a clipped polyline's pieces).
-fn inside_runs(
-    p: &[Vector3<f64>],
-    inside: impl Fn(&Vector3<f64>) -> bool,
-) -> Vec<&[Vector3<f64>]> {
+fn inside_runs(p: &[Vector3<f64>], inside: impl Fn(&Vector3<f64>) -> bool) -> Vec<&[Vector3<f64>]> {
     p.split(|q| !inside(q)).filter(|r| !r.is_empty()).collect()
 }
 

@@ -20,8 +20,16 @@ pub struct XyzBandsFigure<'a> {
     /// One standard deviation per axis [m] (for network-only positions, the square root of
     /// the accumulated variances, see [`crate::evaluation::metrics::integrate_variances`]).
     pub pred_sigma: &'a [Vector3<f64>],
+    /// The legend name of the shaded band (which σ it is: "±1σ calibrated", "±1σ raw").
+    pub band_label: &'a str,
+    /// A second σ of the same positions (e.g. the raw σ beside the calibrated one), drawn as
+    /// two thin lines at ±1σ: name and σ per position.
+    pub second_band: Option<(&'a str, &'a [Vector3<f64>])>,
     pub simulated: bool,
 }
+
+/// Colour of [`XyzBandsFigure::second_band`].
+const SECOND_BAND_COLOR: RGBColor = RGBColor(148, 103, 189);
 
 /// The paper's Fig. 3: three stacked panels (x, y, z) of GT (solid) vs prediction (dashed)
 /// with a shaded ±1σ band, against time.
@@ -46,6 +54,17 @@ pub fn plot_xyz_bands(path: &Path, fig: &XyzBandsFigure) -> Result<()> {
             .chain(fig.pred_sigma)
             .flat_map(|v| v.iter().copied()),
     )?;
+    if let Some((_, second)) = fig.second_band {
+        check_len(
+            "prediction positions / second sigmas",
+            fig.pred.len(),
+            second.len(),
+        )?;
+        check_finite(
+            "second sigmas",
+            second.iter().flat_map(|v| v.iter().copied()),
+        )?;
+    }
     if fig.pred_sigma.iter().any(|s| s.iter().any(|&x| x < 0.0)) {
         return Err(ExpError::Input(
             "figure input sigma contains a negative value".into(),
@@ -55,21 +74,35 @@ pub fn plot_xyz_bands(path: &Path, fig: &XyzBandsFigure) -> Result<()> {
         padded(fig.gt_t_s.iter().chain(fig.pred_t_s).copied(), 1e-3).expect("non-empty, checked");
     let t_range = (t_range.start + 0.04 * (t_range.end - t_range.start) / 1.1)
         ..(t_range.end - 0.04 * (t_range.end - t_range.start) / 1.1);
-    let legend = vec![
+    let mut legend = vec![
         ("ground truth".to_string(), Swatch::Line(GT_COLOR)),
         ("prediction".to_string(), Swatch::Dashed(PRED_COLOR)),
-        ("±1σ".to_string(), Swatch::Band(PRED_COLOR, 0.2)),
+        (fig.band_label.to_string(), Swatch::Band(PRED_COLOR, 0.2)),
     ];
+    if let Some((name, _)) = fig.second_band {
+        legend.push((name.to_string(), Swatch::Dashed(SECOND_BAND_COLOR)));
+    }
+    let second: &[Vector3<f64>] = fig.second_band.map_or(&[], |(_, s)| s);
     render(path, (1600, 1300), |root| {
         let body = header(root, fig.title, fig.simulated, None, &legend)?;
         let panels = body.split_evenly((3, 1));
         for (k, (panel, axis)) in panels.iter().zip(["x", "y", "z"]).enumerate() {
-            let vals = fig.gt.iter().map(|p| p[k]).chain(
-                fig.pred
-                    .iter()
-                    .zip(fig.pred_sigma)
-                    .flat_map(|(p, s)| [p[k] - s[k], p[k] + s[k]]),
-            );
+            let vals = fig
+                .gt
+                .iter()
+                .map(|p| p[k])
+                .chain(
+                    fig.pred
+                        .iter()
+                        .zip(fig.pred_sigma)
+                        .flat_map(|(p, s)| [p[k] - s[k], p[k] + s[k]]),
+                )
+                .chain(
+                    fig.pred
+                        .iter()
+                        .zip(second)
+                        .flat_map(|(p, s)| [p[k] - s[k], p[k] + s[k]]),
+                );
             let y = padded(vals, 0.1).expect("non-empty, checked");
             let x_desc = (k == 2).then_some("time [s]");
             let mut c = chart(
@@ -98,6 +131,23 @@ pub fn plot_xyz_bands(path: &Path, fig: &XyzBandsFigure) -> Result<()> {
                 band,
                 PRED_COLOR.mix(0.2).filled(),
             )))?;
+            for sign in [1.0, -1.0] {
+                if second.is_empty() {
+                    break;
+                }
+                let edge: Vec<(f64, f64)> = fig
+                    .pred_t_s
+                    .iter()
+                    .zip(fig.pred.iter().zip(second))
+                    .map(|(t, (p, s))| (*t, p[k] + sign * s[k]))
+                    .collect();
+                c.draw_series(DashedLineSeries::new(
+                    edge,
+                    8,
+                    6,
+                    SECOND_BAND_COLOR.stroke_width(2),
+                ))?;
+            }
             c.draw_series(LineSeries::new(
                 fig.gt_t_s.iter().zip(fig.gt).map(|(t, p)| (*t, p[k])),
                 GT_COLOR.stroke_width(2),

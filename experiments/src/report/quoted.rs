@@ -70,7 +70,7 @@ pub fn quoted_numbers(text: &str) -> Vec<QuotedNumber> {
                 && !in_code
                 && (k == 0
                     || !(chars[k - 1].is_alphanumeric()
-                        || matches!(chars[k - 1], '.' | '_' | '-' | '/' | '#')));
+                        || matches!(chars[k - 1], '.' | '_' | '-' | '/' | '#' | ':')));
             if !starts_number {
                 k += 1;
                 continue;
@@ -100,7 +100,16 @@ pub fn quoted_numbers(text: &str) -> Vec<QuotedNumber> {
             if identifier {
                 continue;
             }
-            if follows == Some('†') {
+            // Marked `†` right after the number or after its unit ("0.0037 rad†", "0.4†°").
+            let mut j = k + usize::from(chars.get(k) == Some(&' '));
+            let unit_start = j;
+            while j < chars.len()
+                && j < unit_start + 4
+                && (chars[j].is_alphabetic() || matches!(chars[j], '°' | '%'))
+            {
+                j += 1;
+            }
+            if chars.get(k) == Some(&'†') || (j > unit_start && chars.get(j) == Some(&'†')) {
                 continue;
             }
             let negative = start > 0 && matches!(chars[start - 1], '−' | '-');
@@ -203,13 +212,14 @@ mod tests {
     fn numbers_outside_code_and_marks_are_found_with_their_decimals() {
         let text = "mean 0.169 m against 0.181 m (−0.31 m on y), ratio 0.93×\n\
                     `--stride-s 0.2` and 12.5† from elsewhere; burn 0.22.1, seed 4, 7.81.\n\
+                    marked after the unit: 0.0037 rad† and 0.4†°\n\
                     ```\ncargo run -- 3.14\n```\nfile a_1.5 and 2026-12-24, t = 2.0 s";
         let n = quoted_numbers(text);
         let texts: Vec<&str> = n.iter().map(|q| q.text.as_str()).collect();
         assert_eq!(texts, ["0.169", "0.181", "−0.31", "0.93", "7.81", "2.0"]);
         assert_eq!(n[0].decimals, 3);
         assert_eq!(n[2].value, -0.31);
-        assert_eq!(n[5].line, 6);
+        assert_eq!(n[5].line, 7);
     }
 
     #[test]

@@ -9,7 +9,7 @@ use super::{
     GATE_CHI2, ORACLE_SEED, ORACLE_SIGMA_M, RowNetwork, StudyOptions, StudyRow, ablation_rows,
     blackout_request, ensure, failed_runs_text, ground_truths, mean, mean_ape, summary_facts,
 };
-use crate::error::{ExpError, Result};
+use crate::error::Result;
 use crate::evaluation::network::NetworkEvaluation;
 use crate::evaluation::predictions::{Evaluated, predict_and_evaluate};
 use crate::figures::{self, LogRowsFigure, LogRowsSeries, RowValues};
@@ -103,20 +103,10 @@ fn network_figures(evals: &[Evaluated], weights: &Path) -> Result<NetworkFigures
     let pooled = |f: &dyn Fn(&NetworkEvaluation) -> f64| {
         ev.iter().zip(&shares).map(|(e, w)| f(e) * w).sum::<f64>()
     };
-    // Only the metadata is needed (the weights were loaded for the predictions).
-    let meta_path = icd_model::export::resolve_export_dir(weights)
-        .map_err(|e| ExpError::Input(format!("{}: {e}", weights.display())))?
-        .join(icd_model::export::METADATA_FILE);
-    let meta = icd_model::ExportMetadata::read(&meta_path)
-        .map_err(|e| ExpError::Input(format!("{}: {e}", meta_path.display())))?;
     // The predictions hold what the export says to use (calibrated for `body`, raw for
     // `paper`); undo / apply the recorded scale for the other view.
-    let (recorded, applied) = (
-        meta.recorded_variance_scale(),
-        meta.applied_variance_scale(),
-    );
-    let to_raw: [f64; 3] = std::array::from_fn(|k| 1.0 / applied[k]);
-    let to_cal: [f64; 3] = std::array::from_fn(|k| recorded[k] / applied[k]);
+    let views = crate::evaluation::network::variance_views(weights)?;
+    let (to_raw, to_cal) = (views.to_raw, views.to_calibrated);
     Ok(NetworkFigures {
         table1_mae_3d: avg(&|e| e.position_errors.mae_3d),
         window_mae_3d: pooled(&|e| e.window_mae_3d()),

@@ -88,6 +88,7 @@ fn export_random(
         trained_backend: backend.name().into(),
         variance_calibration,
         selection: None,
+        training_data: None,
     };
     let dir = run_dir.join(EXPORT_DIR);
     std::fs::create_dir_all(&dir).unwrap();

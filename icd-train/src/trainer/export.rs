@@ -119,6 +119,7 @@ pub(super) fn export_run(run: &Run, state: &TrainState, final_model: &IcdNet) ->
         trained_backend: opts.backend.name().into(),
         variance_calibration: variance_calibration.clone(),
         selection: Some(selection.clone()),
+        training_data: Some(data.fingerprints.clone()),
     };
     let export_dir = write_export(run_dir, final_model, &meta)?;
     let test = if data.test.is_empty() {

@@ -1,5 +1,6 @@
 //! The training section: the training curves from the run's `metrics.csv`, read with
-//! icd-train's reader (the format's owner).
+//! icd-train's reader (the format's owner), with the exported epoch from the export's
+//! metadata.
 //!
 //! Must not train or read any other file of the run.
 
@@ -19,13 +20,23 @@ pub(crate) fn add_training_curves(report: &mut Report, inputs: &RunInputs) -> Re
     }
     let m = figures::TrainingMetrics::read_csv(&p)?;
     let name = "training_curves.png";
+    let meta: Option<serde_json::Value> =
+        std::fs::read_to_string(inputs.weights.join("export/metadata.json"))
+            .ok()
+            .and_then(|t| serde_json::from_str(&t).ok());
+    let exported_epoch = meta.as_ref().and_then(|m| m["selected_epoch"].as_f64());
+    let profile = meta
+        .as_ref()
+        .and_then(|m| m["profile"].as_str().map(str::to_string))
+        .unwrap_or_else(|| "ICD-Net".into());
     let opts = figures::TrainingCurvesOptions {
         extra_phase_boundaries: Vec::new(),
+        exported_epoch,
         simulated: report.is_simulated(),
     };
     figures::plot_training_curves(
         &report.figure_path(name),
-        "ICD-Net training: loss terms and learning rate",
+        &format!("Training of the {profile} network: loss terms and learning rate"),
         &m,
         &opts,
     )?;
