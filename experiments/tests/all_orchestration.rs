@@ -133,7 +133,7 @@ fn all_trains_runs_the_estimator_and_reports_its_settings() {
     // say how to make it).
     let runs = read_json(&out.join("tables/estimator_runs.json"));
     let rows = runs["rows"].as_array().unwrap();
-    assert_eq!(rows.len(), 8);
+    assert_eq!(rows.len(), 8, "{rows:?}");
     let t2 = std::fs::read_to_string(out.join("tables/table2.md")).unwrap();
     assert!(
         t2.contains("the paper's recipe: paper factor + paper network, raw σ, Kalibr IMU noise"),

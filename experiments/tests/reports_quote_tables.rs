@@ -55,6 +55,21 @@ fn every_discussion_quotes_its_reports_tables() {
     );
 }
 
+/// The `git_commit` of `dir/provenance.json`, or of its sub-reports' when it has none.
+fn provenance_commits(dir: &Path) -> Vec<String> {
+    let read = |p: PathBuf| -> Option<String> {
+        let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(p).ok()?).ok()?;
+        v["provenance"]["git_commit"].as_str().map(str::to_string)
+    };
+    if let Some(c) = read(dir.join("provenance.json")) {
+        return vec![c];
+    }
+    std::fs::read_dir(dir)
+        .unwrap()
+        .filter_map(|e| read(e.unwrap().path().join("provenance.json")))
+        .collect()
+}
+
 #[test]
 fn the_readme_results_table_quotes_the_linked_reports() {
     let root = workspace();
@@ -80,6 +95,15 @@ fn the_readme_results_table_quotes_the_linked_reports() {
             .join("reports")
             .join(dir.trim_end_matches("/README.md"));
         let values = table_values(&dir).unwrap();
+        // The commit cell: a prefix of the commit the report (or one of its sub-reports) was
+        // generated at.
+        let commit = row.trim_end_matches('|').rsplit('|').next().unwrap().trim();
+        let commits = provenance_commits(&dir);
+        assert!(
+            commit.len() >= 7 && commits.iter().any(|c| c.starts_with(commit)),
+            "{}: commit {commit:?} is not the report's ({commits:?})",
+            dir.display()
+        );
         for n in quoted_numbers(row) {
             if !is_supported(&n, &values) {
                 bad.push(format!(

@@ -21,6 +21,10 @@ pub struct LogLineSeries {
     /// Per member (a sequence, in [`LogLinesFigure::member_names`] order) its own points,
     /// drawn as small hollow markers in the series' colour; empty = none.
     pub members: Vec<Vec<(f64, f64)>>,
+    /// A dense line (a time series): no marker at every point.
+    pub no_markers: bool,
+    /// Its colour; `None` = the palette's colour of its position.
+    pub color: Option<RGBColor>,
 }
 
 /// Inputs of [`plot_log_lines`].
@@ -37,6 +41,10 @@ pub struct LogLinesFigure<'a> {
     pub member_names: &'a [String],
     /// Write each point's value beside it.
     pub value_labels: bool,
+    /// An x interval shaded grey, with its legend name (a camera blackout).
+    pub shade_x: Option<(f64, f64, &'a str)>,
+    /// A vertical dotted line at x, with its legend name (the end of the network factors).
+    pub mark_x: Option<(f64, &'a str)>,
     pub simulated: bool,
 }
 
@@ -70,30 +78,7 @@ pub fn plot_log_lines(path: &Path, fig: &LogLinesFigure) -> Result<()> {
         Some(c) => -0.5..(c.len() as f64 - 0.5),
         None => padded(all.iter().map(|p| p.0), 1.0).expect("non-empty"),
     };
-    // A series with nothing to plot (every run of it failed) gets no legend entry: a legend
-    // line without a line in the plot reads as a line hidden behind another.
-    let legend: Vec<(String, Swatch)> = fig
-        .series
-        .iter()
-        .enumerate()
-        .filter(|(_, s)| !pts(s).is_empty())
-        .map(|(k, s)| {
-            let c = PALETTE[k % PALETTE.len()];
-            let sw = if s.dashed {
-                Swatch::Dashed(c)
-            } else {
-                Swatch::Line(c)
-            };
-            (s.name.clone(), sw)
-        })
-        .collect();
-    let mut legend = legend;
-    legend.extend(
-        fig.member_names
-            .iter()
-            .enumerate()
-            .map(|(k, m)| (m.clone(), Swatch::Marker(k))),
-    );
+    let legend = legend_of(fig, &pts);
     render(path, (1600, 1000), |root| {
         let body = header(root, fig.title, fig.simulated, fig.subtitle, &legend)?;
         let mut c = ChartBuilder::on(&body)
@@ -147,6 +132,20 @@ pub fn plot_log_lines(path: &Path, fig: &LogLinesFigure) -> Result<()> {
             mesh.x_labels(0);
         }
         mesh.draw()?;
+        if let Some((a, b, _)) = fig.shade_x {
+            c.draw_series(std::iter::once(Rectangle::new(
+                [(a, y.start), (b, y.end)],
+                BLACKOUT_COLOR.mix(0.3).filled(),
+            )))?;
+        }
+        if let Some((at, _)) = fig.mark_x {
+            c.draw_series(DashedLineSeries::new(
+                vec![(at, y.start), (at, y.end)],
+                10,
+                6,
+                RGBColor(90, 90, 90).stroke_width(2),
+            ))?;
+        }
         if let Some(cats) = cats {
             let vertical = TextStyle::from((FONT, TICK_PX).into_font())
                 .transform(FontTransform::Rotate90)
@@ -161,7 +160,7 @@ pub fn plot_log_lines(path: &Path, fig: &LogLinesFigure) -> Result<()> {
             }
         }
         for (k, s) in fig.series.iter().enumerate() {
-            let col = PALETTE[k % PALETTE.len()];
+            let col = s.color.unwrap_or(PALETTE[k % PALETTE.len()]);
             let p = pts(s);
             if s.connect {
                 if s.dashed {
@@ -172,10 +171,52 @@ pub fn plot_log_lines(path: &Path, fig: &LogLinesFigure) -> Result<()> {
             }
             let to_px = |q: &(f64, f64)| c.backend_coord(q);
             draw_members_and_values(root, &to_px, s, &p, col, fig.value_labels)?;
-            c.draw_series(p.into_iter().map(|q| Circle::new(q, 7, col.filled())))?;
+            if !s.no_markers {
+                c.draw_series(p.into_iter().map(|q| Circle::new(q, 7, col.filled())))?;
+            }
         }
         Ok(())
     })
+}
+
+/// The legend: every series with something to plot (a series whose runs all failed gets no
+/// entry: a legend line without a line in the plot reads as one hidden behind another), the
+/// shaded interval, the mark, and the member markers.
+fn legend_of(
+    fig: &LogLinesFigure,
+    pts: &dyn Fn(&LogLineSeries) -> Vec<(f64, f64)>,
+) -> Vec<(String, Swatch)> {
+    let mut legend: Vec<(String, Swatch)> = fig
+        .series
+        .iter()
+        .enumerate()
+        .filter(|(_, s)| !pts(s).is_empty())
+        .map(|(k, s)| {
+            let c = s.color.unwrap_or(PALETTE[k % PALETTE.len()]);
+            let sw = if s.dashed {
+                Swatch::Dashed(c)
+            } else {
+                Swatch::Line(c)
+            };
+            (s.name.clone(), sw)
+        })
+        .collect();
+    if let Some((a, b, name)) = fig.shade_x {
+        legend.push((
+            format!("{name} {a:.1}–{b:.1} s"),
+            Swatch::Band(BLACKOUT_COLOR, 0.3),
+        ));
+    }
+    if let Some((_, name)) = fig.mark_x {
+        legend.push((name.to_string(), Swatch::Dashed(RGBColor(90, 90, 90))));
+    }
+    legend.extend(
+        fig.member_names
+            .iter()
+            .enumerate()
+            .map(|(k, m)| (m.clone(), Swatch::Marker(k))),
+    );
+    legend
 }
 
 /// Data coordinates to backend pixels.
@@ -228,6 +269,8 @@ mod tests {
                 connect: true,
                 dashed: false,
                 members: Vec::new(),
+                no_markers: false,
+                color: None,
             },
             LogLineSeries {
                 name: "b".into(),
@@ -235,6 +278,8 @@ mod tests {
                 connect: true,
                 dashed: true,
                 members: Vec::new(),
+                no_markers: false,
+                color: None,
             },
         ];
         let fig = LogLinesFigure {
@@ -246,6 +291,8 @@ mod tests {
             series: &series,
             member_names: &[],
             value_labels: false,
+            shade_x: None,
+            mark_x: None,
             simulated: true,
         };
         plot_log_lines(&dir.join("n.png"), &fig).unwrap();
@@ -262,6 +309,8 @@ mod tests {
             connect: false,
             dashed: false,
             members: Vec::new(),
+            no_markers: false,
+            color: None,
         }];
         let fig = LogLinesFigure {
             series: &empty,

@@ -284,6 +284,19 @@ pub struct WeightsInfo {
     pub copied_to: String,
 }
 
+/// The export's formulation (`paper` when absent: older exports), from
+/// `RUN/export/metadata.json`; `None` when unreadable.
+pub fn export_formulation(weights: &Path) -> Option<String> {
+    let text = std::fs::read_to_string(weights.join("export/metadata.json")).ok()?;
+    let m: serde_json::Value = serde_json::from_str(&text).ok()?;
+    Some(
+        m["model"]["formulation"]
+            .as_str()
+            .unwrap_or("paper")
+            .to_string(),
+    )
+}
+
 /// The export's profile and whether it applies its variance calibration (the σ the
 /// estimator gets by default), from `RUN/export/metadata.json`; `(None, false)` when unreadable.
 pub fn export_profile(weights: &Path) -> (Option<String>, bool) {

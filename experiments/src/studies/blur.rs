@@ -161,6 +161,8 @@ fn plot_blur(
             connect: true,
             dashed: row.variant == Variant::Baseline,
             members: Vec::new(),
+            no_markers: false,
+            color: None,
         })
         .collect();
     let (name, title, what) = match protocol {
@@ -187,6 +189,8 @@ fn plot_blur(
             series: &series,
             member_names: &[],
             value_labels: false,
+            shade_x: None,
+            mark_x: None,
             simulated: report.is_simulated(),
         },
     )?;

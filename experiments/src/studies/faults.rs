@@ -399,6 +399,8 @@ fn plot_faults(report: &mut Report, rows: &[StudyRow], outcomes: &[Outcome]) -> 
             connect: false,
             dashed: row.variant == Variant::Baseline,
             members: Vec::new(),
+            no_markers: false,
+            color: None,
         })
         .collect();
     let name = "fault_study.png";
@@ -415,6 +417,8 @@ fn plot_faults(report: &mut Report, rows: &[StudyRow], outcomes: &[Outcome]) -> 
             series: &series,
             member_names: &[],
             value_labels: false,
+            shade_x: None,
+            mark_x: None,
             simulated: report.is_simulated(),
         },
     )?;

@@ -42,18 +42,16 @@ impl TableMethod {
     }
 }
 
-/// The paper's recipe when `--weights` is a paper-profile network, then the working version
+/// The paper's recipe when `--weights` is a paper-formulation network, then the working version
 /// when `inputs` has body weights (and they are not already the report's own run:
 /// `--weights` the body network through the displacement factor).
 pub fn table_methods(inputs: &RunInputs) -> Vec<TableMethod> {
     let rows = ablation_rows(&inputs.weights, inputs.studies.body_weights.as_deref());
     let find = |tag: &str| rows.iter().find(|r| r.tag == tag).cloned();
     let mut out = Vec::new();
-    // The paper's recipe needs the paper network: `--weights` of the `paper` profile.
-    let paper_network = crate::report::context::export_profile(&inputs.weights)
-        .0
-        .as_deref()
-        == Some("paper");
+    // The paper's recipe needs the paper network: `--weights` of the paper formulation.
+    let paper_network =
+        crate::report::context::export_formulation(&inputs.weights).as_deref() == Some("paper");
     if let (Some(row), Some(baseline), true) = (
         find(PAPER_RECIPE_TAG),
         find("baseline-kalibr"),
@@ -108,4 +106,18 @@ pub fn table_method_requests(
         }
     }
     Ok(out)
+}
+
+/// The tag of the oracle row drawn in the APE-over-time figures.
+pub const ORACLE_TAG: &str = "oracle-0.3";
+
+/// The request of the σ 0.3 m displacement oracle on `seq` under `protocol` (an ablation row:
+/// its trajectory exists when the report ran `--ablation`).
+pub fn oracle_request(inputs: &RunInputs, seq: &str, protocol: Protocol) -> Result<RunRequest> {
+    let rows = ablation_rows(&inputs.weights, None);
+    let row = rows
+        .iter()
+        .find(|r| r.tag == ORACLE_TAG)
+        .expect("the ablation has the oracle row");
+    blackout_request(inputs, row, seq, protocol)
 }

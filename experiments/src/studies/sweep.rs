@@ -179,6 +179,8 @@ fn plot_sweep(
                 .collect(),
             connect: true,
             dashed: row.variant == Variant::Baseline,
+            no_markers: false,
+            color: None,
             members: (0..inputs_sequences.len())
                 .map(|j| {
                     SWEEP_LENGTHS_S
@@ -204,6 +206,8 @@ fn plot_sweep(
             series: &series,
             member_names: inputs_sequences,
             value_labels: true,
+            shade_x: None,
+            mark_x: None,
             simulated: report.is_simulated(),
         },
     )?;

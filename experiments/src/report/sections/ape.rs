@@ -5,7 +5,7 @@
 
 use crate::error::Result;
 use crate::evaluation::estimates::{SequenceApe, aligned_positions, describe_ape, evaluate_ape};
-use crate::figures::{self, NamedTrajectory, TrajectoryFigure};
+use crate::figures::{self, LogLineSeries, LogLinesFigure, NamedTrajectory, TrajectoryFigure};
 use crate::inputs::{Protocol, RunInputs};
 use crate::locate::{blackout_interval, imu_start_s, summary_path};
 use crate::report::tables::{self, ApeComparisonRow, ApeTableKind};
@@ -46,11 +46,12 @@ pub(crate) fn add_ape_section(
         .iter()
         .any(|r| r.method.starts_with("the paper's recipe"))
     {
-        table.note("The paper's recipe (paper factor + paper network, raw σ, Kalibr IMU noise) is not in this table: `--weights` is not a `paper`-profile network (train one with `icd-train --profile paper`, the main job's default).");
+        table.note("The paper's recipe (paper factor + paper network, raw σ, Kalibr IMU noise) is not in this table: `--weights` is not a network of the paper's formulation (train one with `icd-train --profile paper`, the main job's default).");
     }
     report.add_table(&table)?;
     for r in &results {
         add_trajectory_figure(report, inputs, r, protocol)?;
+        add_ape_over_time(report, inputs, r, protocol)?;
     }
     Ok(rows)
 }
@@ -164,4 +165,124 @@ fn add_trajectory_figure(
         report.add_figure(&name, &caption)?;
     }
     Ok(())
+}
+
+/// APE over time of one sequence: the translation error of every associated pose for the
+/// baseline, each method and (when the ablation ran it) the σ 0.3 m oracle, log scale, with
+/// the blackout shaded and the end of the network factors marked.
+fn add_ape_over_time(
+    report: &mut Report,
+    inputs: &RunInputs,
+    r: &SequenceApe,
+    protocol: Protocol,
+) -> Result<()> {
+    let t0 = imu_start_s(inputs, &r.sequence)
+        .or(r.ground_truth.first().map(|p| p.t_s))
+        .unwrap_or(0.0);
+    // The colours of Figs. 4/5: baseline, then the methods in order, the oracle last.
+    let line = |name: String,
+                a: &crate::evaluation::ape::ApeResult,
+                dashed: bool,
+                color: plotters::style::RGBColor| LogLineSeries {
+        name,
+        points: a
+            .est_timestamps
+            .iter()
+            .zip(&a.errors)
+            .map(|(t, e)| (t - t0, *e))
+            .collect(),
+        connect: true,
+        dashed,
+        no_markers: true,
+        members: Vec::new(),
+        color: Some(color),
+    };
+    let mut series = vec![line(
+        format!(
+            "baseline (no network): mean {:.2} m",
+            r.baseline.1.stats.mean
+        ),
+        &r.baseline.1,
+        true,
+        figures::BASELINE_COLOR,
+    )];
+    for (m, c) in r.methods.iter().zip(figures::METHOD_COLORS) {
+        series.push(line(
+            format!("{}: mean {:.2} m", m.legend, m.ape.stats.mean),
+            &m.ape,
+            false,
+            c,
+        ));
+    }
+    let oracle = crate::studies::methods::oracle_request(inputs, &r.sequence, protocol)?
+        .trajectory_path(&inputs.trajectories_dir());
+    if oracle.is_file() {
+        let est = crate::evaluation::tum::read_tum(&oracle)?;
+        let a = crate::evaluation::ape::ape(&r.ground_truth, &est, &inputs.ape)
+            .map_err(|e| crate::error::ExpError::Ape(format!("{}: {e}", oracle.display())))?;
+        series.push(line(
+            format!(
+                "displacement oracle σ 0.3 m (ceiling): mean {:.2} m",
+                a.stats.mean
+            ),
+            &a,
+            false,
+            figures::METHOD_COLORS[3],
+        ));
+    }
+    let blackout = match protocol {
+        Protocol::Blackout => {
+            blackout_interval(inputs, &r.sequence)?.map(|(a, b)| (a - t0, b - t0))
+        }
+        Protocol::NoBlackout => None,
+    };
+    let nn_end = r.methods.iter().find_map(|m| m.nn_active_s).map(|(_, b)| b);
+    let name = format!(
+        "ape_over_time_{}{}.png",
+        r.sequence,
+        if protocol.is_blackout() {
+            "_blackout"
+        } else {
+            ""
+        }
+    );
+    let title = format!(
+        "{}{} — APE over time",
+        r.sequence,
+        if protocol.is_blackout() {
+            " with camera blackout"
+        } else {
+            ""
+        }
+    );
+    figures::plot_log_lines(
+        &report.figure_path(&name),
+        &LogLinesFigure {
+            title: &title,
+            subtitle: Some(
+                "translation error of every estimate after the SE(3) alignment of APE; lower is better",
+            ),
+            x_desc: "time after the first IMU sample [s]",
+            y_desc: "APE [m] (log scale)",
+            x_categories: None,
+            series: &series,
+            member_names: &[],
+            value_labels: false,
+            shade_x: blackout.map(|(a, b)| (a, b, "camera blackout")),
+            mark_x: nn_end.map(|t| (t, "end of the network factors")),
+            simulated: report.is_simulated(),
+        },
+    )?;
+    report.add_figure(
+        &name,
+        &format!(
+            "{}: APE of every estimate over time (log scale), each method's mean in the legend{}",
+            r.sequence,
+            if blackout.is_some() {
+                ", the camera blackout shaded"
+            } else {
+                ""
+            }
+        ),
+    )
 }
