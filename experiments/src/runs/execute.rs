@@ -68,6 +68,9 @@ fn settings_record(data: &Path, req: &RunRequest, s: &EstimatorSettings) -> serd
             gate_chi2,
         } => {
             v["weights"] = serde_json::json!(canonical(weights));
+            // The weights' content, not only their path: a retrained network in the same run
+            // directory is not the one an existing trajectory was made with.
+            v["weights_fnv1a64"] = serde_json::json!(weights_fingerprint(weights));
             v["nn_factor"] = serde_json::json!(factor);
             v["nn_variance"] = serde_json::json!(variance);
             v["nn_gate_chi2"] = serde_json::json!(gate_chi2);
@@ -87,6 +90,17 @@ fn settings_record(data: &Path, req: &RunRequest, s: &EstimatorSettings) -> serd
         }
     }
     v
+}
+
+/// FNV-1a (64 bit, hex) of the exported weights file of `weights`, `None` without an export
+/// (the run then fails on loading and is not re-used anyway).
+fn weights_fingerprint(weights: &Path) -> Option<String> {
+    let dir = icd_model::export::resolve_export_dir(weights).ok()?;
+    let bytes = std::fs::read(dir.join(icd_model::export::WEIGHTS_FILE)).ok()?;
+    Some(format!(
+        "{:016x}",
+        icd_data::fingerprint::fnv1a64(icd_data::fingerprint::FNV_OFFSET, &bytes)
+    ))
 }
 
 fn json_u64(v: &serde_json::Value, k: &str) -> Option<u64> {
@@ -425,6 +439,32 @@ mod tests {
     /// A trajectory made with one NN factor is never re-used for the other: the factor is part
     /// of the recorded settings of icd runs (and absent from baseline runs, which it does not
     /// affect).
+    #[test]
+    fn retrained_weights_in_the_same_directory_are_not_reused() {
+        let dir = std::env::temp_dir().join(format!("exp-weights-fp-{}", std::process::id()));
+        let export = dir.join("export");
+        std::fs::create_dir_all(&export).unwrap();
+        std::fs::write(export.join(icd_model::export::METADATA_FILE), "{}").unwrap();
+        std::fs::write(export.join(icd_model::export::WEIGHTS_FILE), [1u8, 2, 3]).unwrap();
+        let req = RunRequest::table(
+            "indoor_forward_3",
+            Variant::table_icd(&dir, NnFactorKind::Displacement),
+            None,
+        );
+        let s = EstimatorSettings::default();
+        let before = settings_record(Path::new("data"), &req, &s);
+        assert_eq!(
+            before["weights_fnv1a64"],
+            format!(
+                "{:016x}",
+                icd_data::fingerprint::fnv1a64(icd_data::fingerprint::FNV_OFFSET, &[1, 2, 3])
+            )
+        );
+        std::fs::write(export.join(icd_model::export::WEIGHTS_FILE), [1u8, 2, 4]).unwrap();
+        assert_ne!(before, settings_record(Path::new("data"), &req, &s));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
     #[test]
     fn the_nn_factor_is_part_of_the_reuse_settings() {
         let w = Path::new("weights");
