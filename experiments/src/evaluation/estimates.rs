@@ -28,7 +28,7 @@ pub struct MethodApe {
     pub ape: ApeResult,
     /// APE of the baseline under the method's IMU noise.
     pub baseline: MaxMean,
-    /// `[start, end]` of the stretch with network factors [s after the first IMU sample], from
+    /// `[start, end]` of the stretch with network factors [s, the sequence's clock], from
     /// the run's summary (`nn_active_s`); `None` without one.
     pub nn_active_s: Option<(f64, f64)>,
 }

@@ -100,7 +100,11 @@ fn add_trajectory_figure(
                 t
             })
             .collect();
-        let nn_active_end_s = r.methods.iter().find_map(|m| m.nn_active_s).map(|(_, b)| b);
+        let nn_active_end_s = r
+            .methods
+            .iter()
+            .find_map(|m| m.nn_active_s)
+            .map(|(_, b)| b - t0);
         let (blackout_s, blackout_note) = if blackout {
             match blackout_interval(inputs, &r.sequence) {
                 Ok(Some((a, b))) => (Some((a - t0, b - t0)), None),
@@ -236,7 +240,11 @@ fn add_ape_over_time(
         }
         Protocol::NoBlackout => None,
     };
-    let nn_end = r.methods.iter().find_map(|m| m.nn_active_s).map(|(_, b)| b);
+    let nn_end = r
+        .methods
+        .iter()
+        .find_map(|m| m.nn_active_s)
+        .map(|(_, b)| b - t0);
     let name = format!(
         "ape_over_time_{}{}.png",
         r.sequence,
