@@ -250,18 +250,25 @@ fn draw_top_markers(
 }
 
 /// `text` beside the data point `at`, `dy` pixels below it, on a white box so crossing
-/// traces do not make it unreadable.
+/// traces do not make it unreadable; to the point's left when it would run past the panel's
+/// right edge.
 fn draw_label(top: &mut Chart, at: (f64, f64), text: &str, dy: i32) -> DrawResult {
     let w = (text.chars().count() as f64 * 0.58 * TICK_PX as f64) as i32 + 8;
     let h = TICK_PX as i32 + 6;
+    let right_edge = top.plotting_area().get_pixel_range().0.end;
+    let x0 = if top.backend_coord(&at).0 + 14 + w > right_edge {
+        -14 - w
+    } else {
+        10
+    };
     let element = EmptyElement::at(at)
         + Rectangle::new(
-            [(10, dy - 3), (10 + w, dy + h - 3)],
+            [(x0, dy - 3), (x0 + w, dy + h - 3)],
             WHITE.mix(0.85).filled(),
         )
         + Text::new(
             text.to_string(),
-            (14, dy),
+            (x0 + 4, dy),
             TextStyle::from((FONT, TICK_PX).into_font()).color(&BLACK),
         );
     top.draw_series(std::iter::once(element))?;
