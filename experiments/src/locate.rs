@@ -98,7 +98,7 @@ pub fn check_training_data(weights: &Path, inputs: &RunInputs) -> Result<String>
         .count();
     match (differ.is_empty(), inputs.allow_other_data) {
         (true, _) => Ok(format!(
-            "Training data of `{}`: the same as `{}` for the {compared} evaluated sequence(s) it was trained with (content fingerprints in its export).",
+            "Training data of `{}`: the export's content fingerprints of the dataset it was trained from match `{}` on the {compared} evaluated sequence(s) (whether a sequence was trained on is the split's, not this check's).",
             weights.display(),
             inputs.data.display()
         )),

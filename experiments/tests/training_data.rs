@@ -28,8 +28,8 @@ fn other_training_data_is_refused_unless_allowed() {
 
     // The same data: checked and stated.
     let ok = check_training_data(&run, &inputs).unwrap();
-    assert!(ok.contains("the same as"), "{ok}");
-    assert!(ok.contains("for the 2 evaluated sequence(s)"), "{ok}");
+    assert!(ok.contains("match"), "{ok}");
+    assert!(ok.contains("on the 2 evaluated sequence(s)"), "{ok}");
 
     // Other simulator settings for one sequence: refused, naming it and the way out.
     write(&data.join("indoor_forward_6/sim.json"), "{\"seed\": 2}");
