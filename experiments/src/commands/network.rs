@@ -127,25 +127,7 @@ struct Evaluations {
 impl Evaluations {
     /// All windows pooled into one evaluation (errors, true displacements, log σ²).
     fn pooled(&self) -> NetworkEvaluation {
-        let first = &self.per_sequence[0].2;
-        NetworkEvaluation {
-            displacement_errors: self
-                .per_sequence
-                .iter()
-                .flat_map(|(_, _, e)| e.displacement_errors.iter().copied())
-                .collect(),
-            groundtruth_displacements: self
-                .per_sequence
-                .iter()
-                .flat_map(|(_, _, e)| e.groundtruth_displacements.iter().copied())
-                .collect(),
-            log_var: self
-                .per_sequence
-                .iter()
-                .flat_map(|(_, _, e)| e.log_var.iter().copied())
-                .collect(),
-            ..first.clone()
-        }
+        crate::evaluation::predictions::pooled(&self.per_sequence)
     }
 
     /// Per-axis factor from the predictions' σ² to the raw / calibrated one.
@@ -159,7 +141,7 @@ impl Evaluations {
     /// The raw and calibrated views of the predictions' variances.
     fn views(&self) -> network::VarianceViews {
         network::VarianceViews {
-            to_raw: std::array::from_fn(|k| 1.0 / self.applied_scale[k]),
+            to_raw: self.to_raw(),
             to_calibrated: self.to_calibrated(),
             applied: self.applied_scale.iter().any(|a| *a != 1.0),
         }

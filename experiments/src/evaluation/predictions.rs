@@ -95,3 +95,20 @@ pub fn predict_and_evaluate(
 
 /// A sequence's network evaluation: name, ground truth, evaluation.
 pub type Evaluated = (String, Vec<PoseSample>, NetworkEvaluation);
+
+/// Every window of `evals` in one evaluation (errors, true displacements, log σ²; the rest
+/// is the first sequence's). `evals` must not be empty.
+pub fn pooled(evals: &[Evaluated]) -> NetworkEvaluation {
+    let all = |f: fn(&NetworkEvaluation) -> &Vec<nalgebra::Vector3<f64>>| {
+        evals
+            .iter()
+            .flat_map(|(_, _, e)| f(e).iter().copied())
+            .collect()
+    };
+    NetworkEvaluation {
+        displacement_errors: all(|e| &e.displacement_errors),
+        groundtruth_displacements: all(|e| &e.groundtruth_displacements),
+        log_var: all(|e| &e.log_var),
+        ..evals[0].2.clone()
+    }
+}

@@ -134,25 +134,7 @@ impl<'a> NetworkSet<'a> {
 
     /// All windows of all sequences in one evaluation, with the variances scaled by `scale`.
     fn pooled(&self, scale: [f64; 3]) -> Result<NetworkEvaluation> {
-        let first = &self.evals[0].2;
-        let pooled = NetworkEvaluation {
-            displacement_errors: self
-                .evals
-                .iter()
-                .flat_map(|(_, _, e)| e.displacement_errors.iter().copied())
-                .collect(),
-            log_var: self
-                .evals
-                .iter()
-                .flat_map(|(_, _, e)| e.log_var.iter().copied())
-                .collect(),
-            groundtruth_displacements: self
-                .evals
-                .iter()
-                .flat_map(|(_, _, e)| e.groundtruth_displacements.iter().copied())
-                .collect(),
-            ..first.clone()
-        };
+        let pooled = crate::evaluation::predictions::pooled(self.evals);
         let ln = nalgebra::Vector3::from_fn(|k, _| scale[k].ln());
         Ok(NetworkEvaluation {
             log_var: pooled.log_var.iter().map(|l| l + ln).collect(),
