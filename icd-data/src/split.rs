@@ -3,6 +3,8 @@
 //! A split assigns time ranges of each sequence to a [`Role`] (train / validation / test).
 //! Times are cut over a sequence's *span*, the time covered by both IMU and ground truth
 //! ([`Sequence::overlap_s`](crate::types::Sequence::overlap_s)), so every range can produce windows.
+//! Ground truth on another clock ([`SplitSpec::apply_aligned`]) moves the span to the IMU times
+//! whose shifted ground truth exists.
 //!
 //! * [`SplitSpec::paper`]: each sequence is cut into three equal chunks by time; test = chunks
 //!   1–2 of `indoor_forward_3`, `indoor_forward_6`, `indoor_forward_9`; train = every other
@@ -35,6 +37,7 @@
 
 use crate::dataset::Dataset;
 use crate::error::{DataError, Result};
+use crate::mounting::GroundTruthAlignment;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -395,11 +398,27 @@ impl SplitSpec {
 
     /// Applies the split to a dataset over each sequence's IMU ∩ ground-truth span.
     pub fn apply(&self, dataset: &Dataset) -> Result<DatasetSplit> {
+        self.apply_aligned(dataset, None)
+    }
+
+    /// [`SplitSpec::apply`] with the ground truth read through `alignment` (its clock offset
+    /// per sequence): spans are the IMU times whose ground truth exists, on the IMU's clock
+    /// ([`Sequence::overlap_with_offset_s`](crate::types::Sequence::overlap_with_offset_s)),
+    /// so a range's first window starts where the shifted ground truth begins — the same grid
+    /// for training windows (icd-train) and for every evaluation of them (experiments). A
+    /// sequence without an offset keeps its unshifted span; cutting windows from it is an error
+    /// ([`crate::windows::build_windows`]).
+    pub fn apply_aligned(
+        &self,
+        dataset: &Dataset,
+        alignment: Option<&GroundTruthAlignment>,
+    ) -> Result<DatasetSplit> {
         let spans = dataset
             .sequences
             .iter()
             .map(|s| {
-                let (a, b) = s.overlap_s().ok_or_else(|| {
+                let offset = alignment.map_or(0.0, |a| a.offset_s(&s.name).unwrap_or(0.0));
+                let (a, b) = s.overlap_with_offset_s(offset).ok_or_else(|| {
                     DataError::Config(format!(
                         "sequence {}: IMU and ground truth do not overlap in time",
                         s.name

@@ -262,9 +262,16 @@ impl Sequence {
     /// Time span covered by both IMU and ground truth `[start, end]` \[s\], the part of a sequence
     /// that windows and splits use. `None` when the two do not overlap.
     pub fn overlap_s(&self) -> Option<(f64, f64)> {
+        self.overlap_with_offset_s(0.0)
+    }
+
+    /// [`Sequence::overlap_s`] when the ground truth is read at IMU time + `gt_offset_s` (a
+    /// ground-truth alignment's clock offset): the IMU times whose ground truth exists, on the
+    /// IMU's clock.
+    pub fn overlap_with_offset_s(&self, gt_offset_s: f64) -> Option<(f64, f64)> {
         let (imu0, imu1) = (self.imu.first()?.t_s, self.imu.last()?.t_s);
         let (gt0, gt1) = (self.groundtruth.first()?.t_s, self.groundtruth.last()?.t_s);
-        let (a, b) = (imu0.max(gt0), imu1.min(gt1));
+        let (a, b) = (imu0.max(gt0 - gt_offset_s), imu1.min(gt1 - gt_offset_s));
         (b > a).then_some((a, b))
     }
 }

@@ -252,32 +252,98 @@ fn window_samples(
     (span <= window_s + GAP_SLACK_PERIODS * period).then_some(w)
 }
 
-/// The `samples` IMU samples of the window that ends at `t_end_s`: the same rule as training
-/// windows applied to `t_start = t_end_s − window_s` (first sample at or after it, then `T`
-/// consecutive samples), so inference sees exactly what training saw. `None` when the
-/// sequence does not have the samples, when a gap breaks them, or when the first sample is
-/// more than 1.5 periods after `t_start` (data missing at the start).
+/// Index of the first sample of the window starting at `t_start_s`: the first IMU sample at or
+/// after it, when `samples` gap-free samples follow and it is at most 1.5 periods after
+/// `t_start_s` (later means data missing at the start). The one rule every window follows.
+fn window_start(imu: &[ImuSample], t_start_s: f64, samples: usize, window_s: f64) -> Option<usize> {
+    if samples < 2 || !window_s.is_finite() || window_s <= 0.0 {
+        return None;
+    }
+    let i = first_at_or_after(imu, t_start_s);
+    let w = window_samples(imu, i, samples, window_s)?;
+    let period = window_s / samples as f64;
+    (w[0].t_s - t_start_s <= GAP_SLACK_PERIODS * period).then_some(i)
+}
+
+/// The [`ImuInput`] of the `samples` samples from index `i` (checked by [`window_start`]).
+fn imu_input(seq: &Sequence, i: usize, samples: usize, window_s: f64) -> ImuInput {
+    let w = &seq.imu[i..i + samples];
+    ImuInput {
+        t_start_s: w[0].t_s,
+        t_end_s: w[0].t_s + window_s,
+        imu: channel_major(w),
+    }
+}
+
+/// The `samples` IMU samples of the window that ends at `t_end_s`: the training rule (first
+/// sample at or after the start, `T` consecutive samples) applied to `t_start = t_end_s − window_s`, so inference sees exactly what
+/// training saw. `None` when the sequence does not have the samples, when a gap breaks them,
+/// or when the first sample is more than 1.5 periods after `t_start` (data missing at the
+/// start).
 pub fn window_ending_at(
     seq: &Sequence,
     t_end_s: f64,
     window_s: f64,
     samples: usize,
 ) -> Option<ImuInput> {
-    if samples < 2 || !window_s.is_finite() || window_s <= 0.0 {
-        return None;
+    let i = window_start(&seq.imu, t_end_s - window_s, samples, window_s)?;
+    Some(imu_input(seq, i, samples, window_s))
+}
+
+/// The grid every window set is cut on, one definition for icd-train's windows
+/// ([`build_windows`]) and every evaluation of a network (experiments): slot `k` is the window
+/// starting at `range.0 + k·stride_s` ([`window_start`]; times from the range start, no
+/// accumulated rounding). The slots stop before the first window that would cross `range.1`.
+/// A slot is the index of its first sample, or `None` where the IMU cannot fill it (gap,
+/// missing data) or where it would repeat the previous slot's window (a stride shorter than
+/// the sample period), so the slots stay on the grid.
+fn grid_slots(
+    imu: &[ImuSample],
+    range: (f64, f64),
+    stride_s: f64,
+    window_s: f64,
+    samples: usize,
+) -> Vec<Option<usize>> {
+    let mut slots = Vec::new();
+    if !(stride_s.is_finite() && stride_s > 0.0) {
+        return slots;
     }
-    let t_start = t_end_s - window_s;
-    let i = first_at_or_after(&seq.imu, t_start);
-    let w = window_samples(&seq.imu, i, samples, window_s)?;
-    let period = window_s / samples as f64;
-    if w[0].t_s - t_start > GAP_SLACK_PERIODS * period {
-        return None;
+    let mut last: Option<usize> = None;
+    for k in 0usize.. {
+        let t0 = range.0 + k as f64 * stride_s;
+        if t0 + window_s > range.1 + EDGE_TOLERANCE_S {
+            break;
+        }
+        let Some(first) = imu.get(first_at_or_after(imu, t0)) else {
+            break;
+        };
+        if first.t_s + window_s > range.1 + EDGE_TOLERANCE_S {
+            break;
+        }
+        let slot = window_start(imu, t0, samples, window_s).filter(|&i| last != Some(i));
+        last = slot.or(last);
+        slots.push(slot);
     }
-    Some(ImuInput {
-        t_start_s: w[0].t_s,
-        t_end_s: w[0].t_s + window_s,
-        imu: channel_major(w),
-    })
+    slots
+}
+
+/// The inference inputs on the training windows' grid over `range` (`[start, end]`
+/// \[s\]), one entry per slot: slot `k` starts at the first IMU sample at or after
+/// `range.0 + k·stride_s`, the slots stop before the first window that would cross `range.1`,
+/// and a slot is `None` where the IMU cannot fill it (gap, data missing at its start). What a
+/// network evaluation runs on, so that it sees the windows [`build_windows`] cut for the same
+/// range and stride.
+pub fn grid_inputs(
+    seq: &Sequence,
+    range: (f64, f64),
+    stride_s: f64,
+    window_s: f64,
+    samples: usize,
+) -> Vec<Option<ImuInput>> {
+    grid_slots(&seq.imu, range, stride_s, window_s, samples)
+        .into_iter()
+        .map(|slot| slot.map(|i| imu_input(seq, i, samples, window_s)))
+        .collect()
 }
 
 /// How one sequence's ground truth is read: its clock offset and `R_gt_imu`.
@@ -361,7 +427,8 @@ struct WindowCutter<'a> {
 }
 
 impl WindowCutter<'_> {
-    /// Windows starting every `stride_s` inside `[start_s, end_s]`, none crossing `end_s`.
+    /// The windows of the grid ([`grid_slots`]) over `[start_s, end_s]` whose ground truth
+    /// exists.
     fn cut(&self, start_s: f64, end_s: f64, stride_s: f64, out: &mut Vec<ImuWindow>) {
         let WindowCutter {
             seq,
@@ -369,27 +436,13 @@ impl WindowCutter<'_> {
             window_s,
             frame,
         } = *self;
-        let mut last_first: Option<usize> = None;
-        for k in 0usize.. {
-            // From the range start each time (no accumulated rounding).
-            let t0 = start_s + k as f64 * stride_s;
-            if t0 + window_s > end_s + EDGE_TOLERANCE_S {
-                break;
-            }
-            let i = first_at_or_after(&seq.imu, t0);
-            let Some(first) = seq.imu.get(i) else { break };
-            if first.t_s + window_s > end_s + EDGE_TOLERANCE_S {
-                break;
-            }
-            // A stride shorter than the sample period would repeat a window.
-            if last_first == Some(i) {
-                continue;
-            }
-            last_first = Some(i);
-            if let Some(w) = make_window(seq, i, samples, window_s, frame) {
-                out.push(w);
-            }
-        }
+        let slots = grid_slots(&seq.imu, (start_s, end_s), stride_s, window_s, samples);
+        out.extend(
+            slots
+                .into_iter()
+                .flatten()
+                .filter_map(|i| make_window(seq, i, samples, window_s, frame)),
+        );
     }
 }
 
@@ -655,7 +708,7 @@ pub fn training_normalization(
     spec: &SplitSpec,
     cfg: &WindowConfig,
 ) -> Result<NormalizationStats> {
-    let split = spec.apply(dataset)?;
+    let split = spec.apply_aligned(dataset, cfg.gt_alignment.as_ref())?;
     let set = build_windows(dataset, &split, cfg)?;
     NormalizationStats::compute(&set.train)
 }

@@ -3,7 +3,7 @@
 //! numbers, boundaries, the inference window rule and normalisation statistics.
 
 use icd_data::dataset::Dataset;
-use icd_data::split::{DatasetSplit, Role, SequenceSplit, TimeRange};
+use icd_data::split::{DatasetSplit, Role, SequenceSplit, SplitSpec, TimeRange};
 use icd_data::windows::{NormalizationStats, WindowConfig, build_windows, window_ending_at};
 use icd_data::{ImuSample, PoseSample, Sequence};
 use nalgebra::{UnitQuaternion, Vector3};
@@ -552,4 +552,60 @@ fn ten_hz_groundtruth_gives_correct_one_second_windows() {
             assert!((sum - w.displacement_m[axis] as f64).abs() < 1e-4);
         }
     }
+}
+
+/// With a clock offset the split's spans are the IMU times whose shifted ground truth exists,
+/// so the first window starts where the ground truth begins on the IMU clock, not one stride
+/// later (the grid anchored at the unshifted span would lose a window per range).
+#[test]
+fn aligned_spans_start_where_the_shifted_ground_truth_begins() {
+    use icd_data::mounting::GroundTruthAlignment;
+    // IMU 0 .. 6 s; the ground truth is stamped IMU time − 0.689 s and covers IMU times
+    // 0.69 .. 6 s (its 500-Hz samples from 0.69 s), so stamps 0.001 .. 5.311 s.
+    let tau = -0.689;
+    let mut seq = turning_sequence(
+        Vector3::new(1.0, 0.0, 0.0),
+        0.3,
+        tau,
+        UnitQuaternion::identity(),
+    );
+    seq.groundtruth.retain(|p| p.t_s - tau >= 0.69 - 1e-12);
+    let ds = dataset(vec![seq]);
+    let alignment = GroundTruthAlignment {
+        rotation_gt_imu_xyzw: None,
+        imu_time_offset_s: [("turn".to_string(), tau)].into_iter().collect(),
+    };
+    let spec = SplitSpec::from_toml("chunks = 1\n[sequences.turn]\ntest = [1]\n").unwrap();
+    let plain = spec.apply(&ds).unwrap();
+    let p = &plain.sequences[0].ranges[0];
+    assert!(
+        (p.start_s - 0.001).abs() < 1e-12 && (p.end_s - (6.0 + tau)).abs() < 1e-12,
+        "{p:?}"
+    );
+    let split = spec.apply_aligned(&ds, Some(&alignment)).unwrap();
+    let r = &split.sequences[0].ranges[0];
+    assert!(
+        (r.start_s - 0.69).abs() < 1e-9 && (r.end_s - 6.0).abs() < 1e-12,
+        "{r:?}"
+    );
+    let cfg = WindowConfig {
+        gt_alignment: Some(alignment.clone()),
+        ..WindowConfig::default()
+    };
+    let set = build_windows(&ds, &split, &cfg).unwrap();
+    // Starts at 0.69, 1.69, …, 4.69 s (1-kHz samples; the last ends at 5.69 s ≤ 6 s); the
+    // unshifted span's grid (0.001, 1.001, …) has no ground truth for its first window and
+    // ends at 5.311 s, so it gives four windows, from 1.001 s.
+    let starts: Vec<f64> = set.test.iter().map(|w| w.t_start_s).collect();
+    assert_eq!(starts.len(), 5, "{starts:?}");
+    for (k, t) in starts.iter().enumerate() {
+        assert!((t - (0.69 + k as f64)).abs() < 1e-9, "{starts:?}");
+    }
+    let anchored_unshifted = build_windows(&ds, &plain, &cfg).unwrap();
+    assert_eq!(anchored_unshifted.test.len(), 4);
+    // The inference grid over the same range gives the same windows.
+    let inputs =
+        icd_data::windows::grid_inputs(&ds.sequences[0], (r.start_s, r.end_s), 1.0, 1.0, 1000);
+    let grid: Vec<f64> = inputs.iter().flatten().map(|w| w.t_start_s).collect();
+    assert_eq!(grid, starts);
 }

@@ -80,7 +80,8 @@ pub fn load_with(
             .filter_map(|s| s.gap_warning())
             .collect(),
     };
-    let split = split_spec(&dataset, split)?.apply(&dataset)?;
+    let split = split_spec(&dataset, split)?
+        .apply_aligned(&dataset, config.windows.gt_alignment.as_ref())?;
     let set = build_windows(&dataset, &split, &config.windows)?;
     if set.train.is_empty() {
         return Err(TrainError::Dataset(format!(

@@ -134,7 +134,8 @@ pub fn validation_errors(
     predictor: &icd_model::IcdNetPredictor,
 ) -> Result<Vec<RangeErrors>> {
     let windows_cfg = run_windows(&inputs.weights)?;
-    let split = split_spec(inputs, dataset)?.apply(dataset)?;
+    let split =
+        split_spec(inputs, dataset)?.apply_aligned(dataset, windows_cfg.gt_alignment.as_ref())?;
     let held = with_validation_holdout(&split, &windows_cfg);
     let meta = predictor.metadata();
     let (recorded, applied) = (
@@ -151,8 +152,9 @@ pub fn validation_errors(
             let seq = dataset.get(&ss.name).ok_or_else(|| {
                 ExpError::Input(format!("split sequence {} is not in the dataset", ss.name))
             })?;
-            let (aligned, span) = aligned_sequence(seq, windows_cfg.gt_alignment.as_ref())?;
-            let range = (r.start_s.max(span.0), r.end_s.min(span.1));
+            // The split's spans are on the IMU's clock where the shifted ground truth exists.
+            let aligned = aligned_sequence(seq, windows_cfg.gt_alignment.as_ref())?;
+            let range = (r.start_s, r.end_s);
             let preds = network::predict_range(&aligned, range, inputs.stride_s, predictor)?;
             let windows = preds
                 .iter()

@@ -81,27 +81,25 @@ pub(crate) fn aligned_groundtruth(
         .collect())
 }
 
-/// The sequence with its ground truth aligned ([`aligned_groundtruth`]) and the time span that
-/// ground truth covers on the IMU's clock (windows must stay inside it).
+/// The sequence with its ground truth aligned ([`aligned_groundtruth`]).
 pub(crate) fn aligned_sequence(
     seq: &Sequence,
     alignment: Option<&GroundTruthAlignment>,
-) -> Result<(Sequence, (f64, f64))> {
+) -> Result<Sequence> {
     let mut aligned = seq.clone();
     aligned.groundtruth = aligned_groundtruth(seq, alignment)?;
-    let span = match (aligned.groundtruth.first(), aligned.groundtruth.last()) {
-        (Some(a), Some(b)) => (a.t_s, b.t_s),
-        _ => return Err(ExpError::Input(format!("{}: no ground truth", seq.name))),
-    };
-    Ok((aligned, span))
+    Ok(aligned)
 }
 
-/// The contiguous test range of every sequence the split tests, in dataset order.
+/// The contiguous test range of every sequence the split tests, in dataset order, on the IMU's
+/// clock where the aligned ground truth exists (`SplitSpec::apply_aligned`, as icd-train cut
+/// its test windows).
 fn test_stretches(
     dataset: &icd_data::dataset::Dataset,
     split: &SplitSpec,
+    alignment: Option<&GroundTruthAlignment>,
 ) -> Result<Vec<(String, (f64, f64))>> {
-    let applied = split.apply(dataset)?;
+    let applied = split.apply_aligned(dataset, alignment)?;
     let mut out = Vec::new();
     for s in &applied.sequences {
         if let Some(stretch) = network::test_stretch_of(&s.name, &s.ranges)? {
@@ -167,9 +165,9 @@ pub fn network_report(inputs: &NetworkReportInputs, command: &str) -> Result<Pat
         Some(p) => SplitSpec::from_toml_file(p)?,
         None => SplitSpec::paper(),
     };
-    let stretches = test_stretches(&dataset, &split)?;
     let alignment = common_alignment(inputs)?;
     let alignment = alignment.as_ref();
+    let stretches = test_stretches(&dataset, &split, alignment)?;
     let evals = evaluate_networks(inputs, &dataset, &stretches, alignment)?;
     let mut report = Report::new(
         &inputs.out,
@@ -229,13 +227,10 @@ fn evaluate_networks(
                 .iter()
                 .find(|s| &s.name == name)
                 .expect("the split was applied to this dataset");
-            let (aligned, gt_span) = aligned_sequence(seq, alignment)?;
-            // The aligned ground truth covers IMU time shifted by the offset: keep the
-            // windows inside it.
-            let stretch = (stretch.0.max(gt_span.0), stretch.1.min(gt_span.1));
+            let aligned = aligned_sequence(seq, alignment)?;
             let ev = network::predict_save_evaluate(
                 &aligned,
-                stretch,
+                *stretch,
                 &predictor,
                 &inputs
                     .out
@@ -581,5 +576,55 @@ mod tests {
         seq.name = "other".into();
         assert!(aligned_groundtruth(&seq, Some(&a)).is_err());
         assert_eq!(aligned_groundtruth(&seq, None).unwrap(), seq.groundtruth);
+    }
+
+    /// The report's test windows are the ones icd-train scores: with a clock offset, the
+    /// stretch starts where the shifted ground truth begins on the IMU clock and the report's
+    /// 1-s grid over it is `build_windows`' test set, window for window.
+    #[test]
+    fn test_windows_are_icd_trains_under_a_clock_offset() {
+        let tau = -0.689;
+        let mut seq = icd_slam::synthetic::analytic_sequence(
+            12.0,
+            icd_slam::synthetic::SimulatedImu::NoiseFree,
+            0.0,
+            1,
+        );
+        seq.name = "s".into();
+        // Ground truth stamped IMU time + τ, and only from IMU time 1.3 s on.
+        seq.groundtruth.retain(|p| p.t_s >= 1.3);
+        for p in &mut seq.groundtruth {
+            p.t_s += tau;
+        }
+        let dataset = icd_data::dataset::Dataset {
+            root: PathBuf::from("test"),
+            sequences: vec![seq],
+        };
+        let a = GroundTruthAlignment {
+            rotation_gt_imu_xyzw: None,
+            imu_time_offset_s: BTreeMap::from([("s".to_string(), tau)]),
+        };
+        let split = SplitSpec::from_toml("chunks = 1\n[sequences.s]\ntest = [1]\n").unwrap();
+        let stretches = test_stretches(&dataset, &split, Some(&a)).unwrap();
+        let (_, stretch) = stretches[0];
+        assert!((stretch.0 - 1.3).abs() < 1e-9, "{stretch:?}");
+        let report: Vec<f64> =
+            icd_data::windows::grid_inputs(&dataset.sequences[0], stretch, 1.0, 1.0, 1000)
+                .into_iter()
+                .map_while(|w| w.map(|w| w.t_start_s))
+                .collect();
+        let cfg = icd_data::windows::WindowConfig {
+            gt_alignment: Some(a.clone()),
+            ..Default::default()
+        };
+        let trained = icd_data::windows::build_windows(
+            &dataset,
+            &split.apply_aligned(&dataset, Some(&a)).unwrap(),
+            &cfg,
+        )
+        .unwrap();
+        let train_starts: Vec<f64> = trained.test.iter().map(|w| w.t_start_s).collect();
+        assert_eq!(report, train_starts);
+        assert_eq!(report.len(), 10, "{report:?}"); // 1.3, 2.3, …, 10.3 s; 11.3 + 1 > 12
     }
 }

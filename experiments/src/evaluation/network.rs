@@ -386,8 +386,10 @@ pub fn test_stretch_of<'a>(
 }
 
 /// Runs the network at 1 window per window length (1 Hz for 1-s windows) over `stretch`:
-/// consecutive windows ending at `start + k·window_s`, as long as they fit. A window the IMU
-/// cannot fill (gap, missing data) ends the run there, since integration needs contiguity.
+/// consecutive windows on icd-train's test grid ([`predict_range`] with the window length as
+/// stride), so the report's test windows are the ones icd-train's `summary.json` scores. A
+/// window the IMU cannot fill (gap, missing data) ends the run there, since integration needs
+/// contiguity.
 pub fn predict_test_stretch(
     seq: &icd_data::Sequence,
     stretch: (f64, f64),
@@ -411,11 +413,12 @@ pub fn predict_test_stretch(
     Ok(preds)
 }
 
-/// Runs the network on the windows ending every `stride_s` over `range`: the `k`-th (from 0)
-/// ends at `range.0 + window_s + k·stride_s`, the last at or before `range.1`, each cut by
-/// `icd_data::windows::window_ending_at` as for training. Entry `k` is `None` where the IMU
-/// cannot fill that window (gap, missing data), so the entries stay on the stride's grid.
-/// A `body` network gets the ground-truth attitude at each window's end (module docs).
+/// Runs the network on the windows starting every `stride_s` over `range`, on the grid
+/// icd-train cuts its windows on (`icd_data::windows::grid_inputs`: the `k`-th window (from 0)
+/// starts at the first IMU sample at or after `range.0 + k·stride_s`, the last ends at or
+/// before `range.1`). Entry `k` is `None` where the IMU cannot fill that window (gap, missing
+/// data), so the entries stay on the stride's grid. A `body` network gets the ground-truth
+/// attitude at each window's end (module docs).
 pub fn predict_range(
     seq: &icd_data::Sequence,
     range: (f64, f64),
@@ -428,17 +431,7 @@ pub fn predict_range(
         )));
     }
     let (window_s, samples) = (predictor.window_s(), predictor.samples());
-    let mut slots = Vec::new();
-    let mut k = 0;
-    while range.0 + window_s + k as f64 * stride_s <= range.1 + 1e-9 {
-        slots.push(icd_data::windows::window_ending_at(
-            seq,
-            range.0 + window_s + k as f64 * stride_s,
-            window_s,
-            samples,
-        ));
-        k += 1;
-    }
+    let slots = icd_data::windows::grid_inputs(seq, range, stride_s, window_s, samples);
     let inputs: Vec<&icd_data::windows::ImuInput> = slots.iter().flatten().collect();
     if inputs.is_empty() {
         return Ok(vec![None; slots.len()]);
