@@ -126,7 +126,8 @@ fn add_inputs_sections(report: &mut Report, inputs: &RunInputs) -> Result<Inputs
     };
     let gt_init = inputs.estimator.as_ref().map(|e| e.init_from_groundtruth);
     let mut data_checks = vec![crate::locate::check_training_data(&inputs.weights, inputs)?];
-    if let Some(b) = &inputs.studies.body_weights {
+    // The same run as --weights and --body-weights is checked (and stated) once.
+    if let Some(b) = inputs.studies.body_weights.as_ref().filter(|b| **b != inputs.weights) {
         data_checks.push(crate::locate::check_training_data(b, inputs)?);
     }
     report.provenance_row(
