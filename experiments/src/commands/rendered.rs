@@ -387,7 +387,8 @@ pub fn rendered_report(req: &RenderedRequest, command: &str) -> Result<Outcome> 
         .chain(&sweep)
         .filter(|r| !r.reused)
         .filter_map(|r| r.render_s)
-        .sum();
+        // From +0 (an empty `sum` of f64 is −0, printed "-0 s").
+        .fold(0.0, |a, b| a + b);
 
     // Tables II / III (the full report) at the simulator's exposure. The report's own
     // provenance is taken first: the sub-report's files would make the tree look modified.
