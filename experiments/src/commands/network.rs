@@ -151,6 +151,9 @@ pub fn network_report(inputs: &NetworkReportInputs, command: &str) -> Result<Pat
     if inputs.networks.is_empty() {
         return Err(ExpError::Input("no network given (--weights)".into()));
     }
+    // Taken before anything is written: the report's own predictions would make the tree look
+    // modified.
+    let prov = Provenance::current(command);
     let simulated = dataset_is_simulated(&inputs.data)?;
     let dataset = icd_data::dataset::load_dataset_with(&inputs.data, &inputs.read)?;
     for s in &dataset.sequences {
@@ -172,7 +175,7 @@ pub fn network_report(inputs: &NetworkReportInputs, command: &str) -> Result<Pat
     let mut report = Report::new(
         &inputs.out,
         "ICD-Net — network only on the test flights of a split",
-        provenance(inputs, command, simulated, alignment),
+        provenance(prov, inputs, simulated, alignment),
         simulated,
     );
     if let Some(n) = &inputs.notes {
@@ -254,12 +257,11 @@ fn evaluate_networks(
 
 /// The report's provenance: data, split, networks and ground-truth alignment.
 fn provenance(
+    mut prov: Provenance,
     inputs: &NetworkReportInputs,
-    command: &str,
     simulated: bool,
     alignment: Option<&GroundTruthAlignment>,
 ) -> Provenance {
-    let mut prov = Provenance::current(command);
     prov.data_dir = Some(inputs.data.clone());
     prov.data_simulated = Some(simulated);
     prov.extra.push((
