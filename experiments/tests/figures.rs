@@ -198,11 +198,18 @@ fn renders_every_figure_type() {
         .chain([0.975, 0.99])
         .collect();
     let c = calibration_curve(&e, &lv, &levels).unwrap();
+    // The same errors against σ twice as large: the raw curve lies above the calibrated one.
+    let wide: Vec<Vector3<f64>> = lv.iter().map(|l| l.add_scalar(4f64.ln())).collect();
+    let raw = calibration_curve(&e, &wide, &levels).unwrap();
     let p = dir.join("calibration.png");
-    plot_calibration(
+    plot_calibration_panels(
         &p,
         "Calibration of the predicted σ (test windows)",
-        &c,
+        &[CalibrationPanel {
+            name: "a network".into(),
+            raw,
+            calibrated: c,
+        }],
         true,
     )
     .unwrap();

@@ -127,7 +127,12 @@ fn add_inputs_sections(report: &mut Report, inputs: &RunInputs) -> Result<Inputs
     let gt_init = inputs.estimator.as_ref().map(|e| e.init_from_groundtruth);
     let mut data_checks = vec![crate::locate::check_training_data(&inputs.weights, inputs)?];
     // The same run as --weights and --body-weights is checked (and stated) once.
-    if let Some(b) = inputs.studies.body_weights.as_ref().filter(|b| **b != inputs.weights) {
+    if let Some(b) = inputs
+        .studies
+        .body_weights
+        .as_ref()
+        .filter(|b| **b != inputs.weights)
+    {
         data_checks.push(crate::locate::check_training_data(b, inputs)?);
     }
     report.provenance_row(

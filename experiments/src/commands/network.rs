@@ -16,9 +16,10 @@
 use crate::error::{ExpError, Result};
 use crate::evaluation::metrics;
 use crate::evaluation::network::{self, NetworkEvaluation};
-use crate::figures;
 use crate::locate::dataset_is_simulated;
-use crate::report::sections::network::plot_network_positions;
+use crate::report::sections::network::{
+    SigmaViews, add_reliability_figures, plot_network_positions,
+};
 use crate::report::tables::{Cell, Column, Table};
 use crate::report::writer::{Provenance, Report};
 use icd_data::mounting::GroundTruthAlignment;
@@ -189,7 +190,7 @@ pub fn network_report(inputs: &NetworkReportInputs, command: &str) -> Result<Pat
     report.add_table(&window_table(&evals)?)?;
     report.heading("Uncertainty quality");
     report.add_table(&uncertainty_table(&evals)?)?;
-    add_calibration_figures(&mut report, &evals, simulated)?;
+    add_calibration_figures(&mut report, &evals)?;
     report.heading("Positions from the network with ±1σ, per test flight");
     add_position_figures(&mut report, &evals, simulated)?;
     report.write()
@@ -325,39 +326,28 @@ fn add_networks_section(
     Ok(())
 }
 
-/// One calibration plot per network, σ with the validation-fitted scale.
-fn add_calibration_figures(
-    report: &mut Report,
-    evals: &[Evaluations],
-    simulated: bool,
-) -> Result<()> {
-    for e in evals {
-        let name = format!("calibration_{}.png", e.label);
-        let all = e.pooled();
-        let shift = Vector3::from(e.to_calibrated().map(f64::ln));
-        let pooled = NetworkEvaluation {
-            log_var: all.log_var.iter().map(|v| v + shift).collect(),
-            ..all
-        };
-        figures::plot_calibration(
-            &report.figure_path(&name),
-            &format!(
-                "{} network: calibration of the calibrated σ (all test windows)",
-                e.label
-            ),
-            &network::calibration(&pooled)?,
-            simulated,
-        )?;
-        report.add_figure(
-            &name,
-            &format!(
-                "{}: expected vs observed coverage of ±zσ intervals per axis ({} frame), σ with the validation-fitted scale",
-                e.label,
-                pooled.frame.name()
-            ),
-        )?;
-    }
-    Ok(())
+/// The reliability figures of the full report (`calibration.png`, `error_vs_sigma.png`), each
+/// network with its raw and its calibrated σ.
+fn add_calibration_figures(report: &mut Report, evals: &[Evaluations]) -> Result<()> {
+    let views: Vec<SigmaViews> = evals
+        .iter()
+        .map(|e| {
+            let all = e.pooled();
+            let scaled = |f: [f64; 3]| {
+                let shift = Vector3::from(f.map(f64::ln));
+                NetworkEvaluation {
+                    log_var: all.log_var.iter().map(|v| v + shift).collect(),
+                    ..all.clone()
+                }
+            };
+            SigmaViews {
+                name: e.label.clone(),
+                raw: scaled(e.to_raw()),
+                calibrated: scaled(e.to_calibrated()),
+            }
+        })
+        .collect();
+    add_reliability_figures(report, &views)
 }
 
 /// One Fig. 3 per network and test flight.

@@ -9,7 +9,8 @@
 //!   grey under them in the top view (the paper's Fig. 5).
 //! * [`plot_training_curves`]: per-term losses (log y) and learning rate against epoch, with
 //!   the phase boundary, from a training run's metrics CSV ([`TrainingMetrics`]).
-//! * [`plot_calibration`]: expected vs observed coverage of the predicted σ per axis.
+//! * [`plot_calibration_panels`]: expected vs observed coverage of the predicted σ per axis,
+//!   one panel per network with its raw and calibrated σ.
 //! * [`plot_log_lines`]: values on a log y axis against a numeric or categorical x, one
 //!   marked line (or marker set) per series (the ablation and the blackout-length sweep).
 //!
@@ -36,8 +37,7 @@ mod trajectories;
 mod xyz_bands;
 
 pub use calibration::{
-    CalibrationPanel, ErrorSigmaPanel, plot_calibration, plot_calibration_panels,
-    plot_error_vs_sigma,
+    CalibrationPanel, ErrorSigmaPanel, plot_calibration_panels, plot_error_vs_sigma,
 };
 pub use log_lines::{LogLineSeries, LogLinesFigure, plot_log_lines};
 pub use log_rows::{LogRowsFigure, LogRowsSeries, RowValues, plot_log_rows};

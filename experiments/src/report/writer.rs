@@ -299,12 +299,17 @@ mod tests {
         assert!(files.csv.exists() && files.json.exists() && files.markdown.exists());
         // A figure that was not rendered cannot be linked.
         assert!(r.add_figure("nope.png", "missing").is_err());
-        crate::figures::plot_calibration(
+        let point = crate::evaluation::metrics::CalibrationPoint {
+            expected: 0.5,
+            observed: [0.4, 0.5, 0.6],
+        };
+        crate::figures::plot_calibration_panels(
             &r.figure_path("cal.png"),
             "cal",
-            &[crate::evaluation::metrics::CalibrationPoint {
-                expected: 0.5,
-                observed: [0.4, 0.5, 0.6],
+            &[crate::figures::CalibrationPanel {
+                name: "n".into(),
+                raw: vec![point],
+                calibrated: vec![point],
             }],
             true,
         )

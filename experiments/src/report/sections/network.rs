@@ -210,27 +210,51 @@ pub(crate) fn add_uncertainty_section(report: &mut Report, sets: &[NetworkSet]) 
         if main.views.is_some_and(|v| v.applied) { "calibrated" } else { "raw" }
     ));
     report.add_table(&table)?;
-    let mut panels = Vec::new();
-    let mut scatter = Vec::new();
+    let mut views = Vec::new();
     for set in sets {
-        let views = set.views.unwrap_or(network::VarianceViews {
+        let v = set.views.unwrap_or(network::VarianceViews {
             to_raw: [1.0; 3],
             to_calibrated: [1.0; 3],
             applied: false,
         });
-        let raw = set.pooled(views.to_raw)?;
-        let cal = set.pooled(views.to_calibrated)?;
+        views.push(SigmaViews {
+            name: set.name.clone(),
+            raw: set.pooled(v.to_raw)?,
+            calibrated: set.pooled(v.to_calibrated)?,
+        });
+    }
+    add_reliability_figures(report, &views)?;
+    Ok(table)
+}
+
+/// One network's pooled test windows with its raw σ and with its calibrated σ (the raw σ² ×
+/// the validation-fitted scale its export records).
+pub(crate) struct SigmaViews {
+    pub name: String,
+    pub raw: NetworkEvaluation,
+    pub calibrated: NetworkEvaluation,
+}
+
+/// `calibration.png` (reliability curves, one panel per network, raw σ dashed and calibrated σ
+/// solid) and `error_vs_sigma.png` (per-window |error| against the calibrated σ): the same two
+/// figures in the full report and the network-only report.
+pub(crate) fn add_reliability_figures(report: &mut Report, nets: &[SigmaViews]) -> Result<()> {
+    let mut panels = Vec::new();
+    let mut scatter = Vec::new();
+    for net in nets {
         panels.push(figures::CalibrationPanel {
             name: format!(
-                "{} network ({} windows)",
-                set.name,
-                cal.displacement_errors.len()
+                "{} network ({} windows, {} frame)",
+                net.name,
+                net.calibrated.displacement_errors.len(),
+                net.calibrated.frame.name()
             ),
-            raw: network::calibration(&raw)?,
-            calibrated: network::calibration(&cal)?,
+            raw: network::calibration(&net.raw)?,
+            calibrated: network::calibration(&net.calibrated)?,
         });
+        let cal = &net.calibrated;
         scatter.push(figures::ErrorSigmaPanel {
-            name: format!("{} network, calibrated σ", set.name),
+            name: format!("{} network, calibrated σ", net.name),
             points: std::array::from_fn(|k| {
                 cal.displacement_errors
                     .iter()
@@ -240,7 +264,7 @@ pub(crate) fn add_uncertainty_section(report: &mut Report, sets: &[NetworkSet]) 
             }),
         });
     }
-    let names: Vec<&str> = sets.iter().map(|s| s.name.as_str()).collect();
+    let names: Vec<&str> = nets.iter().map(|n| n.name.as_str()).collect();
     let name = "calibration.png";
     figures::plot_calibration_panels(
         &report.figure_path(name),
@@ -251,7 +275,7 @@ pub(crate) fn add_uncertainty_section(report: &mut Report, sets: &[NetworkSet]) 
     report.add_figure(
         name,
         &format!(
-            "expected vs observed coverage of ±zσ intervals of the per-window displacement, per axis, over the pooled test windows: the {} network(s), each with its raw σ (dashed) and its σ × the validation-fitted scale recorded in its export (solid)",
+            "expected vs observed coverage of ±zσ intervals of the per-window displacement, per axis (in each network's own frame), over the pooled test windows: the {} network(s), each with its raw σ (dashed) and its σ × the validation-fitted scale recorded in its export (solid)",
             names.join(" and ")
         ),
     )?;
@@ -266,5 +290,5 @@ pub(crate) fn add_uncertainty_section(report: &mut Report, sets: &[NetworkSet]) 
         name,
         "per test window and axis, |predicted − true displacement| against the calibrated σ, one panel per network: an informative σ rises with the error; a calibrated one keeps 68 % of the points below |error| = σ",
     )?;
-    Ok(table)
+    Ok(())
 }
