@@ -1,8 +1,10 @@
 #!/bin/sh
 # Regenerates reports/real-imu from a fresh clone (run from the workspace root):
 #   sh reports/real-imu/regenerate.sh
-# Trains the networks that are missing (runs/…; ≈ 20 min each for ansfl, ≈ 5 min for EuRoC on
+# Trains the networks that are missing (runs/…; ≈ 3 min each for ansfl, ≈ 1 min for EuRoC on
 # 2 cores), then writes one network-only report per split. Real data only; no estimator runs.
+# Each report stamps the git commit it was made at, with -dirty when the tree has changes: the
+# second and third reports see the first's new files, so commit after each to keep them clean.
 set -eu
 cargo build --release -p icd-train -p experiments
 # ansfl without horizontal_path_13 (the networks here were trained before the repair flag
