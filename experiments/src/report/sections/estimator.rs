@@ -42,6 +42,18 @@ fn interval_text(iv: Option<(f64, f64)>) -> String {
     iv.map_or_else(|| "—".into(), |(a, b)| format!("{a}–{b}"))
 }
 
+/// A link to the trajectories when they are inside the report, else their path (a work
+/// directory, not part of the report: a link from the report would not resolve).
+fn trajectories_link(inputs: &RunInputs) -> String {
+    let dir = inputs.trajectories_dir();
+    if dir.starts_with(&inputs.out) {
+        let rel = rel_to_out(inputs, &dir);
+        format!("[`{rel}`]({rel})")
+    } else {
+        format!("`{}` (a work directory outside the report)", dir.display())
+    }
+}
+
 /// The estimator settings and the table of runs (status, frames, timing) into `report`.
 pub(crate) fn add_estimator_runs(
     report: &mut Report,
@@ -58,7 +70,7 @@ pub(crate) fn add_estimator_runs(
          windows over the first {:.2} % of each sequence (the paper's test chunks), baseline after it, entering as \
          **{}**; camera \
          blackouts drop every feature of the frames in `[start, end)` seconds after the first IMU sample; IMU noise \
-         {}; camera observations {}; {} runs in parallel. Trajectories and run summaries: [`{}`]({}).",
+         {}; camera observations {}; {} runs in parallel. Trajectories and run summaries: {}.",
         if settings.init_from_groundtruth {
             "from ground truth** (`--init-from-groundtruth`: pose and velocity at the first frame from the ground truth, biases zero)"
         } else {
@@ -94,8 +106,7 @@ pub(crate) fn add_estimator_runs(
                 "**tracked from each sequence's camera images** by icd-slam's VINS-style front-end (`--frontend images`: CLAHE, Shi–Tomasi, pyramidal LK with the forward–backward check; a simulated sequence's images are rendered by `icd-data render`: a textured room, no blur, no noise)",
         },
         settings.threads,
-        rel_to_out(inputs, &inputs.trajectories_dir()),
-        rel_to_out(inputs, &inputs.trajectories_dir()),
+        trajectories_link(inputs),
     ));
     let mut t = Table::new(
         "estimator_runs",
