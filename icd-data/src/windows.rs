@@ -9,7 +9,8 @@
 //!   samples beginning with the first sample at or after `t_start`; its span is
 //!   `[t_first, t_first + window_s]` (sample `k` stands for `[t_k, t_k + 1/rate)`). A window
 //!   whose `T` samples span more than `window_s + 1.5` periods (more than two samples missing,
-//!   the same threshold as a reported gap) is skipped rather than stretched.
+//!   the same threshold as a reported gap), or whose first sample is more than 1.5 periods after
+//!   `t_start` (data missing at its start), is skipped rather than stretched.
 //! * **Targets**: `displacement_m = p(t_first + window_s) − p(t_first)` and `T/2` mean
 //!   velocities over sub-intervals `Δt = window_s / (T/2)`, from linearly interpolated ground
 //!   truth, so `Σ v_k Δt = displacement` (exactly in `f64`, to `f32` rounding in the output);
@@ -18,15 +19,19 @@
 //! * **Ground truth of another frame or clock** ([`WindowConfig::gt_alignment`]): the ground
 //!   truth is read at IMU time + the sequence's offset, and its attitude is turned into the
 //!   IMU's by `R_gt_imu` (`icd-data mounting` estimates both). The IMU samples are untouched.
-//! * **Boundaries**: windows start every `stride_s` (train / validation) or `test_stride_s`
-//!   (test) inside each split range and never cross a range's end.
+//! * **Boundaries**: window `k` of a split range should start at `start + k·stride_s` (train /
+//!   validation) or `start + k·test_stride_s` (test), and none crosses the range's end. This
+//!   grid is the one every evaluation of a network runs on too ([`grid_inputs`]); with a clock
+//!   offset the ranges are on the IMU's clock where the shifted ground truth exists
+//!   ([`SplitSpec::apply_aligned`]), so the first window starts where the ground truth does.
 //! * **Validation**: when the split has no explicit validation ranges, the last
 //!   `validation_fraction` of every training range is held out as one contiguous block. Whole
 //!   blocks, not random windows: neighbouring windows overlap by 80 %, so a randomly held-out
 //!   window would be almost identical to its training neighbours and validation would leak.
 //!
-//! [`window_ending_at`] applies the same sample rule at inference (the estimator at 10 Hz,
-//! Table I at 1 Hz). [`NormalizationStats`] are computed on training windows only.
+//! [`window_ending_at`] applies the same sample rule to one window at inference (the estimator
+//! at 10 Hz); [`grid_inputs`] gives a range's inputs on the training grid (Table I at 1 Hz, the
+//! reports' test windows). [`NormalizationStats`] are computed on training windows only.
 //!
 //! From a dataset directory to normalised training inputs:
 //!
