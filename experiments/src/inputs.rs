@@ -57,7 +57,7 @@ pub struct RunInputs {
     pub read: icd_data::dataset::ReadOptions,
     /// A hand-written markdown discussion to include in the report (`--notes FILE`).
     pub notes: Option<PathBuf>,
-    /// Training done by this invocation before the report (`--train`): its wall time [s] and
+    /// Training done by this invocation before the report (`--train`): its wall time \[s\] and
     /// what was run. Reported, but not counted in the report's own runtime.
     pub training: Option<(f64, String)>,
     /// The ablation and the blackout-length sweep of `all` (off by default).

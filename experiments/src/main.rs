@@ -67,10 +67,10 @@ struct ApeArgs {
     /// Scale correction (evo -s; with --align: Sim(3)).
     #[arg(short = 's', long, alias = "correct_scale")]
     scale: bool,
-    /// Max. time difference for associating poses [s] (evo --t_max_diff).
+    /// Max. time difference for associating poses \[s\] (evo --t_max_diff).
     #[arg(long, alias = "t_max_diff", default_value_t = DEFAULT_MAX_DIFF_S)]
     t_max_diff: f64,
-    /// Time offset added to the estimate's stamps [s] (evo --t_offset).
+    /// Time offset added to the estimate's stamps \[s\] (evo --t_offset).
     #[arg(
         long,
         alias = "t_offset",
@@ -121,10 +121,10 @@ struct NnCorrelationArgs {
     /// Split file whose validation ranges are used; default: the split the run records (data_source.json).
     #[arg(long)]
     split: Option<PathBuf>,
-    /// Step between window ends [s] (the estimator's 10 Hz).
+    /// Step between window ends \[s\] (the estimator's 10 Hz).
     #[arg(long, default_value_t = experiments::commands::correlation::DEFAULT_STRIDE_S)]
     stride_s: f64,
-    /// Largest lag [s].
+    /// Largest lag \[s\].
     #[arg(long, default_value_t = experiments::commands::correlation::DEFAULT_MAX_LAG_S)]
     max_lag_s: f64,
     #[command(flatten)]
@@ -138,7 +138,7 @@ struct RenderedArgs {
     /// Where the rendered datasets go (one directory per exposure).
     #[arg(long, default_value = "runs/rendered")]
     work: PathBuf,
-    /// Exposure times of the blur sweep [ms].
+    /// Exposure times of the blur sweep \[ms\].
     #[arg(long, value_delimiter = ',', default_values_t = experiments::commands::rendered::DEFAULT_EXPOSURES_MS)]
     exposures_ms: Vec<f64>,
     /// Rendering threads (default: available cores).

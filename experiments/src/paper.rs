@@ -63,7 +63,7 @@ pub const TABLE1_AVERAGE: PaperTable1Row = PaperTable1Row {
     medae_3d: 2.11,
 };
 
-/// One row of Tables II/III: APE max/mean [m] of baseline and ICD, improvement [%].
+/// One row of Tables II/III: APE max/mean \[m\] of baseline and ICD, improvement \[%\].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PaperApeRow {
     pub sequence: &'static str,

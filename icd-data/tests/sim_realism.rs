@@ -34,10 +34,10 @@ const REAL_SLOPES: [(&str, [f64; 2]); 2] = [
 
 /// The real lap flights indoor_forward_3, 6, 9, 10 pooled (`icd-data identify-laps
 /// --sequences indoor_forward_3,5,6,7,9,10`): RMS distance to the closest point of the next
-/// lap, its horizontal and vertical parts [m], RMS relative speed difference there, relative
+/// lap, its horizontal and vertical parts \[m\], RMS relative speed difference there, relative
 /// lap-time spread.
 const REAL_SPREAD: [f64; 5] = [0.747, 0.625, 0.408, 0.174, 0.032];
-/// Heading lead of the real lap flights: slope of sideslip on course rate [s].
+/// Heading lead of the real lap flights: slope of sideslip on course rate \[s\].
 const REAL_HEADING_LEAD_S: f64 = 0.38;
 
 const LAP_FLIGHTS: [&str; 6] = [

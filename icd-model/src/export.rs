@@ -32,7 +32,7 @@ pub const FORMAT_VERSION: u32 = 1;
 pub const BURN_VERSION: &str = "0.22.1";
 
 /// Per-channel input normalisation `x' = (x − mean)/std`, computed on training windows only.
-/// Channel order: acc x, y, z [m/s²], gyro x, y, z [rad/s], and for the body formulation the
+/// Channel order: acc x, y, z \[m/s²\], gyro x, y, z \[rad/s\], and for the body formulation the
 /// gravity direction x, y, z [unit vector] (6 or 9 channels; the JSON is the same arrays).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Normalization {
@@ -144,7 +144,7 @@ pub struct ExportMetadata {
     /// The network; `model.samples` is `T`, `model.window_s` the window length,
     /// `model.formulation` what it predicts (`paper` when absent: older exports).
     pub model: IcdNetConfig,
-    /// IMU rate the network was trained at [Hz] (`T = rate · window_s`).
+    /// IMU rate the network was trained at \[Hz\] (`T = rate · window_s`).
     pub rate_hz: f64,
     /// Input normalisation (applied inside the predictor: feed raw IMU).
     pub normalization: Normalization,

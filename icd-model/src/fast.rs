@@ -477,7 +477,7 @@ impl FastForward {
     }
 
     /// Forward pass (no dropout) of one **normalised** window `x` (`C × T`, channel-major,
-    /// `C` = [`input_channels`](Self::input_channels)). Returns the displacement [m] and the
+    /// `C` = [`input_channels`](Self::input_channels)). Returns the displacement \[m\] and the
     /// clamped log-variance [log m²].
     ///
     /// # Panics

@@ -3,7 +3,7 @@
 //!
 //! The predictor runs on a plain (non-autodiff) device with dropout off. It applies the input
 //! normalisation stored with the weights, so callers pass **raw** IMU: one window is `6 × T`
-//! `f32` values, channel-major (acc x, y, z [m/s²] then gyro x, y, z [rad/s], body frame), the
+//! `f32` values, channel-major (acc x, y, z \[m/s²\] then gyro x, y, z \[rad/s\], body frame), the
 //! same layout as `icd_data::windows::ImuWindow::imu`.
 //!
 //! # The two formulations
@@ -35,7 +35,7 @@
 //! let net = IcdNetPredictor::load(Path::new("runs/ansfl-body"))?;   // run or export dir
 //! assert_eq!(net.output_frame(), OutputFrame::BodyAtWindowEnd);
 //! // imu: the T = rate_hz · window_s samples of [t_end − window_s, t_end), 6 × T f32,
-//! // channel-major (acc x y z [m/s²], gyro x y z [rad/s]), raw (bias included), IMU frame;
+//! // channel-major (acc x y z \[m/s²\], gyro x y z \[rad/s\]), raw (bias included), IMU frame;
 //! // q_end: the estimator's R_world_imu at t_end, [x, y, z, w], z-up world (yaw unused).
 //! let p = net.predict_body_one(&imu, q_end)?;                        // fast batch-1 path
 //! // Measurement: p.displacement_m ≈ R_endᵀ (p(t_end) − p(t_end − window_s)),
@@ -70,12 +70,12 @@ pub enum OutputFrame {
 /// One window's prediction.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Prediction {
-    /// Displacement over the window [m], in [`IcdNetPredictor::output_frame`].
+    /// Displacement over the window \[m\], in [`IcdNetPredictor::output_frame`].
     pub displacement_m: [f64; 3],
-    /// Variance of each displacement component to use [m²]: calibrated (`s_k · σ²_k`) when the
+    /// Variance of each displacement component to use \[m²\]: calibrated (`s_k · σ²_k`) when the
     /// export applies its variance calibration, else the raw `σ²_k` (module docs).
     pub variance_m2: [f64; 3],
-    /// The network's own variance `σ² = exp(log σ²)` [m²], never scaled.
+    /// The network's own variance `σ² = exp(log σ²)` \[m²\], never scaled.
     pub raw_variance_m2: [f64; 3],
 }
 
@@ -91,7 +91,7 @@ pub enum Sigma {
 }
 
 impl Prediction {
-    /// Per-axis standard deviation [m] of [`Prediction::displacement_m`].
+    /// Per-axis standard deviation \[m\] of [`Prediction::displacement_m`].
     pub fn sigma_m(&self, which: Sigma) -> [f64; 3] {
         match which {
             Sigma::Calibrated => self.variance_m2.map(f64::sqrt),
@@ -158,12 +158,12 @@ impl IcdNetPredictor {
         self.meta.model.samples
     }
 
-    /// Window length [s].
+    /// Window length \[s\].
     pub fn window_s(&self) -> f64 {
         self.meta.model.window_s
     }
 
-    /// IMU rate the network expects [Hz].
+    /// IMU rate the network expects \[Hz\].
     pub fn rate_hz(&self) -> f64 {
         self.meta.rate_hz
     }
@@ -264,7 +264,7 @@ impl IcdNetPredictor {
     /// `R_world_body` at the window's end, `[x, y, z, w]`, z-up world (norm within 1e-3 of 1;
     /// only the gravity direction is used, the gyro carries it back over the window). Returns
     /// the displacement over the window in the body frame at its end,
-    /// `R_endᵀ (p(t_end) − p(t_start))` [m], with calibrated (`variance_m2`) and raw
+    /// `R_endᵀ (p(t_end) − p(t_start))` \[m\], with calibrated (`variance_m2`) and raw
     /// (`raw_variance_m2`) variances. Errors: not a `body` export, wrong length, a
     /// non-unit orientation, non-finite IMU values.
     pub fn predict_body_one(

@@ -430,9 +430,9 @@ fn linear(rng: &mut ChaCha8Rng, d_in: usize, d_out: usize, device: &Device) -> L
 /// What the network predicts for a batch of windows.
 #[derive(Debug, Clone)]
 pub struct IcdNetOutput {
-    /// Per-step velocities `[B, T/2, 3]` [m/s] (the paper's `v_pred`).
+    /// Per-step velocities `[B, T/2, 3]` \[m/s\] (the paper's `v_pred`).
     pub velocities: Tensor<3>,
-    /// Window displacement `[B, 3]` [m], `Σ v_i·Δt` (paper eq. 6).
+    /// Window displacement `[B, 3]` \[m\], `Σ v_i·Δt` (paper eq. 6).
     pub displacement: Tensor<2>,
     /// Clamped log-variance of the displacement `[B, 3]` [log m²].
     pub log_var: Tensor<2>,
@@ -523,7 +523,7 @@ impl IcdNet {
         self.gravity_in_raw
     }
 
-    /// Integration step `Δt` of the velocity head [s].
+    /// Integration step `Δt` of the velocity head \[s\].
     pub fn dt(&self) -> f64 {
         self.dt
     }

@@ -10,7 +10,7 @@ use icd_slam::solver::{
 use nalgebra::{DMatrix, DVector};
 use std::time::Instant;
 
-/// CPU time of the calling thread [s] (Linux `/proc/thread-self/schedstat`, first field in ns).
+/// CPU time of the calling thread \[s\] (Linux `/proc/thread-self/schedstat`, first field in ns).
 fn thread_cpu_s() -> Option<f64> {
     let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
     Some(s.split_whitespace().next()?.parse::<f64>().ok()? * 1e-9)

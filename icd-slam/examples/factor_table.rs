@@ -40,7 +40,7 @@ struct Args {
     /// The blackout runs: drop all features in START:END seconds after the first IMU sample.
     #[arg(long)]
     blackout: Option<String>,
-    /// Oracle σ values [m] (comma-separated).
+    /// Oracle σ values \[m\] (comma-separated).
     #[arg(long, default_value = "0.1,0.3,1,3")]
     sigmas: String,
     /// Factor configurations (module docs).

@@ -50,7 +50,7 @@ struct Args {
     /// diag(Ω_accel) values [s⁴/m²] (comma-separated); 0 disables the smoothness factor.
     #[arg(long, default_value = "0,0.01,1,100")]
     omegas: String,
-    /// Oracle displacement noise σ [m] over the 1-s window (the oracle also reports it).
+    /// Oracle displacement noise σ \[m\] over the 1-s window (the oracle also reports it).
     #[arg(long, default_value_t = 0.1)]
     oracle_sigma: f64,
     /// Modes to sweep (comma-separated from oracle, icd; icd needs --weights).

@@ -59,7 +59,7 @@ pub struct NnPosition {
 pub struct NnPositionTrack {
     /// Samples anchored to SLAM before switching to the track (10 in the paper).
     pub bootstrap_samples: usize,
-    /// An anchor time this close [s] outside the track's first/last sample uses that sample
+    /// An anchor time this close \[s\] outside the track's first/last sample uses that sample
     /// (frame times jitter around the 10-Hz grid). Default 0.05 s = half a 10-Hz period.
     pub tolerance_s: f64,
     samples: Vec<NnPosition>,

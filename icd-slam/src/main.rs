@@ -145,7 +145,7 @@ struct Args {
     /// Start from the ground-truth pose and velocity (controlled experiments).
     #[arg(long)]
     init_from_groundtruth: bool,
-    /// Oracle displacement noise σ [m] over the 1-s window.
+    /// Oracle displacement noise σ \[m\] over the 1-s window.
     #[arg(long, default_value_t = 0.1)]
     oracle_sigma: f64,
     /// What the oracle reports: `velocity` = v(t)·1 s (not what a network measures),

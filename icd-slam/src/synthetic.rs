@@ -23,9 +23,9 @@ pub struct TruthState {
     pub p: Vector3<f64>,
     pub q: UnitQuaternion<f64>,
     pub v: Vector3<f64>,
-    /// World acceleration (without gravity) [m/s²].
+    /// World acceleration (without gravity) \[m/s²\].
     pub a_world: Vector3<f64>,
-    /// Body angular rate [rad/s].
+    /// Body angular rate \[rad/s\].
     pub omega_body: Vector3<f64>,
 }
 
@@ -53,13 +53,13 @@ impl TruthState {
 /// a sinusoidal rotation vector, whose body rate is exactly `ω = Jr(φ)·φ̇`.
 #[derive(Debug, Clone)]
 pub struct LissajousTrajectory {
-    /// Position amplitudes [m], angular frequencies [rad/s] and phases, per axis.
+    /// Position amplitudes \[m\], angular frequencies \[rad/s\] and phases, per axis.
     pub pos_amp: Vector3<f64>,
     pub pos_freq: Vector3<f64>,
     pub pos_phase: Vector3<f64>,
-    /// Constant drift velocity [m/s] added to the position (keeps parallax non-degenerate).
+    /// Constant drift velocity \[m/s\] added to the position (keeps parallax non-degenerate).
     pub drift: Vector3<f64>,
-    /// Rotation-vector amplitudes [rad], frequencies [rad/s], and a constant yaw rate [rad/s].
+    /// Rotation-vector amplitudes \[rad\], frequencies \[rad/s\], and a constant yaw rate \[rad/s\].
     pub rot_amp: Vector3<f64>,
     pub rot_freq: Vector3<f64>,
     pub yaw_rate: f64,

@@ -42,7 +42,7 @@ pub type Matrix9 = SMatrix<f64, 9, 9>;
 /// `∂(α, θ, β)/∂(b_a, b_g)`.
 pub type Matrix9x6 = SMatrix<f64, 9, 6>;
 
-/// Default block length of the covariance / bias-Jacobian propagation [s].
+/// Default block length of the covariance / bias-Jacobian propagation \[s\].
 pub const DEFAULT_COV_STEP_S: f64 = 0.01;
 
 /// Bias change beyond which the first-order correction is not trusted and the window is
@@ -64,7 +64,7 @@ pub struct WindowPreintegration {
     /// Bias linearisation point.
     pub lin_ba: Vector3<f64>,
     pub lin_bg: Vector3<f64>,
-    /// Window start and end on the IMU clock [s].
+    /// Window start and end on the IMU clock \[s\].
     pub t_start: f64,
     pub t_end: f64,
     pub sum_dt: f64,

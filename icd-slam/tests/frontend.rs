@@ -430,7 +430,7 @@ fn orientation(t_s: f64, rate: f64) -> Rotation3<f64> {
 
 /// What a rotating run measured.
 struct RotatingRun {
-    /// Track error against the truth [px], median and max over every tracked observation.
+    /// Track error against the truth \[px\], median and max over every tracked observation.
     median_px: f64,
     max_px: f64,
     /// Of the tracks of one frame whose true position in the next frame lies ≥ 12 px inside
@@ -652,7 +652,7 @@ fn frontend_choice_errors_say_what_is_missing() {
 }
 
 /// Pixel → normalised → pixel over the whole image (every 2nd pixel plus the border), for a
-/// camera read from its published calibration file; returns the largest error [px].
+/// camera read from its published calibration file; returns the largest error \[px\].
 fn worst_round_trip_px(c: &CameraCalibration) -> f64 {
     let cam = CameraModel::from_calibration(c);
     let (w, h) = (c.width_px as usize, c.height_px as usize);

@@ -15,8 +15,8 @@ fn simulated(ideal: bool, seconds: f64) -> Sequence {
 }
 
 /// Initializes (and runs to the end of the stretch); returns the initializer's summary, the
-/// tilt error (angle between estimated and true "up" in the body frame) [rad] and the
-/// body-frame velocity error [m/s] at the initial frame.
+/// tilt error (angle between estimated and true "up" in the body frame) \[rad\] and the
+/// body-frame velocity error \[m/s\] at the initial frame.
 fn init_errors(seq: &Sequence) -> (InitSummary, f64, f64) {
     let mut cfg = deterministic(RunConfig::new(Mode::Baseline));
     cfg.init_from_groundtruth = false;

@@ -26,16 +26,16 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct AugmentationConfig {
-    /// Accelerometer bias offset per window, uniform in ±this per axis [m/s²] (TLIO 0.2).
+    /// Accelerometer bias offset per window, uniform in ±this per axis \[m/s²\] (TLIO 0.2).
     pub accel_bias_m_s2: f64,
-    /// Gyro bias offset per window, uniform in ±this per axis [rad/s] (TLIO 0.05).
+    /// Gyro bias offset per window, uniform in ±this per axis \[rad/s\] (TLIO 0.05).
     pub gyro_bias_rad_s: f64,
-    /// Largest tilt of the given gravity direction [deg]: a rotation by an angle uniform in
+    /// Largest tilt of the given gravity direction \[deg\]: a rotation by an angle uniform in
     /// [0, this] about a random axis perpendicular to it (TLIO 5). `body` only.
     pub gravity_tilt_deg: f64,
-    /// White noise added to every accelerometer sample, σ [m/s²] (default 0).
+    /// White noise added to every accelerometer sample, σ \[m/s²\] (default 0).
     pub accel_noise_m_s2: f64,
-    /// White noise added to every gyro sample, σ [rad/s] (default 0).
+    /// White noise added to every gyro sample, σ \[rad/s\] (default 0).
     pub gyro_noise_rad_s: f64,
 }
 
@@ -133,7 +133,7 @@ pub fn tilt(g: [f64; 3], angle_rad: f64, psi_rad: f64) -> [f64; 3] {
 pub struct Perturbation {
     pub accel_bias_m_s2: [f64; 3],
     pub gyro_bias_rad_s: [f64; 3],
-    /// Tilt angle [rad] and the angle ψ of its axis in the plane ⊥ gravity [rad].
+    /// Tilt angle \[rad\] and the angle ψ of its axis in the plane ⊥ gravity \[rad\].
     pub tilt_rad: f64,
     pub tilt_axis_rad: f64,
 }

@@ -50,7 +50,7 @@ pub struct TrainArgs {
     /// embedded simulated dataset in datasets/builtin-sim/ (made if absent).
     #[arg(long, global = true)]
     pub data: Option<PathBuf>,
-    /// Run directory. Default: runs/<profile>-seed<seed>/.
+    /// Run directory. Default: runs/{profile}-seed{seed}/.
     #[arg(long, global = true)]
     pub out: Option<PathBuf>,
     /// Training profile.

@@ -21,7 +21,7 @@ use rand_chacha::ChaCha8Rng;
 use crate::augment::{AugmentationConfig, perturb_raw, tilt};
 use crate::error::{Result, TrainError};
 
-/// One raw window: `6 × T` IMU values (channel-major) and the displacement over it [m], in the
+/// One raw window: `6 × T` IMU values (channel-major) and the displacement over it \[m\], in the
 /// world frame (`paper`) or the body frame at the window's end (`body`, which also needs the
 /// gravity direction there).
 #[derive(Debug, Clone, PartialEq)]
@@ -139,9 +139,9 @@ pub fn compute_gravity_normalization(
 pub struct WindowShape {
     /// IMU samples per window (`T`).
     pub samples: usize,
-    /// IMU rate [Hz].
+    /// IMU rate \[Hz\].
     pub rate_hz: f64,
-    /// Window length [s].
+    /// Window length \[s\].
     pub window_s: f64,
 }
 

@@ -13,7 +13,7 @@
 //! * [`adamw`]: AdamW (PyTorch rule) fused into one host pass per parameter;
 //! * [`request`]: [`TrainRequest`](request::TrainRequest), a training run as a typed library
 //!   call (what the binary runs; experiments' `--train` calls it);
-//! * [`bench`]: the `bench` subcommand; [`cli`]: the command line.
+//! * [`bench`](mod@bench): the `bench` subcommand; [`cli`]: the command line.
 //!
 //! Run directory (default `runs/<profile>-seed<N>/`):
 //!

@@ -23,7 +23,7 @@ pub struct EpochMetrics {
     /// state files written before it existed.
     #[serde(default = "nan")]
     pub val_cal_nll: f64,
-    /// Wall-clock time of the epoch (training + validation) [s].
+    /// Wall-clock time of the epoch (training + validation) \[s\].
     pub seconds: f64,
 }
 

@@ -79,12 +79,12 @@ impl Trajectory {
             .sum()
     }
 
-    /// Position [m] of axis `k` at `t`.
+    /// Position \[m\] of axis `k` at `t`.
     pub fn position(&self, k: usize, t: f64) -> f64 {
         self.sum(k, t, |_, a| a.sin())
     }
 
-    /// Acceleration [m/s²] of axis `k` at `t` (second derivative of [`position`](Self::position)).
+    /// Acceleration \[m/s²\] of axis `k` at `t` (second derivative of [`position`](Self::position)).
     pub fn acceleration(&self, k: usize, t: f64) -> f64 {
         self.sum(k, t, |w, a| -w * w * a.sin())
     }

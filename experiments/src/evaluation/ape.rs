@@ -28,7 +28,7 @@ use nalgebra::Vector3;
 use serde::Serialize;
 use std::fmt::Write as _;
 
-/// evo's default `--t_max_diff` [s].
+/// evo's default `--t_max_diff` \[s\].
 pub const DEFAULT_MAX_DIFF_S: f64 = 0.01;
 
 /// Index pairs of associated poses, in the order of the short trajectory.
@@ -193,9 +193,9 @@ impl Alignment {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct ApeOptions {
     pub alignment: Alignment,
-    /// `--t_max_diff` [s].
+    /// `--t_max_diff` \[s\].
     pub max_diff_s: f64,
-    /// `--t_offset` [s], added to the estimate's stamps.
+    /// `--t_offset` \[s\], added to the estimate's stamps.
     pub offset_s: f64,
     /// `--n_to_align`: use only the first N associated pairs for Umeyama (`None` = all).
     pub n_to_align: Option<usize>,
@@ -265,7 +265,7 @@ impl ApeStats {
 pub struct ApeResult {
     pub options: ApeOptions,
     pub stats: ApeStats,
-    /// Translation error of every associated pose [m], in association order.
+    /// Translation error of every associated pose \[m\], in association order.
     pub errors: Vec<f64>,
     /// Stamps of the associated estimate poses (the estimate's own clock, as evo saves them).
     pub est_timestamps: Vec<f64>,

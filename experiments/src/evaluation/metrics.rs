@@ -64,13 +64,13 @@ pub fn integrate_variances(variances: &[Vector3<f64>]) -> Vec<Vector3<f64>> {
 /// Table I metrics of one sequence.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct PositionErrorSummary {
-    /// Mean absolute error per axis x, y, z [m].
+    /// Mean absolute error per axis x, y, z \[m\].
     pub mae: [f64; 3],
-    /// Median absolute error per axis [m].
+    /// Median absolute error per axis \[m\].
     pub medae: [f64; 3],
-    /// Mean of the 3-D Euclidean error [m].
+    /// Mean of the 3-D Euclidean error \[m\].
     pub mae_3d: f64,
-    /// Median of the 3-D Euclidean error [m].
+    /// Median of the 3-D Euclidean error \[m\].
     pub medae_3d: f64,
     /// Number of compared positions.
     pub n: usize,

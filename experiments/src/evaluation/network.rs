@@ -38,7 +38,7 @@ use icd_data::{PoseSample, interpolate_pose};
 use nalgebra::Vector3;
 use std::path::Path;
 
-/// Allowed mismatch between one window's end and the next one's start [s].
+/// Allowed mismatch between one window's end and the next one's start \[s\].
 pub const CONTIGUITY_TOLERANCE_S: f64 = 5e-3;
 
 /// The frame of a prediction's displacement.
@@ -66,7 +66,7 @@ impl PredictionFrame {
 pub struct WindowPrediction {
     pub t_start_s: f64,
     pub t_end_s: f64,
-    /// Displacement over the window [m], in `frame`.
+    /// Displacement over the window \[m\], in `frame`.
     pub displacement_m: Vector3<f64>,
     /// Predicted `log σ²` per axis of `frame` (σ in metres).
     pub log_var: Vector3<f64>,
@@ -95,22 +95,22 @@ pub struct NetworkEvaluation {
 }
 
 impl NetworkEvaluation {
-    /// Per-axis MAE of the window displacements [m] (in [`NetworkEvaluation::frame`]).
+    /// Per-axis MAE of the window displacements \[m\] (in [`NetworkEvaluation::frame`]).
     pub fn window_mae(&self) -> Vector3<f64> {
         mean_abs(&self.displacement_errors)
     }
 
-    /// Per-axis MAE of predicting zero displacement for every window [m].
+    /// Per-axis MAE of predicting zero displacement for every window \[m\].
     pub fn zero_window_mae(&self) -> Vector3<f64> {
         mean_abs(&self.groundtruth_displacements)
     }
 
-    /// Mean 3-D window error ‖d − d_GT‖ [m] (frame-independent).
+    /// Mean 3-D window error ‖d − d_GT‖ \[m\] (frame-independent).
     pub fn window_mae_3d(&self) -> f64 {
         mean_norm(&self.displacement_errors)
     }
 
-    /// Mean ‖d_GT‖ [m]: the 3-D error of predicting zero.
+    /// Mean ‖d_GT‖ \[m\]: the 3-D error of predicting zero.
     pub fn zero_window_mae_3d(&self) -> f64 {
         mean_norm(&self.groundtruth_displacements)
     }

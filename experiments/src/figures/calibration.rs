@@ -91,7 +91,7 @@ pub fn plot_calibration_panels(
     })
 }
 
-/// One panel of [`plot_error_vs_sigma`]: per axis the `(σ, |error|)` of every window [m].
+/// One panel of [`plot_error_vs_sigma`]: per axis the `(σ, |error|)` of every window \[m\].
 #[derive(Debug, Clone)]
 pub struct ErrorSigmaPanel {
     pub name: String,

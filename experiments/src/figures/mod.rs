@@ -25,7 +25,7 @@
 //! size, which avoids the gaps plotters' bitmap backend leaves on steep 2 px segments at
 //! small sizes.
 //!
-//! [`toolkit`] holds what every figure shares; one file per figure family.
+//! `toolkit` holds what every figure shares; one file per figure family.
 
 mod calibration;
 mod log_lines;

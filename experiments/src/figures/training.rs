@@ -157,7 +157,7 @@ fn csv_value(r: &icd_train::metrics::EpochMetrics, j: usize) -> f64 {
 /// Options of [`plot_training_curves`].
 #[derive(Debug, Clone, Default)]
 pub struct TrainingCurvesOptions {
-    /// Phase boundaries [epochs] to mark in addition to those found in a `phase` column
+    /// Phase boundaries \[epochs\] to mark in addition to those found in a `phase` column
     /// (e.g. 100.5 for the paper schedule).
     pub extra_phase_boundaries: Vec<f64>,
     /// The epoch whose weights were exported, marked in every panel.

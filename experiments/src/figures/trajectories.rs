@@ -40,9 +40,9 @@ pub struct TrajectoryFigure<'a> {
     pub ground_truth: &'a NamedTrajectory,
     /// Up to 7 estimates (e.g. baseline and ICD-Net), drawn in this order.
     pub estimates: Vec<(&'a NamedTrajectory, RGBColor)>,
-    /// Camera blackout interval [s] on the trajectories' clock, if any.
+    /// Camera blackout interval \[s\] on the trajectories' clock, if any.
     pub blackout_s: Option<(f64, f64)>,
-    /// End of the stretch with network factors [s] on the trajectories' clock, if any.
+    /// End of the stretch with network factors \[s\] on the trajectories' clock, if any.
     pub nn_active_end_s: Option<f64>,
     pub simulated: bool,
 }

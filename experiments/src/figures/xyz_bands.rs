@@ -17,7 +17,7 @@ pub struct XyzBandsFigure<'a> {
     pub gt: &'a [Vector3<f64>],
     pub pred_t_s: &'a [f64],
     pub pred: &'a [Vector3<f64>],
-    /// One standard deviation per axis [m] (for network-only positions, the square root of
+    /// One standard deviation per axis \[m\] (for network-only positions, the square root of
     /// the accumulated variances, see [`crate::evaluation::metrics::integrate_variances`]).
     pub pred_sigma: &'a [Vector3<f64>],
     /// The legend name of the shaded band (which σ it is: "±1σ calibrated", "±1σ raw").

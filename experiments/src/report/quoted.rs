@@ -133,7 +133,7 @@ pub fn quoted_numbers(text: &str) -> Vec<QuotedNumber> {
 const NOT_TABLES: [&str; 4] = ["predictions", "trajectories", "inputs", "figures"];
 
 /// Every numeric cell of the report's CSV tables under `dir` (recursively, sub-reports
-/// included, [`NOT_TABLES`] skipped).
+/// included, `NOT_TABLES` skipped).
 pub fn table_values(dir: &Path) -> Result<Vec<f64>> {
     let mut out = Vec::new();
     let mut stack = vec![dir.to_path_buf()];

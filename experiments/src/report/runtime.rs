@@ -13,7 +13,7 @@ pub(crate) fn cpus() -> usize {
     std::thread::available_parallelism().map_or(1, |n| n.get())
 }
 
-/// CPU time (user + system, all threads) of this process so far [s], from Linux
+/// CPU time (user + system, all threads) of this process so far \[s\], from Linux
 /// `/proc/self/stat` (fields 14 and 15, in clock ticks of 1/100 s, the kernel's `USER_HZ` on
 /// every mainstream architecture). On a shared machine it measures the work independently of
 /// the other jobs: on an idle 2-core machine the wall time is about CPU time / 2.

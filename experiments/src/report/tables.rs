@@ -381,7 +381,7 @@ pub fn table1(ours: &[Table1Row]) -> Result<Table> {
     Ok(t)
 }
 
-/// APE max and mean of one trajectory [m].
+/// APE max and mean of one trajectory \[m\].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct MaxMean {
     pub max: f64,

@@ -73,7 +73,7 @@ pub struct RunOverrides {
     pub huber: Option<Option<f64>>,
     /// Variance inflation for correlated windows (`--nn-correlation-inflation`).
     pub correlation_inflation: Option<f64>,
-    /// Rate of NN measurements [Hz] (10 = the paper's).
+    /// Rate of NN measurements \[Hz\] (10 = the paper's).
     pub nn_rate_hz: Option<f64>,
     /// Rotation fitted between the ground-truth world and the SLAM world (world-frame rows).
     pub world_alignment: Option<WorldAlignment>,

@@ -45,13 +45,13 @@ pub struct RunRecord {
     pub frames: Option<u64>,
     pub keyframes: Option<u64>,
     pub failures: Option<u64>,
-    /// Estimator wall time of the run (from its summary) [s].
+    /// Estimator wall time of the run (from its summary) \[s\].
     pub wall_s: Option<f64>,
-    /// Sequence time covered by the trajectory [s].
+    /// Sequence time covered by the trajectory \[s\].
     pub duration_s: Option<f64>,
     pub optimize_ms_median: Option<f64>,
     pub nn_measurements: Option<u64>,
-    /// Time of the first estimate after the start of the IMU log [s] (initialization delay).
+    /// Time of the first estimate after the start of the IMU log \[s\] (initialization delay).
     pub first_estimate_after_s: Option<f64>,
     /// Mean χ² per degree of freedom of the IMU factors at marginalization (icd-slam summary
     /// `imu_chi2_per_dof`).

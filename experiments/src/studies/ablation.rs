@@ -50,7 +50,7 @@ impl ApeColumn {
         v?.into_iter().reduce(f64::max)
     }
 
-    /// Mean of the per-sequence improvements over the baseline [%] (the paper's convention).
+    /// Mean of the per-sequence improvements over the baseline \[%\] (the paper's convention).
     fn improvement_pct(&self) -> Option<f64> {
         let v: Option<Vec<f64>> = self
             .per_sequence

@@ -14,7 +14,7 @@
 //!   learned factor starts to pay.
 //!
 //! This module owns the rows of both studies and the helpers they share (requests, run
-//! summaries, mean APE); [`ablation`] and [`sweep`] build one section each. Runs go through
+//! summaries, mean APE); `ablation` and `sweep` build one section each. Runs go through
 //! [`crate::runs`] (same deterministic settings and re-use rule as Tables II/III); nothing
 //! here reaches upstream of the estimator.
 
@@ -41,13 +41,13 @@ use icd_slam::runner::ImuNoiseChoice;
 use std::collections::HashMap;
 use std::path::Path;
 
-/// σ of the displacement oracle row [m]: the ceiling a network could reach at that accuracy.
+/// σ of the displacement oracle row \[m\]: the ceiling a network could reach at that accuracy.
 pub const ORACLE_SIGMA_M: f64 = 0.3;
 /// Seed of the oracle's noise.
 pub const ORACLE_SEED: u64 = 0;
 /// χ²(3) at 95 %: the NN innovation gate of the gated row (icd-slam `--nn-gate-chi2`).
 pub const GATE_CHI2: f64 = 7.81;
-/// Blackout lengths of the sweep [s]; 0 = the run without blackout.
+/// Blackout lengths of the sweep \[s\]; 0 = the run without blackout.
 pub const SWEEP_LENGTHS_S: [f64; 5] = [0.0, 2.0, 4.0, 8.0, 16.0];
 
 /// Which network a row's measurements come from (and so which network-only figures it has).
@@ -380,7 +380,7 @@ fn ground_truths(inputs: &RunInputs) -> Result<HashMap<String, Vec<PoseSample>>>
         .collect()
 }
 
-/// Mean APE [m] of one request's trajectory, `None` when it does not exist (a failed run).
+/// Mean APE \[m\] of one request's trajectory, `None` when it does not exist (a failed run).
 fn mean_ape(
     inputs: &RunInputs,
     gt: &HashMap<String, Vec<PoseSample>>,

@@ -1,6 +1,6 @@
 //! The simulator's feature-track file `features.txt`: one line per observation,
 //! `timestamp feature_id x y u v vx vy` (VINS-Fusion front-end output form: undistorted
-//! normalized coordinates, distorted pixels, normalized-plane velocity [1/s]).
+//! normalized coordinates, distorted pixels, normalized-plane velocity \[1/s\]).
 //! Frames (including frames with no features, e.g. blackouts) are listed in `images.txt`;
 //! an observation's timestamp must be one of those frame times.
 

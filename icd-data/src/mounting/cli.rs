@@ -19,7 +19,7 @@ pub struct MountingArgs {
     /// Leave these sequences out (comma-separated).
     #[arg(long, value_delimiter = ',')]
     pub exclude: Vec<String>,
-    /// Baseline of the position second differences [s].
+    /// Baseline of the position second differences \[s\].
     #[arg(long, default_value_t = 1.0)]
     pub baseline_s: f64,
     /// Print JSON instead of text.

@@ -542,7 +542,7 @@ pub struct RenderArgs {
     /// Worker threads rendering frames (default: available cores).
     #[arg(long)]
     pub jobs: Option<usize>,
-    /// Exposure time [ms]: motion blur over the exposure along the true trajectory; 0 = one
+    /// Exposure time \[ms\]: motion blur over the exposure along the true trajectory; 0 = one
     /// instant, no blur (overrides the config file's `exposure.exposure_s`; default: the
     /// simulator's exposure for the sequence's environment in sim.json, 8 ms indoors, 2 ms
     /// outdoors).

@@ -238,7 +238,7 @@ impl ImuConfig {
     }
 }
 
-/// The span an estimator's error budget is matched over [s]: the noise model's white
+/// The span an estimator's error budget is matched over \[s\]: the noise model's white
 /// densities give each error term's variance over integrals of this length. VINS's window of
 /// eleven keyframes spans 0.3–1 s on the simulated racing flights (18 keyframes per second on
 /// indoor_forward_3 at 30-Hz frames), and the network's window is 1 s.
@@ -382,7 +382,7 @@ fn channel_terms(
 /// estimator then keeps the nominal figures).
 ///
 /// White densities: every error term that is not a bias, each as the white density that gives
-/// its variance over integrals of [`NOISE_MATCHING_SPAN_S`] ([`channel_terms`]). Random walks:
+/// its variance over integrals of [`NOISE_MATCHING_SPAN_S`] (`channel_terms`). Random walks:
 /// the model's own. Not included: turn-on biases (estimated as states) and clipping. The
 /// scale-factor and misalignment tolerances enter from the datasheet σ, not from the
 /// sequence's drawn errors.

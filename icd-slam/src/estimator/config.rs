@@ -167,16 +167,16 @@ pub struct EstimatorConfig {
     pub outlier_threshold: f64,
     /// Observations a feature needs to enter the optimisation (`used_num ≥ 4`).
     pub min_observations: usize,
-    /// Depth given to features whose triangulation fails [m] (`INIT_DEPTH`).
+    /// Depth given to features whose triangulation fails \[m\] (`INIT_DEPTH`).
     pub init_depth: f64,
     pub solver: SolverOptions,
     pub noise: ImuNoise,
     /// σ of the initial prior on the first frame: `[p, θ, v, ba, bg]` per 3-block. The θ block
     /// applies to yaw (world z, a gauge direction); roll and pitch use `initial_tilt_sigma`.
     pub initial_prior_sigma: [f64; 5],
-    /// σ of the initial roll/pitch (world x/y rotation) [rad].
+    /// σ of the initial roll/pitch (world x/y rotation) \[rad\].
     pub initial_tilt_sigma: f64,
-    /// σ of roll/pitch [rad] and velocity [m/s] of a state that is only roughly known: the
+    /// σ of roll/pitch \[rad\] and velocity \[m/s\] of a state that is only roughly known: the
     /// visual-inertial initializer's (its errors reach 0.05 rad and 0.4 m/s on the default
     /// simulation, `initialization` module doc; the runner widens the initial prior to these)
     /// and the one a failed window leaves (the reset prior, module docs).
@@ -186,7 +186,7 @@ pub struct EstimatorConfig {
     /// contradicts the solved state, so the solve is undone and the window reset with its
     /// tracks kept. Not in VINS; default 0.5; `f64::INFINITY` turns it off.
     pub mass_rejection_fraction: f64,
-    /// The same check summed over a span [s]: a failure when the outliers removed over the
+    /// The same check summed over a span \[s\]: a failure when the outliers removed over the
     /// last `mass_rejection_span_s` exceed `mass_rejection_fraction` of the landmarks the
     /// window held at the span's start (at least [`MASS_REJECTION_MIN_LANDMARKS`]) and the
     /// window kept fewer than the rest of them (removed, not replaced), while the window holds

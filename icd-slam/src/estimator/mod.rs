@@ -880,7 +880,7 @@ mod tests {
     /// Two NN measurements 6 m/s off the true velocity with σ = 1 cm (frames at 2.00 s and
     /// 2.05 s) run through [`run_with_nn`] with the mass-rejection check set to
     /// `mass_rejection_fraction`; returns the failure times and, over the frames after
-    /// `after_s`, the largest velocity [m/s], position [m] and roll/pitch [rad] errors.
+    /// `after_s`, the largest velocity \[m/s\], position \[m\] and roll/pitch \[rad\] errors.
     fn biased_burst(mass_rejection_fraction: f64, after_s: f64) -> (Vec<f64>, f64, f64, f64) {
         let offset = Vector3::new(6.0, 0.0, 0.0);
         let (pairs, failures) = run_with_nn(

@@ -27,10 +27,10 @@ use icd_data::ImuSample;
 use nalgebra::Vector3;
 use std::collections::VecDeque;
 
-/// Time tolerance when matching a window's ends to states [s].
+/// Time tolerance when matching a window's ends to states \[s\].
 const TIME_TOLERANCE_S: f64 = 1e-6;
 
-/// IMU history the estimator keeps for the displacement factor's windows [s] (the network's
+/// IMU history the estimator keeps for the displacement factor's windows \[s\] (the network's
 /// window is 1 s; the margin covers frame spacing).
 pub const IMU_HISTORY_S: f64 = 2.0;
 

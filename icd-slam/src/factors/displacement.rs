@@ -58,7 +58,7 @@ use nalgebra::{DMatrix, DVector, Matrix3, SMatrix, Vector3};
 
 type Jacobian3x15 = SMatrix<f64, 3, FRAME_DIM>;
 
-/// Time tolerance of the span checks [s] (the runner's interpolated frame-time samples).
+/// Time tolerance of the span checks \[s\] (the runner's interpolated frame-time samples).
 const SPAN_TOLERANCE_S: f64 = 1e-6;
 
 /// Whether the factor's covariance holds the IMU-noise terms `Σ_τ`, `Σ_δ` (module docs).

@@ -55,7 +55,7 @@ pub struct ProjectionJacobians {
     pub j_rho: Vector2<f64>,
 }
 
-/// Points closer than this in front of the target camera are not evaluated [m].
+/// Points closer than this in front of the target camera are not evaluated \[m\].
 pub const MIN_DEPTH_M: f64 = 1e-3;
 
 /// The rotation matrices of one frame, computed once per evaluation of the window and shared by

@@ -69,7 +69,7 @@ const MIN_FEATURES: usize = 20;
 /// Smallest accepted eigenvalue of the reduced (v₀, g) system relative to its largest: rejects
 /// poorly excited windows (near-static starts), where tiny sensor errors move the solution far.
 pub const MIN_RELATIVE_EIGENVALUE: f64 = 1e-9;
-/// Largest accepted `| |g_linear| − 9.81 |` [m/s²].
+/// Largest accepted `| |g_linear| − 9.81 |` \[m/s²\].
 pub const MAX_GRAVITY_NORM_ERROR: f64 = 0.5;
 
 /// Settings of the initializer beyond the closed form itself.
@@ -83,9 +83,9 @@ pub struct InitOptions {
     /// `None` keeps every observation.
     pub outlier_angle_rad: Option<f64>,
     /// Largest accepted 1σ tilt (gravity direction) uncertainty of the solution, from the
-    /// reduced system scaled by the residual variance [rad].
+    /// reduced system scaled by the residual variance \[rad\].
     pub max_tilt_sigma_rad: f64,
-    /// Largest accepted 1σ uncertainty of the initial velocity (norm over axes) [m/s].
+    /// Largest accepted 1σ uncertainty of the initial velocity (norm over axes) \[m/s\].
     pub max_velocity_sigma_m_s: f64,
 }
 
@@ -105,13 +105,13 @@ impl Default for InitOptions {
 #[derive(Debug, Clone)]
 pub struct InitResult {
     pub states: Vec<FrameState>,
-    /// Gravity norm of the unconstrained linear solution [m/s²] (a quality indicator).
+    /// Gravity norm of the unconstrained linear solution \[m/s²\] (a quality indicator).
     pub linear_gravity_norm: f64,
     pub features_used: usize,
     /// Observations used / dropped as outliers.
     pub observations_used: usize,
     pub observations_rejected: usize,
-    /// Estimated gyroscope bias [rad/s] (zero when not estimated).
+    /// Estimated gyroscope bias \[rad/s\] (zero when not estimated).
     pub gyro_bias: Vector3<f64>,
     /// 1σ tilt and initial-velocity uncertainty of the solution (see [`InitOptions`]).
     pub tilt_sigma_rad: f64,
@@ -316,10 +316,10 @@ pub fn closed_form_init(
 
 /// As [`closed_form_init`] with explicit options.
 ///
-/// Steps: the observations per feature ([`observations_by_feature`]); gyroscope bias and
-/// outlier rounds ([`bias_and_inliers`]); the linear `(v₀, g)` with its gates
-/// ([`linear_solution`]); VINS `RefineGravity` ([`refine_gravity`]); the gravity-aligned states
-/// and tracks ([`aligned_states`], [`aligned_tracks`]).
+/// Steps: the observations per feature (`observations_by_feature`); gyroscope bias and
+/// outlier rounds (`bias_and_inliers`); the linear `(v₀, g)` with its gates
+/// (`linear_solution`); VINS `RefineGravity` (`refine_gravity`); the gravity-aligned states
+/// and tracks (`aligned_states`, `aligned_tracks`).
 pub fn closed_form_init_with(
     frames: &[CameraFrame],
     pre: &[Preintegration],

@@ -27,7 +27,7 @@ pub struct RefineOptions {
     pub huber: f64,
     /// LM iterations (each attempted step counts).
     pub max_iterations: usize,
-    /// σ of the prior on frame 0 that fixes the gauge: position [m] and yaw [rad] tight, tilt,
+    /// σ of the prior on frame 0 that fixes the gauge: position \[m\] and yaw \[rad\] tight, tilt,
     /// velocity and biases loose (they are what the refinement is for).
     pub gauge_sigma: f64,
     pub tilt_sigma_rad: f64,

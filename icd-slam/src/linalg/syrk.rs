@@ -12,7 +12,7 @@ use nalgebra::DMatrix;
 const PRODUCT_BLOCK: usize = 12;
 
 /// `C[c.., c..] += alpha · M[c.., :k]·M[c.., :k]ᵀ` on the lower block triangle of `C` (block
-/// columns of [`PRODUCT_BLOCK`]; the upper part of each diagonal block is written too and is
+/// columns of `PRODUCT_BLOCK`; the upper part of each diagonal block is written too and is
 /// scratch), where block column `[c, c+cb)` uses only the first `k = leading(c + cb)` columns of
 /// `M`: the caller orders `M`'s columns so that the later ones are zero in rows `< c + cb`
 /// (their contribution to this block column would be exactly zero). One GEMM per block column:

@@ -78,7 +78,7 @@ pub struct NetworkVelocitySource<'a> {
     seq: &'a Sequence,
     /// Frame times on the IMU clock, sorted: the times the runner can query.
     candidates: Vec<f64>,
-    /// The runner's measurement rate [Hz], used only for the batch lookahead.
+    /// The runner's measurement rate \[Hz\], used only for the batch lookahead.
     rate_hz: f64,
     /// Measurements are produced only for `t_end` in this interval.
     pub active: (f64, f64),

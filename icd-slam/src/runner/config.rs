@@ -32,16 +32,16 @@ pub struct RunConfig {
     /// Start from the ground-truth pose and velocity at the first frame (biases zero).
     pub init_from_groundtruth: bool,
     pub estimator: EstimatorConfig,
-    /// Rate of NN measurements [Hz] (the paper runs the network at 10 Hz).
+    /// Rate of NN measurements \[Hz\] (the paper runs the network at 10 Hz).
     pub nn_rate_hz: f64,
     /// Frames after initialization whose rotation pairs feed the Procrustes alignment.
     pub procrustes_frames: usize,
-    /// Length of the frame buffer of the closed-form initializer [s].
+    /// Length of the frame buffer of the closed-form initializer \[s\].
     pub init_window_s: f64,
     /// Gyroscope-bias estimation, outlier rejection and acceptance gates of the initializer.
     /// `outlier_angle_rad: None` here means: `outlier_threshold_px` at the camera's fx.
     pub init: InitOptions,
-    /// Outlier threshold of the initializer [px] (turned into an angle with the camera's fx).
+    /// Outlier threshold of the initializer \[px\] (turned into an angle with the camera's fx).
     pub init_outlier_px: f64,
     /// Refine the closed form by the visual-inertial bundle adjustment over its buffer.
     pub init_refine: bool,
@@ -155,11 +155,11 @@ pub enum NnAnchoring {
     Record,
 }
 
-/// Initializer buffer length [s]. Measured on the default simulation of indoor_forward_3
+/// Initializer buffer length \[s\]. Measured on the default simulation of indoor_forward_3
 /// (0.5-px pixel noise, ideal IMU): with 1 s the closed form's algebraic error collapses the
 /// scale (tilt error 0.32 rad, velocity error 7.5 m/s); 1.5–3 s give 0.008–0.034 rad.
 pub const INIT_WINDOW_S: f64 = 2.0;
-/// Largest accepted RMS reprojection error of the initial bundle adjustment [px]; a worse
+/// Largest accepted RMS reprojection error of the initial bundle adjustment \[px\]; a worse
 /// buffer is rejected and the next frame tried. Measured 1.3–1.5 px on the default simulation
 /// of indoor_forward_3/6/9 (0.5-px noise plus 1 % outliers of 3–20 px under the Huber loss).
 pub const INIT_MAX_REPROJECTION_RMS_PX: f64 = 3.0;

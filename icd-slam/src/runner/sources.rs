@@ -13,13 +13,13 @@ use crate::measurement::{
 use icd_data::Sequence;
 use std::path::Path;
 
-/// Window of the oracle's displacements [s]: the paper's network window.
+/// Window of the oracle's displacements \[s\]: the paper's network window.
 pub const ORACLE_WINDOW_S: f64 = 1.0;
 
 /// How the oracle of `Mode::Oracle` measures.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct OracleSpec {
-    /// Displacement noise σ [m] over the window (also the reported σ).
+    /// Displacement noise σ \[m\] over the window (also the reported σ).
     pub sigma_m: f64,
     /// Seed of the noise.
     pub seed: u64,

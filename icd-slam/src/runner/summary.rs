@@ -1,7 +1,7 @@
 //! What a run reports: the summary numbers and the per-frame statistics they come from.
 //!
 //! Owns [`RunSummary`] (serialised as the run's JSON; field names and order are the file
-//! format), [`InitSummary`], the per-frame accumulator [`FrameStats`] and the median /
+//! format), [`InitSummary`], the per-frame accumulator `FrameStats` and the median /
 //! percentile of the timing numbers (icd-data's shared statistics, 0 for no frames). It must not run the
 //! estimator or write files.
 
@@ -34,7 +34,7 @@ pub struct RunSummary {
     pub keyframes: usize,
     pub failures: usize,
     pub failure_messages: Vec<String>,
-    /// Frame times (IMU clock) [s] at which a re-initialization after a failure was accepted.
+    /// Frame times (IMU clock) \[s\] at which a re-initialization after a failure was accepted.
     pub reinitialized_at_s: Vec<f64>,
     pub mean_features_per_frame: f64,
     pub mean_landmarks_optimized: f64,
@@ -79,7 +79,7 @@ pub struct RunSummary {
     /// Every use of ground truth while the estimator ran (empty: none). The APE self-check
     /// below reads ground truth after the run, for evaluation only, and is not listed.
     pub groundtruth_at_run_time: Vec<String>,
-    /// The `t_end` interval (IMU clock [s]) in which NN / oracle measurements were queried;
+    /// The `t_end` interval (IMU clock \[s\]) in which NN / oracle measurements were queried;
     /// `None` in baseline mode.
     pub nn_active_s: Option<(f64, f64)>,
     /// IMU samples skipped because they could not be integrated (non-finite, out of order).
@@ -109,7 +109,7 @@ pub struct RunSummary {
 /// The initializer's outcome (the state the window starts from and how it was found).
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct InitSummary {
-    /// Time of the frame the window starts at (IMU clock) [s].
+    /// Time of the frame the window starts at (IMU clock) \[s\].
     pub t_s: f64,
     /// Closed-form attempts until one was accepted (one per frame once the buffer is full).
     pub attempts: usize,

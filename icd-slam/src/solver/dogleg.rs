@@ -5,7 +5,7 @@
 //! default strategy (`--solver dogleg` selects it).
 //!
 //! Owns the scaled Cauchy point, the dogleg interpolation and the radius control. It must not
-//! linearise or factorise itself (that is [`super::linearize`] and [`super::schur`]).
+//! linearise or factorise itself (that is [`super::linearize`](mod@super::linearize) and [`super::schur`]).
 
 use super::linearize::{NormalEquations, evaluate_cost_with};
 use super::schur::{SchurWorkspace, damping_diag, solve_schur_cached};

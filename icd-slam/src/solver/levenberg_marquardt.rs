@@ -4,7 +4,7 @@
 //! damped system (one cached-landmark Schur complement and Cholesky).
 //!
 //! Owns the damping schedule and the accept/reject decision of LM. It must not linearise or
-//! factorise itself (that is [`super::linearize`] and [`super::schur`]).
+//! factorise itself (that is [`super::linearize`](mod@super::linearize) and [`super::schur`]).
 
 use super::linearize::evaluate_cost_with;
 use super::schur::{SchurWorkspace, solve_schur_cached};

@@ -3,7 +3,7 @@
 //! `Estimator::optimization`).
 //!
 //! Layout (one concern per file, as basalt keeps one linearisation strategy per file):
-//! [`problem`] (variables, factors, options, summary, step and retraction), [`linearize`]
+//! [`problem`] (variables, factors, options, summary, step and retraction), [`linearize`](mod@linearize)
 //! (normal equations and costs), [`schur`] (the damped step with landmarks eliminated, and the
 //! dense reference), [`trust_region`] (bookkeeping both minimizers share),
 //! [`levenberg_marquardt`] (the default loop) and [`dogleg`]. The dense kernels are

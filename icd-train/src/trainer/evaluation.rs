@@ -24,9 +24,9 @@ pub struct UncertaintyReport {
     pub coverage_2sigma: [f64; 3],
     /// Mean squared Mahalanobis distance `Σ_k e_k²/σ_k²` (3 for a calibrated 3-D Gaussian).
     pub mean_d2: f64,
-    /// Mean per-window Gaussian NLL `½ Σ_k [log σ²_k + e_k²/σ²_k + log 2π]` (eq. 10) [nats].
+    /// Mean per-window Gaussian NLL `½ Σ_k [log σ²_k + e_k²/σ²_k + log 2π]` (eq. 10) \[nats\].
     pub nll: f64,
-    /// Mean σ per axis [m].
+    /// Mean σ per axis \[m\].
     pub mean_sigma_m: [f64; 3],
 }
 
@@ -62,18 +62,18 @@ impl UncertaintyReport {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EvalReport {
     pub windows: usize,
-    /// Mean absolute error per axis [m].
+    /// Mean absolute error per axis \[m\].
     pub mae_m: [f64; 3],
-    /// Mean Euclidean norm of the error [m] (frame-independent: the two formulations compare
+    /// Mean Euclidean norm of the error \[m\] (frame-independent: the two formulations compare
     /// on this).
     pub mae_3d_m: f64,
-    /// MAE of predicting zero displacement, per axis [m] (the trivial baseline, in the
+    /// MAE of predicting zero displacement, per axis \[m\] (the trivial baseline, in the
     /// formulation's own frame).
     pub zero_mae_m: [f64; 3],
-    /// Mean norm of the displacement, i.e. the 3-D MAE of predicting zero [m].
+    /// Mean norm of the displacement, i.e. the 3-D MAE of predicting zero \[m\].
     #[serde(default)]
     pub zero_mae_3d_m: f64,
-    /// Mean predicted (raw) σ per axis [m].
+    /// Mean predicted (raw) σ per axis \[m\].
     pub mean_sigma_m: [f64; 3],
     /// The raw network variances against the errors.
     #[serde(default)]
@@ -84,12 +84,12 @@ pub struct EvalReport {
     pub uncertainty_calibrated: Option<UncertaintyReport>,
 }
 
-/// Per-window errors (prediction − ground truth) [m] and raw variances [m²] of a set.
+/// Per-window errors (prediction − ground truth) \[m\] and raw variances \[m²\] of a set.
 #[derive(Debug, Clone, Default)]
 pub struct WindowErrors {
     pub errors: Vec<[f64; 3]>,
     pub variances: Vec<[f64; 3]>,
-    /// Ground-truth displacements [m].
+    /// Ground-truth displacements \[m\].
     pub targets: Vec<[f64; 3]>,
 }
 

@@ -31,7 +31,7 @@ struct Summary {
     /// How `best_epoch` was chosen.
     selection: String,
     final_lr: f64,
-    /// Sum of the epochs' wall-clock times (training + validation) [s].
+    /// Sum of the epochs' wall-clock times (training + validation) \[s\].
     train_seconds: f64,
     dataset: String,
     /// The variance scale fitted on the validation windows and whether inference applies it.

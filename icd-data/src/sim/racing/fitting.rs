@@ -314,7 +314,7 @@ fn flyable(st: &LapStats, config: &RacingConfig) -> bool {
 /// mean speed equals the envelope's, rejects unflyable ones (thrust, heading singularities)
 /// and scores the rest by how close (in log ratio) their max speed, p99 ‖a‖ and p99 ‖ω‖ are to
 /// the envelope's. From the best score on, each candidate is fitted to the real extent
-/// ([`fit_extent`]), checked again and certified ([`FlyableLap::new`]); the first that passes
+/// (`fit_extent`), checked again and certified ([`FlyableLap::new`]); the first that passes
 /// is returned.
 pub fn build_lap(
     spec: &SequenceSpec,

@@ -63,7 +63,7 @@ const CERTIFY_MAX_STEPS: usize = 10_000_000;
 /// and ‖q̇‖ ≤ (J + |d_y|A) H L + B W = Q. So from a time t, for a step δ with
 /// ‖h(t)‖ − Ḣδ ≥ 2e-9, ‖w(t)‖ − Wδ ≥ 2e-6·HL and ‖q(t)‖ − Qδ ≥ 2e-6·BHL, all conditions hold on \[t, t + δ\] with a factor-2 margin for
 /// round-off. Walking the domain with the largest such δ covers it completely; a δ below
-/// [`CERTIFY_MIN_STEP_S`] (or a non-finite value) is a failure.
+/// `CERTIFY_MIN_STEP_S` (or a non-finite value) is a failure.
 pub fn certify_attitude(lap: &LapTrajectory) -> Result<(), String> {
     let harmonic_sum = |n: i32| -> f64 {
         lap.terms
