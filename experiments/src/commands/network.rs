@@ -25,7 +25,6 @@ use crate::report::writer::{Provenance, Report};
 use icd_data::mounting::GroundTruthAlignment;
 use icd_data::split::SplitSpec;
 use icd_data::{PoseSample, Sequence};
-use nalgebra::Vector3;
 use std::path::{Path, PathBuf};
 
 /// Inputs of `experiments network`.
@@ -329,24 +328,17 @@ fn add_networks_section(
 /// The reliability figures of the full report (`calibration.png`, `error_vs_sigma.png`), each
 /// network with its raw and its calibrated σ.
 fn add_calibration_figures(report: &mut Report, evals: &[Evaluations]) -> Result<()> {
-    let views: Vec<SigmaViews> = evals
+    let views = evals
         .iter()
         .map(|e| {
             let all = e.pooled();
-            let scaled = |f: [f64; 3]| {
-                let shift = Vector3::from(f.map(f64::ln));
-                NetworkEvaluation {
-                    log_var: all.log_var.iter().map(|v| v + shift).collect(),
-                    ..all.clone()
-                }
-            };
-            SigmaViews {
+            Ok(SigmaViews {
                 name: e.label.clone(),
-                raw: scaled(e.to_raw()),
-                calibrated: scaled(e.to_calibrated()),
-            }
+                raw: all.with_variance_scale(e.to_raw())?,
+                calibrated: all.with_variance_scale(e.to_calibrated())?,
+            })
         })
-        .collect();
+        .collect::<Result<Vec<_>>>()?;
     add_reliability_figures(report, &views)
 }
 
@@ -535,7 +527,7 @@ fn uncertainty_table(evals: &[Evaluations]) -> Result<Table> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use nalgebra::UnitQuaternion;
+    use nalgebra::{UnitQuaternion, Vector3};
     use std::collections::BTreeMap;
 
     #[test]

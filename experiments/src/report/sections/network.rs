@@ -134,12 +134,7 @@ impl<'a> NetworkSet<'a> {
 
     /// All windows of all sequences in one evaluation, with the variances scaled by `scale`.
     fn pooled(&self, scale: [f64; 3]) -> Result<NetworkEvaluation> {
-        let pooled = crate::evaluation::predictions::pooled(self.evals);
-        let ln = nalgebra::Vector3::from_fn(|k, _| scale[k].ln());
-        Ok(NetworkEvaluation {
-            log_var: pooled.log_var.iter().map(|l| l + ln).collect(),
-            ..pooled
-        })
+        crate::evaluation::predictions::pooled(self.evals).with_variance_scale(scale)
     }
 }
 
