@@ -261,10 +261,26 @@ fn window_samples(
 /// after it, when `samples` gap-free samples follow and it is at most 1.5 periods after
 /// `t_start_s` (later means data missing at the start). The one rule every window follows.
 fn window_start(imu: &[ImuSample], t_start_s: f64, samples: usize, window_s: f64) -> Option<usize> {
+    window_from(
+        imu,
+        first_at_or_after(imu, t_start_s),
+        t_start_s,
+        samples,
+        window_s,
+    )
+}
+
+/// [`window_start`] with the first sample at or after `t_start_s` already found (`i`).
+fn window_from(
+    imu: &[ImuSample],
+    i: usize,
+    t_start_s: f64,
+    samples: usize,
+    window_s: f64,
+) -> Option<usize> {
     if samples < 2 || !window_s.is_finite() || window_s <= 0.0 {
         return None;
     }
-    let i = first_at_or_after(imu, t_start_s);
     let w = window_samples(imu, i, samples, window_s)?;
     let period = window_s / samples as f64;
     (w[0].t_s - t_start_s <= GAP_SLACK_PERIODS * period).then_some(i)
@@ -281,10 +297,10 @@ fn imu_input(seq: &Sequence, i: usize, samples: usize, window_s: f64) -> ImuInpu
 }
 
 /// The `samples` IMU samples of the window that ends at `t_end_s`: the training rule (first
-/// sample at or after the start, `T` consecutive samples) applied to `t_start = t_end_s − window_s`, so inference sees exactly what
-/// training saw. `None` when the sequence does not have the samples, when a gap breaks them,
-/// or when the first sample is more than 1.5 periods after `t_start` (data missing at the
-/// start).
+/// sample at or after the start, `T` consecutive samples) applied to
+/// `t_start = t_end_s − window_s`, so inference sees exactly what training saw. `None` when the
+/// sequence does not have the samples, when a gap breaks them, or when the first sample is
+/// more than 1.5 periods after `t_start` (data missing at the start).
 pub fn window_ending_at(
     seq: &Sequence,
     t_end_s: f64,
@@ -319,13 +335,14 @@ fn grid_slots(
         if t0 + window_s > range.1 + EDGE_TOLERANCE_S {
             break;
         }
-        let Some(first) = imu.get(first_at_or_after(imu, t0)) else {
+        let i = first_at_or_after(imu, t0);
+        let Some(first) = imu.get(i) else {
             break;
         };
         if first.t_s + window_s > range.1 + EDGE_TOLERANCE_S {
             break;
         }
-        let slot = window_start(imu, t0, samples, window_s).filter(|&i| last != Some(i));
+        let slot = window_from(imu, i, t0, samples, window_s).filter(|&i| last != Some(i));
         last = slot.or(last);
         slots.push(slot);
     }
