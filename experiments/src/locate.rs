@@ -69,6 +69,8 @@ pub(crate) fn require_weights(weights: &Path) -> Result<()> {
 /// allowed, or not recorded by an older export).
 pub fn check_training_data(weights: &Path, inputs: &RunInputs) -> Result<String> {
     let meta_path = weights.join("export").join("metadata.json");
+    // Only the record is read (not the whole typed metadata): an export's other fields are
+    // checked when the network is loaded.
     let trained: Option<std::collections::BTreeMap<String, String>> =
         std::fs::read_to_string(&meta_path)
             .ok()
@@ -81,16 +83,14 @@ pub fn check_training_data(weights: &Path, inputs: &RunInputs) -> Result<String>
             inputs.data.display()
         ));
     };
-    let evaluated = icd_data::fingerprint::fingerprints(
-        inputs
-            .sequences
-            .iter()
-            .map(|s| (s.as_str(), inputs.data.join(s)))
-            .filter(|(_, d)| d.is_dir())
-            .collect::<Vec<_>>()
-            .iter()
-            .map(|(s, d)| (*s, d.as_path())),
-    )?;
+    let dirs: Vec<(&str, std::path::PathBuf)> = inputs
+        .sequences
+        .iter()
+        .map(|s| (s.as_str(), inputs.data.join(s)))
+        .filter(|(_, d)| d.is_dir())
+        .collect();
+    let evaluated =
+        icd_data::fingerprint::fingerprints(dirs.iter().map(|(s, d)| (*s, d.as_path())))?;
     let differ = icd_data::fingerprint::differing(&trained, &evaluated);
     let compared = evaluated
         .keys()
@@ -109,11 +109,10 @@ pub fn check_training_data(weights: &Path, inputs: &RunInputs) -> Result<String>
             differ.join(", ")
         )),
         (false, false) => Err(ExpError::Input(format!(
-            "{}: the weights were trained on other data than {} — the fingerprint of {} differs (simulator settings, or the files of a real sequence; {}). Evaluate on the dataset they were trained on, retrain, or pass --allow-other-data to evaluate anyway",
+            "{}: the weights were trained on other data than {} — the fingerprint of {} differs (simulator settings, or the files of a real sequence; icd_data::fingerprint). Evaluate on the dataset they were trained on, retrain, or pass --allow-other-data to evaluate anyway",
             meta_path.display(),
             inputs.data.display(),
-            differ.join(", "),
-            "icd_data::fingerprint"
+            differ.join(", ")
         ))),
     }
 }
