@@ -62,6 +62,14 @@ pub(crate) fn require_weights(weights: &Path) -> Result<()> {
     }
 }
 
+/// `RUN/export/metadata.json` as untyped JSON, `None` when missing or not JSON: what a report
+/// reads of an export without requiring every field of the current format (older exports,
+/// partial ones), leaving the full check to loading the network.
+pub fn export_metadata_json(weights: &Path) -> Option<serde_json::Value> {
+    let text = std::fs::read_to_string(weights.join("export/metadata.json")).ok()?;
+    serde_json::from_str(&text).ok()
+}
+
 /// Whether `weights` were trained on the data `inputs` evaluates: the export's recorded
 /// fingerprint of each evaluated sequence (`training_data` in `export/metadata.json`,
 /// `icd_data::fingerprint`) against the dataset's. Differing data is refused unless
@@ -69,13 +77,8 @@ pub(crate) fn require_weights(weights: &Path) -> Result<()> {
 /// allowed, or not recorded by an older export).
 pub fn check_training_data(weights: &Path, inputs: &RunInputs) -> Result<String> {
     let meta_path = weights.join("export").join("metadata.json");
-    // Only the record is read (not the whole typed metadata): an export's other fields are
-    // checked when the network is loaded.
-    let trained: Option<std::collections::BTreeMap<String, String>> =
-        std::fs::read_to_string(&meta_path)
-            .ok()
-            .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-            .and_then(|m| serde_json::from_value(m["training_data"].clone()).ok());
+    let trained: Option<std::collections::BTreeMap<String, String>> = export_metadata_json(weights)
+        .and_then(|m| serde_json::from_value(m["training_data"].clone()).ok());
     let Some(trained) = trained else {
         return Ok(format!(
             "Training data of `{}`: not recorded (an export older than the training-data fingerprints), so not checked against `{}`.",

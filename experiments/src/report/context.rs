@@ -287,8 +287,7 @@ pub struct WeightsInfo {
 /// The export's formulation (`paper` when absent: older exports), from
 /// `RUN/export/metadata.json`; `None` when unreadable.
 pub fn export_formulation(weights: &Path) -> Option<String> {
-    let text = std::fs::read_to_string(weights.join("export/metadata.json")).ok()?;
-    let m: serde_json::Value = serde_json::from_str(&text).ok()?;
+    let m = crate::locate::export_metadata_json(weights)?;
     Some(
         m["model"]["formulation"]
             .as_str()
@@ -300,10 +299,7 @@ pub fn export_formulation(weights: &Path) -> Option<String> {
 /// The export's profile and whether it applies its variance calibration (the σ the
 /// estimator gets by default), from `RUN/export/metadata.json`; `(None, false)` when unreadable.
 pub fn export_profile(weights: &Path) -> (Option<String>, bool) {
-    let Ok(text) = std::fs::read_to_string(weights.join("export/metadata.json")) else {
-        return (None, false);
-    };
-    let Ok(m) = serde_json::from_str::<serde_json::Value>(&text) else {
+    let Some(m) = crate::locate::export_metadata_json(weights) else {
         return (None, false);
     };
     (

@@ -20,10 +20,7 @@ pub(crate) fn add_training_curves(report: &mut Report, inputs: &RunInputs) -> Re
     }
     let m = figures::TrainingMetrics::read_csv(&p)?;
     let name = "training_curves.png";
-    let meta: Option<serde_json::Value> =
-        std::fs::read_to_string(inputs.weights.join("export/metadata.json"))
-            .ok()
-            .and_then(|t| serde_json::from_str(&t).ok());
+    let meta = crate::locate::export_metadata_json(&inputs.weights);
     let exported_epoch = meta.as_ref().and_then(|m| m["selected_epoch"].as_f64());
     let profile = meta
         .as_ref()
